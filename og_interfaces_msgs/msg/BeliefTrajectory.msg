@@ -1,0 +1,26 @@
+# A planned belief trajectory: the nominal path x^p_{0:K}, its controls
+# u^p_{0:K-1} and the planned posterior covariances P+_{0:K} of the Riccati
+# recursion (paper eq. riccati).
+
+# Time the plan was made, frame "map".
+std_msgs/Header header
+
+# The problem this trajectory solves (with every default filled in).
+PlanningProblem problem
+
+# Objective the plan optimizes: "tlqg", "og", "sfim" or "initial" (the
+# initial guess, evaluated without optimization).
+string objective
+
+# Gramian measure for "og" / "sfim" (see Plan.srv); empty otherwise.
+string og_measure
+
+# State dimension n and control dimension m.
+uint32 state_dim
+uint32 control_dim
+
+# K + 1 planned beliefs: mean x^p_t and covariance P+_t, t = 0..K.
+BeliefState[] beliefs
+
+# K planned controls u^p_t, t = 0..K-1 (K x m, row-major).
+float64[] controls

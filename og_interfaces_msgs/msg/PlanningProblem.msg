@@ -1,0 +1,46 @@
+# A planning problem under observation uncertainty (Problems 2 and 3 of
+# Rafieisakhaei, Chakravorty, Kumar, CDC 2017).
+#
+# The state dimension n and control dimension m follow from motion_model
+# ("single_integrator": n = 2, m = 2; "unicycle": n = 3 (x, y, theta), m = 2 (v, omega)).
+# Matrices are flattened row-major. In a Plan request every field is optional:
+# an empty array, a zero number or an empty string means "use the planner
+# node's default (its ROS parameters)".
+
+# Mean of the initial belief, x^p_0 = E[x_0] (length n).
+float64[] start_mean
+
+# Initial covariance Sigma_x0 = P+_0 (n x n, row-major, symmetric PSD).
+float64[] initial_covariance
+
+# Goal position x_g [m] (length 2: the planar position of the final state).
+float64[] goal
+
+# Goal radius r_g [m] > 0: the plan must satisfy ||x^p_K - x_g|| <= r_g.
+float64 goal_radius
+
+# Planning horizon K >= 1 (number of controls; K + 1 beliefs).
+uint32 horizon
+
+# Control-norm bound r_u > 0: ||u^p_t|| <= r_u for t = 0..K-1.
+float64 control_bound
+
+# Control weight W^u (m x m, row-major, PSD); empty means zero weight.
+float64[] control_weight
+
+# Process-noise covariance Sigma_omega (n x n, row-major, symmetric PSD).
+float64[] process_noise
+
+# Measurement-noise variance sigma_nu of each landmark measurement [m^2 for
+# range, m^4 for range_squared, rad^2 for bearing]: Sigma_nu = sigma_nu * I.
+float64 measurement_noise
+
+# Motion model name: "single_integrator" or "unicycle".
+string motion_model
+
+# Observation model name: "range" (||x - l||), "range_squared" (0.5 ||x - l||^2)
+# or "bearing" (atan2(l_y - y, l_x - x)); one measurement per landmark.
+string observation_model
+
+# Landmarks observed at every step.
+Landmark[] landmarks

@@ -1,0 +1,1 @@
+"""og_planner: planning under observation uncertainty (OG, SFIM, T-LQG)."""

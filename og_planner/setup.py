@@ -1,0 +1,31 @@
+"""ament_python set-up of og_planner: planning core, planner and tracker nodes, tools."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'og_planner'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    package_data={'og_planner.core': ['scenarios/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='og_planner developers',
+    maintainer_email='dev@og-planner.local',
+    description='OG, SFIM and T-LQG path planning under observation uncertainty.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'og-plan = og_planner.core.cli:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""sim_robot: the simulated range-sensing robot (the true system)."""
