@@ -15,7 +15,8 @@ if [ -f "$_og_root/ros2_ws/install/setup.bash" ]; then
   _og_nounset=$(set -o | awk '$1=="nounset"{print $2}')
   set +u
   # shellcheck disable=SC1091
-  . "$_og_root/ros2_ws/install/setup.bash"
+  # (colcon warns that the venv prefix has no local_setup files: expected, filtered.)
+  . "$_og_root/ros2_ws/install/setup.bash" 2> >(grep -v "in the environment variable AMENT_PREFIX_PATH doesn.t contain any" >&2)
   [ "$_og_nounset" = on ] && set -u
   unset _og_nounset
 fi

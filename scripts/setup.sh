@@ -24,12 +24,17 @@ if [ "$cmake_major" -lt 3 ] || { [ "$cmake_major" -eq 3 ] && [ "$cmake_minor" -l
   exit 1
 fi
 
+# One set-up at a time in this checkout (parallel callers wait for each other).
+exec 9>"$root/.og_setup.lock"
+flock 9
+
 venv="$root/.venv"
 req_hash=$(cat requirements.txt | sha256sum | cut -d' ' -f1)
 if [ ! -x "$venv/bin/python" ] || [ "$(cat "$venv/.og_requirements" 2>/dev/null)" != "$req_hash" ]; then
   echo "setup: creating $venv from requirements.txt"
   python3.11 -m venv "$venv"
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.txt
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.txt 2>&1 \
+    | { grep -v '^WARNING: Location' || true; }
   echo "$req_hash" > "$venv/.og_requirements"
 fi
 

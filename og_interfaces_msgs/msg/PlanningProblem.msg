@@ -35,6 +35,10 @@ float64[] process_noise
 # range, m^4 for range_squared, rad^2 for bearing]: Sigma_nu = sigma_nu * I.
 float64 measurement_noise
 
+# Distance-dependent noise: the variance of landmark i's measurement is
+# sigma_nu + distance_noise_coeff * r_i^2 (r_i the distance to the landmark); 0 = off.
+float64 distance_noise_coeff
+
 # Motion model name: "single_integrator" or "unicycle".
 string motion_model
 

@@ -1,0 +1,67 @@
+"""Pure-Python planning core of og_planner (numpy/scipy only, no ROS).
+
+Implements Rafieisakhaei, Chakravorty & Kumar, "On the Use of the
+Observability Gramian for Partially Observed Robotic Path Planning Problems":
+
+* :mod:`.motion_model`, :mod:`.observation_model` - models and analytic
+  Jacobians (Sections II-III);
+* :mod:`.problem` - Problems 2/3 data and validation;
+* :mod:`.riccati` - Kalman update and covariance evolution, eq. (riccati);
+* :mod:`.gramian` - eq. (OG), eq. (SFIM) and the six OG measures;
+* :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients;
+* :mod:`.optimizer` - Problems 2 and 3 solved with SLSQP;
+* :mod:`.lqg` - LQR gains of the T-LQG tracker;
+* :mod:`.scenarios` - the paper's Section V scenarios.
+"""
+
+from .errors import ObservationSingularityError, ProblemError
+from .gramian import (
+    MEASURES,
+    all_measures,
+    gramian_measure,
+    is_singular,
+    measure_value_and_gradient,
+    observability_gramian,
+    sfim,
+)
+from .lqg import clip_control, lqg_control, lqr_gains
+from .motion_model import MOTION_MODELS, MotionModel, SingleIntegrator, Unicycle, make_motion_model
+from .observation_model import OBSERVATION_KINDS, ObservationModel, make_observation_model
+from .problem import PlanningProblem, controls_from_path, straight_line_controls
+from .riccati import CovarianceEvolution, covariance_evolution, kalman_update, rollout, tlqg_cost
+from .scenarios import SCENARIOS, list_scenarios, load_problem_file, load_scenario
+
+__all__ = [
+    "ProblemError",
+    "ObservationSingularityError",
+    "MotionModel",
+    "SingleIntegrator",
+    "Unicycle",
+    "make_motion_model",
+    "MOTION_MODELS",
+    "ObservationModel",
+    "make_observation_model",
+    "OBSERVATION_KINDS",
+    "PlanningProblem",
+    "straight_line_controls",
+    "controls_from_path",
+    "rollout",
+    "kalman_update",
+    "CovarianceEvolution",
+    "covariance_evolution",
+    "tlqg_cost",
+    "observability_gramian",
+    "sfim",
+    "MEASURES",
+    "gramian_measure",
+    "all_measures",
+    "measure_value_and_gradient",
+    "is_singular",
+    "lqr_gains",
+    "clip_control",
+    "lqg_control",
+    "SCENARIOS",
+    "load_scenario",
+    "list_scenarios",
+    "load_problem_file",
+]

@@ -1,0 +1,125 @@
+"""Exceptions raised by the planning core.
+
+Every rejection of user input is a :class:`ProblemError` (a :class:`ValueError`)
+whose message names the offending field and its value, e.g.::
+
+    ProblemError: control_bound = -0.8: must be > 0 (paper Problem 2/3, r_u > 0)
+
+The only other error the core raises on purpose is
+:class:`ObservationSingularityError`, a :class:`ProblemError` raised when a
+range or bearing Jacobian is requested at a state that sits on a landmark
+(``r = 0`` in the paper's ``H_t = (x_t / r_t, y_t / r_t)``, Section III-A),
+where the Jacobian is undefined.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+
+__all__ = ["ProblemError", "ObservationSingularityError", "format_value"]
+
+
+def format_value(value: Any, max_chars: int = 120) -> str:
+    """Render ``value`` compactly for an error message.
+
+    Parameters
+    ----------
+    value : Any
+        Scalar, sequence or array.
+    max_chars : int, optional
+        Longer renderings are cut and end with ``...``.
+
+    Returns
+    -------
+    str
+        A single-line rendering.
+    """
+    try:
+        if isinstance(value, np.ndarray) or (
+            isinstance(value, (list, tuple)) and len(value) > 0
+        ):
+            arr = np.asarray(value)
+            if arr.dtype.kind in "fiub":
+                text = np.array2string(
+                    arr, precision=6, separator=", ", threshold=20, max_line_width=10**6
+                )
+            else:
+                text = repr(value)
+        else:
+            text = repr(value)
+    except Exception:  # pragma: no cover - repr of exotic objects
+        text = object.__repr__(value)
+    text = " ".join(text.split())
+    if len(text) > max_chars:
+        text = text[: max_chars - 3] + "..."
+    return text
+
+
+class ProblemError(ValueError):
+    """Invalid planning-problem input.
+
+    Parameters
+    ----------
+    message : str
+        Complete human-readable message.  Use :meth:`for_field` to build the
+        standard ``"<field> = <value>: <reason>"`` form.
+    field : str, optional
+        Name of the offending field (e.g. ``"initial_covariance"``).
+    value : Any, optional
+        The offending value.
+    """
+
+    def __init__(self, message: str, *, field: Optional[str] = None, value: Any = None):
+        super().__init__(message)
+        self.field = field
+        self.value = value
+
+    @classmethod
+    def for_field(cls, field: str, value: Any, reason: str) -> "ProblemError":
+        """Build ``"<field> = <value>: <reason>"``.
+
+        Parameters
+        ----------
+        field : str
+            Field name.
+        value : Any
+            Offending value (rendered with :func:`format_value`).
+        reason : str
+            What is wrong and what is expected.
+
+        Returns
+        -------
+        ProblemError
+        """
+        return cls(f"{field} = {format_value(value)}: {reason}", field=field, value=value)
+
+
+class ObservationSingularityError(ProblemError):
+    """The state sits on a landmark (``r < 1e-9``): range/bearing Jacobian undefined.
+
+    Parameters
+    ----------
+    landmark_id : int
+        Identifier of the landmark.
+    state : array_like
+        The state at which the Jacobian was requested.
+    kind : str
+        Observation kind (``"range"`` or ``"bearing"``).
+    distance : float
+        The distance ``r`` found.
+    """
+
+    def __init__(self, landmark_id: int, state: Any, kind: str, distance: float):
+        state_txt = format_value(np.asarray(state, dtype=float))
+        super().__init__(
+            f"state = {state_txt}: lies on landmark {landmark_id} (r = {distance:.3g} < 1e-9); "
+            f"the {kind} Jacobian is undefined there",
+            field="state",
+            value=state,
+        )
+        self.landmark_id = int(landmark_id)
+        self.state = np.asarray(state, dtype=float)
+        self.kind = kind
+        self.distance = float(distance)

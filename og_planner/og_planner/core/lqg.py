@@ -1,0 +1,133 @@
+"""Time-varying LQR gains for the T-LQG tracking controller.
+
+T-LQG (paper Section V, ref. [rafieisakhaei2016belief]) executes the
+optimized nominal path with an LQG policy: a Kalman filter (the Riccati
+recursion of :mod:`og_planner.core.riccati`) and the feedback law::
+
+    u_t = u^p_t - L_t (x_hat_t - x^p_t),     clipped to ||u_t|| <= r_u
+
+with ``L_t`` from the finite-horizon backward Riccati recursion of the
+linearized system (eq. linearized system)::
+
+    V_K = W_x^final
+    L_t = (W_u + B_t^T V_{t+1} B_t)^{-1} B_t^T V_{t+1} A_t
+    V_t = W_x + L_t^T W_u L_t + (A_t - B_t L_t)^T V_{t+1} (A_t - B_t L_t)
+
+(the Joseph-like form keeps ``V_t`` symmetric PSD).  For time-invariant
+``(A, B)`` and a long horizon ``L_0`` tends to the gain of
+:func:`scipy.linalg.solve_discrete_are`.
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ProblemError
+
+__all__ = ["lqr_gains", "clip_control", "lqg_control"]
+
+
+def lqr_gains(
+    A_list: Sequence[np.ndarray],
+    B_list: Sequence[np.ndarray],
+    Wx: np.ndarray,
+    Wu: np.ndarray,
+    Wx_final: Optional[np.ndarray] = None,
+) -> List[np.ndarray]:
+    """Finite-horizon LQR gains by the backward Riccati recursion.
+
+    Parameters
+    ----------
+    A_list : sequence of K arrays, shape (n_x, n_x)
+        ``A_t`` for ``t = 0..K-1``.
+    B_list : sequence of K arrays, shape (n_x, n_u)
+    Wx : ndarray, shape (n_x, n_x)
+        Stage state weight (PSD).
+    Wu : ndarray, shape (n_u, n_u)
+        Control weight; ``W_u + B^T V B`` must be positive definite.
+    Wx_final : ndarray, shape (n_x, n_x), optional
+        Terminal weight ``V_K`` (default ``Wx``).
+
+    Returns
+    -------
+    list of K arrays, shape (n_u, n_x)
+        ``L_t`` such that ``u_t = u^p_t - L_t (x_hat_t - x^p_t)``.
+
+    Raises
+    ------
+    ProblemError
+        Mismatched shapes or a singular ``W_u + B^T V B``.
+    """
+    if len(A_list) != len(B_list):
+        raise ProblemError.for_field("B_list", len(B_list), f"need as many B_t as A_t ({len(A_list)})")
+    Wx = np.asarray(Wx, dtype=float)
+    Wu = np.asarray(Wu, dtype=float)
+    V = np.array(Wx if Wx_final is None else Wx_final, dtype=float)
+    gains: List[np.ndarray] = [np.empty(0)] * len(A_list)
+    for t in range(len(A_list) - 1, -1, -1):
+        A = np.asarray(A_list[t], dtype=float)
+        B = np.asarray(B_list[t], dtype=float)
+        BtV = B.T @ V
+        lhs = Wu + BtV @ B
+        try:
+            L = scipy.linalg.solve(0.5 * (lhs + lhs.T), BtV @ A, assume_a="sym")
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ProblemError.for_field(
+                "Wu", Wu, f"W_u + B^T V B singular at t = {t} ({exc}); use a positive definite W_u"
+            ) from None
+        gains[t] = L
+        Acl = A - B @ L
+        V = Wx + L.T @ Wu @ L + Acl.T @ V @ Acl
+        V = 0.5 * (V + V.T)
+    return gains
+
+
+def clip_control(u: np.ndarray, r_u: float) -> np.ndarray:
+    """Scale ``u`` onto the ball ``||u||_2 <= r_u`` (direction kept).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n_u,)
+    r_u : float
+        Bound (``> 0``).
+
+    Returns
+    -------
+    ndarray, shape (n_u,)
+    """
+    u = np.asarray(u, dtype=float)
+    norm = float(np.linalg.norm(u))
+    if norm <= r_u or norm == 0.0:
+        return u.copy()
+    return u * (r_u / norm)
+
+
+def lqg_control(
+    u_nominal: np.ndarray,
+    gain: np.ndarray,
+    x_hat: np.ndarray,
+    x_nominal: np.ndarray,
+    r_u: float,
+) -> np.ndarray:
+    """T-LQG feedback ``clip(u^p_t - L_t (x_hat_t - x^p_t), r_u)``.
+
+    Parameters
+    ----------
+    u_nominal : ndarray, shape (n_u,)
+    gain : ndarray, shape (n_u, n_x)
+    x_hat : ndarray, shape (n_x,)
+        Current state estimate.
+    x_nominal : ndarray, shape (n_x,)
+    r_u : float
+
+    Returns
+    -------
+    ndarray, shape (n_u,)
+    """
+    u = np.asarray(u_nominal, dtype=float) - np.asarray(gain, dtype=float) @ (
+        np.asarray(x_hat, dtype=float) - np.asarray(x_nominal, dtype=float)
+    )
+    return clip_control(u, r_u)

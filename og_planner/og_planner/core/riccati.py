@@ -1,0 +1,244 @@
+"""Kalman update and the Riccati covariance recursion along a nominal path.
+
+Paper eq. (riccati) / Problem 3 constraints::
+
+    P^-_t = A_{t-1} P^+_{t-1} A_{t-1}^T + G_{t-1} Sigma_w G_{t-1}^T
+    S_t   = H_t P^-_t H_t^T + M_t Sigma_nu M_t^T
+    P^+_t = (I - P^-_t H_t^T S_t^{-1} H_t) P^-_t,      P^+_0 = Sigma_x0
+
+with ``A_{t-1}, G_{t-1}`` at ``(x^p_{t-1}, u^p_{t-1})`` and ``H_t, R_t`` at the
+*predicted* nominal state ``x^p_t`` for ``t = 1..K`` (no update at ``t = 0``).
+
+:func:`kalman_update` is the single measurement update of the project
+(planner evaluation, EKF tracker and Monte-Carlo evaluation all call it).  It
+uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, which stays
+symmetric positive semi-definite under round-off, computes the gain with a
+linear solve (no explicit inverse) and symmetrizes its outputs.
+
+The T-LQG cost (Problem 3) is :func:`tlqg_cost`
+``sum_{t=1}^{K} [tr P^+_t + u_{t-1}^T W u_{t-1}]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from .errors import ProblemError
+from .motion_model import MotionModel
+from .observation_model import ObservationModel
+
+__all__ = [
+    "rollout",
+    "kalman_update",
+    "CovarianceEvolution",
+    "covariance_evolution",
+    "tlqg_cost",
+]
+
+
+def rollout(motion: MotionModel, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Nominal trajectory ``x^p_{t+1} = f(x^p_t, u^p_t, 0)``.
+
+    Parameters
+    ----------
+    motion : MotionModel
+    x0 : ndarray, shape (n_x,)
+    U : ndarray, shape (K, n_u)
+
+    Returns
+    -------
+    ndarray, shape (K + 1, n_x)
+    """
+    U = np.asarray(U, dtype=float)
+    if hasattr(motion, "rollout"):
+        return motion.rollout(np.asarray(x0, dtype=float), U)
+    X = np.empty((U.shape[0] + 1, motion.n_x))
+    X[0] = x0
+    for t in range(U.shape[0]):
+        X[t + 1] = motion.f(X[t], U[t])
+    return X
+
+
+def kalman_update(
+    P_prior: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    M: Optional[np.ndarray] = None,
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joseph-form Kalman covariance update.
+
+    Parameters
+    ----------
+    P_prior : ndarray, shape (n, n)
+        Prior covariance ``P^-`` (symmetrized on entry).
+    H : ndarray, shape (m, n)
+        Measurement Jacobian.
+    R : ndarray, shape (m, m) or (m,)
+        Measurement-noise covariance (a 1-D array is its diagonal).
+    M : ndarray, shape (m, p), optional
+        Noise Jacobian; the noise covariance becomes ``M R M^T`` (default ``I``).
+
+    Returns
+    -------
+    P_post : ndarray, shape (n, n)
+        ``(I - K H) P^- (I - K H)^T + K R_eff K^T``, symmetrized.
+    S : ndarray, shape (m, m)
+        Innovation covariance ``H P^- H^T + R_eff``.
+    K : ndarray, shape (n, m)
+        Gain ``P^- H^T S^{-1}`` (from ``S K^T = H P^-`` by a linear solve).
+
+    Raises
+    ------
+    ProblemError
+        Inconsistent shapes or a singular innovation covariance.
+
+    Notes
+    -----
+    Equals paper eq. (riccati 4) ``(I - P H^T S^{-1} H) P`` in exact
+    arithmetic; the Joseph form keeps ``P_post`` PSD under round-off.
+    """
+    P = np.asarray(P_prior, dtype=float)
+    H = np.asarray(H, dtype=float)
+    R = np.asarray(R, dtype=float)
+    if R.ndim == 1:
+        R = np.diag(R)
+    if M is not None:
+        M = np.asarray(M, dtype=float)
+        R = M @ R @ M.T
+    n = P.shape[0]
+    if P.shape != (n, n) or H.ndim != 2 or H.shape[1] != n or R.shape != (H.shape[0], H.shape[0]):
+        raise ProblemError(
+            f"kalman_update shapes: P_prior {P.shape}, H {H.shape}, R {R.shape} are inconsistent",
+            field="H",
+            value=H,
+        )
+    P = 0.5 * (P + P.T)
+    if H.shape[0] == 0:
+        return P.copy(), np.zeros((0, 0)), np.zeros((n, 0))
+    HP = H @ P
+    S = HP @ H.T + R
+    S = 0.5 * (S + S.T)
+    try:
+        K = np.linalg.solve(S, HP).T
+    except np.linalg.LinAlgError:
+        raise ProblemError.for_field("S", S, "innovation covariance is singular") from None
+    IKH = np.eye(n) - K @ H
+    P_post = IKH @ P @ IKH.T + K @ R @ K.T
+    P_post = 0.5 * (P_post + P_post.T)
+    return P_post, S, K
+
+
+@dataclass
+class CovarianceEvolution:
+    """Riccati covariance evolution along a nominal trajectory.
+
+    Attributes
+    ----------
+    P_prior : ndarray, shape (K + 1, n, n)
+        ``P^-_t``; index 0 holds ``Sigma_x0``.
+    P_post : ndarray, shape (K + 1, n, n)
+        ``P^+_t``; ``P_post[0] = Sigma_x0``.
+    S : list of ndarray
+        Innovation covariances ``S_t``, ``t = 1..K`` (``S[t-1]``).
+    gains : list of ndarray
+        Kalman gains ``K_t``, ``t = 1..K`` (``gains[t-1]``).
+    H : list of ndarray
+        Measurement Jacobians ``H_t`` at ``x^p_t``, ``t = 1..K``.
+    """
+
+    P_prior: np.ndarray
+    P_post: np.ndarray
+    S: List[np.ndarray] = field(default_factory=list)
+    gains: List[np.ndarray] = field(default_factory=list)
+    H: List[np.ndarray] = field(default_factory=list)
+
+    @property
+    def trace_post(self) -> np.ndarray:
+        """``tr P^+_t`` for ``t = 0..K``, shape (K + 1,)."""
+        return np.trace(self.P_post, axis1=1, axis2=2)
+
+    @property
+    def sum_trace(self) -> float:
+        """``sum_{t=1}^{K} tr P^+_t`` (first term of Problem 3)."""
+        return float(self.trace_post[1:].sum())
+
+
+def covariance_evolution(
+    motion: MotionModel,
+    obs: ObservationModel,
+    X: np.ndarray,
+    U: np.ndarray,
+    initial_covariance: np.ndarray,
+    process_noise: np.ndarray,
+) -> CovarianceEvolution:
+    """Run paper eq. (riccati) along the nominal path ``(X, U)``.
+
+    Parameters
+    ----------
+    motion : MotionModel
+    obs : ObservationModel
+    X : ndarray, shape (K + 1, n_x)
+        Nominal states (e.g. from :func:`rollout`).
+    U : ndarray, shape (K, n_u)
+    initial_covariance : ndarray, shape (n_x, n_x)
+        ``Sigma_x0 = P^+_0``.
+    process_noise : ndarray, shape (n_w, n_w)
+        ``Sigma_w``.
+
+    Returns
+    -------
+    CovarianceEvolution
+
+    Raises
+    ------
+    ObservationSingularityError
+        A range/bearing Jacobian is needed on a landmark.
+    """
+    X = np.asarray(X, dtype=float)
+    U = np.asarray(U, dtype=float)
+    K = U.shape[0]
+    n = motion.n_x
+    A, _, G = motion.jacobians(X, U)
+    Sw = np.asarray(process_noise, dtype=float)
+    Hpos, Rdiag = obs.jacobians(X[1:]) if K else (np.zeros((0, obs.n_z, 2)), np.zeros((0, obs.n_z)))
+    P_prior = np.empty((K + 1, n, n))
+    P_post = np.empty((K + 1, n, n))
+    P0 = np.asarray(initial_covariance, dtype=float)
+    P_prior[0] = P_post[0] = 0.5 * (P0 + P0.T)
+    S_list: List[np.ndarray] = []
+    gains: List[np.ndarray] = []
+    H_list: List[np.ndarray] = []
+    H = np.zeros((obs.n_z, n))
+    for t in range(1, K + 1):
+        At, Gt = A[t - 1], G[t - 1]
+        Pm = At @ P_post[t - 1] @ At.T + Gt @ Sw @ Gt.T
+        P_prior[t] = 0.5 * (Pm + Pm.T)
+        H = np.zeros((obs.n_z, n))
+        H[:, :2] = Hpos[t - 1]
+        P_post[t], S, Kg = kalman_update(P_prior[t], H, Rdiag[t - 1])
+        S_list.append(S)
+        gains.append(Kg)
+        H_list.append(H)
+    return CovarianceEvolution(P_prior, P_post, S_list, gains, H_list)
+
+
+def tlqg_cost(evolution: CovarianceEvolution, U: np.ndarray, W: np.ndarray) -> float:
+    """T-LQG objective of Problem 3.
+
+    Parameters
+    ----------
+    evolution : CovarianceEvolution
+    U : ndarray, shape (K, n_u)
+    W : ndarray, shape (n_u, n_u)
+
+    Returns
+    -------
+    float
+        ``sum_{t=1}^{K} [tr P^+_t + u_{t-1}^T W u_{t-1}]``.
+    """
+    U = np.asarray(U, dtype=float)
+    W = np.asarray(W, dtype=float)
+    return evolution.sum_trace + float(np.einsum("ti,ij,tj->", U, W, U))

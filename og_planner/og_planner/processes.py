@@ -1,0 +1,201 @@
+"""Start and stop the installed ROS 2 executables as separate processes.
+
+This is what ``ros2 run <pkg> <exe>`` does — look the executable up at
+``<prefix>/lib/<pkg>/<exe>`` on ``AMENT_PREFIX_PATH`` and run it — done without the
+``ros2`` CLI, for the run command and the cross-process tests. Every process gets
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and an explicit ``ROS_DOMAIN_ID``, runs in
+its own process group and is stopped by PID (SIGINT, then SIGTERM, then SIGKILL, each
+with a bounded wait). :func:`allocate_domain_id` hands out domain ids that no other
+process of this project on the machine holds, so parallel runs never see each other.
+
+No rclpy import here.
+"""
+from __future__ import annotations
+
+import errno
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Iterable, Mapping, Optional, Sequence
+
+#: Domain ids handed out by :func:`allocate_domain_id` (Fast DDS ports stay < 65535
+#: for ids up to 101 with the default participant range; 0 is left to users).
+DOMAIN_RANGE = range(11, 101)
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'og_planner_ros_domains'
+
+
+class ExecutableNotFound(FileNotFoundError):
+    """Raised when ``<prefix>/lib/<pkg>/<exe>`` is on no ament prefix."""
+
+
+def find_executable(package: str, executable: str,
+                    prefixes: Optional[Iterable[str]] = None) -> Path:
+    """Return the path ``ros2 run package executable`` would start.
+
+    Parameters
+    ----------
+    package, executable:
+        Package and executable name.
+    prefixes:
+        Install prefixes to search; default: ``AMENT_PREFIX_PATH``.
+
+    Raises
+    ------
+    ExecutableNotFound
+        If no prefix has an executable file ``lib/<package>/<executable>``.
+    """
+    if prefixes is None:
+        prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    searched = []
+    for prefix in prefixes:
+        candidate = Path(prefix) / 'lib' / package / executable
+        searched.append(str(candidate))
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    raise ExecutableNotFound(
+        f'no executable {executable!r} of package {package!r} on AMENT_PREFIX_PATH '
+        f'(searched {searched or "nothing: AMENT_PREFIX_PATH is empty"}); '
+        'build the workspace and source ros2_ws/install/setup.bash')
+
+
+class DomainLease:
+    """A ``ROS_DOMAIN_ID`` held through an exclusive lock file until :meth:`release`."""
+
+    def __init__(self, domain_id: int, handle: IO[str]) -> None:
+        self.domain_id = domain_id
+        self._handle: Optional[IO[str]] = handle
+
+    def release(self) -> None:
+        """Give the domain id back (idempotent)."""
+        if self._handle is not None:
+            try:
+                fcntl.flock(self._handle, fcntl.LOCK_UN)
+            finally:
+                self._handle.close()
+                self._handle = None
+
+    def __enter__(self) -> 'DomainLease':
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def allocate_domain_id(rng: Optional[random.Random] = None) -> DomainLease:
+    """Lease a ``ROS_DOMAIN_ID`` that no other lease on this machine holds.
+
+    The lease is an ``flock`` on a file per id, so it is given back even when the
+    holder dies. Raises ``RuntimeError`` when all ids of :data:`DOMAIN_RANGE` are held.
+    """
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    ids = list(DOMAIN_RANGE)
+    (rng or random.Random()).shuffle(ids)
+    for domain_id in ids:
+        handle = open(_LOCK_DIR / f'{domain_id}.lock', 'a+')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            handle.close()
+            if err.errno in (errno.EAGAIN, errno.EACCES):
+                continue
+            raise
+        return DomainLease(domain_id, handle)
+    raise RuntimeError(f'every ROS_DOMAIN_ID in {DOMAIN_RANGE} is in use on this machine')
+
+
+def ros_environment(domain_id: int, base: Optional[Mapping[str, str]] = None,
+                    **extra: str) -> dict:
+    """Environment for a ROS process: discovery on localhost only, the given domain."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(int(domain_id))
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    env.update(extra)
+    return env
+
+
+@dataclass
+class NodeProcess:
+    """A started executable; :meth:`stop` ends it and its process group."""
+
+    name: str
+    popen: subprocess.Popen
+    log_path: Optional[Path] = None
+    _log: Optional[IO[bytes]] = field(default=None, repr=False)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def running(self) -> bool:
+        return self.popen.poll() is None
+
+    def output(self) -> str:
+        """Everything the process wrote so far (when started with a log file)."""
+        if self.log_path is None or not self.log_path.exists():
+            return ''
+        return self.log_path.read_text(errors='replace')
+
+    def stop(self, timeout: float = 5.0) -> int:
+        """Stop the process group: SIGINT, then SIGTERM, then SIGKILL; return the code."""
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            if self.popen.poll() is not None:
+                break
+            try:
+                os.killpg(self.popen.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                continue
+        if self.popen.poll() is None:  # pragma: no cover - SIGKILL cannot be ignored
+            self.popen.wait(timeout=timeout)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        return self.popen.returncode
+
+
+def start_node(package: str, executable: str, domain_id: int,
+               arguments: Sequence[str] = (), log_path: Optional[Path] = None,
+               env: Optional[Mapping[str, str]] = None, name: Optional[str] = None) -> NodeProcess:
+    """Start ``<prefix>/lib/<package>/<executable> [arguments]`` in its own process group.
+
+    Output goes to ``log_path`` (stdout and stderr together) or is inherited.
+    """
+    path = find_executable(package, executable)
+    log = open(log_path, 'wb') if log_path is not None else None
+    popen = subprocess.Popen(
+        [str(path), *arguments], env=ros_environment(domain_id, env),
+        stdout=log if log else None, stderr=subprocess.STDOUT if log else None,
+        stdin=subprocess.DEVNULL, start_new_session=True)
+    return NodeProcess(name or executable, popen, Path(log_path) if log_path else None, log)
+
+
+def stop_all(processes: Iterable[NodeProcess], timeout: float = 5.0) -> None:
+    """Stop every process (all are signalled even if one fails to stop)."""
+    for proc in list(processes):
+        proc.stop(timeout=timeout)
+
+
+def wait_until(predicate, timeout: float, interval: float = 0.02, what: str = 'condition'):
+    """Poll ``predicate()`` until it returns a truthy value or ``timeout`` seconds pass.
+
+    Returns the value; raises ``TimeoutError`` naming ``what`` otherwise.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+        time.sleep(interval)
