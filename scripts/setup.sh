@@ -10,6 +10,9 @@ cd "$root"
 
 missing=""
 command -v python3.11 >/dev/null 2>&1 || missing="$missing python3.11 (with venv: e.g. apt-get install python3.11 python3.11-venv python3.11-dev)"
+if command -v python3.11 >/dev/null 2>&1 && ! python3.11 -c 'import venv, ensurepip' >/dev/null 2>&1; then
+  missing="$missing python3.11-venv (apt-get install python3.11-venv)"
+fi
 command -v cmake >/dev/null 2>&1 || missing="$missing cmake>=3.19 (apt-get install cmake)"
 command -v cc >/dev/null 2>&1 || command -v gcc >/dev/null 2>&1 || missing="$missing a C compiler (apt-get install build-essential)"
 command -v c++ >/dev/null 2>&1 || command -v g++ >/dev/null 2>&1 || missing="$missing a C++ compiler (apt-get install build-essential)"
