@@ -22,6 +22,8 @@ setup(
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'sim_robot_node = sim_robot.sim_robot_node:main',
+        ],
     },
 )

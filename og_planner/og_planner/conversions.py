@@ -11,11 +11,12 @@ No rclpy import here (message classes only).
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Optional, Sequence, Tuple
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
 from og_planner.core.errors import ProblemError
@@ -27,11 +28,17 @@ MAP_FRAME = 'map'
 
 def vector(values: Sequence[float], field: str, length: Optional[int] = None) -> np.ndarray:
     """A finite float vector from a message array; ``ProblemError`` names ``field``."""
-    arr = np.asarray(values, dtype=float).reshape(-1)
+    try:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ProblemError(f'{field}: not a list of numbers: {list(values)!r}',
+                           field=field, value=values) from None
     if length is not None and arr.size != length:
-        raise ProblemError(f'{field}: expected {length} values, got {arr.size}')
+        raise ProblemError(f'{field}: expected {length} values, got {arr.size}',
+                           field=field, value=arr.tolist())
     if not np.all(np.isfinite(arr)):
-        raise ProblemError(f'{field}: values must be finite, got {arr.tolist()}')
+        raise ProblemError(f'{field}: values must be finite, got {arr.tolist()}',
+                           field=field, value=arr.tolist())
     return arr
 
 
@@ -41,7 +48,8 @@ def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] =
     arr = vector(values, field)
     if arr.size != rows * cols:
         raise ProblemError(
-            f'{field}: expected {rows}x{cols} = {rows * cols} row-major values, got {arr.size}')
+            f'{field}: expected {rows}x{cols} = {rows * cols} row-major values, got {arr.size}',
+            field=field, value=arr.tolist())
     return arr.reshape(rows, cols)
 
 
@@ -50,7 +58,8 @@ def square_matrix(values: Sequence[float], field: str) -> np.ndarray:
     arr = vector(values, field)
     n = int(round(np.sqrt(arr.size)))
     if n * n != arr.size or n == 0:
-        raise ProblemError(f'{field}: {arr.size} values do not form a square matrix')
+        raise ProblemError(f'{field}: {arr.size} values {arr.tolist()} do not form a square '
+                           'matrix (n x n, row-major)', field=field, value=arr.tolist())
     return arr.reshape(n, n)
 
 
@@ -102,7 +111,7 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
         # The default initial path belongs to the default problem only.
         changes['initial_controls'] = None
     problem = replace(defaults, **changes)
-    problem.validate()
+    _validate_renamed(problem, _MSG_FIELDS)
     return problem
 
 
@@ -154,20 +163,24 @@ def belief_from_msg(msg: BeliefState, field: str = 'belief') -> Tuple[np.ndarray
 
 def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances: np.ndarray,
                       controls: np.ndarray, objective: str, measure: Optional[str] = None,
-                      stamp=None) -> BeliefTrajectory:
-    """A belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls."""
+                      stamp=None, frame_id: str = MAP_FRAME) -> BeliefTrajectory:
+    """A belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
+
+    ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief.
+    """
     states = np.asarray(states, dtype=float)
     controls = np.asarray(controls, dtype=float)
     msg = BeliefTrajectory()
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.header.frame_id = MAP_FRAME
+    msg.header.frame_id = frame_id
     msg.problem = problem_to_msg(problem)
     msg.objective = objective
     msg.og_measure = measure or ''
     msg.state_dim = int(states.shape[1])
     msg.control_dim = int(controls.shape[1])
-    msg.beliefs = [belief_to_msg(x, p, t, stamp) for t, (x, p) in enumerate(zip(states, covariances))]
+    msg.beliefs = [belief_to_msg(x, p, t, stamp, frame_id)
+                   for t, (x, p) in enumerate(zip(states, covariances))]
     msg.controls = flat(controls)
     return msg
 
@@ -225,5 +238,266 @@ def _problem_from_full_msg(msg: PlanningProblemMsg) -> PlanningProblem:
         landmark_ids=np.array([int(lm.id) for lm in msg.landmarks], dtype=int),
         distance_coeff=float(msg.distance_noise_coeff),
     )
-    problem.validate()
+    _validate_renamed(problem, _MSG_FIELDS)
     return problem
+
+
+# -- field names in error messages ------------------------------------------------------
+
+#: Core field -> name of the message field that carries it (for request errors).
+_MSG_FIELDS = {
+    'start_mean': 'problem.start_mean',
+    'initial_covariance': 'problem.initial_covariance',
+    'goal': 'problem.goal',
+    'goal_radius': 'problem.goal_radius',
+    'horizon': 'problem.horizon',
+    'control_bound': 'problem.control_bound',
+    'control_weight': 'problem.control_weight',
+    'process_noise': 'problem.process_noise',
+    'measurement_noise': 'problem.measurement_noise',
+    'distance_coeff': 'problem.distance_noise_coeff',
+    'motion_model': 'problem.motion_model',
+    'observation_model': 'problem.observation_model',
+    'landmarks': 'problem.landmarks',
+    'landmark_ids': 'problem.landmarks',
+    'initial_controls': 'initial_path (node parameter)',
+}
+
+
+def renamed_error(err: ProblemError, names: Mapping[str, str]) -> ProblemError:
+    """``err`` with its field renamed through ``names`` (core field -> user-facing name).
+
+    A message of the form ``"<field> = <value>: <reason>"`` becomes
+    ``"<name> = <value>: <reason>"``; any other message gets a ``"<name>: "`` prefix.
+    Errors of unknown or already user-facing fields are returned unchanged.
+    """
+    field = getattr(err, 'field', None)
+    name = names.get(field) if field else None
+    if not name or name == field:
+        return err
+    text = str(err)
+    text = name + text[len(field):] if text.startswith(field + ' ') else f'{name}: {text}'
+    renamed = ProblemError(text, field=name, value=getattr(err, 'value', None))
+    return renamed
+
+
+def _validate_renamed(problem: PlanningProblem, names: Mapping[str, str]) -> PlanningProblem:
+    try:
+        return problem.validate()
+    except ProblemError as err:
+        raise renamed_error(err, names) from None
+
+
+# -- ROS parameters <-> problem ------------------------------------------------------
+
+#: The problem parameters of the nodes (docs/ARCHITECTURE.md, "Parameters") and the
+#: :class:`PlanningProblem` field each one sets. Matrices are flat, row-major.
+PARAMETER_FIELDS: Dict[str, str] = {
+    'motion_model': 'motion_model',
+    'observation_model': 'observation_model',
+    'start_mean': 'start_mean',
+    'initial_covariance': 'initial_covariance',
+    'process_noise': 'process_noise',
+    'measurement_noise': 'measurement_noise',
+    'distance_noise_coeff': 'distance_coeff',
+    'landmark_ids': 'landmark_ids',
+    'landmark_positions': 'landmarks',
+    'goal': 'goal',
+    'goal_radius': 'goal_radius',
+    'horizon': 'horizon',
+    'control_bound': 'control_bound',
+    'control_weight': 'control_weight',
+    'initial_path': 'initial_controls',
+}
+
+#: The parameters of the true system, shared by planner_node and sim_robot_node.
+SYSTEM_PARAMETERS = ('motion_model', 'observation_model', 'start_mean', 'initial_covariance',
+                     'process_noise', 'measurement_noise', 'distance_noise_coeff',
+                     'landmark_ids', 'landmark_positions')
+
+_PARAMETER_NAMES = {fld: name for name, fld in PARAMETER_FIELDS.items()}
+
+
+def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
+    """The ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
+
+    Arrays are plain lists (``float`` or, for ``landmark_ids``, ``int``) and matrices
+    flat row-major; ``initial_path`` is the flat ``K x m`` initial controls, or ``[]``
+    when the problem has none (a straight line).
+    """
+    initial = problem.initial_controls
+    return {
+        'motion_model': str(problem.motion_model),
+        'observation_model': str(problem.observation_model),
+        'start_mean': flat(problem.start_mean),
+        'initial_covariance': flat(problem.initial_covariance),
+        'process_noise': flat(problem.process_noise),
+        'measurement_noise': float(problem.measurement_noise),
+        'distance_noise_coeff': float(problem.distance_coeff),
+        'landmark_ids': [int(i) for i in np.asarray(problem.landmark_ids).reshape(-1)],
+        'landmark_positions': flat(problem.landmarks),
+        'goal': flat(problem.goal),
+        'goal_radius': float(problem.goal_radius),
+        'horizon': int(problem.horizon),
+        'control_bound': float(problem.control_bound),
+        'control_weight': flat(problem.control_weight),
+        'initial_path': flat(initial) if initial is not None else [],
+    }
+
+
+def problem_from_parameters(values: Mapping[str, Any],
+                            base: Optional[PlanningProblem] = None) -> PlanningProblem:
+    """The problem set by ROS parameter values, validated.
+
+    Parameters
+    ----------
+    values : mapping
+        Parameter name -> value (names of :data:`PARAMETER_FIELDS`; other names are
+        ignored). Matrices are flat row-major lists; an empty ``control_weight`` means
+        zero weight, an empty ``initial_path`` a straight line.
+    base : PlanningProblem, optional
+        Values of the parameters missing from ``values`` (and the problem's
+        ``motion_params`` and ``name``). Without it every problem parameter is required.
+
+    Returns
+    -------
+    PlanningProblem
+
+    Raises
+    ------
+    ProblemError
+        Naming the *parameter* (e.g. ``initial_path``, not ``initial_controls``) and
+        its value.
+    """
+    current = problem_to_parameters(base) if base is not None else {}
+    current.update({k: v for k, v in values.items() if k in PARAMETER_FIELDS})
+    for name in PARAMETER_FIELDS:
+        if name not in current:
+            raise ProblemError(f'{name}: missing parameter', field=name)
+    positions = vector(current['landmark_positions'], 'landmark_positions')
+    if positions.size % 2:
+        raise ProblemError(f'landmark_positions: need x0, y0, x1, y1, ... (an even count), got '
+                           f'{positions.size} values {positions.tolist()}',
+                           field='landmark_positions', value=positions.tolist())
+    landmarks = positions.reshape(-1, 2)
+    ids = list(current['landmark_ids'])
+    if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) for i in ids):
+        raise ProblemError(f'landmark_ids: need integers, got {ids!r}', field='landmark_ids',
+                           value=ids)
+    if len(ids) != landmarks.shape[0]:
+        raise ProblemError(f'landmark_ids: {len(ids)} ids {ids} for {landmarks.shape[0]} '
+                           f'landmark positions', field='landmark_ids', value=ids)
+    horizon = current['horizon']
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
+        raise ProblemError(f'horizon: need an integer K >= 1, got {horizon!r}', field='horizon',
+                           value=horizon)
+    try:
+        problem = PlanningProblem(
+            start_mean=vector(current['start_mean'], 'start_mean'),
+            initial_covariance=square_matrix(current['initial_covariance'], 'initial_covariance'),
+            goal=vector(current['goal'], 'goal'),
+            goal_radius=current['goal_radius'],
+            horizon=int(horizon),
+            control_bound=current['control_bound'],
+            control_weight=np.zeros((0, 0)),
+            process_noise=square_matrix(current['process_noise'], 'process_noise'),
+            measurement_noise=current['measurement_noise'],
+            motion_model=str(current['motion_model']),
+            observation_model=str(current['observation_model']),
+            landmarks=landmarks,
+            landmark_ids=np.asarray(ids, dtype=int),
+            distance_coeff=current['distance_noise_coeff'],
+            motion_params=dict(base.motion_params) if base is not None else {},
+            name=base.name if base is not None else '',
+        )
+        n_u = problem.motion().n_u
+    except ProblemError as err:
+        raise renamed_error(err, _PARAMETER_NAMES) from None
+    weight = vector(current['control_weight'], 'control_weight')
+    problem.control_weight = (matrix(weight, 'control_weight', n_u) if weight.size
+                              else np.zeros((n_u, n_u)))
+    path = vector(current['initial_path'], 'initial_path')
+    if path.size:
+        if path.size % n_u:
+            raise ProblemError(
+                f'initial_path: {path.size} values are not K x m controls (m = {n_u} for '
+                f'{problem.motion_model}, K = horizon = {problem.horizon})',
+                field='initial_path', value=path.tolist())
+        if path.size != problem.horizon * n_u:
+            raise ProblemError(
+                f'initial_path: {path.size} values = {path.size // n_u} controls, but horizon = '
+                f'{problem.horizon} needs {problem.horizon} x {n_u} = {problem.horizon * n_u} '
+                '(set initial_path together with horizon; [] = a straight line)',
+                field='initial_path', value=path.tolist())
+        problem.initial_controls = path.reshape(-1, n_u)
+    return _validate_renamed(problem, _PARAMETER_NAMES)
+
+
+# -- measurements and estimates (tracker_node, sim_robot_node) ---------------------------
+
+#: Frame of the range sensor's measurements.
+SENSOR_FRAME = 'base_link'
+
+
+def measurement_to_msg(step: int, model: str, landmark_ids: Sequence[int],
+                       values: Sequence[float], variances: Sequence[float], stamp=None,
+                       frame_id: str = SENSOR_FRAME) -> RangeMeasurement:
+    """A ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
+    msg = RangeMeasurement()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.step = int(step)
+    msg.model = str(model)
+    msg.landmark_ids = [int(i) for i in np.asarray(landmark_ids).reshape(-1)]
+    msg.values = flat(values)
+    msg.variances = flat(variances)
+    return msg
+
+
+def measurement_from_msg(msg: RangeMeasurement
+                         ) -> Tuple[int, str, np.ndarray, np.ndarray, np.ndarray]:
+    """``(step, model, landmark_ids, values, variances)`` of a measurement, unvalidated.
+
+    Values may be non-finite and lengths may disagree: the filter validates them
+    (:meth:`og_planner.core.ekf.BeliefEKF.check_measurement`) and counts rejections.
+    """
+    return (int(msg.step), str(msg.model), np.asarray(msg.landmark_ids, dtype=int).reshape(-1),
+            np.asarray(msg.values, dtype=float).reshape(-1),
+            np.asarray(msg.variances, dtype=float).reshape(-1))
+
+
+def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=None,
+                                frame_id: str = MAP_FRAME, yaw_index: Optional[int] = None
+                                ) -> PoseWithCovarianceStamped:
+    """A planar belief as ``geometry_msgs/PoseWithCovarianceStamped`` (REP-103).
+
+    Position ``(mean[0], mean[1], 0)``. With ``yaw_index`` (2 for the unicycle's
+    ``theta``) the orientation is the yaw quaternion and the yaw row/column (index 5 of
+    the 6 x 6 covariance, order x, y, z, roll, pitch, yaw) is filled together with the
+    x, y block. Without it (the single integrator: position only) the orientation is the
+    identity and its variance 0 (yaw is not estimated). z, roll and pitch are fixed by
+    the planar model: their rows and columns are 0. Other state components are dropped.
+    """
+    mean = np.asarray(mean, dtype=float).reshape(-1)
+    cov = np.asarray(covariance, dtype=float).reshape(mean.size, mean.size)
+    msg = PoseWithCovarianceStamped()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.pose.position.x = float(mean[0])
+    msg.pose.pose.position.y = float(mean[1])
+    full = np.zeros((6, 6))
+    idx = [0, 1]
+    src = [0, 1]
+    if yaw_index is not None:
+        yaw = float(mean[yaw_index])
+        msg.pose.pose.orientation.z = float(np.sin(0.5 * yaw))
+        msg.pose.pose.orientation.w = float(np.cos(0.5 * yaw))
+        idx.append(5)
+        src.append(int(yaw_index))
+    else:
+        msg.pose.pose.orientation.w = 1.0
+    full[np.ix_(idx, idx)] = cov[np.ix_(src, src)]
+    msg.pose.covariance = flat(full)
+    return msg

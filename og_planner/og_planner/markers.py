@@ -44,6 +44,8 @@ NAMESPACES = (NS_LANDMARKS, NS_LANDMARK_DISCS, NS_LANDMARK_LABELS, NS_GOAL, NS_P
 
 #: Height [m] of the flat markers (discs, goal region, ellipses).
 FLAT_HEIGHT = 0.005
+#: Smallest ellipse diameter [m] (RViz warns about, and hides, a zero scale).
+MIN_SCALE = 1e-4
 
 _LANDMARK_COLOR = (0.85, 0.33, 0.10, 1.0)
 _DISC_COLOR = (0.85, 0.33, 0.10, 0.15)
@@ -255,8 +257,9 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
         ellipse.pose.position.y = float(states[t, 1])
         ellipse.pose.orientation = yaw_to_quaternion(yaw)
         # A cylinder's scale is its diameter along its local x and y axes.
-        ellipse.scale.x = 2.0 * semi_major
-        ellipse.scale.y = 2.0 * semi_minor
+        # RViz refuses a zero scale: a singular covariance gets a hairline axis.
+        ellipse.scale.x = max(2.0 * semi_major, MIN_SCALE)
+        ellipse.scale.y = max(2.0 * semi_minor, MIN_SCALE)
         ellipse.scale.z = FLAT_HEIGHT
         out.markers.append(ellipse)
     return out

@@ -30,6 +30,8 @@ from .observation_model import OBSERVATION_KINDS, ObservationModel, make_observa
 from .problem import PlanningProblem, controls_from_path, straight_line_controls
 from .riccati import CovarianceEvolution, covariance_evolution, kalman_update, rollout, tlqg_cost
 from .scenarios import SCENARIOS, list_scenarios, load_problem_file, load_scenario
+from .objectives import OBJECTIVES, PlanFunctions
+from .optimizer import STATUSES, Evaluation, PlanResult, evaluate, plan
 
 __all__ = [
     "ProblemError",
@@ -64,4 +66,11 @@ __all__ = [
     "load_scenario",
     "list_scenarios",
     "load_problem_file",
+    "OBJECTIVES",
+    "PlanFunctions",
+    "STATUSES",
+    "PlanResult",
+    "Evaluation",
+    "plan",
+    "evaluate",
 ]

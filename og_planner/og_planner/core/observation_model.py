@@ -238,6 +238,46 @@ class ObservationModel:
         dR = 2.0 * self.distance_coeff * d
         return H, Hess, R, dR
 
+    def third_derivatives(self, X: np.ndarray) -> np.ndarray:
+        """Third derivatives ``d^3 h_i / dp_a dp_b dp_c`` (used by exact Hessians).
+
+        Range: ``-(delta_ab n_c + delta_ac n_b + delta_bc n_a) / r^2 + 3 n_a n_b n_c / r^2``
+        with ``n = d / r``; range-squared: 0; bearing: ``Im(2 i^m / z^3)`` with
+        ``z = d_x + i d_y`` and ``m`` the number of ``y`` derivatives.
+
+        Parameters
+        ----------
+        X : ndarray, shape (T, n_x)
+
+        Returns
+        -------
+        ndarray, shape (T, L, 2, 2, 2)
+        """
+        X2, P = self._positions(X)
+        d, r2, r = self._offsets(P, X2)
+        T, L = r.shape
+        if self.kind == "range_squared":
+            return np.zeros((T, L, 2, 2, 2))
+        if self.kind == "range":
+            nrm = d / r[..., None]
+            inv_r2 = (1.0 / r2)[..., None, None, None]
+            eye = np.eye(2)
+            sym = (
+                np.einsum("ab,tlc->tlabc", eye, nrm)
+                + np.einsum("ac,tlb->tlabc", eye, nrm)
+                + np.einsum("bc,tla->tlabc", eye, nrm)
+            )
+            return (3.0 * np.einsum("tla,tlb,tlc->tlabc", nrm, nrm, nrm) - sym) * inv_r2
+        z = d[..., 0] + 1j * d[..., 1]
+        iz3 = 2.0 / z**3
+        out = np.empty((T, L, 2, 2, 2))
+        vals = [np.imag(iz3), np.imag(1j * iz3), np.imag(-iz3), np.imag(-1j * iz3)]  # m = 0..3
+        for a in range(2):
+            for b in range(2):
+                for c in range(2):
+                    out[..., a, b, c] = vals[a + b + c]
+        return out
+
     def __repr__(self) -> str:
         return (
             f"ObservationModel(kind={self.kind!r}, L={self.n_z}, variance={self.variance}, "

@@ -187,18 +187,12 @@ class PlanningProblem:
 
     # -- models -----------------------------------------------------------------
     def motion(self) -> MotionModel:
-        """The motion model named by :attr:`motion_model`.
-
-        For ``"single_integrator"`` the dimension defaults to ``len(start_mean)``.
-        """
+        """The motion model named by :attr:`motion_model` with :attr:`motion_params`."""
         if self.motion_model not in MOTION_MODELS:
             raise ProblemError.for_field(
                 "motion_model", self.motion_model, f"unknown motion model; expected one of {MOTION_MODELS}"
             )
-        params = dict(self.motion_params or {})
-        if self.motion_model == "single_integrator" and "n" not in params and self.start_mean.ndim == 1:
-            params["n"] = max(2, int(self.start_mean.shape[0]))
-        return make_motion_model(self.motion_model, **params)
+        return make_motion_model(self.motion_model, **dict(self.motion_params or {}))
 
     def observation(self) -> ObservationModel:
         """The stacked landmark observation model (``Sigma_nu = sigma_nu I_L``)."""

@@ -1,0 +1,45 @@
+# Paper Section V-A (Rafieisakhaei, Chakravorty, Kumar, CDC 2017), range-squared
+# observations: the planner's default problem and the simulated robot's true system.
+# Start every node with `--ros-args --params-file <this file>`.
+# The values equal og_planner.core.scenarios.load_scenario("paper_range_squared")
+# (og_planner/test/test_planner_node.py checks it). Matrices are flat, row-major.
+# Doubles are written with a decimal point (ROS parameters are statically typed).
+/**:
+  ros__parameters:
+    motion_model: single_integrator     # x_{t+1} = x_t + u_t + w_t
+    observation_model: range_squared    # h_i(x) = 0.5 ||x - l_i||^2
+    start_mean: [-1.5, -0.5]            # x̂0
+    initial_covariance: [0.025, 0.002,  # Σx0
+                         0.002, 0.025]
+    process_noise: [0.3, 0.0,           # Σω
+                    0.0, 0.1]
+    measurement_noise: 0.1              # σν (variance of each landmark's measurement)
+    distance_noise_coeff: 0.0           # variance σν + c r², c = 0: the paper's model
+    landmark_ids: [0, 1, 2]
+    landmark_positions: [0.2, 0.0,      # landmark 0
+                         0.5, 0.3,      # landmark 1
+                         2.0, 1.0]      # landmark 2
+    # Planner-only problem parameters (the robot does not declare them).
+    goal: [-1.0, 2.25]                  # x_g
+    goal_radius: 0.1                    # r_g
+    horizon: 7                          # K
+    control_bound: 0.8                  # r_u
+    control_weight: [0.0, 0.0,          # W^u = 0
+                     0.0, 0.0]
+    # Initial path: the polyline (-1.5,-0.5), (-1.4,0.21), (-1.1,1.369), (-1,2.25)
+    # walked in 2, 3, 2 equal steps per segment, as K x 2 controls u_0..u_6.
+    initial_path: [0.05, 0.355,
+                   0.05, 0.355,
+                   0.1, 0.386333333333333,
+                   0.1, 0.386333333333333,
+                   0.1, 0.386333333333333,
+                   0.05, 0.4405,
+                   0.05, 0.4405]
+
+planner:
+  ros__parameters:
+    default_objective: tlqg             # tlqg, og, sfim or initial
+    default_og_measure: condition_number
+    max_iterations: 200
+    time_limit: 0.0                     # [s], 0 = no limit
+    frame_id: map

@@ -1,0 +1,44 @@
+"""Launch the og_planner demo graph: planner_node, tracker_node and sim_robot_node.
+
+Every node reads the same parameter file (``params_file``, default the installed
+``config/paper_range_squared.yaml``: the shared problem under ``/**`` plus per-node
+sections). ``sim_mode`` selects the robot's protocol (``lockstep``, the default and
+deterministic one, or ``timed``). Names are relative, so ``namespace`` moves the whole
+graph. Usage::
+
+    ros2 launch og_planner demo.launch.py
+    ros2 launch og_planner demo.launch.py params_file:=/path/to/other.yaml sim_mode:=timed
+"""
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
+
+
+def generate_launch_description() -> LaunchDescription:
+    """The launch description of the demo graph."""
+    params_file = LaunchConfiguration('params_file')
+    sim_mode = LaunchConfiguration('sim_mode')
+    namespace = LaunchConfiguration('namespace')
+    return LaunchDescription([
+        DeclareLaunchArgument(
+            'params_file',
+            default_value=PathJoinSubstitution(
+                [FindPackageShare('og_planner'), 'config', 'paper_range_squared.yaml']),
+            description='Parameter YAML for all three nodes'),
+        DeclareLaunchArgument(
+            'sim_mode', default_value='lockstep',
+            description='Simulated robot protocol: lockstep (deterministic) or timed'),
+        DeclareLaunchArgument(
+            'namespace', default_value='',
+            description='Namespace of the whole graph (every name is relative)'),
+        Node(package='og_planner', executable='planner_node', name='planner',
+             namespace=namespace, parameters=[params_file], output='screen'),
+        # tracker_node and sim_robot_node keep their own node names (their YAML sections).
+        Node(package='og_planner', executable='tracker_node',
+             namespace=namespace, parameters=[params_file], output='screen'),
+        Node(package='sim_robot', executable='sim_robot_node',
+             namespace=namespace, parameters=[params_file, {'mode': sim_mode}],
+             output='screen'),
+    ])

@@ -1,0 +1,155 @@
+"""``og-plan``: run a paper scenario or a problem file without ROS.
+
+For the initial path and each requested objective (Problems 2/3 of the
+paper) it prints ``sum_{t=1}^K tr P^+_t``, ``tr P^+_t`` per step, the six OG
+measures (Section II-A), status, iterations and solve time.
+
+Examples
+--------
+::
+
+    og-plan                                   # paper_range_squared, T-LQG
+    og-plan paper_range --objective tlqg og --measure condition_number det_inv
+    og-plan my_problem.yaml --json
+
+Exit codes: 0 success (every requested solve converged), 1 some solve did
+not converge, 2 bad input (one-line message on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from .errors import ProblemError
+from .gramian import MEASURES
+from .objectives import OBJECTIVES
+from .optimizer import PlanResult, evaluate, plan
+from .scenarios import SCENARIOS, load_scenario
+
+__all__ = ["main", "build_parser"]
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr (exit code 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"og-plan: error: {message} (see og-plan --help)\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``og-plan`` argument parser."""
+    p = _OneLineParser(
+        prog="og-plan",
+        description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a paper "
+        "scenario or a YAML/JSON problem file; no ROS needed.",
+    )
+    p.add_argument(
+        "problem",
+        nargs="?",
+        default="paper_range_squared",
+        help=f"scenario name {SCENARIOS} or path to a YAML/JSON problem (default paper_range_squared)",
+    )
+    p.add_argument("--objective", nargs="+", default=["tlqg"], metavar="OBJ",
+                   help=f"objectives to solve, from {OBJECTIVES} (default tlqg)")
+    p.add_argument("--measure", nargs="+", default=None, metavar="M",
+                   help=f"Gramian measures for og/sfim, from {MEASURES} (default condition_number)")
+    p.add_argument("--max-iterations", type=int, default=200, help="SLSQP iteration limit (default 200)")
+    p.add_argument("--time-limit", type=float, default=None, help="wall-clock limit per solve in seconds")
+    p.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
+    p.add_argument("--list", action="store_true", help="list bundled scenarios and exit")
+    return p
+
+
+def _row(label: str, res: PlanResult) -> Dict[str, Any]:
+    d = res.to_dict()
+    d["label"] = label
+    return d
+
+
+def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
+    lines = [f"problem: {problem_name}"]
+    for r in rows:
+        lines.append("")
+        lines.append(f"== {r['label']}")
+        lines.append(
+            f"   status {r['status']}  iterations {r['iterations']}  solve time {r['solve_time'] * 1e3:.2f} ms"
+            + (f"  ({r['message']})" if r["status"] not in ("converged", "evaluated") else "")
+        )
+        st = r["sum_trace"]
+        lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None else "   sum tr P+ = n/a")
+        if r["objective"] != "tlqg" or r["status"] != "evaluated":
+            ov = r["objective_value"]
+            lines.append(f"   objective ({r['objective']}{'/' + r['measure'] if r['measure'] else ''}) = "
+                         + (f"{ov:.6g}" if ov is not None else "n/a"))
+        tr = r["trace_per_step"]
+        lines.append("   tr P+_t (t=0..K): " + " ".join(f"{v:.4g}" for v in tr))
+        ms = r["measures"]
+        lines.append("   OG measures: " + "  ".join(
+            f"{k}={ms[k]:.4g}" if ms.get(k) is not None else f"{k}=n/a" for k in MEASURES))
+    return "\n".join(lines)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``og-plan`` (``og_planner.core.cli:main``).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code (0 ok, 1 a solve did not converge, 2 bad input).
+    """
+    args = build_parser().parse_args(argv)
+    if args.list:
+        print("\n".join(SCENARIOS))
+        return 0
+    try:
+        for o in args.objective:
+            if o not in OBJECTIVES:
+                raise ProblemError.for_field("objective", o, f"unknown objective; expected one of {OBJECTIVES}")
+        measures = args.measure or ["condition_number"]
+        for m in measures:
+            if m not in MEASURES:
+                raise ProblemError.for_field("measure", m, f"unknown Gramian measure; expected one of {MEASURES}")
+        problem = load_scenario(args.problem)
+        U0 = problem.initial_guess()
+        init = evaluate(problem, U0)
+        rows = [_row("initial path" + ("" if problem.initial_controls is not None else " (straight line)"), init)]
+        ok = True
+        for obj in args.objective:
+            for m in ([None] if obj == "tlqg" else measures):
+                res = plan(problem, obj, m, max_iterations=args.max_iterations, time_limit=args.time_limit)
+                ok = ok and res.success
+                rows.append(_row(obj if m is None else f"{obj} ({m})", res))
+    except ProblemError as exc:
+        sys.stderr.write(f"og-plan: error: {exc}\n")
+        return 2
+    except (OSError, ValueError, ArithmeticError) as exc:  # pragma: no cover - defensive
+        sys.stderr.write(f"og-plan: error: {type(exc).__name__}: {' '.join(str(exc).split())}\n")
+        return 2
+    name = problem.name or str(args.problem)
+    if args.json:
+        doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
+        print(json.dumps(doc, allow_nan=False, default=_json_default))
+    else:
+        print(_fmt_table(name, rows))
+    return 0 if ok else 1
+
+
+def _json_default(o: Any) -> Any:  # pragma: no cover - numpy scalars
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

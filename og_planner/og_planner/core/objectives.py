@@ -1,0 +1,540 @@
+"""Objectives and constraints of Problems 2 and 3 with exact adjoint gradients.
+
+Decision variables: ``z = vec(u^p_0, ..., u^p_{K-1})`` (row-major ``(K, n_u)``).
+
+Objectives
+----------
+``tlqg`` (Problem 3)::
+
+    J(U) = sum_{t=1}^{K} [tr P^+_t + u_{t-1}^T W u_{t-1}]
+
+with the Riccati recursion of eq. (riccati).  ``og`` / ``sfim`` (Problem 2)::
+
+    J(U) = g(Q) + sum_t u_t^T W u_t,   Q = eq. (OG)  or  F = eq. (SFIM).
+
+Constraints (smooth squared forms, ``>= 0`` as SLSQP expects)::
+
+    c_t     = r_u^2 - ||u_t||^2,               t = 0..K-1
+    c_goal  = r_g^2 - ||x^p_K[:2] - x_g||^2
+
+Forward recursion used for the T-LQG value
+------------------------------------------
+With ``J_t = H_t^T R_t^{-1} H_t`` the measurement update of eq. (riccati) is,
+exactly (Woodbury identity)::
+
+    P^+_t = (I + P^-_t J_t)^{-1} P^-_t = T_t P^-_t,     T_t = (I + P^-_t J_t)^{-1} = I - K_t H_t.
+
+``I + P J`` has eigenvalues >= 1 for PSD ``P, J`` (always invertible and
+well-conditioned, no ``L x L`` solve).  This is the same update as
+:func:`og_planner.core.riccati.kalman_update` (Joseph form) - the tests check
+both to 1e-12 - evaluated with fewer operations; the planner's *reported*
+covariances always come from :func:`~og_planner.core.riccati.covariance_evolution`.
+For the paper's 2-D single integrator the recursion runs on Python floats
+(3 numbers per symmetric 2x2 matrix), which is ~10x faster than numpy calls
+on 2x2 arrays.
+
+Reverse mode (adjoint), O(K n^3) per gradient
+---------------------------------------------
+For ``Y = P^+ = T P^-``: ``dY = T dP^- T^T - Y dJ Y``.  Backward in ``t`` with
+``Ybar_K = I``::
+
+    Pbar^-_t    = T_t^T Ybar_t T_t
+    Jbar_t      = -Y_t Ybar_t Y_t
+    Abar_{t-1}  = 2 Pbar^-_t A_{t-1} P^+_{t-1}
+    Gbar_{t-1}  = 2 Pbar^-_t G_{t-1} Sigma_w
+    Ybar_{t-1}  = I + A_{t-1}^T Pbar^-_t A_{t-1}
+
+For the Gramian ``Q = V_0``, ``V_t = C_t + A_t^T V_{t+1} A_t``; with
+``Qbar = dg/dQ`` forward in ``t``: ``Cbar_t = Vbar_t``,
+``Vbar_{t+1} = A_t Vbar_t A_t^T``, ``Abar_t = 2 V_{t+1} A_t Vbar_t``.
+
+Information-matrix sensitivities to the position (``C = sum_i w_i h_i h_i^T``,
+``w_i = 1/R_i`` or 1)::
+
+    pbar_t = sum_i [2 w_i Hess_i (Cbar h_i) - (h_i^T Cbar h_i) w_i^2 dR_i]
+
+Finally ``ubar`` follows from the co-state recursion of the dynamics
+(:meth:`MotionModel.state_vjp`) and ``Abar, Gbar`` through
+:meth:`MotionModel.jacobian_vjp`.
+"""
+
+from __future__ import annotations
+
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+
+from .errors import ProblemError
+from .gramian import INVERSE_MEASURES, MEASURES, measure_value_and_gradient
+from .problem import PlanningProblem
+
+__all__ = ["OBJECTIVES", "PlanFunctions"]
+
+OBJECTIVES = ("tlqg", "og", "sfim")
+
+# basis of (P coords a, b, c with P = [[a, c], [c, b]], x_1, x_2) used by the Hessian
+_SYM_BASIS5 = np.zeros((5, 2, 2))
+_SYM_BASIS5[0, 0, 0] = 1.0
+_SYM_BASIS5[1, 1, 1] = 1.0
+_SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
+
+
+def _info_vjp(
+    Cbar: np.ndarray,
+    H: np.ndarray,
+    Hess: np.ndarray,
+    R: Optional[np.ndarray],
+    dR: Optional[np.ndarray],
+) -> np.ndarray:
+    """Gradient w.r.t. positions of ``sum_t <Cbar_t, sum_i w_i h_i h_i^T>``.
+
+    Parameters
+    ----------
+    Cbar : (T, 2, 2) symmetric adjoints.
+    H : (T, L, 2) measurement gradients ``h_i``.
+    Hess : (T, L, 2, 2) Hessians of ``h_i``.
+    R : (T, L) or None
+        Variances; ``w_i = 1/R_i`` (None: ``w_i = 1``).
+    dR : (T, L, 2) or None
+        ``dR_i/dp`` (None or zero: no distance-dependent noise).
+    """
+    v = H @ Cbar  # (T, L, 2): rows h_i^T Cbar = (Cbar h_i)^T
+    vw = v if R is None else v / R[..., None]
+    out = 2.0 * np.einsum("tlij,tlj->ti", Hess, vw)
+    if dR is not None and R is not None:
+        q = np.einsum("tli,tli->tl", H, vw) / R
+        out -= np.einsum("tl,tli->ti", q, dR)
+    return out
+
+
+class PlanFunctions:
+    """Objective, constraints and their exact gradients for one problem.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Validated problem.
+    objective : {"tlqg", "og", "sfim"}
+    measure : str, optional
+        Gramian measure for ``og``/``sfim`` (default ``"condition_number"``);
+        ignored for ``tlqg``.
+
+    Notes
+    -----
+    Forward results are cached for the last ``z``, so ``fun``, ``grad``,
+    ``constraints`` and ``constraints_jac`` at the same point share one
+    rollout.  ``n_evals`` / ``n_grads`` count the work done.
+    """
+
+    def __init__(self, problem: PlanningProblem, objective: str = "tlqg", measure: Optional[str] = None):
+        if objective not in OBJECTIVES:
+            raise ProblemError.for_field("objective", objective, f"unknown objective; expected one of {OBJECTIVES}")
+        if objective == "tlqg":
+            measure = None
+        else:
+            measure = "condition_number" if measure is None else measure
+            if measure not in MEASURES:
+                raise ProblemError.for_field("measure", measure, f"unknown Gramian measure; expected one of {MEASURES}")
+        self.problem = problem
+        self.objective = objective
+        self.measure = measure
+        self.motion = problem.motion()
+        self.obs = problem.observation()
+        self.K = int(problem.horizon)
+        self.n = self.motion.n_x
+        self.n_u = self.motion.n_u
+        self.n_vars = self.K * self.n_u
+        self.x0 = np.array(problem.start_mean, dtype=float)
+        self.P0 = 0.5 * (problem.initial_covariance + problem.initial_covariance.T)
+        self.Sw = 0.5 * (problem.process_noise + problem.process_noise.T)
+        W = np.asarray(problem.control_weight, dtype=float)
+        self.W = 0.5 * (W + W.T)
+        self.has_W = bool(np.any(self.W != 0.0))
+        self.goal = np.asarray(problem.goal, dtype=float)
+        self.rg2 = float(problem.goal_radius) ** 2
+        self.ru2 = float(problem.control_bound) ** 2
+        self.identity = bool(getattr(self.motion, "identity_dynamics", False))
+        self.fast2 = self.identity and self.n == 2
+        self.weighted = objective == "sfim"
+        self.has_dR = self.obs.distance_coeff != 0.0
+        if self.identity:
+            Qw = self.Sw  # G = I
+            self._qw = (float(Qw[0, 0]), float(Qw[1, 1]), float(Qw[0, 1])) if self.n == 2 else None
+        self._z: Optional[np.ndarray] = None
+        self._grad_z: Optional[np.ndarray] = None
+        self._grad: Optional[np.ndarray] = None
+        self.n_evals = 0
+        self.n_grads = 0
+        # constant parts of the constraint Jacobian
+        self._cjac = np.zeros((self.K + 1, self.n_vars))
+        self._rows = np.repeat(np.arange(self.K), self.n_u)
+        self._cols = np.arange(self.n_vars)
+
+    # ------------------------------------------------------------------ forward
+    def _forward(self, z: np.ndarray) -> None:
+        if self._z is not None and np.array_equal(z, self._z):
+            return
+        U = np.asarray(z, dtype=float).reshape(self.K, self.n_u)
+        self.U = U
+        self.X = X = self.motion.rollout(self.x0, U)
+        if not self.identity:
+            self.A, self.B, self.G = self.motion.jacobians(X, U)
+        if self.objective == "tlqg":
+            self._forward_tlqg(X)
+        else:
+            self._forward_gramian(X)
+        if self.has_W:
+            self.value += float(np.einsum("ti,ij,tj->", U, self.W, U))
+        self._z = np.array(z, dtype=float, copy=True)
+        self.n_evals += 1
+
+    def _forward_tlqg(self, X: np.ndarray) -> None:
+        H, Hess, R, dR = self.obs.derivatives(X[1:])
+        self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
+        J2 = np.einsum("tli,tlj->tij", H / R[..., None], H)  # (K, 2, 2)
+        self._J2 = J2
+        if self.fast2:
+            self.value = self._tlqg_forward_2(J2)
+        else:
+            self.value = self._tlqg_forward_n(J2)
+
+    def _tlqg_forward_2(self, J2: np.ndarray) -> float:
+        """Scalar 2x2 recursion, identity dynamics (single integrator)."""
+        qa, qb, qc = self._qw
+        pa, pb, pc = float(self.P0[0, 0]), float(self.P0[1, 1]), float(self.P0[0, 1])
+        ja_l = J2[:, 0, 0].tolist()
+        jb_l = J2[:, 1, 1].tolist()
+        jc_l = J2[:, 0, 1].tolist()
+        tape = []
+        total = 0.0
+        for ja, jb, jc in zip(ja_l, jb_l, jc_l):
+            ma = pa + qa
+            mb = pb + qb
+            mc = pc + qc
+            m11 = 1.0 + ma * ja + mc * jc
+            m12 = ma * jc + mc * jb
+            m21 = mc * ja + mb * jc
+            m22 = 1.0 + mc * jc + mb * jb
+            idet = 1.0 / (m11 * m22 - m12 * m21)
+            t11 = m22 * idet
+            t12 = -m12 * idet
+            t21 = -m21 * idet
+            t22 = m11 * idet
+            pa = t11 * ma + t12 * mc
+            pb = t21 * mc + t22 * mb
+            pc = 0.5 * (t11 * mc + t12 * mb + t21 * ma + t22 * mc)
+            tape.append((t11, t12, t21, t22, pa, pb, pc))
+            total += pa + pb
+        self._tape = tape
+        return total
+
+    def _tlqg_forward_n(self, J2: np.ndarray) -> float:
+        n, K = self.n, self.K
+        eye = np.eye(n)
+        if self.identity:
+            A, G = None, np.broadcast_to(np.eye(n), (K, n, n))
+        else:
+            A, G = self.A, self.G
+        Qw = G @ self.Sw @ np.swapaxes(G, 1, 2)
+        J = np.zeros((K, n, n))
+        J[:, :2, :2] = J2
+        T = np.empty((K, n, n))
+        Y = np.empty((K + 1, n, n))
+        Y[0] = P = self.P0
+        total = 0.0
+        ident = self.identity
+        for t in range(K):
+            Pm = (P if ident else A[t] @ P @ A[t].T) + Qw[t]
+            Tt = np.linalg.inv(eye + Pm @ J[t])
+            P = Tt @ Pm
+            P = 0.5 * (P + P.T)
+            T[t] = Tt
+            Y[t + 1] = P
+            total += P.trace()
+        self._T, self._Y, self._Amat, self._Gmat = T, Y, A, G
+        return float(total)
+
+    def _forward_gramian(self, X: np.ndarray) -> None:
+        H, Hess, R, dR = self.obs.derivatives(X)
+        self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
+        Hw = H / R[..., None] if self.weighted else H
+        C2 = np.einsum("tli,tlj->tij", Hw, H)  # (K+1, 2, 2)
+        n, K = self.n, self.K
+        if self.identity:
+            Q = np.zeros((n, n))
+            Q[:2, :2] = C2.sum(axis=0)
+        else:
+            A = self.A
+            V = np.zeros((K + 1, n, n))
+            V[K, :2, :2] = C2[K]
+            for t in range(K - 1, -1, -1):
+                V[t] = A[t].T @ V[t + 1] @ A[t]
+                V[t, :2, :2] += C2[t]
+            self._V = V
+            Q = V[0]
+        Q = 0.5 * (Q + Q.T)
+        self.Q = Q
+        self.value, self._Qbar = measure_value_and_gradient(Q, self.measure)
+
+    # ----------------------------------------------------------------- adjoint
+    def _backward(self) -> np.ndarray:
+        K, n = self.K, self.n
+        xbar = np.zeros((K + 1, n))
+        Abar = None
+        if self.objective == "tlqg":
+            if self.fast2:
+                Jbar = self._tlqg_adjoint_2()
+            else:
+                Jbar, Abar, Gbar = self._tlqg_adjoint_n()
+            R = self._R
+            xbar[1:, :2] = _info_vjp(Jbar, self._H, self._Hess, R, self._dR if self.has_dR else None)
+        else:
+            Cbar, Abar = self._gramian_adjoint()
+            R = self._R if self.weighted else None
+            xbar[:, :2] = _info_vjp(Cbar, self._H, self._Hess, R, self._dR if (self.has_dR and self.weighted) else None)
+            Gbar = None
+        if self.identity:
+            ubar = self.motion.state_vjp(None, None, xbar)
+        else:
+            xa, ua = self.motion.jacobian_vjp(self.X, self.U, Abar, Gbar)
+            xbar[:K] += xa
+            ubar = self.motion.state_vjp(self.A, self.B, xbar) + ua
+        if self.has_W:
+            ubar = ubar + 2.0 * self.U @ self.W
+        return ubar.reshape(-1)
+
+    def _tlqg_adjoint_2(self) -> np.ndarray:
+        a, b, c = 1.0, 1.0, 0.0  # Ybar_K = I
+        K = self.K
+        out = [None] * K
+        lam = [None] * K
+        for t in range(K - 1, -1, -1):
+            lam[t] = (a, b, c)
+            t11, t12, t21, t22, ya, yb, yc = self._tape[t]
+            # Jbar = -Y Ybar Y
+            z11 = a * ya + c * yc
+            z12 = a * yc + c * yb
+            z21 = c * ya + b * yc
+            z22 = c * yc + b * yb
+            out[t] = (
+                -(ya * z11 + yc * z21),
+                -(yc * z12 + yb * z22),
+                -0.5 * (ya * z12 + yc * z22 + yc * z11 + yb * z21),
+            )
+            # Pbar^- = T^T Ybar T
+            z11 = a * t11 + c * t21
+            z12 = a * t12 + c * t22
+            z21 = c * t11 + b * t21
+            z22 = c * t12 + b * t22
+            p11 = t11 * z11 + t21 * z21
+            p22 = t12 * z12 + t22 * z22
+            p12 = 0.5 * (t11 * z12 + t21 * z22 + t12 * z11 + t22 * z21)
+            # Ybar_{t-1} = I + Pbar^-  (A = I)
+            a, b, c = 1.0 + p11, 1.0 + p22, p12
+        self._lam = lam
+        arr = np.array(out)
+        Jbar = np.empty((K, 2, 2))
+        Jbar[:, 0, 0] = arr[:, 0]
+        Jbar[:, 1, 1] = arr[:, 1]
+        Jbar[:, 0, 1] = Jbar[:, 1, 0] = arr[:, 2]
+        return Jbar
+
+    def _tlqg_adjoint_n(self) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]:
+        K, n = self.K, self.n
+        T, Y, A, G = self._T, self._Y, self._Amat, self._Gmat
+        eye = np.eye(n)
+        Jbar = np.empty((K, 2, 2))
+        ident = A is None
+        Abar = None if ident else np.empty((K, n, n))
+        Gbar = None if ident else np.empty((K, n, G.shape[2]))
+        Yb = eye.copy()
+        for t in range(K - 1, -1, -1):
+            Yt = Y[t + 1]
+            Jb = -(Yt @ Yb @ Yt)
+            Jbar[t] = Jb[:2, :2]
+            Pb = T[t].T @ Yb @ T[t]
+            Pb = 0.5 * (Pb + Pb.T)
+            if ident:
+                Yb = eye + Pb
+                continue
+            Abar[t] = 2.0 * Pb @ A[t] @ Y[t]
+            Gbar[t] = 2.0 * Pb @ G[t] @ self.Sw
+            Yb = eye + A[t].T @ Pb @ A[t]
+        Jbar = 0.5 * (Jbar + np.swapaxes(Jbar, 1, 2))
+        return Jbar, Abar, Gbar
+
+    def _gramian_adjoint(self) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        K, n = self.K, self.n
+        Qbar = 0.5 * (self._Qbar + self._Qbar.T)
+        if self.identity:
+            return np.broadcast_to(Qbar[:2, :2], (K + 1, 2, 2)), None
+        A, V = self.A, self._V
+        Cbar = np.empty((K + 1, 2, 2))
+        Abar = np.empty((K, n, n))
+        Vb = Qbar
+        for t in range(K):
+            Cbar[t] = Vb[:2, :2]
+            Abar[t] = 2.0 * V[t + 1] @ A[t] @ Vb
+            Vb = A[t] @ Vb @ A[t].T
+        Cbar[K] = Vb[:2, :2]
+        return Cbar, Abar
+
+    # ------------------------------------------------------------------ public
+    def fun(self, z: np.ndarray) -> float:
+        """Objective value at ``z``."""
+        self._forward(z)
+        return self.value
+
+    def grad(self, z: np.ndarray) -> np.ndarray:
+        """Exact objective gradient at ``z`` (adjoint pass), shape ``(K n_u,)``."""
+        if self._grad_z is not None and np.array_equal(z, self._grad_z):
+            return self._grad
+        self._forward(z)
+        g = self._backward()
+        self._grad_z, self._grad = self._z, g
+        self.n_grads += 1
+        return g
+
+    def fun_and_grad(self, z: np.ndarray) -> Tuple[float, np.ndarray]:
+        """``(fun(z), grad(z))``."""
+        g = self.grad(z)
+        return self.value, g
+
+    def constraints(self, z: np.ndarray) -> np.ndarray:
+        """``[r_u^2 - ||u_t||^2 (t = 0..K-1), r_g^2 - ||x_K[:2] - x_g||^2]`` (feasible: all >= 0)."""
+        U = np.asarray(z, dtype=float).reshape(self.K, self.n_u)
+        out = np.empty(self.K + 1)
+        out[: self.K] = self.ru2 - np.einsum("ti,ti->t", U, U)
+        xK = self._terminal_position(z, U)
+        d = xK - self.goal
+        out[self.K] = self.rg2 - float(d @ d)
+        return out
+
+    def _terminal_position(self, z: np.ndarray, U: np.ndarray) -> np.ndarray:
+        if self.identity:
+            return self.x0[:2] + U[:, :2].sum(axis=0)
+        self._forward(z)
+        return self.X[-1, :2]
+
+    def constraints_jac(self, z: np.ndarray) -> np.ndarray:
+        """Jacobian of :meth:`constraints`, shape ``(K + 1, K n_u)``."""
+        zf = np.asarray(z, dtype=float)
+        U = zf.reshape(self.K, self.n_u)
+        jac = self._cjac
+        jac[self._rows, self._cols] = -2.0 * zf
+        d = self._terminal_position(z, U) - self.goal
+        if self.identity:
+            row = np.zeros((self.K, self.n_u))
+            row[:, :2] = -2.0 * d
+        else:
+            xbar = np.zeros((self.K + 1, self.n))
+            xbar[self.K, :2] = -2.0 * d
+            row = self.motion.state_vjp(self.A, self.B, xbar)
+        jac[self.K] = row.reshape(-1)
+        return jac.copy()
+
+    # ----------------------------------------------------------------- Hessian
+    @property
+    def has_hessian(self) -> bool:
+        """True when :meth:`hess` is available (T-LQG, 2-D single integrator)."""
+        return self.objective == "tlqg" and self.fast2
+
+    def hess(self, z: np.ndarray) -> np.ndarray:
+        """Exact Hessian of the T-LQG objective (2-D single integrator).
+
+        Second-order adjoint: with ``Y_{t+1} = Psi(Y_t, x_{t+1})`` and the
+        adjoints ``Lambda_{t+1} = Ybar_{t+1}`` of the gradient pass,
+        ``d^2 J / dU^2 = sum_t Z_t^T M_t Z_t`` where ``Z_t`` are the forward
+        sensitivities of ``(Y_t, x_{t+1})`` and ``M_t`` is the Hessian of
+        ``<Lambda_{t+1}, Psi>`` in ``(P, x)`` (5 x 5, batched over ``t``)::
+
+            d^2 Y[1,2] = dT_2 dP_1 T^T + T dP_1 dT_2^T - dY_2 dJ_1 Y - Y dJ_1 dY_2 - Y J''[1,2] Y
+            dT = -T (dP J + P^- dJ) T,    dY = T dP T^T - Y dJ Y
+
+        ``J''`` uses third derivatives of ``h`` (:meth:`ObservationModel.third_derivatives`).
+        Cost O(K n^3) for the stage terms plus one (5K x N)^T (5K x N) product.
+
+        Returns
+        -------
+        ndarray, shape (K n_u, K n_u)
+        """
+        if not self.has_hessian:
+            raise NotImplementedError("exact Hessian only for T-LQG with the 2-D single integrator")
+        self.grad(z)
+        K, N = self.K, self.n_vars
+        tape = np.array(self._tape)
+        T = tape[:, :4].reshape(K, 2, 2)
+        Y = np.empty((K, 2, 2))
+        Y[:, 0, 0], Y[:, 1, 1] = tape[:, 4], tape[:, 5]
+        Y[:, 0, 1] = Y[:, 1, 0] = tape[:, 6]
+        lam = np.array(self._lam)
+        Lam = np.empty((K, 2, 2))
+        Lam[:, 0, 0], Lam[:, 1, 1] = lam[:, 0], lam[:, 1]
+        Lam[:, 0, 1] = Lam[:, 1, 0] = lam[:, 2]
+        Pm = np.empty((K, 2, 2))
+        Pm[0] = self.P0
+        Pm[1:] = Y[:-1]
+        Pm += self.Sw
+        J = self._J2
+        Jbar = -(Y @ Lam @ Y)
+        g, Hs, R, dR = self._H, self._Hess, self._R, self._dR
+        w = 1.0 / R
+        # dJ[e_j] = sum_i [dw_j g g^T + w (Hs[:, j] g^T + g Hs[:, j]^T)]
+        gHs = np.einsum("tl,tlaj,tlb->tjab", w, Hs, g)
+        dJ = gHs + np.swapaxes(gHs, 2, 3)
+        v = g @ Jbar  # (K, L, 2) rows (Jbar g)^T
+        Hv = np.einsum("tlab,tlb->tla", Hs, v)
+        HJH = np.einsum("tlaj,tab,tlbk->tljk", Hs, Jbar, Hs)
+        T3v = np.einsum("tla,tlajk->tljk", v, self.obs.third_derivatives(self.X[1:]))
+        J2nd = 2.0 * np.einsum("tl,tljk->tjk", w, HJH + T3v)
+        if self.has_dR:
+            gw = -dR * (w * w)[..., None]
+            dJ += np.einsum("tlj,tla,tlb->tjab", gw, g, g)
+            alpha = np.einsum("tla,tla->tl", g, v)
+            c2 = 2.0 * self.obs.distance_coeff
+            Hw = 2.0 * np.einsum("tla,tlb->tlab", dR, dR) * (w**3)[..., None, None]
+            Hw[..., 0, 0] -= c2 * w * w
+            Hw[..., 1, 1] -= c2 * w * w
+            cross = np.einsum("tlj,tlk->tjk", gw, Hv)
+            J2nd += np.einsum("tl,tljk->tjk", alpha, Hw) + 2.0 * (cross + np.swapaxes(cross, 1, 2))
+        dP = _SYM_BASIS5
+        dJb = np.zeros((K, 5, 2, 2))
+        dJb[:, 3:] = dJ
+        Tn, Tt = T[:, None], np.swapaxes(T, 1, 2)[:, None]
+        Yn = Y[:, None]
+        dT = -(Tn @ (dP[None] @ J[:, None] + Pm[:, None] @ dJb) @ Tn)
+        dY = Tn @ dP[None] @ Tt - Yn @ dJb @ Yn
+        Gm = (np.swapaxes(T, 1, 2) @ Lam)[:, None] @ dT
+        Fm = (Y @ Lam)[:, None] @ dY
+        M = 2.0 * np.einsum("tbij,aji->tab", Gm, dP) - 2.0 * np.einsum("tbij,taji->tab", Fm, dJb)
+        M[:, 3:, 3:] += J2nd
+        M = 0.5 * (M + np.swapaxes(M, 1, 2))
+        # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1})
+        Fj = np.stack((dY[:, :, 0, 0], dY[:, :, 1, 1], dY[:, :, 0, 1]), axis=1)  # (K, 3, 5)
+        Z = np.zeros((K, 5, N))
+        for t in range(K):  # x_{t+1} = x_0 + sum_{s <= t} u_s
+            Z[t, 3, 0 : 2 * t + 2 : 2] = 1.0
+            Z[t, 4, 1 : 2 * t + 2 : 2] = 1.0
+        S = np.zeros((3, N))
+        for t in range(K):
+            Z[t, :3] = S
+            S = Fj[t] @ Z[t]
+        Hmat = Z.reshape(-1, N).T @ (M @ Z).reshape(-1, N)
+        Hmat = 0.5 * (Hmat + Hmat.T)
+        if self.has_W:
+            Hmat += 2.0 * np.kron(np.eye(K), self.W)
+        return Hmat
+
+    # ------------------------------------------------------------------ helpers
+    def singular(self) -> bool:
+        """True if the last Gramian evaluated is singular for an inverse-based measure."""
+        if self.objective == "tlqg" or self.measure not in INVERSE_MEASURES:
+            return False
+        lam = np.linalg.eigvalsh(self.Q)
+        from .gramian import EIG_FLOOR_ABS, EIG_FLOOR_REL
+
+        return bool(lam[0] <= max(EIG_FLOOR_REL * abs(lam[-1]), EIG_FLOOR_ABS))
+
+    def stats(self) -> Dict[str, int]:
+        """Evaluation counters."""
+        return {"n_evals": self.n_evals, "n_grads": self.n_grads}

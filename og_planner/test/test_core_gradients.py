@@ -1,0 +1,79 @@
+"""Adjoint gradients of every objective/measure and both constraints against central
+finite differences (relative error <= 1e-6), for the single integrator and the
+unicycle and all three observation kinds."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from og_planner.core import MEASURES, PlanningProblem, load_scenario
+from og_planner.core.objectives import PlanFunctions
+
+SEED = 2024
+H = 1e-6
+
+
+def _problem(motion, kind, coeff=0.0, weight=0.0):
+    d = load_scenario("paper_range_squared").to_dict()
+    d.update(observation_model=kind, distance_coeff=coeff, initial_controls=None)
+    d["control_weight"] = (weight * np.array([[1.0, 0.2], [0.2, 0.5]])).tolist()
+    if motion == "unicycle":
+        d.update(
+            motion_model="unicycle",
+            motion_params={"dt": 0.8},
+            start_mean=[-1.5, -0.5, 0.4],
+            initial_covariance=np.diag([0.025, 0.025, 0.01]).tolist(),
+            process_noise=[[0.3, 0.01, 0.0], [0.01, 0.1, 0.0], [0.0, 0.0, 0.05]],
+        )
+    return PlanningProblem.from_dict(d).validate()
+
+
+def _fd(fun, z):
+    out = []
+    for i in range(z.size):
+        e = np.zeros_like(z)
+        e[i] = H
+        out.append((fun(z + e) - fun(z - e)) / (2 * H))
+    return np.array(out)
+
+
+CASES = [
+    (motion, kind, obj, meas)
+    for motion, kind in itertools.product(["single_integrator", "unicycle"], ["range", "range_squared", "bearing"])
+    for obj, meas in [("tlqg", None)] + [(o, m) for o in ("og", "sfim") for m in MEASURES]
+]
+
+
+@pytest.mark.parametrize("motion,kind,objective,measure", CASES)
+def test_objective_gradient_matches_fd(motion, kind, objective, measure):
+    rng = np.random.default_rng(SEED)
+    for coeff, weight in [(0.0, 0.0), (0.05, 0.3)]:
+        p = _problem(motion, kind, coeff, weight)
+        f = PlanFunctions(p, objective, measure)
+        z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
+        g = f.grad(z).copy()
+        fd = _fd(f.fun, z)
+        if objective != "tlqg" and measure == "neg_trace" and kind == "range" and motion == "single_integrator" and (
+            coeff == 0.0 or objective == "og"
+        ) and weight == 0.0:
+            # paper eq. (trace OG rs): tr Q = (K+1) L is constant -> zero gradient
+            assert np.abs(g).max() < 1e-10 and np.abs(fd).max() < 1e-6
+            continue
+        err = np.linalg.norm(g - fd) / np.linalg.norm(fd)
+        assert err <= 1e-6, (coeff, weight, err)
+
+
+@pytest.mark.parametrize("motion", ["single_integrator", "unicycle"])
+def test_constraint_jacobian_matches_fd(motion):
+    rng = np.random.default_rng(SEED)
+    p = _problem(motion, "range")
+    f = PlanFunctions(p, "tlqg")
+    z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
+    J = f.constraints_jac(z)
+    fd = np.array([_fd(lambda y: f.constraints(y)[i], z) for i in range(p.horizon + 1)])
+    err = np.linalg.norm(J - fd) / np.linalg.norm(fd)
+    assert err <= 1e-6
+    c = f.constraints(z)
+    U = z.reshape(-1, 2)
+    np.testing.assert_allclose(c[:-1], 0.8**2 - np.sum(U**2, axis=1), atol=1e-14)

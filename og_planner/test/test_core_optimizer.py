@@ -1,0 +1,121 @@
+"""Problems 2/3 solved by plan(): feasibility, the paper's ordering of results,
+honest status reporting, bad-input handling."""
+
+import json
+
+import numpy as np
+import pytest
+
+from og_planner.core import SCENARIOS, ProblemError, evaluate, load_scenario, plan
+
+FEAS = 1e-9
+
+
+def _feasible(problem, res):
+    U, X = res.controls, res.states
+    assert np.all(np.sum(U**2, axis=1) <= problem.control_bound**2 + FEAS)
+    assert np.sum((X[-1, :2] - problem.goal) ** 2) <= problem.goal_radius**2 + FEAS
+
+
+@pytest.fixture(scope="module")
+def paper_results():
+    out = {}
+    for name in SCENARIOS:
+        p = load_scenario(name)
+        out[name] = (p, evaluate(p, p.initial_controls), plan(p, "tlqg"), plan(p, "og"))
+    return out
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_tlqg_beats_initial_and_og(paper_results, name):
+    p, init, tlqg, og = paper_results[name]
+    assert init.status == "evaluated"
+    assert tlqg.status == "converged", tlqg.message
+    assert og.status == "converged", og.message
+    _feasible(p, tlqg)
+    _feasible(p, og)
+    assert tlqg.sum_trace <= init.sum_trace
+    assert tlqg.sum_trace <= og.sum_trace
+    assert tlqg.objective_value == pytest.approx(tlqg.sum_trace, rel=1e-12)  # W = 0
+    assert og.objective_value == pytest.approx(og.measures["condition_number"], rel=1e-12)
+    assert tlqg.trace_per_step.shape == (p.horizon + 1,)
+    assert tlqg.iterations > 0 and tlqg.solve_time > 0
+
+
+def test_sfim_equals_og_for_constant_noise():
+    p = load_scenario("paper_range_squared")
+    a, b = plan(p, "og", "condition_number"), plan(p, "sfim", "condition_number")
+    np.testing.assert_allclose(a.controls, b.controls, atol=1e-6)
+
+
+def test_og_plan_insensitive_to_covariances_tlqg_not():
+    p = load_scenario("paper_range_squared")
+    q = p.copy(initial_covariance=[[0.4, 0.0], [0.0, 0.1]], process_noise=[[0.01, 0.0], [0.0, 0.2]],
+               measurement_noise=0.5)
+    og_p, og_q = plan(p, "og"), plan(q, "og")
+    np.testing.assert_array_equal(og_p.controls, og_q.controls)
+    assert og_p.objective_value == og_q.objective_value
+    t_p, t_q = plan(p, "tlqg"), plan(q, "tlqg")
+    assert abs(t_p.objective_value - t_q.objective_value) > 1e-3
+    assert np.abs(t_p.controls - t_q.controls).max() > 1e-3
+
+
+@pytest.mark.parametrize("measure", ["det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max"])
+def test_other_measures_feasible(measure):
+    p = load_scenario("paper_range_squared")
+    res = plan(p, "og", measure)
+    assert res.status in ("converged", "iteration_limit"), res.message
+    _feasible(p, res)
+
+
+def test_unicycle_plan():
+    p = load_scenario("paper_range").copy(
+        motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4],
+        initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
+        process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
+    res = plan(p, "tlqg")
+    assert res.status == "converged", res.message
+    _feasible(p, res)
+    assert res.sum_trace <= evaluate(p, p.initial_guess()).sum_trace
+
+
+def test_status_iteration_and_time_limits():
+    p = load_scenario("paper_range")
+    r = plan(p, "tlqg", max_iterations=2)
+    assert r.status == "iteration_limit" and not r.success and r.iterations == 2
+    r = plan(p, "tlqg", time_limit=1e-9)
+    assert r.status == "time_limit" and not r.success
+    assert np.all(np.isfinite(r.controls))
+
+
+def test_failed_not_raised_when_path_hits_landmark():
+    p = load_scenario("paper_range")
+    q = p.copy(start_mean=[0.2, 0.0], goal=[0.2, 0.5], initial_controls=None)
+    res = plan(q, "og", "condition_number")  # H_0 undefined: the start sits on landmark 0
+    assert res.status == "failed" and "landmark 0" in res.message
+    res = plan(q, "tlqg")  # T-LQG never linearizes at x_0: no error
+    assert res.status in ("converged", "iteration_limit"), res.message
+    assert np.all(np.isfinite(res.controls))
+
+
+def test_bad_input_raises():
+    p = load_scenario("paper_range")
+    with pytest.raises(ProblemError, match="^objective = 'foo'"):
+        plan(p, "foo")
+    with pytest.raises(ProblemError, match="^measure = 'bar'"):
+        plan(p, "og", "bar")
+    with pytest.raises(ProblemError, match="^initial_controls = "):
+        plan(p, "tlqg", initial_controls=np.zeros((3, 2)))
+    with pytest.raises(ProblemError, match="^max_iterations = "):
+        plan(p, "tlqg", max_iterations=0)
+    with pytest.raises(ProblemError, match="^controls = "):
+        evaluate(p, np.full((7, 2), np.nan))
+
+
+def test_result_to_dict_is_json():
+    p = load_scenario("paper_range_low_noise")
+    res = plan(p, "tlqg")
+    d = json.loads(json.dumps(res.to_dict()))
+    assert d["status"] == "converged" and len(d["controls"]) == 7 and len(d["trace_per_step"]) == 8
+    assert set(d["measures"]) == {"det_inv", "trace_inv", "neg_trace", "inv_lambda_min",
+                                  "inv_lambda_max", "condition_number"}

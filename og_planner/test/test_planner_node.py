@@ -1,0 +1,530 @@
+"""Tests of the planner node, its parameter file, its RViz messages and the launch file.
+
+* Pure tests: the YAML equals the core's scenario, the covariance-ellipse geometry (against
+  closed forms and filterpy), the markers, the launch file (parsed; built if ``launch`` is
+  installed).
+* In-process ROS tests: one :class:`PlannerNode` and a client node in an rclpy context on
+  a leased ``ROS_DOMAIN_ID``, spun by a multi-threaded executor in a background thread;
+  every wait is bounded.
+* One cross-process test: the installed ``planner_node`` with the installed parameter
+  file, stopped by SIGINT (exit code 0), and refused start-up parameters (exit code 1).
+"""
+from __future__ import annotations
+
+import ast
+import importlib.util
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('og_interfaces_msgs.srv')
+pytest.importorskip('visualization_msgs.msg')
+
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
+
+from og_interfaces_msgs.msg import BeliefTrajectory  # noqa: E402
+from og_interfaces_msgs.srv import Plan  # noqa: E402
+
+from og_planner import conversions, markers, planner_node  # noqa: E402
+from og_planner.core import optimizer  # noqa: E402
+from og_planner.core.scenarios import load_scenario  # noqa: E402
+from og_planner.processes import (  # noqa: E402
+    ExecutableNotFound, allocate_domain_id, find_executable, start_node, wait_until)
+
+PKG = Path(__file__).resolve().parents[1]
+CONFIG = PKG / 'config' / 'paper_range_squared.yaml'
+LAUNCH = PKG / 'launch' / 'demo.launch.py'
+TIMEOUT = 10.0
+
+
+def _covariances(traj: BeliefTrajectory) -> np.ndarray:
+    n = traj.state_dim
+    return np.array([np.reshape(b.covariance, (n, n)) for b in traj.beliefs])
+
+
+def _means(traj: BeliefTrajectory) -> np.ndarray:
+    return np.array([list(b.mean) for b in traj.beliefs])
+
+
+# -- the parameter file -------------------------------------------------------------------
+
+def test_yaml_equals_core_scenario():
+    data = yaml.safe_load(CONFIG.read_text())
+    shared = data['/**']['ros__parameters']
+    expected = conversions.problem_to_parameters(load_scenario('paper_range_squared'))
+    assert set(shared) == set(expected)
+    for name, value in expected.items():
+        if isinstance(value, list) and value and isinstance(value[0], float):
+            assert all(isinstance(v, float) for v in shared[name]), name  # typed as doubles
+            np.testing.assert_allclose(shared[name], value, rtol=0, atol=1e-12, err_msg=name)
+        elif isinstance(value, float):
+            assert isinstance(shared[name], float), name
+            assert shared[name] == pytest.approx(value, abs=1e-12), name
+        else:
+            assert shared[name] == value, name
+    planner = data['planner']['ros__parameters']
+    assert planner == {k: v[0] for k, v in planner_node.PLANNER_PARAMETERS.items()}
+    # Every parameter the node declares is in the file, with its declared type.
+    assert set(shared) | set(planner) == set(planner_node.PARAMETER_TYPES)
+    for name, value in {**shared, **planner}.items():
+        assert Parameter(name, value=value).type_ == planner_node.PARAMETER_TYPES[name], name
+
+
+def test_parameters_round_trip_and_refusals():
+    scenario = load_scenario('paper_range_squared')
+    values = {**conversions.problem_to_parameters(scenario),
+              **{k: v[0] for k, v in planner_node.PLANNER_PARAMETERS.items()}}
+    settings = planner_node.settings_from_parameters(values)
+    np.testing.assert_array_equal(settings.problem.initial_controls, scenario.initial_controls)
+    np.testing.assert_array_equal(settings.problem.landmarks, scenario.landmarks)
+    for change, field in [({'horizon': 0}, 'horizon'), ({'control_bound': -1.0}, 'control_bound'),
+                          ({'initial_covariance': [1.0, 2.0, 3.0]}, 'initial_covariance'),
+                          ({'landmark_ids': [0, 1]}, 'landmark_ids'),
+                          ({'distance_noise_coeff': -0.5}, 'distance_noise_coeff'),
+                          ({'initial_path': [0.1] * 4}, 'initial_path'),
+                          ({'default_objective': 'foo'}, 'default_objective'),
+                          ({'time_limit': -1.0}, 'time_limit')]:
+        with pytest.raises(conversions.ProblemError, match=field):
+            planner_node.settings_from_parameters({**values, **change})
+
+
+# -- ellipse geometry and markers ----------------------------------------------------------
+
+def test_covariance_ellipse_closed_forms():
+    assert markers.covariance_ellipse(np.diag([4.0, 1.0])) == (2.0, 1.0, 0.0)
+    a, b, yaw = markers.covariance_ellipse(np.diag([1.0, 9.0]), n_sigma=2.0)
+    assert (a, b) == pytest.approx((6.0, 2.0)) and yaw == pytest.approx(math.pi / 2)
+    for angle in (0.3, -1.2, 1.5, 2.8):
+        R = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+        P = R @ np.diag([0.09, 0.01]) @ R.T
+        a, b, yaw = markers.covariance_ellipse(P)
+        assert (a, b) == pytest.approx((0.3, 0.1), rel=1e-12)
+        # The axis angle is defined modulo pi.
+        assert math.sin(yaw - angle) == pytest.approx(0.0, abs=1e-12)
+        assert -math.pi / 2 < yaw <= math.pi / 2
+    # Singular (rank 1) and round-off-negative covariances give a zero minor axis.
+    a, b, yaw = markers.covariance_ellipse(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    assert (a, b, yaw) == pytest.approx((math.sqrt(2.0), 0.0, math.pi / 4))
+    with pytest.raises(ValueError, match='covariance'):
+        markers.covariance_ellipse(np.eye(3))
+    with pytest.raises(ValueError, match='covariance'):
+        markers.covariance_ellipse([[np.nan, 0.0], [0.0, 1.0]])
+
+
+def test_covariance_ellipse_matches_filterpy():
+    stats = pytest.importorskip('filterpy.stats')
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A = rng.normal(size=(2, 2))
+        P = A @ A.T + 1e-3 * np.eye(2)
+        angle, width, height = stats.covariance_ellipse(P, deviations=1)
+        a, b, yaw = markers.covariance_ellipse(P)
+        assert (a, b) == pytest.approx((width, height), rel=1e-10)
+        assert math.sin(yaw - angle) == pytest.approx(0.0, abs=1e-10)
+
+
+def test_plan_markers_and_path():
+    problem = load_scenario('paper_range_squared')
+    result = optimizer.evaluate(problem, problem.initial_guess())
+    P = result.evolution.P_post
+    array = markers.plan_markers(result.states, P, problem.landmarks, problem.landmark_ids,
+                                 problem.goal, problem.goal_radius, 'map')
+    assert array.markers[0].action == Marker.DELETEALL
+    by_ns = {}
+    for m in array.markers[1:]:
+        assert m.action == Marker.ADD and m.header.frame_id == 'map'
+        by_ns.setdefault(m.ns, []).append(m)
+    assert set(by_ns) == set(markers.NAMESPACES)
+    L, K = len(problem.landmark_ids), problem.horizon
+    assert [m.id for m in by_ns['landmarks']] == [0, 1, 2]
+    assert len(by_ns['landmark_discs']) == len(by_ns['landmark_labels']) == L
+    lm = by_ns['landmarks'][2]
+    assert (lm.pose.position.x, lm.pose.position.y) == (2.0, 1.0) and lm.type == Marker.SPHERE
+    (goal,) = by_ns['goal']
+    assert goal.type == Marker.CYLINDER and goal.scale.x == goal.scale.y == pytest.approx(0.2)
+    assert (goal.pose.position.x, goal.pose.position.y) == (-1.0, 2.25)
+    (line,) = by_ns['path']
+    assert line.type == Marker.LINE_STRIP and len(line.points) == K + 1
+    ellipses = by_ns['covariance']
+    assert [m.id for m in ellipses] == list(range(K + 1))
+    for t, m in enumerate(ellipses):
+        lam = np.linalg.eigvalsh(P[t, :2, :2])
+        assert (m.scale.x, m.scale.y) == pytest.approx((2 * math.sqrt(lam[1]),
+                                                        2 * math.sqrt(lam[0])), rel=1e-12)
+        assert (m.pose.position.x, m.pose.position.y) == tuple(result.states[t, :2])
+        yaw = 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w)
+        major = np.array([math.cos(yaw), math.sin(yaw)])
+        assert major @ P[t, :2, :2] @ major == pytest.approx(lam[1], rel=1e-9)
+    path = markers.plan_path(result.states, 'map')
+    assert len(path.poses) == K + 1 and path.header.frame_id == 'map'
+    assert path.poses[-1].pose.position.x == result.states[-1, 0]
+    assert path.poses[0].pose.orientation.w == 1.0
+    # Unicycle states (x, y, theta): the pose carries the heading.
+    uni = markers.plan_path(np.array([[0.0, 0.0, math.pi / 2]]))
+    assert uni.poses[0].pose.orientation.z == pytest.approx(math.sqrt(0.5))
+
+
+# -- the launch file -----------------------------------------------------------------------
+
+def test_launch_file_names_the_three_nodes():
+    tree = ast.parse(LAUNCH.read_text(), filename=str(LAUNCH))
+    nodes, arguments, shares = [], [], []
+    for call in (n for n in ast.walk(tree) if isinstance(n, ast.Call)):
+        name = getattr(call.func, 'id', getattr(call.func, 'attr', ''))
+        keywords = {k.arg: k.value for k in call.keywords}
+        if name == 'Node':
+            nodes.append((ast.literal_eval(keywords['package']),
+                          ast.literal_eval(keywords['executable'])))
+            assert isinstance(keywords['parameters'], ast.List)
+        elif name == 'DeclareLaunchArgument':
+            arguments.append(ast.literal_eval(call.args[0]))
+        elif name == 'FindPackageShare':
+            shares.append(ast.literal_eval(call.args[0]))
+    assert sorted(nodes) == [('og_planner', 'planner_node'), ('og_planner', 'tracker_node'),
+                             ('sim_robot', 'sim_robot_node')]
+    assert {'params_file', 'sim_mode'} <= set(arguments)
+    assert shares == ['og_planner'] and 'paper_range_squared.yaml' in LAUNCH.read_text()
+
+
+def test_launch_file_builds():
+    if not all(importlib.util.find_spec(m) for m in ('launch', 'launch_ros')):
+        pytest.skip('launch / launch_ros not installed (not on any registry here)')
+    spec = importlib.util.spec_from_file_location('demo_launch', LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    from launch import LaunchDescription
+    from launch_ros.actions import Node
+    assert isinstance(description, LaunchDescription)
+    assert len([e for e in description.entities if isinstance(e, Node)]) == 3
+
+
+# -- the node, in process ------------------------------------------------------------------
+
+class Graph:
+    """The planner node, a client node and a background multi-threaded executor."""
+
+    def __init__(self, context) -> None:
+        self.node = planner_node.PlannerNode(context=context)
+        self.client = rclpy.create_node('planner_test_client', context=context)
+        self.plan_client = self.client.create_client(Plan, 'plan')
+        self.received = {'trajectory': [], 'path': [], 'markers': []}
+        for key, msg_type, topic in (
+                ('trajectory', BeliefTrajectory, planner_node.TRAJECTORY_TOPIC),
+                ('path', PathMsg, planner_node.PATH_TOPIC),
+                ('markers', MarkerArray, planner_node.MARKERS_TOPIC)):
+            self.client.create_subscription(msg_type, topic, self.received[key].append,
+                                            planner_node.LATCHED_QOS)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        assert self.plan_client.wait_for_service(timeout_sec=TIMEOUT)
+
+    def call(self, client, request, timeout: float = TIMEOUT):
+        future = client.call_async(request)
+        wait_until(future.done, timeout, what=f'response of {client.srv_name}')
+        return future.result()
+
+    def plan(self, **fields) -> Plan.Response:
+        return self.call(self.plan_client, Plan.Request(**fields))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=TIMEOUT)
+        self.thread.join(timeout=TIMEOUT)
+        self.client.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope='module')
+def graph():
+    with allocate_domain_id() as lease:
+        context = rclpy.context.Context()
+        rclpy.init(context=context, domain_id=lease.domain_id)
+        g = None
+        try:
+            g = Graph(context)
+            yield g
+        finally:
+            if g is not None:
+                g.close()
+            rclpy.try_shutdown(context=context)
+
+
+def test_empty_request_plans_the_default_problem(graph):
+    response = graph.plan()
+    assert response.success, response.message
+    assert response.solver_status == 'converged'
+    traj = response.trajectory
+    assert traj.objective == 'tlqg' and traj.og_measure == ''
+    assert traj.header.frame_id == 'map' and traj.beliefs[3].header.frame_id == 'map'
+    assert (traj.state_dim, traj.control_dim, len(traj.beliefs)) == (2, 2, 8)
+    scenario = load_scenario('paper_range_squared')
+    assert traj.problem == conversions.problem_to_msg(scenario)
+    # The same numbers as the core for the same problem.
+    expected = optimizer.plan(scenario, 'tlqg')
+    np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.reshape(traj.controls, (7, 2)), expected.controls, atol=1e-9)
+    assert response.sum_trace_covariance == pytest.approx(expected.sum_trace, abs=1e-9)
+    assert response.objective_value == pytest.approx(expected.objective_value, abs=1e-9)
+    assert response.iterations == expected.iterations and response.solve_time > 0
+
+
+def test_request_fields_override_the_defaults(graph):
+    request = Plan.Request(objective='tlqg')
+    request.problem.goal_radius = 0.2
+    request.problem.measurement_noise = 0.05
+    response = graph.call(graph.plan_client, request)
+    assert response.success, response.message
+    assert response.trajectory.problem.goal_radius == 0.2
+    expected = optimizer.plan(load_scenario('paper_range_squared').copy(
+        goal_radius=0.2, measurement_noise=0.05), 'tlqg')
+    np.testing.assert_allclose(_covariances(response.trajectory), expected.evolution.P_post,
+                               rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('objective, measure', [('og', ''), ('sfim', 'det_inv')])
+def test_og_and_sfim(graph, objective, measure):
+    response = graph.plan(objective=objective, og_measure=measure)
+    assert response.success, response.message
+    traj = response.trajectory
+    assert traj.objective == objective
+    assert traj.og_measure == (measure or 'condition_number')
+    expected = optimizer.plan(load_scenario('paper_range_squared'), objective,
+                              measure or 'condition_number')
+    np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
+
+
+def test_initial_evaluates_without_optimizing(graph):
+    scenario = load_scenario('paper_range_squared')
+    response = graph.plan(objective='initial')
+    assert response.success and response.solver_status == 'evaluated', response.message
+    assert response.iterations == 0 and response.trajectory.objective == 'initial'
+    np.testing.assert_allclose(np.reshape(response.trajectory.controls, (7, 2)),
+                               scenario.initial_controls, atol=1e-15)
+    expected = optimizer.evaluate(scenario, scenario.initial_controls)
+    np.testing.assert_allclose(_covariances(response.trajectory), expected.evolution.P_post,
+                               rtol=0, atol=1e-9)
+    # A request's initial guess is what gets evaluated.
+    guess = np.tile([0.5 / 7, 2.75 / 7], (7, 1))
+    response = graph.plan(objective='initial', initial_guess=guess.reshape(-1).tolist())
+    assert response.success, response.message
+    np.testing.assert_allclose(_means(response.trajectory)[-1], [-1.0, 2.25], atol=1e-12)
+
+
+def _bad_requests():
+    cases = []
+    req = Plan.Request()
+    req.problem.initial_covariance = [0.1, 0.0, 0.1]
+    cases.append((req, 'problem.initial_covariance'))
+    cases.append((Plan.Request(objective='foo'), "objective = 'foo'"))
+    cases.append((Plan.Request(objective='og', og_measure='bar'), "og_measure = 'bar'"))
+    req = Plan.Request()
+    req.problem.initial_covariance = [1.0, 2.0, 2.0, 1.0]
+    cases.append((req, 'problem.initial_covariance'))
+    req = Plan.Request()
+    req.problem.goal = [30.0, 0.0]
+    cases.append((req, 'problem.goal'))
+    req = Plan.Request()
+    req.problem.start_mean = [0.0, 0.0, 0.0]
+    cases.append((req, 'problem.start_mean'))
+    req = Plan.Request()
+    req.problem.motion_model = 'hovercraft'
+    cases.append((req, "problem.motion_model = 'hovercraft'"))
+    cases.append((Plan.Request(initial_guess=[0.1, 0.2, 0.3]), 'initial_guess'))
+    cases.append((Plan.Request(time_limit=-1.0), 'time_limit'))
+    return cases
+
+
+def test_bad_requests_are_refused_and_the_node_keeps_serving(graph):
+    published = len(graph.received['trajectory'])
+    for request, field in _bad_requests():
+        response = graph.call(graph.plan_client, request)
+        assert not response.success
+        assert response.solver_status == 'invalid_request'
+        assert field in response.message, response.message
+        assert len(response.trajectory.beliefs) == 0
+    response = graph.plan(objective='tlqg')
+    assert response.success, response.message
+    wait_until(lambda: len(graph.received['trajectory']) == published + 1, TIMEOUT,
+               what='the good plan published (the bad ones not)')
+
+
+def test_solver_failure_is_reported_and_not_published(graph):
+    graph.plan()  # something published first
+    wait_until(lambda: graph.received['trajectory'], TIMEOUT, what='a plan')
+    time.sleep(0.1)
+    published = len(graph.received['trajectory'])
+    response = graph.plan(objective='tlqg', max_iterations=1)
+    assert not response.success
+    assert response.solver_status in optimizer.STATUSES and response.solver_status != 'converged'
+    assert response.iterations <= 1 and len(response.trajectory.beliefs) == 8
+    time.sleep(0.2)
+    assert len(graph.received['trajectory']) == published
+
+
+def test_late_subscriber_gets_the_last_plan(graph):
+    response = graph.plan(objective='og')
+    assert response.success, response.message
+    late = rclpy.create_node('late_subscriber', context=graph.node.context)
+    got = {'trajectory': [], 'path': [], 'markers': []}
+    try:
+        late.create_subscription(BeliefTrajectory, planner_node.TRAJECTORY_TOPIC,
+                                 got['trajectory'].append, planner_node.LATCHED_QOS)
+        late.create_subscription(PathMsg, planner_node.PATH_TOPIC, got['path'].append,
+                                 planner_node.LATCHED_QOS)
+        late.create_subscription(MarkerArray, planner_node.MARKERS_TOPIC, got['markers'].append,
+                                 planner_node.LATCHED_QOS)
+        graph.executor.add_node(late)
+        wait_until(lambda: all(got.values()), TIMEOUT, what='latched plan messages')
+        time.sleep(0.1)
+        assert [len(v) for v in got.values()] == [1, 1, 1]  # depth 1: the latest only
+        assert got['trajectory'][0] == response.trajectory
+        assert len(got['path'][0].poses) == 8 and got['path'][0].header.frame_id == 'map'
+        assert got['markers'][0].markers[0].action == Marker.DELETEALL
+    finally:
+        graph.executor.remove_node(late)
+        late.destroy_node()
+
+
+def test_bad_parameters_are_refused_with_a_reason(graph):
+    node = graph.node
+    for name, value in (('horizon', 0), ('control_bound', -1.0), ('goal_radius', 0.0),
+                        ('landmark_positions', [1.0, 2.0, 3.0]), ('motion_model', 'boat'),
+                        ('default_og_measure', 'bogus'), ('max_iterations', 0)):
+        (result,) = node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and name in result.reason, (name, result.reason)
+    (result,) = node.set_parameters([Parameter('horizon', value=2.5)])  # wrong type
+    assert not result.successful and result.reason
+    assert node.get_parameter('horizon').value == 7
+    assert node.get_parameter('control_bound').value == 0.8
+    # Through the parameter service, as `ros2 param set` does.
+    client = graph.client.create_client(SetParameters, '/planner/set_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=TIMEOUT)
+        request = SetParameters.Request(
+            parameters=[Parameter('control_bound', value=-1.0).to_parameter_msg()])
+        (result,) = graph.call(client, request).results
+        assert not result.successful and 'control_bound = -1.0' in result.reason
+    finally:
+        graph.client.destroy_client(client)
+    response = graph.plan()
+    assert response.success and response.trajectory.problem.control_bound == 0.8
+
+
+def test_good_parameters_change_the_default_problem(graph):
+    node = graph.node
+    initial_path = list(node.get_parameter('initial_path').value)
+    try:
+        # An integer for a double parameter is accepted as a double.
+        assert node.set_parameters([Parameter('goal_radius', value=1)])[0].successful
+        assert node.get_parameter('goal_radius').value == 1.0
+        # A new horizon drops the 7-step initial path (reset to a straight line).
+        assert node.set_parameters([Parameter('horizon', value=9)])[0].successful
+        assert list(node.get_parameter('initial_path').value) == []
+        response = graph.plan(objective='initial')
+        assert response.success, response.message
+        assert len(response.trajectory.beliefs) == 10
+        assert response.trajectory.problem.goal_radius == 1.0
+        np.testing.assert_allclose(_means(response.trajectory)[-1], [-1.0, 2.25], atol=1e-12)
+    finally:
+        result = node.set_parameters_atomically([
+            Parameter('goal_radius', value=0.1), Parameter('horizon', value=7),
+            Parameter('initial_path', value=initial_path)])
+        assert result.successful, result.reason
+    assert graph.plan().trajectory.problem == conversions.problem_to_msg(
+        load_scenario('paper_range_squared'))
+
+
+def test_parameters_are_described(graph):
+    descriptors = graph.node.describe_parameters(list(planner_node.PARAMETER_TYPES))
+    for d in descriptors:
+        assert d.description, d.name
+        assert d.type == planner_node.PARAMETER_TYPES[d.name].value, d.name
+
+
+def test_a_long_solve_does_not_block_parameter_services(graph, monkeypatch):
+    started, release = threading.Event(), threading.Event()
+    real_plan = optimizer.plan
+
+    def slow_plan(*args, **kwargs):
+        started.set()
+        release.wait(TIMEOUT)
+        return real_plan(*args, **kwargs)
+
+    monkeypatch.setattr(optimizer, 'plan', slow_plan)
+    client = graph.client.create_client(GetParameters, '/planner/get_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=TIMEOUT)
+        future = graph.plan_client.call_async(Plan.Request(objective='tlqg'))
+        assert started.wait(TIMEOUT)
+        answer = graph.call(client, GetParameters.Request(names=['horizon']), timeout=5.0)
+        assert answer.values[0].integer_value == 7
+        assert not future.done()  # the solve is still running
+        release.set()
+        wait_until(future.done, TIMEOUT, what='the slow plan')
+        assert future.result().success
+    finally:
+        release.set()
+        graph.client.destroy_client(client)
+
+
+# -- the installed executable --------------------------------------------------------------
+
+def _installed():
+    try:
+        find_executable('og_planner', 'planner_node')
+    except ExecutableNotFound:
+        pytest.skip('planner_node not installed (run scripts/setup.sh)')
+    from og_planner.demo import default_params_file
+    installed = default_params_file()  # share/og_planner/config/paper_range_squared.yaml
+    assert installed is not None, 'config/paper_range_squared.yaml is not installed'
+    return installed
+
+
+def test_executable_with_params_file_stops_cleanly(tmp_path):
+    installed = _installed()
+    # The installed file, with two values changed to see that both sections are read.
+    text = installed.read_text()
+    assert 'goal_radius: 0.1 ' in text and 'default_objective: tlqg' in text
+    params = tmp_path / 'params.yaml'
+    params.write_text(text.replace('goal_radius: 0.1 ', 'goal_radius: 0.15 ')
+                      .replace('default_objective: tlqg', 'default_objective: og'))
+    with allocate_domain_id() as lease:
+        proc = start_node('og_planner', 'planner_node', lease.domain_id,
+                          ['--ros-args', '--params-file', str(params)],
+                          log_path=tmp_path / 'planner.log')
+        try:
+            wait_until(lambda: 'ready' in proc.output() or not proc.running(), 20,
+                       what='planner_node ready')
+            assert proc.running(), proc.output()
+            assert ('K = 7, r_g = 0.15, 3 landmarks, initial path given, '
+                    "default objective 'og'") in proc.output(), proc.output()
+            proc.popen.send_signal(signal.SIGINT)
+            proc.popen.wait(timeout=TIMEOUT)
+            assert proc.popen.returncode == 0, proc.output()
+        finally:
+            proc.stop()
+        bad = start_node('og_planner', 'planner_node', lease.domain_id,
+                         ['--ros-args', '--params-file', str(params), '-p', 'horizon:=0'],
+                         log_path=tmp_path / 'bad.log')
+        try:
+            bad.popen.wait(timeout=20)
+            assert bad.popen.returncode == 1
+            assert 'horizon = 0' in bad.output(), bad.output()
+        finally:
+            bad.stop()

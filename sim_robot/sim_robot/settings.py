@@ -1,0 +1,287 @@
+"""The sim_robot node's parameters, as data: names, types, defaults, and their validation.
+
+:func:`parameter_specs` lists every parameter the node declares (the node turns each
+:class:`ParameterSpec` into a typed ROS parameter with a descriptor);
+:func:`settings_from_parameters` turns a complete set of values into validated
+:class:`SimRobotSettings` or raises :class:`~og_planner.core.errors.ProblemError` whose
+message starts with the parameter's name. The node calls it at start-up and from its
+``on_set_parameters`` callback, so a bad value is refused with that message.
+
+Problem parameters: ``scenario`` (read-only, chosen at start-up:
+:func:`og_planner.core.scenarios.load_scenario`, a bundled scenario name or a problem-file
+path) gives the defaults of the true-system parameters
+(:data:`og_planner.conversions.SYSTEM_PARAMETERS`, the names and meaning of
+``docs/ARCHITECTURE.md``, shared with planner_node): each is declared with the scenario's
+value, and an empty array or string again means "the scenario's". They are turned into a
+problem by :func:`og_planner.conversions.problem_from_parameters` — the planner's own
+conversion — so that both nodes read the same parameters the same way. The planner-only
+fields the robot does not have (goal, horizon, control bound and weight, initial path) are
+taken from the scenario, with the goal put at the start and no initial path, so that they
+always pass the problem's validation: only the true system is checked.
+
+No rclpy import here (message classes only, through :mod:`og_planner.conversions`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Dict, Mapping, Tuple
+
+import numpy as np
+
+from og_planner import conversions
+from og_planner.core.errors import ProblemError
+from og_planner.core.problem import PlanningProblem
+
+__all__ = [
+    'MODES',
+    'NODE_PARAMETERS',
+    'ParameterSpec',
+    'RESET_PARAMETERS',
+    'SCENARIO_PARAMETER',
+    'SimRobotSettings',
+    'describe_problem',
+    'parameter_specs',
+    'settings_from_parameters',
+]
+
+#: Stepping modes: one step per command (deterministic) or on a timer.
+MODES = ('lockstep', 'timed')
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One node parameter.
+
+    Attributes
+    ----------
+    name : str
+    kind : str
+        ``"string"``, ``"double"``, ``"integer"``, ``"bool"``, ``"double_array"`` or
+        ``"integer_array"`` (the node maps it to the ROS parameter type).
+    default : Any
+    description : str
+        Shown by ``ros2 param describe``.
+    constraints : str
+        The descriptor's ``additional_constraints``.
+    read_only : bool
+        Set at start-up only.
+    """
+
+    name: str
+    kind: str
+    default: Any
+    description: str
+    constraints: str = ''
+    read_only: bool = False
+
+
+#: The scenario that gives the problem defaults (read-only).
+SCENARIO_PARAMETER = ParameterSpec(
+    'scenario', 'string', 'paper_range_squared',
+    'Problem the true system comes from (start-up only): a bundled scenario name or a '
+    'problem-file path. It gives the defaults of the problem parameters.',
+    'paper_range_squared, paper_range, paper_range_low_noise, or a YAML/JSON file',
+    read_only=True)
+
+#: ``name: (kind, description, constraints)`` of the true-system parameters; their
+#: defaults are the scenario's values.
+_SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
+    'motion_model': ('string', 'Motion model of the true system; "" = the scenario\'s.',
+                     '"single_integrator" or "unicycle"'),
+    'observation_model': ('string', 'Observation model, one measurement per landmark; "" = '
+                          'the scenario\'s.', '"range", "range_squared" or "bearing"'),
+    'start_mean': ('double_array', 'Mean of the initial true state x_0 (length n); [] = the '
+                   'scenario\'s.', 'finite'),
+    'initial_covariance': ('double_array', 'Covariance of x_0, n x n row-major; [] = the '
+                           'scenario\'s.', 'symmetric positive semi-definite'),
+    'process_noise': ('double_array', 'Process-noise covariance Sigma_omega, n x n row-major; '
+                      '[] = the scenario\'s.', 'symmetric positive semi-definite'),
+    'measurement_noise': ('double', 'Measurement-noise variance sigma_nu of each landmark '
+                          'measurement.', '> 0'),
+    'distance_noise_coeff': ('double', 'Distance-dependent noise c: variance sigma_nu + '
+                             'c r_i^2 (0 = off).', '>= 0'),
+    'landmark_ids': ('integer_array', 'Landmark ids, one per landmark; [] = the scenario\'s '
+                     '(0..L-1 when landmark_positions has another count).', 'unique'),
+    'landmark_positions': ('double_array', 'Landmark positions in the map frame, flat x0, y0, '
+                           'x1, y1, ... [m]; [] = the scenario\'s.', 'an even count >= 2'),
+}
+
+#: The robot's own parameters.
+NODE_PARAMETERS = (
+    ParameterSpec('seed', 'integer', 0,
+                  'Seed of the random generator at start-up; a change reseeds and resets the '
+                  'robot.', '>= 0'),
+    ParameterSpec('mode', 'string', 'lockstep',
+                  '"lockstep": one step per control command of the current step '
+                  '(deterministic); "timed": a step every 1/rate_hz s with the last command.',
+                  '"lockstep" or "timed"'),
+    ParameterSpec('rate_hz', 'double', 10.0, 'Step rate of the timed mode [Hz].', '> 0'),
+    ParameterSpec('simulate_noise', 'bool', True,
+                  'false: x_0 = start_mean, no process or measurement noise (the published '
+                  'variances still are the model\'s).'),
+    ParameterSpec('frame_id', 'string', conversions.MAP_FRAME,
+                  'Frame of the ground-truth pose (REP-105).', 'non-empty'),
+    ParameterSpec('sensor_frame_id', 'string', conversions.SENSOR_FRAME,
+                  'Frame in the header of the range measurements.', 'non-empty'),
+)
+
+#: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
+RESET_PARAMETERS = tuple(conversions.SYSTEM_PARAMETERS) + ('seed',)
+
+
+def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
+    """Every parameter of the node; the problem parameters default to ``scenario``'s values.
+
+    Parameters
+    ----------
+    scenario : PlanningProblem
+        The problem named by the ``scenario`` parameter.
+
+    Returns
+    -------
+    tuple of ParameterSpec
+        ``scenario`` first, then :data:`og_planner.conversions.SYSTEM_PARAMETERS`, then
+        :data:`NODE_PARAMETERS`.
+    """
+    defaults = conversions.problem_to_parameters(scenario)
+    system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints)
+                   for name, (kind, description, constraints) in _SYSTEM_DOCS.items())
+    return (SCENARIO_PARAMETER,) + system + NODE_PARAMETERS
+
+
+@dataclass(frozen=True)
+class SimRobotSettings:
+    """Validated node settings.
+
+    Attributes
+    ----------
+    problem : PlanningProblem
+        The true system (the scenario with the problem parameters applied).
+    seed : int
+        ``>= 0``.
+    mode : str
+        One of :data:`MODES`.
+    rate_hz : float
+        ``> 0``.
+    simulate_noise : bool
+    frame_id, sensor_frame_id : str
+        Non-empty.
+    """
+
+    problem: PlanningProblem
+    seed: int
+    mode: str
+    rate_hz: float
+    simulate_noise: bool
+    frame_id: str
+    sensor_frame_id: str
+
+
+def _is_empty(value: Any) -> bool:
+    return not isinstance(value, (bool, int, float)) and len(value) == 0
+
+
+def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
+                           ) -> PlanningProblem:
+    """The true system set by the problem parameters, validated.
+
+    Parameters
+    ----------
+    values : mapping
+        A value for each name of :data:`og_planner.conversions.SYSTEM_PARAMETERS`
+        (empty array / string = ``scenario``'s).
+    scenario : PlanningProblem
+        Defaults, and the planner-only fields.
+
+    Returns
+    -------
+    PlanningProblem
+
+    Raises
+    ------
+    ProblemError
+        Naming the parameter and its value.
+    """
+    defaults = conversions.problem_to_parameters(scenario)
+    params = {}
+    for name in conversions.SYSTEM_PARAMETERS:
+        value = values[name]
+        params[name] = defaults[name] if _is_empty(value) else value
+    if _is_empty(values['landmark_ids']) and not _is_empty(values['landmark_positions']):
+        count = len(values['landmark_positions']) // 2
+        if count != len(defaults['landmark_ids']):
+            params['landmark_ids'] = list(range(count))
+    # The robot has no goal or initial path: put the goal at the start (always reachable)
+    # and use no initial path / weight, so that only the true system is validated.
+    start = conversions.vector(params['start_mean'], 'start_mean')
+    if start.size >= 2:
+        params['goal'] = conversions.flat(start[:2])
+    params['initial_path'] = []
+    params['control_weight'] = []
+    return conversions.problem_from_parameters(params, base=scenario)
+
+
+def _error(name: str, value: Any, reason: str) -> ProblemError:
+    return ProblemError.for_field(name, value, reason)
+
+
+def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
+                             ) -> SimRobotSettings:
+    """Validated settings from a complete ``{parameter name: value}`` mapping.
+
+    Parameters
+    ----------
+    values : mapping
+        A value for every parameter of :func:`parameter_specs` but ``scenario``.
+    scenario : PlanningProblem
+        The problem of the ``scenario`` parameter.
+
+    Returns
+    -------
+    SimRobotSettings
+
+    Raises
+    ------
+    ProblemError
+        The message names the offending parameter and its value.
+    """
+    missing = [p.name for p in parameter_specs(scenario)[1:] if p.name not in values]
+    if missing:
+        raise ProblemError(f'{missing[0]}: missing parameter(s) {missing}', field=missing[0])
+    seed = values['seed']
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise _error('seed', seed, 'must be an integer >= 0')
+    mode = values['mode']
+    if mode not in MODES:
+        raise _error('mode', mode, f'must be one of {MODES}')
+    rate_hz = values['rate_hz']
+    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
+            or not math.isfinite(rate_hz) or rate_hz <= 0:
+        raise _error('rate_hz', rate_hz, 'must be a finite rate > 0 [Hz]')
+    simulate_noise = values['simulate_noise']
+    if not isinstance(simulate_noise, (bool, np.bool_)):
+        raise _error('simulate_noise', simulate_noise, 'must be a boolean')
+    frames = {}
+    for name in ('frame_id', 'sensor_frame_id'):
+        frames[name] = values[name]
+        if not isinstance(frames[name], str) or not frames[name].strip():
+            raise _error(name, frames[name], 'must be a non-empty frame name')
+    return SimRobotSettings(
+        problem=system_from_parameters(values, scenario),
+        seed=int(seed),
+        mode=mode,
+        rate_hz=float(rate_hz),
+        simulate_noise=bool(simulate_noise),
+        frame_id=frames['frame_id'],
+        sensor_frame_id=frames['sensor_frame_id'],
+    )
+
+
+def describe_problem(problem: PlanningProblem) -> str:
+    """One line naming the true system (for the log)."""
+    return (f'{problem.motion_model} / {problem.observation_model}, start_mean '
+            f'{np.asarray(problem.start_mean).tolist()}, {len(problem.landmark_ids)} landmarks '
+            f'{np.asarray(problem.landmark_ids).tolist()} at '
+            f'{np.asarray(problem.landmarks).tolist()}, sigma_nu '
+            f'{problem.measurement_noise:g}, distance coeff {problem.distance_coeff:g}')

@@ -1,0 +1,446 @@
+"""ROS 2 node ``sim_robot``: the simulated true system of og_planner's experiments.
+
+A thin adapter around :class:`sim_robot.simulator.RobotSimulator` (no model math here).
+
+Graph (all names relative; ``docs/ARCHITECTURE.md``):
+
+* subscribes ``cmd`` (og_interfaces_msgs/ControlCommand; reliable, volatile, depth 10);
+* publishes ``range`` (og_interfaces_msgs/RangeMeasurement; sensor-data QoS) — noisy
+  range / range-squared / bearing measurements of every landmark, header frame
+  ``sensor_frame_id``;
+* publishes ``ground_truth`` (geometry_msgs/PoseStamped in ``frame_id``; reliable, depth
+  10) — the true pose, for evaluation only; it has the same stamp as the measurement of the
+  same step;
+* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset
+  or singular step;
+* serves ``reset_robot`` (og_interfaces_msgs/ResetRobot).
+
+Stepping: ``mode: lockstep`` (default) — a command for the current step ``t`` is applied and
+the robot publishes ``ground_truth`` and ``RangeMeasurement(step=t+1)``; a command for
+``t - 1`` (a retransmission) re-publishes the last ground truth and measurement; any other
+step is ignored (warning, counted). ``mode: timed`` — a timer at ``rate_hz`` steps with the
+last valid command (zero before any). Malformed commands (wrong length, non-finite values)
+are rejected with a warning and counted, never applied. A state on a landmark (range or
+bearing Jacobian undefined) publishes no measurement for that step (ground truth still),
+logs a throttled warning and is counted.
+
+Parameters: see :func:`sim_robot.settings.parameter_specs` and ``config/sim_robot.yaml``;
+``scenario`` (read-only) gives the defaults of the problem parameters, which have the
+planner's names and meaning. Bad values are refused through the ``on_set_parameters``
+callback with a reason (an integer for a double is accepted and converted); changing a
+problem parameter or ``seed`` rebuilds the true system and resets the robot. Invalid
+start-up parameters end the process with exit code 1 and a message naming the parameter.
+
+Run: ``sim_robot_node --ros-args --params-file <file>``.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
+                       qos_profile_sensor_data)
+from rclpy.timer import Timer
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
+from og_interfaces_msgs.srv import ResetRobot
+from og_planner import conversions
+from og_planner.core.errors import ProblemError
+from og_planner.core.problem import PlanningProblem
+from og_planner.core.scenarios import load_scenario
+
+from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, ParameterSpec, SimRobotSettings,
+                       describe_problem, parameter_specs, settings_from_parameters)
+from .simulator import (CommandAction, Measurement, RobotSimulator, StepResult, classify_command,
+                        planar_pose, yaw_to_quaternion)
+
+NODE_NAME = 'sim_robot'
+
+_TYPES = {
+    'string': Parameter.Type.STRING,
+    'double': Parameter.Type.DOUBLE,
+    'integer': Parameter.Type.INTEGER,
+    'bool': Parameter.Type.BOOL,
+    'double_array': Parameter.Type.DOUBLE_ARRAY,
+    'integer_array': Parameter.Type.INTEGER_ARRAY,
+}
+_ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
+                Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY,
+                Parameter.Type.STRING_ARRAY)
+
+#: QoS of ``cmd``: reliable, volatile, depth 10.
+CMD_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.VOLATILE)
+#: QoS of ``ground_truth``: reliable, depth 10.
+GROUND_TRUTH_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
+                              reliability=QoSReliabilityPolicy.RELIABLE)
+#: Seconds between two identical warnings of a kind.
+WARN_THROTTLE_S = 1.0
+
+
+class SimRobotConfigError(RuntimeError):
+    """The start-up parameters do not describe a valid true system."""
+
+
+class SimRobotNode(Node):
+    """The simulated robot (see the module docstring).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (e.g. ``context``, ``parameter_overrides``,
+        ``namespace``).
+
+    Raises
+    ------
+    SimRobotConfigError
+        The start-up parameters are invalid (the message names the parameter).
+
+    Attributes
+    ----------
+    counters : dict of str to int
+        ``commands_received``, ``commands_applied`` (timed mode: taken as the held
+        command), ``commands_retransmitted``, ``commands_ignored`` (wrong step),
+        ``commands_rejected`` (malformed), ``singular_steps`` (no measurement: state on a
+        landmark), ``resets`` (service calls and problem-parameter changes).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._scenario = self._load_scenario()
+        self._specs = {spec.name: spec for spec in parameter_specs(self._scenario)}
+        self._declare_parameters()
+        try:
+            settings = settings_from_parameters(self._parameter_values(), self._scenario)
+            simulator = RobotSimulator(settings.problem, seed=settings.seed,
+                                       simulate_noise=settings.simulate_noise)
+        except ProblemError as err:
+            raise SimRobotConfigError(f'invalid parameter: {err}') from None
+        self.settings: SimRobotSettings = settings
+        self.simulator: RobotSimulator = simulator
+        self.counters: Dict[str, int] = dict.fromkeys(
+            ('commands_received', 'commands_applied', 'commands_retransmitted',
+             'commands_ignored', 'commands_rejected', 'singular_steps', 'resets'), 0)
+        self._held_control = np.zeros(simulator.n_u)
+        self._last_range: Optional[RangeMeasurement] = None
+        self._last_pose: Optional[PoseStamped] = None
+        self._last_singular = ''
+
+        self._range_pub = self.create_publisher(RangeMeasurement, 'range', qos_profile_sensor_data)
+        self._pose_pub = self.create_publisher(PoseStamped, 'ground_truth', GROUND_TRUTH_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._cmd_sub = self.create_subscription(ControlCommand, 'cmd', self._on_command, CMD_QOS)
+        self._reset_srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+        self._step_timer: Optional[Timer] = None
+        self._configure_step_timer()
+
+        self.add_pre_set_parameters_callback(self._coerce_parameters)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+
+        self._start_episode(self.simulator.state)
+        self.get_logger().info(
+            f'true system ({self.get_parameter("scenario").value}): '
+            f'{describe_problem(settings.problem)}; mode {settings.mode}'
+            + (f' at {settings.rate_hz:g} Hz' if settings.mode == 'timed' else '')
+            + f', seed {settings.seed}, noise {"on" if settings.simulate_noise else "off"}; '
+            f'x_0 = {self.simulator.state.tolist()}')
+
+    # -- parameters ----------------------------------------------------------------------
+    def _load_scenario(self) -> PlanningProblem:
+        spec = SCENARIO_PARAMETER
+        self._declare(spec)
+        name = self.get_parameter(spec.name).value
+        try:
+            return load_scenario(name)
+        except ProblemError as err:
+            raise SimRobotConfigError(f'invalid parameter: {err}') from None
+
+    def _declare(self, spec: ParameterSpec) -> None:
+        declared = _TYPES[spec.kind]
+        descriptor = ParameterDescriptor(name=spec.name, type=declared.value,
+                                         description=spec.description,
+                                         additional_constraints=spec.constraints,
+                                         read_only=spec.read_only)
+        try:
+            if isinstance(spec.default, list) and not spec.default:
+                # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty
+                # value unless an override gave one (no set-callbacks are registered yet).
+                self.declare_parameter(spec.name, declared, descriptor)
+                if self.get_parameter(spec.name).type_ == Parameter.Type.NOT_SET:
+                    self.set_parameters([Parameter(spec.name, declared, [])])
+            else:
+                self.declare_parameter(spec.name, Parameter(spec.name, declared,
+                                                            spec.default).value, descriptor)
+        except (rclpy.exceptions.InvalidParameterTypeException,
+                rclpy.exceptions.InvalidParameterValueException) as err:
+            hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
+            raise SimRobotConfigError(
+                f'invalid parameter {spec.name}: {err}; expected a {spec.kind}{hint}'
+            ) from None
+
+    def _declare_parameters(self) -> None:
+        for spec in self._specs.values():
+            if spec.name != SCENARIO_PARAMETER.name:
+                self._declare(spec)
+
+    def _parameter_values(self, changes: Sequence[Parameter] = ()) -> Dict[str, Any]:
+        values = {name: self.get_parameter(name).value for name in self._specs
+                  if name != SCENARIO_PARAMETER.name}
+        values.update({p.name: p.value for p in changes if p.name in values})
+        # Arrays arrive as array.array: plain lists for the validation.
+        return {k: (v if isinstance(v, (str, bool, int, float)) else list(v))
+                for k, v in values.items()}
+
+    def _coerce_parameters(self, parameters: List[Parameter]) -> List[Parameter]:
+        """Integers for doubles become doubles; an empty array of any type the declared one."""
+        out = []
+        for param in parameters:
+            spec = self._specs.get(param.name)
+            declared = _TYPES[spec.kind] if spec is not None else None
+            if declared is not None and param.type_ != declared:
+                if (declared, param.type_) == (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+                    param = Parameter(param.name, declared, float(param.value))
+                elif param.type_ in _ARRAY_TYPES and declared in _ARRAY_TYPES:
+                    if len(param.value) == 0:
+                        param = Parameter(param.name, declared, [])
+                    elif (declared, param.type_) == (Parameter.Type.DOUBLE_ARRAY,
+                                                     Parameter.Type.INTEGER_ARRAY):
+                        param = Parameter(param.name, declared, [float(v) for v in param.value])
+            out.append(param)
+        return out
+
+    def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
+        """Refuse a change that does not give valid settings, with the reason."""
+        for param in parameters:
+            spec = self._specs.get(param.name)
+            if spec is not None and param.type_ != _TYPES[spec.kind]:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{param.name}: expected type {_TYPES[spec.kind].name}, '
+                           f'got {param.type_.name}')
+        if not any(p.name in self._specs for p in parameters):
+            return SetParametersResult(successful=True)
+        try:
+            settings_from_parameters(self._parameter_values(parameters), self._scenario)
+        except ProblemError as err:
+            names = ', '.join(p.name for p in parameters)
+            self.get_logger().warning(f'refused parameter change ({names}): {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, parameters: List[Parameter]) -> None:
+        """Apply the (validated) parameters: rebuild and reset, or switch the mode."""
+        names = {p.name for p in parameters} & set(self._specs)
+        if not names:
+            return
+        try:
+            settings = settings_from_parameters(self._parameter_values(), self._scenario)
+        except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
+            self.get_logger().error(f'parameters set but invalid: {err}')
+            return
+        old = self.settings
+        self.settings = settings
+        if names & set(RESET_PARAMETERS):
+            self.simulator = RobotSimulator(settings.problem, seed=settings.seed,
+                                            simulate_noise=settings.simulate_noise)
+            self._held_control = np.zeros(self.simulator.n_u)
+            self.counters['resets'] += 1
+            self._start_episode(self.simulator.state)
+            self.get_logger().warning(
+                f'parameters {sorted(names & set(RESET_PARAMETERS))} changed: true system '
+                f'rebuilt ({describe_problem(settings.problem)}) and reset with seed '
+                f'{settings.seed}; x_0 = {self.simulator.state.tolist()}')
+        elif 'simulate_noise' in names:
+            self.simulator.simulate_noise = settings.simulate_noise
+        if (settings.mode, settings.rate_hz) != (old.mode, old.rate_hz):
+            if settings.mode == 'timed' and old.mode != 'timed':
+                self._held_control = np.zeros(self.simulator.n_u)
+            self._configure_step_timer()
+            self.get_logger().info(
+                f'mode {settings.mode}'
+                + (f' at {settings.rate_hz:g} Hz' if settings.mode == 'timed' else ''))
+
+    def _configure_step_timer(self) -> None:
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+            self._step_timer = None
+        if self.settings.mode == 'timed':
+            self._step_timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_step_timer)
+
+    # -- commands and stepping -----------------------------------------------------------
+    def _on_command(self, msg: ControlCommand) -> None:
+        self.counters['commands_received'] += 1
+        try:
+            control = self.simulator.check_control(msg.values)
+        except ProblemError as err:
+            self.counters['commands_rejected'] += 1
+            self.get_logger().warning(
+                f'rejected malformed command for step {msg.step}: {err}',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        if self.settings.mode == 'timed':
+            self._held_control = control
+            self.counters['commands_applied'] += 1
+            return
+        current = self.simulator.step_index
+        action = classify_command(current, int(msg.step))
+        if action is CommandAction.APPLY:
+            self.counters['commands_applied'] += 1
+            self._publish_step(self.simulator.step(control))
+        elif action is CommandAction.RETRANSMISSION:
+            self.counters['commands_retransmitted'] += 1
+            self._republish()
+        else:
+            self.counters['commands_ignored'] += 1
+            self.get_logger().warning(
+                f'ignored command for step {msg.step}: the robot is at step {current} '
+                f'(accepts step {current}, or {current - 1} as a retransmission)'
+                if current >= 1 else
+                f'ignored command for step {msg.step}: the robot is at step 0 (accepts step 0)',
+                throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_step_timer(self) -> None:
+        self._publish_step(self.simulator.step(self._held_control))
+
+    def _publish_step(self, result: StepResult) -> None:
+        stamp = self.get_clock().now().to_msg()
+        self._last_pose = self._pose_msg(result.state, stamp)
+        self._pose_pub.publish(self._last_pose)
+        if result.measurement is None:
+            self.counters['singular_steps'] += 1
+            self._last_range = None
+            self._last_singular = str(result.singularity)
+            self.get_logger().warning(
+                f'step {result.step}: no measurement published: {result.singularity}',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            self.publish_diagnostics()
+            return
+        self._last_range = self._range_msg(result.measurement, stamp)
+        self._range_pub.publish(self._last_range)
+
+    def _republish(self) -> None:
+        if self._last_pose is not None:
+            self._pose_pub.publish(self._last_pose)
+        if self._last_range is not None:
+            self._range_pub.publish(self._last_range)
+        else:
+            self.get_logger().warning(
+                f'retransmitted command: step {self.simulator.step_index} has no measurement '
+                f'to re-publish ({self._last_singular or "none taken"})',
+                throttle_duration_sec=WARN_THROTTLE_S)
+
+    # -- reset ---------------------------------------------------------------------------
+    def _on_reset(self, request: ResetRobot.Request,
+                  response: ResetRobot.Response) -> ResetRobot.Response:
+        try:
+            state = self.simulator.reset(list(request.state) or None, seed=int(request.seed))
+        except ProblemError as err:
+            response.success = False
+            response.message = f'reset refused: {err}'
+            self.get_logger().warning(response.message)
+            return response
+        self._held_control = np.zeros(self.simulator.n_u)
+        self.counters['resets'] += 1
+        self._start_episode(state)
+        response.success = True
+        response.state = [float(v) for v in state]
+        how = 'given' if len(request.state) else (
+            'drawn from N(start_mean, initial_covariance)' if self.simulator.simulate_noise
+            else 'start_mean (noise off)')
+        seed = f'reseeded with {request.seed}' if request.seed >= 0 else 'generator kept'
+        response.message = f'reset to step 0, state {how}, {seed}'
+        self.get_logger().info(f'{response.message}: x_0 = {response.state}')
+        return response
+
+    def _start_episode(self, state: np.ndarray) -> None:
+        """Step 0: forget the last outputs, publish the ground truth of x_0."""
+        self._last_range = None
+        self._last_singular = ''
+        self._last_pose = self._pose_msg(state, self.get_clock().now().to_msg())
+        self._pose_pub.publish(self._last_pose)
+        self.publish_diagnostics()
+
+    # -- messages ------------------------------------------------------------------------
+    def _pose_msg(self, state: np.ndarray, stamp: Time) -> PoseStamped:
+        msg = PoseStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.settings.frame_id
+        x, y, yaw = planar_pose(state, self.settings.problem.motion_model)
+        msg.pose.position.x, msg.pose.position.y = x, y
+        q = yaw_to_quaternion(yaw)
+        (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+         msg.pose.orientation.w) = q
+        return msg
+
+    def _range_msg(self, measurement: Measurement, stamp: Time) -> RangeMeasurement:
+        return conversions.measurement_to_msg(
+            measurement.step, measurement.model, measurement.landmark_ids, measurement.values,
+            measurement.variances, stamp=stamp, frame_id=self.settings.sensor_frame_id)
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """The node's :class:`DiagnosticStatus` (level WARN after singular steps)."""
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: simulation'
+        status.hardware_id = self.get_fully_qualified_name()
+        warn = self.counters['singular_steps'] > 0
+        status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
+        status.message = (f'{self.counters["singular_steps"]} step(s) on a landmark without a '
+                          'measurement' if warn else 'ok')
+        entries = {
+            'step': self.simulator.step_index,
+            'mode': self.settings.mode,
+            'rate_hz': self.settings.rate_hz,
+            'simulate_noise': self.simulator.simulate_noise,
+            'seed': self.settings.seed,
+            'motion_model': self.settings.problem.motion_model,
+            'observation_model': self.settings.problem.observation_model,
+            **self.counters,
+            'last_singularity': self._last_singular,
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in entries.items()]
+        return status
+
+    def publish_diagnostics(self) -> None:
+        """Publish the diagnostics now (also done at 1 Hz, after resets and singular steps)."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [self.diagnostic_status()]
+        self._diag_pub.publish(msg)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the node until SIGINT/SIGTERM (exit code 0; 1 for invalid parameters)."""
+    rclpy.init(args=args)
+    node: Optional[SimRobotNode] = None
+    code = 0
+    try:
+        node = SimRobotNode()
+        rclpy.spin(node)
+    except SimRobotConfigError as err:
+        rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

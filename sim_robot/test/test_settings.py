@@ -1,0 +1,80 @@
+"""Tests of the parameter settings the node's callbacks rely on (no ROS graph).
+
+Defaults equal the scenario; overrides apply; each bad value is refused with a message that
+starts with the parameter's name.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip('og_interfaces_msgs.msg')
+
+from og_planner.conversions import SYSTEM_PARAMETERS  # noqa: E402
+from og_planner.core.errors import ProblemError  # noqa: E402
+from og_planner.core.scenarios import load_scenario  # noqa: E402
+
+from sim_robot.settings import parameter_specs, settings_from_parameters  # noqa: E402
+
+SCENARIO = load_scenario('paper_range_squared')
+
+
+def default_values() -> dict:
+    return {p.name: p.default for p in parameter_specs(SCENARIO)[1:]}
+
+
+def test_specs_cover_the_shared_parameters_and_are_documented():
+    specs = parameter_specs(SCENARIO)
+    names = [p.name for p in specs]
+    assert names[0] == 'scenario' and specs[0].read_only
+    assert set(SYSTEM_PARAMETERS) <= set(names)
+    assert len(names) == len(set(names)) and all(p.description for p in specs)
+
+
+def test_defaults_are_the_scenario():
+    settings = settings_from_parameters(default_values(), SCENARIO)
+    assert settings.mode == 'lockstep' and settings.seed == 0 and settings.simulate_noise
+    assert (settings.frame_id, settings.sensor_frame_id) == ('map', 'base_link')
+    p = settings.problem
+    for name in ('start_mean', 'initial_covariance', 'process_noise', 'landmarks',
+                 'landmark_ids'):
+        np.testing.assert_array_equal(getattr(p, name), getattr(SCENARIO, name))
+    assert p.measurement_noise == SCENARIO.measurement_noise
+    assert p.observation_model == SCENARIO.observation_model
+
+
+def test_empty_means_the_scenario_and_overrides_apply():
+    values = default_values()
+    values.update(start_mean=[], motion_model='', landmark_ids=[])
+    assert settings_from_parameters(values, SCENARIO).problem.start_mean.tolist() == [-1.5, -0.5]
+    values.update(observation_model='range', start_mean=[5.0, 5.0],
+                  initial_covariance=[0.1, 0.0, 0.0, 0.2], process_noise=[0.0] * 4,
+                  measurement_noise=0.5, distance_noise_coeff=0.01,
+                  landmark_positions=[1.0, 1.0, 2.0, 2.0, 3.0, 0.0, 4.0, 4.0])
+    p = settings_from_parameters(values, SCENARIO).problem
+    assert p.observation_model == 'range' and p.measurement_noise == 0.5
+    assert p.distance_coeff == 0.01 and p.start_mean.tolist() == [5.0, 5.0]  # goal irrelevant
+    assert p.landmarks.shape == (4, 2) and p.landmark_ids.tolist() == [0, 1, 2, 3]
+    np.testing.assert_array_equal(p.initial_covariance, [[0.1, 0.0], [0.0, 0.2]])
+    values.update(landmark_ids=[5, 6, 7, 8])
+    assert settings_from_parameters(values, SCENARIO).problem.landmark_ids.tolist() == [5, 6, 7, 8]
+
+
+@pytest.mark.parametrize('name, value', [
+    ('rate_hz', 0.0), ('rate_hz', -1.0), ('rate_hz', float('inf')), ('mode', 'fast'),
+    ('seed', -1), ('frame_id', ''), ('sensor_frame_id', ' '), ('motion_model', 'tank'),
+    ('motion_model', 'unicycle'), ('observation_model', 'sonar'), ('start_mean', [0.0]),
+    ('start_mean', [0.0, float('inf')]), ('initial_covariance', [1.0, 0.0, 0.0]),
+    ('process_noise', [1.0, 2.0, 3.0, 4.0]), ('process_noise', [-1.0, 0.0, 0.0, 1.0]),
+    ('measurement_noise', 0.0), ('measurement_noise', float('nan')),
+    ('distance_noise_coeff', -0.5), ('landmark_positions', [1.0, 2.0, 3.0]),
+    ('landmark_ids', [0, 0, 1]), ('landmark_ids', [0, 1]),
+])
+def test_bad_values_are_refused_naming_the_parameter(name, value):
+    values = default_values()
+    values[name] = value
+    with pytest.raises(ProblemError) as info:
+        settings_from_parameters(values, SCENARIO)
+    # motion_model 'unicycle' with the scenario's 2-D start_mean: start_mean is named
+    expected = 'start_mean' if (name, value) == ('motion_model', 'unicycle') else name
+    assert str(info.value).startswith(expected), str(info.value)

@@ -1,0 +1,248 @@
+"""In-process tests of the sim_robot node: messages in, messages out.
+
+Each test runs the node and a probe node in an rclpy context on its own leased
+``ROS_DOMAIN_ID`` (the ``ros_context`` fixture of the top-level ``conftest.py``), spun by one
+executor; every wait is a deadline loop. The probe publishes commands on ``cmd``, receives
+``range``, ``ground_truth`` and ``/diagnostics`` and calls ``reset_robot``.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable, List
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('og_interfaces_msgs.msg')
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+
+from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement  # noqa: E402
+from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
+from og_planner.core.scenarios import load_scenario  # noqa: E402
+
+from sim_robot.sim_robot_node import (CMD_QOS, GROUND_TRUTH_QOS, SimRobotConfigError,  # noqa: E402
+                                      SimRobotNode)
+
+TIMEOUT = 5.0
+
+
+class Harness:
+    """The node under test, a probe node and an executor spinning both."""
+
+    def __init__(self, context, overrides: List[Parameter]) -> None:
+        self.robot = SimRobotNode(context=context, parameter_overrides=overrides)
+        self.probe = Node('probe', context=context)
+        self.ranges: List[RangeMeasurement] = []
+        self.poses: List[PoseStamped] = []
+        self.diagnostics: List[DiagnosticArray] = []
+        self.cmd = self.probe.create_publisher(ControlCommand, 'cmd', CMD_QOS)
+        self.probe.create_subscription(RangeMeasurement, 'range', self.ranges.append,
+                                       qos_profile_sensor_data)
+        self.probe.create_subscription(PoseStamped, 'ground_truth', self.poses.append,
+                                       GROUND_TRUTH_QOS)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
+                                       10)
+        self.reset_client = self.probe.create_client(ResetRobot, 'reset_robot')
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.robot)
+        self.executor.add_node(self.probe)
+        self.spin_until(lambda: (self.cmd.get_subscription_count() > 0
+                                 and self.robot._range_pub.get_subscription_count() > 0
+                                 and self.robot._pose_pub.get_subscription_count() > 0),
+                        'discovery')
+
+    def spin_until(self, predicate: Callable[[], bool], what: str, timeout: float = TIMEOUT):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def send(self, step: int, values) -> None:
+        msg = ControlCommand()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.step = step
+        msg.values = [float(v) for v in values]
+        self.cmd.publish(msg)
+
+    def reset(self, state, seed: int) -> ResetRobot.Response:
+        assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
+        request = ResetRobot.Request(state=[float(v) for v in state], seed=seed)
+        future = self.reset_client.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+        assert future.done(), 'reset_robot did not answer'
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.probe.destroy_node()
+        self.robot.destroy_node()
+
+
+@pytest.fixture
+def harness_factory(ros_context):
+    made = []
+
+    def make(**params) -> Harness:
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        made.append(Harness(ros_context, overrides))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def test_lockstep_protocol(harness_factory):
+    h = harness_factory(simulate_noise=False)
+    scenario = load_scenario('paper_range_squared')
+    obs = scenario.observation()
+    x0 = np.asarray(scenario.start_mean)
+    np.testing.assert_array_equal(h.robot.simulator.state, x0)
+
+    h.send(0, [0.1, 0.2])
+    h.spin_until(lambda: h.ranges and h.poses, 'the measurement of step 1')
+    x1 = x0 + [0.1, 0.2]
+    m = h.ranges[-1]
+    assert m.step == 1 and m.model == 'range_squared' and m.header.frame_id == 'base_link'
+    assert list(m.landmark_ids) == [0, 1, 2]
+    np.testing.assert_allclose(m.values, obs.h(x1), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(m.variances, [scenario.measurement_noise] * 3)
+    pose = h.poses[-1]
+    assert pose.header.frame_id == 'map' and pose.header.stamp == m.header.stamp
+    assert (pose.pose.position.x, pose.pose.position.y) == tuple(x1)
+    assert pose.pose.orientation.w == 1.0
+
+    # Retransmission of step 0: the same measurement again, no new step.
+    count = len(h.ranges)
+    h.send(0, [0.1, 0.2])
+    h.spin_until(lambda: len(h.ranges) > count, 'the re-published measurement')
+    assert h.ranges[-1] == m and h.robot.simulator.step_index == 1
+
+    # A stale/future step is ignored; malformed commands are rejected and counted.
+    h.send(5, [0.1, 0.2])
+    h.send(1, [0.1])
+    h.send(1, [float('nan'), 0.0])
+    c = h.robot.counters
+    h.spin_until(lambda: c['commands_received'] == 5, 'the three commands')
+    assert c['commands_ignored'] == 1 and c['commands_rejected'] == 2
+    assert c['commands_applied'] == 1 and c['commands_retransmitted'] == 1
+    assert h.robot.simulator.step_index == 1
+
+    h.send(1, [0.0, -0.1])
+    h.spin_until(lambda: h.ranges[-1].step == 2, 'the measurement of step 2')
+    np.testing.assert_allclose(h.ranges[-1].values, obs.h(x1 + [0.0, -0.1]), atol=1e-15)
+
+    # /diagnostics reports the counts (1 Hz timer).
+    h.spin_until(lambda: any(_diag(d).get('step') == '2' for d in h.diagnostics),
+                 'diagnostics of step 2', timeout=2.5)
+    diag = next(_diag(d) for d in reversed(h.diagnostics) if _diag(d).get('step') == '2')
+    assert diag['mode'] == 'lockstep' and diag['commands_rejected'] == '2'
+    assert diag['commands_ignored'] == '1' and diag['singular_steps'] == '0'
+
+
+def _diag(msg: DiagnosticArray) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values} if msg.status else {}
+
+
+def test_reset_service(harness_factory):
+    h = harness_factory(seed=3)
+    first = h.robot.simulator.state
+    h.send(0, [0.1, 0.1])
+    h.spin_until(lambda: h.ranges, 'a measurement')
+
+    response = h.reset([1.0, 2.0], seed=4)
+    assert response.success, response.message
+    assert list(response.state) == [1.0, 2.0] and h.robot.simulator.step_index == 0
+    h.spin_until(lambda: h.poses and h.poses[-1].pose.position.x == 1.0, 'ground truth of step 0')
+    assert h.poses[-1].pose.position.y == 2.0
+
+    # Empty state: a fresh draw; the same seed as at start-up reproduces x_0.
+    response = h.reset([], seed=3)
+    assert response.success and np.allclose(response.state, first)
+    response = h.reset([], seed=-1)
+    assert response.success and not np.allclose(response.state, first)
+
+    for state, seed, word in (([1.0], 0, 'state'), ([float('nan'), 0.0], 0, 'state'),
+                              ([], -5, 'seed')):
+        before = h.robot.simulator.state
+        response = h.reset(state, seed)
+        assert not response.success and word in response.message, response.message
+        np.testing.assert_array_equal(h.robot.simulator.state, before)
+    assert h.robot.counters['resets'] == 3
+
+
+def test_parameters_refused_with_a_reason_and_applied(harness_factory):
+    h = harness_factory(simulate_noise=False)
+    for name, value in (('rate_hz', -1.0), ('mode', 'fast'), ('process_noise', [1.0, 2.0]),
+                        ('landmark_positions', [0.0, 0.0, 1.0]), ('seed', -3)):
+        [result] = h.robot.set_parameters([Parameter(name, value=value)])
+        assert not result.successful and name in result.reason, (name, result.reason)
+        assert h.robot.get_parameter(name).value != value
+    [result] = h.robot.set_parameters([Parameter('rate_hz', Parameter.Type.STRING, 'x')])
+    assert not result.successful  # rclpy's own type check (the reason names the types)
+    [result] = h.robot.set_parameters([Parameter('scenario', value='paper_range')])
+    assert not result.successful  # read-only: chosen at start-up
+    # An integer for a double is converted; [] means the scenario's value.
+    [result] = h.robot.set_parameters([Parameter('rate_hz', value=20)])
+    assert result.successful and h.robot.get_parameter('rate_hz').value == 20.0
+    [result] = h.robot.set_parameters([Parameter('process_noise', value=[1, 0, 0, 1])])
+    assert result.successful and list(h.robot.get_parameter('process_noise').value) == [
+        1.0, 0.0, 0.0, 1.0]
+    np.testing.assert_array_equal(h.robot.settings.problem.process_noise, np.eye(2))
+    [result] = h.robot.set_parameters([Parameter('process_noise', value=[])])
+    assert result.successful
+    np.testing.assert_array_equal(h.robot.settings.problem.process_noise,
+                                  load_scenario('paper_range_squared').process_noise)
+    # A valid problem change rebuilds the true system and resets it.
+    [result] = h.robot.set_parameters(
+        [Parameter('start_mean', Parameter.Type.DOUBLE_ARRAY, [0.5, 0.5])])
+    assert result.successful, result.reason
+    np.testing.assert_array_equal(h.robot.simulator.state, [0.5, 0.5])
+
+
+def test_bad_startup_parameter_is_a_clear_error(ros_context):
+    with pytest.raises(SimRobotConfigError, match='measurement_noise'):
+        SimRobotNode(context=ros_context,
+                     parameter_overrides=[Parameter('measurement_noise', value=-2.0)])
+
+
+def test_timed_mode_and_singular_steps(harness_factory):
+    # Noise off, range model, robot 0.1 m left of landmark 0 at (0.2, 0): holding the command
+    # (0.1, 0) it lands on the landmark in exactly one step, whatever the timer phase.
+    h = harness_factory(mode='timed', rate_hz=40.0, simulate_noise=False,
+                        observation_model='range')
+    h.send(7, [0.1, 0.0])  # any step number is accepted in timed mode
+    h.spin_until(lambda: h.robot.counters['commands_applied'] == 1, 'the held command')
+    assert h.reset([0.1, 0.0], seed=0).success  # back to step 0, the held command cleared
+    h.spin_for(0.15)
+    assert h.robot.simulator.step_index >= 2, 'the timer does not step'
+    np.testing.assert_array_equal(h.robot.simulator.state, [0.1, 0.0])  # zero command
+    h.ranges.clear()
+    h.spin_until(lambda: h.ranges, 'a timed measurement before the landmark')
+    h.send(0, [0.1, 0.0])
+    c = h.robot.counters
+    h.spin_until(lambda: c['singular_steps'] == 1 and h.ranges and h.ranges[-1].values[0] > 0.15,
+                 'a step onto the landmark and one beyond')
+    steps = [m.step for m in h.ranges]
+    missing = set(range(min(steps), max(steps) + 1)) - set(steps)
+    assert steps == sorted(steps) and len(missing) == 1, steps
+    assert h.robot.diagnostic_status().level == DiagnosticStatus.WARN
+    # Back to lockstep: no more steps without commands.
+    [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
+    assert result.successful
+    step = h.robot.simulator.step_index
+    h.spin_for(0.15)
+    assert h.robot.simulator.step_index == step
