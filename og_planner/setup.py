@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'og-plan = og_planner.core.cli:main',
+            'og-demo = og_planner.demo:main',
             'recorder_node = og_planner.recorder_node:main',
             'planner_node = og_planner.planner_node:main',
             'tracker_node = og_planner.tracker_node:main',

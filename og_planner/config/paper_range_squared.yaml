@@ -43,3 +43,18 @@ planner:
     max_iterations: 200
     time_limit: 0.0                     # [s], 0 = no limit
     frame_id: map
+
+# The experiment's settings of the other two nodes (their full parameter lists and
+# defaults: og_planner/config/tracker.yaml and sim_robot/config/sim_robot.yaml).
+tracker:
+  ros__parameters:
+    lqr_state_weight: [1.0]             # W_x = I
+    lqr_control_weight: [0.1]           # W_u = 0.1 I
+    measurement_timeout: 2.0            # [s]
+    reset_robot_on_execute: true        # og-demo turns this off and resets with seeds itself
+
+sim_robot:
+  ros__parameters:
+    seed: 0
+    mode: lockstep                      # one step per command: deterministic
+    simulate_noise: true

@@ -110,7 +110,10 @@ class DemoClient:
 
         self._rclpy = rclpy
         self.timeout = timeout
+        from rclpy.executors import SingleThreadedExecutor
         self.node = rclpy.create_node('og_demo', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
         self.plan_client = self.node.create_client(Plan, 'plan')
         self.reset_client = self.node.create_client(ResetRobot, 'reset_robot')
         self.execute_client = ActionClient(self.node, Execute, 'execute')
@@ -126,8 +129,7 @@ class DemoClient:
                 raise TimeoutError(f'{name} not available after {self.timeout:.0f} s')
 
     def _wait(self, future, what: str, timeout: Optional[float] = None):
-        self._rclpy.spin_until_future_complete(self.node, future,
-                                               timeout_sec=timeout or self.timeout)
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout or self.timeout)
         if not future.done():
             raise TimeoutError(f'no answer to {what} within {timeout or self.timeout:.0f} s')
         return future.result()
@@ -157,6 +159,7 @@ class DemoClient:
 
     def destroy(self) -> None:
         self.execute_client.destroy()
+        self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
 
 
@@ -230,7 +233,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         procs.append(start_node('sim_robot', 'sim_robot_node', domain, ros_args,
                                 log_dir / 'sim_robot_node.log'))
         procs.append(start_node('og_planner', 'tracker_node', domain,
-                                ros_args + ['-p', 'reset_robot_on_execute:=false'],
+                                ros_args + ['-p', 'tracker:reset_robot_on_execute:=false'],
                                 log_dir / 'tracker_node.log'))
         os.environ['ROS_DOMAIN_ID'] = str(domain)
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -152,7 +152,7 @@ class Recorder(Node):
         self.received = 0
         self._wanted = topics
         self._pending = list(topics)
-        self._subscriptions: Dict[str, Any] = {}
+        self._recording: Dict[str, Any] = {}
         self._warned: set = set()
         self._closed_counts: Optional[Dict[str, int]] = None
         self._writer = BagWriter(output, storage)
@@ -222,43 +222,50 @@ class Recorder(Node):
         if not self._pending or not self._writer.is_open:
             return
         graph = dict(self.get_topic_names_and_types())
-        for topic in list(self._pending):
-            if topic not in graph:
-                continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
-                continue  # subscribers only: the QoS to match is not known yet
-            types = sorted({i.topic_type for i in infos})
-            msgtype = infos[0].topic_type
-            if len(types) > 1:
-                self._warn_once(f'types:{topic}', f'{topic} has publishers of several types '
-                                f'{types}; recording {msgtype} only')
-            infos = [i for i in infos if i.topic_type == msgtype]
+        for topic in [t for t in self._pending if t in graph]:
             try:
-                cls = message_class(msgtype)
-                self._writer.add_topic(topic, msgtype, [offered_qos(i.qos_profile)
-                                                        for i in infos])
-            except (BagError, ImportError, AttributeError, ValueError) as err:
-                self._pending.remove(topic)
-                self.get_logger().error(f'not recording {topic} [{msgtype}]: {err}')
-                continue
-            expected = self._writer.typestore.hash_rihs01(msgtype)
-            offered_hashes = {str(i.topic_type_hash) for i in infos} - {expected}
-            if any(h.startswith('RIHS01_') for h in offered_hashes):
-                self._warn_once(f'hash:{topic}', (
-                    f'{topic}: publisher type hash {sorted(offered_hashes)} differs from the '
-                    f'recorder\'s definition of {msgtype} ({expected}); the bag embeds the '
-                    'recorder\'s definition'))
-            qos = subscription_qos([i.qos_profile for i in infos])
-            events = SubscriptionEventCallbacks(
-                incompatible_qos=partial(self._on_incompatible, topic))
-            self._subscriptions[topic] = self.create_subscription(
-                cls, topic, partial(self._on_message, topic), qos, raw=True,
-                event_callbacks=events)
+                self._subscribe(topic)
+            except Exception as err:  # never let one topic stop the recording of the others
+                if topic in self._pending:
+                    self._pending.remove(topic)
+                self.get_logger().error(f'not recording {topic}: {type(err).__name__}: {err}')
+
+    def _subscribe(self, topic: str) -> None:
+        """Add ``topic`` to the bag and subscribe to it, if it has a publisher."""
+        infos = self.get_publishers_info_by_topic(topic)
+        if not infos:
+            return  # subscribers only: the QoS to match is not known yet
+        types = sorted({i.topic_type for i in infos})
+        msgtype = infos[0].topic_type
+        if len(types) > 1:
+            self._warn_once(f'types:{topic}', f'{topic} has publishers of several types '
+                            f'{types}; recording {msgtype} only')
+        infos = [i for i in infos if i.topic_type == msgtype]
+        try:
+            cls = message_class(msgtype)
+            self._writer.add_topic(topic, msgtype, [offered_qos(i.qos_profile)
+                                                    for i in infos])
+        except (BagError, ImportError, AttributeError, ValueError) as err:
             self._pending.remove(topic)
-            self.get_logger().info(
-                f'recording {topic} [{msgtype}] ({_describe(qos)}; {len(infos)} publisher'
-                f'{"s" if len(infos) != 1 else ""})')
+            self.get_logger().error(f'not recording {topic} [{msgtype}]: {err}')
+            return
+        expected = self._writer.typestore.hash_rihs01(msgtype)
+        offered_hashes = {str(i.topic_type_hash) for i in infos} - {expected}
+        if any(h.startswith('RIHS01_') for h in offered_hashes):
+            self._warn_once(f'hash:{topic}', (
+                f'{topic}: publisher type hash {sorted(offered_hashes)} differs from the '
+                f'recorder\'s definition of {msgtype} ({expected}); the bag embeds the '
+                'recorder\'s definition'))
+        qos = subscription_qos([i.qos_profile for i in infos])
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=partial(self._on_incompatible, topic))
+        self._recording[topic] = self.create_subscription(
+            cls, topic, partial(self._on_message, topic), qos, raw=True,
+            event_callbacks=events)
+        self._pending.remove(topic)
+        self.get_logger().info(
+            f'recording {topic} [{msgtype}] ({_describe(qos)}; {len(infos)} publisher'
+            f'{"s" if len(infos) != 1 else ""})')
 
     def _on_incompatible(self, topic: str, event: QoSRequestedIncompatibleQoSInfo) -> None:
         self.get_logger().warning(

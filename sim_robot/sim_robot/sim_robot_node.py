@@ -53,7 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
+from og_interfaces_msgs.msg import BeliefState, ControlCommand, RangeMeasurement
 from og_interfaces_msgs.srv import ResetRobot
 from og_planner import conversions
 from og_planner.core.errors import ProblemError
@@ -140,6 +140,9 @@ class SimRobotNode(Node):
 
         self._range_pub = self.create_publisher(RangeMeasurement, 'range', qos_profile_sensor_data)
         self._pose_pub = self.create_publisher(PoseStamped, 'ground_truth', GROUND_TRUTH_QOS)
+        # The full true state with its step (evaluation only: NEES, bags); zero covariance.
+        self._state_pub = self.create_publisher(BeliefState, 'ground_truth_state',
+                                                GROUND_TRUTH_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._cmd_sub = self.create_subscription(ControlCommand, 'cmd', self._on_command, CMD_QOS)
         self._reset_srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
@@ -320,6 +323,7 @@ class SimRobotNode(Node):
         stamp = self.get_clock().now().to_msg()
         self._last_pose = self._pose_msg(result.state, stamp)
         self._pose_pub.publish(self._last_pose)
+        self._publish_true_state(result.state, result.step, stamp)
         if result.measurement is None:
             self.counters['singular_steps'] += 1
             self._last_range = None
@@ -370,9 +374,17 @@ class SimRobotNode(Node):
         """Step 0: forget the last outputs, publish the ground truth of x_0."""
         self._last_range = None
         self._last_singular = ''
-        self._last_pose = self._pose_msg(state, self.get_clock().now().to_msg())
+        stamp = self.get_clock().now().to_msg()
+        self._last_pose = self._pose_msg(state, stamp)
         self._pose_pub.publish(self._last_pose)
+        self._publish_true_state(state, 0, stamp)
         self.publish_diagnostics()
+
+    def _publish_true_state(self, state: np.ndarray, step: int, stamp: Time) -> None:
+        n = len(state)
+        self._state_pub.publish(conversions.belief_to_msg(
+            np.asarray(state, dtype=float), np.zeros((n, n)), step, stamp=stamp,
+            frame_id=self.settings.frame_id))
 
     # -- messages ------------------------------------------------------------------------
     def _pose_msg(self, state: np.ndarray, stamp: Time) -> PoseStamped:

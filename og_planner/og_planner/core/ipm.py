@@ -1,0 +1,208 @@
+"""Primal-dual interior-point Newton method with exact Hessians (feasible iterates).
+
+Used by :mod:`og_planner.core.optimizer` for Problem 3 (T-LQG) when the
+exact Hessian is available (2-D single integrator, the paper's setting).
+It solves::
+
+    min f(z)   s.t.  c_i(z) >= 0   (i = 1..m)
+
+for constraints that are quadratic along any line (``c_i(z + a d)`` is a
+quadratic in ``a`` with known curvature), which holds for the control
+balls ``1 - ||u_t||^2 / r_u^2`` and the goal ball
+``1 - ||x_K - x_g||^2 / r_g^2`` of the single integrator.
+
+Each iteration solves the primal-dual Newton system of the barrier problem
+``min f - mu sum log c_i`` (IPOPT's formulation without slacks, see
+Waechter & Biegler 2006)::
+
+    (H_f - sum_i lam_i H_{c_i} + A^T diag(lam / c) A) dz = -(grad f - A^T mu / c)
+    dlam = mu / c - lam - diag(lam / c) A dz
+
+with inertia correction (``+ delta I`` until the Cholesky factorization
+succeeds), the exact fraction-to-the-boundary rule on ``c`` (roots of the
+quadratics) and on ``lam``, an Armijo backtracking line search on the barrier
+function, and the superlinear barrier update
+``mu <- max(mu_min, min(kappa_mu mu, mu^theta))`` once the barrier
+problem is solved to ``kappa_eps mu``.  The dense Newton system costs
+O(N^3) with ``N = K n_u`` (N = 320 for K = 160: about a millisecond).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["IPMResult", "ipm_solve"]
+_DEBUG = False
+
+
+@dataclass
+class IPMResult:
+    """Outcome of :func:`ipm_solve`.
+
+    Attributes
+    ----------
+    z : ndarray
+        Final iterate (strictly feasible).
+    lam : ndarray
+        Final multipliers.
+    status : str
+        ``"converged"``, ``"iteration_limit"``, ``"time_limit"`` or ``"failed"``.
+    message : str
+    iterations : int
+    kkt_error : float
+        Scaled first-order error ``E_0`` at ``z``.
+    """
+
+    z: np.ndarray
+    lam: np.ndarray
+    status: str
+    message: str
+    iterations: int
+    kkt_error: float
+
+
+def _boundary_step(c: np.ndarray, b: np.ndarray, d: np.ndarray, tau: float) -> float:
+    """Largest ``a in (0, 1]`` with ``c + a b + a^2 d >= (1 - tau) c`` for all entries."""
+    # need d a^2 + b a + tau c >= 0 on [0, a]; the quadratic is positive at 0
+    alpha = 1.0
+    tc = tau * c
+    for di, bi, ci in zip(d.tolist(), b.tolist(), tc.tolist()):
+        if di == 0.0:
+            if bi < 0.0:
+                alpha = min(alpha, -ci / bi)
+            continue
+        disc = bi * bi - 4.0 * di * ci
+        if di < 0.0:  # concave: one positive root
+            root = (-bi - np.sqrt(disc)) / (2.0 * di)
+            alpha = min(alpha, root)
+        elif disc > 0.0 and bi < 0.0:  # convex with two positive roots
+            q = -0.5 * (bi - np.sqrt(disc))
+            alpha = min(alpha, ci / q)
+    return max(alpha, 0.0)
+
+
+def ipm_solve(
+    fun: Callable[[np.ndarray], float],
+    grad: Callable[[np.ndarray], np.ndarray],
+    hess: Callable[[np.ndarray], np.ndarray],
+    cons: Callable[[np.ndarray], np.ndarray],
+    cons_jac: Callable[[np.ndarray], np.ndarray],
+    cons_hess: Callable[[np.ndarray], np.ndarray],
+    cons_curv: Callable[[np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 200,
+    deadline: Optional[float] = None,
+    mu0: float = 0.1,
+) -> IPMResult:
+    """Solve ``min f(z) s.t. c(z) >= 0`` from a strictly feasible ``z0``.
+
+    Parameters
+    ----------
+    fun, grad, hess : callables
+        Objective, its gradient and exact Hessian.
+    cons, cons_jac : callables
+        ``c(z)`` (m,) and its Jacobian (m, N).
+    cons_hess : callable
+        ``lam -> sum_i lam_i Hess c_i`` (N, N) (constant Hessians).
+    cons_curv : callable
+        ``d -> (1/2) d^T Hess c_i d`` for each ``i`` (m,).
+    z0 : ndarray
+        Strictly feasible start (``c(z0) > 0``).
+    tol : float
+        Tolerance on the scaled KKT error.
+    max_iter : int
+    deadline : float, optional
+        ``time.perf_counter()`` value after which to stop.
+    mu0 : float
+        Initial barrier parameter.
+
+    Returns
+    -------
+    IPMResult
+    """
+    kappa_eps, kappa_mu, theta_mu, kappa_sigma = 10.0, 0.2, 1.5, 1e10
+    mu_min = tol / 10.0
+    z = np.array(z0, dtype=float)
+    c = cons(z)
+    if np.any(c <= 0.0):
+        return IPMResult(z, np.zeros_like(c), "failed", "start is not strictly feasible", 0, np.inf)
+    m = c.size
+    mu = mu0
+    lam = mu / c
+    f = fun(z)
+    delta_last = 0.0
+    err0 = np.inf
+    for it in range(max_iter + 1):
+        if deadline is not None and time.perf_counter() > deadline:
+            return IPMResult(z, lam, "time_limit", "time limit reached", it, err0)
+        g = grad(z)
+        A = cons_jac(z)
+        rd = g - A.T @ lam
+        s_d = max(100.0, float(np.abs(lam).sum()) / m) / 100.0
+        comp = lam * c
+        err_d = float(np.abs(rd).max()) / s_d
+        err0 = max(err_d, float(np.abs(comp).max()) / s_d)
+        if err0 <= tol:
+            return IPMResult(z, lam, "converged", f"KKT error {err0:.2g} <= {tol:g}", it, err0)
+        if it == max_iter:
+            break
+        while mu > mu_min and max(err_d, float(np.abs(comp - mu).max()) / s_d) <= kappa_eps * mu:
+            mu = max(mu_min, min(kappa_mu * mu, mu**theta_mu))
+        Hf = hess(z)
+        sig = lam / c
+        Wm = Hf - cons_hess(lam) + A.T @ (sig[:, None] * A)
+        rhs = -(g - A.T @ (mu / c))
+        # inertia correction: make the reduced matrix positive definite
+        delta = 0.0
+        N = z.size
+        eye = np.eye(N)
+        while True:
+            try:
+                cf = scipy.linalg.cho_factor(Wm + delta * eye if delta else Wm, check_finite=False)
+                break
+            except np.linalg.LinAlgError:
+                delta = max(1e-8, delta_last / 3.0) if delta == 0.0 else 8.0 * delta
+                if delta > 1e40:
+                    return IPMResult(z, lam, "failed", "inertia correction failed", it, err0)
+        if delta:
+            delta_last = delta
+        dz = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+        Adz = A @ dz
+        dlam = mu / c - lam - sig * Adz
+        tau = max(0.99, 1.0 - mu)
+        a_max = _boundary_step(c, Adz, cons_curv(dz), tau)
+        neg = dlam < 0
+        a_lam = min(1.0, float(np.min(-tau * lam[neg] / dlam[neg]))) if np.any(neg) else 1.0
+        phi0 = f - mu * float(np.log(c).sum())
+        dphi = float(-rhs @ dz)
+        a = a_max
+        accepted = False
+        while a > 1e-14:
+            zt = z + a * dz
+            ct = cons(zt)
+            if np.all(ct > 0.0):
+                ft = fun(zt)
+                phit = ft - mu * float(np.log(ct).sum())
+                if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:
+                    accepted = True
+                    break
+                if dphi >= 0 and abs(phit - phi0) <= 1e-15 * max(1.0, abs(phi0)):
+                    accepted = True  # stationary to round-off
+                    break
+            a *= 0.5
+        if not accepted:
+            return IPMResult(z, lam, "failed", "line search failed", it, err0)
+        z, c, f = zt, ct, ft
+        if _DEBUG:
+            print(f"it {it:3d} f {f:.10f} mu {mu:.1e} err {err0:.1e} delta {delta:.1e} amax {a_max:.3f} a {a:.3g} alam {a_lam:.3f}")
+        lam = lam + a_lam * dlam
+        # keep the primal-dual Hessian close to the primal one (IPOPT eq. 16)
+        lam = np.clip(lam, mu / (kappa_sigma * c), kappa_sigma * mu / c)
+    return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter, err0)
