@@ -24,6 +24,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E4
 from og_interfaces_msgs.action import Execute  # noqa: E402
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,  # noqa: E402
                                     RangeMeasurement)
+import rclpy.executors  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data  # noqa: E402
 
@@ -189,6 +190,41 @@ def test_sigterm_mid_stream_leaves_a_readable_bag(ros_context, ros_domain_id, no
     assert steps, recorder.output()
     assert steps == list(range(steps[0], steps[0] + len(steps)))  # in order, no gap
     assert steps[0] == 0 and len(steps) <= step
+
+
+def test_namespace_sqlite3_and_stop_service(ros_context, ros_domain_id, node_processes,
+                                            tmp_path):
+    """Relative topics follow the namespace; ``~/stop`` closes the bag like a signal."""
+    trigger = pytest.importorskip('std_srvs.srv').Trigger
+    node = rclpy.create_node('recorder_test_ns', namespace='/robot1', context=ros_context)
+    try:
+        pub = node.create_publisher(ControlCommand, 'cmd', 10)  # /robot1/cmd
+        other = node.create_publisher(ControlCommand, '/cmd', 10)  # not ours
+        output = tmp_path / 'ns_bag'
+        recorder = _start_recorder(ros_domain_id, tmp_path, output, '-p', 'storage:=sqlite3',
+                                   '-r', '__ns:=/robot1')
+        node_processes.append(recorder)
+        _wait_matched([pub], recorder)
+        for step in range(5):
+            pub.publish(ControlCommand(step=step))
+            other.publish(ControlCommand(step=100 + step))
+        assert pub.wait_for_all_acked(Duration(seconds=5))
+        client = node.create_client(trigger, '/robot1/recorder/stop')
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(trigger.Request())
+        executor = rclpy.executors.SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=10)
+        assert future.done() and future.result().success
+        code = recorder.popen.wait(timeout=10)
+        recorder.stop()
+    finally:
+        node.destroy_node()
+    assert code == 0, recorder.output()
+    assert (output / 'ns_bag.db3').is_file()
+    got = messages_by_topic(output)
+    assert {t: [m.message.step for m in v] for t, v in got.items()} == \
+        {'/robot1/cmd': list(range(5))}
 
 
 def test_existing_output_is_refused_and_untouched(ros_domain_id, node_processes, tmp_path):

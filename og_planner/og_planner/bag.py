@@ -1,11 +1,11 @@
 """Recording runs as rosbag2 bags (MCAP storage) and reading them back, without rclpy.
 
-A bag here is exactly what ``ros2 bag record`` writes on Jazzy: a directory with a
+A bag here has the layout ``ros2 bag record`` writes on Jazzy: a directory with a
 ``metadata.yaml`` (rosbag2 format version 9) and one storage file — MCAP by default,
 sqlite3 on request — holding CDR-serialized messages, the offered QoS profiles of each
 topic, the RIHS01 type hash and the full message definition of every type, so that
 ``ros2 bag info`` / ``ros2 bag play`` on a ROS 2 install and third-party readers (rosbags,
-``mcap``) read it without our packages. Writing and reading are delegated to the
+``mcap``) read it without our packages (known differences: see the end of this text). Writing and reading are delegated to the
 maintained ``rosbags`` library (:class:`rosbags.rosbag2.Writer`,
 :class:`rosbags.highlevel.AnyReader`); this module adds what it lacks for this project:
 
@@ -26,6 +26,14 @@ maintained ``rosbags`` library (:class:`rosbags.rosbag2.Writer`,
 
 No rclpy import here; ``og-report`` and the tests use this module directly, the recorder
 node (:mod:`og_planner.recorder_node`) feeds it raw CDR bytes from rclpy subscriptions.
+
+Known differences from a bag of ``ros2 bag record`` (Jazzy): ``ros_distro: rosbags``; the
+storage file is ``<bag>.mcap`` (not ``<bag>_0.mcap``), unsplit, with uncompressed chunks;
+MCAP channels carry ``offered_qos_profiles`` but no ``topic_type_hash`` entry; a message's
+``publish_time`` equals its ``log_time`` (the receive time); ``metadata.yaml`` keys are
+sorted. Action types (``*_FeedbackMessage``) get a full definition that rosbags decodes
+(rosbag2 on Jazzy leaves it empty; ``mcap-ros2-support`` 0.6 cannot parse its
+``pkg/action/Name`` field types).
 """
 from __future__ import annotations
 
@@ -36,7 +44,8 @@ import threading
 from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple
+from typing import (Any, Dict, Iterable, Iterator, List, Mapping, Optional, Sequence, Tuple,
+                    Union)
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -314,7 +323,7 @@ def _resolve(type_name: str, package: str) -> Optional[str]:
         return None
     parts = type_name.split('/')
     if len(parts) == 1:
-        if type_name == 'Header':  # rosidl's one implicit name
+        if type_name == 'Header':  # the ROS 1 style implicit std_msgs/Header
             return 'std_msgs/msg/Header'
         return f'{package}/msg/{type_name}'
     if len(parts) == 2:
@@ -360,25 +369,48 @@ def project_typestore(library: Optional[InterfaceLibrary] = None) -> Typestore:
     return store
 
 
-def qos_profile(reliability: str = 'reliable', durability: str = 'volatile', *,
-                history: str = 'unknown', depth: int = 0,
+Policy = Union[str, int]
+
+
+def qos_profile(reliability: Policy = 'reliable', durability: Policy = 'volatile', *,
+                history: Policy = 'unknown', depth: int = 0,
                 deadline_ns: Optional[int] = None, lifespan_ns: Optional[int] = None,
-                liveliness: str = 'automatic', liveliness_lease_duration_ns: Optional[int] = None,
+                liveliness: Policy = 'automatic',
+                liveliness_lease_duration_ns: Optional[int] = None,
                 avoid_ros_namespace_conventions: bool = False) -> Qos:
     """An offered QoS profile as rosbag2 stores it (``metadata.yaml``, MCAP channel).
 
-    Policies are given by their rmw names, case-insensitive (``'best_effort'``,
-    ``'transient_local'``, ``'keep_last'``, ...) or their rmw integer values. Durations are
-    nanoseconds; ``None`` is infinite. The defaults are what discovery reports for a
-    publisher: history ``unknown``, depth 0 (DDS does not propagate them).
+    Parameters
+    ----------
+    reliability, durability, history, liveliness:
+        Policies by their rmw names, case-insensitive (``'best_effort'``,
+        ``'transient_local'``, ``'keep_last'``, ``'unknown'``, ...) or rmw integer values.
+    depth:
+        History depth.
+    deadline_ns, lifespan_ns, liveliness_lease_duration_ns:
+        Durations [ns]; ``None`` (or rmw's maximum) is infinite.
+    avoid_ros_namespace_conventions:
+        As in rmw.
+
+    Returns
+    -------
+    rosbags.interfaces.Qos
+
+    Raises
+    ------
+    BagError
+        For an unknown policy name or value.
+
+    Notes
+    -----
+    The defaults are what discovery reports for a publisher: history ``unknown`` and
+    depth 0 (DDS does not propagate them), infinite durations, automatic liveliness.
     """
     def enum(cls, value):
-        if isinstance(value, str):
-            try:
-                return cls[value.upper()]
-            except KeyError:
-                raise BagError(f'unknown QoS {cls.__name__} {value!r}') from None
-        return cls(int(value))
+        try:
+            return cls[value.upper()] if isinstance(value, str) else cls(int(value))
+        except (KeyError, ValueError, TypeError):
+            raise BagError(f'unknown QoS {cls.__name__} {value!r}') from None
 
     def duration(ns: Optional[int]) -> QosTime:
         if ns is None or ns >= 9223372036854775807:
@@ -662,13 +694,23 @@ def _check_storage_file(bag: Path, storage: Path) -> None:
                 'killed before closing)', kind='truncated', path=bag)
     elif storage.suffix == '.db3':
         with storage.open('rb') as handle:
-            head = handle.read(len(_SQLITE_MAGIC))
+            head = handle.read(100)  # the SQLite database header
         if size == 0:
             raise BagError(f'truncated bag {bag}: {storage.name} is empty (0 bytes)',
                            kind='truncated', path=bag)
-        if head != _SQLITE_MAGIC:
+        if not head.startswith(_SQLITE_MAGIC):
             raise BagError(f'not a rosbag2 bag: {storage.name} in {bag} is not an SQLite '
                            'database', kind='foreign', path=bag)
+        page_size = int.from_bytes(head[16:18], 'big') if len(head) == 100 else 0
+        page_size = 65536 if page_size == 1 else page_size
+        pages = int.from_bytes(head[28:32], 'big') if len(head) == 100 else 0
+        header_valid = head[24:28] == head[92:96]  # the page count is trustworthy
+        wal = storage.with_name(storage.name + '-wal').exists()
+        if len(head) < 100 or (header_valid and not wal and size < page_size * pages):
+            raise BagError(
+                f'truncated bag {bag}: {storage.name} has {size} bytes, its header announces '
+                f'{page_size * pages} (the file was cut off or copied partially)',
+                kind='truncated', path=bag)
 
 
 def _check_bag(path: Path) -> None:
@@ -755,8 +797,8 @@ class BagReader:
     def open(self) -> 'BagReader':
         """Check and open the bag."""
         _check_bag(self.path)
-        reader = AnyReader([self.path])
         try:
+            reader = AnyReader([self.path])
             reader.open()
         except _READ_ERRORS as err:
             raise _as_bag_error(self.path, err) from None

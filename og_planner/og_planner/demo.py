@@ -67,6 +67,22 @@ def default_params_file() -> Optional[Path]:
     return None
 
 
+def write_params_file(problem, path: Path, node_sections: Optional[dict] = None) -> Path:
+    """Write a ROS parameter YAML for ``problem``: the problem under ``/**`` (every node)
+    and ``node_sections`` (``{node_name: {param: value}}``) — what ``--params-file`` reads.
+    """
+    import yaml
+
+    from og_planner.conversions import problem_to_parameters
+
+    doc = {'/**': {'ros__parameters': problem_to_parameters(problem)}}
+    for node, values in (node_sections or {}).items():
+        doc[node] = {'ros__parameters': dict(values)}
+    path = Path(path)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
 def format_table(results: Sequence[ExecutedPlan]) -> str:
     """Per-step planned vs executed traces of every plan, then the sums."""
     lines = []

@@ -285,6 +285,11 @@ def test_sqlite3_round_trip(tmp_path):
     assert {t: len(v) for t, v in received.items()} == {t: 2 for t in TYPES}
     assert to_builtin(received['/planned_trajectory'][1].message) == \
         to_builtin(sent['/planned_trajectory'][1][1])
+    database = path / 'run_sqlite.db3'
+    data = database.read_bytes()
+    database.write_bytes(data[:len(data) // 2])
+    err = _error(path)
+    assert err.kind == 'truncated' and 'run_sqlite.db3' in str(err)
 
 
 # -- bad input ---------------------------------------------------------------------------

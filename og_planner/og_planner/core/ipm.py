@@ -37,7 +37,6 @@ import numpy as np
 import scipy.linalg
 
 __all__ = ["IPMResult", "ipm_solve"]
-_DEBUG = False
 
 
 @dataclass
@@ -188,7 +187,12 @@ def ipm_solve(
             zt = z + a * dz
             ct = cons(zt)
             if np.all(ct > 0.0):
-                ft = fun(zt)
+                try:
+                    ft = fun(zt)
+                except ArithmeticError:
+                    ft = np.inf
+                except ValueError:  # e.g. ObservationSingularityError: a path through a landmark
+                    ft = np.inf
                 phit = ft - mu * float(np.log(ct).sum())
                 if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:
                     accepted = True
@@ -200,8 +204,6 @@ def ipm_solve(
         if not accepted:
             return IPMResult(z, lam, "failed", "line search failed", it, err0)
         z, c, f = zt, ct, ft
-        if _DEBUG:
-            print(f"it {it:3d} f {f:.10f} mu {mu:.1e} err {err0:.1e} delta {delta:.1e} amax {a_max:.3f} a {a:.3g} alam {a_lam:.3f}")
         lam = lam + a_lam * dlam
         # keep the primal-dual Hessian close to the primal one (IPOPT eq. 16)
         lam = np.clip(lam, mu / (kappa_sigma * c), kappa_sigma * mu / c)

@@ -45,11 +45,12 @@ import scipy.optimize
 
 from .errors import ObservationSingularityError, ProblemError
 from .gramian import MEASURES, all_measures, observability_gramian
+from .ipm import ipm_solve
 from .objectives import OBJECTIVES, PlanFunctions
 from .problem import PlanningProblem
 from .riccati import CovarianceEvolution, covariance_evolution, rollout, tlqg_cost
 
-__all__ = ["OBJECTIVES", "STATUSES", "PlanResult", "Evaluation", "plan", "evaluate"]
+__all__ = ["OBJECTIVES", "STATUSES", "METHODS", "PlanResult", "Evaluation", "plan", "evaluate"]
 
 STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "failed")
 
@@ -242,6 +243,74 @@ def evaluate(problem: PlanningProblem, controls: Any) -> Evaluation:
     )
 
 
+class _BallConstraints:
+    """Scaled single-integrator constraints for the interior-point method.
+
+    ``c_t = 1 - ||u_t||^2 / r_u^2`` and ``c_goal = 1 - ||x_K - x_g||^2 / r_g^2``
+    (the squared forms of :class:`PlanFunctions` divided by ``r^2``); both are
+    quadratic along lines, as :func:`ipm_solve` requires.
+    """
+
+    def __init__(self, funcs: PlanFunctions):
+        self.f = funcs
+        K, n_u = funcs.K, funcs.n_u
+        self.K, self.n_u = K, n_u
+        self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
+        ones = np.zeros((n_u, n_u))
+        ones[:2, :2] = np.eye(2)
+        self._goal_h = np.kron(np.ones((K, K)), ones)
+
+    def cons(self, z: np.ndarray) -> np.ndarray:
+        return self.f.constraints(z) * self.scale
+
+    def jac(self, z: np.ndarray) -> np.ndarray:
+        return self.f.constraints_jac(z) * self.scale[:, None]
+
+    def hess(self, lam: np.ndarray) -> np.ndarray:
+        ls = lam * self.scale
+        H = -2.0 * ls[-1] * self._goal_h
+        idx = np.arange(self.K * self.n_u)
+        H[idx, idx] -= 2.0 * np.repeat(ls[:-1], self.n_u)
+        return H
+
+    def curv(self, d: np.ndarray) -> np.ndarray:
+        D = d.reshape(self.K, self.n_u)
+        out = np.empty(self.K + 1)
+        out[:-1] = -np.einsum("ti,ti->t", D, D)
+        s = D[:, :2].sum(axis=0)
+        out[-1] = -float(s @ s)
+        return out * self.scale
+
+    def interior_start(self, problem: PlanningProblem, z0: np.ndarray, margin: float = 1e-6) -> Optional[np.ndarray]:
+        """``z0`` if strictly feasible, else a blend with a strictly feasible straight line.
+
+        The feasible set is convex for the single integrator, so
+        ``(1 - s) z0 + s z_line`` is strictly feasible for ``s in (0, 1]``
+        when ``z0`` is feasible; an infeasible ``z0`` needs a larger ``s``.
+        Returns None when the constraint set has no interior.
+        """
+        if self.cons(z0).min() > margin:
+            return z0
+        K, ru, rg = self.K, float(np.sqrt(self.f.ru2)), float(np.sqrt(self.f.rg2))
+        delta = np.asarray(problem.goal, dtype=float) - problem.start_mean[:2]
+        d = float(np.hypot(*delta))
+        lo = max(0.0, d - K * ru)
+        if lo >= rg:
+            return None
+        rho = 0.5 * (lo + rg) if lo > 0 else 0.0  # stop rho short of the goal
+        U = np.zeros((K, self.n_u))
+        if d > 0:
+            U[:, :2] = delta * ((d - rho) / d) / K
+        z_line = U.reshape(-1)
+        if self.cons(z_line).min() <= margin:
+            return None
+        for s in (0.01, 0.03, 0.1, 0.3, 0.6, 1.0):
+            z = (1.0 - s) * z0 + s * z_line
+            if self.cons(z).min() > margin:
+                return z
+        return None  # pragma: no cover - s = 1 is z_line
+
+
 class _TimeLimit(Exception):
     pass
 
@@ -262,6 +331,108 @@ def _kkt_residual(funcs: PlanFunctions, z: np.ndarray, mult: np.ndarray, scale: 
     return max(float(np.linalg.norm(r)) / denom, comp)
 
 
+def _solve_slsqp(
+    funcs: PlanFunctions,
+    z0: np.ndarray,
+    scale: float,
+    max_iterations: int,
+    deadline: Optional[float],
+    tol: float,
+    feas_tol: float,
+    kkt_tol: float,
+    time_limit: Optional[float],
+) -> Dict[str, Any]:
+    """SLSQP with exact gradients; returns status, message, iterations, z, kkt."""
+    best: Dict[str, Any] = {"z": None, "f": np.inf}
+
+    def fun(z: np.ndarray) -> float:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _TimeLimit
+        v = funcs.fun(z)
+        if not np.isfinite(v):
+            raise _NonFinite
+        return v / scale
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        return funcs.grad(z) / scale
+
+    def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
+        z = intermediate_result.x
+        if funcs.constraints(z).min() >= -feas_tol and intermediate_result.fun * scale < best["f"]:
+            best["z"], best["f"] = np.array(z), intermediate_result.fun * scale
+        if deadline is not None and time.perf_counter() > deadline:
+            raise StopIteration
+
+    cons = [{"type": "ineq", "fun": funcs.constraints, "jac": funcs.constraints_jac}]
+    res = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            res = scipy.optimize.minimize(
+                fun, z0, jac=jac, method="SLSQP", constraints=cons, callback=callback,
+                options={"maxiter": int(max_iterations), "ftol": tol},
+            )
+            timed_out = deadline is not None and time.perf_counter() > deadline and res.status in (-1, 1)
+        except _TimeLimit:
+            timed_out = True
+    iterations = int(res.nit) if res is not None else max(funcs.n_grads - 1, 0)
+    z = np.asarray(res.x, dtype=float) if res is not None else z0
+    viol = float(max(0.0, -funcs.constraints(z).min()))
+    kkt = None
+    if timed_out:
+        status, message = "time_limit", f"time limit {time_limit:g} s reached"
+        if best["z"] is not None:
+            z = best["z"]
+    elif res.status == 0 and viol <= feas_tol:
+        status, message = "converged", f"SLSQP: {res.message}"
+    elif res.status == 9:
+        status, message = "iteration_limit", f"iteration limit {max_iterations} reached"
+        if viol > feas_tol and best["z"] is not None:
+            z = best["z"]
+    elif viol > feas_tol:
+        status, message = "infeasible", f"SLSQP: {res.message}; constraint violation {viol:.3g}"
+    else:
+        kkt = _kkt_residual(funcs, z, res.multipliers, scale)
+        if res.status == 8 and kkt <= kkt_tol:
+            status, message = "converged", f"SLSQP: {res.message} at a KKT point (residual {kkt:.2g})"
+        else:
+            status, message = "failed", f"SLSQP: {res.message} (KKT residual {kkt:.2g})"
+    if res is not None and kkt is None and status == "converged":
+        kkt = _kkt_residual(funcs, z, res.multipliers, scale)
+    return {"status": status, "message": message, "iterations": iterations, "z": z, "kkt": kkt}
+
+
+def _solve_ipm(
+    funcs: PlanFunctions,
+    problem: PlanningProblem,
+    z0: np.ndarray,
+    scale: float,
+    max_iterations: int,
+    deadline: Optional[float],
+    tol: float,
+) -> Optional[Dict[str, Any]]:
+    """Interior-point Newton with the exact T-LQG Hessian; None if no interior start."""
+    bc = _BallConstraints(funcs)
+    zs = bc.interior_start(problem, z0)
+    if zs is None:
+        return None
+    res = ipm_solve(
+        lambda z: funcs.fun(z) / scale,
+        lambda z: funcs.grad(z) / scale,
+        lambda z: funcs.hess(z) / scale,
+        bc.cons, bc.jac, bc.hess, bc.curv, zs,
+        tol=tol, max_iter=max_iterations, deadline=deadline,
+    )
+    msg = f"interior point: {res.message}"
+    if zs is not z0:
+        msg += " (start moved into the interior)"
+    return {"status": res.status, "message": msg, "iterations": res.iterations, "z": res.z,
+            "kkt": res.kkt_error}
+
+
+METHODS = ("auto", "ipm", "slsqp")
+
+
 def plan(
     problem: PlanningProblem,
     objective: str = "tlqg",
@@ -270,7 +441,8 @@ def plan(
     max_iterations: int = 200,
     time_limit: Optional[float] = None,
     *,
-    tol: float = 1e-10,
+    method: str = "auto",
+    tol: float = 1e-9,
     feas_tol: float = 1e-9,
     kkt_tol: float = 1e-6,
 ) -> PlanResult:
@@ -287,15 +459,20 @@ def plan(
     initial_controls : array_like, shape (K, n_u), optional
         Start; default ``problem.initial_controls`` or the straight line.
     max_iterations : int, optional
-        SLSQP major-iteration limit (default 200).
+        Iteration limit (default 200).
     time_limit : float, optional
-        Wall-clock limit in seconds (checked at every function evaluation).
+        Wall-clock limit in seconds (checked at every iteration/evaluation).
+    method : {"auto", "ipm", "slsqp"}, optional
+        ``auto`` (default): the interior-point Newton method with the exact
+        Hessian (:mod:`og_planner.core.ipm`) for T-LQG on the 2-D single
+        integrator, SLSQP with exact gradients otherwise (and as fallback
+        when the interior-point method fails or no interior start exists).
     tol : float, optional
-        SLSQP accuracy on the scaled objective (``ftol``), default 1e-10.
+        Accuracy on the scaled problem: IPM KKT tolerance / SLSQP ``ftol``.
     feas_tol : float, optional
         Largest constraint violation (squared form) accepted as feasible.
     kkt_tol : float, optional
-        Relative first-order residual accepted after a line-search stop.
+        Relative first-order residual accepted after an SLSQP line-search stop.
 
     Returns
     -------
@@ -305,10 +482,12 @@ def plan(
     ------
     ProblemError
         Only for invalid input (problem fields, names, initial controls,
-        ``max_iterations < 1``, ``time_limit <= 0``).
+        ``max_iterations < 1``, ``time_limit <= 0``, unknown ``method``).
     """
     t_start = time.perf_counter()
     measure = _check_names(objective, measure)
+    if method not in METHODS:
+        raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
     problem.validate()
     if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 1:
         raise ProblemError.for_field("max_iterations", max_iterations, "must be an integer >= 1")
@@ -318,86 +497,41 @@ def plan(
     funcs = PlanFunctions(problem, objective, measure)
     deadline = None if time_limit is None else t_start + float(time_limit)
     z0 = U0.reshape(-1)
-
-    status, message, iterations = "failed", "", 0
-    z_final = z0.copy()
-    best: Dict[str, Any] = {"z": None, "f": np.inf}
-    kkt = None
-    scale = 1.0
+    out: Dict[str, Any] = {"status": "failed", "message": "", "iterations": 0, "z": z0, "kkt": None}
     try:
         f0 = funcs.fun(z0)
         if not np.isfinite(f0):
             raise _NonFinite
         scale = max(abs(f0), 1e-12)
-
-        def fun(z: np.ndarray) -> float:
-            if deadline is not None and time.perf_counter() > deadline:
-                raise _TimeLimit
-            v = funcs.fun(z)
-            if not np.isfinite(v):
-                raise _NonFinite
-            return v / scale
-
-        def jac(z: np.ndarray) -> np.ndarray:
-            return funcs.grad(z) / scale
-
-        def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
-            z = intermediate_result.x
-            if funcs.constraints(z).min() >= -feas_tol and intermediate_result.fun * scale < best["f"]:
-                best["z"], best["f"] = np.array(z), intermediate_result.fun * scale
-            if deadline is not None and time.perf_counter() > deadline:
-                raise StopIteration
-
-        cons = [{"type": "ineq", "fun": funcs.constraints, "jac": funcs.constraints_jac}]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                res = scipy.optimize.minimize(
-                    fun,
-                    z0,
-                    jac=jac,
-                    method="SLSQP",
-                    constraints=cons,
-                    callback=callback,
-                    options={"maxiter": int(max_iterations), "ftol": tol},
-                )
-                timed_out = deadline is not None and time.perf_counter() > deadline and res.status in (-1, 1)
-            except _TimeLimit:
-                res, timed_out = None, True
-        if res is not None:
-            iterations = int(res.nit)
-            z_final = np.asarray(res.x, dtype=float)
-        viol = float(max(0.0, -funcs.constraints(z_final).min()))
-        if timed_out:
-            status, message = "time_limit", f"time limit {time_limit:g} s reached"
-            if best["z"] is not None:
-                z_final = best["z"]
-            iterations = max(iterations, funcs.n_grads - 1)
-        elif res.status == 0 and viol <= feas_tol:
-            status, message = "converged", res.message
-        elif res.status == 9:
-            status, message = "iteration_limit", f"iteration limit {max_iterations} reached"
-            if viol > feas_tol and best["z"] is not None:
-                z_final = best["z"]
-        elif viol > feas_tol:
-            status, message = "infeasible", f"{res.message}; constraint violation {viol:.3g}"
-        else:
-            kkt = _kkt_residual(funcs, z_final, res.multipliers, scale)
-            if res.status == 8 and kkt <= kkt_tol:
-                status, message = "converged", f"{res.message} at a KKT point (residual {kkt:.2g})"
-            else:
-                status, message = "failed", f"{res.message} (KKT residual {kkt:.2g})"
-        if res is not None and kkt is None and status == "converged":
-            kkt = _kkt_residual(funcs, z_final, res.multipliers, scale)
-        if status == "converged" and funcs.singular():
-            status, message = "failed", "Gramian is singular at the solution (inverse-based measure undefined)"
+        if method == "ipm" and not funcs.has_hessian:
+            raise ProblemError.for_field(
+                "method", method, "the interior-point method needs T-LQG on the 2-D single integrator"
+            )
+        res_ipm = None
+        if method == "ipm" or (method == "auto" and funcs.has_hessian):
+            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol)
+            if res_ipm is not None:
+                out = res_ipm
+        if res_ipm is None or (res_ipm["status"] == "failed" and method == "auto"):
+            start = z0 if res_ipm is None else res_ipm["z"]
+            out = _solve_slsqp(funcs, start, scale, int(max_iterations), deadline, tol * 0.1,
+                               feas_tol, kkt_tol, time_limit)
+            if res_ipm is not None:
+                out["message"] = f"{res_ipm['message']}; then {out['message']}"
+                out["iterations"] += res_ipm["iterations"]
+        if out["status"] == "converged" and funcs.fun(out["z"]) is not None and funcs.singular():
+            out["status"] = "failed"
+            out["message"] = "Gramian is singular at the solution (inverse-based measure undefined)"
     except ObservationSingularityError as exc:
-        status, message = "failed", f"path reached a landmark: {exc}"
+        out.update(status="failed", message=f"path reached a landmark: {exc}")
     except _NonFinite:
-        status, message = "failed", "objective is not finite"
+        out.update(status="failed", message="objective is not finite")
+    except ProblemError:
+        raise
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, ArithmeticError) as exc:
-        status, message = "failed", f"numerical failure: {type(exc).__name__}: {exc}"
+        out.update(status="failed", message=f"numerical failure: {type(exc).__name__}: {exc}")
 
+    status, message, z_final = out["status"], str(out["message"]), np.asarray(out["z"], dtype=float)
     U = z_final.reshape(int(problem.horizon), funcs.n_u)
     try:
         obj_val = float(funcs.fun(z_final))
@@ -410,10 +544,12 @@ def plan(
         obj_val, viol = float("nan"), float("nan")
         status = "failed"
         message = message or f"cannot evaluate the final controls: {exc}"
+    if status == "converged" and viol > feas_tol:
+        status, message = "infeasible", f"{message}; constraint violation {viol:.3g}"
     return PlanResult(
         status=status,
         success=status == "converged",
-        message=str(message),
+        message=message,
         objective=objective,
         measure=measure,
         controls=U,
@@ -421,13 +557,13 @@ def plan(
         evolution=q["evolution"],
         objective_value=obj_val,
         sum_trace=q["sum_trace"],
-        iterations=iterations,
+        iterations=int(out["iterations"]),
         solve_time=time.perf_counter() - t_start,
         trace_per_step=q["trace_per_step"],
         measures=q["measures"],
         tlqg_cost=q["tlqg_cost"],
         constraint_violation=viol,
-        kkt_residual=kkt,
+        kkt_residual=None if out["kkt"] is None else float(out["kkt"]),
         n_evals=funcs.n_evals,
         n_grads=funcs.n_grads,
     )

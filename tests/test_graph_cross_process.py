@@ -1,0 +1,134 @@
+"""The real graph across processes: planner_node, sim_robot_node, tracker_node.
+
+Checks (issue 4): the plan service's covariances equal the core library's; with the
+simulation's noises off the executed EKF covariance equals the planned P⁺ (one shared
+linearization); with noise, over 50 seeded runs, the mean NEES per step lies inside the
+99 % chi-square band; a bad request gets success=false naming the field, and the node
+then serves a good request.
+"""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip('og_interfaces_msgs.srv')
+
+from og_planner.core.ekf import mean_nees_band, nees  # noqa: E402
+from og_planner.core.optimizer import plan  # noqa: E402
+from og_planner.core.scenarios import load_scenario  # noqa: E402
+
+from graph import Graph  # noqa: E402
+
+SCENARIO = 'paper_range_squared'
+
+
+def _cov(belief):
+    n = len(belief.mean)
+    return np.reshape(belief.covariance, (n, n))
+
+
+@pytest.fixture(scope='module')
+def quiet_graph(tmp_path_factory):
+    """The paper's first scenario with the simulation's noises off."""
+    g = Graph(load_scenario(SCENARIO), tmp_path_factory.mktemp('quiet'),
+              sim={'simulate_noise': False})
+    yield g
+    g.close()
+
+
+def test_planned_covariances_equal_core(quiet_graph):
+    problem = load_scenario(SCENARIO)
+    for objective, measure in (('tlqg', ''), ('og', 'condition_number')):
+        response = quiet_graph.client.plan(objective, measure)
+        assert response.success, response.message
+        expected = plan(problem, objective=objective, measure=measure or None)
+        got = np.array([_cov(b) for b in response.trajectory.beliefs])
+        assert got.shape == expected.evolution.P_post.shape
+        assert np.max(np.abs(got - expected.evolution.P_post)) <= 1e-9
+        assert abs(response.sum_trace_covariance - expected.sum_trace) <= 1e-9
+
+
+def test_zero_noise_execution_equals_plan(quiet_graph):
+    for objective, measure in (('initial', ''), ('tlqg', ''), ('og', 'condition_number')):
+        response = quiet_graph.client.plan(objective, measure)
+        assert response.success, response.message
+        quiet_graph.client.reset(seed=0)
+        result = quiet_graph.client.execute(response.trajectory)
+        assert result.success, result.message
+        planned = np.array([_cov(b) for b in response.trajectory.beliefs])
+        executed = np.array([_cov(b) for b in result.executed_beliefs])
+        assert executed.shape == planned.shape
+        assert np.max(np.abs(executed - planned)) <= 1e-9, objective
+        means_planned = np.array([b.mean for b in response.trajectory.beliefs])
+        means_exec = np.array([b.mean for b in result.executed_beliefs])
+        assert np.max(np.abs(means_exec - means_planned)) <= 1e-9
+        assert np.allclose(result.planned_traces, np.trace(planned, axis1=1, axis2=2), atol=1e-12)
+
+
+def test_bad_request_then_good(quiet_graph):
+    from og_interfaces_msgs.srv import Plan
+
+    client = quiet_graph.client
+    bad = Plan.Request(objective='tlqg')
+    bad.problem.initial_covariance = [0.1, 0.0, 0.1]
+    response = client._wait(client.plan_client.call_async(bad), 'bad plan')
+    assert not response.success
+    assert response.solver_status == 'invalid_request'
+    assert 'initial_covariance' in response.message
+    unknown = client.plan('foo')
+    assert not unknown.success and 'objective' in unknown.message and 'foo' in unknown.message
+    good = client.plan('tlqg')
+    assert good.success, good.message
+    assert all(p.running() for p in quiet_graph.procs), quiet_graph.logs()
+
+
+def _scaled(problem, factor):
+    """The scenario with Σx0, Σω and σν scaled (the small-noise regime of T-LQG)."""
+    return replace(problem, initial_covariance=problem.initial_covariance * factor,
+                   process_noise=problem.process_noise * factor,
+                   measurement_noise=problem.measurement_noise * factor)
+
+
+def test_mean_nees_inside_chi_square_band(tmp_path):
+    """50 seeded executions through the graph; mean NEES per step within the 99 % band.
+
+    At the paper's full noise levels the EKF is not consistent (linearization error
+    dominates; see the report): the check runs at 1 % of the paper's covariances.
+    """
+    from og_interfaces_msgs.msg import BeliefState
+
+    runs = 50
+    problem = _scaled(load_scenario(SCENARIO), 0.01)
+    g = Graph(problem, tmp_path)
+    try:
+        truth = g.subscribe('ground_truth_state', BeliefState)
+        response = g.client.plan('tlqg')
+        assert response.success, response.message
+        k = len(response.trajectory.beliefs) - 1
+        values = np.zeros((runs, k + 1))
+        for i in range(runs):
+            reset = g.client.reset(seed=1000 + i)
+            del truth[:]
+            result = g.client.execute(response.trajectory)
+            assert result.success, result.message
+            deadline_ok = _spin_until(g, lambda: set(range(1, k + 1)) <= {m.step for m in truth})
+            assert deadline_ok, f'run {i}: got steps {[m.step for m in truth]}'
+            by_step = {m.step: np.array(m.mean) for m in truth}
+            by_step[0] = np.array(reset.state)
+            for t, b in enumerate(result.executed_beliefs):
+                values[i, t] = nees(by_step[t], np.array(b.mean), _cov(b))
+        lo, hi = mean_nees_band(runs, 2, 0.99)
+        mean = values.mean(axis=0)
+        assert np.all((mean >= lo) & (mean <= hi)), (mean, (lo, hi))
+    finally:
+        g.close()
+
+
+def _spin_until(g, predicate, timeout=5.0):
+    import time
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        g.client.executor.spin_once(timeout_sec=0.02)
+    return predicate()
