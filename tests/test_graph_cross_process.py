@@ -17,7 +17,7 @@ from og_planner.core.ekf import mean_nees_band, nees  # noqa: E402
 from og_planner.core.optimizer import plan  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
 
-from graph import Graph  # noqa: E402
+from og_planner.demo import DemoGraph  # noqa: E402
 
 SCENARIO = 'paper_range_squared'
 
@@ -30,7 +30,7 @@ def _cov(belief):
 @pytest.fixture(scope='module')
 def quiet_graph(tmp_path_factory):
     """The paper's first scenario with the simulation's noises off."""
-    g = Graph(load_scenario(SCENARIO), tmp_path_factory.mktemp('quiet'),
+    g = DemoGraph.for_problem(load_scenario(SCENARIO), tmp_path_factory.mktemp("quiet"),
               sim={'simulate_noise': False})
     yield g
     g.close()
@@ -99,7 +99,7 @@ def test_mean_nees_inside_chi_square_band(tmp_path):
 
     runs = 50
     problem = _scaled(load_scenario(SCENARIO), 0.01)
-    g = Graph(problem, tmp_path)
+    g = DemoGraph.for_problem(problem, tmp_path)
     try:
         truth = g.subscribe('ground_truth_state', BeliefState)
         response = g.client.plan('tlqg')
@@ -111,7 +111,7 @@ def test_mean_nees_inside_chi_square_band(tmp_path):
             del truth[:]
             result = g.client.execute(response.trajectory)
             assert result.success, result.message
-            deadline_ok = _spin_until(g, lambda: set(range(1, k + 1)) <= {m.step for m in truth})
+            deadline_ok = g.spin_until(lambda: set(range(1, k + 1)) <= {m.step for m in truth})
             assert deadline_ok, f'run {i}: got steps {[m.step for m in truth]}'
             by_step = {m.step: np.array(m.mean) for m in truth}
             by_step[0] = np.array(reset.state)
@@ -123,12 +123,3 @@ def test_mean_nees_inside_chi_square_band(tmp_path):
     finally:
         g.close()
 
-
-def _spin_until(g, predicate, timeout=5.0):
-    import time
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        g.client.executor.spin_once(timeout_sec=0.02)
-    return predicate()

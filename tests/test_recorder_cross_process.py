@@ -66,6 +66,8 @@ def _stream(step: int) -> dict:
         'range': RangeMeasurement(step=step + 1, model='range', landmark_ids=[0, 1],
                                   values=[1.0 + step, 2.0], variances=[0.01, 0.02]),
         'ground_truth': truth,
+        'ground_truth_state': BeliefState(step=step + 1, mean=[0.5 * step, 0.0],
+                                          covariance=[0.0] * 4),
         'estimate': estimate,
         'executed_belief': _belief(step),
         'execute/_action/feedback': feedback,

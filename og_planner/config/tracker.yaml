@@ -11,7 +11,7 @@ tracker:
     lqr_state_weight: [1.0]
     lqr_control_weight: [0.1]
     measurement_timeout: 2.0        # [s] without a valid measurement -> the action aborts
-    retransmit_period: 0.1          # [s] between retransmissions of an unanswered command
+    retransmit_period: 0.02         # [s] between retransmissions of an unanswered command
     mahalanobis_gate: false         # reject measurements with NIS > chi2.ppf(gate_probability, dim)
     gate_probability: 0.99
     reset_robot_on_execute: true    # reset_robot (state empty, seed -1) before each execution

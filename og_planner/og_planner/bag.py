@@ -5,9 +5,10 @@ A bag here has the layout ``ros2 bag record`` writes on Jazzy: a directory with 
 sqlite3 on request — holding CDR-serialized messages, the offered QoS profiles of each
 topic, the RIHS01 type hash and the full message definition of every type, so that
 ``ros2 bag info`` / ``ros2 bag play`` on a ROS 2 install and third-party readers (rosbags,
-``mcap``) read it without our packages (known differences: see the end of this text). Writing and reading are delegated to the
-maintained ``rosbags`` library (:class:`rosbags.rosbag2.Writer`,
-:class:`rosbags.highlevel.AnyReader`); this module adds what it lacks for this project:
+``mcap``) read it without our packages (known differences: see the end of this text).
+Writing and reading are delegated to the maintained ``rosbags`` library
+(:class:`rosbags.rosbag2.Writer`, :class:`rosbags.highlevel.AnyReader`); this module adds
+what it lacks for this project:
 
 * :class:`InterfaceLibrary` finds the ``.msg`` and ``.action`` files of any package on
   the ament index (``AMENT_PREFIX_PATH``; the source tree as a fallback for
@@ -84,6 +85,7 @@ PROJECT_TOPICS: Mapping[str, str] = {
     'cmd': 'og_interfaces_msgs/msg/ControlCommand',
     'range': 'og_interfaces_msgs/msg/RangeMeasurement',
     'ground_truth': 'geometry_msgs/msg/PoseStamped',
+    'ground_truth_state': 'og_interfaces_msgs/msg/BeliefState',
     'estimate': 'geometry_msgs/msg/PoseWithCovarianceStamped',
     'executed_belief': 'og_interfaces_msgs/msg/BeliefState',
     'execute/_action/feedback': 'og_interfaces_msgs/action/Execute_FeedbackMessage',
@@ -486,6 +488,10 @@ class BagWriter:
                 writer.open()
             except WriterError as err:
                 raise BagError(str(err), kind='exists', path=self.path) from None
+            except OSError as err:  # e.g. no permission: leave nothing half-made behind
+                if self.path.is_dir() and not any(self.path.iterdir()):
+                    self.path.rmdir()
+                raise BagError(f'cannot create bag {self.path}: {err}', path=self.path) from None
             self._writer = writer
         return self
 
@@ -540,7 +546,8 @@ class BagWriter:
         topic:
             Fully qualified topic name (``/range``, ``/ns/execute/_action/feedback``).
         msgtype:
-            ``pkg/msg/Name`` (or an implicit action / service type).
+            ``pkg/msg/Name`` (or an implicit action type such as
+            ``og_interfaces_msgs/action/Execute_FeedbackMessage``).
         offered_qos:
             QoS profiles offered by the topic's publishers (see :func:`qos_profile`).
 

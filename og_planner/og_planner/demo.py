@@ -209,6 +209,104 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
     return results
 
 
+class DemoGraph:
+    """The demo graph: the three installed executables on a leased ``ROS_DOMAIN_ID``
+    (discovery on localhost) and an in-process :class:`DemoClient`.
+
+    Used by ``og-demo``, the cross-process tests and the benchmarks. :meth:`close` stops
+    every process by PID (also on errors during start-up) and gives the domain back.
+    """
+
+    NODES = (('og_planner', 'planner_node'), ('sim_robot', 'sim_robot_node'),
+             ('og_planner', 'tracker_node'))
+
+    def __init__(self, params_file: Path, log_dir: Path, extra_args: Sequence[str] = (),
+                 timeout: float = 30.0) -> None:
+        import rclpy
+
+        from og_planner.processes import allocate_domain_id, start_node
+
+        self.params_file = Path(params_file)
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.lease = allocate_domain_id()
+        self.domain_id = self.lease.domain_id
+        self.procs: list = []
+        self.context = None
+        self.client: Optional[DemoClient] = None
+        self.recorded: dict = {}
+        try:
+            args = ['--ros-args', '--params-file', str(self.params_file), *extra_args]
+            for pkg, exe in self.NODES:
+                self.procs.append(start_node(pkg, exe, self.domain_id, args,
+                                             self.log_dir / f'{exe}.log'))
+            self.context = rclpy.context.Context()
+            rclpy.init(context=self.context, domain_id=self.domain_id,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+            self.client = DemoClient(self.context, timeout)
+            self.client.wait_for_graph()
+        except BaseException:
+            self.close()
+            raise
+
+    @classmethod
+    def for_problem(cls, problem, log_dir: Path, sim: Optional[dict] = None,
+                    tracker: Optional[dict] = None, planner: Optional[dict] = None,
+                    timeout: float = 30.0) -> 'DemoGraph':
+        """A graph whose planner default and simulated robot are ``problem``; the tracker
+        leaves resets to the caller (seeded runs)."""
+        params = write_params_file(problem, Path(log_dir) / 'params.yaml', {
+            'planner': planner or {},
+            'sim_robot': {'mode': 'lockstep', **(sim or {})},
+            'tracker': {'reset_robot_on_execute': False, **(tracker or {})},
+        })
+        return cls(params, log_dir, timeout=timeout)
+
+    def subscribe(self, topic: str, msg_type, qos=10) -> list:
+        """Collect every message of ``topic`` into the returned list (spun by the client)."""
+        store = self.recorded.setdefault(topic, [])
+        self.client.node.create_subscription(msg_type, topic, store.append, qos)
+        return store
+
+    def spin_until(self, predicate, timeout: float = 5.0) -> bool:
+        """Spin the client until ``predicate()`` holds or ``timeout`` s pass."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self.client.executor.spin_once(timeout_sec=0.02)
+        return bool(predicate())
+
+    def dead(self) -> list:
+        """Names of the nodes that exited."""
+        return [p.name for p in self.procs if not p.running()]
+
+    def logs(self, tail: int = 3000) -> str:
+        """The end of every node's output."""
+        return '\n'.join(f'--- {p.name}\n{p.output()[-tail:]}' for p in self.procs)
+
+    def close(self) -> None:
+        """Stop everything (idempotent)."""
+        import rclpy
+
+        from og_planner.processes import stop_all
+
+        if self.client is not None:
+            self.client.destroy()
+            self.client = None
+        stop_all(self.procs)
+        if self.context is not None:
+            rclpy.try_shutdown(context=self.context)
+            self.context = None
+        self.lease.release()
+
+    def __enter__(self) -> 'DemoGraph':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
     parser = argparse.ArgumentParser(prog='og-demo', description=__doc__.split('\n')[0])
@@ -223,8 +321,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--json', action='store_true', help='print the results as JSON')
     args = parser.parse_args(argv)
 
-    from og_planner.processes import allocate_domain_id, start_node, stop_all
-
     params = args.params_file or default_params_file()
     if params is None or not Path(params).is_file():
         print(f'og-demo: parameter file not found: {params} (build and source the workspace)',
@@ -238,40 +334,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, _terminate)
 
-    procs = []
-    lease = allocate_domain_id()
-    context = None
+    graph = None
     try:
-        domain = lease.domain_id
-        ros_args = ['--ros-args', '--params-file', str(params)]
-        procs.append(start_node('og_planner', 'planner_node', domain, ros_args,
-                                log_dir / 'planner_node.log'))
-        procs.append(start_node('sim_robot', 'sim_robot_node', domain, ros_args,
-                                log_dir / 'sim_robot_node.log'))
-        procs.append(start_node('og_planner', 'tracker_node', domain,
-                                ros_args + ['-p', 'tracker:reset_robot_on_execute:=false'],
-                                log_dir / 'tracker_node.log'))
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        import rclpy
-        context = rclpy.context.Context()
-        rclpy.init(context=context, domain_id=domain,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        client = DemoClient(context, args.timeout)
-        try:
-            client.wait_for_graph()
-            results = run_plans(client, seed=args.seed)
-        finally:
-            client.destroy()
+        graph = DemoGraph(params, log_dir, ['-p', 'tracker:reset_robot_on_execute:=false'],
+                          timeout=args.timeout)
+        results = run_plans(graph.client, seed=args.seed)
         if args.json:
             print(json.dumps([asdict(r) | {'executed_sum_trace': r.executed_sum_trace}
                               for r in results], indent=2))
         else:
-            print(f'og-demo: params {params}, ROS_DOMAIN_ID {domain}, seed {args.seed}')
+            print(f'og-demo: params {params}, ROS_DOMAIN_ID {graph.domain_id}, seed {args.seed}')
             print(format_table(results))
-        dead = [p.name for p in procs if not p.running()]
-        if dead:
-            print(f'og-demo: node(s) exited early: {dead}; logs in {log_dir}', file=sys.stderr)
+        if graph.dead():
+            print(f'og-demo: node(s) exited early: {graph.dead()}; logs in {log_dir}',
+                  file=sys.stderr)
             return 1
         ok = all(r.success and r.executed_success for r in results)
         return 0 if ok else 1
@@ -282,12 +358,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'og-demo: {err}; node logs in {log_dir}', file=sys.stderr)
         return 1
     finally:
-        stop_all(procs)
-        if context is not None:
-            import rclpy
-            rclpy.try_shutdown(context=context)
-        lease.release()
-
+        if graph is not None:
+            graph.close()
 
 if __name__ == '__main__':
     sys.exit(main())

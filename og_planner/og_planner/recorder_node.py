@@ -15,9 +15,9 @@ Parameters (all read-only: set them at start-up)
 ``topics`` (string array)
     Topics to record; relative names are resolved against the node namespace. Default:
     every project topic (:data:`og_planner.bag.PROJECT_TOPICS`): ``planned_trajectory``,
-    ``planned_path``, ``plan_markers``, ``cmd``, ``range``, ``ground_truth``, ``estimate``,
-    ``executed_belief``, ``execute/_action/feedback``, ``execute/_action/status``,
-    ``/diagnostics``.
+    ``planned_path``, ``plan_markers``, ``cmd``, ``range``, ``ground_truth``,
+    ``ground_truth_state``, ``estimate``, ``executed_belief``, ``execute/_action/feedback``,
+    ``execute/_action/status``, ``/diagnostics``.
 ``discovery_period`` (double, s, default 0.1)
     How often the graph is polled for topics not recorded yet. A topic is subscribed when
     it has a publisher; its type comes from the graph (``get_topic_names_and_types``).
@@ -56,6 +56,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -133,8 +134,9 @@ class Recorder(Node):
 
     Raises
     ------
-    RecorderConfigError
-        For a refused parameter; nothing is created on disk then.
+    RecorderConfigError, rclpy.exceptions.ParameterException
+        For a refused parameter (a bad value, or a value of the wrong type); nothing is
+        created on disk then.
     BagError
         If the bag cannot be created (e.g. ``output`` appeared meanwhile).
     """
@@ -144,7 +146,8 @@ class Recorder(Node):
         read_only = ParameterDescriptor(read_only=True)
         self.declare_parameter('output', '', read_only)
         self.declare_parameter('topics', DEFAULT_TOPICS, read_only)
-        self.declare_parameter('discovery_period', 0.1, read_only)
+        self.declare_parameter('discovery_period', 0.1,  # 1 (an int) is fine too
+                               ParameterDescriptor(read_only=True, dynamic_typing=True))
         self.declare_parameter('storage', 'mcap', read_only)
         output, topics, period, storage = self._read_parameters()
 
@@ -179,7 +182,8 @@ class Recorder(Node):
             raise RecorderConfigError(
                 f'storage: must be one of {sorted(STORAGE_PLUGINS)}, got {storage!r}')
         period = self.get_parameter('discovery_period').value
-        if not isinstance(period, (int, float)) or not 0.0 < float(period) <= 60.0:
+        if isinstance(period, bool) or not isinstance(period, (int, float)) \
+                or not 0.0 < float(period) <= 60.0:
             raise RecorderConfigError(
                 f'discovery_period: must be a number in (0, 60] s, got {period!r}')
         raw_topics = self.get_parameter('topics').value
@@ -330,7 +334,7 @@ def main(args: Optional[List[str]] = None) -> int:
     try:
         try:
             node = Recorder()
-        except (RecorderConfigError, BagError) as err:
+        except (RecorderConfigError, BagError, ParameterException) as err:
             get_logger('recorder').error(f'refusing to record: {err}')
             return EXIT_REFUSED
         executor = SingleThreadedExecutor()

@@ -37,7 +37,7 @@ Parameters (validated; a bad value is refused with a reason)
 row-major matrix; ``W_x`` is also the terminal weight. (Not ``control_weight``: that name is
 the planning problem's ``W^u``, shared by every node through the ``/**`` section of the
 parameter file.) ``measurement_timeout`` (s, 2.0),
-``retransmit_period`` (s, 0.1), ``mahalanobis_gate`` (false), ``gate_probability`` (0.99),
+``retransmit_period`` (s, 0.02), ``mahalanobis_gate`` (false), ``gate_probability`` (0.99),
 ``reset_robot_on_execute`` (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0).
 Numbers may be given as integers. Values are read at the start of each execution.
 
@@ -88,14 +88,15 @@ from og_planner.core.ekf import (
     resolve_weight,
 )
 from og_planner.core.errors import ProblemError
+from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.riccati import rollout
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
-    'lqr_state_weight': [1.0],
-    'lqr_control_weight': [0.1],
+    'lqr_state_weight': list(DEFAULT_LQR_STATE_WEIGHT),
+    'lqr_control_weight': list(DEFAULT_LQR_CONTROL_WEIGHT),
     'measurement_timeout': 2.0,
-    'retransmit_period': 0.1,
+    'retransmit_period': 0.02,
     'mahalanobis_gate': False,
     'gate_probability': 0.99,
     'reset_robot_on_execute': True,

@@ -102,6 +102,8 @@ def _messages(i: int) -> dict:
                                            values=[1.5, 2.5 + i], variances=[0.04, 0.05]),
                           i, 'base_link'),
         '/ground_truth': pose,
+        '/ground_truth_state': _header(BeliefState(step=i, mean=[0.1 * i, 0.2 * i],
+                                                   covariance=[0.0] * 4), i),
         '/estimate': estimate,
         '/executed_belief': _belief(i),
         '/execute/_action/feedback': _feedback_message(i),

@@ -27,7 +27,15 @@ import scipy.linalg
 
 from .errors import ProblemError
 
-__all__ = ["lqr_gains", "clip_control", "lqg_control"]
+__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "clip_control",
+           "lqg_control"]
+
+#: Default LQR state weight ``W_x`` of the tracker (``[s]`` = ``s I``; also terminal): the
+#: ``lqr_state_weight`` parameter of ``tracker_node`` and of the offline Monte Carlo.
+DEFAULT_LQR_STATE_WEIGHT = (1.0,)
+#: Default LQR control weight ``W_u`` of the tracker (``[s]`` = ``s I``): the
+#: ``lqr_control_weight`` parameter of ``tracker_node`` and of the offline Monte Carlo.
+DEFAULT_LQR_CONTROL_WEIGHT = (0.1,)
 
 
 def lqr_gains(

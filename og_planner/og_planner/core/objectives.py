@@ -464,66 +464,79 @@ class PlanFunctions:
         K, N = self.K, self.n_vars
         tape = np.array(self._tape)
         T = tape[:, :4].reshape(K, 2, 2)
-        Y = np.empty((K, 2, 2))
-        Y[:, 0, 0], Y[:, 1, 1] = tape[:, 4], tape[:, 5]
-        Y[:, 0, 1] = Y[:, 1, 0] = tape[:, 6]
-        lam = np.array(self._lam)
-        Lam = np.empty((K, 2, 2))
-        Lam[:, 0, 0], Lam[:, 1, 1] = lam[:, 0], lam[:, 1]
-        Lam[:, 0, 1] = Lam[:, 1, 0] = lam[:, 2]
+        Tt = np.swapaxes(T, 1, 2)
+        Y = tape[:, (4, 6, 6, 5)].reshape(K, 2, 2)
+        Lam = np.array(self._lam)[:, (0, 2, 2, 1)].reshape(K, 2, 2)
         Pm = np.empty((K, 2, 2))
         Pm[0] = self.P0
         Pm[1:] = Y[:-1]
         Pm += self.Sw
         J = self._J2
-        Jbar = -(Y @ Lam @ Y)
+        YL = Y @ Lam
+        Jbar = -(YL @ Y)
         g, Hs, R, dR = self._H, self._Hess, self._R, self._dR
         w = 1.0 / R
-        # dJ[e_j] = sum_i [dw_j g g^T + w (Hs[:, j] g^T + g Hs[:, j]^T)]
-        gHs = np.einsum("tl,tlaj,tlb->tjab", w, Hs, g)
-        dJ = gHs + np.swapaxes(gHs, 2, 3)
-        v = g @ Jbar  # (K, L, 2) rows (Jbar g)^T
-        Hv = np.einsum("tlab,tlb->tla", Hs, v)
-        HJH = np.einsum("tlaj,tab,tlbk->tljk", Hs, Jbar, Hs)
-        T3v = np.einsum("tla,tlajk->tljk", v, self.obs.third_derivatives(self.X[1:]))
-        J2nd = 2.0 * np.einsum("tl,tljk->tjk", w, HJH + T3v)
+        # dJ[e_j]_{ab} = sum_i w (Hs[a, j] g_b + g_a Hs[b, j])  (+ dw_j g_a g_b)
+        Qw = np.swapaxes(Hs * w[..., None, None], 1, 3)  # (K, 2j, 2a, L)
+        X1 = Qw @ g[:, None]  # (K, 2j, 2a, 2b)
+        dJ = X1 + np.swapaxes(X1, 2, 3)
+        v = g @ Jbar  # (K, L, 2): Jbar g
+        HJH = Hs @ Jbar[:, None] @ Hs
+        J2nd = 2.0 * ((HJH + self.obs.third_contracted(self.X[1:], v)) * w[..., None, None]).sum(axis=1)
         if self.has_dR:
+            Hv = (Hs @ v[..., None])[..., 0]
             gw = -dR * (w * w)[..., None]
             dJ += np.einsum("tlj,tla,tlb->tjab", gw, g, g)
             alpha = np.einsum("tla,tla->tl", g, v)
             c2 = 2.0 * self.obs.distance_coeff
-            Hw = 2.0 * np.einsum("tla,tlb->tlab", dR, dR) * (w**3)[..., None, None]
+            Hw = 2.0 * (dR[..., :, None] * dR[..., None, :]) * (w**3)[..., None, None]
             Hw[..., 0, 0] -= c2 * w * w
             Hw[..., 1, 1] -= c2 * w * w
             cross = np.einsum("tlj,tlk->tjk", gw, Hv)
             J2nd += np.einsum("tl,tljk->tjk", alpha, Hw) + 2.0 * (cross + np.swapaxes(cross, 1, 2))
-        dP = _SYM_BASIS5
         dJb = np.zeros((K, 5, 2, 2))
         dJb[:, 3:] = dJ
-        Tn, Tt = T[:, None], np.swapaxes(T, 1, 2)[:, None]
-        Yn = Y[:, None]
-        dT = -(Tn @ (dP[None] @ J[:, None] + Pm[:, None] @ dJb) @ Tn)
-        dY = Tn @ dP[None] @ Tt - Yn @ dJb @ Yn
-        Gm = (np.swapaxes(T, 1, 2) @ Lam)[:, None] @ dT
-        Fm = (Y @ Lam)[:, None] @ dY
-        M = 2.0 * np.einsum("tbij,aji->tab", Gm, dP) - 2.0 * np.einsum("tbij,taji->tab", Fm, dJb)
+        Tn, Ttn, Yn = T[:, None], Tt[:, None], Y[:, None]
+        dT = -(Tn @ (_SYM_BASIS5[None] @ J[:, None] + Pm[:, None] @ dJb) @ Tn)
+        dY = Tn @ _SYM_BASIS5[None] @ Ttn - Yn @ dJb @ Yn
+        Gm = (Tt @ Lam)[:, None] @ dT  # (K, 5b, 2, 2)
+        Fm = YL[:, None] @ dY
+        M = np.zeros((K, 5, 5))
+        M[:, 0] = 2.0 * Gm[:, :, 0, 0]
+        M[:, 1] = 2.0 * Gm[:, :, 1, 1]
+        M[:, 2] = 2.0 * (Gm[:, :, 0, 1] + Gm[:, :, 1, 0])
+        # M2[t, a, b] = tr(Fm_b dJ_a), a = x directions
+        M[:, 3:] -= 2.0 * np.swapaxes(Fm.reshape(K, 5, 4) @ np.swapaxes(dJ, 2, 3).reshape(K, 2, 4).transpose(0, 2, 1), 1, 2)
         M[:, 3:, 3:] += J2nd
-        M = 0.5 * (M + np.swapaxes(M, 1, 2))
-        # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1})
-        Fj = np.stack((dY[:, :, 0, 0], dY[:, :, 1, 1], dY[:, :, 0, 1]), axis=1)  # (K, 3, 5)
-        Z = np.zeros((K, 5, N))
-        for t in range(K):  # x_{t+1} = x_0 + sum_{s <= t} u_s
-            Z[t, 3, 0 : 2 * t + 2 : 2] = 1.0
-            Z[t, 4, 1 : 2 * t + 2 : 2] = 1.0
+        M = M + np.swapaxes(M, 1, 2)
+        M *= 0.5
+        # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1}); forward sensitivities
+        Fj = dY.reshape(K, 5, 4)[:, :, (0, 3, 1)].transpose(0, 2, 1)  # (K, 3, 5)
+        Z = self._hess_template()
+        FxD = Fj[:, :, 3:] @ Z[:, 3:]  # (K, 3, N)
+        Fp = Fj[:, :, :3]
         S = np.zeros((3, N))
         for t in range(K):
             Z[t, :3] = S
-            S = Fj[t] @ Z[t]
-        Hmat = Z.reshape(-1, N).T @ (M @ Z).reshape(-1, N)
-        Hmat = 0.5 * (Hmat + Hmat.T)
+            S = Fp[t] @ S + FxD[t]
+        Zf = Z.reshape(-1, N)
+        Hmat = Zf.T @ (M @ Z).reshape(-1, N)
+        Hmat += Hmat.T
+        Hmat *= 0.5
         if self.has_W:
             Hmat += 2.0 * np.kron(np.eye(K), self.W)
         return Hmat
+
+    def _hess_template(self) -> np.ndarray:
+        """``Z`` with the constant position sensitivities ``dx_{t+1}/dU`` filled in."""
+        if getattr(self, "_Ztpl", None) is None:
+            K, N = self.K, self.n_vars
+            Z = np.zeros((K, 5, N))
+            for t in range(K):  # x_{t+1} = x_0 + sum_{s <= t} u_s
+                Z[t, 3, 0 : 2 * t + 2 : 2] = 1.0
+                Z[t, 4, 1 : 2 * t + 2 : 2] = 1.0
+            self._Ztpl = Z
+        return self._Ztpl.copy()
 
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:

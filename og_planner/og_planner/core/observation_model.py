@@ -278,6 +278,42 @@ class ObservationModel:
                     out[..., a, b, c] = vals[a + b + c]
         return out
 
+    def third_contracted(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``sum_a v_a d^3 h_i / dp_a dp_j dp_k`` without forming the full tensor.
+
+        Parameters
+        ----------
+        X : ndarray, shape (T, n_x)
+        v : ndarray, shape (T, L, 2)
+
+        Returns
+        -------
+        ndarray, shape (T, L, 2, 2)
+            Equals ``einsum("tla,tlajk->tljk", v, third_derivatives(X))``.
+        """
+        X2, P = self._positions(X)
+        T, L = X2.shape[0], self.n_z
+        if self.kind == "range_squared":
+            return np.zeros((T, L, 2, 2))
+        d, r2, r = self._offsets(P, X2)
+        if self.kind == "range":
+            nrm = d / r[..., None]
+            nv = np.einsum("tla,tla->tl", nrm, v)
+            out = (3.0 * nv)[..., None, None] * (nrm[..., :, None] * nrm[..., None, :])
+            out -= nrm[..., :, None] * v[..., None, :] + v[..., :, None] * nrm[..., None, :]
+            out[..., 0, 0] -= nv
+            out[..., 1, 1] -= nv
+            return out / r2[..., None, None]
+        z = d[..., 0] + 1j * d[..., 1]
+        iz3 = 2.0 / z**3
+        vals = (iz3.imag, iz3.real, -iz3.imag, -iz3.real)  # Im(2 i^m / z^3), m = 0..3
+        vx, vy = v[..., 0], v[..., 1]
+        out = np.empty((T, L, 2, 2))
+        out[..., 0, 0] = vx * vals[0] + vy * vals[1]
+        out[..., 0, 1] = out[..., 1, 0] = vx * vals[1] + vy * vals[2]
+        out[..., 1, 1] = vx * vals[2] + vy * vals[3]
+        return out
+
     def __repr__(self) -> str:
         return (
             f"ObservationModel(kind={self.kind!r}, L={self.n_z}, variance={self.variance}, "

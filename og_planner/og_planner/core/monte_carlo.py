@@ -1,0 +1,557 @@
+"""Monte-Carlo evaluation of a plan: N closed-loop executions of the tracker, offline.
+
+Each run is exactly one execution of ``tracker_node`` against ``sim_robot_node``, with the
+same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
+
+* the true system is :class:`~og_planner.core.simulation.RobotSimulator` — the class the
+  sim node steps — reset with ``seed + i`` for run ``i`` (what ``reset_robot`` with that seed
+  does: ``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t`` and ``nu``);
+* the filter is :class:`~og_planner.core.ekf.BeliefEKF` started at the plan's prior
+  ``(x^p_0, P^+_0)``, without the Mahalanobis gate (the tracker's default);
+* the controller is :class:`~og_planner.core.ekf.LQGTracker` along the plan with the
+  tracker's default LQR weights (:data:`~og_planner.core.lqg.DEFAULT_LQR_STATE_WEIGHT`,
+  :data:`~og_planner.core.lqg.DEFAULT_LQR_CONTROL_WEIGHT`)::
+
+      for t = 0..K-1:  u_t = clip(u^p_t - L_t (x_hat_t - x^p_t))
+                       x_{t+1}, z_{t+1} = sim.step(u_t)
+                       ekf.step_with(u_t, z_{t+1})
+
+So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
+``reset_robot(seed=s)``. One difference is deliberate: a true state on a landmark (the
+range/bearing Jacobian is undefined, the robot publishes no measurement) makes the ROS
+tracker time out; here that step is predict-only, and such steps are counted
+(:attr:`MonteCarloResult.singular_steps`).
+
+Statistics per step ``t = 0..K`` over the runs, with ``e_t = x_t - x_hat_t``:
+
+* the empirical mean squared error matrix ``E[e e^T]`` (:attr:`~MonteCarloResult.mse`) and
+  its trace, the empirical error covariance (sample covariance of ``e``, ``ddof = 1``) and
+  the mean error;
+* the planned ``tr P^+_t``, the mean EKF covariance ``mean_i P_t`` and its trace;
+* the mean NEES ``mean_i e^T P_t^{-1} e`` with the two-sided chi-square acceptance band of
+  the mean over N runs (:func:`~og_planner.core.ekf.mean_nees_band`, 99 % by default);
+* the executed/planned ratio ``tr MSE_t / tr P^+_t``;
+* a bootstrap percentile band of ``tr MSE_t`` (resampling runs) and percentiles of the
+  per-run squared error ``||e_t||^2``;
+
+and the sums over ``t = 1..K`` of each (``t = 0`` is the shared prior).
+
+No rclpy import here (numpy, scipy, filterpy through the EKF, tqdm for the progress bar).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .ekf import BeliefEKF, LQGTracker, mean_nees_band, nees, resolve_weight
+from .errors import ProblemError
+from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from .problem import PlanningProblem
+from .simulation import RobotSimulator
+
+__all__ = [
+    'MonteCarloResult',
+    'RunTrace',
+    'monte_carlo',
+    'simulate_run',
+    'DEFAULT_RUNS',
+    'DEFAULT_BAND_PROBABILITY',
+    'DEFAULT_BOOTSTRAP',
+    'BOOTSTRAP_LEVEL',
+    'SQUARED_ERROR_PERCENTILES',
+]
+
+#: Default number of Monte-Carlo runs.
+DEFAULT_RUNS = 200
+#: Probability of the two-sided mean-NEES acceptance band.
+DEFAULT_BAND_PROBABILITY = 0.99
+#: Bootstrap resamples of the runs for the band of ``tr MSE_t``.
+DEFAULT_BOOTSTRAP = 1000
+#: Coverage of the bootstrap percentile band of ``tr MSE_t``.
+BOOTSTRAP_LEVEL = 0.95
+#: Percentiles of the per-run squared error ``||e_t||^2`` that are kept.
+SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
+
+
+@dataclass
+class RunTrace:
+    """One closed-loop execution (what the tracker would publish, plus the truth).
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the true system's reset.
+    true_states : ndarray, shape (K + 1, n_x)
+        ``x_t`` of the simulated robot.
+    estimates : ndarray, shape (K + 1, n_x)
+        EKF means ``x_hat_t`` (index 0: the plan's prior mean).
+    covariances : ndarray, shape (K + 1, n_x, n_x)
+        EKF covariances ``P_t``.
+    controls : ndarray, shape (K, n_u)
+        Executed controls ``u_t`` (after the LQG feedback and the clipping).
+    nees : ndarray, shape (K + 1,)
+        ``e_t^T P_t^{-1} e_t`` with ``e_t = x_t - x_hat_t``.
+    singular_steps : list of int
+        Steps ``t`` whose true state sat on a landmark (no measurement: predict-only).
+    not_updated_steps : list of int
+        Steps with a measurement that the EKF could not use (its predicted state on a
+        landmark, or ``S`` not positive definite): predict-only as well.
+    """
+
+    seed: int
+    true_states: np.ndarray
+    estimates: np.ndarray
+    covariances: np.ndarray
+    controls: np.ndarray
+    nees: np.ndarray
+    singular_steps: List[int] = field(default_factory=list)
+    not_updated_steps: List[int] = field(default_factory=list)
+
+    @property
+    def finite(self) -> bool:
+        """True when every estimate and covariance is finite (the EKF did not diverge)."""
+        return bool(np.all(np.isfinite(self.estimates)) and np.all(np.isfinite(self.covariances)))
+
+
+def _check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any
+                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    motion = problem.motion()
+    U = np.asarray(controls, dtype=float)
+    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != motion.n_u:
+        raise ProblemError.for_field('controls', U.shape, f'need (K >= 1, {motion.n_u})')
+    K = U.shape[0]
+    X = np.asarray(states, dtype=float)
+    if X.shape != (K + 1, motion.n_x):
+        raise ProblemError.for_field('states', X.shape, f'need ({K + 1}, {motion.n_x})')
+    P = np.asarray(planned_P, dtype=float)
+    if P.shape != (K + 1, motion.n_x, motion.n_x):
+        raise ProblemError.for_field('planned_P', P.shape,
+                                     f'need ({K + 1}, {motion.n_x}, {motion.n_x})')
+    for name, arr in (('states', X), ('controls', U), ('planned_P', P)):
+        if not np.all(np.isfinite(arr)):
+            raise ProblemError.for_field(name, arr, 'must be finite')
+    return X, U, P
+
+
+def _tracker(problem: PlanningProblem, X: np.ndarray, U: np.ndarray,
+             lqr_state_weight: Sequence[float], lqr_control_weight: Sequence[float]
+             ) -> LQGTracker:
+    motion = problem.motion()
+    Wx = resolve_weight(lqr_state_weight, motion.n_x, 'lqr_state_weight')
+    Wu = resolve_weight(lqr_control_weight, motion.n_u, 'lqr_control_weight')
+    return LQGTracker(motion, X, U, Wx, Wu, problem.control_bound)
+
+
+def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
+             x0_hat: np.ndarray, P0: np.ndarray, seed: int) -> RunTrace:
+    """One execution: reset the robot with ``seed``, then the tracker's loop."""
+    K = tracker.horizon
+    n = sim.n_x
+    true_states = np.empty((K + 1, n))
+    estimates = np.empty((K + 1, n))
+    covariances = np.empty((K + 1, n, n))
+    executed = np.empty((K, sim.n_u))
+    values = np.empty(K + 1)
+    singular: List[int] = []
+    not_updated: List[int] = []
+
+    true_states[0] = sim.reset(seed=seed)
+    ekf = BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise)
+    estimates[0], covariances[0] = ekf.x, ekf.P
+    for t in range(K):
+        u = tracker.control(t, ekf.x)
+        result = sim.step(u)
+        if result.measurement is None:
+            ekf.step_with(u, None)
+            singular.append(t + 1)
+        else:
+            m = result.measurement
+            rows, z = ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
+            if not ekf.step_with(u, z, rows).applied:
+                not_updated.append(t + 1)
+        executed[t] = u
+        true_states[t + 1] = result.state
+        estimates[t + 1], covariances[t + 1] = ekf.x, ekf.P
+    trace = RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
+                     not_updated)
+    for t in range(K + 1):
+        try:
+            values[t] = nees(true_states[t], estimates[t], covariances[t])
+        except (np.linalg.LinAlgError, ValueError):
+            values[t] = np.nan
+    return trace
+
+
+def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
+                 seed: int = 0, *,
+                 lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
+                 lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
+                 simulate_noise: bool = True) -> RunTrace:
+    """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        The true system and the models (as shared by every node).
+    states : array_like, shape (K + 1, n_x)
+        Planned means ``x^p_t``.
+    controls : array_like, shape (K, n_u)
+        Planned controls ``u^p_t``.
+    planned_P : array_like, shape (K + 1, n_x, n_x)
+        Planned covariances ``P^+_t``; ``planned_P[0]`` is the EKF's prior.
+    seed : int, optional
+        Seed of the robot's reset (``reset_robot(seed=seed)``).
+    lqr_state_weight, lqr_control_weight : sequence of float, optional
+        The tracker's ``lqr_state_weight`` / ``lqr_control_weight`` parameters (one value
+        ``s`` for ``s I``, a diagonal, or a row-major matrix).
+    simulate_noise : bool, optional
+        The sim node's ``simulate_noise``: ``False`` gives ``x_0 = start_mean`` and no noise.
+
+    Returns
+    -------
+    RunTrace
+
+    Raises
+    ------
+    ProblemError
+        Inconsistent plan, weights or seed.
+    """
+    X, U, P = _check_plan(problem, states, controls, planned_P)
+    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
+    return _execute(sim, problem, tracker, X[0], P[0], seed)
+
+
+@dataclass
+class MonteCarloResult:
+    """Statistics of N closed-loop executions of one plan (see the module docstring).
+
+    Per-step arrays have ``K + 1`` entries, ``t = 0..K``; ``sum_*`` values add ``t = 1..K``.
+
+    Attributes
+    ----------
+    runs : int
+        Runs executed (``N``).
+    seed : int
+        Run ``i`` was reset with ``seed + i``.
+    horizon, n_x : int
+    lqr_state_weight, lqr_control_weight : list of float
+        The LQR weights used.
+    simulate_noise : bool
+    used_runs : int
+        Runs in the statistics: those whose EKF stayed finite.
+    diverged_runs : list of int
+        Indices of runs left out (non-finite estimate or covariance).
+    true_states, estimates : ndarray, shape (N, K + 1, n_x)
+    covariances : ndarray, shape (N, K + 1, n_x, n_x)
+    nees : ndarray, shape (N, K + 1)
+    planned_P : ndarray, shape (K + 1, n_x, n_x)
+    planned_trace : ndarray, shape (K + 1,)
+    mse : ndarray, shape (K + 1, n_x, n_x)
+        ``mean_i e e^T``.
+    mse_trace : ndarray, shape (K + 1,)
+    error_covariance : ndarray, shape (K + 1, n_x, n_x)
+        Sample covariance of ``e`` (``ddof = 1``).
+    error_covariance_trace : ndarray, shape (K + 1,)
+    mean_error : ndarray, shape (K + 1, n_x)
+    mean_P : ndarray, shape (K + 1, n_x, n_x)
+        Mean EKF covariance.
+    mean_P_trace : ndarray, shape (K + 1,)
+    mean_nees : ndarray, shape (K + 1,)
+    nees_band : (float, float)
+        Acceptance band of the mean NEES at :attr:`band_probability`.
+    band_probability : float
+    ratio : ndarray, shape (K + 1,)
+        ``mse_trace / planned_trace``.
+    mse_trace_band : ndarray, shape (2, K + 1)
+        Bootstrap percentile band (level :attr:`bootstrap_level`) of ``mse_trace``.
+    sum_mse_trace_band : (float, float)
+        The same band for ``sum_mse_trace``.
+    bootstrap, bootstrap_level : int, float
+    squared_error_percentiles : dict
+        ``{percentile: ndarray (K + 1,)}`` of the per-run ``||e_t||^2``.
+    singular_steps : int
+        (run, step) pairs predict-only because the true state sat on a landmark.
+    not_updated_steps : int
+        (run, step) pairs predict-only because the EKF could not use the measurement.
+    elapsed : float
+        Wall time [s].
+    """
+
+    runs: int
+    seed: int
+    horizon: int
+    n_x: int
+    lqr_state_weight: List[float]
+    lqr_control_weight: List[float]
+    simulate_noise: bool
+    used_runs: int
+    diverged_runs: List[int]
+    true_states: np.ndarray
+    estimates: np.ndarray
+    covariances: np.ndarray
+    nees: np.ndarray
+    planned_P: np.ndarray
+    planned_trace: np.ndarray
+    mse: np.ndarray
+    mse_trace: np.ndarray
+    error_covariance: np.ndarray
+    error_covariance_trace: np.ndarray
+    mean_error: np.ndarray
+    mean_P: np.ndarray
+    mean_P_trace: np.ndarray
+    mean_nees: np.ndarray
+    nees_band: Tuple[float, float]
+    band_probability: float
+    ratio: np.ndarray
+    mse_trace_band: np.ndarray
+    sum_mse_trace_band: Tuple[float, float]
+    bootstrap: int
+    bootstrap_level: float
+    squared_error_percentiles: Dict[float, np.ndarray]
+    singular_steps: int
+    not_updated_steps: int
+    elapsed: float
+
+    # -- sums over t = 1..K ------------------------------------------------------------
+    @property
+    def sum_planned_trace(self) -> float:
+        """``sum_{t=1}^K tr P^+_t``."""
+        return float(self.planned_trace[1:].sum())
+
+    @property
+    def sum_mse_trace(self) -> float:
+        """``sum_{t=1}^K tr MSE_t`` (the executed estimation error)."""
+        return float(self.mse_trace[1:].sum())
+
+    @property
+    def sum_error_covariance_trace(self) -> float:
+        """``sum_{t=1}^K tr Cov(e_t)``."""
+        return float(self.error_covariance_trace[1:].sum())
+
+    @property
+    def sum_mean_P_trace(self) -> float:
+        """``sum_{t=1}^K tr mean_i P_t`` (what the executed EKFs believed)."""
+        return float(self.mean_P_trace[1:].sum())
+
+    @property
+    def sum_mean_nees(self) -> float:
+        """``sum_{t=1}^K`` mean NEES (``K n_x`` for a consistent filter)."""
+        return float(self.mean_nees[1:].sum())
+
+    @property
+    def sum_ratio(self) -> float:
+        """``sum_mse_trace / sum_planned_trace`` (executed/planned over the horizon)."""
+        planned = self.sum_planned_trace
+        return self.sum_mse_trace / planned if planned > 0 else float('nan')
+
+    @property
+    def nees_inside(self) -> np.ndarray:
+        """Per step: is the mean NEES inside :attr:`nees_band`? shape (K + 1,)."""
+        lo, hi = self.nees_band
+        return (self.mean_nees >= lo) & (self.mean_nees <= hi)
+
+    @property
+    def nees_outside_steps(self) -> List[int]:
+        """Steps ``t = 1..K`` whose mean NEES is outside the band."""
+        return [t for t in range(1, self.horizon + 1) if not self.nees_inside[t]]
+
+    # -- plain data ----------------------------------------------------------------------
+    def summary(self) -> Dict[str, Any]:
+        """JSON-able statistics (no per-run arrays): everything the report draws."""
+        def lst(a: np.ndarray) -> list:
+            return np.asarray(a, dtype=float).tolist()
+
+        return {
+            'runs': int(self.runs), 'seed': int(self.seed), 'horizon': int(self.horizon),
+            'n_x': int(self.n_x), 'used_runs': int(self.used_runs),
+            'diverged_runs': [int(i) for i in self.diverged_runs],
+            'lqr_state_weight': [float(v) for v in self.lqr_state_weight],
+            'lqr_control_weight': [float(v) for v in self.lqr_control_weight],
+            'simulate_noise': bool(self.simulate_noise),
+            'planned_trace': lst(self.planned_trace),
+            'mse_trace': lst(self.mse_trace),
+            'mse': lst(self.mse),
+            'error_covariance_trace': lst(self.error_covariance_trace),
+            'mean_error': lst(self.mean_error),
+            'mean_P_trace': lst(self.mean_P_trace),
+            'mean_P': lst(self.mean_P),
+            'mean_nees': lst(self.mean_nees),
+            'nees_band': [float(v) for v in self.nees_band],
+            'band_probability': float(self.band_probability),
+            'nees_inside': [bool(v) for v in self.nees_inside],
+            'nees_outside_steps': self.nees_outside_steps,
+            'ratio': lst(self.ratio),
+            'mse_trace_band': lst(self.mse_trace_band),
+            'bootstrap': int(self.bootstrap), 'bootstrap_level': float(self.bootstrap_level),
+            'squared_error_percentiles': {f'{k:g}': lst(v)
+                                          for k, v in self.squared_error_percentiles.items()},
+            'singular_steps': int(self.singular_steps),
+            'not_updated_steps': int(self.not_updated_steps),
+            'elapsed': float(self.elapsed),
+            'sum_planned_trace': self.sum_planned_trace,
+            'sum_mse_trace': self.sum_mse_trace,
+            'sum_mse_trace_band': [float(v) for v in self.sum_mse_trace_band],
+            'sum_error_covariance_trace': self.sum_error_covariance_trace,
+            'sum_mean_P_trace': self.sum_mean_P_trace,
+            'sum_mean_nees': self.sum_mean_nees,
+            'sum_ratio': self.sum_ratio,
+        }
+
+
+def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probability: float,
+                bootstrap: int, seed: int) -> Dict[str, Any]:
+    used = [tr for tr in traces if tr.finite]
+    N = len(used)
+    n = planned_P.shape[1]
+    if N == 0:
+        raise ProblemError.for_field('runs', len(traces), 'every run diverged (non-finite EKF)')
+    X = np.array([tr.true_states for tr in used])
+    Xh = np.array([tr.estimates for tr in used])
+    P = np.array([tr.covariances for tr in used])
+    E = X - Xh
+    mse = np.einsum('rti,rtj->tij', E, E) / N
+    mean_error = E.mean(axis=0)
+    D = E - mean_error
+    err_cov = (np.einsum('rti,rtj->tij', D, D) / (N - 1) if N > 1
+               else np.full_like(mse, np.nan))
+    sq = np.einsum('rti,rti->rt', E, E)
+    planned_trace = np.trace(planned_P, axis1=1, axis2=2)
+    mse_trace = np.trace(mse, axis1=1, axis2=2)
+    # Bootstrap over runs (a generator of its own, so the runs' streams are untouched).
+    rng = np.random.default_rng([int(seed), 0xB0075])
+    idx = rng.integers(0, N, size=(int(bootstrap), N))
+    boot = sq[idx].mean(axis=1)  # (B, K + 1)
+    a = 0.5 * (1.0 - BOOTSTRAP_LEVEL)
+    band = np.quantile(boot, [a, 1.0 - a], axis=0)
+    boot_sum = boot[:, 1:].sum(axis=1)
+    sum_band = tuple(float(v) for v in np.quantile(boot_sum, [a, 1.0 - a]))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        ratio = np.where(planned_trace > 0, mse_trace / planned_trace, np.nan)
+    return {
+        'used_runs': N,
+        'true_states': X, 'estimates': Xh, 'covariances': P,
+        'nees': np.array([tr.nees for tr in used]),
+        'planned_P': planned_P, 'planned_trace': planned_trace,
+        'mse': mse, 'mse_trace': mse_trace,
+        'error_covariance': err_cov,
+        'error_covariance_trace': np.trace(err_cov, axis1=1, axis2=2),
+        'mean_error': mean_error,
+        'mean_P': P.mean(axis=0), 'mean_P_trace': np.trace(P.mean(axis=0), axis1=1, axis2=2),
+        'mean_nees': np.array([tr.nees for tr in used]).mean(axis=0),
+        'nees_band': mean_nees_band(N, n, band_probability),
+        'ratio': ratio,
+        'mse_trace_band': band, 'sum_mse_trace_band': sum_band,
+        'squared_error_percentiles': {
+            p: np.percentile(sq, p, axis=0) for p in SQUARED_ERROR_PERCENTILES},
+    }
+
+
+def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
+                runs: int = DEFAULT_RUNS, seed: int = 0,
+                lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
+                lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
+                progress: bool = False, *,
+                simulate_noise: bool = True,
+                band_probability: float = DEFAULT_BAND_PROBABILITY,
+                bootstrap: int = DEFAULT_BOOTSTRAP,
+                label: str = 'monte carlo') -> MonteCarloResult:
+    """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        The true system and the models.
+    states : array_like, shape (K + 1, n_x)
+        Planned means ``x^p_t``.
+    controls : array_like, shape (K, n_u)
+        Planned controls ``u^p_t``.
+    planned_P : array_like, shape (K + 1, n_x, n_x)
+        Planned covariances ``P^+_t`` (``planned_P[0]``: the EKF prior).
+    runs : int, optional
+        ``N >= 1`` (default 200; ``N >= 2`` for the error covariance).
+    seed : int, optional
+        Run ``i`` resets the robot with ``seed + i`` (``>= 0``).
+    lqr_state_weight, lqr_control_weight : sequence of float, optional
+        The tracker's LQR weights (default: the tracker's defaults).
+    progress : bool, optional
+        Show a tqdm progress bar on stderr.
+    simulate_noise : bool, optional
+        The sim node's ``simulate_noise`` (default True).
+    band_probability : float, optional
+        Probability of the mean-NEES band (default 0.99).
+    bootstrap : int, optional
+        Bootstrap resamples for the band of ``tr MSE_t`` (default 1000).
+    label : str, optional
+        Description of the progress bar.
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    ProblemError
+        Bad plan, weights, ``runs < 1``, ``seed < 0``, or every run diverged.
+
+    Examples
+    --------
+    >>> from og_planner.core.optimizer import evaluate
+    >>> from og_planner.core.scenarios import load_scenario
+    >>> p = load_scenario('paper_range_squared').validate()
+    >>> ev = evaluate(p, p.initial_guess())
+    >>> mc = monte_carlo(p, ev.states, ev.controls, ev.evolution.P_post, runs=20)
+    >>> mc.mse_trace.shape
+    (8,)
+    """
+    t0 = time.perf_counter()
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise ProblemError.for_field('runs', runs, 'must be an integer >= 1')
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ProblemError.for_field('seed', seed, 'must be an integer >= 0')
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, (int, np.integer)) \
+            or bootstrap < 1:
+        raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
+    X, U, P = _check_plan(problem, states, controls, planned_P)
+    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
+
+    from tqdm import tqdm  # noqa: PLC0415 - only for the progress bar
+
+    traces: List[RunTrace] = []
+    with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
+              disable=not progress, leave=False) as bar:
+        for i in range(int(runs)):
+            traces.append(_execute(sim, problem, tracker, X[0], P[0], int(seed) + i))
+            bar.update(1)
+    stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
+    return MonteCarloResult(
+        runs=int(runs), seed=int(seed), horizon=int(U.shape[0]), n_x=int(X.shape[1]),
+        lqr_state_weight=[float(v) for v in np.ravel(lqr_state_weight)],
+        lqr_control_weight=[float(v) for v in np.ravel(lqr_control_weight)],
+        simulate_noise=bool(simulate_noise),
+        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite],
+        band_probability=float(band_probability), bootstrap=int(bootstrap),
+        bootstrap_level=BOOTSTRAP_LEVEL,
+        singular_steps=sum(len(tr.singular_steps) for tr in traces),
+        not_updated_steps=sum(len(tr.not_updated_steps) for tr in traces),
+        elapsed=time.perf_counter() - t0,
+        **stats,
+    )
+
+
+def summary_from_dict(d: Mapping[str, Any]) -> Dict[str, Any]:
+    """Parse a :meth:`MonteCarloResult.summary` dict back into numpy arrays (for plotting)."""
+    out = dict(d)
+    for key in ('planned_trace', 'mse_trace', 'mse', 'error_covariance_trace', 'mean_error',
+                'mean_P_trace', 'mean_P', 'mean_nees', 'ratio', 'mse_trace_band'):
+        if key in out and out[key] is not None:
+            out[key] = np.asarray(out[key], dtype=float)
+    if 'squared_error_percentiles' in out:
+        out['squared_error_percentiles'] = {
+            k: np.asarray(v, dtype=float) for k, v in out['squared_error_percentiles'].items()}
+    return out
