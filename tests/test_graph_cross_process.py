@@ -65,6 +65,20 @@ def test_zero_noise_execution_equals_plan(quiet_graph):
         assert np.allclose(result.planned_traces, np.trace(planned, axis1=1, axis2=2), atol=1e-12)
 
 
+def test_empty_goal_executes_latest_published_plan(quiet_graph):
+    from og_interfaces_msgs.action import Execute
+
+    response = quiet_graph.client.plan('tlqg')
+    assert response.success, response.message
+    quiet_graph.client.reset(seed=0)
+    # What `ros2 action send_goal /execute og_interfaces_msgs/action/Execute "{}"` sends.
+    result = quiet_graph.client.execute(Execute.Goal().plan)
+    assert result.success, result.message
+    planned = np.array([_cov(b) for b in response.trajectory.beliefs])
+    executed = np.array([_cov(b) for b in result.executed_beliefs])
+    assert np.max(np.abs(executed - planned)) <= 1e-9
+
+
 def test_bad_request_then_good(quiet_graph):
     from og_interfaces_msgs.srv import Plan
 

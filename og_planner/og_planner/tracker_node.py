@@ -70,7 +70,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 
 from og_interfaces_msgs.action import Execute
-from og_interfaces_msgs.msg import BeliefState, ControlCommand, RangeMeasurement
+from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, ControlCommand, RangeMeasurement
 from og_interfaces_msgs.srv import ResetRobot
 
 from og_planner.conversions import (
@@ -260,6 +260,14 @@ class TrackerNode(Node):
         self._range_sub = self.create_subscription(
             RangeMeasurement, 'range', self._on_range, qos_profile_sensor_data,
             callback_group=self._range_group)
+        # The latest plan (transient local, like the planner offers it): an execute goal
+        # with an empty plan executes it, so `ros2 action send_goal ... "{}"` works.
+        self._latest_plan: Optional[BeliefTrajectory] = None
+        self._plan_sub = self.create_subscription(
+            BeliefTrajectory, 'planned_trajectory', self._on_plan,
+            QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                       durability=QoSDurabilityPolicy.TRANSIENT_LOCAL),
+            callback_group=self._range_group)
         self._reset_client = self.create_client(ResetRobot, 'reset_robot',
                                                 callback_group=self._client_group)
         self._action_server = ActionServer(
@@ -315,6 +323,10 @@ class TrackerNode(Node):
                 return GoalResponse.REJECT
             self._busy = True
         return GoalResponse.ACCEPT
+
+    def _on_plan(self, msg: BeliefTrajectory) -> None:
+        with self._lock:
+            self._latest_plan = msg
 
     def _on_cancel(self, goal_handle) -> CancelResponse:
         self.get_logger().info('cancel requested')
@@ -410,7 +422,16 @@ class TrackerNode(Node):
         return problem, ekf, tracker, planned_traces
 
     def _execute_plan(self, goal_handle, result: Execute.Result) -> None:
-        problem, ekf, tracker, planned = self._prepare(goal_handle.request.plan)
+        plan_msg = goal_handle.request.plan
+        if not plan_msg.beliefs and not plan_msg.controls:
+            with self._lock:
+                plan_msg = self._latest_plan
+            if plan_msg is None:
+                raise _Abort('invalid goal: the goal\'s plan is empty and no plan has been '
+                             'published on "planned_trajectory" yet (call the plan service '
+                             'first)', error=False)
+            self.get_logger().info('empty goal: executing the latest published plan')
+        problem, ekf, tracker, planned = self._prepare(plan_msg)
         result.planned_traces = flat(planned)
         K = tracker.horizon
         timeout = self._param('measurement_timeout')

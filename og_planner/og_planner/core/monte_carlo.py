@@ -17,7 +17,8 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
                        ekf.step_with(u_t, z_{t+1})
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
-``reset_robot(seed=s)``. One difference is deliberate: a true state on a landmark (the
+``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds
+differ by less than ``runs`` share runs; space the seeds by ``runs`` for independent ones.) One difference is deliberate: a true state on a landmark (the
 range/bearing Jacobian is undefined, the robot publishes no measurement) makes the ROS
 tracker time out; here that step is predict-only, and such steps are counted
 (:attr:`MonteCarloResult.singular_steps`).
@@ -58,6 +59,7 @@ __all__ = [
     'RunTrace',
     'monte_carlo',
     'simulate_run',
+    'summary_from_dict',
     'DEFAULT_RUNS',
     'DEFAULT_BAND_PROBABILITY',
     'DEFAULT_BOOTSTRAP',

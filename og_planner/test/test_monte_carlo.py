@@ -1,0 +1,190 @@
+"""Tests of :mod:`og_planner.core.monte_carlo` (and the shared true system).
+
+Reproducibility from the seed; one Monte-Carlo run against a hand-driven
+RobotSimulator + BeliefEKF + LQGTracker loop (exactly equal); the statistics against a
+direct computation from the per-run arrays; the noise-free limit (empirical MSE -> 0, mean
+EKF covariance = planned P+); consistency (mean NEES per step in the 99 % band) at noise
+scaled by 0.01; the singular (state on a landmark) case; input validation.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from og_planner.core.ekf import BeliefEKF, LQGTracker, mean_nees_band, nees, resolve_weight
+from og_planner.core.errors import ProblemError
+from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.optimizer import evaluate
+from og_planner.core.problem import PlanningProblem
+from og_planner.core.scenarios import load_scenario
+from og_planner.core.simulation import RobotSimulator
+
+
+def _scaled(name: str, scale: float) -> PlanningProblem:
+    """The scenario with Sigma_x0, Sigma_w and sigma_nu multiplied by ``scale``."""
+    base = load_scenario(name).validate()
+    return base.copy(initial_covariance=(scale * base.initial_covariance).tolist(),
+                     process_noise=(scale * base.process_noise).tolist(),
+                     measurement_noise=scale * base.measurement_noise).validate()
+
+
+def _plan(problem: PlanningProblem):
+    ev = evaluate(problem, problem.initial_guess())
+    return ev.states, ev.controls, ev.evolution.P_post
+
+
+@pytest.fixture(scope='module')
+def range_squared():
+    problem = load_scenario('paper_range_squared').validate()
+    return problem, _plan(problem)
+
+
+def test_same_seed_same_numbers(range_squared):
+    problem, (X, U, P) = range_squared
+    a = monte_carlo(problem, X, U, P, runs=15, seed=4)
+    b = monte_carlo(problem, X, U, P, runs=15, seed=4)
+    for field in ('true_states', 'estimates', 'covariances', 'nees', 'mse', 'mean_P',
+                  'mean_nees', 'mse_trace_band'):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    c = monte_carlo(problem, X, U, P, runs=15, seed=5)
+    assert not np.array_equal(a.true_states, c.true_states)
+    # Run i is reset with seed + i: seed 5 replays runs 1..14 of seed 4.
+    np.testing.assert_array_equal(a.true_states[1:], c.true_states[:-1])
+
+
+def test_single_run_equals_hand_driven_loop(range_squared):
+    """Run 0 = RobotSimulator reset with the seed, BeliefEKF at the prior, LQGTracker."""
+    problem, (X, U, P) = range_squared
+    seed = 11
+    motion, obs = problem.motion(), problem.observation()
+    sim = RobotSimulator(problem, seed=123)  # any seed: the reset reseeds
+    x_true = [sim.reset(seed=seed)]
+    ekf = BeliefEKF(motion, obs, X[0], P[0], problem.process_noise)
+    tracker = LQGTracker(motion, X, U,
+                         resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
+                         resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
+                         problem.control_bound)
+    means, covs, controls = [ekf.x], [ekf.P], []
+    for t in range(problem.horizon):
+        u = tracker.control(t, ekf.x)
+        step = sim.step(u)
+        m = step.measurement
+        rows, z = ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
+        ekf.step_with(u, z, rows)
+        x_true.append(step.state)
+        means.append(ekf.x)
+        covs.append(ekf.P)
+        controls.append(u)
+    mc = monte_carlo(problem, X, U, P, runs=1, seed=seed)
+    np.testing.assert_array_equal(mc.true_states[0], np.array(x_true))
+    np.testing.assert_array_equal(mc.estimates[0], np.array(means))
+    np.testing.assert_array_equal(mc.covariances[0], np.array(covs))
+    run = simulate_run(problem, X, U, P, seed=seed)
+    np.testing.assert_array_equal(run.controls, np.array(controls))
+    np.testing.assert_array_equal(run.estimates, np.array(means))
+    np.testing.assert_array_equal(run.nees, [nees(x, m, c) for x, m, c in zip(x_true, means,
+                                                                              covs)])
+
+
+def test_sim_robot_uses_the_core_simulator():
+    simulator = pytest.importorskip('sim_robot.simulator')
+    assert simulator.RobotSimulator is RobotSimulator
+
+
+def test_statistics_match_direct_computation(range_squared):
+    problem, (X, U, P) = range_squared
+    mc = monte_carlo(problem, X, U, P, runs=30, seed=2)
+    E = mc.true_states - mc.estimates
+    N = mc.runs
+    mse = np.array([E[:, t].T @ E[:, t] / N for t in range(problem.horizon + 1)])
+    np.testing.assert_allclose(mc.mse, mse, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(mc.mse_trace, np.trace(mse, axis1=1, axis2=2), rtol=1e-12)
+    cov = np.array([np.cov(E[:, t].T, ddof=1) for t in range(problem.horizon + 1)])
+    np.testing.assert_allclose(mc.error_covariance, cov, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(mc.mean_P, mc.covariances.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(mc.mean_nees, mc.nees.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(mc.planned_trace, np.trace(P, axis1=1, axis2=2), rtol=1e-12)
+    np.testing.assert_allclose(mc.ratio, mc.mse_trace / mc.planned_trace, rtol=1e-12)
+    assert mc.sum_planned_trace == pytest.approx(np.trace(P[1:], axis1=1, axis2=2).sum())
+    assert mc.sum_ratio == pytest.approx(mc.mse_trace[1:].sum() / mc.planned_trace[1:].sum())
+    assert mc.nees_band == mean_nees_band(N, 2, 0.99)
+    lo, hi = mc.mse_trace_band
+    assert np.all(lo <= mc.mse_trace + 1e-15) and np.all(mc.mse_trace <= hi + 1e-15)
+    assert mc.sum_mse_trace_band[0] <= mc.sum_mse_trace <= mc.sum_mse_trace_band[1]
+    assert mc.used_runs == N and mc.diverged_runs == [] and mc.singular_steps == 0
+    summary = mc.summary()
+    assert summary['sum_mse_trace'] == mc.sum_mse_trace
+    assert summary['nees_inside'] == [bool(v) for v in mc.nees_inside]
+
+
+@pytest.mark.parametrize('name', ['paper_range_squared', 'paper_range'])
+def test_noise_to_zero_limit(name):
+    """Noise scaled to ~0: MSE -> 0 and the mean EKF covariance is the planned P+ (1e-9)."""
+    problem = _scaled(name, 1e-20)
+    X, U, P = _plan(problem)
+    mc = monte_carlo(problem, X, U, P, runs=20, seed=0)
+    assert np.all(mc.mse_trace < 1e-18)
+    scale = np.abs(P).max(axis=(1, 2))[:, None, None]
+    np.testing.assert_allclose(mc.mean_P / scale, P / scale, rtol=0, atol=1e-9)
+    # And with the simulation's noise off (the sim node's simulate_noise: false): exact.
+    base = load_scenario(name).validate()
+    Xb, Ub, Pb = _plan(base)
+    off = monte_carlo(base, Xb, Ub, Pb, runs=3, simulate_noise=False)
+    assert np.all(off.mse_trace == 0.0)
+    np.testing.assert_allclose(off.mean_P, Pb, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(off.estimates[0], Xb, rtol=0, atol=1e-12)
+
+
+def test_consistent_at_small_noise():
+    """Every noise x 0.01 (paper_range_squared): mean NEES per step inside the 99 % band.
+
+    At the paper's full noise the EKF is not consistent (mean NEES about 5-9 instead of 2
+    here): reported by og-report, not tested as a property.
+    """
+    problem = _scaled('paper_range_squared', 0.01)
+    X, U, P = _plan(problem)
+    mc = monte_carlo(problem, X, U, P, runs=200, seed=0)
+    lo, hi = mc.nees_band
+    assert (lo, hi) == mean_nees_band(200, 2, 0.99)
+    assert np.all(mc.nees_inside), (mc.mean_nees, lo, hi)
+    assert mc.sum_ratio == pytest.approx(1.0, abs=0.15)
+
+
+def test_state_on_a_landmark_is_predict_only_and_counted():
+    """A noise-free plan driving through a range landmark: no measurement there, counted."""
+    problem = load_scenario('paper_range').validate()
+    landmark = problem.landmarks[0]
+    K = problem.horizon
+    start = problem.start_mean
+    U = np.tile((landmark - start) / 3.0, (K, 1))
+    U[3:] = 0.0  # reach the landmark at t = 3 and stay there
+    X = np.vstack([start + np.cumsum(np.vstack([np.zeros(2), U]), axis=0)])
+    P = np.repeat(problem.initial_covariance[None], K + 1, axis=0)
+    mc = monte_carlo(problem, X, U, P, runs=2, simulate_noise=False)
+    assert mc.singular_steps == 2 * (K - 2)  # t = 3..K in both runs
+    run = simulate_run(problem, X, U, P, simulate_noise=False)
+    assert run.singular_steps == list(range(3, K + 1))
+    np.testing.assert_allclose(run.true_states[3], landmark, atol=1e-12)
+
+
+def test_bad_input_is_refused(range_squared):
+    problem, (X, U, P) = range_squared
+    with pytest.raises(ProblemError, match='runs'):
+        monte_carlo(problem, X, U, P, runs=0)
+    with pytest.raises(ProblemError, match='seed'):
+        monte_carlo(problem, X, U, P, seed=-1)
+    with pytest.raises(ProblemError, match='states'):
+        monte_carlo(problem, X[:-1], U, P)
+    with pytest.raises(ProblemError, match='planned_P'):
+        monte_carlo(problem, X, U, P[:, :1])
+    with pytest.raises(ProblemError, match='lqr_control_weight'):
+        monte_carlo(problem, X, U, P, lqr_control_weight=[1.0, 2.0, 3.0])
+
+
+def test_progress_bar_goes_to_stderr(range_squared, capsys):
+    problem, (X, U, P) = range_squared
+    monte_carlo(problem, X, U, P, runs=3, progress=True, label='test bar')
+    captured = capsys.readouterr()
+    assert captured.out == ''
+    assert 'test bar' in captured.err
