@@ -189,7 +189,7 @@ class PlanFunctions:
         self.n_evals += 1
 
     def _forward_tlqg(self, X: np.ndarray) -> None:
-        H, Hess, R, dR = self.obs.derivatives(X[1:])
+        H, Hess, R, dR, self._offs = self.obs.derivatives(X[1:], with_offsets=True)
         self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
         J2 = np.einsum("tli,tlj->tij", H / R[..., None], H)  # (K, 2, 2)
         self._J2 = J2
@@ -482,7 +482,7 @@ class PlanFunctions:
         dJ = X1 + np.swapaxes(X1, 2, 3)
         v = g @ Jbar  # (K, L, 2): Jbar g
         HJH = Hs @ Jbar[:, None] @ Hs
-        J2nd = 2.0 * ((HJH + self.obs.third_contracted(self.X[1:], v)) * w[..., None, None]).sum(axis=1)
+        J2nd = 2.0 * ((HJH + self.obs.third_contracted(self.X[1:], v, self._offs)) * w[..., None, None]).sum(axis=1)
         if self.has_dR:
             Hv = (Hs @ v[..., None])[..., 0]
             gw = -dR * (w * w)[..., None]

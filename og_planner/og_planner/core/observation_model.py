@@ -195,8 +195,8 @@ class ObservationModel:
         return H
 
     def derivatives(
-        self, X: np.ndarray
-    ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        self, X: np.ndarray, with_offsets: bool = False
+    ) -> Tuple[np.ndarray, ...]:
         """First and second derivatives for the adjoint gradients.
 
         Parameters
@@ -215,6 +215,8 @@ class ObservationModel:
             ``R_ii``.
         dR : ndarray, shape (T, L, 2)
             ``dR_ii/dp = 2 c d``.
+        offsets : tuple, optional
+            ``(d, r^2, r)`` when ``with_offsets`` (reusable by :meth:`third_contracted`).
         """
         X2, P = self._positions(X)
         d, r2, r = self._offsets(P, X2)
@@ -236,6 +238,8 @@ class ObservationModel:
             Hess[..., 0, 1] = Hess[..., 1, 0] = (dy * dy - dx * dx) * inv_r4
         R = self.variance + self.distance_coeff * r2
         dR = 2.0 * self.distance_coeff * d
+        if with_offsets:
+            return H, Hess, R, dR, (d, r2, r)
         return H, Hess, R, dR
 
     def third_derivatives(self, X: np.ndarray) -> np.ndarray:
@@ -278,13 +282,15 @@ class ObservationModel:
                     out[..., a, b, c] = vals[a + b + c]
         return out
 
-    def third_contracted(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def third_contracted(self, X: np.ndarray, v: np.ndarray, offsets: Optional[tuple] = None) -> np.ndarray:
         """``sum_a v_a d^3 h_i / dp_a dp_j dp_k`` without forming the full tensor.
 
         Parameters
         ----------
         X : ndarray, shape (T, n_x)
         v : ndarray, shape (T, L, 2)
+        offsets : tuple, optional
+            ``(d, r^2, r)`` from :meth:`derivatives` at the same ``X``.
 
         Returns
         -------
@@ -295,7 +301,7 @@ class ObservationModel:
         T, L = X2.shape[0], self.n_z
         if self.kind == "range_squared":
             return np.zeros((T, L, 2, 2))
-        d, r2, r = self._offsets(P, X2)
+        d, r2, r = self._offsets(P, X2) if offsets is None else offsets
         if self.kind == "range":
             nrm = d / r[..., None]
             nv = np.einsum("tla,tla->tl", nrm, v)
