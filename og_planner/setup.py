@@ -27,6 +27,8 @@ setup(
         'console_scripts': [
             'og-plan = og_planner.core.cli:main',
             'og-demo = og_planner.demo:main',
+            'og-report = og_planner.report:main',
+            'og-report-all = og_planner.report:main_all',
             'recorder_node = og_planner.recorder_node:main',
             'planner_node = og_planner.planner_node:main',
             'tracker_node = og_planner.tracker_node:main',

@@ -91,6 +91,8 @@ PROJECT_TOPICS: Mapping[str, str] = {
     'execute/_action/feedback': 'og_interfaces_msgs/action/Execute_FeedbackMessage',
     'execute/_action/status': 'action_msgs/msg/GoalStatusArray',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    # og-demo's run settings (scenario, seeds, solver statistics) as JSON: og-report reads it.
+    'run_info': 'std_msgs/msg/String',
 }
 
 #: Storage identifiers (``metadata.yaml`` ``storage_identifier``) and rosbags' plugins.

@@ -77,3 +77,49 @@ def test_constraint_jacobian_matches_fd(motion):
     c = f.constraints(z)
     U = z.reshape(-1, 2)
     np.testing.assert_allclose(c[:-1], 0.8**2 - np.sum(U**2, axis=1), atol=1e-14)
+
+
+@pytest.mark.parametrize("kind", ["range", "range_squared", "bearing"])
+@pytest.mark.parametrize("coeff,weight", [(0.0, 0.0), (0.05, 0.3)])
+def test_tlqg_hessian_matches_fd_of_gradient(kind, coeff, weight):
+    """Exact second-order-adjoint Hessian (used by the interior-point solver)."""
+    rng = np.random.default_rng(SEED)
+    p = _problem("single_integrator", kind, coeff, weight)
+    f = PlanFunctions(p, "tlqg")
+    assert f.has_hessian
+    z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
+    Hm = f.hess(z).copy()
+    fd = np.array([(f.grad(z + H * e) - f.grad(z - H * e)) / (2 * H) for e in np.eye(z.size)])
+    assert np.abs(Hm - Hm.T).max() == 0.0
+    assert np.linalg.norm(Hm - fd) / np.linalg.norm(fd) <= 1e-6
+
+
+def test_third_derivative_contraction_matches_fd():
+    from og_planner.core import make_observation_model
+
+    rng = np.random.default_rng(SEED)
+    for kind in ("range", "range_squared", "bearing"):
+        obs = make_observation_model(kind, rng.normal(size=(2, 2)), 0.1)
+        X = rng.normal(size=(3, 2)) * 2
+        v = rng.normal(size=(3, 2, 2))
+        T3 = obs.third_derivatives(X)
+        fd = np.zeros_like(T3)
+        for c in range(2):
+            e = np.zeros(2)
+            e[c] = H
+            fd[..., c] = (obs.derivatives(X + e)[1] - obs.derivatives(X - e)[1]) / (2 * H)
+        assert np.abs(T3 - fd).max() <= 1e-6 * max(1.0, np.abs(fd).max())
+        np.testing.assert_allclose(obs.third_contracted(X, v), np.einsum("tla,tlajk->tljk", v, T3), atol=1e-12)
+
+
+def test_hessian_cache_consistency():
+    """hess(z) after evaluations elsewhere must not reuse stale adjoints."""
+    p = _problem("single_integrator", "range")
+    f = PlanFunctions(p, "tlqg")
+    z = p.initial_guess().ravel()
+    H_ref = f.hess(z).copy()
+    f.grad(z)
+    f.fun(z + 0.05)  # forward pass at another point
+    np.testing.assert_array_equal(f.hess(z), H_ref)
+    g_ref = PlanFunctions(p, "tlqg").grad(z + 0.05)
+    np.testing.assert_allclose(f.grad(z + 0.05), g_ref, rtol=1e-14)

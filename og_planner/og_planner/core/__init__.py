@@ -9,8 +9,12 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
 * :mod:`.riccati` - Kalman update and covariance evolution, eq. (riccati);
 * :mod:`.gramian` - eq. (OG), eq. (SFIM) and the six OG measures;
 * :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients;
-* :mod:`.optimizer` - Problems 2 and 3 solved with SLSQP;
-* :mod:`.lqg` - LQR gains of the T-LQG tracker;
+* :mod:`.optimizer` - Problems 2 and 3 (interior-point Newton with the exact
+  T-LQG Hessian, :mod:`.ipm`; SLSQP with exact gradients otherwise);
+* :mod:`.lqg` - LQR gains of the T-LQG tracker (and its default weights);
+* :mod:`.ekf` - the tracker's EKF step, LQG controller and NEES statistics;
+* :mod:`.simulation` - the true system (shared by sim_robot_node and the Monte Carlo);
+* :mod:`.monte_carlo` - N closed-loop executions of a plan and their statistics;
 * :mod:`.scenarios` - the paper's Section V scenarios.
 """
 

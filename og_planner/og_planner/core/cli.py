@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -137,11 +138,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sys.stderr.write(f"og-plan: error: {type(exc).__name__}: {' '.join(str(exc).split())}\n")
         return 2
     name = problem.name or str(args.problem)
-    if args.json:
-        doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
-        print(json.dumps(doc, allow_nan=False, default=_json_default))
-    else:
-        print(_fmt_table(name, rows))
+    try:
+        if args.json:
+            doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
+            print(json.dumps(doc, allow_nan=False, default=_json_default))
+        else:
+            print(_fmt_table(name, rows))
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into `head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:  # pragma: no cover
+            pass
     return 0 if ok else 1
 
 

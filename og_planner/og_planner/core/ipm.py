@@ -29,12 +29,12 @@ O(N^3) with ``N = K n_u`` (N = 320 for K = 160: about a millisecond).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
-import scipy.linalg
 
 __all__ = ["IPMResult", "ipm_solve"]
 _PARAMS = {"kappa_eps": 10.0, "kappa_mu": 0.2, "theta_mu": 1.5}
@@ -67,23 +67,28 @@ class IPMResult:
 
 
 def _boundary_step(c: np.ndarray, b: np.ndarray, d: np.ndarray, tau: float) -> float:
-    """Largest ``a in (0, 1]`` with ``c + a b + a^2 d >= (1 - tau) c`` for all entries."""
-    # need d a^2 + b a + tau c >= 0 on [0, a]; the quadratic is positive at 0
+    """Largest ``a in (0, 1]`` with ``c + a b + a^2 d >= (1 - tau) c`` for all entries.
+
+    Each entry needs ``q(a) = d a^2 + b a + tau c >= 0`` on ``[0, a]`` with
+    ``q(0) > 0``; the bound is the smallest positive root of ``q`` (computed
+    with the cancellation-free formulas ``q_r = -(b + sign(b) sqrt(disc)) / 2``,
+    roots ``q_r / d`` and ``tau c / q_r``).
+    """
     alpha = 1.0
-    tc = tau * c
-    for di, bi, ci in zip(d.tolist(), b.tolist(), tc.tolist()):
-        if di == 0.0:
-            if bi < 0.0:
-                alpha = min(alpha, -ci / bi)
-            continue
+    for di, bi, ci in zip(d.tolist(), b.tolist(), (tau * c).tolist()):
         disc = bi * bi - 4.0 * di * ci
-        if di < 0.0:  # concave: one positive root
-            root = (-bi - np.sqrt(disc)) / (2.0 * di)
-            alpha = min(alpha, root)
-        elif disc > 0.0 and bi < 0.0:  # convex with two positive roots
-            q = -0.5 * (bi - np.sqrt(disc))
-            alpha = min(alpha, ci / q)
-    return max(alpha, 0.0)
+        if disc < 0.0:
+            continue  # q > 0 everywhere
+        qr = -0.5 * (bi + math.copysign(math.sqrt(disc), bi))
+        if di != 0.0:
+            r = qr / di
+            if 0.0 < r < alpha:
+                alpha = r
+        if qr != 0.0:
+            r = ci / qr
+            if 0.0 < r < alpha:
+                alpha = r
+    return alpha
 
 
 def ipm_solve(
@@ -159,21 +164,24 @@ def ipm_solve(
         sig = lam / c
         Wm = Hf - cons_hess(lam) + A.T @ (sig[:, None] * A)
         rhs = -(g - A.T @ (mu / c))
-        # inertia correction: make the reduced matrix positive definite
+        # inertia correction (IPOPT Alg. IC): W + delta I positive definite
         delta = 0.0
         N = z.size
-        eye = np.eye(N)
         while True:
+            Wd = Wm if delta == 0.0 else Wm + delta * np.eye(N)
             try:
-                cf = scipy.linalg.cho_factor(Wm + delta * eye if delta else Wm, check_finite=False)
+                np.linalg.cholesky(Wd)
                 break
             except np.linalg.LinAlgError:
-                delta = max(1e-8, delta_last / 3.0) if delta == 0.0 else 8.0 * delta
+                if delta == 0.0:
+                    delta = 1e-4 if delta_last == 0.0 else max(1e-20, delta_last / 3.0)
+                else:
+                    delta *= 100.0 if delta_last == 0.0 else 8.0
                 if delta > 1e40:
                     return IPMResult(z, lam, "failed", "inertia correction failed", it, err0)
         if delta:
             delta_last = delta
-        dz = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+        dz = np.linalg.solve(Wd, rhs)
         Adz = A @ dz
         dlam = mu / c - lam - sig * Adz
         tau = max(0.99, 1.0 - mu)

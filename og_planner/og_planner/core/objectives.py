@@ -65,7 +65,7 @@ from typing import Dict, Optional, Tuple
 import numpy as np
 
 from .errors import ProblemError
-from .gramian import INVERSE_MEASURES, MEASURES, measure_value_and_gradient
+from .gramian import EIG_FLOOR_ABS, EIG_FLOOR_REL, INVERSE_MEASURES, MEASURES, measure_value_and_gradient
 from .problem import PlanningProblem
 
 __all__ = ["OBJECTIVES", "PlanFunctions"]
@@ -163,6 +163,7 @@ class PlanFunctions:
         self._z: Optional[np.ndarray] = None
         self._grad_z: Optional[np.ndarray] = None
         self._grad: Optional[np.ndarray] = None
+        self._adj_z: Optional[np.ndarray] = None
         self.n_evals = 0
         self.n_grads = 0
         # constant parts of the constraint Jacobian
@@ -392,6 +393,7 @@ class PlanFunctions:
         self._forward(z)
         g = self._backward()
         self._grad_z, self._grad = self._z, g
+        self._adj_z = self._z  # forward tape and adjoints now describe this point
         self.n_grads += 1
         return g
 
@@ -460,7 +462,10 @@ class PlanFunctions:
         """
         if not self.has_hessian:
             raise NotImplementedError("exact Hessian only for T-LQG with the 2-D single integrator")
-        self.grad(z)
+        self._forward(z)
+        if self._adj_z is not self._z:  # adjoints are from another point: redo the reverse pass
+            self._grad_z = None
+            self.grad(z)
         K, N = self.K, self.n_vars
         tape = np.array(self._tape)
         T = tape[:, :4].reshape(K, 2, 2)
@@ -544,8 +549,6 @@ class PlanFunctions:
         if self.objective == "tlqg" or self.measure not in INVERSE_MEASURES:
             return False
         lam = np.linalg.eigvalsh(self.Q)
-        from .gramian import EIG_FLOOR_ABS, EIG_FLOOR_REL
-
         return bool(lam[0] <= max(EIG_FLOOR_REL * abs(lam[-1]), EIG_FLOOR_ABS))
 
     def stats(self) -> Dict[str, int]:

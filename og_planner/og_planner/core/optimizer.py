@@ -1,25 +1,34 @@
 """Trajectory optimization for Problems 2 (OG/SFIM-based) and 3 (T-LQG).
 
-Solves, over ``u^p_{0:K-1}``::
+Solves, over ``u^p_{0:K-1}`` (single shooting: the states are eliminated)::
 
     min  J(U)                         (see :mod:`og_planner.core.objectives`)
-    s.t. x^p_{t+1} = f(x^p_t, u^p_t, 0),  x^p_0 = start_mean      (eliminated: single shooting)
+    s.t. x^p_{t+1} = f(x^p_t, u^p_t, 0),  x^p_0 = start_mean
          ||x^p_K[:2] - x_g||^2 <= r_g^2
          ||u^p_t||^2 <= r_u^2,  t = 0..K-1
 
-with :func:`scipy.optimize.minimize` (SLSQP) fed *exact* gradients of the
-objective and the constraints (adjoint/reverse mode, O(K n^3) per gradient).
+Solvers (``method="auto"`` picks):
+
+* T-LQG on the 2-D single integrator (the paper's setting): the primal-dual
+  interior-point Newton method of :mod:`og_planner.core.ipm` with the exact
+  Hessian of :meth:`PlanFunctions.hess` (second-order adjoint through the
+  Riccati recursion, stage-wise 5 x 5 blocks) and the exact constraint
+  derivatives; it needs a strictly feasible start (the initial guess, or a
+  blend of it with a straight line when it touches/violates a constraint).
+* everything else (OG/SFIM measures, the unicycle) and as a fallback:
+  :func:`scipy.optimize.minimize` (SLSQP) with *exact* adjoint gradients of
+  the objective and the constraints.
+
 The objective is divided by its value at the initial guess (a fixed
 positive scale) so that one tolerance serves every scenario.
 
 Status is reported honestly:
 
-* ``converged``  - SLSQP's optimality test passed, or it stopped on a
-  line-search failure at a point that is feasible and satisfies the
-  first-order (KKT) conditions to ``kkt_tol`` (checked here from the
-  multipliers SLSQP returns);
-* ``iteration_limit`` / ``time_limit`` - stopped early (the best feasible
-  iterate seen is returned if there is one);
+* ``converged`` - the scaled KKT error is below ``tol`` (interior point), or
+  SLSQP's optimality test passed, or SLSQP stopped on a line-search failure
+  at a feasible point satisfying the first-order conditions to ``kkt_tol``;
+* ``iteration_limit`` / ``time_limit`` - stopped early (the last, or best
+  feasible, iterate is returned);
 * ``infeasible`` - the final point violates a constraint by more than
   ``feas_tol``;
 * ``failed`` - anything else (incompatible linearization, a singular Gramian
@@ -87,7 +96,9 @@ class PlanResult:
     trace_per_step : ndarray, shape (K + 1,)
         ``tr P^+_t`` for ``t = 0..K`` (index 0 is ``tr Sigma_x0``).
     measures : dict
-        The six OG measures of :data:`~og_planner.core.gramian.MEASURES` at ``controls``.
+        The six OG measures of :data:`~og_planner.core.gramian.MEASURES` at
+        ``controls`` (empty when the Gramian is undefined: a range/bearing
+        state on a landmark).
     tlqg_cost : float
         ``sum_t [tr P^+_t + u^T W u]`` at ``controls`` (Problem 3 value).
     constraint_violation : float
@@ -185,14 +196,17 @@ def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:
     motion, obs = problem.motion(), problem.observation()
     X = rollout(motion, problem.start_mean, U)
     ev = covariance_evolution(motion, obs, X, U, problem.initial_covariance, problem.process_noise)
-    Q = observability_gramian(motion, obs, X, U)
+    try:
+        measures = all_measures(observability_gramian(motion, obs, X, U))
+    except ObservationSingularityError:  # H_0 undefined (start on a landmark): OG undefined
+        measures = {}
     tr = ev.trace_post
     return {
         "states": X,
         "evolution": ev,
         "sum_trace": float(tr[1:].sum()),
         "trace_per_step": tr,
-        "measures": all_measures(Q),
+        "measures": measures,
         "tlqg_cost": tlqg_cost(ev, U, problem.control_weight),
     }
 

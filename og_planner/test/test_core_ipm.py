@@ -1,0 +1,78 @@
+"""Interior-point Newton solver (og_planner.core.ipm) and its use by plan()."""
+
+import numpy as np
+import pytest
+
+from og_planner.core import ProblemError, evaluate, load_scenario, plan
+from og_planner.core.ipm import _boundary_step, ipm_solve
+
+
+def test_ipm_projection_onto_ball():
+    """min ||z - a||^2 s.t. 1 - ||z||^2 >= 0  ->  z* = a / ||a||, lam* = ||a|| - 1."""
+    a = np.array([2.0, -1.0, 0.5])
+    res = ipm_solve(
+        lambda z: float((z - a) @ (z - a)),
+        lambda z: 2.0 * (z - a),
+        lambda z: 2.0 * np.eye(3),
+        lambda z: np.array([1.0 - z @ z]),
+        lambda z: -2.0 * z[None, :],
+        lambda lam: -2.0 * lam[0] * np.eye(3),
+        lambda d: np.array([-(d @ d)]),
+        np.zeros(3),
+        tol=1e-10,
+    )
+    assert res.status == "converged"
+    np.testing.assert_allclose(res.z, a / np.linalg.norm(a), atol=1e-8)
+    assert res.lam[0] == pytest.approx(np.linalg.norm(a) - 1.0, rel=1e-6)
+
+
+def test_boundary_step_matches_brute_force():
+    rng = np.random.default_rng(5)
+    tau = 0.99
+    for _ in range(500):
+        c = rng.uniform(0.01, 1.0, 5)
+        b = rng.normal(size=5)
+        d = rng.normal(size=5) * rng.integers(0, 2, 5)  # include linear (d = 0) cases
+        a = _boundary_step(c, b, d, tau)
+        grid = np.linspace(0.0, a, 101)[:, None]
+        assert (d * grid**2 + b * grid + tau * c).min() >= -1e-12
+        if a < 1.0:  # the bound is tight
+            assert (d * (1.001 * a) ** 2 + b * 1.001 * a + tau * c).min() < 0.0
+
+
+def test_ipm_rejects_infeasible_start():
+    res = ipm_solve(lambda z: 0.0, lambda z: z * 0, lambda z: np.eye(1), lambda z: np.array([-1.0]),
+                    lambda z: np.ones((1, 1)), lambda lam: np.zeros((1, 1)), lambda d: np.zeros(1), np.zeros(1))
+    assert res.status == "failed"
+
+
+@pytest.mark.parametrize("name", ["paper_range_squared", "paper_range_low_noise"])
+def test_ipm_and_slsqp_agree_on_kkt_points(name):
+    p = load_scenario(name)
+    a = plan(p, "tlqg", method="ipm")
+    b = plan(p, "tlqg", method="slsqp")
+    assert a.status == b.status == "converged"
+    assert a.message.startswith("interior point") and b.message.startswith("SLSQP")
+    for r in (a, b):
+        assert r.constraint_violation <= 1e-9
+    # both are local optima of a nonconvex problem; each must beat the initial path
+    assert max(a.sum_trace, b.sum_trace) < evaluate(p, p.initial_controls).sum_trace
+
+
+def test_ipm_from_infeasible_start_moves_inside():
+    p = load_scenario("paper_range_squared")
+    U0 = p.initial_controls * 3.0  # violates ||u|| <= r_u and the goal
+    r = plan(p, "tlqg", initial_controls=U0)
+    assert r.status == "converged" and "interior" in r.message
+    assert r.constraint_violation <= 1e-9
+
+
+def test_ipm_not_available_for_unicycle():
+    p = load_scenario("paper_range").copy(
+        motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4],
+        initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
+        process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
+    with pytest.raises(ProblemError, match="^method = 'ipm'"):
+        plan(p, "tlqg", method="ipm")
+    with pytest.raises(ProblemError, match="^method = 'newton'"):
+        plan(p, "tlqg", method="newton")

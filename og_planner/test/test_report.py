@@ -1,0 +1,406 @@
+"""Tests of :mod:`og_planner.report`: summary, figures, claims, og-report and og-report-all.
+
+A small synthetic record (the paper_range_squared initial path and two hand-made paths,
+evaluated, a few Monte-Carlo runs) is written out; ``summary.json`` must hold what the
+figures draw (they are drawn from it). The claim logic runs on hand-made numbers. og-report
+reads bags written here with :class:`og_planner.bag.BagWriter` (a good one recomputes the
+same numbers as offline; bad ones exit 1 with a one-line message saying what is wrong),
+and og-report-all runs one scenario with few runs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from og_planner.core.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.optimizer import evaluate
+from og_planner.core.scenarios import load_scenario
+from og_planner.report import (CLOSE_THRESHOLD, FIGURES, PlanRecord, ReportError, RunRecord,
+                               evaluate_claims, main, main_all, make_run_info,
+                               offline_record, parse_run_info, plot_planned_traces,
+                               plot_planned_vs_executed, plot_trajectories, summarize,
+                               write_report)
+
+RUNS = 12
+
+
+def _record(runs: int = RUNS) -> RunRecord:
+    """Three evaluated plans of paper_range_squared with an offline execution and MC each."""
+    problem = load_scenario('paper_range_squared').validate()
+    U0 = problem.initial_guess()
+    bend = np.zeros_like(U0)
+    bend[:3, 0], bend[4:, 0] = 0.25, -0.25  # out east for three steps, back for three
+    plans = []
+    for label, objective, measure, U in (('initial', 'initial', '', U0),
+                                         ('og', 'og', 'condition_number', U0 + bend),
+                                         ('tlqg', 'tlqg', '', U0 - 0.5 * bend)):
+        ev = evaluate(problem, U)
+        run = simulate_run(problem, ev.states, ev.controls, ev.evolution.P_post, seed=3)
+        plans.append(PlanRecord(
+            label=label, objective=objective, measure=measure, status='evaluated',
+            iterations=0, solve_time=0.001, states=ev.states, controls=ev.controls,
+            covariances=ev.evolution.P_post, objective_value=ev.objective_value,
+            executed_means=run.estimates, executed_covariances=run.covariances,
+            executed_source='offline replay', truth=run.true_states, execution_seed=3,
+            monte_carlo=monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
+                                    runs=runs, seed=7)))
+    return RunRecord(scenario='paper_range_squared', problem=problem, plans=plans,
+                     seeds={'execution': 3, 'monte_carlo': 7}, monte_carlo_runs=runs,
+                     source='test')
+
+
+@pytest.fixture(scope='module')
+def record() -> RunRecord:
+    return _record()
+
+
+@pytest.fixture(scope='module')
+def written(record, tmp_path_factory):
+    out = tmp_path_factory.mktemp('report')
+    return out, write_report(record, out)
+
+
+# -- files and re-draw data ---------------------------------------------------------------
+
+def test_report_writes_every_file(written):
+    out, paths = written
+    for key in ('summary', 'report', *FIGURES):
+        assert paths[key].is_file() and paths[key].stat().st_size > 0, key
+    for name in FIGURES.values():
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = (out / 'report.md').read_text()
+    for needle in ('| initial path |', '| OG (condition number) |', '| T-LQG |',
+                   'planned Σ tr P⁺', 'MC Σ tr MSE', 'bootstrap', '## The paper\'s claims'):
+        assert needle in text, needle
+
+
+def test_summary_holds_the_numbers_of_the_record(written, record):
+    out, _ = written
+    s = json.loads((out / 'summary.json').read_text())
+    assert [p['label'] for p in s['plans']] == ['initial', 'og', 'tlqg']
+    for plan, rec, row in zip(s['plans'], record.plans, s['table']):
+        np.testing.assert_allclose(plan['states'], rec.states, rtol=0, atol=0)
+        np.testing.assert_allclose(plan['planned_covariances'], rec.covariances, rtol=0, atol=0)
+        np.testing.assert_allclose(plan['planned_trace'], rec.planned_trace, rtol=0, atol=0)
+        assert row['sum_planned_trace'] == rec.sum_planned_trace
+        mc = rec.monte_carlo
+        assert plan['monte_carlo']['sum_mse_trace'] == mc.sum_mse_trace
+        assert row['ratio'] == mc.sum_ratio
+        np.testing.assert_allclose(plan['monte_carlo']['mse_trace'], mc.mse_trace, rtol=0)
+        np.testing.assert_allclose(plan['monte_carlo']['mse_trace_band'], mc.mse_trace_band)
+        np.testing.assert_allclose(plan['executed']['trace'],
+                                   np.trace(rec.executed_covariances, axis1=1, axis2=2))
+        assert row['sum_executed_trace'] == pytest.approx(
+            np.trace(rec.executed_covariances[1:], axis1=1, axis2=2).sum(), rel=1e-15)
+        assert plan['replay_check'] is None  # the execution *is* the offline replay
+    assert json.loads(json.dumps(s)) == s  # strict JSON (no NaN)
+
+
+def _lines(fig, gid):
+    return [a for ax in fig.axes for a in ax.get_children() if a.get_gid() == gid]
+
+
+def test_figures_redraw_from_summary(written, record):
+    """The figures are drawn from summary.json alone, with exactly its numbers."""
+    out, _ = written
+    s = json.loads((out / 'summary.json').read_text())
+    fig = plot_planned_traces(s)
+    for plan in record.plans:
+        (line,) = _lines(fig, f'planned:{plan.label}')
+        np.testing.assert_array_equal(line.get_ydata(), plan.planned_trace)
+    fig = plot_planned_vs_executed(s)
+    for plan in record.plans:
+        (mse,) = _lines(fig, f'mse:{plan.label}')
+        np.testing.assert_array_equal(mse.get_ydata(), plan.monte_carlo.mse_trace)
+        (mean_P,) = _lines(fig, f'mean_P:{plan.label}')
+        np.testing.assert_array_equal(mean_P.get_ydata(), plan.monte_carlo.mean_P_trace)
+        (band,) = _lines(fig, f'mse_band:{plan.label}')
+        verts = band.get_paths()[0].vertices
+        assert np.isclose(verts[:, 1].max(), plan.monte_carlo.mse_trace_band[1].max())
+    fig = plot_trajectories(s)
+    from og_planner.markers import covariance_ellipse
+    for plan in record.plans:
+        paths = _lines(fig, f'path:{plan.label}')
+        assert paths, plan.label
+        np.testing.assert_array_equal(paths[0].get_xydata(), plan.states[:, :2])
+        for t in (0, 3, 7):
+            (ell,) = _lines(fig, f'ellipse:{plan.label}:{t}')[:1]
+            a, b, yaw = covariance_ellipse(plan.covariances[t][:2, :2])
+            assert ell.center == pytest.approx(tuple(plan.states[t, :2]))
+            assert ell.width == pytest.approx(2 * a) and ell.height == pytest.approx(2 * b)
+            assert ell.angle == pytest.approx(np.degrees(yaw))
+
+
+# -- claims -----------------------------------------------------------------------------
+
+def _verdicts(scenario, values):
+    return {c.claim: c for c in evaluate_claims(scenario, values)}
+
+
+def test_claims_confirmed_and_not_confirmed():
+    v = _verdicts('paper_range_squared', {'initial': 0.57, 'og': 0.62, 'tlqg': 0.36})
+    assert v['og_worse_than_initial'].confirmed is True
+    assert v['tlqg_best'].confirmed is True
+    assert '0.62 > initial 0.57' in v['og_worse_than_initial'].detail
+    v = _verdicts('paper_range', {'initial': 2.6, 'og': 2.3, 'tlqg': 0.97})
+    assert v['og_worse_than_initial'].confirmed is False
+    assert v['og_worse_than_initial'].verdict == 'not confirmed'
+    assert v['tlqg_best'].confirmed is True
+    v = _verdicts('paper_range', {'initial': 2.6, 'og': 2.9, 'tlqg': 2.7})
+    assert v['tlqg_best'].confirmed is False and 'smallest is initial path' in v['tlqg_best'].detail
+    v = _verdicts('paper_range_low_noise', {'initial': 1.00, 'og': 1.09, 'tlqg': 0.995})
+    assert v['all_close'].confirmed is True  # spread 9.5 %
+    v = _verdicts('paper_range_low_noise', {'initial': 1.00, 'og': 1.12, 'tlqg': 1.0})
+    assert v['all_close'].confirmed is False and '12.0%' in v['all_close'].detail
+    assert f'{CLOSE_THRESHOLD:.0%}' in v['all_close'].statement
+    # Ties are not "larger" / "smallest".
+    v = _verdicts('paper_range_squared', {'initial': 1.0, 'og': 1.0, 'tlqg': 1.0})
+    assert v['og_worse_than_initial'].confirmed is False and v['tlqg_best'].confirmed is False
+
+
+def test_claims_not_evaluable_and_unknown_scenario():
+    v = _verdicts('paper_range_squared', {'initial': 0.5, 'og': None, 'tlqg': float('nan')})
+    assert v['og_worse_than_initial'].confirmed is None
+    assert v['og_worse_than_initial'].verdict == 'not evaluable'
+    assert 'og' in v['og_worse_than_initial'].detail
+    assert evaluate_claims('my_problem', {'initial': 1.0, 'og': 2.0, 'tlqg': 0.5}) == []
+    close = evaluate_claims('paper_range_low_noise', {'initial': 1, 'og': 1.2, 'tlqg': 1},
+                            threshold=0.25)
+    assert close[0].confirmed is True and '25%' in close[0].statement
+
+
+def test_summary_claims_use_planned_and_monte_carlo_sums(record):
+    s = summarize(record)
+    metrics = {(c['claim'], c['metric']) for c in s['claims']}
+    assert metrics == {(c, m) for c in ('og_worse_than_initial', 'tlqg_best')
+                       for m in ('sum_planned_trace', 'mc_sum_mse_trace')}
+    planned = {p.label: p.sum_planned_trace for p in record.plans}
+    for c in s['claims']:
+        if c['claim'] == 'og_worse_than_initial' and c['metric'] == 'sum_planned_trace':
+            assert c['confirmed'] == (planned['og'] > planned['initial'])
+
+
+# -- run info ------------------------------------------------------------------------------
+
+def test_run_info_round_trip_and_errors():
+    text = make_run_info('paper_range', [{'label': 'og', 'objective': 'og', 'executed': True}],
+                         execution_seed=5, monte_carlo_runs=50, monte_carlo_seed=9,
+                         params_file='/x.yaml')
+    info = parse_run_info(text)
+    assert info['scenario'] == 'paper_range' and info['monte_carlo'] == {'runs': 50, 'seed': 9}
+    assert info['execution_seed'] == 5 and info['params_file'] == '/x.yaml'
+    for bad, what in (('{', 'not JSON'), ('[]', 'JSON object'),
+                      ('{"format": "other"}', 'format'),
+                      ('{"monte_carlo": {"runs": "many"}}', 'monte_carlo.runs'),
+                      ('{"execution_seed": 1.5}', 'execution_seed')):
+        with pytest.raises(ReportError, match=what):
+            parse_run_info(bad)
+
+
+# -- og-report on bags -------------------------------------------------------------------------
+
+def _ros():
+    pytest.importorskip('og_interfaces_msgs.msg')
+    pytest.importorskip('std_msgs.msg')
+    return pytest.importorskip('rclpy.serialization')
+
+
+def _write_run_bag(path: Path, record: RunRecord, run_info: str | None) -> None:
+    """A bag as og-demo + recorder_node would leave it for ``record``."""
+    serialization = _ros()
+    from std_msgs.msg import String
+
+    from og_planner.bag import BagWriter, qos_profile
+    from og_planner.conversions import belief_to_msg, trajectory_to_msg
+
+    reliable, latched = qos_profile('reliable'), qos_profile('reliable', 'transient_local')
+    topics = {'/planned_trajectory': ('og_interfaces_msgs/msg/BeliefTrajectory', latched),
+              '/executed_belief': ('og_interfaces_msgs/msg/BeliefState', reliable),
+              '/ground_truth_state': ('og_interfaces_msgs/msg/BeliefState', reliable),
+              '/run_info': ('std_msgs/msg/String', latched)}
+    t = [1_700_000_000_000_000_000]
+
+    def write(writer, topic, msg):
+        t[0] += 1_000_000
+        writer.write(topic, t[0], serialization.serialize_message(msg))
+
+    n = record.problem.start_mean.size
+    with BagWriter(path) as writer:
+        for topic, (msgtype, qos) in topics.items():
+            writer.add_topic(topic, msgtype, [qos])
+        write(writer, '/ground_truth_state', belief_to_msg(record.problem.start_mean,
+                                                           np.zeros((n, n)), 0))  # start-up
+        for p in record.plans:
+            write(writer, '/planned_trajectory', trajectory_to_msg(
+                record.problem, p.states, p.covariances, p.controls, p.objective, p.measure))
+            for k, x in enumerate(p.truth):
+                write(writer, '/ground_truth_state', belief_to_msg(x, np.zeros((n, n)), k))
+                write(writer, '/executed_belief', belief_to_msg(
+                    p.executed_means[k], p.executed_covariances[k], k))
+        if run_info is not None:
+            write(writer, '/run_info', String(data=run_info))
+
+
+def _run_info(record: RunRecord) -> str:
+    return make_run_info(
+        record.scenario,
+        [{'label': p.label, 'objective': p.objective, 'measure': p.measure,
+          'status': p.status, 'iterations': p.iterations, 'solve_time': p.solve_time,
+          'objective_value': p.objective_value, 'executed': True,
+          'execution_seed': p.execution_seed} for p in record.plans],
+        execution_seed=record.seeds['execution'], monte_carlo_runs=record.monte_carlo_runs,
+        monte_carlo_seed=record.seeds['monte_carlo'])
+
+
+def test_og_report_rebuilds_the_numbers_from_a_bag(record, tmp_path, capsys):
+    bag = tmp_path / 'run_bag'
+    _write_run_bag(bag, record, _run_info(record))
+    out = tmp_path / 'from_bag'
+    assert main([str(bag), '-o', str(out), '--no-progress']) == 0
+    assert capsys.readouterr().out.strip() == str(out / 'report.md')
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['scenario'] == 'paper_range_squared' and s['source'] == f'bag {bag}'
+    assert s['seeds'] == {'execution': 3, 'monte_carlo': 7} and s['notes'] == []
+    for plan, rec in zip(s['plans'], record.plans):
+        assert plan['label'] == rec.label and plan['status'] == 'evaluated'
+        np.testing.assert_array_equal(plan['planned_covariances'], rec.covariances)
+        np.testing.assert_array_equal(plan['executed']['means'], rec.executed_means)
+        np.testing.assert_array_equal(plan['truth'], rec.truth)
+        # The Monte Carlo re-run from the bag gives the offline numbers exactly.
+        assert plan['monte_carlo']['sum_mse_trace'] == rec.monte_carlo.sum_mse_trace
+        np.testing.assert_array_equal(plan['monte_carlo']['mean_nees'], rec.monte_carlo.mean_nees)
+        # The recorded execution equals the offline replay of its seed.
+        rc = plan['replay_check']
+        assert rc['seed'] == 3 and rc['max_abs_mean_diff'] == 0.0
+        assert rc['max_abs_cov_diff'] == 0.0 and rc['max_abs_truth_diff'] == 0.0
+    for name in FIGURES.values():
+        assert (out / name).is_file()
+
+
+def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
+    bag = tmp_path / 'no_info'
+    _write_run_bag(bag, record, None)
+    out = tmp_path / 'out'
+    assert main([str(bag), '-o', str(out), '--runs', '3', '--no-progress']) == 0
+    s = json.loads((out / 'summary.json').read_text())
+    assert any('no run_info' in n for n in s['notes'])
+    assert [p['label'] for p in s['plans']] == ['initial', 'og', 'tlqg']  # from objective
+    assert s['plans'][0]['status'] == 'unknown' and s['monte_carlo_runs'] == 3
+    assert s['plans'][0]['replay_check'] is None  # no seed recorded: no replay
+
+
+def _expect_failure(argv, capsys, *needles):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith('og-report: ') and err.count('\n') == 1, err
+    assert 'Traceback' not in err
+    for needle in needles:
+        assert needle in err, err
+
+
+def test_og_report_on_bad_bags(record, tmp_path, capsys):
+    _expect_failure([str(tmp_path / 'nope')], capsys, 'does not exist')
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    _expect_failure([str(empty)], capsys, 'empty bag directory')
+    foreign = tmp_path / 'foreign'
+    foreign.mkdir()
+    (foreign / 'notes.txt').write_text('hello')
+    _expect_failure([str(foreign)], capsys, 'not a rosbag2 bag')
+    (tmp_path / 'file.txt').write_text('x')
+    _expect_failure([str(tmp_path / 'file.txt')], capsys, 'not a rosbag2 bag')
+
+    good = tmp_path / 'good'
+    _write_run_bag(good, record, _run_info(record))
+    truncated = tmp_path / 'truncated'
+    shutil.copytree(good, truncated)
+    (storage,) = truncated.glob('*.mcap')
+    storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])
+    _expect_failure([str(truncated)], capsys, 'truncated bag')
+    unfinished = tmp_path / 'unfinished'
+    shutil.copytree(good, unfinished)
+    (unfinished / 'metadata.yaml').unlink()
+    _expect_failure([str(unfinished)], capsys, 'unfinished bag')
+
+    serialization = _ros()
+    from std_msgs.msg import String
+
+    from og_planner.bag import BagWriter, qos_profile
+    other = tmp_path / 'other'
+    with BagWriter(other) as writer:
+        writer.add_topic('/chatter', 'std_msgs/msg/String', [qos_profile()])
+        writer.write('/chatter', 1, serialization.serialize_message(String(data='hi')))
+    _expect_failure([str(other)], capsys, 'no planned_trajectory messages', '/chatter')
+    nothing = tmp_path / 'nothing'
+    with BagWriter(nothing) as writer:
+        writer.add_topic('/planned_trajectory', 'og_interfaces_msgs/msg/BeliefTrajectory',
+                         [qos_profile()])
+    _expect_failure([str(nothing)], capsys, 'empty bag', 'no messages')
+    bad_info = tmp_path / 'bad_info'
+    _write_run_bag(bad_info, record, '{"monte_carlo": 3')
+    _expect_failure([str(bad_info)], capsys, 'run_info is not JSON')
+
+
+def test_installed_og_report_exits_with_one_line():
+    exe = None
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = Path(prefix) / 'lib' / 'og_planner' / 'og-report'
+        if prefix and candidate.is_file():
+            exe = candidate
+    if exe is None:
+        pytest.skip('og-report is not installed (run scripts/setup.sh)')
+    proc = subprocess.run([str(exe), '/nonexistent/bag'], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 1
+    assert proc.stderr == 'og-report: no bag at /nonexistent/bag: the path does not exist\n'
+
+
+# -- og-report-all -------------------------------------------------------------------------------
+
+def test_og_report_all_on_one_scenario(tmp_path, capsys):
+    start = time.monotonic()
+    code = main_all(['-o', str(tmp_path), '--runs', '10', '--scenario', 'paper_range_squared',
+                     '--no-progress'])
+    elapsed = time.monotonic() - start
+    assert code == 0
+    top = Path(capsys.readouterr().out.strip())
+    assert top.name == 'report.md' and top.parent.parent == tmp_path
+    assert elapsed <= 20.0, elapsed
+    text = top.read_text()
+    assert '## Verdicts' in text and 'paper_range_squared' in text
+    assert 'confirmed' in text
+    folder = top.parent / 'paper_range_squared'
+    for name in ('summary.json', 'report.md', *FIGURES.values()):
+        assert (folder / name).is_file(), name
+    s = json.loads((folder / 'summary.json').read_text())
+    assert [p['status'] for p in s['plans']][0] == 'evaluated'
+    assert s['plans'][1]['objective'] == 'og' and s['plans'][1]['measure'] == 'condition_number'
+    assert s['monte_carlo_runs'] == 10
+    top_summary = json.loads((top.parent / 'summary.json').read_text())
+    assert set(top_summary['scenarios']) == {'paper_range_squared'}
+
+
+def test_offline_record_execution_is_monte_carlo_run_zero():
+    rec = offline_record('paper_range_squared', runs=2, seed=4, execution_seed=4)
+    for p in rec.plans:
+        np.testing.assert_array_equal(p.executed_means, p.monte_carlo.estimates[0])
+        np.testing.assert_array_equal(p.truth, p.monte_carlo.true_states[0])
+
+
+def test_og_report_all_bad_arguments(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main_all(['--runs', '0'])
+    assert info.value.code == 2
+    assert capsys.readouterr().err.count('\n') == 1
+    assert main_all(['--scenario', 'no_such_scenario', '-o', str(tmp_path), '--runs', '1',
+                     '--no-progress']) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('og-report-all: ') and 'no_such_scenario' in err
