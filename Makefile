@@ -5,13 +5,16 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo demo-all test bench clean
 
 setup:
 	@bash scripts/setup.sh
 
 demo: setup
 	@bash scripts/run.sh demo
+
+demo-all: setup
+	@bash scripts/run.sh demo --scenario all
 
 test: setup
 	@bash scripts/run.sh test $(PYTEST_ARGS)

@@ -14,11 +14,7 @@ job="${1:-}"
 shift || true
 case "$job" in
   demo)
-    if command -v og-demo >/dev/null 2>&1 || [ -x ros2_ws/install/og_planner/lib/og_planner/og-demo ]; then
-      exec ros2_ws/install/og_planner/lib/og_planner/og-demo "$@"
-    fi
-    # Until the nodes exist the main job is the cross-process smoke test.
-    exec python -m pytest -q -p no:cacheprovider tests/test_smoke_cross_process.py "$@"
+    exec ros2_ws/install/og_planner/lib/og_planner/og-demo "$@"
     ;;
   test)
     mkdir -p ros2_ws/log/ros

@@ -1,16 +1,23 @@
-"""The run command ``og-demo``: plan, execute and compare on a scenario, across processes.
+"""The run command ``og-demo``: plan, execute, record and report, across processes.
 
 It starts the three installed executables — ``planner_node`` and ``tracker_node``
-(og_planner) and ``sim_robot_node`` (sim_robot), exactly what ``ros2 run`` starts — on a
-leased ``ROS_DOMAIN_ID`` with discovery on localhost, then, as a ROS client:
+(og_planner) and ``sim_robot_node`` (sim_robot), exactly what ``ros2 run`` starts — and
+``recorder_node`` on a leased ``ROS_DOMAIN_ID`` with discovery on localhost, then, as a
+ROS client:
 
 1. asks the planner for the initial path's evaluation (objective ``initial``), the OG plan
    (condition number, as in the paper) and the T-LQG plan of the scenario;
 2. executes each plan through the tracker's ``execute`` action (the robot is reset with a
    seed before each execution, so runs are reproducible);
-3. prints, per step, the planned tr P⁺_t next to the executed EKF tr P_t, and the sums.
+3. prints, per step, the planned tr P⁺_t next to the executed EKF tr P_t, and the sums;
+4. publishes the run's settings on ``run_info``, closes the bag, and writes the report
+   from the bag alone (:func:`og_planner.report.record_from_bag`: the Monte Carlo is
+   re-run from the recorded plans and seeds) into ``runs/<timestamp>/<scenario>/``:
+   ``bag/``, ``summary.json``, ``report.md`` and the figures.
 
-Ctrl-C (SIGINT) or SIGTERM stops every process it started, cleanly, by PID.
+``--scenario all`` does this for every paper scenario and writes a top-level
+``report.md`` with the verdicts on the paper's claims. Ctrl-C (SIGINT) or SIGTERM stops
+every process it started, cleanly, by PID; the bag of what happened so far stays readable.
 """
 from __future__ import annotations
 
@@ -220,8 +227,14 @@ class DemoGraph:
     NODES = (('og_planner', 'planner_node'), ('sim_robot', 'sim_robot_node'),
              ('og_planner', 'tracker_node'))
 
+    #: Topics whose subscriber count must include the recorder before the run starts
+    #: (topic, subscribers without the recorder).
+    RECORDED_CHECK = (('planned_trajectory', 1), ('range', 1), ('cmd', 1),
+                      ('executed_belief', 0), ('ground_truth_state', 0), ('run_info', 0),
+                      ('execute/_action/feedback', 1))
+
     def __init__(self, params_file: Path, log_dir: Path, extra_args: Sequence[str] = (),
-                 timeout: float = 30.0) -> None:
+                 timeout: float = 30.0, record: Optional[Path] = None) -> None:
         import rclpy
 
         from og_planner.processes import allocate_domain_id, start_node
@@ -235,6 +248,8 @@ class DemoGraph:
         self.context = None
         self.client: Optional[DemoClient] = None
         self.recorded: dict = {}
+        self.recorder = None
+        self.run_info_pub = None
         try:
             args = ['--ros-args', '--params-file', str(self.params_file), *extra_args]
             for pkg, exe in self.NODES:
@@ -245,9 +260,53 @@ class DemoGraph:
                        signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
             self.client = DemoClient(self.context, timeout)
             self.client.wait_for_graph()
+            if record is not None:
+                self._start_recorder(Path(record), timeout)
         except BaseException:
             self.close()
             raise
+
+    def _start_recorder(self, bag: Path, timeout: float) -> None:
+        """Start ``recorder_node`` on every project topic and wait until it subscribed."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import String
+
+        from og_planner.processes import start_node, wait_until
+
+        # The run_info publisher exists first, so the recorder discovers the topic.
+        self.run_info_pub = self.client.node.create_publisher(
+            String, 'run_info', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.recorder = start_node('og_planner', 'recorder_node', self.domain_id,
+                                   ['--ros-args', '-p', f'output:={bag}',
+                                    '-p', 'discovery_period:=0.05'],
+                                   self.log_dir / 'recorder_node.log')
+        node = self.client.node
+
+        def subscribed() -> bool:
+            if not self.recorder.running():
+                raise RuntimeError(f'recorder_node exited: {self.recorder.output()[-500:]}')
+            self.client.executor.spin_once(timeout_sec=0.01)
+            return all(node.count_subscribers(topic) > others
+                       for topic, others in self.RECORDED_CHECK)
+        wait_until(subscribed, timeout, what='the recorder to subscribe to the project topics')
+
+    def finish_recording(self, run_info: str, timeout: float = 10.0) -> int:
+        """Publish ``run_info``, then stop the recorder (SIGINT: the bag is closed cleanly).
+
+        Returns the recorder's exit code (0 when the bag was written completely).
+        """
+        from rclpy.duration import Duration
+        from std_msgs.msg import String
+
+        if self.recorder is None:
+            return 0
+        self.run_info_pub.publish(String(data=run_info))
+        self.run_info_pub.wait_for_all_acked(Duration(seconds=timeout))
+        # Let the last volatile messages (the final feedback, status) reach the recorder.
+        self.spin_until(lambda: False, 0.3)
+        code = self.recorder.stop(timeout=timeout)
+        self.recorder = None
+        return code
 
     @classmethod
     def for_problem(cls, problem, log_dir: Path, sim: Optional[dict] = None,
@@ -291,6 +350,9 @@ class DemoGraph:
 
         from og_planner.processes import stop_all
 
+        if self.recorder is not None:  # first, so that the bag is closed while data still flows
+            self.recorder.stop()
+            self.recorder = None
         if self.client is not None:
             self.client.destroy()
             self.client = None
@@ -307,59 +369,151 @@ class DemoGraph:
         self.close()
 
 
+def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, runs: int,
+                  mc_seed: int, params: Path) -> str:
+    """The ``run_info`` JSON of a demo run (:func:`og_planner.report.make_run_info`)."""
+    from og_planner.report import make_run_info
+
+    plans = [{'label': r.label, 'objective': r.objective, 'measure': r.measure,
+              'status': r.solver_status, 'iterations': r.iterations,
+              'solve_time': r.solve_time, 'objective_value': r.objective_value,
+              'message': r.message, 'executed': bool(r.success), 'execution_seed': seed,
+              'execution_message': r.executed_message} for r in results]
+    return make_run_info(scenario, plans, execution_seed=seed, monte_carlo_runs=runs,
+                         monte_carlo_seed=mc_seed, params_file=str(params))
+
+
+def scenario_params(scenario: str, out_dir: Path) -> Path:
+    """The parameter file of a scenario: the installed one for the default scenario, else
+    one written from :func:`og_planner.core.scenarios.load_scenario` into ``out_dir``."""
+    from og_planner.core.scenarios import load_scenario
+
+    installed = default_params_file()
+    if scenario == 'paper_range_squared' and installed is not None:
+        return installed
+    return write_params_file(load_scenario(scenario), out_dir / 'params.yaml')
+
+
+def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: int,
+                 mc_seed: int, timeout: float, progress: bool, quiet: bool = False):
+    """Plan, execute and record one scenario through the graph, then report from the bag.
+
+    Returns ``(results, summary)``: the executed plans and the report's summary dict.
+    """
+    from og_planner.report import record_from_bag, write_report
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag = out_dir / 'bag'
+    with DemoGraph(params, out_dir / 'logs', ['-p', 'tracker:reset_robot_on_execute:=false'],
+                   timeout=timeout, record=bag) as graph:
+        results = run_plans(graph.client, seed=seed)
+        if not quiet:
+            print(f'og-demo: {scenario}: params {params}, ROS_DOMAIN_ID {graph.domain_id}, '
+                  f'seed {seed}')
+            print(format_table(results))
+        dead = graph.dead()
+        if dead:
+            raise RuntimeError(f'node(s) exited early: {dead}; logs in {out_dir / "logs"}')
+        code = graph.finish_recording(run_info_text(scenario, results, seed, runs, mc_seed,
+                                                    params))
+        if code != 0:
+            raise RuntimeError(f'recorder_node exited with {code}; see {out_dir / "logs"}')
+    record = record_from_bag(bag, runs=runs, progress=progress)
+    paths = write_report(record, out_dir)
+    summary = json.loads(paths['summary'].read_text(encoding='utf-8'))
+    return results, summary
+
+
+def format_verdicts(summary: dict) -> str:
+    """One line per claim of the paper: confirmed or not, with the numbers."""
+    lines = []
+    for claim in summary.get('claims', []):
+        lines.append(f'  [{claim["verdict"]}] {claim["statement"]}: {claim["detail"]}')
+    return '\n'.join(lines)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
+    from og_planner.core.scenarios import SCENARIOS
+
     parser = argparse.ArgumentParser(prog='og-demo', description=__doc__.split('\n')[0])
+    parser.add_argument('--scenario', default='paper_range_squared',
+                        choices=[*SCENARIOS, 'all'],
+                        help='paper scenario, or "all" (default: paper_range_squared, the '
+                             'paper\'s first: the README\'s main job)')
     parser.add_argument('--params-file', type=Path, default=None,
-                        help='ROS parameter YAML for all nodes (default: the installed '
-                             'config/paper_range_squared.yaml)')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the robot before each run')
+                        help='ROS parameter YAML for all nodes instead of the scenario\'s')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='reset seed of the robot before each execution (default 0)')
+    parser.add_argument('--runs', type=int, default=200,
+                        help='Monte-Carlo runs per plan in the report (default 200)')
+    parser.add_argument('--mc-seed', type=int, default=0,
+                        help='Monte-Carlo seed: run i is reset with mc_seed + i (default 0)')
+    parser.add_argument('--out', type=Path, default=Path('runs'),
+                        help='parent of the runs/<timestamp>/ folder (default: runs)')
     parser.add_argument('--timeout', type=float, default=30.0,
                         help='bound on every wait [s] (default 30)')
-    parser.add_argument('--log-dir', type=Path, default=None,
-                        help='where the nodes\' output goes (default: a temporary folder)')
-    parser.add_argument('--json', action='store_true', help='print the results as JSON')
+    parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                        help='Monte-Carlo progress bar (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f'--runs must be >= 1, got {args.runs}')
+    if args.params_file is not None and not args.params_file.is_file():
+        parser.error(f'--params-file: no such file: {args.params_file}')
+    if args.params_file is not None and args.scenario == 'all':
+        parser.error('--params-file cannot be combined with --scenario all')
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
 
-    params = args.params_file or default_params_file()
-    if params is None or not Path(params).is_file():
-        print(f'og-demo: parameter file not found: {params} (build and source the workspace)',
-              file=sys.stderr)
-        return 2
-    log_dir = args.log_dir or Path(os.environ.get('ROS_LOG_DIR', '/tmp')) / 'og_demo'
-    log_dir.mkdir(parents=True, exist_ok=True)
+    from og_planner.bag import BagError
+    from og_planner.core.errors import ProblemError
+    from og_planner.processes import ExecutableNotFound
+    from og_planner.report import ReportError, timestamp_dir, write_overview
 
-    # SIGTERM behaves like Ctrl-C: unwind, stop the nodes, exit.
+    # SIGTERM behaves like Ctrl-C: unwind, stop the nodes (the recorder first), exit.
     def _terminate(signum, frame):
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, _terminate)
 
-    graph = None
+    root = timestamp_dir(args.out)
+    scenarios = list(SCENARIOS) if args.scenario == 'all' else [args.scenario]
+    overview = []
+    ok = True
     try:
-        graph = DemoGraph(params, log_dir, ['-p', 'tracker:reset_robot_on_execute:=false'],
-                          timeout=args.timeout)
-        results = run_plans(graph.client, seed=args.seed)
-        if args.json:
-            print(json.dumps([asdict(r) | {'executed_sum_trace': r.executed_sum_trace}
-                              for r in results], indent=2))
-        else:
-            print(f'og-demo: params {params}, ROS_DOMAIN_ID {graph.domain_id}, seed {args.seed}')
-            print(format_table(results))
-        if graph.dead():
-            print(f'og-demo: node(s) exited early: {graph.dead()}; logs in {log_dir}',
-                  file=sys.stderr)
-            return 1
-        ok = all(r.success and r.executed_success for r in results)
+        for scenario in scenarios:
+            out_dir = root / scenario
+            out_dir.mkdir(parents=True, exist_ok=True)
+            params = args.params_file or scenario_params(scenario, out_dir)
+            results, summary = run_scenario(scenario, out_dir, params, args.seed, args.runs,
+                                            args.mc_seed, args.timeout, progress)
+            ok = ok and all(r.success and r.executed_success for r in results)
+            overview.append((scenario, summary))
+            print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}) and the '
+                  f'paper\'s claims for {scenario}:')
+            for row in summary.get('table', []):
+                print(f'  {row["title"]:>24}: planned Σ tr P+ {row["sum_planned_trace"]:.4g}, '
+                      f'MC Σ tr MSE {row["mc_sum_mse_trace"]:.4g}, '
+                      f'MC/planned {row["ratio"]:.3g}')
+            print(format_verdicts(summary))
+            print(f'report: {out_dir / "report.md"}')
+        if len(scenarios) > 1:
+            intro = (f'Through the ROS graph (og-demo): for each scenario the planner node\'s '
+                     f'initial-path evaluation, OG plan (condition number) and T-LQG plan, one '
+                     f'execution per plan through the tracker and the simulated robot (reset '
+                     f'seed {args.seed}), recorded as a rosbag2 bag, and {args.runs} '
+                     f'Monte-Carlo closed-loop runs per plan (seed {args.mc_seed}) re-computed '
+                     f'from the bag with the tracker\'s EKF and LQG feedback.')
+            top = write_overview(root, overview, args.runs, args.mc_seed, args.seed, intro)
+            print(f'\nall scenarios: {top}')
         return 0 if ok else 1
     except KeyboardInterrupt:
-        print('og-demo: interrupted; stopping the nodes', file=sys.stderr)
+        print(f'og-demo: interrupted; nodes stopped; what was recorded is in {root}',
+              file=sys.stderr)
         return 130
-    except (TimeoutError, RuntimeError) as err:
-        print(f'og-demo: {err}; node logs in {log_dir}', file=sys.stderr)
+    except (TimeoutError, RuntimeError, ExecutableNotFound, BagError, ReportError,
+            ProblemError, OSError) as err:
+        print(f'og-demo: {err}', file=sys.stderr)
         return 1
-    finally:
-        if graph is not None:
-            graph.close()
+
 
 if __name__ == '__main__':
     sys.exit(main())

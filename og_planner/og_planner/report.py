@@ -1028,7 +1028,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     return record
 
 
-def _timestamp_dir(root: Path) -> Path:
+def timestamp_dir(root: Path) -> Path:
+    """A new ``root/<YYYYmmdd-HHMMSS>`` path (suffixed when it exists already)."""
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
     path = root / stamp
     k = 1
@@ -1038,15 +1039,19 @@ def _timestamp_dir(root: Path) -> Path:
     return path
 
 
-def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int, seed: int,
-                        execution_seed: Optional[int]) -> str:
-    lines = ['# og_planner: the paper\'s Section V claims, re-run', '',
-             f'Offline with the planning core only (no ROS graph): for each scenario the '
-             f'initial path (evaluated), the OG plan (condition number) and the T-LQG plan '
-             f'(og_planner.core.optimizer), one replayed execution per plan (reset seed '
-             f'{execution_seed}, what `og-demo --seed {execution_seed}` executes), and '
-             f'{runs} Monte-Carlo closed-loop runs per plan (seed {seed}: run i is reset '
-             f'with {seed} + i) with the tracker\'s EKF and LQG feedback.', '',
+def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
+    """How :func:`report_all` made its numbers (the top-level report's first paragraph)."""
+    return (f'Offline with the planning core only (no ROS graph): for each scenario the '
+            f'initial path (evaluated), the OG plan (condition number) and the T-LQG plan '
+            f'(og_planner.core.optimizer), one replayed execution per plan (reset seed '
+            f'{execution_seed}, what `og-demo --seed {execution_seed}` executes), and '
+            f'{runs} Monte-Carlo closed-loop runs per plan (seed {seed}: run i is reset '
+            f'with {seed} + i) with the tracker\'s EKF and LQG feedback.')
+
+
+def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
+                        intro: str) -> str:
+    lines = ['# og_planner: the paper\'s Section V claims, re-run', '', intro, '',
              f'Claims are judged on the planned Σ_{{t=1..K}} tr P⁺_t (the quantity of the '
              f'paper\'s Figs. 2/4); the same claims on the Monte-Carlo Σ tr MSE of the '
              f'executions follow as a second check. "Close" means (max − min)/min ≤ '
@@ -1097,6 +1102,25 @@ def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int
     return '\n'.join(lines) + '\n'
 
 
+def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
+                   seed: int, execution_seed: Optional[int], intro: str) -> Path:
+    """Write ``root/report.md`` (claim verdicts of every scenario) and ``root/summary.json``.
+
+    ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
+    :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
+    """
+    (root / 'report.md').write_text(_top_level_markdown(results, runs, intro),
+                                    encoding='utf-8')
+    top = {'format': SUMMARY_FORMAT + '/all', 'version': SUMMARY_VERSION,
+           'runs': runs, 'seed': seed, 'execution_seed': execution_seed,
+           'close_threshold': CLOSE_THRESHOLD,
+           'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
+                                'timing': s['timing']} for name, s in results}}
+    (root / 'summary.json').write_text(json.dumps(_clean(top), indent=1, allow_nan=False) + '\n',
+                                       encoding='utf-8')
+    return root / 'report.md'
+
+
 def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: int = 0,
                execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
                progress: bool = False) -> Path:
@@ -1120,7 +1144,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     from og_planner.core.scenarios import SCENARIOS  # noqa: PLC0415
 
     names = list(scenarios) if scenarios is not None else list(SCENARIOS)
-    root = _timestamp_dir(Path(out_root))
+    root = timestamp_dir(Path(out_root))
     root.mkdir(parents=True)
     results = []
     for name in names:
@@ -1129,15 +1153,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         paths = write_report(record, root / record.scenario)
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))
-    (root / 'report.md').write_text(_top_level_markdown(results, runs, seed, execution_seed),
-                                    encoding='utf-8')
-    top = {'format': SUMMARY_FORMAT + '/all', 'version': SUMMARY_VERSION,
-           'runs': runs, 'seed': seed, 'execution_seed': execution_seed,
-           'close_threshold': CLOSE_THRESHOLD,
-           'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
-                                'timing': s['timing']} for name, s in results}}
-    (root / 'summary.json').write_text(json.dumps(_clean(top), indent=1, allow_nan=False) + '\n',
-                                       encoding='utf-8')
+    write_overview(root, results, runs, seed, execution_seed,
+                   offline_intro(runs, seed, execution_seed))
     return root
 
 
