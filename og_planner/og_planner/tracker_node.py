@@ -247,7 +247,9 @@ class TrackerNode(Node):
             self._declare(name, default)
 
         self._action_group = ReentrantCallbackGroup()
-        self._range_group = MutuallyExclusiveCallbackGroup()
+        # Reentrant: _on_range is thread-safe, and a busy exclusive group can hold up
+        # measurement delivery under the multi-threaded executor.
+        self._range_group = ReentrantCallbackGroup()
         self._client_group = MutuallyExclusiveCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
 

@@ -20,6 +20,7 @@ serialization = pytest.importorskip('rclpy.serialization')
 from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
 from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from og_interfaces_msgs.action import Execute  # noqa: E402
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,  # noqa: E402
@@ -109,6 +110,7 @@ def _messages(i: int) -> dict:
         '/execute/_action/feedback': _feedback_message(i),
         '/execute/_action/status': status,
         '/diagnostics': diagnostics,
+        '/run_info': String(data='{"format": "og_planner/run_info", "step": %d}' % i),
         '/test/landmark': Landmark(id=i, position=Point(x=1.0, y=float(i))),
         '/test/problem': _problem(i),
         '/test/goal': Execute.Goal(plan=_trajectory(i)),

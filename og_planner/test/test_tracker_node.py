@@ -24,7 +24,7 @@ rclpy = pytest.importorskip('rclpy')
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
@@ -105,7 +105,7 @@ class Graph:
         self.problem = load_scenario('paper_range_squared').validate()
         self.plan = evaluate(self.problem, self.problem.initial_guess())
         self.tracker = TrackerNode(context=self.context, parameter_overrides=[
-            Parameter('measurement_timeout', value=1.0),
+            Parameter('measurement_timeout', value=4.0),
             Parameter('retransmit_period', value=0.05),
             Parameter('diagnostics_period', value=0.2)])
         self.client_node = Node('tracker_test_client', context=self.context)
@@ -125,16 +125,25 @@ class Graph:
 
     def add_robot(self, **kwargs) -> FakeRobot:
         robot = FakeRobot(self.problem, self.context, **kwargs)
-        self.executor.add_node(robot)
+        # The robot spins in its own single-threaded executor, as it would in its own
+        # process (rclpy's multi-threaded executor can hold up a node sharing it).
+        robot.executor_ = SingleThreadedExecutor(context=self.context)
+        robot.executor_.add_node(robot)
+        robot.thread_ = threading.Thread(target=robot.executor_.spin, daemon=True)
+        robot.thread_.start()
         deadline = time.monotonic() + WAIT
-        while (self.tracker.count_subscribers('cmd') < 1
+        # Matched endpoints (not just graph entries): volatile messages sent before the
+        # match are lost.
+        while (robot.pub.get_subscription_count() < 1 or robot.sub.get_publisher_count() < 1
+               or self.tracker.count_subscribers('cmd') < 1
                or self.tracker.count_publishers('range') < 1):
             assert time.monotonic() < deadline, 'fake robot not discovered'
             time.sleep(0.02)
         return robot
 
     def remove_robot(self, robot: FakeRobot) -> None:
-        self.executor.remove_node(robot)
+        robot.executor_.shutdown(timeout_sec=2.0)
+        robot.thread_.join(timeout=2.0)
         robot.destroy_node()
 
     def plan_msg(self):
@@ -229,7 +238,7 @@ def test_nan_measurement_rejected_and_counted(graph, robot):
     robot.nan_first = True
     before = graph.tracker.stats()['rejected']
     result = graph.execute(graph.plan_msg())
-    assert result.success, result.message
+    assert result.success, (result.message, robot.commands, robot.step)
     K = graph.problem.horizon
     assert graph.tracker.stats()['rejected'] - before == K
     planned = np.trace(graph.plan.evolution.P_post, axis1=1, axis2=2)

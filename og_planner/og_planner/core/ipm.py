@@ -37,7 +37,6 @@ from typing import Callable, Optional
 import numpy as np
 
 __all__ = ["IPMResult", "ipm_solve"]
-_PARAMS = {"kappa_eps": 10.0, "kappa_mu": 0.2, "theta_mu": 1.5}
 
 
 @dataclass
@@ -132,7 +131,8 @@ def ipm_solve(
     -------
     IPMResult
     """
-    kappa_eps, kappa_mu, theta_mu, kappa_sigma = _PARAMS["kappa_eps"], _PARAMS["kappa_mu"], _PARAMS["theta_mu"], 1e10
+    # IPOPT defaults (Waechter & Biegler 2006, Sec. 3.1 and eq. 16)
+    kappa_eps, kappa_mu, theta_mu, kappa_sigma = 10.0, 0.2, 1.5, 1e10
     mu_min = tol / 10.0
     z = np.array(z0, dtype=float)
     c = cons(z)
