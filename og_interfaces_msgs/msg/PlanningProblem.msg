@@ -43,7 +43,8 @@ float64 distance_noise_coeff
 string motion_model
 
 # Observation model name: "range" (||x - l||), "range_squared" (0.5 ||x - l||^2)
-# or "bearing" (atan2(l_y - y, l_x - x)); one measurement per landmark.
+# or "bearing" (atan2(y - l_y, x - l_x): the direction of the robot seen from the landmark,
+# in the map frame); one measurement per landmark.
 string observation_model
 
 # Landmarks observed at every step.
