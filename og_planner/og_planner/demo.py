@@ -469,9 +469,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.processes import ExecutableNotFound
     from og_planner.report import ReportError, timestamp_dir, write_overview
 
-    # SIGTERM behaves like Ctrl-C: unwind, stop the nodes (the recorder first), exit.
+    # SIGINT (also when inherited as ignored) and SIGTERM: unwind, stop the nodes (the
+    # recorder first, so that its bag is closed), exit.
     def _terminate(signum, frame):
         raise KeyboardInterrupt
+    signal.signal(signal.SIGINT, _terminate)
     signal.signal(signal.SIGTERM, _terminate)
 
     root = timestamp_dir(args.out)

@@ -35,8 +35,11 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from scipy.linalg import lapack
 
 __all__ = ["IPMResult", "ipm_solve"]
+
+_potrf, _potrs = lapack.dpotrf, lapack.dpotrs
 
 
 @dataclass
@@ -139,6 +142,7 @@ def ipm_solve(
     if np.any(c <= 0.0):
         return IPMResult(z, np.zeros_like(c), "failed", "start is not strictly feasible", 0, np.inf)
     m = c.size
+    N = z.size
     mu = mu0
     lam = mu / c
     f = fun(z)
@@ -162,32 +166,43 @@ def ipm_solve(
             mu = max(mu_min, min(kappa_mu * mu, mu**theta_mu))
         Hf = hess(z)
         sig = lam / c
-        Wm = Hf - cons_hess(lam) + A.T @ (sig[:, None] * A)
-        rhs = -(g - A.T @ (mu / c))
+        Wm = Hf - cons_hess(lam)
+        Wm += A.T @ (sig[:, None] * A)
+        mu_c = mu / c
+        rhs = A.T @ mu_c - g
         # inertia correction (IPOPT Alg. IC): W + delta I positive definite
         delta = 0.0
-        N = z.size
         while True:
-            Wd = Wm if delta == 0.0 else Wm + delta * np.eye(N)
-            try:
-                np.linalg.cholesky(Wd)
+            # LAPACK Cholesky (lower triangle; W is symmetric): info > 0 <=> not positive definite
+            if delta == 0.0:
+                Lw, info = _potrf(Wm, lower=1)
+            else:
+                Wd = Wm.copy()
+                Wd.flat[:: N + 1] += delta
+                Lw, info = _potrf(Wd, lower=1, overwrite_a=1)
+            if info == 0:
                 break
-            except np.linalg.LinAlgError:
-                if delta == 0.0:
-                    delta = 1e-4 if delta_last == 0.0 else max(1e-20, delta_last / 3.0)
-                else:
-                    delta *= 100.0 if delta_last == 0.0 else 8.0
-                if delta > 1e40:
-                    return IPMResult(z, lam, "failed", "inertia correction failed", it, err0)
+            if info < 0:  # pragma: no cover - invalid argument (never for a finite square W)
+                return IPMResult(z, lam, "failed", "Cholesky factorization failed", it, err0)
+            if delta == 0.0:
+                delta = 1e-4 if delta_last == 0.0 else max(1e-20, delta_last / 3.0)
+            else:
+                delta *= 100.0 if delta_last == 0.0 else 8.0
+            if delta > 1e40:
+                return IPMResult(z, lam, "failed", "inertia correction failed", it, err0)
         if delta:
             delta_last = delta
-        dz = np.linalg.solve(Wd, rhs)
+        dz, info = _potrs(Lw, rhs, lower=1)
         Adz = A @ dz
-        dlam = mu / c - lam - sig * Adz
+        dlam = mu_c - lam - sig * Adz
         tau = max(0.99, 1.0 - mu)
         a_max = _boundary_step(c, Adz, cons_curv(dz), tau)
-        neg = dlam < 0
-        a_lam = min(1.0, float(np.min(-tau * lam[neg] / dlam[neg]))) if np.any(neg) else 1.0
+        a_lam = 1.0
+        for li, dli in zip(lam.tolist(), dlam.tolist()):
+            if dli < 0.0:
+                r = -tau * li / dli
+                if r < a_lam:
+                    a_lam = r
         phi0 = f - mu * float(np.log(c).sum())
         dphi = float(-rhs @ dz)
         a = a_max
@@ -215,5 +230,5 @@ def ipm_solve(
         z, c, f = zt, ct, ft
         lam = lam + a_lam * dlam
         # keep the primal-dual Hessian close to the primal one (IPOPT eq. 16)
-        lam = np.clip(lam, mu / (kappa_sigma * c), kappa_sigma * mu / c)
+        lam = np.minimum(np.maximum(lam, mu / (kappa_sigma * c)), kappa_sigma * mu / c)
     return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter, err0)
