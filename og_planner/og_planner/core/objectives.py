@@ -77,6 +77,8 @@ _SYM_BASIS5 = np.zeros((5, 2, 2))
 _SYM_BASIS5[0, 0, 0] = 1.0
 _SYM_BASIS5[1, 1, 1] = 1.0
 _SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
+# maps a row-major 2x2 block (g00, g01, g10, g11) to 2 (g00, g11, g01 + g10)
+_GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]])
 
 
 def _info_vjp(
@@ -506,15 +508,14 @@ class PlanFunctions:
         dY = Tn @ _SYM_BASIS5[None] @ Ttn - Yn @ dJb @ Yn
         Gm = (Tt @ Lam)[:, None] @ dT  # (K, 5b, 2, 2)
         Fm = YL[:, None] @ dY
-        M = np.zeros((K, 5, 5))
-        M[:, 0] = 2.0 * Gm[:, :, 0, 0]
-        M[:, 1] = 2.0 * Gm[:, :, 1, 1]
-        M[:, 2] = 2.0 * (Gm[:, :, 0, 1] + Gm[:, :, 1, 0])
-        # M2[t, a, b] = tr(Fm_b dJ_a), a = x directions
-        M[:, 3:] -= 2.0 * np.swapaxes(Fm.reshape(K, 5, 4) @ np.swapaxes(dJ, 2, 3).reshape(K, 2, 4).transpose(0, 2, 1), 1, 2)
+        M = np.empty((K, 5, 5))
+        # rows (P11, P22, P12) of M: 2 (Gm_00, Gm_11, Gm_01 + Gm_10)
+        M[:, :3] = np.swapaxes(Gm.reshape(K, 5, 4) @ _GM_ROWS, 1, 2)
+        # M2[t, a, b] = tr(Fm_b dJ_a) = sum_ij Fm_b[i, j] dJ_a[i, j]  (dJ_a symmetric), a = x directions
+        M[:, 3:] = dJ.reshape(K, 2, 4) @ np.swapaxes(Fm.reshape(K, 5, 4), 1, 2)
+        M[:, 3:] *= -2.0
         M[:, 3:, 3:] += J2nd
-        M = M + np.swapaxes(M, 1, 2)
-        M *= 0.5
+        # M need not be symmetric here: Z^T M Z is symmetrized below, which equals Z^T sym(M) Z
         # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1}); forward sensitivities
         Fj = dY.reshape(K, 5, 4)[:, :, (0, 3, 1)].transpose(0, 2, 1)  # (K, 3, 5)
         Z = self._hess_template()
