@@ -435,6 +435,7 @@ def format_verdicts(summary: dict) -> str:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
     from og_planner.core.scenarios import SCENARIOS
+    from og_planner.report import int_at_least
 
     parser = argparse.ArgumentParser(prog='og-demo', description=__doc__.split('\n')[0])
     parser.add_argument('--scenario', default='paper_range_squared',
@@ -443,11 +444,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              'paper\'s first: the README\'s main job)')
     parser.add_argument('--params-file', type=Path, default=None,
                         help='ROS parameter YAML for all nodes instead of the scenario\'s')
-    parser.add_argument('--seed', type=int, default=0,
+    parser.add_argument('--seed', type=int_at_least(0), default=0,
                         help='reset seed of the robot before each execution (default 0)')
-    parser.add_argument('--runs', type=int, default=200,
+    parser.add_argument('--runs', type=int_at_least(1), default=200,
                         help='Monte-Carlo runs per plan in the report (default 200)')
-    parser.add_argument('--mc-seed', type=int, default=0,
+    parser.add_argument('--mc-seed', type=int_at_least(0), default=0,
                         help='Monte-Carlo seed: run i is reset with mc_seed + i (default 0)')
     parser.add_argument('--out', type=Path, default=Path('runs'),
                         help='parent of the runs/<timestamp>/ folder (default: runs)')
@@ -456,8 +457,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='Monte-Carlo progress bar (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
-    if args.runs < 1:
-        parser.error(f'--runs must be >= 1, got {args.runs}')
     if args.params_file is not None and not args.params_file.is_file():
         parser.error(f'--params-file: no such file: {args.params_file}')
     if args.params_file is not None and args.scenario == 'all':

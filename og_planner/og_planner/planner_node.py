@@ -47,6 +47,7 @@ from og_interfaces_msgs.msg import BeliefTrajectory
 from og_interfaces_msgs.srv import Plan
 
 from og_planner import conversions, markers
+from og_planner.parameters import refuse_unless_valid
 from og_planner.core import optimizer
 from og_planner.core.errors import ProblemError
 from og_planner.core.gramian import MEASURES
@@ -368,13 +369,9 @@ class PlannerNode(Node):
 
     def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
         """Refuse a change that does not give a valid problem / setting, with the reason."""
-        try:
-            settings_from_parameters(self._parameter_values(parameters), self._scenario)
-        except ProblemError as err:
-            names = ', '.join(p.name for p in parameters)
-            self.get_logger().warning(f'refused parameter change ({names}): {err}')
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
+        return refuse_unless_valid(
+            self.get_logger(), parameters,
+            lambda: settings_from_parameters(self._parameter_values(parameters), self._scenario))
 
     def _on_post_set_parameters(self, parameters: List[Parameter]) -> None:
         """Rebuild the settings from the (already validated) parameters."""

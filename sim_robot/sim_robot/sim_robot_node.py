@@ -55,10 +55,12 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from og_interfaces_msgs.msg import BeliefState, ControlCommand, RangeMeasurement
 from og_interfaces_msgs.srv import ResetRobot
+
 from og_planner import conversions
 from og_planner.core.errors import ProblemError
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.scenarios import load_scenario
+from og_planner.parameters import refuse_unless_valid
 
 from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, ParameterSpec, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
@@ -237,13 +239,9 @@ class SimRobotNode(Node):
                            f'got {param.type_.name}')
         if not any(p.name in self._specs for p in parameters):
             return SetParametersResult(successful=True)
-        try:
-            settings_from_parameters(self._parameter_values(parameters), self._scenario)
-        except ProblemError as err:
-            names = ', '.join(p.name for p in parameters)
-            self.get_logger().warning(f'refused parameter change ({names}): {err}')
-            return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
+        return refuse_unless_valid(
+            self.get_logger(), parameters,
+            lambda: settings_from_parameters(self._parameter_values(parameters), self._scenario))
 
     def _after_set_parameters(self, parameters: List[Parameter]) -> None:
         """Apply the (validated) parameters: rebuild and reset, or switch the mode."""

@@ -102,7 +102,8 @@ def _info_vjp(
     """
     v = H @ Cbar  # (T, L, 2): rows h_i^T Cbar = (Cbar h_i)^T
     vw = v if R is None else v / R[..., None]
-    out = 2.0 * np.einsum("tlij,tlj->ti", Hess, vw)
+    out = (Hess @ vw[..., None]).sum(axis=1)[..., 0]  # sum_i Hess_i vw_i
+    out *= 2.0
     if dR is not None and R is not None:
         q = np.einsum("tli,tli->tl", H, vw) / R
         out -= np.einsum("tl,tli->ti", q, dR)
@@ -194,7 +195,7 @@ class PlanFunctions:
     def _forward_tlqg(self, X: np.ndarray) -> None:
         H, Hess, R, dR, self._offs = self.obs.derivatives(X[1:], with_offsets=True)
         self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
-        J2 = np.einsum("tli,tlj->tij", H / R[..., None], H)  # (K, 2, 2)
+        J2 = np.swapaxes(H / R[..., None], 1, 2) @ H  # (K, 2, 2): sum_i h_i h_i^T / R_i
         self._J2 = J2
         if self.fast2:
             self.value = self._tlqg_forward_2(J2)
