@@ -1102,6 +1102,49 @@ def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int
     return '\n'.join(lines) + '\n'
 
 
+def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
+    """Plan ``problem`` with every Gramian measure, for the OG and the SFIM, and report the
+    planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's figures show
+    the condition number only; its companion report the others)."""
+    from og_planner.core.gramian import MEASURES  # noqa: PLC0415
+    from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
+
+    rows = [{'objective': 'initial', 'measure': '',
+             'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
+             'status': 'evaluated'}]
+    tlqg = plan(problem, 'tlqg')
+    rows.append({'objective': 'tlqg', 'measure': '', 'sum_trace': tlqg.sum_trace,
+                 'status': tlqg.status})
+    for objective in ('og', 'sfim'):
+        for measure in MEASURES:
+            r = plan(problem, objective, measure=measure)
+            rows.append({'objective': objective, 'measure': measure,
+                         'sum_trace': r.sum_trace, 'status': r.status})
+    return rows
+
+
+def _sweep_markdown(sweeps: Sequence[Tuple[str, List[Dict[str, Any]]]]) -> List[str]:
+    if not sweeps:
+        return []
+    lines = ['', '## Every Gramian measure (planned Σ tr P⁺)', '',
+             'The paper\'s figures use the condition number; here every measure of the OG and '
+             'of the SFIM (Σν⁻¹-weighted), planned from the paper\'s initial path by the '
+             'planning core. Worse than the initial path: ▲.', '']
+    names = [f'{r["objective"]}/{r["measure"]}' if r['measure'] else r['objective']
+             for r in sweeps[0][1]]
+    lines.append('| plan | ' + ' | '.join(name for name, _ in sweeps) + ' |')
+    lines.append('|---|' + '---|' * len(sweeps))
+    for i, name in enumerate(names):
+        cells = []
+        for _, rows in sweeps:
+            r, initial = rows[i], rows[0]['sum_trace']
+            mark = ' ▲' if r['objective'] in ('og', 'sfim') and r['sum_trace'] > initial else ''
+            status = '' if r['status'] in ('converged', 'evaluated') else f' ({r["status"]})'
+            cells.append(f'{_fmt(r["sum_trace"])}{mark}{status}')
+        lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
 def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                    seed: int, execution_seed: Optional[int], intro: str) -> Path:
     """Write ``root/report.md`` (claim verdicts of every scenario) and ``root/summary.json``.
@@ -1109,13 +1152,19 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
     """
-    (root / 'report.md').write_text(_top_level_markdown(results, runs, intro),
-                                    encoding='utf-8')
+    from og_planner.core.scenarios import SCENARIOS, load_scenario  # noqa: PLC0415
+
+    sweeps = [(name, measure_sweep(load_scenario(name))) for name, _ in results
+              if name in SCENARIOS]
+    (root / 'report.md').write_text(
+        _top_level_markdown(results, runs, intro) + '\n'.join(_sweep_markdown(sweeps)) + '\n',
+        encoding='utf-8')
     top = {'format': SUMMARY_FORMAT + '/all', 'version': SUMMARY_VERSION,
            'runs': runs, 'seed': seed, 'execution_seed': execution_seed,
            'close_threshold': CLOSE_THRESHOLD,
            'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
-                                'timing': s['timing']} for name, s in results}}
+                                'timing': s['timing']} for name, s in results},
+           'measure_sweep': dict(sweeps)}
     (root / 'summary.json').write_text(json.dumps(_clean(top), indent=1, allow_nan=False) + '\n',
                                        encoding='utf-8')
     return root / 'report.md'

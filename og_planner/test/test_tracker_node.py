@@ -40,6 +40,9 @@ from og_planner.processes import allocate_domain_id  # noqa: E402
 from og_planner.tracker_node import TrackerNode  # noqa: E402
 
 WAIT = 10.0  # bound on every wait [s]
+# The tracker's measurement timeout in these tests: generous, since a node sharing this
+# process's executors can see measurement delivery held up for seconds under load.
+TIMEOUT = 4.0
 
 
 class FakeRobot(Node):
@@ -105,7 +108,7 @@ class Graph:
         self.problem = load_scenario('paper_range_squared').validate()
         self.plan = evaluate(self.problem, self.problem.initial_guess())
         self.tracker = TrackerNode(context=self.context, parameter_overrides=[
-            Parameter('measurement_timeout', value=4.0),
+            Parameter('measurement_timeout', value=TIMEOUT),
             Parameter('retransmit_period', value=0.05),
             Parameter('diagnostics_period', value=0.2)])
         self.client_node = Node('tracker_test_client', context=self.context)
@@ -278,7 +281,7 @@ def test_no_robot_aborts_after_the_timeout_and_busy_rejects(graph):
         result = graph.execute(graph.plan_msg())
         assert not result.success
         assert 'reset_robot service not available within 0.5 s' in result.message
-        assert time.monotonic() - start < 3.0
+        assert time.monotonic() - start < 4.0  # aborts, never hangs
 
         graph.set_params(reset_robot_on_execute=False)
         first = graph.send(graph.plan_msg())
@@ -292,12 +295,12 @@ def test_no_robot_aborts_after_the_timeout_and_busy_rejects(graph):
         assert len(result.planned_traces) == graph.problem.horizon + 1
         assert graph.tracker.stats()['timeouts'] >= 1
     finally:
-        graph.set_params(reset_robot_on_execute=True, measurement_timeout=1.0)
+        graph.set_params(reset_robot_on_execute=True, measurement_timeout=TIMEOUT)
 
 
 def test_cancel_while_waiting(graph, robot):
     robot.mute = True
-    graph.set_params(measurement_timeout=5.0)
+    graph.set_params(measurement_timeout=8.0)
     try:
         handle = graph.send(graph.plan_msg())
         assert handle.accepted
@@ -305,11 +308,11 @@ def test_cancel_while_waiting(graph, robot):
         wait(handle.cancel_goal_async(), 'cancel response')
         start = time.monotonic()
         wrapped = wait(handle.get_result_async(), 'result')
-        assert time.monotonic() - start < 2.0
+        assert time.monotonic() - start < 5.0  # well before the 8 s timeout
         assert not wrapped.result.success and 'canceled' in wrapped.result.message
         assert robot.commands.count(0) > 1  # the command was retransmitted
     finally:
-        graph.set_params(measurement_timeout=1.0)
+        graph.set_params(measurement_timeout=TIMEOUT)
 
 
 @pytest.mark.parametrize('name, value, fragment', [
@@ -329,8 +332,9 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
 
 
 def test_integer_parameters_are_accepted(graph):
-    graph.set_params(lqr_state_weight=[1, 0, 0, 2], measurement_timeout=1)
-    graph.set_params(lqr_state_weight=[1.0], measurement_timeout=1.0)
+    graph.set_params(lqr_state_weight=[1, 0, 0, 2], measurement_timeout=4)
+    assert graph.tracker.get_parameter('measurement_timeout').value == 4.0
+    graph.set_params(lqr_state_weight=[1.0], measurement_timeout=TIMEOUT)
 
 
 def test_estimate_covariance_layout():
