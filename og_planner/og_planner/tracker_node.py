@@ -64,7 +64,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -90,6 +90,7 @@ from og_planner.core.ekf import (
 from og_planner.core.errors import ProblemError
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.riccati import rollout
+from og_planner.executors import PacedMultiThreadedExecutor
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
@@ -666,7 +667,7 @@ def main(args: Optional[List[str]] = None) -> None:
     node: Optional[TrackerNode] = None
     try:
         node = TrackerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = PacedMultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -24,7 +24,7 @@ rclpy = pytest.importorskip('rclpy')
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
@@ -36,6 +36,7 @@ from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
 from og_planner.conversions import measurement_to_msg, trajectory_to_msg  # noqa: E402
 from og_planner.core.optimizer import evaluate  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
+from og_planner.executors import PacedMultiThreadedExecutor  # noqa: E402
 from og_planner.processes import allocate_domain_id  # noqa: E402
 from og_planner.tracker_node import TrackerNode  # noqa: E402
 
@@ -119,7 +120,7 @@ class Graph:
                                              self.estimates.append, 10)
         self.client_node.create_subscription(DiagnosticArray, '/diagnostics',
                                              self.diagnostics.append, 10)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.executor = PacedMultiThreadedExecutor(num_threads=4, context=self.context)
         self.executor.add_node(self.tracker)
         self.executor.add_node(self.client_node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
