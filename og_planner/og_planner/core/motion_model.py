@@ -76,6 +76,16 @@ class MotionModel(Protocol):
         ...
 
 
+def rollout_by_steps(motion: "MotionModel", x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """``X[0] = x0``, ``X[t+1] = f(X[t], U[t], 0)``: the rollout of any model with ``f``."""
+    U = np.asarray(U, dtype=float)
+    X = np.empty((U.shape[0] + 1, motion.n_x))
+    X[0] = x0
+    for t in range(U.shape[0]):
+        X[t + 1] = motion.f(X[t], U[t])
+    return X
+
+
 class _BatchedModel:
     """Shared batched helpers; subclasses implement the per-model parts."""
 
@@ -102,12 +112,7 @@ class _BatchedModel:
         ndarray, shape (K + 1, n_x)
             ``X[0] = x0``, ``X[t+1] = f(X[t], U[t], 0)``.
         """
-        U = np.asarray(U, dtype=float)
-        X = np.empty((U.shape[0] + 1, self.n_x))
-        X[0] = x0
-        for t in range(U.shape[0]):
-            X[t + 1] = self.f(X[t], U[t])
-        return X
+        return rollout_by_steps(self, x0, U)
 
     def jacobians(
         self, X: np.ndarray, U: np.ndarray

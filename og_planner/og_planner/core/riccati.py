@@ -27,7 +27,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from .errors import ProblemError
-from .motion_model import MotionModel
+from .motion_model import MotionModel, rollout_by_steps
 from .observation_model import ObservationModel
 
 __all__ = [
@@ -55,11 +55,7 @@ def rollout(motion: MotionModel, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
     U = np.asarray(U, dtype=float)
     if hasattr(motion, "rollout"):
         return motion.rollout(np.asarray(x0, dtype=float), U)
-    X = np.empty((U.shape[0] + 1, motion.n_x))
-    X[0] = x0
-    for t in range(U.shape[0]):
-        X[t + 1] = motion.f(X[t], U[t])
-    return X
+    return rollout_by_steps(motion, np.asarray(x0, dtype=float), U)
 
 
 def kalman_update(
