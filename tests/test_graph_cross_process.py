@@ -66,10 +66,20 @@ def test_zero_noise_execution_equals_plan(quiet_graph):
 
 
 def test_empty_goal_executes_latest_published_plan(quiet_graph):
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from og_interfaces_msgs.action import Execute
 
+    diagnostics = quiet_graph.subscribe('/diagnostics', DiagnosticArray)
     response = quiet_graph.client.plan('tlqg')
     assert response.success, response.message
+
+    def tracker_has_plans():
+        values = [{kv.key: kv.value for kv in st.values} for a in diagnostics
+                  for st in a.status if st.name.startswith('tracker')]
+        return values and int(values[-1].get('plans received', '0')) >= 1
+    # The tracker learns plans from the transient-local topic: wait (bounded) until it has.
+    assert quiet_graph.spin_until(tracker_has_plans, 10.0), 'the tracker received no plan'
     quiet_graph.client.reset(seed=0)
     # What `ros2 action send_goal /execute og_interfaces_msgs/action/Execute "{}"` sends.
     result = quiet_graph.client.execute(Execute.Goal().plan)

@@ -266,6 +266,7 @@ class TrackerNode(Node):
         # The latest plan (transient local, like the planner offers it): an execute goal
         # with an empty plan executes it, so `ros2 action send_goal ... "{}"` works.
         self._latest_plan: Optional[BeliefTrajectory] = None
+        self._plans_received = 0
         self._plan_sub = self.create_subscription(
             BeliefTrajectory, 'planned_trajectory', self._on_plan,
             QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
@@ -330,6 +331,9 @@ class TrackerNode(Node):
     def _on_plan(self, msg: BeliefTrajectory) -> None:
         with self._lock:
             self._latest_plan = msg
+            self._plans_received += 1
+        self.get_logger().debug(f'latest plan: {msg.objective or "no objective"}, '
+                                f'{len(msg.beliefs)} beliefs')
 
     def _on_cancel(self, goal_handle) -> CancelResponse:
         self.get_logger().info('cancel requested')
@@ -648,6 +652,7 @@ class TrackerNode(Node):
                 'aborted': str(s.aborted),
                 'canceled': str(s.canceled),
                 'last outcome': s.last_outcome,
+                'plans received': str(self._plans_received),
             }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
