@@ -23,6 +23,14 @@ Sections
    same reach as the paper's K = 7 setting (the goal, 2.80 m away, stays
    reachable with the same slack).  Same peers.
 
+4. Robustness beyond the three scenarios: ``--random`` (default 150) seeded
+   random T-LQG problems (K = 7; the three scenarios' models and noises in
+   turn, 1-3 landmarks uniform in [-1.5, 1] x [-0.5, 2.5], start jittered by
+   N(0, 0.2^2), straight-line start).  Ours, ours without the second-order
+   correction (ablation), and CasADi+IPOPT: statuses, iterations, time, and
+   objectives against IPOPT's.  The solver was developed against such a set,
+   not against the three scenarios.
+
 Objectives are compared at the peers' own solutions; IPOPT's default
 ``bound_relax_factor`` lets it end slightly outside ``||u|| <= r_u``, so the
 peers' constraint violations (squared form) are printed too.
@@ -283,12 +291,95 @@ def section_k160(run_fd: bool, fd_cap: float) -> Dict[str, Any]:
     return res
 
 
+def random_problems(n: int, seed: int = 1) -> List[PlanningProblem]:
+    """``n`` seeded random T-LQG problems around the paper's scenarios (see section 4)."""
+    rng = np.random.default_rng(seed)
+    bases = [load_scenario(name) for name in SCENARIOS]
+    out = []
+    while len(out) < n:
+        b = bases[len(out) % len(bases)]
+        lm = rng.uniform([-1.5, -0.5], [1.0, 2.5], size=(int(rng.integers(1, 4)), 2))
+        p = b.copy(landmarks=lm.tolist(), landmark_ids=list(range(len(lm))),
+                   start_mean=(b.start_mean + rng.normal(0.0, 0.2, 2)).tolist(), initial_controls=None,
+                   name=f"random{len(out)}")
+        try:
+            p.validate()
+        except ValueError:
+            continue  # e.g. a start on a landmark
+        out.append(p)
+    return out
+
+
+def section_random(n: int) -> Dict[str, Any]:
+    print(f"\n== 4. Robustness: {n} seeded random T-LQG problems (K = 7, see the module docstring)")
+    import og_planner.core.ipm as ipm_mod
+    import og_planner.core.optimizer as opt_mod
+
+    probs = random_problems(n)
+    solvers: Dict[str, Callable[[PlanningProblem], Dict[str, Any]]] = {}
+
+    def ours(p: PlanningProblem) -> Dict[str, Any]:
+        t0 = time.perf_counter()
+        r = plan(p, "tlqg")
+        t = time.perf_counter() - t0
+        gap = float(np.linalg.norm(np.asarray(r.states)[:, None, :2] - p.landmarks[None], axis=2).min())
+        return {"status": r.status, "iterations": r.iterations, "f": r.objective_value, "time": t, "gap": gap}
+
+    def ours_no_soc(p: PlanningProblem) -> Dict[str, Any]:
+        saved = opt_mod.ipm_solve  # ablation: the same solver with the correction switched off
+        opt_mod.ipm_solve = lambda *a, **k: ipm_mod.ipm_solve(*a, second_order_correction=False, **k)
+        try:
+            return ours(p)
+        finally:
+            opt_mod.ipm_solve = saved
+
+    def ipopt(p: PlanningProblem) -> Dict[str, Any]:
+        b = casadi_ipopt(p, "tlqg")
+        ok = b["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        return {"status": "converged" if ok else b["status"], "iterations": b["iterations"], "f": b["f"],
+                "time": b["time"]}
+
+    solvers["ours"] = ours
+    solvers["ours, no 2nd-order corr."] = ours_no_soc
+    if ca is not None:
+        solvers["CasADi+IPOPT"] = ipopt
+    results = {name: [fn(p) for p in probs] for name, fn in solvers.items()}
+    print(f"   {'solver':26s} {'converged':>9s} {'it median':>9s} {'it mean':>8s} {'it max':>6s} {'time median':>12s}"
+          f" {'time total':>11s}")
+    for name, rows in results.items():
+        its = [r["iterations"] for r in rows]
+        ts = [r["time"] for r in rows]
+        conv = sum(r["status"] == "converged" for r in rows)
+        print(f"   {name:26s} {conv:5d}/{len(rows):<3d} {statistics.median(its):9.0f} {statistics.mean(its):8.1f}"
+              f" {max(its):6d} {_fmt_t(statistics.median(ts))} {_fmt_t(sum(ts))}")
+    for name in ("ours", "ours, no 2nd-order corr."):
+        gaps = [f"{r['gap']:.1e}" for r in results[name] if r["status"] != "converged"]
+        if gaps:
+            print(f"   {name!r} not converged on {len(gaps)}: closest approach of the path to a landmark {', '.join(gaps)} m"
+                  " (range Jacobian curvature ~ 1/r)")
+    if "CasADi+IPOPT" in results:
+        for name in ("ours", "ours, no 2nd-order corr."):
+            lower = same = higher = 0
+            for a, b in zip(results[name], results["CasADi+IPOPT"]):
+                rel = (a["f"] - b["f"]) / abs(b["f"])
+                if rel < -1e-6:
+                    lower += 1
+                elif rel > 1e-6:
+                    higher += 1
+                else:
+                    same += 1
+            print(f"   objective of {name!r} vs IPOPT's (relative 1e-6): {lower} lower, {same} equal, {higher} higher"
+                  " (different local optima of a nonconvex problem)")
+    return results
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=20, help="repeats for our solves (default 20)")
     ap.add_argument("--peer-repeats", type=int, default=None, help="repeats for the peers (default = --repeats)")
     ap.add_argument("--quick", action="store_true", help="5 repeats, no FD peer at K = 160")
     ap.add_argument("--fd-cap", type=float, default=180.0, help="time cap for FD-SLSQP at K = 160 (s)")
+    ap.add_argument("--random", type=int, default=None, help="random problems in section 4 (default 150; --quick 30)")
     args = ap.parse_args(argv)
     repeats = 5 if args.quick else max(20, args.repeats)
     peer_repeats = args.peer_repeats or (3 if args.quick else repeats)
@@ -299,6 +390,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     section_scenarios(repeats, peer_repeats)
     section_scaling({7: 2000, 50: 500, 200: 200, 1000: 50})
     section_k160(not args.quick, args.fd_cap)
+    section_random(args.random if args.random is not None else (30 if args.quick else 150))
     return 0
 
 

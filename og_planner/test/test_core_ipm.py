@@ -76,3 +76,68 @@ def test_ipm_not_available_for_unicycle():
         plan(p, "tlqg", method="ipm")
     with pytest.raises(ProblemError, match="^method = 'newton'"):
         plan(p, "tlqg", method="newton")
+
+
+def _ball_problem(target, tol=1e-10, **kw):
+    """min ||z - target||^2 s.t. 1 - ||z||^2 >= 0 (callables for ipm_solve)."""
+    t = np.asarray(target, dtype=float)
+    n = t.size
+    return dict(
+        fun=lambda z: float((z - t) @ (z - t)),
+        grad=lambda z: 2.0 * (z - t),
+        hess=lambda z: 2.0 * np.eye(n),
+        cons=lambda z: np.array([1.0 - z @ z]),
+        cons_jac=lambda z: -2.0 * z[None, :],
+        cons_hess=lambda lam: -2.0 * lam[0] * np.eye(n),
+        cons_curv=lambda d: np.array([-(d @ d)]),
+        tol=tol, **kw)
+
+
+def test_second_order_correction_slides_along_a_curved_boundary():
+    """At a small barrier parameter, from c = 2e-5 and 3.5 rad (in angle) from the solution.
+
+    Plain Newton steps leave the circle and are cut by the fraction-to-the-boundary rule to
+    tiny steps; the corrected arc follows it.  Both reach the same KKT point; the correction
+    needs far fewer iterations and is used only when it is switched on.
+    """
+    target = 3.0 * np.array([np.cos(-2.5), np.sin(-2.5)])
+    z0 = 0.99999 * np.array([np.cos(1.0), np.sin(1.0)])
+    on = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3))
+    off = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, second_order_correction=False))
+    assert on.status == off.status == "converged"
+    expected = target / np.linalg.norm(target)
+    np.testing.assert_allclose(on.z, expected, atol=1e-8)
+    np.testing.assert_allclose(off.z, expected, atol=1e-8)
+    assert on.corrections > 0 and off.corrections == 0
+    assert 3 * on.iterations < off.iterations, (on.iterations, off.iterations)
+
+
+def test_acceptable_level_stops_a_stalled_solve_and_says_so():
+    """A tolerance below round-off can never be met: the acceptable-point test ends the solve."""
+    target = np.array([2.0, -1.0, 0.5])
+    res = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30))
+    assert res.status == "converged" and "acceptable level" in res.message
+    assert res.kkt_error <= 1e-6 and res.iterations < 200
+    np.testing.assert_allclose(res.z, target / np.linalg.norm(target), atol=1e-6)
+    strict = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6))
+    assert strict.status == "iteration_limit"
+
+
+@pytest.mark.parametrize("name", ["paper_range_squared", "paper_range"])
+def test_ball_constraints_match_plan_functions_and_are_exact_quadratics(name):
+    """The interior point's scaled constraints: same values and Jacobian as PlanFunctions (divided by r^2),
+    and exact second-order data, c(z + d) = c + A d + curv(d), d^T (sum lam_i Hess c_i) d = 2 lam . curv(d)."""
+    from og_planner.core import PlanFunctions
+    from og_planner.core.optimizer import _BallConstraints
+
+    f = PlanFunctions(load_scenario(name), "tlqg")
+    bc = _BallConstraints(f)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        z = 0.3 * rng.normal(size=f.n_vars)
+        d = rng.normal(size=f.n_vars)
+        lam = rng.uniform(size=f.K + 1)
+        np.testing.assert_allclose(bc.cons(z), f.constraints(z) * bc.scale, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(bc.jac(z), f.constraints_jac(z) * bc.scale[:, None], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(bc.cons(z + d), bc.cons(z) + bc.jac(z) @ d + bc.curv(d), rtol=1e-10, atol=1e-10)
+        assert d @ bc.hess(lam) @ d == pytest.approx(2.0 * lam @ bc.curv(d), rel=1e-10)

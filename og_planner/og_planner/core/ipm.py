@@ -20,8 +20,11 @@ Waechter & Biegler 2006)::
 
 with inertia correction (``+ delta I`` until the Cholesky factorization
 succeeds), the exact fraction-to-the-boundary rule on ``c`` (roots of the
-quadratics) and on ``lam``, an Armijo backtracking line search on the barrier
-function, and the superlinear barrier update
+quadratics) and on ``lam``, a second-order correction of the step when the
+constraints' curvature cuts it (:func:`_second_order_correction`; iterates
+that slide along a curved boundary, such as a control at ``||u_t|| = r_u``,
+otherwise crawl with tiny steps), an Armijo backtracking line search on the
+barrier function, and the superlinear barrier update
 ``mu <- max(mu_min, min(kappa_mu mu, mu^theta))`` once the barrier
 problem is solved to ``kappa_eps mu``.  The dense Newton system costs
 O(N^3) with ``N = K n_u`` (N = 320 for K = 160: about a millisecond).
@@ -58,6 +61,8 @@ class IPMResult:
     iterations : int
     kkt_error : float
         Scaled first-order error ``E_0`` at ``z``.
+    corrections : int
+        Iterations that took the second-order-corrected arc.
     """
 
     z: np.ndarray
@@ -66,6 +71,7 @@ class IPMResult:
     message: str
     iterations: int
     kkt_error: float
+    corrections: int = 0
 
 
 def _boundary_step(c: np.ndarray, b: np.ndarray, d: np.ndarray, tau: float) -> float:
@@ -93,6 +99,47 @@ def _boundary_step(c: np.ndarray, b: np.ndarray, d: np.ndarray, tau: float) -> f
     return alpha
 
 
+def _value(fun: Callable[[np.ndarray], float], z: np.ndarray) -> float:
+    """``fun(z)``, or ``inf`` where the objective is undefined (e.g. a path through a landmark)."""
+    try:
+        return fun(z)
+    except (ArithmeticError, ValueError):  # ValueError covers ObservationSingularityError
+        return np.inf
+
+
+def _second_order_correction(z, c, dz, curv, A, sig, chol, tau, fun, cons, mu, phi_accept):
+    """Trial point on the corrected arc ``z + dz + s``, or None if it is not acceptable.
+
+    When the fraction-to-the-boundary rule cuts the Newton step it is the
+    curvature ``q_i = (1/2) dz^T Hess c_i dz`` of the constraints (``c(z + dz)
+    = c + A dz + q``) that brings ``c`` to the boundary, not the linear
+    prediction.  The correction ``s`` is the barrier Newton response to that
+    constraint shift, ``(W + delta I) s = -A^T diag(lam / c) q``, solved with
+    the factorization already at hand; near an active constraint it gives
+    ``A s ~ -q`` and so follows the curved boundary (the second-order
+    correction of Waechter & Biegler 2006, Sec. 2.4, written for this
+    slack-free barrier).  The arc is accepted when it keeps the
+    fraction-to-the-boundary ``c(z + dz + s) >= (1 - tau) c`` and satisfies the
+    Armijo condition of the full Newton step.
+
+    Returns
+    -------
+    tuple or None
+        ``(z_trial, c_trial, f_trial, step)``.
+    """
+    s, _ = _potrs(chol, -(A.T @ (sig * curv)), lower=1)
+    step = dz + s
+    zt = z + step
+    ct = cons(zt)
+    if not np.all(ct >= (1.0 - tau) * c):
+        return None
+    ft = _value(fun, zt)
+    phit = ft - mu * float(np.log(ct).sum())
+    if not (np.isfinite(phit) and phit <= phi_accept):
+        return None
+    return zt, ct, ft, step
+
+
 def ipm_solve(
     fun: Callable[[np.ndarray], float],
     grad: Callable[[np.ndarray], np.ndarray],
@@ -107,6 +154,9 @@ def ipm_solve(
     max_iter: int = 200,
     deadline: Optional[float] = None,
     mu0: float = 0.1,
+    acceptable_tol: float = 1e-6,
+    acceptable_iter: int = 15,
+    second_order_correction: bool = True,
 ) -> IPMResult:
     """Solve ``min f(z) s.t. c(z) >= 0`` from a strictly feasible ``z0``.
 
@@ -129,6 +179,15 @@ def ipm_solve(
         ``time.perf_counter()`` value after which to stop.
     mu0 : float
         Initial barrier parameter.
+    acceptable_tol, acceptable_iter : float, int
+        IPOPT's acceptable-point test: stop as converged when the KKT error
+        stays ``<= acceptable_tol`` for ``acceptable_iter`` consecutive
+        iterations without reaching ``tol`` (degenerate problems whose error
+        stalls at round-off; the message says so).
+    second_order_correction : bool
+        Try the corrected arc of :func:`_second_order_correction` when the
+        fraction-to-the-boundary rule cuts the Newton step (default; off only
+        to measure its effect).
 
     Returns
     -------
@@ -148,9 +207,11 @@ def ipm_solve(
     f = fun(z)
     delta_last = 0.0
     err0 = np.inf
+    n_soc = 0
+    n_acceptable = 0
     for it in range(max_iter + 1):
         if deadline is not None and time.perf_counter() > deadline:
-            return IPMResult(z, lam, "time_limit", "time limit reached", it, err0)
+            return IPMResult(z, lam, "time_limit", "time limit reached", it, err0, n_soc)
         g = grad(z)
         A = cons_jac(z)
         rd = g - A.T @ lam
@@ -159,7 +220,11 @@ def ipm_solve(
         err_d = float(np.abs(rd).max()) / s_d
         err0 = max(err_d, float(np.abs(comp).max()) / s_d)
         if err0 <= tol:
-            return IPMResult(z, lam, "converged", f"KKT error {err0:.2g} <= {tol:g}", it, err0)
+            return IPMResult(z, lam, "converged", f"KKT error {err0:.2g} <= {tol:g}", it, err0, n_soc)
+        n_acceptable = n_acceptable + 1 if err0 <= acceptable_tol else 0
+        if n_acceptable >= acceptable_iter:
+            return IPMResult(z, lam, "converged", f"KKT error <= {acceptable_tol:g} for {acceptable_iter} iterations "
+                             f"(acceptable level; {err0:.2g} > tol {tol:g})", it, err0, n_soc)
         if it == max_iter:
             break
         while mu > mu_min and max(err_d, float(np.abs(comp - mu).max()) / s_d) <= kappa_eps * mu:
@@ -194,41 +259,48 @@ def ipm_solve(
             delta_last = delta
         dz, info = _potrs(Lw, rhs, lower=1)
         Adz = A @ dz
-        dlam = mu_c - lam - sig * Adz
         tau = max(0.99, 1.0 - mu)
-        a_max = _boundary_step(c, Adz, cons_curv(dz), tau)
+        curv = cons_curv(dz)
+        a_max = _boundary_step(c, Adz, curv, tau)
+        phi0 = f - mu * float(np.log(c).sum())
+        dphi = float(-rhs @ dz)
+        trial = None
+        if a_max < 1.0 and second_order_correction:
+            # the curvature of c cuts the Newton step: try the corrected arc first
+            trial = _second_order_correction(z, c, dz, curv, A, sig, Lw, tau, fun, cons, mu, phi0 + 1e-4 * dphi)
+        if trial is not None:
+            zt, ct, ft, dz_taken = trial
+            a = 1.0
+            n_soc += 1
+        else:
+            dz_taken = None
+            a = a_max
+            accepted = False
+            while a > 1e-14:
+                zt = z + a * dz
+                ct = cons(zt)
+                if np.all(ct > 0.0):
+                    ft = _value(fun, zt)
+                    phit = ft - mu * float(np.log(ct).sum())
+                    if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:
+                        accepted = True
+                        break
+                    if dphi >= 0 and abs(phit - phi0) <= 1e-15 * max(1.0, abs(phi0)):
+                        accepted = True  # stationary to round-off
+                        break
+                a *= 0.5
+            if not accepted:
+                return IPMResult(z, lam, "failed", "line search failed", it, err0)
+        # dual step for the primal step taken (IPOPT: dlam from the same linearization)
+        dlam = mu_c - lam - sig * (A @ dz_taken if dz_taken is not None else Adz)
         a_lam = 1.0
         for li, dli in zip(lam.tolist(), dlam.tolist()):
             if dli < 0.0:
                 r = -tau * li / dli
                 if r < a_lam:
                     a_lam = r
-        phi0 = f - mu * float(np.log(c).sum())
-        dphi = float(-rhs @ dz)
-        a = a_max
-        accepted = False
-        while a > 1e-14:
-            zt = z + a * dz
-            ct = cons(zt)
-            if np.all(ct > 0.0):
-                try:
-                    ft = fun(zt)
-                except ArithmeticError:
-                    ft = np.inf
-                except ValueError:  # e.g. ObservationSingularityError: a path through a landmark
-                    ft = np.inf
-                phit = ft - mu * float(np.log(ct).sum())
-                if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:
-                    accepted = True
-                    break
-                if dphi >= 0 and abs(phit - phi0) <= 1e-15 * max(1.0, abs(phi0)):
-                    accepted = True  # stationary to round-off
-                    break
-            a *= 0.5
-        if not accepted:
-            return IPMResult(z, lam, "failed", "line search failed", it, err0)
         z, c, f = zt, ct, ft
         lam = lam + a_lam * dlam
         # keep the primal-dual Hessian close to the primal one (IPOPT eq. 16)
         lam = np.minimum(np.maximum(lam, mu / (kappa_sigma * c)), kappa_sigma * mu / c)
-    return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter, err0)
+    return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter, err0, n_soc)

@@ -60,7 +60,7 @@ Finally ``ubar`` follows from the co-state recursion of the dynamics
 
 from __future__ import annotations
 
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import numpy as np
 
@@ -79,6 +79,14 @@ _SYM_BASIS5[1, 1, 1] = 1.0
 _SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
 # maps a row-major 2x2 block (g00, g01, g10, g11) to 2 (g00, g11, g01 + g10)
 _GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]])
+
+
+def _same_point(z: Any, ref: Optional[np.ndarray]) -> bool:
+    """``z`` equals the cached point ``ref`` bit for bit (cheaper than ``np.array_equal``)."""
+    if ref is None:
+        return False
+    zf = np.asarray(z, dtype=float)
+    return zf.shape == ref.shape and zf.tobytes() == ref.tobytes()
 
 
 def _info_vjp(
@@ -176,7 +184,7 @@ class PlanFunctions:
 
     # ------------------------------------------------------------------ forward
     def _forward(self, z: np.ndarray) -> None:
-        if self._z is not None and np.array_equal(z, self._z):
+        if _same_point(z, self._z):
             return
         U = np.asarray(z, dtype=float).reshape(self.K, self.n_u)
         self.U = U
@@ -391,7 +399,7 @@ class PlanFunctions:
 
     def grad(self, z: np.ndarray) -> np.ndarray:
         """Exact objective gradient at ``z`` (adjoint pass), shape ``(K n_u,)``."""
-        if self._grad_z is not None and np.array_equal(z, self._grad_z):
+        if _same_point(z, self._grad_z):
             return self._grad
         self._forward(z)
         g = self._backward()

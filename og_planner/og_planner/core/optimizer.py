@@ -24,8 +24,9 @@ positive scale) so that one tolerance serves every scenario.
 
 Status is reported honestly:
 
-* ``converged`` - the scaled KKT error is below ``tol`` (interior point), or
-  SLSQP's optimality test passed, or SLSQP stopped on a line-search failure
+* ``converged`` - the scaled KKT error is below ``tol`` (interior point; or
+  it stayed below ``kkt_tol`` for 15 iterations, IPOPT's "acceptable level",
+  which the message then says), or SLSQP's optimality test passed, or SLSQP stopped on a line-search failure
   at a feasible point satisfying the first-order conditions to ``kkt_tol``;
 * ``iteration_limit`` / ``time_limit`` - stopped early (the last, or best
   feasible, iterate is returned);
@@ -269,31 +270,52 @@ class _BallConstraints:
         self.f = funcs
         K, n_u = funcs.K, funcs.n_u
         self.K, self.n_u = K, n_u
+        N = K * n_u
         self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
+        self._iru2, self._irg2 = 1.0 / funcs.ru2, 1.0 / funcs.rg2
+        self._x0 = np.asarray(funcs.x0[:2], dtype=float)
+        self._goal = np.asarray(funcs.goal, dtype=float)
         ones = np.zeros((n_u, n_u))
         ones[:2, :2] = np.eye(2)
         self._goal_h = np.kron(np.ones((K, K)), ones)
+        self._jac = np.zeros((K + 1, N))
+        self._rows = np.repeat(np.arange(K), n_u)
+        self._cols = np.arange(N)
+
+    def _offset(self, U: np.ndarray) -> np.ndarray:
+        """``x_K - x_g`` (single integrator: ``x_K = x_0 + sum_t u_t``)."""
+        return self._x0 + U[:, :2].sum(axis=0) - self._goal
 
     def cons(self, z: np.ndarray) -> np.ndarray:
-        return self.f.constraints(z) * self.scale
+        U = z.reshape(self.K, self.n_u)
+        out = np.empty(self.K + 1)
+        np.einsum("ti,ti->t", U, U, out=out[:-1])
+        out[:-1] *= -self._iru2
+        out[:-1] += 1.0
+        d = self._offset(U)
+        out[-1] = 1.0 - float(d @ d) * self._irg2
+        return out
 
     def jac(self, z: np.ndarray) -> np.ndarray:
-        return self.f.constraints_jac(z) * self.scale[:, None]
+        jac = self._jac
+        jac[self._rows, self._cols] = z * (-2.0 * self._iru2)
+        row = jac[-1].reshape(self.K, self.n_u)
+        row[:, :2] = self._offset(z.reshape(self.K, self.n_u)) * (-2.0 * self._irg2)
+        return jac.copy()
 
     def hess(self, lam: np.ndarray) -> np.ndarray:
-        ls = lam * self.scale
-        H = -2.0 * ls[-1] * self._goal_h
-        idx = np.arange(self.K * self.n_u)
-        H[idx, idx] -= 2.0 * np.repeat(ls[:-1], self.n_u)
+        H = self._goal_h * (-2.0 * self._irg2 * float(lam[-1]))
+        H.flat[:: H.shape[0] + 1] -= np.repeat(lam[:-1] * (2.0 * self._iru2), self.n_u)
         return H
 
     def curv(self, d: np.ndarray) -> np.ndarray:
         D = d.reshape(self.K, self.n_u)
         out = np.empty(self.K + 1)
-        out[:-1] = -np.einsum("ti,ti->t", D, D)
+        np.einsum("ti,ti->t", D, D, out=out[:-1])
+        out[:-1] *= -self._iru2
         s = D[:, :2].sum(axis=0)
-        out[-1] = -float(s @ s)
-        return out * self.scale
+        out[-1] = -float(s @ s) * self._irg2
+        return out
 
     def interior_start(self, problem: PlanningProblem, z0: np.ndarray, margin: float = 1e-6) -> Optional[np.ndarray]:
         """``z0`` if strictly feasible, else a blend with a strictly feasible straight line.
@@ -424,6 +446,7 @@ def _solve_ipm(
     max_iterations: int,
     deadline: Optional[float],
     tol: float,
+    kkt_tol: float,
 ) -> Optional[Dict[str, Any]]:
     """Interior-point Newton with the exact T-LQG Hessian; None if no interior start."""
     bc = _BallConstraints(funcs)
@@ -435,7 +458,7 @@ def _solve_ipm(
         lambda z: funcs.grad(z) / scale,
         lambda z: funcs.hess(z) / scale,
         bc.cons, bc.jac, bc.hess, bc.curv, zs,
-        tol=tol, max_iter=max_iterations, deadline=deadline,
+        tol=tol, max_iter=max_iterations, deadline=deadline, acceptable_tol=kkt_tol,
     )
     msg = f"interior point: {res.message}"
     if zs is not z0:
@@ -486,7 +509,8 @@ def plan(
     feas_tol : float, optional
         Largest constraint violation (squared form) accepted as feasible.
     kkt_tol : float, optional
-        Relative first-order residual accepted after an SLSQP line-search stop.
+        Relative first-order residual accepted after an SLSQP line-search stop,
+        and the interior point's acceptable level (held for 15 iterations).
 
     Returns
     -------
@@ -523,7 +547,7 @@ def plan(
             )
         res_ipm = None
         if method == "ipm" or (method == "auto" and funcs.has_hessian):
-            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol)
+            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol, kkt_tol)
             if res_ipm is not None:
                 out = res_ipm
         if res_ipm is None or (res_ipm["status"] == "failed" and method == "auto"):
