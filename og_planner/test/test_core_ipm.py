@@ -124,9 +124,9 @@ def test_acceptable_level_stops_a_stalled_solve_and_says_so():
 
 
 @pytest.mark.parametrize("name", ["paper_range_squared", "paper_range"])
-def test_ball_constraints_match_plan_functions_and_are_exact_quadratics(name):
-    """The interior point's scaled constraints: same values and Jacobian as PlanFunctions (divided by r^2),
-    and exact second-order data, c(z + d) = c + A d + curv(d), d^T (sum lam_i Hess c_i) d = 2 lam . curv(d)."""
+def test_ball_constraints_second_order_data_is_exact(name):
+    """The interior point needs exact curvature data for its boundary step and its second-order
+    correction: c(z + d) = c + A d + curv(d) and d^T (sum lam_i Hess c_i) d = 2 lam . curv(d)."""
     from og_planner.core import PlanFunctions
     from og_planner.core.optimizer import _BallConstraints
 
@@ -137,7 +137,5 @@ def test_ball_constraints_match_plan_functions_and_are_exact_quadratics(name):
         z = 0.3 * rng.normal(size=f.n_vars)
         d = rng.normal(size=f.n_vars)
         lam = rng.uniform(size=f.K + 1)
-        np.testing.assert_allclose(bc.cons(z), f.constraints(z) * bc.scale, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(bc.jac(z), f.constraints_jac(z) * bc.scale[:, None], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(bc.cons(z + d), bc.cons(z) + bc.jac(z) @ d + bc.curv(d), rtol=1e-10, atol=1e-10)
         assert d @ bc.hess(lam) @ d == pytest.approx(2.0 * lam @ bc.curv(d), rel=1e-10)

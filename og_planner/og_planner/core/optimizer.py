@@ -270,52 +270,31 @@ class _BallConstraints:
         self.f = funcs
         K, n_u = funcs.K, funcs.n_u
         self.K, self.n_u = K, n_u
-        N = K * n_u
         self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
-        self._iru2, self._irg2 = 1.0 / funcs.ru2, 1.0 / funcs.rg2
-        self._x0 = np.asarray(funcs.x0[:2], dtype=float)
-        self._goal = np.asarray(funcs.goal, dtype=float)
         ones = np.zeros((n_u, n_u))
         ones[:2, :2] = np.eye(2)
         self._goal_h = np.kron(np.ones((K, K)), ones)
-        self._jac = np.zeros((K + 1, N))
-        self._rows = np.repeat(np.arange(K), n_u)
-        self._cols = np.arange(N)
-
-    def _offset(self, U: np.ndarray) -> np.ndarray:
-        """``x_K - x_g`` (single integrator: ``x_K = x_0 + sum_t u_t``)."""
-        return self._x0 + U[:, :2].sum(axis=0) - self._goal
 
     def cons(self, z: np.ndarray) -> np.ndarray:
-        U = z.reshape(self.K, self.n_u)
-        out = np.empty(self.K + 1)
-        np.einsum("ti,ti->t", U, U, out=out[:-1])
-        out[:-1] *= -self._iru2
-        out[:-1] += 1.0
-        d = self._offset(U)
-        out[-1] = 1.0 - float(d @ d) * self._irg2
-        return out
+        return self.f.constraints(z) * self.scale
 
     def jac(self, z: np.ndarray) -> np.ndarray:
-        jac = self._jac
-        jac[self._rows, self._cols] = z * (-2.0 * self._iru2)
-        row = jac[-1].reshape(self.K, self.n_u)
-        row[:, :2] = self._offset(z.reshape(self.K, self.n_u)) * (-2.0 * self._irg2)
-        return jac.copy()
+        return self.f.constraints_jac(z) * self.scale[:, None]
 
     def hess(self, lam: np.ndarray) -> np.ndarray:
-        H = self._goal_h * (-2.0 * self._irg2 * float(lam[-1]))
-        H.flat[:: H.shape[0] + 1] -= np.repeat(lam[:-1] * (2.0 * self._iru2), self.n_u)
+        ls = lam * self.scale
+        H = -2.0 * ls[-1] * self._goal_h
+        idx = np.arange(self.K * self.n_u)
+        H[idx, idx] -= 2.0 * np.repeat(ls[:-1], self.n_u)
         return H
 
     def curv(self, d: np.ndarray) -> np.ndarray:
         D = d.reshape(self.K, self.n_u)
         out = np.empty(self.K + 1)
-        np.einsum("ti,ti->t", D, D, out=out[:-1])
-        out[:-1] *= -self._iru2
+        out[:-1] = -np.einsum("ti,ti->t", D, D)
         s = D[:, :2].sum(axis=0)
-        out[-1] = -float(s @ s) * self._irg2
-        return out
+        out[-1] = -float(s @ s)
+        return out * self.scale
 
     def interior_start(self, problem: PlanningProblem, z0: np.ndarray, margin: float = 1e-6) -> Optional[np.ndarray]:
         """``z0`` if strictly feasible, else a blend with a strictly feasible straight line.
