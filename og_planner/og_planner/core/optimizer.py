@@ -26,8 +26,9 @@ Status is reported honestly:
 
 * ``converged`` - the scaled KKT error is below ``tol`` (interior point; or
   it stayed below ``kkt_tol`` for 15 iterations, IPOPT's "acceptable level",
-  which the message then says), or SLSQP's optimality test passed, or SLSQP stopped on a line-search failure
-  at a feasible point satisfying the first-order conditions to ``kkt_tol``;
+  which the message then says), or SLSQP's optimality test passed, or SLSQP
+  stopped on a line-search failure at a feasible point satisfying the
+  first-order conditions to ``kkt_tol``;
 * ``iteration_limit`` / ``time_limit`` - stopped early (the last, or best
   feasible, iterate is returned);
 * ``infeasible`` - the final point violates a constraint by more than
