@@ -102,8 +102,8 @@ def test_second_order_correction_slides_along_a_curved_boundary():
     """
     target = 3.0 * np.array([np.cos(-2.5), np.sin(-2.5)])
     z0 = 0.99999 * np.array([np.cos(1.0), np.sin(1.0)])
-    on = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3))
-    off = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, second_order_correction=False))
+    on = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, stall_iter=0))
+    off = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, stall_iter=0, second_order_correction=False))
     assert on.status == off.status == "converged"
     expected = target / np.linalg.norm(target)
     np.testing.assert_allclose(on.z, expected, atol=1e-8)
@@ -119,8 +119,18 @@ def test_acceptable_level_stops_a_stalled_solve_and_says_so():
     assert res.status == "converged" and "acceptable level" in res.message
     assert res.kkt_error <= 1e-6 and res.iterations < 200
     np.testing.assert_allclose(res.z, target / np.linalg.norm(target), atol=1e-6)
-    strict = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6))
+    strict = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=0))
     assert strict.status == "iteration_limit"
+
+
+def test_stall_test_gives_up_and_says_so():
+    """No 10x progress of the KKT error in stall_iter iterations: status failed, message 'stalled'
+    (plan() then continues with SLSQP from the last iterate)."""
+    target = np.array([2.0, -1.0, 0.5])
+    res = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=20))
+    assert res.status == "failed" and res.message.startswith("stalled")
+    assert 20 <= res.iterations < 200
+    np.testing.assert_allclose(res.z, target / np.linalg.norm(target), atol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["paper_range_squared", "paper_range"])

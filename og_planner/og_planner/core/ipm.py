@@ -157,6 +157,7 @@ def ipm_solve(
     acceptable_tol: float = 1e-6,
     acceptable_iter: int = 15,
     second_order_correction: bool = True,
+    stall_iter: int = 100,
 ) -> IPMResult:
     """Solve ``min f(z) s.t. c(z) >= 0`` from a strictly feasible ``z0``.
 
@@ -184,6 +185,12 @@ def ipm_solve(
         stays ``<= acceptable_tol`` for ``acceptable_iter`` consecutive
         iterations without reaching ``tol`` (degenerate problems whose error
         stalls at round-off; the message says so).
+    stall_iter : int
+        Give up (status ``"failed"``, message ``"stalled: ..."``) when the KKT
+        error has not fallen 10x below its best in this many iterations; 0
+        disables the test.  :func:`~og_planner.core.optimizer.plan` then
+        continues with SLSQP from the last iterate.  (50 also stopped problems
+        that went on to converge; 100 did not, on 300 random problems.)
     second_order_correction : bool
         Try the corrected arc of :func:`_second_order_correction` when the
         fraction-to-the-boundary rule cuts the Newton step (default; off only
@@ -209,6 +216,7 @@ def ipm_solve(
     err0 = np.inf
     n_soc = 0
     n_acceptable = 0
+    stall_ref, stall_it = np.inf, 0
     for it in range(max_iter + 1):
         if deadline is not None and time.perf_counter() > deadline:
             return IPMResult(z, lam, "time_limit", "time limit reached", it, err0, n_soc)
@@ -225,6 +233,11 @@ def ipm_solve(
         if n_acceptable >= acceptable_iter:
             return IPMResult(z, lam, "converged", f"KKT error <= {acceptable_tol:g} for {acceptable_iter} iterations "
                              f"(acceptable level; {err0:.2g} > tol {tol:g})", it, err0, n_soc)
+        if err0 <= stall_ref / 10.0:
+            stall_ref, stall_it = err0, it
+        elif stall_iter and it - stall_it >= stall_iter:
+            return IPMResult(z, lam, "failed", f"stalled: KKT error {err0:.2g}, not 10x below {stall_ref:.2g} "
+                             f"in {stall_iter} iterations", it, err0, n_soc)
         if it == max_iter:
             break
         while mu > mu_min and max(err_d, float(np.abs(comp - mu).max()) / s_d) <= kappa_eps * mu:

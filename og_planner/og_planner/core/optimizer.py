@@ -15,9 +15,10 @@ Solvers (``method="auto"`` picks):
   Riccati recursion, stage-wise 5 x 5 blocks) and the exact constraint
   derivatives; it needs a strictly feasible start (the initial guess, or a
   blend of it with a straight line when it touches/violates a constraint).
-* everything else (OG/SFIM measures, the unicycle) and as a fallback:
-  :func:`scipy.optimize.minimize` (SLSQP) with *exact* adjoint gradients of
-  the objective and the constraints.
+* everything else (OG/SFIM measures, the unicycle) and as a fallback when
+  the interior point fails or stalls (it then continues from the interior
+  point's last iterate): :func:`scipy.optimize.minimize` (SLSQP) with
+  *exact* adjoint gradients of the objective and the constraints.
 
 The objective is divided by its value at the initial guess (a fixed
 positive scale) so that one tolerance serves every scenario.
