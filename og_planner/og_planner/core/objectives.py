@@ -235,7 +235,7 @@ class PlanFunctions:
             pa = t11 * ma + t12 * mc
             pb = t21 * mc + t22 * mb
             pc = 0.5 * (t11 * mc + t12 * mb + t21 * ma + t22 * mc)
-            tape.append((t11, t12, t21, t22, pa, pb, pc))
+            tape.append((t11, t12, t21, t22, pa, pc, pc, pb))  # T and Y = P^+, row-major
             total += pa + pb
         self._tape = tape
         return total
@@ -321,18 +321,15 @@ class PlanFunctions:
         out = [None] * K
         lam = [None] * K
         for t in range(K - 1, -1, -1):
-            lam[t] = (a, b, c)
-            t11, t12, t21, t22, ya, yb, yc = self._tape[t]
+            lam[t] = (a, c, c, b)  # Ybar_{t+1}, row-major
+            t11, t12, t21, t22, ya, yc, _, yb = self._tape[t]
             # Jbar = -Y Ybar Y
             z11 = a * ya + c * yc
             z12 = a * yc + c * yb
             z21 = c * ya + b * yc
             z22 = c * yc + b * yb
-            out[t] = (
-                -(ya * z11 + yc * z21),
-                -(yc * z12 + yb * z22),
-                -0.5 * (ya * z12 + yc * z22 + yc * z11 + yb * z21),
-            )
+            j12 = -0.5 * (ya * z12 + yc * z22 + yc * z11 + yb * z21)
+            out[t] = (-(ya * z11 + yc * z21), j12, j12, -(yc * z12 + yb * z22))
             # Pbar^- = T^T Ybar T
             z11 = a * t11 + c * t21
             z12 = a * t12 + c * t22
@@ -344,11 +341,7 @@ class PlanFunctions:
             # Ybar_{t-1} = I + Pbar^-  (A = I)
             a, b, c = 1.0 + p11, 1.0 + p22, p12
         self._lam = lam
-        arr = np.array(out)
-        Jbar = np.empty((K, 2, 2))
-        Jbar[:, 0, 0] = arr[:, 0]
-        Jbar[:, 1, 1] = arr[:, 1]
-        Jbar[:, 0, 1] = Jbar[:, 1, 0] = arr[:, 2]
+        self._Jbar = Jbar = np.array(out).reshape(K, 2, 2)
         return Jbar
 
     def _tlqg_adjoint_n(self) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray]]:
@@ -481,15 +474,12 @@ class PlanFunctions:
         tape = np.array(self._tape)
         T = tape[:, :4].reshape(K, 2, 2)
         Tt = np.swapaxes(T, 1, 2)
-        Y = tape[:, (4, 6, 6, 5)].reshape(K, 2, 2)
-        Lam = np.array(self._lam)[:, (0, 2, 2, 1)].reshape(K, 2, 2)
-        Pm = np.empty((K, 2, 2))
-        Pm[0] = self.P0
-        Pm[1:] = Y[:-1]
-        Pm += self.Sw
+        Y = tape[:, 4:].reshape(K, 2, 2)
+        Lam = np.array(self._lam).reshape(K, 2, 2)
+        Pm = np.concatenate((self.P0[None], Y[:-1])) + self.Sw
         J = self._J2
         YL = Y @ Lam
-        Jbar = -(YL @ Y)
+        Jbar = self._Jbar  # -Y Lam Y, from the reverse pass
         g, Hs, R, dR = self._H, self._Hess, self._R, self._dR
         w = 1.0 / R
         # dJ[e_j]_{ab} = sum_i w (Hs[a, j] g_b + g_a Hs[b, j])  (+ dw_j g_a g_b)
@@ -530,10 +520,13 @@ class PlanFunctions:
         Z = self._hess_template()
         FxD = Fj[:, :, 3:] @ Z[:, 3:]  # (K, 3, N)
         Fp = Fj[:, :, :3]
-        S = np.zeros((3, N))
-        for t in range(K):
-            Z[t, :3] = S
-            S = Fp[t] @ S + FxD[t]
+        # S_0 = 0 (P_0 is fixed), S_{t+1} = Fp_t S_t + FxD_t
+        S = Z[:, :3]
+        if K > 1:
+            S[1] = FxD[0]
+        for t in range(2, K):
+            np.matmul(Fp[t - 1], S[t - 1], out=S[t])
+            S[t] += FxD[t - 1]
         Zf = Z.reshape(-1, N)
         Hmat = Zf.T @ (M @ Z).reshape(-1, N)
         Hmat += Hmat.T
