@@ -1,4 +1,4 @@
-"""Pure-Python planning core of og_planner (numpy/scipy only, no ROS).
+"""Pure-Python planning core of og_planner (no ROS: numpy, scipy, filterpy, PyYAML, tqdm).
 
 Implements Rafieisakhaei, Chakravorty & Kumar, "On the Use of the
 Observability Gramian for Partially Observed Robotic Path Planning Problems":
@@ -11,8 +11,13 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
 * :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients;
 * :mod:`.optimizer` - Problems 2 and 3 (interior-point Newton with the exact
   T-LQG Hessian, :mod:`.ipm`; SLSQP with exact gradients otherwise);
-* :mod:`.lqg` - LQR gains of the T-LQG tracker (and its default weights);
-* :mod:`.ekf` - the tracker's EKF step, LQG controller and NEES statistics;
+* :mod:`.lqg` - LQR gains and the LQG controller of the T-LQG tracker (and its default
+  weights);
+* :mod:`.ekf` - the tracker's EKF (filterpy's predict and Joseph-form update);
+* :mod:`.consistency` - NEES, the NIS gate quantile and the mean-NEES band;
+* :mod:`.closed_loop` - the closed-loop step (control, then EKF predict and update) that
+  the tracker node and the Monte Carlo both run;
+* :mod:`.checks` - the shared finite-array input checks;
 * :mod:`.simulation` - the true system (shared by sim_robot_node and the Monte Carlo);
 * :mod:`.monte_carlo` - N closed-loop executions of a plan and their statistics;
 * :mod:`.scenarios` - the paper's Section V scenarios.

@@ -1,4 +1,4 @@
-"""The EKF step of the tracker (and of the Monte-Carlo evaluation), and its LQG controller.
+"""The EKF of the tracker and of the Monte-Carlo evaluation.
 
 One extended Kalman filter step, with the same models and the same linearization
 convention as the planner (``docs/ARCHITECTURE.md`` "Time indexing", paper eq. riccati)::
@@ -23,9 +23,12 @@ maps landmark ids to the observation model's rows. An optional Mahalanobis gate
 rejects a measurement whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the
 chi-square quantile ``chi2.ppf(gate_probability, dim z)``; the step is then predict-only.
 
-:class:`LQGTracker` gives the T-LQG feedback ``u_t = clip(u^p_t - L_t (x_hat_t - x^p_t))``
-with gains from :func:`og_planner.core.lqg.lqr_gains` along the nominal; :func:`nees` and
-:func:`mean_nees_band` are the consistency statistics.
+The controller :class:`~og_planner.core.lqg.LQGTracker` (with
+:func:`~og_planner.core.lqg.resolve_weight`) and the consistency statistics
+(:func:`~og_planner.core.consistency.nees`, :func:`~og_planner.core.consistency.nis_quantile`,
+:func:`~og_planner.core.consistency.mean_nees_band`) live in their own modules and are
+re-exported here; the closed-loop step that joins filter and controller is
+:class:`og_planner.core.closed_loop.ClosedLoop`.
 
 No rclpy import here (numpy, scipy and filterpy only).
 """
@@ -37,11 +40,12 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 import scipy.linalg
-import scipy.stats
 from filterpy.kalman import ExtendedKalmanFilter
 
+from .checks import finite_vector
 from .errors import ProblemError
-from .lqg import lqg_control, lqr_gains
+from .consistency import mean_nees_band, nees, nis_quantile
+from .lqg import LQGTracker, resolve_weight
 from .motion_model import MotionModel
 from .observation_model import ObservationModel
 from .problem import check_covariance
@@ -189,9 +193,7 @@ class BeliefEKF:
         self.motion = motion
         self.observation = observation
         n = motion.n_x
-        x0 = np.asarray(mean, dtype=float).reshape(-1)
-        if x0.shape != (n,) or not np.all(np.isfinite(x0)):
-            raise ProblemError.for_field("mean", x0, f"need {n} finite values for {motion.name}")
+        x0 = finite_vector("mean", mean, n, f"for {motion.name}")
         P0 = np.asarray(covariance, dtype=float)
         check_covariance("covariance", P0, n)
         Sw = np.asarray(process_noise, dtype=float)
@@ -298,12 +300,7 @@ class BeliefEKF:
             raise MeasurementError.for_field(
                 "model", model, f"the plan's observation model is {self.observation.kind!r}")
         ids = np.asarray(landmark_ids).reshape(-1)
-        z = np.asarray(values, dtype=float).reshape(-1)
-        if z.size != ids.size:
-            raise MeasurementError.for_field(
-                "values", z, f"{z.size} values for {ids.size} landmark_ids")
-        if not np.all(np.isfinite(z)):
-            raise MeasurementError.for_field("values", z, "must be finite (found NaN or inf)")
+        z = finite_vector("values", values, ids.size, "(one per landmark id)", MeasurementError)
         if variances is not None:
             var = np.asarray(variances, dtype=float).reshape(-1)
             if var.size not in (0, ids.size):
@@ -325,9 +322,7 @@ class BeliefEKF:
         u : array_like, shape (n_u,)
             The control applied, ``u_t``.
         """
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != (self.motion.n_u,) or not np.all(np.isfinite(u)):
-            raise ProblemError.for_field("u", u, f"need {self.motion.n_u} finite values")
+        u = finite_vector("u", u, self.motion.n_u, f"for {self.motion.name}")
         x = self.x
         G = self.motion.G(x, u)
         self.filter.F = self.motion.A(x, u)
@@ -449,161 +444,3 @@ class BeliefEKF:
     def nees(self, x_true: Sequence[float]) -> float:
         """:func:`nees` of the current belief against a true state."""
         return nees(x_true, self.x, self.P)
-
-
-class LQGTracker:
-    """T-LQG feedback along a nominal belief trajectory.
-
-    ``L_t`` come from :func:`og_planner.core.lqg.lqr_gains` with ``A_t, B_t`` at
-    ``(x^p_t, u^p_t)`` (the planner's linearization points); :meth:`control` is
-    :func:`og_planner.core.lqg.lqg_control`.
-
-    Parameters
-    ----------
-    motion : MotionModel
-    states : ndarray, shape (K + 1, n_x)
-        Nominal states ``x^p_t``.
-    controls : ndarray, shape (K, n_u)
-        Nominal controls ``u^p_t``.
-    state_weight : ndarray, shape (n_x, n_x)
-        ``W_x`` (PSD), also the terminal weight unless ``final_weight`` is given.
-    control_weight : ndarray, shape (n_u, n_u)
-        ``W_u`` (positive definite).
-    control_bound : float
-        ``r_u > 0``; controls are scaled onto ``||u|| <= r_u``.
-    final_weight : ndarray, shape (n_x, n_x), optional
-
-    Raises
-    ------
-    ProblemError
-        Inconsistent shapes or weights.
-    """
-
-    def __init__(self, motion: MotionModel, states: np.ndarray, controls: np.ndarray,
-                 state_weight: np.ndarray, control_weight: np.ndarray, control_bound: float,
-                 final_weight: Optional[np.ndarray] = None) -> None:
-        X = np.asarray(states, dtype=float)
-        U = np.asarray(controls, dtype=float)
-        K = U.shape[0] if U.ndim == 2 else -1
-        if U.ndim != 2 or U.shape[1] != motion.n_u or K < 1:
-            raise ProblemError.for_field("controls", U.shape, f"need (K >= 1, {motion.n_u})")
-        if X.shape != (K + 1, motion.n_x):
-            raise ProblemError.for_field("states", X.shape, f"need ({K + 1}, {motion.n_x})")
-        Wx = np.asarray(state_weight, dtype=float)
-        Wu = np.asarray(control_weight, dtype=float)
-        check_covariance("state_weight", Wx, motion.n_x)
-        check_covariance("control_weight", Wu, motion.n_u, allow_singular=False)
-        if not (np.isfinite(control_bound) and control_bound > 0):
-            raise ProblemError.for_field("control_bound", control_bound, "must be finite and > 0")
-        A, B, _ = motion.jacobians(X, U)
-        self.states, self.controls = X, U
-        self.control_bound = float(control_bound)
-        self.gains = lqr_gains(list(A), list(B), Wx, Wu, final_weight)
-
-    @property
-    def horizon(self) -> int:
-        """``K``, the number of controls."""
-        return int(self.controls.shape[0])
-
-    def control(self, t: int, x_hat: Sequence[float]) -> np.ndarray:
-        """``u_t = clip(u^p_t - L_t (x_hat_t - x^p_t), r_u)`` for ``t = 0..K-1``."""
-        return lqg_control(self.controls[t], self.gains[t], np.asarray(x_hat, dtype=float),
-                           self.states[t], self.control_bound)
-
-
-def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:
-    """An ``n x n`` weight matrix from a flat parameter value.
-
-    Parameters
-    ----------
-    values : sequence of float
-        One value ``s`` (``s I``), ``n`` values (a diagonal) or ``n * n`` values
-        (row-major full matrix).
-    n : int
-        Dimension.
-    name : str
-        Parameter name for the error message.
-
-    Returns
-    -------
-    ndarray, shape (n, n)
-
-    Raises
-    ------
-    ProblemError
-        Another length or non-finite values (PSD is checked by the user of the matrix).
-    """
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if not np.all(np.isfinite(arr)):
-        raise ProblemError.for_field(name, arr, "must be finite")
-    if arr.size == 1:
-        return float(arr[0]) * np.eye(n)
-    if arr.size == n * n:
-        return arr.reshape(n, n)
-    if arr.size == n:
-        return np.diag(arr)
-    raise ProblemError.for_field(
-        name, arr,
-        f"{arr.size} values: need 1 (s I), {n} (diagonal) or {n * n} (row-major {n}x{n})")
-
-
-def nees(x_true: Sequence[float], x_hat: Sequence[float], P: np.ndarray) -> float:
-    """Normalized estimation error squared ``(x - x_hat)^T P^{-1} (x - x_hat)``.
-
-    Parameters
-    ----------
-    x_true, x_hat : array_like, shape (n,)
-    P : ndarray, shape (n, n)
-        The estimator's covariance (positive definite).
-
-    Returns
-    -------
-    float
-        For a consistent estimator, chi-square distributed with ``n`` degrees of freedom.
-    """
-    e = np.asarray(x_true, dtype=float).reshape(-1) - np.asarray(x_hat, dtype=float).reshape(-1)
-    return float(e @ scipy.linalg.solve(np.asarray(P, dtype=float), e, assume_a="pos"))
-
-
-def nis_quantile(probability: float, dim: int) -> float:
-    """Chi-square quantile ``chi2.ppf(probability, dim)`` of the NIS of ``dim`` measurements.
-
-    Parameters
-    ----------
-    probability : float
-        In ``(0, 1)``.
-    dim : int
-        Degrees of freedom (number of scalar measurements, ``>= 1``).
-
-    Returns
-    -------
-    float
-    """
-    return float(scipy.stats.chi2.ppf(float(probability), max(1, int(dim))))
-
-
-def mean_nees_band(runs: int, dim: int, probability: float = 0.99) -> Tuple[float, float]:
-    """Two-sided acceptance band of the mean NEES over ``runs`` independent runs.
-
-    ``runs * mean`` is chi-square with ``runs * dim`` degrees of freedom for a consistent
-    filter (Bar-Shalom, Li, Kirubarajan, *Estimation with Applications to Tracking and
-    Navigation*, Sec. 5.4.2).
-
-    Parameters
-    ----------
-    runs : int
-        Number of Monte-Carlo runs ``N >= 1``.
-    dim : int
-        State dimension ``n``.
-    probability : float, optional
-        Band probability (default 0.99).
-
-    Returns
-    -------
-    (lo, hi) : tuple of float
-        ``chi2.ppf((1 -+ probability) / 2, N n) / N``.
-    """
-    dof = int(runs) * int(dim)
-    a = 0.5 * (1.0 - float(probability))
-    return (float(scipy.stats.chi2.ppf(a, dof)) / runs,
-            float(scipy.stats.chi2.ppf(1.0 - a, dof)) / runs)

@@ -12,9 +12,12 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   tracker's default LQR weights (:data:`~og_planner.core.lqg.DEFAULT_LQR_STATE_WEIGHT`,
   :data:`~og_planner.core.lqg.DEFAULT_LQR_CONTROL_WEIGHT`)::
 
-      for t = 0..K-1:  u_t = clip(u^p_t - L_t (x_hat_t - x^p_t))
+      for t = 0..K-1:  u_t = loop.control(t)           clip(u^p_t - L_t (x_hat_t - x^p_t))
                        x_{t+1}, z_{t+1} = sim.step(u_t)
-                       ekf.step_with(u_t, z_{t+1})
+                       loop.update_from(u_t, z_{t+1})   EKF predict and update
+
+  with ``loop`` a :class:`~og_planner.core.closed_loop.ClosedLoop`, the class whose two
+  halves ``tracker_node`` calls around its ROS exchange with the robot.
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
 ``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds
@@ -48,7 +51,11 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .ekf import BeliefEKF, LQGTracker, mean_nees_band, nees, resolve_weight
+from .closed_loop import ClosedLoop
+from .consistency import mean_nees_band, nees
+from .ekf import BeliefEKF
+from .lqg import LQGTracker, resolve_weight
+from .checks import as_float_array, finite_array
 from .errors import ProblemError
 from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from .problem import PlanningProblem
@@ -122,21 +129,12 @@ class RunTrace:
 def _check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any
                 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
     motion = problem.motion()
-    U = np.asarray(controls, dtype=float)
+    U = as_float_array('controls', controls)
     if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != motion.n_u:
         raise ProblemError.for_field('controls', U.shape, f'need (K >= 1, {motion.n_u})')
-    K = U.shape[0]
-    X = np.asarray(states, dtype=float)
-    if X.shape != (K + 1, motion.n_x):
-        raise ProblemError.for_field('states', X.shape, f'need ({K + 1}, {motion.n_x})')
-    P = np.asarray(planned_P, dtype=float)
-    if P.shape != (K + 1, motion.n_x, motion.n_x):
-        raise ProblemError.for_field('planned_P', P.shape,
-                                     f'need ({K + 1}, {motion.n_x}, {motion.n_x})')
-    for name, arr in (('states', X), ('controls', U), ('planned_P', P)):
-        if not np.all(np.isfinite(arr)):
-            raise ProblemError.for_field(name, arr, 'must be finite')
-    return X, U, P
+    K, n = U.shape[0], motion.n_x
+    return (finite_array('states', states, (K + 1, n)), finite_array('controls', U),
+            finite_array('planned_P', planned_P, (K + 1, n, n)))
 
 
 def _tracker(problem: PlanningProblem, X: np.ndarray, U: np.ndarray,
@@ -162,22 +160,20 @@ def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
     not_updated: List[int] = []
 
     true_states[0] = sim.reset(seed=seed)
-    ekf = BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise)
-    estimates[0], covariances[0] = ekf.x, ekf.P
+    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise),
+                      tracker)
+    estimates[0], covariances[0] = loop.x, loop.P
     for t in range(K):
-        u = tracker.control(t, ekf.x)
+        u = loop.control(t)
         result = sim.step(u)
+        outcome = loop.update_from(u, result.measurement)
         if result.measurement is None:
-            ekf.step_with(u, None)
             singular.append(t + 1)
-        else:
-            m = result.measurement
-            rows, z = ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
-            if not ekf.step_with(u, z, rows).applied:
-                not_updated.append(t + 1)
+        elif not outcome.applied:
+            not_updated.append(t + 1)
         executed[t] = u
         true_states[t + 1] = result.state
-        estimates[t + 1], covariances[t + 1] = ekf.x, ekf.P
+        estimates[t + 1], covariances[t + 1] = loop.x, loop.P
     trace = RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
                      not_updated)
     for t in range(K + 1):

@@ -55,6 +55,7 @@ from typing import Any, Dict, Optional
 import numpy as np
 import scipy.optimize
 
+from .checks import finite_array
 from .errors import ObservationSingularityError, ProblemError
 from .gramian import MEASURES, all_measures, observability_gramian
 from .ipm import ipm_solve
@@ -183,15 +184,7 @@ def _check_names(objective: str, measure: Optional[str]) -> Optional[str]:
 
 def _check_controls(problem: PlanningProblem, U: Any, name: str = "initial_controls") -> np.ndarray:
     K, n_u = int(problem.horizon), problem.motion().n_u
-    try:
-        arr = np.array(U, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError.for_field(name, U, "not a numeric array") from None
-    if arr.shape != (K, n_u):
-        raise ProblemError.for_field(name, U, f"shape {arr.shape}, expected ({K}, {n_u})")
-    if not np.all(np.isfinite(arr)):
-        raise ProblemError.for_field(name, U, "must be finite")
-    return arr
+    return np.array(finite_array(name, U, (K, n_u)), dtype=float)
 
 
 def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:

@@ -35,6 +35,7 @@ from typing import Any, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
+from .checks import as_float_array, finite_array
 from .errors import ProblemError
 from .motion_model import MOTION_MODELS, MotionModel, make_motion_model
 from .observation_model import OBSERVATION_KINDS, ObservationModel, make_observation_model
@@ -62,14 +63,6 @@ _SCALAR_FIELDS = ("goal_radius", "control_bound", "measurement_noise", "distance
 _MATRIX_FIELDS = ("initial_covariance", "control_weight", "process_noise")
 
 
-def _as_float_array(name: str, value: Any) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemError.for_field(name, value, "not a numeric array") from None
-    return arr
-
-
 def _as_float(name: str, value: Any) -> float:
     if isinstance(value, bool):
         raise ProblemError.for_field(name, value, "must be a number, not a boolean")
@@ -93,10 +86,7 @@ def check_covariance(name: str, P: np.ndarray, n: int, allow_singular: bool = Tr
     allow_singular : bool, optional
         Accept PSD (True, default) or require PD (False).
     """
-    if P.shape != (n, n):
-        raise ProblemError.for_field(name, P, f"shape {P.shape}, expected ({n}, {n})")
-    if not np.all(np.isfinite(P)):
-        raise ProblemError.for_field(name, P, "must be finite (found NaN or inf)")
+    finite_array(name, P, (n, n))
     scale = max(1.0, float(np.max(np.abs(P))) if P.size else 1.0)
     asym = float(np.max(np.abs(P - P.T))) if P.size else 0.0
     if asym > SYMMETRY_TOL * scale:
@@ -173,7 +163,7 @@ class PlanningProblem:
 
     def __post_init__(self) -> None:
         for name in _ARRAY_FIELDS:
-            setattr(self, name, _as_float_array(name, getattr(self, name)))
+            setattr(self, name, as_float_array(name, getattr(self, name)))
         for name in _SCALAR_FIELDS:
             setattr(self, name, _as_float(name, getattr(self, name)))
         if self.landmark_ids is None:
@@ -181,7 +171,7 @@ class PlanningProblem:
         else:
             self.landmark_ids = np.asarray(self.landmark_ids)
         if self.initial_controls is not None:
-            self.initial_controls = _as_float_array("initial_controls", self.initial_controls)
+            self.initial_controls = as_float_array("initial_controls", self.initial_controls)
         if self.motion_params is None:
             self.motion_params = {}
 
@@ -237,8 +227,7 @@ class PlanningProblem:
             raise ProblemError.for_field("horizon", K, "must be >= 1")
         if self.start_mean.ndim != 1 or self.start_mean.shape[0] < 2:
             raise ProblemError.for_field("start_mean", self.start_mean, "need a 1-D state vector with n_x >= 2")
-        if not np.all(np.isfinite(self.start_mean)):
-            raise ProblemError.for_field("start_mean", self.start_mean, "must be finite")
+        finite_array("start_mean", self.start_mean)
         motion = self.motion()
         if self.start_mean.shape != (motion.n_x,):
             raise ProblemError.for_field(
@@ -247,8 +236,7 @@ class PlanningProblem:
         check_covariance("initial_covariance", self.initial_covariance, motion.n_x)
         check_covariance("process_noise", self.process_noise, motion.n_w)
         check_covariance("control_weight", self.control_weight, motion.n_u)
-        if self.goal.shape != (2,) or not np.all(np.isfinite(self.goal)):
-            raise ProblemError.for_field("goal", self.goal, "need a finite position (x, y)")
+        finite_array("goal", self.goal, (2,), "(a position x, y)")
         for name, value in (
             ("goal_radius", self.goal_radius),
             ("control_bound", self.control_bound),
@@ -274,13 +262,7 @@ class PlanningProblem:
                 f"{self.goal_radius:.4g} = {reach:.4g}",
             )
         if self.initial_controls is not None:
-            U0 = self.initial_controls
-            if U0.shape != (K, motion.n_u):
-                raise ProblemError.for_field(
-                    "initial_controls", U0, f"shape {U0.shape}, expected ({K}, {motion.n_u})"
-                )
-            if not np.all(np.isfinite(U0)):
-                raise ProblemError.for_field("initial_controls", U0, "must be finite")
+            finite_array("initial_controls", self.initial_controls, (K, motion.n_u))
         if not isinstance(self.motion_params, Mapping):
             raise ProblemError.for_field("motion_params", self.motion_params, "must be a mapping")
         return self
@@ -363,7 +345,7 @@ class PlanningProblem:
         }
         for name in _MATRIX_FIELDS:
             val = d[name]
-            arr = _as_float_array(name, val)
+            arr = as_float_array(name, val)
             if arr.ndim == 0:
                 d[name] = float(arr) * np.eye(int(n_guess[name]))
             elif arr.ndim == 1:
@@ -427,7 +409,7 @@ def controls_from_path(waypoints: Sequence[Sequence[float]], steps_per_segment: 
     ProblemError
         Mismatched lengths or non-positive step counts.
     """
-    wp = _as_float_array("initial_path.waypoints", waypoints)
+    wp = as_float_array("initial_path.waypoints", waypoints)
     steps = list(steps_per_segment)
     if wp.ndim != 2 or wp.shape[1] != 2 or wp.shape[0] != len(steps) + 1:
         raise ProblemError.for_field(

@@ -40,6 +40,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from .checks import finite_array, finite_vector
 from .errors import ObservationSingularityError, ProblemError
 from .motion_model import MotionModel
 from .observation_model import ObservationModel
@@ -123,12 +124,7 @@ def validate_system(problem: PlanningProblem) -> Tuple[MotionModel, ObservationM
         Naming the first offending field.
     """
     motion = problem.motion()
-    mean = np.asarray(problem.start_mean, dtype=float)
-    if mean.shape != (motion.n_x,):
-        raise ProblemError.for_field(
-            'start_mean', mean, f'shape {mean.shape}, expected ({motion.n_x},) for {motion.name}')
-    if not np.all(np.isfinite(mean)):
-        raise ProblemError.for_field('start_mean', mean, 'must be finite')
+    finite_array('start_mean', problem.start_mean, (motion.n_x,), f'for {motion.name}')
     check_covariance('initial_covariance', np.asarray(problem.initial_covariance, dtype=float),
                      motion.n_x)
     check_covariance('process_noise', np.asarray(problem.process_noise, dtype=float), motion.n_w)
@@ -217,24 +213,11 @@ class RobotSimulator:
     # -- validation --------------------------------------------------------------------
     def check_state(self, state: Sequence[float]) -> np.ndarray:
         """A finite state of length ``n_x``; ``ProblemError`` naming ``state`` otherwise."""
-        arr = np.asarray(state, dtype=float).reshape(-1)
-        if arr.size != self.n_x:
-            raise ProblemError.for_field(
-                'state', arr, f'expected {self.n_x} values for {self.motion.name}, got {arr.size}')
-        if not np.all(np.isfinite(arr)):
-            raise ProblemError.for_field('state', arr, 'values must be finite')
-        return arr
+        return finite_vector('state', state, self.n_x, f'for {self.motion.name}')
 
     def check_control(self, values: Sequence[float]) -> np.ndarray:
         """A finite control of length ``n_u``; ``ProblemError`` naming ``values`` otherwise."""
-        arr = np.asarray(values, dtype=float).reshape(-1)
-        if arr.size != self.n_u:
-            raise ProblemError.for_field(
-                'values', arr, f'expected {self.n_u} control values for {self.motion.name}, '
-                f'got {arr.size}')
-        if not np.all(np.isfinite(arr)):
-            raise ProblemError.for_field('values', arr, 'control values must be finite')
-        return arr
+        return finite_vector('values', values, self.n_u, f'(the control) for {self.motion.name}')
 
     # -- simulation --------------------------------------------------------------------
     def reset(self, state: Optional[Sequence[float]] = None, seed: int = -1) -> np.ndarray:
