@@ -133,3 +133,51 @@ def test_og_insensitive_to_covariances():
     Qp = observability_gramian(p.motion(), p.observation(), X, U)
     Qq = observability_gramian(q.motion(), q.observation(), X, U)
     np.testing.assert_array_equal(Qp, Qq)
+
+
+def test_one_information_recursion_for_gramian_and_objective():
+    """information_recursion = the explicit sum Phi_t^T C_t Phi_t; the planner's OG objective
+    and observability_gramian both run it (the same Q bit for bit)."""
+    from og_planner.core.gramian import information_recursion, position_information
+    from og_planner.core.objectives import PlanFunctions
+
+    rng = np.random.default_rng(SEED)
+    model = Unicycle(dt=0.5)
+    K = 6
+    U = rng.normal(size=(K, 2)) * 0.4
+    X = rollout(model, np.array([0.3, -0.2, 0.7]), U)
+    obs = make_observation_model("range", [[2.0, 1.0], [-1.0, 2.0]], 0.1, distance_coeff=0.3)
+    H, R = obs.jacobians(X)
+    A = model.jacobians(X, U)[0]
+    for weighted in (False, True):
+        C2 = position_information(H, R, weighted)
+        Q, V = information_recursion(C2, A, 3)
+        expected, Phi = np.zeros((3, 3)), np.eye(3)
+        for t in range(K + 1):
+            C = np.zeros((3, 3))
+            C[:2, :2] = C2[t]
+            expected += Phi.T @ C @ Phi
+            if t < K:
+                Phi = A[t] @ Phi
+        np.testing.assert_allclose(Q, expected, rtol=1e-13, atol=1e-13)
+        np.testing.assert_array_equal(V[0] + V[0].T, 2.0 * Q)
+    p = load_scenario("paper_range").copy(
+        motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4], initial_controls=None,
+        initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
+        process_noise=np.diag([0.1, 1.0, 0.01]).tolist()).validate()
+    f = PlanFunctions(p, "og", "det_inv")
+    z = p.initial_guess().reshape(-1)
+    f.fun(z)
+    Xp = p.motion().rollout(p.start_mean, p.initial_guess())
+    np.testing.assert_array_equal(f.Q, observability_gramian(p.motion(), p.observation(), Xp,
+                                                             p.initial_guess()))
+
+
+def test_all_measures_are_the_measures_of_measure_value_and_gradient():
+    rng = np.random.default_rng(SEED)
+    M = rng.normal(size=(3, 3))
+    for Q in (M @ M.T, np.diag([2.0, 1e-20, 1.0])):
+        values = all_measures(Q)
+        assert list(values) == list(MEASURES)
+        for name in MEASURES:
+            assert values[name] == measure_value_and_gradient(Q, name)[0] == gramian_measure(Q, name)

@@ -46,7 +46,13 @@ def test_ipm_rejects_infeasible_start():
     assert res.status == "failed"
 
 
-@pytest.mark.parametrize("name", ["paper_range_squared", "paper_range_low_noise"])
+#: Largest relative difference of the T-LQG objective between the interior point and SLSQP.
+#: Measured: 1.1e-9 (paper_range_squared), 1.2e-9 (paper_range), 3.8e-4
+#: (paper_range_low_noise, where SLSQP ends in a different local optimum, 0.04 % lower).
+AGREE_REL = 1e-3
+
+
+@pytest.mark.parametrize("name", ["paper_range_squared", "paper_range", "paper_range_low_noise"])
 def test_ipm_and_slsqp_agree_on_kkt_points(name):
     p = load_scenario(name)
     a = plan(p, "tlqg", method="ipm")
@@ -55,7 +61,10 @@ def test_ipm_and_slsqp_agree_on_kkt_points(name):
     assert a.message.startswith("interior point") and b.message.startswith("SLSQP")
     for r in (a, b):
         assert r.constraint_violation <= 1e-9
-    # both are local optima of a nonconvex problem; each must beat the initial path
+        assert r.objective_value == pytest.approx(r.sum_trace, rel=1e-12)  # W = 0
+    # both are local optima of a nonconvex problem: the same value to AGREE_REL, each
+    # better than the initial path
+    assert a.objective_value == pytest.approx(b.objective_value, rel=AGREE_REL)
     assert max(a.sum_trace, b.sum_trace) < evaluate(p, p.initial_controls).sum_trace
 
 

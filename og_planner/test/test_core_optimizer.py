@@ -6,7 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from og_planner.core import SCENARIOS, ProblemError, evaluate, load_scenario, plan
+from og_planner.core import SCENARIOS, PlanFunctions, ProblemError, evaluate, load_scenario, plan
+from og_planner.core.gramian import DEFAULT_MEASURE, check_measure
+from og_planner.core.objectives import check_objective
 
 FEAS = 1e-9
 
@@ -61,11 +63,32 @@ def test_og_plan_insensitive_to_covariances_tlqg_not():
 
 
 @pytest.mark.parametrize("measure", ["det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max"])
-def test_other_measures_feasible(measure):
+def test_other_measures_converge_to_a_better_feasible_path(measure):
     p = load_scenario("paper_range_squared")
     res = plan(p, "og", measure)
-    assert res.status in ("converged", "iteration_limit"), res.message
+    assert res.status == "converged", res.message
     _feasible(p, res)
+    assert res.measure == measure
+    assert res.objective_value == pytest.approx(res.measures[measure], rel=1e-12)  # W = 0
+    assert res.objective_value < evaluate(p, p.initial_controls).measures[measure]
+
+
+def test_check_objective_is_the_one_name_check():
+    assert check_objective("tlqg") == ("tlqg", None)
+    assert check_objective("tlqg", "det_inv") == ("tlqg", None)
+    assert check_objective("og") == ("og", DEFAULT_MEASURE)
+    assert check_objective("sfim", "det_inv") == ("sfim", "det_inv")
+    assert check_objective("initial", extra_objectives=("initial",)) == ("initial", None)
+    with pytest.raises(ProblemError, match="^default_objective = 'initial'"):
+        check_objective("initial", objective_field="default_objective")
+    with pytest.raises(ProblemError, match="^og_measure = 'x'"):
+        check_objective("tlqg", "x", measure_field="og_measure")
+    with pytest.raises(ProblemError, match="^og_measure = 'y'"):
+        check_objective("og", None, measure_field="og_measure", default_measure="y")
+    with pytest.raises(ProblemError, match="^measure = 'z'"):
+        check_measure("z")
+    with pytest.raises(ProblemError, match="^measure = 'bar'"):
+        PlanFunctions(load_scenario("paper_range"), "tlqg", "bar")  # checked, also for tlqg
 
 
 def test_unicycle_plan():

@@ -27,8 +27,8 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from .errors import ProblemError
-from .gramian import MEASURES
-from .objectives import OBJECTIVES
+from .gramian import DEFAULT_MEASURE, MEASURES, check_measure
+from .objectives import OBJECTIVES, check_objective
 from .optimizer import PlanResult, evaluate, plan
 from .scenarios import SCENARIOS, load_scenario
 
@@ -60,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"objectives to solve, from {OBJECTIVES} (default tlqg)")
     p.add_argument("--measure", nargs="+", default=None, metavar="M",
                    help=f"Gramian measures for og/sfim, from {MEASURES} (default condition_number)")
-    p.add_argument("--max-iterations", type=int, default=200, help="SLSQP iteration limit (default 200)")
+    p.add_argument("--max-iterations", type=int, default=200,
+                   help="iteration limit per solve, interior point and SLSQP together (default 200)")
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock limit per solve in seconds")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
     p.add_argument("--list", action="store_true", help="list bundled scenarios and exit")
@@ -115,12 +116,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 0
     try:
         for o in args.objective:
-            if o not in OBJECTIVES:
-                raise ProblemError.for_field("objective", o, f"unknown objective; expected one of {OBJECTIVES}")
-        measures = args.measure or ["condition_number"]
-        for m in measures:
-            if m not in MEASURES:
-                raise ProblemError.for_field("measure", m, f"unknown Gramian measure; expected one of {MEASURES}")
+            check_objective(o)
+        measures = [check_measure(m) for m in (args.measure or [DEFAULT_MEASURE])]
         problem = load_scenario(args.problem)
         U0 = problem.initial_guess()
         init = evaluate(problem, U0)

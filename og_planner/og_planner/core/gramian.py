@@ -28,7 +28,7 @@ EIG_FLOOR_ABS)`` so that a singular Gramian gives a large *finite* value
 
 from __future__ import annotations
 
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
@@ -39,7 +39,11 @@ from .observation_model import ObservationModel
 __all__ = [
     "observability_gramian",
     "sfim",
+    "position_information",
+    "information_recursion",
     "MEASURES",
+    "DEFAULT_MEASURE",
+    "check_measure",
     "gramian_measure",
     "all_measures",
     "measure_value_and_gradient",
@@ -63,27 +67,66 @@ EIG_FLOOR_REL = 1e-12
 EIG_FLOOR_ABS = 1e-15
 
 
+def position_information(H: np.ndarray, R: np.ndarray, weighted: bool) -> np.ndarray:
+    """Position blocks ``C_t = sum_i w_i h_i h_i^T`` of ``H_t^T R_t^{-1} H_t`` (or ``H_t^T H_t``).
+
+    Parameters
+    ----------
+    H : ndarray, shape (T, L, 2)
+        ``dh_i/dp`` at each state.
+    R : ndarray, shape (T, L)
+        Variances ``R_ii``.
+    weighted : bool
+        ``w_i = 1/R_ii`` (SFIM) if True, else ``w_i = 1`` (OG).
+
+    Returns
+    -------
+    ndarray, shape (T, 2, 2)
+    """
+    Hw = H / R[..., None] if weighted else H
+    return np.einsum("tli,tlj->tij", Hw, H)
+
+
+def information_recursion(C2: np.ndarray, A: Optional[np.ndarray], n: int) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """The backward (Horner) sum ``V_K = C_K, V_t = C_t + A_t^T V_{t+1} A_t``, ``Q = V_0``.
+
+    Parameters
+    ----------
+    C2 : ndarray, shape (K + 1, 2, 2)
+        Position blocks of ``C_t`` (:func:`position_information`).
+    A : ndarray, shape (K, n, n), or None
+        ``A_t``; ``None`` for identity dynamics (then ``Q = sum_t C_t``).
+    n : int
+        State dimension.
+
+    Returns
+    -------
+    Q : ndarray, shape (n, n)
+        Symmetrized ``V_0``.
+    V : ndarray, shape (K + 1, n, n), or None
+        The partial sums ``V_t`` (the adjoint needs them); ``None`` for identity dynamics.
+    """
+    if A is None:
+        Q = np.zeros((n, n))
+        Q[:2, :2] = C2.sum(axis=0)
+        return 0.5 * (Q + Q.T), None
+    K = A.shape[0]
+    V = np.zeros((K + 1, n, n))
+    V[K, :2, :2] = C2[K]
+    for t in range(K - 1, -1, -1):
+        V[t] = A[t].T @ V[t + 1] @ A[t]
+        V[t, :2, :2] += C2[t]
+    return 0.5 * (V[0] + V[0].T), V
+
+
 def _information_sum(
     motion: MotionModel, obs: ObservationModel, X: np.ndarray, U: np.ndarray, weighted: bool
 ) -> np.ndarray:
     X = np.asarray(X, dtype=float)
     U = np.asarray(U, dtype=float)
-    n = motion.n_x
     Hpos, R = obs.jacobians(X)
-    Wt = Hpos / R[..., None] if weighted else Hpos
-    C2 = np.einsum("tli,tlj->tij", Wt, Hpos)  # (K+1, 2, 2) position block of H^T R^-1 H
-    if getattr(motion, "identity_dynamics", False):
-        Q = np.zeros((n, n))
-        Q[:2, :2] = C2.sum(axis=0)
-        return Q
-    A, _, _ = motion.jacobians(X, U)
-    K = U.shape[0]
-    V = np.zeros((n, n))
-    V[:2, :2] = C2[K]
-    for t in range(K - 1, -1, -1):
-        V = A[t].T @ V @ A[t]
-        V[:2, :2] += C2[t]
-    return 0.5 * (V + V.T)
+    A = None if getattr(motion, "identity_dynamics", False) else motion.jacobians(X, U)[0]
+    return information_recursion(position_information(Hpos, R, weighted), A, motion.n_x)[0]
 
 
 def observability_gramian(
@@ -121,9 +164,26 @@ def sfim(motion: MotionModel, obs: ObservationModel, X: np.ndarray, U: np.ndarra
     return _information_sum(motion, obs, X, U, weighted=True)
 
 
-def _check_name(name: str) -> None:
+#: The Gramian measure of ``og``/``sfim`` when none is given (the paper's Section V).
+DEFAULT_MEASURE = "condition_number"
+
+
+def check_measure(name: str, field: str = "measure") -> str:
+    """``name`` if it is one of :data:`MEASURES`, else a :class:`ProblemError` naming ``field``.
+
+    Parameters
+    ----------
+    name : str
+    field : str, optional
+        Field (parameter, request field) the name came from, for the message.
+
+    Returns
+    -------
+    str
+    """
     if name not in MEASURES:
-        raise ProblemError.for_field("measure", name, f"unknown Gramian measure; expected one of {MEASURES}")
+        raise ProblemError.for_field(field, name, f"unknown Gramian measure; expected one of {MEASURES}")
+    return name
 
 
 def _floored_eig(Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -134,6 +194,21 @@ def _floored_eig(Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, flo
     floor = max(EIG_FLOOR_REL * float(abs(lam[-1])), EIG_FLOOR_ABS)
     lam_f = np.maximum(lam, floor)
     return lam, lam_f, V, floor
+
+
+def _measure(name: str, lam: np.ndarray, lf: np.ndarray) -> float:
+    """The measure ``name`` from the eigenvalues ``lam`` and their floored values ``lf``."""
+    if name == "det_inv":
+        return float(np.prod(1.0 / lf))
+    if name == "trace_inv":
+        return float(np.sum(1.0 / lf))
+    if name == "neg_trace":
+        return -float(lam.sum())
+    if name == "inv_lambda_min":
+        return float(1.0 / lf[0])
+    if name == "inv_lambda_max":
+        return float(1.0 / lf[-1])
+    return float(lf[-1] / lf[0])  # condition_number
 
 
 def is_singular(Q: np.ndarray) -> bool:
@@ -162,28 +237,22 @@ def measure_value_and_gradient(Q: np.ndarray, name: str) -> Tuple[float, np.ndar
         repeated ones too).  Eigenvalues below the floor contribute zero
         gradient (the floored measure is constant there).
     """
-    _check_name(name)
+    check_measure(name)
     lam, lf, V, floor = _floored_eig(Q)
-    live = (lam > floor).astype(float)
     if name == "neg_trace":
-        return -float(lam.sum()), -np.eye(Q.shape[0])
+        return _measure(name, lam, lf), -np.eye(Q.shape[0])
+    val = _measure(name, lam, lf)
+    live = (lam > floor).astype(float)
+    g = np.zeros_like(lf)
     if name == "det_inv":
-        val = float(np.prod(1.0 / lf))
         g = -val / lf * live
     elif name == "trace_inv":
-        val = float(np.sum(1.0 / lf))
         g = -live / (lf * lf)
     elif name == "inv_lambda_min":
-        val = 1.0 / lf[0]
-        g = np.zeros_like(lf)
         g[0] = -live[0] / (lf[0] * lf[0])
     elif name == "inv_lambda_max":
-        val = 1.0 / lf[-1]
-        g = np.zeros_like(lf)
         g[-1] = -live[-1] / (lf[-1] * lf[-1])
     else:  # condition_number
-        val = lf[-1] / lf[0]
-        g = np.zeros_like(lf)
         g[-1] += live[-1] / lf[0]
         g[0] += -live[0] * lf[-1] / (lf[0] * lf[0])
     grad = (V * g) @ V.T
@@ -213,13 +282,5 @@ def gramian_measure(Q: np.ndarray, name: str) -> float:
 
 def all_measures(Q: np.ndarray) -> Dict[str, float]:
     """All six measures of :data:`MEASURES` as a ``dict``."""
-    _check_name("neg_trace")
     lam, lf, _, _ = _floored_eig(Q)
-    return {
-        "det_inv": float(np.prod(1.0 / lf)),
-        "trace_inv": float(np.sum(1.0 / lf)),
-        "neg_trace": -float(lam.sum()),
-        "inv_lambda_min": float(1.0 / lf[0]),
-        "inv_lambda_max": float(1.0 / lf[-1]),
-        "condition_number": float(lf[-1] / lf[0]),
-    }
+    return {name: _measure(name, lam, lf) for name in MEASURES}

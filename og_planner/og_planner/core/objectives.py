@@ -65,12 +65,70 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from .errors import ProblemError
-from .gramian import EIG_FLOOR_ABS, EIG_FLOOR_REL, INVERSE_MEASURES, MEASURES, measure_value_and_gradient
+from .gramian import (
+    DEFAULT_MEASURE,
+    INVERSE_MEASURES,
+    check_measure,
+    information_recursion,
+    is_singular,
+    measure_value_and_gradient,
+    position_information,
+)
 from .problem import PlanningProblem
 
-__all__ = ["OBJECTIVES", "PlanFunctions"]
+__all__ = ["OBJECTIVES", "GRAMIAN_OBJECTIVES", "check_objective", "PlanFunctions"]
 
 OBJECTIVES = ("tlqg", "og", "sfim")
+#: Objectives that optimize a Gramian measure (Problem 2).
+GRAMIAN_OBJECTIVES = ("og", "sfim")
+
+
+def check_objective(
+    objective: str,
+    measure: Optional[str] = None,
+    *,
+    extra_objectives: Tuple[str, ...] = (),
+    objective_field: str = "objective",
+    measure_field: str = "measure",
+    default_measure: str = DEFAULT_MEASURE,
+) -> Tuple[str, Optional[str]]:
+    """Validate an objective name and its Gramian measure; the one check of these names.
+
+    Parameters
+    ----------
+    objective : str
+        One of :data:`OBJECTIVES` or ``extra_objectives``.
+    measure : str, optional
+        Gramian measure (:data:`~og_planner.core.gramian.MEASURES`); checked whenever given,
+        used only for :data:`GRAMIAN_OBJECTIVES`.
+    extra_objectives : tuple of str, optional
+        Further accepted names without a measure (``planner_node``'s ``"initial"``).
+    objective_field, measure_field : str, optional
+        Field names for the messages (``"default_objective"``, ``"og_measure"``, ...).
+    default_measure : str, optional
+        Measure of an ``og``/``sfim`` objective given without one (checked too, under
+        ``measure_field``).
+
+    Returns
+    -------
+    objective : str
+    measure : str or None
+        ``measure`` or ``default_measure`` for ``og``/``sfim``; ``None`` otherwise.
+
+    Raises
+    ------
+    ProblemError
+        An unknown name, naming its field.
+    """
+    allowed = OBJECTIVES + tuple(extra_objectives)
+    if objective not in allowed:
+        raise ProblemError.for_field(objective_field, objective,
+                                     f"unknown objective; expected one of {allowed}")
+    if measure is not None:
+        check_measure(measure, measure_field)
+    if objective not in GRAMIAN_OBJECTIVES:
+        return objective, None
+    return objective, check_measure(default_measure if measure is None else measure, measure_field)
 
 # basis of (P coords a, b, c with P = [[a, c], [c, b]], x_1, x_2) used by the Hessian
 _SYM_BASIS5 = np.zeros((5, 2, 2))
@@ -138,14 +196,7 @@ class PlanFunctions:
     """
 
     def __init__(self, problem: PlanningProblem, objective: str = "tlqg", measure: Optional[str] = None):
-        if objective not in OBJECTIVES:
-            raise ProblemError.for_field("objective", objective, f"unknown objective; expected one of {OBJECTIVES}")
-        if objective == "tlqg":
-            measure = None
-        else:
-            measure = "condition_number" if measure is None else measure
-            if measure not in MEASURES:
-                raise ProblemError.for_field("measure", measure, f"unknown Gramian measure; expected one of {MEASURES}")
+        objective, measure = check_objective(objective, measure)
         self.problem = problem
         self.objective = objective
         self.measure = measure
@@ -269,24 +320,9 @@ class PlanFunctions:
     def _forward_gramian(self, X: np.ndarray) -> None:
         H, Hess, R, dR = self.obs.derivatives(X)
         self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
-        Hw = H / R[..., None] if self.weighted else H
-        C2 = np.einsum("tli,tlj->tij", Hw, H)  # (K+1, 2, 2)
-        n, K = self.n, self.K
-        if self.identity:
-            Q = np.zeros((n, n))
-            Q[:2, :2] = C2.sum(axis=0)
-        else:
-            A = self.A
-            V = np.zeros((K + 1, n, n))
-            V[K, :2, :2] = C2[K]
-            for t in range(K - 1, -1, -1):
-                V[t] = A[t].T @ V[t + 1] @ A[t]
-                V[t, :2, :2] += C2[t]
-            self._V = V
-            Q = V[0]
-        Q = 0.5 * (Q + Q.T)
-        self.Q = Q
-        self.value, self._Qbar = measure_value_and_gradient(Q, self.measure)
+        C2 = position_information(H, R, self.weighted)  # (K+1, 2, 2)
+        self.Q, self._V = information_recursion(C2, None if self.identity else self.A, self.n)
+        self.value, self._Qbar = measure_value_and_gradient(self.Q, self.measure)
 
     # ----------------------------------------------------------------- adjoint
     def _backward(self) -> np.ndarray:
@@ -551,8 +587,7 @@ class PlanFunctions:
         """True if the last Gramian evaluated is singular for an inverse-based measure."""
         if self.objective == "tlqg" or self.measure not in INVERSE_MEASURES:
             return False
-        lam = np.linalg.eigvalsh(self.Q)
-        return bool(lam[0] <= max(EIG_FLOOR_REL * abs(lam[-1]), EIG_FLOOR_ABS))
+        return is_singular(self.Q)
 
     def stats(self) -> Dict[str, int]:
         """Evaluation counters."""

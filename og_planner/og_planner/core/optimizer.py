@@ -57,9 +57,9 @@ import scipy.optimize
 
 from .checks import finite_array
 from .errors import ObservationSingularityError, ProblemError
-from .gramian import MEASURES, all_measures, observability_gramian
+from .gramian import all_measures, observability_gramian
 from .ipm import ipm_solve
-from .objectives import OBJECTIVES, PlanFunctions
+from .objectives import OBJECTIVES, PlanFunctions, check_objective
 from .problem import PlanningProblem
 from .riccati import CovarianceEvolution, covariance_evolution, rollout, tlqg_cost
 
@@ -167,19 +167,6 @@ class Evaluation(PlanResult):
 def _finite_or_none(v: float) -> Optional[float]:
     v = float(v)
     return v if np.isfinite(v) else None
-
-
-def _check_names(objective: str, measure: Optional[str]) -> Optional[str]:
-    if objective not in OBJECTIVES:
-        raise ProblemError.for_field("objective", objective, f"unknown objective; expected one of {OBJECTIVES}")
-    if objective == "tlqg":
-        if measure is not None and measure not in MEASURES:
-            raise ProblemError.for_field("measure", measure, f"unknown Gramian measure; expected one of {MEASURES}")
-        return None
-    measure = "condition_number" if measure is None else measure
-    if measure not in MEASURES:
-        raise ProblemError.for_field("measure", measure, f"unknown Gramian measure; expected one of {MEASURES}")
-    return measure
 
 
 def _check_controls(problem: PlanningProblem, U: Any, name: str = "initial_controls") -> np.ndarray:
@@ -497,7 +484,7 @@ def plan(
         ``max_iterations < 1``, ``time_limit <= 0``, unknown ``method``).
     """
     t_start = time.perf_counter()
-    measure = _check_names(objective, measure)
+    objective, measure = check_objective(objective, measure)
     if method not in METHODS:
         raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
     problem.validate()
