@@ -69,6 +69,43 @@ def test_unicycle_jacobian_vjp_matches_fd():
         np.testing.assert_allclose(ubar[t], gu, atol=1e-8)
 
 
+def test_a_model_without_jacobian_vjp_refuses_instead_of_zero_gradients():
+    """A new model with state-dependent A that forgets jacobian_vjp must not get zeros."""
+
+    from og_planner.core.motion_model import _BatchedModel
+
+    class Forgetful(Unicycle):
+        jacobian_vjp = _BatchedModel.jacobian_vjp  # as if Unicycle had not written its own
+
+    model = Forgetful(dt=0.5)
+    U = np.full((3, 2), 0.3)
+    X = model.rollout(np.zeros(3), U)
+    with pytest.raises(NotImplementedError, match="Forgetful.jacobian_vjp"):
+        model.jacobian_vjp(X, U, np.ones((3, 3, 3)), None)
+    si = SingleIntegrator(2)  # constant Jacobians: zeros are right
+    xbar, ubar = si.jacobian_vjp(X[:, :2], U, np.ones((3, 2, 2)), None)
+    assert xbar.shape == (3, 2) and ubar.shape == (3, 2) and not xbar.any() and not ubar.any()
+
+
+def test_motion_model_protocol_has_the_batched_methods():
+    from og_planner.core import MotionModel
+
+    for name in ("rollout", "jacobians", "state_vjp", "jacobian_vjp", "max_step",
+                 "straight_line_controls"):
+        assert callable(getattr(MotionModel, name, None)), name
+    assert isinstance(Unicycle(), MotionModel) and isinstance(SingleIntegrator(), MotionModel)
+
+    class PerPointOnly:  # f, A, B, G only: not a MotionModel any more
+        name, n_x, n_u, n_w = "p", 2, 2, 2
+
+        def f(self, x, u, w=None):
+            return x
+
+        A = B = G = f
+
+    assert not isinstance(PerPointOnly(), MotionModel)
+
+
 @pytest.mark.parametrize("kind", ["range", "range_squared", "bearing"])
 @pytest.mark.parametrize("coeff", [0.0, 0.2])
 def test_observation_derivatives_match_fd(kind, coeff):

@@ -61,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--measure", nargs="+", default=None, metavar="M",
                    help=f"Gramian measures for og/sfim, from {MEASURES} (default condition_number)")
     p.add_argument("--max-iterations", type=int, default=200,
-                   help="iteration limit per solve, interior point and SLSQP together (default 200)")
+                   help="iteration limit of each solver run: the interior point (T-LQG, single "
+                   "integrator), then SLSQP if it continues from there (default 200)")
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock limit per solve in seconds")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
     p.add_argument("--list", action="store_true", help="list bundled scenarios and exit")

@@ -75,6 +75,33 @@ class MotionModel(Protocol):
         """Noise Jacobian ``df/dw`` at ``(x, u, 0)``, shape ``(n_x, n_w)``."""
         ...
 
+    # -- batched methods (the planner, the tracker and the Monte Carlo call these) ------
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Nominal trajectory ``X[0] = x0``, ``X[t+1] = f(X[t], U[t], 0)``, shape ``(K+1, n_x)``."""
+        ...
+
+    def jacobians(self, X: np.ndarray, U: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``A_t, B_t, G_t`` for ``t = 0..K-1``, shapes ``(K, n_x, n_x)``, ``(K, n_x, n_u)``,
+        ``(K, n_x, n_w)``."""
+        ...
+
+    def state_vjp(self, A: np.ndarray, B: np.ndarray, xbar: np.ndarray) -> np.ndarray:
+        """``dJ/du_t`` from the direct sensitivities ``xbar[t] = dJ/dx_t``, shape ``(K, n_u)``."""
+        ...
+
+    def jacobian_vjp(self, X: np.ndarray, U: np.ndarray, Abar: np.ndarray, Gbar: np.ndarray | None
+                     ) -> Tuple[np.ndarray, np.ndarray]:
+        """Gradient of ``sum_t <Abar_t, A_t> + <Gbar_t, G_t>`` w.r.t. ``x_t`` and ``u_t``."""
+        ...
+
+    def max_step(self, control_bound: float) -> float:
+        """Largest position change in one step when ``||u|| <= control_bound``."""
+        ...
+
+    def straight_line_controls(self, x0: np.ndarray, goal: np.ndarray, K: int) -> np.ndarray:
+        """Initial guess of controls driving the position to ``goal`` in ``K`` steps."""
+        ...
+
 
 def rollout_by_steps(motion: "MotionModel", x0: np.ndarray, U: np.ndarray) -> np.ndarray:
     """``X[0] = x0``, ``X[t+1] = f(X[t], U[t], 0)``: the rollout of any model with ``f``."""
@@ -176,9 +203,17 @@ class _BatchedModel:
         xbar : ndarray, shape (K, n_x)
             Contribution to ``dJ/dx_t`` for ``t = 0..K-1``.
         ubar : ndarray, shape (K, n_u)
+
+        Raises
+        ------
+        NotImplementedError
+            Always here: a model whose ``A`` or ``G`` depend on ``(x, u)`` must implement it
+            (a zero default would give silently wrong gradients); models with constant
+            Jacobians return zeros.
         """
-        K = U.shape[0]
-        return np.zeros((K, self.n_x)), np.zeros((K, self.n_u))
+        raise NotImplementedError(
+            f"{type(self).__name__}.jacobian_vjp: the planner's gradients need it "
+            "(return zeros only if A and G do not depend on x and u)")
 
     def max_step(self, control_bound: float) -> float:
         """Largest position change in one step when ``||u|| <= control_bound``."""
@@ -244,6 +279,11 @@ class SingleIntegrator(_BatchedModel):
         K = U.shape[0]
         eye = np.broadcast_to(self._eye, (K, self.n_x, self.n_x))
         return eye, eye, eye
+
+    def jacobian_vjp(self, X, U, Abar, Gbar):
+        # A = G = I do not depend on (x, u)
+        K = np.asarray(U).shape[0]
+        return np.zeros((K, self.n_x)), np.zeros((K, self.n_u))
 
     def state_vjp(self, A, B, xbar):
         # lam_{t+1} = sum_{s >= t+1} xbar_s ;  ubar_t = lam_{t+1}

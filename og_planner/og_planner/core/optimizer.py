@@ -41,8 +41,8 @@ Status is reported honestly:
 :func:`plan` never raises for solver trouble; it raises
 :class:`~og_planner.core.errors.ProblemError` only for bad input.  The
 covariances, traces and measures in the result always come from
-:func:`og_planner.core.riccati.covariance_evolution` (the project's single
-Joseph-form :func:`~og_planner.core.riccati.kalman_update`).
+:func:`og_planner.core.riccati.covariance_evolution` (the Joseph-form
+:func:`~og_planner.core.riccati.kalman_update`; the EKF uses filterpy's update).
 """
 
 from __future__ import annotations
@@ -323,7 +323,7 @@ def _kkt_residual(funcs: PlanFunctions, z: np.ndarray, mult: np.ndarray, scale: 
     mu = np.maximum(np.asarray(mult, dtype=float)[: C.shape[0]], 0.0)
     r = g - C.T @ mu
     c = funcs.constraints(z)
-    comp = float(np.max(np.abs(mu * np.minimum(c, 0.0) + mu * np.maximum(c, 0.0)))) if c.size else 0.0
+    comp = float(np.max(np.abs(mu * c))) if c.size else 0.0  # complementarity mu_i c_i
     denom = max(float(np.linalg.norm(g)), 1.0)
     return max(float(np.linalg.norm(r)) / denom, comp)
 
@@ -457,7 +457,9 @@ def plan(
     initial_controls : array_like, shape (K, n_u), optional
         Start; default ``problem.initial_controls`` or the straight line.
     max_iterations : int, optional
-        Iteration limit (default 200).
+        Iteration limit of each solver run (default 200): the interior point's and, when
+        SLSQP continues from its last iterate, SLSQP's too (the reported ``iterations``
+        add both).
     time_limit : float, optional
         Wall-clock limit in seconds (checked at every iteration/evaluation).
     method : {"auto", "ipm", "slsqp"}, optional
@@ -518,9 +520,11 @@ def plan(
             if res_ipm is not None:
                 out["message"] = f"{res_ipm['message']}; then {out['message']}"
                 out["iterations"] += res_ipm["iterations"]
-        if out["status"] == "converged" and funcs.fun(out["z"]) is not None and funcs.singular():
-            out["status"] = "failed"
-            out["message"] = "Gramian is singular at the solution (inverse-based measure undefined)"
+        if out["status"] == "converged":
+            funcs.fun(out["z"])  # singular() looks at the Gramian of the last evaluation
+            if funcs.singular():
+                out["status"] = "failed"
+                out["message"] = "Gramian is singular at the solution (inverse-based measure undefined)"
     except ObservationSingularityError as exc:
         out.update(status="failed", message=f"path reached a landmark: {exc}")
     except _NonFinite:

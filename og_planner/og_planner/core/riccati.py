@@ -9,8 +9,12 @@ Paper eq. (riccati) / Problem 3 constraints::
 with ``A_{t-1}, G_{t-1}`` at ``(x^p_{t-1}, u^p_{t-1})`` and ``H_t, R_t`` at the
 *predicted* nominal state ``x^p_t`` for ``t = 1..K`` (no update at ``t = 0``).
 
-:func:`kalman_update` is the single measurement update of the project
-(planner evaluation, EKF tracker and Monte-Carlo evaluation all call it).  It
+:func:`kalman_update` is the measurement update of the planner's reported
+covariances (:func:`covariance_evolution`, used by
+:func:`og_planner.core.optimizer.evaluate` and :func:`~og_planner.core.optimizer.plan`).
+The EKF of the tracker and of the Monte Carlo (:mod:`og_planner.core.ekf`) uses
+filterpy's Joseph-form update instead, with the same models and linearization points,
+so that a noise-free execution reproduces these covariances to round-off (tested).  It
 uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, which stays
 symmetric positive semi-definite under round-off, computes the gain with a
 linear solve (no explicit inverse) and symmetrizes its outputs.
