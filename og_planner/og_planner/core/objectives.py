@@ -74,6 +74,7 @@ from .gramian import (
     measure_value_and_gradient,
     position_information,
 )
+from .hessian import tlqg_hessian
 from .problem import PlanningProblem
 
 __all__ = ["OBJECTIVES", "GRAMIAN_OBJECTIVES", "check_objective", "PlanFunctions"]
@@ -129,15 +130,6 @@ def check_objective(
     if objective not in GRAMIAN_OBJECTIVES:
         return objective, None
     return objective, check_measure(default_measure if measure is None else measure, measure_field)
-
-# basis of (P coords a, b, c with P = [[a, c], [c, b]], x_1, x_2) used by the Hessian
-_SYM_BASIS5 = np.zeros((5, 2, 2))
-_SYM_BASIS5[0, 0, 0] = 1.0
-_SYM_BASIS5[1, 1, 1] = 1.0
-_SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
-# maps a row-major 2x2 block (g00, g01, g10, g11) to 2 (g00, g11, g01 + g10)
-_GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]])
-
 
 def _same_point(z: Any, ref: Optional[np.ndarray]) -> bool:
     """``z`` equals the cached point ``ref`` bit for bit (cheaper than ``np.array_equal``)."""
@@ -484,17 +476,8 @@ class PlanFunctions:
     def hess(self, z: np.ndarray) -> np.ndarray:
         """Exact Hessian of the T-LQG objective (2-D single integrator).
 
-        Second-order adjoint: with ``Y_{t+1} = Psi(Y_t, x_{t+1})`` and the
-        adjoints ``Lambda_{t+1} = Ybar_{t+1}`` of the gradient pass,
-        ``d^2 J / dU^2 = sum_t Z_t^T M_t Z_t`` where ``Z_t`` are the forward
-        sensitivities of ``(Y_t, x_{t+1})`` and ``M_t`` is the Hessian of
-        ``<Lambda_{t+1}, Psi>`` in ``(P, x)`` (5 x 5, batched over ``t``)::
-
-            d^2 Y[1,2] = dT_2 dP_1 T^T + T dP_1 dT_2^T - dY_2 dJ_1 Y - Y dJ_1 dY_2 - Y J''[1,2] Y
-            dT = -T (dP J + P^- dJ) T,    dY = T dP T^T - Y dJ Y
-
-        ``J''`` uses third derivatives of ``h`` (:meth:`ObservationModel.third_derivatives`).
-        Cost O(K n^3) for the stage terms plus one (5K x N)^T (5K x N) product.
+        The second-order adjoint of :func:`og_planner.core.hessian.tlqg_hessian` on this
+        object's forward tape and reverse-pass adjoints at ``z``.
 
         Returns
         -------
@@ -506,81 +489,7 @@ class PlanFunctions:
         if self._adj_z is not self._z:  # adjoints are from another point: redo the reverse pass
             self._grad_z = None
             self.grad(z)
-        K, N = self.K, self.n_vars
-        tape = np.array(self._tape)
-        T = tape[:, :4].reshape(K, 2, 2)
-        Tt = np.swapaxes(T, 1, 2)
-        Y = tape[:, 4:].reshape(K, 2, 2)
-        Lam = np.array(self._lam).reshape(K, 2, 2)
-        Pm = np.concatenate((self.P0[None], Y[:-1])) + self.Sw
-        J = self._J2
-        YL = Y @ Lam
-        Jbar = self._Jbar  # -Y Lam Y, from the reverse pass
-        g, Hs, R, dR = self._H, self._Hess, self._R, self._dR
-        w = 1.0 / R
-        # dJ[e_j]_{ab} = sum_i w (Hs[a, j] g_b + g_a Hs[b, j])  (+ dw_j g_a g_b)
-        Qw = np.swapaxes(Hs * w[..., None, None], 1, 3)  # (K, 2j, 2a, L)
-        X1 = Qw @ g[:, None]  # (K, 2j, 2a, 2b)
-        dJ = X1 + np.swapaxes(X1, 2, 3)
-        v = g @ Jbar  # (K, L, 2): Jbar g
-        HJH = Hs @ Jbar[:, None] @ Hs
-        J2nd = 2.0 * ((HJH + self.obs.third_contracted(self.X[1:], v, self._offs)) * w[..., None, None]).sum(axis=1)
-        if self.has_dR:
-            Hv = (Hs @ v[..., None])[..., 0]
-            gw = -dR * (w * w)[..., None]
-            dJ += np.einsum("tlj,tla,tlb->tjab", gw, g, g)
-            alpha = np.einsum("tla,tla->tl", g, v)
-            c2 = 2.0 * self.obs.distance_coeff
-            Hw = 2.0 * (dR[..., :, None] * dR[..., None, :]) * (w**3)[..., None, None]
-            Hw[..., 0, 0] -= c2 * w * w
-            Hw[..., 1, 1] -= c2 * w * w
-            cross = np.einsum("tlj,tlk->tjk", gw, Hv)
-            J2nd += np.einsum("tl,tljk->tjk", alpha, Hw) + 2.0 * (cross + np.swapaxes(cross, 1, 2))
-        dJb = np.zeros((K, 5, 2, 2))
-        dJb[:, 3:] = dJ
-        Tn, Ttn, Yn = T[:, None], Tt[:, None], Y[:, None]
-        dT = -(Tn @ (_SYM_BASIS5[None] @ J[:, None] + Pm[:, None] @ dJb) @ Tn)
-        dY = Tn @ _SYM_BASIS5[None] @ Ttn - Yn @ dJb @ Yn
-        Gm = (Tt @ Lam)[:, None] @ dT  # (K, 5b, 2, 2)
-        Fm = YL[:, None] @ dY
-        M = np.empty((K, 5, 5))
-        # rows (P11, P22, P12) of M: 2 (Gm_00, Gm_11, Gm_01 + Gm_10)
-        M[:, :3] = np.swapaxes(Gm.reshape(K, 5, 4) @ _GM_ROWS, 1, 2)
-        # M2[t, a, b] = tr(Fm_b dJ_a) = sum_ij Fm_b[i, j] dJ_a[i, j]  (dJ_a symmetric), a = x directions
-        M[:, 3:] = dJ.reshape(K, 2, 4) @ np.swapaxes(Fm.reshape(K, 5, 4), 1, 2)
-        M[:, 3:] *= -2.0
-        M[:, 3:, 3:] += J2nd
-        # M need not be symmetric here: Z^T M Z is symmetrized below, which equals Z^T sym(M) Z
-        # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1}); forward sensitivities
-        Fj = dY.reshape(K, 5, 4)[:, :, (0, 3, 1)].transpose(0, 2, 1)  # (K, 3, 5)
-        Z = self._hess_template()
-        FxD = Fj[:, :, 3:] @ Z[:, 3:]  # (K, 3, N)
-        Fp = Fj[:, :, :3]
-        # S_0 = 0 (P_0 is fixed), S_{t+1} = Fp_t S_t + FxD_t
-        S = Z[:, :3]
-        if K > 1:
-            S[1] = FxD[0]
-        for t in range(2, K):
-            np.matmul(Fp[t - 1], S[t - 1], out=S[t])
-            S[t] += FxD[t - 1]
-        Zf = Z.reshape(-1, N)
-        Hmat = Zf.T @ (M @ Z).reshape(-1, N)
-        Hmat += Hmat.T
-        Hmat *= 0.5
-        if self.has_W:
-            Hmat += 2.0 * np.kron(np.eye(K), self.W)
-        return Hmat
-
-    def _hess_template(self) -> np.ndarray:
-        """``Z`` with the constant position sensitivities ``dx_{t+1}/dU`` filled in."""
-        if getattr(self, "_Ztpl", None) is None:
-            K, N = self.K, self.n_vars
-            Z = np.zeros((K, 5, N))
-            for t in range(K):  # x_{t+1} = x_0 + sum_{s <= t} u_s
-                Z[t, 3, 0 : 2 * t + 2 : 2] = 1.0
-                Z[t, 4, 1 : 2 * t + 2 : 2] = 1.0
-            self._Ztpl = Z
-        return self._Ztpl.copy()
+        return tlqg_hessian(self)
 
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:
