@@ -4,7 +4,8 @@ Reproducibility from the seed; one Monte-Carlo run against a hand-driven
 RobotSimulator + BeliefEKF + LQGTracker loop (exactly equal); the statistics against a
 direct computation from the per-run arrays; the noise-free limit (empirical MSE -> 0, mean
 EKF covariance = planned P+); consistency (mean NEES per step in the 99 % band) at noise
-scaled by 0.01; the singular (state on a landmark) case; input validation.
+scaled by 0.01; a state on a landmark (range sensors measure, the EKF decides; a bearing
+sensor does not measure); input validation.
 """
 from __future__ import annotations
 
@@ -151,21 +152,54 @@ def test_consistent_at_small_noise():
     assert mc.sum_ratio == pytest.approx(1.0, abs=0.15)
 
 
-def test_state_on_a_landmark_is_predict_only_and_counted():
-    """A noise-free plan driving through a range landmark: no measurement there, counted."""
-    problem = load_scenario('paper_range').validate()
+def _through_landmark(kind: str):
+    """A noise-free plan reaching landmark 0 of paper_range at t = 3 and staying there."""
+    problem = load_scenario('paper_range').copy(observation_model=kind).validate()
     landmark = problem.landmarks[0]
     K = problem.horizon
     start = problem.start_mean
     U = np.tile((landmark - start) / 3.0, (K, 1))
-    U[3:] = 0.0  # reach the landmark at t = 3 and stay there
+    U[3:] = 0.0
     X = np.vstack([start + np.cumsum(np.vstack([np.zeros(2), U]), axis=0)])
     P = np.repeat(problem.initial_covariance[None], K + 1, axis=0)
+    return problem, X, U, P
+
+
+@pytest.mark.parametrize('kind', ['range', 'range_squared'])
+def test_range_sensor_measures_on_a_landmark_and_the_ekf_decides(kind):
+    """The sensor measures (h = 0 there); only the EKF's range Jacobian is undefined."""
+    problem, X, U, P = _through_landmark(kind)
+    K = problem.horizon
+    sim = RobotSimulator(problem, simulate_noise=False)
+    sim.reset(X[0])
+    for u in U[:3]:
+        result = sim.step(u)
+    assert result.singularity is None and result.measurement.values[0] == pytest.approx(0.0, abs=1e-12)
+    run = simulate_run(problem, X, U, P, simulate_noise=False)
+    np.testing.assert_allclose(run.true_states[3], problem.landmarks[0], atol=1e-12)
+    assert run.singular_steps == []
+    # range: x^- on the landmark, H undefined: predict-only; range-squared: H = 0 row, updated
+    assert run.not_updated_steps == (list(range(3, K + 1)) if kind == 'range' else [])
+    ekf = BeliefEKF(problem.motion(), problem.observation(), X[0], P[0], problem.process_noise)
+    outcome = ekf.step_with(problem.landmarks[0] - X[0], result.measurement.values)
+    assert outcome.applied == (kind == 'range_squared')
+    if kind == 'range':
+        assert 'landmark 0' in outcome.reason and 'Jacobian is undefined' in outcome.reason
+
+
+def test_bearing_sensor_on_a_landmark_gives_no_measurement_counted():
+    """The bearing of the landmark one sits on is undefined: no measurement, counted."""
+    problem, X, U, P = _through_landmark('bearing')
+    K = problem.horizon
     mc = monte_carlo(problem, X, U, P, runs=2, simulate_noise=False)
     assert mc.singular_steps == 2 * (K - 2)  # t = 3..K in both runs
     run = simulate_run(problem, X, U, P, simulate_noise=False)
     assert run.singular_steps == list(range(3, K + 1))
-    np.testing.assert_allclose(run.true_states[3], landmark, atol=1e-12)
+    sim = RobotSimulator(problem, simulate_noise=False)
+    sim.reset(X[3])
+    result = sim.step(np.zeros(2))
+    assert result.measurement is None and result.singularity.landmark_id == 0
+    assert 'bearing measurement is undefined' in str(result.singularity)
 
 
 def test_bad_input_is_refused(range_squared):

@@ -97,7 +97,7 @@ class ProblemError(ValueError):
 
 
 class ObservationSingularityError(ProblemError):
-    """The state sits on a landmark (``r < 1e-9``): range/bearing Jacobian undefined.
+    """The state sits on a landmark (``r < 1e-9``): range/bearing Jacobian (or bearing) undefined.
 
     Parameters
     ----------
@@ -109,13 +109,17 @@ class ObservationSingularityError(ProblemError):
         Observation kind (``"range"`` or ``"bearing"``).
     distance : float
         The distance ``r`` found.
+    what : str, optional
+        What is undefined there: ``"Jacobian"`` (default, the estimator's and planner's
+        linearization) or ``"measurement"`` (the bearing itself, for the sensor).
     """
 
-    def __init__(self, landmark_id: int, state: Any, kind: str, distance: float):
+    def __init__(self, landmark_id: int, state: Any, kind: str, distance: float,
+                 what: str = "Jacobian"):
         state_txt = format_value(np.asarray(state, dtype=float))
         super().__init__(
             f"state = {state_txt}: lies on landmark {landmark_id} (r = {distance:.3g} < 1e-9); "
-            f"the {kind} Jacobian is undefined there",
+            f"the {kind} {what} is undefined there",
             field="state",
             value=state,
         )

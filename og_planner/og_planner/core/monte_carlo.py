@@ -21,10 +21,13 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
 ``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds
-differ by less than ``runs`` share runs; space the seeds by ``runs`` for independent ones.) One difference is deliberate: a true state on a landmark (the
-range/bearing Jacobian is undefined, the robot publishes no measurement) makes the ROS
-tracker time out; here that step is predict-only, and such steps are counted
-(:attr:`MonteCarloResult.singular_steps`).
+differ by less than ``runs`` share runs; space the seeds by ``runs`` for independent ones.)
+One difference is deliberate: a bearing sensor on a landmark (its bearing is undefined, the
+robot publishes no measurement) makes the ROS tracker time out; here that step is
+predict-only, and such steps are counted (:attr:`MonteCarloResult.singular_steps`). A
+range or range-squared sensor measures there; an EKF whose predicted state sits on a range
+landmark cannot linearize and does a predict-only step
+(:attr:`RunTrace.not_updated_steps`).
 
 Statistics per step ``t = 0..K`` over the runs, with ``e_t = x_t - x_hat_t``:
 
@@ -105,7 +108,7 @@ class RunTrace:
     nees : ndarray, shape (K + 1,)
         ``e_t^T P_t^{-1} e_t`` with ``e_t = x_t - x_hat_t``.
     singular_steps : list of int
-        Steps ``t`` whose true state sat on a landmark (no measurement: predict-only).
+        Steps ``t`` without a measurement (a bearing sensor on a landmark): predict-only.
     not_updated_steps : list of int
         Steps with a measurement that the EKF could not use (its predicted state on a
         landmark, or ``S`` not positive definite): predict-only as well.
@@ -273,7 +276,7 @@ class MonteCarloResult:
     squared_error_percentiles : dict
         ``{percentile: ndarray (K + 1,)}`` of the per-run ``||e_t||^2``.
     singular_steps : int
-        (run, step) pairs predict-only because the true state sat on a landmark.
+        (run, step) pairs without a measurement (a bearing sensor on a landmark).
     not_updated_steps : int
         (run, step) pairs predict-only because the EKF could not use the measurement.
     elapsed : float

@@ -18,7 +18,10 @@ Behaviour at ``r = 0`` (state on a landmark, ``r < 1e-9``): the range and bearin
 Jacobians are undefined and :class:`~og_planner.core.errors.ObservationSingularityError`
 is raised naming the landmark id and the state.  The range-squared Jacobian
 ``H_i = p - l_i`` is defined there (a zero row: no information) and no error
-is raised.
+is raised.  The measurement itself is a different matter (the sensor's, not the
+estimator's): ``h`` is defined at ``r = 0`` for range (0) and range-squared (0), so a
+sensor on a landmark measures; the bearing of a landmark one sits on is undefined
+(:meth:`ObservationModel.check_measurable` raises, with ``what = "measurement"``).
 
 The batched method :meth:`ObservationModel.derivatives` also returns the
 Hessians of each ``h_i`` and the gradient of ``R_ii``, which the planner's
@@ -129,8 +132,9 @@ class ObservationModel:
     def h(self, x: np.ndarray) -> np.ndarray:
         """Noise-free measurement ``h(x)``, shape ``(L,)``.
 
-        ``h`` itself is defined everywhere (bearing at ``r = 0`` returns
-        ``atan2(0, 0) = 0``); only Jacobians raise at ``r = 0``.
+        Never raises: range and range-squared are 0 at ``r = 0``; the bearing there
+        returns ``atan2(0, 0) = 0``, a convention, not a measurement (see
+        :meth:`check_measurable`).
         """
         x = np.asarray(x, dtype=float)
         d = x[:2][None, :] - self.landmarks
@@ -139,6 +143,28 @@ class ObservationModel:
         if self.kind == "range_squared":
             return 0.5 * np.einsum("li,li->l", d, d)
         return np.arctan2(d[:, 1], d[:, 0])
+
+    def check_measurable(self, x: np.ndarray) -> None:
+        """Raise when ``h(x)`` is not a measurement: a bearing from a landmark's own position.
+
+        Range and range-squared are defined everywhere (0 on the landmark); only the bearing
+        of a landmark at ``r < 1e-9`` is undefined.
+
+        Raises
+        ------
+        ObservationSingularityError
+            ``bearing`` with the position on a landmark (``what = "measurement"``).
+        """
+        if self.kind != "bearing":
+            return
+        x = np.asarray(x, dtype=float)
+        d = x[:2][None, :] - self.landmarks
+        r = np.hypot(d[:, 0], d[:, 1])
+        bad = np.flatnonzero(r < SINGULAR_DISTANCE)
+        if bad.size:
+            i = int(bad[0])
+            raise ObservationSingularityError(self.landmark_ids[i], x, self.kind, float(r[i]),
+                                              what="measurement")
 
     def H(self, x: np.ndarray) -> np.ndarray:
         """Measurement Jacobian ``dh/dx``, shape ``(L, n_x)`` (nonzero only in ``x[:2]``).

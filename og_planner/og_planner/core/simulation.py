@@ -26,10 +26,14 @@ accepts singular (PSD) covariances and always consumes ``dim`` standard normals.
 ``simulate_noise=False`` nothing is drawn: ``x_0 = start_mean``, ``w = 0``, ``nu = 0``; the
 reported variances are still the model's ``R_ii``.
 
-A state on a landmark (``r < 1e-9``) makes the core's range/bearing Jacobian raise
-:class:`~og_planner.core.errors.ObservationSingularityError`; the step then yields no
-measurement (:attr:`StepResult.measurement` is ``None``) and the error is reported, never
-raised.
+The sensor measures wherever its measurement is defined; whether the measurement can be
+used (the estimator's Jacobian ``H`` is undefined on a range landmark) is the estimator's
+decision (:meth:`~og_planner.core.ekf.BeliefEKF.update` then does a predict-only step with
+the reason). So on a landmark (``r < 1e-9``): range and range-squared are measured (``h``
+is 0 there, ``R`` is defined); the bearing of the landmark one sits on is undefined
+(:meth:`~og_planner.core.observation_model.ObservationModel.check_measurable`), and that
+step yields no measurement (:attr:`StepResult.measurement` is ``None``, the
+:class:`~og_planner.core.errors.ObservationSingularityError` is reported, never raised).
 
 No rclpy import here (numpy only).
 """
@@ -89,7 +93,8 @@ class StepResult:
     state : ndarray, shape (n_x,)
         The new true state ``x_{t+1}`` (a copy).
     measurement : Measurement or None
-        The measurement of step ``t + 1``; ``None`` when the state sits on a landmark.
+        The measurement of step ``t + 1``; ``None`` when it is undefined (a bearing sensor
+        on a landmark).
     singularity : ObservationSingularityError or None
         Why there is no measurement.
     """
@@ -293,10 +298,9 @@ class RobotSimulator:
         return StepResult(self._step, x_next.copy(), measurement, None)
 
     def _measure(self, x: np.ndarray, nu_std: np.ndarray) -> Measurement:
-        # The core's batched Jacobian call checks r = 0 (raises for range/bearing) and
-        # gives the variances R_ii = sigma_nu + c r_i^2 at x.
-        _, variances = self.observation.jacobians(x[None, :])
-        variances = np.asarray(variances[0], dtype=float)
+        # The sensor's own domain (bearing on a landmark), not the estimator's Jacobian.
+        self.observation.check_measurable(x)
+        variances = np.diag(self.observation.R(x)).copy()  # R_ii = sigma_nu + c r_i^2 at x
         values = np.asarray(self.observation.h(x), dtype=float) + np.sqrt(variances) * nu_std
         return Measurement(
             step=self._step,
