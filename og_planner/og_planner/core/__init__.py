@@ -8,7 +8,9 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
 * :mod:`.problem` - Problems 2/3 data and validation;
 * :mod:`.riccati` - Kalman update and covariance evolution, eq. (riccati);
 * :mod:`.gramian` - eq. (OG), eq. (SFIM) and the six OG measures;
-* :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients;
+* :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients, and the one
+  check of objective/measure names (:func:`.objectives.check_objective`);
+* :mod:`.hessian` - the exact T-LQG Hessian (second-order adjoint) of the interior point;
 * :mod:`.optimizer` - Problems 2 and 3 (interior-point Newton with the exact
   T-LQG Hessian, :mod:`.ipm`; SLSQP with exact gradients otherwise);
 * :mod:`.lqg` - LQR gains and the LQG controller of the T-LQG tracker (and its default
