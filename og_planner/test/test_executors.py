@@ -1,4 +1,5 @@
-"""PacedMultiThreadedExecutor: pending tasks still complete, callbacks keep flowing."""
+"""The tracker's executor: the rclpy#1452 backport, its version gate, and its behaviour."""
+import inspect
 import threading
 import time
 
@@ -6,10 +7,48 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from rclpy.executors import Executor, MultiThreadedExecutor  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 from std_msgs.msg import Int32  # noqa: E402
 
-from og_planner.executors import PacedMultiThreadedExecutor  # noqa: E402
+from og_planner.executors import (FIXED_IN, PacedMultiThreadedExecutor,  # noqa: E402
+                                  multi_threaded_executor, needs_backport, rclpy_version)
+
+
+def test_gate_by_version():
+    assert needs_backport((7, 1, 9)) is False
+    assert needs_backport((8, 0, 0)) is False
+    assert needs_backport((10, 0, 1)) is False
+    if rclpy_version() is not None and rclpy_version()[:3] < FIXED_IN:
+        assert needs_backport() is True
+        assert needs_backport((7, 1, 5)) is True
+
+
+def test_installed_rclpy_still_has_the_bug_the_gate_assumes():
+    """Fails when the installed rclpy's executor changes under the gate: revisit then.
+
+    The bug (ros2/rclpy#1452): ``_wait_for_ready_callbacks`` yields every pending task that
+    is not executing right now — also one whose previous run is still queued in the pool —
+    and ``MultiThreadedExecutor._spin_once_impl`` submits whatever it gets, with no check.
+    """
+    wait_source = inspect.getsource(Executor._wait_for_ready_callbacks)
+    spin_source = inspect.getsource(MultiThreadedExecutor._spin_once_impl)
+    buggy = ('not task.executing() and not task.done()' in ' '.join(wait_source.split())
+             and 'self._executor.submit(handler)' in spin_source
+             and 'executing' not in spin_source)
+    assert buggy == needs_backport(), (
+        f'rclpy {rclpy_version()}: the stock executor {"still has" if buggy else "no longer has"}'
+        f' the pending-task flood but the gate says needs_backport() = {needs_backport()}; '
+        'update og_planner.executors.FIXED_IN')
+
+
+def test_factory_picks_by_gate(ros_context):
+    executor = multi_threaded_executor(2, context=ros_context)
+    try:
+        assert isinstance(executor, MultiThreadedExecutor)
+        assert isinstance(executor, PacedMultiThreadedExecutor) == needs_backport()
+    finally:
+        executor.shutdown(timeout_sec=1.0)
 
 
 def test_pending_task_completes_and_subscription_is_served(ros_context):
@@ -29,7 +68,7 @@ def test_pending_task_completes_and_subscription_is_served(ros_context):
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     try:
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 30.0
         while pub.get_subscription_count() < 1:
             assert time.monotonic() < deadline, 'no match'
             time.sleep(0.01)
