@@ -20,9 +20,10 @@ the robot publishes ``ground_truth`` and ``RangeMeasurement(step=t+1)``; a comma
 ``t - 1`` (a retransmission) re-publishes the last ground truth and measurement; any other
 step is ignored (warning, counted). ``mode: timed`` — a timer at ``rate_hz`` steps with the
 last valid command (zero before any). Malformed commands (wrong length, non-finite values)
-are rejected with a warning and counted, never applied. A state on a landmark (range or
-bearing Jacobian undefined) publishes no measurement for that step (ground truth still),
-logs a throttled warning and is counted.
+are rejected with a warning and counted, never applied. A bearing sensor exactly on one
+of its landmarks (the bearing is undefined there; range and range-squared are defined, 0)
+publishes no measurement for that step (ground truth still), logs a throttled warning and
+is counted.
 
 Parameters: see :func:`sim_robot.settings.parameter_specs` and ``config/sim_robot.yaml``;
 ``scenario`` (read-only) gives the defaults of the problem parameters, which have the

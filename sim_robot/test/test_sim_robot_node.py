@@ -220,10 +220,11 @@ def test_bad_startup_parameter_is_a_clear_error(ros_context):
 
 
 def test_timed_mode_and_singular_steps(harness_factory):
-    # Noise off, range model, robot 0.1 m left of landmark 0 at (0.2, 0): holding the command
-    # (0.1, 0) it lands on the landmark in exactly one step, whatever the timer phase.
+    # Noise off, bearing model, robot 0.1 m left of landmark 0 at (0.2, 0): holding the command
+    # (0.1, 0) it lands on the landmark in exactly one step, whatever the timer phase (the
+    # bearing of landmark 0 is pi before, undefined on it, 0 beyond).
     h = harness_factory(mode='timed', rate_hz=40.0, simulate_noise=False,
-                        observation_model='range')
+                        observation_model='bearing')
     h.send(7, [0.1, 0.0])  # any step number is accepted in timed mode
     h.spin_until(lambda: h.robot.counters['commands_applied'] == 1, 'the held command')
     assert h.reset([0.1, 0.0], seed=0).success  # back to step 0, the held command cleared
@@ -234,7 +235,8 @@ def test_timed_mode_and_singular_steps(harness_factory):
     h.spin_until(lambda: h.ranges, 'a timed measurement before the landmark')
     h.send(0, [0.1, 0.0])
     c = h.robot.counters
-    h.spin_until(lambda: c['singular_steps'] == 1 and h.ranges and h.ranges[-1].values[0] > 0.15,
+    h.spin_until(lambda: c['singular_steps'] == 1 and h.ranges
+                 and abs(h.ranges[-1].values[0]) < 1.0,
                  'a step onto the landmark and one beyond')
     steps = [m.step for m in h.ranges]
     missing = set(range(min(steps), max(steps) + 1)) - set(steps)

@@ -128,17 +128,20 @@ def test_unicycle_pose_and_quaternion():
     assert planar_pose([1.0, 2.0], 'single_integrator') == (1.0, 2.0, 0.0)
 
 
-def test_state_on_a_landmark_gives_no_measurement():
-    problem = make_problem(observation_model='range', start_mean=[0.0, 0.0])
+def test_bearing_sensor_on_a_landmark_gives_no_measurement():
+    problem = make_problem(observation_model='bearing', start_mean=[0.0, 0.0])
     sim = RobotSimulator(problem, simulate_noise=False)
-    res = sim.step([1.0, 0.0])  # onto landmark 7 at (1, 0)
+    res = sim.step([1.0, 0.0])  # onto landmark 7 at (1, 0): its bearing is undefined
     assert res.step == 1 and res.measurement is None
     assert isinstance(res.singularity, ObservationSingularityError)
     assert res.singularity.landmark_id == 7 and sim.last_measurement is None
     assert sim.step([0.5, 0.0]).measurement is not None  # and it goes on
-    # range-squared is defined on a landmark
-    sq = RobotSimulator(make_problem(start_mean=[0.0, 0.0]), simulate_noise=False)
-    assert sq.step([1.0, 0.0]).measurement.values[0] == 0.0
+    # range and range-squared are defined on a landmark (0): the sensor measures
+    for kind in ('range', 'range_squared'):
+        sq = RobotSimulator(make_problem(observation_model=kind, start_mean=[0.0, 0.0]),
+                            simulate_noise=False)
+        res = sq.step([1.0, 0.0])
+        assert res.singularity is None and res.measurement.values[0] == 0.0
     # with noise on, the stream does not depend on the singularity (nu is drawn anyway)
     a = RobotSimulator(problem, seed=2)
     b = RobotSimulator(make_problem(observation_model='range_squared', start_mean=[0.0, 0.0]),
