@@ -4,6 +4,9 @@
 # The values equal og_planner.core.scenarios.load_scenario("paper_range_squared")
 # (og_planner/test/test_planner_node.py checks it). Matrices are flat, row-major.
 # Doubles are written with a decimal point (ROS parameters are statically typed).
+# Node sections are keyed `/**/<node>`: they match the node in any namespace (e.g.
+# `ros2 launch og_planner demo.launch.py namespace:=demo`, or `-r __ns:=/demo`); a bare
+# `planner:` would only match the node /planner.
 /**:
   ros__parameters:
     motion_model: single_integrator     # x_{t+1} = x_t + u_t + w_t
@@ -36,7 +39,7 @@
                    0.05, 0.4405,
                    0.05, 0.4405]
 
-planner:
+/**/planner:
   ros__parameters:
     default_objective: tlqg             # tlqg, og, sfim or initial
     default_og_measure: condition_number
@@ -46,14 +49,14 @@ planner:
 
 # The experiment's settings of the other two nodes (their full parameter lists and
 # defaults: og_planner/config/tracker.yaml and sim_robot/config/sim_robot.yaml).
-tracker:
+/**/tracker:
   ros__parameters:
     lqr_state_weight: [1.0]             # W_x = I
     lqr_control_weight: [0.1]           # W_u = 0.1 I
     measurement_timeout: 2.0            # [s]
     reset_robot_on_execute: true        # og-demo turns this off and resets with seeds itself
 
-sim_robot:
+/**/sim_robot:
   ros__parameters:
     seed: 0
     mode: lockstep                      # one step per command: deterministic

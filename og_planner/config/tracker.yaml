@@ -1,8 +1,8 @@
 # Parameters of tracker_node (node name `tracker`). Give this file after the scenario file:
 #   tracker_node --ros-args --params-file paper_range_squared.yaml --params-file tracker.yaml
 # (the tracker takes its problem from each execute goal, so it needs no problem parameters).
-# Doubles are written with a decimal point.
-tracker:
+# Doubles are written with a decimal point. `/**/tracker`: the node in any namespace.
+/**/tracker:
   ros__parameters:
     # LQR weights of u_t = u^p_t - L_t (x̂_t - x^p_t): [s] = s*I, n (m) values = a diagonal,
     # n*n (m*m) values = a row-major matrix. W_x = I, W_u = 0.1 I give L_t ≈ 0.92 I for the

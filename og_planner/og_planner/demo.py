@@ -76,7 +76,8 @@ def default_params_file() -> Optional[Path]:
 
 def write_params_file(problem, path: Path, node_sections: Optional[dict] = None) -> Path:
     """Write a ROS parameter YAML for ``problem``: the problem under ``/**`` (every node)
-    and ``node_sections`` (``{node_name: {param: value}}``) — what ``--params-file`` reads.
+    and ``node_sections`` (``{node_name: {param: value}}``) under ``/**/<node_name>`` (the
+    node in any namespace; later sections win) — what ``--params-file`` reads.
     """
     import yaml
 
@@ -84,7 +85,7 @@ def write_params_file(problem, path: Path, node_sections: Optional[dict] = None)
 
     doc = {'/**': {'ros__parameters': problem_to_parameters(problem)}}
     for node, values in (node_sections or {}).items():
-        doc[node] = {'ros__parameters': dict(values)}
+        doc[f'/**/{node}'] = {'ros__parameters': dict(values)}
     path = Path(path)
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path

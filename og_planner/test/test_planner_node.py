@@ -74,7 +74,7 @@ def test_yaml_equals_core_scenario():
             assert shared[name] == pytest.approx(value, abs=1e-12), name
         else:
             assert shared[name] == value, name
-    planner = data['planner']['ros__parameters']
+    planner = data['/**/planner']['ros__parameters']  # any namespace
     assert planner == {k: v[0] for k, v in planner_node.PLANNER_PARAMETERS.items()}
     # Every parameter the node declares is in the file, with its declared type.
     assert set(shared) | set(planner) == set(planner_node.PARAMETER_TYPES)

@@ -1,8 +1,9 @@
 # Defaults of the simulated robot (node `sim_robot`, executable `sim_robot_node`).
 # Run: sim_robot_node --ros-args --params-file <this file>
 # The shared problem file og_planner/config/paper_range_squared.yaml (under `/**`) sets the
-# problem parameters for every node; a later --params-file or -p wins.
-sim_robot:
+# problem parameters for every node; a later --params-file or -p wins. `/**/sim_robot`:
+# the node in any namespace.
+/**/sim_robot:
   ros__parameters:
     # The true system (start-up only): a bundled scenario (paper_range_squared, paper_range,
     # paper_range_low_noise) or a problem-file path. Its values are the defaults of the
