@@ -508,8 +508,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'\nall scenarios: {top}')
         return 0 if ok else 1
     except KeyboardInterrupt:
-        print(f'og-demo: interrupted; nodes stopped; what was recorded is in {root}',
-              file=sys.stderr)
+        bags = sorted(str(b) for b in root.glob('*/bag') if b.is_dir())
+        print('og-demo: interrupted; nodes stopped; ' + (
+            f'what was recorded is in {", ".join(bags)}' if bags else
+            'nothing was recorded (the recorder had not started)'), file=sys.stderr)
         return 130
     except (TimeoutError, RuntimeError, ExecutableNotFound, BagError, ReportError,
             ProblemError, OSError) as err:

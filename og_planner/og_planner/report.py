@@ -1049,6 +1049,20 @@ def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
             f'with {seed} + i) with the tracker\'s EKF and LQG feedback.')
 
 
+def _planning_time_text(summary: Dict[str, Any]) -> str:
+    """How long the scenario's planning took: the offline report's wall time, or for a run
+    through the ROS graph (planned by the planner node, no wall time of its own) the sum of
+    the plans' solve times."""
+    wall = (summary.get('timing') or {}).get('planning')
+    if wall is not None:
+        return f'planning {wall:.2f} s'
+    solve = [p.get('solve_time') for p in summary.get('plans', [])]
+    solve = [float(v) for v in solve if v is not None]
+    if not solve:
+        return 'planning time not recorded'
+    return f'planner node solve time {sum(solve):.3f} s'
+
+
 def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                         intro: str) -> str:
     lines = ['# og_planner: the paper\'s Section V claims, re-run', '', intro, '',
@@ -1096,7 +1110,7 @@ def _top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int
     lines += ['', '## Reports', '']
     for name, s in results:
         t = s.get('timing') or {}
-        lines.append(f'- [{name}]({name}/report.md) (planning {t.get("planning", float("nan")):.2f} s,'
+        lines.append(f'- [{name}]({name}/report.md) ({_planning_time_text(s)},'
                      f' Monte Carlo {t.get("monte_carlo", float("nan")):.2f} s for '
                      f'{len(s["plans"])} plans × {runs} runs)')
     return '\n'.join(lines) + '\n'
