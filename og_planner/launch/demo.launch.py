@@ -4,15 +4,21 @@ Every node reads the same parameter file (``params_file``, default the installed
 ``config/paper_range_squared.yaml``: the shared problem under ``/**`` plus per-node
 sections). ``sim_mode`` selects the robot's protocol (``lockstep``, the default and
 deterministic one, or ``timed``). Names are relative, so ``namespace`` moves the whole
-graph. Usage::
+graph (the parameter files key node sections ``/**/<node>``, which match in any namespace).
+``record:=true`` also starts ``recorder_node``, writing a rosbag2 bag (MCAP) of the project's
+topics to ``output`` (a new directory; empty: ``rosbag2_<date>`` in the current directory).
+Usage::
 
     ros2 launch og_planner demo.launch.py
     ros2 launch og_planner demo.launch.py params_file:=/path/to/other.yaml sim_mode:=timed
+    ros2 launch og_planner demo.launch.py namespace:=demo record:=true output:=my_run
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
 
@@ -21,6 +27,8 @@ def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration('params_file')
     sim_mode = LaunchConfiguration('sim_mode')
     namespace = LaunchConfiguration('namespace')
+    record = LaunchConfiguration('record')
+    output = LaunchConfiguration('output')
     return LaunchDescription([
         DeclareLaunchArgument(
             'params_file',
@@ -33,6 +41,13 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument(
             'namespace', default_value='',
             description='Namespace of the whole graph (every name is relative)'),
+        DeclareLaunchArgument(
+            'record', default_value='false',
+            description='true: also start recorder_node (a rosbag2 MCAP bag of the topics)'),
+        DeclareLaunchArgument(
+            'output', default_value='',
+            description='Bag directory of the recorder (must not exist; empty: '
+                        'rosbag2_<date> in the current directory)'),
         Node(package='og_planner', executable='planner_node', name='planner',
              namespace=namespace, parameters=[params_file], output='screen'),
         # tracker_node and sim_robot_node keep their own node names (their YAML sections).
@@ -41,4 +56,8 @@ def generate_launch_description() -> LaunchDescription:
         Node(package='sim_robot', executable='sim_robot_node',
              namespace=namespace, parameters=[params_file, {'mode': sim_mode}],
              output='screen'),
+        # Optional (record:=true): the project's recorder, no rosbag2 needed.
+        Node(package='og_planner', executable='recorder_node', namespace=namespace,
+             parameters=[{'output': ParameterValue(output, value_type=str)}],
+             output='screen', condition=IfCondition(record)),
     ])

@@ -180,7 +180,7 @@ def test_plan_markers_and_path():
 
 def test_launch_file_names_the_three_nodes():
     tree = ast.parse(LAUNCH.read_text(), filename=str(LAUNCH))
-    nodes, arguments, shares = [], [], []
+    nodes, arguments, shares, conditional = [], {}, [], []
     for call in (n for n in ast.walk(tree) if isinstance(n, ast.Call)):
         name = getattr(call.func, 'id', getattr(call.func, 'attr', ''))
         keywords = {k.arg: k.value for k in call.keywords}
@@ -188,13 +188,19 @@ def test_launch_file_names_the_three_nodes():
             nodes.append((ast.literal_eval(keywords['package']),
                           ast.literal_eval(keywords['executable'])))
             assert isinstance(keywords['parameters'], ast.List)
+            if 'condition' in keywords:
+                conditional.append((nodes[-1][1], ast.unparse(keywords['condition'])))
         elif name == 'DeclareLaunchArgument':
-            arguments.append(ast.literal_eval(call.args[0]))
+            arguments[ast.literal_eval(call.args[0])] = keywords.get('default_value')
         elif name == 'FindPackageShare':
             shares.append(ast.literal_eval(call.args[0]))
-    assert sorted(nodes) == [('og_planner', 'planner_node'), ('og_planner', 'tracker_node'),
-                             ('sim_robot', 'sim_robot_node')]
-    assert {'params_file', 'sim_mode'} <= set(arguments)
+    assert sorted(nodes) == [('og_planner', 'planner_node'), ('og_planner', 'recorder_node'),
+                             ('og_planner', 'tracker_node'), ('sim_robot', 'sim_robot_node')]
+    assert {'params_file', 'sim_mode', 'namespace', 'record', 'output'} <= set(arguments)
+    # The recorder is optional (record:=true), off by default.
+    assert conditional == [('recorder_node', 'IfCondition(record)')]
+    assert ast.literal_eval(arguments['record']) == 'false'
+    assert "record = LaunchConfiguration('record')" in LAUNCH.read_text()
     assert shares == ['og_planner'] and 'paper_range_squared.yaml' in LAUNCH.read_text()
 
 
@@ -208,7 +214,7 @@ def test_launch_file_builds():
     from launch import LaunchDescription
     from launch_ros.actions import Node
     assert isinstance(description, LaunchDescription)
-    assert len([e for e in description.entities if isinstance(e, Node)]) == 3
+    assert len([e for e in description.entities if isinstance(e, Node)]) == 4
 
 
 # -- the node, in process ------------------------------------------------------------------
