@@ -45,15 +45,25 @@ fi
 . "$venv/bin/activate"
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV"
 ws="$root/ros2_ws"
-src_hash=$( (cd "$root" && find og_interfaces_msgs og_planner sim_robot -type f \
+# tf2_msgs (for the simulated robot's /tf): a ROS install has it, the PyPI wheels do not. Then
+# build the minimal one in third_party/ (TFMessage only, upstream definition) with the
+# workspace: third_party/ is outside ros2_ws/src, so a plain `colcon build` in ros2_ws on a
+# real ROS install never overlays that install's tf2_msgs.
+base_paths=(src)
+if [ ! -f "$VIRTUAL_ENV/share/tf2_msgs/package.xml" ] \
+    && ! env -u PYTHONPATH "$venv/bin/python" -c 'import tf2_msgs' >/dev/null 2>&1; then
+  base_paths+=(../third_party)
+fi
+src_hash=$( (cd "$root" && find og_interfaces_msgs og_planner sim_robot third_party -type f \
   -not -name '*.pyc' -not -path '*/__pycache__/*' -not -path '*/.pytest_cache/*' -print0 \
-  | sort -z | xargs -0 sha256sum; echo "$req_hash") | sha256sum | cut -d' ' -f1)
+  | sort -z | xargs -0 sha256sum; echo "$req_hash ${base_paths[*]}") | sha256sum | cut -d' ' -f1)
 if [ -f "$ws/install/setup.bash" ] && [ "$(cat "$ws/install/.og_sources" 2>/dev/null)" = "$src_hash" ]; then
   echo "setup: workspace up to date"
   exit 0
 fi
 echo "setup: colcon build in $ws"
 cd "$ws"
-colcon build --symlink-install --event-handlers console_cohesion- summary+ \
+colcon build --symlink-install --base-paths "${base_paths[@]}" \
+  --event-handlers console_cohesion- summary+ \
   --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python"
 echo "$src_hash" > "$ws/install/.og_sources"

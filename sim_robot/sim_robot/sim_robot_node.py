@@ -11,6 +11,9 @@ Graph (all names relative; ``docs/ARCHITECTURE.md``):
 * publishes ``ground_truth`` (geometry_msgs/PoseStamped in ``frame_id``; reliable, depth
   10) — the true pose, for evaluation only; it has the same stamp as the measurement of the
   same step;
+* publishes ``/tf`` (tf2_msgs/TFMessage, reliable, depth 100) — the same true pose as the
+  transform ``frame_id`` -> ``sensor_frame_id`` (``map`` -> ``base_link``) at each reset and
+  step; without tf2_msgs installed it says so once and publishes no TF;
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset
   or singular step;
 * serves ``reset_robot`` (og_interfaces_msgs/ResetRobot).
@@ -54,6 +57,11 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from og_interfaces_msgs.msg import BeliefState, ControlCommand, RangeMeasurement
+try:  # a ROS install has tf2_msgs; scripts/setup.sh builds a minimal one where it lacks
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the install
+    TFMessage = None
+from geometry_msgs.msg import TransformStamped
 from og_interfaces_msgs.srv import ResetRobot
 
 from og_planner import conversions
@@ -146,6 +154,12 @@ class SimRobotNode(Node):
         self._state_pub = self.create_publisher(BeliefState, 'ground_truth_state',
                                                 GROUND_TRUTH_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # The true pose as TF frame_id -> sensor_frame_id (tf2's broadcaster QoS: depth 100).
+        self._tf_pub = (self.create_publisher(TFMessage, '/tf', 100)
+                        if TFMessage is not None else None)
+        if self._tf_pub is None:
+            self.get_logger().warning('tf2_msgs is not installed: the true pose is not '
+                                      'published on /tf (ground_truth has it)')
         self._cmd_sub = self.create_subscription(ControlCommand, 'cmd', self._on_command, CMD_QOS)
         self._reset_srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
@@ -321,6 +335,7 @@ class SimRobotNode(Node):
         stamp = self.get_clock().now().to_msg()
         self._last_pose = self._pose_msg(result.state, stamp)
         self._pose_pub.publish(self._last_pose)
+        self._publish_tf(self._last_pose)
         self._publish_true_state(result.state, result.step, stamp)
         if result.measurement is None:
             self.counters['singular_steps'] += 1
@@ -375,6 +390,7 @@ class SimRobotNode(Node):
         stamp = self.get_clock().now().to_msg()
         self._last_pose = self._pose_msg(state, stamp)
         self._pose_pub.publish(self._last_pose)
+        self._publish_tf(self._last_pose)
         self._publish_true_state(state, 0, stamp)
         self.publish_diagnostics()
 
@@ -383,6 +399,19 @@ class SimRobotNode(Node):
         self._state_pub.publish(conversions.belief_to_msg(
             np.asarray(state, dtype=float), np.zeros((n, n)), step, stamp=stamp,
             frame_id=self.settings.frame_id))
+
+    def _publish_tf(self, pose: PoseStamped) -> None:
+        """The true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id`` (child)."""
+        if self._tf_pub is None:
+            return
+        tf = TransformStamped()
+        tf.header = pose.header
+        tf.child_frame_id = self.settings.sensor_frame_id
+        p = pose.pose.position
+        tf.transform.translation.x, tf.transform.translation.y = p.x, p.y
+        tf.transform.translation.z = p.z
+        tf.transform.rotation = pose.pose.orientation
+        self._tf_pub.publish(TFMessage(transforms=[tf]))
 
     # -- messages ------------------------------------------------------------------------
     def _pose_msg(self, state: np.ndarray, stamp: Time) -> PoseStamped:
