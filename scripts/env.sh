@@ -20,4 +20,12 @@ if [ -f "$_og_root/ros2_ws/install/setup.bash" ]; then
   [ "$_og_nounset" = on ] && set -u
   unset _og_nounset
 fi
+# The console scripts (og-demo, og-plan, og-report, og-report-all and the node
+# executables) live where `ros2 run` finds them: put them on PATH.
+if [ -d "$_og_root/ros2_ws/install/og_planner/lib/og_planner" ]; then
+  case ":$PATH:" in
+    *":$_og_root/ros2_ws/install/og_planner/lib/og_planner:"*) ;;
+    *) export PATH="$_og_root/ros2_ws/install/og_planner/lib/og_planner:$PATH" ;;
+  esac
+fi
 unset _og_root
