@@ -1,0 +1,185 @@
+"""The README's commands run as written (issue 9), so the README cannot rot.
+
+Every ``og-*`` and ``make`` command of README.md — in its fenced code blocks and in its
+command table — is extracted and run in the project's environment (``. scripts/env.sh``,
+in bash, from the repository root), in a quick variant: placeholders (``<bag>``,
+``[scenario|file]``, ...) get concrete values, ``og-demo``/``og-report``/``og-report-all``
+get few Monte Carlo runs and a temporary output folder appended (later options win in
+argparse), ``make <target>`` runs as ``make -n <target>`` (the target must exist). A renamed
+command, option or target fails here. The ``ros2`` lines (no ROS CLI here) are checked for
+what can be checked without it: executables, launch arguments and echo QoS.
+"""
+import ast
+import json
+import os
+import re
+import shlex
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / 'README.md'
+LAUNCH = ROOT / 'og_planner' / 'launch' / 'demo.launch.py'
+INSTALLED = ROOT / 'ros2_ws' / 'install' / 'og_planner' / 'lib' / 'og_planner'
+QUICK_RUNS = '2'
+
+pytestmark = pytest.mark.skipif(not (INSTALLED / 'og-plan').is_file(),
+                                reason='workspace not built (make setup)')
+
+#: README placeholder -> concrete value (``{bag}``, ``{out}`` filled in per run).
+PLACEHOLDERS = [
+    ('[scenario|file]', 'paper_range_squared'),
+    ('[scenario\\|file]', 'paper_range_squared'),
+    ('--measure ...', '--measure condition_number det_inv'),
+    ('<bag>', '{bag}'),
+    ('[-o OUT]', '-o {out}'),
+    ('runs/<timestamp>/paper_range/bag', '{bag}'),
+    ('[--scenario NAME|all]', '--scenario paper_range_squared'),
+    ('[--scenario NAME\\|all]', '--scenario paper_range_squared'),
+    ('[--runs N]', '--runs 3'),
+]
+
+
+def _code_lines(text: str):
+    """Commands of the fenced code blocks (comments stripped, continuations joined)."""
+    cmds, inside, cur = [], False, ''
+    for line in text.splitlines():
+        if line.startswith('```'):
+            inside, cur = not inside, ''
+            continue
+        if not inside or line.lstrip().startswith('#'):
+            continue
+        line = re.sub(r'\s+#.*$', '', line).rstrip()
+        if line.endswith('\\'):
+            cur += line[:-1] + ' '
+            continue
+        cur = (cur + line).strip()
+        if cur:
+            cmds.append(cur)
+        cur = ''
+    return cmds
+
+
+def _table_commands(text: str):
+    """First-column commands of the README's tables (``| `cmd ...` | what |``)."""
+    cmds = []
+    for line in text.splitlines():
+        m = re.match(r'^\|\s*`([^`]+)`\s*\|', line)
+        if m:
+            cmds.append(m.group(1).strip())
+    return cmds
+
+
+def readme_commands():
+    text = README.read_text(encoding='utf-8')
+    cmds = _code_lines(text) + _table_commands(text)
+    return [c for c in dict.fromkeys(cmds) if re.match(r'^(og-[a-z-]+|make)(\s|$)', c)]
+
+
+def ros2_lines():
+    return [c for c in _code_lines(README.read_text(encoding='utf-8')) if c.startswith('ros2 ')]
+
+
+def _concrete(cmd: str) -> str:
+    for placeholder, value in PLACEHOLDERS:
+        cmd = cmd.replace(placeholder, value)
+    leftover = re.findall(r'<[^>]*>|\[[^\]]*\]|\.\.\.|\|', cmd)
+    assert not leftover, (f'README command {cmd!r}: unknown placeholder {leftover}; give it a '
+                          'value in PLACEHOLDERS of tests/test_readme_commands.py')
+    return cmd
+
+
+def _run(cmd: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env.pop('PYTHONPATH', None)  # as a user's shell: only scripts/env.sh sets things up
+    env['PATH'] = os.pathsep.join(p for p in env.get('PATH', '').split(os.pathsep)
+                                  if Path(p).resolve() != INSTALLED.resolve())
+    return subprocess.run(['bash', '-c', f'. scripts/env.sh && {cmd}'], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_readme_has_the_commands():
+    tools = {c.split()[0] for c in readme_commands()}
+    assert {'og-plan', 'og-report', 'og-report-all', 'og-demo', 'make'} <= tools, tools
+    targets = {c.split()[1] for c in readme_commands() if c.startswith('make ')}
+    assert {'demo', 'test', 'demo-all', 'bench'} <= targets, targets
+
+
+def test_make_targets_exist():
+    for cmd in (c for c in readme_commands() if c.startswith('make')):
+        args = shlex.split(_concrete(cmd))
+        done = subprocess.run(['make', '-n', *args[1:]], cwd=ROOT, capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 0, f'{cmd!r}: make -n failed:\n{done.stderr}'
+
+
+def test_og_commands_run(tmp_path):
+    cmds = [c for c in readme_commands() if c.startswith('og-')]
+    # og-demo first: its bag is the one og-report reads.
+    cmds.sort(key=lambda c: (not c.startswith('og-demo'), not c.startswith('og-plan')))
+    bag = None
+    for i, cmd in enumerate(cmds):
+        out = tmp_path / f'out{i}'
+        concrete = _concrete(cmd)
+        tool = concrete.split()[0]
+        if '{bag}' in concrete:
+            assert bag is not None, f'{cmd!r} needs a bag, and no og-demo command made one'
+        concrete = concrete.format(bag=bag, out=out)
+        if tool in ('og-demo', 'og-report', 'og-report-all'):
+            # Outputs go to the test's folder, whatever folder the README shows.
+            concrete = re.sub(r'\s(-o|--output|--out)\s+\S+', '', concrete)
+        if tool == 'og-demo':
+            concrete += f' --runs {QUICK_RUNS} --out {out} --no-progress'
+        elif tool == 'og-report':
+            concrete += f' --runs {QUICK_RUNS} -o {out} --no-progress'
+        elif tool == 'og-report-all':
+            concrete += (f' --runs {QUICK_RUNS} -o {out} --no-progress'
+                         + ('' if '--scenario' in concrete else ' --scenario paper_range_squared'))
+        elif tool == 'og-plan' and '--json' not in concrete:
+            concrete += ' --json'
+        done = _run(concrete)
+        assert done.returncode == 0, (f'README command {cmd!r} (run as {concrete!r}) exited '
+                                      f'{done.returncode}:\n{done.stdout[-2000:]}\n'
+                                      f'{done.stderr[-3000:]}')
+        if tool == 'og-plan':
+            json.loads(done.stdout)
+        elif tool == 'og-demo':
+            bags = sorted(out.glob('*/*/bag'))
+            assert bags, f'{concrete!r} wrote no bag under {out}'
+            bag = bags[0]
+        elif tool in ('og-report', 'og-report-all'):
+            assert list(out.glob('**/report.md')), f'{concrete!r} wrote no report.md'
+    # A missing bag: exit 1, one line saying which (the table's promise).
+    done = _run(f'og-report {tmp_path / "no_such_bag"}')
+    assert done.returncode == 1 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert 'no_such_bag' in done.stderr
+
+
+def test_ros2_lines_name_real_executables_and_launch_arguments():
+    lines = ros2_lines()
+    assert lines, 'the README shows no ros2 commands'
+    for line in lines:
+        words = shlex.split(line.replace('$CFG', 'CFG'))
+        if words[1] == 'run' and words[2] in ('og_planner', 'sim_robot'):
+            exe = ROOT / 'ros2_ws' / 'install' / words[2] / 'lib' / words[2] / words[3]
+            assert exe.is_file(), f'{line!r}: no executable {exe}'
+        if words[1] == 'launch':
+            assert words[2:4] == ['og_planner', LAUNCH.name], line
+    tree = ast.parse(LAUNCH.read_text())
+    declared = {ast.literal_eval(c.args[0]) for c in ast.walk(tree) if isinstance(c, ast.Call)
+                and getattr(c.func, 'id', '') == 'DeclareLaunchArgument'}
+    text = README.read_text(encoding='utf-8')
+    for arg in re.findall(r'[`\s]([a-z_]+):=', text.split('ros2 launch og_planner', 1)[1]
+                          .split('```', 1)[0]):
+        assert arg in declared, f'README launch argument {arg}:= is not in {LAUNCH.name}'
+    assert {'params_file', 'sim_mode', 'namespace', 'record', 'output'} <= declared
+
+
+def test_ros2_echo_of_latched_topics_asks_for_reliable():
+    """--qos-durability transient_local alone makes ros2 topic echo best effort (Jazzy),
+    which never gets the transient-local history: the echo then waits forever."""
+    for line in ros2_lines():
+        if line.startswith('ros2 topic echo') and 'transient_local' in line:
+            assert '--qos-reliability reliable' in line, line
