@@ -39,6 +39,7 @@ sorted. Action types (``*_FeedbackMessage``) get a full definition that rosbags 
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import os
 import re
 import threading
@@ -67,8 +68,8 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 __all__ = [
-    'BagError', 'BagInfo', 'BagMessage', 'BagReader', 'BagWriter', 'InterfaceLibrary',
-    'INFINITE', 'PROJECT_PACKAGE', 'PROJECT_TOPICS', 'STORAGE_PLUGINS', 'TopicInfo',
+    'BagError', 'BagInfo', 'BagMessage', 'BagReader', 'BagWriter', 'DEFAULT_FLUSH_INTERVAL',
+    'InterfaceLibrary', 'INFINITE', 'RECOVERED_KEY', 'PROJECT_PACKAGE', 'PROJECT_TOPICS', 'STORAGE_PLUGINS', 'TopicInfo',
     'bag_info', 'messages_by_topic', 'project_typestore', 'qos_profile', 'read_messages',
     'to_builtin',
 ]
@@ -101,6 +102,14 @@ STORAGE_PLUGINS: Mapping[str, StoragePlugin] = {
     'sqlite3': StoragePlugin.SQLITE3,
 }
 
+#: How often (s) :class:`BagWriter` closes the pending MCAP chunk and flushes + fsyncs the
+#: storage file, so that a killed recording loses at most this much (plus what is in flight).
+DEFAULT_FLUSH_INTERVAL = 0.25
+
+#: ``custom_data`` key (``metadata.yaml``) of a bag rebuilt from an unfinished recording by
+#: :mod:`og_planner.bag_recovery`; its value says from what and how many messages.
+RECOVERED_KEY = 'og_planner.recovered'
+
 #: An infinite QoS duration the way rmw reports it and rosbag2 stores it.
 INFINITE = QosTime(9223372036, 854775807)
 
@@ -122,8 +131,10 @@ class BagError(ValueError):
     kind:
         What is wrong: ``'missing'``, ``'empty'``, ``'unfinished'`` (storage file without
         ``metadata.yaml``), ``'truncated'``, ``'corrupt'``, ``'foreign'`` (not a rosbag2
-        bag), ``'exists'`` (refusing to overwrite), ``'type'`` (unknown message type) or
-        ``'usage'`` (a bad call, e.g. an unknown topic).
+        bag), ``'exists'`` (refusing to overwrite), ``'busy'`` (still being recorded: a
+        live :class:`BagWriter` holds the lock on its storage file), ``'unrecoverable'``
+        (an unfinished bag without one complete message), ``'type'`` (unknown message
+        type) or ``'usage'`` (a bad call, e.g. an unknown topic).
     path:
         The bag (or file) concerned, when there is one.
     """
@@ -446,11 +457,16 @@ class BagWriter:
     library:
         Interface files (definitions embedded in the bag); default: a new
         :class:`InterfaceLibrary`.
+    flush_interval:
+        MCAP only: every ``flush_interval`` s (default :data:`DEFAULT_FLUSH_INTERVAL`) a
+        background thread calls :meth:`flush`, whether messages arrive or not. ``None``:
+        no timer (chunks of rosbags' 1 MiB; :meth:`flush` can still be called).
 
     Raises
     ------
     BagError
-        ``kind='exists'`` if ``path`` exists, ``kind='usage'`` for an unknown storage.
+        ``kind='exists'`` if ``path`` exists, ``kind='usage'`` for an unknown storage or
+        a ``flush_interval`` that is not a positive number.
 
     Notes
     -----
@@ -459,14 +475,36 @@ class BagWriter:
     cleanly — what was written is kept and ``metadata.yaml`` is written. All methods are
     thread-safe (one lock). Bad calls (unknown type or topic, wrong argument types) raise
     :class:`BagError` before anything is written.
+
+    Surviving a kill (MCAP): rosbags' MCAP writer keeps the pending chunk (the schemas,
+    channels and messages since the last chunk) in memory until it reaches 1 MiB, and the
+    file object buffers on top of that, so a SIGKILL used to leave an empty or unreadable
+    file. Here :meth:`open` writes the MCAP header through to the file, and
+    :meth:`flush` — on the timer — closes the pending chunk when it holds a message (the
+    chunk and its message indexes are written by rosbags' own ``close_chunk``), flushes
+    the file object and fsyncs the file. After a kill the storage file is then a
+    valid MCAP data section — header, complete chunks, possibly one cut-off record at
+    the end — without summary, footer or ``metadata.yaml``;
+    :func:`og_planner.bag_recovery.recover_bag` (``og-bag-repair``, run by ``og-report``
+    on its own) rebuilds a finished bag from it. A clean :meth:`close` writes the same
+    rosbag2 bag as before, only with more, smaller chunks. While the bag is open the
+    storage file carries an exclusive ``flock`` (released by the kernel when the process
+    dies), so that recovery can refuse a bag that is still being recorded.
     """
 
     def __init__(self, path: os.PathLike, storage: str = 'mcap', *,
                  typestore: Optional[Typestore] = None,
-                 library: Optional[InterfaceLibrary] = None) -> None:
+                 library: Optional[InterfaceLibrary] = None,
+                 flush_interval: Optional[float] = DEFAULT_FLUSH_INTERVAL) -> None:
         self.path = Path(path)
         if storage not in STORAGE_PLUGINS:
             raise BagError(f'storage must be one of {sorted(STORAGE_PLUGINS)}, got {storage!r}')
+        if flush_interval is not None and (
+                isinstance(flush_interval, bool) or not isinstance(flush_interval, (int, float))
+                or not 0.0 < float(flush_interval) < float('inf')):
+            raise BagError(f'flush_interval must be a positive number of seconds or None, '
+                           f'got {flush_interval!r}')
+        self.flush_interval = None if flush_interval is None else float(flush_interval)
         if self.path.exists() or self.path.is_symlink():
             raise BagError(f'{self.path} exists already; refusing to overwrite it '
                            '(choose a new bag directory)', kind='exists', path=self.path)
@@ -478,6 +516,13 @@ class BagWriter:
         self._counts: Dict[str, int] = {}
         self._closed = False
         self._lock = threading.Lock()
+        self._sync_lock = threading.Lock()  # fsync outside _lock; close() waits for it
+        self._custom_data: Dict[str, str] = {}
+        self._stop_flushing = threading.Event()
+        self._flusher: Optional[threading.Thread] = None
+        #: Chunks closed by :meth:`flush`, and the last error of the flush thread.
+        self.flushes = 0
+        self.flush_error: Optional[BaseException] = None
 
     # -- lifecycle -------------------------------------------------------------------------
     def open(self) -> 'BagWriter':
@@ -495,7 +540,71 @@ class BagWriter:
                     self.path.rmdir()
                 raise BagError(f'cannot create bag {self.path}: {err}', path=self.path) from None
             self._writer = writer
+            handle = self._mcap_file()
+            if handle is not None:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                handle.flush()  # the magic and header record: never a 0-byte file
+                os.fsync(handle.fileno())
+        if self._mcap_file() is not None and self.flush_interval is not None:
+            self._flusher = threading.Thread(target=self._flush_loop, daemon=True,
+                                             name=f'flush {self.path.name}')
+            self._flusher.start()
         return self
+
+    def _mcap_file(self) -> Any:
+        """The open file object of rosbags' MCAP storage writer (``None`` for sqlite3)."""
+        storage = getattr(self._writer, 'storage', None)
+        handle = getattr(storage, 'bio', None)
+        if handle is None or not hasattr(storage, 'close_chunk') \
+                or not hasattr(storage, 'chunk'):
+            return None
+        return handle
+
+    def _flush_loop(self) -> None:
+        assert self.flush_interval is not None
+        while not self._stop_flushing.wait(self.flush_interval):
+            try:
+                self.flush()
+            except (OSError, ValueError) as err:  # e.g. disk full: keep recording
+                self.flush_error = err
+
+    def flush(self) -> bool:
+        """Write what was recorded so far through to the disk (MCAP; no-op for sqlite3).
+
+        Closes the pending chunk if it holds a message, flushes the file object and
+        fsyncs the storage file. Called every :attr:`flush_interval` s by the
+        writer's own thread.
+
+        Returns
+        -------
+        bool
+            True when a chunk was closed.
+        """
+        with self._lock:
+            handle = self._mcap_file()
+            if handle is None:
+                return False
+            storage = self._writer.storage  # type: ignore[union-attr]
+            closed = bool(storage.chunk.msgs)
+            if closed:
+                storage.close_chunk()
+                self.flushes += 1
+            handle.flush()
+            fileno = handle.fileno()
+        with self._sync_lock:  # messages keep being written meanwhile
+            if self._writer is not None:
+                os.fsync(fileno)
+        return closed
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set an entry of ``metadata.yaml``'s ``custom_data`` (written on close)."""
+        if not isinstance(key, str) or not key or not isinstance(value, str):
+            raise BagError(f'custom_data: key and value must be strings, got {key!r}: '
+                           f'{value!r}')
+        with self._lock:
+            if self._writer is None:
+                raise BagError(f'bag {self.path} is not open')
+            self._writer.set_custom_data(key, value)
 
     @property
     def is_open(self) -> bool:
@@ -510,7 +619,11 @@ class BagWriter:
         dict
             Messages written per topic.
         """
-        with self._lock:
+        self._stop_flushing.set()
+        flusher, self._flusher = self._flusher, None
+        if flusher is not None and flusher is not threading.current_thread():
+            flusher.join()
+        with self._sync_lock, self._lock:
             writer, self._writer = self._writer, None
             self._closed = True
             if writer is not None:
@@ -540,7 +653,8 @@ class BagWriter:
         with self._lock:
             return {t: c.msgtype for t, c in self._connections.items()}
 
-    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = (),
+                  definition: Optional[str] = None) -> None:
         """Add a topic (a connection); adding the same topic and type again is a no-op.
 
         Parameters
@@ -552,6 +666,10 @@ class BagWriter:
             ``og_interfaces_msgs/action/Execute_FeedbackMessage``).
         offered_qos:
             QoS profiles offered by the topic's publishers (see :func:`qos_profile`).
+        definition:
+            The full definition to embed (``ros2msg``, as in another bag); default: from
+            the :class:`InterfaceLibrary`. The type must be in the typestore then (the
+            RIHS01 hash is computed from it).
 
         Raises
         ------
@@ -577,20 +695,26 @@ class BagWriter:
                                    f'again as {msgtype}')
                 return
             if msgtype not in self.typestore.fielddefs:
+                if definition is not None:
+                    raise BagError(f'{topic}: {msgtype} is not in the typestore', kind='type')
                 self.library.register(self.typestore, msgtype)
-            try:
-                definition = self.library.definition(msgtype)
-            except BagError:  # in the typestore only: rosbags regenerates the text
-                try:
-                    definition, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
-                except (TypesysError, AssertionError, KeyError) as err:
-                    raise BagError(f'{topic}: no definition of {msgtype} to embed: {err}',
-                                   kind='type') from None
+            if definition is None:
+                definition = self._definition(topic, msgtype)
             connection = self._writer.add_connection(
                 topic, msgtype, msgdef=definition, rihs01=self.typestore.hash_rihs01(msgtype),
                 serialization_format='cdr', offered_qos_profiles=qos)
             self._connections[topic] = connection
             self._counts[topic] = 0
+
+    def _definition(self, topic: str, msgtype: str) -> str:
+        try:
+            return self.library.definition(msgtype)
+        except BagError:  # in the typestore only: rosbags regenerates the text
+            try:
+                return self.typestore.generate_msgdef(msgtype, ros_version=2)[0]
+            except (TypesysError, AssertionError, KeyError) as err:
+                raise BagError(f'{topic}: no definition of {msgtype} to embed: {err}',
+                               kind='type') from None
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         """Write one CDR-serialized message of an added topic.
@@ -654,6 +778,8 @@ class BagInfo:
     end_ns: int
     message_count: int
     topics: Dict[str, TopicInfo] = field(default_factory=dict)
+    #: ``metadata.yaml``'s ``custom_data`` (e.g. :data:`RECOVERED_KEY` of a repaired bag).
+    custom_data: Dict[str, str] = field(default_factory=dict)
 
     @property
     def duration_ns(self) -> int:
@@ -700,7 +826,8 @@ def _check_storage_file(bag: Path, storage: Path) -> None:
             raise BagError(
                 f'truncated bag {bag}: {storage.name} ends after {size} bytes without the '
                 'MCAP footer (the file was cut off, copied partially or the recorder was '
-                'killed before closing)', kind='truncated', path=bag)
+                f'killed before closing); `og-bag-repair {bag}` recovers its complete '
+                'chunks', kind='truncated', path=bag)
     elif storage.suffix == '.db3':
         with storage.open('rb') as handle:
             head = handle.read(100)  # the SQLite database header
@@ -742,8 +869,8 @@ def _check_bag(path: Path) -> None:
         if storages:
             raise BagError(
                 f'unfinished bag {path}: {", ".join(p.name for p in storages)} but no '
-                'metadata.yaml (the recording was not closed: killed?); `ros2 bag reindex` '
-                'can rebuild it', kind='unfinished', path=path)
+                'metadata.yaml (the recording was not closed: killed?); `og-bag-repair '
+                f'{path}` rebuilds it', kind='unfinished', path=path)
         raise BagError(f'not a rosbag2 bag: {path} has no metadata.yaml (it contains '
                        f'{", ".join(entries[:5])}{", ..." if len(entries) > 5 else ""})',
                        kind='foreign', path=path)
@@ -850,15 +977,18 @@ class BagReader:
                                            qos, conn.digest)
         identifier = {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(self.path.suffix, '')
         ros_distro = ''
+        custom: Dict[str, str] = {}
         if self.path.is_dir():
             data = YAML(typ='safe').load((self.path / 'metadata.yaml').read_text('utf-8'))
             info = data['rosbag2_bagfile_information']
             identifier = str(info.get('storage_identifier', ''))
             ros_distro = str(info.get('ros_distro', '') or '')
+            raw = info.get('custom_data')
+            custom = {str(k): str(v) for k, v in raw.items()} if isinstance(raw, dict) else {}
         count = reader.message_count
         return BagInfo(self.path, identifier, ros_distro,
                        reader.start_time if count else 0, reader.end_time if count else 0,
-                       count, topics)
+                       count, topics, custom)
 
     @property
     def topics(self) -> Dict[str, TopicInfo]:

@@ -23,6 +23,10 @@ Parameters (all read-only: set them at start-up)
     it has a publisher; its type comes from the graph (``get_topic_names_and_types``).
 ``storage`` (string, default ``mcap``)
     ``mcap`` or ``sqlite3``.
+``flush_interval`` (double, s, default 0.25, at most 0.5)
+    MCAP: how often the pending chunk is closed and the file flushed and fsynced,
+    whether messages arrive or not (:class:`og_planner.bag.BagWriter`) — what a SIGKILL
+    can lose at most, besides the messages still in flight.
 
 QoS
 ---
@@ -39,7 +43,14 @@ received (at most :data:`DRAIN_TIME` s), closes the bag — ``metadata.yaml`` is
 bag is readable — logs the count per topic and exits 0. The service ``~/stop``
 (``std_srvs/srv/Trigger``, when std_srvs is installed) does the same. The signal handlers
 only set a flag (rclpy's own are disabled), so a signal can never interrupt a write.
-A SIGKILL leaves an unfinished bag (storage file without ``metadata.yaml``).
+
+A SIGKILL (or a crash) cannot be caught: it leaves an unfinished bag — the MCAP file
+without summary, footer and ``metadata.yaml``. Because the bag writer closes and flushes a
+chunk every ``flush_interval`` s, that file holds every message recorded up to the last
+flush, in complete chunks; ``og-bag-repair <bag>`` (:mod:`og_planner.bag_recovery`) — run
+by ``og-report`` on its own — rebuilds a finished bag from them (the original is kept as
+``<bag>.unfinished``). While the node runs, the storage file is locked (``flock``), so a repair
+of a bag that is still being recorded is refused. sqlite3 bags are not recovered.
 """
 from __future__ import annotations
 
@@ -64,7 +75,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos
 
-from og_planner.bag import PROJECT_TOPICS, STORAGE_PLUGINS, BagError, BagWriter, qos_profile
+from og_planner.bag import (DEFAULT_FLUSH_INTERVAL, PROJECT_TOPICS, STORAGE_PLUGINS, BagError,
+                            BagWriter, qos_profile)
 
 #: Default topics: every topic of the project graph (docs/ARCHITECTURE.md).
 DEFAULT_TOPICS: List[str] = list(PROJECT_TOPICS)
@@ -72,6 +84,8 @@ DEFAULT_TOPICS: List[str] = list(PROJECT_TOPICS)
 QUEUE_DEPTH = 1000
 #: Longest time spent processing already received messages after a stop request [s].
 DRAIN_TIME = 1.0
+#: Largest accepted ``flush_interval`` [s]: a kill loses at most about this much.
+MAX_FLUSH_INTERVAL = 0.5
 #: Exit code when the node refuses its parameters (e.g. ``output`` exists).
 EXIT_REFUSED = 2
 
@@ -149,7 +163,9 @@ class Recorder(Node):
         self.declare_parameter('discovery_period', 0.1,  # 1 (an int) is fine too
                                ParameterDescriptor(read_only=True, dynamic_typing=True))
         self.declare_parameter('storage', 'mcap', read_only)
-        output, topics, period, storage = self._read_parameters()
+        self.declare_parameter('flush_interval', DEFAULT_FLUSH_INTERVAL,
+                               ParameterDescriptor(read_only=True, dynamic_typing=True))
+        output, topics, period, storage, flush = self._read_parameters()
 
         self.stop_requested = False
         self.received = 0
@@ -158,7 +174,7 @@ class Recorder(Node):
         self._recording: Dict[str, Any] = {}
         self._warned: set = set()
         self._closed_counts: Optional[Dict[str, int]] = None
-        self._writer = BagWriter(output, storage)
+        self._writer = BagWriter(output, storage, flush_interval=flush)
         self._writer.open()
         self.output = output
         self.get_logger().info(
@@ -186,6 +202,12 @@ class Recorder(Node):
                 or not 0.0 < float(period) <= 60.0:
             raise RecorderConfigError(
                 f'discovery_period: must be a number in (0, 60] s, got {period!r}')
+        flush = self.get_parameter('flush_interval').value
+        if isinstance(flush, bool) or not isinstance(flush, (int, float)) \
+                or not 0.0 < float(flush) <= MAX_FLUSH_INTERVAL:
+            raise RecorderConfigError(
+                f'flush_interval: must be a number in (0, {MAX_FLUSH_INTERVAL}] s, got '
+                f'{flush!r}')
         raw_topics = self.get_parameter('topics').value
         if not isinstance(raw_topics, (list, tuple)) or not raw_topics \
                 or not all(isinstance(t, str) and t for t in raw_topics):
@@ -200,7 +222,7 @@ class Recorder(Node):
                                           f'{err}') from None
             if resolved not in topics:
                 topics.append(resolved)
-        return out, topics, float(period), storage
+        return out, topics, float(period), storage, float(flush)
 
     def _create_stop_service(self):
         try:

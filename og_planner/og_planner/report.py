@@ -40,9 +40,11 @@ Entry points
     the executions from ``executed_belief`` (or the ``execute`` action feedback), the truth
     from ``ground_truth_state``, the run settings (scenario, seeds, Monte-Carlo runs, LQR
     weights, solver statistics) from the ``run_info`` record (:func:`make_run_info`), and
-    re-runs the Monte Carlo from the recorded plans with the recorded seeds. A missing,
-    empty, unfinished, truncated or foreign bag (or one without plans) ends with exit
-    code 1 and one line on stderr saying which.
+    re-runs the Monte Carlo from the recorded plans with the recorded seeds. An unfinished
+    bag (recorder killed) is first repaired in place (:mod:`og_planner.bag_recovery`; the
+    original kept as ``<bag>.unfinished``) and the report says so and how many messages
+    were recovered. A missing, empty, foreign or unrecoverable bag (or one without plans)
+    ends with exit code 1 and one line on stderr saying which.
 ``og-report-all [-o ROOT]`` (:func:`main_all`, :func:`report_all`)
     Offline with the core only (no ROS graph): plans initial / OG / T-LQG of every paper
     scenario with :mod:`og_planner.core.optimizer`, replays one execution per plan
@@ -1341,14 +1343,19 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
     Raises
     ------
     og_planner.bag.BagError
-        Missing, empty, unfinished, truncated, corrupt or foreign bag.
+        Missing, empty, corrupt or foreign bag, or an unfinished one with nothing to
+        recover (an unfinished MCAP recording with complete chunks is repaired in place
+        by :func:`og_planner.bag_recovery.recovery_note` — the original moved to
+        ``<bag>.unfinished`` — and the report notes it).
     ReportError
         A readable bag without plans, or with a bad run_info / plan message.
     """
     from og_planner.bag import messages_by_topic  # noqa: PLC0415
+    from og_planner.bag_recovery import recovery_note  # noqa: PLC0415
     from og_planner.conversions import trajectory_from_msg  # noqa: PLC0415
 
     bag = Path(path)
+    recovered = recovery_note(bag)  # an unfinished (killed) recording is repaired first
     by_topic = messages_by_topic(bag)
     total = sum(len(v) for v in by_topic.values())
     if total == 0:
@@ -1358,7 +1365,7 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
     if plan_topic is None or not by_topic[plan_topic]:
         raise ReportError(f'no planned_trajectory messages in {bag}: not a recording of an '
                           f'og-demo run (topics: {", ".join(sorted(by_topic))})')
-    notes: List[str] = []
+    notes: List[str] = [recovered] if recovered else []
     info_topic = _topic(by_topic, RUN_INFO_TOPIC)
     info: Dict[str, Any] = {}
     if info_topic is not None and by_topic[info_topic]:
@@ -1522,6 +1529,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         record = record_from_bag(args.bag, runs=args.runs, progress=progress)
+        for note in record.notes:
+            if note.startswith('unfinished bag'):
+                print(f'og-report: {note}', file=sys.stderr)
         out = args.output or args.bag.parent / f'{args.bag.name}_report'
         paths = write_report(record, out)
     except (BagError, ReportError, ProblemError, OSError) as exc:

@@ -211,7 +211,8 @@ def _ros():
     return pytest.importorskip('rclpy.serialization')
 
 
-def _write_run_bag(path: Path, record: RunRecord, run_info: str | None) -> None:
+def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
+                   flush_interval: float | None = 0.25) -> None:
     """A bag as og-demo + recorder_node would leave it for ``record``."""
     serialization = _ros()
     from std_msgs.msg import String
@@ -231,7 +232,7 @@ def _write_run_bag(path: Path, record: RunRecord, run_info: str | None) -> None:
         writer.write(topic, t[0], serialization.serialize_message(msg))
 
     n = record.problem.start_mean.size
-    with BagWriter(path) as writer:
+    with BagWriter(path, flush_interval=flush_interval) as writer:
         for topic, (msgtype, qos) in topics.items():
             writer.add_topic(topic, msgtype, [qos])
         write(writer, '/ground_truth_state', belief_to_msg(record.problem.start_mean,
@@ -295,6 +296,39 @@ def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
     assert s['plans'][0]['replay_check'] is None  # no seed recorded: no replay
 
 
+def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
+    """A killed recording (storage file without metadata.yaml) is repaired, and said so."""
+    good = tmp_path / 'good'
+    _write_run_bag(good, record, _run_info(record))
+    bag = tmp_path / 'killed'
+    bag.mkdir()
+    original = next(good.glob('*.mcap')).read_bytes()
+    (bag / 'killed.mcap').write_bytes(original)
+    total = bag_info_count(good)
+    out = tmp_path / 'out'
+    assert main([str(bag), '-o', str(out), '--runs', '3', '--no-progress']) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == str(out / 'report.md')
+    assert captured.err.startswith('og-report: unfinished bag') and \
+        f'recovered {total} messages' in captured.err, captured.err
+    s = json.loads((out / 'summary.json').read_text())
+    assert any(n.startswith('unfinished bag') and f'recovered {total} messages' in n
+               for n in s['notes']), s['notes']
+    assert 'unfinished bag' in (out / 'report.md').read_text()
+    assert (tmp_path / 'killed.unfinished' / 'killed.mcap').read_bytes() == original
+    assert [p['label'] for p in s['plans']] == [p.label for p in record.plans]
+    # A second report of the repaired bag still says that it was unfinished.
+    assert main([str(bag), '-o', str(tmp_path / 'again'), '--runs', '3',
+                 '--no-progress']) == 0
+    s = json.loads((tmp_path / 'again' / 'summary.json').read_text())
+    assert any('repaired earlier' in n and f'{total} messages' in n for n in s['notes'])
+
+
+def bag_info_count(path: Path) -> int:
+    from og_planner.bag import bag_info
+    return bag_info(path).message_count
+
+
 def _expect_failure(argv, capsys, *needles):
     code = main(argv)
     err = capsys.readouterr().err
@@ -318,16 +352,19 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
     _expect_failure([str(tmp_path / 'file.txt')], capsys, 'not a rosbag2 bag')
 
     good = tmp_path / 'good'
-    _write_run_bag(good, record, _run_info(record))
+    _write_run_bag(good, record, _run_info(record), flush_interval=None)  # one chunk
     truncated = tmp_path / 'truncated'
     shutil.copytree(good, truncated)
     (storage,) = truncated.glob('*.mcap')
     storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])
-    _expect_failure([str(truncated)], capsys, 'truncated bag')
-    unfinished = tmp_path / 'unfinished'
-    shutil.copytree(good, unfinished)
-    (unfinished / 'metadata.yaml').unlink()
-    _expect_failure([str(unfinished)], capsys, 'unfinished bag')
+    before = sorted(p.name for p in tmp_path.iterdir())
+    _expect_failure([str(truncated)], capsys, 'unfinished bag', 'nothing recoverable')
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written or moved
+    empty_storage = tmp_path / 'killed_at_once'
+    empty_storage.mkdir()
+    (empty_storage / 'killed_at_once.mcap').write_bytes(b'')
+    _expect_failure([str(empty_storage)], capsys, 'nothing recoverable', '0 bytes')
+    assert not (tmp_path / 'killed_at_once_report').exists()
 
     serialization = _ros()
     from std_msgs.msg import String
