@@ -5,11 +5,15 @@ publishers live in this process, in the ``ros_context`` of the same domain, with
 the project graph (transient-local plan, best-effort sensor data, reliable commands, ...).
 After a run the bag is read back with :mod:`og_planner.bag`: every published message is
 recorded (none lost) and equal to what was sent. SIGTERM mid-stream still leaves a readable
-bag; an existing ``output`` directory is refused and left untouched. Every wait is bounded.
+bag; an existing ``output`` directory is refused and left untouched. SIGKILL in the middle
+of an execution of the real graph leaves a bag that ``og-report`` repairs (and says so),
+holding what was published more than 1 s before the kill. Every wait is bounded.
 """
 from __future__ import annotations
 
+import os
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -242,3 +246,122 @@ def test_existing_output_is_refused_and_untouched(ros_domain_id, node_processes,
     assert 'refusing' in log and 'exists already' in log and str(output) in log, log
     after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in output.iterdir()}
     assert after == before
+
+
+# -- SIGKILL: what was flushed survives ---------------------------------------------------------
+
+#: Streamed topics of the real graph counted by the test's own subscriber: type, QoS.
+COUNTED = {'cmd': (ControlCommand, 1000), 'estimate': (PoseWithCovarianceStamped, 1000),
+           'executed_belief': (BeliefState, 1000), 'ground_truth_state': (BeliefState, 1000),
+           'range': (RangeMeasurement,
+                     QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability))}
+#: Executions (and seconds of executions) before the kill, and the share of the messages received by the test
+#: more than 1 s before the kill that the repaired bag must hold.
+EXECUTIONS_BEFORE_KILL = 12
+RUN_BEFORE_KILL = 3.0
+REQUIRED_SHARE = 0.95
+
+
+def _graph_and_counters(tmp_path: Path):
+    """The real graph recording to ``tmp_path/bag`` and the test's counting subscribers."""
+    from og_planner.demo import DemoGraph, default_params_file
+
+    params = default_params_file()
+    if params is None:  # pragma: no cover - workspace not installed
+        pytest.skip('og_planner config not installed')
+    graph = DemoGraph(params, tmp_path / 'logs', record=tmp_path / 'bag')
+    try:
+        node = graph.client.node
+        stamps = {}
+        subs = []
+        for topic, (cls, qos) in COUNTED.items():
+            received = stamps.setdefault(f'/{topic}', [])
+            subs.append(node.create_subscription(
+                cls, topic, lambda _msg, r=received: r.append(time.time()), qos))
+        graph.spin_until(lambda: all(s.get_publisher_count() >= 1 for s in subs), 15.0)
+        assert all(s.get_publisher_count() >= 1 for s in subs), 'test subscribers not matched'
+    except BaseException:
+        graph.close()
+        raise
+    return graph, stamps
+
+
+def _execute_once(graph, trajectory, seed: int) -> None:
+    graph.client.reset(seed)
+    result = graph.client.execute(trajectory)
+    assert result.success, result.message
+
+
+def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
+    """Kill the recorder during an execution: og-report repairs the bag and says so; the
+    repaired bag holds >= 95 % of what was published more than 1 s before the kill, in
+    rosbags and in mcap's reader."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    from og_planner.report import main as og_report
+
+    graph, stamps = _graph_and_counters(tmp_path)
+    bag = tmp_path / 'bag'
+    try:
+        plan = graph.client.plan('initial')
+        assert plan.success, plan.message
+        recorder = graph.recorder
+        # Back-to-back executions for a while (at least EXECUTIONS_BEFORE_KILL, spanning at
+        # least RUN_BEFORE_KILL s so that much was published more than 1 s before the kill).
+        start, k = time.monotonic(), 0
+        while k < EXECUTIONS_BEFORE_KILL or time.monotonic() - start < RUN_BEFORE_KILL:
+            _execute_once(graph, plan.trajectory, k)
+            k += 1
+            graph.spin_until(lambda: False, 0.05)  # a short pause, the counters spun
+        # One more execution, with the kill in the middle of it: as soon as the test has
+        # seen the first commands of this execution arrive.
+        seen = len(stamps['/cmd'])
+        kill = {}
+
+        def kill_mid_execution():
+            try:
+                wait_until(lambda: len(stamps['/cmd']) > seen + 1, 30.0,
+                           what='the commands of the last execution')
+            finally:  # never leave the recorder running into the next check
+                kill['at'] = time.time()
+                os.killpg(recorder.pid, signal.SIGKILL)
+
+        killer = threading.Thread(target=kill_mid_execution)
+        killer.start()
+        try:
+            _execute_once(graph, plan.trajectory, 99)
+        finally:
+            killer.join(timeout=40.0)
+        killed_at = kill['at']
+        assert recorder.popen.wait(timeout=10) == -signal.SIGKILL
+        graph.recorder = None  # nothing left to stop cleanly
+        recorder.stop()
+        assert not graph.dead(), graph.logs()
+    finally:
+        graph.close()
+
+    assert not (bag / 'metadata.yaml').exists()  # killed: never closed
+    before = {t: sum(1 for s in v if s < killed_at - 1.0) for t, v in stamps.items()}
+    assert sum(before.values()) > 100, before  # a meaningful amount was published
+    capsys.readouterr()
+    assert og_report([str(bag), '-o', str(tmp_path / 'report'), '--runs', '3',
+                      '--no-progress']) == 0
+    err = capsys.readouterr().err
+    assert err.startswith('og-report: unfinished bag') and 'recovered' in err, err
+    assert 'unfinished bag' in (tmp_path / 'report' / 'report.md').read_text()
+    assert (tmp_path / 'bag.unfinished' / 'bag.mcap').is_file()  # the original, kept
+
+    with AnyReader([bag]) as reader:
+        got = {t: 0 for t in before}
+        for conn, stamp, _ in reader.messages():
+            if conn.topic in got and stamp < (killed_at - 1.0) * 1e9:
+                got[conn.topic] += 1
+    with (bag / 'bag.mcap').open('rb') as handle:
+        mcap_got = {t: 0 for t in before}
+        for _, channel, message in make_reader(handle).iter_messages():
+            if channel.topic in mcap_got and message.log_time < (killed_at - 1.0) * 1e9:
+                mcap_got[channel.topic] += 1
+    assert mcap_got == got
+    for topic, count in before.items():
+        assert got[topic] >= REQUIRED_SHARE * count, (topic, got, before)
