@@ -363,5 +363,19 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
             if channel.topic in mcap_got and message.log_time < (killed_at - 1.0) * 1e9:
                 mcap_got[channel.topic] += 1
     assert mcap_got == got
+    print(f'SIGKILL mid-run: received by the test > 1 s before the kill {before}, in the '
+          f'repaired bag {got}')
     for topic, count in before.items():
         assert got[topic] >= REQUIRED_SHARE * count, (topic, got, before)
+
+
+@pytest.mark.parametrize('value', ['2.0', '0.0', "'often'"])
+def test_bad_flush_interval_is_refused(ros_domain_id, node_processes, tmp_path, value):
+    output = tmp_path / 'never'
+    recorder = _start_recorder(ros_domain_id, tmp_path, output, '-p', f'flush_interval:={value}')
+    node_processes.append(recorder)
+    code = recorder.popen.wait(timeout=15)
+    log = recorder.output()
+    assert code == 2, log
+    assert 'refusing' in log and 'flush_interval' in log, log
+    assert not output.exists()
