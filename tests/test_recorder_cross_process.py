@@ -314,8 +314,8 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
             _execute_once(graph, plan.trajectory, k)
             k += 1
             graph.spin_until(lambda: False, 0.05)  # a short pause, the counters spun
-        # One more execution, with the kill in the middle of it: as soon as the test has
-        # seen the first commands of this execution arrive.
+        # More executions, with the kill in the middle of the first: as soon as the test
+        # has seen its first commands arrive.
         seen = len(stamps['/cmd'])
         kill = {}
 
@@ -323,17 +323,24 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
             try:
                 wait_until(lambda: len(stamps['/cmd']) > seen + 1, 30.0,
                            what='the commands of the last execution')
+            except TimeoutError as err:
+                kill['error'] = err
             finally:  # never leave the recorder running into the next check
                 kill['at'] = time.time()
                 os.killpg(recorder.pid, signal.SIGKILL)
 
         killer = threading.Thread(target=kill_mid_execution)
         killer.start()
-        try:
-            _execute_once(graph, plan.trajectory, 99)
+        try:  # keep executing (and spinning the counters) until the killer has struck
+            extra = 0
+            while killer.is_alive() and extra < 20:
+                _execute_once(graph, plan.trajectory, 100 + extra)
+                extra += 1
+            graph.spin_until(lambda: not killer.is_alive(), 40.0)
         finally:
             killer.join(timeout=40.0)
         killed_at = kill['at']
+        assert 'error' not in kill, kill
         assert recorder.popen.wait(timeout=10) == -signal.SIGKILL
         graph.recorder = None  # nothing left to stop cleanly
         recorder.stop()

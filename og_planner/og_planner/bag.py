@@ -489,7 +489,8 @@ class BagWriter:
     on its own) rebuilds a finished bag from it. A clean :meth:`close` writes the same
     rosbag2 bag as before, only with more, smaller chunks. While the bag is open the
     storage file carries an exclusive ``flock`` (released by the kernel when the process
-    dies), so that recovery can refuse a bag that is still being recorded.
+    dies, best effort: skipped where the file system has no ``flock``), so that recovery
+    can refuse a bag that is still being recorded.
     """
 
     def __init__(self, path: os.PathLike, storage: str = 'mcap', *,
@@ -542,7 +543,10 @@ class BagWriter:
             self._writer = writer
             handle = self._mcap_file()
             if handle is not None:
-                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                try:
+                    fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:  # a file system without flock: recovery cannot tell then
+                    pass
                 handle.flush()  # the magic and header record: never a 0-byte file
                 os.fsync(handle.fileno())
         if self._mcap_file() is not None and self.flush_interval is not None:

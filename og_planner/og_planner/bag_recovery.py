@@ -262,14 +262,14 @@ def recover_bag(path: os.PathLike, output: Optional[os.PathLike] = None) -> Reco
         recorder still writes it; ``kind='exists'`` if ``output`` exists. Nothing is
         written or moved then.
     """
-    bag = Path(path)
+    bag = Path(path).absolute()
     if not bag.exists():
         raise BagError(f'no bag at {bag}: the path does not exist', kind='missing', path=bag)
     storage = _mcap_storage(bag)
     if not needs_recovery(bag):
         raise BagError(f'{bag} is a finished bag (metadata.yaml and MCAP footer present): '
                        'nothing to repair', kind='usage', path=bag)
-    target = Path(output) if output is not None else bag
+    target = Path(output).absolute() if output is not None else bag
     if output is not None and (target.exists() or target.is_symlink()):
         raise BagError(f'{target} exists already; refusing to overwrite it', kind='exists',
                        path=target)
@@ -360,6 +360,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result = recover_bag(args.bag, args.output)
     except (BagError, OSError) as exc:
         print(f'og-bag-repair: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - never a traceback for a bad input
+        print(f'og-bag-repair: cannot repair {args.bag}: {type(exc).__name__}: '
+              f'{" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     print(f'og-bag-repair: {result.summary()}')
     return 0

@@ -265,3 +265,20 @@ def test_bad_flush_interval(tmp_path):
             BagWriter(tmp_path / 'x', flush_interval=bad)
         assert 'flush_interval' in str(info.value)
     assert not (tmp_path / 'x').exists()
+
+
+def test_og_bag_repair_relative_path_and_output(killed, tmp_path, monkeypatch, capsys):
+    shutil.copytree(killed['snapshot'], tmp_path / 'rel')
+    before = (tmp_path / 'rel' / 'live.mcap').read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert main(['rel', '-o', 'fixed']) == 0
+    assert 'repaired bag' in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['fixed', 'rel']  # no leftovers
+    assert sorted(p.name for p in (tmp_path / 'rel').iterdir()) == ['live.mcap']
+    assert (tmp_path / 'rel' / 'live.mcap').read_bytes() == before
+    assert bag_info(tmp_path / 'fixed').message_count == CHUNKS * PER_CHUNK
+    assert main(['rel', '-o', 'fixed']) == 1  # never overwrites
+    assert 'exists already' in capsys.readouterr().err
+    monkeypatch.chdir(tmp_path / 'rel')
+    assert main(['.']) == 0
+    assert (tmp_path / 'rel.unfinished' / 'live.mcap').read_bytes() == before
