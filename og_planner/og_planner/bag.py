@@ -19,7 +19,11 @@ what it lacks for this project:
 * :func:`project_typestore` is the Jazzy typestore with our types registered.
 * :class:`BagWriter` wraps the rosbags writer: one connection per topic, offered QoS
   profiles, one lock around every write, and a clean close (``metadata.yaml`` written)
-  even when the ``with`` block is left by an exception or a signal.
+  even when the ``with`` block is left by an exception or a signal. Against what cannot
+  be caught (SIGKILL, a crash, a power cut) it closes the pending MCAP chunk and fsyncs
+  the file every ``flush_interval`` (:data:`DEFAULT_FLUSH_INTERVAL`, 0.25 s), so that the
+  storage file always holds complete chunks up to the last flush;
+  :mod:`og_planner.bag_recovery` (``og-bag-repair``) rebuilds a finished bag from them.
 * :class:`BagReader`, :func:`read_messages`, :func:`messages_by_topic` and
   :func:`bag_info` yield deserialized messages per topic (the objects of rosbags'
   typestore, built from the definitions embedded in the bag) and turn a missing, empty,
@@ -29,7 +33,8 @@ No rclpy import here; ``og-report`` and the tests use this module directly, the 
 node (:mod:`og_planner.recorder_node`) feeds it raw CDR bytes from rclpy subscriptions.
 
 Known differences from a bag of ``ros2 bag record`` (Jazzy): ``ros_distro: rosbags``; the
-storage file is ``<bag>.mcap`` (not ``<bag>_0.mcap``), unsplit, with uncompressed chunks;
+storage file is ``<bag>.mcap`` (not ``<bag>_0.mcap``), unsplit, with uncompressed chunks
+(one per flush interval at most, instead of rosbag2's fixed-size chunks);
 MCAP channels carry ``offered_qos_profiles`` but no ``topic_type_hash`` entry; a message's
 ``publish_time`` equals its ``log_time`` (the receive time); ``metadata.yaml`` keys are
 sorted. Action types (``*_FeedbackMessage``) get a full definition that rosbags decodes
