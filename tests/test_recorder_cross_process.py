@@ -255,8 +255,8 @@ COUNTED = {'cmd': (ControlCommand, 1000), 'estimate': (PoseWithCovarianceStamped
            'executed_belief': (BeliefState, 1000), 'ground_truth_state': (BeliefState, 1000),
            'range': (RangeMeasurement,
                      QoSProfile(depth=1000, reliability=qos_profile_sensor_data.reliability))}
-#: Executions (and seconds of executions) before the kill, and the share of the messages received by the test
-#: more than 1 s before the kill that the repaired bag must hold.
+#: Executions (and seconds of executions) before the kill, and the share of the messages
+#: received by the test more than 1 s before the kill that the repaired bag must hold.
 EXECUTIONS_BEFORE_KILL = 12
 RUN_BEFORE_KILL = 3.0
 REQUIRED_SHARE = 0.95

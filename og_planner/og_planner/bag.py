@@ -74,7 +74,8 @@ from ruamel.yaml.error import YAMLError
 
 __all__ = [
     'BagError', 'BagInfo', 'BagMessage', 'BagReader', 'BagWriter', 'DEFAULT_FLUSH_INTERVAL',
-    'InterfaceLibrary', 'INFINITE', 'RECOVERED_KEY', 'PROJECT_PACKAGE', 'PROJECT_TOPICS', 'STORAGE_PLUGINS', 'TopicInfo',
+    'InterfaceLibrary', 'INFINITE', 'PROJECT_PACKAGE', 'PROJECT_TOPICS', 'RECOVERED_KEY',
+    'STORAGE_PLUGINS', 'TopicInfo',
     'bag_info', 'messages_by_topic', 'project_typestore', 'qos_profile', 'read_messages',
     'to_builtin',
 ]
@@ -523,7 +524,6 @@ class BagWriter:
         self._closed = False
         self._lock = threading.Lock()
         self._sync_lock = threading.Lock()  # fsync outside _lock; close() waits for it
-        self._custom_data: Dict[str, str] = {}
         self._stop_flushing = threading.Event()
         self._flusher: Optional[threading.Thread] = None
         #: Chunks closed by :meth:`flush`, and the last error of the flush thread.

@@ -323,6 +323,10 @@ class Recorder(Node):
         self._timer.cancel()
         counts = self._writer.close()
         self._closed_counts = counts
+        if self._writer.flush_error is not None:
+            self.get_logger().warning(
+                f'flushing {self.output} failed at least once (a kill then loses more): '
+                f'{self._writer.flush_error}')
         per_topic = ', '.join(f'{t}: {counts.get(t, 0)}' for t in self._wanted if t in counts)
         missing = [t for t in self._wanted if t not in counts]
         self.get_logger().info(
