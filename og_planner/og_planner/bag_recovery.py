@@ -175,9 +175,14 @@ def _copy_records(storage: Path, writer: BagWriter) -> RecoveryResult:
                 good_end = handle.tell()
                 break
             except EndOfFile:
-                stopped = ('the file ends after the last complete record'
-                           if handle.tell() == good_end else
-                           f'a record cut off at byte {good_end}')
+                if size == 0:
+                    stopped = 'the file is empty: nothing was ever written to the disk'
+                elif good_end == 0:
+                    stopped = f'the file ends inside the MCAP magic and header ({size} bytes)'
+                elif handle.tell() == good_end:
+                    stopped = 'the file ends after the last complete record'
+                else:
+                    stopped = f'a record cut off at byte {good_end}'
                 break
             except Exception as err:  # noqa: BLE001 - McapError, struct.error, ... at the cut
                 stopped = _reason(err, good_end)

@@ -187,9 +187,9 @@ def test_recovery_at_any_cut(killed, tmp_path):
 
 
 @pytest.mark.parametrize('content, needle', [
-    (b'', 'holds no complete message'),
-    (os.urandom(4096), 'holds no complete message'),
-    (b'\x89MCAP0\r\n', 'holds no complete message'),
+    (b'', 'the file is empty'),
+    (b'\x00' + os.urandom(4095), 'InvalidMagic'),
+    (b'\x89MCAP0\r\n', 'ends inside the MCAP magic and header'),
 ])
 def test_nothing_recoverable(tmp_path, content, needle):
     bag = tmp_path / 'bad'
