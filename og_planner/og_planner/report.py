@@ -1331,6 +1331,27 @@ def _belief(msg: Any) -> Tuple[int, np.ndarray, np.ndarray]:
     return int(msg.step), mean, cov
 
 
+def _unique_samples(messages: Sequence[Any]) -> List[Any]:
+    """The recorded messages without repeated deliveries of one sample (same header stamp).
+
+    A transient-local subscription that loses and regains its match (e.g. a liveliness
+    lapse on a loaded machine) receives the publisher's history again; a re-delivered
+    sample carries the stamp and the content of the original (a new plan has a new stamp;
+    bags written by tools that leave stamps at zero still differ in content).
+    """
+    seen = set()
+    unique = []
+    for bm in messages:
+        stamp = bm.message.header.stamp
+        key = (int(stamp.sec), int(stamp.nanosec), str(bm.message.header.frame_id),
+               str(bm.message.objective), np.asarray(bm.message.controls, float).tobytes())
+        if key in seen:
+            continue
+        seen.add(key)
+        unique.append(bm)
+    return unique
+
+
 def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
                     progress: bool = False) -> RunRecord:
     """Rebuild a run record from a recorded bag and re-run its Monte Carlo.
@@ -1389,6 +1410,9 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
                      'Monte-Carlo runs and LQR weights are defaults, solver statistics '
                      'unknown')
 
+    # A latched plan can be delivered twice (a transient-local subscription that re-matches
+    # under load gets the history again): the same sample has the same header stamp.
+    by_topic[plan_topic] = _unique_samples(by_topic[plan_topic])
     parsed = []
     for i, msg in enumerate(by_topic[plan_topic]):
         try:

@@ -447,3 +447,20 @@ def test_og_report_all_bad_arguments(tmp_path, capsys):
                      '--no-progress']) == 1
     err = capsys.readouterr().err
     assert err.startswith('og-report-all: ') and 'no_such_scenario' in err
+
+
+def test_repeated_delivery_of_a_latched_plan_is_one_plan():
+    """A transient-local re-delivery (same header stamp) is the same sample; a new stamp is not."""
+    from types import SimpleNamespace
+
+    from og_planner.report import _unique_samples
+
+    def sample(sec, nanosec, objective, controls=(0.1, 0.2)):
+        header = SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id='map')
+        return SimpleNamespace(message=SimpleNamespace(header=header, objective=objective,
+                                                       controls=np.array(controls)))
+
+    first, again, second = sample(5, 7, 'tlqg'), sample(5, 7, 'tlqg'), sample(5, 8, 'tlqg')
+    other_content = sample(5, 7, 'tlqg', (0.3, 0.2))  # zero/equal stamps, another plan
+    assert _unique_samples([first, again, second, other_content]) == [first, second,
+                                                                       other_content]
