@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BeliefTrajectory.msg"
   "msg/RangeMeasurement.msg"
   "msg/ControlCommand.msg"
+  "msg/RobotInfo.msg"
   "srv/Plan.srv"
   "srv/ResetRobot.srv"
   "action/Execute.action"

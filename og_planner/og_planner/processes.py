@@ -8,17 +8,28 @@ its own process group and is stopped by PID (SIGINT, then SIGTERM, then SIGKILL,
 with a bounded wait). :func:`allocate_domain_id` hands out domain ids that no other
 process of this project on the machine holds, so parallel runs never see each other.
 
+No orphans: every started process is registered and stopped by :func:`stop_registered`
+(run at interpreter exit, and by the test session's finalizer); on Linux each child also
+gets ``PR_SET_PDEATHSIG`` = SIGTERM, so it is signalled even when its parent is killed
+(SIGKILL, ``os._exit`` after a pytest-timeout in thread mode) before it could stop it.
+:class:`StopSignal` turns SIGINT/SIGTERM into a flag for the nodes' clean shutdown.
+
 No rclpy import here.
 """
 from __future__ import annotations
 
+import atexit
+import ctypes
+import ctypes.util
 import errno
 import fcntl
 import os
 import random
 import signal
 import subprocess
+import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +39,12 @@ from typing import IO, Iterable, Mapping, Optional, Sequence
 #: for ids up to 101 with the default participant range; 0 is left to users).
 DOMAIN_RANGE = range(11, 101)
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'og_planner_ros_domains'
+
+
+#: Processes started by :func:`start_node` and not yet stopped (see :func:`stop_registered`).
+_REGISTRY: 'set[NodeProcess]' = set()
+_REGISTRY_LOCK = threading.Lock()
+_PR_SET_PDEATHSIG = 1
 
 
 class ExecutableNotFound(FileNotFoundError):
@@ -130,6 +147,12 @@ class NodeProcess:
     log_path: Optional[Path] = None
     _log: Optional[IO[bytes]] = field(default=None, repr=False)
 
+    def __hash__(self) -> int:
+        return id(self)
+
+    def __eq__(self, other: object) -> bool:
+        return self is other
+
     @property
     def pid(self) -> int:
         return self.popen.pid
@@ -161,6 +184,8 @@ class NodeProcess:
         if self._log is not None:
             self._log.close()
             self._log = None
+        with _REGISTRY_LOCK:
+            _REGISTRY.discard(self)
         return self.popen.returncode
 
 
@@ -176,8 +201,83 @@ def start_node(package: str, executable: str, domain_id: int,
     popen = subprocess.Popen(
         [str(path), *arguments], env=ros_environment(domain_id, env),
         stdout=log if log else None, stderr=subprocess.STDOUT if log else None,
-        stdin=subprocess.DEVNULL, start_new_session=True)
-    return NodeProcess(name or executable, popen, Path(log_path) if log_path else None, log)
+        stdin=subprocess.DEVNULL, start_new_session=True,
+        preexec_fn=_die_with_parent(os.getpid()) if sys.platform.startswith('linux') else None)
+    proc = NodeProcess(name or executable, popen, Path(log_path) if log_path else None, log)
+    with _REGISTRY_LOCK:
+        _REGISTRY.add(proc)
+    return proc
+
+
+def _die_with_parent(parent_pid: int):
+    """A ``preexec_fn``: SIGTERM this child when the thread that started it ends.
+
+    Linux ``prctl(PR_SET_PDEATHSIG)``; if the parent already died before the call, the
+    child exits at once.
+    """
+    libc_name = ctypes.util.find_library('c') or 'libc.so.6'
+    libc = ctypes.CDLL(libc_name, use_errno=True)
+
+    def preexec() -> None:
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+    return preexec
+
+
+def registered() -> list:
+    """The started processes not stopped yet (running or not)."""
+    with _REGISTRY_LOCK:
+        return list(_REGISTRY)
+
+
+def stop_registered(timeout: float = 5.0) -> list:
+    """Stop every process :func:`start_node` started and nobody stopped; their names."""
+    procs = registered()
+    stop_all(procs, timeout=timeout)
+    return [p.name for p in procs]
+
+
+atexit.register(stop_registered)
+
+
+class StopSignal:
+    """SIGINT and SIGTERM set a flag instead of raising, while the context is open.
+
+    A node's main loop spins until :meth:`is_set`, then stops cleanly (no traceback, exit
+    code 0). With ``restore`` the previous handlers are put back on exit; without (the
+    nodes' default), a late signal during the exit is only recorded. Main thread only.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, restore: bool = False) -> None:
+        self._restore = restore
+        self._event = threading.Event()
+        self._previous: dict = {}
+        self.signum: Optional[int] = None
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+        self._event.set()
+
+    def is_set(self) -> bool:
+        """Whether a stop signal arrived."""
+        return self._event.is_set()
+
+    def wait(self, timeout: Optional[float] = None) -> bool:
+        """Wait (bounded) for a stop signal."""
+        return self._event.wait(timeout)
+
+    def __enter__(self) -> 'StopSignal':
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._restore:
+            for sig, previous in self._previous.items():
+                signal.signal(sig, previous)
 
 
 def stop_all(processes: Iterable[NodeProcess], timeout: float = 5.0) -> None:

@@ -18,6 +18,9 @@ messages are converted by :mod:`og_planner.conversions`. This module is I/O only
 Graph (names relative)
 ----------------------
 - action ``execute`` (server), service ``reset_robot`` (client)
+- subscribes ``robot_info`` (og_interfaces_msgs/RobotInfo, reliable, transient local, depth
+  1): the robot's ready signal and its true system (motion and observation model, state
+  and control dimensions, landmark ids), see *Readiness* below
 - publishes ``cmd`` (ControlCommand, reliable volatile depth 10), ``estimate``
   (PoseWithCovarianceStamped, reliable depth 10: the x, y block of the 6 x 6 covariance, and
   the yaw row/column for the unicycle; z, roll, pitch rows are 0 and the single
@@ -36,21 +39,39 @@ Parameters (validated; a bad value is refused with a reason)
 ``[0.1]``): LQR weights ``W_x``, ``W_u`` as one value ``s`` (``s I``), a diagonal, or a
 row-major matrix; ``W_x`` is also the terminal weight. (Not ``control_weight``: that name is
 the planning problem's ``W^u``, shared by every node through the ``/**`` section of the
-parameter file.) ``measurement_timeout`` (s, 2.0),
-``retransmit_period`` (s, 0.02), ``mahalanobis_gate`` (false), ``gate_probability`` (0.99),
-``reset_robot_on_execute`` (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0).
-Numbers may be given as integers. Values are read at the start of each execution.
+parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_timeout`` (s,
+30.0, in [0.01, 3600]), ``retransmit_period`` (s, 0.02, in [0.005, 60]),
+``mahalanobis_gate`` (false), ``gate_probability`` (0.99), ``reset_robot_on_execute``
+(true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
+are :data:`RANGES`. Numbers may be given as integers. Values are read at the start of each
+execution.
 
-Failure handling: one execution at a time (a second goal is rejected); a malformed goal is
-aborted with a message naming the field; a measurement with NaN/inf values, mismatched
+Readiness: before the first step of an execution the tracker waits, at most
+``ready_timeout`` s, until its ``cmd`` publisher has a matched subscription, its ``range``
+subscription a matched publisher and the robot has published ``robot_info`` with
+``ready`` true (the robot publishes it latched once it serves ``reset_robot`` and steps on
+``cmd``, and again after every reconfiguration); otherwise the execution aborts with a
+message naming what was missing. Volatile commands sent before the match would be lost.
+
+Failure handling: one execution at a time (a second goal is rejected). Goals that cannot
+run are rejected in the goal callback (``GoalResponse.REJECT``; the reason is logged and
+reported in /diagnostics as ``last rejected goal``, counted in ``rejected goals``): no plan
+(an empty goal before any plan was published), a malformed plan (the message names the
+field), non-finite means, covariances or controls, a control with ``||u_t|| > r_u`` (the
+plan's ``control_bound``), and a plan whose motion model, state or control dimension,
+observation model or landmark ids differ from the robot's latest ``robot_info`` (when none
+has arrived yet, the same check runs after the readiness wait and aborts the execution).
+A measurement with NaN/inf values, mismatched
 lengths, another observation model or unknown landmark ids is rejected, counted and warned
 about (throttled); no valid measurement within ``measurement_timeout`` aborts the action
 ("no valid measurement for step t+1 within X s (N rejected)"); cancel is honoured between
-and during waits.
+and during waits. SIGINT/SIGTERM abort a running execution (result sent), then the node
+exits with code 0.
 """
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -70,7 +91,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 
 from og_interfaces_msgs.action import Execute
-from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, ControlCommand, RangeMeasurement
+from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
+                                    RangeMeasurement, RobotInfo)
 from og_interfaces_msgs.srv import ResetRobot
 
 from og_planner.conversions import (
@@ -87,16 +109,18 @@ from og_planner.core.ekf import (
     nis_quantile,
     resolve_weight,
 )
-from og_planner.core.errors import ProblemError
+from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.riccati import rollout
 from og_planner.executors import PacedMultiThreadedExecutor
+from og_planner.processes import StopSignal
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
     'lqr_state_weight': list(DEFAULT_LQR_STATE_WEIGHT),
     'lqr_control_weight': list(DEFAULT_LQR_CONTROL_WEIGHT),
     'measurement_timeout': 2.0,
+    'ready_timeout': 30.0,
     'retransmit_period': 0.02,
     'mahalanobis_gate': False,
     'gate_probability': 0.99,
@@ -111,18 +135,39 @@ _DESCRIPTIONS = {
     'lqr_control_weight': 'LQR control weight W_u: [s] = s*I, m values = diagonal, m*m values = '
                       'row-major matrix; symmetric positive definite',
     'measurement_timeout': 'seconds to wait for a valid measurement of a step (and for the '
-                           'reset_robot service) before the execution aborts; > 0',
-    'retransmit_period': 'seconds between retransmissions of an unanswered command; > 0',
+                           'reset_robot service) before the execution aborts; in '
+                           '[0.01, 3600]',
+    'ready_timeout': 'seconds to wait, before the first step, for matched cmd/range '
+                     'endpoints and the robot\'s ready robot_info; in [0.01, 3600]',
+    'retransmit_period': 'seconds between retransmissions of an unanswered command; in '
+                         '[0.005, 60]',
     'mahalanobis_gate': 'reject measurements whose NIS exceeds chi2.ppf(gate_probability, dim)',
     'gate_probability': 'chi-square probability of the Mahalanobis gate (and of the NIS '
                         'warning in /diagnostics); in (0, 1)',
     'reset_robot_on_execute': 'call reset_robot (state empty, seed -1) before each execution',
     'frame_id': 'frame of the published estimates (REP-105 map frame)',
-    'diagnostics_period': 'seconds between /diagnostics messages; > 0',
+    'diagnostics_period': 'seconds between /diagnostics messages; in [0.01, 3600]',
 }
 
-_DOUBLE_PARAMS = ('measurement_timeout', 'retransmit_period', 'gate_probability',
-                  'diagnostics_period')
+#: Accepted ranges ``(floor, cap)`` [s] of the time parameters (both ends included): the
+#: floors keep a misconfigured node from flooding the graph (1e-6 s diagnostics or 1e-9 s
+#: retransmissions would publish thousands of messages per second).
+RANGES: Dict[str, Tuple[float, float]] = {
+    'measurement_timeout': (0.01, 3600.0),
+    'ready_timeout': (0.01, 3600.0),
+    'retransmit_period': (0.005, 60.0),
+    'diagnostics_period': (0.01, 3600.0),
+}
+
+#: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
+ROBOT_INFO_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                            durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Characters of a rejection reason kept in the log and /diagnostics.
+MAX_REASON_CHARS = 300
+
+_DOUBLE_PARAMS = ('measurement_timeout', 'ready_timeout', 'retransmit_period',
+                  'gate_probability', 'diagnostics_period')
 _WEIGHT_PARAMS = ('lqr_state_weight', 'lqr_control_weight')
 
 
@@ -166,8 +211,10 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
         if name == 'gate_probability':
             if not 0.0 < float(value) < 1.0:
                 return f'gate_probability = {value}: must be in (0, 1)'
-        elif float(value) <= 0.0:
-            return f'{name} = {value}: must be > 0 [s]'
+            return None
+        lo, hi = RANGES[name]
+        if not lo <= float(value) <= hi:
+            return f'{name} = {value}: must be in [{lo:g}, {hi:g}] [s]'
         return None
     if name in ('mahalanobis_gate', 'reset_robot_on_execute'):
         return None if isinstance(value, bool) else f'{name}: need a boolean, got {value!r}'
@@ -176,6 +223,77 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
             return f'frame_id: need a non-empty string, got {value!r}'
         return None
     return None
+
+
+def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndarray
+                ) -> Optional[str]:
+    """Why a parsed plan cannot be executed on its own terms (``None`` when it can).
+
+    Non-finite means, covariances or controls, and controls above the plan's control bound
+    (``||u_t||_2 <= r_u``, with a relative tolerance of 1e-6 for the solver's feasibility
+    tolerance).
+    """
+    for name, arr in (('trajectory.beliefs[].mean', states),
+                      ('trajectory.beliefs[].covariance', covs),
+                      ('trajectory.controls', controls)):
+        bad = ~np.isfinite(arr)
+        if np.any(bad):
+            t = int(np.argwhere(bad)[0][0])
+            return f'{name}: non-finite values at step {t}: {format_value(arr[t], 80)}'
+    bound = float(problem.control_bound)
+    with np.errstate(over='ignore'):
+        norms = np.linalg.norm(controls, axis=1)
+    over = norms > bound * (1.0 + 1e-6) + 1e-12
+    if np.any(over):
+        t = int(np.argmax(over))
+        return (f'trajectory.controls: ||u_{t}|| = {format_value(float(norms[t]))} exceeds the '
+                f'control bound r_u = {bound:g} ({int(np.count_nonzero(over))} of '
+                f'{len(norms)} controls; u_{t} = {format_value(controls[t], 80)})')
+    return None
+
+
+def robot_mismatch(problem, info: RobotInfo) -> Optional[str]:
+    """How the plan's problem differs from the robot's ``robot_info`` (``None``: it matches).
+
+    Compared: motion model, state and control dimensions, observation model and the set of
+    landmark ids (what the measurements of the robot carry).
+    """
+    motion = problem.motion()
+    ids = sorted(int(i) for i in np.asarray(problem.landmark_ids).reshape(-1))
+    robot_ids = sorted(int(lm.id) for lm in info.landmarks)
+    diffs = []
+    if problem.motion_model != info.motion_model:
+        diffs.append(f'motion model {problem.motion_model!r} (robot: {info.motion_model!r})')
+    if motion.n_x != info.state_dim:
+        diffs.append(f'state dimension {motion.n_x} (robot: {info.state_dim})')
+    if motion.n_u != info.control_dim:
+        diffs.append(f'control dimension {motion.n_u} (robot: {info.control_dim})')
+    if problem.observation_model != info.observation_model:
+        diffs.append(f'observation model {problem.observation_model!r} '
+                     f'(robot: {info.observation_model!r})')
+    if ids != robot_ids:
+        diffs.append(f'landmark ids {format_value(ids, 60)} (robot: '
+                     f'{format_value(robot_ids, 60)})')
+    if not diffs:
+        return None
+    return ('the plan does not match the robot (robot_info revision '
+            f'{info.revision}): ' + '; '.join(diffs))
+
+
+def _bounded(text: str) -> str:
+    return text if len(text) <= MAX_REASON_CHARS else text[:MAX_REASON_CHARS - 3] + '...'
+
+
+@dataclass
+class _Prepared:
+    """An accepted goal, parsed and checked in the goal callback."""
+
+    plan_msg: BeliefTrajectory
+    problem: Any
+    ekf: BeliefEKF
+    tracker: LQGTracker
+    planned: np.ndarray
+    from_latest: bool
 
 
 @dataclass
@@ -215,6 +333,9 @@ class _Stats:
     planned_trace_p: float = float('nan')
     last_outcome: str = 'idle'
     error: bool = False
+    rejected_goals: int = 0
+    last_rejected_goal: str = ''
+    goal_rejected_last: bool = False
 
 
 class _Abort(Exception):
@@ -240,6 +361,9 @@ class TrackerNode(Node):
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
         self._busy = False
+        self._stopping = False
+        self._accepted: Optional[_Prepared] = None
+        self._robot_info: Optional[RobotInfo] = None
         self._run: Optional[_Run] = None
         self._stats = _Stats()
 
@@ -271,6 +395,9 @@ class TrackerNode(Node):
             BeliefTrajectory, 'planned_trajectory', self._on_plan,
             QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                        durability=QoSDurabilityPolicy.TRANSIENT_LOCAL),
+            callback_group=self._range_group)
+        self._robot_info_sub = self.create_subscription(
+            RobotInfo, 'robot_info', self._on_robot_info, ROBOT_INFO_QOS,
             callback_group=self._range_group)
         self._reset_client = self.create_client(ResetRobot, 'reset_robot',
                                                 callback_group=self._client_group)
@@ -321,12 +448,88 @@ class TrackerNode(Node):
     # -- action callbacks ----------------------------------------------------------------
     def _on_goal(self, goal_request: Execute.Goal) -> GoalResponse:
         with self._lock:
-            if self._busy:
-                self.get_logger().warning('execute goal rejected: an execution is in progress '
-                                          '(one at a time; cancel it first)')
-                return GoalResponse.REJECT
-            self._busy = True
+            busy = self._busy or self._stopping
+        if busy:
+            return self._reject_goal('an execution is in progress (one at a time; cancel it '
+                                     'first)' if not self._stopping else 'shutting down')
+        try:
+            prepared = self._check_goal(goal_request.plan)
+        except _Abort as exc:
+            return self._reject_goal(str(exc))
+        except Exception as exc:  # never let a bug take the node down
+            return self._reject_goal(f'internal error: {type(exc).__name__}: {exc}')
+        with self._lock:
+            if self._busy or self._stopping:
+                busy = True
+            else:
+                self._busy = True
+                self._accepted = prepared
+        if busy:
+            return self._reject_goal('an execution is in progress (one at a time; cancel it '
+                                     'first)')
         return GoalResponse.ACCEPT
+
+    def _reject_goal(self, reason: str) -> GoalResponse:
+        """Log, count and report a rejected goal; return ``GoalResponse.REJECT``."""
+        reason = _bounded(reason)
+        with self._lock:
+            s = self._stats
+            s.rejected_goals += 1
+            s.last_rejected_goal = reason
+            s.goal_rejected_last = True
+        self.get_logger().warning(f'execute goal rejected: {reason}')
+        self._publish_diagnostics()
+        return GoalResponse.REJECT
+
+    def _check_goal(self, plan_msg: BeliefTrajectory) -> _Prepared:
+        """The goal's plan (or the latest one), parsed and checked; ``_Abort`` if it cannot run."""
+        from_latest = not plan_msg.beliefs and not plan_msg.controls
+        if from_latest:
+            with self._lock:
+                plan_msg = self._latest_plan
+            if plan_msg is None:
+                raise _Abort('invalid goal: the goal\'s plan is empty and no plan has been '
+                             'published on "planned_trajectory" yet (call the plan service '
+                             'first)', error=False)
+        problem, ekf, tracker, planned = self._prepare(plan_msg)
+        with self._lock:
+            info = self._robot_info
+        # Only the info of a robot still on the graph (a stopped robot's stays latched here).
+        if info is not None and self._robot_info_sub.get_publisher_count() > 0:
+            mismatch = robot_mismatch(problem, info)
+            if mismatch is not None:
+                raise _Abort(f'invalid goal: {mismatch}', error=False)
+        return _Prepared(plan_msg, problem, ekf, tracker, planned, from_latest)
+
+    def _on_robot_info(self, msg: RobotInfo) -> None:
+        with self._cond:
+            self._robot_info = msg
+            self._cond.notify_all()
+        self.get_logger().info(
+            f'robot_info revision {msg.revision}: ready {msg.ready}, {msg.motion_model} / '
+            f'{msg.observation_model}, {len(msg.landmarks)} landmarks, mode {msg.mode}')
+
+    def robot_info(self) -> Optional[RobotInfo]:
+        """The robot's latest ``robot_info`` (``None`` before the first)."""
+        with self._lock:
+            return self._robot_info
+
+    def stop_executions(self, timeout: float = 5.0) -> bool:
+        """Refuse new goals and abort a running execution; wait (bounded) until it ended.
+
+        Called on SIGINT/SIGTERM while the executor still spins (the result is sent).
+        Returns whether no execution is running any more.
+        """
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            self._stopping = True
+            self._cond.notify_all()
+            while self._busy:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return False
+                self._cond.wait(timeout=min(0.05, remaining))
+        return True
 
     def _on_plan(self, msg: BeliefTrajectory) -> None:
         with self._lock:
@@ -397,6 +600,9 @@ class TrackerNode(Node):
             problem, states, covs, controls = trajectory_from_msg(plan_msg)
         except ProblemError as exc:
             raise _Abort(f'invalid goal: {exc}', error=False) from None
+        reason = plan_reason(problem, states, covs, controls)
+        if reason is not None:
+            raise _Abort(f'invalid goal: {reason}', error=False)
         motion, obs = problem.motion(), problem.observation()
         gate = self._param('gate_probability') if self._param('mahalanobis_gate') else None
         try:
@@ -429,19 +635,18 @@ class TrackerNode(Node):
         return problem, ekf, tracker, planned_traces
 
     def _execute_plan(self, goal_handle, result: Execute.Result) -> None:
-        plan_msg = goal_handle.request.plan
-        if not plan_msg.beliefs and not plan_msg.controls:
-            with self._lock:
-                plan_msg = self._latest_plan
-            if plan_msg is None:
-                raise _Abort('invalid goal: the goal\'s plan is empty and no plan has been '
-                             'published on "planned_trajectory" yet (call the plan service '
-                             'first)', error=False)
+        with self._lock:
+            prepared, self._accepted = self._accepted, None
+        if prepared is None:  # pragma: no cover - every accepted goal was prepared
+            raise _Abort('internal error: the accepted goal was not prepared')
+        if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
-        problem, ekf, tracker, planned = self._prepare(plan_msg)
+        problem, ekf, tracker, planned = (prepared.problem, prepared.ekf, prepared.tracker,
+                                          prepared.planned)
         result.planned_traces = flat(planned)
         K = tracker.horizon
         timeout = self._param('measurement_timeout')
+        ready_timeout = self._param('ready_timeout')
         period = self._param('retransmit_period')
         frame = self._param('frame_id')
         gate_probability = self._param('gate_probability')
@@ -455,11 +660,16 @@ class TrackerNode(Node):
             s.nis_threshold = float('nan')
             s.error = False
             s.run_rejected = s.run_gated = s.run_not_updated = 0
+            s.goal_rejected_last = False
             s.last_outcome = 'executing'
         self.get_logger().info(f'executing a {problem.observation_model} plan of K = {K} steps '
                                f'({goal_handle.request.plan.objective or "no objective"})')
         self._publish_diagnostics()
 
+        info = self._wait_ready(goal_handle, ready_timeout)
+        mismatch = robot_mismatch(problem, info)
+        if mismatch is not None:
+            raise _Abort(f'invalid goal: {mismatch}', error=False)
         if self._param('reset_robot_on_execute'):
             self._reset_robot(goal_handle, timeout)
 
@@ -506,6 +716,40 @@ class TrackerNode(Node):
         self._belief_pub.publish(belief)
         self._estimate_pub.publish(pose_with_covariance_to_msg(x, P, stamp, frame, yaw_index))
 
+    def _missing_for_ready(self) -> List[str]:
+        """What the readiness handshake still waits for (empty: ready)."""
+        missing = []
+        if self._cmd_pub.get_subscription_count() < 1:
+            missing.append('a matched subscription of "cmd"')
+        if self._range_sub.get_publisher_count() < 1:
+            missing.append('a matched publisher of "range"')
+        info = self._robot_info
+        if info is None or self._robot_info_sub.get_publisher_count() < 1:
+            missing.append('"robot_info" from the robot')
+        elif not info.ready:
+            missing.append(f'"robot_info" with ready = true (revision {info.revision} is '
+                           'not ready)')
+        return missing
+
+    def _wait_ready(self, goal_handle, timeout: float) -> RobotInfo:
+        """The readiness handshake (module docstring); the robot's info, or ``_Abort``."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                missing = self._missing_for_ready()
+                if not missing:
+                    return self._robot_info
+                if goal_handle.is_cancel_requested:
+                    raise _Abort('canceled while waiting for the robot', canceled=True)
+                if self._stopping:
+                    raise _Abort('the tracker is shutting down')
+                now = time.monotonic()
+                if now >= deadline:
+                    raise _Abort(f'the robot is not ready after ready_timeout = {timeout:g} s: '
+                                 f'still waiting for {", ".join(missing)} (is sim_robot_node '
+                                 'running on this ROS_DOMAIN_ID?)')
+                self._cond.wait(timeout=min(0.05, deadline - now))
+
     def _reset_robot(self, goal_handle, timeout: float) -> None:
         if not self._reset_client.wait_for_service(timeout_sec=timeout):
             raise _Abort(f'reset_robot service not available within {timeout:g} s (start the '
@@ -521,6 +765,9 @@ class TrackerNode(Node):
             if goal_handle.is_cancel_requested:
                 self._reset_client.remove_pending_request(future)
                 raise _Abort('canceled while resetting the robot', canceled=True)
+            if self._stopping:
+                self._reset_client.remove_pending_request(future)
+                raise _Abort('the tracker is shutting down')
             if time.monotonic() >= deadline:
                 self._reset_client.remove_pending_request(future)
                 raise _Abort(f'reset_robot did not answer within {timeout:g} s')
@@ -555,6 +802,8 @@ class TrackerNode(Node):
                     return rows, z
                 if goal_handle.is_cancel_requested:
                     raise _Abort(f'canceled at step {t}', canceled=True)
+                if self._stopping:
+                    raise _Abort(f'the tracker is shutting down (at step {t})')
                 now = time.monotonic()
                 if now >= deadline:
                     self._stats.timeouts += 1
@@ -622,6 +871,8 @@ class TrackerNode(Node):
                     and s.last_nis > s.nis_threshold:
                 problems.append(f'last NIS {s.last_nis:.3g} above the chi-square quantile '
                                 f'{s.nis_threshold:.3g}')
+            if s.goal_rejected_last:
+                problems.append(f'last goal rejected: {s.last_rejected_goal}')
             if s.error:
                 status.level = DiagnosticStatus.ERROR
                 status.message = s.last_outcome
@@ -653,6 +904,12 @@ class TrackerNode(Node):
                 'canceled': str(s.canceled),
                 'last outcome': s.last_outcome,
                 'plans received': str(self._plans_received),
+                'rejected goals': str(s.rejected_goals),
+                'last rejected goal': s.last_rejected_goal,
+                'robot ready': str(bool(self._robot_info is not None
+                                        and self._robot_info.ready)).lower(),
+                'robot info revision': (str(self._robot_info.revision)
+                                        if self._robot_info is not None else ''),
             }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
@@ -666,22 +923,46 @@ class TrackerNode(Node):
             return dict(self._stats.__dict__)
 
 
-def main(args: Optional[List[str]] = None) -> None:
-    """Entry point of ``tracker_node``: spin the node on a multi-threaded executor."""
-    rclpy.init(args=args)
-    node: Optional[TrackerNode] = None
-    try:
-        node = TrackerNode()
-        executor = PacedMultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: Optional[List[str]] = None) -> int:
+    """Entry point of ``tracker_node``: spin the node on a multi-threaded executor.
+
+    SIGINT/SIGTERM (at any moment) abort a running execution, let the executor send its
+    result, then destroy the node; the exit code is 0.
+    """
+    with StopSignal() as stop:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        node: Optional[TrackerNode] = None
+        executor: Optional[PacedMultiThreadedExecutor] = None
+        try:
+            node = TrackerNode()
+            executor = PacedMultiThreadedExecutor(num_threads=4)
+            executor.add_node(node)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+            # Abort the execution (its result goes out while the executor still spins).
+            done = {'ok': False}
+
+            def _stop() -> None:
+                done['ok'] = node.stop_executions(timeout=5.0)
+            stopper = threading.Thread(target=_stop, daemon=True)
+            stopper.start()
+            end = time.monotonic() + 6.0
+            while stopper.is_alive() and time.monotonic() < end and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+            # A little longer, so that the aborted goal's result reaches its client.
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if executor is not None:
+                executor.shutdown(timeout_sec=5.0)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

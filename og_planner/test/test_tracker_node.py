@@ -30,7 +30,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 
 from og_interfaces_msgs.action import Execute  # noqa: E402
-from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement  # noqa: E402
+from og_interfaces_msgs.msg import (ControlCommand, Landmark, RangeMeasurement,  # noqa: E402
+                                    RobotInfo)
 from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
 
 from og_planner.conversions import measurement_to_msg, trajectory_to_msg  # noqa: E402
@@ -38,22 +39,27 @@ from og_planner.core.optimizer import evaluate  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
 from og_planner.executors import PacedMultiThreadedExecutor  # noqa: E402
 from og_planner.processes import allocate_domain_id  # noqa: E402
-from og_planner.tracker_node import TrackerNode  # noqa: E402
+from og_planner.tracker_node import ROBOT_INFO_QOS, TrackerNode  # noqa: E402
 
-WAIT = 10.0  # bound on every wait [s]
+WAIT = 30.0  # bound on every wait [s] (generous: the machine may be loaded)
 # The tracker's measurement timeout in these tests: generous, since a node sharing this
 # process's executors can see measurement delivery held up for seconds under load.
-TIMEOUT = 4.0
+TIMEOUT = 10.0
 
 
 class FakeRobot(Node):
+    _revisions = 0
+
     """Noise-free robot: ``x_{t+1} = f(x_t, u_t)``, measurements ``h(x_{t+1})``.
 
     Publishes the values in reversed landmark order (the tracker must reorder them);
     ``nan_first`` sends a NaN copy before every valid measurement; ``mute`` answers nothing.
+    Announces itself on ``robot_info`` (latched) like sim_robot, unless ``with_info`` is
+    false; ``info`` overrides fields of that message.
     """
 
-    def __init__(self, problem, context, name: str = 'fake_robot', with_service: bool = True):
+    def __init__(self, problem, context, name: str = 'fake_robot', with_service: bool = True,
+                 with_info: bool = True, info: Optional[dict] = None):
         super().__init__(name, context=context)
         self.problem = problem
         self.motion, self.obs = problem.motion(), problem.observation()
@@ -68,6 +74,28 @@ class FakeRobot(Node):
         self.sub = self.create_subscription(ControlCommand, 'cmd', self._on_cmd, 10)
         if with_service:
             self.srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
+        self.info_pub = None
+        FakeRobot._revisions += 1
+        self.revision = FakeRobot._revisions
+        self.with_info = with_info
+        if with_info:
+            self.announce(**(info or {}))
+
+    def announce(self, **fields) -> None:
+        """Publish the ready signal (the publisher is created on the first call)."""
+        if self.info_pub is None:
+            self.info_pub = self.create_publisher(RobotInfo, 'robot_info', ROBOT_INFO_QOS)
+        self.info_pub.publish(self.make_info(**fields))
+
+    def make_info(self, **fields) -> RobotInfo:
+        msg = RobotInfo(ready=True, mode='lockstep', motion_model=self.problem.motion_model,
+                        state_dim=self.motion.n_x, control_dim=self.motion.n_u,
+                        observation_model=self.obs.kind, workspace_bound=1e3,
+                        revision=self.revision)
+        msg.landmarks = [Landmark(id=int(i)) for i in self.obs.landmark_ids]
+        for name, value in fields.items():
+            setattr(msg, name, value)
+        return msg
 
     def _on_reset(self, request, response):
         self.state = (np.asarray(request.state, dtype=float) if len(request.state)
@@ -138,9 +166,15 @@ class Graph:
         deadline = time.monotonic() + WAIT
         # Matched endpoints (not just graph entries): volatile messages sent before the
         # match are lost.
-        while (robot.pub.get_subscription_count() < 1 or robot.sub.get_publisher_count() < 1
-               or self.tracker.count_subscribers('cmd') < 1
-               or self.tracker.count_publishers('range') < 1):
+        def ready():
+            info = self.tracker.robot_info()
+            return (robot.pub.get_subscription_count() >= 1
+                    and robot.sub.get_publisher_count() >= 1
+                    and self.tracker.count_subscribers('cmd') >= 1
+                    and self.tracker.count_publishers('range') >= 1
+                    and (not robot.with_info
+                         or (info is not None and info.revision == robot.revision)))
+        while not ready():
             assert time.monotonic() < deadline, 'fake robot not discovered'
             time.sleep(0.02)
         return robot
@@ -259,44 +293,151 @@ def test_nan_measurement_rejected_and_counted(graph, robot):
         time.sleep(0.05)
 
 
-def test_malformed_goal_is_aborted_with_the_field(graph):
+def assert_rejected(graph, plan_msg, fragment: str) -> str:
+    """The goal is rejected in the goal callback; the reason (in the stats) has ``fragment``."""
+    before = graph.tracker.stats()['rejected_goals']
+    handle = graph.send(plan_msg)
+    assert not handle.accepted, 'the goal must be rejected'
+    stats = graph.tracker.stats()
+    assert stats['rejected_goals'] == before + 1
+    reason = stats['last_rejected_goal']
+    assert fragment in reason, reason
+    assert len(reason) <= 300, reason
+    return reason
+
+
+def test_malformed_goal_is_rejected_with_the_field(graph):
     msg = graph.plan_msg()
     msg.controls = list(msg.controls)[:-1]
-    result = graph.execute(msg)
-    assert not result.success
-    assert 'trajectory.controls' in result.message, result.message
+    assert_rejected(graph, msg, 'trajectory.controls')
     msg = graph.plan_msg()
     msg.beliefs[0].covariance = [1.0, 0.0, 0.0, float('nan')]
-    result = graph.execute(msg)
-    assert not result.success and 'beliefs[0].covariance' in result.message, result.message
+    assert_rejected(graph, msg, 'beliefs[0].covariance')
     msg = graph.plan_msg()
     msg.problem.observation_model = 'sonar'
-    result = graph.execute(msg)
-    assert not result.success and 'observation_model' in result.message, result.message
+    assert_rejected(graph, msg, 'observation_model')
+
+
+def test_goal_without_any_plan_is_rejected(graph):
+    """An empty goal before any plan was published cannot run: rejected, not aborted."""
+    assert_rejected(graph, Execute.Goal().plan, 'no plan has been published')
+
+
+@pytest.mark.parametrize('mutate, fragment', [
+    (lambda m: setattr(m, 'controls', [1e308] * len(m.controls)), 'exceeds the control bound'),
+    (lambda m: setattr(m, 'controls', [float('inf')] + list(m.controls)[1:]), 'finite'),
+    (lambda m: m.beliefs[3].mean.__setitem__(0, float('nan')), 'finite'),
+    (lambda m: setattr(m.beliefs[4], 'covariance',
+                       [float('inf')] + list(m.beliefs[4].covariance)[1:]), 'finite'),
+])
+def test_goal_with_bad_values_is_rejected(graph, robot, mutate, fragment):
+    msg = graph.plan_msg()
+    mutate(msg)
+    reason = assert_rejected(graph, msg, fragment)
+    assert robot.commands == []  # nothing was sent to the robot
+    if '1e308' in fragment or 'bound' in fragment:
+        assert 'r_u' in reason
+
+
+def test_rejected_goal_is_reported_in_diagnostics(graph):
+    msg = graph.plan_msg()
+    msg.controls = [1e308] * len(msg.controls)
+    assert_rejected(graph, msg, 'control bound')
+    deadline = time.monotonic() + WAIT
+    while True:
+        statuses = [s for a in list(graph.diagnostics) for s in a.status
+                    if s.name == 'tracker: EKF tracker']
+        values = {kv.key: kv.value for kv in statuses[-1].values} if statuses else {}
+        if 'control bound' in values.get('last rejected goal', ''):
+            assert int(values['rejected goals']) >= 1
+            assert statuses[-1].level == DiagnosticStatus.WARN
+            assert 'last goal rejected' in statuses[-1].message
+            break
+        assert time.monotonic() < deadline, 'no diagnostics of the rejected goal'
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize('info, fragment', [
+    ({'observation_model': 'range'}, "observation model 'range_squared' (robot: 'range')"),
+    ({'landmarks': [Landmark(id=7)]}, 'landmark ids'),
+    ({'state_dim': 3}, 'state dimension 2 (robot: 3)'),
+    ({'motion_model': 'unicycle'}, 'motion model'),
+])
+def test_goal_not_matching_the_robot_is_rejected(graph, info, fragment):
+    robot = graph.add_robot(info=info)
+    try:
+        reason = assert_rejected(graph, graph.plan_msg(), fragment)
+        assert 'does not match the robot' in reason
+        assert robot.commands == [] and robot.resets == 0
+    finally:
+        graph.remove_robot(robot)
+
+
+def test_readiness_waits_for_the_robot_info(graph):
+    """No command before the robot's ready signal; then the execution runs normally."""
+    robot = graph.add_robot(with_info=False)
+    try:
+        handle = graph.send(graph.plan_msg())
+        assert handle.accepted
+        # The tracker is in its readiness wait: it sent nothing (the reset neither).
+        deadline = time.monotonic() + WAIT
+        while graph.tracker.stats()['last_outcome'] != 'executing':
+            assert time.monotonic() < deadline, 'execution did not start'
+            time.sleep(0.01)
+        assert robot.commands == [] and robot.resets == 0
+        robot.announce()
+        result = wait(handle.get_result_async(), 'result').result
+        assert result.success, result.message
+        assert robot.resets == 1 and robot.step == graph.problem.horizon
+    finally:
+        graph.remove_robot(robot)
+
+
+def test_no_ready_signal_aborts_after_ready_timeout(graph):
+    robot = graph.add_robot(with_info=False)
+    graph.set_params(ready_timeout=0.5)
+    try:
+        result = graph.execute(graph.plan_msg())
+        assert not result.success
+        assert 'not ready after ready_timeout = 0.5 s' in result.message, result.message
+        assert '"robot_info" from the robot' in result.message, result.message
+        assert robot.commands == []
+    finally:
+        graph.set_params(ready_timeout=30.0)
+        graph.remove_robot(robot)
 
 
 def test_no_robot_aborts_after_the_timeout_and_busy_rejects(graph):
-    graph.set_params(reset_robot_on_execute=True, measurement_timeout=0.5)
+    graph.set_params(ready_timeout=0.5)
     try:
         start = time.monotonic()
-        result = graph.execute(graph.plan_msg())
-        assert not result.success
-        assert 'reset_robot service not available within 0.5 s' in result.message
-        assert time.monotonic() - start < 4.0  # aborts, never hangs
-
-        graph.set_params(reset_robot_on_execute=False)
         first = graph.send(graph.plan_msg())
         assert first.accepted
         second = graph.send(graph.plan_msg())
         assert not second.accepted, 'a second goal must be rejected while busy'
+        assert 'in progress' in graph.tracker.stats()['last_rejected_goal']
         result = wait(first.get_result_async(), 'result').result
+        assert not result.success
+        assert 'not ready after ready_timeout = 0.5 s' in result.message, result.message
+        assert 'a matched subscription of "cmd"' in result.message, result.message
+        assert time.monotonic() - start < 4.0  # aborts, never hangs
+        assert len(result.executed_beliefs) == 0
+        assert len(result.planned_traces) == graph.problem.horizon + 1
+    finally:
+        graph.set_params(ready_timeout=30.0)
+
+
+def test_mute_robot_aborts_after_the_measurement_timeout(graph, robot):
+    robot.mute = True
+    graph.set_params(measurement_timeout=0.5)
+    try:
+        result = graph.execute(graph.plan_msg())
         assert not result.success
         assert result.message == 'no valid measurement for step 1 within 0.5 s (0 rejected)'
         assert len(result.executed_beliefs) == 1  # the prior only
-        assert len(result.planned_traces) == graph.problem.horizon + 1
         assert graph.tracker.stats()['timeouts'] >= 1
     finally:
-        graph.set_params(reset_robot_on_execute=True, measurement_timeout=TIMEOUT)
+        graph.set_params(measurement_timeout=TIMEOUT)
 
 
 def test_cancel_while_waiting(graph, robot):
@@ -305,7 +446,10 @@ def test_cancel_while_waiting(graph, robot):
     try:
         handle = graph.send(graph.plan_msg())
         assert handle.accepted
-        time.sleep(0.3)
+        deadline = time.monotonic() + WAIT
+        while robot.commands.count(0) < 2:  # sent and retransmitted: waiting for step 1
+            assert time.monotonic() < deadline, 'no command retransmitted'
+            time.sleep(0.01)
         wait(handle.cancel_goal_async(), 'cancel response')
         start = time.monotonic()
         wrapped = wait(handle.get_result_async(), 'result')
@@ -317,8 +461,13 @@ def test_cancel_while_waiting(graph, robot):
 
 
 @pytest.mark.parametrize('name, value, fragment', [
-    ('measurement_timeout', -1.0, 'must be > 0'),
-    ('retransmit_period', 0, 'must be > 0'),
+    ('measurement_timeout', -1.0, 'must be in [0.01, 3600]'),
+    ('measurement_timeout', 1e9, 'must be in [0.01, 3600]'),
+    ('ready_timeout', 0.0, 'ready_timeout = 0.0: must be in [0.01, 3600]'),
+    ('retransmit_period', 0, 'must be in [0.005, 60]'),
+    ('retransmit_period', 1e-9, 'retransmit_period = 1e-09: must be in [0.005, 60]'),
+    ('diagnostics_period', 1e-6, 'diagnostics_period = 1e-06: must be in [0.01, 3600]'),
+    ('diagnostics_period', float('inf'), 'finite'),
     ('gate_probability', 1.5, 'in (0, 1)'),
     ('lqr_control_weight', [0.0], 'positive definite'),
     ('lqr_state_weight', [1.0, float('nan')], 'finite'),

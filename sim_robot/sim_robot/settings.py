@@ -34,12 +34,14 @@ from og_planner.core.errors import ProblemError
 from og_planner.core.problem import PlanningProblem
 
 __all__ = [
+    'DEFAULT_WORKSPACE_BOUND',
     'MODES',
     'NODE_PARAMETERS',
     'ParameterSpec',
     'RESET_PARAMETERS',
     'SCENARIO_PARAMETER',
     'SimRobotSettings',
+    'WORKSPACE_BOUND_RANGE',
     'describe_problem',
     'parameter_specs',
     'settings_from_parameters',
@@ -47,6 +49,11 @@ __all__ = [
 
 #: Stepping modes: one step per command (deterministic) or on a timer.
 MODES = ('lockstep', 'timed')
+
+#: Default of ``workspace_bound`` [m]: ``reset_robot`` refuses ``|x|, |y|`` above it.
+DEFAULT_WORKSPACE_BOUND = 1e3
+#: Accepted range of ``workspace_bound`` [m].
+WORKSPACE_BOUND_RANGE = (1e-3, 1e6)
 
 
 @dataclass(frozen=True)
@@ -124,6 +131,10 @@ NODE_PARAMETERS = (
                   'Frame of the ground-truth pose (REP-105).', 'non-empty'),
     ParameterSpec('sensor_frame_id', 'string', conversions.SENSOR_FRAME,
                   'Frame in the header of the range measurements.', 'non-empty'),
+    ParameterSpec('workspace_bound', 'double', DEFAULT_WORKSPACE_BOUND,
+                  'reset_robot refuses a state with |x| or |y| above this bound [m] (the '
+                  'workspace; non-finite states are always refused).',
+                  f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]'),
 )
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
@@ -167,6 +178,8 @@ class SimRobotSettings:
     simulate_noise : bool
     frame_id, sensor_frame_id : str
         Non-empty.
+    workspace_bound : float
+        In :data:`WORKSPACE_BOUND_RANGE` [m].
     """
 
     problem: PlanningProblem
@@ -176,6 +189,7 @@ class SimRobotSettings:
     simulate_noise: bool
     frame_id: str
     sensor_frame_id: str
+    workspace_bound: float = DEFAULT_WORKSPACE_BOUND
 
 
 def _is_empty(value: Any) -> bool:
@@ -267,6 +281,11 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
         frames[name] = values[name]
         if not isinstance(frames[name], str) or not frames[name].strip():
             raise _error(name, frames[name], 'must be a non-empty frame name')
+    bound = values['workspace_bound']
+    lo, hi = WORKSPACE_BOUND_RANGE
+    if isinstance(bound, bool) or not isinstance(bound, (int, float)) \
+            or not math.isfinite(bound) or not lo <= bound <= hi:
+        raise _error('workspace_bound', bound, f'must be a finite bound in [{lo:g}, {hi:g}] [m]')
     return SimRobotSettings(
         problem=system_from_parameters(values, scenario),
         seed=int(seed),
@@ -275,6 +294,7 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
         simulate_noise=bool(simulate_noise),
         frame_id=frames['frame_id'],
         sensor_frame_id=frames['sensor_frame_id'],
+        workspace_bound=float(bound),
     )
 
 

@@ -13,7 +13,12 @@ Graph (all names relative; ``docs/ARCHITECTURE.md``):
   same step;
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset
   or singular step;
-* serves ``reset_robot`` (og_interfaces_msgs/ResetRobot).
+* serves ``reset_robot`` (og_interfaces_msgs/ResetRobot);
+* publishes ``robot_info`` (og_interfaces_msgs/RobotInfo; reliable, transient local, depth
+  1: latched) — the ready signal, published once the node serves ``reset_robot`` and steps
+  on ``cmd`` and again after every reconfiguration (``revision`` + 1): ready flag, mode,
+  motion and observation model, state and control dimensions, landmarks, workspace bound.
+  Clients (the tracker, og-demo) wait for it instead of guessing start-up times.
 
 Stepping: ``mode: lockstep`` (default) — a command for the current step ``t`` is applied and
 the robot publishes ``ground_truth`` and ``RangeMeasurement(step=t+1)``; a command for
@@ -22,7 +27,12 @@ step is ignored (warning, counted). ``mode: timed`` — a timer at ``rate_hz`` s
 last valid command (zero before any). Malformed commands (wrong length, non-finite values)
 are rejected with a warning and counted, never applied. A state on a landmark (range or
 bearing Jacobian undefined) publishes no measurement for that step (ground truth still),
-logs a throttled warning and is counted.
+logs a throttled warning and is counted. ``reset_robot`` refuses a state that is not
+finite or whose position lies outside ``|x|, |y| <= workspace_bound`` (success false, the
+message names ``state``; the robot is unchanged).
+
+Shutdown: SIGINT/SIGTERM at any moment end the spin after the callback in progress (a
+reset or a step completes and is published whole), then the node is destroyed; exit code 0.
 
 Parameters: see :func:`sim_robot.settings.parameter_specs` and ``config/sim_robot.yaml``;
 ``scenario`` (read-only) gives the defaults of the problem parameters, which have the
@@ -41,7 +51,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
@@ -53,7 +63,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
-from og_interfaces_msgs.msg import BeliefState, ControlCommand, RangeMeasurement
+from og_interfaces_msgs.msg import (BeliefState, ControlCommand, Landmark, RangeMeasurement,
+                                    RobotInfo)
 from og_interfaces_msgs.srv import ResetRobot
 
 from og_planner import conversions
@@ -61,11 +72,12 @@ from og_planner.core.errors import ProblemError
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.scenarios import load_scenario
 from og_planner.parameters import refuse_unless_valid
+from og_planner.processes import StopSignal
 
 from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, ParameterSpec, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
-from .simulator import (CommandAction, Measurement, RobotSimulator, StepResult, classify_command,
-                        planar_pose, yaw_to_quaternion)
+from .simulator import (CommandAction, Measurement, RobotSimulator, StepResult, check_workspace,
+                        classify_command, planar_pose, yaw_to_quaternion)
 
 NODE_NAME = 'sim_robot'
 
@@ -88,6 +100,10 @@ CMD_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
 #: QoS of ``ground_truth``: reliable, depth 10.
 GROUND_TRUTH_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                               reliability=QoSReliabilityPolicy.RELIABLE)
+#: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
+ROBOT_INFO_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=QoSReliabilityPolicy.RELIABLE,
+                            durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 #: Seconds between two identical warnings of a kind.
 WARN_THROTTLE_S = 1.0
 
@@ -148,6 +164,8 @@ class SimRobotNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._cmd_sub = self.create_subscription(ControlCommand, 'cmd', self._on_command, CMD_QOS)
         self._reset_srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
+        self._info_pub = self.create_publisher(RobotInfo, 'robot_info', ROBOT_INFO_QOS)
+        self._info_revision = -1
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
         self._step_timer: Optional[Timer] = None
         self._configure_step_timer()
@@ -157,6 +175,8 @@ class SimRobotNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self._start_episode(self.simulator.state)
+        # Serving reset_robot and stepping on cmd from here on: the ready signal.
+        self.publish_robot_info()
         self.get_logger().info(
             f'true system ({self.get_parameter("scenario").value}): '
             f'{describe_problem(settings.problem)}; mode {settings.mode}'
@@ -274,6 +294,7 @@ class SimRobotNode(Node):
             self.get_logger().info(
                 f'mode {settings.mode}'
                 + (f' at {settings.rate_hz:g} Hz' if settings.mode == 'timed' else ''))
+        self.publish_robot_info()
 
     def _configure_step_timer(self) -> None:
         if self._step_timer is not None:
@@ -349,7 +370,11 @@ class SimRobotNode(Node):
     def _on_reset(self, request: ResetRobot.Request,
                   response: ResetRobot.Response) -> ResetRobot.Response:
         try:
-            state = self.simulator.reset(list(request.state) or None, seed=int(request.seed))
+            given = list(request.state)
+            if given:
+                self.simulator.check_state(given)  # the length and finiteness first
+                check_workspace(given, self.settings.workspace_bound)
+            state = self.simulator.reset(given or None, seed=int(request.seed))
         except ProblemError as err:
             response.success = False
             response.message = f'reset refused: {err}'
@@ -424,6 +449,32 @@ class SimRobotNode(Node):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in entries.items()]
         return status
 
+    def robot_info(self) -> RobotInfo:
+        """The node's current :class:`RobotInfo` (``ready`` true, the current revision)."""
+        problem = self.settings.problem
+        msg = RobotInfo()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.settings.frame_id
+        msg.ready = True
+        msg.revision = max(0, self._info_revision)
+        msg.mode = self.settings.mode
+        msg.motion_model = problem.motion_model
+        msg.state_dim = int(self.simulator.n_x)
+        msg.control_dim = int(self.simulator.n_u)
+        msg.observation_model = problem.observation_model
+        for lid, pos in zip(np.asarray(problem.landmark_ids).reshape(-1),
+                            np.asarray(problem.landmarks, dtype=float).reshape(-1, 2)):
+            landmark = Landmark(id=int(lid))
+            landmark.position.x, landmark.position.y = float(pos[0]), float(pos[1])
+            msg.landmarks.append(landmark)
+        msg.workspace_bound = float(self.settings.workspace_bound)
+        return msg
+
+    def publish_robot_info(self) -> None:
+        """Publish ``robot_info`` (latched) with the next revision."""
+        self._info_revision += 1
+        self._info_pub.publish(self.robot_info())
+
     def publish_diagnostics(self) -> None:
         """Publish the diagnostics now (also done at 1 Hz, after resets and singular steps)."""
         msg = DiagnosticArray()
@@ -433,22 +484,33 @@ class SimRobotNode(Node):
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    """Run the node until SIGINT/SIGTERM (exit code 0; 1 for invalid parameters)."""
-    rclpy.init(args=args)
-    node: Optional[SimRobotNode] = None
+    """Run the node until SIGINT/SIGTERM (exit code 0; 1 for invalid parameters).
+
+    A signal sets a flag (:class:`og_planner.processes.StopSignal`): the callback in
+    progress finishes, then the spin loop ends and the node is destroyed.
+    """
     code = 0
-    try:
-        node = SimRobotNode()
-        rclpy.spin(node)
-    except SimRobotConfigError as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignal() as stop:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        node: Optional[SimRobotNode] = None
+        executor: Optional[SingleThreadedExecutor] = None
+        try:
+            node = SimRobotNode()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except SimRobotConfigError as err:
+            rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
+            code = 1
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

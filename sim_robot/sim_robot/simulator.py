@@ -8,8 +8,8 @@ the same order offline and through the ROS graph — and is re-exported here und
 names. See that module for the model, the draw order and the singular case.
 
 Defined here, pure too, so the node is a thin adapter: :func:`classify_command` (the
-lockstep protocol of ``docs/ARCHITECTURE.md``) and :func:`planar_pose` /
-:func:`yaw_to_quaternion` (ground truth).
+lockstep protocol of ``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on
+``reset_robot`` states) and :func:`planar_pose` / :func:`yaw_to_quaternion` (ground truth).
 
 No rclpy import here.
 """
@@ -21,6 +21,7 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
+from og_planner.core.errors import ProblemError
 from og_planner.core.simulation import Measurement, RobotSimulator, StepResult, validate_system
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     'Measurement',
     'RobotSimulator',
     'StepResult',
+    'check_workspace',
     'classify_command',
     'planar_pose',
     'validate_system',
@@ -67,6 +69,40 @@ def classify_command(current_step: int, command_step: int) -> CommandAction:
     if current_step >= 1 and command_step == current_step - 1:
         return CommandAction.RETRANSMISSION
     return CommandAction.IGNORE
+
+
+def check_workspace(state: Sequence[float], bound: float, field: str = 'state') -> np.ndarray:
+    """A finite state whose position lies in the workspace ``|x|, |y| <= bound``.
+
+    Parameters
+    ----------
+    state : sequence of float
+        The state; its first two components are the planar position [m].
+    bound : float
+        The workspace bound [m] (``workspace_bound``).
+    field : str, optional
+        Name of the field in the error message.
+
+    Returns
+    -------
+    ndarray
+        The state as floats.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``field``: a non-finite value, or a position component beyond ``bound``.
+    """
+    arr = np.asarray(state, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError.for_field(field, arr, 'values must be finite')
+    position = arr[:2]
+    if np.any(np.abs(position) > bound):
+        i = int(np.argmax(np.abs(position) > bound))
+        raise ProblemError.for_field(
+            field, arr, f'position {"xy"[i]} = {position[i]:.6g} is outside the workspace '
+            f'|x|, |y| <= workspace_bound = {bound:g} m')
+    return arr
 
 
 def planar_pose(state: Sequence[float], motion_model: str) -> Tuple[float, float, float]:

@@ -246,3 +246,56 @@ def test_timed_mode_and_singular_steps(harness_factory):
     step = h.robot.simulator.step_index
     h.spin_for(0.15)
     assert h.robot.simulator.step_index == step
+
+
+def test_reset_refuses_states_outside_the_workspace(harness_factory):
+    """1e308 used to be accepted (and the robot then published NaN); now refused, unchanged."""
+    h = harness_factory(workspace_bound=50.0)
+    for state, fragment in (([1e308, 0.0], 'position x = 1e+308'),
+                            ([0.0, -51.0], 'position y = -51'),
+                            ([float('inf'), 0.0], 'finite')):
+        before = h.robot.simulator.state
+        resets = h.robot.counters['resets']
+        response = h.reset(state, seed=0)
+        assert not response.success, response.message
+        assert 'state' in response.message and fragment in response.message, response.message
+        np.testing.assert_array_equal(h.robot.simulator.state, before)
+        assert h.robot.counters['resets'] == resets
+    response = h.reset([49.0, -49.0], seed=0)
+    assert response.success and list(response.state) == [49.0, -49.0]
+    [result] = h.robot.set_parameters([Parameter('workspace_bound', value=float('nan'))])
+    assert not result.successful and 'workspace_bound' in result.reason, result.reason
+    [result] = h.robot.set_parameters([Parameter('workspace_bound', value=-1.0)])
+    assert not result.successful and 'workspace_bound' in result.reason, result.reason
+
+
+def test_robot_info_is_latched_and_follows_reconfiguration(harness_factory, ros_context):
+    """The ready signal: latched, with the true system; a new revision after a change."""
+    from og_interfaces_msgs.msg import RobotInfo
+    from sim_robot.sim_robot_node import ROBOT_INFO_QOS
+
+    h = harness_factory(simulate_noise=False)
+    # A late joiner (created after the robot published) still gets the latched message.
+    infos: List[RobotInfo] = []
+    late = Node('late_probe', context=ros_context)
+    try:
+        late.create_subscription(RobotInfo, 'robot_info', infos.append, ROBOT_INFO_QOS)
+        h.executor.add_node(late)
+        h.spin_until(lambda: infos, 'the latched robot_info')
+        info = infos[-1]
+        assert info.ready and info.revision == 0 and info.mode == 'lockstep'
+        assert info.motion_model == 'single_integrator' and info.observation_model == \
+            'range_squared'
+        assert (info.state_dim, info.control_dim) == (2, 2)
+        assert [lm.id for lm in info.landmarks] == [0, 1, 2]
+        scenario = load_scenario('paper_range_squared')
+        np.testing.assert_allclose([[lm.position.x, lm.position.y] for lm in info.landmarks],
+                                   scenario.landmarks)
+        assert info.workspace_bound == 1e3
+        [result] = h.robot.set_parameters([Parameter('observation_model', value='range')])
+        assert result.successful, result.reason
+        h.spin_until(lambda: infos[-1].revision == 1, 'robot_info after the reconfiguration')
+        assert infos[-1].observation_model == 'range' and infos[-1].ready
+    finally:
+        h.executor.remove_node(late)
+        late.destroy_node()

@@ -1,0 +1,33 @@
+# What a robot tells its clients about itself: its readiness and the true system a plan
+# must match. Published by sim_robot on "robot_info" latched (reliable, transient local,
+# depth 1) once it serves reset_robot and steps on cmd, and again after every
+# reconfiguration (revision + 1). The tracker waits for ready == true before the first
+# step of an execution and rejects execute goals whose models do not match.
+
+# Time of publication; frame of the map (REP-105) the landmarks are given in.
+std_msgs/Header header
+
+# true: the robot serves reset_robot and steps on cmd.
+bool ready
+
+# Increases by one with every publication of this node (0 for the first).
+uint32 revision
+
+# Stepping mode: "lockstep" (one step per command) or "timed" (rate_hz).
+string mode
+
+# Motion model of the true system: "single_integrator" or "unicycle".
+string motion_model
+
+# Dimension n of the state x and m of the control u.
+uint32 state_dim
+uint32 control_dim
+
+# Observation model: "range", "range_squared" or "bearing".
+string observation_model
+
+# The landmarks measured (ids as in RangeMeasurement.landmark_ids, positions [m]).
+Landmark[] landmarks
+
+# reset_robot refuses a state with |x| or |y| above this bound [m] (the workspace).
+float64 workspace_bound
