@@ -3,8 +3,15 @@
 Runs before any test module imports rclpy: ROS discovery stays on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), every session has a ``ROS_DOMAIN_ID``
 and ROS logs go under the workspace. Fixtures hand each ROS test its own leased domain id
-(:func:`og_planner.processes.allocate_domain_id`), an rclpy context on it, and a list of
-started processes that is stopped by PID afterwards, whatever the test did.
+(:func:`og_planner.processes.allocate_domain_id`), an rclpy context on it, a list of
+started processes that is stopped by PID afterwards, whatever the test did, and the
+generous waits of the cross-process tests (:data:`GRAPH_TIMEOUTS`).
+
+No orphans: a process a test started is stopped by its fixture's finalizer (pytest-timeout's
+default ``signal`` method fails the test with an exception, so finalizers run); whatever
+is still registered in :mod:`og_planner.processes` is stopped when the session ends (and
+at interpreter exit); and every child has ``PR_SET_PDEATHSIG`` = SIGTERM, which covers the
+``thread`` method's ``os._exit`` and a killed pytest.
 """
 import os
 import sys
@@ -25,7 +32,29 @@ for _pkg in ('og_planner', 'sim_robot'):
 
 import pytest  # noqa: E402
 
-from og_planner.processes import allocate_domain_id, stop_all  # noqa: E402
+from og_planner.processes import allocate_domain_id, stop_all, stop_registered  # noqa: E402
+
+#: Waits of the cross-process tests: generous, since the machine may be loaded (the test
+#: fails with a message saying what it waited for, never by a fixed sleep). ``timeout``
+#: bounds each client wait (services, action server, robot_info, results); ``tracker``
+#: is the tracker's section of the parameter file.
+GRAPH_TIMEOUTS = {
+    'timeout': 60.0,
+    'tracker': {'measurement_timeout': 20.0, 'ready_timeout': 60.0},
+}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Stop any process a test started and nothing stopped (by PID, its process group)."""
+    left = stop_registered()
+    if left:
+        print(f'\nconftest: stopped processes left running by tests: {left}', file=sys.stderr)
+
+
+@pytest.fixture(scope='session')
+def graph_timeouts():
+    """:data:`GRAPH_TIMEOUTS` (a copy) for ``DemoGraph`` and the tracker's parameters."""
+    return {'timeout': GRAPH_TIMEOUTS['timeout'], 'tracker': dict(GRAPH_TIMEOUTS['tracker'])}
 
 
 @pytest.fixture

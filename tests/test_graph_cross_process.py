@@ -28,12 +28,14 @@ def _cov(belief):
 
 
 @pytest.fixture(scope='module')
-def quiet_graph(tmp_path_factory):
+def quiet_graph(tmp_path_factory, graph_timeouts):
     """The paper's first scenario with the simulation's noises off."""
     g = DemoGraph.for_problem(load_scenario(SCENARIO), tmp_path_factory.mktemp("quiet"),
-              sim={'simulate_noise': False})
-    yield g
-    g.close()
+                              sim={'simulate_noise': False}, **graph_timeouts)
+    try:
+        yield g
+    finally:
+        g.close()
 
 
 def test_planned_covariances_equal_core(quiet_graph):
@@ -79,7 +81,8 @@ def test_empty_goal_executes_latest_published_plan(quiet_graph):
                   for st in a.status if st.name.startswith('tracker')]
         return values and int(values[-1].get('plans received', '0')) >= 1
     # The tracker learns plans from the transient-local topic: wait (bounded) until it has.
-    assert quiet_graph.spin_until(tracker_has_plans, 10.0), 'the tracker received no plan'
+    assert quiet_graph.spin_until(tracker_has_plans, quiet_graph.client.timeout), \
+        'the tracker reported no received plan in /diagnostics'
     quiet_graph.client.reset(seed=0)
     # What `ros2 action send_goal /execute og_interfaces_msgs/action/Execute "{}"` sends.
     result = quiet_graph.client.execute(Execute.Goal().plan)
@@ -113,7 +116,8 @@ def _scaled(problem, factor):
                    measurement_noise=problem.measurement_noise * factor)
 
 
-def test_mean_nees_inside_chi_square_band(tmp_path):
+@pytest.mark.timeout(600)
+def test_mean_nees_inside_chi_square_band(tmp_path, graph_timeouts):
     """50 seeded executions through the graph; mean NEES per step within the 99 % band.
 
     At the paper's full noise levels the EKF is not consistent (linearization error
@@ -123,7 +127,7 @@ def test_mean_nees_inside_chi_square_band(tmp_path):
 
     runs = 50
     problem = _scaled(load_scenario(SCENARIO), 0.01)
-    g = DemoGraph.for_problem(problem, tmp_path)
+    g = DemoGraph.for_problem(problem, tmp_path, **graph_timeouts)
     try:
         truth = g.subscribe('ground_truth_state', BeliefState)
         response = g.client.plan('tlqg')
@@ -135,8 +139,10 @@ def test_mean_nees_inside_chi_square_band(tmp_path):
             del truth[:]
             result = g.client.execute(response.trajectory)
             assert result.success, result.message
-            deadline_ok = g.spin_until(lambda: set(range(1, k + 1)) <= {m.step for m in truth})
-            assert deadline_ok, f'run {i}: got steps {[m.step for m in truth]}'
+            deadline_ok = g.spin_until(lambda: set(range(1, k + 1)) <= {m.step for m in truth},
+                                       g.client.timeout)
+            assert deadline_ok, (f'run {i}: waited {g.client.timeout:g} s for the true states '
+                                 f'of steps 1..{k}; got steps {[m.step for m in truth]}')
             by_step = {m.step: np.array(m.mean) for m in truth}
             by_step[0] = np.array(reset.state)
             for t, b in enumerate(result.executed_beliefs):

@@ -30,7 +30,8 @@ except ExecutableNotFound as err:  # pragma: no cover - workspace not built / no
 SEED = 5
 
 
-def test_recorded_run_equals_offline_replay(tmp_path):
+@pytest.mark.timeout(300)
+def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
     from og_planner.demo import DemoGraph, default_params_file, run_info_text, run_plans
     from og_planner.report import main
 
@@ -39,8 +40,11 @@ def test_recorded_run_equals_offline_replay(tmp_path):
         pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
     bag = tmp_path / 'run_bag'
     # What og-demo does: the graph with the recorder, seeded executions, run_info, close.
-    with DemoGraph(params, tmp_path / 'logs', ['-p', 'tracker:reset_robot_on_execute:=false'],
-                   record=bag) as graph:
+    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
+                    for a in ('-p', f'tracker:{name}:={value}')]
+    with DemoGraph(params, tmp_path / 'logs',
+                   ['-p', 'tracker:reset_robot_on_execute:=false', *tracker_args],
+                   record=bag, timeout=graph_timeouts['timeout']) as graph:
         results = run_plans(graph.client, seed=SEED)
         assert all(r.success and r.executed_success for r in results), results
         assert graph.finish_recording(run_info_text('paper_range_squared', results, SEED, 10,

@@ -122,13 +122,21 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
 
 
 class DemoClient:
-    """The ROS side of the demo: plan-service client, reset client and action client."""
+    """The ROS side of the demo: plan-service client, reset client and action client.
+
+    :meth:`wait_for_graph` is the readiness handshake of a client: the plan and reset
+    services, the execute action server and the robot's ready signal (``robot_info``,
+    latched), each bounded by ``timeout`` s; a wait that times out says what it waited for.
+    """
 
     def __init__(self, context, timeout: float) -> None:
         import rclpy
         from rclpy.action import ActionClient
 
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
         from og_interfaces_msgs.action import Execute
+        from og_interfaces_msgs.msg import RobotInfo
         from og_interfaces_msgs.srv import Plan, ResetRobot
 
         self._rclpy = rclpy
@@ -141,15 +149,43 @@ class DemoClient:
         self.reset_client = self.node.create_client(ResetRobot, 'reset_robot')
         self.execute_client = ActionClient(self.node, Execute, 'execute')
         self._Plan, self._ResetRobot, self._Execute = Plan, ResetRobot, Execute
+        #: The robot's latest ``robot_info`` (latched: the ready signal), ``None`` before.
+        self.robot_info = None
+        self._robot_info_sub = self.node.create_subscription(
+            RobotInfo, 'robot_info', self._on_robot_info,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+    def _on_robot_info(self, msg) -> None:
+        self.robot_info = msg
 
     def wait_for_graph(self) -> None:
-        """Wait (bounded) until the plan and reset services and the execute action are up."""
+        """Wait (bounded by ``timeout`` in all) for the plan and reset services, the execute
+        action server and a ``robot_info`` with ``ready`` true; ``TimeoutError`` naming what
+        was missing otherwise."""
         end = time.monotonic() + self.timeout
-        for name, ready in (('plan service', self.plan_client.wait_for_service),
-                            ('reset_robot service', self.reset_client.wait_for_service),
-                            ('execute action', self.execute_client.wait_for_server)):
+        for name, ready in (('the plan service "plan"', self.plan_client.wait_for_service),
+                            ('the reset_robot service', self.reset_client.wait_for_service),
+                            ('the execute action server',
+                             self.execute_client.wait_for_server)):
             if not ready(timeout_sec=max(0.1, end - time.monotonic())):
-                raise TimeoutError(f'{name} not available after {self.timeout:.0f} s')
+                raise TimeoutError(f'waited {self.timeout:.0f} s for {name}: not available '
+                                   '(are the nodes running on this ROS_DOMAIN_ID?)')
+        self.wait_for_robot(max(0.1, end - time.monotonic()))
+
+    def wait_for_robot(self, timeout: Optional[float] = None):
+        """Spin until the robot's ``robot_info`` says ready; return it (bounded)."""
+        timeout = self.timeout if timeout is None else timeout
+        end = time.monotonic() + timeout
+        while not (self.robot_info is not None and self.robot_info.ready):
+            remaining = end - time.monotonic()
+            if remaining <= 0.0:
+                got = ('nothing' if self.robot_info is None
+                       else f'revision {self.robot_info.revision} with ready = false')
+                raise TimeoutError(f'waited {timeout:.0f} s for the robot\'s ready signal '
+                                   f'("robot_info", latched): got {got}')
+            self.executor.spin_once(timeout_sec=min(0.05, remaining))
+        return self.robot_info
 
     def _wait(self, future, what: str, timeout: Optional[float] = None):
         self.executor.spin_until_future_complete(future, timeout_sec=timeout or self.timeout)
@@ -175,7 +211,8 @@ class DemoClient:
         goal = self._Execute.Goal(plan=trajectory)
         handle = self._wait(self.execute_client.send_goal_async(goal), 'execute goal')
         if not handle.accepted:
-            raise RuntimeError('the tracker rejected the execute goal')
+            raise RuntimeError('the tracker rejected the execute goal (its log and '
+                               '/diagnostics "last rejected goal" say why)')
         wrapped = self._wait(handle.get_result_async(), 'execute result',
                              timeout=self.timeout + 5.0 * (len(trajectory.beliefs) + 1))
         return wrapped.result
@@ -311,7 +348,7 @@ class DemoGraph:
     @classmethod
     def for_problem(cls, problem, log_dir: Path, sim: Optional[dict] = None,
                     tracker: Optional[dict] = None, planner: Optional[dict] = None,
-                    timeout: float = 30.0) -> 'DemoGraph':
+                    timeout: float = 30.0, extra_args: Sequence[str] = ()) -> 'DemoGraph':
         """A graph whose planner default and simulated robot are ``problem``; the tracker
         leaves resets to the caller (seeded runs)."""
         params = write_params_file(problem, Path(log_dir) / 'params.yaml', {
@@ -319,7 +356,7 @@ class DemoGraph:
             'sim_robot': {'mode': 'lockstep', **(sim or {})},
             'tracker': {'reset_robot_on_execute': False, **(tracker or {})},
         })
-        return cls(params, log_dir, timeout=timeout)
+        return cls(params, log_dir, extra_args, timeout=timeout)
 
     def subscribe(self, topic: str, msg_type, qos=10) -> list:
         """Collect every message of ``topic`` into the returned list (spun by the client)."""
@@ -345,22 +382,27 @@ class DemoGraph:
         return '\n'.join(f'--- {p.name}\n{p.output()[-tail:]}' for p in self.procs)
 
     def close(self) -> None:
-        """Stop everything (idempotent)."""
+        """Stop everything (idempotent). Every step runs even when an earlier one raises
+        (or a test timeout interrupts it): no node outlives the graph."""
+        import contextlib
+
         import rclpy
 
         from og_planner.processes import stop_all
 
-        if self.recorder is not None:  # first, so that the bag is closed while data still flows
-            self.recorder.stop()
-            self.recorder = None
-        if self.client is not None:
-            self.client.destroy()
-            self.client = None
-        stop_all(self.procs)
-        if self.context is not None:
-            rclpy.try_shutdown(context=self.context)
-            self.context = None
-        self.lease.release()
+        recorder, client, context = self.recorder, self.client, self.context
+        self.recorder = self.client = self.context = None
+        with contextlib.ExitStack() as stack:
+            # Run in reverse order of registration: the recorder first (its bag is closed
+            # while data still flows), then the client, the nodes, the context, the lease.
+            stack.callback(self.lease.release)
+            if context is not None:
+                stack.callback(rclpy.try_shutdown, context=context)
+            stack.callback(stop_all, self.procs)
+            if client is not None:
+                stack.callback(client.destroy)
+            if recorder is not None:
+                stack.callback(recorder.stop)
 
     def __enter__(self) -> 'DemoGraph':
         return self

@@ -281,9 +281,17 @@ class StopSignal:
 
 
 def stop_all(processes: Iterable[NodeProcess], timeout: float = 5.0) -> None:
-    """Stop every process (all are signalled even if one fails to stop)."""
+    """Stop every process: all are stopped even if stopping one raises (also an exception
+    such as a test timeout arriving meanwhile); the first error is raised afterwards."""
+    error: Optional[BaseException] = None
     for proc in list(processes):
-        proc.stop(timeout=timeout)
+        try:
+            proc.stop(timeout=timeout)
+        except BaseException as exc:  # noqa: B902 - stop the others first, then raise
+            if error is None:
+                error = exc
+    if error is not None:
+        raise error
 
 
 def wait_until(predicate, timeout: float, interval: float = 0.02, what: str = 'condition'):
