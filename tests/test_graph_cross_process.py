@@ -153,3 +153,39 @@ def test_mean_nees_inside_chi_square_band(tmp_path, graph_timeouts):
     finally:
         g.close()
 
+
+
+def test_goals_that_cannot_run_are_rejected(tmp_path, graph_timeouts):
+    """Issue 9: an execute goal without any plan, and a plan whose observation model is not
+    the robot's, are rejected by the goal callback (they used to be accepted and aborted,
+    the mismatch after 2 s and 97 rejected measurements); a reset_robot state of 1e308 is
+    refused (it used to be accepted, and the robot then published NaN)."""
+    from og_interfaces_msgs.action import Execute
+    from og_interfaces_msgs.srv import ResetRobot
+
+    g = DemoGraph.for_problem(load_scenario(SCENARIO), tmp_path,
+                              sim={'simulate_noise': False, 'observation_model': 'range'},
+                              **graph_timeouts)
+    try:
+        client = g.client
+        assert client.robot_info.observation_model == 'range'
+        empty = client._wait(client.execute_client.send_goal_async(Execute.Goal()), 'goal')
+        assert not empty.accepted, 'an empty goal without any published plan must be rejected'
+        response = client.plan('tlqg')
+        assert response.success, response.message
+        with pytest.raises(RuntimeError, match='rejected'):
+            client.execute(response.trajectory)
+        log = next(p for p in g.procs if p.name == 'tracker_node').output()
+        assert "observation model 'range_squared' (robot: 'range')" in log, log[-2000:]
+        assert 'no plan has been published' in log, log[-2000:]
+
+        before = client.reset(seed=0).state
+        bad = client._wait(client.reset_client.call_async(
+            ResetRobot.Request(state=[1e308, 0.0], seed=-1)), 'reset_robot')
+        assert not bad.success and 'state' in bad.message and 'workspace' in bad.message, \
+            bad.message
+        again = client.reset(seed=0).state
+        assert list(again) == list(before)
+        assert all(p.running() for p in g.procs), g.logs()
+    finally:
+        g.close()

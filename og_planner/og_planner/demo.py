@@ -125,8 +125,10 @@ class DemoClient:
     """The ROS side of the demo: plan-service client, reset client and action client.
 
     :meth:`wait_for_graph` is the readiness handshake of a client: the plan and reset
-    services, the execute action server and the robot's ready signal (``robot_info``,
-    latched), each bounded by ``timeout`` s; a wait that times out says what it waited for.
+    services, the execute action server, the robot's ready signal (``robot_info``,
+    latched) and the tracker's /diagnostics saying it has it too (``robot ready``: so that
+    the tracker checks goals against the robot), all bounded by ``timeout`` s; a wait that
+    times out says what it waited for.
     """
 
     def __init__(self, context, timeout: float) -> None:
@@ -134,6 +136,8 @@ class DemoClient:
         from rclpy.action import ActionClient
 
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from diagnostic_msgs.msg import DiagnosticArray
 
         from og_interfaces_msgs.action import Execute
         from og_interfaces_msgs.msg import RobotInfo
@@ -156,8 +160,18 @@ class DemoClient:
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
+        #: The tracker's latest /diagnostics values (``{key: value}``), ``{}`` before.
+        self.tracker_status: dict = {}
+        self._diagnostics_sub = self.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+
     def _on_robot_info(self, msg) -> None:
         self.robot_info = msg
+
+    def _on_diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name.endswith(': EKF tracker'):
+                self.tracker_status = {kv.key: kv.value for kv in status.values}
 
     def wait_for_graph(self) -> None:
         """Wait (bounded by ``timeout`` in all) for the plan and reset services, the execute
@@ -171,7 +185,28 @@ class DemoClient:
             if not ready(timeout_sec=max(0.1, end - time.monotonic())):
                 raise TimeoutError(f'waited {self.timeout:.0f} s for {name}: not available '
                                    '(are the nodes running on this ROS_DOMAIN_ID?)')
-        self.wait_for_robot(max(0.1, end - time.monotonic()))
+        info = self.wait_for_robot(max(0.1, end - time.monotonic()))
+        self.wait_for_tracker(info.revision, max(0.1, end - time.monotonic()))
+
+    def wait_for_tracker(self, revision: int, timeout: Optional[float] = None) -> None:
+        """Spin until the tracker's /diagnostics report the robot ready with ``robot info
+        revision`` >= ``revision`` (bounded)."""
+        timeout = self.timeout if timeout is None else timeout
+        end = time.monotonic() + timeout
+
+        def ready() -> bool:
+            status = self.tracker_status
+            got = status.get('robot info revision', '')
+            return status.get('robot ready') == 'true' and got.isdigit() and int(got) >= revision
+        while not ready():
+            remaining = end - time.monotonic()
+            if remaining <= 0.0:
+                last = {k: self.tracker_status.get(k)
+                        for k in ('robot ready', 'robot info revision')}
+                raise TimeoutError(
+                    f'waited {timeout:.0f} s for the tracker to report the robot ready '
+                    f'(/diagnostics "robot ready", revision >= {revision}); last: {last}')
+            self.executor.spin_once(timeout_sec=min(0.05, remaining))
 
     def wait_for_robot(self, timeout: Optional[float] = None):
         """Spin until the robot's ``robot_info`` says ready; return it (bounded)."""

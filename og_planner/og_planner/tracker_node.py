@@ -505,6 +505,7 @@ class TrackerNode(Node):
         with self._cond:
             self._robot_info = msg
             self._cond.notify_all()
+        self._publish_diagnostics()
         self.get_logger().info(
             f'robot_info revision {msg.revision}: ready {msg.ready}, {msg.motion_model} / '
             f'{msg.observation_model}, {len(msg.landmarks)} landmarks, mode {msg.mode}')
