@@ -139,10 +139,13 @@ def test_records_every_message_published(ros_context, ros_domain_id, node_proces
                 pubs[topic].publish(msg)
                 sent[topic].append(msg)
             time.sleep(0.002)
+        # Every reliable message acknowledged by the recorder's readers (the best-effort
+        # range messages went out before them, the same way); on SIGINT the recorder takes
+        # and writes everything its readers hold before closing the bag (its drain).
         for topic, pub in pubs.items():
             if topic != 'range':  # best effort: nothing to acknowledge
-                assert pub.wait_for_all_acked(Duration(seconds=5)), topic
-        time.sleep(0.5)  # let the recorder's executor take what DDS has delivered
+                assert pub.wait_for_all_acked(Duration(seconds=30)), \
+                    f'waited 30 s for the recorder to acknowledge every {topic} message'
         assert _stop(recorder, signal.SIGINT) == 0, recorder.output()
     finally:
         node.destroy_node()

@@ -86,6 +86,7 @@ PROJECT_TOPICS: Mapping[str, str] = {
     'range': 'og_interfaces_msgs/msg/RangeMeasurement',
     'ground_truth': 'geometry_msgs/msg/PoseStamped',
     'ground_truth_state': 'og_interfaces_msgs/msg/BeliefState',
+    'robot_info': 'og_interfaces_msgs/msg/RobotInfo',
     'estimate': 'geometry_msgs/msg/PoseWithCovarianceStamped',
     'executed_belief': 'og_interfaces_msgs/msg/BeliefState',
     'execute/_action/feedback': 'og_interfaces_msgs/action/Execute_FeedbackMessage',

@@ -303,6 +303,7 @@ class DemoGraph:
     #: (topic, subscribers without the recorder).
     RECORDED_CHECK = (('planned_trajectory', 1), ('range', 1), ('cmd', 1),
                       ('executed_belief', 0), ('ground_truth_state', 0), ('run_info', 0),
+                      ('robot_info', 2),
                       ('execute/_action/feedback', 1))
 
     def __init__(self, params_file: Path, log_dir: Path, extra_args: Sequence[str] = (),

@@ -24,7 +24,8 @@ from std_msgs.msg import String  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from og_interfaces_msgs.action import Execute  # noqa: E402
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,  # noqa: E402
-                                    Landmark, PlanningProblem, RangeMeasurement)
+                                    Landmark, PlanningProblem, RangeMeasurement,
+                                    RobotInfo)
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from ruamel.yaml import YAML  # noqa: E402
@@ -110,6 +111,11 @@ def _messages(i: int) -> dict:
         '/execute/_action/feedback': _feedback_message(i),
         '/execute/_action/status': status,
         '/diagnostics': diagnostics,
+        '/robot_info': _header(RobotInfo(
+            ready=True, revision=i, mode='lockstep', motion_model='single_integrator',
+            state_dim=2, control_dim=2, observation_model='range',
+            landmarks=[Landmark(id=i, position=Point(x=1.0, y=float(i)))],
+            workspace_bound=1e3), i),
         '/run_info': String(data='{"format": "og_planner/run_info", "step": %d}' % i),
         '/test/landmark': Landmark(id=i, position=Point(x=1.0, y=float(i))),
         '/test/problem': _problem(i),
