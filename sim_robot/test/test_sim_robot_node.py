@@ -227,8 +227,7 @@ def test_timed_mode_and_singular_steps(harness_factory):
     h.send(7, [0.1, 0.0])  # any step number is accepted in timed mode
     h.spin_until(lambda: h.robot.counters['commands_applied'] == 1, 'the held command')
     assert h.reset([0.1, 0.0], seed=0).success  # back to step 0, the held command cleared
-    h.spin_for(0.15)
-    assert h.robot.simulator.step_index >= 2, 'the timer does not step'
+    h.spin_until(lambda: h.robot.simulator.step_index >= 2, 'two timed steps (the timer steps)')
     np.testing.assert_array_equal(h.robot.simulator.state, [0.1, 0.0])  # zero command
     h.ranges.clear()
     h.spin_until(lambda: h.ranges, 'a timed measurement before the landmark')
@@ -244,6 +243,9 @@ def test_timed_mode_and_singular_steps(harness_factory):
     [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
     assert result.successful
     step = h.robot.simulator.step_index
+    assert h.robot._step_timer is None  # the step timer is gone
+    # A window in which timed steps would have happened (a slow machine spins less: it can
+    # only hide a bug here, never fail a correct node).
     h.spin_for(0.15)
     assert h.robot.simulator.step_index == step
 
