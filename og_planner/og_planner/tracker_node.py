@@ -112,7 +112,8 @@ from og_planner.core.ekf import (
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.riccati import rollout
-from og_planner.executors import PacedMultiThreadedExecutor
+from og_planner.core.closed_loop import ClosedLoop
+from og_planner.executors import multi_threaded_executor
 from og_planner.processes import StopSignal
 
 #: Default parameter values (see the module docstring).
@@ -675,10 +676,11 @@ class TrackerNode(Node):
             self._reset_robot(goal_handle, timeout)
 
         self._publish_belief(result, ekf, 0, frame, yaw_index)
+        loop = ClosedLoop(ekf, tracker)
         for t in range(K):
-            u = tracker.control(t, ekf.x)
+            u = loop.control(t)
             rows, z = self._exchange(goal_handle, t, u, timeout, period)
-            outcome = ekf.step_with(u, z, rows)
+            outcome = loop.update(u, z, rows)
             with self._lock:
                 s = self._stats
                 s.step = t + 1
@@ -692,10 +694,10 @@ class TrackerNode(Node):
                 s.nis_threshold = nis_quantile(gate_probability, outcome.dim)
             if not outcome.applied:
                 self.get_logger().warning(f'step {t + 1}: predict-only ({outcome.reason})')
-            P = ekf.P
-            if not (np.all(np.isfinite(P)) and np.all(np.isfinite(ekf.x))):
+            if not loop.finite:
                 raise _Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or '
                              'covariance')
+            P = loop.P
             self._publish_belief(result, ekf, t + 1, frame, yaw_index)
             with self._lock:
                 self._stats.trace_p = float(np.trace(P))
@@ -933,10 +935,10 @@ def main(args: Optional[List[str]] = None) -> int:
     with StopSignal() as stop:
         rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         node: Optional[TrackerNode] = None
-        executor: Optional[PacedMultiThreadedExecutor] = None
+        executor = None
         try:
             node = TrackerNode()
-            executor = PacedMultiThreadedExecutor(num_threads=4)
+            executor = multi_threaded_executor(num_threads=4)
             executor.add_node(node)
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)

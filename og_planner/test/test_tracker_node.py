@@ -37,7 +37,7 @@ from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
 from og_planner.conversions import measurement_to_msg, trajectory_to_msg  # noqa: E402
 from og_planner.core.optimizer import evaluate  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
-from og_planner.executors import PacedMultiThreadedExecutor  # noqa: E402
+from og_planner.executors import multi_threaded_executor  # noqa: E402
 from og_planner.processes import allocate_domain_id  # noqa: E402
 from og_planner.tracker_node import ROBOT_INFO_QOS, TrackerNode  # noqa: E402
 
@@ -148,7 +148,7 @@ class Graph:
                                              self.estimates.append, 10)
         self.client_node.create_subscription(DiagnosticArray, '/diagnostics',
                                              self.diagnostics.append, 10)
-        self.executor = PacedMultiThreadedExecutor(num_threads=4, context=self.context)
+        self.executor = multi_threaded_executor(num_threads=4, context=self.context)
         self.executor.add_node(self.tracker)
         self.executor.add_node(self.client_node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
