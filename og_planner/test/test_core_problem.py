@@ -51,6 +51,27 @@ BAD_CASES = [
     ("initial_controls", {"initial_controls": [[0.0, 0.0]]}, "shape"),
     ("distance_coeff", {"distance_coeff": -1.0}, ">= 0"),
     ("landmark_ids", {"landmark_ids": [0, 0, 1]}, "unique"),
+    # Ranges (module docstring): refused before use, so nothing that passes overflows.
+    ("horizon", {"horizon": 10_001}, "<= 10000"),
+    ("horizon", {"horizon": 2**62}, "<= 10000"),
+    ("landmark_ids", {"landmark_ids": [-1, 1, 2]}, "[0, 2147483647]"),
+    ("landmark_ids", {"landmark_ids": [2**32 + 5, 1, 2]}, "[0, 2147483647]"),
+    ("landmark_ids", {"landmark_ids": [2**31, 1, 2]}, "[0, 2147483647]"),
+    ("landmarks", {"landmarks": [[float(i), 0.0] for i in range(201)],
+                   "landmark_ids": list(range(201))}, "at most 200"),
+    ("landmarks", {"landmarks": [[2e6, 0.0], [1.0, 1.0], [2.0, 2.0]]}, "within +-1e+06"),
+    ("process_noise", {"process_noise": [[1e308, 0.0], [0.0, 1e308]]}, "within +-1e+06"),
+    ("initial_covariance", {"initial_covariance": [[2e6, 0.0], [0.0, 1.0]]}, "within +-1e+06"),
+    ("control_weight", {"control_weight": [[2e6, 0.0], [0.0, 0.0]]}, "within +-1e+06"),
+    ("measurement_noise", {"measurement_noise": 1e308}, "[1e-30, 1e+06]"),
+    ("measurement_noise", {"measurement_noise": 1e-300}, "[1e-30, 1e+06]"),
+    ("distance_coeff", {"distance_coeff": 1e308}, "[0, 1e+06]"),
+    ("control_bound", {"control_bound": 2e6}, "(0, 1e+06]"),
+    ("goal_radius", {"goal_radius": 2e6}, "(0, 1e+06]"),
+    ("start_mean", {"start_mean": [2e6, 0.0]}, "within +-1e+06"),
+    ("goal", {"goal": [0.0, 1e300]}, "within +-1e+06"),
+    ("initial_controls", {"initial_controls": [[1e7, 0.0]] * 7}, "within +-1e+06"),
+    ("name", {"name": "n" * 257}, "at most 256"),
 ]
 
 
@@ -156,3 +177,29 @@ def test_straight_line_and_path_helpers():
     np.testing.assert_allclose(X[-1, :2], q.goal, atol=1e-12)
     with pytest.raises(ProblemError, match="initial_path.waypoints"):
         controls_from_path([[0, 0], [1, 1]], [1, 1])
+
+
+def test_bounds_are_inclusive_and_the_paper_scenarios_pass():
+    from og_planner.core import problem as core_problem
+    ok = PlanningProblem.from_dict(_base(
+        measurement_noise=core_problem.MAX_VARIANCE, distance_coeff=core_problem.MAX_VARIANCE,
+        landmark_ids=[0, 1, core_problem.MAX_LANDMARK_ID],
+        process_noise=[[core_problem.MAX_VARIANCE, 0.0], [0.0, 0.0]],
+        initial_controls=None, horizon=core_problem.MAX_HORIZON))
+    ok.validate()
+    PlanningProblem.from_dict(_base(measurement_noise=core_problem.MIN_MEASUREMENT_NOISE)).validate()
+    for name in SCENARIOS:
+        load_scenario(name).validate()
+
+
+def test_messages_quote_a_bounded_prefix_of_huge_values():
+    from og_planner.core.errors import MAX_MESSAGE_CHARS, format_value, shorten
+    huge = np.full((1000, 1000), np.nan)
+    with pytest.raises(ProblemError) as info:
+        PlanningProblem.from_dict(_base(initial_controls=huge)).validate()
+    assert info.value.field == "initial_controls" and len(str(info.value)) < 400
+    with pytest.raises(ProblemError) as info:
+        PlanningProblem.from_dict(_base(motion_model="m" * 10**6)).validate()
+    assert len(str(info.value)) < 400
+    assert len(format_value(list(range(10**5)))) <= 120
+    assert len(shorten("x" * 10**6)) == MAX_MESSAGE_CHARS and shorten("a\nb") == "a b"

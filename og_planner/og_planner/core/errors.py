@@ -18,7 +18,33 @@ from typing import Any, Optional
 
 import numpy as np
 
-__all__ = ["ProblemError", "ObservationSingularityError", "format_value"]
+__all__ = ["ProblemError", "ObservationSingularityError", "format_value", "shorten",
+           "MAX_MESSAGE_CHARS"]
+
+#: Longest text :func:`shorten` lets through by default (log lines, response messages).
+MAX_MESSAGE_CHARS = 1000
+
+
+def shorten(text: str, max_chars: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line, cut to at most ``max_chars`` characters (ending ``...``).
+
+    For log lines and response messages built from text that may quote user input
+    (an exception's message, a reason): they stay bounded whatever the input's size.
+
+    Parameters
+    ----------
+    text : str
+    max_chars : int, optional
+        Default :data:`MAX_MESSAGE_CHARS`.
+
+    Returns
+    -------
+    str
+    """
+    text = " ".join(str(text).split())
+    if len(text) > max_chars:
+        text = text[: max_chars - 3] + "..."
+    return text
 
 
 def format_value(value: Any, max_chars: int = 120) -> str:
@@ -51,10 +77,7 @@ def format_value(value: Any, max_chars: int = 120) -> str:
             text = repr(value)
     except Exception:  # pragma: no cover - repr of exotic objects
         text = object.__repr__(value)
-    text = " ".join(text.split())
-    if len(text) > max_chars:
-        text = text[: max_chars - 3] + "..."
-    return text
+    return shorten(text, max_chars)
 
 
 class ProblemError(ValueError):

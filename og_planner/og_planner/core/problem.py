@@ -19,6 +19,36 @@ Tolerances (documented, applied relative to the matrix scale
 * positive semi-definiteness: ``lambda_min(P) >= -PSD_TOL * s`` with
   ``PSD_TOL = 1e-9``.
 
+Input ranges (:meth:`PlanningProblem.validate`, checked before anything is built from
+the values, so that nothing that passes can overflow a float64 in the planner, the
+messages or the tracker; the nodes' parameters and Plan requests share them):
+
+=====================================  =====================================================
+field                                  accepted
+=====================================  =====================================================
+``horizon`` K                          integer, ``1 <= K <= MAX_HORIZON`` (10000)
+``start_mean``, ``goal``               finite, ``|x_i| <= MAX_COORDINATE`` (1e6 m)
+``landmarks`` (L x 2)                  ``1 <= L <= MAX_LANDMARKS`` (200), finite,
+                                       ``|l_ij| <= MAX_COORDINATE``
+``landmark_ids``                       integers in ``[0, MAX_LANDMARK_ID]`` (2**31 - 1: uint32
+                                       in the messages, int32 as RViz marker ids), unique,
+                                       one per landmark
+``initial_covariance``,                finite symmetric PSD, ``max |P_ij| <= MAX_VARIANCE``
+``process_noise``, ``control_weight``  (1e6)
+``measurement_noise`` sigma_nu         ``MIN_MEASUREMENT_NOISE <= sigma_nu <= MAX_VARIANCE``
+                                       (1e-30 .. 1e6; the lower bound keeps ``1 / sigma_nu``
+                                       finite)
+``distance_coeff`` c                   ``0 <= c <= MAX_VARIANCE``
+``goal_radius`` r_g                    ``0 < r_g <= MAX_COORDINATE``
+``control_bound`` r_u                  ``0 < r_u <= MAX_CONTROL_BOUND`` (1e6)
+``initial_controls``                   ``(K, m)``, finite, ``|u_ij| <= MAX_CONTROL_BOUND``
+``motion_model``, ``observation_model``  one of the known names
+``name``                               a string of at most ``MAX_NAME_LENGTH`` (256) chars
+=====================================  =====================================================
+
+Error messages quote at most a bounded prefix of a bad value
+(:func:`~og_planner.core.errors.format_value`).
+
 Reachability: the goal is rejected when ``||x_g - x^p_0[:2]|| > K * d_max + r_g``
 where ``d_max`` is the largest position change in one step under
 ``||u|| <= r_u``: ``r_u`` for the single integrator and ``r_u * dt`` for the
@@ -45,10 +75,39 @@ __all__ = [
     "controls_from_path",
     "SYMMETRY_TOL",
     "PSD_TOL",
+    "MAX_HORIZON",
+    "MAX_LANDMARKS",
+    "MAX_LANDMARK_ID",
+    "MAX_COORDINATE",
+    "MAX_VARIANCE",
+    "MIN_MEASUREMENT_NOISE",
+    "MAX_CONTROL_BOUND",
+    "MAX_NAME_LENGTH",
+    "check_covariance",
+    "check_name",
 ]
 
 SYMMETRY_TOL = 1e-9
 PSD_TOL = 1e-9
+
+#: Largest planning horizon K (a K x m initial guess, K + 1 beliefs in a message).
+MAX_HORIZON = 10_000
+#: Largest number of landmarks L (one measurement per landmark and step).
+MAX_LANDMARKS = 200
+#: Largest landmark id. Ids are ``uint32`` in og_interfaces_msgs (Landmark,
+#: RangeMeasurement) and also the RViz marker ids of the landmarks (``int32``,
+#: visualization_msgs/Marker.id), so the common range is ``[0, 2**31 - 1]``.
+MAX_LANDMARK_ID = 2**31 - 1
+#: Largest magnitude of a position / state component (start, goal, landmarks) [m].
+MAX_COORDINATE = 1e6
+#: Largest magnitude of a covariance / weight entry, of sigma_nu and of the distance coefficient.
+MAX_VARIANCE = 1e6
+#: Smallest measurement-noise variance sigma_nu (keeps ``1 / sigma_nu`` and the information finite).
+MIN_MEASUREMENT_NOISE = 1e-30
+#: Largest control bound r_u and initial-control magnitude.
+MAX_CONTROL_BOUND = 1e6
+#: Longest name (``name``; the nodes' frame ids use it too).
+MAX_NAME_LENGTH = 256
 
 _ARRAY_FIELDS = (
     "start_mean",
@@ -80,7 +139,56 @@ def _as_float(name: str, value: Any) -> float:
     return out
 
 
-def check_covariance(name: str, P: np.ndarray, n: int, allow_singular: bool = True) -> None:
+def check_name(name: str, value: Any, max_length: int = MAX_NAME_LENGTH,
+               allow_empty: bool = True) -> str:
+    """Return ``value`` if it is a string of at most ``max_length`` characters.
+
+    Parameters
+    ----------
+    name : str
+        Field name for the message.
+    value : Any
+    max_length : int, optional
+        Default :data:`MAX_NAME_LENGTH`.
+    allow_empty : bool, optional
+        False: a blank string is refused too.
+
+    Raises
+    ------
+    ProblemError
+        Not a string, too long, or blank when ``allow_empty`` is False.
+    """
+    if not isinstance(value, str):
+        raise ProblemError.for_field(name, value, "must be a string")
+    if len(value) > max_length:
+        raise ProblemError.for_field(
+            name, value, f"{len(value)} characters; at most {max_length} allowed")
+    if not allow_empty and not value.strip():
+        raise ProblemError.for_field(name, value, "must be a non-empty name")
+    return value
+
+
+def _check_magnitude(name: str, arr: np.ndarray, bound: float, what: str = "values") -> None:
+    """Finite and ``max |a_i| <= bound`` (the message names the largest magnitude)."""
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError.for_field(name, arr, f"{what} must be finite (found NaN or inf)")
+    if arr.size and float(np.max(np.abs(arr))) > bound:
+        raise ProblemError.for_field(
+            name, arr, f"{what} must be within +-{bound:g} (largest magnitude "
+                       f"{float(np.max(np.abs(arr))):.4g})")
+
+
+def _check_range(name: str, value: float, low: float, high: float, low_open: bool,
+                 sign: str) -> None:
+    """``value`` finite and in ``(low, high]`` / ``[low, high]``; ``sign`` e.g. ``"> 0"``."""
+    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ProblemError.for_field(name, value, f"must be finite and {sign}, in {interval}")
+
+
+def check_covariance(name: str, P: np.ndarray, n: int, allow_singular: bool = True,
+                     max_abs: Optional[float] = None) -> None:
     """Raise :class:`ProblemError` unless ``P`` is a finite symmetric PSD ``(n, n)`` matrix.
 
     Parameters
@@ -92,11 +200,16 @@ def check_covariance(name: str, P: np.ndarray, n: int, allow_singular: bool = Tr
         Expected dimension.
     allow_singular : bool, optional
         Accept PSD (True, default) or require PD (False).
+    max_abs : float, optional
+        Largest accepted ``max |P_ij|`` (:data:`MAX_VARIANCE` for problem inputs);
+        default: no bound.
     """
     if P.shape != (n, n):
         raise ProblemError.for_field(name, P, f"shape {P.shape}, expected ({n}, {n})")
     if not np.all(np.isfinite(P)):
         raise ProblemError.for_field(name, P, "must be finite (found NaN or inf)")
+    if max_abs is not None:
+        _check_magnitude(name, P, max_abs, "entries")
     scale = max(1.0, float(np.max(np.abs(P))) if P.size else 1.0)
     asym = float(np.max(np.abs(P - P.T))) if P.size else 0.0
     if asym > SYMMETRY_TOL * scale:
@@ -211,11 +324,16 @@ class PlanningProblem:
         Raises
         ------
         ProblemError
-            The message names the first offending field and its value: bad
-            shapes, non-finite values, non-symmetric / non-PSD covariances
-            (tolerances in the module docstring), ``K < 1``, ``r_u <= 0``,
-            ``r_g <= 0``, ``sigma_nu <= 0``, an unreachable goal, no
-            landmarks, unknown model names.
+            The message names the first offending field and (a bounded prefix of)
+            its value: bad shapes, non-finite values, non-symmetric / non-PSD
+            covariances (tolerances in the module docstring), values outside the
+            ranges of the module docstring (``K`` not in ``[1, MAX_HORIZON]``,
+            ``r_u <= 0``, ``r_g <= 0``, ``sigma_nu <= 0``, magnitudes above
+            ``MAX_COORDINATE`` / ``MAX_VARIANCE`` / ``MAX_CONTROL_BOUND``, more than
+            ``MAX_LANDMARKS`` landmarks, ids outside uint32 or repeated), an
+            unreachable goal, no landmarks, unknown model names.  The checks run in
+            an order that refuses out-of-range sizes before anything is built from
+            them.
         """
         if self.motion_model not in MOTION_MODELS:
             raise ProblemError.for_field(
@@ -233,36 +351,39 @@ class PlanningProblem:
                 self.horizon = K = int(K)
             else:
                 raise ProblemError.for_field("horizon", K, "must be an integer K >= 1")
-        if K < 1:
-            raise ProblemError.for_field("horizon", K, "must be >= 1")
+        if not 1 <= K <= MAX_HORIZON:
+            raise ProblemError.for_field("horizon", K, f"must be >= 1 and <= {MAX_HORIZON}")
+        check_name("name", self.name)
         if self.start_mean.ndim != 1 or self.start_mean.shape[0] < 2:
             raise ProblemError.for_field("start_mean", self.start_mean, "need a 1-D state vector with n_x >= 2")
-        if not np.all(np.isfinite(self.start_mean)):
-            raise ProblemError.for_field("start_mean", self.start_mean, "must be finite")
         motion = self.motion()
         if self.start_mean.shape != (motion.n_x,):
             raise ProblemError.for_field(
                 "start_mean", self.start_mean, f"shape {self.start_mean.shape}, expected ({motion.n_x},) for {motion.name}"
             )
-        check_covariance("initial_covariance", self.initial_covariance, motion.n_x)
-        check_covariance("process_noise", self.process_noise, motion.n_w)
-        check_covariance("control_weight", self.control_weight, motion.n_u)
-        if self.goal.shape != (2,) or not np.all(np.isfinite(self.goal)):
+        _check_magnitude("start_mean", self.start_mean, MAX_COORDINATE)
+        check_covariance("initial_covariance", self.initial_covariance, motion.n_x, max_abs=MAX_VARIANCE)
+        check_covariance("process_noise", self.process_noise, motion.n_w, max_abs=MAX_VARIANCE)
+        check_covariance("control_weight", self.control_weight, motion.n_u, max_abs=MAX_VARIANCE)
+        if self.goal.shape != (2,):
             raise ProblemError.for_field("goal", self.goal, "need a finite position (x, y)")
-        for name, value in (
-            ("goal_radius", self.goal_radius),
-            ("control_bound", self.control_bound),
-            ("measurement_noise", self.measurement_noise),
-        ):
-            if not math.isfinite(value) or value <= 0:
-                raise ProblemError.for_field(name, value, "must be finite and > 0")
-        if not math.isfinite(self.distance_coeff) or self.distance_coeff < 0:
-            raise ProblemError.for_field("distance_coeff", self.distance_coeff, "must be finite and >= 0")
-        if self.landmarks.ndim != 2 or self.landmarks.shape[0] == 0:
+        _check_magnitude("goal", self.goal, MAX_COORDINATE)
+        _check_range("goal_radius", self.goal_radius, 0.0, MAX_COORDINATE, True, "> 0")
+        _check_range("control_bound", self.control_bound, 0.0, MAX_CONTROL_BOUND, True, "> 0")
+        _check_range("measurement_noise", self.measurement_noise, MIN_MEASUREMENT_NOISE,
+                     MAX_VARIANCE, False, "> 0")
+        _check_range("distance_coeff", self.distance_coeff, 0.0, MAX_VARIANCE, False, ">= 0")
+        if self.landmarks.ndim != 2 or self.landmarks.shape[0] == 0 or self.landmarks.shape[1] != 2:
             if self.landmarks.size == 0:
                 raise ProblemError.for_field("landmarks", self.landmarks.tolist(), "no landmarks: need at least one")
             raise ProblemError.for_field("landmarks", self.landmarks, "need an (L, 2) array")
-        self.observation()  # landmark shape/finite/ids checks
+        if self.landmarks.shape[0] > MAX_LANDMARKS:
+            raise ProblemError.for_field(
+                "landmarks", self.landmarks,
+                f"{self.landmarks.shape[0]} landmarks; at most {MAX_LANDMARKS} allowed")
+        _check_magnitude("landmarks", self.landmarks, MAX_COORDINATE, "positions")
+        self._check_landmark_ids()
+        self.observation()  # the model's own shape/finite/unique checks
         reach = K * motion.max_step(self.control_bound) + self.goal_radius
         dist = float(np.hypot(*(self.goal - self.start_mean[:2])))
         if dist > reach:
@@ -279,11 +400,25 @@ class PlanningProblem:
                 raise ProblemError.for_field(
                     "initial_controls", U0, f"shape {U0.shape}, expected ({K}, {motion.n_u})"
                 )
-            if not np.all(np.isfinite(U0)):
-                raise ProblemError.for_field("initial_controls", U0, "must be finite")
+            _check_magnitude("initial_controls", U0, MAX_CONTROL_BOUND)
         if not isinstance(self.motion_params, Mapping):
             raise ProblemError.for_field("motion_params", self.motion_params, "must be a mapping")
         return self
+
+    def _check_landmark_ids(self) -> None:
+        """One integer id per landmark, each in ``[0, MAX_LANDMARK_ID]``, all different."""
+        ids = np.asarray(self.landmark_ids)
+        L = self.landmarks.shape[0]
+        integral = ids.dtype.kind in "iu" or (
+            ids.dtype.kind == "f" and bool(np.all(np.isfinite(ids))) and bool(np.all(ids == np.round(ids)))
+        )
+        if ids.shape != (L,) or not integral:
+            raise ProblemError.for_field("landmark_ids", ids, f"need {L} integers (one per landmark)")
+        if ids.size and (ids.min() < 0 or ids.max() > MAX_LANDMARK_ID):
+            raise ProblemError.for_field(
+                "landmark_ids", ids, f"ids must be in [0, {MAX_LANDMARK_ID}] (uint32 messages, int32 marker ids)")
+        if np.unique(ids).size != ids.size:
+            raise ProblemError.for_field("landmark_ids", ids, "ids must be unique")
 
     # -- initial guess ----------------------------------------------------------
     def initial_guess(self) -> np.ndarray:
