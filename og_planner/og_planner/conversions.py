@@ -19,7 +19,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
-from og_planner.core.errors import ProblemError
+from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.problem import PlanningProblem
 
 #: The frame of plans, beliefs and landmarks (REP-105).
@@ -31,14 +31,14 @@ def vector(values: Sequence[float], field: str, length: Optional[int] = None) ->
     try:
         arr = np.asarray(values, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ProblemError(f'{field}: not a list of numbers: {list(values)!r}',
+        raise ProblemError(f'{field}: not a list of numbers: {format_value(values)}',
                            field=field, value=values) from None
     if length is not None and arr.size != length:
         raise ProblemError(f'{field}: expected {length} values, got {arr.size}',
-                           field=field, value=arr.tolist())
+                           field=field, value=arr)
     if not np.all(np.isfinite(arr)):
-        raise ProblemError(f'{field}: values must be finite, got {arr.tolist()}',
-                           field=field, value=arr.tolist())
+        raise ProblemError(f'{field}: values must be finite, got {format_value(arr)}',
+                           field=field, value=arr)
     return arr
 
 
@@ -49,7 +49,7 @@ def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] =
     if arr.size != rows * cols:
         raise ProblemError(
             f'{field}: expected {rows}x{cols} = {rows * cols} row-major values, got {arr.size}',
-            field=field, value=arr.tolist())
+            field=field, value=arr)
     return arr.reshape(rows, cols)
 
 
@@ -58,8 +58,8 @@ def square_matrix(values: Sequence[float], field: str) -> np.ndarray:
     arr = vector(values, field)
     n = int(round(np.sqrt(arr.size)))
     if n * n != arr.size or n == 0:
-        raise ProblemError(f'{field}: {arr.size} values {arr.tolist()} do not form a square '
-                           'matrix (n x n, row-major)', field=field, value=arr.tolist())
+        raise ProblemError(f'{field}: {arr.size} values {format_value(arr)} do not form a '
+                           'square matrix (n x n, row-major)', field=field, value=arr)
     return arr.reshape(n, n)
 
 
@@ -105,7 +105,8 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
         changes['landmark_ids'] = np.array([int(lm.id) for lm in msg.landmarks], dtype=int)
         if not np.all(np.isfinite(changes['landmarks'])):
             raise ProblemError(f'problem.landmarks: positions must be finite, got '
-                               f'{changes["landmarks"].tolist()}')
+                               f'{format_value(changes["landmarks"])}', field='problem.landmarks',
+                               value=changes['landmarks'])
     changed_shape = {'start_mean', 'horizon', 'motion_model', 'goal'} & set(changes)
     if changed_shape:
         # The default initial path belongs to the default problem only.
@@ -113,6 +114,23 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
     problem = replace(defaults, **changes)
     _validate_renamed(problem, _MSG_FIELDS)
     return problem
+
+
+def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
+                           field: str = 'initial_guess') -> np.ndarray:
+    """A request's initial guess: ``K x m`` row-major values, validated by the core.
+
+    ``problem`` must be validated already (its ``horizon`` sizes the guess). The guess
+    is checked as the problem's ``initial_controls`` (shape, finite, magnitudes).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``field``.
+    """
+    U = matrix(values, field, int(problem.horizon), problem.motion().n_u)
+    _validate_renamed(replace(problem, initial_controls=U), {'initial_controls': field})
+    return U
 
 
 def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
@@ -377,20 +395,21 @@ def problem_from_parameters(values: Mapping[str, Any],
     positions = vector(current['landmark_positions'], 'landmark_positions')
     if positions.size % 2:
         raise ProblemError(f'landmark_positions: need x0, y0, x1, y1, ... (an even count), got '
-                           f'{positions.size} values {positions.tolist()}',
-                           field='landmark_positions', value=positions.tolist())
+                           f'{positions.size} values {format_value(positions)}',
+                           field='landmark_positions', value=positions)
     landmarks = positions.reshape(-1, 2)
     ids = list(current['landmark_ids'])
     if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) for i in ids):
-        raise ProblemError(f'landmark_ids: need integers, got {ids!r}', field='landmark_ids',
-                           value=ids)
+        raise ProblemError(f'landmark_ids: need integers, got {format_value(ids)}',
+                           field='landmark_ids', value=ids)
     if len(ids) != landmarks.shape[0]:
-        raise ProblemError(f'landmark_ids: {len(ids)} ids {ids} for {landmarks.shape[0]} '
-                           f'landmark positions', field='landmark_ids', value=ids)
+        raise ProblemError(f'landmark_ids: {len(ids)} ids {format_value(ids)} for '
+                           f'{landmarks.shape[0]} landmark positions', field='landmark_ids',
+                           value=ids)
     horizon = current['horizon']
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
-        raise ProblemError(f'horizon: need an integer K >= 1, got {horizon!r}', field='horizon',
-                           value=horizon)
+        raise ProblemError(f'horizon: need an integer K >= 1, got {format_value(horizon)}',
+                           field='horizon', value=horizon)
     try:
         problem = PlanningProblem(
             start_mean=vector(current['start_mean'], 'start_mean'),
@@ -418,17 +437,19 @@ def problem_from_parameters(values: Mapping[str, Any],
                               else np.zeros((n_u, n_u)))
     path = vector(current['initial_path'], 'initial_path')
     if path.size:
+        # The problem's ranges (horizon first) are checked before K sizes anything.
+        _validate_renamed(problem, _PARAMETER_NAMES)
         if path.size % n_u:
             raise ProblemError(
                 f'initial_path: {path.size} values are not K x m controls (m = {n_u} for '
                 f'{problem.motion_model}, K = horizon = {problem.horizon})',
-                field='initial_path', value=path.tolist())
+                field='initial_path', value=path)
         if path.size != problem.horizon * n_u:
             raise ProblemError(
                 f'initial_path: {path.size} values = {path.size // n_u} controls, but horizon = '
                 f'{problem.horizon} needs {problem.horizon} x {n_u} = {problem.horizon * n_u} '
                 '(set initial_path together with horizon; [] = a straight line)',
-                field='initial_path', value=path.tolist())
+                field='initial_path', value=path)
         problem.initial_controls = path.reshape(-1, n_u)
     return _validate_renamed(problem, _PARAMETER_NAMES)
 
@@ -467,6 +488,15 @@ def measurement_from_msg(msg: RangeMeasurement
             np.asarray(msg.variances, dtype=float).reshape(-1))
 
 
+#: Variance given to the pose axes the planar model does not estimate (z, roll, pitch, and
+#: yaw for the single integrator) in ``/estimate``: a large value says "unknown" (the
+#: convention of robot_localization / robot_pose_ekf inputs, which inflate unmeasured axes;
+#: a 0 would claim certainty). 1e6 (m^2 or rad^2) is far above any variance of a plan here
+#: (the problem's covariances are bounded by ``MAX_VARIANCE`` = 1e6 at the start, and a
+#: yaw variance above (2 pi)^2 already means "no information").
+UNESTIMATED_VARIANCE = 1e6
+
+
 def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=None,
                                 frame_id: str = MAP_FRAME, yaw_index: Optional[int] = None
                                 ) -> PoseWithCovarianceStamped:
@@ -476,8 +506,11 @@ def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=
     ``theta``) the orientation is the yaw quaternion and the yaw row/column (index 5 of
     the 6 x 6 covariance, order x, y, z, roll, pitch, yaw) is filled together with the
     x, y block. Without it (the single integrator: position only) the orientation is the
-    identity and its variance 0 (yaw is not estimated). z, roll and pitch are fixed by
-    the planar model: their rows and columns are 0. Other state components are dropped.
+    identity and yaw is not estimated. Every axis that is not estimated (z, roll, pitch,
+    and yaw without ``yaw_index``) gets the diagonal variance :data:`UNESTIMATED_VARIANCE`
+    (1e6) and zero cross terms: a large variance marks it unknown (the robot_localization
+    convention for unmeasured axes), where a 0 would claim it is known exactly. The x, y
+    (and yaw) block is the belief's covariance. Other state components are dropped.
     """
     mean = np.asarray(mean, dtype=float).reshape(-1)
     cov = np.asarray(covariance, dtype=float).reshape(mean.size, mean.size)
@@ -487,7 +520,7 @@ def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=
     msg.header.frame_id = frame_id
     msg.pose.pose.position.x = float(mean[0])
     msg.pose.pose.position.y = float(mean[1])
-    full = np.zeros((6, 6))
+    full = np.diag([0.0, 0.0] + [UNESTIMATED_VARIANCE] * 4)
     idx = [0, 1]
     src = [0, 1]
     if yaw_index is not None:

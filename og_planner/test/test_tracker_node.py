@@ -339,18 +339,25 @@ def test_integer_parameters_are_accepted(graph):
 
 
 def test_estimate_covariance_layout():
-    """x, y block, and for a heading state the yaw row/column of the 6 x 6 covariance."""
-    from og_planner.conversions import pose_with_covariance_to_msg
+    """x, y block, and for a heading state the yaw row/column of the 6 x 6 covariance;
+    the axes not estimated get the large UNESTIMATED_VARIANCE (unknown), not 0."""
+    from og_planner.conversions import UNESTIMATED_VARIANCE, pose_with_covariance_to_msg
+    assert UNESTIMATED_VARIANCE >= 1e6
     P = np.array([[0.4, 0.1, 0.02], [0.1, 0.3, -0.01], [0.02, -0.01, 0.05]])
     msg = pose_with_covariance_to_msg(np.array([1.0, 2.0, np.pi / 2]), P, yaw_index=2)
     cov = np.reshape(msg.pose.covariance, (6, 6))
     idx = [0, 1, 5]
     np.testing.assert_array_equal(cov[np.ix_(idx, idx)], P)
-    assert np.count_nonzero(cov) == np.count_nonzero(P)
+    unestimated = np.diag([0.0, 0.0, 1.0, 1.0, 1.0, 0.0]) * UNESTIMATED_VARIANCE
+    expected = unestimated.copy()
+    expected[np.ix_(idx, idx)] = P
+    np.testing.assert_array_equal(cov, expected)  # z, roll, pitch: unknown, no cross terms
     assert msg.pose.pose.orientation.z == pytest.approx(np.sqrt(0.5))
     assert msg.pose.pose.orientation.w == pytest.approx(np.sqrt(0.5))
     assert msg.header.frame_id == 'map'
     msg = pose_with_covariance_to_msg(np.array([1.0, 2.0]), P[:2, :2])
     cov = np.reshape(msg.pose.covariance, (6, 6))
-    np.testing.assert_array_equal(cov[:2, :2], P[:2, :2])
-    assert cov[5, 5] == 0.0 and msg.pose.pose.orientation.w == 1.0
+    expected = np.diag([0.0, 0.0, 1.0, 1.0, 1.0, 1.0]) * UNESTIMATED_VARIANCE
+    expected[:2, :2] = P[:2, :2]
+    np.testing.assert_array_equal(cov, expected)  # yaw not estimated either
+    assert msg.pose.pose.orientation.w == 1.0
