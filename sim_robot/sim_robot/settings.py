@@ -19,6 +19,14 @@ fields the robot does not have (goal, horizon, control bound and weight, initial
 taken from the scenario, with the goal put at the start and no initial path, so that they
 always pass the problem's validation: only the true system is checked.
 
+Ranges: the problem parameters have the planner's (the core's,
+:mod:`og_planner.core.problem`): positions within +-1e6, covariance entries and
+``measurement_noise`` / ``distance_noise_coeff`` at most 1e6 (``measurement_noise`` >= 1e-30),
+at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``rate_hz`` in
+``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. Error messages
+quote at most a bounded prefix of a bad value
+(:func:`og_planner.core.errors.format_value`).
+
 No rclpy import here (message classes only, through :mod:`og_planner.conversions`).
 """
 from __future__ import annotations
@@ -30,8 +38,8 @@ from typing import Any, Dict, Mapping, Tuple
 import numpy as np
 
 from og_planner import conversions
-from og_planner.core.errors import ProblemError
-from og_planner.core.problem import PlanningProblem
+from og_planner.core.errors import ProblemError, format_value
+from og_planner.core.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
 
 __all__ = [
     'MODES',
@@ -47,6 +55,9 @@ __all__ = [
 
 #: Stepping modes: one step per command (deterministic) or on a timer.
 MODES = ('lockstep', 'timed')
+
+#: Largest step rate of the timed mode [Hz] (a timer period of at least 1 ms).
+MAX_RATE_HZ = 1000.0
 
 
 @dataclass(frozen=True)
@@ -92,19 +103,21 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
     'observation_model': ('string', 'Observation model, one measurement per landmark; "" = '
                           'the scenario\'s.', '"range", "range_squared" or "bearing"'),
     'start_mean': ('double_array', 'Mean of the initial true state x_0 (length n); [] = the '
-                   'scenario\'s.', 'finite'),
+                   'scenario\'s.', 'finite, |x_i| <= 1e6'),
     'initial_covariance': ('double_array', 'Covariance of x_0, n x n row-major; [] = the '
-                           'scenario\'s.', 'symmetric positive semi-definite'),
+                           'scenario\'s.', 'symmetric positive semi-definite, |P_ij| <= 1e6'),
     'process_noise': ('double_array', 'Process-noise covariance Sigma_omega, n x n row-major; '
-                      '[] = the scenario\'s.', 'symmetric positive semi-definite'),
+                      '[] = the scenario\'s.', 'symmetric positive semi-definite, |P_ij| <= 1e6'),
     'measurement_noise': ('double', 'Measurement-noise variance sigma_nu of each landmark '
-                          'measurement.', '> 0'),
+                          'measurement.', '1e-30 <= sigma_nu <= 1e6'),
     'distance_noise_coeff': ('double', 'Distance-dependent noise c: variance sigma_nu + '
-                             'c r_i^2 (0 = off).', '>= 0'),
+                             'c r_i^2 (0 = off).', '0 <= c <= 1e6'),
     'landmark_ids': ('integer_array', 'Landmark ids, one per landmark; [] = the scenario\'s '
-                     '(0..L-1 when landmark_positions has another count).', 'unique'),
+                     '(0..L-1 when landmark_positions has another count).',
+                     'unique, 0 <= id <= 2^31 - 1'),
     'landmark_positions': ('double_array', 'Landmark positions in the map frame, flat x0, y0, '
-                           'x1, y1, ... [m]; [] = the scenario\'s.', 'an even count >= 2'),
+                           'x1, y1, ... [m]; [] = the scenario\'s.',
+                           'an even count, 1 to 200 points, |.| <= 1e6'),
 }
 
 #: The robot's own parameters.
@@ -116,14 +129,17 @@ NODE_PARAMETERS = (
                   '"lockstep": one step per control command of the current step '
                   '(deterministic); "timed": a step every 1/rate_hz s with the last command.',
                   '"lockstep" or "timed"'),
-    ParameterSpec('rate_hz', 'double', 10.0, 'Step rate of the timed mode [Hz].', '> 0'),
+    ParameterSpec('rate_hz', 'double', 10.0, 'Step rate of the timed mode [Hz].',
+                  f'0 < rate_hz <= {MAX_RATE_HZ:g}'),
     ParameterSpec('simulate_noise', 'bool', True,
                   'false: x_0 = start_mean, no process or measurement noise (the published '
                   'variances still are the model\'s).'),
     ParameterSpec('frame_id', 'string', conversions.MAP_FRAME,
-                  'Frame of the ground-truth pose (REP-105).', 'non-empty'),
+                  'Frame of the ground-truth pose (REP-105).',
+                  f'non-empty, at most {MAX_NAME_LENGTH} characters'),
     ParameterSpec('sensor_frame_id', 'string', conversions.SENSOR_FRAME,
-                  'Frame in the header of the range measurements.', 'non-empty'),
+                  'Frame in the header of the range measurements.',
+                  f'non-empty, at most {MAX_NAME_LENGTH} characters'),
 )
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
@@ -248,7 +264,8 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
     """
     missing = [p.name for p in parameter_specs(scenario)[1:] if p.name not in values]
     if missing:
-        raise ProblemError(f'{missing[0]}: missing parameter(s) {missing}', field=missing[0])
+        raise ProblemError(f'{missing[0]}: missing parameter(s) {format_value(missing)}',
+                           field=missing[0])
     seed = values['seed']
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise _error('seed', seed, 'must be an integer >= 0')
@@ -257,16 +274,13 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
         raise _error('mode', mode, f'must be one of {MODES}')
     rate_hz = values['rate_hz']
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
-            or not math.isfinite(rate_hz) or rate_hz <= 0:
-        raise _error('rate_hz', rate_hz, 'must be a finite rate > 0 [Hz]')
+            or not math.isfinite(rate_hz) or not 0 < rate_hz <= MAX_RATE_HZ:
+        raise _error('rate_hz', rate_hz, f'must be a finite rate > 0 and <= {MAX_RATE_HZ:g} [Hz]')
     simulate_noise = values['simulate_noise']
     if not isinstance(simulate_noise, (bool, np.bool_)):
         raise _error('simulate_noise', simulate_noise, 'must be a boolean')
-    frames = {}
-    for name in ('frame_id', 'sensor_frame_id'):
-        frames[name] = values[name]
-        if not isinstance(frames[name], str) or not frames[name].strip():
-            raise _error(name, frames[name], 'must be a non-empty frame name')
+    frames = {name: check_name(name, values[name], allow_empty=False)
+              for name in ('frame_id', 'sensor_frame_id')}
     return SimRobotSettings(
         problem=system_from_parameters(values, scenario),
         seed=int(seed),
@@ -279,9 +293,9 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
 
 
 def describe_problem(problem: PlanningProblem) -> str:
-    """One line naming the true system (for the log)."""
+    """One line naming the true system (for the log; arrays quoted as bounded prefixes)."""
     return (f'{problem.motion_model} / {problem.observation_model}, start_mean '
-            f'{np.asarray(problem.start_mean).tolist()}, {len(problem.landmark_ids)} landmarks '
-            f'{np.asarray(problem.landmark_ids).tolist()} at '
-            f'{np.asarray(problem.landmarks).tolist()}, sigma_nu '
+            f'{format_value(problem.start_mean)}, {len(problem.landmark_ids)} landmarks '
+            f'{format_value(problem.landmark_ids)} at '
+            f'{format_value(problem.landmarks)}, sigma_nu '
             f'{problem.measurement_noise:g}, distance coeff {problem.distance_coeff:g}')

@@ -69,6 +69,13 @@ def test_empty_means_the_scenario_and_overrides_apply():
     ('measurement_noise', 0.0), ('measurement_noise', float('nan')),
     ('distance_noise_coeff', -0.5), ('landmark_positions', [1.0, 2.0, 3.0]),
     ('landmark_ids', [0, 0, 1]), ('landmark_ids', [0, 1]),
+    # The planner's ranges (og_planner.core.problem), shared through the same conversion.
+    ('landmark_ids', [-1, 1, 2]), ('landmark_ids', [2**32 + 5, 1, 2]),
+    ('measurement_noise', 1e308), ('measurement_noise', 1e-300),
+    ('distance_noise_coeff', 1e308), ('process_noise', [1e308, 0.0, 0.0, 1e308]),
+    ('initial_covariance', [2e6, 0.0, 0.0, 1.0]), ('start_mean', [2e6, 0.0]),
+    ('landmark_positions', [1e7, 0.0, 1.0, 1.0, 2.0, 2.0]),
+    ('rate_hz', 1e6), ('frame_id', 'f' * 10_000), ('sensor_frame_id', 's' * 257),
 ])
 def test_bad_values_are_refused_naming_the_parameter(name, value):
     values = default_values()
@@ -78,3 +85,26 @@ def test_bad_values_are_refused_naming_the_parameter(name, value):
     # motion_model 'unicycle' with the scenario's 2-D start_mean: start_mean is named
     expected = 'start_mean' if (name, value) == ('motion_model', 'unicycle') else name
     assert str(info.value).startswith(expected), str(info.value)
+
+
+def test_refusals_quote_a_bounded_prefix():
+    values = default_values()
+    values.update(landmark_ids=list(range(300)), landmark_positions=[0.5] * 600)
+    with pytest.raises(ProblemError) as info:
+        settings_from_parameters(values, SCENARIO)
+    assert str(info.value).startswith('landmark') and 'at most 200' in str(info.value)
+    assert len(str(info.value)) < 400
+    values = default_values()
+    values['start_mean'] = [float('nan')] * 10**5
+    with pytest.raises(ProblemError) as info:
+        settings_from_parameters(values, SCENARIO)
+    assert str(info.value).startswith('start_mean') and len(str(info.value)) < 400
+
+
+def test_describe_problem_is_bounded():
+    from sim_robot.settings import describe_problem
+    values = default_values()
+    values.update(landmark_ids=list(range(200)),
+                  landmark_positions=[float(v) + 0.5 for v in range(400)])
+    text = describe_problem(settings_from_parameters(values, SCENARIO).problem)
+    assert '200 landmarks' in text and len(text) < 600
