@@ -18,11 +18,41 @@ is refused with the core's reason (``SetParametersResult(successful=False, reaso
 A bad request is answered with ``success = false``, ``solver_status = "invalid_request"``
 and a message naming the field and its value; the node then serves the next request.
 
+Ranges (checked before any value is used; the problem's are the core's,
+:mod:`og_planner.core.problem`, so ``og-plan`` refuses the same problems):
+
+* problem parameters / request fields: ``horizon`` in ``[1, MAX_HORIZON = 10000]``;
+  at most ``MAX_LANDMARKS = 200`` landmarks, ids in ``[0, 2**31 - 1]`` and unique;
+  positions (``start_mean``, ``goal``, landmarks) and the initial path / guess within
+  ``+-1e6``; covariance and weight entries, ``measurement_noise`` (``>= 1e-30``) and
+  ``distance_noise_coeff`` at most ``1e6``; ``control_bound`` and ``goal_radius`` in
+  ``(0, 1e6]``; model names one of the known ones; ``initial_guess`` exactly K x m values;
+* ``max_iterations`` (parameter ``>= 1``; request ``0`` = the default) at most
+  :data:`MAX_ITERATIONS`; ``time_limit`` in ``[0, MAX_TIME_LIMIT]`` s;
+  ``frame_id`` non-empty, at most ``MAX_NAME_LENGTH = 256`` characters;
+  ``default_objective`` / ``default_og_measure`` / ``objective`` / ``og_measure`` one of
+  the known names.
+
+The scalar parameters also carry the ranges in their descriptors (``IntegerRange`` /
+``FloatingPointRange``), so ``ros2 param describe`` shows them and rclpy refuses a value
+outside before the callbacks run. Logs and response messages quote at most a bounded
+prefix of a bad value (:func:`og_planner.core.errors.format_value`,
+:func:`og_planner.core.errors.shorten`).
+
+Shutdown: SIGINT / SIGTERM (handled by :func:`main`, not by rclpy's handlers, so the
+context stays valid until the node is done) stops spinning, abandons a solve in progress
+(it runs in a daemon thread; the request is answered ``solver_status = "failed"``,
+nothing is published), lets a publication in progress finish all three topics (they are
+published together under a lock, or not at all), waits for the callbacks, destroys the
+node and exits 0.
+
 The node converts messages and calls :mod:`og_planner.core`; it does no math.
 """
 from __future__ import annotations
 
 import math
+import os
+import signal
 import sys
 import threading
 import traceback
@@ -34,13 +64,16 @@ import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from visualization_msgs.msg import MarkerArray
 
 from og_interfaces_msgs.msg import BeliefTrajectory
@@ -49,9 +82,10 @@ from og_interfaces_msgs.srv import Plan
 from og_planner import conversions, markers
 from og_planner.parameters import refuse_unless_valid
 from og_planner.core import optimizer
-from og_planner.core.errors import ProblemError
+from og_planner.core import problem as core_problem
+from og_planner.core.errors import ProblemError, shorten
 from og_planner.core.gramian import MEASURES
-from og_planner.core.problem import PlanningProblem
+from og_planner.core.problem import PlanningProblem, check_name
 from og_planner.core.scenarios import load_scenario
 
 NODE_NAME = 'planner'
@@ -78,33 +112,60 @@ INVALID_REQUEST = 'invalid_request'
 #: Constraint violations (squared form) above this are reported in the response message.
 FEASIBILITY_TOL = 1e-9
 
+#: Largest solver iteration limit (parameter ``max_iterations``, request ``max_iterations``).
+MAX_ITERATIONS = 100_000
+#: Largest solver wall-time limit [s] (parameter and request ``time_limit``): one hour.
+MAX_TIME_LIMIT = 3600.0
+
+#: How often an abandoned-on-shutdown check runs while a solve is in progress [s].
+STOP_POLL_PERIOD = 0.05
+#: Spin period of :func:`main` (how soon a signal is acted on) [s].
+SPIN_PERIOD = 0.1
+#: How long a stopping node waits for subscribers to acknowledge the last plan [s].
+ACK_TIMEOUT = 2.0
+
+_INF = float('inf')
+#: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
+PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
+    'horizon': (1, core_problem.MAX_HORIZON),
+    'max_iterations': (1, MAX_ITERATIONS),
+    'goal_radius': (0.0, core_problem.MAX_COORDINATE),
+    'control_bound': (0.0, core_problem.MAX_CONTROL_BOUND),
+    'measurement_noise': (core_problem.MIN_MEASUREMENT_NOISE, core_problem.MAX_VARIANCE),
+    'distance_noise_coeff': (0.0, core_problem.MAX_VARIANCE),
+    'time_limit': (0.0, MAX_TIME_LIMIT),
+}
+
 #: ``name: (description, additional_constraints)`` of the problem parameters.
 PROBLEM_PARAMETER_DOCS: Dict[str, Tuple[str, str]] = {
     'motion_model': ('Motion model of the robot.', '"single_integrator" or "unicycle"'),
     'observation_model': ('Observation model, one measurement per landmark.',
                           '"range", "range_squared" or "bearing"'),
-    'start_mean': ('Mean of the initial belief x̂0 = x^p_0 (length n).', 'finite'),
+    'start_mean': ('Mean of the initial belief x̂0 = x^p_0 (length n).',
+                   'finite, |x_i| <= 1e6'),
     'initial_covariance': ('Initial covariance Σx0 = P⁺_0, n x n row-major.',
-                           'symmetric positive semi-definite'),
+                           'symmetric positive semi-definite, |P_ij| <= 1e6'),
     'process_noise': ('Process-noise covariance Σω, n x n row-major.',
-                      'symmetric positive semi-definite'),
-    'measurement_noise': ('Measurement-noise variance σν of each landmark measurement.', '> 0'),
+                      'symmetric positive semi-definite, |P_ij| <= 1e6'),
+    'measurement_noise': ('Measurement-noise variance σν of each landmark measurement.',
+                          '1e-30 <= σν <= 1e6'),
     'distance_noise_coeff': ('Distance-dependent noise c: variance σν + c r_i² (0 = off).',
-                             '>= 0'),
+                             '0 <= c <= 1e6'),
     'landmark_ids': ('Landmark ids, one per landmark (RangeMeasurement.landmark_ids).',
-                     'unique; as many as landmark_positions has points'),
+                     'unique, 0 <= id <= 2^31 - 1; as many as landmark_positions has points'),
     'landmark_positions': ('Landmark positions in the map frame, flat x0, y0, x1, y1, ... [m].',
-                           'an even count >= 2, finite'),
-    'goal': ('Goal position x_g (x, y) [m].', 'length 2, finite'),
-    'goal_radius': ('Goal radius r_g: the plan must end within r_g of the goal [m].', '> 0'),
+                           'an even count, 1 to 200 points, finite, |.| <= 1e6'),
+    'goal': ('Goal position x_g (x, y) [m].', 'length 2, finite, |.| <= 1e6'),
+    'goal_radius': ('Goal radius r_g: the plan must end within r_g of the goal [m].',
+                    '0 < r_g <= 1e6'),
     'horizon': ('Planning horizon K (number of controls; K + 1 beliefs).',
-                '>= 1; the goal must be reachable in K steps'),
-    'control_bound': ('Control-norm bound r_u: ||u_t|| <= r_u.', '> 0'),
+                '1 <= K <= 10000; the goal must be reachable in K steps'),
+    'control_bound': ('Control-norm bound r_u: ||u_t|| <= r_u.', '0 < r_u <= 1e6'),
     'control_weight': ('Control weight W^u, m x m row-major (empty = zero weight).',
-                       'symmetric positive semi-definite'),
+                       'symmetric positive semi-definite, |W_ij| <= 1e6'),
     'initial_path': ('Initial path as flat K x m controls, row-major (empty = a straight line '
                      'to the goal). Reset to empty when horizon changes and it no longer fits.',
-                     'K x m values'),
+                     'K x m values, |.| <= 1e6'),
 }
 
 #: ``name: (default, description, additional_constraints)`` of the planner's own
@@ -116,11 +177,12 @@ PLANNER_PARAMETERS: Dict[str, Tuple[Any, str, str]] = {
                            'Gramian measure of an "og"/"sfim" request whose og_measure is empty.',
                            ', '.join(MEASURES)),
     'max_iterations': (200, 'Solver iteration limit of a request whose max_iterations is 0.',
-                       '>= 1'),
+                       f'1 <= max_iterations <= {MAX_ITERATIONS}'),
     'time_limit': (0.0, 'Solver wall-time limit [s] of a request whose time_limit is 0 '
-                        '(0 = none).', '>= 0'),
+                        '(0 = none).', f'0 <= time_limit <= {MAX_TIME_LIMIT:g}'),
     'frame_id': (conversions.MAP_FRAME, 'Frame of the published plan, path and markers '
-                                        '(REP-105).', 'non-empty'),
+                                        '(REP-105).',
+                 f'non-empty, at most {core_problem.MAX_NAME_LENGTH} characters'),
 }
 
 _T = Parameter.Type
@@ -199,18 +261,26 @@ def settings_from_parameters(values: Mapping[str, Any],
         raise ProblemError.for_field('default_og_measure', measure,
                                      f'unknown Gramian measure; expected one of {MEASURES}')
     iterations = values.get('max_iterations', PLANNER_PARAMETERS['max_iterations'][0])
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise ProblemError.for_field('max_iterations', iterations, 'must be an integer >= 1')
+    if isinstance(iterations, bool) or not isinstance(iterations, int) \
+            or not 1 <= iterations <= MAX_ITERATIONS:
+        raise ProblemError.for_field('max_iterations', iterations,
+                                     f'must be an integer >= 1 and <= {MAX_ITERATIONS}')
     time_limit = values.get('time_limit', PLANNER_PARAMETERS['time_limit'][0])
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) \
-            or not math.isfinite(time_limit) or time_limit < 0:
-        raise ProblemError.for_field('time_limit', time_limit,
-                                     'must be a finite number of seconds >= 0 (0 = no limit)')
-    frame_id = values.get('frame_id', PLANNER_PARAMETERS['frame_id'][0])
-    if not isinstance(frame_id, str) or not frame_id.strip():
-        raise ProblemError.for_field('frame_id', frame_id, 'must be a non-empty frame name')
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)):
+        raise ProblemError.for_field('time_limit', time_limit, 'must be a number of seconds')
+    check_time_limit('time_limit', time_limit, '0 = no limit')
+    frame_id = check_name('frame_id', values.get('frame_id', PLANNER_PARAMETERS['frame_id'][0]),
+                          allow_empty=False)
     return PlannerSettings(problem, objective, measure, int(iterations), float(time_limit),
                            frame_id)
+
+
+def check_time_limit(field: str, value: float, zero: str) -> None:
+    """Refuse a time limit outside ``[0, MAX_TIME_LIMIT]`` (``zero`` says what 0 means)."""
+    if not math.isfinite(value) or not 0 <= value <= MAX_TIME_LIMIT:
+        raise ProblemError.for_field(
+            field, value, f'must be a finite number of seconds >= 0 and <= {MAX_TIME_LIMIT:g} '
+                          f'({zero})')
 
 
 def job_from_request(request: Plan.Request, settings: PlannerSettings) -> PlanJob:
@@ -231,14 +301,13 @@ def job_from_request(request: Plan.Request, settings: PlannerSettings) -> PlanJo
                                      f'unknown Gramian measure; expected one of {MEASURES}')
     measure = (request.og_measure or settings.default_og_measure
                if objective in ('og', 'sfim') else None)
-    if not math.isfinite(request.time_limit) or request.time_limit < 0:
-        raise ProblemError.for_field('time_limit', request.time_limit,
-                                     'must be a finite number of seconds >= 0 (0 = default)')
+    check_time_limit('time_limit', request.time_limit, '0 = default')
+    if request.max_iterations > MAX_ITERATIONS:
+        raise ProblemError.for_field('max_iterations', request.max_iterations,
+                                     f'must be <= {MAX_ITERATIONS} (0 = default)')
     problem = conversions.problem_from_msg(request.problem, settings.problem)
     if len(request.initial_guess):
-        n_u = problem.motion().n_u
-        initial = conversions.matrix(request.initial_guess, 'initial_guess',
-                                     int(problem.horizon), n_u)
+        initial = conversions.initial_guess_from_msg(request.initial_guess, problem)
     else:
         initial = problem.initial_guess()
     time_limit = request.time_limit or settings.time_limit
@@ -276,6 +345,12 @@ class PlannerNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._settings_lock = threading.Lock()
+        # Set once the node stops: no solve result is used and nothing is published after.
+        self._stopping = threading.Event()
+        # Held while the three plan topics are published: all three or none.
+        self._publish_lock = threading.Lock()
+        # The daemon threads of the solves (see _solve), to tell whether one was abandoned.
+        self._solve_threads: List[threading.Thread] = []
         self._scenario = load_scenario(DEFAULT_SCENARIO)
         defaults = conversions.problem_to_parameters(self._scenario)
         self._types: Dict[str, Parameter.Type] = {}
@@ -311,6 +386,14 @@ class PlannerNode(Node):
         descriptor = ParameterDescriptor(description=description,
                                          additional_constraints=constraints)
         declared = PARAMETER_TYPES[name]
+        if name in PARAMETER_RANGES:
+            low, high = PARAMETER_RANGES[name]
+            if declared == Parameter.Type.INTEGER:
+                descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                         step=1)]
+            else:
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
         self._types[name] = declared
         if isinstance(default, list) and not default:
             # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty value
@@ -378,7 +461,7 @@ class PlannerNode(Node):
         try:
             settings = settings_from_parameters(self._parameter_values(), self._scenario)
         except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
-            self.get_logger().error(f'parameters set but invalid: {err}')
+            self.get_logger().error(shorten(f'parameters set but invalid: {err}'))
             return
         with self._settings_lock:
             self._settings = settings
@@ -389,20 +472,30 @@ class PlannerNode(Node):
         """Answer a Plan request; whatever goes wrong, answer and keep serving."""
         try:
             return self._plan(request, response)
+        except _Stopped:
+            return self._failed('planner shutting down: the request was dropped (nothing '
+                                'published)')
         except Exception as err:  # noqa: BLE001 - a bug must not take the node down
-            self.get_logger().error(f'plan request failed: {type(err).__name__}: {err}\n'
-                                    + traceback.format_exc())
-            failed = Plan.Response()
-            failed.success = False
-            failed.solver_status = 'failed'
-            failed.message = f'planner error: {type(err).__name__}: {err}'
-            return failed
+            # Bounded: an exception's text may quote (parts of) the request.
+            self.get_logger().error(shorten(f'plan request failed: {type(err).__name__}: {err}')
+                                    + '\n' + shorten(traceback.format_exc(), 4000))
+            return self._failed(shorten(f'planner error: {type(err).__name__}: {err}'))
+
+    @staticmethod
+    def _failed(message: str) -> Plan.Response:
+        failed = Plan.Response()
+        failed.success = False
+        failed.solver_status = 'failed'
+        failed.message = message
+        return failed
 
     def _plan(self, request: Plan.Request, response: Plan.Response) -> Plan.Response:
         settings = self.settings
+        if self._stopping.is_set():
+            raise _Stopped()
         try:
             job = job_from_request(request, settings)
-            result = run_job(job)
+            result = self._solve(job)
         except ProblemError as err:
             return self._invalid(response, err)
 
@@ -424,8 +517,9 @@ class PlannerNode(Node):
                 job.problem, result.states, result.evolution.P_post, result.controls,
                 job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id)
             if result.success or job.objective == 'initial':
-                self._publish(response.trajectory, job.problem, result, settings.frame_id,
-                              stamp)
+                if not self._publish(response.trajectory, job.problem, result,
+                                     settings.frame_id, stamp):
+                    raise _Stopped()
         # (rclpy loggers refuse a different severity from the same call site.)
         if result.success:
             self.get_logger().info(response.message)
@@ -433,47 +527,159 @@ class PlannerNode(Node):
             self.get_logger().warning(response.message)
         return response
 
+    def _solve(self, job: PlanJob) -> optimizer.PlanResult:
+        """:func:`run_job` in a daemon thread, abandoned (:class:`_Stopped`) when stopping.
+
+        The core has no cancellation; a daemon thread lets the process exit promptly on
+        SIGINT / SIGTERM mid-solve (its result is dropped) instead of waiting for it.
+        """
+        box: Dict[str, Any] = {}
+        done = threading.Event()
+
+        def work() -> None:
+            try:
+                box['result'] = run_job(job)
+            except BaseException as err:  # noqa: BLE001 - re-raised in the callback
+                box['error'] = err
+            finally:
+                done.set()
+
+        thread = threading.Thread(target=work, name='planner_solve', daemon=True)
+        with self._settings_lock:
+            self._solve_threads = [t for t in self._solve_threads if t.is_alive()] + [thread]
+        thread.start()
+        while not done.wait(STOP_POLL_PERIOD):
+            if self._stopping.is_set():
+                raise _Stopped()
+        if 'error' in box:
+            raise box['error']
+        return box['result']
+
     def _invalid(self, response: Plan.Response, err: ProblemError) -> Plan.Response:
         response.success = False
         response.solver_status = INVALID_REQUEST
-        response.message = f'invalid request: {err}'
+        response.message = shorten(f'invalid request: {err}')
         self.get_logger().warning(response.message)
         return response
 
     def _publish(self, trajectory: BeliefTrajectory, problem: PlanningProblem,
-                 result: optimizer.PlanResult, frame_id: str, stamp: Any) -> None:
-        self.trajectory_pub.publish(trajectory)
-        self.path_pub.publish(markers.plan_path(result.states, frame_id, stamp))
-        self.markers_pub.publish(markers.plan_markers(
+                 result: optimizer.PlanResult, frame_id: str, stamp: Any) -> bool:
+        """Publish the plan on the three topics together; False (nothing sent) if stopping."""
+        path = markers.plan_path(result.states, frame_id, stamp)
+        marker_array = markers.plan_markers(
             result.states, result.evolution.P_post, problem.landmarks, problem.landmark_ids,
-            problem.goal, problem.goal_radius, frame_id, stamp))
+            problem.goal, problem.goal_radius, frame_id, stamp)
+        with self._publish_lock:
+            if self._stopping.is_set():
+                return False
+            self.trajectory_pub.publish(trajectory)
+            self.path_pub.publish(path)
+            self.markers_pub.publish(marker_array)
+        return True
+
+    # -- shutdown ---------------------------------------------------------------------------
+    def solve_running(self) -> bool:
+        """True while a solve thread (e.g. one abandoned by :meth:`request_stop`) runs."""
+        with self._settings_lock:
+            return any(t.is_alive() for t in self._solve_threads)
+
+    def request_stop(self) -> None:
+        """Stop: a solve in progress is abandoned and nothing more is published.
+
+        A publication in progress finishes (all three topics) before this returns.
+        Idempotent; :meth:`destroy_node` calls it.
+        """
+        self._stopping.set()
+        with self._publish_lock:
+            pass
+
+    def destroy_node(self) -> None:
+        """:meth:`request_stop`, let subscribers acknowledge the last plan, then destroy."""
+        self.request_stop()
+        with self._publish_lock:
+            for pub in (self.trajectory_pub, self.path_pub, self.markers_pub):
+                try:
+                    pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
+                except Exception:  # noqa: BLE001 - best effort; the context may be gone
+                    pass
+            super().destroy_node()
+
+
+class _Stopped(Exception):
+    """The node is stopping: the request in progress is dropped."""
+
+
+def drain_executor(executor: MultiThreadedExecutor, timeout: float = 10.0) -> None:
+    """Shut ``executor`` down and wait until the callbacks it started have returned.
+
+    ``Executor.shutdown`` is documented to wait for the callbacks, but rclpy 7.1
+    (Jazzy) tests ``_is_shutdown`` right after setting it and never waits; the
+    multi-threaded executor's thread pool is not shut down either. So also wait for
+    its work tracker and its pool (private attributes, used only when present): only
+    then can the node be destroyed without a callback still using its publishers or
+    service (``InvalidHandle: ... destruction was requested``).
+    """
+    executor.shutdown(timeout_sec=timeout)
+    tracker = getattr(executor, '_work_tracker', None)
+    if tracker is not None:
+        tracker.wait(timeout)
+    pool = getattr(executor, '_executor', None)
+    if pool is not None:
+        pool.shutdown(wait=True)
 
 
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of ``planner_node``: spin a :class:`PlannerNode` until SIGINT/SIGTERM.
 
+    The signals are handled here (rclpy's own handlers are off, they would invalidate the
+    context under a running callback): spinning stops, the node stops (a solve in progress
+    is abandoned, a publication in progress completes), the callbacks are waited for
+    (:func:`drain_executor`), then the node is destroyed.
+
+    When a solve was abandoned and its daemon thread still runs, the process ends with
+    ``os._exit`` once everything is cleaned up (streams flushed): a normal interpreter exit
+    would stop that thread mid-computation, after which OpenBLAS's exit handler
+    (``gotoblas_quit`` -> ``blas_thread_shutdown_``) can wait forever for its worker
+    thread (seen with gdb: the process hung after ``main`` returned).
+
     Returns 0 on a clean stop, 1 when the start-up parameters are invalid.
     """
-    rclpy.init(args=args)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
+        stop.set()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = None
     code = 0
     try:
         node = PlannerNode()
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
-        try:
-            executor.spin()
-        finally:
-            executor.shutdown()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+        node.get_logger().info('stopping: a solve in progress is dropped, nothing more is '
+                               'published')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ProblemError, InvalidParameterTypeException, InvalidParameterValueException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'invalid parameters: {err}')
+        rclpy.logging.get_logger(NODE_NAME).fatal(shorten(f'invalid parameters: {err}'))
         code = 1
     finally:
         if node is not None:
+            node.request_stop()
+        if executor is not None:
+            drain_executor(executor)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    if node is not None and node.solve_running():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 

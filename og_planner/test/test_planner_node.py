@@ -419,11 +419,169 @@ def test_bad_parameters_are_refused_with_a_reason(graph):
         request = SetParameters.Request(
             parameters=[Parameter('control_bound', value=-1.0).to_parameter_msg()])
         (result,) = graph.call(client, request).results
-        assert not result.successful and 'control_bound = -1.0' in result.reason
+        # Refused by the descriptor's range (rclpy's wording), naming the parameter.
+        assert not result.successful and 'control_bound' in result.reason, result.reason
+        assert '-1.0' in result.reason, result.reason
     finally:
         graph.client.destroy_client(client)
     response = graph.plan()
     assert response.success and response.trajectory.problem.control_bound == 0.8
+
+
+def test_out_of_range_parameters_are_refused_before_use(graph):
+    """Values that used to be accepted and broke later plans (or overflowed) are refused,
+    naming the parameter with a bounded reason; the node keeps its settings and serves."""
+    node = graph.node
+    before = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
+    big = 1e308
+    for name, value in (
+            ('landmark_ids', [-1, 1, 2]),                 # negative: not a uint32 id
+            ('landmark_ids', [2**32 + 5, 1, 2]),          # was published as id 5
+            ('landmark_ids', [2**31, 1, 2]),              # not an int32 RViz marker id
+            ('horizon', 2**62), ('horizon', 10001),
+            ('process_noise', [big, 0.0, 0.0, big]),
+            ('initial_covariance', [2e6, 0.0, 0.0, 1.0]),
+            ('control_weight', [2e6, 0.0, 0.0, 1.0]),
+            ('measurement_noise', big), ('measurement_noise', 1e-300),
+            ('distance_noise_coeff', big), ('control_bound', 2e6), ('goal_radius', 2e6),
+            ('start_mean', [2e6, 0.0]), ('goal', [0.0, -2e6]),
+            ('landmark_positions', [1e7, 0.0, 1.0, 1.0, 2.0, 2.0]),
+            ('initial_path', [2e6] + [0.0] * 13),
+            ('max_iterations', 10**9), ('time_limit', 1e9),
+            ('frame_id', 'f' * 100_000)):
+        (result,) = node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful, (name, value)
+        assert name in result.reason, (name, result.reason)
+        assert len(result.reason) < 1000, (name, len(result.reason))
+    # 201 landmarks (ids and positions set together) exceed MAX_LANDMARKS.
+    result = node.set_parameters_atomically([
+        Parameter('landmark_ids', value=list(range(201))),
+        Parameter('landmark_positions', value=[float(v) for v in range(402)])])
+    assert not result.successful and 'landmark' in result.reason, result.reason
+    after = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
+    assert after == before
+    response = graph.plan()
+    assert response.success, response.message
+    assert [lm.id for lm in response.trajectory.problem.landmarks] == [0, 1, 2]
+
+
+def test_parameter_descriptors_carry_the_ranges(graph):
+    from og_planner.core import problem as core_problem
+    (horizon, noise) = graph.node.describe_parameters(['horizon', 'measurement_noise'])
+    assert (horizon.integer_range[0].from_value, horizon.integer_range[0].to_value) == (
+        1, core_problem.MAX_HORIZON)
+    assert noise.floating_point_range[0].to_value == core_problem.MAX_VARIANCE
+    assert '1e6' in noise.additional_constraints
+
+
+def _out_of_range_requests():
+    from og_interfaces_msgs.msg import Landmark
+    cases = []
+
+    def with_problem(**fields):
+        req = Plan.Request()
+        for key, value in fields.items():
+            setattr(req.problem, key, value)
+        return req
+
+    def landmarks(ids, xy=None):
+        out = []
+        for i, lid in enumerate(ids):
+            lm = Landmark()
+            lm.id = lid
+            lm.position.x, lm.position.y = xy[i] if xy else (float(i), 1.0)
+            out.append(lm)
+        return out
+
+    cases.append((with_problem(horizon=20_000), 'problem.horizon'))
+    cases.append((with_problem(process_noise=[1e308, 0.0, 0.0, 1e308]), 'problem.process_noise'))
+    cases.append((with_problem(initial_covariance=[1e7, 0.0, 0.0, 1.0]),
+                  'problem.initial_covariance'))
+    cases.append((with_problem(measurement_noise=1e308), 'problem.measurement_noise'))
+    cases.append((with_problem(distance_noise_coeff=1e308), 'problem.distance_noise_coeff'))
+    cases.append((with_problem(control_bound=1e7), 'problem.control_bound'))
+    cases.append((with_problem(goal_radius=1e7), 'problem.goal_radius'))
+    cases.append((with_problem(start_mean=[1e7, 0.0]), 'problem.start_mean'))
+    cases.append((with_problem(landmarks=landmarks([2**32 - 1, 1, 2])), 'problem.landmarks'))
+    cases.append((with_problem(landmarks=landmarks([0, 1, 1])), 'problem.landmarks'))
+    cases.append((with_problem(landmarks=landmarks(range(201))), 'problem.landmarks'))
+    cases.append((with_problem(landmarks=landmarks([0, 1], [(1e7, 0.0), (1.0, 1.0)])),
+                  'problem.landmarks'))
+    cases.append((Plan.Request(max_iterations=10**7), 'max_iterations'))
+    cases.append((Plan.Request(time_limit=1e6), 'time_limit'))
+    cases.append((Plan.Request(initial_guess=[1e7] * 14), 'initial_guess'))
+    cases.append((Plan.Request(objective='x' * 100_000), 'objective'))
+    return cases
+
+
+def test_out_of_range_requests_are_refused_naming_the_field(graph):
+    published = len(graph.received['trajectory'])
+    for request, field in _out_of_range_requests():
+        response = graph.call(graph.plan_client, request)
+        assert response.solver_status == 'invalid_request', (field, response.message)
+        assert field in response.message, response.message
+        assert len(response.message) < 1000, (field, len(response.message))
+        assert len(response.trajectory.beliefs) == 0
+    response = graph.plan(objective='tlqg')
+    assert response.success, response.message
+    assert response.trajectory.problem == conversions.problem_to_msg(
+        load_scenario('paper_range_squared'))
+    wait_until(lambda: len(graph.received['trajectory']) == published + 1, TIMEOUT,
+               what='the good plan published (the refused ones not)')
+
+
+def test_huge_bad_values_give_bounded_messages_and_log_lines(graph, capfd):
+    """A refused 10^6-element initial guess used to log (and answer) a 5 MB line."""
+    capfd.readouterr()
+    huge = [float('nan')] + [0.1] * (10**6 - 1)
+    response = graph.plan(initial_guess=huge)
+    assert response.solver_status == 'invalid_request' and 'initial_guess' in response.message
+    assert len(response.message) < 1000, len(response.message)
+    request = Plan.Request()
+    request.problem.start_mean = [float('nan')] * 10**5
+    response = graph.call(graph.plan_client, request)
+    assert 'problem.start_mean' in response.message and len(response.message) < 1000
+    # The warnings are written by rcutils to stderr (fd 2) before the response is sent.
+    err = capfd.readouterr().err
+    assert 'initial_guess' in err and 'problem.start_mean' in err, err[-2000:]
+    assert max(len(line) for line in err.splitlines()) < 2000
+
+
+def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
+    """Stopping mid-solve answers the request at once ("failed"), publishes nothing; a
+    stopped node answers new requests the same way; destroy_node is then clean."""
+    started, release = threading.Event(), threading.Event()
+    real_plan = optimizer.plan
+
+    def slow_plan(*args, **kwargs):
+        started.set()
+        release.wait(3 * TIMEOUT)
+        return real_plan(*args, **kwargs)
+
+    monkeypatch.setattr(optimizer, 'plan', slow_plan)
+    with allocate_domain_id() as lease:
+        context = rclpy.context.Context()
+        rclpy.init(context=context, domain_id=lease.domain_id)
+        g = None
+        try:
+            g = Graph(context)
+            future = g.plan_client.call_async(Plan.Request(objective='tlqg'))
+            assert started.wait(TIMEOUT)
+            g.node.request_stop()
+            wait_until(future.done, TIMEOUT, what='the abandoned request answered')
+            response = future.result()
+            assert not response.success and response.solver_status == 'failed'
+            assert 'shutting down' in response.message, response.message
+            response = g.plan(objective='initial')
+            assert not response.success and 'shutting down' in response.message
+            release.set()
+            time.sleep(0.2)  # the abandoned solve ends; still nothing is published
+            assert g.received['trajectory'] == [] and g.received['markers'] == []
+        finally:
+            release.set()
+            if g is not None:
+                g.close()
+            rclpy.try_shutdown(context=context)
 
 
 def test_good_parameters_change_the_default_problem(graph):
@@ -519,12 +677,19 @@ def test_executable_with_params_file_stops_cleanly(tmp_path):
             assert proc.popen.returncode == 0, proc.output()
         finally:
             proc.stop()
-        bad = start_node('og_planner', 'planner_node', lease.domain_id,
-                         ['--ros-args', '--params-file', str(params), '-p', 'horizon:=0'],
-                         log_path=tmp_path / 'bad.log')
-        try:
-            bad.popen.wait(timeout=20)
-            assert bad.popen.returncode == 1
-            assert 'horizon = 0' in bad.output(), bad.output()
-        finally:
-            bad.stop()
+        # Refused by the descriptor's range (rclpy) and by the core's checks: exit 1 with
+        # the parameter named.
+        for i, (override, expected) in enumerate([
+                ('horizon:=0', 'horizon out of range'),
+                ('horizon:=4611686018427387904', 'horizon out of range'),
+                ('landmark_ids:=[-1,1,2]', 'landmark_ids = [-1, 1, 2]'),
+                ('landmark_ids:=[4294967301,1,2]', 'landmark_ids = [4294967301, 1, 2]')]):
+            bad = start_node('og_planner', 'planner_node', lease.domain_id,
+                             ['--ros-args', '--params-file', str(params), '-p', override],
+                             log_path=tmp_path / f'bad{i}.log')
+            try:
+                bad.popen.wait(timeout=20)
+                assert bad.popen.returncode == 1, bad.output()
+                assert expected in bad.output(), bad.output()
+            finally:
+                bad.stop()

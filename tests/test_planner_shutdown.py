@@ -1,0 +1,168 @@
+"""Cross-process: planner_node stops cleanly on SIGINT / SIGTERM at any moment.
+
+The installed ``planner_node`` is started with :func:`og_planner.processes.start_node`
+and signalled while a plan is being published and in the middle of a long solve (SIGINT
+while idle: ``og_planner/test/test_planner_node.py``). Each time it must exit with code 0 within a bounded time, print no traceback,
+and publish either a plan on all three topics (trajectory, path, markers) or nothing.
+
+Reproducible without timing luck: a large horizon makes a plan's messages big (building
+the markers of K = 4000 beliefs takes a few 100 ms), and the signal is sent from the
+client's callback the moment the first of the three topics (the trajectory) arrives;
+the mid-solve case waits until the planner has burnt CPU time on the request (read from
+``/proc/<pid>/stat``) before signalling.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('og_interfaces_msgs.srv')
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
+from og_interfaces_msgs.msg import BeliefTrajectory  # noqa: E402
+from og_interfaces_msgs.srv import Plan  # noqa: E402
+
+from og_planner import planner_node  # noqa: E402
+from og_planner.processes import ExecutableNotFound, find_executable, start_node, wait_until  # noqa: E402
+
+TIMEOUT = 30.0
+#: A clean stop must take at most this long (the stop escalates to SIGTERM after 5 s).
+STOP_TIMEOUT = 10.0
+
+
+@pytest.fixture
+def planner(ros_domain_id, node_processes, tmp_path):
+    try:
+        find_executable('og_planner', 'planner_node')
+    except ExecutableNotFound:
+        pytest.skip('planner_node not installed (run scripts/setup.sh)')
+    proc = start_node('og_planner', 'planner_node', ros_domain_id, ['--ros-args'],
+                      log_path=tmp_path / 'planner.log')
+    node_processes.append(proc)
+    wait_until(lambda: 'ready' in proc.output() or not proc.running(), TIMEOUT,
+               what='planner_node ready')
+    assert proc.running(), proc.output()
+    return proc
+
+
+class Client:
+    """A plan client and subscribers of the three plan topics, spun in a thread."""
+
+    def __init__(self, context) -> None:
+        self.node = rclpy.create_node('shutdown_test_client', context=context)
+        self.plan_client = self.node.create_client(Plan, planner_node.PLAN_SERVICE)
+        self.received = {'trajectory': [], 'path': [], 'markers': []}
+        self.on_trajectory = None
+        for key, msg_type, topic in (
+                ('trajectory', BeliefTrajectory, planner_node.TRAJECTORY_TOPIC),
+                ('path', PathMsg, planner_node.PATH_TOPIC),
+                ('markers', MarkerArray, planner_node.MARKERS_TOPIC)):
+            self.node.create_subscription(msg_type, topic, self._callback(key),
+                                          planner_node.LATCHED_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _callback(self, key):
+        def callback(msg):
+            self.received[key].append(msg)
+            if key == 'trajectory' and self.on_trajectory is not None:
+                self.on_trajectory()
+        return callback
+
+    def matched(self) -> bool:
+        return all(self.node.count_publishers(t) >= 1 for t in (
+            planner_node.TRAJECTORY_TOPIC, planner_node.PATH_TOPIC, planner_node.MARKERS_TOPIC))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def client(ros_context, planner):
+    c = Client(ros_context)
+    try:
+        assert c.plan_client.wait_for_service(timeout_sec=TIMEOUT)
+        wait_until(c.matched, TIMEOUT, what='the plan topics matched')
+        yield c
+    finally:
+        c.close()
+
+
+def _request(horizon: int, objective: str) -> Plan.Request:
+    request = Plan.Request(objective=objective)
+    request.problem.horizon = horizon
+    return request
+
+
+def _assert_clean_exit(proc) -> None:
+    try:
+        proc.popen.wait(timeout=STOP_TIMEOUT)
+    except Exception:  # noqa: BLE001 - reported below with the output
+        pass
+    out = proc.output()
+    assert proc.popen.returncode == 0, f'exit code {proc.popen.returncode}:\n{out[-4000:]}'
+    assert 'Traceback' not in out, out[-4000:]
+    assert 'InvalidHandle' not in out and 'never retrieved' not in out, out[-4000:]
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, sig):
+    """Signalled when the first topic of a large plan arrives: the plan still reaches all
+    three topics (not half of them), and the node exits 0 without a traceback."""
+    signalled = threading.Event()
+
+    def on_trajectory():
+        if not signalled.is_set():
+            planner.popen.send_signal(sig)
+            signalled.set()
+
+    client.on_trajectory = on_trajectory
+    client.plan_client.call_async(_request(4000, 'initial'))
+    assert signalled.wait(TIMEOUT), 'no plan published'
+    _assert_clean_exit(planner)
+    # Nothing half-published: the path and markers of the same plan arrived too.
+    wait_until(lambda: client.received['path'] and client.received['markers'], 5.0,
+               what='the path and markers of the plan whose trajectory arrived')
+    stamp = client.received['trajectory'][0].header.stamp
+    assert client.received['path'][0].header.stamp == stamp
+    assert len(client.received['path'][0].poses) == 4001
+    assert [len(v) for v in client.received.values()] == [1, 1, 1]
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
+    """A long solve (T-LQG, K = 1000: many seconds) in progress: the node exits 0
+    promptly, publishes nothing, and the request is answered as failed if at all."""
+    start_cpu = _cpu_seconds(planner.pid)
+    future = client.plan_client.call_async(_request(1000, 'tlqg'))
+    # Solving: the planner has burnt CPU time on the request.
+    wait_until(lambda: _cpu_seconds(planner.pid) > start_cpu + 0.5 or future.done(), TIMEOUT,
+               what='the planner solving')
+    assert not future.done(), future.result().message
+    t0 = time.monotonic()
+    planner.popen.send_signal(sig)
+    _assert_clean_exit(planner)
+    assert time.monotonic() - t0 < STOP_TIMEOUT
+    if future.done():
+        response = future.result()
+        assert not response.success and 'shutting down' in response.message, response.message
+    assert client.received['trajectory'] == [] and client.received['markers'] == []
