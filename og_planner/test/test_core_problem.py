@@ -202,4 +202,7 @@ def test_messages_quote_a_bounded_prefix_of_huge_values():
         PlanningProblem.from_dict(_base(motion_model="m" * 10**6)).validate()
     assert len(str(info.value)) < 400
     assert len(format_value(list(range(10**5)))) <= 120
+    assert format_value([0.1, 0.0, 0.1]) == "[0.1, 0.0, 0.1]"
+    assert format_value(np.full(1000, np.nan)) == "[nan, nan, nan, ..., nan, nan, nan] (shape (1000,))"
+    assert format_value(np.float64(-1.0)) == "-1.0" and len(format_value("s" * 10**7)) == 120
     assert len(shorten("x" * 10**6)) == MAX_MESSAGE_CHARS and shorten("a\nb") == "a b"

@@ -63,14 +63,17 @@ def format_value(value: Any, max_chars: int = 120) -> str:
         A single-line rendering.
     """
     try:
-        if isinstance(value, np.ndarray) or (
+        if isinstance(value, np.generic):
+            text = repr(value.item())
+        elif isinstance(value, (str, bytes)):
+            # Only the prefix is rendered: a huge string costs no more than a short one.
+            text = repr(value[: max_chars + 1])
+        elif isinstance(value, np.ndarray) or (
             isinstance(value, (list, tuple)) and len(value) > 0
         ):
             arr = np.asarray(value)
             if arr.dtype.kind in "fiub":
-                text = np.array2string(
-                    arr, precision=6, separator=", ", threshold=20, max_line_width=10**6
-                )
+                text = _render_array(arr)
             else:
                 text = repr(value)
         else:
@@ -78,6 +81,16 @@ def format_value(value: Any, max_chars: int = 120) -> str:
     except Exception:  # pragma: no cover - repr of exotic objects
         text = object.__repr__(value)
     return shorten(text, max_chars)
+
+
+def _render_array(arr: np.ndarray, edge: int = 3, small: int = 20) -> str:
+    """Python-list rendering; more than ``small`` values: the first and last ``edge``."""
+    if arr.size <= small:
+        return repr(arr.tolist())
+    flat = arr.reshape(-1)
+    head = ", ".join(repr(v) for v in flat[:edge].tolist())
+    tail = ", ".join(repr(v) for v in flat[-edge:].tolist())
+    return f"[{head}, ..., {tail}] (shape {arr.shape})"
 
 
 class ProblemError(ValueError):
