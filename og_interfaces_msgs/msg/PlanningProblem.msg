@@ -6,37 +6,45 @@
 # Matrices are flattened row-major. In a Plan request every field is optional:
 # an empty array, a zero number or an empty string means "use the planner
 # node's default (its ROS parameters)".
+#
+# Accepted ranges (og_planner.core.problem; a value outside is refused with
+# success = false and a message naming the field, before it is used):
+# positions |.| <= 1e6 [m]; covariance / weight entries |.| <= 1e6; horizon
+# 1..10000; at most 200 landmarks with unique ids 0..2^31-1 (int32 RViz marker
+# ids); all values finite.
 
-# Mean of the initial belief, x^p_0 = E[x_0] (length n).
+# Mean of the initial belief, x^p_0 = E[x_0] (length n, |.| <= 1e6).
 float64[] start_mean
 
-# Initial covariance Sigma_x0 = P+_0 (n x n, row-major, symmetric PSD).
+# Initial covariance Sigma_x0 = P+_0 (n x n, row-major, symmetric PSD, |.| <= 1e6).
 float64[] initial_covariance
 
-# Goal position x_g [m] (length 2: the planar position of the final state).
+# Goal position x_g [m] (length 2: the planar position of the final state; |.| <= 1e6).
 float64[] goal
 
-# Goal radius r_g [m] > 0: the plan must satisfy ||x^p_K - x_g|| <= r_g.
+# Goal radius r_g [m], 0 < r_g <= 1e6: the plan must satisfy ||x^p_K - x_g|| <= r_g.
 float64 goal_radius
 
-# Planning horizon K >= 1 (number of controls; K + 1 beliefs).
+# Planning horizon K, 1 <= K <= 10000 (number of controls; K + 1 beliefs).
 uint32 horizon
 
-# Control-norm bound r_u > 0: ||u^p_t|| <= r_u for t = 0..K-1.
+# Control-norm bound r_u, 0 < r_u <= 1e6: ||u^p_t|| <= r_u for t = 0..K-1.
 float64 control_bound
 
-# Control weight W^u (m x m, row-major, PSD); empty means zero weight.
+# Control weight W^u (m x m, row-major, PSD, |.| <= 1e6); empty means zero weight.
 float64[] control_weight
 
-# Process-noise covariance Sigma_omega (n x n, row-major, symmetric PSD).
+# Process-noise covariance Sigma_omega (n x n, row-major, symmetric PSD, |.| <= 1e6).
 float64[] process_noise
 
 # Measurement-noise variance sigma_nu of each landmark measurement [m^2 for
-# range, m^4 for range_squared, rad^2 for bearing]: Sigma_nu = sigma_nu * I.
+# range, m^4 for range_squared, rad^2 for bearing], 1e-30 <= sigma_nu <= 1e6:
+# Sigma_nu = sigma_nu * I.
 float64 measurement_noise
 
 # Distance-dependent noise: the variance of landmark i's measurement is
-# sigma_nu + distance_noise_coeff * r_i^2 (r_i the distance to the landmark); 0 = off.
+# sigma_nu + distance_noise_coeff * r_i^2 (r_i the distance to the landmark); 0 = off;
+# at most 1e6.
 float64 distance_noise_coeff
 
 # Motion model name: "single_integrator" or "unicycle".
@@ -47,5 +55,5 @@ string motion_model
 # in the map frame); one measurement per landmark.
 string observation_model
 
-# Landmarks observed at every step.
+# Landmarks observed at every step: 1 to 200, unique ids 0..2^31-1, positions |.| <= 1e6.
 Landmark[] landmarks
