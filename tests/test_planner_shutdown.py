@@ -70,8 +70,13 @@ class Client:
                                           planner_node.LATCHED_QOS)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
 
     def _callback(self, key):
         def callback(msg):
@@ -85,8 +90,10 @@ class Client:
             planner_node.TRAJECTORY_TOPIC, planner_node.PATH_TOPIC, planner_node.MARKERS_TOPIC))
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=5.0)
+        # Stop spinning first: the node is destroyed only when no callback runs.
+        self._stop.set()
         self.thread.join(timeout=5.0)
+        self.executor.shutdown(timeout_sec=5.0)
         self.node.destroy_node()
 
 

@@ -25,7 +25,7 @@ float64[] goal
 # Goal radius r_g [m], 0 < r_g <= 1e6: the plan must satisfy ||x^p_K - x_g|| <= r_g.
 float64 goal_radius
 
-# Planning horizon K, 1 <= K <= 10000 (number of controls; K + 1 beliefs).
+# Planning horizon K >= 1, at most 10000 (number of controls; K + 1 beliefs).
 uint32 horizon
 
 # Control-norm bound r_u, 0 < r_u <= 1e6: ||u^p_t|| <= r_u for t = 0..K-1.
