@@ -4,7 +4,15 @@ The nodes are thin adapters: they call these functions to turn a message into th
 core's arrays and :class:`~og_planner.core.problem.PlanningProblem`, and a core result
 back into a message. Every conversion of a request validates shapes and finiteness and
 raises :class:`~og_planner.core.errors.ProblemError` naming the field — never a numpy
-traceback. Matrices travel row-major in flat ``float64[]`` fields.
+traceback. Matrices travel row-major in flat ``float64[]`` fields. The accepted ranges are
+the core's (:mod:`og_planner.core.problem`: horizon <= 10000, <= 200 landmarks with ids in
+``[0, 2**31 - 1]``, magnitudes <= 1e6, ...), checked by
+:meth:`~og_planner.core.problem.PlanningProblem.validate` before a value sizes anything;
+error messages quote a bounded prefix of a bad value
+(:func:`~og_planner.core.errors.format_value`).
+
+``/estimate`` (:func:`pose_with_covariance_to_msg`) gives the pose axes the model does not
+estimate the variance :data:`UNESTIMATED_VARIANCE` (1e6), not 0.
 
 No rclpy import here (message classes only).
 """
