@@ -2,8 +2,9 @@
 
 The installed ``planner_node`` is started with :func:`og_planner.processes.start_node`
 and signalled while a plan is being published and in the middle of a long solve (SIGINT
-while idle: ``og_planner/test/test_planner_node.py``). Each time it must exit with code 0 within a bounded time, print no traceback,
-and publish either a plan on all three topics (trajectory, path, markers) or nothing.
+while idle: ``og_planner/test/test_planner_node.py``). Each time it must exit with code 0
+within a bounded time, print no traceback, and publish either a plan on all three topics
+(trajectory, path, markers) or nothing.
 
 Reproducible without timing luck: a large horizon makes a plan's messages big (building
 the markers of K = 4000 beliefs takes a few 100 ms), and the signal is sent from the
@@ -32,7 +33,8 @@ from og_interfaces_msgs.msg import BeliefTrajectory  # noqa: E402
 from og_interfaces_msgs.srv import Plan  # noqa: E402
 
 from og_planner import planner_node  # noqa: E402
-from og_planner.processes import ExecutableNotFound, find_executable, start_node, wait_until  # noqa: E402
+from og_planner.processes import (  # noqa: E402
+    ExecutableNotFound, find_executable, start_node, wait_until)
 
 TIMEOUT = 30.0
 #: A clean stop must take at most this long (the stop escalates to SIGTERM after 5 s).

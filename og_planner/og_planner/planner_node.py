@@ -124,7 +124,6 @@ SPIN_PERIOD = 0.1
 #: How long a stopping node waits for subscribers to acknowledge the last plan [s].
 ACK_TIMEOUT = 2.0
 
-_INF = float('inf')
 #: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
     'horizon': (1, core_problem.MAX_HORIZON),
