@@ -441,7 +441,8 @@ class PlannerNode(Node):
             new_k = next(p.value for p in out if p.name == 'horizon')
             old_k = int(self.get_parameter('horizon').value)
             path = list(self.get_parameter('initial_path').value)
-            if path and isinstance(new_k, int) and new_k >= 1 and old_k >= 1 \
+            if path and isinstance(new_k, int) and 1 <= new_k <= core_problem.MAX_HORIZON \
+                    and old_k >= 1 \
                     and len(path) != new_k * (len(path) // old_k):
                 self.get_logger().warning(
                     f'horizon {old_k} -> {new_k}: initial_path ({old_k} controls) no longer '
