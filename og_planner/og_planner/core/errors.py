@@ -18,7 +18,33 @@ from typing import Any, Optional
 
 import numpy as np
 
-__all__ = ["ProblemError", "ObservationSingularityError", "format_value"]
+__all__ = ["ProblemError", "ObservationSingularityError", "format_value", "shorten",
+           "MAX_MESSAGE_CHARS"]
+
+#: Longest text :func:`shorten` lets through by default (log lines, response messages).
+MAX_MESSAGE_CHARS = 1000
+
+
+def shorten(text: str, max_chars: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line, cut to at most ``max_chars`` characters (ending ``...``).
+
+    For log lines and response messages built from text that may quote user input
+    (an exception's message, a reason): they stay bounded whatever the input's size.
+
+    Parameters
+    ----------
+    text : str
+    max_chars : int, optional
+        Default :data:`MAX_MESSAGE_CHARS`.
+
+    Returns
+    -------
+    str
+    """
+    text = " ".join(str(text).split())
+    if len(text) > max_chars:
+        text = text[: max_chars - 3] + "..."
+    return text
 
 
 def format_value(value: Any, max_chars: int = 120) -> str:
@@ -37,24 +63,34 @@ def format_value(value: Any, max_chars: int = 120) -> str:
         A single-line rendering.
     """
     try:
-        if isinstance(value, np.ndarray) or (
+        if isinstance(value, np.generic):
+            text = repr(value.item())
+        elif isinstance(value, (str, bytes)):
+            # Only the prefix is rendered: a huge string costs no more than a short one.
+            text = repr(value[: max_chars + 1])
+        elif isinstance(value, np.ndarray) or (
             isinstance(value, (list, tuple)) and len(value) > 0
         ):
             arr = np.asarray(value)
             if arr.dtype.kind in "fiub":
-                text = np.array2string(
-                    arr, precision=6, separator=", ", threshold=20, max_line_width=10**6
-                )
+                text = _render_array(arr)
             else:
                 text = repr(value)
         else:
             text = repr(value)
     except Exception:  # pragma: no cover - repr of exotic objects
         text = object.__repr__(value)
-    text = " ".join(text.split())
-    if len(text) > max_chars:
-        text = text[: max_chars - 3] + "..."
-    return text
+    return shorten(text, max_chars)
+
+
+def _render_array(arr: np.ndarray, edge: int = 3, small: int = 20) -> str:
+    """Python-list rendering; more than ``small`` values: the first and last ``edge``."""
+    if arr.size <= small:
+        return repr(arr.tolist())
+    flat = arr.reshape(-1)
+    head = ", ".join(repr(v) for v in flat[:edge].tolist())
+    tail = ", ".join(repr(v) for v in flat[-edge:].tolist())
+    return f"[{head}, ..., {tail}] (shape {arr.shape})"
 
 
 class ProblemError(ValueError):
