@@ -1,8 +1,10 @@
 """``og-plan``: run a paper scenario or a problem file without ROS.
 
 For the initial path and each requested objective (Problems 2/3 of the
-paper) it prints ``sum_{t=1}^K tr P^+_t``, ``tr P^+_t`` per step, the six OG
-measures (Section II-A), status, iterations and solve time.
+paper, and ``lin_aware``: :mod:`og_planner.core.lin_aware`) it prints
+``sum_{t=1}^K tr P^+_t`` (nominal linearization), ``tr P^+_t`` per step, the six OG
+measures (Section II-A), status, iterations and solve time; for ``lin_aware`` also
+its own planned ``sum tr P^+`` (the covariance it promises).
 
 Examples
 --------
@@ -28,7 +30,7 @@ import numpy as np
 
 from .errors import ProblemError
 from .gramian import DEFAULT_MEASURE, MEASURES, check_measure
-from .objectives import OBJECTIVES, check_objective
+from .objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
 from .optimizer import PlanResult, evaluate, plan
 from .scenarios import SCENARIOS, load_scenario
 
@@ -86,6 +88,9 @@ def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
         )
         st = r["sum_trace"]
         lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None else "   sum tr P+ = n/a")
+        if r.get("planned_sum_trace") is not None:
+            lines.append(f"   planned sum tr P+ ({r['objective']}, {r['construction']}/"
+                         f"{r['quadrature']}) = {r['planned_sum_trace']:.6g}")
         if r["objective"] != "tlqg" or r["status"] != "evaluated":
             ov = r["objective_value"]
             lines.append(f"   objective ({r['objective']}{'/' + r['measure'] if r['measure'] else ''}) = "
@@ -125,7 +130,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         rows = [_row("initial path" + ("" if problem.initial_controls is not None else " (straight line)"), init)]
         ok = True
         for obj in args.objective:
-            for m in ([None] if obj == "tlqg" else measures):
+            for m in (measures if obj in GRAMIAN_OBJECTIVES else [None]):
                 res = plan(problem, obj, m, max_iterations=args.max_iterations, time_limit=args.time_limit)
                 ok = ok and res.success
                 rows.append(_row(obj if m is None else f"{obj} ({m})", res))

@@ -75,11 +75,13 @@ from .gramian import (
     position_information,
 )
 from .hessian import tlqg_hessian
+from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, LinAwareModel
 from .problem import PlanningProblem
 
-__all__ = ["OBJECTIVES", "GRAMIAN_OBJECTIVES", "check_objective", "PlanFunctions"]
+__all__ = ["OBJECTIVES", "GRAMIAN_OBJECTIVES", "check_objective", "PlanFunctions",
+           "QuasiNewtonCorrection"]
 
-OBJECTIVES = ("tlqg", "og", "sfim")
+OBJECTIVES = ("tlqg", "og", "sfim", "lin_aware")
 #: Objectives that optimize a Gramian measure (Problem 2).
 GRAMIAN_OBJECTIVES = ("og", "sfim")
 
@@ -131,6 +133,57 @@ def check_objective(
         return objective, None
     return objective, check_measure(default_measure if measure is None else measure, measure_field)
 
+class QuasiNewtonCorrection:
+    """Structured quasi-Newton Hessian of ``lin_aware``: ``H_tlqg(z) + B``.
+
+    ``lin_aware = tlqg + (lin_aware - tlqg)``: the first part gets its exact Hessian
+    (:func:`og_planner.core.hessian.tlqg_hessian`), the correction ``d(z) = grad lin_aware
+    - grad tlqg`` (zero as the noise goes to zero) a symmetric-rank-one estimate ``B``
+    (Nocedal & Wright 2006, eq. 6.24; ``B_0 = 0``, the update skipped when
+    ``|r^T s| <= 1e-8 ||r|| ||s||``)::
+
+        s = z_k - z_{k-1},  y = d(z_k) - d(z_{k-1}),  r = y - B s,  B <- B + r r^T / (r^T s)
+
+    SR1, not BFGS: the correction need not be convex. The interior point's inertia
+    correction keeps the Newton matrix positive definite.
+
+    Parameters
+    ----------
+    tlqg : PlanFunctions
+        T-LQG of the same problem (2-D single integrator).
+    """
+
+    def __init__(self, tlqg: "PlanFunctions") -> None:
+        self.tlqg = tlqg
+        self._z: Optional[np.ndarray] = None
+        self._d: Optional[np.ndarray] = None
+        self.B = np.zeros((tlqg.n_vars, tlqg.n_vars))
+        self.updates = 0
+
+    def hess(self, z: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        """``H_tlqg(z) + B`` after the SR1 update with the step to ``z``.
+
+        Parameters
+        ----------
+        z : ndarray
+            The iterate.
+        grad : ndarray
+            The exact ``lin_aware`` gradient at ``z``.
+        """
+        z = np.array(z, dtype=float)
+        Ht = self.tlqg.hess(z)
+        d = np.asarray(grad, dtype=float) - self.tlqg.grad(z)
+        if self._z is not None:
+            s = z - self._z
+            r = (d - self._d) - self.B @ s
+            rs = float(r @ s)
+            if abs(rs) > 1e-8 * float(np.linalg.norm(r) * np.linalg.norm(s)):
+                self.B += np.outer(r, r) / rs
+                self.updates += 1
+        self._z, self._d = z, d.copy()
+        return Ht + self.B
+
+
 def _same_point(z: Any, ref: Optional[np.ndarray]) -> bool:
     """``z`` equals the cached point ``ref`` bit for bit (cheaper than ``np.array_equal``)."""
     if ref is None:
@@ -175,10 +228,13 @@ class PlanFunctions:
     ----------
     problem : PlanningProblem
         Validated problem.
-    objective : {"tlqg", "og", "sfim"}
+    objective : {"tlqg", "og", "sfim", "lin_aware"}
     measure : str, optional
         Gramian measure for ``og``/``sfim`` (default ``"condition_number"``);
-        ignored for ``tlqg``.
+        ignored for ``tlqg`` and ``lin_aware``.
+    construction, quadrature : str, optional
+        ``lin_aware`` only: the information over the closed-loop spread
+        (:mod:`og_planner.core.lin_aware`; default ``"slr"`` with ``"gh"``).
 
     Notes
     -----
@@ -187,8 +243,12 @@ class PlanFunctions:
     rollout.  ``n_evals`` / ``n_grads`` count the work done.
     """
 
-    def __init__(self, problem: PlanningProblem, objective: str = "tlqg", measure: Optional[str] = None):
+    def __init__(self, problem: PlanningProblem, objective: str = "tlqg", measure: Optional[str] = None,
+                 *, construction: str = DEFAULT_CONSTRUCTION, quadrature: str = DEFAULT_QUADRATURE):
         objective, measure = check_objective(objective, measure)
+        self.lin_aware = (LinAwareModel(problem, construction, quadrature)
+                          if objective == "lin_aware" else None)
+        self._qn: Optional[QuasiNewtonCorrection] = None
         self.problem = problem
         self.objective = objective
         self.measure = measure
@@ -236,6 +296,8 @@ class PlanFunctions:
             self.A, self.B, self.G = self.motion.jacobians(X, U)
         if self.objective == "tlqg":
             self._forward_tlqg(X)
+        elif self.lin_aware is not None:
+            self.value = self.lin_aware.forward(X)
         else:
             self._forward_gramian(X)
         if self.has_W:
@@ -328,6 +390,9 @@ class PlanFunctions:
                 Jbar, Abar, Gbar = self._tlqg_adjoint_n()
             R = self._R
             xbar[1:, :2] = _info_vjp(Jbar, self._H, self._Hess, R, self._dR if self.has_dR else None)
+        elif self.lin_aware is not None:
+            xbar = self.lin_aware.backward()
+            Gbar = None
         else:
             Cbar, Abar = self._gramian_adjoint()
             R = self._R if self.weighted else None
@@ -470,14 +535,18 @@ class PlanFunctions:
     # ----------------------------------------------------------------- Hessian
     @property
     def has_hessian(self) -> bool:
-        """True when :meth:`hess` is available (T-LQG, 2-D single integrator)."""
-        return self.objective == "tlqg" and self.fast2
+        """True when :meth:`hess` is available (T-LQG or ``lin_aware``, 2-D single integrator)."""
+        return self.objective in ("tlqg", "lin_aware") and self.fast2
 
     def hess(self, z: np.ndarray) -> np.ndarray:
-        """Exact Hessian of the T-LQG objective (2-D single integrator).
+        """Exact Hessian of the T-LQG objective (2-D single integrator); ``lin_aware``: a
+        structured quasi-Newton approximation.
 
-        The second-order adjoint of :func:`og_planner.core.hessian.tlqg_hessian` on this
-        object's forward tape and reverse-pass adjoints at ``z``.
+        T-LQG: the second-order adjoint of :func:`og_planner.core.hessian.tlqg_hessian` on
+        this object's forward tape and reverse-pass adjoints at ``z``.  ``lin_aware``:
+        :class:`QuasiNewtonCorrection` (the exact T-LQG Hessian plus an SR1 estimate of the
+        Hessian of ``lin_aware - tlqg``; stateful: one object per solve, called once per
+        iterate in order, as :func:`~og_planner.core.ipm.ipm_solve` does).
 
         Returns
         -------
@@ -485,6 +554,10 @@ class PlanFunctions:
         """
         if not self.has_hessian:
             raise NotImplementedError("exact Hessian only for T-LQG with the 2-D single integrator")
+        if self.lin_aware is not None:
+            if self._qn is None:
+                self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
+            return self._qn.hess(z, self.grad(z))
         self._forward(z)
         if self._adj_z is not self._z:  # adjoints are from another point: redo the reverse pass
             self._grad_z = None
@@ -494,7 +567,7 @@ class PlanFunctions:
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:
         """True if the last Gramian evaluated is singular for an inverse-based measure."""
-        if self.objective == "tlqg" or self.measure not in INVERSE_MEASURES:
+        if self.objective not in GRAMIAN_OBJECTIVES or self.measure not in INVERSE_MEASURES:
             return False
         return is_singular(self.Q)
 

@@ -9,6 +9,9 @@ Solves, over ``u^p_{0:K-1}`` (single shooting: the states are eliminated)::
 
 Solvers (``method="auto"`` picks):
 
+* ``lin_aware`` on the 2-D single integrator: the same interior point with a
+  structured quasi-Newton Hessian (:class:`~og_planner.core.objectives.QuasiNewtonCorrection`:
+  the exact T-LQG Hessian plus an SR1 estimate of the correction).
 * T-LQG on the 2-D single integrator (the paper's setting): the primal-dual
   interior-point Newton method of :mod:`og_planner.core.ipm` with the exact
   Hessian of :meth:`PlanFunctions.hess` (second-order adjoint through the
@@ -59,6 +62,7 @@ from .checks import finite_array
 from .errors import ObservationSingularityError, ProblemError
 from .gramian import all_measures, observability_gramian
 from .ipm import ipm_solve
+from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, check_construction
 from .objectives import OBJECTIVES, PlanFunctions, check_objective
 from .problem import PlanningProblem
 from .riccati import CovarianceEvolution, covariance_evolution, rollout, tlqg_cost
@@ -132,6 +136,26 @@ class PlanResult:
     kkt_residual: Optional[float] = None
     n_evals: int = 0
     n_grads: int = 0
+    planned_covariances: Optional[np.ndarray] = None
+    planned_sum_trace: Optional[float] = None
+    construction: Optional[str] = None
+    quadrature: Optional[str] = None
+
+    @property
+    def planned_P(self) -> Optional[np.ndarray]:
+        """The covariances the plan promises, shape ``(K + 1, n_x, n_x)``.
+
+        ``lin_aware``: its own ``P^+_t`` (eqs. LA-1..LA-7 of :mod:`og_planner.core.lin_aware`);
+        every other objective: the nominal Riccati evolution ``evolution.P_post``.
+        """
+        if self.planned_covariances is not None:
+            return self.planned_covariances
+        return None if self.evolution is None else self.evolution.P_post
+
+    @property
+    def planned_trace_sum(self) -> float:
+        """``sum_{t=1}^K tr`` of :attr:`planned_P` (the promised ``sum tr P^+``)."""
+        return float(self.sum_trace if self.planned_sum_trace is None else self.planned_sum_trace)
 
     def to_dict(self) -> Dict[str, Any]:
         """JSON-safe summary (lists and floats; covariances as nested lists)."""
@@ -156,6 +180,12 @@ class PlanResult:
             "controls": np.asarray(self.controls).tolist(),
             "states": np.asarray(self.states).tolist(),
             "covariances": None if ev is None else ev.P_post.tolist(),
+            **({} if self.planned_covariances is None else {
+                "planned_sum_trace": _finite_or_none(self.planned_trace_sum),
+                "planned_covariances": np.asarray(self.planned_covariances).tolist(),
+                "construction": self.construction,
+                "quadrature": self.quadrature,
+            }),
         }
 
 
@@ -443,6 +473,8 @@ def plan(
     tol: float = 1e-9,
     feas_tol: float = 1e-9,
     kkt_tol: float = 1e-6,
+    construction: str = DEFAULT_CONSTRUCTION,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> PlanResult:
     """Solve Problem 3 (``tlqg``) or Problem 2 (``og``/``sfim``).
 
@@ -474,6 +506,10 @@ def plan(
     kkt_tol : float, optional
         Relative first-order residual accepted after an SLSQP line-search stop,
         and the interior point's acceptable level (held for 15 iterations).
+    construction, quadrature : str, optional
+        ``lin_aware`` only (:mod:`og_planner.core.lin_aware`): the information over the
+        closed-loop spread (``"slr"``, default, or ``"efim"``) and its quadrature
+        (``"gh"``, default, or ``"ut"``); checked for every objective.
 
     Returns
     -------
@@ -487,6 +523,7 @@ def plan(
     """
     t_start = time.perf_counter()
     objective, measure = check_objective(objective, measure)
+    construction, quadrature = check_construction(construction, quadrature)
     if method not in METHODS:
         raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
     problem.validate()
@@ -495,7 +532,8 @@ def plan(
     if time_limit is not None and not (float(time_limit) > 0):
         raise ProblemError.for_field("time_limit", time_limit, "must be > 0 seconds")
     U0 = _check_controls(problem, problem.initial_guess() if initial_controls is None else initial_controls)
-    funcs = PlanFunctions(problem, objective, measure)
+    funcs = PlanFunctions(problem, objective, measure, construction=construction,
+                          quadrature=quadrature)
     deadline = None if time_limit is None else t_start + float(time_limit)
     z0 = U0.reshape(-1)
     out: Dict[str, Any] = {"status": "failed", "message": "", "iterations": 0, "z": z0, "kkt": None}
@@ -549,6 +587,10 @@ def plan(
         message = message or f"cannot evaluate the final controls: {exc}"
     if status == "converged" and viol > feas_tol:
         status, message = "infeasible", f"{message}; constraint violation {viol:.3g}"
+    la = funcs.lin_aware
+    planned = None
+    if la is not None and np.isfinite(obj_val):
+        planned = la.P_post.copy()  # funcs.fun(z_final) above ran the forward pass here
     return PlanResult(
         status=status,
         success=status == "converged",
@@ -569,4 +611,8 @@ def plan(
         kkt_residual=None if out["kkt"] is None else float(out["kkt"]),
         n_evals=funcs.n_evals,
         n_grads=funcs.n_grads,
+        planned_covariances=planned,
+        planned_sum_trace=None if planned is None else float(np.trace(planned[1:], axis1=1, axis2=2).sum()),
+        construction=None if la is None else la.construction,
+        quadrature=None if la is None else la.quadrature,
     )
