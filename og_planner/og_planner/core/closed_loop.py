@@ -35,7 +35,8 @@ class ClosedLoop:
     Parameters
     ----------
     ekf : BeliefEKF
-        The filter, at the plan's prior (step 0).
+        The filter, at the plan's prior (step 0); its ``filter`` option (EKF or iterated
+        EKF, :func:`~og_planner.core.ekf.check_filter`) is the execution's filter model.
     tracker : LQGTracker
         The feedback along the plan; its horizon is the execution's ``K``.
 
@@ -63,6 +64,11 @@ class ClosedLoop:
         self.ekf = ekf
         self.tracker = tracker
         self._pending: Optional[int] = None
+
+    @property
+    def filter(self):
+        """The filter model of the execution (:class:`~og_planner.core.ekf.FilterSpec`)."""
+        return self.ekf.filter_spec
 
     @property
     def horizon(self) -> int:

@@ -18,6 +18,23 @@ system's noises zero and ``x_0 = x_hat_0`` the estimate stays on the nominal pat
 the planned ``P^+_t`` of :func:`og_planner.core.riccati.covariance_evolution` to
 round-off.
 
+Iterated EKF (option ``filter="iekf"``; Bell & Cathey 1993, the Gauss-Newton iteration
+for the MAP estimate of ``x`` given the prior ``N(x^-, P^-)`` and ``z``)::
+
+    x_0 = x^-
+    for i = 0 .. max_iterations - 1:
+        H_i = H(x_i),  S_i = H_i P^- H_i^T + R,  K_i = P^- H_i^T S_i^{-1}
+        x_{i+1} = x^- + K_i (z - h(x_i) - H_i (x^- - x_i))              (eq. IEKF)
+        stop when ||x_{i+1} - x_i|| <= tolerance
+    P = (I - K H) P^- (I - K H)^T + K R K^T     with the last K_i, H_i (Joseph form)
+
+``R = R(x^-)`` throughout (as the planner and the EKF evaluate it). One iteration is the
+EKF update (filterpy's, to round-off); on a linear model the first iterate is the exact
+posterior and the second confirms it. An iterate on a range landmark (Jacobian undefined)
+ends the iteration at the previous one. :func:`iekf_update` is the one implementation,
+used by :class:`BeliefEKF` and through it by :class:`~og_planner.core.closed_loop.ClosedLoop`
+and the Monte Carlo; :class:`FilterSpec` / :func:`check_filter` name and validate the choice.
+
 Measurements may cover a subset of the landmarks in any order: :meth:`BeliefEKF.rows`
 maps landmark ids to the observation model's rows. An optional Mahalanobis gate
 rejects a measurement whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the
@@ -36,7 +53,7 @@ No rclpy import here (numpy, scipy and filterpy only).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import Any, Callable, Optional, Sequence, Tuple
 
 import numpy as np
 import scipy.linalg
@@ -51,6 +68,12 @@ from .observation_model import ObservationModel
 from .problem import check_covariance
 
 __all__ = [
+    "FILTERS",
+    "DEFAULT_IEKF_MAX_ITERATIONS",
+    "DEFAULT_IEKF_TOLERANCE",
+    "FilterSpec",
+    "check_filter",
+    "iekf_update",
     "MeasurementError",
     "UpdateOutcome",
     "BeliefEKF",
@@ -61,6 +84,145 @@ __all__ = [
     "mean_nees_band",
     "resolve_weight",
 ]
+
+
+#: Filter models of the execution: the EKF and the iterated EKF.
+FILTERS = ("ekf", "iekf")
+#: Default iteration cap of the iterated EKF.
+DEFAULT_IEKF_MAX_ITERATIONS = 20
+#: Default stop tolerance of the iterated EKF, ``||x_{i+1} - x_i||`` [state units].
+DEFAULT_IEKF_TOLERANCE = 1e-10
+
+
+@dataclass(frozen=True)
+class FilterSpec:
+    """A validated filter choice (see :func:`check_filter`).
+
+    Attributes
+    ----------
+    name : {"ekf", "iekf"}
+    max_iterations : int
+        Iteration cap of the iterated update (1 for the EKF).
+    tolerance : float
+        Stop tolerance of the iterated update.
+    """
+
+    name: str = "ekf"
+    max_iterations: int = 1
+    tolerance: float = DEFAULT_IEKF_TOLERANCE
+
+    def to_dict(self) -> dict:
+        """``{"name", "max_iterations", "tolerance"}`` (JSON-able)."""
+        return {"name": self.name, "max_iterations": int(self.max_iterations),
+                "tolerance": float(self.tolerance)}
+
+
+def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
+                 tolerance: Optional[float] = None) -> FilterSpec:
+    """Validate a filter name and the iterated EKF's parameters.
+
+    Parameters
+    ----------
+    filter : {"ekf", "iekf"} or FilterSpec
+        A spec is re-checked and returned (``max_iterations``/``tolerance`` must then be None).
+    max_iterations : int, optional
+        ``iekf``: iteration cap ``>= 1`` (default :data:`DEFAULT_IEKF_MAX_ITERATIONS`);
+        ``ekf``: must be None or 1.
+    tolerance : float, optional
+        Stop tolerance, finite and ``> 0`` (default :data:`DEFAULT_IEKF_TOLERANCE`).
+
+    Returns
+    -------
+    FilterSpec
+
+    Raises
+    ------
+    ProblemError
+        Naming the field: ``filter``, ``iekf_max_iterations`` or ``iekf_tolerance``.
+    """
+    if isinstance(filter, FilterSpec):
+        if max_iterations is not None or tolerance is not None:
+            raise ProblemError.for_field("filter", filter, "a FilterSpec takes no extra parameters")
+        return check_filter(filter.name, filter.max_iterations, filter.tolerance)
+    if filter not in FILTERS:
+        raise ProblemError.for_field("filter", filter, f"unknown filter; expected one of {FILTERS}")
+    default_cap = 1 if filter == "ekf" else DEFAULT_IEKF_MAX_ITERATIONS
+    cap = default_cap if max_iterations is None else max_iterations
+    if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 1:
+        raise ProblemError.for_field("iekf_max_iterations", cap, "must be an integer >= 1")
+    if filter == "ekf" and cap != 1:
+        raise ProblemError.for_field("iekf_max_iterations", cap,
+                                     "the EKF does one update; use filter='iekf' to iterate")
+    tol = DEFAULT_IEKF_TOLERANCE if tolerance is None else tolerance
+    try:
+        tol_f = float(tol)
+    except (TypeError, ValueError):
+        raise ProblemError.for_field("iekf_tolerance", tol, "must be a finite number > 0") from None
+    if isinstance(tol, bool) or not (np.isfinite(tol_f) and tol_f > 0.0):
+        raise ProblemError.for_field("iekf_tolerance", tol, "must be a finite number > 0")
+    return FilterSpec(str(filter), int(cap), tol_f)
+
+
+def iekf_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray,
+                h: Callable[[np.ndarray], np.ndarray], H: Callable[[np.ndarray], np.ndarray],
+                R: np.ndarray, residual: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                max_iterations: int, tolerance: float
+                ) -> Tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
+    """Iterated EKF measurement update (Gauss-Newton; eq. IEKF of the module docstring).
+
+    Parameters
+    ----------
+    x_prior, P_prior : ndarray
+        Predicted mean and covariance ``x^-, P^-``.
+    z : ndarray, shape (dim,)
+    h, H : callable
+        ``h(x)`` (dim,) and its Jacobian ``H(x)`` (dim, n_x) for the measured rows.
+    R : ndarray, shape (dim, dim)
+        Noise covariance (at ``x^-``).
+    residual : callable
+        ``residual(z, h(x))`` (angle wrapping for bearing).
+    max_iterations : int
+        Iteration cap ``>= 1`` (1 = the EKF update).
+    tolerance : float
+        Stop when ``||x_{i+1} - x_i|| <= tolerance``.
+
+    Returns
+    -------
+    x, P : ndarray
+        Posterior mean and Joseph-form covariance.
+    iterations : int
+        Gauss-Newton steps taken.
+    K, S : ndarray
+        Gain and innovation covariance of the last iteration.
+
+    Raises
+    ------
+    ObservationSingularityError
+        Only when ``H(x^-)`` itself is undefined (later iterates on a landmark stop the
+        iteration at the previous one).
+    """
+    xp = np.asarray(x_prior, dtype=float).reshape(-1)
+    Pp = np.asarray(P_prior, dtype=float)
+    x_i = xp
+    Hi = H(x_i)
+    x_new, K, S, Hk = xp, None, None, Hi
+    it = 0
+    for it in range(1, int(max_iterations) + 1):
+        PHT = Pp @ Hi.T
+        S = Hi @ PHT + R
+        K = PHT @ np.linalg.inv(S)
+        Hk = Hi
+        x_new = xp + K @ (residual(z, h(x_i)) - Hi @ (xp - x_i))
+        if it == max_iterations or float(np.linalg.norm(x_new - x_i)) <= tolerance:
+            break
+        try:
+            Hi = H(x_new)
+        except ProblemError:  # an iterate on a landmark: keep the last full step
+            break
+        x_i = x_new
+    I_KH = np.eye(xp.size) - K @ Hk
+    P = I_KH @ Pp @ I_KH.T + K @ R @ K.T
+    return x_new, 0.5 * (P + P.T), it, K, S
 
 
 class MeasurementError(ProblemError):
@@ -110,6 +272,8 @@ class UpdateOutcome:
         Innovation covariance ``H P^- H^T + R``.
     reason : str
         Empty when applied, else why not.
+    iterations : int
+        Gauss-Newton iterations of the update (1 for the EKF, 0 when not applied).
     """
 
     applied: bool
@@ -120,6 +284,7 @@ class UpdateOutcome:
     innovation: np.ndarray
     S: np.ndarray
     reason: str = ""
+    iterations: int = 0
 
 
 class _ModelEKF(ExtendedKalmanFilter):
@@ -155,6 +320,12 @@ class BeliefEKF:
     gate_probability : float, optional
         Enables the Mahalanobis gate at this chi-square probability in ``(0, 1)``;
         ``None`` (default) disables it.
+    filter : {"ekf", "iekf"} or FilterSpec, optional
+        The measurement update: filterpy's EKF update (default) or the iterated EKF
+        (:func:`iekf_update`).
+    iekf_max_iterations, iekf_tolerance : optional
+        The iterated EKF's cap (``>= 1``) and stop tolerance (finite, ``> 0``); see
+        :func:`check_filter`.
 
     Raises
     ------
@@ -189,7 +360,11 @@ class BeliefEKF:
         covariance: np.ndarray,
         process_noise: np.ndarray,
         gate_probability: Optional[float] = None,
+        filter: Any = "ekf",
+        iekf_max_iterations: Optional[int] = None,
+        iekf_tolerance: Optional[float] = None,
     ) -> None:
+        self.filter_spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
         self.motion = motion
         self.observation = observation
         n = motion.n_x
@@ -407,17 +582,27 @@ class BeliefEKF:
                                  f"gated: NIS {nis:.4g} > chi2.ppf({self.gate_probability}, {dim})"
                                  f" = {threshold:.4g}")
         obs = self.observation
-        self.filter.update(
-            z,
-            HJacobian=lambda x: obs.H(x)[rows_arr],
-            Hx=lambda x: obs.h(x)[rows_arr],
-            R=R,
-            residual=self._residual,
-        )
+        spec = self.filter_spec
+        iterations = 1
+        if spec.name == "ekf":
+            self.filter.update(
+                z,
+                HJacobian=lambda x: obs.H(x)[rows_arr],
+                Hx=lambda x: obs.h(x)[rows_arr],
+                R=R,
+                residual=self._residual,
+            )
+        else:
+            x, P, iterations, K, S_last = iekf_update(
+                self.x, self.filter.P, z, lambda x: obs.h(x)[rows_arr],
+                lambda x: obs.H(x)[rows_arr], R, self._residual,
+                spec.max_iterations, spec.tolerance)
+            self.filter.x, self.filter.P, self.filter.K, self.filter.S = x, P, K, S_last
+            self.filter.y = nu
         self.filter.x = np.asarray(self.filter.x, dtype=float).reshape(-1)
         self.filter.P = _symmetrize(self.filter.P)
         self.filter.x_post, self.filter.P_post = self.x, self.P
-        return UpdateOutcome(True, False, nis, dim, threshold, nu, S)
+        return UpdateOutcome(True, False, nis, dim, threshold, nu, S, iterations=iterations)
 
     def step_with(self, u: Sequence[float], z: Optional[Sequence[float]],
                   rows: Optional[Sequence[int]] = None) -> UpdateOutcome:

@@ -7,7 +7,9 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   sim node steps — reset with ``seed + i`` for run ``i`` (what ``reset_robot`` with that seed
   does: ``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t`` and ``nu``);
 * the filter is :class:`~og_planner.core.ekf.BeliefEKF` started at the plan's prior
-  ``(x^p_0, P^+_0)``, without the Mahalanobis gate (the tracker's default);
+  ``(x^p_0, P^+_0)``, without the Mahalanobis gate (the tracker's default), with the
+  measurement update of the ``filter`` option: the EKF (default) or the iterated EKF
+  (:func:`~og_planner.core.ekf.check_filter`; :attr:`MonteCarloResult.filter` says which);
 * the controller is :class:`~og_planner.core.ekf.LQGTracker` along the plan with the
   tracker's default LQR weights (:data:`~og_planner.core.lqg.DEFAULT_LQR_STATE_WEIGHT`,
   :data:`~og_planner.core.lqg.DEFAULT_LQR_CONTROL_WEIGHT`)::
@@ -55,8 +57,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from .closed_loop import ClosedLoop
-from .consistency import mean_nees_band, nees
-from .ekf import BeliefEKF
+from .consistency import bootstrap_mean_band, mean_nees_band, nees
+from .ekf import BeliefEKF, FilterSpec, check_filter
 from .lqg import LQGTracker, resolve_weight
 from .checks import as_float_array, finite_array
 from .errors import ProblemError
@@ -150,7 +152,8 @@ def _tracker(problem: PlanningProblem, X: np.ndarray, U: np.ndarray,
 
 
 def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
-             x0_hat: np.ndarray, P0: np.ndarray, seed: int) -> RunTrace:
+             x0_hat: np.ndarray, P0: np.ndarray, seed: int,
+             filter_spec: FilterSpec = FilterSpec()) -> RunTrace:
     """One execution: reset the robot with ``seed``, then the tracker's loop."""
     K = tracker.horizon
     n = sim.n_x
@@ -163,8 +166,8 @@ def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
     not_updated: List[int] = []
 
     true_states[0] = sim.reset(seed=seed)
-    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise),
-                      tracker)
+    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise,
+                                filter=filter_spec), tracker)
     estimates[0], covariances[0] = loop.x, loop.P
     for t in range(K):
         u = loop.control(t)
@@ -191,7 +194,9 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
                  seed: int = 0, *,
                  lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
                  lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
-                 simulate_noise: bool = True) -> RunTrace:
+                 simulate_noise: bool = True, filter: Any = 'ekf',
+                 iekf_max_iterations: Optional[int] = None,
+                 iekf_tolerance: Optional[float] = None) -> RunTrace:
     """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
 
     Parameters
@@ -211,6 +216,8 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         ``s`` for ``s I``, a diagonal, or a row-major matrix).
     simulate_noise : bool, optional
         The sim node's ``simulate_noise``: ``False`` gives ``x_0 = start_mean`` and no noise.
+    filter, iekf_max_iterations, iekf_tolerance : optional
+        The filter model (:func:`~og_planner.core.ekf.check_filter`; default the EKF).
 
     Returns
     -------
@@ -221,10 +228,11 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     ProblemError
         Inconsistent plan, weights or seed.
     """
+    spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = _check_plan(problem, states, controls, planned_P)
     tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return _execute(sim, problem, tracker, X[0], P[0], seed)
+    return _execute(sim, problem, tracker, X[0], P[0], seed, spec)
 
 
 @dataclass
@@ -281,6 +289,8 @@ class MonteCarloResult:
         (run, step) pairs predict-only because the EKF could not use the measurement.
     elapsed : float
         Wall time [s].
+    filter : FilterSpec
+        The filter model of the executions (EKF or iterated EKF).
     """
 
     runs: int
@@ -317,6 +327,7 @@ class MonteCarloResult:
     singular_steps: int
     not_updated_steps: int
     elapsed: float
+    filter: FilterSpec = field(default_factory=FilterSpec)
 
     # -- sums over t = 1..K ------------------------------------------------------------
     @property
@@ -394,6 +405,7 @@ class MonteCarloResult:
             'singular_steps': int(self.singular_steps),
             'not_updated_steps': int(self.not_updated_steps),
             'elapsed': float(self.elapsed),
+            'filter': self.filter.to_dict(),
             'sum_planned_trace': self.sum_planned_trace,
             'sum_mse_trace': self.sum_mse_trace,
             'sum_mse_trace_band': [float(v) for v in self.sum_mse_trace_band],
@@ -424,13 +436,7 @@ def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probabil
     planned_trace = np.trace(planned_P, axis1=1, axis2=2)
     mse_trace = np.trace(mse, axis1=1, axis2=2)
     # Bootstrap over runs (a generator of its own, so the runs' streams are untouched).
-    rng = np.random.default_rng([int(seed), 0xB0075])
-    idx = rng.integers(0, N, size=(int(bootstrap), N))
-    boot = sq[idx].mean(axis=1)  # (B, K + 1)
-    a = 0.5 * (1.0 - BOOTSTRAP_LEVEL)
-    band = np.quantile(boot, [a, 1.0 - a], axis=0)
-    boot_sum = boot[:, 1:].sum(axis=1)
-    sum_band = tuple(float(v) for v in np.quantile(boot_sum, [a, 1.0 - a]))
+    band, sum_band = bootstrap_mean_band(sq, int(bootstrap), BOOTSTRAP_LEVEL, int(seed))
     with np.errstate(divide='ignore', invalid='ignore'):
         ratio = np.where(planned_trace > 0, mse_trace / planned_trace, np.nan)
     return {
@@ -460,7 +466,10 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
                 simulate_noise: bool = True,
                 band_probability: float = DEFAULT_BAND_PROBABILITY,
                 bootstrap: int = DEFAULT_BOOTSTRAP,
-                label: str = 'monte carlo') -> MonteCarloResult:
+                label: str = 'monte carlo',
+                filter: Any = 'ekf',
+                iekf_max_iterations: Optional[int] = None,
+                iekf_tolerance: Optional[float] = None) -> MonteCarloResult:
     """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
 
     Parameters
@@ -489,6 +498,10 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         Bootstrap resamples for the band of ``tr MSE_t`` (default 1000).
     label : str, optional
         Description of the progress bar.
+    filter : {"ekf", "iekf"} or FilterSpec, optional
+        The executions' filter model (default the EKF, the tracker's default).
+    iekf_max_iterations, iekf_tolerance : optional
+        The iterated EKF's cap and stop tolerance (:func:`~og_planner.core.ekf.check_filter`).
 
     Returns
     -------
@@ -497,7 +510,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     Raises
     ------
     ProblemError
-        Bad plan, weights, ``runs < 1``, ``seed < 0``, or every run diverged.
+        Bad plan, weights, filter, ``runs < 1``, ``seed < 0``, or every run diverged.
 
     Examples
     --------
@@ -517,6 +530,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, (int, np.integer)) \
             or bootstrap < 1:
         raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
+    spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = _check_plan(problem, states, controls, planned_P)
     tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
@@ -527,7 +541,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
         for i in range(int(runs)):
-            traces.append(_execute(sim, problem, tracker, X[0], P[0], int(seed) + i))
+            traces.append(_execute(sim, problem, tracker, X[0], P[0], int(seed) + i, spec))
             bar.update(1)
     stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
     return MonteCarloResult(
@@ -541,6 +555,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         singular_steps=sum(len(tr.singular_steps) for tr in traces),
         not_updated_steps=sum(len(tr.not_updated_steps) for tr in traces),
         elapsed=time.perf_counter() - t0,
+        filter=spec,
         **stats,
     )
 

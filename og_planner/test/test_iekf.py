@@ -1,0 +1,135 @@
+"""The iterated EKF (Gauss-Newton measurement update, Bell & Cathey 1993) of core/ekf.py,
+through BeliefEKF, ClosedLoop and the Monte Carlo: one iteration is filterpy's EKF update,
+a linear model is exact in one iteration, the iterate is the MAP estimate, bad parameters
+are refused naming the field."""
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from og_planner.core.closed_loop import ClosedLoop
+from og_planner.core.ekf import (DEFAULT_IEKF_MAX_ITERATIONS, BeliefEKF, FilterSpec,
+                                 check_filter, iekf_update)
+from og_planner.core.errors import ProblemError
+from og_planner.core.lqg import LQGTracker
+from og_planner.core.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.optimizer import evaluate
+from og_planner.core.scenarios import SCENARIOS, load_scenario
+
+
+def _after_predict(p, filt, x_off=(0.3, -0.2), **kw):
+    ekf = BeliefEKF(p.motion(), p.observation(), np.asarray(p.start_mean) + x_off,
+                    p.initial_covariance, p.process_noise, filter=filt, **kw)
+    u = p.initial_guess()[0]
+    ekf.predict(u)
+    z = p.observation().h(p.motion().f(p.start_mean, u)) + 0.05
+    return ekf, z
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_one_iteration_is_filterpys_ekf_update(name):
+    p = load_scenario(name).validate()
+    a, z = _after_predict(p, "ekf")
+    b, _ = _after_predict(p, "iekf", iekf_max_iterations=1)
+    oa, ob = a.update(z), b.update(z)
+    assert oa.applied and ob.applied and ob.iterations == 1
+    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.P, a.P, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.filter.K, a.filter.K, rtol=0, atol=1e-12)
+
+
+def test_linear_model_is_exact_in_one_iteration():
+    rng = np.random.default_rng(0)
+    n, m = 3, 2
+    Hm = rng.standard_normal((m, n))
+    b = rng.standard_normal(m)
+    A = rng.standard_normal((n, n))
+    Pp = A @ A.T + np.eye(n)
+    R = np.diag([0.3, 0.5])
+    xp = rng.standard_normal(n)
+    z = rng.standard_normal(m)
+    # the exact posterior (information form)
+    P_exact = np.linalg.inv(np.linalg.inv(Pp) + Hm.T @ np.linalg.solve(R, Hm))
+    x_exact = P_exact @ (np.linalg.solve(Pp, xp) + Hm.T @ np.linalg.solve(R, z - b))
+    args = (lambda x: Hm @ x + b, lambda x: Hm, R, lambda a, c: a - c)
+    x1, P1, it1, _, _ = iekf_update(xp, Pp, z, *args, 1, 1e-10)
+    np.testing.assert_allclose(x1, x_exact, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P1, P_exact, rtol=1e-12, atol=1e-12)
+    x2, P2, it2, _, _ = iekf_update(xp, Pp, z, *args, 20, 1e-10)
+    assert it1 == 1 and it2 == 2  # the second iteration only confirms the first
+    np.testing.assert_allclose(x2, x1, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_iterate_is_the_map_estimate(name):
+    p = load_scenario(name).validate()
+    # Gauss-Newton converges linearly on this large-residual problem (range: ~0.5 per step)
+    ekf, z = _after_predict(p, "iekf", x_off=(0.5, 0.4), iekf_max_iterations=500,
+                            iekf_tolerance=1e-13)
+    xp, Pp = ekf.x, ekf.P
+    out = ekf.update(z)
+    assert out.applied and 1 < out.iterations < 500
+    obs = p.observation()
+    R = obs.R(xp)
+
+    def cost(x):
+        e, r = x - xp, z - obs.h(x)
+        return 0.5 * (e @ np.linalg.solve(Pp, e) + r @ np.linalg.solve(R, r))
+
+    def grad(x):
+        return np.linalg.solve(Pp, x - xp) - obs.H(x).T @ np.linalg.solve(R, z - obs.h(x))
+
+    g = grad(ekf.x)
+    assert np.linalg.norm(g) <= 1e-7 * np.linalg.norm(grad(xp))
+    ref = scipy.optimize.minimize(cost, ekf.x, jac=grad, method="BFGS", options={"gtol": 1e-12})
+    np.testing.assert_allclose(ekf.x, ref.x, atol=1e-8)
+    # EKF differs: one Gauss-Newton step only
+    ekf1, _ = _after_predict(p, "ekf", x_off=(0.5, 0.4))
+    ekf1.update(z)
+    assert np.linalg.norm(grad(ekf1.x)) > 10 * np.linalg.norm(g)
+
+
+def test_closed_loop_and_monte_carlo_use_the_filter():
+    p = load_scenario("paper_range_low_noise").validate()
+    ev = evaluate(p, p.initial_guess())
+    X, U, P = ev.states, ev.controls, ev.evolution.P_post
+    ekf = BeliefEKF(p.motion(), p.observation(), X[0], P[0], p.process_noise, filter="iekf")
+    tracker = LQGTracker(p.motion(), X, U, np.eye(2), 0.1 * np.eye(2), p.control_bound)
+    assert ClosedLoop(ekf, tracker).filter == FilterSpec("iekf", DEFAULT_IEKF_MAX_ITERATIONS)
+    a = monte_carlo(p, X, U, P, runs=20, seed=1)
+    b = monte_carlo(p, X, U, P, runs=20, seed=1, filter="iekf")
+    c = monte_carlo(p, X, U, P, runs=20, seed=1, filter="iekf", iekf_max_iterations=1)
+    assert a.filter.name == "ekf" and b.filter.name == "iekf" and c.filter.max_iterations == 1
+    assert b.summary()["filter"] == {"name": "iekf", "max_iterations": DEFAULT_IEKF_MAX_ITERATIONS,
+                                     "tolerance": b.filter.tolerance}
+    np.testing.assert_allclose(c.estimates, a.estimates, rtol=0, atol=1e-10)
+    assert b.sum_mse_trace < a.sum_mse_trace  # low noise: the EKF's linearization error
+    r = simulate_run(p, X, U, P, seed=1, filter="iekf")
+    np.testing.assert_allclose(r.estimates, b.estimates[0], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("kw, field", [
+    ({"filter": "ukf"}, "filter"),
+    ({"filter": "iekf", "iekf_max_iterations": 0}, "iekf_max_iterations"),
+    ({"filter": "iekf", "iekf_max_iterations": -3}, "iekf_max_iterations"),
+    ({"filter": "iekf", "iekf_max_iterations": 2.5}, "iekf_max_iterations"),
+    ({"filter": "iekf", "iekf_max_iterations": True}, "iekf_max_iterations"),
+    ({"filter": "ekf", "iekf_max_iterations": 3}, "iekf_max_iterations"),
+    ({"filter": "iekf", "iekf_tolerance": float("nan")}, "iekf_tolerance"),
+    ({"filter": "iekf", "iekf_tolerance": float("inf")}, "iekf_tolerance"),
+    ({"filter": "iekf", "iekf_tolerance": 0.0}, "iekf_tolerance"),
+    ({"filter": "iekf", "iekf_tolerance": -1e-9}, "iekf_tolerance"),
+    ({"filter": "iekf", "iekf_tolerance": "small"}, "iekf_tolerance"),
+])
+def test_bad_filter_parameters_are_refused(kw, field):
+    p = load_scenario("paper_range").validate()
+    ev = evaluate(p, p.initial_guess())
+    X, U, P = ev.states, ev.controls, ev.evolution.P_post
+    with pytest.raises(ProblemError, match=f"^{field} = "):
+        check_filter(kw.get("filter"), kw.get("iekf_max_iterations"), kw.get("iekf_tolerance"))
+    with pytest.raises(ProblemError, match=f"^{field} = "):
+        BeliefEKF(p.motion(), p.observation(), X[0], P[0], p.process_noise, **kw)
+    with pytest.raises(ProblemError, match=f"^{field} = "):
+        monte_carlo(p, X, U, P, runs=2, **kw)
+    with pytest.raises(ProblemError, match=f"^{field} = "):
+        simulate_run(p, X, U, P, **kw)
