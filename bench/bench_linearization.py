@@ -12,8 +12,8 @@ For each paper scenario (Section V) the plans
   ``la_efim_gh`` (expected Fisher information, the PCRB's information term),
 
 are each executed ``--runs`` times (seed ``--seed``; common random numbers across plans)
-in the closed loop of :func:`og_planner.core.monte_carlo.monte_carlo`, with the EKF and the
-iterated EKF. Printed: planned ``sum tr P+`` (the plan's promise), executed ``sum tr MSE``
+in the closed loop of :func:`og_planner.core.monte_carlo.monte_carlo`, with the EKF, the
+iterated EKF and the statistically linearized (Gauss-Hermite) filter ``slr``. Printed: planned ``sum tr P+`` (the plan's promise), executed ``sum tr MSE``
 with its 95 % bootstrap interval, the ratio and the verdict "promise kept"
 (ratio <= 1.5), and the solve times of T-LQG and ``lin_aware`` (median of ``--repeats``).
 Ends with a check of the issue-11 targets.
@@ -37,6 +37,7 @@ from og_planner.core.scenarios import load_scenario
 
 SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
 NEW = ("lin_aware", "la_slr_ut", "la_efim_gh")
+FILTERS = ("ekf", "iekf", "slr")
 
 
 def plans_of(p):
@@ -47,6 +48,17 @@ def plans_of(p):
            "la_slr_ut": plan(p, "lin_aware", construction="slr", quadrature="ut"),
            "la_efim_gh": plan(p, "lin_aware", construction="efim", quadrature="gh")}
     return out
+
+
+def paired_difference(a, b, resamples=2000, level=0.95):
+    """Percentile-bootstrap interval of ``sum tr MSE(a) - sum tr MSE(b)`` over paired runs."""
+    ea = np.einsum("rti,rti->rt", a.true_states - a.estimates, a.true_states - a.estimates)[:, 1:].sum(1)
+    eb = np.einsum("rti,rti->rt", b.true_states - b.estimates, b.true_states - b.estimates)[:, 1:].sum(1)
+    d = ea - eb
+    rng = np.random.default_rng(12345)
+    boot = d[rng.integers(0, d.size, size=(resamples, d.size))].mean(axis=1)
+    q = 0.5 * (1 - level)
+    return float(np.quantile(boot, q)), float(np.quantile(boot, 1 - q))
 
 
 def solve_times(p, repeats):
@@ -74,7 +86,7 @@ def main(argv=None):
         p = load_scenario(name).validate()
         plans = plans_of(p)
         times = solve_times(p, args.repeats)
-        cmp = compare_executions(p, plans, ("ekf", "iekf"), runs=args.runs, seed=args.seed)
+        cmp = compare_executions(p, plans, FILTERS, runs=args.runs, seed=args.seed)
         print(f"\n== {name}  (runs {args.runs}, seed {args.seed})")
         print(f"   solve time (median of {args.repeats}): tlqg {times['tlqg'] * 1e3:.1f} ms, "
               f"lin_aware {times['lin_aware'] * 1e3:.1f} ms "
@@ -82,29 +94,37 @@ def main(argv=None):
         for lab, r in plans.items():
             if r.status not in ("converged", "evaluated"):
                 print(f"   {lab}: {r.status} ({r.message})")
-        print(f"   {'plan':<11} {'status':<10} {'nominal':>9} {'planned':>9} | "
-              f"{'EKF MSE':>9} {'[95% boot]':>19} {'ratio':>7} kept | "
-              f"{'IEKF MSE':>9} {'[95% boot]':>19} {'ratio':>7} kept")
+        print(f"   {'plan':<11} {'status':<10} {'nominal':>9} {'planned':>9}"
+              + "".join(f" | {f.upper() + ' MSE':>9} {'[95% boot]':>19} {'ratio':>7} kept"
+                        for f in FILTERS))
         for lab, r in plans.items():
-            e, i = cmp.verdict(lab, "ekf"), cmp.verdict(lab, "iekf")
-            print(f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {e.planned_sum_trace:9.4g} | "
-                  f"{e.executed_sum_mse:9.4g} [{e.executed_interval[0]:8.4g},{e.executed_interval[1]:8.4g}] "
-                  f"{e.ratio:7.3g} {'yes' if e.kept else 'no ':>4} | "
-                  f"{i.executed_sum_mse:9.4g} [{i.executed_interval[0]:8.4g},{i.executed_interval[1]:8.4g}] "
-                  f"{i.ratio:7.3g} {'yes' if i.kept else 'no ':>4}")
+            row = f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {r.planned_trace_sum:9.4g}"
+            for f in FILTERS:
+                e = cmp.verdict(lab, f)
+                row += (f" | {e.executed_sum_mse:9.4g} [{e.executed_interval[0]:8.4g},"
+                        f"{e.executed_interval[1]:8.4g}] {e.ratio:7.3g} {'yes' if e.kept else 'no ':>4}")
+            print(row)
         b = cmp.best
         print(f"   best executed: {b.label} with {b.filter} (sum tr MSE {b.executed_sum_mse:.4g}, "
               f"ratio {b.ratio:.3g})")
-        # issue-11 targets
-        paper = [cmp.verdict(lab, f).executed_sum_mse for lab in ("initial", "og", "tlqg")
-                 for f in ("ekf",)]
+        # issue-11 targets, for the lin_aware plan with its best filter
+        paper_ekf = min(cmp.verdict(lab, "ekf").executed_sum_mse for lab in ("initial", "og", "tlqg"))
+        paper_any = min(cmp.verdict(lab, f).executed_sum_mse for lab in ("initial", "og", "tlqg")
+                        for f in FILTERS)
         new_best = min((v for v in cmp.verdicts if v.label == "lin_aware"),
                        key=lambda v: v.executed_sum_mse)
+        # paired (common random numbers) bootstrap of the difference to the best paper plan
+        ref = min((v for v in cmp.verdicts if v.label in ("initial", "og", "tlqg")),
+                  key=lambda v: v.executed_sum_mse)
+        lo, hi = paired_difference(cmp.results[(new_best.label, new_best.filter)],
+                                   cmp.results[(ref.label, ref.filter)])
         lim = 3.0 if name == "paper_range" else 1.5
-        print(f"   targets: best is a lin_aware option: {b.label == 'lin_aware'}; "
-              f"lin_aware ({new_best.filter}) beats initial/OG/T-LQG (EKF): "
-              f"{new_best.executed_sum_mse < min(paper)}; ratio {new_best.ratio:.3g} <= {lim}: "
-              f"{new_best.ratio <= lim}"
+        print(f"   targets: best overall is a lin_aware plan: {b.label in NEW}; "
+              f"lin_aware ({new_best.filter}) {new_best.executed_sum_mse:.4g} < best paper plan "
+              f"(EKF) {paper_ekf:.4g}: {new_best.executed_sum_mse < paper_ekf}; < best paper plan "
+              f"(any filter: {ref.label}/{ref.filter}) {paper_any:.4g}: "
+              f"{new_best.executed_sum_mse < paper_any} (paired 95% interval of the difference "
+              f"[{lo:.3g}, {hi:.3g}]); ratio {new_best.ratio:.3g} <= {lim}: {new_best.ratio <= lim}"
               + (f"; planned / T-LQG's = {new_best.planned_sum_trace / plans['tlqg'].sum_trace:.3g} <= 1.3"
                  if name == "paper_range_squared" else ""))
         doc[name] = {"comparison": cmp.to_dict(), "solve_time": times,

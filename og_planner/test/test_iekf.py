@@ -10,6 +10,7 @@ import scipy.optimize
 from og_planner.core.closed_loop import ClosedLoop
 from og_planner.core.ekf import (DEFAULT_IEKF_MAX_ITERATIONS, BeliefEKF, FilterSpec,
                                  check_filter, iekf_update)
+from og_planner.core.lin_aware import quadrature_rule
 from og_planner.core.errors import ProblemError
 from og_planner.core.lqg import LQGTracker
 from og_planner.core.monte_carlo import monte_carlo, simulate_run
@@ -101,7 +102,7 @@ def test_closed_loop_and_monte_carlo_use_the_filter():
     c = monte_carlo(p, X, U, P, runs=20, seed=1, filter="iekf", iekf_max_iterations=1)
     assert a.filter.name == "ekf" and b.filter.name == "iekf" and c.filter.max_iterations == 1
     assert b.summary()["filter"] == {"name": "iekf", "max_iterations": DEFAULT_IEKF_MAX_ITERATIONS,
-                                     "tolerance": b.filter.tolerance}
+                                     "tolerance": b.filter.tolerance, "quadrature": "gh"}
     np.testing.assert_allclose(c.estimates, a.estimates, rtol=0, atol=1e-10)
     assert b.sum_mse_trace < a.sum_mse_trace  # low noise: the EKF's linearization error
     r = simulate_run(p, X, U, P, seed=1, filter="iekf")
@@ -115,6 +116,7 @@ def test_closed_loop_and_monte_carlo_use_the_filter():
     ({"filter": "iekf", "iekf_max_iterations": 2.5}, "iekf_max_iterations"),
     ({"filter": "iekf", "iekf_max_iterations": True}, "iekf_max_iterations"),
     ({"filter": "ekf", "iekf_max_iterations": 3}, "iekf_max_iterations"),
+    ({"filter": "slr", "iekf_max_iterations": 2}, "iekf_max_iterations"),
     ({"filter": "iekf", "iekf_tolerance": float("nan")}, "iekf_tolerance"),
     ({"filter": "iekf", "iekf_tolerance": float("inf")}, "iekf_tolerance"),
     ({"filter": "iekf", "iekf_tolerance": 0.0}, "iekf_tolerance"),
@@ -133,3 +135,24 @@ def test_bad_filter_parameters_are_refused(kw, field):
         monte_carlo(p, X, U, P, runs=2, **kw)
     with pytest.raises(ProblemError, match=f"^{field} = "):
         simulate_run(p, X, U, P, **kw)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_slr_filter_is_the_gauss_hermite_kalman_update(name):
+    # The plan's filter model: sigma points of the predicted belief, the textbook GHKF
+    # update (cross covariance, innovation covariance Cov h + R) over the full state.
+    p = load_scenario(name).validate()
+    ekf, z = _after_predict(p, "slr", x_off=(0.2, -0.3))
+    xp, Pp = ekf.x, ekf.P
+    out = ekf.update(z)
+    assert out.applied and ekf.filter_spec.name == "slr"
+    xi, w = quadrature_rule("gh")
+    X = xp + xi @ np.linalg.cholesky(Pp).T
+    Y = np.array([p.observation().h(x) for x in X])
+    yb = w @ Y
+    Pxy = (w[:, None] * (X - xp)).T @ (Y - yb)
+    S = (w[:, None] * (Y - yb)).T @ (Y - yb) + p.observation().R(xp)
+    K = Pxy @ np.linalg.inv(S)
+    np.testing.assert_allclose(ekf.x, xp + K @ (z - yb), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ekf.P, Pp - K @ S @ K.T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ekf.filter.S, S, rtol=1e-12)

@@ -31,7 +31,14 @@ for the MAP estimate of ``x`` given the prior ``N(x^-, P^-)`` and ``z``)::
 ``R = R(x^-)`` throughout (as the planner and the EKF evaluate it). One iteration is the
 EKF update (filterpy's, to round-off); on a linear model the first iterate is the exact
 posterior and the second confirms it. An iterate on a range landmark (Jacobian undefined)
-ends the iteration at the previous one. :func:`iekf_update` is the one implementation,
+ends the iteration at the previous one.
+
+Statistically linearized update (option ``filter="slr"``, :func:`slr_update`): the
+regression of the ``lin_aware`` planner (:mod:`og_planner.core.lin_aware`, eq. LA-4) over the
+predicted belief, i.e. the Gauss-Hermite Kalman filter - the filter model the
+linearization-aware plan assumes.
+
+:func:`iekf_update` is the one implementation of the iterated update,
 used by :class:`BeliefEKF` and through it by :class:`~og_planner.core.closed_loop.ClosedLoop`
 and the Monte Carlo; :class:`FilterSpec` / :func:`check_filter` name and validate the choice.
 
@@ -62,6 +69,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from .checks import finite_vector
 from .errors import ProblemError
 from .consistency import mean_nees_band, nees, nis_quantile
+from .lin_aware import node_measurements, position_nodes, quadrature_rule, statistical_regression
 from .lqg import LQGTracker, resolve_weight
 from .motion_model import MotionModel
 from .observation_model import ObservationModel
@@ -74,6 +82,7 @@ __all__ = [
     "FilterSpec",
     "check_filter",
     "iekf_update",
+    "slr_update",
     "MeasurementError",
     "UpdateOutcome",
     "BeliefEKF",
@@ -86,8 +95,9 @@ __all__ = [
 ]
 
 
-#: Filter models of the execution: the EKF and the iterated EKF.
-FILTERS = ("ekf", "iekf")
+#: Filter models of the execution: the EKF, the iterated EKF and the statistically
+#: linearized (Gauss-Hermite) Kalman filter of the ``lin_aware`` plan.
+FILTERS = ("ekf", "iekf", "slr")
 #: Default iteration cap of the iterated EKF.
 DEFAULT_IEKF_MAX_ITERATIONS = 20
 #: Default stop tolerance of the iterated EKF, ``||x_{i+1} - x_i||`` [state units].
@@ -105,16 +115,19 @@ class FilterSpec:
         Iteration cap of the iterated update (1 for the EKF).
     tolerance : float
         Stop tolerance of the iterated update.
+    quadrature : str
+        ``slr``: the quadrature rule (:func:`og_planner.core.lin_aware.quadrature_rule`).
     """
 
     name: str = "ekf"
     max_iterations: int = 1
     tolerance: float = DEFAULT_IEKF_TOLERANCE
+    quadrature: str = "gh"
 
     def to_dict(self) -> dict:
-        """``{"name", "max_iterations", "tolerance"}`` (JSON-able)."""
+        """``{"name", "max_iterations", "tolerance", "quadrature"}`` (JSON-able)."""
         return {"name": self.name, "max_iterations": int(self.max_iterations),
-                "tolerance": float(self.tolerance)}
+                "tolerance": float(self.tolerance), "quadrature": self.quadrature}
 
 
 def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
@@ -123,11 +136,11 @@ def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
 
     Parameters
     ----------
-    filter : {"ekf", "iekf"} or FilterSpec
+    filter : {"ekf", "iekf", "slr"} or FilterSpec
         A spec is re-checked and returned (``max_iterations``/``tolerance`` must then be None).
     max_iterations : int, optional
         ``iekf``: iteration cap ``>= 1`` (default :data:`DEFAULT_IEKF_MAX_ITERATIONS`);
-        ``ekf``: must be None or 1.
+        ``ekf``, ``slr``: must be None or 1.
     tolerance : float, optional
         Stop tolerance, finite and ``> 0`` (default :data:`DEFAULT_IEKF_TOLERANCE`).
 
@@ -143,16 +156,19 @@ def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
     if isinstance(filter, FilterSpec):
         if max_iterations is not None or tolerance is not None:
             raise ProblemError.for_field("filter", filter, "a FilterSpec takes no extra parameters")
-        return check_filter(filter.name, filter.max_iterations, filter.tolerance)
+        spec = check_filter(filter.name, filter.max_iterations, filter.tolerance)
+        quadrature_rule(filter.quadrature)
+        return FilterSpec(spec.name, spec.max_iterations, spec.tolerance, filter.quadrature)
     if filter not in FILTERS:
         raise ProblemError.for_field("filter", filter, f"unknown filter; expected one of {FILTERS}")
-    default_cap = 1 if filter == "ekf" else DEFAULT_IEKF_MAX_ITERATIONS
+    default_cap = DEFAULT_IEKF_MAX_ITERATIONS if filter == "iekf" else 1
     cap = default_cap if max_iterations is None else max_iterations
     if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 1:
         raise ProblemError.for_field("iekf_max_iterations", cap, "must be an integer >= 1")
-    if filter == "ekf" and cap != 1:
+    if filter != "iekf" and cap != 1:
         raise ProblemError.for_field("iekf_max_iterations", cap,
-                                     "the EKF does one update; use filter='iekf' to iterate")
+                                     f"the {filter} filter does one update; use filter='iekf' "
+                                     "to iterate")
     tol = DEFAULT_IEKF_TOLERANCE if tolerance is None else tolerance
     try:
         tol_f = float(tol)
@@ -223,6 +239,62 @@ def iekf_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray,
     I_KH = np.eye(xp.size) - K @ Hk
     P = I_KH @ Pp @ I_KH.T + K @ R @ K.T
     return x_new, 0.5 * (P + P.T), it, K, S
+
+
+def slr_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, rows: np.ndarray,
+               observation: ObservationModel, R: np.ndarray,
+               residual: Callable[[np.ndarray, np.ndarray], np.ndarray], quadrature: str = "gh"
+               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Statistically linearized measurement update (the filter model of ``lin_aware``).
+
+    The regression of :func:`og_planner.core.lin_aware.statistical_regression` over the
+    predicted belief ``N(x^-, P^-)`` (nodes on the position marginal, ``L L^T = P^-_pp``;
+    exact for a Gaussian since ``h`` depends on the position only)::
+
+        Hbar  = [M L^{-1}, 0],  Omega = Cov_w(h) - M M^T,  S = Hbar P^- Hbar^T + R + Omega
+        K     = P^- Hbar^T S^{-1},   x = x^- + K (z - E_w[h])
+        P     = (I - K Hbar) P^- (I - K Hbar)^T + K (R + Omega) K^T
+
+    With the Gauss-Hermite rule this is the Gauss-Hermite Kalman filter (Ito & Xiong 2000);
+    ``S`` equals ``Cov_w(h) + R``.
+
+    Parameters
+    ----------
+    x_prior, P_prior : ndarray
+    z : ndarray, shape (dim,)
+    rows : ndarray of int
+        Observation-model rows of ``z``.
+    observation : ObservationModel
+    R : ndarray, shape (dim, dim)
+    residual : callable
+    quadrature : {"gh", "ut"}, optional
+
+    Returns
+    -------
+    x, P, K, S : ndarray
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        ``P^-_pp`` not positive definite.
+    """
+    xp = np.asarray(x_prior, dtype=float).reshape(-1)
+    Pp = np.asarray(P_prior, dtype=float)
+    xi, w = quadrature_rule(quadrature)
+    Lc = np.linalg.cholesky(Pp[:2, :2])
+    Xs = position_nodes(xp, Lc, xi)
+    y = node_measurements(observation, Xs, xp)[:, rows]
+    ybar, M, _, Om = statistical_regression(y, xi, w)
+    Hb = np.zeros((y.shape[1], xp.size))
+    Hb[:, :2] = M @ np.linalg.inv(Lc)
+    Re = R + Om
+    PHT = Pp @ Hb.T
+    S = Hb @ PHT + Re
+    K = PHT @ np.linalg.inv(S)
+    x = xp + K @ residual(z, ybar)
+    I_KH = np.eye(xp.size) - K @ Hb
+    P = I_KH @ Pp @ I_KH.T + K @ Re @ K.T
+    return x, 0.5 * (P + P.T), K, 0.5 * (S + S.T)
 
 
 class MeasurementError(ProblemError):
@@ -320,9 +392,10 @@ class BeliefEKF:
     gate_probability : float, optional
         Enables the Mahalanobis gate at this chi-square probability in ``(0, 1)``;
         ``None`` (default) disables it.
-    filter : {"ekf", "iekf"} or FilterSpec, optional
-        The measurement update: filterpy's EKF update (default) or the iterated EKF
-        (:func:`iekf_update`).
+    filter : {"ekf", "iekf", "slr"} or FilterSpec, optional
+        The measurement update: filterpy's EKF update (default), the iterated EKF
+        (:func:`iekf_update`) or the statistically linearized update of the ``lin_aware``
+        plan's model (:func:`slr_update`, Gauss-Hermite).
     iekf_max_iterations, iekf_tolerance : optional
         The iterated EKF's cap (``>= 1``) and stop tolerance (finite, ``> 0``); see
         :func:`check_filter`.
@@ -592,6 +665,15 @@ class BeliefEKF:
                 R=R,
                 residual=self._residual,
             )
+        elif spec.name == "slr":
+            try:
+                x, P, K, S_last = slr_update(self.x, self.filter.P, z, rows_arr, obs, R,
+                                             self._residual, spec.quadrature)
+            except np.linalg.LinAlgError as exc:
+                return UpdateOutcome(False, False, nis, dim, threshold, nu, S,
+                                     f"not updated: statistical linearization failed ({exc})")
+            self.filter.x, self.filter.P, self.filter.K, self.filter.S = x, P, K, S_last
+            self.filter.y = nu
         else:
             x, P, iterations, K, S_last = iekf_update(
                 self.x, self.filter.P, z, lambda x: obs.h(x)[rows_arr],

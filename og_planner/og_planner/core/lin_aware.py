@@ -57,7 +57,7 @@ No rclpy import here (numpy only).
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -66,7 +66,8 @@ from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT, lqr_gains
 from .problem import PlanningProblem
 
 __all__ = ["CONSTRUCTIONS", "QUADRATURES", "DEFAULT_CONSTRUCTION", "DEFAULT_QUADRATURE",
-           "quadrature_rule", "check_construction", "LinAwareModel"]
+           "quadrature_rule", "check_construction", "position_nodes", "node_measurements",
+           "statistical_regression", "LinAwareModel"]
 
 #: Constructions of the information over the spread (see the module docstring).
 CONSTRUCTIONS = ("slr", "efim")
@@ -113,6 +114,55 @@ def check_construction(construction: str, quadrature: str) -> Tuple[str, str]:
                                      f"unknown construction; expected one of {CONSTRUCTIONS}")
     quadrature_rule(quadrature)
     return construction, quadrature
+
+
+def position_nodes(x: np.ndarray, Lc: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """States ``x`` with the position replaced by the nodes ``x[:2] + Lc xi_j``, shape ``(J, n)``."""
+    Xs = np.repeat(np.asarray(x, dtype=float)[None, :], xi.shape[0], axis=0)
+    Xs[:, :2] = Xs[:, :2] + xi @ Lc.T
+    return Xs
+
+
+def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``h`` at the nodes, shape ``(J, L)``; bearings made continuous around ``h(x)``."""
+    d = Xs[:, None, :2] - obs.landmarks[None]
+    kind = obs.kind
+    if kind == "range":
+        return np.sqrt(np.einsum("jli,jli->jl", d, d))
+    if kind == "range_squared":
+        return 0.5 * np.einsum("jli,jli->jl", d, d)
+    y = np.arctan2(d[..., 1], d[..., 0])
+    y0 = obs.h(x)
+    return y0 + np.mod(y - y0 + np.pi, 2.0 * np.pi) - np.pi
+
+
+def statistical_regression(y: np.ndarray, xi: np.ndarray, w: np.ndarray
+                           ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Statistical linear regression of node values on the standardized nodes (eq. LA-4).
+
+    Parameters
+    ----------
+    y : ndarray, shape (J, L)
+        ``h(chi_j)``.
+    xi, w : ndarray
+        The quadrature (:func:`quadrature_rule`).
+
+    Returns
+    -------
+    ybar : ndarray, shape (L,)
+        ``E[h]``.
+    M : ndarray, shape (L, 2)
+        ``sum_j w_j y_j xi_j^T`` (``Hbar = M L^{-1}``).
+    Dy : ndarray, shape (J, L)
+        ``y_j - ybar``.
+    Omega : ndarray, shape (L, L)
+        The regression residual ``Cov_w(y) - M M^T`` (PSD).
+    """
+    ybar = w @ y
+    M = (w[:, None] * y).T @ xi
+    Dy = y - ybar
+    Om = (w[:, None] * Dy).T @ Dy - M @ M.T
+    return ybar, M, Dy, 0.5 * (Om + Om.T)
 
 
 def _chol2(S: np.ndarray) -> np.ndarray:
@@ -199,26 +249,10 @@ class LinAwareModel:
         self.has_dR = self.obs.distance_coeff != 0.0
 
     # ------------------------------------------------------------------ forward
-    def _nodes(self, x: np.ndarray, Lc: np.ndarray) -> np.ndarray:
-        Xs = np.repeat(x[None, :], self.xi.shape[0], axis=0)
-        Xs[:, :2] = x[:2] + self.xi @ Lc.T
-        return Xs
-
-    def _h(self, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-        d = Xs[:, None, :2] - self.obs.landmarks[None]
-        kind = self.obs.kind
-        if kind == "range":
-            return np.sqrt(np.einsum("jli,jli->jl", d, d))
-        if kind == "range_squared":
-            return 0.5 * np.einsum("jli,jli->jl", d, d)
-        y = np.arctan2(d[..., 1], d[..., 0])
-        y0 = self.obs.h(x)
-        return y0 + np.mod(y - y0 + np.pi, 2.0 * np.pi) - np.pi  # continuous around h(x^p)
-
     def _information(self, x: np.ndarray, S: np.ndarray, tape: dict) -> np.ndarray:
         Lc = _chol2(S)
         Linv = _inv(Lc)
-        Xs = self._nodes(x, Lc)
+        Xs = position_nodes(x, Lc, self.xi)
         w = self.w
         if self.construction == "efim":
             Hs, Hess, Rs, dR = self.obs.derivatives(Xs)
@@ -228,11 +262,9 @@ class LinAwareModel:
         Hs, Rs = self.obs.jacobians(Xs)
         dR = (2.0 * self.obs.distance_coeff) * (Xs[:, None, :2] - self.obs.landmarks[None])
         tape.update(Lc=Lc, Linv=Linv, Hs=Hs, Rs=Rs, dR=dR)
-        y = self._h(Xs, x)
-        M = (w[:, None] * y).T @ self.xi
-        Dy = y - w @ y
-        Re = np.diag(w @ Rs) + (w[:, None] * Dy).T @ Dy - M @ M.T
-        Re = 0.5 * (Re + Re.T)
+        y = node_measurements(self.obs, Xs, x)
+        _, M, Dy, Om = statistical_regression(y, self.xi, w)
+        Re = np.diag(w @ Rs) + Om
         N = M @ Linv
         G = np.linalg.solve(Re, N)
         tape.update(M=M, Dy=Dy, N=N, G=G, Re=Re)
