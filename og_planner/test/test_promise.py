@@ -35,6 +35,8 @@ def test_bootstrap_band_is_a_percentile_interval_of_the_mean():
 def test_verdict_against_the_plans_own_promise(low_noise):
     p, plans = low_noise
     la = plans["lin_aware"]
+    assert la.filter == "slr" and plans["initial"].filter == "ekf"
+    assert execute_plan(p, la, runs=2).filter.name == "slr"  # the plan's own filter model
     mc = execute_plan(p, la, "iekf", runs=40, seed=3)
     np.testing.assert_allclose(mc.planned_P, la.planned_P)  # lin_aware's own P+, not nominal
     v = promise_verdict(mc, label="lin_aware", objective=la.objective)

@@ -8,20 +8,24 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
 * :mod:`.problem` - Problems 2/3 data and validation;
 * :mod:`.riccati` - Kalman update and covariance evolution, eq. (riccati);
 * :mod:`.gramian` - eq. (OG), eq. (SFIM) and the six OG measures;
-* :mod:`.objectives` - T-LQG / OG / SFIM objectives with adjoint gradients, and the one
-  check of objective/measure names (:func:`.objectives.check_objective`);
+* :mod:`.objectives` - T-LQG / OG / SFIM / ``lin_aware`` objectives with adjoint gradients,
+  and the one check of objective/measure names (:func:`.objectives.check_objective`);
+* :mod:`.lin_aware` - the linearization-aware objective: measurement information over the
+  closed-loop spread of the true state (``docs/LINEARIZATION_AWARE.md``);
 * :mod:`.hessian` - the exact T-LQG Hessian (second-order adjoint) of the interior point;
 * :mod:`.optimizer` - Problems 2 and 3 (interior-point Newton with the exact
   T-LQG Hessian, :mod:`.ipm`; SLSQP with exact gradients otherwise);
 * :mod:`.lqg` - LQR gains and the LQG controller of the T-LQG tracker (and its default
   weights);
-* :mod:`.ekf` - the tracker's EKF (filterpy's predict and Joseph-form update);
+* :mod:`.ekf` - the tracker's EKF (filterpy's predict and Joseph-form update), with the
+  iterated EKF and the statistically linearized update as options;
 * :mod:`.consistency` - NEES, the NIS gate quantile and the mean-NEES band;
 * :mod:`.closed_loop` - the closed-loop step (control, then EKF predict and update) that
   the tracker node and the Monte Carlo both run;
 * :mod:`.checks` - the shared finite-array input checks;
 * :mod:`.simulation` - the true system (shared by sim_robot_node and the Monte Carlo);
 * :mod:`.monte_carlo` - N closed-loop executions of a plan and their statistics;
+* :mod:`.promise` - executed against planned: the verdict "promise kept" per plan and filter;
 * :mod:`.scenarios` - the paper's Section V scenarios.
 """
 

@@ -12,6 +12,11 @@ with the Riccati recursion of eq. (riccati).  ``og`` / ``sfim`` (Problem 2)::
 
     J(U) = g(Q) + sum_t u_t^T W u_t,   Q = eq. (OG)  or  F = eq. (SFIM).
 
+``lin_aware`` (:mod:`og_planner.core.lin_aware`): the T-LQG sum with the measurement
+information taken over the closed-loop spread of the true state (eqs. LA-1..LA-7); its
+adjoint lives in that module, its Hessian for the interior point is the structured
+quasi-Newton :class:`QuasiNewtonCorrection`.
+
 Constraints (smooth squared forms, ``>= 0`` as SLSQP expects)::
 
     c_t     = r_u^2 - ||u_t||^2,               t = 0..K-1

@@ -142,6 +142,15 @@ class PlanResult:
     quadrature: Optional[str] = None
 
     @property
+    def filter(self) -> str:
+        """The filter model behind :attr:`planned_P`, the one to execute the plan with.
+
+        ``"slr"`` (the statistically linearized update, :func:`og_planner.core.ekf.slr_update`)
+        for ``lin_aware``; ``"ekf"`` (the nominal linearization) for every other plan.
+        """
+        return "slr" if self.objective == "lin_aware" else "ekf"
+
+    @property
     def planned_P(self) -> Optional[np.ndarray]:
         """The covariances the plan promises, shape ``(K + 1, n_x, n_x)``.
 
@@ -185,6 +194,7 @@ class PlanResult:
                 "planned_covariances": np.asarray(self.planned_covariances).tolist(),
                 "construction": self.construction,
                 "quadrature": self.quadrature,
+                "filter": self.filter,
             }),
         }
 

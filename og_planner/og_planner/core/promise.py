@@ -141,7 +141,7 @@ def promise_verdict(mc: MonteCarloResult, *, label: str = "", objective: str = "
         runs=int(mc.used_runs), seed=int(mc.seed), bootstrap_level=float(mc.bootstrap_level))
 
 
-def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = "ekf",
+def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = None,
                  runs: int = DEFAULT_RUNS, seed: int = 0, **kwargs: Any) -> MonteCarloResult:
     """Monte Carlo of a plan against its own promise (``plan.planned_P``).
 
@@ -150,7 +150,9 @@ def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = "ekf"
     problem : PlanningProblem
     plan : PlanResult
         A :func:`~og_planner.core.optimizer.plan` or ``evaluate`` result with covariances.
-    filter : {"ekf", "iekf"} or FilterSpec, optional
+    filter : {"ekf", "iekf", "slr"} or FilterSpec, optional
+        Default: the plan's own filter model (:attr:`PlanResult.filter`: ``slr`` for
+        ``lin_aware``, ``ekf`` otherwise).
     runs, seed : int, optional
     **kwargs
         Further :func:`~og_planner.core.monte_carlo.monte_carlo` options
@@ -169,7 +171,7 @@ def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = "ekf"
     if P is None:
         raise ProblemError.for_field("plan", plan.status, "the plan has no covariances")
     return monte_carlo(problem, plan.states, plan.controls, P, runs=runs, seed=seed,
-                       filter=filter, **kwargs)
+                       filter=plan.filter if filter is None else filter, **kwargs)
 
 
 @dataclass
