@@ -69,3 +69,19 @@ def test_bad_problem_file(tmp_path, capsys):
 def test_list(capsys):
     assert main(["--list"]) == 0
     assert capsys.readouterr().out.split() == ["paper_range_squared", "paper_range", "paper_range_low_noise"]
+
+
+def test_lin_aware_objective(capsys):
+    # one row per lin_aware solve (no measure loop), with its own promise next to the nominal
+    assert main(["paper_range_squared", "--objective", "tlqg", "lin_aware", "--measure",
+                 "condition_number", "det_inv", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    labels = [r["label"] for r in doc["results"]]
+    assert labels[1:] == ["tlqg", "lin_aware"]
+    la = doc["results"][2]
+    assert la["status"] == "converged" and la["filter"] == "slr"
+    assert la["construction"] == "slr" and la["quadrature"] == "gh"
+    assert la["planned_sum_trace"] > la["sum_trace"] > 0
+    assert "planned_sum_trace" not in doc["results"][1]
+    assert main(["paper_range_squared", "--objective", "lin_aware"]) == 0
+    assert "planned sum tr P+ (lin_aware, slr/gh)" in capsys.readouterr().out
