@@ -29,7 +29,7 @@ setup(
             'og-demo = og_planner.demo:main',
             'og-report = og_planner.report:main',
             'og-report-all = og_planner.report:main_all',
-            'og-bag-repair = og_planner.bag_recovery:main',
+            'og-bag-repair = og_planner.bag.recovery:main',
             'recorder_node = og_planner.recorder_node:main',
             'planner_node = og_planner.planner_node:main',
             'tracker_node = og_planner.tracker_node:main',

@@ -1386,7 +1386,7 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
         A readable bag without plans, or with a bad run_info / plan message.
     """
     from og_planner.bag import messages_by_topic  # noqa: PLC0415
-    from og_planner.bag_recovery import recovery_note  # noqa: PLC0415
+    from og_planner.bag.recovery import recovery_note  # noqa: PLC0415
     from og_planner.conversions import trajectory_from_msg  # noqa: PLC0415
 
     bag = Path(path)

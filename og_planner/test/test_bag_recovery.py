@@ -1,4 +1,4 @@
-"""Tests of surviving a killed recording: BagWriter's bounded flush and og_planner.bag_recovery.
+"""Tests of surviving a killed recording: BagWriter's bounded flush and og_planner.bag.recovery.
 
 A "kill" is a copy of the storage file taken while the writer is still open (what a SIGKILL
 leaves on disk: the file was never closed), optionally cut at a byte offset. The repaired
@@ -24,7 +24,7 @@ from ruamel.yaml import YAML  # noqa: E402
 
 from og_planner.bag import (RECOVERED_KEY, BagError, BagWriter, bag_info,  # noqa: E402
                             messages_by_topic, qos_profile, to_builtin)
-from og_planner.bag_recovery import main, needs_recovery, recover_bag  # noqa: E402
+from og_planner.bag.recovery import main, needs_recovery, recover_bag  # noqa: E402
 
 SENSOR = qos_profile('best_effort', 'volatile')
 RELIABLE = qos_profile('reliable', 'volatile')

@@ -2,7 +2,7 @@
 
 A recorder killed with SIGKILL (or a power cut, or a full disk) never writes the MCAP
 summary and footer nor ``metadata.yaml``, so neither rosbags, nor ``mcap``'s seeking
-reader, nor ``og-report`` open the bag. :class:`og_planner.bag.BagWriter` makes sure the
+reader, nor ``og-report`` open the bag. :class:`og_planner.bag.writer.BagWriter` makes sure the
 storage file is a valid MCAP *data section* at any moment — the header at once, then a
 complete chunk (with its message indexes) at least every ``flush_interval`` s, flushed and
 fsynced — so a killed recording keeps everything up to the last flush and at most
@@ -15,7 +15,7 @@ rosbag2 bag:
    gives are intact; reading stops at the first record that is cut off or damaged (its
    byte offset and the reason are reported).
 2. Every schema, channel and message is written again, in file order, with
-   :class:`og_planner.bag.BagWriter` (rosbags): the embedded definitions, RIHS01 hashes
+   :class:`og_planner.bag.writer.BagWriter` (rosbags): the embedded definitions, RIHS01 hashes
    recomputed from them (what the recorder stored), the offered QoS profiles of the
    channel metadata, the original receive times and CDR bytes. Closing it writes the
    MCAP summary, footer and the rosbag2 metadata record, and ``metadata.yaml``
@@ -52,8 +52,9 @@ from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg
 from rosbags.typesys import get_typestore
 
-from og_planner.bag import (RECOVERED_KEY, BagError, BagWriter, _check_bag, _storage_files,
-                            bag_info)
+from og_planner.bag.errors import BagError
+from og_planner.bag.reader import RECOVERED_KEY, bag_info, check_bag, storage_files
+from og_planner.bag.writer import BagWriter
 
 __all__ = ['RecoveryResult', 'main', 'needs_recovery', 'recover_bag', 'recovery_note']
 
@@ -109,7 +110,7 @@ class RecoveryResult:
 
 
 def _mcap_storage(bag: Path) -> Path:
-    storages = _storage_files(bag) if bag.is_dir() else []
+    storages = storage_files(bag) if bag.is_dir() else []
     mcaps = [p for p in storages if p.suffix == '.mcap']
     if len(storages) != 1 or len(mcaps) != 1:
         raise BagError(f'cannot recover {bag}: expected a bag directory with one .mcap '
@@ -128,11 +129,11 @@ def needs_recovery(path: os.PathLike) -> bool:
     """
     bag = Path(path)
     try:
-        _check_bag(bag)
+        check_bag(bag)
     except BagError as err:
         if err.kind not in ('unfinished', 'truncated') or not bag.is_dir():
             return False
-        storages = _storage_files(bag)
+        storages = storage_files(bag)
         return len(storages) == 1 and storages[0].suffix == '.mcap'
     return False
 
