@@ -178,6 +178,15 @@ def test_project_type_hashes_match_rosidl():
         assert store.hash_rihs01(name) == reference[name], name
 
 
+def test_interface_files_found_in_the_source_tree_without_ament_prefix():
+    # The fallback when og_interfaces_msgs is on no prefix: <repo>/og_interfaces_msgs, found
+    # from the module's own location (which depends on its depth in the package).
+    repo = Path(__file__).resolve().parents[2]
+    library = InterfaceLibrary(prefixes=[])
+    assert library.share_dir('og_interfaces_msgs') == repo / 'og_interfaces_msgs'
+    assert 'og_interfaces_msgs/msg/BeliefState' in library.interfaces('og_interfaces_msgs')
+
+
 def test_definition_is_rosbag2_full_text():
     text = InterfaceLibrary().definition('og_interfaces_msgs/action/Execute_FeedbackMessage')
     blocks = text.split('=' * 80 + '\n')
