@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from og_planner.core.scenarios import load_scenario
-from og_planner.demo import DemoGraph
+from og_planner.demo_graph import DemoGraph
 
 
 def main() -> int:

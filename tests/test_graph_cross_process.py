@@ -17,7 +17,7 @@ from og_planner.core.ekf import mean_nees_band, nees  # noqa: E402
 from og_planner.core.optimizer import plan  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
 
-from og_planner.demo import DemoGraph  # noqa: E402
+from og_planner.demo_graph import DemoGraph  # noqa: E402
 
 SCENARIO = 'paper_range_squared'
 

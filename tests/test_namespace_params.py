@@ -20,7 +20,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import parameter_value_to_python  # noqa: E402
 
 from og_planner.core.scenarios import load_scenario  # noqa: E402
-from og_planner.demo import write_params_file  # noqa: E402
+from og_planner.demo_graph import write_params_file  # noqa: E402
 from og_planner.processes import start_node  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -267,7 +267,8 @@ REQUIRED_SHARE = 0.95
 
 def _graph_and_counters(tmp_path: Path):
     """The real graph recording to ``tmp_path/bag`` and the test's counting subscribers."""
-    from og_planner.demo import DemoGraph, default_params_file
+    from og_planner.demo import default_params_file
+    from og_planner.demo_graph import DemoGraph
 
     params = default_params_file()
     if params is None:  # pragma: no cover - workspace not installed

@@ -32,7 +32,8 @@ SEED = 5
 
 @pytest.mark.timeout(300)
 def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
-    from og_planner.demo import DemoGraph, default_params_file, run_info_text, run_plans
+    from og_planner.demo import default_params_file, run_info_text
+    from og_planner.demo_graph import DemoGraph, run_plans
     from og_planner.report import main
 
     params = default_params_file()

@@ -100,7 +100,7 @@ def plan_msg():
 def graph(ros_context, ros_domain_id, node_processes, tmp_path, graph_timeouts):
     """sim_robot_node and tracker_node (reset before each execution), and a client."""
     from og_planner.core.scenarios import load_scenario
-    from og_planner.demo import write_params_file
+    from og_planner.demo_graph import write_params_file
     from og_planner.processes import start_node
 
     params = write_params_file(load_scenario(SCENARIO), tmp_path / 'params.yaml', {
