@@ -27,8 +27,8 @@ setup(
         'console_scripts': [
             'og-plan = og_planner.core.cli:main',
             'og-demo = og_planner.demo:main',
-            'og-report = og_planner.report:main',
-            'og-report-all = og_planner.report:main_all',
+            'og-report = og_planner.report.cli:main',
+            'og-report-all = og_planner.report.cli:main_all',
             'og-bag-repair = og_planner.bag_recovery:main',
             'recorder_node = og_planner.recorder_node:main',
             'planner_node = og_planner.planner_node:main',

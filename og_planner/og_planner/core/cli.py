@@ -32,20 +32,24 @@ from .objectives import OBJECTIVES, check_objective
 from .optimizer import PlanResult, evaluate, plan
 from .scenarios import SCENARIOS, load_scenario
 
-__all__ = ["main", "build_parser"]
+__all__ = ["OneLineParser", "build_parser", "main"]
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line on stderr (exit code 2)."""
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr (exit code 2).
+
+    The line is ``<prog>: error: <message> (see <prog> --help)``; used by every command
+    line of the project (``og-plan`` here, ``og-report`` and ``og-report-all``).
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"og-plan: error: {message} (see og-plan --help)\n")
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
         raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``og-plan`` argument parser."""
-    p = _OneLineParser(
+    p = OneLineParser(
         prog="og-plan",
         description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a paper "
         "scenario or a YAML/JSON problem file; no ROS needed.",

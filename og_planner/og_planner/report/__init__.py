@@ -1,0 +1,53 @@
+"""Run reports: planned vs executed covariance, Monte Carlo, the paper's claims, figures.
+
+From a plain-data :class:`RunRecord` (per plan: label, objective, measure, solver status,
+iterations, solve time, the planned states / controls / ``P^+``, the executed EKF beliefs
+and the ground truth when there are any, and a Monte-Carlo result; the scenario, its
+problem and the seeds) :func:`write_report` writes into one folder ``summary.json`` (every
+number of the report and everything needed to redraw each figure), ``report.md`` and the
+figures :data:`FIGURES`.
+
+Modules, one concept each:
+
+- :mod:`~og_planner.report.records` — the run and plan records (plain data), the Monte
+  Carlo of a record.
+- :mod:`~og_planner.report.bag_reader` — a recorded bag into a record (plans, executions
+  and truths matched by order).
+- :mod:`~og_planner.report.run_info` — the run-info record ``og-demo`` writes into the bag.
+- :mod:`~og_planner.report.claims` — the paper's Section V claims and their verdicts.
+- :mod:`~og_planner.report.summary` — a record as JSON-able data (``summary.json``).
+- :mod:`~og_planner.report.figures` — the figures, drawn from the summary.
+- :mod:`~og_planner.report.markdown` — ``report.md`` and the top-level overview.
+- :mod:`~og_planner.report.writer` — a report folder.
+- :mod:`~og_planner.report.experiments` — the offline runs of ``og-report-all``.
+- :mod:`~og_planner.report.cli` — ``og-report`` and ``og-report-all``.
+
+No rclpy import here; matplotlib draws with the Agg canvas (no display needed). Reading a
+bag needs the sourced workspace (message definitions, :mod:`og_planner.conversions`).
+"""
+from og_planner.report.bag_reader import _unique_samples, record_from_bag
+from og_planner.report.claims import CLAIMS, CLOSE_THRESHOLD, ClaimVerdict, evaluate_claims
+from og_planner.report.cli import int_at_least, main, main_all
+from og_planner.report.experiments import (measure_sweep, offline_intro, offline_record,
+                                           report_all, write_overview)
+from og_planner.report.figures import (COLORS, FIGURES, plot_nees, plot_planned_traces,
+                                       plot_planned_vs_executed, plot_trajectories)
+from og_planner.report.markdown import render_markdown, top_level_markdown
+from og_planner.report.records import PLAN_ORDER, PlanRecord, ReportError, RunRecord
+from og_planner.report.run_info import (RUN_INFO_TOPIC, RUN_INFO_TYPE, make_run_info,
+                                        parse_run_info)
+from og_planner.report.summary import summarize
+from og_planner.report.writer import timestamp_dir, write_report
+
+#: The name tests/test_demo_messages.py imports (kept for it).
+_top_level_markdown = top_level_markdown
+
+__all__ = [
+    'CLAIMS', 'CLOSE_THRESHOLD', 'COLORS', 'ClaimVerdict', 'FIGURES', 'PLAN_ORDER',
+    'PlanRecord', 'RUN_INFO_TOPIC', 'RUN_INFO_TYPE', 'ReportError', 'RunRecord',
+    'evaluate_claims', 'int_at_least', 'main', 'main_all', 'make_run_info', 'measure_sweep',
+    'offline_intro', 'offline_record', 'parse_run_info', 'plot_nees', 'plot_planned_traces',
+    'plot_planned_vs_executed', 'plot_trajectories', 'record_from_bag', 'render_markdown',
+    'report_all', 'summarize', 'timestamp_dir', 'top_level_markdown', 'write_overview',
+    'write_report',
+]

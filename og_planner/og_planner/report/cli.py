@@ -1,0 +1,133 @@
+"""The command lines ``og-report`` (:func:`main`) and ``og-report-all`` (:func:`main_all`).
+
+``og-report <bag> [-o OUT]``
+    Rebuilds the report from a recorded bag alone
+    (:func:`~og_planner.report.bag_reader.record_from_bag`); a missing, empty, foreign or
+    unrecoverable bag (or one without plans) ends with exit code 1 and one line on stderr
+    saying which.
+``og-report-all [-o ROOT]``
+    The offline reports of every paper scenario
+    (:func:`~og_planner.report.experiments.report_all`).
+
+Bad arguments are one line on stderr and exit code 2
+(:class:`og_planner.core.cli.OneLineParser`).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+from og_planner.core.cli import OneLineParser
+from og_planner.core.errors import ProblemError
+from og_planner.core.monte_carlo import DEFAULT_RUNS
+from og_planner.report.bag_reader import record_from_bag
+from og_planner.report.experiments import report_all
+from og_planner.report.records import ReportError
+from og_planner.report.writer import write_report
+
+__all__ = ['int_at_least', 'main', 'main_all']
+
+def int_at_least(minimum: int):
+    """An argparse ``type``: an integer ``>= minimum`` (a one-line error otherwise)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f'{value} < {minimum}')
+        return value
+    return parse
+
+
+_positive_int = int_at_least(1)
+_seed = int_at_least(0)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``og-report <bag> [-o OUT] [--runs N]``: the report of a recorded run.
+
+    Returns
+    -------
+    int
+        0 on success; 1 when the bag is missing, empty, unfinished, truncated, corrupt,
+        foreign or holds no plan (one line on stderr saying which); 2 for bad arguments.
+    """
+    parser = OneLineParser(prog='og-report', description='Rebuild summary.json, report.md and '
+                            'the figures of an og-demo run from its bag (re-running the Monte '
+                            'Carlo with the recorded seeds).')
+    parser.add_argument('bag', type=Path, help='the bag directory (ros2 bag / recorder_node)')
+    parser.add_argument('-o', '--output', type=Path, default=None,
+                        help='output folder (default: <bag>_report next to the bag)')
+    parser.add_argument('--runs', type=_positive_int, default=None,
+                        help='Monte-Carlo runs per plan (default: the recorded run_info, '
+                             f'else {DEFAULT_RUNS})')
+    parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                        help='progress bars on stderr (default: when stderr is a terminal)')
+    args = parser.parse_args(argv)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    from og_planner.bag import BagError  # noqa: PLC0415
+
+    try:
+        record = record_from_bag(args.bag, runs=args.runs, progress=progress)
+        for note in record.notes:
+            if note.startswith('unfinished bag'):
+                print(f'og-report: {note}', file=sys.stderr)
+        out = args.output or args.bag.parent / f'{args.bag.name}_report'
+        paths = write_report(record, out)
+    except (BagError, ReportError, ProblemError, OSError) as exc:
+        print(f'og-report: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
+    except Exception as exc:  # never a traceback for a bad input
+        print(f'og-report: cannot read {args.bag}: {type(exc).__name__}: '
+              f'{" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
+    print(paths['report'])
+    return 0
+
+
+def main_all(argv: Optional[Sequence[str]] = None) -> int:
+    """``og-report-all [-o ROOT] [--runs N] [--seed S] [--scenario NAME ...]``.
+
+    Returns
+    -------
+    int
+        0 when every report was written (a claim that is not confirmed is a finding, not
+        an error); 1 on failure (one line on stderr); 2 for bad arguments.
+    """
+    from og_planner.core.scenarios import SCENARIOS  # noqa: PLC0415
+
+    parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
+                            'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '
+                            'and write runs/<timestamp>/<scenario>/ reports plus a top-level '
+                            'report.md with the verdicts on the paper\'s claims.')
+    parser.add_argument('-o', '--output', type=Path, default=Path('runs'),
+                        help='parent folder of the <timestamp> folder (default: runs)')
+    parser.add_argument('--runs', type=_positive_int, default=DEFAULT_RUNS,
+                        help=f'Monte-Carlo runs per plan (default {DEFAULT_RUNS})')
+    parser.add_argument('--seed', type=_seed, default=0,
+                        help='Monte-Carlo seed: run i is reset with seed + i (default 0)')
+    parser.add_argument('--execution-seed', type=_seed, default=0,
+                        help='reset seed of the one replayed execution per plan (og-demo '
+                             '--seed; default 0)')
+    parser.add_argument('--scenario', nargs='+', default=None, metavar='NAME',
+                        help=f'scenarios (default: all of {", ".join(SCENARIOS)})')
+    parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                        help='progress bars on stderr (default: when stderr is a terminal)')
+    args = parser.parse_args(argv)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    try:
+        root = report_all(args.output, runs=args.runs, seed=args.seed,
+                          execution_seed=args.execution_seed, scenarios=args.scenario,
+                          progress=progress)
+    except (ProblemError, ReportError, OSError) as exc:
+        print(f'og-report-all: {" ".join(str(exc).split())}', file=sys.stderr)
+        return 1
+    print(root / 'report.md')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""The offline experiments (planning core only, no ROS graph) behind ``og-report-all``.
+
+:func:`offline_record` plans initial / OG / T-LQG of a scenario with
+:mod:`og_planner.core.optimizer`, replays one execution per plan (the seed of ``og-demo``)
+and runs the Monte Carlo; :func:`report_all` does so for every paper scenario and writes
+``ROOT/<timestamp>/<scenario>/`` reports plus the overview :func:`write_overview`
+(``ROOT/<timestamp>/report.md`` with the claim verdicts and :func:`measure_sweep`: the
+planned ``Σ tr P⁺`` of every Gramian measure).
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from og_planner.core.monte_carlo import DEFAULT_RUNS, simulate_run
+from og_planner.core.problem import PlanningProblem
+from og_planner.report.claims import CLOSE_THRESHOLD
+from og_planner.report.markdown import sweep_markdown, top_level_markdown
+from og_planner.report.records import PLAN_ORDER, PlanRecord, RunRecord, run_monte_carlo
+from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
+from og_planner.report.writer import timestamp_dir, write_report
+
+__all__ = ['measure_sweep', 'offline_intro', 'offline_record', 'report_all', 'write_overview']
+
+def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
+                   execution_seed: Optional[int] = 0, progress: bool = False,
+                   max_iterations: int = 200) -> RunRecord:
+    """Plan, execute (offline replay) and Monte-Carlo the three plans of a scenario.
+
+    Parameters
+    ----------
+    scenario : str
+        A bundled scenario name or a problem file (:func:`~og_planner.core.scenarios.load_scenario`).
+    runs : int, optional
+        Monte-Carlo runs per plan (default 200).
+    seed : int, optional
+        Monte-Carlo seed (run ``i``: ``seed + i``).
+    execution_seed : int or None, optional
+        Seed of the one replayed execution per plan — what ``og-demo --seed`` gives through
+        the ROS graph (default 0); ``None``: no execution.
+    progress : bool, optional
+        tqdm progress bars on stderr.
+    max_iterations : int, optional
+        Solver iteration limit.
+
+    Returns
+    -------
+    RunRecord
+    """
+    from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
+    from og_planner.core.scenarios import load_scenario  # noqa: PLC0415
+
+    problem = load_scenario(scenario).validate()
+    name = problem.name or str(scenario)
+    record = RunRecord(scenario=name, problem=problem, plans=[],
+                       seeds={'execution': execution_seed, 'monte_carlo': int(seed)},
+                       monte_carlo_runs=int(runs), source='offline (og-report-all: core '
+                       'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)')
+    t0 = time.perf_counter()
+    for label, objective, measure in PLAN_ORDER:
+        if objective == 'initial':
+            res = evaluate(problem, problem.initial_guess())
+        else:
+            res = plan(problem, objective, measure or None, max_iterations=max_iterations)
+        covs = (res.evolution.P_post if res.evolution is not None else
+                np.full((problem.horizon + 1, len(problem.start_mean),
+                         len(problem.start_mean)), np.nan))
+        record.plans.append(PlanRecord(
+            label=label, objective=objective, measure=res.measure or '', status=res.status,
+            iterations=int(res.iterations), solve_time=float(res.solve_time),
+            states=np.asarray(res.states), controls=np.asarray(res.controls),
+            covariances=np.asarray(covs), objective_value=float(res.objective_value),
+            message=str(res.message)))
+    record.timing['planning'] = time.perf_counter() - t0
+    if execution_seed is not None:
+        for p in record.plans:
+            if not np.all(np.isfinite(p.covariances)):
+                continue
+            run = simulate_run(problem, p.states, p.controls, p.covariances,
+                               seed=int(execution_seed),
+                               lqr_state_weight=record.lqr_state_weight,
+                               lqr_control_weight=record.lqr_control_weight)
+            p.executed_means, p.executed_covariances = run.estimates, run.covariances
+            p.truth, p.execution_seed = run.true_states, int(execution_seed)
+            p.executed_source = 'offline replay'
+            p.executed_message = ('the ROS execution after reset_robot(seed='
+                                  f'{execution_seed}) gives the same numbers')
+    run_monte_carlo(record, progress)
+    return record
+
+
+def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
+    """How :func:`report_all` made its numbers (the top-level report's first paragraph)."""
+    return (f'Offline with the planning core only (no ROS graph): for each scenario the '
+            f'initial path (evaluated), the OG plan (condition number) and the T-LQG plan '
+            f'(og_planner.core.optimizer), one replayed execution per plan (reset seed '
+            f'{execution_seed}, what `og-demo --seed {execution_seed}` executes), and '
+            f'{runs} Monte-Carlo closed-loop runs per plan (seed {seed}: run i is reset '
+            f'with {seed} + i) with the tracker\'s EKF and LQG feedback.')
+
+
+def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
+    """Plan ``problem`` with every Gramian measure, for the OG and the SFIM, and report the
+    planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's figures show
+    the condition number only; its companion report the others)."""
+    from og_planner.core.gramian import MEASURES  # noqa: PLC0415
+    from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
+
+    rows = [{'objective': 'initial', 'measure': '',
+             'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
+             'status': 'evaluated'}]
+    tlqg = plan(problem, 'tlqg')
+    rows.append({'objective': 'tlqg', 'measure': '', 'sum_trace': tlqg.sum_trace,
+                 'status': tlqg.status})
+    for objective in ('og', 'sfim'):
+        for measure in MEASURES:
+            r = plan(problem, objective, measure=measure)
+            rows.append({'objective': objective, 'measure': measure,
+                         'sum_trace': r.sum_trace, 'status': r.status})
+    return rows
+
+
+def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
+                   seed: int, execution_seed: Optional[int], intro: str) -> Path:
+    """Write ``root/report.md`` (claim verdicts of every scenario) and ``root/summary.json``.
+
+    ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
+    :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
+    """
+    from og_planner.core.scenarios import SCENARIOS, load_scenario  # noqa: PLC0415
+
+    sweeps = [(name, measure_sweep(load_scenario(name))) for name, _ in results
+              if name in SCENARIOS]
+    (root / 'report.md').write_text(
+        top_level_markdown(results, runs, intro) + '\n'.join(sweep_markdown(sweeps)) + '\n',
+        encoding='utf-8')
+    top = {'format': SUMMARY_FORMAT + '/all', 'version': SUMMARY_VERSION,
+           'runs': runs, 'seed': seed, 'execution_seed': execution_seed,
+           'close_threshold': CLOSE_THRESHOLD,
+           'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
+                                'timing': s['timing']} for name, s in results},
+           'measure_sweep': dict(sweeps)}
+    (root / 'summary.json').write_text(json.dumps(clean(top), indent=1, allow_nan=False) + '\n',
+                                       encoding='utf-8')
+    return root / 'report.md'
+
+
+def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: int = 0,
+               execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
+               progress: bool = False) -> Path:
+    """Offline reports of every paper scenario plus a top-level ``report.md``.
+
+    Parameters
+    ----------
+    out_root : path-like, optional
+        Parent folder; the run goes to ``out_root/<timestamp>/`` (default ``runs``).
+    runs, seed, execution_seed, progress
+        See :func:`offline_record`.
+    scenarios : iterable of str, optional
+        Default: :data:`og_planner.core.scenarios.SCENARIOS`.
+
+    Returns
+    -------
+    Path
+        The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``, one folder per
+        scenario).
+    """
+    from og_planner.core.scenarios import SCENARIOS  # noqa: PLC0415
+
+    names = list(scenarios) if scenarios is not None else list(SCENARIOS)
+    root = timestamp_dir(Path(out_root))
+    root.mkdir(parents=True)
+    results = []
+    for name in names:
+        record = offline_record(name, runs=runs, seed=seed, execution_seed=execution_seed,
+                                progress=progress)
+        paths = write_report(record, root / record.scenario)
+        results.append((record.scenario,
+                        json.loads(paths['summary'].read_text(encoding='utf-8'))))
+    write_overview(root, results, runs, seed, execution_seed,
+                   offline_intro(runs, seed, execution_seed))
+    return root

@@ -1,0 +1,267 @@
+"""The markdown of the reports: one run's ``report.md`` and the top-level overview.
+
+:func:`render_markdown` writes a run's report from its summary
+(:func:`og_planner.report.summary.summarize`): the table initial / OG / T-LQG — planned
+``Σ tr P⁺``, executed EKF ``Σ tr P``, Monte Carlo ``Σ tr MSE`` (with its bootstrap band),
+executed/planned ratio, NEES summary, solve time, status — per-step tables, and the
+verdicts on the paper's claims. :func:`top_level_markdown` and :func:`sweep_markdown` write
+the overview of several scenarios (claim verdicts, numbers, every Gramian measure).
+"""
+from __future__ import annotations
+
+from typing import Any, Dict, List, Mapping, Sequence, Tuple
+
+from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
+
+__all__ = ['render_markdown', 'sweep_markdown', 'top_level_markdown']
+
+def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = False) -> List[str]:
+    """The markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
+    head = ('| scenario |' if with_scenario else '|') + \
+        ' claim (paper Sec. V) | judged on | verdict | numbers |'
+    lines = [head, '|' + '---|' * (5 if with_scenario else 4)]
+    for c in claims:
+        verdict = {'confirmed': '**confirmed**', 'not confirmed': '**not confirmed**'}.get(
+            c['verdict'], c['verdict'])
+        metric = CLAIM_METRICS.get(c['metric'], c['metric'])
+        lines.append(('| ' + c['scenario'] + ' ' if with_scenario else '') +
+                     f'| {c["statement"]} | {metric} | {verdict} | {c["detail"]} |')
+    return lines
+
+
+def render_markdown(summary: Mapping[str, Any]) -> str:
+    """The ``report.md`` text of a summary.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`summarize` output.
+
+    Returns
+    -------
+    str
+    """
+    p = summary['problem']
+    K = int(p['horizon'])
+    rows = summary['table']
+    runs = summary['monte_carlo_runs']
+    lines = [f'# Run report: {summary.get("scenario") or "custom problem"}', '',
+             f'Source: {summary.get("source") or "—"}. Created {summary["created"]}.', '',
+             f'Problem: {p["motion_model"]}, {p["observation_model"]} observations of '
+             f'{len(p["landmarks"])} landmarks {p["landmarks"]}, K = {K}, '
+             f'Σx0 = {p["initial_covariance"]}, Σω = {p["process_noise"]}, '
+             f'σν = {p["measurement_noise"]} (variance per landmark).', '',
+             f'Seeds: execution {summary["seeds"].get("execution")}, Monte Carlo '
+             f'{summary["seeds"].get("monte_carlo")} (run i is reset with seed + i); '
+             f'{runs} Monte-Carlo runs per plan; tracker LQR weights W_x = '
+             f'{summary["lqr_state_weight"]}, W_u = {summary["lqr_control_weight"]}.', '']
+    timing = summary.get('timing') or {}
+    if timing:
+        lines += ['Wall time: ' + ', '.join(f'{k} {v:.2f} s' for k, v in timing.items()) +
+                  '.', '']
+    lines += ['## Planned vs executed', '',
+              'Sums over t = 1..K. *Executed EKF Σ tr P*: the one execution of the plan '
+              '(source in the per-plan section). *MC Σ tr MSE*: Monte-Carlo mean of '
+              'Σ_t ‖x_t − x̂_t‖² with its 95 % bootstrap band. *Ratio*: MC Σ tr MSE / '
+              'planned Σ tr P⁺ (1 when the plan predicts the executed error). *NEES*: the '
+              'per-step mean NEES over the runs, min–max over t = 1..K, against the '
+              'two-sided 99 % band of the mean (consistent: inside, ≈ n_x).', '',
+              '| plan | status | iterations | solve time [ms] | planned Σ tr P⁺ | executed EKF '
+              'Σ tr P | MC Σ tr MSE [95 % band] | MC mean-EKF Σ tr P | ratio | mean NEES '
+              '(99 % band) | steps outside band |',
+              '|---|---|---|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        band = r['mc_sum_mse_trace_band']
+        nees = ('—' if r['mean_nees_min'] is None else
+                f'{fmt(r["mean_nees_min"], 3)}–{fmt(r["mean_nees_max"], 3)} '
+                f'({fmt(r["nees_band"][0], 3)}–{fmt(r["nees_band"][1], 3)})')
+        outside = ('—' if r['nees_outside_steps'] is None
+                   else f'{len(r["nees_outside_steps"])}/{K}')
+        st = '—' if r['solve_time'] is None else f'{1e3 * r["solve_time"]:.1f}'
+        lines.append(
+            f'| {r["title"]} | {r["status"]} | {r["iterations"] if r["iterations"] is not None else "—"}'
+            f' | {st} | {fmt(r["sum_planned_trace"])} | {fmt(r["sum_executed_trace"])} | '
+            f'{fmt(r["mc_sum_mse_trace"])}'
+            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+            f'{fmt(r["mc_sum_mean_P_trace"])} | {fmt(r["ratio"], 3)} | {nees} | {outside} |')
+    lines += ['', '## The paper\'s claims', '']
+    claims = summary['claims']
+    if claims:
+        lines += [f'Close means a relative spread (max − min)/min ≤ '
+                  f'{summary["close_threshold"]:.0%}. Primary verdict: on the planned '
+                  'Σ tr P⁺ (what the paper\'s Figs. 2/4 show); second row: the same claim '
+                  'on the executed Monte-Carlo Σ tr MSE.', '']
+        lines += _claims_table(claims)
+        lines += [''] + [f'- {c["claim"]}: {c["source"]}' for c in claims
+                         if c['metric'] == 'sum_planned_trace']
+    else:
+        lines.append('No claims of the paper for this problem.')
+    lines += ['', '## Consistency of the EKF', '']
+    for r in rows:
+        if r['mean_nees_min'] is None:
+            continue
+        out = r['nees_outside_steps']
+        verdict = ('consistent (every step inside the band)' if not out else
+                   f'NOT consistent at steps {out}')
+        lines.append(f'- {r["title"]}: mean NEES {fmt(r["mean_nees_min"], 3)}–'
+                     f'{fmt(r["mean_nees_max"], 3)} over t = 1..{K} (n_x = {len(p["start_mean"])};'
+                     f' band {fmt(r["nees_band"][0], 3)}–{fmt(r["nees_band"][1], 3)}): '
+                     f'{verdict}; executed/planned ratio {fmt(r["ratio"], 3)}'
+                     f'{"; " + str(r["singular_steps"]) + " predict-only steps (state on a landmark)" if r["singular_steps"] else ""}.')
+    lines += ['', '## Per plan', '']
+    for plan in summary['plans']:
+        mc = plan.get('monte_carlo')
+        ex = plan.get('executed')
+        lines += [f'### {plan["title"]}', '',
+                  f'objective `{plan["objective"]}`{" / " + plan["measure"] if plan["measure"] else ""},'
+                  f' status {plan["status"]}, objective value {fmt(plan["objective_value"])}'
+                  f'{": " + plan["message"] if plan["message"] else ""}.']
+        if ex is not None:
+            lines.append(f'Execution: {ex["source"]} (reset seed {plan["execution_seed"]}), '
+                         f'{ex["steps"]} steps{"; " + ex["message"] if ex["message"] else ""}.')
+        rc = plan.get('replay_check')
+        if rc:
+            if 'error' in rc:
+                lines.append(f'Offline replay of seed {rc["seed"]}: failed: {rc["error"]}.')
+            else:
+                lines.append(
+                    f'Offline replay with seed {rc["seed"]} (the same true system, EKF and LQG '
+                    f'offline): max |Δx̂| = {rc["max_abs_mean_diff"]:.3g}, max |ΔP| = '
+                    f'{rc["max_abs_cov_diff"]:.3g}'
+                    + (f', max |Δx_true| = {rc["max_abs_truth_diff"]:.3g}'
+                       if 'max_abs_truth_diff' in rc else '') + '.')
+        for note in plan.get('notes') or []:
+            lines.append(f'Note: {note}')
+        lines += ['', '| t | planned tr P⁺ | executed tr P | MC tr MSE | MC mean tr P | '
+                  'ratio | mean NEES |', '|---|---|---|---|---|---|---|']
+        for t in range(len(plan['planned_trace'])):
+            et = ex['trace'][t] if ex is not None and t < len(ex['trace']) else None
+            lines.append(
+                f'| {t} | {fmt(plan["planned_trace"][t])} | {fmt(et)} | '
+                f'{fmt(mc["mse_trace"][t]) if mc else "—"} | '
+                f'{fmt(mc["mean_P_trace"][t]) if mc else "—"} | '
+                f'{fmt(mc["ratio"][t], 3) if mc else "—"} | '
+                f'{fmt(mc["mean_nees"][t], 3) if mc else "—"} |')
+        lines.append('')
+    notes = summary.get('notes') or []
+    if notes:
+        lines += ['## Notes', ''] + [f'- {n}' for n in notes] + ['']
+    lines += ['## Figures', '',
+              '- `trajectories.png`: landmarks (light discs), start (green diamond), goal '
+              'region (purple circle), initial path (dashed orange), optimized paths (solid), '
+              '1-σ ellipses of P⁺ along each.',
+              '- `trace_planned.png`: planned tr P⁺_t of the three plans.',
+              '- `planned_vs_executed.png`: planned tr P⁺_t, Monte-Carlo tr MSE_t with its '
+              '95 % bootstrap percentile band (1000 resamples of the runs) and the 10–90 % '
+              'percentile range of the per-run ‖x_t − x̂_t‖², mean EKF tr P_t, executed EKF '
+              'tr P_t.',
+              '- `nees.png`: mean NEES per step and the 99 % band of the mean.', '']
+    for key, name in summary['figures'].items():
+        lines.append(f'![{key}]({name})')
+    return '\n'.join(lines) + '\n'
+
+
+def _planning_time_text(summary: Dict[str, Any]) -> str:
+    """How long the scenario's planning took: the offline report's wall time, or for a run
+    through the ROS graph (planned by the planner node, no wall time of its own) the sum of
+    the plans' solve times."""
+    wall = (summary.get('timing') or {}).get('planning')
+    if wall is not None:
+        return f'planning {wall:.2f} s'
+    solve = [p.get('solve_time') for p in summary.get('plans', [])]
+    solve = [float(v) for v in solve if v is not None]
+    if not solve:
+        return 'planning time not recorded'
+    return f'planner node solve time {sum(solve):.3f} s'
+
+
+def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
+                       intro: str) -> str:
+    """The top-level ``report.md`` of several scenarios (without the measure sweep).
+
+    Parameters
+    ----------
+    results : sequence of (str, dict)
+        ``(scenario, summary)`` pairs.
+    runs : int
+        Monte-Carlo runs per plan.
+    intro : str
+        How the runs were made (the first paragraph).
+
+    Returns
+    -------
+    str
+    """
+    lines = ['# og_planner: the paper\'s Section V claims, re-run', '', intro, '',
+             f'Claims are judged on the planned Σ_{{t=1..K}} tr P⁺_t (the quantity of the '
+             f'paper\'s Figs. 2/4); the same claims on the Monte-Carlo Σ tr MSE of the '
+             f'executions follow as a second check. "Close" means (max − min)/min ≤ '
+             f'{CLOSE_THRESHOLD:.0%}.', '', '## Verdicts', '']
+    primary = [c for _, s in results for c in s['claims'] if c['metric'] == 'sum_planned_trace']
+    secondary = [c for _, s in results for c in s['claims']
+                 if c['metric'] == 'mc_sum_mse_trace']
+    lines += _claims_table(primary, with_scenario=True)
+    lines += ['', '### The same claims on the executed error (Monte Carlo)', '']
+    lines += _claims_table(secondary, with_scenario=True)
+    lines += ['', '## Numbers', '',
+              '| scenario | plan | status | planned Σ tr P⁺ | MC Σ tr MSE [95 % band] | ratio '
+              '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',
+              '|---|---|---|---|---|---|---|---|---|']
+    for name, s in results:
+        K = int(s['problem']['horizon'])
+        for r in s['table']:
+            band = r['mc_sum_mse_trace_band']
+            mc_time = next((p['monte_carlo']['elapsed'] for p in s['plans']
+                            if p['label'] == r['label'] and p['monte_carlo']), None)
+            lines.append(
+                f'| {name} | {r["title"]} | {r["status"]} | {fmt(r["sum_planned_trace"])} | '
+                f'{fmt(r["mc_sum_mse_trace"])}'
+                f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+                f'{fmt(r["ratio"], 3)} | '
+                f'{fmt(r["mean_nees_min"], 3)}–{fmt(r["mean_nees_max"], 3)} | '
+                f'{"—" if r["nees_outside_steps"] is None else len(r["nees_outside_steps"])}/{K}'
+                f' | {fmt(mc_time, 3)} |')
+    lines += ['', '## EKF consistency', '',
+              'For a consistent EKF the mean NEES is ≈ n_x = 2 and inside the 99 % band of '
+              'the mean over the runs at every step.', '']
+    for name, s in results:
+        for r in s['table']:
+            if r['nees_outside_steps'] is None:
+                continue
+            K = int(s['problem']['horizon'])
+            n_out = len(r['nees_outside_steps'])
+            lines.append(f'- {name}, {r["title"]}: mean NEES {fmt(r["mean_nees_min"], 3)}–'
+                         f'{fmt(r["mean_nees_max"], 3)} (band {fmt(r["nees_band"][0], 3)}–'
+                         f'{fmt(r["nees_band"][1], 3)}), outside at {n_out}/{K} steps; '
+                         f'executed/planned {fmt(r["ratio"], 3)}.')
+    lines += ['', '## Reports', '']
+    for name, s in results:
+        t = s.get('timing') or {}
+        lines.append(f'- [{name}]({name}/report.md) ({_planning_time_text(s)},'
+                     f' Monte Carlo {t.get("monte_carlo", float("nan")):.2f} s for '
+                     f'{len(s["plans"])} plans × {runs} runs)')
+    return '\n'.join(lines) + '\n'
+
+
+def sweep_markdown(sweeps: Sequence[Tuple[str, List[Dict[str, Any]]]]) -> List[str]:
+    """The lines of the "every Gramian measure" table of ``(scenario, measure_sweep rows)``
+    pairs (:func:`og_planner.report.experiments.measure_sweep`); none when empty."""
+    if not sweeps:
+        return []
+    lines = ['', '## Every Gramian measure (planned Σ tr P⁺)', '',
+             'The paper\'s figures use the condition number; here every measure of the OG and '
+             'of the SFIM (Σν⁻¹-weighted), planned from the paper\'s initial path by the '
+             'planning core. Worse than the initial path: ▲.', '']
+    names = [f'{r["objective"]}/{r["measure"]}' if r['measure'] else r['objective']
+             for r in sweeps[0][1]]
+    lines.append('| plan | ' + ' | '.join(name for name, _ in sweeps) + ' |')
+    lines.append('|---|' + '---|' * len(sweeps))
+    for i, name in enumerate(names):
+        cells = []
+        for _, rows in sweeps:
+            r, initial = rows[i], rows[0]['sum_trace']
+            mark = ' ▲' if r['objective'] in ('og', 'sfim') and r['sum_trace'] > initial else ''
+            status = '' if r['status'] in ('converged', 'evaluated') else f' ({r["status"]})'
+            cells.append(f'{fmt(r["sum_trace"])}{mark}{status}')
+        lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+    return lines

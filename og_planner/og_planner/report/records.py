@@ -1,0 +1,155 @@
+"""The data of a report: the plans of a run and what became of them.
+
+:class:`PlanRecord` (one plan: solver statistics, planned states / controls / ``P^+``, the
+executed EKF beliefs, the truth, the Monte Carlo) and :class:`RunRecord` (scenario,
+problem, seeds, settings, plans) are plain data; :func:`run_monte_carlo` fills in the
+Monte Carlo of every plan of a record. Made by :mod:`og_planner.report.bag_reader` (from a
+bag) or :mod:`og_planner.report.experiments` (offline), read by
+:mod:`og_planner.report.summary`.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
+
+import numpy as np
+
+from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
+from og_planner.core.problem import PlanningProblem
+
+__all__ = ['PLAN_ORDER', 'PlanRecord', 'ReportError', 'RunRecord', 'TITLES',
+           'run_monte_carlo']
+
+#: The plans of a run, in the order of the tables: (label, objective, measure).
+PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
+    ('initial', 'initial', ''), ('og', 'og', 'condition_number'), ('tlqg', 'tlqg', ''))
+
+#: Display names of the plan labels.
+TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-LQG',
+          'sfim': 'SFIM'}
+
+
+class ReportError(ValueError):
+    """A report that cannot be made (bag without plans, bad run_info); one-line message."""
+
+
+@dataclass
+class PlanRecord:
+    """One plan of a run and what became of it (plain data).
+
+    Attributes
+    ----------
+    label : str
+        ``initial``, ``og``, ``tlqg`` (or another name).
+    objective, measure : str
+        The planner's objective and Gramian measure (``''`` when none).
+    status : str
+        Solver status (``converged``, ``evaluated``, ..., ``unknown``).
+    iterations : int or None
+    solve_time : float or None
+        [s].
+    states : ndarray, shape (K + 1, n_x)
+        Planned means ``x^p_t``.
+    controls : ndarray, shape (K, n_u)
+    covariances : ndarray, shape (K + 1, n_x, n_x)
+        Planned ``P^+_t``.
+    objective_value : float
+    message : str
+        Solver message.
+    executed_means, executed_covariances : ndarray or None
+        The executed EKF beliefs ``x̂_t, P_t`` (``t = 0..k``, ``k <= K``).
+    executed_source : str
+        Where they come from (``ROS execution``, ``offline replay``, ...).
+    executed_message : str
+        The execution's outcome message.
+    truth : ndarray or None
+        True states ``x_t`` of that execution.
+    execution_seed : int or None
+        The robot's reset seed of that execution.
+    monte_carlo : MonteCarloResult or None
+    notes : list of str
+        Anything worth saying about this plan (mismatches, missing data).
+    """
+
+    label: str
+    objective: str
+    measure: str
+    status: str
+    iterations: Optional[int]
+    solve_time: Optional[float]
+    states: np.ndarray
+    controls: np.ndarray
+    covariances: np.ndarray
+    objective_value: float = float('nan')
+    message: str = ''
+    executed_means: Optional[np.ndarray] = None
+    executed_covariances: Optional[np.ndarray] = None
+    executed_source: str = ''
+    executed_message: str = ''
+    truth: Optional[np.ndarray] = None
+    execution_seed: Optional[int] = None
+    monte_carlo: Optional[MonteCarloResult] = None
+    notes: List[str] = field(default_factory=list)
+
+    @property
+    def planned_trace(self) -> np.ndarray:
+        """``tr P^+_t``, ``t = 0..K``."""
+        return np.trace(np.asarray(self.covariances, dtype=float), axis1=1, axis2=2)
+
+    @property
+    def sum_planned_trace(self) -> float:
+        """``Σ_{t=1}^K tr P^+_t``."""
+        return float(self.planned_trace[1:].sum())
+
+
+@dataclass
+class RunRecord:
+    """A run: scenario, problem, settings and its plans (plain data).
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario name (the claims are looked up by it; ``''`` for a custom problem).
+    problem : PlanningProblem
+    plans : list of PlanRecord
+    seeds : dict
+        ``{'execution': int or None, 'monte_carlo': int}``.
+    monte_carlo_runs : int
+    lqr_state_weight, lqr_control_weight : list of float
+    source : str
+        ``offline (og-report-all)``, ``bag <path>``, ...
+    notes : list of str
+    timing : dict
+        Wall times [s] (``planning``, ``monte_carlo``, ...).
+    """
+
+    scenario: str
+    problem: PlanningProblem
+    plans: List[PlanRecord]
+    seeds: Dict[str, Optional[int]]
+    monte_carlo_runs: int
+    lqr_state_weight: List[float] = field(default_factory=lambda: list(DEFAULT_LQR_STATE_WEIGHT))
+    lqr_control_weight: List[float] = field(
+        default_factory=lambda: list(DEFAULT_LQR_CONTROL_WEIGHT))
+    source: str = ''
+    notes: List[str] = field(default_factory=list)
+    timing: Dict[str, float] = field(default_factory=dict)
+
+
+def run_monte_carlo(record: RunRecord, progress: bool) -> None:
+    """Run the Monte Carlo of every plan of ``record`` (in place; its wall time in
+    ``record.timing['monte_carlo']``); a plan without finite covariances gets a note."""
+    t0 = time.perf_counter()
+    for p in record.plans:
+        if not np.all(np.isfinite(p.covariances)):
+            p.notes.append('no Monte Carlo: the plan has no finite covariances')
+            continue
+        p.monte_carlo = monte_carlo(
+            record.problem, p.states, p.controls, p.covariances,
+            runs=record.monte_carlo_runs, seed=int(record.seeds.get('monte_carlo') or 0),
+            lqr_state_weight=record.lqr_state_weight,
+            lqr_control_weight=record.lqr_control_weight, progress=progress,
+            label=f'{record.scenario or "problem"} {p.label}')
+    record.timing['monte_carlo'] = time.perf_counter() - t0

@@ -1,0 +1,179 @@
+"""The summary of a run: every number of a report as JSON-able data (``summary.json``).
+
+:func:`summarize` turns a :class:`~og_planner.report.records.RunRecord` into plain data:
+per plan the planned states, controls, covariances, traces and 1-σ ellipses, the executed
+beliefs, the truth, the check of a ROS execution against its offline replay, the
+Monte-Carlo statistics; the report's table rows and the claim verdicts. The figures
+(:mod:`og_planner.report.figures`) and ``report.md`` (:mod:`og_planner.report.markdown`)
+are made from this data alone. All sums are over ``t = 1..K`` (``t = 0`` is the shared
+prior).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from typing import Any, Dict, List, Mapping, Optional
+
+import numpy as np
+
+from og_planner.core.errors import ProblemError
+from og_planner.core.monte_carlo import simulate_run
+from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
+from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
+from og_planner.report.records import TITLES, PlanRecord, RunRecord
+
+__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'clean', 'summarize']
+
+#: Summary format identifier and version (``summary.json``).
+SUMMARY_FORMAT = 'og_planner/report-summary'
+SUMMARY_VERSION = 1
+
+
+def clean(value: Any) -> Any:
+    """JSON-safe data: arrays to lists, non-finite floats to ``None``."""
+    if isinstance(value, np.ndarray):
+        return clean(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, Mapping):
+        return {str(k): clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean(v) for v in value]
+    return value
+
+
+def _ellipses(states: np.ndarray, covariances: np.ndarray) -> List[List[float]]:
+    """``[x, y, semi_major, semi_minor, yaw]`` of the 1-σ position ellipse per step."""
+    from og_planner.core.geometry import covariance_ellipse  # noqa: PLC0415
+
+    out = []
+    for x, P in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):
+        a, b, yaw = covariance_ellipse(P[:2, :2], 1.0)
+        out.append([float(x[0]), float(x[1]), a, b, yaw])
+    return out
+
+
+def _plan_row(p: PlanRecord) -> Dict[str, Any]:
+    """The report-table numbers of one plan."""
+    mc = p.monte_carlo
+    row: Dict[str, Any] = {
+        'label': p.label, 'title': TITLES.get(p.label, p.label), 'status': p.status,
+        'iterations': p.iterations, 'solve_time': p.solve_time,
+        'sum_planned_trace': p.sum_planned_trace,
+        'sum_executed_trace': None, 'executed_steps': None,
+        'mc_sum_mse_trace': None, 'mc_sum_mse_trace_band': None,
+        'mc_sum_mean_P_trace': None, 'ratio': None, 'mean_nees_min': None,
+        'mean_nees_max': None, 'mean_nees_avg': None, 'nees_band': None,
+        'nees_outside_steps': None, 'singular_steps': None, 'runs': None,
+    }
+    if p.executed_covariances is not None and len(p.executed_covariances) > 1:
+        tr = np.trace(np.asarray(p.executed_covariances), axis1=1, axis2=2)
+        row['sum_executed_trace'] = float(tr[1:].sum())
+        row['executed_steps'] = int(len(tr) - 1)
+    if mc is not None:
+        nees1 = mc.mean_nees[1:]
+        row.update({
+            'mc_sum_mse_trace': mc.sum_mse_trace,
+            'mc_sum_mse_trace_band': list(mc.sum_mse_trace_band),
+            'mc_sum_mean_P_trace': mc.sum_mean_P_trace, 'ratio': mc.sum_ratio,
+            'mean_nees_min': float(np.min(nees1)), 'mean_nees_max': float(np.max(nees1)),
+            'mean_nees_avg': float(np.mean(nees1)), 'nees_band': list(mc.nees_band),
+            'nees_outside_steps': mc.nees_outside_steps,
+            'singular_steps': mc.singular_steps, 'runs': mc.used_runs,
+        })
+    return row
+
+
+def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
+    """Compare the executed beliefs with the offline replay of the same seed."""
+    if p.executed_means is None or p.execution_seed is None or p.executed_source.startswith(
+            'offline'):
+        return None
+    try:
+        run = simulate_run(record.problem, p.states, p.controls, p.covariances,
+                           seed=int(p.execution_seed),
+                           lqr_state_weight=record.lqr_state_weight,
+                           lqr_control_weight=record.lqr_control_weight)
+    except ProblemError as exc:
+        return {'seed': int(p.execution_seed), 'error': str(exc)}
+    k = min(len(p.executed_means), len(run.estimates))
+    dm = float(np.max(np.abs(np.asarray(p.executed_means)[:k] - run.estimates[:k])))
+    dP = float(np.max(np.abs(np.asarray(p.executed_covariances)[:k] - run.covariances[:k])))
+    out = {'seed': int(p.execution_seed), 'steps': k - 1, 'max_abs_mean_diff': dm,
+           'max_abs_cov_diff': dP}
+    if p.truth is not None:
+        kt = min(len(p.truth), len(run.true_states))
+        out['max_abs_truth_diff'] = float(np.max(np.abs(
+            np.asarray(p.truth)[:kt] - run.true_states[:kt])))
+    return out
+
+
+def summarize(record: RunRecord) -> Dict[str, Any]:
+    """Everything numeric of a report, as JSON-able data (the content of ``summary.json``).
+
+    Parameters
+    ----------
+    record : RunRecord
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``problem``, settings, ``plans`` (per plan: planned states, controls,
+        covariances, traces, 1-σ ellipses, the executed beliefs and traces, the truth, the
+        replay check and the Monte-Carlo statistics), ``table`` (the report's rows) and
+        ``claims`` (verdicts on the planned and the Monte-Carlo sums).
+    """
+    problem = record.problem
+    plans = []
+    rows = []
+    for p in record.plans:
+        states = np.asarray(p.states, dtype=float)
+        covs = np.asarray(p.covariances, dtype=float)
+        entry: Dict[str, Any] = {
+            'label': p.label, 'title': TITLES.get(p.label, p.label),
+            'objective': p.objective, 'measure': p.measure, 'status': p.status,
+            'iterations': p.iterations, 'solve_time': p.solve_time,
+            'objective_value': p.objective_value, 'message': p.message,
+            'states': states, 'controls': np.asarray(p.controls, dtype=float),
+            'planned_covariances': covs, 'planned_trace': p.planned_trace,
+            'sum_planned_trace': p.sum_planned_trace,
+            'ellipses': _ellipses(states, covs),
+            'executed': None, 'truth': None, 'execution_seed': p.execution_seed,
+            'replay_check': _replay_check(record, p),
+            'monte_carlo': p.monte_carlo.summary() if p.monte_carlo is not None else None,
+            'notes': list(p.notes),
+        }
+        if p.executed_means is not None:
+            ec = np.asarray(p.executed_covariances, dtype=float)
+            entry['executed'] = {
+                'source': p.executed_source, 'message': p.executed_message,
+                'means': np.asarray(p.executed_means, dtype=float), 'covariances': ec,
+                'trace': np.trace(ec, axis1=1, axis2=2),
+                'sum_trace': float(np.trace(ec[1:], axis1=1, axis2=2).sum()),
+                'steps': int(len(ec) - 1)}
+        if p.truth is not None:
+            entry['truth'] = np.asarray(p.truth, dtype=float)
+        plans.append(entry)
+        rows.append(_plan_row(p))
+    claims = []
+    for metric in CLAIM_METRICS:
+        values = {r['label']: r[metric] for r in rows}
+        claims += [c.to_dict() for c in evaluate_claims(record.scenario, values, metric)]
+    summary = {
+        'format': SUMMARY_FORMAT, 'version': SUMMARY_VERSION,
+        'created': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+        'source': record.source, 'scenario': record.scenario,
+        'problem': problem.to_dict(),
+        'seeds': dict(record.seeds), 'monte_carlo_runs': int(record.monte_carlo_runs),
+        'lqr_state_weight': [float(v) for v in record.lqr_state_weight],
+        'lqr_control_weight': [float(v) for v in record.lqr_control_weight],
+        'close_threshold': CLOSE_THRESHOLD, 'landmark_disc_radius': LANDMARK_DISC_RADIUS,
+        'timing': dict(record.timing), 'notes': list(record.notes),
+        'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
+    }
+    return clean(summary)
