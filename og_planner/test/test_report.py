@@ -26,6 +26,7 @@ from og_planner.report import (CLOSE_THRESHOLD, FIGURES, PlanRecord, ReportError
                                offline_record, parse_run_info, plot_planned_traces,
                                plot_planned_vs_executed, plot_trajectories, summarize,
                                write_report)
+from og_planner.report.figures import PLOTS
 
 RUNS = 12
 
@@ -135,6 +136,58 @@ def test_figures_redraw_from_summary(written, record):
             assert ell.center == pytest.approx(tuple(plan.states[t, :2]))
             assert ell.width == pytest.approx(2 * a) and ell.height == pytest.approx(2 * b)
             assert ell.angle == pytest.approx(np.degrees(yaw))
+
+
+#: Recorded topic names (relative and as a namespace would give them): never in a figure.
+_TOPICS = ('executed_belief', 'planned_trajectory', 'ground_truth_state', '_action',
+           'run_info', '/ns/')
+
+
+def _texts(fig):
+    import matplotlib.text
+    return [t.get_text() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]
+
+
+@pytest.mark.parametrize('key', sorted(FIGURES))
+def test_figures_have_one_unclipped_legend_and_no_topic_names(written, key):
+    """One legend per figure, inside the saved canvas; no topic name in any text (a ROS
+    execution's source names its topic); symbols in mathtext, not a literal ``P⁺_t``."""
+    out, _ = written
+    s = json.loads((out / 'summary.json').read_text())
+    for plan in s['plans']:
+        plan['executed']['source'] = 'ROS execution (/ns/executed_belief)'
+    fig = PLOTS[key](s)
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert len(legends) == 1, f'{key}: {len(legends)} legends'
+    fig.canvas.draw()
+    box, page = legends[0].get_window_extent(), fig.bbox
+    assert page.x0 - 1 <= box.x0 and box.x1 <= page.x1 + 1, (key, box, page)
+    assert page.y0 - 1 <= box.y0 and box.y1 <= page.y1 + 1, (key, box, page)
+    for ax in fig.axes:  # the legend covers no axes
+        assert not box.overlaps(ax.get_window_extent()), (key, box, ax.get_window_extent())
+    texts = _texts(fig)
+    for text in texts:
+        assert not any(topic in text for topic in _TOPICS), (key, text)
+        assert '⁺_' not in text and 'P⁺' not in text, (key, text)
+    if key != 'nees':
+        assert any(r'P^+_t' in t and t.count('$') >= 2 for t in texts), key
+
+
+def test_trajectory_panels_share_limits_and_aspect(written):
+    """The OG and T-LQG panels have the same axis limits, equal aspect, all data inside."""
+    out, _ = written
+    fig = plot_trajectories(json.loads((out / 'summary.json').read_text()))
+    axes = fig.axes
+    assert len(axes) == 2
+    assert axes[0].get_xlim() == axes[1].get_xlim()
+    assert axes[0].get_ylim() == axes[1].get_ylim()
+    for ax in axes:
+        assert ax.get_aspect() == 1.0
+        (x0, x1), (y0, y1), data = ax.get_xlim(), ax.get_ylim(), ax.dataLim
+        assert x0 <= data.x0 and data.x1 <= x1 and y0 <= data.y0 and data.y1 <= y1
+    fig.canvas.draw()
+    w = [ax.get_window_extent() for ax in axes]
+    assert w[0].width == pytest.approx(w[1].width) and w[0].height == pytest.approx(w[1].height)
 
 
 # -- claims -----------------------------------------------------------------------------

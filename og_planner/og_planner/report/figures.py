@@ -15,13 +15,17 @@
 ``nees.png`` (:func:`plot_nees`)
     Mean NEES per step with the two-sided 99 % band of the mean over N runs.
 
-matplotlib draws with the Agg canvas (no display needed); every function returns a
-:class:`matplotlib.figure.Figure`, whose artists carry ``gid``s naming what they show.
+Each figure has one legend, below its axes (``fig.legend`` with constrained layout: never
+over the data, never clipped); labels write the quantities in mathtext (``tr P⁺_t`` as a
+subscripted, superscripted symbol), never a ROS topic; the trajectory panels share their axis
+limits with equal aspect, so the paths compare directly. matplotlib draws with the Agg
+canvas (no display needed); every function returns a :class:`matplotlib.figure.Figure`,
+whose artists carry ``gid``s naming what they show.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -61,9 +65,50 @@ def _arr(v: Any) -> np.ndarray:
         np.asarray(v, dtype=float)
 
 
-def _legend_below(ax) -> None:
-    ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize=7,
-              frameon=False)
+#: Mathtext of the quantities in the labels.
+TR_P_PLUS = r'$\mathrm{tr}\,P^+_t$'
+TR_P = r'$\mathrm{tr}\,P_t$'
+TR_MSE = r'$\mathrm{tr}\,\mathrm{MSE}_t$'
+SUM_TR_P_PLUS = r'$\Sigma_t\,\mathrm{tr}\,P^+_t$'
+
+
+def _figure_legend(fig, axes, ncol: int, neutral: Sequence[str] = ()) -> None:
+    """One legend for the whole figure, below the axes (inside the figure, never clipped).
+
+    Entries of all ``axes`` with the same label appear once. Artists whose ``gid`` starts
+    with one of ``neutral`` (drawn in the colour of each panel's plan) are shown in grey.
+    """
+    from matplotlib.lines import Line2D  # noqa: PLC0415
+
+    handles, labels, seen = [], [], set()
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label in seen:
+                continue
+            seen.add(label)
+            gid = handle.get_gid() or ''
+            if isinstance(handle, Line2D) and any(gid.startswith(n) for n in neutral):
+                handle = Line2D([], [], color='0.35', linestyle=handle.get_linestyle(),
+                                linewidth=handle.get_linewidth(), marker=handle.get_marker(),
+                                markersize=handle.get_markersize())
+                label = f'{label} (colour of the plan)'
+            handles.append(handle)
+            labels.append(label)
+    fig.legend(handles, labels, loc='outside lower center', ncol=ncol, fontsize=8,
+               frameon=False)
+
+
+def _plain_log_ticks(ax) -> None:
+    """Log-scaled y ticks written as plain numbers (``3``, ``0.05``), not ``3 × 10⁰``;
+    of the minor ticks only the 2s, 3s and 5s are labelled (readable, not crowded)."""
+    from matplotlib.ticker import FuncFormatter  # noqa: PLC0415
+
+    def minor(v: float, _pos: Any) -> str:
+        lead = round(v / 10.0 ** math.floor(math.log10(v))) if v > 0 else 0
+        return f'{v:g}' if lead in (2, 3, 5) else ''
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f'{v:g}'))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
 
 
 def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
@@ -81,7 +126,7 @@ def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
                         edgecolor='purple', linewidth=2.0, label='goal region', zorder=3))
     sx, sy = problem['start_mean'][:2]
     ax.plot([sx], [sy], marker='D', color='green', markersize=9, linestyle='none',
-            label='start x̂₀', zorder=6)
+            label=r'start $\hat{x}_0$', zorder=6)
 
 
 def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
@@ -95,22 +140,39 @@ def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
         ax.add_patch(Ellipse((cx, cy), 2.0 * a, 2.0 * b, angle=math.degrees(yaw),
                              facecolor=color, alpha=0.12, edgecolor=color, linewidth=0.8,
                              zorder=4, gid=f'ellipse:{plan["label"]}:{k}',
-                             label='1-σ ellipse of P⁺' if k == 0 and not dashed else None))
+                             label=(f'{plan["title"]}: ' + r'1-$\sigma$ ellipses of $P^+_t$'
+                                    if k == 0 and not dashed else None)))
     ex = plan.get('executed')
     if ex is not None:
         M = _arr(ex['means'])
         ax.plot(M[:, 0], M[:, 1], linestyle=':', color=color, linewidth=1.0, marker='x',
-                markersize=3, alpha=0.6, label=f'{plan["title"]} (executed EKF x̂)', zorder=5,
+                markersize=3, alpha=0.6,
+                label=f'{plan["title"]} (executed EKF ' + r'$\hat{x}_t$)', zorder=5,
                 gid=f'executed:{plan["label"]}')
+
+
+def _share_limits(axes, margin: float = 0.05) -> None:
+    """The same x and y limits on every axes (the union of their data, plus ``margin`` of
+    the larger span each side) and equal aspect, so that the panels compare directly."""
+    boxes = [ax.dataLim for ax in axes]
+    x0, x1 = min(b.x0 for b in boxes), max(b.x1 for b in boxes)
+    y0, y1 = min(b.y0 for b in boxes), max(b.y1 for b in boxes)
+    pad = margin * max(x1 - x0, y1 - y0, 1e-9)
+    for ax in axes:
+        ax.set_xlim(x0 - pad, x1 + pad)
+        ax.set_ylim(y0 - pad, y1 + pad)
+        ax.set_aspect('equal', adjustable='box')
 
 
 def plot_trajectories(summary: Mapping[str, Any]):
     """Paper Figs. 1 / 3: one panel per optimized plan, with the initial path in each.
 
+    The panels share their axis limits (equal aspect) and one legend below them.
+
     Parameters
     ----------
     summary : mapping
-        :func:`summarize` output (or ``summary.json`` loaded).
+        :func:`~og_planner.report.summary.summarize` output (or ``summary.json`` loaded).
 
     Returns
     -------
@@ -119,7 +181,7 @@ def plot_trajectories(summary: Mapping[str, Any]):
     plans = summary['plans']
     initial = next((p for p in plans if p['label'] == 'initial'), None)
     optimized = [p for p in plans if p['label'] != 'initial'] or ([initial] if initial else [])
-    fig = _figure(5.2 * max(1, len(optimized)), 5.4)
+    fig = _figure(5.2 * max(1, len(optimized)), 6.0)
     axes = fig.subplots(1, max(1, len(optimized)), squeeze=False)[0]
     letters = 'abcdefgh'
     for i, (ax, plan) in enumerate(zip(axes, optimized)):
@@ -127,13 +189,13 @@ def plot_trajectories(summary: Mapping[str, Any]):
         if initial is not None and plan is not initial:
             _draw_path(ax, initial, _color('initial', 0), dashed=True)
         _draw_path(ax, plan, _color(plan['label'], i + 1), dashed=plan['label'] == 'initial')
-        ax.set_aspect('equal', adjustable='datalim')
         ax.set_xlabel('x [m]')
         ax.set_ylabel('y [m]')
         ax.grid(True, alpha=0.3)
         ax.set_title(f'({letters[i]}) {summary.get("scenario") or "problem"}: {plan["title"]}'
                      f' [{plan["status"]}]', fontsize=10)
-        _legend_below(ax)
+    _share_limits(axes)
+    _figure_legend(fig, axes, ncol=3 if len(axes) > 1 else 2)
     return fig
 
 
@@ -145,25 +207,25 @@ def plot_planned_traces(summary: Mapping[str, Any]):
     matplotlib.figure.Figure
         One axes; the line of each plan has ``gid = 'planned:<label>'``.
     """
-    fig = _figure(6.0, 4.2)
+    fig = _figure(6.0, 4.8)
     ax = fig.subplots()
     for i, plan in enumerate(summary['plans']):
         tr = _arr(plan['planned_trace'])
         ax.plot(np.arange(len(tr)), tr, marker='o', color=_color(plan['label'], i),
                 linestyle='--' if plan['label'] == 'initial' else '-',
-                label=f'{plan["title"]}: Σ tr P⁺ = {fmt(plan["sum_planned_trace"])}',
+                label=f'{plan["title"]}: {SUM_TR_P_PLUS} = {fmt(plan["sum_planned_trace"])}',
                 gid=f'planned:{plan["label"]}')
     ax.set_xlabel('time step t')
-    ax.set_ylabel('tr P⁺_t (planned)')
+    ax.set_ylabel(f'planned {TR_P_PLUS} [m²]')
     ax.set_title(f'{summary.get("scenario") or "problem"}: planned covariance evolution',
                  fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    _figure_legend(fig, [ax], ncol=1)
     return fig
 
 
 def plot_planned_vs_executed(summary: Mapping[str, Any]):
-    """Planned ``tr P⁺_t`` vs the executions, per plan (one panel each).
+    """Planned ``tr P⁺_t`` vs the executions, per plan (one panel each, one legend).
 
     Drawn per panel: planned ``tr P⁺_t`` (line), Monte-Carlo ``tr MSE_t`` (circles) with its
     bootstrap percentile band (dark shade) and the 10–90 % range of the per-run squared
@@ -178,13 +240,13 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
         ``executed:<label>``.
     """
     plans = summary['plans']
-    fig = _figure(4.6 * max(1, len(plans)), 4.2)
+    fig = _figure(4.6 * max(1, len(plans)), 4.9)
     axes = fig.subplots(1, max(1, len(plans)), squeeze=False, sharey=False)[0]
     for i, (ax, plan) in enumerate(zip(axes, plans)):
         color = _color(plan['label'], i)
         tr = _arr(plan['planned_trace'])
         t = np.arange(len(tr))
-        ax.plot(t, tr, color=color, linewidth=2.0, label='planned tr P⁺',
+        ax.plot(t, tr, color=color, linewidth=2.0, label=f'planned {TR_P_PLUS}',
                 gid=f'planned:{plan["label"]}')
         mc = plan.get('monte_carlo')
         if mc is not None:
@@ -192,27 +254,30 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
             pct = mc['squared_error_percentiles']
             lo, hi = _arr(pct['10']), _arr(pct['90'])
             ax.fill_between(t, lo, hi, color='gray', alpha=0.15,
-                            label='per-run ‖x−x̂‖², 10–90 %', gid=f'sq_band:{plan["label"]}')
+                            label=r'per-run $\|x_t - \hat{x}_t\|^2$, 10–90 %',
+                            gid=f'sq_band:{plan["label"]}')
             ax.fill_between(t, band[0], band[1], color='black', alpha=0.25,
-                            label=f'tr MSE {mc["bootstrap_level"]:.0%} bootstrap band',
+                            label=f'{TR_MSE}, {mc["bootstrap_level"]:.0%} bootstrap band',
                             gid=f'mse_band:{plan["label"]}')
             ax.plot(t, _arr(mc['mse_trace']), color='black', marker='o', markersize=4,
-                    linewidth=1.0, label=f'Monte Carlo tr MSE (N = {mc["used_runs"]})',
+                    linewidth=1.0, label=f'Monte Carlo {TR_MSE} (N = {mc["used_runs"]})',
                     gid=f'mse:{plan["label"]}')
             ax.plot(t, _arr(mc['mean_P_trace']), color=color, linestyle='-.',
-                    linewidth=1.2, label='mean EKF tr P', gid=f'mean_P:{plan["label"]}')
+                    linewidth=1.2, label=f'mean EKF {TR_P}', gid=f'mean_P:{plan["label"]}')
         ex = plan.get('executed')
         if ex is not None:
             et = _arr(ex['trace'])
+            # The kind of execution only: the source's topic name is for the report text.
+            kind = str(ex['source']).split(' (')[0]
             ax.plot(np.arange(len(et)), et, color='#333333', marker='x', linestyle='none',
-                    markersize=7, label=f'executed EKF tr P ({ex["source"]})',
+                    markersize=7, label=f'executed EKF {TR_P} ({kind})',
                     gid=f'executed:{plan["label"]}')
         _log_scale_if_wide(ax, tr, mc)
         ax.set_xlabel('time step t')
         ax.set_ylabel('trace [m²]')
         ax.set_title(f'{plan["title"]}: planned vs executed', fontsize=10)
         ax.grid(True, alpha=0.3)
-        _legend_below(ax)
+    _figure_legend(fig, axes, ncol=3, neutral=('planned:', 'mean_P:'))
     return fig
 
 
@@ -230,6 +295,7 @@ def _log_scale_if_wide(ax, planned: np.ndarray, mc: Optional[Mapping[str, Any]])
     if low > 0 and high / low > LOG_SCALE_RATIO:
         ax.set_yscale('log')
         ax.set_ylim(0.3 * low, 2.0 * high)
+        _plain_log_ticks(ax)
 
 
 def plot_nees(summary: Mapping[str, Any]):
@@ -240,7 +306,7 @@ def plot_nees(summary: Mapping[str, Any]):
     matplotlib.figure.Figure
         Lines have ``gid = 'nees:<label>'``; the band ``gid = 'nees_band'``.
     """
-    fig = _figure(6.0, 4.2)
+    fig = _figure(6.0, 4.8)
     ax = fig.subplots()
     band = None
     for i, plan in enumerate(summary['plans']):
@@ -256,12 +322,13 @@ def plot_nees(summary: Mapping[str, Any]):
         ax.fill_between([0, n - 1], [lo, lo], [hi, hi], color='green', alpha=0.15,
                         label=f'{prob:.0%} band of the mean (N = {runs})', gid='nees_band')
         ax.set_yscale('log')
+        _plain_log_ticks(ax)
     ax.set_xlabel('time step t')
-    ax.set_ylabel('mean NEES (n_x for a consistent EKF)')
+    ax.set_ylabel(r'mean NEES ($n_x$ for a consistent EKF)')
     ax.set_title(f'{summary.get("scenario") or "problem"}: EKF consistency (Monte Carlo)',
                  fontsize=10)
     ax.grid(True, alpha=0.3, which='both')
-    ax.legend(fontsize=8)
+    _figure_legend(fig, [ax], ncol=2)
     return fig
 
 

@@ -46,7 +46,7 @@ def write_report(record: RunRecord, out_dir: os.PathLike) -> Dict[str, Path]:
     loaded = json.loads(paths['summary'].read_text(encoding='utf-8'))
     for key, name in loaded['figures'].items():
         fig = PLOTS[key](loaded)
-        fig.savefig(out / name)
+        fig.savefig(out / name, bbox_inches='tight')
         paths[key] = out / name
     paths['report'].write_text(render_markdown(loaded), encoding='utf-8')
     return paths
