@@ -47,7 +47,7 @@ only set a flag (rclpy's own are disabled), so a signal can never interrupt a wr
 A SIGKILL (or a crash) cannot be caught: it leaves an unfinished bag — the MCAP file
 without summary, footer and ``metadata.yaml``. Because the bag writer closes and flushes a
 chunk every ``flush_interval`` s, that file holds every message recorded up to the last
-flush, in complete chunks; ``og-bag-repair <bag>`` (:mod:`og_planner.bag_recovery`) — run
+flush, in complete chunks; ``og-bag-repair <bag>`` (:mod:`og_planner.bag.recovery`) — run
 by ``og-report`` on its own — rebuilds a finished bag from them (the original is kept as
 ``<bag>.unfinished``). While the node runs, the storage file is locked (``flock``), so a repair
 of a bag that is still being recorded is refused. sqlite3 bags are not recovered.

@@ -1,0 +1,337 @@
+"""The figures of a run report, drawn from its summary alone (after the JSON round trip).
+
+``trajectories.png`` (:func:`plot_trajectories`)
+    Paper Figs. 1 / 3: landmarks as light discs, start (green diamond), goal region
+    (purple circle), the initial path (dashed orange) and each optimized path (solid: OG
+    red, T-LQG cyan) with the 1-σ ellipses of the position block of ``P⁺_t``; one panel
+    per optimized plan, as in the paper (executed EKF means dotted when recorded).
+``trace_planned.png`` (:func:`plot_planned_traces`)
+    Paper Figs. 2 / 4: ``tr P⁺_t`` over ``t`` for the three plans.
+``planned_vs_executed.png`` (:func:`plot_planned_vs_executed`)
+    Per plan: planned ``tr P⁺_t``, the Monte-Carlo ``tr MSE_t = mean_i ||x_t − x̂_t||²``
+    with its 95 % bootstrap percentile band (1000 resamples of the runs), the 10–90 %
+    percentile range of the per-run ``||x_t − x̂_t||²``, the mean EKF ``tr P_t``, and the
+    executed EKF ``tr P_t`` of the (ROS or replayed) execution.
+``nees.png`` (:func:`plot_nees`)
+    Mean NEES per step with the two-sided 99 % band of the mean over N runs.
+
+Each figure has one legend, below its axes (``fig.legend`` with constrained layout: never
+over the data, never clipped); labels write the quantities in mathtext (``tr P⁺_t`` as a
+subscripted, superscripted symbol), never a ROS topic; the trajectory panels share their axis
+limits with equal aspect, so the paths compare directly. matplotlib draws with the Agg
+canvas (no display needed); every function returns a :class:`matplotlib.figure.Figure`,
+whose artists carry ``gid``s naming what they show.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional, Sequence
+
+import numpy as np
+
+from og_planner.report.claims import fmt
+
+__all__ = ['COLORS', 'FIGURES', 'LANDMARK_DISC_RADIUS', 'PLOTS', 'plot_nees',
+           'plot_planned_traces', 'plot_planned_vs_executed', 'plot_trajectories']
+
+#: the paper's colour of the optimized path, kept for T-LQG).
+COLORS = {'initial': '#ff7f0e', 'og': '#d62728', 'tlqg': '#17becf', 'sfim': '#9467bd'}
+_FALLBACK_COLORS = ('#1f77b4', '#2ca02c', '#8c564b', '#e377c2', '#7f7f7f')
+
+#: Radius [m] of the light disc drawn around each landmark (a drawing choice only).
+LANDMARK_DISC_RADIUS = 0.15
+
+#: The figures of a report: key -> file name.
+FIGURES = {'trajectories': 'trajectories.png', 'trace_planned': 'trace_planned.png',
+           'planned_vs_executed': 'planned_vs_executed.png', 'nees': 'nees.png'}
+
+
+def _figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    fig = Figure(figsize=(width, height), dpi=110, layout='constrained')
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _color(label: str, index: int) -> str:
+    return COLORS.get(label, _FALLBACK_COLORS[index % len(_FALLBACK_COLORS)])
+
+
+def _arr(v: Any) -> np.ndarray:
+    return np.asarray([np.nan if x is None else x for x in v], dtype=float) \
+        if isinstance(v, list) and v and not isinstance(v[0], list) else \
+        np.asarray(v, dtype=float)
+
+
+#: Mathtext of the quantities in the labels.
+TR_P_PLUS = r'$\mathrm{tr}\,P^+_t$'
+TR_P = r'$\mathrm{tr}\,P_t$'
+TR_MSE = r'$\mathrm{tr}\,\mathrm{MSE}_t$'
+SUM_TR_P_PLUS = r'$\Sigma_t\,\mathrm{tr}\,P^+_t$'
+
+
+def _figure_legend(fig, axes, ncol: int, neutral: Sequence[str] = ()) -> None:
+    """One legend for the whole figure, below the axes (inside the figure, never clipped).
+
+    Entries of all ``axes`` with the same label appear once. Artists whose ``gid`` starts
+    with one of ``neutral`` (drawn in the colour of each panel's plan) are shown in grey.
+    """
+    from matplotlib.lines import Line2D  # noqa: PLC0415
+
+    handles, labels, seen = [], [], set()
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            if label in seen:
+                continue
+            seen.add(label)
+            gid = handle.get_gid() or ''
+            if isinstance(handle, Line2D) and any(gid.startswith(n) for n in neutral):
+                handle = Line2D([], [], color='0.35', linestyle=handle.get_linestyle(),
+                                linewidth=handle.get_linewidth(), marker=handle.get_marker(),
+                                markersize=handle.get_markersize())
+                label = f'{label} (colour of the plan)'
+            handles.append(handle)
+            labels.append(label)
+    fig.legend(handles, labels, loc='outside lower center', ncol=ncol, fontsize=8,
+               frameon=False)
+
+
+def _plain_log_ticks(ax) -> None:
+    """Log-scaled y ticks written as plain numbers (``3``, ``0.05``), not ``3 × 10⁰``;
+    of the minor ticks only the 2s, 3s and 5s are labelled (readable, not crowded)."""
+    from matplotlib.ticker import FuncFormatter  # noqa: PLC0415
+
+    def minor(v: float, _pos: Any) -> str:
+        lead = round(v / 10.0 ** math.floor(math.log10(v))) if v > 0 else 0
+        return f'{v:g}' if lead in (2, 3, 5) else ''
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f'{v:g}'))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
+
+
+def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
+    from matplotlib.patches import Circle  # noqa: PLC0415
+
+    problem = summary['problem']
+    r = float(summary.get('landmark_disc_radius', LANDMARK_DISC_RADIUS))
+    for i, (lx, ly) in enumerate(problem['landmarks']):
+        ax.add_patch(Circle((lx, ly), r, facecolor='#f2c94c', alpha=0.35, edgecolor='none',
+                            label='information source' if i == 0 else None, zorder=1))
+        ax.plot([lx], [ly], marker='*', color='#b8860b', markersize=7, zorder=2,
+                linestyle='none')
+    gx, gy = problem['goal']
+    ax.add_patch(Circle((gx, gy), float(problem['goal_radius']), facecolor='none',
+                        edgecolor='purple', linewidth=2.0, label='goal region', zorder=3))
+    sx, sy = problem['start_mean'][:2]
+    ax.plot([sx], [sy], marker='D', color='green', markersize=9, linestyle='none',
+            label=r'start $\hat{x}_0$', zorder=6)
+
+
+def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
+    from matplotlib.patches import Ellipse  # noqa: PLC0415
+
+    X = _arr(plan['states'])
+    ax.plot(X[:, 0], X[:, 1], linestyle='--' if dashed else '-', color=color,
+            linewidth=1.8 if dashed else 2.2, marker='o', markersize=3,
+            label=f'{plan["title"]} (planned)', zorder=5, gid=f'path:{plan["label"]}')
+    for k, (cx, cy, a, b, yaw) in enumerate(plan['ellipses']):
+        ax.add_patch(Ellipse((cx, cy), 2.0 * a, 2.0 * b, angle=math.degrees(yaw),
+                             facecolor=color, alpha=0.12, edgecolor=color, linewidth=0.8,
+                             zorder=4, gid=f'ellipse:{plan["label"]}:{k}',
+                             label=(f'{plan["title"]}: ' + r'1-$\sigma$ ellipses of $P^+_t$'
+                                    if k == 0 and not dashed else None)))
+    ex = plan.get('executed')
+    if ex is not None:
+        M = _arr(ex['means'])
+        ax.plot(M[:, 0], M[:, 1], linestyle=':', color=color, linewidth=1.0, marker='x',
+                markersize=3, alpha=0.6,
+                label=f'{plan["title"]} (executed EKF ' + r'$\hat{x}_t$)', zorder=5,
+                gid=f'executed:{plan["label"]}')
+
+
+def _share_limits(axes, margin: float = 0.05) -> None:
+    """The same x and y limits on every axes (the union of their data, plus ``margin`` of
+    the larger span each side) and equal aspect, so that the panels compare directly."""
+    boxes = [ax.dataLim for ax in axes]
+    x0, x1 = min(b.x0 for b in boxes), max(b.x1 for b in boxes)
+    y0, y1 = min(b.y0 for b in boxes), max(b.y1 for b in boxes)
+    pad = margin * max(x1 - x0, y1 - y0, 1e-9)
+    for ax in axes:
+        ax.set_xlim(x0 - pad, x1 + pad)
+        ax.set_ylim(y0 - pad, y1 + pad)
+        ax.set_aspect('equal', adjustable='box')
+
+
+def plot_trajectories(summary: Mapping[str, Any]):
+    """Paper Figs. 1 / 3: one panel per optimized plan, with the initial path in each.
+
+    The panels share their axis limits (equal aspect) and one legend below them.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`~og_planner.report.summary.summarize` output (or ``summary.json`` loaded).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plans = summary['plans']
+    initial = next((p for p in plans if p['label'] == 'initial'), None)
+    optimized = [p for p in plans if p['label'] != 'initial'] or ([initial] if initial else [])
+    fig = _figure(5.2 * max(1, len(optimized)), 6.0)
+    axes = fig.subplots(1, max(1, len(optimized)), squeeze=False)[0]
+    letters = 'abcdefgh'
+    for i, (ax, plan) in enumerate(zip(axes, optimized)):
+        _draw_scene(ax, summary)
+        if initial is not None and plan is not initial:
+            _draw_path(ax, initial, _color('initial', 0), dashed=True)
+        _draw_path(ax, plan, _color(plan['label'], i + 1), dashed=plan['label'] == 'initial')
+        ax.set_xlabel('x [m]')
+        ax.set_ylabel('y [m]')
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f'({letters[i]}) {summary.get("scenario") or "problem"}: {plan["title"]}'
+                     f' [{plan["status"]}]', fontsize=10)
+    _share_limits(axes)
+    _figure_legend(fig, axes, ncol=3 if len(axes) > 1 else 2)
+    return fig
+
+
+def plot_planned_traces(summary: Mapping[str, Any]):
+    """Paper Figs. 2 / 4: planned ``tr P⁺_t`` over ``t`` for every plan.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes; the line of each plan has ``gid = 'planned:<label>'``.
+    """
+    fig = _figure(6.0, 4.8)
+    ax = fig.subplots()
+    for i, plan in enumerate(summary['plans']):
+        tr = _arr(plan['planned_trace'])
+        ax.plot(np.arange(len(tr)), tr, marker='o', color=_color(plan['label'], i),
+                linestyle='--' if plan['label'] == 'initial' else '-',
+                label=f'{plan["title"]}: {SUM_TR_P_PLUS} = {fmt(plan["sum_planned_trace"])}',
+                gid=f'planned:{plan["label"]}')
+    ax.set_xlabel('time step t')
+    ax.set_ylabel(f'planned {TR_P_PLUS} [m²]')
+    ax.set_title(f'{summary.get("scenario") or "problem"}: planned covariance evolution',
+                 fontsize=10)
+    ax.grid(True, alpha=0.3)
+    _figure_legend(fig, [ax], ncol=1)
+    return fig
+
+
+def plot_planned_vs_executed(summary: Mapping[str, Any]):
+    """Planned ``tr P⁺_t`` vs the executions, per plan (one panel each, one legend).
+
+    Drawn per panel: planned ``tr P⁺_t`` (line), Monte-Carlo ``tr MSE_t`` (circles) with its
+    bootstrap percentile band (dark shade) and the 10–90 % range of the per-run squared
+    error (light shade), the mean EKF ``tr P_t`` (dash-dot) and the executed EKF
+    ``tr P_t`` (crosses).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Artists carry ``gid``s ``planned:<label>``, ``mse:<label>``,
+        ``mse_band:<label>``, ``sq_band:<label>``, ``mean_P:<label>``,
+        ``executed:<label>``.
+    """
+    plans = summary['plans']
+    fig = _figure(4.6 * max(1, len(plans)), 4.9)
+    axes = fig.subplots(1, max(1, len(plans)), squeeze=False, sharey=False)[0]
+    for i, (ax, plan) in enumerate(zip(axes, plans)):
+        color = _color(plan['label'], i)
+        tr = _arr(plan['planned_trace'])
+        t = np.arange(len(tr))
+        ax.plot(t, tr, color=color, linewidth=2.0, label=f'planned {TR_P_PLUS}',
+                gid=f'planned:{plan["label"]}')
+        mc = plan.get('monte_carlo')
+        if mc is not None:
+            band = _arr(mc['mse_trace_band'])
+            pct = mc['squared_error_percentiles']
+            lo, hi = _arr(pct['10']), _arr(pct['90'])
+            ax.fill_between(t, lo, hi, color='gray', alpha=0.15,
+                            label=r'per-run $\|x_t - \hat{x}_t\|^2$, 10–90 %',
+                            gid=f'sq_band:{plan["label"]}')
+            ax.fill_between(t, band[0], band[1], color='black', alpha=0.25,
+                            label=f'{TR_MSE}, {mc["bootstrap_level"]:.0%} bootstrap band',
+                            gid=f'mse_band:{plan["label"]}')
+            ax.plot(t, _arr(mc['mse_trace']), color='black', marker='o', markersize=4,
+                    linewidth=1.0, label=f'Monte Carlo {TR_MSE} (N = {mc["used_runs"]})',
+                    gid=f'mse:{plan["label"]}')
+            ax.plot(t, _arr(mc['mean_P_trace']), color=color, linestyle='-.',
+                    linewidth=1.2, label=f'mean EKF {TR_P}', gid=f'mean_P:{plan["label"]}')
+        ex = plan.get('executed')
+        if ex is not None:
+            et = _arr(ex['trace'])
+            # The kind of execution only: the source's topic name is for the report text.
+            kind = str(ex['source']).split(' (')[0]
+            ax.plot(np.arange(len(et)), et, color='#333333', marker='x', linestyle='none',
+                    markersize=7, label=f'executed EKF {TR_P} ({kind})',
+                    gid=f'executed:{plan["label"]}')
+        _log_scale_if_wide(ax, tr, mc)
+        ax.set_xlabel('time step t')
+        ax.set_ylabel('trace [m²]')
+        ax.set_title(f'{plan["title"]}: planned vs executed', fontsize=10)
+        ax.grid(True, alpha=0.3)
+    _figure_legend(fig, axes, ncol=3, neutral=('planned:', 'mean_P:'))
+    return fig
+
+
+#: Above this ratio of the largest Monte-Carlo value to the smallest planned trace the
+#: planned-vs-executed panel uses a log scale (else the planned line is flattened).
+LOG_SCALE_RATIO = 30.0
+
+
+def _log_scale_if_wide(ax, planned: np.ndarray, mc: Optional[Mapping[str, Any]]) -> None:
+    if mc is None:
+        return
+    low = np.nanmin(np.concatenate([planned, _arr(mc['mse_trace']), _arr(mc['mean_P_trace'])]))
+    high = np.nanmax(np.concatenate([_arr(mc['mse_trace_band'])[1],
+                                     _arr(mc['squared_error_percentiles']['90'])]))
+    if low > 0 and high / low > LOG_SCALE_RATIO:
+        ax.set_yscale('log')
+        ax.set_ylim(0.3 * low, 2.0 * high)
+        _plain_log_ticks(ax)
+
+
+def plot_nees(summary: Mapping[str, Any]):
+    """Mean NEES per step of every plan with the 99 % acceptance band of the mean.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Lines have ``gid = 'nees:<label>'``; the band ``gid = 'nees_band'``.
+    """
+    fig = _figure(6.0, 4.8)
+    ax = fig.subplots()
+    band = None
+    for i, plan in enumerate(summary['plans']):
+        mc = plan.get('monte_carlo')
+        if mc is None:
+            continue
+        nees = _arr(mc['mean_nees'])
+        ax.plot(np.arange(len(nees)), nees, marker='o', color=_color(plan['label'], i),
+                label=plan['title'], gid=f'nees:{plan["label"]}')
+        band = (mc['nees_band'], mc['band_probability'], mc['used_runs'], len(nees))
+    if band is not None:
+        (lo, hi), prob, runs, n = band
+        ax.fill_between([0, n - 1], [lo, lo], [hi, hi], color='green', alpha=0.15,
+                        label=f'{prob:.0%} band of the mean (N = {runs})', gid='nees_band')
+        ax.set_yscale('log')
+        _plain_log_ticks(ax)
+    ax.set_xlabel('time step t')
+    ax.set_ylabel(r'mean NEES ($n_x$ for a consistent EKF)')
+    ax.set_title(f'{summary.get("scenario") or "problem"}: EKF consistency (Monte Carlo)',
+                 fontsize=10)
+    ax.grid(True, alpha=0.3, which='both')
+    _figure_legend(fig, [ax], ncol=2)
+    return fig
+
+
+#: Figure key (:data:`FIGURES`) -> the function that draws it from a summary.
+PLOTS = {'trajectories': plot_trajectories, 'trace_planned': plot_planned_traces,
+         'planned_vs_executed': plot_planned_vs_executed, 'nees': plot_nees}
