@@ -33,7 +33,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Iterable, Mapping, Optional, Sequence
+from typing import IO, Iterable, List, Mapping, Optional, Sequence
 
 #: Domain ids handed out by :func:`allocate_domain_id` (Fast DDS ports stay < 65535
 #: for ids up to 101 with the default participant range; 0 is left to users).
@@ -104,14 +104,58 @@ class DomainLease:
         self.release()
 
 
-def allocate_domain_id(rng: Optional[random.Random] = None) -> DomainLease:
-    """Lease a ``ROS_DOMAIN_ID`` that no other lease on this machine holds.
+def processes_on_domain(domain_id: int) -> List[int]:
+    """PIDs of the other processes started with ``ROS_DOMAIN_ID=domain_id`` (Linux ``/proc``).
+
+    A ROS process of an earlier run that outlived its lease (an orphan of a killed test
+    session, or one started by hand with that id) still takes part in the domain; its
+    latched topics would reach the next holder of the id. Reads each process's initial
+    environment; processes of other users (unreadable) are not seen. Empty where
+    ``/proc`` does not exist.
+    """
+    needle = f'ROS_DOMAIN_ID={int(domain_id)}'.encode()
+    found: List[int] = []
+    me = os.getpid()
+    try:
+        entries = os.listdir('/proc')
+    except OSError:
+        return found
+    for entry in entries:
+        if not entry.isdigit() or int(entry) == me:
+            continue
+        try:
+            with open(f'/proc/{entry}/environ', 'rb') as handle:
+                variables = handle.read().split(b'\0')
+        except OSError:  # gone meanwhile, or not ours
+            continue
+        if needle in variables:
+            found.append(int(entry))
+    return found
+
+
+def allocate_domain_id(rng: Optional[random.Random] = None,
+                       candidates: Optional[Iterable[int]] = None) -> DomainLease:
+    """Lease a ``ROS_DOMAIN_ID`` that no other lease and no live process on this machine holds.
 
     The lease is an ``flock`` on a file per id, so it is given back even when the
-    holder dies. Raises ``RuntimeError`` when all ids of :data:`DOMAIN_RANGE` are held.
+    holder dies. An id is also skipped while any other process was started with it
+    (:func:`processes_on_domain`): an orphan from an earlier run, or a process started
+    by hand, never shares a domain with the new holder.
+
+    Parameters
+    ----------
+    rng : random.Random, optional
+        Shuffles the ids (default: a fresh generator).
+    candidates : iterable of int, optional
+        The ids to try (default :data:`DOMAIN_RANGE`), in random order.
+
+    Raises
+    ------
+    RuntimeError
+        When every candidate id is leased or in use.
     """
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    ids = list(DOMAIN_RANGE)
+    ids = list(DOMAIN_RANGE if candidates is None else candidates)
     (rng or random.Random()).shuffle(ids)
     for domain_id in ids:
         handle = open(_LOCK_DIR / f'{domain_id}.lock', 'a+')
@@ -122,8 +166,13 @@ def allocate_domain_id(rng: Optional[random.Random] = None) -> DomainLease:
             if err.errno in (errno.EAGAIN, errno.EACCES):
                 continue
             raise
+        if processes_on_domain(domain_id):
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+            continue
         return DomainLease(domain_id, handle)
-    raise RuntimeError(f'every ROS_DOMAIN_ID in {DOMAIN_RANGE} is in use on this machine')
+    raise RuntimeError(f'every ROS_DOMAIN_ID in {ids} is leased or used by a live process on '
+                       'this machine')
 
 
 def ros_environment(domain_id: int, base: Optional[Mapping[str, str]] = None,
