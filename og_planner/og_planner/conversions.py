@@ -27,6 +27,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
+from og_planner.core.checks import finite_array, finite_vector
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.problem import PlanningProblem
 
@@ -36,18 +37,7 @@ MAP_FRAME = 'map'
 
 def vector(values: Sequence[float], field: str, length: Optional[int] = None) -> np.ndarray:
     """A finite float vector from a message array; ``ProblemError`` names ``field``."""
-    try:
-        arr = np.asarray(values, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ProblemError(f'{field}: not a list of numbers: {format_value(values)}',
-                           field=field, value=values) from None
-    if length is not None and arr.size != length:
-        raise ProblemError(f'{field}: expected {length} values, got {arr.size}',
-                           field=field, value=arr)
-    if not np.all(np.isfinite(arr)):
-        raise ProblemError(f'{field}: values must be finite, got {format_value(arr)}',
-                           field=field, value=arr)
-    return arr
+    return finite_vector(field, values, length)
 
 
 def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] = None) -> np.ndarray:
@@ -111,10 +101,7 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
         changes['landmarks'] = np.array(
             [[lm.position.x, lm.position.y] for lm in msg.landmarks], dtype=float)
         changes['landmark_ids'] = np.array([int(lm.id) for lm in msg.landmarks], dtype=int)
-        if not np.all(np.isfinite(changes['landmarks'])):
-            raise ProblemError(f'problem.landmarks: positions must be finite, got '
-                               f'{format_value(changes["landmarks"])}', field='problem.landmarks',
-                               value=changes['landmarks'])
+        finite_array('problem.landmarks', changes['landmarks'])
     changed_shape = {'start_mean', 'horizon', 'motion_model', 'goal'} & set(changes)
     if changed_shape:
         # The default initial path belongs to the default problem only.

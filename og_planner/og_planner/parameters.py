@@ -1,26 +1,300 @@
-"""Parameter-callback helper shared by the nodes: refuse a change with the reason.
+"""The one parameter layer of the nodes: specs, declaration, coercion, validation.
 
-A node's ``add_on_set_parameters_callback`` builds the would-be settings from the proposed
-values; :func:`refuse_unless_valid` turns a :class:`~og_planner.core.errors.ProblemError`
-from that into ``SetParametersResult(successful=False, reason=...)`` (and a warning), so a
-bad ``ros2 param set`` is refused with its reason and never crashes the node.
+Every node (planner, tracker, sim_robot, recorder) lists its parameters as
+:class:`ParameterSpec` s and declares them with :func:`declare_parameters`, which
+
+* declares each with a :class:`~rcl_interfaces.msg.ParameterDescriptor` (description,
+  ``additional_constraints``, ``read_only``, ``dynamic_typing`` and, where the spec has a
+  ``range``, an ``IntegerRange`` / ``FloatingPointRange``, so ``ros2 param describe`` shows
+  it and rclpy refuses a value outside before the callbacks run);
+* validates the start-up values (each spec's ``validate`` and the node's whole-settings
+  ``check``): an invalid one raises :class:`ParameterError` naming the parameter, which
+  :func:`og_planner.node_runner.run_node` turns into exit code 1;
+* coerces harmless type differences of later changes (a pre-set callback): an integer for a
+  double (``goal_radius: 1``) becomes a double, integers for a double array doubles, an
+  empty array of any type (``[]``) the declared array type;
+* refuses a bad change in the on-set callback with
+  ``SetParametersResult(successful=False, reason=...)`` naming the field (bounded text:
+  validators quote values with :func:`og_planner.core.errors.format_value`);
+* gives the values as plain Python values (:meth:`Parameters.values`,
+  :meth:`Parameters.get`: floats for doubles, lists for arrays).
 """
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import ParameterException
+from rclpy.parameter import Parameter
 
-from og_planner.core.errors import ProblemError
+from og_planner.core.errors import ProblemError, shorten
+
+__all__ = [
+    'ARRAY_TYPES',
+    'KINDS',
+    'ParameterError',
+    'ParameterSpec',
+    'Parameters',
+    'declare',
+    'declare_parameters',
+    'plain',
+    'refuse_unless_valid',
+]
+
+_T = Parameter.Type
+#: ROS parameter type of each spec ``kind``.
+KINDS: Dict[str, Parameter.Type] = {
+    'string': _T.STRING, 'double': _T.DOUBLE, 'integer': _T.INTEGER, 'bool': _T.BOOL,
+    'double_array': _T.DOUBLE_ARRAY, 'integer_array': _T.INTEGER_ARRAY,
+    'string_array': _T.STRING_ARRAY,
+}
+#: The array parameter types (an empty value of any of them fits any other).
+ARRAY_TYPES = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY,
+               _T.STRING_ARRAY)
+#: Accepted value types of a declared type besides its own (converted by the pre-set hook).
+_WIDENED = {_T.DOUBLE: (_T.INTEGER,), _T.DOUBLE_ARRAY: (_T.INTEGER_ARRAY,)}
+
+
+class ParameterError(ProblemError):
+    """A start-up parameter value the node refuses (the message names the parameter)."""
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One node parameter.
+
+    Attributes
+    ----------
+    name : str
+    kind : str
+        A key of :data:`KINDS` (``"double"``, ``"integer_array"``, ...).
+    default : Any
+    description : str
+        Shown by ``ros2 param describe``.
+    constraints : str
+        The descriptor's ``additional_constraints``.
+    read_only : bool
+        Set at start-up only.
+    range : (low, high), optional
+        Inclusive range of a scalar number, put in the descriptor (``IntegerRange`` for
+        integers, ``FloatingPointRange`` for doubles); rclpy refuses a value outside it.
+    validate : callable, optional
+        ``validate(value) -> reason or None``: why a (plain) value is refused.
+    dynamic_typing : bool
+        Any type is accepted by rclpy (the validator then checks it).
+    """
+
+    name: str
+    kind: str
+    default: Any
+    description: str
+    constraints: str = ''
+    read_only: bool = False
+    range: Optional[Tuple[float, float]] = None
+    validate: Optional[Callable[[Any], Optional[str]]] = None
+    dynamic_typing: bool = False
+
+    @property
+    def type(self) -> Parameter.Type:
+        """The declared ROS parameter type."""
+        return KINDS[self.kind]
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The descriptor the parameter is declared with."""
+        descriptor = ParameterDescriptor(
+            name=self.name, type=self.type.value, description=self.description,
+            additional_constraints=self.constraints, read_only=self.read_only,
+            dynamic_typing=self.dynamic_typing)
+        if self.range is not None:
+            low, high = self.range
+            if self.type == _T.INTEGER:
+                descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                         step=1)]
+            elif self.type == _T.DOUBLE:
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        return descriptor
+
+    def typed(self, value: Any) -> Any:
+        """``value`` as plain Python, converted to the spec's kind where that is harmless."""
+        value = plain(value)
+        if self.kind == 'double' and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if self.kind == 'double_array' and isinstance(value, list) \
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            return [float(v) for v in value]
+        return value
+
+
+def plain(value: Any) -> Any:
+    """A parameter value as plain Python (``array.array`` / tuple -> list)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+def coerce(spec: ParameterSpec, param: Parameter) -> Parameter:
+    """``param`` converted to ``spec``'s type when the difference is harmless."""
+    declared = spec.type
+    if param.type_ == declared or param.type_ == _T.NOT_SET:
+        return param
+    if param.type_ in _WIDENED.get(declared, ()):
+        if declared == _T.DOUBLE:
+            return Parameter(param.name, declared, float(param.value))
+        return Parameter(param.name, declared, [float(v) for v in param.value])
+    if declared in ARRAY_TYPES and param.type_ in ARRAY_TYPES and len(param.value) == 0:
+        return Parameter(param.name, declared, [])
+    return param
 
 
 def refuse_unless_valid(logger, parameters: Sequence, validate: Callable[[], object]
                         ) -> SetParametersResult:
-    """Run ``validate()``; a ``ProblemError`` refuses the change with its text."""
+    """Run ``validate()``; a ``ProblemError`` refuses the change with its text (and a warning)."""
     try:
         validate()
     except ProblemError as err:
-        names = ', '.join(p.name for p in parameters)
-        logger.warning(f'refused parameter change ({names}): {err}')
-        return SetParametersResult(successful=False, reason=str(err))
+        return _refuse(logger, parameters, str(err))
     return SetParametersResult(successful=True)
+
+
+def _refuse(logger, parameters: Sequence, reason: str) -> SetParametersResult:
+    names = ', '.join(p.name for p in parameters)
+    reason = shorten(reason)
+    logger.warning(f'refused parameter change ({names}): {reason}')
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def declare(node, spec: ParameterSpec) -> None:
+    """Declare one parameter (no callbacks); a refused start-up value raises.
+
+    :func:`declare_parameters` calls it for each spec not declared yet; a node calls it
+    directly for a parameter it needs before building its other specs (sim_robot's
+    ``scenario``).
+
+    Raises
+    ------
+    ParameterError
+        The start-up value has the wrong type or is outside the descriptor's range.
+    """
+    descriptor = spec.descriptor()
+    try:
+        if isinstance(spec.default, list) and not spec.default:
+            # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty value
+            # unless an override gave one (no set-callbacks are registered yet).
+            node.declare_parameter(spec.name, spec.type, descriptor)
+            if node.get_parameter(spec.name).type_ == _T.NOT_SET:
+                node.set_parameters([Parameter(spec.name, spec.type, [])])
+        else:
+            node.declare_parameter(spec.name, Parameter(spec.name, spec.type,
+                                                        spec.default).value, descriptor)
+    except ParameterException as err:
+        hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
+        raise ParameterError(f'invalid parameter {spec.name}: {err}; expected a '
+                             f'{spec.kind}{hint}', field=spec.name) from None
+
+
+class Parameters:
+    """The declared parameters of one node (built by :func:`declare_parameters`).
+
+    Attributes
+    ----------
+    specs : dict of str to ParameterSpec
+    """
+
+    def __init__(self, node, specs: Sequence[ParameterSpec],
+                 check: Optional[Callable[[Dict[str, Any]], Any]] = None,
+                 pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None
+                 ) -> None:
+        self._node = node
+        self.specs: Dict[str, ParameterSpec] = {s.name: s for s in specs}
+        self._check = check
+        self._pre_set_hook = pre_set
+
+    def get(self, name: str) -> Any:
+        """The current value of ``name``, typed (:meth:`ParameterSpec.typed`)."""
+        return self.specs[name].typed(self._node.get_parameter(name).value)
+
+    def values(self, changes: Sequence[Parameter] = ()) -> Dict[str, Any]:
+        """Every value (typed), with ``changes`` (proposed parameters) applied."""
+        values = {name: self.get(name) for name in self.specs}
+        values.update({p.name: self.specs[p.name].typed(p.value) for p in changes
+                       if p.name in self.specs})
+        return values
+
+    def reason(self, values: Mapping[str, Any], names: Sequence[str]) -> Optional[str]:
+        """Why ``values`` are refused (the validators of ``names``, then the check)."""
+        for name in names:
+            spec = self.specs[name]
+            if spec.validate is not None:
+                reason = spec.validate(values[name])
+                if reason is not None:
+                    return reason
+        if self._check is not None:
+            try:
+                self._check(dict(values))
+            except ProblemError as err:
+                return str(err)
+        return None
+
+    def _pre_set(self, parameters: List[Parameter]) -> List[Parameter]:
+        out = [coerce(self.specs[p.name], p) if p.name in self.specs else p
+               for p in parameters]
+        return out if self._pre_set_hook is None else self._pre_set_hook(out)
+
+    def _on_set(self, parameters: List[Parameter]) -> SetParametersResult:
+        mine = [p for p in parameters if p.name in self.specs]
+        if not mine:
+            return SetParametersResult(successful=True)
+        for param in mine:
+            spec = self.specs[param.name]
+            if not spec.dynamic_typing and param.type_ != spec.type:
+                return _refuse(self._node.get_logger(), mine,
+                               f'{param.name}: expected type {spec.type.name}, got '
+                               f'{param.type_.name}')
+        reason = self.reason(self.values(mine), [p.name for p in mine])
+        if reason is not None:
+            return _refuse(self._node.get_logger(), mine, reason)
+        return SetParametersResult(successful=True)
+
+
+def declare_parameters(node, specs: Sequence[ParameterSpec],
+                       check: Optional[Callable[[Dict[str, Any]], Any]] = None,
+                       pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None
+                       ) -> Parameters:
+    """Declare ``specs`` on ``node``, validate the start-up values, register the callbacks.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    specs : sequence of ParameterSpec
+        All the node's parameters (those already declared with :func:`declare` are
+        validated and watched too).
+    check : callable, optional
+        ``check(values)`` on every (typed) value, with a proposed change applied; raises
+        :class:`~og_planner.core.errors.ProblemError` naming the parameter when the values
+        together are invalid (e.g. the planner's problem).
+    pre_set : callable, optional
+        The node's own pre-set step, on the coerced parameters (rclpy concatenates the
+        results of several pre-set callbacks, so a node registers none of its own).
+
+    Returns
+    -------
+    Parameters
+
+    Raises
+    ------
+    ParameterError
+        A start-up value of the wrong type or refused by a validator or ``check``.
+    """
+    params = Parameters(node, specs, check, pre_set)
+    for spec in specs:
+        if not node.has_parameter(spec.name):
+            declare(node, spec)
+    reason = params.reason(params.values(), list(params.specs))
+    if reason is not None:
+        raise ParameterError(reason)
+    node.add_pre_set_parameters_callback(params._pre_set)
+    node.add_on_set_parameters_callback(params._on_set)
+    return params

@@ -50,42 +50,37 @@ The node converts messages and calls :mod:`og_planner.core`; it does no math.
 """
 from __future__ import annotations
 
-import math
 import os
-import signal
 import sys
 import threading
 import traceback
-from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional
 
-import numpy as np
-
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from visualization_msgs.msg import MarkerArray
 
 from og_interfaces_msgs.msg import BeliefTrajectory
 from og_interfaces_msgs.srv import Plan
 
 from og_planner import conversions, markers
-from og_planner.parameters import refuse_unless_valid
+from og_planner.node_runner import run_node
+from og_planner.parameters import declare_parameters
+from og_planner.planner_settings import (  # noqa: F401 - re-exported (tests, tools)
+    EXTRA_OBJECTIVES, MAX_ITERATIONS, MAX_TIME_LIMIT, OBJECTIVES, PARAMETER_RANGES,
+    PARAMETER_TYPES, PLANNER_PARAMETERS, PROBLEM_PARAMETER_DOCS, PlanJob, PlannerSettings,
+    check_time_limit, job_from_request, parameter_specs, run_job, settings_from_parameters)
 from og_planner.core import optimizer
 from og_planner.core import problem as core_problem
 from og_planner.core.errors import ProblemError, shorten
-from og_planner.core.gramian import MEASURES
-from og_planner.core.problem import PlanningProblem, check_name
+from og_planner.core.problem import PlanningProblem
 from og_planner.core.scenarios import load_scenario
 
 NODE_NAME = 'planner'
@@ -96,9 +91,6 @@ MARKERS_TOPIC = 'plan_markers'
 
 #: The built-in default problem (used when no parameter file is given).
 DEFAULT_SCENARIO = 'paper_range_squared'
-
-#: Objectives of a Plan request: the core's, plus "initial" (evaluate the initial guess).
-OBJECTIVES: Tuple[str, ...] = tuple(optimizer.OBJECTIVES) + ('initial',)
 
 #: QoS of the plan topics: reliable, transient-local, depth 1 (a late subscriber gets
 #: the latest plan).
@@ -112,218 +104,12 @@ INVALID_REQUEST = 'invalid_request'
 #: Constraint violations (squared form) above this are reported in the response message.
 FEASIBILITY_TOL = 1e-9
 
-#: Largest solver iteration limit (parameter ``max_iterations``, request ``max_iterations``).
-MAX_ITERATIONS = 100_000
-#: Largest solver wall-time limit [s] (parameter and request ``time_limit``): one hour.
-MAX_TIME_LIMIT = 3600.0
-
 #: How often an abandoned-on-shutdown check runs while a solve is in progress [s].
 STOP_POLL_PERIOD = 0.05
-#: Spin period of :func:`main` (how soon a signal is acted on) [s].
-SPIN_PERIOD = 0.1
 #: How long a stopping node waits for subscribers to acknowledge the last plan [s].
 ACK_TIMEOUT = 2.0
 
 #: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
-PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
-    'horizon': (1, core_problem.MAX_HORIZON),
-    'max_iterations': (1, MAX_ITERATIONS),
-    'goal_radius': (0.0, core_problem.MAX_COORDINATE),
-    'control_bound': (0.0, core_problem.MAX_CONTROL_BOUND),
-    'measurement_noise': (core_problem.MIN_MEASUREMENT_NOISE, core_problem.MAX_VARIANCE),
-    'distance_noise_coeff': (0.0, core_problem.MAX_VARIANCE),
-    'time_limit': (0.0, MAX_TIME_LIMIT),
-}
-
-#: ``name: (description, additional_constraints)`` of the problem parameters.
-PROBLEM_PARAMETER_DOCS: Dict[str, Tuple[str, str]] = {
-    'motion_model': ('Motion model of the robot.', '"single_integrator" or "unicycle"'),
-    'observation_model': ('Observation model, one measurement per landmark.',
-                          '"range", "range_squared" or "bearing"'),
-    'start_mean': ('Mean of the initial belief x̂0 = x^p_0 (length n).',
-                   'finite, |x_i| <= 1e6'),
-    'initial_covariance': ('Initial covariance Σx0 = P⁺_0, n x n row-major.',
-                           'symmetric positive semi-definite, |P_ij| <= 1e6'),
-    'process_noise': ('Process-noise covariance Σω, n x n row-major.',
-                      'symmetric positive semi-definite, |P_ij| <= 1e6'),
-    'measurement_noise': ('Measurement-noise variance σν of each landmark measurement.',
-                          '1e-30 <= σν <= 1e6'),
-    'distance_noise_coeff': ('Distance-dependent noise c: variance σν + c r_i² (0 = off).',
-                             '0 <= c <= 1e6'),
-    'landmark_ids': ('Landmark ids, one per landmark (RangeMeasurement.landmark_ids).',
-                     'unique, 0 <= id <= 2^31 - 1; as many as landmark_positions has points'),
-    'landmark_positions': ('Landmark positions in the map frame, flat x0, y0, x1, y1, ... [m].',
-                           'an even count, 1 to 200 points, finite, |.| <= 1e6'),
-    'goal': ('Goal position x_g (x, y) [m].', 'length 2, finite, |.| <= 1e6'),
-    'goal_radius': ('Goal radius r_g: the plan must end within r_g of the goal [m].',
-                    '0 < r_g <= 1e6'),
-    'horizon': ('Planning horizon K (number of controls; K + 1 beliefs).',
-                '1 <= K <= 10000; the goal must be reachable in K steps'),
-    'control_bound': ('Control-norm bound r_u: ||u_t|| <= r_u.', '0 < r_u <= 1e6'),
-    'control_weight': ('Control weight W^u, m x m row-major (empty = zero weight).',
-                       'symmetric positive semi-definite, |W_ij| <= 1e6'),
-    'initial_path': ('Initial path as flat K x m controls, row-major (empty = a straight line '
-                     'to the goal). Reset to empty when horizon changes and it no longer fits.',
-                     'K x m values, |.| <= 1e6'),
-}
-
-#: ``name: (default, description, additional_constraints)`` of the planner's own
-#: parameters.
-PLANNER_PARAMETERS: Dict[str, Tuple[Any, str, str]] = {
-    'default_objective': ('tlqg', 'Objective of a request whose objective is empty.',
-                          ', '.join(OBJECTIVES)),
-    'default_og_measure': ('condition_number',
-                           'Gramian measure of an "og"/"sfim" request whose og_measure is empty.',
-                           ', '.join(MEASURES)),
-    'max_iterations': (200, 'Solver iteration limit of a request whose max_iterations is 0.',
-                       f'1 <= max_iterations <= {MAX_ITERATIONS}'),
-    'time_limit': (0.0, 'Solver wall-time limit [s] of a request whose time_limit is 0 '
-                        '(0 = none).', f'0 <= time_limit <= {MAX_TIME_LIMIT:g}'),
-    'frame_id': (conversions.MAP_FRAME, 'Frame of the published plan, path and markers '
-                                        '(REP-105).',
-                 f'non-empty, at most {core_problem.MAX_NAME_LENGTH} characters'),
-}
-
-_T = Parameter.Type
-#: Declared (static) type of every parameter.
-PARAMETER_TYPES: Dict[str, Parameter.Type] = {
-    'motion_model': _T.STRING, 'observation_model': _T.STRING,
-    'start_mean': _T.DOUBLE_ARRAY, 'initial_covariance': _T.DOUBLE_ARRAY,
-    'process_noise': _T.DOUBLE_ARRAY, 'measurement_noise': _T.DOUBLE,
-    'distance_noise_coeff': _T.DOUBLE, 'landmark_ids': _T.INTEGER_ARRAY,
-    'landmark_positions': _T.DOUBLE_ARRAY, 'goal': _T.DOUBLE_ARRAY, 'goal_radius': _T.DOUBLE,
-    'horizon': _T.INTEGER, 'control_bound': _T.DOUBLE, 'control_weight': _T.DOUBLE_ARRAY,
-    'initial_path': _T.DOUBLE_ARRAY,
-    'default_objective': _T.STRING, 'default_og_measure': _T.STRING,
-    'max_iterations': _T.INTEGER, 'time_limit': _T.DOUBLE, 'frame_id': _T.STRING,
-}
-
-_DOUBLE_TYPES = {Parameter.Type.DOUBLE: (Parameter.Type.INTEGER,),
-                 Parameter.Type.DOUBLE_ARRAY: (Parameter.Type.INTEGER_ARRAY,)}
-_ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
-                Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY,
-                Parameter.Type.STRING_ARRAY)
-
-
-@dataclass(frozen=True)
-class PlannerSettings:
-    """Everything the parameters set: the default problem and the solver defaults."""
-
-    problem: PlanningProblem
-    default_objective: str
-    default_og_measure: str
-    max_iterations: int
-    time_limit: float
-    frame_id: str
-
-
-@dataclass(frozen=True)
-class PlanJob:
-    """One validated request: what the core is asked to do."""
-
-    problem: PlanningProblem
-    objective: str
-    measure: Optional[str]
-    initial_controls: np.ndarray
-    max_iterations: int
-    time_limit: Optional[float]
-
-
-def settings_from_parameters(values: Mapping[str, Any],
-                             base: Optional[PlanningProblem] = None) -> PlannerSettings:
-    """Validated settings from parameter values.
-
-    Parameters
-    ----------
-    values : mapping
-        Parameter name -> value: the problem parameters
-        (:data:`og_planner.conversions.PARAMETER_FIELDS`) and :data:`PLANNER_PARAMETERS`.
-    base : PlanningProblem, optional
-        Supplies problem parameters missing from ``values`` and the problem's label.
-
-    Returns
-    -------
-    PlannerSettings
-
-    Raises
-    ------
-    ProblemError
-        The message names the parameter and its value.
-    """
-    problem = conversions.problem_from_parameters(values, base)
-    objective = values.get('default_objective', PLANNER_PARAMETERS['default_objective'][0])
-    if objective not in OBJECTIVES:
-        raise ProblemError.for_field('default_objective', objective,
-                                     f'unknown objective; expected one of {OBJECTIVES}')
-    measure = values.get('default_og_measure', PLANNER_PARAMETERS['default_og_measure'][0])
-    if measure not in MEASURES:
-        raise ProblemError.for_field('default_og_measure', measure,
-                                     f'unknown Gramian measure; expected one of {MEASURES}')
-    iterations = values.get('max_iterations', PLANNER_PARAMETERS['max_iterations'][0])
-    if isinstance(iterations, bool) or not isinstance(iterations, int) \
-            or not 1 <= iterations <= MAX_ITERATIONS:
-        raise ProblemError.for_field('max_iterations', iterations,
-                                     f'must be an integer >= 1 and <= {MAX_ITERATIONS}')
-    time_limit = values.get('time_limit', PLANNER_PARAMETERS['time_limit'][0])
-    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)):
-        raise ProblemError.for_field('time_limit', time_limit, 'must be a number of seconds')
-    check_time_limit('time_limit', time_limit, '0 = no limit')
-    frame_id = check_name('frame_id', values.get('frame_id', PLANNER_PARAMETERS['frame_id'][0]),
-                          allow_empty=False)
-    return PlannerSettings(problem, objective, measure, int(iterations), float(time_limit),
-                           frame_id)
-
-
-def check_time_limit(field: str, value: float, zero: str) -> None:
-    """Refuse a time limit outside ``[0, MAX_TIME_LIMIT]`` (``zero`` says what 0 means)."""
-    if not math.isfinite(value) or not 0 <= value <= MAX_TIME_LIMIT:
-        raise ProblemError.for_field(
-            field, value, f'must be a finite number of seconds >= 0 and <= {MAX_TIME_LIMIT:g} '
-                          f'({zero})')
-
-
-def job_from_request(request: Plan.Request, settings: PlannerSettings) -> PlanJob:
-    """The validated job of a Plan request; empty fields take ``settings``' defaults.
-
-    Raises
-    ------
-    ProblemError
-        Naming the request field (``problem.initial_covariance``, ``objective``, ...)
-        and its value.
-    """
-    objective = request.objective or settings.default_objective
-    if objective not in OBJECTIVES:
-        raise ProblemError.for_field('objective', objective,
-                                     f'unknown objective; expected one of {OBJECTIVES}')
-    if request.og_measure and request.og_measure not in MEASURES:
-        raise ProblemError.for_field('og_measure', request.og_measure,
-                                     f'unknown Gramian measure; expected one of {MEASURES}')
-    measure = (request.og_measure or settings.default_og_measure
-               if objective in ('og', 'sfim') else None)
-    check_time_limit('time_limit', request.time_limit, '0 = default')
-    if request.max_iterations > MAX_ITERATIONS:
-        raise ProblemError.for_field('max_iterations', request.max_iterations,
-                                     f'must be <= {MAX_ITERATIONS} (0 = default)')
-    problem = conversions.problem_from_msg(request.problem, settings.problem)
-    if len(request.initial_guess):
-        initial = conversions.initial_guess_from_msg(request.initial_guess, problem)
-    else:
-        initial = problem.initial_guess()
-    time_limit = request.time_limit or settings.time_limit
-    return PlanJob(problem=problem, objective=objective, measure=measure,
-                   initial_controls=np.asarray(initial, dtype=float),
-                   max_iterations=int(request.max_iterations or settings.max_iterations),
-                   time_limit=float(time_limit) if time_limit > 0 else None)
-
-
-def run_job(job: PlanJob) -> optimizer.PlanResult:
-    """Ask the core: evaluate the initial guess (``initial``) or optimize."""
-    if job.objective == 'initial':
-        return optimizer.evaluate(job.problem, job.initial_controls)
-    return optimizer.plan(job.problem, objective=job.objective, measure=job.measure,
-                          initial_controls=job.initial_controls,
-                          max_iterations=job.max_iterations, time_limit=job.time_limit)
-
 
 class PlannerNode(Node):
     """Serves ``plan`` and publishes accepted plans (see the module docstring).
@@ -351,16 +137,12 @@ class PlannerNode(Node):
         # The daemon threads of the solves (see _solve), to tell whether one was abandoned.
         self._solve_threads: List[threading.Thread] = []
         self._scenario = load_scenario(DEFAULT_SCENARIO)
-        defaults = conversions.problem_to_parameters(self._scenario)
-        self._types: Dict[str, Parameter.Type] = {}
-        for name, (description, constraints) in PROBLEM_PARAMETER_DOCS.items():
-            self._declare(name, defaults[name], description, constraints)
-        for name, (default, description, constraints) in PLANNER_PARAMETERS.items():
-            self._declare(name, default, description, constraints)
-        # Start-up values are validated once here; later changes by the callbacks.
-        self._settings = settings_from_parameters(self._parameter_values(), self._scenario)
-        self.add_pre_set_parameters_callback(self._on_pre_set_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Declared, coerced and validated (start-up and changes) by the parameter layer.
+        self._params = declare_parameters(
+            self, parameter_specs(self._scenario),
+            check=lambda values: settings_from_parameters(values, self._scenario),
+            pre_set=self._on_pre_set_parameters)
+        self._settings = settings_from_parameters(self._params.values(), self._scenario)
         self.add_post_set_parameters_callback(self._on_post_set_parameters)
 
         self.trajectory_pub = self.create_publisher(BeliefTrajectory, TRAJECTORY_TOPIC,
@@ -381,33 +163,6 @@ class PlannerNode(Node):
             f'{self._settings.default_objective!r}, frame {self._settings.frame_id!r}')
 
     # -- parameters -------------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, description: str, constraints: str) -> None:
-        descriptor = ParameterDescriptor(description=description,
-                                         additional_constraints=constraints)
-        declared = PARAMETER_TYPES[name]
-        if name in PARAMETER_RANGES:
-            low, high = PARAMETER_RANGES[name]
-            if declared == Parameter.Type.INTEGER:
-                descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
-                                                         step=1)]
-            else:
-                descriptor.floating_point_range = [
-                    FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
-        self._types[name] = declared
-        if isinstance(default, list) and not default:
-            # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty value
-            # unless an override gave one (no set-callbacks are registered yet).
-            self.declare_parameter(name, declared, descriptor)
-            if self.get_parameter(name).type_ == Parameter.Type.NOT_SET:
-                self.set_parameters([Parameter(name, declared, [])])
-        else:
-            self.declare_parameter(name, Parameter(name, declared, default).value, descriptor)
-
-    def _parameter_values(self, changes: Sequence[Parameter] = ()) -> Dict[str, Any]:
-        values = {name: self.get_parameter(name).value for name in self._types}
-        values.update({p.name: p.value for p in changes if p.name in self._types})
-        return values
-
     @property
     def settings(self) -> PlannerSettings:
         """The current (validated) settings."""
@@ -415,27 +170,14 @@ class PlannerNode(Node):
             return self._settings
 
     def _on_pre_set_parameters(self, parameters: List[Parameter]) -> List[Parameter]:
-        """Coerce harmless type differences; drop an initial path that no longer fits.
+        """Drop an initial path that no longer fits the new horizon.
 
-        An integer for a double (``goal_radius: 1``) becomes a double and an empty array
-        of any type (``[]``) the declared array type. When ``horizon`` changes, and the
-        current ``initial_path`` is not part of the same change and no longer has K x m
-        values, ``initial_path`` is reset to ``[]`` (a straight line), as a request that
-        changes the horizon does not use the default initial path either.
+        (Runs after the layer's coercion.) When ``horizon`` changes, and the current
+        ``initial_path`` is not part of the same change and no longer has K x m values,
+        ``initial_path`` is reset to ``[]`` (a straight line), as a request that changes
+        the horizon does not use the default initial path either.
         """
-        out = []
-        for param in parameters:
-            declared = self._types.get(param.name)
-            if declared is not None and param.type_ != declared:
-                if param.type_ in _DOUBLE_TYPES.get(declared, ()):
-                    if declared == Parameter.Type.DOUBLE:
-                        param = Parameter(param.name, declared, float(param.value))
-                    else:
-                        param = Parameter(param.name, declared, [float(v) for v in param.value])
-                elif declared in _ARRAY_TYPES and param.type_ in _ARRAY_TYPES \
-                        and len(param.value) == 0:
-                    param = Parameter(param.name, declared, [])
-            out.append(param)
+        out = list(parameters)
         names = {p.name for p in out}
         if 'horizon' in names and 'initial_path' not in names:
             new_k = next(p.value for p in out if p.name == 'horizon')
@@ -450,16 +192,10 @@ class PlannerNode(Node):
                 out.append(Parameter('initial_path', Parameter.Type.DOUBLE_ARRAY, []))
         return out
 
-    def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
-        """Refuse a change that does not give a valid problem / setting, with the reason."""
-        return refuse_unless_valid(
-            self.get_logger(), parameters,
-            lambda: settings_from_parameters(self._parameter_values(parameters), self._scenario))
-
     def _on_post_set_parameters(self, parameters: List[Parameter]) -> None:
         """Rebuild the settings from the (already validated) parameters."""
         try:
-            settings = settings_from_parameters(self._parameter_values(), self._scenario)
+            settings = settings_from_parameters(self._params.values(), self._scenario)
         except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
             self.get_logger().error(shorten(f'parameters set but invalid: {err}'))
             return
@@ -631,10 +367,10 @@ def drain_executor(executor: MultiThreadedExecutor, timeout: float = 10.0) -> No
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of ``planner_node``: spin a :class:`PlannerNode` until SIGINT/SIGTERM.
 
-    The signals are handled here (rclpy's own handlers are off, they would invalidate the
-    context under a running callback): spinning stops, the node stops (a solve in progress
-    is abandoned, a publication in progress completes), the callbacks are waited for
-    (:func:`drain_executor`), then the node is destroyed.
+    :func:`og_planner.node_runner.run_node` handles the signals (rclpy's own handlers are
+    off, they would invalidate the context under a running callback): spinning stops, the
+    node stops (a solve in progress is abandoned, a publication in progress completes),
+    the callbacks are waited for (:func:`drain_executor`), then the node is destroyed.
 
     When a solve was abandoned and its daemon thread still runs, the process ends with
     ``os._exit`` once everything is cleaned up (streams flushed): a normal interpreter exit
@@ -644,39 +380,22 @@ def main(args: Optional[List[str]] = None) -> int:
 
     Returns 0 on a clean stop, 1 when the start-up parameters are invalid.
     """
-    stop = threading.Event()
+    nodes: List[PlannerNode] = []
 
-    def on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
-        stop.set()
+    def make_node() -> PlannerNode:
+        nodes.append(PlannerNode())
+        return nodes[-1]
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, on_signal)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    executor = None
-    code = 0
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
+    def before_destroy(node: PlannerNode, executor: MultiThreadedExecutor) -> None:
         node.get_logger().info('stopping: a solve in progress is dropped, nothing more is '
                                'published')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ProblemError, InvalidParameterTypeException, InvalidParameterValueException) as err:
-        rclpy.logging.get_logger(NODE_NAME).fatal(shorten(f'invalid parameters: {err}'))
-        code = 1
-    finally:
-        if node is not None:
-            node.request_stop()
-        if executor is not None:
-            drain_executor(executor)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if node is not None and node.solve_running():
+        node.request_stop()
+        drain_executor(executor)
+
+    code = run_node(make_node, NODE_NAME, args=args,
+                    executor=lambda: MultiThreadedExecutor(num_threads=4),
+                    before_destroy=before_destroy, shutdown_timeout=10.0)
+    if nodes and nodes[0].solve_running():
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

@@ -27,7 +27,8 @@ at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``ra
 quote at most a bounded prefix of a bad value
 (:func:`og_planner.core.errors.format_value`).
 
-No rclpy import here (message classes only, through :mod:`og_planner.conversions`).
+The specs are the parameter layer's (:class:`og_planner.parameters.ParameterSpec`); the
+node declares them with :func:`og_planner.parameters.declare_parameters`.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ import numpy as np
 
 from og_planner import conversions
 from og_planner.core.errors import ProblemError, format_value
+from og_planner.parameters import ParameterSpec
 from og_planner.core.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
 
 __all__ = [
@@ -64,33 +66,6 @@ DEFAULT_WORKSPACE_BOUND = 1e3
 WORKSPACE_BOUND_RANGE = (1e-3, 1e6)
 #: Largest step rate of the timed mode [Hz] (a timer period of at least 1 ms).
 MAX_RATE_HZ = 1000.0
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One node parameter.
-
-    Attributes
-    ----------
-    name : str
-    kind : str
-        ``"string"``, ``"double"``, ``"integer"``, ``"bool"``, ``"double_array"`` or
-        ``"integer_array"`` (the node maps it to the ROS parameter type).
-    default : Any
-    description : str
-        Shown by ``ros2 param describe``.
-    constraints : str
-        The descriptor's ``additional_constraints``.
-    read_only : bool
-        Set at start-up only.
-    """
-
-    name: str
-    kind: str
-    default: Any
-    description: str
-    constraints: str = ''
-    read_only: bool = False
 
 
 #: The scenario that gives the problem defaults (read-only).

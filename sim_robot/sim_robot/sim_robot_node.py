@@ -50,12 +50,10 @@ Run: ``sim_robot_node --ros-args --params-file <file>``.
 from __future__ import annotations
 
 import sys
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
@@ -65,7 +63,6 @@ from rclpy.timer import Timer
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
 from og_interfaces_msgs.msg import (BeliefState, ControlCommand, Landmark, RangeMeasurement,
                                     RobotInfo)
@@ -80,27 +77,15 @@ from og_planner import conversions
 from og_planner.core.errors import ProblemError
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.scenarios import load_scenario
-from og_planner.parameters import refuse_unless_valid
-from og_planner.processes import StopSignal
+from og_planner.node_runner import run_node
+from og_planner.parameters import ParameterError, declare, declare_parameters
 
-from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, ParameterSpec, SimRobotSettings,
+from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
 from .simulator import (CommandAction, Measurement, RobotSimulator, StepResult, check_workspace,
                         classify_command, planar_pose, yaw_to_quaternion)
 
 NODE_NAME = 'sim_robot'
-
-_TYPES = {
-    'string': Parameter.Type.STRING,
-    'double': Parameter.Type.DOUBLE,
-    'integer': Parameter.Type.INTEGER,
-    'bool': Parameter.Type.BOOL,
-    'double_array': Parameter.Type.DOUBLE_ARRAY,
-    'integer_array': Parameter.Type.INTEGER_ARRAY,
-}
-_ARRAY_TYPES = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY,
-                Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY,
-                Parameter.Type.STRING_ARRAY)
 
 #: QoS of ``cmd``: reliable, volatile, depth 10.
 CMD_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
@@ -117,7 +102,7 @@ ROBOT_INFO_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
 WARN_THROTTLE_S = 1.0
 
 
-class SimRobotConfigError(RuntimeError):
+class SimRobotConfigError(ParameterError):
     """The start-up parameters do not describe a valid true system."""
 
 
@@ -147,14 +132,16 @@ class SimRobotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._scenario = self._load_scenario()
-        self._specs = {spec.name: spec for spec in parameter_specs(self._scenario)}
-        self._declare_parameters()
         try:
-            settings = settings_from_parameters(self._parameter_values(), self._scenario)
+            self._params = declare_parameters(
+                self, parameter_specs(self._scenario),
+                check=lambda values: settings_from_parameters(values, self._scenario))
+            settings = settings_from_parameters(self._params.values(), self._scenario)
             simulator = RobotSimulator(settings.problem, seed=settings.seed,
                                        simulate_noise=settings.simulate_noise)
         except ProblemError as err:
             raise SimRobotConfigError(f'invalid parameter: {err}') from None
+        self._specs = self._params.specs
         self.settings: SimRobotSettings = settings
         self.simulator: RobotSimulator = simulator
         self.counters: Dict[str, int] = dict.fromkeys(
@@ -185,8 +172,6 @@ class SimRobotNode(Node):
         self._step_timer: Optional[Timer] = None
         self._configure_step_timer()
 
-        self.add_pre_set_parameters_callback(self._coerce_parameters)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self._start_episode(self.simulator.state)
@@ -201,82 +186,11 @@ class SimRobotNode(Node):
 
     # -- parameters ----------------------------------------------------------------------
     def _load_scenario(self) -> PlanningProblem:
-        spec = SCENARIO_PARAMETER
-        self._declare(spec)
-        name = self.get_parameter(spec.name).value
         try:
-            return load_scenario(name)
+            declare(self, SCENARIO_PARAMETER)
+            return load_scenario(self.get_parameter(SCENARIO_PARAMETER.name).value)
         except ProblemError as err:
             raise SimRobotConfigError(f'invalid parameter: {err}') from None
-
-    def _declare(self, spec: ParameterSpec) -> None:
-        declared = _TYPES[spec.kind]
-        descriptor = ParameterDescriptor(name=spec.name, type=declared.value,
-                                         description=spec.description,
-                                         additional_constraints=spec.constraints,
-                                         read_only=spec.read_only)
-        try:
-            if isinstance(spec.default, list) and not spec.default:
-                # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty
-                # value unless an override gave one (no set-callbacks are registered yet).
-                self.declare_parameter(spec.name, declared, descriptor)
-                if self.get_parameter(spec.name).type_ == Parameter.Type.NOT_SET:
-                    self.set_parameters([Parameter(spec.name, declared, [])])
-            else:
-                self.declare_parameter(spec.name, Parameter(spec.name, declared,
-                                                            spec.default).value, descriptor)
-        except (rclpy.exceptions.InvalidParameterTypeException,
-                rclpy.exceptions.InvalidParameterValueException) as err:
-            hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
-            raise SimRobotConfigError(
-                f'invalid parameter {spec.name}: {err}; expected a {spec.kind}{hint}'
-            ) from None
-
-    def _declare_parameters(self) -> None:
-        for spec in self._specs.values():
-            if spec.name != SCENARIO_PARAMETER.name:
-                self._declare(spec)
-
-    def _parameter_values(self, changes: Sequence[Parameter] = ()) -> Dict[str, Any]:
-        values = {name: self.get_parameter(name).value for name in self._specs
-                  if name != SCENARIO_PARAMETER.name}
-        values.update({p.name: p.value for p in changes if p.name in values})
-        # Arrays arrive as array.array: plain lists for the validation.
-        return {k: (v if isinstance(v, (str, bool, int, float)) else list(v))
-                for k, v in values.items()}
-
-    def _coerce_parameters(self, parameters: List[Parameter]) -> List[Parameter]:
-        """Integers for doubles become doubles; an empty array of any type the declared one."""
-        out = []
-        for param in parameters:
-            spec = self._specs.get(param.name)
-            declared = _TYPES[spec.kind] if spec is not None else None
-            if declared is not None and param.type_ != declared:
-                if (declared, param.type_) == (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
-                    param = Parameter(param.name, declared, float(param.value))
-                elif param.type_ in _ARRAY_TYPES and declared in _ARRAY_TYPES:
-                    if len(param.value) == 0:
-                        param = Parameter(param.name, declared, [])
-                    elif (declared, param.type_) == (Parameter.Type.DOUBLE_ARRAY,
-                                                     Parameter.Type.INTEGER_ARRAY):
-                        param = Parameter(param.name, declared, [float(v) for v in param.value])
-            out.append(param)
-        return out
-
-    def _on_set_parameters(self, parameters: List[Parameter]) -> SetParametersResult:
-        """Refuse a change that does not give valid settings, with the reason."""
-        for param in parameters:
-            spec = self._specs.get(param.name)
-            if spec is not None and param.type_ != _TYPES[spec.kind]:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f'{param.name}: expected type {_TYPES[spec.kind].name}, '
-                           f'got {param.type_.name}')
-        if not any(p.name in self._specs for p in parameters):
-            return SetParametersResult(successful=True)
-        return refuse_unless_valid(
-            self.get_logger(), parameters,
-            lambda: settings_from_parameters(self._parameter_values(parameters), self._scenario))
 
     def _after_set_parameters(self, parameters: List[Parameter]) -> None:
         """Apply the (validated) parameters: rebuild and reset, or switch the mode."""
@@ -284,7 +198,7 @@ class SimRobotNode(Node):
         if not names:
             return
         try:
-            settings = settings_from_parameters(self._parameter_values(), self._scenario)
+            settings = settings_from_parameters(self._params.values(), self._scenario)
         except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
             self.get_logger().error(f'parameters set but invalid: {err}')
             return
@@ -516,32 +430,10 @@ class SimRobotNode(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Run the node until SIGINT/SIGTERM (exit code 0; 1 for invalid parameters).
 
-    A signal sets a flag (:class:`og_planner.processes.StopSignal`): the callback in
-    progress finishes, then the spin loop ends and the node is destroyed.
+    :func:`og_planner.node_runner.run_node`: a signal sets a flag, the callback in progress
+    finishes, then the spin loop ends and the node is destroyed.
     """
-    code = 0
-    with StopSignal() as stop:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        node: Optional[SimRobotNode] = None
-        executor: Optional[SingleThreadedExecutor] = None
-        try:
-            node = SimRobotNode()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-        except SimRobotConfigError as err:
-            rclpy.logging.get_logger(NODE_NAME).fatal(str(err))
-            code = 1
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            if executor is not None:
-                executor.shutdown(timeout_sec=2.0)
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    return code
+    return run_node(SimRobotNode, NODE_NAME, args=args, refusal='')
 
 
 if __name__ == '__main__':
