@@ -245,7 +245,7 @@ def test_existing_output_is_refused_and_untouched(ros_domain_id, node_processes,
     node_processes.append(recorder)
     code = recorder.popen.wait(timeout=15)
     log = recorder.output()
-    assert code == 2, log
+    assert code == 1, log
     assert 'refusing' in log and 'exists already' in log and str(output) in log, log
     after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in output.iterdir()}
     assert after == before
@@ -386,6 +386,6 @@ def test_bad_flush_interval_is_refused(ros_domain_id, node_processes, tmp_path, 
     node_processes.append(recorder)
     code = recorder.popen.wait(timeout=15)
     log = recorder.output()
-    assert code == 2, log
+    assert code == 1, log
     assert 'refusing' in log and 'flush_interval' in log, log
     assert not output.exists()

@@ -6,11 +6,12 @@ does on a ROS install (the documented alternative there), with the bag library o
 the offered QoS profiles, type hashes and full message definitions stored, receive-time
 stamps from the node clock.
 
-Parameters (all read-only: set them at start-up)
-------------------------------------------------
+Parameters (all read-only: set them at start-up; :data:`PARAMETER_SPECS`)
+-------------------------------------------------------------------------
 ``output`` (string)
-    Bag directory to create. It must not exist: the node refuses to start (exit code 2,
-    the directory untouched) rather than overwrite anything. Empty (default): a new
+    Bag directory to create. It must not exist: the node refuses to start (exit code 1,
+    like any refused start-up parameter of any node, :mod:`og_planner.node_runner`; the
+    directory untouched) rather than overwrite anything. Empty (default): a new
     ``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the current directory, like ``ros2 bag record``.
 ``topics`` (string array)
     Topics to record; relative names are resolved against the node namespace. Default:
@@ -56,27 +57,24 @@ from __future__ import annotations
 
 import datetime
 import importlib
-import signal
 import sys
-import threading
 import time
 from functools import partial
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.logging import get_logger
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Qos
 
 from og_planner.bag import (DEFAULT_FLUSH_INTERVAL, PROJECT_TOPICS, STORAGE_PLUGINS, BagError,
                             BagWriter, qos_profile)
+from og_planner.core.errors import format_value
+from og_planner.node_runner import EXIT_INVALID_PARAMETERS, run_node
+from og_planner.parameters import ParameterError, ParameterSpec, declare_parameters
 
 #: Default topics: every topic of the project graph (docs/ARCHITECTURE.md).
 DEFAULT_TOPICS: List[str] = list(PROJECT_TOPICS)
@@ -86,12 +84,55 @@ QUEUE_DEPTH = 1000
 DRAIN_TIME = 1.0
 #: Largest accepted ``flush_interval`` [s]: a kill loses at most about this much.
 MAX_FLUSH_INTERVAL = 0.5
-#: Exit code when the node refuses its parameters (e.g. ``output`` exists).
-EXIT_REFUSED = 2
+#: Exit code when the node refuses its parameters (e.g. ``output`` exists): every node's.
+EXIT_REFUSED = EXIT_INVALID_PARAMETERS
 
 
-class RecorderConfigError(ValueError):
+class RecorderConfigError(ParameterError):
     """A parameter the recorder refuses to start with (the message names it)."""
+
+
+def _number_in(name: str, high: float):
+    """Validator: a number in ``(0, high]`` seconds."""
+    def reason(value: Any) -> Optional[str]:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not 0.0 < float(value) <= high:
+            return f'{name}: must be a number in (0, {high:g}] s, got {format_value(value)}'
+        return None
+    return reason
+
+
+def _storage_reason(value: Any) -> Optional[str]:
+    if value not in STORAGE_PLUGINS:
+        return f'storage: must be one of {sorted(STORAGE_PLUGINS)}, got {format_value(value)}'
+    return None
+
+
+def _topics_reason(value: Any) -> Optional[str]:
+    if not isinstance(value, (list, tuple)) or not value \
+            or not all(isinstance(t, str) and t for t in value):
+        return f'topics: must be a non-empty array of topic names, got {format_value(value)}'
+    return None
+
+
+#: The recorder's parameters (all read-only; the numbers may be given as integers).
+PARAMETER_SPECS = (
+    ParameterSpec('output', 'string', '', 'Bag directory to create (must not exist); empty: '
+                  'rosbag2_YYYY_MM_DD-HH_MM_SS in the current directory.', read_only=True),
+    ParameterSpec('topics', 'string_array', DEFAULT_TOPICS, 'Topics to record (relative '
+                  'names resolved against the node namespace).', read_only=True,
+                  validate=_topics_reason),
+    ParameterSpec('discovery_period', 'double', 0.1, 'How often the graph is polled for '
+                  'topics not recorded yet [s].', '(0, 60]', read_only=True,
+                  validate=_number_in('discovery_period', 60.0), dynamic_typing=True),
+    ParameterSpec('storage', 'string', 'mcap', 'Storage plugin.', 'mcap or sqlite3',
+                  read_only=True, validate=_storage_reason),
+    ParameterSpec('flush_interval', 'double', DEFAULT_FLUSH_INTERVAL, 'MCAP: how often the '
+                  'pending chunk is closed and the file flushed and fsynced [s].',
+                  f'(0, {MAX_FLUSH_INTERVAL:g}]', read_only=True,
+                  validate=_number_in('flush_interval', MAX_FLUSH_INTERVAL),
+                  dynamic_typing=True),
+)
 
 
 def message_class(msgtype: str) -> Any:
@@ -148,23 +189,17 @@ class Recorder(Node):
 
     Raises
     ------
-    RecorderConfigError, rclpy.exceptions.ParameterException
-        For a refused parameter (a bad value, or a value of the wrong type); nothing is
-        created on disk then.
+    ParameterError
+        For a refused parameter (a bad value, or a value of the wrong type; a
+        :class:`RecorderConfigError` for ``output`` and ``topics``); nothing is created on
+        disk then.
     BagError
         If the bag cannot be created (e.g. ``output`` appeared meanwhile).
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder', **kwargs)
-        read_only = ParameterDescriptor(read_only=True)
-        self.declare_parameter('output', '', read_only)
-        self.declare_parameter('topics', DEFAULT_TOPICS, read_only)
-        self.declare_parameter('discovery_period', 0.1,  # 1 (an int) is fine too
-                               ParameterDescriptor(read_only=True, dynamic_typing=True))
-        self.declare_parameter('storage', 'mcap', read_only)
-        self.declare_parameter('flush_interval', DEFAULT_FLUSH_INTERVAL,
-                               ParameterDescriptor(read_only=True, dynamic_typing=True))
+        self._params = declare_parameters(self, PARAMETER_SPECS)
         output, topics, period, storage, flush = self._read_parameters()
 
         self.stop_requested = False
@@ -185,44 +220,27 @@ class Recorder(Node):
 
     # -- configuration ---------------------------------------------------------------------
     def _read_parameters(self):
-        output = str(self.get_parameter('output').value or '')
+        output = str(self._params.get('output') or '')
         if not output:
             output = datetime.datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         out = Path(output).expanduser().absolute()
         if out.exists() or out.is_symlink():
             raise RecorderConfigError(
                 f'output: {out} exists already; refusing to overwrite it (choose a new bag '
-                'directory)')
-        storage = self.get_parameter('storage').value
-        if storage not in STORAGE_PLUGINS:
-            raise RecorderConfigError(
-                f'storage: must be one of {sorted(STORAGE_PLUGINS)}, got {storage!r}')
-        period = self.get_parameter('discovery_period').value
-        if isinstance(period, bool) or not isinstance(period, (int, float)) \
-                or not 0.0 < float(period) <= 60.0:
-            raise RecorderConfigError(
-                f'discovery_period: must be a number in (0, 60] s, got {period!r}')
-        flush = self.get_parameter('flush_interval').value
-        if isinstance(flush, bool) or not isinstance(flush, (int, float)) \
-                or not 0.0 < float(flush) <= MAX_FLUSH_INTERVAL:
-            raise RecorderConfigError(
-                f'flush_interval: must be a number in (0, {MAX_FLUSH_INTERVAL}] s, got '
-                f'{flush!r}')
-        raw_topics = self.get_parameter('topics').value
-        if not isinstance(raw_topics, (list, tuple)) or not raw_topics \
-                or not all(isinstance(t, str) and t for t in raw_topics):
-            raise RecorderConfigError(
-                f'topics: must be a non-empty array of topic names, got {raw_topics!r}')
+                'directory)', field='output')
+        raw_topics = self._params.get('topics')
         topics: List[str] = []
         for index, name in enumerate(raw_topics):
             try:
                 resolved = self.resolve_topic_name(name)
             except Exception as err:  # rclpy raises RCLError (not importable portably)
-                raise RecorderConfigError(f'topics[{index}]: invalid topic name {name!r}: '
-                                          f'{err}') from None
+                raise RecorderConfigError(f'topics[{index}]: invalid topic name '
+                                          f'{format_value(name)}: {err}',
+                                          field='topics') from None
             if resolved not in topics:
                 topics.append(resolved)
-        return out, topics, float(period), storage, float(flush)
+        return (out, topics, self._params.get('discovery_period'),
+                self._params.get('storage'), self._params.get('flush_interval'))
 
     def _create_stop_service(self):
         try:
@@ -346,37 +364,25 @@ def _drain(executor: SingleThreadedExecutor, node: Recorder, budget: float) -> N
             break
 
 
-def main(args: Optional[List[str]] = None) -> int:
-    """Run the recorder until SIGINT / SIGTERM / ``~/stop``; return the exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: Any) -> None:
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
-    node: Optional[Recorder] = None
+def _finish(node: Recorder, executor: SingleThreadedExecutor) -> None:
+    """Stop discovery, process the messages already received, close the bag."""
     try:
-        try:
-            node = Recorder()
-        except (RecorderConfigError, BagError, ParameterException) as err:
-            get_logger('recorder').error(f'refusing to record: {err}')
-            return EXIT_REFUSED
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and not node.stop_requested and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
         node.stop_discovery()
-        _drain(executor, node, DRAIN_TIME)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if rclpy.ok():
+            _drain(executor, node, DRAIN_TIME)
     finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        node.close()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the recorder until SIGINT / SIGTERM / ``~/stop``; return the exit code.
+
+    :func:`og_planner.node_runner.run_node`: 0 after a clean stop (the bag closed), 1
+    (:data:`EXIT_REFUSED`) when a parameter is refused or the bag cannot be created.
+    """
+    return run_node(Recorder, 'recorder', args=args,
+                    should_stop=lambda node: node.stop_requested, before_destroy=_finish,
+                    refusal='refusing to record: ', refused=(BagError,))
 
 
 if __name__ == '__main__':

@@ -44,7 +44,8 @@ parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_time
 ``mahalanobis_gate`` (false), ``gate_probability`` (0.99), ``reset_robot_on_execute``
 (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
 are :data:`RANGES`. Numbers may be given as integers. Values are read at the start of each
-execution.
+execution. An invalid start-up value (parameter file, ``-p``) ends the process with exit
+code 1 and the reason, as for every node (:mod:`og_planner.node_runner`).
 
 Readiness: before the first step of an execution the tracker waits, at most
 ``ready_timeout`` s, until its ``cmd`` publisher has a matched subscription, its ``range``
@@ -75,17 +76,15 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
@@ -114,7 +113,8 @@ from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WE
 from og_planner.core.riccati import rollout
 from og_planner.core.closed_loop import ClosedLoop
 from og_planner.executors import multi_threaded_executor
-from og_planner.processes import StopSignal
+from og_planner.node_runner import run_node
+from og_planner.parameters import ParameterSpec, declare_parameters
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
@@ -179,13 +179,13 @@ def _is_number(v: Any) -> bool:
 def _weight_reason(name: str, value: Any) -> Optional[str]:
     """Why a weight parameter value is refused (``None`` when valid)."""
     if not isinstance(value, (list, tuple)) and not hasattr(value, 'tolist'):
-        return f'{name}: need a list of numbers, got {value!r}'
+        return f'{name}: need a list of numbers, got {format_value(value)}'
     values = list(value.tolist() if hasattr(value, 'tolist') else value)
     if not values or not all(_is_number(v) for v in values):
-        return f'{name}: need a non-empty list of numbers, got {values!r}'
+        return f'{name}: need a non-empty list of numbers, got {format_value(values)}'
     arr = np.asarray(values, dtype=float)
     if not np.all(np.isfinite(arr)):
-        return f'{name}: values must be finite, got {values}'
+        return f'{name}: values must be finite, got {format_value(values)}'
     strict = name == 'lqr_control_weight'
     ok_diag = bool(np.all(arr > 0.0) if strict else np.all(arr >= 0.0))
     k = int(round(math.sqrt(arr.size)))
@@ -198,8 +198,9 @@ def _weight_reason(name: str, value: Any) -> Optional[str]:
     if ok_diag or ok_full:
         return None
     kind = 'positive definite' if strict else 'positive semi-definite'
-    return (f'{name} = {values}: must be {kind}: one value s (s*I) or a diagonal with every '
-            f'value {">" if strict else ">="} 0, or a symmetric {kind} row-major matrix')
+    return (f'{name} = {format_value(values)}: must be {kind}: one value s (s*I) or a '
+            f'diagonal with every value {">" if strict else ">="} 0, or a symmetric {kind} '
+            'row-major matrix')
 
 
 def parameter_reason(name: str, value: Any) -> Optional[str]:
@@ -208,22 +209,40 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
         return _weight_reason(name, value)
     if name in _DOUBLE_PARAMS:
         if not _is_number(value) or not math.isfinite(float(value)):
-            return f'{name}: need a finite number, got {value!r}'
+            return f'{name}: need a finite number, got {format_value(value)}'
         if name == 'gate_probability':
             if not 0.0 < float(value) < 1.0:
-                return f'gate_probability = {value}: must be in (0, 1)'
+                return f'gate_probability = {format_value(value)}: must be in (0, 1)'
             return None
         lo, hi = RANGES[name]
         if not lo <= float(value) <= hi:
-            return f'{name} = {value}: must be in [{lo:g}, {hi:g}] [s]'
+            return f'{name} = {format_value(value)}: must be in [{lo:g}, {hi:g}] [s]'
         return None
     if name in ('mahalanobis_gate', 'reset_robot_on_execute'):
-        return None if isinstance(value, bool) else f'{name}: need a boolean, got {value!r}'
+        return (None if isinstance(value, bool)
+                else f'{name}: need a boolean, got {format_value(value)}')
     if name == 'frame_id':
         if not isinstance(value, str) or not value.strip():
-            return f'frame_id: need a non-empty string, got {value!r}'
+            return f'frame_id: need a non-empty string, got {format_value(value)}'
         return None
     return None
+
+
+def _kind(name: str) -> str:
+    if name in _WEIGHT_PARAMS:
+        return 'double_array'
+    if name in _DOUBLE_PARAMS:
+        return 'double'
+    return 'bool' if isinstance(DEFAULTS[name], bool) else 'string'
+
+
+#: The tracker's parameters (numbers and weights dynamically typed: the validators check
+#: them, with the wording of :func:`parameter_reason`).
+PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
+    ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name],
+                  validate=partial(parameter_reason, name),
+                  dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS)
+    for name, default in DEFAULTS.items())
 
 
 def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndarray
@@ -368,9 +387,9 @@ class TrackerNode(Node):
         self._run: Optional[_Run] = None
         self._stats = _Stats()
 
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        for name, default in DEFAULTS.items():
-            self._declare(name, default)
+        # Declared and validated (start-up: ParameterError; changes: refused with the reason).
+        self._params = declare_parameters(self, PARAMETER_SPECS)
+        self.add_post_set_parameters_callback(self._on_set_parameters)
 
         self._action_group = ReentrantCallbackGroup()
         # Reentrant: _on_range is thread-safe, and a busy exclusive group can hold up
@@ -412,39 +431,18 @@ class TrackerNode(Node):
         self.get_logger().info('tracker ready: action "execute", measurements on "range"')
 
     # -- parameters -----------------------------------------------------------------
-    def _declare(self, name: str, default: Any) -> None:
-        dynamic = name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
-        descriptor = ParameterDescriptor(description=_DESCRIPTIONS[name], dynamic_typing=dynamic)
-        try:
-            self.declare_parameter(name, default, descriptor)
-        except InvalidParameterValueException as exc:
-            # A bad value in the parameter file: keep serving with the default.
-            self.get_logger().error(f'parameter {name}: {exc}; using the default {default!r}')
-            self.declare_parameter(name, default, descriptor, ignore_override=True)
-
-    def _on_set_parameters(self, params: List[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name not in DEFAULTS:
-                continue
-            reason = parameter_reason(param.name, param.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
+    def _on_set_parameters(self, params: List[Parameter]) -> None:
+        """After a (validated) change: a new ``diagnostics_period`` restarts the timer."""
         for param in params:
             if param.name == 'diagnostics_period' and hasattr(self, '_diag_timer'):
                 self._diag_timer.cancel()
                 self.destroy_timer(self._diag_timer)
                 self._diag_timer = self.create_timer(
-                    float(param.value), self._publish_diagnostics,
+                    self._params.get('diagnostics_period'), self._publish_diagnostics,
                     callback_group=self._timer_group)
-        return SetParametersResult(successful=True)
 
     def _param(self, name: str) -> Any:
-        value = self.get_parameter(name).value
-        if name in _DOUBLE_PARAMS:
-            return float(value)
-        if name in _WEIGHT_PARAMS:
-            return [float(v) for v in value]
-        return value
+        return self._params.get(name)
 
     # -- action callbacks ----------------------------------------------------------------
     def _on_goal(self, goal_request: Execute.Goal) -> GoalResponse:
@@ -929,42 +927,30 @@ class TrackerNode(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Entry point of ``tracker_node``: spin the node on a multi-threaded executor.
 
-    SIGINT/SIGTERM (at any moment) abort a running execution, let the executor send its
-    result, then destroy the node; the exit code is 0.
+    :func:`og_planner.node_runner.run_node`: SIGINT/SIGTERM (at any moment) abort a running
+    execution, let the executor send its result, then destroy the node; the exit code is
+    0 (1 when the start-up parameters are refused).
     """
-    with StopSignal() as stop:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        node: Optional[TrackerNode] = None
-        executor = None
-        try:
-            node = TrackerNode()
-            executor = multi_threaded_executor(num_threads=4)
-            executor.add_node(node)
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-            # Abort the execution (its result goes out while the executor still spins).
-            done = {'ok': False}
+    return run_node(TrackerNode, 'tracker', args=args,
+                    executor=lambda: multi_threaded_executor(num_threads=4),
+                    before_destroy=_abort_executions, shutdown_timeout=5.0)
 
-            def _stop() -> None:
-                done['ok'] = node.stop_executions(timeout=5.0)
-            stopper = threading.Thread(target=_stop, daemon=True)
-            stopper.start()
-            end = time.monotonic() + 6.0
-            while stopper.is_alive() and time.monotonic() < end and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
-            # A little longer, so that the aborted goal's result reaches its client.
-            end = time.monotonic() + 0.2
-            while time.monotonic() < end and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            if executor is not None:
-                executor.shutdown(timeout_sec=5.0)
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+
+def _abort_executions(node: TrackerNode, executor: Any) -> None:
+    """Abort the execution (its result goes out while the executor still spins)."""
+    done = {'ok': False}
+
+    def _stop() -> None:
+        done['ok'] = node.stop_executions(timeout=5.0)
+    stopper = threading.Thread(target=_stop, daemon=True)
+    stopper.start()
+    end = time.monotonic() + 6.0
+    while stopper.is_alive() and time.monotonic() < end and rclpy.ok():
+        executor.spin_once(timeout_sec=0.05)
+    # A little longer, so that the aborted goal's result reaches its client.
+    end = time.monotonic() + 0.2
+    while time.monotonic() < end and rclpy.ok():
+        executor.spin_once(timeout_sec=0.05)
 
 
 if __name__ == '__main__':
