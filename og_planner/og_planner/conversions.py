@@ -29,6 +29,7 @@ from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
 from og_planner.core.checks import finite_array, finite_vector
 from og_planner.core.errors import ProblemError, format_value
+from og_planner.core import problem as core_problem
 from og_planner.core.problem import PlanningProblem
 
 #: The frame of plans, beliefs and landmarks (REP-105).
@@ -327,6 +328,13 @@ PARAMETER_FIELDS: Dict[str, str] = {
 SYSTEM_PARAMETERS = ('motion_model', 'observation_model', 'start_mean', 'initial_covariance',
                      'process_noise', 'measurement_noise', 'distance_noise_coeff',
                      'landmark_ids', 'landmark_positions')
+
+#: Descriptor ranges ``(low, high)`` of the scalar true-system parameters (the core's
+#: bounds), shared by planner_node and sim_robot_node.
+SYSTEM_PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
+    'measurement_noise': (core_problem.MIN_MEASUREMENT_NOISE, core_problem.MAX_VARIANCE),
+    'distance_noise_coeff': (0.0, core_problem.MAX_VARIANCE),
+}
 
 _PARAMETER_NAMES = {fld: name for name, fld in PARAMETER_FIELDS.items()}
 

@@ -26,7 +26,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 from og_planner.core.errors import ProblemError, shorten
@@ -184,7 +184,9 @@ def declare(node, spec: ParameterSpec) -> None:
             # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty value
             # unless an override gave one (no set-callbacks are registered yet).
             node.declare_parameter(spec.name, spec.type, descriptor)
-            if node.get_parameter(spec.name).type_ == _T.NOT_SET:
+            try:
+                node.get_parameter(spec.name)
+            except ParameterUninitializedException:
                 node.set_parameters([Parameter(spec.name, spec.type, [])])
         else:
             node.declare_parameter(spec.name, Parameter(spec.name, spec.type,

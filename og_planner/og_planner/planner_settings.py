@@ -36,13 +36,13 @@ MAX_ITERATIONS = 100_000
 #: Largest solver wall-time limit [s] (parameter and request ``time_limit``): one hour.
 MAX_TIME_LIMIT = 3600.0
 
+#: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
+    **conversions.SYSTEM_PARAMETER_RANGES,
     'horizon': (1, core_problem.MAX_HORIZON),
     'max_iterations': (1, MAX_ITERATIONS),
     'goal_radius': (0.0, core_problem.MAX_COORDINATE),
     'control_bound': (0.0, core_problem.MAX_CONTROL_BOUND),
-    'measurement_noise': (core_problem.MIN_MEASUREMENT_NOISE, core_problem.MAX_VARIANCE),
-    'distance_noise_coeff': (0.0, core_problem.MAX_VARIANCE),
     'time_limit': (0.0, MAX_TIME_LIMIT),
 }
 

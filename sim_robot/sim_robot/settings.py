@@ -23,7 +23,9 @@ Ranges: the problem parameters have the planner's (the core's,
 :mod:`og_planner.core.problem`): positions within +-1e6, covariance entries and
 ``measurement_noise`` / ``distance_noise_coeff`` at most 1e6 (``measurement_noise`` >= 1e-30),
 at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``rate_hz`` in
-``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. Error messages
+``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. The closed ranges
+(``measurement_noise``, ``distance_noise_coeff``, ``seed``, ``workspace_bound``) are also in
+the descriptors, so rclpy refuses a value outside before the callbacks run. Error messages
 quote at most a bounded prefix of a bad value
 (:func:`og_planner.core.errors.format_value`).
 
@@ -105,7 +107,7 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
 NODE_PARAMETERS = (
     ParameterSpec('seed', 'integer', 0,
                   'Seed of the random generator at start-up; a change reseeds and resets the '
-                  'robot.', '>= 0'),
+                  'robot.', '>= 0', range=(0, 2**63 - 1)),
     ParameterSpec('mode', 'string', 'lockstep',
                   '"lockstep": one step per control command of the current step '
                   '(deterministic); "timed": a step every 1/rate_hz s with the last command.',
@@ -124,7 +126,8 @@ NODE_PARAMETERS = (
     ParameterSpec('workspace_bound', 'double', DEFAULT_WORKSPACE_BOUND,
                   'reset_robot refuses a state with |x| or |y| above this bound [m] (the '
                   'workspace; non-finite states are always refused).',
-                  f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]'),
+                  f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]',
+                  range=WORKSPACE_BOUND_RANGE),
 )
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
@@ -146,7 +149,8 @@ def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
         :data:`NODE_PARAMETERS`.
     """
     defaults = conversions.problem_to_parameters(scenario)
-    system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints)
+    system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints,
+                                 range=conversions.SYSTEM_PARAMETER_RANGES.get(name))
                    for name, (kind, description, constraints) in _SYSTEM_DOCS.items())
     return (SCENARIO_PARAMETER,) + system + NODE_PARAMETERS
 
