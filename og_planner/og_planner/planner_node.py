@@ -64,7 +64,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import SetParametersResult
 from visualization_msgs.msg import MarkerArray
 
 from og_interfaces_msgs.msg import BeliefTrajectory

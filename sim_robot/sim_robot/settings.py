@@ -205,11 +205,9 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
     Returns
     -------
     PlanningProblem
-
-    Raises
-    ------
-    ProblemError
-        Naming the parameter and its value.
+        Built and validated by :func:`og_planner.conversions.problem_from_parameters`,
+        whose :class:`~og_planner.core.errors.ProblemError` names the parameter and its
+        value.
     """
     defaults = conversions.problem_to_parameters(scenario)
     params = {}
