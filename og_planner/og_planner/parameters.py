@@ -40,7 +40,6 @@ __all__ = [
     'declare',
     'declare_parameters',
     'plain',
-    'refuse_unless_valid',
 ]
 
 _T = Parameter.Type
@@ -147,16 +146,6 @@ def coerce(spec: ParameterSpec, param: Parameter) -> Parameter:
     if declared in ARRAY_TYPES and param.type_ in ARRAY_TYPES and len(param.value) == 0:
         return Parameter(param.name, declared, [])
     return param
-
-
-def refuse_unless_valid(logger, parameters: Sequence, validate: Callable[[], object]
-                        ) -> SetParametersResult:
-    """Run ``validate()``; a ``ProblemError`` refuses the change with its text (and a warning)."""
-    try:
-        validate()
-    except ProblemError as err:
-        return _refuse(logger, parameters, str(err))
-    return SetParametersResult(successful=True)
 
 
 def _refuse(logger, parameters: Sequence, reason: str) -> SetParametersResult:

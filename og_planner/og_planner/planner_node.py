@@ -195,7 +195,7 @@ class PlannerNode(Node):
         """Rebuild the settings from the (already validated) parameters."""
         try:
             settings = settings_from_parameters(self._params.values(), self._scenario)
-        except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
+        except ProblemError as err:  # pragma: no cover - validated by the layer
             self.get_logger().error(shorten(f'parameters set but invalid: {err}'))
             return
         with self._settings_lock:

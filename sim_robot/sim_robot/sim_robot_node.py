@@ -199,7 +199,7 @@ class SimRobotNode(Node):
             return
         try:
             settings = settings_from_parameters(self._params.values(), self._scenario)
-        except ProblemError as err:  # pragma: no cover - validated in _on_set_parameters
+        except ProblemError as err:  # pragma: no cover - validated by the layer
             self.get_logger().error(f'parameters set but invalid: {err}')
             return
         old = self.settings
