@@ -23,11 +23,14 @@ Ranges: the problem parameters have the planner's (the core's,
 :mod:`og_planner.core.problem`): positions within +-1e6, covariance entries and
 ``measurement_noise`` / ``distance_noise_coeff`` at most 1e6 (``measurement_noise`` >= 1e-30),
 at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``rate_hz`` in
-``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. Error messages
+``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. The closed ranges
+(``measurement_noise``, ``distance_noise_coeff``, ``seed``, ``workspace_bound``) are also in
+the descriptors, so rclpy refuses a value outside before the callbacks run. Error messages
 quote at most a bounded prefix of a bad value
 (:func:`og_planner.core.errors.format_value`).
 
-No rclpy import here (message classes only, through :mod:`og_planner.conversions`).
+The specs are the parameter layer's (:class:`og_planner.parameters.ParameterSpec`); the
+node declares them with :func:`og_planner.parameters.declare_parameters`.
 """
 from __future__ import annotations
 
@@ -39,6 +42,7 @@ import numpy as np
 
 from og_planner import conversions
 from og_planner.core.errors import ProblemError, format_value
+from og_planner.parameters import ParameterSpec
 from og_planner.core.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
 
 __all__ = [
@@ -64,33 +68,6 @@ DEFAULT_WORKSPACE_BOUND = 1e3
 WORKSPACE_BOUND_RANGE = (1e-3, 1e6)
 #: Largest step rate of the timed mode [Hz] (a timer period of at least 1 ms).
 MAX_RATE_HZ = 1000.0
-
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One node parameter.
-
-    Attributes
-    ----------
-    name : str
-    kind : str
-        ``"string"``, ``"double"``, ``"integer"``, ``"bool"``, ``"double_array"`` or
-        ``"integer_array"`` (the node maps it to the ROS parameter type).
-    default : Any
-    description : str
-        Shown by ``ros2 param describe``.
-    constraints : str
-        The descriptor's ``additional_constraints``.
-    read_only : bool
-        Set at start-up only.
-    """
-
-    name: str
-    kind: str
-    default: Any
-    description: str
-    constraints: str = ''
-    read_only: bool = False
 
 
 #: The scenario that gives the problem defaults (read-only).
@@ -130,7 +107,7 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
 NODE_PARAMETERS = (
     ParameterSpec('seed', 'integer', 0,
                   'Seed of the random generator at start-up; a change reseeds and resets the '
-                  'robot.', '>= 0'),
+                  'robot.', '>= 0', range=(0, 2**63 - 1)),
     ParameterSpec('mode', 'string', 'lockstep',
                   '"lockstep": one step per control command of the current step '
                   '(deterministic); "timed": a step every 1/rate_hz s with the last command.',
@@ -149,7 +126,8 @@ NODE_PARAMETERS = (
     ParameterSpec('workspace_bound', 'double', DEFAULT_WORKSPACE_BOUND,
                   'reset_robot refuses a state with |x| or |y| above this bound [m] (the '
                   'workspace; non-finite states are always refused).',
-                  f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]'),
+                  f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]',
+                  range=WORKSPACE_BOUND_RANGE),
 )
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
@@ -171,7 +149,8 @@ def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
         :data:`NODE_PARAMETERS`.
     """
     defaults = conversions.problem_to_parameters(scenario)
-    system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints)
+    system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints,
+                                 range=conversions.SYSTEM_PARAMETER_RANGES.get(name))
                    for name, (kind, description, constraints) in _SYSTEM_DOCS.items())
     return (SCENARIO_PARAMETER,) + system + NODE_PARAMETERS
 
@@ -226,11 +205,9 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
     Returns
     -------
     PlanningProblem
-
-    Raises
-    ------
-    ProblemError
-        Naming the parameter and its value.
+        Built and validated by :func:`og_planner.conversions.problem_from_parameters`,
+        whose :class:`~og_planner.core.errors.ProblemError` names the parameter and its
+        value.
     """
     defaults = conversions.problem_to_parameters(scenario)
     params = {}
