@@ -30,6 +30,7 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
 from og_planner.core.errors import ProblemError, shorten
+from og_planner.refusals import RefusalLog
 
 __all__ = [
     'ARRAY_TYPES',
@@ -148,10 +149,13 @@ def coerce(spec: ParameterSpec, param: Parameter) -> Parameter:
     return param
 
 
-def _refuse(logger, parameters: Sequence, reason: str) -> SetParametersResult:
+def _refuse(logger, parameters: Sequence, reason: str,
+            refusals: Optional[RefusalLog] = None) -> SetParametersResult:
     names = ', '.join(p.name for p in parameters)
     reason = shorten(reason)
     logger.warning(f'refused parameter change ({names}): {reason}')
+    if refusals is not None:
+        refusals.record('parameters', reason)
     return SetParametersResult(successful=False, reason=reason)
 
 
@@ -192,13 +196,17 @@ class Parameters:
     Attributes
     ----------
     specs : dict of str to ParameterSpec
+    refusals : og_planner.refusals.RefusalLog
+        Every refused change is recorded here (kind ``parameters``), for the node's
+        ``/diagnostics``.
     """
 
     def __init__(self, node, specs: Sequence[ParameterSpec],
                  check: Optional[Callable[[Dict[str, Any]], Any]] = None,
-                 pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None
-                 ) -> None:
+                 pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None,
+                 refusals: Optional[RefusalLog] = None) -> None:
         self._node = node
+        self.refusals = RefusalLog(('parameters',)) if refusals is None else refusals
         self.specs: Dict[str, ParameterSpec] = {s.name: s for s in specs}
         self._check = check
         self._pre_set_hook = pre_set
@@ -243,17 +251,17 @@ class Parameters:
             if not spec.dynamic_typing and param.type_ != spec.type:
                 return _refuse(self._node.get_logger(), mine,
                                f'{param.name}: expected type {spec.type.name}, got '
-                               f'{param.type_.name}')
+                               f'{param.type_.name}', self.refusals)
         reason = self.reason(self.values(mine), [p.name for p in mine])
         if reason is not None:
-            return _refuse(self._node.get_logger(), mine, reason)
+            return _refuse(self._node.get_logger(), mine, reason, self.refusals)
         return SetParametersResult(successful=True)
 
 
 def declare_parameters(node, specs: Sequence[ParameterSpec],
                        check: Optional[Callable[[Dict[str, Any]], Any]] = None,
-                       pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None
-                       ) -> Parameters:
+                       pre_set: Optional[Callable[[List[Parameter]], List[Parameter]]] = None,
+                       refusals: Optional[RefusalLog] = None) -> Parameters:
     """Declare ``specs`` on ``node``, validate the start-up values, register the callbacks.
 
     Parameters
@@ -269,6 +277,10 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
     pre_set : callable, optional
         The node's own pre-set step, on the coerced parameters (rclpy concatenates the
         results of several pre-set callbacks, so a node registers none of its own).
+    refusals : og_planner.refusals.RefusalLog, optional
+        Where refused changes are recorded (default: a log of its own,
+        :attr:`Parameters.refusals`). Values outside a descriptor's range are refused by
+        rclpy before the callbacks run and are not recorded.
 
     Returns
     -------
@@ -279,7 +291,7 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
     ParameterError
         A start-up value of the wrong type or refused by a validator or ``check``.
     """
-    params = Parameters(node, specs, check, pre_set)
+    params = Parameters(node, specs, check, pre_set, refusals)
     for spec in specs:
         if not node.has_parameter(spec.name):
             declare(node, spec)

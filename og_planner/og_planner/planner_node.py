@@ -8,7 +8,12 @@ Graph (names relative, docs/ARCHITECTURE.md):
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
-  latest accepted plan. Only successful plans and ``initial`` evaluations are published.
+  latest accepted plan. Only successful plans and ``initial`` evaluations are published;
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every second and after each request:
+  plans served and failed, ``refused requests`` and ``refused parameters`` (changes refused
+  by the node's validators; values outside a descriptor's range are refused by rclpy
+  itself, with its reason, before the node sees them) and the ``last refusal`` (bounded);
+  level WARN while the last request was refused or failed, else OK.
 
 The default problem comes from the node's ROS parameters (the paper's first scenario,
 ``load_scenario("paper_range_squared")``, when no parameter file is given); each non-empty
@@ -63,6 +68,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from visualization_msgs.msg import MarkerArray
 
@@ -72,6 +78,7 @@ from og_interfaces_msgs.srv import Plan
 from og_planner import conversions, markers
 from og_planner.node_runner import run_node
 from og_planner.parameters import declare_parameters
+from og_planner.refusals import RefusalLog
 from og_planner.planner_settings import (  # noqa: F401 - re-exported (tests, tools)
     EXTRA_OBJECTIVES, MAX_ITERATIONS, MAX_TIME_LIMIT, OBJECTIVES, PARAMETER_RANGES,
     PARAMETER_TYPES, PLANNER_PARAMETERS, PROBLEM_PARAMETER_DOCS, PlanJob, PlannerSettings,
@@ -102,6 +109,9 @@ INVALID_REQUEST = 'invalid_request'
 
 #: Constraint violations (squared form) above this are reported in the response message.
 FEASIBILITY_TOL = 1e-9
+
+#: Period of the planner's /diagnostics status [s] (also published after every request).
+DIAGNOSTICS_PERIOD = 1.0
 
 #: How often an abandoned-on-shutdown check runs while a solve is in progress [s].
 STOP_POLL_PERIOD = 0.05
@@ -136,11 +146,16 @@ class PlannerNode(Node):
         # The daemon threads of the solves (see _solve), to tell whether one was abandoned.
         self._solve_threads: List[threading.Thread] = []
         self._scenario = load_scenario(DEFAULT_SCENARIO)
+        #: Refused parameter changes and plan requests, for /diagnostics.
+        self.refusals = RefusalLog(('parameters', 'requests'))
+        self._served = {'plans': 0, 'failed': 0}
+        #: (ok, text) of the last request: served, failed or refused.
+        self._last_outcome = (True, 'idle')
         # Declared, coerced and validated (start-up and changes) by the parameter layer.
         self._params = declare_parameters(
             self, parameter_specs(self._scenario),
             check=lambda values: settings_from_parameters(values, self._scenario),
-            pre_set=self._on_pre_set_parameters)
+            pre_set=self._on_pre_set_parameters, refusals=self.refusals)
         self._settings = settings_from_parameters(self._params.values(), self._scenario)
         self.add_post_set_parameters_callback(self._on_post_set_parameters)
 
@@ -148,6 +163,8 @@ class PlannerNode(Node):
                                                     LATCHED_QOS)
         self.path_pub = self.create_publisher(Path, PATH_TOPIC, LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
         # Solves run one at a time, in their own group: parameter services stay responsive.
         self._plan_group = MutuallyExclusiveCallbackGroup()
         self.plan_service = self.create_service(Plan, PLAN_SERVICE, self._on_plan,
@@ -260,6 +277,10 @@ class PlannerNode(Node):
             self.get_logger().info(response.message)
         else:
             self.get_logger().warning(response.message)
+        with self._settings_lock:
+            self._served['plans' if result.success else 'failed'] += 1
+            self._last_outcome = (bool(result.success), shorten(response.message, 300))
+        self.publish_diagnostics()
         return response
 
     def _solve(self, job: PlanJob) -> optimizer.PlanResult:
@@ -295,7 +316,40 @@ class PlannerNode(Node):
         response.solver_status = INVALID_REQUEST
         response.message = shorten(f'invalid request: {err}')
         self.get_logger().warning(response.message)
+        self.refusals.record('requests', response.message)
+        with self._settings_lock:
+            self._last_outcome = (False, shorten(response.message, 300))
+        self.publish_diagnostics()
         return response
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """The planner's status: plans served and failed, refusals and the last of them.
+
+        Level OK, WARN when the last request was refused or its solve failed (the reason
+        is the message; ``last refusal`` keeps the latest refusal, of a request or of a
+        parameter change).
+        """
+        with self._settings_lock:
+            served, (ok, last_outcome) = dict(self._served), self._last_outcome
+        values = {'plans': str(served['plans']), 'failed plans': str(served['failed']),
+                  'last outcome': last_outcome, **self.refusals.values()}
+        status = DiagnosticStatus(name=f'{self.get_name()}: planner',
+                                  hardware_id='og_planner')
+        status.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
+        status.message = last_outcome
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        return status
+
+    def publish_diagnostics(self) -> None:
+        """Publish :meth:`diagnostic_status` on ``/diagnostics`` (not once stopping)."""
+        if self._stopping.is_set():
+            return
+        array = DiagnosticArray(status=[self.diagnostic_status()])
+        array.header.stamp = self.get_clock().now().to_msg()
+        with self._publish_lock:
+            if not self._stopping.is_set():
+                self._diag_pub.publish(array)
 
     def _publish(self, trajectory: BeliefTrajectory, problem: PlanningProblem,
                  result: optimizer.PlanResult, frame_id: str, stamp: Any) -> bool:

@@ -699,3 +699,41 @@ def test_executable_with_params_file_stops_cleanly(tmp_path):
                 assert expected in bad.output(), bad.output()
             finally:
                 bad.stop()
+
+
+def test_refusals_are_reported_in_diagnostics(graph):
+    """A refused request and a refused parameter change show in /diagnostics (counts and
+    the last reason, bounded), the next good request turns the level back to OK."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    statuses = []
+    sub = graph.client.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda m: statuses.extend(s for s in m.status if s.name.endswith(': planner')), 10)
+    try:
+        wait_until(lambda: statuses, TIMEOUT, what='a planner diagnostics status')
+        before = {kv.key: int(kv.value) for kv in statuses[-1].values
+                  if kv.key.startswith('refused ')}
+        bad = Plan.Request(objective='tlqg')
+        bad.problem.initial_covariance = [0.1, 0.0, 0.1]
+        assert not graph.call(graph.plan_client, bad).success
+        # (A value outside a descriptor's range is refused by rclpy before the node's
+        # callback, unrecorded: use one the node's validator refuses.)
+        (result,) = graph.node.set_parameters([Parameter('default_og_measure', value='bogus')])
+        assert not result.successful
+
+        def reported():
+            values = {kv.key: kv.value for kv in statuses[-1].values}
+            return (int(values['refused requests']) == before['refused requests'] + 1
+                    and int(values['refused parameters']) == before['refused parameters'] + 1
+                    and values)
+        values = wait_until(reported, TIMEOUT, what='the refusals in /diagnostics')
+        assert values['last refusal'].startswith('parameters: ')
+        assert 'default_og_measure' in values['last refusal']
+        assert any(s.level == DiagnosticStatus.WARN and 'initial_covariance' in s.message
+                   for s in statuses)
+        assert graph.plan(objective='tlqg').success
+        wait_until(lambda: statuses[-1].level == DiagnosticStatus.OK, TIMEOUT,
+                   what='level OK after a served plan')
+    finally:
+        graph.client.destroy_subscription(sub)

@@ -79,6 +79,7 @@ from og_planner.core.problem import PlanningProblem
 from og_planner.core.scenarios import load_scenario
 from og_planner.node_runner import run_node
 from og_planner.parameters import ParameterError, declare, declare_parameters
+from og_planner.refusals import RefusalLog
 
 from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
@@ -132,10 +133,13 @@ class SimRobotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._scenario = self._load_scenario()
+        #: Refused parameter changes, resets and commands, for /diagnostics.
+        self.refusals = RefusalLog(('parameters', 'resets', 'commands'))
         try:
             self._params = declare_parameters(
                 self, parameter_specs(self._scenario),
-                check=lambda values: settings_from_parameters(values, self._scenario))
+                check=lambda values: settings_from_parameters(values, self._scenario),
+                refusals=self.refusals)
             settings = settings_from_parameters(self._params.values(), self._scenario)
             simulator = RobotSimulator(settings.problem, seed=settings.seed,
                                        simulate_noise=settings.simulate_noise)
@@ -239,6 +243,7 @@ class SimRobotNode(Node):
             control = self.simulator.check_control(msg.values)
         except ProblemError as err:
             self.counters['commands_rejected'] += 1
+            self.refusals.record('commands', f'command for step {msg.step}: {err}')
             self.get_logger().warning(
                 f'rejected malformed command for step {msg.step}: {err}',
                 throttle_duration_sec=WARN_THROTTLE_S)
@@ -309,6 +314,8 @@ class SimRobotNode(Node):
             response.success = False
             response.message = f'reset refused: {err}'
             self.get_logger().warning(response.message)
+            self.refusals.record('resets', response.message)
+            self.publish_diagnostics()
             return response
         self._held_control = np.zeros(self.simulator.n_u)
         self.counters['resets'] += 1
@@ -389,6 +396,7 @@ class SimRobotNode(Node):
             'observation_model': self.settings.problem.observation_model,
             **self.counters,
             'last_singularity': self._last_singular,
+            **self.refusals.values(),
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in entries.items()]
         return status

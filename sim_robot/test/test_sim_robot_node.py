@@ -271,6 +271,11 @@ def test_reset_refuses_states_outside_the_workspace(harness_factory):
     assert not result.successful and 'workspace_bound' in result.reason, result.reason
     [result] = h.robot.set_parameters([Parameter('workspace_bound', value=-1.0)])
     assert not result.successful and 'workspace_bound' in result.reason, result.reason
+    # The refused resets are in the node's /diagnostics status too (counts, last reason;
+    # the two parameter values above are refused by rclpy's descriptor range first).
+    values = {kv.key: kv.value for kv in h.robot.diagnostic_status().values}
+    assert values['refused resets'] == '3', values
+    assert values['last refusal'].startswith('resets: reset refused: state'), values
 
 
 def test_robot_info_is_latched_and_follows_reconfiguration(harness_factory, ros_context):
