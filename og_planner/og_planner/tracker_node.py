@@ -10,28 +10,24 @@ lockstep protocol of ``docs/ARCHITECTURE.md``::
         EKF predict with u_t, update with z_{t+1}              publish estimate, executed_belief,
                                                                action feedback
 
-The math lives in :mod:`og_planner.core.ekf` (:class:`~og_planner.core.ekf.BeliefEKF`,
-filterpy's EKF with the planner's models and linearization points, and
-:class:`~og_planner.core.ekf.LQGTracker`, gains from :func:`og_planner.core.lqg.lqr_gains`);
+The math is :class:`og_planner.core.closed_loop.ClosedLoop` (EKF and T-LQG feedback of
+:mod:`og_planner.core.ekf`); the exchange with the robot is
+:class:`og_planner.lockstep.LockstepLink`; the goal checks are :mod:`og_planner.tracker_goals`;
+the counters and ``/diagnostics`` are :mod:`og_planner.tracker_diagnostics`;
 messages are converted by :mod:`og_planner.conversions`. This module is I/O only.
 
 Graph (names relative)
 ----------------------
 - action ``execute`` (server), service ``reset_robot`` (client)
-- subscribes ``robot_info`` (og_interfaces_msgs/RobotInfo, reliable, transient local, depth
-  1): the robot's ready signal and its true system (motion and observation model, state
-  and control dimensions, landmark ids), see *Readiness* below
+- subscribes ``robot_info`` (RobotInfo, reliable, transient local, depth 1: the robot's
+  ready signal and its true system, see *Readiness*), ``range`` (RangeMeasurement,
+  sensor-data QoS) and ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an
+  empty goal)
 - publishes ``cmd`` (ControlCommand, reliable volatile depth 10), ``estimate``
-  (PoseWithCovarianceStamped, reliable depth 10: the x, y block of the 6 x 6 covariance, and
-  the yaw row/column for the unicycle; z, roll, pitch rows are 0 and the single
-  integrator's yaw variance is 0 — not estimated; see
-  :func:`og_planner.conversions.pose_with_covariance_to_msg`), ``executed_belief``
+  (PoseWithCovarianceStamped, reliable depth 10, see
+  :func:`og_planner.conversions.pose_with_covariance_to_msg`) and ``executed_belief``
   (BeliefState, full n x n covariance, reliable depth 10) — both for t = 0 (the prior) and
-  after every update — and ``/diagnostics`` (DiagnosticArray, every ``diagnostics_period`` s
-  and on events: ERROR after an abort by timeout/reset failure/divergence, WARN when the
-  current or last execution had rejected or gated measurements, predict-only steps, a last
-  NIS above ``chi2.ppf(gate_probability, dim)`` or an invalid goal, else OK)
-- subscribes ``range`` (RangeMeasurement, sensor-data QoS)
+  after every update — and ``/diagnostics`` (every ``diagnostics_period`` s and on events)
 
 Parameters (validated; a bad value is refused with a reason)
 -------------------------------------------------------------
@@ -46,24 +42,16 @@ parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_time
 are :data:`RANGES`. Numbers may be given as integers. Values are read at the start of each
 execution.
 
-Readiness: before the first step of an execution the tracker waits, at most
-``ready_timeout`` s, until its ``cmd`` publisher has a matched subscription, its ``range``
-subscription a matched publisher and the robot has published ``robot_info`` with
-``ready`` true (the robot publishes it latched once it serves ``reset_robot`` and steps on
-``cmd``, and again after every reconfiguration); otherwise the execution aborts with a
-message naming what was missing. Volatile commands sent before the match would be lost.
+Readiness: before the first step the tracker waits, at most ``ready_timeout`` s, for matched
+``cmd`` / ``range`` endpoints and the robot's ``robot_info`` with ``ready`` true;
+otherwise the execution aborts naming what was missing.
 
 Failure handling: one execution at a time (a second goal is rejected). Goals that cannot
-run are rejected in the goal callback (``GoalResponse.REJECT``; the reason is logged and
-reported in /diagnostics as ``last rejected goal``, counted in ``rejected goals``): no plan
-(an empty goal before any plan was published), a malformed plan (the message names the
-field), non-finite means, covariances or controls, a control with ``||u_t|| > r_u`` (the
-plan's ``control_bound``), and a plan whose motion model, state or control dimension,
-observation model or landmark ids differ from the robot's latest ``robot_info`` (when none
-has arrived yet, the same check runs after the readiness wait and aborts the execution).
-A measurement with NaN/inf values, mismatched
-lengths, another observation model or unknown landmark ids is rejected, counted and warned
-about (throttled); no valid measurement within ``measurement_timeout`` aborts the action
+run (:mod:`og_planner.tracker_goals`) are rejected in the goal callback, logged and
+reported in /diagnostics; without any ``robot_info`` yet, the robot check runs after the
+readiness wait and aborts. A measurement with NaN/inf values, mismatched lengths, another
+observation model or unknown landmark ids is rejected, counted and warned about
+(throttled); no valid measurement within ``measurement_timeout`` aborts the action
 ("no valid measurement for step t+1 within X s (N rejected)"); cancel is honoured between
 and during waits. SIGINT/SIGTERM abort a running execution (result sent), then the node
 exits with code 0.
@@ -74,12 +62,11 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -89,6 +76,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import Header
 
 from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
@@ -100,21 +88,16 @@ from og_planner.conversions import (
     flat,
     measurement_from_msg,
     pose_with_covariance_to_msg,
-    trajectory_from_msg,
 )
-from og_planner.core.ekf import (
-    BeliefEKF,
-    LQGTracker,
-    MeasurementError,
-    nis_quantile,
-    resolve_weight,
-)
-from og_planner.core.errors import ProblemError, format_value
+from og_planner.core.ekf import BeliefEKF, nis_quantile
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.riccati import rollout
 from og_planner.core.closed_loop import ClosedLoop
 from og_planner.executors import multi_threaded_executor
+from og_planner.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.processes import StopSignal
+from og_planner.tracker_diagnostics import TrackerStats, diagnostic_status
+from og_planner.tracker_goals import (DRIFT_WARNING, PreparedPlan, bounded, prepare_plan,
+                                      robot_mismatch)
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
@@ -163,9 +146,6 @@ RANGES: Dict[str, Tuple[float, float]] = {
 #: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
 ROBOT_INFO_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
-
-#: Characters of a rejection reason kept in the log and /diagnostics.
-MAX_REASON_CHARS = 300
 
 _DOUBLE_PARAMS = ('measurement_timeout', 'ready_timeout', 'retransmit_period',
                   'gate_probability', 'diagnostics_period')
@@ -226,126 +206,8 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
     return None
 
 
-def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndarray
-                ) -> Optional[str]:
-    """Why a parsed plan cannot be executed on its own terms (``None`` when it can).
-
-    Non-finite means, covariances or controls, and controls above the plan's control bound
-    (``||u_t||_2 <= r_u``, with a relative tolerance of 1e-6 for the solver's feasibility
-    tolerance).
-    """
-    for name, arr in (('trajectory.beliefs[].mean', states),
-                      ('trajectory.beliefs[].covariance', covs),
-                      ('trajectory.controls', controls)):
-        bad = ~np.isfinite(arr)
-        if np.any(bad):
-            t = int(np.argwhere(bad)[0][0])
-            return f'{name}: non-finite values at step {t}: {format_value(arr[t], 80)}'
-    bound = float(problem.control_bound)
-    with np.errstate(over='ignore'):
-        norms = np.linalg.norm(controls, axis=1)
-    over = norms > bound * (1.0 + 1e-6) + 1e-12
-    if np.any(over):
-        t = int(np.argmax(over))
-        return (f'trajectory.controls: ||u_{t}|| = {format_value(float(norms[t]))} exceeds the '
-                f'control bound r_u = {bound:g} ({int(np.count_nonzero(over))} of '
-                f'{len(norms)} controls; u_{t} = {format_value(controls[t], 80)})')
-    return None
-
-
-def robot_mismatch(problem, info: RobotInfo) -> Optional[str]:
-    """How the plan's problem differs from the robot's ``robot_info`` (``None``: it matches).
-
-    Compared: motion model, state and control dimensions, observation model and the set of
-    landmark ids (what the measurements of the robot carry).
-    """
-    motion = problem.motion()
-    ids = sorted(int(i) for i in np.asarray(problem.landmark_ids).reshape(-1))
-    robot_ids = sorted(int(lm.id) for lm in info.landmarks)
-    diffs = []
-    if problem.motion_model != info.motion_model:
-        diffs.append(f'motion model {problem.motion_model!r} (robot: {info.motion_model!r})')
-    if motion.n_x != info.state_dim:
-        diffs.append(f'state dimension {motion.n_x} (robot: {info.state_dim})')
-    if motion.n_u != info.control_dim:
-        diffs.append(f'control dimension {motion.n_u} (robot: {info.control_dim})')
-    if problem.observation_model != info.observation_model:
-        diffs.append(f'observation model {problem.observation_model!r} '
-                     f'(robot: {info.observation_model!r})')
-    if ids != robot_ids:
-        diffs.append(f'landmark ids {format_value(ids, 60)} (robot: '
-                     f'{format_value(robot_ids, 60)})')
-    if not diffs:
-        return None
-    return ('the plan does not match the robot (robot_info revision '
-            f'{info.revision}): ' + '; '.join(diffs))
-
-
-def _bounded(text: str) -> str:
-    return text if len(text) <= MAX_REASON_CHARS else text[:MAX_REASON_CHARS - 3] + '...'
-
-
-@dataclass
-class _Prepared:
-    """An accepted goal, parsed and checked in the goal callback."""
-
-    plan_msg: BeliefTrajectory
-    problem: Any
-    ekf: BeliefEKF
-    tracker: LQGTracker
-    planned: np.ndarray
-    from_latest: bool
-
-
-@dataclass
-class _Run:
-    """State of the execution in progress, shared with the measurement callback."""
-
-    ekf: BeliefEKF
-    horizon: int
-    expected_step: int = 0
-    pending: Optional[Tuple[np.ndarray, np.ndarray]] = None
-    rejected_this_step: int = 0
-    other_steps_seen: int = 0
-    last_other_step: Optional[int] = None
-
-
-@dataclass
-class _Stats:
-    """Counters and last values reported in /diagnostics."""
-
-    executing: bool = False
-    step: int = 0
-    horizon: int = 0
-    last_nis: float = float('nan')
-    nis_threshold: float = float('nan')
-    rejected: int = 0
-    gated: int = 0
-    not_updated: int = 0
-    run_rejected: int = 0
-    run_gated: int = 0
-    run_not_updated: int = 0
-    timeouts: int = 0
-    executions: int = 0
-    succeeded: int = 0
-    aborted: int = 0
-    canceled: int = 0
-    trace_p: float = float('nan')
-    planned_trace_p: float = float('nan')
-    last_outcome: str = 'idle'
-    error: bool = False
-    rejected_goals: int = 0
-    last_rejected_goal: str = ''
-    goal_rejected_last: bool = False
-
-
-class _Abort(Exception):
-    """Stops an execution with a message (``canceled`` for a cancel request)."""
-
-    def __init__(self, message: str, canceled: bool = False, error: bool = True) -> None:
-        super().__init__(message)
-        self.canceled = canceled
-        self.error = error
+#: Why a goal is rejected while another one executes.
+_BUSY = 'an execution is in progress (one at a time; cancel it first)'
 
 
 class TrackerNode(Node):
@@ -363,10 +225,10 @@ class TrackerNode(Node):
         self._cond = threading.Condition(self._lock)
         self._busy = False
         self._stopping = False
-        self._accepted: Optional[_Prepared] = None
+        self._accepted: Optional[PreparedPlan] = None
         self._robot_info: Optional[RobotInfo] = None
-        self._run: Optional[_Run] = None
-        self._stats = _Stats()
+        self._stats = TrackerStats()
+        self._link = LockstepLink(self._cond, self._send_command)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         for name, default in DEFAULTS.items():
@@ -388,14 +250,12 @@ class TrackerNode(Node):
         self._range_sub = self.create_subscription(
             RangeMeasurement, 'range', self._on_range, qos_profile_sensor_data,
             callback_group=self._range_group)
-        # The latest plan (transient local, like the planner offers it): an execute goal
-        # with an empty plan executes it, so `ros2 action send_goal ... "{}"` works.
+        # The latest plan (latched like robot_info, as the planner offers it): an execute
+        # goal with an empty plan executes it, so `ros2 action send_goal ... "{}"` works.
         self._latest_plan: Optional[BeliefTrajectory] = None
         self._plans_received = 0
         self._plan_sub = self.create_subscription(
-            BeliefTrajectory, 'planned_trajectory', self._on_plan,
-            QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
-                       durability=QoSDurabilityPolicy.TRANSIENT_LOCAL),
+            BeliefTrajectory, 'planned_trajectory', self._on_plan, ROBOT_INFO_QOS,
             callback_group=self._range_group)
         self._robot_info_sub = self.create_subscription(
             RobotInfo, 'robot_info', self._on_robot_info, ROBOT_INFO_QOS,
@@ -449,58 +309,47 @@ class TrackerNode(Node):
     # -- action callbacks ----------------------------------------------------------------
     def _on_goal(self, goal_request: Execute.Goal) -> GoalResponse:
         with self._lock:
-            busy = self._busy or self._stopping
-        if busy:
-            return self._reject_goal('an execution is in progress (one at a time; cancel it '
-                                     'first)' if not self._stopping else 'shutting down')
+            why = 'shutting down' if self._stopping else (_BUSY if self._busy else None)
+        if why is not None:
+            return self._reject_goal(why)
         try:
             prepared = self._check_goal(goal_request.plan)
-        except _Abort as exc:
+        except Abort as exc:
             return self._reject_goal(str(exc))
         except Exception as exc:  # never let a bug take the node down
             return self._reject_goal(f'internal error: {type(exc).__name__}: {exc}')
         with self._lock:
-            if self._busy or self._stopping:
-                busy = True
-            else:
-                self._busy = True
-                self._accepted = prepared
-        if busy:
-            return self._reject_goal('an execution is in progress (one at a time; cancel it '
-                                     'first)')
-        return GoalResponse.ACCEPT
+            accepted = not (self._busy or self._stopping)
+            if accepted:
+                self._busy, self._accepted = True, prepared
+        return GoalResponse.ACCEPT if accepted else self._reject_goal(_BUSY)
 
     def _reject_goal(self, reason: str) -> GoalResponse:
         """Log, count and report a rejected goal; return ``GoalResponse.REJECT``."""
-        reason = _bounded(reason)
+        reason = bounded(reason)
         with self._lock:
-            s = self._stats
-            s.rejected_goals += 1
-            s.last_rejected_goal = reason
-            s.goal_rejected_last = True
+            self._stats.record_rejected_goal(reason)
         self.get_logger().warning(f'execute goal rejected: {reason}')
         self._publish_diagnostics()
         return GoalResponse.REJECT
 
-    def _check_goal(self, plan_msg: BeliefTrajectory) -> _Prepared:
-        """The goal's plan (or the latest one), parsed and checked; ``_Abort`` if it cannot run."""
-        from_latest = not plan_msg.beliefs and not plan_msg.controls
-        if from_latest:
-            with self._lock:
-                plan_msg = self._latest_plan
-            if plan_msg is None:
-                raise _Abort('invalid goal: the goal\'s plan is empty and no plan has been '
-                             'published on "planned_trajectory" yet (call the plan service '
-                             'first)', error=False)
-        problem, ekf, tracker, planned = self._prepare(plan_msg)
+    def _check_goal(self, plan_msg: BeliefTrajectory) -> PreparedPlan:
+        """The goal's plan (or the latest one), parsed and checked; ``Abort`` if it cannot run."""
+        gate = self._param('gate_probability') if self._param('mahalanobis_gate') else None
         with self._lock:
-            info = self._robot_info
+            latest = self._latest_plan
+        prepared = prepare_plan(plan_msg, latest, gate, self._param('lqr_state_weight'),
+                                self._param('lqr_control_weight'))
+        if prepared.drift > DRIFT_WARNING:
+            self.get_logger().warning(
+                f'the plan\'s means differ from the rollout of its controls by up to '
+                f'{prepared.drift:.3g} (the feedback tracks the given means)')
+        info = self.robot_info()
         # Only the info of a robot still on the graph (a stopped robot's stays latched here).
-        if info is not None and self._robot_info_sub.get_publisher_count() > 0:
-            mismatch = robot_mismatch(problem, info)
-            if mismatch is not None:
-                raise _Abort(f'invalid goal: {mismatch}', error=False)
-        return _Prepared(plan_msg, problem, ekf, tracker, planned, from_latest)
+        if info is not None and self._robot_info_sub.get_publisher_count() > 0 and (
+                mismatch := robot_mismatch(prepared.problem, info)) is not None:
+            raise Abort(f'invalid goal: {mismatch}', error=False)
+        return prepared
 
     def _on_robot_info(self, msg: RobotInfo) -> None:
         with self._cond:
@@ -550,25 +399,24 @@ class TrackerNode(Node):
         result = Execute.Result()
         try:
             self._execute_plan(goal_handle, result)
-            result.success = True
-            result.message = (f'executed {len(result.executed_beliefs) - 1} steps; '
-                              f'sum_t tr P_t = {sum(result.executed_traces[1:]):.6g} '
-                              f'(planned {sum(result.planned_traces[1:]):.6g})')
+            result.success, result.message = True, (
+                f'executed {len(result.executed_beliefs) - 1} steps; sum_t tr P_t = '
+                f'{sum(result.executed_traces[1:]):.6g} '
+                f'(planned {sum(result.planned_traces[1:]):.6g})')
             goal_handle.succeed()
             self._finish('succeeded', result.message, error=False)
-        except _Abort as exc:
-            result.success = False
-            result.message = str(exc)
+        except Abort as exc:
+            result.success, result.message = False, str(exc)
             if exc.canceled:
                 goal_handle.canceled()
                 self._finish('canceled', result.message, error=False)
             else:
                 goal_handle.abort()
-                self._finish('aborted', result.message, error=exc.error)
+                timed_out = isinstance(exc, LockstepTimeout) and exc.step is not None
+                self._finish('aborted', result.message, error=exc.error, timeout=timed_out)
             self.get_logger().warning(f'execution stopped: {exc}')
         except Exception as exc:  # never let a bug take the node down
-            result.success = False
-            result.message = f'internal error: {type(exc).__name__}: {exc}'
+            result.success, result.message = False, f'internal error: {type(exc).__name__}: {exc}'
             self.get_logger().error(result.message)
             try:
                 goal_handle.abort()
@@ -576,138 +424,71 @@ class TrackerNode(Node):
                 pass
             self._finish('aborted', result.message, error=True)
         finally:
+            self._link.stop()
             with self._cond:
-                self._run = None
                 self._busy = False
         return result
 
-    def _finish(self, outcome: str, message: str, error: bool) -> None:
+    def _finish(self, outcome: str, message: str, error: bool, timeout: bool = False) -> None:
         with self._lock:
-            s = self._stats
-            s.executing = False
-            s.last_outcome = f'{outcome}: {message}'
-            s.error = error
-            if outcome == 'succeeded':
-                s.succeeded += 1
-            elif outcome == 'canceled':
-                s.canceled += 1
-            else:
-                s.aborted += 1
+            self._stats.finish(outcome, message, error, timeout)
         self._publish_diagnostics()
 
     # -- the execution -----------------------------------------------------------------
-    def _prepare(self, plan_msg) -> Tuple[Any, BeliefEKF, LQGTracker, np.ndarray]:
-        """Parse the goal and build the filter and the controller; ``_Abort`` on bad input."""
-        try:
-            problem, states, covs, controls = trajectory_from_msg(plan_msg)
-        except ProblemError as exc:
-            raise _Abort(f'invalid goal: {exc}', error=False) from None
-        reason = plan_reason(problem, states, covs, controls)
-        if reason is not None:
-            raise _Abort(f'invalid goal: {reason}', error=False)
-        motion, obs = problem.motion(), problem.observation()
-        gate = self._param('gate_probability') if self._param('mahalanobis_gate') else None
-        try:
-            ekf = BeliefEKF(motion, obs, states[0], covs[0], problem.process_noise, gate)
-        except ProblemError as exc:
-            raise _Abort(f'invalid goal: trajectory.beliefs[0] (the prior): {exc}',
-                         error=False) from None
-        try:
-            Wx = resolve_weight(self._param('lqr_state_weight'), motion.n_x,
-                                'lqr_state_weight')
-            Wu = resolve_weight(self._param('lqr_control_weight'), motion.n_u,
-                                'lqr_control_weight')
-        except ProblemError as exc:
-            raise _Abort(f'parameter {exc} (for {motion.name}: n = {motion.n_x}, '
-                         f'm = {motion.n_u})', error=False) from None
-        try:
-            tracker = LQGTracker(motion, states, controls, Wx, Wu, problem.control_bound)
-        except ProblemError as exc:
-            field_name = getattr(exc, 'field', '') or ''
-            prefix = {'states': 'trajectory.beliefs',
-                      'controls': 'trajectory.controls'}.get(field_name, '')
-            where = f'invalid goal: {prefix} ' if prefix else 'cannot track the plan: '
-            raise _Abort(f'{where}{exc}', error=False) from None
-        drift = float(np.max(np.abs(rollout(motion, states[0], controls) - states)))
-        if drift > 1e-6:
-            self.get_logger().warning(
-                f'the plan\'s means differ from the rollout of its controls by up to {drift:.3g}'
-                ' (the feedback tracks the given means)')
-        planned_traces = np.trace(covs, axis1=1, axis2=2)
-        return problem, ekf, tracker, planned_traces
-
     def _execute_plan(self, goal_handle, result: Execute.Result) -> None:
         with self._lock:
             prepared, self._accepted = self._accepted, None
         if prepared is None:  # pragma: no cover - every accepted goal was prepared
-            raise _Abort('internal error: the accepted goal was not prepared')
+            raise Abort('internal error: the accepted goal was not prepared')
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
-        problem, ekf, tracker, planned = (prepared.problem, prepared.ekf, prepared.tracker,
-                                          prepared.planned)
+        problem, ekf, planned = prepared.problem, prepared.ekf, prepared.planned
         result.planned_traces = flat(planned)
-        K = tracker.horizon
-        timeout = self._param('measurement_timeout')
-        ready_timeout = self._param('ready_timeout')
-        period = self._param('retransmit_period')
-        frame = self._param('frame_id')
-        gate_probability = self._param('gate_probability')
+        K = prepared.tracker.horizon
+        timeout, ready_timeout, period, frame, gate_probability = (self._param(name) for name in (
+            'measurement_timeout', 'ready_timeout', 'retransmit_period', 'frame_id',
+            'gate_probability'))
         yaw_index = 2 if problem.motion_model == 'unicycle' else None
-        with self._cond:
-            self._run = _Run(ekf=ekf, horizon=K)
-            s = self._stats
-            s.executing, s.step, s.horizon, s.executions = True, 0, K, s.executions + 1
-            s.trace_p, s.planned_trace_p = float(planned[0]), float(planned[0])
-            s.last_nis = float('nan')
-            s.nis_threshold = float('nan')
-            s.error = False
-            s.run_rejected = s.run_gated = s.run_not_updated = 0
-            s.goal_rejected_last = False
-            s.last_outcome = 'executing'
+        self._link.start(ekf, K)
+        with self._lock:
+            self._stats.begin(K, planned[0])
         self.get_logger().info(f'executing a {problem.observation_model} plan of K = {K} steps '
                                f'({goal_handle.request.plan.objective or "no objective"})')
         self._publish_diagnostics()
 
-        info = self._wait_ready(goal_handle, ready_timeout)
-        mismatch = robot_mismatch(problem, info)
-        if mismatch is not None:
-            raise _Abort(f'invalid goal: {mismatch}', error=False)
+        self._link.wait_ready(lambda: missing_for_ready(
+            self._cmd_pub.get_subscription_count(), self._range_sub.get_publisher_count(),
+            self._robot_info, self._robot_info_sub.get_publisher_count()), ready_timeout,
+            lambda: self._interrupted(goal_handle, 'canceled while waiting for the robot',
+                                      'the tracker is shutting down'))
+        info = self.robot_info()
+        if (mismatch := robot_mismatch(problem, info)) is not None:
+            raise Abort(f'invalid goal: {mismatch}', error=False)
         if self._param('reset_robot_on_execute'):
             self._reset_robot(goal_handle, timeout)
 
         self._publish_belief(result, ekf, 0, frame, yaw_index)
-        loop = ClosedLoop(ekf, tracker)
+        loop = ClosedLoop(ekf, prepared.tracker)
         for t in range(K):
             u = loop.control(t)
-            rows, z = self._exchange(goal_handle, t, u, timeout, period)
+            rows, z = self._link.exchange(t, u, timeout, period, lambda: self._interrupted(
+                goal_handle, f'canceled at step {t}',
+                f'the tracker is shutting down (at step {t})'))
             outcome = loop.update(u, z, rows)
             with self._lock:
-                s = self._stats
-                s.step = t + 1
-                s.last_nis = outcome.nis
-                if outcome.gated:
-                    s.gated += 1
-                    s.run_gated += 1
-                elif not outcome.applied:
-                    s.not_updated += 1
-                    s.run_not_updated += 1
-                s.nis_threshold = nis_quantile(gate_probability, outcome.dim)
+                self._stats.record_update(t + 1, outcome.nis, outcome.gated, outcome.applied,
+                                          nis_quantile(gate_probability, outcome.dim),
+                                          (float(np.trace(loop.P)), float(planned[t + 1]))
+                                          if loop.finite else None)
             if not outcome.applied:
                 self.get_logger().warning(f'step {t + 1}: predict-only ({outcome.reason})')
             if not loop.finite:
-                raise _Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or '
+                raise Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or '
                              'covariance')
-            P = loop.P
             self._publish_belief(result, ekf, t + 1, frame, yaw_index)
-            with self._lock:
-                self._stats.trace_p = float(np.trace(P))
-                self._stats.planned_trace_p = float(planned[t + 1])
-            feedback = Execute.Feedback()
-            feedback.step = t + 1
-            feedback.estimate = result.executed_beliefs[-1]
-            feedback.planned_trace = float(planned[t + 1])
-            feedback.executed_trace = float(np.trace(P))
-            goal_handle.publish_feedback(feedback)
+            goal_handle.publish_feedback(Execute.Feedback(
+                step=t + 1, estimate=result.executed_beliefs[-1],
+                planned_trace=float(planned[t + 1]), executed_trace=float(np.trace(loop.P))))
 
     def _publish_belief(self, result: Execute.Result, ekf: BeliefEKF, step: int, frame: str,
                         yaw_index: Optional[int]) -> None:
@@ -719,206 +500,48 @@ class TrackerNode(Node):
         self._belief_pub.publish(belief)
         self._estimate_pub.publish(pose_with_covariance_to_msg(x, P, stamp, frame, yaw_index))
 
-    def _missing_for_ready(self) -> List[str]:
-        """What the readiness handshake still waits for (empty: ready)."""
-        missing = []
-        if self._cmd_pub.get_subscription_count() < 1:
-            missing.append('a matched subscription of "cmd"')
-        if self._range_sub.get_publisher_count() < 1:
-            missing.append('a matched publisher of "range"')
-        info = self._robot_info
-        if info is None or self._robot_info_sub.get_publisher_count() < 1:
-            missing.append('"robot_info" from the robot')
-        elif not info.ready:
-            missing.append(f'"robot_info" with ready = true (revision {info.revision} is '
-                           'not ready)')
-        return missing
-
-    def _wait_ready(self, goal_handle, timeout: float) -> RobotInfo:
-        """The readiness handshake (module docstring); the robot's info, or ``_Abort``."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                missing = self._missing_for_ready()
-                if not missing:
-                    return self._robot_info
-                if goal_handle.is_cancel_requested:
-                    raise _Abort('canceled while waiting for the robot', canceled=True)
-                if self._stopping:
-                    raise _Abort('the tracker is shutting down')
-                now = time.monotonic()
-                if now >= deadline:
-                    raise _Abort(f'the robot is not ready after ready_timeout = {timeout:g} s: '
-                                 f'still waiting for {", ".join(missing)} (is sim_robot_node '
-                                 'running on this ROS_DOMAIN_ID?)')
-                self._cond.wait(timeout=min(0.05, deadline - now))
-
     def _reset_robot(self, goal_handle, timeout: float) -> None:
         if not self._reset_client.wait_for_service(timeout_sec=timeout):
-            raise _Abort(f'reset_robot service not available within {timeout:g} s (start the '
-                         'robot, or set reset_robot_on_execute: false)')
-        request = ResetRobot.Request()
-        request.state = []
-        request.seed = -1
-        done = threading.Event()
-        future = self._reset_client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
-        deadline = time.monotonic() + timeout
-        while not done.wait(timeout=min(0.05, max(0.0, deadline - time.monotonic()))):
-            if goal_handle.is_cancel_requested:
-                self._reset_client.remove_pending_request(future)
-                raise _Abort('canceled while resetting the robot', canceled=True)
-            if self._stopping:
-                self._reset_client.remove_pending_request(future)
-                raise _Abort('the tracker is shutting down')
-            if time.monotonic() >= deadline:
-                self._reset_client.remove_pending_request(future)
-                raise _Abort(f'reset_robot did not answer within {timeout:g} s')
-        response = future.result()
+            raise Abort(f'reset_robot service not available within {timeout:g} s (start the '
+                        'robot, or set reset_robot_on_execute: false)')
+        response = self._link.reset(
+            lambda: self._reset_client.call_async(ResetRobot.Request(state=[], seed=-1)),
+            self._reset_client.remove_pending_request, timeout,
+            lambda: self._interrupted(goal_handle, 'canceled while resetting the robot',
+                                      'the tracker is shutting down'))
         if response is None or not response.success:
             why = response.message if response is not None else 'no response'
-            raise _Abort(f'reset_robot refused the reset: {why}')
+            raise Abort(f'reset_robot refused the reset: {why}')
 
-    def _exchange(self, goal_handle, t: int, u: np.ndarray, timeout: float, period: float
-                  ) -> Tuple[np.ndarray, np.ndarray]:
-        """Publish ``cmd`` of step ``t`` and wait for the measurement of step ``t + 1``."""
-        cmd = ControlCommand()
-        cmd.step = t
-        cmd.values = flat(u)
-        with self._cond:
-            run = self._run
-            run.expected_step = t + 1
-            run.pending = None
-            run.rejected_this_step = 0
-            run.other_steps_seen = 0
-            run.last_other_step = None
+    def _send_command(self, step: int, values: List[float]) -> None:
+        """Publish ``ControlCommand(step, values)`` (the link's injected publisher)."""
+        cmd = ControlCommand(step=step, values=values)
         cmd.header.stamp = self.get_clock().now().to_msg()
         self._cmd_pub.publish(cmd)
-        start = time.monotonic()
-        deadline = start + timeout
-        next_send = start + period
-        with self._cond:
-            while True:
-                if run.pending is not None:
-                    rows, z = run.pending
-                    run.pending = None
-                    return rows, z
-                if goal_handle.is_cancel_requested:
-                    raise _Abort(f'canceled at step {t}', canceled=True)
-                if self._stopping:
-                    raise _Abort(f'the tracker is shutting down (at step {t})')
-                now = time.monotonic()
-                if now >= deadline:
-                    self._stats.timeouts += 1
-                    extra = ''
-                    if run.other_steps_seen:
-                        extra = (f'; {run.other_steps_seen} measurements of other steps, last '
-                                 f'step {run.last_other_step} (is the robot reset and in '
-                                 'lockstep?)')
-                    raise _Abort(f'no valid measurement for step {t + 1} within {timeout:g} s '
-                                 f'({run.rejected_this_step} rejected{extra})')
-                if now >= next_send:
-                    cmd.header.stamp = self.get_clock().now().to_msg()
-                    self._cmd_pub.publish(cmd)
-                    next_send = now + period
-                self._cond.wait(timeout=max(0.0, min(deadline, next_send, now + 0.05) - now))
+
+    def _interrupted(self, goal_handle, canceled: str, stopping: str) -> None:
+        """Raise ``Abort`` (message ``canceled`` or ``stopping``) when a wait must end."""
+        if goal_handle.is_cancel_requested:
+            raise Abort(canceled, canceled=True)
+        if self._stopping:
+            raise Abort(stopping)
 
     # -- measurements ------------------------------------------------------------------
     def _on_range(self, msg: RangeMeasurement) -> None:
-        step, model, ids, values, variances = measurement_from_msg(msg)
-        with self._cond:
-            run = self._run
-            if run is None:
-                return
-            if step != run.expected_step:
-                run.other_steps_seen += 1
-                run.last_other_step = step
-                return
-            if run.pending is not None:
-                return  # a retransmitted copy of the measurement already accepted
-            ekf = run.ekf
-        try:
-            rows, z = ekf.check_measurement(model, ids, values, variances)
-        except MeasurementError as exc:
-            with self._cond:
-                self._stats.rejected += 1
-                self._stats.run_rejected += 1
-                if self._run is run:
-                    run.rejected_this_step += 1
-                total = self._stats.rejected
-            self.get_logger().warning(f'measurement of step {step} rejected ({total} so far): '
-                                      f'{exc}', throttle_duration_sec=1.0)
-            return
-        with self._cond:
-            if self._run is run and run.expected_step == step and run.pending is None:
-                run.pending = (rows, z)
-                self._cond.notify_all()
+        error = self._link.on_measurement(*measurement_from_msg(msg))
+        if error is not None:
+            with self._lock:
+                total = self._stats.record_rejected_measurement()
+            self.get_logger().warning(f'measurement of step {msg.step} rejected ({total} so '
+                                      f'far): {error}', throttle_duration_sec=1.0)
 
     # -- diagnostics ------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         with self._lock:
-            s = self._stats
-            status = DiagnosticStatus()
-            status.name = f'{self.get_name()}: EKF tracker'
-            status.hardware_id = 'og_planner'
-            problems = []
-            if s.last_outcome.startswith('aborted'):
-                problems.append(s.last_outcome)
-            if s.run_rejected:
-                problems.append(f'{s.run_rejected} measurements rejected')
-            if s.run_gated:
-                problems.append(f'{s.run_gated} gated')
-            if s.run_not_updated:
-                problems.append(f'{s.run_not_updated} predict-only steps')
-            if math.isfinite(s.last_nis) and math.isfinite(s.nis_threshold) \
-                    and s.last_nis > s.nis_threshold:
-                problems.append(f'last NIS {s.last_nis:.3g} above the chi-square quantile '
-                                f'{s.nis_threshold:.3g}')
-            if s.goal_rejected_last:
-                problems.append(f'last goal rejected: {s.last_rejected_goal}')
-            if s.error:
-                status.level = DiagnosticStatus.ERROR
-                status.message = s.last_outcome
-            elif problems:
-                status.level = DiagnosticStatus.WARN
-                status.message = '; '.join(problems)
-            else:
-                status.level = DiagnosticStatus.OK
-                status.message = (f'executing step {s.step}/{s.horizon}' if s.executing
-                                  else s.last_outcome)
-            values = {
-                'executing': str(s.executing).lower(),
-                'step': str(s.step),
-                'horizon': str(s.horizon),
-                'last NIS': f'{s.last_nis:.6g}',
-                'NIS quantile': f'{s.nis_threshold:.6g}',
-                'rejected measurements': str(s.run_rejected),
-                'gated measurements': str(s.run_gated),
-                'predict-only steps': str(s.run_not_updated),
-                'rejected measurements (total)': str(s.rejected),
-                'gated measurements (total)': str(s.gated),
-                'predict-only steps (total)': str(s.not_updated),
-                'timeouts': str(s.timeouts),
-                'trace P': f'{s.trace_p:.6g}',
-                'planned trace P+': f'{s.planned_trace_p:.6g}',
-                'executions': str(s.executions),
-                'succeeded': str(s.succeeded),
-                'aborted': str(s.aborted),
-                'canceled': str(s.canceled),
-                'last outcome': s.last_outcome,
-                'plans received': str(self._plans_received),
-                'rejected goals': str(s.rejected_goals),
-                'last rejected goal': s.last_rejected_goal,
-                'robot ready': str(bool(self._robot_info is not None
-                                        and self._robot_info.ready)).lower(),
-                'robot info revision': (str(self._robot_info.revision)
-                                        if self._robot_info is not None else ''),
-            }
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self._diag_pub.publish(array)
+            status = diagnostic_status(f'{self.get_name()}: EKF tracker', self._stats,
+                                       self._plans_received, self._robot_info)
+        self._diag_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
+                                               status=[status]))
 
     def stats(self) -> Dict[str, Any]:
         """A copy of the counters (for tests and tools)."""
