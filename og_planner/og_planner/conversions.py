@@ -28,6 +28,7 @@ from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, Rang
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
 from og_planner.core.errors import ProblemError, format_value
+from og_planner.core.geometry import yaw_to_quaternion
 from og_planner.core.problem import PlanningProblem
 
 #: The frame of plans, beliefs and landmarks (REP-105).
@@ -532,9 +533,8 @@ def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=
     idx = [0, 1]
     src = [0, 1]
     if yaw_index is not None:
-        yaw = float(mean[yaw_index])
-        msg.pose.pose.orientation.z = float(np.sin(0.5 * yaw))
-        msg.pose.pose.orientation.w = float(np.cos(0.5 * yaw))
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(float(mean[yaw_index]))
         idx.append(5)
         src.append(int(yaw_index))
     else:

@@ -21,8 +21,7 @@ message classes only (no rclpy), so everything here is testable without a ROS gr
 """
 from __future__ import annotations
 
-import math
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -32,6 +31,7 @@ from nav_msgs.msg import Path
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from og_planner.core import geometry
 from og_planner.core.geometry import covariance_ellipse  # noqa: F401 - re-exported
 
 #: Marker namespaces, one per kind of marker.
@@ -58,11 +58,12 @@ _COVARIANCE_COLOR = (0.0, 0.45, 0.74, 0.3)
 
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
-    """The quaternion of a rotation by ``yaw`` [rad] about the z axis."""
-    q = Quaternion()
-    q.z = math.sin(0.5 * yaw)
-    q.w = math.cos(0.5 * yaw)
-    return q
+    """The quaternion message of a rotation by ``yaw`` [rad] about the z axis.
+
+    The values are :func:`og_planner.core.geometry.yaw_to_quaternion`'s.
+    """
+    x, y, z, w = geometry.yaw_to_quaternion(yaw)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def _color(rgba: Sequence[float]) -> ColorRGBA:

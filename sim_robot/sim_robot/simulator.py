@@ -9,19 +9,20 @@ names. See that module for the model, the draw order and the singular case.
 
 Defined here, pure too, so the node is a thin adapter: :func:`classify_command` (the
 lockstep protocol of ``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on
-``reset_robot`` states) and :func:`planar_pose` / :func:`yaw_to_quaternion` (ground truth).
+``reset_robot`` states) and :func:`planar_pose` (ground truth); :func:`yaw_to_quaternion`
+is :func:`og_planner.core.geometry.yaw_to_quaternion`, re-exported.
 
 No rclpy import here.
 """
 from __future__ import annotations
 
 import enum
-import math
 from typing import Sequence, Tuple
 
 import numpy as np
 
 from og_planner.core.errors import ProblemError
+from og_planner.core.geometry import yaw_to_quaternion
 from og_planner.core.simulation import Measurement, RobotSimulator, StepResult, validate_system
 
 __all__ = [
@@ -110,9 +111,3 @@ def planar_pose(state: Sequence[float], motion_model: str) -> Tuple[float, float
     x = np.asarray(state, dtype=float).reshape(-1)
     yaw = float(x[2]) if motion_model == 'unicycle' else 0.0
     return float(x[0]), float(x[1]), yaw
-
-
-def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
-    """Unit quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` about z (REP-103)."""
-    half = 0.5 * float(yaw)
-    return 0.0, 0.0, math.sin(half), math.cos(half)

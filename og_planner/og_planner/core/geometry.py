@@ -1,8 +1,11 @@
-"""Plane geometry of Gaussian beliefs: the covariance ellipse of a 2-D position block.
+"""Plane geometry: the covariance ellipse of a 2-D position block, the quaternion of a yaw.
 
-Used by the RViz markers (:mod:`og_planner.markers`) and the report figures
-(:mod:`og_planner.report`), which draw the 1-σ ellipses of the planned ``P⁺_t`` as the
-paper's Figs. 1 and 3 do. numpy only.
+:func:`covariance_ellipse` is used by the RViz markers (:mod:`og_planner.markers`) and the
+report figures (:mod:`og_planner.report`), which draw the 1-σ ellipses of the planned
+``P⁺_t`` as the paper's Figs. 1 and 3 do. :func:`yaw_to_quaternion` is the one
+implementation of a planar heading as a quaternion, used by the markers, the tracker's
+``estimate`` (:func:`og_planner.conversions.pose_with_covariance_to_msg`) and the
+simulated robot's ground truth and ``/tf``. numpy only.
 """
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ from typing import Tuple
 
 import numpy as np
 
-__all__ = ['covariance_ellipse']
+__all__ = ['covariance_ellipse', 'yaw_to_quaternion']
 
 
 def covariance_ellipse(covariance: np.ndarray, n_sigma: float = 1.0
@@ -63,3 +66,25 @@ def covariance_ellipse(covariance: np.ndarray, n_sigma: float = 1.0
         yaw += math.pi
     return (float(n_sigma * math.sqrt(lam_major)), float(n_sigma * math.sqrt(lam_minor)),
             float(yaw))
+
+
+def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` [rad] about z (REP-103).
+
+    Parameters
+    ----------
+    yaw : float
+        Heading [rad], counter-clockwise from the x axis.
+
+    Returns
+    -------
+    tuple of float
+        ``(0, 0, sin(yaw / 2), cos(yaw / 2))``.
+
+    Examples
+    --------
+    >>> yaw_to_quaternion(0.0)
+    (0.0, 0.0, 0.0, 1.0)
+    """
+    half = 0.5 * float(yaw)
+    return 0.0, 0.0, math.sin(half), math.cos(half)
