@@ -16,7 +16,6 @@ import importlib.util
 import math
 import signal
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -371,16 +370,20 @@ def test_bad_requests_are_refused_and_the_node_keeps_serving(graph):
 
 
 def test_solver_failure_is_reported_and_not_published(graph):
-    graph.plan()  # something published first
-    wait_until(lambda: graph.received['trajectory'], TIMEOUT, what='a plan')
-    time.sleep(0.1)
+    first = graph.plan()  # something published first
+    wait_until(lambda: first.trajectory in graph.received['trajectory'], TIMEOUT, what='a plan')
     published = len(graph.received['trajectory'])
     response = graph.plan(objective='tlqg', max_iterations=1)
     assert not response.success
     assert response.solver_status in optimizer.STATUSES and response.solver_status != 'converged'
     assert response.iterations <= 1 and len(response.trajectory.beliefs) == 8
-    time.sleep(0.2)
-    assert len(graph.received['trajectory']) == published
+    # A sentinel: the next good plan goes out on the same (reliable, in-order) writer, so a
+    # publication of the failed one would arrive before it.
+    sentinel = graph.plan(objective='initial')
+    assert sentinel.success, sentinel.message
+    wait_until(lambda: len(graph.received['trajectory']) > published, TIMEOUT,
+               what='the sentinel plan')
+    assert graph.received['trajectory'][published:] == [sentinel.trajectory]
 
 
 def test_late_subscriber_gets_the_last_plan(graph):
@@ -397,9 +400,14 @@ def test_late_subscriber_gets_the_last_plan(graph):
                                  planner_node.LATCHED_QOS)
         graph.executor.add_node(late)
         wait_until(lambda: all(got.values()), TIMEOUT, what='latched plan messages')
-        time.sleep(0.1)
-        assert [len(v) for v in got.values()] == [1, 1, 1]  # depth 1: the latest only
-        assert got['trajectory'][0] == response.trajectory
+        # A sentinel: a newer plan on the same writers arrives after the whole latched
+        # history, which must have been the latest plan only (depth 1).
+        sentinel = graph.plan(objective='initial')
+        assert sentinel.success, sentinel.message
+        wait_until(lambda: all(len(v) >= 2 for v in got.values()), TIMEOUT,
+                   what='the sentinel plan')
+        assert [len(v) for v in got.values()] == [2, 2, 2]  # depth 1: the latest only
+        assert got['trajectory'] == [response.trajectory, sentinel.trajectory]
         assert len(got['path'][0].poses) == 8 and got['path'][0].header.frame_id == 'map'
         assert got['markers'][0].markers[0].action == Marker.DELETEALL
     finally:
@@ -571,6 +579,14 @@ def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
         g = None
         try:
             g = Graph(context)
+            published = []  # (topic, message) of every call of the plan publishers
+            plan_topics = {planner_node.TRAJECTORY_TOPIC, planner_node.PATH_TOPIC,
+                           planner_node.MARKERS_TOPIC}
+            spied = [pub for pub in g.node.publishers if pub.topic_name.lstrip('/') in plan_topics]
+            assert len(spied) == 3
+            for pub in spied:
+                monkeypatch.setattr(pub, 'publish', lambda msg, _t=pub.topic_name: (
+                    published.append((_t, msg))))
             future = g.plan_client.call_async(Plan.Request(objective='tlqg'))
             assert started.wait(TIMEOUT)
             g.node.request_stop()
@@ -581,7 +597,10 @@ def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
             response = g.plan(objective='initial')
             assert not response.success and 'shutting down' in response.message
             release.set()
-            time.sleep(0.2)  # the abandoned solve ends; still nothing is published
+            # The abandoned solve ends (its thread is gone: nothing can publish its result
+            # any more); the node's plan publishers were never called.
+            wait_until(lambda: not g.node.solve_running(), TIMEOUT, what='the solve ended')
+            assert published == []
             assert g.received['trajectory'] == [] and g.received['markers'] == []
         finally:
             release.set()

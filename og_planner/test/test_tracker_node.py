@@ -1,9 +1,10 @@
 """In-process tests of the tracker node (``og_planner.tracker_node``).
 
 One rclpy context on a leased ``ROS_DOMAIN_ID`` (discovery on localhost only) holds the
-tracker, a small fake robot (a deterministic, noise-free echo of the core models that
-follows the lockstep protocol of docs/ARCHITECTURE.md) and an action client, all spun by a
-multi-threaded executor in a background thread. Every wait is bounded.
+tracker and an action client, spun by a multi-threaded executor in a background thread,
+and the real simulated robot (sim_robot's node class with its noise off and a few fault
+hooks, :class:`SimRobot`) in its own executor. Every wait is bounded; "nothing was sent"
+is checked with a sentinel command behind the tracker's commands, never after a sleep.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
 import threading  # noqa: E402
 import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from typing import List, Optional  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -27,19 +29,20 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 
 from og_interfaces_msgs.action import Execute  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402
 from og_interfaces_msgs.msg import (ControlCommand, Landmark, RangeMeasurement,  # noqa: E402
                                     RobotInfo)
-from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
 
-from og_planner.conversions import measurement_to_msg, trajectory_to_msg  # noqa: E402
+from og_planner.conversions import trajectory_to_msg  # noqa: E402
 from og_planner.core.optimizer import evaluate  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
 from og_planner.executors import multi_threaded_executor  # noqa: E402
-from og_planner.processes import allocate_domain_id  # noqa: E402
-from og_planner.tracker_node import ROBOT_INFO_QOS, TrackerNode  # noqa: E402
+from og_planner.processes import allocate_domain_id, wait_until  # noqa: E402
+from og_planner.tracker_node import TrackerNode  # noqa: E402
+from sim_robot.sim_robot_node import ROBOT_INFO_QOS as SIM_ROBOT_INFO_QOS  # noqa: E402
+from sim_robot.sim_robot_node import SimRobotNode  # noqa: E402
 
 WAIT = 30.0  # bound on every wait [s] (generous: the machine may be loaded)
 # The tracker's measurement timeout in these tests: generous, since a node sharing this
@@ -47,84 +50,101 @@ WAIT = 30.0  # bound on every wait [s] (generous: the machine may be loaded)
 TIMEOUT = 10.0
 
 
-class FakeRobot(Node):
-    _revisions = 0
+#: Step of the sentinel command (see :func:`assert_nothing_sent`): no step of an execution,
+#: so the robot ignores it.
+SENTINEL_STEP = 2**32 - 1
 
-    """Noise-free robot: ``x_{t+1} = f(x_t, u_t)``, measurements ``h(x_{t+1})``.
 
-    Publishes the values in reversed landmark order (the tracker must reorder them);
-    ``nan_first`` sends a NaN copy before every valid measurement; ``mute`` answers nothing.
-    Announces itself on ``robot_info`` (latched) like sim_robot, unless ``with_info`` is
-    false; ``info`` overrides fields of that message.
+class SimRobot(SimRobotNode):
+    """The real simulated robot (``sim_robot_node``'s node, noise off, lockstep) with faults.
+
+    The true system is sim_robot's :class:`~og_planner.core.simulation.RobotSimulator`
+    without noise, so the executed beliefs must equal the planned ones. Test hooks:
+    ``reverse`` publishes the values in reversed landmark order (the tracker must reorder
+    them); ``nan_first`` sends a NaN copy before every measurement; ``mute`` answers no
+    command; ``with_info=False`` holds ``robot_info`` back (not even its publisher exists)
+    until :meth:`announce`; ``info`` overrides fields of ``robot_info``. Each robot numbers
+    its ``robot_info`` revisions from its own base, so that the tracker's copy of the
+    previous robot's (latched) info is told apart. ``commands`` lists the steps of every
+    command received.
     """
 
-    def __init__(self, problem, context, name: str = 'fake_robot', with_service: bool = True,
-                 with_info: bool = True, info: Optional[dict] = None):
-        super().__init__(name, context=context)
-        self.problem = problem
-        self.motion, self.obs = problem.motion(), problem.observation()
-        self.state = problem.start_mean.copy()
-        self.step = 0
-        self.last: Optional[RangeMeasurement] = None
+    _robots = 0
+
+    def __init__(self, context, with_info: bool = True, info: Optional[dict] = None):
+        SimRobot._robots += 1
+        self._revision_base = 1000 * SimRobot._robots
+        self._hold_info = not with_info
+        self._info_fields = dict(info or {})
+        self.with_info = with_info
+        self.reverse = True
         self.nan_first = False
         self.mute = False
         self.commands: List[int] = []
-        self.resets = 0
-        self.pub = self.create_publisher(RangeMeasurement, 'range', qos_profile_sensor_data)
-        self.sub = self.create_subscription(ControlCommand, 'cmd', self._on_cmd, 10)
-        if with_service:
-            self.srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
-        self.info_pub = None
-        FakeRobot._revisions += 1
-        self.revision = FakeRobot._revisions
-        self.with_info = with_info
-        if with_info:
-            self.announce(**(info or {}))
+        super().__init__(context=context, parameter_overrides=[
+            Parameter('scenario', value='paper_range_squared'),
+            Parameter('simulate_noise', value=False)])
 
-    def announce(self, **fields) -> None:
-        """Publish the ready signal (the publisher is created on the first call)."""
-        if self.info_pub is None:
-            self.info_pub = self.create_publisher(RobotInfo, 'robot_info', ROBOT_INFO_QOS)
-        self.info_pub.publish(self.make_info(**fields))
+    def create_publisher(self, msg_type, topic, *args, **kwargs):
+        if msg_type is RobotInfo and self._hold_info:
+            return _HeldPublisher()
+        return super().create_publisher(msg_type, topic, *args, **kwargs)
 
-    def make_info(self, **fields) -> RobotInfo:
-        msg = RobotInfo(ready=True, mode='lockstep', motion_model=self.problem.motion_model,
-                        state_dim=self.motion.n_x, control_dim=self.motion.n_u,
-                        observation_model=self.obs.kind, workspace_bound=1e3,
-                        revision=self.revision)
-        msg.landmarks = [Landmark(id=int(i)) for i in self.obs.landmark_ids]
-        for name, value in fields.items():
+    def announce(self) -> None:
+        """Publish the ready signal of a robot created with ``with_info=False``."""
+        if self._hold_info:
+            self._hold_info = False
+            self._info_pub = self.create_publisher(RobotInfo, 'robot_info', SIM_ROBOT_INFO_QOS)
+        self.publish_robot_info()
+
+    def robot_info(self) -> RobotInfo:
+        msg = super().robot_info()
+        msg.revision += self._revision_base
+        for name, value in self._info_fields.items():
             setattr(msg, name, value)
         return msg
 
-    def _on_reset(self, request, response):
-        self.state = (np.asarray(request.state, dtype=float) if len(request.state)
-                      else self.problem.start_mean.copy())
-        self.step, self.last = 0, None
-        self.resets += 1
-        response.success, response.message = True, 'reset'
-        response.state = [float(v) for v in self.state]
-        return response
+    def matched(self) -> bool:
+        """Both lockstep endpoints matched (volatile messages before the match are lost)."""
+        return (self._range_pub.get_subscription_count() >= 1
+                and self._cmd_sub.get_publisher_count() >= 1)
 
-    def _on_cmd(self, msg: ControlCommand) -> None:
+    @property
+    def resets(self) -> int:
+        return self.counters['resets']
+
+    @property
+    def step(self) -> int:
+        return self.simulator.step_index
+
+    def _on_command(self, msg: ControlCommand) -> None:
         self.commands.append(int(msg.step))
-        if self.mute:
-            return
-        if msg.step == self.step:
-            self.state = self.motion.f(self.state, np.asarray(msg.values, dtype=float))
-            self.step += 1
-            order = list(range(self.obs.n_z))[::-1]
-            values = self.obs.h(self.state)[order]
-            variances = np.diag(self.obs.R(self.state))[order]
-            ids = self.obs.landmark_ids[order]
-            self.last = measurement_to_msg(self.step, self.obs.kind, ids, values, variances)
-            if self.nan_first:
-                bad = measurement_to_msg(self.step, self.obs.kind, ids,
-                                         np.full(len(ids), np.nan), variances)
-                self.pub.publish(bad)
-            self.pub.publish(self.last)
-        elif msg.step + 1 == self.step and self.last is not None:
-            self.pub.publish(self.last)
+        if not self.mute:
+            super()._on_command(msg)
+
+    def _publish_step(self, result) -> None:
+        if self.nan_first and result.measurement is not None:
+            m = result.measurement
+            self._range_pub.publish(self._range_msg(
+                replace(m, values=np.full(len(m.values), np.nan)), None))
+        super()._publish_step(result)
+
+    def _range_msg(self, measurement, stamp) -> RangeMeasurement:
+        if self.reverse:
+            m = measurement
+            measurement = replace(m, landmark_ids=m.landmark_ids[::-1], values=m.values[::-1],
+                                  variances=m.variances[::-1])
+        return super()._range_msg(measurement, stamp if stamp is not None else Time())
+
+
+class _HeldPublisher:
+    """Stands for the ``robot_info`` publisher of a robot that has not announced itself."""
+
+    def publish(self, msg) -> None:
+        pass
+
+    def destroy(self) -> None:
+        pass
 
 
 class Graph:
@@ -155,34 +175,35 @@ class Graph:
         self.thread.start()
         assert self.client.wait_for_server(timeout_sec=WAIT), 'execute action server not found'
 
-    def add_robot(self, **kwargs) -> FakeRobot:
-        robot = FakeRobot(self.problem, self.context, **kwargs)
+    def add_robot(self, **kwargs) -> SimRobot:
+        robot = SimRobot(self.context, **kwargs)
         # The robot spins in its own single-threaded executor, as it would in its own
         # process (rclpy's multi-threaded executor can hold up a node sharing it).
         robot.executor_ = SingleThreadedExecutor(context=self.context)
         robot.executor_.add_node(robot)
         robot.thread_ = threading.Thread(target=robot.executor_.spin, daemon=True)
         robot.thread_.start()
-        deadline = time.monotonic() + WAIT
-        # Matched endpoints (not just graph entries): volatile messages sent before the
-        # match are lost.
+        expected = robot.robot_info().revision
+
         def ready():
             info = self.tracker.robot_info()
-            return (robot.pub.get_subscription_count() >= 1
-                    and robot.sub.get_publisher_count() >= 1
+            return (robot.matched()
                     and self.tracker.count_subscribers('cmd') >= 1
                     and self.tracker.count_publishers('range') >= 1
                     and (not robot.with_info
-                         or (info is not None and info.revision == robot.revision)))
-        while not ready():
-            assert time.monotonic() < deadline, 'fake robot not discovered'
-            time.sleep(0.02)
+                         or (info is not None and info.revision == expected)))
+        wait_until(ready, WAIT, what='the robot discovered')
         return robot
 
-    def remove_robot(self, robot: FakeRobot) -> None:
+    def remove_robot(self, robot: SimRobot) -> None:
         robot.executor_.shutdown(timeout_sec=2.0)
         robot.thread_.join(timeout=2.0)
         robot.destroy_node()
+        # The tracker sees the robot gone: the next robot starts from a clean graph.
+        wait_until(lambda: (self.tracker.count_publishers('robot_info') == 0
+                            and self.tracker.count_publishers('range') == 0
+                            and self.tracker.count_subscribers('cmd') == 0),
+                   WAIT, what='the robot gone from the graph')
 
     def plan_msg(self):
         return trajectory_to_msg(self.problem, self.plan.states, self.plan.evolution.P_post,
@@ -213,11 +234,22 @@ class Graph:
 
 
 def wait(future, what: str, timeout: float = WAIT):
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, f'timed out waiting for {what}'
-        time.sleep(0.01)
+    wait_until(future.done, timeout, interval=0.01, what=what)
     return future.result()
+
+
+def assert_nothing_sent(graph, robot: SimRobot) -> None:
+    """The tracker sent the robot no command so far.
+
+    A sentinel command (:data:`SENTINEL_STEP`, which the robot ignores) goes out through
+    the tracker's own command sender: its writer is reliable and in order, so any command
+    sent before it arrives before it. Once it arrived, the robot must have received it
+    alone.
+    """
+    graph.tracker._send_command(SENTINEL_STEP, [0.0] * graph.problem.motion().n_u)
+    wait_until(lambda: SENTINEL_STEP in robot.commands, WAIT, what='the sentinel command')
+    assert robot.commands == [SENTINEL_STEP], robot.commands
+    robot.commands.clear()
 
 
 @pytest.fixture(scope='module')
@@ -334,7 +366,7 @@ def test_goal_with_bad_values_is_rejected(graph, robot, mutate, fragment):
     msg = graph.plan_msg()
     mutate(msg)
     reason = assert_rejected(graph, msg, fragment)
-    assert robot.commands == []  # nothing was sent to the robot
+    assert_nothing_sent(graph, robot)
     if '1e308' in fragment or 'bound' in fragment:
         assert 'r_u' in reason
 
@@ -368,7 +400,8 @@ def test_goal_not_matching_the_robot_is_rejected(graph, info, fragment):
     try:
         reason = assert_rejected(graph, graph.plan_msg(), fragment)
         assert 'does not match the robot' in reason
-        assert robot.commands == [] and robot.resets == 0
+        assert_nothing_sent(graph, robot)
+        assert robot.resets == 0
     finally:
         graph.remove_robot(robot)
 
@@ -384,7 +417,8 @@ def test_readiness_waits_for_the_robot_info(graph):
         while graph.tracker.stats()['last_outcome'] != 'executing':
             assert time.monotonic() < deadline, 'execution did not start'
             time.sleep(0.01)
-        assert robot.commands == [] and robot.resets == 0
+        assert_nothing_sent(graph, robot)
+        assert robot.resets == 0
         robot.announce()
         result = wait(handle.get_result_async(), 'result').result
         assert result.success, result.message
@@ -401,7 +435,7 @@ def test_no_ready_signal_aborts_after_ready_timeout(graph):
         assert not result.success
         assert 'not ready after ready_timeout = 0.5 s' in result.message, result.message
         assert '"robot_info" from the robot' in result.message, result.message
-        assert robot.commands == []
+        assert_nothing_sent(graph, robot)
     finally:
         graph.set_params(ready_timeout=30.0)
         graph.remove_robot(robot)

@@ -65,11 +65,6 @@ class Harness:
                 raise AssertionError(f'timed out after {timeout} s waiting for {what}')
             self.executor.spin_once(timeout_sec=0.05)
 
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-
     def send(self, step: int, values) -> None:
         msg = ControlCommand()
         msg.header.stamp = self.probe.get_clock().now().to_msg()
@@ -246,10 +241,14 @@ def test_timed_mode_and_singular_steps(harness_factory):
     assert result.successful
     step = h.robot.simulator.step_index
     assert h.robot._step_timer is None  # the step timer is gone
-    # A window in which timed steps would have happened (a slow machine spins less: it can
-    # only hide a bug here, never fail a correct node).
-    h.spin_for(0.15)
+    # The robot's own 1 Hz diagnostics timer as the clock: of three more messages, the last
+    # two are periodic ones, >= 1 s apart; a 40 Hz step timer left running (ready all that
+    # time, served by the same executor before the next message can arrive) would have
+    # stepped. No sleep: a slow machine only makes the wait longer.
+    n = len(h.diagnostics)
+    h.spin_until(lambda: len(h.diagnostics) >= n + 3, 'three more diagnostics', timeout=30.0)
     assert h.robot.simulator.step_index == step
+    assert {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}['step'] == str(step)
 
 
 def test_reset_refuses_states_outside_the_workspace(harness_factory):
