@@ -21,7 +21,7 @@ Graph (names relative)
 - action ``execute`` (server), service ``reset_robot`` (client)
 - subscribes ``robot_info`` (RobotInfo, reliable, transient local, depth 1: the robot's
   ready signal and its true system, see *Readiness*), ``range`` (RangeMeasurement,
-  sensor-data QoS) and ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an
+  sensor-data QoS: ranges, squared ranges or bearings, as its ``model`` says) and ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an
   empty goal)
 - publishes ``cmd`` (ControlCommand, reliable volatile depth 10), ``estimate``
   (PoseWithCovarianceStamped, reliable depth 10, see

@@ -244,12 +244,18 @@ class PlanningProblem:
     observation_model : str
         One of :data:`~og_planner.core.observation_model.OBSERVATION_KINDS`.
     landmarks : ndarray, shape (L, 2)
+        Landmark positions (the ROS parameter ``landmark_positions``, flat ``x0, y0, ...``).
     landmark_ids : ndarray of int, shape (L,), optional
         Default ``0..L-1``.
     distance_coeff : float, optional
-        ``c >= 0`` in ``R_ii = sigma_nu + c r_i^2`` (default 0, the paper's model).
+        ``c >= 0`` in ``R_ii = sigma_nu + c r_i^2`` (default 0, the paper's model); the
+        ROS parameter and message field ``distance_noise_coeff``.
     initial_controls : ndarray, shape (K, n_u), optional
-        Initial guess for the optimizer; default :func:`straight_line_controls`.
+        Initial controls for the optimizer; default :func:`straight_line_controls` (see
+        :meth:`initial_guess`). In ROS: the planner parameter ``initial_path`` (flat
+        ``K x m`` controls) or a request's ``initial_guess``; in a problem file also
+        ``initial_path`` waypoints (:meth:`from_dict`). See "Names across layers" in
+        ``docs/ARCHITECTURE.md``.
     motion_params : dict, optional
         Extra motion-model parameters (``{"dt": 0.5}`` for the unicycle).
     name : str, optional
@@ -408,7 +414,10 @@ class PlanningProblem:
 
     # -- initial guess ----------------------------------------------------------
     def initial_guess(self) -> np.ndarray:
-        """``initial_controls`` if given, else :func:`straight_line_controls`."""
+        """The optimizer's start: ``initial_controls`` if given, else :func:`straight_line_controls`.
+
+        The ``initial_guess`` of a ``Plan`` request, when given, replaces it.
+        """
         if self.initial_controls is not None:
             return np.array(self.initial_controls, dtype=float)
         return straight_line_controls(self)
@@ -452,7 +461,8 @@ class PlanningProblem:
           (``diag``);
         * ``initial_path: {waypoints: [[x, y], ...], steps_per_segment: [..]}``
           instead of ``initial_controls`` (single integrator only; see
-          :func:`controls_from_path`);
+          :func:`controls_from_path`) — waypoints here, unlike the planner's ROS
+          parameter ``initial_path``, which holds the flat controls;
         * a ``description`` key, which is ignored.
 
         Raises
