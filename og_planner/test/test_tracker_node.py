@@ -16,7 +16,7 @@ os.environ.pop('ROS_LOCALHOST_ONLY', None)
 import threading  # noqa: E402
 import time  # noqa: E402
 from dataclasses import replace  # noqa: E402
-from typing import List, Optional  # noqa: E402
+from typing import Callable, List, Optional  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -61,7 +61,8 @@ class SimRobot(SimRobotNode):
     The true system is sim_robot's :class:`~og_planner.core.simulation.RobotSimulator`
     without noise, so the executed beliefs must equal the planned ones. Test hooks:
     ``reverse`` publishes the values in reversed landmark order (the tracker must reorder
-    them); ``nan_first`` sends a NaN copy before every measurement; ``mute`` answers no
+    them); ``nan_first`` sends a NaN copy before every measurement (and then calls
+    ``after_nan(step)``, which may wait for the tracker to count it); ``mute`` answers no
     command; ``with_info=False`` holds ``robot_info`` back (not even its publisher exists)
     until :meth:`announce`; ``info`` overrides fields of ``robot_info``. Each robot numbers
     its ``robot_info`` revisions from its own base, so that the tracker's copy of the
@@ -79,6 +80,7 @@ class SimRobot(SimRobotNode):
         self.with_info = with_info
         self.reverse = True
         self.nan_first = False
+        self.after_nan: Optional[Callable[[int], None]] = None
         self.mute = False
         self.commands: List[int] = []
         super().__init__(context=context, parameter_overrides=[
@@ -127,6 +129,8 @@ class SimRobot(SimRobotNode):
             m = result.measurement
             self._range_pub.publish(self._range_msg(
                 replace(m, values=np.full(len(m.values), np.nan)), None))
+            if self.after_nan is not None:
+                self.after_nan(m.step)
         super()._publish_step(result)
 
     def _range_msg(self, measurement, stamp) -> RangeMeasurement:
@@ -307,6 +311,11 @@ def test_execute_zero_noise_matches_the_plan(graph, robot):
 def test_nan_measurement_rejected_and_counted(graph, robot):
     robot.nan_first = True
     before = graph.tracker.stats()['rejected']
+    # The valid measurement goes out once the tracker counted the NaN copy: were both in
+    # flight, the valid one could end the step first and the copy then belong to no step.
+    robot.after_nan = lambda step: wait_until(
+        lambda: graph.tracker.stats()['rejected'] - before >= step, WAIT,
+        what=f'the NaN copy of step {step} counted')
     result = graph.execute(graph.plan_msg())
     assert result.success, (result.message, robot.commands, robot.step)
     K = graph.problem.horizon
