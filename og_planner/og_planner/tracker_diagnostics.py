@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Dict, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
@@ -111,7 +111,8 @@ class TrackerStats:
 
 
 def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
-                      robot_info: Optional[RobotInfo]) -> DiagnosticStatus:
+                      robot_info: Optional[RobotInfo],
+                      refusals: Optional[Dict[str, str]] = None) -> DiagnosticStatus:
     """The tracker's status (module docstring for the levels).
 
     Parameters
@@ -124,6 +125,8 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
         Plans received on ``planned_trajectory``.
     robot_info : RobotInfo or None
         The robot's latest ``robot_info``.
+    refusals : dict, optional
+        :meth:`og_planner.refusals.RefusalLog.values` of the refused parameter changes.
     """
     status = DiagnosticStatus()
     status.name = name
@@ -178,6 +181,7 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
         'last rejected goal': s.last_rejected_goal,
         'robot ready': str(bool(robot_info is not None and robot_info.ready)).lower(),
         'robot info revision': str(robot_info.revision) if robot_info is not None else '',
+        **(refusals or {}),
     }
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     return status

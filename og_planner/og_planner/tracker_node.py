@@ -538,7 +538,8 @@ class TrackerNode(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             status = diagnostic_status(f'{self.get_name()}: EKF tracker', self._stats,
-                                       self._plans_received, self._robot_info)
+                                       self._plans_received, self._robot_info,
+                                       self._params.refusals.values())
         self._diag_pub.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
                                                status=[status]))
 

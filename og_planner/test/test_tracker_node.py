@@ -519,9 +519,17 @@ def test_cancel_while_waiting(graph, robot):
 ])
 def test_bad_parameters_are_refused(graph, name, value, fragment):
     before = graph.tracker.get_parameter(name).value
+    refused = graph.tracker._params.refusals.count('parameters')
     result = graph.tracker.set_parameters([Parameter(name, value=value)])[0]
     assert not result.successful and fragment in result.reason, result.reason
     assert graph.tracker.get_parameter(name).value == before
+    # ... and reported in /diagnostics: the count and the bounded reason.
+    from og_planner.tracker_diagnostics import diagnostic_status
+    status = diagnostic_status('t', graph.tracker._stats, 0, None,
+                               graph.tracker._params.refusals.values())
+    values = {kv.key: kv.value for kv in status.values}
+    assert int(values['refused parameters']) == refused + 1
+    assert values['last refusal'].startswith('parameters: ') and name in values['last refusal']
 
 
 def test_integer_parameters_are_accepted(graph):
