@@ -1,8 +1,9 @@
 """Run reports: planned vs executed covariance, Monte Carlo, the paper's claims, figures.
 
 From a plain-data :class:`RunRecord` (per plan: label, objective, measure, solver status,
-iterations, solve time, the planned states / controls / ``P^+``, the executed EKF beliefs
-and the ground truth when there are any, and a Monte-Carlo result; the scenario, its
+iterations, solve time, the planned states / controls / ``P^+`` and the filter they
+assume, the executed beliefs and the ground truth when there are any, and the Monte Carlo
+with each filter and its promise verdict; the scenario, its
 problem and the seeds) :func:`write_report` writes into one folder ``summary.json`` (every
 number of the report and everything needed to redraw each figure), ``report.md`` and the
 figures :data:`FIGURES`.
@@ -31,23 +32,27 @@ from og_planner.report.cli import int_at_least, main, main_all
 from og_planner.report.experiments import (measure_sweep, offline_intro, offline_record,
                                            report_all, write_overview)
 from og_planner.report.figures import (COLORS, FIGURES, plot_nees, plot_planned_traces,
-                                       plot_planned_vs_executed, plot_trajectories)
+                                       plot_planned_vs_executed, plot_promise,
+                                       plot_trajectories)
 from og_planner.report.markdown import render_markdown, top_level_markdown
-from og_planner.report.records import PLAN_ORDER, PlanRecord, ReportError, RunRecord
+from og_planner.report.records import (EXECUTION_FILTERS, PAPER_LABELS, PLAN_ORDER, PlanRecord,
+                                       ReportError, RunRecord)
 from og_planner.report.run_info import (RUN_INFO_TOPIC, RUN_INFO_TYPE, make_run_info,
                                         parse_run_info)
-from og_planner.report.summary import summarize
+from og_planner.report.summary import promise_rows, summarize
 from og_planner.report.writer import timestamp_dir, write_report
 
 #: The name tests/test_demo_messages.py imports (kept for it).
 _top_level_markdown = top_level_markdown
 
 __all__ = [
-    'CLAIMS', 'CLOSE_THRESHOLD', 'COLORS', 'ClaimVerdict', 'FIGURES', 'PLAN_ORDER',
+    'CLAIMS', 'CLOSE_THRESHOLD', 'COLORS', 'ClaimVerdict', 'EXECUTION_FILTERS', 'FIGURES',
+    'PAPER_LABELS', 'PLAN_ORDER',
     'PlanRecord', 'RUN_INFO_TOPIC', 'RUN_INFO_TYPE', 'ReportError', 'RunRecord',
     'evaluate_claims', 'int_at_least', 'main', 'main_all', 'make_run_info', 'measure_sweep',
     'offline_intro', 'offline_record', 'parse_run_info', 'plot_nees', 'plot_planned_traces',
-    'plot_planned_vs_executed', 'plot_trajectories', 'record_from_bag', 'render_markdown',
+    'plot_planned_vs_executed', 'plot_promise', 'plot_trajectories', 'promise_rows',
+    'record_from_bag', 'render_markdown',
     'report_all', 'summarize', 'timestamp_dir', 'top_level_markdown', 'write_overview',
     'write_report',
 ]

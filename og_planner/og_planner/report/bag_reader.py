@@ -4,7 +4,11 @@
 when a latched plan was delivered twice), the run-info record
 (:mod:`og_planner.report.run_info`), the executions (``executed_belief``, else the
 ``execute`` action feedback) and the truth (``ground_truth_state``), matches executions and
-truths to the executed plans in order, and re-runs the Monte Carlo with the recorded seeds.
+truths to the executed plans in order, and re-runs the Monte Carlo with the recorded seeds
+(every plan with the EKF, the IEKF and the filter its promise assumes). The filter a plan's
+covariances assume is its ``BeliefTrajectory.filter`` (:func:`plan_filter`; bags before
+that field: ``ekf``), the filter of the recorded execution the tracker's
+(:func:`execution_filter`).
 An unfinished bag is repaired first (:mod:`og_planner.bag.recovery`). Reading a bag needs
 the sourced workspace (message definitions, :mod:`og_planner.conversions`).
 """
@@ -22,7 +26,42 @@ from og_planner.core.monte_carlo import DEFAULT_RUNS
 from og_planner.report.records import PlanRecord, ReportError, RunRecord, run_monte_carlo
 from og_planner.report.run_info import RUN_INFO_TOPIC, parse_run_info
 
-__all__ = ['record_from_bag']
+__all__ = ['execution_filter', 'plan_filter', 'record_from_bag']
+
+#: The filter of plans and executions in bags recorded before the filter options.
+DEFAULT_FILTER = 'ekf'
+
+
+def _filter_name(value: Any) -> str:
+    """A recorded filter name, lower-case (``''`` when absent or empty)."""
+    return str(value or '').strip().lower()
+
+
+def plan_filter(msg: Any, meta: Mapping[str, Any]) -> str:
+    """The filter a recorded plan's covariances assume.
+
+    The ``BeliefTrajectory`` message's ``filter`` field when present and not empty, else
+    the run-info entry's ``filter``, else :data:`DEFAULT_FILTER` (bags recorded before the
+    field).
+    """
+    return (_filter_name(getattr(msg, 'filter', '')) or _filter_name(meta.get('filter'))
+            or DEFAULT_FILTER)
+
+
+def execution_filter(info: Mapping[str, Any], meta: Mapping[str, Any], planned: str) -> str:
+    """The filter the tracker executed a recorded plan with.
+
+    From the run-info plan entry (``execution_filter``, ``executed_filter`` or
+    ``tracker_filter``), else the run-info's ``tracker_filter``; ``auto`` means the plan's
+    own filter ``planned``. Without any: ``planned`` (a bag with the plans' ``filter``
+    field; for older bags that is :data:`DEFAULT_FILTER`).
+    """
+    for value in (meta.get('execution_filter'), meta.get('executed_filter'),
+                  meta.get('tracker_filter'), info.get('tracker_filter')):
+        name = _filter_name(value)
+        if name:
+            return planned if name == 'auto' else name
+    return planned
 
 def _topic(topics: Iterable[str], name: str) -> Optional[str]:
     """The recorded topic for a relative name (``/name`` first, else ``/<ns>/name``)."""
@@ -160,7 +199,8 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
             status=str(meta.get('status', 'unknown')), iterations=meta.get('iterations'),
             solve_time=meta.get('solve_time'), states=states, controls=controls,
             covariances=covs, objective_value=float('nan') if value is None else float(value),
-            message=str(meta.get('message', '')))
+            message=str(meta.get('message', '')), filter=plan_filter(bm.message, meta))
+        p.executed_filter = execution_filter(info, meta, p.filter)
         p.execution_seed = meta.get('execution_seed', info.get('execution_seed'))
         p.executed_message = str(meta.get('execution_message', ''))
         if prob.to_dict() != problem.to_dict():

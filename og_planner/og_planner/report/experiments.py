@@ -1,11 +1,13 @@
 """The offline experiments (planning core only, no ROS graph) behind ``og-report-all``.
 
-:func:`offline_record` plans initial / OG / T-LQG of a scenario with
+:func:`offline_record` plans initial / OG / T-LQG / lin_aware of a scenario with
 :mod:`og_planner.core.optimizer`, replays one execution per plan (the seed of ``og-demo``)
-and runs the Monte Carlo; :func:`report_all` does so for every paper scenario and writes
+and runs the Monte Carlo of every plan with the EKF, the IEKF and the plan's own filter;
+:func:`report_all` does so for every paper scenario and writes
 ``ROOT/<timestamp>/<scenario>/`` reports plus the overview :func:`write_overview`
-(``ROOT/<timestamp>/report.md`` with the claim verdicts and :func:`measure_sweep`: the
-planned ``Σ tr P⁺`` of every Gramian measure).
+(``ROOT/<timestamp>/report.md`` with the claim verdicts, the best executed plan and filter
+of each scenario and :func:`measure_sweep`: the planned ``Σ tr P⁺`` of every Gramian
+measure).
 """
 from __future__ import annotations
 
@@ -30,7 +32,10 @@ __all__ = ['measure_sweep', 'offline_intro', 'offline_record', 'report_all', 'wr
 def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    execution_seed: Optional[int] = 0, progress: bool = False,
                    max_iterations: int = 200) -> RunRecord:
-    """Plan, execute (offline replay) and Monte-Carlo the three plans of a scenario.
+    """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
+
+    The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
+    ``lin_aware`` (its planned covariances are its promise, ``PlanResult.planned_P``).
 
     Parameters
     ----------
@@ -42,7 +47,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         Monte-Carlo seed (run ``i``: ``seed + i``).
     execution_seed : int or None, optional
         Seed of the one replayed execution per plan — what ``og-demo --seed`` gives through
-        the ROS graph (default 0); ``None``: no execution.
+        the ROS graph (default 0), with the filter the plan assumes (the tracker's
+        ``filter`` "auto"); ``None``: no execution.
     progress : bool, optional
         tqdm progress bars on stderr.
     max_iterations : int, optional
@@ -67,7 +73,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             res = evaluate(problem, problem.initial_guess())
         else:
             res = plan(problem, objective, measure or None, max_iterations=max_iterations)
-        covs = (res.evolution.P_post if res.evolution is not None else
+        covs = (res.planned_P if res.planned_P is not None else
                 np.full((problem.horizon + 1, len(problem.start_mean),
                          len(problem.start_mean)), np.nan))
         record.plans.append(PlanRecord(
@@ -75,7 +81,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             iterations=int(res.iterations), solve_time=float(res.solve_time),
             states=np.asarray(res.states), controls=np.asarray(res.controls),
             covariances=np.asarray(covs), objective_value=float(res.objective_value),
-            message=str(res.message)))
+            message=str(res.message), filter=res.filter))
     record.timing['planning'] = time.perf_counter() - t0
     if execution_seed is not None:
         for p in record.plans:
@@ -84,7 +90,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             run = simulate_run(problem, p.states, p.controls, p.covariances,
                                seed=int(execution_seed),
                                lqr_state_weight=record.lqr_state_weight,
-                               lqr_control_weight=record.lqr_control_weight)
+                               lqr_control_weight=record.lqr_control_weight, filter=p.filter)
+            p.executed_filter = p.filter
             p.executed_means, p.executed_covariances = run.estimates, run.covariances
             p.truth, p.execution_seed = run.true_states, int(execution_seed)
             p.executed_source = 'offline replay'
@@ -97,11 +104,14 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
     """How :func:`report_all` made its numbers (the top-level report's first paragraph)."""
     return (f'Offline with the planning core only (no ROS graph): for each scenario the '
-            f'initial path (evaluated), the OG plan (condition number) and the T-LQG plan '
-            f'(og_planner.core.optimizer), one replayed execution per plan (reset seed '
-            f'{execution_seed}, what `og-demo --seed {execution_seed}` executes), and '
-            f'{runs} Monte-Carlo closed-loop runs per plan (seed {seed}: run i is reset '
-            f'with {seed} + i) with the tracker\'s EKF and LQG feedback.')
+            f'initial path (evaluated), the OG plan (condition number), the T-LQG plan and '
+            f'the linearization-aware plan (lin_aware, whose promise assumes the SLR '
+            f'filter; og_planner.core.optimizer), one replayed execution per plan (reset '
+            f'seed {execution_seed}, what `og-demo --seed {execution_seed}` executes, with '
+            f'the filter the plan assumes), and {runs} Monte-Carlo closed-loop runs per '
+            f'plan and filter (seed {seed}: run i is reset with {seed} + i) with the '
+            f'tracker\'s LQG feedback and the EKF, the iterated EKF (IEKF) and, for '
+            f'lin_aware, the SLR filter.')
 
 
 def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:

@@ -14,6 +14,9 @@
     executed EKF ``tr P_t`` of the (ROS or replayed) execution.
 ``nees.png`` (:func:`plot_nees`)
     Mean NEES per step with the two-sided 99 % band of the mean over N runs.
+``promise.png`` (:func:`plot_promise`)
+    Per plan and filter: executed ``Σ tr MSE`` / planned ``Σ tr P⁺`` with its bootstrap
+    interval, against the promise factor 1.5 (promise kept below it).
 
 Each figure has one legend, below its axes (``fig.legend`` with constrained layout: never
 over the data, never clipped); labels write the quantities in mathtext (``tr P⁺_t`` as a
@@ -31,19 +34,25 @@ import numpy as np
 
 from og_planner.report.claims import fmt
 
-__all__ = ['COLORS', 'FIGURES', 'LANDMARK_DISC_RADIUS', 'PLOTS', 'plot_nees',
-           'plot_planned_traces', 'plot_planned_vs_executed', 'plot_trajectories']
+__all__ = ['COLORS', 'FIGURES', 'FILTER_MARKERS', 'LANDMARK_DISC_RADIUS', 'PLOTS',
+           'plot_nees', 'plot_planned_traces', 'plot_planned_vs_executed', 'plot_promise',
+           'plot_trajectories']
 
 #: the paper's colour of the optimized path, kept for T-LQG).
-COLORS = {'initial': '#ff7f0e', 'og': '#d62728', 'tlqg': '#17becf', 'sfim': '#9467bd'}
-_FALLBACK_COLORS = ('#1f77b4', '#2ca02c', '#8c564b', '#e377c2', '#7f7f7f')
+COLORS = {'initial': '#ff7f0e', 'og': '#d62728', 'tlqg': '#17becf', 'sfim': '#9467bd',
+          'lin_aware': '#2ca02c'}
+_FALLBACK_COLORS = ('#1f77b4', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22')
 
 #: Radius [m] of the light disc drawn around each landmark (a drawing choice only).
 LANDMARK_DISC_RADIUS = 0.15
 
 #: The figures of a report: key -> file name.
 FIGURES = {'trajectories': 'trajectories.png', 'trace_planned': 'trace_planned.png',
-           'planned_vs_executed': 'planned_vs_executed.png', 'nees': 'nees.png'}
+           'planned_vs_executed': 'planned_vs_executed.png', 'nees': 'nees.png',
+           'promise': 'promise.png'}
+
+#: Marker and display name of the executions of each filter model.
+FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR')}
 
 
 def _figure(width: float, height: float):
@@ -227,17 +236,18 @@ def plot_planned_traces(summary: Mapping[str, Any]):
 def plot_planned_vs_executed(summary: Mapping[str, Any]):
     """Planned ``tr P⁺_t`` vs the executions, per plan (one panel each, one legend).
 
-    Drawn per panel: planned ``tr P⁺_t`` (line), Monte-Carlo ``tr MSE_t`` (circles) with its
-    bootstrap percentile band (dark shade) and the 10–90 % range of the per-run squared
-    error (light shade), the mean EKF ``tr P_t`` (dash-dot) and the executed EKF
-    ``tr P_t`` (crosses).
+    Drawn per panel: planned ``tr P⁺_t`` (line), Monte-Carlo ``tr MSE_t`` of the EKF
+    executions (circles) with its bootstrap percentile band (dark shade) and the 10–90 %
+    range of the per-run squared error (light shade), the mean EKF ``tr P_t`` (dash-dot),
+    the ``tr MSE_t`` of the executions with the other filters (dashed grey; squares IEKF,
+    triangles SLR) and the executed ``tr P_t`` of the one execution (crosses).
 
     Returns
     -------
     matplotlib.figure.Figure
         Artists carry ``gid``s ``planned:<label>``, ``mse:<label>``,
         ``mse_band:<label>``, ``sq_band:<label>``, ``mean_P:<label>``,
-        ``executed:<label>``.
+        ``mse_<filter>:<label>``, ``executed:<label>``.
     """
     plans = summary['plans']
     fig = _figure(4.6 * max(1, len(plans)), 4.9)
@@ -264,13 +274,22 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
                     gid=f'mse:{plan["label"]}')
             ax.plot(t, _arr(mc['mean_P_trace']), color=color, linestyle='-.',
                     linewidth=1.2, label=f'mean EKF {TR_P}', gid=f'mean_P:{plan["label"]}')
+        for flt, other in (plan.get('executions') or {}).items():
+            if flt == 'ekf':
+                continue
+            marker, name = FILTER_MARKERS.get(flt, ('d', flt))
+            ax.plot(t, _arr(other['mse_trace']), color='#555555', marker=marker,
+                    markersize=4, linewidth=0.8, linestyle='--',
+                    label=f'Monte Carlo {TR_MSE}, {name} executions',
+                    gid=f'mse_{flt}:{plan["label"]}')
         ex = plan.get('executed')
         if ex is not None:
             et = _arr(ex['trace'])
             # The kind of execution only: the source's topic name is for the report text.
             kind = str(ex['source']).split(' (')[0]
             ax.plot(np.arange(len(et)), et, color='#333333', marker='x', linestyle='none',
-                    markersize=7, label=f'executed EKF {TR_P} ({kind})',
+                    markersize=7,
+                    label=f'executed {TR_P} ({kind}, {_filter_name(ex.get("filter"))})',
                     gid=f'executed:{plan["label"]}')
         _log_scale_if_wide(ax, tr, mc)
         ax.set_xlabel('time step t')
@@ -278,6 +297,62 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
         ax.set_title(f'{plan["title"]}: planned vs executed', fontsize=10)
         ax.grid(True, alpha=0.3)
     _figure_legend(fig, axes, ncol=3, neutral=('planned:', 'mean_P:'))
+    return fig
+
+
+def _filter_name(name: Optional[str]) -> str:
+    return FILTER_MARKERS.get(name or 'ekf', ('', name))[1]
+
+
+def plot_promise(summary: Mapping[str, Any]):
+    """Promise kept? Executed ``Σ tr MSE`` / planned ``Σ tr P⁺`` per plan and filter.
+
+    One group per plan (x), one marker per filter of the executions, with the bootstrap
+    interval of the ratio as error bar; the promise factor (1.5) and 1 as horizontal
+    lines; log y when the ratios spread widely. The plan whose promise assumes a filter
+    other than the EKF says which in its tick label.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Points have ``gid = 'ratio:<label>:<filter>'``, the factor line ``'factor'``.
+    """
+    rows = summary.get('promise') or []
+    labels = list(dict.fromkeys(r['label'] for r in rows))
+    filters = list(dict.fromkeys(r['filter'] for r in rows))
+    fig = _figure(max(6.0, 1.6 * len(labels) + 2.0), 4.8)
+    ax = fig.subplots()
+    width = 0.8 / max(1, len(filters))
+    for j, flt in enumerate(filters):
+        marker, name = FILTER_MARKERS.get(flt, ('d', flt))
+        for r in (r for r in rows if r['filter'] == flt):
+            x = labels.index(r['label']) + (j - (len(filters) - 1) / 2) * width
+            lo, hi = r['ratio_interval']
+            ax.errorbar([x], [r['ratio']], yerr=[[r['ratio'] - lo], [hi - r['ratio']]],
+                        marker=marker, color=_color(r['label'], labels.index(r['label'])),
+                        markeredgecolor='black', markersize=7, capsize=3, linestyle='none',
+                        gid=f'ratio:{r["label"]}:{flt}')
+        ax.plot([], [], marker=marker, color='0.35', markeredgecolor='black',
+                linestyle='none', label=f'{name} executions')
+    factor = float(summary.get('promise_factor', 1.5))
+    ax.axhline(factor, color='red', linestyle='--', linewidth=1.2, gid='factor',
+               label=f'promise factor {factor:g} (kept below)')
+    ax.axhline(1.0, color='0.5', linestyle=':', linewidth=1.0, label='ratio 1')
+    ticks = []
+    for lab in labels:
+        r = next(r for r in rows if r['label'] == lab)
+        own = r['plan_filter']
+        ticks.append(r['title'] + ('' if own == 'ekf' else f'\n(promise: {_filter_name(own)})'))
+    ax.set_xticks(range(len(labels)), ticks, fontsize=8)
+    ratios = [v for r in rows for v in r['ratio_interval'] if v is not None and v > 0]
+    if ratios and max(ratios + [factor]) / min(ratios + [1.0]) > LOG_SCALE_RATIO:
+        ax.set_yscale('log')
+        _plain_log_ticks(ax)
+    ax.set_ylabel(r'MC $\Sigma_t\,\mathrm{tr}\,\mathrm{MSE}_t$ / planned ' + SUM_TR_P_PLUS)
+    ax.set_title(f'{summary.get("scenario") or "problem"}: promise kept? (N = '
+                 f'{rows[0]["runs"] if rows else 0} runs per plan and filter)', fontsize=10)
+    ax.grid(True, alpha=0.3, which='both', axis='y')
+    _figure_legend(fig, [ax], ncol=2)
     return fig
 
 
@@ -334,4 +409,5 @@ def plot_nees(summary: Mapping[str, Any]):
 
 #: Figure key (:data:`FIGURES`) -> the function that draws it from a summary.
 PLOTS = {'trajectories': plot_trajectories, 'trace_planned': plot_planned_traces,
-         'planned_vs_executed': plot_planned_vs_executed, 'nees': plot_nees}
+         'planned_vs_executed': plot_planned_vs_executed, 'nees': plot_nees,
+         'promise': plot_promise}

@@ -1,19 +1,66 @@
 """The markdown of the reports: one run's ``report.md`` and the top-level overview.
 
 :func:`render_markdown` writes a run's report from its summary
-(:func:`og_planner.report.summary.summarize`): the table initial / OG / T-LQG — planned
-``Σ tr P⁺``, executed EKF ``Σ tr P``, Monte Carlo ``Σ tr MSE`` (with its bootstrap band),
-executed/planned ratio, NEES summary, solve time, status — per-step tables, and the
-verdicts on the paper's claims. :func:`top_level_markdown` and :func:`sweep_markdown` write
-the overview of several scenarios (claim verdicts, numbers, every Gramian measure).
+(:func:`og_planner.report.summary.summarize`): the table of the plans (initial / OG /
+T-LQG / lin_aware) — planned ``Σ tr P⁺``, executed ``Σ tr P``, EKF Monte Carlo
+``Σ tr MSE`` (with its bootstrap band), executed/planned ratio, NEES summary, solve time,
+status — the promise verdicts of every plan with every filter (:func:`promise_table`: EKF,
+IEKF and the plan's own filter), per-step tables, and the verdicts on the paper's claims.
+:func:`top_level_markdown` and :func:`sweep_markdown` write the overview of several
+scenarios (claim verdicts, the best executed plan and filter, numbers, every Gramian
+measure).
 """
 from __future__ import annotations
 
 from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
+from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['render_markdown', 'sweep_markdown', 'top_level_markdown']
+__all__ = ['best_execution_text', 'promise_table', 'render_markdown', 'sweep_markdown',
+           'top_level_markdown']
+
+
+def _interval(lo_hi: Any, digits: int = 4) -> str:
+    return '' if not lo_hi else f' [{fmt(lo_hi[0], digits)}, {fmt(lo_hi[1], digits)}]'
+
+
+def _promise_intro(summary: Mapping[str, Any]) -> str:
+    factor = summary.get('promise_factor', 1.5)
+    return (f'The promise of a plan is its planned Σ tr P⁺: for the paper\'s plans the '
+            f'Riccati recursion linearized at the nominal path (it assumes the EKF), for '
+            f'lin_aware the linearization-aware covariances (they assume the SLR filter). '
+            f'Each plan is executed in the closed loop with the EKF and the iterated EKF '
+            f'(IEKF), and with the filter its promise assumes (same seeds for every filter: '
+            f'common random numbers). *Promise kept*: MC Σ tr MSE ≤ {factor:g} × planned '
+            f'Σ tr P⁺; *kept surely*: the whole 95 % bootstrap interval of the ratio is '
+            f'≤ {factor:g}; else *not kept*.')
+
+
+def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List[str]:
+    """The markdown table lines of promise verdicts (:func:`~og_planner.report.summary.
+    promise_rows` data), with a scenario column when ``scenario`` is given."""
+    head = ('| scenario ' if scenario else '') + \
+        ('| plan | promise assumes | planned Σ tr P⁺ | executed with | MC Σ tr MSE [95 %] | '
+         'ratio [95 %] | promise |')
+    lines = [head, '|' + '---|' * (7 + bool(scenario))]
+    for r in rows:
+        lines.append(
+            (f'| {scenario} ' if scenario else '') +
+            f'| {r["title"]} | {FILTER_TITLES.get(r["plan_filter"], r["plan_filter"])} | '
+            f'{fmt(r["planned_sum_trace"])} | {r["filter_title"]} | '
+            f'{fmt(r["executed_sum_mse"])}{_interval(r["executed_interval"])} | '
+            f'{fmt(r["ratio"], 3)}{_interval(r["ratio_interval"], 3)} | '
+            f'{"**" + r["verdict"] + "**" if r["kept"] else r["verdict"]} |')
+    return lines
+
+
+def best_execution_text(best: Mapping[str, Any]) -> str:
+    """One sentence on the plan and filter with the lowest executed Σ tr MSE."""
+    return (f'{best["title"]} executed with the {best["filter_title"]}: MC Σ tr MSE '
+            f'{fmt(best["executed_sum_mse"])}{_interval(best["executed_interval"])}, planned '
+            f'Σ tr P⁺ {fmt(best["planned_sum_trace"])}, ratio {fmt(best["ratio"], 3)}'
+            f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}')
 
 def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = False) -> List[str]:
     """The markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
@@ -60,16 +107,19 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         lines += ['Wall time: ' + ', '.join(f'{k} {v:.2f} s' for k, v in timing.items()) +
                   '.', '']
     lines += ['## Planned vs executed', '',
-              'Sums over t = 1..K. *Executed EKF Σ tr P*: the one execution of the plan '
-              '(source in the per-plan section). *MC Σ tr MSE*: Monte-Carlo mean of '
-              'Σ_t ‖x_t − x̂_t‖² with its 95 % bootstrap band. *Ratio*: MC Σ tr MSE / '
-              'planned Σ tr P⁺ (1 when the plan predicts the executed error). *NEES*: the '
-              'per-step mean NEES over the runs, min–max over t = 1..K, against the '
-              'two-sided 99 % band of the mean (consistent: inside, ≈ n_x).', '',
-              '| plan | status | iterations | solve time [ms] | planned Σ tr P⁺ | executed EKF '
-              'Σ tr P | MC Σ tr MSE [95 % band] | MC mean-EKF Σ tr P | ratio | mean NEES '
-              '(99 % band) | steps outside band |',
+              'Sums over t = 1..K. *Executed Σ tr P*: the one execution of the plan, with '
+              'the filter named in the column (source in the per-plan section). *MC Σ tr '
+              'MSE*: Monte-Carlo mean of Σ_t ‖x_t − x̂_t‖² with the EKF (the paper\'s '
+              'execution) and its 95 % bootstrap band; the other filters follow below. '
+              '*Ratio*: MC Σ tr MSE / planned Σ tr P⁺ (1 when the plan predicts the executed '
+              'error). *NEES*: the per-step mean NEES over the runs, min–max over t = 1..K, '
+              'against the two-sided 99 % band of the mean (consistent: inside, ≈ n_x).', '',
+              '| plan | status | iterations | solve time [ms] | planned Σ tr P⁺ | executed '
+              'Σ tr P (filter) | MC Σ tr MSE [95 % band] | MC mean-EKF Σ tr P | ratio | mean '
+              'NEES (99 % band) | steps outside band |',
               '|---|---|---|---|---|---|---|---|---|---|---|']
+    executed_filter = {pl['label']: (pl.get('executed') or {}).get('filter', 'ekf')
+                       for pl in summary['plans']}
     for r in rows:
         band = r['mc_sum_mse_trace_band']
         nees = ('—' if r['mean_nees_min'] is None else
@@ -80,10 +130,20 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         st = '—' if r['solve_time'] is None else f'{1e3 * r["solve_time"]:.1f}'
         lines.append(
             f'| {r["title"]} | {r["status"]} | {r["iterations"] if r["iterations"] is not None else "—"}'
-            f' | {st} | {fmt(r["sum_planned_trace"])} | {fmt(r["sum_executed_trace"])} | '
+            f' | {st} | {fmt(r["sum_planned_trace"])} | {fmt(r["sum_executed_trace"])}'
+            f'{_executed_filter(r, executed_filter)} | '
             f'{fmt(r["mc_sum_mse_trace"])}'
             f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
             f'{fmt(r["mc_sum_mean_P_trace"])} | {fmt(r["ratio"], 3)} | {nees} | {outside} |')
+    lines += ['', '## Promise kept? Every plan with every filter', '', _promise_intro(summary),
+              '']
+    promise = summary.get('promise') or []
+    if promise:
+        lines += promise_table(promise)
+        lines += ['', 'Lowest executed Σ tr MSE: ' +
+                  best_execution_text(summary['best_execution']) + '.']
+    else:
+        lines.append('No Monte Carlo: no promise to judge.')
     lines += ['', '## The paper\'s claims', '']
     claims = summary['claims']
     if claims:
@@ -116,17 +176,23 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                   f'objective `{plan["objective"]}`{" / " + plan["measure"] if plan["measure"] else ""},'
                   f' status {plan["status"]}, objective value {fmt(plan["objective_value"])}'
                   f'{": " + plan["message"] if plan["message"] else ""}.']
+        flt = FILTER_TITLES.get(plan.get('filter', 'ekf'), plan.get('filter', 'ekf'))
+        lines.append(f'Its planned covariances (the promise) assume the {flt} filter.')
         if ex is not None:
-            lines.append(f'Execution: {ex["source"]} (reset seed {plan["execution_seed"]}), '
-                         f'{ex["steps"]} steps{"; " + ex["message"] if ex["message"] else ""}.')
+            eflt = ex.get('filter', 'ekf')
+            lines.append(f'Execution: {ex["source"]} with the '
+                         f'{FILTER_TITLES.get(eflt, eflt)} (reset seed '
+                         f'{plan["execution_seed"]}), {ex["steps"]} steps'
+                         f'{"; " + ex["message"] if ex["message"] else ""}.')
         rc = plan.get('replay_check')
         if rc:
             if 'error' in rc:
                 lines.append(f'Offline replay of seed {rc["seed"]}: failed: {rc["error"]}.')
             else:
                 lines.append(
-                    f'Offline replay with seed {rc["seed"]} (the same true system, EKF and LQG '
-                    f'offline): max |Δx̂| = {rc["max_abs_mean_diff"]:.3g}, max |ΔP| = '
+                    f'Offline replay with seed {rc["seed"]} (the same true system, '
+                    f'{FILTER_TITLES.get(rc.get("filter", "ekf"), rc.get("filter"))} and '
+                    f'LQG offline): max |Δx̂| = {rc["max_abs_mean_diff"]:.3g}, max |ΔP| = '
                     f'{rc["max_abs_cov_diff"]:.3g}'
                     + (f', max |Δx_true| = {rc["max_abs_truth_diff"]:.3g}'
                        if 'max_abs_truth_diff' in rc else '') + '.')
@@ -159,6 +225,14 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     for key, name in summary['figures'].items():
         lines.append(f'![{key}]({name})')
     return '\n'.join(lines) + '\n'
+
+
+def _executed_filter(row: Mapping[str, Any], filters: Mapping[str, str]) -> str:
+    """`` (EKF)`` after an executed sum: the filter of that execution."""
+    if row['sum_executed_trace'] is None:
+        return ''
+    name = filters.get(row['label'], 'ekf')
+    return f' ({FILTER_TITLES.get(name, name)})'
 
 
 def _planning_time_text(summary: Dict[str, Any]) -> str:
@@ -203,7 +277,23 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
     lines += _claims_table(primary, with_scenario=True)
     lines += ['', '### The same claims on the executed error (Monte Carlo)', '']
     lines += _claims_table(secondary, with_scenario=True)
-    lines += ['', '## Numbers', '',
+    lines += ['', '## Lowest executed error and the promise', '',
+              'Per scenario, the plan and filter with the lowest Monte-Carlo Σ tr MSE among '
+              'every plan executed with every filter, and whether it kept its promise; next '
+              'to it the best of the paper\'s three plans as the paper executes them (EKF).',
+              '', '| scenario | lowest executed | best paper plan (EKF) |', '|---|---|---|']
+    for name, s in results:
+        rows = s.get('promise') or []
+        best = s.get('best_execution')
+        paper = [r for r in rows if r['filter'] == 'ekf' and r['label'] in PAPER_LABELS]
+        paper_best = min(paper, key=lambda r: r['executed_sum_mse']) if paper else None
+        lines.append(f'| {name} | {best_execution_text(best) if best else "—"} | '
+                     f'{best_execution_text(paper_best) if paper_best else "—"} |')
+    lines += ['', '### Promise kept? Every plan with every filter', '',
+              _promise_intro(results[0][1] if results else {}), '']
+    for i, (name, s) in enumerate(results):
+        lines += promise_table(s.get('promise') or [], scenario=name)[0 if i == 0 else 2:]
+    lines += ['', '## Numbers (EKF executions)', '',
               '| scenario | plan | status | planned Σ tr P⁺ | MC Σ tr MSE [95 % band] | ratio '
               '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',
               '|---|---|---|---|---|---|---|---|---|']

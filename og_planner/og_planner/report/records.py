@@ -1,9 +1,11 @@
 """The data of a report: the plans of a run and what became of them.
 
 :class:`PlanRecord` (one plan: solver statistics, planned states / controls / ``P^+``, the
-executed EKF beliefs, the truth, the Monte Carlo) and :class:`RunRecord` (scenario,
-problem, seeds, settings, plans) are plain data; :func:`run_monte_carlo` fills in the
-Monte Carlo of every plan of a record. Made by :mod:`og_planner.report.bag_reader` (from a
+filter its promise assumes, the executed beliefs, the truth, the Monte Carlo per filter)
+and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters to execute
+with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
+record with every filter (:func:`plan_filters`) and the verdict "promise kept"
+(:func:`og_planner.core.promise.promise_verdict`) of each. Made by :mod:`og_planner.report.bag_reader` (from a
 bag) or :mod:`og_planner.report.experiments` (offline), read by
 :mod:`og_planner.report.summary`.
 """
@@ -15,20 +17,32 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
+from og_planner.core.errors import ProblemError
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
 from og_planner.core.problem import PlanningProblem
+from og_planner.core.promise import PromiseVerdict, promise_verdict
 
-__all__ = ['PLAN_ORDER', 'PlanRecord', 'ReportError', 'RunRecord', 'TITLES',
-           'run_monte_carlo']
+__all__ = ['EXECUTION_FILTERS', 'FILTER_TITLES', 'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord',
+           'ReportError', 'RunRecord', 'TITLES', 'plan_filters', 'run_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
 PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
-    ('initial', 'initial', ''), ('og', 'og', 'condition_number'), ('tlqg', 'tlqg', ''))
+    ('initial', 'initial', ''), ('og', 'og', 'condition_number'), ('tlqg', 'tlqg', ''),
+    ('lin_aware', 'lin_aware', ''))
+
+#: The paper's three plans (the claims concern these, executed with the EKF).
+PAPER_LABELS: Tuple[str, ...] = ('initial', 'og', 'tlqg')
 
 #: Display names of the plan labels.
 TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-LQG',
-          'sfim': 'SFIM'}
+          'sfim': 'SFIM', 'lin_aware': 'lin-aware (SLR)'}
+
+#: Filters every plan is executed with in the Monte Carlo (plus the plan's own filter).
+EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
+
+#: Display names of the filter models.
+FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR'}
 
 
 class ReportError(ValueError):
@@ -58,8 +72,13 @@ class PlanRecord:
     objective_value : float
     message : str
         Solver message.
+    filter : str
+        The filter model the planned ``P^+`` (the plan's promise) assumes: ``ekf``,
+        ``iekf`` or ``slr`` (``slr`` for ``lin_aware``; ``ekf`` for the paper's plans).
     executed_means, executed_covariances : ndarray or None
-        The executed EKF beliefs ``x̂_t, P_t`` (``t = 0..k``, ``k <= K``).
+        The executed beliefs ``x̂_t, P_t`` (``t = 0..k``, ``k <= K``).
+    executed_filter : str
+        The filter of that execution (the tracker's; ``ekf`` in bags before the option).
     executed_source : str
         Where they come from (``ROS execution``, ``offline replay``, ...).
     executed_message : str
@@ -69,6 +88,12 @@ class PlanRecord:
     execution_seed : int or None
         The robot's reset seed of that execution.
     monte_carlo : MonteCarloResult or None
+        The Monte Carlo with the EKF (the paper's execution; the table and the claims).
+    executions : dict
+        ``{filter: MonteCarloResult}``: the Monte Carlo with each filter (``ekf`` is
+        :attr:`monte_carlo`).
+    verdicts : dict
+        ``{filter: PromiseVerdict}``: promise kept? for each of :attr:`executions`.
     notes : list of str
         Anything worth saying about this plan (mismatches, missing data).
     """
@@ -84,13 +109,17 @@ class PlanRecord:
     covariances: np.ndarray
     objective_value: float = float('nan')
     message: str = ''
+    filter: str = 'ekf'
     executed_means: Optional[np.ndarray] = None
     executed_covariances: Optional[np.ndarray] = None
+    executed_filter: str = 'ekf'
     executed_source: str = ''
     executed_message: str = ''
     truth: Optional[np.ndarray] = None
     execution_seed: Optional[int] = None
     monte_carlo: Optional[MonteCarloResult] = None
+    executions: Dict[str, MonteCarloResult] = field(default_factory=dict)
+    verdicts: Dict[str, PromiseVerdict] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
 
     @property
@@ -123,6 +152,9 @@ class RunRecord:
     notes : list of str
     timing : dict
         Wall times [s] (``planning``, ``monte_carlo``, ...).
+    filters : tuple of str
+        Filters every plan is executed with in the Monte Carlo (default
+        :data:`EXECUTION_FILTERS`; each plan also with its own, :func:`plan_filters`).
     """
 
     scenario: str
@@ -136,20 +168,40 @@ class RunRecord:
     source: str = ''
     notes: List[str] = field(default_factory=list)
     timing: Dict[str, float] = field(default_factory=dict)
+    filters: Tuple[str, ...] = EXECUTION_FILTERS
+
+
+def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
+    """The filters ``plan`` is executed with: ``record.filters``, then the plan's own."""
+    out = list(dict.fromkeys(record.filters))
+    return out + ([plan.filter] if plan.filter not in out else [])
 
 
 def run_monte_carlo(record: RunRecord, progress: bool) -> None:
-    """Run the Monte Carlo of every plan of ``record`` (in place; its wall time in
-    ``record.timing['monte_carlo']``); a plan without finite covariances gets a note."""
+    """Run the Monte Carlo of every plan of ``record`` with every filter, in place.
+
+    Each plan is executed with each of :func:`plan_filters` (the same seeds: common random
+    numbers) into :attr:`PlanRecord.executions`, judged against its promise into
+    :attr:`PlanRecord.verdicts`; the EKF one is also :attr:`PlanRecord.monte_carlo`. The
+    wall time goes to ``record.timing['monte_carlo']``; a plan without finite covariances
+    gets a note.
+    """
     t0 = time.perf_counter()
     for p in record.plans:
         if not np.all(np.isfinite(p.covariances)):
             p.notes.append('no Monte Carlo: the plan has no finite covariances')
             continue
-        p.monte_carlo = monte_carlo(
-            record.problem, p.states, p.controls, p.covariances,
-            runs=record.monte_carlo_runs, seed=int(record.seeds.get('monte_carlo') or 0),
-            lqr_state_weight=record.lqr_state_weight,
-            lqr_control_weight=record.lqr_control_weight, progress=progress,
-            label=f'{record.scenario or "problem"} {p.label}')
+        for flt in plan_filters(record, p):
+            mc = monte_carlo(
+                record.problem, p.states, p.controls, p.covariances,
+                runs=record.monte_carlo_runs, seed=int(record.seeds.get('monte_carlo') or 0),
+                lqr_state_weight=record.lqr_state_weight,
+                lqr_control_weight=record.lqr_control_weight, progress=progress,
+                label=f'{record.scenario or "problem"} {p.label}/{flt}', filter=flt)
+            p.executions[flt] = mc
+            try:
+                p.verdicts[flt] = promise_verdict(mc, label=p.label, objective=p.objective)
+            except ProblemError as exc:
+                p.notes.append(f'no promise verdict with the {flt} executions: {exc}')
+        p.monte_carlo = p.executions.get('ekf')
     record.timing['monte_carlo'] = time.perf_counter() - t0

@@ -1,9 +1,11 @@
 """The summary of a run: every number of a report as JSON-able data (``summary.json``).
 
 :func:`summarize` turns a :class:`~og_planner.report.records.RunRecord` into plain data:
-per plan the planned states, controls, covariances, traces and 1-σ ellipses, the executed
-beliefs, the truth, the check of a ROS execution against its offline replay, the
-Monte-Carlo statistics; the report's table rows and the claim verdicts. The figures
+per plan the planned states, controls, covariances, traces and 1-σ ellipses, the filter
+its promise assumes, the executed beliefs (and their filter), the truth, the check of a ROS
+execution against its offline replay, the Monte-Carlo statistics per filter; the report's
+table rows, the promise verdicts (:func:`promise_rows`: per plan and filter, executed
+``Σ tr MSE`` against the planned ``Σ tr P⁺``) and the claim verdicts. The figures
 (:mod:`og_planner.report.figures`) and ``report.md`` (:mod:`og_planner.report.markdown`)
 are made from this data alone. All sums are over ``t = 1..K`` (``t = 0`` is the shared
 prior).
@@ -18,11 +20,13 @@ import numpy as np
 
 from og_planner.core.errors import ProblemError
 from og_planner.core.monte_carlo import simulate_run
+from og_planner.core.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
 from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
-from og_planner.report.records import TITLES, PlanRecord, RunRecord
+from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
-__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'clean', 'summarize']
+__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'promise_rows',
+           'promise_word', 'summarize']
 
 #: Summary format identifier and version (``summary.json``).
 SUMMARY_FORMAT = 'og_planner/report-summary'
@@ -63,7 +67,7 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
     mc = p.monte_carlo
     row: Dict[str, Any] = {
         'label': p.label, 'title': TITLES.get(p.label, p.label), 'status': p.status,
-        'iterations': p.iterations, 'solve_time': p.solve_time,
+        'iterations': p.iterations, 'solve_time': p.solve_time, 'filter': p.filter,
         'sum_planned_trace': p.sum_planned_trace,
         'sum_executed_trace': None, 'executed_steps': None,
         'mc_sum_mse_trace': None, 'mc_sum_mse_trace_band': None,
@@ -89,6 +93,43 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
     return row
 
 
+def promise_word(verdict: PromiseVerdict) -> str:
+    """``kept surely`` (the whole bootstrap interval of the ratio ≤ the factor), ``kept``
+    (the ratio ≤ the factor) or ``not kept``."""
+    return ('kept surely' if verdict.kept_surely else 'kept' if verdict.kept else 'not kept')
+
+
+def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
+    """The promise verdicts of every plan and filter (plan order, then filter order).
+
+    Each row: ``label``, ``title``, ``objective``, ``plan_filter`` (the filter the plan's
+    promise assumes), ``filter`` (that of the executions), ``filter_title``,
+    ``planned_sum_trace``, ``executed_sum_mse``, ``executed_interval``, ``ratio``,
+    ``ratio_interval``, ``factor``, ``kept``, ``kept_surely``, ``verdict``
+    (:func:`promise_word`), ``runs``, ``seed``, ``bootstrap_level``.
+    """
+    rows = []
+    for p in record.plans:
+        verdicts = dict(p.verdicts)
+        if not verdicts and p.monte_carlo is not None and p.sum_planned_trace > 0:
+            verdicts[p.monte_carlo.filter.name] = promise_verdict(
+                p.monte_carlo, label=p.label, objective=p.objective)
+        for flt, v in verdicts.items():
+            row = v.to_dict()
+            row.update({'title': TITLES.get(p.label, p.label), 'plan_filter': p.filter,
+                        'filter_title': FILTER_TITLES.get(flt, flt),
+                        'verdict': promise_word(v)})
+            rows.append(row)
+    return rows
+
+
+def best_execution(rows: List[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
+    """The :func:`promise_rows` row with the lowest executed ``Σ tr MSE`` (``None``: none)."""
+    finite = [r for r in rows if r.get('executed_sum_mse') is not None
+              and math.isfinite(float(r['executed_sum_mse']))]
+    return dict(min(finite, key=lambda r: float(r['executed_sum_mse']))) if finite else None
+
+
 def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
     """Compare the executed beliefs with the offline replay of the same seed."""
     if p.executed_means is None or p.execution_seed is None or p.executed_source.startswith(
@@ -98,13 +139,15 @@ def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
         run = simulate_run(record.problem, p.states, p.controls, p.covariances,
                            seed=int(p.execution_seed),
                            lqr_state_weight=record.lqr_state_weight,
-                           lqr_control_weight=record.lqr_control_weight)
+                           lqr_control_weight=record.lqr_control_weight,
+                           filter=p.executed_filter)
     except ProblemError as exc:
         return {'seed': int(p.execution_seed), 'error': str(exc)}
     k = min(len(p.executed_means), len(run.estimates))
     dm = float(np.max(np.abs(np.asarray(p.executed_means)[:k] - run.estimates[:k])))
     dP = float(np.max(np.abs(np.asarray(p.executed_covariances)[:k] - run.covariances[:k])))
-    out = {'seed': int(p.execution_seed), 'steps': k - 1, 'max_abs_mean_diff': dm,
+    out = {'seed': int(p.execution_seed), 'filter': p.executed_filter, 'steps': k - 1,
+           'max_abs_mean_diff': dm,
            'max_abs_cov_diff': dP}
     if p.truth is not None:
         kt = min(len(p.truth), len(run.true_states))
@@ -124,13 +167,18 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
     -------
     dict
         ``scenario``, ``problem``, settings, ``plans`` (per plan: planned states, controls,
-        covariances, traces, 1-σ ellipses, the executed beliefs and traces, the truth, the
-        replay check and the Monte-Carlo statistics), ``table`` (the report's rows) and
-        ``claims`` (verdicts on the planned and the Monte-Carlo sums).
+        covariances, traces, 1-σ ellipses, ``filter`` (what the promise assumes), the
+        executed beliefs and traces (with their ``filter``), the truth, the replay check,
+        the Monte-Carlo statistics with the EKF (``monte_carlo``) and with every filter
+        (``executions``), the ``promise`` verdicts), ``table`` (the report's rows, EKF
+        executions), ``promise`` (:func:`promise_rows`), ``best_execution``
+        (:func:`best_execution`), ``filters`` and ``claims`` (verdicts on the planned and
+        the EKF Monte-Carlo sums of the paper's three plans).
     """
     problem = record.problem
     plans = []
     rows = []
+    promise = promise_rows(record)
     for p in record.plans:
         states = np.asarray(p.states, dtype=float)
         covs = np.asarray(p.covariances, dtype=float)
@@ -146,12 +194,16 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
             'executed': None, 'truth': None, 'execution_seed': p.execution_seed,
             'replay_check': _replay_check(record, p),
             'monte_carlo': p.monte_carlo.summary() if p.monte_carlo is not None else None,
+            'filter': p.filter,
+            'executions': {flt: mc.summary() for flt, mc in p.executions.items()},
+            'promise': [r for r in promise if r['label'] == p.label],
             'notes': list(p.notes),
         }
         if p.executed_means is not None:
             ec = np.asarray(p.executed_covariances, dtype=float)
             entry['executed'] = {
                 'source': p.executed_source, 'message': p.executed_message,
+                'filter': p.executed_filter,
                 'means': np.asarray(p.executed_means, dtype=float), 'covariances': ec,
                 'trace': np.trace(ec, axis1=1, axis2=2),
                 'sum_trace': float(np.trace(ec[1:], axis1=1, axis2=2).sum()),
@@ -175,5 +227,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'close_threshold': CLOSE_THRESHOLD, 'landmark_disc_radius': LANDMARK_DISC_RADIUS,
         'timing': dict(record.timing), 'notes': list(record.notes),
         'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
+        'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
+        'promise': promise, 'best_execution': best_execution(promise),
     }
     return clean(summary)
