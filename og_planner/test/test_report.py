@@ -19,14 +19,18 @@ import numpy as np
 import pytest
 
 from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate
+from og_planner.core.optimizer import evaluate, plan
+from og_planner.core.promise import compare_executions
 from og_planner.core.scenarios import load_scenario
 from og_planner.report import (CLOSE_THRESHOLD, FIGURES, PlanRecord, ReportError, RunRecord,
                                evaluate_claims, main, main_all, make_run_info,
                                offline_record, parse_run_info, plot_planned_traces,
                                plot_planned_vs_executed, plot_trajectories, summarize,
                                write_report)
+from og_planner.report.bag_reader import execution_filter, plan_filter
+from og_planner.report.claims import fmt
 from og_planner.report.figures import PLOTS
+from og_planner.report.records import run_monte_carlo
 
 RUNS = 12
 
@@ -333,6 +337,12 @@ def test_og_report_rebuilds_the_numbers_from_a_bag(record, tmp_path, capsys):
         rc = plan['replay_check']
         assert rc['seed'] == 3 and rc['max_abs_mean_diff'] == 0.0
         assert rc['max_abs_cov_diff'] == 0.0 and rc['max_abs_truth_diff'] == 0.0
+        # A bag without filter fields: plans and executions assumed EKF; also the IEKF.
+        assert plan['filter'] == 'ekf' and plan['executed']['filter'] == 'ekf'
+        assert set(plan['executions']) == {'ekf', 'iekf'}
+        assert plan['executions']['ekf'] == plan['monte_carlo']
+    assert [(r['label'], r['filter']) for r in s['promise']] == [
+        (p.label, f) for p in record.plans for f in ('ekf', 'iekf')]
     for name in FIGURES.values():
         assert (out / name).is_file()
 
@@ -485,10 +495,15 @@ def test_og_report_all_on_one_scenario(tmp_path, capsys):
 
 
 def test_offline_record_execution_is_monte_carlo_run_zero():
+    """The replayed execution is run 0 of the Monte Carlo with the plan's own filter."""
     rec = offline_record('paper_range_squared', runs=2, seed=4, execution_seed=4)
+    assert [(p.label, p.filter) for p in rec.plans] == [
+        ('initial', 'ekf'), ('og', 'ekf'), ('tlqg', 'ekf'), ('lin_aware', 'slr')]
     for p in rec.plans:
-        np.testing.assert_array_equal(p.executed_means, p.monte_carlo.estimates[0])
-        np.testing.assert_array_equal(p.truth, p.monte_carlo.true_states[0])
+        assert p.executed_filter == p.filter
+        mc = p.executions[p.filter]
+        np.testing.assert_array_equal(p.executed_means, mc.estimates[0])
+        np.testing.assert_array_equal(p.truth, mc.true_states[0])
 
 
 def test_og_report_all_bad_arguments(tmp_path, capsys):
@@ -517,3 +532,167 @@ def test_repeated_delivery_of_a_latched_plan_is_one_plan():
     other_content = sample(5, 7, 'tlqg', (0.3, 0.2))  # zero/equal stamps, another plan
     assert _unique_samples([first, again, second, other_content]) == [first, second,
                                                                        other_content]
+
+
+# -- lin_aware and the filters: promise kept? ----------------------------------------------
+
+LIN_RUNS = 8
+
+
+def _lin_plans():
+    problem = load_scenario('paper_range_squared').validate()
+    return problem, {'initial': evaluate(problem, problem.initial_guess()),
+                     'tlqg': plan(problem, 'tlqg'), 'lin_aware': plan(problem, 'lin_aware')}
+
+
+@pytest.fixture(scope='module')
+def lin_record():
+    """initial / T-LQG / lin_aware of paper_range_squared, Monte Carlo with every filter."""
+    problem, results = _lin_plans()
+    plans = []
+    for label, res in results.items():
+        run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=3,
+                           filter=res.filter)
+        plans.append(PlanRecord(
+            label=label, objective=res.objective, measure='', status=res.status,
+            iterations=int(res.iterations), solve_time=float(res.solve_time),
+            states=res.states, controls=res.controls, covariances=res.planned_P,
+            objective_value=res.objective_value, filter=res.filter,
+            executed_means=run.estimates, executed_covariances=run.covariances,
+            executed_filter=res.filter, executed_source='offline replay',
+            truth=run.true_states, execution_seed=3))
+    record = RunRecord(scenario='paper_range_squared', problem=problem, plans=plans,
+                       seeds={'execution': 3, 'monte_carlo': 5}, monte_carlo_runs=LIN_RUNS,
+                       source='test')
+    run_monte_carlo(record, False)
+    return record
+
+
+@pytest.fixture(scope='module')
+def lin_written(lin_record, tmp_path_factory):
+    out = tmp_path_factory.mktemp('lin_report')
+    write_report(lin_record, out)
+    return out, json.loads((out / 'summary.json').read_text())
+
+
+def test_promise_verdicts_in_summary_and_report(lin_written):
+    """Every plan with the EKF and the IEKF, lin_aware also with SLR: the verdicts of the
+    core (compare_executions, same seeds) in summary.json and report.md."""
+    out, s = lin_written
+    problem, results = _lin_plans()
+    cmp = compare_executions(problem, results, filters=('ekf', 'iekf', 'slr'),
+                             runs=LIN_RUNS, seed=5)
+    expected = [(lab, f) for lab in ('initial', 'tlqg') for f in ('ekf', 'iekf')] + \
+        [('lin_aware', f) for f in ('ekf', 'iekf', 'slr')]
+    assert [(r['label'], r['filter']) for r in s['promise']] == expected
+    text = (out / 'report.md').read_text()
+    assert '## Promise kept? Every plan with every filter' in text
+    for r in s['promise']:
+        v = cmp.verdict(r['label'], r['filter'])
+        assert r['plan_filter'] == ('slr' if r['label'] == 'lin_aware' else 'ekf')
+        assert r['planned_sum_trace'] == pytest.approx(v.planned_sum_trace, rel=1e-12)
+        assert r['executed_sum_mse'] == pytest.approx(v.executed_sum_mse, rel=1e-12)
+        assert r['ratio'] == pytest.approx(v.ratio, rel=1e-12)
+        np.testing.assert_allclose(r['ratio_interval'], v.ratio_interval, rtol=1e-12)
+        assert (r['kept'], r['kept_surely']) == (v.kept, v.kept_surely)
+        assert r['verdict'] == ('kept surely' if v.kept_surely else
+                                'kept' if v.kept else 'not kept')
+        verdict = f'**{r["verdict"]}**' if r['kept'] else r['verdict']
+        assert (f'| {r["title"]} | {"SLR" if r["label"] == "lin_aware" else "EKF"} | '
+                f'{fmt(r["planned_sum_trace"])} | {r["filter_title"]} | '
+                f'{fmt(r["executed_sum_mse"])} [') in text, r
+        assert f'{fmt(r["ratio"], 3)} [{fmt(r["ratio_interval"][0], 3)}, ' \
+               f'{fmt(r["ratio_interval"][1], 3)}] | {verdict} |' in text, r
+    best = cmp.best
+    assert (s['best_execution']['label'], s['best_execution']['filter']) == \
+        (best.label, best.filter)
+    assert (f'Lowest executed Σ tr MSE: {s["best_execution"]["title"]} executed with the '
+            f'{s["best_execution"]["filter_title"]}: MC Σ tr MSE '
+            f'{fmt(best.executed_sum_mse)}') in text
+    lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')
+    assert lin['filter'] == 'slr' and lin['executed']['filter'] == 'slr'
+    assert set(lin['executions']) == {'ekf', 'iekf', 'slr'}
+    assert lin['sum_planned_trace'] == pytest.approx(results['lin_aware'].planned_trace_sum)
+    assert 'Its planned covariances (the promise) assume the SLR filter.' in text
+    assert 'Execution: offline replay with the SLR' in text
+    # The table and the paper's columns stay the EKF executions.
+    for row, p in zip(s['table'], s['plans']):
+        assert row['mc_sum_mse_trace'] == p['executions']['ekf']['sum_mse_trace']
+
+
+def test_paper_claims_ignore_the_lin_aware_plan(record):
+    """A lin_aware plan (better than every paper plan) leaves the claims as they were and
+    gets its promise verdicts with its own filter."""
+    import dataclasses
+    base = summarize(record)
+    problem = record.problem
+    res = plan(problem, 'lin_aware')
+    tiny = 1e-3 * np.asarray(res.planned_P)
+    extra = PlanRecord(label='lin_aware', objective='lin_aware', measure='', status='x',
+                       iterations=1, solve_time=0.0, states=res.states, controls=res.controls,
+                       covariances=tiny, filter='slr',
+                       monte_carlo=monte_carlo(problem, res.states, res.controls, tiny,
+                                               runs=RUNS, seed=7))
+    s = summarize(dataclasses.replace(record, plans=list(record.plans) + [extra]))
+    assert s['claims'] == base['claims']
+    assert s['table'][:3] == base['table']
+    rows = [r for r in s['promise'] if r['label'] == 'lin_aware']
+    assert [(r['plan_filter'], r['filter']) for r in rows] == [('slr', 'ekf')]
+
+
+def test_lin_aware_figures_one_legend_and_the_filters(lin_written, lin_record):
+    out, s = lin_written
+    for key in FIGURES:
+        assert (out / FIGURES[key]).is_file(), key
+        fig = PLOTS[key](s)
+        assert len(fig.legends) + sum(ax.get_legend() is not None for ax in fig.axes) == 1
+        assert not any(topic in t for t in _texts(fig) for topic in _TOPICS), key
+    fig = PLOTS['promise'](s)
+    for r in s['promise']:
+        (pt,) = _lines(fig, f'ratio:{r["label"]}:{r["filter"]}')
+        assert list(pt.get_ydata()) == [r['ratio']]
+    fig = plot_planned_vs_executed(s)
+    for p in lin_record.plans:
+        for flt, mc in p.executions.items():
+            gid = f'mse:{p.label}' if flt == 'ekf' else f'mse_{flt}:{p.label}'
+            (line,) = _lines(fig, gid)
+            np.testing.assert_array_equal(line.get_ydata(), mc.mse_trace)
+
+
+def test_filter_of_recorded_plans_and_executions():
+    """The BeliefTrajectory ``filter`` field when the message has it (else run_info, else
+    ekf); the execution's from run_info (``auto``: the plan's), else the plan's."""
+    from types import SimpleNamespace
+    old, new = SimpleNamespace(), SimpleNamespace(filter='SLR')
+    assert plan_filter(old, {}) == 'ekf' and plan_filter(new, {}) == 'slr'
+    assert plan_filter(SimpleNamespace(filter=''), {'filter': 'iekf'}) == 'iekf'
+    assert execution_filter({}, {}, 'slr') == 'slr'
+    assert execution_filter({'tracker_filter': 'ekf'}, {}, 'slr') == 'ekf'
+    assert execution_filter({'tracker_filter': 'auto'}, {}, 'slr') == 'slr'
+    assert execution_filter({'tracker_filter': 'ekf'}, {'execution_filter': 'iekf'},
+                            'slr') == 'iekf'
+
+
+def test_og_report_of_a_lin_aware_bag(lin_record, tmp_path, capsys):
+    """A bag with a lin_aware plan (run_info names the filters) gives the offline numbers of
+    every plan and filter, and its SLR execution matches the SLR replay."""
+    bag = tmp_path / 'lin_bag'
+    info = make_run_info(
+        lin_record.scenario,
+        [{'label': p.label, 'objective': p.objective, 'status': p.status, 'executed': True,
+          'execution_seed': 3, 'filter': p.filter, 'execution_filter': p.filter}
+         for p in lin_record.plans],
+        execution_seed=3, monte_carlo_runs=LIN_RUNS, monte_carlo_seed=5)
+    _write_run_bag(bag, lin_record, info)
+    out = tmp_path / 'lin_out'
+    assert main([str(bag), '-o', str(out), '--no-progress']) == 0
+    capsys.readouterr()
+    s = json.loads((out / 'summary.json').read_text())
+    offline = summarize(lin_record)
+    strip = ('title',)
+    assert [{k: v for k, v in r.items() if k not in strip} for r in s['promise']] == \
+        [{k: v for k, v in r.items() if k not in strip} for r in offline['promise']]
+    lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')
+    assert lin['filter'] == 'slr' and lin['executed']['filter'] == 'slr'
+    rc = lin['replay_check']
+    assert rc['filter'] == 'slr' and rc['max_abs_mean_diff'] == 0.0

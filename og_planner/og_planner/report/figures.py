@@ -315,7 +315,8 @@ def plot_promise(summary: Mapping[str, Any]):
     Returns
     -------
     matplotlib.figure.Figure
-        Points have ``gid = 'ratio:<label>:<filter>'``, the factor line ``'factor'``.
+        The point of each plan and filter has ``gid = 'ratio:<label>:<filter>'``, the
+        factor line ``'factor'``.
     """
     rows = summary.get('promise') or []
     labels = list(dict.fromkeys(r['label'] for r in rows))
@@ -328,10 +329,12 @@ def plot_promise(summary: Mapping[str, Any]):
         for r in (r for r in rows if r['filter'] == flt):
             x = labels.index(r['label']) + (j - (len(filters) - 1) / 2) * width
             lo, hi = r['ratio_interval']
-            ax.errorbar([x], [r['ratio']], yerr=[[r['ratio'] - lo], [hi - r['ratio']]],
-                        marker=marker, color=_color(r['label'], labels.index(r['label'])),
-                        markeredgecolor='black', markersize=7, capsize=3, linestyle='none',
-                        gid=f'ratio:{r["label"]}:{flt}')
+            bars = ax.errorbar([x], [r['ratio']],
+                               yerr=[[r['ratio'] - lo], [hi - r['ratio']]], marker=marker,
+                               color=_color(r['label'], labels.index(r['label'])),
+                               markeredgecolor='black', markersize=7, capsize=3,
+                               linestyle='none')
+            bars.lines[0].set_gid(f'ratio:{r["label"]}:{flt}')
         ax.plot([], [], marker=marker, color='0.35', markeredgecolor='black',
                 linestyle='none', label=f'{name} executions')
     factor = float(summary.get('promise_factor', 1.5))
