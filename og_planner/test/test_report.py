@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate, plan
+from og_planner.core.optimizer import evaluate
+from og_planner.core.optimizer import plan as plan_problem
 from og_planner.core.promise import compare_executions
 from og_planner.core.scenarios import load_scenario
 from og_planner.report import (CLOSE_THRESHOLD, FIGURES, PlanRecord, ReportError, RunRecord,
@@ -154,8 +155,11 @@ def _texts(fig):
 
 @pytest.mark.parametrize('key', sorted(FIGURES))
 def test_figures_have_one_unclipped_legend_and_no_topic_names(written, key):
-    """One legend per figure, inside the saved canvas; no topic name in any text (a ROS
-    execution's source names its topic); symbols in mathtext, not a literal ``P⁺_t``."""
+    """Check one legend per figure, inside the saved canvas, and the texts.
+
+    No topic name in any text (a ROS execution's source names its topic); symbols in
+    mathtext, not a literal ``P⁺_t``.
+    """
     out, _ = written
     s = json.loads((out / 'summary.json').read_text())
     for plan in s['plans']:
@@ -270,7 +274,7 @@ def _ros():
 
 def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
                    flush_interval: float | None = 0.25) -> None:
-    """A bag as og-demo + recorder_node would leave it for ``record``."""
+    """Write a bag as og-demo + recorder_node would leave it for ``record``."""
     serialization = _ros()
     from std_msgs.msg import String
 
@@ -542,12 +546,13 @@ LIN_RUNS = 8
 def _lin_plans():
     problem = load_scenario('paper_range_squared').validate()
     return problem, {'initial': evaluate(problem, problem.initial_guess()),
-                     'tlqg': plan(problem, 'tlqg'), 'lin_aware': plan(problem, 'lin_aware')}
+                     'tlqg': plan_problem(problem, 'tlqg'),
+                     'lin_aware': plan_problem(problem, 'lin_aware')}
 
 
 @pytest.fixture(scope='module')
 def lin_record():
-    """initial / T-LQG / lin_aware of paper_range_squared, Monte Carlo with every filter."""
+    """Plan initial / T-LQG / lin_aware of paper_range_squared, MC with every filter."""
     problem, results = _lin_plans()
     plans = []
     for label, res in results.items():
@@ -576,8 +581,11 @@ def lin_written(lin_record, tmp_path_factory):
 
 
 def test_promise_verdicts_in_summary_and_report(lin_written):
-    """Every plan with the EKF and the IEKF, lin_aware also with SLR: the verdicts of the
-    core (compare_executions, same seeds) in summary.json and report.md."""
+    """Check the promise verdicts of every plan and filter in summary.json and report.md.
+
+    Every plan with the EKF and the IEKF, lin_aware also with SLR: the verdicts of the
+    core (compare_executions, same seeds).
+    """
     out, s = lin_written
     problem, results = _lin_plans()
     cmp = compare_executions(problem, results, filters=('ekf', 'iekf', 'slr'),
@@ -621,12 +629,14 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
 
 
 def test_paper_claims_ignore_the_lin_aware_plan(record):
-    """A lin_aware plan (better than every paper plan) leaves the claims as they were and
-    gets its promise verdicts with its own filter."""
+    """Check that a lin_aware plan leaves the paper's claims as they were.
+
+    The plan (better than every paper plan) gets its promise verdicts with its filter.
+    """
     import dataclasses
     base = summarize(record)
     problem = record.problem
-    res = plan(problem, 'lin_aware')
+    res = plan_problem(problem, 'lin_aware')
     tiny = 1e-3 * np.asarray(res.planned_P)
     extra = PlanRecord(label='lin_aware', objective='lin_aware', measure='', status='x',
                        iterations=1, solve_time=0.0, states=res.states, controls=res.controls,
@@ -660,8 +670,11 @@ def test_lin_aware_figures_one_legend_and_the_filters(lin_written, lin_record):
 
 
 def test_filter_of_recorded_plans_and_executions():
-    """The BeliefTrajectory ``filter`` field when the message has it (else run_info, else
-    ekf); the execution's from run_info (``auto``: the plan's), else the plan's."""
+    """Check the filters read from a bag.
+
+    The BeliefTrajectory ``filter`` field when the message has it (else run_info, else
+    ekf); the execution's from run_info (``auto``: the plan's), else the plan's.
+    """
     from types import SimpleNamespace
     old, new = SimpleNamespace(), SimpleNamespace(filter='SLR')
     assert plan_filter(old, {}) == 'ekf' and plan_filter(new, {}) == 'slr'
@@ -674,8 +687,11 @@ def test_filter_of_recorded_plans_and_executions():
 
 
 def test_og_report_of_a_lin_aware_bag(lin_record, tmp_path, capsys):
-    """A bag with a lin_aware plan (run_info names the filters) gives the offline numbers of
-    every plan and filter, and its SLR execution matches the SLR replay."""
+    """Check og-report on a bag with a lin_aware plan (run_info names the filters).
+
+    It gives the offline numbers of every plan and filter, and its SLR execution matches
+    the SLR replay.
+    """
     bag = tmp_path / 'lin_bag'
     info = make_run_info(
         lin_record.scenario,

@@ -26,7 +26,8 @@ Modules, one concept each:
 No rclpy import here; matplotlib draws with the Agg canvas (no display needed). Reading a
 bag needs the sourced workspace (message definitions, :mod:`og_planner.conversions`).
 """
-from og_planner.report.bag_reader import _unique_samples, record_from_bag
+from og_planner.report.bag_reader import _unique_samples as _unique_samples  # re-export
+from og_planner.report.bag_reader import record_from_bag
 from og_planner.report.claims import CLAIMS, CLOSE_THRESHOLD, ClaimVerdict, evaluate_claims
 from og_planner.report.cli import int_at_least, main, main_all
 from og_planner.report.experiments import (measure_sweep, offline_intro, offline_record,

@@ -33,12 +33,12 @@ DEFAULT_FILTER = 'ekf'
 
 
 def _filter_name(value: Any) -> str:
-    """A recorded filter name, lower-case (``''`` when absent or empty)."""
+    """Return a recorded filter name, lower-case (``''`` when absent or empty)."""
     return str(value or '').strip().lower()
 
 
 def plan_filter(msg: Any, meta: Mapping[str, Any]) -> str:
-    """The filter a recorded plan's covariances assume.
+    """Return the filter a recorded plan's covariances assume.
 
     The ``BeliefTrajectory`` message's ``filter`` field when present and not empty, else
     the run-info entry's ``filter``, else :data:`DEFAULT_FILTER` (bags recorded before the
@@ -49,7 +49,7 @@ def plan_filter(msg: Any, meta: Mapping[str, Any]) -> str:
 
 
 def execution_filter(info: Mapping[str, Any], meta: Mapping[str, Any], planned: str) -> str:
-    """The filter the tracker executed a recorded plan with.
+    """Return the filter the tracker executed a recorded plan with.
 
     From the run-info plan entry (``execution_filter``, ``executed_filter`` or
     ``tracker_filter``), else the run-info's ``tracker_filter``; ``auto`` means the plan's
@@ -64,7 +64,7 @@ def execution_filter(info: Mapping[str, Any], meta: Mapping[str, Any], planned: 
     return planned
 
 def _topic(topics: Iterable[str], name: str) -> Optional[str]:
-    """The recorded topic for a relative name (``/name`` first, else ``/<ns>/name``)."""
+    """Return the recorded topic for a relative name (``/name`` first, else ``/<ns>/name``)."""
     topics = sorted(topics)
     if '/' + name in topics:
         return '/' + name
@@ -91,7 +91,7 @@ def _belief(msg: Any) -> Tuple[int, np.ndarray, np.ndarray]:
 
 
 def _unique_samples(messages: Sequence[Any]) -> List[Any]:
-    """The recorded messages without repeated deliveries of one sample (same header stamp).
+    """Drop the repeated deliveries of one sample (same header stamp) from the messages.
 
     A transient-local subscription that loses and regains its match (e.g. a liveliness
     lapse on a loaded machine) receives the publisher's history again; a re-delivered

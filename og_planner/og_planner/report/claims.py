@@ -93,8 +93,10 @@ class ClaimVerdict:
 
 
 def fmt(v: Optional[float], digits: int = 4) -> str:
-    """A number as the report writes it: ``digits`` significant digits, ``—`` for a missing
-    or non-finite value."""
+    """Write a number as the report does.
+
+    ``digits`` significant digits, ``—`` for a missing or non-finite value.
+    """
     if v is None or not isinstance(v, (int, float)) or not math.isfinite(v):
         return '—'
     return f'{v:.{digits}g}'

@@ -30,7 +30,7 @@ from og_planner.report.writer import write_report
 __all__ = ['int_at_least', 'main', 'main_all']
 
 def int_at_least(minimum: int):
-    """An argparse ``type``: an integer ``>= minimum`` (a one-line error otherwise)."""
+    """Return an argparse ``type``: an integer ``>= minimum`` (a one-line error otherwise)."""
     def parse(text: str) -> int:
         try:
             value = int(text)

@@ -40,7 +40,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     Parameters
     ----------
     scenario : str
-        A bundled scenario name or a problem file (:func:`~og_planner.core.scenarios.load_scenario`).
+        A bundled scenario name or a problem file
+        (:func:`~og_planner.core.scenarios.load_scenario`).
     runs : int, optional
         Monte-Carlo runs per plan (default 200).
     seed : int, optional
@@ -115,9 +116,11 @@ def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
 
 
 def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
-    """Plan ``problem`` with every Gramian measure, for the OG and the SFIM, and report the
-    planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's figures show
-    the condition number only; its companion report the others)."""
+    """Plan ``problem`` with every Gramian measure, for the OG and the SFIM.
+
+    Reports the planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's
+    figures show the condition number only; its companion report the others).
+    """
     from og_planner.core.gramian import MEASURES  # noqa: PLC0415
     from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
 

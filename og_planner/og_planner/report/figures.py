@@ -108,8 +108,10 @@ def _figure_legend(fig, axes, ncol: int, neutral: Sequence[str] = ()) -> None:
 
 
 def _plain_log_ticks(ax) -> None:
-    """Log-scaled y ticks written as plain numbers (``3``, ``0.05``), not ``3 × 10⁰``;
-    of the minor ticks only the 2s, 3s and 5s are labelled (readable, not crowded)."""
+    """Write log-scaled y ticks as plain numbers (``3``, ``0.05``), not ``3 × 10⁰``.
+
+    Of the minor ticks only the 2s, 3s and 5s are labelled (readable, not crowded).
+    """
     from matplotlib.ticker import FuncFormatter  # noqa: PLC0415
 
     def minor(v: float, _pos: Any) -> str:
@@ -141,8 +143,8 @@ def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
 def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
     from matplotlib.patches import Ellipse  # noqa: PLC0415
 
-    X = _arr(plan['states'])
-    ax.plot(X[:, 0], X[:, 1], linestyle='--' if dashed else '-', color=color,
+    xy = _arr(plan['states'])
+    ax.plot(xy[:, 0], xy[:, 1], linestyle='--' if dashed else '-', color=color,
             linewidth=1.8 if dashed else 2.2, marker='o', markersize=3,
             label=f'{plan["title"]} (planned)', zorder=5, gid=f'path:{plan["label"]}')
     for k, (cx, cy, a, b, yaw) in enumerate(plan['ellipses']):
@@ -153,16 +155,20 @@ def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
                                     if k == 0 and not dashed else None)))
     ex = plan.get('executed')
     if ex is not None:
-        M = _arr(ex['means'])
-        ax.plot(M[:, 0], M[:, 1], linestyle=':', color=color, linewidth=1.0, marker='x',
-                markersize=3, alpha=0.6,
-                label=f'{plan["title"]} (executed EKF ' + r'$\hat{x}_t$)', zorder=5,
+        means = _arr(ex['means'])
+        ax.plot(means[:, 0], means[:, 1], linestyle=':', color=color, linewidth=1.0,
+                marker='x', markersize=3, alpha=0.6,
+                label=f'{plan["title"]} (executed {_filter_name(ex.get("filter"))} '
+                      + r'$\hat{x}_t$)', zorder=5,
                 gid=f'executed:{plan["label"]}')
 
 
 def _share_limits(axes, margin: float = 0.05) -> None:
-    """The same x and y limits on every axes (the union of their data, plus ``margin`` of
-    the larger span each side) and equal aspect, so that the panels compare directly."""
+    """Give every axes the same x and y limits and equal aspect.
+
+    The limits are the union of their data, plus ``margin`` of the larger span each side,
+    so that the panels compare directly.
+    """
     boxes = [ax.dataLim for ax in axes]
     x0, x1 = min(b.x0 for b in boxes), max(b.x1 for b in boxes)
     y0, y1 = min(b.y0 for b in boxes), max(b.y1 for b in boxes)

@@ -38,8 +38,11 @@ def _promise_intro(summary: Mapping[str, Any]) -> str:
 
 
 def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List[str]:
-    """The markdown table lines of promise verdicts (:func:`~og_planner.report.summary.
-    promise_rows` data), with a scenario column when ``scenario`` is given."""
+    """Return the markdown table lines of promise verdicts.
+
+    ``rows`` are :func:`~og_planner.report.summary.promise_rows` data; a scenario column
+    when ``scenario`` is given.
+    """
     head = ('| scenario ' if scenario else '') + \
         ('| plan | promise assumes | planned Σ tr P⁺ | executed with | MC Σ tr MSE [95 %] | '
          'ratio [95 %] | promise |')
@@ -63,7 +66,7 @@ def best_execution_text(best: Mapping[str, Any]) -> str:
             f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}')
 
 def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = False) -> List[str]:
-    """The markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
+    """Return the markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
     head = ('| scenario |' if with_scenario else '|') + \
         ' claim (paper Sec. V) | judged on | verdict | numbers |'
     lines = [head, '|' + '---|' * (5 if with_scenario else 4)]
@@ -77,7 +80,7 @@ def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = Fal
 
 
 def render_markdown(summary: Mapping[str, Any]) -> str:
-    """The ``report.md`` text of a summary.
+    """Return the ``report.md`` text of a summary.
 
     Parameters
     ----------
@@ -89,13 +92,13 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     str
     """
     p = summary['problem']
-    K = int(p['horizon'])
+    horizon = int(p['horizon'])
     rows = summary['table']
     runs = summary['monte_carlo_runs']
     lines = [f'# Run report: {summary.get("scenario") or "custom problem"}', '',
              f'Source: {summary.get("source") or "—"}. Created {summary["created"]}.', '',
              f'Problem: {p["motion_model"]}, {p["observation_model"]} observations of '
-             f'{len(p["landmarks"])} landmarks {p["landmarks"]}, K = {K}, '
+             f'{len(p["landmarks"])} landmarks {p["landmarks"]}, K = {horizon}, '
              f'Σx0 = {p["initial_covariance"]}, Σω = {p["process_noise"]}, '
              f'σν = {p["measurement_noise"]} (variance per landmark).', '',
              f'Seeds: execution {summary["seeds"].get("execution")}, Monte Carlo '
@@ -126,10 +129,11 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                 f'{fmt(r["mean_nees_min"], 3)}–{fmt(r["mean_nees_max"], 3)} '
                 f'({fmt(r["nees_band"][0], 3)}–{fmt(r["nees_band"][1], 3)})')
         outside = ('—' if r['nees_outside_steps'] is None
-                   else f'{len(r["nees_outside_steps"])}/{K}')
+                   else f'{len(r["nees_outside_steps"])}/{horizon}')
         st = '—' if r['solve_time'] is None else f'{1e3 * r["solve_time"]:.1f}'
         lines.append(
-            f'| {r["title"]} | {r["status"]} | {r["iterations"] if r["iterations"] is not None else "—"}'
+            f'| {r["title"]} | {r["status"]} | '
+            f'{r["iterations"] if r["iterations"] is not None else "—"}'
             f' | {st} | {fmt(r["sum_planned_trace"])} | {fmt(r["sum_executed_trace"])}'
             f'{_executed_filter(r, executed_filter)} | '
             f'{fmt(r["mc_sum_mse_trace"])}'
@@ -161,19 +165,22 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         if r['mean_nees_min'] is None:
             continue
         out = r['nees_outside_steps']
+        singular = (f'; {r["singular_steps"]} predict-only steps (state on a landmark)'
+                    if r['singular_steps'] else '')
         verdict = ('consistent (every step inside the band)' if not out else
                    f'NOT consistent at steps {out}')
         lines.append(f'- {r["title"]}: mean NEES {fmt(r["mean_nees_min"], 3)}–'
-                     f'{fmt(r["mean_nees_max"], 3)} over t = 1..{K} (n_x = {len(p["start_mean"])};'
+                     f'{fmt(r["mean_nees_max"], 3)} over t = 1..{horizon} '
+                     f'(n_x = {len(p["start_mean"])};'
                      f' band {fmt(r["nees_band"][0], 3)}–{fmt(r["nees_band"][1], 3)}): '
-                     f'{verdict}; executed/planned ratio {fmt(r["ratio"], 3)}'
-                     f'{"; " + str(r["singular_steps"]) + " predict-only steps (state on a landmark)" if r["singular_steps"] else ""}.')
+                     f'{verdict}; executed/planned ratio {fmt(r["ratio"], 3)}{singular}.')
     lines += ['', '## Per plan', '']
     for plan in summary['plans']:
         mc = plan.get('monte_carlo')
         ex = plan.get('executed')
         lines += [f'### {plan["title"]}', '',
-                  f'objective `{plan["objective"]}`{" / " + plan["measure"] if plan["measure"] else ""},'
+                  f'objective `{plan["objective"]}`'
+                  f'{" / " + plan["measure"] if plan["measure"] else ""},'
                   f' status {plan["status"]}, objective value {fmt(plan["objective_value"])}'
                   f'{": " + plan["message"] if plan["message"] else ""}.']
         flt = FILTER_TITLES.get(plan.get('filter', 'ekf'), plan.get('filter', 'ekf'))
@@ -236,9 +243,11 @@ def _executed_filter(row: Mapping[str, Any], filters: Mapping[str, str]) -> str:
 
 
 def _planning_time_text(summary: Dict[str, Any]) -> str:
-    """How long the scenario's planning took: the offline report's wall time, or for a run
-    through the ROS graph (planned by the planner node, no wall time of its own) the sum of
-    the plans' solve times."""
+    """Say how long the scenario's planning took.
+
+    The offline report's wall time, or for a run through the ROS graph (planned by the
+    planner node, no wall time of its own) the sum of the plans' solve times.
+    """
     wall = (summary.get('timing') or {}).get('planning')
     if wall is not None:
         return f'planning {wall:.2f} s'
@@ -251,7 +260,7 @@ def _planning_time_text(summary: Dict[str, Any]) -> str:
 
 def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                        intro: str) -> str:
-    """The top-level ``report.md`` of several scenarios (without the measure sweep).
+    """Return the top-level ``report.md`` of several scenarios (without the measure sweep).
 
     Parameters
     ----------
@@ -298,7 +307,7 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
               '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',
               '|---|---|---|---|---|---|---|---|---|']
     for name, s in results:
-        K = int(s['problem']['horizon'])
+        horizon = int(s['problem']['horizon'])
         for r in s['table']:
             band = r['mc_sum_mse_trace_band']
             mc_time = next((p['monte_carlo']['elapsed'] for p in s['plans']
@@ -309,7 +318,8 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                 f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
                 f'{fmt(r["ratio"], 3)} | '
                 f'{fmt(r["mean_nees_min"], 3)}–{fmt(r["mean_nees_max"], 3)} | '
-                f'{"—" if r["nees_outside_steps"] is None else len(r["nees_outside_steps"])}/{K}'
+                f'{"—" if r["nees_outside_steps"] is None else len(r["nees_outside_steps"])}'
+                f'/{horizon}'
                 f' | {fmt(mc_time, 3)} |')
     lines += ['', '## EKF consistency', '',
               'For a consistent EKF the mean NEES is ≈ n_x = 2 and inside the 99 % band of '
@@ -318,11 +328,11 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
         for r in s['table']:
             if r['nees_outside_steps'] is None:
                 continue
-            K = int(s['problem']['horizon'])
+            horizon = int(s['problem']['horizon'])
             n_out = len(r['nees_outside_steps'])
             lines.append(f'- {name}, {r["title"]}: mean NEES {fmt(r["mean_nees_min"], 3)}–'
                          f'{fmt(r["mean_nees_max"], 3)} (band {fmt(r["nees_band"][0], 3)}–'
-                         f'{fmt(r["nees_band"][1], 3)}), outside at {n_out}/{K} steps; '
+                         f'{fmt(r["nees_band"][1], 3)}), outside at {n_out}/{horizon} steps; '
                          f'executed/planned {fmt(r["ratio"], 3)}.')
     lines += ['', '## Reports', '']
     for name, s in results:
@@ -334,8 +344,11 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
 
 
 def sweep_markdown(sweeps: Sequence[Tuple[str, List[Dict[str, Any]]]]) -> List[str]:
-    """The lines of the "every Gramian measure" table of ``(scenario, measure_sweep rows)``
-    pairs (:func:`og_planner.report.experiments.measure_sweep`); none when empty."""
+    """Return the lines of the "every Gramian measure" table.
+
+    ``sweeps`` are ``(scenario, measure_sweep rows)`` pairs
+    (:func:`og_planner.report.experiments.measure_sweep`); no lines when empty.
+    """
     if not sweeps:
         return []
     lines = ['', '## Every Gramian measure (planned Σ tr P⁺)', '',

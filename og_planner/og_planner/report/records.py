@@ -5,7 +5,8 @@ filter its promise assumes, the executed beliefs, the truth, the Monte Carlo per
 and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters to execute
 with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
 record with every filter (:func:`plan_filters`) and the verdict "promise kept"
-(:func:`og_planner.core.promise.promise_verdict`) of each. Made by :mod:`og_planner.report.bag_reader` (from a
+(:func:`og_planner.core.promise.promise_verdict`) of each. Made by
+:mod:`og_planner.report.bag_reader` (from a
 bag) or :mod:`og_planner.report.experiments` (offline), read by
 :mod:`og_planner.report.summary`.
 """
@@ -172,7 +173,7 @@ class RunRecord:
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
-    """The filters ``plan`` is executed with: ``record.filters``, then the plan's own."""
+    """Return the filters ``plan`` is executed with: ``record.filters``, then the plan's own."""
     out = list(dict.fromkeys(record.filters))
     return out + ([plan.filter] if plan.filter not in out else [])
 

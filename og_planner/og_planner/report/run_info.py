@@ -29,7 +29,7 @@ def make_run_info(scenario: str, plans: Sequence[Mapping[str, Any]],
                   lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
                   lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
                   **extra: Any) -> str:
-    """The JSON text ``og-demo`` publishes on :data:`RUN_INFO_TOPIC` (``std_msgs/String``).
+    """Return the JSON text ``og-demo`` publishes on :data:`RUN_INFO_TOPIC` (``std_msgs/String``).
 
     Parameters
     ----------
@@ -86,7 +86,8 @@ def parse_run_info(text: str) -> Dict[str, Any]:
     mc = data.get('monte_carlo', {})
     checks = [('scenario', data.get('scenario', ''), str),
               ('monte_carlo', mc, dict),
-              ('monte_carlo.runs', mc.get('runs', DEFAULT_RUNS) if isinstance(mc, dict) else 0, int),
+              ('monte_carlo.runs',
+               mc.get('runs', DEFAULT_RUNS) if isinstance(mc, dict) else 0, int),
               ('monte_carlo.seed', mc.get('seed', 0) if isinstance(mc, dict) else 0, int),
               ('plans', data.get('plans', []), list),
               ('lqr_state_weight', data.get('lqr_state_weight', [1.0]), list),

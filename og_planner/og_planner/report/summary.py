@@ -56,14 +56,14 @@ def _ellipses(states: np.ndarray, covariances: np.ndarray) -> List[List[float]]:
     from og_planner.core.geometry import covariance_ellipse  # noqa: PLC0415
 
     out = []
-    for x, P in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):
-        a, b, yaw = covariance_ellipse(P[:2, :2], 1.0)
+    for x, cov in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):
+        a, b, yaw = covariance_ellipse(cov[:2, :2], 1.0)
         out.append([float(x[0]), float(x[1]), a, b, yaw])
     return out
 
 
 def _plan_row(p: PlanRecord) -> Dict[str, Any]:
-    """The report-table numbers of one plan."""
+    """Return the report-table numbers of one plan."""
     mc = p.monte_carlo
     row: Dict[str, Any] = {
         'label': p.label, 'title': TITLES.get(p.label, p.label), 'status': p.status,
@@ -94,13 +94,16 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
 
 
 def promise_word(verdict: PromiseVerdict) -> str:
-    """``kept surely`` (the whole bootstrap interval of the ratio ≤ the factor), ``kept``
-    (the ratio ≤ the factor) or ``not kept``."""
+    """Name a promise verdict: ``kept surely``, ``kept`` or ``not kept``.
+
+    ``kept surely``: the whole bootstrap interval of the ratio ≤ the factor; ``kept``: the
+    ratio ≤ the factor.
+    """
     return ('kept surely' if verdict.kept_surely else 'kept' if verdict.kept else 'not kept')
 
 
 def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
-    """The promise verdicts of every plan and filter (plan order, then filter order).
+    """Return the promise verdicts of every plan and filter (plan, then filter order).
 
     Each row: ``label``, ``title``, ``objective``, ``plan_filter`` (the filter the plan's
     promise assumes), ``filter`` (that of the executions), ``filter_title``,
@@ -124,7 +127,7 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
 
 
 def best_execution(rows: List[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
-    """The :func:`promise_rows` row with the lowest executed ``Σ tr MSE`` (``None``: none)."""
+    """Return the :func:`promise_rows` row with the lowest executed ``Σ tr MSE`` (or None)."""
     finite = [r for r in rows if r.get('executed_sum_mse') is not None
               and math.isfinite(float(r['executed_sum_mse']))]
     return dict(min(finite, key=lambda r: float(r['executed_sum_mse']))) if finite else None
@@ -145,10 +148,10 @@ def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
         return {'seed': int(p.execution_seed), 'error': str(exc)}
     k = min(len(p.executed_means), len(run.estimates))
     dm = float(np.max(np.abs(np.asarray(p.executed_means)[:k] - run.estimates[:k])))
-    dP = float(np.max(np.abs(np.asarray(p.executed_covariances)[:k] - run.covariances[:k])))
+    dcov = float(np.max(np.abs(np.asarray(p.executed_covariances)[:k] - run.covariances[:k])))
     out = {'seed': int(p.execution_seed), 'filter': p.executed_filter, 'steps': k - 1,
            'max_abs_mean_diff': dm,
-           'max_abs_cov_diff': dP}
+           'max_abs_cov_diff': dcov}
     if p.truth is not None:
         kt = min(len(p.truth), len(run.true_states))
         out['max_abs_truth_diff'] = float(np.max(np.abs(

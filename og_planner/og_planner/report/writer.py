@@ -53,7 +53,7 @@ def write_report(record: RunRecord, out_dir: os.PathLike) -> Dict[str, Path]:
 
 
 def timestamp_dir(root: Path) -> Path:
-    """A new ``root/<YYYYmmdd-HHMMSS>`` path (suffixed when it exists already)."""
+    """Return a new ``root/<YYYYmmdd-HHMMSS>`` path (suffixed when it exists already)."""
     stamp = _dt.datetime.now().strftime('%Y%m%d-%H%M%S')
     path = root / stamp
     k = 1
