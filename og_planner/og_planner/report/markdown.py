@@ -339,7 +339,8 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
         t = s.get('timing') or {}
         lines.append(f'- [{name}]({name}/report.md) ({_planning_time_text(s)},'
                      f' Monte Carlo {t.get("monte_carlo", float("nan")):.2f} s for '
-                     f'{len(s["plans"])} plans × {runs} runs)')
+                     f'{len(s["plans"])} plans, {len(s.get("promise") or [])} plan × filter '
+                     f'executions × {runs} runs)')
     return '\n'.join(lines) + '\n'
 
 
