@@ -1,6 +1,8 @@
 # A planned belief trajectory: the nominal path x^p_{0:K}, its controls
-# u^p_{0:K-1} and the planned posterior covariances P+_{0:K} of the Riccati
-# recursion (paper eq. riccati).
+# u^p_{0:K-1} and the planned posterior covariances P+_{0:K}: the Riccati
+# recursion linearized at the nominal path (paper eq. riccati) for "tlqg", "og",
+# "sfim" and "initial"; the covariances the plan promises (eqs. LA-1..LA-7 of
+# docs/LINEARIZATION_AWARE.md) for "lin_aware".
 
 # Time the plan was made, frame "map".
 std_msgs/Header header
@@ -8,8 +10,8 @@ std_msgs/Header header
 # The problem this trajectory solves (with every default filled in).
 PlanningProblem problem
 
-# Objective the plan optimizes: "tlqg", "og", "sfim" or "initial" (the
-# initial guess, evaluated without optimization).
+# Objective the plan optimizes: "tlqg", "og", "sfim", "lin_aware" or "initial"
+# (the initial guess, evaluated without optimization).
 string objective
 
 # Gramian measure for "og" / "sfim" (see Plan.srv); empty otherwise.
@@ -24,3 +26,9 @@ BeliefState[] beliefs
 
 # K planned controls u^p_t, t = 0..K-1 (K x m, row-major).
 float64[] controls
+
+# "ekf", "iekf" or "slr": the filter the planned covariances assume ("slr", the
+# statistically linearized update, for "lin_aware"; "ekf" for the other
+# objectives). The tracker's filter "auto" executes the plan with it; empty
+# means "ekf".
+string filter

@@ -30,6 +30,7 @@ from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 from og_planner.core.checks import finite_array, finite_vector
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core import problem as core_problem
+from og_planner.core.ekf import FILTERS, check_filter
 from og_planner.core.geometry import yaw_to_quaternion
 from og_planner.core.problem import PlanningProblem
 
@@ -42,7 +43,8 @@ def vector(values: Sequence[float], field: str, length: Optional[int] = None) ->
     return finite_vector(field, values, length)
 
 
-def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] = None) -> np.ndarray:
+def matrix(values: Sequence[float], field: str, rows: int,
+           cols: Optional[int] = None) -> np.ndarray:
     """A finite ``rows x cols`` matrix from a row-major message array."""
     cols = rows if cols is None else cols
     arr = vector(values, field)
@@ -178,10 +180,13 @@ def belief_from_msg(msg: BeliefState, field: str = 'belief') -> Tuple[np.ndarray
 
 def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances: np.ndarray,
                       controls: np.ndarray, objective: str, measure: Optional[str] = None,
-                      stamp=None, frame_id: str = MAP_FRAME) -> BeliefTrajectory:
+                      stamp=None, frame_id: str = MAP_FRAME,
+                      filter_name: str = 'ekf') -> BeliefTrajectory:
     """A belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
 
-    ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief.
+    ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief;
+    ``filter_name`` (``BeliefTrajectory.filter``) is the filter the covariances assume
+    (:attr:`og_planner.core.optimizer.PlanResult.filter`).
     """
     states = np.asarray(states, dtype=float)
     controls = np.asarray(controls, dtype=float)
@@ -197,15 +202,34 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
     msg.beliefs = [belief_to_msg(x, p, t, stamp, frame_id)
                    for t, (x, p) in enumerate(zip(states, covariances))]
     msg.controls = flat(controls)
+    msg.filter = check_filter(filter_name).name
     return msg
+
+
+def trajectory_filter(msg: BeliefTrajectory) -> str:
+    """The filter a plan's covariances assume (``BeliefTrajectory.filter``; ``""``: none).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``trajectory.filter``: not ``""`` nor one of
+        :data:`og_planner.core.ekf.FILTERS`.
+    """
+    name = str(msg.filter)
+    if name and name not in FILTERS:
+        raise ProblemError.for_field('trajectory.filter', name,
+                                     f'unknown filter; expected one of {FILTERS} (or empty)')
+    return name
 
 
 def trajectory_from_msg(msg: BeliefTrajectory, defaults: Optional[PlanningProblem] = None
                         ) -> Tuple[PlanningProblem, np.ndarray, np.ndarray, np.ndarray]:
     """``(problem, states (K+1,n), covariances (K+1,n,n), controls (K,m))`` of a plan.
 
-    Raises ``ProblemError`` naming the field when the message is malformed.
+    Raises ``ProblemError`` naming the field when the message is malformed (its ``filter``
+    is checked too: :func:`trajectory_filter` gives it).
     """
+    trajectory_filter(msg)
     if defaults is None:
         # A trajectory carries its full problem: every field must be present.
         problem = _problem_from_full_msg(msg.problem)

@@ -13,11 +13,13 @@ namespace                 content
 ``goal``                  a flat cylinder of radius r_g at the goal x_g
 ``path``                  the planned means x^p_{0:K} as a line strip
 ``covariance``            the 1-σ ellipse of the position block of P⁺_t at x^p_t,
-                          t = 0..K (marker id = t)
+                          t = 0..K (marker id = t); the plan's promised covariances
+                          (those of its trajectory: ``lin_aware``'s own for a
+                          ``lin_aware`` plan)
 ========================  ==========================================================
 
-The ellipse geometry (:func:`og_planner.core.geometry.covariance_ellipse`) is plain numpy; the module imports
-message classes only (no rclpy), so everything here is testable without a ROS graph.
+The ellipse geometry (:func:`og_planner.core.geometry.covariance_ellipse`) is plain numpy;
+the module imports message classes only (no rclpy), so everything here is testable without a ROS graph.
 """
 from __future__ import annotations
 

@@ -36,7 +36,13 @@ Ranges (checked before any value is used; the problem's are the core's,
   :data:`MAX_ITERATIONS`; ``time_limit`` in ``[0, MAX_TIME_LIMIT]`` s;
   ``frame_id`` non-empty, at most ``MAX_NAME_LENGTH = 256`` characters;
   ``default_objective`` / ``default_og_measure`` / ``objective`` / ``og_measure`` one of
-  the known names.
+  the known names; ``lin_aware_quadrature`` (parameter, default ``gh``; request field,
+  empty = the parameter) ``gh`` or ``ut``.
+
+Objective ``lin_aware`` (docs/LINEARIZATION_AWARE.md): the published trajectory carries the
+covariances the plan promises (``PlanResult.planned_P``, not the nominal Riccati),
+``sum_trace_covariance`` is their sum and ``BeliefTrajectory.filter`` the filter they
+assume (``slr``; ``ekf`` for every other objective); the markers draw the same covariances.
 
 The scalar parameters also carry the ranges in their descriptors (``IntegerRange`` /
 ``FloatingPointRange``), so ``ros2 param describe`` shows them and rclpy refuses a value
@@ -254,20 +260,26 @@ class PlannerNode(Node):
         response.solver_status = result.status
         response.success = bool(result.success)
         response.objective_value = float(result.objective_value)
-        response.sum_trace_covariance = float(result.sum_trace)
+        # The plan's promise: lin_aware's own covariances, the nominal Riccati otherwise.
+        response.sum_trace_covariance = float(result.planned_trace_sum)
         response.iterations = int(result.iterations)
         response.solve_time = float(result.solve_time)
+        promise = (f'planned sum tr P+ = {result.planned_trace_sum:.6g} ({result.filter} '
+                   f'filter, quadrature {job.quadrature}; nominal {result.sum_trace:.6g})'
+                   if result.planned_covariances is not None
+                   else f'sum tr P+ = {result.sum_trace:.6g}')
         response.message = (
             f'{job.objective}{"/" + job.measure if job.measure else ""}: {result.status} '
             f'({result.message}); {result.iterations} iterations, '
-            f'{1e3 * result.solve_time:.1f} ms, sum tr P+ = {result.sum_trace:.6g}')
+            f'{1e3 * result.solve_time:.1f} ms, {promise}')
         if result.constraint_violation > FEASIBILITY_TOL:
             response.message += f', constraint violation {result.constraint_violation:.3g}'
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
             response.trajectory = conversions.trajectory_to_msg(
-                job.problem, result.states, result.evolution.P_post, result.controls,
-                job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id)
+                job.problem, result.states, result.planned_P, result.controls,
+                job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id,
+                filter_name=result.filter)
             if result.success or job.objective == 'initial':
                 if not self._publish(response.trajectory, job.problem, result,
                                      settings.frame_id, stamp):
@@ -356,7 +368,7 @@ class PlannerNode(Node):
         """Publish the plan on the three topics together; False (nothing sent) if stopping."""
         path = markers.plan_path(result.states, frame_id, stamp)
         marker_array = markers.plan_markers(
-            result.states, result.evolution.P_post, problem.landmarks, problem.landmark_ids,
+            result.states, result.planned_P, problem.landmarks, problem.landmark_ids,
             problem.goal, problem.goal_radius, frame_id, stamp)
         with self._publish_lock:
             if self._stopping.is_set():

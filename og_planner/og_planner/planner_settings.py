@@ -23,6 +23,7 @@ from og_planner.core import optimizer
 from og_planner.core import problem as core_problem
 from og_planner.core.errors import ProblemError
 from og_planner.core.gramian import MEASURES, check_measure
+from og_planner.core.lin_aware import DEFAULT_QUADRATURE, QUADRATURES, quadrature_rule
 from og_planner.core.objectives import check_objective
 from og_planner.core.problem import PlanningProblem, check_name
 
@@ -86,6 +87,10 @@ PLANNER_PARAMETERS: Dict[str, Tuple[Any, str, str]] = {
     'default_og_measure': ('condition_number',
                            'Gramian measure of an "og"/"sfim" request whose og_measure is empty.',
                            ', '.join(MEASURES)),
+    'lin_aware_quadrature': (DEFAULT_QUADRATURE,
+                             'Quadrature of a "lin_aware" request whose lin_aware_quadrature '
+                             'is empty: 3 x 3 Gauss-Hermite or the unscented transform.',
+                             ', '.join(QUADRATURES)),
     'max_iterations': (200, 'Solver iteration limit of a request whose max_iterations is 0.',
                        f'1 <= max_iterations <= {MAX_ITERATIONS}'),
     'time_limit': (0.0, 'Solver wall-time limit [s] of a request whose time_limit is 0 '
@@ -106,6 +111,7 @@ PARAMETER_TYPES: Dict[str, Parameter.Type] = {
     'horizon': _T.INTEGER, 'control_bound': _T.DOUBLE, 'control_weight': _T.DOUBLE_ARRAY,
     'initial_path': _T.DOUBLE_ARRAY,
     'default_objective': _T.STRING, 'default_og_measure': _T.STRING,
+    'lin_aware_quadrature': _T.STRING,
     'max_iterations': _T.INTEGER, 'time_limit': _T.DOUBLE, 'frame_id': _T.STRING,
 }
 
@@ -146,6 +152,7 @@ class PlannerSettings:
     max_iterations: int
     time_limit: float
     frame_id: str
+    lin_aware_quadrature: str = DEFAULT_QUADRATURE
 
 
 @dataclass(frozen=True)
@@ -158,6 +165,7 @@ class PlanJob:
     initial_controls: np.ndarray
     max_iterations: int
     time_limit: Optional[float]
+    quadrature: str = DEFAULT_QUADRATURE
 
 
 def settings_from_parameters(values: Mapping[str, Any],
@@ -199,8 +207,25 @@ def settings_from_parameters(values: Mapping[str, Any],
     check_time_limit('time_limit', time_limit, '0 = no limit')
     frame_id = check_name('frame_id', values.get('frame_id', PLANNER_PARAMETERS['frame_id'][0]),
                           allow_empty=False)
+    quadrature = check_quadrature('lin_aware_quadrature', values.get(
+        'lin_aware_quadrature', PLANNER_PARAMETERS['lin_aware_quadrature'][0]))
     return PlannerSettings(problem, objective, measure, int(iterations), float(time_limit),
-                           frame_id)
+                           frame_id, quadrature)
+
+
+def check_quadrature(field: str, name: Any) -> str:
+    """``name`` if it is a quadrature of ``lin_aware`` (:data:`QUADRATURES`).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``field`` (the parameter or the request field).
+    """
+    try:
+        quadrature_rule(name)
+    except ProblemError as err:
+        raise conversions.renamed_error(err, {'quadrature': field}) from None
+    return str(name)
 
 
 def check_time_limit(field: str, value: float, zero: str) -> None:
@@ -239,10 +264,13 @@ def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
     else:
         initial = problem.initial_guess()
     time_limit = request.time_limit or settings.time_limit
+    quadrature = check_quadrature('lin_aware_quadrature',
+                                  request.lin_aware_quadrature or settings.lin_aware_quadrature)
     return PlanJob(problem=problem, objective=objective, measure=measure,
                    initial_controls=np.asarray(initial, dtype=float),
                    max_iterations=int(request.max_iterations or settings.max_iterations),
-                   time_limit=float(time_limit) if time_limit > 0 else None)
+                   time_limit=float(time_limit) if time_limit > 0 else None,
+                   quadrature=quadrature)
 
 
 def run_job(job: PlanJob) -> optimizer.PlanResult:
@@ -251,4 +279,5 @@ def run_job(job: PlanJob) -> optimizer.PlanResult:
         return optimizer.evaluate(job.problem, job.initial_controls)
     return optimizer.plan(job.problem, objective=job.objective, measure=job.measure,
                           initial_controls=job.initial_controls,
-                          max_iterations=job.max_iterations, time_limit=job.time_limit)
+                          max_iterations=job.max_iterations, time_limit=job.time_limit,
+                          quadrature=job.quadrature)

@@ -314,6 +314,64 @@ def test_og_and_sfim(graph, objective, measure):
     np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
 
 
+def test_lin_aware_publishes_its_promised_covariances(graph):
+    """Issue 11: a lin_aware plan carries the covariances it promises (``planned_P``, not
+    the nominal Riccati), their sum, and the filter they assume; the markers draw them."""
+    scenario = load_scenario('paper_range_squared')
+    published = len(graph.received['markers'])
+    response = graph.plan(objective='lin_aware')
+    assert response.success, response.message
+    traj = response.trajectory
+    assert traj.objective == 'lin_aware' and traj.filter == 'slr'
+    expected = optimizer.plan(scenario, 'lin_aware')
+    np.testing.assert_allclose(_covariances(traj), expected.planned_P, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
+    # The promise differs from the nominal Riccati evolution (else this test proves nothing).
+    assert np.max(np.abs(expected.planned_P - expected.evolution.P_post)) > 1e-3
+    assert response.sum_trace_covariance == pytest.approx(expected.planned_trace_sum, abs=1e-9)
+    assert 'slr filter' in response.message, response.message
+    wait_until(lambda: len(graph.received['markers']) > published, TIMEOUT,
+               what='the lin_aware markers')
+    want = markers.plan_markers(expected.states, expected.planned_P, scenario.landmarks,
+                                scenario.landmark_ids, scenario.goal, scenario.goal_radius,
+                                'map', traj.header.stamp)
+    got = graph.received['markers'][-1]
+    ellipses = [(m.scale.x, m.scale.y) for m in got.markers if m.ns == 'covariance']
+    assert ellipses and ellipses == [(m.scale.x, m.scale.y) for m in want.markers
+                                     if m.ns == 'covariance']
+    # Every other objective names the EKF.
+    assert graph.plan(objective='tlqg').trajectory.filter == 'ekf'
+
+
+def test_lin_aware_quadrature_request_and_parameter(graph):
+    """The quadrature is a request field (empty: the parameter); bad values are refused
+    naming the field, and the node's state is unchanged."""
+    scenario = load_scenario('paper_range_squared')
+    response = graph.plan(objective='lin_aware', lin_aware_quadrature='ut')
+    assert response.success, response.message
+    expected = optimizer.plan(scenario, 'lin_aware', quadrature='ut')
+    np.testing.assert_allclose(_covariances(response.trajectory), expected.planned_P,
+                               rtol=0, atol=1e-9)
+    gh = optimizer.plan(scenario, 'lin_aware')
+    assert np.max(np.abs(expected.planned_P - gh.planned_P)) > 1e-6
+    bad = graph.plan(objective='lin_aware', lin_aware_quadrature='simpson')
+    assert not bad.success and bad.solver_status == 'invalid_request'
+    assert "lin_aware_quadrature = 'simpson'" in bad.message, bad.message
+    (result,) = graph.node.set_parameters([Parameter('lin_aware_quadrature', value='simpson')])
+    assert not result.successful and 'lin_aware_quadrature' in result.reason, result.reason
+    assert graph.node.get_parameter('lin_aware_quadrature').value == 'gh'
+    assert graph.node.settings.lin_aware_quadrature == 'gh'
+    (result,) = graph.node.set_parameters([Parameter('lin_aware_quadrature', value='ut')])
+    try:
+        assert result.successful, result.reason
+        response = graph.plan(objective='lin_aware')
+        assert response.success, response.message
+        np.testing.assert_allclose(_covariances(response.trajectory), expected.planned_P,
+                                   rtol=0, atol=1e-9)
+    finally:
+        graph.node.set_parameters([Parameter('lin_aware_quadrature', value='gh')])
+
+
 def test_initial_evaluates_without_optimizing(graph):
     scenario = load_scenario('paper_range_squared')
     response = graph.plan(objective='initial')
