@@ -12,6 +12,9 @@ into the ``diagnostic_msgs/DiagnosticStatus`` the node publishes every
   rejected;
 - OK otherwise (``executing step t/K`` or the last outcome).
 
+The value ``filter`` names the filter of the current or last execution (``ekf``, ``iekf``
+or ``slr``; empty before the first).
+
 Not thread-safe by itself: the node holds its lock around every call. No rclpy import.
 """
 from __future__ import annotations
@@ -54,10 +57,13 @@ class TrackerStats:
     rejected_goals: int = 0
     last_rejected_goal: str = ''
     goal_rejected_last: bool = False
+    filter: str = ''
 
-    def begin(self, horizon: int, planned_trace: float) -> None:
-        """An execution of ``horizon`` steps starts (prior trace ``planned_trace``)."""
+    def begin(self, horizon: int, planned_trace: float, filter_name: str = 'ekf') -> None:
+        """An execution of ``horizon`` steps starts (prior trace ``planned_trace``) with the
+        filter ``filter_name``."""
         self.executing, self.step, self.horizon = True, 0, horizon
+        self.filter = filter_name
         self.executions += 1
         self.trace_p = self.planned_trace_p = float(planned_trace)
         self.last_nis = float('nan')
@@ -158,6 +164,7 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
                           else s.last_outcome)
     values = {
         'executing': str(s.executing).lower(),
+        'filter': s.filter,
         'step': str(s.step),
         'horizon': str(s.horizon),
         'last NIS': f'{s.last_nis:.6g}',

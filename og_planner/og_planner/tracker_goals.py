@@ -6,7 +6,9 @@ execution (raising :class:`GoalError` with the reason when it cannot run);
 the plan's control bound); :func:`robot_mismatch` compares the plan's problem with the
 robot's ``robot_info`` (what its measurements will carry). Both return a reason for the
 log and ``/diagnostics`` (``None``: fine); :func:`bounded` cuts a reason to
-:data:`MAX_REASON_CHARS`. No rclpy import.
+:data:`MAX_REASON_CHARS`. :func:`execution_filter` chooses the execution's filter from the
+tracker's ``filter`` parameter and the plan (:func:`filter_parameter_reason` checks those
+parameters, with the core's :func:`~og_planner.core.ekf.check_filter`). No rclpy import.
 """
 from __future__ import annotations
 
@@ -17,14 +19,21 @@ import numpy as np
 
 from og_interfaces_msgs.msg import BeliefTrajectory, RobotInfo
 
-from og_planner.conversions import trajectory_from_msg
-from og_planner.core.ekf import BeliefEKF, LQGTracker, resolve_weight
+from og_planner.conversions import trajectory_filter, trajectory_from_msg
+from og_planner.core.ekf import (FILTERS, BeliefEKF, FilterSpec, LQGTracker, check_filter,
+                                 resolve_weight)
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.riccati import rollout
 from og_planner.lockstep import Abort
 
-__all__ = ['DRIFT_WARNING', 'GoalError', 'MAX_REASON_CHARS', 'PreparedPlan', 'bounded',
+__all__ = ['AUTO_FILTER', 'DRIFT_WARNING', 'FILTER_CHOICES', 'GoalError', 'MAX_REASON_CHARS',
+           'PreparedPlan', 'bounded', 'execution_filter', 'filter_parameter_reason',
            'plan_reason', 'prepare_plan', 'robot_mismatch']
+
+#: The tracker's ``filter`` value that executes a plan with the filter its trajectory names.
+AUTO_FILTER = 'auto'
+#: Accepted values of the tracker's ``filter`` parameter.
+FILTER_CHOICES = (AUTO_FILTER,) + tuple(FILTERS)
 
 #: Characters of a rejection reason kept in the log and /diagnostics.
 MAX_REASON_CHARS = 300
@@ -95,6 +104,56 @@ def bounded(text: str) -> str:
 DRIFT_WARNING = 1e-6
 
 
+def filter_parameter_reason(name: str, value: Any) -> Optional[str]:
+    """Why ``value`` is refused for the tracker parameter ``name`` (``None`` when valid).
+
+    ``filter`` must be one of :data:`FILTER_CHOICES`; ``iekf_max_iterations`` and
+    ``iekf_tolerance`` are checked by :func:`og_planner.core.ekf.check_filter` (an integer
+    ``>= 1``; finite and ``> 0``). The reason names the parameter.
+    """
+    try:
+        if name == 'filter':
+            if value not in FILTER_CHOICES:
+                raise ProblemError.for_field('filter', value,
+                                             f'unknown filter; expected one of {FILTER_CHOICES}')
+        elif name == 'iekf_max_iterations':
+            check_filter('iekf', max_iterations=value)
+        elif name == 'iekf_tolerance':
+            check_filter('iekf', tolerance=value)
+    except ProblemError as exc:
+        return str(exc)
+    return None
+
+
+def execution_filter(parameter: str, plan_filter: str, iekf_max_iterations: Optional[int] = None,
+                     iekf_tolerance: Optional[float] = None) -> FilterSpec:
+    """The filter of an execution: the ``filter`` parameter, or the plan's for ``auto``.
+
+    Parameters
+    ----------
+    parameter : str
+        The tracker's ``filter`` (:data:`FILTER_CHOICES`).
+    plan_filter : str
+        ``BeliefTrajectory.filter`` of the plan (``""``: it names none, the EKF).
+    iekf_max_iterations, iekf_tolerance : optional
+        The iterated EKF's cap and tolerance (used by ``iekf`` only).
+
+    Returns
+    -------
+    FilterSpec
+
+    Raises
+    ------
+    ProblemError
+        A bad name or value (naming ``filter``, ``iekf_max_iterations`` or
+        ``iekf_tolerance``).
+    """
+    name = (plan_filter or 'ekf') if parameter == AUTO_FILTER else parameter
+    if name != 'iekf':
+        return check_filter(name)
+    return check_filter(name, iekf_max_iterations, iekf_tolerance)
+
+
 class GoalError(Abort):
     """A goal that cannot run; the message says why (``invalid goal: <field> ...``).
 
@@ -121,7 +180,9 @@ class PreparedPlan:
 
 def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
                  gate_probability: Optional[float], lqr_state_weight: Sequence[float],
-                 lqr_control_weight: Sequence[float]) -> PreparedPlan:
+                 lqr_control_weight: Sequence[float], filter_parameter: str = AUTO_FILTER,
+                 iekf_max_iterations: Optional[int] = None,
+                 iekf_tolerance: Optional[float] = None) -> PreparedPlan:
     """Parse a goal's plan and build the filter and the LQG controller that execute it.
 
     Parameters
@@ -135,6 +196,10 @@ def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
     lqr_state_weight, lqr_control_weight : sequence of float
         The tracker parameters of the same names (resolved for the plan's dimensions by
         :func:`og_planner.core.ekf.resolve_weight`).
+    filter_parameter, iekf_max_iterations, iekf_tolerance : optional
+        The tracker parameters of the same names (``filter``: see :func:`execution_filter`;
+        the filter is ``ekf.filter_spec`` of the result).
+
     Returns
     -------
     PreparedPlan
@@ -163,7 +228,13 @@ def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
         raise GoalError(f'invalid goal: {reason}')
     motion, obs = problem.motion(), problem.observation()
     try:
-        ekf = BeliefEKF(motion, obs, states[0], covs[0], problem.process_noise, gate_probability)
+        spec = execution_filter(filter_parameter, trajectory_filter(plan_msg),
+                                iekf_max_iterations, iekf_tolerance)
+    except ProblemError as exc:
+        raise GoalError(f'parameter {exc}') from None
+    try:
+        ekf = BeliefEKF(motion, obs, states[0], covs[0], problem.process_noise, gate_probability,
+                        filter=spec)
     except ProblemError as exc:
         raise GoalError(f'invalid goal: trajectory.beliefs[0] (the prior): {exc}') from None
     try:

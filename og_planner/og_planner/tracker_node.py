@@ -21,8 +21,8 @@ Graph (names relative)
 - action ``execute`` (server), service ``reset_robot`` (client)
 - subscribes ``robot_info`` (RobotInfo, reliable, transient local, depth 1: the robot's
   ready signal and its true system, see *Readiness*), ``range`` (RangeMeasurement,
-  sensor-data QoS: ranges, squared ranges or bearings, as its ``model`` says) and ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an
-  empty goal)
+  sensor-data QoS: ranges, squared ranges or bearings, as its ``model`` says) and
+  ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an empty goal)
 - publishes ``cmd`` (ControlCommand, reliable volatile depth 10), ``estimate``
   (PoseWithCovarianceStamped, reliable depth 10, see
   :func:`og_planner.conversions.pose_with_covariance_to_msg`) and ``executed_belief``
@@ -39,8 +39,14 @@ parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_time
 30.0, in [0.01, 3600]), ``retransmit_period`` (s, 0.02, in [0.005, 60]),
 ``mahalanobis_gate`` (false), ``gate_probability`` (0.99), ``reset_robot_on_execute``
 (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
-are :data:`RANGES`. Numbers may be given as integers. Values are read at the start of each
-execution. An invalid start-up value (parameter file, ``-p``) ends the process with exit
+are :data:`RANGES`. ``filter`` ("auto"): the measurement update, built by the core
+(:class:`~og_planner.core.ekf.BeliefEKF`): ``auto`` executes a plan with the filter its
+trajectory names (``BeliefTrajectory.filter``: ``slr`` for a ``lin_aware`` plan; ``ekf``
+when it names none), or ``ekf``, ``iekf`` (iterated EKF), ``slr`` (statistically
+linearized); ``iekf_max_iterations`` (20, an integer >= 1) and ``iekf_tolerance`` (1e-10,
+finite and > 0) configure ``iekf``. The filter that ran is the result's ``filter``, named
+in its message and in /diagnostics (``filter``). Numbers may be given as integers. Values
+are read at the start of each execution. An invalid start-up value (parameter file, ``-p``) ends the process with exit
 code 1 and the reason, as for every node (:mod:`og_planner.node_runner`).
 
 Readiness: before the first step the tracker waits, at most ``ready_timeout`` s, for matched
@@ -88,7 +94,8 @@ from og_planner.conversions import (
     measurement_from_msg,
     pose_with_covariance_to_msg,
 )
-from og_planner.core.ekf import BeliefEKF, nis_quantile
+from og_planner.core.ekf import (DEFAULT_IEKF_MAX_ITERATIONS, DEFAULT_IEKF_TOLERANCE, BeliefEKF,
+                                 nis_quantile)
 from og_planner.core.errors import format_value
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.closed_loop import ClosedLoop
@@ -97,8 +104,8 @@ from og_planner.node_runner import run_node
 from og_planner.parameters import ParameterSpec, declare_parameters
 from og_planner.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker_diagnostics import TrackerStats, diagnostic_status
-from og_planner.tracker_goals import (DRIFT_WARNING, PreparedPlan, bounded, prepare_plan,
-                                      robot_mismatch)
+from og_planner.tracker_goals import (AUTO_FILTER, DRIFT_WARNING, PreparedPlan, bounded,
+                                      filter_parameter_reason, prepare_plan, robot_mismatch)
 
 #: Default parameter values (see the module docstring).
 DEFAULTS: Dict[str, Any] = {
@@ -112,6 +119,9 @@ DEFAULTS: Dict[str, Any] = {
     'reset_robot_on_execute': True,
     'frame_id': 'map',
     'diagnostics_period': 1.0,
+    'filter': AUTO_FILTER,
+    'iekf_max_iterations': DEFAULT_IEKF_MAX_ITERATIONS,
+    'iekf_tolerance': DEFAULT_IEKF_TOLERANCE,
 }
 
 _DESCRIPTIONS = {
@@ -132,6 +142,12 @@ _DESCRIPTIONS = {
     'reset_robot_on_execute': 'call reset_robot (state empty, seed -1) before each execution',
     'frame_id': 'frame of the published estimates (REP-105 map frame)',
     'diagnostics_period': 'seconds between /diagnostics messages; in [0.01, 3600]',
+    'filter': 'measurement update of the execution: "auto" (the filter the plan\'s '
+              'trajectory names, "ekf" when it names none), "ekf", "iekf" (iterated EKF) or '
+              '"slr" (statistically linearized, the lin_aware plan\'s model)',
+    'iekf_max_iterations': 'iteration cap of the iterated EKF (filter iekf); an integer >= 1',
+    'iekf_tolerance': 'stop tolerance ||x_{i+1} - x_i|| of the iterated EKF (filter iekf); '
+                      'finite and > 0',
 }
 
 #: Accepted ranges ``(floor, cap)`` [s] of the time parameters (both ends included): the
@@ -151,6 +167,7 @@ ROBOT_INFO_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
 _DOUBLE_PARAMS = ('measurement_timeout', 'ready_timeout', 'retransmit_period',
                   'gate_probability', 'diagnostics_period')
 _WEIGHT_PARAMS = ('lqr_state_weight', 'lqr_control_weight')
+_FILTER_PARAMS = ('filter', 'iekf_max_iterations', 'iekf_tolerance')
 
 
 def _is_number(v: Any) -> bool:
@@ -206,14 +223,18 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
         if not isinstance(value, str) or not value.strip():
             return f'frame_id: need a non-empty string, got {format_value(value)}'
         return None
+    if name in _FILTER_PARAMS:
+        return filter_parameter_reason(name, value)
     return None
 
 
 def _kind(name: str) -> str:
     if name in _WEIGHT_PARAMS:
         return 'double_array'
-    if name in _DOUBLE_PARAMS:
+    if name in _DOUBLE_PARAMS or name == 'iekf_tolerance':
         return 'double'
+    if name == 'iekf_max_iterations':
+        return 'integer'
     return 'bool' if isinstance(DEFAULTS[name], bool) else 'string'
 
 
@@ -222,7 +243,8 @@ def _kind(name: str) -> str:
 PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
     ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name],
                   validate=partial(parameter_reason, name),
-                  dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS)
+                  dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
+                  or name == 'iekf_tolerance')
     for name, default in DEFAULTS.items())
 
 
@@ -338,7 +360,9 @@ class TrackerNode(Node):
         with self._lock:
             latest = self._latest_plan
         prepared = prepare_plan(plan_msg, latest, gate, self._param('lqr_state_weight'),
-                                self._param('lqr_control_weight'))
+                                self._param('lqr_control_weight'), self._param('filter'),
+                                self._param('iekf_max_iterations'),
+                                self._param('iekf_tolerance'))
         if prepared.drift > DRIFT_WARNING:
             self.get_logger().warning(
                 f'the plan\'s means differ from the rollout of its controls by up to '
@@ -399,7 +423,8 @@ class TrackerNode(Node):
         try:
             self._execute_plan(goal_handle, result)
             result.success, result.message = True, (
-                f'executed {len(result.executed_beliefs) - 1} steps; sum_t tr P_t = '
+                f'executed {len(result.executed_beliefs) - 1} steps with the {result.filter} '
+                f'filter; sum_t tr P_t = '
                 f'{sum(result.executed_traces[1:]):.6g} '
                 f'(planned {sum(result.planned_traces[1:]):.6g})')
             goal_handle.succeed()
@@ -443,6 +468,7 @@ class TrackerNode(Node):
             self.get_logger().info('empty goal: executing the latest published plan')
         problem, ekf, planned = prepared.problem, prepared.ekf, prepared.planned
         result.planned_traces = flat(planned)
+        result.filter = ekf.filter_spec.name
         K = prepared.tracker.horizon
         timeout, ready_timeout, period, frame, gate_probability = (self._param(name) for name in (
             'measurement_timeout', 'ready_timeout', 'retransmit_period', 'frame_id',
@@ -450,9 +476,10 @@ class TrackerNode(Node):
         yaw_index = 2 if problem.motion_model == 'unicycle' else None
         self._link.start(ekf, K)
         with self._lock:
-            self._stats.begin(K, planned[0])
+            self._stats.begin(K, planned[0], result.filter)
         self.get_logger().info(f'executing a {problem.observation_model} plan of K = {K} steps '
-                               f'({goal_handle.request.plan.objective or "no objective"})')
+                               f'({prepared.plan_msg.objective or "no objective"}) with the '
+                               f'{result.filter} filter')
         self._publish_diagnostics()
 
         self._link.wait_ready(lambda: missing_for_ready(

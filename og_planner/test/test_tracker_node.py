@@ -516,6 +516,13 @@ def test_cancel_while_waiting(graph, robot):
     ('lqr_state_weight', [1.0, float('nan')], 'finite'),
     ('lqr_state_weight', 'I', 'list of numbers'),
     ('frame_id', '', 'non-empty'),
+    ('filter', 'ukf', "filter = 'ukf': unknown filter"),
+    ('filter', 'AUTO', "filter = 'AUTO'"),
+    ('iekf_max_iterations', 0, 'iekf_max_iterations = 0: must be an integer >= 1'),
+    ('iekf_max_iterations', -3, 'iekf_max_iterations = -3'),
+    ('iekf_tolerance', float('nan'), 'iekf_tolerance = nan: must be a finite number > 0'),
+    ('iekf_tolerance', 0.0, 'iekf_tolerance = 0.0'),
+    ('iekf_tolerance', float('inf'), 'iekf_tolerance = inf'),
 ])
 def test_bad_parameters_are_refused(graph, name, value, fragment):
     before = graph.tracker.get_parameter(name).value
@@ -530,6 +537,63 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['refused parameters']) == refused + 1
     assert values['last refusal'].startswith('parameters: ') and name in values['last refusal']
+
+
+def test_filter_parameter_of_the_wrong_type_is_refused(graph):
+    for name, value in (('filter', 3), ('iekf_max_iterations', 2.5)):
+        before = graph.tracker.get_parameter(name).value
+        result = graph.tracker.set_parameters([Parameter(name, value=value)])[0]
+        # (Refused by rclpy's type check, in its own words, before the node's validators.)
+        assert not result.successful and 'type' in result.reason, result.reason
+        assert graph.tracker.get_parameter(name).value == before
+
+
+@pytest.mark.parametrize('setting, plan_filter, ran', [
+    ('iekf', '', 'iekf'), ('slr', 'ekf', 'slr'), ('auto', 'slr', 'slr'), ('auto', '', 'ekf'),
+    ('ekf', 'slr', 'ekf')])
+def test_filter_parameter_picks_the_core_filter(graph, robot, setting, plan_filter, ran):
+    """Issue 11: the tracker runs the core's filter (``filter``: the parameter, or for
+    ``auto`` the one the plan names; the EKF when it names none); with the robot's noise
+    off its estimates equal the core's zero-noise closed loop with that filter (1e-9), and
+    the result and /diagnostics name it."""
+    from og_planner.core.monte_carlo import simulate_run
+
+    plan_msg = graph.plan_msg()
+    plan_msg.filter = plan_filter
+    graph.set_params(filter=setting, iekf_max_iterations=7, iekf_tolerance=1e-12)
+    try:
+        result = graph.execute(plan_msg)
+    finally:
+        graph.set_params(filter='auto', iekf_max_iterations=20, iekf_tolerance=1e-10)
+    assert result.success, result.message
+    assert result.filter == ran and f'with the {ran} filter' in result.message, result.message
+    options = {'iekf_max_iterations': 7, 'iekf_tolerance': 1e-12} if ran == 'iekf' else {}
+    core = simulate_run(graph.problem, graph.plan.states, graph.plan.controls,
+                        graph.plan.evolution.P_post, simulate_noise=False, filter=ran,
+                        **options)
+    means = np.array([b.mean for b in result.executed_beliefs])
+    covs = np.array([np.reshape(b.covariance, (2, 2)) for b in result.executed_beliefs])
+    np.testing.assert_allclose(means, core.estimates, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(covs, core.covariances, rtol=0, atol=1e-9)
+    if ran == 'slr':  # the filters differ on this plan (else the check proves nothing;
+        # with the noise off the IEKF equals the EKF here: tests/test_graph_cross_process.py
+        # checks it from a true state off the plan)
+        ekf = simulate_run(graph.problem, graph.plan.states, graph.plan.controls,
+                           graph.plan.evolution.P_post, simulate_noise=False)
+        assert np.max(np.abs(ekf.covariances - core.covariances)) > 1e-6
+    assert graph.tracker.stats()['filter'] == ran
+
+    def reported():
+        values = [{kv.key: kv.value for kv in st.values} for a in graph.diagnostics
+                  for st in a.status]
+        return values and values[-1].get('filter') == ran
+    wait_until(reported, WAIT, what=f'/diagnostics "filter" = {ran}')
+
+
+def test_goal_naming_an_unknown_filter_is_rejected(graph):
+    plan_msg = graph.plan_msg()
+    plan_msg.filter = 'ukf'
+    assert_rejected(graph, plan_msg, "trajectory.filter = 'ukf'")
 
 
 def test_integer_parameters_are_accepted(graph):
