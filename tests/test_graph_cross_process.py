@@ -2,7 +2,8 @@
 
 Checks (issue 4): the plan service's covariances equal the core library's; with the
 simulation's noises off the executed EKF covariance equals the planned P⁺ (one shared
-linearization); with noise, over 50 seeded runs, the mean NEES per step lies inside the
+linearization); (issue 11) the tracker's IEKF equals the core's closed loop, and a
+lin_aware plan runs the SLR filter it names; with noise, over 50 seeded runs, the mean NEES per step lies inside the
 99 % chi-square band; a bad request gets success=false naming the field, and the node
 then serves a good request.
 """
@@ -65,6 +66,128 @@ def test_zero_noise_execution_equals_plan(quiet_graph):
         means_exec = np.array([b.mean for b in result.executed_beliefs])
         assert np.max(np.abs(means_exec - means_planned)) <= 1e-9
         assert np.allclose(result.planned_traces, np.trace(planned, axis1=1, axis2=2), atol=1e-12)
+
+
+def _set_tracker_parameters(graph, **values):
+    """Set tracker parameters through its parameter service (what ``ros2 param set`` does)."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    node = graph.client.node
+    client = node.create_client(SetParameters, '/tracker/set_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=graph.client.timeout)
+        request = SetParameters.Request(parameters=[
+            Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        results = graph.client._wait(client.call_async(request), 'set_parameters').results
+    finally:
+        node.destroy_client(client)
+    return results
+
+
+def _core_replay(problem, plan_msg, x0_true, **filter_options):
+    """The core's closed loop (ClosedLoop: the filter and the LQR feedback of the tracker)
+    against the noise-free simulated robot started at ``x0_true``."""
+    from og_planner.conversions import trajectory_from_msg
+    from og_planner.core.closed_loop import ClosedLoop
+    from og_planner.core.ekf import BeliefEKF, LQGTracker, resolve_weight
+    from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+    from og_planner.core.simulation import RobotSimulator
+
+    _, states, covs, controls = trajectory_from_msg(plan_msg)
+    motion = problem.motion()
+    sim = RobotSimulator(problem, simulate_noise=False)
+    sim.reset(state=x0_true)
+    loop = ClosedLoop(
+        BeliefEKF(motion, problem.observation(), states[0], covs[0], problem.process_noise,
+                  **filter_options),
+        LQGTracker(motion, states, controls,
+                   resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
+                   resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
+                   problem.control_bound))
+    means, cov = [loop.x], [loop.P]
+    for t in range(loop.horizon):
+        u = loop.control(t)
+        loop.update_from(u, sim.step(u).measurement)
+        means.append(loop.x)
+        cov.append(loop.P)
+    return np.array(means), np.array(cov)
+
+
+def test_tracker_iekf_equals_the_core_closed_loop(quiet_graph):
+    """Issue 11: ``ros2 param set /tracker filter iekf``; the robot (noise off) starts off
+    the plan, so the innovations are not zero and the IEKF is not the EKF; the tracker's
+    estimates and covariances equal the core's closed loop with the IEKF to 1e-9."""
+    from og_interfaces_msgs.srv import ResetRobot
+
+    problem = load_scenario(SCENARIO)
+    client = quiet_graph.client
+    response = client.plan('tlqg')
+    assert response.success, response.message
+    x0 = problem.start_mean + np.array([0.3, -0.25])
+    results = _set_tracker_parameters(quiet_graph, filter='iekf', iekf_max_iterations=15,
+                                      iekf_tolerance=1e-11)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    try:
+        reset = client._wait(client.reset_client.call_async(
+            ResetRobot.Request(state=x0.tolist(), seed=-1)), 'reset_robot')
+        assert reset.success, reset.message
+        result = client.execute(response.trajectory)
+    finally:
+        results = _set_tracker_parameters(quiet_graph, filter='auto', iekf_max_iterations=20,
+                                          iekf_tolerance=1e-10)
+        assert all(r.successful for r in results), [r.reason for r in results]
+    assert result.success, result.message
+    assert result.filter == 'iekf', result.message
+    means = np.array([b.mean for b in result.executed_beliefs])
+    covs = np.array([_cov(b) for b in result.executed_beliefs])
+    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter='iekf',
+                                         iekf_max_iterations=15, iekf_tolerance=1e-11)
+    assert np.max(np.abs(means - want_means)) <= 1e-9
+    assert np.max(np.abs(covs - want_covs)) <= 1e-9
+    ekf_means, _ = _core_replay(problem, response.trajectory, x0)
+    assert np.max(np.abs(ekf_means - want_means)) > 1e-6  # the IEKF ran, not the EKF
+
+
+def test_bad_tracker_filter_parameters_are_refused(quiet_graph):
+    for name, value in (('filter', 'ukf'), ('iekf_max_iterations', 0),
+                        ('iekf_tolerance', float('nan'))):
+        (result,) = _set_tracker_parameters(quiet_graph, **{name: value})
+        assert not result.successful and name in result.reason, result.reason
+
+
+def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
+    """Issue 11: the lin_aware plan names ``slr``; the tracker (``filter: auto``) runs it.
+
+    With the noise off its executed beliefs equal the core's zero-noise closed loop with
+    the SLR filter (1e-9). They equal the plan's promised covariances at t = 0 and t = 1
+    only: by design (docs/LINEARIZATION_AWARE.md §5) the plan regresses over the
+    conservative spread P⁻ + D⁻ around the nominal path, the filter over its own P⁻ around
+    its estimate, which the SLR update moves off the nominal even without noise; at t = 1
+    the two coincide (D⁻_1 = 0, x̂⁻_1 = x^p_1).
+    """
+    from og_planner.core.monte_carlo import simulate_run
+
+    problem = load_scenario(SCENARIO)
+    response = quiet_graph.client.plan('lin_aware')
+    assert response.success, response.message
+    traj = response.trajectory
+    assert traj.filter == 'slr'
+    expected = plan(problem, 'lin_aware')
+    planned = np.array([_cov(b) for b in traj.beliefs])
+    assert np.max(np.abs(planned - expected.planned_P)) <= 1e-9
+    assert abs(response.sum_trace_covariance - expected.planned_trace_sum) <= 1e-9
+    quiet_graph.client.reset(seed=0)
+    result = quiet_graph.client.execute(traj)
+    assert result.success, result.message
+    assert result.filter == 'slr', result.message
+    executed = np.array([_cov(b) for b in result.executed_beliefs])
+    means = np.array([b.mean for b in result.executed_beliefs])
+    core = simulate_run(problem, expected.states, expected.controls, expected.planned_P,
+                        simulate_noise=False, filter='slr')
+    assert np.max(np.abs(executed - core.covariances)) <= 1e-9
+    assert np.max(np.abs(means - core.estimates)) <= 1e-9
+    assert np.max(np.abs(executed[:2] - planned[:2])) <= 1e-9
 
 
 def test_empty_goal_executes_latest_published_plan(quiet_graph):
