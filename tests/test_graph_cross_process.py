@@ -190,6 +190,15 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     assert np.max(np.abs(executed[:2] - planned[:2])) <= 1e-9
 
 
+def test_demo_runs_the_lin_aware_plan_with_its_filter(quiet_graph):
+    """og-demo's run_plans: the lin_aware plan names slr and the tracker ran slr."""
+    from og_planner.demo_graph import DEFAULT_PLANS, run_plans
+
+    (result,) = run_plans(quiet_graph.client, plans=DEFAULT_PLANS[-1:])
+    assert result.success and result.executed_success, result
+    assert (result.label, result.filter, result.executed_filter) == ('lin_aware', 'slr', 'slr')
+
+
 def test_empty_goal_executes_latest_published_plan(quiet_graph):
     from diagnostic_msgs.msg import DiagnosticArray
 

@@ -6,9 +6,11 @@ It starts the three installed executables — ``planner_node`` and ``tracker_nod
 ROS client:
 
 1. asks the planner for the initial path's evaluation (objective ``initial``), the OG plan
-   (condition number, as in the paper) and the T-LQG plan of the scenario;
-2. executes each plan through the tracker's ``execute`` action (the robot is reset with a
-   seed before each execution, so runs are reproducible);
+   (condition number, as in the paper), the T-LQG plan and the linearization-aware plan
+   (``lin_aware``, docs/LINEARIZATION_AWARE.md) of the scenario;
+2. executes each plan through the tracker's ``execute`` action with the filter the plan
+   names (the tracker's ``filter: auto``: ``slr`` for ``lin_aware``, the EKF otherwise; the
+   robot is reset with a seed before each execution, so runs are reproducible);
 3. prints, per step, the planned tr P⁺_t next to the executed EKF tr P_t, and the sums;
 4. publishes the run's settings on ``run_info``, closes the bag, and writes the report
    from the bag alone (:func:`og_planner.report.record_from_bag`: the Monte Carlo is
@@ -50,7 +52,8 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
     lines = []
     for r in results:
         head = (f'== {r.label}: objective={r.objective}'
-                f'{"/" + r.measure if r.measure else ""}  status={r.solver_status}  '
+                f'{"/" + r.measure if r.measure else ""}  filter={r.executed_filter or r.filter}'
+                f'  status={r.solver_status}  '
                 f'iterations={r.iterations}  solve={1e3 * r.solve_time:.1f} ms')
         lines.append(head)
         if not r.success:
@@ -66,12 +69,12 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
         if not r.executed_success:
             lines.append(f'   execution failed: {r.executed_message}')
     lines.append('')
-    lines.append(f'{"plan":>8}  {"planned Σ tr P+":>16}  {"executed Σ tr P":>16}  '
+    lines.append(f'{"plan":>9}  {"planned Σ tr P+":>16}  {"executed Σ tr P":>16}  '
                  f'{"exec/plan":>9}  {"status":>16}')
     for r in results:
         ratio = (r.executed_sum_trace / r.planned_sum_trace
                  if r.success and r.planned_sum_trace > 0 else float('nan'))
-        lines.append(f'{r.label:>8}  {r.planned_sum_trace:>16.6f}  {r.executed_sum_trace:>16.6f}'
+        lines.append(f'{r.label:>9}  {r.planned_sum_trace:>16.6f}  {r.executed_sum_trace:>16.6f}'
                      f'  {ratio:>9.3f}  {r.solver_status:>16}')
     return '\n'.join(lines)
 
@@ -86,7 +89,8 @@ def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, run
               'status': r.solver_status, 'iterations': r.iterations,
               'solve_time': r.solve_time, 'objective_value': r.objective_value,
               'message': r.message, 'executed': bool(r.success), 'execution_seed': seed,
-              'execution_message': r.executed_message} for r in results]
+              'execution_message': r.executed_message, 'filter': r.filter,
+              'executed_filter': r.executed_filter} for r in results]
     return make_run_info(scenario, plans, execution_seed=seed, monte_carlo_runs=runs,
                          monte_carlo_seed=mc_seed, params_file=str(params))
 
@@ -206,11 +210,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'report: {out_dir / "report.md"}')
         if len(scenarios) > 1:
             intro = (f'Through the ROS graph (og-demo): for each scenario the planner node\'s '
-                     f'initial-path evaluation, OG plan (condition number) and T-LQG plan, one '
-                     f'execution per plan through the tracker and the simulated robot (reset '
-                     f'seed {args.seed}), recorded as a rosbag2 bag, and {args.runs} '
-                     f'Monte-Carlo closed-loop runs per plan (seed {args.mc_seed}) re-computed '
-                     f'from the bag with the tracker\'s EKF and LQG feedback.')
+                     f'initial-path evaluation, OG plan (condition number), T-LQG plan and '
+                     f'linearization-aware plan (lin_aware), one execution per plan through '
+                     f'the tracker (with the filter the plan names: SLR for lin_aware, the '
+                     f'EKF otherwise) and the simulated robot (reset seed {args.seed}), '
+                     f'recorded as a rosbag2 bag, and {args.runs} Monte-Carlo closed-loop runs '
+                     f'per plan (seed {args.mc_seed}) re-computed from the bag with the '
+                     f'tracker\'s filters and LQG feedback.')
             top = write_overview(root, overview, args.runs, args.mc_seed, args.seed, intro)
             print(f'\nall scenarios: {top}')
         return 0 if ok else 1

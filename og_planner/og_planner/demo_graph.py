@@ -19,14 +19,20 @@ from typing import List, Optional, Sequence
 __all__ = ['DEFAULT_PLANS', 'DemoClient', 'DemoGraph', 'ExecutedPlan', 'run_plans',
            'write_params_file']
 
-#: Plans the demo asks for: (label, objective, measure).
+#: Plans the demo asks for: (label, objective, measure): the paper's three (the initial
+#: path, the OG plan with the condition number, T-LQG) and the linearization-aware plan
+#: (docs/LINEARIZATION_AWARE.md), executed with the filter its trajectory names.
 DEFAULT_PLANS = (('initial', 'initial', ''), ('og', 'og', 'condition_number'),
-                 ('tlqg', 'tlqg', ''))
+                 ('tlqg', 'tlqg', ''), ('lin_aware', 'lin_aware', ''))
 
 
 @dataclass
 class ExecutedPlan:
-    """One plan and its execution, as plain data (JSON-able)."""
+    """One plan and its execution, as plain data (JSON-able).
+
+    ``filter`` is the filter the plan's covariances assume (``BeliefTrajectory.filter``),
+    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``).
+    """
 
     label: str
     objective: str
@@ -46,6 +52,8 @@ class ExecutedPlan:
     executed_means: List[List[float]] = field(default_factory=list)
     controls: List[List[float]] = field(default_factory=list)
     seed: int = 0
+    filter: str = ''
+    executed_filter: str = ''
 
     @property
     def executed_sum_trace(self) -> float:
@@ -225,12 +233,13 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             planned_sum_trace=float(response.sum_trace_covariance), planned_traces=planned,
             planned_states=[list(b.mean) for b in traj.beliefs],
             controls=np.reshape(traj.controls, (-1, max(1, traj.control_dim))).tolist()
-            if traj.control_dim else [], seed=seed)
+            if traj.control_dim else [], seed=seed, filter=str(traj.filter))
         if response.success:
             client.reset(seed)
             executed = client.execute(traj)
             result.executed_success = bool(executed.success)
             result.executed_message = executed.message
+            result.executed_filter = str(executed.filter)
             result.executed_traces = [float(v) for v in executed.executed_traces]
             result.executed_means = [list(b.mean) for b in executed.executed_beliefs]
         results.append(result)
