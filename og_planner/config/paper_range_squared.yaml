@@ -41,8 +41,9 @@
 
 /**/planner:
   ros__parameters:
-    default_objective: tlqg             # tlqg, og, sfim or initial
+    default_objective: tlqg             # tlqg, og, sfim, lin_aware or initial
     default_og_measure: condition_number
+    lin_aware_quadrature: gh            # lin_aware's quadrature: gh (Gauss-Hermite) or ut
     max_iterations: 200
     time_limit: 0.0                     # [s], 0 = no limit
     frame_id: map
@@ -55,6 +56,7 @@
     lqr_control_weight: [0.1]           # W_u = 0.1 I
     measurement_timeout: 2.0            # [s]
     reset_robot_on_execute: true        # og-demo turns this off and resets with seeds itself
+    filter: auto                        # the filter each plan names (slr for lin_aware)
 
 /**/sim_robot:
   ros__parameters:

@@ -17,3 +17,9 @@
     reset_robot_on_execute: true    # reset_robot (state empty, seed -1) before each execution
     frame_id: map
     diagnostics_period: 1.0         # [s]
+    # Measurement update (built by the core's BeliefEKF): auto = the filter the plan's
+    # trajectory names (BeliefTrajectory.filter: slr for a lin_aware plan; ekf when it names
+    # none), or ekf, iekf (iterated EKF, Gauss-Newton) or slr (statistically linearized).
+    filter: auto
+    iekf_max_iterations: 20         # iteration cap of iekf (an integer >= 1)
+    iekf_tolerance: 1.0e-10         # stop when ||x_{i+1} - x_i|| <= this (finite, > 0)
