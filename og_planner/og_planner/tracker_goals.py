@@ -141,12 +141,9 @@ def execution_filter(parameter: str, plan_filter: str, iekf_max_iterations: Opti
     Returns
     -------
     FilterSpec
-
-    Raises
-    ------
-    ProblemError
-        A bad name or value (naming ``filter``, ``iekf_max_iterations`` or
-        ``iekf_tolerance``).
+        What :class:`~og_planner.core.ekf.BeliefEKF` takes as its ``filter``; the core's
+        :func:`~og_planner.core.ekf.check_filter` refuses a bad name or value with a
+        :class:`~og_planner.core.errors.ProblemError` naming the field.
     """
     name = (plan_filter or 'ekf') if parameter == AUTO_FILTER else parameter
     if name != 'iekf':
