@@ -1,5 +1,7 @@
-"""og-demo's plans (issue 11): the paper's three and the linearization-aware plan, and the
-run_info record that names each plan's label and filter (what og-report reads)."""
+"""og-demo's plans (issue 11): the paper's three and the linearization-aware plan.
+
+And the run_info record that names each plan's label and filter (what og-report reads).
+"""
 import json
 
 from og_planner import demo

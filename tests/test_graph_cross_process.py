@@ -3,9 +3,9 @@
 Checks (issue 4): the plan service's covariances equal the core library's; with the
 simulation's noises off the executed EKF covariance equals the planned P⁺ (one shared
 linearization); (issue 11) the tracker's IEKF equals the core's closed loop, and a
-lin_aware plan runs the SLR filter it names; with noise, over 50 seeded runs, the mean NEES per step lies inside the
-99 % chi-square band; a bad request gets success=false naming the field, and the node
-then serves a good request.
+lin_aware plan runs the SLR filter it names; with noise, over 50 seeded runs, the mean NEES
+per step lies inside the 99 % chi-square band; a bad request gets success=false naming the
+field, and the node then serves a good request.
 """
 from dataclasses import replace
 
@@ -30,7 +30,7 @@ def _cov(belief):
 
 @pytest.fixture(scope='module')
 def quiet_graph(tmp_path_factory, graph_timeouts):
-    """The paper's first scenario with the simulation's noises off."""
+    """Start the paper's first scenario with the simulation's noises off."""
     g = DemoGraph.for_problem(load_scenario(SCENARIO), tmp_path_factory.mktemp("quiet"),
                               sim={'simulate_noise': False}, **graph_timeouts)
     try:
@@ -86,8 +86,10 @@ def _set_tracker_parameters(graph, **values):
 
 
 def _core_replay(problem, plan_msg, x0_true, **filter_options):
-    """The core's closed loop (ClosedLoop: the filter and the LQR feedback of the tracker)
-    against the noise-free simulated robot started at ``x0_true``."""
+    """Run the core's closed loop against the noise-free robot started at ``x0_true``.
+
+    ClosedLoop: the filter and the LQR feedback of the tracker.
+    """
     from og_planner.conversions import trajectory_from_msg
     from og_planner.core.closed_loop import ClosedLoop
     from og_planner.core.ekf import BeliefEKF, LQGTracker, resolve_weight
@@ -115,9 +117,12 @@ def _core_replay(problem, plan_msg, x0_true, **filter_options):
 
 
 def test_tracker_iekf_equals_the_core_closed_loop(quiet_graph):
-    """Issue 11: ``ros2 param set /tracker filter iekf``; the robot (noise off) starts off
-    the plan, so the innovations are not zero and the IEKF is not the EKF; the tracker's
-    estimates and covariances equal the core's closed loop with the IEKF to 1e-9."""
+    """Issue 11: ``ros2 param set /tracker filter iekf`` runs the core's IEKF.
+
+    The robot (noise off) starts off the plan, so the innovations are not zero and the
+    IEKF is not the EKF; the tracker's estimates and covariances equal the core's closed
+    loop with the IEKF to 1e-9.
+    """
     from og_interfaces_msgs.srv import ResetRobot
 
     problem = load_scenario(SCENARIO)
@@ -242,7 +247,7 @@ def test_bad_request_then_good(quiet_graph):
 
 
 def _scaled(problem, factor):
-    """The scenario with Σx0, Σω and σν scaled (the small-noise regime of T-LQG)."""
+    """Scale Σx0, Σω and σν of the scenario (the small-noise regime of T-LQG)."""
     return replace(problem, initial_covariance=problem.initial_covariance * factor,
                    process_noise=problem.process_noise * factor,
                    measurement_noise=problem.measurement_noise * factor)
@@ -288,10 +293,13 @@ def test_mean_nees_inside_chi_square_band(tmp_path, graph_timeouts):
 
 
 def test_goals_that_cannot_run_are_rejected(tmp_path, graph_timeouts):
-    """Issue 9: an execute goal without any plan, and a plan whose observation model is not
+    """Issue 9: goals that cannot run are rejected by the goal callback.
+
+    An execute goal without any plan, and a plan whose observation model is not
     the robot's, are rejected by the goal callback (they used to be accepted and aborted,
     the mismatch after 2 s and 97 rejected measurements); a reset_robot state of 1e308 is
-    refused (it used to be accepted, and the robot then published NaN)."""
+    refused (it used to be accepted, and the robot then published NaN).
+    """
     from og_interfaces_msgs.action import Execute
     from og_interfaces_msgs.srv import ResetRobot
 

@@ -39,13 +39,13 @@ MAP_FRAME = 'map'
 
 
 def vector(values: Sequence[float], field: str, length: Optional[int] = None) -> np.ndarray:
-    """A finite float vector from a message array; ``ProblemError`` names ``field``."""
+    """Return a finite float vector from a message array; ``ProblemError`` names ``field``."""
     return finite_vector(field, values, length)
 
 
 def matrix(values: Sequence[float], field: str, rows: int,
            cols: Optional[int] = None) -> np.ndarray:
-    """A finite ``rows x cols`` matrix from a row-major message array."""
+    """Return a finite ``rows x cols`` matrix from a row-major message array."""
     cols = rows if cols is None else cols
     arr = vector(values, field)
     if arr.size != rows * cols:
@@ -56,7 +56,7 @@ def matrix(values: Sequence[float], field: str, rows: int,
 
 
 def square_matrix(values: Sequence[float], field: str) -> np.ndarray:
-    """A finite square matrix whose size follows from the number of values."""
+    """Return a finite square matrix whose size follows from the number of values."""
     arr = vector(values, field)
     n = int(round(np.sqrt(arr.size)))
     if n * n != arr.size or n == 0:
@@ -71,7 +71,7 @@ def flat(array: np.ndarray) -> list:
 
 
 def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> PlanningProblem:
-    """The problem of a request: each empty / zero field takes ``defaults``' value.
+    """Build the problem of a request: each empty / zero field takes ``defaults``' value.
 
     The result is validated (:meth:`PlanningProblem.validate`).
     """
@@ -117,7 +117,7 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
 
 def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
                            field: str = 'initial_guess') -> np.ndarray:
-    """A request's initial guess: ``K x m`` row-major values, validated by the core.
+    """Read a request's initial guess: ``K x m`` row-major values, validated by the core.
 
     ``problem`` must be validated already (its ``horizon`` sizes the guess). The guess
     is checked as the problem's ``initial_controls`` (shape, finite, magnitudes).
@@ -127,13 +127,13 @@ def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
     ProblemError
         Naming ``field``.
     """
-    U = matrix(values, field, int(problem.horizon), problem.motion().n_u)
-    _validate_renamed(replace(problem, initial_controls=U), {'initial_controls': field})
-    return U
+    controls = matrix(values, field, int(problem.horizon), problem.motion().n_u)
+    _validate_renamed(replace(problem, initial_controls=controls), {'initial_controls': field})
+    return controls
 
 
 def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
-    """A fully filled-in problem message."""
+    """Build a fully filled-in problem message."""
     msg = PlanningProblemMsg()
     msg.start_mean = flat(problem.start_mean)
     msg.initial_covariance = flat(problem.initial_covariance)
@@ -160,7 +160,7 @@ def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
 
 def belief_to_msg(mean: np.ndarray, covariance: np.ndarray, step: int, stamp=None,
                   frame_id: str = MAP_FRAME) -> BeliefState:
-    """A belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
+    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
     msg = BeliefState()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -182,7 +182,7 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
                       controls: np.ndarray, objective: str, measure: Optional[str] = None,
                       stamp=None, frame_id: str = MAP_FRAME,
                       filter_name: str = 'ekf') -> BeliefTrajectory:
-    """A belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
+    """Build a belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
 
     ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief;
     ``filter_name`` (``BeliefTrajectory.filter``) is the filter the covariances assume
@@ -207,7 +207,12 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
 
 
 def trajectory_filter(msg: BeliefTrajectory) -> str:
-    """The filter a plan's covariances assume (``BeliefTrajectory.filter``; ``""``: none).
+    """Return the filter a plan's covariances assume (``BeliefTrajectory.filter``).
+
+    Returns
+    -------
+    str
+        The filter's name; ``""`` when the plan names none.
 
     Raises
     ------
@@ -365,7 +370,7 @@ _PARAMETER_NAMES = {fld: name for name, fld in PARAMETER_FIELDS.items()}
 
 
 def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
-    """The ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
+    """Return the ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
 
     Arrays are plain lists (``float`` or, for ``landmark_ids``, ``int``) and matrices
     flat row-major; ``initial_path`` is the flat ``K x m`` initial controls, or ``[]``
@@ -393,7 +398,7 @@ def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
 
 def problem_from_parameters(values: Mapping[str, Any],
                             base: Optional[PlanningProblem] = None) -> PlanningProblem:
-    """The problem set by ROS parameter values, validated.
+    """Build the problem set by ROS parameter values, validated.
 
     Parameters
     ----------
@@ -491,7 +496,7 @@ SENSOR_FRAME = 'base_link'
 def measurement_to_msg(step: int, model: str, landmark_ids: Sequence[int],
                        values: Sequence[float], variances: Sequence[float], stamp=None,
                        frame_id: str = SENSOR_FRAME) -> RangeMeasurement:
-    """A ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
+    """Build a ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
     msg = RangeMeasurement()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -528,7 +533,7 @@ UNESTIMATED_VARIANCE = 1e6
 def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=None,
                                 frame_id: str = MAP_FRAME, yaw_index: Optional[int] = None
                                 ) -> PoseWithCovarianceStamped:
-    """A planar belief as ``geometry_msgs/PoseWithCovarianceStamped`` (REP-103).
+    """Convert a planar belief to ``geometry_msgs/PoseWithCovarianceStamped`` (REP-103).
 
     Position ``(mean[0], mean[1], 0)``. With ``yaw_index`` (2 for the unicycle's
     ``theta``) the orientation is the yaw quaternion and the yaw row/column (index 5 of

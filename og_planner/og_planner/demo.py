@@ -39,7 +39,7 @@ from og_planner.demo_graph import DemoGraph, ExecutedPlan, run_plans, write_para
 
 
 def default_params_file() -> Optional[Path]:
-    """The installed ``share/og_planner/config/paper_range_squared.yaml``, if any."""
+    """Find the installed ``share/og_planner/config/paper_range_squared.yaml``, if any."""
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         candidate = Path(prefix) / 'share' / 'og_planner' / 'config' / 'paper_range_squared.yaml'
         if prefix and candidate.is_file():
@@ -82,7 +82,7 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
 
 def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, runs: int,
                   mc_seed: int, params: Path) -> str:
-    """The ``run_info`` JSON of a demo run (:func:`og_planner.report.make_run_info`)."""
+    """Build the ``run_info`` JSON of a demo run (:func:`og_planner.report.make_run_info`)."""
     from og_planner.report import make_run_info
 
     plans = [{'label': r.label, 'objective': r.objective, 'measure': r.measure,
@@ -96,8 +96,11 @@ def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, run
 
 
 def scenario_params(scenario: str, out_dir: Path) -> Path:
-    """The parameter file of a scenario: the installed one for the default scenario, else
-    one written from :func:`og_planner.core.scenarios.load_scenario` into ``out_dir``."""
+    """Give the parameter file of a scenario.
+
+    The installed one for the default scenario, else one written from
+    :func:`og_planner.core.scenarios.load_scenario` into ``out_dir``.
+    """
     from og_planner.core.scenarios import load_scenario
 
     installed = default_params_file()

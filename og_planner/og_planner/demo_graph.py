@@ -62,9 +62,11 @@ class ExecutedPlan:
 
 
 def write_params_file(problem, path: Path, node_sections: Optional[dict] = None) -> Path:
-    """Write a ROS parameter YAML for ``problem``: the problem under ``/**`` (every node)
-    and ``node_sections`` (``{node_name: {param: value}}``) under ``/**/<node_name>`` (the
-    node in any namespace; later sections win) — what ``--params-file`` reads.
+    """Write a ROS parameter YAML for ``problem``.
+
+    The problem goes under ``/**`` (every node) and ``node_sections``
+    (``{node_name: {param: value}}``) under ``/**/<node_name>`` (the node in any namespace;
+    later sections win) — what ``--params-file`` reads.
     """
     import yaml
 
@@ -131,9 +133,11 @@ class DemoClient:
                 self.tracker_status = {kv.key: kv.value for kv in status.values}
 
     def wait_for_graph(self) -> None:
-        """Wait (bounded by ``timeout`` in all) for the plan and reset services, the execute
-        action server and a ``robot_info`` with ``ready`` true; ``TimeoutError`` naming what
-        was missing otherwise."""
+        """Wait (bounded by ``timeout`` in all) for the services, the action and the robot.
+
+        The plan and reset services, the execute action server and a ``robot_info`` with
+        ``ready`` true; ``TimeoutError`` naming what was missing otherwise.
+        """
         end = time.monotonic() + self.timeout
         for name, ready in (('the plan service "plan"', self.plan_client.wait_for_service),
                             ('the reset_robot service', self.reset_client.wait_for_service),
@@ -146,8 +150,10 @@ class DemoClient:
         self.wait_for_tracker(info.revision, max(0.1, end - time.monotonic()))
 
     def wait_for_tracker(self, revision: int, timeout: Optional[float] = None) -> None:
-        """Spin until the tracker's /diagnostics report the robot ready with ``robot info
-        revision`` >= ``revision`` (bounded)."""
+        """Spin until the tracker's /diagnostics report the robot ready (bounded).
+
+        Ready: ``robot ready`` true and ``robot info revision`` >= ``revision``.
+        """
         timeout = self.timeout if timeout is None else timeout
         end = time.monotonic() + timeout
 
@@ -210,6 +216,7 @@ class DemoClient:
         return wrapped.result
 
     def destroy(self) -> None:
+        """Destroy the action client, the executor and the node."""
         self.execute_client.destroy()
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
@@ -247,8 +254,9 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
 
 
 class DemoGraph:
-    """The demo graph: the three installed executables on a leased ``ROS_DOMAIN_ID``
-    (discovery on localhost) and an in-process :class:`DemoClient`.
+    """The demo graph: the installed executables and an in-process :class:`DemoClient`.
+
+    The three executables run on a leased ``ROS_DOMAIN_ID`` (discovery on localhost).
 
     Used by ``og-demo``, the cross-process tests and the benchmarks. :meth:`close` stops
     every process by PID (also on errors during start-up) and gives the domain back.
@@ -343,8 +351,10 @@ class DemoGraph:
     def for_problem(cls, problem, log_dir: Path, sim: Optional[dict] = None,
                     tracker: Optional[dict] = None, planner: Optional[dict] = None,
                     timeout: float = 30.0, extra_args: Sequence[str] = ()) -> 'DemoGraph':
-        """A graph whose planner default and simulated robot are ``problem``; the tracker
-        leaves resets to the caller (seeded runs)."""
+        """Start a graph whose planner default and simulated robot are ``problem``.
+
+        The tracker leaves resets to the caller (seeded runs).
+        """
         params = write_params_file(problem, Path(log_dir) / 'params.yaml', {
             'planner': planner or {},
             'sim_robot': {'mode': 'lockstep', **(sim or {})},
@@ -372,12 +382,15 @@ class DemoGraph:
         return [p.name for p in self.procs if not p.running()]
 
     def logs(self, tail: int = 3000) -> str:
-        """The end of every node's output."""
+        """Return the end of every node's output."""
         return '\n'.join(f'--- {p.name}\n{p.output()[-tail:]}' for p in self.procs)
 
     def close(self) -> None:
-        """Stop everything (idempotent). Every step runs even when an earlier one raises
-        (or a test timeout interrupts it): no node outlives the graph."""
+        """Stop everything (idempotent).
+
+        Every step runs even when an earlier one raises (or a test timeout interrupts it):
+        no node outlives the graph.
+        """
         import contextlib
 
         import rclpy
@@ -399,8 +412,10 @@ class DemoGraph:
                 stack.callback(recorder.stop)
 
     def __enter__(self) -> 'DemoGraph':
+        """Return the graph (it is already running)."""
         return self
 
     def __exit__(self, *exc) -> None:
+        """Stop everything (:meth:`close`)."""
         self.close()
 

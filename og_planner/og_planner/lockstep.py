@@ -13,8 +13,9 @@ each measurement of the expected step with the execution's filter
 the waiting :meth:`LockstepLink.exchange`. Measurements of other steps are counted (a
 robot not reset or out of lockstep), retransmitted copies of an accepted one are dropped.
 Before the first command, :meth:`LockstepLink.wait_ready` waits for the readiness
-handshake (:func:`missing_for_ready`). It holds no ROS entity: the node injects the command publisher as a callable and shares its
-condition variable, so that cancel and shutdown requests wake the wait. No rclpy import.
+handshake (:func:`missing_for_ready`). It holds no ROS entity: the node injects the command
+publisher as a callable and shares its condition variable, so that cancel and shutdown
+requests wake the wait. No rclpy import.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from og_planner.core.ekf import MeasurementError
 __all__ = ['Abort', 'LockstepLink', 'LockstepTimeout', 'missing_for_ready']
 
 
-class Abort(Exception):
+class Abort(Exception):  # noqa: N818 - an outcome (cancel, shutdown), not only errors
     """Ends an execution with a message.
 
     Parameters
@@ -63,7 +64,7 @@ class LockstepTimeout(Abort):
 
 def missing_for_ready(cmd_subscriptions: int, range_publishers: int, robot_info: Any,
                       robot_info_publishers: int) -> List[str]:
-    """What the readiness handshake still waits for (empty: the link is ready).
+    """Say what the readiness handshake still waits for (empty: the link is ready).
 
     Parameters
     ----------
@@ -148,7 +149,7 @@ class LockstepLink:
 
     def wait_ready(self, missing: Callable[[], List[str]], timeout: float,
                    interrupted: Callable[[], None]) -> None:
-        """The readiness handshake: wait until ``missing()`` is empty.
+        """Do the readiness handshake: wait until ``missing()`` is empty.
 
         Volatile commands sent before the endpoints match would be lost, so the first
         command of an execution waits for matched ``cmd`` / ``range`` endpoints and the

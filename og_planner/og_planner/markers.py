@@ -19,7 +19,8 @@ namespace                 content
 ========================  ==========================================================
 
 The ellipse geometry (:func:`og_planner.core.geometry.covariance_ellipse`) is plain numpy;
-the module imports message classes only (no rclpy), so everything here is testable without a ROS graph.
+the module imports message classes only (no rclpy), so everything here is testable without a
+ROS graph.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ _COVARIANCE_COLOR = (0.0, 0.45, 0.74, 0.3)
 
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
-    """The quaternion message of a rotation by ``yaw`` [rad] about the z axis.
+    """Build the quaternion message of a rotation by ``yaw`` [rad] about the z axis.
 
     The values are :func:`og_planner.core.geometry.yaw_to_quaternion`'s.
     """
@@ -94,7 +95,7 @@ def _heading(states: np.ndarray, t: int) -> float:
 
 
 def plan_path(states: np.ndarray, frame_id: str = 'map', stamp: Optional[Time] = None) -> Path:
-    """A ``nav_msgs/Path`` with one pose per planned mean x^p_t, t = 0..K.
+    """Build a ``nav_msgs/Path`` with one pose per planned mean x^p_t, t = 0..K.
 
     Parameters
     ----------

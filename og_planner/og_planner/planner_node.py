@@ -336,7 +336,7 @@ class PlannerNode(Node):
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostic_status(self) -> DiagnosticStatus:
-        """The planner's status: plans served and failed, refusals and the last of them.
+        """Return the planner's status: plans served and failed, refusals and the last one.
 
         Level OK, WARN when the last request was refused or its solve failed (the reason
         is the message; ``last refusal`` keeps the latest refusal, of a request or of a
@@ -380,7 +380,7 @@ class PlannerNode(Node):
 
     # -- shutdown ---------------------------------------------------------------------------
     def solve_running(self) -> bool:
-        """True while a solve thread (e.g. one abandoned by :meth:`request_stop`) runs."""
+        """Tell whether a solve thread (e.g. one abandoned by :meth:`request_stop`) runs."""
         with self._settings_lock:
             return any(t.is_alive() for t in self._solve_threads)
 
@@ -406,7 +406,7 @@ class PlannerNode(Node):
             super().destroy_node()
 
 
-class _Stopped(Exception):
+class _Stopped(Exception):  # noqa: N818 - a shutdown signal, not an error
     """The node is stopping: the request in progress is dropped."""
 
 

@@ -170,7 +170,7 @@ class PlanJob:
 
 def settings_from_parameters(values: Mapping[str, Any],
                              base: Optional[PlanningProblem] = None) -> PlannerSettings:
-    """Validated settings from parameter values.
+    """Build validated settings from parameter values.
 
     Parameters
     ----------
@@ -237,7 +237,7 @@ def check_time_limit(field: str, value: float, zero: str) -> None:
 
 
 def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
-    """The validated job of a Plan request; empty fields take ``settings``' defaults.
+    """Build the validated job of a Plan request; empty fields take ``settings``' defaults.
 
     Parameters
     ----------

@@ -60,8 +60,10 @@ class TrackerStats:
     filter: str = ''
 
     def begin(self, horizon: int, planned_trace: float, filter_name: str = 'ekf') -> None:
-        """An execution of ``horizon`` steps starts (prior trace ``planned_trace``) with the
-        filter ``filter_name``."""
+        """Start an execution of ``horizon`` steps.
+
+        Its prior trace is ``planned_trace``, its filter ``filter_name``.
+        """
         self.executing, self.step, self.horizon = True, 0, horizon
         self.filter = filter_name
         self.executions += 1
@@ -75,8 +77,11 @@ class TrackerStats:
 
     def record_update(self, step: int, nis: float, gated: bool, applied: bool,
                       nis_threshold: float, traces: Optional[Tuple[float, float]]) -> None:
-        """The EKF update of ``step``: its NIS, gated or predict-only (not applied), and the
-        executed and planned traces (``None``: the filter diverged; the last ones stay)."""
+        """Record the filter update of ``step``.
+
+        Its NIS, gated or predict-only (not applied), and the executed and planned traces
+        (``None``: the filter diverged; the last ones stay).
+        """
         self.step = step
         if traces is not None:
             self.trace_p, self.planned_trace_p = traces
@@ -90,20 +95,23 @@ class TrackerStats:
         self.nis_threshold = nis_threshold
 
     def record_rejected_measurement(self) -> int:
-        """A measurement was rejected; return the total so far."""
+        """Count a rejected measurement; return the total so far."""
         self.rejected += 1
         self.run_rejected += 1
         return self.rejected
 
     def record_rejected_goal(self, reason: str) -> None:
-        """A goal was rejected in the goal callback for ``reason``."""
+        """Record a goal rejected in the goal callback for ``reason``."""
         self.rejected_goals += 1
         self.last_rejected_goal = reason
         self.goal_rejected_last = True
 
     def finish(self, outcome: str, message: str, error: bool, timeout: bool = False) -> None:
-        """The execution ended: ``outcome`` is ``succeeded``, ``canceled`` or ``aborted``
-        (``timeout``: aborted waiting for a measurement)."""
+        """End the execution with ``outcome``.
+
+        ``succeeded``, ``canceled`` or ``aborted`` (``timeout``: aborted waiting for a
+        measurement).
+        """
         self.executing = False
         self.timeouts += int(timeout)
         self.last_outcome = f'{outcome}: {message}'
@@ -119,7 +127,7 @@ class TrackerStats:
 def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
                       robot_info: Optional[RobotInfo],
                       refusals: Optional[Dict[str, str]] = None) -> DiagnosticStatus:
-    """The tracker's status (module docstring for the levels).
+    """Build the tracker's status (module docstring for the levels).
 
     Parameters
     ----------

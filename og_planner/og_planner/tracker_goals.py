@@ -127,7 +127,7 @@ def filter_parameter_reason(name: str, value: Any) -> Optional[str]:
 
 def execution_filter(parameter: str, plan_filter: str, iekf_max_iterations: Optional[int] = None,
                      iekf_tolerance: Optional[float] = None) -> FilterSpec:
-    """The filter of an execution: the ``filter`` parameter, or the plan's for ``auto``.
+    """Choose the filter of an execution: the ``filter`` parameter, or the plan's (``auto``).
 
     Parameters
     ----------
@@ -235,13 +235,13 @@ def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
     except ProblemError as exc:
         raise GoalError(f'invalid goal: trajectory.beliefs[0] (the prior): {exc}') from None
     try:
-        Wx = resolve_weight(lqr_state_weight, motion.n_x, 'lqr_state_weight')
-        Wu = resolve_weight(lqr_control_weight, motion.n_u, 'lqr_control_weight')
+        w_x = resolve_weight(lqr_state_weight, motion.n_x, 'lqr_state_weight')
+        w_u = resolve_weight(lqr_control_weight, motion.n_u, 'lqr_control_weight')
     except ProblemError as exc:
         raise GoalError(f'parameter {exc} (for {motion.name}: n = {motion.n_x}, '
                         f'm = {motion.n_u})') from None
     try:
-        tracker = LQGTracker(motion, states, controls, Wx, Wu, problem.control_bound)
+        tracker = LQGTracker(motion, states, controls, w_x, w_u, problem.control_bound)
     except ProblemError as exc:
         field_name = getattr(exc, 'field', '') or ''
         prefix = {'states': 'trajectory.beliefs',

@@ -46,8 +46,8 @@ when it names none), or ``ekf``, ``iekf`` (iterated EKF), ``slr`` (statistically
 linearized); ``iekf_max_iterations`` (20, an integer >= 1) and ``iekf_tolerance`` (1e-10,
 finite and > 0) configure ``iekf``. The filter that ran is the result's ``filter``, named
 in its message and in /diagnostics (``filter``). Numbers may be given as integers. Values
-are read at the start of each execution. An invalid start-up value (parameter file, ``-p``) ends the process with exit
-code 1 and the reason, as for every node (:mod:`og_planner.node_runner`).
+are read at the start of each execution. An invalid start-up value (parameter file, ``-p``)
+ends the process with exit code 1 and the reason, as for every node (:mod:`og_planner.node_runner`).
 
 Readiness: before the first step the tracker waits, at most ``ready_timeout`` s, for matched
 ``cmd`` / ``range`` endpoints and the robot's ``robot_info`` with ``ready`` true;
@@ -355,7 +355,7 @@ class TrackerNode(Node):
         return GoalResponse.REJECT
 
     def _check_goal(self, plan_msg: BeliefTrajectory) -> PreparedPlan:
-        """The goal's plan (or the latest one), parsed and checked; ``Abort`` if it cannot run."""
+        """Parse and check the goal's plan (or the latest one); ``Abort`` if it cannot run."""
         gate = self._param('gate_probability') if self._param('mahalanobis_gate') else None
         with self._lock:
             latest = self._latest_plan
@@ -384,7 +384,7 @@ class TrackerNode(Node):
             f'{msg.observation_model}, {len(msg.landmarks)} landmarks, mode {msg.mode}')
 
     def robot_info(self) -> Optional[RobotInfo]:
-        """The robot's latest ``robot_info`` (``None`` before the first)."""
+        """Return the robot's latest ``robot_info`` (``None`` before the first)."""
         with self._lock:
             return self._robot_info
 
@@ -469,16 +469,16 @@ class TrackerNode(Node):
         problem, ekf, planned = prepared.problem, prepared.ekf, prepared.planned
         result.planned_traces = flat(planned)
         result.filter = ekf.filter_spec.name
-        K = prepared.tracker.horizon
+        horizon = prepared.tracker.horizon
         timeout, ready_timeout, period, frame, gate_probability = (self._param(name) for name in (
             'measurement_timeout', 'ready_timeout', 'retransmit_period', 'frame_id',
             'gate_probability'))
         yaw_index = 2 if problem.motion_model == 'unicycle' else None
-        self._link.start(ekf, K)
+        self._link.start(ekf, horizon)
         with self._lock:
-            self._stats.begin(K, planned[0], result.filter)
-        self.get_logger().info(f'executing a {problem.observation_model} plan of K = {K} steps '
-                               f'({prepared.plan_msg.objective or "no objective"}) with the '
+            self._stats.begin(horizon, planned[0], result.filter)
+        self.get_logger().info(f'executing a {problem.observation_model} plan of K = {horizon} '
+                               f'steps ({prepared.plan_msg.objective or "no objective"}) with the '
                                f'{result.filter} filter')
         self._publish_diagnostics()
 
@@ -495,7 +495,7 @@ class TrackerNode(Node):
 
         self._publish_belief(result, ekf, 0, frame, yaw_index)
         loop = ClosedLoop(ekf, prepared.tracker)
-        for t in range(K):
+        for t in range(horizon):
             u = loop.control(t)
             rows, z = self._link.exchange(t, u, timeout, period, lambda: self._interrupted(
                 goal_handle, f'canceled at step {t}',
@@ -519,12 +519,12 @@ class TrackerNode(Node):
     def _publish_belief(self, result: Execute.Result, ekf: BeliefEKF, step: int, frame: str,
                         yaw_index: Optional[int]) -> None:
         stamp = self.get_clock().now().to_msg()
-        x, P = ekf.x, ekf.P
-        belief = belief_to_msg(x, P, step, stamp, frame)
+        x, cov = ekf.x, ekf.P
+        belief = belief_to_msg(x, cov, step, stamp, frame)
         result.executed_beliefs.append(belief)
-        result.executed_traces.append(float(np.trace(P)))
+        result.executed_traces.append(float(np.trace(cov)))
         self._belief_pub.publish(belief)
-        self._estimate_pub.publish(pose_with_covariance_to_msg(x, P, stamp, frame, yaw_index))
+        self._estimate_pub.publish(pose_with_covariance_to_msg(x, cov, stamp, frame, yaw_index))
 
     def _reset_robot(self, goal_handle, timeout: float) -> None:
         if not self._reset_client.wait_for_service(timeout_sec=timeout):
@@ -571,7 +571,7 @@ class TrackerNode(Node):
                                                status=[status]))
 
     def stats(self) -> Dict[str, Any]:
-        """A copy of the counters (for tests and tools)."""
+        """Return a copy of the counters (for tests and tools)."""
         with self._lock:
             return dict(self._stats.__dict__)
 

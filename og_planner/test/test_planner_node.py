@@ -315,8 +315,11 @@ def test_og_and_sfim(graph, objective, measure):
 
 
 def test_lin_aware_publishes_its_promised_covariances(graph):
-    """Issue 11: a lin_aware plan carries the covariances it promises (``planned_P``, not
-    the nominal Riccati), their sum, and the filter they assume; the markers draw them."""
+    """Issue 11: a lin_aware plan carries its promise and the filter it assumes.
+
+    The covariances it promises (``planned_P``, not the nominal Riccati), their sum, and
+    the filter they assume; the markers draw them.
+    """
     scenario = load_scenario('paper_range_squared')
     published = len(graph.received['markers'])
     response = graph.plan(objective='lin_aware')
@@ -344,8 +347,10 @@ def test_lin_aware_publishes_its_promised_covariances(graph):
 
 
 def test_lin_aware_quadrature_request_and_parameter(graph):
-    """The quadrature is a request field (empty: the parameter); bad values are refused
-    naming the field, and the node's state is unchanged."""
+    """Check the quadrature: a request field (empty: the parameter).
+
+    Bad values are refused naming the field, and the node's state is unchanged.
+    """
     scenario = load_scenario('paper_range_squared')
     response = graph.plan(objective='lin_aware', lin_aware_quadrature='ut')
     assert response.success, response.message
@@ -501,8 +506,10 @@ def test_bad_parameters_are_refused_with_a_reason(graph):
 
 
 def test_out_of_range_parameters_are_refused_before_use(graph):
-    """Values that used to be accepted and broke later plans (or overflowed) are refused,
-    naming the parameter with a bounded reason; the node keeps its settings and serves."""
+    """Refuse values that used to be accepted and broke later plans (or overflowed).
+
+    The reason names the parameter and is bounded; the node keeps its settings and serves.
+    """
     node = graph.node
     before = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
     big = 1e308
@@ -620,8 +627,10 @@ def test_huge_bad_values_give_bounded_messages_and_log_lines(graph, capfd):
 
 
 def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
-    """Stopping mid-solve answers the request at once ("failed"), publishes nothing; a
-    stopped node answers new requests the same way; destroy_node is then clean."""
+    """Stop mid-solve: the request is answered at once ("failed"), nothing published.
+
+    A stopped node answers new requests the same way; destroy_node is then clean.
+    """
     started, release = threading.Event(), threading.Event()
     real_plan = optimizer.plan
 
@@ -779,8 +788,10 @@ def test_executable_with_params_file_stops_cleanly(tmp_path):
 
 
 def test_refusals_are_reported_in_diagnostics(graph):
-    """A refused request and a refused parameter change show in /diagnostics (counts and
-    the last reason, bounded), the next good request turns the level back to OK."""
+    """Show a refused request and a refused parameter change in /diagnostics.
+
+    Counts and the last reason, bounded; the next good request turns the level back to OK.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     statuses = []

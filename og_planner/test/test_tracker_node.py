@@ -243,7 +243,7 @@ def wait(future, what: str, timeout: float = WAIT):
 
 
 def assert_nothing_sent(graph, robot: SimRobot) -> None:
-    """The tracker sent the robot no command so far.
+    """Assert that the tracker sent the robot no command so far.
 
     A sentinel command (:data:`SENTINEL_STEP`, which the robot ignores) goes out through
     the tracker's own command sender: its writer is reliable and in order, so any command
@@ -335,7 +335,7 @@ def test_nan_measurement_rejected_and_counted(graph, robot):
 
 
 def assert_rejected(graph, plan_msg, fragment: str) -> str:
-    """The goal is rejected in the goal callback; the reason (in the stats) has ``fragment``."""
+    """Assert the goal is rejected in the goal callback, the reason having ``fragment``."""
     before = graph.tracker.stats()['rejected_goals']
     handle = graph.send(plan_msg)
     assert not handle.accepted, 'the goal must be rejected'
@@ -552,10 +552,12 @@ def test_filter_parameter_of_the_wrong_type_is_refused(graph):
     ('iekf', '', 'iekf'), ('slr', 'ekf', 'slr'), ('auto', 'slr', 'slr'), ('auto', '', 'ekf'),
     ('ekf', 'slr', 'ekf')])
 def test_filter_parameter_picks_the_core_filter(graph, robot, setting, plan_filter, ran):
-    """Issue 11: the tracker runs the core's filter (``filter``: the parameter, or for
-    ``auto`` the one the plan names; the EKF when it names none); with the robot's noise
-    off its estimates equal the core's zero-noise closed loop with that filter (1e-9), and
-    the result and /diagnostics name it."""
+    """Issue 11: the tracker runs the core's filter that its ``filter`` parameter picks.
+
+    ``filter``: the parameter, or for ``auto`` the one the plan names (the EKF when it names
+    none); with the robot's noise off its estimates equal the core's zero-noise closed loop
+    with that filter (1e-9), and the result and /diagnostics name it.
+    """
     from og_planner.core.monte_carlo import simulate_run
 
     plan_msg = graph.plan_msg()
@@ -603,8 +605,10 @@ def test_integer_parameters_are_accepted(graph):
 
 
 def test_estimate_covariance_layout():
-    """x, y block, and for a heading state the yaw row/column of the 6 x 6 covariance;
-    the axes not estimated get the large UNESTIMATED_VARIANCE (unknown), not 0."""
+    """Check the x, y block and, for a heading state, the yaw row/column of the 6 x 6.
+
+    The axes not estimated get the large UNESTIMATED_VARIANCE (unknown), not 0.
+    """
     from og_planner.conversions import UNESTIMATED_VARIANCE, pose_with_covariance_to_msg
     assert UNESTIMATED_VARIANCE >= 1e6
     P = np.array([[0.4, 0.1, 0.02], [0.1, 0.3, -0.01], [0.02, -0.01, 0.05]])
