@@ -66,4 +66,4 @@ def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
         assert check['max_abs_mean_diff'] == 0.0, check
         assert check['max_abs_cov_diff'] == 0.0, check
         assert plan['monte_carlo']['runs'] == 10
-    assert Path(out / 'report.md').read_text().count('Offline replay with seed 5') == 3
+    assert Path(out / 'report.md').read_text().count('Offline replay with seed 5') == len(results)
