@@ -30,6 +30,7 @@ from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 from og_planner.core.checks import finite_array, finite_vector
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core import problem as core_problem
+from og_planner.core.ekf import FILTERS, check_filter
 from og_planner.core.geometry import yaw_to_quaternion
 from og_planner.core.problem import PlanningProblem
 
@@ -38,12 +39,13 @@ MAP_FRAME = 'map'
 
 
 def vector(values: Sequence[float], field: str, length: Optional[int] = None) -> np.ndarray:
-    """A finite float vector from a message array; ``ProblemError`` names ``field``."""
+    """Return a finite float vector from a message array; ``ProblemError`` names ``field``."""
     return finite_vector(field, values, length)
 
 
-def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] = None) -> np.ndarray:
-    """A finite ``rows x cols`` matrix from a row-major message array."""
+def matrix(values: Sequence[float], field: str, rows: int,
+           cols: Optional[int] = None) -> np.ndarray:
+    """Return a finite ``rows x cols`` matrix from a row-major message array."""
     cols = rows if cols is None else cols
     arr = vector(values, field)
     if arr.size != rows * cols:
@@ -54,7 +56,7 @@ def matrix(values: Sequence[float], field: str, rows: int, cols: Optional[int] =
 
 
 def square_matrix(values: Sequence[float], field: str) -> np.ndarray:
-    """A finite square matrix whose size follows from the number of values."""
+    """Return a finite square matrix whose size follows from the number of values."""
     arr = vector(values, field)
     n = int(round(np.sqrt(arr.size)))
     if n * n != arr.size or n == 0:
@@ -69,7 +71,7 @@ def flat(array: np.ndarray) -> list:
 
 
 def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> PlanningProblem:
-    """The problem of a request: each empty / zero field takes ``defaults``' value.
+    """Build the problem of a request: each empty / zero field takes ``defaults``' value.
 
     The result is validated (:meth:`PlanningProblem.validate`).
     """
@@ -115,7 +117,7 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
 
 def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
                            field: str = 'initial_guess') -> np.ndarray:
-    """A request's initial guess: ``K x m`` row-major values, validated by the core.
+    """Read a request's initial guess: ``K x m`` row-major values, validated by the core.
 
     ``problem`` must be validated already (its ``horizon`` sizes the guess). The guess
     is checked as the problem's ``initial_controls`` (shape, finite, magnitudes).
@@ -125,13 +127,13 @@ def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
     ProblemError
         Naming ``field``.
     """
-    U = matrix(values, field, int(problem.horizon), problem.motion().n_u)
-    _validate_renamed(replace(problem, initial_controls=U), {'initial_controls': field})
-    return U
+    controls = matrix(values, field, int(problem.horizon), problem.motion().n_u)
+    _validate_renamed(replace(problem, initial_controls=controls), {'initial_controls': field})
+    return controls
 
 
 def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
-    """A fully filled-in problem message."""
+    """Build a fully filled-in problem message."""
     msg = PlanningProblemMsg()
     msg.start_mean = flat(problem.start_mean)
     msg.initial_covariance = flat(problem.initial_covariance)
@@ -158,7 +160,7 @@ def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
 
 def belief_to_msg(mean: np.ndarray, covariance: np.ndarray, step: int, stamp=None,
                   frame_id: str = MAP_FRAME) -> BeliefState:
-    """A belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
+    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
     msg = BeliefState()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -178,10 +180,13 @@ def belief_from_msg(msg: BeliefState, field: str = 'belief') -> Tuple[np.ndarray
 
 def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances: np.ndarray,
                       controls: np.ndarray, objective: str, measure: Optional[str] = None,
-                      stamp=None, frame_id: str = MAP_FRAME) -> BeliefTrajectory:
-    """A belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
+                      stamp=None, frame_id: str = MAP_FRAME,
+                      filter_name: str = 'ekf') -> BeliefTrajectory:
+    """Build a belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
 
-    ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief.
+    ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief;
+    ``filter_name`` (``BeliefTrajectory.filter``) is the filter the covariances assume
+    (:attr:`og_planner.core.optimizer.PlanResult.filter`).
     """
     states = np.asarray(states, dtype=float)
     controls = np.asarray(controls, dtype=float)
@@ -197,15 +202,39 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
     msg.beliefs = [belief_to_msg(x, p, t, stamp, frame_id)
                    for t, (x, p) in enumerate(zip(states, covariances))]
     msg.controls = flat(controls)
+    msg.filter = check_filter(filter_name).name
     return msg
+
+
+def trajectory_filter(msg: BeliefTrajectory) -> str:
+    """Return the filter a plan's covariances assume (``BeliefTrajectory.filter``).
+
+    Returns
+    -------
+    str
+        The filter's name; ``""`` when the plan names none.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``trajectory.filter``: not ``""`` nor one of
+        :data:`og_planner.core.ekf.FILTERS`.
+    """
+    name = str(msg.filter)
+    if name and name not in FILTERS:
+        raise ProblemError.for_field('trajectory.filter', name,
+                                     f'unknown filter; expected one of {FILTERS} (or empty)')
+    return name
 
 
 def trajectory_from_msg(msg: BeliefTrajectory, defaults: Optional[PlanningProblem] = None
                         ) -> Tuple[PlanningProblem, np.ndarray, np.ndarray, np.ndarray]:
     """``(problem, states (K+1,n), covariances (K+1,n,n), controls (K,m))`` of a plan.
 
-    Raises ``ProblemError`` naming the field when the message is malformed.
+    Raises ``ProblemError`` naming the field when the message is malformed (its ``filter``
+    is checked too: :func:`trajectory_filter` gives it).
     """
+    trajectory_filter(msg)
     if defaults is None:
         # A trajectory carries its full problem: every field must be present.
         problem = _problem_from_full_msg(msg.problem)
@@ -341,7 +370,7 @@ _PARAMETER_NAMES = {fld: name for name, fld in PARAMETER_FIELDS.items()}
 
 
 def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
-    """The ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
+    """Return the ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
 
     Arrays are plain lists (``float`` or, for ``landmark_ids``, ``int``) and matrices
     flat row-major; ``initial_path`` is the flat ``K x m`` initial controls, or ``[]``
@@ -369,7 +398,7 @@ def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
 
 def problem_from_parameters(values: Mapping[str, Any],
                             base: Optional[PlanningProblem] = None) -> PlanningProblem:
-    """The problem set by ROS parameter values, validated.
+    """Build the problem set by ROS parameter values, validated.
 
     Parameters
     ----------
@@ -467,7 +496,7 @@ SENSOR_FRAME = 'base_link'
 def measurement_to_msg(step: int, model: str, landmark_ids: Sequence[int],
                        values: Sequence[float], variances: Sequence[float], stamp=None,
                        frame_id: str = SENSOR_FRAME) -> RangeMeasurement:
-    """A ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
+    """Build a ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
     msg = RangeMeasurement()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -504,7 +533,7 @@ UNESTIMATED_VARIANCE = 1e6
 def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=None,
                                 frame_id: str = MAP_FRAME, yaw_index: Optional[int] = None
                                 ) -> PoseWithCovarianceStamped:
-    """A planar belief as ``geometry_msgs/PoseWithCovarianceStamped`` (REP-103).
+    """Convert a planar belief to ``geometry_msgs/PoseWithCovarianceStamped`` (REP-103).
 
     Position ``(mean[0], mean[1], 0)``. With ``yaw_index`` (2 for the unicycle's
     ``theta``) the orientation is the yaw quaternion and the yaw row/column (index 5 of

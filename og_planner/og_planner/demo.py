@@ -6,9 +6,11 @@ It starts the three installed executables — ``planner_node`` and ``tracker_nod
 ROS client:
 
 1. asks the planner for the initial path's evaluation (objective ``initial``), the OG plan
-   (condition number, as in the paper) and the T-LQG plan of the scenario;
-2. executes each plan through the tracker's ``execute`` action (the robot is reset with a
-   seed before each execution, so runs are reproducible);
+   (condition number, as in the paper), the T-LQG plan and the linearization-aware plan
+   (``lin_aware``, docs/LINEARIZATION_AWARE.md) of the scenario;
+2. executes each plan through the tracker's ``execute`` action with the filter the plan
+   names (the tracker's ``filter: auto``: ``slr`` for ``lin_aware``, the EKF otherwise; the
+   robot is reset with a seed before each execution, so runs are reproducible);
 3. prints, per step, the planned tr P⁺_t next to the executed EKF tr P_t, and the sums;
 4. publishes the run's settings on ``run_info``, closes the bag, and writes the report
    from the bag alone (:func:`og_planner.report.record_from_bag`: the Monte Carlo is
@@ -37,7 +39,7 @@ from og_planner.demo_graph import DemoGraph, ExecutedPlan, run_plans, write_para
 
 
 def default_params_file() -> Optional[Path]:
-    """The installed ``share/og_planner/config/paper_range_squared.yaml``, if any."""
+    """Find the installed ``share/og_planner/config/paper_range_squared.yaml``, if any."""
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         candidate = Path(prefix) / 'share' / 'og_planner' / 'config' / 'paper_range_squared.yaml'
         if prefix and candidate.is_file():
@@ -50,7 +52,8 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
     lines = []
     for r in results:
         head = (f'== {r.label}: objective={r.objective}'
-                f'{"/" + r.measure if r.measure else ""}  status={r.solver_status}  '
+                f'{"/" + r.measure if r.measure else ""}  filter={r.executed_filter or r.filter}'
+                f'  status={r.solver_status}  '
                 f'iterations={r.iterations}  solve={1e3 * r.solve_time:.1f} ms')
         lines.append(head)
         if not r.success:
@@ -66,12 +69,12 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
         if not r.executed_success:
             lines.append(f'   execution failed: {r.executed_message}')
     lines.append('')
-    lines.append(f'{"plan":>8}  {"planned Σ tr P+":>16}  {"executed Σ tr P":>16}  '
+    lines.append(f'{"plan":>9}  {"planned Σ tr P+":>16}  {"executed Σ tr P":>16}  '
                  f'{"exec/plan":>9}  {"status":>16}')
     for r in results:
         ratio = (r.executed_sum_trace / r.planned_sum_trace
                  if r.success and r.planned_sum_trace > 0 else float('nan'))
-        lines.append(f'{r.label:>8}  {r.planned_sum_trace:>16.6f}  {r.executed_sum_trace:>16.6f}'
+        lines.append(f'{r.label:>9}  {r.planned_sum_trace:>16.6f}  {r.executed_sum_trace:>16.6f}'
                      f'  {ratio:>9.3f}  {r.solver_status:>16}')
     return '\n'.join(lines)
 
@@ -79,21 +82,25 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
 
 def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, runs: int,
                   mc_seed: int, params: Path) -> str:
-    """The ``run_info`` JSON of a demo run (:func:`og_planner.report.make_run_info`)."""
+    """Build the ``run_info`` JSON of a demo run (:func:`og_planner.report.make_run_info`)."""
     from og_planner.report import make_run_info
 
     plans = [{'label': r.label, 'objective': r.objective, 'measure': r.measure,
               'status': r.solver_status, 'iterations': r.iterations,
               'solve_time': r.solve_time, 'objective_value': r.objective_value,
               'message': r.message, 'executed': bool(r.success), 'execution_seed': seed,
-              'execution_message': r.executed_message} for r in results]
+              'execution_message': r.executed_message, 'filter': r.filter,
+              'executed_filter': r.executed_filter} for r in results]
     return make_run_info(scenario, plans, execution_seed=seed, monte_carlo_runs=runs,
                          monte_carlo_seed=mc_seed, params_file=str(params))
 
 
 def scenario_params(scenario: str, out_dir: Path) -> Path:
-    """The parameter file of a scenario: the installed one for the default scenario, else
-    one written from :func:`og_planner.core.scenarios.load_scenario` into ``out_dir``."""
+    """Give the parameter file of a scenario.
+
+    The installed one for the default scenario, else one written from
+    :func:`og_planner.core.scenarios.load_scenario` into ``out_dir``.
+    """
     from og_planner.core.scenarios import load_scenario
 
     installed = default_params_file()
@@ -206,11 +213,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f'report: {out_dir / "report.md"}')
         if len(scenarios) > 1:
             intro = (f'Through the ROS graph (og-demo): for each scenario the planner node\'s '
-                     f'initial-path evaluation, OG plan (condition number) and T-LQG plan, one '
-                     f'execution per plan through the tracker and the simulated robot (reset '
-                     f'seed {args.seed}), recorded as a rosbag2 bag, and {args.runs} '
-                     f'Monte-Carlo closed-loop runs per plan (seed {args.mc_seed}) re-computed '
-                     f'from the bag with the tracker\'s EKF and LQG feedback.')
+                     f'initial-path evaluation, OG plan (condition number), T-LQG plan and '
+                     f'linearization-aware plan (lin_aware), one execution per plan through '
+                     f'the tracker (with the filter the plan names: SLR for lin_aware, the '
+                     f'EKF otherwise) and the simulated robot (reset seed {args.seed}), '
+                     f'recorded as a rosbag2 bag, and {args.runs} Monte-Carlo closed-loop runs '
+                     f'per plan (seed {args.mc_seed}) re-computed from the bag with the '
+                     f'tracker\'s filters and LQG feedback.')
             top = write_overview(root, overview, args.runs, args.mc_seed, args.seed, intro)
             print(f'\nall scenarios: {top}')
         return 0 if ok else 1

@@ -19,14 +19,20 @@ from typing import List, Optional, Sequence
 __all__ = ['DEFAULT_PLANS', 'DemoClient', 'DemoGraph', 'ExecutedPlan', 'run_plans',
            'write_params_file']
 
-#: Plans the demo asks for: (label, objective, measure).
+#: Plans the demo asks for: (label, objective, measure): the paper's three (the initial
+#: path, the OG plan with the condition number, T-LQG) and the linearization-aware plan
+#: (docs/LINEARIZATION_AWARE.md), executed with the filter its trajectory names.
 DEFAULT_PLANS = (('initial', 'initial', ''), ('og', 'og', 'condition_number'),
-                 ('tlqg', 'tlqg', ''))
+                 ('tlqg', 'tlqg', ''), ('lin_aware', 'lin_aware', ''))
 
 
 @dataclass
 class ExecutedPlan:
-    """One plan and its execution, as plain data (JSON-able)."""
+    """One plan and its execution, as plain data (JSON-able).
+
+    ``filter`` is the filter the plan's covariances assume (``BeliefTrajectory.filter``),
+    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``).
+    """
 
     label: str
     objective: str
@@ -46,6 +52,8 @@ class ExecutedPlan:
     executed_means: List[List[float]] = field(default_factory=list)
     controls: List[List[float]] = field(default_factory=list)
     seed: int = 0
+    filter: str = ''
+    executed_filter: str = ''
 
     @property
     def executed_sum_trace(self) -> float:
@@ -54,9 +62,11 @@ class ExecutedPlan:
 
 
 def write_params_file(problem, path: Path, node_sections: Optional[dict] = None) -> Path:
-    """Write a ROS parameter YAML for ``problem``: the problem under ``/**`` (every node)
-    and ``node_sections`` (``{node_name: {param: value}}``) under ``/**/<node_name>`` (the
-    node in any namespace; later sections win) — what ``--params-file`` reads.
+    """Write a ROS parameter YAML for ``problem``.
+
+    The problem goes under ``/**`` (every node) and ``node_sections``
+    (``{node_name: {param: value}}``) under ``/**/<node_name>`` (the node in any namespace;
+    later sections win) — what ``--params-file`` reads.
     """
     import yaml
 
@@ -123,9 +133,11 @@ class DemoClient:
                 self.tracker_status = {kv.key: kv.value for kv in status.values}
 
     def wait_for_graph(self) -> None:
-        """Wait (bounded by ``timeout`` in all) for the plan and reset services, the execute
-        action server and a ``robot_info`` with ``ready`` true; ``TimeoutError`` naming what
-        was missing otherwise."""
+        """Wait (bounded by ``timeout`` in all) for the services, the action and the robot.
+
+        The plan and reset services, the execute action server and a ``robot_info`` with
+        ``ready`` true; ``TimeoutError`` naming what was missing otherwise.
+        """
         end = time.monotonic() + self.timeout
         for name, ready in (('the plan service "plan"', self.plan_client.wait_for_service),
                             ('the reset_robot service', self.reset_client.wait_for_service),
@@ -138,8 +150,10 @@ class DemoClient:
         self.wait_for_tracker(info.revision, max(0.1, end - time.monotonic()))
 
     def wait_for_tracker(self, revision: int, timeout: Optional[float] = None) -> None:
-        """Spin until the tracker's /diagnostics report the robot ready with ``robot info
-        revision`` >= ``revision`` (bounded)."""
+        """Spin until the tracker's /diagnostics report the robot ready (bounded).
+
+        Ready: ``robot ready`` true and ``robot info revision`` >= ``revision``.
+        """
         timeout = self.timeout if timeout is None else timeout
         end = time.monotonic() + timeout
 
@@ -202,6 +216,7 @@ class DemoClient:
         return wrapped.result
 
     def destroy(self) -> None:
+        """Destroy the action client, the executor and the node."""
         self.execute_client.destroy()
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
@@ -225,12 +240,13 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             planned_sum_trace=float(response.sum_trace_covariance), planned_traces=planned,
             planned_states=[list(b.mean) for b in traj.beliefs],
             controls=np.reshape(traj.controls, (-1, max(1, traj.control_dim))).tolist()
-            if traj.control_dim else [], seed=seed)
+            if traj.control_dim else [], seed=seed, filter=str(traj.filter))
         if response.success:
             client.reset(seed)
             executed = client.execute(traj)
             result.executed_success = bool(executed.success)
             result.executed_message = executed.message
+            result.executed_filter = str(executed.filter)
             result.executed_traces = [float(v) for v in executed.executed_traces]
             result.executed_means = [list(b.mean) for b in executed.executed_beliefs]
         results.append(result)
@@ -238,8 +254,9 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
 
 
 class DemoGraph:
-    """The demo graph: the three installed executables on a leased ``ROS_DOMAIN_ID``
-    (discovery on localhost) and an in-process :class:`DemoClient`.
+    """The demo graph: the installed executables and an in-process :class:`DemoClient`.
+
+    The three executables run on a leased ``ROS_DOMAIN_ID`` (discovery on localhost).
 
     Used by ``og-demo``, the cross-process tests and the benchmarks. :meth:`close` stops
     every process by PID (also on errors during start-up) and gives the domain back.
@@ -334,8 +351,10 @@ class DemoGraph:
     def for_problem(cls, problem, log_dir: Path, sim: Optional[dict] = None,
                     tracker: Optional[dict] = None, planner: Optional[dict] = None,
                     timeout: float = 30.0, extra_args: Sequence[str] = ()) -> 'DemoGraph':
-        """A graph whose planner default and simulated robot are ``problem``; the tracker
-        leaves resets to the caller (seeded runs)."""
+        """Start a graph whose planner default and simulated robot are ``problem``.
+
+        The tracker leaves resets to the caller (seeded runs).
+        """
         params = write_params_file(problem, Path(log_dir) / 'params.yaml', {
             'planner': planner or {},
             'sim_robot': {'mode': 'lockstep', **(sim or {})},
@@ -363,12 +382,15 @@ class DemoGraph:
         return [p.name for p in self.procs if not p.running()]
 
     def logs(self, tail: int = 3000) -> str:
-        """The end of every node's output."""
+        """Return the end of every node's output."""
         return '\n'.join(f'--- {p.name}\n{p.output()[-tail:]}' for p in self.procs)
 
     def close(self) -> None:
-        """Stop everything (idempotent). Every step runs even when an earlier one raises
-        (or a test timeout interrupts it): no node outlives the graph."""
+        """Stop everything (idempotent).
+
+        Every step runs even when an earlier one raises (or a test timeout interrupts it):
+        no node outlives the graph.
+        """
         import contextlib
 
         import rclpy
@@ -390,8 +412,10 @@ class DemoGraph:
                 stack.callback(recorder.stop)
 
     def __enter__(self) -> 'DemoGraph':
+        """Return the graph (it is already running)."""
         return self
 
     def __exit__(self, *exc) -> None:
+        """Stop everything (:meth:`close`)."""
         self.close()
 

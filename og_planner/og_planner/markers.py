@@ -13,11 +13,14 @@ namespace                 content
 ``goal``                  a flat cylinder of radius r_g at the goal x_g
 ``path``                  the planned means x^p_{0:K} as a line strip
 ``covariance``            the 1-σ ellipse of the position block of P⁺_t at x^p_t,
-                          t = 0..K (marker id = t)
+                          t = 0..K (marker id = t); the plan's promised covariances
+                          (those of its trajectory: ``lin_aware``'s own for a
+                          ``lin_aware`` plan)
 ========================  ==========================================================
 
-The ellipse geometry (:func:`og_planner.core.geometry.covariance_ellipse`) is plain numpy; the module imports
-message classes only (no rclpy), so everything here is testable without a ROS graph.
+The ellipse geometry (:func:`og_planner.core.geometry.covariance_ellipse`) is plain numpy;
+the module imports message classes only (no rclpy), so everything here is testable without a
+ROS graph.
 """
 from __future__ import annotations
 
@@ -58,7 +61,7 @@ _COVARIANCE_COLOR = (0.0, 0.45, 0.74, 0.3)
 
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
-    """The quaternion message of a rotation by ``yaw`` [rad] about the z axis.
+    """Build the quaternion message of a rotation by ``yaw`` [rad] about the z axis.
 
     The values are :func:`og_planner.core.geometry.yaw_to_quaternion`'s.
     """
@@ -92,7 +95,7 @@ def _heading(states: np.ndarray, t: int) -> float:
 
 
 def plan_path(states: np.ndarray, frame_id: str = 'map', stamp: Optional[Time] = None) -> Path:
-    """A ``nav_msgs/Path`` with one pose per planned mean x^p_t, t = 0..K.
+    """Build a ``nav_msgs/Path`` with one pose per planned mean x^p_t, t = 0..K.
 
     Parameters
     ----------

@@ -314,6 +314,69 @@ def test_og_and_sfim(graph, objective, measure):
     np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
 
 
+def test_lin_aware_publishes_its_promised_covariances(graph):
+    """Issue 11: a lin_aware plan carries its promise and the filter it assumes.
+
+    The covariances it promises (``planned_P``, not the nominal Riccati), their sum, and
+    the filter they assume; the markers draw them.
+    """
+    scenario = load_scenario('paper_range_squared')
+    published = len(graph.received['markers'])
+    response = graph.plan(objective='lin_aware')
+    assert response.success, response.message
+    traj = response.trajectory
+    assert traj.objective == 'lin_aware' and traj.filter == 'slr'
+    expected = optimizer.plan(scenario, 'lin_aware')
+    np.testing.assert_allclose(_covariances(traj), expected.planned_P, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
+    # The promise differs from the nominal Riccati evolution (else this test proves nothing).
+    assert np.max(np.abs(expected.planned_P - expected.evolution.P_post)) > 1e-3
+    assert response.sum_trace_covariance == pytest.approx(expected.planned_trace_sum, abs=1e-9)
+    assert 'slr filter' in response.message, response.message
+    wait_until(lambda: len(graph.received['markers']) > published, TIMEOUT,
+               what='the lin_aware markers')
+    want = markers.plan_markers(expected.states, expected.planned_P, scenario.landmarks,
+                                scenario.landmark_ids, scenario.goal, scenario.goal_radius,
+                                'map', traj.header.stamp)
+    got = graph.received['markers'][-1]
+    ellipses = [(m.scale.x, m.scale.y) for m in got.markers if m.ns == 'covariance']
+    assert ellipses and ellipses == [(m.scale.x, m.scale.y) for m in want.markers
+                                     if m.ns == 'covariance']
+    # Every other objective names the EKF.
+    assert graph.plan(objective='tlqg').trajectory.filter == 'ekf'
+
+
+def test_lin_aware_quadrature_request_and_parameter(graph):
+    """Check the quadrature: a request field (empty: the parameter).
+
+    Bad values are refused naming the field, and the node's state is unchanged.
+    """
+    scenario = load_scenario('paper_range_squared')
+    response = graph.plan(objective='lin_aware', lin_aware_quadrature='ut')
+    assert response.success, response.message
+    expected = optimizer.plan(scenario, 'lin_aware', quadrature='ut')
+    np.testing.assert_allclose(_covariances(response.trajectory), expected.planned_P,
+                               rtol=0, atol=1e-9)
+    gh = optimizer.plan(scenario, 'lin_aware')
+    assert np.max(np.abs(expected.planned_P - gh.planned_P)) > 1e-6
+    bad = graph.plan(objective='lin_aware', lin_aware_quadrature='simpson')
+    assert not bad.success and bad.solver_status == 'invalid_request'
+    assert "lin_aware_quadrature = 'simpson'" in bad.message, bad.message
+    (result,) = graph.node.set_parameters([Parameter('lin_aware_quadrature', value='simpson')])
+    assert not result.successful and 'lin_aware_quadrature' in result.reason, result.reason
+    assert graph.node.get_parameter('lin_aware_quadrature').value == 'gh'
+    assert graph.node.settings.lin_aware_quadrature == 'gh'
+    (result,) = graph.node.set_parameters([Parameter('lin_aware_quadrature', value='ut')])
+    try:
+        assert result.successful, result.reason
+        response = graph.plan(objective='lin_aware')
+        assert response.success, response.message
+        np.testing.assert_allclose(_covariances(response.trajectory), expected.planned_P,
+                                   rtol=0, atol=1e-9)
+    finally:
+        graph.node.set_parameters([Parameter('lin_aware_quadrature', value='gh')])
+
+
 def test_initial_evaluates_without_optimizing(graph):
     scenario = load_scenario('paper_range_squared')
     response = graph.plan(objective='initial')
@@ -443,8 +506,10 @@ def test_bad_parameters_are_refused_with_a_reason(graph):
 
 
 def test_out_of_range_parameters_are_refused_before_use(graph):
-    """Values that used to be accepted and broke later plans (or overflowed) are refused,
-    naming the parameter with a bounded reason; the node keeps its settings and serves."""
+    """Refuse values that used to be accepted and broke later plans (or overflowed).
+
+    The reason names the parameter and is bounded; the node keeps its settings and serves.
+    """
     node = graph.node
     before = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
     big = 1e308
@@ -562,8 +627,10 @@ def test_huge_bad_values_give_bounded_messages_and_log_lines(graph, capfd):
 
 
 def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
-    """Stopping mid-solve answers the request at once ("failed"), publishes nothing; a
-    stopped node answers new requests the same way; destroy_node is then clean."""
+    """Stop mid-solve: the request is answered at once ("failed"), nothing published.
+
+    A stopped node answers new requests the same way; destroy_node is then clean.
+    """
     started, release = threading.Event(), threading.Event()
     real_plan = optimizer.plan
 
@@ -721,8 +788,10 @@ def test_executable_with_params_file_stops_cleanly(tmp_path):
 
 
 def test_refusals_are_reported_in_diagnostics(graph):
-    """A refused request and a refused parameter change show in /diagnostics (counts and
-    the last reason, bounded), the next good request turns the level back to OK."""
+    """Show a refused request and a refused parameter change in /diagnostics.
+
+    Counts and the last reason, bounded; the next good request turns the level back to OK.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
     statuses = []
