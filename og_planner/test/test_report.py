@@ -300,7 +300,8 @@ def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
                                                            np.zeros((n, n)), 0))  # start-up
         for p in record.plans:
             write(writer, '/planned_trajectory', trajectory_to_msg(
-                record.problem, p.states, p.covariances, p.controls, p.objective, p.measure))
+                record.problem, p.states, p.covariances, p.controls, p.objective, p.measure,
+                filter_name=p.filter or 'ekf'))
             for k, x in enumerate(p.truth):
                 write(writer, '/ground_truth_state', belief_to_msg(x, np.zeros((n, n)), k))
                 write(writer, '/executed_belief', belief_to_msg(
