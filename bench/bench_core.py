@@ -58,8 +58,8 @@ from typing import Any, Callable, Dict, List, Optional
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add noise
 
-import numpy as np  # noqa: E402
-import scipy.optimize  # noqa: E402
+import numpy as np
+import scipy.optimize
 
 _SRC = pathlib.Path(__file__).resolve().parents[1] / "og_planner"
 if _SRC.is_dir() and str(_SRC) not in sys.path:
@@ -68,7 +68,7 @@ if _SRC.is_dir() and str(_SRC) not in sys.path:
 from og_planner.core import SCENARIOS, PlanFunctions, PlanningProblem, load_scenario, plan  # noqa: E402
 
 try:  # benchmark-only dependency
-    import casadi as ca  # noqa: E402
+    import casadi as ca
 except ImportError:  # pragma: no cover
     ca = None
 
@@ -120,11 +120,12 @@ def fd_slsqp(problem: PlanningProblem, objective: str, measure: Optional[str], m
             z, status, nit = res.x, ("converged" if res.success else f"mode {res.status}"), res.nit
         except StopIteration:
             z, status, nit = z0, "time cap", -1
-    return {"f": f.fun(z), "z": z, "status": status, "iterations": nit, "time": time.perf_counter() - t0,
-            "viol": _violation(problem, z)}
+    return {"f": f.fun(z), "z": z, "status": status, "iterations": nit,
+            "time": time.perf_counter() - t0, "viol": _violation(problem, z)}
 
 
-def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8, strict: bool = False) -> Dict[str, Any]:
+def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8,
+                 strict: bool = False) -> Dict[str, Any]:
     """CasADi + IPOPT, single shooting, symbolic Riccati, expand=True, exact Hessian.
 
     Build (symbolic graph, derivatives, solver creation) and solve are both timed.
@@ -195,10 +196,13 @@ def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8, st
 
 # ----------------------------------------------------------------------------- sections
 def section_scenarios(repeats: int, peer_repeats: int) -> List[Dict[str, Any]]:
-    print("\n== 1. Paper scenarios (K = 7): ours vs (a) FD-SLSQP and (b) CasADi+IPOPT (build+solve)")
-    hdr = (f"{'scenario':22s} {'obj':5s} | {'ours: status':13s} {'it':>4s} {'objective':>14s} {'median':>12s} |"
+    print("\n== 1. Paper scenarios (K = 7): ours vs (a) FD-SLSQP and (b) CasADi+IPOPT"
+          " (build+solve)")
+    hdr = (f"{'scenario':22s} {'obj':5s} | {'ours: status':13s} {'it':>4s} {'objective':>14s}"
+           f" {'median':>12s} |"
            f" {'FD-SLSQP: st':13s} {'it':>4s} {'objective':>14s} {'median':>12s} {'x':>6s} |"
-           f" {'IPOPT: status':16s} {'it':>4s} {'objective':>14s} {'viol':>8s} {'median':>12s} {'x':>6s} {'obj<=peer':>9s} |"
+           f" {'IPOPT: status':16s} {'it':>4s} {'objective':>14s} {'viol':>8s} {'median':>12s}"
+           f" {'x':>6s} {'obj<=peer':>9s} |"
            f" {'IPOPT strict obj':>16s} {'obj<=strict':>11s}")
     print(hdr)
     print("-" * len(hdr))
@@ -209,13 +213,17 @@ def section_scenarios(repeats: int, peer_repeats: int) -> List[Dict[str, Any]]:
             plan(p, obj, meas)  # warm-up
             t_ours, r = _median_time(lambda: plan(p, obj, meas), repeats)
             t_fd, a = _median_time(lambda: fd_slsqp(p, obj, meas), peer_repeats)
-            line = (f"{name:22s} {obj:5s} | {r.status:13s} {r.iterations:4d} {r.objective_value:14.10g} {_fmt_t(t_ours)} |"
-                    f" {a['status'][:13]:13s} {a['iterations']:4d} {a['f']:14.10g} {_fmt_t(t_fd)} {t_fd / t_ours:6.1f} |")
-            row = {"scenario": name, "objective": obj, "ours": r, "t_ours": t_ours, "fd": a, "t_fd": t_fd}
+            line = (f"{name:22s} {obj:5s} | {r.status:13s} {r.iterations:4d}"
+                    f" {r.objective_value:14.10g} {_fmt_t(t_ours)} |"
+                    f" {a['status'][:13]:13s} {a['iterations']:4d} {a['f']:14.10g} {_fmt_t(t_fd)}"
+                    f" {t_fd / t_ours:6.1f} |")
+            row = {"scenario": name, "objective": obj, "ours": r, "t_ours": t_ours, "fd": a,
+                   "t_fd": t_fd}
             if ca is not None:
                 t_ip, b = _median_time(lambda: casadi_ipopt(p, obj), peer_repeats)
                 ok = r.objective_value <= b["f"] * (1 + 1e-6) + 1e-15
-                line += (f" {b['status'][:16]:16s} {b['iterations']:4d} {b['f']:14.10g} {b['viol']:8.1e} {_fmt_t(t_ip)}"
+                line += (f" {b['status'][:16]:16s} {b['iterations']:4d} {b['f']:14.10g}"
+                         f" {b['viol']:8.1e} {_fmt_t(t_ip)}"
                          f" {t_ip / t_ours:6.1f} {'yes' if ok else 'NO':>9s}")
                 c = casadi_ipopt(p, obj, strict=True)
                 ok_s = r.objective_value <= c["f"] * (1 + 1e-6) + 1e-15
@@ -225,13 +233,16 @@ def section_scenarios(repeats: int, peer_repeats: int) -> List[Dict[str, Any]]:
                 line += " casadi not installed: IPOPT peer skipped"
             print(line)
             rows.append(row)
-    print(f"(ours: median of {repeats} solves; peers: median of {peer_repeats}; 'x' = peer time / our time;"
-          " 'obj<=peer': ours <= peer * (1 + 1e-6); 'strict' = IPOPT with bound_relax_factor = 0, one run)")
+    print(f"(ours: median of {repeats} solves; peers: median of {peer_repeats};"
+          " 'x' = peer time / our time;"
+          " 'obj<=peer': ours <= peer * (1 + 1e-6);"
+          " 'strict' = IPOPT with bound_relax_factor = 0, one run)")
     return rows
 
 
 def section_scaling(reps: Dict[int, int]) -> Dict[int, float]:
-    print("\n== 2. Objective + gradient time (T-LQG, adjoint), scenario 1 landmarks/noises, straight line")
+    print("\n== 2. Objective + gradient time (T-LQG, adjoint), scenario 1 landmarks/noises,"
+          " straight line")
     out = {}
     base = load_scenario("paper_range_squared")
     for K, n in reps.items():
@@ -247,27 +258,33 @@ def section_scaling(reps: Dict[int, int]) -> Dict[int, float]:
         fg()
         t, _ = _median_time(fg, n)
         out[K] = t
-        print(f"   K = {K:5d}: {t * 1e6:10.1f} us   ({t / K * 1e6:6.2f} us per step, median of {n})")
+        print(f"   K = {K:5d}: {t * 1e6:10.1f} us   ({t / K * 1e6:6.2f} us per step,"
+              f" median of {n})")
     print(f"   ratio K1000 / K50 = {out[1000] / out[50]:.1f}  (target <= 25; linear = 20)")
     return out
 
 
 def section_k160(run_fd: bool, fd_cap: float) -> Dict[str, Any]:
-    print("\n== 3. K = 160 T-LQG (scenario 1 landmarks/noises, r_u = 0.8*7/160 = 0.035, straight-line start)")
-    p = load_scenario("paper_range_squared").copy(horizon=160, control_bound=0.8 * 7 / 160, initial_controls=None)
+    print("\n== 3. K = 160 T-LQG (scenario 1 landmarks/noises, r_u = 0.8*7/160 = 0.035,"
+          " straight-line start)")
+    p = load_scenario("paper_range_squared").copy(horizon=160, control_bound=0.8 * 7 / 160,
+                                                  initial_controls=None)
     plan(p, "tlqg", max_iterations=500)  # warm-up
     t_ours, r = _median_time(lambda: plan(p, "tlqg", max_iterations=500), 3)
-    print(f"   ours (interior point, exact Hessian): {r.status:10s} it {r.iterations:4d} objective {r.objective_value:.10g}"
+    print(f"   ours (interior point, exact Hessian): {r.status:10s} it {r.iterations:4d}"
+          f" objective {r.objective_value:.10g}"
           f"  viol {r.constraint_violation:.1e}  time {_fmt_t(t_ours)} (median of 3)")
     t0 = time.perf_counter()
     s = plan(p, "tlqg", max_iterations=2000, method="slsqp")
     t_s = time.perf_counter() - t0
-    print(f"   ours, SLSQP + exact gradients       : {s.status:10s} it {s.iterations:4d} objective {s.objective_value:.10g}"
+    print(f"   ours, SLSQP + exact gradients       : {s.status:10s} it {s.iterations:4d}"
+          f" objective {s.objective_value:.10g}"
           f"  viol {s.constraint_violation:.1e}  time {_fmt_t(t_s)}")
     res = {"ours": r, "t_ours": t_ours}
     if run_fd:
         a = fd_slsqp(p, "tlqg", None, maxiter=2000, time_cap=fd_cap)
-        print(f"   (a) FD-SLSQP                        : {a['status']:10s} it {a['iterations']:4d} objective {a['f']:.10g}"
+        print(f"   (a) FD-SLSQP                        : {a['status']:10s} it {a['iterations']:4d}"
+              f" objective {a['f']:.10g}"
               f"  viol {a['viol']:.1e}  time {_fmt_t(a['time'])}  (x{a['time'] / t_ours:.0f})"
               + (f"  [stopped at the {fd_cap:.0f} s cap]" if a["status"] == "time cap" else ""))
         res["fd"] = a
@@ -275,16 +292,21 @@ def section_k160(run_fd: bool, fd_cap: float) -> Dict[str, Any]:
         print("   (a) FD-SLSQP                        : skipped (--quick)")
     if ca is not None:
         b = casadi_ipopt(p, "tlqg")
-        print(f"   (b) CasADi+IPOPT                    : {b['status'][:10]:10s} it {b['iterations']:4d} objective {b['f']:.10g}"
-              f"  viol {b['viol']:.1e}  time {_fmt_t(b['time'])} (build {_fmt_t(b['build']).strip()})"
+        print(f"   (b) CasADi+IPOPT                    : {b['status'][:10]:10s}"
+              f" it {b['iterations']:4d} objective {b['f']:.10g}"
+              f"  viol {b['viol']:.1e}  time {_fmt_t(b['time'])}"
+              f" (build {_fmt_t(b['build']).strip()})"
               f"  (x{b['time'] / t_ours:.0f})")
         rel = (r.objective_value - b["f"]) / abs(b["f"])
-        print(f"   ours - IPOPT: {rel:+.2e} relative (IPOPT's point violates the squared constraints by {b['viol']:.1e};"
+        print(f"   ours - IPOPT: {rel:+.2e} relative (IPOPT's point violates the squared"
+              f" constraints by {b['viol']:.1e};"
               f" ours by {r.constraint_violation:.1e})")
         c = casadi_ipopt(p, "tlqg", strict=True)
         rel_s = (r.objective_value - c["f"]) / abs(c["f"])
-        print(f"   (b') CasADi+IPOPT, bound_relax_factor=0: {c['status'][:10]:10s} it {c['iterations']:4d} objective"
-              f" {c['f']:.10g}  viol {c['viol']:.1e}  time {_fmt_t(c['time'])}; ours - strict IPOPT: {rel_s:+.2e} relative")
+        print(f"   (b') CasADi+IPOPT, bound_relax_factor=0: {c['status'][:10]:10s}"
+              f" it {c['iterations']:4d} objective"
+              f" {c['f']:.10g}  viol {c['viol']:.1e}  time {_fmt_t(c['time'])};"
+              f" ours - strict IPOPT: {rel_s:+.2e} relative")
         res["ipopt"], res["ipopt_strict"] = b, c
     else:
         print("   (b) CasADi+IPOPT: skipped (casadi not installed: pip install casadi==3.8.2)")
@@ -300,8 +322,8 @@ def random_problems(n: int, seed: int = 1) -> List[PlanningProblem]:
         b = bases[len(out) % len(bases)]
         lm = rng.uniform([-1.5, -0.5], [1.0, 2.5], size=(int(rng.integers(1, 4)), 2))
         p = b.copy(landmarks=lm.tolist(), landmark_ids=list(range(len(lm))),
-                   start_mean=(b.start_mean + rng.normal(0.0, 0.2, 2)).tolist(), initial_controls=None,
-                   name=f"random{len(out)}")
+                   start_mean=(b.start_mean + rng.normal(0.0, 0.2, 2)).tolist(),
+                   initial_controls=None, name=f"random{len(out)}")
         try:
             p.validate()
         except ValueError:
@@ -322,12 +344,15 @@ def section_random(n: int) -> Dict[str, Any]:
         t0 = time.perf_counter()
         r = plan(p, "tlqg")
         t = time.perf_counter() - t0
-        gap = float(np.linalg.norm(np.asarray(r.states)[:, None, :2] - p.landmarks[None], axis=2).min())
-        return {"status": r.status, "iterations": r.iterations, "f": r.objective_value, "time": t, "gap": gap}
+        gap = float(np.linalg.norm(np.asarray(r.states)[:, None, :2] - p.landmarks[None],
+                                   axis=2).min())
+        return {"status": r.status, "iterations": r.iterations, "f": r.objective_value,
+                "time": t, "gap": gap}
 
     def ours_no_soc(p: PlanningProblem) -> Dict[str, Any]:
         saved = opt_mod.ipm_solve  # ablation: the same solver with the correction switched off
-        opt_mod.ipm_solve = lambda *a, **k: ipm_mod.ipm_solve(*a, second_order_correction=False, **k)
+        opt_mod.ipm_solve = lambda *a, **k: ipm_mod.ipm_solve(*a, second_order_correction=False,
+                                                              **k)
         try:
             return ours(p)
         finally:
@@ -336,26 +361,29 @@ def section_random(n: int) -> Dict[str, Any]:
     def ipopt(p: PlanningProblem) -> Dict[str, Any]:
         b = casadi_ipopt(p, "tlqg")
         ok = b["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        return {"status": "converged" if ok else b["status"], "iterations": b["iterations"], "f": b["f"],
-                "time": b["time"]}
+        return {"status": "converged" if ok else b["status"], "iterations": b["iterations"],
+                "f": b["f"], "time": b["time"]}
 
     solvers["ours"] = ours
     solvers["ours, no 2nd-order corr."] = ours_no_soc
     if ca is not None:
         solvers["CasADi+IPOPT"] = ipopt
     results = {name: [fn(p) for p in probs] for name, fn in solvers.items()}
-    print(f"   {'solver':26s} {'converged':>9s} {'it median':>9s} {'it mean':>8s} {'it max':>6s} {'time median':>12s}"
+    print(f"   {'solver':26s} {'converged':>9s} {'it median':>9s} {'it mean':>8s} {'it max':>6s}"
+          f" {'time median':>12s}"
           f" {'time total':>11s}")
     for name, rows in results.items():
         its = [r["iterations"] for r in rows]
         ts = [r["time"] for r in rows]
         conv = sum(r["status"] == "converged" for r in rows)
-        print(f"   {name:26s} {conv:5d}/{len(rows):<3d} {statistics.median(its):9.0f} {statistics.mean(its):8.1f}"
+        print(f"   {name:26s} {conv:5d}/{len(rows):<3d} {statistics.median(its):9.0f}"
+              f" {statistics.mean(its):8.1f}"
               f" {max(its):6d} {_fmt_t(statistics.median(ts))} {_fmt_t(sum(ts))}")
     for name in ("ours", "ours, no 2nd-order corr."):
         gaps = [f"{r['gap']:.1e}" for r in results[name] if r["status"] != "converged"]
         if gaps:
-            print(f"   {name!r} not converged on {len(gaps)}: closest approach of the path to a landmark {', '.join(gaps)} m"
+            print(f"   {name!r} not converged on {len(gaps)}: closest approach of the path to a"
+                  f" landmark {', '.join(gaps)} m"
                   " (range Jacobian curvature ~ 1/r)")
     if "CasADi+IPOPT" in results:
         for name in ("ours", "ours, no 2nd-order corr."):
@@ -368,7 +396,8 @@ def section_random(n: int) -> Dict[str, Any]:
                     higher += 1
                 else:
                     same += 1
-            print(f"   objective of {name!r} vs IPOPT's (relative 1e-6): {lower} lower, {same} equal, {higher} higher"
+            print(f"   objective of {name!r} vs IPOPT's (relative 1e-6): {lower} lower,"
+                  f" {same} equal, {higher} higher"
                   " (different local optima of a nonconvex problem)")
     return results
 
@@ -376,10 +405,13 @@ def section_random(n: int) -> Dict[str, Any]:
 def main(argv: Optional[List[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=20, help="repeats for our solves (default 20)")
-    ap.add_argument("--peer-repeats", type=int, default=None, help="repeats for the peers (default = --repeats)")
+    ap.add_argument("--peer-repeats", type=int, default=None,
+                    help="repeats for the peers (default = --repeats)")
     ap.add_argument("--quick", action="store_true", help="5 repeats, no FD peer at K = 160")
-    ap.add_argument("--fd-cap", type=float, default=180.0, help="time cap for FD-SLSQP at K = 160 (s)")
-    ap.add_argument("--random", type=int, default=None, help="random problems in section 4 (default 150; --quick 30)")
+    ap.add_argument("--fd-cap", type=float, default=180.0,
+                    help="time cap for FD-SLSQP at K = 160 (s)")
+    ap.add_argument("--random", type=int, default=None,
+                    help="random problems in section 4 (default 150; --quick 30)")
     args = ap.parse_args(argv)
     repeats = 5 if args.quick else max(20, args.repeats)
     peer_repeats = args.peer_repeats or (3 if args.quick else repeats)

@@ -59,7 +59,8 @@ def main() -> int:
                 assert result.success, result.message
                 rates.append(horizon / wall)
             rate = statistics.median(rates)
-            print(f'lockstep execution, K = {horizon:3d} ({"incl. per-goal overhead" if horizon == 7 else "long plan"}): '
+            print(f'lockstep execution, K = {horizon:3d} '
+                  f'({"incl. per-goal overhead" if horizon == 7 else "long plan"}): '
                   f'median {rate:7.1f} steps/s over {len(rates)} runs  '
                   f'target >= 200 steps/s: {"met" if rate >= 200 else "MISSED"} '
                   f'(ratio {rate / 200:.2f})')

@@ -13,7 +13,8 @@ For each paper scenario (Section V) the plans
 
 are each executed ``--runs`` times (seed ``--seed``; common random numbers across plans)
 in the closed loop of :func:`og_planner.core.monte_carlo.monte_carlo`, with the EKF, the
-iterated EKF and the statistically linearized (Gauss-Hermite) filter ``slr``. Printed: planned ``sum tr P+`` (the plan's promise), executed ``sum tr MSE``
+iterated EKF and the statistically linearized (Gauss-Hermite) filter ``slr``. Printed:
+planned ``sum tr P+`` (the plan's promise), executed ``sum tr MSE``
 with its 95 % bootstrap interval, the ratio and the verdict "promise kept"
 (ratio <= 1.5), and the solve times of T-LQG and ``lin_aware`` (median of ``--repeats``).
 Ends with a check of the issue-11 targets.
@@ -52,8 +53,10 @@ def plans_of(p):
 
 def paired_difference(a, b, resamples=2000, level=0.95):
     """Percentile-bootstrap interval of ``sum tr MSE(a) - sum tr MSE(b)`` over paired runs."""
-    ea = np.einsum("rti,rti->rt", a.true_states - a.estimates, a.true_states - a.estimates)[:, 1:].sum(1)
-    eb = np.einsum("rti,rti->rt", b.true_states - b.estimates, b.true_states - b.estimates)[:, 1:].sum(1)
+    ea = np.einsum("rti,rti->rt", a.true_states - a.estimates,
+                   a.true_states - a.estimates)[:, 1:].sum(1)
+    eb = np.einsum("rti,rti->rt", b.true_states - b.estimates,
+                   b.true_states - b.estimates)[:, 1:].sum(1)
     d = ea - eb
     rng = np.random.default_rng(12345)
     boot = d[rng.integers(0, d.size, size=(resamples, d.size))].mean(axis=1)
@@ -102,13 +105,15 @@ def main(argv=None):
             for f in FILTERS:
                 e = cmp.verdict(lab, f)
                 row += (f" | {e.executed_sum_mse:9.4g} [{e.executed_interval[0]:8.4g},"
-                        f"{e.executed_interval[1]:8.4g}] {e.ratio:7.3g} {'yes' if e.kept else 'no ':>4}")
+                        f"{e.executed_interval[1]:8.4g}] {e.ratio:7.3g}"
+                        f" {'yes' if e.kept else 'no ':>4}")
             print(row)
         b = cmp.best
         print(f"   best executed: {b.label} with {b.filter} (sum tr MSE {b.executed_sum_mse:.4g}, "
               f"ratio {b.ratio:.3g})")
         # issue-11 targets, for the lin_aware plan with its best filter
-        paper_ekf = min(cmp.verdict(lab, "ekf").executed_sum_mse for lab in ("initial", "og", "tlqg"))
+        paper_ekf = min(cmp.verdict(lab, "ekf").executed_sum_mse
+                        for lab in ("initial", "og", "tlqg"))
         paper_any = min(cmp.verdict(lab, f).executed_sum_mse for lab in ("initial", "og", "tlqg")
                         for f in FILTERS)
         new_best = min((v for v in cmp.verdicts if v.label == "lin_aware"),
@@ -125,7 +130,8 @@ def main(argv=None):
               f"(any filter: {ref.label}/{ref.filter}) {paper_any:.4g}: "
               f"{new_best.executed_sum_mse < paper_any} (paired 95% interval of the difference "
               f"[{lo:.3g}, {hi:.3g}]); ratio {new_best.ratio:.3g} <= {lim}: {new_best.ratio <= lim}"
-              + (f"; planned / T-LQG's = {new_best.planned_sum_trace / plans['tlqg'].sum_trace:.3g} <= 1.3"
+              + (f"; planned / T-LQG's ="
+                 f" {new_best.planned_sum_trace / plans['tlqg'].sum_trace:.3g} <= 1.3"
                  if name == "paper_range_squared" else ""))
         doc[name] = {"comparison": cmp.to_dict(), "solve_time": times,
                      "plans": {k: {"status": r.status, "nominal_sum_trace": r.sum_trace,
