@@ -48,7 +48,7 @@ def as_float_array(name: str, value: Any, error: Type[ProblemError] = ProblemErr
 
 def finite_array(name: str, value: Any, shape: Optional[Tuple[int, ...]] = None,
                  what: str = "", error: Type[ProblemError] = ProblemError) -> np.ndarray:
-    """A finite float array of an optional exact shape.
+    """Return ``value`` as a finite float array of an optional exact shape.
 
     Parameters
     ----------
@@ -75,7 +75,8 @@ def finite_array(name: str, value: Any, shape: Optional[Tuple[int, ...]] = None,
     arr = as_float_array(name, value, error)
     if shape is not None and arr.shape != tuple(shape):
         raise error.for_field(
-            name, value, f"shape {arr.shape}, expected {tuple(shape)}" + (f" {what}" if what else ""))
+            name, value,
+            f"shape {arr.shape}, expected {tuple(shape)}" + (f" {what}" if what else ""))
     if not np.all(np.isfinite(arr)):
         raise error.for_field(name, value, "must be finite (found NaN or inf)")
     return arr
@@ -83,7 +84,7 @@ def finite_array(name: str, value: Any, shape: Optional[Tuple[int, ...]] = None,
 
 def finite_vector(name: str, value: Any, length: Optional[int] = None, what: str = "",
                   error: Type[ProblemError] = ProblemError) -> np.ndarray:
-    """A finite flat float vector (``reshape(-1)``) of an optional length.
+    """Return ``value`` as a finite flat float vector (``reshape(-1)``) of an optional length.
 
     Parameters
     ----------

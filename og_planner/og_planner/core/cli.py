@@ -45,12 +45,13 @@ class OneLineParser(argparse.ArgumentParser):
     """
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        """Write ``message`` as one line on stderr and exit with code 2."""
         sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
         raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``og-plan`` argument parser."""
+    """Build the ``og-plan`` argument parser."""
     p = OneLineParser(
         prog="og-plan",
         description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a paper "
@@ -60,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
         "problem",
         nargs="?",
         default="paper_range_squared",
-        help=f"scenario name {SCENARIOS} or path to a YAML/JSON problem (default paper_range_squared)",
+        help=f"scenario name {SCENARIOS} or path to a YAML/JSON problem"
+        " (default paper_range_squared)",
     )
     p.add_argument("--objective", nargs="+", default=["tlqg"], metavar="OBJ",
                    help=f"objectives to solve, from {OBJECTIVES} (default tlqg)")
@@ -69,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-iterations", type=int, default=200,
                    help="iteration limit of each solver run: the interior point (T-LQG, single "
                    "integrator), then SLSQP if it continues from there (default 200)")
-    p.add_argument("--time-limit", type=float, default=None, help="wall-clock limit per solve in seconds")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="wall-clock limit per solve in seconds")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
     p.add_argument("--list", action="store_true", help="list bundled scenarios and exit")
     return p
@@ -87,17 +90,20 @@ def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
         lines.append("")
         lines.append(f"== {r['label']}")
         lines.append(
-            f"   status {r['status']}  iterations {r['iterations']}  solve time {r['solve_time'] * 1e3:.2f} ms"
+            f"   status {r['status']}  iterations {r['iterations']}"
+            f"  solve time {r['solve_time'] * 1e3:.2f} ms"
             + (f"  ({r['message']})" if r["status"] not in ("converged", "evaluated") else "")
         )
         st = r["sum_trace"]
-        lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None else "   sum tr P+ = n/a")
+        lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None
+                     else "   sum tr P+ = n/a")
         if r.get("planned_sum_trace") is not None:
             lines.append(f"   planned sum tr P+ ({r['objective']}, {r['construction']}/"
                          f"{r['quadrature']}) = {r['planned_sum_trace']:.6g}")
         if r["objective"] != "tlqg" or r["status"] != "evaluated":
             ov = r["objective_value"]
-            lines.append(f"   objective ({r['objective']}{'/' + r['measure'] if r['measure'] else ''}) = "
+            lines.append(f"   objective ({r['objective']}"
+                         f"{'/' + r['measure'] if r['measure'] else ''}) = "
                          + (f"{ov:.6g}" if ov is not None else "n/a"))
         tr = r["trace_per_step"]
         lines.append("   tr P+_t (t=0..K): " + " ".join(f"{v:.4g}" for v in tr))
@@ -131,11 +137,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         problem = load_scenario(args.problem)
         U0 = problem.initial_guess()
         init = evaluate(problem, U0)
-        rows = [_row("initial path" + ("" if problem.initial_controls is not None else " (straight line)"), init)]
+        rows = [_row("initial path" + ("" if problem.initial_controls is not None
+                                       else " (straight line)"), init)]
         ok = True
         for obj in args.objective:
             for m in (measures if obj in GRAMIAN_OBJECTIVES else [None]):
-                res = plan(problem, obj, m, max_iterations=args.max_iterations, time_limit=args.time_limit)
+                res = plan(problem, obj, m, max_iterations=args.max_iterations,
+                           time_limit=args.time_limit)
                 ok = ok and res.success
                 rows.append(_row(obj if m is None else f"{obj} ({m})", res))
     except ProblemError as exc:

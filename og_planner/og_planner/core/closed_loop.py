@@ -98,10 +98,13 @@ class ClosedLoop:
     @property
     def finite(self) -> bool:
         """True while the estimate and the covariance are finite (the EKF did not diverge)."""
-        return bool(np.all(np.isfinite(self.ekf.filter.x)) and np.all(np.isfinite(self.ekf.filter.P)))
+        return bool(np.all(np.isfinite(self.ekf.filter.x))
+                    and np.all(np.isfinite(self.ekf.filter.P)))
 
     def control(self, t: int) -> np.ndarray:
-        """The control ``u_t`` of step ``t`` from the current estimate (first half of the step).
+        """Return the control ``u_t`` of step ``t`` from the current estimate.
+
+        The first half of the step; :meth:`update` is the second.
 
         Parameters
         ----------

@@ -17,7 +17,7 @@ __all__ = ["nees", "nis_quantile", "mean_nees_band", "bootstrap_mean_band"]
 
 
 def nees(x_true: Sequence[float], x_hat: Sequence[float], P: np.ndarray) -> float:
-    """Normalized estimation error squared ``(x - x_hat)^T P^{-1} (x - x_hat)``.
+    """Compute the normalized estimation error squared ``(x - x_hat)^T P^{-1} (x - x_hat)``.
 
     Parameters
     ----------

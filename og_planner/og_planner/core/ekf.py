@@ -184,7 +184,7 @@ def iekf_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray,
                 R: np.ndarray, residual: Callable[[np.ndarray, np.ndarray], np.ndarray],
                 max_iterations: int, tolerance: float
                 ) -> Tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
-    """Iterated EKF measurement update (Gauss-Newton; eq. IEKF of the module docstring).
+    """Apply the iterated EKF measurement update (Gauss-Newton; eq. IEKF of the module docstring).
 
     Parameters
     ----------
@@ -366,7 +366,7 @@ class _ModelEKF(ExtendedKalmanFilter):
         super().__init__(dim_x=motion.n_x, dim_z=dim_z, dim_u=motion.n_u)
         self._motion = motion
 
-    def predict_x(self, u=0) -> None:  # noqa: D102 - filterpy hook
+    def predict_x(self, u=0) -> None:  # filterpy hook
         self.x = np.asarray(self._motion.f(self.x, u), dtype=float)
 
 

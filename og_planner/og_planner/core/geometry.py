@@ -69,7 +69,7 @@ def covariance_ellipse(covariance: np.ndarray, n_sigma: float = 1.0
 
 
 def yaw_to_quaternion(yaw: float) -> Tuple[float, float, float, float]:
-    """Unit quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` [rad] about z (REP-103).
+    """Return the unit quaternion ``(x, y, z, w)`` of a rotation by ``yaw`` [rad] about z (REP-103).
 
     Parameters
     ----------

@@ -87,8 +87,9 @@ def position_information(H: np.ndarray, R: np.ndarray, weighted: bool) -> np.nda
     return np.einsum("tli,tlj->tij", Hw, H)
 
 
-def information_recursion(C2: np.ndarray, A: Optional[np.ndarray], n: int) -> Tuple[np.ndarray, Optional[np.ndarray]]:
-    """The backward (Horner) sum ``V_K = C_K, V_t = C_t + A_t^T V_{t+1} A_t``, ``Q = V_0``.
+def information_recursion(C2: np.ndarray, A: Optional[np.ndarray],
+                          n: int) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Compute the backward (Horner) sum ``V_K = C_K, V_t = C_t + A_t^T V_{t+1} A_t``, ``Q = V_0``.
 
     Parameters
     ----------
@@ -153,7 +154,7 @@ def observability_gramian(
 
 
 def sfim(motion: MotionModel, obs: ObservationModel, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-    """Standard Fisher information matrix, paper eq. (SFIM) (typo corrected).
+    """Compute the standard Fisher information matrix, paper eq. (SFIM) (typo corrected).
 
     Returns
     -------
@@ -182,7 +183,8 @@ def check_measure(name: str, field: str = "measure") -> str:
     str
     """
     if name not in MEASURES:
-        raise ProblemError.for_field(field, name, f"unknown Gramian measure; expected one of {MEASURES}")
+        raise ProblemError.for_field(field, name,
+                                     f"unknown Gramian measure; expected one of {MEASURES}")
     return name
 
 
@@ -197,7 +199,7 @@ def _floored_eig(Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, flo
 
 
 def _measure(name: str, lam: np.ndarray, lf: np.ndarray) -> float:
-    """The measure ``name`` from the eigenvalues ``lam`` and their floored values ``lf``."""
+    """Compute the measure ``name`` from the eigenvalues ``lam`` and their floored values ``lf``."""
     if name == "det_inv":
         return float(np.prod(1.0 / lf))
     if name == "trace_inv":
@@ -212,13 +214,13 @@ def _measure(name: str, lam: np.ndarray, lf: np.ndarray) -> float:
 
 
 def is_singular(Q: np.ndarray) -> bool:
-    """True when ``lambda_min(Q)`` is at or below the eigenvalue floor."""
+    """Tell whether ``lambda_min(Q)`` is at or below the eigenvalue floor."""
     lam, _, _, floor = _floored_eig(Q)
     return bool(lam[0] <= floor)
 
 
 def measure_value_and_gradient(Q: np.ndarray, name: str) -> Tuple[float, np.ndarray]:
-    """A Gramian measure and its gradient with respect to ``Q``.
+    """Compute a Gramian measure and its gradient with respect to ``Q``.
 
     Parameters
     ----------
@@ -265,7 +267,8 @@ def gramian_measure(Q: np.ndarray, name: str) -> float:
     Parameters
     ----------
     Q : ndarray, shape (n, n)
-    name : {"det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max", "condition_number"}
+    name : {"det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max",
+            "condition_number"}
 
     Returns
     -------

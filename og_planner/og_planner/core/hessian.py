@@ -36,7 +36,7 @@ _GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.
 
 
 def tlqg_hessian(f: Any) -> np.ndarray:
-    """The exact T-LQG Hessian from the tape and adjoints of a :class:`PlanFunctions`.
+    """Compute the exact T-LQG Hessian from the tape and adjoints of a :class:`PlanFunctions`.
 
     Parameters
     ----------
@@ -66,7 +66,8 @@ def tlqg_hessian(f: Any) -> np.ndarray:
     dJ = X1 + np.swapaxes(X1, 2, 3)
     v = g @ Jbar  # (K, L, 2): Jbar g
     HJH = Hs @ Jbar[:, None] @ Hs
-    J2nd = 2.0 * ((HJH + f.obs.third_contracted(f.X[1:], v, f._offs)) * w[..., None, None]).sum(axis=1)
+    J2nd = 2.0 * ((HJH + f.obs.third_contracted(f.X[1:], v, f._offs))
+                  * w[..., None, None]).sum(axis=1)
     if f.has_dR:
         Hv = (Hs @ v[..., None])[..., 0]
         gw = -dR * (w * w)[..., None]

@@ -228,15 +228,18 @@ def ipm_solve(
         err_d = float(np.abs(rd).max()) / s_d
         err0 = max(err_d, float(np.abs(comp).max()) / s_d)
         if err0 <= tol:
-            return IPMResult(z, lam, "converged", f"KKT error {err0:.2g} <= {tol:g}", it, err0, n_soc)
+            return IPMResult(z, lam, "converged", f"KKT error {err0:.2g} <= {tol:g}", it, err0,
+                             n_soc)
         n_acceptable = n_acceptable + 1 if err0 <= acceptable_tol else 0
         if n_acceptable >= acceptable_iter:
-            return IPMResult(z, lam, "converged", f"KKT error <= {acceptable_tol:g} for {acceptable_iter} iterations "
+            return IPMResult(z, lam, "converged",
+                             f"KKT error <= {acceptable_tol:g} for {acceptable_iter} iterations "
                              f"(acceptable level; {err0:.2g} > tol {tol:g})", it, err0, n_soc)
         if err0 <= stall_ref / 10.0:
             stall_ref, stall_it = err0, it
         elif stall_iter and it - stall_it >= stall_iter:
-            return IPMResult(z, lam, "failed", f"stalled: KKT error {err0:.2g}, not 10x below {stall_ref:.2g} "
+            return IPMResult(z, lam, "failed",
+                             f"stalled: KKT error {err0:.2g}, not 10x below {stall_ref:.2g} "
                              f"in {stall_iter} iterations", it, err0, n_soc)
         if it == max_iter:
             break
@@ -280,7 +283,8 @@ def ipm_solve(
         trial = None
         if a_max < 1.0 and second_order_correction:
             # the curvature of c cuts the Newton step: try the corrected arc first
-            trial = _second_order_correction(z, c, dz, curv, A, sig, Lw, tau, fun, cons, mu, phi0 + 1e-4 * dphi)
+            trial = _second_order_correction(z, c, dz, curv, A, sig, Lw, tau, fun, cons, mu,
+                                             phi0 + 1e-4 * dphi)
         if trial is not None:
             zt, ct, ft, dz_taken = trial
             a = 1.0
@@ -316,4 +320,5 @@ def ipm_solve(
         lam = lam + a_lam * dlam
         # keep the primal-dual Hessian close to the primal one (IPOPT eq. 16)
         lam = np.minimum(np.maximum(lam, mu / (kappa_sigma * c)), kappa_sigma * mu / c)
-    return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter, err0, n_soc)
+    return IPMResult(z, lam, "iteration_limit", f"iteration limit {max_iter} reached", max_iter,
+                     err0, n_soc)

@@ -57,7 +57,7 @@ No rclpy import here (numpy only).
 
 from __future__ import annotations
 
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, Sequence, Tuple
 
 import numpy as np
 
@@ -104,7 +104,8 @@ def quadrature_rule(name: str) -> Tuple[np.ndarray, np.ndarray]:
     if name == "ut":
         xi = np.array([[0.0, 0.0], [s3, 0.0], [-s3, 0.0], [0.0, s3], [0.0, -s3]])
         return xi, np.array([1.0 / 3.0] + [1.0 / 6.0] * 4)
-    raise ProblemError.for_field("quadrature", name, f"unknown quadrature; expected one of {QUADRATURES}")
+    raise ProblemError.for_field("quadrature", name,
+                                 f"unknown quadrature; expected one of {QUADRATURES}")
 
 
 def check_construction(construction: str, quadrature: str) -> Tuple[str, str]:
@@ -117,7 +118,10 @@ def check_construction(construction: str, quadrature: str) -> Tuple[str, str]:
 
 
 def position_nodes(x: np.ndarray, Lc: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """States ``x`` with the position replaced by the nodes ``x[:2] + Lc xi_j``, shape ``(J, n)``."""
+    """Return states ``x`` with the position replaced by the nodes ``x[:2] + Lc xi_j``.
+
+    Shape ``(J, n)``.
+    """
     Xs = np.repeat(np.asarray(x, dtype=float)[None, :], xi.shape[0], axis=0)
     Xs[:, :2] = Xs[:, :2] + xi @ Lc.T
     return Xs
@@ -307,7 +311,7 @@ class LinAwareModel:
         w, xi = self.w, self.xi
         Lc, Linv, Hs, Rs, dR = tape["Lc"], tape["Linv"], tape["Hs"], tape["Rs"], tape["dR"]
         if self.construction == "efim":
-            from .objectives import _info_vjp  # noqa: PLC0415 - shared information adjoint
+            from .objectives import _info_vjp  # shared information adjoint
             nJ = xi.shape[0]
             chibar = _info_vjp(np.broadcast_to(J2bar, (nJ, 2, 2)), Hs, tape["Hess"], Rs,
                                dR if self.has_dR else None) * w[:, None]

@@ -76,7 +76,8 @@ def lqr_gains(
         Mismatched shapes or a singular ``W_u + B^T V B``.
     """
     if len(A_list) != len(B_list):
-        raise ProblemError.for_field("B_list", len(B_list), f"need as many B_t as A_t ({len(A_list)})")
+        raise ProblemError.for_field("B_list", len(B_list),
+                                     f"need as many B_t as A_t ({len(A_list)})")
     Wx = np.asarray(Wx, dtype=float)
     Wu = np.asarray(Wu, dtype=float)
     V = np.array(Wx if Wx_final is None else Wx_final, dtype=float)
@@ -208,7 +209,7 @@ class LQGTracker:
 
 
 def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:
-    """An ``n x n`` weight matrix from a flat parameter value.
+    """Build an ``n x n`` weight matrix from a flat parameter value.
 
     Parameters
     ----------

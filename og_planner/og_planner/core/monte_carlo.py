@@ -535,7 +535,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
 
-    from tqdm import tqdm  # noqa: PLC0415 - only for the progress bar
+    from tqdm import tqdm  # only for the progress bar
 
     traces: List[RunTrace] = []
     with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,

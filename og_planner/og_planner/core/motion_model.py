@@ -81,8 +81,10 @@ class MotionModel(Protocol):
         ...
 
     def jacobians(self, X: np.ndarray, U: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``A_t, B_t, G_t`` for ``t = 0..K-1``, shapes ``(K, n_x, n_x)``, ``(K, n_x, n_u)``,
-        ``(K, n_x, n_w)``."""
+        """Return ``A_t, B_t, G_t`` for ``t = 0..K-1``.
+
+        Shapes ``(K, n_x, n_x)``, ``(K, n_x, n_u)``, ``(K, n_x, n_w)``.
+        """
         ...
 
     def state_vjp(self, A: np.ndarray, B: np.ndarray, xbar: np.ndarray) -> np.ndarray:
@@ -99,7 +101,7 @@ class MotionModel(Protocol):
         ...
 
     def straight_line_controls(self, x0: np.ndarray, goal: np.ndarray, K: int) -> np.ndarray:
-        """Initial guess of controls driving the position to ``goal`` in ``K`` steps."""
+        """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps."""
         ...
 
 
@@ -153,9 +155,12 @@ class _BatchedModel:
         G : ndarray, shape (K, n_x, n_w)
         """
         K = U.shape[0]
-        A = np.stack([self.A(X[t], U[t]) for t in range(K)]) if K else np.zeros((0, self.n_x, self.n_x))
-        B = np.stack([self.B(X[t], U[t]) for t in range(K)]) if K else np.zeros((0, self.n_x, self.n_u))
-        G = np.stack([self.G(X[t], U[t]) for t in range(K)]) if K else np.zeros((0, self.n_x, self.n_w))
+        A = (np.stack([self.A(X[t], U[t]) for t in range(K)]) if K
+             else np.zeros((0, self.n_x, self.n_x)))
+        B = (np.stack([self.B(X[t], U[t]) for t in range(K)]) if K
+             else np.zeros((0, self.n_x, self.n_u)))
+        G = (np.stack([self.G(X[t], U[t]) for t in range(K)]) if K
+             else np.zeros((0, self.n_x, self.n_w)))
         return A, B, G
 
     def state_vjp(
@@ -222,7 +227,7 @@ class _BatchedModel:
     def straight_line_controls(
         self, x0: np.ndarray, goal: np.ndarray, K: int
     ) -> np.ndarray:
-        """Initial guess of controls driving the position to ``goal`` in ``K`` steps."""
+        """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps."""
         raise NotImplementedError
 
     def __repr__(self) -> str:
@@ -255,19 +260,24 @@ class SingleIntegrator(_BatchedModel):
         self._eye = np.eye(self.n_x)
 
     def f(self, x, u, w=None):
+        """Return ``x + u`` (plus ``w`` when given)."""
         out = np.asarray(x, dtype=float) + np.asarray(u, dtype=float)
         return out if w is None else out + np.asarray(w, dtype=float)
 
     def A(self, x, u):
+        """Return ``A_t = I_n``."""
         return self._eye.copy()
 
     def B(self, x, u):
+        """Return ``B_t = I_n``."""
         return self._eye.copy()
 
     def G(self, x, u):
+        """Return ``G_t = I_n``."""
         return self._eye.copy()
 
     def rollout(self, x0, U):
+        """Return ``X[0] = x0``, ``X[t+1] = X[t] + U[t]`` (a cumulative sum), shape ``(K+1, n)``."""
         U = np.asarray(U, dtype=float)
         X = np.empty((U.shape[0] + 1, self.n_x))
         X[0] = x0
@@ -276,23 +286,28 @@ class SingleIntegrator(_BatchedModel):
         return X
 
     def jacobians(self, X, U):
+        """Return ``A_t = B_t = G_t = I_n`` for ``t = 0..K-1``, each of shape ``(K, n, n)``."""
         K = U.shape[0]
         eye = np.broadcast_to(self._eye, (K, self.n_x, self.n_x))
         return eye, eye, eye
 
     def jacobian_vjp(self, X, U, Abar, Gbar):
+        """Return zeros: the Jacobians do not depend on ``x_t`` or ``u_t``."""
         # A = G = I do not depend on (x, u)
         K = np.asarray(U).shape[0]
         return np.zeros((K, self.n_x)), np.zeros((K, self.n_u))
 
     def state_vjp(self, A, B, xbar):
+        """Return ``dJ/du_t = sum_{s > t} xbar[s]`` (reverse cumulative sum), shape ``(K, n)``."""
         # lam_{t+1} = sum_{s >= t+1} xbar_s ;  ubar_t = lam_{t+1}
         return np.cumsum(xbar[:0:-1], axis=0)[::-1]
 
     def max_step(self, control_bound):
+        """Return ``control_bound``: one step moves the position by ``u_t``."""
         return float(control_bound)
 
     def straight_line_controls(self, x0, goal, K):
+        """Return ``K`` equal steps from ``x0`` to ``goal`` in the position (other components 0)."""
         x0 = np.asarray(x0, dtype=float)
         U = np.zeros((K, self.n_u))
         U[:, :2] = (np.asarray(goal, dtype=float)[:2] - x0[:2]) / K
@@ -325,6 +340,7 @@ class Unicycle(_BatchedModel):
         self.dt = float(dt)
 
     def f(self, x, u, w=None):
+        """Return the next pose: drive ``u[0] dt`` on the heading, turn by ``u[1] dt`` (+ ``w``)."""
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         dt = self.dt
@@ -338,17 +354,21 @@ class Unicycle(_BatchedModel):
         return out if w is None else out + np.asarray(w, dtype=float)
 
     def A(self, x, u):
+        """Return ``A_t = df/dx`` at ``(x, u)``."""
         c, s, dt = np.cos(x[2]), np.sin(x[2]), self.dt
         return np.array([[1.0, 0.0, -u[0] * s * dt], [0.0, 1.0, u[0] * c * dt], [0.0, 0.0, 1.0]])
 
     def B(self, x, u):
+        """Return ``B_t = df/du`` at ``(x, u)``."""
         c, s, dt = np.cos(x[2]), np.sin(x[2]), self.dt
         return np.array([[c * dt, 0.0], [s * dt, 0.0], [0.0, dt]])
 
     def G(self, x, u):
+        """Return ``G_t = I_3`` (additive process noise)."""
         return np.eye(3)
 
     def rollout(self, x0, U):
+        """Return the nominal trajectory from ``x0`` under ``U``, shape ``(K+1, 3)``."""
         U = np.asarray(U, dtype=float)
         K = U.shape[0]
         X = np.empty((K + 1, 3))
@@ -361,6 +381,7 @@ class Unicycle(_BatchedModel):
         return X
 
     def jacobians(self, X, U):
+        """Return ``A_t, B_t, G_t`` for ``t = 0..K-1`` in closed form, batched over ``t``."""
         K = U.shape[0]
         th = X[:K, 2]
         c, s, dt, v = np.cos(th), np.sin(th), self.dt, U[:, 0]
@@ -376,6 +397,7 @@ class Unicycle(_BatchedModel):
         return A, B, G
 
     def jacobian_vjp(self, X, U, Abar, Gbar):
+        """Return the gradient of ``sum_t <Abar_t, A_t>`` w.r.t. ``x_t``, ``u_t`` (``G`` const)."""
         K = U.shape[0]
         th = X[:K, 2]
         c, s, dt, v = np.cos(th), np.sin(th), self.dt, U[:, 0]
@@ -389,6 +411,7 @@ class Unicycle(_BatchedModel):
         return xbar, ubar
 
     def max_step(self, control_bound):
+        """Return ``control_bound * dt``: the position moves at most ``|v| dt`` per step."""
         return float(control_bound) * self.dt
 
     def straight_line_controls(self, x0, goal, K):
@@ -438,7 +461,8 @@ def make_motion_model(name: str, **params) -> MotionModel:
         if name == "unicycle":
             return Unicycle(**params)
     except TypeError as exc:
-        raise ProblemError.for_field("motion_params", params, f"invalid for {name}: {exc}") from None
+        raise ProblemError.for_field("motion_params", params,
+                                     f"invalid for {name}: {exc}") from None
     raise ProblemError.for_field(
         "motion_model", name, f"unknown motion model; expected one of {MOTION_MODELS}"
     )

@@ -248,8 +248,9 @@ class PlanFunctions:
     rollout.  ``n_evals`` / ``n_grads`` count the work done.
     """
 
-    def __init__(self, problem: PlanningProblem, objective: str = "tlqg", measure: Optional[str] = None,
-                 *, construction: str = DEFAULT_CONSTRUCTION, quadrature: str = DEFAULT_QUADRATURE):
+    def __init__(self, problem: PlanningProblem, objective: str = "tlqg",
+                 measure: Optional[str] = None, *, construction: str = DEFAULT_CONSTRUCTION,
+                 quadrature: str = DEFAULT_QUADRATURE):
         objective, measure = check_objective(objective, measure)
         self.lin_aware = (LinAwareModel(problem, construction, quadrature)
                           if objective == "lin_aware" else None)
@@ -394,14 +395,16 @@ class PlanFunctions:
             else:
                 Jbar, Abar, Gbar = self._tlqg_adjoint_n()
             R = self._R
-            xbar[1:, :2] = _info_vjp(Jbar, self._H, self._Hess, R, self._dR if self.has_dR else None)
+            xbar[1:, :2] = _info_vjp(Jbar, self._H, self._Hess, R,
+                                     self._dR if self.has_dR else None)
         elif self.lin_aware is not None:
             xbar = self.lin_aware.backward()
             Gbar = None
         else:
             Cbar, Abar = self._gramian_adjoint()
             R = self._R if self.weighted else None
-            xbar[:, :2] = _info_vjp(Cbar, self._H, self._Hess, R, self._dR if (self.has_dR and self.weighted) else None)
+            xbar[:, :2] = _info_vjp(Cbar, self._H, self._Hess, R,
+                                    self._dR if (self.has_dR and self.weighted) else None)
             Gbar = None
         if self.identity:
             ubar = self.motion.state_vjp(None, None, xbar)
@@ -505,7 +508,10 @@ class PlanFunctions:
         return self.value, g
 
     def constraints(self, z: np.ndarray) -> np.ndarray:
-        """``[r_u^2 - ||u_t||^2 (t = 0..K-1), r_g^2 - ||x_K[:2] - x_g||^2]`` (feasible: all >= 0)."""
+        """Return ``[r_u^2 - ||u_t||^2 (t = 0..K-1), r_g^2 - ||x_K[:2] - x_g||^2]``.
+
+        Feasible: all >= 0.
+        """
         U = np.asarray(z, dtype=float).reshape(self.K, self.n_u)
         out = np.empty(self.K + 1)
         out[: self.K] = self.ru2 - np.einsum("ti,ti->t", U, U)
@@ -544,8 +550,10 @@ class PlanFunctions:
         return self.objective in ("tlqg", "lin_aware") and self.fast2
 
     def hess(self, z: np.ndarray) -> np.ndarray:
-        """Exact Hessian of the T-LQG objective (2-D single integrator); ``lin_aware``: a
-        structured quasi-Newton approximation.
+        """Return the Hessian of the objective at ``z``.
+
+        T-LQG (2-D single integrator): the exact Hessian; ``lin_aware``: a structured
+        quasi-Newton approximation.
 
         T-LQG: the second-order adjoint of :func:`og_planner.core.hessian.tlqg_hessian` on
         this object's forward tape and reverse-pass adjoints at ``z``.  ``lin_aware``:
@@ -571,11 +579,11 @@ class PlanFunctions:
 
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:
-        """True if the last Gramian evaluated is singular for an inverse-based measure."""
+        """Tell whether the last Gramian evaluated is singular for an inverse-based measure."""
         if self.objective not in GRAMIAN_OBJECTIVES or self.measure not in INVERSE_MEASURES:
             return False
         return is_singular(self.Q)
 
     def stats(self) -> Dict[str, int]:
-        """Evaluation counters."""
+        """Return the evaluation counters."""
         return {"n_evals": self.n_evals, "n_grads": self.n_grads}

@@ -75,7 +75,8 @@ class ObservationModel:
     ):
         if kind not in OBSERVATION_KINDS:
             raise ProblemError.for_field(
-                "observation_model", kind, f"unknown observation kind; expected one of {OBSERVATION_KINDS}"
+                "observation_model", kind,
+                f"unknown observation kind; expected one of {OBSERVATION_KINDS}"
             )
         lm = np.asarray(landmarks, dtype=float)
         if lm.ndim != 2 or lm.shape[1] != 2 or lm.shape[0] < 1:
@@ -84,17 +85,20 @@ class ObservationModel:
             raise ProblemError.for_field("landmarks", landmarks, "must be finite")
         variance = float(variance)
         if not np.isfinite(variance) or variance <= 0:
-            raise ProblemError.for_field("measurement_noise", variance, "variance must be finite and > 0")
+            raise ProblemError.for_field("measurement_noise", variance,
+                                         "variance must be finite and > 0")
         distance_coeff = float(distance_coeff)
         if not np.isfinite(distance_coeff) or distance_coeff < 0:
-            raise ProblemError.for_field("distance_coeff", distance_coeff, "must be finite and >= 0")
+            raise ProblemError.for_field("distance_coeff", distance_coeff,
+                                         "must be finite and >= 0")
         if landmark_ids is None:
             ids = np.arange(lm.shape[0])
         else:
             ids = np.asarray(landmark_ids)
             ok = ids.shape == (lm.shape[0],) and (
                 ids.dtype.kind in "iu"
-                or (ids.dtype.kind == "f" and np.all(np.isfinite(ids)) and np.all(ids == np.round(ids)))
+                or (ids.dtype.kind == "f" and np.all(np.isfinite(ids))
+                    and np.all(ids == np.round(ids)))
             )
             if not ok:
                 raise ProblemError.for_field(
@@ -308,7 +312,8 @@ class ObservationModel:
                     out[..., a, b, c] = vals[a + b + c]
         return out
 
-    def third_contracted(self, X: np.ndarray, v: np.ndarray, offsets: Optional[tuple] = None) -> np.ndarray:
+    def third_contracted(self, X: np.ndarray, v: np.ndarray,
+                         offsets: Optional[tuple] = None) -> np.ndarray:
         """``sum_a v_a d^3 h_i / dp_a dp_j dp_k`` without forming the full tensor.
 
         Parameters
@@ -347,6 +352,7 @@ class ObservationModel:
         return out
 
     def __repr__(self) -> str:
+        """Show the kind, the number of landmarks and the noise parameters."""
         return (
             f"ObservationModel(kind={self.kind!r}, L={self.n_z}, variance={self.variance}, "
             f"distance_coeff={self.distance_coeff})"

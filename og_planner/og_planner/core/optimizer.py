@@ -183,7 +183,8 @@ class PlanResult:
             "iterations": int(self.iterations),
             "solve_time": float(self.solve_time),
             "constraint_violation": _finite_or_none(self.constraint_violation),
-            "kkt_residual": None if self.kkt_residual is None else _finite_or_none(self.kkt_residual),
+            "kkt_residual": (None if self.kkt_residual is None
+                             else _finite_or_none(self.kkt_residual)),
             "n_evals": int(self.n_evals),
             "n_grads": int(self.n_grads),
             "controls": np.asarray(self.controls).tolist(),
@@ -215,7 +216,7 @@ def _check_controls(problem: PlanningProblem, U: Any, name: str = "initial_contr
 
 
 def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:
-    """Reported quantities at ``U`` via the shared Joseph-form recursion."""
+    """Compute the reported quantities at ``U`` via the shared Joseph-form recursion."""
     motion, obs = problem.motion(), problem.observation()
     X = rollout(motion, problem.start_mean, U)
     ev = covariance_evolution(motion, obs, X, U, problem.initial_covariance, problem.process_noise)
@@ -318,7 +319,8 @@ class _BallConstraints:
         out[-1] = -float(s @ s)
         return out * self.scale
 
-    def interior_start(self, problem: PlanningProblem, z0: np.ndarray, margin: float = 1e-6) -> Optional[np.ndarray]:
+    def interior_start(self, problem: PlanningProblem, z0: np.ndarray,
+                       margin: float = 1e-6) -> Optional[np.ndarray]:
         """``z0`` if strictly feasible, else a blend with a strictly feasible straight line.
 
         The feasible set is convex for the single integrator, so
@@ -348,11 +350,11 @@ class _BallConstraints:
         return None  # pragma: no cover - s = 1 is z_line
 
 
-class _TimeLimit(Exception):
+class _TimeLimitError(Exception):
     pass
 
 
-class _NonFinite(Exception):
+class _NonFiniteError(Exception):
     pass
 
 
@@ -384,10 +386,10 @@ def _solve_slsqp(
 
     def fun(z: np.ndarray) -> float:
         if deadline is not None and time.perf_counter() > deadline:
-            raise _TimeLimit
+            raise _TimeLimitError
         v = funcs.fun(z)
         if not np.isfinite(v):
-            raise _NonFinite
+            raise _NonFiniteError
         return v / scale
 
     def jac(z: np.ndarray) -> np.ndarray:
@@ -409,8 +411,9 @@ def _solve_slsqp(
                 fun, z0, jac=jac, method="SLSQP", constraints=cons, callback=callback,
                 options={"maxiter": int(max_iterations), "ftol": tol},
             )
-            timed_out = deadline is not None and time.perf_counter() > deadline and res.status in (-1, 1)
-        except _TimeLimit:
+            timed_out = (deadline is not None and time.perf_counter() > deadline
+                         and res.status in (-1, 1))
+        except _TimeLimitError:
             timed_out = True
     iterations = int(res.nit) if res is not None else max(funcs.n_grads - 1, 0)
     z = np.asarray(res.x, dtype=float) if res is not None else z0
@@ -431,7 +434,8 @@ def _solve_slsqp(
     else:
         kkt = _kkt_residual(funcs, z, res.multipliers, scale)
         if res.status == 8 and kkt <= kkt_tol:
-            status, message = "converged", f"SLSQP: {res.message} at a KKT point (residual {kkt:.2g})"
+            status = "converged"
+            message = f"SLSQP: {res.message} at a KKT point (residual {kkt:.2g})"
         else:
             status, message = "failed", f"SLSQP: {res.message} (KKT residual {kkt:.2g})"
     if res is not None and kkt is None and status == "converged":
@@ -537,11 +541,13 @@ def plan(
     if method not in METHODS:
         raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
     problem.validate()
-    if isinstance(max_iterations, bool) or int(max_iterations) != max_iterations or max_iterations < 1:
+    if (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations
+            or max_iterations < 1):
         raise ProblemError.for_field("max_iterations", max_iterations, "must be an integer >= 1")
     if time_limit is not None and not (float(time_limit) > 0):
         raise ProblemError.for_field("time_limit", time_limit, "must be > 0 seconds")
-    U0 = _check_controls(problem, problem.initial_guess() if initial_controls is None else initial_controls)
+    U0 = _check_controls(problem,
+                         problem.initial_guess() if initial_controls is None else initial_controls)
     funcs = PlanFunctions(problem, objective, measure, construction=construction,
                           quadrature=quadrature)
     deadline = None if time_limit is None else t_start + float(time_limit)
@@ -550,15 +556,17 @@ def plan(
     try:
         f0 = funcs.fun(z0)
         if not np.isfinite(f0):
-            raise _NonFinite
+            raise _NonFiniteError
         scale = max(abs(f0), 1e-12)
         if method == "ipm" and not funcs.has_hessian:
             raise ProblemError.for_field(
-                "method", method, "the interior-point method needs T-LQG on the 2-D single integrator"
+                "method", method,
+                "the interior-point method needs T-LQG on the 2-D single integrator"
             )
         res_ipm = None
         if method == "ipm" or (method == "auto" and funcs.has_hessian):
-            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol, kkt_tol)
+            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol,
+                                 kkt_tol)
             if res_ipm is not None:
                 out = res_ipm
         if res_ipm is None or (res_ipm["status"] == "failed" and method == "auto"):
@@ -572,10 +580,11 @@ def plan(
             funcs.fun(out["z"])  # singular() looks at the Gramian of the last evaluation
             if funcs.singular():
                 out["status"] = "failed"
-                out["message"] = "Gramian is singular at the solution (inverse-based measure undefined)"
+                out["message"] = ("Gramian is singular at the solution"
+                                  " (inverse-based measure undefined)")
     except ObservationSingularityError as exc:
         out.update(status="failed", message=f"path reached a landmark: {exc}")
-    except _NonFinite:
+    except _NonFiniteError:
         out.update(status="failed", message="objective is not finite")
     except ProblemError:
         raise
@@ -590,7 +599,8 @@ def plan(
         viol = float(max(0.0, -funcs.constraints(z_final).min()))
     except (ObservationSingularityError, np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
         X = rollout(funcs.motion, problem.start_mean, U)
-        q = {"states": X, "evolution": None, "sum_trace": float("nan"), "trace_per_step": np.zeros(0),
+        q = {"states": X, "evolution": None, "sum_trace": float("nan"),
+             "trace_per_step": np.zeros(0),
              "measures": {}, "tlqg_cost": float("nan")}
         obj_val, viol = float("nan"), float("nan")
         status = "failed"
@@ -622,7 +632,8 @@ def plan(
         n_evals=funcs.n_evals,
         n_grads=funcs.n_grads,
         planned_covariances=planned,
-        planned_sum_trace=None if planned is None else float(np.trace(planned[1:], axis1=1, axis2=2).sum()),
+        planned_sum_trace=(None if planned is None
+                           else float(np.trace(planned[1:], axis1=1, axis2=2).sum())),
         construction=None if la is None else la.construction,
         quadrature=None if la is None else la.quadrature,
     )

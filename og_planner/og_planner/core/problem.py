@@ -212,7 +212,8 @@ def check_covariance(name: str, P: np.ndarray, n: int, allow_singular: bool = Tr
             name, P, f"not positive semi-definite (min eigenvalue {lam_min:.3g})"
         )
     if not allow_singular and lam_min <= 0:
-        raise ProblemError.for_field(name, P, f"not positive definite (min eigenvalue {lam_min:.3g})")
+        raise ProblemError.for_field(name, P,
+                                     f"not positive definite (min eigenvalue {lam_min:.3g})")
 
 
 @dataclass
@@ -281,12 +282,14 @@ class PlanningProblem:
     name: str = ""
 
     def __post_init__(self) -> None:
+        """Convert the array and scalar fields to floats; default ``landmark_ids`` to 0..L-1."""
         for name in _ARRAY_FIELDS:
             setattr(self, name, as_float_array(name, getattr(self, name)))
         for name in _SCALAR_FIELDS:
             setattr(self, name, _as_float(name, getattr(self, name)))
         if self.landmark_ids is None:
-            self.landmark_ids = np.arange(self.landmarks.shape[0] if self.landmarks.ndim == 2 else 0)
+            self.landmark_ids = np.arange(self.landmarks.shape[0] if self.landmarks.ndim == 2
+                                          else 0)
         else:
             self.landmark_ids = np.asarray(self.landmark_ids)
         if self.initial_controls is not None:
@@ -296,15 +299,16 @@ class PlanningProblem:
 
     # -- models -----------------------------------------------------------------
     def motion(self) -> MotionModel:
-        """The motion model named by :attr:`motion_model` with :attr:`motion_params`."""
+        """Build the motion model named by :attr:`motion_model` with :attr:`motion_params`."""
         if self.motion_model not in MOTION_MODELS:
             raise ProblemError.for_field(
-                "motion_model", self.motion_model, f"unknown motion model; expected one of {MOTION_MODELS}"
+                "motion_model", self.motion_model,
+                f"unknown motion model; expected one of {MOTION_MODELS}"
             )
         return make_motion_model(self.motion_model, **dict(self.motion_params or {}))
 
     def observation(self) -> ObservationModel:
-        """The stacked landmark observation model (``Sigma_nu = sigma_nu I_L``)."""
+        """Build the stacked landmark observation model (``Sigma_nu = sigma_nu I_L``)."""
         return make_observation_model(
             self.observation_model,
             self.landmarks,
@@ -333,7 +337,8 @@ class PlanningProblem:
         """
         if self.motion_model not in MOTION_MODELS:
             raise ProblemError.for_field(
-                "motion_model", self.motion_model, f"unknown motion model; expected one of {MOTION_MODELS}"
+                "motion_model", self.motion_model,
+                f"unknown motion model; expected one of {MOTION_MODELS}"
             )
         if self.observation_model not in OBSERVATION_KINDS:
             raise ProblemError.for_field(
@@ -351,15 +356,18 @@ class PlanningProblem:
             raise ProblemError.for_field("horizon", K, f"must be >= 1 and <= {MAX_HORIZON}")
         check_name("name", self.name)
         if self.start_mean.ndim != 1 or self.start_mean.shape[0] < 2:
-            raise ProblemError.for_field("start_mean", self.start_mean, "need a 1-D state vector with n_x >= 2")
+            raise ProblemError.for_field("start_mean", self.start_mean,
+                                         "need a 1-D state vector with n_x >= 2")
         finite_array("start_mean", self.start_mean)
         motion = self.motion()
         if self.start_mean.shape != (motion.n_x,):
             raise ProblemError.for_field(
-                "start_mean", self.start_mean, f"shape {self.start_mean.shape}, expected ({motion.n_x},) for {motion.name}"
+                "start_mean", self.start_mean,
+                f"shape {self.start_mean.shape}, expected ({motion.n_x},) for {motion.name}"
             )
         _check_magnitude("start_mean", self.start_mean, MAX_COORDINATE)
-        check_covariance("initial_covariance", self.initial_covariance, motion.n_x, max_abs=MAX_VARIANCE)
+        check_covariance("initial_covariance", self.initial_covariance, motion.n_x,
+                         max_abs=MAX_VARIANCE)
         check_covariance("process_noise", self.process_noise, motion.n_w, max_abs=MAX_VARIANCE)
         check_covariance("control_weight", self.control_weight, motion.n_u, max_abs=MAX_VARIANCE)
         finite_array("goal", self.goal, (2,), "(a position x, y)")
@@ -371,7 +379,8 @@ class PlanningProblem:
         _check_range("distance_coeff", self.distance_coeff, 0.0, MAX_VARIANCE, False, ">= 0")
         if self.landmarks.ndim != 2 or self.landmarks.shape[0] == 0 or self.landmarks.shape[1] != 2:
             if self.landmarks.size == 0:
-                raise ProblemError.for_field("landmarks", self.landmarks.tolist(), "no landmarks: need at least one")
+                raise ProblemError.for_field("landmarks", self.landmarks.tolist(),
+                                             "no landmarks: need at least one")
             raise ProblemError.for_field("landmarks", self.landmarks, "need an (L, 2) array")
         if self.landmarks.shape[0] > MAX_LANDMARKS:
             raise ProblemError.for_field(
@@ -402,19 +411,24 @@ class PlanningProblem:
         ids = np.asarray(self.landmark_ids)
         L = self.landmarks.shape[0]
         integral = ids.dtype.kind in "iu" or (
-            ids.dtype.kind == "f" and bool(np.all(np.isfinite(ids))) and bool(np.all(ids == np.round(ids)))
+            ids.dtype.kind == "f" and bool(np.all(np.isfinite(ids)))
+            and bool(np.all(ids == np.round(ids)))
         )
         if ids.shape != (L,) or not integral:
-            raise ProblemError.for_field("landmark_ids", ids, f"need {L} integers (one per landmark)")
+            raise ProblemError.for_field("landmark_ids", ids,
+                                         f"need {L} integers (one per landmark)")
         if ids.size and (ids.min() < 0 or ids.max() > MAX_LANDMARK_ID):
             raise ProblemError.for_field(
-                "landmark_ids", ids, f"ids must be in [0, {MAX_LANDMARK_ID}] (uint32 messages, int32 marker ids)")
+                "landmark_ids", ids,
+                f"ids must be in [0, {MAX_LANDMARK_ID}] (uint32 messages, int32 marker ids)")
         if np.unique(ids).size != ids.size:
             raise ProblemError.for_field("landmark_ids", ids, "ids must be unique")
 
     # -- initial guess ----------------------------------------------------------
     def initial_guess(self) -> np.ndarray:
-        """The optimizer's start: ``initial_controls`` if given, else :func:`straight_line_controls`.
+        """Return the optimizer's start.
+
+        ``initial_controls`` if given, else :func:`straight_line_controls`.
 
         The ``initial_guess`` of a ``Plan`` request, when given, replaces it.
         """
@@ -478,7 +492,8 @@ class PlanningProblem:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ProblemError.for_field(unknown[0], d[unknown[0]], f"unknown field; known fields: {sorted(known)}")
+            raise ProblemError.for_field(unknown[0], d[unknown[0]],
+                                         f"unknown field; known fields: {sorted(known)}")
         required = [
             f.name
             for f in cls.__dataclass_fields__.values()
@@ -490,7 +505,8 @@ class PlanningProblem:
         n_guess = {
             "initial_covariance": np.size(d.get("start_mean", [])),
             "process_noise": np.size(d.get("start_mean", [])),
-            "control_weight": 2 if d.get("motion_model") == "unicycle" else np.size(d.get("start_mean", [])),
+            "control_weight": (2 if d.get("motion_model") == "unicycle"
+                               else np.size(d.get("start_mean", []))),
         }
         for name in _MATRIX_FIELDS:
             val = d[name]
@@ -503,18 +519,23 @@ class PlanningProblem:
             d["horizon"] = int(d["horizon"])
         if path is not None:
             if d.get("initial_controls") is not None:
-                raise ProblemError.for_field("initial_path", path, "give initial_path or initial_controls, not both")
+                raise ProblemError.for_field("initial_path", path,
+                                             "give initial_path or initial_controls, not both")
             if d.get("motion_model") != "single_integrator":
-                raise ProblemError.for_field("initial_path", path, "waypoint paths are supported for single_integrator only")
-            if not isinstance(path, Mapping) or "waypoints" not in path or "steps_per_segment" not in path:
-                raise ProblemError.for_field("initial_path", path, "need {waypoints: [[x, y], ...], steps_per_segment: [...]}")
+                raise ProblemError.for_field(
+                    "initial_path", path, "waypoint paths are supported for single_integrator only")
+            if (not isinstance(path, Mapping) or "waypoints" not in path
+                    or "steps_per_segment" not in path):
+                raise ProblemError.for_field(
+                    "initial_path", path,
+                    "need {waypoints: [[x, y], ...], steps_per_segment: [...]}")
             d["initial_controls"] = controls_from_path(path["waypoints"], path["steps_per_segment"])
         if d.get("name") is None:
             d["name"] = ""
         return cls(**d)
 
     def copy(self, **changes: Any) -> "PlanningProblem":
-        """A deep copy with some fields replaced."""
+        """Return a deep copy with some fields replaced."""
         d = self.to_dict()
         d.update(changes)
         return PlanningProblem.from_dict(d)
@@ -535,10 +556,12 @@ def straight_line_controls(problem: PlanningProblem) -> np.ndarray:
     -------
     ndarray, shape (K, n_u)
     """
-    return problem.motion().straight_line_controls(problem.start_mean, problem.goal, int(problem.horizon))
+    return problem.motion().straight_line_controls(problem.start_mean, problem.goal,
+                                                   int(problem.horizon))
 
 
-def controls_from_path(waypoints: Sequence[Sequence[float]], steps_per_segment: Sequence[int]) -> np.ndarray:
+def controls_from_path(waypoints: Sequence[Sequence[float]],
+                       steps_per_segment: Sequence[int]) -> np.ndarray:
     """Single-integrator controls following a polyline in equal steps per segment.
 
     Segment ``j`` from ``waypoints[j]`` to ``waypoints[j+1]`` is walked in
@@ -562,10 +585,12 @@ def controls_from_path(waypoints: Sequence[Sequence[float]], steps_per_segment: 
     steps = list(steps_per_segment)
     if wp.ndim != 2 or wp.shape[1] != 2 or wp.shape[0] != len(steps) + 1:
         raise ProblemError.for_field(
-            "initial_path.waypoints", waypoints, f"need {len(steps) + 1} points (x, y) for {len(steps)} segments"
+            "initial_path.waypoints", waypoints,
+            f"need {len(steps) + 1} points (x, y) for {len(steps)} segments"
         )
     if any((not isinstance(s, (int, np.integer))) or isinstance(s, bool) or s < 1 for s in steps):
-        raise ProblemError.for_field("initial_path.steps_per_segment", steps, "need positive integers")
+        raise ProblemError.for_field("initial_path.steps_per_segment", steps,
+                                     "need positive integers")
     rows = [np.repeat(((wp[j + 1] - wp[j]) / s)[None, :], s, axis=0) for j, s in enumerate(steps)]
     return np.concatenate(rows, axis=0)
 

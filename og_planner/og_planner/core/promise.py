@@ -23,7 +23,7 @@ No rclpy import here.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
@@ -106,7 +106,7 @@ def _check_factor(factor: float) -> float:
 
 def promise_verdict(mc: MonteCarloResult, *, label: str = "", objective: str = "",
                     factor: float = PROMISE_FACTOR) -> PromiseVerdict:
-    """The verdict of one Monte Carlo: executed ``sum tr MSE`` against its ``planned_P``.
+    """Judge one Monte Carlo: executed ``sum tr MSE`` against its ``planned_P``.
 
     Parameters
     ----------
@@ -195,7 +195,7 @@ class ExecutionComparison:
         return min(self.verdicts, key=lambda v: v.executed_sum_mse)
 
     def verdict(self, label: str, filter: str = "ekf") -> PromiseVerdict:
-        """The verdict of plan ``label`` executed with ``filter``."""
+        """Return the verdict of plan ``label`` executed with ``filter``."""
         for v in self.verdicts:
             if v.label == label and v.filter == filter:
                 return v

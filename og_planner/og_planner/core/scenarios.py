@@ -58,20 +58,22 @@ def problem_from_text(text: str, source: str = "<text>") -> PlanningProblem:
     """
     data: Any
     try:
-        import yaml  # noqa: PLC0415 - optional dependency, only needed here
+        import yaml  # optional dependency, only needed here
 
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             msg = " ".join(str(exc).split())
-            raise ProblemError.for_field("problem_file", source, f"not valid YAML/JSON: {msg}") from None
+            raise ProblemError.for_field("problem_file", source,
+                                         f"not valid YAML/JSON: {msg}") from None
     except ImportError:  # pragma: no cover - PyYAML is a declared dependency
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ProblemError.for_field("problem_file", source, f"not valid JSON: {exc}") from None
     if not isinstance(data, Mapping):
-        raise ProblemError.for_field("problem_file", source, "top level must be a mapping of fields")
+        raise ProblemError.for_field("problem_file", source,
+                                     "top level must be a mapping of fields")
     return PlanningProblem.from_dict(data)
 
 
@@ -87,7 +89,8 @@ def load_problem_file(path: Union[str, os.PathLike]) -> PlanningProblem:
         with open(path, "r", encoding="utf-8") as fh:
             text = fh.read()
     except OSError as exc:
-        raise ProblemError.for_field("problem_file", str(path), f"cannot read: {exc.strerror}") from None
+        raise ProblemError.for_field("problem_file", str(path),
+                                     f"cannot read: {exc.strerror}") from None
     return problem_from_text(text, source=str(path))
 
 
@@ -112,7 +115,8 @@ def load_scenario(name_or_path: Union[str, os.PathLike] = "paper_range_squared")
     """
     key = str(name_or_path)
     if key in SCENARIOS:
-        text = (resources.files(__package__) / _DATA_DIR / f"{key}.yaml").read_text(encoding="utf-8")
+        text = (resources.files(__package__) / _DATA_DIR / f"{key}.yaml").read_text(
+            encoding="utf-8")
         problem = problem_from_text(text, source=f"{key}.yaml")
     elif os.path.isfile(key):
         problem = load_problem_file(key)

@@ -217,11 +217,11 @@ class RobotSimulator:
 
     # -- validation --------------------------------------------------------------------
     def check_state(self, state: Sequence[float]) -> np.ndarray:
-        """A finite state of length ``n_x``; ``ProblemError`` naming ``state`` otherwise."""
+        """Return ``state`` checked: finite, length ``n_x``; else ``ProblemError`` naming it."""
         return finite_vector('state', state, self.n_x, f'for {self.motion.name}')
 
     def check_control(self, values: Sequence[float]) -> np.ndarray:
-        """A finite control of length ``n_u``; ``ProblemError`` naming ``values`` otherwise."""
+        """Return ``values`` checked: finite, length ``n_u``; else ``ProblemError`` naming it."""
         return finite_vector('values', values, self.n_u, f'(the control) for {self.motion.name}')
 
     # -- simulation --------------------------------------------------------------------
