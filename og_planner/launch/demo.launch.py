@@ -23,7 +23,7 @@ from launch_ros.substitutions import FindPackageShare
 
 
 def generate_launch_description() -> LaunchDescription:
-    """The launch description of the demo graph."""
+    """Return the launch description of the demo graph."""
     params_file = LaunchConfiguration('params_file')
     sim_mode = LaunchConfiguration('sim_mode')
     namespace = LaunchConfiguration('namespace')

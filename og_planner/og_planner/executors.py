@@ -41,7 +41,7 @@ _INTERNALS = ('_futures', '_executor')
 
 
 def rclpy_version() -> Optional[Tuple[int, ...]]:
-    """The installed rclpy version as a tuple of ints, ``None`` when it is not known."""
+    """Return the installed rclpy version as a tuple of ints, ``None`` when it is not known."""
     try:
         text = importlib.metadata.version('rclpy')
     except importlib.metadata.PackageNotFoundError:
@@ -139,7 +139,7 @@ class PacedMultiThreadedExecutor(MultiThreadedExecutor):
 
 def multi_threaded_executor(num_threads: Optional[int] = None, *,
                             context: Optional[Context] = None) -> MultiThreadedExecutor:
-    """A multi-threaded executor without the pending-task flood of ros2/rclpy#1452.
+    """Make a multi-threaded executor without the pending-task flood of ros2/rclpy#1452.
 
     Parameters
     ----------

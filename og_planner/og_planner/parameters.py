@@ -102,7 +102,7 @@ class ParameterSpec:
         return KINDS[self.kind]
 
     def descriptor(self) -> ParameterDescriptor:
-        """The descriptor the parameter is declared with."""
+        """Return the descriptor the parameter is declared with."""
         descriptor = ParameterDescriptor(
             name=self.name, type=self.type.value, description=self.description,
             additional_constraints=self.constraints, read_only=self.read_only,
@@ -129,7 +129,7 @@ class ParameterSpec:
 
 
 def plain(value: Any) -> Any:
-    """A parameter value as plain Python (``array.array`` / tuple -> list)."""
+    """Return a parameter value as plain Python (``array.array`` / tuple -> list)."""
     if isinstance(value, (str, bytes, bool, int, float)) or value is None:
         return value
     return list(value)
@@ -212,7 +212,7 @@ class Parameters:
         self._pre_set_hook = pre_set
 
     def get(self, name: str) -> Any:
-        """The current value of ``name``, typed (:meth:`ParameterSpec.typed`)."""
+        """Return the current value of ``name``, typed (:meth:`ParameterSpec.typed`)."""
         return self.specs[name].typed(self._node.get_parameter(name).value)
 
     def values(self, changes: Sequence[Parameter] = ()) -> Dict[str, Any]:
@@ -284,7 +284,8 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
 
     Returns
     -------
-    Parameters
+    params : Parameters
+        The declared parameters (typed values, refusal log).
 
     Raises
     ------

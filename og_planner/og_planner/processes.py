@@ -47,8 +47,14 @@ _REGISTRY_LOCK = threading.Lock()
 _PR_SET_PDEATHSIG = 1
 
 
-class ExecutableNotFound(FileNotFoundError):
+class ExecutableNotFoundError(FileNotFoundError):
     """Raised when ``<prefix>/lib/<pkg>/<exe>`` is on no ament prefix."""
+
+
+#: The former name of :class:`ExecutableNotFoundError`, kept only until ``og_planner/demo.py``,
+#: ``og_planner/test/test_planner_node.py`` and ``tests/test_report_cross_process.py`` (being
+#: edited on other branches) use the new name: then remove.
+ExecutableNotFound = ExecutableNotFoundError
 
 
 def find_executable(package: str, executable: str,
@@ -64,7 +70,7 @@ def find_executable(package: str, executable: str,
 
     Raises
     ------
-    ExecutableNotFound
+    ExecutableNotFoundError
         If no prefix has an executable file ``lib/<package>/<executable>``.
     """
     if prefixes is None:
@@ -75,7 +81,7 @@ def find_executable(package: str, executable: str,
         searched.append(str(candidate))
         if candidate.is_file() and os.access(candidate, os.X_OK):
             return candidate
-    raise ExecutableNotFound(
+    raise ExecutableNotFoundError(
         f'no executable {executable!r} of package {package!r} on AMENT_PREFIX_PATH '
         f'(searched {searched or "nothing: AMENT_PREFIX_PATH is empty"}); '
         'build the workspace and source ros2_ws/install/setup.bash')
@@ -98,9 +104,11 @@ class DomainLease:
                 self._handle = None
 
     def __enter__(self) -> 'DomainLease':
+        """Hold the lease for a ``with`` block."""
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Release the lease (see :meth:`release`)."""
         self.release()
 
 
@@ -197,16 +205,20 @@ class NodeProcess:
     _log: Optional[IO[bytes]] = field(default=None, repr=False)
 
     def __hash__(self) -> int:
+        """Hash by identity (a process is registered in a set)."""
         return id(self)
 
     def __eq__(self, other: object) -> bool:
+        """Compare by identity: two objects are never the same process."""
         return self is other
 
     @property
     def pid(self) -> int:
+        """The process id (also the id of its process group)."""
         return self.popen.pid
 
     def running(self) -> bool:
+        """Tell whether the process has not exited yet."""
         return self.popen.poll() is None
 
     def output(self) -> str:
@@ -259,7 +271,7 @@ def start_node(package: str, executable: str, domain_id: int,
 
 
 def _die_with_parent(parent_pid: int):
-    """A ``preexec_fn``: SIGTERM this child when the thread that started it ends.
+    """Return a ``preexec_fn``: SIGTERM this child when the thread that started it ends.
 
     Linux ``prctl(PR_SET_PDEATHSIG)``; if the parent already died before the call, the
     child exits at once.
@@ -275,7 +287,7 @@ def _die_with_parent(parent_pid: int):
 
 
 def registered() -> list:
-    """The started processes not stopped yet (running or not)."""
+    """Return the started processes not stopped yet (running or not)."""
     with _REGISTRY_LOCK:
         return list(_REGISTRY)
 
@@ -319,24 +331,29 @@ class StopSignal:
         return self._event.wait(timeout)
 
     def __enter__(self) -> 'StopSignal':
+        """Install the handler for :attr:`SIGNALS`, saving the previous handlers."""
         for sig in self.SIGNALS:
             self._previous[sig] = signal.signal(sig, self._handle)
         return self
 
     def __exit__(self, *exc: object) -> None:
+        """Put the previous handlers back when made with ``restore=True``."""
         if self._restore:
             for sig, previous in self._previous.items():
                 signal.signal(sig, previous)
 
 
 def stop_all(processes: Iterable[NodeProcess], timeout: float = 5.0) -> None:
-    """Stop every process: all are stopped even if stopping one raises (also an exception
-    such as a test timeout arriving meanwhile); the first error is raised afterwards."""
+    """Stop every process, then raise the first error if stopping one raised.
+
+    All are stopped even if stopping one raises (also an exception such as a test timeout
+    arriving meanwhile); the first error is raised afterwards.
+    """
     error: Optional[BaseException] = None
     for proc in list(processes):
         try:
             proc.stop(timeout=timeout)
-        except BaseException as exc:  # noqa: B902 - stop the others first, then raise
+        except BaseException as exc:  # stop the others first, then raise
             if error is None:
                 error = exc
     if error is not None:

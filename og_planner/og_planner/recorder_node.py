@@ -93,7 +93,7 @@ class RecorderConfigError(ParameterError):
 
 
 def _number_in(name: str, high: float):
-    """Validator: a number in ``(0, high]`` seconds."""
+    """Make a validator accepting a number in ``(0, high]`` seconds."""
     def reason(value: Any) -> Optional[str]:
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not 0.0 < float(value) <= high:
@@ -136,7 +136,7 @@ PARAMETER_SPECS = (
 
 
 def message_class(msgtype: str) -> Any:
-    """The rclpy message class of ``pkg/msg/Name`` or an implicit ``pkg/action/A_Suffix``.
+    """Import the rclpy message class of ``pkg/msg/Name`` or implicit ``pkg/action/A_Suffix``.
 
     Raises
     ------
@@ -155,7 +155,7 @@ def message_class(msgtype: str) -> Any:
 
 
 def offered_qos(profile: QoSProfile) -> Qos:
-    """The rosbag2 form of a publisher's offered QoS (from ``get_publishers_info_by_topic``)."""
+    """Convert a publisher's offered QoS (``get_publishers_info_by_topic``) to rosbag2's form."""
     return qos_profile(
         int(profile.reliability), int(profile.durability), history=int(profile.history),
         depth=int(profile.depth), deadline_ns=profile.deadline.nanoseconds,
@@ -165,7 +165,7 @@ def offered_qos(profile: QoSProfile) -> Qos:
 
 
 def subscription_qos(offers: Sequence[QoSProfile], depth: int = QUEUE_DEPTH) -> QoSProfile:
-    """A subscription QoS compatible with every offer and as strong as all allow."""
+    """Choose a subscription QoS compatible with every offer and as strong as all allow."""
     reliable = all(int(q.reliability) == int(ReliabilityPolicy.RELIABLE) for q in offers)
     latched = all(int(q.durability) == int(DurabilityPolicy.TRANSIENT_LOCAL) for q in offers)
     return QoSProfile(

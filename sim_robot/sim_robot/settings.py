@@ -192,7 +192,7 @@ def _is_empty(value: Any) -> bool:
 
 def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
                            ) -> PlanningProblem:
-    """The true system set by the problem parameters, validated.
+    """Return the true system set by the problem parameters, validated.
 
     Parameters
     ----------
@@ -234,7 +234,7 @@ def _error(name: str, value: Any, reason: str) -> ProblemError:
 
 def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
                              ) -> SimRobotSettings:
-    """Validated settings from a complete ``{parameter name: value}`` mapping.
+    """Return validated settings from a complete ``{parameter name: value}`` mapping.
 
     Parameters
     ----------

@@ -348,7 +348,7 @@ class SimRobotNode(Node):
             frame_id=self.settings.frame_id))
 
     def _publish_tf(self, pose: PoseStamped) -> None:
-        """The true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id`` (child)."""
+        """Build the true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id`` (child)."""
         if self._tf_pub is None:
             return
         tf = TransformStamped()
@@ -378,7 +378,7 @@ class SimRobotNode(Node):
             measurement.variances, stamp=stamp, frame_id=self.settings.sensor_frame_id)
 
     def diagnostic_status(self) -> DiagnosticStatus:
-        """The node's :class:`DiagnosticStatus` (level WARN after singular steps)."""
+        """Build the node's :class:`DiagnosticStatus` (level WARN after singular steps)."""
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: simulation'
         status.hardware_id = self.get_fully_qualified_name()
@@ -402,7 +402,7 @@ class SimRobotNode(Node):
         return status
 
     def robot_info(self) -> RobotInfo:
-        """The node's current :class:`RobotInfo` (``ready`` true, the current revision)."""
+        """Build the node's current :class:`RobotInfo` (``ready`` true, the current revision)."""
         problem = self.settings.problem
         msg = RobotInfo()
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -73,7 +73,7 @@ def classify_command(current_step: int, command_step: int) -> CommandAction:
 
 
 def check_workspace(state: Sequence[float], bound: float, field: str = 'state') -> np.ndarray:
-    """A finite state whose position lies in the workspace ``|x|, |y| <= bound``.
+    """Return ``state`` checked: finite, its position in the workspace ``|x|, |y| <= bound``.
 
     Parameters
     ----------

@@ -70,7 +70,7 @@ def _source_tree_share(package: str) -> Optional[Path]:
 
 
 def _display_name(msgtype: str) -> str:
-    """The name rosbag2 writes after ``MSG:``: ``pkg/Name`` for messages, else in full."""
+    """Return the name rosbag2 writes after ``MSG:``: ``pkg/Name`` for messages, else in full."""
     pkg, kind, name = msgtype.split('/')
     return f'{pkg}/{name}' if kind == 'msg' else msgtype
 
@@ -108,7 +108,7 @@ class InterfaceLibrary:
 
     # -- locating files -----------------------------------------------------------------
     def share_dir(self, package: str) -> Path:
-        """The directory holding ``package``'s ``msg/`` and ``action/`` folders.
+        """Return the directory holding ``package``'s ``msg/`` and ``action/`` folders.
 
         Raises
         ------
@@ -148,15 +148,15 @@ class InterfaceLibrary:
 
     # -- texts ----------------------------------------------------------------------------
     def text(self, msgtype: str) -> str:
-        """The ``.msg`` text of one type (comments kept), as rosbag2 embeds it."""
+        """Return the ``.msg`` text of one type (comments kept), as rosbag2 embeds it."""
         return self._spec(msgtype)[0]
 
     def dependencies(self, msgtype: str) -> List[str]:
-        """The types ``msgtype``'s fields refer to directly, in order of appearance."""
+        """Return the types ``msgtype``'s fields refer to directly, in order of appearance."""
         return list(self._spec(msgtype)[1])
 
     def definition(self, msgtype: str) -> str:
-        """The full definition rosbag2 stores for a topic of type ``msgtype``.
+        """Return the full definition rosbag2 stores for a topic of type ``msgtype``.
 
         The type's own text, then for every (transitive) dependency, once, a line of 80
         ``=``, ``MSG: pkg/Name`` and that type's text — the ``ros2msg`` schema encoding of
@@ -277,7 +277,7 @@ def _parse_text(text: str, package: str, qualify: bool) -> Tuple[str, List[str]]
 
 
 def project_typestore(library: Optional[InterfaceLibrary] = None) -> Typestore:
-    """rosbags' Jazzy typestore with every type of :data:`PROJECT_PACKAGE` registered.
+    """Return rosbags' Jazzy typestore with every type of :data:`PROJECT_PACKAGE` registered.
 
     Parameters
     ----------

@@ -26,7 +26,7 @@ def qos_profile(reliability: Policy = 'reliable', durability: Policy = 'volatile
                 liveliness: Policy = 'automatic',
                 liveliness_lease_duration_ns: Optional[int] = None,
                 avoid_ros_namespace_conventions: bool = False) -> Qos:
-    """An offered QoS profile as rosbag2 stores it (``metadata.yaml``, MCAP channel).
+    """Build an offered QoS profile as rosbag2 stores it (``metadata.yaml``, MCAP channel).
 
     Parameters
     ----------

@@ -84,7 +84,7 @@ class BagMessage:
 
 
 def storage_files(path: Path) -> List[Path]:
-    """The storage files (``.mcap``, ``.db3``, compressed too) in bag directory ``path``."""
+    """Return the storage files (``.mcap``, ``.db3``, compressed too) in bag directory ``path``."""
     return sorted(p for p in path.iterdir()
                   if p.is_file() and (p.suffix in ('.mcap', '.db3')
                                       or p.name.endswith(('.mcap.zstd', '.db3.zstd'))))
@@ -244,9 +244,11 @@ class BagReader:
             reader.close()
 
     def __enter__(self) -> 'BagReader':
+        """Open the bag (:meth:`open`) for a ``with`` block."""
         return self.open()
 
     def __exit__(self, *exc: object) -> None:
+        """Close the bag (:meth:`close`)."""
         self.close()
 
     def _open_reader(self) -> AnyReader:
@@ -312,7 +314,7 @@ class BagReader:
             raise _as_bag_error(self.path, err) from None
 
     def messages(self, topics: Optional[Iterable[str]] = None) -> Iterator[BagMessage]:
-        """Decoded :class:`BagMessage` objects in time order (optionally of some topics)."""
+        """Yield decoded :class:`BagMessage` objects in time order (optionally of some topics)."""
         reader = self._open_reader()
         for topic, msgtype, timestamp, data in self.raw_messages(topics):
             try:

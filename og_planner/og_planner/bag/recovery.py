@@ -121,7 +121,9 @@ def _mcap_storage(bag: Path) -> Path:
 
 
 def needs_recovery(path: os.PathLike) -> bool:
-    """True for a bag directory whose MCAP recording was not finished (repairable).
+    """Tell whether ``path`` is a bag directory whose MCAP recording was not finished.
+
+    Such a bag is repairable.
 
     That is: :func:`og_planner.bag.bag_info` would fail with ``kind`` ``'unfinished'``
     (no ``metadata.yaml``) or ``'truncated'`` (no MCAP footer), and the directory holds one
@@ -185,7 +187,7 @@ def _copy_records(storage: Path, writer: BagWriter) -> RecoveryResult:
                 else:
                     stopped = f'a record cut off at byte {good_end}'
                 break
-            except Exception as err:  # noqa: BLE001 - McapError, struct.error, ... at the cut
+            except Exception as err:  # McapError, struct.error, ... at the cut
                 stopped = _reason(err, good_end)
                 break
             good_end = handle.tell()  # records are yielded only when read completely
@@ -367,7 +369,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (BagError, OSError) as exc:
         print(f'og-bag-repair: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
-    except Exception as exc:  # noqa: BLE001 - never a traceback for a bad input
+    except Exception as exc:  # never a traceback for a bad input
         print(f'og-bag-repair: cannot repair {args.bag}: {type(exc).__name__}: '
               f'{" ".join(str(exc).split())}', file=sys.stderr)
         return 1

@@ -152,7 +152,7 @@ class BagWriter:
         return self
 
     def _mcap_file(self) -> Any:
-        """The open file object of rosbags' MCAP storage writer (``None`` for sqlite3)."""
+        """Return the open file object of rosbags' MCAP storage writer (``None`` for sqlite3)."""
         storage = getattr(self._writer, 'storage', None)
         handle = getattr(storage, 'bio', None)
         if handle is None or not hasattr(storage, 'close_chunk') \
@@ -235,9 +235,11 @@ class BagWriter:
             return dict(self._counts)
 
     def __enter__(self) -> 'BagWriter':
+        """Open the bag (:meth:`open`) for a ``with`` block."""
         return self.open()
 
     def __exit__(self, *exc: object) -> None:
+        """Close the bag (:meth:`close`)."""
         self.close()
 
     # -- content ---------------------------------------------------------------------------
