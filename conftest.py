@@ -17,6 +17,8 @@ import os
 import sys
 from pathlib import Path
 
+import pytest
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '42')
@@ -30,8 +32,7 @@ for _pkg in ('og_planner', 'sim_robot'):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-import pytest  # noqa: E402
-
+# After the sys.path set-up above, which makes og_planner importable.
 from og_planner.processes import allocate_domain_id, stop_all, stop_registered  # noqa: E402
 
 #: Waits of the cross-process tests: generous, since the machine may be loaded (the test
@@ -59,14 +60,14 @@ def graph_timeouts():
 
 @pytest.fixture
 def ros_domain_id():
-    """A ``ROS_DOMAIN_ID`` no other test or run on this machine holds, for one test."""
+    """Lease a ``ROS_DOMAIN_ID`` no other test or run on this machine holds, for one test."""
     with allocate_domain_id() as lease:
         yield lease.domain_id
 
 
 @pytest.fixture
 def ros_context(ros_domain_id):
-    """An initialized rclpy context on the test's own domain; shut down afterwards."""
+    """Provide an initialized rclpy context on the test's own domain; shut down afterwards."""
     rclpy = pytest.importorskip('rclpy')
     context = rclpy.context.Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
@@ -78,7 +79,7 @@ def ros_context(ros_domain_id):
 
 @pytest.fixture
 def node_processes():
-    """Processes started by the test (append NodeProcess objects); all stopped afterwards."""
+    """Collect the processes the test starts (append NodeProcess objects); stop all afterwards."""
     procs = []
     try:
         yield procs

@@ -1,5 +1,6 @@
-"""What og-demo tells its user (issue 9): the top-level report's planning time and the
-message after Ctrl-C.
+"""What og-demo tells its user (issue 9).
+
+The top-level report's planning time and the message after Ctrl-C.
 
 * A run through the ROS graph is planned by the planner node: its report (made from the
   bag) has no planning wall time, and the top-level report said "planning nan s" for every
@@ -17,7 +18,7 @@ from og_planner.report import _top_level_markdown, offline_record, summarize
 
 @pytest.fixture(scope='module')
 def graph_like_summary():
-    """A summary as og-demo's report from a bag has it: no planning wall time."""
+    """Return a summary as og-demo's report from a bag has it: no planning wall time."""
     record = offline_record('paper_range_squared', runs=2, execution_seed=None)
     record.timing.pop('planning')
     return summarize(record)

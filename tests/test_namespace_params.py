@@ -14,14 +14,14 @@ import yaml
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-import rclpy  # noqa: E402
-from rcl_interfaces.srv import GetParameters  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import parameter_value_to_python  # noqa: E402
+import rclpy
+from rcl_interfaces.srv import GetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import parameter_value_to_python
 
-from og_planner.core.scenarios import load_scenario  # noqa: E402
-from og_planner.demo_graph import write_params_file  # noqa: E402
-from og_planner.processes import start_node  # noqa: E402
+from og_planner.core.scenarios import load_scenario
+from og_planner.demo_graph import write_params_file
+from og_planner.processes import start_node
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = [ROOT / 'og_planner' / 'config' / 'paper_range_squared.yaml',

@@ -21,20 +21,21 @@ import time
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 
-from nav_msgs.msg import Path as PathMsg  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
+from nav_msgs.msg import Path as PathMsg
+from visualization_msgs.msg import MarkerArray
 
-from og_interfaces_msgs.msg import BeliefTrajectory  # noqa: E402
-from og_interfaces_msgs.srv import Plan  # noqa: E402
+from og_interfaces_msgs.msg import BeliefTrajectory
+from og_interfaces_msgs.srv import Plan
 
-from og_planner import planner_node  # noqa: E402
-from og_planner.processes import (  # noqa: E402
-    ExecutableNotFound, find_executable, start_node, wait_until)
+from og_planner import planner_node
+from og_planner.processes import (
+    ExecutableNotFoundError, find_executable, start_node, wait_until)
 
 TIMEOUT = 30.0
 #: A clean stop must take at most this long (the stop escalates to SIGTERM after 5 s).
@@ -45,7 +46,7 @@ STOP_TIMEOUT = 10.0
 def planner(ros_domain_id, node_processes, tmp_path):
     try:
         find_executable('og_planner', 'planner_node')
-    except ExecutableNotFound:
+    except ExecutableNotFoundError:
         pytest.skip('planner_node not installed (run scripts/setup.sh)')
     proc = start_node('og_planner', 'planner_node', ros_domain_id, ['--ros-args'],
                       log_path=tmp_path / 'planner.log')
@@ -119,7 +120,7 @@ def _request(horizon: int, objective: str) -> Plan.Request:
 def _assert_clean_exit(proc) -> None:
     try:
         proc.popen.wait(timeout=STOP_TIMEOUT)
-    except Exception:  # noqa: BLE001 - reported below with the output
+    except Exception:  # reported below with the output
         pass
     out = proc.output()
     assert proc.popen.returncode == 0, f'exit code {proc.popen.returncode}:\n{out[-4000:]}'
@@ -135,8 +136,11 @@ def _cpu_seconds(pid: int) -> float:
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, sig):
-    """Signalled when the first topic of a large plan arrives: the plan still reaches all
-    three topics (not half of them), and the node exits 0 without a traceback."""
+    """Signal the node when the first topic of a large plan arrives.
+
+    The plan still reaches all three topics (not half of them), and the node exits 0
+    without a traceback.
+    """
     signalled = threading.Event()
 
     def on_trajectory():
@@ -159,8 +163,11 @@ def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, si
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
-    """A long solve (T-LQG, K = 1000: many seconds) in progress: the node exits 0
-    promptly, publishes nothing, and the request is answered as failed if at all."""
+    """Signal the node during a long solve (T-LQG, K = 1000: many seconds).
+
+    The node exits 0 promptly, publishes nothing, and the request is answered as failed if
+    at all.
+    """
     start_cpu = _cpu_seconds(planner.pid)
     future = client.plan_client.call_async(_request(1000, 'tlqg'))
     # Solving: the planner has burnt CPU time on the request.

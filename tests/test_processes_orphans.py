@@ -16,11 +16,11 @@ import textwrap
 
 import pytest
 
-from og_planner.processes import ExecutableNotFound, find_executable, wait_until
+from og_planner.processes import ExecutableNotFoundError, find_executable, wait_until
 
 try:
     find_executable('sim_robot', 'sim_robot_node')
-except ExecutableNotFound as err:  # pragma: no cover - workspace not built / not sourced
+except ExecutableNotFoundError as err:  # pragma: no cover - workspace not built / not sourced
     pytestmark = pytest.mark.skip(reason=str(err))
 
 WAIT = 60.0

@@ -178,8 +178,11 @@ def test_ros2_lines_name_real_executables_and_launch_arguments():
 
 
 def test_ros2_echo_of_latched_topics_asks_for_reliable():
-    """--qos-durability transient_local alone makes ros2 topic echo best effort (Jazzy),
-    which never gets the transient-local history: the echo then waits forever."""
+    """Check that an echo of a transient-local topic also asks for reliable.
+
+    --qos-durability transient_local alone makes ros2 topic echo best effort (Jazzy),
+    which never gets the transient-local history: the echo then waits forever.
+    """
     for line in ros2_lines():
         if line.startswith('ros2 topic echo') and 'transient_local' in line:
             assert '--qos-reliability reliable' in line, line

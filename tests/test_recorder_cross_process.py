@@ -20,25 +20,25 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
-rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('rclpy')
 
-from action_msgs.msg import GoalStatus, GoalStatusArray  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E402
-from og_interfaces_msgs.action import Execute  # noqa: E402
-from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,  # noqa: E402
+from action_msgs.msg import GoalStatus, GoalStatusArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from og_interfaces_msgs.action import Execute
+from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
                                     RangeMeasurement)
-import rclpy.executors  # noqa: E402
-from rclpy.duration import Duration  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data  # noqa: E402
+import rclpy.executors
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 
-from og_planner.bag import messages_by_topic, read_messages, to_builtin  # noqa: E402
-from og_planner.processes import ExecutableNotFound, find_executable  # noqa: E402
-from og_planner.processes import start_node, wait_until  # noqa: E402
+from og_planner.bag import messages_by_topic, read_messages, to_builtin
+from og_planner.processes import ExecutableNotFoundError, find_executable
+from og_planner.processes import start_node, wait_until
 
 try:
     find_executable('og_planner', 'recorder_node')
-except ExecutableNotFound as err:  # pragma: no cover - workspace not built / not sourced
+except ExecutableNotFoundError as err:  # pragma: no cover - workspace not built / not sourced
     pytestmark = pytest.mark.skip(reason=str(err))
 
 N = 25
@@ -266,7 +266,7 @@ REQUIRED_SHARE = 0.95
 
 
 def _graph_and_counters(tmp_path: Path):
-    """The real graph recording to ``tmp_path/bag`` and the test's counting subscribers."""
+    """Start the real graph recording to ``tmp_path/bag``, and the test's counting subscribers."""
     from og_planner.demo import default_params_file
     from og_planner.demo_graph import DemoGraph
 
@@ -297,9 +297,11 @@ def _execute_once(graph, trajectory, seed: int) -> None:
 
 
 def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
-    """Kill the recorder during an execution: og-report repairs the bag and says so; the
-    repaired bag holds >= 95 % of what was published more than 1 s before the kill, in
-    rosbags and in mcap's reader."""
+    """Kill the recorder during an execution: og-report repairs the bag and says so.
+
+    The repaired bag holds >= 95 % of what was published more than 1 s before the kill, in
+    rosbags and in mcap's reader.
+    """
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 

@@ -17,12 +17,12 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.action')
 
-from og_planner.processes import ExecutableNotFound, find_executable  # noqa: E402
+from og_planner.processes import ExecutableNotFoundError, find_executable
 
 try:
     find_executable('og_planner', 'tracker_node')
     find_executable('sim_robot', 'sim_robot_node')
-except ExecutableNotFound as err:  # pragma: no cover - workspace not built / not sourced
+except ExecutableNotFoundError as err:  # pragma: no cover - workspace not built / not sourced
     pytestmark = pytest.mark.skip(reason=str(err))
 
 SCENARIO = 'paper_range_squared'

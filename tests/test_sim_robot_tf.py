@@ -13,16 +13,17 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
-tf2_msgs_msg = pytest.importorskip('tf2_msgs.msg')
+pytest.importorskip('tf2_msgs.msg')
 
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy  # noqa: E402
+import tf2_msgs.msg as tf2_msgs_msg
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
-from og_interfaces_msgs.msg import BeliefState, ControlCommand  # noqa: E402
-from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
-from og_planner.processes import start_node, wait_until  # noqa: E402
+from og_interfaces_msgs.msg import BeliefState, ControlCommand
+from og_interfaces_msgs.srv import ResetRobot
+from og_planner.processes import start_node, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'og_planner' / 'config' / 'paper_range_squared.yaml'
@@ -113,7 +114,7 @@ def test_tf_carries_the_true_pose(frames, ros_context, ros_domain_id, node_proce
 
 
 def _match(tfs, poses, states, step):
-    """The /tf message, pose and true state of ``step`` (matched by stamp), or None."""
+    """Return the /tf message, pose and true state of ``step`` (matched by stamp), or None."""
     state = next((s for s in states if s.step == step), None)
     if state is None:
         return None
@@ -125,8 +126,10 @@ def _match(tfs, poses, states, step):
 
 def test_without_tf2_msgs_the_robot_says_so_once(ros_context, ros_domain_id, node_processes,
                                                  tmp_path):
-    """tf2_msgs hidden (a package of that name that fails to import comes first on the
-    path): the robot runs, publishes no /tf and says so once."""
+    """Hide tf2_msgs: the robot runs, publishes no /tf and says so once.
+
+    A package of that name that fails to import comes first on the path.
+    """
     fake = tmp_path / 'hide' / 'tf2_msgs'
     fake.mkdir(parents=True)
     (fake / '__init__.py').write_text('raise ImportError("hidden by the test")\n')

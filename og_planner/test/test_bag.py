@@ -15,23 +15,24 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
-serialization = pytest.importorskip('rclpy.serialization')
+pytest.importorskip('rclpy.serialization')
 
-from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from nav_msgs.msg import Path as PathMsg  # noqa: E402
-from og_interfaces_msgs.action import Execute  # noqa: E402
-from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,  # noqa: E402
+from rclpy import serialization
+from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
+from std_msgs.msg import String
+from nav_msgs.msg import Path as PathMsg
+from og_interfaces_msgs.action import Execute
+from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
                                     Landmark, PlanningProblem, RangeMeasurement,
                                     RobotInfo)
-from rosbags.highlevel import AnyReader  # noqa: E402
-from rosbags.rosbag2 import Reader  # noqa: E402
-from ruamel.yaml import YAML  # noqa: E402
-from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import Reader
+from ruamel.yaml import YAML
+from visualization_msgs.msg import Marker, MarkerArray
 
-from og_planner.bag import (PROJECT_TOPICS, BagError, BagReader, BagWriter,  # noqa: E402
+from og_planner.bag import (PROJECT_TOPICS, BagError, BagReader, BagWriter,
                             InterfaceLibrary, bag_info, messages_by_topic, project_typestore,
                             qos_profile, read_messages, to_builtin)
 
@@ -157,7 +158,7 @@ def _write_bag(path: Path, storage: str = 'mcap', count: int = COUNT) -> dict:
 
 @pytest.fixture(scope='module')
 def written(tmp_path_factory):
-    """A bag with every project message type, and what was written into it."""
+    """Write a bag with every project message type; return it and what was written into it."""
     path = tmp_path_factory.mktemp('bags') / 'run'
     return path, _write_bag(path)
 

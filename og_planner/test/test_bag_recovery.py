@@ -15,16 +15,17 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
-serialization = pytest.importorskip('rclpy.serialization')
+pytest.importorskip('rclpy.serialization')
 
-from mcap.reader import make_reader  # noqa: E402
-from og_interfaces_msgs.msg import BeliefState, ControlCommand  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-from ruamel.yaml import YAML  # noqa: E402
+from rclpy import serialization
+from mcap.reader import make_reader
+from og_interfaces_msgs.msg import BeliefState, ControlCommand
+from rosbags.highlevel import AnyReader
+from ruamel.yaml import YAML
 
-from og_planner.bag import (RECOVERED_KEY, BagError, BagWriter, bag_info,  # noqa: E402
+from og_planner.bag import (RECOVERED_KEY, BagError, BagWriter, bag_info,
                             messages_by_topic, qos_profile, to_builtin)
-from og_planner.bag.recovery import main, needs_recovery, recover_bag  # noqa: E402
+from og_planner.bag.recovery import main, needs_recovery, recover_bag
 
 SENSOR = qos_profile('best_effort', 'volatile')
 RELIABLE = qos_profile('reliable', 'volatile')
@@ -57,7 +58,7 @@ def _write(writer: BagWriter, indices) -> list:
 
 
 def _kill_copy(source: Path, dest: Path, size=None) -> Path:
-    """What a SIGKILL leaves: the bag directory with the storage file as it is on disk."""
+    """Copy what a SIGKILL leaves: the bag directory with the storage file as it is on disk."""
     dest.mkdir()
     (storage,) = source.glob('*.mcap')
     data = storage.read_bytes()
@@ -84,7 +85,7 @@ def _expected(sent) -> list:
 
 @pytest.fixture(scope='module')
 def killed(tmp_path_factory):
-    """A recording of CHUNKS flushed chunks, copied before close, and the flush offsets."""
+    """Record CHUNKS flushed chunks; return the copy taken before close and the flush offsets."""
     root = tmp_path_factory.mktemp('killed')
     live = root / 'live'
     writer = _open_writer(live, flush_interval=None)

@@ -13,13 +13,15 @@ def test_default_scenario_table(capsys):
     assert "problem: paper_range_squared" in out
     assert "== initial path" in out and "== tlqg" in out
     assert "sum tr P+" in out and "tr P+_t (t=0..K)" in out
-    for m in ("det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max", "condition_number"):
+    for m in ("det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max",
+              "condition_number"):
         assert m + "=" in out
     assert "status converged" in out and "iterations" in out and "solve time" in out
 
 
 def test_json_objectives_and_measures(capsys):
-    assert main(["paper_range", "--objective", "tlqg", "og", "--measure", "condition_number", "det_inv", "--json"]) == 0
+    assert main(["paper_range", "--objective", "tlqg", "og", "--measure", "condition_number",
+                 "det_inv", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     labels = [r["label"] for r in doc["results"]]
     assert labels == ["initial path", "tlqg", "og (condition_number)", "og (det_inv)"]
@@ -68,7 +70,8 @@ def test_bad_problem_file(tmp_path, capsys):
 
 def test_list(capsys):
     assert main(["--list"]) == 0
-    assert capsys.readouterr().out.split() == ["paper_range_squared", "paper_range", "paper_range_low_noise"]
+    assert capsys.readouterr().out.split() == ["paper_range_squared", "paper_range",
+                                               "paper_range_low_noise"]
 
 
 def test_lin_aware_objective(capsys):

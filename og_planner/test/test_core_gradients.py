@@ -1,6 +1,8 @@
-"""Adjoint gradients of every objective/measure and both constraints against central
-finite differences (relative error <= 1e-6), for the single integrator and the
-unicycle and all three observation kinds."""
+"""Adjoint gradients against central finite differences.
+
+Every objective/measure and both constraints (relative error <= 1e-6), for the single
+integrator and the unicycle and all three observation kinds.
+"""
 
 import itertools
 
@@ -40,7 +42,8 @@ def _fd(fun, z):
 
 CASES = [
     (motion, kind, obj, meas)
-    for motion, kind in itertools.product(["single_integrator", "unicycle"], ["range", "range_squared", "bearing"])
+    for motion, kind in itertools.product(["single_integrator", "unicycle"],
+                                          ["range", "range_squared", "bearing"])
     for obj, meas in [("tlqg", None)] + [(o, m) for o in ("og", "sfim") for m in MEASURES]
 ]
 
@@ -54,7 +57,8 @@ def test_objective_gradient_matches_fd(motion, kind, objective, measure):
         z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
         g = f.grad(z).copy()
         fd = _fd(f.fun, z)
-        if objective != "tlqg" and measure == "neg_trace" and kind == "range" and motion == "single_integrator" and (
+        if objective != "tlqg" and measure == "neg_trace" and kind == "range" and (
+            motion == "single_integrator") and (
             coeff == 0.0 or objective == "og"
         ) and weight == 0.0:
             # paper eq. (trace OG rs): tr Q = (K+1) L is constant -> zero gradient
@@ -109,7 +113,8 @@ def test_third_derivative_contraction_matches_fd():
             e[c] = H
             fd[..., c] = (obs.derivatives(X + e)[1] - obs.derivatives(X - e)[1]) / (2 * H)
         assert np.abs(T3 - fd).max() <= 1e-6 * max(1.0, np.abs(fd).max())
-        np.testing.assert_allclose(obs.third_contracted(X, v), np.einsum("tla,tlajk->tljk", v, T3), atol=1e-12)
+        np.testing.assert_allclose(obs.third_contracted(X, v), np.einsum("tla,tlajk->tljk", v, T3),
+                                   atol=1e-12)
 
 
 def test_hessian_cache_consistency():

@@ -69,7 +69,8 @@ def test_gramian_unicycle_matches_definition():
         Q_ref += Phi.T @ H.T @ H @ Phi
         if t < 5:
             Phi = model.A(X[t], U[t]) @ Phi
-    np.testing.assert_allclose(observability_gramian(model, obs, X, U), Q_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(observability_gramian(model, obs, X, U), Q_ref, rtol=1e-12,
+                               atol=1e-14)
 
 
 def test_measures_match_definitions():
@@ -136,8 +137,11 @@ def test_og_insensitive_to_covariances():
 
 
 def test_one_information_recursion_for_gramian_and_objective():
-    """information_recursion = the explicit sum Phi_t^T C_t Phi_t; the planner's OG objective
-    and observability_gramian both run it (the same Q bit for bit)."""
+    """Check information_recursion against the explicit sum Phi_t^T C_t Phi_t.
+
+    The planner's OG objective and observability_gramian both run it (the same Q bit for
+    bit).
+    """
     from og_planner.core.gramian import information_recursion, position_information
     from og_planner.core.objectives import PlanFunctions
 
@@ -180,4 +184,5 @@ def test_all_measures_are_the_measures_of_measure_value_and_gradient():
         values = all_measures(Q)
         assert list(values) == list(MEASURES)
         for name in MEASURES:
-            assert values[name] == measure_value_and_gradient(Q, name)[0] == gramian_measure(Q, name)
+            assert values[name] == measure_value_and_gradient(Q, name)[0] == gramian_measure(Q,
+                                                                                             name)

@@ -8,7 +8,7 @@ from og_planner.core.ipm import _boundary_step, ipm_solve
 
 
 def test_ipm_projection_onto_ball():
-    """min ||z - a||^2 s.t. 1 - ||z||^2 >= 0  ->  z* = a / ||a||, lam* = ||a|| - 1."""
+    """Minimize ||z - a||^2 s.t. 1 - ||z||^2 >= 0  ->  z* = a / ||a||, lam* = ||a|| - 1."""
     a = np.array([2.0, -1.0, 0.5])
     res = ipm_solve(
         lambda z: float((z - a) @ (z - a)),
@@ -42,7 +42,8 @@ def test_boundary_step_matches_brute_force():
 
 def test_ipm_rejects_infeasible_start():
     res = ipm_solve(lambda z: 0.0, lambda z: z * 0, lambda z: np.eye(1), lambda z: np.array([-1.0]),
-                    lambda z: np.ones((1, 1)), lambda lam: np.zeros((1, 1)), lambda d: np.zeros(1), np.zeros(1))
+                    lambda z: np.ones((1, 1)), lambda lam: np.zeros((1, 1)), lambda d: np.zeros(1),
+                    np.zeros(1))
     assert res.status == "failed"
 
 
@@ -88,7 +89,7 @@ def test_ipm_not_available_for_unicycle():
 
 
 def _ball_problem(target, tol=1e-10, **kw):
-    """min ||z - target||^2 s.t. 1 - ||z||^2 >= 0 (callables for ipm_solve)."""
+    """Minimize ||z - target||^2 s.t. 1 - ||z||^2 >= 0 (callables for ipm_solve)."""
     t = np.asarray(target, dtype=float)
     n = t.size
     return dict(
@@ -112,7 +113,8 @@ def test_second_order_correction_slides_along_a_curved_boundary():
     target = 3.0 * np.array([np.cos(-2.5), np.sin(-2.5)])
     z0 = 0.99999 * np.array([np.cos(1.0), np.sin(1.0)])
     on = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, stall_iter=0))
-    off = ipm_solve(z0=z0, **_ball_problem(target, mu0=1e-3, stall_iter=0, second_order_correction=False))
+    off = ipm_solve(z0=z0,
+                    **_ball_problem(target, mu0=1e-3, stall_iter=0, second_order_correction=False))
     assert on.status == off.status == "converged"
     expected = target / np.linalg.norm(target)
     np.testing.assert_allclose(on.z, expected, atol=1e-8)
@@ -128,15 +130,19 @@ def test_acceptable_level_stops_a_stalled_solve_and_says_so():
     assert res.status == "converged" and "acceptable level" in res.message
     assert res.kkt_error <= 1e-6 and res.iterations < 200
     np.testing.assert_allclose(res.z, target / np.linalg.norm(target), atol=1e-6)
-    strict = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=0))
+    strict = ipm_solve(z0=np.zeros(3),
+                       **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=0))
     assert strict.status == "iteration_limit"
 
 
 def test_stall_test_gives_up_and_says_so():
-    """No 10x progress of the KKT error in stall_iter iterations: status failed, message 'stalled'
-    (plan() then continues with SLSQP from the last iterate)."""
+    """No 10x progress of the KKT error in stall_iter iterations: failed, 'stalled'.
+
+    plan() then continues with SLSQP from the last iterate.
+    """
     target = np.array([2.0, -1.0, 0.5])
-    res = ipm_solve(z0=np.zeros(3), **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=20))
+    res = ipm_solve(z0=np.zeros(3),
+                    **_ball_problem(target, tol=1e-30, acceptable_iter=10**6, stall_iter=20))
     assert res.status == "failed" and res.message.startswith("stalled")
     assert 20 <= res.iterations < 200
     np.testing.assert_allclose(res.z, target / np.linalg.norm(target), atol=1e-6)
@@ -144,8 +150,11 @@ def test_stall_test_gives_up_and_says_so():
 
 @pytest.mark.parametrize("name", ["paper_range_squared", "paper_range"])
 def test_ball_constraints_second_order_data_is_exact(name):
-    """The interior point needs exact curvature data for its boundary step and its second-order
-    correction: c(z + d) = c + A d + curv(d) and d^T (sum lam_i Hess c_i) d = 2 lam . curv(d)."""
+    """Check the exact curvature data of the ball constraints.
+
+    The interior point needs them for its boundary step and its second-order correction:
+    c(z + d) = c + A d + curv(d) and d^T (sum lam_i Hess c_i) d = 2 lam . curv(d).
+    """
     from og_planner.core import PlanFunctions
     from og_planner.core.optimizer import _BallConstraints
 
@@ -156,5 +165,6 @@ def test_ball_constraints_second_order_data_is_exact(name):
         z = 0.3 * rng.normal(size=f.n_vars)
         d = rng.normal(size=f.n_vars)
         lam = rng.uniform(size=f.K + 1)
-        np.testing.assert_allclose(bc.cons(z + d), bc.cons(z) + bc.jac(z) @ d + bc.curv(d), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(bc.cons(z + d), bc.cons(z) + bc.jac(z) @ d + bc.curv(d),
+                                   rtol=1e-10, atol=1e-10)
         assert d @ bc.hess(lam) @ d == pytest.approx(2.0 * lam @ bc.curv(d), rel=1e-10)

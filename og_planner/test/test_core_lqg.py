@@ -47,5 +47,6 @@ def test_clip_control():
     np.testing.assert_allclose(clip_control(np.array([3.0, 4.0]), 1.0), [0.6, 0.8])
     np.testing.assert_allclose(clip_control(np.array([0.3, 0.4]), 1.0), [0.3, 0.4])
     np.testing.assert_allclose(clip_control(np.zeros(2), 1.0), [0.0, 0.0])
-    u = lqg_control(np.array([0.5, 0.0]), np.eye(2), np.array([1.0, 1.0]), np.array([0.0, 0.0]), 0.8)
+    u = lqg_control(np.array([0.5, 0.0]), np.eye(2), np.array([1.0, 1.0]), np.array([0.0, 0.0]),
+                    0.8)
     assert np.linalg.norm(u) == pytest.approx(0.8)

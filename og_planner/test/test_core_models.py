@@ -1,5 +1,7 @@
-"""Motion/observation models: analytic Jacobians and Hessians vs finite differences,
-r = 0 behaviour, registry names (paper Sections II-III)."""
+"""Motion/observation models (paper Sections II-III).
+
+Analytic Jacobians and Hessians vs finite differences, r = 0 behaviour, registry names.
+"""
 
 import numpy as np
 import pytest
@@ -35,7 +37,8 @@ def test_motion_jacobians_match_fd(model):
         np.testing.assert_allclose(model.A(x, u), _fd_jac(lambda y: model.f(y, u), x), atol=1e-8)
         np.testing.assert_allclose(model.B(x, u), _fd_jac(lambda v: model.f(x, v), u), atol=1e-8)
         w0 = np.zeros(model.n_w)
-        np.testing.assert_allclose(model.G(x, u), _fd_jac(lambda w: model.f(x, u, w), w0), atol=1e-8)
+        np.testing.assert_allclose(model.G(x, u), _fd_jac(lambda w: model.f(x, u, w), w0),
+                                   atol=1e-8)
 
 
 @pytest.mark.parametrize("model", [SingleIntegrator(), Unicycle(dt=0.7)])
@@ -71,7 +74,6 @@ def test_unicycle_jacobian_vjp_matches_fd():
 
 def test_a_model_without_jacobian_vjp_refuses_instead_of_zero_gradients():
     """A new model with state-dependent A that forgets jacobian_vjp must not get zeros."""
-
     from og_planner.core.motion_model import _BatchedModel
 
     class Forgetful(Unicycle):

@@ -1,5 +1,7 @@
-"""Problems 2/3 solved by plan(): feasibility, the paper's ordering of results,
-honest status reporting, bad-input handling."""
+"""Problems 2/3 solved by plan().
+
+Feasibility, the paper's ordering of results, honest status reporting, bad-input handling.
+"""
 
 import json
 
@@ -62,7 +64,8 @@ def test_og_plan_insensitive_to_covariances_tlqg_not():
     assert np.abs(t_p.controls - t_q.controls).max() > 1e-3
 
 
-@pytest.mark.parametrize("measure", ["det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max"])
+@pytest.mark.parametrize("measure",
+                         ["det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max"])
 def test_other_measures_converge_to_a_better_feasible_path(measure):
     p = load_scenario("paper_range_squared")
     res = plan(p, "og", measure)

@@ -1,5 +1,7 @@
-"""PlanningProblem validation (each bad-input case names its field), (de)serialisation
-and the paper's Section V scenario data."""
+"""PlanningProblem: validation, (de)serialisation and the paper's Section V scenario data.
+
+Each bad-input case names its field.
+"""
 
 import json
 
@@ -27,7 +29,8 @@ def _base(**changes):
 BAD_CASES = [
     ("initial_covariance", {"initial_covariance": [[np.nan, 0.0], [0.0, 1.0]]}, "finite"),
     ("initial_covariance", {"initial_covariance": [[1.0, 0.5], [0.0, 1.0]]}, "symmetric"),
-    ("initial_covariance", {"initial_covariance": [[1.0, 2.0], [2.0, 1.0]]}, "positive semi-definite"),
+    ("initial_covariance", {"initial_covariance": [[1.0, 2.0], [2.0, 1.0]]},
+     "positive semi-definite"),
     ("initial_covariance", {"initial_covariance": [[1.0, 0.0, 0.0]]}, "shape"),
     ("process_noise", {"process_noise": [[np.inf, 0.0], [0.0, 1.0]]}, "finite"),
     ("process_noise", {"process_noise": [[0.1, 0.2], [0.0, 0.1]]}, "symmetric"),
@@ -75,7 +78,8 @@ BAD_CASES = [
 ]
 
 
-@pytest.mark.parametrize("field,changes,reason", BAD_CASES, ids=[f"{c[0]}-{c[2]}" for c in BAD_CASES])
+@pytest.mark.parametrize("field,changes,reason", BAD_CASES,
+                         ids=[f"{c[0]}-{c[2]}" for c in BAD_CASES])
 def test_bad_input_raises_problem_error_naming_field(field, changes, reason):
     with pytest.raises(ProblemError) as info:
         PlanningProblem.from_dict(_base(**changes)).validate()
@@ -115,7 +119,8 @@ def test_roundtrip_to_dict_json():
 
 
 def test_matrix_shorthands():
-    p = PlanningProblem.from_dict(_base(initial_covariance=0.25, process_noise=[0.1, 1.0], control_weight=0))
+    p = PlanningProblem.from_dict(_base(initial_covariance=0.25, process_noise=[0.1, 1.0],
+                                        control_weight=0))
     np.testing.assert_array_equal(p.initial_covariance, 0.25 * np.eye(2))
     np.testing.assert_array_equal(p.process_noise, np.diag([0.1, 1.0]))
     np.testing.assert_array_equal(p.control_weight, np.zeros((2, 2)))
@@ -127,7 +132,8 @@ def test_paper_scenarios_exact_values():
     expected = {
         "paper_range_squared": ("range_squared", [[0.2, 0], [0.5, 0.3], [2, 1]],
                                 [[0.025, 0.002], [0.002, 0.025]], [[0.3, 0], [0, 0.1]], 0.1),
-        "paper_range": ("range", [[0.2, 0], [0.6, 0.3]], [[0.25, 0], [0, 0.25]], [[0.1, 0], [0, 1]], 0.015),
+        "paper_range": ("range", [[0.2, 0], [0.6, 0.3]], [[0.25, 0], [0, 0.25]], [[0.1, 0], [0, 1]],
+                        0.015),
         "paper_range_low_noise": ("range", [[0, 1], [0.5, 0.5], [0.1, 1.4]], [[0.02, 0], [0, 0.02]],
                                   [[0.1, 0], [0, 0.1]], 0.0001),
     }
@@ -145,9 +151,11 @@ def test_paper_scenarios_exact_values():
         assert p.measurement_noise == snu
         # initial path: 2, 3, 2 steps through the printed waypoints
         X = p.start_mean + np.vstack([[0, 0], np.cumsum(p.initial_controls, axis=0)])
-        np.testing.assert_allclose(X[[0, 2, 5, 7]], [[-1.5, -0.5], [-1.4, 0.21], [-1.1, 1.369], [-1, 2.25]], atol=1e-14)
+        np.testing.assert_allclose(X[[0, 2, 5, 7]], [[-1.5, -0.5], [-1.4, 0.21], [-1.1, 1.369],
+                                                     [-1, 2.25]], atol=1e-14)
         steps = np.linalg.norm(p.initial_controls, axis=1)
-        np.testing.assert_allclose(steps, [0.3585, 0.3585, 0.399, 0.399, 0.399, 0.4434, 0.4434], atol=5e-4)
+        np.testing.assert_allclose(steps, [0.3585, 0.3585, 0.399, 0.399, 0.399, 0.4434, 0.4434],
+                                   atol=5e-4)
         assert steps.max() <= 0.8
 
 
@@ -203,6 +211,7 @@ def test_messages_quote_a_bounded_prefix_of_huge_values():
     assert len(str(info.value)) < 400
     assert len(format_value(list(range(10**5)))) <= 120
     assert format_value([0.1, 0.0, 0.1]) == "[0.1, 0.0, 0.1]"
-    assert format_value(np.full(1000, np.nan)) == "[nan, nan, nan, ..., nan, nan, nan] (shape (1000,))"
+    assert format_value(np.full(1000,
+                                np.nan)) == "[nan, nan, nan, ..., nan, nan, nan] (shape (1000,))"
     assert format_value(np.float64(-1.0)) == "-1.0" and len(format_value("s" * 10**7)) == 120
     assert len(shorten("x" * 10**6)) == MAX_MESSAGE_CHARS and shorten("a\nb") == "a b"

@@ -1,5 +1,8 @@
-"""Kalman update and Riccati recursion: naive formula, paper closed forms
-(eq. trace cov, eq. trace cov example 3), planner kernel equivalence."""
+"""Kalman update and Riccati recursion.
+
+Naive formula, paper closed forms (eq. trace cov, eq. trace cov example 3), planner kernel
+equivalence.
+"""
 
 import numpy as np
 import pytest
@@ -89,7 +92,8 @@ def test_paper_closed_form_trace_after_one_step(kind):
         assert np.trace(ev.P_post[1]) == pytest.approx(expected, rel=1e-12)
 
 
-@pytest.mark.parametrize("scenario", ["paper_range_squared", "paper_range", "paper_range_low_noise"])
+@pytest.mark.parametrize("scenario",
+                         ["paper_range_squared", "paper_range", "paper_range_low_noise"])
 def test_planner_kernel_equals_joseph_recursion(scenario):
     rng = np.random.default_rng(SEED)
     p = load_scenario(scenario)
@@ -100,7 +104,8 @@ def test_planner_kernel_equals_joseph_recursion(scenario):
         X = rollout(motion, p.start_mean, U)
         ev = covariance_evolution(motion, obs, X, U, p.initial_covariance, p.process_noise)
         assert funcs.fun(U.ravel()) == pytest.approx(tlqg_cost(ev, U, p.control_weight), rel=1e-12)
-        assert ev.sum_trace == pytest.approx(np.trace(ev.P_post[1:], axis1=1, axis2=2).sum(), rel=1e-14)
+        assert ev.sum_trace == pytest.approx(np.trace(ev.P_post[1:], axis1=1, axis2=2).sum(),
+                                             rel=1e-14)
 
 
 def test_planner_kernel_equals_joseph_recursion_unicycle():
@@ -115,7 +120,8 @@ def test_planner_kernel_equals_joseph_recursion_unicycle():
     funcs = PlanFunctions(p, "tlqg")
     U = p.initial_guess() + 0.1 * rng.normal(size=(7, 2))
     X = rollout(Unicycle(), p.start_mean, U)
-    ev = covariance_evolution(Unicycle(), p.observation(), X, U, p.initial_covariance, p.process_noise)
+    ev = covariance_evolution(Unicycle(), p.observation(), X, U, p.initial_covariance,
+                              p.process_noise)
     assert funcs.fun(U.ravel()) == pytest.approx(ev.sum_trace, rel=1e-12)
 
 

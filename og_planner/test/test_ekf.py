@@ -148,7 +148,7 @@ def test_bearing_residual_is_wrapped():
 
 
 def test_measurement_order_does_not_matter():
-    """ids in any order (values permuted with them) give the same update."""
+    """Landmark ids in any order (values permuted with them) give the same update."""
     problem = load_scenario('paper_range_squared').validate()
     motion, obs = problem.motion(), problem.observation()
     u = problem.initial_guess()[0]

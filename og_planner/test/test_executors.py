@@ -5,13 +5,14 @@ import time
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('rclpy')
 
-from rclpy.executors import Executor, MultiThreadedExecutor  # noqa: E402
-from rclpy.task import Future  # noqa: E402
-from std_msgs.msg import Int32  # noqa: E402
+import rclpy
+from rclpy.executors import Executor, MultiThreadedExecutor
+from rclpy.task import Future
+from std_msgs.msg import Int32
 
-from og_planner.executors import (FIXED_IN, PacedMultiThreadedExecutor,  # noqa: E402
+from og_planner.executors import (FIXED_IN, PacedMultiThreadedExecutor,
                                   multi_threaded_executor, needs_backport, rclpy_version)
 
 

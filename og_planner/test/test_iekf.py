@@ -1,7 +1,9 @@
-"""The iterated EKF (Gauss-Newton measurement update, Bell & Cathey 1993) of core/ekf.py,
-through BeliefEKF, ClosedLoop and the Monte Carlo: one iteration is filterpy's EKF update,
+"""The iterated EKF (Gauss-Newton measurement update, Bell & Cathey 1993) of core/ekf.py.
+
+Through BeliefEKF, ClosedLoop and the Monte Carlo: one iteration is filterpy's EKF update,
 a linear model is exact in one iteration, the iterate is the MAP estimate, bad parameters
-are refused naming the field."""
+are refused naming the field.
+"""
 
 import numpy as np
 import pytest

@@ -1,6 +1,9 @@
-"""The linearization-aware objective (core/lin_aware.py): exact gradients, the statistical
-linearization against closed forms, the closed-loop spread recursion against the joint
-linear-Gaussian covariance, the limit of vanishing noise (-> T-LQG), and bad input."""
+"""The linearization-aware objective (core/lin_aware.py).
+
+Exact gradients, the statistical linearization against closed forms, the closed-loop
+spread recursion against the joint
+linear-Gaussian covariance, the limit of vanishing noise (-> T-LQG), and bad input.
+"""
 
 import numpy as np
 import pytest
@@ -12,7 +15,7 @@ from og_planner.core.objectives import check_objective
 
 
 def _scaled(p, k):
-    """The problem with every covariance (prior, process, measurement) times ``k``."""
+    """Return the problem with every covariance (prior, process, measurement) times ``k``."""
     return p.copy(initial_covariance=(k * np.asarray(p.initial_covariance)).tolist(),
                   process_noise=(k * np.asarray(p.process_noise)).tolist(),
                   measurement_noise=k * p.measurement_noise).validate()

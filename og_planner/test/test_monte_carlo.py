@@ -23,7 +23,7 @@ from og_planner.core.simulation import RobotSimulator
 
 
 def _scaled(name: str, scale: float) -> PlanningProblem:
-    """The scenario with Sigma_x0, Sigma_w and sigma_nu multiplied by ``scale``."""
+    """Return the scenario with Sigma_x0, Sigma_w and sigma_nu multiplied by ``scale``."""
     base = load_scenario(name).validate()
     return base.copy(initial_covariance=(scale * base.initial_covariance).tolist(),
                      process_noise=(scale * base.process_noise).tolist(),
@@ -153,7 +153,7 @@ def test_consistent_at_small_noise():
 
 
 def _through_landmark(kind: str):
-    """A noise-free plan reaching landmark 0 of paper_range at t = 3 and staying there."""
+    """Build a noise-free plan reaching landmark 0 of paper_range at t = 3 and staying there."""
     problem = load_scenario('paper_range').copy(observation_model=kind).validate()
     landmark = problem.landmarks[0]
     K = problem.horizon
@@ -174,7 +174,8 @@ def test_range_sensor_measures_on_a_landmark_and_the_ekf_decides(kind):
     sim.reset(X[0])
     for u in U[:3]:
         result = sim.step(u)
-    assert result.singularity is None and result.measurement.values[0] == pytest.approx(0.0, abs=1e-12)
+    assert result.singularity is None and result.measurement.values[0] == pytest.approx(0.0,
+                                                                                        abs=1e-12)
     run = simulate_run(problem, X, U, P, simulate_noise=False)
     np.testing.assert_allclose(run.true_states[3], problem.landmarks[0], atol=1e-12)
     assert run.singular_steps == []

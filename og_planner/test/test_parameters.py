@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-from og_planner.core.errors import ProblemError  # noqa: E402
-from og_planner.parameters import ParameterError, ParameterSpec, declare_parameters  # noqa: E402
-from og_planner.processes import ExecutableNotFound, find_executable, start_node  # noqa: E402
+from og_planner.core.errors import ProblemError
+from og_planner.parameters import ParameterError, ParameterSpec, declare_parameters
+from og_planner.processes import ExecutableNotFoundError, find_executable, start_node
 
 
 def _positive(value):
@@ -138,7 +138,7 @@ def test_a_bad_startup_parameter_exits_1(ros_domain_id, node_processes, tmp_path
                                          executable, override, fragment):
     try:
         find_executable(package, executable)
-    except ExecutableNotFound as err:
+    except ExecutableNotFoundError as err:
         pytest.skip(str(err))
     proc = start_node(package, executable, ros_domain_id,
                       ['--ros-args', '-p', override, '-p', f'output:={tmp_path / "bag"}'],

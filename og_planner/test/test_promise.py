@@ -1,5 +1,8 @@
-"""Plan against execution (core/promise.py): the verdict "promise kept", its bootstrap
-interval (core/consistency.py), comparisons of plans x filters, and bad input."""
+"""Plan against execution (core/promise.py).
+
+The verdict "promise kept", its bootstrap interval (core/consistency.py), comparisons of
+plans x filters, and bad input.
+"""
 
 import numpy as np
 import pytest

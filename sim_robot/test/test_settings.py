@@ -10,11 +10,11 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from og_planner.conversions import SYSTEM_PARAMETERS  # noqa: E402
-from og_planner.core.errors import ProblemError  # noqa: E402
-from og_planner.core.scenarios import load_scenario  # noqa: E402
+from og_planner.conversions import SYSTEM_PARAMETERS
+from og_planner.core.errors import ProblemError
+from og_planner.core.scenarios import load_scenario
 
-from sim_robot.settings import parameter_specs, settings_from_parameters  # noqa: E402
+from sim_robot.settings import parameter_specs, settings_from_parameters
 
 SCENARIO = load_scenario('paper_range_squared')
 

@@ -13,21 +13,21 @@ from typing import Callable, List
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
 
-from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement  # noqa: E402
-from og_interfaces_msgs.srv import ResetRobot  # noqa: E402
-from og_planner.core.scenarios import load_scenario  # noqa: E402
+from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
+from og_interfaces_msgs.srv import ResetRobot
+from og_planner.core.scenarios import load_scenario
 
-from sim_robot.sim_robot_node import (CMD_QOS, GROUND_TRUTH_QOS, SimRobotConfigError,  # noqa: E402
+from sim_robot.sim_robot_node import (CMD_QOS, GROUND_TRUTH_QOS, SimRobotConfigError,
                                       SimRobotNode)
 
 TIMEOUT = 5.0

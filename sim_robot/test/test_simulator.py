@@ -17,7 +17,7 @@ from sim_robot.simulator import (CommandAction, RobotSimulator, classify_command
 
 
 def make_problem(**changes) -> PlanningProblem:
-    """A small single-integrator problem with correlated noises and two landmarks."""
+    """Build a small single-integrator problem with correlated noises and two landmarks."""
     fields = dict(
         start_mean=[0.5, -1.0],
         initial_covariance=[[0.04, 0.01], [0.01, 0.02]],
