@@ -57,10 +57,9 @@ def test_objective_gradient_matches_fd(motion, kind, objective, measure):
         z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
         g = f.grad(z).copy()
         fd = _fd(f.fun, z)
-        if objective != "tlqg" and measure == "neg_trace" and kind == "range" and (
-            motion == "single_integrator") and (
-            coeff == 0.0 or objective == "og"
-        ) and weight == 0.0:
+        if (objective != "tlqg" and measure == "neg_trace" and kind == "range"
+                and motion == "single_integrator" and (coeff == 0.0 or objective == "og")
+                and weight == 0.0):
             # paper eq. (trace OG rs): tr Q = (K+1) L is constant -> zero gradient
             assert np.abs(g).max() < 1e-10 and np.abs(fd).max() < 1e-6
             continue

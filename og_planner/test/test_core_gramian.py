@@ -184,5 +184,5 @@ def test_all_measures_are_the_measures_of_measure_value_and_gradient():
         values = all_measures(Q)
         assert list(values) == list(MEASURES)
         for name in MEASURES:
-            assert values[name] == measure_value_and_gradient(Q, name)[0] == gramian_measure(Q,
-                                                                                             name)
+            assert (values[name] == measure_value_and_gradient(Q, name)[0]
+                    == gramian_measure(Q, name))

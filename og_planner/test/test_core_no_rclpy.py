@@ -33,8 +33,8 @@ def test_no_rclpy_import_statements():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             for name in names:
-                assert name.split(".")[0] not in ("rclpy", "rosidl_runtime_py", "launch"), (path,
-                                                                                            name)
+                assert name.split(".")[0] not in ("rclpy", "rosidl_runtime_py", "launch"), (
+                    path, name)
 
 
 def test_every_core_module_imports():

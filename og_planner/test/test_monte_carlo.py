@@ -174,8 +174,8 @@ def test_range_sensor_measures_on_a_landmark_and_the_ekf_decides(kind):
     sim.reset(X[0])
     for u in U[:3]:
         result = sim.step(u)
-    assert result.singularity is None and result.measurement.values[0] == pytest.approx(0.0,
-                                                                                        abs=1e-12)
+    assert result.singularity is None
+    assert result.measurement.values[0] == pytest.approx(0.0, abs=1e-12)
     run = simulate_run(problem, X, U, P, simulate_noise=False)
     np.testing.assert_allclose(run.true_states[3], problem.landmarks[0], atol=1e-12)
     assert run.singular_steps == []

@@ -288,8 +288,8 @@ class PlanningProblem:
         for name in _SCALAR_FIELDS:
             setattr(self, name, _as_float(name, getattr(self, name)))
         if self.landmark_ids is None:
-            self.landmark_ids = np.arange(self.landmarks.shape[0] if self.landmarks.ndim == 2
-                                          else 0)
+            self.landmark_ids = np.arange(
+                self.landmarks.shape[0] if self.landmarks.ndim == 2 else 0)
         else:
             self.landmark_ids = np.asarray(self.landmark_ids)
         if self.initial_controls is not None:
