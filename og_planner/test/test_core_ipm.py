@@ -89,7 +89,7 @@ def test_ipm_not_available_for_unicycle():
 
 
 def _ball_problem(target, tol=1e-10, **kw):
-    """Minimize ||z - target||^2 s.t. 1 - ||z||^2 >= 0 (callables for ipm_solve)."""
+    """Build min ||z - target||^2 s.t. 1 - ||z||^2 >= 0 (the callables for ipm_solve)."""
     t = np.asarray(target, dtype=float)
     n = t.size
     return dict(

@@ -348,7 +348,7 @@ class SimRobotNode(Node):
             frame_id=self.settings.frame_id))
 
     def _publish_tf(self, pose: PoseStamped) -> None:
-        """Build the true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id`` (child)."""
+        """Publish the true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id``."""
         if self._tf_pub is None:
             return
         tf = TransformStamped()
