@@ -14,11 +14,11 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.core.ekf import mean_nees_band, nees  # noqa: E402
-from og_planner.core.optimizer import plan  # noqa: E402
-from og_planner.core.scenarios import load_scenario  # noqa: E402
+from og_planner.core.ekf import mean_nees_band, nees
+from og_planner.core.optimizer import plan
+from og_planner.core.scenarios import load_scenario
 
-from og_planner.demo_graph import DemoGraph  # noqa: E402
+from og_planner.demo_graph import DemoGraph
 
 SCENARIO = 'paper_range_squared'
 

@@ -20,11 +20,11 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.srv')
 pytest.importorskip('std_msgs.msg')
 
-from og_planner.processes import ExecutableNotFound, find_executable  # noqa: E402
+from og_planner.processes import ExecutableNotFoundError, find_executable
 
 try:
     find_executable('og_planner', 'recorder_node')
-except ExecutableNotFound as err:  # pragma: no cover - workspace not built / not sourced
+except ExecutableNotFoundError as err:  # pragma: no cover - workspace not built / not sourced
     pytestmark = pytest.mark.skip(reason=str(err))
 
 SEED = 5

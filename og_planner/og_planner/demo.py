@@ -180,7 +180,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     from og_planner.bag import BagError
     from og_planner.core.errors import ProblemError
-    from og_planner.processes import ExecutableNotFound
+    from og_planner.processes import ExecutableNotFoundError
     from og_planner.report import ReportError, timestamp_dir, write_overview
 
     # SIGINT (also when inherited as ignored) and SIGTERM: unwind, stop the nodes (the
@@ -229,7 +229,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             f'what was recorded is in {", ".join(bags)}' if bags else
             'nothing was recorded (the recorder had not started)'), file=sys.stderr)
         return 130
-    except (TimeoutError, RuntimeError, ExecutableNotFound, BagError, ReportError,
+    except (TimeoutError, RuntimeError, ExecutableNotFoundError, BagError, ReportError,
             ProblemError, OSError) as err:
         print(f'og-demo: {err}', file=sys.stderr)
         return 1

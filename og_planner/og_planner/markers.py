@@ -35,7 +35,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from og_planner.core import geometry
-from og_planner.core.geometry import covariance_ellipse  # noqa: F401 - re-exported
+from og_planner.core.geometry import covariance_ellipse
 
 #: Marker namespaces, one per kind of marker.
 NS_LANDMARKS = 'landmarks'

@@ -233,7 +233,7 @@ class PlannerNode(Node):
         except _Stopped:
             return self._failed('planner shutting down: the request was dropped (nothing '
                                 'published)')
-        except Exception as err:  # noqa: BLE001 - a bug must not take the node down
+        except Exception as err:
             # Bounded: an exception's text may quote (parts of) the request.
             self.get_logger().error(shorten(f'plan request failed: {type(err).__name__}: {err}')
                                     + '\n' + shorten(traceback.format_exc(), 4000))
@@ -307,7 +307,7 @@ class PlannerNode(Node):
         def work() -> None:
             try:
                 box['result'] = run_job(job)
-            except BaseException as err:  # noqa: BLE001 - re-raised in the callback
+            except BaseException as err:
                 box['error'] = err
             finally:
                 done.set()
@@ -401,7 +401,7 @@ class PlannerNode(Node):
             for pub in (self.trajectory_pub, self.path_pub, self.markers_pub):
                 try:
                     pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
-                except Exception:  # noqa: BLE001 - best effort; the context may be gone
+                except Exception:
                     pass
             super().destroy_node()
 

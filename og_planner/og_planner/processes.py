@@ -51,12 +51,6 @@ class ExecutableNotFoundError(FileNotFoundError):
     """Raised when ``<prefix>/lib/<pkg>/<exe>`` is on no ament prefix."""
 
 
-#: The former name of :class:`ExecutableNotFoundError`, kept only until ``og_planner/demo.py``,
-#: ``og_planner/test/test_planner_node.py`` and ``tests/test_report_cross_process.py`` (being
-#: edited on other branches) use the new name: then remove.
-ExecutableNotFound = ExecutableNotFoundError
-
-
 def find_executable(package: str, executable: str,
                     prefixes: Optional[Iterable[str]] = None) -> Path:
     """Return the path ``ros2 run package executable`` would start.

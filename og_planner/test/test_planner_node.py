@@ -40,7 +40,7 @@ from og_planner import conversions, markers, planner_node  # noqa: E402
 from og_planner.core import optimizer  # noqa: E402
 from og_planner.core.scenarios import load_scenario  # noqa: E402
 from og_planner.processes import (  # noqa: E402
-    ExecutableNotFound, allocate_domain_id, find_executable, start_node, wait_until)
+    ExecutableNotFoundError, allocate_domain_id, find_executable, start_node, wait_until)
 
 PKG = Path(__file__).resolve().parents[1]
 CONFIG = PKG / 'config' / 'paper_range_squared.yaml'
@@ -738,7 +738,7 @@ def test_a_long_solve_does_not_block_parameter_services(graph, monkeypatch):
 def _installed():
     try:
         find_executable('og_planner', 'planner_node')
-    except ExecutableNotFound:
+    except ExecutableNotFoundError:
         pytest.skip('planner_node not installed (run scripts/setup.sh)')
     from og_planner.demo import default_params_file
     installed = default_params_file()  # share/og_planner/config/paper_range_squared.yaml

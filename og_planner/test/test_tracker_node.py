@@ -13,13 +13,13 @@ import os
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
-import threading  # noqa: E402
-import time  # noqa: E402
-from dataclasses import replace  # noqa: E402
-from typing import Callable, List, Optional  # noqa: E402
+import threading
+import time
+from dataclasses import replace
+from typing import Callable, List, Optional
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
 rclpy = pytest.importorskip('rclpy')
 

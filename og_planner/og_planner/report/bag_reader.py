@@ -84,7 +84,7 @@ def _episodes(beliefs: Sequence[Tuple[int, np.ndarray, np.ndarray]], start_step:
 
 
 def _belief(msg: Any) -> Tuple[int, np.ndarray, np.ndarray]:
-    from og_planner.conversions import belief_from_msg  # noqa: PLC0415
+    from og_planner.conversions import belief_from_msg
 
     mean, cov = belief_from_msg(msg)
     return int(msg.step), mean, cov
@@ -144,9 +144,9 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
     ReportError
         A readable bag without plans, or with a bad run_info / plan message.
     """
-    from og_planner.bag import messages_by_topic  # noqa: PLC0415
-    from og_planner.bag.recovery import recovery_note  # noqa: PLC0415
-    from og_planner.conversions import trajectory_from_msg  # noqa: PLC0415
+    from og_planner.bag import messages_by_topic
+    from og_planner.bag.recovery import recovery_note
+    from og_planner.conversions import trajectory_from_msg
 
     bag = Path(path)
     recovered = recovery_note(bag)  # an unfinished (killed) recording is repaired first

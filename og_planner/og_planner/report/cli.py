@@ -68,7 +68,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='progress bars on stderr (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    from og_planner.bag import BagError  # noqa: PLC0415
+    from og_planner.bag import BagError
 
     try:
         record = record_from_bag(args.bag, runs=args.runs, progress=progress)
@@ -97,7 +97,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
         0 when every report was written (a claim that is not confirmed is a finding, not
         an error); 1 on failure (one line on stderr); 2 for bad arguments.
     """
-    from og_planner.core.scenarios import SCENARIOS  # noqa: PLC0415
+    from og_planner.core.scenarios import SCENARIOS
 
     parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
                             'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '

@@ -59,8 +59,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     -------
     RunRecord
     """
-    from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
-    from og_planner.core.scenarios import load_scenario  # noqa: PLC0415
+    from og_planner.core.optimizer import evaluate, plan
+    from og_planner.core.scenarios import load_scenario
 
     problem = load_scenario(scenario).validate()
     name = problem.name or str(scenario)
@@ -121,8 +121,8 @@ def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
     Reports the planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's
     figures show the condition number only; its companion report the others).
     """
-    from og_planner.core.gramian import MEASURES  # noqa: PLC0415
-    from og_planner.core.optimizer import evaluate, plan  # noqa: PLC0415
+    from og_planner.core.gramian import MEASURES
+    from og_planner.core.optimizer import evaluate, plan
 
     rows = [{'objective': 'initial', 'measure': '',
              'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
@@ -145,7 +145,7 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
     """
-    from og_planner.core.scenarios import SCENARIOS, load_scenario  # noqa: PLC0415
+    from og_planner.core.scenarios import SCENARIOS, load_scenario
 
     sweeps = [(name, measure_sweep(load_scenario(name))) for name, _ in results
               if name in SCENARIOS]
@@ -183,7 +183,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``, one folder per
         scenario).
     """
-    from og_planner.core.scenarios import SCENARIOS  # noqa: PLC0415
+    from og_planner.core.scenarios import SCENARIOS
 
     names = list(scenarios) if scenarios is not None else list(SCENARIOS)
     root = timestamp_dir(Path(out_root))

@@ -56,8 +56,8 @@ FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR'
 
 
 def _figure(width: float, height: float):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
-    from matplotlib.figure import Figure  # noqa: PLC0415
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height), dpi=110, layout='constrained')
     FigureCanvasAgg(fig)
@@ -87,7 +87,7 @@ def _figure_legend(fig, axes, ncol: int, neutral: Sequence[str] = ()) -> None:
     Entries of all ``axes`` with the same label appear once. Artists whose ``gid`` starts
     with one of ``neutral`` (drawn in the colour of each panel's plan) are shown in grey.
     """
-    from matplotlib.lines import Line2D  # noqa: PLC0415
+    from matplotlib.lines import Line2D
 
     handles, labels, seen = [], [], set()
     for ax in axes:
@@ -112,7 +112,7 @@ def _plain_log_ticks(ax) -> None:
 
     Of the minor ticks only the 2s, 3s and 5s are labelled (readable, not crowded).
     """
-    from matplotlib.ticker import FuncFormatter  # noqa: PLC0415
+    from matplotlib.ticker import FuncFormatter
 
     def minor(v: float, _pos: Any) -> str:
         lead = round(v / 10.0 ** math.floor(math.log10(v))) if v > 0 else 0
@@ -123,7 +123,7 @@ def _plain_log_ticks(ax) -> None:
 
 
 def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
-    from matplotlib.patches import Circle  # noqa: PLC0415
+    from matplotlib.patches import Circle
 
     problem = summary['problem']
     r = float(summary.get('landmark_disc_radius', LANDMARK_DISC_RADIUS))
@@ -141,7 +141,7 @@ def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
 
 
 def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
-    from matplotlib.patches import Ellipse  # noqa: PLC0415
+    from matplotlib.patches import Ellipse
 
     xy = _arr(plan['states'])
     ax.plot(xy[:, 0], xy[:, 1], linestyle='--' if dashed else '-', color=color,

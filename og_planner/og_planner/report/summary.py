@@ -53,7 +53,7 @@ def clean(value: Any) -> Any:
 
 def _ellipses(states: np.ndarray, covariances: np.ndarray) -> List[List[float]]:
     """``[x, y, semi_major, semi_minor, yaw]`` of the 1-σ position ellipse per step."""
-    from og_planner.core.geometry import covariance_ellipse  # noqa: PLC0415
+    from og_planner.core.geometry import covariance_ellipse
 
     out = []
     for x, cov in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):
