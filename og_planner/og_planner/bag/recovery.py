@@ -55,6 +55,7 @@ from rosbags.typesys import get_typestore
 from og_planner.bag.errors import BagError
 from og_planner.bag.reader import RECOVERED_KEY, bag_info, check_bag, storage_files
 from og_planner.bag.writer import BagWriter
+from og_planner.cli_errors import fail
 
 __all__ = ['RecoveryResult', 'main', 'needs_recovery', 'recover_bag', 'recovery_note']
 
@@ -366,13 +367,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   'messages): nothing to repair')
             return 0
         result = recover_bag(args.bag, args.output)
-    except (BagError, OSError) as exc:
-        print(f'og-bag-repair: {" ".join(str(exc).split())}', file=sys.stderr)
-        return 1
     except Exception as exc:  # never a traceback for a bad input
-        print(f'og-bag-repair: cannot repair {args.bag}: {type(exc).__name__}: '
-              f'{" ".join(str(exc).split())}', file=sys.stderr)
-        return 1
+        return fail('og-bag-repair', exc, (BagError, OSError), f'cannot repair {args.bag}')
     print(f'og-bag-repair: {result.summary()}')
     return 0
 

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
+from og_planner.cli_errors import fail
 from og_planner.core.cli import OneLineParser
 from og_planner.core.errors import ProblemError
 from og_planner.core.monte_carlo import DEFAULT_RUNS
@@ -77,13 +78,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(f'og-report: {note}', file=sys.stderr)
         out = args.output or args.bag.parent / f'{args.bag.name}_report'
         paths = write_report(record, out)
-    except (BagError, ReportError, ProblemError, OSError) as exc:
-        print(f'og-report: {" ".join(str(exc).split())}', file=sys.stderr)
-        return 1
     except Exception as exc:  # never a traceback for a bad input
-        print(f'og-report: cannot read {args.bag}: {type(exc).__name__}: '
-              f'{" ".join(str(exc).split())}', file=sys.stderr)
-        return 1
+        return fail('og-report', exc, (BagError, ReportError, ProblemError, OSError),
+                    f'cannot read {args.bag}')
     print(paths['report'])
     return 0
 
@@ -123,8 +120,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
                           execution_seed=args.execution_seed, scenarios=args.scenario,
                           progress=progress)
     except (ProblemError, ReportError, OSError) as exc:
-        print(f'og-report-all: {" ".join(str(exc).split())}', file=sys.stderr)
-        return 1
+        return fail('og-report-all', exc)
     print(root / 'report.md')
     return 0
 

@@ -1,0 +1,48 @@
+"""Exit code 1 and one line on stderr for a command line that failed on its input.
+
+Shared by ``og-bag-repair`` (:func:`og_planner.bag.recovery.main`) and ``og-report`` /
+``og-report-all`` (:mod:`og_planner.report.cli`): an error they expect (a bad bag, an
+unreadable file) is printed as ``<prog>: <message>``; any other exception as
+``<prog>: <context>: <type>: <message>``, never a traceback. Messages are folded onto one
+line. Standard library only (no ROS, no planning core), so importing it costs nothing.
+"""
+from __future__ import annotations
+
+import sys
+from typing import Optional, Tuple, Type
+
+__all__ = ['one_line', 'fail']
+
+
+def one_line(exc: BaseException) -> str:
+    """Return the message of ``exc`` with every run of white space folded to one space."""
+    return ' '.join(str(exc).split())
+
+
+def fail(prog: str, exc: BaseException, expected: Tuple[Type[BaseException], ...] = (),
+         context: Optional[str] = None) -> int:
+    """Print the one-line error of command ``prog`` on stderr and return exit code 1.
+
+    Parameters
+    ----------
+    prog : str
+        The command's name, the line's prefix.
+    exc : BaseException
+        The error that ended the command.
+    expected : tuple of exception types, optional
+        Errors whose message says all (printed as ``<prog>: <message>``).
+    context : str, optional
+        What the command was doing, for any other error (printed as
+        ``<prog>: <context>: <type>: <message>``); without it every error is printed as
+        an expected one.
+
+    Returns
+    -------
+    int
+        1.
+    """
+    if isinstance(exc, expected) or context is None:
+        print(f'{prog}: {one_line(exc)}', file=sys.stderr)
+    else:
+        print(f'{prog}: {context}: {type(exc).__name__}: {one_line(exc)}', file=sys.stderr)
+    return 1
