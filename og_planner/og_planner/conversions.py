@@ -135,18 +135,8 @@ def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
 def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
     """Build a fully filled-in problem message."""
     msg = PlanningProblemMsg()
-    msg.start_mean = flat(problem.start_mean)
-    msg.initial_covariance = flat(problem.initial_covariance)
-    msg.goal = flat(problem.goal)
-    msg.goal_radius = float(problem.goal_radius)
-    msg.horizon = int(problem.horizon)
-    msg.control_bound = float(problem.control_bound)
-    msg.control_weight = flat(problem.control_weight)
-    msg.process_noise = flat(problem.process_noise)
-    msg.measurement_noise = float(problem.measurement_noise)
-    msg.distance_noise_coeff = float(problem.distance_coeff)
-    msg.motion_model = str(problem.motion_model)
-    msg.observation_model = str(problem.observation_model)
+    for name, convert in _TO_MSG.items():
+        setattr(msg, _MSG_FIELDS[name].removeprefix('problem.'), convert(getattr(problem, name)))
     landmarks = []
     for lid, pos in zip(np.asarray(problem.landmark_ids).reshape(-1),
                         np.asarray(problem.landmarks, dtype=float).reshape(-1, 2)):
@@ -158,13 +148,21 @@ def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
     return msg
 
 
-def belief_to_msg(mean: np.ndarray, covariance: np.ndarray, step: int, stamp=None,
-                  frame_id: str = MAP_FRAME) -> BeliefState:
-    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
-    msg = BeliefState()
+def _with_header(msg: Any, stamp: Any, frame_id: str) -> Any:
+    """Return ``msg`` with ``header.frame_id`` set and ``header.stamp`` unless ``stamp`` is None.
+
+    Without a stamp the header keeps its default, the zero time.
+    """
     if stamp is not None:
         msg.header.stamp = stamp
     msg.header.frame_id = frame_id
+    return msg
+
+
+def belief_to_msg(mean: np.ndarray, covariance: np.ndarray, step: int, stamp=None,
+                  frame_id: str = MAP_FRAME) -> BeliefState:
+    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
+    msg = _with_header(BeliefState(), stamp, frame_id)
     msg.step = int(step)
     msg.mean = flat(mean)
     msg.covariance = flat(covariance)
@@ -190,10 +188,7 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
     """
     states = np.asarray(states, dtype=float)
     controls = np.asarray(controls, dtype=float)
-    msg = BeliefTrajectory()
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
+    msg = _with_header(BeliefTrajectory(), stamp, frame_id)
     msg.problem = problem_to_msg(problem)
     msg.objective = objective
     msg.og_measure = measure or ''
@@ -305,6 +300,16 @@ _MSG_FIELDS = {
     'landmarks': 'problem.landmarks',
     'landmark_ids': 'problem.landmarks',
     'initial_controls': 'initial_path (node parameter)',
+}
+
+
+#: Core field -> conversion to its message field (``_MSG_FIELDS``), for
+#: :func:`problem_to_msg`; the landmarks are built apart.
+_TO_MSG = {
+    'start_mean': flat, 'initial_covariance': flat, 'goal': flat, 'goal_radius': float,
+    'horizon': int, 'control_bound': float, 'control_weight': flat, 'process_noise': flat,
+    'measurement_noise': float, 'distance_coeff': float, 'motion_model': str,
+    'observation_model': str,
 }
 
 
@@ -497,10 +502,7 @@ def measurement_to_msg(step: int, model: str, landmark_ids: Sequence[int],
                        values: Sequence[float], variances: Sequence[float], stamp=None,
                        frame_id: str = SENSOR_FRAME) -> RangeMeasurement:
     """Build a ``RangeMeasurement`` of step ``step``: one value and variance per landmark id."""
-    msg = RangeMeasurement()
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
+    msg = _with_header(RangeMeasurement(), stamp, frame_id)
     msg.step = int(step)
     msg.model = str(model)
     msg.landmark_ids = [int(i) for i in np.asarray(landmark_ids).reshape(-1)]
@@ -547,10 +549,7 @@ def pose_with_covariance_to_msg(mean: np.ndarray, covariance: np.ndarray, stamp=
     """
     mean = np.asarray(mean, dtype=float).reshape(-1)
     cov = np.asarray(covariance, dtype=float).reshape(mean.size, mean.size)
-    msg = PoseWithCovarianceStamped()
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
+    msg = _with_header(PoseWithCovarianceStamped(), stamp, frame_id)
     msg.pose.pose.position.x = float(mean[0])
     msg.pose.pose.position.y = float(mean[1])
     full = np.diag([0.0, 0.0] + [UNESTIMATED_VARIANCE] * 4)
