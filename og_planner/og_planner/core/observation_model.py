@@ -132,6 +132,12 @@ class ObservationModel:
         X2 = np.atleast_2d(X)
         return X2, X2[:, :2]
 
+    def _first_order(self, X: np.ndarray) -> Tuple[np.ndarray, np.ndarray, tuple]:
+        """``H`` (T, L, 2), the diagonal of ``R`` (T, L) and the offsets ``(d, r^2, r)``."""
+        X2, P = self._positions(X)
+        d, r2, r = self._offsets(P, X2)
+        return self._H_from(d, r2, r), self.variance + self.distance_coeff * r2, (d, r2, r)
+
     # -- per-state protocol ---------------------------------------------------
     def h(self, x: np.ndarray) -> np.ndarray:
         """Noise-free measurement ``h(x)``, shape ``(L,)``.
@@ -200,6 +206,8 @@ class ObservationModel:
         Parameters
         ----------
         X : ndarray, shape (T, n_x)
+            States, one a row (a single state of shape ``(n_x,)`` is one row); the
+            position is the first two components.
 
         Returns
         -------
@@ -208,10 +216,7 @@ class ObservationModel:
         R : ndarray, shape (T, L)
             Diagonal of ``R`` at each state.
         """
-        X2, P = self._positions(X)
-        d, r2, r = self._offsets(P, X2)
-        H = self._H_from(d, r2, r)
-        R = self.variance + self.distance_coeff * r2
+        H, R, _ = self._first_order(X)
         return H, R
 
     def _H_from(self, d, r2, r):
@@ -232,6 +237,7 @@ class ObservationModel:
         Parameters
         ----------
         X : ndarray, shape (T, n_x)
+            States, as in :meth:`jacobians`.
 
         Returns
         -------
@@ -248,9 +254,7 @@ class ObservationModel:
         offsets : tuple, optional
             ``(d, r^2, r)`` when ``with_offsets`` (reusable by :meth:`third_contracted`).
         """
-        X2, P = self._positions(X)
-        d, r2, r = self._offsets(P, X2)
-        H = self._H_from(d, r2, r)
+        H, R, (d, r2, r) = self._first_order(X)
         T, L = r.shape
         if self.kind == "range":
             inv_r = 1.0 / r
@@ -266,7 +270,6 @@ class ObservationModel:
             Hess[..., 0, 0] = 2.0 * dx * dy * inv_r4
             Hess[..., 1, 1] = -Hess[..., 0, 0]
             Hess[..., 0, 1] = Hess[..., 1, 0] = (dy * dy - dx * dx) * inv_r4
-        R = self.variance + self.distance_coeff * r2
         dR = 2.0 * self.distance_coeff * d
         if with_offsets:
             return H, Hess, R, dR, (d, r2, r)

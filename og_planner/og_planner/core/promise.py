@@ -161,6 +161,8 @@ def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = None,
     Returns
     -------
     MonteCarloResult
+        The executions of ``plan.states`` / ``plan.controls``, compared with
+        ``plan.planned_P``.
 
     Raises
     ------
