@@ -204,6 +204,9 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
 def trajectory_filter(msg: BeliefTrajectory) -> str:
     """Return the filter a plan's covariances assume (``BeliefTrajectory.filter``).
 
+    A message of a bag recorded before the field existed (decoded with that bag's own
+    definition) has no ``filter`` attribute: it names none.
+
     Returns
     -------
     str
@@ -215,7 +218,7 @@ def trajectory_filter(msg: BeliefTrajectory) -> str:
         Naming ``trajectory.filter``: not ``""`` nor one of
         :data:`og_planner.core.ekf.FILTERS`.
     """
-    name = str(msg.filter)
+    name = str(getattr(msg, 'filter', ''))
     if name and name not in FILTERS:
         raise ProblemError.for_field('trajectory.filter', name,
                                      f'unknown filter; expected one of {FILTERS} (or empty)')

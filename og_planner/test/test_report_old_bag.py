@@ -1,0 +1,53 @@
+"""og-report on a bag recorded by an older og_planner gives that version's summary figures.
+
+``data/bag_before_issue10/`` is a ``make demo`` run of commit 2a258ea (before the report,
+bag and node modules were split and before plans carried a ``filter`` field): its bag and
+the ``summary.json`` that version wrote. Today's ``og-report`` must read the bag (its
+BeliefTrajectory definition has no ``filter``) and give every figure of that summary again
+— the new report only adds fields (IEKF executions, promise verdicts).
+"""
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip('rosbags')
+
+from og_planner.report import main  # noqa: E402
+
+DATA = Path(__file__).resolve().parent / 'data' / 'bag_before_issue10'
+#: Wall-clock and location fields: not figures of the run.
+NOT_FIGURES = {'timing', 'created', 'source', 'solve_time', 'elapsed'}
+
+
+def _differences(old, new, path=''):
+    if isinstance(old, dict):
+        for key, value in old.items():
+            if key in NOT_FIGURES:
+                continue
+            if key not in new:
+                yield f'{path}.{key}: missing'
+                continue
+            yield from _differences(value, new[key], f'{path}.{key}')
+    elif isinstance(old, list):
+        if len(old) != len(new):
+            yield f'{path}: {len(old)} entries, now {len(new)}'
+            return
+        for i, (a, b) in enumerate(zip(old, new)):
+            yield from _differences(a, b, f'{path}[{i}]')
+    elif old != new:
+        yield f'{path}: {old!r} != {new!r}'
+
+
+def test_old_bag_gives_the_old_summary(tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    shutil.copytree(DATA / 'bag', bag)  # og-report may repair a bag in place: never the data
+    out = tmp_path / 'report'
+    assert main([str(bag), '-o', str(out), '--no-progress']) == 0
+    capsys.readouterr()
+    old = json.loads((DATA / 'summary.json').read_text())
+    new = json.loads((out / 'summary.json').read_text())
+    differences = list(_differences(old, new))
+    assert differences == [], differences[:10]
+    assert [p['filter'] for p in new['plans']] == ['ekf', 'ekf', 'ekf']
