@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip('rosbags')
 
-from og_planner.report import main  # noqa: E402
+from og_planner.report import main
 
 DATA = Path(__file__).resolve().parent / 'data' / 'bag_before_issue10'
 #: Wall-clock and location fields: not figures of the run.
