@@ -32,3 +32,13 @@ float64[] controls
 # objectives). The tracker's filter "auto" executes the plan with it; empty
 # means "ekf".
 string filter
+
+# Identity of the plan. plan_id names a plan and every replan of it (the planner
+# gives a fresh id to a request that names none); revision 0 is the plan made from
+# the start belief, revision r >= 1 its r-th replan, made from the live belief at
+# execution step start_step (t = 0 of this trajectory is that step of the
+# execution; 0 for revision 0). Empty plan_id: a trajectory from a bag recorded
+# before these fields existed.
+string plan_id
+uint32 revision
+uint32 start_step

@@ -179,12 +179,14 @@ def belief_from_msg(msg: BeliefState, field: str = 'belief') -> Tuple[np.ndarray
 def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances: np.ndarray,
                       controls: np.ndarray, objective: str, measure: Optional[str] = None,
                       stamp=None, frame_id: str = MAP_FRAME,
-                      filter_name: str = 'ekf') -> BeliefTrajectory:
+                      filter_name: str = 'ekf', plan_id: str = '', revision: int = 0,
+                      start_step: int = 0) -> BeliefTrajectory:
     """Build a belief-trajectory message: K+1 beliefs (x^p_t, P+_t) and K controls.
 
     ``frame_id`` (default ``map``) goes into the header of the trajectory and of each belief;
     ``filter_name`` (``BeliefTrajectory.filter``) is the filter the covariances assume
-    (:attr:`og_planner.core.optimizer.PlanResult.filter`).
+    (:attr:`og_planner.core.optimizer.PlanResult.filter`); ``plan_id``, ``revision`` and
+    ``start_step`` are the plan's identity (:func:`trajectory_identity`).
     """
     states = np.asarray(states, dtype=float)
     controls = np.asarray(controls, dtype=float)
@@ -198,7 +200,52 @@ def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances:
                    for t, (x, p) in enumerate(zip(states, covariances))]
     msg.controls = flat(controls)
     msg.filter = check_filter(filter_name).name
+    msg.plan_id = check_plan_identity(plan_id, revision, start_step, 'plan_id')[0]
+    msg.revision = int(revision)
+    msg.start_step = int(start_step)
     return msg
+
+
+#: Longest plan id accepted (``BeliefTrajectory.plan_id``, ``Plan.Request.plan_id``).
+MAX_PLAN_ID_LENGTH = 64
+_PLAN_ID_CHARS = frozenset('abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-')
+
+
+def check_plan_identity(plan_id: str, revision: int, start_step: int,
+                        field: str = 'plan_id') -> Tuple[str, int, int]:
+    """Validate a plan identity ``(plan_id, revision, start_step)``.
+
+    ``plan_id`` is empty (no identity: a new plan, or a bag recorded before the field) or
+    1..:data:`MAX_PLAN_ID_LENGTH` characters of ``[A-Za-z0-9_.-]``; an empty id needs
+    ``revision = start_step = 0``; ``revision`` and ``start_step`` are in ``[0, 2**32 - 1]``.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``field`` (or ``revision`` / ``start_step`` next to it) and the value.
+    """
+    prefix = field[: -len('plan_id')] if field.endswith('plan_id') else ''
+    plan_id = str(plan_id)
+    if len(plan_id) > MAX_PLAN_ID_LENGTH or not set(plan_id) <= _PLAN_ID_CHARS:
+        raise ProblemError.for_field(
+            field, plan_id, f'a plan id is at most {MAX_PLAN_ID_LENGTH} characters of '
+            '[A-Za-z0-9_.-]')
+    for name, value in (('revision', revision), ('start_step', start_step)):
+        if isinstance(value, bool) or int(value) != value or not 0 <= int(value) < 2**32:
+            raise ProblemError.for_field(prefix + name, value, 'must be an integer in [0, 2^32)')
+        if not plan_id and value:
+            raise ProblemError.for_field(prefix + name, value,
+                                         f'must be 0 when {field} is empty (a new plan)')
+    return plan_id, int(revision), int(start_step)
+
+
+def trajectory_identity(msg: BeliefTrajectory) -> Tuple[str, int, int]:
+    """``(plan_id, revision, start_step)`` of a plan message (BeliefTrajectory.msg).
+
+    A message of a bag recorded before the fields existed has none of them: ``('', 0, 0)``.
+    """
+    return (str(getattr(msg, 'plan_id', '')), int(getattr(msg, 'revision', 0)),
+            int(getattr(msg, 'start_step', 0)))
 
 
 def trajectory_filter(msg: BeliefTrajectory) -> str:

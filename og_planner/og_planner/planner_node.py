@@ -65,6 +65,7 @@ import os
 import sys
 import threading
 import traceback
+import uuid
 from typing import Any, Dict, List, Optional
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -276,10 +277,13 @@ class PlannerNode(Node):
             response.message += f', constraint violation {result.constraint_violation:.3g}'
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
+            # A new plan gets a fresh id (revision 0); a replan keeps the id it names.
+            plan_id = job.plan_id or f'{self.get_name()}-{uuid.uuid4().hex[:12]}'
             response.trajectory = conversions.trajectory_to_msg(
                 job.problem, result.states, result.planned_P, result.controls,
                 job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id,
-                filter_name=result.filter)
+                filter_name=result.filter, plan_id=plan_id, revision=job.revision,
+                start_step=job.start_step)
             if result.success or job.objective == 'initial':
                 if not self._publish(response.trajectory, job.problem, result,
                                      settings.frame_id, stamp):

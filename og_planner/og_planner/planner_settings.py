@@ -166,6 +166,10 @@ class PlanJob:
     max_iterations: int
     time_limit: Optional[float]
     quadrature: str = DEFAULT_QUADRATURE
+    #: Plan identity (``Plan.Request.plan_id``): empty for a new plan (the node assigns one).
+    plan_id: str = ''
+    revision: int = 0
+    start_step: int = 0
 
 
 def settings_from_parameters(values: Mapping[str, Any],
@@ -266,11 +270,15 @@ def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
     time_limit = request.time_limit or settings.time_limit
     quadrature = check_quadrature('lin_aware_quadrature',
                                   request.lin_aware_quadrature or settings.lin_aware_quadrature)
+    plan_id, revision, start_step = conversions.check_plan_identity(
+        getattr(request, 'plan_id', ''), getattr(request, 'revision', 0),
+        getattr(request, 'start_step', 0))
     return PlanJob(problem=problem, objective=objective, measure=measure,
                    initial_controls=np.asarray(initial, dtype=float),
                    max_iterations=int(request.max_iterations or settings.max_iterations),
                    time_limit=float(time_limit) if time_limit > 0 else None,
-                   quadrature=quadrature)
+                   quadrature=quadrature, plan_id=plan_id, revision=revision,
+                   start_step=start_step)
 
 
 def run_job(job: PlanJob) -> optimizer.PlanResult:

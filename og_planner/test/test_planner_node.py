@@ -302,6 +302,25 @@ def test_request_fields_override_the_defaults(graph):
                                rtol=0, atol=1e-9)
 
 
+def test_plans_carry_an_identity_and_replans_keep_it(graph):
+    first, second = graph.plan(), graph.plan()
+    ids = [r.trajectory.plan_id for r in (first, second)]
+    assert all(ids) and ids[0] != ids[1]  # a fresh id for every new plan
+    assert (first.trajectory.revision, first.trajectory.start_step) == (0, 0)
+    replan = graph.plan(plan_id=ids[0], revision=3, start_step=2)
+    assert replan.success, replan.message
+    assert conversions.trajectory_identity(replan.trajectory) == (ids[0], 3, 2)
+    latest = wait_until(lambda: graph.received['trajectory']
+                        and graph.received['trajectory'][-1].revision == 3 or None,
+                        TIMEOUT, what='the published replan')
+    assert latest
+    for fields, named in (({'plan_id': 'x' * 65}, 'plan_id'), ({'plan_id': 'a b'}, 'plan_id'),
+                          ({'revision': 1}, 'revision'), ({'start_step': 4}, 'start_step')):
+        response = graph.plan(**fields)
+        assert response.solver_status == planner_node.INVALID_REQUEST, fields
+        assert named in response.message, response.message
+
+
 @pytest.mark.parametrize('objective, measure', [('og', ''), ('sfim', 'det_inv')])
 def test_og_and_sfim(graph, objective, measure):
     response = graph.plan(objective=objective, og_measure=measure)
