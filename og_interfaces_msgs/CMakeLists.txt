@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RangeMeasurement.msg"
   "msg/ControlCommand.msg"
   "msg/RobotInfo.msg"
+  "msg/ExecutionEvent.msg"
   "srv/Plan.srv"
   "srv/ResetRobot.srv"
   "action/Execute.action"
