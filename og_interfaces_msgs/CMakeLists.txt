@@ -21,6 +21,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/Plan.srv"
   "srv/ResetRobot.srv"
   "action/Execute.action"
+  "action/PlanTrajectory.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

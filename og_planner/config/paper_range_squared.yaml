@@ -47,6 +47,15 @@
     max_iterations: 200
     time_limit: 0.0                     # [s], 0 = no limit
     frame_id: map
+    # Solver workers and caps (docs/ARCHITECTURE.md, "Bounded requests"); the defaults
+    # fit an 8 GB machine.
+    solver_workers: 2                   # worker processes (read-only)
+    max_queued_requests: 4              # beyond: solver_status "busy" (read-only)
+    worker_memory_limit: 3221225472     # RLIMIT_AS of each worker [bytes], 3 GiB (read-only)
+    max_horizon: 10000
+    max_landmarks: 200
+    max_initial_guess: 20000            # values (K x m)
+    max_request_bytes: 2147483648       # estimated memory of one solve [bytes], 2 GiB
 
 # The experiment's settings of the other two nodes (their full parameter lists and
 # defaults: og_planner/config/tracker.yaml and sim_robot/config/sim_robot.yaml).

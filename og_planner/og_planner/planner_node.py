@@ -2,9 +2,18 @@
 
 Graph (names relative, docs/ARCHITECTURE.md):
 
-* service ``plan`` (og_interfaces_msgs/srv/Plan), in its own mutually exclusive callback
-  group, so a long solve never blocks the parameter services (the node runs in a
-  :class:`~rclpy.executors.MultiThreadedExecutor`);
+* service ``plan`` (og_interfaces_msgs/srv/Plan) and action ``plan_trajectory``
+  (og_interfaces_msgs/action/PlanTrajectory: the same request as goal, the same answer as
+  result, feedback per solver iteration, cancel), one code path (:meth:`PlannerNode.serve`);
+* solves never run in the node process: a pool of ``solver_workers`` warm worker processes
+  (:mod:`og_planner.plan_workers`) with a bounded FIFO queue (``max_queued_requests``;
+  one more request is answered at once with ``solver_status = "busy"``), so a long solve
+  never blocks other clients nor the parameter services; a worker that dies (OOM killer,
+  ``MemoryError`` under its ``worker_memory_limit``) is replaced and its request answered
+  ``failed`` with the reason; a canceled goal's worker is killed and replaced (the goal
+  ends canceled, ``solver_status = "canceled"``); a solve that overruns its
+  ``time_limit`` by more than 5 % + 25 ms is abandoned the same way (``solver_status =
+  "time_limit"``, no plan), so the answer comes within 10 % + 50 ms of the limit;
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
@@ -13,7 +22,9 @@ Graph (names relative, docs/ARCHITECTURE.md):
   plans served and failed, ``refused requests`` and ``refused parameters`` (changes refused
   by the node's validators; values outside a descriptor's range are refused by rclpy
   itself, with its reason, before the node sees them) and the ``last refusal`` (bounded);
-  level WARN while the last request was refused or failed, else OK.
+  level WARN while the last request was refused or failed, else OK; and the pool:
+  ``running solves``, ``queued requests``, ``busy refusals``, ``canceled requests``,
+  ``worker restarts``, ``time-limit kills``, ``worker deaths``.
 
 The default problem comes from the node's ROS parameters (the paper's first scenario,
 ``load_scenario("paper_range_squared")``, when no parameter file is given); each non-empty
@@ -22,6 +33,15 @@ they are set: the would-be problem is built and validated by the core, and a bad
 is refused with the core's reason (``SetParametersResult(successful=False, reason=...)``).
 A bad request is answered with ``success = false``, ``solver_status = "invalid_request"``
 and a message naming the field and its value; the node then serves the next request.
+
+Caps (planner parameters, checked before anything is converted or allocated; a request
+beyond one is refused naming the field and the cap): ``max_horizon`` (10000),
+``max_landmarks`` (200), ``max_initial_guess`` values (20000), every string field at most
+``MAX_NAME_LENGTH`` characters, the problem's vectors and matrices at most the largest
+motion model's sizes, and ``max_request_bytes`` (2 GiB): the memory a solve is estimated
+to need (:func:`og_planner.core.budget.estimate_solve_bytes`, from K, the landmark count,
+the objective and the method). The defaults fit an 8 GB machine with the default two
+workers, each limited to ``worker_memory_limit`` (3 GiB of address space).
 
 Ranges (checked before any value is used; the problem's are the core's,
 :mod:`og_planner.core.problem`, so ``og-plan`` refuses the same problems):
@@ -51,24 +71,25 @@ prefix of a bad value (:func:`og_planner.core.errors.format_value`,
 :func:`og_planner.core.errors.shorten`).
 
 Shutdown: SIGINT / SIGTERM (handled by :func:`main`, not by rclpy's handlers, so the
-context stays valid until the node is done) stops spinning, abandons a solve in progress
-(it runs in a daemon thread; the request is answered ``solver_status = "failed"``,
-nothing is published), lets a publication in progress finish all three topics (they are
-published together under a lock, or not at all), waits for the callbacks, destroys the
-node and exits 0.
+context stays valid until the node is done) stops spinning, ends the solver workers
+(SIGTERM, then SIGKILL; a request in progress is answered ``solver_status = "failed"``,
+"shutting down", nothing is published), lets a publication in progress finish all three
+topics (they are published together under a lock, or not at all), waits for the
+callbacks, destroys the node and exits 0.
 
 The node converts messages and calls :mod:`og_planner.core`; it does no math.
 """
 from __future__ import annotations
 
-import os
+import math
 import sys
 import threading
 import traceback
 import uuid
-from typing import Any, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -80,11 +101,14 @@ from nav_msgs.msg import Path
 from visualization_msgs.msg import MarkerArray
 
 from og_interfaces_msgs.msg import BeliefTrajectory
+from og_interfaces_msgs.action import PlanTrajectory
 from og_interfaces_msgs.srv import Plan
 
 from og_planner import conversions, markers
+from og_planner.executors import multi_threaded_executor
 from og_planner.node_runner import run_node
 from og_planner.parameters import declare_parameters
+from og_planner.plan_workers import Busy, WorkerPool
 from og_planner.refusals import RefusalLog
 from og_planner.planner_settings import (  # noqa: F401 - re-exported (tests, tools)
     EXTRA_OBJECTIVES, MAX_ITERATIONS, MAX_TIME_LIMIT, OBJECTIVES, PARAMETER_RANGES,
@@ -98,6 +122,7 @@ from og_planner.core.scenarios import load_scenario
 
 NODE_NAME = 'planner'
 PLAN_SERVICE = 'plan'
+PLAN_ACTION = 'plan_trajectory'
 TRAJECTORY_TOPIC = 'planned_trajectory'
 PATH_TOPIC = 'planned_path'
 MARKERS_TOPIC = 'plan_markers'
@@ -113,6 +138,12 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 #: Status of a request refused before solving.
 INVALID_REQUEST = 'invalid_request'
+#: Status of a request refused because every worker is busy and the queue is full.
+BUSY = 'busy'
+#: Status (and ending) of a canceled goal.
+CANCELED = 'canceled'
+#: Executor threads beyond one per running or queued request.
+SPARE_THREADS = 3
 
 #: Constraint violations (squared form) above this are reported in the response message.
 FEASIBILITY_TOL = 1e-9
@@ -120,15 +151,12 @@ FEASIBILITY_TOL = 1e-9
 #: Period of the planner's /diagnostics status [s] (also published after every request).
 DIAGNOSTICS_PERIOD = 1.0
 
-#: How often an abandoned-on-shutdown check runs while a solve is in progress [s].
-STOP_POLL_PERIOD = 0.05
 #: How long a stopping node waits for subscribers to acknowledge the last plan [s].
 ACK_TIMEOUT = 2.0
 
-#: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 
 class PlannerNode(Node):
-    """Serves ``plan`` and publishes accepted plans (see the module docstring).
+    """Serves ``plan`` and ``plan_trajectory`` and publishes accepted plans (module docstring).
 
     Parameters
     ----------
@@ -141,6 +169,8 @@ class PlannerNode(Node):
     ProblemError
         When the parameters given at start-up (a parameter file, ``-p`` overrides)
         do not form a valid problem; the message names the parameter.
+    RuntimeError
+        When a solver worker does not start.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -150,8 +180,6 @@ class PlannerNode(Node):
         self._stopping = threading.Event()
         # Held while the three plan topics are published: all three or none.
         self._publish_lock = threading.Lock()
-        # The daemon threads of the solves (see _solve), to tell whether one was abandoned.
-        self._solve_threads: List[threading.Thread] = []
         self._scenario = load_scenario(DEFAULT_SCENARIO)
         #: Refused parameter changes and plan requests, for /diagnostics.
         self.refusals = RefusalLog(('parameters', 'requests'))
@@ -166,24 +194,46 @@ class PlannerNode(Node):
         self._settings = settings_from_parameters(self._params.values(), self._scenario)
         self.add_post_set_parameters_callback(self._on_post_set_parameters)
 
+        pool = self._settings.pool
+        #: The solver processes (started and warm before the node says ready).
+        self.pool = WorkerPool(pool['solver_workers'], pool['max_queued_requests'],
+                               pool['worker_memory_limit'])
+        self.pool.start()
+
         self.trajectory_pub = self.create_publisher(BeliefTrajectory, TRAJECTORY_TOPIC,
                                                     LATCHED_QOS)
         self.path_pub = self.create_publisher(Path, PATH_TOPIC, LATCHED_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
-        # Solves run one at a time, in their own group: parameter services stay responsive.
-        self._plan_group = MutuallyExclusiveCallbackGroup()
+        # Requests wait for their worker in executor threads of their own (reentrant group,
+        # enough threads: executor_threads()); parameter services stay responsive.
+        self._plan_group = ReentrantCallbackGroup()
         self.plan_service = self.create_service(Plan, PLAN_SERVICE, self._on_plan,
                                                 callback_group=self._plan_group)
+        self.plan_action = ActionServer(
+            self, PlanTrajectory, PLAN_ACTION, execute_callback=self._on_plan_goal,
+            goal_callback=self._on_goal_request,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=self._plan_group)
         p = self._settings.problem
         self.get_logger().info(
-            f'ready: serving {self.plan_service.srv_name!r}; default problem: '
+            f'ready: serving {self.plan_service.srv_name!r} and the action '
+            f'{PLAN_ACTION!r} with {pool["solver_workers"]} solver workers (pids '
+            f'{self.pool.pids()}), up to {pool["max_queued_requests"]} queued; default problem: '
             f'{p.motion_model}/{p.observation_model}, '
             f'K = {int(p.horizon)}, r_g = {p.goal_radius:g}, {len(p.landmark_ids)} landmarks, '
             f'initial path {"given" if p.initial_controls is not None else "straight"}, '
             f'default objective '
             f'{self._settings.default_objective!r}, frame {self._settings.frame_id!r}')
+
+    def executor_threads(self) -> int:
+        """Threads the node's executor needs: one per running or queued request, and spares.
+
+        The spares serve parameter services, refusals and the action's housekeeping while
+        every worker is busy and the queue full.
+        """
+        return self.pool.workers + self.pool.max_queued + SPARE_THREADS
 
     # -- parameters -------------------------------------------------------------------------
     @property
@@ -226,130 +276,193 @@ class PlannerNode(Node):
             self._settings = settings
         self.get_logger().info('parameters updated: ' + ', '.join(p.name for p in parameters))
 
-    # -- the plan service -------------------------------------------------------------------
+    # -- the plan service and the plan action: one code path ---------------------------------
     def _on_plan(self, request: Plan.Request, response: Plan.Response) -> Plan.Response:
-        """Answer a Plan request; whatever goes wrong, answer and keep serving."""
+        """Answer a Plan request (:meth:`serve`)."""
+        self.serve(request, response)
+        return response
+
+    def _on_goal_request(self, goal: PlanTrajectory.Goal) -> GoalResponse:
+        """Accept every goal while running (refusals end the goal with the reason)."""
+        return GoalResponse.REJECT if self._stopping.is_set() else GoalResponse.ACCEPT
+
+    def _on_plan_goal(self, goal_handle: Any) -> PlanTrajectory.Result:
+        """Execute a PlanTrajectory goal (:meth:`serve`): feedback per iteration, cancel."""
+        result = PlanTrajectory.Result()
+
+        def feedback(info: Dict[str, float]) -> None:
+            goal_handle.publish_feedback(PlanTrajectory.Feedback(
+                iteration=max(0, min(int(info.get('iteration', 0)), 2**32 - 1)),
+                objective=float(info.get('objective', math.nan)),
+                kkt_error=float(info.get('kkt_error', math.nan)),
+                elapsed=float(info.get('elapsed', math.nan))))
+
+        ending = self.serve(goal_handle.request, result, progress=feedback,
+                            cancelled=lambda: goal_handle.is_cancel_requested)
+        if ending == CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def serve(self, request: Any, out: Any, *,
+              progress: Optional[Callable[[Dict[str, float]], None]] = None,
+              cancelled: Callable[[], bool] = lambda: False) -> str:
+        """Serve one request (a ``Plan.Request`` or ``PlanTrajectory.Goal``) into ``out``.
+
+        ``out`` (a ``Plan.Response`` or ``PlanTrajectory.Result``) is filled; whatever goes
+        wrong, it says what. Returns how the request ended: ``"served"``, ``"refused"``
+        (invalid or busy), ``"failed"`` or :data:`CANCELED`.
+        """
         try:
-            return self._plan(request, response)
+            return self._serve(request, out, progress, cancelled)
         except _Stopped:
-            return self._failed('planner shutting down: the request was dropped (nothing '
-                                'published)')
+            self._fill_failed(out, 'planner shutting down: the request was dropped (nothing '
+                                   'published)')
+            return 'failed'
         except Exception as err:
             # Bounded: an exception's text may quote (parts of) the request.
             self.get_logger().error(shorten(f'plan request failed: {type(err).__name__}: {err}')
                                     + '\n' + shorten(traceback.format_exc(), 4000))
-            return self._failed(shorten(f'planner error: {type(err).__name__}: {err}'))
+            self._fill_failed(out, shorten(f'planner error: {type(err).__name__}: {err}'))
+            return 'failed'
 
-    @staticmethod
-    def _failed(message: str) -> Plan.Response:
-        failed = Plan.Response()
-        failed.success = False
-        failed.solver_status = 'failed'
-        failed.message = message
-        return failed
-
-    def _plan(self, request: Plan.Request, response: Plan.Response) -> Plan.Response:
+    def _serve(self, request: Any, out: Any,
+               progress: Optional[Callable[[Dict[str, float]], None]],
+               cancelled: Callable[[], bool]) -> str:
         settings = self.settings
         if self._stopping.is_set():
             raise _Stopped()
         try:
             job = job_from_request(request, settings)
-            result = self._solve(job)
         except ProblemError as err:
-            return self._invalid(response, err)
+            return self._invalid(out, err)
+        try:
+            ticket = self.pool.admit()
+        except Busy as err:
+            out.success, out.solver_status = False, BUSY
+            out.message = f'planner busy: {err}; nothing was solved, try again later'
+            return self._refused(out)
+        self.publish_diagnostics()
+        try:
+            outcome = self.pool.run(ticket, job, progress=progress, cancelled=cancelled,
+                                    stopping=self._stopping.is_set,
+                                    on_dispatch=self.publish_diagnostics)
+        finally:
+            self.pool.release(ticket)
+        if outcome.kind == 'stopped':
+            raise _Stopped()
+        if outcome.kind != 'result':
+            status = {'canceled': CANCELED, 'time_limit': 'time_limit'}.get(outcome.kind,
+                                                                             'failed')
+            if outcome.kind == 'error' and outcome.error_type == 'MemoryError':
+                message = (f'the solve ran out of memory (worker_memory_limit = '
+                           f'{self.pool.memory_limit} bytes): MemoryError: {outcome.message}; '
+                           'the worker was replaced, no plan was produced')
+            elif outcome.kind == 'error' and outcome.problem_error:
+                # The request passed validation here: the core's refusal is numerical.
+                message = (f'numerical failure: the core could not evaluate the problem '
+                           f'({outcome.message}); no plan was produced')
+            elif outcome.kind == 'error':
+                message = f'planner error: {outcome.error_type}: {outcome.message}'
+            else:
+                message = f'{outcome.kind}: {outcome.message}'
+            self._fill_failed(out, shorten(message), status)
+            self._count(False, out.message)
+            return CANCELED if outcome.kind == 'canceled' else 'failed'
+        self._fill_result(out, job, outcome.result, settings)
+        return 'served' if out.success else 'failed'
 
-        response.solver_status = result.status
-        response.success = bool(result.success)
-        response.objective_value = float(result.objective_value)
+    def _fill_result(self, out: Any, job: PlanJob, result: optimizer.PlanResult,
+                     settings: PlannerSettings) -> None:
+        out.solver_status = result.status
+        out.success = bool(result.success)
+        out.objective_value = float(result.objective_value)
         # The plan's promise: lin_aware's own covariances, the nominal Riccati otherwise.
-        response.sum_trace_covariance = float(result.planned_trace_sum)
-        response.iterations = int(result.iterations)
-        response.solve_time = float(result.solve_time)
+        out.sum_trace_covariance = float(result.planned_trace_sum)
+        out.iterations = int(result.iterations)
+        out.solve_time = float(result.solve_time)
         promise = (f'planned sum tr P+ = {result.planned_trace_sum:.6g} ({result.filter} '
                    f'filter, quadrature {job.quadrature}; nominal {result.sum_trace:.6g})'
                    if result.planned_covariances is not None
                    else f'sum tr P+ = {result.sum_trace:.6g}')
-        response.message = (
+        out.message = (
             f'{job.objective}{"/" + job.measure if job.measure else ""}: {result.status} '
             f'({result.message}); {result.iterations} iterations, '
             f'{1e3 * result.solve_time:.1f} ms, {promise}')
         if result.constraint_violation > FEASIBILITY_TOL:
-            response.message += f', constraint violation {result.constraint_violation:.3g}'
+            out.message += f', constraint violation {result.constraint_violation:.3g}'
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
             # A new plan gets a fresh id (revision 0); a replan keeps the id it names.
             plan_id = job.plan_id or f'{self.get_name()}-{uuid.uuid4().hex[:12]}'
-            response.trajectory = conversions.trajectory_to_msg(
+            out.trajectory = conversions.trajectory_to_msg(
                 job.problem, result.states, result.planned_P, result.controls,
                 job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id,
                 filter_name=result.filter, plan_id=plan_id, revision=job.revision,
                 start_step=job.start_step)
             if result.success or job.objective == 'initial':
-                if not self._publish(response.trajectory, job.problem, result,
+                if not self._publish(out.trajectory, job.problem, result,
                                      settings.frame_id, stamp):
                     raise _Stopped()
+        self._count(bool(result.success), out.message)
+
+    def _count(self, success: bool, message: str) -> None:
         # (rclpy loggers refuse a different severity from the same call site.)
-        if result.success:
-            self.get_logger().info(response.message)
+        if success:
+            self.get_logger().info(message)
         else:
-            self.get_logger().warning(response.message)
+            self.get_logger().warning(message)
         with self._settings_lock:
-            self._served['plans' if result.success else 'failed'] += 1
-            self._last_outcome = (bool(result.success), shorten(response.message, 300))
+            self._served['plans' if success else 'failed'] += 1
+            self._last_outcome = (success, shorten(message, 300))
         self.publish_diagnostics()
-        return response
 
-    def _solve(self, job: PlanJob) -> optimizer.PlanResult:
-        """:func:`run_job` in a daemon thread, abandoned (:class:`_Stopped`) when stopping.
+    @staticmethod
+    def _fill_failed(out: Any, message: str, status: str = 'failed') -> None:
+        out.success = False
+        out.solver_status = status
+        out.message = message
 
-        The core has no cancellation; a daemon thread lets the process exit promptly on
-        SIGINT / SIGTERM mid-solve (its result is dropped) instead of waiting for it.
-        """
-        box: Dict[str, Any] = {}
-        done = threading.Event()
+    def _invalid(self, out: Any, err: ProblemError) -> str:
+        out.success = False
+        out.solver_status = INVALID_REQUEST
+        out.message = shorten(f'invalid request: {err}')
+        return self._refused(out)
 
-        def work() -> None:
-            try:
-                box['result'] = run_job(job)
-            except BaseException as err:
-                box['error'] = err
-            finally:
-                done.set()
-
-        thread = threading.Thread(target=work, name='planner_solve', daemon=True)
+    def _refused(self, out: Any) -> str:
+        self.get_logger().warning(out.message)
+        self.refusals.record('requests', out.message)
         with self._settings_lock:
-            self._solve_threads = [t for t in self._solve_threads if t.is_alive()] + [thread]
-        thread.start()
-        while not done.wait(STOP_POLL_PERIOD):
-            if self._stopping.is_set():
-                raise _Stopped()
-        if 'error' in box:
-            raise box['error']
-        return box['result']
-
-    def _invalid(self, response: Plan.Response, err: ProblemError) -> Plan.Response:
-        response.success = False
-        response.solver_status = INVALID_REQUEST
-        response.message = shorten(f'invalid request: {err}')
-        self.get_logger().warning(response.message)
-        self.refusals.record('requests', response.message)
-        with self._settings_lock:
-            self._last_outcome = (False, shorten(response.message, 300))
+            self._last_outcome = (False, shorten(out.message, 300))
         self.publish_diagnostics()
-        return response
+        return 'refused'
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostic_status(self) -> DiagnosticStatus:
-        """Return the planner's status: plans served and failed, refusals and the last one.
+        """Return the planner's status: plans served and failed, refusals, the worker pool.
 
         Level OK, WARN when the last request was refused or its solve failed (the reason
         is the message; ``last refusal`` keeps the latest refusal, of a request or of a
-        parameter change).
+        parameter change). The pool: ``running solves``, ``queued requests``,
+        ``solver workers``, ``busy refusals``, ``canceled requests``, ``worker restarts``,
+        ``time-limit kills``, ``worker deaths``.
         """
         with self._settings_lock:
             served, (ok, last_outcome) = dict(self._served), self._last_outcome
+        pool = self.pool.status()
         values = {'plans': str(served['plans']), 'failed plans': str(served['failed']),
-                  'last outcome': last_outcome, **self.refusals.values()}
+                  'last outcome': last_outcome, **self.refusals.values(),
+                  'running solves': str(pool['running']),
+                  'queued requests': str(pool['queued']),
+                  'solver workers': str(pool['workers']),
+                  'busy refusals': str(pool['busy refusals']),
+                  'canceled requests': str(pool['canceled']),
+                  'worker restarts': str(pool['worker restarts']),
+                  'time-limit kills': str(pool['time-limit kills']),
+                  'worker deaths': str(pool['worker deaths'])}
         status = DiagnosticStatus(name=f'{self.get_name()}: planner',
                                   hardware_id='og_planner')
         status.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
@@ -384,23 +497,26 @@ class PlannerNode(Node):
 
     # -- shutdown ---------------------------------------------------------------------------
     def solve_running(self) -> bool:
-        """Tell whether a solve thread (e.g. one abandoned by :meth:`request_stop`) runs."""
-        with self._settings_lock:
-            return any(t.is_alive() for t in self._solve_threads)
+        """Tell whether a request is being solved or waits for a worker."""
+        status = self.pool.status()
+        return status['running'] + status['queued'] > 0
 
     def request_stop(self) -> None:
-        """Stop: a solve in progress is abandoned and nothing more is published.
+        """Stop: solves in progress are abandoned (workers ended), nothing more is published.
 
-        A publication in progress finishes (all three topics) before this returns.
-        Idempotent; :meth:`destroy_node` calls it.
+        A publication in progress finishes (all three topics) before this returns; the
+        waiting requests are answered "shutting down". Idempotent; :meth:`destroy_node`
+        calls it.
         """
         self._stopping.set()
+        self.pool.stop()
         with self._publish_lock:
             pass
 
     def destroy_node(self) -> None:
         """:meth:`request_stop`, let subscribers acknowledge the last plan, then destroy."""
         self.request_stop()
+        self.plan_action.destroy()
         with self._publish_lock:
             for pub in (self.trajectory_pub, self.path_pub, self.markers_pub):
                 try:
@@ -438,37 +554,26 @@ def main(args: Optional[List[str]] = None) -> int:
 
     :func:`og_planner.node_runner.run_node` handles the signals (rclpy's own handlers are
     off, they would invalidate the context under a running callback): spinning stops, the
-    node stops (a solve in progress is abandoned, a publication in progress completes),
-    the callbacks are waited for (:func:`drain_executor`), then the node is destroyed.
-
-    When a solve was abandoned and its daemon thread still runs, the process ends with
-    ``os._exit`` once everything is cleaned up (streams flushed): a normal interpreter exit
-    would stop that thread mid-computation, after which OpenBLAS's exit handler
-    (``gotoblas_quit`` -> ``blas_thread_shutdown_``) can wait forever for its worker
-    thread (seen with gdb: the process hung after ``main`` returned).
+    node stops (the solver workers are ended, a publication in progress completes), the
+    callbacks are waited for (:func:`drain_executor`), then the node is destroyed.
 
     Returns 0 on a clean stop, 1 when the start-up parameters are invalid.
     """
+    def before_destroy(node: PlannerNode, executor: MultiThreadedExecutor) -> None:
+        node.get_logger().info('stopping: solves in progress are dropped, nothing more is '
+                               'published')
+        node.request_stop()
+        drain_executor(executor)
+
     nodes: List[PlannerNode] = []
 
     def make_node() -> PlannerNode:
         nodes.append(PlannerNode())
         return nodes[-1]
 
-    def before_destroy(node: PlannerNode, executor: MultiThreadedExecutor) -> None:
-        node.get_logger().info('stopping: a solve in progress is dropped, nothing more is '
-                               'published')
-        node.request_stop()
-        drain_executor(executor)
-
-    code = run_node(make_node, NODE_NAME, args=args,
-                    executor=lambda: MultiThreadedExecutor(num_threads=4),
+    return run_node(make_node, NODE_NAME, args=args,
+                    executor=lambda: multi_threaded_executor(nodes[-1].executor_threads()),
                     before_destroy=before_destroy, shutdown_timeout=10.0)
-    if nodes and nodes[0].solve_running():
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    return code
 
 
 if __name__ == '__main__':

@@ -3,13 +3,16 @@
 :func:`parameter_specs` lists the parameters ``planner_node`` declares (through
 :mod:`og_planner.parameters`); :func:`settings_from_parameters` turns their values into
 validated :class:`PlannerSettings`; :func:`job_from_request` turns a Plan request into a
-validated :class:`PlanJob` (empty fields take the settings' defaults) and :func:`run_job`
-asks the core. Every check raises :class:`~og_planner.core.errors.ProblemError` naming the
-parameter or request field and its value (the ranges: :mod:`og_planner.planner_node`).
+validated :class:`~og_planner.plan_workers.PlanJob` (empty fields take the settings'
+defaults; sizes beyond the node's caps and solves beyond its memory budget refused first),
+which a solver worker runs (:func:`og_planner.plan_workers.run_job`). Every check raises
+:class:`~og_planner.core.errors.ProblemError` naming the parameter or request field and its
+value (the ranges: :mod:`og_planner.planner_node`).
 """
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
@@ -18,13 +21,16 @@ import numpy as np
 from rclpy.parameter import Parameter
 
 from og_planner import conversions
+from og_planner.plan_workers import PlanJob, run_job  # noqa: F401 - run_job re-exported
 from og_planner.parameters import KINDS, ParameterSpec
 from og_planner.core import optimizer
 from og_planner.core import problem as core_problem
+from og_planner.core.budget import estimate_solve_bytes, format_bytes
 from og_planner.core.errors import ProblemError
 from og_planner.core.gramian import MEASURES, check_measure
 from og_planner.core.lin_aware import DEFAULT_QUADRATURE, QUADRATURES, quadrature_rule
 from og_planner.core.objectives import check_objective
+from og_planner.core.motion_model import MOTION_MODELS, make_motion_model
 from og_planner.core.problem import PlanningProblem, check_name
 
 #: Request objectives beyond the core's: "initial" (evaluate the initial guess).
@@ -37,6 +43,17 @@ MAX_ITERATIONS = 100_000
 #: Largest solver wall-time limit [s] (parameter and request ``time_limit``): one hour.
 MAX_TIME_LIMIT = 3600.0
 
+#: Largest state dimension of the motion models (sizes the request's vector and matrix
+#: fields before anything is converted).
+MAX_STATE_DIM = max(make_motion_model(name).n_x for name in MOTION_MODELS)
+#: Defaults of the caps, for an 8 GB machine with the default 2 workers: each worker may
+#: use ``worker_memory_limit`` (3 GiB address space) and a solve is refused when its
+#: estimate exceeds ``max_request_bytes`` (2 GiB).
+DEFAULT_MAX_REQUEST_BYTES = 2 * 2**30
+DEFAULT_WORKER_MEMORY_LIMIT = 3 * 2**30
+#: Largest settable ``max_request_bytes`` / ``worker_memory_limit`` [bytes] (1 TiB).
+MAX_BYTES = 2**40
+
 #: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
     **conversions.SYSTEM_PARAMETER_RANGES,
@@ -45,6 +62,13 @@ PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
     'goal_radius': (0.0, core_problem.MAX_COORDINATE),
     'control_bound': (0.0, core_problem.MAX_CONTROL_BOUND),
     'time_limit': (0.0, MAX_TIME_LIMIT),
+    'solver_workers': (1, 16),
+    'max_queued_requests': (0, 64),
+    'worker_memory_limit': (0, MAX_BYTES),
+    'max_horizon': (1, core_problem.MAX_HORIZON),
+    'max_landmarks': (1, core_problem.MAX_LANDMARKS),
+    'max_initial_guess': (0, 2 * core_problem.MAX_HORIZON),
+    'max_request_bytes': (2**20, MAX_BYTES),
 }
 
 #: ``name: (description, additional_constraints)`` of the problem parameters.
@@ -98,7 +122,33 @@ PLANNER_PARAMETERS: Dict[str, Tuple[Any, str, str]] = {
     'frame_id': (conversions.MAP_FRAME, 'Frame of the published plan, path and markers '
                                         '(REP-105).',
                  f'non-empty, at most {core_problem.MAX_NAME_LENGTH} characters'),
+    'solver_workers': (2, 'Solver worker processes (read-only: set at start-up): this many '
+                          'requests are solved in parallel, outside the node process.',
+                       '1 <= solver_workers <= 16'),
+    'max_queued_requests': (4, 'Requests that may wait for a free worker (read-only); one '
+                               'more is refused at once (solver_status "busy").',
+                            '0 <= max_queued_requests <= 64'),
+    'worker_memory_limit': (DEFAULT_WORKER_MEMORY_LIMIT,
+                            'Address-space limit of each solver worker [bytes] (RLIMIT_AS; '
+                            'read-only; 0 = none): a backstop behind max_request_bytes.',
+                            f'0 <= worker_memory_limit <= {MAX_BYTES}'),
+    'max_horizon': (core_problem.MAX_HORIZON, 'Largest horizon K of a request.',
+                    f'1 <= max_horizon <= {core_problem.MAX_HORIZON}'),
+    'max_landmarks': (core_problem.MAX_LANDMARKS, 'Most landmarks of a request.',
+                      f'1 <= max_landmarks <= {core_problem.MAX_LANDMARKS}'),
+    'max_initial_guess': (2 * core_problem.MAX_HORIZON,
+                          'Most values of a request\'s initial_guess (K x m).',
+                          f'0 <= max_initial_guess <= {2 * core_problem.MAX_HORIZON}'),
+    'max_request_bytes': (DEFAULT_MAX_REQUEST_BYTES,
+                          'Largest estimated memory of one solve [bytes] '
+                          '(og_planner.core.budget); a larger request is refused before '
+                          'it is solved.', f'{2**20} <= max_request_bytes <= {MAX_BYTES}'),
 }
+
+#: The parameters set at start-up only (the pool is built once).
+READ_ONLY_PARAMETERS = ('solver_workers', 'max_queued_requests', 'worker_memory_limit')
+#: The caps of a request (parameters, all integers).
+CAP_PARAMETERS = ('max_horizon', 'max_landmarks', 'max_initial_guess', 'max_request_bytes')
 
 _T = Parameter.Type
 #: Declared (static) type of every parameter.
@@ -113,6 +163,7 @@ PARAMETER_TYPES: Dict[str, Parameter.Type] = {
     'default_objective': _T.STRING, 'default_og_measure': _T.STRING,
     'lin_aware_quadrature': _T.STRING,
     'max_iterations': _T.INTEGER, 'time_limit': _T.DOUBLE, 'frame_id': _T.STRING,
+    **{name: _T.INTEGER for name in READ_ONLY_PARAMETERS + CAP_PARAMETERS},
 }
 
 
@@ -139,7 +190,8 @@ def parameter_specs(scenario: PlanningProblem) -> List[ParameterSpec]:
     docs += [(name, default, description, constraints)
              for name, (default, description, constraints) in PLANNER_PARAMETERS.items()]
     return [ParameterSpec(name, _KIND_OF[PARAMETER_TYPES[name]], default, description,
-                          constraints, range=PARAMETER_RANGES.get(name))
+                          constraints, range=PARAMETER_RANGES.get(name),
+                          read_only=name in READ_ONLY_PARAMETERS)
             for name, default, description, constraints in docs]
 
 @dataclass(frozen=True)
@@ -153,23 +205,12 @@ class PlannerSettings:
     time_limit: float
     frame_id: str
     lin_aware_quadrature: str = DEFAULT_QUADRATURE
-
-
-@dataclass(frozen=True)
-class PlanJob:
-    """One validated request: what the core is asked to do."""
-
-    problem: PlanningProblem
-    objective: str
-    measure: Optional[str]
-    initial_controls: np.ndarray
-    max_iterations: int
-    time_limit: Optional[float]
-    quadrature: str = DEFAULT_QUADRATURE
-    #: Plan identity (``Plan.Request.plan_id``): empty for a new plan (the node assigns one).
-    plan_id: str = ''
-    revision: int = 0
-    start_step: int = 0
+    #: The caps of a request: ``name -> value`` of :data:`CAP_PARAMETERS`.
+    caps: Mapping[str, int] = dataclasses.field(default_factory=lambda: {
+        name: PLANNER_PARAMETERS[name][0] for name in CAP_PARAMETERS})
+    #: The worker pool: ``solver_workers``, ``max_queued_requests``, ``worker_memory_limit``.
+    pool: Mapping[str, int] = dataclasses.field(default_factory=lambda: {
+        name: PLANNER_PARAMETERS[name][0] for name in READ_ONLY_PARAMETERS})
 
 
 def settings_from_parameters(values: Mapping[str, Any],
@@ -213,8 +254,17 @@ def settings_from_parameters(values: Mapping[str, Any],
                           allow_empty=False)
     quadrature = check_quadrature('lin_aware_quadrature', values.get(
         'lin_aware_quadrature', PLANNER_PARAMETERS['lin_aware_quadrature'][0]))
+    limits = {}
+    for name in CAP_PARAMETERS + READ_ONLY_PARAMETERS:
+        value = values.get(name, PLANNER_PARAMETERS[name][0])
+        low, high = PARAMETER_RANGES[name]
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise ProblemError.for_field(name, value, f'must be an integer in [{low}, {high}]')
+        limits[name] = int(value)
     return PlannerSettings(problem, objective, measure, int(iterations), float(time_limit),
-                           frame_id, quadrature)
+                           frame_id, quadrature,
+                           caps={n: limits[n] for n in CAP_PARAMETERS},
+                           pool={n: limits[n] for n in READ_ONLY_PARAMETERS})
 
 
 def check_quadrature(field: str, name: Any) -> str:
@@ -240,8 +290,99 @@ def check_time_limit(field: str, value: float, zero: str) -> None:
                           f'({zero})')
 
 
+#: The string fields of a Plan request (``Plan.Request``, ``PlanTrajectory.Goal``).
+REQUEST_STRING_FIELDS = ('objective', 'og_measure', 'lin_aware_quadrature', 'plan_id',
+                         'problem.motion_model', 'problem.observation_model')
+#: The array fields of a request's problem and their largest lengths (the vectors and
+#: the flat matrices of the largest motion model).
+PROBLEM_ARRAY_LENGTHS = {
+    'problem.start_mean': MAX_STATE_DIM, 'problem.goal': 2,
+    'problem.initial_covariance': MAX_STATE_DIM ** 2,
+    'problem.process_noise': MAX_STATE_DIM ** 2,
+    'problem.control_weight': MAX_STATE_DIM ** 2,
+}
+
+
+def _field(request: Any, name: str) -> Any:
+    value = request
+    for part in name.split('.'):
+        value = getattr(value, part)
+    return value
+
+
+def _too_long(field: str, count: int, what: str, cap: int, cap_name: str) -> ProblemError:
+    return ProblemError(f'{field}: {count} {what}; at most {cap_name} = {cap}', field=field)
+
+
+def check_request_sizes(request: Any, settings: PlannerSettings) -> None:
+    """Refuse a request whose strings or arrays exceed their caps, before anything is read.
+
+    Every string field (:data:`REQUEST_STRING_FIELDS`: at most
+    :data:`~og_planner.core.problem.MAX_NAME_LENGTH` characters), the problem's vectors and
+    matrices (:data:`PROBLEM_ARRAY_LENGTHS`), ``problem.landmarks`` (``max_landmarks``),
+    ``initial_guess`` (``max_initial_guess`` values) and ``problem.horizon``
+    (``max_horizon``; 0 takes the default, which is checked too).
+
+    Raises
+    ------
+    ProblemError
+        Naming the field, its size and the cap (a parameter name where it is one).
+    """
+    limit = core_problem.MAX_NAME_LENGTH
+    for name in REQUEST_STRING_FIELDS:
+        value = _field(request, name)
+        if len(value) > limit:
+            raise _too_long(name, len(value), 'characters', limit, 'MAX_NAME_LENGTH')
+    for name, cap in PROBLEM_ARRAY_LENGTHS.items():
+        count = len(_field(request, name))
+        if count > cap:
+            raise _too_long(name, count, 'values', cap, 'the largest motion model\'s size')
+    caps = settings.caps
+    count = len(request.problem.landmarks)
+    if count > caps['max_landmarks']:
+        raise _too_long('problem.landmarks', count, 'landmarks', caps['max_landmarks'],
+                        'max_landmarks')
+    count = len(request.initial_guess)
+    if count > caps['max_initial_guess']:
+        raise _too_long('initial_guess', count, 'values', caps['max_initial_guess'],
+                        'max_initial_guess')
+    horizon = int(request.problem.horizon) or int(settings.problem.horizon)
+    if horizon > caps['max_horizon']:
+        raise ProblemError(f'problem.horizon = {horizon}: at most max_horizon = '
+                           f'{caps["max_horizon"]}', field='problem.horizon')
+
+
+def check_budget(problem: PlanningProblem, objective: str, settings: PlannerSettings) -> int:
+    """Refuse a solve whose estimated memory exceeds ``max_request_bytes``; the estimate.
+
+    The estimate is :func:`og_planner.core.budget.estimate_solve_bytes` (before any of
+    the solve's arrays exist).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``problem.horizon`` and ``problem.landmarks``, the estimate and the cap.
+    """
+    motion = problem.motion()
+    needed = estimate_solve_bytes(int(problem.horizon), int(problem.landmarks.shape[0]),
+                                  objective, state_dim=motion.n_x, control_dim=motion.n_u,
+                                  motion_model=problem.motion_model)
+    cap = settings.caps['max_request_bytes']
+    if needed > cap:
+        raise ProblemError(
+            f'problem.horizon = {int(problem.horizon)}, problem.landmarks = '
+            f'{int(problem.landmarks.shape[0])} landmarks: a {objective} solve needs an '
+            f'estimated {format_bytes(needed)}; at most max_request_bytes = {cap} '
+            f'({format_bytes(cap)})', field='problem.horizon')
+    return needed
+
+
 def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
     """Build the validated job of a Plan request; empty fields take ``settings``' defaults.
+
+    Sizes are checked first (:func:`check_request_sizes`), then the values, then the
+    memory budget (:func:`check_budget`), all before the solve allocates anything.
+    A ``PlanTrajectory`` goal has the same fields and is read the same way.
 
     Parameters
     ----------
@@ -254,6 +395,7 @@ def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
         Naming the request field (``problem.initial_covariance``, ``objective``, ...)
         and its value.
     """
+    check_request_sizes(request, settings)
     objective, measure = check_objective(
         request.objective or settings.default_objective, request.og_measure or None,
         extra_objectives=EXTRA_OBJECTIVES, measure_field='og_measure',
@@ -263,6 +405,7 @@ def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
         raise ProblemError.for_field('max_iterations', request.max_iterations,
                                      f'must be <= {MAX_ITERATIONS} (0 = default)')
     problem = conversions.problem_from_msg(request.problem, settings.problem)
+    check_budget(problem, objective, settings)
     if len(request.initial_guess):
         initial = conversions.initial_guess_from_msg(request.initial_guess, problem)
     else:
@@ -279,13 +422,3 @@ def job_from_request(request: Any, settings: PlannerSettings) -> PlanJob:
                    time_limit=float(time_limit) if time_limit > 0 else None,
                    quadrature=quadrature, plan_id=plan_id, revision=revision,
                    start_step=start_step)
-
-
-def run_job(job: PlanJob) -> optimizer.PlanResult:
-    """Ask the core: evaluate the initial guess (``initial``) or optimize."""
-    if job.objective == 'initial':
-        return optimizer.evaluate(job.problem, job.initial_controls)
-    return optimizer.plan(job.problem, objective=job.objective, measure=job.measure,
-                          initial_controls=job.initial_controls,
-                          max_iterations=job.max_iterations, time_limit=job.time_limit,
-                          quadrature=job.quadrature)

@@ -645,56 +645,6 @@ def test_huge_bad_values_give_bounded_messages_and_log_lines(graph, capfd):
     assert max(len(line) for line in err.splitlines()) < 2000
 
 
-def test_request_stop_abandons_a_solve_and_publishes_nothing(monkeypatch):
-    """Stop mid-solve: the request is answered at once ("failed"), nothing published.
-
-    A stopped node answers new requests the same way; destroy_node is then clean.
-    """
-    started, release = threading.Event(), threading.Event()
-    real_plan = optimizer.plan
-
-    def slow_plan(*args, **kwargs):
-        started.set()
-        release.wait(3 * TIMEOUT)
-        return real_plan(*args, **kwargs)
-
-    monkeypatch.setattr(optimizer, 'plan', slow_plan)
-    with allocate_domain_id() as lease:
-        context = rclpy.context.Context()
-        rclpy.init(context=context, domain_id=lease.domain_id)
-        g = None
-        try:
-            g = Graph(context)
-            published = []  # (topic, message) of every call of the plan publishers
-            plan_topics = {planner_node.TRAJECTORY_TOPIC, planner_node.PATH_TOPIC,
-                           planner_node.MARKERS_TOPIC}
-            spied = [pub for pub in g.node.publishers if pub.topic_name.lstrip('/') in plan_topics]
-            assert len(spied) == 3
-            for pub in spied:
-                monkeypatch.setattr(pub, 'publish', lambda msg, _t=pub.topic_name: (
-                    published.append((_t, msg))))
-            future = g.plan_client.call_async(Plan.Request(objective='tlqg'))
-            assert started.wait(TIMEOUT)
-            g.node.request_stop()
-            wait_until(future.done, TIMEOUT, what='the abandoned request answered')
-            response = future.result()
-            assert not response.success and response.solver_status == 'failed'
-            assert 'shutting down' in response.message, response.message
-            response = g.plan(objective='initial')
-            assert not response.success and 'shutting down' in response.message
-            release.set()
-            # The abandoned solve ends (its thread is gone: nothing can publish its result
-            # any more); the node's plan publishers were never called.
-            wait_until(lambda: not g.node.solve_running(), TIMEOUT, what='the solve ended')
-            assert published == []
-            assert g.received['trajectory'] == [] and g.received['markers'] == []
-        finally:
-            release.set()
-            if g is not None:
-                g.close()
-            rclpy.try_shutdown(context=context)
-
-
 def test_good_parameters_change_the_default_problem(graph):
     node = graph.node
     initial_path = list(node.get_parameter('initial_path').value)
@@ -724,32 +674,6 @@ def test_parameters_are_described(graph):
     for d in descriptors:
         assert d.description, d.name
         assert d.type == planner_node.PARAMETER_TYPES[d.name].value, d.name
-
-
-def test_a_long_solve_does_not_block_parameter_services(graph, monkeypatch):
-    started, release = threading.Event(), threading.Event()
-    real_plan = optimizer.plan
-
-    def slow_plan(*args, **kwargs):
-        started.set()
-        release.wait(TIMEOUT)
-        return real_plan(*args, **kwargs)
-
-    monkeypatch.setattr(optimizer, 'plan', slow_plan)
-    client = graph.client.create_client(GetParameters, '/planner/get_parameters')
-    try:
-        assert client.wait_for_service(timeout_sec=TIMEOUT)
-        future = graph.plan_client.call_async(Plan.Request(objective='tlqg'))
-        assert started.wait(TIMEOUT)
-        answer = graph.call(client, GetParameters.Request(names=['horizon']), timeout=5.0)
-        assert answer.values[0].integer_value == 7
-        assert not future.done()  # the solve is still running
-        release.set()
-        wait_until(future.done, TIMEOUT, what='the slow plan')
-        assert future.result().success
-    finally:
-        release.set()
-        graph.client.destroy_client(client)
 
 
 # -- the installed executable --------------------------------------------------------------

@@ -1,0 +1,318 @@
+"""The planner node's solver workers, caps and the PlanTrajectory action (issue 13).
+
+In-process ROS tests: a :class:`PlannerNode` (its solver workers are real processes) and a
+client node in an rclpy context on a leased ``ROS_DOMAIN_ID``, spun in a background thread;
+every wait is bounded and only catches hangs. Caps are set small in the tests. The long
+solve is genuinely long, independent of solver speed-ups of T-LQG: the ``og`` objective
+(SLSQP over K m = 3000 variables, seconds per iteration) at K = 1500.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+pytest.importorskip('og_interfaces_msgs.action')
+
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from action_msgs.msg import GoalStatus  # noqa: E402
+from rcl_interfaces.srv import GetParameters  # noqa: E402
+from og_interfaces_msgs.action import PlanTrajectory  # noqa: E402
+from og_interfaces_msgs.msg import BeliefTrajectory, Landmark  # noqa: E402
+from og_interfaces_msgs.srv import Plan  # noqa: E402
+
+from og_planner import planner_node  # noqa: E402
+from og_planner.core.budget import estimate_solve_bytes  # noqa: E402
+from og_planner.executors import multi_threaded_executor  # noqa: E402
+from og_planner.plan_workers import plan_accepts_progress  # noqa: E402
+from og_planner.processes import allocate_domain_id, wait_until  # noqa: E402
+
+#: Bound of every wait (catches hangs only; the machine may be loaded).
+TIMEOUT = 60.0
+#: The long solve: og (SLSQP, dense in K m) at this horizon takes minutes.
+LONG_HORIZON = 1500
+
+
+def _long(msg_type=PlanTrajectory.Goal, **fields):
+    request = msg_type(objective='og', **fields)
+    request.problem.horizon = LONG_HORIZON
+    return request
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+class Harness:
+    """A planner node with ``overrides``, a client node with the service, action and topics."""
+
+    def __init__(self, context, **overrides) -> None:
+        self.node = planner_node.PlannerNode(
+            context=context,
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        self.client = rclpy.create_node('workers_test_client', context=context)
+        self.plan_client = self.client.create_client(Plan, planner_node.PLAN_SERVICE)
+        self.action = ActionClient(self.client, PlanTrajectory, planner_node.PLAN_ACTION)
+        self.trajectories = []
+        self.client.create_subscription(BeliefTrajectory, planner_node.TRAJECTORY_TOPIC,
+                                        self.trajectories.append, planner_node.LATCHED_QOS)
+        self.executor = multi_threaded_executor(self.node.executor_threads() + 2,
+                                                context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.client)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+        assert self.plan_client.wait_for_service(timeout_sec=TIMEOUT)
+        assert self.action.wait_for_server(timeout_sec=TIMEOUT)
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def call(self, request, timeout: float = TIMEOUT):
+        future = self.plan_client.call_async(request)
+        wait_until(future.done, timeout, what='the plan response')
+        return future.result()
+
+    def send_goal(self, goal, feedback=None):
+        future = self.action.send_goal_async(goal, feedback_callback=feedback)
+        wait_until(future.done, TIMEOUT, what='the goal response')
+        handle = future.result()
+        assert handle.accepted
+        return handle
+
+    def result(self, handle):
+        future = handle.get_result_async()
+        wait_until(future.done, TIMEOUT, what='the goal result')
+        return future.result()
+
+    def wait_running(self, count: int = 1) -> None:
+        wait_until(lambda: self.node.pool.status()['running'] >= count, TIMEOUT,
+                   what=f'{count} solve(s) running in the workers')
+
+    def diagnostics(self) -> dict:
+        return {kv.key: kv.value for kv in self.node.diagnostic_status().values}
+
+    def close(self) -> None:
+        try:
+            self.node.request_stop()
+        finally:
+            self._stop.set()
+            self.thread.join(timeout=TIMEOUT)
+            self.executor.shutdown(timeout_sec=TIMEOUT)
+            self.action.destroy()
+            self.client.destroy_node()
+            self.node.destroy_node()
+
+
+@pytest.fixture
+def harness_factory(ros_context):
+    made = []
+
+    def make(**overrides) -> Harness:
+        made.append(Harness(ros_context, **overrides))
+        return made[-1]
+    try:
+        yield make
+    finally:
+        pids = []
+        for h in made:
+            pids += h.node.pool.pids()
+            h.close()
+        # Every worker ended with its node.
+        wait_until(lambda: not any(_alive(p) for p in pids), TIMEOUT,
+                   what='the solver workers gone')
+
+
+def _landmarks(count):
+    out = []
+    for i in range(count):
+        lm = Landmark()
+        lm.id = i
+        lm.position.x, lm.position.y = float(i), 1.0
+        out.append(lm)
+    return out
+
+
+def test_caps_refuse_naming_the_field_and_the_cap(harness_factory):
+    """Requests beyond the node's caps (small ones, set here) are refused at once."""
+    k7 = estimate_solve_bytes(7, 3, 'tlqg')
+    h = harness_factory(max_horizon=20, max_landmarks=4, max_initial_guess=10,
+                        max_request_bytes=k7 + 1)
+    cases = []
+
+    def req(**problem):
+        r = Plan.Request()
+        for key, value in problem.items():
+            setattr(r.problem, key, value)
+        return r
+    cases.append((req(horizon=21), ['problem.horizon', 'max_horizon = 20']))
+    cases.append((req(landmarks=_landmarks(5)), ['problem.landmarks', 'max_landmarks = 4']))
+    cases.append((Plan.Request(initial_guess=[0.1] * 12),
+                  ['initial_guess', '12 values', 'max_initial_guess = 10']))
+    # K = 8 is within max_horizon but its solve is estimated beyond max_request_bytes.
+    cases.append((req(horizon=8), ['problem.horizon = 8', f'max_request_bytes = {k7 + 1}']))
+    cases.append((Plan.Request(og_measure='x' * 300), ['og_measure', '300 characters']))
+    cases.append((Plan.Request(plan_id='a' * 300), ['plan_id', '300 characters']))
+    cases.append((req(motion_model='m' * 10**5), ['problem.motion_model', '100000 characters']))
+    cases.append((req(start_mean=[0.0] * 4), ['problem.start_mean', '4 values']))
+    cases.append((req(process_noise=[0.0] * 10**6), ['problem.process_noise', '1000000 values']))
+    cases.append((req(control_bound=1e308), ['problem.control_bound']))
+    for request, expected in cases:
+        response = h.call(request)
+        assert response.solver_status == 'invalid_request', response.message
+        assert all(e in response.message for e in expected), (expected, response.message)
+        assert len(response.message) < 1000
+    # The action refuses the same way (one code path), its goal aborted.
+    goal = PlanTrajectory.Goal()
+    goal.problem.horizon = 21
+    handle = h.send_goal(goal)
+    answer = h.result(handle)
+    assert answer.status == GoalStatus.STATUS_ABORTED
+    assert answer.result.solver_status == 'invalid_request'
+    assert 'max_horizon = 20' in answer.result.message
+    # Within the caps: served.
+    response = h.call(Plan.Request(objective='tlqg'))
+    assert response.success, response.message
+    assert int(h.diagnostics()['refused requests']) == len(cases) + 1
+
+
+def test_a_request_is_answered_while_a_long_solve_runs_and_cancel(harness_factory):
+    """A K = 7 request and the parameter services are served during a long solve.
+
+    The long solve is an action goal: its feedback arrives (where the core reports
+    progress), cancel ends it canceled, its worker is replaced and nothing is published.
+    """
+    h = harness_factory()
+    feedback = []
+    handle = h.send_goal(_long(), feedback=feedback.append)
+    h.wait_running(1)
+    result_future = handle.get_result_async()
+    t0 = time.monotonic()
+    response = h.call(Plan.Request(objective='tlqg'))
+    latency = time.monotonic() - t0
+    assert response.success, response.message
+    assert not result_future.done(), 'the long solve ended before the short one'
+    print(f'K = 7 answered in {1e3 * latency:.1f} ms during a K = {LONG_HORIZON} og solve')
+    params = h.client.create_client(GetParameters, '/planner/get_parameters')
+    assert params.wait_for_service(timeout_sec=TIMEOUT)
+    future = params.call_async(GetParameters.Request(names=['solver_workers']))
+    wait_until(future.done, TIMEOUT, what='get_parameters during the long solve')
+    assert future.result().values[0].integer_value == 2
+    if plan_accepts_progress():
+        wait_until(lambda: feedback, TIMEOUT, what='feedback of the long solve')
+        fb = feedback[-1].feedback
+        assert fb.iteration >= 0 and fb.elapsed >= 0.0
+    busy = h.node.pool.busy_pids()
+    assert len(busy) == 1
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, TIMEOUT, what='the cancel response')
+    wait_until(result_future.done, TIMEOUT, what='the canceled goal result')
+    answer = result_future.result()
+    assert answer.status == GoalStatus.STATUS_CANCELED, answer.result.message
+    assert answer.result.solver_status == 'canceled' and not answer.result.success
+    wait_until(lambda: not _alive(busy[0]), TIMEOUT, what='the canceled worker ended')
+    values = h.diagnostics()
+    assert values['canceled requests'] == '1' and values['worker restarts'] == '1'
+    # Only the K = 7 plan was published; the node keeps serving with a fresh worker.
+    assert len(h.trajectories) <= 1
+    assert all(len(t.beliefs) == 8 for t in h.trajectories)
+    assert h.call(Plan.Request(objective='tlqg')).success
+
+
+def test_busy_refusal_when_the_queue_is_full(harness_factory):
+    h = harness_factory(solver_workers=1, max_queued_requests=0)
+    handle = h.send_goal(_long())
+    h.wait_running(1)
+    response = h.call(Plan.Request(objective='tlqg'))
+    assert not response.success and response.solver_status == 'busy', response.message
+    assert 'solver_workers = 1, max_queued_requests = 0' in response.message
+    values = h.diagnostics()
+    assert values['busy refusals'] == '1' and values['running solves'] == '1'
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, TIMEOUT, what='the cancel response')
+    assert h.result(handle).status == GoalStatus.STATUS_CANCELED
+    assert h.call(Plan.Request(objective='tlqg')).success
+
+
+def test_a_queued_request_waits_for_a_worker(harness_factory):
+    """With one worker busy, a second request is queued (not refused) and then served."""
+    h = harness_factory(solver_workers=1, max_queued_requests=1)
+    handle = h.send_goal(_long())
+    h.wait_running(1)
+    future = h.plan_client.call_async(Plan.Request(objective='tlqg'))
+    wait_until(lambda: h.node.pool.status()['queued'] == 1, TIMEOUT, what='a queued request')
+    assert not future.done()
+    handle.cancel_goal_async()
+    wait_until(future.done, TIMEOUT, what='the queued request served')
+    assert future.result().success, future.result().message
+
+
+def test_time_limit_backstop_abandons_an_overrunning_solve(harness_factory):
+    """og at K = 1500: one SLSQP iteration takes longer than the 0.3 s limit.
+
+    The core checks its deadline between evaluations only; the node abandons the solve
+    after 1.05 T + 25 ms, answers "time_limit" saying no plan was produced, and replaces
+    the worker.
+    """
+    h = harness_factory()
+    response = h.call(_long(Plan.Request, time_limit=0.3))
+    assert not response.success and response.solver_status == 'time_limit', response.message
+    assert 'no plan was produced' in response.message, response.message
+    values = h.diagnostics()
+    assert values['time-limit kills'] == '1' and values['worker restarts'] == '1'
+    assert h.trajectories == []
+
+
+def test_a_killed_worker_is_replaced_and_the_node_keeps_serving(harness_factory):
+    """A worker killed mid-solve (as by the OOM killer): the request fails with the reason."""
+    h = harness_factory()
+    future = h.plan_client.call_async(_long(Plan.Request))
+    h.wait_running(1)
+    (pid,) = h.node.pool.busy_pids()
+    os.kill(pid, signal.SIGKILL)
+    wait_until(future.done, TIMEOUT, what='the answer of the killed solve')
+    response = future.result()
+    assert not response.success and response.solver_status == 'failed'
+    assert 'SIGKILL' in response.message and 'replaced' in response.message, response.message
+    values = h.diagnostics()
+    assert values['worker deaths'] == '1' and values['worker restarts'] == '1'
+    assert h.call(Plan.Request(objective='tlqg')).success
+
+
+def test_memory_error_in_a_worker_is_reported(harness_factory):
+    """A solve beyond worker_memory_limit ends in the worker's MemoryError, reported."""
+    h = harness_factory(worker_memory_limit=700 * 2**20, max_request_bytes=2**40)
+    response = h.call(_long(Plan.Request, max_iterations=1))
+    assert not response.success and response.solver_status == 'failed', response.message
+    assert 'out of memory' in response.message and 'MemoryError' in response.message
+    assert 'planner error' not in response.message
+    assert h.call(Plan.Request(objective='tlqg')).success
+
+
+def test_request_stop_abandons_a_solve_and_publishes_nothing(harness_factory):
+    """Stop mid-solve: the request is answered at once ("shutting down"), workers ended."""
+    h = harness_factory()
+    future = h.plan_client.call_async(_long(Plan.Request))
+    h.wait_running(1)
+    pids = h.node.pool.pids()
+    h.node.request_stop()
+    wait_until(future.done, TIMEOUT, what='the abandoned request answered')
+    response = future.result()
+    assert not response.success and response.solver_status == 'failed'
+    assert 'shutting down' in response.message, response.message
+    response = h.call(Plan.Request(objective='initial'))
+    assert not response.success and 'shutting down' in response.message
+    wait_until(lambda: not any(_alive(p) for p in pids), TIMEOUT, what='the workers ended')
+    assert h.trajectories == []
