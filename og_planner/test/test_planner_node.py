@@ -29,7 +29,7 @@ pytest.importorskip('visualization_msgs.msg')
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
 from visualization_msgs.msg import Marker, MarkerArray  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 

@@ -31,7 +31,7 @@ from og_planner import planner_node  # noqa: E402
 from og_planner.core.budget import estimate_solve_bytes  # noqa: E402
 from og_planner.executors import multi_threaded_executor  # noqa: E402
 from og_planner.plan_workers import plan_accepts_progress  # noqa: E402
-from og_planner.processes import allocate_domain_id, wait_until  # noqa: E402
+from og_planner.processes import wait_until  # noqa: E402
 
 #: Bound of every wait (catches hangs only; the machine may be loaded).
 TIMEOUT = 60.0
@@ -260,7 +260,7 @@ def test_a_queued_request_waits_for_a_worker(harness_factory):
 
 
 def test_time_limit_backstop_abandons_an_overrunning_solve(harness_factory):
-    """og at K = 1500: one SLSQP iteration takes longer than the 0.3 s limit.
+    """Objective og at K = 1500: one SLSQP iteration takes longer than the 0.3 s limit.
 
     The core checks its deadline between evaluations only; the node abandons the solve
     after 1.05 T + 25 ms, answers "time_limit" saying no plan was produced, and replaces
