@@ -9,12 +9,15 @@ within a bounded time, print no traceback, and publish either a plan on all thre
 Reproducible without timing luck: a large horizon makes a plan's messages big (building
 the markers of K = 4000 beliefs takes a few 100 ms), and the signal is sent from the
 client's callback the moment the first of the three topics (the trajectory) arrives;
-the mid-solve case waits until the planner has burnt CPU time on the request (read from
-``/proc/<pid>/stat``) before signalling.
+the mid-solve case (a genuinely long solve: ``og`` at K = 1500, SLSQP, minutes) waits
+until the planner's ``/diagnostics`` report the solve running in a worker and the worker
+has burnt CPU time on it (``/proc/<pid>/stat``) before signalling; the solver workers
+(their pids are in the node's ready line) must be gone too.
 """
 from __future__ import annotations
 
 import os
+import re
 import signal
 import threading
 import time
@@ -27,6 +30,7 @@ pytest.importorskip('og_interfaces_msgs.srv')
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path as PathMsg
 from visualization_msgs.msg import MarkerArray
 
@@ -64,6 +68,12 @@ class Client:
         self.node = rclpy.create_node('shutdown_test_client', context=context)
         self.plan_client = self.node.create_client(Plan, planner_node.PLAN_SERVICE)
         self.received = {'trajectory': [], 'path': [], 'markers': []}
+        self.diagnostics = []
+        self.node.create_subscription(
+            DiagnosticArray, '/diagnostics',
+            lambda m: self.diagnostics.extend(
+                {kv.key: kv.value for kv in s.values} for s in m.status
+                if s.name.endswith(': planner')), 10)
         self.on_trajectory = None
         for key, msg_type, topic in (
                 ('trajectory', BeliefTrajectory, planner_node.TRAJECTORY_TOPIC),
@@ -161,23 +171,43 @@ def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, si
     assert [len(v) for v in client.received.values()] == [1, 1, 1]
 
 
+def _worker_pids(proc) -> list:
+    match = re.search(r'solver workers \(pids \[([0-9, ]+)\]\)', proc.output())
+    assert match, proc.output()[-2000:]
+    return [int(p) for p in match.group(1).split(',')]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
-    """Signal the node during a long solve (T-LQG, K = 1000: many seconds).
+    """Signal the node during a long solve (og, K = 1500: minutes) in a worker.
 
-    The node exits 0 promptly, publishes nothing, and the request is answered as failed if
+    The node exits 0 promptly (the target is 1 s; asserted only against a hang bound),
+    its workers are gone, it publishes nothing, and the request is answered as failed if
     at all.
     """
-    start_cpu = _cpu_seconds(planner.pid)
-    future = client.plan_client.call_async(_request(1000, 'tlqg'))
-    # Solving: the planner has burnt CPU time on the request.
-    wait_until(lambda: _cpu_seconds(planner.pid) > start_cpu + 0.5 or future.done(), TIMEOUT,
-               what='the planner solving')
+    workers = _worker_pids(planner)
+    future = client.plan_client.call_async(_request(1500, 'og'))
+    wait_until(lambda: any(d.get('running solves') == '1' for d in client.diagnostics)
+               or future.done(), TIMEOUT, what='the solve running in a worker')
+    start_cpu = {pid: _cpu_seconds(pid) for pid in workers}
+    wait_until(lambda: any(_cpu_seconds(p) > start_cpu[p] + 0.3 for p in workers)
+               or future.done(), TIMEOUT, what='a worker solving')
     assert not future.done(), future.result().message
     t0 = time.monotonic()
     planner.popen.send_signal(sig)
     _assert_clean_exit(planner)
-    assert time.monotonic() - t0 < STOP_TIMEOUT
+    stop_time = time.monotonic() - t0
+    print(f'{signal.Signals(sig).name} mid-solve: exit 0 after {stop_time:.3f} s')
+    assert stop_time < STOP_TIMEOUT
+    wait_until(lambda: not any(_alive(p) for p in workers), 5.0, what='the workers ended')
     if future.done():
         response = future.result()
         assert not response.success and 'shutting down' in response.message, response.message
