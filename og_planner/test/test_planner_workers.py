@@ -316,3 +316,78 @@ def test_request_stop_abandons_a_solve_and_publishes_nothing(harness_factory):
     assert not response.success and 'shutting down' in response.message
     wait_until(lambda: not any(_alive(p) for p in pids), TIMEOUT, what='the workers ended')
     assert h.trajectories == []
+
+
+#: Extreme values inside the validated ranges (core/problem.py): positions and variances
+#: at +-1e6, the smallest measurement noise 1e-30, the largest control bound.
+_EXTREMES = {
+    'start_mean': ([-1.5, -0.5], [1e6, 1e6], [-1e6, 1e6]),
+    'goal': ([-1.0, 2.25], [1e6, 1e6], [-1e6, -1e6]),
+    'landmarks': ([(0.2, 0.0), (0.5, 0.3), (2.0, 1.0)], [(1e6, -1e6), (0.0, 1e6), (-1e6, 0.0)],
+                  [(0.0, 0.0), (1e-9, 0.0), (0.0, 1e-9)]),
+    'measurement_noise': (0.1, 1e6, 1e-30),
+    'distance_noise_coeff': (0.0, 1e6),
+    'initial_covariance': (0.025, 1e6, 1e-30),
+    'process_noise': (0.3, 1e6, 1e-30),
+    'control_bound': (0.8, 1e6, 1e-6),
+    'goal_radius': (0.1, 1e6, 1e-6),
+    'control_weight': (0.0, 1e6),
+}
+
+
+def _extreme_request(rng, horizon, objective):
+    import numpy as np
+    request = Plan.Request(objective=objective, max_iterations=5, time_limit=20.0)
+    p = request.problem
+    p.horizon = horizon
+    pick = {k: v[rng.integers(len(v))] for k, v in _EXTREMES.items()}
+    p.start_mean, p.goal = pick['start_mean'], pick['goal']
+    p.landmarks = []
+    for i, (x, y) in enumerate(pick['landmarks']):
+        lm = Landmark()
+        lm.id = i
+        lm.position.x, lm.position.y = x, y
+        p.landmarks.append(lm)
+    for name in ('initial_covariance', 'process_noise', 'control_weight'):
+        setattr(p, name, (pick[name] * np.eye(2)).reshape(-1).tolist())
+    for name in ('measurement_noise', 'distance_noise_coeff', 'control_bound', 'goal_radius'):
+        setattr(p, name, float(pick[name]))
+    p.observation_model = ('range', 'range_squared', 'bearing')[rng.integers(3)]
+    return request
+
+
+def test_extreme_in_range_values_never_end_in_a_planner_error(harness_factory):
+    """Fuzz the node with extreme values that pass validation (seeded).
+
+    Each request is refused naming a request field or answered by the solver; none ends
+    in "planner error" (an OverflowError, MemoryError, FloatingPointError escaping the
+    core) and none is refused naming an internal quantity (e.g. the innovation matrix
+    ``S`` of a numerically singular update). The horizon at the cap (K = 10000) is
+    refused at once by the memory budget for every objective.
+    """
+    import numpy as np
+    h = harness_factory()
+    rng = np.random.default_rng(13)
+    fields = ('problem.', 'objective', 'og_measure', 'initial_guess', 'time_limit')
+    answered = 0
+    for i in range(40):
+        objective = ('tlqg', 'og', 'sfim', 'lin_aware', 'initial')[i % 5]
+        horizon = (1, 7, 30)[rng.integers(3)] if i < 35 else 3000
+        if horizon == 3000:
+            objective = 'initial'
+        response = h.call(_extreme_request(rng, horizon, objective))
+        message = response.message
+        for bad in ('planner error', 'OverflowError', 'MemoryError', 'FloatingPointError'):
+            assert bad not in message, message
+        if response.solver_status == 'invalid_request':
+            assert message.startswith('invalid request: ')
+            assert message[len('invalid request: '):].startswith(fields), message
+        else:
+            answered += 1
+    assert answered >= 10
+    for objective in ('tlqg', 'og', 'lin_aware', 'initial'):
+        request = Plan.Request(objective=objective)
+        request.problem.horizon = 10000
+        response = h.call(request)
+        assert response.solver_status == 'invalid_request', response.message
+        assert 'max_request_bytes' in response.message, response.message

@@ -15,7 +15,9 @@ The model is a sum of terms, each with a coefficient in bytes::
 * ``dense`` - the ``(K m) x (K m)`` matrices of single shooting: the exact Hessian and
   the KKT system of the interior point (``ipm``; several copies: Hessian, its factor,
   the goal constraint's Hessian, the dense Jacobian) or SLSQP's least-squares
-  workspace (``slsqp``);
+  workspace (``slsqp``); even an evaluation (``initial``, method ``none``) builds the
+  dense ``(K + 1) x K m`` constraint Jacobian (16 B K^2 measured: 66 MB at K = 2000,
+  260 MB at K = 4000);
 * ``per_step`` - what the forward and adjoint passes keep per step: beliefs,
   linearizations ``H`` (L x n), innovation matrices (L x L), gains; ``lin_aware``
   keeps them per quadrature point.
@@ -40,7 +42,7 @@ __all__ = ["BASE_BYTES", "DENSE_BYTES", "PER_STEP_BYTES", "solver_method",
 #: Fixed part: the problem, scratch arrays, the result's copies [bytes].
 BASE_BYTES = 8 * 2**20
 #: Bytes per ``(K m)^2`` of the dense single-shooting matrices, by method.
-DENSE_BYTES: Dict[str, float] = {"ipm": 160.0, "slsqp": 128.0, "none": 0.0}
+DENSE_BYTES: Dict[str, float] = {"ipm": 160.0, "slsqp": 128.0, "none": 8.0}
 #: Bytes per step ``(c0, cL, cLL)`` of the per-step arrays (``c0 + cL L + cLL L^2``; the
 #: n-dependent part, n <= 3, is in ``c0``), by objective.
 PER_STEP_BYTES: Dict[str, Tuple[float, float, float]] = {
