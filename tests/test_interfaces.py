@@ -8,7 +8,7 @@ rclpy_serialization = pytest.importorskip('rclpy.serialization')
 MESSAGES = ['Landmark', 'PlanningProblem', 'BeliefState', 'BeliefTrajectory',
             'RangeMeasurement', 'ControlCommand']
 SERVICES = ['Plan', 'ResetRobot']
-ACTIONS = ['Execute']
+ACTIONS = ['Execute', 'PlanTrajectory']
 
 
 def _all_types():

@@ -391,3 +391,14 @@ def test_extreme_in_range_values_never_end_in_a_planner_error(harness_factory):
         response = h.call(request)
         assert response.solver_status == 'invalid_request', response.message
         assert 'max_request_bytes' in response.message, response.message
+
+
+def test_the_action_has_the_service_fields():
+    """PlanTrajectory's goal is Plan's request and its result Plan's response, field by field."""
+    assert PlanTrajectory.Goal.get_fields_and_field_types() == \
+        Plan.Request.get_fields_and_field_types()
+    assert PlanTrajectory.Result.get_fields_and_field_types() == \
+        Plan.Response.get_fields_and_field_types()
+    assert PlanTrajectory.Feedback.get_fields_and_field_types() == {
+        'iteration': 'uint32', 'objective': 'double', 'kkt_error': 'double',
+        'elapsed': 'double'}
