@@ -36,6 +36,7 @@ import collections
 import ctypes
 import ctypes.util
 import inspect
+import math
 import multiprocessing.connection
 import os
 import signal
@@ -157,6 +158,14 @@ def main(argv: Optional[List[str]] = None) -> None:
     worker_main(multiprocessing.connection.Connection(args.fd), args.parent, args.memory_limit)
 
 
+def _number(value: Any) -> float:
+    """``float(value)``, NaN for anything that is not a number (e.g. a ``None`` KKT error)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def worker_main(conn: Any, parent_pid: int, memory_limit: int) -> None:
     """Body of a worker process: answer jobs from ``conn`` until it closes or sends None.
 
@@ -167,6 +176,11 @@ def worker_main(conn: Any, parent_pid: int, memory_limit: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent_pid)
     _limit_memory(memory_limit)
+    serve_jobs(conn)
+
+
+def serve_jobs(conn: Any) -> None:
+    """Send ``("ready", pid)``, then answer the jobs from ``conn`` (:func:`worker_main`)."""
     conn.send(('ready', os.getpid()))
     while True:
         try:
@@ -182,7 +196,7 @@ def worker_main(conn: Any, parent_pid: int, memory_limit: int) -> None:
             now = time.monotonic()
             if now - last[0] >= PROGRESS_PERIOD:
                 last[0] = now
-                conn.send(('progress', _id, {k: float(v) for k, v in info.items()}))
+                conn.send(('progress', _id, {str(k): _number(v) for k, v in info.items()}))
         try:
             try:
                 result = run_job(job, progress)
@@ -427,7 +441,7 @@ class WorkerPool:
         worker = self._acquire(ticket, cancelled, stopping)
         if isinstance(worker, Outcome):
             return worker
-        replace = False
+        replace = True  # unless the worker answered: an exception here abandons its job
         try:
             if on_dispatch is not None:
                 on_dispatch()

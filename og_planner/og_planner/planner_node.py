@@ -291,11 +291,16 @@ class PlannerNode(Node):
         result = PlanTrajectory.Result()
 
         def feedback(info: Dict[str, float]) -> None:
-            goal_handle.publish_feedback(PlanTrajectory.Feedback(
-                iteration=max(0, min(int(info.get('iteration', 0)), 2**32 - 1)),
-                objective=float(info.get('objective', math.nan)),
-                kkt_error=float(info.get('kkt_error', math.nan)),
-                elapsed=float(info.get('elapsed', math.nan))))
+            try:
+                iteration = float(info.get('iteration', 0.0))
+                goal_handle.publish_feedback(PlanTrajectory.Feedback(
+                    iteration=int(max(0.0, min(iteration, 2.0**32 - 1)))
+                    if math.isfinite(iteration) else 0,
+                    objective=float(info.get('objective', math.nan)),
+                    kkt_error=float(info.get('kkt_error', math.nan)),
+                    elapsed=float(info.get('elapsed', math.nan))))
+            except Exception as err:  # feedback is best effort: never end the solve
+                self.get_logger().debug(f'feedback not published: {type(err).__name__}')
 
         ending = self.serve(goal_handle.request, result, progress=feedback,
                             cancelled=lambda: goal_handle.is_cancel_requested)
