@@ -19,7 +19,7 @@ jobs and results). A request
 3. ends with an :class:`Outcome`: the core's result, or the core's exception (its type
    and message), or — the worker is then killed and replaced — ``canceled`` (the
    caller's ``cancelled()`` turned true), ``time_limit`` (the solve overran its time
-   limit by more than :func:`backstop_delay`), ``stopped`` (the pool stops) or ``died``
+   limit by more than :func:`backstop_delay`: 4 % + 15 ms), ``stopped`` (the pool stops) or ``died``
    (the worker exited: the OOM killer, a crash; the exit code is in the message).
 
 Each worker limits its own address space (``resource.setrlimit(RLIMIT_AS)``,
@@ -65,8 +65,10 @@ READY_TIMEOUT = 120.0
 #: How often a waiting request checks cancel, stop and its deadline [s].
 POLL_PERIOD = 0.01
 #: The node abandons a solve ``TIME_LIMIT_SLACK[0] * time_limit + TIME_LIMIT_SLACK[1]`` s
-#: after its time limit (half of the 10 % + 50 ms the answer may take).
-TIME_LIMIT_SLACK = (0.05, 0.025)
+#: after its time limit, counted from the request's arrival without its wait for a worker
+#: (the rest of the 10 % + 50 ms the answer may take is for ending the worker and
+#: answering: ≈ 10-40 ms measured on a loaded 2-core machine).
+TIME_LIMIT_SLACK = (0.04, 0.015)
 #: How long a stopping pool waits for a terminated worker before SIGKILL [s].
 TERMINATE_TIMEOUT = 0.3
 
@@ -422,7 +424,8 @@ class WorkerPool:
             progress: Optional[Callable[[Dict[str, Any]], None]] = None,
             cancelled: Callable[[], bool] = lambda: False,
             stopping: Callable[[], bool] = lambda: False,
-            on_dispatch: Optional[Callable[[], None]] = None) -> Outcome:
+            on_dispatch: Optional[Callable[[], None]] = None,
+            spent: float = 0.0) -> Outcome:
         """Wait for a worker, solve ``job`` there and return the :class:`Outcome`.
 
         Parameters
@@ -437,6 +440,10 @@ class WorkerPool:
             killed and replaced), ``canceled`` / ``stopped``.
         on_dispatch : callable, optional
             Called once the job is handed to a worker.
+        spent : float, optional
+            Seconds the caller already spent on the request before :meth:`admit`
+            (validation); the time-limit backstop (:func:`backstop_delay`, counted from
+            dispatch: the wait for a worker is not part of the limit) is shortened by it.
         """
         worker = self._acquire(ticket, cancelled, stopping)
         if isinstance(worker, Outcome):
@@ -445,7 +452,8 @@ class WorkerPool:
         try:
             if on_dispatch is not None:
                 on_dispatch()
-            outcome, replace = self._solve(worker, ticket, job, progress, cancelled, stopping)
+            outcome, replace = self._solve(worker, ticket, job, progress, cancelled, stopping,
+                                           spent)
             return outcome
         finally:
             self._give_back(worker, replace)
@@ -465,7 +473,7 @@ class WorkerPool:
                     return Outcome('canceled', message='canceled while queued (not solved)')
                 if self._free and self._waiting[0] is ticket:
                     self._waiting.popleft()
-                    worker = self._free.pop(0)
+                    worker = self._pick_free()
                     self._busy.add(worker)
                     self._running += 1
                     self._cond.notify_all()
@@ -486,6 +494,22 @@ class WorkerPool:
                 self._give_back(worker, True)
                 return Outcome('died', message=str(err))
         return worker
+
+    def _pick_free(self) -> _Worker:
+        """Take a free worker, a ready one if there is (a replacement may still start)."""
+        for worker in self._free:
+            if not worker.ready:
+                try:
+                    if worker.conn.poll(0):
+                        message = worker.conn.recv()
+                        if message[0] == 'ready':
+                            worker.ready, worker.pid = True, int(message[1])
+                except (EOFError, OSError):
+                    continue  # dead: _acquire replaces it if it is the one taken
+            if worker.ready:
+                self._free.remove(worker)
+                return worker
+        return self._free.pop(0)
 
     def _give_back(self, worker: _Worker, replace: bool) -> None:
         """Return ``worker`` to the free list, or end it and put a fresh one in its place."""
@@ -515,9 +539,10 @@ class WorkerPool:
 
     def _solve(self, worker: _Worker, ticket: Ticket, job: PlanJob,
                progress: Optional[Callable[[Dict[str, Any]], None]],
-               cancelled: Callable[[], bool], stopping: Callable[[], bool]):
+               cancelled: Callable[[], bool], stopping: Callable[[], bool], spent: float):
         """Send the job and wait for its end: ``(outcome, replace_the_worker)``."""
-        outcome, replace = self._await(worker, ticket, job, progress, cancelled, stopping)
+        outcome, replace = self._await(worker, ticket, job, progress, cancelled, stopping,
+                                       spent)
         if outcome.kind == 'died' and (stopping() or self._stopped):
             # Ended by stop(): that is the outcome, not a death.
             return Outcome('stopped', message='the planner is stopping'), True
@@ -525,13 +550,14 @@ class WorkerPool:
 
     def _await(self, worker: _Worker, ticket: Ticket, job: PlanJob,
                progress: Optional[Callable[[Dict[str, Any]], None]],
-               cancelled: Callable[[], bool], stopping: Callable[[], bool]):
+               cancelled: Callable[[], bool], stopping: Callable[[], bool], spent: float):
+        dispatched = time.monotonic()
         try:
             worker.conn.send((ticket.number, job))
         except (BrokenPipeError, EOFError, OSError) as err:
             return self._died(worker, f'{type(err).__name__}: {err}'), True
         delay = backstop_delay(job.time_limit)
-        deadline = None if delay is None else time.monotonic() + delay
+        deadline = None if delay is None else dispatched + max(0.0, delay - spent)
         while True:
             if stopping() or self._stopped:
                 return Outcome('stopped', message='the planner is stopping'), True

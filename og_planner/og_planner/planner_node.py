@@ -12,7 +12,7 @@ Graph (names relative, docs/ARCHITECTURE.md):
   ``MemoryError`` under its ``worker_memory_limit``) is replaced and its request answered
   ``failed`` with the reason; a canceled goal's worker is killed and replaced (the goal
   ends canceled, ``solver_status = "canceled"``); a solve that overruns its
-  ``time_limit`` by more than 5 % + 25 ms is abandoned the same way (``solver_status =
+  ``time_limit`` by more than 4 % + 15 ms is abandoned the same way (``solver_status =
   "time_limit"``, no plan), so the answer comes within 10 % + 50 ms of the limit;
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
@@ -84,6 +84,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+import time
 import traceback
 import uuid
 from typing import Any, Callable, Dict, List, Optional
@@ -337,6 +338,7 @@ class PlannerNode(Node):
     def _serve(self, request: Any, out: Any,
                progress: Optional[Callable[[Dict[str, float]], None]],
                cancelled: Callable[[], bool]) -> str:
+        received = time.monotonic()
         settings = self.settings
         if self._stopping.is_set():
             raise _Stopped()
@@ -354,7 +356,8 @@ class PlannerNode(Node):
         try:
             outcome = self.pool.run(ticket, job, progress=progress, cancelled=cancelled,
                                     stopping=self._stopping.is_set,
-                                    on_dispatch=self.publish_diagnostics)
+                                    on_dispatch=self.publish_diagnostics,
+                                    spent=time.monotonic() - received)
         finally:
             self.pool.release(ticket)
         if outcome.kind == 'stopped':

@@ -109,7 +109,7 @@ def test_errors_are_answered_with_their_type(worker):
 def test_backstop_delay():
     assert plan_workers.backstop_delay(None) is None
     assert plan_workers.backstop_delay(0.0) is None
-    assert plan_workers.backstop_delay(1.0) == pytest.approx(1.075)
+    assert plan_workers.backstop_delay(1.0) == pytest.approx(1.055)
     # Within the promised 10 % + 50 ms for every limit.
     for limit in (1e-3, 0.1, 1.0, 3600.0):
         assert plan_workers.backstop_delay(limit) <= 1.1 * limit + 0.05

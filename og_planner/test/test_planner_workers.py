@@ -263,7 +263,7 @@ def test_time_limit_backstop_abandons_an_overrunning_solve(harness_factory):
     """Objective og at K = 1500: one SLSQP iteration takes longer than the 0.3 s limit.
 
     The core checks its deadline between evaluations only; the node abandons the solve
-    after 1.05 T + 25 ms, answers "time_limit" saying no plan was produced, and replaces
+    after 1.04 T + 15 ms, answers "time_limit" saying no plan was produced, and replaces
     the worker.
     """
     h = harness_factory()
