@@ -186,6 +186,14 @@ def test_caps_refuse_naming_the_field_and_the_cap(harness_factory):
     response = h.call(Plan.Request(objective='tlqg'))
     assert response.success, response.message
     assert int(h.diagnostics()['refused requests']) == len(cases) + 1
+    # The caps change at run time; the pool's parameters are read-only.
+    assert h.node.set_parameters([Parameter('max_horizon', value=7)])[0].successful
+    assert 'max_horizon = 7' in h.call(req(horizon=8)).message
+    for name, value in (('solver_workers', 3), ('max_queued_requests', 1),
+                        ('worker_memory_limit', 2**31)):
+        (result,) = h.node.set_parameters([Parameter(name, value=value)])
+        assert not result.successful, name
+    assert len(h.node.pool.pids()) == 2
 
 
 def test_a_request_is_answered_while_a_long_solve_runs_and_cancel(harness_factory):
