@@ -265,6 +265,17 @@ def test_a_queued_request_waits_for_a_worker(harness_factory):
     handle.cancel_goal_async()
     wait_until(future.done, TIMEOUT, what='the queued request served')
     assert future.result().success, future.result().message
+    # A queued goal canceled before it reached a worker ends canceled, unsolved.
+    first = h.send_goal(_long())
+    h.wait_running(1)
+    second = h.send_goal(_long())
+    wait_until(lambda: h.node.pool.status()['queued'] == 1, TIMEOUT, what='a queued goal')
+    second.cancel_goal_async()
+    answer = h.result(second)
+    assert answer.status == GoalStatus.STATUS_CANCELED
+    assert 'while queued' in answer.result.message, answer.result.message
+    first.cancel_goal_async()
+    assert h.result(first).status == GoalStatus.STATUS_CANCELED
 
 
 def test_time_limit_backstop_abandons_an_overrunning_solve(harness_factory):
