@@ -4,7 +4,9 @@
 bag and node modules were split and before plans carried a ``filter`` field): its bag and
 the ``summary.json`` that version wrote. Today's ``og-report`` must read the bag (its
 BeliefTrajectory definition has no ``filter``) and give every figure of that summary again
-— the new report only adds fields (IEKF executions, promise verdicts).
+— the new report only adds fields (IEKF executions, promise verdicts, the executions of
+the bag, summary version 2). Its executions have no events: they are matched by order
+(one per plan, outcome unknown) and the report has no "Executions" section.
 """
 import json
 import shutil
@@ -17,8 +19,8 @@ pytest.importorskip('rosbags')
 from og_planner.report import main
 
 DATA = Path(__file__).resolve().parent / 'data' / 'bag_before_issue10'
-#: Wall-clock and location fields: not figures of the run.
-NOT_FIGURES = {'timing', 'created', 'source', 'solve_time', 'elapsed'}
+#: Wall-clock and location fields, and the summary's format version: not figures of the run.
+NOT_FIGURES = {'timing', 'created', 'source', 'solve_time', 'elapsed', 'version'}
 
 
 def _differences(old, new, path=''):
@@ -51,3 +53,11 @@ def test_old_bag_gives_the_old_summary(tmp_path, capsys):
     differences = list(_differences(old, new))
     assert differences == [], differences[:10]
     assert [p['filter'] for p in new['plans']] == ['ekf', 'ekf', 'ekf']
+    assert old['version'] == 1 and new['version'] == 2
+    assert [(e['plan'], e['matched'], e['outcome'], e['execution_id'], e['steps'])
+            for e in new['executions']] == [
+        (p['label'], 'order', 'unknown', '', p['executed']['steps']) for p in new['plans']]
+    for e, p in zip(new['executions'], new['plans']):
+        assert e['executed_trace'] == p['executed']['trace']
+        assert e['planned_trace'] == p['planned_trace'][:len(e['planned_trace'])]
+    assert '## Executions' not in (out / 'report.md').read_text()

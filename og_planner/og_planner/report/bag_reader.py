@@ -1,10 +1,13 @@
 """Reading a recorded bag into a :class:`~og_planner.report.records.RunRecord`.
 
 :func:`record_from_bag` reads the plans (``planned_trajectory``, one sample per plan even
-when a latched plan was delivered twice), the run-info record
-(:mod:`og_planner.report.run_info`), the executions (``executed_belief``, else the
-``execute`` action feedback) and the truth (``ground_truth_state``), matches executions and
-truths to the executed plans in order, and re-runs the Monte Carlo with the recorded seeds
+when a latched plan was delivered twice; revision 0 of each plan id is a plan, revisions
+>= 1 its replans), the run-info record (:mod:`og_planner.report.run_info`), the
+executions (``executed_belief``, else the ``execute`` action feedback), the tracker's
+``execution_events`` and the truth (``ground_truth_state``), matches executions and truths
+to their plans — by identity when the bag has events, else in order
+(:mod:`og_planner.report.bag_executions` states the rule) — and re-runs the Monte Carlo
+with the recorded seeds
 (every plan with the EKF, the IEKF and the filter its promise assumes). The filter a plan's
 covariances assume is its ``BeliefTrajectory.filter`` (:func:`plan_filter`; bags before
 that field: ``ekf``), the filter of the recorded execution the tracker's
@@ -16,17 +19,23 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
 from og_planner.core.errors import ProblemError
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.monte_carlo import DEFAULT_RUNS
-from og_planner.report.records import PlanRecord, ReportError, RunRecord, run_monte_carlo
+from og_planner.report.bag_executions import (Stamped, executions_by_identity,
+                                               executions_by_order, message_time, parse_events)
+from og_planner.report.records import (ExecutionRecord, PlanRecord, ReportError, RunRecord,
+                                       run_monte_carlo)
 from og_planner.report.run_info import RUN_INFO_TOPIC, parse_run_info
 
-__all__ = ['execution_filter', 'plan_filter', 'record_from_bag']
+__all__ = ['EVENTS_TOPIC', 'execution_filter', 'plan_filter', 'record_from_bag']
+
+#: The tracker's execution events (``og_interfaces_msgs/ExecutionEvent``).
+EVENTS_TOPIC = 'execution_events'
 
 #: The filter of plans and executions in bags recorded before the filter options.
 DEFAULT_FILTER = 'ekf'
@@ -72,22 +81,51 @@ def _topic(topics: Iterable[str], name: str) -> Optional[str]:
     return matches[0] if matches else None
 
 
-def _episodes(beliefs: Sequence[Tuple[int, np.ndarray, np.ndarray]], start_step: int
-              ) -> List[List[Tuple[int, np.ndarray, np.ndarray]]]:
-    """Split a stream of (step, mean, cov) into executions at each ``step == start_step``."""
-    out: List[List[Tuple[int, np.ndarray, np.ndarray]]] = []
-    for item in beliefs:
-        if item[0] == start_step or not out:
-            out.append([])
-        out[-1].append(item)
-    return out
-
-
-def _belief(msg: Any) -> Tuple[int, np.ndarray, np.ndarray]:
+def _stamped(msg: Any, bag_time: int, goal_id: str = '') -> Stamped:
+    """Return a recorded ``BeliefState`` with its time (:func:`message_time`) and step."""
     from og_planner.conversions import belief_from_msg
 
     mean, cov = belief_from_msg(msg)
-    return int(msg.step), mean, cov
+    return Stamped(message_time(msg.header, bag_time), int(msg.step), mean, cov, goal_id)
+
+
+def _goal_id(feedback: Any) -> str:
+    """Return the goal id of an action feedback message as 32 lowercase hex digits."""
+    return bytes(int(v) for v in feedback.goal_id.uuid).hex()
+
+
+def _attach(plans: List[PlanRecord], executions: List[ExecutionRecord]) -> None:
+    """Check each execution against its plan; the first of each plan fills its ``executed_*``.
+
+    The checks (steps 0..k, stopped early, a prior other than the plan's) go to the
+    plan's notes for its first execution (as in bags before plan identity, where a plan
+    has one) and to the execution's own notes for the others.
+    """
+    seen: set = set()
+    for ex in executions:
+        if ex.plan_index is None or ex.means is None or not len(ex.steps):
+            continue
+        p = plans[ex.plan_index]
+        first = ex.plan_index not in seen
+        seen.add(ex.plan_index)
+        notes = p.notes if first else ex.notes
+        steps = list(ex.steps)
+        if steps != list(range(len(steps))):
+            notes.append(f'execution steps {steps} are not 0..k in order')
+        if len(steps) - 1 < len(p.controls):
+            notes.append(f'execution stopped after {len(steps) - 1} of {len(p.controls)} '
+                         'steps')
+        if np.max(np.abs(ex.means[0] - p.states[0])) > 1e-12 or \
+                np.max(np.abs(ex.covariances[0] - p.covariances[0])) > 1e-12:
+            notes.append('the execution\'s prior differs from the plan\'s x^p_0, P+_0: '
+                         'the matching of executions to plans may be off')
+        if first:
+            p.executed_means, p.executed_covariances = ex.means, ex.covariances
+            p.executed_source = ex.source
+            if ex.truth is not None:
+                p.truth = ex.truth
+            if not p.executed_message and ex.matched == 'identity':
+                p.executed_message = f'{ex.outcome}' + (f': {ex.message}' if ex.message else '')
 
 
 def _unique_samples(messages: Sequence[Any]) -> List[Any]:
@@ -96,14 +134,18 @@ def _unique_samples(messages: Sequence[Any]) -> List[Any]:
     A transient-local subscription that loses and regains its match (e.g. a liveliness
     lapse on a loaded machine) receives the publisher's history again; a re-delivered
     sample carries the stamp and the content of the original (a new plan has a new stamp;
-    bags written by tools that leave stamps at zero still differ in content).
+    bags written by tools that leave stamps at zero still differ in content). A replan is
+    told apart by its identity too: ``(plan_id, revision, start_step)``.
     """
+    from og_planner.conversions import trajectory_identity
+
     seen = set()
     unique = []
     for bm in messages:
         stamp = bm.message.header.stamp
         key = (int(stamp.sec), int(stamp.nanosec), str(bm.message.header.frame_id),
-               str(bm.message.objective), np.asarray(bm.message.controls, float).tobytes())
+               str(bm.message.objective), np.asarray(bm.message.controls, float).tobytes(),
+               *trajectory_identity(bm.message))
         if key in seen:
             continue
         seen.add(key)
@@ -115,12 +157,15 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
                     progress: bool = False) -> RunRecord:
     """Rebuild a run record from a recorded bag and re-run its Monte Carlo.
 
-    Reads (topics relative, any namespace): ``planned_trajectory`` (the plans, in order),
-    ``run_info`` (:func:`make_run_info`: scenario, seeds, Monte-Carlo runs, LQR weights,
-    solver statistics), ``executed_belief`` (the executions, split at step 0; the
-    ``execute`` action feedback when it is absent) and ``ground_truth_state`` (the truth,
-    split at step 0, resets without steps dropped). Executions and truths are matched to
-    the executed plans in order.
+    Reads (topics relative, any namespace): ``planned_trajectory`` (the plans, in order;
+    revisions >= 1 are replans), ``run_info`` (:func:`make_run_info`: scenario, seeds,
+    Monte-Carlo runs, LQR weights, solver statistics), ``executed_belief`` (the executed
+    beliefs; the ``execute`` action feedback when it is absent), ``execution_events`` and
+    ``ground_truth_state`` (the truth, split at step 0, resets without steps dropped).
+    With events every execution is reported (:attr:`RunRecord.executions`), matched to
+    its plan by id (:func:`~og_planner.report.bag_executions.executions_by_identity`);
+    without, executions and truths are matched to the executed plans in order. The first
+    execution of each plan is also the plan's ``executed_*``.
 
     Parameters
     ----------
@@ -146,7 +191,7 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
     """
     from og_planner.bag import messages_by_topic
     from og_planner.bag.recovery import recovery_note
-    from og_planner.conversions import trajectory_from_msg
+    from og_planner.conversions import trajectory_from_msg, trajectory_identity
 
     bag = Path(path)
     recovered = recovery_note(bag)  # an unfinished (killed) recording is repaired first
@@ -171,21 +216,31 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
 
     # A latched plan can be delivered twice (a transient-local subscription that re-matches
     # under load gets the history again): the same sample has the same header stamp.
-    by_topic[plan_topic] = _unique_samples(by_topic[plan_topic])
+    # Revision 0 of a plan is a plan of the report; revisions >= 1 are replans of it.
+    originals, replans = [], []
     parsed = []
-    for i, msg in enumerate(by_topic[plan_topic]):
+    for i, bm in enumerate(_unique_samples(by_topic[plan_topic])):
         try:
-            parsed.append(trajectory_from_msg(msg.message))
+            trajectory = trajectory_from_msg(bm.message)
         except ProblemError as exc:
             raise ReportError(f'planned_trajectory message {i} in {bag} is malformed: '
                               f'{exc}') from None
+        plan_id, revision, start_step = trajectory_identity(bm.message)
+        if revision >= 1:
+            replans.append((plan_id, revision, start_step,
+                            message_time(bm.message.header, bm.timestamp), trajectory[2]))
+        else:
+            originals.append(bm)
+            parsed.append(trajectory)
+    if not parsed:
+        raise ReportError(f'no plan of revision 0 in {bag}: {len(replans)} replans only')
     problem = parsed[0][0]
     info_plans = list(info.get('plans') or [])
     if info_plans and len(info_plans) != len(parsed):
         notes.append(f'run_info lists {len(info_plans)} plans but the bag has {len(parsed)} '
                      'planned_trajectory messages: plan statistics matched by objective')
     plans: List[PlanRecord] = []
-    for i, ((prob, states, covs, controls), bm) in enumerate(zip(parsed, by_topic[plan_topic])):
+    for i, ((prob, states, covs, controls), bm) in enumerate(zip(parsed, originals)):
         objective = str(bm.message.objective)
         meta: Mapping[str, Any] = {}
         if info_plans and len(info_plans) == len(parsed):
@@ -212,49 +267,53 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
         if labels.count(lab) > 1:
             notes.append(f'{labels.count(lab)} plans labelled {lab!r}')
 
-    # Executions (executed_belief, else the action feedback with the plan's prior).
-    executions: List[List[Tuple[int, np.ndarray, np.ndarray]]] = []
-    source = ''
+    # Executions: by identity (execution_events), else by order (bags before plan identity).
     belief_topic = _topic(by_topic, 'executed_belief')
     feedback_topic = _topic(by_topic, 'execute/_action/feedback')
+    from_feedback = not (belief_topic and by_topic[belief_topic]) and bool(
+        feedback_topic and by_topic[feedback_topic])
+    beliefs: List[Stamped] = []
+    source = ''
     if belief_topic and by_topic[belief_topic]:
-        executions = _episodes([_belief(m.message) for m in by_topic[belief_topic]], 0)
+        beliefs = [_stamped(m.message, m.timestamp) for m in by_topic[belief_topic]]
         source = f'ROS execution ({belief_topic})'
-    elif feedback_topic and by_topic[feedback_topic]:
-        executions = _episodes([_belief(m.message.feedback.estimate)
-                                for m in by_topic[feedback_topic]], 1)
+    elif from_feedback:
+        beliefs = [_stamped(m.message.feedback.estimate, m.timestamp, _goal_id(m.message))
+                   for m in by_topic[feedback_topic]]
         source = f'ROS execution ({feedback_topic}; prior from the plan)'
-    truths: List[List[Tuple[int, np.ndarray, np.ndarray]]] = []
     truth_topic = _topic(by_topic, 'ground_truth_state')
-    if truth_topic and by_topic[truth_topic]:
-        truths = [e for e in _episodes([_belief(m.message) for m in by_topic[truth_topic]], 0)
-                  if len(e) > 1]
-    if info_plans and len(info_plans) == len(plans):
-        executed_plans = [p for p, meta in zip(plans, info_plans) if meta.get('executed', True)]
+    truths = [_stamped(m.message, m.timestamp) for m in by_topic[truth_topic]] \
+        if truth_topic else []
+    event_topic = _topic(by_topic, EVENTS_TOPIC)
+    events, event_notes = parse_events(by_topic[event_topic] if event_topic else [])
+    notes += event_notes
+    if events:
+        executions, more = executions_by_identity(
+            events, beliefs, from_feedback, truths,
+            [(trajectory_identity(bm.message)[0], message_time(bm.message.header, bm.timestamp),
+              p.states, p.covariances) for p, bm in zip(plans, originals)],
+            replans, problem.start_mean.size)
     else:
-        executed_plans = list(plans)
-    if executions and len(executions) != len(executed_plans):
-        notes.append(f'{len(executions)} executions recorded for {len(executed_plans)} '
-                     'executed plans: matched in order')
-    for j, (p, ex) in enumerate(zip(executed_plans, executions)):
-        steps = [s for s, _, _ in ex]
-        means = [m for _, m, _ in ex]
-        covs = [c for _, _, c in ex]
-        if steps[0] == 1:  # feedback: prepend the plan's prior
-            steps, means, covs = [0] + steps, [p.states[0]] + means, [p.covariances[0]] + covs
-        if steps != list(range(len(steps))):
-            p.notes.append(f'execution steps {steps} are not 0..k in order')
-        p.executed_means, p.executed_covariances = np.array(means), np.array(covs)
-        p.executed_source = source
-        if len(steps) - 1 < len(p.controls):
-            p.notes.append(f'execution stopped after {len(steps) - 1} of {len(p.controls)} '
-                           'steps')
-        if np.max(np.abs(p.executed_means[0] - p.states[0])) > 1e-12 or \
-                np.max(np.abs(p.executed_covariances[0] - p.covariances[0])) > 1e-12:
-            p.notes.append('the execution\'s prior differs from the plan\'s x^p_0, P+_0: '
-                           'the matching of executions to plans may be off')
-        if j < len(truths):
-            p.truth = np.array([m for _, m, _ in truths[j]])
+        if info_plans and len(info_plans) == len(plans):
+            executed = [i for i, meta in enumerate(info_plans) if meta.get('executed', True)]
+        else:
+            executed = list(range(len(plans)))
+        executions, more = executions_by_order(beliefs, 1 if from_feedback else 0, truths,
+                                               executed)
+        if beliefs and any(trajectory_identity(bm.message)[0] for bm in originals):
+            more.append(f'no {EVENTS_TOPIC} recorded: executions matched to plans in order')
+        for ex in executions:
+            if ex.steps and ex.steps[0] == 1:  # the feedback: prepend the plan's prior
+                p = plans[ex.plan_index]
+                ex.steps = [0] + ex.steps
+                ex.means = np.concatenate([p.states[:1], ex.means])
+                ex.covariances = np.concatenate([p.covariances[:1], ex.covariances])
+    notes += more
+    for ex in executions:
+        ex.source = source
+        if ex.plan_index is not None:
+            ex.filter = plans[ex.plan_index].executed_filter
+    _attach(plans, executions)
 
     mc = info.get('monte_carlo') or {}
     scenario = str(info.get('scenario') or problem.name or '')
@@ -267,6 +326,6 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
                                                     DEFAULT_LQR_STATE_WEIGHT)],
         lqr_control_weight=[float(v) for v in info.get('lqr_control_weight',
                                                       DEFAULT_LQR_CONTROL_WEIGHT)],
-        source=f'bag {bag}', notes=notes)
+        source=f'bag {bag}', notes=notes, executions=executions)
     run_monte_carlo(record, progress)
     return record

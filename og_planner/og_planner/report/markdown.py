@@ -17,8 +17,8 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['best_execution_text', 'promise_table', 'render_markdown', 'sweep_markdown',
-           'top_level_markdown']
+__all__ = ['best_execution_text', 'executions_markdown', 'promise_table', 'render_markdown',
+           'sweep_markdown', 'top_level_markdown']
 
 
 def _interval(lo_hi: Any, digits: int = 4) -> str:
@@ -76,6 +76,55 @@ def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = Fal
         metric = CLAIM_METRICS.get(c['metric'], c['metric'])
         lines.append(('| ' + c['scenario'] + ' ' if with_scenario else '') +
                      f'| {c["statement"]} | {metric} | {verdict} | {c["detail"]} |')
+    return lines
+
+
+def _replans_text(ex: Mapping[str, Any]) -> str:
+    parts = [f'step {r["step"]} → revision {r["revision"]}'
+             + ('' if r['ok'] else ' FAILED') + (f' ({r["reason"]})' if r['reason'] else '')
+             for r in ex.get('replans') or []]
+    return '; '.join(parts) or 'none'
+
+
+def executions_markdown(summary: Mapping[str, Any]) -> List[str]:
+    """Return the "Executions" section: every recorded execution, by identity.
+
+    Only for bags whose executions were matched by their events (``matched ==
+    'identity'``); a report of a bag matched by order (one execution per plan, in the plan
+    table already) has no such section, as before. Per execution: its id, plan and plan
+    id, outcome, steps, the revisions followed and the replans (step, revision, reason),
+    executed ``Σ tr P`` against the planned ``Σ tr P⁺`` of the revisions in force; for an
+    execution with replans the per-step table of the revision in force.
+    """
+    rows = [e for e in summary.get('executions') or [] if e.get('matched') == 'identity']
+    if not rows:
+        return []
+    lines = ['', '## Executions', '',
+             f'{len(rows)} executions recorded, each matched to its plan by the ids of its '
+             'execution_events (started … final event). Sums over the executed steps '
+             't = 1..k; *planned Σ tr P⁺*: the plan revision in force at each step (a '
+             'replan from step s covers s up to the next replan).', '',
+             '| # | execution | plan | plan id | outcome | steps | revisions followed | '
+             'replans (step → revision: reason) | executed Σ tr P | planned Σ tr P⁺ (in '
+             'force) | ratio |', '|---|---|---|---|---|---|---|---|---|---|---|']
+    for e in rows:
+        lines.append(
+            f'| {e["index"]} | `{e["execution_id"][:8]}` | {e["plan_title"] or "—"} | '
+            f'`{e["plan_id"] or "—"}` | {e["outcome"]} | {e["steps"]} | '
+            f'{", ".join(str(r) for r in e["revisions_followed"]) or "—"} | '
+            f'{_replans_text(e)} | {fmt(e["sum_executed_trace"])} | '
+            f'{fmt(e["sum_planned_trace"])} | {fmt(e["ratio"], 3)} |')
+    for e in rows:
+        extra = [f'Execution {e["index"]} (`{e["execution_id"]}`): {e["outcome"]}'
+                 + (f': {e["message"]}' if e['message'] else '') + '.']
+        extra += [f'Note: {n}' for n in e.get('notes') or []]
+        lines += [''] + extra
+        if e.get('replans') and e.get('executed_trace'):
+            lines += ['', '| t | revision in force | planned tr P⁺ | executed tr P |',
+                      '|---|---|---|---|']
+            for t, rev, pl, ex in zip(e['step_numbers'], e['revision_in_force'],
+                                      e['planned_trace'], e['executed_trace']):
+                lines.append(f'| {t} | {rev} | {fmt(pl)} | {fmt(ex)} |')
     return lines
 
 
@@ -139,6 +188,7 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
             f'{fmt(r["mc_sum_mse_trace"])}'
             f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
             f'{fmt(r["mc_sum_mean_P_trace"])} | {fmt(r["ratio"], 3)} | {nees} | {outside} |')
+    lines += executions_markdown(summary)
     lines += ['', '## Promise kept? Every plan with every filter', '', _promise_intro(summary),
               '']
     promise = summary.get('promise') or []

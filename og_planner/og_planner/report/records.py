@@ -5,7 +5,9 @@ filter its promise assumes, the executed beliefs, the truth, the Monte Carlo per
 and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters to execute
 with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
 record with every filter (:func:`plan_filters`) and the verdict "promise kept"
-(:func:`og_planner.core.promise.promise_verdict`) of each. Made by
+(:func:`og_planner.core.promise.promise_verdict`) of each; :class:`ExecutionRecord` is one
+recorded execution of a plan (its events, the revisions it followed, the planned
+covariance in force at each step). Made by
 :mod:`og_planner.report.bag_reader` (from a
 bag) or :mod:`og_planner.report.experiments` (offline), read by
 :mod:`og_planner.report.summary`.
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -24,8 +26,9 @@ from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.promise import PromiseVerdict, promise_verdict
 
-__all__ = ['EXECUTION_FILTERS', 'FILTER_TITLES', 'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord',
-           'ReportError', 'RunRecord', 'TITLES', 'plan_filters', 'run_monte_carlo']
+__all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER_TITLES',
+           'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'ReportError', 'RunRecord', 'TITLES',
+           'plan_filters', 'run_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
 PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
@@ -44,6 +47,13 @@ EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
 
 #: Display names of the filter models.
 FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR'}
+
+
+#: The final events of an execution (``ExecutionEvent.event``), then what the report
+#: says without one: ``unfinished`` (events, but no final one: the tracker or the
+#: recording stopped first), ``unknown`` (no events: a bag matched by order).
+EXECUTION_OUTCOMES: Tuple[str, ...] = ('succeeded', 'failed', 'aborted', 'canceled',
+                                       'unfinished', 'unknown')
 
 
 class ReportError(ValueError):
@@ -135,6 +145,71 @@ class PlanRecord:
 
 
 @dataclass
+class ExecutionRecord:
+    """One recorded execution of a plan (plain data).
+
+    Attributes
+    ----------
+    plan_index : int or None
+        Index of its plan in :attr:`RunRecord.plans` (``None``: the plan is not in the bag).
+    execution_id : str
+        ``ExecutionEvent.execution_id`` (the Execute goal's id); ``''`` when matched by order.
+    plan_id : str
+        The plan's ``BeliefTrajectory.plan_id`` (``''`` in bags before plan identity).
+    matched : str
+        ``identity`` (by its ``execution_events``) or ``order`` (old bags).
+    outcome : str
+        One of :data:`EXECUTION_OUTCOMES`.
+    message : str
+        The final event's message.
+    source : str
+        Where the beliefs come from (``ROS execution (/executed_belief)``, ...).
+    filter : str
+        The filter of the execution.
+    steps : list of int
+        The execution step of each belief.
+    means, covariances : ndarray or None
+        The executed beliefs ``x̂_t, P_t`` (one per entry of :attr:`steps`).
+    planned_covariances : ndarray or None
+        The planned ``P⁺_t`` in force at each executed step: that of the revision whose
+        ``start_step`` is the latest ``<= t`` (revision 0 from step 0); NaN where no
+        recorded trajectory covers the step.
+    revision_in_force : list of int
+        The revision in force at each executed step.
+    revisions : list of dict
+        The revisions followed: ``revision``, ``start_step``, ``recorded`` (its
+        trajectory is in the bag), ``reason``.
+    replans : list of dict
+        Replan attempts from the events: ``step``, ``revision``, ``ok`` (``replanned``)
+        or not (``replan_failed``), ``reason``.
+    truth : ndarray or None
+        True states of the execution.
+    start_ns : int or None
+        Time of its ``started`` event [ns].
+    notes : list of str
+    """
+
+    plan_index: Optional[int]
+    execution_id: str = ''
+    plan_id: str = ''
+    matched: str = 'order'
+    outcome: str = 'unknown'
+    message: str = ''
+    source: str = ''
+    filter: str = 'ekf'
+    steps: List[int] = field(default_factory=list)
+    means: Optional[np.ndarray] = None
+    covariances: Optional[np.ndarray] = None
+    planned_covariances: Optional[np.ndarray] = None
+    revision_in_force: List[int] = field(default_factory=list)
+    revisions: List[Dict[str, Any]] = field(default_factory=list)
+    replans: List[Dict[str, Any]] = field(default_factory=list)
+    truth: Optional[np.ndarray] = None
+    start_ns: Optional[int] = None
+    notes: List[str] = field(default_factory=list)
+
+
+@dataclass
 class RunRecord:
     """A run: scenario, problem, settings and its plans (plain data).
 
@@ -156,6 +231,9 @@ class RunRecord:
     filters : tuple of str
         Filters every plan is executed with in the Monte Carlo (default
         :data:`EXECUTION_FILTERS`; each plan also with its own, :func:`plan_filters`).
+    executions : list of ExecutionRecord
+        The recorded executions (a bag's), in the order they started; the first of each
+        plan is also that plan's ``executed_*``.
     """
 
     scenario: str
@@ -170,6 +248,7 @@ class RunRecord:
     notes: List[str] = field(default_factory=list)
     timing: Dict[str, float] = field(default_factory=dict)
     filters: Tuple[str, ...] = EXECUTION_FILTERS
+    executions: List[ExecutionRecord] = field(default_factory=list)
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:

@@ -25,12 +25,16 @@ from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_cl
 from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
-__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'promise_rows',
-           'promise_word', 'summarize']
+__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'execution_rows',
+           'promise_rows', 'promise_word', 'summarize']
 
-#: Summary format identifier and version (``summary.json``).
+#: Summary format identifier and version (``summary.json``). Version 2 added
+#: ``executions`` (every recorded execution, :func:`execution_rows`); every key of
+#: version 1 is kept with its meaning (a plan's ``executed`` is its first execution), so
+#: code reading version 1 reads version 2, and readers of version 2 take a missing
+#: ``executions`` as none.
 SUMMARY_FORMAT = 'og_planner/report-summary'
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2
 
 
 def clean(value: Any) -> Any:
@@ -159,6 +163,62 @@ def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
     return out
 
 
+def _trace(covariances: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    if covariances is None or not len(covariances):
+        return None
+    return np.trace(np.asarray(covariances, dtype=float), axis1=1, axis2=2)
+
+
+def execution_rows(record: RunRecord) -> List[Dict[str, Any]]:
+    """Return every recorded execution of ``record`` as plain data, in the order they started.
+
+    Each row: ``index``, ``execution_id``, ``plan`` (label, ``None`` when the plan is not in
+    the bag), ``plan_title``, ``plan_index``, ``plan_id``, ``matched`` (``identity`` or
+    ``order``), ``outcome``, ``message``, ``source``, ``filter``, ``steps`` (``k``),
+    ``step_numbers``, ``start_ns``, ``revisions`` (followed: ``revision``, ``start_step``,
+    ``recorded``, ``reason``), ``revisions_followed`` (the revision numbers in force, in
+    order), ``replans`` (``step``, ``revision``, ``ok``, ``reason``), ``means``,
+    ``covariances``, ``executed_trace``, ``planned_trace`` (``tr P⁺_t`` of the revision in
+    force at each step), ``revision_in_force``, ``sum_executed_trace`` and
+    ``sum_planned_trace`` (over the executed steps ``t >= 1``; ``None`` when a step has
+    no recorded planned covariance), ``ratio``, ``truth``, ``notes``.
+    """
+    rows = []
+    for i, ex in enumerate(record.executions):
+        p = record.plans[ex.plan_index] if ex.plan_index is not None else None
+        executed = _trace(ex.covariances)
+        planned = _trace(ex.planned_covariances)
+        steps = np.asarray(ex.steps, dtype=int)
+        later = steps >= 1
+        sum_ex = float(executed[later].sum()) if executed is not None else None
+        if planned is None and p is not None and executed is not None:
+            # Matched by order (no identity): the plan itself is in force at every step.
+            planned = np.array([p.planned_trace[t] if t < len(p.planned_trace) else np.nan
+                                for t in steps])
+        sum_pl = float(planned[later].sum()) if planned is not None else None
+        in_force = list(ex.revision_in_force) or ([0] * len(ex.steps) if p is not None else [])
+        rows.append({
+            'index': i, 'execution_id': ex.execution_id, 'plan': p.label if p else None,
+            'plan_title': TITLES.get(p.label, p.label) if p else None,
+            'plan_index': ex.plan_index, 'plan_id': ex.plan_id, 'matched': ex.matched,
+            'outcome': ex.outcome, 'message': ex.message, 'source': ex.source,
+            'filter': ex.filter, 'steps': max(0, len(ex.steps) - 1),
+            'step_numbers': list(ex.steps), 'start_ns': ex.start_ns,
+            'revisions': [dict(r) for r in ex.revisions]
+            or ([{'revision': 0, 'start_step': 0, 'recorded': True, 'reason': ''}]
+                if p is not None else []),
+            'revisions_followed': list(dict.fromkeys(in_force)),
+            'replans': [dict(r) for r in ex.replans],
+            'means': ex.means, 'covariances': ex.covariances,
+            'executed_trace': executed, 'planned_trace': planned,
+            'revision_in_force': in_force,
+            'sum_executed_trace': sum_ex, 'sum_planned_trace': sum_pl,
+            'ratio': (sum_ex / sum_pl if sum_ex is not None and sum_pl and math.isfinite(sum_pl)
+                      else None),
+            'truth': ex.truth, 'notes': list(ex.notes)})
+    return rows
+
+
 def summarize(record: RunRecord) -> Dict[str, Any]:
     """Everything numeric of a report, as JSON-able data (the content of ``summary.json``).
 
@@ -175,8 +235,9 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         the Monte-Carlo statistics with the EKF (``monte_carlo``) and with every filter
         (``executions``), the ``promise`` verdicts), ``table`` (the report's rows, EKF
         executions), ``promise`` (:func:`promise_rows`), ``best_execution``
-        (:func:`best_execution`), ``filters`` and ``claims`` (verdicts on the planned and
-        the EKF Monte-Carlo sums of the paper's three plans).
+        (:func:`best_execution`), ``filters``, ``claims`` (verdicts on the planned and
+        the EKF Monte-Carlo sums of the paper's three plans) and ``executions`` (every
+        recorded execution, :func:`execution_rows`; since version 2).
     """
     problem = record.problem
     plans = []
@@ -232,5 +293,6 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
         'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
         'promise': promise, 'best_execution': best_execution(promise),
+        'executions': execution_rows(record),
     }
     return clean(summary)
