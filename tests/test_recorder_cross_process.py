@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
-                                    RangeMeasurement)
+                                    ExecutionEvent, RangeMeasurement)
 import rclpy.executors
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -76,12 +76,17 @@ def _stream(step: int) -> dict:
         'executed_belief': _belief(step),
         'execute/_action/feedback': feedback,
         'execute/_action/status': status,
+        'execution_events': ExecutionEvent(execution_id='7' * 32, plan_id='plan', step=step,
+                                           event='replanned' if step else 'started',
+                                           revision=step, message=f'step {step}'),
         '/diagnostics': DiagnosticArray(status=[DiagnosticStatus(name='tracker',
                                                                  message=f'step {step}')]),
     }
 
 
-QOS = {'range': qos_profile_sensor_data}
+QOS = {'range': qos_profile_sensor_data,
+       # As the tracker offers them (ExecutionEvent.msg): reliable, volatile, keep last 100.
+       'execution_events': QoSProfile(depth=100)}
 
 
 def _plan() -> BeliefTrajectory:

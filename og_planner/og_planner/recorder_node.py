@@ -17,8 +17,10 @@ Parameters (all read-only: set them at start-up; :data:`PARAMETER_SPECS`)
     Topics to record; relative names are resolved against the node namespace. Default:
     every project topic (:data:`og_planner.bag.PROJECT_TOPICS`): ``planned_trajectory``,
     ``planned_path``, ``plan_markers``, ``cmd``, ``range``, ``ground_truth``,
-    ``ground_truth_state``, ``estimate``, ``executed_belief``, ``execute/_action/feedback``,
-    ``execute/_action/status``, ``/diagnostics``.
+    ``ground_truth_state``, ``robot_info``, ``estimate``, ``executed_belief``,
+    ``execute/_action/feedback``, ``execute/_action/status``, ``execution_events`` (the
+    tracker's events: reliable and volatile as the tracker offers them, so they are
+    recorded from the recorder's start on), ``/diagnostics``, ``run_info``.
 ``discovery_period`` (double, s, default 0.1)
     How often the graph is polled for topics not recorded yet. A topic is subscribed when
     it has a publisher; its type comes from the graph (``get_topic_names_and_types``).

@@ -25,8 +25,8 @@ from std_msgs.msg import String
 from nav_msgs.msg import Path as PathMsg
 from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
-                                    Landmark, PlanningProblem, RangeMeasurement,
-                                    RobotInfo)
+                                    ExecutionEvent, Landmark, PlanningProblem,
+                                    RangeMeasurement, RobotInfo)
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from ruamel.yaml import YAML
@@ -68,7 +68,8 @@ def _trajectory(i: int) -> BeliefTrajectory:
     return _header(BeliefTrajectory(problem=_problem(i), objective='og', og_measure='det_inv',
                                     state_dim=2, control_dim=2,
                                     beliefs=[_belief(t) for t in range(4)],
-                                    controls=[0.25 * i, -0.5] * 3), i)
+                                    controls=[0.25 * i, -0.5] * 3, filter='ekf',
+                                    plan_id=f'plan-{i}', revision=i, start_step=i), i)
 
 
 def _feedback_message(i: int):
@@ -111,6 +112,10 @@ def _messages(i: int) -> dict:
         '/executed_belief': _belief(i),
         '/execute/_action/feedback': _feedback_message(i),
         '/execute/_action/status': status,
+        # A project topic (the recorder's default list): the tracker's execution events.
+        '/execution_events': _header(ExecutionEvent(
+            execution_id=f'{i:032x}', plan_id=f'plan-{i}', revision=i, step=2 * i,
+            event=('started', 'replanned', 'succeeded')[i % 3], message=f'event {i}'), i),
         '/diagnostics': diagnostics,
         '/robot_info': _header(RobotInfo(
             ready=True, revision=i, mode='lockstep', motion_model='single_integrator',

@@ -42,6 +42,9 @@ PROJECT_TOPICS: Mapping[str, str] = {
     'executed_belief': 'og_interfaces_msgs/msg/BeliefState',
     'execute/_action/feedback': 'og_interfaces_msgs/action/Execute_FeedbackMessage',
     'execute/_action/status': 'action_msgs/msg/GoalStatusArray',
+    # The tracker's execution events (started, replanned, ..., final): og-report matches
+    # executions to plans by them.
+    'execution_events': 'og_interfaces_msgs/msg/ExecutionEvent',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     # og-demo's run settings (scenario, seeds, solver statistics) as JSON: og-report reads it.
     'run_info': 'std_msgs/msg/String',
