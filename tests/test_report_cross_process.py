@@ -8,7 +8,8 @@ published as og-demo does (:func:`og_planner.demo.run_info_text`).
 the recorded seed — the same :class:`~og_planner.core.simulation.RobotSimulator`,
 :class:`~og_planner.core.ekf.BeliefEKF` and :class:`~og_planner.core.ekf.LQGTracker` —
 gives the recorded true states and EKF beliefs exactly: one true system, the same random
-numbers in the same order, offline and through the ROS graph.
+numbers in the same order, offline and through the ROS graph. A plan executed twice is
+reported twice, each execution with its id, the plan id and its outcome.
 """
 from __future__ import annotations
 
@@ -55,7 +56,11 @@ def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
     assert main([str(bag), '-o', str(out), '--no-progress']) == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert [p['label'] for p in summary['plans']] == [r.label for r in results]
-    assert summary['notes'] == [], summary['notes']
+    # A tracker without execution_events (before issue 12): the order rule, and a note.
+    order_note = 'no execution_events recorded: executions matched to plans in order'
+    assert [n for n in summary['notes'] if n != order_note] == [], summary['notes']
+    assert [e['matched'] for e in summary['executions']] == \
+        ['order' if order_note in summary['notes'] else 'identity'] * len(results)
     for plan, result in zip(summary['plans'], results):
         assert plan['status'] == result.solver_status
         assert plan['executed']['steps'] == 7 and plan['truth'] is not None
@@ -67,3 +72,108 @@ def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
         assert check['max_abs_cov_diff'] == 0.0, check
         assert plan['monte_carlo']['runs'] == 10
     assert Path(out / 'report.md').read_text().count('Offline replay with seed 5') == len(results)
+
+
+def _tracker_publishes_events(node) -> bool:
+    """Whether the tracker node offers ``execution_events`` itself (issue 12's tracker)."""
+    return any(info.node_name == 'tracker'
+               for info in node.get_publishers_info_by_topic('/execution_events'))
+
+
+@pytest.mark.timeout(300)
+def test_two_executions_of_one_plan_are_reported_with_the_plan_id(tmp_path, graph_timeouts):
+    """One plan executed twice through the real graph, recorded: og-report lists both.
+
+    The tracker of issue 12 publishes ``execution_events`` (execution id = the goal id);
+    a tracker without them is stood in for by this client, which then publishes the same
+    events around each goal with the goal id it chose: ``started`` before sending the goal
+    (stamped before the tracker's prior), the final event after the result (stamped after
+    its last belief). Either way og-report must report two executions of the plan, by id.
+    """
+    import uuid
+
+    from og_interfaces_msgs.action import Execute
+    from og_interfaces_msgs.msg import ExecutionEvent
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile
+    from unique_identifier_msgs.msg import UUID
+
+    from og_planner.demo import default_params_file
+    from og_planner.demo_graph import DemoGraph
+    from og_planner.processes import wait_until
+    from og_planner.report import main, make_run_info
+
+    params = default_params_file()
+    if params is None:
+        pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
+    bag = tmp_path / 'run_bag'
+    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
+                    for a in ('-p', f'tracker:{name}:={value}')]
+    results, ids = [], []
+    with DemoGraph(params, tmp_path / 'logs',
+                   ['-p', 'tracker:reset_robot_on_execute:=false', *tracker_args],
+                   record=bag, timeout=graph_timeouts['timeout']) as graph:
+        client, node = graph.client, graph.client.node
+        own_events = not _tracker_publishes_events(node)
+        events = None
+        if own_events:  # the stand-in: recorded like the tracker's (the recorder subscribes)
+            events = node.create_publisher(ExecutionEvent, 'execution_events',
+                                           QoSProfile(depth=100))
+
+            def subscribed() -> bool:
+                client.executor.spin_once(timeout_sec=0.01)
+                return events.get_subscription_count() >= 1
+            wait_until(subscribed, graph_timeouts['timeout'],
+                       what='the recorder to subscribe to execution_events')
+
+        def publish(eid: str, plan_id: str, event: str, step: int = 0, message: str = ''):
+            msg = ExecutionEvent(execution_id=eid, plan_id=plan_id, step=step, event=event,
+                                 message=message)
+            msg.header.stamp = node.get_clock().now().to_msg()
+            msg.header.frame_id = 'map'
+            events.publish(msg)
+
+        response = client.plan('initial')
+        assert response.success, response.message
+        plan = response.trajectory
+        assert plan.plan_id and plan.revision == 0
+        for seed in (SEED, SEED + 1):
+            client.reset(seed)
+            goal_id = uuid.uuid4()
+            eid = goal_id.hex
+            ids.append(eid)
+            if own_events:
+                publish(eid, plan.plan_id, 'started')
+            handle = client._wait(client.execute_client.send_goal_async(
+                Execute.Goal(plan=plan), goal_uuid=UUID(uuid=list(goal_id.bytes))),
+                'execute goal')
+            assert handle.accepted
+            result = client._wait(handle.get_result_async(), 'execute result',
+                                  timeout=graph_timeouts['timeout'] + 60.0).result
+            assert result.success, result.message
+            if own_events:
+                publish(eid, plan.plan_id, 'succeeded', len(plan.controls) // 2,
+                        result.message)
+            results.append(result)
+        if own_events:
+            assert events.wait_for_all_acked(Duration(seconds=30))
+        info = make_run_info('paper_range_squared', [
+            {'label': 'initial', 'objective': 'initial', 'executed': True}],
+            execution_seed=None, monte_carlo_runs=10)
+        assert graph.finish_recording(info) == 0
+
+    out = tmp_path / 'report'
+    assert main([str(bag), '-o', str(out), '--no-progress']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert [p['label'] for p in summary['plans']] == ['initial']
+    assert summary['notes'] == [], summary['notes']
+    got = [(e['execution_id'], e['plan'], e['plan_id'], e['matched'], e['outcome'], e['steps'])
+           for e in summary['executions']]
+    assert got == [(eid, 'initial', plan.plan_id, 'identity', 'succeeded', 7) for eid in ids]
+    for e, result in zip(summary['executions'], results):
+        assert e['executed_trace'] == pytest.approx(list(result.executed_traces), abs=0)
+        assert e['planned_trace'] == pytest.approx(list(result.planned_traces), abs=0)
+        assert e['revisions_followed'] == [0] and e['truth'] is not None
+    report = (out / 'report.md').read_text()
+    assert '## Executions' in report and f'`{plan.plan_id}`' in report
+    assert all(f'`{eid}`' in report for eid in ids)

@@ -266,7 +266,8 @@ class DemoGraph:
              ('og_planner', 'tracker_node'))
 
     #: Topics whose subscriber count must include the recorder before the run starts
-    #: (topic, subscribers without the recorder).
+    #: (topic, subscribers without the recorder); ``execution_events`` too when the
+    #: tracker publishes it.
     RECORDED_CHECK = (('planned_trajectory', 1), ('range', 1), ('cmd', 1),
                       ('executed_belief', 0), ('ground_truth_state', 0), ('run_info', 0),
                       ('robot_info', 2),
@@ -320,13 +321,15 @@ class DemoGraph:
                                     '-p', 'discovery_period:=0.05'],
                                    self.log_dir / 'recorder_node.log')
         node = self.client.node
+        checks = list(self.RECORDED_CHECK)
+        if node.count_publishers('execution_events'):  # a tracker that publishes them
+            checks.append(('execution_events', 0))  # volatile: "started" must not be lost
 
         def subscribed() -> bool:
             if not self.recorder.running():
                 raise RuntimeError(f'recorder_node exited: {self.recorder.output()[-500:]}')
             self.client.executor.spin_once(timeout_sec=0.01)
-            return all(node.count_subscribers(topic) > others
-                       for topic, others in self.RECORDED_CHECK)
+            return all(node.count_subscribers(topic) > others for topic, others in checks)
         wait_until(subscribed, timeout, what='the recorder to subscribe to the project topics')
 
     def finish_recording(self, run_info: str, timeout: float = 10.0) -> int:
