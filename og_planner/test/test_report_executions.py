@@ -23,7 +23,7 @@ import pytest
 from og_planner.core.monte_carlo import simulate_run
 from og_planner.core.optimizer import evaluate
 from og_planner.core.scenarios import load_scenario
-from og_planner.report import main
+from og_planner.report import main, plot_planned_vs_executed
 
 pytest.importorskip('og_interfaces_msgs.msg')
 serialization = pytest.importorskip('rclpy.serialization')
@@ -172,6 +172,13 @@ def _traces(covariances) -> List[float]:
     return [float(np.trace(c)) for c in covariances]
 
 
+def _line(summary: dict, gid: str):
+    fig = plot_planned_vs_executed(summary)
+    lines = [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid() == gid]
+    assert len(lines) == 1, gid
+    return lines[0]
+
+
 def test_two_executions_of_one_plan_are_both_reported(tmp_path, capsys):
     s = Script()
     plan = s.plan('initial', 'plan-one')
@@ -198,6 +205,9 @@ def test_two_executions_of_one_plan_are_both_reported(tmp_path, capsys):
     assert summary['notes'] == [
         'no run_info record in the bag: scenario from the problem, seeds, Monte-Carlo '
         'runs and LQR weights are defaults, solver statistics unknown']
+    # The figure shows the later execution too (the first is the plan's own).
+    later = _line(summary, 'executed:initial:1')
+    assert list(later.get_ydata()) == pytest.approx(_traces(second['run'].covariances[:5]))
     assert '## Executions' in md and '2 executions recorded' in md
     for needle in (f'`{EXEC_A[:8]}`', '`plan-one`', '| succeeded | 7 |', '| aborted | 4 |',
                    f'Execution 1 (`{EXEC_B}`): aborted: no valid measurement'):
@@ -253,6 +263,8 @@ def test_an_execution_with_two_replans_follows_the_revision_in_force(tmp_path, c
     assert expected != pytest.approx(_traces(plan.covariances))  # the replans matter
     assert 'step 2 → revision 1 (NIS window outside its band); step 5 → revision 2' in md
     assert '| 5 | 2 |' in md  # the per-step table: revision 2 in force from step 5
+    in_force = _line(summary, 'in_force:initial:0')
+    assert list(in_force.get_ydata()) == pytest.approx(expected, abs=0)
 
 
 def test_a_replan_delivered_twice_and_a_failed_replan(tmp_path, capsys):

@@ -11,7 +11,9 @@
     Per plan: planned ``tr P⁺_t``, the Monte-Carlo ``tr MSE_t = mean_i ||x_t − x̂_t||²``
     with its 95 % bootstrap percentile band (1000 resamples of the runs), the 10–90 %
     percentile range of the per-run ``||x_t − x̂_t||²``, the mean EKF ``tr P_t``, and the
-    executed EKF ``tr P_t`` of the (ROS or replayed) execution.
+    executed EKF ``tr P_t`` of the (ROS or replayed) execution; of a bag with execution
+    events also the later executions of the plan and the planned ``tr P⁺_t`` of the
+    revision in force of an execution with replans.
 ``nees.png`` (:func:`plot_nees`)
     Mean NEES per step with the two-sided 99 % band of the mean over N runs.
 ``promise.png`` (:func:`plot_promise`)
@@ -253,7 +255,8 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
     matplotlib.figure.Figure
         Artists carry ``gid``s ``planned:<label>``, ``mse:<label>``,
         ``mse_band:<label>``, ``sq_band:<label>``, ``mean_P:<label>``,
-        ``mse_<filter>:<label>``, ``executed:<label>``.
+        ``mse_<filter>:<label>``, ``executed:<label>`` (and ``executed:<label>:<n>``,
+        ``in_force:<label>:<n>`` for the recorded executions, :func:`_draw_recorded_executions`).
     """
     plans = summary['plans']
     fig = _figure(4.6 * max(1, len(plans)), 4.9)
@@ -297,6 +300,7 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
                     markersize=7,
                     label=f'executed {TR_P} ({kind}, {_filter_name(ex.get("filter"))})',
                     gid=f'executed:{plan["label"]}')
+        _draw_recorded_executions(ax, summary, i, plan['label'])
         _log_scale_if_wide(ax, tr, mc)
         ax.set_xlabel('time step t')
         ax.set_ylabel('trace [m²]')
@@ -304,6 +308,32 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
         ax.grid(True, alpha=0.3)
     _figure_legend(fig, axes, ncol=3, neutral=('planned:', 'mean_P:'))
     return fig
+
+
+def _draw_recorded_executions(ax, summary: Mapping[str, Any], index: int, label: str) -> None:
+    """Draw the other recorded executions of plan ``index`` and the replans in force.
+
+    Of a bag matched by identity (``summary['executions']``): the executed ``tr P_t`` of
+    every execution of the plan after its first (that one is ``plan['executed']``; gid
+    ``executed:<label>:<n>``, n = the execution's index) and, for an execution with
+    replans, the planned ``tr P⁺_t`` of the revision in force at each step (a step line,
+    gid ``in_force:<label>:<n>``).
+    """
+    rows = [e for e in summary.get('executions') or []
+            if e.get('matched') == 'identity' and e.get('plan_index') == index
+            and e.get('executed_trace')]
+    for k, e in enumerate(rows):
+        steps = np.asarray(e['step_numbers'], dtype=float)
+        if k:
+            ax.plot(steps, _arr(e['executed_trace']), color='#333333',
+                    marker='+', linestyle='none', markersize=7,
+                    label=f'executed {TR_P}, later executions of the plan',
+                    gid=f'executed:{label}:{e["index"]}')
+        if e.get('replans'):
+            ax.step(steps, _arr(e['planned_trace']), where='post', color='#9467bd',
+                    linewidth=1.2, linestyle='--',
+                    label=f'planned {TR_P_PLUS} of the revision in force (replans)',
+                    gid=f'in_force:{label}:{e["index"]}')
 
 
 def _filter_name(name: Optional[str]) -> str:
