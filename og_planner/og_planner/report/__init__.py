@@ -12,8 +12,9 @@ Modules, one concept each:
 
 - :mod:`~og_planner.report.records` — the run and plan records (plain data), the Monte
   Carlo of a record.
-- :mod:`~og_planner.report.bag_reader` — a recorded bag into a record (plans, executions
-  and truths matched by order).
+- :mod:`~og_planner.report.bag_reader` — a recorded bag into a record.
+- :mod:`~og_planner.report.bag_executions` — a bag's executions matched to their plans:
+  by the ids of the tracker's ``execution_events``, else (older bags) in order.
 - :mod:`~og_planner.report.run_info` — the run-info record ``og-demo`` writes into the bag.
 - :mod:`~og_planner.report.claims` — the paper's Section V claims and their verdicts.
 - :mod:`~og_planner.report.summary` — a record as JSON-able data (``summary.json``).
