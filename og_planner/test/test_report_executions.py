@@ -102,11 +102,18 @@ class Script:
 
     def execute(self, execution_id: str, plan: Plan, seed: int, final: Optional[str] = 'succeeded',
                 steps: Optional[int] = None, replans: Sequence[Tuple[int, str]] = (),
-                message: str = '', feedback: bool = False) -> Dict[str, object]:
-        """Events, beliefs and truths of one execution; replans at the given (step, reason)."""
+                message: str = '', feedback: bool = False,
+                prior_first: bool = False) -> Dict[str, object]:
+        """Events, beliefs and truths of one execution; replans at the given (step, reason).
+
+        ``prior_first``: the step-0 belief is stamped before the ``started`` event.
+        """
         run = simulate_run(self.problem, plan.states, plan.controls, plan.covariances, seed=seed)
         K = len(plan.controls) if steps is None else steps
         n = plan.states.shape[1]
+        if prior_first:
+            self.add('/executed_belief', belief_to_msg(run.estimates[0], run.covariances[0], 0,
+                                                       _time(self.tick())))
         self.event(execution_id, plan.plan_id, 'started')
         truth = belief_to_msg(run.true_states[0], np.zeros((n, n)), 0, _time(self.tick()))
         self.add('/ground_truth_state', truth)
@@ -116,7 +123,9 @@ class Script:
                 self.add('/ground_truth_state', belief_to_msg(
                     run.true_states[t], np.zeros((n, n)), t, _time(self.tick())))
             belief = belief_to_msg(run.estimates[t], run.covariances[t], t, _time(self.tick()))
-            if feedback:
+            if prior_first and not t:
+                pass
+            elif feedback:
                 if t:
                     fb = Execute.Impl.FeedbackMessage()
                     fb.goal_id.uuid = list(bytes.fromhex(execution_id))
@@ -218,7 +227,7 @@ def test_executions_of_two_plans_interleaved_in_time(tmp_path, capsys):
     s = Script()
     a = s.plan('initial', 'plan-a')
     b = s.plan('og', 'plan-b', objective='og', bend=0.25)
-    runs = [s.execute(EXEC_A, b, seed=3), s.execute(EXEC_B, a, seed=4),
+    runs = [s.execute(EXEC_A, b, seed=3), s.execute(EXEC_B, a, seed=4, prior_first=True),
             s.execute(EXEC_C, b, seed=5, final='canceled', steps=2)]
     summary, md = _report(s, tmp_path, capsys)
     assert [p['label'] for p in summary['plans']] == ['initial', 'og']
@@ -298,10 +307,11 @@ def test_a_replan_delivered_twice_and_a_failed_replan(tmp_path, capsys):
 
 
 def test_an_execution_without_final_event_is_unfinished(tmp_path, capsys):
+    """A crashed execution ends where the next starts; its successor keeps its own prior."""
     s = Script()
     plan = s.plan('initial', 'plan-u')
     crashed = s.execute(EXEC_A, plan, seed=9, final=None, steps=3)
-    after = s.execute(EXEC_B, plan, seed=10)
+    after = s.execute(EXEC_B, plan, seed=10, prior_first=True)  # prior before "started"
     summary, md = _report(s, tmp_path, capsys)
     assert [(e['execution_id'], e['outcome'], e['steps']) for e in summary['executions']] == [
         (EXEC_A, 'unfinished', 3), (EXEC_B, 'succeeded', 7)]

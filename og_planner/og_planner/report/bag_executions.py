@@ -15,8 +15,9 @@ then one of ``succeeded`` / ``failed`` / ``aborted`` / ``canceled``, each with t
   first) up to the next execution's start (the end of the bag for the last).
 * **beliefs**: an ``executed_belief`` belongs to the execution whose window holds its time
   (the tracker runs one execution at a time, so windows do not overlap); a step-0 belief
-  just before a window (a ``started`` event stamped after the prior) belongs to the next
-  execution when that one has no step-0 belief of its own. Beliefs in no window are
+  just before a window (a ``started`` event stamped after the prior: outside every window,
+  or the last belief of an unfinished window) belongs to the next execution when that one
+  has no step-0 belief of its own. Beliefs in no window are
   counted in a note. The action feedback (when no ``executed_belief`` was recorded) is
   matched by its goal id, which is the execution id.
 * **truth**: a ``ground_truth_state`` episode (split at step 0; resets without steps
@@ -282,6 +283,12 @@ def executions_by_identity(
                 members[nxt].append(b)
             else:
                 stray += 1
+        for i in range(len(windows) - 1):  # the same, inside an unfinished window
+            run = sorted(members[i], key=lambda b: b.time)
+            if len(run) > 1 and run[-1].step == 0 and \
+                    not any(m.step == 0 for m in members[i + 1]):
+                members[i].remove(run[-1])
+                members[i + 1].append(run[-1])
         if stray:
             notes.append(f'{stray} executed beliefs outside every execution (no '
                          'execution_events around them): not reported')
