@@ -292,7 +292,8 @@ def test_a_replan_delivered_twice_and_a_failed_replan(tmp_path, capsys):
             s.add('/planned_trajectory', s.last_replan, receive=s.tick())
             s.add('/execution_events', s.messages[-2][2], receive=s.tick())
         if t == 4:
-            s.event(EXEC_A, 'plan-d', 'replan_failed', 4, 2, 'planner did not answer')
+            # The tracker names the revision it continues on (the one in force).
+            s.event(EXEC_A, 'plan-d', 'replan_failed', 4, 1, 'planner did not answer')
     s.event(EXEC_A, 'plan-d', 'succeeded', 7, 1)
     assert n == 2
     summary, md = _report(s, tmp_path, capsys)
@@ -301,9 +302,9 @@ def test_a_replan_delivered_twice_and_a_failed_replan(tmp_path, capsys):
     assert [(r['revision'], r['start_step']) for r in e['revisions']] == [(0, 0), (1, 3)]
     assert e['replans'] == [
         {'step': 3, 'revision': 1, 'ok': True, 'reason': 'deviation 3.2 sigma'},
-        {'step': 4, 'revision': 2, 'ok': False, 'reason': 'planner did not answer'}]
+        {'step': 4, 'revision': 1, 'ok': False, 'reason': 'planner did not answer'}]
     assert e['revisions_followed'] == [0, 1] and e['notes'] == []
-    assert 'step 4 → revision 2 FAILED (planner did not answer)' in md
+    assert 'step 4: failed, on revision 1 (planner did not answer)' in md
 
 
 def test_an_execution_without_final_event_is_unfinished(tmp_path, capsys):

@@ -80,8 +80,9 @@ def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = Fal
 
 
 def _replans_text(ex: Mapping[str, Any]) -> str:
-    parts = [f'step {r["step"]} → revision {r["revision"]}'
-             + ('' if r['ok'] else ' FAILED') + (f' ({r["reason"]})' if r['reason'] else '')
+    parts = [(f'step {r["step"]} → revision {r["revision"]}' if r['ok']
+              else f'step {r["step"]}: failed, on revision {r["revision"]}')
+             + (f' ({r["reason"]})' if r['reason'] else '')
              for r in ex.get('replans') or []]
     return '; '.join(parts) or 'none'
 

@@ -180,8 +180,9 @@ class ExecutionRecord:
         The revisions followed: ``revision``, ``start_step``, ``recorded`` (its
         trajectory is in the bag), ``reason``.
     replans : list of dict
-        Replan attempts from the events: ``step``, ``revision``, ``ok`` (``replanned``)
-        or not (``replan_failed``), ``reason``.
+        Replan attempts from the events: ``step``, ``revision`` (the new one; for a
+        failed replan the one in force), ``ok`` (``replanned``) or not
+        (``replan_failed``), ``reason``.
     truth : ndarray or None
         True states of the execution.
     start_ns : int or None

@@ -177,7 +177,8 @@ def execution_rows(record: RunRecord) -> List[Dict[str, Any]]:
     ``order``), ``outcome``, ``message``, ``source``, ``filter``, ``steps`` (``k``),
     ``step_numbers``, ``start_ns``, ``revisions`` (followed: ``revision``, ``start_step``,
     ``recorded``, ``reason``), ``revisions_followed`` (the revision numbers in force, in
-    order), ``replans`` (``step``, ``revision``, ``ok``, ``reason``), ``means``,
+    order), ``replans`` (``step``, ``revision`` — the new one, or for a failed replan the
+    one the execution continued on —, ``ok``, ``reason``), ``means``,
     ``covariances``, ``executed_trace``, ``planned_trace`` (``tr P⁺_t`` of the revision in
     force at each step), ``revision_in_force``, ``sum_executed_trace`` and
     ``sum_planned_trace`` (over the executed steps ``t >= 1``; ``None`` when a step has
