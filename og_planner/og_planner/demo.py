@@ -90,7 +90,7 @@ def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, run
               'solve_time': r.solve_time, 'objective_value': r.objective_value,
               'message': r.message, 'executed': bool(r.success), 'execution_seed': seed,
               'execution_message': r.executed_message, 'filter': r.filter,
-              'executed_filter': r.executed_filter} for r in results]
+              'executed_filter': r.executed_filter, 'plan_id': r.plan_id} for r in results]
     return make_run_info(scenario, plans, execution_seed=seed, monte_carlo_runs=runs,
                          monte_carlo_seed=mc_seed, params_file=str(params))
 

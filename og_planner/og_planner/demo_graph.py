@@ -31,7 +31,8 @@ class ExecutedPlan:
     """One plan and its execution, as plain data (JSON-able).
 
     ``filter`` is the filter the plan's covariances assume (``BeliefTrajectory.filter``),
-    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``).
+    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``), ``plan_id``
+    the planner's id of the plan (``BeliefTrajectory.plan_id``).
     """
 
     label: str
@@ -54,6 +55,7 @@ class ExecutedPlan:
     seed: int = 0
     filter: str = ''
     executed_filter: str = ''
+    plan_id: str = ''
 
     @property
     def executed_sum_trace(self) -> float:
@@ -240,7 +242,8 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             planned_sum_trace=float(response.sum_trace_covariance), planned_traces=planned,
             planned_states=[list(b.mean) for b in traj.beliefs],
             controls=np.reshape(traj.controls, (-1, max(1, traj.control_dim))).tolist()
-            if traj.control_dim else [], seed=seed, filter=str(traj.filter))
+            if traj.control_dim else [], seed=seed, filter=str(traj.filter),
+            plan_id=str(getattr(traj, 'plan_id', '')))
         if response.success:
             client.reset(seed)
             executed = client.execute(traj)

@@ -23,12 +23,14 @@ import pytest
 from og_planner.core.monte_carlo import simulate_run
 from og_planner.core.optimizer import evaluate
 from og_planner.core.scenarios import load_scenario
-from og_planner.report import main, plot_planned_vs_executed
+from og_planner.report import (ReportError, main, make_run_info, parse_run_info,
+                               plot_planned_vs_executed)
 
 pytest.importorskip('og_interfaces_msgs.msg')
 serialization = pytest.importorskip('rclpy.serialization')
 
 from builtin_interfaces.msg import Time  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from og_interfaces_msgs.action import Execute  # noqa: E402
 from og_interfaces_msgs.msg import ExecutionEvent  # noqa: E402
 
@@ -65,6 +67,7 @@ class Script:
         '/execution_events': ('og_interfaces_msgs/msg/ExecutionEvent', qos_profile('reliable')),
         '/execute/_action/feedback': ('og_interfaces_msgs/action/Execute_FeedbackMessage',
                                       qos_profile('reliable')),
+        '/run_info': ('std_msgs/msg/String', qos_profile('reliable', 'transient_local')),
     }
 
     def __init__(self) -> None:
@@ -355,3 +358,28 @@ def test_a_bag_without_events_is_matched_by_order(tmp_path, capsys):
     assert 'no execution_events recorded: executions matched to plans in order' in \
         summary['notes']
     assert '## Executions' not in md
+
+
+def test_run_info_entries_are_matched_to_plans_by_plan_id(tmp_path, capsys):
+    """og-demo's run_info names each plan's id: its statistics go to that plan, any order."""
+    s = Script()
+    a = s.plan('initial', 'plan-a')
+    b = s.plan('og', 'plan-b', objective='og', bend=0.25)
+    s.execute(EXEC_A, b, seed=15)
+    s.add('/run_info', String(data=make_run_info('paper_range_squared', [
+        {'label': 'og', 'objective': 'og', 'status': 'converged', 'plan_id': 'plan-b',
+         'executed': True},
+        {'label': 'initial', 'objective': 'initial', 'status': 'evaluated',
+         'plan_id': 'plan-a', 'executed': False},
+        {'label': 'tlqg', 'objective': 'tlqg', 'status': 'converged', 'plan_id': 'plan-c',
+         'executed': False}], execution_seed=15, monte_carlo_runs=2)), receive=s.tick())
+    summary, _ = _report(s, tmp_path, capsys)
+    assert [(p['label'], p['status']) for p in summary['plans']] == [
+        ('initial', 'evaluated'), ('og', 'converged')]
+    assert summary['notes'] == []  # three entries for two plans: matched by id, no note
+    assert [(e['plan'], e['plan_id']) for e in summary['executions']] == [('og', 'plan-b')]
+    assert a.plan_id == 'plan-a'
+    with pytest.raises(ReportError, match=r'plans\[1\]\.plan_id = 7 is not a string'):
+        parse_run_info(json.dumps({'plans': [{}, {'plan_id': 7}]}))
+    with pytest.raises(ReportError, match=r'plans\[0\] = 3 is not an object'):
+        parse_run_info(json.dumps({'plans': [3]}))

@@ -236,14 +236,19 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
         raise ReportError(f'no plan of revision 0 in {bag}: {len(replans)} replans only')
     problem = parsed[0][0]
     info_plans = list(info.get('plans') or [])
-    if info_plans and len(info_plans) != len(parsed):
+    ids = [trajectory_identity(bm.message)[0] for bm in originals]
+    info_ids = {str(m.get('plan_id')): m for m in info_plans if m.get('plan_id')}
+    by_id = bool(info_ids) and all(pid in info_ids for pid in ids)
+    if info_plans and len(info_plans) != len(parsed) and not by_id:
         notes.append(f'run_info lists {len(info_plans)} plans but the bag has {len(parsed)} '
                      'planned_trajectory messages: plan statistics matched by objective')
     plans: List[PlanRecord] = []
     for i, ((prob, states, covs, controls), bm) in enumerate(zip(parsed, originals)):
         objective = str(bm.message.objective)
         meta: Mapping[str, Any] = {}
-        if info_plans and len(info_plans) == len(parsed):
+        if by_id:  # run_info names the plan ids: whatever the order
+            meta = info_ids[ids[i]]
+        elif info_plans and len(info_plans) == len(parsed):
             meta = info_plans[i]
         elif info_plans:
             meta = next((p for p in info_plans if p.get('objective') == objective), {})

@@ -40,7 +40,9 @@ def make_run_info(scenario: str, plans: Sequence[Mapping[str, Any]],
         ``objective``, ``measure``, ``status`` (the Plan response's ``solver_status``),
         ``iterations``, ``solve_time`` [s], ``objective_value``, ``message``, ``executed``
         (bool: was it sent to ``execute``; executions are matched to plans in this order),
-        ``execution_seed`` (the ``reset_robot`` seed before it), ``execution_message``.
+        ``execution_seed`` (the ``reset_robot`` seed before it), ``execution_message``,
+        ``plan_id`` (its ``BeliefTrajectory.plan_id``: og-report then matches the entry to
+        the plan by it, whatever the order).
     execution_seed : int or None
         Default reset seed of the executions.
     monte_carlo_runs, monte_carlo_seed : int
@@ -98,4 +100,10 @@ def parse_run_info(text: str) -> Dict[str, Any]:
     seed = data.get('execution_seed')
     if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
         raise ReportError(f'run_info: execution_seed = {seed!r} is not an integer')
+    for i, plan in enumerate(data.get('plans', [])):
+        if not isinstance(plan, dict):
+            raise ReportError(f'run_info: plans[{i}] = {plan!r} is not an object')
+        if not isinstance(plan.get('plan_id', ''), str):
+            raise ReportError(f'run_info: plans[{i}].plan_id = {plan["plan_id"]!r} is not a '
+                              'string')
     return data
