@@ -296,9 +296,10 @@ def _graph_and_counters(tmp_path: Path):
 
 
 def _execute_once(graph, trajectory, seed: int) -> None:
+    """Execute ``trajectory`` to its end (every step published; a failed verdict is fine)."""
     graph.client.reset(seed)
     result = graph.client.execute(trajectory)
-    assert result.success, result.message
+    assert len(result.executed_beliefs) == len(trajectory.beliefs), result.message
 
 
 def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):

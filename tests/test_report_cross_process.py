@@ -177,3 +177,81 @@ def test_two_executions_of_one_plan_are_reported_with_the_plan_id(tmp_path, grap
     report = (out / 'report.md').read_text()
     assert '## Executions' in report and f'`{plan.plan_id}`' in report
     assert all(f'`{eid}`' in report for eid in ids)
+
+
+@pytest.mark.timeout(300)
+def test_executions_with_replans_are_reported_with_their_revisions(tmp_path, graph_timeouts):
+    """Two executions of one plan, replanning every 3 steps: each with its replans.
+
+    Needs the tracker of issue 12 (it publishes ``execution_events`` and replans through the
+    planner's ``plan`` service, which publishes every replan on ``planned_trajectory``);
+    skipped with a tracker without events. The planned ``tr P⁺_t`` og-report compares
+    at each step (the revision in force) must be the one the tracker's feedback reported.
+    """
+    import uuid
+
+    from og_interfaces_msgs.action import Execute
+    from unique_identifier_msgs.msg import UUID
+
+    from og_planner.demo import default_params_file
+    from og_planner.demo_graph import DemoGraph
+    from og_planner.report import main, make_run_info
+
+    params = default_params_file()
+    if params is None:
+        pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
+    bag = tmp_path / 'run_bag'
+    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
+                    for a in ('-p', f'tracker:{name}:={value}')]
+    runs = []
+    with DemoGraph(params, tmp_path / 'logs',
+                   ['-p', 'tracker:reset_robot_on_execute:=false', '-p',
+                    'tracker:replan_mode:=every', '-p', 'tracker:replan_period:=3',
+                    *tracker_args], record=bag, timeout=graph_timeouts['timeout']) as graph:
+        client = graph.client
+        if not _tracker_publishes_events(client.node):
+            pytest.skip('this tracker publishes no execution_events (before issue 12)')
+        response = client.plan('initial')
+        assert response.success, response.message
+        plan = response.trajectory
+        for seed in (SEED, SEED + 1):
+            client.reset(seed)
+            goal_id = uuid.uuid4()
+            feedback = []
+            handle = client._wait(client.execute_client.send_goal_async(
+                Execute.Goal(plan=plan), feedback_callback=lambda f: feedback.append(
+                    f.feedback), goal_uuid=UUID(uuid=list(goal_id.bytes))), 'execute goal')
+            assert handle.accepted
+            result = client._wait(handle.get_result_async(), 'execute result',
+                                  timeout=graph_timeouts['timeout'] + 60.0).result
+            graph.spin_until(lambda: len(feedback) >= len(result.executed_beliefs) - 1, 5.0)
+            runs.append((goal_id.hex, result, list(feedback)))
+        info = make_run_info('paper_range_squared', [
+            {'label': 'initial', 'objective': 'initial', 'executed': True,
+             'plan_id': plan.plan_id}], execution_seed=None, monte_carlo_runs=10)
+        assert graph.finish_recording(info) == 0
+
+    out = tmp_path / 'report'
+    assert main([str(bag), '-o', str(out), '--no-progress']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert [p['label'] for p in summary['plans']] == ['initial']  # replans are no plans
+    assert summary['notes'] == [], summary['notes']
+    executions = summary['executions']
+    assert [(e['execution_id'], e['plan_id'], e['matched']) for e in executions] == [
+        (eid, plan.plan_id, 'identity') for eid, _, _ in runs]
+    for e, (_, result, feedback) in zip(executions, runs):
+        assert (e['outcome'] == 'succeeded') == bool(result.success), (e, result.message)
+        assert e['steps'] == len(result.executed_beliefs) - 1 == 7
+        assert e['executed_trace'] == pytest.approx(list(result.executed_traces), abs=0)
+        assert int(result.replans) >= 1
+        assert len([r for r in e['replans'] if r['ok']]) == int(result.replans)
+        assert e['revisions_followed'] == list(range(int(result.revision) + 1))
+        assert all(r['recorded'] for r in e['revisions']), e['revisions']
+        assert [r['start_step'] for r in e['revisions']] == \
+            [0] + [r['step'] for r in e['replans'] if r['ok']]
+        # The planned covariance in force, step by step, is what the tracker compared with.
+        assert [f.step for f in feedback] == list(range(1, 8))
+        assert e['planned_trace'][1:] == pytest.approx([f.planned_trace for f in feedback],
+                                                       rel=1e-12)
+    report = (out / 'report.md').read_text()
+    assert '## Executions' in report and 'revision in force' in report
