@@ -31,7 +31,8 @@ class ExecutedPlan:
     """One plan and its execution, as plain data (JSON-able).
 
     ``filter`` is the filter the plan's covariances assume (``BeliefTrajectory.filter``),
-    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``).
+    ``executed_filter`` the one the tracker ran (``Execute.Result.filter``), ``plan_id``
+    the planner's id of the plan (``BeliefTrajectory.plan_id``).
     """
 
     label: str
@@ -54,6 +55,7 @@ class ExecutedPlan:
     seed: int = 0
     filter: str = ''
     executed_filter: str = ''
+    plan_id: str = ''
 
     @property
     def executed_sum_trace(self) -> float:
@@ -240,7 +242,8 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             planned_sum_trace=float(response.sum_trace_covariance), planned_traces=planned,
             planned_states=[list(b.mean) for b in traj.beliefs],
             controls=np.reshape(traj.controls, (-1, max(1, traj.control_dim))).tolist()
-            if traj.control_dim else [], seed=seed, filter=str(traj.filter))
+            if traj.control_dim else [], seed=seed, filter=str(traj.filter),
+            plan_id=str(getattr(traj, 'plan_id', '')))
         if response.success:
             client.reset(seed)
             executed = client.execute(traj)
@@ -266,7 +269,8 @@ class DemoGraph:
              ('og_planner', 'tracker_node'))
 
     #: Topics whose subscriber count must include the recorder before the run starts
-    #: (topic, subscribers without the recorder).
+    #: (topic, subscribers without the recorder); ``execution_events`` too when the
+    #: tracker publishes it.
     RECORDED_CHECK = (('planned_trajectory', 1), ('range', 1), ('cmd', 1),
                       ('executed_belief', 0), ('ground_truth_state', 0), ('run_info', 0),
                       ('robot_info', 2),
@@ -320,13 +324,15 @@ class DemoGraph:
                                     '-p', 'discovery_period:=0.05'],
                                    self.log_dir / 'recorder_node.log')
         node = self.client.node
+        checks = list(self.RECORDED_CHECK)
+        if node.count_publishers('execution_events'):  # a tracker that publishes them
+            checks.append(('execution_events', 0))  # volatile: "started" must not be lost
 
         def subscribed() -> bool:
             if not self.recorder.running():
                 raise RuntimeError(f'recorder_node exited: {self.recorder.output()[-500:]}')
             self.client.executor.spin_once(timeout_sec=0.01)
-            return all(node.count_subscribers(topic) > others
-                       for topic, others in self.RECORDED_CHECK)
+            return all(node.count_subscribers(topic) > others for topic, others in checks)
         wait_until(subscribed, timeout, what='the recorder to subscribe to the project topics')
 
     def finish_recording(self, run_info: str, timeout: float = 10.0) -> int:
