@@ -350,13 +350,13 @@ def section_random(n: int) -> Dict[str, Any]:
                 "time": t, "gap": gap}
 
     def ours_no_soc(p: PlanningProblem) -> Dict[str, Any]:
-        saved = opt_mod.ipm_solve  # ablation: the same solver with the correction switched off
-        opt_mod.ipm_solve = lambda *a, **k: ipm_mod.ipm_solve(*a, second_order_correction=False,
-                                                              **k)
+        saved = opt_mod.ipm_minimize  # ablation: the same solver with the correction off
+        opt_mod.ipm_minimize = lambda *a, **k: ipm_mod.ipm_minimize(
+            *a, **dict(k, second_order_correction=False))
         try:
             return ours(p)
         finally:
-            opt_mod.ipm_solve = saved
+            opt_mod.ipm_minimize = saved
 
     def ipopt(p: PlanningProblem) -> Dict[str, Any]:
         b = casadi_ipopt(p, "tlqg")

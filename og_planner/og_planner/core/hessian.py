@@ -20,11 +20,11 @@ No rclpy import here (numpy only).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Tuple
 
 import numpy as np
 
-__all__ = ["tlqg_hessian"]
+__all__ = ["tlqg_hessian", "tlqg_stage_hessians"]
 
 # basis of (P coords a, b, c with P = [[a, c], [c, b]], x_1, x_2) used by the Hessian
 _SYM_BASIS5 = np.zeros((5, 2, 2))
@@ -35,20 +35,27 @@ _SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
 _GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]])
 
 
-def tlqg_hessian(f: Any) -> np.ndarray:
-    """Compute the exact T-LQG Hessian from the tape and adjoints of a :class:`PlanFunctions`.
+def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
+    """Stage terms of the exact T-LQG Hessian: ``sym(M_t)`` and the stage Jacobians ``F_t``.
+
+    With the stage variables ``w_t = (Y_t coords (Y11, Y22, Y12), x_{t+1})`` (5 numbers) the
+    Hessian is ``sum_t Z_t^T sym(M_t) Z_t (+ 2 kron(I, W))`` (:func:`tlqg_hessian`), and the
+    forward sensitivities obey ``dY_{t+1} = F_t dw_t``; :mod:`og_planner.core.stagewise`
+    solves Newton systems with it in O(K) without forming ``Z``.
 
     Parameters
     ----------
     f : PlanFunctions
-        T-LQG on the 2-D single integrator, with its forward pass (``_tape``, ``_J2``,
-        observation derivatives) and reverse pass (``_lam``, ``_Jbar``) at the same point.
+        As for :func:`tlqg_hessian`.
 
     Returns
     -------
-    ndarray, shape (K n_u, K n_u)
+    M : ndarray, shape (K, 5, 5)
+        Symmetric stage Hessians ``sym(M_t)`` (of ``<Lambda_{t+1}, Psi>`` in ``w_t``).
+    F : ndarray, shape (K, 3, 5)
+        ``dY_{t+1} coords / dw_t``.
     """
-    K, N = f.K, f.n_vars
+    K = f.K
     tape = np.array(f._tape)
     T = tape[:, :4].reshape(K, 2, 2)
     Tt = np.swapaxes(T, 1, 2)
@@ -93,9 +100,34 @@ def tlqg_hessian(f: Any) -> np.ndarray:
     M[:, 3:] = dJ.reshape(K, 2, 4) @ np.swapaxes(Fm.reshape(K, 5, 4), 1, 2)
     M[:, 3:] *= -2.0
     M[:, 3:, 3:] += J2nd
-    # M need not be symmetric here: Z^T M Z is symmetrized below, which equals Z^T sym(M) Z
-    # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1}); forward sensitivities
+    # only sym(M) enters the quadratic form z^T M z
+    M += np.swapaxes(M, 1, 2)
+    M *= 0.5
+    # Jacobian of Y_{t+1} coords (Y11, Y22, Y12) w.r.t. (P coords, x_{t+1})
     Fj = dY.reshape(K, 5, 4)[:, :, (0, 3, 1)].transpose(0, 2, 1)  # (K, 3, 5)
+    return M, np.ascontiguousarray(Fj)
+
+
+def tlqg_hessian(f: Any) -> np.ndarray:
+    """Compute the exact T-LQG Hessian from the tape and adjoints of a :class:`PlanFunctions`.
+
+    The dense ``N x N`` matrix ``sum_t Z_t^T sym(M_t) Z_t (+ 2 kron(I, W))`` of the stage
+    terms of :func:`tlqg_stage_hessians` (O(K^2) memory, O(K^3) to factor): for the
+    quasi-Newton ``lin_aware`` Hessian, the dense Newton system and the tests.  The interior
+    point on T-LQG uses :class:`og_planner.core.stagewise.StagewiseNewtonSystem` instead.
+
+    Parameters
+    ----------
+    f : PlanFunctions
+        T-LQG on the 2-D single integrator, with its forward pass (``_tape``, ``_J2``,
+        observation derivatives) and reverse pass (``_lam``, ``_Jbar``) at the same point.
+
+    Returns
+    -------
+    ndarray, shape (K n_u, K n_u)
+    """
+    K, N = f.K, f.n_vars
+    M, Fj = tlqg_stage_hessians(f)
     Z = _position_sensitivities(f)
     FxD = Fj[:, :, 3:] @ Z[:, 3:]  # (K, 3, N)
     Fp = Fj[:, :, :3]

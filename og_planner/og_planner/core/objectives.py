@@ -79,7 +79,7 @@ from .gramian import (
     measure_value_and_gradient,
     position_information,
 )
-from .hessian import tlqg_hessian
+from .hessian import tlqg_hessian, tlqg_stage_hessians
 from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, LinAwareModel
 from .problem import PlanningProblem
 
@@ -571,11 +571,33 @@ class PlanFunctions:
             if self._qn is None:
                 self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
             return self._qn.hess(z, self.grad(z))
+        self._at_adjoint_point(z)
+        return tlqg_hessian(self)
+
+    def hess_stages(self, z: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Stage terms ``(sym(M_t), F_t)`` of the exact T-LQG Hessian at ``z``.
+
+        T-LQG on the 2-D single integrator only
+        (:func:`og_planner.core.hessian.tlqg_stage_hessians`; O(K) memory, used by
+        :class:`og_planner.core.stagewise.StagewiseNewtonSystem`).
+
+        Returns
+        -------
+        M : ndarray, shape (K, 5, 5)
+        F : ndarray, shape (K, 3, 5)
+        """
+        if not (self.has_hessian and self.objective == "tlqg"):
+            raise NotImplementedError("stage Hessians only for T-LQG with the 2-D single "
+                                      "integrator")
+        self._at_adjoint_point(z)
+        return tlqg_stage_hessians(self)
+
+    def _at_adjoint_point(self, z: np.ndarray) -> None:
+        """Make the forward tape and the reverse-pass adjoints describe ``z``."""
         self._forward(z)
         if self._adj_z is not self._z:  # adjoints are from another point: redo the reverse pass
             self._grad_z = None
             self.grad(z)
-        return tlqg_hessian(self)
 
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:

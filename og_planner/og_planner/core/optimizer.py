@@ -55,19 +55,20 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import Any, Dict, Optional
+from typing import Any, Callable, Dict, Optional
 
 import numpy as np
 import scipy.optimize
 
 from .errors import ObservationSingularityError, ProblemError
-from .ipm import ipm_solve
+from .ipm import DeadlineReached, DenseNewtonSystem, ipm_minimize
 from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, check_construction
 from .objectives import OBJECTIVES, PlanFunctions, check_objective
 from .plan_result import (STATUSES, Evaluation, PlanResult, _check_controls, _evaluate_into,
                           evaluate)
 from .problem import PlanningProblem
 from .riccati import rollout
+from .stagewise import StagewiseNewtonSystem
 
 __all__ = ["OBJECTIVES", "STATUSES", "METHODS", "PlanResult", "Evaluation", "plan", "evaluate"]
 
@@ -85,9 +86,7 @@ class _BallConstraints:
         K, n_u = funcs.K, funcs.n_u
         self.K, self.n_u = K, n_u
         self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
-        ones = np.zeros((n_u, n_u))
-        ones[:2, :2] = np.eye(2)
-        self._goal_h = np.kron(np.ones((K, K)), ones)
+        self._goal_h: Optional[np.ndarray] = None  # dense goal Hessian, built on first use
 
     def cons(self, z: np.ndarray) -> np.ndarray:
         return self.f.constraints(z) * self.scale
@@ -97,6 +96,10 @@ class _BallConstraints:
 
     def hess(self, lam: np.ndarray) -> np.ndarray:
         ls = lam * self.scale
+        if self._goal_h is None:
+            ones = np.zeros((self.n_u, self.n_u))
+            ones[:2, :2] = np.eye(2)
+            self._goal_h = np.kron(np.ones((self.K, self.K)), ones)
         H = -2.0 * ls[-1] * self._goal_h
         idx = np.arange(self.K * self.n_u)
         H[idx, idx] -= 2.0 * np.repeat(ls[:-1], self.n_u)
@@ -141,8 +144,26 @@ class _BallConstraints:
         return None  # pragma: no cover - s = 1 is z_line
 
 
-class _TimeLimitError(Exception):
-    pass
+_TimeLimitError = DeadlineReached
+
+
+class _ProgressError(Exception):
+    """Carries what the ``progress`` callback raised through the solvers' error handling."""
+
+
+def _guarded(progress: Optional[Callable[[Dict[str, Any]], None]]
+             ) -> Optional[Callable[[Dict[str, Any]], None]]:
+    """``progress`` with its exceptions wrapped in :class:`_ProgressError` (None stays None)."""
+    if progress is None:
+        return None
+
+    def call(info: Dict[str, Any]) -> None:
+        try:
+            progress(info)
+        except Exception as exc:
+            raise _ProgressError from exc
+
+    return call
 
 
 class _NonFiniteError(Exception):
@@ -171,9 +192,17 @@ def _solve_slsqp(
     feas_tol: float,
     kkt_tol: float,
     time_limit: Optional[float],
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
+    it_offset: int = 0,
+    t_start: Optional[float] = None,
 ) -> Dict[str, Any]:
-    """SLSQP with exact gradients; returns status, message, iterations, z, kkt."""
+    """SLSQP with exact gradients; returns status, message, iterations, z, kkt.
+
+    ``progress`` is called after every SLSQP iteration (numbered from ``it_offset + 1``).
+    """
     best: Dict[str, Any] = {"z": None, "f": np.inf}
+    n_it = [it_offset]
+    t0 = time.perf_counter() if t_start is None else t_start
 
     def fun(z: np.ndarray) -> float:
         if deadline is not None and time.perf_counter() > deadline:
@@ -184,12 +213,18 @@ def _solve_slsqp(
         return v / scale
 
     def jac(z: np.ndarray) -> np.ndarray:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _TimeLimitError
         return funcs.grad(z) / scale
 
     def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
         z = intermediate_result.x
         if funcs.constraints(z).min() >= -feas_tol and intermediate_result.fun * scale < best["f"]:
             best["z"], best["f"] = np.array(z), intermediate_result.fun * scale
+        n_it[0] += 1
+        if progress is not None:
+            progress({"iteration": n_it[0], "objective": float(intermediate_result.fun),
+                      "kkt_error": float("nan"), "elapsed": time.perf_counter() - t0})
         if deadline is not None and time.perf_counter() > deadline:
             raise StopIteration
 
@@ -243,18 +278,34 @@ def _solve_ipm(
     deadline: Optional[float],
     tol: float,
     kkt_tol: float,
+    newton: str = "auto",
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
+    t_start: Optional[float] = None,
 ) -> Optional[Dict[str, Any]]:
-    """Interior-point Newton with the exact T-LQG Hessian; None if no interior start."""
+    """Interior-point Newton with the exact T-LQG Hessian; None if no interior start.
+
+    ``newton``: ``"stagewise"`` (T-LQG's default: the O(K) Riccati recursion of
+    :mod:`og_planner.core.stagewise`) or ``"dense"`` (the ``N x N`` Cholesky of
+    :class:`~og_planner.core.ipm.DenseNewtonSystem`; ``lin_aware``'s quasi-Newton Hessian
+    is dense, so it always takes this one).
+    """
     bc = _BallConstraints(funcs)
     zs = bc.interior_start(problem, z0)
     if zs is None:
         return None
-    res = ipm_solve(
+    if newton == "auto":
+        newton = ("stagewise" if funcs.objective == "tlqg" and funcs.K > STAGEWISE_MIN_HORIZON
+                  else "dense")
+    if newton == "stagewise":
+        system = StagewiseNewtonSystem(funcs, scale, deadline)
+    else:
+        system = DenseNewtonSystem(lambda z: funcs.hess(z) / scale, bc.jac, bc.hess)
+    res = ipm_minimize(
         lambda z: funcs.fun(z) / scale,
         lambda z: funcs.grad(z) / scale,
-        lambda z: funcs.hess(z) / scale,
-        bc.cons, bc.jac, bc.hess, bc.curv, zs,
+        bc.cons, bc.curv, system, zs,
         tol=tol, max_iter=max_iterations, deadline=deadline, acceptable_tol=kkt_tol,
+        progress=progress, t_start=t_start,
     )
     msg = f"interior point: {res.message}"
     if zs is not z0:
@@ -264,6 +315,13 @@ def _solve_ipm(
 
 
 METHODS = ("auto", "ipm", "slsqp")
+#: Newton systems of the interior point (:func:`plan`'s ``newton``).
+NEWTON_SYSTEMS = ("auto", "stagewise", "dense")
+#: ``newton="auto"`` takes the dense Newton system up to this horizon: both give the same
+#: step, and for a few stages the dense Cholesky of a ``2K x 2K`` matrix costs fewer numpy
+#: calls than a Riccati recursion (measured K = 7: 0.35 vs 0.44 ms per iteration; K = 40
+#: about equal; K = 160: 20x slower).
+STAGEWISE_MIN_HORIZON = 24
 
 
 def plan(
@@ -280,6 +338,8 @@ def plan(
     kkt_tol: float = 1e-6,
     construction: str = DEFAULT_CONSTRUCTION,
     quadrature: str = DEFAULT_QUADRATURE,
+    newton: str = "auto",
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
 ) -> PlanResult:
     """Solve Problem 3 (``tlqg``) or Problem 2 (``og``/``sfim``).
 
@@ -315,6 +375,20 @@ def plan(
         ``lin_aware`` only (:mod:`og_planner.core.lin_aware`): the information over the
         closed-loop spread (``"slr"``, default, or ``"efim"``) and its quadrature
         (``"gh"``, default, or ``"ut"``); checked for every objective.
+    newton : {"auto", "stagewise", "dense"}, optional
+        Newton system of the interior point: ``auto`` (default) takes the O(K) Riccati
+        recursion of :mod:`og_planner.core.stagewise` for T-LQG with ``K >``
+        :data:`STAGEWISE_MIN_HORIZON` and the dense ``N x N`` Cholesky otherwise (the same
+        step; ``lin_aware``'s quasi-Newton Hessian is dense); ``dense`` forces the dense one
+        (reference, O(K^3) time, O(K^2) memory); ``stagewise`` is T-LQG only.
+    progress : callable, optional
+        Called once per solver iteration (interior point and SLSQP) with a dict
+        ``{"iteration": int, "objective": float, "kkt_error": float, "elapsed": float}``:
+        the iteration number (SLSQP continues the interior point's count), the scaled
+        objective (``J(U) / |J(U_0)|``), the interior point's scaled KKT error (NaN for
+        SLSQP, whose callback has no multipliers) and the seconds since ``plan`` was
+        called.  Whatever it raises propagates out of ``plan`` unchanged (a caller
+        cancels a solve this way).
 
     Returns
     -------
@@ -324,13 +398,25 @@ def plan(
     ------
     ProblemError
         Only for invalid input (problem fields, names, initial controls,
-        ``max_iterations < 1``, ``time_limit <= 0``, unknown ``method``).
+        ``max_iterations < 1``, ``time_limit <= 0``, unknown ``method`` or ``newton``).
+
+    Notes
+    -----
+    ``time_limit`` is honoured inside an iteration too: the Riccati recursions, the line
+    search, SLSQP's evaluations and ``lin_aware``'s forward pass look at the clock, and the
+    last (interior point; strictly feasible) or best feasible (SLSQP) iterate is returned
+    with status ``time_limit``.
     """
     t_start = time.perf_counter()
     objective, measure = check_objective(objective, measure)
     construction, quadrature = check_construction(construction, quadrature)
     if method not in METHODS:
         raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
+    if newton not in NEWTON_SYSTEMS:
+        raise ProblemError.for_field("newton", newton,
+                                     f"unknown Newton system; expected one of {NEWTON_SYSTEMS}")
+    if progress is not None and not callable(progress):
+        raise ProblemError.for_field("progress", progress, "must be callable or None")
     problem.validate()
     if (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations
             or max_iterations < 1):
@@ -343,6 +429,7 @@ def plan(
                           quadrature=quadrature)
     deadline = None if time_limit is None else t_start + float(time_limit)
     z0 = U0.reshape(-1)
+    progress_cb = _guarded(progress)
     out: Dict[str, Any] = {"status": "failed", "message": "", "iterations": 0, "z": z0, "kkt": None}
     try:
         f0 = funcs.fun(z0)
@@ -354,16 +441,22 @@ def plan(
                 "method", method,
                 "the interior-point method needs T-LQG on the 2-D single integrator"
             )
+        if newton == "stagewise" and not (funcs.has_hessian and objective == "tlqg"):
+            raise ProblemError.for_field(
+                "newton", newton,
+                "the stage-wise Newton system needs T-LQG on the 2-D single integrator"
+            )
         res_ipm = None
         if method == "ipm" or (method == "auto" and funcs.has_hessian):
             res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol,
-                                 kkt_tol)
+                                 kkt_tol, newton, progress_cb, t_start)
             if res_ipm is not None:
                 out = res_ipm
         if res_ipm is None or (res_ipm["status"] == "failed" and method == "auto"):
             start = z0 if res_ipm is None else res_ipm["z"]
             out = _solve_slsqp(funcs, start, scale, int(max_iterations), deadline, tol * 0.1,
-                               feas_tol, kkt_tol, time_limit)
+                               feas_tol, kkt_tol, time_limit, progress_cb,
+                               0 if res_ipm is None else res_ipm["iterations"], t_start)
             if res_ipm is not None:
                 out["message"] = f"{res_ipm['message']}; then {out['message']}"
                 out["iterations"] += res_ipm["iterations"]
@@ -373,6 +466,10 @@ def plan(
                 out["status"] = "failed"
                 out["message"] = ("Gramian is singular at the solution"
                                   " (inverse-based measure undefined)")
+    except _ProgressError as exc:
+        raise exc.__cause__ from None
+    except DeadlineReached:
+        out.update(status="time_limit", message=f"time limit {time_limit:g} s reached")
     except ObservationSingularityError as exc:
         out.update(status="failed", message=f"path reached a landmark: {exc}")
     except _NonFiniteError:
