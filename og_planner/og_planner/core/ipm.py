@@ -45,7 +45,7 @@ from typing import Any, Callable, Dict, Optional
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["IPMResult", "ipm_solve", "ipm_minimize", "DenseNewtonSystem", "DeadlineReached"]
+__all__ = ["IPMResult", "ipm_solve", "ipm_minimize", "DenseNewtonSystem", "DeadlineError"]
 
 _potrf, _potrs = lapack.dpotrf, lapack.dpotrs
 
@@ -159,7 +159,7 @@ def _second_order_correction(z, c, dz, curv, system, sig, tau, fun, cons, mu, ph
     return zt, ct, ft, step
 
 
-class DeadlineReached(Exception):
+class DeadlineError(Exception):
     """Raised inside an iteration (a recursion, a line search) once the deadline has passed."""
 
 
@@ -210,11 +210,11 @@ class DenseNewtonSystem:
         self._L = None
 
     def jac(self, d: np.ndarray) -> np.ndarray:
-        """``A d``."""
+        """Return ``A d``."""
         return self._A @ d
 
     def jac_t(self, v: np.ndarray) -> np.ndarray:
-        """``A^T v``."""
+        """Return ``A^T v``."""
         return self._A.T @ v
 
     def assemble(self, lam: np.ndarray, sig: np.ndarray) -> None:
@@ -325,7 +325,7 @@ def ipm_minimize(
     max_iter : int
     deadline : float, optional
         ``time.perf_counter()`` value after which to stop: checked at every iteration, at
-        every line-search trial, and (through :class:`DeadlineReached`) wherever ``fun``,
+        every line-search trial, and (through :class:`DeadlineError`) wherever ``fun``,
         ``grad`` or ``system`` raise it; the last iterate (strictly feasible) is returned
         with status ``"time_limit"``.
     mu0 : float
@@ -366,7 +366,7 @@ def ipm_minimize(
         return _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter,
                          deadline, mu0, acceptable_tol, acceptable_iter,
                          second_order_correction, stall_iter, progress, t0)
-    except DeadlineReached:
+    except DeadlineError:
         return IPMResult(state["z"], state["lam"], "time_limit", "time limit reached",
                          state["it"], state["err0"], state["n_soc"])
 
@@ -374,7 +374,7 @@ def ipm_minimize(
 def _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter, deadline, mu0,
               acceptable_tol, acceptable_iter, second_order_correction, stall_iter, progress,
               t0) -> IPMResult:
-    """The iterations of :func:`ipm_minimize`; ``state`` holds the last accepted iterate."""
+    """Run the iterations of :func:`ipm_minimize`; ``state`` holds the last accepted iterate."""
     # IPOPT defaults (Waechter & Biegler 2006, Sec. 3.1 and eq. 16)
     kappa_eps, kappa_mu, theta_mu, kappa_sigma = 10.0, 0.2, 1.5, 1e10
     mu_min = tol / 10.0
@@ -461,7 +461,7 @@ def _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter, de
             accepted = False
             while a > 1e-14:
                 if late():
-                    raise DeadlineReached
+                    raise DeadlineError
                 zt = z + a * dz
                 ct = cons(zt)
                 if np.all(ct > 0.0):

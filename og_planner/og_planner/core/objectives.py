@@ -286,8 +286,8 @@ class PlanFunctions:
         self._adj_z: Optional[np.ndarray] = None
         self.n_evals = 0
         self.n_grads = 0
-        # constant parts of the constraint Jacobian
-        self._cjac = np.zeros((self.K + 1, self.n_vars))
+        # the dense constraint Jacobian (SLSQP only), allocated on first use
+        self._cjac: Optional[np.ndarray] = None
         self._rows = np.repeat(np.arange(self.K), self.n_u)
         self._cols = np.arange(self.n_vars)
 
@@ -530,6 +530,8 @@ class PlanFunctions:
         """Jacobian of :meth:`constraints`, shape ``(K + 1, K n_u)``."""
         zf = np.asarray(z, dtype=float)
         U = zf.reshape(self.K, self.n_u)
+        if self._cjac is None:
+            self._cjac = np.zeros((self.K + 1, self.n_vars))
         jac = self._cjac
         jac[self._rows, self._cols] = -2.0 * zf
         d = self._terminal_position(z, U) - self.goal

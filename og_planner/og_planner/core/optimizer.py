@@ -61,7 +61,7 @@ import numpy as np
 import scipy.optimize
 
 from .errors import ObservationSingularityError, ProblemError
-from .ipm import DeadlineReached, DenseNewtonSystem, ipm_minimize
+from .ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
 from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, check_construction
 from .objectives import OBJECTIVES, PlanFunctions, check_objective
 from .plan_result import (STATUSES, Evaluation, PlanResult, _check_controls, _evaluate_into,
@@ -144,7 +144,7 @@ class _BallConstraints:
         return None  # pragma: no cover - s = 1 is z_line
 
 
-_TimeLimitError = DeadlineReached
+_TimeLimitError = DeadlineError
 
 
 class _ProgressError(Exception):
@@ -468,7 +468,7 @@ def plan(
                                   " (inverse-based measure undefined)")
     except _ProgressError as exc:
         raise exc.__cause__ from None
-    except DeadlineReached:
+    except DeadlineError:
         out.update(status="time_limit", message=f"time limit {time_limit:g} s reached")
     except ObservationSingularityError as exc:
         out.update(status="failed", message=f"path reached a landmark: {exc}")

@@ -56,7 +56,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .ipm import DeadlineReached
+from .ipm import DeadlineError
 
 __all__ = ["StagewiseNewtonSystem"]
 
@@ -80,7 +80,7 @@ class StagewiseNewtonSystem:
         The objective is ``funcs.fun / scale``.
     deadline : float, optional
         ``time.perf_counter()`` value; the recursions raise
-        :class:`~og_planner.core.ipm.DeadlineReached` once it has passed.
+        :class:`~og_planner.core.ipm.DeadlineError` once it has passed.
     """
 
     def __init__(self, funcs: Any, scale: float, deadline: Optional[float] = None) -> None:
@@ -113,7 +113,7 @@ class StagewiseNewtonSystem:
         self._fact = None
 
     def jac(self, d: np.ndarray) -> np.ndarray:
-        """``A d`` (``K + 1`` constraint directional derivatives)."""
+        """Return ``A d`` (``K + 1`` constraint directional derivatives)."""
         D = d.reshape(self.K, 2)
         out = np.empty(self.K + 1)
         out[:-1] = np.einsum("ti,ti->t", self._a, D)
@@ -121,7 +121,7 @@ class StagewiseNewtonSystem:
         return out
 
     def jac_t(self, v: np.ndarray) -> np.ndarray:
-        """``A^T v``."""
+        """Return ``A^T v``."""
         out = self._a * v[:-1, None]
         out += v[-1] * self._b
         return out.reshape(-1)
@@ -147,7 +147,7 @@ class StagewiseNewtonSystem:
 
     def _clock(self) -> None:
         if self.deadline is not None and time.perf_counter() > self.deadline:
-            raise DeadlineReached
+            raise DeadlineError
 
     def factor(self, delta: float) -> bool:
         """Riccati recursion (R1-R3) for ``H + D + delta I``; False if it is not positive definite.
