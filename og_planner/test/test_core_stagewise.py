@@ -15,7 +15,7 @@ SCENARIO_NAMES = ["paper_range_squared", "paper_range", "paper_range_low_noise"]
 
 
 def _problems():
-    """The three scenarios at K = 7 and 30, with distance-dependent noise and a control weight."""
+    """Return the three scenarios at K = 7 and 30, with distance-dependent noise and a weight."""
     out = []
     for name in SCENARIO_NAMES:
         p = load_scenario(name)
@@ -222,14 +222,14 @@ def test_progress_is_called_once_per_iteration_and_its_errors_propagate():
     assert seen[0]["objective"] == pytest.approx(1.0)  # scaled by the start's value
     assert all(b["elapsed"] >= a["elapsed"] for a, b in zip(seen, seen[1:]))
 
-    class Cancelled(Exception):
+    class CancelledError(Exception):
         pass
 
     def cancel(info):
         if info["iteration"] == 3:
-            raise Cancelled
+            raise CancelledError
 
-    with pytest.raises(Cancelled):
+    with pytest.raises(CancelledError):
         plan(p, "tlqg", progress=cancel)
 
     def bad(info):  # a ValueError is not swallowed as a "numerical failure"
