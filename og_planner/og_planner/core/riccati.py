@@ -19,6 +19,19 @@ uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, which stays
 symmetric positive semi-definite under round-off, computes the gain with a
 linear solve (no explicit inverse) and symmetrizes its outputs.
 
+:func:`covariance_evolution` runs the update in information form by default (diagonal
+``R``, as every observation model here has)::
+
+    J_t   = H_t^T R_t^{-1} H_t = sum_i h_i h_i^T / R_i            (n x n, O(n^2 m))
+    P^+_t = (I + P^-_t J_t)^{-1} P^-_t,      K_t = P^+_t H_t^T R_t^{-1}
+
+(Woodbury; equal to eq. (riccati 4) in exact arithmetic, the same form the objective's
+forward pass uses), so a step costs O(n^2 m + n^3) for ``m`` landmarks instead of the
+``m x m`` innovation solve of the Joseph form; ``form="joseph"`` keeps
+:func:`kalman_update` (the tests check both agree to 1e-12 on the paper scenarios).  The
+innovation covariances ``S_t`` (``m x m`` each) are formed only when
+:attr:`CovarianceEvolution.S` is read.
+
 The T-LQG cost (Problem 3) is :func:`tlqg_cost`
 ``sum_{t=1}^{K} [tr P^+_t + u_{t-1}^T W u_{t-1}]``.
 """
@@ -39,6 +52,7 @@ __all__ = [
     "kalman_update",
     "CovarianceEvolution",
     "covariance_evolution",
+    "UPDATE_FORMS",
     "tlqg_cost",
 ]
 
@@ -141,19 +155,31 @@ class CovarianceEvolution:
         ``P^-_t``; index 0 holds ``Sigma_x0``.
     P_post : ndarray, shape (K + 1, n, n)
         ``P^+_t``; ``P_post[0] = Sigma_x0``.
-    S : list of ndarray
-        Innovation covariances ``S_t``, ``t = 1..K`` (``S[t-1]``).
     gains : list of ndarray
-        Kalman gains ``K_t``, ``t = 1..K`` (``gains[t-1]``).
+        Kalman gains ``K_t``, ``t = 1..K`` (``gains[t-1]``, ``n x m``).
     H : list of ndarray
         Measurement Jacobians ``H_t`` at ``x^p_t``, ``t = 1..K``.
+    R : list of ndarray
+        Diagonals of the measurement-noise covariances ``R_t``, ``t = 1..K``.
     """
 
     P_prior: np.ndarray
     P_post: np.ndarray
-    S: List[np.ndarray] = field(default_factory=list)
     gains: List[np.ndarray] = field(default_factory=list)
     H: List[np.ndarray] = field(default_factory=list)
+    R: List[np.ndarray] = field(default_factory=list)
+
+    @property
+    def S(self) -> List[np.ndarray]:
+        """Innovation covariances ``S_t = H_t P^-_t H_t^T + R_t``, ``t = 1..K`` (``S[t-1]``).
+
+        Formed on each access (``m x m`` each: ``K m^2`` numbers for ``m`` landmarks).
+        """
+        out = []
+        for t, (H, R) in enumerate(zip(self.H, self.R), start=1):
+            S = H @ self.P_prior[t] @ H.T + np.diag(R)
+            out.append(0.5 * (S + S.T))
+        return out
 
     @property
     def trace_post(self) -> np.ndarray:
@@ -166,6 +192,10 @@ class CovarianceEvolution:
         return float(self.trace_post[1:].sum())
 
 
+#: Measurement-update forms of :func:`covariance_evolution`.
+UPDATE_FORMS = ("information", "joseph")
+
+
 def covariance_evolution(
     motion: MotionModel,
     obs: ObservationModel,
@@ -173,6 +203,7 @@ def covariance_evolution(
     U: np.ndarray,
     initial_covariance: np.ndarray,
     process_noise: np.ndarray,
+    form: str = "information",
 ) -> CovarianceEvolution:
     """Run paper eq. (riccati) along the nominal path ``(X, U)``.
 
@@ -187,6 +218,9 @@ def covariance_evolution(
         ``Sigma_x0 = P^+_0``.
     process_noise : ndarray, shape (n_w, n_w)
         ``Sigma_w``.
+    form : {"information", "joseph"}, optional
+        Measurement update: the information form (default, O(n^2 m) per step, see the
+        module notes) or :func:`kalman_update`'s Joseph form (an ``m x m`` solve per step).
 
     Returns
     -------
@@ -196,7 +230,12 @@ def covariance_evolution(
     ------
     ObservationSingularityError
         A range/bearing Jacobian is needed on a landmark.
+    ProblemError
+        An unknown ``form``.
     """
+    if form not in UPDATE_FORMS:
+        raise ProblemError.for_field("form", form, f"unknown update form; expected one of "
+                                     f"{UPDATE_FORMS}")
     X = np.asarray(X, dtype=float)
     U = np.asarray(U, dtype=float)
     K = U.shape[0]
@@ -208,21 +247,26 @@ def covariance_evolution(
     P_post = np.empty((K + 1, n, n))
     P0 = np.asarray(initial_covariance, dtype=float)
     P_prior[0] = P_post[0] = 0.5 * (P0 + P0.T)
-    S_list: List[np.ndarray] = []
+    Qw = G @ Sw @ np.swapaxes(G, 1, 2)
+    H_all = np.zeros((K, obs.n_z, n))
+    H_all[:, :, :2] = Hpos
+    HRinv = np.swapaxes(H_all / Rdiag[..., None], 1, 2)  # (K, n, m): H^T R^{-1}
+    J = HRinv @ H_all  # (K, n, n): sum_i h_i h_i^T / R_i
+    eye = np.eye(n)
     gains: List[np.ndarray] = []
-    H_list: List[np.ndarray] = []
-    H = np.zeros((obs.n_z, n))
     for t in range(1, K + 1):
-        At, Gt = A[t - 1], G[t - 1]
-        Pm = At @ P_post[t - 1] @ At.T + Gt @ Sw @ Gt.T
-        P_prior[t] = 0.5 * (Pm + Pm.T)
-        H = np.zeros((obs.n_z, n))
-        H[:, :2] = Hpos[t - 1]
-        P_post[t], S, Kg = kalman_update(P_prior[t], H, Rdiag[t - 1])
-        S_list.append(S)
+        At = A[t - 1]
+        Pm = At @ P_post[t - 1] @ At.T + Qw[t - 1]
+        Pm = 0.5 * (Pm + Pm.T)
+        P_prior[t] = Pm
+        if form == "joseph":
+            P_post[t], _, Kg = kalman_update(Pm, H_all[t - 1], Rdiag[t - 1])
+        else:
+            Pp = np.linalg.solve(eye + Pm @ J[t - 1], Pm)
+            P_post[t] = Pp = 0.5 * (Pp + Pp.T)
+            Kg = Pp @ HRinv[t - 1]
         gains.append(Kg)
-        H_list.append(H)
-    return CovarianceEvolution(P_prior, P_post, S_list, gains, H_list)
+    return CovarianceEvolution(P_prior, P_post, gains, list(H_all), list(Rdiag))
 
 
 def tlqg_cost(evolution: CovarianceEvolution, U: np.ndarray, W: np.ndarray) -> float:
