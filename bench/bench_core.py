@@ -125,13 +125,18 @@ def fd_slsqp(problem: PlanningProblem, objective: str, measure: Optional[str], m
 
 
 def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8,
-                 strict: bool = False) -> Dict[str, Any]:
+                 strict: bool = False, update: str = "kalman",
+                 max_iter: int = 3000) -> Dict[str, Any]:
     """CasADi + IPOPT, single shooting, symbolic Riccati, expand=True, exact Hessian.
 
-    Build (symbolic graph, derivatives, solver creation) and solve are both timed.
+    Build (symbolic graph, derivatives, solver creation) and solve are both timed
+    (``time`` is both, ``build`` the first, ``solve`` the second).
     ``strict=True`` sets ``bound_relax_factor = 0`` so that IPOPT's answer is
     exactly feasible (its default relaxes ``g <= ubg`` by 1e-8), for comparing
-    objective values at equal feasibility.
+    objective values at equal feasibility.  ``update="information"`` writes the T-LQG
+    update as ``P^+ = (I + P^- J)^{-1} P^-`` with ``J = sum_i h_i h_i^T / R_i`` (a 2 x 2
+    inverse; the ``L x L`` symbolic inverse of the Kalman form does not build for hundreds
+    of landmarks).
     """
     t0 = time.perf_counter()
     K, L = int(problem.horizon), problem.landmarks.shape[0]
@@ -163,7 +168,10 @@ def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8,
         x = x + u
         g.append(ca.dot(u, u))
         H = Hof(x)
-        if objective == "tlqg":
+        if objective == "tlqg" and update == "information":
+            P = _information_update(P + Sw, ca.mtimes(H.T, H) / float(problem.measurement_noise))
+            cost = cost + ca.trace(P)
+        elif objective == "tlqg":
             Pm = P + Sw
             S = ca.mtimes([H, Pm, H.T]) + Rm
             Kg = ca.mtimes([Pm, H.T, ca.inv(S)])
@@ -178,20 +186,31 @@ def casadi_ipopt(problem: PlanningProblem, objective: str, tol: float = 1e-8,
     dg = x - ca.DM(problem.goal.tolist())
     g.append(ca.dot(dg, dg))
     nlp = {"x": U, "f": cost, "g": ca.vertcat(*g)}
-    ipopt_opts = {"print_level": 0, "tol": tol, "sb": "yes"}
+    ipopt_opts = {"print_level": 0, "tol": tol, "sb": "yes", "max_iter": max_iter}
     if strict:
         ipopt_opts["bound_relax_factor"] = 0.0
     opts = {"expand": True, "print_time": False, "ipopt": ipopt_opts}
     solver = ca.nlpsol("peer", "ipopt", nlp, opts)
     t_build = time.perf_counter() - t0
     ubg = [float(problem.control_bound) ** 2] * K + [float(problem.goal_radius) ** 2]
+    t1 = time.perf_counter()
     sol = solver(x0=problem.initial_guess().reshape(-1).tolist(), lbg=-np.inf, ubg=ubg)
+    t_solve = time.perf_counter() - t1
     st = solver.stats()
     z = np.array(sol["x"]).reshape(-1)
     f = PlanFunctions(problem, objective, "condition_number" if objective == "og" else None)
     return {"f": float(f.fun(z)), "f_peer": float(sol["f"]), "z": z, "status": st["return_status"],
             "iterations": int(st["iter_count"]), "time": time.perf_counter() - t0, "build": t_build,
-            "viol": _violation(problem, z)}
+            "solve": t_solve, "viol": _violation(problem, z)}
+
+
+def _information_update(Pm: Any, J: Any) -> Any:
+    """``(I + P^- J)^{-1} P^-`` for 2 x 2 CasADi matrices (closed-form inverse)."""
+    A = ca.DM.eye(2) + ca.mtimes(Pm, J)
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    Ainv = ca.vertcat(ca.horzcat(A[1, 1], -A[0, 1]), ca.horzcat(-A[1, 0], A[0, 0])) / det
+    P = ca.mtimes(Ainv, Pm)
+    return (P + P.T) / 2
 
 
 # ----------------------------------------------------------------------------- sections

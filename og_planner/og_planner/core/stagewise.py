@@ -42,6 +42,23 @@ right-hand side then costs one backward pass for the affine terms and one forwar
     du_t = k_t - Quu_t^{-1} B^T Vw_t s_t,     s_{t+1} = G_t (s_t + B du_t)
 
 and reuses the factorization (the second-order correction is a second right-hand side).
+
+Blocks.  A Python-level step costs about ten numpy calls whatever its size, so the stages
+are condensed into blocks of ``m = 8`` (the last block takes the rest) and (R1-R3) runs
+over blocks: with ``y = (s_t0, du_t0, ..., du_{t0+m-1})`` (5 + 2m numbers), the stage
+variables of the block are ``w_{t0+j} = E_j y`` (``E_0 = [I, B, 0..]``, ``E_{j+1} = G E_j +
+B e_{j+1}``) and ``s_{t0+m} = C y``, so, batched over all blocks once per iteration::
+
+    Q0_b = sum_j E_j^T M_{t0+j} E_j + blockdiag(0, R_t0, ..., R_{t0+m-1})          (B1)
+
+and, per block backward from ``V = diag(0, Q_K)``::
+
+    Q = Q0_b + C^T V C,  Quu = Q[u, u] + delta I  (Cholesky, 2m x 2m),
+    V <- Q[s, s] - Q[s, u] Quu^{-1} Q[u, s]                                         (B2)
+
+(B2) is (R1-R3) applied to ``m`` stages at once: the block pivot ``Quu`` is positive
+definite iff the ``m`` stage pivots it condenses are, so the inertia decision is unchanged,
+and the cost is ``K / m`` LAPACK Cholesky factorizations of 16 x 16 matrices.
 Nothing of size ``N x N`` or ``(K+1) x N`` is formed: the constraint Jacobian is kept as
 the ``K`` control-ball gradients and the goal gradient ``b``.
 
@@ -50,18 +67,17 @@ No rclpy import here (numpy only).
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Optional
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .ipm import DeadlineError
 
 __all__ = ["StagewiseNewtonSystem"]
 
-#: Stages between two looks at the clock inside a recursion.
-_CLOCK_EVERY = 64
+_potrf, _potrs = lapack.dpotrf, lapack.dpotrs
 
 
 class StagewiseNewtonSystem:
@@ -80,8 +96,17 @@ class StagewiseNewtonSystem:
         The objective is ``funcs.fun / scale``.
     deadline : float, optional
         ``time.perf_counter()`` value; the recursions raise
-        :class:`~og_planner.core.ipm.DeadlineError` once it has passed.
+        :class:`~og_planner.core.ipm.DeadlineError` once it has passed (checked once per
+        block).
+
+    Attributes
+    ----------
+    block : int
+        Stages per block of (B1-B2) (8: the recursion takes ``K / 8`` Python-level steps,
+        each a 16 x 16 Cholesky; 1 would be the plain stage recursion (R1-R3)).
     """
+
+    block = 8
 
     def __init__(self, funcs: Any, scale: float, deadline: Optional[float] = None) -> None:
         if not (funcs.has_hessian and funcs.objective == "tlqg"):
@@ -96,7 +121,6 @@ class StagewiseNewtonSystem:
         self._W2 = 2.0 * funcs.W / self.scale if funcs.has_W else np.zeros((2, 2))
         self._G = np.zeros((K, 5, 5))
         self._G[:, 3, 3] = self._G[:, 4, 4] = 1.0
-        self._GT = np.swapaxes(self._G, 1, 2)
         self._z: Optional[np.ndarray] = None
         self._M: Optional[np.ndarray] = None
         self._fact: Optional[tuple] = None
@@ -128,7 +152,11 @@ class StagewiseNewtonSystem:
 
     # ------------------------------------------------------------------ Newton
     def assemble(self, lam: np.ndarray, sig: np.ndarray) -> None:
-        """Set the barrier terms of (N2) for multipliers ``lam`` and ``sig = lam / c``."""
+        """Set the barrier terms of (N2) for multipliers ``lam`` and ``sig = lam / c``.
+
+        Also condenses the stages into blocks of :attr:`block` (the block terms (B1) of the
+        module notes; batched over blocks, independent of ``delta``).
+        """
         if self._M is None:
             M, F = self.f.hess_stages(self._z)
             self._M = M / self.scale
@@ -139,18 +167,53 @@ class StagewiseNewtonSystem:
         R[:, 0, 0] += diag
         R[:, 1, 1] += diag
         R += self._W2
-        self._Rl = list(zip(R[:, 0, 0].tolist(), (0.5 * (R[:, 0, 1] + R[:, 1, 0])).tolist(),
-                            R[:, 1, 1].tolist()))
+        R = 0.5 * (R + np.swapaxes(R, 1, 2))
         b = self._b
         self._QK = sig[-1] * np.outer(b, b) + (2.0 * self.irg2 * lam[-1]) * np.eye(2)
+        K, m = self.K, self.block
+        nb, rem = divmod(K, m)
+        blocks = []
+        if nb:
+            Q0, C = self._block_terms(0, nb, m, R)
+            blocks += [(b * m, m, Q0[b], C[b]) for b in range(nb)]
+        if rem:
+            Q0, C = self._block_terms(nb * m, 1, rem, R)
+            blocks.append((nb * m, rem, Q0[0], C[0]))
+        self._blocks = blocks
         self._fact = None
+
+    def _block_terms(self, t0: int, nb: int, m: int, R: np.ndarray) -> tuple:
+        """Block terms (B1) of ``nb`` blocks of ``m`` stages from stage ``t0`` (batched).
+
+        Returns
+        -------
+        Q0 : ndarray, shape (nb, 5 + 2m, 5 + 2m)
+            ``sum_j E_j^T M_j E_j + blockdiag(0, R_j)`` in ``y = (s, du_0..du_{m-1})``.
+        C : ndarray, shape (nb, 5, 5 + 2m)
+            ``s_next = C y``.
+        """
+        idx = t0 + np.arange(nb)[:, None] * m + np.arange(m)  # (nb, m) stage numbers
+        G, M = self._G[idx], self._M[idx]
+        n = 5 + 2 * m
+        E = np.zeros((nb, 5, n))
+        E[:, :, :5] = np.eye(5)
+        Q0 = np.zeros((nb, n, n))
+        for j in range(m):
+            if j:
+                E = G[:, j - 1] @ E
+            E[:, 3, 5 + 2 * j] += 1.0
+            E[:, 4, 6 + 2 * j] += 1.0
+            Q0 += np.swapaxes(E, 1, 2) @ (M[:, j] @ E)
+            Q0[:, 5 + 2 * j: 7 + 2 * j, 5 + 2 * j: 7 + 2 * j] += R[idx[:, j]]
+        Q0 = 0.5 * (Q0 + np.swapaxes(Q0, 1, 2))
+        return Q0, G[:, m - 1] @ E
 
     def _clock(self) -> None:
         if self.deadline is not None and time.perf_counter() > self.deadline:
             raise DeadlineError
 
     def factor(self, delta: float) -> bool:
-        """Riccati recursion (R1-R3) for ``H + D + delta I``; False if it is not positive definite.
+        """Block Riccati recursion (B2) for ``H + D + delta I``; False if not positive definite.
 
         Parameters
         ----------
@@ -160,85 +223,59 @@ class StagewiseNewtonSystem:
         Returns
         -------
         bool
-            All pivots ``Quu_t`` are positive definite (their Cholesky factorizations exist).
+            All block pivots ``Quu_b`` are positive definite (LAPACK's Cholesky succeeds),
+            which holds iff ``H + D + delta I`` is.
         """
-        K, G, GT, M = self.K, self._G, self._GT, self._M
-        Rl = self._Rl
         V = np.zeros((5, 5))
         V[3:, 3:] = self._QK
-        Ls: list = [None] * K  # L_t = Vw_t B Quu_t^{-1}
-        Qis: list = [None] * K
+        facts: list = [None] * len(self._blocks)
         clock = self.deadline is not None
-        for t in range(K - 1, -1, -1):
-            if clock and not t % _CLOCK_EVERY:
+        for i in range(len(self._blocks) - 1, -1, -1):
+            if clock:
                 self._clock()
-            Vw = GT[t] @ (V @ G[t])
-            Vw += M[t]
-            (q11, q12), (q21, q22) = Vw[3:, 3:].tolist()
-            r11, r12, r22 = Rl[t]
-            q11 += r11 + delta
-            q22 += r22 + delta
-            q12 = 0.5 * (q12 + q21) + r12
-            # 2 x 2 Cholesky: the pivot tests of LAPACK's dpotrf
-            s22 = q22 - q12 * q12 / q11 if q11 > 0.0 else -1.0
-            if not (s22 > 0.0 and math.isfinite(s22)):
+            _, m, Q0, C = self._blocks[i]
+            Q = Q0 + C.T @ V @ C
+            Quu = Q[5:, 5:]
+            if delta:
+                Quu = Quu + delta * np.eye(2 * m)
+            L, info = _potrf(Quu, lower=1)
+            if info != 0:
                 self._fact = None
                 return False
-            idet = 1.0 / (q11 * s22)
-            Qinv = np.array(((q22 * idet, -q12 * idet), (-q12 * idet, q11 * idet)))
-            vb = Vw[:, 3:]
-            L = vb @ Qinv
-            V = Vw - L @ vb.T
-            Ls[t] = L
-            Qis[t] = Qinv
-        L = np.array(Ls)  # (K, 5, 2)
-        Lt = np.swapaxes(L, 1, 2)
-        # closed loop s_{t+1} = Acl_t s_t + G_t B k_t with du_t = k_t - L_t^T s_t
-        Acl = G.copy()
-        Acl -= G[:, :, 3:] @ Lt
-        self._fact = (L, Lt, np.array(Qis), Acl)
+            Qus = Q[5:, :5]
+            X, _ = _potrs(L, Qus, lower=1)
+            V = Q[:5, :5] - Qus.T @ X
+            V = 0.5 * (V + V.T)
+            facts[i] = (L, X, Qus)
+        self._fact = facts
         return True
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve (N1) for ``rhs`` with the last successful :meth:`factor`.
 
-        The affine terms run backward as ``v_t = Acl_t^T v_{t+1} + L_t rhs_t`` and the state
-        forward as ``s_{t+1} = Acl_t s_t + G_t B k_t``, each a product with one matrix per
-        stage (homogeneous coordinates).
+        One backward pass over the blocks for the affine terms, one forward rollout.
         """
         if self._fact is None:
             raise RuntimeError("factor() has not succeeded at this point")
-        L, Lt, Qi, Acl = self._fact
-        K, G = self.K, self._G
-        r = rhs.reshape(K, 2)
+        r = rhs.reshape(-1)
+        blocks, facts = self._blocks, self._fact
+        ks: list = [None] * len(blocks)
+        v = np.zeros(5)
         clock = self.deadline is not None
-        # backward: [v_t; 1] = [[Acl_t^T, L_t r_t], [0, 1]] [v_{t+1}; 1]
-        aug = np.zeros((K, 6, 6))
-        aug[:, :5, :5] = np.swapaxes(Acl, 1, 2)
-        aug[:, :5, 5] = (L @ r[:, :, None])[..., 0]
-        aug[:, 5, 5] = 1.0
-        vs = [None] * K  # v_{t+1}
-        v = np.zeros(6)
-        v[5] = 1.0
-        for t in range(K - 1, -1, -1):
-            if clock and not t % _CLOCK_EVERY:
+        for i in range(len(blocks) - 1, -1, -1):
+            if clock:
                 self._clock()
-            vs[t] = v
-            v = aug[t] @ v
-        vnext = np.array(vs)[:, :5]
-        # k_t = Quu_t^{-1} (rhs_t - B^T G_t^T v_{t+1})
-        kff = (Qi @ (r - np.einsum("tij,ti->tj", G[:, :, 3:], vnext))[:, :, None])[..., 0]
-        # forward: [s_{t+1}; 1] = [[Acl_t, G_t B k_t], [0, 1]] [s_t; 1]
-        aug[:, :5, :5] = Acl
-        aug[:, :5, 5] = (G[:, :, 3:] @ kff[:, :, None])[..., 0]
-        ss = [None] * K  # s_t
-        s = np.zeros(6)
-        s[5] = 1.0
-        for t in range(K):
-            if clock and not t % _CLOCK_EVERY:
-                self._clock()
-            ss[t] = s
-            s = aug[t] @ s
-        st = np.array(ss)[:, :5]
-        du = kff - (Lt @ st[:, :, None])[..., 0]
-        return du.reshape(-1)
+            t0, m, _, C = blocks[i]
+            L, _, Qus = facts[i]
+            q = v @ C  # C^T v
+            k, _ = _potrs(L, q[5:] - r[2 * t0: 2 * (t0 + m)], lower=1)
+            ks[i] = k
+            v = q[:5] - k @ Qus
+        du = np.empty(self.K * 2)
+        s = np.zeros(5)
+        for i, (t0, m, _, C) in enumerate(blocks):
+            X = facts[i][1]
+            d = -(X @ s) - ks[i]
+            du[2 * t0: 2 * (t0 + m)] = d
+            s = C[:, :5] @ s + C[:, 5:] @ d
+        return du
