@@ -245,3 +245,17 @@ def test_progress_is_called_once_per_iteration_and_its_errors_propagate():
     r = plan(p, "og", progress=slsqp.append)
     assert [s["iteration"] for s in slsqp] == list(range(1, len(slsqp) + 1)) and slsqp
     assert np.isnan(slsqp[0]["kkt_error"])
+
+
+def test_lin_aware_evaluations_check_the_deadline():
+    """lin_aware's forward pass (the slow part of its iterations) stops at the deadline."""
+    p = _long_problem(200)
+    f = PlanFunctions(p, "lin_aware")
+    z = p.initial_guess().reshape(-1)
+    f.lin_aware.deadline = time.perf_counter() - 1.0
+    with pytest.raises(DeadlineError):
+        f.fun(z)
+    f.lin_aware.deadline = None
+    assert np.isfinite(f.fun(z))
+    r = plan(p, "lin_aware", time_limit=1e-3)
+    assert r.status == "time_limit" and np.isfinite(r.objective_value)

@@ -177,6 +177,10 @@ class DenseNewtonSystem:
         ``z -> A(z)`` (m, N).
     cons_hess : callable
         ``lam -> sum_i lam_i Hess c_i`` (N, N) (constant Hessians).
+    deadline : float, optional
+        ``time.perf_counter()`` value; :meth:`assemble` and :meth:`factor` raise
+        :class:`DeadlineError` once it has passed (a dense Hessian or Cholesky already
+        running is not interrupted: O(N^3) of uninterruptible work per iteration).
 
     Notes
     -----
@@ -194,13 +198,20 @@ class DenseNewtonSystem:
 
     def __init__(self, hess: Callable[[np.ndarray], np.ndarray],
                  cons_jac: Callable[[np.ndarray], np.ndarray],
-                 cons_hess: Callable[[np.ndarray], np.ndarray]) -> None:
+                 cons_hess: Callable[[np.ndarray], np.ndarray],
+                 deadline: Optional[float] = None) -> None:
         self._hess, self._cons_jac, self._cons_hess = hess, cons_jac, cons_hess
+        self.deadline = deadline
         self._z: Optional[np.ndarray] = None
         self._A: Optional[np.ndarray] = None
         self._Hf: Optional[np.ndarray] = None
         self._W: Optional[np.ndarray] = None
         self._L: Optional[np.ndarray] = None
+
+    def _clock(self) -> None:
+        # between the big dense operations (each one is not interruptible)
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            raise DeadlineError
 
     def linearize(self, z: np.ndarray) -> None:
         """Take ``z`` as the current iterate."""
@@ -219,6 +230,7 @@ class DenseNewtonSystem:
 
     def assemble(self, lam: np.ndarray, sig: np.ndarray) -> None:
         """Form ``W = H_f - sum lam_i H_ci + A^T diag(sig) A``."""
+        self._clock()
         if self._Hf is None:
             self._Hf = self._hess(self._z)
         A = self._A
@@ -229,6 +241,7 @@ class DenseNewtonSystem:
 
     def factor(self, delta: float) -> bool:
         """Cholesky factorization of ``W + delta I``; False if it is not positive definite."""
+        self._clock()
         Wm = self._W
         if delta == 0.0:
             L, info = _potrf(Wm, lower=1)

@@ -57,11 +57,13 @@ No rclpy import here (numpy only).
 
 from __future__ import annotations
 
-from typing import Any, Sequence, Tuple
+import time
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .errors import ProblemError
+from .ipm import DeadlineError
 from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT, lqr_gains, resolve_weight
 from .problem import PlanningProblem
 
@@ -239,6 +241,9 @@ class LinAwareModel:
                 "objective", "lin_aware",
                 f"needs identity dynamics (single integrator), not {motion.name}")
         self.obs = problem.observation()
+        #: ``time.perf_counter()`` value after which :meth:`forward` / :meth:`backward` raise
+        #: :class:`~og_planner.core.ipm.DeadlineError` (set by ``plan`` for one solve).
+        self.deadline: Optional[float] = None
         self.K = K = int(problem.horizon)
         self.n = n = motion.n_x
         eye = np.eye(n)
@@ -286,7 +291,10 @@ class LinAwareModel:
         P[0] = Sig[0] = self.P0
         tapes = [None] * (K + 1)
         total = 0.0
+        deadline = self.deadline
         for t in range(1, K + 1):
+            if deadline is not None and not t % 32 and time.perf_counter() > deadline:
+                raise DeadlineError
             Pm = P[t - 1] + self.Qw
             Dm = self.F[t - 1] @ D[t - 1] @ self.F[t - 1].T
             Sg = Pm + Dm
@@ -339,7 +347,10 @@ class LinAwareModel:
         xbar = np.zeros((K + 1, n))
         Pb = np.zeros((n, n))  # adjoint of P^+_t from step t + 1
         Db = np.zeros((n, n))  # adjoint of D^+_t
+        deadline = self.deadline
         for t in range(K, 0, -1):
+            if deadline is not None and not t % 32 and time.perf_counter() > deadline:
+                raise DeadlineError
             tape = self._tapes[t]
             T, Y = tape["T"], self.P_post[t]
             Yb = eye + Pb - Db

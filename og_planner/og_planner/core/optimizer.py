@@ -299,7 +299,7 @@ def _solve_ipm(
     if newton == "stagewise":
         system = StagewiseNewtonSystem(funcs, scale, deadline)
     else:
-        system = DenseNewtonSystem(lambda z: funcs.hess(z) / scale, bc.jac, bc.hess)
+        system = DenseNewtonSystem(lambda z: funcs.hess(z) / scale, bc.jac, bc.hess, deadline)
     res = ipm_minimize(
         lambda z: funcs.fun(z) / scale,
         lambda z: funcs.grad(z) / scale,
@@ -430,6 +430,8 @@ def plan(
     deadline = None if time_limit is None else t_start + float(time_limit)
     z0 = U0.reshape(-1)
     progress_cb = _guarded(progress)
+    if funcs.lin_aware is not None:
+        funcs.lin_aware.deadline = deadline  # cleared before the final evaluation
     out: Dict[str, Any] = {"status": "failed", "message": "", "iterations": 0, "z": z0, "kkt": None}
     try:
         f0 = funcs.fun(z0)
@@ -460,6 +462,8 @@ def plan(
             if res_ipm is not None:
                 out["message"] = f"{res_ipm['message']}; then {out['message']}"
                 out["iterations"] += res_ipm["iterations"]
+        if funcs.lin_aware is not None:
+            funcs.lin_aware.deadline = None
         if out["status"] == "converged":
             funcs.fun(out["z"])  # singular() looks at the Gramian of the last evaluation
             if funcs.singular():
@@ -479,6 +483,8 @@ def plan(
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, ArithmeticError) as exc:
         out.update(status="failed", message=f"numerical failure: {type(exc).__name__}: {exc}")
 
+    if funcs.lin_aware is not None:
+        funcs.lin_aware.deadline = None
     status, message, z_final = out["status"], str(out["message"]), np.asarray(out["z"], dtype=float)
     U = z_final.reshape(int(problem.horizon), funcs.n_u)
     try:
