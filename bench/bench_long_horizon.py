@@ -181,6 +181,12 @@ def _t(t: Optional[float]) -> str:
     return f"{t * 1e3:7.1f}ms" if t < 10 else f"{t:7.1f}s "
 
 
+def _st(status: str) -> str:
+    """IPOPT's return status in two letters: ok (Solve_Succeeded), mi (Maximum_Iterations...)."""
+    return {"Solve_Succeeded": "ok", "Solved_To_Acceptable_Level": "ac",
+            "Maximum_Iterations_Exceeded": "mi"}.get(status, status[:2].lower())
+
+
 def _rel(f_peer: Optional[float], f_ours: float) -> str:
     if f_peer is None:
         return "        -"
@@ -204,8 +210,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     plan(load_scenario("paper_range"), "tlqg")  # warm-up (imports, caches)
     hdr = (f"{'case':22s} {'K':>5s} {'L':>4s} | {'stagewise':>9s} {'it':>4s} {'objective':>14s}"
            f" {'peak':>7s} | {'dense':>9s} {'it':>4s} {'rel':>9s} {'peak':>7s}"
-           f" | {'SS solve':>9s} {'SS total':>9s} {'it':>4s} {'rel':>9s}"
-           f" | {'lift sol':>9s} {'lift tot':>9s} {'it':>4s} {'rel':>9s}")
+           f" | {'SS solve':>9s} {'SS total':>9s} {'it':>4s} {'rel':>9s} st"
+           f" | {'lift sol':>9s} {'lift tot':>9s} {'it':>4s} {'rel':>9s} st")
     print(hdr)
     print("-" * len(hdr))
     rows: Dict[str, Dict[str, Any]] = {}
@@ -232,20 +238,22 @@ def main(argv: Optional[List[str]] = None) -> int:
                 b = casadi_ipopt(p, "tlqg", update="kalman" if L <= 3 else "information")
                 row["ss"] = b
                 line += (f" {_t(b['solve'])} {_t(b['time'])} {b['iterations']:4d}"
-                         f" {_rel(b['f'], a['f'])} |")
+                         f" {_rel(b['f'], a['f'])} {_st(b['status'])} |")
             else:
-                line += f" {'not built (dense N x N Hessian)':>34s} |"
+                line += f" {'not built (dense N x N Hessian)':>37s} |"
             c = casadi_lifted(p)
             row["lifted"] = c
             line += (f" {_t(c['solve'])} {_t(c['time'])} {c['iterations']:4d}"
-                     f" {_rel(c['f'], a['f'])}")
+                     f" {_rel(c['f'], a['f'])} {_st(c['status'])}")
         print(line, flush=True)
         rows[name] = row
     load1 = os.getloadavg()[0]
     print("-" * len(hdr))
     print("   times: median over repeats (K = 7: 20, K <= 160: 3, K = 1000: 3; --quick fewer);"
           " peers one run each; rel = (J_peer - J_ours) / J_ours at each solver's controls;"
-          " * = the dense reference did not converge (time cap)")
+          " * = the dense reference did not converge (time cap); st = IPOPT status (ok:"
+          " Solve_Succeeded, mi: Maximum_Iterations_Exceeded (3000)); ours converged"
+          " everywhere unless said")
     print(f"   load average at end {load1:.2f}")
     _targets(rows, run_peers)
     return 0
@@ -263,10 +271,14 @@ def _targets(rows: Dict[str, Dict[str, Any]], run_peers: bool) -> None:
         ("K = 1000 peak memory <= 200 MB", rows["K=1000"]["mem"] / 1e6, 200.0),
         ("K = 1000 / K = 40 total time <= 50", t("K=1000") / t("K=40"), 50.0),
         ("200 landmarks at K = 50 <= 0.5 s", t("L=200"), 0.5),
-        ("range^2 (K = 7) <= 5 ms", t("paper_range_squared") * 1e3, 5.0),
-        ("range (K = 7) <= 12 ms", t("paper_range") * 1e3, 12.0),
-        ("low-noise range (K = 7) <= 10 ms", t("paper_range_low_noise") * 1e3, 10.0),
     ]
+    for name, label, bound in (("paper_range_squared", "range^2", 5.0),
+                               ("paper_range", "range", 12.0),
+                               ("paper_range_low_noise", "low-noise range", 10.0)):
+        # plan()'s default at K = 7 is the dense step (newton="auto", K <= 24)
+        d = rows[name].get("dense", rows[name]["stagewise"])
+        checks.append((f"{label} (K = 7, default = dense) <= {bound:g} ms", d["time"] * 1e3,
+                       bound))
     if run_peers and "lifted" in rows["K=160"]:
         ratio = rows["K=160"]["lifted"]["solve"] / t("K=160")
         checks.append(("K = 160: lifted IPOPT solve / ours >= 3", ratio, -3.0))

@@ -14,10 +14,13 @@ Solvers (``method="auto"`` picks):
   the exact T-LQG Hessian plus an SR1 estimate of the correction).
 * T-LQG on the 2-D single integrator (the paper's setting): the primal-dual
   interior-point Newton method of :mod:`og_planner.core.ipm` with the exact
-  Hessian of :meth:`PlanFunctions.hess` (second-order adjoint through the
-  Riccati recursion, stage-wise 5 x 5 blocks) and the exact constraint
-  derivatives; it needs a strictly feasible start (the initial guess, or a
-  blend of it with a straight line when it touches/violates a constraint).
+  Hessian (second-order adjoint through the Riccati recursion, stage-wise 5 x 5
+  blocks) and the exact constraint derivatives; for ``K >``
+  :data:`STAGEWISE_MIN_HORIZON` its Newton systems are solved in O(K) by the
+  Riccati recursion of :mod:`og_planner.core.stagewise` (docs/LONG_HORIZONS.md),
+  for shorter horizons by a dense Cholesky (the same step).  It needs a strictly
+  feasible start (the initial guess, or a blend of it with a straight line when
+  it touches/violates a constraint).
 * everything else (OG/SFIM measures, the unicycle) and as a fallback when
   the interior point fails or stalls (it then continues from the interior
   point's last iterate): :func:`scipy.optimize.minimize` (SLSQP) with
