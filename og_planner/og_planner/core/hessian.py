@@ -35,6 +35,26 @@ _SYM_BASIS5[2, 0, 1] = _SYM_BASIS5[2, 1, 0] = 1.0
 _GM_ROWS = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 2.0], [0.0, 2.0, 0.0]])
 
 
+def _mm2_entries(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Stacked 2 x 2 products ``A @ B`` (broadcast) from their entries.
+
+    numpy's matmul loops over tiny matrices one by one; on thousands of 2 x 2 blocks the
+    eight entry-wise products below are several times faster.
+    """
+    a00, a01, a10, a11 = A[..., 0, 0], A[..., 0, 1], A[..., 1, 0], A[..., 1, 1]
+    b00, b01, b10, b11 = B[..., 0, 0], B[..., 0, 1], B[..., 1, 0], B[..., 1, 1]
+    out = np.empty(np.broadcast_shapes(A.shape, B.shape))
+    np.add(a00 * b00, a01 * b10, out=out[..., 0, 0])
+    np.add(a00 * b01, a01 * b11, out=out[..., 0, 1])
+    np.add(a10 * b00, a11 * b10, out=out[..., 1, 0])
+    np.add(a10 * b01, a11 * b11, out=out[..., 1, 1])
+    return out
+
+
+#: Horizon from which :func:`tlqg_stage_hessians` multiplies its 2 x 2 stacks entry-wise.
+_ENTRYWISE_FROM = 256
+
+
 def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
     """Stage terms of the exact T-LQG Hessian: ``sym(M_t)`` and the stage Jacobians ``F_t``.
 
@@ -56,14 +76,15 @@ def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
         ``dY_{t+1} coords / dw_t``.
     """
     K = f.K
-    tape = np.array(f._tape)
+    mm = _mm2_entries if K >= _ENTRYWISE_FROM else np.matmul
+    tape = np.array(f._tape).reshape(K, 8)
     T = tape[:, :4].reshape(K, 2, 2)
     Tt = np.swapaxes(T, 1, 2)
     Y = tape[:, 4:].reshape(K, 2, 2)
     Lam = np.array(f._lam).reshape(K, 2, 2)
     Pm = np.concatenate((f.P0[None], Y[:-1])) + f.Sw
     J = f._J2
-    YL = Y @ Lam
+    YL = mm(Y, Lam)
     Jbar = f._Jbar  # -Y Lam Y, from the reverse pass
     g, Hs, R, dR = f._H, f._Hess, f._R, f._dR
     w = 1.0 / R
@@ -72,7 +93,7 @@ def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
     X1 = Qw @ g[:, None]  # (K, 2j, 2a, 2b)
     dJ = X1 + np.swapaxes(X1, 2, 3)
     v = g @ Jbar  # (K, L, 2): Jbar g
-    HJH = Hs @ Jbar[:, None] @ Hs
+    HJH = mm(mm(Hs, Jbar[:, None]), Hs)
     J2nd = 2.0 * ((HJH + f.obs.third_contracted(f.X[1:], v, f._offs))
                   * w[..., None, None]).sum(axis=1)
     if f.has_dR:
@@ -89,10 +110,10 @@ def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
     dJb = np.zeros((K, 5, 2, 2))
     dJb[:, 3:] = dJ
     Tn, Ttn, Yn = T[:, None], Tt[:, None], Y[:, None]
-    dT = -(Tn @ (_SYM_BASIS5[None] @ J[:, None] + Pm[:, None] @ dJb) @ Tn)
-    dY = Tn @ _SYM_BASIS5[None] @ Ttn - Yn @ dJb @ Yn
-    Gm = (Tt @ Lam)[:, None] @ dT  # (K, 5b, 2, 2)
-    Fm = YL[:, None] @ dY
+    dT = -mm(mm(Tn, mm(_SYM_BASIS5[None], J[:, None]) + mm(Pm[:, None], dJb)), Tn)
+    dY = mm(mm(Tn, _SYM_BASIS5[None]), Ttn) - mm(mm(Yn, dJb), Yn)
+    Gm = mm(mm(Tt, Lam)[:, None], dT)  # (K, 5b, 2, 2)
+    Fm = mm(YL[:, None], dY)
     M = np.empty((K, 5, 5))
     # rows (P11, P22, P12) of M: 2 (Gm_00, Gm_11, Gm_01 + Gm_10)
     M[:, :3] = np.swapaxes(Gm.reshape(K, 5, 4) @ _GM_ROWS, 1, 2)

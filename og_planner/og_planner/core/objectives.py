@@ -346,9 +346,9 @@ class PlanFunctions:
             pa = t11 * ma + t12 * mc
             pb = t21 * mc + t22 * mb
             pc = 0.5 * (t11 * mc + t12 * mb + t21 * ma + t22 * mc)
-            tape.append((t11, t12, t21, t22, pa, pc, pc, pb))  # T and Y = P^+, row-major
+            tape.extend((t11, t12, t21, t22, pa, pc, pc, pb))  # T and Y = P^+, row-major
             total += pa + pb
-        self._tape = tape
+        self._tape = tape  # flat: 8 numbers per step
         return total
 
     def _tlqg_forward_n(self, J2: np.ndarray) -> float:
@@ -419,18 +419,20 @@ class PlanFunctions:
     def _tlqg_adjoint_2(self) -> np.ndarray:
         a, b, c = 1.0, 1.0, 0.0  # Ybar_K = I
         K = self.K
-        out = [None] * K
-        lam = [None] * K
+        out = [0.0] * (4 * K)
+        lam = [0.0] * (4 * K)
+        tape = self._tape
         for t in range(K - 1, -1, -1):
-            lam[t] = (a, c, c, b)  # Ybar_{t+1}, row-major
-            t11, t12, t21, t22, ya, yc, _, yb = self._tape[t]
+            i4 = 4 * t
+            lam[i4: i4 + 4] = (a, c, c, b)  # Ybar_{t+1}, row-major
+            t11, t12, t21, t22, ya, yc, _, yb = tape[8 * t: 8 * t + 8]
             # Jbar = -Y Ybar Y
             z11 = a * ya + c * yc
             z12 = a * yc + c * yb
             z21 = c * ya + b * yc
             z22 = c * yc + b * yb
             j12 = -0.5 * (ya * z12 + yc * z22 + yc * z11 + yb * z21)
-            out[t] = (-(ya * z11 + yc * z21), j12, j12, -(yc * z12 + yb * z22))
+            out[i4: i4 + 4] = (-(ya * z11 + yc * z21), j12, j12, -(yc * z12 + yb * z22))
             # Pbar^- = T^T Ybar T
             z11 = a * t11 + c * t21
             z12 = a * t12 + c * t22
@@ -441,7 +443,7 @@ class PlanFunctions:
             p12 = 0.5 * (t11 * z12 + t21 * z22 + t12 * z11 + t22 * z21)
             # Ybar_{t-1} = I + Pbar^-  (A = I)
             a, b, c = 1.0 + p11, 1.0 + p22, p12
-        self._lam = lam
+        self._lam = lam  # flat: 4 numbers per step
         self._Jbar = Jbar = np.array(out).reshape(K, 2, 2)
         return Jbar
 
