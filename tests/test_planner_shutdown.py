@@ -163,13 +163,13 @@ def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, si
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
-    """Signal the node during a long solve (T-LQG, K = 1000: many seconds).
+    """Signal the node during a long solve (T-LQG, K = 5000: seconds; K = 1000 now takes < 1 s).
 
     The node exits 0 promptly, publishes nothing, and the request is answered as failed if
     at all.
     """
     start_cpu = _cpu_seconds(planner.pid)
-    future = client.plan_client.call_async(_request(1000, 'tlqg'))
+    future = client.plan_client.call_async(_request(5000, 'tlqg'))
     # Solving: the planner has burnt CPU time on the request.
     wait_until(lambda: _cpu_seconds(planner.pid) > start_cpu + 0.5 or future.done(), TIMEOUT,
                what='the planner solving')
