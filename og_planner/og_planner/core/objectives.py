@@ -79,7 +79,7 @@ from .gramian import (
     measure_value_and_gradient,
     position_information,
 )
-from .hessian import tlqg_hessian
+from .hessian import tlqg_hessian, tlqg_stage_hessians
 from .lin_aware import DEFAULT_CONSTRUCTION, DEFAULT_QUADRATURE, LinAwareModel
 from .problem import PlanningProblem
 
@@ -286,8 +286,8 @@ class PlanFunctions:
         self._adj_z: Optional[np.ndarray] = None
         self.n_evals = 0
         self.n_grads = 0
-        # constant parts of the constraint Jacobian
-        self._cjac = np.zeros((self.K + 1, self.n_vars))
+        # the dense constraint Jacobian (SLSQP only), allocated on first use
+        self._cjac: Optional[np.ndarray] = None
         self._rows = np.repeat(np.arange(self.K), self.n_u)
         self._cols = np.arange(self.n_vars)
 
@@ -346,9 +346,9 @@ class PlanFunctions:
             pa = t11 * ma + t12 * mc
             pb = t21 * mc + t22 * mb
             pc = 0.5 * (t11 * mc + t12 * mb + t21 * ma + t22 * mc)
-            tape.append((t11, t12, t21, t22, pa, pc, pc, pb))  # T and Y = P^+, row-major
+            tape.extend((t11, t12, t21, t22, pa, pc, pc, pb))  # T and Y = P^+, row-major
             total += pa + pb
-        self._tape = tape
+        self._tape = tape  # flat: 8 numbers per step
         return total
 
     def _tlqg_forward_n(self, J2: np.ndarray) -> float:
@@ -419,18 +419,20 @@ class PlanFunctions:
     def _tlqg_adjoint_2(self) -> np.ndarray:
         a, b, c = 1.0, 1.0, 0.0  # Ybar_K = I
         K = self.K
-        out = [None] * K
-        lam = [None] * K
+        out = [0.0] * (4 * K)
+        lam = [0.0] * (4 * K)
+        tape = self._tape
         for t in range(K - 1, -1, -1):
-            lam[t] = (a, c, c, b)  # Ybar_{t+1}, row-major
-            t11, t12, t21, t22, ya, yc, _, yb = self._tape[t]
+            i4 = 4 * t
+            lam[i4: i4 + 4] = (a, c, c, b)  # Ybar_{t+1}, row-major
+            t11, t12, t21, t22, ya, yc, _, yb = tape[8 * t: 8 * t + 8]
             # Jbar = -Y Ybar Y
             z11 = a * ya + c * yc
             z12 = a * yc + c * yb
             z21 = c * ya + b * yc
             z22 = c * yc + b * yb
             j12 = -0.5 * (ya * z12 + yc * z22 + yc * z11 + yb * z21)
-            out[t] = (-(ya * z11 + yc * z21), j12, j12, -(yc * z12 + yb * z22))
+            out[i4: i4 + 4] = (-(ya * z11 + yc * z21), j12, j12, -(yc * z12 + yb * z22))
             # Pbar^- = T^T Ybar T
             z11 = a * t11 + c * t21
             z12 = a * t12 + c * t22
@@ -441,7 +443,7 @@ class PlanFunctions:
             p12 = 0.5 * (t11 * z12 + t21 * z22 + t12 * z11 + t22 * z21)
             # Ybar_{t-1} = I + Pbar^-  (A = I)
             a, b, c = 1.0 + p11, 1.0 + p22, p12
-        self._lam = lam
+        self._lam = lam  # flat: 4 numbers per step
         self._Jbar = Jbar = np.array(out).reshape(K, 2, 2)
         return Jbar
 
@@ -530,6 +532,8 @@ class PlanFunctions:
         """Jacobian of :meth:`constraints`, shape ``(K + 1, K n_u)``."""
         zf = np.asarray(z, dtype=float)
         U = zf.reshape(self.K, self.n_u)
+        if self._cjac is None:
+            self._cjac = np.zeros((self.K + 1, self.n_vars))
         jac = self._cjac
         jac[self._rows, self._cols] = -2.0 * zf
         d = self._terminal_position(z, U) - self.goal
@@ -571,11 +575,33 @@ class PlanFunctions:
             if self._qn is None:
                 self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
             return self._qn.hess(z, self.grad(z))
+        self._at_adjoint_point(z)
+        return tlqg_hessian(self)
+
+    def hess_stages(self, z: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Stage terms ``(sym(M_t), F_t)`` of the exact T-LQG Hessian at ``z``.
+
+        T-LQG on the 2-D single integrator only
+        (:func:`og_planner.core.hessian.tlqg_stage_hessians`; O(K) memory, used by
+        :class:`og_planner.core.stagewise.StagewiseNewtonSystem`).
+
+        Returns
+        -------
+        M : ndarray, shape (K, 5, 5)
+        F : ndarray, shape (K, 3, 5)
+        """
+        if not (self.has_hessian and self.objective == "tlqg"):
+            raise NotImplementedError("stage Hessians only for T-LQG with the 2-D single "
+                                      "integrator")
+        self._at_adjoint_point(z)
+        return tlqg_stage_hessians(self)
+
+    def _at_adjoint_point(self, z: np.ndarray) -> None:
+        """Make the forward tape and the reverse-pass adjoints describe ``z``."""
         self._forward(z)
         if self._adj_z is not self._z:  # adjoints are from another point: redo the reverse pass
             self._grad_z = None
             self.grad(z)
-        return tlqg_hessian(self)
 
     # ------------------------------------------------------------------ helpers
     def singular(self) -> bool:
