@@ -75,6 +75,10 @@ TERMINATE_TIMEOUT = 0.3
 _PR_SET_PDEATHSIG = 1
 
 
+#: Environment variables that set the BLAS thread count of a worker (to 1, unless set).
+BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
 @dataclass(frozen=True)
 class PlanJob:
     """One validated request: what the core is asked to do (picklable: sent to a worker)."""
@@ -345,6 +349,11 @@ class WorkerPool:
         # The worker imports og_planner from where this process does (tests add the
         # source tree to sys.path).
         env['PYTHONPATH'] = os.pathsep.join(p for p in sys.path if p)
+        # One BLAS thread per worker: the workers are the parallelism. Several OpenBLAS
+        # threads per worker on a loaded 2-core machine made a 320 x 320 Cholesky take up
+        # to 0.8 s (median 0.8 ms); with one thread the worst case was 6 ms.
+        for name in BLAS_THREAD_VARIABLES:
+            env.setdefault(name, '1')
         try:
             popen = subprocess.Popen(
                 [sys.executable, '-m', __name__, '--fd', str(theirs.fileno()),

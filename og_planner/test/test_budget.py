@@ -46,6 +46,7 @@ def _problem(horizon: int, landmarks: int, motion_model: str = 'single_integrato
     ('tlqg', 40, 3, 'unicycle'),
     ('initial', 2000, 3, 'single_integrator'),
     ('initial', 100, 200, 'single_integrator'),
+    ('tlqg', 600, 3, 'single_integrator'),  # stage-wise, no SLSQP fallback: O(K)
 ])
 def test_estimate_bounds_the_measured_peak(objective, horizon, landmarks, motion_model):
     problem = _problem(horizon, landmarks, motion_model)
@@ -76,12 +77,16 @@ def test_estimate_grows_with_the_sizes_and_never_overflows():
     assert estimate_solve_bytes(100, 3, 'initial') < estimate_solve_bytes(100, 3, 'tlqg')
     # The request sizes that made MemoryError ("14.6 TiB" at K = 10^6) are plain numbers.
     huge = estimate_solve_bytes(10**6, 200, 'tlqg')
-    assert isinstance(huge, int) and huge > 10**13
+    assert isinstance(huge, int) and huge > 10**11  # far above the node's 2 GiB default
     assert isinstance(estimate_solve_bytes(2**40, 2**20, 'lin_aware'), int)
 
 
 def test_solver_method_and_refusals():
-    assert solver_method('tlqg', 'single_integrator') == 'ipm'
+    assert solver_method('tlqg', 'single_integrator') == 'ipm'  # K <= 24: dense step
+    assert solver_method('tlqg', 'single_integrator', 25) == 'stagewise'
+    # The stage-wise step is O(K): K = 3000 fits where the dense step needed 4.6 GB.
+    assert estimate_solve_bytes(3000, 3, 'tlqg') < 64 * 2**20
+    assert estimate_solve_bytes(3000, 3, 'tlqg', method='ipm') > 2**32
     assert solver_method('lin_aware', 'single_integrator') == 'ipm'
     assert solver_method('tlqg', 'unicycle') == 'slsqp'
     assert solver_method('og', 'single_integrator') == 'slsqp'

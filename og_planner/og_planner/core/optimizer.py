@@ -325,6 +325,11 @@ NEWTON_SYSTEMS = ("auto", "stagewise", "dense")
 #: calls than a Riccati recursion (measured K = 7: 0.35 vs 0.44 ms per iteration; K = 40
 #: about equal; K = 160: 20x slower).
 STAGEWISE_MIN_HORIZON = 24
+#: The SLSQP fallback of an interior point that failed (or had no strictly feasible start)
+#: is skipped above this many variables ``K m``: its dense least-squares workspace needs
+#: about 128 B (K m)^2 (128 MB at K m = 1000, 4.6 GB at K = 3000) and O((K m)^3) time per
+#: iteration. The interior point's own status and message are returned instead.
+SLSQP_FALLBACK_MAX_VARIABLES = 1000
 
 
 def plan(
@@ -457,7 +462,16 @@ def plan(
                                  kkt_tol, newton, progress_cb, t_start)
             if res_ipm is not None:
                 out = res_ipm
-        if res_ipm is None or (res_ipm["status"] == "failed" and method == "auto"):
+        fallback = res_ipm is None or (res_ipm["status"] == "failed" and method == "auto")
+        if fallback and method == "auto" and funcs.has_hessian and z0.size > SLSQP_FALLBACK_MAX_VARIABLES:
+            # SLSQP is dense (O(N^2) memory, O(N^3) per iteration): not for long horizons.
+            fallback = False
+            if res_ipm is None:
+                out.update(status="infeasible",
+                           message="no strictly feasible start for the interior point")
+            out["message"] += (f"; no SLSQP fallback: K m = {z0.size} > "
+                               f"{SLSQP_FALLBACK_MAX_VARIABLES} (its dense workspace)")
+        if fallback:
             start = z0 if res_ipm is None else res_ipm["z"]
             out = _solve_slsqp(funcs, start, scale, int(max_iterations), deadline, tol * 0.1,
                                feas_tol, kkt_tol, time_limit, progress_cb,
