@@ -463,7 +463,8 @@ def plan(
             if res_ipm is not None:
                 out = res_ipm
         fallback = res_ipm is None or (res_ipm["status"] == "failed" and method == "auto")
-        if fallback and method == "auto" and funcs.has_hessian and z0.size > SLSQP_FALLBACK_MAX_VARIABLES:
+        if (fallback and method == "auto" and funcs.has_hessian
+                and z0.size > SLSQP_FALLBACK_MAX_VARIABLES):
             # SLSQP is dense (O(N^2) memory, O(N^3) per iteration): not for long horizons.
             fallback = False
             if res_ipm is None:
