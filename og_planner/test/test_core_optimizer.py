@@ -145,3 +145,23 @@ def test_result_to_dict_is_json():
     assert d["status"] == "converged" and len(d["controls"]) == 7 and len(d["trace_per_step"]) == 8
     assert set(d["measures"]) == {"det_inv", "trace_inv", "neg_trace", "inv_lambda_min",
                                   "inv_lambda_max", "condition_number"}
+
+
+def test_no_dense_slsqp_fallback_for_long_horizons():
+    """K m > SLSQP_FALLBACK_MAX_VARIABLES: an interior point without a start does not fall
+    back to SLSQP (its dense workspace would need 128 B (K m)^2); the status says so."""
+    from og_planner.core.optimizer import SLSQP_FALLBACK_MAX_VARIABLES
+    K = SLSQP_FALLBACK_MAX_VARIABLES // 2 + 1
+    p = load_scenario("paper_range_squared")
+    # the goal is exactly at reach: K r_u + r_g = distance, so the constraints have no
+    # interior (the interior point has no strictly feasible start)
+    d = float(np.hypot(*(np.asarray(p.goal) - p.start_mean[:2])))
+    for K_ in (K, 7):
+        ru = (d - p.goal_radius) / K_
+        while K_ * ru + p.goal_radius < d:  # validation's test, in floating point
+            ru = np.nextafter(ru, np.inf)
+        r = plan(p.copy(horizon=K_, control_bound=ru, initial_controls=None), "tlqg")
+        if K_ == K:
+            assert r.status == "infeasible" and "no SLSQP fallback" in r.message, r.message
+        else:  # a short horizon still gets SLSQP, which finds the boundary solution
+            assert r.message.startswith("SLSQP") and r.success, r.message
