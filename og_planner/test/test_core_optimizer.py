@@ -148,8 +148,10 @@ def test_result_to_dict_is_json():
 
 
 def test_no_dense_slsqp_fallback_for_long_horizons():
-    """K m > SLSQP_FALLBACK_MAX_VARIABLES: an interior point without a start does not fall
-    back to SLSQP (its dense workspace would need 128 B (K m)^2); the status says so."""
+    """Above SLSQP_FALLBACK_MAX_VARIABLES the interior point has no dense SLSQP fallback.
+
+    Its dense workspace would need 128 B (K m)^2; the status says why.
+    """
     from og_planner.core.optimizer import SLSQP_FALLBACK_MAX_VARIABLES
     K = SLSQP_FALLBACK_MAX_VARIABLES // 2 + 1
     p = load_scenario("paper_range_squared")
