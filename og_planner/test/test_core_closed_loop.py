@@ -111,3 +111,26 @@ def test_finite_checks_name_the_field():
         finite_array('P', [[1, 2]], (2, 2))
     with pytest.raises(MeasurementError, match='values'):
         finite_vector('values', [np.nan], error=MeasurementError)
+
+
+def test_switch_plan_follows_the_new_plan_from_its_step():
+    problem, ev, tracker, ekf = _pieces()
+    loop = ClosedLoop(ekf(), tracker)
+    sim = RobotSimulator(problem, seed=3)
+    u = loop.control(0)
+    loop.update_from(u, sim.step(u).measurement)
+    K = loop.horizon
+    rest = LQGTracker(problem.motion(), ev.states[1:] + 0.05, ev.controls[1:], np.eye(2),
+                      0.1 * np.eye(2), problem.control_bound)
+    with pytest.raises(ProblemError, match='at_step'):
+        loop.switch_plan(rest, 2)
+    short = LQGTracker(problem.motion(), ev.states[2:], ev.controls[2:], np.eye(2),
+                       0.1 * np.eye(2), problem.control_bound)
+    with pytest.raises(ProblemError, match='tracker'):
+        loop.switch_plan(short, 1)
+    assert loop.tracker is tracker and loop.plan_start_step == 0
+    loop.switch_plan(rest, 1)
+    assert loop.horizon == K and loop.plan_start_step == 1
+    np.testing.assert_array_equal(loop.control(1), rest.control(0, loop.x))
+    with pytest.raises(ProblemError, match='at_step'):
+        loop.switch_plan(rest, 1)  # a control is pending

@@ -63,6 +63,7 @@ class ClosedLoop:
                                          f"a filter of dimension {ekf.motion.n_x}")
         self.ekf = ekf
         self.tracker = tracker
+        self._offset = 0
         self._pending: Optional[int] = None
 
     @property
@@ -72,8 +73,47 @@ class ClosedLoop:
 
     @property
     def horizon(self) -> int:
-        """``K``, the number of steps."""
-        return self.tracker.horizon
+        """``K``, the number of steps (unchanged by :meth:`switch_plan`)."""
+        return self._offset + self.tracker.horizon
+
+    @property
+    def plan_start_step(self) -> int:
+        """The step the current tracker's plan starts at (0 until :meth:`switch_plan`)."""
+        return self._offset
+
+    def switch_plan(self, tracker: LQGTracker, at_step: int) -> None:
+        """Follow a new plan from ``at_step`` on (a replan, :mod:`og_planner.core.replanning`).
+
+        From then on ``control(t) = tracker.control(t - at_step, x_hat_t)``; the new plan
+        covers exactly the remaining steps, so :attr:`horizon` is unchanged.
+
+        Parameters
+        ----------
+        tracker : LQGTracker
+            Along the new plan, ``K - at_step`` steps.
+        at_step : int
+            The current :attr:`step` (after an update, before the next :meth:`control`).
+
+        Raises
+        ------
+        ProblemError
+            ``at_step`` is not the current step, a control is pending, or the tracker does
+            not cover exactly the remaining steps (the loop is left unchanged).
+        """
+        at = int(at_step)
+        if at != self.ekf.step or self._pending is not None or self.done:
+            raise ProblemError.for_field(
+                "at_step", at_step, f"the execution is at step {self.ekf.step} of {self.horizon}"
+                f"{' with a control pending' if self._pending is not None else ''}")
+        if tracker.horizon != self.horizon - at:
+            raise ProblemError.for_field("tracker", tracker.horizon,
+                                         f"need {self.horizon - at} steps (the remaining ones)")
+        if tracker.states.shape[1] != self.ekf.motion.n_x:
+            raise ProblemError.for_field("tracker", tracker.states.shape,
+                                         f"plan states of dimension {tracker.states.shape[1]} "
+                                         f"for a filter of dimension {self.ekf.motion.n_x}")
+        self.tracker = tracker
+        self._offset = at
 
     @property
     def step(self) -> int:
@@ -125,7 +165,7 @@ class ClosedLoop:
             raise ProblemError.for_field(
                 "t", t, f"the execution is at step {self.ekf.step} of {self.horizon}")
         self._pending = int(t)
-        return self.tracker.control(int(t), self.ekf.x)
+        return self.tracker.control(int(t) - self._offset, self.ekf.x)
 
     def update(self, u: Sequence[float], z: Optional[Sequence[float]] = None,
                rows: Optional[Sequence[int]] = None) -> UpdateOutcome:

@@ -1,0 +1,164 @@
+"""Tests of :mod:`og_planner.core.replanning`: the policy, the trigger, the replanning loop.
+
+Policy validation naming the field; the trigger's modes (every N, NIS window outside its
+chi-square band, estimate beyond k sigma of the planned P, no replan near the end); a replan
+raises the revision and the controller follows the new plan; a failing replanner leaves the
+execution on the old plan and is counted, or aborts per policy.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from og_planner.core.closed_loop import ClosedLoop
+from og_planner.core.consistency import chi2_band
+from og_planner.core.ekf import BeliefEKF, UpdateOutcome
+from og_planner.core.errors import ProblemError
+from og_planner.core.optimizer import evaluate
+from og_planner.core.replanning import (ReplanError, ReplannedPlan, ReplanningLoop,
+                                        ReplanPolicy, ReplanTrigger, core_replanner,
+                                        make_replan_request, tracker_factory)
+from og_planner.core.scenarios import load_scenario
+from og_planner.core.simulation import RobotSimulator
+
+
+def _outcome(nis, dim=2):
+    return UpdateOutcome(True, False, float(nis), dim, float('inf'), np.zeros(dim),
+                         np.eye(dim))
+
+
+@pytest.mark.parametrize('field,value', [
+    ('mode', 'sometimes'), ('period', 0), ('period', 1.5), ('nis_window', 0),
+    ('nis_probability', 1.0), ('nis_probability', 0.0), ('sigma_bound', 0.0),
+    ('sigma_bound', float('nan')), ('min_remaining', 0), ('on_failure', 'retry')])
+def test_policy_validation_names_the_field(field, value):
+    with pytest.raises(ProblemError) as info:
+        ReplanPolicy(**{field: value})
+    assert info.value.field == field
+
+
+def _plan(name='paper_range_squared'):
+    problem = load_scenario(name).validate()
+    ev = evaluate(problem, problem.initial_guess())
+    return problem, ev
+
+
+def test_trigger_every_period_and_not_near_the_end():
+    problem, ev = _plan()
+    trig = ReplanTrigger(ReplanPolicy(mode='every', period=2, min_remaining=2), ev.states,
+                         ev.evolution.P_post)
+    fired = [s for s in range(1, 8) if trig.observe(s, _outcome(1.0), ev.states[s])]
+    assert fired == [2, 4]  # step 6: 1 step left < min_remaining
+    off = ReplanTrigger(ReplanPolicy(), ev.states, ev.evolution.P_post)
+    assert all(off.observe(s, _outcome(1e9), ev.states[s] + 100) is None for s in range(1, 8))
+
+
+def test_trigger_deviation_nis_band_and_sigma_bound():
+    problem, ev = _plan()
+    P = ev.evolution.P_post
+    pol = ReplanPolicy(mode='deviation', nis_window=3, nis_probability=0.99,
+                       sigma_bound=float('inf'))
+    lo, hi = chi2_band(0.99, 6)
+    trig = ReplanTrigger(pol, ev.states, P)
+    assert trig.observe(1, _outcome(hi / 3 * 1.1), ev.states[1]) is None  # window not full
+    assert trig.observe(2, _outcome(hi / 3 * 1.1), ev.states[2]) is None
+    assert 'NIS' in trig.observe(3, _outcome(hi / 3 * 1.1), ev.states[3])
+    trig.reset(ev.states, P, 0)
+    for s in (1, 2, 3):
+        assert trig.observe(s, _outcome(2.0), ev.states[s]) is None  # 6 in [lo, hi]
+    assert lo < 6.0 < hi
+    low = ReplanTrigger(pol, ev.states, P)
+    assert [low.observe(s, _outcome(lo / 10), ev.states[s]) is None for s in (1, 2, 3)] == \
+        [True, True, False]  # too small a NIS is outside the two-sided band too
+    sig = ReplanTrigger(ReplanPolicy(mode='deviation', sigma_bound=3.0, nis_window=100),
+                        ev.states, P)
+    sd = np.sqrt(np.linalg.eigvalsh(P[2]))
+    w, V = np.linalg.eigh(P[2])
+    assert sig.observe(2, _outcome(2.0), ev.states[2] + 2.9 * sd[0] * V[:, 0]) is None
+    assert 'sigma' in sig.observe(2, _outcome(2.0), ev.states[2] + 3.1 * sd[0] * V[:, 0])
+
+
+def test_make_replan_request_takes_the_belief_and_the_rest_of_the_plan():
+    problem, ev = _plan()
+    x = np.array([-1.3, 0.2])
+    P = np.array([[0.1, 0.01], [0.0100000001, 0.2]])
+    req = make_replan_request(problem, ev.controls, 0, 'tlqg', None, 3, x, P, 1, 'test',
+                              plan_id='p-1')
+    assert req.problem.horizon == problem.horizon - 3 and req.revision == 1
+    np.testing.assert_array_equal(req.problem.start_mean, x)
+    np.testing.assert_array_equal(req.problem.initial_covariance,
+                                  req.problem.initial_covariance.T)
+    np.testing.assert_array_equal(req.warm_start, ev.controls[3:])
+    np.testing.assert_array_equal(req.problem.goal, problem.goal)
+    assert req.plan_id == 'p-1'
+    init = make_replan_request(problem, ev.controls, 0, 'initial', None, 3, x, P, 1, 'test')
+    np.testing.assert_allclose(init.warm_start.sum(axis=0), problem.goal - x)  # straight line
+    with pytest.raises(ProblemError, match='step'):
+        make_replan_request(problem, ev.controls, 0, 'tlqg', None, 7, x, P, 1, 'test')
+
+
+def _loop(problem, ev, policy, replanner, seed=5):
+    mk = tracker_factory()
+    ekf = BeliefEKF(problem.motion(), problem.observation(), ev.states[0],
+                    ev.evolution.P_post[0], problem.process_noise)
+    loop = ClosedLoop(ekf, mk(problem, ev.states, ev.controls))
+    return ReplanningLoop(loop, problem, ev.states, ev.controls, ev.evolution.P_post,
+                          'initial', None, policy, replanner, mk, plan_id='p-0')
+
+
+def _run(rl, problem, seed=5):
+    sim = RobotSimulator(problem, seed=seed)
+    sim.reset(seed=seed)
+    for t in range(rl.loop.horizon):
+        if rl.done:
+            break
+        u = rl.control(t)
+        rl.update_from(u, sim.step(u).measurement)
+
+
+def test_replans_raise_the_revision_and_switch_the_controller():
+    problem, ev = _plan()
+    seen = []
+    inner = core_replanner()
+
+    def replanner(req):
+        seen.append(req)
+        return inner(req)
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2), replanner)
+    _run(rl, problem)
+    assert [e.step for e in rl.events] == [2, 4] and all(e.ok for e in rl.events)
+    assert rl.revision == 2 and [r.revision for r in seen] == [1, 2]
+    assert rl.start_step == 4 and rl.loop.plan_start_step == 4
+    assert rl.states.shape == (4, 2) and seen[1].plan_id == 'p-0'
+    np.testing.assert_allclose(rl.states[0], seen[1].problem.start_mean)
+
+
+def test_failed_replan_continues_on_the_old_plan_or_aborts():
+    problem, ev = _plan()
+
+    def failing(req):
+        raise ReplanError('planner did not answer within 0.1 s')
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2), failing)
+    ref = _loop(problem, ev, ReplanPolicy(), None)
+    _run(rl, problem)
+    _run(ref, problem)
+    assert rl.failed_replans == 2 and rl.replans == 0 and rl.revision == 0
+    assert 'did not answer' in rl.events[0].message and rl.aborted is None
+    np.testing.assert_array_equal(rl.loop.x, ref.loop.x)  # the old plan, step for step
+    ab = _loop(problem, ev, ReplanPolicy(mode='every', period=2, on_failure='abort'), failing)
+    _run(ab, problem)
+    assert ab.aborted and ab.loop.step == 2 and ab.done
+    with pytest.raises(ProblemError, match='aborted'):
+        ab.control(2)
+
+
+def test_a_replan_of_the_wrong_length_is_refused():
+    problem, ev = _plan()
+
+    def wrong(req):
+        return ReplannedPlan(ev.states, ev.controls, ev.evolution.P_post, req.revision,
+                             req.step)
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=3), wrong)
+    _run(rl, problem)
+    assert rl.failed_replans == 1 and "controls for" in rl.events[0].message
+    assert rl.loop.plan_start_step == 0
