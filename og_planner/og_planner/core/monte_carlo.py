@@ -57,13 +57,15 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from .closed_loop import ClosedLoop
-from .consistency import bootstrap_mean_band, mean_nees_band, nees
+from .consistency import (ConsistencyMonitor, ExecutionVerdict, SIGMA_BOUND,
+                          bootstrap_mean_band, mean_nees_band, nees, within_sigma)
 from .ekf import BeliefEKF, FilterSpec, check_filter
-from .lqg import LQGTracker, resolve_weight
 from .checks import as_float_array, finite_array
 from .errors import ProblemError
 from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from .problem import PlanningProblem
+from .replanning import (ReplanEvent, ReplanningLoop, ReplanPolicy, Replanner, core_replanner,
+                         tracker_factory)
 from .simulation import RobotSimulator
 
 __all__ = [
@@ -114,6 +116,19 @@ class RunTrace:
     not_updated_steps : list of int
         Steps with a measurement that the EKF could not use (its predicted state on a
         landmark, or ``S`` not positive definite): predict-only as well.
+    events : list of ReplanEvent
+        The replan attempts (:class:`~og_planner.core.replanning.ReplanEvent`).
+    revision : int
+        The revision of the plan followed at the end (0: never replanned).
+    verdict : ExecutionVerdict or None
+        The execution's verdict (:meth:`~og_planner.core.consistency.ConsistencyMonitor.verdict`
+        at the goal with the run's confidence; an aborted run fails with the abort reason).
+    within_sigma : bool
+        The final error ``x_K - x_hat_K`` lies within 3 sigma of the final ``P_K``
+        (:func:`~og_planner.core.consistency.within_sigma`).
+    aborted : str or None
+        Why the execution stopped early (a failed replan, policy ``on_failure="abort"``); the
+        rows after the stop are NaN.
     """
 
     seed: int
@@ -124,6 +139,21 @@ class RunTrace:
     nees: np.ndarray
     singular_steps: List[int] = field(default_factory=list)
     not_updated_steps: List[int] = field(default_factory=list)
+    events: List[ReplanEvent] = field(default_factory=list)
+    revision: int = 0
+    verdict: Optional[ExecutionVerdict] = None
+    within_sigma: bool = False
+    aborted: Optional[str] = None
+
+    @property
+    def replans(self) -> int:
+        """Successful replans of the run."""
+        return sum(1 for e in self.events if e.ok)
+
+    @property
+    def success(self) -> bool:
+        """The run's verdict is success."""
+        return bool(self.verdict is not None and self.verdict.success)
 
     @property
     def finite(self) -> bool:
@@ -142,37 +172,71 @@ def _check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P:
             finite_array('planned_P', planned_P, (K + 1, n, n)))
 
 
-def _tracker(problem: PlanningProblem, X: np.ndarray, U: np.ndarray,
-             lqr_state_weight: Sequence[float], lqr_control_weight: Sequence[float]
-             ) -> LQGTracker:
-    motion = problem.motion()
-    Wx = resolve_weight(lqr_state_weight, motion.n_x, 'lqr_state_weight')
-    Wu = resolve_weight(lqr_control_weight, motion.n_u, 'lqr_control_weight')
-    return LQGTracker(motion, X, U, Wx, Wu, problem.control_bound)
+@dataclass(frozen=True)
+class _Execution:
+    """How every run of a Monte Carlo executes (the tracker's settings)."""
+
+    problem: PlanningProblem
+    make_tracker: Any
+    filter_spec: FilterSpec
+    objective: Optional[str]
+    measure: Optional[str]
+    policy: ReplanPolicy
+    replanner: Optional[Replanner]
+    monitor: Dict[str, Any]
+    confidence: float
 
 
-def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
-             x0_hat: np.ndarray, P0: np.ndarray, seed: int,
-             filter_spec: FilterSpec = FilterSpec()) -> RunTrace:
-    """One execution: reset the robot with ``seed``, then the tracker's loop."""
-    K = tracker.horizon
+def _execution(problem: PlanningProblem, lqr_state_weight: Sequence[float],
+               lqr_control_weight: Sequence[float], spec: FilterSpec, objective: Optional[str],
+               measure: Optional[str], replan: Optional[ReplanPolicy],
+               replanner: Optional[Replanner], consistency: Optional[Mapping[str, Any]],
+               goal_confidence: float) -> _Execution:
+    policy = ReplanPolicy() if replan is None else replan
+    if not isinstance(policy, ReplanPolicy):
+        raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
+    policy.validate()
+    if policy.mode != 'off' and not objective:
+        raise ProblemError.for_field('objective', objective,
+                                     'replanning needs the objective the plan was made with')
+    if policy.mode != 'off' and replanner is None:
+        replanner = core_replanner()
+    monitor = dict(consistency or {})
+    ConsistencyMonitor(**monitor)  # validates the parameters, naming them
+    if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
+        raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
+    return _Execution(problem, tracker_factory(lqr_state_weight, lqr_control_weight), spec,
+                      objective, measure, policy, replanner, monitor, float(goal_confidence))
+
+
+def _execute(sim: RobotSimulator, ex: _Execution, X: np.ndarray, U: np.ndarray,
+             P: np.ndarray, seed: int) -> RunTrace:
+    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop."""
+    problem = ex.problem
+    K = U.shape[0]
     n = sim.n_x
-    true_states = np.empty((K + 1, n))
-    estimates = np.empty((K + 1, n))
-    covariances = np.empty((K + 1, n, n))
-    executed = np.empty((K, sim.n_u))
-    values = np.empty(K + 1)
+    true_states = np.full((K + 1, n), np.nan)
+    estimates = np.full((K + 1, n), np.nan)
+    covariances = np.full((K + 1, n, n), np.nan)
+    executed = np.full((K, sim.n_u), np.nan)
+    values = np.full(K + 1, np.nan)
     singular: List[int] = []
     not_updated: List[int] = []
 
     true_states[0] = sim.reset(seed=seed)
-    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise,
-                                filter=filter_spec), tracker)
+    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
+                                filter=ex.filter_spec), ex.make_tracker(problem, X, U))
+    monitor = ConsistencyMonitor(**ex.monitor)
+    rl = ReplanningLoop(loop, problem, X, U, P, ex.objective or '', ex.measure, ex.policy,
+                        ex.replanner, ex.make_tracker, monitor=monitor)
     estimates[0], covariances[0] = loop.x, loop.P
+    last = 0
     for t in range(K):
-        u = loop.control(t)
+        if rl.aborted is not None:
+            break
+        u = rl.control(t)
         result = sim.step(u)
-        outcome = loop.update_from(u, result.measurement)
+        outcome = rl.update_from(u, result.measurement)
         if result.measurement is None:
             singular.append(t + 1)
         elif not outcome.applied:
@@ -180,14 +244,25 @@ def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
         executed[t] = u
         true_states[t + 1] = result.state
         estimates[t + 1], covariances[t + 1] = loop.x, loop.P
-    trace = RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
-                     not_updated)
-    for t in range(K + 1):
+        last = t + 1
+    for t in range(last + 1):
         try:
             values[t] = nees(true_states[t], estimates[t], covariances[t])
         except (np.linalg.LinAlgError, ValueError):
             values[t] = np.nan
-    return trace
+        if t > 0:
+            monitor.record_nees(values[t])
+    verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
+                              problem.goal_radius, steps=last, confidence=ex.confidence)
+    if rl.aborted is not None:
+        verdict.success = False
+        verdict.reasons.insert(0, f'aborted: {rl.aborted}')
+    return RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
+                    not_updated, events=list(rl.events), revision=rl.revision,
+                    verdict=verdict,
+                    within_sigma=(rl.aborted is None and within_sigma(
+                        true_states[K], estimates[K], covariances[K], SIGMA_BOUND)),
+                    aborted=rl.aborted)
 
 
 def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
@@ -196,7 +271,11 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
                  lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
                  simulate_noise: bool = True, filter: Any = 'ekf',
                  iekf_max_iterations: Optional[int] = None,
-                 iekf_tolerance: Optional[float] = None) -> RunTrace:
+                 iekf_tolerance: Optional[float] = None,
+                 objective: Optional[str] = None, measure: Optional[str] = None,
+                 replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
+                 consistency: Optional[Mapping[str, Any]] = None,
+                 goal_confidence: float = 0.99) -> RunTrace:
     """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
 
     Parameters
@@ -218,6 +297,17 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         The sim node's ``simulate_noise``: ``False`` gives ``x_0 = start_mean`` and no noise.
     filter, iekf_max_iterations, iekf_tolerance : optional
         The filter model (:func:`~og_planner.core.ekf.check_filter`; default the EKF).
+    objective, measure : str, optional
+        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
+        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
+    replan : ReplanPolicy, optional
+        When to replan (:class:`~og_planner.core.replanning.ReplanPolicy`; default off).
+    replanner : Replanner, optional
+        Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
+    consistency : dict, optional
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`.
+    goal_confidence : float, optional
+        Confidence of the verdict's goal-ball check (default 0.99).
 
     Returns
     -------
@@ -230,9 +320,10 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     """
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = _check_plan(problem, states, controls, planned_P)
-    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    ex = _execution(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+                    replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return _execute(sim, problem, tracker, X[0], P[0], seed, spec)
+    return _execute(sim, ex, X, U, P, seed)
 
 
 @dataclass
@@ -291,6 +382,18 @@ class MonteCarloResult:
         Wall time [s].
     filter : FilterSpec
         The filter model of the executions (EKF or iterated EKF).
+    replan : ReplanPolicy
+        The replanning policy of the executions (mode ``off``: none).
+    objective : str or None
+        The plan's objective (what a replan optimizes).
+    verdicts : list of ExecutionVerdict
+        Per run (all ``N``, diverged and aborted ones included).
+    within_sigma : ndarray of bool, shape (N,)
+        Per run: the final error within 3 sigma of the final ``P``.
+    replan_events : list of list of ReplanEvent
+        Per run, its replan attempts.
+    aborted_runs : list of int
+        Runs stopped by a failed replan (``on_failure="abort"``); not in the statistics.
     """
 
     runs: int
@@ -328,6 +431,51 @@ class MonteCarloResult:
     not_updated_steps: int
     elapsed: float
     filter: FilterSpec = field(default_factory=FilterSpec)
+    replan: ReplanPolicy = field(default_factory=ReplanPolicy)
+    objective: Optional[str] = None
+    verdicts: List[ExecutionVerdict] = field(default_factory=list)
+    within_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    replan_events: List[List[ReplanEvent]] = field(default_factory=list)
+    aborted_runs: List[int] = field(default_factory=list)
+
+    # -- verdicts and replans ------------------------------------------------------------
+    @property
+    def success_fraction(self) -> float:
+        """Fraction of all runs whose verdict is success."""
+        return (sum(1 for v in self.verdicts if v.success) / len(self.verdicts)
+                if self.verdicts else float('nan'))
+
+    @property
+    def within_sigma_fraction(self) -> float:
+        """Fraction of all runs ending with the error within 3 sigma of the final ``P``."""
+        w = np.asarray(self.within_sigma, dtype=bool)
+        return float(w.mean()) if w.size else float('nan')
+
+    @property
+    def replans_per_run(self) -> float:
+        """Mean number of successful replans per run."""
+        return (float(np.mean([sum(e.ok for e in ev) for ev in self.replan_events]))
+                if self.replan_events else 0.0)
+
+    @property
+    def failed_replans(self) -> int:
+        """Failed replans over all runs."""
+        return sum(1 for ev in self.replan_events for e in ev if not e.ok)
+
+    @property
+    def replan_latencies(self) -> np.ndarray:
+        """Seconds per successful replan, over all runs."""
+        return np.array([e.latency for ev in self.replan_events for e in ev if e.ok])
+
+    @property
+    def failure_reasons(self) -> Dict[str, int]:
+        """How many runs failed for each kind of reason (the reason's first words)."""
+        out: Dict[str, int] = {}
+        for v in self.verdicts:
+            for r in v.reasons:
+                key = _reason_kind(r)
+                out[key] = out.get(key, 0) + 1
+        return out
 
     # -- sums over t = 1..K ------------------------------------------------------------
     @property
@@ -406,6 +554,16 @@ class MonteCarloResult:
             'not_updated_steps': int(self.not_updated_steps),
             'elapsed': float(self.elapsed),
             'filter': self.filter.to_dict(),
+            'replan': self.replan.to_dict(),
+            'objective': self.objective,
+            'success_fraction': _finite_or_none(self.success_fraction),
+            'within_sigma_fraction': _finite_or_none(self.within_sigma_fraction),
+            'replans_per_run': float(self.replans_per_run),
+            'failed_replans': int(self.failed_replans),
+            'replan_latency_median': (float(np.median(self.replan_latencies))
+                                      if self.replan_latencies.size else None),
+            'aborted_runs': [int(i) for i in self.aborted_runs],
+            'failure_reasons': self.failure_reasons,
             'sum_planned_trace': self.sum_planned_trace,
             'sum_mse_trace': self.sum_mse_trace,
             'sum_mse_trace_band': [float(v) for v in self.sum_mse_trace_band],
@@ -416,13 +574,30 @@ class MonteCarloResult:
         }
 
 
+def _finite_or_none(v: float) -> Optional[float]:
+    return float(v) if np.isfinite(v) else None
+
+
+#: Kinds of verdict reasons (the start of :meth:`ConsistencyMonitor.verdict`'s reasons).
+_REASON_KINDS = (('aborted', 'aborted'), ('NIS', 'NIS inconsistent'), ('%', 'gated'),
+                 ('the estimate', 'not finite'), ('final estimate', 'goal ball'))
+
+
+def _reason_kind(reason: str) -> str:
+    for start, kind in _REASON_KINDS:
+        if reason.startswith(start) or (start == '%' and 'gated' in reason):
+            return kind
+    return 'other'
+
+
 def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probability: float,
                 bootstrap: int, seed: int) -> Dict[str, Any]:
-    used = [tr for tr in traces if tr.finite]
+    used = [tr for tr in traces if tr.finite and tr.aborted is None]
     N = len(used)
     n = planned_P.shape[1]
     if N == 0:
-        raise ProblemError.for_field('runs', len(traces), 'every run diverged (non-finite EKF)')
+        raise ProblemError.for_field('runs', len(traces),
+                                     'every run diverged (non-finite EKF) or aborted')
     X = np.array([tr.true_states for tr in used])
     Xh = np.array([tr.estimates for tr in used])
     P = np.array([tr.covariances for tr in used])
@@ -469,7 +644,11 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
                 label: str = 'monte carlo',
                 filter: Any = 'ekf',
                 iekf_max_iterations: Optional[int] = None,
-                iekf_tolerance: Optional[float] = None) -> MonteCarloResult:
+                iekf_tolerance: Optional[float] = None,
+                objective: Optional[str] = None, measure: Optional[str] = None,
+                replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
+                consistency: Optional[Mapping[str, Any]] = None,
+                goal_confidence: float = 0.99) -> MonteCarloResult:
     """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
 
     Parameters
@@ -502,6 +681,17 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         The executions' filter model (default the EKF, the tracker's default).
     iekf_max_iterations, iekf_tolerance : optional
         The iterated EKF's cap and stop tolerance (:func:`~og_planner.core.ekf.check_filter`).
+    objective, measure : str, optional
+        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
+        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
+    replan : ReplanPolicy, optional
+        When to replan (:class:`~og_planner.core.replanning.ReplanPolicy`; default off).
+    replanner : Replanner, optional
+        Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
+    consistency : dict, optional
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`.
+    goal_confidence : float, optional
+        Confidence of the verdict's goal-ball check (default 0.99).
 
     Returns
     -------
@@ -532,7 +722,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = _check_plan(problem, states, controls, planned_P)
-    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    ex = _execution(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+                    replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
 
     from tqdm import tqdm  # only for the progress bar
@@ -541,7 +732,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
         for i in range(int(runs)):
-            traces.append(_execute(sim, problem, tracker, X[0], P[0], int(seed) + i, spec))
+            traces.append(_execute(sim, ex, X, U, P, int(seed) + i))
             bar.update(1)
     stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
     return MonteCarloResult(
@@ -549,7 +740,12 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         lqr_state_weight=[float(v) for v in np.ravel(lqr_state_weight)],
         lqr_control_weight=[float(v) for v in np.ravel(lqr_control_weight)],
         simulate_noise=bool(simulate_noise),
-        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite],
+        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite and tr.aborted is None],
+        aborted_runs=[i for i, tr in enumerate(traces) if tr.aborted is not None],
+        replan=ex.policy, objective=objective,
+        verdicts=[tr.verdict for tr in traces],
+        within_sigma=np.array([tr.within_sigma for tr in traces], dtype=bool),
+        replan_events=[list(tr.events) for tr in traces],
         band_probability=float(band_probability), bootstrap=int(bootstrap),
         bootstrap_level=BOOTSTRAP_LEVEL,
         singular_steps=sum(len(tr.singular_steps) for tr in traces),
