@@ -136,6 +136,11 @@ class ClosedLoop:
         return self.ekf.P
 
     @property
+    def P_prior(self) -> np.ndarray:
+        """The last step's predicted covariance ``P^-_t`` (a copy; the prior at step 0)."""
+        return np.array(self.ekf.filter.P_prior, dtype=float)
+
+    @property
     def finite(self) -> bool:
         """True while the estimate and the covariance are finite (the EKF did not diverge)."""
         return bool(np.all(np.isfinite(self.ekf.filter.x))

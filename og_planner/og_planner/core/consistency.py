@@ -14,10 +14,14 @@ Carlo) the NEES. Its :meth:`~ConsistencyMonitor.verdict` is the execution's
 * more than ``max_gated_fraction`` of the steps were gated,
 * the estimate or covariance is not finite, or
 * the final estimate is not inside the goal ball with the given confidence: the goal ball
-  ``||y - x_g|| <= r_g`` does not meet the confidence ellipse of the final belief,
-  ``min_{||y - x_g|| <= r_g} (x_hat - y)^T P_pos^{-1} (x_hat - y) > chi2.ppf(confidence, 2)``
-  (``P_pos``: the position block of the final ``P``; :func:`goal_ball_distance`). In words:
-  at that confidence the belief rules out that the robot is in the goal ball.
+  ``||y - x_g|| <= r_g`` does not meet the confidence ellipse of ``C``,
+  ``min_{||y - x_g|| <= r_g} (x_hat_K - y)^T C_pos^{-1} (x_hat_K - y) > chi2.ppf(confidence, 2)``
+  (``C_pos``: the position block; :func:`goal_ball_distance`). ``C`` is the
+  ``goal_covariance`` of :meth:`~ConsistencyMonitor.verdict`: the Monte Carlo and the
+  tracker pass the last step's predicted covariance ``P^-_K`` (the uncertainty of the last
+  motion, which no controller corrects: the robot aimed into the ball if its measured end is
+  within that spread of it). In words: at that confidence the end of the execution is not
+  explained by a robot steered into the goal ball.
 
 No rclpy import here (numpy, scipy only).
 """
@@ -401,7 +405,8 @@ class ConsistencyMonitor:
 
     def verdict(self, x_hat: Sequence[float], P: np.ndarray, goal: Sequence[float],
                 goal_radius: float, steps: Optional[int] = None,
-                confidence: float = 0.99) -> ExecutionVerdict:
+                confidence: float = 0.99,
+                goal_covariance: Optional[np.ndarray] = None) -> ExecutionVerdict:
         """Judge the execution at its end (see the module docstring for the criteria).
 
         Parameters
@@ -416,6 +421,10 @@ class ConsistencyMonitor:
             Steps of the execution (default: the recorded ones).
         confidence : float, optional
             Of the goal-ball check (default 0.99).
+        goal_covariance : ndarray, shape (n_x, n_x), optional
+            The covariance of the goal-ball check (default ``P``); the Monte Carlo and the
+            tracker pass the last step's predicted ``P^-_K``
+            (:attr:`~og_planner.core.closed_loop.ClosedLoop.P_prior`).
 
         Returns
         -------
@@ -445,7 +454,8 @@ class ConsistencyMonitor:
         if self.nonfinite or not (np.all(np.isfinite(x)) and np.all(np.isfinite(Pm))):
             reasons.append("the estimate or its covariance is not finite")
         dist = float(np.linalg.norm(x[:k] - g)) if np.all(np.isfinite(x)) else float("inf")
-        m2 = goal_ball_distance(x[:k], Pm[:k, :k], g, goal_radius)
+        C = Pm if goal_covariance is None else np.asarray(goal_covariance, dtype=float)
+        m2 = goal_ball_distance(x[:k], C[:k, :k], g, goal_radius)
         thr = float(np.sqrt(scipy.stats.chi2.ppf(confidence, k)))
         maha = float(np.sqrt(m2))
         if not maha <= thr:

@@ -231,6 +231,7 @@ def _execute(sim: RobotSimulator, ex: _Execution, X: np.ndarray, U: np.ndarray,
                         ex.replanner, ex.make_tracker, monitor=monitor)
     estimates[0], covariances[0] = loop.x, loop.P
     last = 0
+    goal_cov = loop.P
     for t in range(K):
         if rl.aborted is not None:
             break
@@ -244,6 +245,7 @@ def _execute(sim: RobotSimulator, ex: _Execution, X: np.ndarray, U: np.ndarray,
         executed[t] = u
         true_states[t + 1] = result.state
         estimates[t + 1], covariances[t + 1] = loop.x, loop.P
+        goal_cov = loop.P_prior
         last = t + 1
     for t in range(last + 1):
         try:
@@ -253,7 +255,8 @@ def _execute(sim: RobotSimulator, ex: _Execution, X: np.ndarray, U: np.ndarray,
         if t > 0:
             monitor.record_nees(values[t])
     verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
-                              problem.goal_radius, steps=last, confidence=ex.confidence)
+                              problem.goal_radius, steps=last, confidence=ex.confidence,
+                              goal_covariance=goal_cov)
     if rl.aborted is not None:
         verdict.success = False
         verdict.reasons.insert(0, f'aborted: {rl.aborted}')

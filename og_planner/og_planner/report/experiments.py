@@ -23,15 +23,21 @@ from og_planner.core.monte_carlo import DEFAULT_RUNS, simulate_run
 from og_planner.core.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
-from og_planner.report.records import PLAN_ORDER, PlanRecord, RunRecord, run_monte_carlo
+from og_planner.report.records import (PLAN_ORDER, PlanRecord, RunRecord, run_monte_carlo,
+                                       run_replanning_monte_carlo)
 from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
 from og_planner.report.writer import timestamp_dir, write_report
 
-__all__ = ['measure_sweep', 'offline_intro', 'offline_record', 'report_all', 'write_overview']
+__all__ = ['DEFAULT_REPLAN_MODES', 'measure_sweep', 'offline_intro', 'offline_record',
+           'report_all', 'write_overview']
+
+#: The replanning modes of the offline reports (each plan also executed with them).
+DEFAULT_REPLAN_MODES: Tuple[str, ...] = ('deviation',)
 
 def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    execution_seed: Optional[int] = 0, progress: bool = False,
-                   max_iterations: int = 200) -> RunRecord:
+                   max_iterations: int = 200,
+                   replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
     The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
@@ -54,6 +60,10 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         tqdm progress bars on stderr.
     max_iterations : int, optional
         Solver iteration limit.
+    replan_modes : sequence of str, optional
+        Every plan is also executed (same runs and seeds, the plan's own filter) replanning
+        in these modes (keys of :data:`~og_planner.report.records.REPLAN_POLICIES`; default
+        :data:`DEFAULT_REPLAN_MODES`); ``()``: no replanning.
 
     Returns
     -------
@@ -67,7 +77,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     record = RunRecord(scenario=name, problem=problem, plans=[],
                        seeds={'execution': execution_seed, 'monte_carlo': int(seed)},
                        monte_carlo_runs=int(runs), source='offline (og-report-all: core '
-                       'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)')
+                       'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)',
+                       replan_modes=tuple(replan_modes))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
         if objective == 'initial':
@@ -99,6 +110,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             p.executed_message = ('the ROS execution after reset_robot(seed='
                                   f'{execution_seed}) gives the same numbers')
     run_monte_carlo(record, progress)
+    run_replanning_monte_carlo(record, progress)
     return record
 
 

@@ -17,8 +17,8 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['best_execution_text', 'promise_table', 'render_markdown', 'sweep_markdown',
-           'top_level_markdown']
+__all__ = ['best_execution_text', 'promise_table', 'render_markdown', 'replanning_section',
+           'sweep_markdown', 'top_level_markdown']
 
 
 def _interval(lo_hi: Any, digits: int = 4) -> str:
@@ -55,6 +55,45 @@ def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List
             f'{fmt(r["executed_sum_mse"])}{_interval(r["executed_interval"])} | '
             f'{fmt(r["ratio"], 3)}{_interval(r["ratio_interval"], 3)} | '
             f'{"**" + r["verdict"] + "**" if r["kept"] else r["verdict"]} |')
+    return lines
+
+
+def _fraction(v: Any) -> str:
+    return '—' if v is None else f'{100 * float(v):.0f} %'
+
+
+def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
+    """Return the section "Executed with and without replanning" (empty without rows).
+
+    ``rows``: :func:`og_planner.report.summary.replanning_rows`.
+    """
+    if not rows:
+        return []
+    r0 = rows[0]
+    lines = ['## Executed with and without replanning', '',
+             f'Each plan executed {r0["runs"]} times (Monte-Carlo seed {r0["seed"]}, the same '
+             'seeds in every mode) with the filter its promise assumes: without replanning '
+             "(*off*), and replanning from the current belief with the plan's objective "
+             '(og_planner.core.replanning; *deviation*: when the NIS of the last 5 updates '
+             'leaves its two-sided 99 % χ² band or the estimate is more than 3 σ of the '
+             'planned P from the plan; *every step*: after every update). *Success*: the '
+             "execution's verdict (NIS windows consistent, the final estimate inside the "
+             'goal ball at 99 % confidence of the last prediction; docs/REPLANNING.md). '
+             '*Within 3 σ*: runs whose final error x_K − x̂_K lies within 3 σ of the final P.',
+             '',
+             '| plan | filter | replanning | MC Σ tr MSE [95 % band] | success | within 3 σ '
+             '| replans per run | failed replans | median replan [ms] |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for r in rows:
+        band = r.get('executed_interval')
+        lat = r.get('replan_latency_median')
+        lines.append(
+            f'| {r["title"]} | {r["filter_title"]} | {r["mode"]} | '
+            f'{fmt(r["executed_sum_mse"])}'
+            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+            f'{_fraction(r["success_fraction"])} | {_fraction(r["within_sigma_fraction"])} | '
+            f'{r["replans_per_run"]:.2f} | {r["failed_replans"]} | '
+            f'{"—" if lat is None else f"{1e3 * lat:.1f}"} |')
     return lines
 
 
@@ -148,6 +187,9 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                   best_execution_text(summary['best_execution']) + '.']
     else:
         lines.append('No Monte Carlo: no promise to judge.')
+    section = replanning_section(summary.get('replanning') or [])
+    if section:
+        lines += [''] + section
     lines += ['', '## The paper\'s claims', '']
     claims = summary['claims']
     if claims:

@@ -23,8 +23,10 @@ from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WE
 from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.promise import PromiseVerdict, promise_verdict
+from og_planner.core.replanning import ReplanPolicy
 
 __all__ = ['EXECUTION_FILTERS', 'FILTER_TITLES', 'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord',
+           'REPLAN_POLICIES', 'run_replanning_monte_carlo',
            'ReportError', 'RunRecord', 'TITLES', 'plan_filters', 'run_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
@@ -41,6 +43,13 @@ TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-L
 
 #: Filters every plan is executed with in the Monte Carlo (plus the plan's own filter).
 EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
+
+#: The replanning modes a report can execute each plan with (besides ``off``, the Monte
+#: Carlo of :func:`run_monte_carlo`): name -> policy (:mod:`og_planner.core.replanning`).
+REPLAN_POLICIES: Dict[str, ReplanPolicy] = {
+    'deviation': ReplanPolicy(mode='deviation'),
+    'every step': ReplanPolicy(mode='every', period=1, min_remaining=1),
+}
 
 #: Display names of the filter models.
 FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR'}
@@ -95,6 +104,9 @@ class PlanRecord:
         :attr:`monte_carlo`).
     verdicts : dict
         ``{filter: PromiseVerdict}``: promise kept? for each of :attr:`executions`.
+    replanned : dict
+        ``{mode: MonteCarloResult}``: the Monte Carlo with the plan's own filter, replanning
+        per :data:`REPLAN_POLICIES` ``[mode]`` (:func:`run_replanning_monte_carlo`).
     notes : list of str
         Anything worth saying about this plan (mismatches, missing data).
     """
@@ -121,6 +133,7 @@ class PlanRecord:
     monte_carlo: Optional[MonteCarloResult] = None
     executions: Dict[str, MonteCarloResult] = field(default_factory=dict)
     verdicts: Dict[str, PromiseVerdict] = field(default_factory=dict)
+    replanned: Dict[str, MonteCarloResult] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
 
     @property
@@ -156,6 +169,9 @@ class RunRecord:
     filters : tuple of str
         Filters every plan is executed with in the Monte Carlo (default
         :data:`EXECUTION_FILTERS`; each plan also with its own, :func:`plan_filters`).
+    replan_modes : tuple of str
+        Keys of :data:`REPLAN_POLICIES` each plan is also executed with
+        (:func:`run_replanning_monte_carlo`; default none).
     """
 
     scenario: str
@@ -170,6 +186,7 @@ class RunRecord:
     notes: List[str] = field(default_factory=list)
     timing: Dict[str, float] = field(default_factory=dict)
     filters: Tuple[str, ...] = EXECUTION_FILTERS
+    replan_modes: Tuple[str, ...] = ()
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
@@ -206,3 +223,43 @@ def run_monte_carlo(record: RunRecord, progress: bool) -> None:
                 p.notes.append(f'no promise verdict with the {flt} executions: {exc}')
         p.monte_carlo = p.executions.get('ekf')
     record.timing['monte_carlo'] = time.perf_counter() - t0
+
+
+def run_replanning_monte_carlo(record: RunRecord, progress: bool) -> None:
+    """Run the Monte Carlo of every plan with replanning, for each of ``record.replan_modes``.
+
+    Each plan is executed with its own filter (the one its promise assumes), the same seeds
+    as :func:`run_monte_carlo` (common random numbers), replanning with the plan's objective
+    per :data:`REPLAN_POLICIES`, into :attr:`PlanRecord.replanned`. The wall time goes to
+    ``record.timing['replanning']``. A Monte Carlo that cannot run (every run diverged)
+    gets a note.
+
+    Raises
+    ------
+    ReportError
+        A mode that is not a key of :data:`REPLAN_POLICIES`.
+    """
+    t0 = time.perf_counter()
+    for mode in record.replan_modes:
+        if mode not in REPLAN_POLICIES:
+            raise ReportError(f'replan_modes: unknown mode {mode!r}; expected one of '
+                              f'{tuple(REPLAN_POLICIES)}')
+    if not record.replan_modes:
+        return
+    for p in record.plans:
+        if not np.all(np.isfinite(p.covariances)):
+            continue
+        for mode in record.replan_modes:
+            try:
+                p.replanned[mode] = monte_carlo(
+                    record.problem, p.states, p.controls, p.covariances,
+                    runs=record.monte_carlo_runs,
+                    seed=int(record.seeds.get('monte_carlo') or 0),
+                    lqr_state_weight=record.lqr_state_weight,
+                    lqr_control_weight=record.lqr_control_weight, progress=progress,
+                    label=f'{record.scenario or "problem"} {p.label}/replan {mode}',
+                    filter=p.filter, objective=p.objective, measure=p.measure or None,
+                    replan=REPLAN_POLICIES[mode])
+            except ProblemError as exc:
+                p.notes.append(f'no Monte Carlo with replanning ({mode}): {exc}')
+    record.timing['replanning'] = time.perf_counter() - t0

@@ -26,7 +26,7 @@ from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
 __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'promise_rows',
-           'promise_word', 'summarize']
+           'promise_word', 'replanning_rows', 'summarize']
 
 #: Summary format identifier and version (``summary.json``).
 SUMMARY_FORMAT = 'og_planner/report-summary'
@@ -126,6 +126,44 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
     return rows
 
 
+def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
+    """Return each plan executed without and with replanning (plan, then mode order).
+
+    Only when ``record.replan_modes`` is not empty. Each row: ``label``, ``title``,
+    ``objective``, ``filter`` (the plan's own, the executions'), ``mode`` (``off``: the
+    Monte Carlo of :attr:`PlanRecord.executions` with that filter; else a key of
+    :data:`~og_planner.report.records.REPLAN_POLICIES`), ``policy``, ``runs``, ``seed``,
+    ``executed_sum_mse``, ``executed_interval``, ``success_fraction``,
+    ``within_sigma_fraction``, ``replans_per_run``, ``failed_replans``,
+    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``.
+    """
+    rows: List[Dict[str, Any]] = []
+    if not record.replan_modes:
+        return rows
+    for p in record.plans:
+        runs = [('off', p.executions.get(p.filter))] + [(m, p.replanned.get(m))
+                                                        for m in record.replan_modes]
+        for mode, mc in runs:
+            if mc is None:
+                continue
+            s = mc.summary()
+            rows.append({
+                'label': p.label, 'title': TITLES.get(p.label, p.label),
+                'objective': p.objective, 'filter': p.filter,
+                'filter_title': FILTER_TITLES.get(p.filter, p.filter), 'mode': mode,
+                'policy': s['replan'], 'runs': mc.runs, 'seed': mc.seed,
+                'used_runs': mc.used_runs,
+                'executed_sum_mse': mc.sum_mse_trace,
+                'executed_interval': list(mc.sum_mse_trace_band),
+                'success_fraction': s['success_fraction'],
+                'within_sigma_fraction': s['within_sigma_fraction'],
+                'replans_per_run': s['replans_per_run'],
+                'failed_replans': s['failed_replans'],
+                'replan_latency_median': s['replan_latency_median'],
+                'failure_reasons': s['failure_reasons']})
+    return rows
+
+
 def best_execution(rows: List[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
     """Return the :func:`promise_rows` row with the lowest executed ``Σ tr MSE`` (or None)."""
     finite = [r for r in rows if r.get('executed_sum_mse') is not None
@@ -200,6 +238,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
             'filter': p.filter,
             'executions': {flt: mc.summary() for flt, mc in p.executions.items()},
             'promise': [r for r in promise if r['label'] == p.label],
+            'replanned': {mode: mc.summary() for mode, mc in p.replanned.items()},
             'notes': list(p.notes),
         }
         if p.executed_means is not None:
@@ -232,5 +271,6 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
         'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
         'promise': promise, 'best_execution': best_execution(promise),
+        'replanning': replanning_rows(record),
     }
     return clean(summary)

@@ -1,0 +1,67 @@
+"""Tests of the reports' executions with and without replanning (issue 12).
+
+``offline_record`` executes every plan without and with replanning on deviation (the same
+seeds, the plan's own filter); the rows of ``replanning_rows`` against direct Monte Carlos;
+the section of ``report.md``; a record without replanning modes keeps today's report.
+"""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from og_planner.core.monte_carlo import monte_carlo
+from og_planner.report.experiments import offline_record
+from og_planner.report.markdown import render_markdown
+from og_planner.report.records import REPLAN_POLICIES, ReportError, run_replanning_monte_carlo
+from og_planner.report.summary import clean, replanning_rows, summarize
+
+
+@pytest.fixture(scope='module')
+def record():
+    return offline_record('paper_range_squared', runs=3, seed=2, execution_seed=None)
+
+
+def test_every_plan_with_and_without_replanning(record):
+    rows = replanning_rows(record)
+    assert [(r['label'], r['mode']) for r in rows] == [
+        (p.label, m) for p in record.plans for m in ('off', 'deviation')]
+    by = {(r['label'], r['mode']): r for r in rows}
+    for p in record.plans:
+        assert by[(p.label, 'off')]['executed_sum_mse'] == p.executions[p.filter].sum_mse_trace
+        direct = monte_carlo(record.problem, p.states, p.controls, p.covariances, runs=3,
+                             seed=2, filter=p.filter, objective=p.objective,
+                             measure=p.measure or None, replan=REPLAN_POLICIES['deviation'])
+        row = by[(p.label, 'deviation')]
+        assert row['executed_sum_mse'] == direct.sum_mse_trace
+        assert row['replans_per_run'] == direct.replans_per_run
+        assert row['success_fraction'] == direct.success_fraction
+    assert any(r['replans_per_run'] > 0 for r in rows if r['mode'] == 'deviation')
+
+
+def test_report_has_the_replanning_table(record):
+    summary = json.loads(json.dumps(summarize(record), allow_nan=False))
+    text = render_markdown(summary)
+    assert '## Executed with and without replanning' in text
+    table = [ln for ln in text.splitlines() if ln.startswith('| T-LQG | EKF | deviation |')]
+    assert len(table) == 1
+    assert summary['plans'][0]['replanned']['deviation']['replan']['mode'] == 'deviation'
+
+
+def test_without_replan_modes_the_report_is_unchanged(record):
+    record.replan_modes = ()
+    try:
+        summary = clean(summarize(record))
+        assert summary['replanning'] == []
+        assert 'with and without replanning' not in render_markdown(summary)
+    finally:
+        record.replan_modes = ('deviation',)
+
+
+def test_unknown_replan_mode_is_refused(record):
+    record.replan_modes = ('sometimes',)
+    try:
+        with pytest.raises(ReportError, match='replan_modes'):
+            run_replanning_monte_carlo(record, False)
+    finally:
+        record.replan_modes = ('deviation',)
