@@ -73,3 +73,15 @@ def test_monitor_validation_names_the_field(field, value):
     with pytest.raises(ProblemError) as info:
         ConsistencyMonitor(**{field: value})
     assert info.value.field == field
+
+
+def test_goal_check_uses_the_goal_covariance():
+    goal = np.array([0.0, 0.0])
+    mon = ConsistencyMonitor(window=2)
+    for _ in range(4):
+        mon.record(_out(2.0))
+    x = np.array([0.6, 0.0])
+    tight, loose = 0.001 * np.eye(2), 0.1 * np.eye(2)
+    assert not mon.verdict(x, tight, goal, 0.1).success
+    v = mon.verdict(x, tight, goal, 0.1, goal_covariance=loose)
+    assert v.success and v.goal_mahalanobis == pytest.approx(0.5 / np.sqrt(0.1))
