@@ -80,6 +80,18 @@ def horizon_300(runs: int, seed: int) -> List[Tuple[str, MonteCarloResult]]:
     return out
 
 
+def failed_causes(mc: MonteCarloResult) -> Dict[str, int]:
+    """Failed replans by cause (the goal out of reach from the belief, or the message)."""
+    kinds: Dict[str, int] = {}
+    for ev in mc.replan_events:
+        for e in ev:
+            if not e.ok:
+                k = ('goal out of reach from the belief' if 'exceeds' in e.message
+                     else e.message.split(':')[0][:40])
+                kinds[k] = kinds.get(k, 0) + 1
+    return kinds
+
+
 def _beyond_but_success(mc: MonteCarloResult) -> int:
     return sum(1 for v, w in zip(mc.verdicts, mc.within_sigma) if v.success and not w)
 
@@ -146,7 +158,8 @@ def main(argv: Any = None) -> None:
         for name, mc in horizon_300(args.h300_runs, args.seed):
             print(_row(name, mc))
             print(f'  {"":<11} runs beyond 3 sigma yet verdict success: '
-                  f'{_beyond_but_success(mc)}')
+                  f'{_beyond_but_success(mc)}; failed replans by cause: '
+                  f'{failed_causes(mc) or "-"}')
     if '2' in args.sections:
         print(f'\n2. Range scenario V-B (paper_range), T-LQG plan, {args.vb_runs} runs, '
               f'seed {args.seed}')
@@ -157,13 +170,7 @@ def main(argv: Any = None) -> None:
         vb = load_scenario('paper_range').validate()
         for name, mc in rows:
             share, frac = mirror_share(vb, mc)
-            kinds: Dict[str, int] = {}
-            for ev in mc.replan_events:
-                for e in ev:
-                    if not e.ok:
-                        k = ('goal out of reach from the belief' if 'exceeds' in e.message
-                             else e.message.split(':')[0][:40])
-                        kinds[k] = kinds.get(k, 0) + 1
+            kinds = failed_causes(mc)
             print(f'  {name}: {100 * share:.1f}% of sum tr MSE from steps whose estimate is '
                   f'nearer the mirror image of the truth (across the landmark line; '
                   f'{100 * frac:.0f}% of the runs have such a step); mean NEES sum '

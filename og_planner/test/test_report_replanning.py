@@ -65,3 +65,29 @@ def test_unknown_replan_mode_is_refused(record):
             run_replanning_monte_carlo(record, False)
     finally:
         record.replan_modes = ('deviation',)
+
+
+def test_replanning_figure_only_with_replanning(record, tmp_path):
+    import matplotlib.text
+
+    from og_planner.report.figures import FIGURES, PLOTS
+    from og_planner.report.writer import write_report
+    paths = write_report(record, tmp_path / 'with')
+    assert paths['replanning'].is_file()
+    summary = json.loads(paths['summary'].read_text())
+    fig = PLOTS['replanning'](summary)
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert len(legends) == 1
+    gids = {a.get_gid() for a in fig.findobj() if a.get_gid()}
+    assert {f'replan:{p.label}:{m}' for p in record.plans
+            for m in ('off', 'deviation')} <= gids
+    texts = [t.get_text() for t in fig.findobj(matplotlib.text.Text)]
+    assert 'replanning deviation' in texts
+    assert '![replanning](replanning.png)' in paths['report'].read_text()
+    record.replan_modes = ()
+    try:
+        plain = write_report(record, tmp_path / 'without')
+        assert 'replanning' not in plain and set(json.loads(
+            plain['summary'].read_text())['figures']) == set(FIGURES)
+    finally:
+        record.replan_modes = ('deviation',)

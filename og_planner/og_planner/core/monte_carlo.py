@@ -18,8 +18,13 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
                        x_{t+1}, z_{t+1} = sim.step(u_t)
                        loop.update_from(u_t, z_{t+1})   EKF predict and update
 
-  with ``loop`` a :class:`~og_planner.core.closed_loop.ClosedLoop`, the class whose two
-  halves ``tracker_node`` calls around its ROS exchange with the robot.
+  with ``loop`` a :class:`~og_planner.core.replanning.ReplanningLoop` around a
+  :class:`~og_planner.core.closed_loop.ClosedLoop`, the classes whose two halves
+  ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
+  (``replan=``, :class:`~og_planner.core.replanning.ReplanPolicy`; default off) the loop
+  replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
+  each run's :class:`~og_planner.core.consistency.ConsistencyMonitor` gives its verdict
+  (:attr:`RunTrace.verdict`), and the truth its 3-sigma check (:attr:`RunTrace.within_sigma`).
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
 ``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds

@@ -35,6 +35,7 @@ import numpy as np
 from og_planner.report.claims import fmt
 
 __all__ = ['COLORS', 'FIGURES', 'FILTER_MARKERS', 'LANDMARK_DISC_RADIUS', 'PLOTS',
+           'REPLANNING_FIGURE', 'REPLAN_MARKERS', 'plot_replanning',
            'plot_nees', 'plot_planned_traces', 'plot_planned_vs_executed', 'plot_promise',
            'plot_trajectories']
 
@@ -50,6 +51,13 @@ LANDMARK_DISC_RADIUS = 0.15
 FIGURES = {'trajectories': 'trajectories.png', 'trace_planned': 'trace_planned.png',
            'planned_vs_executed': 'planned_vs_executed.png', 'nees': 'nees.png',
            'promise': 'promise.png'}
+
+#: The figure of the executions with and without replanning (in a report only when it has
+#: them: ``summary['replanning']`` not empty): key -> file name.
+REPLANNING_FIGURE = {'replanning': 'replanning.png'}
+
+#: Marker of each replanning mode in :func:`plot_replanning`.
+REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's'}
 
 #: Marker and display name of the executions of each filter model.
 FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR')}
@@ -416,7 +424,60 @@ def plot_nees(summary: Mapping[str, Any]):
     return fig
 
 
-#: Figure key (:data:`FIGURES`) -> the function that draws it from a summary.
+def plot_replanning(summary: Mapping[str, Any]):
+    """Draw the executed ``Σ tr MSE`` of every plan without and with replanning.
+
+    One group per plan (x), one marker per replanning mode (:data:`REPLAN_MARKERS`), with
+    the bootstrap interval as error bar and the success fraction written next to each
+    point; log y when the values spread widely. Data: ``summary['replanning']``
+    (:func:`og_planner.report.summary.replanning_rows`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The point of each plan and mode has ``gid = 'replan:<label>:<mode>'``.
+    """
+    rows = summary.get('replanning') or []
+    labels = list(dict.fromkeys(r['label'] for r in rows))
+    modes = list(dict.fromkeys(r['mode'] for r in rows))
+    fig = _figure(max(6.0, 1.6 * len(labels) + 2.0), 4.8)
+    ax = fig.subplots()
+    width = 0.8 / max(1, len(modes))
+    values = []
+    for j, mode in enumerate(modes):
+        marker = REPLAN_MARKERS.get(mode, 'd')
+        for r in (r for r in rows if r['mode'] == mode):
+            i = labels.index(r['label'])
+            x = i + (j - (len(modes) - 1) / 2) * width
+            v = r['executed_sum_mse']
+            lo, hi = r['executed_interval'] or (v, v)
+            bars = ax.errorbar([x], [v], yerr=[[v - lo], [hi - v]], marker=marker,
+                               color=_color(r['label'], i), markeredgecolor='black',
+                               markersize=7, capsize=3, linestyle='none')
+            bars.lines[0].set_gid(f'replan:{r["label"]}:{mode}')
+            if r.get('success_fraction') is not None:
+                ax.annotate(f'{100 * r["success_fraction"]:.0f}%', (x, v), fontsize=7,
+                            xytext=(4, 4), textcoords='offset points')
+            values += [lo, hi]
+        ax.plot([], [], marker=marker, color='0.35', markeredgecolor='black',
+                linestyle='none', label=f'replanning {mode}')
+    ax.set_xticks(range(len(labels)),
+                  [next(r['title'] for r in rows if r['label'] == lab) for lab in labels],
+                  fontsize=8)
+    pos = [v for v in values if v is not None and v > 0]
+    if pos and max(pos) / min(pos) > LOG_SCALE_RATIO:
+        ax.set_yscale('log')
+        _plain_log_ticks(ax)
+    ax.set_ylabel(r'MC $\Sigma_t\,\mathrm{tr}\,\mathrm{MSE}_t$ [m²] (success % beside)')
+    ax.set_title(f'{summary.get("scenario") or "problem"}: executed with and without '
+                 f'replanning (N = {rows[0]["runs"] if rows else 0} runs)', fontsize=10)
+    ax.grid(True, alpha=0.3, which='both', axis='y')
+    _figure_legend(fig, [ax], ncol=max(1, len(modes)))
+    return fig
+
+
+#: Figure key (:data:`FIGURES`, :data:`REPLANNING_FIGURE`) -> the function that draws it
+#: from a summary.
 PLOTS = {'trajectories': plot_trajectories, 'trace_planned': plot_planned_traces,
          'planned_vs_executed': plot_planned_vs_executed, 'nees': plot_nees,
-         'promise': plot_promise}
+         'promise': plot_promise, 'replanning': plot_replanning}

@@ -62,6 +62,13 @@ def _fraction(v: Any) -> str:
     return '—' if v is None else f'{100 * float(v):.0f} %'
 
 
+#: What each replanning mode of a report does (:data:`og_planner.report.records.REPLAN_POLICIES`).
+_MODE_TEXT = {'deviation': '*deviation*: when the NIS of the last 5 updates leaves its '
+                           'two-sided 99 % χ² band or the estimate is more than 3 σ of the '
+                           'planned P from the plan',
+              'every step': '*every step*: after every update'}
+
+
 def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
     """Return the section "Executed with and without replanning" (empty without rows).
 
@@ -70,13 +77,14 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
     if not rows:
         return []
     r0 = rows[0]
+    modes = list(dict.fromkeys(r['mode'] for r in rows))
     lines = ['## Executed with and without replanning', '',
              f'Each plan executed {r0["runs"]} times (Monte-Carlo seed {r0["seed"]}, the same '
              'seeds in every mode) with the filter its promise assumes: without replanning '
              "(*off*), and replanning from the current belief with the plan's objective "
-             '(og_planner.core.replanning; *deviation*: when the NIS of the last 5 updates '
-             'leaves its two-sided 99 % χ² band or the estimate is more than 3 σ of the '
-             'planned P from the plan; *every step*: after every update). *Success*: the '
+             '(og_planner.core.replanning; '
+             + '; '.join(_MODE_TEXT.get(m, f'*{m}*') for m in modes if m != 'off')
+             + '). *Success*: the '
              "execution's verdict (NIS windows consistent, the final estimate inside the "
              'goal ball at 99 % confidence of the last prediction; docs/REPLANNING.md). '
              '*Within 3 σ*: runs whose final error x_K − x̂_K lies within 3 σ of the final P.',
@@ -270,7 +278,11 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
               '95 % bootstrap percentile band (1000 resamples of the runs) and the 10–90 % '
               'percentile range of the per-run ‖x_t − x̂_t‖², mean EKF tr P_t, executed EKF '
               'tr P_t.',
-              '- `nees.png`: mean NEES per step and the 99 % band of the mean.', '']
+              '- `nees.png`: mean NEES per step and the 99 % band of the mean.']
+    if 'replanning' in summary['figures']:
+        lines.append('- `replanning.png`: Monte-Carlo Σ tr MSE of every plan without and '
+                     'with replanning, its 95 % bootstrap band, the success fraction beside.')
+    lines.append('')
     for key, name in summary['figures'].items():
         lines.append(f'![{key}]({name})')
     return '\n'.join(lines) + '\n'

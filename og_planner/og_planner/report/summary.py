@@ -22,7 +22,7 @@ from og_planner.core.errors import ProblemError
 from og_planner.core.monte_carlo import simulate_run
 from og_planner.core.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
-from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
+from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS, REPLANNING_FIGURE
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
 __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'promise_rows',
@@ -220,6 +220,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
     plans = []
     rows = []
     promise = promise_rows(record)
+    replanning = replanning_rows(record)
     for p in record.plans:
         states = np.asarray(p.states, dtype=float)
         covs = np.asarray(p.covariances, dtype=float)
@@ -271,6 +272,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
         'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
         'promise': promise, 'best_execution': best_execution(promise),
-        'replanning': replanning_rows(record),
+        'replanning': replanning,
     }
+    if replanning:
+        summary['figures'].update(REPLANNING_FIGURE)
     return clean(summary)
