@@ -19,9 +19,11 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
   weights);
 * :mod:`.ekf` - the tracker's EKF (filterpy's predict and Joseph-form update), with the
   iterated EKF and the statistically linearized update as options;
-* :mod:`.consistency` - NEES, the NIS gate quantile and the mean-NEES band;
+* :mod:`.consistency` - NEES, the NIS gate quantile, the mean-NEES band, and the
+  consistency monitor and verdict of an execution;
 * :mod:`.closed_loop` - the closed-loop step (control, then EKF predict and update) that
   the tracker node and the Monte Carlo both run;
+* :mod:`.replanning` - that loop replanning from the belief (policy, trigger, replanner);
 * :mod:`.checks` - the shared finite-array input checks;
 * :mod:`.simulation` - the true system (shared by sim_robot_node and the Monte Carlo);
 * :mod:`.monte_carlo` - N closed-loop executions of a plan and their statistics;
