@@ -86,7 +86,8 @@ def test_noisy_run_equals_a_hand_stepped_replanning_loop(tlqg):
     assert [(e.step, e.revision, e.reason) for e in rl.events] == \
         [(e.step, e.revision, e.reason) for e in run.events]
     assert len(run.events) >= 1 and run.revision == rl.revision
-    v = monitor.verdict(loop.x, loop.P, problem.goal, problem.goal_radius)
+    v = monitor.verdict(loop.x, loop.P, problem.goal, problem.goal_radius,
+                        goal_covariance=loop.P_prior)
     assert v.reasons == run.verdict.reasons
 
 
