@@ -68,7 +68,8 @@ def test_within_sigma():
 
 @pytest.mark.parametrize('field,value', [('window', 0), ('probability', 1.0),
                                          ('max_gated_fraction', 1.5),
-                                         ('max_inconsistent_fraction', -0.1)])
+                                         ('max_inconsistent_fraction', -0.1),
+                                         ('tails', 'lower')])
 def test_monitor_validation_names_the_field(field, value):
     with pytest.raises(ProblemError) as info:
         ConsistencyMonitor(**{field: value})
@@ -85,3 +86,16 @@ def test_goal_check_uses_the_goal_covariance():
     assert not mon.verdict(x, tight, goal, 0.1).success
     v = mon.verdict(x, tight, goal, 0.1, goal_covariance=loose)
     assert v.success and v.goal_mahalanobis == pytest.approx(0.5 / np.sqrt(0.1))
+
+
+def test_upper_tail_only_ignores_a_nis_below_the_band():
+    goal = np.zeros(2)
+    both, upper = ConsistencyMonitor(window=3), ConsistencyMonitor(window=3, tails='upper')
+    for _ in range(6):
+        both.record(_out(0.0))
+        upper.record(_out(0.0))
+    assert 'NIS' in both.verdict(goal, np.eye(2), goal, 0.1).reasons[0]
+    assert upper.verdict(goal, np.eye(2), goal, 0.1).success
+    for _ in range(6):
+        upper.record(_out(1e4))
+    assert not upper.verdict(goal, np.eye(2), goal, 0.1).success

@@ -74,7 +74,7 @@ def test_noisy_run_equals_a_hand_stepped_replanning_loop(tlqg):
     loop = ClosedLoop(BeliefEKF(problem.motion(), problem.observation(), res.states[0],
                                 res.planned_P[0], problem.process_noise),
                       make(problem, res.states, res.controls))
-    monitor = ConsistencyMonitor()
+    monitor = ConsistencyMonitor(tails='upper')  # the Monte Carlo's default, the tracker's
     rl = ReplanningLoop(loop, problem, res.states, res.controls, res.planned_P, 'tlqg', None,
                         policy, core_replanner(), make, monitor=monitor)
     sim = RobotSimulator(problem, seed=11)

@@ -41,7 +41,10 @@ from .errors import ProblemError
 
 __all__ = ["nees", "nis_quantile", "mean_nees_band", "bootstrap_mean_band", "chi2_band",
            "goal_ball_distance", "within_sigma", "ConsistencyMonitor", "ExecutionVerdict",
-           "SIGMA_BOUND"]
+           "SIGMA_BOUND", "NIS_TAILS"]
+
+#: Which NIS window sums are inconsistent: outside the two-sided band, or above it only.
+NIS_TAILS = ("both", "upper")
 
 #: The error bound of the Monte Carlo's final check: ``sqrt(e^T P^{-1} e) <= 3``.
 SIGMA_BOUND = 3.0
@@ -352,6 +355,8 @@ class ConsistencyMonitor:
                                                closed=True)
         self.max_inconsistent_fraction = _probability(
             "max_inconsistent_fraction", self.max_inconsistent_fraction, closed=True)
+        if self.tails not in NIS_TAILS:
+            raise ProblemError.for_field("tails", self.tails, f"must be one of {NIS_TAILS}")
         self._window: Deque[Tuple[float, int]] = deque(maxlen=int(self.window))
 
     def record(self, outcome: Any) -> Optional[bool]:

@@ -79,6 +79,7 @@ __all__ = [
     'monte_carlo',
     'simulate_run',
     'summary_from_dict',
+    'DEFAULT_CONSISTENCY',
     'DEFAULT_RUNS',
     'DEFAULT_BAND_PROBABILITY',
     'DEFAULT_BOOTSTRAP',
@@ -86,6 +87,9 @@ __all__ = [
     'SQUARED_ERROR_PERCENTILES',
 ]
 
+#: Parameters of each run's ConsistencyMonitor unless ``consistency=`` says otherwise: the
+#: tracker node's defaults (``nis_band`` "upper": only a NIS window sum above its band counts).
+DEFAULT_CONSISTENCY: Dict[str, Any] = {'tails': 'upper'}
 #: Default number of Monte-Carlo runs.
 DEFAULT_RUNS = 200
 #: Probability of the two-sided mean-NEES acceptance band.
@@ -206,7 +210,7 @@ def _execution(problem: PlanningProblem, lqr_state_weight: Sequence[float],
                                      'replanning needs the objective the plan was made with')
     if policy.mode != 'off' and replanner is None:
         replanner = core_replanner()
-    monitor = dict(consistency or {})
+    monitor = {**DEFAULT_CONSISTENCY, **dict(consistency or {})}
     ConsistencyMonitor(**monitor)  # validates the parameters, naming them
     if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
         raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
@@ -313,7 +317,8 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     replanner : Replanner, optional
         Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
     consistency : dict, optional
-        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`.
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`
+        (over :data:`DEFAULT_CONSISTENCY`).
     goal_confidence : float, optional
         Confidence of the verdict's goal-ball check (default 0.99).
 
@@ -697,7 +702,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     replanner : Replanner, optional
         Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
     consistency : dict, optional
-        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`.
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`
+        (over :data:`DEFAULT_CONSISTENCY`).
     goal_confidence : float, optional
         Confidence of the verdict's goal-ball check (default 0.99).
 
