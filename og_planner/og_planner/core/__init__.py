@@ -23,7 +23,9 @@ Observability Gramian for Partially Observed Robotic Path Planning Problems":
   consistency monitor and verdict of an execution;
 * :mod:`.closed_loop` - the closed-loop step (control, then EKF predict and update) that
   the tracker node and the Monte Carlo both run;
-* :mod:`.replanning` - that loop replanning from the belief (policy, trigger, replanner);
+* :mod:`.replanning` - that loop replanning from the belief (replanner, events;
+  :mod:`.replan_policy`: the policy and its trigger);
+* :mod:`.execution` - one offline execution of a plan (a Monte-Carlo run, :class:`RunTrace`);
 * :mod:`.checks` - the shared finite-array input checks;
 * :mod:`.simulation` - the true system (shared by sim_robot_node and the Monte Carlo);
 * :mod:`.monte_carlo` - N closed-loop executions of a plan and their statistics;

@@ -61,16 +61,14 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .closed_loop import ClosedLoop
-from .consistency import (ConsistencyMonitor, ExecutionVerdict, SIGMA_BOUND,
-                          bootstrap_mean_band, mean_nees_band, nees, within_sigma)
-from .ekf import BeliefEKF, FilterSpec, check_filter
-from .checks import as_float_array, finite_array
+from .consistency import ExecutionVerdict, bootstrap_mean_band, mean_nees_band
+from .ekf import FilterSpec, check_filter
 from .errors import ProblemError
+from .execution import (DEFAULT_CONSISTENCY, RunTrace, check_plan, execute_run,
+                        execution_settings, finite_or_none, reason_kind)
 from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from .problem import PlanningProblem
-from .replanning import (ReplanEvent, ReplanningLoop, ReplanPolicy, Replanner, core_replanner,
-                         tracker_factory)
+from .replanning import ReplanEvent, ReplanPolicy, Replanner
 from .simulation import RobotSimulator
 
 __all__ = [
@@ -87,9 +85,6 @@ __all__ = [
     'SQUARED_ERROR_PERCENTILES',
 ]
 
-#: Parameters of each run's ConsistencyMonitor unless ``consistency=`` says otherwise: the
-#: tracker node's defaults (``nis_band`` "upper": only a NIS window sum above its band counts).
-DEFAULT_CONSISTENCY: Dict[str, Any] = {'tails': 'upper'}
 #: Default number of Monte-Carlo runs.
 DEFAULT_RUNS = 200
 #: Probability of the two-sided mean-NEES acceptance band.
@@ -100,181 +95,6 @@ DEFAULT_BOOTSTRAP = 1000
 BOOTSTRAP_LEVEL = 0.95
 #: Percentiles of the per-run squared error ``||e_t||^2`` that are kept.
 SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
-
-
-@dataclass
-class RunTrace:
-    """One closed-loop execution (what the tracker would publish, plus the truth).
-
-    Attributes
-    ----------
-    seed : int
-        Seed of the true system's reset.
-    true_states : ndarray, shape (K + 1, n_x)
-        ``x_t`` of the simulated robot.
-    estimates : ndarray, shape (K + 1, n_x)
-        EKF means ``x_hat_t`` (index 0: the plan's prior mean).
-    covariances : ndarray, shape (K + 1, n_x, n_x)
-        EKF covariances ``P_t``.
-    controls : ndarray, shape (K, n_u)
-        Executed controls ``u_t`` (after the LQG feedback and the clipping).
-    nees : ndarray, shape (K + 1,)
-        ``e_t^T P_t^{-1} e_t`` with ``e_t = x_t - x_hat_t``.
-    singular_steps : list of int
-        Steps ``t`` without a measurement (a bearing sensor on a landmark): predict-only.
-    not_updated_steps : list of int
-        Steps with a measurement that the EKF could not use (its predicted state on a
-        landmark, or ``S`` not positive definite): predict-only as well.
-    events : list of ReplanEvent
-        The replan attempts (:class:`~og_planner.core.replanning.ReplanEvent`).
-    revision : int
-        The revision of the plan followed at the end (0: never replanned).
-    verdict : ExecutionVerdict or None
-        The execution's verdict (:meth:`~og_planner.core.consistency.ConsistencyMonitor.verdict`
-        at the goal with the run's confidence; an aborted run fails with the abort reason).
-    within_sigma : bool
-        The final error ``x_K - x_hat_K`` lies within 3 sigma of the final ``P_K``
-        (:func:`~og_planner.core.consistency.within_sigma`).
-    aborted : str or None
-        Why the execution stopped early (a failed replan, policy ``on_failure="abort"``); the
-        rows after the stop are NaN.
-    """
-
-    seed: int
-    true_states: np.ndarray
-    estimates: np.ndarray
-    covariances: np.ndarray
-    controls: np.ndarray
-    nees: np.ndarray
-    singular_steps: List[int] = field(default_factory=list)
-    not_updated_steps: List[int] = field(default_factory=list)
-    events: List[ReplanEvent] = field(default_factory=list)
-    revision: int = 0
-    verdict: Optional[ExecutionVerdict] = None
-    within_sigma: bool = False
-    aborted: Optional[str] = None
-
-    @property
-    def replans(self) -> int:
-        """Successful replans of the run."""
-        return sum(1 for e in self.events if e.ok)
-
-    @property
-    def success(self) -> bool:
-        """The run's verdict is success."""
-        return bool(self.verdict is not None and self.verdict.success)
-
-    @property
-    def finite(self) -> bool:
-        """True when every estimate and covariance is finite (the EKF did not diverge)."""
-        return bool(np.all(np.isfinite(self.estimates)) and np.all(np.isfinite(self.covariances)))
-
-
-def _check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any
-                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    motion = problem.motion()
-    U = as_float_array('controls', controls)
-    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != motion.n_u:
-        raise ProblemError.for_field('controls', U.shape, f'need (K >= 1, {motion.n_u})')
-    K, n = U.shape[0], motion.n_x
-    return (finite_array('states', states, (K + 1, n)), finite_array('controls', U),
-            finite_array('planned_P', planned_P, (K + 1, n, n)))
-
-
-@dataclass(frozen=True)
-class _Execution:
-    """How every run of a Monte Carlo executes (the tracker's settings)."""
-
-    problem: PlanningProblem
-    make_tracker: Any
-    filter_spec: FilterSpec
-    objective: Optional[str]
-    measure: Optional[str]
-    policy: ReplanPolicy
-    replanner: Optional[Replanner]
-    monitor: Dict[str, Any]
-    confidence: float
-
-
-def _execution(problem: PlanningProblem, lqr_state_weight: Sequence[float],
-               lqr_control_weight: Sequence[float], spec: FilterSpec, objective: Optional[str],
-               measure: Optional[str], replan: Optional[ReplanPolicy],
-               replanner: Optional[Replanner], consistency: Optional[Mapping[str, Any]],
-               goal_confidence: float) -> _Execution:
-    policy = ReplanPolicy() if replan is None else replan
-    if not isinstance(policy, ReplanPolicy):
-        raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
-    policy.validate()
-    if policy.mode != 'off' and not objective:
-        raise ProblemError.for_field('objective', objective,
-                                     'replanning needs the objective the plan was made with')
-    if policy.mode != 'off' and replanner is None:
-        replanner = core_replanner()
-    monitor = {**DEFAULT_CONSISTENCY, **dict(consistency or {})}
-    ConsistencyMonitor(**monitor)  # validates the parameters, naming them
-    if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
-        raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
-    return _Execution(problem, tracker_factory(lqr_state_weight, lqr_control_weight), spec,
-                      objective, measure, policy, replanner, monitor, float(goal_confidence))
-
-
-def _execute(sim: RobotSimulator, ex: _Execution, X: np.ndarray, U: np.ndarray,
-             P: np.ndarray, seed: int) -> RunTrace:
-    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop."""
-    problem = ex.problem
-    K = U.shape[0]
-    n = sim.n_x
-    true_states = np.full((K + 1, n), np.nan)
-    estimates = np.full((K + 1, n), np.nan)
-    covariances = np.full((K + 1, n, n), np.nan)
-    executed = np.full((K, sim.n_u), np.nan)
-    values = np.full(K + 1, np.nan)
-    singular: List[int] = []
-    not_updated: List[int] = []
-
-    true_states[0] = sim.reset(seed=seed)
-    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
-                                filter=ex.filter_spec), ex.make_tracker(problem, X, U))
-    monitor = ConsistencyMonitor(**ex.monitor)
-    rl = ReplanningLoop(loop, problem, X, U, P, ex.objective or '', ex.measure, ex.policy,
-                        ex.replanner, ex.make_tracker, monitor=monitor)
-    estimates[0], covariances[0] = loop.x, loop.P
-    last = 0
-    goal_cov = loop.P
-    for t in range(K):
-        if rl.aborted is not None:
-            break
-        u = rl.control(t)
-        result = sim.step(u)
-        outcome = rl.update_from(u, result.measurement)
-        if result.measurement is None:
-            singular.append(t + 1)
-        elif not outcome.applied:
-            not_updated.append(t + 1)
-        executed[t] = u
-        true_states[t + 1] = result.state
-        estimates[t + 1], covariances[t + 1] = loop.x, loop.P
-        goal_cov = loop.P_prior
-        last = t + 1
-    for t in range(last + 1):
-        try:
-            values[t] = nees(true_states[t], estimates[t], covariances[t])
-        except (np.linalg.LinAlgError, ValueError):
-            values[t] = np.nan
-        if t > 0:
-            monitor.record_nees(values[t])
-    verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
-                              problem.goal_radius, steps=last, confidence=ex.confidence,
-                              goal_covariance=goal_cov)
-    if rl.aborted is not None:
-        verdict.success = False
-        verdict.reasons.insert(0, f'aborted: {rl.aborted}')
-    return RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
-                    not_updated, events=list(rl.events), revision=rl.revision,
-                    verdict=verdict,
-                    within_sigma=(rl.aborted is None and within_sigma(
-                        true_states[K], estimates[K], covariances[K], SIGMA_BOUND)),
-                    aborted=rl.aborted)
 
 
 def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
@@ -332,11 +152,11 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         Inconsistent plan, weights or seed.
     """
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
-    X, U, P = _check_plan(problem, states, controls, planned_P)
-    ex = _execution(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+    X, U, P = check_plan(problem, states, controls, planned_P)
+    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
                     replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return _execute(sim, ex, X, U, P, seed)
+    return execute_run(sim, ex, X, U, P, seed)
 
 
 @dataclass
@@ -486,7 +306,7 @@ class MonteCarloResult:
         out: Dict[str, int] = {}
         for v in self.verdicts:
             for r in v.reasons:
-                key = _reason_kind(r)
+                key = reason_kind(r)
                 out[key] = out.get(key, 0) + 1
         return out
 
@@ -569,8 +389,8 @@ class MonteCarloResult:
             'filter': self.filter.to_dict(),
             'replan': self.replan.to_dict(),
             'objective': self.objective,
-            'success_fraction': _finite_or_none(self.success_fraction),
-            'within_sigma_fraction': _finite_or_none(self.within_sigma_fraction),
+            'success_fraction': finite_or_none(self.success_fraction),
+            'within_sigma_fraction': finite_or_none(self.within_sigma_fraction),
             'replans_per_run': float(self.replans_per_run),
             'failed_replans': int(self.failed_replans),
             'replan_latency_median': (float(np.median(self.replan_latencies))
@@ -585,22 +405,6 @@ class MonteCarloResult:
             'sum_mean_nees': self.sum_mean_nees,
             'sum_ratio': self.sum_ratio,
         }
-
-
-def _finite_or_none(v: float) -> Optional[float]:
-    return float(v) if np.isfinite(v) else None
-
-
-#: Kinds of verdict reasons (the start of :meth:`ConsistencyMonitor.verdict`'s reasons).
-_REASON_KINDS = (('aborted', 'aborted'), ('NIS', 'NIS inconsistent'), ('%', 'gated'),
-                 ('the estimate', 'not finite'), ('final estimate', 'goal ball'))
-
-
-def _reason_kind(reason: str) -> str:
-    for start, kind in _REASON_KINDS:
-        if reason.startswith(start) or (start == '%' and 'gated' in reason):
-            return kind
-    return 'other'
 
 
 def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probability: float,
@@ -735,8 +539,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
             or bootstrap < 1:
         raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
-    X, U, P = _check_plan(problem, states, controls, planned_P)
-    ex = _execution(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+    X, U, P = check_plan(problem, states, controls, planned_P)
+    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
                     replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
 
@@ -746,7 +550,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
         for i in range(int(runs)):
-            traces.append(_execute(sim, ex, X, U, P, int(seed) + i))
+            traces.append(execute_run(sim, ex, X, U, P, int(seed) + i))
             bar.update(1)
     stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
     return MonteCarloResult(
