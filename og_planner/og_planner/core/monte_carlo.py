@@ -18,8 +18,13 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
                        x_{t+1}, z_{t+1} = sim.step(u_t)
                        loop.update_from(u_t, z_{t+1})   EKF predict and update
 
-  with ``loop`` a :class:`~og_planner.core.closed_loop.ClosedLoop`, the class whose two
-  halves ``tracker_node`` calls around its ROS exchange with the robot.
+  with ``loop`` a :class:`~og_planner.core.replanning.ReplanningLoop` around a
+  :class:`~og_planner.core.closed_loop.ClosedLoop`, the classes whose two halves
+  ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
+  (``replan=``, :class:`~og_planner.core.replanning.ReplanPolicy`; default off) the loop
+  replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
+  each run's :class:`~og_planner.core.consistency.ConsistencyMonitor` gives its verdict
+  (:attr:`RunTrace.verdict`), and the truth its 3-sigma check (:attr:`RunTrace.within_sigma`).
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
 ``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds
@@ -56,14 +61,14 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .closed_loop import ClosedLoop
-from .consistency import bootstrap_mean_band, mean_nees_band, nees
-from .ekf import BeliefEKF, FilterSpec, check_filter
-from .lqg import LQGTracker, resolve_weight
-from .checks import as_float_array, finite_array
+from .consistency import ExecutionVerdict, bootstrap_mean_band, mean_nees_band
+from .ekf import FilterSpec, check_filter
 from .errors import ProblemError
+from .execution import (DEFAULT_CONSISTENCY, RunTrace, check_plan, execute_run,
+                        execution_settings, finite_or_none, reason_kind)
 from .lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from .problem import PlanningProblem
+from .replanning import ReplanEvent, ReplanPolicy, Replanner
 from .simulation import RobotSimulator
 
 __all__ = [
@@ -72,6 +77,7 @@ __all__ = [
     'monte_carlo',
     'simulate_run',
     'summary_from_dict',
+    'DEFAULT_CONSISTENCY',
     'DEFAULT_RUNS',
     'DEFAULT_BAND_PROBABILITY',
     'DEFAULT_BOOTSTRAP',
@@ -91,112 +97,17 @@ BOOTSTRAP_LEVEL = 0.95
 SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
 
 
-@dataclass
-class RunTrace:
-    """One closed-loop execution (what the tracker would publish, plus the truth).
-
-    Attributes
-    ----------
-    seed : int
-        Seed of the true system's reset.
-    true_states : ndarray, shape (K + 1, n_x)
-        ``x_t`` of the simulated robot.
-    estimates : ndarray, shape (K + 1, n_x)
-        EKF means ``x_hat_t`` (index 0: the plan's prior mean).
-    covariances : ndarray, shape (K + 1, n_x, n_x)
-        EKF covariances ``P_t``.
-    controls : ndarray, shape (K, n_u)
-        Executed controls ``u_t`` (after the LQG feedback and the clipping).
-    nees : ndarray, shape (K + 1,)
-        ``e_t^T P_t^{-1} e_t`` with ``e_t = x_t - x_hat_t``.
-    singular_steps : list of int
-        Steps ``t`` without a measurement (a bearing sensor on a landmark): predict-only.
-    not_updated_steps : list of int
-        Steps with a measurement that the EKF could not use (its predicted state on a
-        landmark, or ``S`` not positive definite): predict-only as well.
-    """
-
-    seed: int
-    true_states: np.ndarray
-    estimates: np.ndarray
-    covariances: np.ndarray
-    controls: np.ndarray
-    nees: np.ndarray
-    singular_steps: List[int] = field(default_factory=list)
-    not_updated_steps: List[int] = field(default_factory=list)
-
-    @property
-    def finite(self) -> bool:
-        """True when every estimate and covariance is finite (the EKF did not diverge)."""
-        return bool(np.all(np.isfinite(self.estimates)) and np.all(np.isfinite(self.covariances)))
-
-
-def _check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any
-                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    motion = problem.motion()
-    U = as_float_array('controls', controls)
-    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != motion.n_u:
-        raise ProblemError.for_field('controls', U.shape, f'need (K >= 1, {motion.n_u})')
-    K, n = U.shape[0], motion.n_x
-    return (finite_array('states', states, (K + 1, n)), finite_array('controls', U),
-            finite_array('planned_P', planned_P, (K + 1, n, n)))
-
-
-def _tracker(problem: PlanningProblem, X: np.ndarray, U: np.ndarray,
-             lqr_state_weight: Sequence[float], lqr_control_weight: Sequence[float]
-             ) -> LQGTracker:
-    motion = problem.motion()
-    Wx = resolve_weight(lqr_state_weight, motion.n_x, 'lqr_state_weight')
-    Wu = resolve_weight(lqr_control_weight, motion.n_u, 'lqr_control_weight')
-    return LQGTracker(motion, X, U, Wx, Wu, problem.control_bound)
-
-
-def _execute(sim: RobotSimulator, problem: PlanningProblem, tracker: LQGTracker,
-             x0_hat: np.ndarray, P0: np.ndarray, seed: int,
-             filter_spec: FilterSpec = FilterSpec()) -> RunTrace:
-    """One execution: reset the robot with ``seed``, then the tracker's loop."""
-    K = tracker.horizon
-    n = sim.n_x
-    true_states = np.empty((K + 1, n))
-    estimates = np.empty((K + 1, n))
-    covariances = np.empty((K + 1, n, n))
-    executed = np.empty((K, sim.n_u))
-    values = np.empty(K + 1)
-    singular: List[int] = []
-    not_updated: List[int] = []
-
-    true_states[0] = sim.reset(seed=seed)
-    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, x0_hat, P0, problem.process_noise,
-                                filter=filter_spec), tracker)
-    estimates[0], covariances[0] = loop.x, loop.P
-    for t in range(K):
-        u = loop.control(t)
-        result = sim.step(u)
-        outcome = loop.update_from(u, result.measurement)
-        if result.measurement is None:
-            singular.append(t + 1)
-        elif not outcome.applied:
-            not_updated.append(t + 1)
-        executed[t] = u
-        true_states[t + 1] = result.state
-        estimates[t + 1], covariances[t + 1] = loop.x, loop.P
-    trace = RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
-                     not_updated)
-    for t in range(K + 1):
-        try:
-            values[t] = nees(true_states[t], estimates[t], covariances[t])
-        except (np.linalg.LinAlgError, ValueError):
-            values[t] = np.nan
-    return trace
-
-
 def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
                  seed: int = 0, *,
                  lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
                  lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
                  simulate_noise: bool = True, filter: Any = 'ekf',
                  iekf_max_iterations: Optional[int] = None,
-                 iekf_tolerance: Optional[float] = None) -> RunTrace:
+                 iekf_tolerance: Optional[float] = None,
+                 objective: Optional[str] = None, measure: Optional[str] = None,
+                 replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
+                 consistency: Optional[Mapping[str, Any]] = None,
+                 goal_confidence: float = 0.99) -> RunTrace:
     """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
 
     Parameters
@@ -218,6 +129,18 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         The sim node's ``simulate_noise``: ``False`` gives ``x_0 = start_mean`` and no noise.
     filter, iekf_max_iterations, iekf_tolerance : optional
         The filter model (:func:`~og_planner.core.ekf.check_filter`; default the EKF).
+    objective, measure : str, optional
+        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
+        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
+    replan : ReplanPolicy, optional
+        When to replan (:class:`~og_planner.core.replanning.ReplanPolicy`; default off).
+    replanner : Replanner, optional
+        Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
+    consistency : dict, optional
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`
+        (over :data:`DEFAULT_CONSISTENCY`).
+    goal_confidence : float, optional
+        Confidence of the verdict's goal-ball check (default 0.99).
 
     Returns
     -------
@@ -229,10 +152,11 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         Inconsistent plan, weights or seed.
     """
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
-    X, U, P = _check_plan(problem, states, controls, planned_P)
-    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    X, U, P = check_plan(problem, states, controls, planned_P)
+    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+                    replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return _execute(sim, problem, tracker, X[0], P[0], seed, spec)
+    return execute_run(sim, ex, X, U, P, seed)
 
 
 @dataclass
@@ -291,6 +215,18 @@ class MonteCarloResult:
         Wall time [s].
     filter : FilterSpec
         The filter model of the executions (EKF or iterated EKF).
+    replan : ReplanPolicy
+        The replanning policy of the executions (mode ``off``: none).
+    objective : str or None
+        The plan's objective (what a replan optimizes).
+    verdicts : list of ExecutionVerdict
+        Per run (all ``N``, diverged and aborted ones included).
+    within_sigma : ndarray of bool, shape (N,)
+        Per run: the final error within 3 sigma of the final ``P``.
+    replan_events : list of list of ReplanEvent
+        Per run, its replan attempts.
+    aborted_runs : list of int
+        Runs stopped by a failed replan (``on_failure="abort"``); not in the statistics.
     """
 
     runs: int
@@ -328,6 +264,51 @@ class MonteCarloResult:
     not_updated_steps: int
     elapsed: float
     filter: FilterSpec = field(default_factory=FilterSpec)
+    replan: ReplanPolicy = field(default_factory=ReplanPolicy)
+    objective: Optional[str] = None
+    verdicts: List[ExecutionVerdict] = field(default_factory=list)
+    within_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    replan_events: List[List[ReplanEvent]] = field(default_factory=list)
+    aborted_runs: List[int] = field(default_factory=list)
+
+    # -- verdicts and replans ------------------------------------------------------------
+    @property
+    def success_fraction(self) -> float:
+        """Fraction of all runs whose verdict is success."""
+        return (sum(1 for v in self.verdicts if v.success) / len(self.verdicts)
+                if self.verdicts else float('nan'))
+
+    @property
+    def within_sigma_fraction(self) -> float:
+        """Fraction of all runs ending with the error within 3 sigma of the final ``P``."""
+        w = np.asarray(self.within_sigma, dtype=bool)
+        return float(w.mean()) if w.size else float('nan')
+
+    @property
+    def replans_per_run(self) -> float:
+        """Mean number of successful replans per run."""
+        return (float(np.mean([sum(e.ok for e in ev) for ev in self.replan_events]))
+                if self.replan_events else 0.0)
+
+    @property
+    def failed_replans(self) -> int:
+        """Failed replans over all runs."""
+        return sum(1 for ev in self.replan_events for e in ev if not e.ok)
+
+    @property
+    def replan_latencies(self) -> np.ndarray:
+        """Seconds per successful replan, over all runs."""
+        return np.array([e.latency for ev in self.replan_events for e in ev if e.ok])
+
+    @property
+    def failure_reasons(self) -> Dict[str, int]:
+        """How many runs failed for each kind of reason (the reason's first words)."""
+        out: Dict[str, int] = {}
+        for v in self.verdicts:
+            for r in v.reasons:
+                key = reason_kind(r)
+                out[key] = out.get(key, 0) + 1
+        return out
 
     # -- sums over t = 1..K ------------------------------------------------------------
     @property
@@ -406,6 +387,16 @@ class MonteCarloResult:
             'not_updated_steps': int(self.not_updated_steps),
             'elapsed': float(self.elapsed),
             'filter': self.filter.to_dict(),
+            'replan': self.replan.to_dict(),
+            'objective': self.objective,
+            'success_fraction': finite_or_none(self.success_fraction),
+            'within_sigma_fraction': finite_or_none(self.within_sigma_fraction),
+            'replans_per_run': float(self.replans_per_run),
+            'failed_replans': int(self.failed_replans),
+            'replan_latency_median': (float(np.median(self.replan_latencies))
+                                      if self.replan_latencies.size else None),
+            'aborted_runs': [int(i) for i in self.aborted_runs],
+            'failure_reasons': self.failure_reasons,
             'sum_planned_trace': self.sum_planned_trace,
             'sum_mse_trace': self.sum_mse_trace,
             'sum_mse_trace_band': [float(v) for v in self.sum_mse_trace_band],
@@ -418,11 +409,12 @@ class MonteCarloResult:
 
 def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probability: float,
                 bootstrap: int, seed: int) -> Dict[str, Any]:
-    used = [tr for tr in traces if tr.finite]
+    used = [tr for tr in traces if tr.finite and tr.aborted is None]
     N = len(used)
     n = planned_P.shape[1]
     if N == 0:
-        raise ProblemError.for_field('runs', len(traces), 'every run diverged (non-finite EKF)')
+        raise ProblemError.for_field('runs', len(traces),
+                                     'every run diverged (non-finite EKF) or aborted')
     X = np.array([tr.true_states for tr in used])
     Xh = np.array([tr.estimates for tr in used])
     P = np.array([tr.covariances for tr in used])
@@ -469,7 +461,11 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
                 label: str = 'monte carlo',
                 filter: Any = 'ekf',
                 iekf_max_iterations: Optional[int] = None,
-                iekf_tolerance: Optional[float] = None) -> MonteCarloResult:
+                iekf_tolerance: Optional[float] = None,
+                objective: Optional[str] = None, measure: Optional[str] = None,
+                replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
+                consistency: Optional[Mapping[str, Any]] = None,
+                goal_confidence: float = 0.99) -> MonteCarloResult:
     """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
 
     Parameters
@@ -502,6 +498,18 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         The executions' filter model (default the EKF, the tracker's default).
     iekf_max_iterations, iekf_tolerance : optional
         The iterated EKF's cap and stop tolerance (:func:`~og_planner.core.ekf.check_filter`).
+    objective, measure : str, optional
+        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
+        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
+    replan : ReplanPolicy, optional
+        When to replan (:class:`~og_planner.core.replanning.ReplanPolicy`; default off).
+    replanner : Replanner, optional
+        Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
+    consistency : dict, optional
+        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`
+        (over :data:`DEFAULT_CONSISTENCY`).
+    goal_confidence : float, optional
+        Confidence of the verdict's goal-ball check (default 0.99).
 
     Returns
     -------
@@ -531,8 +539,9 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
             or bootstrap < 1:
         raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
-    X, U, P = _check_plan(problem, states, controls, planned_P)
-    tracker = _tracker(problem, X, U, lqr_state_weight, lqr_control_weight)
+    X, U, P = check_plan(problem, states, controls, planned_P)
+    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
+                    replan, replanner, consistency, goal_confidence)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
 
     from tqdm import tqdm  # only for the progress bar
@@ -541,7 +550,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
         for i in range(int(runs)):
-            traces.append(_execute(sim, problem, tracker, X[0], P[0], int(seed) + i, spec))
+            traces.append(execute_run(sim, ex, X, U, P, int(seed) + i))
             bar.update(1)
     stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
     return MonteCarloResult(
@@ -549,7 +558,12 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         lqr_state_weight=[float(v) for v in np.ravel(lqr_state_weight)],
         lqr_control_weight=[float(v) for v in np.ravel(lqr_control_weight)],
         simulate_noise=bool(simulate_noise),
-        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite],
+        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite and tr.aborted is None],
+        aborted_runs=[i for i, tr in enumerate(traces) if tr.aborted is not None],
+        replan=ex.policy, objective=objective,
+        verdicts=[tr.verdict for tr in traces],
+        within_sigma=np.array([tr.within_sigma for tr in traces], dtype=bool),
+        replan_events=[list(tr.events) for tr in traces],
         band_probability=float(band_probability), bootstrap=int(bootstrap),
         bootstrap_level=BOOTSTRAP_LEVEL,
         singular_steps=sum(len(tr.singular_steps) for tr in traces),

@@ -25,10 +25,12 @@ from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WE
 from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
 from og_planner.core.problem import PlanningProblem
 from og_planner.core.promise import PromiseVerdict, promise_verdict
+from og_planner.core.replanning import ReplanPolicy
 
 __all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER_TITLES',
-           'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'ReportError', 'RunRecord', 'TITLES',
-           'plan_filters', 'run_monte_carlo']
+           'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'REPLAN_POLICIES', 'ReportError',
+           'RunRecord', 'TITLES', 'plan_filters', 'run_monte_carlo',
+           'run_replanning_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
 PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
@@ -44,6 +46,13 @@ TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-L
 
 #: Filters every plan is executed with in the Monte Carlo (plus the plan's own filter).
 EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
+
+#: The replanning modes a report can execute each plan with (besides ``off``, the Monte
+#: Carlo of :func:`run_monte_carlo`): name -> policy (:mod:`og_planner.core.replanning`).
+REPLAN_POLICIES: Dict[str, ReplanPolicy] = {
+    'deviation': ReplanPolicy(mode='deviation'),
+    'every step': ReplanPolicy(mode='every', period=1, min_remaining=1),
+}
 
 #: Display names of the filter models.
 FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR'}
@@ -105,6 +114,9 @@ class PlanRecord:
         :attr:`monte_carlo`).
     verdicts : dict
         ``{filter: PromiseVerdict}``: promise kept? for each of :attr:`executions`.
+    replanned : dict
+        ``{mode: MonteCarloResult}``: the Monte Carlo with the plan's own filter, replanning
+        per :data:`REPLAN_POLICIES` ``[mode]`` (:func:`run_replanning_monte_carlo`).
     notes : list of str
         Anything worth saying about this plan (mismatches, missing data).
     """
@@ -131,6 +143,7 @@ class PlanRecord:
     monte_carlo: Optional[MonteCarloResult] = None
     executions: Dict[str, MonteCarloResult] = field(default_factory=dict)
     verdicts: Dict[str, PromiseVerdict] = field(default_factory=dict)
+    replanned: Dict[str, MonteCarloResult] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
 
     @property
@@ -235,6 +248,9 @@ class RunRecord:
     executions : list of ExecutionRecord
         The recorded executions (a bag's), in the order they started; the first of each
         plan is also that plan's ``executed_*``.
+    replan_modes : tuple of str
+        Keys of :data:`REPLAN_POLICIES` each plan is also executed with
+        (:func:`run_replanning_monte_carlo`; default none).
     """
 
     scenario: str
@@ -250,6 +266,7 @@ class RunRecord:
     timing: Dict[str, float] = field(default_factory=dict)
     filters: Tuple[str, ...] = EXECUTION_FILTERS
     executions: List[ExecutionRecord] = field(default_factory=list)
+    replan_modes: Tuple[str, ...] = ()
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
@@ -286,3 +303,43 @@ def run_monte_carlo(record: RunRecord, progress: bool) -> None:
                 p.notes.append(f'no promise verdict with the {flt} executions: {exc}')
         p.monte_carlo = p.executions.get('ekf')
     record.timing['monte_carlo'] = time.perf_counter() - t0
+
+
+def run_replanning_monte_carlo(record: RunRecord, progress: bool) -> None:
+    """Run the Monte Carlo of every plan with replanning, for each of ``record.replan_modes``.
+
+    Each plan is executed with its own filter (the one its promise assumes), the same seeds
+    as :func:`run_monte_carlo` (common random numbers), replanning with the plan's objective
+    per :data:`REPLAN_POLICIES`, into :attr:`PlanRecord.replanned`. The wall time goes to
+    ``record.timing['replanning']``. A Monte Carlo that cannot run (every run diverged)
+    gets a note.
+
+    Raises
+    ------
+    ReportError
+        A mode that is not a key of :data:`REPLAN_POLICIES`.
+    """
+    t0 = time.perf_counter()
+    for mode in record.replan_modes:
+        if mode not in REPLAN_POLICIES:
+            raise ReportError(f'replan_modes: unknown mode {mode!r}; expected one of '
+                              f'{tuple(REPLAN_POLICIES)}')
+    if not record.replan_modes:
+        return
+    for p in record.plans:
+        if not np.all(np.isfinite(p.covariances)):
+            continue
+        for mode in record.replan_modes:
+            try:
+                p.replanned[mode] = monte_carlo(
+                    record.problem, p.states, p.controls, p.covariances,
+                    runs=record.monte_carlo_runs,
+                    seed=int(record.seeds.get('monte_carlo') or 0),
+                    lqr_state_weight=record.lqr_state_weight,
+                    lqr_control_weight=record.lqr_control_weight, progress=progress,
+                    label=f'{record.scenario or "problem"} {p.label}/replan {mode}',
+                    filter=p.filter, objective=p.objective, measure=p.measure or None,
+                    replan=REPLAN_POLICIES[mode])
+            except ProblemError as exc:
+                p.notes.append(f'no Monte Carlo with replanning ({mode}): {exc}')
+    record.timing['replanning'] = time.perf_counter() - t0

@@ -22,11 +22,11 @@ from og_planner.core.errors import ProblemError
 from og_planner.core.monte_carlo import simulate_run
 from og_planner.core.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
-from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS
+from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS, REPLANNING_FIGURE
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
 __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'execution_rows',
-           'promise_rows', 'promise_word', 'summarize']
+           'promise_rows', 'promise_word', 'replanning_rows', 'summarize']
 
 #: Summary format identifier and version (``summary.json``). Version 2 added
 #: ``executions`` (every recorded execution, :func:`execution_rows`); every key of
@@ -127,6 +127,44 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
                         'filter_title': FILTER_TITLES.get(flt, flt),
                         'verdict': promise_word(v)})
             rows.append(row)
+    return rows
+
+
+def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
+    """Return each plan executed without and with replanning (plan, then mode order).
+
+    Only when ``record.replan_modes`` is not empty. Each row: ``label``, ``title``,
+    ``objective``, ``filter`` (the plan's own, the executions'), ``mode`` (``off``: the
+    Monte Carlo of :attr:`PlanRecord.executions` with that filter; else a key of
+    :data:`~og_planner.report.records.REPLAN_POLICIES`), ``policy``, ``runs``, ``seed``,
+    ``executed_sum_mse``, ``executed_interval``, ``success_fraction``,
+    ``within_sigma_fraction``, ``replans_per_run``, ``failed_replans``,
+    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``.
+    """
+    rows: List[Dict[str, Any]] = []
+    if not record.replan_modes:
+        return rows
+    for p in record.plans:
+        runs = [('off', p.executions.get(p.filter))] + [(m, p.replanned.get(m))
+                                                        for m in record.replan_modes]
+        for mode, mc in runs:
+            if mc is None:
+                continue
+            s = mc.summary()
+            rows.append({
+                'label': p.label, 'title': TITLES.get(p.label, p.label),
+                'objective': p.objective, 'filter': p.filter,
+                'filter_title': FILTER_TITLES.get(p.filter, p.filter), 'mode': mode,
+                'policy': s['replan'], 'runs': mc.runs, 'seed': mc.seed,
+                'used_runs': mc.used_runs,
+                'executed_sum_mse': mc.sum_mse_trace,
+                'executed_interval': list(mc.sum_mse_trace_band),
+                'success_fraction': s['success_fraction'],
+                'within_sigma_fraction': s['within_sigma_fraction'],
+                'replans_per_run': s['replans_per_run'],
+                'failed_replans': s['failed_replans'],
+                'replan_latency_median': s['replan_latency_median'],
+                'failure_reasons': s['failure_reasons']})
     return rows
 
 
@@ -244,6 +282,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
     plans = []
     rows = []
     promise = promise_rows(record)
+    replanning = replanning_rows(record)
     for p in record.plans:
         states = np.asarray(p.states, dtype=float)
         covs = np.asarray(p.covariances, dtype=float)
@@ -262,6 +301,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
             'filter': p.filter,
             'executions': {flt: mc.summary() for flt, mc in p.executions.items()},
             'promise': [r for r in promise if r['label'] == p.label],
+            'replanned': {mode: mc.summary() for mode, mc in p.replanned.items()},
             'notes': list(p.notes),
         }
         if p.executed_means is not None:
@@ -295,5 +335,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
         'promise': promise, 'best_execution': best_execution(promise),
         'executions': execution_rows(record),
+        'replanning': replanning,
     }
+    if replanning:
+        summary['figures'].update(REPLANNING_FIGURE)
     return clean(summary)
