@@ -8,8 +8,17 @@ into the ``diagnostic_msgs/DiagnosticStatus`` the node publishes every
 
 - ERROR after an abort by timeout, reset failure or divergence (the last outcome);
 - WARN when the current or last execution had rejected or gated measurements, predict-only
-  steps, a last NIS above ``chi2.ppf(gate_probability, dim)``, or the last goal was
-  rejected;
+  steps, failed replans, NIS windows outside their band, a last NIS above
+  ``chi2.ppf(gate_probability, dim)``, a failed verdict, or the last goal was rejected;
+
+Rejected measurements are counted by kind (``rejected: <kind>`` and ``rejected: <kind>
+(total)`` for every kind of :data:`og_planner.lockstep.REJECTION_KINDS`: ``malformed``,
+``old step``, ``future step``, ``late``, ``gated`` and the physically impossible kinds of
+:data:`og_planner.core.plausibility.KINDS`). The replans (``plan id``, ``revision``,
+``replans``, ``replan failures``, ``last replan``), the verdict's NIS window (``window
+NIS``, ``inconsistent NIS windows``) and the NEES against the simulator's
+``ground_truth_state`` (``last NEES``, ``mean NEES``, ``NEES samples``; ``nan`` when no
+ground truth is published) are values too.
 - OK otherwise (``executing step t/K`` or the last outcome).
 
 The value ``filter`` names the filter of the current or last execution (``ekf``, ``iekf``
@@ -20,12 +29,15 @@ Not thread-safe by itself: the node holds its lock around every call. No rclpy i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+import statistics
+from dataclasses import dataclass, field
+from typing import Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from og_interfaces_msgs.msg import RobotInfo
+
+from og_planner.lockstep import REJECTION_KINDS as _KINDS
 
 __all__ = ['TrackerStats', 'diagnostic_status']
 
@@ -58,6 +70,23 @@ class TrackerStats:
     last_rejected_goal: str = ''
     goal_rejected_last: bool = False
     filter: str = ''
+    rejected_by_kind: Dict[str, int] = field(default_factory=dict)
+    run_rejected_by_kind: Dict[str, int] = field(default_factory=dict)
+    plan_id: str = ''
+    revision: int = 0
+    replans: int = 0
+    replan_failures: int = 0
+    run_replans: int = 0
+    run_replan_failures: int = 0
+    last_replan: str = ''
+    last_nees: float = float('nan')
+    run_nees_sum: float = 0.0
+    run_nees_count: int = 0
+    window_nis: float = float('nan')
+    inconsistent_windows: int = 0
+    failed: int = 0
+    last_verdict: str = ''
+    replan_latencies: List[float] = field(default_factory=list)
 
     def begin(self, horizon: int, planned_trace: float, filter_name: str = 'ekf') -> None:
         """Start an execution of ``horizon`` steps.
@@ -72,6 +101,14 @@ class TrackerStats:
         self.nis_threshold = float('nan')
         self.error = False
         self.run_rejected = self.run_gated = self.run_not_updated = 0
+        self.run_rejected_by_kind = {}
+        self.run_replans = self.run_replan_failures = 0
+        self.last_replan = ''
+        self.replan_latencies = []
+        self.last_nees = float('nan')
+        self.run_nees_sum, self.run_nees_count = 0.0, 0
+        self.window_nis = float('nan')
+        self.inconsistent_windows = 0
         self.goal_rejected_last = False
         self.last_outcome = 'executing'
 
@@ -94,11 +131,41 @@ class TrackerStats:
             self.run_not_updated += 1
         self.nis_threshold = nis_threshold
 
-    def record_rejected_measurement(self) -> int:
-        """Count a rejected measurement; return the total so far."""
+    def record_rejected_measurement(self, kind: str = 'malformed') -> int:
+        """Count a rejected measurement under its ``kind``; return the total so far.
+
+        ``kind`` is one of :data:`og_planner.lockstep.REJECTION_KINDS` (``malformed``,
+        ``old step``, ``future step``, ``late``, ``gated``, ``non-finite``, ``negative
+        range``, ...).
+        """
         self.rejected += 1
         self.run_rejected += 1
+        self.rejected_by_kind[kind] = self.rejected_by_kind.get(kind, 0) + 1
+        self.run_rejected_by_kind[kind] = self.run_rejected_by_kind.get(kind, 0) + 1
         return self.rejected
+
+    def record_replan(self, ok: bool, revision: int, plan_id: str, message: str) -> None:
+        """Count a replan (``ok``) or a failed one; the plan followed is now ``revision``."""
+        if ok:
+            self.replans += 1
+            self.run_replans += 1
+        else:
+            self.replan_failures += 1
+            self.run_replan_failures += 1
+        self.revision, self.plan_id = int(revision), plan_id
+        self.last_replan = message
+
+    def record_consistency(self, window_nis: float, inconsistent_windows: int) -> None:
+        """Record the NIS sum of the sliding window and the windows outside their band."""
+        self.window_nis = float(window_nis)
+        self.inconsistent_windows = int(inconsistent_windows)
+
+    def record_nees(self, value: float) -> None:
+        """Record the NEES of the estimate against the simulator's ground truth."""
+        self.last_nees = float(value)
+        if math.isfinite(value):
+            self.run_nees_sum += float(value)
+            self.run_nees_count += 1
 
     def record_rejected_goal(self, reason: str) -> None:
         """Record a goal rejected in the goal callback for ``reason``."""
@@ -109,7 +176,8 @@ class TrackerStats:
     def finish(self, outcome: str, message: str, error: bool, timeout: bool = False) -> None:
         """End the execution with ``outcome``.
 
-        ``succeeded``, ``canceled`` or ``aborted`` (``timeout``: aborted waiting for a
+        ``succeeded``, ``failed`` (executed, verdict failed, goal succeeded with success
+        false), ``canceled`` or ``aborted`` (``timeout``: aborted waiting for a
         measurement).
         """
         self.executing = False
@@ -118,6 +186,8 @@ class TrackerStats:
         self.error = error
         if outcome == 'succeeded':
             self.succeeded += 1
+        elif outcome == 'failed':
+            self.failed += 1
         elif outcome == 'canceled':
             self.canceled += 1
         else:
@@ -146,10 +216,15 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
     status.name = name
     status.hardware_id = 'og_planner'
     problems = []
-    if s.last_outcome.startswith('aborted'):
+    if s.last_outcome.startswith(('aborted', 'failed')):
         problems.append(s.last_outcome)
     if s.run_rejected:
-        problems.append(f'{s.run_rejected} measurements rejected')
+        kinds = ', '.join(f'{n} {k}' for k, n in sorted(s.run_rejected_by_kind.items()))
+        problems.append(f'{s.run_rejected} measurements rejected ({kinds})')
+    if s.run_replan_failures:
+        problems.append(f'{s.run_replan_failures} replans failed (last: {s.last_replan})')
+    if s.inconsistent_windows:
+        problems.append(f'{s.inconsistent_windows} NIS windows outside their band')
     if s.run_gated:
         problems.append(f'{s.run_gated} gated')
     if s.run_not_updated:
@@ -191,6 +266,26 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
         'aborted': str(s.aborted),
         'canceled': str(s.canceled),
         'last outcome': s.last_outcome,
+        'failed': str(s.failed),
+        'last verdict': s.last_verdict,
+        'plan id': s.plan_id,
+        'revision': str(s.revision),
+        'replans': str(s.run_replans),
+        'replan failures': str(s.run_replan_failures),
+        'replans (total)': str(s.replans),
+        'replan failures (total)': str(s.replan_failures),
+        'last replan': s.last_replan,
+        'replan latency median [ms]': (
+            f'{1e3 * statistics.median(s.replan_latencies):.3g}' if s.replan_latencies
+            else 'nan'),
+        'window NIS': f'{s.window_nis:.6g}',
+        'inconsistent NIS windows': str(s.inconsistent_windows),
+        'last NEES': f'{s.last_nees:.6g}',
+        'mean NEES': (f'{s.run_nees_sum / s.run_nees_count:.6g}' if s.run_nees_count
+                      else 'nan'),
+        'NEES samples': str(s.run_nees_count),
+        **{f'rejected: {k}': str(s.run_rejected_by_kind.get(k, 0)) for k in _KINDS},
+        **{f'rejected: {k} (total)': str(s.rejected_by_kind.get(k, 0)) for k in _KINDS},
         'plans received': str(plans_received),
         'rejected goals': str(s.rejected_goals),
         'last rejected goal': s.last_rejected_goal,

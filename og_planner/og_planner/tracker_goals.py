@@ -19,16 +19,17 @@ import numpy as np
 
 from og_interfaces_msgs.msg import BeliefTrajectory, RobotInfo
 
-from og_planner.conversions import trajectory_filter, trajectory_from_msg
+from og_planner.conversions import trajectory_filter, trajectory_from_msg, trajectory_identity
 from og_planner.core.ekf import (FILTERS, BeliefEKF, FilterSpec, LQGTracker, check_filter,
                                  resolve_weight)
 from og_planner.core.errors import ProblemError, format_value
+from og_planner.core.replanning import ACCEPTED_STATUSES, ReplanError, ReplannedPlan
 from og_planner.core.riccati import rollout
 from og_planner.lockstep import Abort
 
 __all__ = ['AUTO_FILTER', 'DRIFT_WARNING', 'FILTER_CHOICES', 'GoalError', 'MAX_REASON_CHARS',
            'PreparedPlan', 'bounded', 'execution_filter', 'filter_parameter_reason',
-           'plan_reason', 'prepare_plan', 'robot_mismatch']
+           'plan_reason', 'prepare_plan', 'replanned_from_response', 'robot_mismatch']
 
 #: The tracker's ``filter`` value that executes a plan with the filter its trajectory names.
 AUTO_FILTER = 'auto'
@@ -173,6 +174,9 @@ class PreparedPlan:
     planned: np.ndarray
     from_latest: bool
     drift: float
+    states: np.ndarray = None
+    covariances: np.ndarray = None
+    controls: np.ndarray = None
 
 
 def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
@@ -250,4 +254,45 @@ def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
         raise GoalError(f'{where}{exc}') from None
     drift = float(np.max(np.abs(rollout(motion, states[0], controls) - states)))
     return PreparedPlan(plan_msg, problem, ekf, tracker, np.trace(covs, axis1=1, axis2=2),
-                        from_latest, drift)
+                        from_latest, drift, states, covs, controls)
+
+
+def replanned_from_response(response: Any, request: Any) -> ReplannedPlan:
+    """Return the plan of the planner's answer to a replan (``Plan`` response), checked.
+
+    Parameters
+    ----------
+    response : Plan.Response
+    request : og_planner.core.replanning.ReplanRequest
+        What was asked (its horizon, revision, step and plan id).
+
+    Returns
+    -------
+    ReplannedPlan
+
+    Raises
+    ------
+    ReplanError
+        The planner failed (``success`` false, or a solver status the core's replanner
+        does not accept either: :data:`og_planner.core.replanning.ACCEPTED_STATUSES`), or
+        the trajectory is malformed or does not answer the request (horizon, identity).
+    """
+    if response is None:
+        raise ReplanError('the planner gave no response')
+    if not response.success or response.solver_status not in ACCEPTED_STATUSES:
+        raise ReplanError(bounded(f'the planner answered {response.solver_status or "failure"}'
+                                  f': {response.message}'))
+    try:
+        _problem, states, covs, controls = trajectory_from_msg(response.trajectory)
+    except ProblemError as exc:
+        raise ReplanError(bounded(f'the planner\'s replan is malformed: {exc}')) from None
+    plan_id, revision, start_step = trajectory_identity(response.trajectory)
+    want = (request.plan_id or plan_id, int(request.revision), int(request.step))
+    if (plan_id, revision, start_step) != want:
+        raise ReplanError(f'the planner\'s replan is {plan_id!r} revision {revision} from step '
+                          f'{start_step}, not {want[0]!r} revision {want[1]} from step '
+                          f'{want[2]}')
+    if controls.shape[0] != int(request.problem.horizon):
+        raise ReplanError(f'the planner\'s replan has {controls.shape[0]} steps, not the '
+                          f'{int(request.problem.horizon)} remaining')
+    return ReplannedPlan(states, controls, covs, revision, start_step, plan_id)

@@ -66,10 +66,12 @@ exits with code 0.
 """
 from __future__ import annotations
 
+import statistics
 import sys
 import threading
 import time
-from typing import Any, Dict, List, Optional
+from collections import OrderedDict
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 import rclpy
@@ -84,32 +86,49 @@ from std_msgs.msg import Header
 
 from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
-                                    RangeMeasurement, RobotInfo)
-from og_interfaces_msgs.srv import ResetRobot
+                                    ExecutionEvent, RangeMeasurement, RobotInfo)
+from og_interfaces_msgs.srv import Plan, ResetRobot
 
 from og_planner.conversions import (
+    belief_from_msg,
     belief_to_msg,
     flat,
     measurement_from_msg,
     pose_with_covariance_to_msg,
+    problem_to_msg,
+    trajectory_identity,
 )
-from og_planner.core.ekf import BeliefEKF, nis_quantile
 from og_planner.core.closed_loop import ClosedLoop
+from og_planner.core.consistency import ConsistencyMonitor
+from og_planner.core.ekf import BeliefEKF, nis_quantile
+from og_planner.core.errors import ProblemError
+from og_planner.core.replanning import (ReplanError, ReplannedPlan, ReplanningLoop,
+                                        tracker_factory)
 from og_planner.executors import multi_threaded_executor
 from og_planner.node_runner import run_node
 from og_planner.parameters import declare_parameters
 from og_planner.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker_diagnostics import TrackerStats, diagnostic_status
 from og_planner.tracker_goals import (DRIFT_WARNING, PreparedPlan, bounded, prepare_plan,
-                                      robot_mismatch)
-from og_planner.tracker_parameters import DEFAULTS, PARAMETER_SPECS, RANGES, parameter_reason
+                                      replanned_from_response, robot_mismatch)
+from og_planner.tracker_parameters import (DEFAULTS, PARAMETER_SPECS, RANGES, parameter_reason,
+                                           replan_policy)
 
-__all__ = ['DEFAULTS', 'PARAMETER_SPECS', 'RANGES', 'ROBOT_INFO_QOS', 'TrackerNode', 'main',
-           'parameter_reason']
+__all__ = ['DEFAULTS', 'EVENT_QOS', 'PARAMETER_SPECS', 'RANGES', 'ROBOT_INFO_QOS', 'TrackerNode',
+           'main', 'parameter_reason']
 
 #: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
 ROBOT_INFO_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+
+#: QoS of ``execution_events``: reliable, volatile, keep last 100.
+EVENT_QOS = QoSProfile(depth=100, reliability=QoSReliabilityPolicy.RELIABLE,
+                       durability=QoSDurabilityPolicy.VOLATILE)
+#: QoS of the simulator's ``ground_truth_state`` (its publisher's: reliable, depth 10).
+GROUND_TRUTH_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
+                              durability=QoSDurabilityPolicy.VOLATILE)
+#: Ground-truth states kept (by step) for the NEES.
+_GROUND_TRUTH_KEPT = 64
 
 #: Why a goal is rejected while another one executes.
 _BUSY = 'an execution is in progress (one at a time; cancel it first)'
@@ -152,6 +171,12 @@ class TrackerNode(Node):
         self._estimate_pub = self.create_publisher(PoseWithCovarianceStamped, 'estimate', reliable)
         self._belief_pub = self.create_publisher(BeliefState, 'executed_belief', reliable)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._event_pub = self.create_publisher(ExecutionEvent, 'execution_events', EVENT_QOS)
+        # The simulator's true state by step (evaluation only: the NEES in /diagnostics).
+        self._ground_truth: 'OrderedDict[int, np.ndarray]' = OrderedDict()
+        self._truth_sub = self.create_subscription(
+            BeliefState, 'ground_truth_state', self._on_ground_truth, GROUND_TRUTH_QOS,
+            callback_group=self._range_group)
         self._range_sub = self.create_subscription(
             RangeMeasurement, 'range', self._on_range, qos_profile_sensor_data,
             callback_group=self._range_group)
@@ -167,6 +192,9 @@ class TrackerNode(Node):
             callback_group=self._range_group)
         self._reset_client = self.create_client(ResetRobot, 'reset_robot',
                                                 callback_group=self._client_group)
+        # The planner's plan service, for replans (a callback group of its own).
+        self._plan_group = MutuallyExclusiveCallbackGroup()
+        self._plan_client = self.create_client(Plan, 'plan', callback_group=self._plan_group)
         self._action_server = ActionServer(
             self, Execute, 'execute', self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
@@ -270,8 +298,11 @@ class TrackerNode(Node):
 
     def _on_plan(self, msg: BeliefTrajectory) -> None:
         with self._lock:
-            self._latest_plan = msg
             self._plans_received += 1
+            # A replan (revision >= 1) starts at a step of an execution, from its live
+            # belief: an empty goal executes the latest plan made from the start belief.
+            if int(getattr(msg, 'revision', 0)) == 0:
+                self._latest_plan = msg
         self.get_logger().debug(f'latest plan: {msg.objective or "no objective"}, '
                                 f'{len(msg.beliefs)} beliefs')
 
@@ -283,24 +314,45 @@ class TrackerNode(Node):
 
     def _execute(self, goal_handle) -> Execute.Result:
         result = Execute.Result()
+        result.execution_id = bytes(goal_handle.goal_id.uuid).hex()
+        step = 0
         try:
-            self._execute_plan(goal_handle, result)
-            result.success, result.message = True, (
-                f'executed {len(result.executed_beliefs) - 1} steps with the {result.filter} '
-                f'filter; sum_t tr P_t = '
-                f'{sum(result.executed_traces[1:]):.6g} '
-                f'(planned {sum(result.planned_traces[1:]):.6g})')
-            goal_handle.succeed()
-            self._finish('succeeded', result.message, error=False)
+            verdict = self._execute_plan(goal_handle, result)
+            step = len(result.executed_beliefs) - 1
+            summary = (f'executed {step} steps with the {result.filter} filter; '
+                       f'sum_t tr P_t = {sum(result.executed_traces[1:]):.6g} '
+                       f'(planned {sum(result.planned_traces[1:]):.6g}); revision '
+                       f'{result.revision} ({result.replans} replans, '
+                       f'{result.replan_failures} failed)')
+            result.verdict_reasons = [bounded(r) for r in verdict.reasons]
+            if verdict.success:
+                result.success, result.message = True, summary
+                goal_handle.succeed()
+                self._finish('succeeded', result.message, error=False)
+                self._publish_event(result, step, 'succeeded', summary)
+            else:
+                why = '; '.join(result.verdict_reasons)
+                result.success = False
+                result.message = bounded(f'verdict failed: {why}') + f' ({summary})'
+                if self._param('on_inconsistent') == 'abort':
+                    goal_handle.abort()
+                else:
+                    goal_handle.succeed()
+                self._finish('failed', result.message, error=False)
+                self._publish_event(result, step, 'failed', why)
+                self.get_logger().warning(f'execution failed its verdict: {why}')
         except Abort as exc:
             result.success, result.message = False, str(exc)
+            step = max(0, len(result.executed_beliefs) - 1)
             if exc.canceled:
                 goal_handle.canceled()
                 self._finish('canceled', result.message, error=False)
+                self._publish_event(result, step, 'canceled', result.message)
             else:
                 goal_handle.abort()
                 timed_out = isinstance(exc, LockstepTimeout) and exc.step is not None
                 self._finish('aborted', result.message, error=exc.error, timeout=timed_out)
+                self._publish_event(result, step, 'aborted', result.message)
             self.get_logger().warning(f'execution stopped: {exc}')
         except Exception as exc:  # never let a bug take the node down
             result.success, result.message = False, f'internal error: {type(exc).__name__}: {exc}'
@@ -310,6 +362,8 @@ class TrackerNode(Node):
             except Exception:  # pragma: no cover - goal already terminal
                 pass
             self._finish('aborted', result.message, error=True)
+            self._publish_event(result, max(0, len(result.executed_beliefs) - 1), 'aborted',
+                                result.message)
         finally:
             self._link.stop()
             with self._cond:
@@ -321,63 +375,189 @@ class TrackerNode(Node):
             self._stats.finish(outcome, message, error, timeout)
         self._publish_diagnostics()
 
+    def _publish_event(self, result: Execute.Result, step: int, event: str,
+                       message: str) -> None:
+        """Publish an ``ExecutionEvent`` of the execution ``result`` describes."""
+        msg = ExecutionEvent(execution_id=result.execution_id, plan_id=result.plan_id,
+                             revision=int(result.revision), step=int(step), event=event,
+                             message=bounded(message))
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self._param('frame_id')
+        self._event_pub.publish(msg)
+
+    def _settings(self) -> Dict[str, Any]:
+        """Return the parameters of one execution (read once, at its start)."""
+        return {name: self._param(name) for name in DEFAULTS}
+
     # -- the execution -----------------------------------------------------------------
-    def _execute_plan(self, goal_handle, result: Execute.Result) -> None:
+    def _execute_plan(self, goal_handle, result: Execute.Result) -> Any:
         with self._lock:
             prepared, self._accepted = self._accepted, None
         if prepared is None:  # pragma: no cover - every accepted goal was prepared
             raise Abort('internal error: the accepted goal was not prepared')
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
+        cfg = self._settings()
         problem, ekf, planned = prepared.problem, prepared.ekf, prepared.planned
+        plan_msg = prepared.plan_msg
+        result.plan_id, result.revision, _start = trajectory_identity(plan_msg)
         result.planned_traces = flat(planned)
         result.filter = ekf.filter_spec.name
         horizon = prepared.tracker.horizon
-        timeout, ready_timeout, period, frame, gate_probability = (self._param(name) for name in (
-            'measurement_timeout', 'ready_timeout', 'retransmit_period', 'frame_id',
-            'gate_probability'))
+        timeout, period, frame = (cfg['measurement_timeout'], cfg['retransmit_period'],
+                                  cfg['frame_id'])
         yaw_index = 2 if problem.motion_model == 'unicycle' else None
-        self._link.start(ekf, horizon)
+        try:
+            policy = replan_policy(cfg)
+        except ProblemError as exc:  # the parameters are checked one by one when set
+            raise Abort(f'invalid replanning parameters: {exc}', error=False) from None
+        self._link.start(ekf, horizon, max_range=cfg['max_range'], gate_wait=cfg['gate_wait'])
         with self._lock:
             self._stats.begin(horizon, planned[0], result.filter)
+            self._stats.plan_id, self._stats.revision = result.plan_id, int(result.revision)
+            self._ground_truth.clear()
         self.get_logger().info(f'executing a {problem.observation_model} plan of K = {horizon} '
-                               f'steps ({prepared.plan_msg.objective or "no objective"}) with the '
-                               f'{result.filter} filter')
+                               f'steps ({plan_msg.objective or "no objective"}, plan id '
+                               f'{result.plan_id or "none"}) with the {result.filter} filter, '
+                               f'replanning {policy.mode}')
+        self._publish_event(result, 0, 'started', f'K = {horizon}, replan_mode {policy.mode}')
         self._publish_diagnostics()
 
         self._link.wait_ready(lambda: missing_for_ready(
             self._cmd_pub.get_subscription_count(), self._range_sub.get_publisher_count(),
-            self._robot_info, self._robot_info_sub.get_publisher_count()), ready_timeout,
+            self._robot_info, self._robot_info_sub.get_publisher_count()), cfg['ready_timeout'],
             lambda: self._interrupted(goal_handle, 'canceled while waiting for the robot',
                                       'the tracker is shutting down'))
         info = self.robot_info()
         if (mismatch := robot_mismatch(problem, info)) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
-        if self._param('reset_robot_on_execute'):
+        if cfg['reset_robot_on_execute']:
             self._reset_robot(goal_handle, timeout)
 
         self._publish_belief(result, ekf, 0, frame, yaw_index)
-        loop = ClosedLoop(ekf, prepared.tracker)
+        monitor = ConsistencyMonitor(window=cfg['consistency_window'],
+                                     probability=cfg['consistency_probability'],
+                                     max_gated_fraction=cfg['max_gated_fraction'],
+                                     max_inconsistent_fraction=cfg['max_inconsistent_fraction'],
+                                     tails=cfg['nis_band'])
+        states = np.array([belief_from_msg(b)[0] for b in plan_msg.beliefs])
+        controls = prepared.tracker.controls
+        covs = np.array([belief_from_msg(b)[1] for b in plan_msg.beliefs])
+        loop = ReplanningLoop(
+            ClosedLoop(ekf, prepared.tracker), problem, states, controls, covs,
+            plan_msg.objective or 'tlqg', plan_msg.og_measure or None, policy,
+            self._service_replanner(goal_handle, cfg),
+            tracker_factory(cfg['lqr_state_weight'], cfg['lqr_control_weight']),
+            plan_id=result.plan_id, monitor=monitor, revision=int(result.revision))
         for t in range(horizon):
             u = loop.control(t)
             rows, z = self._link.exchange(t, u, timeout, period, lambda: self._interrupted(
                 goal_handle, f'canceled at step {t}',
                 f'the tracker is shutting down (at step {t})'))
+            events_before = len(loop.events)
             outcome = loop.update(u, z, rows)
+            _x, _controls, plan_cov, plan_start = loop.plan
+            planned_trace = (float(np.trace(plan_cov[t + 1 - plan_start]))
+                             if t + 1 - plan_start < len(plan_cov) else float('nan'))
             with self._lock:
                 self._stats.record_update(t + 1, outcome.nis, outcome.gated, outcome.applied,
-                                          nis_quantile(gate_probability, outcome.dim),
-                                          (float(np.trace(loop.P)), float(planned[t + 1]))
-                                          if loop.finite else None)
+                                          nis_quantile(cfg['gate_probability'],
+                                                       max(1, outcome.dim)),
+                                          (float(np.trace(loop.loop.P)), planned_trace)
+                                          if loop.loop.finite else None)
+                self._stats.record_consistency(monitor.window_nis[0],
+                                               monitor.inconsistent_windows)
+                truth = self._ground_truth.get(t + 1)
             if not outcome.applied:
                 self.get_logger().warning(f'step {t + 1}: predict-only ({outcome.reason})')
-            if not loop.finite:
+            if not loop.loop.finite:
                 raise Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or '
                              'covariance')
+            if truth is not None and len(truth) == ekf.motion.n_x:
+                try:
+                    value = ekf.nees(truth)
+                except (np.linalg.LinAlgError, ValueError):
+                    value = float('nan')
+                monitor.record_nees(value)
+                with self._lock:
+                    self._stats.record_nees(value)
+            event, event_message = '', ''
+            for ev in loop.events[events_before:]:
+                event, event_message = self._replan_event(result, loop, ev)
             self._publish_belief(result, ekf, t + 1, frame, yaw_index)
             goal_handle.publish_feedback(Execute.Feedback(
                 step=t + 1, estimate=result.executed_beliefs[-1],
-                planned_trace=float(planned[t + 1]), executed_trace=float(np.trace(loop.P))))
+                planned_trace=planned_trace, executed_trace=float(np.trace(loop.loop.P)),
+                plan_id=result.plan_id, revision=int(result.revision),
+                replans=int(result.replans), replan_failures=int(result.replan_failures),
+                event=event, event_message=bounded(event_message)))
+            if loop.aborted is not None:
+                raise Abort(bounded(loop.aborted))
+        goal = np.asarray(problem.goal, dtype=float)
+        verdict = monitor.verdict(loop.loop.x, loop.loop.P, goal, float(problem.goal_radius),
+                                  horizon, confidence=cfg['goal_confidence'])
+        with self._lock:
+            self._stats.last_verdict = ('success' if verdict.success
+                                        else '; '.join(verdict.reasons))
+            result.gated_steps = int(self._stats.run_gated)
+            result.rejected_measurements = int(self._stats.run_rejected)
+        return verdict
+
+    def _replan_event(self, result: Execute.Result, loop: Any, ev: Any) -> Tuple[str, str]:
+        """Account for one replan attempt: result fields, stats, log, ``ExecutionEvent``."""
+        if ev.ok:
+            result.revision, result.replans = int(loop.revision), result.replans + 1
+            event = 'replanned'
+            message = (f'replanned at step {ev.step} ({ev.reason}): revision {ev.revision} '
+                       f'in {1e3 * ev.latency:.1f} ms')
+            self.get_logger().info(message)
+        else:
+            result.replan_failures += 1
+            event = 'replan_failed'
+            on_failure = ('aborting' if loop.aborted is not None
+                          else f'continuing on revision {result.revision}')
+            message = (f'replan at step {ev.step} ({ev.reason}) failed: {ev.message}; '
+                       f'{on_failure}')
+            self.get_logger().warning(message)
+        with self._lock:
+            self._stats.record_replan(ev.ok, result.revision, result.plan_id, bounded(message))
+            self._stats.replan_latencies.append(float(ev.latency))
+        self._publish_event(result, ev.step, event, message)
+        return event, message
+
+    def _service_replanner(self, goal_handle, cfg: Dict[str, Any]) -> Any:
+        """Return the execution's :data:`~og_planner.core.replanning.Replanner`: ``plan`` calls.
+
+        Each request is the core's :class:`~og_planner.core.replanning.ReplanRequest` as a
+        ``Plan`` request (the belief as the start, the remaining horizon, the warm start as
+        the initial guess, the plan's objective and measure, its id, the new revision and
+        the start step). The wait for the answer is bounded by ``replan_timeout`` (service
+        discovery included); cancel and shutdown end it. Raises
+        :class:`~og_planner.core.replanning.ReplanError` when the planner is not there,
+        does not answer in time, or answers with a failure or a plan that does not fit.
+        """
+        timeout = float(cfg['replan_timeout'])
+
+        def replan(request: Any) -> ReplannedPlan:
+            deadline = time.monotonic() + timeout
+            if not self._plan_client.wait_for_service(timeout_sec=timeout):
+                raise ReplanError(f'the planner\'s "plan" service is not available (waited '
+                                  f'replan_timeout = {timeout:g} s)')
+            msg = Plan.Request(
+                problem=problem_to_msg(request.problem), objective=request.objective,
+                og_measure=request.measure or '', initial_guess=flat(request.warm_start),
+                max_iterations=int(cfg['replan_max_iterations']),
+                time_limit=float(cfg['replan_time_limit']), plan_id=request.plan_id,
+                revision=int(request.revision), start_step=int(request.step))
+            response = self._link.call(
+                lambda: self._plan_client.call_async(msg),
+                self._plan_client.remove_pending_request, max(0.0, deadline - time.monotonic()),
+                lambda: self._interrupted(goal_handle, 'canceled while replanning',
+                                          'the tracker is shutting down (replanning)'),
+                what='the planner did not answer the replan', parameter='replan_timeout',
+                error=ReplanError)
+            return replanned_from_response(response, request)
+        return replan
 
     def _publish_belief(self, result: Execute.Result, ekf: BeliefEKF, step: int, frame: str,
                         yaw_index: Optional[int]) -> None:
@@ -417,12 +597,18 @@ class TrackerNode(Node):
 
     # -- measurements ------------------------------------------------------------------
     def _on_range(self, msg: RangeMeasurement) -> None:
-        error = self._link.on_measurement(*measurement_from_msg(msg))
-        if error is not None:
+        for rejection in self._link.on_measurement(*measurement_from_msg(msg)):
             with self._lock:
-                total = self._stats.record_rejected_measurement()
+                total = self._stats.record_rejected_measurement(rejection.kind)
             self.get_logger().warning(f'measurement of step {msg.step} rejected ({total} so '
-                                      f'far): {error}', throttle_duration_sec=1.0)
+                                      f'far, {rejection.kind}): {rejection}',
+                                      throttle_duration_sec=1.0)
+
+    def _on_ground_truth(self, msg: BeliefState) -> None:
+        with self._lock:
+            self._ground_truth[int(msg.step)] = np.asarray(msg.mean, dtype=float)
+            while len(self._ground_truth) > _GROUND_TRUTH_KEPT:
+                self._ground_truth.popitem(last=False)
 
     # -- diagnostics ------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -436,7 +622,13 @@ class TrackerNode(Node):
     def stats(self) -> Dict[str, Any]:
         """Return a copy of the counters (for tests and tools)."""
         with self._lock:
-            return dict(self._stats.__dict__)
+            out = dict(self._stats.__dict__)
+            out['rejected_by_kind'] = dict(self._stats.rejected_by_kind)
+            out['run_rejected_by_kind'] = dict(self._stats.run_rejected_by_kind)
+            out['replan_latencies'] = list(self._stats.replan_latencies)
+            lat = self._stats.replan_latencies
+            out['replan_latency_median'] = statistics.median(lat) if lat else float('nan')
+            return out
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -16,12 +16,15 @@ from typing import Any, Dict, Optional, Tuple
 import numpy as np
 
 from og_planner.core.ekf import DEFAULT_IEKF_MAX_ITERATIONS, DEFAULT_IEKF_TOLERANCE
-from og_planner.core.errors import format_value
+from og_planner.conversions import renamed_error
+from og_planner.core.errors import ProblemError, format_value
+from og_planner.core.replanning import ReplanPolicy
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.parameters import ParameterSpec
 from og_planner.tracker_goals import AUTO_FILTER, filter_parameter_reason
 
-__all__ = ['DEFAULTS', 'RANGES', 'PARAMETER_SPECS', 'parameter_reason']
+__all__ = ['CHOICES', 'DEFAULTS', 'NUMBER_RANGES', 'RANGES', 'PARAMETER_SPECS',
+           'REPLAN_FIELDS', 'parameter_reason', 'replan_policy']
 
 #: Default parameter values (see the docstring of :mod:`og_planner.tracker_node`).
 DEFAULTS: Dict[str, Any] = {
@@ -30,8 +33,26 @@ DEFAULTS: Dict[str, Any] = {
     'measurement_timeout': 2.0,
     'ready_timeout': 30.0,
     'retransmit_period': 0.02,
-    'mahalanobis_gate': False,
+    'mahalanobis_gate': True,
     'gate_probability': 0.99,
+    'gate_wait': 0.25,
+    'max_range': 100.0,
+    'max_gated_fraction': 0.5,
+    'max_inconsistent_fraction': 0.1,
+    'consistency_window': 10,
+    'consistency_probability': 0.99,
+    'nis_band': 'upper',
+    'goal_confidence': 0.99,
+    'on_inconsistent': 'abort',
+    'replan_mode': 'off',
+    'replan_period': 10,
+    'replan_nis_window': 5,
+    'replan_nis_probability': 0.99,
+    'replan_sigma_bound': 3.0,
+    'replan_timeout': 5.0,
+    'replan_on_failure': 'continue',
+    'replan_max_iterations': 0,
+    'replan_time_limit': 0.0,
     'reset_robot_on_execute': True,
     'frame_id': 'map',
     'diagnostics_period': 1.0,
@@ -52,9 +73,48 @@ _DESCRIPTIONS = {
                      'endpoints and the robot\'s ready robot_info; in [0.01, 3600]',
     'retransmit_period': 'seconds between retransmissions of an unanswered command; in '
                          '[0.005, 60]',
-    'mahalanobis_gate': 'reject measurements whose NIS exceeds chi2.ppf(gate_probability, dim)',
+    'mahalanobis_gate': 'reject measurements whose NIS exceeds chi2.ppf(gate_probability, dim) '
+                        '(dim = landmarks measured; 11.34 for 3 landmarks at 0.99)',
     'gate_probability': 'chi-square probability of the Mahalanobis gate (and of the NIS '
                         'warning in /diagnostics); in (0, 1)',
+    'gate_wait': 'seconds to keep waiting, after a measurement of a step failed the gate, for '
+                 'one that passes (then the gated one is used: a predict-only step); in '
+                 '[0, 60]',
+    'max_range': 'largest physically possible range [m]: a range above it (range_squared '
+                 'above 0.5 max_range^2) is rejected before the filter; in (0, 1e9]',
+    'max_gated_fraction': 'an execution with more than this fraction of its steps gated '
+                          '(predict-only) fails; in [0, 1]',
+    'max_inconsistent_fraction': 'an execution with more than this fraction of its NIS '
+                                 'windows outside their band fails; in [0, 1]',
+    'consistency_window': 'steps of the sliding NIS window of the execution verdict; an '
+                          'integer in [1, 100000]',
+    'consistency_probability': 'two-sided chi-square band probability of the NIS window; in '
+                               '(0, 1)',
+    'nis_band': 'which NIS window sums are inconsistent: "upper" (above the band: the '
+                'filter is overconfident) or "both" (outside the two-sided band; a '
+                'noise-free robot, NIS = 0, then fails every execution)',
+    'goal_confidence': 'confidence with which the final estimate must be inside the goal '
+                       'ball; in (0, 1)',
+    'on_inconsistent': 'an execution whose verdict fails: "abort" (the goal is aborted with '
+                       'the reasons) or "fail" (the goal succeeds with success = false and '
+                       'the reasons)',
+    'replan_mode': 'replanning from the live belief: "off", "every" (every replan_period '
+                   'steps) or "deviation" (NIS window outside its band, or the estimate '
+                   'beyond replan_sigma_bound sigma of the plan)',
+    'replan_period': 'steps between replans of replan_mode "every"; an integer in [1, 100000]',
+    'replan_nis_window': 'updates in the NIS window of replan_mode "deviation"; an integer in '
+                         '[1, 100000]',
+    'replan_nis_probability': 'two-sided chi-square band probability of that window; in '
+                              '(0, 1)',
+    'replan_sigma_bound': 'Mahalanobis distance of x_hat - x_plan under the planned P beyond '
+                          'which replan_mode "deviation" replans; finite and > 0',
+    'replan_timeout': 'seconds to wait for the planner\'s answer to a replan; in [0.01, 3600]',
+    'replan_on_failure': 'a replan that fails or is not answered within replan_timeout: '
+                         '"continue" (on the old plan, counted and reported) or "abort"',
+    'replan_max_iterations': 'solver iterations of a replan (Plan.max_iterations; 0: the '
+                             'planner\'s default); an integer in [0, 100000]',
+    'replan_time_limit': 'solver time limit of a replan [s] (Plan.time_limit; 0: the '
+                         'planner\'s default); in [0, 3600]',
     'reset_robot_on_execute': 'call reset_robot (state empty, seed -1) before each execution',
     'frame_id': 'frame of the published estimates (REP-105 map frame)',
     'diagnostics_period': 'seconds between /diagnostics messages; in [0.01, 3600]',
@@ -76,8 +136,36 @@ RANGES: Dict[str, Tuple[float, float]] = {
     'diagnostics_period': (0.01, 3600.0),
 }
 
+#: Ranges ``(low, high, low_open, high_open)`` of the other numeric parameters.
+NUMBER_RANGES: Dict[str, Tuple[float, float, bool, bool]] = {
+    'gate_probability': (0.0, 1.0, True, True),
+    'gate_wait': (0.0, 60.0, False, False),
+    'max_range': (0.0, 1e9, True, False),
+    'max_gated_fraction': (0.0, 1.0, False, False),
+    'max_inconsistent_fraction': (0.0, 1.0, False, False),
+    'consistency_window': (1, 100000, False, False),
+    'consistency_probability': (0.0, 1.0, True, True),
+    'goal_confidence': (0.0, 1.0, True, True),
+    'replan_period': (1, 100000, False, False),
+    'replan_nis_window': (1, 100000, False, False),
+    'replan_nis_probability': (0.0, 1.0, True, True),
+    'replan_sigma_bound': (0.0, 1e9, True, False),
+    'replan_timeout': (0.01, 3600.0, False, False),
+    'replan_max_iterations': (0, 100000, False, False),
+    'replan_time_limit': (0.0, 3600.0, False, False),
+}
+#: Accepted values of the string choices.
+CHOICES: Dict[str, Tuple[str, ...]] = {
+    'on_inconsistent': ('abort', 'fail'),
+    'nis_band': ('upper', 'both'),
+    'replan_mode': ('off', 'every', 'deviation'),
+    'replan_on_failure': ('continue', 'abort'),
+}
+_INTEGER_PARAMS = ('consistency_window', 'replan_period', 'replan_nis_window',
+                   'replan_max_iterations')
 _DOUBLE_PARAMS = ('measurement_timeout', 'ready_timeout', 'retransmit_period',
-                  'gate_probability', 'diagnostics_period')
+                  'diagnostics_period') + tuple(n for n in NUMBER_RANGES
+                                                if n not in _INTEGER_PARAMS)
 _WEIGHT_PARAMS = ('lqr_state_weight', 'lqr_control_weight')
 _FILTER_PARAMS = ('filter', 'iekf_max_iterations', 'iekf_tolerance')
 
@@ -113,6 +201,16 @@ def _weight_reason(name: str, value: Any) -> Optional[str]:
             'row-major matrix')
 
 
+def _range_reason(name: str, value: Any) -> Optional[str]:
+    """Why a number is outside :data:`NUMBER_RANGES` of ``name`` (``None``: inside)."""
+    lo, hi, lo_open, hi_open = NUMBER_RANGES[name]
+    v = float(value)
+    if (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi):
+        return None
+    return (f'{name} = {format_value(value)}: must be in {"(" if lo_open else "["}{lo:g}, '
+            f'{hi:g}{")" if hi_open else "]"}')
+
+
 def parameter_reason(name: str, value: Any) -> Optional[str]:
     """Why ``value`` is refused for the tracker parameter ``name`` (``None`` when valid)."""
     if name in _WEIGHT_PARAMS:
@@ -120,13 +218,20 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
     if name in _DOUBLE_PARAMS:
         if not _is_number(value) or not math.isfinite(float(value)):
             return f'{name}: need a finite number, got {format_value(value)}'
-        if name == 'gate_probability':
-            if not 0.0 < float(value) < 1.0:
-                return f'gate_probability = {format_value(value)}: must be in (0, 1)'
-            return None
+        if name in NUMBER_RANGES:
+            return _range_reason(name, value)
         lo, hi = RANGES[name]
         if not lo <= float(value) <= hi:
             return f'{name} = {format_value(value)}: must be in [{lo:g}, {hi:g}] [s]'
+        return None
+    if name in _INTEGER_PARAMS:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'{name}: need an integer, got {format_value(value)}'
+        return _range_reason(name, value)
+    if name in CHOICES:
+        if value not in CHOICES[name]:
+            return (f'{name} = {format_value(value)}: must be one of '
+                    f'{", ".join(CHOICES[name])}')
         return None
     if name in ('mahalanobis_gate', 'reset_robot_on_execute'):
         return (None if isinstance(value, bool)
@@ -140,12 +245,39 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
     return None
 
 
+def replan_policy(values: Dict[str, Any]) -> ReplanPolicy:
+    """Return the core's :class:`~og_planner.core.replanning.ReplanPolicy` of the parameters.
+
+    ``replan_mode``, ``replan_period``, ``replan_nis_window``, ``replan_nis_probability``,
+    ``replan_sigma_bound`` and ``replan_on_failure`` (the policy's ``mode``, ``period``,
+    ``nis_window``, ``nis_probability``, ``sigma_bound``, ``on_failure``).
+
+    Raises
+    ------
+    ProblemError
+        Naming the parameter.
+    """
+    kwargs = {fld: values[name] for name, fld in REPLAN_FIELDS.items()}
+    try:
+        return ReplanPolicy(**kwargs)
+    except ProblemError as exc:
+        raise renamed_error(exc, REPLAN_FIELDS_INVERSE) from None
+
+
+#: Tracker parameter -> field of :class:`~og_planner.core.replanning.ReplanPolicy`.
+REPLAN_FIELDS = {'replan_mode': 'mode', 'replan_period': 'period',
+                 'replan_nis_window': 'nis_window',
+                 'replan_nis_probability': 'nis_probability',
+                 'replan_sigma_bound': 'sigma_bound', 'replan_on_failure': 'on_failure'}
+REPLAN_FIELDS_INVERSE = {fld: name for name, fld in REPLAN_FIELDS.items()}
+
+
 def _kind(name: str) -> str:
     if name in _WEIGHT_PARAMS:
         return 'double_array'
     if name in _DOUBLE_PARAMS or name == 'iekf_tolerance':
         return 'double'
-    if name == 'iekf_max_iterations':
+    if name == 'iekf_max_iterations' or name in _INTEGER_PARAMS:
         return 'integer'
     return 'bool' if isinstance(DEFAULTS[name], bool) else 'string'
 
@@ -155,6 +287,8 @@ def _kind(name: str) -> str:
 PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
     ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name],
                   validate=partial(parameter_reason, name),
+                  range=(NUMBER_RANGES[name][:2] if name in NUMBER_RANGES
+                         and not any(NUMBER_RANGES[name][2:]) else None),
                   dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
                   or name == 'iekf_tolerance')
     for name, default in DEFAULTS.items())
