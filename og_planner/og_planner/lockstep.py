@@ -16,8 +16,9 @@ impostor racing the robot). Each one of the awaited step goes through, in order:
 1. the filter's checks (:meth:`og_planner.core.ekf.BeliefEKF.check_measurement`: model,
    landmark ids, lengths, finite values; rejected as ``malformed`` / ``non-finite``);
 2. physical plausibility (:func:`og_planner.core.plausibility.implausible` with the
-   execution's ``max_range``: negative range or range², beyond ``max_range``, bearing
-   outside [-pi, pi]; rejected by that reason);
+   execution's ``max_range`` and the model's noise standard deviations at the predicted
+   state: negative range or range², beyond ``max_range``, bearing outside [-pi, pi], each
+   by more than 5 sigma of the sensor noise; rejected by that reason);
 3. the filter's own Mahalanobis gate, judged against a copy of the filter predicted with
    the step's command (when the gate is on): the first measurement that passes is taken
    at once. One that fails is *held* and the link keeps waiting, at most ``gate_wait`` s
@@ -26,8 +27,8 @@ impostor racing the robot). Each one of the awaited step goes through, in order:
    which gates it again: the step is predict-only (counted as gated), the estimate does
    not jump.
 
-A measurement that passed all three is final for its step: retransmitted copies of it are
-dropped silently, a different measurement of that step is rejected as ``late``, and step
+A measurement that passed all three is final for its step: retransmitted copies of it (and
+of a held one) are dropped silently, a different measurement of that step is rejected as ``late``, and step
 numbers other than the awaited one as ``old step`` / ``future step``. Every rejection is
 returned to the owner as a :class:`Rejection` (kind :data:`REJECTION_KINDS`), which counts
 it by kind. An impostor whose values pass all three checks is indistinguishable from the
@@ -152,6 +153,7 @@ class _Run:
     gate_wait: float = 0.0
     expected_step: int = 0
     predicted: Any = None
+    sigmas: Optional[np.ndarray] = None
     pending: Optional[Tuple[np.ndarray, np.ndarray]] = None
     held: Optional[Tuple[float, np.ndarray, np.ndarray]] = None
     held_since: float = 0.0
@@ -353,6 +355,7 @@ class LockstepLink:
             run.other_steps_seen = 0
             run.last_other_step = None
             run.predicted = _predicted(run.ekf, values)
+            run.sigmas = _sigmas(run.predicted if run.predicted is not None else run.ekf)
             self._send(t, values)
             start = self._clock()
             deadline = start + timeout
@@ -410,7 +413,7 @@ class LockstepLink:
                 kind = 'old step' if step < expected else 'future step'
                 return [Rejection(kind, f'measurement of step {step} while step {expected} '
                                   f'is awaited ({kind})')]
-            ekf, predicted, max_range = run.ekf, run.predicted, run.max_range
+            ekf, predicted, max_range, sigmas = run.ekf, run.predicted, run.max_range, run.sigmas
         rejection = None
         try:
             rows, z = ekf.check_measurement(model, landmark_ids, values, variances)
@@ -423,10 +426,11 @@ class LockstepLink:
             rejection = Rejection('late', f'measurement of step {step}: another measurement '
                                   'of this step was taken already')
         if rejection is None:
-            bad = implausible(model, z, max_range)
+            sig = sigmas[rows] if sigmas is not None else None
+            bad = implausible(model, z, max_range, sig)
             if bad:
                 rejection = Rejection(reason_kind(bad[0][1]),
-                                      implausible_reason(model, landmark_ids, values, max_range))
+                                      implausible_reason(model, landmark_ids, z, max_range, sig))
         if rejection is not None:
             with self._cond:
                 if self._run is run and run.expected_step == step:
@@ -452,6 +456,9 @@ class LockstepLink:
                                   f'{superseded[0]:.4g} failed the gate, superseded by one '
                                   'that passed')]
             gate_msg = f'measurement of step {step}: NIS {nis:.4g} failed the gate'
+            if run.held is not None and np.array_equal(rows, run.held[1]) \
+                    and np.array_equal(z, run.held[2]):
+                return []  # a retransmitted copy of the held one
             if run.held is None:
                 run.held, run.held_since = (nis, rows, z), self._clock()
                 self._cond.notify_all()
@@ -478,6 +485,14 @@ def _predicted(ekf: Any, u: Sequence[float]) -> Any:
     except Exception:  # no screening then; the filter itself reports the failure
         return None
     return trial
+
+
+def _sigmas(ekf: Any) -> Optional[np.ndarray]:
+    """Return the noise standard deviations ``sqrt(R_ii)`` of every model row at ``ekf.x``."""
+    try:
+        return np.sqrt(np.clip(np.diag(ekf.observation.R(ekf.x)), 0.0, None))
+    except Exception:  # no tolerance then: the exact physical bounds
+        return None
 
 
 def _gate(predicted: Any, rows: np.ndarray, z: np.ndarray) -> Tuple[float, bool]:

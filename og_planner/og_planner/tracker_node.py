@@ -554,7 +554,7 @@ class TrackerNode(Node):
                 self._plan_client.remove_pending_request, max(0.0, deadline - time.monotonic()),
                 lambda: self._interrupted(goal_handle, 'canceled while replanning',
                                           'the tracker is shutting down (replanning)'),
-                what='the planner did not answer the replan', parameter='replan_timeout',
+                f'the planner did not answer the replan within replan_timeout = {timeout:g} s',
                 error=ReplanError)
             return replanned_from_response(response, request)
         return replan

@@ -11,6 +11,13 @@ against the predicted belief). For the observation models of
   (``negative range_squared``, ``beyond max_range``);
 * ``bearing``: ``-pi <= b <= pi`` (``bearing outside [-pi, pi]``).
 
+The measurement models of this project add Gaussian noise to these values (the simulated
+sensor does not clip or wrap them), so a value just outside its physical range is what the
+sensor model produces near a landmark (a range² of -0.09 with ``sigma_nu = 0.1``) or near
+``+-pi``. With the noise's standard deviations ``sigma_i`` given, a value is impossible only
+beyond ``n_sigma sigma_i`` (default :data:`DEFAULT_N_SIGMA` = 5: a value of the model is
+rejected with probability below 3e-7) outside its range; without them the bounds are exact.
+
 :func:`implausible` lists every impossible value with its reason; :func:`reason_kind`
 maps a reason to its kind (one of :data:`KINDS`), the key under which the tracker counts
 rejections in ``/diagnostics``. No rclpy import (numpy only).
@@ -19,13 +26,17 @@ rejections in ``/diagnostics``. No rclpy import (numpy only).
 from __future__ import annotations
 
 import math
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .errors import ProblemError
 
-__all__ = ["KINDS", "implausible", "implausible_reason", "reason_kind", "check_max_range"]
+__all__ = ["DEFAULT_N_SIGMA", "KINDS", "implausible", "implausible_reason", "reason_kind",
+           "check_max_range"]
+
+#: Noise standard deviations a value may lie outside its physical range (module docstring).
+DEFAULT_N_SIGMA = 5.0
 
 #: The kinds of physically impossible values (the rejection counters' keys).
 KINDS = ("non-finite", "negative range", "negative range_squared", "beyond max_range",
@@ -49,7 +60,8 @@ def check_max_range(max_range: float, field: str = "max_range", allow_inf: bool 
     return float(max_range)
 
 
-def implausible(model: str, values: Sequence[float], max_range: float
+def implausible(model: str, values: Sequence[float], max_range: float,
+                sigmas: Optional[Sequence[float]] = None, n_sigma: float = DEFAULT_N_SIGMA
                 ) -> List[Tuple[int, str]]:
     """Index and reason of every physically impossible value of a measurement.
 
@@ -62,6 +74,11 @@ def implausible(model: str, values: Sequence[float], max_range: float
         The measured values, one per landmark.
     max_range : float
         The sensor's largest range [m] (> 0; ``inf``: no bound; :func:`check_max_range`).
+    sigmas : sequence of float, optional
+        Standard deviation of each value's noise (the model's ``sqrt(R_ii)``); ``None``:
+        exact bounds.
+    n_sigma : float, optional
+        Tolerance outside the physical range, in ``sigmas`` (module docstring).
 
     Returns
     -------
@@ -73,34 +90,41 @@ def implausible(model: str, values: Sequence[float], max_range: float
     """
     max_range = check_max_range(max_range, allow_inf=True)
     z = np.asarray(values, dtype=float).reshape(-1)
+    tol = np.zeros(z.size)
+    if sigmas is not None:
+        s = np.asarray(sigmas, dtype=float).reshape(-1)
+        if s.size == z.size:
+            tol = float(n_sigma) * np.where(np.isfinite(s) & (s > 0.0), s, 0.0)
     out: List[Tuple[int, str]] = []
     for i, v in enumerate(z.tolist()):
+        e = float(tol[i])
         if not math.isfinite(v):
             out.append((i, "non-finite"))
         elif model == "range":
-            if v < 0.0:
+            if v < -e:
                 out.append((i, "negative range"))
-            elif v > max_range:
+            elif v > max_range + e:
                 out.append((i, f"beyond max_range {max_range:g} m"))
         elif model == "range_squared":
-            if v < 0.0:
+            if v < -e:
                 out.append((i, "negative range_squared"))
-            elif v > 0.5 * max_range * max_range:
+            elif v > 0.5 * max_range * max_range + e:
                 out.append((i, f"beyond max_range {max_range:g} m (0.5 r^2 > "
                                f"{0.5 * max_range * max_range:g} m^2)"))
-        elif model == "bearing" and not -math.pi <= v <= math.pi:
+        elif model == "bearing" and not -math.pi - e <= v <= math.pi + e:
             out.append((i, "bearing outside [-pi, pi]"))
     return out
 
 
 def implausible_reason(model: str, landmark_ids: Sequence[int], values: Sequence[float],
-                       max_range: float) -> str:
+                       max_range: float, sigmas: Optional[Sequence[float]] = None,
+                       n_sigma: float = DEFAULT_N_SIGMA) -> str:
     """One line naming the impossible values of a measurement (``""``: none).
 
     E.g. ``"values: landmark 2: negative range_squared (-5)"``; at most three values are
     quoted, the rest are counted.
     """
-    bad = implausible(model, values, max_range)
+    bad = implausible(model, values, max_range, sigmas, n_sigma)
     if not bad:
         return ""
     ids = list(np.asarray(landmark_ids).reshape(-1).tolist())
@@ -119,7 +143,7 @@ def reason_kind(reason: str) -> str:
     ValueError
         ``reason`` is not one :func:`implausible` gives.
     """
-    for kind in KINDS:
+    for kind in sorted(KINDS, key=len, reverse=True):  # "negative range_squared" first
         if reason.startswith(kind):
             return kind
     raise ValueError(f"not a plausibility reason: {reason!r}")
