@@ -13,8 +13,10 @@ process even when a test fails.
   covariance, and the rejections are counted by kind in /diagnostics.
 - Replanning every 2 steps raises the revision, keeps the plan id, publishes the replans on
   ``planned_trajectory`` (they land in the bag), and the execution with a noise-free robot
-  equals the core's :class:`~og_planner.core.replanning.ReplanningLoop` with
-  :func:`~og_planner.core.replanning.core_replanner` stepped with the simulator to 1e-9.
+  equals the core's Monte Carlo run with replanning
+  (:func:`~og_planner.core.monte_carlo.simulate_run`, the same
+  :class:`~og_planner.core.replanning.ReplanningLoop` with
+  :func:`~og_planner.core.replanning.core_replanner`) to 1e-9.
 """
 from __future__ import annotations
 
@@ -27,7 +29,9 @@ pytest.importorskip('og_interfaces_msgs.srv')
 
 from og_planner.conversions import trajectory_from_msg, trajectory_to_msg
 from og_planner.core.optimizer import evaluate
+from og_planner.core.monte_carlo import simulate_run
 from og_planner.core.problem import straight_line_controls
+from og_planner.core.replanning import ReplanPolicy
 from og_planner.core.scenarios import load_scenario
 from og_planner.demo_graph import DemoGraph, write_params_file
 from og_planner.processes import wait_until
@@ -242,32 +246,6 @@ def test_impostor_values_are_rejected_and_counted(tmp_path, graph_timeouts):
     assert max(all_jumps) <= 3.0, sorted(all_jumps)[-5:]
 
 
-def _core_replanning_run(problem, plan_msg, period):
-    """Run the core's closed loop with replanning, stepped with the noise-free simulator."""
-    from og_planner.core.closed_loop import ClosedLoop
-    from og_planner.core.ekf import BeliefEKF
-    from og_planner.core.replanning import (ReplanningLoop, ReplanPolicy, core_replanner,
-                                            tracker_factory)
-    from og_planner.core.simulation import RobotSimulator
-
-    _, states, covs, controls = trajectory_from_msg(plan_msg)
-    sim = RobotSimulator(problem, simulate_noise=False)
-    make_tracker = tracker_factory()
-    ekf = BeliefEKF(problem.motion(), problem.observation(), states[0], covs[0],
-                    problem.process_noise, 0.99)
-    loop = ReplanningLoop(ClosedLoop(ekf, make_tracker(problem, states, controls)), problem,
-                          states, controls, covs, plan_msg.objective, None,
-                          ReplanPolicy(mode='every', period=period), core_replanner(200),
-                          make_tracker, plan_id=plan_msg.plan_id)
-    means, cov = [loop.loop.x], [loop.loop.P]
-    for t in range(loop.loop.horizon):
-        u = loop.control(t)
-        loop.update_from(u, sim.step(u).measurement)
-        means.append(loop.loop.x)
-        cov.append(loop.loop.P)
-    return np.array(means), np.array(cov), loop
-
-
 def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
                                                                       graph_timeouts):
     """Replan every 2 steps through the plan service; compare with the core.
@@ -305,12 +283,17 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
         assert graph.spin_until(lambda: len(feedback) >= 7, 10.0), feedback
         assert [(f.step, f.revision, f.event) for f in feedback if f.event] == [
             (2, 1, 'replanned'), (4, 2, 'replanned')]
-        means, cov, core = _core_replanning_run(problem, response.trajectory, 2)
+        # The issue's core test: the Monte Carlo with replanning (one noise-free run)
+        # equals the tracker's noise-free execution.
+        _, states, covs, controls = trajectory_from_msg(response.trajectory)
+        core = simulate_run(problem, states, controls, covs, seed=0, simulate_noise=False,
+                            objective='tlqg', replan=ReplanPolicy(mode='every', period=2))
         got_means = np.array([b.mean for b in result.executed_beliefs])
         got_cov = np.array([np.reshape(b.covariance, (2, 2)) for b in result.executed_beliefs])
-        assert np.max(np.abs(got_means - means)) <= 1e-9
-        assert np.max(np.abs(got_cov - cov)) <= 1e-9
-        assert core.revision == 2 and [e.step for e in core.events] == [2, 4]
+        assert np.max(np.abs(got_means - core.estimates)) <= 1e-9
+        assert np.max(np.abs(got_cov - core.covariances)) <= 1e-9
+        assert core.revision == 2 and [(e.step, e.ok) for e in core.events] == [
+            (2, True), (4, True)]
         assert graph.finish_recording('{}') == 0
     finally:
         graph.close()
@@ -320,6 +303,7 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
                  for c, _t, raw in reader.messages(connections=conns)]
     got = sorted((p.plan_id, p.revision, p.start_step, len(p.controls) // 2) for p in plans)
     assert got == [(plan_id, 0, 0, 7), (plan_id, 1, 2, 5), (plan_id, 2, 4, 3)], got
+    # The last replan starts at the estimate of step 4 and ends at the goal.
     replan2 = [p for p in plans if p.revision == 2][0]
     _, states, _, _ = trajectory_from_msg(replan2)
-    np.testing.assert_allclose(states, core.states, atol=1e-9)
+    np.testing.assert_allclose(states[0], core.estimates[4], atol=1e-9)

@@ -32,11 +32,11 @@ of a held one) are dropped silently, a different measurement of that step is rej
 ``late``, and step numbers other than the awaited one as ``old step`` / ``future step``.
 Every rejection is returned to the owner as a :class:`Rejection` (kind
 :data:`REJECTION_KINDS`), which counts it by kind. An impostor whose values pass all three
-checks is indistinguishable from the robot: the first such measurement is taken. Before the first command,
-:meth:`LockstepLink.wait_ready` waits for the readiness handshake
-(:func:`missing_for_ready`). It holds no ROS entity: the node injects the command
-publisher as a callable and shares its condition variable, so that cancel and shutdown
-requests wake the wait. No rclpy import.
+checks is indistinguishable from the robot: the first such measurement is taken. Before the
+first command, :meth:`LockstepLink.wait_ready` waits for the readiness handshake
+(:func:`missing_for_ready`). It holds no ROS entity: the node injects the command publisher
+as a callable and shares its condition variable, so that cancel and shutdown requests wake
+the wait. No rclpy import.
 """
 from __future__ import annotations
 
