@@ -81,6 +81,7 @@ class SimRobot(SimRobotNode):
         self.reverse = True
         self.nan_first = False
         self.after_nan: Optional[Callable[[int], None]] = None
+        self.inject: Optional[Callable[[object], list]] = None
         self.mute = False
         self.commands: List[int] = []
         super().__init__(context=context, parameter_overrides=[
@@ -125,6 +126,11 @@ class SimRobot(SimRobotNode):
             super()._on_command(msg)
 
     def _publish_step(self, result) -> None:
+        if self.inject is not None and result.measurement is not None:
+            for fake in self.inject(result.measurement):
+                self._range_pub.publish(self._range_msg(fake, None))
+            if self.after_nan is not None:
+                self.after_nan(result.measurement.step)
         if self.nan_first and result.measurement is not None:
             m = result.measurement
             self._range_pub.publish(self._range_msg(
@@ -523,6 +529,15 @@ def test_cancel_while_waiting(graph, robot):
     ('iekf_tolerance', float('nan'), 'iekf_tolerance = nan: must be a finite number > 0'),
     ('iekf_tolerance', 0.0, 'iekf_tolerance = 0.0'),
     ('iekf_tolerance', float('inf'), 'iekf_tolerance = inf'),
+    ('replan_mode', 'sometimes', "replan_mode = 'sometimes': must be one of off, every"),
+    ('replan_nis_probability', 1.0, 'replan_nis_probability = 1.0: must be in (0, 1)'),
+    ('replan_sigma_bound', 0.0, 'replan_sigma_bound = 0.0: must be in (0'),
+    ('replan_sigma_bound', float('nan'), 'replan_sigma_bound: need a finite number'),
+    ('replan_on_failure', 'retry', "replan_on_failure = 'retry': must be one of continue"),
+    ('on_inconsistent', 'warn', "on_inconsistent = 'warn': must be one of abort, fail"),
+    ('max_range', -2.0, 'max_range = -2.0: must be in (0'),
+    ('goal_confidence', 0.0, 'goal_confidence'),
+    ('nis_band', 'lower', "nis_band = 'lower'"),
 ])
 def test_bad_parameters_are_refused(graph, name, value, fragment):
     before = graph.tracker.get_parameter(name).value
@@ -537,6 +552,35 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     values = {kv.key: kv.value for kv in status.values}
     assert int(values['refused parameters']) == refused + 1
     assert values['last refusal'].startswith('parameters: ') and name in values['last refusal']
+
+
+@pytest.mark.parametrize('name, value', [
+    ('replan_period', 0), ('replan_nis_window', -1), ('replan_timeout', 0.001),
+    ('replan_max_iterations', 100001), ('replan_time_limit', -1.0), ('gate_wait', 61.0),
+    ('consistency_window', 0), ('max_gated_fraction', 1.5), ('replan_timeout', 1e5),
+])
+def test_parameters_outside_their_descriptor_range_are_refused(graph, name, value):
+    """rclpy refuses a value outside the descriptor's range, naming the parameter."""
+    before = graph.tracker.get_parameter(name).value
+    result = graph.tracker.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and name in result.reason, result.reason
+    assert 'out of range' in result.reason
+    assert graph.tracker.get_parameter(name).value == before
+    descriptor = graph.tracker.describe_parameter(name)
+    ranges = list(descriptor.integer_range) + list(descriptor.floating_point_range)
+    assert len(ranges) == 1
+
+
+def test_replan_policy_of_the_parameters_is_the_core_policy(graph):
+    from og_planner.core.replanning import ReplanPolicy
+    from og_planner.tracker_parameters import DEFAULTS, replan_policy
+    values = dict(DEFAULTS, replan_mode='deviation', replan_nis_window=4,
+                  replan_sigma_bound=2.5)
+    assert replan_policy(values) == ReplanPolicy(mode='deviation', period=10, nis_window=4,
+                                                 nis_probability=0.99, sigma_bound=2.5,
+                                                 on_failure='continue')
+    with pytest.raises(Exception, match='replan_nis_window'):
+        replan_policy(dict(values, replan_nis_window=0))
 
 
 def test_filter_parameter_of_the_wrong_type_is_refused(graph):
@@ -629,3 +673,177 @@ def test_estimate_covariance_layout():
     expected[:2, :2] = P[:2, :2]
     np.testing.assert_array_equal(cov, expected)  # yaw not estimated either
     assert msg.pose.pose.orientation.w == 1.0
+
+
+# -- issue 12: plausibility, step mismatches, replanning, verdict, execution events ----------
+
+def _fake(measurement, **changes):
+    return replace(measurement, **changes)
+
+
+def test_impossible_values_and_wrong_steps_are_rejected_and_counted_by_kind(graph, robot):
+    """Range² of -5 and of a future step come first at every step: all rejected, counted.
+
+    On main a value of -5 was accepted (and wrong step numbers were not counted).
+    """
+    K = graph.problem.horizon
+    before = dict(graph.tracker.stats()['rejected_by_kind'])
+    robot.inject = lambda m: [_fake(m, values=np.full(len(m.values), -5.0)),
+                              _fake(m, step=m.step + 3)]
+    robot.after_nan = lambda step: wait_until(
+        lambda: sum(graph.tracker.stats()['rejected_by_kind'].values())
+        - sum(before.values()) >= 2 * step, WAIT, what=f'the fakes of step {step} counted')
+    result = graph.execute(graph.plan_msg())
+    assert result.success, result.message
+    planned = np.trace(graph.plan.evolution.P_post, axis1=1, axis2=2)
+    np.testing.assert_allclose(result.executed_traces, planned, rtol=0, atol=1e-9)
+    kinds = graph.tracker.stats()['rejected_by_kind']
+    assert kinds.get('negative range_squared', 0) - before.get('negative range_squared', 0) == K
+    assert kinds.get('future step', 0) - before.get('future step', 0) == K
+    assert result.rejected_measurements == 2 * K and result.gated_steps == 0
+    from og_planner.tracker_diagnostics import diagnostic_status
+    values = {kv.key: kv.value for kv in diagnostic_status('t', graph.tracker._stats, 0,
+                                                           None).values}
+    assert int(values['rejected: negative range_squared']) == K
+    assert int(values['rejected: future step']) == K
+
+
+def test_gated_measurement_first_is_superseded_by_the_robots(graph, robot):
+    """A plausible but gated value (range² 1e3) first: the robot's value is taken."""
+    robot.inject = lambda m: [_fake(m, values=np.full(len(m.values), 1e3))]
+    robot.after_nan = lambda step: wait_until(
+        lambda: graph.tracker._link._run is not None
+        and graph.tracker._link._run.held is not None, WAIT, what='the gated value held')
+    result = graph.execute(graph.plan_msg())
+    assert result.success, result.message
+    np.testing.assert_allclose([b.mean for b in result.executed_beliefs], graph.plan.states,
+                               atol=1e-9)
+    assert graph.tracker.stats()['run_rejected_by_kind'].get('gated') == graph.problem.horizon
+
+
+class _Events:
+    def __init__(self, graph):
+        from og_interfaces_msgs.msg import ExecutionEvent
+        from og_planner.tracker_node import EVENT_QOS
+        self.items = []
+        self.sub = graph.client_node.create_subscription(ExecutionEvent, 'execution_events',
+                                                         self.items.append, EVENT_QOS)
+        wait_until(lambda: graph.tracker._event_pub.get_subscription_count() >= 1, WAIT,
+                   what='execution_events matched')
+
+    def of(self, execution_id, final):
+        wait_until(lambda: any(e.execution_id == execution_id and e.event == final
+                               for e in self.items), WAIT, what=f'event {final}')
+        return [e for e in self.items if e.execution_id == execution_id]
+
+
+def _run(graph, plan_msg):
+    feedback = []
+    handle = graph.send(plan_msg, lambda fb: feedback.append(fb.feedback))
+    assert handle.accepted
+    wrapped = wait(handle.get_result_async(), 'result')
+    return bytes(handle.goal_id.uuid).hex(), wrapped, feedback
+
+
+def test_execution_events_and_identity(graph, robot):
+    events = _Events(graph)
+    msg = graph.plan_msg()
+    msg.plan_id = 'plan-abc'
+    execution_id, wrapped, _fb = _run(graph, msg)
+    result = wrapped.result
+    assert result.success and result.execution_id == execution_id
+    assert len(execution_id) == 32 and int(execution_id, 16) >= 0
+    assert (result.plan_id, result.revision, result.replans) == ('plan-abc', 0, 0)
+    mine = events.of(execution_id, 'succeeded')
+    assert [(e.event, e.step, e.plan_id, e.revision) for e in mine] == [
+        ('started', 0, 'plan-abc', 0), ('succeeded', graph.problem.horizon, 'plan-abc', 0)]
+
+
+@pytest.mark.parametrize('mode, status', [('fail', 'SUCCEEDED'), ('abort', 'ABORTED')])
+def test_final_estimate_outside_the_goal_ball_is_not_a_success(graph, robot, mode, status):
+    """The plan's goal moved away: the verdict fails; abort or success = false per parameter."""
+    from action_msgs.msg import GoalStatus
+    events = _Events(graph)
+    msg = graph.plan_msg()
+    msg.problem.goal = [-1.0, 3.0]
+    graph.set_params(on_inconsistent=mode)
+    try:
+        execution_id, wrapped, _fb = _run(graph, msg)
+    finally:
+        graph.set_params(on_inconsistent='abort')
+    result = wrapped.result
+    assert wrapped.status == getattr(GoalStatus, f'STATUS_{status}')
+    assert not result.success and len(result.executed_beliefs) == graph.problem.horizon + 1
+    assert any('goal ball' in r for r in result.verdict_reasons), result.verdict_reasons
+    assert 'goal ball' in result.message
+    assert events.of(execution_id, 'failed')[-1].event == 'failed'
+
+
+def test_replan_without_a_planner_continues_or_aborts_within_the_timeout(graph, robot):
+    """No planner on the graph: each replan fails after replan_timeout and is reported."""
+    events = _Events(graph)
+    graph.set_params(replan_mode='every', replan_period=2, replan_timeout=0.3)
+    try:
+        start = time.monotonic()
+        execution_id, wrapped, feedback = _run(graph, graph.plan_msg())
+        elapsed = time.monotonic() - start
+        result = wrapped.result
+        assert result.success, result.message  # continued on the old plan (zero noise)
+        assert (result.revision, result.replans, result.replan_failures) == (0, 0, 2)
+        np.testing.assert_allclose([b.mean for b in result.executed_beliefs],
+                                   graph.plan.states, atol=1e-9)
+        wait_until(lambda: len(feedback) >= graph.problem.horizon, WAIT, what='feedback')
+        failed = [f for f in feedback if f.event == 'replan_failed']
+        assert [f.step for f in failed] == [2, 4]
+        assert all('not available' in f.event_message and 'continuing on revision 0'
+                   in f.event_message for f in failed), failed[0].event_message
+        mine = events.of(execution_id, 'succeeded')
+        assert [e.event for e in mine] == ['started', 'replan_failed', 'replan_failed',
+                                           'succeeded']
+        assert elapsed < 2 * 0.3 + WAIT
+        graph.set_params(replan_on_failure='abort')
+        execution_id, wrapped, _fb = _run(graph, graph.plan_msg())
+        result = wrapped.result
+        assert not result.success and 'replan at step 2 failed' in result.message
+        assert 'replan_timeout = 0.3 s' in result.message
+        assert len(result.executed_beliefs) == 3 and result.replan_failures == 1
+        assert [e.event for e in events.of(execution_id, 'aborted')] == [
+            'started', 'replan_failed', 'aborted']
+    finally:
+        graph.set_params(replan_mode='off', replan_on_failure='continue', replan_timeout=5.0)
+
+
+def test_replan_with_a_planner_that_does_not_answer(graph, robot):
+    """A plan service that never answers: the replan fails after replan_timeout."""
+    from og_interfaces_msgs.srv import Plan
+    release = threading.Event()
+
+    def hang(request, response):
+        release.wait(timeout=WAIT)
+        response.success = False
+        return response
+    node = Node('hung_planner', context=graph.context)
+    node.create_service(Plan, 'plan', hang)
+    executor = SingleThreadedExecutor(context=graph.context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    graph.set_params(replan_mode='every', replan_period=3, replan_timeout=0.5)
+    try:
+        wait_until(lambda: graph.tracker._plan_client.service_is_ready(), WAIT,
+                   what='the hung plan service')
+        _id, wrapped, feedback = _run(graph, graph.plan_msg())
+        result = wrapped.result
+        # Step 3 only: at step 6 one step is left (the policy's min_remaining is 2).
+        assert result.success and result.replan_failures == 1 and result.revision == 0
+        wait_until(lambda: len(feedback) >= graph.problem.horizon, WAIT, what='feedback')
+        failed = [f for f in feedback if f.event == 'replan_failed']
+        assert [f.step for f in failed] == [3], failed
+        assert 'did not answer the replan within replan_timeout = 0.5 s' in \
+            failed[0].event_message
+    finally:
+        release.set()
+        graph.set_params(replan_mode='off', replan_timeout=5.0)
+        executor.shutdown(timeout_sec=2.0)
+        thread.join(timeout=2.0)
+        node.destroy_node()
