@@ -560,7 +560,7 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     ('consistency_window', 0), ('max_gated_fraction', 1.5), ('replan_timeout', 1e5),
 ])
 def test_parameters_outside_their_descriptor_range_are_refused(graph, name, value):
-    """rclpy refuses a value outside the descriptor's range, naming the parameter."""
+    """Rclpy refuses a value outside the descriptor's range, naming the parameter."""
     before = graph.tracker.get_parameter(name).value
     result = graph.tracker.set_parameters([Parameter(name, value=value)])[0]
     assert not result.successful and name in result.reason, result.reason
