@@ -12,8 +12,29 @@
     lqr_control_weight: [0.1]
     measurement_timeout: 2.0        # [s] without a valid measurement -> the action aborts
     retransmit_period: 0.02         # [s] between retransmissions of an unanswered command
-    mahalanobis_gate: false         # reject measurements with NIS > chi2.ppf(gate_probability, dim)
-    gate_probability: 0.99
+    mahalanobis_gate: true          # reject measurements with NIS > chi2.ppf(gate_probability, dim)
+    gate_probability: 0.99          # 11.34 for 3 landmarks
+    gate_wait: 0.25                 # [s] wait for a measurement passing the gate after a gated one
+    max_range: 100.0                # [m] larger ranges (range² > 0.5 max_range²) are impossible
+    # The verdict (docs/ARCHITECTURE.md): abort = the goal is aborted; fail = it succeeds
+    # with success = false; both with result.verdict_reasons.
+    on_inconsistent: abort
+    max_gated_fraction: 0.5         # more gated steps than this fraction fail the execution
+    max_inconsistent_fraction: 0.1  # more NIS windows outside their band than this fail it
+    consistency_window: 10          # updates per NIS window
+    consistency_probability: 0.99   # band probability of a window
+    nis_band: upper                 # upper: only NIS sums above the band; both: two-sided
+    goal_confidence: 0.99           # the final estimate must be in the goal ball with this
+    # Replanning from the live belief through the planner's plan service.
+    replan_mode: "off"              # off, every (replan_period steps) or deviation
+    replan_period: 10
+    replan_nis_window: 5            # deviation: NIS sum of this many updates outside its band
+    replan_nis_probability: 0.99
+    replan_sigma_bound: 3.0         # deviation: or the estimate beyond 3 sigma of the plan
+    replan_timeout: 5.0             # [s] for the planner's answer
+    replan_on_failure: continue     # continue on the old plan, or abort
+    replan_max_iterations: 0        # 0 = the planner's default
+    replan_time_limit: 0.0          # [s], 0 = the planner's default
     reset_robot_on_execute: true    # reset_robot (state empty, seed -1) before each execution
     frame_id: map
     diagnostics_period: 1.0         # [s]

@@ -23,7 +23,11 @@ Graph (names relative)
   ready signal and its true system, see *Readiness*), ``range`` (RangeMeasurement,
   sensor-data QoS: ranges, squared ranges or bearings, as its ``model`` says) and
   ``planned_trajectory`` (BeliefTrajectory, latched: the plan of an empty goal)
-- publishes ``cmd`` (ControlCommand, reliable volatile depth 10), ``estimate``
+- calls ``plan`` (the planner's service) for replans; subscribes ``ground_truth_state``
+  (the simulator's true state, for the NEES in /diagnostics only)
+- publishes ``execution_events`` (ExecutionEvent, reliable volatile depth 100: started,
+  replanned, replan_failed, succeeded, failed, aborted, canceled), ``cmd`` (ControlCommand,
+  reliable volatile depth 10), ``estimate``
   (PoseWithCovarianceStamped, reliable depth 10, see
   :func:`og_planner.conversions.pose_with_covariance_to_msg`) and ``executed_belief``
   (BeliefState, full n x n covariance, reliable depth 10) — both for t = 0 (the prior) and
@@ -37,10 +41,17 @@ row-major matrix; ``W_x`` is also the terminal weight. (Not ``control_weight``: 
 the planning problem's ``W^u``, shared by every node through the ``/**`` section of the
 parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_timeout`` (s,
 30.0, in [0.01, 3600]), ``retransmit_period`` (s, 0.02, in [0.005, 60]),
-``mahalanobis_gate`` (false), ``gate_probability`` (0.99), ``reset_robot_on_execute``
+``mahalanobis_gate`` (true), ``gate_probability`` (0.99), ``reset_robot_on_execute``
 (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
 are :data:`RANGES` (the specs, defaults and validators are
-:mod:`og_planner.tracker_parameters`). ``filter`` ("auto"): the measurement update, built by
+:mod:`og_planner.tracker_parameters`). Measurement screening (``gate_wait``,
+``max_range``), replanning (``replan_mode`` off | every | deviation, ``replan_period``,
+``replan_nis_window``, ``replan_nis_probability``, ``replan_sigma_bound``,
+``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_max_iterations``,
+``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
+``max_gated_fraction``, ``max_inconsistent_fraction``, ``consistency_window``,
+``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
+section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the measurement update, built by
 the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto`` executes a plan with the filter its
 trajectory names (``BeliefTrajectory.filter``: ``slr`` for a ``lin_aware`` plan; ``ekf``
 when it names none), or ``ekf``, ``iekf`` (iterated EKF), ``slr`` (statistically
