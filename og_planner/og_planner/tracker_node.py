@@ -51,9 +51,9 @@ are :data:`RANGES` (the specs, defaults and validators are
 ``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
 ``max_gated_fraction``, ``max_inconsistent_fraction``, ``consistency_window``,
 ``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
-section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the measurement update, built by
-the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto`` executes a plan with the filter its
-trajectory names (``BeliefTrajectory.filter``: ``slr`` for a ``lin_aware`` plan; ``ekf``
+section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the
+measurement update, built by the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto``
+executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr`` for a ``lin_aware`` plan; ``ekf``
 when it names none), or ``ekf``, ``iekf`` (iterated EKF), ``slr`` (statistically
 linearized); ``iekf_max_iterations`` (20, an integer >= 1) and ``iekf_tolerance`` (1e-10,
 finite and > 0) configure ``iekf``. The filter that ran is the result's ``filter``, named
@@ -505,8 +505,11 @@ class TrackerNode(Node):
             if loop.aborted is not None:
                 raise Abort(bounded(loop.aborted))
         goal = np.asarray(problem.goal, dtype=float)
+        # The goal check with the last step's predicted covariance, as the Monte Carlo does
+        # (the spread of the last motion, which no controller corrects).
         verdict = monitor.verdict(loop.loop.x, loop.loop.P, goal, float(problem.goal_radius),
-                                  horizon, confidence=cfg['goal_confidence'])
+                                  horizon, confidence=cfg['goal_confidence'],
+                                  goal_covariance=loop.loop.P_prior)
         with self._lock:
             self._stats.last_verdict = ('success' if verdict.success
                                         else '; '.join(verdict.reasons))

@@ -765,7 +765,7 @@ def test_final_estimate_outside_the_goal_ball_is_not_a_success(graph, robot, mod
     from action_msgs.msg import GoalStatus
     events = _Events(graph)
     msg = graph.plan_msg()
-    msg.problem.goal = [-1.0, 3.0]
+    msg.problem.goal = [-1.0, 4.5]  # 2.25 m beyond the plan's end
     graph.set_params(on_inconsistent=mode)
     try:
         execution_id, wrapped, _fb = _run(graph, msg)
