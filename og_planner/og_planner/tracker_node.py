@@ -53,13 +53,14 @@ are :data:`RANGES` (the specs, defaults and validators are
 ``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
 section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the
 measurement update, built by the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto``
-executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr`` for a ``lin_aware`` plan; ``ekf``
-when it names none), or ``ekf``, ``iekf`` (iterated EKF), ``slr`` (statistically
-linearized); ``iekf_max_iterations`` (20, an integer >= 1) and ``iekf_tolerance`` (1e-10,
-finite and > 0) configure ``iekf``. The filter that ran is the result's ``filter``, named
-in its message and in /diagnostics (``filter``). Numbers may be given as integers. Values
-are read at the start of each execution. An invalid start-up value (parameter file, ``-p``)
-ends the process with exit code 1 and the reason, as for every node (:mod:`og_planner.node_runner`).
+executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr``
+for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (iterated EKF),
+``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer >= 1) and
+``iekf_tolerance`` (1e-10, finite and > 0) configure ``iekf``. The filter that ran is the
+result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
+given as integers. Values are read at the start of each execution. An invalid start-up value
+(parameter file, ``-p``) ends the process with exit code 1 and the reason, as for every node
+(:mod:`og_planner.node_runner`).
 
 Readiness: before the first step the tracker waits, at most ``ready_timeout`` s, for matched
 ``cmd`` / ``range`` endpoints and the robot's ``robot_info`` with ``ready`` true;
