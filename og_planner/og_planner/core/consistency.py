@@ -317,6 +317,10 @@ class ConsistencyMonitor:
     max_inconsistent_fraction : float
         In ``[0, 1]``: more NIS windows outside their band than this fraction fail the
         execution (default 0.1; a consistent filter has about ``1 - probability``).
+    tails : {"both", "upper"}
+        ``"both"`` (default): a window sum outside the two-sided band is inconsistent;
+        ``"upper"``: only a sum above it (an overconfident filter; a noise-free robot has
+        NIS = 0, below any band). The tracker's ``nis_band`` parameter.
 
     Raises
     ------
@@ -328,6 +332,7 @@ class ConsistencyMonitor:
     probability: float = 0.99
     max_gated_fraction: float = 0.5
     max_inconsistent_fraction: float = 0.1
+    tails: str = "both"
     steps: int = field(default=0, init=False)
     updates: int = field(default=0, init=False)
     gated_steps: int = field(default=0, init=False)
@@ -381,7 +386,7 @@ class ConsistencyMonitor:
         total, dof = self.window_nis
         lo, hi = chi2_band(self.probability, dof)
         self.windows += 1
-        inside = lo <= total <= hi
+        inside = (lo <= total <= hi) if self.tails == "both" else total <= hi
         if not inside:
             self.inconsistent_windows += 1
             if len(self.inconsistent_steps) < 20:
