@@ -275,7 +275,9 @@ def test_mean_nees_inside_chi_square_band(tmp_path, graph_timeouts):
             reset = g.client.reset(seed=1000 + i)
             del truth[:]
             result = g.client.execute(response.trajectory)
-            assert result.success, result.message
+            # Every step executed (issue 12: a noisy run may fail its verdict, e.g. end
+            # outside the goal ball; the NEES is measured on all of them).
+            assert len(result.executed_beliefs) == k + 1, result.message
             deadline_ok = g.spin_until(lambda: set(range(1, k + 1)) <= {m.step for m in truth},
                                        g.client.timeout)
             assert deadline_ok, (f'run {i}: waited {g.client.timeout:g} s for the true states '

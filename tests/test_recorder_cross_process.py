@@ -293,7 +293,9 @@ def _graph_and_counters(tmp_path: Path):
 def _execute_once(graph, trajectory, seed: int) -> None:
     graph.client.reset(seed)
     result = graph.client.execute(trajectory)
-    assert result.success, result.message
+    # Every step executed (issue 12: a noisy run may fail its verdict, e.g. end outside the
+    # goal ball, and is then aborted with its executed beliefs).
+    assert len(result.executed_beliefs) == len(trajectory.beliefs), result.message
 
 
 def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):

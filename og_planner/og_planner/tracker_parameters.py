@@ -34,7 +34,7 @@ DEFAULTS: Dict[str, Any] = {
     'ready_timeout': 30.0,
     'retransmit_period': 0.02,
     'mahalanobis_gate': True,
-    'gate_probability': 0.99,
+    'gate_probability': 0.999,
     'gate_wait': 0.25,
     'max_range': 100.0,
     'max_gated_fraction': 0.5,
@@ -74,9 +74,10 @@ _DESCRIPTIONS = {
     'retransmit_period': 'seconds between retransmissions of an unanswered command; in '
                          '[0.005, 60]',
     'mahalanobis_gate': 'reject measurements whose NIS exceeds chi2.ppf(gate_probability, dim) '
-                        '(dim = landmarks measured; 11.34 for 3 landmarks at 0.99)',
+                        '(dim = landmarks measured; 16.27 for 3 landmarks at 0.999)',
     'gate_probability': 'chi-square probability of the Mahalanobis gate (and of the NIS '
-                        'warning in /diagnostics); in (0, 1)',
+                        'warning in /diagnostics); in (0, 1); 0.999: threshold 16.27 for 3 '
+                        'landmarks',
     'gate_wait': 'seconds to keep waiting, after a measurement of a step failed the gate, for '
                  'one that passes (then the gated one is used: a predict-only step); in '
                  '[0, 60]',

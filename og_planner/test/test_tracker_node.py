@@ -757,6 +757,10 @@ def test_execution_events_and_identity(graph, robot):
     mine = events.of(execution_id, 'succeeded')
     assert [(e.event, e.step, e.plan_id, e.revision) for e in mine] == [
         ('started', 0, 'plan-abc', 0), ('succeeded', graph.problem.horizon, 'plan-abc', 0)]
+    # The NEES against the robot's ground_truth_state (published before each measurement):
+    # zero for the noise-free robot started at the plan's prior mean.
+    stats = graph.tracker.stats()
+    assert stats['run_nees_count'] >= 1 and stats['run_nees_sum'] <= 1e-12, stats
 
 
 @pytest.mark.parametrize('mode, status', [('fail', 'SUCCEEDED'), ('abort', 'ABORTED')])
