@@ -14,7 +14,7 @@
     retransmit_period: 0.02         # [s] between retransmissions of an unanswered command
     mahalanobis_gate: true          # reject measurements with NIS > chi2.ppf(gate_probability, dim)
     gate_probability: 0.999         # threshold 16.27 for 3 landmarks (docs/ARCHITECTURE.md)
-    gate_wait: 0.25                 # [s] wait for a measurement passing the gate after a gated one
+    gate_wait: 0.1                  # [s] wait for a measurement passing the gate after a gated one
     max_range: 100.0                # [m] larger ranges (range² > 0.5 max_range²) are impossible
     # The verdict (docs/ARCHITECTURE.md): abort = the goal is aborted; fail = it succeeds
     # with success = false; both with result.verdict_reasons.

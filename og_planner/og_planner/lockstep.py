@@ -22,10 +22,10 @@ impostor racing the robot). Each one of the awaited step goes through, in order:
 3. the filter's own Mahalanobis gate, judged against a copy of the filter predicted with
    the step's command (when the gate is on): the first measurement that passes is taken
    at once. One that fails is *held* and the link keeps waiting, at most ``gate_wait`` s
-   (and within the step's timeout), for one that passes; a later gated one replaces the
-   held one only with a lower NIS. When none passed, the held one is handed to the filter,
-   which gates it again: the step is predict-only (counted as gated), the estimate does
-   not jump.
+   (and within the step's timeout), for one that passes; a second, different gated one
+   ends the wait (the one of the lower NIS is kept). When none passed, the held one is
+   handed to the filter, which gates it again: the step is predict-only (counted as
+   gated), the estimate does not jump.
 
 A measurement that passed all three is final for its step: retransmitted copies of it (and
 of a held one) are dropped silently, a different measurement of that step is rejected as
@@ -464,6 +464,11 @@ class LockstepLink:
                 self._cond.notify_all()
                 return []
             run.rejected_this_step += 1
+            # Two different measurements of the step failed the gate (the robot's and an
+            # impostor's, or a filter far off): no better one is to be expected, the one of
+            # the lower NIS goes to the filter at once.
+            run.held_since = -math.inf
+            self._cond.notify_all()
             if nis < run.held[0]:
                 old, run.held = run.held, (nis, rows, z)
                 return [Rejection('gated', f'measurement of step {step}: NIS {old[0]:.4g} '

@@ -35,7 +35,7 @@ DEFAULTS: Dict[str, Any] = {
     'retransmit_period': 0.02,
     'mahalanobis_gate': True,
     'gate_probability': 0.999,
-    'gate_wait': 0.25,
+    'gate_wait': 0.1,
     'max_range': 100.0,
     'max_gated_fraction': 0.5,
     'max_inconsistent_fraction': 0.1,
@@ -79,8 +79,8 @@ _DESCRIPTIONS = {
                         'warning in /diagnostics); in (0, 1); 0.999: threshold 16.27 for 3 '
                         'landmarks',
     'gate_wait': 'seconds to keep waiting, after a measurement of a step failed the gate, for '
-                 'one that passes (then the gated one is used: a predict-only step); in '
-                 '[0, 60]',
+                 'one that passes (then the gated one is used: a predict-only step; a second '
+                 'gated one ends the wait); in [0, 60]',
     'max_range': 'largest physically possible range [m]: a range above it (range_squared '
                  'above 0.5 max_range^2) is rejected before the filter; in (0, 1e9]',
     'max_gated_fraction': 'an execution with more than this fraction of its steps gated '
