@@ -299,6 +299,8 @@ def _execute_once(graph, trajectory, seed: int) -> None:
     """Execute ``trajectory`` to its end (every step published; a failed verdict is fine)."""
     graph.client.reset(seed)
     result = graph.client.execute(trajectory)
+    # Every step executed (issue 12: a noisy run may fail its verdict, e.g. end outside the
+    # goal ball, and is then aborted with its executed beliefs).
     assert len(result.executed_beliefs) == len(trajectory.beliefs), result.message
 
 
