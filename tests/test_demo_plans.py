@@ -34,3 +34,20 @@ def test_run_info_lists_every_plan_with_its_filter(tmp_path):
 def test_format_table_names_the_filter():
     text = demo.format_table([_executed('lin_aware', 'lin_aware', 'slr')])
     assert 'filter=slr' in text and 'lin_aware' in text
+
+
+def test_a_failed_verdict_is_shown_and_is_not_a_graph_failure():
+    ok = _executed('tlqg', 'tlqg', 'ekf')
+    ok.planned_traces, ok.executed_traces = [0.05, 0.04, 0.03], [0.05, 0.04, 0.03]
+    bad = _executed('og', 'og', 'ekf')
+    bad.planned_traces, bad.executed_traces = [0.05, 0.04, 0.03], [0.05, 0.04, 0.03]
+    bad.executed_success, bad.executed_steps = False, 2
+    bad.verdict_reasons = ['final estimate not inside the goal ball']
+    text = demo.format_table([ok, bad])
+    assert 'execution verdict: consistent' in text
+    assert 'execution verdict: failed (final estimate not inside the goal ball)' in text
+    assert ok.graph_ok and bad.graph_ok  # every step ran: a finding, not a graph failure
+    bad.executed_steps = 1  # stopped early: the graph did fail
+    assert not bad.graph_ok
+    bad.verdict_reasons, bad.executed_steps = [], 2  # aborted without a verdict
+    assert not bad.graph_ok

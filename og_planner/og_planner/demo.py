@@ -66,8 +66,12 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
             lines.append(f'   {t:>3}  {planned:>14.6f}  {executed:>14.6f}  {ratio:>7.3f}')
         lines.append(f'   {"sum":>3}  {r.planned_sum_trace:>14.6f}  {r.executed_sum_trace:>14.6f}'
                      '   (t = 1..K)')
-        if not r.executed_success:
+        if r.verdict_reasons:
+            lines.append('   execution verdict: failed (' + '; '.join(r.verdict_reasons) + ')')
+        elif not r.executed_success:
             lines.append(f'   execution failed: {r.executed_message}')
+        else:
+            lines.append('   execution verdict: consistent (NIS windows, gated steps, goal ball)')
     lines.append('')
     lines.append(f'{"plan":>9}  {"planned Σ tr P+":>16}  {"executed Σ tr P":>16}  '
                  f'{"exec/plan":>9}  {"status":>16}')
@@ -201,7 +205,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             params = args.params_file or scenario_params(scenario, out_dir)
             results, summary = run_scenario(scenario, out_dir, params, args.seed, args.runs,
                                             args.mc_seed, args.timeout, progress)
-            ok = ok and all(r.success and r.executed_success for r in results)
+            ok = ok and all(r.graph_ok for r in results)
             overview.append((scenario, summary))
             print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}) and the '
                   f'paper\'s claims for {scenario}:')

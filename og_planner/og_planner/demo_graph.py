@@ -56,6 +56,20 @@ class ExecutedPlan:
     filter: str = ''
     executed_filter: str = ''
     plan_id: str = ''
+    #: Why the execution's verdict failed (``Execute.Result.verdict_reasons``): the graph
+    #: worked, the filter was inconsistent or the estimate ended outside the goal ball.
+    verdict_reasons: List[str] = field(default_factory=list)
+    executed_steps: int = 0
+
+    @property
+    def graph_ok(self) -> bool:
+        """True when the plan was made and executed to its end through the graph.
+
+        An execution whose verdict failed (:attr:`verdict_reasons`) ran every step: a
+        finding about the plan and the filter, not a failure of the graph.
+        """
+        return bool(self.success and (self.executed_success or (
+            self.verdict_reasons and self.executed_steps == len(self.planned_traces) - 1)))
 
     @property
     def executed_sum_trace(self) -> float:
@@ -252,6 +266,8 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             result.executed_filter = str(executed.filter)
             result.executed_traces = [float(v) for v in executed.executed_traces]
             result.executed_means = [list(b.mean) for b in executed.executed_beliefs]
+            result.verdict_reasons = [str(v) for v in getattr(executed, 'verdict_reasons', [])]
+            result.executed_steps = max(0, len(executed.executed_beliefs) - 1)
         results.append(result)
     return results
 
