@@ -404,12 +404,18 @@ def test_extreme_in_range_values_never_end_in_a_planner_error(harness_factory):
         else:
             answered += 1
     assert answered >= 10
-    for objective in ('tlqg', 'og', 'lin_aware', 'initial'):
+    # K = 10000: the dense single-shooting solvers do not fit the default budget; an
+    # evaluation (and T-LQG's stage-wise interior point) are O(K) and do.
+    for objective in ('og', 'lin_aware'):
         request = Plan.Request(objective=objective)
         request.problem.horizon = 10000
         response = h.call(request)
         assert response.solver_status == 'invalid_request', response.message
         assert 'max_request_bytes' in response.message, response.message
+    request = Plan.Request(objective='initial')
+    request.problem.horizon = 10000
+    response = h.call(request)
+    assert response.solver_status == 'evaluated', response.message
 
 
 def test_the_action_has_the_service_fields():
