@@ -51,3 +51,12 @@ def test_a_failed_verdict_is_shown_and_is_not_a_graph_failure():
     assert not bad.graph_ok
     bad.verdict_reasons, bad.executed_steps = [], 2  # aborted without a verdict
     assert not bad.graph_ok
+
+
+def test_replans_are_shown():
+    r = _executed('tlqg', 'tlqg', 'ekf')
+    r.planned_traces, r.executed_traces = [0.05, 0.04], [0.05, 0.04]
+    assert 'replanned' not in demo.format_table([r])
+    r.replans, r.replan_failures, r.revision = 3, 1, 3
+    assert 'replanned 3 times from the live belief (revision 3; 1 replans failed)' in (
+        demo.format_table([r]))

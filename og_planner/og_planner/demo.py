@@ -66,6 +66,9 @@ def format_table(results: Sequence[ExecutedPlan]) -> str:
             lines.append(f'   {t:>3}  {planned:>14.6f}  {executed:>14.6f}  {ratio:>7.3f}')
         lines.append(f'   {"sum":>3}  {r.planned_sum_trace:>14.6f}  {r.executed_sum_trace:>14.6f}'
                      '   (t = 1..K)')
+        if r.replans or r.replan_failures:
+            lines.append(f'   replanned {r.replans} times from the live belief (revision '
+                         f'{r.revision}; {r.replan_failures} replans failed)')
         if r.verdict_reasons:
             lines.append('   execution verdict: failed (' + '; '.join(r.verdict_reasons) + ')')
         elif not r.executed_success:
@@ -114,16 +117,19 @@ def scenario_params(scenario: str, out_dir: Path) -> Path:
 
 
 def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: int,
-                 mc_seed: int, timeout: float, progress: bool, quiet: bool = False):
+                 mc_seed: int, timeout: float, progress: bool, quiet: bool = False,
+                 replan: str = 'off'):
     """Plan, execute and record one scenario through the graph, then report from the bag.
 
+    ``replan`` is the tracker's ``replan_mode`` (``off``, ``every``, ``deviation``).
     Returns ``(results, summary)``: the executed plans and the report's summary dict.
     """
     from og_planner.report import record_from_bag, write_report
 
     out_dir.mkdir(parents=True, exist_ok=True)
     bag = out_dir / 'bag'
-    with DemoGraph(params, out_dir / 'logs', ['-p', 'tracker:reset_robot_on_execute:=false'],
+    with DemoGraph(params, out_dir / 'logs', ['-p', 'tracker:reset_robot_on_execute:=false',
+                                              '-p', f'tracker:replan_mode:={replan}'],
                    timeout=timeout, record=bag) as graph:
         results = run_plans(graph.client, seed=seed)
         if not quiet:
@@ -153,6 +159,7 @@ def format_verdicts(summary: dict) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
+    from og_planner.core.replanning import REPLAN_MODES
     from og_planner.core.scenarios import SCENARIOS
     from og_planner.report import int_at_least
 
@@ -173,6 +180,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='parent of the runs/<timestamp>/ folder (default: runs)')
     parser.add_argument('--timeout', type=float, default=30.0,
                         help='bound on every wait [s] (default 30)')
+    parser.add_argument('--replan', default='off', choices=REPLAN_MODES,
+                        help='the tracker\'s replan_mode: replan from the live belief every '
+                             'replan_period steps or on deviation (default off)')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='Monte-Carlo progress bar (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
@@ -204,7 +214,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             out_dir.mkdir(parents=True, exist_ok=True)
             params = args.params_file or scenario_params(scenario, out_dir)
             results, summary = run_scenario(scenario, out_dir, params, args.seed, args.runs,
-                                            args.mc_seed, args.timeout, progress)
+                                            args.mc_seed, args.timeout, progress,
+                                            replan=args.replan)
             ok = ok and all(r.graph_ok for r in results)
             overview.append((scenario, summary))
             print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}) and the '

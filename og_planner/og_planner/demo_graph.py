@@ -60,6 +60,11 @@ class ExecutedPlan:
     #: worked, the filter was inconsistent or the estimate ended outside the goal ball.
     verdict_reasons: List[str] = field(default_factory=list)
     executed_steps: int = 0
+    #: Replans of the execution (``Execute.Result.replans``, ``replan_failures``) and the
+    #: revision it ended on.
+    replans: int = 0
+    replan_failures: int = 0
+    revision: int = 0
 
     @property
     def graph_ok(self) -> bool:
@@ -268,6 +273,9 @@ def run_plans(client: DemoClient, plans=DEFAULT_PLANS, seed: int = 0) -> List[Ex
             result.executed_means = [list(b.mean) for b in executed.executed_beliefs]
             result.verdict_reasons = [str(v) for v in getattr(executed, 'verdict_reasons', [])]
             result.executed_steps = max(0, len(executed.executed_beliefs) - 1)
+            result.replans = int(getattr(executed, 'replans', 0))
+            result.replan_failures = int(getattr(executed, 'replan_failures', 0))
+            result.revision = int(getattr(executed, 'revision', 0))
         results.append(result)
     return results
 
