@@ -19,7 +19,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from og_planner.core.errors import ProblemError
-from og_planner.parameters import ParameterError, ParameterSpec, declare_parameters
+from og_planner.parameters import (ParameterError, ParameterSpec, declare_parameters,
+                                   yaml_bool_words)
 from og_planner.processes import ExecutableNotFoundError, find_executable, start_node
 
 
@@ -148,3 +149,39 @@ def test_a_bad_startup_parameter_exits_1(ros_domain_id, node_processes, tmp_path
     assert code == 1, proc.output()
     assert fragment in proc.output(), proc.output()
     assert 'Traceback' not in proc.output(), proc.output()
+
+
+def _mode_reason(value):
+    return None if value in ('off', 'every') else f'mode = {value!r}: must be off or every'
+
+
+MODE = ParameterSpec('mode', 'string', 'every', 'A mode.', validate=_mode_reason,
+                     bool_words=yaml_bool_words(('off', 'every')))
+
+
+def test_yaml_boolean_words_of_string_choices(ros_context):
+    """``-p mode:=off`` and ``ros2 param set ... mode off`` send False (YAML 1.1)."""
+    assert yaml_bool_words(('off', 'every', 'deviation')) == ('off', None)
+    assert yaml_bool_words(('abort', 'fail')) is None
+    made = Node('words_test', context=ros_context,
+                parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, False)])
+    try:
+        params = declare_parameters(made, [MODE])
+        assert params.get('mode') == 'off'  # the start-up False is the word off
+        assert made.set_parameters([Parameter('mode', Parameter.Type.STRING, 'every')])[0] \
+            .successful
+        assert made.set_parameters([Parameter('mode', Parameter.Type.BOOL, False)])[0] \
+            .successful
+        assert params.get('mode') == 'off'
+        for value in (True, 3):  # no word for true; not a string at all
+            assert not made.set_parameters([Parameter('mode', value=value)])[0].successful
+            assert params.get('mode') == 'off'
+    finally:
+        made.destroy_node()
+    made = Node('words_test2', context=ros_context,
+                parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, True)])
+    try:
+        with pytest.raises(ParameterError, match='mode'):
+            declare_parameters(made, [MODE])
+    finally:
+        made.destroy_node()
