@@ -147,7 +147,7 @@ def yaml_bool_words(choices: Sequence[str]) -> Optional[Tuple[Optional[str], Opt
 
 
 def _bool_word(spec: 'ParameterSpec', value: Any) -> Optional[str]:
-    """The word a boolean ``value`` of ``spec`` stands for (None: not a boolean / none)."""
+    """Return the word a boolean ``value`` of ``spec`` stands for (None: not a bool / none)."""
     if spec.bool_words is None or not isinstance(value, bool):
         return None
     return spec.bool_words[int(value)]
