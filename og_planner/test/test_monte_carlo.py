@@ -1,7 +1,8 @@
 """Tests of :mod:`og_planner.core.monte_carlo` (and the shared true system).
 
 Reproducibility from the seed; one Monte-Carlo run against a hand-driven
-RobotSimulator + BeliefEKF + LQGTracker loop (exactly equal); the statistics against a
+RobotSimulator + BeliefEKF + LQGTracker loop (exactly equal), with and without the
+Mahalanobis gate; the statistics against a
 direct computation from the per-run arrays; the noise-free limit (empirical MSE -> 0, mean
 EKF covariance = planned P+); consistency (mean NEES per step in the 99 % band) at noise
 scaled by 0.01; a state on a landmark (range sensors measure, the EKF decides; a bearing
@@ -54,38 +55,72 @@ def test_same_seed_same_numbers(range_squared):
     np.testing.assert_array_equal(a.true_states[1:], c.true_states[:-1])
 
 
-def test_single_run_equals_hand_driven_loop(range_squared):
-    """Run 0 = RobotSimulator reset with the seed, BeliefEKF at the prior, LQGTracker."""
-    problem, (X, U, P) = range_squared
-    seed = 11
+def _by_hand(problem, X, U, P, seed, gate_probability=None):
+    """RobotSimulator reset with ``seed``, BeliefEKF at the prior (gated or not), LQGTracker."""
     motion, obs = problem.motion(), problem.observation()
     sim = RobotSimulator(problem, seed=123)  # any seed: the reset reseeds
     x_true = [sim.reset(seed=seed)]
-    ekf = BeliefEKF(motion, obs, X[0], P[0], problem.process_noise)
+    ekf = BeliefEKF(motion, obs, X[0], P[0], problem.process_noise,
+                    gate_probability=gate_probability)
     tracker = LQGTracker(motion, X, U,
                          resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
                          resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
                          problem.control_bound)
-    means, covs, controls = [ekf.x], [ekf.P], []
+    means, covs, controls, gated = [ekf.x], [ekf.P], [], []
     for t in range(problem.horizon):
         u = tracker.control(t, ekf.x)
         step = sim.step(u)
         m = step.measurement
         rows, z = ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
-        ekf.step_with(u, z, rows)
+        if ekf.step_with(u, z, rows).gated:
+            gated.append(t + 1)
         x_true.append(step.state)
         means.append(ekf.x)
         covs.append(ekf.P)
         controls.append(u)
+    return np.array(x_true), np.array(means), np.array(covs), np.array(controls), gated
+
+
+def test_single_run_equals_hand_driven_loop(range_squared):
+    """Run 0 = RobotSimulator reset with the seed, BeliefEKF at the prior, LQGTracker."""
+    problem, (X, U, P) = range_squared
+    seed = 11
+    x_true, means, covs, controls, gated = _by_hand(problem, X, U, P, seed)
+    assert gated == []
     mc = monte_carlo(problem, X, U, P, runs=1, seed=seed)
-    np.testing.assert_array_equal(mc.true_states[0], np.array(x_true))
-    np.testing.assert_array_equal(mc.estimates[0], np.array(means))
-    np.testing.assert_array_equal(mc.covariances[0], np.array(covs))
+    assert mc.gate_probability is None
+    np.testing.assert_array_equal(mc.true_states[0], x_true)
+    np.testing.assert_array_equal(mc.estimates[0], means)
+    np.testing.assert_array_equal(mc.covariances[0], covs)
     run = simulate_run(problem, X, U, P, seed=seed)
-    np.testing.assert_array_equal(run.controls, np.array(controls))
-    np.testing.assert_array_equal(run.estimates, np.array(means))
+    np.testing.assert_array_equal(run.controls, controls)
+    np.testing.assert_array_equal(run.estimates, means)
     np.testing.assert_array_equal(run.nees, [nees(x, m, c) for x, m, c in zip(x_true, means,
                                                                               covs)])
+
+
+def test_gated_run_equals_hand_driven_gated_loop(range_squared):
+    """With ``gate_probability`` the runs gate as the tracker does (predict-only steps)."""
+    problem, (X, U, P) = range_squared
+    seed, q = 3, 0.3  # a tight gate, so that steps are gated
+    x_true, means, covs, controls, gated = _by_hand(problem, X, U, P, seed, q)
+    assert gated, 'the gate must reject some measurement for this test to mean anything'
+    mc = monte_carlo(problem, X, U, P, runs=1, seed=seed, gate_probability=q)
+    assert mc.gate_probability == q
+    np.testing.assert_array_equal(mc.true_states[0], x_true)
+    np.testing.assert_array_equal(mc.estimates[0], means)
+    np.testing.assert_array_equal(mc.covariances[0], covs)
+    assert mc.not_updated_steps == len(gated)
+    run = simulate_run(problem, X, U, P, seed=seed, gate_probability=q)
+    np.testing.assert_array_equal(run.controls, controls)
+    np.testing.assert_array_equal(run.estimates, means)
+    assert run.not_updated_steps == gated
+    ungated = simulate_run(problem, X, U, P, seed=seed)
+    assert not np.array_equal(ungated.estimates, means)
+    with pytest.raises(ProblemError, match='gate_probability'):
+        monte_carlo(problem, X, U, P, runs=1, gate_probability=1.0)
+    with pytest.raises(ProblemError, match='gate_probability'):
+        simulate_run(problem, X, U, P, gate_probability='high')
 
 
 def test_sim_robot_uses_the_core_simulator():

@@ -66,6 +66,7 @@ __all__ = [
     "DEFAULT_IEKF_TOLERANCE",
     "FilterSpec",
     "check_filter",
+    "check_gate_probability",
     "iekf_update",
     "slr_update",
     "MeasurementError",
@@ -157,6 +158,26 @@ def _symmetrize(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
+
+def check_gate_probability(q: Optional[float]) -> Optional[float]:
+    """Check a Mahalanobis gate probability: ``None`` (no gate) or a float in ``(0, 1)``.
+
+    Raises
+    ------
+    ProblemError
+        ``q`` not a number in ``(0, 1)`` (naming ``gate_probability``).
+    """
+    if q is None:
+        return None
+    try:
+        value = float(q)
+    except (TypeError, ValueError):
+        raise ProblemError.for_field("gate_probability", q, "must be a number in (0, 1)") from None
+    if isinstance(q, bool) or not (0.0 < value < 1.0):
+        raise ProblemError.for_field("gate_probability", q, "must be in (0, 1)")
+    return value
+
+
 class BeliefEKF:
     """Extended Kalman filter over a planning problem's motion and observation models.
 
@@ -241,12 +262,7 @@ class BeliefEKF:
 
     @staticmethod
     def _check_gate(q: Optional[float]) -> Optional[float]:
-        if q is None:
-            return None
-        q = float(q)
-        if not (0.0 < q < 1.0):
-            raise ProblemError.for_field("gate_probability", q, "must be in (0, 1)")
-        return q
+        return check_gate_probability(q)
 
     # -- state -----------------------------------------------------------------
     @property

@@ -21,7 +21,7 @@ from .checks import as_float_array, finite_array
 from .closed_loop import ClosedLoop
 from .consistency import (ConsistencyMonitor, ExecutionVerdict, SIGMA_BOUND, nees,
                           within_sigma)
-from .ekf import BeliefEKF, FilterSpec
+from .ekf import BeliefEKF, FilterSpec, check_gate_probability
 from .errors import ProblemError
 from .problem import PlanningProblem
 from .replanning import (ReplanEvent, ReplanningLoop, ReplanPolicy, Replanner, core_replanner,
@@ -129,6 +129,7 @@ class ExecutionSettings:
     replanner: Optional[Replanner]
     monitor: Dict[str, Any]
     confidence: float
+    gate_probability: Optional[float] = None
 
 
 def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[float],
@@ -136,15 +137,20 @@ def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[floa
                        objective: Optional[str], measure: Optional[str],
                        replan: Optional[ReplanPolicy], replanner: Optional[Replanner],
                        consistency: Optional[Mapping[str, Any]],
-                       goal_confidence: float) -> ExecutionSettings:
+                       goal_confidence: float,
+                       gate_probability: Optional[float] = None) -> ExecutionSettings:
     """Validate the settings of the runs (naming the field); default replanner the core's.
+
+    ``gate_probability`` turns on the EKF's Mahalanobis gate (the tracker's
+    ``gate_probability`` with ``mahalanobis_gate`` true); ``None``: no gate.
 
     Raises
     ------
     ProblemError
         ``replan`` not a policy, replanning without ``objective``, bad ``consistency``
-        parameters or ``goal_confidence`` outside ``(0, 1)``.
+        parameters, ``goal_confidence`` or ``gate_probability`` outside ``(0, 1)``.
     """
+    gate = check_gate_probability(gate_probability)
     policy = ReplanPolicy() if replan is None else replan
     if not isinstance(policy, ReplanPolicy):
         raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
@@ -159,7 +165,8 @@ def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[floa
     if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
         raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
     return ExecutionSettings(problem, tracker_factory(lqr_state_weight, lqr_control_weight), spec,
-                      objective, measure, policy, replanner, monitor, float(goal_confidence))
+                      objective, measure, policy, replanner, monitor, float(goal_confidence),
+                      gate)
 
 
 def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np.ndarray,
@@ -178,7 +185,8 @@ def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np
 
     true_states[0] = sim.reset(seed=seed)
     loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
-                                filter=ex.filter_spec), ex.make_tracker(problem, X, U))
+                                filter=ex.filter_spec, gate_probability=ex.gate_probability),
+                      ex.make_tracker(problem, X, U))
     monitor = ConsistencyMonitor(**ex.monitor)
     rl = ReplanningLoop(loop, problem, X, U, P, ex.objective or '', ex.measure, ex.policy,
                         ex.replanner, ex.make_tracker, monitor=monitor)

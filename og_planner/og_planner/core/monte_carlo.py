@@ -7,7 +7,8 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   sim node steps — reset with ``seed + i`` for run ``i`` (what ``reset_robot`` with that seed
   does: ``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t`` and ``nu``);
 * the filter is :class:`~og_planner.core.ekf.BeliefEKF` started at the plan's prior
-  ``(x^p_0, P^+_0)``, without the Mahalanobis gate (the tracker's default), with the
+  ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless ``gate_probability`` is given
+  (the tracker gates by default: pass its ``gate_probability`` to match it), with the
   measurement update of the ``filter`` option: the EKF (default) or the iterated EKF
   (:func:`~og_planner.core.ekf.check_filter`; :attr:`MonteCarloResult.filter` says which);
 * the controller is :class:`~og_planner.core.ekf.LQGTracker` along the plan with the
@@ -107,7 +108,8 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
                  objective: Optional[str] = None, measure: Optional[str] = None,
                  replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
                  consistency: Optional[Mapping[str, Any]] = None,
-                 goal_confidence: float = 0.99) -> RunTrace:
+                 goal_confidence: float = 0.99,
+                 gate_probability: Optional[float] = None) -> RunTrace:
     """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
 
     Parameters
@@ -141,6 +143,10 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         (over :data:`DEFAULT_CONSISTENCY`).
     goal_confidence : float, optional
         Confidence of the verdict's goal-ball check (default 0.99).
+    gate_probability : float, optional
+        The tracker's Mahalanobis gate (its ``gate_probability`` with ``mahalanobis_gate``
+        true): a measurement with ``NIS > chi2.ppf(gate_probability, dim z)`` is not applied
+        (the step is predict-only). Default None: no gate.
 
     Returns
     -------
@@ -154,7 +160,7 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = check_plan(problem, states, controls, planned_P)
     ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
-                    replan, replanner, consistency, goal_confidence)
+                    replan, replanner, consistency, goal_confidence, gate_probability)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
     return execute_run(sim, ex, X, U, P, seed)
 
@@ -215,6 +221,8 @@ class MonteCarloResult:
         Wall time [s].
     filter : FilterSpec
         The filter model of the executions (EKF or iterated EKF).
+    gate_probability : float or None
+        The executions' Mahalanobis gate (None: none).
     replan : ReplanPolicy
         The replanning policy of the executions (mode ``off``: none).
     objective : str or None
@@ -264,6 +272,7 @@ class MonteCarloResult:
     not_updated_steps: int
     elapsed: float
     filter: FilterSpec = field(default_factory=FilterSpec)
+    gate_probability: Optional[float] = None
     replan: ReplanPolicy = field(default_factory=ReplanPolicy)
     objective: Optional[str] = None
     verdicts: List[ExecutionVerdict] = field(default_factory=list)
@@ -465,7 +474,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
                 objective: Optional[str] = None, measure: Optional[str] = None,
                 replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
                 consistency: Optional[Mapping[str, Any]] = None,
-                goal_confidence: float = 0.99) -> MonteCarloResult:
+                goal_confidence: float = 0.99,
+                gate_probability: Optional[float] = None) -> MonteCarloResult:
     """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
 
     Parameters
@@ -498,18 +508,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         The executions' filter model (default the EKF, the tracker's default).
     iekf_max_iterations, iekf_tolerance : optional
         The iterated EKF's cap and stop tolerance (:func:`~og_planner.core.ekf.check_filter`).
-    objective, measure : str, optional
-        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
-        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
-    replan : ReplanPolicy, optional
-        When to replan (:class:`~og_planner.core.replanning.ReplanPolicy`; default off).
-    replanner : Replanner, optional
-        Default :func:`~og_planner.core.replanning.core_replanner` (``optimizer.plan``).
-    consistency : dict, optional
-        Parameters of each run's :class:`~og_planner.core.consistency.ConsistencyMonitor`
-        (over :data:`DEFAULT_CONSISTENCY`).
-    goal_confidence : float, optional
-        Confidence of the verdict's goal-ball check (default 0.99).
+    objective, measure, replan, replanner, consistency, goal_confidence, gate_probability
+        As for :func:`simulate_run` (the same for every run).
 
     Returns
     -------
@@ -541,7 +541,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
     X, U, P = check_plan(problem, states, controls, planned_P)
     ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
-                    replan, replanner, consistency, goal_confidence)
+                    replan, replanner, consistency, goal_confidence, gate_probability)
     sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
 
     from tqdm import tqdm  # only for the progress bar
@@ -569,7 +569,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         singular_steps=sum(len(tr.singular_steps) for tr in traces),
         not_updated_steps=sum(len(tr.not_updated_steps) for tr in traces),
         elapsed=time.perf_counter() - t0,
-        filter=spec,
+        filter=spec, gate_probability=ex.gate_probability,
         **stats,
     )
 
