@@ -19,7 +19,7 @@ No rclpy import here (message classes only).
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -27,47 +27,19 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
-from og_planner.core.checks import finite_array, finite_vector
-from og_planner.core.errors import ProblemError, format_value
-from og_planner.core import problem as core_problem
+from og_planner.core.checks import finite_array
+from og_planner.core.errors import ProblemError
 from og_planner.core.ekf import FILTERS, check_filter
 from og_planner.core.geometry import yaw_to_quaternion
 from og_planner.core.problem import PlanningProblem
+from og_planner.field_values import (flat, matrix, renamed_error, square_matrix,  # noqa: F401
+                                     validate_renamed, vector)
+from og_planner.problem_parameters import (PARAMETER_FIELDS, SYSTEM_PARAMETER_RANGES,  # noqa: F401
+                                           SYSTEM_PARAMETERS, problem_from_parameters,
+                                           problem_to_parameters)
 
 #: The frame of plans, beliefs and landmarks (REP-105).
 MAP_FRAME = 'map'
-
-
-def vector(values: Sequence[float], field: str, length: Optional[int] = None) -> np.ndarray:
-    """Return a finite float vector from a message array; ``ProblemError`` names ``field``."""
-    return finite_vector(field, values, length)
-
-
-def matrix(values: Sequence[float], field: str, rows: int,
-           cols: Optional[int] = None) -> np.ndarray:
-    """Return a finite ``rows x cols`` matrix from a row-major message array."""
-    cols = rows if cols is None else cols
-    arr = vector(values, field)
-    if arr.size != rows * cols:
-        raise ProblemError(
-            f'{field}: expected {rows}x{cols} = {rows * cols} row-major values, got {arr.size}',
-            field=field, value=arr)
-    return arr.reshape(rows, cols)
-
-
-def square_matrix(values: Sequence[float], field: str) -> np.ndarray:
-    """Return a finite square matrix whose size follows from the number of values."""
-    arr = vector(values, field)
-    n = int(round(np.sqrt(arr.size)))
-    if n * n != arr.size or n == 0:
-        raise ProblemError(f'{field}: {arr.size} values {format_value(arr)} do not form a '
-                           'square matrix (n x n, row-major)', field=field, value=arr)
-    return arr.reshape(n, n)
-
-
-def flat(array: np.ndarray) -> list:
-    """Row-major list of floats for a message array."""
-    return [float(v) for v in np.asarray(array, dtype=float).reshape(-1)]
 
 
 def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> PlanningProblem:
@@ -111,7 +83,7 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
         # The default initial path belongs to the default problem only.
         changes['initial_controls'] = None
     problem = replace(defaults, **changes)
-    _validate_renamed(problem, _MSG_FIELDS)
+    validate_renamed(problem, _MSG_FIELDS)
     return problem
 
 
@@ -128,7 +100,7 @@ def initial_guess_from_msg(values: Sequence[float], problem: PlanningProblem,
         Naming ``field``.
     """
     controls = matrix(values, field, int(problem.horizon), problem.motion().n_u)
-    _validate_renamed(replace(problem, initial_controls=controls), {'initial_controls': field})
+    validate_renamed(replace(problem, initial_controls=controls), {'initial_controls': field})
     return controls
 
 
@@ -327,7 +299,7 @@ def _problem_from_full_msg(msg: PlanningProblemMsg) -> PlanningProblem:
         landmark_ids=np.array([int(lm.id) for lm in msg.landmarks], dtype=int),
         distance_coeff=float(msg.distance_noise_coeff),
     )
-    _validate_renamed(problem, _MSG_FIELDS)
+    validate_renamed(problem, _MSG_FIELDS)
     return problem
 
 
@@ -361,185 +333,6 @@ _TO_MSG = {
     'measurement_noise': float, 'distance_coeff': float, 'motion_model': str,
     'observation_model': str,
 }
-
-
-def renamed_error(err: ProblemError, names: Mapping[str, str]) -> ProblemError:
-    """``err`` with its field renamed through ``names`` (core field -> user-facing name).
-
-    A message of the form ``"<field> = <value>: <reason>"`` becomes
-    ``"<name> = <value>: <reason>"``; any other message gets a ``"<name>: "`` prefix.
-    Errors of unknown or already user-facing fields are returned unchanged.
-    """
-    field = getattr(err, 'field', None)
-    name = names.get(field) if field else None
-    if not name or name == field:
-        return err
-    text = str(err)
-    text = name + text[len(field):] if text.startswith(field + ' ') else f'{name}: {text}'
-    renamed = ProblemError(text, field=name, value=getattr(err, 'value', None))
-    return renamed
-
-
-def _validate_renamed(problem: PlanningProblem, names: Mapping[str, str]) -> PlanningProblem:
-    try:
-        return problem.validate()
-    except ProblemError as err:
-        raise renamed_error(err, names) from None
-
-
-# -- ROS parameters <-> problem ------------------------------------------------------
-
-#: The problem parameters of the nodes (docs/ARCHITECTURE.md, "Parameters") and the
-#: :class:`PlanningProblem` field each one sets. Matrices are flat, row-major.
-PARAMETER_FIELDS: Dict[str, str] = {
-    'motion_model': 'motion_model',
-    'observation_model': 'observation_model',
-    'start_mean': 'start_mean',
-    'initial_covariance': 'initial_covariance',
-    'process_noise': 'process_noise',
-    'measurement_noise': 'measurement_noise',
-    'distance_noise_coeff': 'distance_coeff',
-    'landmark_ids': 'landmark_ids',
-    'landmark_positions': 'landmarks',
-    'goal': 'goal',
-    'goal_radius': 'goal_radius',
-    'horizon': 'horizon',
-    'control_bound': 'control_bound',
-    'control_weight': 'control_weight',
-    'initial_path': 'initial_controls',
-}
-
-#: The parameters of the true system, shared by planner_node and sim_robot_node.
-SYSTEM_PARAMETERS = ('motion_model', 'observation_model', 'start_mean', 'initial_covariance',
-                     'process_noise', 'measurement_noise', 'distance_noise_coeff',
-                     'landmark_ids', 'landmark_positions')
-
-#: Descriptor ranges ``(low, high)`` of the scalar true-system parameters (the core's
-#: bounds), shared by planner_node and sim_robot_node.
-SYSTEM_PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
-    'measurement_noise': (core_problem.MIN_MEASUREMENT_NOISE, core_problem.MAX_VARIANCE),
-    'distance_noise_coeff': (0.0, core_problem.MAX_VARIANCE),
-}
-
-_PARAMETER_NAMES = {fld: name for name, fld in PARAMETER_FIELDS.items()}
-
-
-def problem_to_parameters(problem: PlanningProblem) -> Dict[str, Any]:
-    """Return the ROS parameter values of a problem (names: :data:`PARAMETER_FIELDS`).
-
-    Arrays are plain lists (``float`` or, for ``landmark_ids``, ``int``) and matrices
-    flat row-major; ``initial_path`` is the flat ``K x m`` initial controls, or ``[]``
-    when the problem has none (a straight line).
-    """
-    initial = problem.initial_controls
-    return {
-        'motion_model': str(problem.motion_model),
-        'observation_model': str(problem.observation_model),
-        'start_mean': flat(problem.start_mean),
-        'initial_covariance': flat(problem.initial_covariance),
-        'process_noise': flat(problem.process_noise),
-        'measurement_noise': float(problem.measurement_noise),
-        'distance_noise_coeff': float(problem.distance_coeff),
-        'landmark_ids': [int(i) for i in np.asarray(problem.landmark_ids).reshape(-1)],
-        'landmark_positions': flat(problem.landmarks),
-        'goal': flat(problem.goal),
-        'goal_radius': float(problem.goal_radius),
-        'horizon': int(problem.horizon),
-        'control_bound': float(problem.control_bound),
-        'control_weight': flat(problem.control_weight),
-        'initial_path': flat(initial) if initial is not None else [],
-    }
-
-
-def problem_from_parameters(values: Mapping[str, Any],
-                            base: Optional[PlanningProblem] = None) -> PlanningProblem:
-    """Build the problem set by ROS parameter values, validated.
-
-    Parameters
-    ----------
-    values : mapping
-        Parameter name -> value (names of :data:`PARAMETER_FIELDS`; other names are
-        ignored). Matrices are flat row-major lists; an empty ``control_weight`` means
-        zero weight, an empty ``initial_path`` a straight line.
-    base : PlanningProblem, optional
-        Values of the parameters missing from ``values`` (and the problem's
-        ``motion_params`` and ``name``). Without it every problem parameter is required.
-
-    Returns
-    -------
-    PlanningProblem
-
-    Raises
-    ------
-    ProblemError
-        Naming the *parameter* (e.g. ``initial_path``, not ``initial_controls``) and
-        its value.
-    """
-    current = problem_to_parameters(base) if base is not None else {}
-    current.update({k: v for k, v in values.items() if k in PARAMETER_FIELDS})
-    for name in PARAMETER_FIELDS:
-        if name not in current:
-            raise ProblemError(f'{name}: missing parameter', field=name)
-    positions = vector(current['landmark_positions'], 'landmark_positions')
-    if positions.size % 2:
-        raise ProblemError(f'landmark_positions: need x0, y0, x1, y1, ... (an even count), got '
-                           f'{positions.size} values {format_value(positions)}',
-                           field='landmark_positions', value=positions)
-    landmarks = positions.reshape(-1, 2)
-    ids = list(current['landmark_ids'])
-    if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) for i in ids):
-        raise ProblemError(f'landmark_ids: need integers, got {format_value(ids)}',
-                           field='landmark_ids', value=ids)
-    if len(ids) != landmarks.shape[0]:
-        raise ProblemError(f'landmark_ids: {len(ids)} ids {format_value(ids)} for '
-                           f'{landmarks.shape[0]} landmark positions', field='landmark_ids',
-                           value=ids)
-    horizon = current['horizon']
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)):
-        raise ProblemError(f'horizon: need an integer K >= 1, got {format_value(horizon)}',
-                           field='horizon', value=horizon)
-    try:
-        problem = PlanningProblem(
-            start_mean=vector(current['start_mean'], 'start_mean'),
-            initial_covariance=square_matrix(current['initial_covariance'], 'initial_covariance'),
-            goal=vector(current['goal'], 'goal'),
-            goal_radius=current['goal_radius'],
-            horizon=int(horizon),
-            control_bound=current['control_bound'],
-            control_weight=np.zeros((0, 0)),
-            process_noise=square_matrix(current['process_noise'], 'process_noise'),
-            measurement_noise=current['measurement_noise'],
-            motion_model=str(current['motion_model']),
-            observation_model=str(current['observation_model']),
-            landmarks=landmarks,
-            landmark_ids=np.asarray(ids, dtype=int),
-            distance_coeff=current['distance_noise_coeff'],
-            motion_params=dict(base.motion_params) if base is not None else {},
-            name=base.name if base is not None else '',
-        )
-        n_u = problem.motion().n_u
-    except ProblemError as err:
-        raise renamed_error(err, _PARAMETER_NAMES) from None
-    weight = vector(current['control_weight'], 'control_weight')
-    problem.control_weight = (matrix(weight, 'control_weight', n_u) if weight.size
-                              else np.zeros((n_u, n_u)))
-    path = vector(current['initial_path'], 'initial_path')
-    if path.size:
-        # The problem's ranges (horizon first) are checked before K sizes anything.
-        _validate_renamed(problem, _PARAMETER_NAMES)
-        if path.size % n_u:
-            raise ProblemError(
-                f'initial_path: {path.size} values are not K x m controls (m = {n_u} for '
-                f'{problem.motion_model}, K = horizon = {problem.horizon})',
-                field='initial_path', value=path)
-        if path.size != problem.horizon * n_u:
-            raise ProblemError(
-                f'initial_path: {path.size} values = {path.size // n_u} controls, but horizon = '
-                f'{problem.horizon} needs {problem.horizon} x {n_u} = {problem.horizon * n_u} '
-                '(set initial_path together with horizon; [] = a straight line)',
-                field='initial_path', value=path)
-        problem.initial_controls = path.reshape(-1, n_u)
-    return _validate_renamed(problem, _PARAMETER_NAMES)
 
 
 # -- measurements and estimates (tracker_node, sim_robot_node) ---------------------------
