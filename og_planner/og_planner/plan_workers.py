@@ -3,7 +3,7 @@
 The planner node (:mod:`og_planner.planner_node`) never solves in its own process. A
 :class:`WorkerPool` keeps ``workers`` solver processes, warm (the core imported) and
 ready before the node says ``ready``. Each is a fresh interpreter,
-``python -m og_planner.plan_workers`` (spawned: ``subprocess`` execs, so a process that
+``python -m og_planner.plan_worker`` (spawned: ``subprocess`` execs, so a process that
 runs DDS threads is never forked; unlike ``multiprocessing``'s ``spawn`` context it does
 not re-run the parent's main script, which would import rclpy into every worker), talking
 over a socket pair wrapped in a :class:`multiprocessing.connection.Connection` (pickled
@@ -27,16 +27,13 @@ Each worker limits its own address space (``resource.setrlimit(RLIMIT_AS)``,
 ``MemoryError`` (reported, the worker replaced) instead of taking the machine's memory;
 it ignores SIGINT (the node stops it) and dies with the node (``PR_SET_PDEATHSIG``).
 
-:class:`PlanJob` and :func:`run_job` (what a worker does with a job) live here too: this
-module imports the core only, no rclpy, so a worker stays small.
+:class:`PlanJob`, :func:`run_job` (what a worker does with a job) and the worker's main are
+:mod:`og_planner.plan_worker` (re-exported here); both modules import the core only, no
+rclpy, so a worker stays small.
 """
 from __future__ import annotations
 
 import collections
-import ctypes
-import ctypes.util
-import inspect
-import math
 import multiprocessing.connection
 import os
 import signal
@@ -48,18 +45,13 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Deque, Dict, List, Optional
 
-import numpy as np
-
-from og_planner.core import optimizer
-from og_planner.core.errors import ProblemError
-from og_planner.core.lin_aware import DEFAULT_QUADRATURE
-from og_planner.core.problem import PlanningProblem
+from og_planner import plan_worker
+from og_planner.plan_worker import (PROGRESS_PERIOD, PlanJob, plan_accepts_progress,  # noqa: F401
+                                    run_job, serve_jobs, worker_main)
 
 __all__ = ['PROGRESS_PERIOD', 'READY_TIMEOUT', 'Busy', 'Outcome', 'PlanJob', 'WorkerPool',
            'backstop_delay', 'run_job', 'plan_accepts_progress']
 
-#: Smallest interval between two progress messages of a worker [s] (the first is sent).
-PROGRESS_PERIOD = 0.05
 #: How long a worker may take to start (interpreter, imports) [s].
 READY_TIMEOUT = 120.0
 #: How often a waiting request checks cancel, stop and its deadline [s].
@@ -72,57 +64,8 @@ TIME_LIMIT_SLACK = (0.04, 0.015)
 #: How long a stopping pool waits for a terminated worker before SIGKILL [s].
 TERMINATE_TIMEOUT = 0.3
 
-_PR_SET_PDEATHSIG = 1
-
-
 #: Environment variables that set the BLAS thread count of a worker (to 1, unless set).
 BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
-
-
-@dataclass(frozen=True)
-class PlanJob:
-    """One validated request: what the core is asked to do (picklable: sent to a worker)."""
-
-    problem: PlanningProblem
-    objective: str
-    measure: Optional[str]
-    initial_controls: np.ndarray
-    max_iterations: int
-    time_limit: Optional[float]
-    quadrature: str = DEFAULT_QUADRATURE
-    #: Plan identity (``Plan.Request.plan_id``): empty for a new plan (the node assigns one).
-    plan_id: str = ''
-    revision: int = 0
-    start_step: int = 0
-
-
-def plan_accepts_progress() -> bool:
-    """Whether :func:`og_planner.core.optimizer.plan` takes a ``progress`` callback."""
-    try:
-        return 'progress' in inspect.signature(optimizer.plan).parameters
-    except (TypeError, ValueError):  # pragma: no cover - a builtin without a signature
-        return False
-
-
-def run_job(job: PlanJob, progress: Optional[Callable[[Dict[str, Any]], None]] = None
-            ) -> optimizer.PlanResult:
-    """Ask the core: evaluate the initial guess (``initial``) or optimize.
-
-    Parameters
-    ----------
-    job : PlanJob
-    progress : callable, optional
-        Called once per solver iteration with ``{"iteration", "objective", "kkt_error",
-        "elapsed"}`` where the core supports it (:func:`plan_accepts_progress`); its
-        exceptions propagate.
-    """
-    if job.objective == 'initial':
-        return optimizer.evaluate(job.problem, job.initial_controls)
-    extra = {'progress': progress} if progress is not None and plan_accepts_progress() else {}
-    return optimizer.plan(job.problem, objective=job.objective, measure=job.measure,
-                          initial_controls=job.initial_controls,
-                          max_iterations=job.max_iterations, time_limit=job.time_limit,
-                          quadrature=job.quadrature, **extra)
 
 
 def backstop_delay(time_limit: Optional[float]) -> Optional[float]:
@@ -130,91 +73,6 @@ def backstop_delay(time_limit: Optional[float]) -> Optional[float]:
     if time_limit is None or time_limit <= 0:
         return None
     return (1.0 + TIME_LIMIT_SLACK[0]) * float(time_limit) + TIME_LIMIT_SLACK[1]
-
-
-# -- the worker process ----------------------------------------------------------------------
-
-def _limit_memory(limit: int) -> None:
-    if limit > 0:
-        import resource
-        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-        cap = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
-        resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-    if os.getppid() != parent_pid:
-        os._exit(1)
-
-
-def main(argv: Optional[List[str]] = None) -> None:
-    """``python -m og_planner.plan_workers --fd N --parent PID --memory-limit BYTES``."""
-    import argparse
-    parser = argparse.ArgumentParser(description='og_planner solver worker (started by '
-                                                 'the planner node)')
-    parser.add_argument('--fd', type=int, required=True)
-    parser.add_argument('--parent', type=int, required=True)
-    parser.add_argument('--memory-limit', type=int, default=0)
-    args = parser.parse_args(argv)
-    worker_main(multiprocessing.connection.Connection(args.fd), args.parent, args.memory_limit)
-
-
-def _number(value: Any) -> float:
-    """``float(value)``, NaN for anything that is not a number (e.g. a ``None`` KKT error)."""
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def worker_main(conn: Any, parent_pid: int, memory_limit: int) -> None:
-    """Body of a worker process: answer jobs from ``conn`` until it closes or sends None.
-
-    Messages to the node: ``("ready", pid)`` once, then per job ``("progress", id, dict)``
-    and finally ``("result", id, PlanResult)`` or ``("error", id, type_name, text,
-    is_problem_error, field)``.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent_pid)
-    _limit_memory(memory_limit)
-    serve_jobs(conn)
-
-
-def serve_jobs(conn: Any) -> None:
-    """Send ``("ready", pid)``, then answer the jobs from ``conn`` (:func:`worker_main`)."""
-    conn.send(('ready', os.getpid()))
-    while True:
-        try:
-            message = conn.recv()
-        except (EOFError, OSError):
-            return
-        if message is None:
-            return
-        job_id, job = message
-        last = [-1.0]
-
-        def progress(info: Dict[str, Any], _id: int = job_id) -> None:
-            now = time.monotonic()
-            if now - last[0] >= PROGRESS_PERIOD:
-                last[0] = now
-                conn.send(('progress', _id, {str(k): _number(v) for k, v in info.items()}))
-        try:
-            try:
-                result = run_job(job, progress)
-                reply: tuple = ('result', job_id, result)
-            except Exception as err:
-                reply = ('error', job_id, type(err).__name__, str(err),
-                         isinstance(err, ProblemError), getattr(err, 'field', None))
-            conn.send(reply)
-        except MemoryError as err:  # pickling the result
-            conn.send(('error', job_id, 'MemoryError', str(err), False, None))
-        except (BrokenPipeError, EOFError, OSError):
-            return
 
 
 # -- the node side ---------------------------------------------------------------------------
@@ -356,7 +214,7 @@ class WorkerPool:
             env.setdefault(name, '1')
         try:
             popen = subprocess.Popen(
-                [sys.executable, '-m', __name__, '--fd', str(theirs.fileno()),
+                [sys.executable, '-m', plan_worker.__name__, '--fd', str(theirs.fileno()),
                  '--parent', str(os.getpid()), '--memory-limit', str(self.memory_limit)],
                 pass_fds=(theirs.fileno(),), env=env, stdin=subprocess.DEVNULL,
                 close_fds=True)
@@ -640,7 +498,3 @@ def _end(worker: _Worker) -> None:
         worker.conn.close()
     except OSError:  # pragma: no cover
         pass
-
-
-if __name__ == '__main__':
-    main()
