@@ -10,7 +10,7 @@ Solves, over ``u^p_{0:K-1}`` (single shooting: the states are eliminated)::
 Solvers (``method="auto"`` picks):
 
 * ``lin_aware`` on the 2-D single integrator: the same interior point with a
-  structured quasi-Newton Hessian (:class:`~og_planner.core.objectives.QuasiNewtonCorrection`:
+  structured quasi-Newton Hessian (:class:`~og_planner.core.quasi_newton.QuasiNewtonCorrection`:
   the exact T-LQG Hessian plus an SR1 estimate of the correction).
 * T-LQG on the 2-D single integrator (the paper's setting): the primal-dual
   interior-point Newton method of :mod:`og_planner.core.ipm` with the exact
