@@ -13,7 +13,9 @@ lockstep protocol of ``docs/ARCHITECTURE.md``::
 The math is :class:`og_planner.core.closed_loop.ClosedLoop` (EKF and T-LQG feedback of
 :mod:`og_planner.core.ekf`); the exchange with the robot is
 :class:`og_planner.lockstep.LockstepLink`; the goal checks are :mod:`og_planner.tracker_goals`;
-the counters and ``/diagnostics`` are :mod:`og_planner.tracker_diagnostics`;
+the counters and ``/diagnostics`` are :mod:`og_planner.tracker_diagnostics`; the replanning
+loop and the replans through the planner's ``plan`` service are
+:mod:`og_planner.tracker_replanning`;
 messages are converted by :mod:`og_planner.conversions`. This module is I/O only.
 
 Graph (names relative)
@@ -33,34 +35,10 @@ Graph (names relative)
   (BeliefState, full n x n covariance, reliable depth 10) — both for t = 0 (the prior) and
   after every update — and ``/diagnostics`` (every ``diagnostics_period`` s and on events)
 
-Parameters (validated; a bad value is refused with a reason)
--------------------------------------------------------------
-``lqr_state_weight`` (double[], default ``[1.0]``), ``lqr_control_weight`` (double[], default
-``[0.1]``): LQR weights ``W_x``, ``W_u`` as one value ``s`` (``s I``), a diagonal, or a
-row-major matrix; ``W_x`` is also the terminal weight. (Not ``control_weight``: that name is
-the planning problem's ``W^u``, shared by every node through the ``/**`` section of the
-parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_timeout`` (s,
-30.0, in [0.01, 3600]), ``retransmit_period`` (s, 0.02, in [0.005, 60]),
-``mahalanobis_gate`` (true), ``gate_probability`` (0.99), ``reset_robot_on_execute``
-(true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
-are :data:`RANGES` (the specs, defaults and validators are
-:mod:`og_planner.tracker_parameters`). Measurement screening (``gate_wait``,
-``max_range``), replanning (``replan_mode`` off | every | deviation, ``replan_period``,
-``replan_nis_window``, ``replan_nis_probability``, ``replan_sigma_bound``,
-``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_max_iterations``,
-``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
-``max_gated_fraction``, ``max_inconsistent_fraction``, ``consistency_window``,
-``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
-section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the
-measurement update, built by the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto``
-executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr``
-for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (iterated EKF),
-``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer >= 1) and
-``iekf_tolerance`` (1e-10, finite and > 0) configure ``iekf``. The filter that ran is the
-result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
-given as integers. Values are read at the start of each execution. An invalid start-up value
-(parameter file, ``-p``) ends the process with exit code 1 and the reason, as for every node
-(:mod:`og_planner.node_runner`).
+Parameters (validated; a bad value is refused with a reason): their meaning, defaults and
+ranges are :mod:`og_planner.tracker_parameters`. Values are read at the start of each execution. An
+invalid start-up value (parameter file, ``-p``) ends the process with exit code 1 and the
+reason, as for every node (:mod:`og_planner.node_runner`).
 
 Readiness: before the first step the tracker waits, at most ``ready_timeout`` s, for matched
 ``cmd`` / ``range`` endpoints and the robot's ``robot_info`` with ``ready`` true;
@@ -102,29 +80,23 @@ from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlComman
 from og_interfaces_msgs.srv import Plan, ResetRobot
 
 from og_planner.conversions import (
-    belief_from_msg,
     belief_to_msg,
     flat,
     measurement_from_msg,
     pose_with_covariance_to_msg,
-    problem_to_msg,
     trajectory_identity,
 )
-from og_planner.core.closed_loop import ClosedLoop
-from og_planner.core.consistency import ConsistencyMonitor
 from og_planner.core.ekf import BeliefEKF, nis_quantile
-from og_planner.core.errors import ProblemError
-from og_planner.core.replanning import (ReplanError, ReplannedPlan, ReplanningLoop,
-                                        tracker_factory)
 from og_planner.executors import multi_threaded_executor
 from og_planner.node_runner import run_node
 from og_planner.parameters import declare_parameters
 from og_planner.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker_diagnostics import TrackerStats, diagnostic_status
 from og_planner.tracker_goals import (DRIFT_WARNING, PreparedPlan, bounded, prepare_plan,
-                                      replanned_from_response, robot_mismatch)
-from og_planner.tracker_parameters import (DEFAULTS, PARAMETER_SPECS, RANGES, parameter_reason,
-                                           replan_policy)
+                                      robot_mismatch)
+from og_planner.tracker_parameters import DEFAULTS, PARAMETER_SPECS, RANGES, parameter_reason
+from og_planner.tracker_replanning import (account_replan, execution_loop, execution_policy,
+                                           service_replanner)
 
 __all__ = ['DEFAULTS', 'EVENT_QOS', 'PARAMETER_SPECS', 'RANGES', 'ROBOT_INFO_QOS', 'TrackerNode',
            'main', 'parameter_reason']
@@ -419,10 +391,7 @@ class TrackerNode(Node):
         timeout, period, frame = (cfg['measurement_timeout'], cfg['retransmit_period'],
                                   cfg['frame_id'])
         yaw_index = 2 if problem.motion_model == 'unicycle' else None
-        try:
-            policy = replan_policy(cfg)
-        except ProblemError as exc:  # the parameters are checked one by one when set
-            raise Abort(f'invalid replanning parameters: {exc}', error=False) from None
+        policy = execution_policy(cfg)
         self._link.start(ekf, horizon, max_range=cfg['max_range'], gate_wait=cfg['gate_wait'])
         with self._lock:
             self._stats.begin(horizon, planned[0], result.filter)
@@ -447,20 +416,10 @@ class TrackerNode(Node):
             self._reset_robot(goal_handle, timeout)
 
         self._publish_belief(result, ekf, 0, frame, yaw_index)
-        monitor = ConsistencyMonitor(window=cfg['consistency_window'],
-                                     probability=cfg['consistency_probability'],
-                                     max_gated_fraction=cfg['max_gated_fraction'],
-                                     max_inconsistent_fraction=cfg['max_inconsistent_fraction'],
-                                     tails=cfg['nis_band'])
-        states = np.array([belief_from_msg(b)[0] for b in plan_msg.beliefs])
-        controls = prepared.tracker.controls
-        covs = np.array([belief_from_msg(b)[1] for b in plan_msg.beliefs])
-        loop = ReplanningLoop(
-            ClosedLoop(ekf, prepared.tracker), problem, states, controls, covs,
-            plan_msg.objective or 'tlqg', plan_msg.og_measure or None, policy,
-            self._service_replanner(goal_handle, cfg),
-            tracker_factory(cfg['lqr_state_weight'], cfg['lqr_control_weight']),
-            plan_id=result.plan_id, monitor=monitor, revision=int(result.revision))
+        replanner = service_replanner(self._plan_client, self._link, cfg, lambda: self._interrupted(
+            goal_handle, 'canceled while replanning', 'the tracker is shutting down (replanning)'))
+        loop, monitor = execution_loop(prepared, cfg, policy, replanner, result.plan_id,
+                                       int(result.revision))
         for t in range(horizon):
             u = loop.control(t)
             rows, z = self._link.exchange(t, u, timeout, period, lambda: self._interrupted(
@@ -520,59 +479,16 @@ class TrackerNode(Node):
 
     def _replan_event(self, result: Execute.Result, loop: Any, ev: Any) -> Tuple[str, str]:
         """Account for one replan attempt: result fields, stats, log, ``ExecutionEvent``."""
+        event, message = account_replan(result, loop, ev)
         if ev.ok:
-            result.revision, result.replans = int(loop.revision), result.replans + 1
-            event = 'replanned'
-            message = (f'replanned at step {ev.step} ({ev.reason}): revision {ev.revision} '
-                       f'in {1e3 * ev.latency:.1f} ms')
             self.get_logger().info(message)
         else:
-            result.replan_failures += 1
-            event = 'replan_failed'
-            on_failure = ('aborting' if loop.aborted is not None
-                          else f'continuing on revision {result.revision}')
-            message = (f'replan at step {ev.step} ({ev.reason}) failed: {ev.message}; '
-                       f'{on_failure}')
             self.get_logger().warning(message)
         with self._lock:
             self._stats.record_replan(ev.ok, result.revision, result.plan_id, bounded(message))
             self._stats.replan_latencies.append(float(ev.latency))
         self._publish_event(result, ev.step, event, message)
         return event, message
-
-    def _service_replanner(self, goal_handle, cfg: Dict[str, Any]) -> Any:
-        """Return the execution's :data:`~og_planner.core.replanning.Replanner`: ``plan`` calls.
-
-        Each request is the core's :class:`~og_planner.core.replanning.ReplanRequest` as a
-        ``Plan`` request (the belief as the start, the remaining horizon, the warm start as
-        the initial guess, the plan's objective and measure, its id, the new revision and
-        the start step). The wait for the answer is bounded by ``replan_timeout`` (service
-        discovery included); cancel and shutdown end it. Raises
-        :class:`~og_planner.core.replanning.ReplanError` when the planner is not there,
-        does not answer in time, or answers with a failure or a plan that does not fit.
-        """
-        timeout = float(cfg['replan_timeout'])
-
-        def replan(request: Any) -> ReplannedPlan:
-            deadline = time.monotonic() + timeout
-            if not self._plan_client.wait_for_service(timeout_sec=timeout):
-                raise ReplanError(f'the planner\'s "plan" service is not available (waited '
-                                  f'replan_timeout = {timeout:g} s)')
-            msg = Plan.Request(
-                problem=problem_to_msg(request.problem), objective=request.objective,
-                og_measure=request.measure or '', initial_guess=flat(request.warm_start),
-                max_iterations=int(cfg['replan_max_iterations']),
-                time_limit=float(cfg['replan_time_limit']), plan_id=request.plan_id,
-                revision=int(request.revision), start_step=int(request.step))
-            response = self._link.call(
-                lambda: self._plan_client.call_async(msg),
-                self._plan_client.remove_pending_request, max(0.0, deadline - time.monotonic()),
-                lambda: self._interrupted(goal_handle, 'canceled while replanning',
-                                          'the tracker is shutting down (replanning)'),
-                f'the planner did not answer the replan within replan_timeout = {timeout:g} s',
-                error=ReplanError)
-            return replanned_from_response(response, request)
-        return replan
 
     def _publish_belief(self, result: Execute.Result, ekf: BeliefEKF, step: int, frame: str,
                         yaw_index: Optional[int]) -> None:

@@ -1,11 +1,37 @@
 """The tracker node's parameters: defaults, descriptions, ranges and validators.
 
 :data:`PARAMETER_SPECS` are the :class:`og_planner.parameters.ParameterSpec` of the
-``tracker`` node (:mod:`og_planner.tracker_node`, whose module docstring describes each
-parameter): defaults :data:`DEFAULTS`, the accepted time ranges :data:`RANGES`, and the
-one validator :func:`parameter_reason`, which says why a value is refused (the filter
-parameters through :func:`og_planner.tracker_goals.filter_parameter_reason`, the LQR weights
-by their definiteness). The names are re-exported by :mod:`og_planner.tracker_node`.
+``tracker`` node (:mod:`og_planner.tracker_node`): defaults :data:`DEFAULTS`, the accepted
+time ranges :data:`RANGES`, and the one validator :func:`parameter_reason`, which says why
+a value is refused (the filter parameters through
+:func:`og_planner.tracker_goals.filter_parameter_reason`, the LQR weights by their
+definiteness). The names are re-exported by :mod:`og_planner.tracker_node`.
+
+The parameters
+--------------
+``lqr_state_weight`` (double[], default ``[1.0]``), ``lqr_control_weight`` (double[], default
+``[0.1]``): LQR weights ``W_x``, ``W_u`` as one value ``s`` (``s I``), a diagonal, or a
+row-major matrix; ``W_x`` is also the terminal weight. (Not ``control_weight``: that name is
+the planning problem's ``W^u``, shared by every node through the ``/**`` section of the
+parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_timeout`` (s,
+30.0, in [0.01, 3600]), ``retransmit_period`` (s, 0.02, in [0.005, 60]),
+``mahalanobis_gate`` (true), ``gate_probability`` (0.999), ``reset_robot_on_execute``
+(true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
+are :data:`RANGES`. Measurement screening (``gate_wait``,
+``max_range``), replanning (``replan_mode`` off | every | deviation, ``replan_period``,
+``replan_nis_window``, ``replan_nis_probability``, ``replan_sigma_bound``,
+``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_max_iterations``,
+``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
+``max_gated_fraction``, ``max_inconsistent_fraction``, ``consistency_window``,
+``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
+section "The tracker: measurement choice, replanning, verdict". ``filter`` ("auto"): the
+measurement update, built by the core (:class:`~og_planner.core.ekf.BeliefEKF`): ``auto``
+executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr``
+for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (iterated EKF),
+``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer >= 1) and
+``iekf_tolerance`` (1e-10, finite and > 0) configure ``iekf``. The filter that ran is the
+result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
+given as integers.
 """
 from __future__ import annotations
 
@@ -26,7 +52,7 @@ from og_planner.tracker_goals import AUTO_FILTER, filter_parameter_reason
 __all__ = ['CHOICES', 'DEFAULTS', 'NUMBER_RANGES', 'RANGES', 'PARAMETER_SPECS',
            'REPLAN_FIELDS', 'parameter_reason', 'replan_policy']
 
-#: Default parameter values (see the docstring of :mod:`og_planner.tracker_node`).
+#: Default parameter values (described in the module docstring).
 DEFAULTS: Dict[str, Any] = {
     'lqr_state_weight': list(DEFAULT_LQR_STATE_WEIGHT),
     'lqr_control_weight': list(DEFAULT_LQR_CONTROL_WEIGHT),
