@@ -38,27 +38,11 @@ from og_interfaces_msgs.msg import BeliefTrajectory
 from og_interfaces_msgs.srv import Plan
 
 from og_planner import planner_node
-from og_planner.processes import (
-    ExecutableNotFoundError, find_executable, start_node, wait_until)
+from og_planner.processes import pid_alive, wait_until
 
 TIMEOUT = 30.0
 #: A clean stop must take at most this long (the stop escalates to SIGTERM after 5 s).
 STOP_TIMEOUT = 10.0
-
-
-@pytest.fixture
-def planner(ros_domain_id, node_processes, tmp_path):
-    try:
-        find_executable('og_planner', 'planner_node')
-    except ExecutableNotFoundError:
-        pytest.skip('planner_node not installed (run scripts/setup.sh)')
-    proc = start_node('og_planner', 'planner_node', ros_domain_id, ['--ros-args'],
-                      log_path=tmp_path / 'planner.log')
-    node_processes.append(proc)
-    wait_until(lambda: 'ready' in proc.output() or not proc.running(), TIMEOUT,
-               what='planner_node ready')
-    assert proc.running(), proc.output()
-    return proc
 
 
 class Client:
@@ -177,13 +161,6 @@ def _worker_pids(proc) -> list:
     return [int(p) for p in match.group(1).split(',')]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f'/proc/{pid}/stat') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
-
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
@@ -207,7 +184,7 @@ def test_signal_mid_solve_abandons_the_solve(planner, client, sig):
     stop_time = time.monotonic() - t0
     print(f'{signal.Signals(sig).name} mid-solve: exit 0 after {stop_time:.3f} s')
     assert stop_time < STOP_TIMEOUT
-    wait_until(lambda: not any(_alive(p) for p in workers), 5.0, what='the workers ended')
+    wait_until(lambda: not any(pid_alive(p) for p in workers), 5.0, what='the workers ended')
     if future.done():
         response = future.result()
         assert not response.success and 'shutting down' in response.message, response.message

@@ -32,8 +32,7 @@ from og_interfaces_msgs.srv import Plan
 
 from og_planner import planner_node
 from og_planner.plan_workers import plan_accepts_progress
-from og_planner.processes import (
-    ExecutableNotFoundError, find_executable, start_node, wait_until)
+from og_planner.processes import wait_until
 
 TIMEOUT = 60.0
 
@@ -44,21 +43,6 @@ def _rss_mb(pid: int) -> float:
             if line.startswith('VmRSS:'):
                 return int(line.split()[1]) / 1024.0
     return float('nan')
-
-
-@pytest.fixture
-def planner(ros_domain_id, node_processes, tmp_path):
-    try:
-        find_executable('og_planner', 'planner_node')
-    except ExecutableNotFoundError:
-        pytest.skip('planner_node not installed (run scripts/setup.sh)')
-    proc = start_node('og_planner', 'planner_node', ros_domain_id, ['--ros-args'],
-                      log_path=tmp_path / 'planner.log')
-    node_processes.append(proc)
-    wait_until(lambda: 'ready' in proc.output() or not proc.running(), TIMEOUT,
-               what='planner_node ready')
-    assert proc.running(), proc.output()
-    return proc
 
 
 @pytest.fixture

@@ -16,7 +16,7 @@ import textwrap
 
 import pytest
 
-from og_planner.processes import ExecutableNotFoundError, find_executable, wait_until
+from og_planner.processes import ExecutableNotFoundError, find_executable, pid_alive, wait_until
 
 try:
     find_executable('sim_robot', 'sim_robot_node')
@@ -43,18 +43,6 @@ PARENT = textwrap.dedent('''
 ''')
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # A zombie (exited, not yet reaped by init) counts as gone.
-    try:
-        with open(f'/proc/{pid}/stat') as f:
-            return f.read().split(')')[-1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
-
 
 @pytest.mark.parametrize('how', ['os_exit', 'sigkill', 'exit'])
 def test_node_dies_with_its_parent(ros_domain_id, tmp_path, how):
@@ -65,15 +53,15 @@ def test_node_dies_with_its_parent(ros_domain_id, tmp_path, how):
     try:
         node_pid = int(parent.stdout.readline())
         assert parent.stdout.readline().strip() == 'started', log.read_text()
-        assert _alive(node_pid)
+        assert pid_alive(node_pid)
         if how == 'sigkill':
             parent.send_signal(signal.SIGKILL)
         parent.wait(timeout=WAIT)
-        wait_until(lambda: not _alive(node_pid), WAIT,
+        wait_until(lambda: not pid_alive(node_pid), WAIT,
                    what=f'sim_robot_node (pid {node_pid}) to end after its parent ({how})')
     finally:
         if parent.poll() is None:
             parent.kill()
             parent.wait(timeout=WAIT)
-        if node_pid is not None and _alive(node_pid):
+        if node_pid is not None and pid_alive(node_pid):
             os.killpg(node_pid, signal.SIGKILL)

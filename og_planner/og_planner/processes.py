@@ -354,6 +354,18 @@ def stop_all(processes: Iterable[NodeProcess], timeout: float = 5.0) -> None:
         raise error
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs: it exists and is not a zombie (exited, not yet reaped).
+
+    Linux ``/proc``; a process that is gone (or not readable) counts as not alive.
+    """
+    try:
+        with open(f'/proc/{int(pid)}/stat') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
 def wait_until(predicate, timeout: float, interval: float = 0.02, what: str = 'condition'):
     """Poll ``predicate()`` until it returns a truthy value or ``timeout`` seconds pass.
 

@@ -31,7 +31,7 @@ from og_planner import planner_node  # noqa: E402
 from og_planner.core.budget import estimate_solve_bytes  # noqa: E402
 from og_planner.executors import multi_threaded_executor  # noqa: E402
 from og_planner.plan_workers import plan_accepts_progress  # noqa: E402
-from og_planner.processes import wait_until  # noqa: E402
+from og_planner.processes import pid_alive, wait_until  # noqa: E402
 
 #: Bound of every wait (catches hangs only; the machine may be loaded).
 TIMEOUT = 60.0
@@ -44,13 +44,6 @@ def _long(msg_type=PlanTrajectory.Goal, **fields):
     request.problem.horizon = LONG_HORIZON
     return request
 
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f'/proc/{pid}/stat') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except FileNotFoundError:
-        return False
 
 
 class Harness:
@@ -131,7 +124,7 @@ def harness_factory(ros_context):
             pids += h.node.pool.pids()
             h.close()
         # Every worker ended with its node.
-        wait_until(lambda: not any(_alive(p) for p in pids), TIMEOUT,
+        wait_until(lambda: not any(pid_alive(p) for p in pids), TIMEOUT,
                    what='the solver workers gone')
 
 
@@ -230,7 +223,7 @@ def test_a_request_is_answered_while_a_long_solve_runs_and_cancel(harness_factor
     answer = result_future.result()
     assert answer.status == GoalStatus.STATUS_CANCELED, answer.result.message
     assert answer.result.solver_status == 'canceled' and not answer.result.success
-    wait_until(lambda: not _alive(busy[0]), TIMEOUT, what='the canceled worker ended')
+    wait_until(lambda: not pid_alive(busy[0]), TIMEOUT, what='the canceled worker ended')
     values = h.diagnostics()
     assert values['canceled requests'] == '1' and values['worker restarts'] == '1'
     # Only the K = 7 plan was published; the node keeps serving with a fresh worker.
@@ -333,7 +326,7 @@ def test_request_stop_abandons_a_solve_and_publishes_nothing(harness_factory):
     assert 'shutting down' in response.message, response.message
     response = h.call(Plan.Request(objective='initial'))
     assert not response.success and 'shutting down' in response.message
-    wait_until(lambda: not any(_alive(p) for p in pids), TIMEOUT, what='the workers ended')
+    wait_until(lambda: not any(pid_alive(p) for p in pids), TIMEOUT, what='the workers ended')
     assert h.trajectories == []
 
 
