@@ -31,26 +31,38 @@ except ExecutableNotFoundError as err:  # pragma: no cover - workspace not built
 SEED = 5
 
 
-@pytest.mark.timeout(300)
-def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
-    from og_planner.demo import default_params_file, run_info_text
-    from og_planner.demo_graph import DemoGraph, run_plans
-    from og_planner.report import main
+def _recording_graph(tmp_path, bag, graph_timeouts, *tracker_params: str):
+    """Return the demo graph recording to ``bag``; the tracker does not reset the robot.
+
+    ``tracker_params`` are further ``name:=value`` parameters of the tracker. Skips the test
+    when the workspace is not installed.
+    """
+    from og_planner.demo import default_params_file
+    from og_planner.demo_graph import DemoGraph
 
     params = default_params_file()
     if params is None:
         pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
+    settings = ['reset_robot_on_execute:=false', *tracker_params,
+                *(f'{name}:={value}' for name, value in graph_timeouts['tracker'].items())]
+    return DemoGraph(params, tmp_path / 'logs',
+                     [a for setting in settings for a in ('-p', f'tracker:{setting}')],
+                     record=bag, timeout=graph_timeouts['timeout'])
+
+
+@pytest.mark.timeout(300)
+def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
+    from og_planner.demo import run_info_text
+    from og_planner.demo_graph import run_plans
+    from og_planner.report import main
+
     bag = tmp_path / 'run_bag'
     # What og-demo does: the graph with the recorder, seeded executions, run_info, close.
-    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
-                    for a in ('-p', f'tracker:{name}:={value}')]
-    with DemoGraph(params, tmp_path / 'logs',
-                   ['-p', 'tracker:reset_robot_on_execute:=false', *tracker_args],
-                   record=bag, timeout=graph_timeouts['timeout']) as graph:
+    with _recording_graph(tmp_path, bag, graph_timeouts) as graph:
         results = run_plans(graph.client, seed=SEED)
         assert all(r.success and r.executed_success for r in results), results
         assert graph.finish_recording(run_info_text('paper_range_squared', results, SEED, 10,
-                                                    0, params)) == 0
+                                                    0, graph.params_file)) == 0
 
     out = tmp_path / 'report'
     assert main([str(bag), '-o', str(out), '--no-progress']) == 0
@@ -98,21 +110,12 @@ def test_two_executions_of_one_plan_are_reported_with_the_plan_id(tmp_path, grap
     from rclpy.qos import QoSProfile
     from unique_identifier_msgs.msg import UUID
 
-    from og_planner.demo import default_params_file
-    from og_planner.demo_graph import DemoGraph
     from og_planner.processes import wait_until
     from og_planner.report import main, make_run_info
 
-    params = default_params_file()
-    if params is None:
-        pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
     bag = tmp_path / 'run_bag'
-    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
-                    for a in ('-p', f'tracker:{name}:={value}')]
     results, ids = [], []
-    with DemoGraph(params, tmp_path / 'logs',
-                   ['-p', 'tracker:reset_robot_on_execute:=false', *tracker_args],
-                   record=bag, timeout=graph_timeouts['timeout']) as graph:
+    with _recording_graph(tmp_path, bag, graph_timeouts) as graph:
         client, node = graph.client, graph.client.node
         own_events = not _tracker_publishes_events(node)
         events = None
@@ -193,21 +196,12 @@ def test_executions_with_replans_are_reported_with_their_revisions(tmp_path, gra
     from og_interfaces_msgs.action import Execute
     from unique_identifier_msgs.msg import UUID
 
-    from og_planner.demo import default_params_file
-    from og_planner.demo_graph import DemoGraph
     from og_planner.report import main, make_run_info
 
-    params = default_params_file()
-    if params is None:
-        pytest.skip('the workspace is not installed (config/paper_range_squared.yaml)')
     bag = tmp_path / 'run_bag'
-    tracker_args = [a for name, value in graph_timeouts['tracker'].items()
-                    for a in ('-p', f'tracker:{name}:={value}')]
     runs = []
-    with DemoGraph(params, tmp_path / 'logs',
-                   ['-p', 'tracker:reset_robot_on_execute:=false', '-p',
-                    'tracker:replan_mode:=every', '-p', 'tracker:replan_period:=3',
-                    *tracker_args], record=bag, timeout=graph_timeouts['timeout']) as graph:
+    with _recording_graph(tmp_path, bag, graph_timeouts, 'replan_mode:=every',
+                          'replan_period:=3') as graph:
         client = graph.client
         if not _tracker_publishes_events(client.node):
             pytest.skip('this tracker publishes no execution_events (before issue 12)')

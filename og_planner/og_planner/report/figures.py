@@ -74,6 +74,18 @@ def _figure(width: float, height: float):
     return fig
 
 
+def _grouped_axes(rows: Sequence[Mapping[str, Any]], group: str) -> tuple:
+    """Labels and ``group`` values of summary rows (first-seen order), a figure sized for them.
+
+    Returns ``(labels, groups, fig, ax, width)``: one axes, and the width of one group's
+    bar or point offset within a label's slot.
+    """
+    labels = list(dict.fromkeys(r['label'] for r in rows))
+    groups = list(dict.fromkeys(r[group] for r in rows))
+    fig = _figure(max(6.0, 1.6 * len(labels) + 2.0), 4.8)
+    return labels, groups, fig, fig.subplots(), 0.8 / max(1, len(groups))
+
+
 def _color(label: str, index: int) -> str:
     return COLORS.get(label, _FALLBACK_COLORS[index % len(_FALLBACK_COLORS)])
 
@@ -363,11 +375,7 @@ def plot_promise(summary: Mapping[str, Any]):
         factor line ``'factor'``.
     """
     rows = summary.get('promise') or []
-    labels = list(dict.fromkeys(r['label'] for r in rows))
-    filters = list(dict.fromkeys(r['filter'] for r in rows))
-    fig = _figure(max(6.0, 1.6 * len(labels) + 2.0), 4.8)
-    ax = fig.subplots()
-    width = 0.8 / max(1, len(filters))
+    labels, filters, fig, ax, width = _grouped_axes(rows, 'filter')
     for j, flt in enumerate(filters):
         marker, name = FILTER_MARKERS.get(flt, ('d', flt))
         for r in (r for r in rows if r['filter'] == flt):
@@ -468,11 +476,7 @@ def plot_replanning(summary: Mapping[str, Any]):
         The point of each plan and mode has ``gid = 'replan:<label>:<mode>'``.
     """
     rows = summary.get('replanning') or []
-    labels = list(dict.fromkeys(r['label'] for r in rows))
-    modes = list(dict.fromkeys(r['mode'] for r in rows))
-    fig = _figure(max(6.0, 1.6 * len(labels) + 2.0), 4.8)
-    ax = fig.subplots()
-    width = 0.8 / max(1, len(modes))
+    labels, modes, fig, ax, width = _grouped_axes(rows, 'mode')
     values = []
     for j, mode in enumerate(modes):
         marker = REPLAN_MARKERS.get(mode, 'd')
