@@ -106,8 +106,8 @@ def test_short_request_answered_during_a_long_goal_then_cancel(planner, client):
         latencies.append(time.monotonic() - t0)
         assert response.success, response.message
     assert not result.done(), 'the long goal ended before the short requests'
-    if plan_accepts_progress():
-        wait_until(lambda: feedback, TIMEOUT, what='feedback of the long goal')
+    assert plan_accepts_progress()  # the core reports progress (issue 13)
+    wait_until(lambda: feedback, TIMEOUT, what='feedback of the long goal')
     rss = {'node': _rss_mb(planner.pid), 'workers': [_rss_mb(p) for p in pids]}
     print(f'\nK = 7 latency: idle {1e3 * idle_latency:.1f} ms; during a K = 1500 og goal '
           f'{", ".join(f"{1e3 * v:.1f}" for v in latencies)} ms; RSS [MB]: node '

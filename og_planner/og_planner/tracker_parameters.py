@@ -46,7 +46,7 @@ from og_planner.conversions import renamed_error
 from og_planner.core.errors import ProblemError, format_value
 from og_planner.core.replanning import ReplanPolicy
 from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.parameters import ParameterSpec
+from og_planner.parameters import ParameterSpec, yaml_bool_words
 from og_planner.tracker_goals import AUTO_FILTER, filter_parameter_reason
 
 __all__ = ['CHOICES', 'DEFAULTS', 'NUMBER_RANGES', 'RANGES', 'PARAMETER_SPECS',
@@ -317,5 +317,7 @@ PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
                   range=(NUMBER_RANGES[name][:2] if name in NUMBER_RANGES
                          and not any(NUMBER_RANGES[name][2:]) else None),
                   dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
-                  or name == 'iekf_tolerance')
+                  or name == 'iekf_tolerance',
+                  # replan_mode's "off": `-p replan_mode:=off` and `ros2 param set` send False
+                  bool_words=yaml_bool_words(CHOICES.get(name, ())))
     for name, default in DEFAULTS.items())

@@ -211,10 +211,10 @@ def test_a_request_is_answered_while_a_long_solve_runs_and_cancel(harness_factor
     future = params.call_async(GetParameters.Request(names=['solver_workers']))
     wait_until(future.done, TIMEOUT, what='get_parameters during the long solve')
     assert future.result().values[0].integer_value == 2
-    if plan_accepts_progress():
-        wait_until(lambda: feedback, TIMEOUT, what='feedback of the long solve')
-        fb = feedback[-1].feedback
-        assert fb.iteration >= 0 and fb.elapsed >= 0.0
+    assert plan_accepts_progress()  # the core reports progress (issue 13)
+    wait_until(lambda: feedback, TIMEOUT, what='feedback of the long solve')
+    fb = feedback[-1].feedback
+    assert fb.iteration >= 0 and fb.elapsed >= 0.0
     busy = h.node.pool.busy_pids()
     assert len(busy) == 1
     cancel = handle.cancel_goal_async()

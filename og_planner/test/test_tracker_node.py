@@ -530,6 +530,7 @@ def test_cancel_while_waiting(graph, robot):
     ('iekf_tolerance', 0.0, 'iekf_tolerance = 0.0'),
     ('iekf_tolerance', float('inf'), 'iekf_tolerance = inf'),
     ('replan_mode', 'sometimes', "replan_mode = 'sometimes': must be one of off, every"),
+    ('replan_mode', True, 'replan_mode: expected type STRING, got BOOL'),  # no word for true
     ('replan_nis_probability', 1.0, 'replan_nis_probability = 1.0: must be in (0, 1)'),
     ('replan_sigma_bound', 0.0, 'replan_sigma_bound = 0.0: must be in (0'),
     ('replan_sigma_bound', float('nan'), 'replan_sigma_bound: need a finite number'),
@@ -851,3 +852,10 @@ def test_replan_with_a_planner_that_does_not_answer(graph, robot):
         executor.shutdown(timeout_sec=2.0)
         thread.join(timeout=2.0)
         node.destroy_node()
+
+
+def test_replan_mode_off_as_yaml_reads_it(graph):
+    """``ros2 param set /tracker replan_mode off`` sends False (YAML 1.1): it means "off"."""
+    graph.set_params(replan_mode='every')
+    graph.set_params(replan_mode=False)
+    assert graph.tracker.get_parameter('replan_mode').value == 'off'
