@@ -213,6 +213,10 @@ def test_impostor_values_are_rejected_and_counted(tmp_path, graph_timeouts):
                 assert wrapped.status == GoalStatus.STATUS_SUCCEEDED, result.message
                 assert not any('gated' in r or 'NIS' in r for r in result.verdict_reasons), \
                     result.verdict_reasons
+                # The impostor's own subscription may lag behind the tracker on a loaded
+                # machine: wait until it has seen the command of every step.
+                wait_until(lambda: len(impostor.commands) >= steps, 30.0,
+                           what='the impostor seeing every command of the execution')
                 jumps, n_used = _jumps_and_uses(problem, result, impostor.commands)
                 all_jumps += jumps
                 used += n_used
