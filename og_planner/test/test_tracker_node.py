@@ -797,12 +797,16 @@ def test_replan_without_a_planner_continues_or_aborts_within_the_timeout(graph, 
         assert (result.revision, result.replans, result.replan_failures) == (0, 0, 2)
         np.testing.assert_allclose([b.mean for b in result.executed_beliefs],
                                    graph.plan.states, atol=1e-9)
-        wait_until(lambda: len(feedback) >= graph.problem.horizon, WAIT, what='feedback')
-        failed = [f for f in feedback if f.event == 'replan_failed']
-        assert [f.step for f in failed] == [2, 4]
-        assert all('not available' in f.event_message and 'continuing on revision 0'
-                   in f.event_message for f in failed), failed[0].event_message
+        # rclpy drops feedback that arrives after the result (ActionClient removes the
+        # goal's feedback callback then): the events are the complete record, the
+        # feedback that arrived must agree with them.
         mine = events.of(execution_id, 'succeeded')
+        failed = [e for e in mine if e.event == 'replan_failed']
+        assert [e.step for e in failed] == [2, 4]
+        assert all('not available' in e.message and 'continuing on revision 0'
+                   in e.message for e in failed), failed[0].message
+        assert all((f.step, f.event) in ((2, 'replan_failed'), (4, 'replan_failed'))
+                   for f in feedback if f.event), [(f.step, f.event) for f in feedback]
         assert [e.event for e in mine] == ['started', 'replan_failed', 'replan_failed',
                                            'succeeded']
         assert elapsed < 2 * 0.3 + WAIT
@@ -833,19 +837,20 @@ def test_replan_with_a_planner_that_does_not_answer(graph, robot):
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
+    events = _Events(graph)
     graph.set_params(replan_mode='every', replan_period=3, replan_timeout=0.5)
     try:
         wait_until(lambda: graph.tracker._plan_client.service_is_ready(), WAIT,
                    what='the hung plan service')
-        _id, wrapped, feedback = _run(graph, graph.plan_msg())
+        execution_id, wrapped, feedback = _run(graph, graph.plan_msg())
         result = wrapped.result
         # Step 3 only: at step 6 one step is left (the policy's min_remaining is 2).
         assert result.success and result.replan_failures == 1 and result.revision == 0
-        wait_until(lambda: len(feedback) >= graph.problem.horizon, WAIT, what='feedback')
-        failed = [f for f in feedback if f.event == 'replan_failed']
-        assert [f.step for f in failed] == [3], failed
-        assert 'did not answer the replan within replan_timeout = 0.5 s' in \
-            failed[0].event_message
+        failed = [e for e in events.of(execution_id, 'succeeded')
+                  if e.event == 'replan_failed']  # (late feedback may be dropped: events)
+        assert [e.step for e in failed] == [3], failed
+        assert 'did not answer the replan within replan_timeout = 0.5 s' in failed[0].message
+        assert all((f.step, f.event) == (3, 'replan_failed') for f in feedback if f.event)
     finally:
         release.set()
         graph.set_params(replan_mode='off', replan_timeout=5.0)
