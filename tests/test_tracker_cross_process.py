@@ -232,8 +232,11 @@ def test_impostor_values_are_rejected_and_counted(tmp_path, graph_timeouts):
                 s = graph.client.tracker_status
                 return sum(int(s.get(f'rejected: {k} (total)', '0'))
                            for k in ('gated', 'late', 'old step'))
+            # ``range`` is best effort (sensor data QoS, depth 5): on a loaded machine some
+            # bogus values never reach the tracker (a stress run lost 8 of 90), so at least
+            # 80 % of those sent must be counted, not all.
             assert graph.spin_until(
-                lambda: counted() + gated_steps >= sent - used - last_step, 10.0), \
+                lambda: counted() + gated_steps >= 0.8 * (sent - used - last_step), 10.0), \
                 (counted(), gated_steps, sent, used, last_step, graph.client.tracker_status)
             graph_status = dict(graph.client.tracker_status)
             n_counted = counted()
