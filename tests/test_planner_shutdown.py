@@ -147,7 +147,9 @@ def test_signal_mid_publish_completes_the_plan_on_all_topics(planner, client, si
     assert signalled.wait(TIMEOUT), 'no plan published'
     _assert_clean_exit(planner)
     # Nothing half-published: the path and markers of the same plan arrived too.
-    wait_until(lambda: client.received['path'] and client.received['markers'], 5.0,
+    # (K = 4000: megabytes of markers; on a loaded machine their delivery, acknowledged
+    # before the node exits, can reach this client seconds after the trajectory.)
+    wait_until(lambda: client.received['path'] and client.received['markers'], TIMEOUT,
                what='the path and markers of the plan whose trajectory arrived')
     stamp = client.received['trajectory'][0].header.stamp
     assert client.received['path'][0].header.stamp == stamp
