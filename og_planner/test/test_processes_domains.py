@@ -17,7 +17,10 @@ def test_an_id_used_by_a_live_process_is_not_leased(tmp_path, monkeypatch):
     squatter = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'],
                                 env={**os.environ, 'ROS_DOMAIN_ID': str(domain)})
     try:
-        assert squatter.pid in processes_on_domain(domain)
+        # Until the child has exec'd, /proc/<pid>/environ is still the parent's (a loaded
+        # clean-clone run caught it there): wait for the exec, bounded.
+        assert processes.wait_until(lambda: squatter.pid in processes_on_domain(domain), 30.0,
+                                    what='the squatter started with ROS_DOMAIN_ID 99')
         with pytest.raises(RuntimeError, match='used by a live process'):
             allocate_domain_id(candidates=[domain])
     finally:
