@@ -3,13 +3,13 @@
 Runs before any test module imports rclpy: ROS discovery stays on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), every session has a ``ROS_DOMAIN_ID``
 and ROS logs go under the workspace. Fixtures hand each ROS test its own leased domain id
-(:func:`og_planner.processes.allocate_domain_id`), an rclpy context on it, a list of
+(:func:`og_planner.ros.processes.allocate_domain_id`), an rclpy context on it, a list of
 started processes that is stopped by PID afterwards, whatever the test did, and the
 generous waits of the cross-process tests (:data:`GRAPH_TIMEOUTS`).
 
 No orphans: a process a test started is stopped by its fixture's finalizer (pytest-timeout's
 default ``signal`` method fails the test with an exception, so finalizers run); whatever
-is still registered in :mod:`og_planner.processes` is stopped when the session ends (and
+is still registered in :mod:`og_planner.ros.processes` is stopped when the session ends (and
 at interpreter exit); and every child has ``PR_SET_PDEATHSIG`` = SIGTERM, which covers the
 ``thread`` method's ``os._exit`` and a killed pytest.
 """
@@ -33,7 +33,7 @@ for _pkg in ('og_planner', 'sim_robot'):
         sys.path.insert(0, _p)
 
 # After the sys.path set-up above, which makes og_planner importable.
-from og_planner.processes import allocate_domain_id, stop_all, stop_registered  # noqa: E402
+from og_planner.ros.processes import allocate_domain_id, stop_all, stop_registered  # noqa: E402
 
 #: Waits of the cross-process tests: generous, since the machine may be loaded (the test
 #: fails with a message saying what it waited for, never by a fixed sleep). ``timeout``

@@ -65,7 +65,10 @@ _SRC = pathlib.Path(__file__).resolve().parents[1] / "og_planner"
 if _SRC.is_dir() and str(_SRC) not in sys.path:
     sys.path.insert(0, str(_SRC))
 
-from og_planner.core import SCENARIOS, PlanFunctions, PlanningProblem, load_scenario, plan  # noqa: E402
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario  # noqa: E402
+from og_planner.core.planning.objectives import PlanFunctions  # noqa: E402
+from og_planner.core.models.problem import PlanningProblem  # noqa: E402
+from og_planner.core.planning.optimizer import plan  # noqa: E402
 
 try:  # benchmark-only dependency
     import casadi as ca
@@ -353,8 +356,7 @@ def random_problems(n: int, seed: int = 1) -> List[PlanningProblem]:
 
 def section_random(n: int) -> Dict[str, Any]:
     print(f"\n== 4. Robustness: {n} seeded random T-LQG problems (K = 7, see the module docstring)")
-    import og_planner.core.ipm as ipm_mod
-    import og_planner.core.optimizer as opt_mod
+    import og_planner.core.planning.ipm as ipm_mod
 
     probs = random_problems(n)
     solvers: Dict[str, Callable[[PlanningProblem], Dict[str, Any]]] = {}
@@ -369,13 +371,13 @@ def section_random(n: int) -> Dict[str, Any]:
                 "time": t, "gap": gap}
 
     def ours_no_soc(p: PlanningProblem) -> Dict[str, Any]:
-        saved = opt_mod.ipm_minimize  # ablation: the same solver with the correction off
-        opt_mod.ipm_minimize = lambda *a, **k: ipm_mod.ipm_minimize(
+        saved = ipm_mod.ipm_minimize  # ablation: the same solver with the correction off
+        ipm_mod.ipm_minimize = lambda *a, **k: ipm_mod.ipm_minimize(
             *a, **dict(k, second_order_correction=False))
         try:
             return ours(p)
         finally:
-            opt_mod.ipm_minimize = saved
+            ipm_mod.ipm_minimize = saved
 
     def ipopt(p: PlanningProblem) -> Dict[str, Any]:
         b = casadi_ipopt(p, "tlqg")

@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from og_planner.core.scenarios import load_scenario
-from og_planner.demo_graph import DemoGraph
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.demo.graph import DemoGraph
 
 
 def main() -> int:

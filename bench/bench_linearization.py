@@ -6,13 +6,13 @@ For each paper scenario (Section V) the plans
 * ``initial`` - the printed initial path (evaluated, not optimized),
 * ``og``      - Problem 2, condition number,
 * ``tlqg``    - Problem 3 (nominal linearization),
-* ``lin_aware`` - the linearization-aware objective (:mod:`og_planner.core.lin_aware`,
+* ``lin_aware`` - the linearization-aware objective (:mod:`og_planner.core.planning.lin_aware`,
   default construction: statistical linear regression, Gauss-Hermite 3 x 3), and, for the
   choice of construction, ``la_slr_ut`` (SLR with the unscented transform) and
   ``la_efim_gh`` (expected Fisher information, the PCRB's information term),
 
 are each executed ``--runs`` times (seed ``--seed``; common random numbers across plans)
-in the closed loop of :func:`og_planner.core.monte_carlo.monte_carlo`, with the EKF, the
+in the closed loop of :func:`og_planner.core.evaluation.monte_carlo.monte_carlo`, with the EKF, the
 iterated EKF and the statistically linearized (Gauss-Hermite) filter ``slr``. Printed:
 planned ``sum tr P+`` (the plan's promise), executed ``sum tr MSE``
 with its 95 % bootstrap interval, the ratio and the verdict "promise kept"
@@ -32,9 +32,10 @@ import time
 
 import numpy as np
 
-from og_planner.core.optimizer import evaluate, plan
-from og_planner.core.promise import compare_executions
-from og_planner.core.scenarios import load_scenario
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.evaluation.promise import compare_executions
+from og_planner.core.models.scenarios import load_scenario
 
 SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
 NEW = ("lin_aware", "la_slr_ut", "la_efim_gh")

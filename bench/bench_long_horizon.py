@@ -12,7 +12,7 @@ One run prints, side by side, for T-LQG on
 the columns
 
 * ours, stage-wise: ``plan(..., newton="stagewise")``, the O(K) Riccati recursion of
-  :mod:`og_planner.core.stagewise` (what ``auto`` takes for K > 24);
+  :mod:`og_planner.core.planning.stagewise` (what ``auto`` takes for K > 24);
 * ours, dense: ``newton="dense"``, the ``2K x 2K`` Cholesky (the step before issue 13;
   ``auto`` for K <= 24), stopped at ``--dense-cap`` seconds;
 * CasADi + IPOPT single shooting (bench_core.casadi_ipopt: the same variables as ours,
@@ -54,8 +54,11 @@ for _p in (str(_SRC), str(_HERE)):
         sys.path.insert(0, _p)
 
 from bench_core import ca, casadi_ipopt  # noqa: E402
-from og_planner.core import PlanFunctions, PlanningProblem, load_scenario, plan  # noqa: E402
-from og_planner.core.riccati import covariance_evolution, rollout  # noqa: E402
+from og_planner.core.planning.objectives import PlanFunctions  # noqa: E402
+from og_planner.core.models.problem import PlanningProblem  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario  # noqa: E402
+from og_planner.core.planning.optimizer import plan  # noqa: E402
+from og_planner.core.planning.riccati import covariance_evolution, rollout  # noqa: E402
 
 SCENARIO_NAMES = ("paper_range_squared", "paper_range", "paper_range_low_noise")
 

@@ -6,7 +6,7 @@ Sections (every run seeded; run ``i`` of a Monte Carlo is reset with ``seed + i`
 1. Horizon-300 ``initial`` plan: the ``paper_range_squared`` scenario (the default scenario,
    Sec. V-A) with ``horizon = 300`` and the straight-line initial path, evaluated (objective
    ``initial``); ``--h300-runs`` (default 20) Monte-Carlo runs executed without replanning
-   and with replanning on deviation (:class:`~og_planner.core.replanning.ReplanPolicy`
+   and with replanning on deviation (:class:`~og_planner.core.execution.replan_policy.ReplanPolicy`
    defaults). Printed: the fraction of runs ending with the error within 3 sigma of the
    final ``P`` (target >= 95 % with replanning), the verdict's success fraction, and how
    many runs beyond 3 sigma the verdict still calls success (target 0 without replanning).
@@ -35,11 +35,12 @@ from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
-from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
-from og_planner.core.optimizer import evaluate, plan
-from og_planner.core.problem import straight_line_controls
-from og_planner.core.replanning import ReplanPolicy
-from og_planner.core.scenarios import SCENARIOS, load_scenario
+from og_planner.core.evaluation.monte_carlo import MonteCarloResult, monte_carlo
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.models.problem import straight_line_controls
+from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
 POLICIES: Dict[str, ReplanPolicy] = {
     'off': ReplanPolicy(),

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Resident memory of planner_node over N refused Plan requests (a measurement, not a test).
 
-Starts the installed ``planner_node`` (:func:`og_planner.processes.start_node`, its own
+Starts the installed ``planner_node`` (:func:`og_planner.ros.processes.start_node`, its own
 leased domain), sends N requests that are refused (8 in flight at a time: the service
 queue keeps 10), and prints the node's VmRSS every N/10 requests, the length of the
 response message and the size of the node's output.
@@ -29,7 +29,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from og_interfaces_msgs.srv import Plan
-from og_planner.processes import allocate_domain_id, start_node, wait_until
+from og_planner.ros.processes import allocate_domain_id, start_node, wait_until
 
 IN_FLIGHT = 8
 

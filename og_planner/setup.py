@@ -9,7 +9,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={'og_planner.core': ['scenarios/*.yaml']},
+    package_data={'og_planner.core.models': ['scenario_files/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -25,14 +25,14 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'og-plan = og_planner.core.cli:main',
-            'og-demo = og_planner.demo:main',
+            'og-plan = og_planner.plan_cli:main',
+            'og-demo = og_planner.demo.cli:main',
             'og-report = og_planner.report.cli:main',
             'og-report-all = og_planner.report.cli:main_all',
             'og-bag-repair = og_planner.bag.recovery:main',
-            'recorder_node = og_planner.recorder_node:main',
-            'planner_node = og_planner.planner_node:main',
-            'tracker_node = og_planner.tracker_node:main',
+            'recorder_node = og_planner.recorder.node:main',
+            'planner_node = og_planner.planner.node:main',
+            'tracker_node = og_planner.tracker.node:main',
         ],
     },
 )

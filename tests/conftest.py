@@ -4,7 +4,12 @@ The root ``conftest.py`` has the domain-id, context and process fixtures.
 """
 import pytest
 
-from og_planner.processes import ExecutableNotFoundError, find_executable, start_node, wait_until
+from og_planner.ros.processes import (
+    ExecutableNotFoundError,
+    find_executable,
+    start_node,
+    wait_until,
+)
 
 #: How long the installed ``planner_node`` may take to say ``ready`` (workers warm) [s].
 PLANNER_READY_TIMEOUT = 60.0

@@ -12,8 +12,10 @@ import signal
 
 import pytest
 
-from og_planner import demo
-from og_planner.report import _top_level_markdown, offline_record, summarize
+from og_planner.demo import cli as demo
+from og_planner.report.markdown import top_level_markdown
+from og_planner.report.experiments import offline_record
+from og_planner.report.summary import summarize
 
 
 @pytest.fixture(scope='module')
@@ -30,7 +32,7 @@ def _reports_section(markdown: str) -> str:
 
 def test_top_level_report_gives_solve_times_of_a_graph_run(graph_like_summary):
     s = graph_like_summary
-    text = _reports_section(_top_level_markdown([('paper_range_squared', s)], 2, 'intro'))
+    text = _reports_section(top_level_markdown([('paper_range_squared', s)], 2, 'intro'))
     assert 'nan' not in text, text
     total = sum(p['solve_time'] for p in s['plans'])
     assert f'planner node solve time {total:.3f} s' in text, text
@@ -38,7 +40,7 @@ def test_top_level_report_gives_solve_times_of_a_graph_run(graph_like_summary):
 
 def test_top_level_report_gives_planning_wall_time_offline(graph_like_summary):
     s = {**graph_like_summary, 'timing': {**graph_like_summary['timing'], 'planning': 1.25}}
-    text = _reports_section(_top_level_markdown([('paper_range_squared', s)], 2, 'intro'))
+    text = _reports_section(top_level_markdown([('paper_range_squared', s)], 2, 'intro'))
     assert '(planning 1.25 s, Monte Carlo' in text, text
 
 

@@ -4,9 +4,9 @@ And the run_info record that names each plan's label and filter (what og-report 
 """
 import json
 
-from og_planner import demo
-from og_planner.demo_graph import DEFAULT_PLANS, ExecutedPlan
-from og_planner.report import parse_run_info
+from og_planner.demo import cli as demo
+from og_planner.demo.graph import DEFAULT_PLANS, ExecutedPlan
+from og_planner.report.run_info import parse_run_info
 
 
 def test_default_plans_are_the_papers_three_and_lin_aware():

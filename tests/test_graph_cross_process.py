@@ -14,11 +14,11 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.core.ekf import mean_nees_band, nees
-from og_planner.core.optimizer import plan
-from og_planner.core.scenarios import load_scenario
+from og_planner.core.estimation.consistency import mean_nees_band, nees
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.models.scenarios import load_scenario
 
-from og_planner.demo_graph import DemoGraph
+from og_planner.demo.graph import DemoGraph
 
 SCENARIO = 'paper_range_squared'
 
@@ -90,11 +90,16 @@ def _core_replay(problem, plan_msg, x0_true, **filter_options):
 
     ClosedLoop: the filter and the LQR feedback of the tracker.
     """
-    from og_planner.conversions import trajectory_from_msg
-    from og_planner.core.closed_loop import ClosedLoop
-    from og_planner.core.ekf import BeliefEKF, LQGTracker, resolve_weight
-    from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-    from og_planner.core.simulation import RobotSimulator
+    from og_planner.ros.conversions import trajectory_from_msg
+    from og_planner.core.execution.closed_loop import ClosedLoop
+    from og_planner.core.estimation.ekf import BeliefEKF
+    from og_planner.core.execution.lqg import LQGTracker
+    from og_planner.core.planning.feedback import resolve_weight
+    from og_planner.core.planning.feedback import (
+        DEFAULT_LQR_CONTROL_WEIGHT,
+        DEFAULT_LQR_STATE_WEIGHT,
+    )
+    from og_planner.core.execution.simulation import RobotSimulator
 
     _, states, covs, controls = trajectory_from_msg(plan_msg)
     motion = problem.motion()
@@ -171,7 +176,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     its estimate, which the SLR update moves off the nominal even without noise; at t = 1
     the two coincide (D⁻_1 = 0, x̂⁻_1 = x^p_1).
     """
-    from og_planner.core.monte_carlo import simulate_run
+    from og_planner.core.evaluation.monte_carlo import simulate_run
 
     problem = load_scenario(SCENARIO)
     response = quiet_graph.client.plan('lin_aware')
@@ -197,7 +202,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
 
 def test_demo_runs_the_lin_aware_plan_with_its_filter(quiet_graph):
     """og-demo's run_plans: the lin_aware plan names slr and the tracker ran slr."""
-    from og_planner.demo_graph import DEFAULT_PLANS, run_plans
+    from og_planner.demo.graph import DEFAULT_PLANS, run_plans
 
     (result,) = run_plans(quiet_graph.client, plans=DEFAULT_PLANS[-1:])
     assert result.success and result.executed_success, result

@@ -19,9 +19,9 @@ from rcl_interfaces.srv import GetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import parameter_value_to_python
 
-from og_planner.core.scenarios import load_scenario
-from og_planner.demo_graph import write_params_file
-from og_planner.processes import start_node
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.demo.graph import write_params_file
+from og_planner.ros.processes import start_node
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = [ROOT / 'og_planner' / 'config' / 'paper_range_squared.yaml',

@@ -1,6 +1,6 @@
 """Cross-process: planner_node stops cleanly on SIGINT / SIGTERM at any moment.
 
-The installed ``planner_node`` is started with :func:`og_planner.processes.start_node`
+The installed ``planner_node`` is started with :func:`og_planner.ros.processes.start_node`
 and signalled while a plan is being published and in the middle of a long solve (SIGINT
 while idle: ``og_planner/test/test_planner_node.py``). Each time it must exit with code 0
 within a bounded time, print no traceback, and publish either a plan on all three topics
@@ -37,8 +37,8 @@ from visualization_msgs.msg import MarkerArray
 from og_interfaces_msgs.msg import BeliefTrajectory
 from og_interfaces_msgs.srv import Plan
 
-from og_planner import planner_node
-from og_planner.processes import pid_alive, wait_until
+from og_planner.planner import node as planner_node
+from og_planner.ros.processes import pid_alive, wait_until
 
 TIMEOUT = 30.0
 #: A clean stop must take at most this long (the stop escalates to SIGTERM after 5 s).

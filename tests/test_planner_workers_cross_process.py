@@ -30,9 +30,9 @@ from og_interfaces_msgs.action import PlanTrajectory
 from og_interfaces_msgs.msg import BeliefTrajectory
 from og_interfaces_msgs.srv import Plan
 
-from og_planner import planner_node
-from og_planner.plan_workers import plan_accepts_progress
-from og_planner.processes import wait_until
+from og_planner.planner import node as planner_node
+from og_planner.planner.worker import plan_accepts_progress
+from og_planner.ros.processes import wait_until
 
 TIMEOUT = 60.0
 

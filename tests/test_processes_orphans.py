@@ -1,6 +1,6 @@
-"""No orphans: a node started through :mod:`og_planner.processes` never outlives its parent.
+"""No orphans: a node started through :mod:`og_planner.ros.processes` never outlives its parent.
 
-A parent Python process starts ``sim_robot_node`` with :func:`og_planner.processes.start_node`
+A parent Python process starts ``sim_robot_node`` with :func:`og_planner.ros.processes.start_node`
 and then ends without stopping it — by ``os._exit`` (what pytest-timeout's ``thread`` method
 does on a timeout), by SIGKILL, or by a normal exit — and the node must be gone soon after
 (``PR_SET_PDEATHSIG``; the ``atexit`` stop for the normal exit). Before, such a node kept
@@ -16,7 +16,12 @@ import textwrap
 
 import pytest
 
-from og_planner.processes import ExecutableNotFoundError, find_executable, pid_alive, wait_until
+from og_planner.ros.processes import (
+    ExecutableNotFoundError,
+    find_executable,
+    pid_alive,
+    wait_until,
+)
 
 try:
     find_executable('sim_robot', 'sim_robot_node')

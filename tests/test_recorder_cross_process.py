@@ -32,9 +32,9 @@ import rclpy.executors
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 
-from og_planner.bag import messages_by_topic, read_messages, to_builtin
-from og_planner.processes import ExecutableNotFoundError, find_executable
-from og_planner.processes import start_node, wait_until
+from og_planner.bag.reader import messages_by_topic, read_messages, to_builtin
+from og_planner.ros.processes import ExecutableNotFoundError, find_executable
+from og_planner.ros.processes import start_node, wait_until
 
 try:
     find_executable('og_planner', 'recorder_node')
@@ -272,8 +272,8 @@ REQUIRED_SHARE = 0.95
 
 def _graph_and_counters(tmp_path: Path):
     """Start the real graph recording to ``tmp_path/bag``, and the test's counting subscribers."""
-    from og_planner.demo import default_params_file
-    from og_planner.demo_graph import DemoGraph
+    from og_planner.demo.cli import default_params_file
+    from og_planner.demo.graph import DemoGraph
 
     params = default_params_file()
     if params is None:  # pragma: no cover - workspace not installed
@@ -313,7 +313,7 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
-    from og_planner.report import main as og_report
+    from og_planner.report.cli import main as og_report
 
     graph, stamps = _graph_and_counters(tmp_path)
     bag = tmp_path / 'bag'

@@ -3,10 +3,11 @@
 planner_node, sim_robot_node and tracker_node run as in ``og-demo`` (the robot reset with a
 seed before each execution, the tracker's own reset off); recorder_node records the plans,
 the executed beliefs, the true states, the action feedback and a ``run_info`` record
-published as og-demo does (:func:`og_planner.demo.run_info_text`).
+published as og-demo does (:func:`og_planner.demo.cli.run_info_text`).
 ``og-report`` on that bag alone must then find, for every plan, that the offline replay of
-the recorded seed — the same :class:`~og_planner.core.simulation.RobotSimulator`,
-:class:`~og_planner.core.ekf.BeliefEKF` and :class:`~og_planner.core.ekf.LQGTracker` —
+the recorded seed — the same :class:`~og_planner.core.execution.simulation.RobotSimulator`,
+:class:`~og_planner.core.estimation.ekf.BeliefEKF` and
+:class:`~og_planner.core.execution.lqg.LQGTracker` —
 gives the recorded true states and EKF beliefs exactly: one true system, the same random
 numbers in the same order, offline and through the ROS graph. A plan executed twice is
 reported twice, each execution with its id, the plan id and its outcome.
@@ -21,7 +22,7 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.srv')
 pytest.importorskip('std_msgs.msg')
 
-from og_planner.processes import ExecutableNotFoundError, find_executable
+from og_planner.ros.processes import ExecutableNotFoundError, find_executable
 
 try:
     find_executable('og_planner', 'recorder_node')
@@ -37,8 +38,8 @@ def _recording_graph(tmp_path, bag, graph_timeouts, *tracker_params: str):
     ``tracker_params`` are further ``name:=value`` parameters of the tracker. Skips the test
     when the workspace is not installed.
     """
-    from og_planner.demo import default_params_file
-    from og_planner.demo_graph import DemoGraph
+    from og_planner.demo.cli import default_params_file
+    from og_planner.demo.graph import DemoGraph
 
     params = default_params_file()
     if params is None:
@@ -52,9 +53,9 @@ def _recording_graph(tmp_path, bag, graph_timeouts, *tracker_params: str):
 
 @pytest.mark.timeout(300)
 def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
-    from og_planner.demo import run_info_text
-    from og_planner.demo_graph import run_plans
-    from og_planner.report import main
+    from og_planner.demo.cli import run_info_text
+    from og_planner.demo.graph import run_plans
+    from og_planner.report.cli import main
 
     bag = tmp_path / 'run_bag'
     # What og-demo does: the graph with the recorder, seeded executions, run_info, close.
@@ -110,8 +111,9 @@ def test_two_executions_of_one_plan_are_reported_with_the_plan_id(tmp_path, grap
     from rclpy.qos import QoSProfile
     from unique_identifier_msgs.msg import UUID
 
-    from og_planner.processes import wait_until
-    from og_planner.report import main, make_run_info
+    from og_planner.ros.processes import wait_until
+    from og_planner.report.cli import main
+    from og_planner.report.run_info import make_run_info
 
     bag = tmp_path / 'run_bag'
     results, ids = [], []
@@ -196,7 +198,8 @@ def test_executions_with_replans_are_reported_with_their_revisions(tmp_path, gra
     from og_interfaces_msgs.action import Execute
     from unique_identifier_msgs.msg import UUID
 
-    from og_planner.report import main, make_run_info
+    from og_planner.report.cli import main
+    from og_planner.report.run_info import make_run_info
 
     bag = tmp_path / 'run_bag'
     runs = []

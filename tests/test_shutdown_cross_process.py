@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.action')
 
-from og_planner.processes import ExecutableNotFoundError, find_executable
+from og_planner.ros.processes import ExecutableNotFoundError, find_executable
 
 try:
     find_executable('og_planner', 'tracker_node')
@@ -38,7 +38,7 @@ class Client:
 
         from og_interfaces_msgs.action import Execute
         from og_interfaces_msgs.msg import RobotInfo
-        from og_planner.tracker_node import ROBOT_INFO_QOS
+        from og_planner.tracker.node import ROBOT_INFO_QOS
 
         self.timeout = timeout
         self.node = rclpy.create_node('shutdown_test_client', context=context)
@@ -86,9 +86,9 @@ class Client:
 
 @pytest.fixture
 def plan_msg():
-    from og_planner.conversions import trajectory_to_msg
-    from og_planner.core.optimizer import evaluate
-    from og_planner.core.scenarios import load_scenario
+    from og_planner.ros.conversions import trajectory_to_msg
+    from og_planner.core.planning.plan_result import evaluate
+    from og_planner.core.models.scenarios import load_scenario
 
     problem = load_scenario(SCENARIO).validate()
     result = evaluate(problem, problem.initial_guess())
@@ -99,9 +99,9 @@ def plan_msg():
 @pytest.fixture
 def graph(ros_context, ros_domain_id, node_processes, tmp_path, graph_timeouts):
     """sim_robot_node and tracker_node (reset before each execution), and a client."""
-    from og_planner.core.scenarios import load_scenario
-    from og_planner.demo_graph import write_params_file
-    from og_planner.processes import start_node
+    from og_planner.core.models.scenarios import load_scenario
+    from og_planner.demo.graph import write_params_file
+    from og_planner.ros.processes import start_node
 
     params = write_params_file(load_scenario(SCENARIO), tmp_path / 'params.yaml', {
         'sim_robot': {'mode': 'lockstep'},

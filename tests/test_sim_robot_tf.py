@@ -23,7 +23,7 @@ from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 
 from og_interfaces_msgs.msg import BeliefState, ControlCommand
 from og_interfaces_msgs.srv import ResetRobot
-from og_planner.processes import start_node, wait_until
+from og_planner.ros.processes import start_node, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'og_planner' / 'config' / 'paper_range_squared.yaml'

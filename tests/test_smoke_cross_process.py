@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.processes import allocate_domain_id, ros_environment, wait_until
+from og_planner.ros.processes import allocate_domain_id, ros_environment, wait_until
 
 PEER = str(Path(__file__).with_name('plan_smoke_peer.py'))
 

@@ -2,7 +2,7 @@
 
 The installed executables (``planner_node``, ``sim_robot_node``, ``tracker_node``, and
 ``recorder_node`` where a bag is checked) run on a leased ``ROS_DOMAIN_ID``
-(:class:`og_planner.demo_graph.DemoGraph`); this process is the client (and, in the
+(:class:`og_planner.demo.graph.DemoGraph`); this process is the client (and, in the
 impostor test, the impostor). Every wait is bounded; :meth:`DemoGraph.close` stops every
 process even when a test fails.
 
@@ -14,9 +14,9 @@ process even when a test fails.
 - Replanning every 2 steps raises the revision, keeps the plan id, publishes the replans on
   ``planned_trajectory`` (they land in the bag), and the execution with a noise-free robot
   equals the core's Monte Carlo run with replanning
-  (:func:`~og_planner.core.monte_carlo.simulate_run`, the same
-  :class:`~og_planner.core.replanning.ReplanningLoop` with
-  :func:`~og_planner.core.replanning.core_replanner`) to 1e-9.
+  (:func:`~og_planner.core.evaluation.monte_carlo.simulate_run`, the same
+  :class:`~og_planner.core.execution.replanning.ReplanningLoop` with
+  :func:`~og_planner.core.execution.replanning.core_replanner`) to 1e-9.
 """
 from __future__ import annotations
 
@@ -27,14 +27,14 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.conversions import trajectory_from_msg, trajectory_to_msg
-from og_planner.core.optimizer import evaluate
-from og_planner.core.monte_carlo import simulate_run
-from og_planner.core.problem import straight_line_controls
-from og_planner.core.replanning import ReplanPolicy
-from og_planner.core.scenarios import load_scenario
-from og_planner.demo_graph import DemoGraph, write_params_file
-from og_planner.processes import wait_until
+from og_planner.ros.conversions import trajectory_from_msg, trajectory_to_msg
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.evaluation.monte_carlo import simulate_run
+from og_planner.core.models.problem import straight_line_controls
+from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.demo.graph import DemoGraph, write_params_file
+from og_planner.ros.processes import wait_until
 
 SCENARIO = 'paper_range_squared'
 
@@ -156,7 +156,7 @@ def _jumps_and_uses(problem, result, commands):
     Returns the Mahalanobis size of each update under the predicted covariance, and the
     number of steps whose executed update equals the EKF update with the bogus values.
     """
-    from og_planner.core.ekf import BeliefEKF
+    from og_planner.core.estimation.ekf import BeliefEKF
 
     motion, obs = problem.motion(), problem.observation()
     ids = list(problem.landmark_ids)

@@ -1,7 +1,7 @@
 # Paper Section V-A (Rafieisakhaei, Chakravorty, Kumar, CDC 2017), range-squared
 # observations: the planner's default problem and the simulated robot's true system.
 # Start every node with `--ros-args --params-file <this file>`.
-# The values equal og_planner.core.scenarios.load_scenario("paper_range_squared")
+# The values equal og_planner.core.models.scenarios.load_scenario("paper_range_squared")
 # (og_planner/test/test_planner_node.py checks it). Matrices are flat, row-major.
 # Doubles are written with a decimal point (ROS parameters are statically typed).
 # Node sections are keyed `/**/<node>`: they match the node in any namespace (e.g.

@@ -2,7 +2,7 @@
 
 No ROS graph: messages are built with the generated Python classes and serialized with
 ``rclpy.serialization.serialize_message`` (what a raw subscription delivers), written with
-:class:`~og_planner.bag.BagWriter` and read back with the AnyReader-based helpers, which
+:class:`~og_planner.bag.writer.BagWriter` and read back with the AnyReader-based helpers, which
 know nothing of our types beyond the definitions embedded in the bag.
 """
 from __future__ import annotations
@@ -32,9 +32,11 @@ from rosbags.rosbag2 import Reader
 from ruamel.yaml import YAML
 from visualization_msgs.msg import Marker, MarkerArray
 
-from og_planner.bag import (PROJECT_TOPICS, BagError, BagReader, BagWriter,
-                            InterfaceLibrary, bag_info, messages_by_topic, project_typestore,
-                            qos_profile, read_messages, to_builtin)
+from og_planner.bag.interfaces import PROJECT_TOPICS, InterfaceLibrary, project_typestore
+from og_planner.bag.errors import BagError
+from og_planner.bag.reader import BagReader, bag_info, messages_by_topic, read_messages, to_builtin
+from og_planner.bag.writer import BagWriter
+from og_planner.bag.qos import qos_profile
 
 LATCHED = qos_profile('reliable', 'transient_local')
 SENSOR = qos_profile('best_effort', 'volatile')

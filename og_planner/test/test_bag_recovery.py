@@ -23,8 +23,10 @@ from og_interfaces_msgs.msg import BeliefState, ControlCommand
 from rosbags.highlevel import AnyReader
 from ruamel.yaml import YAML
 
-from og_planner.bag import (RECOVERED_KEY, BagError, BagWriter, bag_info,
-                            messages_by_topic, qos_profile, to_builtin)
+from og_planner.bag.reader import RECOVERED_KEY, bag_info, messages_by_topic, to_builtin
+from og_planner.bag.errors import BagError
+from og_planner.bag.writer import BagWriter
+from og_planner.bag.qos import qos_profile
 from og_planner.bag.recovery import main, needs_recovery, recover_bag
 
 SENSOR = qos_profile('best_effort', 'volatile')

@@ -1,7 +1,7 @@
-"""The memory budget of a solve (:mod:`og_planner.core.budget`) bounds the measured peak.
+"""The memory budget of a solve (:mod:`og_planner.planner.budget`) bounds the measured peak.
 
 The peak is measured with :mod:`tracemalloc` (numpy reports its array allocations to it)
-around one :func:`~og_planner.core.optimizer.plan` / ``evaluate`` call, on a grid of
+around one :func:`~og_planner.core.planning.optimizer.plan` / ``evaluate`` call, on a grid of
 horizons, landmark counts and objectives (a few iterations each: every iteration
 allocates the same arrays). A solver change that needs more memory than the estimate
 fails here, before a node lets through requests that do not fit.
@@ -13,10 +13,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from og_planner.core import optimizer
-from og_planner.core.budget import (
-    BASE_BYTES, estimate_solve_bytes, format_bytes, solver_method)
-from og_planner.core.scenarios import load_scenario
+from og_planner.core.planning import optimizer
+from og_planner.planner.budget import BASE_BYTES, estimate_solve_bytes, format_bytes, solver_method
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning import plan_result
 
 
 def _problem(horizon: int, landmarks: int, motion_model: str = 'single_integrator'):
@@ -57,7 +57,7 @@ def test_estimate_bounds_the_measured_peak(objective, horizon, landmarks, motion
     tracemalloc.start()
     try:
         if objective == 'initial':
-            optimizer.evaluate(problem, guess)
+            plan_result.evaluate(problem, guess)
         else:
             optimizer.plan(problem, objective=objective, initial_controls=guess,
                            max_iterations=3)

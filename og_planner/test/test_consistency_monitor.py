@@ -1,4 +1,4 @@
-"""Tests of the execution verdict of :mod:`og_planner.core.consistency`.
+"""Tests of the execution verdict of :mod:`og_planner.core.estimation.consistency`.
 
 The NIS window against its two-sided band, the gated fraction, the goal ball with the
 planned confidence (against a brute-force minimum), and parameter validation naming fields.
@@ -8,10 +8,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.consistency import (ConsistencyMonitor, chi2_band, goal_ball_distance,
-                                         within_sigma)
-from og_planner.core.ekf import UpdateOutcome
-from og_planner.core.errors import ProblemError
+from og_planner.core.estimation.consistency import (
+    ConsistencyMonitor,
+    chi2_band,
+    goal_ball_distance,
+    within_sigma,
+)
+from og_planner.core.estimation.ekf import UpdateOutcome
+from og_planner.core.models.errors import ProblemError
 
 
 def _out(nis, dim=2, gated=False):

@@ -1,10 +1,10 @@
-"""og-plan console script (og_planner.core.cli:main): output, JSON, exit codes."""
+"""og-plan console script (og_planner.plan_cli:main): output, JSON, exit codes."""
 
 import json
 
 import pytest
 
-from og_planner.core.cli import main
+from og_planner.plan_cli import main
 
 
 def test_default_scenario_table(capsys):
@@ -32,7 +32,7 @@ def test_json_objectives_and_measures(capsys):
 
 
 def test_problem_file(tmp_path, capsys):
-    from og_planner.core import load_scenario
+    from og_planner.core.models.scenarios import load_scenario
 
     f = tmp_path / "p.json"
     f.write_text(json.dumps(load_scenario("paper_range_low_noise").to_dict()))

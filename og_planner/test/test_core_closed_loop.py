@@ -1,4 +1,4 @@
-"""Tests of :mod:`og_planner.core.closed_loop` (the one closed-loop step) and :mod:`.checks`.
+"""Tests of :mod:`og_planner.core.execution.closed_loop` (the closed-loop step), :mod:`.checks`.
 
 The step against the filter and controller called by hand (exactly equal), the noise-free
 execution reproducing the planned covariances, the order of the two halves, predict-only
@@ -9,14 +9,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.checks import finite_array, finite_vector
-from og_planner.core.closed_loop import ClosedLoop
-from og_planner.core.ekf import BeliefEKF, MeasurementError
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import LQGTracker
-from og_planner.core.optimizer import evaluate
-from og_planner.core.scenarios import load_scenario
-from og_planner.core.simulation import RobotSimulator
+from og_planner.core.models.checks import finite_array, finite_vector
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.estimation.ekf import BeliefEKF, MeasurementError
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.execution.simulation import RobotSimulator
 
 
 def _pieces(name='paper_range_squared'):

@@ -1,11 +1,11 @@
-"""Tests of :mod:`og_planner.core.geometry`: the quaternion of a yaw, and its users."""
+"""Tests of :mod:`og_planner.core.models.geometry`: the quaternion of a yaw, and its users."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from og_planner.core.geometry import yaw_to_quaternion
+from og_planner.core.models.geometry import yaw_to_quaternion
 
 YAWS = [0.0, 0.3, -1.2, np.pi / 2, np.pi, -np.pi, 2.5 * np.pi, 1e-9]
 
@@ -22,8 +22,8 @@ def test_yaw_to_quaternion_matches_scipy(yaw):
 
 def test_every_user_takes_the_core_quaternion():
     """markers, conversions and the simulated robot give exactly the core's values."""
-    markers = pytest.importorskip('og_planner.markers')
-    from og_planner.conversions import pose_with_covariance_to_msg
+    markers = pytest.importorskip('og_planner.ros.markers')
+    from og_planner.ros.conversions import pose_with_covariance_to_msg
     for yaw in YAWS:
         expected = yaw_to_quaternion(yaw)
         q = markers.yaw_to_quaternion(yaw)

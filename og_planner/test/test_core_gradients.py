@@ -9,8 +9,10 @@ import itertools
 import numpy as np
 import pytest
 
-from og_planner.core import MEASURES, PlanningProblem, load_scenario
-from og_planner.core.objectives import PlanFunctions
+from og_planner.core.planning.gramian import MEASURES
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning.objectives import PlanFunctions
 
 SEED = 2024
 H = 1e-6
@@ -98,7 +100,7 @@ def test_tlqg_hessian_matches_fd_of_gradient(kind, coeff, weight):
 
 
 def test_third_derivative_contraction_matches_fd():
-    from og_planner.core import make_observation_model
+    from og_planner.core.models.observation_model import make_observation_model
 
     rng = np.random.default_rng(SEED)
     for kind in ("range", "range_squared", "bearing"):

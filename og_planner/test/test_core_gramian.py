@@ -3,20 +3,19 @@
 import numpy as np
 import pytest
 
-from og_planner.core import (
+from og_planner.core.planning.gramian import (
     MEASURES,
-    SingleIntegrator,
-    Unicycle,
     all_measures,
     gramian_measure,
     is_singular,
-    load_scenario,
-    make_observation_model,
     measure_value_and_gradient,
     observability_gramian,
-    rollout,
     sfim,
 )
+from og_planner.core.models.motion_model import SingleIntegrator, Unicycle
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.models.observation_model import make_observation_model
+from og_planner.core.planning.riccati import rollout
 
 SEED = 11
 
@@ -142,8 +141,8 @@ def test_one_information_recursion_for_gramian_and_objective():
     The planner's OG objective and observability_gramian both run it (the same Q bit for
     bit).
     """
-    from og_planner.core.gramian import information_recursion, position_information
-    from og_planner.core.objectives import PlanFunctions
+    from og_planner.core.planning.gramian import information_recursion, position_information
+    from og_planner.core.planning.objectives import PlanFunctions
 
     rng = np.random.default_rng(SEED)
     model = Unicycle(dt=0.5)

@@ -1,10 +1,13 @@
-"""Interior-point Newton solver (og_planner.core.ipm) and its use by plan()."""
+"""Interior-point Newton solver (og_planner.core.planning.ipm) and its use by plan()."""
 
 import numpy as np
 import pytest
 
-from og_planner.core import ProblemError, evaluate, load_scenario, plan
-from og_planner.core.ipm import _boundary_step, ipm_solve
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.ipm import _boundary_step, ipm_solve
 
 
 def test_ipm_projection_onto_ball():
@@ -155,8 +158,8 @@ def test_ball_constraints_second_order_data_is_exact(name):
     The interior point needs them for its boundary step and its second-order correction:
     c(z + d) = c + A d + curv(d) and d^T (sum lam_i Hess c_i) d = 2 lam . curv(d).
     """
-    from og_planner.core import PlanFunctions
-    from og_planner.core.optimizer import _BallConstraints
+    from og_planner.core.planning.objectives import PlanFunctions
+    from og_planner.core.planning.optimizer import _BallConstraints
 
     f = PlanFunctions(load_scenario(name), "tlqg")
     bc = _BallConstraints(f)

@@ -5,8 +5,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from og_planner.core import SCENARIOS, ProblemError, load_scenario, plan
-from og_planner.core.riccati import covariance_evolution, kalman_update, rollout
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.riccati import covariance_evolution, kalman_update, rollout
 
 
 def _with_landmarks(L, K, seed=0):

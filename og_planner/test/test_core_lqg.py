@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from og_planner.core import ProblemError, clip_control, lqg_control, lqr_gains
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.execution.lqg import clip_control, lqg_control
+from og_planner.core.planning.feedback import lqr_gains
 
 SEED = 3
 

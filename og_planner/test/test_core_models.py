@@ -6,14 +6,9 @@ Analytic Jacobians and Hessians vs finite differences, r = 0 behaviour, registry
 import numpy as np
 import pytest
 
-from og_planner.core import (
-    ObservationSingularityError,
-    ProblemError,
-    SingleIntegrator,
-    Unicycle,
-    make_motion_model,
-    make_observation_model,
-)
+from og_planner.core.models.errors import ObservationSingularityError, ProblemError
+from og_planner.core.models.motion_model import SingleIntegrator, Unicycle, make_motion_model
+from og_planner.core.models.observation_model import make_observation_model
 
 RNG_SEED = 1234
 
@@ -74,7 +69,7 @@ def test_unicycle_jacobian_vjp_matches_fd():
 
 def test_a_model_without_jacobian_vjp_refuses_instead_of_zero_gradients():
     """A new model with state-dependent A that forgets jacobian_vjp must not get zeros."""
-    from og_planner.core.motion_model import _BatchedModel
+    from og_planner.core.models.motion_model import _BatchedModel
 
     class Forgetful(Unicycle):
         jacobian_vjp = _BatchedModel.jacobian_vjp  # as if Unicycle had not written its own
@@ -90,7 +85,7 @@ def test_a_model_without_jacobian_vjp_refuses_instead_of_zero_gradients():
 
 
 def test_motion_model_protocol_has_the_batched_methods():
-    from og_planner.core import MotionModel
+    from og_planner.core.models.motion_model import MotionModel
 
     for name in ("rollout", "jacobians", "state_vjp", "jacobian_vjp", "max_step",
                  "straight_line_controls"):

@@ -8,9 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from og_planner.core import SCENARIOS, PlanFunctions, ProblemError, evaluate, load_scenario, plan
-from og_planner.core.gramian import DEFAULT_MEASURE, check_measure
-from og_planner.core.objectives import check_objective
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.planning.objectives import PlanFunctions
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.gramian import DEFAULT_MEASURE, check_measure
+from og_planner.core.planning.objectives import check_objective
 
 FEAS = 1e-9
 
@@ -152,7 +156,7 @@ def test_no_dense_slsqp_fallback_for_long_horizons():
 
     Its dense workspace would need 128 B (K m)^2; the status says why.
     """
-    from og_planner.core.optimizer import SLSQP_FALLBACK_MAX_VARIABLES
+    from og_planner.core.planning.optimizer import SLSQP_FALLBACK_MAX_VARIABLES
     K = SLSQP_FALLBACK_MAX_VARIABLES // 2 + 1
     p = load_scenario("paper_range_squared")
     # the goal is exactly at reach: K r_u + r_g = distance, so the constraints have no

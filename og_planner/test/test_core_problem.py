@@ -8,16 +8,18 @@ import json
 import numpy as np
 import pytest
 
-from og_planner.core import (
+from og_planner.core.models.scenarios import (
     SCENARIOS,
-    PlanningProblem,
-    ProblemError,
-    controls_from_path,
     list_scenarios,
     load_problem_file,
     load_scenario,
+)
+from og_planner.core.models.problem import (
+    PlanningProblem,
+    controls_from_path,
     straight_line_controls,
 )
+from og_planner.core.models.errors import ProblemError
 
 
 def _base(**changes):
@@ -188,7 +190,7 @@ def test_straight_line_and_path_helpers():
 
 
 def test_bounds_are_inclusive_and_the_paper_scenarios_pass():
-    from og_planner.core import problem as core_problem
+    from og_planner.core.models import problem as core_problem
     ok = PlanningProblem.from_dict(_base(
         measurement_noise=core_problem.MAX_VARIANCE, distance_coeff=core_problem.MAX_VARIANCE,
         landmark_ids=[0, 1, core_problem.MAX_LANDMARK_ID],
@@ -201,7 +203,7 @@ def test_bounds_are_inclusive_and_the_paper_scenarios_pass():
 
 
 def test_messages_quote_a_bounded_prefix_of_huge_values():
-    from og_planner.core.errors import MAX_MESSAGE_CHARS, format_value, shorten
+    from og_planner.core.models.errors import MAX_MESSAGE_CHARS, format_value, shorten
     huge = np.full((1000, 1000), np.nan)
     with pytest.raises(ProblemError) as info:
         PlanningProblem.from_dict(_base(initial_controls=huge)).validate()

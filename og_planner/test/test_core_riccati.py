@@ -7,17 +7,16 @@ equivalence.
 import numpy as np
 import pytest
 
-from og_planner.core import (
-    SingleIntegrator,
-    Unicycle,
+from og_planner.core.models.motion_model import SingleIntegrator, Unicycle
+from og_planner.core.planning.riccati import (
     covariance_evolution,
     kalman_update,
-    load_scenario,
-    make_observation_model,
     rollout,
     tlqg_cost,
 )
-from og_planner.core.objectives import PlanFunctions
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.models.observation_model import make_observation_model
+from og_planner.core.planning.objectives import PlanFunctions
 
 SEED = 7
 

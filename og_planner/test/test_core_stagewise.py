@@ -1,4 +1,4 @@
-"""Stage-wise Newton step (og_planner.core.stagewise) against the dense one, and its scaling."""
+"""Stage-wise Newton step (:mod:`og_planner.core.planning.stagewise`) against the dense one."""
 
 import time
 import tracemalloc
@@ -6,10 +6,12 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from og_planner.core import PlanFunctions, load_scenario, plan
-from og_planner.core.ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
-from og_planner.core.optimizer import _BallConstraints
-from og_planner.core.stagewise import StagewiseNewtonSystem
+from og_planner.core.planning.objectives import PlanFunctions
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
+from og_planner.core.planning.optimizer import _BallConstraints
+from og_planner.core.planning.stagewise import StagewiseNewtonSystem
 
 SCENARIO_NAMES = ["paper_range_squared", "paper_range", "paper_range_low_noise"]
 
@@ -122,8 +124,8 @@ def test_stagewise_solver_matches_dense_solver(idx):
 
 
 def test_auto_takes_stagewise_for_long_horizons_and_plan_validates_newton():
-    from og_planner.core import ProblemError
-    from og_planner.core.optimizer import STAGEWISE_MIN_HORIZON
+    from og_planner.core.models.errors import ProblemError
+    from og_planner.core.planning.optimizer import STAGEWISE_MIN_HORIZON
 
     p = load_scenario("paper_range_squared").copy(horizon=STAGEWISE_MIN_HORIZON + 1,
                                                   control_bound=0.8, initial_controls=None)

@@ -1,8 +1,8 @@
-"""Tests of :mod:`og_planner.core.ekf`: the tracker's EKF step and its LQG controller.
+"""Tests of :mod:`og_planner.core.estimation.ekf`: the tracker's EKF step and its LQG controller.
 
 Levels: the EKF against the planner's Riccati recursion (zero noise: P_t = P^+_t to 1e-12),
 against a hand-written textbook EKF step (1e-12), measurement validation and id reordering,
-the Mahalanobis gate, the LQG law against :mod:`og_planner.core.lqg`, and the consistency
+the Mahalanobis gate, the LQG law against :mod:`og_planner.core.execution.lqg`, and the consistency
 (mean NEES per step inside the 99 % chi-square band) over seeded Monte-Carlo runs.
 """
 from __future__ import annotations
@@ -13,22 +13,17 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from og_planner.core.ekf import (
-    BeliefEKF,
-    LQGTracker,
-    MeasurementError,
-    mean_nees_band,
-    nees,
-    nis_quantile,
-    resolve_weight,
-    wrap_angle,
-)
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import clip_control, lqr_gains
-from og_planner.core.optimizer import evaluate
-from og_planner.core.problem import PlanningProblem
-from og_planner.core.riccati import covariance_evolution, kalman_update, rollout
-from og_planner.core.scenarios import SCENARIOS, load_scenario
+from og_planner.core.estimation.ekf import BeliefEKF, MeasurementError, wrap_angle
+from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.planning.feedback import resolve_weight
+from og_planner.core.estimation.consistency import mean_nees_band, nees, nis_quantile
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.execution.lqg import clip_control
+from og_planner.core.planning.feedback import lqr_gains
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.planning.riccati import covariance_evolution, kalman_update, rollout
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
 
 def _unicycle_bearing_problem() -> PlanningProblem:
@@ -90,7 +85,7 @@ def test_zero_noise_equals_planned_covariance(problem):
 
 
 def test_zero_noise_equals_evaluated_plan():
-    """The same along og_planner.core.optimizer.evaluate (what the planner returns)."""
+    """The same along og_planner.core.planning.plan_result.evaluate (what the planner returns)."""
     problem = load_scenario('paper_range_squared').validate()
     ev = evaluate(problem, problem.initial_guess())
     motion, obs = problem.motion(), problem.observation()

@@ -12,8 +12,13 @@ from rclpy.executors import Executor, MultiThreadedExecutor
 from rclpy.task import Future
 from std_msgs.msg import Int32
 
-from og_planner.executors import (FIXED_IN, PacedMultiThreadedExecutor,
-                                  multi_threaded_executor, needs_backport, rclpy_version)
+from og_planner.ros.executors import (
+    FIXED_IN,
+    PacedMultiThreadedExecutor,
+    multi_threaded_executor,
+    needs_backport,
+    rclpy_version,
+)
 
 
 def test_gate_by_version():
@@ -40,7 +45,7 @@ def test_installed_rclpy_still_has_the_bug_the_gate_assumes():
     assert buggy == needs_backport(), (
         f'rclpy {rclpy_version()}: the stock executor {"still has" if buggy else "no longer has"}'
         f' the pending-task flood but the gate says needs_backport() = {needs_backport()}; '
-        'update og_planner.executors.FIXED_IN')
+        'update og_planner.ros.executors.FIXED_IN')
 
 
 def test_factory_picks_by_gate(ros_context):

@@ -9,15 +9,20 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from og_planner.core.closed_loop import ClosedLoop
-from og_planner.core.ekf import (DEFAULT_IEKF_MAX_ITERATIONS, BeliefEKF, FilterSpec,
-                                 check_filter, iekf_update)
-from og_planner.core.lin_aware import quadrature_rule
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import LQGTracker
-from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate
-from og_planner.core.scenarios import SCENARIOS, load_scenario
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.estimation.filters import (
+    DEFAULT_IEKF_MAX_ITERATIONS,
+    FilterSpec,
+    check_filter,
+    iekf_update,
+)
+from og_planner.core.estimation.ekf import BeliefEKF
+from og_planner.core.estimation.regression import quadrature_rule
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
 
 def _after_predict(p, filt, x_off=(0.3, -0.2), **kw):

@@ -8,10 +8,13 @@ linear-Gaussian covariance, the limit of vanishing noise (-> T-LQG), and bad inp
 import numpy as np
 import pytest
 
-from og_planner.core import SCENARIOS, PlanFunctions, ProblemError, load_scenario, plan
-from og_planner.core.lin_aware import (CONSTRUCTIONS, QUADRATURES, LinAwareModel,
-                                       check_construction, quadrature_rule)
-from og_planner.core.objectives import check_objective
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.planning.objectives import PlanFunctions
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.lin_aware import CONSTRUCTIONS, LinAwareModel, check_construction
+from og_planner.core.estimation.regression import QUADRATURES, quadrature_rule
+from og_planner.core.planning.objectives import check_objective
 
 
 def _scaled(p, k):

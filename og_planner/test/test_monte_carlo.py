@@ -1,4 +1,4 @@
-"""Tests of :mod:`og_planner.core.monte_carlo` (and the shared true system).
+"""Tests of :mod:`og_planner.core.evaluation.monte_carlo` (and the shared true system).
 
 Reproducibility from the seed; one Monte-Carlo run against a hand-driven
 RobotSimulator + BeliefEKF + LQGTracker loop (exactly equal), with and without the
@@ -13,14 +13,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.ekf import BeliefEKF, LQGTracker, mean_nees_band, nees, resolve_weight
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate
-from og_planner.core.problem import PlanningProblem
-from og_planner.core.scenarios import load_scenario
-from og_planner.core.simulation import RobotSimulator
+from og_planner.core.estimation.ekf import BeliefEKF
+from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.planning.feedback import resolve_weight
+from og_planner.core.estimation.consistency import mean_nees_band, nees
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.execution.simulation import RobotSimulator
 
 
 def _scaled(name: str, scale: float) -> PlanningProblem:

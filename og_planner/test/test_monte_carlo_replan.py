@@ -1,4 +1,4 @@
-"""Tests of the Monte Carlo with replanning (:mod:`og_planner.core.monte_carlo`, issue 12).
+"""Tests of the Monte Carlo with replanning (:mod:`og_planner.core.evaluation.monte_carlo`).
 
 A zero-noise execution replanning every step against the loop stepped by hand (ClosedLoop,
 ``optimizer.plan`` from the belief, ``switch_plan``), to 1e-9; the same with noise through a
@@ -11,17 +11,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.closed_loop import ClosedLoop
-from og_planner.core.consistency import ConsistencyMonitor
-from og_planner.core.ekf import BeliefEKF
-from og_planner.core.errors import ProblemError
-from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate, plan
-from og_planner.core.problem import straight_line_controls
-from og_planner.core.replanning import (ReplanError, ReplanningLoop, ReplanPolicy,
-                                        core_replanner, tracker_factory)
-from og_planner.core.scenarios import load_scenario
-from og_planner.core.simulation import RobotSimulator
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.estimation.consistency import ConsistencyMonitor
+from og_planner.core.estimation.ekf import BeliefEKF
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.models.problem import straight_line_controls
+from og_planner.core.execution.replanning import (
+    ReplanError,
+    ReplanningLoop,
+    core_replanner,
+    tracker_factory,
+)
+from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.execution.simulation import RobotSimulator
 
 EVERY_STEP = ReplanPolicy(mode='every', period=1, min_remaining=1)
 

@@ -1,4 +1,4 @@
-"""The parameter layer (og_planner.parameters) and the one start-up policy (node_runner).
+"""The parameter layer (og_planner.ros.parameters) and the one start-up policy (node_runner).
 
 In-process: a node declared with the layer carries the descriptor ranges
 (``describe_parameters``), converts integers for doubles and an empty array of any type,
@@ -18,10 +18,14 @@ pytest.importorskip('og_interfaces_msgs.msg')
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from og_planner.core.errors import ProblemError
-from og_planner.parameters import (ParameterError, ParameterSpec, declare_parameters,
-                                   yaml_bool_words)
-from og_planner.processes import ExecutableNotFoundError, find_executable, start_node
+from og_planner.core.models.errors import ProblemError
+from og_planner.ros.parameters import (
+    ParameterError,
+    ParameterSpec,
+    declare_parameters,
+    yaml_bool_words,
+)
+from og_planner.ros.processes import ExecutableNotFoundError, find_executable, start_node
 
 
 def _positive(value):
@@ -106,7 +110,7 @@ def test_bad_startup_values_raise(ros_context, override, fragment):
 
 
 def test_the_nodes_descriptors_have_their_ranges(ros_context):
-    from og_planner.planner_node import PlannerNode
+    from og_planner.planner.node import PlannerNode
     from sim_robot.settings import WORKSPACE_BOUND_RANGE
     from sim_robot.sim_robot_node import SimRobotNode
     planner = PlannerNode(context=ros_context)

@@ -1,6 +1,6 @@
-"""The worker protocol of :mod:`og_planner.plan_workers`, without ROS.
+"""The worker protocol of :mod:`og_planner.planner.workers`, without ROS.
 
-:func:`~og_planner.plan_workers.serve_jobs` runs in a thread of this process over a socket
+:func:`~og_planner.planner.worker.serve_jobs` runs in a thread of this process over a socket
 pair, with the core's ``optimizer.plan`` replaced by one that reports progress as the
 core's ``progress`` contract says (a dict per iteration, exceptions propagate): the
 worker forwards it throttled, a missing KKT error as NaN, then the result. The pool
@@ -15,9 +15,10 @@ from multiprocessing.connection import Connection
 
 import pytest
 
-from og_planner import plan_workers
-from og_planner.core import optimizer
-from og_planner.core.scenarios import load_scenario
+from og_planner.planner import workers as plan_workers
+from og_planner.core.planning import optimizer
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.planner import worker as plan_worker
 
 
 def _job(**changes):
@@ -26,14 +27,14 @@ def _job(**changes):
                   initial_controls=problem.initial_guess(), max_iterations=200,
                   time_limit=None)
     fields.update(changes)
-    return plan_workers.PlanJob(**fields)
+    return plan_worker.PlanJob(**fields)
 
 
 @pytest.fixture
 def worker():
     ours, theirs = socket.socketpair()
     node_side, worker_side = Connection(ours.detach()), Connection(theirs.detach())
-    thread = threading.Thread(target=plan_workers.serve_jobs, args=(worker_side,),
+    thread = threading.Thread(target=plan_worker.serve_jobs, args=(worker_side,),
                               daemon=True)
     thread.start()
     try:
@@ -68,7 +69,7 @@ def test_progress_is_forwarded_throttled_then_the_result(worker, monkeypatch):
         return real_plan(*args, **kwargs)
 
     monkeypatch.setattr(optimizer, 'plan', plan_with_progress)
-    assert plan_workers.plan_accepts_progress()
+    assert plan_worker.plan_accepts_progress()
     worker.send((7, _job()))
     answers = _answers(worker)
     progress = [m for m in answers if m[0] == 'progress']
@@ -92,7 +93,7 @@ def test_without_progress_support_the_core_is_called_without_it(worker, monkeypa
                          time_limit, quadrature=quadrature)
 
     monkeypatch.setattr(optimizer, 'plan', plan_without_progress)
-    assert not plan_workers.plan_accepts_progress()
+    assert not plan_worker.plan_accepts_progress()
     worker.send((1, _job()))
     answers = _answers(worker)
     assert [m[0] for m in answers] == ['result'] and seen['called']

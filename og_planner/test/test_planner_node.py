@@ -36,11 +36,22 @@ from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from og_interfaces_msgs.msg import BeliefTrajectory  # noqa: E402
 from og_interfaces_msgs.srv import Plan  # noqa: E402
 
-from og_planner import conversions, markers, planner_node  # noqa: E402
-from og_planner.core import optimizer  # noqa: E402
-from og_planner.core.scenarios import load_scenario  # noqa: E402
-from og_planner.processes import (  # noqa: E402
-    ExecutableNotFoundError, allocate_domain_id, find_executable, start_node, wait_until)
+from og_planner.ros import conversions, markers  # noqa: E402
+from og_planner.planner import node as planner_node  # noqa: E402
+from og_planner.core.planning import optimizer  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario  # noqa: E402
+from og_planner.ros.processes import (  # noqa: E402
+    ExecutableNotFoundError,
+    allocate_domain_id,
+    find_executable,
+    start_node,
+    wait_until,
+)
+from og_planner.ros import problem_parameters  # noqa: E402
+from og_planner.planner import settings as planner_settings  # noqa: E402
+from og_planner.core.models import geometry  # noqa: E402
+from og_planner.core.planning import plan_result  # noqa: E402
+from og_planner.core.models import errors  # noqa: E402
 
 PKG = Path(__file__).resolve().parents[1]
 CONFIG = PKG / 'config' / 'paper_range_squared.yaml'
@@ -62,7 +73,7 @@ def _means(traj: BeliefTrajectory) -> np.ndarray:
 def test_yaml_equals_core_scenario():
     data = yaml.safe_load(CONFIG.read_text())
     shared = data['/**']['ros__parameters']
-    expected = conversions.problem_to_parameters(load_scenario('paper_range_squared'))
+    expected = problem_parameters.problem_to_parameters(load_scenario('paper_range_squared'))
     assert set(shared) == set(expected)
     for name, value in expected.items():
         if isinstance(value, list) and value and isinstance(value[0], float):
@@ -74,18 +85,18 @@ def test_yaml_equals_core_scenario():
         else:
             assert shared[name] == value, name
     planner = data['/**/planner']['ros__parameters']  # any namespace
-    assert planner == {k: v[0] for k, v in planner_node.PLANNER_PARAMETERS.items()}
+    assert planner == {k: v[0] for k, v in planner_settings.PLANNER_PARAMETERS.items()}
     # Every parameter the node declares is in the file, with its declared type.
-    assert set(shared) | set(planner) == set(planner_node.PARAMETER_TYPES)
+    assert set(shared) | set(planner) == set(planner_settings.PARAMETER_TYPES)
     for name, value in {**shared, **planner}.items():
-        assert Parameter(name, value=value).type_ == planner_node.PARAMETER_TYPES[name], name
+        assert Parameter(name, value=value).type_ == planner_settings.PARAMETER_TYPES[name], name
 
 
 def test_parameters_round_trip_and_refusals():
     scenario = load_scenario('paper_range_squared')
-    values = {**conversions.problem_to_parameters(scenario),
-              **{k: v[0] for k, v in planner_node.PLANNER_PARAMETERS.items()}}
-    settings = planner_node.settings_from_parameters(values)
+    values = {**problem_parameters.problem_to_parameters(scenario),
+              **{k: v[0] for k, v in planner_settings.PLANNER_PARAMETERS.items()}}
+    settings = planner_settings.settings_from_parameters(values)
     np.testing.assert_array_equal(settings.problem.initial_controls, scenario.initial_controls)
     np.testing.assert_array_equal(settings.problem.landmarks, scenario.landmarks)
     for change, field in [({'horizon': 0}, 'horizon'), ({'control_bound': -1.0}, 'control_bound'),
@@ -95,31 +106,31 @@ def test_parameters_round_trip_and_refusals():
                           ({'initial_path': [0.1] * 4}, 'initial_path'),
                           ({'default_objective': 'foo'}, 'default_objective'),
                           ({'time_limit': -1.0}, 'time_limit')]:
-        with pytest.raises(conversions.ProblemError, match=field):
-            planner_node.settings_from_parameters({**values, **change})
+        with pytest.raises(errors.ProblemError, match=field):
+            planner_settings.settings_from_parameters({**values, **change})
 
 
 # -- ellipse geometry and markers ----------------------------------------------------------
 
 def test_covariance_ellipse_closed_forms():
-    assert markers.covariance_ellipse(np.diag([4.0, 1.0])) == (2.0, 1.0, 0.0)
-    a, b, yaw = markers.covariance_ellipse(np.diag([1.0, 9.0]), n_sigma=2.0)
+    assert geometry.covariance_ellipse(np.diag([4.0, 1.0])) == (2.0, 1.0, 0.0)
+    a, b, yaw = geometry.covariance_ellipse(np.diag([1.0, 9.0]), n_sigma=2.0)
     assert (a, b) == pytest.approx((6.0, 2.0)) and yaw == pytest.approx(math.pi / 2)
     for angle in (0.3, -1.2, 1.5, 2.8):
         R = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
         P = R @ np.diag([0.09, 0.01]) @ R.T
-        a, b, yaw = markers.covariance_ellipse(P)
+        a, b, yaw = geometry.covariance_ellipse(P)
         assert (a, b) == pytest.approx((0.3, 0.1), rel=1e-12)
         # The axis angle is defined modulo pi.
         assert math.sin(yaw - angle) == pytest.approx(0.0, abs=1e-12)
         assert -math.pi / 2 < yaw <= math.pi / 2
     # Singular (rank 1) and round-off-negative covariances give a zero minor axis.
-    a, b, yaw = markers.covariance_ellipse(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    a, b, yaw = geometry.covariance_ellipse(np.array([[1.0, 1.0], [1.0, 1.0]]))
     assert (a, b, yaw) == pytest.approx((math.sqrt(2.0), 0.0, math.pi / 4))
     with pytest.raises(ValueError, match='covariance'):
-        markers.covariance_ellipse(np.eye(3))
+        geometry.covariance_ellipse(np.eye(3))
     with pytest.raises(ValueError, match='covariance'):
-        markers.covariance_ellipse([[np.nan, 0.0], [0.0, 1.0]])
+        geometry.covariance_ellipse([[np.nan, 0.0], [0.0, 1.0]])
 
 
 def test_covariance_ellipse_matches_filterpy():
@@ -129,14 +140,14 @@ def test_covariance_ellipse_matches_filterpy():
         A = rng.normal(size=(2, 2))
         P = A @ A.T + 1e-3 * np.eye(2)
         angle, width, height = stats.covariance_ellipse(P, deviations=1)
-        a, b, yaw = markers.covariance_ellipse(P)
+        a, b, yaw = geometry.covariance_ellipse(P)
         assert (a, b) == pytest.approx((width, height), rel=1e-10)
         assert math.sin(yaw - angle) == pytest.approx(0.0, abs=1e-10)
 
 
 def test_plan_markers_and_path():
     problem = load_scenario('paper_range_squared')
-    result = optimizer.evaluate(problem, problem.initial_guess())
+    result = plan_result.evaluate(problem, problem.initial_guess())
     P = result.evolution.P_post
     array = markers.plan_markers(result.states, P, problem.landmarks, problem.landmark_ids,
                                  problem.goal, problem.goal_radius, 'map')
@@ -403,7 +414,7 @@ def test_initial_evaluates_without_optimizing(graph):
     assert response.iterations == 0 and response.trajectory.objective == 'initial'
     np.testing.assert_allclose(np.reshape(response.trajectory.controls, (7, 2)),
                                scenario.initial_controls, atol=1e-15)
-    expected = optimizer.evaluate(scenario, scenario.initial_controls)
+    expected = plan_result.evaluate(scenario, scenario.initial_controls)
     np.testing.assert_allclose(_covariances(response.trajectory), expected.evolution.P_post,
                                rtol=0, atol=1e-9)
     # A request's initial guess is what gets evaluated.
@@ -457,7 +468,7 @@ def test_solver_failure_is_reported_and_not_published(graph):
     published = len(graph.received['trajectory'])
     response = graph.plan(objective='tlqg', max_iterations=1)
     assert not response.success
-    assert response.solver_status in optimizer.STATUSES and response.solver_status != 'converged'
+    assert response.solver_status in plan_result.STATUSES and response.solver_status != 'converged'
     assert response.iterations <= 1 and len(response.trajectory.beliefs) == 8
     # A sentinel: the next good plan goes out on the same (reliable, in-order) writer, so a
     # publication of the failed one would arrive before it.
@@ -530,7 +541,7 @@ def test_out_of_range_parameters_are_refused_before_use(graph):
     The reason names the parameter and is bounded; the node keeps its settings and serves.
     """
     node = graph.node
-    before = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
+    before = {name: node.get_parameter(name).value for name in planner_settings.PARAMETER_TYPES}
     big = 1e308
     for name, value in (
             ('landmark_ids', [-1, 1, 2]),                 # negative: not a uint32 id
@@ -556,7 +567,7 @@ def test_out_of_range_parameters_are_refused_before_use(graph):
         Parameter('landmark_ids', value=list(range(201))),
         Parameter('landmark_positions', value=[float(v) for v in range(402)])])
     assert not result.successful and 'landmark' in result.reason, result.reason
-    after = {name: node.get_parameter(name).value for name in planner_node.PARAMETER_TYPES}
+    after = {name: node.get_parameter(name).value for name in planner_settings.PARAMETER_TYPES}
     assert after == before
     response = graph.plan()
     assert response.success, response.message
@@ -564,7 +575,7 @@ def test_out_of_range_parameters_are_refused_before_use(graph):
 
 
 def test_parameter_descriptors_carry_the_ranges(graph):
-    from og_planner.core import problem as core_problem
+    from og_planner.core.models import problem as core_problem
     (horizon, noise) = graph.node.describe_parameters(['horizon', 'measurement_noise'])
     assert (horizon.integer_range[0].from_value, horizon.integer_range[0].to_value) == (
         1, core_problem.MAX_HORIZON)
@@ -670,10 +681,10 @@ def test_good_parameters_change_the_default_problem(graph):
 
 
 def test_parameters_are_described(graph):
-    descriptors = graph.node.describe_parameters(list(planner_node.PARAMETER_TYPES))
+    descriptors = graph.node.describe_parameters(list(planner_settings.PARAMETER_TYPES))
     for d in descriptors:
         assert d.description, d.name
-        assert d.type == planner_node.PARAMETER_TYPES[d.name].value, d.name
+        assert d.type == planner_settings.PARAMETER_TYPES[d.name].value, d.name
 
 
 # -- the installed executable --------------------------------------------------------------
@@ -683,7 +694,7 @@ def _installed():
         find_executable('og_planner', 'planner_node')
     except ExecutableNotFoundError:
         pytest.skip('planner_node not installed (run scripts/setup.sh)')
-    from og_planner.demo import default_params_file
+    from og_planner.demo.cli import default_params_file
     installed = default_params_file()  # share/og_planner/config/paper_range_squared.yaml
     assert installed is not None, 'config/paper_range_squared.yaml is not installed'
     return installed

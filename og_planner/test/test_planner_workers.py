@@ -27,11 +27,11 @@ from og_interfaces_msgs.action import PlanTrajectory  # noqa: E402
 from og_interfaces_msgs.msg import BeliefTrajectory, Landmark  # noqa: E402
 from og_interfaces_msgs.srv import Plan  # noqa: E402
 
-from og_planner import planner_node  # noqa: E402
-from og_planner.core.budget import estimate_solve_bytes  # noqa: E402
-from og_planner.executors import multi_threaded_executor  # noqa: E402
-from og_planner.plan_workers import plan_accepts_progress  # noqa: E402
-from og_planner.processes import pid_alive, wait_until  # noqa: E402
+from og_planner.planner import node as planner_node  # noqa: E402
+from og_planner.planner.budget import estimate_solve_bytes  # noqa: E402
+from og_planner.ros.executors import multi_threaded_executor  # noqa: E402
+from og_planner.planner.worker import plan_accepts_progress  # noqa: E402
+from og_planner.ros.processes import pid_alive, wait_until  # noqa: E402
 
 #: Bound of every wait (catches hangs only; the machine may be loaded).
 TIMEOUT = 60.0

@@ -1,11 +1,16 @@
-"""Physical plausibility of measurements (``og_planner.core.plausibility``, issue 12)."""
+"""Physical plausibility of measurements (``og_planner.core.estimation.plausibility``, issue 12)."""
 import math
 
 import pytest
 
-from og_planner.core.errors import ProblemError
-from og_planner.core.plausibility import (KINDS, check_max_range, implausible,
-                                          implausible_reason, reason_kind)
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.estimation.plausibility import (
+    KINDS,
+    check_max_range,
+    implausible,
+    implausible_reason,
+    reason_kind,
+)
 
 
 def test_impossible_values_by_model():

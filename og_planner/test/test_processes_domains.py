@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from og_planner import processes
-from og_planner.processes import allocate_domain_id, processes_on_domain
+from og_planner.ros import processes
+from og_planner.ros.processes import allocate_domain_id, processes_on_domain
 
 
 @pytest.mark.skipif(not os.path.isdir('/proc'), reason='needs Linux /proc')

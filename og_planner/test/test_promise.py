@@ -7,13 +7,18 @@ plans x filters, and bad input.
 import numpy as np
 import pytest
 
-from og_planner.core.consistency import bootstrap_mean_band
-from og_planner.core.errors import ProblemError
-from og_planner.core.monte_carlo import monte_carlo
-from og_planner.core.optimizer import evaluate, plan
-from og_planner.core.promise import (PROMISE_FACTOR, compare_executions, execute_plan,
-                                     promise_verdict)
-from og_planner.core.scenarios import load_scenario
+from og_planner.core.estimation.consistency import bootstrap_mean_band
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.evaluation.monte_carlo import monte_carlo
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.evaluation.promise import (
+    PROMISE_FACTOR,
+    compare_executions,
+    execute_plan,
+    promise_verdict,
+)
+from og_planner.core.models.scenarios import load_scenario
 
 
 @pytest.fixture(scope="module")

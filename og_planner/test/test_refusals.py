@@ -1,7 +1,7 @@
 """RefusalLog: counts per kind, the last reason, bounded text, thread safety."""
 import threading
 
-from og_planner.refusals import MAX_REASON_CHARS, RefusalLog
+from og_planner.ros.refusals import MAX_REASON_CHARS, RefusalLog
 
 
 def test_counts_and_last_reason():

@@ -1,4 +1,4 @@
-"""Tests of :mod:`og_planner.core.replanning`: the policy, the trigger, the replanning loop.
+"""Tests of :mod:`og_planner.core.execution.replanning`: the policy, trigger and loop.
 
 Policy validation naming the field; the trigger's modes (every N, NIS window outside its
 chi-square band, estimate beyond k sigma of the planned P, no replan near the end); a replan
@@ -10,16 +10,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.closed_loop import ClosedLoop
-from og_planner.core.consistency import chi2_band
-from og_planner.core.ekf import BeliefEKF, UpdateOutcome
-from og_planner.core.errors import ProblemError
-from og_planner.core.optimizer import evaluate
-from og_planner.core.replanning import (ReplanError, ReplannedPlan, ReplanningLoop,
-                                        ReplanPolicy, ReplanTrigger, core_replanner,
-                                        make_replan_request, tracker_factory)
-from og_planner.core.scenarios import load_scenario
-from og_planner.core.simulation import RobotSimulator
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.estimation.consistency import chi2_band
+from og_planner.core.estimation.ekf import BeliefEKF, UpdateOutcome
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.execution.replanning import (
+    ReplanError,
+    ReplannedPlan,
+    ReplanningLoop,
+    core_replanner,
+    make_replan_request,
+    tracker_factory,
+)
+from og_planner.core.execution.replan_policy import ReplanPolicy, ReplanTrigger
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.execution.simulation import RobotSimulator
 
 
 def _outcome(nis, dim=2):

@@ -3,7 +3,7 @@
 A small synthetic record (the paper_range_squared initial path and two hand-made paths,
 evaluated, a few Monte-Carlo runs) is written out; ``summary.json`` must hold what the
 figures draw (they are drawn from it). The claim logic runs on hand-made numbers. og-report
-reads bags written here with :class:`og_planner.bag.BagWriter` (a good one recomputes the
+reads bags written here with :class:`og_planner.bag.writer.BagWriter` (a good one recomputes the
 same numbers as offline; bad ones exit 1 with a one-line message saying what is wrong),
 and og-report-all runs one scenario with few runs.
 """
@@ -18,16 +18,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from og_planner.core.monte_carlo import monte_carlo, simulate_run
-from og_planner.core.optimizer import evaluate
-from og_planner.core.optimizer import plan as plan_problem
-from og_planner.core.promise import compare_executions
-from og_planner.core.scenarios import load_scenario
-from og_planner.report import (CLOSE_THRESHOLD, FIGURES, PlanRecord, ReportError, RunRecord,
-                               evaluate_claims, main, main_all, make_run_info,
-                               offline_record, parse_run_info, plot_planned_traces,
-                               plot_planned_vs_executed, plot_trajectories, summarize,
-                               write_report)
+from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.planning.optimizer import plan as plan_problem
+from og_planner.core.evaluation.promise import compare_executions
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.report.claims import CLOSE_THRESHOLD, evaluate_claims
+from og_planner.report.figures import (
+    FIGURES,
+    plot_planned_traces,
+    plot_planned_vs_executed,
+    plot_trajectories,
+)
+from og_planner.report.records import PlanRecord, ReportError, RunRecord
+from og_planner.report.cli import main, main_all
+from og_planner.report.run_info import make_run_info, parse_run_info
+from og_planner.report.experiments import offline_record
+from og_planner.report.summary import summarize
+from og_planner.report.writer import write_report
 from og_planner.report.bag_reader import execution_filter, plan_filter
 from og_planner.report.claims import fmt
 from og_planner.report.figures import PLOTS
@@ -130,7 +138,7 @@ def test_figures_redraw_from_summary(written, record):
         verts = band.get_paths()[0].vertices
         assert np.isclose(verts[:, 1].max(), plan.monte_carlo.mse_trace_band[1].max())
     fig = plot_trajectories(s)
-    from og_planner.markers import covariance_ellipse
+    from og_planner.core.models.geometry import covariance_ellipse
     for plan in record.plans:
         paths = _lines(fig, f'path:{plan.label}')
         assert paths, plan.label
@@ -278,8 +286,9 @@ def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
     serialization = _ros()
     from std_msgs.msg import String
 
-    from og_planner.bag import BagWriter, qos_profile
-    from og_planner.conversions import belief_to_msg, trajectory_to_msg
+    from og_planner.bag.writer import BagWriter
+    from og_planner.bag.qos import qos_profile
+    from og_planner.ros.conversions import belief_to_msg, trajectory_to_msg
 
     reliable, latched = qos_profile('reliable'), qos_profile('reliable', 'transient_local')
     topics = {'/planned_trajectory': ('og_interfaces_msgs/msg/BeliefTrajectory', latched),
@@ -393,7 +402,7 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
 
 
 def bag_info_count(path: Path) -> int:
-    from og_planner.bag import bag_info
+    from og_planner.bag.reader import bag_info
     return bag_info(path).message_count
 
 
@@ -437,7 +446,8 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
     serialization = _ros()
     from std_msgs.msg import String
 
-    from og_planner.bag import BagWriter, qos_profile
+    from og_planner.bag.writer import BagWriter
+    from og_planner.bag.qos import qos_profile
     other = tmp_path / 'other'
     with BagWriter(other) as writer:
         writer.add_topic('/chatter', 'std_msgs/msg/String', [qos_profile()])
@@ -526,7 +536,7 @@ def test_repeated_delivery_of_a_latched_plan_is_one_plan():
     """A transient-local re-delivery (same header stamp) is the same sample; a new stamp is not."""
     from types import SimpleNamespace
 
-    from og_planner.report import _unique_samples
+    from og_planner.report.bag_reader import _unique_samples
 
     def sample(sec, nanosec, objective, controls=(0.1, 0.2)):
         header = SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id='map')

@@ -1,6 +1,6 @@
 """og-report on bags with plan identity: every execution, matched to its plan by id.
 
-The bags are written here with :class:`og_planner.bag.BagWriter` the way the recorder
+The bags are written here with :class:`og_planner.bag.writer.BagWriter` the way the recorder
 leaves them: plans (``planned_trajectory``, with ``plan_id`` / ``revision`` /
 ``start_step``), the tracker's ``execution_events`` (``started`` … final event), its
 ``executed_belief`` stream and the robot's ``ground_truth_state``, every message stamped
@@ -20,11 +20,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import pytest
 
-from og_planner.core.monte_carlo import simulate_run
-from og_planner.core.optimizer import evaluate
-from og_planner.core.scenarios import load_scenario
-from og_planner.report import (ReportError, main, make_run_info, parse_run_info,
-                               plot_planned_vs_executed)
+from og_planner.core.evaluation.monte_carlo import simulate_run
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.report.records import ReportError
+from og_planner.report.cli import main
+from og_planner.report.run_info import make_run_info, parse_run_info
+from og_planner.report.figures import plot_planned_vs_executed
 
 pytest.importorskip('og_interfaces_msgs.msg')
 serialization = pytest.importorskip('rclpy.serialization')
@@ -34,8 +36,9 @@ from std_msgs.msg import String  # noqa: E402
 from og_interfaces_msgs.action import Execute  # noqa: E402
 from og_interfaces_msgs.msg import ExecutionEvent  # noqa: E402
 
-from og_planner.bag import BagWriter, qos_profile  # noqa: E402
-from og_planner.conversions import belief_to_msg, trajectory_to_msg  # noqa: E402
+from og_planner.bag.writer import BagWriter  # noqa: E402
+from og_planner.bag.qos import qos_profile  # noqa: E402
+from og_planner.ros.conversions import belief_to_msg, trajectory_to_msg  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000

@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip('rosbags')
 
-from og_planner.report import main
+from og_planner.report.cli import main
 
 DATA = Path(__file__).resolve().parent / 'data' / 'bag_before_issue10'
 #: Wall-clock and location fields, and the summary's format version: not figures of the run.

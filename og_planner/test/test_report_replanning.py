@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from og_planner.core.monte_carlo import monte_carlo
+from og_planner.core.evaluation.monte_carlo import monte_carlo
 from og_planner.report.experiments import offline_record
 from og_planner.report.markdown import render_markdown
 from og_planner.report.records import REPLAN_POLICIES, ReportError, run_replanning_monte_carlo

@@ -1,4 +1,4 @@
-"""In-process tests of the tracker node (``og_planner.tracker_node``).
+"""In-process tests of the tracker node (``og_planner.tracker.node``).
 
 One rclpy context on a leased ``ROS_DOMAIN_ID`` (discovery on localhost only) holds the
 tracker and an action client, spun by a multi-threaded executor in a background thread,
@@ -35,12 +35,12 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from og_interfaces_msgs.msg import (ControlCommand, Landmark, RangeMeasurement,  # noqa: E402
                                     RobotInfo)
 
-from og_planner.conversions import trajectory_to_msg  # noqa: E402
-from og_planner.core.optimizer import evaluate  # noqa: E402
-from og_planner.core.scenarios import load_scenario  # noqa: E402
-from og_planner.executors import multi_threaded_executor  # noqa: E402
-from og_planner.processes import allocate_domain_id, wait_until  # noqa: E402
-from og_planner.tracker_node import TrackerNode  # noqa: E402
+from og_planner.ros.conversions import trajectory_to_msg  # noqa: E402
+from og_planner.core.planning.plan_result import evaluate  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario  # noqa: E402
+from og_planner.ros.executors import multi_threaded_executor  # noqa: E402
+from og_planner.ros.processes import allocate_domain_id, wait_until  # noqa: E402
+from og_planner.tracker.node import TrackerNode  # noqa: E402
 from sim_robot.sim_robot_node import ROBOT_INFO_QOS as SIM_ROBOT_INFO_QOS  # noqa: E402
 from sim_robot.sim_robot_node import SimRobotNode  # noqa: E402
 
@@ -58,7 +58,7 @@ SENTINEL_STEP = 2**32 - 1
 class SimRobot(SimRobotNode):
     """The real simulated robot (``sim_robot_node``'s node, noise off, lockstep) with faults.
 
-    The true system is sim_robot's :class:`~og_planner.core.simulation.RobotSimulator`
+    The true system is sim_robot's :class:`~og_planner.core.execution.simulation.RobotSimulator`
     without noise, so the executed beliefs must equal the planned ones. Test hooks:
     ``reverse`` publishes the values in reversed landmark order (the tracker must reorder
     them); ``nan_first`` sends a NaN copy before every measurement (and then calls
@@ -547,7 +547,7 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     assert not result.successful and fragment in result.reason, result.reason
     assert graph.tracker.get_parameter(name).value == before
     # ... and reported in /diagnostics: the count and the bounded reason.
-    from og_planner.tracker_diagnostics import diagnostic_status
+    from og_planner.tracker.diagnostics import diagnostic_status
     status = diagnostic_status('t', graph.tracker._stats, 0, None,
                                graph.tracker._params.refusals.values())
     values = {kv.key: kv.value for kv in status.values}
@@ -573,8 +573,8 @@ def test_parameters_outside_their_descriptor_range_are_refused(graph, name, valu
 
 
 def test_replan_policy_of_the_parameters_is_the_core_policy(graph):
-    from og_planner.core.replanning import ReplanPolicy
-    from og_planner.tracker_parameters import DEFAULTS, replan_policy
+    from og_planner.core.execution.replan_policy import ReplanPolicy
+    from og_planner.tracker.parameters import DEFAULTS, replan_policy
     values = dict(DEFAULTS, replan_mode='deviation', replan_nis_window=4,
                   replan_sigma_bound=2.5)
     assert replan_policy(values) == ReplanPolicy(mode='deviation', period=10, nis_window=4,
@@ -603,7 +603,7 @@ def test_filter_parameter_picks_the_core_filter(graph, robot, setting, plan_filt
     none); with the robot's noise off its estimates equal the core's zero-noise closed loop
     with that filter (1e-9), and the result and /diagnostics name it.
     """
-    from og_planner.core.monte_carlo import simulate_run
+    from og_planner.core.evaluation.monte_carlo import simulate_run
 
     plan_msg = graph.plan_msg()
     plan_msg.filter = plan_filter
@@ -654,7 +654,7 @@ def test_estimate_covariance_layout():
 
     The axes not estimated get the large UNESTIMATED_VARIANCE (unknown), not 0.
     """
-    from og_planner.conversions import UNESTIMATED_VARIANCE, pose_with_covariance_to_msg
+    from og_planner.ros.conversions import UNESTIMATED_VARIANCE, pose_with_covariance_to_msg
     assert UNESTIMATED_VARIANCE >= 1e6
     P = np.array([[0.4, 0.1, 0.02], [0.1, 0.3, -0.01], [0.02, -0.01, 0.05]])
     msg = pose_with_covariance_to_msg(np.array([1.0, 2.0, np.pi / 2]), P, yaw_index=2)
@@ -702,7 +702,7 @@ def test_impossible_values_and_wrong_steps_are_rejected_and_counted_by_kind(grap
     assert kinds.get('negative range_squared', 0) - before.get('negative range_squared', 0) == K
     assert kinds.get('future step', 0) - before.get('future step', 0) == K
     assert result.rejected_measurements == 2 * K and result.gated_steps == 0
-    from og_planner.tracker_diagnostics import diagnostic_status
+    from og_planner.tracker.diagnostics import diagnostic_status
     values = {kv.key: kv.value for kv in diagnostic_status('t', graph.tracker._stats, 0,
                                                            None).values}
     assert int(values['rejected: negative range_squared']) == K
@@ -725,7 +725,7 @@ def test_gated_measurement_first_is_superseded_by_the_robots(graph, robot):
 class _Events:
     def __init__(self, graph):
         from og_interfaces_msgs.msg import ExecutionEvent
-        from og_planner.tracker_node import EVENT_QOS
+        from og_planner.tracker.node import EVENT_QOS
         self.items = []
         self.sub = graph.client_node.create_subscription(ExecutionEvent, 'execution_events',
                                                          self.items.append, EVENT_QOS)

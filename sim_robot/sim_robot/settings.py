@@ -3,34 +3,34 @@
 :func:`parameter_specs` lists every parameter the node declares (the node turns each
 :class:`ParameterSpec` into a typed ROS parameter with a descriptor);
 :func:`settings_from_parameters` turns a complete set of values into validated
-:class:`SimRobotSettings` or raises :class:`~og_planner.core.errors.ProblemError` whose
+:class:`SimRobotSettings` or raises :class:`~og_planner.core.models.errors.ProblemError` whose
 message starts with the parameter's name. The node calls it at start-up and from its
 ``on_set_parameters`` callback, so a bad value is refused with that message.
 
 Problem parameters: ``scenario`` (read-only, chosen at start-up:
-:func:`og_planner.core.scenarios.load_scenario`, a bundled scenario name or a problem-file
+:func:`og_planner.core.models.scenarios.load_scenario`, a bundled scenario name or a problem-file
 path) gives the defaults of the true-system parameters
-(:data:`og_planner.conversions.SYSTEM_PARAMETERS`, the names and meaning of
+(:data:`og_planner.ros.problem_parameters.SYSTEM_PARAMETERS`, the names and meaning of
 ``docs/ARCHITECTURE.md``, shared with planner_node): each is declared with the scenario's
 value, and an empty array or string again means "the scenario's". They are turned into a
-problem by :func:`og_planner.conversions.problem_from_parameters` — the planner's own
+problem by :func:`og_planner.ros.problem_parameters.problem_from_parameters` — the planner's own
 conversion — so that both nodes read the same parameters the same way. The planner-only
 fields the robot does not have (goal, horizon, control bound and weight, initial path) are
 taken from the scenario, with the goal put at the start and no initial path, so that they
 always pass the problem's validation: only the true system is checked.
 
 Ranges: the problem parameters have the planner's (the core's,
-:mod:`og_planner.core.problem`): positions within +-1e6, covariance entries and
+:mod:`og_planner.core.models.problem`): positions within +-1e6, covariance entries and
 ``measurement_noise`` / ``distance_noise_coeff`` at most 1e6 (``measurement_noise`` >= 1e-30),
 at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``rate_hz`` in
 ``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. The closed ranges
 (``measurement_noise``, ``distance_noise_coeff``, ``seed``, ``workspace_bound``) are also in
 the descriptors, so rclpy refuses a value outside before the callbacks run. Error messages
 quote at most a bounded prefix of a bad value
-(:func:`og_planner.core.errors.format_value`).
+(:func:`og_planner.core.models.errors.format_value`).
 
-The specs are the parameter layer's (:class:`og_planner.parameters.ParameterSpec`); the
-node declares them with :func:`og_planner.parameters.declare_parameters`.
+The specs are the parameter layer's (:class:`og_planner.ros.parameters.ParameterSpec`); the
+node declares them with :func:`og_planner.ros.parameters.declare_parameters`.
 """
 from __future__ import annotations
 
@@ -40,10 +40,12 @@ from typing import Any, Dict, Mapping, Tuple
 
 import numpy as np
 
-from og_planner import conversions
-from og_planner.core.errors import ProblemError, format_value
-from og_planner.parameters import ParameterSpec
-from og_planner.core.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
+from og_planner.ros import conversions
+from og_planner.core.models.errors import ProblemError, format_value
+from og_planner.ros.parameters import ParameterSpec
+from og_planner.core.models.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
+from og_planner.ros import problem_parameters
+from og_planner.ros import field_values
 
 __all__ = [
     'DEFAULT_WORKSPACE_BOUND',
@@ -131,7 +133,7 @@ NODE_PARAMETERS = (
 )
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
-RESET_PARAMETERS = tuple(conversions.SYSTEM_PARAMETERS) + ('seed',)
+RESET_PARAMETERS = tuple(problem_parameters.SYSTEM_PARAMETERS) + ('seed',)
 
 
 def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
@@ -145,12 +147,12 @@ def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
     Returns
     -------
     tuple of ParameterSpec
-        ``scenario`` first, then :data:`og_planner.conversions.SYSTEM_PARAMETERS`, then
+        ``scenario`` first, then :data:`og_planner.ros.problem_parameters.SYSTEM_PARAMETERS`, then
         :data:`NODE_PARAMETERS`.
     """
-    defaults = conversions.problem_to_parameters(scenario)
+    defaults = problem_parameters.problem_to_parameters(scenario)
     system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints,
-                                 range=conversions.SYSTEM_PARAMETER_RANGES.get(name))
+                                 range=problem_parameters.SYSTEM_PARAMETER_RANGES.get(name))
                    for name, (kind, description, constraints) in _SYSTEM_DOCS.items())
     return (SCENARIO_PARAMETER,) + system + NODE_PARAMETERS
 
@@ -197,7 +199,7 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
     Parameters
     ----------
     values : mapping
-        A value for each name of :data:`og_planner.conversions.SYSTEM_PARAMETERS`
+        A value for each name of :data:`og_planner.ros.problem_parameters.SYSTEM_PARAMETERS`
         (empty array / string = ``scenario``'s).
     scenario : PlanningProblem
         Defaults, and the planner-only fields.
@@ -205,13 +207,13 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
     Returns
     -------
     PlanningProblem
-        Built and validated by :func:`og_planner.conversions.problem_from_parameters`,
-        whose :class:`~og_planner.core.errors.ProblemError` names the parameter and its
+        Built and validated by :func:`og_planner.ros.problem_parameters.problem_from_parameters`,
+        whose :class:`~og_planner.core.models.errors.ProblemError` names the parameter and its
         value.
     """
-    defaults = conversions.problem_to_parameters(scenario)
+    defaults = problem_parameters.problem_to_parameters(scenario)
     params = {}
-    for name in conversions.SYSTEM_PARAMETERS:
+    for name in problem_parameters.SYSTEM_PARAMETERS:
         value = values[name]
         params[name] = defaults[name] if _is_empty(value) else value
     if _is_empty(values['landmark_ids']) and not _is_empty(values['landmark_positions']):
@@ -220,12 +222,12 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
             params['landmark_ids'] = list(range(count))
     # The robot has no goal or initial path: put the goal at the start (always reachable)
     # and use no initial path / weight, so that only the true system is validated.
-    start = conversions.vector(params['start_mean'], 'start_mean')
+    start = field_values.vector(params['start_mean'], 'start_mean')
     if start.size >= 2:
-        params['goal'] = conversions.flat(start[:2])
+        params['goal'] = field_values.flat(start[:2])
     params['initial_path'] = []
     params['control_weight'] = []
-    return conversions.problem_from_parameters(params, base=scenario)
+    return problem_parameters.problem_from_parameters(params, base=scenario)
 
 
 def _error(name: str, value: Any, reason: str) -> ProblemError:

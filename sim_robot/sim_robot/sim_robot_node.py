@@ -73,13 +73,13 @@ except ImportError:  # pragma: no cover - depends on the install
 from geometry_msgs.msg import TransformStamped
 from og_interfaces_msgs.srv import ResetRobot
 
-from og_planner import conversions
-from og_planner.core.errors import ProblemError
-from og_planner.core.problem import PlanningProblem
-from og_planner.core.scenarios import load_scenario
-from og_planner.node_runner import run_node
-from og_planner.parameters import ParameterError, declare, declare_parameters
-from og_planner.refusals import RefusalLog
+from og_planner.ros import conversions
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.ros.node_runner import run_node
+from og_planner.ros.parameters import ParameterError, declare, declare_parameters
+from og_planner.ros.refusals import RefusalLog
 
 from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
@@ -438,7 +438,7 @@ class SimRobotNode(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Run the node until SIGINT/SIGTERM (exit code 0; 1 for invalid parameters).
 
-    :func:`og_planner.node_runner.run_node`: a signal sets a flag, the callback in progress
+    :func:`og_planner.ros.node_runner.run_node`: a signal sets a flag, the callback in progress
     finishes, then the spin loop ends and the node is destroyed.
     """
     return run_node(SimRobotNode, NODE_NAME, args=args, refusal='')

@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from og_planner.conversions import SYSTEM_PARAMETERS
-from og_planner.core.errors import ProblemError
-from og_planner.core.scenarios import load_scenario
+from og_planner.ros.problem_parameters import SYSTEM_PARAMETERS
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.scenarios import load_scenario
 
 from sim_robot.settings import parameter_specs, settings_from_parameters
 
@@ -69,7 +69,7 @@ def test_empty_means_the_scenario_and_overrides_apply():
     ('measurement_noise', 0.0), ('measurement_noise', float('nan')),
     ('distance_noise_coeff', -0.5), ('landmark_positions', [1.0, 2.0, 3.0]),
     ('landmark_ids', [0, 0, 1]), ('landmark_ids', [0, 1]),
-    # The planner's ranges (og_planner.core.problem), shared through the same conversion.
+    # The planner's ranges (og_planner.core.models.problem), shared through the same conversion.
     ('landmark_ids', [-1, 1, 2]), ('landmark_ids', [2**32 + 5, 1, 2]),
     ('measurement_noise', 1e308), ('measurement_noise', 1e-300),
     ('distance_noise_coeff', 1e308), ('process_noise', [1e308, 0.0, 0.0, 1e308]),

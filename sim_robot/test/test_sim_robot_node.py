@@ -25,7 +25,7 @@ from rclpy.qos import qos_profile_sensor_data
 
 from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
 from og_interfaces_msgs.srv import ResetRobot
-from og_planner.core.scenarios import load_scenario
+from og_planner.core.models.scenarios import load_scenario
 
 from sim_robot.sim_robot_node import (CMD_QOS, GROUND_TRUTH_QOS, SimRobotConfigError,
                                       SimRobotNode)

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from og_planner.core.errors import ObservationSingularityError, ProblemError
-from og_planner.core.problem import PlanningProblem
+from og_planner.core.models.errors import ObservationSingularityError, ProblemError
+from og_planner.core.models.problem import PlanningProblem
 
 from sim_robot.simulator import (CommandAction, RobotSimulator, classify_command, planar_pose,
                                  yaw_to_quaternion)

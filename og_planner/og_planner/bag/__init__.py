@@ -36,9 +36,7 @@ what it lacks for this project, one concern per module:
   (it needs ``mcap``): ``from og_planner.bag.recovery import recover_bag``.
 
 No rclpy import here; ``og-report`` and the tests use this package directly, the recorder
-node (:mod:`og_planner.recorder_node`) feeds it raw CDR bytes from rclpy subscriptions.
-Every public name is importable from the package itself (``from og_planner.bag import
-BagWriter``).
+node (:mod:`og_planner.recorder.node`) feeds it raw CDR bytes from rclpy subscriptions.
 
 Known differences from a bag of ``ros2 bag record`` (Jazzy): ``ros_distro: rosbags``; the
 storage file is ``<bag>.mcap`` (not ``<bag>_0.mcap``), unsplit, with uncompressed chunks
@@ -49,18 +47,3 @@ sorted. Action types (``*_FeedbackMessage``) get a full definition that rosbags 
 (rosbag2 on Jazzy leaves it empty; ``mcap-ros2-support`` 0.6 cannot parse its
 ``pkg/action/Name`` field types).
 """
-from og_planner.bag.errors import BagError
-from og_planner.bag.interfaces import (PROJECT_PACKAGE, PROJECT_TOPICS, InterfaceLibrary,
-                                       project_typestore)
-from og_planner.bag.qos import INFINITE, qos_profile
-from og_planner.bag.reader import (RECOVERED_KEY, BagInfo, BagMessage, BagReader, TopicInfo,
-                                   bag_info, messages_by_topic, read_messages, to_builtin)
-from og_planner.bag.writer import DEFAULT_FLUSH_INTERVAL, STORAGE_PLUGINS, BagWriter
-
-__all__ = [
-    'BagError', 'BagInfo', 'BagMessage', 'BagReader', 'BagWriter', 'DEFAULT_FLUSH_INTERVAL',
-    'InterfaceLibrary', 'INFINITE', 'PROJECT_PACKAGE', 'PROJECT_TOPICS', 'RECOVERED_KEY',
-    'STORAGE_PLUGINS', 'TopicInfo',
-    'bag_info', 'messages_by_topic', 'project_typestore', 'qos_profile', 'read_messages',
-    'to_builtin',
-]

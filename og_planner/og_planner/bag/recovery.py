@@ -20,13 +20,13 @@ rosbag2 bag:
    channel metadata, the original receive times and CDR bytes. Closing it writes the
    MCAP summary, footer and the rosbag2 metadata record, and ``metadata.yaml``
    (version 9) exactly as a clean stop does, plus ``custom_data``
-   (:data:`og_planner.bag.RECOVERED_KEY`) saying that and how the bag was recovered.
+   (:data:`og_planner.bag.reader.RECOVERED_KEY`) saying that and how the bag was recovered.
 3. Nothing is destroyed: the new bag is built in a hidden temporary directory next to
    the target and moved into place by ``rename`` only when complete. In place (the
    default) the unfinished original directory is first renamed to ``<bag>.unfinished``
    (``<bag>.unfinished-2``, ... when taken); with ``output`` the original is not touched.
    An unfinished bag without one complete message (e.g. a 0-byte storage file) raises
-   :class:`~og_planner.bag.BagError` (``kind='unrecoverable'``) and leaves no file behind;
+   :class:`~og_planner.bag.errors.BagError` (``kind='unrecoverable'``) and leaves no file behind;
    so does a bag whose storage file is still locked by a live recorder (``kind='busy'``).
 
 Known limits: MCAP storage only (a killed sqlite3 recording is not recovered); a topic
@@ -126,7 +126,7 @@ def needs_recovery(path: os.PathLike) -> bool:
 
     Such a bag is repairable.
 
-    That is: :func:`og_planner.bag.bag_info` would fail with ``kind`` ``'unfinished'``
+    That is: :func:`og_planner.bag.reader.bag_info` would fail with ``kind`` ``'unfinished'``
     (no ``metadata.yaml``) or ``'truncated'`` (no MCAP footer), and the directory holds one
     ``.mcap`` file. Other failures (missing, foreign, ...) are left to the reader.
     """
@@ -327,8 +327,8 @@ def recover_bag(path: os.PathLike, output: Optional[os.PathLike] = None) -> Reco
 def recovery_note(path: os.PathLike) -> Optional[str]:
     """Repair ``path`` in place when it is unfinished; a note for reports, else ``None``.
 
-    For a bag repaired earlier (``custom_data`` :data:`~og_planner.bag.RECOVERED_KEY`) the
-    note repeats what was recovered. Raises :class:`~og_planner.bag.BagError` as
+    For a bag repaired earlier (``custom_data`` :data:`~og_planner.bag.reader.RECOVERED_KEY`) the
+    note repeats what was recovered. Raises :class:`~og_planner.bag.errors.BagError` as
     :func:`recover_bag` does.
     """
     bag = Path(path)

@@ -25,36 +25,5 @@ Modules, one concept each:
 - :mod:`~og_planner.report.cli` — ``og-report`` and ``og-report-all``.
 
 No rclpy import here; matplotlib draws with the Agg canvas (no display needed). Reading a
-bag needs the sourced workspace (message definitions, :mod:`og_planner.conversions`).
+bag needs the sourced workspace (message definitions, :mod:`og_planner.ros.conversions`).
 """
-from og_planner.report.bag_reader import _unique_samples as _unique_samples  # re-export
-from og_planner.report.bag_reader import record_from_bag
-from og_planner.report.claims import CLAIMS, CLOSE_THRESHOLD, ClaimVerdict, evaluate_claims
-from og_planner.report.cli import int_at_least, main, main_all
-from og_planner.report.experiments import (measure_sweep, offline_intro, offline_record,
-                                           report_all, write_overview)
-from og_planner.report.figures import (COLORS, FIGURES, plot_nees, plot_planned_traces,
-                                       plot_planned_vs_executed, plot_promise,
-                                       plot_trajectories)
-from og_planner.report.markdown import render_markdown, top_level_markdown
-from og_planner.report.records import (EXECUTION_FILTERS, PAPER_LABELS, PLAN_ORDER, PlanRecord,
-                                       ReportError, RunRecord)
-from og_planner.report.run_info import (RUN_INFO_TOPIC, RUN_INFO_TYPE, make_run_info,
-                                        parse_run_info)
-from og_planner.report.summary import promise_rows, summarize
-from og_planner.report.writer import timestamp_dir, write_report
-
-#: The name tests/test_demo_messages.py imports (kept for it).
-_top_level_markdown = top_level_markdown
-
-__all__ = [
-    'CLAIMS', 'CLOSE_THRESHOLD', 'COLORS', 'ClaimVerdict', 'EXECUTION_FILTERS', 'FIGURES',
-    'PAPER_LABELS', 'PLAN_ORDER',
-    'PlanRecord', 'RUN_INFO_TOPIC', 'RUN_INFO_TYPE', 'ReportError', 'RunRecord',
-    'evaluate_claims', 'int_at_least', 'main', 'main_all', 'make_run_info', 'measure_sweep',
-    'offline_intro', 'offline_record', 'parse_run_info', 'plot_nees', 'plot_planned_traces',
-    'plot_planned_vs_executed', 'plot_promise', 'plot_trajectories', 'promise_rows',
-    'record_from_bag', 'render_markdown',
-    'report_all', 'summarize', 'timestamp_dir', 'top_level_markdown', 'write_overview',
-    'write_report',
-]

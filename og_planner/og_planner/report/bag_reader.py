@@ -13,7 +13,7 @@ covariances assume is its ``BeliefTrajectory.filter`` (:func:`plan_filter`; bags
 that field: ``ekf``), the filter of the recorded execution the tracker's
 (:func:`execution_filter`).
 An unfinished bag is repaired first (:mod:`og_planner.bag.recovery`). Reading a bag needs
-the sourced workspace (message definitions, :mod:`og_planner.conversions`).
+the sourced workspace (message definitions, :mod:`og_planner.ros.conversions`).
 """
 from __future__ import annotations
 
@@ -23,13 +23,23 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.monte_carlo import DEFAULT_RUNS
-from og_planner.report.bag_executions import (Stamped, executions_by_identity,
-                                               executions_by_order, message_time, parse_events)
-from og_planner.report.records import (ExecutionRecord, PlanRecord, ReportError, RunRecord,
-                                       run_monte_carlo)
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
+from og_planner.report.bag_executions import (
+    Stamped,
+    executions_by_identity,
+    executions_by_order,
+    message_time,
+    parse_events,
+)
+from og_planner.report.records import (
+    ExecutionRecord,
+    PlanRecord,
+    ReportError,
+    RunRecord,
+    run_monte_carlo,
+)
 from og_planner.report.run_info import RUN_INFO_TOPIC, parse_run_info
 
 __all__ = ['EVENTS_TOPIC', 'execution_filter', 'plan_filter', 'record_from_bag']
@@ -83,7 +93,7 @@ def _topic(topics: Iterable[str], name: str) -> Optional[str]:
 
 def _stamped(msg: Any, bag_time: int, goal_id: str = '') -> Stamped:
     """Return a recorded ``BeliefState`` with its time (:func:`message_time`) and step."""
-    from og_planner.conversions import belief_from_msg
+    from og_planner.ros.conversions import belief_from_msg
 
     mean, cov = belief_from_msg(msg)
     return Stamped(message_time(msg.header, bag_time), int(msg.step), mean, cov, goal_id)
@@ -137,7 +147,7 @@ def _unique_samples(messages: Sequence[Any]) -> List[Any]:
     bags written by tools that leave stamps at zero still differ in content). A replan is
     told apart by its identity too: ``(plan_id, revision, start_step)``.
     """
-    from og_planner.conversions import trajectory_identity
+    from og_planner.ros.conversions import trajectory_identity
 
     seen = set()
     unique = []
@@ -181,7 +191,7 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
 
     Raises
     ------
-    og_planner.bag.BagError
+    og_planner.bag.errors.BagError
         Missing, empty, corrupt or foreign bag, or an unfinished one with nothing to
         recover (an unfinished MCAP recording with complete chunks is repaired in place
         by :func:`og_planner.bag.recovery.recovery_note` — the original moved to
@@ -189,9 +199,9 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None,
     ReportError
         A readable bag without plans, or with a bad run_info / plan message.
     """
-    from og_planner.bag import messages_by_topic
+    from og_planner.bag.reader import messages_by_topic
     from og_planner.bag.recovery import recovery_note
-    from og_planner.conversions import trajectory_from_msg, trajectory_identity
+    from og_planner.ros.conversions import trajectory_from_msg, trajectory_identity
 
     bag = Path(path)
     recovered = recovery_note(bag)  # an unfinished (killed) recording is repaired first

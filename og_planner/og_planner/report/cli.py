@@ -10,7 +10,7 @@
     (:func:`~og_planner.report.experiments.report_all`).
 
 Bad arguments are one line on stderr and exit code 2
-(:class:`og_planner.core.cli.OneLineParser`).
+(:class:`og_planner.plan_cli.OneLineParser`).
 """
 from __future__ import annotations
 
@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from og_planner.cli_errors import fail
-from og_planner.core.cli import OneLineParser
-from og_planner.core.errors import ProblemError
-from og_planner.core.monte_carlo import DEFAULT_RUNS
+from og_planner.plan_cli import OneLineParser
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
 from og_planner.report.bag_reader import record_from_bag
 from og_planner.report.experiments import report_all
 from og_planner.report.records import ReportError
@@ -69,7 +69,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='progress bars on stderr (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    from og_planner.bag import BagError
+    from og_planner.bag.errors import BagError
 
     try:
         record = record_from_bag(args.bag, runs=args.runs, progress=progress)
@@ -94,7 +94,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
         0 when every report was written (a claim that is not confirmed is a finding, not
         an error); 1 on failure (one line on stderr); 2 for bad arguments.
     """
-    from og_planner.core.scenarios import SCENARIOS
+    from og_planner.core.models.scenarios import SCENARIOS
 
     parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
                             'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '

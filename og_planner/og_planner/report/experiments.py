@@ -1,7 +1,7 @@
 """The offline experiments (planning core only, no ROS graph) behind ``og-report-all``.
 
 :func:`offline_record` plans initial / OG / T-LQG / lin_aware of a scenario with
-:mod:`og_planner.core.optimizer`, replays one execution per plan (the seed of ``og-demo``)
+:mod:`og_planner.core.planning.optimizer`, replays one execution per plan (the seed of ``og-demo``)
 and runs the Monte Carlo of every plan with the EKF, the IEKF and the plan's own filter;
 :func:`report_all` does so for every paper scenario and writes
 ``ROOT/<timestamp>/<scenario>/`` reports plus the overview :func:`write_overview`
@@ -19,12 +19,17 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from og_planner.core.monte_carlo import DEFAULT_RUNS, simulate_run
-from og_planner.core.problem import PlanningProblem
+from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, simulate_run
+from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
-from og_planner.report.records import (PLAN_ORDER, PlanRecord, RunRecord, run_monte_carlo,
-                                       run_replanning_monte_carlo)
+from og_planner.report.records import (
+    PLAN_ORDER,
+    PlanRecord,
+    RunRecord,
+    run_monte_carlo,
+    run_replanning_monte_carlo,
+)
 from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
 from og_planner.report.writer import timestamp_dir, write_report
 
@@ -47,7 +52,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     ----------
     scenario : str
         A bundled scenario name or a problem file
-        (:func:`~og_planner.core.scenarios.load_scenario`).
+        (:func:`~og_planner.core.models.scenarios.load_scenario`).
     runs : int, optional
         Monte-Carlo runs per plan (default 200).
     seed : int, optional
@@ -69,8 +74,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     -------
     RunRecord
     """
-    from og_planner.core.optimizer import evaluate, plan
-    from og_planner.core.scenarios import load_scenario
+    from og_planner.core.planning.plan_result import evaluate
+    from og_planner.core.planning.optimizer import plan
+    from og_planner.core.models.scenarios import load_scenario
 
     problem = load_scenario(scenario).validate()
     name = problem.name or str(scenario)
@@ -119,7 +125,7 @@ def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
     return (f'Offline with the planning core only (no ROS graph): for each scenario the '
             f'initial path (evaluated), the OG plan (condition number), the T-LQG plan and '
             f'the linearization-aware plan (lin_aware, whose promise assumes the SLR '
-            f'filter; og_planner.core.optimizer), one replayed execution per plan (reset '
+            f'filter; og_planner.core.planning.optimizer), one replayed execution per plan (reset '
             f'seed {execution_seed}, what `og-demo --seed {execution_seed}` executes, with '
             f'the filter the plan assumes), and {runs} Monte-Carlo closed-loop runs per '
             f'plan and filter (seed {seed}: run i is reset with {seed} + i) with the '
@@ -133,8 +139,9 @@ def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
     Reports the planned Σ tr P⁺ of each next to the initial path and T-LQG (the paper's
     figures show the condition number only; its companion report the others).
     """
-    from og_planner.core.gramian import MEASURES
-    from og_planner.core.optimizer import evaluate, plan
+    from og_planner.core.planning.gramian import MEASURES
+    from og_planner.core.planning.plan_result import evaluate
+    from og_planner.core.planning.optimizer import plan
 
     rows = [{'objective': 'initial', 'measure': '',
              'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
@@ -157,7 +164,7 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
     """
-    from og_planner.core.scenarios import SCENARIOS, load_scenario
+    from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
     sweeps = [(name, measure_sweep(load_scenario(name))) for name, _ in results
               if name in SCENARIOS]
@@ -187,7 +194,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     runs, seed, execution_seed, progress
         See :func:`offline_record`.
     scenarios : iterable of str, optional
-        Default: :data:`og_planner.core.scenarios.SCENARIOS`.
+        Default: :data:`og_planner.core.models.scenarios.SCENARIOS`.
 
     Returns
     -------
@@ -195,7 +202,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``, one folder per
         scenario).
     """
-    from og_planner.core.scenarios import SCENARIOS
+    from og_planner.core.models.scenarios import SCENARIOS
 
     names = list(scenarios) if scenarios is not None else list(SCENARIOS)
     root = timestamp_dir(Path(out_root))

@@ -82,7 +82,7 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
              f'Each plan executed {r0["runs"]} times (Monte-Carlo seed {r0["seed"]}, the same '
              'seeds in every mode) with the filter its promise assumes: without replanning '
              "(*off*), and replanning from the current belief with the plan's objective "
-             '(og_planner.core.replanning; '
+             '(og_planner.core.execution.replanning; '
              + '; '.join(_MODE_TEXT.get(m, f'*{m}*') for m in modes if m != 'off')
              + '). *Success*: the '
              "execution's verdict (NIS windows consistent, the final estimate inside the "

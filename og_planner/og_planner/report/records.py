@@ -5,7 +5,8 @@ filter its promise assumes, the executed beliefs, the truth, the Monte Carlo per
 and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters to execute
 with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
 record with every filter (:func:`plan_filters`) and the verdict "promise kept"
-(:func:`og_planner.core.promise.promise_verdict`) of each; :class:`ExecutionRecord` is one
+(:func:`og_planner.core.evaluation.promise.promise_verdict`) of each; :class:`ExecutionRecord` is
+one
 recorded execution of a plan (its events, the revisions it followed, the planned
 covariance in force at each step). Made by
 :mod:`og_planner.report.bag_reader` (from a
@@ -20,12 +21,12 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from og_planner.core.errors import ProblemError
-from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.monte_carlo import MonteCarloResult, monte_carlo
-from og_planner.core.problem import PlanningProblem
-from og_planner.core.promise import PromiseVerdict, promise_verdict
-from og_planner.core.replanning import ReplanPolicy
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.evaluation.monte_carlo import MonteCarloResult, monte_carlo
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.evaluation.promise import PromiseVerdict, promise_verdict
+from og_planner.core.execution.replan_policy import ReplanPolicy
 
 __all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER_TITLES',
            'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'REPLAN_POLICIES', 'ReportError',
@@ -48,7 +49,7 @@ TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-L
 EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
 
 #: The replanning modes a report can execute each plan with (besides ``off``, the Monte
-#: Carlo of :func:`run_monte_carlo`): name -> policy (:mod:`og_planner.core.replanning`).
+#: Carlo of :func:`run_monte_carlo`): name -> policy (:mod:`og_planner.core.execution.replanning`).
 REPLAN_POLICIES: Dict[str, ReplanPolicy] = {
     'deviation': ReplanPolicy(mode='deviation'),
     'every step': ReplanPolicy(mode='every', period=1, min_remaining=1),

@@ -9,8 +9,8 @@ from __future__ import annotations
 import json
 from typing import Any, Dict, Mapping, Optional, Sequence
 
-from og_planner.core.lqg import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.monte_carlo import DEFAULT_RUNS
+from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
+from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
 from og_planner.report.records import ReportError
 from og_planner.report.summary import clean
 

@@ -18,9 +18,9 @@ from typing import Any, Dict, List, Mapping, Optional
 
 import numpy as np
 
-from og_planner.core.errors import ProblemError
-from og_planner.core.monte_carlo import simulate_run
-from og_planner.core.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.evaluation.monte_carlo import simulate_run
+from og_planner.core.evaluation.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
 from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS, REPLANNING_FIGURE
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
@@ -57,7 +57,7 @@ def clean(value: Any) -> Any:
 
 def _ellipses(states: np.ndarray, covariances: np.ndarray) -> List[List[float]]:
     """``[x, y, semi_major, semi_minor, yaw]`` of the 1-σ position ellipse per step."""
-    from og_planner.core.geometry import covariance_ellipse
+    from og_planner.core.models.geometry import covariance_ellipse
 
     out = []
     for x, cov in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):

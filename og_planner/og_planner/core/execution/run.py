@@ -1,0 +1,263 @@
+"""One offline closed-loop execution of a plan: a Monte-Carlo run (:class:`RunTrace`).
+
+:func:`execute_run` resets the true system
+(:class:`~og_planner.core.execution.simulation.RobotSimulator`)
+with a seed and steps the tracker's loop,
+:class:`~og_planner.core.execution.replanning.ReplanningLoop`
+around :class:`~og_planner.core.execution.closed_loop.ClosedLoop` (the classes ``tracker_node``
+steps),
+with the settings of :func:`execution_settings` (filter, LQR weights, replanning policy and
+replanner, consistency monitor); the run's
+:class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict. Used by
+:func:`~og_planner.core.evaluation.monte_carlo.simulate_run` and
+:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`, which re-export :class:`RunTrace` and
+:data:`DEFAULT_CONSISTENCY`. No rclpy import here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from og_planner.core.models.checks import as_float_array, finite_array
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.estimation.consistency import (
+    ConsistencyMonitor,
+    ExecutionVerdict,
+    SIGMA_BOUND,
+    nees,
+    within_sigma,
+)
+from og_planner.core.estimation.ekf import BeliefEKF, check_gate_probability
+from og_planner.core.estimation.filters import FilterSpec
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.execution.replanning import (
+    ReplanEvent,
+    ReplanningLoop,
+    Replanner,
+    core_replanner,
+    tracker_factory,
+)
+from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.execution.simulation import RobotSimulator
+
+__all__ = ['DEFAULT_CONSISTENCY', 'ExecutionSettings', 'RunTrace', 'check_plan',
+           'execute_run', 'execution_settings', 'finite_or_none', 'reason_kind']
+
+#: Parameters of each run's ConsistencyMonitor unless ``consistency=`` says otherwise: the
+#: tracker node's defaults (``nis_band`` "upper": only a NIS window sum above its band counts).
+DEFAULT_CONSISTENCY: Dict[str, Any] = {'tails': 'upper'}
+
+
+@dataclass
+class RunTrace:
+    """One closed-loop execution (what the tracker would publish, plus the truth).
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the true system's reset.
+    true_states : ndarray, shape (K + 1, n_x)
+        ``x_t`` of the simulated robot.
+    estimates : ndarray, shape (K + 1, n_x)
+        EKF means ``x_hat_t`` (index 0: the plan's prior mean).
+    covariances : ndarray, shape (K + 1, n_x, n_x)
+        EKF covariances ``P_t``.
+    controls : ndarray, shape (K, n_u)
+        Executed controls ``u_t`` (after the LQG feedback and the clipping).
+    nees : ndarray, shape (K + 1,)
+        ``e_t^T P_t^{-1} e_t`` with ``e_t = x_t - x_hat_t``.
+    singular_steps : list of int
+        Steps ``t`` without a measurement (a bearing sensor on a landmark): predict-only.
+    not_updated_steps : list of int
+        Steps with a measurement that the EKF could not use (its predicted state on a
+        landmark, or ``S`` not positive definite): predict-only as well.
+    events : list of ReplanEvent
+        The replan attempts (:class:`~og_planner.core.execution.replanning.ReplanEvent`).
+    revision : int
+        The revision of the plan followed at the end (0: never replanned).
+    verdict : ExecutionVerdict or None
+        The execution's verdict
+        (:meth:`~og_planner.core.estimation.consistency.ConsistencyMonitor.verdict`
+        at the goal with the run's confidence; an aborted run fails with the abort reason).
+    within_sigma : bool
+        The final error ``x_K - x_hat_K`` lies within 3 sigma of the final ``P_K``
+        (:func:`~og_planner.core.estimation.consistency.within_sigma`).
+    aborted : str or None
+        Why the execution stopped early (a failed replan, policy ``on_failure="abort"``); the
+        rows after the stop are NaN.
+    """
+
+    seed: int
+    true_states: np.ndarray
+    estimates: np.ndarray
+    covariances: np.ndarray
+    controls: np.ndarray
+    nees: np.ndarray
+    singular_steps: List[int] = field(default_factory=list)
+    not_updated_steps: List[int] = field(default_factory=list)
+    events: List[ReplanEvent] = field(default_factory=list)
+    revision: int = 0
+    verdict: Optional[ExecutionVerdict] = None
+    within_sigma: bool = False
+    aborted: Optional[str] = None
+
+    @property
+    def replans(self) -> int:
+        """Successful replans of the run."""
+        return sum(1 for e in self.events if e.ok)
+
+    @property
+    def success(self) -> bool:
+        """The run's verdict is success."""
+        return bool(self.verdict is not None and self.verdict.success)
+
+    @property
+    def finite(self) -> bool:
+        """True when every estimate and covariance is finite (the EKF did not diverge)."""
+        return bool(np.all(np.isfinite(self.estimates)) and np.all(np.isfinite(self.covariances)))
+
+
+def check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any
+               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check a plan's shapes against the problem; return finite ``(states, controls, P)``."""
+    motion = problem.motion()
+    U = as_float_array('controls', controls)
+    if U.ndim != 2 or U.shape[0] < 1 or U.shape[1] != motion.n_u:
+        raise ProblemError.for_field('controls', U.shape, f'need (K >= 1, {motion.n_u})')
+    K, n = U.shape[0], motion.n_x
+    return (finite_array('states', states, (K + 1, n)), finite_array('controls', U),
+            finite_array('planned_P', planned_P, (K + 1, n, n)))
+
+
+@dataclass(frozen=True)
+class ExecutionSettings:
+    """How every run of a Monte Carlo executes (the tracker's settings)."""
+
+    problem: PlanningProblem
+    make_tracker: Any
+    filter_spec: FilterSpec
+    objective: Optional[str]
+    measure: Optional[str]
+    policy: ReplanPolicy
+    replanner: Optional[Replanner]
+    monitor: Dict[str, Any]
+    confidence: float
+    gate_probability: Optional[float] = None
+
+
+def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[float],
+                       lqr_control_weight: Sequence[float], spec: FilterSpec,
+                       objective: Optional[str], measure: Optional[str],
+                       replan: Optional[ReplanPolicy], replanner: Optional[Replanner],
+                       consistency: Optional[Mapping[str, Any]],
+                       goal_confidence: float,
+                       gate_probability: Optional[float] = None) -> ExecutionSettings:
+    """Validate the settings of the runs (naming the field); default replanner the core's.
+
+    ``gate_probability`` turns on the EKF's Mahalanobis gate (the tracker's
+    ``gate_probability`` with ``mahalanobis_gate`` true); ``None``: no gate.
+
+    Raises
+    ------
+    ProblemError
+        ``replan`` not a policy, replanning without ``objective``, bad ``consistency``
+        parameters, ``goal_confidence`` or ``gate_probability`` outside ``(0, 1)``.
+    """
+    gate = check_gate_probability(gate_probability)
+    policy = ReplanPolicy() if replan is None else replan
+    if not isinstance(policy, ReplanPolicy):
+        raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
+    policy.validate()
+    if policy.mode != 'off' and not objective:
+        raise ProblemError.for_field('objective', objective,
+                                     'replanning needs the objective the plan was made with')
+    if policy.mode != 'off' and replanner is None:
+        replanner = core_replanner()
+    monitor = {**DEFAULT_CONSISTENCY, **dict(consistency or {})}
+    ConsistencyMonitor(**monitor)  # validates the parameters, naming them
+    if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
+        raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
+    return ExecutionSettings(problem, tracker_factory(lqr_state_weight, lqr_control_weight), spec,
+                      objective, measure, policy, replanner, monitor, float(goal_confidence),
+                      gate)
+
+
+def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np.ndarray,
+             P: np.ndarray, seed: int) -> RunTrace:
+    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop."""
+    problem = ex.problem
+    K = U.shape[0]
+    n = sim.n_x
+    true_states = np.full((K + 1, n), np.nan)
+    estimates = np.full((K + 1, n), np.nan)
+    covariances = np.full((K + 1, n, n), np.nan)
+    executed = np.full((K, sim.n_u), np.nan)
+    values = np.full(K + 1, np.nan)
+    singular: List[int] = []
+    not_updated: List[int] = []
+
+    true_states[0] = sim.reset(seed=seed)
+    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
+                                filter=ex.filter_spec, gate_probability=ex.gate_probability),
+                      ex.make_tracker(problem, X, U))
+    monitor = ConsistencyMonitor(**ex.monitor)
+    rl = ReplanningLoop(loop, problem, X, U, P, ex.objective or '', ex.measure, ex.policy,
+                        ex.replanner, ex.make_tracker, monitor=monitor)
+    estimates[0], covariances[0] = loop.x, loop.P
+    last = 0
+    goal_cov = loop.P
+    for t in range(K):
+        if rl.aborted is not None:
+            break
+        u = rl.control(t)
+        result = sim.step(u)
+        outcome = rl.update_from(u, result.measurement)
+        if result.measurement is None:
+            singular.append(t + 1)
+        elif not outcome.applied:
+            not_updated.append(t + 1)
+        executed[t] = u
+        true_states[t + 1] = result.state
+        estimates[t + 1], covariances[t + 1] = loop.x, loop.P
+        goal_cov = loop.P_prior
+        last = t + 1
+    for t in range(last + 1):
+        try:
+            values[t] = nees(true_states[t], estimates[t], covariances[t])
+        except (np.linalg.LinAlgError, ValueError):
+            values[t] = np.nan
+        if t > 0:
+            monitor.record_nees(values[t])
+    verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
+                              problem.goal_radius, steps=last, confidence=ex.confidence,
+                              goal_covariance=goal_cov)
+    if rl.aborted is not None:
+        verdict.success = False
+        verdict.reasons.insert(0, f'aborted: {rl.aborted}')
+    return RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
+                    not_updated, events=list(rl.events), revision=rl.revision,
+                    verdict=verdict,
+                    within_sigma=(rl.aborted is None and within_sigma(
+                        true_states[K], estimates[K], covariances[K], SIGMA_BOUND)),
+                    aborted=rl.aborted)
+
+
+def finite_or_none(v: float) -> Optional[float]:
+    """``float(v)``, or None when not finite (JSON)."""
+    return float(v) if np.isfinite(v) else None
+
+
+#: Kinds of verdict reasons (the start of :meth:`ConsistencyMonitor.verdict`'s reasons).
+REASON_KINDS = (('aborted', 'aborted'), ('NIS', 'NIS inconsistent'), ('%', 'gated'),
+                 ('the estimate', 'not finite'), ('final estimate', 'goal ball'))
+
+
+def reason_kind(reason: str) -> str:
+    """Kind of a verdict reason (:data:`REASON_KINDS`; ``other`` when none fits)."""
+    for start, kind in REASON_KINDS:
+        if reason.startswith(start) or (start == '%' and 'gated' in reason):
+            return kind
+    return 'other'

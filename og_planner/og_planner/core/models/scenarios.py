@@ -1,0 +1,127 @@
+"""The paper's three planning scenarios (Section V) and problem-file loading.
+
+The data lives in YAML files shipped inside this package
+(``og_planner/core/models/scenario_files/*.yaml``, read with :mod:`importlib.resources`),
+one per scenario, every value exactly as printed in the paper; modelling
+choices are documented as comments in those files:
+
+* ``paper_range_squared`` - Section V-A, range-squared, 3 landmarks;
+* ``paper_range`` - Section V-B, range, 2 landmarks;
+* ``paper_range_low_noise`` - Section V-C, range, 3 landmarks, low noise.
+
+Common data: single integrator, ``K = 7``, ``r_u = 0.8``, ``r_g = 0.1``,
+``x_g = (-1, 2.25)``, ``x_hat_0 = (-1.5, -0.5)``, ``W = 0`` and the initial
+three-segment path through ``(-1.5,-0.5), (-1.4,0.21), (-1.1,1.369), (-1,2.25)``
+walked in 2, 3, 2 steps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from importlib import resources
+from typing import Any, List, Mapping, Union
+
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+
+__all__ = ["SCENARIOS", "load_scenario", "list_scenarios", "load_problem_file", "problem_from_text"]
+
+SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
+
+_DATA_DIR = "scenario_files"
+
+
+def list_scenarios() -> List[str]:
+    """Names of the bundled scenarios (:data:`SCENARIOS`)."""
+    return list(SCENARIOS)
+
+
+def problem_from_text(text: str, source: str = "<text>") -> PlanningProblem:
+    """Parse a YAML (or JSON, a YAML subset) problem description.
+
+    Parameters
+    ----------
+    text : str
+    source : str, optional
+        Name used in error messages.
+
+    Returns
+    -------
+    PlanningProblem
+        Not yet validated (call :meth:`PlanningProblem.validate`).
+
+    Raises
+    ------
+    ProblemError
+        Unparsable text or bad fields.
+    """
+    data: Any
+    try:
+        import yaml  # optional dependency, only needed here
+
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            msg = " ".join(str(exc).split())
+            raise ProblemError.for_field("problem_file", source,
+                                         f"not valid YAML/JSON: {msg}") from None
+    except ImportError:  # pragma: no cover - PyYAML is a declared dependency
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ProblemError.for_field("problem_file", source, f"not valid JSON: {exc}") from None
+    if not isinstance(data, Mapping):
+        raise ProblemError.for_field("problem_file", source,
+                                     "top level must be a mapping of fields")
+    return PlanningProblem.from_dict(data)
+
+
+def load_problem_file(path: Union[str, os.PathLike]) -> PlanningProblem:
+    """Load a problem from a YAML or JSON file.
+
+    Raises
+    ------
+    ProblemError
+        Missing/unreadable file, bad syntax, bad fields.
+    """
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ProblemError.for_field("problem_file", str(path),
+                                     f"cannot read: {exc.strerror}") from None
+    return problem_from_text(text, source=str(path))
+
+
+def load_scenario(name_or_path: Union[str, os.PathLike] = "paper_range_squared") -> PlanningProblem:
+    """Load a bundled scenario by name, or a problem file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        One of :data:`SCENARIOS`, or a path to a YAML/JSON problem file.
+
+    Returns
+    -------
+    PlanningProblem
+        Validated; bundled scenarios carry ``initial_controls`` = the paper's
+        three-segment initial path.
+
+    Raises
+    ------
+    ProblemError
+        Unknown name (and no such file) or invalid content.
+    """
+    key = str(name_or_path)
+    if key in SCENARIOS:
+        text = (resources.files(__package__) / _DATA_DIR / f"{key}.yaml").read_text(
+            encoding="utf-8")
+        problem = problem_from_text(text, source=f"{key}.yaml")
+    elif os.path.isfile(key):
+        problem = load_problem_file(key)
+    else:
+        raise ProblemError.for_field(
+            "scenario", key, f"neither a bundled scenario {SCENARIOS} nor an existing file"
+        )
+    return problem.validate()

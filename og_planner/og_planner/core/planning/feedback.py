@@ -1,0 +1,126 @@
+"""The LQR feedback every plan assumes: finite-horizon gains along a nominal path.
+
+T-LQG (paper Section V, ref. [rafieisakhaei2016belief]) executes a nominal path with the
+feedback law ``u_t = u^p_t - L_t (x_hat_t - x^p_t)`` (the controller is
+:class:`og_planner.core.execution.lqg.LQGTracker`); the ``lin_aware`` objective predicts the
+closed-loop spread of the true state under the same gains. ``L_t`` comes from the
+finite-horizon backward Riccati recursion of the linearized system (eq. linearized system)::
+
+    V_K = W_x^final
+    L_t = (W_u + B_t^T V_{t+1} B_t)^{-1} B_t^T V_{t+1} A_t
+    V_t = W_x + L_t^T W_u L_t + (A_t - B_t L_t)^T V_{t+1} (A_t - B_t L_t)
+
+(the Joseph-like form keeps ``V_t`` symmetric PSD).  For time-invariant ``(A, B)`` and a
+long horizon ``L_0`` tends to the gain of :func:`scipy.linalg.solve_discrete_are`.
+:func:`resolve_weight` turns a weight parameter into a matrix.
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from og_planner.core.models.checks import finite_vector
+from og_planner.core.models.errors import ProblemError
+
+__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "resolve_weight"]
+
+#: Default LQR state weight ``W_x`` of the tracker (``[s]`` = ``s I``; also terminal): the
+#: ``lqr_state_weight`` parameter of ``tracker_node`` and of the offline Monte Carlo.
+DEFAULT_LQR_STATE_WEIGHT = (1.0,)
+#: Default LQR control weight ``W_u`` of the tracker (``[s]`` = ``s I``): the
+#: ``lqr_control_weight`` parameter of ``tracker_node`` and of the offline Monte Carlo.
+DEFAULT_LQR_CONTROL_WEIGHT = (0.1,)
+
+
+def lqr_gains(
+    A_list: Sequence[np.ndarray],
+    B_list: Sequence[np.ndarray],
+    Wx: np.ndarray,
+    Wu: np.ndarray,
+    Wx_final: Optional[np.ndarray] = None,
+) -> List[np.ndarray]:
+    """Finite-horizon LQR gains by the backward Riccati recursion.
+
+    Parameters
+    ----------
+    A_list : sequence of K arrays, shape (n_x, n_x)
+        ``A_t`` for ``t = 0..K-1``.
+    B_list : sequence of K arrays, shape (n_x, n_u)
+    Wx : ndarray, shape (n_x, n_x)
+        Stage state weight (PSD).
+    Wu : ndarray, shape (n_u, n_u)
+        Control weight; ``W_u + B^T V B`` must be positive definite.
+    Wx_final : ndarray, shape (n_x, n_x), optional
+        Terminal weight ``V_K`` (default ``Wx``).
+
+    Returns
+    -------
+    list of K arrays, shape (n_u, n_x)
+        ``L_t`` such that ``u_t = u^p_t - L_t (x_hat_t - x^p_t)``.
+
+    Raises
+    ------
+    ProblemError
+        Mismatched shapes or a singular ``W_u + B^T V B``.
+    """
+    if len(A_list) != len(B_list):
+        raise ProblemError.for_field("B_list", len(B_list),
+                                     f"need as many B_t as A_t ({len(A_list)})")
+    Wx = np.asarray(Wx, dtype=float)
+    Wu = np.asarray(Wu, dtype=float)
+    V = np.array(Wx if Wx_final is None else Wx_final, dtype=float)
+    gains: List[np.ndarray] = [np.empty(0)] * len(A_list)
+    for t in range(len(A_list) - 1, -1, -1):
+        A = np.asarray(A_list[t], dtype=float)
+        B = np.asarray(B_list[t], dtype=float)
+        BtV = B.T @ V
+        lhs = Wu + BtV @ B
+        try:
+            L = scipy.linalg.solve(0.5 * (lhs + lhs.T), BtV @ A, assume_a="sym")
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ProblemError.for_field(
+                "Wu", Wu, f"W_u + B^T V B singular at t = {t} ({exc}); use a positive definite W_u"
+            ) from None
+        gains[t] = L
+        Acl = A - B @ L
+        V = Wx + L.T @ Wu @ L + Acl.T @ V @ Acl
+        V = 0.5 * (V + V.T)
+    return gains
+
+
+
+def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:
+    """Build an ``n x n`` weight matrix from a flat parameter value.
+
+    Parameters
+    ----------
+    values : sequence of float
+        One value ``s`` (``s I``), ``n`` values (a diagonal) or ``n * n`` values
+        (row-major full matrix).
+    n : int
+        Dimension.
+    name : str
+        Parameter name for the error message.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+
+    Raises
+    ------
+    ProblemError
+        Another length or non-finite values (PSD is checked by the user of the matrix).
+    """
+    arr = finite_vector(name, values)
+    if arr.size == 1:
+        return float(arr[0]) * np.eye(n)
+    if arr.size == n * n:
+        return arr.reshape(n, n)
+    if arr.size == n:
+        return np.diag(arr)
+    raise ProblemError.for_field(
+        name, arr,
+        f"{arr.size} values: need 1 (s I), {n} (diagonal) or {n * n} (row-major {n}x{n})")

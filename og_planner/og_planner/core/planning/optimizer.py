@@ -1,0 +1,560 @@
+"""Trajectory optimization for Problems 2 (OG/SFIM-based) and 3 (T-LQG).
+
+Solves, over ``u^p_{0:K-1}`` (single shooting: the states are eliminated)::
+
+    min  J(U)                         (see :mod:`og_planner.core.planning.objectives`)
+    s.t. x^p_{t+1} = f(x^p_t, u^p_t, 0),  x^p_0 = start_mean
+         ||x^p_K[:2] - x_g||^2 <= r_g^2
+         ||u^p_t||^2 <= r_u^2,  t = 0..K-1
+
+Solvers (``method="auto"`` picks):
+
+* ``lin_aware`` on the 2-D single integrator: the same interior point with a
+  structured quasi-Newton Hessian
+  (:class:`~og_planner.core.planning.quasi_newton.QuasiNewtonCorrection`:
+  the exact T-LQG Hessian plus an SR1 estimate of the correction).
+* T-LQG on the 2-D single integrator (the paper's setting): the primal-dual
+  interior-point Newton method of :mod:`og_planner.core.planning.ipm` with the exact
+  Hessian (second-order adjoint through the Riccati recursion, stage-wise 5 x 5
+  blocks) and the exact constraint derivatives; for ``K >``
+  :data:`STAGEWISE_MIN_HORIZON` its Newton systems are solved in O(K) by the
+  Riccati recursion of :mod:`og_planner.core.planning.stagewise` (docs/LONG_HORIZONS.md),
+  for shorter horizons by a dense Cholesky (the same step).  It needs a strictly
+  feasible start (the initial guess, or a blend of it with a straight line when
+  it touches/violates a constraint).
+* everything else (OG/SFIM measures, the unicycle) and as a fallback when
+  the interior point fails or stalls (it then continues from the interior
+  point's last iterate): :func:`scipy.optimize.minimize` (SLSQP) with
+  *exact* adjoint gradients of the objective and the constraints.
+
+The objective is divided by its value at the initial guess (a fixed
+positive scale) so that one tolerance serves every scenario.
+
+Status is reported honestly:
+
+* ``converged`` - the scaled KKT error is below ``tol`` (interior point; or
+  it stayed below ``kkt_tol`` for 15 iterations, IPOPT's "acceptable level",
+  which the message then says), or SLSQP's optimality test passed, or SLSQP
+  stopped on a line-search failure at a feasible point satisfying the
+  first-order conditions to ``kkt_tol``;
+* ``iteration_limit`` / ``time_limit`` - stopped early (the last, or best
+  feasible, iterate is returned);
+* ``infeasible`` - the final point violates a constraint by more than
+  ``feas_tol``;
+* ``failed`` - anything else (incompatible linearization, a singular Gramian
+  for an inverse-based measure, a path through a landmark, numerical
+  trouble).
+
+:func:`plan` never raises for solver trouble; it raises
+:class:`~og_planner.core.models.errors.ProblemError` only for bad input.  The
+covariances, traces and measures in the result always come from
+:func:`og_planner.core.planning.riccati.covariance_evolution` (the Joseph-form
+:func:`~og_planner.core.planning.riccati.kalman_update`; the EKF uses filterpy's update).
+The result types (:class:`~og_planner.core.planning.plan_result.PlanResult`,
+:class:`~og_planner.core.planning.plan_result.Evaluation`, :data:`STATUSES`) and :func:`evaluate`
+live
+in :mod:`og_planner.core.planning.plan_result` and are re-exported here.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any, Callable, Dict, Optional
+
+import numpy as np
+import scipy.optimize
+
+from og_planner.core.models.errors import ObservationSingularityError, ProblemError
+from og_planner.core.planning.ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
+from og_planner.core.planning.lin_aware import DEFAULT_CONSTRUCTION, check_construction
+from og_planner.core.estimation.regression import DEFAULT_QUADRATURE
+from og_planner.core.planning.objectives import PlanFunctions, check_objective
+from og_planner.core.planning.plan_result import (
+    PlanResult,
+    _check_controls,
+    _evaluate_into,
+)
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.planning.riccati import rollout
+from og_planner.core.planning.stagewise import StagewiseNewtonSystem
+
+__all__ = [
+    "METHODS",
+    "plan",
+]
+
+
+class _BallConstraints:
+    """Scaled single-integrator constraints for the interior-point method.
+
+    ``c_t = 1 - ||u_t||^2 / r_u^2`` and ``c_goal = 1 - ||x_K - x_g||^2 / r_g^2``
+    (the squared forms of :class:`PlanFunctions` divided by ``r^2``); both are
+    quadratic along lines, as :func:`ipm_solve` requires.
+    """
+
+    def __init__(self, funcs: PlanFunctions):
+        self.f = funcs
+        K, n_u = funcs.K, funcs.n_u
+        self.K, self.n_u = K, n_u
+        self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
+        self._goal_h: Optional[np.ndarray] = None  # dense goal Hessian, built on first use
+
+    def cons(self, z: np.ndarray) -> np.ndarray:
+        return self.f.constraints(z) * self.scale
+
+    def jac(self, z: np.ndarray) -> np.ndarray:
+        return self.f.constraints_jac(z) * self.scale[:, None]
+
+    def hess(self, lam: np.ndarray) -> np.ndarray:
+        ls = lam * self.scale
+        if self._goal_h is None:
+            ones = np.zeros((self.n_u, self.n_u))
+            ones[:2, :2] = np.eye(2)
+            self._goal_h = np.kron(np.ones((self.K, self.K)), ones)
+        H = -2.0 * ls[-1] * self._goal_h
+        idx = np.arange(self.K * self.n_u)
+        H[idx, idx] -= 2.0 * np.repeat(ls[:-1], self.n_u)
+        return H
+
+    def curv(self, d: np.ndarray) -> np.ndarray:
+        D = d.reshape(self.K, self.n_u)
+        out = np.empty(self.K + 1)
+        out[:-1] = -np.einsum("ti,ti->t", D, D)
+        s = D[:, :2].sum(axis=0)
+        out[-1] = -float(s @ s)
+        return out * self.scale
+
+    def interior_start(self, problem: PlanningProblem, z0: np.ndarray,
+                       margin: float = 1e-6) -> Optional[np.ndarray]:
+        """``z0`` if strictly feasible, else a blend with a strictly feasible straight line.
+
+        The feasible set is convex for the single integrator, so
+        ``(1 - s) z0 + s z_line`` is strictly feasible for ``s in (0, 1]``
+        when ``z0`` is feasible; an infeasible ``z0`` needs a larger ``s``.
+        Returns None when the constraint set has no interior.
+        """
+        if self.cons(z0).min() > margin:
+            return z0
+        K, ru, rg = self.K, float(np.sqrt(self.f.ru2)), float(np.sqrt(self.f.rg2))
+        delta = np.asarray(problem.goal, dtype=float) - problem.start_mean[:2]
+        d = float(np.hypot(*delta))
+        lo = max(0.0, d - K * ru)
+        if lo >= rg:
+            return None
+        rho = 0.5 * (lo + rg) if lo > 0 else 0.0  # stop rho short of the goal
+        U = np.zeros((K, self.n_u))
+        if d > 0:
+            U[:, :2] = delta * ((d - rho) / d) / K
+        z_line = U.reshape(-1)
+        if self.cons(z_line).min() <= margin:
+            return None
+        for s in (0.01, 0.03, 0.1, 0.3, 0.6, 1.0):
+            z = (1.0 - s) * z0 + s * z_line
+            if self.cons(z).min() > margin:
+                return z
+        return None  # pragma: no cover - s = 1 is z_line
+
+
+_TimeLimitError = DeadlineError
+
+
+class _ProgressError(Exception):
+    """Carries what the ``progress`` callback raised through the solvers' error handling."""
+
+
+def _guarded(progress: Optional[Callable[[Dict[str, Any]], None]]
+             ) -> Optional[Callable[[Dict[str, Any]], None]]:
+    """``progress`` with its exceptions wrapped in :class:`_ProgressError` (None stays None)."""
+    if progress is None:
+        return None
+
+    def call(info: Dict[str, Any]) -> None:
+        try:
+            progress(info)
+        except Exception as exc:
+            raise _ProgressError from exc
+
+    return call
+
+
+class _NonFiniteError(Exception):
+    pass
+
+
+def _kkt_residual(funcs: PlanFunctions, z: np.ndarray, mult: np.ndarray, scale: float) -> float:
+    """``||grad f - C^T mu|| / max(||grad f||, |f| scale floor)`` with SLSQP's multipliers."""
+    g = funcs.grad(z) / scale
+    C = funcs.constraints_jac(z)
+    mu = np.maximum(np.asarray(mult, dtype=float)[: C.shape[0]], 0.0)
+    r = g - C.T @ mu
+    c = funcs.constraints(z)
+    comp = float(np.max(np.abs(mu * c))) if c.size else 0.0  # complementarity mu_i c_i
+    denom = max(float(np.linalg.norm(g)), 1.0)
+    return max(float(np.linalg.norm(r)) / denom, comp)
+
+
+def _solve_slsqp(
+    funcs: PlanFunctions,
+    z0: np.ndarray,
+    scale: float,
+    max_iterations: int,
+    deadline: Optional[float],
+    tol: float,
+    feas_tol: float,
+    kkt_tol: float,
+    time_limit: Optional[float],
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
+    it_offset: int = 0,
+    t_start: Optional[float] = None,
+) -> Dict[str, Any]:
+    """SLSQP with exact gradients; returns status, message, iterations, z, kkt.
+
+    ``progress`` is called after every SLSQP iteration (numbered from ``it_offset + 1``).
+    """
+    best: Dict[str, Any] = {"z": None, "f": np.inf}
+    n_it = [it_offset]
+    t0 = time.perf_counter() if t_start is None else t_start
+
+    def fun(z: np.ndarray) -> float:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _TimeLimitError
+        v = funcs.fun(z)
+        if not np.isfinite(v):
+            raise _NonFiniteError
+        return v / scale
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _TimeLimitError
+        return funcs.grad(z) / scale
+
+    def callback(intermediate_result: scipy.optimize.OptimizeResult) -> None:
+        z = intermediate_result.x
+        if funcs.constraints(z).min() >= -feas_tol and intermediate_result.fun * scale < best["f"]:
+            best["z"], best["f"] = np.array(z), intermediate_result.fun * scale
+        n_it[0] += 1
+        if progress is not None:
+            progress({"iteration": n_it[0], "objective": float(intermediate_result.fun),
+                      "kkt_error": float("nan"), "elapsed": time.perf_counter() - t0})
+        if deadline is not None and time.perf_counter() > deadline:
+            raise StopIteration
+
+    cons = [{"type": "ineq", "fun": funcs.constraints, "jac": funcs.constraints_jac}]
+    res = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            res = scipy.optimize.minimize(
+                fun, z0, jac=jac, method="SLSQP", constraints=cons, callback=callback,
+                options={"maxiter": int(max_iterations), "ftol": tol},
+            )
+            timed_out = (deadline is not None and time.perf_counter() > deadline
+                         and res.status in (-1, 1))
+        except _TimeLimitError:
+            timed_out = True
+    iterations = int(res.nit) if res is not None else max(funcs.n_grads - 1, 0)
+    z = np.asarray(res.x, dtype=float) if res is not None else z0
+    viol = float(max(0.0, -funcs.constraints(z).min()))
+    kkt = None
+    if timed_out:
+        status, message = "time_limit", f"time limit {time_limit:g} s reached"
+        if best["z"] is not None:
+            z = best["z"]
+    elif res.status == 0 and viol <= feas_tol:
+        status, message = "converged", f"SLSQP: {res.message}"
+    elif res.status == 9:
+        status, message = "iteration_limit", f"iteration limit {max_iterations} reached"
+        if viol > feas_tol and best["z"] is not None:
+            z = best["z"]
+    elif viol > feas_tol:
+        status, message = "infeasible", f"SLSQP: {res.message}; constraint violation {viol:.3g}"
+    else:
+        kkt = _kkt_residual(funcs, z, res.multipliers, scale)
+        if res.status == 8 and kkt <= kkt_tol:
+            status = "converged"
+            message = f"SLSQP: {res.message} at a KKT point (residual {kkt:.2g})"
+        else:
+            status, message = "failed", f"SLSQP: {res.message} (KKT residual {kkt:.2g})"
+    if res is not None and kkt is None and status == "converged":
+        kkt = _kkt_residual(funcs, z, res.multipliers, scale)
+    return {"status": status, "message": message, "iterations": iterations, "z": z, "kkt": kkt}
+
+
+def _solve_ipm(
+    funcs: PlanFunctions,
+    problem: PlanningProblem,
+    z0: np.ndarray,
+    scale: float,
+    max_iterations: int,
+    deadline: Optional[float],
+    tol: float,
+    kkt_tol: float,
+    newton: str = "auto",
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
+    t_start: Optional[float] = None,
+) -> Optional[Dict[str, Any]]:
+    """Interior-point Newton with the exact T-LQG Hessian; None if no interior start.
+
+    ``newton``: ``"stagewise"`` (T-LQG's default: the O(K) Riccati recursion of
+    :mod:`og_planner.core.planning.stagewise`) or ``"dense"`` (the ``N x N`` Cholesky of
+    :class:`~og_planner.core.planning.ipm.DenseNewtonSystem`; ``lin_aware``'s quasi-Newton Hessian
+    is dense, so it always takes this one).
+    """
+    bc = _BallConstraints(funcs)
+    zs = bc.interior_start(problem, z0)
+    if zs is None:
+        return None
+    if newton == "auto":
+        newton = ("stagewise" if funcs.objective == "tlqg" and funcs.K > STAGEWISE_MIN_HORIZON
+                  else "dense")
+    if newton == "stagewise":
+        system = StagewiseNewtonSystem(funcs, scale, deadline)
+    else:
+        system = DenseNewtonSystem(lambda z: funcs.hess(z) / scale, bc.jac, bc.hess, deadline)
+    res = ipm_minimize(
+        lambda z: funcs.fun(z) / scale,
+        lambda z: funcs.grad(z) / scale,
+        bc.cons, bc.curv, system, zs,
+        tol=tol, max_iter=max_iterations, deadline=deadline, acceptable_tol=kkt_tol,
+        progress=progress, t_start=t_start,
+    )
+    msg = f"interior point: {res.message}"
+    if zs is not z0:
+        msg += " (start moved into the interior)"
+    return {"status": res.status, "message": msg, "iterations": res.iterations, "z": res.z,
+            "kkt": res.kkt_error}
+
+
+METHODS = ("auto", "ipm", "slsqp")
+#: Newton systems of the interior point (:func:`plan`'s ``newton``).
+NEWTON_SYSTEMS = ("auto", "stagewise", "dense")
+#: ``newton="auto"`` takes the dense Newton system up to this horizon: both give the same
+#: step, and for a few stages the dense Cholesky of a ``2K x 2K`` matrix costs fewer numpy
+#: calls than a Riccati recursion (measured K = 7: 0.35 vs 0.44 ms per iteration; K = 40
+#: about equal; K = 160: 20x slower).
+STAGEWISE_MIN_HORIZON = 24
+#: The SLSQP fallback of an interior point that failed (or had no strictly feasible start)
+#: is skipped above this many variables ``K m``: its dense least-squares workspace needs
+#: about 128 B (K m)^2 (128 MB at K m = 1000, 4.6 GB at K = 3000) and O((K m)^3) time per
+#: iteration. The interior point's own status and message are returned instead.
+SLSQP_FALLBACK_MAX_VARIABLES = 1000
+
+
+def plan(
+    problem: PlanningProblem,
+    objective: str = "tlqg",
+    measure: Optional[str] = None,
+    initial_controls: Optional[Any] = None,
+    max_iterations: int = 200,
+    time_limit: Optional[float] = None,
+    *,
+    method: str = "auto",
+    tol: float = 1e-9,
+    feas_tol: float = 1e-9,
+    kkt_tol: float = 1e-6,
+    construction: str = DEFAULT_CONSTRUCTION,
+    quadrature: str = DEFAULT_QUADRATURE,
+    newton: str = "auto",
+    progress: Optional[Callable[[Dict[str, Any]], None]] = None,
+) -> PlanResult:
+    """Solve Problem 3 (``tlqg``) or Problem 2 (``og``/``sfim``).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    objective : {"tlqg", "og", "sfim"}, optional
+    measure : str, optional
+        Gramian measure for ``og``/``sfim`` (default ``"condition_number"``,
+        as in the paper's Section V); must be None or valid for ``tlqg``
+        (ignored there).
+    initial_controls : array_like, shape (K, n_u), optional
+        Start; default ``problem.initial_controls`` or the straight line.
+    max_iterations : int, optional
+        Iteration limit of each solver run (default 200): the interior point's and, when
+        SLSQP continues from its last iterate, SLSQP's too (the reported ``iterations``
+        add both).
+    time_limit : float, optional
+        Wall-clock limit in seconds (checked at every iteration/evaluation).
+    method : {"auto", "ipm", "slsqp"}, optional
+        ``auto`` (default): the interior-point Newton method with the exact
+        Hessian (:mod:`og_planner.core.planning.ipm`) for T-LQG on the 2-D single
+        integrator, SLSQP with exact gradients otherwise (and as fallback
+        when the interior-point method fails or no interior start exists).
+    tol : float, optional
+        Accuracy on the scaled problem: IPM KKT tolerance / SLSQP ``ftol``.
+    feas_tol : float, optional
+        Largest constraint violation (squared form) accepted as feasible.
+    kkt_tol : float, optional
+        Relative first-order residual accepted after an SLSQP line-search stop,
+        and the interior point's acceptable level (held for 15 iterations).
+    construction, quadrature : str, optional
+        ``lin_aware`` only (:mod:`og_planner.core.planning.lin_aware`): the information over the
+        closed-loop spread (``"slr"``, default, or ``"efim"``) and its quadrature
+        (``"gh"``, default, or ``"ut"``); checked for every objective.
+    newton : {"auto", "stagewise", "dense"}, optional
+        Newton system of the interior point: ``auto`` (default) takes the O(K) Riccati
+        recursion of :mod:`og_planner.core.planning.stagewise` for T-LQG with ``K >``
+        :data:`STAGEWISE_MIN_HORIZON` and the dense ``N x N`` Cholesky otherwise (the same
+        step; ``lin_aware``'s quasi-Newton Hessian is dense); ``dense`` forces the dense one
+        (reference, O(K^3) time, O(K^2) memory); ``stagewise`` is T-LQG only.
+    progress : callable, optional
+        Called once per solver iteration (interior point and SLSQP) with a dict
+        ``{"iteration": int, "objective": float, "kkt_error": float, "elapsed": float}``:
+        the iteration number (SLSQP continues the interior point's count), the scaled
+        objective (``J(U) / |J(U_0)|``), the interior point's scaled KKT error (NaN for
+        SLSQP, whose callback has no multipliers) and the seconds since ``plan`` was
+        called.  Whatever it raises propagates out of ``plan`` unchanged (a caller
+        cancels a solve this way).
+
+    Returns
+    -------
+    PlanResult
+
+    Raises
+    ------
+    ProblemError
+        Only for invalid input (problem fields, names, initial controls,
+        ``max_iterations < 1``, ``time_limit <= 0``, unknown ``method`` or ``newton``).
+
+    Notes
+    -----
+    ``time_limit`` is honoured inside an iteration too: the Riccati recursions, the line
+    search, SLSQP's evaluations and ``lin_aware``'s forward pass look at the clock, and the
+    last (interior point; strictly feasible) or best feasible (SLSQP) iterate is returned
+    with status ``time_limit``.
+    """
+    t_start = time.perf_counter()
+    objective, measure = check_objective(objective, measure)
+    construction, quadrature = check_construction(construction, quadrature)
+    if method not in METHODS:
+        raise ProblemError.for_field("method", method, f"unknown method; expected one of {METHODS}")
+    if newton not in NEWTON_SYSTEMS:
+        raise ProblemError.for_field("newton", newton,
+                                     f"unknown Newton system; expected one of {NEWTON_SYSTEMS}")
+    if progress is not None and not callable(progress):
+        raise ProblemError.for_field("progress", progress, "must be callable or None")
+    problem.validate()
+    if (isinstance(max_iterations, bool) or int(max_iterations) != max_iterations
+            or max_iterations < 1):
+        raise ProblemError.for_field("max_iterations", max_iterations, "must be an integer >= 1")
+    if time_limit is not None and not (float(time_limit) > 0):
+        raise ProblemError.for_field("time_limit", time_limit, "must be > 0 seconds")
+    U0 = _check_controls(problem,
+                         problem.initial_guess() if initial_controls is None else initial_controls)
+    funcs = PlanFunctions(problem, objective, measure, construction=construction,
+                          quadrature=quadrature)
+    deadline = None if time_limit is None else t_start + float(time_limit)
+    z0 = U0.reshape(-1)
+    progress_cb = _guarded(progress)
+    if funcs.lin_aware is not None:
+        funcs.lin_aware.deadline = deadline  # cleared before the final evaluation
+    out: Dict[str, Any] = {"status": "failed", "message": "", "iterations": 0, "z": z0, "kkt": None}
+    try:
+        f0 = funcs.fun(z0)
+        if not np.isfinite(f0):
+            raise _NonFiniteError
+        scale = max(abs(f0), 1e-12)
+        if method == "ipm" and not funcs.has_hessian:
+            raise ProblemError.for_field(
+                "method", method,
+                "the interior-point method needs T-LQG on the 2-D single integrator"
+            )
+        if newton == "stagewise" and not (funcs.has_hessian and objective == "tlqg"):
+            raise ProblemError.for_field(
+                "newton", newton,
+                "the stage-wise Newton system needs T-LQG on the 2-D single integrator"
+            )
+        res_ipm = None
+        if method == "ipm" or (method == "auto" and funcs.has_hessian):
+            res_ipm = _solve_ipm(funcs, problem, z0, scale, int(max_iterations), deadline, tol,
+                                 kkt_tol, newton, progress_cb, t_start)
+            if res_ipm is not None:
+                out = res_ipm
+        fallback = res_ipm is None or (res_ipm["status"] == "failed" and method == "auto")
+        if (fallback and method == "auto" and funcs.has_hessian
+                and z0.size > SLSQP_FALLBACK_MAX_VARIABLES):
+            # SLSQP is dense (O(N^2) memory, O(N^3) per iteration): not for long horizons.
+            fallback = False
+            if res_ipm is None:
+                out.update(status="infeasible",
+                           message="no strictly feasible start for the interior point")
+            out["message"] += (f"; no SLSQP fallback: K m = {z0.size} > "
+                               f"{SLSQP_FALLBACK_MAX_VARIABLES} (its dense workspace)")
+        if fallback:
+            start = z0 if res_ipm is None else res_ipm["z"]
+            out = _solve_slsqp(funcs, start, scale, int(max_iterations), deadline, tol * 0.1,
+                               feas_tol, kkt_tol, time_limit, progress_cb,
+                               0 if res_ipm is None else res_ipm["iterations"], t_start)
+            if res_ipm is not None:
+                out["message"] = f"{res_ipm['message']}; then {out['message']}"
+                out["iterations"] += res_ipm["iterations"]
+        if funcs.lin_aware is not None:
+            funcs.lin_aware.deadline = None
+        if out["status"] == "converged":
+            funcs.fun(out["z"])  # singular() looks at the Gramian of the last evaluation
+            if funcs.singular():
+                out["status"] = "failed"
+                out["message"] = ("Gramian is singular at the solution"
+                                  " (inverse-based measure undefined)")
+    except _ProgressError as exc:
+        raise exc.__cause__ from None
+    except DeadlineError:
+        out.update(status="time_limit", message=f"time limit {time_limit:g} s reached")
+    except ObservationSingularityError as exc:
+        out.update(status="failed", message=f"path reached a landmark: {exc}")
+    except _NonFiniteError:
+        out.update(status="failed", message="objective is not finite")
+    except ProblemError:
+        raise
+    except (np.linalg.LinAlgError, FloatingPointError, ValueError, ArithmeticError) as exc:
+        out.update(status="failed", message=f"numerical failure: {type(exc).__name__}: {exc}")
+
+    if funcs.lin_aware is not None:
+        funcs.lin_aware.deadline = None
+    status, message, z_final = out["status"], str(out["message"]), np.asarray(out["z"], dtype=float)
+    U = z_final.reshape(int(problem.horizon), funcs.n_u)
+    try:
+        obj_val = float(funcs.fun(z_final))
+        q = _evaluate_into(problem, U)
+        viol = float(max(0.0, -funcs.constraints(z_final).min()))
+    except (ObservationSingularityError, np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        X = rollout(funcs.motion, problem.start_mean, U)
+        q = {"states": X, "evolution": None, "sum_trace": float("nan"),
+             "trace_per_step": np.zeros(0),
+             "measures": {}, "tlqg_cost": float("nan")}
+        obj_val, viol = float("nan"), float("nan")
+        status = "failed"
+        message = message or f"cannot evaluate the final controls: {exc}"
+    if status == "converged" and viol > feas_tol:
+        status, message = "infeasible", f"{message}; constraint violation {viol:.3g}"
+    la = funcs.lin_aware
+    planned = None
+    if la is not None and np.isfinite(obj_val):
+        planned = la.P_post.copy()  # funcs.fun(z_final) above ran the forward pass here
+    return PlanResult(
+        status=status,
+        success=status == "converged",
+        message=message,
+        objective=objective,
+        measure=measure,
+        controls=U,
+        states=q["states"],
+        evolution=q["evolution"],
+        objective_value=obj_val,
+        sum_trace=q["sum_trace"],
+        iterations=int(out["iterations"]),
+        solve_time=time.perf_counter() - t_start,
+        trace_per_step=q["trace_per_step"],
+        measures=q["measures"],
+        tlqg_cost=q["tlqg_cost"],
+        constraint_violation=viol,
+        kkt_residual=None if out["kkt"] is None else float(out["kkt"]),
+        n_evals=funcs.n_evals,
+        n_grads=funcs.n_grads,
+        planned_covariances=planned,
+        planned_sum_trace=(None if planned is None
+                           else float(np.trace(planned[1:], axis1=1, axis2=2).sum())),
+        construction=None if la is None else la.construction,
+        quadrature=None if la is None else la.quadrature,
+    )

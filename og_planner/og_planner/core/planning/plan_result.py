@@ -1,0 +1,247 @@
+"""The result of a plan: :class:`PlanResult`, and the evaluation of given controls.
+
+:func:`og_planner.core.planning.optimizer.plan` returns a :class:`PlanResult`; :func:`evaluate`
+returns its subclass :class:`Evaluation` for a given control sequence (``status =
+"evaluated"``). The covariances, traces and measures of both always come from
+:func:`og_planner.core.planning.riccati.covariance_evolution` (the Joseph-form
+:func:`~og_planner.core.planning.riccati.kalman_update`) along the nominal path, through the one
+helper that computes them. :data:`STATUSES` are the solver outcomes of a plan.
+
+Every public name here is re-exported by :mod:`og_planner.core.planning.optimizer`.
+No rclpy import here.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from og_planner.core.models.checks import finite_array
+from og_planner.core.models.errors import ObservationSingularityError
+from og_planner.core.planning.gramian import all_measures, observability_gramian
+from og_planner.core.planning.objectives import PlanFunctions
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.planning.riccati import (
+    CovarianceEvolution,
+    covariance_evolution,
+    rollout,
+    tlqg_cost,
+)
+
+__all__ = ["STATUSES", "PlanResult", "Evaluation", "evaluate"]
+
+STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "failed")
+
+
+@dataclass
+class PlanResult:
+    """Outcome of :func:`~og_planner.core.planning.optimizer.plan`.
+
+    Attributes
+    ----------
+    status : str
+        One of :data:`STATUSES` (``"evaluated"`` for :class:`Evaluation`).
+    success : bool
+        ``status == "converged"`` (or ``"evaluated"``).
+    message : str
+        Human-readable detail (solver message).
+    objective : str
+        ``"tlqg"``, ``"og"`` or ``"sfim"``.
+    measure : str or None
+        Gramian measure for ``og``/``sfim``.
+    controls : ndarray, shape (K, n_u)
+    states : ndarray, shape (K + 1, n_x)
+        Nominal states ``x^p_t``.
+    evolution : CovarianceEvolution
+        Riccati evolution along ``states``.
+    objective_value : float
+        Optimized objective (unscaled) at ``controls``.
+    sum_trace : float
+        ``sum_{t=1}^{K} tr P^+_t``.
+    iterations : int
+        SLSQP major iterations.
+    solve_time : float
+        Wall time in seconds from the call to the returned result.
+    trace_per_step : ndarray, shape (K + 1,)
+        ``tr P^+_t`` for ``t = 0..K`` (index 0 is ``tr Sigma_x0``).
+    measures : dict
+        The six OG measures of :data:`~og_planner.core.planning.gramian.MEASURES` at
+        ``controls`` (empty when the Gramian is undefined: a range/bearing
+        state on a landmark).
+    tlqg_cost : float
+        ``sum_t [tr P^+_t + u^T W u]`` at ``controls`` (Problem 3 value).
+    constraint_violation : float
+        ``max(0, -min c_i)`` over the squared-form constraints.
+    kkt_residual : float or None
+        Relative first-order residual at the end (None if not computed).
+    n_evals, n_grads : int
+        Objective forward / adjoint passes.
+    """
+
+    status: str
+    success: bool
+    message: str
+    objective: str
+    measure: Optional[str]
+    controls: np.ndarray
+    states: np.ndarray
+    evolution: Optional[CovarianceEvolution]
+    objective_value: float
+    sum_trace: float
+    iterations: int
+    solve_time: float
+    trace_per_step: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    measures: Dict[str, float] = field(default_factory=dict)
+    tlqg_cost: float = float("nan")
+    constraint_violation: float = 0.0
+    kkt_residual: Optional[float] = None
+    n_evals: int = 0
+    n_grads: int = 0
+    planned_covariances: Optional[np.ndarray] = None
+    planned_sum_trace: Optional[float] = None
+    construction: Optional[str] = None
+    quadrature: Optional[str] = None
+
+    @property
+    def filter(self) -> str:
+        """The filter model behind :attr:`planned_P`, the one to execute the plan with.
+
+        ``"slr"`` (the statistically linearized update,
+        :func:`og_planner.core.estimation.filters.slr_update`)
+        for ``lin_aware``; ``"ekf"`` (the nominal linearization) for every other plan.
+        """
+        return "slr" if self.objective == "lin_aware" else "ekf"
+
+    @property
+    def planned_P(self) -> Optional[np.ndarray]:
+        """The covariances the plan promises, shape ``(K + 1, n_x, n_x)``.
+
+        ``lin_aware``: its own ``P^+_t`` (eqs. LA-1..LA-7 of
+        :mod:`og_planner.core.planning.lin_aware`);
+        every other objective: the nominal Riccati evolution ``evolution.P_post``.
+        """
+        if self.planned_covariances is not None:
+            return self.planned_covariances
+        return None if self.evolution is None else self.evolution.P_post
+
+    @property
+    def planned_trace_sum(self) -> float:
+        """``sum_{t=1}^K tr`` of :attr:`planned_P` (the promised ``sum tr P^+``)."""
+        return float(self.sum_trace if self.planned_sum_trace is None else self.planned_sum_trace)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """JSON-safe summary (lists and floats; covariances as nested lists)."""
+        ev = self.evolution
+        return {
+            "status": self.status,
+            "success": bool(self.success),
+            "message": self.message,
+            "objective": self.objective,
+            "measure": self.measure,
+            "objective_value": _finite_or_none(self.objective_value),
+            "tlqg_cost": _finite_or_none(self.tlqg_cost),
+            "sum_trace": _finite_or_none(self.sum_trace),
+            "trace_per_step": [_finite_or_none(v) for v in np.asarray(self.trace_per_step)],
+            "measures": {k: _finite_or_none(v) for k, v in self.measures.items()},
+            "iterations": int(self.iterations),
+            "solve_time": float(self.solve_time),
+            "constraint_violation": _finite_or_none(self.constraint_violation),
+            "kkt_residual": (None if self.kkt_residual is None
+                             else _finite_or_none(self.kkt_residual)),
+            "n_evals": int(self.n_evals),
+            "n_grads": int(self.n_grads),
+            "controls": np.asarray(self.controls).tolist(),
+            "states": np.asarray(self.states).tolist(),
+            "covariances": None if ev is None else ev.P_post.tolist(),
+            **({} if self.planned_covariances is None else {
+                "planned_sum_trace": _finite_or_none(self.planned_trace_sum),
+                "planned_covariances": np.asarray(self.planned_covariances).tolist(),
+                "construction": self.construction,
+                "quadrature": self.quadrature,
+                "filter": self.filter,
+            }),
+        }
+
+
+@dataclass
+class Evaluation(PlanResult):
+    """Evaluation of given controls (:func:`evaluate`); ``status = "evaluated"``."""
+
+
+def _finite_or_none(v: float) -> Optional[float]:
+    v = float(v)
+    return v if np.isfinite(v) else None
+
+
+def _check_controls(problem: PlanningProblem, U: Any, name: str = "initial_controls") -> np.ndarray:
+    K, n_u = int(problem.horizon), problem.motion().n_u
+    return np.array(finite_array(name, U, (K, n_u)), dtype=float)
+
+
+def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:
+    """Compute the reported quantities at ``U`` via the shared Joseph-form recursion."""
+    motion, obs = problem.motion(), problem.observation()
+    X = rollout(motion, problem.start_mean, U)
+    ev = covariance_evolution(motion, obs, X, U, problem.initial_covariance, problem.process_noise)
+    try:
+        measures = all_measures(observability_gramian(motion, obs, X, U))
+    except ObservationSingularityError:  # H_0 undefined (start on a landmark): OG undefined
+        measures = {}
+    tr = ev.trace_post
+    return {
+        "states": X,
+        "evolution": ev,
+        "sum_trace": float(tr[1:].sum()),
+        "trace_per_step": tr,
+        "measures": measures,
+        "tlqg_cost": tlqg_cost(ev, U, problem.control_weight),
+    }
+
+
+def evaluate(problem: PlanningProblem, controls: Any) -> Evaluation:
+    """Evaluate a control sequence (e.g. "the initial path's evaluation").
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    controls : array_like, shape (K, n_u)
+
+    Returns
+    -------
+    Evaluation
+        ``status = "evaluated"``, ``objective = "tlqg"``, ``objective_value``
+        = the T-LQG cost, plus states, evolution, traces and OG measures.
+
+    Raises
+    ------
+    ProblemError
+        Invalid problem or controls; :class:`ObservationSingularityError`
+        when the path passes through a landmark (range/bearing).
+    """
+    t0 = time.perf_counter()
+    problem.validate()
+    U = _check_controls(problem, controls, "controls")
+    q = _evaluate_into(problem, U)
+    funcs = PlanFunctions(problem, "tlqg")
+    c = funcs.constraints(U.reshape(-1))
+    return Evaluation(
+        status="evaluated",
+        success=True,
+        message="evaluated given controls",
+        objective="tlqg",
+        measure=None,
+        controls=U,
+        states=q["states"],
+        evolution=q["evolution"],
+        objective_value=q["tlqg_cost"],
+        sum_trace=q["sum_trace"],
+        iterations=0,
+        solve_time=time.perf_counter() - t0,
+        trace_per_step=q["trace_per_step"],
+        measures=q["measures"],
+        tlqg_cost=q["tlqg_cost"],
+        constraint_violation=float(max(0.0, -c.min())),
+    )

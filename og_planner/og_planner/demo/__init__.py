@@ -1,0 +1,1 @@
+"""``og-demo``: plan, execute and report a scenario (:mod:`.cli`) on a graph (:mod:`.graph`)."""

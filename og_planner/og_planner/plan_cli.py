@@ -1,0 +1,179 @@
+"""``og-plan``: run a paper scenario or a problem file without ROS.
+
+For the initial path and each requested objective (Problems 2/3 of the
+paper, and ``lin_aware``: :mod:`og_planner.core.planning.lin_aware`) it prints
+``sum_{t=1}^K tr P^+_t`` (nominal linearization), ``tr P^+_t`` per step, the six OG
+measures (Section II-A), status, iterations and solve time; for ``lin_aware`` also
+its own planned ``sum tr P^+`` (the covariance it promises).
+
+Examples
+--------
+::
+
+    og-plan                                   # paper_range_squared, T-LQG
+    og-plan paper_range --objective tlqg og --measure condition_number det_inv
+    og-plan my_problem.yaml --json
+
+Exit codes: 0 success (every requested solve converged), 1 some solve did
+not converge, 2 bad input (one-line message on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.planning.gramian import DEFAULT_MEASURE, MEASURES, check_measure
+from og_planner.core.planning.objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
+from og_planner.core.planning.plan_result import PlanResult, evaluate
+from og_planner.core.planning.optimizer import plan
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+
+__all__ = ["OneLineParser", "build_parser", "main"]
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr (exit code 2).
+
+    The line is ``<prog>: error: <message> (see <prog> --help)``; used by every command
+    line of the project (``og-plan`` here, ``og-report`` and ``og-report-all``).
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Write ``message`` as one line on stderr and exit with code 2."""
+        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the ``og-plan`` argument parser."""
+    p = OneLineParser(
+        prog="og-plan",
+        description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a paper "
+        "scenario or a YAML/JSON problem file; no ROS needed.",
+    )
+    p.add_argument(
+        "problem",
+        nargs="?",
+        default="paper_range_squared",
+        help=f"scenario name {SCENARIOS} or path to a YAML/JSON problem"
+        " (default paper_range_squared)",
+    )
+    p.add_argument("--objective", nargs="+", default=["tlqg"], metavar="OBJ",
+                   help=f"objectives to solve, from {OBJECTIVES} (default tlqg)")
+    p.add_argument("--measure", nargs="+", default=None, metavar="M",
+                   help=f"Gramian measures for og/sfim, from {MEASURES} (default condition_number)")
+    p.add_argument("--max-iterations", type=int, default=200,
+                   help="iteration limit of each solver run: the interior point (T-LQG, single "
+                   "integrator), then SLSQP if it continues from there (default 200)")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="wall-clock limit per solve in seconds")
+    p.add_argument("--json", action="store_true", help="print one JSON document instead of tables")
+    p.add_argument("--list", action="store_true", help="list bundled scenarios and exit")
+    return p
+
+
+def _row(label: str, res: PlanResult) -> Dict[str, Any]:
+    d = res.to_dict()
+    d["label"] = label
+    return d
+
+
+def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
+    lines = [f"problem: {problem_name}"]
+    for r in rows:
+        lines.append("")
+        lines.append(f"== {r['label']}")
+        lines.append(
+            f"   status {r['status']}  iterations {r['iterations']}"
+            f"  solve time {r['solve_time'] * 1e3:.2f} ms"
+            + (f"  ({r['message']})" if r["status"] not in ("converged", "evaluated") else "")
+        )
+        st = r["sum_trace"]
+        lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None
+                     else "   sum tr P+ = n/a")
+        if r.get("planned_sum_trace") is not None:
+            lines.append(f"   planned sum tr P+ ({r['objective']}, {r['construction']}/"
+                         f"{r['quadrature']}) = {r['planned_sum_trace']:.6g}")
+        if r["objective"] != "tlqg" or r["status"] != "evaluated":
+            ov = r["objective_value"]
+            lines.append(f"   objective ({r['objective']}"
+                         f"{'/' + r['measure'] if r['measure'] else ''}) = "
+                         + (f"{ov:.6g}" if ov is not None else "n/a"))
+        tr = r["trace_per_step"]
+        lines.append("   tr P+_t (t=0..K): " + " ".join(f"{v:.4g}" for v in tr))
+        ms = r["measures"]
+        lines.append("   OG measures: " + "  ".join(
+            f"{k}={ms[k]:.4g}" if ms.get(k) is not None else f"{k}=n/a" for k in MEASURES))
+    return "\n".join(lines)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``og-plan`` (``og_planner.plan_cli:main``).
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code (0 ok, 1 a solve did not converge, 2 bad input).
+    """
+    args = build_parser().parse_args(argv)
+    if args.list:
+        print("\n".join(SCENARIOS))
+        return 0
+    try:
+        for o in args.objective:
+            check_objective(o)
+        measures = [check_measure(m) for m in (args.measure or [DEFAULT_MEASURE])]
+        problem = load_scenario(args.problem)
+        U0 = problem.initial_guess()
+        init = evaluate(problem, U0)
+        rows = [_row("initial path" + ("" if problem.initial_controls is not None
+                                       else " (straight line)"), init)]
+        ok = True
+        for obj in args.objective:
+            for m in (measures if obj in GRAMIAN_OBJECTIVES else [None]):
+                res = plan(problem, obj, m, max_iterations=args.max_iterations,
+                           time_limit=args.time_limit)
+                ok = ok and res.success
+                rows.append(_row(obj if m is None else f"{obj} ({m})", res))
+    except ProblemError as exc:
+        sys.stderr.write(f"og-plan: error: {exc}\n")
+        return 2
+    except (OSError, ValueError, ArithmeticError) as exc:  # pragma: no cover - defensive
+        sys.stderr.write(f"og-plan: error: {type(exc).__name__}: {' '.join(str(exc).split())}\n")
+        return 2
+    name = problem.name or str(args.problem)
+    try:
+        if args.json:
+            doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
+            print(json.dumps(doc, allow_nan=False, default=_json_default))
+        else:
+            print(_fmt_table(name, rows))
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. piped into `head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:  # pragma: no cover
+            pass
+    return 0 if ok else 1
+
+
+def _json_default(o: Any) -> Any:  # pragma: no cover - numpy scalars
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
