@@ -31,5 +31,3 @@ def test_every_user_takes_the_core_quaternion():
         o = pose_with_covariance_to_msg(np.array([1.0, 2.0, yaw]), np.eye(3),
                                         yaw_index=2).pose.pose.orientation
         assert (o.x, o.y, o.z, o.w) == expected
-    simulator = pytest.importorskip('sim_robot.simulator')
-    assert simulator.yaw_to_quaternion is yaw_to_quaternion

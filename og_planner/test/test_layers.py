@@ -60,18 +60,18 @@ def _absolute(module: str, is_package: bool, node: ast.ImportFrom) -> str:
     return '.'.join(parts + ([node.module] if node.module else []))
 
 
-def _imports(module: str, path: Path):
-    """Yield (imported module, name or None, line) of every og_planner import in a file."""
+def _imports(module: str, path: Path, packages=('og_planner',)):
+    """Yield (imported module, name or None, line) of every import of ``packages`` in a file."""
     tree = ast.parse(path.read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             source = _absolute(module, path.name == '__init__.py', node)
-            if source.split('.')[0] == 'og_planner':
+            if source.split('.')[0] in packages:
                 for alias in node.names:
                     yield source, alias.name, node.lineno
         elif isinstance(node, ast.Import):
             for alias in node.names:
-                if alias.name.split('.')[0] == 'og_planner':
+                if alias.name.split('.')[0] in packages:
                     yield alias.name, None, node.lineno
 
 
@@ -189,13 +189,14 @@ def test_every_import_names_the_defining_module(sources):
         files = [p for d in ('tests', 'bench', 'og_planner/test', 'sim_robot/test')
                  for p in sorted((ROOT / d).glob('*.py'))] + [ROOT / 'conftest.py']
         sources = {f'_{p.stem}': p for p in files}
-    defined = {m: _defined_names(p) for m, p in MODULES.items()}
+    everything = {**MODULES, **SIM_ROBOT}
+    defined = {m: _defined_names(p) for m, p in everything.items()}
     shims = []
     for module, path in sources.items():
-        for source, name, line in _imports(module, path):
-            if name is None or f'{source}.{name}' in MODULES:
+        for source, name, line in _imports(module, path, ('og_planner', 'sim_robot')):
+            if name is None or f'{source}.{name}' in everything:
                 continue
-            assert source in MODULES, f'{path}:{line}: no module {source}'
+            assert source in everything, f'{path}:{line}: no module {source}'
             if name not in defined[source]:
                 shims.append(f'{path.relative_to(ROOT)}:{line}: {name} is not defined in {source}')
     assert shims == []
@@ -243,7 +244,7 @@ def test_module_attributes_are_defined_there(sources):
 
 def test_all_lists_only_names_the_module_defines():
     foreign = []
-    for module, path in MODULES.items():
+    for module, path in {**MODULES, **SIM_ROBOT}.items():
         tree = ast.parse(path.read_text())
         for node in tree.body:
             if isinstance(node, ast.Assign) and any(

@@ -126,11 +126,6 @@ def test_gated_run_equals_hand_driven_gated_loop(range_squared):
         simulate_run(problem, X, U, P, gate_probability='high')
 
 
-def test_sim_robot_uses_the_core_simulator():
-    simulator = pytest.importorskip('sim_robot.simulator')
-    assert simulator.RobotSimulator is RobotSimulator
-
-
 def test_statistics_match_direct_computation(range_squared):
     problem, (X, U, P) = range_squared
     mc = monte_carlo(problem, X, U, P, runs=30, seed=2)

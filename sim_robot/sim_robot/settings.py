@@ -51,7 +51,6 @@ __all__ = [
     'DEFAULT_WORKSPACE_BOUND',
     'MODES',
     'NODE_PARAMETERS',
-    'ParameterSpec',
     'RESET_PARAMETERS',
     'SCENARIO_PARAMETER',
     'SimRobotSettings',

@@ -1,6 +1,7 @@
 """ROS 2 node ``sim_robot``: the simulated true system of og_planner's experiments.
 
-A thin adapter around :class:`sim_robot.simulator.RobotSimulator` (no model math here).
+A thin adapter around the core's
+:class:`~og_planner.core.execution.simulation.RobotSimulator` (no model math here).
 
 Graph (all names relative; ``docs/ARCHITECTURE.md``):
 
@@ -83,8 +84,10 @@ from og_planner.ros.refusals import RefusalLog
 
 from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
                        describe_problem, parameter_specs, settings_from_parameters)
-from .simulator import (CommandAction, Measurement, RobotSimulator, StepResult, check_workspace,
-                        classify_command, planar_pose, yaw_to_quaternion)
+from og_planner.core.execution.simulation import Measurement, RobotSimulator, StepResult
+from og_planner.core.models.geometry import yaw_to_quaternion
+
+from .stepping import CommandAction, check_workspace, classify_command, planar_pose
 
 NODE_NAME = 'sim_robot'
 

@@ -12,8 +12,10 @@ import pytest
 from og_planner.core.models.errors import ObservationSingularityError, ProblemError
 from og_planner.core.models.problem import PlanningProblem
 
-from sim_robot.simulator import (CommandAction, RobotSimulator, classify_command, planar_pose,
-                                 yaw_to_quaternion)
+from og_planner.core.execution.simulation import RobotSimulator
+from og_planner.core.models.geometry import yaw_to_quaternion
+
+from sim_robot.stepping import CommandAction, classify_command, planar_pose
 
 
 def make_problem(**changes) -> PlanningProblem:

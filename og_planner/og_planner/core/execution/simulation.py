@@ -7,11 +7,10 @@ measures every landmark with the core's observation model at the new state,
 ``R_ii = sigma_nu + c r_i^2`` (the distance-dependent variance of the core). No model math
 lives here: ``f``, ``h`` and ``R`` come from the motion and observation models.
 
-This is the one implementation of the true system: ``sim_robot_node`` (through
-:mod:`sim_robot.simulator`, which re-exports it) and the offline Monte Carlo
-(:mod:`og_planner.core.evaluation.monte_carlo`) both step this class, so the same seed gives the
-same
-numbers offline and through the ROS graph.
+This is the one implementation of the true system: ``sim_robot_node``
+(:mod:`sim_robot.sim_robot_node`) and the offline Monte Carlo
+(:mod:`og_planner.core.evaluation.monte_carlo`) both step this class, so the same seed gives
+the same numbers offline and through the ROS graph.
 
 Random draws (``numpy.random.default_rng(seed)``), in this order, so that a run is
 reproducible from its seed:

@@ -1,19 +1,11 @@
-"""The true system of the experiments, without ROS, and the sim node's pure helpers.
+"""What the simulated robot decides per command and per state, without ROS.
 
-The stepping class :class:`RobotSimulator` (with :class:`Measurement`, :class:`StepResult`
-and :func:`validate_system`) lives in :mod:`og_planner.core.execution.simulation` — one
-implementation of the true system, shared with the offline Monte Carlo
-(:mod:`og_planner.core.evaluation.monte_carlo`) so that the same seeds draw the same random numbers
-in
-the same order offline and through the ROS graph — and is re-exported here under its old
-names. See that module for the model, the draw order and the singular case.
-
-Defined here, pure too, so the node is a thin adapter: :func:`classify_command` (the
-lockstep protocol of ``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on
-``reset_robot`` states) and :func:`planar_pose` (ground truth); :func:`yaw_to_quaternion`
-is :func:`og_planner.core.models.geometry.yaw_to_quaternion`, re-exported.
-
-No rclpy import here.
+The true system itself (:class:`~og_planner.core.execution.simulation.RobotSimulator`) is the
+core's, shared with the offline Monte Carlo so that the same seeds draw the same random
+numbers in the same order offline and through the ROS graph. Defined here, pure, so that
+the node is a thin adapter: :func:`classify_command` (the lockstep protocol of
+``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on ``reset_robot`` states) and
+:func:`planar_pose` (ground truth). numpy only.
 """
 from __future__ import annotations
 
@@ -23,24 +15,12 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.models.geometry import yaw_to_quaternion
-from og_planner.core.execution.simulation import (
-    Measurement,
-    RobotSimulator,
-    StepResult,
-    validate_system,
-)
 
 __all__ = [
     'CommandAction',
-    'Measurement',
-    'RobotSimulator',
-    'StepResult',
     'check_workspace',
     'classify_command',
     'planar_pose',
-    'validate_system',
-    'yaw_to_quaternion',
 ]
 
 
