@@ -185,8 +185,27 @@ def test_straight_line_and_path_helpers():
     Uq = straight_line_controls(q)
     X = q.motion().rollout(q.start_mean, Uq)
     np.testing.assert_allclose(X[-1, :2], q.goal, atol=1e-12)
-    with pytest.raises(ProblemError, match="initial_path.waypoints"):
+    with pytest.raises(ProblemError, match="initial_waypoints.waypoints"):
         controls_from_path([[0, 0], [1, 1]], [1, 1])
+
+
+def test_waypoints_are_initial_waypoints_and_the_old_key_warns():
+    base = load_scenario("paper_range").to_dict()
+    base.pop("initial_controls")
+    path = {"waypoints": [[-1.5, -0.5], [0.0, 1.0], [1.5, -0.5]],
+            "steps_per_segment": [3, 4]}
+    new = PlanningProblem.from_dict({**base, "initial_waypoints": path})
+    np.testing.assert_allclose(new.initial_controls,
+                               controls_from_path(path["waypoints"], path["steps_per_segment"]),
+                               rtol=1e-12, atol=0.0)
+    with pytest.warns(DeprecationWarning, match="initial_waypoints"):
+        old = PlanningProblem.from_dict({**base, "initial_path": path})
+    np.testing.assert_allclose(old.initial_controls, new.initial_controls, rtol=1e-12, atol=0.0)
+    with pytest.raises(ProblemError, match="^initial_path = .*initial_waypoints only"):
+        PlanningProblem.from_dict({**base, "initial_path": path, "initial_waypoints": path})
+    with pytest.raises(ProblemError, match="^initial_waypoints = .*not both"):
+        PlanningProblem.from_dict({**base, "initial_waypoints": path,
+                                   "initial_controls": new.initial_controls.tolist()})
 
 
 def test_bounds_are_inclusive_and_the_paper_scenarios_pass():

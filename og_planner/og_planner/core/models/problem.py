@@ -60,6 +60,7 @@ also turn); the optimizer then reports ``status = "infeasible"``.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import MISSING, dataclass, field
 from typing import Any, Dict, Mapping, Optional, Sequence
 
@@ -259,7 +260,7 @@ class PlanningProblem:
         Initial controls for the optimizer; default :func:`straight_line_controls` (see
         :meth:`initial_guess`). In ROS: the planner parameter ``initial_path`` (flat
         ``K x m`` controls) or a request's ``initial_guess``; in a problem file also
-        ``initial_path`` waypoints (:meth:`from_dict`). See "Names across layers" in
+        ``initial_waypoints`` (:meth:`from_dict`). See "Names across layers" in
         ``docs/ARCHITECTURE.md``.
     motion_params : dict, optional
         Extra motion-model parameters (``{"dt": 0.5}`` for the unicycle).
@@ -477,10 +478,11 @@ class PlanningProblem:
         * matrix fields (``initial_covariance``, ``process_noise``,
           ``control_weight``) given as a scalar ``s`` (``s I``) or a 1-D list
           (``diag``);
-        * ``initial_path: {waypoints: [[x, y], ...], steps_per_segment: [..]}``
+        * ``initial_waypoints: {waypoints: [[x, y], ...], steps_per_segment: [..]}``
           instead of ``initial_controls`` (single integrator only; see
-          :func:`controls_from_path`) — waypoints here, unlike the planner's ROS
-          parameter ``initial_path``, which holds the flat controls;
+          :func:`controls_from_path`). The old key ``initial_path`` is accepted with a
+          :class:`DeprecationWarning` (until the next release): in ROS ``initial_path``
+          is the planner parameter of flat controls, a different concept;
         * a ``description`` key, which is ignored.
 
         Raises
@@ -492,7 +494,14 @@ class PlanningProblem:
             raise ProblemError.for_field("problem", d, "must be a mapping of field names to values")
         d = dict(d)
         d.pop("description", None)
-        path = d.pop("initial_path", None)
+        path = d.pop("initial_waypoints", None)
+        if "initial_path" in d:
+            if path is not None:
+                raise ProblemError.for_field("initial_path", d["initial_path"],
+                                             "give initial_waypoints only")
+            warnings.warn("problem file key 'initial_path' (waypoints) is deprecated: "
+                          "use 'initial_waypoints'", DeprecationWarning, stacklevel=2)
+            path = d.pop("initial_path")
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(d) - known)
         if unknown:
@@ -523,15 +532,16 @@ class PlanningProblem:
             d["horizon"] = int(d["horizon"])
         if path is not None:
             if d.get("initial_controls") is not None:
-                raise ProblemError.for_field("initial_path", path,
-                                             "give initial_path or initial_controls, not both")
+                raise ProblemError.for_field(
+                    "initial_waypoints", path, "give initial_waypoints or initial_controls, not both")
             if d.get("motion_model") != "single_integrator":
                 raise ProblemError.for_field(
-                    "initial_path", path, "waypoint paths are supported for single_integrator only")
+                    "initial_waypoints", path,
+                    "waypoint paths are supported for single_integrator only")
             if (not isinstance(path, Mapping) or "waypoints" not in path
                     or "steps_per_segment" not in path):
                 raise ProblemError.for_field(
-                    "initial_path", path,
+                    "initial_waypoints", path,
                     "need {waypoints: [[x, y], ...], steps_per_segment: [...]}")
             d["initial_controls"] = controls_from_path(path["waypoints"], path["steps_per_segment"])
         if d.get("name") is None:
@@ -585,15 +595,15 @@ def controls_from_path(waypoints: Sequence[Sequence[float]],
     ProblemError
         Mismatched lengths or non-positive step counts.
     """
-    wp = as_float_array("initial_path.waypoints", waypoints)
+    wp = as_float_array("initial_waypoints.waypoints", waypoints)
     steps = list(steps_per_segment)
     if wp.ndim != 2 or wp.shape[1] != 2 or wp.shape[0] != len(steps) + 1:
         raise ProblemError.for_field(
-            "initial_path.waypoints", waypoints,
+            "initial_waypoints.waypoints", waypoints,
             f"need {len(steps) + 1} points (x, y) for {len(steps)} segments"
         )
     if any((not isinstance(s, (int, np.integer))) or isinstance(s, bool) or s < 1 for s in steps):
-        raise ProblemError.for_field("initial_path.steps_per_segment", steps,
+        raise ProblemError.for_field("initial_waypoints.steps_per_segment", steps,
                                      "need positive integers")
     rows = [np.repeat(((wp[j + 1] - wp[j]) / s)[None, :], s, axis=0) for j, s in enumerate(steps)]
     return np.concatenate(rows, axis=0)

@@ -29,6 +29,6 @@ initial_covariance: [[0.02, 0.0], [0.0, 0.02]]
 process_noise: [[0.1, 0.0], [0.0, 0.1]]
 measurement_noise: 0.0001
 distance_coeff: 0.0
-initial_path:
+initial_waypoints:
   waypoints: [[-1.5, -0.5], [-1.4, 0.21], [-1.1, 1.369], [-1.0, 2.25]]
   steps_per_segment: [2, 3, 2]

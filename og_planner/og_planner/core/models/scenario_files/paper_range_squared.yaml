@@ -30,6 +30,6 @@ initial_covariance: [[0.025, 0.002], [0.002, 0.025]]   # Sigma_x0
 process_noise: [[0.3, 0.0], [0.0, 0.1]]                # Sigma_omega
 measurement_noise: 0.1                                 # Sigma_nu (variance, per landmark)
 distance_coeff: 0.0
-initial_path:
+initial_waypoints:
   waypoints: [[-1.5, -0.5], [-1.4, 0.21], [-1.1, 1.369], [-1.0, 2.25]]
   steps_per_segment: [2, 3, 2]
