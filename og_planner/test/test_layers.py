@@ -50,6 +50,10 @@ def _sources(top: Path, package: str):
 
 MODULES = _sources(PACKAGE, 'og_planner')
 SIM_ROBOT = _sources(ROOT / 'sim_robot' / 'sim_robot', 'sim_robot')
+#: The tests, benchmarks and the top-level conftest (pseudo module names).
+OTHERS = {f'_{p.stem}': p for p in
+          [p for d in ('tests', 'bench', 'og_planner/test', 'sim_robot/test')
+           for p in sorted((ROOT / d).glob('*.py'))] + [ROOT / 'conftest.py']}
 
 
 def _absolute(module: str, is_package: bool, node: ast.ImportFrom) -> str:
@@ -182,13 +186,9 @@ def test_no_import_circle():
     assert circles == []
 
 
-@pytest.mark.parametrize('sources', [MODULES, SIM_ROBOT, None], ids=['og_planner', 'sim_robot',
-                                                                   'tests_and_bench'])
+@pytest.mark.parametrize('sources', [MODULES, SIM_ROBOT, OTHERS],
+                         ids=['og_planner', 'sim_robot', 'tests_and_bench'])
 def test_every_import_names_the_defining_module(sources):
-    if sources is None:
-        files = [p for d in ('tests', 'bench', 'og_planner/test', 'sim_robot/test')
-                 for p in sorted((ROOT / d).glob('*.py'))] + [ROOT / 'conftest.py']
-        sources = {f'_{p.stem}': p for p in files}
     everything = {**MODULES, **SIM_ROBOT}
     defined = {m: _defined_names(p) for m, p in everything.items()}
     shims = []
@@ -219,14 +219,10 @@ def _module_bindings(module: str, path: Path) -> dict:
     return bound
 
 
-@pytest.mark.parametrize('sources', [MODULES, SIM_ROBOT, None], ids=['og_planner', 'sim_robot',
-                                                                   'tests_and_bench'])
+@pytest.mark.parametrize('sources', [MODULES, SIM_ROBOT, OTHERS],
+                         ids=['og_planner', 'sim_robot', 'tests_and_bench'])
 def test_module_attributes_are_defined_there(sources):
     """``module.name`` (a module bound by an import) reads a name the module defines."""
-    if sources is None:
-        files = [p for d in ('tests', 'bench', 'og_planner/test', 'sim_robot/test')
-                 for p in sorted((ROOT / d).glob('*.py'))] + [ROOT / 'conftest.py']
-        sources = {f'_{p.stem}': p for p in files}
     defined = {m: _defined_names(p) for m, p in MODULES.items()}
     foreign = []
     for module, path in sources.items():
