@@ -507,11 +507,6 @@ class PlannerNode(Node):
         return True
 
     # -- shutdown ---------------------------------------------------------------------------
-    def solve_running(self) -> bool:
-        """Tell whether a request is being solved or waits for a worker."""
-        status = self.pool.status()
-        return status['running'] + status['queued'] > 0
-
     def request_stop(self) -> None:
         """Stop: solves in progress are abandoned (workers ended), nothing more is published.
 
