@@ -26,7 +26,7 @@
     nis_band: upper                 # upper: only NIS sums above the band; both: two-sided
     goal_confidence: 0.99           # the final estimate must be in the goal ball with this
     # Replanning from the live belief through the planner's plan service.
-    replan_mode: "off"              # off, every (replan_period steps) or deviation
+    replan_mode: "none"             # none, every (replan_period steps) or deviation
     replan_period: 10
     replan_nis_window: 5            # deviation: NIS sum of this many updates outside its band
     replan_nis_probability: 0.99

@@ -19,13 +19,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from og_planner.core.models.errors import ProblemError
-from og_planner.ros.parameters import (
-    ParameterError,
-    ParameterSpec,
-    declare_parameters,
-    yaml_bool_words,
-)
-from og_planner.ros.processes import ExecutableNotFoundError, find_executable, start_node
+from og_planner.ros.parameters import ParameterError, ParameterSpec, declare_parameters
+from og_planner.ros.processes import (ExecutableNotFoundError, find_executable, start_node,
+                                      wait_until)
 
 
 def _positive(value):
@@ -155,37 +151,51 @@ def test_a_bad_startup_parameter_exits_1(ros_domain_id, node_processes, tmp_path
     assert 'Traceback' not in proc.output(), proc.output()
 
 
-def _mode_reason(value):
-    return None if value in ('off', 'every') else f'mode = {value!r}: must be off or every'
+MODE = ParameterSpec('mode', 'string', 'every', 'A mode.')
 
 
-MODE = ParameterSpec('mode', 'string', 'every', 'A mode.', validate=_mode_reason,
-                     bool_words=yaml_bool_words(('off', 'every')))
+def test_a_boolean_for_a_string_is_refused(ros_context):
+    """No coercion of the booleans YAML 1.1 makes of words (``-p mode:=off`` sends False).
 
-
-def test_yaml_boolean_words_of_string_choices(ros_context):
-    """``-p mode:=off`` and ``ros2 param set ... mode off`` send False (YAML 1.1)."""
-    assert yaml_bool_words(('off', 'every', 'deviation')) == ('off', None)
-    assert yaml_bool_words(('abort', 'fail')) is None
-    made = Node('words_test', context=ros_context,
-                parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, False)])
+    A string parameter takes strings only, at start-up and on a change; a node that accepts
+    a boolean for one of its words does so itself (the tracker's ``replan_mode``).
+    """
+    made = Node('words_test', context=ros_context)
     try:
         params = declare_parameters(made, [MODE])
-        assert params.get('mode') == 'off'  # the start-up False is the word off
-        assert made.set_parameters([Parameter('mode', Parameter.Type.STRING, 'every')])[0] \
-            .successful
-        assert made.set_parameters([Parameter('mode', Parameter.Type.BOOL, False)])[0] \
-            .successful
-        assert params.get('mode') == 'off'
-        for value in (True, 3):  # no word for true; not a string at all
+        for value in (False, True, 3):
             assert not made.set_parameters([Parameter('mode', value=value)])[0].successful
-            assert params.get('mode') == 'off'
+            assert params.get('mode') == 'every'
     finally:
         made.destroy_node()
     made = Node('words_test2', context=ros_context,
-                parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, True)])
+                parameter_overrides=[Parameter('mode', Parameter.Type.BOOL, False)])
     try:
-        with pytest.raises(ParameterError, match='mode'):
+        with pytest.raises(ParameterError, match='invalid parameter mode'):
             declare_parameters(made, [MODE])
     finally:
         made.destroy_node()
+
+
+@pytest.mark.parametrize('spelling, deprecated', [('off', True), ('none', False)])
+def test_tracker_replan_mode_at_start_up(ros_domain_id, node_processes, tmp_path, spelling,
+                                         deprecated):
+    """``-p replan_mode:=off`` (YAML: False) starts the tracker, warning: deprecated.
+
+    ``none`` starts it without the warning.
+    """
+    try:
+        find_executable('og_planner', 'tracker_node')
+    except ExecutableNotFoundError as err:
+        pytest.skip(str(err))
+    proc = start_node('og_planner', 'tracker_node', ros_domain_id,
+                      ['--ros-args', '-p', f'replan_mode:={spelling}'],
+                      log_path=tmp_path / 'tracker_node.log')
+    node_processes.append(proc)
+    wait_until(lambda: 'tracker ready' in proc.output() or proc.popen.poll() is not None,
+               30.0, what='the tracker ready')
+    out = proc.output()
+    assert proc.popen.poll() is None and 'tracker ready' in out, out
+    assert ('replan_mode false (YAML 1.1 reads off as a boolean) is deprecated: taken as '
+            "'none'" in out) == deprecated, out
+    assert ('deprecated' in out) == deprecated, out

@@ -43,6 +43,17 @@ def test_policy_validation_names_the_field(field, value):
     assert info.value.field == field
 
 
+def test_mode_none_and_its_deprecated_spelling_off():
+    """``none`` is the default mode; ``off`` is still taken as ``none``, with a warning."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        assert ReplanPolicy().mode == 'none' == ReplanPolicy(mode='none').mode
+    with pytest.warns(DeprecationWarning, match="replan mode 'off' is deprecated; use 'none'"):
+        old = ReplanPolicy(mode='off')
+    assert old == ReplanPolicy(mode='none') and old.to_dict()['mode'] == 'none'
+
+
 def _plan(name='paper_range_squared'):
     problem = load_scenario(name).validate()
     ev = evaluate(problem, problem.initial_guess())
@@ -55,8 +66,9 @@ def test_trigger_every_period_and_not_near_the_end():
                          ev.evolution.P_post)
     fired = [s for s in range(1, 8) if trig.observe(s, _outcome(1.0), ev.states[s])]
     assert fired == [2, 4]  # step 6: 1 step left < min_remaining
-    off = ReplanTrigger(ReplanPolicy(), ev.states, ev.evolution.P_post)
-    assert all(off.observe(s, _outcome(1e9), ev.states[s] + 100) is None for s in range(1, 8))
+    never = ReplanTrigger(ReplanPolicy(mode='none'), ev.states, ev.evolution.P_post)
+    assert all(never.observe(s, _outcome(1e9), ev.states[s] + 100) is None
+               for s in range(1, 8))
 
 
 def test_trigger_deviation_nis_band_and_sigma_bound():

@@ -529,8 +529,9 @@ def test_cancel_while_waiting(graph, robot):
     ('iekf_tolerance', float('nan'), 'iekf_tolerance = nan: must be a finite number > 0'),
     ('iekf_tolerance', 0.0, 'iekf_tolerance = 0.0'),
     ('iekf_tolerance', float('inf'), 'iekf_tolerance = inf'),
-    ('replan_mode', 'sometimes', "replan_mode = 'sometimes': must be one of off, every"),
-    ('replan_mode', True, 'replan_mode: expected type STRING, got BOOL'),  # no word for true
+    ('replan_mode', 'sometimes', "replan_mode = 'sometimes': must be one of none, every"),
+    ('replan_mode', True, 'replan_mode = True: must be one of none, every, deviation'),
+    ('replan_mode', 0, 'replan_mode = 0: must be one of none'),  # only False is deprecated
     ('replan_nis_probability', 1.0, 'replan_nis_probability = 1.0: must be in (0, 1)'),
     ('replan_sigma_bound', 0.0, 'replan_sigma_bound = 0.0: must be in (0'),
     ('replan_sigma_bound', float('nan'), 'replan_sigma_bound: need a finite number'),
@@ -819,7 +820,7 @@ def test_replan_without_a_planner_continues_or_aborts_within_the_timeout(graph, 
         assert [e.event for e in events.of(execution_id, 'aborted')] == [
             'started', 'replan_failed', 'aborted']
     finally:
-        graph.set_params(replan_mode='off', replan_on_failure='continue', replan_timeout=5.0)
+        graph.set_params(replan_mode='none', replan_on_failure='continue', replan_timeout=5.0)
 
 
 def test_replan_with_a_planner_that_does_not_answer(graph, robot):
@@ -853,14 +854,51 @@ def test_replan_with_a_planner_that_does_not_answer(graph, robot):
         assert all((f.step, f.event) == (3, 'replan_failed') for f in feedback if f.event)
     finally:
         release.set()
-        graph.set_params(replan_mode='off', replan_timeout=5.0)
+        graph.set_params(replan_mode='none', replan_timeout=5.0)
         executor.shutdown(timeout_sec=2.0)
         thread.join(timeout=2.0)
         node.destroy_node()
 
 
-def test_replan_mode_off_as_yaml_reads_it(graph):
-    """``ros2 param set /tracker replan_mode off`` sends False (YAML 1.1): it means "off"."""
+def test_replan_mode_none(graph):
+    """``none`` is the mode without replanning: the policy's, set without a warning."""
+    from og_planner.tracker.parameters import DEFAULTS, current_replan_mode, replan_policy
+    assert DEFAULTS['replan_mode'] == 'none'
     graph.set_params(replan_mode='every')
-    graph.set_params(replan_mode=False)
-    assert graph.tracker.get_parameter('replan_mode').value == 'off'
+    graph.set_params(replan_mode='none')
+    assert graph.tracker.get_parameter('replan_mode').value == 'none'
+    assert replan_policy(dict(DEFAULTS, replan_mode='none')).mode == 'none'
+    warnings = []
+    param = Parameter('replan_mode', value='none')
+    assert current_replan_mode([param], warnings.append) == [param] and not warnings
+
+
+@pytest.mark.parametrize('old', ['off', False])
+def test_replan_mode_off_is_the_deprecated_none(graph, old):
+    """``off`` is still taken, as ``none``, with a deprecation warning.
+
+    So is the False that YAML 1.1 makes of it (``ros2 param set /tracker replan_mode off``).
+    """
+    from og_planner.tracker.parameters import DEFAULTS, current_replan_mode, replan_policy
+    graph.set_params(replan_mode='every')
+    graph.set_params(replan_mode=old)
+    param = graph.tracker.get_parameter('replan_mode')
+    assert (param.value, param.type_) == ('none', Parameter.Type.STRING)
+    assert replan_policy(dict(DEFAULTS, replan_mode=old)).mode == 'none'
+    warnings = []
+    (new,) = current_replan_mode([Parameter('replan_mode', value=old)], warnings.append)
+    assert (new.value, new.type_) == ('none', Parameter.Type.STRING)
+    assert len(warnings) == 1 and 'replan_mode' in warnings[0]
+    assert 'deprecated' in warnings[0] and "'none'" in warnings[0]
+
+
+def test_replan_mode_off_at_start_up_is_none(graph):
+    """``-p replan_mode:=off`` (a start-up False) starts a tracker replanning ``none``."""
+    tracker = TrackerNode(context=graph.context, namespace='startup_test',
+                          parameter_overrides=[Parameter('replan_mode', Parameter.Type.BOOL,
+                                                         False)])
+    try:
+        param = tracker.get_parameter('replan_mode')
+        assert (param.value, param.type_) == ('none', Parameter.Type.STRING)
+    finally:
+        tracker.destroy_node()

@@ -118,10 +118,10 @@ def scenario_params(scenario: str, out_dir: Path) -> Path:
 
 def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: int,
                  mc_seed: int, timeout: float, progress: bool, quiet: bool = False,
-                 replan: str = 'off'):
+                 replan: str = 'none'):
     """Plan, execute and record one scenario through the graph, then report from the bag.
 
-    ``replan`` is the tracker's ``replan_mode`` (``off``, ``every``, ``deviation``).
+    ``replan`` is the tracker's ``replan_mode`` (``none``, ``every``, ``deviation``).
     Returns ``(results, summary)``: the executed plans and the report's summary dict.
     """
     from og_planner.report.bag_reader import record_from_bag
@@ -160,7 +160,7 @@ def format_verdicts(summary: dict) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
-    from og_planner.core.execution.replan_policy import REPLAN_MODES
+    from og_planner.core.execution.replan_policy import DEPRECATED_REPLAN_MODES, REPLAN_MODES
     from og_planner.core.models.scenarios import SCENARIOS
     from og_planner.report.cli import int_at_least
 
@@ -181,9 +181,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='parent of the runs/<timestamp>/ folder (default: runs)')
     parser.add_argument('--timeout', type=float, default=30.0,
                         help='bound on every wait [s] (default 30)')
-    parser.add_argument('--replan', default='off', choices=REPLAN_MODES,
+    parser.add_argument('--replan', default='none',
+                        choices=[*REPLAN_MODES, *DEPRECATED_REPLAN_MODES],
                         help='the tracker\'s replan_mode: replan from the live belief every '
-                             'replan_period steps or on deviation (default off)')
+                             'replan_period steps or on deviation (default none; off: the '
+                             'deprecated spelling of none)')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='Monte-Carlo progress bar (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
@@ -192,6 +194,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.params_file is not None and args.scenario == 'all':
         parser.error('--params-file cannot be combined with --scenario all')
     progress = sys.stderr.isatty() if args.progress is None else args.progress
+    if args.replan in DEPRECATED_REPLAN_MODES:
+        new = DEPRECATED_REPLAN_MODES[args.replan]
+        print(f'og-demo: --replan {args.replan} is deprecated, use --replan {new}',
+              file=sys.stderr)
+        args.replan = new
 
     from og_planner.bag.errors import BagError
     from og_planner.core.models.errors import ProblemError

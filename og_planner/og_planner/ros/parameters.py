@@ -29,7 +29,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 
-from og_planner.core.models.errors import ProblemError, format_value, shorten
+from og_planner.core.models.errors import ProblemError, shorten
 from og_planner.ros.refusals import RefusalLog
 
 __all__ = [
@@ -84,12 +84,6 @@ class ParameterSpec:
         ``validate(value) -> reason or None``: why a (plain) value is refused.
     dynamic_typing : bool
         Any type is accepted by rclpy (the validator then checks it).
-    bool_words : (str or None, str or None), optional
-        A string parameter whose accepted words include ones YAML 1.1 reads as booleans
-        (``off``/``no`` -> false, ``on``/``yes`` -> true: ``-p replan_mode:=off`` and
-        ``ros2 param set /tracker replan_mode off`` send ``False``): the words a false and a
-        true stand for (:func:`yaml_bool_words`). Such a parameter is declared with dynamic
-        typing, and a boolean is taken as its word, at start-up and on a change.
     """
 
     name: str
@@ -101,7 +95,6 @@ class ParameterSpec:
     range: Optional[Tuple[float, float]] = None
     validate: Optional[Callable[[Any], Optional[str]]] = None
     dynamic_typing: bool = False
-    bool_words: Optional[Tuple[Optional[str], Optional[str]]] = None
 
     @property
     def type(self) -> Parameter.Type:
@@ -113,7 +106,7 @@ class ParameterSpec:
         descriptor = ParameterDescriptor(
             name=self.name, type=self.type.value, description=self.description,
             additional_constraints=self.constraints, read_only=self.read_only,
-            dynamic_typing=self.dynamic_typing or self.bool_words is not None)
+            dynamic_typing=self.dynamic_typing)
         if self.range is not None:
             low, high = self.range
             if self.type == _T.INTEGER:
@@ -135,24 +128,6 @@ class ParameterSpec:
         return value
 
 
-#: The words YAML 1.1 (rcl's parameter parser) reads as booleans, by value.
-YAML_BOOL_WORDS = {False: ('off', 'no', 'false'), True: ('on', 'yes', 'true')}
-
-
-def yaml_bool_words(choices: Sequence[str]) -> Optional[Tuple[Optional[str], Optional[str]]]:
-    """``(false_word, true_word)`` among ``choices`` that YAML reads as booleans, or None."""
-    words = tuple(next((c for c in choices if c.lower() in YAML_BOOL_WORDS[v]), None)
-                  for v in (False, True))
-    return None if words == (None, None) else words
-
-
-def _bool_word(spec: 'ParameterSpec', value: Any) -> Optional[str]:
-    """Return the word a boolean ``value`` of ``spec`` stands for (None: not a bool / none)."""
-    if spec.bool_words is None or not isinstance(value, bool):
-        return None
-    return spec.bool_words[int(value)]
-
-
 def plain(value: Any) -> Any:
     """Return a parameter value as plain Python (``array.array`` / tuple -> list)."""
     if isinstance(value, (str, bytes, bool, int, float)) or value is None:
@@ -165,9 +140,6 @@ def coerce(spec: ParameterSpec, param: Parameter) -> Parameter:
     declared = spec.type
     if param.type_ == declared or param.type_ == _T.NOT_SET:
         return param
-    word = _bool_word(spec, param.value) if param.type_ == _T.BOOL else None
-    if word is not None:
-        return Parameter(param.name, declared, word)
     if param.type_ in _WIDENED.get(declared, ()):
         if declared == _T.DOUBLE:
             return Parameter(param.name, declared, float(param.value))
@@ -212,15 +184,6 @@ def declare(node, spec: ParameterSpec) -> None:
         else:
             node.declare_parameter(spec.name, Parameter(spec.name, spec.type,
                                                         spec.default).value, descriptor)
-        if spec.bool_words is not None:
-            value = node.get_parameter(spec.name).value
-            word = _bool_word(spec, value)
-            if word is not None:  # -p name:=off arrives as False (no callbacks yet)
-                node.set_parameters([Parameter(spec.name, spec.type, word)])
-            elif not isinstance(value, str):
-                raise ParameterError(
-                    f'invalid parameter {spec.name}: {format_value(value)}; expected a '
-                    f'{spec.kind}', field=spec.name)
     except ParameterException as err:
         hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
         raise ParameterError(f'invalid parameter {spec.name}: {err}; expected a '
@@ -285,8 +248,7 @@ class Parameters:
             return SetParametersResult(successful=True)
         for param in mine:
             spec = self.specs[param.name]
-            if param.type_ != spec.type and not (spec.dynamic_typing
-                                                  and spec.bool_words is None):
+            if param.type_ != spec.type and not spec.dynamic_typing:
                 return _refuse(self._node.get_logger(), mine,
                                f'{param.name}: expected type {spec.type.name}, got '
                                f'{param.type_.name}', self.refusals)

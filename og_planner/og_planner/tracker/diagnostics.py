@@ -31,12 +31,13 @@ from __future__ import annotations
 import math
 import statistics
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from og_interfaces_msgs.msg import RobotInfo
 
+from og_planner.core.execution.record import StepRecord
 from og_planner.tracker.lockstep import REJECTION_KINDS as _KINDS
 
 __all__ = ['TrackerStats', 'diagnostic_status']
@@ -112,24 +113,26 @@ class TrackerStats:
         self.goal_rejected_last = False
         self.last_outcome = 'executing'
 
-    def record_update(self, step: int, nis: float, gated: bool, applied: bool,
-                      nis_threshold: float, traces: Optional[Tuple[float, float]]) -> None:
-        """Record the filter update of ``step``.
+    def record_step(self, step: StepRecord, nis_threshold: float) -> None:
+        """Record the filter update of a step (:class:`~.record.StepRecord`).
 
-        Its NIS, gated or predict-only (not applied), and the executed and planned traces
-        (``None``: the filter diverged; the last ones stay).
+        Its NIS, gated or predict-only (not applied), the executed and planned traces (the
+        last ones stay when the filter diverged) and its NEES (:meth:`record_nees`) if any.
         """
-        self.step = step
-        if traces is not None:
-            self.trace_p, self.planned_trace_p = traces
-        self.last_nis = nis
-        if gated:
+        outcome = step.outcome
+        self.step = step.step
+        if step.finite:
+            self.trace_p, self.planned_trace_p = step.executed_trace, step.planned_trace
+        self.last_nis = outcome.nis
+        if outcome.gated:
             self.gated += 1
             self.run_gated += 1
-        elif not applied:
+        elif not outcome.applied:
             self.not_updated += 1
             self.run_not_updated += 1
         self.nis_threshold = nis_threshold
+        if step.nees is not None:
+            self.record_nees(step.nees)
 
     def record_rejected_measurement(self, kind: str = 'malformed') -> int:
         """Count a rejected measurement under its ``kind``; return the total so far.
@@ -172,6 +175,16 @@ class TrackerStats:
         self.rejected_goals += 1
         self.last_rejected_goal = reason
         self.goal_rejected_last = True
+
+    def snapshot(self) -> Dict[str, Any]:
+        """Return a copy of the counters, with ``replan_latency_median`` (NaN: no replan)."""
+        out = dict(self.__dict__)
+        out['rejected_by_kind'] = dict(self.rejected_by_kind)
+        out['run_rejected_by_kind'] = dict(self.run_rejected_by_kind)
+        out['replan_latencies'] = list(self.replan_latencies)
+        lat = self.replan_latencies
+        out['replan_latency_median'] = statistics.median(lat) if lat else float('nan')
+        return out
 
     def finish(self, outcome: str, message: str, error: bool, timeout: bool = False) -> None:
         """End the execution with ``outcome``.

@@ -8,8 +8,13 @@ robot's ``robot_info`` (what its measurements will carry). Both return a reason 
 log and ``/diagnostics`` (``None``: fine); :func:`bounded` cuts a reason to
 :data:`MAX_REASON_CHARS`. :func:`execution_filter` chooses the execution's filter from the
 tracker's ``filter`` parameter and the plan (:func:`filter_parameter_reason` checks those
-parameters, with the core's :func:`~og_planner.core.estimation.filters.check_filter`). No rclpy
-import.
+parameters, with the core's :func:`~og_planner.core.estimation.filters.check_filter`).
+
+The goal's answers come from the core's record of the execution
+(:class:`~og_planner.core.execution.record.ExecutionRecord`): :func:`execution_result` is the
+``Execute`` result (built once, at the end), :func:`execution_feedback` the feedback of a
+step, :func:`step_belief` the ``BeliefState`` of a step (published and in the result alike)
+and :func:`execution_summary` the result's message. No rclpy import.
 """
 from __future__ import annotations
 
@@ -18,9 +23,17 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from og_interfaces_msgs.msg import BeliefTrajectory, RobotInfo
+from builtin_interfaces.msg import Time
+from og_interfaces_msgs.action import Execute
+from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, RobotInfo
 
-from og_planner.ros.conversions import trajectory_filter, trajectory_from_msg, trajectory_identity
+from og_planner.ros.conversions import (
+    belief_to_msg,
+    trajectory_filter,
+    trajectory_from_msg,
+    trajectory_identity,
+)
+from og_planner.core.execution.record import ExecutionRecord, StepRecord
 from og_planner.core.estimation.filters import FILTERS, FilterSpec, check_filter
 from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.execution.lqg import LQGTracker
@@ -31,8 +44,9 @@ from og_planner.core.planning.riccati import rollout
 from og_planner.tracker.lockstep import Abort
 
 __all__ = ['AUTO_FILTER', 'DRIFT_WARNING', 'FILTER_CHOICES', 'GoalError', 'MAX_REASON_CHARS',
-           'PreparedPlan', 'bounded', 'execution_filter', 'filter_parameter_reason',
-           'plan_reason', 'prepare_plan', 'replanned_from_response', 'robot_mismatch']
+           'PreparedPlan', 'bounded', 'execution_feedback', 'execution_filter',
+           'execution_result', 'execution_summary', 'filter_parameter_reason', 'plan_reason',
+           'prepare_plan', 'replanned_from_response', 'robot_mismatch', 'step_belief']
 
 #: The tracker's ``filter`` value that executes a plan with the filter its trajectory names.
 AUTO_FILTER = 'auto'
@@ -300,3 +314,70 @@ def replanned_from_response(response: Any, request: Any) -> ReplannedPlan:
         raise ReplanError(f'the planner\'s replan has {controls.shape[0]} steps, not the '
                           f'{int(request.problem.horizon)} remaining')
     return ReplannedPlan(states, controls, covs, revision, start_step, plan_id)
+
+
+def step_belief(step: StepRecord, frame_id: str) -> BeliefState:
+    """Return the ``BeliefState`` of a recorded step, stamped with its ``time_ns``."""
+    stamp = None
+    if step.time_ns is not None:
+        sec, nanosec = divmod(int(step.time_ns), 1_000_000_000)
+        stamp = Time(sec=sec, nanosec=nanosec)
+    return belief_to_msg(step.estimate, step.covariance, step.step, stamp, frame_id)
+
+
+def execution_feedback(record: ExecutionRecord, step: StepRecord, estimate: BeliefState,
+                       event: str = '', event_message: str = '') -> Execute.Feedback:
+    """Return the ``Execute`` feedback after the update of ``step`` (its belief ``estimate``).
+
+    ``event`` / ``event_message``: the step's replan attempt (``replanned`` or
+    ``replan_failed`` and why; empty without one).
+    """
+    return Execute.Feedback(
+        step=int(step.step), estimate=estimate, planned_trace=step.planned_trace,
+        executed_trace=step.executed_trace, plan_id=record.plan_id,
+        revision=int(record.revision), replans=int(record.replans),
+        replan_failures=int(record.replan_failures), event=event,
+        event_message=bounded(event_message))
+
+
+def execution_summary(record: ExecutionRecord) -> str:
+    """Return the message of an execution that ran all its steps (verdict aside)."""
+    return (f'executed {record.last_step} steps with the {record.filter} filter; '
+            f'sum_t tr P_t = {sum(record.executed_traces[1:]):.6g} '
+            f'(planned {sum(record.planned_traces[1:]):.6g}); revision '
+            f'{record.revision} ({record.replans} replans, {record.replan_failures} failed)')
+
+
+def execution_result(record: ExecutionRecord, success: bool, message: str,
+                     frame_id: str) -> Execute.Result:
+    """Return the ``Execute`` result of a recorded execution (built once, at its end).
+
+    Parameters
+    ----------
+    record : ExecutionRecord
+        The execution as far as it ran (``steps``: the executed beliefs).
+    success : bool
+        Every step executed and the verdict a success.
+    message : str
+        The outcome, or why the execution stopped.
+    frame_id : str
+        The frame of the executed beliefs (the tracker's ``frame_id``).
+
+    Returns
+    -------
+    Execute.Result
+        ``verdict_reasons`` (bounded), ``gated_steps`` and ``rejected_measurements`` are those
+        of an execution that reached its verdict (empty / 0 when it stopped before).
+    """
+    result = Execute.Result(
+        success=bool(success), message=message,
+        executed_beliefs=[step_belief(s, frame_id) for s in record.steps],
+        planned_traces=record.planned_traces, executed_traces=record.executed_traces,
+        filter=record.filter, execution_id=record.execution_id, plan_id=record.plan_id,
+        revision=int(record.revision), replans=int(record.replans),
+        replan_failures=int(record.replan_failures))
+    if record.verdict is not None:
+        result.verdict_reasons = [bounded(r) for r in record.verdict.reasons]
+        result.gated_steps = int(record.gated_steps)
+        result.rejected_measurements = int(record.rejected_measurements)
+    return result

@@ -10,14 +10,13 @@ lockstep protocol of ``docs/ARCHITECTURE.md``::
         EKF predict with u_t, update with z_{t+1}              publish estimate, executed_belief,
                                                                action feedback
 
-The math is :class:`og_planner.core.execution.closed_loop.ClosedLoop` (EKF and T-LQG feedback of
-:mod:`og_planner.core.estimation.ekf`); the exchange with the robot is
-:class:`og_planner.tracker.lockstep.LockstepLink`; the goal checks are
-:mod:`og_planner.tracker.goals`;
-the counters and ``/diagnostics`` are :mod:`og_planner.tracker.diagnostics`; the replanning
-loop and the replans through the planner's ``plan`` service are
-:mod:`og_planner.tracker.replanning`;
-messages are converted by :mod:`og_planner.ros.conversions`. This module is I/O only.
+The math is the core's :class:`~og_planner.core.execution.replanning.ReplanningLoop` around
+:class:`~og_planner.core.execution.closed_loop.ClosedLoop` (EKF and T-LQG feedback), built by
+:mod:`og_planner.tracker.replanning` (replans through the planner's ``plan`` service); each
+step goes into the core's :class:`~og_planner.core.execution.record.ExecutionRecord` (NEES
+included), which :mod:`og_planner.tracker.goals` turns into the feedback and, once, the
+result. The exchange with the robot is :class:`og_planner.tracker.lockstep.LockstepLink`, the
+counters and ``/diagnostics`` :mod:`og_planner.tracker.diagnostics`. This module is I/O only.
 
 Graph (names relative)
 ----------------------
@@ -57,11 +56,12 @@ exits with code 0.
 """
 from __future__ import annotations
 
-import statistics
+import contextlib
 import sys
 import threading
 import time
 from collections import OrderedDict
+from functools import partial
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -80,41 +80,27 @@ from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlComman
                                     ExecutionEvent, RangeMeasurement, RobotInfo)
 from og_interfaces_msgs.srv import Plan, ResetRobot
 
-from og_planner.ros.conversions import (
-    belief_to_msg,
-    measurement_from_msg,
-    pose_with_covariance_to_msg,
-    trajectory_identity,
-)
+from og_planner.ros.conversions import (measurement_from_msg, pose_with_covariance_to_msg,
+                                        trajectory_identity)
 from og_planner.ros.field_values import flat
-from og_planner.core.estimation.ekf import BeliefEKF
-from og_planner.core.estimation.consistency import nis_quantile
+from og_planner.core.estimation.consistency import ConsistencyMonitor, nis_quantile
+from og_planner.core.execution.record import ExecutionRecord, StepRecord
+from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import declare_parameters
 from og_planner.tracker.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker.diagnostics import TrackerStats, diagnostic_status
-from og_planner.tracker.goals import (
-    DRIFT_WARNING,
-    PreparedPlan,
-    bounded,
-    prepare_plan,
-    robot_mismatch,
-)
-from og_planner.tracker.parameters import DEFAULTS, PARAMETER_SPECS
-from og_planner.tracker.replanning import (
-    account_replan,
-    execution_loop,
-    execution_policy,
-    service_replanner,
-)
+from og_planner.tracker.goals import (DRIFT_WARNING, PreparedPlan, bounded, execution_feedback,
+                                      execution_result, execution_summary, prepare_plan,
+                                      robot_mismatch, step_belief)
+from og_planner.tracker.parameters import (DEFAULTS, PARAMETER_SPECS, current_replan_mode,
+                                           deprecated_replan_mode)
+from og_planner.tracker.replanning import (execution_loop, execution_policy, replan_message,
+                                           service_replanner)
 
-__all__ = [
-    'EVENT_QOS',
-    'ROBOT_INFO_QOS',
-    'TrackerNode',
-    'main',
-]
+__all__ = ['EVENT_QOS', 'ROBOT_INFO_QOS', 'TrackerNode', 'main']
 
 #: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
 ROBOT_INFO_QOS = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
@@ -154,7 +140,11 @@ class TrackerNode(Node):
         self._link = LockstepLink(self._cond, self._send_command)
 
         # Declared and validated (start-up: ParameterError; changes: refused with the reason).
-        self._params = declare_parameters(self, PARAMETER_SPECS)
+        # A deprecated replan_mode ("off", false) becomes "none" in the pre-set step, warned.
+        self._params = declare_parameters(self, PARAMETER_SPECS, pre_set=partial(
+            current_replan_mode, warn=self.get_logger().warning))
+        if deprecated_replan_mode(self._params.get('replan_mode')) is not None:
+            self.set_parameters([self.get_parameter('replan_mode')])
         self.add_post_set_parameters_callback(self._on_set_parameters)
 
         self._action_group = ReentrantCallbackGroup()
@@ -312,208 +302,210 @@ class TrackerNode(Node):
         return CancelResponse.ACCEPT
 
     def _execute(self, goal_handle) -> Execute.Result:
-        result = Execute.Result()
-        result.execution_id = bytes(goal_handle.goal_id.uuid).hex()
-        step = 0
+        """Run one accepted goal; its result is the execution's record, converted once."""
+        record = ExecutionRecord(execution_id=bytes(goal_handle.goal_id.uuid).hex())
+        cfg = {name: self._param(name) for name in DEFAULTS}  # read once, at the start
+        success, message = False, ''
         try:
-            verdict = self._execute_plan(goal_handle, result)
-            step = len(result.executed_beliefs) - 1
-            summary = (f'executed {step} steps with the {result.filter} filter; '
-                       f'sum_t tr P_t = {sum(result.executed_traces[1:]):.6g} '
-                       f'(planned {sum(result.planned_traces[1:]):.6g}); revision '
-                       f'{result.revision} ({result.replans} replans, '
-                       f'{result.replan_failures} failed)')
-            result.verdict_reasons = [bounded(r) for r in verdict.reasons]
-            if verdict.success:
-                result.success, result.message = True, summary
-                goal_handle.succeed()
-                self._finish('succeeded', result.message, error=False)
-                self._publish_event(result, step, 'succeeded', summary)
-            else:
-                why = '; '.join(result.verdict_reasons)
-                result.success = False
-                result.message = bounded(f'verdict failed: {why}') + f' ({summary})'
-                if self._param('on_inconsistent') == 'abort':
-                    goal_handle.abort()
-                else:
-                    goal_handle.succeed()
-                self._finish('failed', result.message, error=False)
-                self._publish_event(result, step, 'failed', why)
-                self.get_logger().warning(f'execution failed its verdict: {why}')
+            self._execute_plan(goal_handle, record, cfg)
+            success, message = self._conclude(goal_handle, record)
         except Abort as exc:
-            result.success, result.message = False, str(exc)
-            step = max(0, len(result.executed_beliefs) - 1)
-            if exc.canceled:
-                goal_handle.canceled()
-                self._finish('canceled', result.message, error=False)
-                self._publish_event(result, step, 'canceled', result.message)
-            else:
-                goal_handle.abort()
-                timed_out = isinstance(exc, LockstepTimeout) and exc.step is not None
-                self._finish('aborted', result.message, error=exc.error, timeout=timed_out)
-                self._publish_event(result, step, 'aborted', result.message)
-            self.get_logger().warning(f'execution stopped: {exc}')
+            message = str(exc)
+            self._stopped(goal_handle, record, exc)
         except Exception as exc:  # never let a bug take the node down
-            result.success, result.message = False, f'internal error: {type(exc).__name__}: {exc}'
-            self.get_logger().error(result.message)
-            try:
+            message = f'internal error: {type(exc).__name__}: {exc}'
+            self.get_logger().error(message)
+            with contextlib.suppress(Exception):  # the goal may be terminal already
                 goal_handle.abort()
-            except Exception:  # pragma: no cover - goal already terminal
-                pass
-            self._finish('aborted', result.message, error=True)
-            self._publish_event(result, max(0, len(result.executed_beliefs) - 1), 'aborted',
-                                result.message)
+            self._finish('aborted', message, error=True)
+            self._publish_event(record, record.last_step, 'aborted', message)
         finally:
             self._link.stop()
             with self._cond:
                 self._busy = False
-        return result
+        return execution_result(record, success, message, cfg['frame_id'])
+
+    def _conclude(self, goal_handle, record: ExecutionRecord) -> Tuple[bool, str]:
+        """End an execution that ran all its steps by its verdict: ``(success, message)``."""
+        summary = execution_summary(record)
+        step = record.last_step
+        if record.verdict.success:
+            goal_handle.succeed()
+            self._finish('succeeded', summary, error=False)
+            self._publish_event(record, step, 'succeeded', summary)
+            return True, summary
+        why = '; '.join(bounded(r) for r in record.verdict.reasons)
+        message = bounded(f'verdict failed: {why}') + f' ({summary})'
+        if self._param('on_inconsistent') == 'abort':
+            goal_handle.abort()
+        else:
+            goal_handle.succeed()
+        self._finish('failed', message, error=False)
+        self._publish_event(record, step, 'failed', why)
+        self.get_logger().warning(f'execution failed its verdict: {why}')
+        return False, message
+
+    def _stopped(self, goal_handle, record: ExecutionRecord, exc: Abort) -> None:
+        """End an execution that stopped early (canceled or aborted, ``exc`` says why)."""
+        message, step = str(exc), record.last_step
+        if exc.canceled:
+            goal_handle.canceled()
+            self._finish('canceled', message, error=False)
+            self._publish_event(record, step, 'canceled', message)
+        else:
+            goal_handle.abort()
+            timed_out = isinstance(exc, LockstepTimeout) and exc.step is not None
+            self._finish('aborted', message, error=exc.error, timeout=timed_out)
+            self._publish_event(record, step, 'aborted', message)
+        self.get_logger().warning(f'execution stopped: {exc}')
 
     def _finish(self, outcome: str, message: str, error: bool, timeout: bool = False) -> None:
         with self._lock:
             self._stats.finish(outcome, message, error, timeout)
         self._publish_diagnostics()
 
-    def _publish_event(self, result: Execute.Result, step: int, event: str,
+    def _publish_event(self, record: ExecutionRecord, step: int, event: str,
                        message: str) -> None:
-        """Publish an ``ExecutionEvent`` of the execution ``result`` describes."""
-        msg = ExecutionEvent(execution_id=result.execution_id, plan_id=result.plan_id,
-                             revision=int(result.revision), step=int(step), event=event,
+        """Publish an ``ExecutionEvent`` of the execution of ``record`` (at its revision)."""
+        msg = ExecutionEvent(execution_id=record.execution_id, plan_id=record.plan_id,
+                             revision=int(record.revision), step=int(step), event=event,
                              message=bounded(message))
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self._param('frame_id')
         self._event_pub.publish(msg)
 
-    def _settings(self) -> Dict[str, Any]:
-        """Return the parameters of one execution (read once, at its start)."""
-        return {name: self._param(name) for name in DEFAULTS}
-
     # -- the execution -----------------------------------------------------------------
-    def _execute_plan(self, goal_handle, result: Execute.Result) -> Any:
+    def _execute_plan(self, goal_handle, record: ExecutionRecord, cfg: Dict[str, Any]) -> None:
+        """Execute the accepted plan step by step; the record ends with the verdict."""
         with self._lock:
             prepared, self._accepted = self._accepted, None
         if prepared is None:  # pragma: no cover - every accepted goal was prepared
             raise Abort('internal error: the accepted goal was not prepared')
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
-        cfg = self._settings()
-        problem, ekf, planned = prepared.problem, prepared.ekf, prepared.planned
-        plan_msg = prepared.plan_msg
-        result.plan_id, result.revision, _start = trajectory_identity(plan_msg)
-        result.planned_traces = flat(planned)
-        result.filter = ekf.filter_spec.name
-        horizon = prepared.tracker.horizon
-        timeout, period, frame = (cfg['measurement_timeout'], cfg['retransmit_period'],
-                                  cfg['frame_id'])
-        yaw_index = 2 if problem.motion_model == 'unicycle' else None
-        policy = execution_policy(cfg)
-        self._link.start(ekf, horizon, max_range=cfg['max_range'], gate_wait=cfg['gate_wait'])
-        with self._lock:
-            self._stats.begin(horizon, planned[0], result.filter)
-            self._stats.plan_id, self._stats.revision = result.plan_id, int(result.revision)
-            self._ground_truth.clear()
-        self.get_logger().info(f'executing a {problem.observation_model} plan of K = {horizon} '
-                               f'steps ({plan_msg.objective or "no objective"}, plan id '
-                               f'{result.plan_id or "none"}) with the {result.filter} filter, '
-                               f'replanning {policy.mode}')
-        self._publish_event(result, 0, 'started', f'K = {horizon}, replan_mode {policy.mode}')
-        self._publish_diagnostics()
+        policy = self._begin(prepared, record, cfg)
+        self._wait_for_robot(goal_handle, prepared.problem, cfg)
+        yaw_index = 2 if prepared.problem.motion_model == 'unicycle' else None
+        ekf = prepared.ekf
+        prior = record.add(StepRecord(0, ekf.x, ekf.P, prepared.covariances[0]))
+        self._publish_step(prior, cfg['frame_id'], yaw_index)
+        replanner = service_replanner(self._plan_client, self._link, cfg, lambda: self._interrupted(
+            goal_handle, 'canceled while replanning', 'the tracker is shutting down (replanning)'))
+        loop, monitor = execution_loop(prepared, cfg, policy, replanner, record.plan_id,
+                                       record.revision)
+        for t in range(prepared.tracker.horizon):
+            self._run_step(goal_handle, loop, monitor, record, cfg, t, yaw_index)
+        self._judge(prepared, monitor, record, cfg)
 
+    def _begin(self, prepared: PreparedPlan, record: ExecutionRecord,
+               cfg: Dict[str, Any]) -> ReplanPolicy:
+        """Start the execution: its identity, the link, the counters, the ``started`` event."""
+        plan_msg, horizon = prepared.plan_msg, prepared.tracker.horizon
+        record.plan_id, record.revision, _start = trajectory_identity(plan_msg)
+        record.planned_traces = flat(prepared.planned)
+        record.filter = prepared.ekf.filter_spec.name
+        policy = execution_policy(cfg)
+        self._link.start(prepared.ekf, horizon, max_range=cfg['max_range'],
+                         gate_wait=cfg['gate_wait'])
+        with self._lock:
+            self._stats.begin(horizon, prepared.planned[0], record.filter)
+            self._stats.plan_id, self._stats.revision = record.plan_id, record.revision
+            self._ground_truth.clear()
+        self.get_logger().info(f'executing a {prepared.problem.observation_model} plan of K = '
+                               f'{horizon} steps ({plan_msg.objective or "no objective"}, plan '
+                               f'id {record.plan_id or "none"}) with the {record.filter} '
+                               f'filter, replanning {policy.mode}')
+        self._publish_event(record, 0, 'started', f'K = {horizon}, replan_mode {policy.mode}')
+        self._publish_diagnostics()
+        return policy
+
+    def _wait_for_robot(self, goal_handle, problem: Any, cfg: Dict[str, Any]) -> None:
+        """Wait until the robot is ready, check that it fits the plan, reset it (optional)."""
         self._link.wait_ready(lambda: missing_for_ready(
             self._cmd_pub.get_subscription_count(), self._range_sub.get_publisher_count(),
             self._robot_info, self._robot_info_sub.get_publisher_count()), cfg['ready_timeout'],
             lambda: self._interrupted(goal_handle, 'canceled while waiting for the robot',
                                       'the tracker is shutting down'))
-        info = self.robot_info()
-        if (mismatch := robot_mismatch(problem, info)) is not None:
+        if (mismatch := robot_mismatch(problem, self.robot_info())) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
         if cfg['reset_robot_on_execute']:
-            self._reset_robot(goal_handle, timeout)
+            self._reset_robot(goal_handle, cfg['measurement_timeout'])
 
-        self._publish_belief(result, ekf, 0, frame, yaw_index)
-        replanner = service_replanner(self._plan_client, self._link, cfg, lambda: self._interrupted(
-            goal_handle, 'canceled while replanning', 'the tracker is shutting down (replanning)'))
-        loop, monitor = execution_loop(prepared, cfg, policy, replanner, result.plan_id,
-                                       int(result.revision))
-        for t in range(horizon):
-            u = loop.control(t)
-            rows, z = self._link.exchange(t, u, timeout, period, lambda: self._interrupted(
-                goal_handle, f'canceled at step {t}',
-                f'the tracker is shutting down (at step {t})'))
-            events_before = len(loop.events)
-            outcome = loop.update(u, z, rows)
-            _x, _controls, plan_cov, plan_start = loop.plan
-            planned_trace = (float(np.trace(plan_cov[t + 1 - plan_start]))
-                             if t + 1 - plan_start < len(plan_cov) else float('nan'))
-            with self._lock:
-                self._stats.record_update(t + 1, outcome.nis, outcome.gated, outcome.applied,
-                                          nis_quantile(cfg['gate_probability'],
-                                                       max(1, outcome.dim)),
-                                          (float(np.trace(loop.loop.P)), planned_trace)
-                                          if loop.loop.finite else None)
-                self._stats.record_consistency(monitor.window_nis[0],
-                                               monitor.inconsistent_windows)
-                truth = self._ground_truth.get(t + 1)
-            if not outcome.applied:
-                self.get_logger().warning(f'step {t + 1}: predict-only ({outcome.reason})')
-            if not loop.loop.finite:
-                raise Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or '
-                             'covariance')
-            if truth is not None and len(truth) == ekf.motion.n_x:
-                try:
-                    value = ekf.nees(truth)
-                except (np.linalg.LinAlgError, ValueError):
-                    value = float('nan')
-                monitor.record_nees(value)
-                with self._lock:
-                    self._stats.record_nees(value)
-            event, event_message = '', ''
-            for ev in loop.events[events_before:]:
-                event, event_message = self._replan_event(result, loop, ev)
-            self._publish_belief(result, ekf, t + 1, frame, yaw_index)
-            goal_handle.publish_feedback(Execute.Feedback(
-                step=t + 1, estimate=result.executed_beliefs[-1],
-                planned_trace=planned_trace, executed_trace=float(np.trace(loop.loop.P)),
-                plan_id=result.plan_id, revision=int(result.revision),
-                replans=int(result.replans), replan_failures=int(result.replan_failures),
-                event=event, event_message=bounded(event_message)))
-            if loop.aborted is not None:
-                raise Abort(bounded(loop.aborted))
-        goal = np.asarray(problem.goal, dtype=float)
+    def _run_step(self, goal_handle, loop: ReplanningLoop, monitor: ConsistencyMonitor,
+                  record: ExecutionRecord, cfg: Dict[str, Any], t: int,
+                  yaw_index: Optional[int]) -> None:
+        """Step ``t``: command, measurement, update (and replan); record, account, publish."""
+        u = loop.control(t)
+        rows, z = self._link.exchange(
+            t, u, cfg['measurement_timeout'], cfg['retransmit_period'],
+            lambda: self._interrupted(goal_handle, f'canceled at step {t}',
+                                      f'the tracker is shutting down (at step {t})'))
+        outcome = loop.update(u, z, rows)
+        with self._lock:
+            truth = self._ground_truth.get(t + 1)
+        step = record.step_of(loop, outcome, truth)
+        self._account_update(step, monitor, cfg['gate_probability'])
+        if not step.finite:
+            raise Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or covariance')
+        record.add(step)
+        event, event_message = '', ''
+        for ev in step.replans:
+            event, event_message = self._report_replan(record, ev, loop.aborted is not None)
+        belief = self._publish_step(step, cfg['frame_id'], yaw_index)
+        goal_handle.publish_feedback(execution_feedback(record, step, belief, event,
+                                                        event_message))
+        if loop.aborted is not None:
+            raise Abort(bounded(loop.aborted))
+
+    def _account_update(self, step: StepRecord, monitor: ConsistencyMonitor,
+                        gate_probability: float) -> None:
+        """Count a step's update (and its NEES) in the stats and the monitor; warn."""
+        outcome = step.outcome
+        if step.nees is not None:
+            monitor.record_nees(step.nees)
+        with self._lock:
+            self._stats.record_step(step, nis_quantile(gate_probability, max(1, outcome.dim)))
+            self._stats.record_consistency(monitor.window_nis[0], monitor.inconsistent_windows)
+        if not outcome.applied:
+            self.get_logger().warning(f'step {step.step}: predict-only ({outcome.reason})')
+
+    def _judge(self, prepared: PreparedPlan, monitor: ConsistencyMonitor,
+               record: ExecutionRecord, cfg: Dict[str, Any]) -> None:
+        """Judge the executed plan: the verdict into the record (and the counters)."""
+        problem, last = prepared.problem, record.steps[-1]
         # The goal check with the last step's predicted covariance, as the Monte Carlo does
         # (the spread of the last motion, which no controller corrects).
-        verdict = monitor.verdict(loop.loop.x, loop.loop.P, goal, float(problem.goal_radius),
-                                  horizon, confidence=cfg['goal_confidence'],
-                                  goal_covariance=loop.loop.P_prior)
+        verdict = monitor.verdict(last.estimate, last.covariance,
+                                  np.asarray(problem.goal, dtype=float),
+                                  float(problem.goal_radius), prepared.tracker.horizon,
+                                  confidence=cfg['goal_confidence'],
+                                  goal_covariance=last.predicted_covariance)
         with self._lock:
             self._stats.last_verdict = ('success' if verdict.success
                                         else '; '.join(verdict.reasons))
-            result.gated_steps = int(self._stats.run_gated)
-            result.rejected_measurements = int(self._stats.run_rejected)
-        return verdict
+            record.rejected_measurements = int(self._stats.run_rejected)
+        record.verdict = verdict
 
-    def _replan_event(self, result: Execute.Result, loop: Any, ev: Any) -> Tuple[str, str]:
-        """Account for one replan attempt: result fields, stats, log, ``ExecutionEvent``."""
-        event, message = account_replan(result, loop, ev)
-        if ev.ok:
-            self.get_logger().info(message)
-        else:
-            self.get_logger().warning(message)
+    def _report_replan(self, record: ExecutionRecord, ev: ReplanEvent,
+                       aborting: bool) -> Tuple[str, str]:
+        """Report one replan attempt: log, stats, ``ExecutionEvent``; ``(event, message)``."""
+        event, message = replan_message(ev, record.revision, aborting)
+        (self.get_logger().info if ev.ok else self.get_logger().warning)(message)
         with self._lock:
-            self._stats.record_replan(ev.ok, result.revision, result.plan_id, bounded(message))
+            self._stats.record_replan(ev.ok, record.revision, record.plan_id, bounded(message))
             self._stats.replan_latencies.append(float(ev.latency))
-        self._publish_event(result, ev.step, event, message)
+        self._publish_event(record, ev.step, event, message)
         return event, message
 
-    def _publish_belief(self, result: Execute.Result, ekf: BeliefEKF, step: int, frame: str,
-                        yaw_index: Optional[int]) -> None:
-        stamp = self.get_clock().now().to_msg()
-        x, cov = ekf.x, ekf.P
-        belief = belief_to_msg(x, cov, step, stamp, frame)
-        result.executed_beliefs.append(belief)
-        result.executed_traces.append(float(np.trace(cov)))
+    def _publish_step(self, step: StepRecord, frame: str,
+                      yaw_index: Optional[int]) -> BeliefState:
+        """Stamp a recorded step now; publish it on ``executed_belief`` and ``estimate``."""
+        step.time_ns = self.get_clock().now().nanoseconds
+        belief = step_belief(step, frame)
         self._belief_pub.publish(belief)
-        self._estimate_pub.publish(pose_with_covariance_to_msg(x, cov, stamp, frame, yaw_index))
+        self._estimate_pub.publish(pose_with_covariance_to_msg(
+            step.estimate, step.covariance, belief.header.stamp, frame, yaw_index))
+        return belief
 
     def _reset_robot(self, goal_handle, timeout: float) -> None:
         if not self._reset_client.wait_for_service(timeout_sec=timeout):
@@ -568,13 +560,7 @@ class TrackerNode(Node):
     def stats(self) -> Dict[str, Any]:
         """Return a copy of the counters (for tests and tools)."""
         with self._lock:
-            out = dict(self._stats.__dict__)
-            out['rejected_by_kind'] = dict(self._stats.rejected_by_kind)
-            out['run_rejected_by_kind'] = dict(self._stats.run_rejected_by_kind)
-            out['replan_latencies'] = list(self._stats.replan_latencies)
-            lat = self._stats.replan_latencies
-            out['replan_latency_median'] = statistics.median(lat) if lat else float('nan')
-            return out
+            return self._stats.snapshot()
 
 
 def main(args: Optional[List[str]] = None) -> int:

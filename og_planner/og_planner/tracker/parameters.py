@@ -18,7 +18,7 @@ parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_time
 ``mahalanobis_gate`` (true), ``gate_probability`` (0.999), ``reset_robot_on_execute``
 (true), ``frame_id`` ("map"), ``diagnostics_period`` (s, 1.0, in [0.01, 3600]); the ranges
 are :data:`RANGES`. Measurement screening (``gate_wait``,
-``max_range``), replanning (``replan_mode`` off | every | deviation, ``replan_period``,
+``max_range``), replanning (``replan_mode`` none | every | deviation, ``replan_period``,
 ``replan_nis_window``, ``replan_nis_probability``, ``replan_sigma_bound``,
 ``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_max_iterations``,
 ``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
@@ -32,25 +32,33 @@ for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (ite
 ``iekf_tolerance`` (1e-10, finite and > 0) configure ``iekf``. The filter that ran is the
 result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
 given as integers.
+
+``replan_mode``'s old spelling ``off`` is accepted for one release as ``none``, with a
+deprecation warning the node logs (:func:`deprecated_replan_mode`,
+:func:`current_replan_mode`); so is the boolean false that YAML 1.1 makes of it
+(``-p replan_mode:=off``, ``ros2 param set /tracker replan_mode off``, ``replan_mode: off``
+in a parameter file): ``replan_mode`` is dynamically typed for that.
 """
 from __future__ import annotations
 
 import math
 from functools import partial
-from typing import Any, Dict, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
+from rclpy.parameter import Parameter
 
 from og_planner.core.estimation.filters import DEFAULT_IEKF_MAX_ITERATIONS, DEFAULT_IEKF_TOLERANCE
 from og_planner.ros.field_values import renamed_error
 from og_planner.core.models.errors import ProblemError, format_value
-from og_planner.core.execution.replan_policy import ReplanPolicy
+from og_planner.core.execution.replan_policy import DEPRECATED_REPLAN_MODES, ReplanPolicy
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.ros.parameters import ParameterSpec, yaml_bool_words
+from og_planner.ros.parameters import ParameterSpec
 from og_planner.tracker.goals import AUTO_FILTER, filter_parameter_reason
 
 __all__ = ['CHOICES', 'DEFAULTS', 'NUMBER_RANGES', 'RANGES', 'PARAMETER_SPECS',
-           'REPLAN_FIELDS', 'parameter_reason', 'replan_policy']
+           'REPLAN_FIELDS', 'current_replan_mode', 'deprecated_replan_mode', 'parameter_reason',
+           'replan_policy']
 
 #: Default parameter values (described in the module docstring).
 DEFAULTS: Dict[str, Any] = {
@@ -70,7 +78,7 @@ DEFAULTS: Dict[str, Any] = {
     'nis_band': 'upper',
     'goal_confidence': 0.99,
     'on_inconsistent': 'abort',
-    'replan_mode': 'off',
+    'replan_mode': 'none',
     'replan_period': 10,
     'replan_nis_window': 5,
     'replan_nis_probability': 0.99,
@@ -125,9 +133,10 @@ _DESCRIPTIONS = {
     'on_inconsistent': 'an execution whose verdict fails: "abort" (the goal is aborted with '
                        'the reasons) or "fail" (the goal succeeds with success = false and '
                        'the reasons)',
-    'replan_mode': 'replanning from the live belief: "off", "every" (every replan_period '
+    'replan_mode': 'replanning from the live belief: "none", "every" (every replan_period '
                    'steps) or "deviation" (NIS window outside its band, or the estimate '
-                   'beyond replan_sigma_bound sigma of the plan)',
+                   'beyond replan_sigma_bound sigma of the plan); "off" (or false) is the '
+                   'deprecated spelling of "none"',
     'replan_period': 'steps between replans of replan_mode "every"; an integer in [1, 100000]',
     'replan_nis_window': 'updates in the NIS window of replan_mode "deviation"; an integer in '
                          '[1, 100000]',
@@ -185,7 +194,7 @@ NUMBER_RANGES: Dict[str, Tuple[float, float, bool, bool]] = {
 CHOICES: Dict[str, Tuple[str, ...]] = {
     'on_inconsistent': ('abort', 'fail'),
     'nis_band': ('upper', 'both'),
-    'replan_mode': ('off', 'every', 'deviation'),
+    'replan_mode': ('none', 'every', 'deviation'),
     'replan_on_failure': ('continue', 'abort'),
 }
 _INTEGER_PARAMS = ('consistency_window', 'replan_period', 'replan_nis_window',
@@ -256,6 +265,8 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
             return f'{name}: need an integer, got {format_value(value)}'
         return _range_reason(name, value)
     if name in CHOICES:
+        if name == 'replan_mode' and deprecated_replan_mode(value) is not None:
+            return None
         if value not in CHOICES[name]:
             return (f'{name} = {format_value(value)}: must be one of '
                     f'{", ".join(CHOICES[name])}')
@@ -277,7 +288,8 @@ def replan_policy(values: Dict[str, Any]) -> ReplanPolicy:
 
     ``replan_mode``, ``replan_period``, ``replan_nis_window``, ``replan_nis_probability``,
     ``replan_sigma_bound`` and ``replan_on_failure`` (the policy's ``mode``, ``period``,
-    ``nis_window``, ``nis_probability``, ``sigma_bound``, ``on_failure``).
+    ``nis_window``, ``nis_probability``, ``sigma_bound``, ``on_failure``); a deprecated
+    ``replan_mode`` (:func:`deprecated_replan_mode`) is its mode.
 
     Raises
     ------
@@ -285,10 +297,43 @@ def replan_policy(values: Dict[str, Any]) -> ReplanPolicy:
         Naming the parameter.
     """
     kwargs = {fld: values[name] for name, fld in REPLAN_FIELDS.items()}
+    kwargs['mode'] = deprecated_replan_mode(kwargs['mode']) or kwargs['mode']
     try:
         return ReplanPolicy(**kwargs)
     except ProblemError as exc:
         raise renamed_error(exc, REPLAN_FIELDS_INVERSE) from None
+
+
+def deprecated_replan_mode(value: Any) -> Optional[str]:
+    """Return the mode a deprecated ``replan_mode`` value stands for (``None``: not one).
+
+    The old spelling ``"off"`` (the core's
+    :data:`~og_planner.core.execution.replan_policy.DEPRECATED_REPLAN_MODES`) and the
+    boolean ``False`` that YAML 1.1 reads ``off`` as stand for ``"none"``.
+    """
+    if value is False:
+        return 'none'
+    return DEPRECATED_REPLAN_MODES.get(value) if isinstance(value, str) else None
+
+
+def current_replan_mode(parameters: List[Parameter], warn: Callable[[str], Any]
+                        ) -> List[Parameter]:
+    """Pre-set step of the tracker: a deprecated ``replan_mode`` becomes its mode.
+
+    Each replaced value is reported through ``warn`` (the node's logger), naming the
+    parameter, the value given and the spelling to use.
+    """
+    out = []
+    for param in parameters:
+        mode = deprecated_replan_mode(param.value) if param.name == 'replan_mode' else None
+        if mode is not None:
+            given = ("false (YAML 1.1 reads off as a boolean)" if param.value is False
+                     else format_value(param.value))
+            warn(f'replan_mode {given} is deprecated: taken as {mode!r}; set replan_mode '
+                 f'to {mode!r}')
+            param = Parameter('replan_mode', Parameter.Type.STRING, mode)
+        out.append(param)
+    return out
 
 
 #: Tracker parameter -> field of :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`.
@@ -316,8 +361,7 @@ PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
                   validate=partial(parameter_reason, name),
                   range=(NUMBER_RANGES[name][:2] if name in NUMBER_RANGES
                          and not any(NUMBER_RANGES[name][2:]) else None),
+                  # replan_mode: its deprecated false (`-p replan_mode:=off`) must get through
                   dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
-                  or name == 'iekf_tolerance',
-                  # replan_mode's "off": `-p replan_mode:=off` and `ros2 param set` send False
-                  bool_words=yaml_bool_words(CHOICES.get(name, ())))
+                  or name in ('iekf_tolerance', 'replan_mode'))
     for name, default in DEFAULTS.items())

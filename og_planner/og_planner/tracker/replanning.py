@@ -3,8 +3,9 @@
 :mod:`og_planner.tracker.node` executes a plan through one
 :class:`~og_planner.core.execution.replanning.ReplanningLoop` (the core's, as the Monte Carlo does);
 this module builds it from an execution's parameters (:func:`execution_loop`), turns the
-core's replan requests into ``Plan`` service calls (:func:`service_replanner`) and accounts
-each attempt in the action result (:func:`account_replan`). The policy parameters
+core's replan requests into ``Plan`` service calls (:func:`service_replanner`) and words
+each attempt for the log and the ``ExecutionEvent`` (:func:`replan_message`). The policy
+parameters
 (``replan_mode``, ``replan_period``, ...) are :mod:`og_planner.tracker.parameters`; their
 meaning: docs/ARCHITECTURE.md, section "The tracker: measurement choice, replanning,
 verdict".
@@ -25,6 +26,7 @@ from og_planner.core.estimation.consistency import ConsistencyMonitor
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.replanning import (
     ReplanError,
+    ReplanEvent,
     ReplannedPlan,
     ReplanningLoop,
     tracker_factory,
@@ -34,7 +36,7 @@ from og_planner.tracker.lockstep import Abort, LockstepLink
 from og_planner.tracker.goals import PreparedPlan, replanned_from_response
 from og_planner.tracker.parameters import replan_policy
 
-__all__ = ['account_replan', 'execution_loop', 'execution_policy', 'service_replanner']
+__all__ = ['execution_loop', 'execution_policy', 'replan_message', 'service_replanner']
 
 
 def execution_policy(cfg: Dict[str, Any]) -> ReplanPolicy:
@@ -70,18 +72,17 @@ def execution_loop(prepared: PreparedPlan, cfg: Dict[str, Any], policy: ReplanPo
     return loop, monitor
 
 
-def account_replan(result: Any, loop: ReplanningLoop, ev: Any) -> Tuple[str, str]:
-    """Count one replan attempt in the ``Execute`` result; return ``(event, message)``.
+def replan_message(ev: ReplanEvent, revision: int, aborting: bool) -> Tuple[str, str]:
+    """Return ``(event, message)`` of one replan attempt.
 
-    ``event`` is the ``ExecutionEvent`` name (``replanned`` or ``replan_failed``).
+    ``event`` is the ``ExecutionEvent`` name (``replanned`` or ``replan_failed``); a failed
+    attempt's message says whether the execution stops (``aborting``) or continues on
+    ``revision``, the plan followed.
     """
     if ev.ok:
-        result.revision, result.replans = int(loop.revision), result.replans + 1
         return 'replanned', (f'replanned at step {ev.step} ({ev.reason}): revision '
                              f'{ev.revision} in {1e3 * ev.latency:.1f} ms')
-    result.replan_failures += 1
-    on_failure = ('aborting' if loop.aborted is not None
-                  else f'continuing on revision {result.revision}')
+    on_failure = 'aborting' if aborting else f'continuing on revision {revision}'
     return 'replan_failed', (f'replan at step {ev.step} ({ev.reason}) failed: {ev.message}; '
                              f'{on_failure}')
 

@@ -24,7 +24,7 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   with ``loop`` a :class:`~og_planner.core.execution.replanning.ReplanningLoop` around a
   :class:`~og_planner.core.execution.closed_loop.ClosedLoop`, the classes whose two halves
   ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
-  (``replan=``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default off) the
+  (``replan=``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default none) the
   loop
   replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
   each run's :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict
@@ -239,7 +239,7 @@ class MonteCarloResult:
     gate_probability : float or None
         The executions' Mahalanobis gate (None: none).
     replan : ReplanPolicy
-        The replanning policy of the executions (mode ``off``: none).
+        The replanning policy of the executions (mode ``none``: no replanning).
     objective : str or None
         The plan's objective (what a replan optimizes).
     verdicts : list of ExecutionVerdict

@@ -11,16 +11,21 @@ from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any, Deque, Dict, Optional, Sequence, Tuple
 
+import warnings
+
 import numpy as np
 
 from og_planner.core.estimation.consistency import chi2_band
 from og_planner.core.estimation.ekf import UpdateOutcome
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["REPLAN_MODES", "ON_FAILURE", "ReplanPolicy", "ReplanTrigger", "plan_arrays"]
+__all__ = ["REPLAN_MODES", "DEPRECATED_REPLAN_MODES", "ON_FAILURE", "ReplanPolicy",
+           "ReplanTrigger", "plan_arrays"]
 
 #: Replanning modes: never, every ``period`` steps, on deviation from the plan.
-REPLAN_MODES = ("off", "every", "deviation")
+REPLAN_MODES = ("none", "every", "deviation")
+#: Old spellings of the modes, still accepted (with a ``DeprecationWarning``) for one release.
+DEPRECATED_REPLAN_MODES = {"off": "none"}
 #: What a failed replan does: keep executing the old plan, or stop the execution.
 ON_FAILURE = ("continue", "abort")
 
@@ -34,7 +39,9 @@ class ReplanPolicy:
 
     Parameters
     ----------
-    mode : {"off", "every", "deviation"}
+    mode : {"none", "every", "deviation"}
+        ``"off"``, the old spelling of ``"none"``, is taken as ``"none"`` with a
+        ``DeprecationWarning`` (:data:`DEPRECATED_REPLAN_MODES`).
     period : int
         ``>= 1``; mode ``every`` replans at steps ``period, 2 period, ...``.
     nis_window : int
@@ -53,7 +60,7 @@ class ReplanPolicy:
         A field out of range, naming the field (the attribute name).
     """
 
-    mode: str = "off"
+    mode: str = "none"
     period: int = 10
     nis_window: int = 5
     nis_probability: float = 0.99
@@ -62,7 +69,12 @@ class ReplanPolicy:
     on_failure: str = "continue"
 
     def __post_init__(self) -> None:
-        """Validate every field (:meth:`validate`)."""
+        """Take a deprecated mode spelling as its mode (warning), validate every field."""
+        if isinstance(self.mode, str) and self.mode in DEPRECATED_REPLAN_MODES:
+            mode = DEPRECATED_REPLAN_MODES[self.mode]
+            warnings.warn(f"replan mode {self.mode!r} is deprecated; use {mode!r}",
+                          DeprecationWarning, stacklevel=3)
+            object.__setattr__(self, "mode", mode)
         self.validate()
 
     def validate(self) -> "ReplanPolicy":
@@ -182,7 +194,7 @@ class ReplanTrigger:
                 and np.isfinite(outcome.nis):
             self._window.append((float(outcome.nis), int(outcome.dim)))
         remaining = self.end_step - int(step)
-        if p.mode == "off" or remaining < p.min_remaining:
+        if p.mode == "none" or remaining < p.min_remaining:
             return None
         if p.mode == "every":
             return f"every {p.period} steps" if int(step) % p.period == 0 else None

@@ -13,7 +13,7 @@ The offline Monte Carlo (:mod:`og_planner.core.evaluation.monte_carlo`) and ``tr
 step
 this class: the one closed loop with replanning.
 
-Policy (:class:`ReplanPolicy`, mode ``"off"``, ``"every"`` or ``"deviation"``), after the
+Policy (:class:`ReplanPolicy`, mode ``"none"``, ``"every"`` or ``"deviation"``), after the
 update that brings the belief to step ``s`` (``remaining = K - s`` steps left, no replan when
 ``remaining < min_remaining``):
 
@@ -335,7 +335,7 @@ class ReplanningLoop:
                  make_tracker: Callable[[PlanningProblem, np.ndarray, np.ndarray], LQGTracker],
                  plan_id: str = "", monitor: Any = None, revision: int = 0) -> None:
         policy.validate()
-        if policy.mode != "off" and replanner is None:
+        if policy.mode != "none" and replanner is None:
             raise ProblemError.for_field("replanner", None,
                                          f"mode {policy.mode!r} needs a replanner")
         X, P = plan_arrays(plan_states, plan_P)

@@ -171,10 +171,10 @@ def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[floa
     if not isinstance(policy, ReplanPolicy):
         raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
     policy.validate()
-    if policy.mode != 'off' and not objective:
+    if policy.mode != 'none' and not objective:
         raise ProblemError.for_field('objective', objective,
                                      'replanning needs the objective the plan was made with')
-    if policy.mode != 'off' and replanner is None:
+    if policy.mode != 'none' and replanner is None:
         replanner = core_replanner()
     monitor = {**DEFAULT_CONSISTENCY, **dict(consistency or {})}
     ConsistencyMonitor(**monitor)  # validates the parameters, naming them
