@@ -70,3 +70,21 @@ def test_interrupt_message_says_what_was_recorded(bag_started, tmp_path, monkeyp
     else:
         assert not bags and 'what was recorded' not in err, err
         assert 'nothing was recorded' in err, err
+
+
+@pytest.mark.parametrize('argv, mode, warned', [
+    ([], 'none', False), (['--replan', 'none'], 'none', False),
+    (['--replan', 'off'], 'none', True), (['--replan', 'deviation'], 'deviation', False)])
+def test_replan_choices(argv, mode, warned, tmp_path, monkeypatch, capsys, restore_signals):
+    """``--replan none`` (the default); ``off`` is its deprecated spelling, warned about."""
+    seen = []
+
+    def stop(scenario, out_dir, *args, replan, **kwargs):
+        seen.append(replan)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(demo, 'run_scenario', stop)
+    assert demo.main(['--out', str(tmp_path), *argv]) == 130
+    err = capsys.readouterr().err
+    assert seen == [mode]
+    assert ('--replan off is deprecated, use --replan none' in err) == warned, err

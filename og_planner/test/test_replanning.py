@@ -180,3 +180,47 @@ def test_a_replan_of_the_wrong_length_is_refused():
     _run(rl, problem)
     assert rl.failed_replans == 1 and "controls for" in rl.events[0].message
     assert rl.loop.plan_start_step == 0
+
+
+def test_the_execution_record_of_a_replanning_loop():
+    """The core's record of each step: belief, the followed plan's P+, NEES, the replans."""
+    from og_planner.core.estimation.consistency import nees
+    from og_planner.core.execution.record import ExecutionRecord, StepRecord
+    problem, ev = _plan()
+    calls = {'n': 0}
+    inner = core_replanner()
+
+    def fails_once(req):  # the first replan fails, the second succeeds
+        calls['n'] += 1
+        if calls['n'] == 1:
+            raise ReplanError('no answer')
+        return inner(req)
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2), fails_once)
+    record = ExecutionRecord(plan_id='p-0', revision=0)
+    record.add(StepRecord(0, rl.loop.x, rl.loop.P, ev.evolution.P_post[0]))
+    sim = RobotSimulator(problem, seed=3)
+    sim.reset(seed=3)
+    for t in range(rl.loop.horizon):
+        u = rl.control(t)
+        result = sim.step(u)
+        outcome = rl.update_from(u, result.measurement)
+        given = result.state if t % 2 == 0 else None  # the truth of every other step
+        step = record.add(record.step_of(rl, outcome, given))
+        assert step.step == t + 1 and step.outcome is outcome
+        np.testing.assert_array_equal(step.estimate, rl.loop.x)
+        np.testing.assert_array_equal(step.predicted_covariance, rl.loop.P_prior)
+        _x, _u, plan_P, start = rl.plan
+        np.testing.assert_array_equal(step.planned_covariance, plan_P[t + 1 - start])
+        if given is None:
+            assert step.nees is None
+        else:
+            assert step.nees == pytest.approx(nees(given, rl.loop.x, rl.loop.P), rel=1e-12)
+    assert [(s.step, [e.ok for e in s.replans]) for s in record.steps if s.replans] == [
+        (2, [False]), (4, [True])]
+    assert (record.revision, record.replans, record.replan_failures) == (1, 1, 1)
+    assert record.revision == rl.revision and record.last_step == problem.horizon
+    assert record.executed_traces == pytest.approx([np.trace(s.covariance)
+                                                    for s in record.steps])
+    assert record.gated_steps == 0
+    # A step without a truth of the belief's dimension has no NEES.
+    assert record.step_of(rl, outcome, [0.0]).nees is None
