@@ -902,3 +902,20 @@ def test_replan_mode_off_at_start_up_is_none(graph):
         assert (param.value, param.type_) == ('none', Parameter.Type.STRING)
     finally:
         tracker.destroy_node()
+
+
+def test_replans_that_succeed_and_fail_are_both_reported(graph):
+    """A successful and a failed replan in one node's life: logged at their severities.
+
+    (rclpy refuses a log call site whose severity changes between calls: an execution with
+    both kinds of replan ended in an internal error so.)
+    """
+    from og_planner.core.execution.record import ExecutionRecord
+    from og_planner.core.execution.replanning import ReplanEvent
+    record = ExecutionRecord(execution_id='ab' * 16, plan_id='p', revision=1)
+    events = [ReplanEvent(2, 1, 'every 2 steps', True, '', 0.01),
+              ReplanEvent(4, 2, 'every 2 steps', False, 'no answer', 0.02),
+              ReplanEvent(6, 2, 'every 2 steps', True, '', 0.01)]
+    said = [graph.tracker._report_replan(record, ev, aborting=False) for ev in events]
+    assert [event for event, _message in said] == ['replanned', 'replan_failed', 'replanned']
+    assert 'failed: no answer; continuing on revision 1' in said[1][1]

@@ -490,7 +490,10 @@ class TrackerNode(Node):
                        aborting: bool) -> Tuple[str, str]:
         """Report one replan attempt: log, stats, ``ExecutionEvent``; ``(event, message)``."""
         event, message = replan_message(ev, record.revision, aborting)
-        (self.get_logger().info if ev.ok else self.get_logger().warning)(message)
+        if ev.ok:  # (one call site per severity: rclpy refuses a call site's change)
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
         with self._lock:
             self._stats.record_replan(ev.ok, record.revision, record.plan_id, bounded(message))
             self._stats.replan_latencies.append(float(ev.latency))
