@@ -208,16 +208,78 @@ def test_nothing_recoverable(tmp_path, content, needle):
     assert (bag / 'bad.mcap').read_bytes() == content
 
 
-def test_header_only_recording_is_unrecoverable(tmp_path):
+def test_header_only_recording_is_an_empty_bag(tmp_path):
+    """Killed before its first flush: the header and nothing else, an empty (valid) bag."""
     writer = _open_writer(tmp_path / 'early')  # killed before any message
     try:
         snapshot = _kill_copy(tmp_path / 'early', tmp_path / 'snap')
     finally:
         writer.close()
+    result = recover_bag(snapshot, tmp_path / 'repaired')
+    assert (result.messages, result.topics, result.dropped_bytes) == (0, {}, 0)
+    assert 'recovered 0 messages' in result.summary()
+    info = bag_info(tmp_path / 'repaired')
+    assert info.message_count == 0 and info.topics == {}
+    assert '0 messages recovered' in info.custom_data[RECOVERED_KEY]
+    assert _read_rosbags(tmp_path / 'repaired') == [] == _read_mcap(tmp_path / 'repaired')
+
+
+#: A file of zeros this long after the MCAP magic (sparse: it costs no disk).
+ZEROS = 2**30
+
+
+def _sparse_zeros(path: Path, head: bytes, zeros: int = ZEROS) -> Path:
+    """Write ``head`` then ``zeros`` zero bytes (a hole: truncate, no data written)."""
+    with path.open('wb') as handle:
+        handle.write(head)
+        handle.truncate(len(head) + zeros)
+    return path
+
+
+def test_zeros_after_the_magic_are_refused_clearly(tmp_path, capsys):
+    """1 GiB of zeros after the magic: nothing recoverable, said at the first record.
+
+    (How fast: ``bench/bench_bad_bags.py``; the reader never walks the zeros.)
+    """
+    bag = tmp_path / 'zeros'
+    bag.mkdir()
+    _sparse_zeros(bag / 'zeros.mcap', b'\x89MCAP0\r\n')
     with pytest.raises(BagError) as info:
-        recover_bag(snapshot)
-    assert info.value.kind == 'unrecoverable'
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['early', 'snap']
+        recover_bag(bag)
+    err = str(info.value)
+    assert info.value.kind == 'unrecoverable' and 'nothing recoverable' in err, err
+    assert 'zeros at byte 8' in err and f'{ZEROS + 8} bytes' in err and '\n' not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['zeros']  # nothing written
+    assert main([str(bag)]) == 1
+    out = capsys.readouterr().err
+    assert out.startswith('og-bag-repair: ') and out.count('\n') == 1, out
+    assert 'nothing recoverable' in out and 'zeros at byte 8' in out
+
+
+@pytest.mark.parametrize('head, needle', [
+    (b'\x89MCAP0\r\n\x07' + bytes(8), 'no MCAP header record after the magic'),
+    (b'\x89MCAP0\r\n\x42' + bytes(8), 'impossible record at byte 8: opcode 0x42'),
+    (b'\x89MCAP0\r\n\x01' + (2**40).to_bytes(8, 'little'), 'ends inside the MCAP magic'),
+])
+def test_impossible_first_record_is_refused(tmp_path, head, needle):
+    bag = tmp_path / 'bad'
+    bag.mkdir()
+    _sparse_zeros(bag / 'bad.mcap', head, 2**20)
+    with pytest.raises(BagError) as info:
+        recover_bag(bag)
+    assert info.value.kind == 'unrecoverable' and needle in str(info.value), info.value
+
+
+def test_zeros_after_complete_chunks_keep_the_chunks(killed, tmp_path):
+    """A file system that extended the file with zeros (e.g. a power cut): the chunks before."""
+    bag = tmp_path / 'tail'
+    bag.mkdir()
+    data = (killed['snapshot'] / 'live.mcap').read_bytes()
+    _sparse_zeros(bag / 'live.mcap', data)
+    result = recover_bag(bag, tmp_path / 'repaired')
+    assert result.messages == CHUNKS * PER_CHUNK and result.dropped_bytes == ZEROS
+    assert result.stopped.startswith(f'zeros at byte {len(data)}'), result.stopped
+    assert _read_rosbags(tmp_path / 'repaired') == _expected(killed['sent'])
 
 
 def test_bag_being_recorded_is_refused(tmp_path):

@@ -36,7 +36,7 @@ from og_planner.report.run_info import make_run_info, parse_run_info
 from og_planner.report.experiments import offline_record
 from og_planner.report.summary import summarize
 from og_planner.report.writer import write_report
-from og_planner.report.bag_reader import execution_filter, plan_filter
+from og_planner.report.bag_matching import execution_filter, plan_filter
 from og_planner.report.claims import fmt
 from og_planner.report.figures import PLOTS
 from og_planner.report.records import run_monte_carlo
@@ -374,7 +374,10 @@ def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
 
 
 def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
-    """A killed recording (storage file without metadata.yaml) is repaired, and said so."""
+    """A killed recording (no metadata.yaml) is reported from a repaired copy, and said so.
+
+    The bag itself is left as it is unless --repair-in-place is asked for.
+    """
     good = tmp_path / 'good'
     _write_run_bag(good, record, _run_info(record))
     bag = tmp_path / 'killed'
@@ -382,19 +385,33 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
     original = next(good.glob('*.mcap')).read_bytes()
     (bag / 'killed.mcap').write_bytes(original)
     total = bag_info_count(good)
+    before = sorted(p.name for p in tmp_path.iterdir())
     out = tmp_path / 'out'
     assert main([str(bag), '-o', str(out), '--runs', '3', '--no-progress']) == 0
     captured = capsys.readouterr()
     assert captured.out.strip() == str(out / 'report.md')
     assert captured.err.startswith('og-report: unfinished bag') and \
-        f'recovered {total} messages' in captured.err, captured.err
+        f'recovered {total} messages' in captured.err and 'repaired copy' in captured.err, \
+        captured.err
     s = json.loads((out / 'summary.json').read_text())
     assert any(n.startswith('unfinished bag') and f'recovered {total} messages' in n
                for n in s['notes']), s['notes']
     assert 'unfinished bag' in (out / 'report.md').read_text()
-    assert (tmp_path / 'killed.unfinished' / 'killed.mcap').read_bytes() == original
     assert [p['label'] for p in s['plans']] == [p.label for p in record.plans]
-    # A second report of the repaired bag still says that it was unfinished.
+    # Only read: the bag is as it was, nothing else written next to it but the report.
+    assert sorted(p.name for p in bag.iterdir()) == ['killed.mcap']
+    assert (bag / 'killed.mcap').read_bytes() == original
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before + ['out'])
+
+    # Asked to, og-report repairs the bag itself first (as og-bag-repair).
+    assert main([str(bag), '-o', str(tmp_path / 'fixed'), '--runs', '3', '--no-progress',
+                 '--repair-in-place']) == 0
+    assert f'recovered {total} messages' in capsys.readouterr().err
+    assert (tmp_path / 'killed.unfinished' / 'killed.mcap').read_bytes() == original
+    assert (bag / 'metadata.yaml').is_file()
+    s = json.loads((tmp_path / 'fixed' / 'summary.json').read_text())
+    assert [p['label'] for p in s['plans']] == [p.label for p in record.plans]
+    # A report of the repaired bag still says that it was unfinished.
     assert main([str(bag), '-o', str(tmp_path / 'again'), '--runs', '3',
                  '--no-progress']) == 0
     s = json.loads((tmp_path / 'again' / 'summary.json').read_text())
@@ -442,6 +459,13 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
     (empty_storage / 'killed_at_once.mcap').write_bytes(b'')
     _expect_failure([str(empty_storage)], capsys, 'nothing recoverable', '0 bytes')
     assert not (tmp_path / 'killed_at_once_report').exists()
+    # 1 GiB of zeros after the magic (a sparse file: no disk): refused at its first record.
+    zeros = tmp_path / 'zeros'
+    zeros.mkdir()
+    with (zeros / 'zeros.mcap').open('wb') as handle:
+        handle.write(storage.read_bytes()[:8])
+        handle.truncate(8 + 2**30)
+    _expect_failure([str(zeros)], capsys, 'nothing recoverable', 'zeros at byte 8')
 
     serialization = _ros()
     from std_msgs.msg import String
@@ -458,6 +482,14 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
         writer.add_topic('/planned_trajectory', 'og_interfaces_msgs/msg/BeliefTrajectory',
                          [qos_profile()])
     _expect_failure([str(nothing)], capsys, 'empty bag', 'no messages')
+    # Killed before its first flush (the header only): an empty bag, said so.
+    header_only = tmp_path / 'header_only'
+    header_only.mkdir()
+    with BagWriter(tmp_path / 'header_source', flush_interval=None):
+        (source,) = (tmp_path / 'header_source').glob('*.mcap')
+        (header_only / 'header_only.mcap').write_bytes(source.read_bytes())
+    _expect_failure([str(header_only)], capsys, 'empty bag', 'unfinished recording')
+    assert sorted(p.name for p in header_only.iterdir()) == ['header_only.mcap']
     bad_info = tmp_path / 'bad_info'
     _write_run_bag(bad_info, record, '{"monte_carlo": 3')
     _expect_failure([str(bad_info)], capsys, 'run_info is not JSON')
@@ -536,7 +568,7 @@ def test_repeated_delivery_of_a_latched_plan_is_one_plan():
     """A transient-local re-delivery (same header stamp) is the same sample; a new stamp is not."""
     from types import SimpleNamespace
 
-    from og_planner.report.bag_reader import _unique_samples
+    from og_planner.report.bag_read import unique_samples
 
     def sample(sec, nanosec, objective, controls=(0.1, 0.2)):
         header = SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id='map')
@@ -545,7 +577,7 @@ def test_repeated_delivery_of_a_latched_plan_is_one_plan():
 
     first, again, second = sample(5, 7, 'tlqg'), sample(5, 7, 'tlqg'), sample(5, 8, 'tlqg')
     other_content = sample(5, 7, 'tlqg', (0.3, 0.2))  # zero/equal stamps, another plan
-    assert _unique_samples([first, again, second, other_content]) == [first, second,
+    assert unique_samples([first, again, second, other_content]) == [first, second,
                                                                        other_content]
 
 

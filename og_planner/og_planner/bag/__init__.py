@@ -31,7 +31,7 @@ what it lacks for this project, one concern per module:
   (the objects of rosbags' typestore, built from the definitions embedded in the bag) and
   turn a missing, empty, unfinished, truncated or foreign bag into a :class:`BagError`
   (:mod:`og_planner.bag.errors`) saying which.
-* :mod:`og_planner.bag.recovery` (``og-bag-repair``, run by ``og-report`` too) rebuilds a
+* :mod:`og_planner.bag.recovery` (``og-bag-repair``; ``og-report`` into a copy) rebuilds a
   finished bag from the complete chunks of a killed recording. It is not imported here
   (it needs ``mcap``): ``from og_planner.bag.recovery import recover_bag``.
 

@@ -63,11 +63,6 @@ class BagInfo:
     #: ``metadata.yaml``'s ``custom_data`` (e.g. :data:`RECOVERED_KEY` of a repaired bag).
     custom_data: Dict[str, str] = field(default_factory=dict)
 
-    @property
-    def duration_ns(self) -> int:
-        """Time from the first to the last message [ns] (0 for an empty bag)."""
-        return max(0, self.end_ns - self.start_ns) if self.message_count else 0
-
 
 @dataclass(frozen=True)
 class BagMessage:

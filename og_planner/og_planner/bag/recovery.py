@@ -1,4 +1,4 @@
-"""Recovering the bag of a killed recording: ``og-bag-repair`` (run by ``og-report`` too).
+"""Recovering the bag of a killed recording: ``og-bag-repair`` (``og-report``: into a copy).
 
 A recorder killed with SIGKILL (or a power cut, or a full disk) never writes the MCAP
 summary and footer nor ``metadata.yaml``, so neither rosbags, nor ``mcap``'s seeking
@@ -9,11 +9,15 @@ fsynced — so a killed recording keeps everything up to the last flush and at m
 one cut-off record at the end. :func:`recover_bag` turns that back into a finished
 rosbag2 bag:
 
-1. The storage file is read front to back with ``mcap``'s
-   :class:`mcap.stream_reader.StreamReader` (no summary, no seeking). A record is only
-   yielded once it was read completely — a chunk with all its bytes — so the messages it
-   gives are intact; reading stops at the first record that is cut off or damaged (its
-   byte offset and the reason are reported).
+1. The storage file is read front to back, record by record (no summary, no seeking):
+   each record's opcode and length are checked before its body is read, the body is
+   decoded with ``mcap``'s record classes (a chunk with
+   :func:`mcap.stream_reader.breakup_chunk`). A record is only used once it was read
+   completely — a chunk with all its bytes — so the messages it gives are intact; reading
+   stops at the first record that is cut off, damaged or impossible (zeros, an unknown
+   opcode, a length beyond the end of the file; its byte offset and the reason are
+   reported). A bad file is thus refused after one record, whatever its size (a 1 GiB
+   file of zeros after the magic: at once, ``bench/bench_bad_bags.py``).
 2. Every schema, channel and message is written again, in file order, with
    :class:`og_planner.bag.writer.BagWriter` (rosbags): the embedded definitions, RIHS01 hashes
    recomputed from them (what the recorder stored), the offered QoS profiles of the
@@ -25,9 +29,12 @@ rosbag2 bag:
    the target and moved into place by ``rename`` only when complete. In place (the
    default) the unfinished original directory is first renamed to ``<bag>.unfinished``
    (``<bag>.unfinished-2``, ... when taken); with ``output`` the original is not touched.
-   An unfinished bag without one complete message (e.g. a 0-byte storage file) raises
-   :class:`~og_planner.bag.errors.BagError` (``kind='unrecoverable'``) and leaves no file behind;
-   so does a bag whose storage file is still locked by a live recorder (``kind='busy'``).
+   An unfinished bag without one complete message and with bytes that are not complete
+   records (e.g. a 0-byte storage file, zeros after the magic, a first chunk cut off)
+   raises :class:`~og_planner.bag.errors.BagError` (``kind='unrecoverable'``) and leaves no
+   file behind; so does a bag whose storage file is still locked by a live recorder
+   (``kind='busy'``). A recording killed before its first flush — the MCAP header and
+   nothing after it — is recovered as the empty bag it is.
 
 Known limits: MCAP storage only (a killed sqlite3 recording is not recovered); a topic
 whose channel record was still in the unflushed chunk is missing from the repaired bag;
@@ -41,12 +48,16 @@ import os
 import shutil
 import sys
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
-from mcap.exceptions import EndOfFile
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import InvalidMagic
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import breakup_chunk
+from mcap.writer import MCAP0_MAGIC
 from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg
@@ -57,7 +68,7 @@ from og_planner.bag.reader import RECOVERED_KEY, bag_info, check_bag, storage_fi
 from og_planner.bag.writer import BagWriter
 from og_planner.cli_errors import fail
 
-__all__ = ['RecoveryResult', 'main', 'needs_recovery', 'recover_bag', 'recovery_note']
+__all__ = ['RecoveryResult', 'main', 'needs_recovery', 'recover_bag']
 
 #: Suffix of the directory the unfinished original is moved to by an in-place repair.
 ORIGINAL_SUFFIX = '.unfinished'
@@ -97,16 +108,20 @@ class RecoveryResult:
     stopped: str
     skipped: List[str] = field(default_factory=list)
 
-    def summary(self) -> str:
-        """One sentence for logs and reports."""
+    def summary(self, where: Optional[str] = None) -> str:
+        """One sentence for logs and reports.
+
+        ``where`` says where the repaired bag is; default: ``repaired bag <path>`` and where
+        the original is.
+        """
         moved = ('the unfinished original was kept at'
                  if self.original != self.path else 'the original was')
+        where = where or f'repaired bag {self.path}, {moved} {self.original}'
         return (f'unfinished bag (recording not closed, e.g. killed): recovered '
                 f'{self.messages} messages on {len(self.topics)} '
                 f'topic{"s" if len(self.topics) != 1 else ""} from the complete '
                 f'chunks of {self.storage_bytes} bytes ({self.dropped_bytes} bytes after '
-                f'the last complete record dropped: {self.stopped}); repaired bag '
-                f'{self.path}, {moved} {self.original}'
+                f'the last complete record dropped: {self.stopped}); {where}'
                 + (f'; skipped: {"; ".join(self.skipped)}' if self.skipped else ''))
 
 
@@ -153,8 +168,93 @@ def _register(store, schema: Schema) -> None:
     store.register({k: v for k, v in types.items() if k not in store.fielddefs})
 
 
+#: The opcodes of the MCAP specification (records after the magic); 0x00 is reserved, 0x80
+#: and up are private records (skipped). Any other opcode is an impossible record.
+_OPCODES = frozenset(int(op) for op in Opcode)
+_PRIVATE_OPCODES = 0x80
+#: Opcode byte + record length (uint64), the frame of every MCAP record.
+_FRAME = 9
+
+
+class _StopError(Exception):
+    """Reading stops at a record that is cut off or impossible; ``str`` says which and where."""
+
+
+def _parse(opcode: int, body: bytes) -> List[Any]:
+    """Return the records of one complete top-level record (a chunk's records, decoded)."""
+    stream = ReadDataStream(BytesIO(body))
+    if opcode == Opcode.MESSAGE:
+        return [Message.read(stream, len(body))]
+    if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+        return [(Schema if opcode == Opcode.SCHEMA else Channel).read(stream)]
+    if opcode == Opcode.CHUNK:
+        return breakup_chunk(Chunk.read(stream))
+    return []  # header, message indexes, summary records: nothing to carry over
+
+
+def _complete_records(handle: Any, size: int) -> Iterator[Tuple[int, List[Any]]]:
+    """Yield ``(end, records)`` per complete top-level record of an MCAP stream.
+
+    ``end`` is the byte offset after the record; ``records`` the schemas, channels and
+    messages it holds (a chunk's, decoded). The first yield is the header record's. Stops
+    after the footer (and the closing magic), at the end of the file, or raises
+    :class:`_StopError` at the first record that cannot be one: a magic or header that is
+    missing or cut off, zeros (opcode 0x00, e.g. space allocated but never written), an
+    unknown opcode, a length beyond the end of the file (cut off), or a body that does not
+    decode. The length check comes before any read, so a bad file costs one record's
+    frame, whatever its size.
+    """
+    magic = handle.read(len(MCAP0_MAGIC))
+    if not magic:
+        raise _StopError('the file is empty: nothing was ever written to the disk')
+    if magic != MCAP0_MAGIC[:len(magic)]:
+        raise _StopError(_reason(InvalidMagic(tuple(magic)), 0))
+    offset = len(magic)
+    while True:
+        frame = handle.read(_FRAME)
+        if not frame and offset > len(MCAP0_MAGIC):
+            return  # the file ends after the last complete record
+        header = offset == len(MCAP0_MAGIC)
+        if len(frame) < _FRAME:
+            if header:
+                raise _StopError(f'the file ends inside the MCAP magic and header ({size} bytes)')
+            raise _StopError(f'a record cut off at byte {offset}')
+        opcode, length = frame[0], int.from_bytes(frame[1:], 'little')
+        if frame == bytes(_FRAME):
+            raise _StopError(f'zeros at byte {offset} where an MCAP record should start (space '
+                        'allocated but never written)')
+        if opcode not in _OPCODES and opcode < _PRIVATE_OPCODES:
+            raise _StopError(f'impossible record at byte {offset}: opcode 0x{opcode:02x}')
+        if header and opcode != Opcode.HEADER:
+            raise _StopError(f'no MCAP header record after the magic (opcode 0x{opcode:02x} at '
+                        f'byte {offset})')
+        if length > size - offset - _FRAME:
+            if header:
+                raise _StopError(f'the file ends inside the MCAP magic and header ({size} bytes)')
+            raise _StopError(f'a record cut off at byte {offset} ({length} bytes announced, '
+                        f'{size - offset - _FRAME} left)')
+        body = handle.read(length)
+        if len(body) < length:  # the file shrank meanwhile
+            raise _StopError(f'a record cut off at byte {offset}')
+        try:
+            records = [] if opcode >= _PRIVATE_OPCODES else _parse(opcode, body)
+        except Exception as err:  # McapError, struct.error, zstd, ... in a damaged record
+            raise _StopError(_reason(err, offset)) from None
+        offset += _FRAME + length
+        if opcode == Opcode.FOOTER:  # a finished MCAP file: its closing magic, then the end
+            offset += len(handle.read(len(MCAP0_MAGIC)))
+            yield offset, records
+            raise _StopError('end of file')
+        yield offset, records
+
+
 def _copy_records(storage: Path, writer: BagWriter) -> RecoveryResult:
-    """Stream ``storage``'s complete records into ``writer``; the counts and the stop."""
+    """Copy ``storage``'s complete records into ``writer``; the counts and the stop.
+
+    Records are read front to back by :func:`_complete_records`; ``dropped_bytes`` of the
+    result counts every byte after the last complete record (the whole file when even the
+    header is not complete).
+    """
     store = writer.typestore
     schemas: Dict[int, Schema] = {}
     topics: Dict[int, str] = {}
@@ -162,7 +262,7 @@ def _copy_records(storage: Path, writer: BagWriter) -> RecoveryResult:
     skipped: List[str] = []
     messages = 0
     good_end = 0
-    stopped = 'end of file'
+    stopped = 'the file ends after the last complete record'
     with storage.open('rb') as handle:
         try:
             fcntl.flock(handle.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
@@ -171,57 +271,49 @@ def _copy_records(storage: Path, writer: BagWriter) -> RecoveryResult:
                            f'recorder holds the lock on {storage.name}); stop it first',
                            kind='busy', path=storage.parent) from None
         size = os.fstat(handle.fileno()).st_size
-        records = StreamReader(handle, skip_magic=False, emit_chunks=False).records
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                good_end = handle.tell()
-                break
-            except EndOfFile:
-                if size == 0:
-                    stopped = 'the file is empty: nothing was ever written to the disk'
-                elif good_end == 0:
-                    stopped = f'the file ends inside the MCAP magic and header ({size} bytes)'
-                elif handle.tell() == good_end:
-                    stopped = 'the file ends after the last complete record'
-                else:
-                    stopped = f'a record cut off at byte {good_end}'
-                break
-            except Exception as err:  # McapError, struct.error, ... at the cut
-                stopped = _reason(err, good_end)
-                break
-            good_end = handle.tell()  # records are yielded only when read completely
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                if record.id in topics:
-                    continue
-                schema = schemas.get(record.schema_id)
-                if schema is None or record.message_encoding != 'cdr':
-                    skipped.append(f'channel {record.topic} (schema {record.schema_id}, '
-                                   f'encoding {record.message_encoding})')
-                    continue
-                try:
-                    _register(store, schema)
-                    qos = parse_qos(record.metadata.get('offered_qos_profiles', ''))
-                    writer.add_topic(record.topic, schema.name, qos,
-                                     definition=schema.data.decode('utf-8'))
-                except (BagError, TypesysError, ReaderError, UnicodeDecodeError) as err:
-                    skipped.append(f'channel {record.topic}: {err}')
-                    continue
-                topics[record.id] = record.topic
-                counts.setdefault(record.topic, 0)
-            elif isinstance(record, Message):
-                topic = topics.get(record.channel_id)
-                if topic is None:
-                    skipped.append(f'a message of unknown channel {record.channel_id}')
-                    continue
-                writer.write(topic, record.log_time, record.data)
-                counts[topic] += 1
-                messages += 1
+        try:
+            for good_end, records in _complete_records(handle, size):
+                for record in records:
+                    messages += _copy_record(record, store, writer, schemas, topics, counts,
+                                             skipped)
+        except _StopError as stop:
+            stopped = str(stop)
     return RecoveryResult(writer.path, storage.parent, messages, counts, size,
                           max(0, size - good_end), stopped, skipped[:10])
+
+
+def _copy_record(record: Any, store: Any, writer: BagWriter, schemas: Dict[int, Schema],
+                 topics: Dict[int, str], counts: Dict[str, int], skipped: List[str]) -> int:
+    """Carry one schema, channel or message over to ``writer``; 1 for a message written."""
+    if isinstance(record, Schema):
+        schemas[record.id] = record
+    elif isinstance(record, Channel):
+        if record.id in topics:
+            return 0
+        schema = schemas.get(record.schema_id)
+        if schema is None or record.message_encoding != 'cdr':
+            skipped.append(f'channel {record.topic} (schema {record.schema_id}, '
+                           f'encoding {record.message_encoding})')
+            return 0
+        try:
+            _register(store, schema)
+            qos = parse_qos(record.metadata.get('offered_qos_profiles', ''))
+            writer.add_topic(record.topic, schema.name, qos,
+                             definition=schema.data.decode('utf-8'))
+        except (BagError, TypesysError, ReaderError, UnicodeDecodeError) as err:
+            skipped.append(f'channel {record.topic}: {err}')
+            return 0
+        topics[record.id] = record.topic
+        counts.setdefault(record.topic, 0)
+    elif isinstance(record, Message):
+        topic = topics.get(record.channel_id)
+        if topic is None:
+            skipped.append(f'a message of unknown channel {record.channel_id}')
+            return 0
+        writer.write(topic, record.log_time, record.data)
+        counts[topic] += 1
+        return 1
+    return 0
 
 
 def _reason(err: BaseException, offset: int) -> str:
@@ -266,8 +358,9 @@ def recover_bag(path: os.PathLike, output: Optional[os.PathLike] = None) -> Reco
     Raises
     ------
     BagError
-        ``kind='unrecoverable'`` when no complete message is found (0-byte, garbage or
-        header-only file) or the bag is not an MCAP recording; ``kind='busy'`` while a
+        ``kind='unrecoverable'`` when no complete message is found and the file is not a
+        header followed by complete records (0-byte, garbage, zeros after the magic, a
+        first chunk cut off) or the bag is not an MCAP recording; ``kind='busy'`` while a
         recorder still writes it; ``kind='exists'`` if ``output`` exists. Nothing is
         written or moved then.
     """
@@ -294,7 +387,7 @@ def recover_bag(path: os.PathLike, output: Optional[os.PathLike] = None) -> Reco
         writer.open()
         try:
             result = _copy_records(storage, writer)
-            if result.messages == 0:
+            if result.messages == 0 and (result.dropped_bytes or not result.storage_bytes):
                 raise BagError(
                     f'unfinished bag {bag}: nothing recoverable — {storage.name} '
                     f'({result.storage_bytes} bytes) holds no complete message '
@@ -322,25 +415,6 @@ def recover_bag(path: os.PathLike, output: Optional[os.PathLike] = None) -> Reco
     return RecoveryResult(target, original, result.messages, result.topics,
                           result.storage_bytes, result.dropped_bytes, result.stopped,
                           result.skipped)
-
-
-def recovery_note(path: os.PathLike) -> Optional[str]:
-    """Repair ``path`` in place when it is unfinished; a note for reports, else ``None``.
-
-    For a bag repaired earlier (``custom_data`` :data:`~og_planner.bag.reader.RECOVERED_KEY`) the
-    note repeats what was recovered. Raises :class:`~og_planner.bag.errors.BagError` as
-    :func:`recover_bag` does.
-    """
-    bag = Path(path)
-    if needs_recovery(bag):
-        return recover_bag(bag).summary()
-    try:
-        custom = bag_info(bag).custom_data
-    except BagError:
-        return None  # the reader says what is wrong
-    if RECOVERED_KEY in custom:
-        return f'unfinished bag, repaired earlier: {custom[RECOVERED_KEY]}'
-    return None
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -82,8 +82,8 @@ class BagWriter:
     the file object and fsyncs the file. After a kill the storage file is then a
     valid MCAP data section — header, complete chunks, possibly one cut-off record at
     the end — without summary, footer or ``metadata.yaml``;
-    :func:`og_planner.bag.recovery.recover_bag` (``og-bag-repair``, run by ``og-report``
-    on its own) rebuilds a finished bag from it. A clean :meth:`close` writes the same
+    :func:`og_planner.bag.recovery.recover_bag` (``og-bag-repair``; ``og-report`` reports
+    from a repaired copy on its own) rebuilds a finished bag from it. A clean :meth:`close` writes the same
     rosbag2 bag as before, only with more, smaller chunks. While the bag is open the
     storage file carries an exclusive ``flock`` (released by the kernel when the process
     dies, best effort: skipped where the file system has no ``flock``), so that recovery

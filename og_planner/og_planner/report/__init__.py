@@ -12,7 +12,12 @@ Modules, one concept each:
 
 - :mod:`~og_planner.report.records` — the run and plan records (plain data), the Monte
   Carlo of a record.
-- :mod:`~og_planner.report.bag_reader` — a recorded bag into a record.
+- :mod:`~og_planner.report.bag_reader` — a recorded bag into a record: read → match →
+  evaluate.
+- :mod:`~og_planner.report.bag_read` — reading a bag (never writing into it; an unfinished
+  one from a repaired copy), decoded into plain data.
+- :mod:`~og_planner.report.bag_matching` — a bag's plans matched to run info, its
+  executions to the plans: the run record.
 - :mod:`~og_planner.report.bag_executions` — a bag's executions matched to their plans:
   by the ids of the tracker's ``execution_events``, else (older bags) in order.
 - :mod:`~og_planner.report.run_info` — the run-info record ``og-demo`` writes into the bag.

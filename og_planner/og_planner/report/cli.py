@@ -1,10 +1,12 @@
 """The command lines ``og-report`` (:func:`main`) and ``og-report-all`` (:func:`main_all`).
 
-``og-report <bag> [-o OUT]``
+``og-report <bag> [-o OUT] [--repair-in-place]``
     Rebuilds the report from a recorded bag alone
-    (:func:`~og_planner.report.bag_reader.record_from_bag`); a missing, empty, foreign or
-    unrecoverable bag (or one without plans) ends with exit code 1 and one line on stderr
-    saying which.
+    (:func:`~og_planner.report.bag_reader.record_from_bag`); the bag is only read: an
+    unfinished one (a killed recorder) is reported from a repaired temporary copy, and
+    said so, unless ``--repair-in-place`` repairs the bag itself first (as
+    ``og-bag-repair``). A missing, empty, foreign or unrecoverable bag (or one without
+    plans) ends with exit code 1 and one line on stderr saying which.
 ``og-report-all [-o ROOT]``
     The offline reports of every paper scenario
     (:func:`~og_planner.report.experiments.report_all`).
@@ -48,7 +50,7 @@ _seed = int_at_least(0)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``og-report <bag> [-o OUT] [--runs N]``: the report of a recorded run.
+    """``og-report <bag> [-o OUT] [--runs N] [--repair-in-place]``: the report of a recorded run.
 
     Returns
     -------
@@ -67,12 +69,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              f'else {DEFAULT_RUNS})')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='progress bars on stderr (default: when stderr is a terminal)')
+    parser.add_argument('--repair-in-place', action='store_true',
+                        help='an unfinished bag (recorder killed) is repaired in place first, '
+                             'as og-bag-repair does (the original moved to <bag>.unfinished); '
+                             'default: the report reads a repaired temporary copy and the bag '
+                             'is left as it is')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     from og_planner.bag.errors import BagError
 
     try:
-        record = record_from_bag(args.bag, runs=args.runs, progress=progress)
+        record = record_from_bag(args.bag, runs=args.runs, progress=progress,
+                                 repair='in_place' if args.repair_in_place else 'copy')
         for note in record.notes:
             if note.startswith('unfinished bag'):
                 print(f'og-report: {note}', file=sys.stderr)

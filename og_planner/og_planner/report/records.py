@@ -9,7 +9,7 @@ record with every filter (:func:`plan_filters`) and the verdict "promise kept"
 one
 recorded execution of a plan (its events, the revisions it followed, the planned
 covariance in force at each step). Made by
-:mod:`og_planner.report.bag_reader` (from a
+:mod:`og_planner.report.bag_matching` (from a
 bag) or :mod:`og_planner.report.experiments` (offline), read by
 :mod:`og_planner.report.summary`.
 """

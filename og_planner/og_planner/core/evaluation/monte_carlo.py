@@ -91,7 +91,6 @@ __all__ = [
     'MonteCarloResult',
     'monte_carlo',
     'simulate_run',
-    'summary_from_dict',
     'DEFAULT_RUNS',
     'DEFAULT_BAND_PROBABILITY',
     'DEFAULT_BOOTSTRAP',
@@ -588,16 +587,3 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         filter=spec, gate_probability=ex.gate_probability,
         **stats,
     )
-
-
-def summary_from_dict(d: Mapping[str, Any]) -> Dict[str, Any]:
-    """Parse a :meth:`MonteCarloResult.summary` dict back into numpy arrays (for plotting)."""
-    out = dict(d)
-    for key in ('planned_trace', 'mse_trace', 'mse', 'error_covariance_trace', 'mean_error',
-                'mean_P_trace', 'mean_P', 'mean_nees', 'ratio', 'mse_trace_band'):
-        if key in out and out[key] is not None:
-            out[key] = np.asarray(out[key], dtype=float)
-    if 'squared_error_percentiles' in out:
-        out['squared_error_percentiles'] = {
-            k: np.asarray(v, dtype=float) for k, v in out['squared_error_percentiles'].items()}
-    return out
