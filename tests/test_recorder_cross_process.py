@@ -6,8 +6,10 @@ the project graph (transient-local plan, best-effort sensor data, reliable comma
 After a run the bag is read back with :mod:`og_planner.bag`: every published message is
 recorded (none lost) and equal to what was sent. SIGTERM mid-stream still leaves a readable
 bag; an existing ``output`` directory is refused and left untouched. SIGKILL in the middle
-of an execution of the real graph leaves a bag that ``og-report`` repairs (and says so),
-holding what was published more than 1 s before the kill. Every wait is bounded.
+of an execution of the real graph leaves a bag that ``og-report`` reports from a repaired
+copy (and says so) and ``og-bag-repair`` repairs, holding what was published more than 1 s
+before the kill; a SIGKILL as soon as the recorder is up leaves a bag ``og-bag-repair``
+recovers (empty, or with the latched plan). Every wait is bounded.
 """
 from __future__ import annotations
 
@@ -313,6 +315,7 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
+    from og_planner.bag.recovery import main as og_bag_repair
     from og_planner.report.cli import main as og_report
 
     graph, stamps = _graph_and_counters(tmp_path)
@@ -371,6 +374,10 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith('og-report: unfinished bag') and 'recovered' in err, err
     assert 'unfinished bag' in (tmp_path / 'report' / 'report.md').read_text()
+    # og-report read a repaired copy: the bag is as the kill left it; og-bag-repair repairs it.
+    assert sorted(p.name for p in bag.iterdir()) == ['bag.mcap']
+    assert og_bag_repair([str(bag)]) == 0
+    assert capsys.readouterr().out.startswith('og-bag-repair: unfinished bag')
     assert (tmp_path / 'bag.unfinished' / 'bag.mcap').is_file()  # the original, kept
 
     with AnyReader([bag]) as reader:
@@ -388,6 +395,51 @@ def test_sigkill_mid_run_leaves_a_repairable_bag(tmp_path, capsys):
           f'repaired bag {got}')
     for topic, count in before.items():
         assert got[topic] >= REQUIRED_SHARE * count, (topic, got, before)
+
+
+@pytest.mark.parametrize('ready', ['logged', 'subscribed'])
+def test_sigkill_right_after_start_up_leaves_a_repairable_bag(
+        ros_context, ros_domain_id, node_processes, tmp_path, capsys, ready):
+    """Killed as soon as it is up: og-bag-repair recovers a valid bag (empty, or the plan).
+
+    Up: it logged ``recording to`` (the bag is created first) or it subscribed to the
+    latched plan published before it started (what the other tests wait for).
+    """
+    from og_planner.bag.recovery import main as og_bag_repair
+
+    node = rclpy.create_node('recorder_test_early_kill', context=ros_context)
+    try:
+        plan_pub = node.create_publisher(BeliefTrajectory, 'planned_trajectory', LATCHED)
+        plan = _plan()
+        plan_pub.publish(plan)
+        output = tmp_path / 'early'
+        recorder = _start_recorder(ros_domain_id, tmp_path, output)
+        node_processes.append(recorder)
+        if ready == 'logged':
+            def logged():
+                if not recorder.running():
+                    raise AssertionError(f'recorder exited early:\n{recorder.output()}')
+                return 'recording to' in recorder.output()
+            wait_until(logged, 15.0, what='the recorder to log "recording to"')
+        else:
+            _wait_matched([plan_pub], recorder)
+        os.killpg(recorder.pid, signal.SIGKILL)
+        assert recorder.popen.wait(timeout=10) == -signal.SIGKILL
+        recorder.stop()
+    finally:
+        node.destroy_node()
+
+    assert sorted(p.name for p in output.iterdir()) == ['early.mcap']  # never closed
+    capsys.readouterr()
+    assert og_bag_repair([str(output)]) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert out.startswith('og-bag-repair: unfinished bag'), out
+    assert (output / 'metadata.yaml').is_file()
+    received = messages_by_topic(output)  # a finished bag: rosbags reads it
+    plans = [to_builtin(m.message) for m in received.get('/planned_trajectory', [])]
+    assert plans in ([], [to_builtin(plan)]), plans
+    assert set(received) <= {'/planned_trajectory'}, received
+    assert (tmp_path / 'early.unfinished' / 'early.mcap').is_file()
 
 
 @pytest.mark.parametrize('value', ['2.0', '0.0', "'often'"])

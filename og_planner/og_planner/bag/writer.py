@@ -49,8 +49,9 @@ class BagWriter:
     storage:
         ``'mcap'`` (default, Jazzy's default) or ``'sqlite3'``.
     typestore:
-        Types to write; default :func:`project_typestore`. Types missing from it are
-        looked up on the ament index by :meth:`add_topic`.
+        Types to write; default :func:`project_typestore`, built on first use
+        (:attr:`typestore`), so that :meth:`open` creates the bag without waiting for it.
+        Types missing from it are looked up on the ament index by :meth:`add_topic`.
     library:
         Interface files (definitions embedded in the bag); default: a new
         :class:`InterfaceLibrary`.
@@ -83,11 +84,11 @@ class BagWriter:
     valid MCAP data section — header, complete chunks, possibly one cut-off record at
     the end — without summary, footer or ``metadata.yaml``;
     :func:`og_planner.bag.recovery.recover_bag` (``og-bag-repair``; ``og-report`` reports
-    from a repaired copy on its own) rebuilds a finished bag from it. A clean :meth:`close` writes the same
-    rosbag2 bag as before, only with more, smaller chunks. While the bag is open the
-    storage file carries an exclusive ``flock`` (released by the kernel when the process
-    dies, best effort: skipped where the file system has no ``flock``), so that recovery
-    can refuse a bag that is still being recorded.
+    from a repaired copy on its own) rebuilds a finished bag from it. A clean
+    :meth:`close` writes the same rosbag2 bag as before, only with more, smaller chunks.
+    While the bag is open the storage file carries an exclusive ``flock`` (released by the
+    kernel when the process dies, best effort: skipped where the file system has no
+    ``flock``), so that recovery can refuse a bag that is still being recorded.
     """
 
     def __init__(self, path: os.PathLike, storage: str = 'mcap', *,
@@ -108,7 +109,8 @@ class BagWriter:
                            '(choose a new bag directory)', kind='exists', path=self.path)
         self.storage = storage
         self.library = library or InterfaceLibrary()
-        self.typestore = typestore if typestore is not None else project_typestore(self.library)
+        self._typestore = typestore
+        self._types_lock = threading.Lock()
         self._writer: Optional[Writer] = None
         self._connections: Dict[str, Connection] = {}
         self._counts: Dict[str, int] = {}
@@ -120,6 +122,14 @@ class BagWriter:
         #: Chunks closed by :meth:`flush`, and the last error of the flush thread.
         self.flushes = 0
         self.flush_error: Optional[BaseException] = None
+
+    @property
+    def typestore(self) -> Typestore:
+        """The types to write (the default :func:`project_typestore` built on first use)."""
+        with self._types_lock:
+            if self._typestore is None:
+                self._typestore = project_typestore(self.library)
+            return self._typestore
 
     # -- lifecycle -------------------------------------------------------------------------
     def open(self) -> 'BagWriter':

@@ -48,11 +48,15 @@ bag is readable — logs the count per topic and exits 0. The service ``~/stop``
 only set a flag (rclpy's own are disabled), so a signal can never interrupt a write.
 
 A SIGKILL (or a crash) cannot be caught: it leaves an unfinished bag — the MCAP file
-without summary, footer and ``metadata.yaml``. Because the bag writer closes and flushes a
-chunk every ``flush_interval`` s, that file holds every message recorded up to the last
-flush, in complete chunks; ``og-bag-repair <bag>`` (:mod:`og_planner.bag.recovery`) — run
-by ``og-report`` on its own — rebuilds a finished bag from them (the original is kept as
-``<bag>.unfinished``). While the node runs, the storage file is locked (``flock``), so a repair
+without summary, footer and ``metadata.yaml``. The bag is created first at start-up (its
+directory, the storage file and the MCAP header, fsynced), before the message types are
+built and before any topic is discovered or subscribed, and the bag writer closes and
+flushes a chunk every ``flush_interval`` s: from the moment the node logs ``recording to``
+the file holds every message recorded up to the last flush, in complete chunks (none: the
+header alone); ``og-bag-repair <bag>`` (:mod:`og_planner.bag.recovery`) rebuilds a
+finished bag from them (the original is kept as ``<bag>.unfinished``; an empty bag when
+the kill came before the first flushed message), and ``og-report`` reports from such a
+repaired copy on its own. While the node runs, the storage file is locked (``flock``), so a repair
 of a bag that is still being recorded is refused. sqlite3 bags are not recovered.
 """
 from __future__ import annotations
@@ -213,9 +217,16 @@ class Recorder(Node):
         self._recording: Dict[str, Any] = {}
         self._warned: set = set()
         self._closed_counts: Optional[Dict[str, int]] = None
-        self._writer = BagWriter(output, storage, flush_interval=flush)
-        self._writer.open()
+        # The bag first — its directory, the storage file and (MCAP) the header, fsynced —
+        # before the types are built and any topic is discovered: from here on a kill leaves
+        # a bag that og-bag-repair recovers (an empty one before the first flushed message).
+        self._writer = BagWriter(output, storage, flush_interval=flush).open()
         self.output = output
+        try:
+            self._writer.typestore.fielddefs  # the project's types, before the first topic
+        except BaseException:
+            self._writer.close()
+            raise
         self.get_logger().info(
             f'recording to {output} ({storage}): {", ".join(topics)}')
         self._timer = self.create_timer(period, self._discover)
