@@ -418,6 +418,40 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
     assert any('repaired earlier' in n and f'{total} messages' in n for n in s['notes'])
 
 
+def test_read_bag_repair_modes(record, tmp_path):
+    """read_bag: a copy by default (the bag as it was), never = refused, in_place = repaired."""
+    from og_planner.bag.errors import BagError
+    from og_planner.report.bag_read import read_bag
+
+    good = tmp_path / 'good'
+    _write_run_bag(good, record, _run_info(record))
+    bag = tmp_path / 'killed'
+    bag.mkdir()
+    original = next(good.glob('*.mcap')).read_bytes()
+    (bag / 'killed.mcap').write_bytes(original)
+    scratch = tmp_path / 'scratch'
+    scratch.mkdir()
+    contents = read_bag(bag, scratch=scratch)
+    assert contents.path == bag and len(contents.notes) == 1
+    assert 'repaired copy' in contents.notes[0] and str(bag) in contents.notes[0]
+    assert sum(map(len, contents.by_topic.values())) == bag_info_count(good)
+    assert contents.messages('planned_trajectory') and contents.topic('nope') is None
+    assert sorted(p.name for p in bag.iterdir()) == ['killed.mcap']
+    assert (bag / 'killed.mcap').read_bytes() == original
+    assert list(scratch.iterdir()) == []  # the copy is gone
+    with pytest.raises(BagError) as info:
+        read_bag(bag, repair='never')
+    assert info.value.kind == 'unfinished'
+    with pytest.raises(ValueError, match='repair must be one of'):
+        read_bag(bag, repair='always')
+    assert sorted(p.name for p in bag.iterdir()) == ['killed.mcap']
+    repaired = read_bag(bag, repair='in_place')
+    assert {t: len(v) for t, v in repaired.by_topic.items()} == \
+        {t: len(v) for t, v in contents.by_topic.items()}
+    assert (tmp_path / 'killed.unfinished' / 'killed.mcap').read_bytes() == original
+    assert 'repaired earlier' in read_bag(bag, repair='never').notes[0]
+
+
 def bag_info_count(path: Path) -> int:
     from og_planner.bag.reader import bag_info
     return bag_info(path).message_count

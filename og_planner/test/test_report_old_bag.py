@@ -44,7 +44,7 @@ def _differences(old, new, path=''):
 
 def test_old_bag_gives_the_old_summary(tmp_path, capsys):
     bag = tmp_path / 'bag'
-    shutil.copytree(DATA / 'bag', bag)  # og-report may repair a bag in place: never the data
+    shutil.copytree(DATA / 'bag', bag)  # og-report only reads; the data is safe anyway
     out = tmp_path / 'report'
     assert main([str(bag), '-o', str(out), '--no-progress']) == 0
     capsys.readouterr()
