@@ -532,8 +532,8 @@ class PlanningProblem:
             d["horizon"] = int(d["horizon"])
         if path is not None:
             if d.get("initial_controls") is not None:
-                raise ProblemError.for_field(
-                    "initial_waypoints", path, "give initial_waypoints or initial_controls, not both")
+                raise ProblemError.for_field("initial_waypoints", path,
+                                             "give initial_waypoints or initial_controls, not both")
             if d.get("motion_model") != "single_integrator":
                 raise ProblemError.for_field(
                     "initial_waypoints", path,
