@@ -102,7 +102,7 @@ def main(argv=None):
               + "".join(f" | {f.upper() + ' MSE':>9} {'[95% boot]':>19} {'ratio':>7} kept"
                         for f in FILTERS))
         for lab, r in plans.items():
-            row = f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {r.planned_trace_sum:9.4g}"
+            row = f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {r.planned_sum_trace:9.4g}"
             for f in FILTERS:
                 e = cmp.verdict(lab, f)
                 row += (f" | {e.executed_sum_mse:9.4g} [{e.executed_interval[0]:8.4g},"
@@ -136,7 +136,7 @@ def main(argv=None):
                  if name == "paper_range_squared" else ""))
         doc[name] = {"comparison": cmp.to_dict(), "solve_time": times,
                      "plans": {k: {"status": r.status, "nominal_sum_trace": r.sum_trace,
-                                   "planned_sum_trace": r.planned_trace_sum,
+                                   "planned_sum_trace": r.planned_sum_trace,
                                    "solve_time": r.solve_time} for k, r in plans.items()}}
         sys.stdout.flush()
     if args.json:

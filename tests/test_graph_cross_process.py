@@ -186,7 +186,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     expected = plan(problem, 'lin_aware')
     planned = np.array([_cov(b) for b in traj.beliefs])
     assert np.max(np.abs(planned - expected.planned_P)) <= 1e-9
-    assert abs(response.sum_trace_covariance - expected.planned_trace_sum) <= 1e-9
+    assert abs(response.sum_trace_covariance - expected.planned_sum_trace) <= 1e-9
     quiet_graph.client.reset(seed=0)
     result = quiet_graph.client.execute(traj)
     assert result.success, result.message

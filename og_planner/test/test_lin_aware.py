@@ -126,12 +126,12 @@ def test_plan_result_carries_the_promise():
     assert r.success, r.message
     assert r.construction == "slr" and r.quadrature == "gh"
     assert r.planned_P.shape == (p.horizon + 1, 2, 2)
-    np.testing.assert_allclose(r.planned_trace_sum,
+    np.testing.assert_allclose(r.planned_sum_trace,
                                np.trace(r.planned_P[1:], axis1=1, axis2=2).sum())
-    assert r.planned_trace_sum == pytest.approx(r.objective_value)
-    assert r.planned_trace_sum > r.sum_trace  # the nominal linearization promises more
+    assert r.planned_sum_trace == pytest.approx(r.objective_value)
+    assert r.planned_sum_trace > r.sum_trace  # the nominal linearization promises more
     d = r.to_dict()
-    assert d["planned_sum_trace"] == pytest.approx(r.planned_trace_sum)
+    assert d["planned_sum_trace"] == pytest.approx(r.planned_sum_trace)
     t = plan(p, "tlqg")
     assert "planned_sum_trace" not in t.to_dict()  # the other objectives' output unchanged
     assert t.planned_P is t.evolution.P_post

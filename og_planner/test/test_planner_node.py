@@ -361,7 +361,7 @@ def test_lin_aware_publishes_its_promised_covariances(graph):
     np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
     # The promise differs from the nominal Riccati evolution (else this test proves nothing).
     assert np.max(np.abs(expected.planned_P - expected.evolution.P_post)) > 1e-3
-    assert response.sum_trace_covariance == pytest.approx(expected.planned_trace_sum, abs=1e-9)
+    assert response.sum_trace_covariance == pytest.approx(expected.planned_sum_trace, abs=1e-9)
     assert 'slr filter' in response.message, response.message
     wait_until(lambda: len(graph.received['markers']) > published, TIMEOUT,
                what='the lin_aware markers')

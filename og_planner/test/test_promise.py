@@ -49,8 +49,8 @@ def test_verdict_against_the_plans_own_promise(low_noise):
     np.testing.assert_allclose(mc.planned_P, la.planned_P)  # lin_aware's own P+, not nominal
     v = promise_verdict(mc, label="lin_aware", objective=la.objective)
     assert v.filter == "iekf" and v.factor == PROMISE_FACTOR and v.runs == 40
-    assert v.planned_sum_trace == pytest.approx(la.planned_trace_sum)
-    assert v.ratio == pytest.approx(mc.sum_mse_trace / la.planned_trace_sum)
+    assert v.planned_sum_trace == pytest.approx(la.planned_sum_trace)
+    assert v.ratio == pytest.approx(mc.sum_mse_trace / la.planned_sum_trace)
     lo, hi = mc.sum_mse_trace_band
     assert v.ratio_interval == pytest.approx((lo / v.planned_sum_trace, hi / v.planned_sum_trace))
     assert v.ratio_interval[0] <= v.ratio <= v.ratio_interval[1]

@@ -631,7 +631,7 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
     lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')
     assert lin['filter'] == 'slr' and lin['executed']['filter'] == 'slr'
     assert set(lin['executions']) == {'ekf', 'iekf', 'slr'}
-    assert lin['sum_planned_trace'] == pytest.approx(results['lin_aware'].planned_trace_sum)
+    assert lin['sum_planned_trace'] == pytest.approx(results['lin_aware'].planned_sum_trace)
     assert 'Its planned covariances (the promise) assume the SLR filter.' in text
     assert 'Execution: offline replay with the SLR' in text
     # The table and the paper's columns stay the EKF executions.

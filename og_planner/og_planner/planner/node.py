@@ -392,10 +392,10 @@ class PlannerNode(Node):
         out.success = bool(result.success)
         out.objective_value = float(result.objective_value)
         # The plan's promise: lin_aware's own covariances, the nominal Riccati otherwise.
-        out.sum_trace_covariance = float(result.planned_trace_sum)
+        out.sum_trace_covariance = float(result.planned_sum_trace)
         out.iterations = int(result.iterations)
         out.solve_time = float(result.solve_time)
-        promise = (f'planned sum tr P+ = {result.planned_trace_sum:.6g} ({result.filter} '
+        promise = (f'planned sum tr P+ = {result.planned_sum_trace:.6g} ({result.filter} '
                    f'filter, quadrature {job.quadrature}; nominal {result.sum_trace:.6g})'
                    if result.planned_covariances is not None
                    else f'sum tr P+ = {result.sum_trace:.6g}')

@@ -243,7 +243,7 @@ class BeliefEKF:
         Sw = np.asarray(process_noise, dtype=float)
         check_covariance("process_noise", Sw, motion.n_w)
         self.process_noise = Sw
-        self.gate_probability = self._check_gate(gate_probability)
+        self.gate_probability = check_gate_probability(gate_probability)
         self.filter = _ModelEKF(motion, observation.n_z)
         self.filter.x = x0.copy()
         self.filter.P = _symmetrize(P0)
@@ -251,10 +251,6 @@ class BeliefEKF:
         self.filter.x_post, self.filter.P_post = x0.copy(), self.filter.P.copy()
         self.step = 0
         self._id_to_row = {int(i): r for r, i in enumerate(observation.landmark_ids)}
-
-    @staticmethod
-    def _check_gate(q: Optional[float]) -> Optional[float]:
-        return check_gate_probability(q)
 
     # -- state -----------------------------------------------------------------
     @property
@@ -266,10 +262,6 @@ class BeliefEKF:
     def P(self) -> np.ndarray:
         """Current covariance ``P_t`` (a copy), shape ``(n_x, n_x)``."""
         return np.array(self.filter.P, dtype=float)
-
-    def set_gate(self, gate_probability: Optional[float]) -> None:
-        """Turn the Mahalanobis gate on (a probability in ``(0, 1)``) or off (``None``)."""
-        self.gate_probability = self._check_gate(gate_probability)
 
     # -- measurements --------------------------------------------------------------
     def rows(self, landmark_ids: Sequence[int]) -> np.ndarray:

@@ -553,8 +553,6 @@ def plan(
         n_evals=funcs.n_evals,
         n_grads=funcs.n_grads,
         planned_covariances=planned,
-        planned_sum_trace=(None if planned is None
-                           else float(np.trace(planned[1:], axis1=1, axis2=2).sum())),
         construction=None if la is None else la.construction,
         quadrature=None if la is None else la.quadrature,
     )

@@ -79,6 +79,10 @@ class PlanResult:
         Relative first-order residual at the end (None if not computed).
     n_evals, n_grads : int
         Objective forward / adjoint passes.
+    planned_covariances : ndarray, shape (K + 1, n_x, n_x), or None
+        ``lin_aware`` only: the covariances it plans with (see :attr:`planned_P`).
+    construction, quadrature : str or None
+        ``lin_aware`` only: its information construction and quadrature.
     """
 
     status: str
@@ -101,7 +105,6 @@ class PlanResult:
     n_evals: int = 0
     n_grads: int = 0
     planned_covariances: Optional[np.ndarray] = None
-    planned_sum_trace: Optional[float] = None
     construction: Optional[str] = None
     quadrature: Optional[str] = None
 
@@ -128,9 +131,15 @@ class PlanResult:
         return None if self.evolution is None else self.evolution.P_post
 
     @property
-    def planned_trace_sum(self) -> float:
-        """``sum_{t=1}^K tr`` of :attr:`planned_P` (the promised ``sum tr P^+``)."""
-        return float(self.sum_trace if self.planned_sum_trace is None else self.planned_sum_trace)
+    def planned_sum_trace(self) -> float:
+        """The promised sum of traces of the posterior covariance, ``sum_{t=1}^K tr P^+_t``.
+
+        Over :attr:`planned_P`: ``lin_aware``'s own covariances when it has them, else the
+        nominal evolution's (:attr:`sum_trace`).
+        """
+        if self.planned_covariances is None:
+            return float(self.sum_trace)
+        return float(np.trace(np.asarray(self.planned_covariances)[1:], axis1=1, axis2=2).sum())
 
     def to_dict(self) -> Dict[str, Any]:
         """JSON-safe summary (lists and floats; covariances as nested lists)."""
@@ -157,7 +166,7 @@ class PlanResult:
             "states": np.asarray(self.states).tolist(),
             "covariances": None if ev is None else ev.P_post.tolist(),
             **({} if self.planned_covariances is None else {
-                "planned_sum_trace": _finite_or_none(self.planned_trace_sum),
+                "planned_sum_trace": _finite_or_none(self.planned_sum_trace),
                 "planned_covariances": np.asarray(self.planned_covariances).tolist(),
                 "construction": self.construction,
                 "quadrature": self.quadrature,
