@@ -68,7 +68,7 @@ if _SRC.is_dir() and str(_SRC) not in sys.path:
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario  # noqa: E402
 from og_planner.core.planning.objectives import PlanFunctions  # noqa: E402
 from og_planner.core.models.problem import PlanningProblem  # noqa: E402
-from og_planner.core.planning.optimizer import plan  # noqa: E402
+from og_planner.core.planning.optimizer import PlanSettings, plan  # noqa: E402
 
 try:  # benchmark-only dependency
     import casadi as ca
@@ -232,8 +232,8 @@ def section_scenarios(repeats: int, peer_repeats: int) -> List[Dict[str, Any]]:
     for name in SCENARIOS:
         p = load_scenario(name)
         for obj, meas in (("tlqg", None), ("og", "condition_number")):
-            plan(p, obj, meas)  # warm-up
-            t_ours, r = _median_time(lambda: plan(p, obj, meas), repeats)
+            plan(p, PlanSettings(obj, meas))  # warm-up
+            t_ours, r = _median_time(lambda: plan(p, PlanSettings(obj, meas)), repeats)
             t_fd, a = _median_time(lambda: fd_slsqp(p, obj, meas), peer_repeats)
             line = (f"{name:22s} {obj:5s} | {r.status:13s} {r.iterations:4d}"
                     f" {r.objective_value:14.10g} {_fmt_t(t_ours)} |"
@@ -291,13 +291,13 @@ def section_k160(run_fd: bool, fd_cap: float) -> Dict[str, Any]:
           " straight-line start)")
     p = load_scenario("paper_range_squared").copy(horizon=160, control_bound=0.8 * 7 / 160,
                                                   initial_controls=None)
-    plan(p, "tlqg", max_iterations=500)  # warm-up
-    t_ours, r = _median_time(lambda: plan(p, "tlqg", max_iterations=500), 3)
+    plan(p, PlanSettings("tlqg", max_iterations=500))  # warm-up
+    t_ours, r = _median_time(lambda: plan(p, PlanSettings("tlqg", max_iterations=500)), 3)
     print(f"   ours (interior point, exact Hessian): {r.status:10s} it {r.iterations:4d}"
           f" objective {r.objective_value:.10g}"
           f"  viol {r.constraint_violation:.1e}  time {_fmt_t(t_ours)} (median of 3)")
     t0 = time.perf_counter()
-    s = plan(p, "tlqg", max_iterations=2000, method="slsqp")
+    s = plan(p, PlanSettings("tlqg", max_iterations=2000, method="slsqp"))
     t_s = time.perf_counter() - t0
     print(f"   ours, SLSQP + exact gradients       : {s.status:10s} it {s.iterations:4d}"
           f" objective {s.objective_value:.10g}"
@@ -356,14 +356,17 @@ def random_problems(n: int, seed: int = 1) -> List[PlanningProblem]:
 
 def section_random(n: int) -> Dict[str, Any]:
     print(f"\n== 4. Robustness: {n} seeded random T-LQG problems (K = 7, see the module docstring)")
-    import og_planner.core.planning.ipm as ipm_mod
+    import dataclasses
+    from unittest import mock
+
+    from og_planner.core.planning.ipm import ipm_minimize
 
     probs = random_problems(n)
     solvers: Dict[str, Callable[[PlanningProblem], Dict[str, Any]]] = {}
 
     def ours(p: PlanningProblem) -> Dict[str, Any]:
         t0 = time.perf_counter()
-        r = plan(p, "tlqg")
+        r = plan(p, PlanSettings("tlqg"))
         t = time.perf_counter() - t0
         gap = float(np.linalg.norm(np.asarray(r.states)[:, None, :2] - p.landmarks[None],
                                    axis=2).min())
@@ -371,13 +374,13 @@ def section_random(n: int) -> Dict[str, Any]:
                 "time": t, "gap": gap}
 
     def ours_no_soc(p: PlanningProblem) -> Dict[str, Any]:
-        saved = ipm_mod.ipm_minimize  # ablation: the same solver with the correction off
-        ipm_mod.ipm_minimize = lambda *a, **k: ipm_mod.ipm_minimize(
-            *a, **dict(k, second_order_correction=False))
-        try:
+        def no_soc(*a: Any, **k: Any) -> Any:  # ablation: the same solver, correction off
+            return ipm_minimize(*a[:6], dataclasses.replace(a[6], second_order_correction=False),
+                                **k)
+
+        # patched where the optimizer looks the name up
+        with mock.patch("og_planner.core.planning.optimizer.ipm_minimize", no_soc):
             return ours(p)
-        finally:
-            ipm_mod.ipm_minimize = saved
 
     def ipopt(p: PlanningProblem) -> Dict[str, Any]:
         b = casadi_ipopt(p, "tlqg")

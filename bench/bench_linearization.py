@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.evaluation.promise import compare_executions
 from og_planner.core.models.scenarios import load_scenario
 
@@ -44,11 +44,11 @@ FILTERS = ("ekf", "iekf", "slr")
 
 def plans_of(p):
     out = {"initial": evaluate(p, p.initial_guess()),
-           "og": plan(p, "og", "condition_number"),
-           "tlqg": plan(p, "tlqg"),
-           "lin_aware": plan(p, "lin_aware"),
-           "la_slr_ut": plan(p, "lin_aware", construction="slr", quadrature="ut"),
-           "la_efim_gh": plan(p, "lin_aware", construction="efim", quadrature="gh")}
+           "og": plan(p, PlanSettings("og", "condition_number")),
+           "tlqg": plan(p, PlanSettings("tlqg")),
+           "lin_aware": plan(p, PlanSettings("lin_aware")),
+           "la_slr_ut": plan(p, PlanSettings("lin_aware", construction="slr", quadrature="ut")),
+           "la_efim_gh": plan(p, PlanSettings("lin_aware", construction="efim", quadrature="gh"))}
     return out
 
 
@@ -72,7 +72,7 @@ def solve_times(p, repeats):
     for _ in range(repeats):  # interleaved, so both see the same machine load
         for obj in ("tlqg", "lin_aware"):
             t0 = time.perf_counter()
-            plan(p, obj)
+            plan(p, PlanSettings(obj))
             t[obj].append(time.perf_counter() - t0)
     return {k: float(np.median(v)) for k, v in t.items()}
 

@@ -57,7 +57,7 @@ from bench_core import ca, casadi_ipopt  # noqa: E402
 from og_planner.core.planning.objectives import PlanFunctions  # noqa: E402
 from og_planner.core.models.problem import PlanningProblem  # noqa: E402
 from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.core.planning.optimizer import plan  # noqa: E402
+from og_planner.core.planning.optimizer import PlanSettings, plan  # noqa: E402
 from og_planner.core.planning.riccati import covariance_evolution, rollout  # noqa: E402
 
 SCENARIO_NAMES = ("paper_range_squared", "paper_range", "paper_range_low_noise")
@@ -162,7 +162,8 @@ def ours(problem: PlanningProblem, newton: str, repeats: int,
     times, r = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        r = plan(problem, "tlqg", newton=newton, max_iterations=500, time_limit=time_limit)
+        r = plan(problem, PlanSettings("tlqg", newton=newton, max_iterations=500,
+                                       time_limit=time_limit))
         times.append(time.perf_counter() - t0)
     return {"time": statistics.median(times), "r": r, "f": r.objective_value,
             "iterations": r.iterations, "status": r.status}
@@ -171,7 +172,7 @@ def ours(problem: PlanningProblem, newton: str, repeats: int,
 def peak_memory(problem: PlanningProblem, newton: str) -> float:
     tracemalloc.start()
     try:
-        plan(problem, "tlqg", newton=newton, max_iterations=500)
+        plan(problem, PlanSettings("tlqg", newton=newton, max_iterations=500))
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -210,7 +211,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     run_peers = ca is not None and not args.no_peers
     if ca is None:
         print("   CasADi not installed (pip install casadi==3.8.2): peer columns skipped")
-    plan(load_scenario("paper_range"), "tlqg")  # warm-up (imports, caches)
+    plan(load_scenario("paper_range"), PlanSettings("tlqg"))  # warm-up (imports, caches)
     hdr = (f"{'case':22s} {'K':>5s} {'L':>4s} | {'stagewise':>9s} {'it':>4s} {'objective':>14s}"
            f" {'peak':>7s} | {'dense':>9s} {'it':>4s} {'rel':>9s} {'peak':>7s}"
            f" | {'SS solve':>9s} {'SS total':>9s} {'it':>4s} {'rel':>9s} st"

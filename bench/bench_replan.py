@@ -37,7 +37,7 @@ import numpy as np
 
 from og_planner.core.evaluation.monte_carlo import MonteCarloResult, monte_carlo
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.problem import straight_line_controls
 from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
@@ -120,7 +120,7 @@ def mirror_share(problem: Any, mc: MonteCarloResult) -> Tuple[float, float]:
 def range_vb(runs: int, seed: int, modes: Tuple[str, ...]) -> List[Tuple[str, MonteCarloResult]]:
     """Section 2: the V-B T-LQG plan executed with each replanning mode."""
     problem = load_scenario('paper_range').validate()
-    res = plan(problem, 'tlqg')
+    res = plan(problem, PlanSettings('tlqg'))
     return [(name, monte_carlo(problem, res.states, res.controls, res.planned_P, runs=runs,
                                seed=seed, bootstrap=200, objective='tlqg',
                                replan=POLICIES[name])) for name in modes]
@@ -131,7 +131,7 @@ def latency(runs: int, seed: int) -> List[Tuple[str, np.ndarray, int]]:
     out = []
     for name in SCENARIOS:
         problem = load_scenario(name).validate()
-        res = plan(problem, 'tlqg')
+        res = plan(problem, PlanSettings('tlqg'))
         mc = monte_carlo(problem, res.states, res.controls, res.planned_P, runs=runs,
                          seed=seed, bootstrap=10, objective='tlqg',
                          replan=POLICIES['every step'])

@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.srv')
 
 from og_planner.core.estimation.consistency import mean_nees_band, nees
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.scenarios import load_scenario
 
 from og_planner.demo.graph import DemoGraph
@@ -44,7 +44,7 @@ def test_planned_covariances_equal_core(quiet_graph):
     for objective, measure in (('tlqg', ''), ('og', 'condition_number')):
         response = quiet_graph.client.plan(objective, measure)
         assert response.success, response.message
-        expected = plan(problem, objective=objective, measure=measure or None)
+        expected = plan(problem, PlanSettings(objective, measure or None))
         got = np.array([_cov(b) for b in response.trajectory.beliefs])
         assert got.shape == expected.evolution.P_post.shape
         assert np.max(np.abs(got - expected.evolution.P_post)) <= 1e-9
@@ -183,7 +183,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     assert response.success, response.message
     traj = response.trajectory
     assert traj.filter == 'slr'
-    expected = plan(problem, 'lin_aware')
+    expected = plan(problem, PlanSettings('lin_aware'))
     planned = np.array([_cov(b) for b in traj.beliefs])
     assert np.max(np.abs(planned - expected.planned_P)) <= 1e-9
     assert abs(response.sum_trace_covariance - expected.planned_sum_trace) <= 1e-9

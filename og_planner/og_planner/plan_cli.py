@@ -32,7 +32,7 @@ from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.gramian import DEFAULT_MEASURE, MEASURES, check_measure
 from og_planner.core.planning.objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
 from og_planner.core.planning.plan_result import PlanResult, evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
 __all__ = ["OneLineParser", "build_parser", "main"]
@@ -143,8 +143,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         ok = True
         for obj in args.objective:
             for m in (measures if obj in GRAMIAN_OBJECTIVES else [None]):
-                res = plan(problem, obj, m, max_iterations=args.max_iterations,
-                           time_limit=args.time_limit)
+                res = plan(problem, PlanSettings(obj, m, max_iterations=args.max_iterations,
+                                                 time_limit=args.time_limit))
                 ok = ok and res.success
                 rows.append(_row(obj if m is None else f"{obj} ({m})", res))
     except ProblemError as exc:

@@ -59,8 +59,8 @@ def test_estimate_bounds_the_measured_peak(objective, horizon, landmarks, motion
         if objective == 'initial':
             plan_result.evaluate(problem, guess)
         else:
-            optimizer.plan(problem, objective=objective, initial_controls=guess,
-                           max_iterations=3)
+            optimizer.plan(problem, optimizer.PlanSettings(objective, max_iterations=3),
+                           initial_controls=guess)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

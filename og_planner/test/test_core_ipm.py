@@ -6,8 +6,8 @@ import pytest
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.core.planning.optimizer import plan
-from og_planner.core.planning.ipm import _boundary_step, ipm_solve
+from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.ipm import IPMOptions, _boundary_step, ipm_solve
 
 
 def test_ipm_projection_onto_ball():
@@ -22,7 +22,7 @@ def test_ipm_projection_onto_ball():
         lambda lam: -2.0 * lam[0] * np.eye(3),
         lambda d: np.array([-(d @ d)]),
         np.zeros(3),
-        tol=1e-10,
+        IPMOptions(tol=1e-10),
     )
     assert res.status == "converged"
     np.testing.assert_allclose(res.z, a / np.linalg.norm(a), atol=1e-8)
@@ -59,8 +59,8 @@ AGREE_REL = 1e-3
 @pytest.mark.parametrize("name", ["paper_range_squared", "paper_range", "paper_range_low_noise"])
 def test_ipm_and_slsqp_agree_on_kkt_points(name):
     p = load_scenario(name)
-    a = plan(p, "tlqg", method="ipm")
-    b = plan(p, "tlqg", method="slsqp")
+    a = plan(p, PlanSettings("tlqg", method="ipm"))
+    b = plan(p, PlanSettings("tlqg", method="slsqp"))
     assert a.status == b.status == "converged"
     assert a.message.startswith("interior point") and b.message.startswith("SLSQP")
     for r in (a, b):
@@ -75,7 +75,7 @@ def test_ipm_and_slsqp_agree_on_kkt_points(name):
 def test_ipm_from_infeasible_start_moves_inside():
     p = load_scenario("paper_range_squared")
     U0 = p.initial_controls * 3.0  # violates ||u|| <= r_u and the goal
-    r = plan(p, "tlqg", initial_controls=U0)
+    r = plan(p, PlanSettings("tlqg"), initial_controls=U0)
     assert r.status == "converged" and "interior" in r.message
     assert r.constraint_violation <= 1e-9
 
@@ -86,9 +86,9 @@ def test_ipm_not_available_for_unicycle():
         initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
         process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
     with pytest.raises(ProblemError, match="^method = 'ipm'"):
-        plan(p, "tlqg", method="ipm")
+        plan(p, PlanSettings("tlqg", method="ipm"))
     with pytest.raises(ProblemError, match="^method = 'newton'"):
-        plan(p, "tlqg", method="newton")
+        plan(p, PlanSettings("tlqg", method="newton"))
 
 
 def _ball_problem(target, tol=1e-10, **kw):
@@ -103,7 +103,7 @@ def _ball_problem(target, tol=1e-10, **kw):
         cons_jac=lambda z: -2.0 * z[None, :],
         cons_hess=lambda lam: -2.0 * lam[0] * np.eye(n),
         cons_curv=lambda d: np.array([-(d @ d)]),
-        tol=tol, **kw)
+        options=IPMOptions(tol=tol, **kw))
 
 
 def test_second_order_correction_slides_along_a_curved_boundary():

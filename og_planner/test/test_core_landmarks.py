@@ -7,7 +7,7 @@ import pytest
 
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.riccati import covariance_evolution, kalman_update, rollout
 
 
@@ -24,7 +24,7 @@ def _cases():
     for name in SCENARIOS:
         p = load_scenario(name)
         out.append((name, p, p.initial_controls))
-        out.append((f"{name}-planned", p, plan(p, "tlqg").controls))
+        out.append((f"{name}-planned", p, plan(p, PlanSettings("tlqg")).controls))
     u = load_scenario("paper_range").copy(
         motion_model="unicycle", observation_model="bearing", start_mean=[-1.5, -0.5, 1.4],
         initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
@@ -77,7 +77,7 @@ def test_plan_with_200_landmarks():
     p = _with_landmarks(200, 50)
     tracemalloc.start()
     try:
-        r = plan(p, "tlqg")
+        r = plan(p, PlanSettings("tlqg"))
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()

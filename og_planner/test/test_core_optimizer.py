@@ -12,7 +12,7 @@ from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.gramian import DEFAULT_MEASURE, check_measure
 from og_planner.core.planning.objectives import check_objective
 
@@ -30,7 +30,8 @@ def paper_results():
     out = {}
     for name in SCENARIOS:
         p = load_scenario(name)
-        out[name] = (p, evaluate(p, p.initial_controls), plan(p, "tlqg"), plan(p, "og"))
+        out[name] = (p, evaluate(p, p.initial_controls), plan(p, PlanSettings("tlqg")),
+                     plan(p, PlanSettings("og")))
     return out
 
 
@@ -52,7 +53,8 @@ def test_tlqg_beats_initial_and_og(paper_results, name):
 
 def test_sfim_equals_og_for_constant_noise():
     p = load_scenario("paper_range_squared")
-    a, b = plan(p, "og", "condition_number"), plan(p, "sfim", "condition_number")
+    a = plan(p, PlanSettings("og", "condition_number"))
+    b = plan(p, PlanSettings("sfim", "condition_number"))
     np.testing.assert_allclose(a.controls, b.controls, atol=1e-6)
 
 
@@ -60,10 +62,10 @@ def test_og_plan_insensitive_to_covariances_tlqg_not():
     p = load_scenario("paper_range_squared")
     q = p.copy(initial_covariance=[[0.4, 0.0], [0.0, 0.1]], process_noise=[[0.01, 0.0], [0.0, 0.2]],
                measurement_noise=0.5)
-    og_p, og_q = plan(p, "og"), plan(q, "og")
+    og_p, og_q = plan(p, PlanSettings("og")), plan(q, PlanSettings("og"))
     np.testing.assert_array_equal(og_p.controls, og_q.controls)
     assert og_p.objective_value == og_q.objective_value
-    t_p, t_q = plan(p, "tlqg"), plan(q, "tlqg")
+    t_p, t_q = plan(p, PlanSettings("tlqg")), plan(q, PlanSettings("tlqg"))
     assert abs(t_p.objective_value - t_q.objective_value) > 1e-3
     assert np.abs(t_p.controls - t_q.controls).max() > 1e-3
 
@@ -72,7 +74,7 @@ def test_og_plan_insensitive_to_covariances_tlqg_not():
                          ["det_inv", "trace_inv", "neg_trace", "inv_lambda_min", "inv_lambda_max"])
 def test_other_measures_converge_to_a_better_feasible_path(measure):
     p = load_scenario("paper_range_squared")
-    res = plan(p, "og", measure)
+    res = plan(p, PlanSettings("og", measure))
     assert res.status == "converged", res.message
     _feasible(p, res)
     assert res.measure == measure
@@ -103,7 +105,7 @@ def test_unicycle_plan():
         motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4],
         initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
         process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
-    res = plan(p, "tlqg")
+    res = plan(p, PlanSettings("tlqg"))
     assert res.status == "converged", res.message
     _feasible(p, res)
     assert res.sum_trace <= evaluate(p, p.initial_guess()).sum_trace
@@ -111,9 +113,9 @@ def test_unicycle_plan():
 
 def test_status_iteration_and_time_limits():
     p = load_scenario("paper_range")
-    r = plan(p, "tlqg", max_iterations=2)
+    r = plan(p, PlanSettings("tlqg", max_iterations=2))
     assert r.status == "iteration_limit" and not r.success and r.iterations == 2
-    r = plan(p, "tlqg", time_limit=1e-9)
+    r = plan(p, PlanSettings("tlqg", time_limit=1e-9))
     assert r.status == "time_limit" and not r.success
     assert np.all(np.isfinite(r.controls))
 
@@ -121,9 +123,10 @@ def test_status_iteration_and_time_limits():
 def test_failed_not_raised_when_path_hits_landmark():
     p = load_scenario("paper_range")
     q = p.copy(start_mean=[0.2, 0.0], goal=[0.2, 0.5], initial_controls=None)
-    res = plan(q, "og", "condition_number")  # H_0 undefined: the start sits on landmark 0
+    # H_0 undefined: the start sits on landmark 0
+    res = plan(q, PlanSettings("og", "condition_number"))
     assert res.status == "failed" and "landmark 0" in res.message
-    res = plan(q, "tlqg")  # T-LQG never linearizes at x_0: no error
+    res = plan(q, PlanSettings("tlqg"))  # T-LQG never linearizes at x_0: no error
     assert res.status in ("converged", "iteration_limit"), res.message
     assert np.all(np.isfinite(res.controls))
 
@@ -131,20 +134,20 @@ def test_failed_not_raised_when_path_hits_landmark():
 def test_bad_input_raises():
     p = load_scenario("paper_range")
     with pytest.raises(ProblemError, match="^objective = 'foo'"):
-        plan(p, "foo")
+        plan(p, PlanSettings("foo"))
     with pytest.raises(ProblemError, match="^measure = 'bar'"):
-        plan(p, "og", "bar")
+        plan(p, PlanSettings("og", "bar"))
     with pytest.raises(ProblemError, match="^initial_controls = "):
-        plan(p, "tlqg", initial_controls=np.zeros((3, 2)))
+        plan(p, PlanSettings("tlqg"), initial_controls=np.zeros((3, 2)))
     with pytest.raises(ProblemError, match="^max_iterations = "):
-        plan(p, "tlqg", max_iterations=0)
+        plan(p, PlanSettings("tlqg", max_iterations=0))
     with pytest.raises(ProblemError, match="^controls = "):
         evaluate(p, np.full((7, 2), np.nan))
 
 
 def test_result_to_dict_is_json():
     p = load_scenario("paper_range_low_noise")
-    res = plan(p, "tlqg")
+    res = plan(p, PlanSettings("tlqg"))
     d = json.loads(json.dumps(res.to_dict()))
     assert d["status"] == "converged" and len(d["controls"]) == 7 and len(d["trace_per_step"]) == 8
     assert set(d["measures"]) == {"det_inv", "trace_inv", "neg_trace", "inv_lambda_min",
@@ -166,7 +169,7 @@ def test_no_dense_slsqp_fallback_for_long_horizons():
         ru = (d - p.goal_radius) / K_
         while K_ * ru + p.goal_radius < d:  # validation's test, in floating point
             ru = np.nextafter(ru, np.inf)
-        r = plan(p.copy(horizon=K_, control_bound=ru, initial_controls=None), "tlqg")
+        r = plan(p.copy(horizon=K_, control_bound=ru, initial_controls=None), PlanSettings("tlqg"))
         if K_ == K:
             assert r.status == "infeasible" and "no SLSQP fallback" in r.message, r.message
         else:  # a short horizon still gets SLSQP, which finds the boundary solution

@@ -8,7 +8,7 @@ import pytest
 
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
 from og_planner.core.planning.optimizer import _BallConstraints
 from og_planner.core.planning.stagewise import StagewiseNewtonSystem
@@ -106,8 +106,8 @@ def test_stagewise_solver_matches_dense_solver(idx):
     problems = [(n, load_scenario(n)) for n in SCENARIO_NAMES] + [
         (f"random-{i}", p) for i, p in enumerate(_random_problems(12))]
     name, p = problems[idx]
-    a = plan(p, "tlqg", newton="stagewise")
-    b = plan(p, "tlqg", newton="dense")
+    a = plan(p, PlanSettings("tlqg", newton="stagewise"))
+    b = plan(p, PlanSettings("tlqg", newton="dense"))
     # the same steps to round-off; on hard paths (many inertia corrections) round-off lets
     # the iterates part, so the check is: as good and as fast up to a factor 2
     if b.status != "converged":
@@ -138,14 +138,14 @@ def test_auto_takes_stagewise_for_long_horizons_and_plan_validates_newton():
 
     StagewiseNewtonSystem.factor = spy
     try:
-        r = plan(p, "tlqg")
+        r = plan(p, PlanSettings("tlqg"))
     finally:
         StagewiseNewtonSystem.factor = orig
     assert r.status == "converged" and calls
     with pytest.raises(ProblemError, match="^newton"):
-        plan(p, "tlqg", newton="banded")
+        plan(p, PlanSettings("tlqg", newton="banded"))
     with pytest.raises(ProblemError, match="^newton"):
-        plan(p, "og", newton="stagewise")
+        plan(p, PlanSettings("og", newton="stagewise"))
 
 
 def _long_problem(K):
@@ -161,7 +161,7 @@ def test_newton_step_memory_is_linear_in_the_horizon():
     N = 2 * K
     tracemalloc.start()
     try:
-        r = plan(p, "tlqg", max_iterations=1)
+        r = plan(p, PlanSettings("tlqg", max_iterations=1))
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
@@ -209,7 +209,7 @@ def test_time_limit_holds_when_one_iteration_is_long():
     """K = 3000 with time_limit 0.05 s: stopped inside the first iterations (dense: > 10 s)."""
     p = _long_problem(3000)
     t0 = time.perf_counter()
-    r = plan(p, "tlqg", time_limit=0.05)
+    r = plan(p, PlanSettings("tlqg", time_limit=0.05))
     wall = time.perf_counter() - t0
     assert r.status == "time_limit", r.message
     assert np.all(np.isfinite(r.controls))
@@ -219,7 +219,7 @@ def test_time_limit_holds_when_one_iteration_is_long():
 def test_progress_is_called_once_per_iteration_and_its_errors_propagate():
     p = load_scenario("paper_range")
     seen = []
-    r = plan(p, "tlqg", progress=seen.append)
+    r = plan(p, PlanSettings("tlqg"), progress=seen.append)
     assert [s["iteration"] for s in seen] == list(range(r.iterations + 1))
     assert all(set(s) == {"iteration", "objective", "kkt_error", "elapsed"} for s in seen)
     assert seen[-1]["kkt_error"] == pytest.approx(r.kkt_residual)
@@ -234,17 +234,17 @@ def test_progress_is_called_once_per_iteration_and_its_errors_propagate():
             raise CancelledError
 
     with pytest.raises(CancelledError):
-        plan(p, "tlqg", progress=cancel)
+        plan(p, PlanSettings("tlqg"), progress=cancel)
 
     def bad(info):  # a ValueError is not swallowed as a "numerical failure"
         raise ValueError("from the callback")
 
     with pytest.raises(ValueError, match="from the callback"):
-        plan(p, "tlqg", progress=bad)
+        plan(p, PlanSettings("tlqg"), progress=bad)
     with pytest.raises(ValueError, match="from the callback"):
-        plan(p, "og", progress=bad)
+        plan(p, PlanSettings("og"), progress=bad)
     slsqp = []
-    r = plan(p, "og", progress=slsqp.append)
+    r = plan(p, PlanSettings("og"), progress=slsqp.append)
     assert [s["iteration"] for s in slsqp] == list(range(1, len(slsqp) + 1)) and slsqp
     assert np.isnan(slsqp[0]["kkt_error"])
 
@@ -254,10 +254,10 @@ def test_lin_aware_evaluations_check_the_deadline():
     p = _long_problem(200)
     f = PlanFunctions(p, "lin_aware")
     z = p.initial_guess().reshape(-1)
-    f.lin_aware.deadline = time.perf_counter() - 1.0
     with pytest.raises(DeadlineError):
-        f.fun(z)
-    f.lin_aware.deadline = None
+        f.fun(z, time.perf_counter() - 1.0)
     assert np.isfinite(f.fun(z))
-    r = plan(p, "lin_aware", time_limit=1e-3)
+    with pytest.raises(DeadlineError):
+        f.grad(z + 1e-3, time.perf_counter() - 1.0)
+    r = plan(p, PlanSettings("lin_aware", time_limit=1e-3))
     assert r.status == "time_limit" and np.isfinite(r.objective_value)

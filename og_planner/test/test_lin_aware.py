@@ -11,7 +11,7 @@ import pytest
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.lin_aware import CONSTRUCTIONS, LinAwareModel, check_construction
 from og_planner.core.estimation.regression import QUADRATURES, quadrature_rule
 from og_planner.core.planning.objectives import check_objective
@@ -109,12 +109,12 @@ def test_optimum_tends_to_the_tlqg_optimum_range_squared():
     # range-squared: Omega = tr(S^2)/2 with S ~ k, R ~ k, so the gap is linear in k.
     p = load_scenario("paper_range_squared")
     q = _scaled(p, 1e-2)
-    a, b = plan(q, "tlqg"), plan(q, "lin_aware")
+    a, b = plan(q, PlanSettings("tlqg")), plan(q, PlanSettings("lin_aware"))
     assert a.success and b.success, (a.message, b.message)
     assert abs(b.sum_trace / a.sum_trace - 1.0) < 1e-3  # T-LQG's objective at both optima
     assert abs(b.objective_value / a.objective_value - 1.0) < 3e-3
     q = _scaled(p, 1e-3)
-    a, b = plan(q, "tlqg"), plan(q, "lin_aware")
+    a, b = plan(q, PlanSettings("tlqg")), plan(q, PlanSettings("lin_aware"))
     assert a.success and b.success
     rel = np.abs(b.controls - a.controls).max() / np.abs(a.controls).max()
     assert rel < 1e-3
@@ -122,7 +122,7 @@ def test_optimum_tends_to_the_tlqg_optimum_range_squared():
 
 def test_plan_result_carries_the_promise():
     p = load_scenario("paper_range_squared")
-    r = plan(p, "lin_aware")
+    r = plan(p, PlanSettings("lin_aware"))
     assert r.success, r.message
     assert r.construction == "slr" and r.quadrature == "gh"
     assert r.planned_P.shape == (p.horizon + 1, 2, 2)
@@ -132,15 +132,15 @@ def test_plan_result_carries_the_promise():
     assert r.planned_sum_trace > r.sum_trace  # the nominal linearization promises more
     d = r.to_dict()
     assert d["planned_sum_trace"] == pytest.approx(r.planned_sum_trace)
-    t = plan(p, "tlqg")
+    t = plan(p, PlanSettings("tlqg"))
     assert "planned_sum_trace" not in t.to_dict()  # the other objectives' output unchanged
     assert t.planned_P is t.evolution.P_post
 
 
 def test_interior_point_with_the_quasi_newton_hessian():
     p = load_scenario("paper_range_squared")
-    a = plan(p, "lin_aware")
-    b = plan(p, "lin_aware", method="slsqp")
+    a = plan(p, PlanSettings("lin_aware"))
+    b = plan(p, PlanSettings("lin_aware", method="slsqp"))
     assert "interior point" in a.message and a.success and b.success
     assert a.objective_value == pytest.approx(b.objective_value, rel=1e-6)
 
@@ -149,14 +149,14 @@ def test_bad_input():
     p = load_scenario("paper_range_squared")
     assert check_objective("lin_aware") == ("lin_aware", None)
     with pytest.raises(ProblemError, match="^construction = 'ukf'"):
-        plan(p, "lin_aware", construction="ukf")
+        plan(p, PlanSettings("lin_aware", construction="ukf"))
     with pytest.raises(ProblemError, match="^quadrature = 'mc'"):
         check_construction("slr", "mc")
     with pytest.raises(ProblemError, match="^objective = 'lin-aware'"):
-        plan(p, "lin-aware")
+        plan(p, PlanSettings("lin-aware"))
     u = load_scenario("paper_range").copy(
         motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4],
         initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
         process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
     with pytest.raises(ProblemError, match="^objective = 'lin_aware'.*identity dynamics"):
-        plan(u, "lin_aware")
+        plan(u, PlanSettings("lin_aware"))

@@ -17,7 +17,7 @@ from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.problem import straight_line_controls
 from og_planner.core.execution.replanning import (
     ReplanError,
@@ -35,7 +35,7 @@ EVERY_STEP = ReplanPolicy(mode='every', period=1, min_remaining=1)
 @pytest.fixture(scope='module')
 def tlqg():
     problem = load_scenario('paper_range').validate()
-    res = plan(problem, 'tlqg')
+    res = plan(problem, PlanSettings('tlqg'))
     assert res.success
     return problem, res
 
@@ -65,7 +65,7 @@ def test_zero_noise_replan_every_step_equals_the_loop_by_hand(tlqg):
             sub = problem.copy(start_mean=loop.x.tolist(),
                                initial_covariance=(0.5 * (loop.P + loop.P.T)).tolist(),
                                horizon=K - t - 1, initial_controls=None)
-            new = plan(sub, 'tlqg', initial_controls=U[1:])
+            new = plan(sub, PlanSettings('tlqg'), initial_controls=U[1:])
             U = new.controls
             loop.switch_plan(make(sub, new.states, new.controls), t + 1)
     np.testing.assert_allclose(run.true_states[-1], x, rtol=0, atol=1e-9)

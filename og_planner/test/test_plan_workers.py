@@ -85,12 +85,9 @@ def test_without_progress_support_the_core_is_called_without_it(worker, monkeypa
     real_plan = optimizer.plan
     seen = {}
 
-    def plan_without_progress(problem, objective='tlqg', measure=None,
-                              initial_controls=None, max_iterations=200, time_limit=None,
-                              *, quadrature='gh'):
+    def plan_without_progress(problem, settings=None, initial_controls=None):
         seen['called'] = True
-        return real_plan(problem, objective, measure, initial_controls, max_iterations,
-                         time_limit, quadrature=quadrature)
+        return real_plan(problem, settings, initial_controls)
 
     monkeypatch.setattr(optimizer, 'plan', plan_without_progress)
     assert not plan_worker.plan_accepts_progress()

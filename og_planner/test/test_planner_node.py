@@ -291,7 +291,7 @@ def test_empty_request_plans_the_default_problem(graph):
     scenario = load_scenario('paper_range_squared')
     assert traj.problem == conversions.problem_to_msg(scenario)
     # The same numbers as the core for the same problem.
-    expected = optimizer.plan(scenario, 'tlqg')
+    expected = optimizer.plan(scenario, optimizer.PlanSettings('tlqg'))
     np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
     np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.reshape(traj.controls, (7, 2)), expected.controls, atol=1e-9)
@@ -308,7 +308,7 @@ def test_request_fields_override_the_defaults(graph):
     assert response.success, response.message
     assert response.trajectory.problem.goal_radius == 0.2
     expected = optimizer.plan(load_scenario('paper_range_squared').copy(
-        goal_radius=0.2, measurement_noise=0.05), 'tlqg')
+        goal_radius=0.2, measurement_noise=0.05), optimizer.PlanSettings('tlqg'))
     np.testing.assert_allclose(_covariances(response.trajectory), expected.evolution.P_post,
                                rtol=0, atol=1e-9)
 
@@ -339,8 +339,8 @@ def test_og_and_sfim(graph, objective, measure):
     traj = response.trajectory
     assert traj.objective == objective
     assert traj.og_measure == (measure or 'condition_number')
-    expected = optimizer.plan(load_scenario('paper_range_squared'), objective,
-                              measure or 'condition_number')
+    expected = optimizer.plan(load_scenario('paper_range_squared'),
+                              optimizer.PlanSettings(objective, measure or 'condition_number'))
     np.testing.assert_allclose(_covariances(traj), expected.evolution.P_post, rtol=0, atol=1e-9)
 
 
@@ -356,7 +356,7 @@ def test_lin_aware_publishes_its_promised_covariances(graph):
     assert response.success, response.message
     traj = response.trajectory
     assert traj.objective == 'lin_aware' and traj.filter == 'slr'
-    expected = optimizer.plan(scenario, 'lin_aware')
+    expected = optimizer.plan(scenario, optimizer.PlanSettings('lin_aware'))
     np.testing.assert_allclose(_covariances(traj), expected.planned_P, rtol=0, atol=1e-9)
     np.testing.assert_allclose(_means(traj), expected.states, rtol=0, atol=1e-9)
     # The promise differs from the nominal Riccati evolution (else this test proves nothing).
@@ -384,10 +384,10 @@ def test_lin_aware_quadrature_request_and_parameter(graph):
     scenario = load_scenario('paper_range_squared')
     response = graph.plan(objective='lin_aware', lin_aware_quadrature='ut')
     assert response.success, response.message
-    expected = optimizer.plan(scenario, 'lin_aware', quadrature='ut')
+    expected = optimizer.plan(scenario, optimizer.PlanSettings('lin_aware', quadrature='ut'))
     np.testing.assert_allclose(_covariances(response.trajectory), expected.planned_P,
                                rtol=0, atol=1e-9)
-    gh = optimizer.plan(scenario, 'lin_aware')
+    gh = optimizer.plan(scenario, optimizer.PlanSettings('lin_aware'))
     assert np.max(np.abs(expected.planned_P - gh.planned_P)) > 1e-6
     bad = graph.plan(objective='lin_aware', lin_aware_quadrature='simpson')
     assert not bad.success and bad.solver_status == 'invalid_request'

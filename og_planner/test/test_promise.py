@@ -11,7 +11,7 @@ from og_planner.core.estimation.consistency import bootstrap_mean_band
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.evaluation.monte_carlo import monte_carlo
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.evaluation.promise import (
     PROMISE_FACTOR,
     compare_executions,
@@ -24,7 +24,8 @@ from og_planner.core.models.scenarios import load_scenario
 @pytest.fixture(scope="module")
 def low_noise():
     p = load_scenario("paper_range_low_noise").validate()
-    return p, {"initial": evaluate(p, p.initial_guess()), "lin_aware": plan(p, "lin_aware")}
+    return p, {"initial": evaluate(p, p.initial_guess()),
+               "lin_aware": plan(p, PlanSettings("lin_aware"))}
 
 
 def test_bootstrap_band_is_a_percentile_interval_of_the_mean():

@@ -20,7 +20,7 @@ import pytest
 
 from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan as plan_problem
+from og_planner.core.planning.optimizer import PlanSettings, plan as plan_problem
 from og_planner.core.evaluation.promise import compare_executions
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.report.claims import CLOSE_THRESHOLD, evaluate_claims
@@ -557,8 +557,8 @@ LIN_RUNS = 8
 def _lin_plans():
     problem = load_scenario('paper_range_squared').validate()
     return problem, {'initial': evaluate(problem, problem.initial_guess()),
-                     'tlqg': plan_problem(problem, 'tlqg'),
-                     'lin_aware': plan_problem(problem, 'lin_aware')}
+                     'tlqg': plan_problem(problem, PlanSettings('tlqg')),
+                     'lin_aware': plan_problem(problem, PlanSettings('lin_aware'))}
 
 
 @pytest.fixture(scope='module')
@@ -647,7 +647,7 @@ def test_paper_claims_ignore_the_lin_aware_plan(record):
     import dataclasses
     base = summarize(record)
     problem = record.problem
-    res = plan_problem(problem, 'lin_aware')
+    res = plan_problem(problem, PlanSettings('lin_aware'))
     tiny = 1e-3 * np.asarray(res.planned_P)
     extra = PlanRecord(label='lin_aware', objective='lin_aware', measure='', status='x',
                        iterations=1, solve_time=0.0, states=res.states, controls=res.controls,

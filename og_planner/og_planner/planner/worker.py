@@ -75,10 +75,10 @@ def run_job(job: PlanJob, progress: Optional[Callable[[Dict[str, Any]], None]] =
     if job.objective == 'initial':
         return plan_result.evaluate(job.problem, job.initial_controls)
     extra = {'progress': progress} if progress is not None and plan_accepts_progress() else {}
-    return optimizer.plan(job.problem, objective=job.objective, measure=job.measure,
-                          initial_controls=job.initial_controls,
-                          max_iterations=job.max_iterations, time_limit=job.time_limit,
-                          quadrature=job.quadrature, **extra)
+    settings = optimizer.PlanSettings(job.objective, job.measure,
+                                      max_iterations=job.max_iterations,
+                                      time_limit=job.time_limit, quadrature=job.quadrature)
+    return optimizer.plan(job.problem, settings, job.initial_controls, **extra)
 
 
 def _limit_memory(limit: int) -> None:

@@ -75,7 +75,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     RunRecord
     """
     from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
+    from og_planner.core.planning.optimizer import PlanSettings, plan
     from og_planner.core.models.scenarios import load_scenario
 
     problem = load_scenario(scenario).validate()
@@ -90,7 +90,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         if objective == 'initial':
             res = evaluate(problem, problem.initial_guess())
         else:
-            res = plan(problem, objective, measure or None, max_iterations=max_iterations)
+            res = plan(problem, PlanSettings(objective, measure or None,
+                                             max_iterations=max_iterations))
         covs = (res.planned_P if res.planned_P is not None else
                 np.full((problem.horizon + 1, len(problem.start_mean),
                          len(problem.start_mean)), np.nan))
@@ -141,17 +142,17 @@ def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
     """
     from og_planner.core.planning.gramian import MEASURES
     from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
+    from og_planner.core.planning.optimizer import PlanSettings, plan
 
     rows = [{'objective': 'initial', 'measure': '',
              'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
              'status': 'evaluated'}]
-    tlqg = plan(problem, 'tlqg')
+    tlqg = plan(problem, PlanSettings('tlqg'))
     rows.append({'objective': 'tlqg', 'measure': '', 'sum_trace': tlqg.sum_trace,
                  'status': tlqg.status})
     for objective in ('og', 'sfim'):
         for measure in MEASURES:
-            r = plan(problem, objective, measure=measure)
+            r = plan(problem, PlanSettings(objective, measure))
             rows.append({'objective': objective, 'measure': measure,
                          'sum_trace': r.sum_trace, 'status': r.status})
     return rows

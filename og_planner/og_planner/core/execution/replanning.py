@@ -43,6 +43,7 @@ The policy and the trigger (:class:`ReplanPolicy`, :class:`ReplanTrigger`) live 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
@@ -59,6 +60,8 @@ from og_planner.core.planning.feedback import (
     resolve_weight,
 )
 from og_planner.core.models.problem import PlanningProblem, straight_line_controls
+from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.execution.replan_policy import (
     ReplanPolicy,
     ReplanTrigger,
@@ -193,19 +196,17 @@ class ReplannedPlan:
 Replanner = Callable[[ReplanRequest], ReplannedPlan]
 
 
-def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None,
-                   accept: Sequence[str] = ACCEPTED_STATUSES, **plan_options: Any) -> Replanner:
+def core_replanner(settings: Optional[PlanSettings] = None,
+                   accept: Sequence[str] = ACCEPTED_STATUSES) -> Replanner:
     """Make the core's replanner: :func:`~og_planner.core.planning.optimizer.plan` in-process.
 
     Parameters
     ----------
-    max_iterations : int, optional
-    time_limit : float, optional
-        Seconds per replan (``None``: none).
+    settings : PlanSettings, optional
+        How each replan solves (default ``PlanSettings()``: 200 iterations, no time limit);
+        its objective and measure are replaced by the request's.
     accept : sequence of str, optional
         Plan statuses taken as a plan (default converged; ``evaluated`` for ``initial``).
-    **plan_options
-        Further keywords of :func:`~og_planner.core.planning.optimizer.plan`.
 
     Returns
     -------
@@ -213,9 +214,9 @@ def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None
         Raises :class:`ReplanError` when the plan's status is not accepted or the plan has no
         finite covariances.
     """
-    from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
-
+    base = PlanSettings() if settings is None else settings
+    if not isinstance(base, PlanSettings):
+        raise ProblemError.for_field("settings", base, "must be a PlanSettings")
     accepted = tuple(accept)
 
     def replanner(request: ReplanRequest) -> ReplannedPlan:
@@ -223,9 +224,9 @@ def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None
             if request.objective == "initial":
                 res = evaluate(request.problem, request.warm_start)
             else:
-                res = plan(request.problem, request.objective, request.measure,
-                           initial_controls=request.warm_start, max_iterations=max_iterations,
-                           time_limit=time_limit, **plan_options)
+                res = plan(request.problem, dataclasses.replace(
+                    base, objective=request.objective, measure=request.measure),
+                    request.warm_start)
         except ProblemError as exc:
             raise ReplanError(f"replan rejected: {exc}") from None
         P = res.planned_P

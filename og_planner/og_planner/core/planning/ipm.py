@@ -40,12 +40,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Optional
+from typing import Any, Callable, Dict, NamedTuple, Optional
 
 import numpy as np
 from scipy.linalg import lapack
 
-__all__ = ["IPMResult", "ipm_solve", "ipm_minimize", "DenseNewtonSystem", "DeadlineError"]
+from og_planner.core.models.errors import ProblemError
+
+__all__ = ["IPMOptions", "IPMResult", "ipm_solve", "ipm_minimize", "DenseNewtonSystem",
+           "DeadlineError"]
 
 _potrf, _potrs = lapack.dpotrf, lapack.dpotrs
 
@@ -269,7 +272,7 @@ def ipm_solve(
     cons_hess: Callable[[np.ndarray], np.ndarray],
     cons_curv: Callable[[np.ndarray], np.ndarray],
     z0: np.ndarray,
-    **options: Any,
+    options: Optional[IPMOptions] = None,
 ) -> IPMResult:
     """Solve ``min f(z) s.t. c(z) >= 0`` from a strictly feasible ``z0`` with dense algebra.
 
@@ -287,15 +290,70 @@ def ipm_solve(
         ``d -> (1/2) d^T Hess c_i d`` for each ``i`` (m,).
     z0 : ndarray
         Strictly feasible start (``c(z0) > 0``).
-    **options
-        Keyword options of :func:`ipm_minimize`.
+    options : IPMOptions, optional
+        As for :func:`ipm_minimize`.
 
     Returns
     -------
     IPMResult
     """
     return ipm_minimize(fun, grad, cons, cons_curv, DenseNewtonSystem(hess, cons_jac, cons_hess),
-                        z0, **options)
+                        z0, options)
+
+
+@dataclass(frozen=True)
+class IPMOptions:
+    """Options of :func:`ipm_minimize` (checked on construction, naming the field).
+
+    Attributes
+    ----------
+    tol : float
+        Tolerance on the scaled KKT error (``> 0``).
+    max_iter : int
+        Iteration limit (``>= 0``).
+    deadline : float, optional
+        ``time.perf_counter()`` value after which to stop: checked at every iteration, at
+        every line-search trial, and (through :class:`DeadlineError`) wherever ``fun``,
+        ``grad`` or ``system`` raise it; the last iterate (strictly feasible) is returned
+        with status ``"time_limit"``.
+    mu0 : float
+        Initial barrier parameter (``> 0``).
+    acceptable_tol, acceptable_iter : float, int
+        IPOPT's acceptable-point test: stop as converged when the KKT error
+        stays ``<= acceptable_tol`` for ``acceptable_iter`` consecutive
+        iterations without reaching ``tol`` (degenerate problems whose error
+        stalls at round-off; the message says so).
+    second_order_correction : bool
+        Try the corrected arc of :func:`_second_order_correction` when the
+        fraction-to-the-boundary rule cuts the Newton step (default; off only
+        to measure its effect).
+    stall_iter : int
+        Give up (status ``"failed"``, message ``"stalled: ..."``) when the KKT
+        error has not fallen 10x below its best in this many iterations; 0
+        disables the test.  :func:`~og_planner.core.planning.optimizer.plan` then
+        continues with SLSQP from the last iterate.  (50 also stopped problems
+        that went on to converge; 100 did not, on 300 random problems.)
+    """
+
+    tol: float = 1e-9
+    max_iter: int = 200
+    deadline: Optional[float] = None
+    mu0: float = 0.1
+    acceptable_tol: float = 1e-6
+    acceptable_iter: int = 15
+    second_order_correction: bool = True
+    stall_iter: int = 100
+
+    def __post_init__(self) -> None:
+        """Check the fields (ProblemError naming the field)."""
+        for name in ("tol", "mu0", "acceptable_tol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not float(v) > 0 or not math.isfinite(float(v)):
+                raise ProblemError.for_field(name, v, "must be finite and > 0")
+        for name in ("max_iter", "acceptable_iter", "stall_iter"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 0:
+                raise ProblemError.for_field(name, v, "must be an integer >= 0")
 
 
 def ipm_minimize(
@@ -305,15 +363,8 @@ def ipm_minimize(
     cons_curv: Callable[[np.ndarray], np.ndarray],
     system: Any,
     z0: np.ndarray,
+    options: Optional[IPMOptions] = None,
     *,
-    tol: float = 1e-9,
-    max_iter: int = 200,
-    deadline: Optional[float] = None,
-    mu0: float = 0.1,
-    acceptable_tol: float = 1e-6,
-    acceptable_iter: int = 15,
-    second_order_correction: bool = True,
-    stall_iter: int = 100,
     progress: Optional[Callable[[Dict[str, Any]], None]] = None,
     t_start: Optional[float] = None,
 ) -> IPMResult:
@@ -333,31 +384,8 @@ def ipm_minimize(
         :class:`~og_planner.core.planning.stagewise.StagewiseNewtonSystem`.
     z0 : ndarray
         Strictly feasible start (``c(z0) > 0``).
-    tol : float
-        Tolerance on the scaled KKT error.
-    max_iter : int
-    deadline : float, optional
-        ``time.perf_counter()`` value after which to stop: checked at every iteration, at
-        every line-search trial, and (through :class:`DeadlineError`) wherever ``fun``,
-        ``grad`` or ``system`` raise it; the last iterate (strictly feasible) is returned
-        with status ``"time_limit"``.
-    mu0 : float
-        Initial barrier parameter.
-    acceptable_tol, acceptable_iter : float, int
-        IPOPT's acceptable-point test: stop as converged when the KKT error
-        stays ``<= acceptable_tol`` for ``acceptable_iter`` consecutive
-        iterations without reaching ``tol`` (degenerate problems whose error
-        stalls at round-off; the message says so).
-    stall_iter : int
-        Give up (status ``"failed"``, message ``"stalled: ..."``) when the KKT
-        error has not fallen 10x below its best in this many iterations; 0
-        disables the test.  :func:`~og_planner.core.planning.optimizer.plan` then
-        continues with SLSQP from the last iterate.  (50 also stopped problems
-        that went on to converge; 100 did not, on 300 random problems.)
-    second_order_correction : bool
-        Try the corrected arc of :func:`_second_order_correction` when the
-        fraction-to-the-boundary rule cuts the Newton step (default; off only
-        to measure its effect).
+    options : IPMOptions, optional
+        Tolerances, limits, deadline (default ``IPMOptions()``).
     progress : callable, optional
         Called once per iteration with ``{"iteration", "objective", "kkt_error",
         "elapsed"}`` (objective of the problem as given, seconds since ``t_start``); what it
@@ -369,25 +397,38 @@ def ipm_minimize(
     -------
     IPMResult
     """
+    options = IPMOptions() if options is None else options
     t0 = time.perf_counter() if t_start is None else t_start
     z = np.array(z0, dtype=float)
     c = cons(z)
     if np.any(c <= 0.0):
         return IPMResult(z, np.zeros_like(c), "failed", "start is not strictly feasible", 0, np.inf)
-    state = {"z": z, "lam": mu0 / c, "it": 0, "err0": np.inf, "n_soc": 0}
+    state = {"z": z, "lam": options.mu0 / c, "it": 0, "err0": np.inf, "n_soc": 0}
     try:
-        return _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter,
-                         deadline, mu0, acceptable_tol, acceptable_iter,
-                         second_order_correction, stall_iter, progress, t0)
+        return _ipm_loop(_Callbacks(fun, grad, cons, cons_curv, progress), system, z, c, state,
+                         options, t0)
     except DeadlineError:
         return IPMResult(state["z"], state["lam"], "time_limit", "time limit reached",
                          state["it"], state["err0"], state["n_soc"])
 
 
-def _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter, deadline, mu0,
-              acceptable_tol, acceptable_iter, second_order_correction, stall_iter, progress,
-              t0) -> IPMResult:
+class _Callbacks(NamedTuple):
+    """The problem's callables of :func:`ipm_minimize` (and its progress callback)."""
+
+    fun: Callable[[np.ndarray], float]
+    grad: Callable[[np.ndarray], np.ndarray]
+    cons: Callable[[np.ndarray], np.ndarray]
+    cons_curv: Callable[[np.ndarray], np.ndarray]
+    progress: Optional[Callable[[Dict[str, Any]], None]]
+
+
+def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: Dict[str, Any],
+              options: IPMOptions, t0: float) -> IPMResult:
     """Run the iterations of :func:`ipm_minimize`; ``state`` holds the last accepted iterate."""
+    fun, grad, cons, cons_curv, progress = cb
+    tol, max_iter, deadline, mu0 = options.tol, int(options.max_iter), options.deadline, options.mu0
+    acceptable_tol, acceptable_iter = options.acceptable_tol, options.acceptable_iter
+    stall_iter = options.stall_iter
     # IPOPT defaults (Waechter & Biegler 2006, Sec. 3.1 and eq. 16)
     kappa_eps, kappa_mu, theta_mu, kappa_sigma = 10.0, 0.2, 1.5, 1e10
     mu_min = tol / 10.0
@@ -460,7 +501,7 @@ def _ipm_loop(fun, grad, cons, cons_curv, system, z, c, state, tol, max_iter, de
         phi0 = f - mu * float(np.log(c).sum())
         dphi = float(-rhs @ dz)
         trial = None
-        if a_max < 1.0 and second_order_correction:
+        if a_max < 1.0 and options.second_order_correction:
             # the curvature of c cuts the Newton step: try the corrected arc first
             trial = _second_order_correction(z, c, dz, curv, system, sig, tau, fun, cons, mu,
                                              phi0 + 1e-4 * dphi)

@@ -169,9 +169,6 @@ class LinAwareModel:
                 "objective", "lin_aware",
                 f"needs identity dynamics (single integrator), not {motion.name}")
         self.obs = problem.observation()
-        #: ``time.perf_counter()`` value after which :meth:`forward` / :meth:`backward` raise
-        #: :class:`~og_planner.core.planning.ipm.DeadlineError` (set by ``plan`` for one solve).
-        self.deadline: Optional[float] = None
         self.K = K = int(problem.horizon)
         self.n = n = motion.n_x
         eye = np.eye(n)
@@ -208,8 +205,12 @@ class LinAwareModel:
         J2 = N.T @ G
         return 0.5 * (J2 + J2.T)
 
-    def forward(self, X: np.ndarray) -> float:
-        """``sum_{t=1}^K tr P^+_t`` along the nominal states ``X`` (shape ``(K + 1, n)``)."""
+    def forward(self, X: np.ndarray, deadline: Optional[float] = None) -> float:
+        """``sum_{t=1}^K tr P^+_t`` along the nominal states ``X`` (shape ``(K + 1, n)``).
+
+        ``deadline``: a ``time.perf_counter()`` value after which the pass raises
+        :class:`~og_planner.core.planning.ipm.DeadlineError` (None: no limit).
+        """
         K, n = self.K, self.n
         eye = np.eye(n)
         P = np.empty((K + 1, n, n))
@@ -219,7 +220,6 @@ class LinAwareModel:
         P[0] = Sig[0] = self.P0
         tapes = [None] * (K + 1)
         total = 0.0
-        deadline = self.deadline
         for t in range(1, K + 1):
             if deadline is not None and not t % 32 and time.perf_counter() > deadline:
                 raise DeadlineError
@@ -267,14 +267,16 @@ class LinAwareModel:
             Lbar = Lbar + Lbar0
         return xbar, _chol_vjp(Lc, Linv, Lbar)
 
-    def backward(self) -> np.ndarray:
-        """Adjoint ``d objective / d x^p_t`` of the last :meth:`forward`, shape ``(K + 1, n)``."""
+    def backward(self, deadline: Optional[float] = None) -> np.ndarray:
+        """Adjoint ``d objective / d x^p_t`` of the last :meth:`forward`, shape ``(K + 1, n)``.
+
+        ``deadline`` as for :meth:`forward`.
+        """
         K, n = self.K, self.n
         eye = np.eye(n)
         xbar = np.zeros((K + 1, n))
         Pb = np.zeros((n, n))  # adjoint of P^+_t from step t + 1
         Db = np.zeros((n, n))  # adjoint of D^+_t
-        deadline = self.deadline
         for t in range(K, 0, -1):
             if deadline is not None and not t % 32 and time.perf_counter() > deadline:
                 raise DeadlineError

@@ -221,7 +221,7 @@ class PlanFunctions:
         self._cols = np.arange(self.n_vars)
 
     # ------------------------------------------------------------------ forward
-    def _forward(self, z: np.ndarray) -> None:
+    def _forward(self, z: np.ndarray, deadline: Optional[float] = None) -> None:
         if _same_point(z, self._z):
             return
         U = np.asarray(z, dtype=float).reshape(self.K, self.n_u)
@@ -232,7 +232,7 @@ class PlanFunctions:
         if self.objective == "tlqg":
             self._forward_tlqg(X)
         elif self.lin_aware is not None:
-            self.value = self.lin_aware.forward(X)
+            self.value = self.lin_aware.forward(X, deadline)
         else:
             self._forward_gramian(X)
         if self.has_W:
@@ -314,7 +314,7 @@ class PlanFunctions:
         self.value, self._Qbar = measure_value_and_gradient(self.Q, self.measure)
 
     # ----------------------------------------------------------------- adjoint
-    def _backward(self) -> np.ndarray:
+    def _backward(self, deadline: Optional[float] = None) -> np.ndarray:
         K, n = self.K, self.n
         xbar = np.zeros((K + 1, n))
         Abar = None
@@ -327,7 +327,7 @@ class PlanFunctions:
             xbar[1:, :2] = information_vjp(Jbar, self._H, self._Hess, R,
                                      self._dR if self.has_dR else None)
         elif self.lin_aware is not None:
-            xbar = self.lin_aware.backward()
+            xbar = self.lin_aware.backward(deadline)
             Gbar = None
         else:
             Cbar, Abar = self._gramian_adjoint()
@@ -417,25 +417,34 @@ class PlanFunctions:
         return Cbar, Abar
 
     # ------------------------------------------------------------------ public
-    def fun(self, z: np.ndarray) -> float:
-        """Objective value at ``z``."""
-        self._forward(z)
+    def fun(self, z: np.ndarray, deadline: Optional[float] = None) -> float:
+        """Objective value at ``z``.
+
+        ``deadline``: a ``time.perf_counter()`` value after which ``lin_aware``'s forward pass
+        raises :class:`~og_planner.core.planning.ipm.DeadlineError` (None: no limit; the other
+        objectives' passes are short and do not look at the clock).
+        """
+        self._forward(z, deadline)
         return self.value
 
-    def grad(self, z: np.ndarray) -> np.ndarray:
-        """Exact objective gradient at ``z`` (adjoint pass), shape ``(K n_u,)``."""
+    def grad(self, z: np.ndarray, deadline: Optional[float] = None) -> np.ndarray:
+        """Exact objective gradient at ``z`` (adjoint pass), shape ``(K n_u,)``.
+
+        ``deadline`` as for :meth:`fun`.
+        """
         if _same_point(z, self._grad_z):
             return self._grad
-        self._forward(z)
-        g = self._backward()
+        self._forward(z, deadline)
+        g = self._backward(deadline)
         self._grad_z, self._grad = self._z, g
         self._adj_z = self._z  # forward tape and adjoints now describe this point
         self.n_grads += 1
         return g
 
-    def fun_and_grad(self, z: np.ndarray) -> Tuple[float, np.ndarray]:
-        """``(fun(z), grad(z))``."""
-        g = self.grad(z)
+    def fun_and_grad(self, z: np.ndarray, deadline: Optional[float] = None
+                     ) -> Tuple[float, np.ndarray]:
+        """``(fun(z), grad(z))`` (``deadline`` as for :meth:`fun`)."""
+        g = self.grad(z, deadline)
         return self.value, g
 
     def constraints(self, z: np.ndarray) -> np.ndarray:
@@ -482,7 +491,7 @@ class PlanFunctions:
         """True when :meth:`hess` is available (T-LQG or ``lin_aware``, 2-D single integrator)."""
         return self.objective in ("tlqg", "lin_aware") and self.fast2
 
-    def hess(self, z: np.ndarray) -> np.ndarray:
+    def hess(self, z: np.ndarray, deadline: Optional[float] = None) -> np.ndarray:
         """Return the Hessian of the objective at ``z``.
 
         T-LQG (2-D single integrator): the exact Hessian; ``lin_aware``: a structured
@@ -494,6 +503,8 @@ class PlanFunctions:
         Hessian of ``lin_aware - tlqg``; stateful: one object per solve, called once per
         iterate in order, as :func:`~og_planner.core.planning.ipm.ipm_solve` does).
 
+        ``deadline`` as for :meth:`fun` (``lin_aware``'s gradient).
+
         Returns
         -------
         ndarray, shape (K n_u, K n_u)
@@ -503,7 +514,7 @@ class PlanFunctions:
         if self.lin_aware is not None:
             if self._qn is None:
                 self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
-            return self._qn.hess(z, self.grad(z))
+            return self._qn.hess(z, self.grad(z, deadline))
         self._at_adjoint_point(z)
         return tlqg_hessian(self)
 
