@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from og_planner.core.planning.plan_result import evaluate
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.evaluation.promise import compare_executions
 from og_planner.core.models.scenarios import load_scenario
@@ -90,7 +91,8 @@ def main(argv=None):
         p = load_scenario(name).validate()
         plans = plans_of(p)
         times = solve_times(p, args.repeats)
-        cmp = compare_executions(p, plans, FILTERS, runs=args.runs, seed=args.seed)
+        cmp = compare_executions(p, plans, FILTERS,
+                                 MonteCarloSettings(runs=args.runs, seed=args.seed))
         print(f"\n== {name}  (runs {args.runs}, seed {args.seed})")
         print(f"   solve time (median of {args.repeats}): tlqg {times['tlqg'] * 1e3:.1f} ms, "
               f"lin_aware {times['lin_aware'] * 1e3:.1f} ms "

@@ -35,7 +35,8 @@ from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
-from og_planner.core.evaluation.monte_carlo import MonteCarloResult, monte_carlo
+from og_planner.core.execution.run import ExecutionSettings
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, MonteCarloResult, monte_carlo
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.problem import straight_line_controls
@@ -70,14 +71,17 @@ def horizon_300(runs: int, seed: int) -> List[Tuple[str, MonteCarloResult]]:
     out = []
     for name in ('off', 'deviation'):
         out.append((name, monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
-                                      runs=runs, seed=seed, bootstrap=100,
-                                      objective='initial', replan=POLICIES[name])))
+                                      MonteCarloSettings(runs=runs, seed=seed, bootstrap=100,
+                                                         execution=ExecutionSettings(
+                                                             objective='initial',
+                                                             replan=POLICIES[name])))))
     # The filter alone: no feedback (W_x = 0, so L_t = 0), the robot follows the nominal
     # controls open loop. Its 3-sigma fraction bounds what any replanning of the controls
     # can give this filter.
-    out.append(('no feedback', monte_carlo(problem, ev.states, ev.controls,
-                                           ev.evolution.P_post, runs=runs, seed=seed,
-                                           bootstrap=100, lqr_state_weight=(0.0,))))
+    out.append(('no feedback', monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
+                                           MonteCarloSettings(runs=runs, seed=seed, bootstrap=100,
+                                                              execution=ExecutionSettings(
+                                                                  lqr_state_weight=(0.0,))))))
     return out
 
 
@@ -121,9 +125,11 @@ def range_vb(runs: int, seed: int, modes: Tuple[str, ...]) -> List[Tuple[str, Mo
     """Section 2: the V-B T-LQG plan executed with each replanning mode."""
     problem = load_scenario('paper_range').validate()
     res = plan(problem, PlanSettings('tlqg'))
-    return [(name, monte_carlo(problem, res.states, res.controls, res.planned_P, runs=runs,
-                               seed=seed, bootstrap=200, objective='tlqg',
-                               replan=POLICIES[name])) for name in modes]
+    return [(name, monte_carlo(problem, res.states, res.controls, res.planned_P,
+                               MonteCarloSettings(runs=runs, seed=seed, bootstrap=200,
+                                                  execution=ExecutionSettings(
+                                                      objective='tlqg', replan=POLICIES[name]))))
+            for name in modes]
 
 
 def latency(runs: int, seed: int) -> List[Tuple[str, np.ndarray, int]]:
@@ -132,9 +138,10 @@ def latency(runs: int, seed: int) -> List[Tuple[str, np.ndarray, int]]:
     for name in SCENARIOS:
         problem = load_scenario(name).validate()
         res = plan(problem, PlanSettings('tlqg'))
-        mc = monte_carlo(problem, res.states, res.controls, res.planned_P, runs=runs,
-                         seed=seed, bootstrap=10, objective='tlqg',
-                         replan=POLICIES['every step'])
+        mc = monte_carlo(problem, res.states, res.controls, res.planned_P,
+                         MonteCarloSettings(runs=runs, seed=seed, bootstrap=10,
+                                            execution=ExecutionSettings(
+                                                objective='tlqg', replan=POLICIES['every step'])))
         out.append((name, mc.replan_latencies, mc.failed_replans))
     return out
 

@@ -14,6 +14,7 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.estimation.consistency import mean_nees_band, nees
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.scenarios import load_scenario
@@ -194,7 +195,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     executed = np.array([_cov(b) for b in result.executed_beliefs])
     means = np.array([b.mean for b in result.executed_beliefs])
     core = simulate_run(problem, expected.states, expected.controls, expected.planned_P,
-                        simulate_noise=False, filter='slr')
+                        ExecutionSettings(filter='slr'), simulate_noise=False)
     assert np.max(np.abs(executed - core.covariances)) <= 1e-9
     assert np.max(np.abs(means - core.estimates)) <= 1e-9
     assert np.max(np.abs(executed[:2] - planned[:2])) <= 1e-9

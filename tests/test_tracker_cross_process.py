@@ -27,6 +27,7 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.ros.conversions import trajectory_from_msg, trajectory_to_msg
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.evaluation.monte_carlo import simulate_run
@@ -298,8 +299,10 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
         # The core test: the Monte Carlo with replanning (one noise-free run)
         # equals the tracker's noise-free execution.
         _, states, covs, controls = trajectory_from_msg(response.trajectory)
-        core = simulate_run(problem, states, controls, covs, seed=0, simulate_noise=False,
-                            objective='tlqg', replan=ReplanPolicy(mode='every', period=2))
+        core = simulate_run(problem, states, controls, covs,
+                            ExecutionSettings(objective='tlqg',
+                                              replan=ReplanPolicy(mode='every', period=2)), seed=0,
+                            simulate_noise=False)
         got_means = np.array([b.mean for b in result.executed_beliefs])
         got_cov = np.array([np.reshape(b.covariance, (2, 2)) for b in result.executed_beliefs])
         assert np.max(np.abs(got_means - core.estimates)) <= 1e-9

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.execution.closed_loop import ClosedLoop
 from og_planner.core.estimation.filters import (
     DEFAULT_IEKF_MAX_ITERATIONS,
@@ -20,7 +21,7 @@ from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.estimation.regression import quadrature_rule
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.lqg import LQGTracker
-from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
@@ -104,15 +105,19 @@ def test_closed_loop_and_monte_carlo_use_the_filter():
     ekf = BeliefEKF(p.motion(), p.observation(), X[0], P[0], p.process_noise, filter="iekf")
     tracker = LQGTracker(p.motion(), X, U, np.eye(2), 0.1 * np.eye(2), p.control_bound)
     assert ClosedLoop(ekf, tracker).filter == FilterSpec("iekf", DEFAULT_IEKF_MAX_ITERATIONS)
-    a = monte_carlo(p, X, U, P, runs=20, seed=1)
-    b = monte_carlo(p, X, U, P, runs=20, seed=1, filter="iekf")
-    c = monte_carlo(p, X, U, P, runs=20, seed=1, filter="iekf", iekf_max_iterations=1)
+    a = monte_carlo(p, X, U, P, MonteCarloSettings(runs=20, seed=1))
+    b = monte_carlo(p, X, U, P,
+                    MonteCarloSettings(runs=20, seed=1, execution=ExecutionSettings(filter="iekf")))
+    c = monte_carlo(p, X, U, P,
+                    MonteCarloSettings(runs=20, seed=1,
+                                       execution=ExecutionSettings(
+                                           filter=check_filter("iekf", 1, None))))
     assert a.filter.name == "ekf" and b.filter.name == "iekf" and c.filter.max_iterations == 1
     assert b.summary()["filter"] == {"name": "iekf", "max_iterations": DEFAULT_IEKF_MAX_ITERATIONS,
                                      "tolerance": b.filter.tolerance, "quadrature": "gh"}
     np.testing.assert_allclose(c.estimates, a.estimates, rtol=0, atol=1e-10)
     assert b.sum_mse_trace < a.sum_mse_trace  # low noise: the EKF's linearization error
-    r = simulate_run(p, X, U, P, seed=1, filter="iekf")
+    r = simulate_run(p, X, U, P, ExecutionSettings(filter="iekf"), seed=1)
     np.testing.assert_allclose(r.estimates, b.estimates[0], rtol=0, atol=0)
 
 
@@ -133,15 +138,14 @@ def test_closed_loop_and_monte_carlo_use_the_filter():
 def test_bad_filter_parameters_are_refused(kw, field):
     p = load_scenario("paper_range").validate()
     ev = evaluate(p, p.initial_guess())
-    X, U, P = ev.states, ev.controls, ev.evolution.P_post
+    X, P = ev.states, ev.evolution.P_post
     with pytest.raises(ProblemError, match=f"^{field} = "):
         check_filter(kw.get("filter"), kw.get("iekf_max_iterations"), kw.get("iekf_tolerance"))
     with pytest.raises(ProblemError, match=f"^{field} = "):
         BeliefEKF(p.motion(), p.observation(), X[0], P[0], p.process_noise, **kw)
     with pytest.raises(ProblemError, match=f"^{field} = "):
-        monte_carlo(p, X, U, P, runs=2, **kw)
-    with pytest.raises(ProblemError, match=f"^{field} = "):
-        simulate_run(p, X, U, P, **kw)
+        ExecutionSettings(filter=FilterSpec(kw["filter"], kw.get("iekf_max_iterations", 1),
+                                            kw.get("iekf_tolerance", 1e-10)))
 
 
 @pytest.mark.parametrize("name", SCENARIOS)

@@ -13,13 +13,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.execution.lqg import LQGTracker
 from og_planner.core.planning.feedback import resolve_weight
 from og_planner.core.estimation.consistency import mean_nees_band, nees
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
@@ -47,12 +48,12 @@ def range_squared():
 
 def test_same_seed_same_numbers(range_squared):
     problem, (X, U, P) = range_squared
-    a = monte_carlo(problem, X, U, P, runs=15, seed=4)
-    b = monte_carlo(problem, X, U, P, runs=15, seed=4)
+    a = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=15, seed=4))
+    b = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=15, seed=4))
     for field in ('true_states', 'estimates', 'covariances', 'nees', 'mse', 'mean_P',
                   'mean_nees', 'mse_trace_band'):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
-    c = monte_carlo(problem, X, U, P, runs=15, seed=5)
+    c = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=15, seed=5))
     assert not np.array_equal(a.true_states, c.true_states)
     # Run i is reset with seed + i: seed 5 replays runs 1..14 of seed 4.
     np.testing.assert_array_equal(a.true_states[1:], c.true_states[:-1])
@@ -90,7 +91,7 @@ def test_single_run_equals_hand_driven_loop(range_squared):
     seed = 11
     x_true, means, covs, controls, gated = _by_hand(problem, X, U, P, seed)
     assert gated == []
-    mc = monte_carlo(problem, X, U, P, runs=1, seed=seed)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=1, seed=seed))
     assert mc.gate_probability is None
     np.testing.assert_array_equal(mc.true_states[0], x_true)
     np.testing.assert_array_equal(mc.estimates[0], means)
@@ -108,22 +109,25 @@ def test_gated_run_equals_hand_driven_gated_loop(range_squared):
     seed, q = 3, 0.3  # a tight gate, so that steps are gated
     x_true, means, covs, controls, gated = _by_hand(problem, X, U, P, seed, q)
     assert gated, 'the gate must reject some measurement for this test to mean anything'
-    mc = monte_carlo(problem, X, U, P, runs=1, seed=seed, gate_probability=q)
+    mc = monte_carlo(problem, X, U, P,
+                     MonteCarloSettings(runs=1, seed=seed,
+                                        execution=ExecutionSettings(gate_probability=q)))
     assert mc.gate_probability == q
     np.testing.assert_array_equal(mc.true_states[0], x_true)
     np.testing.assert_array_equal(mc.estimates[0], means)
     np.testing.assert_array_equal(mc.covariances[0], covs)
     assert mc.not_updated_steps == len(gated)
-    run = simulate_run(problem, X, U, P, seed=seed, gate_probability=q)
+    run = simulate_run(problem, X, U, P, ExecutionSettings(gate_probability=q), seed=seed)
     np.testing.assert_array_equal(run.controls, controls)
     np.testing.assert_array_equal(run.estimates, means)
     assert run.not_updated_steps == gated
     ungated = simulate_run(problem, X, U, P, seed=seed)
     assert not np.array_equal(ungated.estimates, means)
     with pytest.raises(ProblemError, match='gate_probability'):
-        monte_carlo(problem, X, U, P, runs=1, gate_probability=1.0)
+        monte_carlo(problem, X, U, P,
+                    MonteCarloSettings(runs=1, execution=ExecutionSettings(gate_probability=1.0)))
     with pytest.raises(ProblemError, match='gate_probability'):
-        simulate_run(problem, X, U, P, gate_probability='high')
+        simulate_run(problem, X, U, P, ExecutionSettings(gate_probability='high'))
 
 
 def test_sim_robot_uses_the_core_simulator():
@@ -133,7 +137,7 @@ def test_sim_robot_uses_the_core_simulator():
 
 def test_statistics_match_direct_computation(range_squared):
     problem, (X, U, P) = range_squared
-    mc = monte_carlo(problem, X, U, P, runs=30, seed=2)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=30, seed=2))
     E = mc.true_states - mc.estimates
     N = mc.runs
     mse = np.array([E[:, t].T @ E[:, t] / N for t in range(problem.horizon + 1)])
@@ -162,14 +166,14 @@ def test_noise_to_zero_limit(name):
     """Noise scaled to ~0: MSE -> 0 and the mean EKF covariance is the planned P+ (1e-9)."""
     problem = _scaled(name, 1e-20)
     X, U, P = _plan(problem)
-    mc = monte_carlo(problem, X, U, P, runs=20, seed=0)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=20, seed=0))
     assert np.all(mc.mse_trace < 1e-18)
     scale = np.abs(P).max(axis=(1, 2))[:, None, None]
     np.testing.assert_allclose(mc.mean_P / scale, P / scale, rtol=0, atol=1e-9)
     # And with the simulation's noise off (the sim node's simulate_noise: false): exact.
     base = load_scenario(name).validate()
     Xb, Ub, Pb = _plan(base)
-    off = monte_carlo(base, Xb, Ub, Pb, runs=3, simulate_noise=False)
+    off = monte_carlo(base, Xb, Ub, Pb, MonteCarloSettings(runs=3, simulate_noise=False))
     assert np.all(off.mse_trace == 0.0)
     np.testing.assert_allclose(off.mean_P, Pb, rtol=0, atol=1e-12)
     np.testing.assert_allclose(off.estimates[0], Xb, rtol=0, atol=1e-12)
@@ -183,7 +187,7 @@ def test_consistent_at_small_noise():
     """
     problem = _scaled('paper_range_squared', 0.01)
     X, U, P = _plan(problem)
-    mc = monte_carlo(problem, X, U, P, runs=200, seed=0)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=200, seed=0))
     lo, hi = mc.nees_band
     assert (lo, hi) == mean_nees_band(200, 2, 0.99)
     assert np.all(mc.nees_inside), (mc.mean_nees, lo, hi)
@@ -230,7 +234,7 @@ def test_bearing_sensor_on_a_landmark_gives_no_measurement_counted():
     """The bearing of the landmark one sits on is undefined: no measurement, counted."""
     problem, X, U, P = _through_landmark('bearing')
     K = problem.horizon
-    mc = monte_carlo(problem, X, U, P, runs=2, simulate_noise=False)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=2, simulate_noise=False))
     assert mc.singular_steps == 2 * (K - 2)  # t = 3..K in both runs
     run = simulate_run(problem, X, U, P, simulate_noise=False)
     assert run.singular_steps == list(range(3, K + 1))
@@ -244,20 +248,22 @@ def test_bearing_sensor_on_a_landmark_gives_no_measurement_counted():
 def test_bad_input_is_refused(range_squared):
     problem, (X, U, P) = range_squared
     with pytest.raises(ProblemError, match='runs'):
-        monte_carlo(problem, X, U, P, runs=0)
+        monte_carlo(problem, X, U, P, MonteCarloSettings(runs=0))
     with pytest.raises(ProblemError, match='seed'):
-        monte_carlo(problem, X, U, P, seed=-1)
+        monte_carlo(problem, X, U, P, MonteCarloSettings(seed=-1))
     with pytest.raises(ProblemError, match='states'):
         monte_carlo(problem, X[:-1], U, P)
     with pytest.raises(ProblemError, match='planned_P'):
         monte_carlo(problem, X, U, P[:, :1])
     with pytest.raises(ProblemError, match='lqr_control_weight'):
-        monte_carlo(problem, X, U, P, lqr_control_weight=[1.0, 2.0, 3.0])
+        monte_carlo(problem, X, U, P,
+                    MonteCarloSettings(execution=ExecutionSettings(
+                        lqr_control_weight=[1.0, 2.0, 3.0])))
 
 
 def test_progress_bar_goes_to_stderr(range_squared, capsys):
     problem, (X, U, P) = range_squared
-    monte_carlo(problem, X, U, P, runs=3, progress=True, label='test bar')
+    monte_carlo(problem, X, U, P, MonteCarloSettings(runs=3), progress=True, label='test bar')
     captured = capsys.readouterr()
     assert captured.out == ''
     assert 'test bar' in captured.err

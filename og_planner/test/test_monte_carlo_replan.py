@@ -11,16 +11,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.execution.closed_loop import ClosedLoop
 from og_planner.core.estimation.consistency import ConsistencyMonitor
 from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.problem import straight_line_controls
 from og_planner.core.execution.replanning import (
     ReplanError,
+    ReplanSettings,
     ReplanningLoop,
     core_replanner,
     tracker_factory,
@@ -42,8 +44,9 @@ def tlqg():
 
 def test_zero_noise_replan_every_step_equals_the_loop_by_hand(tlqg):
     problem, res = tlqg
-    run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=4,
-                       simulate_noise=False, objective='tlqg', replan=EVERY_STEP)
+    run = simulate_run(problem, res.states, res.controls, res.planned_P,
+                       ExecutionSettings(objective='tlqg', replan=EVERY_STEP), seed=4,
+                       simulate_noise=False)
     K = problem.horizon
     assert [e.step for e in run.events] == list(range(1, K)) and run.revision == K - 1
     assert all(e.ok for e in run.events)
@@ -74,15 +77,16 @@ def test_zero_noise_replan_every_step_equals_the_loop_by_hand(tlqg):
 def test_noisy_run_equals_a_hand_stepped_replanning_loop(tlqg):
     problem, res = tlqg
     policy = ReplanPolicy(mode='deviation', nis_window=2)
-    run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=11,
-                       objective='tlqg', replan=policy)
+    run = simulate_run(problem, res.states, res.controls, res.planned_P,
+                       ExecutionSettings(objective='tlqg', replan=policy), seed=11)
     make = tracker_factory()
     loop = ClosedLoop(BeliefEKF(problem.motion(), problem.observation(), res.states[0],
                                 res.planned_P[0], problem.process_noise),
                       make(problem, res.states, res.controls))
     monitor = ConsistencyMonitor(tails='upper')  # the Monte Carlo's default, the tracker's
-    rl = ReplanningLoop(loop, problem, res.states, res.controls, res.planned_P, 'tlqg', None,
-                        policy, core_replanner(), make, monitor=monitor)
+    rl = ReplanningLoop(loop, problem, res.states, res.controls, res.planned_P,
+                        ReplanSettings('tlqg', None, policy, core_replanner(), make),
+                        monitor=monitor)
     sim = RobotSimulator(problem, seed=11)
     sim.reset(seed=11)
     for t in range(problem.horizon):
@@ -99,15 +103,15 @@ def test_noisy_run_equals_a_hand_stepped_replanning_loop(tlqg):
 
 def test_monte_carlo_with_replanning_is_deterministic_and_counts(tlqg):
     problem, res = tlqg
-    kw = dict(runs=4, seed=20, bootstrap=20, objective='tlqg',
-              replan=ReplanPolicy(mode='every', period=3))
-    a = monte_carlo(problem, res.states, res.controls, res.planned_P, **kw)
-    b = monte_carlo(problem, res.states, res.controls, res.planned_P, **kw)
+    s = MonteCarloSettings(runs=4, seed=20, bootstrap=20, execution=ExecutionSettings(
+        objective='tlqg', replan=ReplanPolicy(mode='every', period=3)))
+    a = monte_carlo(problem, res.states, res.controls, res.planned_P, s)
+    b = monte_carlo(problem, res.states, res.controls, res.planned_P, s)
     np.testing.assert_array_equal(a.estimates, b.estimates)
     assert [[e.step for e in ev] for ev in a.replan_events] == [[3], [3], [3], [3]]
     assert a.replans_per_run == 1.0 and a.replan_latencies.size == 4
-    off = monte_carlo(problem, res.states, res.controls, res.planned_P, runs=4, seed=20,
-                      bootstrap=20)
+    off = monte_carlo(problem, res.states, res.controls, res.planned_P,
+                      MonteCarloSettings(runs=4, seed=20, bootstrap=20))
     assert not np.array_equal(a.estimates, off.estimates)
     np.testing.assert_array_equal(a.estimates[:, :4], off.estimates[:, :4])  # until step 3
     s = a.summary()
@@ -123,9 +127,10 @@ def test_failing_replanner_leaves_the_run_on_the_old_plan(tlqg):
         calls.append(request.step)
         raise ReplanError('no answer within 0.5 s')
     kw = dict(runs=3, seed=1, bootstrap=10)
-    a = monte_carlo(problem, res.states, res.controls, res.planned_P, objective='tlqg',
-                    replan=ReplanPolicy(mode='every', period=2), replanner=failing, **kw)
-    off = monte_carlo(problem, res.states, res.controls, res.planned_P, **kw)
+    a = monte_carlo(problem, res.states, res.controls, res.planned_P, MonteCarloSettings(
+        **kw, execution=ExecutionSettings(objective='tlqg', replanner=failing,
+                                          replan=ReplanPolicy(mode='every', period=2))))
+    off = monte_carlo(problem, res.states, res.controls, res.planned_P, MonteCarloSettings(**kw))
     np.testing.assert_array_equal(a.estimates, off.estimates)
     # steps 2 and 4 of each run (step 6 leaves 1 < min_remaining); a request the problem
     # refuses (the goal out of reach from the belief) fails before the replanner is called
@@ -134,22 +139,23 @@ def test_failing_replanner_leaves_the_run_on_the_old_plan(tlqg):
     messages = [e.message for ev in a.replan_events for e in ev]
     assert sum('no answer' in m for m in messages) == len(calls)
     abort = ReplanPolicy(mode='every', period=2, on_failure='abort')
-    run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=1,
-                       objective='tlqg', replan=abort, replanner=failing)
+    run = simulate_run(problem, res.states, res.controls, res.planned_P,
+                       ExecutionSettings(objective='tlqg', replan=abort, replanner=failing), seed=1)
     assert run.aborted and not run.success and not run.within_sigma
     assert run.verdict.reasons[0].startswith('aborted: replan at step 2 failed')
     assert np.all(np.isfinite(run.estimates[:3])) and np.all(np.isnan(run.estimates[3:]))
     with pytest.raises(ProblemError, match='or aborted'):
-        monte_carlo(problem, res.states, res.controls, res.planned_P, objective='tlqg',
-                    replan=abort, replanner=failing, **kw)
+        monte_carlo(problem, res.states, res.controls, res.planned_P, MonteCarloSettings(
+            **kw, execution=ExecutionSettings(objective='tlqg', replan=abort,
+                                              replanner=failing)))
 
 
 def test_diverging_execution_is_not_a_success():
     problem = load_scenario('paper_range_squared').copy(horizon=300,
                                                         initial_controls=None).validate()
     ev = evaluate(problem, straight_line_controls(problem))
-    mc = monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post, runs=3, seed=0,
-                     bootstrap=10)
+    mc = monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
+                     MonteCarloSettings(runs=3, seed=0, bootstrap=10))
     assert mc.within_sigma_fraction == 0.0 and mc.success_fraction == 0.0
     assert all(any('NIS' in r for r in v.reasons) for v in mc.verdicts)
     assert mc.failure_reasons['NIS inconsistent'] == 3
@@ -163,5 +169,6 @@ def test_diverging_execution_is_not_a_success():
 def test_bad_replanning_input_names_the_field(tlqg, kw, field):
     problem, res = tlqg
     with pytest.raises(ProblemError) as info:
-        monte_carlo(problem, res.states, res.controls, res.planned_P, runs=2, **kw)
+        monte_carlo(problem, res.states, res.controls, res.planned_P,
+                    MonteCarloSettings(runs=2, execution=ExecutionSettings(**kw)))
     assert info.value.field == field

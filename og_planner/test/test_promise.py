@@ -9,7 +9,8 @@ import pytest
 
 from og_planner.core.estimation.consistency import bootstrap_mean_band
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.evaluation.monte_carlo import monte_carlo
+from og_planner.core.estimation.filters import check_filter
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.evaluation.promise import (
@@ -45,8 +46,9 @@ def test_verdict_against_the_plans_own_promise(low_noise):
     p, plans = low_noise
     la = plans["lin_aware"]
     assert la.filter == "slr" and plans["initial"].filter == "ekf"
-    assert execute_plan(p, la, runs=2).filter.name == "slr"  # the plan's own filter model
-    mc = execute_plan(p, la, "iekf", runs=40, seed=3)
+    # the plan's own filter model
+    assert execute_plan(p, la, MonteCarloSettings(runs=2)).filter.name == "slr"
+    mc = execute_plan(p, la, MonteCarloSettings(runs=40, seed=3), "iekf")
     np.testing.assert_allclose(mc.planned_P, la.planned_P)  # lin_aware's own P+, not nominal
     v = promise_verdict(mc, label="lin_aware", objective=la.objective)
     assert v.filter == "iekf" and v.factor == PROMISE_FACTOR and v.runs == 40
@@ -63,27 +65,27 @@ def test_verdict_against_the_plans_own_promise(low_noise):
 
 def test_compare_plans_and_filters(low_noise):
     p, plans = low_noise
-    cmp = compare_executions(p, plans, ("ekf", "iekf"), runs=30, seed=0)
+    cmp = compare_executions(p, plans, ("ekf", "iekf"), MonteCarloSettings(runs=30, seed=0))
     assert [(v.label, v.filter) for v in cmp.verdicts] == [
         ("initial", "ekf"), ("initial", "iekf"), ("lin_aware", "ekf"), ("lin_aware", "iekf")]
     assert cmp.best.executed_sum_mse == min(v.executed_sum_mse for v in cmp.verdicts)
     mc = monte_carlo(p, plans["initial"].states, plans["initial"].controls,
-                     plans["initial"].evolution.P_post, runs=30, seed=0)
+                     plans["initial"].evolution.P_post, MonteCarloSettings(runs=30, seed=0))
     assert cmp.verdict("initial", "ekf").executed_sum_mse == mc.sum_mse_trace
     assert cmp.to_dict()["best"] == {"label": cmp.best.label, "filter": cmp.best.filter}
 
 
 def test_bad_input(low_noise):
     p, plans = low_noise
-    mc = execute_plan(p, plans["initial"], runs=3)
+    mc = execute_plan(p, plans["initial"], MonteCarloSettings(runs=3))
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ProblemError, match="^factor = "):
             promise_verdict(mc, factor=bad)
     with pytest.raises(ProblemError, match="^filter = 'ukf'"):
-        compare_executions(p, plans, ("ekf", "ukf"), runs=2)
+        compare_executions(p, plans, ("ekf", "ukf"), MonteCarloSettings(runs=2))
     with pytest.raises(ProblemError, match="^iekf_max_iterations = 0"):
-        execute_plan(p, plans["initial"], "iekf", runs=2, iekf_max_iterations=0)
+        execute_plan(p, plans["initial"], MonteCarloSettings(runs=2), check_filter("iekf", 0))
     with pytest.raises(ProblemError, match="^plans = "):
-        compare_executions(p, {}, runs=2)
+        compare_executions(p, {}, settings=MonteCarloSettings(runs=2))
     with pytest.raises(ProblemError, match="^label = "):
-        compare_executions(p, plans, ("ekf",), runs=2).verdict("tlqg")
+        compare_executions(p, plans, ("ekf",), MonteCarloSettings(runs=2)).verdict("tlqg")

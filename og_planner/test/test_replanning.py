@@ -18,6 +18,7 @@ from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.execution.replanning import (
     ReplanError,
     ReplannedPlan,
+    ReplanSettings,
     ReplanningLoop,
     core_replanner,
     make_replan_request,
@@ -109,7 +110,7 @@ def _loop(problem, ev, policy, replanner, seed=5):
                     ev.evolution.P_post[0], problem.process_noise)
     loop = ClosedLoop(ekf, mk(problem, ev.states, ev.controls))
     return ReplanningLoop(loop, problem, ev.states, ev.controls, ev.evolution.P_post,
-                          'initial', None, policy, replanner, mk, plan_id='p-0')
+                          ReplanSettings('initial', None, policy, replanner, mk), plan_id='p-0')
 
 
 def _run(rl, problem, seed=5):

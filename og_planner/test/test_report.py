@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.execution.run import ExecutionSettings
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan as plan_problem
 from og_planner.core.evaluation.promise import compare_executions
@@ -63,7 +64,7 @@ def _record(runs: int = RUNS) -> RunRecord:
             executed_means=run.estimates, executed_covariances=run.covariances,
             executed_source='offline replay', truth=run.true_states, execution_seed=3,
             monte_carlo=monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
-                                    runs=runs, seed=7)))
+                                    MonteCarloSettings(runs=runs, seed=7))))
     return RunRecord(scenario='paper_range_squared', problem=problem, plans=plans,
                      seeds={'execution': 3, 'monte_carlo': 7}, monte_carlo_runs=runs,
                      source='test')
@@ -567,8 +568,8 @@ def lin_record():
     problem, results = _lin_plans()
     plans = []
     for label, res in results.items():
-        run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=3,
-                           filter=res.filter)
+        run = simulate_run(problem, res.states, res.controls, res.planned_P,
+                           ExecutionSettings(filter=res.filter), seed=3)
         plans.append(PlanRecord(
             label=label, objective=res.objective, measure='', status=res.status,
             iterations=int(res.iterations), solve_time=float(res.solve_time),
@@ -600,7 +601,7 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
     out, s = lin_written
     problem, results = _lin_plans()
     cmp = compare_executions(problem, results, filters=('ekf', 'iekf', 'slr'),
-                             runs=LIN_RUNS, seed=5)
+                             settings=MonteCarloSettings(runs=LIN_RUNS, seed=5))
     expected = [(lab, f) for lab in ('initial', 'tlqg') for f in ('ekf', 'iekf')] + \
         [('lin_aware', f) for f in ('ekf', 'iekf', 'slr')]
     assert [(r['label'], r['filter']) for r in s['promise']] == expected
@@ -653,7 +654,7 @@ def test_paper_claims_ignore_the_lin_aware_plan(record):
                        iterations=1, solve_time=0.0, states=res.states, controls=res.controls,
                        covariances=tiny, filter='slr',
                        monte_carlo=monte_carlo(problem, res.states, res.controls, tiny,
-                                               runs=RUNS, seed=7))
+                                               MonteCarloSettings(runs=RUNS, seed=7)))
     s = summarize(dataclasses.replace(record, plans=list(record.plans) + [extra]))
     assert s['claims'] == base['claims']
     assert s['table'][:3] == base['table']

@@ -10,7 +10,8 @@ import json
 
 import pytest
 
-from og_planner.core.evaluation.monte_carlo import monte_carlo
+from og_planner.core.execution.run import ExecutionSettings
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
 from og_planner.report.experiments import offline_record
 from og_planner.report.markdown import render_markdown
 from og_planner.report.records import REPLAN_POLICIES, ReportError, run_replanning_monte_carlo
@@ -29,9 +30,12 @@ def test_every_plan_with_and_without_replanning(record):
     by = {(r['label'], r['mode']): r for r in rows}
     for p in record.plans:
         assert by[(p.label, 'off')]['executed_sum_mse'] == p.executions[p.filter].sum_mse_trace
-        direct = monte_carlo(record.problem, p.states, p.controls, p.covariances, runs=3,
-                             seed=2, filter=p.filter, objective=p.objective,
-                             measure=p.measure or None, replan=REPLAN_POLICIES['deviation'])
+        direct = monte_carlo(record.problem, p.states, p.controls, p.covariances,
+                             MonteCarloSettings(runs=3, seed=2,
+                                                execution=ExecutionSettings(
+                                                    filter=p.filter, objective=p.objective,
+                                                    measure=p.measure or None,
+                                                    replan=REPLAN_POLICIES['deviation'])))
         row = by[(p.label, 'deviation')]
         assert row['executed_sum_mse'] == direct.sum_mse_trace
         assert row['replans_per_run'] == direct.replans_per_run

@@ -35,6 +35,8 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from og_interfaces_msgs.msg import (ControlCommand, Landmark, RangeMeasurement,  # noqa: E402
                                     RobotInfo)
 
+from og_planner.core.execution.run import ExecutionSettings  # noqa: E402
+from og_planner.core.estimation.filters import check_filter  # noqa: E402
 from og_planner.ros.conversions import trajectory_to_msg  # noqa: E402
 from og_planner.core.planning.plan_result import evaluate  # noqa: E402
 from og_planner.core.models.scenarios import load_scenario  # noqa: E402
@@ -614,10 +616,11 @@ def test_filter_parameter_picks_the_core_filter(graph, robot, setting, plan_filt
         graph.set_params(filter='auto', iekf_max_iterations=20, iekf_tolerance=1e-10)
     assert result.success, result.message
     assert result.filter == ran and f'with the {ran} filter' in result.message, result.message
-    options = {'iekf_max_iterations': 7, 'iekf_tolerance': 1e-12} if ran == 'iekf' else {}
+    options = (7, 1e-12) if ran == 'iekf' else ()
     core = simulate_run(graph.problem, graph.plan.states, graph.plan.controls,
-                        graph.plan.evolution.P_post, simulate_noise=False, filter=ran,
-                        **options)
+                        graph.plan.evolution.P_post,
+                        ExecutionSettings(filter=check_filter(ran, *options)),
+                        simulate_noise=False)
     means = np.array([b.mean for b in result.executed_beliefs])
     covs = np.array([np.reshape(b.covariance, (2, 2)) for b in result.executed_beliefs])
     np.testing.assert_allclose(means, core.estimates, rtol=0, atol=1e-9)

@@ -19,6 +19,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, simulate_run
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
@@ -107,9 +108,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             if not np.all(np.isfinite(p.covariances)):
                 continue
             run = simulate_run(problem, p.states, p.controls, p.covariances,
-                               seed=int(execution_seed),
-                               lqr_state_weight=record.lqr_state_weight,
-                               lqr_control_weight=record.lqr_control_weight, filter=p.filter)
+                               ExecutionSettings(lqr_state_weight=record.lqr_state_weight,
+                                                 lqr_control_weight=record.lqr_control_weight,
+                                                 filter=p.filter), seed=int(execution_seed))
             p.executed_filter = p.filter
             p.executed_means, p.executed_covariances = run.estimates, run.covariances
             p.truth, p.execution_seed = run.true_states, int(execution_seed)

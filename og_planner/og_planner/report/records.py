@@ -21,9 +21,10 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.evaluation.monte_carlo import MonteCarloResult, monte_carlo
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, MonteCarloResult, monte_carlo
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.evaluation.promise import PromiseVerdict, promise_verdict
 from og_planner.core.execution.replan_policy import ReplanPolicy
@@ -291,12 +292,14 @@ def run_monte_carlo(record: RunRecord, progress: bool) -> None:
             p.notes.append('no Monte Carlo: the plan has no finite covariances')
             continue
         for flt in plan_filters(record, p):
-            mc = monte_carlo(
-                record.problem, p.states, p.controls, p.covariances,
-                runs=record.monte_carlo_runs, seed=int(record.seeds.get('monte_carlo') or 0),
-                lqr_state_weight=record.lqr_state_weight,
-                lqr_control_weight=record.lqr_control_weight, progress=progress,
-                label=f'{record.scenario or "problem"} {p.label}/{flt}', filter=flt)
+            mc = monte_carlo(record.problem, p.states, p.controls, p.covariances,
+                             MonteCarloSettings(runs=record.monte_carlo_runs,
+                                                seed=int(record.seeds.get('monte_carlo') or 0),
+                                                execution=ExecutionSettings(
+                                                    lqr_state_weight=record.lqr_state_weight,
+                                                    lqr_control_weight=record.lqr_control_weight,
+                                                    filter=flt)), progress=progress,
+                             label=f'{record.scenario or "problem"} {p.label}/{flt}')
             p.executions[flt] = mc
             try:
                 p.verdicts[flt] = promise_verdict(mc, label=p.label, objective=p.objective)
@@ -334,13 +337,15 @@ def run_replanning_monte_carlo(record: RunRecord, progress: bool) -> None:
             try:
                 p.replanned[mode] = monte_carlo(
                     record.problem, p.states, p.controls, p.covariances,
-                    runs=record.monte_carlo_runs,
-                    seed=int(record.seeds.get('monte_carlo') or 0),
-                    lqr_state_weight=record.lqr_state_weight,
-                    lqr_control_weight=record.lqr_control_weight, progress=progress,
-                    label=f'{record.scenario or "problem"} {p.label}/replan {mode}',
-                    filter=p.filter, objective=p.objective, measure=p.measure or None,
-                    replan=REPLAN_POLICIES[mode])
+                    MonteCarloSettings(runs=record.monte_carlo_runs,
+                                       seed=int(record.seeds.get('monte_carlo') or 0),
+                                       execution=ExecutionSettings(
+                                           lqr_state_weight=record.lqr_state_weight,
+                                           lqr_control_weight=record.lqr_control_weight,
+                                           filter=p.filter, objective=p.objective,
+                                           measure=p.measure or None,
+                                           replan=REPLAN_POLICIES[mode])), progress=progress,
+                    label=f'{record.scenario or "problem"} {p.label}/replan {mode}')
             except ProblemError as exc:
                 p.notes.append(f'no Monte Carlo with replanning ({mode}): {exc}')
     record.timing['replanning'] = time.perf_counter() - t0

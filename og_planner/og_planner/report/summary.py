@@ -18,6 +18,7 @@ from typing import Any, Dict, List, Mapping, Optional
 
 import numpy as np
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.evaluation.monte_carlo import simulate_run
 from og_planner.core.evaluation.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
@@ -182,10 +183,9 @@ def _replay_check(record: RunRecord, p: PlanRecord) -> Optional[Dict[str, Any]]:
         return None
     try:
         run = simulate_run(record.problem, p.states, p.controls, p.covariances,
-                           seed=int(p.execution_seed),
-                           lqr_state_weight=record.lqr_state_weight,
-                           lqr_control_weight=record.lqr_control_weight,
-                           filter=p.executed_filter)
+                           ExecutionSettings(lqr_state_weight=record.lqr_state_weight,
+                                             lqr_control_weight=record.lqr_control_weight,
+                                             filter=p.executed_filter), seed=int(p.execution_seed))
     except ProblemError as exc:
         return {'seed': int(p.execution_seed), 'error': str(exc)}
     k = min(len(p.executed_means), len(run.estimates))

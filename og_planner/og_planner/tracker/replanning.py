@@ -26,6 +26,7 @@ from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.replanning import (
     ReplanError,
     ReplannedPlan,
+    ReplanSettings,
     ReplanningLoop,
     tracker_factory,
 )
@@ -61,11 +62,12 @@ def execution_loop(prepared: PreparedPlan, cfg: Dict[str, Any], policy: ReplanPo
     plan_msg = prepared.plan_msg
     states = np.array([belief_from_msg(b)[0] for b in plan_msg.beliefs])
     covs = np.array([belief_from_msg(b)[1] for b in plan_msg.beliefs])
+    settings = ReplanSettings(
+        plan_msg.objective or 'tlqg', plan_msg.og_measure or None, policy, replanner,
+        tracker_factory(cfg['lqr_state_weight'], cfg['lqr_control_weight']))
     loop = ReplanningLoop(
         ClosedLoop(prepared.ekf, prepared.tracker), prepared.problem, states,
-        prepared.tracker.controls, covs, plan_msg.objective or 'tlqg',
-        plan_msg.og_measure or None, policy, replanner,
-        tracker_factory(cfg['lqr_state_weight'], cfg['lqr_control_weight']),
+        prepared.tracker.controls, covs, settings,
         plan_id=plan_id, monitor=monitor, revision=int(revision))
     return loop, monitor
 

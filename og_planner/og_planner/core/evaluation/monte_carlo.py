@@ -7,7 +7,8 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   sim node steps — reset with ``seed + i`` for run ``i`` (what ``reset_robot`` with that seed
   does: ``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t`` and ``nu``);
 * the filter is :class:`~og_planner.core.estimation.ekf.BeliefEKF` started at the plan's prior
-  ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless ``gate_probability`` is given
+  ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless
+  :class:`~og_planner.core.execution.run.ExecutionSettings` ``gate_probability`` is given
   (the tracker gates by default: pass its ``gate_probability`` to match it), with the
   measurement update of the ``filter`` option: the EKF (default) or the iterated EKF
   (:func:`~og_planner.core.estimation.filters.check_filter`; :attr:`MonteCarloResult.filter` says
@@ -24,7 +25,8 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   with ``loop`` a :class:`~og_planner.core.execution.replanning.ReplanningLoop` around a
   :class:`~og_planner.core.execution.closed_loop.ClosedLoop`, the classes whose two halves
   ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
-  (``replan=``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default off) the
+  (``ExecutionSettings.replan``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`;
+  default off) the
   loop
   replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
   each run's :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict
@@ -71,24 +73,24 @@ from og_planner.core.estimation.consistency import (
     bootstrap_mean_band,
     mean_nees_band,
 )
-from og_planner.core.estimation.filters import FilterSpec, check_filter
+from og_planner.core.estimation.filters import FilterSpec
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.run import (
+    ExecutionSettings,
     RunTrace,
     check_plan,
     execute_run,
-    execution_settings,
     finite_or_none,
     reason_kind,
 )
-from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.models.problem import PlanningProblem
-from og_planner.core.execution.replanning import ReplanEvent, Replanner
+from og_planner.core.execution.replanning import ReplanEvent
 from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.execution.simulation import RobotSimulator
 
 __all__ = [
     'MonteCarloResult',
+    'MonteCarloSettings',
     'monte_carlo',
     'simulate_run',
     'summary_from_dict',
@@ -112,17 +114,8 @@ SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
 
 
 def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
-                 seed: int = 0, *,
-                 lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
-                 lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
-                 simulate_noise: bool = True, filter: Any = 'ekf',
-                 iekf_max_iterations: Optional[int] = None,
-                 iekf_tolerance: Optional[float] = None,
-                 objective: Optional[str] = None, measure: Optional[str] = None,
-                 replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
-                 consistency: Optional[Mapping[str, Any]] = None,
-                 goal_confidence: float = 0.99,
-                 gate_probability: Optional[float] = None) -> RunTrace:
+                 execution: Optional[ExecutionSettings] = None, *, seed: int = 0,
+                 simulate_noise: bool = True) -> RunTrace:
     """One closed-loop execution of a plan, as ``tracker_node`` runs it after a seeded reset.
 
     Parameters
@@ -135,33 +128,14 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
         Planned controls ``u^p_t``.
     planned_P : array_like, shape (K + 1, n_x, n_x)
         Planned covariances ``P^+_t``; ``planned_P[0]`` is the EKF's prior.
+    execution : ExecutionSettings, optional
+        The tracker's settings (filter, LQR weights, gate, replanning, consistency, goal
+        confidence; :class:`~og_planner.core.execution.run.ExecutionSettings`, default its
+        defaults: the EKF without gate, the tracker's LQR weights, no replanning).
     seed : int, optional
         Seed of the robot's reset (``reset_robot(seed=seed)``).
-    lqr_state_weight, lqr_control_weight : sequence of float, optional
-        The tracker's ``lqr_state_weight`` / ``lqr_control_weight`` parameters (one value
-        ``s`` for ``s I``, a diagonal, or a row-major matrix).
     simulate_noise : bool, optional
         The sim node's ``simulate_noise``: ``False`` gives ``x_0 = start_mean`` and no noise.
-    filter, iekf_max_iterations, iekf_tolerance : optional
-        The filter model (:func:`~og_planner.core.estimation.filters.check_filter`; default the
-        EKF).
-    objective, measure : str, optional
-        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
-        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
-    replan : ReplanPolicy, optional
-        When to replan (:class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default
-        off).
-    replanner : Replanner, optional
-        Default :func:`~og_planner.core.execution.replanning.core_replanner` (``optimizer.plan``).
-    consistency : dict, optional
-        Parameters of each run's :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor`
-        (over :data:`DEFAULT_CONSISTENCY`).
-    goal_confidence : float, optional
-        Confidence of the verdict's goal-ball check (default 0.99).
-    gate_probability : float, optional
-        The tracker's Mahalanobis gate (its ``gate_probability`` with ``mahalanobis_gate``
-        true): a measurement with ``NIS > chi2.ppf(gate_probability, dim z)`` is not applied
-        (the step is predict-only). Default None: no gate.
 
     Returns
     -------
@@ -172,12 +146,54 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     ProblemError
         Inconsistent plan, weights or seed.
     """
-    spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+    ex = _execution(execution)
     X, U, P = check_plan(problem, states, controls, planned_P)
-    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
-                    replan, replanner, consistency, goal_confidence, gate_probability)
     sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return execute_run(sim, ex, X, U, P, seed)
+    return execute_run(sim, problem, ex, X, U, P, seed)
+
+
+def _execution(execution: Optional[ExecutionSettings]) -> ExecutionSettings:
+    if execution is None:
+        return ExecutionSettings()
+    if not isinstance(execution, ExecutionSettings):
+        raise ProblemError.for_field('execution', execution, 'must be an ExecutionSettings')
+    return execution
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """How a Monte Carlo runs (checked on construction, naming the field).
+
+    Attributes
+    ----------
+    runs : int
+        ``N >= 1`` (default 200; ``N >= 2`` for the error covariance).
+    seed : int
+        Run ``i`` resets the robot with ``seed + i`` (``>= 0``).
+    simulate_noise : bool
+        The sim node's ``simulate_noise`` (default True).
+    band_probability : float
+        Probability of the mean-NEES band (default 0.99).
+    bootstrap : int
+        Bootstrap resamples for the band of ``tr MSE_t`` (default 1000, ``>= 1``).
+    execution : ExecutionSettings
+        How every run executes (the same for every run; see :func:`simulate_run`).
+    """
+
+    runs: int = DEFAULT_RUNS
+    seed: int = 0
+    simulate_noise: bool = True
+    band_probability: float = DEFAULT_BAND_PROBABILITY
+    bootstrap: int = DEFAULT_BOOTSTRAP
+    execution: ExecutionSettings = field(default_factory=ExecutionSettings)
+
+    def __post_init__(self) -> None:
+        """Check the counts, the seed and the execution settings."""
+        for name, low in (('runs', 1), ('seed', 0), ('bootstrap', 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise ProblemError.for_field(name, v, f'must be an integer >= {low}')
+        _execution(self.execution)
 
 
 @dataclass
@@ -475,22 +491,8 @@ def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probabil
 
 
 def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
-                runs: int = DEFAULT_RUNS, seed: int = 0,
-                lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
-                lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
-                progress: bool = False, *,
-                simulate_noise: bool = True,
-                band_probability: float = DEFAULT_BAND_PROBABILITY,
-                bootstrap: int = DEFAULT_BOOTSTRAP,
-                label: str = 'monte carlo',
-                filter: Any = 'ekf',
-                iekf_max_iterations: Optional[int] = None,
-                iekf_tolerance: Optional[float] = None,
-                objective: Optional[str] = None, measure: Optional[str] = None,
-                replan: Optional[ReplanPolicy] = None, replanner: Optional[Replanner] = None,
-                consistency: Optional[Mapping[str, Any]] = None,
-                goal_confidence: float = 0.99,
-                gate_probability: Optional[float] = None) -> MonteCarloResult:
+                settings: Optional[MonteCarloSettings] = None, *, progress: bool = False,
+                label: str = 'monte carlo') -> MonteCarloResult:
     """N closed-loop executions of a plan with the tracker's EKF and LQG feedback.
 
     Parameters
@@ -503,29 +505,13 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         Planned controls ``u^p_t``.
     planned_P : array_like, shape (K + 1, n_x, n_x)
         Planned covariances ``P^+_t`` (``planned_P[0]``: the EKF prior).
-    runs : int, optional
-        ``N >= 1`` (default 200; ``N >= 2`` for the error covariance).
-    seed : int, optional
-        Run ``i`` resets the robot with ``seed + i`` (``>= 0``).
-    lqr_state_weight, lqr_control_weight : sequence of float, optional
-        The tracker's LQR weights (default: the tracker's defaults).
+    settings : MonteCarloSettings, optional
+        Runs, seed, noise, band, bootstrap and the execution settings (default
+        ``MonteCarloSettings()``: 200 runs from seed 0 with the tracker's defaults).
     progress : bool, optional
         Show a tqdm progress bar on stderr.
-    simulate_noise : bool, optional
-        The sim node's ``simulate_noise`` (default True).
-    band_probability : float, optional
-        Probability of the mean-NEES band (default 0.99).
-    bootstrap : int, optional
-        Bootstrap resamples for the band of ``tr MSE_t`` (default 1000).
     label : str, optional
         Description of the progress bar.
-    filter : {"ekf", "iekf"} or FilterSpec, optional
-        The executions' filter model (default the EKF, the tracker's default).
-    iekf_max_iterations, iekf_tolerance : optional
-        The iterated EKF's cap and stop tolerance
-        (:func:`~og_planner.core.estimation.filters.check_filter`).
-    objective, measure, replan, replanner, consistency, goal_confidence, gate_probability
-        As for :func:`simulate_run` (the same for every run).
 
     Returns
     -------
@@ -534,58 +520,54 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     Raises
     ------
     ProblemError
-        Bad plan, weights, filter, ``runs < 1``, ``seed < 0``, or every run diverged.
+        Bad plan or settings, or every run diverged.
 
     Examples
     --------
-    >>> from og_planner.core.planning.optimizer import evaluate
+    >>> from og_planner.core.planning.plan_result import evaluate
     >>> from og_planner.core.models.scenarios import load_scenario
     >>> p = load_scenario('paper_range_squared').validate()
     >>> ev = evaluate(p, p.initial_guess())
-    >>> mc = monte_carlo(p, ev.states, ev.controls, ev.evolution.P_post, runs=20)
+    >>> mc = monte_carlo(p, ev.states, ev.controls, ev.evolution.P_post,
+    ...                  MonteCarloSettings(runs=20))
     >>> mc.mse_trace.shape
     (8,)
     """
     t0 = time.perf_counter()
-    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
-        raise ProblemError.for_field('runs', runs, 'must be an integer >= 1')
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ProblemError.for_field('seed', seed, 'must be an integer >= 0')
-    if isinstance(bootstrap, bool) or not isinstance(bootstrap, (int, np.integer)) \
-            or bootstrap < 1:
-        raise ProblemError.for_field('bootstrap', bootstrap, 'must be an integer >= 1')
-    spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+    s = MonteCarloSettings() if settings is None else settings
+    if not isinstance(s, MonteCarloSettings):
+        raise ProblemError.for_field('settings', s, 'must be a MonteCarloSettings')
+    ex = s.execution
+    runs, seed = int(s.runs), int(s.seed)
     X, U, P = check_plan(problem, states, controls, planned_P)
-    ex = execution_settings(problem, lqr_state_weight, lqr_control_weight, spec, objective, measure,
-                    replan, replanner, consistency, goal_confidence, gate_probability)
-    sim = RobotSimulator(problem, seed=int(seed), simulate_noise=simulate_noise)
+    sim = RobotSimulator(problem, seed=seed, simulate_noise=s.simulate_noise)
 
     from tqdm import tqdm  # only for the progress bar
 
     traces: List[RunTrace] = []
-    with tqdm(total=int(runs), desc=label, unit='run', file=sys.stderr,
+    with tqdm(total=runs, desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
-        for i in range(int(runs)):
-            traces.append(execute_run(sim, ex, X, U, P, int(seed) + i))
+        for i in range(runs):
+            traces.append(execute_run(sim, problem, ex, X, U, P, seed + i))
             bar.update(1)
-    stats = _statistics(traces, P, band_probability, bootstrap, int(seed))
+    stats = _statistics(traces, P, s.band_probability, s.bootstrap, seed)
     return MonteCarloResult(
-        runs=int(runs), seed=int(seed), horizon=int(U.shape[0]), n_x=int(X.shape[1]),
-        lqr_state_weight=[float(v) for v in np.ravel(lqr_state_weight)],
-        lqr_control_weight=[float(v) for v in np.ravel(lqr_control_weight)],
-        simulate_noise=bool(simulate_noise),
+        runs=runs, seed=seed, horizon=int(U.shape[0]), n_x=int(X.shape[1]),
+        lqr_state_weight=[float(v) for v in np.ravel(ex.lqr_state_weight)],
+        lqr_control_weight=[float(v) for v in np.ravel(ex.lqr_control_weight)],
+        simulate_noise=bool(s.simulate_noise),
         diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite and tr.aborted is None],
         aborted_runs=[i for i, tr in enumerate(traces) if tr.aborted is not None],
-        replan=ex.policy, objective=objective,
+        replan=ex.replan, objective=ex.objective,
         verdicts=[tr.verdict for tr in traces],
         within_sigma=np.array([tr.within_sigma for tr in traces], dtype=bool),
         replan_events=[list(tr.events) for tr in traces],
-        band_probability=float(band_probability), bootstrap=int(bootstrap),
+        band_probability=float(s.band_probability), bootstrap=int(s.bootstrap),
         bootstrap_level=BOOTSTRAP_LEVEL,
         singular_steps=sum(len(tr.singular_steps) for tr in traces),
         not_updated_steps=sum(len(tr.not_updated_steps) for tr in traces),
         elapsed=time.perf_counter() - t0,
-        filter=spec, gate_probability=ex.gate_probability,
+        filter=ex.filter, gate_probability=ex.gate_probability,
         **stats,
     )
 

@@ -24,15 +24,19 @@ No rclpy import here.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Mapping, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
 from og_planner.core.estimation.filters import check_filter
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
-from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, MonteCarloResult, monte_carlo
+from og_planner.core.evaluation.monte_carlo import (
+    MonteCarloResult,
+    MonteCarloSettings,
+    monte_carlo,
+)
 from og_planner.core.planning.plan_result import PlanResult
 from og_planner.core.models.problem import PlanningProblem
 
@@ -143,8 +147,9 @@ def promise_verdict(mc: MonteCarloResult, *, label: str = "", objective: str = "
         runs=int(mc.used_runs), seed=int(mc.seed), bootstrap_level=float(mc.bootstrap_level))
 
 
-def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = None,
-                 runs: int = DEFAULT_RUNS, seed: int = 0, **kwargs: Any) -> MonteCarloResult:
+def execute_plan(problem: PlanningProblem, plan: PlanResult,
+                 settings: Optional[MonteCarloSettings] = None, filter: Any = None, *,
+                 progress: bool = False, label: str = "monte carlo") -> MonteCarloResult:
     """Monte Carlo of a plan against its own promise (``plan.planned_P``).
 
     Parameters
@@ -152,13 +157,14 @@ def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = None,
     problem : PlanningProblem
     plan : PlanResult
         A :func:`~og_planner.core.planning.optimizer.plan` or ``evaluate`` result with covariances.
+    settings : MonteCarloSettings, optional
+        Runs, seed, bootstrap and the execution settings (default ``MonteCarloSettings()``);
+        their filter is replaced by ``filter``.
     filter : {"ekf", "iekf", "slr"} or FilterSpec, optional
         Default: the plan's own filter model (:attr:`PlanResult.filter`: ``slr`` for
         ``lin_aware``, ``ekf`` otherwise).
-    runs, seed : int, optional
-    **kwargs
-        Further :func:`~og_planner.core.evaluation.monte_carlo.monte_carlo` options
-        (``iekf_max_iterations``, ``iekf_tolerance``, LQR weights, ``bootstrap``, ...).
+    progress, label : optional
+        The progress bar (:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`).
 
     Returns
     -------
@@ -174,8 +180,10 @@ def execute_plan(problem: PlanningProblem, plan: PlanResult, filter: Any = None,
     P = plan.planned_P
     if P is None:
         raise ProblemError.for_field("plan", plan.status, "the plan has no covariances")
-    return monte_carlo(problem, plan.states, plan.controls, P, runs=runs, seed=seed,
-                       filter=plan.filter if filter is None else filter, **kwargs)
+    s = MonteCarloSettings() if settings is None else settings
+    s = dataclasses.replace(s, execution=dataclasses.replace(
+        s.execution, filter=plan.filter if filter is None else filter))
+    return monte_carlo(problem, plan.states, plan.controls, P, s, progress=progress, label=label)
 
 
 @dataclass
@@ -213,11 +221,10 @@ class ExecutionComparison:
 
 
 def compare_executions(problem: PlanningProblem, plans: Mapping[str, PlanResult],
-                       filters: Sequence[Any] = ("ekf", "iekf"), runs: int = DEFAULT_RUNS,
-                       seed: int = 0, *, factor: float = PROMISE_FACTOR,
-                       lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
-                       lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT,
-                       progress: bool = False, **kwargs: Any) -> ExecutionComparison:
+                       filters: Sequence[Any] = ("ekf", "iekf"),
+                       settings: Optional[MonteCarloSettings] = None, *,
+                       factor: float = PROMISE_FACTOR,
+                       progress: bool = False) -> ExecutionComparison:
     """Execute every plan with every filter model (same seeds: common random numbers).
 
     Parameters
@@ -227,12 +234,13 @@ def compare_executions(problem: PlanningProblem, plans: Mapping[str, PlanResult]
         ``{label: plan}`` (e.g. ``{"initial": evaluate(...), "tlqg": plan(...), ...}``).
     filters : sequence, optional
         Filter models (names or :class:`~og_planner.core.estimation.filters.FilterSpec`).
-    runs, seed : int, optional
-        Every (plan, filter) uses runs ``seed .. seed + runs - 1``.
+    settings : MonteCarloSettings, optional
+        Every (plan, filter) uses runs ``seed .. seed + runs - 1`` of these settings (their
+        filter replaced by each of ``filters``).
     factor : float, optional
         The verdict's threshold.
-    lqr_state_weight, lqr_control_weight, progress, **kwargs
-        Passed to :func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`.
+    progress : bool, optional
+        Progress bars (:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`).
 
     Returns
     -------
@@ -255,10 +263,8 @@ def compare_executions(problem: PlanningProblem, plans: Mapping[str, PlanResult]
     results: Dict[Tuple[str, str], MonteCarloResult] = {}
     for label, p in plans.items():
         for flt in filters:
-            mc = execute_plan(problem, p, flt, runs, seed, lqr_state_weight=lqr_state_weight,
-                              lqr_control_weight=lqr_control_weight, progress=progress,
-                              label=f"{label}/{flt if isinstance(flt, str) else flt.name}",
-                              **kwargs)
+            mc = execute_plan(problem, p, settings, flt, progress=progress,
+                              label=f"{label}/{flt if isinstance(flt, str) else flt.name}")
             v = promise_verdict(mc, label=label, objective=p.objective, factor=factor)
             verdicts.append(v)
             results[(label, v.filter)] = mc

@@ -38,14 +38,15 @@ evaluated, not optimized); every other objective is optimized by
 :func:`~og_planner.core.planning.optimizer.plan` from the warm start.
 
 The policy and the trigger (:class:`ReplanPolicy`, :class:`ReplanTrigger`) live in
-:mod:`og_planner.core.execution.replan_policy` and are re-exported here. No rclpy import here.
+:mod:`og_planner.core.execution.replan_policy`. :class:`ReplanSettings` is what the loop
+replans with. No rclpy import here.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -76,6 +77,7 @@ __all__ = [
     "Replanner",
     "core_replanner",
     "ReplanEvent",
+    "ReplanSettings",
     "ReplanningLoop",
     "tracker_factory",
 ]
@@ -298,6 +300,47 @@ class ReplanEvent:
         return asdict(self)
 
 
+#: ``make_tracker(problem, states, controls)``: the LQG tracker along a plan.
+TrackerFactory = Callable[[PlanningProblem, np.ndarray, np.ndarray], LQGTracker]
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """What a :class:`ReplanningLoop` replans with (checked on construction, naming the field).
+
+    Attributes
+    ----------
+    objective : str
+        The objective the plan was made with (what a replan optimizes; ``"initial"``: the
+        straight line, see the module docstring).
+    measure : str or None
+        Its Gramian measure (``og``/``sfim``).
+    policy : ReplanPolicy
+        When to replan (default mode ``off``).
+    replanner : Replanner or None
+        Needed unless the policy is off (:func:`core_replanner`, or the tracker's service).
+    make_tracker : callable
+        ``make_tracker(problem, states, controls) -> LQGTracker`` for a new plan
+        (:func:`tracker_factory`; default the tracker's LQR weights).
+    """
+
+    objective: str = ""
+    measure: Optional[str] = None
+    policy: ReplanPolicy = field(default_factory=ReplanPolicy)
+    replanner: Optional[Replanner] = None
+    make_tracker: TrackerFactory = field(default_factory=lambda: tracker_factory())
+
+    def __post_init__(self) -> None:
+        """Check the policy and that a policy that replans has a replanner."""
+        if not isinstance(self.policy, ReplanPolicy):
+            raise ProblemError.for_field("replan", self.policy, "must be a ReplanPolicy")
+        self.policy.validate()
+        if self.policy.mode != "off" and self.replanner is None:
+            raise ProblemError.for_field("replanner", None,
+                                         f"mode {self.policy.mode!r} needs a replanner")
+        object.__setattr__(self, "objective", str(self.objective))
+
+
 class ReplanningLoop:
     """A :class:`ClosedLoop` that replans from the belief when its policy says so.
 
@@ -309,12 +352,8 @@ class ReplanningLoop:
         The original problem of the plan.
     plan_states, plan_controls, plan_P : array_like
         The initial plan, shapes ``(K + 1, n_x)``, ``(K, n_u)``, ``(K + 1, n_x, n_x)``.
-    objective : str
-    measure : str or None
-    policy : ReplanPolicy
-    replanner : Replanner
-    make_tracker : callable
-        ``make_tracker(problem, states, controls) -> LQGTracker`` (:func:`tracker_factory`).
+    settings : ReplanSettings
+        The plan's objective and measure, the policy, the replanner and the tracker factory.
     plan_id : str, optional
     monitor : ConsistencyMonitor, optional
         Records every update's outcome.
@@ -331,14 +370,11 @@ class ReplanningLoop:
     """
 
     def __init__(self, loop: ClosedLoop, problem: PlanningProblem, plan_states: Any,
-                 plan_controls: Any, plan_P: Any, objective: str, measure: Optional[str],
-                 policy: ReplanPolicy, replanner: Optional[Replanner],
-                 make_tracker: Callable[[PlanningProblem, np.ndarray, np.ndarray], LQGTracker],
+                 plan_controls: Any, plan_P: Any, settings: ReplanSettings, *,
                  plan_id: str = "", monitor: Any = None, revision: int = 0) -> None:
-        policy.validate()
-        if policy.mode != "off" and replanner is None:
-            raise ProblemError.for_field("replanner", None,
-                                         f"mode {policy.mode!r} needs a replanner")
+        if not isinstance(settings, ReplanSettings):
+            raise ProblemError.for_field("settings", settings, "must be a ReplanSettings")
+        policy = settings.policy
         X, P = plan_arrays(plan_states, plan_P)
         U = np.asarray(plan_controls, dtype=float)
         if U.ndim != 2 or U.shape[0] != X.shape[0] - 1 or U.shape[0] != loop.horizon:
@@ -346,8 +382,10 @@ class ReplanningLoop:
                                          f"need ({loop.horizon}, n_u) for the loop's horizon")
         self.loop = loop
         self.problem = problem
-        self.objective, self.measure = str(objective), measure
-        self.policy, self.replanner, self.make_tracker = policy, replanner, make_tracker
+        self.settings = settings
+        self.objective, self.measure = settings.objective, settings.measure
+        self.policy, self.replanner = policy, settings.replanner
+        self.make_tracker = settings.make_tracker
         self.plan_id = str(plan_id)
         self.monitor = monitor
         self.revision = int(revision)

@@ -6,12 +6,11 @@ with a seed and steps the tracker's loop,
 :class:`~og_planner.core.execution.replanning.ReplanningLoop`
 around :class:`~og_planner.core.execution.closed_loop.ClosedLoop` (the classes ``tracker_node``
 steps),
-with the settings of :func:`execution_settings` (filter, LQR weights, replanning policy and
-replanner, consistency monitor); the run's
+with an :class:`ExecutionSettings` (filter, LQR weights, gate, replanning policy and
+replanner, consistency monitor, goal confidence); the run's
 :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict. Used by
 :func:`~og_planner.core.evaluation.monte_carlo.simulate_run` and
-:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`, which re-export :class:`RunTrace` and
-:data:`DEFAULT_CONSISTENCY`. No rclpy import here.
+:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`. No rclpy import here.
 """
 from __future__ import annotations
 
@@ -30,21 +29,24 @@ from og_planner.core.estimation.consistency import (
     within_sigma,
 )
 from og_planner.core.estimation.ekf import BeliefEKF, check_gate_probability
-from og_planner.core.estimation.filters import FilterSpec
+from og_planner.core.estimation.filters import check_filter
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import (
     ReplanEvent,
     ReplanningLoop,
+    ReplanSettings,
     Replanner,
+    TrackerFactory,
     core_replanner,
     tracker_factory,
 )
+from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.execution.simulation import RobotSimulator
 
 __all__ = ['DEFAULT_CONSISTENCY', 'ExecutionSettings', 'RunTrace', 'check_plan',
-           'execute_run', 'execution_settings', 'finite_or_none', 'reason_kind']
+           'execute_run', 'finite_or_none', 'reason_kind']
 
 #: Parameters of each run's ConsistencyMonitor unless ``consistency=`` says otherwise: the
 #: tracker node's defaults (``nis_band`` "upper": only a NIS window sum above its band counts).
@@ -134,61 +136,94 @@ def check_plan(problem: PlanningProblem, states: Any, controls: Any, planned_P: 
 
 @dataclass(frozen=True)
 class ExecutionSettings:
-    """How every run of a Monte Carlo executes (the tracker's settings)."""
+    """How a plan is executed in closed loop: the tracker's settings.
 
-    problem: PlanningProblem
-    make_tracker: Any
-    filter_spec: FilterSpec
-    objective: Optional[str]
-    measure: Optional[str]
-    policy: ReplanPolicy
-    replanner: Optional[Replanner]
-    monitor: Dict[str, Any]
-    confidence: float
-    gate_probability: Optional[float] = None
+    Checked on construction (:class:`~og_planner.core.models.errors.ProblemError` naming the
+    field) and normalized: ``filter`` becomes a :class:`FilterSpec`, ``replan`` a policy (default
+    off), ``replanner`` the core's (:func:`~og_planner.core.execution.replanning.core_replanner`)
+    when the policy replans and none is given, ``consistency`` the monitor's full parameters.
 
-
-def execution_settings(problem: PlanningProblem, lqr_state_weight: Sequence[float],
-                       lqr_control_weight: Sequence[float], spec: FilterSpec,
-                       objective: Optional[str], measure: Optional[str],
-                       replan: Optional[ReplanPolicy], replanner: Optional[Replanner],
-                       consistency: Optional[Mapping[str, Any]],
-                       goal_confidence: float,
-                       gate_probability: Optional[float] = None) -> ExecutionSettings:
-    """Validate the settings of the runs (naming the field); default replanner the core's.
-
-    ``gate_probability`` turns on the EKF's Mahalanobis gate (the tracker's
-    ``gate_probability`` with ``mahalanobis_gate`` true); ``None``: no gate.
-
-    Raises
-    ------
-    ProblemError
-        ``replan`` not a policy, replanning without ``objective``, bad ``consistency``
-        parameters, ``goal_confidence`` or ``gate_probability`` outside ``(0, 1)``.
+    Attributes
+    ----------
+    filter : {"ekf", "iekf", "slr"} or FilterSpec
+        The filter model (:func:`~og_planner.core.estimation.filters.check_filter`; default the
+        EKF, the tracker's default).
+    lqr_state_weight, lqr_control_weight : sequence of float
+        The tracker's ``lqr_state_weight`` / ``lqr_control_weight`` parameters (one value
+        ``s`` for ``s I``, a diagonal, or a row-major matrix).
+    gate_probability : float or None
+        The tracker's Mahalanobis gate (its ``gate_probability`` with ``mahalanobis_gate``
+        true): a measurement with ``NIS > chi2.ppf(gate_probability, dim z)`` is not applied
+        (the step is predict-only). Default None: no gate.
+    objective, measure : str or None
+        The objective (and Gramian measure) the plan was made with (``initial``, ``tlqg``,
+        ``og``, ``sfim``, ``lin_aware``): what a replan optimizes; required with replanning.
+    replan : ReplanPolicy
+        When to replan (:class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default
+        off).
+    replanner : Replanner or None
+        Default :func:`~og_planner.core.execution.replanning.core_replanner` (``optimizer.plan``)
+        when ``replan`` replans.
+    consistency : dict
+        Parameters of each run's
+        :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` (given ones over
+        :data:`DEFAULT_CONSISTENCY`).
+    goal_confidence : float
+        Confidence of the verdict's goal-ball check, in ``(0, 1)`` (default 0.99).
     """
-    gate = check_gate_probability(gate_probability)
-    policy = ReplanPolicy() if replan is None else replan
-    if not isinstance(policy, ReplanPolicy):
-        raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
-    policy.validate()
-    if policy.mode != 'off' and not objective:
-        raise ProblemError.for_field('objective', objective,
-                                     'replanning needs the objective the plan was made with')
-    if policy.mode != 'off' and replanner is None:
-        replanner = core_replanner()
-    monitor = {**DEFAULT_CONSISTENCY, **dict(consistency or {})}
-    ConsistencyMonitor(**monitor)  # validates the parameters, naming them
-    if isinstance(goal_confidence, bool) or not 0.0 < float(goal_confidence) < 1.0:
-        raise ProblemError.for_field('goal_confidence', goal_confidence, 'must be in (0, 1)')
-    return ExecutionSettings(problem, tracker_factory(lqr_state_weight, lqr_control_weight), spec,
-                      objective, measure, policy, replanner, monitor, float(goal_confidence),
-                      gate)
+
+    filter: Any = "ekf"
+    lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT
+    lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT
+    gate_probability: Optional[float] = None
+    objective: Optional[str] = None
+    measure: Optional[str] = None
+    replan: Optional[ReplanPolicy] = None
+    replanner: Optional[Replanner] = None
+    consistency: Optional[Mapping[str, Any]] = None
+    goal_confidence: float = 0.99
+
+    def __post_init__(self) -> None:
+        """Check every field (naming it) and fill in the defaults."""
+        spec = check_filter(self.filter)
+        gate = check_gate_probability(self.gate_probability)
+        policy = ReplanPolicy() if self.replan is None else self.replan
+        if not isinstance(policy, ReplanPolicy):
+            raise ProblemError.for_field('replan', policy, 'must be a ReplanPolicy')
+        policy.validate()
+        if policy.mode != 'off' and not self.objective:
+            raise ProblemError.for_field('objective', self.objective,
+                                         'replanning needs the objective the plan was made with')
+        replanner = self.replanner
+        if policy.mode != 'off' and replanner is None:
+            replanner = core_replanner()
+        monitor = {**DEFAULT_CONSISTENCY, **dict(self.consistency or {})}
+        ConsistencyMonitor(**monitor)  # validates the parameters, naming them
+        confidence = self.goal_confidence
+        if isinstance(confidence, bool) or not 0.0 < float(confidence) < 1.0:
+            raise ProblemError.for_field('goal_confidence', confidence, 'must be in (0, 1)')
+        for name, value in (('filter', spec), ('gate_probability', gate), ('replan', policy),
+                            ('replanner', replanner), ('consistency', monitor),
+                            ('goal_confidence', float(confidence))):
+            object.__setattr__(self, name, value)
+
+    @property
+    def make_tracker(self) -> TrackerFactory:
+        """The LQG tracker factory with these LQR weights (:func:`tracker_factory`)."""
+        return tracker_factory(self.lqr_state_weight, self.lqr_control_weight)
+
+    def replanning(self) -> ReplanSettings:
+        """Return what the run's :class:`ReplanningLoop` replans with."""
+        return ReplanSettings(self.objective or '', self.measure, self.replan, self.replanner,
+                              self.make_tracker)
 
 
-def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np.ndarray,
-             P: np.ndarray, seed: int) -> RunTrace:
-    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop."""
-    problem = ex.problem
+def execute_run(sim: RobotSimulator, problem: PlanningProblem, ex: ExecutionSettings,
+                X: np.ndarray, U: np.ndarray, P: np.ndarray, seed: int) -> RunTrace:
+    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop.
+
+    ``X, U, P``: the checked plan (:func:`check_plan`).
+    """
     K = U.shape[0]
     n = sim.n_x
     true_states = np.full((K + 1, n), np.nan)
@@ -200,12 +235,12 @@ def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np
     not_updated: List[int] = []
 
     true_states[0] = sim.reset(seed=seed)
+    replanning = ex.replanning()
     loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
-                                filter=ex.filter_spec, gate_probability=ex.gate_probability),
-                      ex.make_tracker(problem, X, U))
-    monitor = ConsistencyMonitor(**ex.monitor)
-    rl = ReplanningLoop(loop, problem, X, U, P, ex.objective or '', ex.measure, ex.policy,
-                        ex.replanner, ex.make_tracker, monitor=monitor)
+                                filter=ex.filter, gate_probability=ex.gate_probability),
+                      replanning.make_tracker(problem, X, U))
+    monitor = ConsistencyMonitor(**ex.consistency)
+    rl = ReplanningLoop(loop, problem, X, U, P, replanning, monitor=monitor)
     estimates[0], covariances[0] = loop.x, loop.P
     last = 0
     goal_cov = loop.P
@@ -232,7 +267,7 @@ def execute_run(sim: RobotSimulator, ex: ExecutionSettings, X: np.ndarray, U: np
         if t > 0:
             monitor.record_nees(values[t])
     verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
-                              problem.goal_radius, steps=last, confidence=ex.confidence,
+                              problem.goal_radius, steps=last, confidence=ex.goal_confidence,
                               goal_covariance=goal_cov)
     if rl.aborted is not None:
         verdict.success = False
