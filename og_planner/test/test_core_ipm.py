@@ -159,10 +159,10 @@ def test_ball_constraints_second_order_data_is_exact(name):
     c(z + d) = c + A d + curv(d) and d^T (sum lam_i Hess c_i) d = 2 lam . curv(d).
     """
     from og_planner.core.planning.objectives import PlanFunctions
-    from og_planner.core.planning.optimizer import _BallConstraints
+    from og_planner.core.planning.ball_constraints import BallConstraints
 
     f = PlanFunctions(load_scenario(name), "tlqg")
-    bc = _BallConstraints(f)
+    bc = BallConstraints(f)
     rng = np.random.default_rng(11)
     for _ in range(20):
         z = 0.3 * rng.normal(size=f.n_vars)

@@ -10,7 +10,7 @@ from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.ipm import DeadlineError, DenseNewtonSystem, ipm_minimize
-from og_planner.core.planning.optimizer import _BallConstraints
+from og_planner.core.planning.ball_constraints import BallConstraints
 from og_planner.core.planning.stagewise import StagewiseNewtonSystem
 
 SCENARIO_NAMES = ["paper_range_squared", "paper_range", "paper_range_low_noise"]
@@ -33,7 +33,7 @@ def _problems():
 def test_stagewise_step_equals_dense_step(name, problem):
     """Same Newton step to 1e-10 and the same inertia decision on random points/multipliers."""
     f = PlanFunctions(problem, "tlqg")
-    bc = _BallConstraints(f)
+    bc = BallConstraints(f)
     rng = np.random.default_rng(7)
     scale = 1.7
     decisions = set()
@@ -66,7 +66,7 @@ def test_inertia_decision_on_indefinite_systems():
     """Negative multipliers on the balls make the matrix indefinite: both reject it."""
     p = load_scenario("paper_range").copy(horizon=20, initial_controls=None)
     f = PlanFunctions(p, "tlqg")
-    bc = _BallConstraints(f)
+    bc = BallConstraints(f)
     rng = np.random.default_rng(3)
     seen = set()
     for _ in range(30):
@@ -172,7 +172,7 @@ def test_newton_step_memory_is_linear_in_the_horizon():
 def test_deadline_inside_the_recursions():
     p = _long_problem(200)
     f = PlanFunctions(p, "tlqg")
-    bc = _BallConstraints(f)
+    bc = BallConstraints(f)
     z = bc.interior_start(p, p.initial_guess().reshape(-1))
     s = StagewiseNewtonSystem(f, 1.0, deadline=time.perf_counter() - 1.0)
     s.linearize(z)
@@ -185,7 +185,7 @@ def test_deadline_raised_mid_iteration_returns_the_feasible_iterate():
     """A Newton system that runs out of time in its 3rd factorization: time_limit, iterate kept."""
     p = load_scenario("paper_range")
     f = PlanFunctions(p, "tlqg")
-    bc = _BallConstraints(f)
+    bc = BallConstraints(f)
     z0 = p.initial_controls.reshape(-1)
 
     class Late(DenseNewtonSystem):

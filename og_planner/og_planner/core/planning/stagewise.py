@@ -85,7 +85,7 @@ class StagewiseNewtonSystem:
 
     Implements the Newton-system protocol of :func:`og_planner.core.planning.ipm.ipm_minimize`
     (``linearize``, ``jac``, ``jac_t``, ``assemble``, ``factor``, ``solve``) for the scaled
-    constraints of :class:`og_planner.core.planning.optimizer._BallConstraints`
+    constraints of :class:`og_planner.core.planning.ball_constraints.BallConstraints`
     (``c_t = 1 - ||u_t||^2 / r_u^2``, ``c_goal = 1 - ||x_K - x_g||^2 / r_g^2``).
 
     Parameters
