@@ -33,7 +33,8 @@ import time
 import numpy as np
 
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.evaluation.promise import compare_executions
 from og_planner.core.models.scenarios import load_scenario
 
@@ -44,11 +45,11 @@ FILTERS = ("ekf", "iekf", "slr")
 
 def plans_of(p):
     out = {"initial": evaluate(p, p.initial_guess()),
-           "og": plan(p, "og", "condition_number"),
-           "tlqg": plan(p, "tlqg"),
-           "lin_aware": plan(p, "lin_aware"),
-           "la_slr_ut": plan(p, "lin_aware", construction="slr", quadrature="ut"),
-           "la_efim_gh": plan(p, "lin_aware", construction="efim", quadrature="gh")}
+           "og": plan(p, PlanSettings("og", "condition_number")),
+           "tlqg": plan(p, PlanSettings("tlqg")),
+           "lin_aware": plan(p, PlanSettings("lin_aware")),
+           "la_slr_ut": plan(p, PlanSettings("lin_aware", construction="slr", quadrature="ut")),
+           "la_efim_gh": plan(p, PlanSettings("lin_aware", construction="efim", quadrature="gh"))}
     return out
 
 
@@ -72,7 +73,7 @@ def solve_times(p, repeats):
     for _ in range(repeats):  # interleaved, so both see the same machine load
         for obj in ("tlqg", "lin_aware"):
             t0 = time.perf_counter()
-            plan(p, obj)
+            plan(p, PlanSettings(obj))
             t[obj].append(time.perf_counter() - t0)
     return {k: float(np.median(v)) for k, v in t.items()}
 
@@ -90,7 +91,8 @@ def main(argv=None):
         p = load_scenario(name).validate()
         plans = plans_of(p)
         times = solve_times(p, args.repeats)
-        cmp = compare_executions(p, plans, FILTERS, runs=args.runs, seed=args.seed)
+        cmp = compare_executions(p, plans, FILTERS,
+                                 MonteCarloSettings(runs=args.runs, seed=args.seed))
         print(f"\n== {name}  (runs {args.runs}, seed {args.seed})")
         print(f"   solve time (median of {args.repeats}): tlqg {times['tlqg'] * 1e3:.1f} ms, "
               f"lin_aware {times['lin_aware'] * 1e3:.1f} ms "
@@ -102,7 +104,7 @@ def main(argv=None):
               + "".join(f" | {f.upper() + ' MSE':>9} {'[95% boot]':>19} {'ratio':>7} kept"
                         for f in FILTERS))
         for lab, r in plans.items():
-            row = f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {r.planned_trace_sum:9.4g}"
+            row = f"   {lab:<11} {r.status:<10} {r.sum_trace:9.4g} {r.planned_sum_trace:9.4g}"
             for f in FILTERS:
                 e = cmp.verdict(lab, f)
                 row += (f" | {e.executed_sum_mse:9.4g} [{e.executed_interval[0]:8.4g},"
@@ -136,7 +138,7 @@ def main(argv=None):
                  if name == "paper_range_squared" else ""))
         doc[name] = {"comparison": cmp.to_dict(), "solve_time": times,
                      "plans": {k: {"status": r.status, "nominal_sum_trace": r.sum_trace,
-                                   "planned_sum_trace": r.planned_trace_sum,
+                                   "planned_sum_trace": r.planned_sum_trace,
                                    "solve_time": r.solve_time} for k, r in plans.items()}}
         sys.stdout.flush()
     if args.json:

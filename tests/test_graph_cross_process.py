@@ -14,8 +14,9 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.estimation.consistency import mean_nees_band, nees
-from og_planner.core.planning.optimizer import plan
+from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.scenarios import load_scenario
 
 from og_planner.demo.graph import DemoGraph
@@ -44,7 +45,7 @@ def test_planned_covariances_equal_core(quiet_graph):
     for objective, measure in (('tlqg', ''), ('og', 'condition_number')):
         response = quiet_graph.client.plan(objective, measure)
         assert response.success, response.message
-        expected = plan(problem, objective=objective, measure=measure or None)
+        expected = plan(problem, PlanSettings(objective, measure or None))
         got = np.array([_cov(b) for b in response.trajectory.beliefs])
         assert got.shape == expected.evolution.P_post.shape
         assert np.max(np.abs(got - expected.evolution.P_post)) <= 1e-9
@@ -183,10 +184,10 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     assert response.success, response.message
     traj = response.trajectory
     assert traj.filter == 'slr'
-    expected = plan(problem, 'lin_aware')
+    expected = plan(problem, PlanSettings('lin_aware'))
     planned = np.array([_cov(b) for b in traj.beliefs])
     assert np.max(np.abs(planned - expected.planned_P)) <= 1e-9
-    assert abs(response.sum_trace_covariance - expected.planned_trace_sum) <= 1e-9
+    assert abs(response.sum_trace_covariance - expected.planned_sum_trace) <= 1e-9
     quiet_graph.client.reset(seed=0)
     result = quiet_graph.client.execute(traj)
     assert result.success, result.message
@@ -194,7 +195,7 @@ def test_lin_aware_executes_with_the_filter_it_names(quiet_graph):
     executed = np.array([_cov(b) for b in result.executed_beliefs])
     means = np.array([b.mean for b in result.executed_beliefs])
     core = simulate_run(problem, expected.states, expected.controls, expected.planned_P,
-                        simulate_noise=False, filter='slr')
+                        ExecutionSettings(filter='slr'), simulate_noise=False)
     assert np.max(np.abs(executed - core.covariances)) <= 1e-9
     assert np.max(np.abs(means - core.estimates)) <= 1e-9
     assert np.max(np.abs(executed[:2] - planned[:2])) <= 1e-9

@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from og_planner.core.evaluation.monte_carlo import monte_carlo, simulate_run
+from og_planner.core.execution.run import ExecutionSettings
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.planning.optimizer import plan as plan_problem
+from og_planner.core.planning.optimizer import PlanSettings, plan as plan_problem
 from og_planner.core.evaluation.promise import compare_executions
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.report.claims import CLOSE_THRESHOLD, evaluate_claims
@@ -63,7 +64,7 @@ def _record(runs: int = RUNS) -> RunRecord:
             executed_means=run.estimates, executed_covariances=run.covariances,
             executed_source='offline replay', truth=run.true_states, execution_seed=3,
             monte_carlo=monte_carlo(problem, ev.states, ev.controls, ev.evolution.P_post,
-                                    runs=runs, seed=7)))
+                                    MonteCarloSettings(runs=runs, seed=7))))
     return RunRecord(scenario='paper_range_squared', problem=problem, plans=plans,
                      seeds={'execution': 3, 'monte_carlo': 7}, monte_carlo_runs=runs,
                      source='test')
@@ -623,8 +624,8 @@ LIN_RUNS = 8
 def _lin_plans():
     problem = load_scenario('paper_range_squared').validate()
     return problem, {'initial': evaluate(problem, problem.initial_guess()),
-                     'tlqg': plan_problem(problem, 'tlqg'),
-                     'lin_aware': plan_problem(problem, 'lin_aware')}
+                     'tlqg': plan_problem(problem, PlanSettings('tlqg')),
+                     'lin_aware': plan_problem(problem, PlanSettings('lin_aware'))}
 
 
 @pytest.fixture(scope='module')
@@ -633,8 +634,8 @@ def lin_record():
     problem, results = _lin_plans()
     plans = []
     for label, res in results.items():
-        run = simulate_run(problem, res.states, res.controls, res.planned_P, seed=3,
-                           filter=res.filter)
+        run = simulate_run(problem, res.states, res.controls, res.planned_P,
+                           ExecutionSettings(filter=res.filter), seed=3)
         plans.append(PlanRecord(
             label=label, objective=res.objective, measure='', status=res.status,
             iterations=int(res.iterations), solve_time=float(res.solve_time),
@@ -666,7 +667,7 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
     out, s = lin_written
     problem, results = _lin_plans()
     cmp = compare_executions(problem, results, filters=('ekf', 'iekf', 'slr'),
-                             runs=LIN_RUNS, seed=5)
+                             settings=MonteCarloSettings(runs=LIN_RUNS, seed=5))
     expected = [(lab, f) for lab in ('initial', 'tlqg') for f in ('ekf', 'iekf')] + \
         [('lin_aware', f) for f in ('ekf', 'iekf', 'slr')]
     assert [(r['label'], r['filter']) for r in s['promise']] == expected
@@ -697,7 +698,7 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
     lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')
     assert lin['filter'] == 'slr' and lin['executed']['filter'] == 'slr'
     assert set(lin['executions']) == {'ekf', 'iekf', 'slr'}
-    assert lin['sum_planned_trace'] == pytest.approx(results['lin_aware'].planned_trace_sum)
+    assert lin['sum_planned_trace'] == pytest.approx(results['lin_aware'].planned_sum_trace)
     assert 'Its planned covariances (the promise) assume the SLR filter.' in text
     assert 'Execution: offline replay with the SLR' in text
     # The table and the paper's columns stay the EKF executions.
@@ -713,13 +714,13 @@ def test_paper_claims_ignore_the_lin_aware_plan(record):
     import dataclasses
     base = summarize(record)
     problem = record.problem
-    res = plan_problem(problem, 'lin_aware')
+    res = plan_problem(problem, PlanSettings('lin_aware'))
     tiny = 1e-3 * np.asarray(res.planned_P)
     extra = PlanRecord(label='lin_aware', objective='lin_aware', measure='', status='x',
                        iterations=1, solve_time=0.0, states=res.states, controls=res.controls,
                        covariances=tiny, filter='slr',
                        monte_carlo=monte_carlo(problem, res.states, res.controls, tiny,
-                                               runs=RUNS, seed=7))
+                                               MonteCarloSettings(runs=RUNS, seed=7)))
     s = summarize(dataclasses.replace(record, plans=list(record.plans) + [extra]))
     assert s['claims'] == base['claims']
     assert s['table'][:3] == base['table']

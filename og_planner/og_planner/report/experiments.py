@@ -19,6 +19,7 @@ from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, simulate_run
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
@@ -75,7 +76,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     RunRecord
     """
     from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
+    from og_planner.core.planning.optimizer import PlanSettings, plan
     from og_planner.core.models.scenarios import load_scenario
 
     problem = load_scenario(scenario).validate()
@@ -90,7 +91,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         if objective == 'initial':
             res = evaluate(problem, problem.initial_guess())
         else:
-            res = plan(problem, objective, measure or None, max_iterations=max_iterations)
+            res = plan(problem, PlanSettings(objective, measure or None,
+                                             max_iterations=max_iterations))
         covs = (res.planned_P if res.planned_P is not None else
                 np.full((problem.horizon + 1, len(problem.start_mean),
                          len(problem.start_mean)), np.nan))
@@ -106,9 +108,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             if not np.all(np.isfinite(p.covariances)):
                 continue
             run = simulate_run(problem, p.states, p.controls, p.covariances,
-                               seed=int(execution_seed),
-                               lqr_state_weight=record.lqr_state_weight,
-                               lqr_control_weight=record.lqr_control_weight, filter=p.filter)
+                               ExecutionSettings(lqr_state_weight=record.lqr_state_weight,
+                                                 lqr_control_weight=record.lqr_control_weight,
+                                                 filter=p.filter), seed=int(execution_seed))
             p.executed_filter = p.filter
             p.executed_means, p.executed_covariances = run.estimates, run.covariances
             p.truth, p.execution_seed = run.true_states, int(execution_seed)
@@ -141,17 +143,17 @@ def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
     """
     from og_planner.core.planning.gramian import MEASURES
     from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
+    from og_planner.core.planning.optimizer import PlanSettings, plan
 
     rows = [{'objective': 'initial', 'measure': '',
              'sum_trace': evaluate(problem, problem.initial_controls).sum_trace,
              'status': 'evaluated'}]
-    tlqg = plan(problem, 'tlqg')
+    tlqg = plan(problem, PlanSettings('tlqg'))
     rows.append({'objective': 'tlqg', 'measure': '', 'sum_trace': tlqg.sum_trace,
                  'status': tlqg.status})
     for objective in ('og', 'sfim'):
         for measure in MEASURES:
-            r = plan(problem, objective, measure=measure)
+            r = plan(problem, PlanSettings(objective, measure))
             rows.append({'objective': objective, 'measure': measure,
                          'sum_trace': r.sum_trace, 'status': r.status})
     return rows

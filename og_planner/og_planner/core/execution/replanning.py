@@ -38,13 +38,15 @@ evaluated, not optimized); every other objective is optimized by
 :func:`~og_planner.core.planning.optimizer.plan` from the warm start.
 
 The policy and the trigger (:class:`ReplanPolicy`, :class:`ReplanTrigger`) live in
-:mod:`og_planner.core.execution.replan_policy` and are re-exported here. No rclpy import here.
+:mod:`og_planner.core.execution.replan_policy`. :class:`ReplanSettings` is what the loop
+replans with. No rclpy import here.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -59,6 +61,8 @@ from og_planner.core.planning.feedback import (
     resolve_weight,
 )
 from og_planner.core.models.problem import PlanningProblem, straight_line_controls
+from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.execution.replan_policy import (
     ReplanPolicy,
     ReplanTrigger,
@@ -73,6 +77,7 @@ __all__ = [
     "Replanner",
     "core_replanner",
     "ReplanEvent",
+    "ReplanSettings",
     "ReplanningLoop",
     "tracker_factory",
 ]
@@ -193,19 +198,17 @@ class ReplannedPlan:
 Replanner = Callable[[ReplanRequest], ReplannedPlan]
 
 
-def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None,
-                   accept: Sequence[str] = ACCEPTED_STATUSES, **plan_options: Any) -> Replanner:
+def core_replanner(settings: Optional[PlanSettings] = None,
+                   accept: Sequence[str] = ACCEPTED_STATUSES) -> Replanner:
     """Make the core's replanner: :func:`~og_planner.core.planning.optimizer.plan` in-process.
 
     Parameters
     ----------
-    max_iterations : int, optional
-    time_limit : float, optional
-        Seconds per replan (``None``: none).
+    settings : PlanSettings, optional
+        How each replan solves (default ``PlanSettings()``: 200 iterations, no time limit);
+        its objective and measure are replaced by the request's.
     accept : sequence of str, optional
         Plan statuses taken as a plan (default converged; ``evaluated`` for ``initial``).
-    **plan_options
-        Further keywords of :func:`~og_planner.core.planning.optimizer.plan`.
 
     Returns
     -------
@@ -213,9 +216,9 @@ def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None
         Raises :class:`ReplanError` when the plan's status is not accepted or the plan has no
         finite covariances.
     """
-    from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import plan
-
+    base = PlanSettings() if settings is None else settings
+    if not isinstance(base, PlanSettings):
+        raise ProblemError.for_field("settings", base, "must be a PlanSettings")
     accepted = tuple(accept)
 
     def replanner(request: ReplanRequest) -> ReplannedPlan:
@@ -223,9 +226,9 @@ def core_replanner(max_iterations: int = 200, time_limit: Optional[float] = None
             if request.objective == "initial":
                 res = evaluate(request.problem, request.warm_start)
             else:
-                res = plan(request.problem, request.objective, request.measure,
-                           initial_controls=request.warm_start, max_iterations=max_iterations,
-                           time_limit=time_limit, **plan_options)
+                res = plan(request.problem, dataclasses.replace(
+                    base, objective=request.objective, measure=request.measure),
+                    request.warm_start)
         except ProblemError as exc:
             raise ReplanError(f"replan rejected: {exc}") from None
         P = res.planned_P
@@ -297,6 +300,47 @@ class ReplanEvent:
         return asdict(self)
 
 
+#: ``make_tracker(problem, states, controls)``: the LQG tracker along a plan.
+TrackerFactory = Callable[[PlanningProblem, np.ndarray, np.ndarray], LQGTracker]
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """What a :class:`ReplanningLoop` replans with (checked on construction, naming the field).
+
+    Attributes
+    ----------
+    objective : str
+        The objective the plan was made with (what a replan optimizes; ``"initial"``: the
+        straight line, see the module docstring).
+    measure : str or None
+        Its Gramian measure (``og``/``sfim``).
+    policy : ReplanPolicy
+        When to replan (default mode ``off``).
+    replanner : Replanner or None
+        Needed unless the policy is none (:func:`core_replanner`, or the tracker's service).
+    make_tracker : callable
+        ``make_tracker(problem, states, controls) -> LQGTracker`` for a new plan
+        (:func:`tracker_factory`; default the tracker's LQR weights).
+    """
+
+    objective: str = ""
+    measure: Optional[str] = None
+    policy: ReplanPolicy = field(default_factory=ReplanPolicy)
+    replanner: Optional[Replanner] = None
+    make_tracker: TrackerFactory = field(default_factory=lambda: tracker_factory())
+
+    def __post_init__(self) -> None:
+        """Check the policy and that a policy that replans has a replanner."""
+        if not isinstance(self.policy, ReplanPolicy):
+            raise ProblemError.for_field("replan", self.policy, "must be a ReplanPolicy")
+        self.policy.validate()
+        if self.policy.mode != "none" and self.replanner is None:
+            raise ProblemError.for_field("replanner", None,
+                                         f"mode {self.policy.mode!r} needs a replanner")
+        object.__setattr__(self, "objective", str(self.objective))
+
+
 class ReplanningLoop:
     """A :class:`ClosedLoop` that replans from the belief when its policy says so.
 
@@ -308,12 +352,8 @@ class ReplanningLoop:
         The original problem of the plan.
     plan_states, plan_controls, plan_P : array_like
         The initial plan, shapes ``(K + 1, n_x)``, ``(K, n_u)``, ``(K + 1, n_x, n_x)``.
-    objective : str
-    measure : str or None
-    policy : ReplanPolicy
-    replanner : Replanner
-    make_tracker : callable
-        ``make_tracker(problem, states, controls) -> LQGTracker`` (:func:`tracker_factory`).
+    settings : ReplanSettings
+        The plan's objective and measure, the policy, the replanner and the tracker factory.
     plan_id : str, optional
     monitor : ConsistencyMonitor, optional
         Records every update's outcome.
@@ -330,14 +370,11 @@ class ReplanningLoop:
     """
 
     def __init__(self, loop: ClosedLoop, problem: PlanningProblem, plan_states: Any,
-                 plan_controls: Any, plan_P: Any, objective: str, measure: Optional[str],
-                 policy: ReplanPolicy, replanner: Optional[Replanner],
-                 make_tracker: Callable[[PlanningProblem, np.ndarray, np.ndarray], LQGTracker],
+                 plan_controls: Any, plan_P: Any, settings: ReplanSettings, *,
                  plan_id: str = "", monitor: Any = None, revision: int = 0) -> None:
-        policy.validate()
-        if policy.mode != "none" and replanner is None:
-            raise ProblemError.for_field("replanner", None,
-                                         f"mode {policy.mode!r} needs a replanner")
+        if not isinstance(settings, ReplanSettings):
+            raise ProblemError.for_field("settings", settings, "must be a ReplanSettings")
+        policy = settings.policy
         X, P = plan_arrays(plan_states, plan_P)
         U = np.asarray(plan_controls, dtype=float)
         if U.ndim != 2 or U.shape[0] != X.shape[0] - 1 or U.shape[0] != loop.horizon:
@@ -345,8 +382,10 @@ class ReplanningLoop:
                                          f"need ({loop.horizon}, n_u) for the loop's horizon")
         self.loop = loop
         self.problem = problem
-        self.objective, self.measure = str(objective), measure
-        self.policy, self.replanner, self.make_tracker = policy, replanner, make_tracker
+        self.settings = settings
+        self.objective, self.measure = settings.objective, settings.measure
+        self.policy, self.replanner = policy, settings.replanner
+        self.make_tracker = settings.make_tracker
         self.plan_id = str(plan_id)
         self.monitor = monitor
         self.revision = int(revision)
