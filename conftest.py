@@ -12,9 +12,19 @@ default ``signal`` method fails the test with an exception, so finalizers run); 
 is still registered in :mod:`og_planner.ros.processes` is stopped when the session ends (and
 at interpreter exit); and every child has ``PR_SET_PDEATHSIG`` = SIGTERM, which covers the
 ``thread`` method's ``os._exit`` and a killed pytest.
+
+Tiers (``pytest.ini`` registers them, ``--strict-markers``): every test gets exactly one of
+``unit`` (pure Python, no ROS), ``ros`` (rclpy in the test's process) and ``graph`` (starts
+executables: a ROS graph across processes), assigned here (:func:`tier_of`) so nobody can
+forget one; ``make test-unit`` runs the first. A test may name its tier itself
+(``@pytest.mark.graph``) where the rules cannot see it; a ``unit`` or ``ros`` test that starts
+an installed executable fails (:func:`_refuse_installed_executables`).
 """
+import ast
 import os
+import shutil
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -43,6 +53,166 @@ GRAPH_TIMEOUTS = {
     'timeout': 60.0,
     'tracker': {'measurement_timeout': 20.0, 'ready_timeout': 60.0},
 }
+
+
+#: The tiers, cheapest first; every collected test carries exactly one.
+TIERS = ('unit', 'ros', 'graph')
+#: Fixtures that start processes (this file, ``tests/conftest.py``, the graph's waits).
+GRAPH_FIXTURES = frozenset({'node_processes', 'planner', 'graph_timeouts'})
+#: Fixtures of in-process rclpy.
+ROS_FIXTURES = frozenset({'ros_context', 'ros_domain_id'})
+#: The directory of the cross-process tests (every test there is ``graph``).
+GRAPH_DIR = _ROOT / 'tests'
+#: Our own packages: followed when looking for rclpy behind a test module's imports.
+_OWN_PACKAGES = ('og_planner', 'sim_robot')
+_ROS_PACKAGES_CACHE: dict = {}
+
+
+def _ros_prefixes() -> tuple:
+    """Return the install prefixes of ROS (``AMENT_PREFIX_PATH``), each ending in a separator."""
+    return tuple(str(Path(p).resolve()) + os.sep
+                 for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p)
+
+
+def _is_ros_module(name: str) -> bool:
+    """Whether the top-level package of ``name`` is ROS (rclpy, messages, rosbag2_py, ...).
+
+    ROS is what has an ament index entry on ``AMENT_PREFIX_PATH`` (the ROS wheels in the
+    venv, the workspace's messages), except our own source packages; ``rclpy`` always is.
+    """
+    top = name.split('.')[0]
+    if top in _OWN_PACKAGES or not top:
+        return False
+    if top not in _ROS_PACKAGES_CACHE:
+        _ROS_PACKAGES_CACHE[top] = top == 'rclpy' or any(
+            (Path(p) / 'share' / 'ament_index' / 'resource_index' / 'packages' / top).exists()
+            for p in _ros_prefixes())
+    return _ROS_PACKAGES_CACHE[top]
+
+
+def _imports_in_source(module: types.ModuleType) -> set:
+    """Every module name an ``import`` anywhere in ``module``'s source names (also in functions)."""
+    try:
+        tree = ast.parse(Path(module.__file__).read_bytes())
+    except (OSError, TypeError, SyntaxError, ValueError):
+        return set()
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            # ``from pkg import module`` names the module too (followed if it is one).
+            names.add(node.module)
+            names.update(f'{node.module}.{a.name}' for a in node.names)
+    # importorskip('rclpy...') is an import too.
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Call) and getattr(node.func, 'attr', None) == 'importorskip'
+                and node.args and isinstance(node.args[0], ast.Constant)):
+            names.add(str(node.args[0].value))
+    return names
+
+
+def _uses_ros(module: types.ModuleType, seen: set) -> bool:
+    """Whether ``module`` or any of our modules it imports (transitively) imports ROS."""
+    if module.__name__ in seen:
+        return False
+    seen.add(module.__name__)
+    names = _imports_in_source(module)
+    if hasattr(module, '__path__'):
+        # A package: its loaded submodules are not its imports.
+        return any(_is_ros_module(n) for n in names)
+    names.update(v.__name__ if isinstance(v, types.ModuleType) else getattr(v, '__module__', '')
+                 for v in vars(module).values()
+                 if isinstance(v, (types.ModuleType, type, types.FunctionType)))
+    for name in names:
+        if not isinstance(name, str) or not name:
+            continue
+        if _is_ros_module(name):
+            return True
+        if name.split('.')[0] in _OWN_PACKAGES:
+            own = sys.modules.get(name)
+            if own is not None and _uses_ros(own, seen):
+                return True
+    return False
+
+
+_MODULE_USES_ROS: dict = {}
+
+
+def tier_of(item) -> str:
+    """Return the tier of a collected test: its own mark, else by directory, fixtures, imports.
+
+    ``graph``: the test is under ``tests/`` or uses a fixture that starts processes
+    (:data:`GRAPH_FIXTURES`). ``ros``: it uses an rclpy fixture (:data:`ROS_FIXTURES`) or its
+    module imports ROS, directly or through our modules (anywhere in their source, so an
+    import inside a function counts). ``unit``: the rest.
+    """
+    own = [m.name for m in item.iter_markers() if m.name in TIERS]
+    if own:
+        return own[0]
+    fixtures = set(getattr(item, 'fixturenames', ()))
+    if Path(str(item.fspath)).resolve().is_relative_to(GRAPH_DIR) or fixtures & GRAPH_FIXTURES:
+        return 'graph'
+    if fixtures & ROS_FIXTURES:
+        return 'ros'
+    module = getattr(item, 'module', None)
+    if module is not None:
+        if module.__name__ not in _MODULE_USES_ROS:
+            _MODULE_USES_ROS[module.__name__] = _uses_ros(module, set())
+        if _MODULE_USES_ROS[module.__name__]:
+            return 'ros'
+    return 'unit'
+
+
+def pytest_collection_modifyitems(config, items):
+    """Give every test its tier marker (:func:`tier_of`)."""
+    for item in items:
+        if not any(m.name in TIERS for m in item.iter_markers()):
+            item.add_marker(getattr(pytest.mark, tier_of(item)))
+
+
+def _installed_executable(args) -> 'str | None':
+    """Return the installed executable (under an ``AMENT_PREFIX_PATH`` prefix) ``args`` start."""
+    if isinstance(args, (str, bytes, os.PathLike)):
+        args = [args]
+    try:
+        first = os.fsdecode(list(args)[0])
+    except (IndexError, TypeError):
+        return None
+    path = first if os.sep in first else (shutil.which(first) or first)
+    path = str(Path(path).resolve())
+    venv_bin = str(Path(sys.prefix).resolve() / 'bin') + os.sep
+    if path.startswith(venv_bin) or path == str(Path(sys.executable).resolve()):
+        return None  # python, ruff: the venv's own tools, not a ROS executable
+    return path if any(path.startswith(p) for p in _ros_prefixes()) else None
+
+
+_CURRENT_TIER = {'tier': None, 'nodeid': None}
+
+
+def _refuse_installed_executables(event, args):
+    """Audit hook: a ``unit`` or ``ros`` test may not start an installed ROS executable."""
+    if event != 'subprocess.Popen' or _CURRENT_TIER['tier'] not in ('unit', 'ros'):
+        return
+    exe = _installed_executable(args[1] if len(args) > 1 and args[1] is not None else args[0])
+    if exe is not None:
+        raise RuntimeError(
+            f'{_CURRENT_TIER["nodeid"]} is a {_CURRENT_TIER["tier"]!r} test but starts the '
+            f'installed executable {exe}: use the node_processes fixture or mark it '
+            '@pytest.mark.graph')
+
+
+sys.addaudithook(_refuse_installed_executables)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Run the test (set-up, call, teardown) with its tier known to the audit hook."""
+    _CURRENT_TIER.update(tier=tier_of(item), nodeid=item.nodeid)
+    try:
+        return (yield)
+    finally:
+        _CURRENT_TIER.update(tier=None, nodeid=None)
 
 
 def pytest_sessionfinish(session, exitstatus):

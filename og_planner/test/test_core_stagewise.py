@@ -85,42 +85,66 @@ def test_inertia_decision_on_indefinite_systems():
     assert seen == {True, False}
 
 
-def _random_problems(n, seed=11):
+def _perturbed_problems(n, seed=11):
+    """``n`` well-conditioned problems: the paper's three-landmark layouts, perturbed.
+
+    Bases alternate between ``paper_range_squared`` and ``paper_range_low_noise`` (three
+    landmarks around the path: the state is observable everywhere), K cycles through 7, 25
+    and 40 with the bound scaled so that K r_u stays the same; landmarks move by N(0, 0.15^2)
+    and the start by N(0, 0.2^2). Problems with one or two landmarks (the earlier random
+    set) have long inertia-correction paths whose iteration counts round-off decides.
+    """
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        base = load_scenario(SCENARIO_NAMES[i % 3])
-        K = int(rng.choice([7, 25, 40]))
-        L = int(rng.integers(1, 4))
-        lms = np.c_[rng.uniform(-1.5, 1.0, L), rng.uniform(-0.5, 2.5, L)]
+        base = load_scenario(("paper_range_squared", "paper_range_low_noise")[i % 2])
+        K = (7, 25, 40)[i % 3]
+        lms = np.asarray(base.landmarks) + rng.normal(0.0, 0.15, np.shape(base.landmarks))
         start = np.asarray(base.start_mean) + rng.normal(0.0, 0.2, 2)
-        out.append(base.copy(horizon=K, landmarks=lms.tolist(), landmark_ids=list(range(L)),
-                             start_mean=start.tolist(), control_bound=0.8 * 7 / K * 1.5,
-                             initial_controls=None))
+        out.append(base.copy(horizon=K, landmarks=lms.tolist(), start_mean=start.tolist(),
+                             control_bound=0.8 * 7 / K * 1.5, initial_controls=None))
     return out
 
 
-@pytest.mark.parametrize("idx", range(15))
-def test_stagewise_solver_matches_dense_solver(idx):
-    """The whole solver, structured against dense: objective within 1e-9 (or lower), KKT."""
-    problems = [(n, load_scenario(n)) for n in SCENARIO_NAMES] + [
-        (f"random-{i}", p) for i, p in enumerate(_random_problems(12))]
-    name, p = problems[idx]
-    a = plan(p, "tlqg", newton="stagewise")
-    b = plan(p, "tlqg", newton="dense")
-    # the same steps to round-off; on hard paths (many inertia corrections) round-off lets
-    # the iterates part, so the check is: as good and as fast up to a factor 2
-    if b.status != "converged":
-        pytest.skip(f"{name}: the dense reference ends {b.status}")
+#: Which of :func:`_perturbed_problems` (seed 11) the solver comparison uses: all of the
+#: first 13 but #1 (K = 25: 107 stage-wise against 112 dense iterations here, 103 against 98
+#: under OpenBLAS's Prescott kernels — a long inertia-correction path, where round-off
+#: decides how many iterations it takes). Each of the others takes the same iterations with
+#: both solvers, with the default and with the Prescott kernels (measured, issue 19).
+PERTURBED = (0, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
+#: The dense reference's iterations on a well-conditioned problem are at most this (57 seen).
+WELL_CONDITIONED_ITERATIONS = 80
+
+
+def _comparison_problems():
+    perturbed = _perturbed_problems(max(PERTURBED) + 1)
+    return [(n, load_scenario(n)) for n in SCENARIO_NAMES] + [
+        (f"perturbed-{i}", perturbed[i]) for i in PERTURBED]
+
+
+@pytest.mark.parametrize("name,problem", _comparison_problems(),
+                         ids=[n for n, _ in _comparison_problems()])
+def test_stagewise_solver_matches_dense_solver(name, problem):
+    """The whole solver, structured against dense, on well-conditioned problems.
+
+    Both converge in the interior point, their objectives agree to 1e-9 (relative), the KKT
+    residual is small, and the iteration counts agree to 2 + 10 %: the two take the same
+    steps up to round-off, and on these problems round-off does not change the path (the
+    counts are equal on every machine measured; the slack is for a CPU that rounds
+    differently, not the factor 2 an ill-conditioned problem needed, issue 19).
+    """
+    a = plan(problem, "tlqg", newton="stagewise")
+    b = plan(problem, "tlqg", newton="dense")
+    assert b.status == "converged", (name, b.message)
     assert a.status == "converged", (name, a.message)
-    assert a.constraint_violation <= 1e-9
-    if "SLSQP" not in a.message:  # SLSQP's residual is its own relative measure
-        assert a.kkt_residual <= 1e-6
-    # 1e-9 when both end in the interior point; after a stall SLSQP finishes to its own
-    # accuracy (random-10: the two differ by 4e-9)
-    ipm_only = "SLSQP" not in a.message + b.message
-    assert a.objective_value <= b.objective_value * (1 + (1e-9 if ipm_only else 1e-8)), name
-    assert a.iterations <= 2 * b.iterations, (a.iterations, b.iterations)
+    assert "SLSQP" not in a.message + b.message, (name, a.message, b.message)
+    assert b.iterations <= WELL_CONDITIONED_ITERATIONS, (name, b.iterations)
+    for r in (a, b):
+        assert r.constraint_violation <= 1e-9, (name, r.constraint_violation)
+        assert r.kkt_residual <= 1e-6, (name, r.kkt_residual)
+    assert a.objective_value == pytest.approx(b.objective_value, rel=1e-9, abs=0.0), name
+    assert abs(a.iterations - b.iterations) <= 2 + b.iterations // 10, (
+        name, a.iterations, b.iterations)
 
 
 def test_auto_takes_stagewise_for_long_horizons_and_plan_validates_newton():
