@@ -5,7 +5,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 PYTEST_ARGS ?=
 
-.PHONY: setup demo demo-all test bench clean
+.PHONY: setup demo demo-all test test-unit bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -16,8 +16,13 @@ demo: setup
 demo-all: setup
 	@bash scripts/run.sh demo --scenario all
 
+# All tiers (unit, ros, graph: see pytest.ini), and the 15 slowest tests at the end.
 test: setup
-	@bash scripts/run.sh test $(PYTEST_ARGS)
+	@bash scripts/run.sh test --durations=15 $(PYTEST_ARGS)
+
+# The pure tier only (no ROS, no processes): under a minute.
+test-unit: setup
+	@bash scripts/run.sh test -m unit --durations=15 $(PYTEST_ARGS)
 
 bench: setup
 	@bash scripts/run.sh bench

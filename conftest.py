@@ -21,10 +21,10 @@ forget one; ``make test-unit`` runs the first. A test may name its tier itself
 an installed executable fails (:func:`_refuse_installed_executables`).
 """
 import ast
+import importlib.util
 import os
 import shutil
 import sys
-import types
 from pathlib import Path
 
 import pytest
@@ -90,49 +90,52 @@ def _is_ros_module(name: str) -> bool:
     return _ROS_PACKAGES_CACHE[top]
 
 
-def _imports_in_source(module: types.ModuleType) -> set:
-    """Every module name an ``import`` anywhere in ``module``'s source names (also in functions)."""
-    try:
-        tree = ast.parse(Path(module.__file__).read_bytes())
-    except (OSError, TypeError, SyntaxError, ValueError):
-        return set()
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-            # ``from pkg import module`` names the module too (followed if it is one).
-            names.add(node.module)
-            names.update(f'{node.module}.{a.name}' for a in node.names)
-    # importorskip('rclpy...') is an import too.
-    for node in ast.walk(tree):
-        if (isinstance(node, ast.Call) and getattr(node.func, 'attr', None) == 'importorskip'
-                and node.args and isinstance(node.args[0], ast.Constant)):
-            names.add(str(node.args[0].value))
-    return names
+_IMPORTS: dict = {}
 
 
-def _uses_ros(module: types.ModuleType, seen: set) -> bool:
-    """Whether ``module`` or any of our modules it imports (transitively) imports ROS."""
-    if module.__name__ in seen:
+def _imports_of(name: str, origin: 'str | None' = None) -> set:
+    """Every module name an ``import`` anywhere in module ``name``'s source names (cached).
+
+    Also imports inside functions, ``from pkg import module`` (as ``pkg.module``) and
+    ``pytest.importorskip('...')``. The source is ``origin``, else found without importing
+    the module.
+    """
+    if name not in _IMPORTS:
+        if origin is None:
+            try:
+                spec = importlib.util.find_spec(name)
+            except (ImportError, ValueError):
+                spec = None
+            origin = getattr(spec, 'origin', None)
+        try:
+            tree = ast.parse(Path(origin).read_bytes()) if origin else None
+        except (OSError, SyntaxError, ValueError):
+            tree = None
+        names = set()
+        for node in ast.walk(tree) if tree is not None else ():
+            if isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names.add(node.module)
+                names.update(f'{node.module}.{a.name}' for a in node.names)
+            elif (isinstance(node, ast.Call)
+                  and getattr(node.func, 'attr', None) == 'importorskip'
+                  and node.args and isinstance(node.args[0], ast.Constant)):
+                names.add(str(node.args[0].value))
+        _IMPORTS[name] = names
+    return _IMPORTS[name]
+
+
+def _uses_ros(name: str, seen: set) -> bool:
+    """Whether module ``name`` or any of our modules it imports (transitively) imports ROS."""
+    if name in seen:
         return False
-    seen.add(module.__name__)
-    names = _imports_in_source(module)
-    if hasattr(module, '__path__'):
-        # A package: its loaded submodules are not its imports.
-        return any(_is_ros_module(n) for n in names)
-    names.update(v.__name__ if isinstance(v, types.ModuleType) else getattr(v, '__module__', '')
-                 for v in vars(module).values()
-                 if isinstance(v, (types.ModuleType, type, types.FunctionType)))
-    for name in names:
-        if not isinstance(name, str) or not name:
-            continue
-        if _is_ros_module(name):
+    seen.add(name)
+    for imported in _imports_of(name):
+        if _is_ros_module(imported):
             return True
-        if name.split('.')[0] in _OWN_PACKAGES:
-            own = sys.modules.get(name)
-            if own is not None and _uses_ros(own, seen):
-                return True
+        if imported.split('.')[0] in _OWN_PACKAGES and _uses_ros(imported, seen):
+            return True
     return False
 
 
@@ -158,7 +161,8 @@ def tier_of(item) -> str:
     module = getattr(item, 'module', None)
     if module is not None:
         if module.__name__ not in _MODULE_USES_ROS:
-            _MODULE_USES_ROS[module.__name__] = _uses_ros(module, set())
+            _imports_of(module.__name__, getattr(module, '__file__', None))
+            _MODULE_USES_ROS[module.__name__] = _uses_ros(module.__name__, set())
         if _MODULE_USES_ROS[module.__name__]:
             return 'ros'
     return 'unit'

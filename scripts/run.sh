@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Run a project job inside the project's environment (scripts/env.sh):
 #   run.sh demo   — the main job: plan, execute and compare on the paper's default scenario
-#   run.sh test   — the whole test suite
+#   run.sh test   — the whole test suite; further args go to pytest (`run.sh test -m unit`)
 #   run.sh bench  — the benchmarks (installs the benchmark-only peers first)
 set -euo pipefail
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

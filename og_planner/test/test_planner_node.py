@@ -700,6 +700,7 @@ def _installed():
     return installed
 
 
+@pytest.mark.graph  # starts the installed executable
 def test_executable_with_params_file_stops_cleanly(tmp_path):
     installed = _installed()
     # The installed file, with two values changed to see that both sections are read.

@@ -463,6 +463,7 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
     _expect_failure([str(bad_info)], capsys, 'run_info is not JSON')
 
 
+@pytest.mark.graph  # starts the installed executable
 def test_installed_og_report_exits_with_one_line():
     exe = None
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
