@@ -9,6 +9,7 @@ the bag, summary version 2). Its executions have no events: they are matched by 
 (one per plan, outcome unknown) and the report has no "Executions" section.
 """
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -21,6 +22,25 @@ from og_planner.report.cli import main
 DATA = Path(__file__).resolve().parent / 'data' / 'bag_before_issue10'
 #: Wall-clock and location fields, and the summary's format version: not figures of the run.
 NOT_FIGURES = {'timing', 'created', 'source', 'solve_time', 'elapsed', 'version'}
+#: Relative tolerance of a number the report reads from the bag or computes from it by the
+#: same arithmetic (the plans, their objectives, the executions, the claims' values).
+REL_SAME_MATH = 1e-12
+#: Relative tolerance of the Monte Carlo statistics (the report re-runs 200 closed loops of
+#: 7 EKF/LQG steps and takes means, bands, percentiles and NEES: round-off propagates
+#: through every run; measured up to 2e-14 with OpenBLAS's Prescott kernels).
+REL_MONTE_CARLO = 1e-10
+#: Fields of the table made from the Monte Carlo statistics.
+MONTE_CARLO_FIELDS = ('mc_', 'mean_nees', 'ratio')
+#: Absolute floor [the summary's units, figures of order 1e-3 and above]: a quantity that is
+#: zero in exact arithmetic (the replay check's differences, an off-diagonal) is round-off
+#: (8.9e-16 measured on another CPU), never 0.0 bit for bit.
+ABS_FLOOR = 1e-12
+
+
+def _rel_tol(path):
+    monte_carlo = '.monte_carlo' in path or path.rsplit('.', 1)[-1].startswith(
+        MONTE_CARLO_FIELDS)
+    return REL_MONTE_CARLO if monte_carlo else REL_SAME_MATH
 
 
 def _differences(old, new, path=''):
@@ -38,7 +58,10 @@ def _differences(old, new, path=''):
             return
         for i, (a, b) in enumerate(zip(old, new)):
             yield from _differences(a, b, f'{path}[{i}]')
-    elif old != new:
+    elif isinstance(old, float) and isinstance(new, (int, float)) and not isinstance(new, bool):
+        if not math.isclose(old, new, rel_tol=_rel_tol(path), abs_tol=ABS_FLOOR):
+            yield f'{path}: {old!r} != {new!r} (beyond the tolerance)'
+    elif old != new or type(old) is not type(new):
         yield f'{path}: {old!r} != {new!r}'
 
 
