@@ -80,9 +80,9 @@ def test_recorded_run_equals_offline_replay(tmp_path, graph_timeouts):
         assert plan['executed']['trace'] == pytest.approx(result.executed_traces, abs=0)
         check = plan['replay_check']
         assert check['seed'] == SEED
-        assert check['max_abs_truth_diff'] == 0.0, check
-        assert check['max_abs_mean_diff'] == 0.0, check
-        assert check['max_abs_cov_diff'] == 0.0, check
+        # The execution equals its offline replay to round-off (state units, of order 1).
+        for key in ('max_abs_truth_diff', 'max_abs_mean_diff', 'max_abs_cov_diff'):
+            assert check[key] <= 1e-12, check
         assert plan['monte_carlo']['runs'] == 10
     assert Path(out / 'report.md').read_text().count('Offline replay with seed 5') == len(results)
 

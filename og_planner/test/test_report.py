@@ -43,6 +43,10 @@ from og_planner.report.records import run_monte_carlo
 
 RUNS = 12
 
+#: What the replay check's differences may be [state units, of order 1]: round-off, not
+#: bit for bit (the same arithmetic on another CPU differs in the last bits).
+REPLAY_ROUND_OFF = 1e-12
+
 
 def _record(runs: int = RUNS) -> RunRecord:
     """Three evaluated plans of paper_range_squared with an offline execution and MC each."""
@@ -344,13 +348,17 @@ def test_og_report_rebuilds_the_numbers_from_a_bag(record, tmp_path, capsys):
         np.testing.assert_array_equal(plan['planned_covariances'], rec.covariances)
         np.testing.assert_array_equal(plan['executed']['means'], rec.executed_means)
         np.testing.assert_array_equal(plan['truth'], rec.truth)
-        # The Monte Carlo re-run from the bag gives the offline numbers exactly.
-        assert plan['monte_carlo']['sum_mse_trace'] == rec.monte_carlo.sum_mse_trace
-        np.testing.assert_array_equal(plan['monte_carlo']['mean_nees'], rec.monte_carlo.mean_nees)
-        # The recorded execution equals the offline replay of its seed.
+        # The Monte Carlo re-run from the bag gives the offline numbers (the same math).
+        assert plan['monte_carlo']['sum_mse_trace'] == pytest.approx(
+            rec.monte_carlo.sum_mse_trace, rel=1e-12)
+        np.testing.assert_allclose(plan['monte_carlo']['mean_nees'], rec.monte_carlo.mean_nees,
+                                   rtol=1e-12, atol=0.0)
+        # The recorded execution equals the offline replay of its seed, to round-off
+        # (REPLAY_ROUND_OFF: 0.0 here, 8.9e-16 seen on another CPU).
         rc = plan['replay_check']
-        assert rc['seed'] == 3 and rc['max_abs_mean_diff'] == 0.0
-        assert rc['max_abs_cov_diff'] == 0.0 and rc['max_abs_truth_diff'] == 0.0
+        assert rc['seed'] == 3
+        for key in ('max_abs_mean_diff', 'max_abs_cov_diff', 'max_abs_truth_diff'):
+            assert rc[key] <= REPLAY_ROUND_OFF, (key, rc[key])
         # A bag without filter fields: plans and executions assumed EKF; also the IEKF.
         assert plan['filter'] == 'ekf' and plan['executed']['filter'] == 'ekf'
         assert set(plan['executions']) == {'ekf', 'iekf'}
@@ -723,4 +731,4 @@ def test_og_report_of_a_lin_aware_bag(lin_record, tmp_path, capsys):
     lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')
     assert lin['filter'] == 'slr' and lin['executed']['filter'] == 'slr'
     rc = lin['replay_check']
-    assert rc['filter'] == 'slr' and rc['max_abs_mean_diff'] == 0.0
+    assert rc['filter'] == 'slr' and rc['max_abs_mean_diff'] <= REPLAY_ROUND_OFF
