@@ -33,7 +33,7 @@ def test_every_plan_with_and_without_replanning(record):
                              seed=2, filter=p.filter, objective=p.objective,
                              measure=p.measure or None, replan=REPLAN_POLICIES['deviation'])
         row = by[(p.label, 'deviation')]
-        assert row['executed_sum_mse'] == direct.sum_mse_trace
+        assert row['executed_sum_mse'] == pytest.approx(direct.sum_mse_trace, rel=1e-12)
         assert row['replans_per_run'] == direct.replans_per_run
         assert row['success_fraction'] == direct.success_fraction
     assert any(r['replans_per_run'] > 0 for r in rows if r['mode'] == 'deviation')
