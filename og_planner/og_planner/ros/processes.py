@@ -155,6 +155,15 @@ def allocate_domain_id(rng: Optional[random.Random] = None,
     ------
     RuntimeError
         When every candidate id is leased or in use.
+
+    Notes
+    -----
+    Not ROS's ``domain_coordinator`` (installed here with ament_cmake_ros): it leases an id
+    by binding TCP port 32768 + id, which only other ``domain_coordinator`` users see — a
+    node still running with that id (an orphan, a ``make demo`` started by hand) is not
+    seen, which is what :func:`processes_on_domain` is for; and its context manager catches
+    ``OSError`` around its ``yield``, so an ``OSError`` raised in the caller's block turns
+    into "generator didn't stop after throw()".
     """
     _LOCK_DIR.mkdir(parents=True, exist_ok=True)
     ids = list(DOMAIN_RANGE if candidates is None else candidates)
