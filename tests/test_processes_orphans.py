@@ -32,7 +32,7 @@ WAIT = 60.0
 
 PARENT = textwrap.dedent('''
     import os, sys, time
-    from og_planner.processes import start_node, wait_until
+    from og_planner.ros.processes import start_node, wait_until
     proc = start_node('sim_robot', 'sim_robot_node', int(sys.argv[1]), [],
                       log_path=sys.argv[2])
     print(proc.pid, flush=True)
