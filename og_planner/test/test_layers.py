@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -62,7 +63,7 @@ def _absolute(module: str, is_package: bool, node: ast.ImportFrom) -> str:
 
 def _imports(module: str, path: Path):
     """Yield (imported module, name or None, line) of every og_planner import in a file."""
-    tree = ast.parse(path.read_text())
+    tree = _tree(path)
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             source = _absolute(module, path.name == '__init__.py', node)
@@ -82,8 +83,15 @@ def _target(source: str, name):
     return source
 
 
-def _defined_names(path: Path) -> set:
-    tree = ast.parse(path.read_text())
+@functools.lru_cache(maxsize=None)
+def _tree(path: Path) -> ast.Module:
+    """Return the parsed source of ``path`` (parsed once per session: the tests only read it)."""
+    return ast.parse(path.read_text())
+
+
+@functools.lru_cache(maxsize=None)
+def _defined_names(path: Path) -> frozenset:
+    tree = _tree(path)
     names = set()
 
     def visit(body):
@@ -101,7 +109,7 @@ def _defined_names(path: Path) -> set:
                 for handler in getattr(node, 'handlers', []):
                     visit(handler.body)
     visit(tree.body)
-    return names
+    return frozenset(names)
 
 
 def _graph():
@@ -204,7 +212,7 @@ def test_every_import_names_the_defining_module(sources):
 def _module_bindings(module: str, path: Path) -> dict:
     """Map local names bound to og_planner modules in a file to those modules."""
     bound = {}
-    tree = ast.parse(path.read_text())
+    tree = _tree(path)
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             source = _absolute(module, path.name == '__init__.py', node)
@@ -230,7 +238,7 @@ def test_module_attributes_are_defined_there(sources):
     foreign = []
     for module, path in sources.items():
         bound = _module_bindings(module, path)
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in ast.walk(_tree(path)):
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                     and node.value.id in bound):
                 target = bound[node.value.id]
@@ -244,7 +252,7 @@ def test_module_attributes_are_defined_there(sources):
 def test_all_lists_only_names_the_module_defines():
     foreign = []
     for module, path in MODULES.items():
-        tree = ast.parse(path.read_text())
+        tree = _tree(path)
         for node in tree.body:
             if isinstance(node, ast.Assign) and any(
                     isinstance(t, ast.Name) and t.id == '__all__' for t in node.targets):
@@ -256,7 +264,7 @@ def test_all_lists_only_names_the_module_defines():
 def test_package_inits_hold_only_their_contract():
     inits = [m for m, p in MODULES.items() if p.name == '__init__.py']
     busy = [m for m in inits if any(not isinstance(n, ast.Expr) for n in
-                                    ast.parse(MODULES[m].read_text()).body)]
+                                    _tree(MODULES[m]).body)]
     assert busy == []
 
 
