@@ -154,7 +154,7 @@ def tier_of(item) -> str:
     if own:
         return own[0]
     fixtures = set(getattr(item, 'fixturenames', ()))
-    if Path(str(item.fspath)).resolve().is_relative_to(GRAPH_DIR) or fixtures & GRAPH_FIXTURES:
+    if Path(item.path).resolve().is_relative_to(GRAPH_DIR) or fixtures & GRAPH_FIXTURES:
         return 'graph'
     if fixtures & ROS_FIXTURES:
         return 'ros'
