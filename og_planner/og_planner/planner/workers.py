@@ -28,8 +28,8 @@ Each worker limits its own address space (``resource.setrlimit(RLIMIT_AS)``,
 it ignores SIGINT (the node stops it) and dies with the node (``PR_SET_PDEATHSIG``).
 
 :class:`PlanJob`, :func:`run_job` (what a worker does with a job) and the worker's main are
-:mod:`og_planner.planner.worker` (re-exported here); both modules import the core only, no
-rclpy, so a worker stays small.
+:mod:`og_planner.planner.worker`; both modules import the core only, no rclpy, so a worker
+stays small.
 """
 from __future__ import annotations
 

@@ -6,8 +6,7 @@ and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters t
 with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
 record with every filter (:func:`plan_filters`) and the verdict "promise kept"
 (:func:`og_planner.core.evaluation.promise.promise_verdict`) of each; :class:`ExecutionRecord` is
-one
-recorded execution of a plan (its events, the revisions it followed, the planned
+one recorded execution of a plan (its events, the revisions it followed, the planned
 covariance in force at each step). Made by
 :mod:`og_planner.report.bag_matching` (from a
 bag) or :mod:`og_planner.report.experiments` (offline), read by

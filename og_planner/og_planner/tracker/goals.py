@@ -127,8 +127,7 @@ def filter_parameter_reason(name: str, value: Any) -> Optional[str]:
 
     ``filter`` must be one of :data:`FILTER_CHOICES`; ``iekf_max_iterations`` and
     ``iekf_tolerance`` are checked by :func:`og_planner.core.estimation.filters.check_filter` (an
-    integer
-    ``>= 1``; finite and ``> 0``). The reason names the parameter.
+    integer ``>= 1``; finite and ``> 0``). The reason names the parameter.
     """
     try:
         if name == 'filter':

@@ -5,7 +5,7 @@
 time ranges :data:`RANGES`, and the one validator :func:`parameter_reason`, which says why
 a value is refused (the filter parameters through
 :func:`og_planner.tracker.goals.filter_parameter_reason`, the LQR weights by their
-definiteness). The names are re-exported by :mod:`og_planner.tracker.node`.
+definiteness).
 
 The parameters
 --------------

@@ -5,8 +5,7 @@
 this module builds it from an execution's parameters (:func:`execution_loop`), turns the
 core's replan requests into ``Plan`` service calls (:func:`service_replanner`) and words
 each attempt for the log and the ``ExecutionEvent`` (:func:`replan_message`). The policy
-parameters
-(``replan_mode``, ``replan_period``, ...) are :mod:`og_planner.tracker.parameters`; their
+parameters (``replan_mode``, ``replan_period``, ...) are :mod:`og_planner.tracker.parameters`; their
 meaning: docs/ARCHITECTURE.md, section "The tracker: measurement choice, replanning,
 verdict".
 """

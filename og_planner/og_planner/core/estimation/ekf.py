@@ -21,24 +21,21 @@ round-off.
 The measurement update is the EKF's (default), the iterated EKF's
 (:func:`~og_planner.core.estimation.filters.iekf_update`, option ``filter="iekf"``) or the
 statistically linearized one of the ``lin_aware`` plan
-(:func:`~og_planner.core.estimation.filters.slr_update`, option ``filter="slr"``); those updates and
-:class:`~og_planner.core.estimation.filters.FilterSpec` /
-:func:`~og_planner.core.estimation.filters.check_filter`,
-which name and validate the choice, live in :mod:`og_planner.core.estimation.filters` and are
-re-exported here.
+(:func:`~og_planner.core.estimation.filters.slr_update`, option ``filter="slr"``); those
+updates and :class:`~og_planner.core.estimation.filters.FilterSpec` /
+:func:`~og_planner.core.estimation.filters.check_filter`, which name and validate the choice,
+live in :mod:`og_planner.core.estimation.filters`.
 
 Measurements may cover a subset of the landmarks in any order: :meth:`BeliefEKF.rows`
 maps landmark ids to the observation model's rows. An optional Mahalanobis gate
 rejects a measurement whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the
 chi-square quantile ``chi2.ppf(gate_probability, dim z)``; the step is then predict-only.
 
-The controller :class:`~og_planner.core.execution.lqg.LQGTracker` (with
-:func:`~og_planner.core.planning.feedback.resolve_weight`) and the consistency statistics
-(:func:`~og_planner.core.estimation.consistency.nees`,
+The consistency statistics (:func:`~og_planner.core.estimation.consistency.nees`,
 :func:`~og_planner.core.estimation.consistency.nis_quantile`,
-:func:`~og_planner.core.estimation.consistency.mean_nees_band`) live in their own modules and are
-re-exported here; the closed-loop step that joins filter and controller is
-:class:`og_planner.core.execution.closed_loop.ClosedLoop`.
+:func:`~og_planner.core.estimation.consistency.mean_nees_band`) live in their own module; the
+closed-loop step that joins this filter and the LQG controller is
+:class:`og_planner.core.execution.closed_loop.ClosedLoop` (a higher layer).
 
 No rclpy import here (numpy, scipy and filterpy only).
 """

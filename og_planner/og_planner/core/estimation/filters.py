@@ -23,14 +23,12 @@ ends the iteration at the previous one.
 
 Statistically linearized update (option ``filter="slr"``, :func:`slr_update`): the
 regression of the ``lin_aware`` planner (:mod:`og_planner.core.planning.lin_aware`, eq. LA-4) over
-the
-predicted belief, i.e. the Gauss-Hermite Kalman filter - the filter model the
+the predicted belief, i.e. the Gauss-Hermite Kalman filter - the filter model the
 linearization-aware plan assumes.
 
 :func:`iekf_update` is the one implementation of the iterated update, used by
 :class:`~og_planner.core.estimation.ekf.BeliefEKF` and through it by
-:class:`~og_planner.core.execution.closed_loop.ClosedLoop` and the Monte Carlo. Every name here is
-re-exported by :mod:`og_planner.core.estimation.ekf`.
+:class:`~og_planner.core.execution.closed_loop.ClosedLoop` and the Monte Carlo.
 
 No rclpy import here (numpy and the core only).
 """

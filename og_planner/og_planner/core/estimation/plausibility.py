@@ -2,8 +2,7 @@
 
 A measurement value that no robot can produce is rejected before the EKF sees it (the
 Mahalanobis gate of :class:`~og_planner.core.estimation.ekf.BeliefEKF` then judges the plausible
-ones
-against the predicted belief). For the observation models of
+ones against the predicted belief). For the observation models of
 :mod:`og_planner.core.models.observation_model`:
 
 * any model: the value is finite (reason ``non-finite``);

@@ -26,8 +26,7 @@ same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
   :class:`~og_planner.core.execution.closed_loop.ClosedLoop`, the classes whose two halves
   ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
   (``ExecutionSettings.replan``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`;
-  default none) the
-  loop
+  default none) the loop
   replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
   each run's :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict
   (:attr:`RunTrace.verdict`), and the truth its 3-sigma check (:attr:`RunTrace.within_sigma`).

@@ -11,8 +11,7 @@ delivers ``sum_t tr MSE_t``. The verdict::
 
 with the percentile-bootstrap interval of the ratio (runs resampled,
 :func:`~og_planner.core.estimation.consistency.bootstrap_mean_band`; the planned value is fixed, so
-the
-ratio's interval is the executed interval divided by it).
+the ratio's interval is the executed interval divided by it).
 
 API: :func:`execute_plan` (one plan, one filter: a
 :class:`~og_planner.core.evaluation.monte_carlo.MonteCarloResult`), :func:`promise_verdict` (its

@@ -1,8 +1,7 @@
 """When to replan: :class:`ReplanPolicy` and :class:`ReplanTrigger` (issue 12).
 
-The policy's modes and statistics are described in :mod:`og_planner.core.execution.replanning`,
-which
-re-exports every public name here, and in ``docs/REPLANNING.md``. No rclpy import here.
+The policy's modes and statistics are described in :mod:`og_planner.core.execution.replanning`
+and in ``docs/REPLANNING.md``. No rclpy import here.
 """
 
 from __future__ import annotations

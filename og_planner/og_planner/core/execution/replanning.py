@@ -3,15 +3,13 @@
 T-LQG as its authors use it (Rafieisakhaei, Chakravorty & Kumar, ICRA 2017) replans from the
 current belief when the execution drifts from the plan. :class:`ReplanningLoop` is that loop:
 it steps a :class:`~og_planner.core.execution.closed_loop.ClosedLoop` and, after each EKF update,
-asks
-a :class:`ReplanTrigger` whether to replan; when due it builds a :class:`ReplanRequest`
+asks a :class:`ReplanTrigger` whether to replan; when due it builds a :class:`ReplanRequest`
 (:func:`make_replan_request`: the current belief as the start, the remaining steps as the
 horizon, the rest of the previous plan as the warm start, the plan's objective), calls the
 :data:`Replanner` synchronously and switches the controller to the new plan
 (:meth:`ClosedLoop.switch_plan <og_planner.core.execution.closed_loop.ClosedLoop.switch_plan>`).
 The offline Monte Carlo (:mod:`og_planner.core.evaluation.monte_carlo`) and ``tracker_node`` both
-step
-this class: the one closed loop with replanning.
+step this class: the one closed loop with replanning.
 
 Policy (:class:`ReplanPolicy`, mode ``"none"``, ``"every"`` or ``"deviation"``), after the
 update that brings the belief to step ``s`` (``remaining = K - s`` steps left, no replan when

@@ -5,8 +5,7 @@
 with a seed and steps the tracker's loop,
 :class:`~og_planner.core.execution.replanning.ReplanningLoop`
 around :class:`~og_planner.core.execution.closed_loop.ClosedLoop` (the classes ``tracker_node``
-steps),
-with an :class:`ExecutionSettings` (filter, LQR weights, gate, replanning policy and
+steps), with an :class:`ExecutionSettings` (filter, LQR weights, gate, replanning policy and
 replanner, consistency monitor, goal confidence); the run's
 :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict. Used by
 :func:`~og_planner.core.evaluation.monte_carlo.simulate_run` and

@@ -29,8 +29,7 @@ reported variances are still the model's ``R_ii``.
 The sensor measures wherever its measurement is defined; whether the measurement can be
 used (the estimator's Jacobian ``H`` is undefined on a range landmark) is the estimator's
 decision (:meth:`~og_planner.core.estimation.ekf.BeliefEKF.update` then does a predict-only step
-with
-the reason). So on a landmark (``r < 1e-9``): range and range-squared are measured (``h``
+with the reason). So on a landmark (``r < 1e-9``): range and range-squared are measured (``h``
 is 0 there, ``R`` is defined); the bearing of the landmark one sits on is undefined
 (:meth:`~og_planner.core.models.observation_model.ObservationModel.check_measurable`), and that
 step yields no measurement (:attr:`StepResult.measurement` is ``None``, the

@@ -11,8 +11,7 @@ This module evaluates ``J_t`` over the distribution of the true state
 ``x_t ~ N(x^p_t, Sigma_t)`` instead.  With ``e_t = x_t - x_hat_t`` and
 ``d_t = x_hat_t - x^p_t`` (uncorrelated in the linear-Gaussian closed loop) and the
 tracker's feedback ``u_t = u^p_t - L_t d_t`` (:func:`og_planner.core.planning.feedback.lqr_gains`,
-the
-default weights of the tracker and the Monte Carlo), for ``t = 1..K``::
+the default weights of the tracker and the Monte Carlo), for ``t = 1..K``::
 
     P^-_t      = A P^+_{t-1} A^T + G Sigma_w G^T                    (eq. LA-1)
     D^-_t      = F_{t-1} D^+_{t-1} F_{t-1}^T,  F_t = A - B L_t,  D^+_0 = 0   (eq. LA-2)

@@ -115,8 +115,7 @@ def check_objective(
         One of :data:`OBJECTIVES` or ``extra_objectives``.
     measure : str, optional
         Gramian measure (:data:`~og_planner.core.planning.gramian.MEASURES`); checked whenever
-        given,
-        used only for :data:`GRAMIAN_OBJECTIVES`.
+        given, used only for :data:`GRAMIAN_OBJECTIVES`.
     extra_objectives : tuple of str, optional
         Further accepted names without a measure (``planner_node``'s ``"initial"``).
     objective_field, measure_field : str, optional

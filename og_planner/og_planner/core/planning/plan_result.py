@@ -7,7 +7,6 @@ returns its subclass :class:`Evaluation` for a given control sequence (``status 
 :func:`~og_planner.core.planning.riccati.kalman_update`) along the nominal path, through the one
 helper that computes them. :data:`STATUSES` are the solver outcomes of a plan.
 
-Every public name here is re-exported by :mod:`og_planner.core.planning.optimizer`.
 No rclpy import here.
 """
 
