@@ -30,9 +30,9 @@ setup(
             'og-report = og_planner.report.cli:main',
             'og-report-all = og_planner.report.cli:main_all',
             'og-bag-repair = og_planner.bag.recovery:main',
-            'recorder_node = og_planner.recorder.node:main',
-            'planner_node = og_planner.planner.node:main',
-            'tracker_node = og_planner.tracker.node:main',
+            'recorder_node = og_planner.ros.entry:recorder_node',
+            'planner_node = og_planner.ros.entry:planner_node',
+            'tracker_node = og_planner.ros.entry:tracker_node',
         ],
     },
 )

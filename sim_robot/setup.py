@@ -23,7 +23,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'sim_robot_node = sim_robot.sim_robot_node:main',
+            'sim_robot_node = sim_robot.entry:main',
         ],
     },
 )

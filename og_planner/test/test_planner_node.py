@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import ast
+import dataclasses
 import importlib.util
 import math
 import signal
@@ -422,6 +423,56 @@ def test_initial_evaluates_without_optimizing(graph):
     response = graph.plan(objective='initial', initial_guess=guess.reshape(-1).tolist())
     assert response.success, response.message
     np.testing.assert_allclose(_means(response.trajectory)[-1], [-1.0, 2.25], atol=1e-12)
+
+
+def _published_after(graph, published):
+    """Send a feasible sentinel evaluation; return the trajectories published since."""
+    sentinel = graph.plan(objective='initial')
+    assert sentinel.success, sentinel.message
+    wait_until(lambda: sentinel.trajectory in graph.received['trajectory'], TIMEOUT,
+               what='the sentinel plan')
+    return graph.received['trajectory'][published:], sentinel
+
+
+@pytest.mark.parametrize('guess, constraint', [
+    ([1e6] * 14, 'control bound'),        # breaks ||u_t|| <= r_u by 10^6
+    ([0.0] * 14, 'goal ball'),            # stays at the start: misses the goal ball
+])
+def test_infeasible_evaluation_is_not_a_success_nor_published(graph, guess, constraint):
+    """An evaluated path that violates a constraint: success false, named, not published."""
+    first = graph.plan(objective='initial')
+    wait_until(lambda: first.trajectory in graph.received['trajectory'], TIMEOUT, what='a plan')
+    published = len(graph.received['trajectory'])
+    response = graph.plan(objective='initial', initial_guess=guess)
+    assert not response.success, response.message
+    assert response.solver_status == planner_node.INFEASIBLE, response.message
+    assert constraint in response.message, response.message
+    assert len(response.trajectory.beliefs) == 8  # the evaluation is still returned
+    after, sentinel = _published_after(graph, published)
+    assert after == [sentinel.trajectory]
+
+
+def test_singular_evaluation_fails_with_a_clear_reason(graph):
+    """K = 10000 and a 1e6 guess: the covariance recursion is singular; no LinAlgError."""
+    request = Plan.Request(objective='initial', initial_guess=[1e6] * 20000)
+    request.problem.horizon = 10000
+    response = graph.call(graph.plan_client, request)
+    assert not response.success and response.solver_status == 'failed', response.message
+    assert 'LinAlgError' not in response.message and 'singular' in response.message
+    assert 'control bound' in response.message, response.message
+
+
+def test_evaluate_names_violated_constraints():
+    """The core: a feasible path succeeds; an infeasible one names each broken constraint."""
+    problem = load_scenario('paper_range_squared')
+    assert plan_result.evaluate(problem, problem.initial_guess()).success
+    bad = plan_result.evaluate(problem, np.full((7, 2), 1e6))
+    assert not bad.success and bad.status == 'evaluated'
+    assert 'control bound' in bad.message and 'goal ball' in bad.message, bad.message
+    assert bad.constraint_violation > 1e12
+    with pytest.raises(errors.ProblemError, match='singular.*control bound'):
+        plan_result.evaluate(dataclasses.replace(problem, horizon=10000, initial_controls=None),
+                             np.full((10000, 2), 1e6))
 
 
 def _bad_requests():

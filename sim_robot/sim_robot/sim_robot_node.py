@@ -444,7 +444,7 @@ def main(args: Optional[List[str]] = None) -> int:
     :func:`og_planner.ros.node_runner.run_node`: a signal sets a flag, the callback in progress
     finishes, then the spin loop ends and the node is destroyed.
     """
-    return run_node(SimRobotNode, NODE_NAME, args=args, refusal='')
+    return run_node(SimRobotNode, NODE_NAME, args=args, refusal='', unique_name=True)
 
 
 if __name__ == '__main__':

@@ -17,7 +17,10 @@ Graph (names relative, docs/ARCHITECTURE.md):
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
-  latest accepted plan. Only successful plans and ``initial`` evaluations are published;
+  latest accepted plan. Only successful plans and feasible ``initial`` evaluations are
+  published (an evaluated path that breaks the control bound or misses the goal ball is
+  answered ``success = false``, ``solver_status = "infeasible"``, the message naming the
+  constraint);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every second and after each request:
   plans served and failed, ``refused requests`` and ``refused parameters`` (changes refused
   by the node's validators; values outside a descriptor's range are refused by rclpy
@@ -109,7 +112,7 @@ from og_planner.ros import conversions, markers
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import declare_parameters
-from og_planner.planner.workers import Busy, WorkerPool
+from og_planner.planner.workers import Busy, WorkerPool, WorkerStartError
 from og_planner.ros.refusals import RefusalLog
 from og_planner.planner.settings import (
     PlannerSettings,
@@ -140,17 +143,32 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
+#: Requests (``plan`` requests, goals, result and cancel requests of ``plan_trajectory``)
+#: the middleware holds for the node before it takes them (KEEP_LAST: one more drops the
+#: oldest, unanswered). rclpy's default (``qos_profile_services_default``) is 10, which
+#: silently dropped every request of a burst beyond about 10 pending (issue 19); the node
+#: takes a request within milliseconds and answers it ``busy`` when its own queue
+#: (``max_queued_requests``) is full, so this depth only needs to hold the requests that
+#: arrive between two takes: bursts of :data:`REQUEST_QUEUE_DEPTH` from any number of
+#: clients are answered (measured: docs/PLANNER_REQUESTS.md).
+REQUEST_QUEUE_DEPTH = 1000
+
+#: QoS of the ``plan`` service and of the action's goal, result and cancel services:
+#: reliable, volatile, KEEP_LAST :data:`REQUEST_QUEUE_DEPTH`.
+REQUEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REQUEST_QUEUE_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+
 #: Status of a request refused before solving.
 INVALID_REQUEST = 'invalid_request'
 #: Status of a request refused because every worker is busy and the queue is full.
 BUSY = 'busy'
+#: Status of an evaluation (``initial``) whose path violates a constraint.
+INFEASIBLE = 'infeasible'
 #: Status (and ending) of a canceled goal.
 CANCELED = 'canceled'
 #: Executor threads beyond one per running or queued request.
 SPARE_THREADS = 3
-
-#: Constraint violations (squared form) above this are reported in the response message.
-FEASIBILITY_TOL = 1e-9
 
 #: Period of the planner's /diagnostics status [s] (also published after every request).
 DIAGNOSTICS_PERIOD = 1.0
@@ -173,8 +191,9 @@ class PlannerNode(Node):
     ProblemError
         When the parameters given at start-up (a parameter file, ``-p`` overrides)
         do not form a valid problem; the message names the parameter.
-    RuntimeError
-        When a solver worker does not start.
+    WorkerStartError
+        When a solver worker does not start (e.g. ``worker_memory_limit`` too small for
+        the smallest solve on this machine); :func:`main` exits 1 with the reason.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -214,11 +233,14 @@ class PlannerNode(Node):
         # enough threads: executor_threads()); parameter services stay responsive.
         self._plan_group = ReentrantCallbackGroup()
         self.plan_service = self.create_service(Plan, PLAN_SERVICE, self._on_plan,
+                                                qos_profile=REQUEST_QOS,
                                                 callback_group=self._plan_group)
         self.plan_action = ActionServer(
             self, PlanTrajectory, PLAN_ACTION, execute_callback=self._on_plan_goal,
             goal_callback=self._on_goal_request,
             cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            goal_service_qos_profile=REQUEST_QOS, result_service_qos_profile=REQUEST_QOS,
+            cancel_service_qos_profile=REQUEST_QOS,
             callback_group=self._plan_group)
         p = self._settings.problem
         self.get_logger().info(
@@ -389,6 +411,9 @@ class PlannerNode(Node):
     def _fill_result(self, out: Any, job: PlanJob, result: plan_result.PlanResult,
                      settings: PlannerSettings) -> None:
         out.solver_status = result.status
+        if job.objective == 'initial' and not result.success:
+            # An evaluated path that violates a constraint (the core's message names it).
+            out.solver_status = INFEASIBLE
         out.success = bool(result.success)
         out.objective_value = float(result.objective_value)
         # The plan's promise: lin_aware's own covariances, the nominal Riccati otherwise.
@@ -403,7 +428,7 @@ class PlannerNode(Node):
             f'{job.objective}{"/" + job.measure if job.measure else ""}: {result.status} '
             f'({result.message}); {result.iterations} iterations, '
             f'{1e3 * result.solve_time:.1f} ms, {promise}')
-        if result.constraint_violation > FEASIBILITY_TOL:
+        if result.constraint_violation > plan_result.FEASIBILITY_TOL:
             out.message += f', constraint violation {result.constraint_violation:.3g}'
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
@@ -414,7 +439,7 @@ class PlannerNode(Node):
                 job.objective, job.measure, stamp=stamp, frame_id=settings.frame_id,
                 filter_name=result.filter, plan_id=plan_id, revision=job.revision,
                 start_step=job.start_step)
-            if result.success or job.objective == 'initial':
+            if result.success:
                 if not self._publish(out.trajectory, job.problem, result,
                                      settings.frame_id, stamp):
                     raise _Stopped()
@@ -584,7 +609,8 @@ def main(args: Optional[List[str]] = None) -> int:
 
     return run_node(make_node, NODE_NAME, args=args,
                     executor=lambda: multi_threaded_executor(nodes[-1].executor_threads()),
-                    before_destroy=before_destroy, shutdown_timeout=10.0)
+                    before_destroy=before_destroy, shutdown_timeout=10.0,
+                    refused=(WorkerStartError,), unique_name=True)
 
 
 if __name__ == '__main__':

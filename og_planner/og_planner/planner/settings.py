@@ -55,6 +55,14 @@ DEFAULT_MAX_REQUEST_BYTES = 2 * 2**30
 DEFAULT_WORKER_MEMORY_LIMIT = 3 * 2**30
 #: Largest settable ``max_request_bytes`` / ``worker_memory_limit`` [bytes] (1 TiB).
 MAX_BYTES = 2**40
+#: Smallest non-zero ``worker_memory_limit`` [bytes] (512 MiB). A worker that has solved
+#: the smallest problem once (every objective, one BLAS thread) peaks at 288 MiB of
+#: address space (VmPeak, measured: docs/PLANNER_REQUESTS.md); under 300 MB OpenBLAS
+#: retried its buffer allocation forever (the request was never answered), under 250 MB it
+#: exited the worker (every request failed "worker died (EOFError)"). The floor leaves
+#: room for other BLAS builds and platforms; a limit that is still too small shows at
+#: start-up (:func:`og_planner.planner.worker.warm_up`).
+MIN_WORKER_MEMORY_LIMIT = 2**29
 
 #: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
@@ -133,7 +141,8 @@ PLANNER_PARAMETERS: Dict[str, Tuple[Any, str, str]] = {
     'worker_memory_limit': (DEFAULT_WORKER_MEMORY_LIMIT,
                             'Address-space limit of each solver worker [bytes] (RLIMIT_AS; '
                             'read-only; 0 = none): a backstop behind max_request_bytes.',
-                            f'0 <= worker_memory_limit <= {MAX_BYTES}'),
+                            f'0 (none) or {MIN_WORKER_MEMORY_LIMIT} <= worker_memory_limit '
+                            f'<= {MAX_BYTES} (a solve needs about 300 MB)'),
     'max_horizon': (core_problem.MAX_HORIZON, 'Largest horizon K of a request.',
                     f'1 <= max_horizon <= {core_problem.MAX_HORIZON}'),
     'max_landmarks': (core_problem.MAX_LANDMARKS, 'Most landmarks of a request.',
@@ -262,6 +271,11 @@ def settings_from_parameters(values: Mapping[str, Any],
         low, high = PARAMETER_RANGES[name]
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
             raise ProblemError.for_field(name, value, f'must be an integer in [{low}, {high}]')
+        if name == 'worker_memory_limit' and 0 < value < MIN_WORKER_MEMORY_LIMIT:
+            raise ProblemError.for_field(
+                name, value, f'must be 0 (no limit) or at least {MIN_WORKER_MEMORY_LIMIT} '
+                             f'bytes: a solver worker needs about 300 MB of address space to '
+                             'solve the smallest problem')
         limits[name] = int(value)
     return PlannerSettings(problem, objective, measure, int(iterations), float(time_limit),
                            frame_id, quadrature,

@@ -2,8 +2,11 @@
 
 Started by :class:`og_planner.planner.workers.WorkerPool` as ``python -m og_planner.planner.worker
 --fd N --parent PID --memory-limit BYTES``: it limits its address space, ignores SIGINT,
-dies with its parent (``PR_SET_PDEATHSIG``), then answers :class:`PlanJob` messages over
-the connection (:func:`serve_jobs`). Imports the core only, no rclpy.
+dies with its parent (``PR_SET_PDEATHSIG``), solves the smallest problem once
+(:func:`warm_up`: the solver's imports and OpenBLAS's buffers are allocated while the
+worker is small, and a limit too small for any solve shows at start-up, not on a
+request), then answers :class:`PlanJob` messages over the connection
+(:func:`serve_jobs`). Imports the core only, no rclpy.
 """
 from __future__ import annotations
 
@@ -26,13 +29,17 @@ from og_planner.core.estimation.regression import DEFAULT_QUADRATURE
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning import plan_result
 
-__all__ = ['PROGRESS_PERIOD', 'PlanJob', 'main', 'plan_accepts_progress', 'run_job',
-           'serve_jobs', 'worker_main']
+__all__ = ['PROGRESS_PERIOD', 'WARM_UP_SCENARIO', 'PlanJob', 'main', 'plan_accepts_progress',
+           'run_job', 'serve_jobs', 'warm_up', 'worker_main']
 
 #: Smallest interval between two progress messages of a worker [s] (the first is sent).
 PROGRESS_PERIOD = 0.05
 
 _PR_SET_PDEATHSIG = 1
+
+#: The problem a worker solves once before it says ready (:func:`warm_up`): the smallest
+#: built-in one (K = 7, 3 landmarks).
+WARM_UP_SCENARIO = 'paper_range_squared'
 
 
 @dataclass(frozen=True)
@@ -81,6 +88,22 @@ def run_job(job: PlanJob, progress: Optional[Callable[[Dict[str, Any]], None]] =
                           quadrature=job.quadrature, **extra)
 
 
+def warm_up() -> None:
+    """Solve :data:`WARM_UP_SCENARIO` once (T-LQG and an evaluation), discarding the results.
+
+    The first solve imports the solver's modules (scipy) and makes OpenBLAS allocate its
+    buffers; under an address-space limit too small for that, OpenBLAS exits the process
+    or retries forever ("Memory allocation still failed after 10 retries"), and numpy
+    raises ``MemoryError``. Doing it before ``ready`` turns all three into a worker that
+    does not start (the node refuses to start, naming ``worker_memory_limit``) instead of
+    a request that dies or is never answered.
+    """
+    from og_planner.core.models.scenarios import load_scenario
+    problem = load_scenario(WARM_UP_SCENARIO)
+    for objective in ('tlqg', 'initial'):
+        run_job(PlanJob(problem, objective, None, problem.initial_guess(), 50, None))
+
+
 def _limit_memory(limit: int) -> None:
     if limit > 0:
         import resource
@@ -122,13 +145,20 @@ def _number(value: Any) -> float:
 def worker_main(conn: Any, parent_pid: int, memory_limit: int) -> None:
     """Body of a worker process: answer jobs from ``conn`` until it closes or sends None.
 
-    Messages to the node: ``("ready", pid)`` once, then per job ``("progress", id, dict)``
+    Messages to the node: ``("ready", pid)`` once (``("failed", pid, reason)`` when
+    :func:`warm_up` runs out of memory), then per job ``("progress", id, dict)``
     and finally ``("result", id, PlanResult)`` or ``("error", id, type_name, text,
     is_problem_error, field)``.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent_pid)
     _limit_memory(memory_limit)
+    try:
+        warm_up()
+    except MemoryError as err:
+        conn.send(('failed', os.getpid(), f'MemoryError while solving the smallest problem: '
+                                          f'{err}'))
+        return
     serve_jobs(conn)
 
 

@@ -55,6 +55,7 @@ __all__ = [
     'Busy',
     'Outcome',
     'WorkerPool',
+    'WorkerStartError',
     'backstop_delay',
 ]
 
@@ -72,6 +73,14 @@ TERMINATE_TIMEOUT = 0.3
 
 #: Environment variables that set the BLAS thread count of a worker (to 1, unless set).
 BLAS_THREAD_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+class WorkerStartError(RuntimeError):
+    """A solver worker did not start.
+
+    It exited, timed out or could not solve the smallest problem
+    (:func:`og_planner.planner.worker.warm_up`) within its memory limit.
+    """
 
 
 def backstop_delay(time_limit: Optional[float]) -> Optional[float]:
@@ -195,8 +204,9 @@ class WorkerPool:
 
         Raises
         ------
-        RuntimeError
-            A worker did not become ready within ``timeout`` s.
+        WorkerStartError
+            A worker did not become ready within ``timeout`` s, exited, or could not solve
+            the smallest problem (its memory limit is named).
         """
         with self._cond:
             for _ in range(self.workers):
@@ -229,22 +239,38 @@ class WorkerPool:
         conn = multiprocessing.connection.Connection(ours.detach())
         return _Worker(process=_Process(popen), conn=conn)
 
+    def _limit_hint(self) -> str:
+        if self.memory_limit <= 0:
+            return ''
+        return (f'; worker_memory_limit = {self.memory_limit} bytes may be too small for '
+                'the smallest solve')
+
     def _wait_ready(self, worker: _Worker, deadline: float) -> None:
+        """Wait for the worker's ``ready``; raise :class:`WorkerStartError` saying why not."""
         while not worker.ready:
             remaining = deadline - time.monotonic()
             if remaining <= 0 or not worker.process.is_alive() and not worker.conn.poll():
-                raise RuntimeError(
-                    f'solver worker {worker.process.pid} not ready (exit code '
-                    f'{worker.process.exitcode})')
+                if worker.process.is_alive():
+                    _end(worker)
+                raise WorkerStartError(
+                    f'solver worker {worker.process.pid} not ready in time (exit code '
+                    f'{worker.process.exitcode})'
+                    + self._limit_hint())
             if worker.conn.poll(min(remaining, 0.1)):
                 try:
                     message = worker.conn.recv()
                 except (EOFError, OSError):
-                    raise RuntimeError(
+                    worker.process.join(timeout=1.0)
+                    raise WorkerStartError(
                         f'solver worker {worker.process.pid} exited while starting (exit '
-                        f'code {worker.process.exitcode})') from None
+                        f'code {worker.process.exitcode})' + self._limit_hint()) from None
                 if message[0] == 'ready':
                     worker.ready, worker.pid = True, int(message[1])
+                elif message[0] == 'failed':
+                    _end(worker)
+                    raise WorkerStartError(
+                        f'solver worker {worker.process.pid} could not start: {message[2]}'
+                        + self._limit_hint())
 
     def stop(self) -> None:
         """Stop: waiting and running requests end ``stopped``; every worker is ended.

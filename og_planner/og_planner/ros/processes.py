@@ -305,6 +305,27 @@ class StopSignal:
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    #: Set by a signal caught by :meth:`catch_early` (before any StopSignal was entered).
+    _early = threading.Event()
+
+    @classmethod
+    def catch_early(cls) -> None:
+        """Record SIGINT / SIGTERM from now on, until a StopSignal is entered.
+
+        For a node executable's start-up (:mod:`og_planner.ros.entry`): a signal during the
+        imports only sets a flag (no ``KeyboardInterrupt`` traceback); the next
+        :meth:`__enter__` takes the flag over, so a signal between the imports and the
+        node's own handler is not lost. Main thread only.
+        """
+        def record(signum, frame) -> None:
+            cls._early.set()
+        for sig in cls.SIGNALS:
+            signal.signal(sig, record)
+
+    @classmethod
+    def caught_early(cls) -> bool:
+        """Whether a signal arrived since :meth:`catch_early`."""
+        return cls._early.is_set()
 
     def __init__(self, restore: bool = False) -> None:
         self._restore = restore
@@ -328,6 +349,8 @@ class StopSignal:
         """Install the handler for :attr:`SIGNALS`, saving the previous handlers."""
         for sig in self.SIGNALS:
             self._previous[sig] = signal.signal(sig, self._handle)
+        if StopSignal._early.is_set():  # a signal during the start-up (catch_early)
+            self._event.set()
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -586,7 +586,7 @@ def main(args: Optional[List[str]] = None) -> int:
     """
     return run_node(TrackerNode, 'tracker', args=args,
                     executor=lambda: multi_threaded_executor(num_threads=4),
-                    before_destroy=_abort_executions, shutdown_timeout=5.0)
+                    before_destroy=_abort_executions, shutdown_timeout=5.0, unique_name=True)
 
 
 def _abort_executions(node: TrackerNode, executor: Any) -> None:

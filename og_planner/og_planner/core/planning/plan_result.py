@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
 from og_planner.core.models.checks import finite_array
-from og_planner.core.models.errors import ObservationSingularityError
+from og_planner.core.models.errors import ObservationSingularityError, ProblemError
 from og_planner.core.planning.gramian import all_measures, observability_gramian
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.problem import PlanningProblem
@@ -31,9 +31,14 @@ from og_planner.core.planning.riccati import (
     tlqg_cost,
 )
 
-__all__ = ["STATUSES", "PlanResult", "Evaluation", "evaluate"]
+__all__ = ["FEASIBILITY_TOL", "STATUSES", "PlanResult", "Evaluation", "evaluate",
+           "violated_constraints"]
 
 STATUSES = ("converged", "iteration_limit", "time_limit", "infeasible", "failed")
+
+#: Largest violation of a squared-form constraint an evaluation accepts as feasible
+#: (the optimizer's default ``feas_tol``).
+FEASIBILITY_TOL = 1e-9
 
 
 @dataclass
@@ -201,6 +206,41 @@ def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:
     }
 
 
+def violated_constraints(problem: PlanningProblem, controls: np.ndarray, c: np.ndarray,
+                         tol: float = FEASIBILITY_TOL) -> List[str]:
+    """Name the constraints of Problem 3 that ``controls`` violate (empty: feasible).
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    controls : ndarray, shape (K, n_u)
+    c : ndarray, shape (K + 1,)
+        :meth:`~og_planner.core.planning.objectives.PlanFunctions.constraints` at
+        ``controls``: ``r_u^2 - ||u_t||^2`` (t = 0..K-1), then ``r_g^2 - ||x_K - x_g||^2``.
+    tol : float, optional
+        Largest accepted violation of a squared-form constraint.
+
+    Returns
+    -------
+    list of str
+        ``"control bound: ..."`` (the largest ``||u_t||``, its step and how many steps
+        exceed ``r_u``) and ``"goal ball: ..."`` (``||x_K - x_g||`` against ``r_g``).
+    """
+    K = int(problem.horizon)
+    out: List[str] = []
+    over = np.flatnonzero(c[:K] < -tol)
+    if over.size:
+        norms = np.linalg.norm(np.asarray(controls, dtype=float), axis=1)
+        t = int(np.argmax(norms))
+        out.append(f"control bound: ||u_{t}|| = {norms[t]:.6g} > r_u = "
+                   f"{float(problem.control_bound):g} ({over.size} of {K} steps exceed it)")
+    if c[K] < -tol:
+        rg = float(problem.goal_radius)
+        distance = float(np.sqrt(max(0.0, rg * rg - float(c[K]))))
+        out.append(f"goal ball: ||x_K - x_g|| = {distance:.6g} > r_g = {rg:g}")
+    return out
+
+
 def evaluate(problem: PlanningProblem, controls: Any) -> Evaluation:
     """Evaluate a control sequence (e.g. "the initial path's evaluation").
 
@@ -214,23 +254,38 @@ def evaluate(problem: PlanningProblem, controls: Any) -> Evaluation:
     Evaluation
         ``status = "evaluated"``, ``objective = "tlqg"``, ``objective_value``
         = the T-LQG cost, plus states, evolution, traces and OG measures.
+        ``success`` says whether the path is feasible (Problem 3's constraints:
+        ``||u_t|| <= r_u``, ``||x_K - x_g|| <= r_g``, within :data:`FEASIBILITY_TOL`);
+        when it is not, ``message`` names the violated constraints
+        (:func:`violated_constraints`).
 
     Raises
     ------
     ProblemError
         Invalid problem or controls; :class:`ObservationSingularityError`
-        when the path passes through a landmark (range/bearing).
+        when the path passes through a landmark (range/bearing); a ``ProblemError``
+        naming ``controls`` (and the violated constraints) when the covariance
+        recursion is numerically singular along the path (e.g. controls of 1e6).
     """
     t0 = time.perf_counter()
     problem.validate()
     U = _check_controls(problem, controls, "controls")
-    q = _evaluate_into(problem, U)
     funcs = PlanFunctions(problem, "tlqg")
     c = funcs.constraints(U.reshape(-1))
+    violated = violated_constraints(problem, U, c)
+    try:
+        q = _evaluate_into(problem, U)
+    except np.linalg.LinAlgError:
+        raise ProblemError(
+            "controls: the covariances along this path cannot be computed (the Kalman "
+            "update is numerically singular)"
+            + (f"; the path is infeasible: {'; '.join(violated)}" if violated else ""),
+            field="controls") from None
     return Evaluation(
         status="evaluated",
-        success=True,
-        message="evaluated given controls",
+        success=not violated,
+        message=("evaluated given controls" if not violated else
+                 f"evaluated given controls: infeasible: {'; '.join(violated)}"),
         objective="tlqg",
         measure=None,
         controls=U,
