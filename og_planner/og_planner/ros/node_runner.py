@@ -43,7 +43,7 @@ from og_planner.core.models.errors import ProblemError, shorten
 from og_planner.ros.processes import StopSignal
 
 __all__ = ['DISCOVERY_WINDOW', 'EXIT_DUPLICATE_NAME', 'EXIT_INVALID_PARAMETERS', 'EXIT_OK',
-           'SPIN_PERIOD', 'run_node', 'same_name_count', 'wait_for_duplicate']
+           'SPIN_PERIOD', 'UNIQUE_LOG', 'run_node', 'same_name_count', 'wait_for_duplicate']
 
 #: Exit code of a clean stop.
 EXIT_OK = 0
@@ -58,6 +58,8 @@ SPIN_PERIOD = 0.1
 #: every 3 s: a new node saw an existing one after 0 to 3.0 s (measured on a loaded 2-core
 #: machine, docs/PLANNER_REQUESTS.md), so the window covers one periodic announcement.
 DISCOVERY_WINDOW = 3.5
+#: Start of the line a ``unique_name`` node logs once its window has passed (it then spins).
+UNIQUE_LOG = 'spinning: no other node named'
 #: Poll period of :func:`wait_for_duplicate` [s].
 DISCOVERY_POLL = 0.05
 
@@ -169,6 +171,9 @@ def run_node(make_node: Callable[[], Any], name: str, *,
                         'would both answer its services and actions (stop the other one or '
                         'start this one under another name, e.g. --ros-args -r __node:=NAME)')
                     return EXIT_DUPLICATE_NAME
+                if unique_name and not stop.is_set():
+                    rclpy.logging.get_logger(name).info(
+                        f'{UNIQUE_LOG} {node.get_fully_qualified_name()!r} on the graph')
                 spinner = executor()
                 spinner.add_node(node)
                 while not stop.is_set() and rclpy.ok() \
