@@ -420,3 +420,39 @@ def test_the_action_has_the_service_fields():
     assert PlanTrajectory.Feedback.get_fields_and_field_types() == {
         'iteration': 'uint32', 'objective': 'double', 'kkt_error': 'double',
         'elapsed': 'double'}
+
+
+def test_worker_memory_limit_has_a_floor():
+    """A worker_memory_limit below what the smallest solve needs is refused, naming it.
+
+    (Before: 300 MB was accepted and the worker spun in OpenBLAS's allocation retries, the
+    request never answered; at 250 MB every request failed "worker died (EOFError)".)
+    """
+    from og_planner.core.models.errors import ProblemError
+    from og_planner.core.models.scenarios import load_scenario
+    from og_planner.planner.settings import MIN_WORKER_MEMORY_LIMIT, settings_from_parameters
+    base = load_scenario('paper_range_squared')
+    for value in (1, 250_000_000, 300_000_000, MIN_WORKER_MEMORY_LIMIT - 1):
+        with pytest.raises(ProblemError, match='worker_memory_limit') as err:
+            settings_from_parameters({'worker_memory_limit': value}, base)
+        assert str(MIN_WORKER_MEMORY_LIMIT) in str(err.value)
+    for value in (0, MIN_WORKER_MEMORY_LIMIT):
+        assert settings_from_parameters(
+            {'worker_memory_limit': value}, base).pool['worker_memory_limit'] == value
+
+
+def test_a_worker_that_cannot_solve_within_its_limit_does_not_start():
+    """Below the floor (pool built directly): the pool's start says so, naming the limit.
+
+    The worker solves the smallest problem before it says ready (``warm_up``), so a limit
+    too small ends the start-up with the reason, never a request with silence.
+    """
+    from og_planner.planner.workers import WorkerPool, WorkerStartError
+    pool = WorkerPool(1, 0, 250_000_000)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(WorkerStartError, match='worker_memory_limit = 250000000'):
+            pool.start(timeout=60.0)
+        assert time.monotonic() - t0 < 60.0
+    finally:
+        pool.stop()

@@ -2,6 +2,10 @@
 
 Graph (names relative, docs/ARCHITECTURE.md):
 
+* every request is answered (a plan, ``busy``, or a refusal with its reason), never
+  dropped: the service and the action's goal, result and cancel services hold
+  :data:`REQUEST_QUEUE_DEPTH` requests (:data:`REQUEST_QOS`), far more than the node's own
+  queue, so the node decides, not the middleware (docs/PLANNER_REQUESTS.md);
 * service ``plan`` (og_interfaces_msgs/srv/Plan) and action ``plan_trajectory``
   (og_interfaces_msgs/action/PlanTrajectory: the same request as goal, the same answer as
   result, feedback per solver iteration, cancel), one code path (:meth:`PlannerNode.serve`);
