@@ -382,17 +382,23 @@ def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
     assert s['plans'][0]['replay_check'] is None  # no seed recorded: no replay
 
 
-def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
-    """A killed recording (no metadata.yaml) is reported from a repaired copy, and said so.
-
-    The bag itself is left as it is unless --repair-in-place is asked for.
-    """
+def _killed_copy(record, tmp_path):
+    """Write a finished run bag ``good`` and a copy of its storage alone, ``killed``."""
     good = tmp_path / 'good'
     _write_run_bag(good, record, _run_info(record))
     bag = tmp_path / 'killed'
     bag.mkdir()
     original = next(good.glob('*.mcap')).read_bytes()
     (bag / 'killed.mcap').write_bytes(original)
+    return good, bag, original
+
+
+def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
+    """A killed recording (no metadata.yaml) is reported from a repaired copy, and said so.
+
+    The bag itself is left as it is unless --repair-in-place is asked for.
+    """
+    good, bag, original = _killed_copy(record, tmp_path)
     total = bag_info_count(good)
     before = sorted(p.name for p in tmp_path.iterdir())
     out = tmp_path / 'out'
@@ -432,12 +438,7 @@ def test_read_bag_repair_modes(record, tmp_path):
     from og_planner.bag.errors import BagError
     from og_planner.report.bag_read import read_bag
 
-    good = tmp_path / 'good'
-    _write_run_bag(good, record, _run_info(record))
-    bag = tmp_path / 'killed'
-    bag.mkdir()
-    original = next(good.glob('*.mcap')).read_bytes()
-    (bag / 'killed.mcap').write_bytes(original)
+    good, bag, original = _killed_copy(record, tmp_path)
     scratch = tmp_path / 'scratch'
     scratch.mkdir()
     contents = read_bag(bag, scratch=scratch)
