@@ -42,5 +42,8 @@
     # trajectory names (BeliefTrajectory.filter: slr for a lin_aware plan; ekf when it names
     # none), or ekf, iekf (iterated EKF, Gauss-Newton) or slr (statistically linearized).
     filter: auto
-    iekf_max_iterations: 20         # iteration cap of iekf (an integer >= 1)
-    iekf_tolerance: 1.0e-10         # stop when ||x_{i+1} - x_i|| <= this (finite, > 0)
+    iekf_max_iterations: 20         # iteration cap of iekf (an integer in [1, 1000])
+    iekf_tolerance: 1.0e-10         # stop when ||x_{i+1} - x_i|| <= this (in [1e-15, 1e6])
+    # [s] of computation per step (control, filter update, replan trigger; not the waits):
+    # a step beyond it aborts the execution instead of blocking the tracker.
+    step_time_budget: 5.0

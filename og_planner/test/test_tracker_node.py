@@ -524,22 +524,17 @@ def test_cancel_while_waiting(graph, robot):
     ('frame_id', '', 'non-empty'),
     ('filter', 'ukf', "filter = 'ukf': unknown filter"),
     ('filter', 'AUTO', "filter = 'AUTO'"),
-    ('iekf_max_iterations', 0, 'iekf_max_iterations = 0: must be an integer >= 1'),
-    ('iekf_max_iterations', -3, 'iekf_max_iterations = -3'),
-    ('iekf_tolerance', float('nan'), 'iekf_tolerance = nan: must be a finite number > 0'),
-    ('iekf_tolerance', 0.0, 'iekf_tolerance = 0.0'),
-    ('iekf_tolerance', float('inf'), 'iekf_tolerance = inf'),
     ('replan_mode', 'sometimes', "replan_mode = 'sometimes': must be one of none, every"),
     ('replan_mode', True, 'replan_mode = True: must be one of none, every, deviation'),
     ('replan_mode', 0, 'replan_mode = 0: must be one of none'),  # only False is deprecated
     ('replan_nis_probability', 1.0, 'replan_nis_probability = 1.0: must be in (0, 1)'),
-    ('replan_sigma_bound', 0.0, 'replan_sigma_bound = 0.0: must be in (0'),
-    ('replan_sigma_bound', float('nan'), 'replan_sigma_bound: need a finite number'),
     ('replan_on_failure', 'retry', "replan_on_failure = 'retry': must be one of continue"),
     ('on_inconsistent', 'warn', "on_inconsistent = 'warn': must be one of abort, fail"),
-    ('max_range', -2.0, 'max_range = -2.0: must be in (0'),
     ('goal_confidence', 0.0, 'goal_confidence'),
     ('nis_band', 'lower', "nis_band = 'lower'"),
+    ('step_time_budget', 0.001, 'step_time_budget = 0.001: must be in [0.01, 3600] [s]'),
+    ('step_time_budget', 1e5, 'step_time_budget = 100000.0: must be in [0.01, 3600]'),
+    ('step_time_budget', float('nan'), 'step_time_budget: need a finite number'),
 ])
 def test_bad_parameters_are_refused(graph, name, value, fragment):
     before = graph.tracker.get_parameter(name).value
@@ -560,6 +555,13 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     ('replan_period', 0), ('replan_nis_window', -1), ('replan_timeout', 0.001),
     ('replan_max_iterations', 100001), ('replan_time_limit', -1.0), ('gate_wait', 61.0),
     ('consistency_window', 0), ('max_gated_fraction', 1.5), ('replan_timeout', 1e5),
+    # Issue 19: the values that wedged the tracker, and other degenerate ones.
+    ('iekf_max_iterations', 4611686018427387904), ('iekf_max_iterations', 1000000),
+    ('iekf_max_iterations', 1001), ('iekf_max_iterations', 0), ('iekf_max_iterations', -3),
+    ('iekf_tolerance', 5e-324), ('iekf_tolerance', 1e-20), ('iekf_tolerance', 0.0),
+    ('iekf_tolerance', float('nan')), ('iekf_tolerance', float('inf')),
+    ('max_range', 5e-324), ('max_range', -2.0), ('replan_sigma_bound', 5e-324),
+    ('replan_sigma_bound', 0.0), ('replan_sigma_bound', float('nan')),
 ])
 def test_parameters_outside_their_descriptor_range_are_refused(graph, name, value):
     """Rclpy refuses a value outside the descriptor's range, naming the parameter."""

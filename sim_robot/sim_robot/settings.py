@@ -17,7 +17,9 @@ problem by :func:`og_planner.ros.problem_parameters.problem_from_parameters` —
 conversion — so that both nodes read the same parameters the same way. The planner-only
 fields the robot does not have (goal, horizon, control bound and weight, initial path) are
 taken from the scenario, with the goal put at the start and no initial path, so that they
-always pass the problem's validation: only the true system is checked.
+always pass the problem's validation: only the true system is checked. ``control_bound``
+(the planner's name and range, default the scenario's) is the robot's actuator limit: a
+command above it is refused; changing it rebuilds nothing.
 
 Ranges: the problem parameters have the planner's (the core's,
 :mod:`og_planner.core.models.problem`): positions within +-1e6, covariance entries and
@@ -43,7 +45,8 @@ import numpy as np
 from og_planner.ros import conversions
 from og_planner.core.models.errors import ProblemError, format_value
 from og_planner.ros.parameters import ParameterSpec
-from og_planner.core.models.problem import MAX_NAME_LENGTH, PlanningProblem, check_name
+from og_planner.core.models.problem import (MAX_CONTROL_BOUND, MAX_NAME_LENGTH,
+                                            PlanningProblem, check_name)
 from og_planner.ros import problem_parameters
 from og_planner.ros import field_values
 
@@ -102,7 +105,14 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
     'landmark_positions': ('double_array', 'Landmark positions in the map frame, flat x0, y0, '
                            'x1, y1, ... [m]; [] = the scenario\'s.',
                            'an even count, 1 to 200 points, |.| <= 1e6'),
+    'control_bound': ('double', 'Actuator limit r_u: a command with ||u||_2 above it (relative '
+                      'tolerance COMMAND_BOUND_RTOL) is refused, not applied.',
+                      '0 < r_u <= 1e6'),
 }
+
+#: Descriptor ranges of the scalar true-system parameters (the planner's).
+_SYSTEM_RANGES = {**problem_parameters.SYSTEM_PARAMETER_RANGES,
+                  'control_bound': (0.0, MAX_CONTROL_BOUND)}
 
 #: The robot's own parameters.
 NODE_PARAMETERS = (
@@ -151,7 +161,7 @@ def parameter_specs(scenario: PlanningProblem) -> Tuple[ParameterSpec, ...]:
     """
     defaults = problem_parameters.problem_to_parameters(scenario)
     system = tuple(ParameterSpec(name, kind, defaults[name], description, constraints,
-                                 range=problem_parameters.SYSTEM_PARAMETER_RANGES.get(name))
+                                 range=_SYSTEM_RANGES.get(name))
                    for name, (kind, description, constraints) in _SYSTEM_DOCS.items())
     return (SCENARIO_PARAMETER,) + system + NODE_PARAMETERS
 
@@ -226,6 +236,7 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
         params['goal'] = field_values.flat(start[:2])
     params['initial_path'] = []
     params['control_weight'] = []
+    params['control_bound'] = values['control_bound']  # the actuator limit (no reset)
     return problem_parameters.problem_from_parameters(params, base=scenario)
 
 

@@ -21,7 +21,8 @@ Graph (all names relative; ``docs/ARCHITECTURE.md``):
 * publishes ``robot_info`` (og_interfaces_msgs/RobotInfo; reliable, transient local, depth
   1: latched) — the ready signal, published once the node serves ``reset_robot`` and steps
   on ``cmd`` and again after every reconfiguration (``revision`` + 1): ready flag, mode,
-  motion and observation model, state and control dimensions, landmarks, workspace bound.
+  motion and observation model, state and control dimensions, landmarks, workspace bound,
+  the noises and the prior of the true system and its control bound.
   Clients (the tracker, og-demo) wait for it instead of guessing start-up times.
 
 Stepping: ``mode: lockstep`` (default) — a command for the current step ``t`` is applied and
@@ -29,12 +30,16 @@ the robot publishes ``ground_truth`` and ``RangeMeasurement(step=t+1)``; a comma
 ``t - 1`` (a retransmission) re-publishes the last ground truth and measurement; any other
 step is ignored (warning, counted). ``mode: timed`` — a timer at ``rate_hz`` steps with the
 last valid command (zero before any). Malformed commands (wrong length, non-finite values)
-are rejected with a warning and counted, never applied. A bearing sensor exactly on one
-of its landmarks (the bearing is undefined there; range and range-squared are defined, 0)
-publishes no measurement for that step (ground truth still), logs a throttled warning and
-is counted. ``reset_robot`` refuses a state that is not finite or whose position lies
-outside ``|x|, |y| <= workspace_bound`` (success false, the message names ``state``; the
-robot is unchanged).
+and commands above the actuator limit (``||u||_2 > control_bound``, relative tolerance
+1e-6) are refused with a warning, counted and recorded in ``/diagnostics`` (``refused
+commands``, ``last refusal``), never applied; so is a command whose step would take the
+state beyond ``|x|, |y| <= workspace_bound`` (or to a non-finite value): the robot stays
+at its step, its generator unchanged, and a lockstep client gets no measurement for it.
+A bearing sensor exactly on one of its landmarks (the bearing is undefined there; range
+and range-squared are defined, 0) publishes no measurement for that step (ground truth
+still), logs a throttled warning and is counted. ``reset_robot`` refuses a state that is
+not finite or whose position lies outside ``|x|, |y| <= workspace_bound`` (success false,
+the message names ``state``; the robot is unchanged).
 
 Shutdown: SIGINT/SIGTERM at any moment end the spin after the callback in progress (a
 reset or a step completes and is published whole), then the node is destroyed; exit code 0.
@@ -50,6 +55,7 @@ Run: ``sim_robot_node --ros-args --params-file <file>``.
 """
 from __future__ import annotations
 
+import copy
 import sys
 from typing import Any, Dict, List, Optional
 
@@ -78,6 +84,7 @@ from og_planner.ros import conversions
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
+from og_planner.ros.field_values import flat
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import ParameterError, declare, declare_parameters
 from og_planner.ros.refusals import RefusalLog
@@ -87,7 +94,8 @@ from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
 from og_planner.core.execution.simulation import Measurement, RobotSimulator, StepResult
 from og_planner.core.models.geometry import yaw_to_quaternion
 
-from .stepping import CommandAction, check_workspace, classify_command, planar_pose
+from .stepping import (CommandAction, check_command_bound, check_workspace, classify_command,
+                       planar_pose)
 
 NODE_NAME = 'sim_robot'
 
@@ -129,8 +137,10 @@ class SimRobotNode(Node):
     counters : dict of str to int
         ``commands_received``, ``commands_applied`` (timed mode: taken as the held
         command), ``commands_retransmitted``, ``commands_ignored`` (wrong step),
-        ``commands_rejected`` (malformed), ``singular_steps`` (no measurement: state on a
-        landmark), ``resets`` (service calls and problem-parameter changes).
+        ``commands_rejected`` (every refused command: malformed, above ``control_bound``,
+        or leaving the workspace), ``commands_over_bound`` and ``steps_outside_workspace``
+        (those two kinds of it), ``singular_steps`` (no measurement: state on a landmark),
+        ``resets`` (service calls and problem-parameter changes).
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -153,7 +163,8 @@ class SimRobotNode(Node):
         self.simulator: RobotSimulator = simulator
         self.counters: Dict[str, int] = dict.fromkeys(
             ('commands_received', 'commands_applied', 'commands_retransmitted',
-             'commands_ignored', 'commands_rejected', 'singular_steps', 'resets'), 0)
+             'commands_ignored', 'commands_rejected', 'commands_over_bound',
+             'steps_outside_workspace', 'singular_steps', 'resets'), 0)
         self._held_control = np.zeros(simulator.n_u)
         self._last_range: Optional[RangeMeasurement] = None
         self._last_pose: Optional[PoseStamped] = None
@@ -245,11 +256,16 @@ class SimRobotNode(Node):
         try:
             control = self.simulator.check_control(msg.values)
         except ProblemError as err:
-            self.counters['commands_rejected'] += 1
-            self.refusals.record('commands', f'command for step {msg.step}: {err}')
-            self.get_logger().warning(
-                f'rejected malformed command for step {msg.step}: {err}',
-                throttle_duration_sec=WARN_THROTTLE_S)
+            self._refuse_command(msg.step, f'rejected malformed command for step {msg.step}: '
+                                 f'{err}')
+            return
+        try:
+            control = check_command_bound(control, self.settings.problem.control_bound)
+        except ProblemError as err:
+            self.counters['commands_over_bound'] += 1
+            self._refuse_command(msg.step, f'refused command for step {msg.step} (not '
+                                 f'applied, the robot stays at step '
+                                 f'{self.simulator.step_index}): {err}')
             return
         if self.settings.mode == 'timed':
             self._held_control = control
@@ -258,8 +274,10 @@ class SimRobotNode(Node):
         current = self.simulator.step_index
         action = classify_command(current, int(msg.step))
         if action is CommandAction.APPLY:
-            self.counters['commands_applied'] += 1
-            self._publish_step(self.simulator.step(control))
+            result = self._step_within_workspace(control, int(msg.step))
+            if result is not None:
+                self.counters['commands_applied'] += 1
+                self._publish_step(result)
         elif action is CommandAction.RETRANSMISSION:
             self.counters['commands_retransmitted'] += 1
             self._republish()
@@ -272,8 +290,36 @@ class SimRobotNode(Node):
                 f'ignored command for step {msg.step}: the robot is at step 0 (accepts step 0)',
                 throttle_duration_sec=WARN_THROTTLE_S)
 
+    def _refuse_command(self, step: int, message: str) -> None:
+        """Count, record (``/diagnostics``) and log a refused command; nothing is applied."""
+        self.counters['commands_rejected'] += 1
+        self.refusals.record('commands', message)
+        self.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _step_within_workspace(self, control: np.ndarray, step: int) -> Optional[StepResult]:
+        """Step a copy of the simulator; keep it only if the new state is in the workspace.
+
+        A state beyond ``|x|, |y| <= workspace_bound`` (or not finite) is refused: the
+        simulator, its generator included, stays as it was (``None`` is returned, the
+        refusal counted as ``steps_outside_workspace``).
+        """
+        trial = copy.deepcopy(self.simulator)
+        result = trial.step(control)
+        try:
+            check_workspace(result.state, self.settings.workspace_bound, field='state')
+        except ProblemError as err:
+            self.counters['steps_outside_workspace'] += 1
+            self._refuse_command(step, f'refused command for step {step}: the step would '
+                                 f'leave the workspace (not applied, the robot stays at step '
+                                 f'{self.simulator.step_index}): {err}')
+            return None
+        self.simulator = trial
+        return result
+
     def _on_step_timer(self) -> None:
-        self._publish_step(self.simulator.step(self._held_control))
+        result = self._step_within_workspace(self._held_control, self.simulator.step_index)
+        if result is not None:
+            self._publish_step(result)
 
     def _publish_step(self, result: StepResult) -> None:
         stamp = self.get_clock().now().to_msg()
@@ -423,6 +469,12 @@ class SimRobotNode(Node):
             landmark.position.x, landmark.position.y = float(pos[0]), float(pos[1])
             msg.landmarks.append(landmark)
         msg.workspace_bound = float(self.settings.workspace_bound)
+        msg.measurement_noise = float(problem.measurement_noise)
+        msg.distance_noise_coeff = float(problem.distance_coeff)
+        msg.process_noise = flat(problem.process_noise)
+        msg.start_mean = flat(problem.start_mean)
+        msg.initial_covariance = flat(problem.initial_covariance)
+        msg.control_bound = float(problem.control_bound)
         return msg
 
     def publish_robot_info(self) -> None:

@@ -4,7 +4,8 @@ The true system itself (:class:`~og_planner.core.execution.simulation.RobotSimul
 core's, shared with the offline Monte Carlo so that the same seeds draw the same random
 numbers in the same order offline and through the ROS graph. Defined here, pure, so that
 the node is a thin adapter: :func:`classify_command` (the lockstep protocol of
-``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on ``reset_robot`` states) and
+``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on ``reset_robot`` states and
+on the state a step would reach), :func:`check_command_bound` (the actuator limit) and
 :func:`planar_pose` (ground truth). numpy only.
 """
 from __future__ import annotations
@@ -17,7 +18,10 @@ import numpy as np
 from og_planner.core.models.errors import ProblemError
 
 __all__ = [
+    'COMMAND_BOUND_ATOL',
+    'COMMAND_BOUND_RTOL',
     'CommandAction',
+    'check_command_bound',
     'check_workspace',
     'classify_command',
     'planar_pose',
@@ -90,6 +94,43 @@ def check_workspace(state: Sequence[float], bound: float, field: str = 'state') 
             field, arr, f'position {"xy"[i]} = {position[i]:.6g} is outside the workspace '
             f'|x|, |y| <= workspace_bound = {bound:g} m')
     return arr
+
+
+#: Relative and absolute tolerance of the actuator limit: a command is refused when
+#: ``||u||_2 > r_u (1 + COMMAND_BOUND_RTOL) + COMMAND_BOUND_ATOL`` (the tracker's clipped
+#: commands and the solver's feasibility tolerance pass).
+COMMAND_BOUND_RTOL = 1e-6
+COMMAND_BOUND_ATOL = 1e-12
+
+
+def check_command_bound(control: Sequence[float], bound: float) -> np.ndarray:
+    """Return ``control`` checked against the actuator limit ``||u||_2 <= bound``.
+
+    Parameters
+    ----------
+    control : sequence of float
+        A finite control (already checked for its length and finiteness).
+    bound : float
+        ``control_bound`` r_u.
+
+    Returns
+    -------
+    ndarray
+        The control as floats.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``values``: the norm exceeds ``bound`` beyond :data:`COMMAND_BOUND_RTOL`.
+    """
+    u = np.asarray(control, dtype=float).reshape(-1)
+    with np.errstate(over='ignore'):
+        norm = float(np.linalg.norm(u))
+    if not norm <= bound * (1.0 + COMMAND_BOUND_RTOL) + COMMAND_BOUND_ATOL:
+        raise ProblemError.for_field(
+            'values', u, f'||u||_2 = {norm:.6g} exceeds the robot\'s control bound '
+            f'control_bound = {bound:g}')
+    return u
 
 
 def planar_pose(state: Sequence[float], motion_model: str) -> Tuple[float, float, float]:

@@ -2,9 +2,10 @@
 
 :func:`prepare_plan` parses a plan and builds the filter and the controller of its
 execution (raising :class:`GoalError` with the reason when it cannot run);
-:func:`plan_reason` checks a parsed plan on its own terms (finite values, controls within
-the plan's control bound); :func:`robot_mismatch` compares the plan's problem with the
-robot's ``robot_info`` (what its measurements will carry). Both return a reason for the
+:func:`plan_reason` checks a parsed plan on its own terms (finite values, symmetric
+positive semi-definite covariances, a goal radius and a control bound above their floors,
+controls within the plan's control bound); :func:`og_planner.tracker.robot_check.robot_mismatch`
+compares it with the robot's ``robot_info``. Both return a reason for the
 log and ``/diagnostics`` (``None``: fine); :func:`bounded` cuts a reason to
 :data:`MAX_REASON_CHARS`. :func:`execution_filter` chooses the execution's filter from the
 tracker's ``filter`` parameter and the plan (:func:`filter_parameter_reason` checks those
@@ -25,7 +26,7 @@ import numpy as np
 
 from builtin_interfaces.msg import Time
 from og_interfaces_msgs.action import Execute
-from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, RobotInfo
+from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory
 
 from og_planner.ros.conversions import (
     belief_to_msg,
@@ -43,10 +44,12 @@ from og_planner.core.execution.replanning import ACCEPTED_STATUSES, ReplanError,
 from og_planner.core.planning.riccati import rollout
 from og_planner.tracker.lockstep import Abort
 
-__all__ = ['AUTO_FILTER', 'DRIFT_WARNING', 'FILTER_CHOICES', 'GoalError', 'MAX_REASON_CHARS',
-           'PreparedPlan', 'bounded', 'execution_feedback', 'execution_filter',
-           'execution_result', 'execution_summary', 'filter_parameter_reason', 'plan_reason',
-           'prepare_plan', 'replanned_from_response', 'robot_mismatch', 'step_belief']
+__all__ = ['AUTO_FILTER', 'DRIFT_WARNING', 'FILTER_CHOICES', 'GoalError', 'IEKF_RANGES',
+           'MAX_IEKF_ITERATIONS', 'MAX_REASON_CHARS', 'MIN_CONTROL_BOUND', 'MIN_GOAL_RADIUS',
+           'MIN_IEKF_TOLERANCE', 'PSD_TOLERANCE', 'PreparedPlan', 'bounded',
+           'covariance_reason', 'execution_feedback', 'execution_filter', 'execution_result',
+           'execution_summary', 'filter_parameter_reason', 'plan_reason', 'prepare_plan',
+           'replanned_from_response', 'step_belief']
 
 #: The tracker's ``filter`` value that executes a plan with the filter its trajectory names.
 AUTO_FILTER = 'auto'
@@ -57,13 +60,25 @@ FILTER_CHOICES = (AUTO_FILTER,) + tuple(FILTERS)
 MAX_REASON_CHARS = 300
 
 
+#: Smallest goal radius r_g [m] an execution is judged against (5e-324 squared is 0: the
+#: goal-ball distance of the verdict would divide by it).
+MIN_GOAL_RADIUS = 1e-9
+#: Smallest control bound r_u of a plan that is executed.
+MIN_CONTROL_BOUND = 1e-9
+#: Relative tolerance of the planned covariances' symmetry and semi-definiteness:
+#: ``|P - P^T| <= tol s`` and ``lambda_min(P) >= -tol s``, ``s = max(1, max |P_ij|)``.
+PSD_TOLERANCE = 1e-9
+
+
 def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndarray
                 ) -> Optional[str]:
     """Why a parsed plan cannot be executed on its own terms (``None`` when it can).
 
-    Non-finite means, covariances or controls, and controls above the plan's control bound
-    (``||u_t||_2 <= r_u``, with a relative tolerance of 1e-6 for the solver's feasibility
-    tolerance).
+    Non-finite means, covariances or controls; a planned covariance that is not symmetric
+    positive semi-definite (:data:`PSD_TOLERANCE`); a goal radius or control bound below
+    :data:`MIN_GOAL_RADIUS` / :data:`MIN_CONTROL_BOUND`; controls above the plan's control
+    bound (``||u_t||_2 <= r_u``, with a relative tolerance of 1e-6 for the solver's
+    feasibility tolerance).
     """
     for name, arr in (('trajectory.beliefs[].mean', states),
                       ('trajectory.beliefs[].covariance', covs),
@@ -72,6 +87,14 @@ def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndar
         if np.any(bad):
             t = int(np.argwhere(bad)[0][0])
             return f'{name}: non-finite values at step {t}: {format_value(arr[t], 80)}'
+    reason = covariance_reason(covs)
+    if reason is not None:
+        return reason
+    for name, value, floor in (('goal_radius', problem.goal_radius, MIN_GOAL_RADIUS),
+                               ('control_bound', problem.control_bound, MIN_CONTROL_BOUND)):
+        if not float(value) >= floor:
+            return (f'trajectory.problem.{name} = {float(value):g}: must be >= {floor:g} '
+                    '(a degenerate bound)')
     bound = float(problem.control_bound)
     with np.errstate(over='ignore'):
         norms = np.linalg.norm(controls, axis=1)
@@ -84,32 +107,29 @@ def plan_reason(problem, states: np.ndarray, covs: np.ndarray, controls: np.ndar
     return None
 
 
-def robot_mismatch(problem, info: RobotInfo) -> Optional[str]:
-    """How the plan's problem differs from the robot's ``robot_info`` (``None``: it matches).
+def covariance_reason(covs: np.ndarray) -> Optional[str]:
+    """Why the planned covariances ``(K+1, n, n)`` are not symmetric PSD (``None``: they are).
 
-    Compared: motion model, state and control dimensions, observation model and the set of
-    landmark ids (what the measurements of the robot carry).
+    Within :data:`PSD_TOLERANCE` relative to ``max(1, max |P_ij|)`` of each matrix; the
+    reason names the first bad step.
     """
-    motion = problem.motion()
-    ids = sorted(int(i) for i in np.asarray(problem.landmark_ids).reshape(-1))
-    robot_ids = sorted(int(lm.id) for lm in info.landmarks)
-    diffs = []
-    if problem.motion_model != info.motion_model:
-        diffs.append(f'motion model {problem.motion_model!r} (robot: {info.motion_model!r})')
-    if motion.n_x != info.state_dim:
-        diffs.append(f'state dimension {motion.n_x} (robot: {info.state_dim})')
-    if motion.n_u != info.control_dim:
-        diffs.append(f'control dimension {motion.n_u} (robot: {info.control_dim})')
-    if problem.observation_model != info.observation_model:
-        diffs.append(f'observation model {problem.observation_model!r} '
-                     f'(robot: {info.observation_model!r})')
-    if ids != robot_ids:
-        diffs.append(f'landmark ids {format_value(ids, 60)} (robot: '
-                     f'{format_value(robot_ids, 60)})')
-    if not diffs:
+    covs = np.asarray(covs, dtype=float)
+    if covs.size == 0:
         return None
-    return ('the plan does not match the robot (robot_info revision '
-            f'{info.revision}): ' + '; '.join(diffs))
+    scale = np.maximum(1.0, np.max(np.abs(covs), axis=(1, 2)))
+    asym = np.max(np.abs(covs - np.swapaxes(covs, 1, 2)), axis=(1, 2))
+    bad = asym > PSD_TOLERANCE * scale
+    if np.any(bad):
+        t = int(np.argmax(bad))
+        return (f'trajectory.beliefs[{t}].covariance: not symmetric (max |P - P^T| = '
+                f'{asym[t]:.3g}): {format_value(covs[t], 80)}')
+    lam = np.linalg.eigvalsh(0.5 * (covs + np.swapaxes(covs, 1, 2)))[:, 0]
+    bad = lam < -PSD_TOLERANCE * scale
+    if np.any(bad):
+        t = int(np.argmax(bad))
+        return (f'trajectory.beliefs[{t}].covariance: not positive semi-definite (smallest '
+                f'eigenvalue {lam[t]:.3g}): {format_value(covs[t], 80)}')
+    return None
 
 
 def bounded(text: str) -> str:
@@ -122,13 +142,25 @@ def bounded(text: str) -> str:
 DRIFT_WARNING = 1e-6
 
 
+#: Largest ``iekf_max_iterations``: 1000 Gauss-Newton steps of a 3-state filter take about
+#: 50 ms (a step of 4.6e18 would never end).
+MAX_IEKF_ITERATIONS = 1000
+#: Smallest ``iekf_tolerance`` [state units] (about 5 ulp of 1).
+MIN_IEKF_TOLERANCE = 1e-15
+#: Accepted ranges ``(low, high)`` of the iterated EKF's parameters (both ends included).
+IEKF_RANGES = {'iekf_max_iterations': (1, MAX_IEKF_ITERATIONS),
+               'iekf_tolerance': (MIN_IEKF_TOLERANCE, 1e6)}
+
+
 def filter_parameter_reason(name: str, value: Any) -> Optional[str]:
     """Why ``value`` is refused for the tracker parameter ``name`` (``None`` when valid).
 
     ``filter`` must be one of :data:`FILTER_CHOICES`; ``iekf_max_iterations`` and
     ``iekf_tolerance`` are checked by :func:`og_planner.core.estimation.filters.check_filter` (an
-    integer
-    ``>= 1``; finite and ``> 0``). The reason names the parameter.
+    integer ``>= 1``; finite and ``> 0``) and, since they bound the work of every update,
+    against :data:`IEKF_RANGES`: at most :data:`MAX_IEKF_ITERATIONS` iterations, a tolerance
+    of at least :data:`MIN_IEKF_TOLERANCE` (below the round-off of a state of order 1, an
+    iteration would never stop before its cap). The reason names the parameter.
     """
     try:
         if name == 'filter':
@@ -141,6 +173,11 @@ def filter_parameter_reason(name: str, value: Any) -> Optional[str]:
             check_filter('iekf', tolerance=value)
     except ProblemError as exc:
         return str(exc)
+    if name in IEKF_RANGES:
+        low, high = IEKF_RANGES[name]
+        if not low <= float(value) <= high:
+            return (f'{name} = {format_value(value)}: must be in [{low:g}, {high:g}] (it '
+                    'bounds the work of every measurement update)')
     return None
 
 

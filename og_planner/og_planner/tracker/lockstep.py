@@ -315,6 +315,54 @@ class LockstepLink:
                 raise error(timeout_message)
         return future.result()
 
+    def compute(self, work: Callable[[], Any], budget: float, interrupted: Callable[[], None],
+                over_budget: str) -> Any:
+        """Run ``work()`` within ``budget`` seconds; return its result (or raise its error).
+
+        The work runs on a daemon thread of its own while the caller waits, waking every
+        50 ms for ``interrupted`` (cancel, shutdown), so that neither a long computation nor
+        a shutdown request leaves the tracker blocked. Past the budget the caller gets
+        :class:`Abort` (``over_budget``, an error) and the work is abandoned: it only holds
+        the objects of its own execution, and its thread does not keep the process alive.
+
+        Parameters
+        ----------
+        work : callable
+            The computation (e.g. the filter update of a step).
+        budget : float
+            Seconds it may take.
+        interrupted : callable
+            As in :meth:`exchange` (called with the condition held).
+        over_budget : str
+            The message of the :class:`Abort` raised past the budget.
+
+        Raises
+        ------
+        Abort
+            Past the budget, or raised by ``interrupted``.
+        """
+        done = threading.Event()
+        outcome: dict = {}
+
+        def run() -> None:
+            try:
+                outcome['value'] = work()
+            except BaseException as exc:  # handed to the caller
+                outcome['error'] = exc
+            finally:
+                done.set()
+
+        threading.Thread(target=run, name='tracker-step', daemon=True).start()
+        deadline = self._clock() + budget
+        while not done.wait(timeout=min(0.05, max(0.0, deadline - self._clock()))):
+            with self._cond:
+                interrupted()
+            if self._clock() >= deadline:
+                raise Abort(over_budget)
+        if 'error' in outcome:
+            raise outcome['error']
+        return outcome.get('value')
+
     def exchange(self, t: int, values: Sequence[float], timeout: float, period: float,
                  interrupted: Callable[[], None]) -> Tuple[np.ndarray, np.ndarray]:
         """Send the command of step ``t``; return the chosen measurement of step ``t + 1``.

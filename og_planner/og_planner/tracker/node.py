@@ -57,6 +57,7 @@ exits with code 0.
 from __future__ import annotations
 
 import contextlib
+import gc
 import sys
 import threading
 import time
@@ -94,7 +95,8 @@ from og_planner.tracker.lockstep import Abort, LockstepLink, LockstepTimeout, mi
 from og_planner.tracker.diagnostics import TrackerStats, diagnostic_status
 from og_planner.tracker.goals import (DRIFT_WARNING, PreparedPlan, bounded, execution_feedback,
                                       execution_result, execution_summary, prepare_plan,
-                                      robot_mismatch, step_belief)
+                                      step_belief)
+from og_planner.tracker.robot_check import robot_mismatch
 from og_planner.tracker.parameters import (DEFAULTS, PARAMETER_SPECS, current_replan_mode,
                                            deprecated_replan_mode)
 from og_planner.tracker.replanning import (execution_loop, execution_policy, replan_message,
@@ -250,7 +252,7 @@ class TrackerNode(Node):
         info = self.robot_info()
         # Only the info of a robot still on the graph (a stopped robot's stays latched here).
         if info is not None and self._robot_info_sub.get_publisher_count() > 0 and (
-                mismatch := robot_mismatch(prepared.problem, info)) is not None:
+                mismatch := _mismatch(prepared, info)) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
         return prepared
 
@@ -267,6 +269,12 @@ class TrackerNode(Node):
         """Return the robot's latest ``robot_info`` (``None`` before the first)."""
         with self._lock:
             return self._robot_info
+
+    @property
+    def busy(self) -> bool:
+        """Whether a goal is accepted or executing."""
+        with self._lock:
+            return self._busy
 
     def stop_executions(self, timeout: float = 5.0) -> bool:
         """Refuse new goals and abort a running execution; wait (bounded) until it ended.
@@ -384,7 +392,7 @@ class TrackerNode(Node):
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
         policy = self._begin(prepared, record, cfg)
-        self._wait_for_robot(goal_handle, prepared.problem, cfg)
+        self._wait_for_robot(goal_handle, prepared, cfg)
         yaw_index = 2 if prepared.problem.motion_model == 'unicycle' else None
         ekf = prepared.ekf
         prior = record.add(StepRecord(0, ekf.x, ekf.P, prepared.covariances[0]))
@@ -393,8 +401,12 @@ class TrackerNode(Node):
             goal_handle, 'canceled while replanning', 'the tracker is shutting down (replanning)'))
         loop, monitor = execution_loop(prepared, cfg, policy, replanner, record.plan_id,
                                        record.revision)
+        # The computation of a step may take step_time_budget s, plus the wait for a
+        # replan's answer when the policy may replan.
+        budget = cfg['step_time_budget'] + (cfg['replan_timeout'] if policy.mode != 'none'
+                                            else 0.0)
         for t in range(prepared.tracker.horizon):
-            self._run_step(goal_handle, loop, monitor, record, cfg, t, yaw_index)
+            self._run_step(goal_handle, loop, monitor, record, cfg, t, yaw_index, budget)
         self._judge(prepared, monitor, record, cfg)
 
     def _begin(self, prepared: PreparedPlan, record: ExecutionRecord,
@@ -419,28 +431,38 @@ class TrackerNode(Node):
         self._publish_diagnostics()
         return policy
 
-    def _wait_for_robot(self, goal_handle, problem: Any, cfg: Dict[str, Any]) -> None:
+    def _wait_for_robot(self, goal_handle, prepared: PreparedPlan, cfg: Dict[str, Any]) -> None:
         """Wait until the robot is ready, check that it fits the plan, reset it (optional)."""
         self._link.wait_ready(lambda: missing_for_ready(
             self._cmd_pub.get_subscription_count(), self._range_sub.get_publisher_count(),
             self._robot_info, self._robot_info_sub.get_publisher_count()), cfg['ready_timeout'],
             lambda: self._interrupted(goal_handle, 'canceled while waiting for the robot',
                                       'the tracker is shutting down'))
-        if (mismatch := robot_mismatch(problem, self.robot_info())) is not None:
+        if (mismatch := _mismatch(prepared, self.robot_info())) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
         if cfg['reset_robot_on_execute']:
             self._reset_robot(goal_handle, cfg['measurement_timeout'])
 
     def _run_step(self, goal_handle, loop: ReplanningLoop, monitor: ConsistencyMonitor,
                   record: ExecutionRecord, cfg: Dict[str, Any], t: int,
-                  yaw_index: Optional[int]) -> None:
-        """Step ``t``: command, measurement, update (and replan); record, account, publish."""
+                  yaw_index: Optional[int], budget: float) -> None:
+        """Step ``t``: command, measurement, update (and replan); record, account, publish.
+
+        The update (and the replan it may trigger) runs within ``budget`` s
+        (:meth:`~og_planner.tracker.lockstep.LockstepLink.compute`); beyond it the execution
+        aborts naming the step.
+        """
+        def interrupted() -> None:
+            self._interrupted(goal_handle, f'canceled at step {t}',
+                              f'the tracker is shutting down (at step {t})')
         u = loop.control(t)
-        rows, z = self._link.exchange(
-            t, u, cfg['measurement_timeout'], cfg['retransmit_period'],
-            lambda: self._interrupted(goal_handle, f'canceled at step {t}',
-                                      f'the tracker is shutting down (at step {t})'))
-        outcome = loop.update(u, z, rows)
+        rows, z = self._link.exchange(t, u, cfg['measurement_timeout'],
+                                      cfg['retransmit_period'], interrupted)
+        replans = ' + replan_timeout' if budget > cfg['step_time_budget'] else ''
+        outcome = self._link.compute(
+            lambda: loop.update(u, z, rows), budget, interrupted,
+            f'step {t}: the filter update took more than {budget:g} s (step_time_budget'
+            f'{replans}); the execution is aborted')
         with self._lock:
             truth = self._ground_truth.get(t + 1)
         step = record.step_of(loop, outcome, truth)
@@ -573,26 +595,47 @@ def main(args: Optional[List[str]] = None) -> int:
     execution, let the executor send its result, then destroy the node; the exit code is
     0 (1 when the start-up parameters are refused).
     """
-    return run_node(TrackerNode, 'tracker', args=args,
+    code = run_node(TrackerNode, 'tracker', args=args,
                     executor=lambda: multi_threaded_executor(num_threads=4),
-                    before_destroy=_abort_executions, shutdown_timeout=5.0)
+                    before_destroy=_abort_executions, shutdown_timeout=0.5)
+    # The interpreter's last garbage collection over scipy's and rclpy's objects takes
+    # about 0.5 s; nothing is left to collect: the process ends within 1 s of a signal.
+    gc.freeze()
+    return code
+
+
+def _mismatch(prepared: PreparedPlan, info: Optional[RobotInfo]) -> Optional[str]:
+    """:func:`~og_planner.tracker.robot_check.robot_mismatch` of a prepared plan."""
+    if info is None:
+        return 'no robot_info from the robot'
+    return robot_mismatch(prepared.problem, info, prepared.states, prepared.covariances,
+                          trajectory_identity(prepared.plan_msg)[2])
+
+
+#: Seconds the executor keeps spinning after an aborted execution ended, so that its
+#: result reaches the client before the node is destroyed.
+_RESULT_GRACE = 0.1
 
 
 def _abort_executions(node: TrackerNode, executor: Any) -> None:
-    """Abort the execution (its result goes out while the executor still spins)."""
-    done = {'ok': False}
+    """Abort the execution (its result goes out while the executor still spins).
 
-    def _stop() -> None:
-        done['ok'] = node.stop_executions(timeout=5.0)
-    stopper = threading.Thread(target=_stop, daemon=True)
+    Bounded: the execution notices the shutdown within 50 ms in every wait
+    (:class:`~og_planner.tracker.lockstep.LockstepLink`) and in a step's computation
+    (:meth:`~og_planner.tracker.lockstep.LockstepLink.compute`).
+    """
+    running = node.busy
+    stopper = threading.Thread(target=node.stop_executions, kwargs={'timeout': 0.8},
+                               daemon=True)
     stopper.start()
-    end = time.monotonic() + 6.0
+    end = time.monotonic() + 0.9
     while stopper.is_alive() and time.monotonic() < end and rclpy.ok():
-        executor.spin_once(timeout_sec=0.05)
-    # A little longer, so that the aborted goal's result reaches its client.
-    end = time.monotonic() + 0.2
+        executor.spin_once(timeout_sec=0.02)
+    if not running:
+        return
+    end = time.monotonic() + _RESULT_GRACE
     while time.monotonic() < end and rclpy.ok():
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.02)
 
 
 if __name__ == '__main__':

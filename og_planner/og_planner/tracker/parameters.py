@@ -28,8 +28,12 @@ section "The tracker: measurement choice, replanning, verdict". ``filter`` ("aut
 measurement update, built by the core (:class:`~og_planner.core.estimation.ekf.BeliefEKF`): ``auto``
 executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr``
 for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (iterated EKF),
-``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer >= 1) and
-``iekf_tolerance`` (1e-10, finite and > 0) configure ``iekf``. The filter that ran is the
+``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer in [1, 1000])
+and ``iekf_tolerance`` (1e-10, in [1e-15, 1e6]) configure ``iekf`` (both bound the work of
+every update: :data:`og_planner.tracker.goals.IEKF_RANGES`). ``step_time_budget`` (s, 5.0,
+in [0.01, 3600]): the computation a step may take (the control, the filter update, the
+replan trigger; the waits for the measurement and a replan's answer have their own
+timeouts) before the execution aborts, naming the step. The filter that ran is the
 result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
 given as integers.
 
@@ -54,7 +58,8 @@ from og_planner.core.models.errors import ProblemError, format_value
 from og_planner.core.execution.replan_policy import DEPRECATED_REPLAN_MODES, ReplanPolicy
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.ros.parameters import ParameterSpec
-from og_planner.tracker.goals import AUTO_FILTER, filter_parameter_reason
+from og_planner.tracker.goals import (AUTO_FILTER, IEKF_RANGES, MAX_IEKF_ITERATIONS,
+                                      MIN_IEKF_TOLERANCE, filter_parameter_reason)
 
 __all__ = ['CHOICES', 'DEFAULTS', 'NUMBER_RANGES', 'RANGES', 'PARAMETER_SPECS',
            'REPLAN_FIELDS', 'current_replan_mode', 'deprecated_replan_mode', 'parameter_reason',
@@ -93,6 +98,7 @@ DEFAULTS: Dict[str, Any] = {
     'filter': AUTO_FILTER,
     'iekf_max_iterations': DEFAULT_IEKF_MAX_ITERATIONS,
     'iekf_tolerance': DEFAULT_IEKF_TOLERANCE,
+    'step_time_budget': 5.0,
 }
 
 _DESCRIPTIONS = {
@@ -116,7 +122,7 @@ _DESCRIPTIONS = {
                  'one that passes (then the gated one is used: a predict-only step; a second '
                  'gated one ends the wait); in [0, 60]',
     'max_range': 'largest physically possible range [m]: a range above it (range_squared '
-                 'above 0.5 max_range^2) is rejected before the filter; in (0, 1e9]',
+                 'above 0.5 max_range^2) is rejected before the filter; in [1e-9, 1e9]',
     'max_gated_fraction': 'an execution with more than this fraction of its steps gated '
                           '(predict-only) fails; in [0, 1]',
     'max_inconsistent_fraction': 'an execution with more than this fraction of its NIS '
@@ -143,7 +149,7 @@ _DESCRIPTIONS = {
     'replan_nis_probability': 'two-sided chi-square band probability of that window; in '
                               '(0, 1)',
     'replan_sigma_bound': 'Mahalanobis distance of x_hat - x_plan under the planned P beyond '
-                          'which replan_mode "deviation" replans; finite and > 0',
+                          'which replan_mode "deviation" replans; in [1e-9, 1e9]',
     'replan_timeout': 'seconds to wait for the planner\'s answer to a replan; in [0.01, 3600]',
     'replan_on_failure': 'a replan that fails or is not answered within replan_timeout: '
                          '"continue" (on the old plan, counted and reported) or "abort"',
@@ -157,9 +163,14 @@ _DESCRIPTIONS = {
     'filter': 'measurement update of the execution: "auto" (the filter the plan\'s '
               'trajectory names, "ekf" when it names none), "ekf", "iekf" (iterated EKF) or '
               '"slr" (statistically linearized, the lin_aware plan\'s model)',
-    'iekf_max_iterations': 'iteration cap of the iterated EKF (filter iekf); an integer >= 1',
+    'iekf_max_iterations': 'iteration cap of the iterated EKF (filter iekf); an integer in '
+                           f'[1, {MAX_IEKF_ITERATIONS}]',
     'iekf_tolerance': 'stop tolerance ||x_{i+1} - x_i|| of the iterated EKF (filter iekf); '
-                      'finite and > 0',
+                      f'in [{MIN_IEKF_TOLERANCE:g}, {IEKF_RANGES["iekf_tolerance"][1]:g}]',
+    'step_time_budget': 'seconds of computation a step may take (the control, the filter '
+                        'update and the replan trigger; the waits for the measurement and '
+                        'for a replan\'s answer have their own timeouts): a step beyond it '
+                        'aborts the execution, naming the step; in [0.01, 3600]',
 }
 
 #: Accepted ranges ``(floor, cap)`` [s] of the time parameters (both ends included): the
@@ -170,13 +181,18 @@ RANGES: Dict[str, Tuple[float, float]] = {
     'ready_timeout': (0.01, 3600.0),
     'retransmit_period': (0.005, 60.0),
     'diagnostics_period': (0.01, 3600.0),
+    'step_time_budget': (0.01, 3600.0),
 }
+
+#: Floor of the positive lengths and bounds (``max_range``, ``replan_sigma_bound``): a
+#: value such as 5e-324 is degenerate (every range rejected, a replan at every step).
+MIN_POSITIVE = 1e-9
 
 #: Ranges ``(low, high, low_open, high_open)`` of the other numeric parameters.
 NUMBER_RANGES: Dict[str, Tuple[float, float, bool, bool]] = {
     'gate_probability': (0.0, 1.0, True, True),
     'gate_wait': (0.0, 60.0, False, False),
-    'max_range': (0.0, 1e9, True, False),
+    'max_range': (MIN_POSITIVE, 1e9, False, False),
     'max_gated_fraction': (0.0, 1.0, False, False),
     'max_inconsistent_fraction': (0.0, 1.0, False, False),
     'consistency_window': (1, 100000, False, False),
@@ -185,7 +201,7 @@ NUMBER_RANGES: Dict[str, Tuple[float, float, bool, bool]] = {
     'replan_period': (1, 100000, False, False),
     'replan_nis_window': (1, 100000, False, False),
     'replan_nis_probability': (0.0, 1.0, True, True),
-    'replan_sigma_bound': (0.0, 1e9, True, False),
+    'replan_sigma_bound': (MIN_POSITIVE, 1e9, False, False),
     'replan_timeout': (0.01, 3600.0, False, False),
     'replan_max_iterations': (0, 100000, False, False),
     'replan_time_limit': (0.0, 3600.0, False, False),
@@ -200,7 +216,7 @@ CHOICES: Dict[str, Tuple[str, ...]] = {
 _INTEGER_PARAMS = ('consistency_window', 'replan_period', 'replan_nis_window',
                    'replan_max_iterations')
 _DOUBLE_PARAMS = ('measurement_timeout', 'ready_timeout', 'retransmit_period',
-                  'diagnostics_period') + tuple(n for n in NUMBER_RANGES
+                  'diagnostics_period', 'step_time_budget') + tuple(n for n in NUMBER_RANGES
                                                 if n not in _INTEGER_PARAMS)
 _WEIGHT_PARAMS = ('lqr_state_weight', 'lqr_control_weight')
 _FILTER_PARAMS = ('filter', 'iekf_max_iterations', 'iekf_tolerance')
@@ -354,13 +370,19 @@ def _kind(name: str) -> str:
     return 'bool' if isinstance(DEFAULTS[name], bool) else 'string'
 
 
+def _descriptor_range(name: str) -> Optional[Tuple[float, float]]:
+    """Return the closed range of ``name`` for its descriptor (``None``: none, or open)."""
+    if name in NUMBER_RANGES and not any(NUMBER_RANGES[name][2:]):
+        return NUMBER_RANGES[name][:2]
+    return IEKF_RANGES.get(name)
+
+
 #: The tracker's parameters (numbers and weights dynamically typed: the validators check
 #: them, with the wording of :func:`parameter_reason`).
 PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
     ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name],
                   validate=partial(parameter_reason, name),
-                  range=(NUMBER_RANGES[name][:2] if name in NUMBER_RANGES
-                         and not any(NUMBER_RANGES[name][2:]) else None),
+                  range=_descriptor_range(name),
                   # replan_mode: its deprecated false (`-p replan_mode:=off`) must get through
                   dynamic_typing=name in _DOUBLE_PARAMS or name in _WEIGHT_PARAMS
                   or name in ('iekf_tolerance', 'replan_mode'))
