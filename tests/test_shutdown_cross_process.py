@@ -78,6 +78,21 @@ class Client:
         self.spin_until(future.done, 'the execute result')
         return future.result()
 
+    def set_parameters(self, node: str, **values):
+        """Set parameters of ``node`` through its service (``ros2 param set``): results."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f'/{node}/set_parameters')
+        try:
+            assert client.wait_for_service(timeout_sec=self.timeout)
+            future = client.call_async(SetParameters.Request(parameters=[
+                Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]))
+            self.spin_until(future.done, f'{node}/set_parameters')
+            return future.result().results
+        finally:
+            self.node.destroy_client(client)
+
     def destroy(self) -> None:
         self.action.destroy()
         self.executor.shutdown(timeout_sec=1.0)
@@ -177,3 +192,74 @@ def test_nodes_signalled_while_executions_run(graph, plan_msg, sig):
     tracker.popen.send_signal(sig)
     _assert_clean(robot, robot.popen.wait(timeout=30.0))
     _assert_clean(tracker, tracker.popen.wait(timeout=30.0))
+
+
+@pytest.fixture
+def long_plan_msg():
+    """A horizon-300 ``initial`` plan: an execution long enough to be signalled inside."""
+    from og_planner.ros.conversions import trajectory_to_msg
+    from og_planner.core.models.problem import straight_line_controls
+    from og_planner.core.planning.plan_result import evaluate
+    from og_planner.core.models.scenarios import load_scenario
+
+    problem = load_scenario(SCENARIO).copy(horizon=300, initial_controls=None)
+    problem = problem.copy(initial_controls=straight_line_controls(problem).tolist())
+    result = evaluate(problem, problem.initial_guess())
+    return trajectory_to_msg(problem, result.states, result.evolution.P_post, result.controls,
+                             'initial')
+
+
+def test_wedging_parameters_refused_and_sigint_mid_execution_within_one_second(
+        graph, plan_msg, long_plan_msg):
+    """Issue 19: accepted IEKF parameters wedged the tracker; SIGINT did not stop it.
+
+    On main ``iekf_max_iterations`` 4611686018427387904 (or 1e6) and ``iekf_tolerance``
+    5e-324 (or 1e-20) were accepted at run time: the next goal aborted with a false reason,
+    a core spun at 100 % and SIGINT did not end the node within 20 s. Now they are refused
+    naming the parameter; at the caps (1000 iterations, 1e-15) a goal runs, a failing goal
+    (the robot frozen: no measurement) leaves the tracker ready for the next one, and SIGINT
+    in the middle of an execution ends the node within 1 s (exit 0, no traceback) after
+    sending the aborted result.
+    """
+    client, robot, tracker = graph
+    for name, value in (('iekf_max_iterations', 4611686018427387904),
+                        ('iekf_max_iterations', 1000000), ('iekf_tolerance', 5e-324),
+                        ('iekf_tolerance', 1e-20)):
+        (result,) = client.set_parameters('tracker', **{name: value})
+        assert not result.successful and name in result.reason, (name, value, result.reason)
+    results = client.set_parameters('tracker', filter='iekf', iekf_max_iterations=1000,
+                                    iekf_tolerance=1e-15, measurement_timeout=1.0)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    start = time.monotonic()
+    result = client.result(client.send(plan_msg)).result
+    print(f'\nIEKF at its caps: K = 7 executed in {time.monotonic() - start:.2f} s')
+    assert result.filter == 'iekf' and len(result.executed_beliefs) == 8, result.message
+    # A failing goal (the robot frozen after its reset: no measurement), then a good one.
+    robot.popen.send_signal(signal.SIGSTOP)
+    try:
+        handle = client.send(plan_msg)
+        assert handle.accepted
+        failed = client.result(handle).result
+        assert not failed.success and 'reset_robot did not answer' in failed.message, \
+            failed.message
+    finally:
+        robot.popen.send_signal(signal.SIGCONT)
+    result = client.result(client.send(plan_msg)).result
+    assert len(result.executed_beliefs) == 8, result.message
+    # SIGINT while a long execution runs.
+    before = len(client.feedback)
+    handle = client.send(long_plan_msg)
+    assert handle.accepted
+    result_future = handle.get_result_async()
+    client.spin_until(lambda: len(client.feedback) >= before + 3, 'three steps of feedback')
+    start = time.monotonic()
+    tracker.popen.send_signal(signal.SIGINT)
+    code = tracker.popen.wait(timeout=30.0)
+    elapsed = time.monotonic() - start
+    print(f'SIGINT mid-execution (step {client.feedback[-1].feedback.step}): exit {code} in '
+          f'{elapsed:.3f} s')
+    _assert_clean(tracker, code)
+    assert elapsed <= 1.0, elapsed
+    client.spin_until(result_future.done, 'the result of the interrupted execution')
+    result = result_future.result().result
+    assert not result.success and 'shutting down' in result.message, result.message

@@ -319,3 +319,91 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
     replan2 = [p for p in plans if p.revision == 2][0]
     _, states, _, _ = trajectory_from_msg(replan2)
     np.testing.assert_allclose(states[0], core.estimates[4], atol=1e-9)
+
+
+def _tampered(trajectory, change):
+    import copy
+
+    msg = copy.deepcopy(trajectory)
+    change(msg)
+    return msg
+
+
+def _move_landmarks(msg):
+    for lm in msg.problem.landmarks:
+        lm.position.x += 3.0
+
+
+def _negate_covariances(msg):
+    for b in msg.beliefs[1:]:
+        b.covariance = [-v for v in b.covariance]
+
+
+def test_plans_that_do_not_fit_the_robot_are_refused_and_so_are_bad_commands(
+        tmp_path, graph_timeouts):
+    """Issue 19: executions check what they execute; the robot what it is told to do.
+
+    On main each of these plans was accepted and SUCCEEDED (landmarks moved by 3 m: the
+    estimate 2.99 m off, mean NEES 2757), and the robot applied a command of 1e300 (its
+    ranges NaN). Now each goal is rejected in the goal callback, the tracker's
+    /diagnostics name the check, and nothing is commanded; the robot refuses the command
+    (counted in its /diagnostics) and stays where it is; the untampered plan then runs.
+    """
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from og_interfaces_msgs.action import Execute
+    from og_interfaces_msgs.msg import ControlCommand
+    from sim_robot.sim_robot_node import CMD_QOS
+
+    problem = load_scenario(SCENARIO)
+    with DemoGraph.for_problem(problem, tmp_path, sim={'simulate_noise': False},
+                               **graph_timeouts) as graph:
+        client = graph.client
+        diagnostics = graph.subscribe('/diagnostics', DiagnosticArray)
+
+        def status(prefix):
+            for arr in reversed(diagnostics):
+                for s in arr.status:
+                    if s.name.startswith(prefix):
+                        return {kv.key: kv.value for kv in s.values}
+            return {}
+
+        plan = client.plan('tlqg')
+        assert plan.success, plan.message
+        cases = [
+            (_move_landmarks, 'landmark positions: 3 of 3 differ'),
+            (_negate_covariances, 'not positive semi-definite'),
+            (lambda m: setattr(m.problem, 'goal_radius', 1e6), 'beyond the workspace'),
+            (lambda m: setattr(m.problem, 'goal_radius', 5e-324),
+             'goal_radius = 4.94066e-324: must be >= 1e-09'),
+            (lambda m: setattr(m.problem, 'measurement_noise', 0.2), 'measurement_noise'),
+            (lambda m: setattr(m.problem, 'process_noise', [0.3, 0.0, 0.0, 0.2]),
+             'process_noise'),
+            (lambda m: m.beliefs[0].mean.__setitem__(0, -1.4), 'prior mean'),
+        ]
+        for i, (change, fragment) in enumerate(cases):
+            start = time.monotonic()
+            handle = client._wait(client.execute_client.send_goal_async(
+                Execute.Goal(plan=_tampered(plan.trajectory, change))), 'execute goal')
+            refused_in = time.monotonic() - start
+            assert not handle.accepted, fragment
+            assert graph.spin_until(lambda: status('tracker').get('rejected goals') == str(
+                i + 1), 10.0), (fragment, status('tracker'))
+            assert fragment in status('tracker')['last rejected goal'], status('tracker')
+            print(f'\nrefused in {1e3 * refused_in:.1f} ms: '
+                  f'{status("tracker")["last rejected goal"][:160]}')
+        # The robot refuses a command of 1e300 for its current step and does not move.
+        pub = client.node.create_publisher(ControlCommand, 'cmd', CMD_QOS)
+        wait_until(lambda: pub.get_subscription_count() >= 1, 30.0, what='cmd matched')
+        client.reset(seed=0)
+        pub.publish(ControlCommand(step=0, values=[1e300, 0.0]))
+        assert graph.spin_until(
+            lambda: status('sim_robot').get('commands_over_bound') == '1', 10.0), \
+            status('sim_robot')
+        robot = status('sim_robot')
+        assert robot['step'] == '0' and 'control_bound = 0.8' in robot['last refusal']
+        # ... and the plan as planned runs from there.
+        result = client.execute(plan.trajectory)
+        assert result.success, result.message
+        assert all(p.running() for p in graph.procs), graph.logs()

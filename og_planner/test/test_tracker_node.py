@@ -340,6 +340,12 @@ def test_nan_measurement_rejected_and_counted(graph, robot):
         time.sleep(0.05)
 
 
+def _landmark(i: int, x: float, y: float) -> Landmark:
+    lm = Landmark(id=i)
+    lm.position.x, lm.position.y = x, y
+    return lm
+
+
 def assert_rejected(graph, plan_msg, fragment: str) -> str:
     """Assert the goal is rejected in the goal callback, the reason having ``fragment``."""
     before = graph.tracker.stats()['rejected_goals']
@@ -376,13 +382,23 @@ def test_goal_without_any_plan_is_rejected(graph):
     (lambda m: m.beliefs[3].mean.__setitem__(0, float('nan')), 'finite'),
     (lambda m: setattr(m.beliefs[4], 'covariance',
                        [float('inf')] + list(m.beliefs[4].covariance)[1:]), 'finite'),
+    # Issue 19: a tampered plan with negative planned covariances succeeded; so did a goal
+    # radius of 1e6 (beyond the robot's workspace of 1e3 m); 5e-324 is degenerate.
+    (lambda m: [setattr(b, 'covariance', [-v for v in b.covariance]) for b in m.beliefs[1:]],
+     'beliefs[1].covariance: not positive semi-definite'),
+    (lambda m: setattr(m.beliefs[2], 'covariance', [0.1, 0.05, 0.0, 0.1]),
+     'beliefs[2].covariance: not symmetric'),
+    (lambda m: setattr(m.problem, 'goal_radius', 5e-324),
+     'trajectory.problem.goal_radius = 4.94066e-324: must be >= 1e-09'),
+    (lambda m: setattr(m.problem, 'goal_radius', 1e6),
+     'goal_radius = 1e+06 beyond the workspace (workspace_bound = 1000 m)'),
 ])
 def test_goal_with_bad_values_is_rejected(graph, robot, mutate, fragment):
     msg = graph.plan_msg()
     mutate(msg)
     reason = assert_rejected(graph, msg, fragment)
     assert_nothing_sent(graph, robot)
-    if '1e308' in fragment or 'bound' in fragment:
+    if '1e308' in fragment or 'control bound' in fragment:
         assert 'r_u' in reason
 
 
@@ -409,6 +425,18 @@ def test_rejected_goal_is_reported_in_diagnostics(graph):
     ({'landmarks': [Landmark(id=7)]}, 'landmark ids'),
     ({'state_dim': 3}, 'state dimension 2 (robot: 3)'),
     ({'motion_model': 'unicycle'}, 'motion model'),
+    # Issue 19: only the ids were compared; a plan whose landmarks are moved by 3 m (same
+    # ids) executed "successfully" 2.99 m off. Positions, noises, prior and bounds now.
+    ({'landmarks': [_landmark(0, 3.2, 0.0), _landmark(1, 0.5, 0.3), _landmark(2, 2.0, 1.0)]},
+     'landmark positions: 1 of 3 differ, e.g. landmark 0 at (0.2, 0) (robot: (3.2, 0), '
+     '3 m apart)'),
+    ({'measurement_noise': 0.2}, 'measurement_noise 0.1 (robot: 0.2)'),
+    ({'distance_noise_coeff': 0.01}, 'distance_noise_coeff 0.0 (robot: 0.01)'),
+    ({'process_noise': [0.3, 0.0, 0.0, 0.2]}, 'process_noise'),
+    ({'start_mean': [-1.5, -0.4]}, 'prior mean'),
+    ({'initial_covariance': [0.025, 0.0, 0.0, 0.025]}, 'prior covariance'),
+    ({'control_bound': 0.5}, "control bound r_u = 0.8 above the robot's control_bound = 0.5"),
+    ({'workspace_bound': 1.0}, 'outside the workspace'),
 ])
 def test_goal_not_matching_the_robot_is_rejected(graph, info, fragment):
     robot = graph.add_robot(info=info)
@@ -417,6 +445,17 @@ def test_goal_not_matching_the_robot_is_rejected(graph, info, fragment):
         assert 'does not match the robot' in reason
         assert_nothing_sent(graph, robot)
         assert robot.resets == 0
+    finally:
+        graph.remove_robot(robot)
+
+
+def test_goal_matching_the_robot_within_the_tolerance_runs(graph):
+    """A difference within the stated relative tolerance (1e-6) is a match."""
+    from og_planner.tracker.robot_check import MATCH_RTOL
+    robot = graph.add_robot(info={'measurement_noise': 0.1 * (1 + 0.5 * MATCH_RTOL)})
+    try:
+        result = graph.execute(graph.plan_msg())
+        assert result.success, result.message
     finally:
         graph.remove_robot(robot)
 
@@ -487,6 +526,55 @@ def test_mute_robot_aborts_after_the_measurement_timeout(graph, robot):
         assert graph.tracker.stats()['timeouts'] >= 1
     finally:
         graph.set_params(measurement_timeout=TIMEOUT)
+
+
+def test_a_step_beyond_its_time_budget_aborts_and_the_next_goal_runs(graph, robot,
+                                                                    monkeypatch):
+    """Issue 19: a step that takes too long fails the execution instead of blocking it.
+
+    The update of step 2 blocks (until the test releases it, after the result); with
+    ``step_time_budget`` 0.3 s the execution aborts naming the step within the budget (plus
+    the 50 ms wake-ups), the goal's result comes back, and the next goal runs normally.
+    """
+    import og_planner.tracker.node as tracker_node
+
+    real = tracker_node.execution_loop
+    release = threading.Event()
+
+    def slow_loop(*args, **kwargs):
+        loop, monitor = real(*args, **kwargs)
+        update = loop.update
+
+        def slow_update(u, z=None, rows=None):
+            if loop.loop.step == 2:
+                release.wait(WAIT)
+            return update(u, z, rows)
+        loop.update = slow_update
+        return loop, monitor
+
+    monkeypatch.setattr(tracker_node, 'execution_loop', slow_loop)
+    graph.set_params(step_time_budget=0.3)
+    try:
+        feedback = []
+        handle = graph.send(graph.plan_msg(), feedback=feedback.append)
+        assert handle.accepted
+        result_future = handle.get_result_async()
+        wait_until(lambda: len(feedback) >= 2, WAIT, what='two steps executed')
+        start = time.monotonic()
+        wrapped = wait(result_future, 'the result of the execution over its budget')
+        elapsed = time.monotonic() - start
+        result = wrapped.result
+        assert not result.success
+        assert result.message.startswith('step 2: the filter update took more than 0.3 s '
+                                         '(step_time_budget)'), result.message
+        assert len(result.executed_beliefs) == 3  # the prior, steps 1 and 2
+        assert elapsed < 0.3 + 2.0, elapsed  # the budget, not the 30 s the update blocks
+    finally:
+        release.set()
+        monkeypatch.undo()
+        graph.set_params(step_time_budget=5.0)
+    result = graph.execute(graph.plan_msg())
+    assert result.success, result.message
 
 
 def test_cancel_while_waiting(graph, robot):

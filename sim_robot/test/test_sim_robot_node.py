@@ -307,3 +307,85 @@ def test_robot_info_is_latched_and_follows_reconfiguration(harness_factory, ros_
     finally:
         h.executor.remove_node(late)
         late.destroy_node()
+
+
+# -- issue 19: commands beyond the control bound, steps beyond the workspace -------------
+
+def _refused_command(h, step, values, counter):
+    """Send a command the robot must refuse; return the refusal (nothing applied)."""
+    c = h.robot.counters
+    before = dict(c)
+    state = h.robot.simulator.state
+    h.send(step, values)
+    h.spin_until(lambda: c['commands_received'] == before['commands_received'] + 1,
+                 'the command')
+    assert c[counter] == before[counter] + 1
+    assert c['commands_rejected'] == before['commands_rejected'] + 1
+    assert c['commands_applied'] == before['commands_applied']
+    np.testing.assert_array_equal(h.robot.simulator.state, state)
+    assert h.robot.simulator.step_index == step
+    diag = {kv.key: kv.value for kv in h.robot.diagnostic_status().values}
+    assert int(diag['refused commands']) == c['commands_rejected'] and int(diag[counter]) >= 1
+    return diag['last refusal']
+
+
+@pytest.mark.parametrize('values', [[1e300, 0.0], [100.0, 0.0], [0.8, 0.01]])
+def test_commands_beyond_the_control_bound_are_refused(harness_factory, values):
+    """Issue 19: a 1e300 command left the workspace (ranges NaN); a 100 m step was applied.
+
+    The robot's bound is the scenario's r_u = 0.8 (parameter ``control_bound``); the
+    refusal is counted and reported, the state and the step stay, and a command within
+    the bound (the tracker's clipped ``r_u`` itself passes the tolerance) is applied next.
+    """
+    h = harness_factory(simulate_noise=False)
+    assert h.robot.get_parameter('control_bound').value == pytest.approx(0.8)
+    reason = _refused_command(h, 0, values, 'commands_over_bound')
+    assert 'control_bound = 0.8' in reason and 'step 0' in reason
+    on_bound = 0.8 * np.array([0.6, 0.8])
+    h.send(0, on_bound)
+    h.spin_until(lambda: h.ranges and h.ranges[-1].step == 1, 'the measurement of step 1')
+    np.testing.assert_allclose(h.robot.simulator.state,
+                               np.asarray(load_scenario('paper_range_squared').start_mean)
+                               + on_bound, atol=1e-15)
+    assert np.all(np.isfinite(h.ranges[-1].values))
+
+
+def test_control_bound_parameter_and_robot_info(harness_factory):
+    """The robot publishes its noises, prior and control bound; control_bound is settable."""
+    h = harness_factory(simulate_noise=False, control_bound=2.0)
+    scenario = load_scenario('paper_range_squared')
+    info = h.robot.robot_info()
+    assert info.control_bound == 2.0
+    assert info.measurement_noise == scenario.measurement_noise
+    assert info.distance_noise_coeff == scenario.distance_coeff
+    np.testing.assert_array_equal(info.process_noise, scenario.process_noise.reshape(-1))
+    np.testing.assert_array_equal(info.start_mean, scenario.start_mean)
+    np.testing.assert_array_equal(info.initial_covariance,
+                                  scenario.initial_covariance.reshape(-1))
+    h.send(0, [1.5, 0.0])  # within 2.0
+    h.spin_until(lambda: h.ranges and h.ranges[-1].step == 1, 'the measurement of step 1')
+    [result] = h.robot.set_parameters([Parameter('control_bound', value=1.0)])
+    assert result.successful, result.reason
+    assert h.robot.robot_info().control_bound == 1.0
+    assert h.robot.simulator.step_index == 1  # not a reset parameter
+    _refused_command(h, 1, [1.5, 0.0], 'commands_over_bound')
+    for bad in (0.0, -1.0, float('nan')):
+        [result] = h.robot.set_parameters([Parameter('control_bound', value=bad)])
+        assert not result.successful and 'control_bound' in result.reason
+
+
+def test_steps_leaving_the_workspace_are_refused(harness_factory):
+    """A step whose state would leave |x|, |y| <= workspace_bound is refused, nothing moves.
+
+    Noise on (small process noise, so that the step certainly leaves): the refused step
+    leaves the state, the step and the generator as they were; the next command applies.
+    """
+    h = harness_factory(workspace_bound=2.0, seed=4, process_noise=[1e-6, 0.0, 0.0, 1e-6])
+    assert h.reset([0.0, 1.9], seed=4).success
+    rng = h.robot.simulator.rng.bit_generator.state
+    reason = _refused_command(h, 0, [0.0, 0.8], 'steps_outside_workspace')
+    assert 'leave the workspace' in reason and 'workspace_bound = 2' in reason, reason
+    assert h.robot.simulator.rng.bit_generator.state == rng
+    h.send(0, [0.0, -0.8])
+    h.spin_until(lambda: h.ranges and h.ranges[-1].step == 1, 'the measurement of step 1')
+    np.testing.assert_allclose(h.robot.simulator.state, [0.0, 1.1], atol=1e-2)
