@@ -196,7 +196,7 @@ def test_nodes_signalled_while_executions_run(graph, plan_msg, sig):
 
 @pytest.fixture
 def long_plan_msg():
-    """A horizon-300 ``initial`` plan: an execution long enough to be signalled inside."""
+    """Return a horizon-300 ``initial`` plan (an execution long enough to signal inside)."""
     from og_planner.ros.conversions import trajectory_to_msg
     from og_planner.core.models.problem import straight_line_controls
     from og_planner.core.planning.plan_result import evaluate

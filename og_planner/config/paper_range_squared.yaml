@@ -22,11 +22,11 @@
     landmark_positions: [0.2, 0.0,      # landmark 0
                          0.5, 0.3,      # landmark 1
                          2.0, 1.0]      # landmark 2
+    control_bound: 0.8                  # r_u (the robot's actuator limit too)
     # Planner-only problem parameters (the robot does not declare them).
     goal: [-1.0, 2.25]                  # x_g
     goal_radius: 0.1                    # r_g
     horizon: 7                          # K
-    control_bound: 0.8                  # r_u
     control_weight: [0.0, 0.0,          # W^u = 0
                      0.0, 0.0]
     # Initial path: the polyline (-1.5,-0.5), (-1.4,0.21), (-1.1,1.369), (-1,2.25)

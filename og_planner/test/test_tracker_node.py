@@ -536,13 +536,12 @@ def test_a_step_beyond_its_time_budget_aborts_and_the_next_goal_runs(graph, robo
     ``step_time_budget`` 0.3 s the execution aborts naming the step within the budget (plus
     the 50 ms wake-ups), the goal's result comes back, and the next goal runs normally.
     """
-    import og_planner.tracker.node as tracker_node
+    from og_planner.tracker.replanning import execution_loop
 
-    real = tracker_node.execution_loop
     release = threading.Event()
 
     def slow_loop(*args, **kwargs):
-        loop, monitor = real(*args, **kwargs)
+        loop, monitor = execution_loop(*args, **kwargs)
         update = loop.update
 
         def slow_update(u, z=None, rows=None):
@@ -552,7 +551,8 @@ def test_a_step_beyond_its_time_budget_aborts_and_the_next_goal_runs(graph, robo
         loop.update = slow_update
         return loop, monitor
 
-    monkeypatch.setattr(tracker_node, 'execution_loop', slow_loop)
+    # (The node calls the name it imported: patched where it is used.)
+    monkeypatch.setattr('og_planner.tracker.node.execution_loop', slow_loop)
     graph.set_params(step_time_budget=0.3)
     try:
         feedback = []
