@@ -32,6 +32,10 @@ Landmark[] landmarks
 # reset_robot refuses a state with |x| or |y| above this bound [m] (the workspace).
 float64 workspace_bound
 
+# The robot refuses a command with ||u||_2 above this bound (the actuator limit r_u; a
+# relative tolerance of 1e-6): a plan must not assume a larger one.
+float64 control_bound
+
 # The true system's noises and prior, as the problem parameters of the same names
 # (docs/ARCHITECTURE.md, "Parameters"): the tracker rejects an execute goal whose plan
 # assumes others (beyond a relative tolerance of 1e-6). Matrices are n x n, row-major.
@@ -40,7 +44,3 @@ float64 distance_noise_coeff
 float64[] process_noise
 float64[] start_mean
 float64[] initial_covariance
-
-# The robot refuses a command with ||u||_2 above this bound (the actuator limit r_u; a
-# relative tolerance of 1e-6): a plan must not assume a larger one.
-float64 control_bound
