@@ -17,6 +17,7 @@ numpy), so it is quick to import.
 """
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 from typing import Optional, Sequence
@@ -50,7 +51,11 @@ def run_main(module: str, args: Optional[Sequence[str]] = None) -> int:
     if StopSignal.caught_early():
         sys.stderr.write(f'{module}: stopped by a signal during start-up\n')
         return EXIT_STOPPED_EARLY
-    return main(args)
+    code = main(args)
+    # The process ends: the interpreter's last garbage collection over scipy's and rclpy's
+    # objects (about 0.5 s) would only delay the exit, so a node ends within 1 s of a signal.
+    gc.freeze()
+    return code
 
 
 def planner_node() -> int:
