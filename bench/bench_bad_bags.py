@@ -12,7 +12,7 @@ Printed, for 100 MiB and 1 GiB of zeros after the magic:
 
 - ``recover_bag``: the in-process refusal (:func:`og_planner.bag.recovery.recover_bag`);
 - ``read_bag``: og-report's read stage on the same bag
-  (:func:`og_planner.report.bag_read.read_bag`, the repaired-copy path);
+  (:func:`og_planner.bag.contents.read_bag`, the repaired-copy path);
 - ``og-bag-repair`` / ``og-report``: the installed commands end to end (interpreter
   start-up and imports included), when they are on ``PATH`` (a sourced workspace).
 
@@ -31,7 +31,7 @@ from typing import Callable, Optional
 
 from og_planner.bag.errors import BagError
 from og_planner.bag.recovery import recover_bag
-from og_planner.report.bag_read import read_bag
+from og_planner.bag.contents import read_bag
 
 MAGIC = b'\x89MCAP0\r\n'
 SIZES = (('100 MiB', 100 * 2**20), ('1 GiB', 2**30))

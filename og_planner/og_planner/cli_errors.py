@@ -1,17 +1,19 @@
-"""Exit code 1 and one line on stderr for a command line that failed on its input.
+"""One line on stderr for a command line that failed: on its input (exit 1), its arguments (2).
 
 Shared by ``og-bag-repair`` (:func:`og_planner.bag.recovery.main`) and ``og-report`` /
 ``og-report-all`` (:mod:`og_planner.report.cli`): an error they expect (a bad bag, an
 unreadable file) is printed as ``<prog>: <message>``; any other exception as
 ``<prog>: <context>: <type>: <message>``, never a traceback. Messages are folded onto one
-line. Standard library only (no ROS, no planning core), so importing it costs nothing.
+line. Bad arguments: :class:`OneLineParser` (every command line of the project, ``og-plan``
+too). Standard library only (no ROS, no planning core), so importing it costs nothing.
 """
 from __future__ import annotations
 
+import argparse
 import sys
 from typing import Optional, Tuple, Type
 
-__all__ = ['one_line', 'fail']
+__all__ = ['OneLineParser', 'fail', 'one_line']
 
 
 def one_line(exc: BaseException) -> str:
@@ -46,3 +48,16 @@ def fail(prog: str, exc: BaseException, expected: Tuple[Type[BaseException], ...
     else:
         print(f'{prog}: {context}: {type(exc).__name__}: {one_line(exc)}', file=sys.stderr)
     return 1
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line on stderr (exit code 2).
+
+    The line is ``<prog>: error: <message> (see <prog> --help)``; used by every command
+    line of the project (``og-plan``, ``og-report``, ``og-report-all``).
+    """
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Write ``message`` as one line on stderr and exit with code 2."""
+        sys.stderr.write(f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+        raise SystemExit(2)

@@ -28,6 +28,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from og_planner.cli_errors import OneLineParser
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.gramian import DEFAULT_MEASURE, MEASURES, check_measure
 from og_planner.core.planning.objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
@@ -35,20 +36,7 @@ from og_planner.core.planning.plan_result import PlanResult, evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
-__all__ = ["OneLineParser", "build_parser", "main"]
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line on stderr (exit code 2).
-
-    The line is ``<prog>: error: <message> (see <prog> --help)``; used by every command
-    line of the project (``og-plan`` here, ``og-report`` and ``og-report-all``).
-    """
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        """Write ``message`` as one line on stderr and exit with code 2."""
-        sys.stderr.write(f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-        raise SystemExit(2)
+__all__ = ["build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -436,7 +436,7 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
 def test_read_bag_repair_modes(record, tmp_path):
     """read_bag: a copy by default (the bag as it was), never = refused, in_place = repaired."""
     from og_planner.bag.errors import BagError
-    from og_planner.report.bag_read import read_bag
+    from og_planner.bag.contents import read_bag
 
     good, bag, original = _killed_copy(record, tmp_path)
     scratch = tmp_path / 'scratch'

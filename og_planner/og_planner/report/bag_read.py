@@ -1,13 +1,8 @@
-"""Reading a recorded bag for a report: stage 1 of :mod:`og_planner.report.bag_reader`.
+"""Decoding a recorded bag for a report: stage 1 of :mod:`og_planner.report.bag_reader`.
 
-:func:`read_bag` reads every message of a bag (:class:`BagContents`) and never writes into
-it: an unfinished MCAP recording (a killed recorder: no ``metadata.yaml`` or no MCAP
-footer) is repaired into a temporary copy (:func:`og_planner.bag.recovery.recover_bag`
-with an ``output``), read from there and the copy deleted — the bag stays as it was —
-unless the caller asks for the repair in place (``repair='in_place'``: what
-``og-bag-repair <bag>`` does, the original moved to ``<bag>.unfinished``) or for none
-(``repair='never'``: an unfinished bag is a :class:`~og_planner.bag.errors.BagError`).
-:func:`recorded_run` then decodes the recording into plain data (:class:`RecordedRun`):
+The bag's messages come from :func:`og_planner.bag.contents.read_bag` (it never writes into
+the bag; an unfinished recording is read from a repaired temporary copy).
+:func:`recorded_run` decodes them into plain data (:class:`RecordedRun`):
 the plans (``planned_trajectory``, one sample per plan even when a latched plan was
 delivered twice; revision 0 of each plan id is a plan, revisions >= 1 its replans), the
 run-info record (:mod:`og_planner.report.run_info`), the executed beliefs
@@ -18,121 +13,23 @@ that is :mod:`og_planner.report.bag_matching`. Reading a bag needs the sourced w
 """
 from __future__ import annotations
 
-import os
-import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterable, List, Sequence, Tuple
 
 import numpy as np
 
+from og_planner.bag.contents import BagContents
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.bag_executions import Event, Stamped, message_time, parse_events
 from og_planner.report.records import ReportError
 from og_planner.report.run_info import RUN_INFO_TOPIC, parse_run_info
 
-__all__ = ['BagContents', 'EVENTS_TOPIC', 'REPAIR_MODES', 'RecordedPlan', 'RecordedRun',
-           'read_bag', 'recorded_run', 'unique_samples']
+__all__ = ['EVENTS_TOPIC', 'RecordedPlan', 'RecordedRun', 'recorded_run', 'unique_samples']
 
 #: The tracker's execution events (``og_interfaces_msgs/ExecutionEvent``).
 EVENTS_TOPIC = 'execution_events'
-
-#: What :func:`read_bag` does with an unfinished recording: ``copy`` (repair a temporary
-#: copy, the bag untouched), ``in_place`` (repair the bag itself, as ``og-bag-repair``),
-#: ``never`` (refuse it).
-REPAIR_MODES: Tuple[str, ...] = ('copy', 'in_place', 'never')
-
-
-@dataclass(frozen=True)
-class BagContents:
-    """Every message of a bag, by topic, and what reading it took.
-
-    Attributes
-    ----------
-    path : Path
-        The bag as given (not the temporary copy a repair was read from).
-    by_topic : dict
-        ``{topic: [BagMessage, ...]}`` in time order; every recorded topic has an entry.
-    notes : list of str
-        Notes for the report: the bag was unfinished and repaired (now or earlier).
-    """
-
-    path: Path
-    by_topic: Dict[str, List[Any]]
-    notes: List[str] = field(default_factory=list)
-
-    def topic(self, name: str) -> Optional[str]:
-        """Return the recorded topic of a relative name (``/name`` first, else ``/<ns>/name``)."""
-        topics = sorted(self.by_topic)
-        if '/' + name in topics:
-            return '/' + name
-        matches = [t for t in topics if t.endswith('/' + name)]
-        return matches[0] if matches else None
-
-    def messages(self, name: str) -> List[Any]:
-        """Return the messages of a relative topic name (:meth:`topic`; none: ``[]``)."""
-        topic = self.topic(name)
-        return self.by_topic[topic] if topic is not None else []
-
-
-def _read_finished(bag: Path, read_from: Path, notes: List[str]) -> BagContents:
-    """Read the finished bag ``read_from`` (``bag`` itself or its repaired copy)."""
-    from og_planner.bag.reader import RECOVERED_KEY, bag_info, messages_by_topic
-
-    custom = bag_info(read_from).custom_data
-    if not notes and RECOVERED_KEY in custom:
-        notes = [f'unfinished bag, repaired earlier: {custom[RECOVERED_KEY]}']
-    return BagContents(bag, messages_by_topic(read_from), notes)
-
-
-def read_bag(path: os.PathLike, repair: str = 'copy',
-             scratch: Optional[os.PathLike] = None) -> BagContents:
-    """Read every message of the bag at ``path``; never write into it unless asked to.
-
-    Parameters
-    ----------
-    path : path-like
-        The bag directory (or a bare ``.mcap`` / ``.db3`` file).
-    repair : str, optional
-        One of :data:`REPAIR_MODES`, for an unfinished MCAP recording: ``copy`` (default)
-        rebuilds a finished copy in a temporary directory under ``scratch``, reads it and
-        deletes it, the bag untouched; ``in_place`` repairs the bag itself first (the
-        original moved to ``<bag>.unfinished``); ``never`` refuses it. A finished bag is
-        read as it is in every mode.
-    scratch : path-like, optional
-        Parent of the temporary copy (default: the system's temporary directory).
-
-    Returns
-    -------
-    BagContents
-        With a note when the bag was unfinished (what was recovered, and from where) or
-        was repaired earlier (its ``custom_data``).
-
-    Raises
-    ------
-    og_planner.bag.errors.BagError
-        Missing, empty, corrupt or foreign bag; an unfinished one with nothing to recover
-        (or any unfinished one with ``repair='never'``). Nothing is written then.
-    ValueError
-        ``repair`` is not one of :data:`REPAIR_MODES`.
-    """
-    from og_planner.bag.recovery import needs_recovery, recover_bag
-
-    if repair not in REPAIR_MODES:
-        raise ValueError(f'repair must be one of {REPAIR_MODES}, got {repair!r}')
-    bag = Path(path)
-    if repair == 'never' or not needs_recovery(bag):  # the reader says what is wrong
-        return _read_finished(bag, bag, [])
-    if repair == 'in_place':
-        return _read_finished(bag, bag, [recover_bag(bag).summary()])
-    with tempfile.TemporaryDirectory(prefix='og-report-', dir=scratch) as tmp:
-        copy = Path(tmp) / bag.name
-        result = recover_bag(bag, copy)
-        note = result.summary(f'the report reads a repaired copy, {bag} is left as it is '
-                              f'(`og-bag-repair {bag}` repairs it)')
-        return _read_finished(bag, copy, [note])
-
 
 @dataclass(frozen=True)
 class RecordedPlan:

@@ -2,11 +2,11 @@
 
 :func:`record_from_bag` is the pipeline of ``og-report``, one module per stage:
 
-1. **read** (:mod:`og_planner.report.bag_read`): every message of the bag
-   (:func:`~og_planner.report.bag_read.read_bag`; it never writes into the bag unless
+1. **read**: every message of the bag (:func:`og_planner.bag.contents.read_bag`; it never
+   writes into the bag unless
    ``repair='in_place'`` is asked for: an unfinished recording is read from a repaired
-   temporary copy), decoded into plain data
-   (:func:`~og_planner.report.bag_read.recorded_run`: plans, replans, run info, beliefs,
+   temporary copy), decoded into plain data (:mod:`og_planner.report.bag_read`,
+   :func:`~og_planner.report.bag_read.recorded_run`: plans, replans, run info, beliefs,
    truths, events);
 2. **match** (:mod:`og_planner.report.bag_matching`): run info ↔ plans, plans ↔
    executions and truths (:mod:`og_planner.report.bag_executions` states the rule), the
@@ -20,11 +20,12 @@ from __future__ import annotations
 import os
 from typing import Optional
 
+from og_planner.bag.contents import BagContents, read_bag
 from og_planner.report.bag_matching import match_run
-from og_planner.report.bag_read import read_bag, recorded_run
+from og_planner.report.bag_read import recorded_run
 from og_planner.report.records import RunRecord, run_monte_carlo
 
-__all__ = ['evaluate', 'record_from_bag']
+__all__ = ['evaluate', 'record_from_bag', 'record_from_contents']
 
 
 def evaluate(record: RunRecord, progress: bool = False) -> RunRecord:
@@ -61,7 +62,7 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None, progress: boo
     progress : bool, optional
     repair : str, optional
         What to do with an unfinished recording
-        (:data:`~og_planner.report.bag_read.REPAIR_MODES`): ``copy`` (default: report from
+        (:data:`~og_planner.bag.contents.REPAIR_MODES`): ``copy`` (default: report from
         a repaired temporary copy, the bag untouched), ``in_place`` (repair the bag itself
         first, as ``og-bag-repair``), ``never``. The report notes a repair.
 
@@ -77,4 +78,28 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None, progress: boo
     ReportError
         A readable bag without plans, or with a bad run_info / plan message.
     """
-    return evaluate(match_run(recorded_run(read_bag(path, repair)), runs), progress)
+    return record_from_contents(read_bag(path, repair), runs, progress)
+
+
+def record_from_contents(contents: BagContents, runs: Optional[int] = None,
+                         progress: bool = False) -> RunRecord:
+    """Decode, match and evaluate a bag's messages (:func:`record_from_bag` after its read).
+
+    Parameters
+    ----------
+    contents : BagContents
+        What :func:`og_planner.bag.contents.read_bag` read.
+    runs : int, optional
+        Monte-Carlo runs (default: run_info's, else 200).
+    progress : bool, optional
+
+    Returns
+    -------
+    RunRecord
+
+    Raises
+    ------
+    ReportError
+        A bag without plans, or with a bad run_info / plan message.
+    """
+    return evaluate(match_run(recorded_run(contents), runs), progress)

@@ -1,18 +1,20 @@
 """The command lines ``og-report`` (:func:`main`) and ``og-report-all`` (:func:`main_all`).
 
 ``og-report <bag> [-o OUT] [--repair-in-place]``
-    Rebuilds the report from a recorded bag alone
-    (:func:`~og_planner.report.bag_reader.record_from_bag`); the bag is only read: an
+    Rebuilds the report from a recorded bag alone (read with
+    :func:`og_planner.bag.contents.read_bag`, then
+    :func:`~og_planner.report.bag_reader.record_from_contents`); the bag is only read: an
     unfinished one (a killed recorder) is reported from a repaired temporary copy, and
     said so, unless ``--repair-in-place`` repairs the bag itself first (as
     ``og-bag-repair``). A missing, empty, foreign or unrecoverable bag (or one without
-    plans) ends with exit code 1 and one line on stderr saying which.
+    plans) ends with exit code 1 and one line on stderr saying which. The planning core is
+    imported only after the bag was read, so a file that is no bag is refused at once.
 ``og-report-all [-o ROOT]``
     The offline reports of every paper scenario
     (:func:`~og_planner.report.experiments.report_all`).
 
 Bad arguments are one line on stderr and exit code 2
-(:class:`og_planner.plan_cli.OneLineParser`).
+(:class:`og_planner.cli_errors.OneLineParser`).
 """
 from __future__ import annotations
 
@@ -21,14 +23,9 @@ import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
-from og_planner.cli_errors import fail
-from og_planner.plan_cli import OneLineParser
-from og_planner.core.models.errors import ProblemError
-from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
-from og_planner.report.bag_reader import record_from_bag
-from og_planner.report.experiments import report_all
-from og_planner.report.records import ReportError
-from og_planner.report.writer import write_report
+from og_planner.bag.contents import read_bag
+from og_planner.bag.errors import BagError
+from og_planner.cli_errors import OneLineParser, fail
 
 __all__ = ['int_at_least', 'main', 'main_all']
 
@@ -66,7 +63,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='output folder (default: <bag>_report next to the bag)')
     parser.add_argument('--runs', type=_positive_int, default=None,
                         help='Monte-Carlo runs per plan (default: the recorded run_info, '
-                             f'else {DEFAULT_RUNS})')
+                             'else the Monte Carlo\'s default, og-report-all --help)')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='progress bars on stderr (default: when stderr is a terminal)')
     parser.add_argument('--repair-in-place', action='store_true',
@@ -76,11 +73,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              'is left as it is')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    from og_planner.bag.errors import BagError
+    try:
+        contents = read_bag(args.bag, 'in_place' if args.repair_in_place else 'copy')
+    except Exception as exc:  # never a traceback for a bad input
+        return fail('og-report', exc, (BagError, OSError), f'cannot read {args.bag}')
+    # Imported only now (about 2 s: scipy through the core): a file that is no bag was
+    # refused above without them.
+    from og_planner.core.models.errors import ProblemError
+    from og_planner.report.bag_reader import record_from_contents
+    from og_planner.report.records import ReportError
+    from og_planner.report.writer import write_report
 
     try:
-        record = record_from_bag(args.bag, runs=args.runs, progress=progress,
-                                 repair='in_place' if args.repair_in_place else 'copy')
+        record = record_from_contents(contents, runs=args.runs, progress=progress)
         for note in record.notes:
             if note.startswith('unfinished bag'):
                 print(f'og-report: {note}', file=sys.stderr)
@@ -102,7 +107,11 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
         0 when every report was written (a claim that is not confirmed is a finding, not
         an error); 1 on failure (one line on stderr); 2 for bad arguments.
     """
+    from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
+    from og_planner.core.models.errors import ProblemError
     from og_planner.core.models.scenarios import SCENARIOS
+    from og_planner.report.experiments import report_all
+    from og_planner.report.records import ReportError
 
     parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
                             'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '
