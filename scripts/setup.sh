@@ -66,4 +66,10 @@ cd "$ws"
 colcon build --symlink-install --base-paths "${base_paths[@]}" \
   --event-handlers console_cohesion- summary+ \
   --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python"
+# Byte-compile our packages and the generated message modules once: with
+# PYTHONDONTWRITEBYTECODE=1 (set on this kind of machine) no process writes its .pyc, so
+# every node, og-* command and test process compiled them again at import (≈ 0.3 s each).
+# Python still reads these caches and ignores any that is older than its source.
+"$venv/bin/python" -m compileall -q -j 0 "$root/og_planner/og_planner" "$root/sim_robot/sim_robot" \
+  "$ws/install" > /dev/null
 echo "$src_hash" > "$ws/install/.og_sources"
