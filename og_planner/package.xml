@@ -23,7 +23,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- filterpy and rosbags have no rosdep key: install them with pip (requirements.txt). -->
+  <!-- rosbags has no rosdep key: install it with pip (requirements.txt; filterpy there is the
+       tests' independent reference for the EKF update). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -19,6 +19,11 @@ from og_planner.core.models.scenarios import load_scenario
 from og_planner.core.execution.simulation import RobotSimulator
 
 
+def assert_same(actual, desired):
+    """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
+
+
 def _pieces(name='paper_range_squared'):
     problem = load_scenario(name).validate()
     ev = evaluate(problem, problem.initial_guess())
@@ -38,13 +43,13 @@ def test_step_equals_the_filter_and_controller_by_hand():
     sim = RobotSimulator(problem, seed=7)
     for t in range(loop.horizon):
         u = loop.control(t)
-        np.testing.assert_array_equal(u, tracker.control(t, ref.x))
+        assert_same(u, tracker.control(t, ref.x))
         m = sim.step(u).measurement
         outcome = loop.update_from(u, m)
         rows, z = ref.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
         assert outcome.applied == ref.step_with(u, z, rows).applied
-        np.testing.assert_array_equal(loop.x, ref.x)
-        np.testing.assert_array_equal(loop.P, ref.P)
+        assert_same(loop.x, ref.x)
+        assert_same(loop.P, ref.P)
     assert loop.done and loop.step == loop.horizon and loop.finite
 
 
@@ -100,7 +105,7 @@ def test_bad_measurement_is_refused_and_the_step_can_be_redone():
 
 
 def test_finite_checks_name_the_field():
-    np.testing.assert_array_equal(finite_vector('u', [[1, 2]], 2), [1.0, 2.0])
+    assert_same(finite_vector('u', [[1, 2]], 2), [1.0, 2.0])
     with pytest.raises(ProblemError, match=r'^u = .*expected 3 values for x, got 2'):
         finite_vector('u', [1, 2], 3, 'for x')
     with pytest.raises(ProblemError, match=r'^u = .*finite'):
@@ -128,9 +133,9 @@ def test_switch_plan_follows_the_new_plan_from_its_step():
                        0.1 * np.eye(2), problem.control_bound)
     with pytest.raises(ProblemError, match='tracker'):
         loop.switch_plan(short, 1)
-    assert loop.tracker is tracker and loop.plan_start_step == 0
+    assert loop.plan_start_step == 0 and loop.batch.plans.plans == 1  # unchanged
     loop.switch_plan(rest, 1)
     assert loop.horizon == K and loop.plan_start_step == 1
-    np.testing.assert_array_equal(loop.control(1), rest.control(0, loop.x))
+    np.testing.assert_allclose(loop.control(1), rest.control(0, loop.x), rtol=1e-14, atol=1e-15)
     with pytest.raises(ProblemError, match='at_step'):
         loop.switch_plan(rest, 1)  # a control is pending

@@ -26,6 +26,11 @@ from og_planner.core.planning.riccati import covariance_evolution, kalman_update
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
 
+def assert_same(actual, desired):
+    """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
+
+
 def _unicycle_bearing_problem() -> PlanningProblem:
     return PlanningProblem(
         start_mean=np.array([0.0, 0.0, 0.3]), initial_covariance=np.diag([0.02, 0.03, 0.01]),
@@ -79,7 +84,7 @@ def test_zero_noise_equals_planned_covariance(problem):
         outcome = ekf.step_with(u, obs.h(x_true))
         assert outcome.applied and not outcome.gated
         np.testing.assert_allclose(ekf.P, planned.P_post[t + 1], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(ekf.filter.P_prior, planned.P_prior[t + 1], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ekf.P_prior, planned.P_prior[t + 1], rtol=0, atol=1e-12)
         np.testing.assert_allclose(ekf.x, X[t + 1], rtol=0, atol=1e-12)
         assert np.array_equal(ekf.P, ekf.P.T)
 
@@ -111,7 +116,7 @@ def test_step_equals_textbook_ekf(problem):
         ekf = BeliefEKF(motion, obs, x, P, problem.process_noise)
         ids = obs.landmark_ids[rows]
         rows_checked, z_checked = ekf.check_measurement(obs.kind, ids, z, np.ones(rows.size))
-        np.testing.assert_array_equal(rows_checked, rows)
+        assert_same(rows_checked, rows)
         outcome = ekf.step_with(u, z_checked, rows_checked)
         x_ref, P_ref, xm, Pm, nu, S = _textbook_step(motion, obs, x, P, problem.process_noise,
                                                      u, z, rows)
@@ -164,8 +169,8 @@ def test_ids_map_to_rows_of_the_model():
     problem = _unicycle_bearing_problem()  # ids 7, 3, 11
     ekf = BeliefEKF(problem.motion(), problem.observation(), problem.start_mean,
                     problem.initial_covariance, problem.process_noise)
-    np.testing.assert_array_equal(ekf.rows([11, 7]), [2, 0])
-    np.testing.assert_array_equal(ekf.rows([3]), [1])
+    assert_same(ekf.rows([11, 7]), [2, 0])
+    assert_same(ekf.rows([3]), [1])
 
 
 @pytest.mark.parametrize('model, ids, values, variances, field', [
@@ -208,8 +213,8 @@ def test_mahalanobis_gate():
     assert outcome.gated and not outcome.applied
     assert outcome.threshold == pytest.approx(scipy.stats.chi2.ppf(0.99, 3))
     assert outcome.nis > outcome.threshold
-    np.testing.assert_array_equal(ekf.x, x1)
-    np.testing.assert_array_equal(ekf.P, ekf.filter.P_prior)
+    assert_same(ekf.x, x1)
+    assert_same(ekf.P, ekf.P_prior)
 
     inlier = obs.h(x1) + np.array([0.1, -0.1, 0.05])
     ekf = fresh(0.99)
@@ -234,7 +239,7 @@ def test_singular_jacobian_gives_predict_only():
                     problem.process_noise)
     outcome = ekf.step_with(lm - problem.start_mean, obs.h(lm))
     assert not outcome.applied and 'landmark' in outcome.reason
-    np.testing.assert_array_equal(ekf.P, ekf.filter.P_prior)
+    assert_same(ekf.P, ekf.P_prior)
 
 
 def test_invalid_prior_is_refused():
@@ -255,10 +260,10 @@ def test_lqg_tracker_uses_core_lqg():
     tracker = LQGTracker(motion, ev.states, ev.controls, Wx, Wu, problem.control_bound)
     A, B, _ = motion.jacobians(ev.states, ev.controls)
     for L, L_ref in zip(tracker.gains, lqr_gains(list(A), list(B), Wx, Wu)):
-        np.testing.assert_array_equal(L, L_ref)
+        assert_same(L, L_ref)
     dx = np.array([0.05, -0.02])
     for t in range(problem.horizon):
-        np.testing.assert_array_equal(tracker.control(t, ev.states[t]), ev.controls[t])
+        assert_same(tracker.control(t, ev.states[t]), ev.controls[t])
         expected = clip_control(ev.controls[t] - tracker.gains[t] @ dx, problem.control_bound)
         np.testing.assert_allclose(tracker.control(t, ev.states[t] + dx), expected, atol=1e-15)
     far = tracker.control(0, ev.states[0] + np.array([10.0, 10.0]))
@@ -270,9 +275,9 @@ def test_lqg_tracker_uses_core_lqg():
 
 
 def test_resolve_weight():
-    np.testing.assert_array_equal(resolve_weight([2.0], 3, 'w'), 2.0 * np.eye(3))
-    np.testing.assert_array_equal(resolve_weight([1.0, 2.0], 2, 'w'), np.diag([1.0, 2.0]))
-    np.testing.assert_array_equal(resolve_weight([1.0, 0.5, 0.5, 2.0], 2, 'w'),
+    assert_same(resolve_weight([2.0], 3, 'w'), 2.0 * np.eye(3))
+    assert_same(resolve_weight([1.0, 2.0], 2, 'w'), np.diag([1.0, 2.0]))
+    assert_same(resolve_weight([1.0, 0.5, 0.5, 2.0], 2, 'w'),
                                   [[1.0, 0.5], [0.5, 2.0]])
     with pytest.raises(ProblemError, match='^w = '):
         resolve_weight([1.0, 2.0, 3.0], 2, 'w')

@@ -8,6 +8,7 @@ are refused naming the field.
 import numpy as np
 import pytest
 import scipy.optimize
+from filterpy.kalman import ExtendedKalmanFilter
 
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.execution.closed_loop import ClosedLoop
@@ -40,11 +41,15 @@ def test_one_iteration_is_filterpys_ekf_update(name):
     p = load_scenario(name).validate()
     a, z = _after_predict(p, "ekf")
     b, _ = _after_predict(p, "iekf", iekf_max_iterations=1)
+    ref = ExtendedKalmanFilter(dim_x=p.motion().n_x, dim_z=p.observation().n_z)
+    ref.x, ref.P = a.x, a.P
+    obs = p.observation()
+    ref.update(z, HJacobian=obs.H, Hx=obs.h, R=obs.R(a.x))
     oa, ob = a.update(z), b.update(z)
     assert oa.applied and ob.applied and ob.iterations == 1
-    np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(b.P, a.P, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(b.filter.K, a.filter.K, rtol=0, atol=1e-12)
+    for f in (a, b):  # filterpy, an independent implementation of the EKF update
+        np.testing.assert_allclose(f.x, ref.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(f.P, 0.5 * (ref.P + ref.P.T), rtol=0, atol=1e-12)
 
 
 def test_linear_model_is_exact_in_one_iteration():
@@ -60,11 +65,15 @@ def test_linear_model_is_exact_in_one_iteration():
     # the exact posterior (information form)
     P_exact = np.linalg.inv(np.linalg.inv(Pp) + Hm.T @ np.linalg.solve(R, Hm))
     x_exact = P_exact @ (np.linalg.solve(Pp, xp) + Hm.T @ np.linalg.solve(R, z - b))
-    args = (lambda x: Hm @ x + b, lambda x: Hm, R, lambda a, c: a - c)
-    x1, P1, it1, _, _ = iekf_update(xp, Pp, z, *args, 1, 1e-10)
-    np.testing.assert_allclose(x1, x_exact, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(P1, P_exact, rtol=1e-12, atol=1e-12)
-    x2, P2, it2, _, _ = iekf_update(xp, Pp, z, *args, 20, 1e-10)
+    def linearize(X):  # the batched model: h, H and "H defined" of each row
+        return X @ Hm.T + b, np.broadcast_to(Hm, (X.shape[0], m, n)), np.ones(len(X), bool)
+
+    args = ((Hm @ xp + b)[None], Hm[None], R[None], linearize, lambda a, c: a - c)
+    x1, P1, it1, _, _ = iekf_update(xp[None], Pp[None], z[None], *args, 1, 1e-10)
+    np.testing.assert_allclose(x1[0], x_exact, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P1[0], P_exact, rtol=1e-12, atol=1e-12)
+    x2, P2, it2, _, _ = iekf_update(xp[None], Pp[None], z[None], *args, 20, 1e-10)
+    x1, it1, x2, it2 = x1[0], it1[0], x2[0], it2[0]
     assert it1 == 1 and it2 == 2  # the second iteration only confirms the first
     np.testing.assert_allclose(x2, x1, rtol=0, atol=1e-12)
 
@@ -166,4 +175,3 @@ def test_slr_filter_is_the_gauss_hermite_kalman_update(name):
     K = Pxy @ np.linalg.inv(S)
     np.testing.assert_allclose(ekf.x, xp + K @ (z - yb), rtol=0, atol=1e-12)
     np.testing.assert_allclose(ekf.P, Pp - K @ S @ K.T, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(ekf.filter.S, S, rtol=1e-12)

@@ -24,7 +24,12 @@ from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_car
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.core.execution.simulation import RobotSimulator
+from og_planner.core.execution.simulation import RobotBatch, RobotSimulator, standard_normals
+
+
+def assert_same(actual, desired):
+    """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
 
 
 def _scaled(name: str, scale: float) -> PlanningProblem:
@@ -52,11 +57,11 @@ def test_same_seed_same_numbers(range_squared):
     b = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=15, seed=4))
     for field in ('true_states', 'estimates', 'covariances', 'nees', 'mse', 'mean_P',
                   'mean_nees', 'mse_trace_band'):
-        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        assert_same(getattr(a, field), getattr(b, field))
     c = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=15, seed=5))
     assert not np.array_equal(a.true_states, c.true_states)
     # Run i is reset with seed + i: seed 5 replays runs 1..14 of seed 4.
-    np.testing.assert_array_equal(a.true_states[1:], c.true_states[:-1])
+    assert_same(a.true_states[1:], c.true_states[:-1])
 
 
 def _by_hand(problem, X, U, P, seed, gate_probability=None):
@@ -93,13 +98,13 @@ def test_single_run_equals_hand_driven_loop(range_squared):
     assert gated == []
     mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=1, seed=seed))
     assert mc.gate_probability is None
-    np.testing.assert_array_equal(mc.true_states[0], x_true)
-    np.testing.assert_array_equal(mc.estimates[0], means)
-    np.testing.assert_array_equal(mc.covariances[0], covs)
+    assert_same(mc.true_states[0], x_true)
+    assert_same(mc.estimates[0], means)
+    assert_same(mc.covariances[0], covs)
     run = simulate_run(problem, X, U, P, seed=seed)
-    np.testing.assert_array_equal(run.controls, controls)
-    np.testing.assert_array_equal(run.estimates, means)
-    np.testing.assert_array_equal(run.nees, [nees(x, m, c) for x, m, c in zip(x_true, means,
+    assert_same(run.controls, controls)
+    assert_same(run.estimates, means)
+    assert_same(run.nees, [nees(x, m, c) for x, m, c in zip(x_true, means,
                                                                               covs)])
 
 
@@ -113,13 +118,13 @@ def test_gated_run_equals_hand_driven_gated_loop(range_squared):
                      MonteCarloSettings(runs=1, seed=seed,
                                         execution=ExecutionSettings(gate_probability=q)))
     assert mc.gate_probability == q
-    np.testing.assert_array_equal(mc.true_states[0], x_true)
-    np.testing.assert_array_equal(mc.estimates[0], means)
-    np.testing.assert_array_equal(mc.covariances[0], covs)
+    assert_same(mc.true_states[0], x_true)
+    assert_same(mc.estimates[0], means)
+    assert_same(mc.covariances[0], covs)
     assert mc.not_updated_steps == len(gated)
     run = simulate_run(problem, X, U, P, ExecutionSettings(gate_probability=q), seed=seed)
-    np.testing.assert_array_equal(run.controls, controls)
-    np.testing.assert_array_equal(run.estimates, means)
+    assert_same(run.controls, controls)
+    assert_same(run.estimates, means)
     assert run.not_updated_steps == gated
     ungated = simulate_run(problem, X, U, P, seed=seed)
     assert not np.array_equal(ungated.estimates, means)
@@ -262,3 +267,43 @@ def test_progress_bar_goes_to_stderr(range_squared, capsys):
     captured = capsys.readouterr()
     assert captured.out == ''
     assert 'test bar' in captured.err
+
+
+def test_standard_normals_are_default_rngs_draws():
+    """The vectorized seed-sequence hash gives numpy's own streams, seed by seed."""
+    seeds = [0, 1, 2, 7, 99, 12345, 2 ** 31, 2 ** 32 - 1, 2 ** 32, 10 ** 12]
+    draws = standard_normals(seeds, 13)
+    for s, row in zip(seeds, draws):
+        assert_same(row, np.random.default_rng(s).standard_normal(13))
+
+
+@pytest.mark.parametrize('name', ['paper_range_squared', 'paper_range'])
+def test_robot_batch_draws_what_the_simulator_draws(name):
+    """Run i of a RobotBatch is RobotSimulator reset with seeds[i], step by step."""
+    problem = load_scenario(name).validate()
+    U = problem.initial_guess()
+    seeds = [4, 0, 31]
+    batch = RobotBatch(problem, seeds, problem.horizon)
+    sims = [RobotSimulator(problem, seed=s) for s in seeds]
+    assert_same(batch.state, [s.state for s in sims])
+    for t in range(problem.horizon):
+        X, Z, var, measured = batch.step(np.repeat(U[t][None], len(seeds), axis=0))
+        steps = [s.step(U[t]) for s in sims]
+        assert measured.all()
+        assert_same(X, [r.state for r in steps])
+        assert_same(Z, [r.measurement.values for r in steps])
+        assert_same(var, [r.measurement.variances for r in steps])
+
+
+def test_a_run_does_not_depend_on_the_number_of_runs_or_the_chunks(range_squared):
+    """Run i is seeded seed + i: the same numbers in a Monte Carlo of 3 or 40 runs, any chunk."""
+    problem, (X, U, P) = range_squared
+    few = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=3, seed=5, bootstrap=10))
+    many = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=40, seed=5, bootstrap=10,
+                                                            chunk=7))
+    one = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=40, seed=5, bootstrap=10))
+    for name in ('true_states', 'estimates', 'covariances', 'nees'):
+        assert_same(getattr(many, name)[:3], getattr(few, name))
+        assert_same(getattr(many, name), getattr(one, name))
+    assert [v.success for v in many.verdicts] == [v.success for v in one.verdicts]
+    assert many.sum_mse_trace == pytest.approx(one.sum_mse_trace, rel=1e-12)

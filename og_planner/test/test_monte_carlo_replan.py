@@ -31,6 +31,11 @@ from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.core.execution.simulation import RobotSimulator
 
+
+def assert_same(actual, desired):
+    """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
+
 EVERY_STEP = ReplanPolicy(mode='every', period=1, min_remaining=1)
 
 
@@ -92,7 +97,7 @@ def test_noisy_run_equals_a_hand_stepped_replanning_loop(tlqg):
     for t in range(problem.horizon):
         u = rl.control(t)
         rl.update_from(u, sim.step(u).measurement)
-        np.testing.assert_array_equal(loop.x, run.estimates[t + 1])
+        assert_same(loop.x, run.estimates[t + 1])
     assert [(e.step, e.revision, e.reason) for e in rl.events] == \
         [(e.step, e.revision, e.reason) for e in run.events]
     assert len(run.events) >= 1 and run.revision == rl.revision
@@ -107,13 +112,13 @@ def test_monte_carlo_with_replanning_is_deterministic_and_counts(tlqg):
         objective='tlqg', replan=ReplanPolicy(mode='every', period=3)))
     a = monte_carlo(problem, res.states, res.controls, res.planned_P, s)
     b = monte_carlo(problem, res.states, res.controls, res.planned_P, s)
-    np.testing.assert_array_equal(a.estimates, b.estimates)
+    assert_same(a.estimates, b.estimates)
     assert [[e.step for e in ev] for ev in a.replan_events] == [[3], [3], [3], [3]]
     assert a.replans_per_run == 1.0 and a.replan_latencies.size == 4
     off = monte_carlo(problem, res.states, res.controls, res.planned_P,
                       MonteCarloSettings(runs=4, seed=20, bootstrap=20))
     assert not np.array_equal(a.estimates, off.estimates)
-    np.testing.assert_array_equal(a.estimates[:, :4], off.estimates[:, :4])  # until step 3
+    assert_same(a.estimates[:, :4], off.estimates[:, :4])  # until step 3
     s = a.summary()
     assert s['replans_per_run'] == 1.0 and s['replan']['mode'] == 'every'
     assert s['success_fraction'] == a.success_fraction and len(a.verdicts) == 4
@@ -126,12 +131,12 @@ def test_failing_replanner_leaves_the_run_on_the_old_plan(tlqg):
     def failing(request):
         calls.append(request.step)
         raise ReplanError('no answer within 0.5 s')
-    kw = dict(runs=3, seed=1, bootstrap=10)
+    kw = dict(runs=3, seed=1, bootstrap=10, workers=1)  # the calls are seen in-process
     a = monte_carlo(problem, res.states, res.controls, res.planned_P, MonteCarloSettings(
         **kw, execution=ExecutionSettings(objective='tlqg', replanner=failing,
                                           replan=ReplanPolicy(mode='every', period=2))))
     off = monte_carlo(problem, res.states, res.controls, res.planned_P, MonteCarloSettings(**kw))
-    np.testing.assert_array_equal(a.estimates, off.estimates)
+    assert_same(a.estimates, off.estimates)
     # steps 2 and 4 of each run (step 6 leaves 1 < min_remaining); a request the problem
     # refuses (the goal out of reach from the belief) fails before the replanner is called
     assert a.failed_replans == 2 * 3 and a.replans_per_run == 0.0

@@ -24,9 +24,15 @@ from og_planner.core.execution.replanning import (
     make_replan_request,
     tracker_factory,
 )
+from og_planner.core.estimation.ekf import BatchOutcome
 from og_planner.core.execution.replan_policy import ReplanPolicy, ReplanTrigger
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.core.execution.simulation import RobotSimulator
+
+
+def assert_same(actual, desired):
+    """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
+    np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
 
 
 def _outcome(nis, dim=2):
@@ -61,14 +67,20 @@ def _plan(name='paper_range_squared'):
     return problem, ev
 
 
+def _observe(trig, ev, P, s, outcome, x):
+    """Observe one run after the update to step ``s`` (plan ``ev`` with ``P``)."""
+    return trig.observe(s, outcome, np.asarray(x)[None], ev.states[s][None], P[s][None],
+                        ev.states.shape[0] - 1).get(0)
+
+
 def test_trigger_every_period_and_not_near_the_end():
     problem, ev = _plan()
-    trig = ReplanTrigger(ReplanPolicy(mode='every', period=2, min_remaining=2), ev.states,
-                         ev.evolution.P_post)
-    fired = [s for s in range(1, 8) if trig.observe(s, _outcome(1.0), ev.states[s])]
+    P = ev.evolution.P_post
+    trig = ReplanTrigger(ReplanPolicy(mode='every', period=2, min_remaining=2))
+    fired = [s for s in range(1, 8) if _observe(trig, ev, P, s, _outcome(1.0), ev.states[s])]
     assert fired == [2, 4]  # step 6: 1 step left < min_remaining
-    never = ReplanTrigger(ReplanPolicy(mode='none'), ev.states, ev.evolution.P_post)
-    assert all(never.observe(s, _outcome(1e9), ev.states[s] + 100) is None
+    never = ReplanTrigger(ReplanPolicy(mode='none'))
+    assert all(_observe(never, ev, P, s, _outcome(1e9), ev.states[s] + 100) is None
                for s in range(1, 8))
 
 
@@ -78,23 +90,44 @@ def test_trigger_deviation_nis_band_and_sigma_bound():
     pol = ReplanPolicy(mode='deviation', nis_window=3, nis_probability=0.99,
                        sigma_bound=float('inf'))
     lo, hi = chi2_band(0.99, 6)
-    trig = ReplanTrigger(pol, ev.states, P)
-    assert trig.observe(1, _outcome(hi / 3 * 1.1), ev.states[1]) is None  # window not full
-    assert trig.observe(2, _outcome(hi / 3 * 1.1), ev.states[2]) is None
-    assert 'NIS' in trig.observe(3, _outcome(hi / 3 * 1.1), ev.states[3])
-    trig.reset(ev.states, P, 0)
+    trig = ReplanTrigger(pol)
+    assert _observe(trig, ev, P, 1, _outcome(hi / 3 * 1.1), ev.states[1]) is None  # not full
+    assert _observe(trig, ev, P, 2, _outcome(hi / 3 * 1.1), ev.states[2]) is None
+    assert 'NIS' in _observe(trig, ev, P, 3, _outcome(hi / 3 * 1.1), ev.states[3])
+    trig.clear_window(np.array([0]))
     for s in (1, 2, 3):
-        assert trig.observe(s, _outcome(2.0), ev.states[s]) is None  # 6 in [lo, hi]
+        assert _observe(trig, ev, P, s, _outcome(2.0), ev.states[s]) is None  # 6 in [lo, hi]
     assert lo < 6.0 < hi
-    low = ReplanTrigger(pol, ev.states, P)
-    assert [low.observe(s, _outcome(lo / 10), ev.states[s]) is None for s in (1, 2, 3)] == \
-        [True, True, False]  # too small a NIS is outside the two-sided band too
-    sig = ReplanTrigger(ReplanPolicy(mode='deviation', sigma_bound=3.0, nis_window=100),
-                        ev.states, P)
+    low = ReplanTrigger(pol)
+    assert [_observe(low, ev, P, s, _outcome(lo / 10), ev.states[s]) is None
+            for s in (1, 2, 3)] == [True, True, False]  # too small a NIS is outside, too
+    sig = ReplanTrigger(ReplanPolicy(mode='deviation', sigma_bound=3.0, nis_window=100))
     sd = np.sqrt(np.linalg.eigvalsh(P[2]))
     w, V = np.linalg.eigh(P[2])
-    assert sig.observe(2, _outcome(2.0), ev.states[2] + 2.9 * sd[0] * V[:, 0]) is None
-    assert 'sigma' in sig.observe(2, _outcome(2.0), ev.states[2] + 3.1 * sd[0] * V[:, 0])
+    assert _observe(sig, ev, P, 2, _outcome(2.0), ev.states[2] + 2.9 * sd[0] * V[:, 0]) is None
+    assert 'sigma' in _observe(sig, ev, P, 2, _outcome(2.0),
+                               ev.states[2] + 3.1 * sd[0] * V[:, 0])
+
+
+def test_trigger_of_many_runs_decides_run_by_run():
+    """N runs at once: each run's window and deviation are its own."""
+    problem, ev = _plan()
+    P = ev.evolution.P_post
+    pol = ReplanPolicy(mode='deviation', nis_window=2, nis_probability=0.99, sigma_bound=3.0)
+    trig = ReplanTrigger(pol, runs=3)
+    lo, hi = chi2_band(0.99, 4)
+    outcome = BatchOutcome(np.zeros(3, int), np.array([hi, 1.0, 1.0]), np.full(3, 2),
+                           np.full(3, np.inf), np.zeros((3, 2)), np.zeros((3, 2, 2)),
+                           np.ones(3, int), np.zeros((3, 2)), None, problem.observation())
+    x = np.repeat(ev.states[1][None], 3, axis=0)
+    x[2] += 10.0  # run 2 far from the plan
+    plan_x, plan_P = np.repeat(ev.states[1][None], 3, 0), np.repeat(P[1][None], 3, 0)
+    first = trig.observe(1, outcome, x, plan_x, plan_P, 7)
+    assert list(first) == [2] and 'sigma' in first[2]
+    x2 = np.repeat(ev.states[2][None], 3, axis=0)
+    second = trig.observe(2, outcome, x2, np.repeat(ev.states[2][None], 3, 0),
+                          np.repeat(P[2][None], 3, 0), 7)
+    assert list(second) == [0] and 'NIS' in second[0]  # 2 hi > hi: only run 0
 
 
 def test_make_replan_request_takes_the_belief_and_the_rest_of_the_plan():
@@ -104,11 +137,11 @@ def test_make_replan_request_takes_the_belief_and_the_rest_of_the_plan():
     req = make_replan_request(problem, ev.controls, 0, 'tlqg', None, 3, x, P, 1, 'test',
                               plan_id='p-1')
     assert req.problem.horizon == problem.horizon - 3 and req.revision == 1
-    np.testing.assert_array_equal(req.problem.start_mean, x)
-    np.testing.assert_array_equal(req.problem.initial_covariance,
+    assert_same(req.problem.start_mean, x)
+    assert_same(req.problem.initial_covariance,
                                   req.problem.initial_covariance.T)
-    np.testing.assert_array_equal(req.warm_start, ev.controls[3:])
-    np.testing.assert_array_equal(req.problem.goal, problem.goal)
+    assert_same(req.warm_start, ev.controls[3:])
+    assert_same(req.problem.goal, problem.goal)
     assert req.plan_id == 'p-1'
     init = make_replan_request(problem, ev.controls, 0, 'initial', None, 3, x, P, 1, 'test')
     np.testing.assert_allclose(init.warm_start.sum(axis=0), problem.goal - x)  # straight line
@@ -147,9 +180,9 @@ def test_replans_raise_the_revision_and_switch_the_controller():
     _run(rl, problem)
     assert [e.step for e in rl.events] == [2, 4] and all(e.ok for e in rl.events)
     assert rl.revision == 2 and [r.revision for r in seen] == [1, 2]
-    assert rl.start_step == 4 and rl.loop.plan_start_step == 4
-    assert rl.states.shape == (4, 2) and seen[1].plan_id == 'p-0'
-    np.testing.assert_allclose(rl.states[0], seen[1].problem.start_mean)
+    assert rl.plan[3] == 4 and rl.loop.plan_start_step == 4
+    assert rl.plan[0].shape == (4, 2) and seen[1].plan_id == "p-0"
+    np.testing.assert_allclose(rl.plan[0][0], seen[1].problem.start_mean)
 
 
 def test_failed_replan_continues_on_the_old_plan_or_aborts():
@@ -163,7 +196,7 @@ def test_failed_replan_continues_on_the_old_plan_or_aborts():
     _run(ref, problem)
     assert rl.failed_replans == 2 and rl.replans == 0 and rl.revision == 0
     assert 'did not answer' in rl.events[0].message and rl.aborted is None
-    np.testing.assert_array_equal(rl.loop.x, ref.loop.x)  # the old plan, step for step
+    assert_same(rl.loop.x, ref.loop.x)  # the old plan, step for step
     ab = _loop(problem, ev, ReplanPolicy(mode='every', period=2, on_failure='abort'), failing)
     _run(ab, problem)
     assert ab.aborted and ab.loop.step == 2 and ab.done
@@ -208,10 +241,10 @@ def test_the_execution_record_of_a_replanning_loop():
         given = result.state if t % 2 == 0 else None  # the truth of every other step
         step = record.add(record.step_of(rl, outcome, given))
         assert step.step == t + 1 and step.outcome is outcome
-        np.testing.assert_array_equal(step.estimate, rl.loop.x)
-        np.testing.assert_array_equal(step.predicted_covariance, rl.loop.P_prior)
+        assert_same(step.estimate, rl.loop.x)
+        assert_same(step.predicted_covariance, rl.loop.P_prior)
         _x, _u, plan_P, start = rl.plan
-        np.testing.assert_array_equal(step.planned_covariance, plan_P[t + 1 - start])
+        assert_same(step.planned_covariance, plan_P[t + 1 - start])
         if given is None:
             assert step.nees is None
         else:

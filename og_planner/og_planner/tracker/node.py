@@ -486,7 +486,8 @@ class TrackerNode(Node):
             monitor.record_nees(step.nees)
         with self._lock:
             self._stats.record_step(step, nis_quantile(gate_probability, max(1, outcome.dim)))
-            self._stats.record_consistency(monitor.window_nis[0], monitor.inconsistent_windows)
+            self._stats.record_consistency(monitor.window_nis[0],
+                                           int(monitor.inconsistent_windows[0]))
         if not outcome.applied:
             self.get_logger().warning(f'step {step.step}: predict-only ({outcome.reason})')
 

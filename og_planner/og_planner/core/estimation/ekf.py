@@ -11,8 +11,10 @@ convention as the planner (``docs/ARCHITECTURE.md`` "Time indexing", paper eq. r
               x_{t+1}   = x^- + K nu
               P_{t+1}   = (I - K H) P^- (I - K H)^T + K R K^T     (Joseph form, symmetrized)
 
-The filter is :class:`filterpy.kalman.ExtendedKalmanFilter` (its ``predict`` and its
-Joseph-form ``update``) with the nonlinear motion model in ``predict_x``. With the true
+The arithmetic is that of :class:`filterpy.kalman.ExtendedKalmanFilter` (its ``predict``
+``P = F P F^T + Q`` and its Joseph-form ``update``, the tests' independent reference) on
+stacks of runs: :class:`BeliefBatch` holds N beliefs with a leading run axis and steps them
+together; :class:`BeliefEKF`, the tracker's filter, is a batch of one. With the true
 system's noises zero and ``x_0 = x_hat_0`` the estimate stays on the nominal path, so
 ``A, G, H, R`` are evaluated exactly where the planner evaluates them and ``P_t`` equals
 the planned ``P^+_t`` of :func:`og_planner.core.planning.riccati.covariance_evolution` to
@@ -27,9 +29,11 @@ updates and :class:`~og_planner.core.estimation.filters.FilterSpec` /
 live in :mod:`og_planner.core.estimation.filters`.
 
 Measurements may cover a subset of the landmarks in any order: :meth:`BeliefEKF.rows`
-maps landmark ids to the observation model's rows. An optional Mahalanobis gate
-rejects a measurement whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the
-chi-square quantile ``chi2.ppf(gate_probability, dim z)``; the step is then predict-only.
+maps landmark ids to the observation model's rows (a batch shares its rows; the runs
+without a measurement are masked). An optional Mahalanobis gate rejects a measurement
+whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the chi-square quantile
+``chi2.ppf(gate_probability, dim z)``; the step is then predict-only. Every run's outcome is
+a status (:data:`APPLIED`, :data:`GATED`, ...) in a :class:`BatchOutcome`, not a branch.
 
 The consistency statistics (:func:`~og_planner.core.estimation.consistency.nees`,
 :func:`~og_planner.core.estimation.consistency.nis_quantile`,
@@ -37,7 +41,7 @@ The consistency statistics (:func:`~og_planner.core.estimation.consistency.nees`
 closed-loop step that joins this filter and the LQG controller is
 :class:`og_planner.core.execution.closed_loop.ClosedLoop` (a higher layer).
 
-No rclpy import here (numpy, scipy and filterpy only).
+No rclpy import here (numpy and scipy only).
 """
 
 from __future__ import annotations
@@ -46,10 +50,8 @@ from dataclasses import dataclass
 from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
-import scipy.linalg
-from filterpy.kalman import ExtendedKalmanFilter
 
-from og_planner.core.models.checks import finite_vector
+from og_planner.core.models.checks import finite_vector, positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.consistency import nees, nis_quantile
 from og_planner.core.estimation.filters import (
@@ -62,6 +64,14 @@ from og_planner.core.models.observation_model import ObservationModel
 from og_planner.core.models.problem import check_covariance
 
 __all__ = [
+    "APPLIED",
+    "GATED",
+    "SINGULAR",
+    "S_NOT_PD",
+    "SLR_FAILED",
+    "NO_MEASUREMENT",
+    "BatchOutcome",
+    "BeliefBatch",
     "check_gate_probability",
     "MeasurementError",
     "UpdateOutcome",
@@ -132,20 +142,8 @@ class UpdateOutcome:
     iterations: int = 0
 
 
-class _ModelEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the state prediction ``x^- = f(x, u, 0)`` of a motion model."""
-
-    def __init__(self, motion: MotionModel, dim_z: int) -> None:
-        super().__init__(dim_x=motion.n_x, dim_z=dim_z, dim_u=motion.n_u)
-        self._motion = motion
-
-    def predict_x(self, u=0) -> None:  # filterpy hook
-        self.x = np.asarray(self._motion.f(self.x, u), dtype=float)
-
-
 def _symmetrize(P: np.ndarray) -> np.ndarray:
-    return 0.5 * (P + P.T)
-
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
 def check_gate_probability(q: Optional[float]) -> Optional[float]:
@@ -167,8 +165,279 @@ def check_gate_probability(q: Optional[float]) -> Optional[float]:
     return value
 
 
+
+#: Per-run status of a measurement update (:attr:`BatchOutcome.status`).
+APPLIED, GATED, SINGULAR, S_NOT_PD, SLR_FAILED, NO_MEASUREMENT = range(6)
+
+
+@dataclass
+class BatchOutcome:
+    """What one measurement update did to each of N runs (arrays with a leading run axis).
+
+    Attributes
+    ----------
+    status : ndarray of int, shape (N,)
+        :data:`APPLIED`, :data:`GATED`, :data:`SINGULAR` (``H(x^-)`` undefined),
+        :data:`S_NOT_PD`, :data:`SLR_FAILED` or :data:`NO_MEASUREMENT`.
+    nis : ndarray, shape (N,)
+        ``nu^T S^{-1} nu`` (NaN where not computed).
+    dim : ndarray of int, shape (N,)
+        Scalar measurements of the run (0 without a measurement).
+    threshold : ndarray, shape (N,)
+        The gate's ``chi2.ppf(gate_probability, dim)`` (``inf`` without gate or measurement).
+    innovation : ndarray, shape (N, d)
+    S : ndarray, shape (N, d, d)
+        ``H P^- H^T + R`` (NaN where ``H`` is undefined).
+    iterations : ndarray of int, shape (N,)
+        Gauss-Newton iterations (0 where not applied).
+    x_prior : ndarray, shape (N, n)
+        The predicted means (for the reasons of :meth:`outcome`).
+    gate_probability : float or None
+    observation : ObservationModel
+    """
+
+    status: np.ndarray
+    nis: np.ndarray
+    dim: np.ndarray
+    threshold: np.ndarray
+    innovation: np.ndarray
+    S: np.ndarray
+    iterations: np.ndarray
+    x_prior: np.ndarray
+    gate_probability: Optional[float]
+    observation: ObservationModel
+
+    @property
+    def applied(self) -> np.ndarray:
+        """Per run: was the state corrected."""
+        return self.status == APPLIED
+
+    @property
+    def gated(self) -> np.ndarray:
+        """Per run: did the Mahalanobis gate reject the measurement."""
+        return self.status == GATED
+
+    def reason(self, i: int) -> str:
+        """Why run ``i`` was not updated (empty when it was)."""
+        code = int(self.status[i])
+        if code == APPLIED:
+            return ""
+        if code == NO_MEASUREMENT:
+            return "not updated: no measurement"
+        if code == GATED:
+            return (f"gated: NIS {self.nis[i]:.4g} > chi2.ppf({self.gate_probability}, "
+                    f"{int(self.dim[i])}) = {self.threshold[i]:.4g}")
+        if code == S_NOT_PD:
+            return "not updated: innovation covariance S is not positive definite"
+        if code == SLR_FAILED:
+            return "not updated: statistical linearization failed (Matrix is not positive definite)"
+        try:
+            self.observation.H(self.x_prior[i])
+        except ProblemError as exc:
+            return f"not updated: {exc}"
+        return "not updated: the measurement Jacobian is undefined"
+
+    def outcome(self, i: int) -> UpdateOutcome:
+        """Run ``i``'s :class:`UpdateOutcome` (what the tracker reports)."""
+        d = int(self.dim[i])
+        return UpdateOutcome(bool(self.status[i] == APPLIED), bool(self.status[i] == GATED),
+                             float(self.nis[i]), d, float(self.threshold[i]),
+                             np.array(self.innovation[i, :d]), np.array(self.S[i, :d, :d]),
+                             self.reason(i), int(self.iterations[i]))
+
+
+def _batch_vector(name: str, value: Any, n: int, runs: Optional[int]) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1:
+        a = finite_vector(name, a, n)[None, :]
+        return np.repeat(a, 1 if runs is None else int(runs), axis=0)
+    if a.ndim != 2 or a.shape[1] != n or (runs is not None and a.shape[0] != runs) \
+            or not np.all(np.isfinite(a)):
+        raise ProblemError.for_field(name, a.shape, f"need finite ({n},) or (runs, {n})")
+    return a.copy()
+
+
+def _batch_covariance(name: str, value: Any, n: int, runs: int) -> np.ndarray:
+    C = np.asarray(value, dtype=float)
+    if C.ndim == 2:
+        check_covariance(name, C, n)
+        return np.repeat(_symmetrize(C)[None], runs, axis=0)
+    if C.shape != (runs, n, n) or not np.all(np.isfinite(C)):
+        raise ProblemError.for_field(name, C.shape, f"need finite ({n}, {n}) or ({runs}, {n}, {n})")
+    return _symmetrize(C)
+
+
+class BeliefBatch:
+    """The EKF (or iterated EKF, or SLR filter) of N runs at once (module docstring).
+
+    All runs step together (one :attr:`step`); each has its own belief ``(x_r, P_r)``.
+    A batch of one is the tracker's filter (:class:`BeliefEKF`), the Monte Carlo steps
+    thousands: the same arithmetic, in arrays with a leading run axis.
+
+    Parameters
+    ----------
+    motion, observation : MotionModel, ObservationModel
+    mean : array_like, shape (n_x,) or (N, n_x)
+        Prior means (one shared by every run, or one per run).
+    covariance : array_like, shape (n_x, n_x) or (N, n_x, n_x)
+    process_noise : array_like, shape (n_w, n_w)
+    gate_probability : float, optional
+        The Mahalanobis gate's chi-square probability (None: no gate).
+    filter, iekf_max_iterations, iekf_tolerance : optional
+        The measurement update (:func:`~og_planner.core.estimation.filters.check_filter`).
+    runs : int, optional
+        ``N`` when ``mean`` is shared (default 1).
+
+    Attributes
+    ----------
+    x, P : ndarray, shape (N, n_x), (N, n_x, n_x)
+        Current beliefs.
+    x_prior, P_prior : ndarray
+        The last predicted beliefs (the prior at step 0).
+    step : int
+    """
+
+    def __init__(self, motion: MotionModel, observation: ObservationModel, mean: Any,
+                 covariance: Any, process_noise: Any, gate_probability: Optional[float] = None,
+                 filter: Any = "ekf", iekf_max_iterations: Optional[int] = None,
+                 iekf_tolerance: Optional[float] = None, runs: Optional[int] = None) -> None:
+        self.filter_spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+        self.motion, self.observation = motion, observation
+        n = motion.n_x
+        self.x = _batch_vector("mean", mean, n, runs)
+        N = self.x.shape[0]
+        self.P = _batch_covariance("covariance", covariance, n, N)
+        Sw = np.asarray(process_noise, dtype=float)
+        check_covariance("process_noise", Sw, motion.n_w)
+        self.process_noise = Sw
+        self.gate_probability = check_gate_probability(gate_probability)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.step = 0
+
+    @property
+    def runs(self) -> int:
+        """``N``."""
+        return int(self.x.shape[0])
+
+    @property
+    def finite(self) -> np.ndarray:
+        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
+        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
+
+    def predict(self, U: np.ndarray) -> None:
+        """``x^- = f(x, u, 0)``, ``P^- = A P A^T + G Sigma_w G^T`` with ``A, G`` at ``(x_hat, u)``.
+
+        Parameters
+        ----------
+        U : ndarray, shape (N, n_u)
+            The controls applied (checked finite by the caller).
+        """
+        m = self.motion
+        if m.identity_dynamics:  # A = G = I: the products are exact copies
+            P = self.P + self.process_noise
+        else:
+            A, _, G = m.jacobians(self.x, U)
+            Q = G @ self.process_noise @ np.swapaxes(G, -1, -2)
+            P = A @ self.P @ np.swapaxes(A, -1, -2) + Q
+        self.x = np.asarray(m.f(self.x, U), dtype=float)
+        self.P = _symmetrize(P)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.step += 1
+
+    def _residual(self, z: np.ndarray, hx: np.ndarray) -> np.ndarray:
+        nu = np.subtract(z, hx)
+        return wrap_angle(nu) if self.observation.kind == "bearing" else nu
+
+    def update(self, Z: np.ndarray, rows: Optional[np.ndarray] = None,
+               measured: Optional[np.ndarray] = None) -> BatchOutcome:
+        """Correct the predicted beliefs with the measurements ``Z`` (one row per run).
+
+        ``H`` and ``R`` are evaluated at ``x^-``. A run is predict-only (its status says
+        why) without a measurement (``measured`` False), where ``H(x^-)`` is undefined,
+        where ``S`` is not positive definite, where the gate rejects ``Z`` (``NIS >
+        chi2.ppf(gate_probability, d)``) or where the SLR cannot factor ``P^-_pp``.
+
+        Parameters
+        ----------
+        Z : ndarray, shape (N, d)
+            Values (already validated).
+        rows : ndarray of int, shape (d,), optional
+            Their observation-model rows (default all, in model order).
+        measured : ndarray of bool, shape (N,), optional
+            Which runs have a measurement (default all).
+
+        Returns
+        -------
+        BatchOutcome
+        """
+        obs = self.observation
+        N, n = self.x.shape
+        rows = np.arange(obs.n_z) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        d = rows.size
+        Z = np.asarray(Z, dtype=float).reshape(N, d)
+        has = np.ones(N, dtype=bool) if measured is None else np.asarray(measured, dtype=bool)
+        x, P = self.x, self.P
+        h, H, Rd, defined = obs.linearize(x)
+        h, H, Rd = h[:, rows], H[:, rows], Rd[:, rows]
+        R = np.zeros((N, d, d))
+        R[:, np.arange(d), np.arange(d)] = Rd
+        with np.errstate(invalid="ignore"):
+            nu = self._residual(Z, h)
+            S = _symmetrize(H @ P @ np.swapaxes(H, -1, -2) + R)
+        status = np.full(N, APPLIED)
+        status[~defined] = SINGULAR
+        status[~has] = NO_MEASUREMENT
+        nu[status == SINGULAR] = np.nan
+        S[status == SINGULAR] = np.nan
+        nis = np.full(N, np.nan)
+        i = np.flatnonzero(status == APPLIED)
+        if i.size:
+            pd = positive_definite(S[i])
+            status[i[~pd]] = S_NOT_PD
+            i = i[pd]
+        if i.size:
+            nis[i] = np.einsum("ri,ri->r", nu[i], np.linalg.solve(S[i], nu[i][..., None])[..., 0])
+        threshold = np.full(N, np.inf)
+        if self.gate_probability is not None:
+            threshold[has] = nis_quantile(self.gate_probability, d)
+            status[i[nis[i] > threshold[i]]] = GATED
+        iterations = np.zeros(N, dtype=int)
+        i = np.flatnonzero(status == APPLIED)
+        if i.size:
+            spec = self.filter_spec
+            if spec.name == "slr":
+                xs, Ps, _, _, ok = slr_update(x[i], P[i], Z[i], rows, obs, R[i],
+                                              self._residual, spec.quadrature)
+                status[i[~ok]] = SLR_FAILED
+                iterations[i[ok]] = 1
+                i, xs, Ps = i[ok], xs[ok], Ps[ok]
+            else:
+                def linearize(X: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    hX, HX, _, ok = obs.linearize(X)
+                    return hX[:, rows], HX[:, rows], ok
+
+                sel = slice(None) if i.size == N else i
+                xs, Ps, its, _, _ = iekf_update(x[sel], P[sel], Z[sel], h[sel], H[sel], R[sel],
+                                                linearize, self._residual, spec.max_iterations,
+                                                spec.tolerance)
+                iterations[i] = its
+            if i.size == N:  # every run updated: no gathers
+                self.x, self.P = xs, Ps
+            else:
+                self.x = x.copy()
+                self.P = P.copy()
+                self.x[i], self.P[i] = xs, Ps
+        dim = np.where(has, d, 0)
+        return BatchOutcome(status, nis, dim, threshold, nu, S, iterations, self.x_prior,
+                            self.gate_probability, obs)
+
+    def nees(self, X_true: np.ndarray) -> np.ndarray:
+        """:func:`~og_planner.core.estimation.consistency.nees` of each run, shape ``(N,)``."""
+        return nees(X_true, self.x, self.P)
+
+
 class BeliefEKF:
-    """Extended Kalman filter over a planning problem's motion and observation models.
+    """The filter of one execution (the tracker's): a :class:`BeliefBatch` of one run.
 
     Parameters
     ----------
@@ -186,12 +455,9 @@ class BeliefEKF:
         Enables the Mahalanobis gate at this chi-square probability in ``(0, 1)``;
         ``None`` (default) disables it.
     filter : {"ekf", "iekf", "slr"} or FilterSpec, optional
-        The measurement update: filterpy's EKF update (default), the iterated EKF
-        (:func:`iekf_update`) or the statistically linearized update of the ``lin_aware``
-        plan's model (:func:`slr_update`, Gauss-Hermite).
+        The measurement update (:func:`~og_planner.core.estimation.filters.check_filter`).
     iekf_max_iterations, iekf_tolerance : optional
-        The iterated EKF's cap (``>= 1``) and stop tolerance (finite, ``> 0``); see
-        :func:`check_filter`.
+        The iterated EKF's cap (``>= 1``) and stop tolerance (finite, ``> 0``).
 
     Raises
     ------
@@ -200,11 +466,8 @@ class BeliefEKF:
 
     Attributes
     ----------
-    filter : filterpy.kalman.ExtendedKalmanFilter
-        The wrapped filter (its ``x``, ``P``, ``x_prior``, ``P_prior``, ``y``, ``S``,
-        ``K`` hold the last step).
-    step : int
-        Index ``t`` of the current belief (0 = the prior).
+    batch : BeliefBatch
+        The one-run batch that does the arithmetic.
 
     Examples
     --------
@@ -218,47 +481,45 @@ class BeliefEKF:
     True
     """
 
-    def __init__(
-        self,
-        motion: MotionModel,
-        observation: ObservationModel,
-        mean: Sequence[float],
-        covariance: np.ndarray,
-        process_noise: np.ndarray,
-        gate_probability: Optional[float] = None,
-        filter: Any = "ekf",
-        iekf_max_iterations: Optional[int] = None,
-        iekf_tolerance: Optional[float] = None,
-    ) -> None:
-        self.filter_spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
-        self.motion = motion
-        self.observation = observation
-        n = motion.n_x
-        x0 = finite_vector("mean", mean, n, f"for {motion.name}")
-        P0 = np.asarray(covariance, dtype=float)
-        check_covariance("covariance", P0, n)
-        Sw = np.asarray(process_noise, dtype=float)
-        check_covariance("process_noise", Sw, motion.n_w)
-        self.process_noise = Sw
-        self.gate_probability = check_gate_probability(gate_probability)
-        self.filter = _ModelEKF(motion, observation.n_z)
-        self.filter.x = x0.copy()
-        self.filter.P = _symmetrize(P0)
-        self.filter.x_prior, self.filter.P_prior = x0.copy(), self.filter.P.copy()
-        self.filter.x_post, self.filter.P_post = x0.copy(), self.filter.P.copy()
-        self.step = 0
+    def __init__(self, motion: MotionModel, observation: ObservationModel, mean: Sequence[float],
+                 covariance: np.ndarray, process_noise: np.ndarray,
+                 gate_probability: Optional[float] = None, filter: Any = "ekf",
+                 iekf_max_iterations: Optional[int] = None,
+                 iekf_tolerance: Optional[float] = None) -> None:
+        x0 = finite_vector("mean", mean, motion.n_x, f"for {motion.name}")
+        self.batch = BeliefBatch(motion, observation, x0, covariance, process_noise,
+                                 gate_probability, filter, iekf_max_iterations, iekf_tolerance)
+        self.motion, self.observation = motion, observation
+        self.filter_spec = self.batch.filter_spec
+        self.process_noise = self.batch.process_noise
+        self.gate_probability = self.batch.gate_probability
         self._id_to_row = {int(i): r for r, i in enumerate(observation.landmark_ids)}
 
     # -- state -----------------------------------------------------------------
     @property
+    def step(self) -> int:
+        """Index ``t`` of the current belief (0 = the prior)."""
+        return self.batch.step
+
+    @property
     def x(self) -> np.ndarray:
         """Current estimate ``x_hat_t`` (a copy), shape ``(n_x,)``."""
-        return np.array(self.filter.x, dtype=float).reshape(-1)
+        return self.batch.x[0].copy()
 
     @property
     def P(self) -> np.ndarray:
         """Current covariance ``P_t`` (a copy), shape ``(n_x, n_x)``."""
-        return np.array(self.filter.P, dtype=float)
+        return self.batch.P[0].copy()
+
+    @property
+    def P_prior(self) -> np.ndarray:
+        """The last predicted covariance ``P^-_t`` (a copy; the prior at step 0)."""
+        return self.batch.P_prior[0].copy()
+
+    @property
+    def finite(self) -> bool:
+        """True while the estimate and the covariance are finite."""
+        return bool(self.batch.finite[0])
 
     # -- measurements --------------------------------------------------------------
     def rows(self, landmark_ids: Sequence[int]) -> np.ndarray:
@@ -340,65 +601,12 @@ class BeliefEKF:
 
     # -- filter steps --------------------------------------------------------------
     def predict(self, u: Sequence[float]) -> None:
-        """Predict with the nonlinear motion model: ``x^- = f(x, u, 0)``, ``P^- = A P A^T + Q``.
-
-        ``A = A(x_hat, u)`` and ``Q = G Sigma_w G^T`` with ``G = G(x_hat, u)``, both at the
-        current estimate (before the prediction). Advances :attr:`step`.
-
-        Parameters
-        ----------
-        u : array_like, shape (n_u,)
-            The control applied, ``u_t``.
-        """
+        """Predict with the nonlinear motion model (:meth:`BeliefBatch.predict`)."""
         u = finite_vector("u", u, self.motion.n_u, f"for {self.motion.name}")
-        x = self.x
-        G = self.motion.G(x, u)
-        self.filter.F = self.motion.A(x, u)
-        self.filter.Q = G @ self.process_noise @ G.T
-        self.filter.predict(u)
-        self.filter.P = _symmetrize(self.filter.P)
-        self.filter.P_prior = self.filter.P.copy()
-        # A predict-only step leaves the prior as the posterior.
-        self.filter.x_post, self.filter.P_post = self.x, self.P
-        self.step += 1
-
-    def _residual(self, z: np.ndarray, hx: np.ndarray) -> np.ndarray:
-        nu = np.subtract(z, hx)
-        return wrap_angle(nu) if self.observation.kind == "bearing" else nu
-
-    def innovation(self, z: np.ndarray, rows: Optional[np.ndarray] = None
-                   ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Innovation of ``z`` at the current (predicted) estimate.
-
-        Parameters
-        ----------
-        z : ndarray, shape (dim,)
-        rows : ndarray of int, optional
-            Model rows of ``z`` (default: all rows in model order).
-
-        Returns
-        -------
-        nu, S, H, R : ndarray
-            ``z - h(x^-)`` (wrapped for bearing), ``H P^- H^T + R``, ``H`` and ``R`` at ``x^-``.
-
-        Raises
-        ------
-        ObservationSingularityError
-            ``x^-`` on a landmark (range/bearing).
-        """
-        rows = np.arange(self.observation.n_z) if rows is None else np.asarray(rows, dtype=int)
-        x = self.x
-        H = self.observation.H(x)[rows]
-        R = self.observation.R(x)[np.ix_(rows, rows)]
-        nu = self._residual(np.asarray(z, dtype=float).reshape(-1), self.observation.h(x)[rows])
-        S = _symmetrize(H @ self.filter.P @ H.T + R)
-        return nu, S, H, R
+        self.batch.predict(u[None, :])
 
     def update(self, z: Sequence[float], rows: Optional[Sequence[int]] = None) -> UpdateOutcome:
-        """Correct the predicted belief with ``z`` (filterpy's Joseph-form update).
-
-        ``H`` and ``R`` are evaluated at the predicted estimate ``x^-``. With the gate on,
-        a measurement with ``nis > chi2.ppf(gate_probability, dim)`` is not applied.
+        """Correct the predicted belief with ``z`` (:meth:`BeliefBatch.update`).
 
         Parameters
         ----------
@@ -417,74 +625,17 @@ class BeliefEKF:
         if z.shape != rows_arr.shape:
             raise MeasurementError.for_field("values", z,
                                              f"{z.size} values for {rows_arr.size} rows")
-        dim = int(z.size)
-        threshold = (nis_quantile(self.gate_probability, dim)
-                     if self.gate_probability is not None else float("inf"))
-        try:
-            nu, S, H, R = self.innovation(z, rows_arr)
-        except ProblemError as exc:  # ObservationSingularityError: x^- on a landmark
-            return UpdateOutcome(False, False, float("nan"), dim, threshold, np.full(dim, np.nan),
-                                 np.full((dim, dim), np.nan), f"not updated: {exc}")
-        try:
-            nis = float(nu @ scipy.linalg.solve(S, nu, assume_a="pos"))
-        except (np.linalg.LinAlgError, ValueError):
-            return UpdateOutcome(False, False, float("nan"), dim, threshold, nu, S,
-                                 "not updated: innovation covariance S is not positive definite")
-        if nis > threshold:
-            return UpdateOutcome(False, True, nis, dim, threshold, nu, S,
-                                 f"gated: NIS {nis:.4g} > chi2.ppf({self.gate_probability}, {dim})"
-                                 f" = {threshold:.4g}")
-        obs = self.observation
-        spec = self.filter_spec
-        iterations = 1
-        if spec.name == "ekf":
-            self.filter.update(
-                z,
-                HJacobian=lambda x: obs.H(x)[rows_arr],
-                Hx=lambda x: obs.h(x)[rows_arr],
-                R=R,
-                residual=self._residual,
-            )
-        elif spec.name == "slr":
-            try:
-                x, P, K, S_last = slr_update(self.x, self.filter.P, z, rows_arr, obs, R,
-                                             self._residual, spec.quadrature)
-            except np.linalg.LinAlgError as exc:
-                return UpdateOutcome(False, False, nis, dim, threshold, nu, S,
-                                     f"not updated: statistical linearization failed ({exc})")
-            self.filter.x, self.filter.P, self.filter.K, self.filter.S = x, P, K, S_last
-            self.filter.y = nu
-        else:
-            x, P, iterations, K, S_last = iekf_update(
-                self.x, self.filter.P, z, lambda x: obs.h(x)[rows_arr],
-                lambda x: obs.H(x)[rows_arr], R, self._residual,
-                spec.max_iterations, spec.tolerance)
-            self.filter.x, self.filter.P, self.filter.K, self.filter.S = x, P, K, S_last
-            self.filter.y = nu
-        self.filter.x = np.asarray(self.filter.x, dtype=float).reshape(-1)
-        self.filter.P = _symmetrize(self.filter.P)
-        self.filter.x_post, self.filter.P_post = self.x, self.P
-        return UpdateOutcome(True, False, nis, dim, threshold, nu, S, iterations=iterations)
+        return self.batch.update(z[None, :], rows_arr).outcome(0)
 
     def step_with(self, u: Sequence[float], z: Optional[Sequence[float]],
                   rows: Optional[Sequence[int]] = None) -> UpdateOutcome:
         """One full step: :meth:`predict` with ``u``, then :meth:`update` with ``z``.
 
-        Parameters
-        ----------
-        u : array_like, shape (n_u,)
-        z : array_like or None
-            ``None`` gives a predict-only step.
-        rows : array_like of int, optional
-
-        Returns
-        -------
-        UpdateOutcome
+        ``z = None`` gives a predict-only step.
         """
         self.predict(u)
         if z is None:
-            dim = 0
-            return UpdateOutcome(False, False, float("nan"), dim, float("inf"), np.zeros(0),
+            return UpdateOutcome(False, False, float("nan"), 0, float("inf"), np.zeros(0),
                                  np.zeros((0, 0)), "not updated: no measurement")
         return self.update(z, rows)
 

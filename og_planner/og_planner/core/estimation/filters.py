@@ -2,9 +2,10 @@
 
 The tracker, the closed loop and the Monte Carlo execute a plan with one of three filter
 models (:data:`FILTERS`), all over the same prior ``N(x^-, P^-)`` and measurement ``z``:
-the EKF (filterpy's Joseph-form update, in :class:`og_planner.core.estimation.ekf.BeliefEKF`), the
-iterated EKF (:func:`iekf_update`) and the statistically linearized update
-(:func:`slr_update`). :class:`FilterSpec` / :func:`check_filter` name and validate the choice.
+the EKF (the Joseph-form update of filterpy's EKF, :func:`iekf_update` with one iteration),
+the iterated EKF (:func:`iekf_update`) and the statistically linearized update
+(:func:`slr_update`), each on a stack of N runs (arrays with a leading run axis).
+:class:`FilterSpec` / :func:`check_filter` name and validate the choice.
 
 Iterated EKF (option ``filter="iekf"``; Bell & Cathey 1993, the Gauss-Newton iteration
 for the MAP estimate of ``x`` given the prior ``N(x^-, P^-)`` and ``z``)::
@@ -26,9 +27,10 @@ regression of the ``lin_aware`` planner (:mod:`og_planner.core.planning.lin_awar
 the predicted belief, i.e. the Gauss-Hermite Kalman filter - the filter model the
 linearization-aware plan assumes.
 
-:func:`iekf_update` is the one implementation of the iterated update, used by
-:class:`~og_planner.core.estimation.ekf.BeliefEKF` and through it by
-:class:`~og_planner.core.execution.closed_loop.ClosedLoop` and the Monte Carlo.
+:func:`iekf_update` is the one implementation of the EKF and the iterated update, used by
+:class:`~og_planner.core.estimation.ekf.BeliefBatch` and through it by the tracker's filter
+and the Monte Carlo. Runs that iterate a different number of times, or stop on a landmark,
+are masks, not Python branches.
 
 No rclpy import here (numpy and the core only).
 """
@@ -40,6 +42,7 @@ from typing import Any, Callable, Optional, Tuple
 
 import numpy as np
 
+from og_planner.core.models.checks import positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.regression import (
     node_measurements,
@@ -56,6 +59,7 @@ __all__ = [
     "FilterSpec",
     "check_filter",
     "iekf_update",
+    "joseph_covariance",
     "slr_update",
 ]
 
@@ -144,73 +148,102 @@ def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
     return FilterSpec(str(filter), int(cap), tol_f)
 
 
-def iekf_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray,
-                h: Callable[[np.ndarray], np.ndarray], H: Callable[[np.ndarray], np.ndarray],
-                R: np.ndarray, residual: Callable[[np.ndarray, np.ndarray], np.ndarray],
+def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched matrix-vector product ``A_r v_r``: (N, a, b) x (N, b) -> (N, a)."""
+    return (A @ v[..., None])[..., 0]
+
+
+def _sym(P: np.ndarray) -> np.ndarray:
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def joseph_covariance(P_prior: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray
+                      ) -> np.ndarray:
+    """``(I - K H) P^- (I - K H)^T + K R K^T``, symmetrized, for a stack of runs (Joseph form)."""
+    I_KH = np.eye(P_prior.shape[-1]) - K @ H
+    return _sym(I_KH @ P_prior @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2))
+
+
+def iekf_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, h_prior: np.ndarray,
+                H_prior: np.ndarray, R: np.ndarray, linearize: Callable[[np.ndarray], Tuple[
+                    np.ndarray, np.ndarray, np.ndarray]],
+                residual: Callable[[np.ndarray, np.ndarray], np.ndarray],
                 max_iterations: int, tolerance: float
-                ) -> Tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
-    """Apply the iterated EKF measurement update (Gauss-Newton; eq. IEKF of the module docstring).
+                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Apply the iterated EKF measurement update to N runs at once (eq. IEKF, module docstring).
+
+    One iteration (``max_iterations = 1``) is the EKF update, in filterpy's arithmetic
+    (``K = P^- H^T S^{-1}``, ``x = x^- + K nu``, Joseph form). Runs iterate independently:
+    a run stops when its step is below ``tolerance``, at the cap, or when its next iterate
+    sits where ``H`` is undefined (it keeps that last full step); the others go on.
 
     Parameters
     ----------
-    x_prior, P_prior : ndarray
-        Predicted mean and covariance ``x^-, P^-``.
-    z : ndarray, shape (dim,)
-    h, H : callable
-        ``h(x)`` (dim,) and its Jacobian ``H(x)`` (dim, n_x) for the measured rows.
-    R : ndarray, shape (dim, dim)
-        Noise covariance (at ``x^-``).
+    x_prior, P_prior : ndarray, shape (N, n), (N, n, n)
+        Predicted means and covariances ``x^-, P^-``.
+    z : ndarray, shape (N, d)
+    h_prior, H_prior : ndarray, shape (N, d), (N, d, n)
+        ``h(x^-)`` and ``H(x^-)`` of the measured rows (defined for every run).
+    R : ndarray, shape (N, d, d)
+        Noise covariances (at ``x^-``).
+    linearize : callable
+        ``linearize(X) -> (h, H, defined)`` of the measured rows at states ``X`` (M, n).
     residual : callable
-        ``residual(z, h(x))`` (angle wrapping for bearing).
+        ``residual(z, h)`` (angle wrapping for bearing), elementwise.
     max_iterations : int
-        Iteration cap ``>= 1`` (1 = the EKF update).
+        Iteration cap ``>= 1``.
     tolerance : float
         Stop when ``||x_{i+1} - x_i|| <= tolerance``.
 
     Returns
     -------
     x, P : ndarray
-        Posterior mean and Joseph-form covariance.
-    iterations : int
-        Gauss-Newton steps taken.
+        Posterior means and Joseph-form covariances.
+    iterations : ndarray of int, shape (N,)
+        Gauss-Newton steps taken per run.
     K, S : ndarray
-        Gain and innovation covariance of the last iteration.
-
-    Raises
-    ------
-    ObservationSingularityError
-        Only when ``H(x^-)`` itself is undefined (later iterates on a landmark stop the
-        iteration at the previous one).
+        Gains and innovation covariances of each run's last iteration.
     """
-    xp = np.asarray(x_prior, dtype=float).reshape(-1)
+    xp = np.asarray(x_prior, dtype=float)
     Pp = np.asarray(P_prior, dtype=float)
-    x_i = xp
-    Hi = H(x_i)
-    x_new, K, S, Hk = xp, None, None, Hi
-    it = 0
+    N, n = xp.shape
+    d = z.shape[1]
+    x_i, h_i, H_i = xp.copy(), np.array(h_prior, dtype=float), np.array(H_prior, dtype=float)
+    x_new = xp.copy()
+    K = np.zeros((N, n, d))
+    S = np.zeros((N, d, d))
+    H_last = H_i.copy()
+    iterations = np.zeros(N, dtype=int)
+    active = np.arange(N)
     for it in range(1, int(max_iterations) + 1):
-        PHT = Pp @ Hi.T
-        S = Hi @ PHT + R
-        K = PHT @ np.linalg.inv(S)
-        Hk = Hi
-        x_new = xp + K @ (residual(z, h(x_i)) - Hi @ (xp - x_i))
-        if it == max_iterations or float(np.linalg.norm(x_new - x_i)) <= tolerance:
+        if active.size == 0:
             break
-        try:
-            Hi = H(x_new)
-        except ProblemError:  # an iterate on a landmark: keep the last full step
+        a = slice(None) if active.size == N else active  # every run: no gathers
+        Ha = H_i[a]
+        PHT = Pp[a] @ np.swapaxes(Ha, -1, -2)
+        Sa = Ha @ PHT + R[a]
+        Ka = PHT @ np.linalg.inv(Sa)
+        innovation = residual(z[a], h_i[a]) - _mv(Ha, xp[a] - x_i[a])
+        xn = xp[a] + _mv(Ka, innovation)
+        K[a], S[a], H_last[a], x_new[a] = Ka, Sa, Ha, xn
+        iterations[a] = it
+        if it == max_iterations:
             break
-        x_i = x_new
-    I_KH = np.eye(xp.size) - K @ Hk
-    P = I_KH @ Pp @ I_KH.T + K @ R @ K.T
-    return x_new, 0.5 * (P + P.T), it, K, S
+        going = ~(np.linalg.norm(xn - x_i[a], axis=1) <= tolerance)
+        cont, xc = active[going], xn[going]
+        if cont.size:
+            hc, Hc, ok = linearize(xc)
+            cont, xc, hc, Hc = cont[ok], xc[ok], hc[ok], Hc[ok]
+            x_i[cont], h_i[cont], H_i[cont] = xc, hc, Hc
+        active = cont
+    return x_new, joseph_covariance(Pp, K, H_last, R), iterations, K, S
 
 
 def slr_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, rows: np.ndarray,
                observation: ObservationModel, R: np.ndarray,
                residual: Callable[[np.ndarray, np.ndarray], np.ndarray], quadrature: str = "gh"
-               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Statistically linearized measurement update (the filter model of ``lin_aware``).
+               ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Statistically linearized measurement update of N runs (the filter model of ``lin_aware``).
 
     The regression of :func:`og_planner.core.estimation.regression.statistical_regression` over the
     predicted belief ``N(x^-, P^-)`` (nodes on the position marginal, ``L L^T = P^-_pp``;
@@ -225,38 +258,45 @@ def slr_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, rows: np
 
     Parameters
     ----------
-    x_prior, P_prior : ndarray
-    z : ndarray, shape (dim,)
-    rows : ndarray of int
+    x_prior, P_prior : ndarray, shape (N, n), (N, n, n)
+    z : ndarray, shape (N, d)
+    rows : ndarray of int, shape (d,)
         Observation-model rows of ``z``.
     observation : ObservationModel
-    R : ndarray, shape (dim, dim)
+    R : ndarray, shape (N, d, d)
     residual : callable
     quadrature : {"gh", "ut"}, optional
 
     Returns
     -------
     x, P, K, S : ndarray
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        ``P^-_pp`` not positive definite.
+        Posterior means and covariances, gains, innovation covariances (prior values for the
+        runs that failed).
+    ok : ndarray of bool, shape (N,)
+        False where ``P^-_pp`` is not positive definite (no update).
     """
-    xp = np.asarray(x_prior, dtype=float).reshape(-1)
+    xp = np.asarray(x_prior, dtype=float)
     Pp = np.asarray(P_prior, dtype=float)
+    N, n = xp.shape
+    d = z.shape[1]
+    ok = positive_definite(Pp[:, :2, :2])
+    x, P = xp.copy(), Pp.copy()
+    K, S = np.zeros((N, n, d)), np.zeros((N, d, d))
+    i = np.flatnonzero(ok)
+    if i.size == 0:
+        return x, P, K, S, ok
     xi, w = quadrature_rule(quadrature)
-    Lc = np.linalg.cholesky(Pp[:2, :2])
-    Xs = position_nodes(xp, Lc, xi)
-    y = node_measurements(observation, Xs, xp)[:, rows]
+    Lc = np.linalg.cholesky(Pp[i, :2, :2])
+    Xs = position_nodes(xp[i], Lc, xi)
+    y = node_measurements(observation, Xs, xp[i])[..., rows]
     ybar, M, _, Om = statistical_regression(y, xi, w)
-    Hb = np.zeros((y.shape[1], xp.size))
-    Hb[:, :2] = M @ np.linalg.inv(Lc)
-    Re = R + Om
-    PHT = Pp @ Hb.T
-    S = Hb @ PHT + Re
-    K = PHT @ np.linalg.inv(S)
-    x = xp + K @ residual(z, ybar)
-    I_KH = np.eye(xp.size) - K @ Hb
-    P = I_KH @ Pp @ I_KH.T + K @ Re @ K.T
-    return x, 0.5 * (P + P.T), K, 0.5 * (S + S.T)
+    Hb = np.zeros((i.size, d, n))
+    Hb[..., :2] = M @ np.linalg.inv(Lc)
+    Re = R[i] + Om
+    PHT = Pp[i] @ np.swapaxes(Hb, -1, -2)
+    Si = Hb @ PHT + Re
+    Ki = PHT @ np.linalg.inv(Si)
+    x[i] = xp[i] + _mv(Ki, residual(z[i], ybar))
+    P[i] = joseph_covariance(Pp[i], Ki, Hb, Re)
+    K[i], S[i] = Ki, _sym(Si)
+    return x, P, K, S, ok

@@ -64,23 +64,29 @@ def quadrature_rule(name: str) -> Tuple[np.ndarray, np.ndarray]:
 def position_nodes(x: np.ndarray, Lc: np.ndarray, xi: np.ndarray) -> np.ndarray:
     """Return states ``x`` with the position replaced by the nodes ``x[:2] + Lc xi_j``.
 
-    Shape ``(J, n)``.
+    ``x`` (..., n) and ``Lc`` (..., 2, 2) may carry leading (run) axes; shape ``(..., J, n)``.
     """
-    Xs = np.repeat(np.asarray(x, dtype=float)[None, :], xi.shape[0], axis=0)
-    Xs[:, :2] = Xs[:, :2] + xi @ Lc.T
+    x = np.asarray(x, dtype=float)
+    Xs = np.repeat(x[..., None, :], xi.shape[0], axis=-2)
+    Xs[..., :2] = Xs[..., :2] + xi @ np.swapaxes(Lc, -1, -2)
     return Xs
 
 
 def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``h`` at the nodes, shape ``(J, L)``; bearings made continuous around ``h(x)``."""
-    d = Xs[:, None, :2] - obs.landmarks[None]
+    """``h`` at the nodes, shape ``(..., J, L)``; bearings made continuous around ``h(x)``.
+
+    ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.
+    """
+    d = Xs[..., :, None, :2] - obs.landmarks
     kind = obs.kind
     if kind == "range":
-        return np.sqrt(np.einsum("jli,jli->jl", d, d))
+        return np.sqrt(np.einsum("...jli,...jli->...jl", d, d))
     if kind == "range_squared":
-        return 0.5 * np.einsum("jli,jli->jl", d, d)
+        return 0.5 * np.einsum("...jli,...jli->...jl", d, d)
     y = np.arctan2(d[..., 1], d[..., 0])
-    y0 = obs.h(x)
+    x = np.asarray(x, dtype=float)
+    y0 = obs.h(x) if x.ndim == 1 else obs.values(x.reshape(-1, x.shape[-1])).reshape(
+        x.shape[:-1] + (1, obs.n_z))
     return y0 + np.mod(y - y0 + np.pi, 2.0 * np.pi) - np.pi
 
 
@@ -90,24 +96,24 @@ def statistical_regression(y: np.ndarray, xi: np.ndarray, w: np.ndarray
 
     Parameters
     ----------
-    y : ndarray, shape (J, L)
-        ``h(chi_j)``.
+    y : ndarray, shape (..., J, L)
+        ``h(chi_j)`` (leading axes: one regression per run).
     xi, w : ndarray
         The quadrature (:func:`quadrature_rule`).
 
     Returns
     -------
-    ybar : ndarray, shape (L,)
+    ybar : ndarray, shape (..., L)
         ``E[h]``.
-    M : ndarray, shape (L, 2)
+    M : ndarray, shape (..., L, 2)
         ``sum_j w_j y_j xi_j^T`` (``Hbar = M L^{-1}``).
-    Dy : ndarray, shape (J, L)
+    Dy : ndarray, shape (..., J, L)
         ``y_j - ybar``.
-    Omega : ndarray, shape (L, L)
+    Omega : ndarray, shape (..., L, L)
         The regression residual ``Cov_w(y) - M M^T`` (PSD).
     """
     ybar = w @ y
-    M = (w[:, None] * y).T @ xi
-    Dy = y - ybar
-    Om = (w[:, None] * Dy).T @ Dy - M @ M.T
-    return ybar, M, Dy, 0.5 * (Om + Om.T)
+    M = np.swapaxes(w[:, None] * y, -1, -2) @ xi
+    Dy = y - ybar[..., None, :]
+    Om = np.swapaxes(w[:, None] * Dy, -1, -2) @ Dy - M @ np.swapaxes(M, -1, -2)
+    return ybar, M, Dy, 0.5 * (Om + np.swapaxes(Om, -1, -2))

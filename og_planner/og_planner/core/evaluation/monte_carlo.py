@@ -1,35 +1,41 @@
-"""Monte-Carlo evaluation of a plan: N closed-loop executions of the tracker, offline.
+"""Monte-Carlo evaluation of a plan: N closed-loop executions of the tracker, offline, batched.
 
 Each run is exactly one execution of ``tracker_node`` against ``sim_robot_node``, with the
-same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol):
+same pieces and in the same order (``docs/ARCHITECTURE.md``, lockstep protocol), and all N
+runs go through that loop at once, as arrays with a leading run axis
+(:func:`~og_planner.core.execution.run.execute_runs`; chunks of :attr:`MonteCarloSettings.chunk`
+runs bound the memory):
 
-* the true system is :class:`~og_planner.core.execution.simulation.RobotSimulator` — the class the
-  sim node steps — reset with ``seed + i`` for run ``i`` (what ``reset_robot`` with that seed
-  does: ``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t`` and ``nu``);
-* the filter is :class:`~og_planner.core.estimation.ekf.BeliefEKF` started at the plan's prior
-  ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless
+* the true systems are a :class:`~og_planner.core.execution.simulation.RobotBatch`: run ``i``
+  draws from its own stream, ``numpy.random.default_rng(seed + i)``, exactly what the sim
+  node's :class:`~og_planner.core.execution.simulation.RobotSimulator` draws after
+  ``reset_robot`` with that seed (``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t``
+  and ``nu``), whatever N and the chunk size;
+* the filters are a :class:`~og_planner.core.estimation.ekf.BeliefBatch` started at the
+  plan's prior ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless
   :class:`~og_planner.core.execution.run.ExecutionSettings` ``gate_probability`` is given
   (the tracker gates by default: pass its ``gate_probability`` to match it), with the
-  measurement update of the ``filter`` option: the EKF (default) or the iterated EKF
-  (:func:`~og_planner.core.estimation.filters.check_filter`; :attr:`MonteCarloResult.filter` says
-  which);
-* the controller is :class:`~og_planner.core.execution.lqg.LQGTracker` along the plan with the
-  tracker's default LQR weights
+  measurement update of the ``filter`` option: the EKF (default), the iterated EKF or the
+  SLR filter (:func:`~og_planner.core.estimation.filters.check_filter`;
+  :attr:`MonteCarloResult.filter` says which);
+* the controller is the LQG feedback along the plan with the tracker's default LQR weights
   (:data:`~og_planner.core.planning.feedback.DEFAULT_LQR_STATE_WEIGHT`,
   :data:`~og_planner.core.planning.feedback.DEFAULT_LQR_CONTROL_WEIGHT`)::
 
-      for t = 0..K-1:  u_t = loop.control(t)           clip(u^p_t - L_t (x_hat_t - x^p_t))
-                       x_{t+1}, z_{t+1} = sim.step(u_t)
-                       loop.update_from(u_t, z_{t+1})   EKF predict and update
+      for t = 0..K-1:  U_t = loop.control(t)              clip(u^p_t - L_t (x_hat_t - x^p_t))
+                       X_{t+1}, Z_{t+1} = robots.step(U_t)
+                       loop.update(U_t, Z_{t+1})          predict and update, every run
 
-  with ``loop`` a :class:`~og_planner.core.execution.replanning.ReplanningLoop` around a
-  :class:`~og_planner.core.execution.closed_loop.ClosedLoop`, the classes whose two halves
-  ``tracker_node`` calls around its ROS exchange with the robot. With a replanning policy
-  (``ExecutionSettings.replan``, :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`;
-  default none) the loop
-  replans from the belief after an update when the policy says so (``docs/REPLANNING.md``);
-  each run's :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict
-  (:attr:`RunTrace.verdict`), and the truth its 3-sigma check (:attr:`RunTrace.within_sigma`).
+  with ``loop`` a :class:`~og_planner.core.execution.replanning.ReplanningBatch` around a
+  :class:`~og_planner.core.execution.closed_loop.ClosedLoopBatch`; their batches of one
+  (``ReplanningLoop``, ``ClosedLoop``, ``BeliefEKF``) are what ``tracker_node`` steps around
+  its ROS exchange with the robot. With a replanning policy (``ExecutionSettings.replan``,
+  :class:`~og_planner.core.execution.replan_policy.ReplanPolicy`; default none) each run
+  replans from its belief after an update when the policy says so (``docs/REPLANNING.md``)
+  and follows its own plan from then on; the replans of a step are solved together, in
+  :attr:`MonteCarloSettings.workers` processes. The
+  :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` of the N runs gives each
+  run's verdict (:attr:`MonteCarloResult.verdicts`), and the truth its 3-sigma check.
 
 So run 0 with ``seed = s`` reproduces, number for number, the ROS execution after
 ``reset_robot(seed=s)``. (Runs ``i`` use seeds ``seed + i``: two Monte Carlos whose seeds
@@ -37,7 +43,7 @@ differ by less than ``runs`` share runs; space the seeds by ``runs`` for indepen
 One difference is deliberate: a bearing sensor on a landmark (its bearing is undefined, the
 robot publishes no measurement) makes the ROS tracker time out; here that step is
 predict-only, and such steps are counted (:attr:`MonteCarloResult.singular_steps`). A
-range or range-squared sensor measures there; an EKF whose predicted state sits on a range
+range or range-squared sensor measures there; a filter whose predicted state sits on a range
 landmark cannot linearize and does a predict-only step
 (:attr:`RunTrace.not_updated_steps`).
 
@@ -56,14 +62,15 @@ Statistics per step ``t = 0..K`` over the runs, with ``e_t = x_t - x_hat_t``:
 
 and the sums over ``t = 1..K`` of each (``t = 0`` is the shared prior).
 
-No rclpy import here (numpy, scipy, filterpy through the EKF, tqdm for the progress bar).
+No rclpy import here (numpy, scipy, tqdm for the progress bar).
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -76,16 +83,16 @@ from og_planner.core.estimation.filters import FilterSpec
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.run import (
     ExecutionSettings,
+    RunBatch,
     RunTrace,
     check_plan,
-    execute_run,
+    execute_runs,
     finite_or_none,
     reason_kind,
 )
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import ReplanEvent
 from og_planner.core.execution.replan_policy import ReplanPolicy
-from og_planner.core.execution.simulation import RobotSimulator
 
 __all__ = [
     'MonteCarloResult',
@@ -100,7 +107,7 @@ __all__ = [
 ]
 
 #: Default number of Monte-Carlo runs.
-DEFAULT_RUNS = 200
+DEFAULT_RUNS = 2000
 #: Probability of the two-sided mean-NEES acceptance band.
 DEFAULT_BAND_PROBABILITY = 0.99
 #: Bootstrap resamples of the runs for the band of ``tr MSE_t``.
@@ -146,8 +153,7 @@ def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P
     """
     ex = _execution(execution)
     X, U, P = check_plan(problem, states, controls, planned_P)
-    sim = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
-    return execute_run(sim, problem, ex, X, U, P, seed)
+    return execute_runs(problem, ex, X, U, P, [seed], simulate_noise).trace(0)
 
 
 def _execution(execution: Optional[ExecutionSettings]) -> ExecutionSettings:
@@ -176,6 +182,12 @@ class MonteCarloSettings:
         Bootstrap resamples for the band of ``tr MSE_t`` (default 1000, ``>= 1``).
     execution : ExecutionSettings
         How every run executes (the same for every run; see :func:`simulate_run`).
+    workers : int or None
+        Processes that solve the replans of a step (replanning only; default None: every
+        core of the machine, ``os.cpu_count()``; 1: in this process).
+    chunk : int or None
+        Runs stepped together (default None: as many as keep a chunk's arrays near 16 MB,
+        at most 10,000). The results do not depend on it.
     """
 
     runs: int = DEFAULT_RUNS
@@ -184,6 +196,8 @@ class MonteCarloSettings:
     band_probability: float = DEFAULT_BAND_PROBABILITY
     bootstrap: int = DEFAULT_BOOTSTRAP
     execution: ExecutionSettings = field(default_factory=ExecutionSettings)
+    workers: Optional[int] = None
+    chunk: Optional[int] = None
 
     def __post_init__(self) -> None:
         """Check the counts, the seed and the execution settings."""
@@ -191,7 +205,19 @@ class MonteCarloSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise ProblemError.for_field(name, v, f'must be an integer >= {low}')
+        for name in ('workers', 'chunk'):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))
+                                  or v < 1):
+                raise ProblemError.for_field(name, v, 'must be None or an integer >= 1')
         _execution(self.execution)
+
+    def chunk_runs(self, horizon: int, n_x: int) -> int:
+        """Return the runs per chunk for a plan of ``horizon`` steps and ``n_x`` states."""
+        if self.chunk is not None:
+            return int(self.chunk)
+        per_run = (horizon + 1) * (n_x * n_x + 4 * n_x + 4) * 8  # bytes of a run's arrays
+        return int(max(1, min(10_000, (16 << 20) // per_run)))
 
 
 @dataclass
@@ -445,17 +471,15 @@ class MonteCarloResult:
         }
 
 
-def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probability: float,
+def _statistics(batch: RunBatch, planned_P: np.ndarray, band_probability: float,
                 bootstrap: int, seed: int) -> Dict[str, Any]:
-    used = [tr for tr in traces if tr.finite and tr.aborted is None]
-    N = len(used)
+    used = batch.finite & np.array([a is None for a in batch.aborted], dtype=bool)
+    N = int(used.sum())
     n = planned_P.shape[1]
     if N == 0:
-        raise ProblemError.for_field('runs', len(traces),
+        raise ProblemError.for_field('runs', used.size,
                                      'every run diverged (non-finite EKF) or aborted')
-    X = np.array([tr.true_states for tr in used])
-    Xh = np.array([tr.estimates for tr in used])
-    P = np.array([tr.covariances for tr in used])
+    X, Xh, P = batch.true_states[used], batch.estimates[used], batch.covariances[used]
     E = X - Xh
     mse = np.einsum('rti,rtj->tij', E, E) / N
     mean_error = E.mean(axis=0)
@@ -469,23 +493,35 @@ def _statistics(traces: Sequence[RunTrace], planned_P: np.ndarray, band_probabil
     band, sum_band = bootstrap_mean_band(sq, int(bootstrap), BOOTSTRAP_LEVEL, int(seed))
     with np.errstate(divide='ignore', invalid='ignore'):
         ratio = np.where(planned_trace > 0, mse_trace / planned_trace, np.nan)
+    nees = batch.nees[used]
     return {
         'used_runs': N,
         'true_states': X, 'estimates': Xh, 'covariances': P,
-        'nees': np.array([tr.nees for tr in used]),
+        'nees': nees,
         'planned_P': planned_P, 'planned_trace': planned_trace,
         'mse': mse, 'mse_trace': mse_trace,
         'error_covariance': err_cov,
         'error_covariance_trace': np.trace(err_cov, axis1=1, axis2=2),
         'mean_error': mean_error,
         'mean_P': P.mean(axis=0), 'mean_P_trace': np.trace(P.mean(axis=0), axis1=1, axis2=2),
-        'mean_nees': np.array([tr.nees for tr in used]).mean(axis=0),
+        'mean_nees': nees.mean(axis=0),
         'nees_band': mean_nees_band(N, n, band_probability),
         'ratio': ratio,
         'mse_trace_band': band, 'sum_mse_trace_band': sum_band,
         'squared_error_percentiles': {
             p: np.percentile(sq, p, axis=0) for p in SQUARED_ERROR_PERCENTILES},
     }
+
+
+def _concatenate(parts: List[RunBatch]) -> RunBatch:
+    if len(parts) == 1:
+        return parts[0]
+    cat = {name: np.concatenate([getattr(b, name) for b in parts])
+           for name in ('seeds', 'true_states', 'estimates', 'covariances', 'controls', 'nees',
+                        'singular', 'not_updated', 'revision', 'within_sigma')}
+    return RunBatch(events=[e for b in parts for e in b.events],
+                    verdicts=[v for b in parts for v in b.verdicts],
+                    aborted=[a for b in parts for a in b.aborted], **cat)
 
 
 def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
@@ -538,32 +574,37 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     ex = s.execution
     runs, seed = int(s.runs), int(s.seed)
     X, U, P = check_plan(problem, states, controls, planned_P)
-    sim = RobotSimulator(problem, seed=seed, simulate_noise=s.simulate_noise)
+    chunk = s.chunk_runs(U.shape[0], X.shape[1])
+    workers = int(s.workers if s.workers is not None else (os.cpu_count() or 1))
 
     from tqdm import tqdm  # only for the progress bar
 
-    traces: List[RunTrace] = []
+    parts: List[RunBatch] = []
     with tqdm(total=runs, desc=label, unit='run', file=sys.stderr,
               disable=not progress, leave=False) as bar:
-        for i in range(runs):
-            traces.append(execute_run(sim, problem, ex, X, U, P, seed + i))
-            bar.update(1)
-    stats = _statistics(traces, P, s.band_probability, s.bootstrap, seed)
+        for start in range(0, runs, chunk):
+            seeds = np.arange(seed + start, seed + min(runs, start + chunk))
+            parts.append(execute_runs(problem, ex, X, U, P, seeds, s.simulate_noise, workers))
+            bar.update(seeds.size)
+    batch = _concatenate(parts)
+    stats = _statistics(batch, P, s.band_probability, s.bootstrap, seed)
+    used_finite = batch.finite
+    aborted = np.array([a is not None for a in batch.aborted], dtype=bool)
     return MonteCarloResult(
         runs=runs, seed=seed, horizon=int(U.shape[0]), n_x=int(X.shape[1]),
         lqr_state_weight=[float(v) for v in np.ravel(ex.lqr_state_weight)],
         lqr_control_weight=[float(v) for v in np.ravel(ex.lqr_control_weight)],
         simulate_noise=bool(s.simulate_noise),
-        diverged_runs=[i for i, tr in enumerate(traces) if not tr.finite and tr.aborted is None],
-        aborted_runs=[i for i, tr in enumerate(traces) if tr.aborted is not None],
+        diverged_runs=[int(i) for i in np.flatnonzero(~used_finite & ~aborted)],
+        aborted_runs=[int(i) for i in np.flatnonzero(aborted)],
         replan=ex.replan, objective=ex.objective,
-        verdicts=[tr.verdict for tr in traces],
-        within_sigma=np.array([tr.within_sigma for tr in traces], dtype=bool),
-        replan_events=[list(tr.events) for tr in traces],
+        verdicts=batch.verdicts,
+        within_sigma=batch.within_sigma.astype(bool),
+        replan_events=[list(ev) for ev in batch.events],
         band_probability=float(s.band_probability), bootstrap=int(s.bootstrap),
         bootstrap_level=BOOTSTRAP_LEVEL,
-        singular_steps=sum(len(tr.singular_steps) for tr in traces),
-        not_updated_steps=sum(len(tr.not_updated_steps) for tr in traces),
+        singular_steps=int(batch.singular.sum()),
+        not_updated_steps=int(batch.not_updated.sum()),
         elapsed=time.perf_counter() - t0,
         filter=ex.filter, gate_probability=ex.gate_probability,
         **stats,

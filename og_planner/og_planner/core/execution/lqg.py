@@ -25,23 +25,24 @@ __all__ = ["clip_control", "lqg_control", "LQGTracker"]
 
 
 def clip_control(u: np.ndarray, r_u: float) -> np.ndarray:
-    """Scale ``u`` onto the ball ``||u||_2 <= r_u`` (direction kept).
+    """Scale ``u`` onto the ball ``||u||_2 <= r_u`` (direction kept), row by row.
 
     Parameters
     ----------
-    u : ndarray, shape (n_u,)
+    u : ndarray, shape (..., n_u)
+        One control or one per run.
     r_u : float
         Bound (``> 0``).
 
     Returns
     -------
-    ndarray, shape (n_u,)
+    ndarray, shape (..., n_u)
     """
     u = np.asarray(u, dtype=float)
-    norm = float(np.linalg.norm(u))
-    if norm <= r_u or norm == 0.0:
-        return u.copy()
-    return u * (r_u / norm)
+    norm = np.sqrt(np.einsum("...i,...i->...", u, u))[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where((norm <= r_u) | (norm == 0.0), 1.0, r_u / norm)
+    return u * scale
 
 
 def lqg_control(
@@ -51,24 +52,23 @@ def lqg_control(
     x_nominal: np.ndarray,
     r_u: float,
 ) -> np.ndarray:
-    """T-LQG feedback ``clip(u^p_t - L_t (x_hat_t - x^p_t), r_u)``.
+    """T-LQG feedback ``clip(u^p_t - L_t (x_hat_t - x^p_t), r_u)``, for one run or N at once.
 
     Parameters
     ----------
-    u_nominal : ndarray, shape (n_u,)
-    gain : ndarray, shape (n_u, n_x)
-    x_hat : ndarray, shape (n_x,)
-        Current state estimate.
-    x_nominal : ndarray, shape (n_x,)
+    u_nominal : ndarray, shape (..., n_u)
+    gain : ndarray, shape (..., n_u, n_x)
+    x_hat : ndarray, shape (..., n_x)
+        Current state estimates.
+    x_nominal : ndarray, shape (..., n_x)
     r_u : float
 
     Returns
     -------
-    ndarray, shape (n_u,)
+    ndarray, shape (..., n_u)
     """
-    u = np.asarray(u_nominal, dtype=float) - np.asarray(gain, dtype=float) @ (
-        np.asarray(x_hat, dtype=float) - np.asarray(x_nominal, dtype=float)
-    )
+    dx = np.asarray(x_hat, dtype=float) - np.asarray(x_nominal, dtype=float)
+    u = np.asarray(u_nominal, dtype=float) - (np.asarray(gain, dtype=float) @ dx[..., None])[..., 0]
     return clip_control(u, r_u)
 
 

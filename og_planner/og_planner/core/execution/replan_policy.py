@@ -6,16 +6,14 @@ and in ``docs/REPLANNING.md``. No rclpy import here.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import asdict, dataclass
-from typing import Any, Deque, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 import warnings
 
 import numpy as np
 
-from og_planner.core.estimation.consistency import chi2_band
-from og_planner.core.estimation.ekf import UpdateOutcome
+from og_planner.core.estimation.consistency import NISWindow, chi2_bands
 from og_planner.core.models.errors import ProblemError
 
 __all__ = ["REPLAN_MODES", "DEPRECATED_REPLAN_MODES", "ON_FAILURE", "ReplanPolicy",
@@ -122,90 +120,99 @@ def plan_arrays(states: Any, P: Any) -> Tuple[np.ndarray, np.ndarray]:
 
 
 class ReplanTrigger:
-    """Decides, after each update, whether to replan (the policy of :class:`ReplanPolicy`).
+    """Decides, after each update, which of N runs replan (the policy of :class:`ReplanPolicy`).
 
     Parameters
     ----------
     policy : ReplanPolicy
-    plan_states : array_like, shape (K' + 1, n_x)
-        The current plan's means; row ``i`` is step ``start_step + i``.
-    plan_P : array_like, shape (K' + 1, n_x, n_x)
-        Its planned covariances.
-    start_step : int, optional
-        The execution step of the plan's row 0.
+    runs : int, optional
+        ``N`` (default 1: the tracker's execution).
     """
 
-    def __init__(self, policy: ReplanPolicy, plan_states: Any, plan_P: Any,
-                 start_step: int = 0) -> None:
+    def __init__(self, policy: ReplanPolicy, runs: int = 1) -> None:
         self.policy = policy.validate()
-        self._window: Deque[Tuple[float, int]] = deque(maxlen=int(policy.nis_window))
-        self.reset(plan_states, plan_P, start_step)
+        self.window = NISWindow(int(runs), int(policy.nis_window))
 
-    def reset(self, plan_states: Any, plan_P: Any, start_step: int) -> None:
-        """Follow a new plan from ``start_step`` on; the NIS window starts afresh."""
-        self.states, self.P = plan_arrays(plan_states, plan_P)
-        self.start_step = int(start_step)
-        self.end_step = self.start_step + self.states.shape[0] - 1
-        self._window.clear()
+    def clear_window(self, runs: np.ndarray) -> None:
+        """Forget the NIS windows of runs ``runs`` (after their replan, failed or not)."""
+        self.window.clear(np.asarray(runs, dtype=int))
 
-    def clear_window(self) -> None:
-        """Forget the NIS of the window (after a failed replan)."""
-        self._window.clear()
+    def window_nis_of(self, run: int = 0) -> Tuple[float, int]:
+        """``(sum NIS, degrees of freedom)`` of run ``run``'s window."""
+        total, dof = self.window.sums(np.array([int(run)]))
+        return float(total[0]), int(dof[0])
 
-    @property
-    def window_nis(self) -> Tuple[float, int]:
-        """``(sum NIS, degrees of freedom)`` of the current window."""
-        return (float(sum(v for v, _ in self._window)), int(sum(d for _, d in self._window)))
+    @staticmethod
+    def deviation(x_hat: np.ndarray, plan_x: np.ndarray, plan_P: np.ndarray) -> np.ndarray:
+        """Mahalanobis distance of ``x_hat - x^p`` under ``P^+`` per run (NaN if singular)."""
+        e = np.asarray(x_hat, dtype=float) - np.asarray(plan_x, dtype=float)
+        d2 = np.full(e.shape[0], np.nan)
+        C = np.asarray(plan_P, dtype=float)
+        ok = np.all(np.isfinite(C), axis=(1, 2)) & (np.abs(np.linalg.det(C)) > 0)
+        if ok.any():
+            d2[ok] = np.einsum("ri,ri->r", e[ok], np.linalg.solve(C[ok], e[ok][..., None])[..., 0])
+        return np.sqrt(np.maximum(d2, 0.0))
 
-    def deviation(self, step: int, x_hat: Sequence[float]) -> float:
-        """Mahalanobis distance of ``x_hat - x^p_step`` under ``P^+_step`` (NaN if singular)."""
-        i = int(step) - self.start_step
-        if not 0 <= i < self.states.shape[0]:
-            raise ProblemError.for_field("step", step, f"outside the plan's steps "
-                                         f"{self.start_step}..{self.end_step}")
-        e = np.asarray(x_hat, dtype=float) - self.states[i]
-        try:
-            d2 = float(e @ np.linalg.solve(self.P[i], e))
-        except np.linalg.LinAlgError:
-            return float("nan")
-        return float(np.sqrt(max(d2, 0.0)))
-
-    def observe(self, step: int, outcome: Optional[UpdateOutcome], x_hat: Sequence[float]
-                ) -> Optional[str]:
-        """Record the update that brought the belief to ``step``; return a reason to replan.
+    def observe(self, step: int, outcome: Any, x_hat: np.ndarray, plan_x: np.ndarray,
+                plan_P: np.ndarray, end_step: int, active: Optional[np.ndarray] = None
+                ) -> Dict[int, str]:
+        """Record the update that brought the beliefs to ``step``; return the runs to replan.
 
         Parameters
         ----------
         step : int
-            The belief's step after the update (``t + 1`` for the update of step ``t``).
-        outcome : UpdateOutcome or None
-            The update (its NIS counts when it was applied).
-        x_hat : array_like, shape (n_x,)
-            The estimate after the update.
+            The beliefs' step after the update (``t + 1`` for the update of step ``t``).
+        outcome : BatchOutcome or UpdateOutcome
+            The update (a run's NIS counts where it was applied; an ``UpdateOutcome`` for a
+            trigger of one run).
+        x_hat : ndarray, shape (N, n_x)
+            The estimates after the update.
+        plan_x, plan_P : ndarray, shape (N, n_x), (N, n_x, n_x)
+            Each run's planned mean and covariance at ``step``.
+        end_step : int
+            The last step of the plans (``K``).
+        active : ndarray of bool, shape (N,), optional
+            Runs that may replan (default all).
 
         Returns
         -------
-        str or None
-            Why to replan now, or None.
+        dict
+            ``{run: reason}`` of the runs to replan now.
         """
         p = self.policy
-        if outcome is not None and outcome.applied and outcome.dim > 0 \
-                and np.isfinite(outcome.nis):
-            self._window.append((float(outcome.nis), int(outcome.dim)))
-        remaining = self.end_step - int(step)
+        nis = np.atleast_1d(np.asarray(outcome.nis, dtype=float))
+        dim = np.atleast_1d(np.asarray(outcome.dim, dtype=int))
+        use = np.atleast_1d(np.asarray(outcome.applied, dtype=bool)) & (dim > 0) \
+            & np.isfinite(nis)
+        r = np.flatnonzero(use)
+        if r.size:
+            self.window.push(r, nis[r], dim[r])
+        remaining = int(end_step) - int(step)
         if p.mode == "none" or remaining < p.min_remaining:
-            return None
+            return {}
+        N = nis.size
+        act = np.ones(N, dtype=bool) if active is None else np.asarray(active, dtype=bool)
         if p.mode == "every":
-            return f"every {p.period} steps" if int(step) % p.period == 0 else None
-        if len(self._window) == p.nis_window:
-            total, dof = self.window_nis
-            lo, hi = chi2_band(p.nis_probability, dof)
-            if not lo <= total <= hi:
-                return (f"NIS of the last {p.nis_window} updates {total:.4g} outside its "
-                        f"{100 * p.nis_probability:g}% band [{lo:.4g}, {hi:.4g}] ({dof} dof)")
+            if int(step) % p.period:
+                return {}
+            return {int(k): f"every {p.period} steps" for k in np.flatnonzero(act)}
+        reasons: Dict[int, str] = {}
+        full = np.flatnonzero(act & (self.window.count >= p.nis_window))
+        if full.size:
+            total, dof = self.window.sums(full)
+            lo, hi = chi2_bands(p.nis_probability, dof)
+            for k in np.flatnonzero(~((lo <= total) & (total <= hi))):
+                reasons[int(full[k])] = (
+                    f"NIS of the last {p.nis_window} updates {total[k]:.4g} outside its "
+                    f"{100 * p.nis_probability:g}% band [{lo[k]:.4g}, {hi[k]:.4g}] "
+                    f"({int(dof[k])} dof)")
         if np.isfinite(p.sigma_bound):
-            d = self.deviation(step, x_hat)
-            if np.isfinite(d) and d > p.sigma_bound:
-                return (f"estimate {d:.3g} sigma from the plan (bound {p.sigma_bound:g} sigma "
-                        f"of the planned P)")
-        return None
+            rest = np.flatnonzero(act & ~np.isin(np.arange(N), list(reasons)))
+            if rest.size:
+                d = self.deviation(np.asarray(x_hat)[rest], np.asarray(plan_x)[rest],
+                                   np.asarray(plan_P)[rest])
+                for k in np.flatnonzero(np.isfinite(d) & (d > p.sigma_bound)):
+                    reasons[int(rest[k])] = (
+                        f"estimate {d[k]:.3g} sigma from the plan (bound {p.sigma_bound:g} "
+                        f"sigma of the planned P)")
+        return dict(sorted(reasons.items()))

@@ -43,14 +43,15 @@ replans with. No rclpy import here.
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from og_planner.core.execution.closed_loop import ClosedLoop
-from og_planner.core.estimation.ekf import UpdateOutcome
+from og_planner.core.execution.closed_loop import ClosedLoop, ClosedLoopBatch
+from og_planner.core.estimation.ekf import BatchOutcome, UpdateOutcome
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.lqg import LQGTracker
 from og_planner.core.planning.feedback import (
@@ -73,9 +74,11 @@ __all__ = [
     "make_replan_request",
     "ReplannedPlan",
     "Replanner",
+    "CoreReplanner",
     "core_replanner",
     "ReplanEvent",
     "ReplanSettings",
+    "ReplanningBatch",
     "ReplanningLoop",
     "tracker_factory",
 ]
@@ -196,41 +199,37 @@ class ReplannedPlan:
 Replanner = Callable[[ReplanRequest], ReplannedPlan]
 
 
-def core_replanner(settings: Optional[PlanSettings] = None,
-                   accept: Sequence[str] = ACCEPTED_STATUSES) -> Replanner:
-    """Make the core's replanner: :func:`~og_planner.core.planning.optimizer.plan` in-process.
+@dataclass(frozen=True)
+class CoreReplanner:
+    """The core's replanner: :func:`~og_planner.core.planning.optimizer.plan` in-process.
 
-    Parameters
+    A plain (picklable) callable, so the Monte Carlo can solve the replans of a step in
+    worker processes.
+
+    Attributes
     ----------
-    settings : PlanSettings, optional
-        How each replan solves (default ``PlanSettings()``: 200 iterations, no time limit);
-        its objective and measure are replaced by the request's.
-    accept : sequence of str, optional
+    settings : PlanSettings
+        How each replan solves; its objective and measure are replaced by the request's.
+    accept : tuple of str
         Plan statuses taken as a plan (default converged; ``evaluated`` for ``initial``).
-
-    Returns
-    -------
-    Replanner
-        Raises :class:`ReplanError` when the plan's status is not accepted or the plan has no
-        finite covariances.
     """
-    base = PlanSettings() if settings is None else settings
-    if not isinstance(base, PlanSettings):
-        raise ProblemError.for_field("settings", base, "must be a PlanSettings")
-    accepted = tuple(accept)
 
-    def replanner(request: ReplanRequest) -> ReplannedPlan:
+    settings: PlanSettings = field(default_factory=PlanSettings)
+    accept: Tuple[str, ...] = ACCEPTED_STATUSES
+
+    def __call__(self, request: ReplanRequest) -> ReplannedPlan:
+        """Answer ``request``, or raise :class:`ReplanError` (status not accepted, not finite)."""
         try:
             if request.objective == "initial":
                 res = evaluate(request.problem, request.warm_start)
             else:
                 res = plan(request.problem, dataclasses.replace(
-                    base, objective=request.objective, measure=request.measure),
+                    self.settings, objective=request.objective, measure=request.measure),
                     request.warm_start)
         except ProblemError as exc:
             raise ReplanError(f"replan rejected: {exc}") from None
         P = res.planned_P
-        if res.status not in accepted:
+        if res.status not in self.accept:
             raise ReplanError(f"replan {res.status}: {res.message}")
         if P is None or not np.all(np.isfinite(P)) or not np.all(np.isfinite(res.controls)):
             raise ReplanError("replan has no finite covariances")
@@ -238,7 +237,26 @@ def core_replanner(settings: Optional[PlanSettings] = None,
                              np.asarray(res.controls, dtype=float), np.asarray(P, dtype=float),
                              int(request.revision), int(request.step), request.plan_id)
 
-    return replanner
+
+def core_replanner(settings: Optional[PlanSettings] = None,
+                   accept: Sequence[str] = ACCEPTED_STATUSES) -> Replanner:
+    """Make the core's replanner (:class:`CoreReplanner`).
+
+    Parameters
+    ----------
+    settings : PlanSettings, optional
+        How each replan solves (default ``PlanSettings()``: 200 iterations, no time limit).
+    accept : sequence of str, optional
+        Plan statuses taken as a plan (default converged; ``evaluated`` for ``initial``).
+
+    Returns
+    -------
+    Replanner
+    """
+    base = PlanSettings() if settings is None else settings
+    if not isinstance(base, PlanSettings):
+        raise ProblemError.for_field("settings", base, "must be a PlanSettings")
+    return CoreReplanner(base, tuple(accept))
 
 
 def tracker_factory(lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
@@ -339,8 +357,233 @@ class ReplanSettings:
         object.__setattr__(self, "objective", str(self.objective))
 
 
+def _solve(replanner: Replanner, request: ReplanRequest
+           ) -> Tuple[Optional[ReplannedPlan], str, float]:
+    """``(plan, "", seconds)`` or ``(None, why, seconds)``: one replan."""
+    t0 = time.perf_counter()
+    try:
+        return replanner(request), "", time.perf_counter() - t0
+    except (ReplanError, ProblemError) as exc:
+        return None, str(exc), time.perf_counter() - t0
+
+
+#: The replanner of the worker processes: set before they are forked, inherited by them (so a
+#: replanner need not be picklable; only the requests travel).
+_WORKER_REPLANNER: Optional[Replanner] = None
+
+
+def _solve_in_worker(request: ReplanRequest) -> Tuple[Optional[ReplannedPlan], str, float]:
+    """:func:`_solve` with the replanner the worker inherited."""
+    return _solve(_WORKER_REPLANNER, request)
+
+
+def _pid(_: int) -> int:
+    return os.getpid()
+
+
+class ReplanningBatch:
+    """N executions (a :class:`ClosedLoopBatch`) that replan from their beliefs when due.
+
+    After each update, the :class:`ReplanTrigger` says which runs replan; their requests
+    (:func:`make_replan_request`) are solved together - in ``workers`` processes when more
+    than one - and each run follows its new plan from that step on (its own row of the
+    :class:`~og_planner.core.execution.closed_loop.PlanBank`). A failed replan keeps the old
+    plan (``on_failure = "continue"``) or stops that run (``"abort"``: :attr:`aborted`).
+
+    Parameters
+    ----------
+    loop : ClosedLoopBatch
+        At step 0, following the initial plan.
+    problem : PlanningProblem
+        The original problem of the plan.
+    plan_states, plan_controls, plan_P : array_like
+        The initial plan, shapes ``(K + 1, n_x)``, ``(K, n_u)``, ``(K + 1, n_x, n_x)``.
+    settings : ReplanSettings
+    plan_id : str, optional
+    monitor : ConsistencyMonitor, optional
+        Of ``N`` runs; records every update's outcome of the runs still executing.
+    revision : int, optional
+        The initial plan's revision (default 0).
+    workers : int, optional
+        Processes that solve the replans of a step (default 1: in this process).
+
+    Attributes
+    ----------
+    events : list of list of ReplanEvent
+        Per run.
+    revision : ndarray of int, shape (N,)
+    aborted : list of (str or None)
+        Per run: why it stopped.
+    """
+
+    def __init__(self, loop: ClosedLoopBatch, problem: PlanningProblem, plan_states: Any,
+                 plan_controls: Any, plan_P: Any, settings: ReplanSettings, *,
+                 plan_id: str = "", monitor: Any = None, revision: int = 0,
+                 workers: int = 1) -> None:
+        if not isinstance(settings, ReplanSettings):
+            raise ProblemError.for_field("settings", settings, "must be a ReplanSettings")
+        X, P = plan_arrays(plan_states, plan_P)
+        U = np.asarray(plan_controls, dtype=float)
+        if U.ndim != 2 or U.shape[0] != X.shape[0] - 1 or U.shape[0] != loop.horizon:
+            raise ProblemError.for_field("plan_controls", U.shape,
+                                         f"need ({loop.horizon}, n_u) for the loop's horizon")
+        N = loop.belief.runs
+        self.loop = loop
+        self.problem = problem
+        self.settings = settings
+        self.objective, self.measure = settings.objective, settings.measure
+        self.policy, self.replanner = settings.policy, settings.replanner
+        self.make_tracker = settings.make_tracker
+        self.plan_id = str(plan_id)
+        self.monitor = monitor
+        self.workers = max(1, int(workers))
+        loop.plans.covariances = P[None].copy()
+        self.trigger = ReplanTrigger(self.policy, N)
+        self.events: List[List[ReplanEvent]] = [[] for _ in range(N)]
+        self.revision = np.full(N, int(revision))
+        self.aborted: List[Optional[str]] = [None] * N
+        self._active = np.ones(N, dtype=bool)
+        self._pool: Any = None
+
+    @property
+    def active(self) -> np.ndarray:
+        """Per run: still executing (not aborted); a copy."""
+        return self._active.copy()
+
+    def plan_of(self, run: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """``(states, controls, planned_P, start_step)`` of the plan run ``run`` follows."""
+        bank = self.loop.plans
+        m = int(bank.index[run])
+        s = int(bank.start[m])
+        return bank.states[m, s:], bank.controls[m, s:], bank.covariances[m, s:], s
+
+    def control(self, t: int) -> np.ndarray:
+        """``u_t`` of every run's plan (:meth:`ClosedLoopBatch.control`), shape ``(N, n_u)``."""
+        return self.loop.control(t)
+
+    def update(self, U: np.ndarray, Z: Optional[np.ndarray] = None,
+               rows: Optional[np.ndarray] = None, measured: Optional[np.ndarray] = None
+               ) -> BatchOutcome:
+        """Predict and update every run (:meth:`ClosedLoopBatch.update`), then replan the due."""
+        outcome = self.loop.update(U, Z, rows, measured)
+        self.after_update(outcome)
+        return outcome
+
+    def after_update(self, outcome: Any) -> None:
+        """Record the update of the runs still executing; replan the runs the trigger names."""
+        active = self.active
+        if self.monitor is not None:
+            self.monitor.record(outcome, active)
+        loop = self.loop
+        if loop.done:
+            return
+        step = loop.step
+        bank = loop.plans
+        if self.policy.mode == "none":
+            return
+        idx = bank.index
+        due = self.trigger.observe(step, outcome, loop.belief.x, bank.states[idx, step],
+                                   bank.covariances[idx, step], loop.horizon,
+                                   active & loop.belief.finite)
+        if due:
+            self.replan(due)
+
+    def _solve_all(self, requests: List[ReplanRequest]
+                   ) -> List[Tuple[Optional[ReplannedPlan], str, float]]:
+        if self.workers == 1 or len(requests) < 2:
+            return [_solve(self.replanner, r) for r in requests]
+        if self._pool is None:
+            import concurrent.futures
+            import multiprocessing
+            global _WORKER_REPLANNER
+            _WORKER_REPLANNER = self.replanner
+            self._pool = concurrent.futures.ProcessPoolExecutor(
+                self.workers, mp_context=multiprocessing.get_context("fork"))
+            for _ in self._pool.map(_pid, range(self.workers)):  # fork them now
+                pass
+        chunk = max(1, len(requests) // (4 * self.workers))
+        return list(self._pool.map(_solve_in_worker, requests, chunksize=chunk))
+
+    def close(self) -> None:
+        """Stop the worker processes (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def replan(self, reasons: Dict[int, str]) -> List[ReplanEvent]:
+        """Replan runs ``reasons`` now from their beliefs (what the trigger calls; also by hand).
+
+        Returns
+        -------
+        list of ReplanEvent
+            One per run, also appended to its :attr:`events`. A run that replanned follows its
+            new plan from the current step and its :attr:`revision` is raised.
+        """
+        loop = self.loop
+        step = loop.step
+        runs = sorted(int(r) for r in reasons)
+        requests: List[Tuple[int, Optional[ReplanRequest], str, float]] = []
+        for r in runs:
+            t0 = time.perf_counter()
+            try:
+                if self.replanner is None:
+                    raise ReplanError("no replanner")
+                _, U, _, start = self.plan_of(r)
+                req = make_replan_request(self.problem, U, start, self.objective, self.measure,
+                                          step, loop.belief.x[r], loop.belief.P[r],
+                                          int(self.revision[r]) + 1, reasons[r], self.plan_id)
+                requests.append((r, req, "", time.perf_counter() - t0))
+            except (ReplanError, ProblemError) as exc:
+                requests.append((r, None, str(exc), time.perf_counter() - t0))
+        todo = [req for _, req, _, _ in requests if req is not None]
+        answers = iter(self._solve_all(todo))
+        events: List[ReplanEvent] = []
+        new_runs: List[int] = []
+        trackers: List[LQGTracker] = []
+        covariances: List[np.ndarray] = []
+        for r, req, message, latency in requests:
+            revision = int(self.revision[r]) + 1
+            if req is not None:
+                new, message, elapsed = next(answers)
+                latency += elapsed
+                t0 = time.perf_counter()
+                try:
+                    if new is None:
+                        raise ReplanError(message)
+                    X, P = plan_arrays(new.states, new.planned_P)
+                    U = np.asarray(new.controls, dtype=float)
+                    remaining = loop.horizon - step
+                    if U.shape != (remaining, loop.plans.controls.shape[2]) \
+                            or X.shape[0] != remaining + 1:
+                        raise ReplanError(f"replan has {U.shape[0]} controls for {remaining} "
+                                          "steps")
+                    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))
+                            and np.all(np.isfinite(P))):
+                        raise ReplanError("replan is not finite")
+                    trackers.append(self.make_tracker(req.problem, X, U))
+                    covariances.append(P)
+                    new_runs.append(r)
+                    message = ""
+                except (ReplanError, ProblemError) as exc:
+                    message = str(exc)
+                latency += time.perf_counter() - t0
+            event = ReplanEvent(step, revision, reasons[r], not message, message, latency)
+            if message and self.policy.on_failure == "abort":
+                self.aborted[r] = f"replan at step {step} failed: {message}"
+                self._active[r] = False
+            self.events[r].append(event)
+            events.append(event)
+        if new_runs:
+            loop.switch_plans(np.array(new_runs), trackers, step, covariances)
+            self.revision[new_runs] += 1
+        self.trigger.clear_window(np.array(runs, dtype=int))
+        return events
+
+
 class ReplanningLoop:
-    """A :class:`ClosedLoop` that replans from the belief when its policy says so.
+    """A :class:`ClosedLoop` that replans from its belief when its policy says so.
+
+    A :class:`ReplanningBatch` of one run (the tracker's execution).
 
     Parameters
     ----------
@@ -354,50 +597,43 @@ class ReplanningLoop:
         The plan's objective and measure, the policy, the replanner and the tracker factory.
     plan_id : str, optional
     monitor : ConsistencyMonitor, optional
-        Records every update's outcome.
+        Of one run; records every update's outcome.
     revision : int, optional
         The initial plan's revision (default 0).
-
-    Attributes
-    ----------
-    events : list of ReplanEvent
-    revision : int
-        The current plan's revision.
-    aborted : str or None
-        Why the execution stopped (a failed replan with ``on_failure = "abort"``).
     """
 
     def __init__(self, loop: ClosedLoop, problem: PlanningProblem, plan_states: Any,
                  plan_controls: Any, plan_P: Any, settings: ReplanSettings, *,
                  plan_id: str = "", monitor: Any = None, revision: int = 0) -> None:
-        if not isinstance(settings, ReplanSettings):
-            raise ProblemError.for_field("settings", settings, "must be a ReplanSettings")
-        policy = settings.policy
-        X, P = plan_arrays(plan_states, plan_P)
-        U = np.asarray(plan_controls, dtype=float)
-        if U.ndim != 2 or U.shape[0] != X.shape[0] - 1 or U.shape[0] != loop.horizon:
-            raise ProblemError.for_field("plan_controls", U.shape,
-                                         f"need ({loop.horizon}, n_u) for the loop's horizon")
         self.loop = loop
-        self.problem = problem
-        self.settings = settings
+        self.batch = ReplanningBatch(loop.batch, problem, plan_states, plan_controls, plan_P,
+                                     settings, plan_id=plan_id, monitor=monitor,
+                                     revision=revision)
+        self.problem, self.settings, self.monitor = problem, settings, monitor
         self.objective, self.measure = settings.objective, settings.measure
-        self.policy, self.replanner = policy, settings.replanner
+        self.policy, self.replanner = settings.policy, settings.replanner
         self.make_tracker = settings.make_tracker
         self.plan_id = str(plan_id)
-        self.monitor = monitor
-        self.revision = int(revision)
-        self.states, self.controls, self.planned_P = X, U, P
-        self.start_step = int(loop.step)
-        self.trigger = ReplanTrigger(policy, X, P, self.start_step)
-        self.events: List[ReplanEvent] = []
-        self.aborted: Optional[str] = None
 
-    # -- the current plan ---------------------------------------------------------------
+    @property
+    def events(self) -> List[ReplanEvent]:
+        """The replan attempts."""
+        return self.batch.events[0]
+
+    @property
+    def revision(self) -> int:
+        """The current plan's revision."""
+        return int(self.batch.revision[0])
+
+    @property
+    def aborted(self) -> Optional[str]:
+        """Why the execution stopped (a failed replan with ``on_failure = "abort"``)."""
+        return self.batch.aborted[0]
+
     @property
     def plan(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """``(states, controls, planned_P, start_step)`` of the plan being followed."""
-        return self.states, self.controls, self.planned_P, self.start_step
+        return self.batch.plan_of(0)
 
     @property
     def replans(self) -> int:
@@ -414,7 +650,6 @@ class ReplanningLoop:
         """The execution finished (or aborted)."""
         return self.loop.done or self.aborted is not None
 
-    # -- the step -------------------------------------------------------------------------
     def control(self, t: int) -> np.ndarray:
         """``u_t`` of the plan being followed (:meth:`ClosedLoop.control`).
 
@@ -431,64 +666,15 @@ class ReplanningLoop:
                rows: Optional[Sequence[int]] = None) -> UpdateOutcome:
         """EKF predict and update (:meth:`ClosedLoop.update`), then replan when due."""
         outcome = self.loop.update(u, z, rows)
-        self._after_update(outcome)
+        self.batch.after_update(outcome)
         return outcome
 
     def update_from(self, u: Sequence[float], measurement: Any) -> UpdateOutcome:
         """:meth:`update` with a measurement object (:meth:`ClosedLoop.update_from`)."""
         outcome = self.loop.update_from(u, measurement)
-        self._after_update(outcome)
+        self.batch.after_update(outcome)
         return outcome
 
-    def _after_update(self, outcome: UpdateOutcome) -> None:
-        if self.monitor is not None:
-            self.monitor.record(outcome)
-        if self.loop.done or not self.loop.finite:
-            return
-        reason = self.trigger.observe(self.loop.step, outcome, self.loop.x)
-        if reason is not None:
-            self.replan(reason)
-
     def replan(self, reason: str) -> ReplanEvent:
-        """Replan now from the current belief (what the trigger calls; also by hand).
-
-        Returns
-        -------
-        ReplanEvent
-            Also appended to :attr:`events`. On success the controller follows the new plan
-            from the current step and :attr:`revision` is raised.
-        """
-        step = self.loop.step
-        revision = self.revision + 1
-        t0 = time.perf_counter()
-        try:
-            if self.replanner is None:
-                raise ReplanError("no replanner")
-            request = make_replan_request(
-                self.problem, self.controls, self.start_step, self.objective, self.measure,
-                step, self.loop.x, self.loop.P, revision, reason, self.plan_id)
-            new = self.replanner(request)
-            X, P = plan_arrays(new.states, new.planned_P)
-            U = np.asarray(new.controls, dtype=float)
-            remaining = self.loop.horizon - step
-            if U.shape != (remaining, self.controls.shape[1]) or X.shape[0] != remaining + 1:
-                raise ReplanError(f"replan has {U.shape[0]} controls for {remaining} steps")
-            if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))
-                    and np.all(np.isfinite(P))):
-                raise ReplanError("replan is not finite")
-            tracker = self.make_tracker(request.problem, X, U)
-            self.loop.switch_plan(tracker, step)
-        except (ReplanError, ProblemError) as exc:
-            event = ReplanEvent(step, revision, reason, False, str(exc),
-                                time.perf_counter() - t0)
-            self.events.append(event)
-            self.trigger.clear_window()
-            if self.policy.on_failure == "abort":
-                self.aborted = f"replan at step {step} failed: {exc}"
-            return event
-        self.states, self.controls, self.planned_P, self.start_step = X, U, P, step
-        self.revision = revision
-        self.trigger.reset(X, P, step)
-        event = ReplanEvent(step, revision, reason, True, "", time.perf_counter() - t0)
-        self.events.append(event)
-        return event
+        """Replan now from the current belief (:meth:`ReplanningBatch.replan` of the one run)."""
+        return self.batch.replan({0: reason})[0]

@@ -1,13 +1,15 @@
-"""One offline closed-loop execution of a plan: a Monte-Carlo run (:class:`RunTrace`).
+"""Offline closed-loop executions of a plan: the Monte Carlo's runs (:func:`execute_runs`).
 
-:func:`execute_run` resets the true system
-(:class:`~og_planner.core.execution.simulation.RobotSimulator`)
-with a seed and steps the tracker's loop,
-:class:`~og_planner.core.execution.replanning.ReplanningLoop`
-around :class:`~og_planner.core.execution.closed_loop.ClosedLoop` (the classes ``tracker_node``
-steps), with an :class:`ExecutionSettings` (filter, LQR weights, gate, replanning policy and
-replanner, consistency monitor, goal confidence); the run's
-:class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives its verdict. Used by
+:func:`execute_runs` resets N true systems
+(:class:`~og_planner.core.execution.simulation.RobotBatch`, run ``i`` seeded with its own seed)
+and steps the tracker's loop for all of them at once,
+:class:`~og_planner.core.execution.replanning.ReplanningBatch`
+around :class:`~og_planner.core.execution.closed_loop.ClosedLoopBatch` (whose batch of one,
+``ReplanningLoop`` around ``ClosedLoop``, is what ``tracker_node`` steps), with an
+:class:`ExecutionSettings` (filter, LQR weights, gate, replanning policy and replanner,
+consistency monitor, goal confidence); the
+:class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` gives each run's verdict.
+:class:`RunBatch` holds the N runs, :class:`RunTrace` one of them. Used by
 :func:`~og_planner.core.evaluation.monte_carlo.simulate_run` and
 :func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`. No rclpy import here.
 """
@@ -19,7 +21,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from og_planner.core.models.checks import as_float_array, finite_array
-from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.execution.closed_loop import ClosedLoopBatch
 from og_planner.core.estimation.consistency import (
     ConsistencyMonitor,
     ExecutionVerdict,
@@ -27,13 +29,13 @@ from og_planner.core.estimation.consistency import (
     nees,
     within_sigma,
 )
-from og_planner.core.estimation.ekf import BeliefEKF, check_gate_probability
+from og_planner.core.estimation.ekf import BeliefBatch, check_gate_probability
 from og_planner.core.estimation.filters import check_filter
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import (
     ReplanEvent,
-    ReplanningLoop,
+    ReplanningBatch,
     ReplanSettings,
     Replanner,
     TrackerFactory,
@@ -42,10 +44,10 @@ from og_planner.core.execution.replanning import (
 )
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.execution.replan_policy import ReplanPolicy
-from og_planner.core.execution.simulation import RobotSimulator
+from og_planner.core.execution.simulation import RobotBatch
 
-__all__ = ['DEFAULT_CONSISTENCY', 'ExecutionSettings', 'RunTrace', 'check_plan',
-           'execute_run', 'finite_or_none', 'reason_kind']
+__all__ = ['DEFAULT_CONSISTENCY', 'ExecutionSettings', 'RunBatch', 'RunTrace', 'check_plan',
+           'execute_runs', 'finite_or_none', 'reason_kind']
 
 #: Parameters of each run's ConsistencyMonitor unless ``consistency=`` says otherwise: the
 #: tracker node's defaults (``nis_band`` "upper": only a NIS window sum above its band counts).
@@ -217,66 +219,150 @@ class ExecutionSettings:
                               self.make_tracker)
 
 
-def execute_run(sim: RobotSimulator, problem: PlanningProblem, ex: ExecutionSettings,
-                X: np.ndarray, U: np.ndarray, P: np.ndarray, seed: int) -> RunTrace:
-    """One execution: reset the robot with ``seed``, then the tracker's (replanning) loop.
+@dataclass
+class RunBatch:
+    """N closed-loop executions of one plan (what :func:`execute_runs` returns).
 
-    ``X, U, P``: the checked plan (:func:`check_plan`).
+    Per-run arrays have a leading run axis; rows after a run's stop (an abort) are NaN.
+
+    Attributes
+    ----------
+    seeds : ndarray of int, shape (N,)
+    true_states, estimates : ndarray, shape (N, K + 1, n_x)
+    covariances : ndarray, shape (N, K + 1, n_x, n_x)
+    controls : ndarray, shape (N, K, n_u)
+    nees : ndarray, shape (N, K + 1)
+    singular : ndarray of bool, shape (N, K + 1)
+        Steps without a measurement (a bearing sensor on a landmark).
+    not_updated : ndarray of bool, shape (N, K + 1)
+        Steps with a measurement the filter could not use.
+    events : list of list of ReplanEvent
+    revision : ndarray of int, shape (N,)
+    verdicts : list of ExecutionVerdict
+    within_sigma : ndarray of bool, shape (N,)
+    aborted : list of (str or None)
+    """
+
+    seeds: np.ndarray
+    true_states: np.ndarray
+    estimates: np.ndarray
+    covariances: np.ndarray
+    controls: np.ndarray
+    nees: np.ndarray
+    singular: np.ndarray
+    not_updated: np.ndarray
+    events: List[List[ReplanEvent]]
+    revision: np.ndarray
+    verdicts: List[ExecutionVerdict]
+    within_sigma: np.ndarray
+    aborted: List[Optional[str]]
+
+    @property
+    def finite(self) -> np.ndarray:
+        """Per run: every estimate and covariance finite (the filter did not diverge)."""
+        return (np.all(np.isfinite(self.estimates), axis=(1, 2))
+                & np.all(np.isfinite(self.covariances), axis=(1, 2, 3)))
+
+    def trace(self, i: int) -> RunTrace:
+        """Run ``i`` as a :class:`RunTrace`."""
+        return RunTrace(int(self.seeds[i]), self.true_states[i], self.estimates[i],
+                        self.covariances[i], self.controls[i], self.nees[i],
+                        [int(t) for t in np.flatnonzero(self.singular[i])],
+                        [int(t) for t in np.flatnonzero(self.not_updated[i])],
+                        events=list(self.events[i]), revision=int(self.revision[i]),
+                        verdict=self.verdicts[i], within_sigma=bool(self.within_sigma[i]),
+                        aborted=self.aborted[i])
+
+
+def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray, U: np.ndarray,
+                 P: np.ndarray, seeds: Sequence[int], simulate_noise: bool = True,
+                 workers: int = 1) -> RunBatch:
+    """N executions at once: robots reset with ``seeds``, then the tracker's (replanning) loop.
+
+    The true systems are a :class:`~og_planner.core.execution.simulation.RobotBatch` (run
+    ``i`` draws what ``reset_robot(seed=seeds[i])`` draws), the filters a
+    :class:`~og_planner.core.estimation.ekf.BeliefBatch` at the plan's prior, the loop a
+    :class:`~og_planner.core.execution.replanning.ReplanningBatch` around a
+    :class:`~og_planner.core.execution.closed_loop.ClosedLoopBatch` with one
+    :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` of N runs. A run
+    whose replan fails with ``on_failure="abort"`` stops after that step.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    ex : ExecutionSettings
+    X, U, P : ndarray
+        The checked plan (:func:`check_plan`).
+    seeds : sequence of int
+    simulate_noise : bool, optional
+    workers : int, optional
+        Processes that solve the replans of a step (default 1).
+
+    Returns
+    -------
+    RunBatch
     """
     K = U.shape[0]
-    n = sim.n_x
-    true_states = np.full((K + 1, n), np.nan)
-    estimates = np.full((K + 1, n), np.nan)
-    covariances = np.full((K + 1, n, n), np.nan)
-    executed = np.full((K, sim.n_u), np.nan)
-    values = np.full(K + 1, np.nan)
-    singular: List[int] = []
-    not_updated: List[int] = []
+    seeds = np.asarray(seeds, dtype=int).reshape(-1)
+    N = seeds.size
+    robots = RobotBatch(problem, seeds.tolist(), K, simulate_noise)
+    n, n_u = robots.motion.n_x, robots.motion.n_u
+    true_states = np.full((N, K + 1, n), np.nan)
+    estimates = np.full((N, K + 1, n), np.nan)
+    covariances = np.full((N, K + 1, n, n), np.nan)
+    executed = np.full((N, K, n_u), np.nan)
+    singular = np.zeros((N, K + 1), dtype=bool)
+    not_updated = np.zeros((N, K + 1), dtype=bool)
 
-    true_states[0] = sim.reset(seed=seed)
     replanning = ex.replanning()
-    loop = ClosedLoop(BeliefEKF(sim.motion, sim.observation, X[0], P[0], problem.process_noise,
-                                filter=ex.filter, gate_probability=ex.gate_probability),
-                      replanning.make_tracker(problem, X, U))
-    monitor = ConsistencyMonitor(**ex.consistency)
-    rl = ReplanningLoop(loop, problem, X, U, P, replanning, monitor=monitor)
-    estimates[0], covariances[0] = loop.x, loop.P
-    last = 0
-    goal_cov = loop.P
-    for t in range(K):
-        if rl.aborted is not None:
-            break
-        u = rl.control(t)
-        result = sim.step(u)
-        outcome = rl.update_from(u, result.measurement)
-        if result.measurement is None:
-            singular.append(t + 1)
-        elif not outcome.applied:
-            not_updated.append(t + 1)
-        executed[t] = u
-        true_states[t + 1] = result.state
-        estimates[t + 1], covariances[t + 1] = loop.x, loop.P
-        goal_cov = loop.P_prior
-        last = t + 1
-    for t in range(last + 1):
-        try:
-            values[t] = nees(true_states[t], estimates[t], covariances[t])
-        except (np.linalg.LinAlgError, ValueError):
-            values[t] = np.nan
+    belief = BeliefBatch(robots.motion, robots.observation, X[0], P[0], problem.process_noise,
+                         filter=ex.filter, gate_probability=ex.gate_probability, runs=N)
+    loop = ClosedLoopBatch(belief, replanning.make_tracker(problem, X, U))
+    monitor = ConsistencyMonitor(**ex.consistency, runs=N)
+    rl = ReplanningBatch(loop, problem, X, U, P, replanning, monitor=monitor, workers=workers)
+    true_states[:, 0] = robots.state
+    estimates[:, 0], covariances[:, 0] = belief.x, belief.P
+    last = np.zeros(N, dtype=int)
+    goal_cov = belief.P.copy()
+    try:
+        for t in range(K):
+            active = rl.active
+            if not active.any():
+                break
+            u = rl.control(t)
+            x_next, values, _, measured = robots.step(u)
+            outcome = rl.update(u, values, None, measured)
+            a = np.flatnonzero(active)
+            singular[a, t + 1] = ~measured[a]
+            not_updated[a, t + 1] = measured[a] & ~outcome.applied[a]
+            executed[a, t] = u[a]
+            true_states[a, t + 1] = x_next[a]
+            estimates[a, t + 1], covariances[a, t + 1] = belief.x[a], belief.P[a]
+            goal_cov[a] = belief.P_prior[a]
+            last[a] = t + 1
+    finally:
+        rl.close()
+    values = np.full((N, K + 1), np.nan)
+    for t in range(K + 1):
+        ran = last >= t
+        values[ran, t] = nees(true_states[ran, t], estimates[ran, t], covariances[ran, t])
         if t > 0:
-            monitor.record_nees(values[t])
-    verdict = monitor.verdict(estimates[last], covariances[last], problem.goal,
-                              problem.goal_radius, steps=last, confidence=ex.goal_confidence,
-                              goal_covariance=goal_cov)
-    if rl.aborted is not None:
-        verdict.success = False
-        verdict.reasons.insert(0, f'aborted: {rl.aborted}')
-    return RunTrace(seed, true_states, estimates, covariances, executed, values, singular,
-                    not_updated, events=list(rl.events), revision=rl.revision,
-                    verdict=verdict,
-                    within_sigma=(rl.aborted is None and within_sigma(
-                        true_states[K], estimates[K], covariances[K], SIGMA_BOUND)),
-                    aborted=rl.aborted)
+            monitor.record_nees(values[:, t], ran)
+    r = np.arange(N)
+    verdicts = monitor.verdicts(estimates[r, last], covariances[r, last], problem.goal,
+                                problem.goal_radius, steps=last, confidence=ex.goal_confidence,
+                                goal_covariance=goal_cov)
+    for i, why in enumerate(rl.aborted):
+        if why is not None:
+            verdicts[i].success = False
+            verdicts[i].reasons.insert(0, f'aborted: {why}')
+    ok = np.array([why is None for why in rl.aborted], dtype=bool)
+    within = np.zeros(N, dtype=bool)
+    within[ok] = within_sigma(true_states[ok, K], estimates[ok, K], covariances[ok, K],
+                              SIGMA_BOUND)
+    return RunBatch(seeds, true_states, estimates, covariances, executed, values, singular,
+                    not_updated, rl.events, rl.revision.copy(), verdicts, within,
+                    list(rl.aborted))
 
 
 def finite_or_none(v: float) -> Optional[float]:

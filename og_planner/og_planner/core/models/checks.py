@@ -17,7 +17,7 @@ import numpy as np
 
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["as_float_array", "finite_array", "finite_vector"]
+__all__ = ["as_float_array", "finite_array", "finite_vector", "positive_definite"]
 
 
 def as_float_array(name: str, value: Any, error: Type[ProblemError] = ProblemError) -> np.ndarray:
@@ -115,3 +115,20 @@ def finite_vector(name: str, value: Any, length: Optional[int] = None, what: str
     if not np.all(np.isfinite(arr)):
         raise error.for_field(name, value, "must be finite (found NaN or inf)")
     return arr
+
+
+def positive_definite(A: np.ndarray) -> np.ndarray:
+    """Per matrix of a stack: does its Cholesky factorization exist? shape ``(N,)``."""
+    try:
+        np.linalg.cholesky(A)
+        return np.ones(A.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:
+        pass
+    out = np.zeros(A.shape[0], dtype=bool)
+    for r in range(A.shape[0]):  # rare: find the failing runs
+        try:
+            np.linalg.cholesky(A[r])
+            out[r] = True
+        except np.linalg.LinAlgError:
+            pass
+    return out

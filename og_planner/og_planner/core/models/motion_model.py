@@ -60,7 +60,11 @@ class MotionModel(Protocol):
     n_w: int
 
     def f(self, x: np.ndarray, u: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
-        """Next state ``f(x, u, w)`` (``w = 0`` when omitted)."""
+        """Next state ``f(x, u, w)`` (``w = 0`` when omitted).
+
+        Batched over leading axes: ``x`` (..., n_x), ``u`` (..., n_u), ``w`` (..., n_w) give
+        (..., n_x) (the closed loop steps N runs at once).
+        """
         ...
 
     def A(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -81,9 +85,10 @@ class MotionModel(Protocol):
         ...
 
     def jacobians(self, X: np.ndarray, U: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return ``A_t, B_t, G_t`` for ``t = 0..K-1``.
+        """Return ``A_t, B_t, G_t`` for ``t = 0..K-1`` at ``(X[t], U[t])``.
 
-        Shapes ``(K, n_x, n_x)``, ``(K, n_x, n_u)``, ``(K, n_x, n_w)``.
+        Shapes ``(K, n_x, n_x)``, ``(K, n_x, n_u)``, ``(K, n_x, n_w)``. The rows need not be a
+        trajectory: N runs' ``(x_hat, u)`` give the N runs' Jacobians.
         """
         ...
 
@@ -340,16 +345,20 @@ class Unicycle(_BatchedModel):
         self.dt = float(dt)
 
     def f(self, x, u, w=None):
-        """Return the next pose: drive ``u[0] dt`` on the heading, turn by ``u[1] dt`` (+ ``w``)."""
+        """Return the next pose: drive ``u[0] dt`` on the heading, turn by ``u[1] dt`` (+ ``w``).
+
+        ``x`` (..., 3) and ``u`` (..., 2) may carry leading (run) axes.
+        """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         dt = self.dt
-        out = np.array(
+        out = np.stack(
             [
-                x[0] + u[0] * np.cos(x[2]) * dt,
-                x[1] + u[0] * np.sin(x[2]) * dt,
-                x[2] + u[1] * dt,
-            ]
+                x[..., 0] + u[..., 0] * np.cos(x[..., 2]) * dt,
+                x[..., 1] + u[..., 0] * np.sin(x[..., 2]) * dt,
+                x[..., 2] + u[..., 1] * dt,
+            ],
+            axis=-1,
         )
         return out if w is None else out + np.asarray(w, dtype=float)
 

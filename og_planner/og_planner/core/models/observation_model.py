@@ -200,6 +200,57 @@ class ObservationModel:
         return np.diag(self.variance + self.distance_coeff * np.einsum("li,li->l", d, d))
 
     # -- batched ---------------------------------------------------------------
+    def values(self, X: np.ndarray) -> np.ndarray:
+        """Noise-free measurements ``h`` of many states, shape ``(N, L)`` (as :meth:`h`).
+
+        Parameters
+        ----------
+        X : ndarray, shape (N, n_x)
+        """
+        d = np.asarray(X, dtype=float)[:, None, :2] - self.landmarks[None, :, :]
+        if self.kind == "range":
+            return np.hypot(d[..., 0], d[..., 1])
+        if self.kind == "range_squared":
+            return 0.5 * np.einsum("nli,nli->nl", d, d)
+        return np.arctan2(d[..., 1], d[..., 0])
+
+    def measurable(self, X: np.ndarray) -> np.ndarray:
+        """Per state: is ``h`` a measurement there (:meth:`check_measurable`), shape ``(N,)``."""
+        X = np.asarray(X, dtype=float)
+        if self.kind != "bearing":
+            return np.ones(X.shape[0], dtype=bool)
+        d = X[:, None, :2] - self.landmarks[None, :, :]
+        return ~np.any(np.hypot(d[..., 0], d[..., 1]) < SINGULAR_DISTANCE, axis=1)
+
+    def linearize(self, X: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``h``, ``H``, ``R`` of many states at once, without raising (the batched filter's).
+
+        Parameters
+        ----------
+        X : ndarray, shape (N, n_x)
+
+        Returns
+        -------
+        h : ndarray, shape (N, L)
+            :meth:`values`.
+        H : ndarray, shape (N, L, n_x)
+            :meth:`H` at each state (NaN rows where it is undefined).
+        R : ndarray, shape (N, L)
+            The diagonal of :meth:`R`.
+        defined : ndarray of bool, shape (N,)
+            False where :meth:`H` would raise (range or bearing within ``1e-9`` of a landmark).
+        """
+        X = np.asarray(X, dtype=float)
+        d = X[:, None, :2] - self.landmarks[None, :, :]
+        r2 = np.einsum("nli,nli->nl", d, d)
+        r = np.sqrt(r2)
+        defined = (np.ones(X.shape[0], dtype=bool) if self.kind == "range_squared"
+                   else ~np.any(r < SINGULAR_DISTANCE, axis=1))
+        H = np.zeros((X.shape[0], self.n_z, X.shape[1]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H[:, :, :2] = self._H_from(d, r2, r)
+        return self.values(X), H, self.variance + self.distance_coeff * r2, defined
+
     def jacobians(self, X: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Position Jacobians and noise variances for many states.
 
