@@ -13,8 +13,9 @@ setup:
 demo: setup
 	@bash scripts/run.sh demo
 
+# The README's results table: every Monte-Carlo interval checked against 4 independent seed blocks.
 demo-all: setup
-	@bash scripts/run.sh demo --scenario all
+	@bash scripts/run.sh demo --scenario all --seed-blocks 4
 
 # All tiers (unit, ros, graph: see pytest.ini), and the 15 slowest tests at the end.
 test: setup

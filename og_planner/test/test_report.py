@@ -40,7 +40,10 @@ from og_planner.report.writer import write_report
 from og_planner.report.bag_matching import execution_filter, plan_filter
 from og_planner.report.claims import fmt
 from og_planner.report.figures import PLOTS
-from og_planner.report.records import run_monte_carlo
+from og_planner.report.records import count_cells, run_monte_carlo
+from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
+from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS, assess_blocks
+from og_planner.report.markdown import heavy_tail_flag, promise_table
 
 RUNS = 12
 
@@ -368,6 +371,80 @@ def test_og_report_rebuilds_the_numbers_from_a_bag(record, tmp_path, capsys):
         (p.label, f) for p in record.plans for f in ('ekf', 'iekf')]
     for name in FIGURES.values():
         assert (out / name).is_file()
+    # og-report checks no seed blocks unless asked (--seed-blocks).
+    assert s['seed_blocks'] == 0 and all(r['seed_blocks'] is None for r in s['promise'])
+    assert all(r['mc_seed_blocks'] is None for r in s['table'])
+
+
+def test_og_report_checks_seed_blocks_when_asked(record, tmp_path, capsys):
+    bag = tmp_path / 'run_bag'
+    _write_run_bag(bag, record, _run_info(record))
+    out = tmp_path / 'from_bag'
+    assert main([str(bag), '-o', str(out), '--runs', '3', '--seed-blocks', '2',
+                 '--no-progress']) == 0
+    capsys.readouterr()
+    s = json.loads((out / 'summary.json').read_text())
+    assert s['seed_blocks'] == 2
+    for r in s['promise']:
+        c = r['seed_blocks']
+        assert c['block_seeds'] == [7, 10, 13] and c['blocks'] == 2 and c['runs'] == 3
+        assert c['sum_mse_trace'][0] == pytest.approx(r['executed_sum_mse'], rel=1e-12)
+        assert c['band'] == pytest.approx(r['executed_interval'], rel=1e-12)
+        assert len(c['sum_mse_trace']) == len(c['sum_ratio']) == 3 and len(c['inside']) == 2
+    ekf = {r['label']: r['seed_blocks'] for r in s['promise'] if r['filter'] == 'ekf'}
+    assert {r['label']: r['mc_seed_blocks'] for r in s['table']} == ekf
+    for plan in s['plans']:
+        assert set(plan['seed_blocks']) == {'ekf', 'iekf'}
+    assert 'checked against 2 further independent blocks of 3 runs' in (
+        out / 'report.md').read_text()
+
+
+def test_og_report_help_names_the_default_runs(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(['--help'])
+    assert info.value.code == 0
+    assert f"else {DEFAULT_RUNS})" in ' '.join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit):
+        main_all(['--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert f'(default {DEFAULT_RUNS})' in text and f'(default {DEFAULT_SEED_BLOCKS})' in text
+
+
+def test_progress_bar_over_plans_and_filters(record, capsys):
+    plan = record.plans[0]
+    one = PlanRecord(label=plan.label, objective=plan.objective, measure='', status='evaluated',
+                     iterations=0, solve_time=0.0, states=plan.states, controls=plan.controls,
+                     covariances=plan.covariances)
+    small = RunRecord(scenario='paper_range_squared', problem=record.problem, plans=[one],
+                      seeds={'execution': None, 'monte_carlo': 0}, monte_carlo_runs=2)
+    assert count_cells(small) == 2  # the EKF and the IEKF
+    run_monte_carlo(small, True)
+    err = capsys.readouterr().err
+    assert 'paper_range_squared: plans × filters' in err and '2/2' in err
+    run_monte_carlo(small, False)
+    assert capsys.readouterr().err == ''
+
+
+def test_heavy_tailed_cells_are_marked_in_the_tables(lin_written):
+    _, s = lin_written
+    rng = np.random.default_rng(0)
+    light = [rng.chisquare(14, 500) for _ in range(5)]
+    heavy = [b.copy() for b in light]
+    for b in heavy[1:]:
+        b[:2] *= 1000.0
+    band = (float(np.quantile(light[0], 0.4)), float(np.quantile(light[0], 0.6)))
+    rows = []
+    for blocks in (light, heavy):
+        row = dict(s['promise'][0])
+        row['seed_blocks'] = assess_blocks(blocks, (13.5, 14.5) if blocks is light else band,
+                                           bootstrap=100).to_dict()
+        rows.append(row)
+    assert not rows[0]['seed_blocks']['heavy_tailed'] and rows[1]['seed_blocks']['heavy_tailed']
+    assert heavy_tail_flag(rows[0]['seed_blocks']) == '' and heavy_tail_flag(None) == ''
+    lines = promise_table(rows)[2:]
+    assert '⚠' not in lines[0]
+    lo, hi = rows[1]['seed_blocks']['block_range']
+    assert f'⚠ heavy-tailed: blocks range {fmt(lo)}–{fmt(hi)}; all 2500 runs' in lines[1]
 
 
 def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
@@ -558,7 +635,7 @@ def test_installed_og_report_exits_with_one_line():
 
 def test_og_report_all_on_one_scenario(tmp_path, capsys):
     code = main_all(['-o', str(tmp_path), '--runs', '10', '--scenario', 'paper_range_squared',
-                     '--no-progress'])
+                     '--seed-blocks', '1', '--no-progress'])
     assert code == 0
     top = Path(capsys.readouterr().out.strip())
     assert top.name == 'report.md' and top.parent.parent == tmp_path
@@ -572,7 +649,12 @@ def test_og_report_all_on_one_scenario(tmp_path, capsys):
     assert [p['status'] for p in s['plans']][0] == 'evaluated'
     assert s['plans'][1]['objective'] == 'og' and s['plans'][1]['measure'] == 'condition_number'
     assert s['monte_carlo_runs'] == 10
+    # Every interval without replanning checked against one further block, seeds 10..19.
+    assert s['seed_blocks'] == 1 and len(s['promise']) == 9
+    assert all(r['seed_blocks']['block_seeds'] == [0, 10] for r in s['promise'])
+    assert all(r['seed_blocks'] is None for r in s['replanning'] if r['mode'] != 'off')
     top_summary = json.loads((top.parent / 'summary.json').read_text())
+    assert top_summary['seed_blocks'] == 1
     assert set(top_summary['scenarios']) == {'paper_range_squared'}
     # Every Gramian measure, for the OG and the SFIM; SFIM = OG / σ plans the same path.
     sweep = {(r['objective'], r['measure']): r for r in

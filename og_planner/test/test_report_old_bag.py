@@ -5,8 +5,8 @@ bag and node modules were split and before plans carried a ``filter`` field): it
 the ``summary.json`` that version wrote. Today's ``og-report`` must read the bag (its
 BeliefTrajectory definition has no ``filter``) and give every figure of that summary again
 — the new report only adds fields (IEKF executions, promise verdicts, the executions of
-the bag, summary version 2). Its executions have no events: they are matched by order
-(one per plan, outcome unknown) and the report has no "Executions" section.
+the bag, the seed-block checks, summary version 3). Its executions have no events: they are
+matched by order (one per plan, outcome unknown) and the report has no "Executions" section.
 """
 import json
 import math
@@ -76,7 +76,7 @@ def test_old_bag_gives_the_old_summary(tmp_path, capsys):
     differences = list(_differences(old, new))
     assert differences == [], differences[:10]
     assert [p['filter'] for p in new['plans']] == ['ekf', 'ekf', 'ekf']
-    assert old['version'] == 1 and new['version'] == 2
+    assert old['version'] == 1 and new['version'] == 3
     assert [(e['plan'], e['matched'], e['outcome'], e['execution_id'], e['steps'])
             for e in new['executions']] == [
         (p['label'], 'order', 'unknown', '', p['executed']['steps']) for p in new['plans']]

@@ -14,8 +14,12 @@ ROS client:
 3. prints, per step, the planned tr P⁺_t next to the executed EKF tr P_t, and the sums;
 4. publishes the run's settings on ``run_info``, closes the bag, and writes the report
    from the bag alone (:func:`og_planner.report.bag_reader.record_from_bag`: the Monte Carlo is
-   re-run from the recorded plans and seeds) into ``runs/<timestamp>/<scenario>/``:
-   ``bag/``, ``summary.json``, ``report.md`` and the figures.
+   re-run from the recorded plans and seeds, ``--runs`` runs per plan and filter, default
+   :data:`~og_planner.core.evaluation.monte_carlo.DEFAULT_RUNS`, with a progress bar over
+   the plans × filters on a terminal; ``--seed-blocks B`` checks every interval against
+   ``B`` further seed blocks, default none: the check multiplies the Monte Carlo, the bulk
+   of the demo's time) into ``runs/<timestamp>/<scenario>/``: ``bag/``, ``summary.json``,
+   ``report.md`` and the figures.
 
 ``--scenario all`` does this for every paper scenario and writes a top-level
 ``report.md`` with the verdicts on the paper's claims. Ctrl-C (SIGINT) or SIGTERM stops
@@ -118,10 +122,12 @@ def scenario_params(scenario: str, out_dir: Path) -> Path:
 
 def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: int,
                  mc_seed: int, timeout: float, progress: bool, quiet: bool = False,
-                 replan: str = 'none'):
+                 replan: str = 'none', seed_blocks: int = 0):
     """Plan, execute and record one scenario through the graph, then report from the bag.
 
-    ``replan`` is the tracker's ``replan_mode`` (``none``, ``every``, ``deviation``).
+    ``replan`` is the tracker's ``replan_mode`` (``none``, ``every``, ``deviation``);
+    ``seed_blocks`` the report's seed-block checks
+    (:func:`~og_planner.report.bag_reader.record_from_bag`).
     Returns ``(results, summary)``: the executed plans and the report's summary dict.
     """
     from og_planner.report.bag_reader import record_from_bag
@@ -144,7 +150,7 @@ def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: in
                                                     params))
         if code != 0:
             raise RuntimeError(f'recorder_node exited with {code}; see {out_dir / "logs"}')
-    record = record_from_bag(bag, runs=runs, progress=progress)
+    record = record_from_bag(bag, runs=runs, progress=progress, seed_blocks=seed_blocks)
     paths = write_report(record, out_dir)
     summary = json.loads(paths['summary'].read_text(encoding='utf-8'))
     return results, summary
@@ -160,6 +166,7 @@ def format_verdicts(summary: dict) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
+    from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
     from og_planner.core.execution.replan_policy import DEPRECATED_REPLAN_MODES, REPLAN_MODES
     from og_planner.core.models.scenarios import SCENARIOS
     from og_planner.report.cli import int_at_least
@@ -173,8 +180,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='ROS parameter YAML for all nodes instead of the scenario\'s')
     parser.add_argument('--seed', type=int_at_least(0), default=0,
                         help='reset seed of the robot before each execution (default 0)')
-    parser.add_argument('--runs', type=int_at_least(1), default=200,
-                        help='Monte-Carlo runs per plan in the report (default 200)')
+    parser.add_argument('--runs', type=int_at_least(1), default=DEFAULT_RUNS,
+                        help=f'Monte-Carlo runs per plan and filter in the report (default '
+                             f'{DEFAULT_RUNS})')
+    parser.add_argument('--seed-blocks', type=int_at_least(0), default=0, metavar='B',
+                        help='check every Monte-Carlo interval of the report against B '
+                             'further independent seed blocks and mark heavy-tailed cells '
+                             '(default 0: no check; it multiplies the Monte Carlo time)')
     parser.add_argument('--mc-seed', type=int_at_least(0), default=0,
                         help='Monte-Carlo seed: run i is reset with mc_seed + i (default 0)')
     parser.add_argument('--out', type=Path, default=Path('runs'),
@@ -187,7 +199,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              'replan_period steps or on deviation (default none; off: the '
                              'deprecated spelling of none)')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
-                        help='Monte-Carlo progress bar (default: when stderr is a terminal)')
+                        help='progress bar over the report\'s plans × filters, the Monte '
+                             'Carlo\'s below it (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
     if args.params_file is not None and not args.params_file.is_file():
         parser.error(f'--params-file: no such file: {args.params_file}')
@@ -206,6 +219,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.report.records import ReportError
     from og_planner.report.writer import timestamp_dir
     from og_planner.report.experiments import write_overview
+    from og_planner.report.markdown import heavy_tail_flag
 
     # SIGINT (also when inherited as ignored) and SIGTERM: unwind, stop the nodes (the
     # recorder first, so that its bag is closed), exit.
@@ -225,7 +239,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             params = args.params_file or scenario_params(scenario, out_dir)
             results, summary = run_scenario(scenario, out_dir, params, args.seed, args.runs,
                                             args.mc_seed, args.timeout, progress,
-                                            replan=args.replan)
+                                            replan=args.replan, seed_blocks=args.seed_blocks)
             ok = ok and all(r.graph_ok for r in results)
             overview.append((scenario, summary))
             print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}) and the '
@@ -233,7 +247,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             for row in summary.get('table', []):
                 print(f'  {row["title"]:>24}: planned Σ tr P+ {row["sum_planned_trace"]:.4g}, '
                       f'MC Σ tr MSE {row["mc_sum_mse_trace"]:.4g}, '
-                      f'MC/planned {row["ratio"]:.3g}')
+                      f'MC/planned {row["ratio"]:.3g}'
+                      f'{heavy_tail_flag(row.get("mc_seed_blocks"))}')
             print(format_verdicts(summary))
             print(f'report: {out_dir / "report.md"}')
         if len(scenarios) > 1:

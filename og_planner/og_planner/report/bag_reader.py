@@ -12,7 +12,8 @@
    executions and truths (:mod:`og_planner.report.bag_executions` states the rule), the
    run record (:func:`~og_planner.report.bag_matching.match_run`);
 3. **evaluate** (:func:`evaluate`): the Monte Carlo of every plan with the recorded seeds
-   (with the EKF, the IEKF and the filter its promise assumes) and the promise verdicts
+   (with the EKF, the IEKF and the filter its promise assumes), the promise verdicts and,
+   when asked for, the seed-block checks
    (:func:`og_planner.report.records.run_monte_carlo`).
 """
 from __future__ import annotations
@@ -33,14 +34,16 @@ def evaluate(record: RunRecord, progress: bool = False) -> RunRecord:
 
     The one place the bag pipeline runs the Monte Carlo
     (:func:`og_planner.report.records.run_monte_carlo`: every plan with each of its
-    filters, ``record.monte_carlo_runs`` runs from ``record.seeds['monte_carlo']``).
+    filters, ``record.monte_carlo_runs`` runs from ``record.seeds['monte_carlo']``,
+    checked against ``record.seed_blocks`` further seed blocks), with a progress bar over
+    the plans × filters when ``progress``.
     """
     run_monte_carlo(record, progress)
     return record
 
 
 def record_from_bag(path: os.PathLike, runs: Optional[int] = None, progress: bool = False,
-                    repair: str = 'copy') -> RunRecord:
+                    repair: str = 'copy', seed_blocks: int = 0) -> RunRecord:
     """Rebuild a run record from a recorded bag and re-run its Monte Carlo.
 
     Reads (topics relative, any namespace): ``planned_trajectory`` (the plans, in order;
@@ -58,13 +61,17 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None, progress: boo
     path : path-like
         The bag directory.
     runs : int, optional
-        Monte-Carlo runs (default: run_info's, else 200).
+        Monte-Carlo runs (default: run_info's, else
+        :data:`~og_planner.core.evaluation.monte_carlo.DEFAULT_RUNS`).
     progress : bool, optional
     repair : str, optional
         What to do with an unfinished recording
         (:data:`~og_planner.bag.contents.REPAIR_MODES`): ``copy`` (default: report from
         a repaired temporary copy, the bag untouched), ``in_place`` (repair the bag itself
         first, as ``og-bag-repair``), ``never``. The report notes a repair.
+    seed_blocks : int, optional
+        Check every Monte Carlo against this many further independent seed blocks
+        (:attr:`~og_planner.report.records.RunRecord.seed_blocks`; default 0: none).
 
     Returns
     -------
@@ -78,11 +85,11 @@ def record_from_bag(path: os.PathLike, runs: Optional[int] = None, progress: boo
     ReportError
         A readable bag without plans, or with a bad run_info / plan message.
     """
-    return record_from_contents(read_bag(path, repair), runs, progress)
+    return record_from_contents(read_bag(path, repair), runs, progress, seed_blocks)
 
 
 def record_from_contents(contents: BagContents, runs: Optional[int] = None,
-                         progress: bool = False) -> RunRecord:
+                         progress: bool = False, seed_blocks: int = 0) -> RunRecord:
     """Decode, match and evaluate a bag's messages (:func:`record_from_bag` after its read).
 
     Parameters
@@ -90,8 +97,11 @@ def record_from_contents(contents: BagContents, runs: Optional[int] = None,
     contents : BagContents
         What :func:`og_planner.bag.contents.read_bag` read.
     runs : int, optional
-        Monte-Carlo runs (default: run_info's, else 200).
+        Monte-Carlo runs (default: run_info's, else
+        :data:`~og_planner.core.evaluation.monte_carlo.DEFAULT_RUNS`).
     progress : bool, optional
+    seed_blocks : int, optional
+        As for :func:`record_from_bag`.
 
     Returns
     -------
@@ -102,4 +112,6 @@ def record_from_contents(contents: BagContents, runs: Optional[int] = None,
     ReportError
         A bag without plans, or with a bad run_info / plan message.
     """
-    return evaluate(match_run(recorded_run(contents), runs), progress)
+    record = match_run(recorded_run(contents), runs)
+    record.seed_blocks = int(seed_blocks)
+    return evaluate(record, progress)

@@ -1,6 +1,6 @@
 """The command lines ``og-report`` (:func:`main`) and ``og-report-all`` (:func:`main_all`).
 
-``og-report <bag> [-o OUT] [--repair-in-place]``
+``og-report <bag> [-o OUT] [--runs N] [--seed-blocks B] [--repair-in-place]``
     Rebuilds the report from a recorded bag alone (read with
     :func:`og_planner.bag.contents.read_bag`, then
     :func:`~og_planner.report.bag_reader.record_from_contents`); the bag is only read: an
@@ -8,10 +8,21 @@
     said so, unless ``--repair-in-place`` repairs the bag itself first (as
     ``og-bag-repair``). A missing, empty, foreign or unrecoverable bag (or one without
     plans) ends with exit code 1 and one line on stderr saying which. The planning core is
-    imported only after the bag was read, so a file that is no bag is refused at once.
-``og-report-all [-o ROOT]``
+    imported only after the bag was read (and for ``--help``, which names the Monte Carlo's
+    default runs), so a file that is no bag is refused at once.
+``og-report-all [-o ROOT] [--runs N] [--seed-blocks B] ...``
     The offline reports of every paper scenario
     (:func:`~og_planner.report.experiments.report_all`).
+
+``--seed-blocks B`` checks every Monte-Carlo interval against ``B`` further independent
+seed blocks of the same runs (:mod:`og_planner.core.evaluation.seed_blocks`; a heavy-tailed
+cell is marked in the tables). Default 4 for ``og-report-all``: its tables are the
+project's results, and the check costs ``B`` times the Monte Carlo without replanning
+(the replanning Monte Carlo, the longest part, is not checked). Default 0 for
+``og-report``: it is the last stage of ``og-demo`` (the main job, whose time target
+counts every Monte Carlo) and rebuilds one recorded run; ask for the check with the
+option. ``--progress`` (default: when stderr is a terminal) shows a bar over the plans ×
+filters and the Monte Carlo's below it.
 
 Bad arguments are one line on stderr and exit code 2
 (:class:`og_planner.cli_errors.OneLineParser`).
@@ -28,6 +39,7 @@ from og_planner.bag.errors import BagError
 from og_planner.cli_errors import OneLineParser, fail
 
 __all__ = ['int_at_least', 'main', 'main_all']
+
 
 def int_at_least(minimum: int):
     """Return an argparse ``type``: an integer ``>= minimum`` (a one-line error otherwise)."""
@@ -46,8 +58,35 @@ _positive_int = int_at_least(1)
 _seed = int_at_least(0)
 
 
+def _help_filled_in_by(fill):
+    """Return an argparse ``-h/--help`` action that calls ``fill()`` before the help.
+
+    For help texts that need an import the command defers (``og-report`` imports the
+    planning core only after the bag was read).
+    """
+    class Help(argparse.Action):
+        def __init__(self, option_strings, dest, **kwargs):
+            super().__init__(option_strings, dest=argparse.SUPPRESS,
+                             default=argparse.SUPPRESS, nargs=0,
+                             help='show this help message and exit')
+
+        def __call__(self, parser, namespace, values, option_string=None):
+            fill()
+            parser.print_help()
+            parser.exit()
+
+    return Help
+
+
+def _runs_help(default_runs: int) -> str:
+    return (f'Monte-Carlo runs per plan and filter (default: the recorded run_info\'s, else '
+            f'{default_runs})')
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``og-report <bag> [-o OUT] [--runs N] [--repair-in-place]``: the report of a recorded run.
+    """``og-report <bag> [-o OUT] [--runs N] [--seed-blocks B] [--repair-in-place]``.
+
+    The report of a recorded run.
 
     Returns
     -------
@@ -57,15 +96,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     parser = OneLineParser(prog='og-report', description='Rebuild summary.json, report.md and '
                             'the figures of an og-demo run from its bag (re-running the Monte '
-                            'Carlo with the recorded seeds).')
+                            'Carlo with the recorded seeds).', add_help=False)
+
+    def fill_runs_help():
+        from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
+        runs_action.help = _runs_help(DEFAULT_RUNS)
+
+    parser.add_argument('-h', '--help', action=_help_filled_in_by(fill_runs_help))
     parser.add_argument('bag', type=Path, help='the bag directory (ros2 bag / recorder_node)')
     parser.add_argument('-o', '--output', type=Path, default=None,
                         help='output folder (default: <bag>_report next to the bag)')
-    parser.add_argument('--runs', type=_positive_int, default=None,
-                        help='Monte-Carlo runs per plan (default: the recorded run_info, '
-                             'else the Monte Carlo\'s default, og-report-all --help)')
+    runs_action = parser.add_argument('--runs', type=_positive_int, default=None,
+                                      help=_runs_help('the Monte Carlo\'s'))
+    parser.add_argument('--seed-blocks', type=_seed, default=0, metavar='B',
+                        help='check every Monte-Carlo interval against B further independent '
+                             'seed blocks of the same runs, and mark heavy-tailed cells '
+                             '(default 0: no check; og-report-all checks 4)')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
-                        help='progress bars on stderr (default: when stderr is a terminal)')
+                        help='progress bars on stderr, one over the plans × filters '
+                             '(default: when stderr is a terminal)')
     parser.add_argument('--repair-in-place', action='store_true',
                         help='an unfinished bag (recorder killed) is repaired in place first, '
                              'as og-bag-repair does (the original moved to <bag>.unfinished); '
@@ -85,7 +134,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.report.writer import write_report
 
     try:
-        record = record_from_contents(contents, runs=args.runs, progress=progress)
+        record = record_from_contents(contents, runs=args.runs, progress=progress,
+                                      seed_blocks=args.seed_blocks)
         for note in record.notes:
             if note.startswith('unfinished bag'):
                 print(f'og-report: {note}', file=sys.stderr)
@@ -99,7 +149,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def main_all(argv: Optional[Sequence[str]] = None) -> int:
-    """``og-report-all [-o ROOT] [--runs N] [--seed S] [--scenario NAME ...]``.
+    """``og-report-all [-o ROOT] [--runs N] [--seed S] [--seed-blocks B] [--scenario NAME ...]``.
 
     Returns
     -------
@@ -108,6 +158,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
         an error); 1 on failure (one line on stderr); 2 for bad arguments.
     """
     from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
+    from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
     from og_planner.core.models.errors import ProblemError
     from og_planner.core.models.scenarios import SCENARIOS
     from og_planner.report.experiments import report_all
@@ -120,22 +171,28 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('-o', '--output', type=Path, default=Path('runs'),
                         help='parent folder of the <timestamp> folder (default: runs)')
     parser.add_argument('--runs', type=_positive_int, default=DEFAULT_RUNS,
-                        help=f'Monte-Carlo runs per plan (default {DEFAULT_RUNS})')
+                        help=f'Monte-Carlo runs per plan and filter (default {DEFAULT_RUNS})')
     parser.add_argument('--seed', type=_seed, default=0,
                         help='Monte-Carlo seed: run i is reset with seed + i (default 0)')
+    parser.add_argument('--seed-blocks', type=_seed, default=DEFAULT_SEED_BLOCKS, metavar='B',
+                        help='check every Monte-Carlo interval without replanning against B '
+                             'further independent blocks of the same runs (block b from seed '
+                             '+ runs b) and mark heavy-tailed cells; 0: no check (default '
+                             f'{DEFAULT_SEED_BLOCKS})')
     parser.add_argument('--execution-seed', type=_seed, default=0,
                         help='reset seed of the one replayed execution per plan (og-demo '
                              '--seed; default 0)')
     parser.add_argument('--scenario', nargs='+', default=None, metavar='NAME',
                         help=f'scenarios (default: all of {", ".join(SCENARIOS)})')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
-                        help='progress bars on stderr (default: when stderr is a terminal)')
+                        help='progress bars on stderr, one over the plans × filters of each '
+                             'scenario (default: when stderr is a terminal)')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     try:
         root = report_all(args.output, runs=args.runs, seed=args.seed,
                           execution_seed=args.execution_seed, scenarios=args.scenario,
-                          progress=progress)
+                          progress=progress, seed_blocks=args.seed_blocks)
     except (ProblemError, ReportError, OSError) as exc:
         return fail('og-report-all', exc)
     print(root / 'report.md')

@@ -21,6 +21,7 @@ import numpy as np
 
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, simulate_run
+from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
@@ -28,6 +29,7 @@ from og_planner.report.records import (
     PLAN_ORDER,
     PlanRecord,
     RunRecord,
+    cell_bar,
     run_monte_carlo,
     run_replanning_monte_carlo,
 )
@@ -43,7 +45,8 @@ DEFAULT_REPLAN_MODES: Tuple[str, ...] = ('deviation',)
 def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    execution_seed: Optional[int] = 0, progress: bool = False,
                    max_iterations: int = 200,
-                   replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> RunRecord:
+                   replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
+                   seed_blocks: int = 0) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
     The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
@@ -55,7 +58,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         A bundled scenario name or a problem file
         (:func:`~og_planner.core.models.scenarios.load_scenario`).
     runs : int, optional
-        Monte-Carlo runs per plan (default 200).
+        Monte-Carlo runs per plan and filter (default
+        :data:`~og_planner.core.evaluation.monte_carlo.DEFAULT_RUNS`).
     seed : int, optional
         Monte-Carlo seed (run ``i``: ``seed + i``).
     execution_seed : int or None, optional
@@ -63,13 +67,17 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         the ROS graph (default 0), with the filter the plan assumes (the tracker's
         ``filter`` "auto"); ``None``: no execution.
     progress : bool, optional
-        tqdm progress bars on stderr.
+        tqdm progress bars on stderr: one over the plans × filters (and replanning) cells
+        (:func:`~og_planner.report.records.cell_bar`), the Monte Carlo's below it.
     max_iterations : int, optional
         Solver iteration limit.
     replan_modes : sequence of str, optional
         Every plan is also executed (same runs and seeds, the plan's own filter) replanning
         in these modes (keys of :data:`~og_planner.report.records.REPLAN_POLICIES`; default
         :data:`DEFAULT_REPLAN_MODES`); ``()``: no replanning.
+    seed_blocks : int, optional
+        Each Monte Carlo without replanning is checked against this many further
+        independent seed blocks (:attr:`RunRecord.seed_blocks`; default 0: none).
 
     Returns
     -------
@@ -85,7 +93,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        seeds={'execution': execution_seed, 'monte_carlo': int(seed)},
                        monte_carlo_runs=int(runs), source='offline (og-report-all: core '
                        'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)',
-                       replan_modes=tuple(replan_modes))
+                       replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
         if objective == 'initial':
@@ -117,13 +125,19 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
             p.executed_source = 'offline replay'
             p.executed_message = ('the ROS execution after reset_robot(seed='
                                   f'{execution_seed}) gives the same numbers')
-    run_monte_carlo(record, progress)
-    run_replanning_monte_carlo(record, progress)
+    with cell_bar(record, progress) as bar:
+        run_monte_carlo(record, progress, bar)
+        run_replanning_monte_carlo(record, progress, bar)
     return record
 
 
-def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
+def offline_intro(runs: int, seed: int, execution_seed: Optional[int],
+                  seed_blocks: int = 0) -> str:
     """How :func:`report_all` made its numbers (the top-level report's first paragraph)."""
+    blocks = (f' Every interval without replanning is checked against {seed_blocks} further '
+              f'independent blocks of {runs} runs (seeds {seed} + {runs} b, b = 1..'
+              f'{seed_blocks}); ⚠ heavy-tailed marks one that is not honest.'
+              if seed_blocks else '')
     return (f'Offline with the planning core only (no ROS graph): for each scenario the '
             f'initial path (evaluated), the OG plan (condition number), the T-LQG plan and '
             f'the linearization-aware plan (lin_aware, whose promise assumes the SLR '
@@ -132,7 +146,7 @@ def offline_intro(runs: int, seed: int, execution_seed: Optional[int]) -> str:
             f'the filter the plan assumes), and {runs} Monte-Carlo closed-loop runs per '
             f'plan and filter (seed {seed}: run i is reset with {seed} + i) with the '
             f'tracker\'s LQG feedback and the EKF, the iterated EKF (IEKF) and, for '
-            f'lin_aware, the SLR filter.')
+            f'lin_aware, the SLR filter.' + blocks)
 
 
 def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
@@ -176,6 +190,7 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
     top = {'format': SUMMARY_FORMAT + '/all', 'version': SUMMARY_VERSION,
            'runs': runs, 'seed': seed, 'execution_seed': execution_seed,
            'close_threshold': CLOSE_THRESHOLD,
+           'seed_blocks': max((int(s.get('seed_blocks') or 0) for _, s in results), default=0),
            'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
                                 'timing': s['timing']} for name, s in results},
            'measure_sweep': dict(sweeps)}
@@ -186,7 +201,7 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
 
 def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: int = 0,
                execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
-               progress: bool = False) -> Path:
+               progress: bool = False, seed_blocks: int = DEFAULT_SEED_BLOCKS) -> Path:
     """Offline reports of every paper scenario plus a top-level ``report.md``.
 
     Parameters
@@ -195,6 +210,10 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         Parent folder; the run goes to ``out_root/<timestamp>/`` (default ``runs``).
     runs, seed, execution_seed, progress
         See :func:`offline_record`.
+    seed_blocks : int, optional
+        Further independent seed blocks per Monte Carlo (:func:`offline_record`; default
+        :data:`~og_planner.core.evaluation.seed_blocks.DEFAULT_SEED_BLOCKS`: the tables'
+        intervals are checked).
     scenarios : iterable of str, optional
         Default: :data:`og_planner.core.models.scenarios.SCENARIOS`.
 
@@ -212,10 +231,10 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     results = []
     for name in names:
         record = offline_record(name, runs=runs, seed=seed, execution_seed=execution_seed,
-                                progress=progress)
+                                progress=progress, seed_blocks=seed_blocks)
         paths = write_report(record, root / record.scenario)
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))
     write_overview(root, results, runs, seed, execution_seed,
-                   offline_intro(runs, seed, execution_seed))
+                   offline_intro(runs, seed, execution_seed, seed_blocks))
     return root

@@ -5,7 +5,11 @@
 T-LQG / lin_aware) — planned ``Σ tr P⁺``, executed ``Σ tr P``, EKF Monte Carlo
 ``Σ tr MSE`` (with its bootstrap band), executed/planned ratio, NEES summary, solve time,
 status — the promise verdicts of every plan with every filter (:func:`promise_table`: EKF,
-IEKF and the plan's own filter), per-step tables, and the verdicts on the paper's claims.
+IEKF and the plan's own filter), per-step tables, and the verdicts on the paper's claims. A
+cell whose interval failed its check against independent seed blocks
+(:mod:`og_planner.core.evaluation.seed_blocks`) is marked ``⚠ heavy-tailed`` with the
+blocks' range and the mean of all their runs (:func:`heavy_tail_flag`,
+:func:`seed_blocks_text`).
 :func:`top_level_markdown` and :func:`sweep_markdown` write the overview of several
 scenarios (claim verdicts, the best executed plan and filter, numbers, every Gramian
 measure).
@@ -14,15 +18,56 @@ from __future__ import annotations
 
 from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
+from og_planner.core.evaluation.seed_blocks import DOMINANCE_SHARE
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['best_execution_text', 'executions_markdown', 'promise_table', 'render_markdown',
-           'replanning_section', 'sweep_markdown', 'top_level_markdown']
+__all__ = ['best_execution_text', 'executions_markdown', 'heavy_tail_flag', 'promise_table',
+           'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
+           'top_level_markdown']
 
 
 def _interval(lo_hi: Any, digits: int = 4) -> str:
     return '' if not lo_hi else f' [{fmt(lo_hi[0], digits)}, {fmt(lo_hi[1], digits)}]'
+
+
+def heavy_tail_flag(check: Any, digits: int = 4) -> str:
+    """Return the mark of a cell whose interval failed its seed-block check (else ``''``).
+
+    ``check``: a ``SeedBlockCheck.to_dict()`` (:mod:`og_planner.core.evaluation.seed_blocks`)
+    or None. The mark gives the further blocks' range and the mean of every block's runs
+    with the robust interval: `` ⚠ heavy-tailed: blocks range a–b; all n runs m [lo, hi]``.
+    """
+    if not check or not check.get('heavy_tailed'):
+        return ''
+    lo, hi = check['block_range']
+    return (f' ⚠ heavy-tailed: blocks range {fmt(lo, digits)}–{fmt(hi, digits)}; all '
+            f'{check["pooled_runs"]} runs {fmt(check["pooled_sum_mse_trace"], digits)}'
+            f'{_interval(check["pooled_band"], digits)}')
+
+
+def seed_blocks_text(checks: Sequence[Any]) -> str:
+    """Say how the intervals were checked against seed blocks (``''`` when none was).
+
+    ``checks``: the ``SeedBlockCheck.to_dict()`` of the cells (None: unchecked).
+    """
+    done = [c for c in checks if c]
+    if not done:
+        return ''
+    c0 = done[0]
+    heavy = sum(1 for c in done if c['heavy_tailed'])
+    outside = sum(c['outside_blocks'] for c in done)
+    return (f'Every interval here was checked against {c0["blocks"]} further independent '
+            f'blocks of {c0["runs"]} runs (block b from seed {c0["seed"]} + {c0["runs"]} b; '
+            f'og_planner.core.evaluation.seed_blocks). *⚠ heavy-tailed*: the blocks scatter '
+            f'more than the band allows (χ² test at {100 * c0["false_alarm"]:g} % false '
+            f'alarm) or one run holds more than {100 * DOMINANCE_SHARE:g} % of the pooled '
+            f'squared deviations (and more than an exponential tail would); the mark gives '
+            f'the blocks\' range and the mean of all '
+            f'{c0["pooled_runs"]} runs with its robust interval (the hull of their bootstrap '
+            f'band and the batch-means t interval). Heavy-tailed: {heavy} of {len(done)} '
+            f'cells; {outside} of {len(done) * c0["blocks"]} blocks lie outside their 95 % '
+            f'band (about 17 % do by chance: a block is not the true mean).')
 
 
 def _promise_intro(summary: Mapping[str, Any]) -> str:
@@ -52,8 +97,10 @@ def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List
             (f'| {scenario} ' if scenario else '') +
             f'| {r["title"]} | {FILTER_TITLES.get(r["plan_filter"], r["plan_filter"])} | '
             f'{fmt(r["planned_sum_trace"])} | {r["filter_title"]} | '
-            f'{fmt(r["executed_sum_mse"])}{_interval(r["executed_interval"])} | '
-            f'{fmt(r["ratio"], 3)}{_interval(r["ratio_interval"], 3)} | '
+            f'{fmt(r["executed_sum_mse"])}{_interval(r["executed_interval"])}'
+            f'{heavy_tail_flag(r.get("seed_blocks"))} | '
+            f'{fmt(r["ratio"], 3)}{_interval(r["ratio_interval"], 3)}'
+            f'{" ⚠" if heavy_tail_flag(r.get("seed_blocks")) else ""} | '
             f'{"**" + r["verdict"] + "**" if r["kept"] else r["verdict"]} |')
     return lines
 
@@ -98,7 +145,8 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
         lines.append(
             f'| {r["title"]} | {r["filter_title"]} | {r["mode"]} | '
             f'{fmt(r["executed_sum_mse"])}'
-            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""}'
+            f'{heavy_tail_flag(r.get("seed_blocks"))} | '
             f'{_fraction(r["success_fraction"])} | {_fraction(r["within_sigma_fraction"])} | '
             f'{r["replans_per_run"]:.2f} | {r["failed_replans"]} | '
             f'{"—" if lat is None else f"{1e3 * lat:.1f}"} |')
@@ -110,7 +158,8 @@ def best_execution_text(best: Mapping[str, Any]) -> str:
     return (f'{best["title"]} executed with the {best["filter_title"]}: MC Σ tr MSE '
             f'{fmt(best["executed_sum_mse"])}{_interval(best["executed_interval"])}, planned '
             f'Σ tr P⁺ {fmt(best["planned_sum_trace"])}, ratio {fmt(best["ratio"], 3)}'
-            f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}')
+            f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}'
+            f'{heavy_tail_flag(best.get("seed_blocks"))}')
 
 def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = False) -> List[str]:
     """Return the markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
@@ -234,12 +283,16 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
             f' | {st} | {fmt(r["sum_planned_trace"])} | {fmt(r["sum_executed_trace"])}'
             f'{_executed_filter(r, executed_filter)} | '
             f'{fmt(r["mc_sum_mse_trace"])}'
-            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+            f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""}'
+            f'{heavy_tail_flag(r.get("mc_seed_blocks"))} | '
             f'{fmt(r["mc_sum_mean_P_trace"])} | {fmt(r["ratio"], 3)} | {nees} | {outside} |')
+    promise = summary.get('promise') or []
+    blocks = seed_blocks_text([r.get('seed_blocks') for r in promise])
+    if blocks:
+        lines += ['', blocks]
     lines += executions_markdown(summary)
     lines += ['', '## Promise kept? Every plan with every filter', '', _promise_intro(summary),
               '']
-    promise = summary.get('promise') or []
     if promise:
         lines += promise_table(promise)
         lines += ['', 'Lowest executed Σ tr MSE: ' +
@@ -407,6 +460,10 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
               _promise_intro(results[0][1] if results else {}), '']
     for i, (name, s) in enumerate(results):
         lines += promise_table(s.get('promise') or [], scenario=name)[0 if i == 0 else 2:]
+    blocks = seed_blocks_text([r.get('seed_blocks') for _, s in results
+                               for r in s.get('promise') or []])
+    if blocks:
+        lines += ['', blocks]
     lines += ['', '## Numbers (EKF executions)', '',
               '| scenario | plan | status | planned Σ tr P⁺ | MC Σ tr MSE [95 % band] | ratio '
               '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',
@@ -420,7 +477,8 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
             lines.append(
                 f'| {name} | {r["title"]} | {r["status"]} | {fmt(r["sum_planned_trace"])} | '
                 f'{fmt(r["mc_sum_mse_trace"])}'
-                f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""} | '
+                f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""}'
+                f'{heavy_tail_flag(r.get("mc_seed_blocks"))} | '
                 f'{fmt(r["ratio"], 3)} | '
                 f'{fmt(r["mean_nees_min"], 3)}–{fmt(r["mean_nees_max"], 3)} | '
                 f'{"—" if r["nees_outside_steps"] is None else len(r["nees_outside_steps"])}'

@@ -4,8 +4,11 @@
 filter its promise assumes, the executed beliefs, the truth, the Monte Carlo per filter)
 and :class:`RunRecord` (scenario, problem, seeds, settings, plans, the filters to execute
 with) are plain data; :func:`run_monte_carlo` fills in the Monte Carlo of every plan of a
-record with every filter (:func:`plan_filters`) and the verdict "promise kept"
-(:func:`og_planner.core.evaluation.promise.promise_verdict`) of each; :class:`ExecutionRecord` is
+record with every filter (:func:`plan_filters`), the verdict "promise kept"
+(:func:`og_planner.core.evaluation.promise.promise_verdict`) of each and, with
+``RunRecord.seed_blocks``, its check against independent seed blocks
+(:mod:`og_planner.core.evaluation.seed_blocks`), advancing a progress bar over the cells
+(:func:`cell_bar`); :class:`ExecutionRecord` is
 one recorded execution of a plan (its events, the revisions it followed, the planned
 covariance in force at each step). Made by
 :mod:`og_planner.report.bag_matching` (from a
@@ -14,6 +17,7 @@ bag) or :mod:`og_planner.report.experiments` (offline), read by
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
@@ -24,13 +28,14 @@ from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAULT_LQR_STATE_WEIGHT
 from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, MonteCarloResult, monte_carlo
+from og_planner.core.evaluation.seed_blocks import SeedBlockCheck, check_seed_blocks
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.evaluation.promise import PromiseVerdict, promise_verdict
 from og_planner.core.execution.replan_policy import ReplanPolicy
 
 __all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER_TITLES',
            'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'REPLAN_POLICIES', 'ReportError',
-           'RunRecord', 'TITLES', 'plan_filters', 'run_monte_carlo',
+           'RunRecord', 'TITLES', 'cell_bar', 'count_cells', 'plan_filters', 'run_monte_carlo',
            'run_replanning_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
@@ -118,6 +123,10 @@ class PlanRecord:
     replanned : dict
         ``{mode: MonteCarloResult}``: the Monte Carlo with the plan's own filter, replanning
         per :data:`REPLAN_POLICIES` ``[mode]`` (:func:`run_replanning_monte_carlo`).
+    seed_checks : dict
+        ``{filter: SeedBlockCheck}``: each of :attr:`executions` against
+        :attr:`RunRecord.seed_blocks` further independent seed blocks
+        (:func:`og_planner.core.evaluation.seed_blocks.check_seed_blocks`); empty without.
     notes : list of str
         Anything worth saying about this plan (mismatches, missing data).
     """
@@ -145,6 +154,7 @@ class PlanRecord:
     executions: Dict[str, MonteCarloResult] = field(default_factory=dict)
     verdicts: Dict[str, PromiseVerdict] = field(default_factory=dict)
     replanned: Dict[str, MonteCarloResult] = field(default_factory=dict)
+    seed_checks: Dict[str, SeedBlockCheck] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
 
     @property
@@ -252,6 +262,9 @@ class RunRecord:
     replan_modes : tuple of str
         Keys of :data:`REPLAN_POLICIES` each plan is also executed with
         (:func:`run_replanning_monte_carlo`; default none).
+    seed_blocks : int
+        Further independent seed blocks each Monte Carlo of :func:`run_monte_carlo` is
+        checked against (:attr:`PlanRecord.seed_checks`; default 0: none).
     """
 
     scenario: str
@@ -268,6 +281,7 @@ class RunRecord:
     filters: Tuple[str, ...] = EXECUTION_FILTERS
     executions: List[ExecutionRecord] = field(default_factory=list)
     replan_modes: Tuple[str, ...] = ()
+    seed_blocks: int = 0
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
@@ -276,46 +290,99 @@ def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
     return out + ([plan.filter] if plan.filter not in out else [])
 
 
-def run_monte_carlo(record: RunRecord, progress: bool) -> None:
+def count_cells(record: RunRecord, replanning: bool = True) -> int:
+    """Return the Monte Carlos of a record: plans (with finite covariances) × filters.
+
+    With ``replanning`` also × each of ``record.replan_modes``
+    (:func:`run_replanning_monte_carlo`).
+    """
+    plans = [p for p in record.plans if np.all(np.isfinite(p.covariances))]
+    return sum(len(plan_filters(record, p)) + (len(record.replan_modes) if replanning else 0)
+               for p in plans)
+
+
+def cell_bar(record: RunRecord, progress: bool, replanning: bool = True):
+    """Return the tqdm progress bar over the cells of :func:`count_cells` (on stderr).
+
+    Disabled unless ``progress``; the per-run bars of each Monte Carlo
+    (:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`) go below it.
+    """
+    from tqdm import tqdm  # only for the progress bar
+
+    return tqdm(total=count_cells(record, replanning), unit='cell', file=sys.stderr,
+                desc=f'{record.scenario or "problem"}: plans × filters',
+                disable=not progress, leave=True)
+
+
+def _settings(record: RunRecord, execution: ExecutionSettings) -> MonteCarloSettings:
+    return MonteCarloSettings(runs=record.monte_carlo_runs,
+                              seed=int(record.seeds.get('monte_carlo') or 0),
+                              execution=execution)
+
+
+def run_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
     """Run the Monte Carlo of every plan of ``record`` with every filter, in place.
 
     Each plan is executed with each of :func:`plan_filters` (the same seeds: common random
     numbers) into :attr:`PlanRecord.executions`, judged against its promise into
-    :attr:`PlanRecord.verdicts`; the EKF one is also :attr:`PlanRecord.monte_carlo`. The
-    wall time goes to ``record.timing['monte_carlo']``; a plan without finite covariances
-    gets a note.
+    :attr:`PlanRecord.verdicts`; the EKF one is also :attr:`PlanRecord.monte_carlo`. With
+    ``record.seed_blocks`` ``B >= 1`` each is checked against ``B`` further independent
+    blocks of the same runs (:func:`~og_planner.core.evaluation.seed_blocks.check_seed_blocks`)
+    into :attr:`PlanRecord.seed_checks`. The wall time goes to
+    ``record.timing['monte_carlo']`` (the blocks' to ``record.timing['seed_blocks']``); a
+    plan without finite covariances gets a note. ``bar``: a progress bar over the cells
+    to advance (default: :func:`cell_bar` of these cells alone, shown when ``progress``).
     """
     t0 = time.perf_counter()
-    for p in record.plans:
-        if not np.all(np.isfinite(p.covariances)):
-            p.notes.append('no Monte Carlo: the plan has no finite covariances')
-            continue
-        for flt in plan_filters(record, p):
-            mc = monte_carlo(record.problem, p.states, p.controls, p.covariances,
-                             MonteCarloSettings(runs=record.monte_carlo_runs,
-                                                seed=int(record.seeds.get('monte_carlo') or 0),
-                                                execution=ExecutionSettings(
-                                                    lqr_state_weight=record.lqr_state_weight,
-                                                    lqr_control_weight=record.lqr_control_weight,
-                                                    filter=flt)), progress=progress,
-                             label=f'{record.scenario or "problem"} {p.label}/{flt}')
-            p.executions[flt] = mc
-            try:
-                p.verdicts[flt] = promise_verdict(mc, label=p.label, objective=p.objective)
-            except ProblemError as exc:
-                p.notes.append(f'no promise verdict with the {flt} executions: {exc}')
-        p.monte_carlo = p.executions.get('ekf')
-    record.timing['monte_carlo'] = time.perf_counter() - t0
+    blocks_time = 0.0
+    own = bar is None
+    bar = cell_bar(record, progress, replanning=False) if own else bar
+    try:
+        for p in record.plans:
+            if not np.all(np.isfinite(p.covariances)):
+                p.notes.append('no Monte Carlo: the plan has no finite covariances')
+                continue
+            for flt in plan_filters(record, p):
+                label = f'{record.scenario or "problem"} {p.label}/{flt}'
+                bar.set_postfix_str(f'{p.label}/{flt}', refresh=False)
+                settings = _settings(record, ExecutionSettings(
+                    lqr_state_weight=record.lqr_state_weight,
+                    lqr_control_weight=record.lqr_control_weight, filter=flt))
+                mc = monte_carlo(record.problem, p.states, p.controls, p.covariances,
+                                 settings, progress=progress, label=label)
+                p.executions[flt] = mc
+                try:
+                    p.verdicts[flt] = promise_verdict(mc, label=p.label, objective=p.objective)
+                except ProblemError as exc:
+                    p.notes.append(f'no promise verdict with the {flt} executions: {exc}')
+                if record.seed_blocks:
+                    try:
+                        p.seed_checks[flt] = check_seed_blocks(
+                            record.problem, p.states, p.controls, p.covariances, settings,
+                            record.seed_blocks, main=mc, progress=progress, label=label)
+                        blocks_time += p.seed_checks[flt].elapsed
+                    except ProblemError as exc:
+                        p.notes.append(f'no seed-block check of the {flt} executions: {exc}')
+                bar.update(1)
+            p.monte_carlo = p.executions.get('ekf')
+    finally:
+        if own:
+            bar.close()
+    record.timing['monte_carlo'] = time.perf_counter() - t0 - blocks_time
+    if record.seed_blocks:
+        record.timing['seed_blocks'] = blocks_time
 
 
-def run_replanning_monte_carlo(record: RunRecord, progress: bool) -> None:
+def run_replanning_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
     """Run the Monte Carlo of every plan with replanning, for each of ``record.replan_modes``.
 
     Each plan is executed with its own filter (the one its promise assumes), the same seeds
     as :func:`run_monte_carlo` (common random numbers), replanning with the plan's objective
     per :data:`REPLAN_POLICIES`, into :attr:`PlanRecord.replanned`. The wall time goes to
     ``record.timing['replanning']``. A Monte Carlo that cannot run (every run diverged)
-    gets a note.
+    gets a note. ``bar``: a progress bar over the cells to advance (:func:`cell_bar`;
+    default none). Not checked against seed blocks (a replanning Monte Carlo costs a solve
+    per replan: ``B`` more of them would multiply the report's longest part).
 
     Raises
     ------
@@ -333,18 +400,19 @@ def run_replanning_monte_carlo(record: RunRecord, progress: bool) -> None:
         if not np.all(np.isfinite(p.covariances)):
             continue
         for mode in record.replan_modes:
+            if bar is not None:
+                bar.set_postfix_str(f'{p.label}/replan {mode}', refresh=False)
             try:
                 p.replanned[mode] = monte_carlo(
                     record.problem, p.states, p.controls, p.covariances,
-                    MonteCarloSettings(runs=record.monte_carlo_runs,
-                                       seed=int(record.seeds.get('monte_carlo') or 0),
-                                       execution=ExecutionSettings(
-                                           lqr_state_weight=record.lqr_state_weight,
-                                           lqr_control_weight=record.lqr_control_weight,
-                                           filter=p.filter, objective=p.objective,
-                                           measure=p.measure or None,
-                                           replan=REPLAN_POLICIES[mode])), progress=progress,
+                    _settings(record, ExecutionSettings(
+                        lqr_state_weight=record.lqr_state_weight,
+                        lqr_control_weight=record.lqr_control_weight, filter=p.filter,
+                        objective=p.objective, measure=p.measure or None,
+                        replan=REPLAN_POLICIES[mode])), progress=progress,
                     label=f'{record.scenario or "problem"} {p.label}/replan {mode}')
             except ProblemError as exc:
                 p.notes.append(f'no Monte Carlo with replanning ({mode}): {exc}')
+            if bar is not None:
+                bar.update(1)
     record.timing['replanning'] = time.perf_counter() - t0

@@ -33,9 +33,13 @@ __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'exec
 #: ``executions`` (every recorded execution, :func:`execution_rows`); every key of
 #: version 1 is kept with its meaning (a plan's ``executed`` is its first execution), so
 #: code reading version 1 reads version 2, and readers of version 2 take a missing
-#: ``executions`` as none.
+#: ``executions`` as none. Version 3 added the seed-block checks
+#: (:class:`~og_planner.core.evaluation.seed_blocks.SeedBlockCheck` ``.to_dict()``): the
+#: top-level ``seed_blocks`` (``B``, 0: none), per plan ``seed_blocks`` ``{filter: check}``,
+#: ``mc_seed_blocks`` in the table rows (the EKF's), ``seed_blocks`` in the promise and
+#: replanning rows (``None`` where unchecked); readers of version 2 read version 3.
 SUMMARY_FORMAT = 'og_planner/report-summary'
-SUMMARY_VERSION = 2
+SUMMARY_VERSION = 3
 
 
 def clean(value: Any) -> Any:
@@ -79,6 +83,7 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
         'mc_sum_mean_P_trace': None, 'ratio': None, 'mean_nees_min': None,
         'mean_nees_max': None, 'mean_nees_avg': None, 'nees_band': None,
         'nees_outside_steps': None, 'singular_steps': None, 'runs': None,
+        'mc_seed_blocks': _check(p, 'ekf'),
     }
     if p.executed_covariances is not None and len(p.executed_covariances) > 1:
         tr = np.trace(np.asarray(p.executed_covariances), axis1=1, axis2=2)
@@ -98,6 +103,12 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
     return row
 
 
+def _check(p: PlanRecord, flt: str) -> Optional[Dict[str, Any]]:
+    """Return the seed-block check of plan ``p`` executed with ``flt`` as data, or None."""
+    check = p.seed_checks.get(flt)
+    return check.to_dict() if check is not None else None
+
+
 def promise_word(verdict: PromiseVerdict) -> str:
     """Name a promise verdict: ``kept surely``, ``kept`` or ``not kept``.
 
@@ -114,7 +125,8 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
     promise assumes), ``filter`` (that of the executions), ``filter_title``,
     ``planned_sum_trace``, ``executed_sum_mse``, ``executed_interval``, ``ratio``,
     ``ratio_interval``, ``factor``, ``kept``, ``kept_surely``, ``verdict``
-    (:func:`promise_word`), ``runs``, ``seed``, ``bootstrap_level``.
+    (:func:`promise_word`), ``runs``, ``seed``, ``bootstrap_level``, ``seed_blocks``
+    (the cell's seed-block check, ``SeedBlockCheck.to_dict()``, or ``None``).
     """
     rows = []
     for p in record.plans:
@@ -126,7 +138,7 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
             row = v.to_dict()
             row.update({'title': TITLES.get(p.label, p.label), 'plan_filter': p.filter,
                         'filter_title': FILTER_TITLES.get(flt, flt),
-                        'verdict': promise_word(v)})
+                        'verdict': promise_word(v), 'seed_blocks': _check(p, flt)})
             rows.append(row)
     return rows
 
@@ -140,7 +152,8 @@ def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
     :data:`~og_planner.report.records.REPLAN_POLICIES`), ``policy``, ``runs``, ``seed``,
     ``executed_sum_mse``, ``executed_interval``, ``success_fraction``,
     ``within_sigma_fraction``, ``replans_per_run``, ``failed_replans``,
-    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``.
+    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``, ``seed_blocks``
+    (the seed-block check of mode ``off``, else ``None``).
     """
     rows: List[Dict[str, Any]] = []
     if not record.replan_modes:
@@ -165,7 +178,8 @@ def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
                 'replans_per_run': s['replans_per_run'],
                 'failed_replans': s['failed_replans'],
                 'replan_latency_median': s['replan_latency_median'],
-                'failure_reasons': s['failure_reasons']})
+                'failure_reasons': s['failure_reasons'],
+                'seed_blocks': _check(p, p.filter) if mode == 'off' else None})
     return rows
 
 
@@ -272,7 +286,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         covariances, traces, 1-σ ellipses, ``filter`` (what the promise assumes), the
         executed beliefs and traces (with their ``filter``), the truth, the replay check,
         the Monte-Carlo statistics with the EKF (``monte_carlo``) and with every filter
-        (``executions``), the ``promise`` verdicts), ``table`` (the report's rows, EKF
+        (``executions``), the ``promise`` verdicts, the ``seed_blocks`` checks per
+        filter), ``seed_blocks`` (``B``), ``table`` (the report's rows, EKF
         executions), ``promise`` (:func:`promise_rows`), ``best_execution``
         (:func:`best_execution`), ``filters``, ``claims`` (verdicts on the planned and
         the EKF Monte-Carlo sums of the paper's three plans) and ``executions`` (every
@@ -302,6 +317,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
             'executions': {flt: mc.summary() for flt, mc in p.executions.items()},
             'promise': [r for r in promise if r['label'] == p.label],
             'replanned': {mode: mc.summary() for mode, mc in p.replanned.items()},
+            'seed_blocks': {flt: c.to_dict() for flt, c in p.seed_checks.items()},
             'notes': list(p.notes),
         }
         if p.executed_means is not None:
@@ -327,6 +343,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'source': record.source, 'scenario': record.scenario,
         'problem': problem.to_dict(),
         'seeds': dict(record.seeds), 'monte_carlo_runs': int(record.monte_carlo_runs),
+        'seed_blocks': int(record.seed_blocks),
         'lqr_state_weight': [float(v) for v in record.lqr_state_weight],
         'lqr_control_weight': [float(v) for v in record.lqr_control_weight],
         'close_threshold': CLOSE_THRESHOLD, 'landmark_disc_radius': LANDMARK_DISC_RADIUS,
