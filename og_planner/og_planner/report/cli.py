@@ -149,7 +149,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def main_all(argv: Optional[Sequence[str]] = None) -> int:
-    """``og-report-all [-o ROOT] [--runs N] [--seed S] [--seed-blocks B] [--scenario NAME ...]``.
+    """Run ``og-report-all``: every scenario offline, reports and the overview.
+
+    ``og-report-all [-o ROOT] [--runs N] [--seed S] [--seed-blocks B] [--scenario NAME ...]
+    [--replan MODE ...]``.
 
     Returns
     -------
@@ -161,8 +164,8 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
     from og_planner.core.models.errors import ProblemError
     from og_planner.core.models.scenarios import SCENARIOS
-    from og_planner.report.experiments import report_all
-    from og_planner.report.records import ReportError
+    from og_planner.report.experiments import DEFAULT_REPLAN_MODES, report_all
+    from og_planner.report.records import REPLAN_POLICIES, ReportError
 
     parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
                             'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '
@@ -187,12 +190,18 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='progress bars on stderr, one over the plans × filters of each '
                              'scenario (default: when stderr is a terminal)')
+    parser.add_argument('--replan', nargs='+', default=list(DEFAULT_REPLAN_MODES),
+                        choices=[*REPLAN_POLICIES, 'none'], metavar='MODE',
+                        help='every plan is also executed replanning in these modes '
+                             f'({", ".join(REPLAN_POLICIES)}; none: no replanning; default '
+                             f'{" ".join(DEFAULT_REPLAN_MODES)})')
     args = parser.parse_args(argv)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
+    modes = tuple(m for m in args.replan if m != 'none')
     try:
         root = report_all(args.output, runs=args.runs, seed=args.seed,
                           execution_seed=args.execution_seed, scenarios=args.scenario,
-                          progress=progress, seed_blocks=args.seed_blocks)
+                          progress=progress, seed_blocks=args.seed_blocks, replan_modes=modes)
     except (ProblemError, ReportError, OSError) as exc:
         return fail('og-report-all', exc)
     print(root / 'report.md')

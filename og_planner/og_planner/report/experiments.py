@@ -201,7 +201,8 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
 
 def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: int = 0,
                execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
-               progress: bool = False, seed_blocks: int = DEFAULT_SEED_BLOCKS) -> Path:
+               progress: bool = False, seed_blocks: int = DEFAULT_SEED_BLOCKS,
+               replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> Path:
     """Offline reports of every paper scenario plus a top-level ``report.md``.
 
     Parameters
@@ -216,6 +217,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         intervals are checked).
     scenarios : iterable of str, optional
         Default: :data:`og_planner.core.models.scenarios.SCENARIOS`.
+    replan_modes : sequence of str, optional
+        The replanning executions of every plan (:func:`offline_record`; ``()``: none).
 
     Returns
     -------
@@ -231,7 +234,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     results = []
     for name in names:
         record = offline_record(name, runs=runs, seed=seed, execution_seed=execution_seed,
-                                progress=progress, seed_blocks=seed_blocks)
+                                progress=progress, seed_blocks=seed_blocks,
+                                replan_modes=replan_modes)
         paths = write_report(record, root / record.scenario)
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))
