@@ -57,7 +57,7 @@ Sections
 
 Run::
 
-    python bench/bench_monte_carlo.py            # full (the batched monte_carlo: a minute or so)
+    python bench/bench_monte_carlo.py            # full (with the batched monte_carlo: minutes)
     python bench/bench_monte_carlo.py --quick    # 2 repeats, no N = 100,000, no memory
     # against the per-run loop (≈ 6 ms per run and filter), keep N small:
     python bench/bench_monte_carlo.py --quick --runs 200 --n-list 100,200 \
