@@ -457,7 +457,9 @@ class ConsistencyMonitor:
         self.gated_steps = np.zeros(N, dtype=int)
         self.windows = np.zeros(N, dtype=int)
         self.inconsistent_windows = np.zeros(N, dtype=int)
-        self.inconsistent_steps: List[List[int]] = [[] for _ in range(N)]
+        #: The steps ending each run's first 20 inconsistent windows (-1: none yet).
+        self._incon_steps = np.full((N, 20), -1, dtype=int)
+        self._bands: Dict[int, Tuple[float, float]] = {}
         self.nonfinite = np.zeros(N, dtype=bool)
         self._window = NISWindow(N, W)
         self._nees_sum = np.zeros(N)
@@ -509,14 +511,33 @@ class ConsistencyMonitor:
         if r.size == 0:
             return np.zeros(0, dtype=bool)
         total, dof = self._window.sums(r)
-        lo, hi = chi2_bands(self.probability, dof)
+        lo, hi = self._band_of(dof)
         inside = (lo <= total) & (total <= hi) if self.tails == "both" else total <= hi
         self.windows[r] += 1
-        for k in r[~inside]:
-            self.inconsistent_windows[k] += 1
-            if len(self.inconsistent_steps[k]) < 20:
-                self.inconsistent_steps[k].append(int(self.steps[k]))
+        out = r[~inside]
+        if out.size:
+            first = self.inconsistent_windows[out]
+            keep = first < self._incon_steps.shape[1]
+            self._incon_steps[out[keep], first[keep]] = self.steps[out[keep]]
+            self.inconsistent_windows[out] += 1
         return inside
+
+    def _band_of(self, dof: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """:func:`chi2_bands` of the window probability, cached per degrees of freedom."""
+        d = np.maximum(1, np.asarray(dof, dtype=int))
+        values, inverse = np.unique(d, return_inverse=True)
+        new = [int(v) for v in values if int(v) not in self._bands]
+        if new:
+            lo, hi = chi2_bands(self.probability, np.array(new))
+            self._bands.update({k: (a, b) for k, a, b in zip(new, lo.tolist(), hi.tolist())})
+        lo = np.array([self._bands[int(v)][0] for v in values])[inverse]
+        hi = np.array([self._bands[int(v)][1] for v in values])[inverse]
+        return lo.reshape(d.shape), hi.reshape(d.shape)
+
+    def inconsistent_steps_of(self, run: int) -> List[int]:
+        """Return the steps (belief index) ending run ``run``'s first 20 inconsistent windows."""
+        row = self._incon_steps[run]
+        return [int(v) for v in row[row >= 0]]
 
     def record_nees(self, value: Any, active: Optional[np.ndarray] = None) -> None:
         """Record the NEES of a step against the ground truth (diagnostics), one per run."""
@@ -612,7 +633,7 @@ class ConsistencyMonitor:
                         f"NIS window outside its {100 * self.probability:g}% band in "
                         f"{incon[r]} of {windows[r]} windows (> "
                         f"{100 * self.max_inconsistent_fraction:g}%), at steps "
-                        f"{', '.join(str(s) for s in self.inconsistent_steps[r][:5])}"
+                        f"{', '.join(str(s) for s in self.inconsistent_steps_of(r)[:5])}"
                         f"{' ...' if incon[r] > 5 else ''}")
                 if bad_gate[r]:
                     reasons.append(f"{100 * gated[r]:.0f}% of the steps gated > "
@@ -628,7 +649,7 @@ class ConsistencyMonitor:
             out.append(ExecutionVerdict(
                 success=not reasons, reasons=reasons, steps=steps_l[r], updates=updates[r],
                 windows=windows[r], inconsistent_windows=incon[r],
-                inconsistent_steps=list(self.inconsistent_steps[r]),
+                inconsistent_steps=(self.inconsistent_steps_of(r) if incon[r] else []),
                 inconsistent_fraction=frac[r] if windows[r] else 0.0,
                 gated_steps=gated_steps[r], gated_fraction=gated[r] if steps_l[r] else 0.0,
                 goal_distance=dist_l[r], goal_mahalanobis=maha_l[r], goal_threshold=thr,

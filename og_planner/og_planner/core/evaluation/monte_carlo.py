@@ -186,7 +186,7 @@ class MonteCarloSettings:
         Processes that solve the replans of a step (replanning only; default None: every
         core of the machine, ``os.cpu_count()``; 1: in this process).
     chunk : int or None
-        Runs stepped together (default None: as many as keep a chunk's arrays near 16 MB,
+        Runs stepped together (default None: as many as keep a chunk's arrays near 128 MB,
         at most 10,000). The results do not depend on it.
     """
 
@@ -217,7 +217,7 @@ class MonteCarloSettings:
         if self.chunk is not None:
             return int(self.chunk)
         per_run = (horizon + 1) * (n_x * n_x + 4 * n_x + 4) * 8  # bytes of a run's arrays
-        return int(max(1, min(10_000, (16 << 20) // per_run)))
+        return int(max(1, min(10_000, (128 << 20) // per_run)))
 
 
 @dataclass
