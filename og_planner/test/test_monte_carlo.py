@@ -307,3 +307,23 @@ def test_a_run_does_not_depend_on_the_number_of_runs_or_the_chunks(range_squared
         assert_same(getattr(many, name), getattr(one, name))
     assert [v.success for v in many.verdicts] == [v.success for v in one.verdicts]
     assert many.sum_mse_trace == pytest.approx(one.sum_mse_trace, rel=1e-12)
+
+
+def test_a_physically_impossible_measurement_aborts_the_run(range_squared, monkeypatch):
+    """As the tracker refuses it (and then has no valid measurement): run 1 stops at step 2."""
+    problem, (X, U, P) = range_squared
+    step = RobotBatch.step
+
+    def corrupt(self, controls, active=None):
+        x, values, variances, measured = step(self, controls, active)
+        if self.step_index == 3:
+            values = values.copy()
+            values[1, 0] = -100.0  # a negative range², far beyond 5 sigma
+        return x, values, variances, measured
+
+    monkeypatch.setattr(RobotBatch, 'step', corrupt)
+    mc = monte_carlo(problem, X, U, P, MonteCarloSettings(runs=3, seed=2, bootstrap=10))
+    assert mc.aborted_runs == [1] and mc.used_runs == 2
+    assert not mc.verdicts[1].success
+    assert mc.verdicts[1].reasons[0].startswith('aborted: no valid measurement of step 3')
+    assert mc.verdicts[1].steps == 2

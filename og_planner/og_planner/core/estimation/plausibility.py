@@ -26,14 +26,14 @@ rejections in ``/diagnostics``. No rclpy import (numpy only).
 from __future__ import annotations
 
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["DEFAULT_N_SIGMA", "KINDS", "implausible", "implausible_reason", "reason_kind",
-           "check_max_range"]
+__all__ = ["DEFAULT_N_SIGMA", "KINDS", "implausible", "implausible_runs", "implausible_reason",
+           "reason_kind", "check_max_range"]
 
 #: Noise standard deviations a value may lie outside its physical range (module docstring).
 DEFAULT_N_SIGMA = 5.0
@@ -58,6 +58,34 @@ def check_max_range(max_range: float, field: str = "max_range", allow_inf: bool 
     if math.isnan(value) or value <= 0.0 or (math.isinf(value) and not allow_inf):
         raise ProblemError.for_field(field, max_range, "must be finite and > 0 [m]")
     return float(max_range)
+
+
+def _violations(model: str, z: np.ndarray, max_range: float, tol: np.ndarray
+                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(non-finite, below, above)`` masks of values ``z`` (any shape) of ``model``."""
+    bad = ~np.isfinite(z)
+    zf = np.where(bad, 0.0, z)
+    if model == "range":
+        lo, hi = 0.0, max_range
+    elif model == "range_squared":
+        lo, hi = 0.0, 0.5 * max_range * max_range
+    elif model == "bearing":
+        lo, hi = -math.pi, math.pi
+    else:
+        return bad, np.zeros_like(bad), np.zeros_like(bad)
+    return bad, ~bad & (zf < lo - tol), ~bad & (zf > hi + tol)
+
+
+def _tolerance(z: np.ndarray, sigmas: Optional[Any], n_sigma: float) -> np.ndarray:
+    if sigmas is None:
+        return np.zeros(z.shape)
+    s = np.asarray(sigmas, dtype=float)
+    if s.shape != z.shape:
+        s = s.reshape(-1)
+        if s.size != z.size:
+            return np.zeros(z.shape)
+        s = s.reshape(z.shape)
+    return float(n_sigma) * np.where(np.isfinite(s) & (s > 0.0), s, 0.0)
 
 
 def implausible(model: str, values: Sequence[float], max_range: float,
@@ -90,30 +118,42 @@ def implausible(model: str, values: Sequence[float], max_range: float,
     """
     max_range = check_max_range(max_range, allow_inf=True)
     z = np.asarray(values, dtype=float).reshape(-1)
-    tol = np.zeros(z.size)
-    if sigmas is not None:
-        s = np.asarray(sigmas, dtype=float).reshape(-1)
-        if s.size == z.size:
-            tol = float(n_sigma) * np.where(np.isfinite(s) & (s > 0.0), s, 0.0)
+    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma))
     out: List[Tuple[int, str]] = []
-    for i, v in enumerate(z.tolist()):
-        e = float(tol[i])
-        if not math.isfinite(v):
+    for i in np.flatnonzero(nonfinite | below | above).tolist():
+        if nonfinite[i]:
             out.append((i, "non-finite"))
-        elif model == "range":
-            if v < -e:
-                out.append((i, "negative range"))
-            elif v > max_range + e:
-                out.append((i, f"beyond max_range {max_range:g} m"))
-        elif model == "range_squared":
-            if v < -e:
-                out.append((i, "negative range_squared"))
-            elif v > 0.5 * max_range * max_range + e:
-                out.append((i, f"beyond max_range {max_range:g} m (0.5 r^2 > "
-                               f"{0.5 * max_range * max_range:g} m^2)"))
-        elif model == "bearing" and not -math.pi - e <= v <= math.pi + e:
+        elif model == "bearing":
             out.append((i, "bearing outside [-pi, pi]"))
+        elif below[i]:
+            out.append((i, f"negative {model}"))
+        elif model == "range":
+            out.append((i, f"beyond max_range {max_range:g} m"))
+        else:
+            out.append((i, f"beyond max_range {max_range:g} m (0.5 r^2 > "
+                           f"{0.5 * max_range * max_range:g} m^2)"))
     return out
+
+
+def implausible_runs(model: str, values: np.ndarray, max_range: float = math.inf,
+                     sigmas: Optional[np.ndarray] = None, n_sigma: float = DEFAULT_N_SIGMA
+                     ) -> np.ndarray:
+    """Per run: does its measurement hold a value :func:`implausible` refuses? shape ``(N,)``.
+
+    Parameters
+    ----------
+    model : str
+    values : ndarray, shape (N, L)
+        One measurement per run.
+    max_range : float, optional
+        Default ``inf`` (no bound).
+    sigmas : ndarray, shape (N, L), optional
+    n_sigma : float, optional
+    """
+    max_range = check_max_range(max_range, allow_inf=True)
+    z = np.asarray(values, dtype=float)
+    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma))
+    return np.any(nonfinite | below | above, axis=-1)
 
 
 def implausible_reason(model: str, landmark_ids: Sequence[int], values: Sequence[float],

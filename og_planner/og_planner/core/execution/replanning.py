@@ -450,6 +450,13 @@ class ReplanningBatch:
         """Per run: still executing (not aborted); a copy."""
         return self._active.copy()
 
+    def abort(self, runs: np.ndarray, reason: str) -> None:
+        """Stop runs ``runs`` now (their :attr:`aborted` says ``reason``)."""
+        for r in np.asarray(runs, dtype=int).reshape(-1).tolist():
+            if self.aborted[r] is None:
+                self.aborted[r] = reason
+                self._active[r] = False
+
     def plan_of(self, run: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """``(states, controls, planned_P, start_step)`` of the plan run ``run`` follows."""
         bank = self.loop.plans
@@ -569,8 +576,7 @@ class ReplanningBatch:
                 latency += time.perf_counter() - t0
             event = ReplanEvent(step, revision, reasons[r], not message, message, latency)
             if message and self.policy.on_failure == "abort":
-                self.aborted[r] = f"replan at step {step} failed: {message}"
-                self._active[r] = False
+                self.abort(np.array([r]), f"replan at step {step} failed: {message}")
             self.events[r].append(event)
             events.append(event)
         if new_runs:

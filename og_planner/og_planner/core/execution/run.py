@@ -31,6 +31,7 @@ from og_planner.core.estimation.consistency import (
 )
 from og_planner.core.estimation.ekf import BeliefBatch, check_gate_probability
 from og_planner.core.estimation.filters import check_filter
+from og_planner.core.estimation.plausibility import implausible_runs
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import (
@@ -330,7 +331,15 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
             if not active.any():
                 break
             u = rl.control(t)
-            x_next, values, _, measured = robots.step(u)
+            x_next, values, variances, measured = robots.step(u)
+            # The tracker refuses a physically impossible value before its filter; in lockstep
+            # the robot's one measurement of the step is then never valid: the goal aborts.
+            bad = active & measured & implausible_runs(robots.observation.kind, values,
+                                                       sigmas=np.sqrt(variances))
+            if bad.any():
+                rl.abort(np.flatnonzero(bad), f'no valid measurement of step {t + 1}: '
+                         'a physically impossible value (the tracker aborts the goal)')
+                active &= ~bad
             outcome = rl.update(u, values, None, measured)
             a = np.flatnonzero(active)
             singular[a, t + 1] = ~measured[a]
