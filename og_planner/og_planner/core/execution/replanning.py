@@ -77,6 +77,8 @@ __all__ = [
     "CoreReplanner",
     "core_replanner",
     "ReplanEvent",
+    "ReplanJob",
+    "replan_job",
     "ReplanSettings",
     "ReplanningBatch",
     "ReplanningLoop",
@@ -357,24 +359,63 @@ class ReplanSettings:
         object.__setattr__(self, "objective", str(self.objective))
 
 
-def _solve(replanner: Replanner, request: ReplanRequest
-           ) -> Tuple[Optional[ReplannedPlan], str, float]:
-    """``(plan, "", seconds)`` or ``(None, why, seconds)``: one replan."""
+@dataclass
+class ReplanJob:
+    """One run's replan: what :func:`replan_job` needs (built in the loop's process)."""
+
+    problem: PlanningProblem
+    plan_controls: np.ndarray
+    plan_start_step: int
+    objective: str
+    measure: Optional[str]
+    step: int
+    x_hat: np.ndarray
+    P: np.ndarray
+    revision: int
+    reason: str
+    plan_id: str
+    remaining: int
+
+
+def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "TrackerFactory"
+               ) -> Tuple[Optional[LQGTracker], Optional[np.ndarray], str, float]:
+    """Do one run's replan: the request, the replanner, the answer's checks, the new tracker.
+
+    Returns
+    -------
+    tracker, planned_P, message, seconds
+        ``(tracker, P, "", s)`` on success, ``(None, None, why, s)`` on failure.
+    """
     t0 = time.perf_counter()
     try:
-        return replanner(request), "", time.perf_counter() - t0
+        if replanner is None:
+            raise ReplanError("no replanner")
+        request = make_replan_request(job.problem, job.plan_controls, job.plan_start_step,
+                                      job.objective, job.measure, job.step, job.x_hat, job.P,
+                                      job.revision, job.reason, job.plan_id)
+        new = replanner(request)
+        X, P = plan_arrays(new.states, new.planned_P)
+        U = np.asarray(new.controls, dtype=float)
+        if U.shape != (job.remaining, job.plan_controls.shape[1]) \
+                or X.shape[0] != job.remaining + 1:
+            raise ReplanError(f"replan has {U.shape[0]} controls for {job.remaining} steps")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.all(np.isfinite(P))):
+            raise ReplanError("replan is not finite")
+        tracker = make_tracker(request.problem, X, U)
     except (ReplanError, ProblemError) as exc:
-        return None, str(exc), time.perf_counter() - t0
+        return None, None, str(exc), time.perf_counter() - t0
+    return tracker, P, "", time.perf_counter() - t0
 
 
-#: The replanner of the worker processes: set before they are forked, inherited by them (so a
-#: replanner need not be picklable; only the requests travel).
-_WORKER_REPLANNER: Optional[Replanner] = None
+#: The replanner and tracker factory of the worker processes: set before they are forked,
+#: inherited by them (so neither need be picklable; only the jobs and answers travel).
+_WORKER: Tuple[Optional[Replanner], Any] = (None, None)
 
 
-def _solve_in_worker(request: ReplanRequest) -> Tuple[Optional[ReplannedPlan], str, float]:
-    """:func:`_solve` with the replanner the worker inherited."""
-    return _solve(_WORKER_REPLANNER, request)
+def _job_in_worker(job: ReplanJob) -> Tuple[Optional[LQGTracker], Optional[np.ndarray], str,
+                                              float]:
+    """:func:`replan_job` with the replanner and factory the worker inherited."""
+    return replan_job(job, *_WORKER)
 
 
 def _pid(_: int) -> int:
@@ -495,21 +536,21 @@ class ReplanningBatch:
         if due:
             self.replan(due)
 
-    def _solve_all(self, requests: List[ReplanRequest]
-                   ) -> List[Tuple[Optional[ReplannedPlan], str, float]]:
-        if self.workers == 1 or len(requests) < 2:
-            return [_solve(self.replanner, r) for r in requests]
+    def _solve_all(self, jobs: List[ReplanJob]
+                   ) -> List[Tuple[Optional[LQGTracker], Optional[np.ndarray], str, float]]:
+        if self.workers == 1 or len(jobs) < 2:
+            return [replan_job(job, self.replanner, self.make_tracker) for job in jobs]
         if self._pool is None:
             import concurrent.futures
             import multiprocessing
-            global _WORKER_REPLANNER
-            _WORKER_REPLANNER = self.replanner
+            global _WORKER
+            _WORKER = (self.replanner, self.make_tracker)
             self._pool = concurrent.futures.ProcessPoolExecutor(
                 self.workers, mp_context=multiprocessing.get_context("fork"))
             for _ in self._pool.map(_pid, range(self.workers)):  # fork them now
                 pass
-        chunk = max(1, len(requests) // (4 * self.workers))
-        return list(self._pool.map(_solve_in_worker, requests, chunksize=chunk))
+        chunk = max(1, len(jobs) // (4 * self.workers))
+        return list(self._pool.map(_job_in_worker, jobs, chunksize=chunk))
 
     def close(self) -> None:
         """Stop the worker processes (if any)."""
@@ -529,52 +570,22 @@ class ReplanningBatch:
         loop = self.loop
         step = loop.step
         runs = sorted(int(r) for r in reasons)
-        requests: List[Tuple[int, Optional[ReplanRequest], str, float]] = []
+        jobs = []
         for r in runs:
-            t0 = time.perf_counter()
-            try:
-                if self.replanner is None:
-                    raise ReplanError("no replanner")
-                _, U, _, start = self.plan_of(r)
-                req = make_replan_request(self.problem, U, start, self.objective, self.measure,
-                                          step, loop.belief.x[r], loop.belief.P[r],
-                                          int(self.revision[r]) + 1, reasons[r], self.plan_id)
-                requests.append((r, req, "", time.perf_counter() - t0))
-            except (ReplanError, ProblemError) as exc:
-                requests.append((r, None, str(exc), time.perf_counter() - t0))
-        todo = [req for _, req, _, _ in requests if req is not None]
-        answers = iter(self._solve_all(todo))
+            _, U, _, start = self.plan_of(r)
+            jobs.append(ReplanJob(self.problem, U, start, self.objective, self.measure, step,
+                                  loop.belief.x[r], loop.belief.P[r], int(self.revision[r]) + 1,
+                                  reasons[r], self.plan_id, loop.horizon - step))
         events: List[ReplanEvent] = []
         new_runs: List[int] = []
         trackers: List[LQGTracker] = []
         covariances: List[np.ndarray] = []
-        for r, req, message, latency in requests:
-            revision = int(self.revision[r]) + 1
-            if req is not None:
-                new, message, elapsed = next(answers)
-                latency += elapsed
-                t0 = time.perf_counter()
-                try:
-                    if new is None:
-                        raise ReplanError(message)
-                    X, P = plan_arrays(new.states, new.planned_P)
-                    U = np.asarray(new.controls, dtype=float)
-                    remaining = loop.horizon - step
-                    if U.shape != (remaining, loop.plans.controls.shape[2]) \
-                            or X.shape[0] != remaining + 1:
-                        raise ReplanError(f"replan has {U.shape[0]} controls for {remaining} "
-                                          "steps")
-                    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))
-                            and np.all(np.isfinite(P))):
-                        raise ReplanError("replan is not finite")
-                    trackers.append(self.make_tracker(req.problem, X, U))
-                    covariances.append(P)
-                    new_runs.append(r)
-                    message = ""
-                except (ReplanError, ProblemError) as exc:
-                    message = str(exc)
-                latency += time.perf_counter() - t0
-            event = ReplanEvent(step, revision, reasons[r], not message, message, latency)
+        for r, job, (tracker, P, message, latency) in zip(runs, jobs, self._solve_all(jobs)):
+            if tracker is not None:
+                trackers.append(tracker)
+                covariances.append(P)
+                new_runs.append(r)
+            event = ReplanEvent(step, job.revision, reasons[r], not message, message, latency)
             if message and self.policy.on_failure == "abort":
                 self.abort(np.array([r]), f"replan at step {step} failed: {message}")
             self.events[r].append(event)
