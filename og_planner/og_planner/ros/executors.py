@@ -28,6 +28,7 @@ import time
 from typing import Callable, Dict, Optional, Tuple, Union
 
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import (ConditionReachedException, ExternalShutdownException,
                              MultiThreadedExecutor, ShutdownException, TimeoutException)
 from rclpy.task import Task
@@ -132,7 +133,13 @@ class PacedMultiThreadedExecutor(MultiThreadedExecutor):
         for future in self._futures[:]:
             if future.done():
                 self._futures.remove(future)
-                future.result()  # raise any exceptions
+                try:
+                    future.result()  # raise any exceptions
+                except InvalidHandle:
+                    # A handler that ran into the executor's shutdown (its guard condition
+                    # destroyed), as rclpy skips destroyed entities; otherwise a real error.
+                    if not self._is_shutdown:
+                        raise
         for task in [t for t in self._submitted if t.done()]:
             del self._submitted[task]
 
