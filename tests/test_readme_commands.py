@@ -115,43 +115,73 @@ def test_make_targets_exist():
         assert done.returncode == 0, f'{cmd!r}: make -n failed:\n{done.stderr}'
 
 
-def test_og_commands_run(tmp_path):
+def _og_commands():
+    """Return the README's ``og-*`` commands, the ``og-demo`` ones first (og-report reads a bag)."""
     cmds = [c for c in readme_commands() if c.startswith('og-')]
-    # og-demo first: its bag is the one og-report reads.
-    cmds.sort(key=lambda c: (not c.startswith('og-demo'), not c.startswith('og-plan')))
-    bag = None
-    for i, cmd in enumerate(cmds):
-        out = tmp_path / f'out{i}'
-        concrete = _concrete(cmd)
-        tool = concrete.split()[0]
-        if '{bag}' in concrete:
-            assert bag is not None, f'{cmd!r} needs a bag, and no og-demo command made one'
-        concrete = concrete.format(bag=bag, out=out)
-        if tool in ('og-demo', 'og-report', 'og-report-all'):
-            # Outputs go to the test's folder, whatever folder the README shows.
-            concrete = re.sub(r'\s(-o|--output|--out)\s+\S+', '', concrete)
-        if tool == 'og-demo':
-            concrete += f' --runs {QUICK_RUNS} --out {out} --no-progress'
-        elif tool == 'og-report':
-            concrete += f' --runs {QUICK_RUNS} -o {out} --no-progress'
-        elif tool == 'og-report-all':
-            concrete += (f' --runs {QUICK_RUNS} -o {out} --no-progress'
-                         + ('' if '--scenario' in concrete else ' --scenario paper_range_squared'))
-        elif tool == 'og-plan' and '--json' not in concrete:
-            concrete += ' --json'
-        done = _run(concrete)
-        assert done.returncode == 0, (f'README command {cmd!r} (run as {concrete!r}) exited '
-                                      f'{done.returncode}:\n{done.stdout[-2000:]}\n'
-                                      f'{done.stderr[-3000:]}')
-        if tool == 'og-plan':
-            json.loads(done.stdout)
-        elif tool == 'og-demo':
-            bags = sorted(out.glob('*/*/bag'))
-            assert bags, f'{concrete!r} wrote no bag under {out}'
-            bag = bags[0]
-        elif tool in ('og-report', 'og-report-all'):
-            assert list(out.glob('**/report.md')), f'{concrete!r} wrote no report.md'
-    # A missing bag: exit 1, one line saying which (the table's promise).
+    return sorted(cmds, key=lambda c: (not c.startswith('og-demo'), not c.startswith('og-plan')))
+
+
+def _prepare(cmd: str, out: Path, bag) -> tuple:
+    """Return ``(concrete command, tool)``: few runs, outputs under ``out``."""
+    concrete = _concrete(cmd)
+    tool = concrete.split()[0]
+    concrete = concrete.format(bag=bag, out=out)
+    if tool in ('og-demo', 'og-report', 'og-report-all'):
+        # Outputs go to the test's folder, whatever folder the README shows.
+        concrete = re.sub(r'\s(-o|--output|--out)\s+\S+', '', concrete)
+    if tool == 'og-demo':
+        concrete += f' --runs {QUICK_RUNS} --out {out} --no-progress'
+    elif tool == 'og-report':
+        concrete += f' --runs {QUICK_RUNS} -o {out} --no-progress'
+    elif tool == 'og-report-all':
+        concrete += (f' --runs {QUICK_RUNS} -o {out} --no-progress'
+                     + ('' if '--scenario' in concrete else ' --scenario paper_range_squared'))
+    elif tool == 'og-plan' and '--json' not in concrete:
+        concrete += ' --json'
+    return concrete, tool
+
+
+def _check_ran(cmd: str, concrete: str, done: subprocess.CompletedProcess) -> None:
+    assert done.returncode == 0, (f'README command {cmd!r} (run as {concrete!r}) exited '
+                                  f'{done.returncode}:\n{done.stdout[-2000:]}\n'
+                                  f'{done.stderr[-3000:]}')
+
+
+@pytest.fixture(scope='module')
+def first_demo(tmp_path_factory):
+    """Run the README's first ``og-demo`` command once: ``(cmd, concrete, done, bag)``."""
+    cmd = next(c for c in _og_commands() if c.startswith('og-demo'))
+    out = tmp_path_factory.mktemp('demo')
+    concrete, _ = _prepare(cmd, out, None)
+    done = _run(concrete)
+    _check_ran(cmd, concrete, done)
+    bags = sorted(out.glob('*/*/bag'))
+    assert bags, f'{concrete!r} wrote no bag under {out}'
+    return cmd, concrete, done, bags[0]
+
+
+@pytest.mark.parametrize('cmd', _og_commands())
+def test_og_command_runs(cmd, tmp_path, request):
+    """Each ``og-*`` command of the README runs (one test each: its own time budget)."""
+    if cmd.startswith('og-demo') or '{bag}' in _concrete(cmd):
+        demo_cmd, demo_concrete, demo_done, bag = request.getfixturevalue('first_demo')
+        if cmd == demo_cmd:
+            return  # the fixture ran it and checked its bag
+    else:
+        bag = None
+    concrete, tool = _prepare(cmd, tmp_path, bag)
+    done = _run(concrete)
+    _check_ran(cmd, concrete, done)
+    if tool == 'og-plan':
+        json.loads(done.stdout)
+    elif tool == 'og-demo':
+        assert sorted(tmp_path.glob('*/*/bag')), f'{concrete!r} wrote no bag under {tmp_path}'
+    elif tool in ('og-report', 'og-report-all'):
+        assert list(tmp_path.glob('**/report.md')), f'{concrete!r} wrote no report.md'
+
+
+def test_og_report_of_a_missing_bag_exits_1(tmp_path):
+    """The table's promise: a missing bag exits 1 with one line saying which."""
     done = _run(f'og-report {tmp_path / "no_such_bag"}')
     assert done.returncode == 1 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert 'no_such_bag' in done.stderr

@@ -271,11 +271,12 @@ class MonteCarloResult:
     singular_steps : int
         (run, step) pairs without a measurement (a bearing sensor on a landmark).
     not_updated_steps : int
-        (run, step) pairs predict-only because the EKF could not use the measurement.
+        (run, step) pairs predict-only because the filter did not apply the measurement
+        (gated or unusable).
     elapsed : float
         Wall time [s].
     filter : FilterSpec
-        The filter model of the executions (EKF or iterated EKF).
+        The filter model of the executions (EKF, iterated EKF or SLR).
     gate_probability : float or None
         The executions' Mahalanobis gate (None: none).
     replan : ReplanPolicy

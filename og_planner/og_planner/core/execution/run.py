@@ -76,8 +76,9 @@ class RunTrace:
     singular_steps : list of int
         Steps ``t`` without a measurement (a bearing sensor on a landmark): predict-only.
     not_updated_steps : list of int
-        Steps with a measurement that the EKF could not use (its predicted state on a
-        landmark, or ``S`` not positive definite): predict-only as well.
+        Steps with a measurement the filter did not apply (gated, its predicted state on a
+        landmark, ``S`` not positive definite, or the SLR's ``P^-_pp`` not factorable):
+        predict-only as well.
     events : list of ReplanEvent
         The replan attempts (:class:`~og_planner.core.execution.replanning.ReplanEvent`).
     revision : int
@@ -236,7 +237,7 @@ class RunBatch:
     singular : ndarray of bool, shape (N, K + 1)
         Steps without a measurement (a bearing sensor on a landmark).
     not_updated : ndarray of bool, shape (N, K + 1)
-        Steps with a measurement the filter could not use.
+        Steps with a measurement the filter did not apply (gated or unusable).
     events : list of list of ReplanEvent
     revision : ndarray of int, shape (N,)
     verdicts : list of ExecutionVerdict
