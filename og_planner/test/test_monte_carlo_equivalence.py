@@ -3,16 +3,17 @@
 :func:`per_run_reference.reference_run` is the per-run closed loop of commit de6f3c6,
 transcribed (checked against that commit's ``monte_carlo``: equal to the bit). With the same
 noise draws (run ``i`` seeded ``seed + i``), :func:`~og_planner.core.evaluation.monte_carlo.
-monte_carlo` must give every run's true states, estimates, covariances and NEES to ``1e-12``
-relative - with replanning, up to and including the step of a run's first replan (the belief
-the replanner is given), and ``1e-6`` after it: the optimizer converges to its tolerance from
-that belief, so round-off of the batched arithmetic moves the new plan by ~1e-9 - the same verdicts
-(success, updates, NIS windows, gated steps), 3-sigma checks, replan events, and the same counts
-of steps without a measurement or with an unusable one: for the EKF, the iterated EKF and the
-SLR filter, on ``paper_range_squared`` (the evaluated initial path) and ``paper_range`` (the
-T-LQG plan), with and without the Mahalanobis gate, with replanning (``deviation``, ``every``
-2 steps), on a unicycle with bearings, and through a landmark (a bearing sensor gives no
-measurement, the range EKF cannot linearize). ``simulate_run`` is the reference's run as well.
+monte_carlo` must give every run's true states, estimates, covariances and NEES to ``1e-10``
+relative (:data:`RTOL`: round-off fed back over the steps); with replanning, up to and including
+the step of a run's first replan (the belief the replanner is given), and ``1e-6`` after it (the
+optimizer converges to its tolerance from that belief, so the batched arithmetic's round-off
+moves the new plan by ~1e-9). Also the same verdicts (success, updates, NIS windows, gated
+steps), 3-sigma checks, replan events, and the same counts of steps without a measurement or
+with an unusable one: for the EKF, the iterated EKF and the SLR filter, on
+``paper_range_squared`` (the evaluated initial path) and ``paper_range`` (the T-LQG plan), with
+and without the Mahalanobis gate, with replanning (``deviation``, ``every`` 2 steps), on a
+unicycle with bearings, and through a landmark (a bearing sensor gives no measurement, the range
+EKF cannot linearize). ``simulate_run`` is the reference's run as well.
 """
 from __future__ import annotations
 
@@ -29,8 +30,11 @@ from og_planner.core.planning.plan_result import evaluate
 from per_run_reference import reference_run
 
 #: Relative tolerance per run and step; the absolute one is ``ATOL_SCALE`` times the largest
-#: magnitude of the compared array (entries near 0).
-RTOL, REPLAN_RTOL, ATOL_SCALE = 1e-12, 1e-6, 1e-2
+#: magnitude of the compared array (entries near 0). Each step's arithmetic is the same to
+#: ~1e-16, but the closed loop feeds every estimate back through the range model's ill-conditioned
+#: updates: after 7 steps the difference grew to 2.6e-12 with OpenBLAS's Prescott kernel
+#: (OPENBLAS_CORETYPE=Prescott; < 1e-12 with this machine's default one), hence 1e-10.
+RTOL, REPLAN_RTOL, ATOL_SCALE = 1e-10, 1e-6, 1e-2
 SEED = 3
 FILTERS = ('ekf', 'iekf', 'slr')
 POLICIES = {'deviation': {'mode': 'deviation'}, 'every 2': {'mode': 'every', 'period': 2}}
