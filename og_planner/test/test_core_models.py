@@ -162,3 +162,17 @@ def test_registry_names():
         make_observation_model("range", [[0, 0]], 0.0)
     with pytest.raises(ProblemError, match="landmarks"):
         make_observation_model("range", np.zeros((0, 2)), 0.1)
+
+
+@pytest.mark.parametrize('kind', ['range', 'range_squared', 'bearing'])
+def test_batched_linearization_is_the_per_state_one(kind):
+    """``linearize`` of N states: ``h``, ``H``, ``diag R`` of each, and where ``H`` is defined."""
+    obs = make_observation_model(kind, [[0.0, 0.0], [1.0, 2.0]], 0.1, distance_coeff=0.05)
+    X = np.array([[0.3, -0.4], [1.0, 2.0], [-2.0, 0.5]])  # the second on landmark 1
+    h, H, R, defined = obs.linearize(X)
+    np.testing.assert_allclose(h, [obs.h(x) for x in X], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(R, [np.diag(obs.R(x)) for x in X], rtol=1e-12, atol=1e-15)
+    assert defined.tolist() == [True, kind == 'range_squared', True]
+    for i in np.flatnonzero(defined):
+        np.testing.assert_allclose(H[i], obs.H(X[i]), rtol=1e-12, atol=1e-15)
+    assert obs.measurable(X).tolist() == [True, kind != 'bearing', True]

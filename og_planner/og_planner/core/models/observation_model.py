@@ -207,7 +207,10 @@ class ObservationModel:
         ----------
         X : ndarray, shape (N, n_x)
         """
-        d = np.asarray(X, dtype=float)[:, None, :2] - self.landmarks[None, :, :]
+        return self._values_from(np.asarray(X, dtype=float)[:, None, :2] - self.landmarks[None])
+
+    def _values_from(self, d: np.ndarray) -> np.ndarray:
+        """``h`` from the offsets ``d = p - l`` (N, L, 2)."""
         if self.kind == "range":
             return np.hypot(d[..., 0], d[..., 1])
         if self.kind == "range_squared":
@@ -249,7 +252,7 @@ class ObservationModel:
         H = np.zeros((X.shape[0], self.n_z, X.shape[1]))
         with np.errstate(divide="ignore", invalid="ignore"):
             H[:, :, :2] = self._H_from(d, r2, r)
-        return self.values(X), H, self.variance + self.distance_coeff * r2, defined
+        return self._values_from(d), H, self.variance + self.distance_coeff * r2, defined
 
     def jacobians(self, X: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Position Jacobians and noise variances for many states.
