@@ -47,12 +47,16 @@ float64 measurement_noise
 # at most 1e6.
 float64 distance_noise_coeff
 
+# Measurement-noise variance of the bearing rows of "range_bearing" [rad^2],
+# 1e-30 <= bearing_noise <= 1e6 there; 0 = the node's default (unused by other models).
+float64 bearing_noise
 # Motion model name: "single_integrator" or "unicycle".
 string motion_model
 
-# Observation model name: "range" (||x - l||), "range_squared" (0.5 ||x - l||^2)
-# or "bearing" (atan2(y - l_y, x - l_x): the direction of the robot seen from the landmark,
-# in the map frame); one measurement per landmark.
+# Observation model name: "range" (||x - l||), "range_squared" (0.5 ||x - l||^2),
+# "bearing" or "range_bearing" (a range and a bearing of every landmark). A bearing is
+# relative to the heading for the unicycle (atan2(l_y - y, l_x - x) - theta), else the
+# direction of the robot seen from the landmark in the map frame (atan2(y - l_y, x - l_x)).
 string observation_model
 
 # Landmarks observed at every step: 1 to 200, unique ids 0..2^31-1, positions |.| <= 1e6.

@@ -1,7 +1,7 @@
 """Tests of og_planner.bag: rosbag2 bags written with rosbags and read back.
 
 No ROS graph: messages are built with the generated Python classes and serialized with
-``rclpy.serialization.serialize_message`` (what a raw subscription delivers), written with
+``wire_bytes`` (what a raw subscription delivers), written with
 :class:`~og_planner.bag.writer.BagWriter` and read back with the AnyReader-based helpers, which
 know nothing of our types beyond the definitions embedded in the bag.
 """
@@ -17,7 +17,6 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.msg')
 pytest.importorskip('rclpy.serialization')
 
-from rclpy import serialization
 from action_msgs.msg import GoalInfo, GoalStatus, GoalStatusArray
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
@@ -37,6 +36,7 @@ from og_planner.bag.errors import BagError
 from og_planner.bag.reader import BagReader, bag_info, messages_by_topic, read_messages, to_builtin
 from og_planner.bag.writer import BagWriter
 from og_planner.bag.qos import qos_profile
+from wire import wire_bytes
 
 LATCHED = qos_profile('reliable', 'transient_local')
 SENSOR = qos_profile('best_effort', 'volatile')
@@ -160,7 +160,7 @@ def _write_bag(path: Path, storage: str = 'mcap', count: int = COUNT) -> dict:
         for i in range(count):
             for topic, msg in _messages(i).items():
                 stamp += 1000
-                writer.write(topic, stamp, serialization.serialize_message(msg))
+                writer.write(topic, stamp, wire_bytes(msg))
                 sent[topic].append((stamp, msg))
     return sent
 
@@ -396,7 +396,7 @@ def test_writer_refuses_existing_path(tmp_path):
 
 def test_bad_calls_leave_a_readable_bag(tmp_path):
     path = tmp_path / 'bag'
-    cmd = serialization.serialize_message(ControlCommand(step=4, values=[1.0, 2.0]))
+    cmd = wire_bytes(ControlCommand(step=4, values=[1.0, 2.0]))
     with BagWriter(path) as writer:
         writer.add_topic('/cmd', 'og_interfaces_msgs/msg/ControlCommand', [RELIABLE])
         with pytest.raises(BagError) as info:
@@ -426,7 +426,7 @@ def test_interrupted_writer_closes_cleanly(tmp_path):
         with BagWriter(path) as writer:
             writer.add_topic('/cmd', 'og_interfaces_msgs/msg/ControlCommand')
             for step in range(5):
-                writer.write('/cmd', 100 + step, serialization.serialize_message(
+                writer.write('/cmd', 100 + step, wire_bytes(
                     ControlCommand(step=step)))
             raise KeyboardInterrupt
     assert (path / 'metadata.yaml').is_file()
@@ -440,7 +440,7 @@ def test_standard_type_from_ament_index(tmp_path):
     path = tmp_path / 'bag'
     with BagWriter(path, typestore=store) as writer:
         writer.add_topic('/sonar', 'sensor_msgs/msg/Range')
-        writer.write('/sonar', 1, serialization.serialize_message(Range(range=2.5)))
+        writer.write('/sonar', 1, wire_bytes(Range(range=2.5)))
     with BagReader(path) as reader:
         (msg,) = list(reader.messages())
     assert msg.message.range == 2.5

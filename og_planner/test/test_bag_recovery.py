@@ -17,7 +17,6 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.msg')
 pytest.importorskip('rclpy.serialization')
 
-from rclpy import serialization
 from mcap.reader import make_reader
 from og_interfaces_msgs.msg import BeliefState, ControlCommand
 from rosbags.highlevel import AnyReader
@@ -28,6 +27,7 @@ from og_planner.bag.errors import BagError
 from og_planner.bag.writer import BagWriter
 from og_planner.bag.qos import qos_profile
 from og_planner.bag.recovery import main, needs_recovery, recover_bag
+from wire import wire_bytes
 
 SENSOR = qos_profile('best_effort', 'volatile')
 RELIABLE = qos_profile('reliable', 'volatile')
@@ -54,7 +54,7 @@ def _write(writer: BagWriter, indices) -> list:
     sent = []
     for i in indices:
         topic, msg = _message(i)
-        writer.write(topic, T0 + 1000 * i, serialization.serialize_message(msg))
+        writer.write(topic, T0 + 1000 * i, wire_bytes(msg))
         sent.append((topic, T0 + 1000 * i, msg))
     return sent
 
@@ -146,7 +146,7 @@ def test_recovered_bag_equals_what_was_flushed(killed, tmp_path):
     # tail is not.
     assert _read_rosbags(snapshot) == _expected(killed['sent'])
     assert _read_mcap(snapshot) == [
-        (t, s, bytes(serialization.serialize_message(m))) for t, s, m in killed['sent']]
+        (t, s, wire_bytes(m)) for t, s, m in killed['sent']]
     # Same topics, types, RIHS01 hashes and offered QoS as the cleanly closed bag.
     clean, repaired = bag_info(killed['clean']), bag_info(snapshot)
     assert {t: (i.msgtype, i.type_hash, i.offered_qos) for t, i in repaired.topics.items()} \

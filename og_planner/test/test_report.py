@@ -283,15 +283,18 @@ def test_run_info_round_trip_and_errors():
 # -- og-report on bags -------------------------------------------------------------------------
 
 def _ros():
+    """``wire_bytes`` (rclpy and the message packages needed: skipped without them)."""
     pytest.importorskip('og_interfaces_msgs.msg')
     pytest.importorskip('std_msgs.msg')
-    return pytest.importorskip('rclpy.serialization')
+    pytest.importorskip('rclpy.serialization')
+    from wire import wire_bytes
+    return wire_bytes
 
 
 def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
                    flush_interval: float | None = 0.25) -> None:
     """Write a bag as og-demo + recorder_node would leave it for ``record``."""
-    serialization = _ros()
+    wire_bytes = _ros()
     from std_msgs.msg import String
 
     from og_planner.bag.writer import BagWriter
@@ -307,7 +310,7 @@ def _write_run_bag(path: Path, record: RunRecord, run_info: str | None,
 
     def write(writer, topic, msg):
         t[0] += 1_000_000
-        writer.write(topic, t[0], serialization.serialize_message(msg))
+        writer.write(topic, t[0], wire_bytes(msg))
 
     n = record.problem.start_mean.size
     with BagWriter(path, flush_interval=flush_interval) as writer:
@@ -588,7 +591,7 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
         handle.truncate(8 + 2**30)
     _expect_failure([str(zeros)], capsys, 'nothing recoverable', 'zeros at byte 8')
 
-    serialization = _ros()
+    wire_bytes = _ros()
     from std_msgs.msg import String
 
     from og_planner.bag.writer import BagWriter
@@ -596,7 +599,7 @@ def test_og_report_on_bad_bags(record, tmp_path, capsys):
     other = tmp_path / 'other'
     with BagWriter(other) as writer:
         writer.add_topic('/chatter', 'std_msgs/msg/String', [qos_profile()])
-        writer.write('/chatter', 1, serialization.serialize_message(String(data='hi')))
+        writer.write('/chatter', 1, wire_bytes(String(data='hi')))
     _expect_failure([str(other)], capsys, 'no planned_trajectory messages', '/chatter')
     nothing = tmp_path / 'nothing'
     with BagWriter(nothing) as writer:

@@ -39,6 +39,7 @@ from og_interfaces_msgs.msg import ExecutionEvent  # noqa: E402
 from og_planner.bag.writer import BagWriter  # noqa: E402
 from og_planner.bag.qos import qos_profile  # noqa: E402
 from og_planner.ros.conversions import belief_to_msg, trajectory_to_msg  # noqa: E402
+from wire import wire_bytes  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
@@ -170,7 +171,7 @@ class Script:
                     writer.add_topic(topic, msgtype, [qos])
             for topic, receive, msg in sorted(self.messages, key=lambda m: m[1]):
                 if topics is None or topic in topics:
-                    writer.write(topic, receive, serialization.serialize_message(msg))
+                    writer.write(topic, receive, wire_bytes(msg))
         return path
 
 

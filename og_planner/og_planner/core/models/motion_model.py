@@ -109,6 +109,26 @@ class MotionModel(Protocol):
         """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps."""
         ...
 
+    def partial(self, fraction: float) -> "MotionModel":
+        """Return the same model over ``fraction`` (0 < fraction <= 1) of one step, controls held.
+
+        Timed execution predicts and simulates between the plan's steps with it; the process
+        noise over the fraction is ``fraction * Sigma_w`` (a Wiener process; the caller
+        scales it).
+        """
+        ...
+
+    def step_duration(self, control_rate: float) -> float:
+        """Duration of one step [s]: the model's own ``dt``, or ``1 / control_rate``."""
+        ...
+
+
+def _check_fraction(fraction: float) -> float:
+    fraction = float(fraction)
+    if not np.isfinite(fraction) or not 0.0 < fraction <= 1.0:
+        raise ProblemError.for_field("fraction", fraction, "must be in (0, 1]")
+    return fraction
+
 
 def rollout_by_steps(motion: "MotionModel", x0: np.ndarray, U: np.ndarray) -> np.ndarray:
     """``X[0] = x0``, ``X[t+1] = f(X[t], U[t], 0)``: the rollout of any model with ``f``."""
@@ -263,19 +283,36 @@ class SingleIntegrator(_BatchedModel):
             raise ProblemError.for_field("n", n, "single integrator needs an integer n >= 2")
         self.n_x = self.n_u = self.n_w = int(n)
         self._eye = np.eye(self.n_x)
+        #: Part of a step this model covers (:meth:`partial`); 1 for the paper's model.
+        self.fraction = 1.0
 
     def f(self, x, u, w=None):
-        """Return ``x + u`` (plus ``w`` when given)."""
-        out = np.asarray(x, dtype=float) + np.asarray(u, dtype=float)
+        """Return ``x + fraction * u`` (plus ``w``; ``fraction`` is 1 except in :meth:`partial`)."""
+        u = np.asarray(u, dtype=float)
+        out = np.asarray(x, dtype=float) + (u if self.fraction == 1.0 else self.fraction * u)
         return out if w is None else out + np.asarray(w, dtype=float)
+
+    def partial(self, fraction):
+        """Return the single integrator over ``fraction`` of a step: ``x + fraction * u``."""
+        model = SingleIntegrator(self.n_x)
+        model.fraction = _check_fraction(fraction)
+        model.identity_dynamics = model.fraction == 1.0
+        return model
+
+    def step_duration(self, control_rate):
+        """Return ``1 / control_rate``: the single integrator has no time unit of its own."""
+        control_rate = float(control_rate)
+        if not np.isfinite(control_rate) or control_rate <= 0:
+            raise ProblemError.for_field("control_rate", control_rate, "must be finite and > 0")
+        return 1.0 / control_rate
 
     def A(self, x, u):
         """Return ``A_t = I_n``."""
         return self._eye.copy()
 
     def B(self, x, u):
-        """Return ``B_t = I_n``."""
-        return self._eye.copy()
+        """Return ``B_t = fraction * I_n`` (``I_n`` for a whole step)."""
+        return self.fraction * self._eye
 
     def G(self, x, u):
         """Return ``G_t = I_n``."""
@@ -283,7 +320,7 @@ class SingleIntegrator(_BatchedModel):
 
     def rollout(self, x0, U):
         """Return ``X[0] = x0``, ``X[t+1] = X[t] + U[t]`` (a cumulative sum), shape ``(K+1, n)``."""
-        U = np.asarray(U, dtype=float)
+        U = np.asarray(U, dtype=float) * self.fraction
         X = np.empty((U.shape[0] + 1, self.n_x))
         X[0] = x0
         np.cumsum(U, axis=0, out=X[1:])
@@ -291,9 +328,11 @@ class SingleIntegrator(_BatchedModel):
         return X
 
     def jacobians(self, X, U):
-        """Return ``A_t = B_t = G_t = I_n`` for ``t = 0..K-1``, each of shape ``(K, n, n)``."""
+        """Return ``A_t = G_t = I_n``, ``B_t = fraction I_n`` for ``t = 0..K-1``, ``(K, n, n)``."""
         K = U.shape[0]
         eye = np.broadcast_to(self._eye, (K, self.n_x, self.n_x))
+        if self.fraction != 1.0:
+            return eye, eye * self.fraction, eye
         return eye, eye, eye
 
     def jacobian_vjp(self, X, U, Abar, Gbar):
@@ -304,12 +343,12 @@ class SingleIntegrator(_BatchedModel):
 
     def state_vjp(self, A, B, xbar):
         """Return ``dJ/du_t = sum_{s > t} xbar[s]`` (reverse cumulative sum), shape ``(K, n)``."""
-        # lam_{t+1} = sum_{s >= t+1} xbar_s ;  ubar_t = lam_{t+1}
-        return np.cumsum(xbar[:0:-1], axis=0)[::-1]
+        # lam_{t+1} = sum_{s >= t+1} xbar_s ;  ubar_t = fraction lam_{t+1}
+        return self.fraction * np.cumsum(xbar[:0:-1], axis=0)[::-1]
 
     def max_step(self, control_bound):
-        """Return ``control_bound``: one step moves the position by ``u_t``."""
-        return float(control_bound)
+        """Return ``fraction * control_bound``: one step moves the position by ``u_t``."""
+        return float(control_bound) * self.fraction
 
     def straight_line_controls(self, x0, goal, K):
         """Return ``K`` equal steps from ``x0`` to ``goal`` in the position (other components 0)."""
@@ -422,6 +461,14 @@ class Unicycle(_BatchedModel):
     def max_step(self, control_bound):
         """Return ``control_bound * dt``: the position moves at most ``|v| dt`` per step."""
         return float(control_bound) * self.dt
+
+    def partial(self, fraction):
+        """Return the unicycle over ``fraction`` of a step: time step ``dt * fraction``."""
+        return Unicycle(self.dt * _check_fraction(fraction))
+
+    def step_duration(self, control_rate):
+        """Return ``dt`` [s] (the control rate of a timed execution must be ``1 / dt``)."""
+        return self.dt
 
     def straight_line_controls(self, x0, goal, K):
         """Turn toward the goal in the first step, then drive straight.
