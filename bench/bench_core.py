@@ -65,7 +65,7 @@ _SRC = pathlib.Path(__file__).resolve().parents[1] / "og_planner"
 if _SRC.is_dir() and str(_SRC) not in sys.path:
     sys.path.insert(0, str(_SRC))
 
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario  # noqa: E402
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario  # noqa: E402
 from og_planner.core.planning.objectives import PlanFunctions  # noqa: E402
 from og_planner.core.models.problem import PlanningProblem  # noqa: E402
 from og_planner.core.planning.optimizer import PlanSettings, plan  # noqa: E402
@@ -229,7 +229,7 @@ def section_scenarios(repeats: int, peer_repeats: int) -> List[Dict[str, Any]]:
     print(hdr)
     print("-" * len(hdr))
     rows = []
-    for name in SCENARIOS:
+    for name in PAPER_SCENARIOS:
         p = load_scenario(name)
         for obj, meas in (("tlqg", None), ("og", "condition_number")):
             plan(p, PlanSettings(obj, meas))  # warm-up
@@ -338,7 +338,7 @@ def section_k160(run_fd: bool, fd_cap: float) -> Dict[str, Any]:
 def random_problems(n: int, seed: int = 1) -> List[PlanningProblem]:
     """``n`` seeded random T-LQG problems around the paper's scenarios (see section 4)."""
     rng = np.random.default_rng(seed)
-    bases = [load_scenario(name) for name in SCENARIOS]
+    bases = [load_scenario(name) for name in PAPER_SCENARIOS]
     out = []
     while len(out) < n:
         b = bases[len(out) % len(bases)]

@@ -41,7 +41,7 @@ from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.models.problem import straight_line_controls
 from og_planner.core.execution.replan_policy import ReplanPolicy
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 
 POLICIES: Dict[str, ReplanPolicy] = {
     'off': ReplanPolicy(),
@@ -135,7 +135,7 @@ def range_vb(runs: int, seed: int, modes: Tuple[str, ...]) -> List[Tuple[str, Mo
 def latency(runs: int, seed: int) -> List[Tuple[str, np.ndarray, int]]:
     """Section 3: seconds per successful T-LQG replan, replanning every step."""
     out = []
-    for name in SCENARIOS:
+    for name in PAPER_SCENARIOS:
         problem = load_scenario(name).validate()
         res = plan(problem, PlanSettings('tlqg'))
         mc = monte_carlo(problem, res.states, res.controls, res.planned_P,

@@ -71,7 +71,8 @@ def test_bad_problem_file(tmp_path, capsys):
 def test_list(capsys):
     assert main(["--list"]) == 0
     assert capsys.readouterr().out.split() == ["paper_range_squared", "paper_range",
-                                               "paper_range_low_noise"]
+                                               "paper_range_low_noise", "diff_drive_range",
+                                               "diff_drive_range_bearing"]
 
 
 def test_lin_aware_objective(capsys):

@@ -5,7 +5,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.riccati import covariance_evolution, kalman_update, rollout
@@ -21,7 +21,7 @@ def _with_landmarks(L, K, seed=0):
 
 def _cases():
     out = []
-    for name in SCENARIOS:
+    for name in PAPER_SCENARIOS:
         p = load_scenario(name)
         out.append((name, p, p.initial_controls))
         out.append((f"{name}-planned", p, plan(p, PlanSettings("tlqg")).controls))

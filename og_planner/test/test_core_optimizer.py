@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.plan_result import evaluate
@@ -28,14 +28,14 @@ def _feasible(problem, res):
 @pytest.fixture(scope="module")
 def paper_results():
     out = {}
-    for name in SCENARIOS:
+    for name in PAPER_SCENARIOS:
         p = load_scenario(name)
         out[name] = (p, evaluate(p, p.initial_controls), plan(p, PlanSettings("tlqg")),
                      plan(p, PlanSettings("og")))
     return out
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_tlqg_beats_initial_and_og(paper_results, name):
     p, init, tlqg, og = paper_results[name]
     assert init.status == "evaluated"

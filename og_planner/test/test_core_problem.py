@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from og_planner.core.models.scenarios import (
+    PAPER_SCENARIOS,
     SCENARIOS,
     list_scenarios,
     load_problem_file,
@@ -130,6 +131,7 @@ def test_matrix_shorthands():
 
 def test_paper_scenarios_exact_values():
     assert list_scenarios() == list(SCENARIOS)
+    assert SCENARIOS[:3] == PAPER_SCENARIOS
     common = dict(horizon=7, control_bound=0.8, goal_radius=0.1)
     expected = {
         "paper_range_squared": ("range_squared", [[0.2, 0], [0.5, 0.3], [2, 1]],

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 import scipy.stats
 
-from og_planner.core.estimation.ekf import BeliefEKF, MeasurementError, wrap_angle
+from og_planner.core.estimation.ekf import BeliefEKF, MeasurementError
+from og_planner.core.models.observation_model import wrap_angle
 from og_planner.core.execution.lqg import LQGTracker
 from og_planner.core.planning.feedback import resolve_weight
 from og_planner.core.estimation.consistency import mean_nees_band, nees, nis_quantile
@@ -23,7 +24,7 @@ from og_planner.core.planning.feedback import lqr_gains
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.riccati import covariance_evolution, kalman_update, rollout
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 
 
 def assert_same(actual, desired):
@@ -42,7 +43,7 @@ def _unicycle_bearing_problem() -> PlanningProblem:
 
 
 def _problems():
-    out = [load_scenario(name).validate() for name in SCENARIOS]
+    out = [load_scenario(name).validate() for name in PAPER_SCENARIOS]
     out.append(_unicycle_bearing_problem())
     return out
 
@@ -63,7 +64,7 @@ def _textbook_step(motion, obs, x, P, Sw, u, z, rows):
     return xm + K @ nu, I_KH @ Pm @ I_KH.T + K @ R @ K.T, xm, Pm, nu, S
 
 
-@pytest.mark.parametrize('problem', _problems(), ids=[*SCENARIOS, 'unicycle_bearing'])
+@pytest.mark.parametrize('problem', _problems(), ids=[*PAPER_SCENARIOS, 'unicycle_bearing'])
 def test_zero_noise_equals_planned_covariance(problem):
     """Noise-free system started at x_hat_0: x_hat_t = x^p_t and P_t = P^+_t to 1e-12."""
     motion, obs = problem.motion(), problem.observation()
@@ -100,7 +101,7 @@ def test_zero_noise_equals_evaluated_plan():
         np.testing.assert_allclose(ekf.P, ev.evolution.P_post[t + 1], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize('problem', _problems(), ids=[*SCENARIOS, 'unicycle_bearing'])
+@pytest.mark.parametrize('problem', _problems(), ids=[*PAPER_SCENARIOS, 'unicycle_bearing'])
 def test_step_equals_textbook_ekf(problem):
     """Predict + update equal a hand-written EKF step and the project's kalman_update."""
     rng = np.random.default_rng(7)

@@ -24,7 +24,7 @@ from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.lqg import LQGTracker
 from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo, simulate_run
 from og_planner.core.planning.plan_result import evaluate
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 
 
 def _after_predict(p, filt, x_off=(0.3, -0.2), **kw):
@@ -36,7 +36,7 @@ def _after_predict(p, filt, x_off=(0.3, -0.2), **kw):
     return ekf, z
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_one_iteration_is_filterpys_ekf_update(name):
     p = load_scenario(name).validate()
     a, z = _after_predict(p, "ekf")
@@ -78,7 +78,7 @@ def test_linear_model_is_exact_in_one_iteration():
     np.testing.assert_allclose(x2, x1, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_iterate_is_the_map_estimate(name):
     p = load_scenario(name).validate()
     # Gauss-Newton converges linearly on this large-residual problem (range: ~0.5 per step)
@@ -157,7 +157,7 @@ def test_bad_filter_parameters_are_refused(kw, field):
                                             kw.get("iekf_tolerance", 1e-10)))
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_slr_filter_is_the_gauss_hermite_kalman_update(name):
     # The plan's filter model: sigma points of the predicted belief, the textbook GHKF
     # update (cross covariance, innovation covariance Cov h + R) over the full state.

@@ -8,7 +8,7 @@ linear-Gaussian covariance, the limit of vanishing noise (-> T-LQG), and bad inp
 import numpy as np
 import pytest
 
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.optimizer import PlanSettings, plan
@@ -24,7 +24,7 @@ def _scaled(p, k):
                   measurement_noise=k * p.measurement_noise).validate()
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 @pytest.mark.parametrize("construction", CONSTRUCTIONS)
 @pytest.mark.parametrize("quadrature", QUADRATURES)
 def test_gradient_matches_finite_differences(name, construction, quadrature):
@@ -92,7 +92,7 @@ def test_spread_recursion_is_the_joint_closed_loop_covariance():
         np.testing.assert_allclose(C[:n, n:], 0.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", PAPER_SCENARIOS)
 def test_objective_tends_to_tlqg_as_the_noise_vanishes(name):
     p = load_scenario(name)
     gaps = []

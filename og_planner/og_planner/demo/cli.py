@@ -168,14 +168,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``og-demo``."""
     from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
     from og_planner.core.execution.replan_policy import DEPRECATED_REPLAN_MODES, REPLAN_MODES
-    from og_planner.core.models.scenarios import SCENARIOS
+    from og_planner.core.models.scenarios import PAPER_SCENARIOS, SCENARIOS
     from og_planner.report.cli import int_at_least
 
     parser = argparse.ArgumentParser(prog='og-demo', description=__doc__.split('\n')[0])
     parser.add_argument('--scenario', default='paper_range_squared',
                         choices=[*SCENARIOS, 'all'],
-                        help='paper scenario, or "all" (default: paper_range_squared, the '
-                             'paper\'s first: the README\'s main job)')
+                        help='bundled scenario, or "all" (the paper\'s three; default: '
+                             'paper_range_squared, the paper\'s first: the README\'s main job)')
     parser.add_argument('--params-file', type=Path, default=None,
                         help='ROS parameter YAML for all nodes instead of the scenario\'s')
     parser.add_argument('--seed', type=int_at_least(0), default=0,
@@ -229,7 +229,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     signal.signal(signal.SIGTERM, _terminate)
 
     root = timestamp_dir(args.out)
-    scenarios = list(SCENARIOS) if args.scenario == 'all' else [args.scenario]
+    scenarios = list(PAPER_SCENARIOS) if args.scenario == 'all' else [args.scenario]
     overview = []
     ok = True
     try:

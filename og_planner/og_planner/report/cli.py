@@ -163,7 +163,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS
     from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
     from og_planner.core.models.errors import ProblemError
-    from og_planner.core.models.scenarios import SCENARIOS
+    from og_planner.core.models.scenarios import PAPER_SCENARIOS, SCENARIOS
     from og_planner.report.experiments import DEFAULT_REPLAN_MODES, report_all
     from og_planner.report.records import REPLAN_POLICIES, ReportError
 
@@ -186,7 +186,8 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
                         help='reset seed of the one replayed execution per plan (og-demo '
                              '--seed; default 0)')
     parser.add_argument('--scenario', nargs='+', default=None, metavar='NAME',
-                        help=f'scenarios (default: all of {", ".join(SCENARIOS)})')
+                        help=f'scenarios of {", ".join(SCENARIOS)} or problem files '
+                             f'(default: the paper\'s {", ".join(PAPER_SCENARIOS)})')
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='progress bars on stderr, one over the plans × filters of each '
                              'scenario (default: when stderr is a terminal)')

@@ -180,10 +180,10 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
     """
-    from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+    from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 
     sweeps = [(name, measure_sweep(load_scenario(name))) for name, _ in results
-              if name in SCENARIOS]
+              if name in PAPER_SCENARIOS]
     (root / 'report.md').write_text(
         top_level_markdown(results, runs, intro) + '\n'.join(sweep_markdown(sweeps)) + '\n',
         encoding='utf-8')
@@ -216,7 +216,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         :data:`~og_planner.core.evaluation.seed_blocks.DEFAULT_SEED_BLOCKS`: the tables'
         intervals are checked).
     scenarios : iterable of str, optional
-        Default: :data:`og_planner.core.models.scenarios.SCENARIOS`.
+        Default: :data:`og_planner.core.models.scenarios.PAPER_SCENARIOS`.
     replan_modes : sequence of str, optional
         The replanning executions of every plan (:func:`offline_record`; ``()``: none).
 
@@ -226,9 +226,9 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``, one folder per
         scenario).
     """
-    from og_planner.core.models.scenarios import SCENARIOS
+    from og_planner.core.models.scenarios import PAPER_SCENARIOS
 
-    names = list(scenarios) if scenarios is not None else list(SCENARIOS)
+    names = list(scenarios) if scenarios is not None else list(PAPER_SCENARIOS)
     root = timestamp_dir(Path(out_root))
     root.mkdir(parents=True)
     results = []

@@ -60,7 +60,7 @@ from og_planner.core.estimation.filters import (
     slr_update,
 )
 from og_planner.core.models.motion_model import MotionModel
-from og_planner.core.models.observation_model import ObservationModel
+from og_planner.core.models.observation_model import ObservationModel, wrap_angle
 from og_planner.core.models.problem import check_covariance
 
 __all__ = [
@@ -76,7 +76,6 @@ __all__ = [
     "MeasurementError",
     "UpdateOutcome",
     "BeliefEKF",
-    "wrap_angle",
 ]
 
 
@@ -86,22 +85,6 @@ class MeasurementError(ProblemError):
     The message names the offending field (``model``, ``landmark_ids``, ``values``,
     ``variances``) and its value, like every :class:`ProblemError`.
     """
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to ``[-pi, pi)``.
-
-    Parameters
-    ----------
-    a : array_like
-        Angles [rad].
-
-    Returns
-    -------
-    ndarray
-        ``(a + pi) mod 2 pi - pi``.
-    """
-    return np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
 
 
 @dataclass

@@ -24,7 +24,7 @@ the horizon): :meth:`rollout`, :meth:`jacobians`, :meth:`jacobian_vjp` and
 
 from __future__ import annotations
 
-from typing import Protocol, Tuple, runtime_checkable
+from typing import Optional, Protocol, Tuple, runtime_checkable
 
 import numpy as np
 
@@ -58,6 +58,8 @@ class MotionModel(Protocol):
     n_x: int
     n_u: int
     n_w: int
+    #: State index of the heading (bearings are relative to it), or None.
+    heading_index: Optional[int]
 
     def f(self, x: np.ndarray, u: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
         """Next state ``f(x, u, w)`` (``w = 0`` when omitted).
@@ -151,6 +153,8 @@ class _BatchedModel:
     constant_jacobians: bool = False
     #: True when ``A = B = G = I`` (lets callers skip the products).
     identity_dynamics: bool = False
+    #: State index of the heading, or None (no heading: bearings are map-frame directions).
+    heading_index: Optional[int] = None
 
     # -- batched API ---------------------------------------------------------------
     def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -377,6 +381,7 @@ class Unicycle(_BatchedModel):
     n_x = 3
     n_u = 2
     n_w = 3
+    heading_index = 2
 
     def __init__(self, dt: float = 1.0):
         if not np.isfinite(dt) or dt <= 0:

@@ -39,6 +39,10 @@ field                                  accepted
                                        (1e-30 .. 1e6; the lower bound keeps ``1 / sigma_nu``
                                        finite)
 ``distance_coeff`` c                   ``0 <= c <= MAX_VARIANCE``
+``bearing_noise``                      ``range_bearing``: like ``measurement_noise``; other
+                                       models: 0 (unused) or in that range
+``landmark_covariances`` (L x 2 x 2)   None or finite symmetric PSD, ``|.| <= MAX_VARIANCE``;
+                                       isotropic (``s I``) for ``range_bearing``
 ``goal_radius`` r_g                    ``0 < r_g <= MAX_COORDINATE``
 ``control_bound`` r_u                  ``0 < r_u <= MAX_CONTROL_BOUND`` (1e6)
 ``initial_controls``                   ``(K, m)``, finite, ``|u_ij| <= MAX_CONTROL_BOUND``
@@ -123,7 +127,8 @@ _ARRAY_FIELDS = (
     "process_noise",
     "landmarks",
 )
-_SCALAR_FIELDS = ("goal_radius", "control_bound", "measurement_noise", "distance_coeff")
+_SCALAR_FIELDS = ("goal_radius", "control_bound", "measurement_noise", "distance_coeff",
+                  "bearing_noise")
 _MATRIX_FIELDS = ("initial_covariance", "control_weight", "process_noise")
 
 
@@ -256,6 +261,14 @@ class PlanningProblem:
     distance_coeff : float, optional
         ``c >= 0`` in ``R_ii = sigma_nu + c r_i^2`` (default 0, the paper's model); the
         ROS parameter and message field ``distance_noise_coeff``.
+    bearing_noise : float, optional
+        Variance of the bearing rows of ``range_bearing`` [rad^2] (required there); 0 (the
+        default) for the other models, where ``measurement_noise`` is every row's variance.
+    landmark_covariances : ndarray, shape (L, 2, 2), optional
+        Covariance of each landmark's true position around ``landmarks`` (None: known
+        exactly); folded into ``R`` (:mod:`~og_planner.core.models.observation_model`). In
+        ROS: ``Landmark.covariance`` and the parameter ``landmark_covariances`` (flat, 4 per
+        landmark).
     initial_controls : ndarray, shape (K, n_u), optional
         Initial controls for the optimizer; default :func:`straight_line_controls` (see
         :meth:`initial_guess`). In ROS: the planner parameter ``initial_path`` (flat
@@ -282,6 +295,8 @@ class PlanningProblem:
     landmarks: np.ndarray
     landmark_ids: Optional[np.ndarray] = None
     distance_coeff: float = 0.0
+    bearing_noise: float = 0.0
+    landmark_covariances: Optional[np.ndarray] = None
     initial_controls: Optional[np.ndarray] = None
     motion_params: Dict[str, Any] = field(default_factory=dict)
     name: str = ""
@@ -299,6 +314,9 @@ class PlanningProblem:
             self.landmark_ids = np.asarray(self.landmark_ids)
         if self.initial_controls is not None:
             self.initial_controls = as_float_array("initial_controls", self.initial_controls)
+        if self.landmark_covariances is not None:
+            self.landmark_covariances = as_float_array("landmark_covariances",
+                                                       self.landmark_covariances)
         if self.motion_params is None:
             self.motion_params = {}
 
@@ -313,13 +331,20 @@ class PlanningProblem:
         return make_motion_model(self.motion_model, **dict(self.motion_params or {}))
 
     def observation(self) -> ObservationModel:
-        """Build the stacked landmark observation model (``Sigma_nu = sigma_nu I_L``)."""
+        """Build the stacked landmark observation model.
+
+        Bearings are relative to the motion model's heading when it has one.
+        """
         return make_observation_model(
             self.observation_model,
             self.landmarks,
             self.measurement_noise,
             self.landmark_ids,
             self.distance_coeff,
+            bearing_variance=(self.bearing_noise if self.observation_model == "range_bearing"
+                              else None),
+            landmark_covariances=self.landmark_covariances,
+            heading_index=self.motion().heading_index,
         )
 
     # -- validation ---------------------------------------------------------------
@@ -382,6 +407,9 @@ class PlanningProblem:
         _check_range("measurement_noise", self.measurement_noise, MIN_MEASUREMENT_NOISE,
                      MAX_VARIANCE, False, "> 0")
         _check_range("distance_coeff", self.distance_coeff, 0.0, MAX_VARIANCE, False, ">= 0")
+        if self.observation_model == "range_bearing" or self.bearing_noise != 0.0:
+            _check_range("bearing_noise", self.bearing_noise, MIN_MEASUREMENT_NOISE,
+                         MAX_VARIANCE, False, "> 0")
         if self.landmarks.ndim != 2 or self.landmarks.shape[0] == 0 or self.landmarks.shape[1] != 2:
             if self.landmarks.size == 0:
                 raise ProblemError.for_field("landmarks", self.landmarks.tolist(),
@@ -393,7 +421,11 @@ class PlanningProblem:
                 f"{self.landmarks.shape[0]} landmarks; at most {MAX_LANDMARKS} allowed")
         _check_magnitude("landmarks", self.landmarks, MAX_COORDINATE, "positions")
         self._check_landmark_ids()
-        self.observation()  # the model's own shape/finite/unique checks
+        if self.landmark_covariances is not None:
+            finite_array("landmark_covariances", self.landmark_covariances,
+                         (self.landmarks.shape[0], 2, 2), "(one 2 x 2 covariance per landmark)")
+            _check_magnitude("landmark_covariances", self.landmark_covariances, MAX_VARIANCE)
+        self.observation()  # the model's own shape/finite/unique/PSD checks
         reach = K * motion.max_step(self.control_bound) + self.goal_radius
         dist = float(np.hypot(*(self.goal - self.start_mean[:2])))
         if dist > reach:
@@ -465,6 +497,10 @@ class PlanningProblem:
             "distance_coeff": float(self.distance_coeff),
             "motion_params": dict(self.motion_params or {}),
         }
+        if self.bearing_noise != 0.0:
+            out["bearing_noise"] = float(self.bearing_noise)
+        if self.landmark_covariances is not None:
+            out["landmark_covariances"] = np.asarray(self.landmark_covariances).tolist()
         if self.initial_controls is not None:
             out["initial_controls"] = np.asarray(self.initial_controls).tolist()
         return out

@@ -7,9 +7,13 @@ choices are documented as comments in those files:
 
 * ``paper_range_squared`` - Section V-A, range-squared, 3 landmarks;
 * ``paper_range`` - Section V-B, range, 2 landmarks;
-* ``paper_range_low_noise`` - Section V-C, range, 3 landmarks, low noise.
+* ``paper_range_low_noise`` - Section V-C, range, 3 landmarks, low noise;
+* ``diff_drive_range`` - a unicycle (dt 0.05 s, K = 100) among 3 range beacons;
+* ``diff_drive_range_bearing`` - the same robot with range and heading-relative bearing
+  of 3 beacons whose positions are uncertain (5 cm).
 
-Common data: single integrator, ``K = 7``, ``r_u = 0.8``, ``r_g = 0.1``,
+Common data of the paper's scenarios (:data:`PAPER_SCENARIOS`): single integrator,
+``K = 7``, ``r_u = 0.8``, ``r_g = 0.1``,
 ``x_g = (-1, 2.25)``, ``x_hat_0 = (-1.5, -0.5)``, ``W = 0`` and the initial
 three-segment path through ``(-1.5,-0.5), (-1.4,0.21), (-1.1,1.369), (-1,2.25)``
 walked in 2, 3, 2 steps.
@@ -25,9 +29,14 @@ from typing import Any, List, Mapping, Union
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 
-__all__ = ["SCENARIOS", "load_scenario", "list_scenarios", "load_problem_file", "problem_from_text"]
+__all__ = ["SCENARIOS", "PAPER_SCENARIOS", "load_scenario", "list_scenarios", "load_problem_file",
+           "problem_from_text"]
 
-SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
+#: The paper's three scenarios (Section V): the report's paper claims are about these.
+PAPER_SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
+
+#: Every bundled scenario: the paper's and the diff-drive robot's (issue 17).
+SCENARIOS = PAPER_SCENARIOS + ("diff_drive_range", "diff_drive_range_bearing")
 
 _DATA_DIR = "scenario_files"
 

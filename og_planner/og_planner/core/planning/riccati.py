@@ -251,6 +251,8 @@ def covariance_evolution(
     Qw = G @ Sw @ np.swapaxes(G, 1, 2)
     H_all = np.zeros((K, obs.n_z, n))
     H_all[:, :, :2] = Hpos
+    if obs.heading_index is not None:
+        H_all[:, :, obs.heading_index] = obs.heading_jacobian  # dh/dtheta (relative bearings)
     HRinv = np.swapaxes(H_all / Rdiag[..., None], 1, 2)  # (K, n, m): H^T R^{-1}
     J = HRinv @ H_all  # (K, n, n): sum_i h_i h_i^T / R_i
     eye = np.eye(n)
