@@ -6,7 +6,7 @@ import scipy.linalg
 
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.lqg import clip_control, lqg_control
-from og_planner.core.planning.feedback import lqr_gains
+from og_planner.core.planning.feedback import lqr_gains, lqr_gains_vjp
 
 SEED = 3
 
@@ -38,6 +38,33 @@ def test_lqr_gains_match_independent_recursion():
         V = Wx + A.T @ V @ A - A.T @ V @ B @ ref[t]
     for g, r in zip(gains, ref):
         np.testing.assert_allclose(g, r, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("final", [False, True])
+def test_lqr_gains_vjp_matches_finite_differences(final):
+    # d/dA_t, d/dB_t of sum_t <Lbar_t, L_t> through the whole Riccati recursion
+    rng = np.random.default_rng(SEED)
+    K, n, m = 5, 3, 2
+    A = np.eye(n) + 0.3 * rng.normal(size=(K, n, n))
+    B = rng.normal(size=(K, n, m))
+    Wx, Wu = np.diag([1.0, 2.0, 0.5]), np.array([[0.3, 0.1], [0.1, 0.7]])
+    Wf = 2.0 * np.eye(n) if final else None
+    Lbar = rng.normal(size=(K, m, n))
+
+    def value(A, B):
+        return float(np.sum(Lbar * np.array(lqr_gains(A, B, Wx, Wu, Wf))))
+
+    Abar, Bbar = lqr_gains_vjp(A, B, Wx, Wu, Lbar, Wf)
+    h = 1e-6
+    for M, Mbar in ((A, Abar), (B, Bbar)):
+        num = np.zeros_like(M)
+        for idx in np.ndindex(M.shape):
+            M[idx] += h
+            up = value(A, B)
+            M[idx] -= 2 * h
+            num[idx] = (up - value(A, B)) / (2 * h)
+            M[idx] += h
+        assert np.linalg.norm(Mbar - num) <= 1e-7 * np.linalg.norm(num)
 
 
 def test_lqr_singular_weight_is_problem_error():

@@ -67,6 +67,24 @@ def test_unicycle_jacobian_vjp_matches_fd():
         np.testing.assert_allclose(ubar[t], gu, atol=1e-8)
 
 
+def test_unicycle_jacobian_vjp_of_B_matches_fd():
+    model = Unicycle(dt=0.5)
+    rng = np.random.default_rng(RNG_SEED)
+    U = rng.normal(size=(4, 2))
+    X = model.rollout(rng.normal(size=3), U)
+    Abar, Bbar = rng.normal(size=(4, 3, 3)), rng.normal(size=(4, 3, 2))
+    xbar, ubar = model.jacobian_vjp(X, U, Abar, None, Bbar)
+    xa, ua = model.jacobian_vjp(X, U, Abar, None)
+    xb, ub = model.jacobian_vjp(X, U, None, None, Bbar)
+    np.testing.assert_allclose(xbar, xa + xb, atol=1e-15)
+    np.testing.assert_allclose(ubar, ua + ub, atol=1e-15)
+    for t in range(4):
+        gx = _fd_jac(lambda y: np.sum(Bbar[t] * model.B(y, U[t])), X[t])
+        gu = _fd_jac(lambda v: np.sum(Bbar[t] * model.B(X[t], v)), U[t])
+        np.testing.assert_allclose(xb[t], gx, atol=1e-8)
+        np.testing.assert_allclose(ub[t], gu, atol=1e-8)
+
+
 def test_a_model_without_jacobian_vjp_refuses_instead_of_zero_gradients():
     """A new model with state-dependent A that forgets jacobian_vjp must not get zeros."""
     from og_planner.core.models.motion_model import _BatchedModel

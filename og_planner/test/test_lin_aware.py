@@ -1,13 +1,15 @@
 """The linearization-aware objective (core/lin_aware.py).
 
-Exact gradients, the statistical linearization against closed forms, the closed-loop
-spread recursion against the joint
+Exact gradients (single integrator and unicycle, every observation model, beacon
+covariances), the statistical linearization against closed forms and against a full-state
+quadrature (the heading), the closed-loop spread recursion against the joint
 linear-Gaussian covariance, the limit of vanishing noise (-> T-LQG), and bad input.
 """
 
 import numpy as np
 import pytest
 
+from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
 from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.models.errors import ProblemError
@@ -15,6 +17,7 @@ from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.lin_aware import CONSTRUCTIONS, LinAwareModel, check_construction
 from og_planner.core.estimation.regression import QUADRATURES, quadrature_rule
 from og_planner.core.planning.objectives import check_objective
+from og_planner.core.planning.feedback import lqr_gains
 
 
 def _scaled(p, k):
@@ -36,6 +39,90 @@ def test_gradient_matches_finite_differences(name, construction, quadrature):
     h = 1e-6
     num = np.array([(f.fun(z + h * e) - f.fun(z - h * e)) / (2 * h) for e in np.eye(f.n_vars)])
     assert np.linalg.norm(g - num) <= 1e-6 * np.linalg.norm(num)
+
+
+def _unicycle(kind="range", coeff=0.0, beacon=0.0, weight=0.0):
+    """Return a small unicycle problem (K = 7): ``kind`` rows, ``c``, beacon covariances."""
+    d = load_scenario("paper_range_squared").to_dict()
+    d.update(observation_model=kind, distance_coeff=coeff, initial_controls=None,
+             motion_model="unicycle", motion_params={"dt": 0.8}, start_mean=[-1.5, -0.5, 0.4],
+             initial_covariance=np.diag([0.025, 0.025, 0.01]).tolist(),
+             process_noise=[[0.3, 0.01, 0.0], [0.01, 0.1, 0.0], [0.0, 0.0, 0.05]])
+    if kind == "range_bearing":
+        d["bearing_noise"] = 0.02
+    if beacon:
+        d["landmark_covariances"] = [(beacon * np.eye(2)).tolist()] * len(d["landmarks"])
+    d["control_weight"] = (weight * np.array([[1.0, 0.2], [0.2, 0.5]])).tolist()
+    return PlanningProblem.from_dict(d).validate()
+
+
+def _fd_check(f, z, rel=1e-6):
+    g = f.grad(z).copy()
+    h = 1e-6
+    num = np.array([(f.fun(z + h * e) - f.fun(z - h * e)) / (2 * h) for e in np.eye(f.n_vars)])
+    assert np.linalg.norm(g - num) <= rel * np.linalg.norm(num)
+
+
+@pytest.mark.parametrize("kind", ["range", "range_squared", "bearing", "range_bearing"])
+@pytest.mark.parametrize("construction", CONSTRUCTIONS)
+@pytest.mark.parametrize("quadrature", QUADRATURES)
+@pytest.mark.parametrize("noise", ["constant", "state_dependent"])
+def test_unicycle_gradient_matches_finite_differences(kind, construction, quadrature, noise):
+    # F_t = A_t - B_t L_t depends on the plan: the adjoint runs through A_t, B_t, G_t and the
+    # LQR recursion; bearings are relative to the heading; R through c r^2 and the beacons.
+    coeff, beacon = (0.05, 0.01) if noise == "state_dependent" else (0.0, 0.0)
+    p = _unicycle(kind, coeff, beacon, weight=0.3)
+    f = PlanFunctions(p, "lin_aware", construction=construction, quadrature=quadrature)
+    assert f.lin_aware.has_dR == (noise == "state_dependent")
+    rng = np.random.default_rng(5)
+    _fd_check(f, (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel())
+
+
+def _full_state_rule(name, n):
+    """Return the n-D product Gauss-Hermite rule or the unscented transform, kappa = 3 - n."""
+    if name == "gh":
+        g = np.array(np.meshgrid(*[[-np.sqrt(3.0), 0.0, np.sqrt(3.0)]] * n, indexing="ij"))
+        w = np.array(np.meshgrid(*[[1 / 6, 2 / 3, 1 / 6]] * n, indexing="ij"))
+        return g.reshape(n, -1).T, w.reshape(n, -1).prod(axis=0)
+    kappa = 3.0 - n
+    xi = np.vstack([np.zeros(n), np.sqrt(n + kappa) * np.eye(n),
+                    -np.sqrt(n + kappa) * np.eye(n)])
+    return xi, np.r_[kappa / (n + kappa), np.full(2 * n, 0.5 / (n + kappa))]
+
+
+@pytest.mark.parametrize("construction", CONSTRUCTIONS)
+@pytest.mark.parametrize("quadrature", QUADRATURES)
+def test_heading_information_equals_the_full_state_quadrature(construction, quadrature):
+    # h = g(p) - theta on the bearing rows, R(p): the regression / expected information over
+    # N(x, Sigma) in (x, y, theta) with the 3-D rule equals the position-node one with the
+    # heading column (the module docstring's argument), with heading and cross terms, as
+    # long as no node's bearing wraps around (the spread does not surround a beacon).
+    p = _scaled(_unicycle("range_bearing", 0.05, 0.01), 0.2)
+    la = LinAwareModel(p, construction, quadrature)
+    U = p.initial_guess() + 0.1 * np.random.default_rng(2).normal(size=(p.horizon, 2))
+    X = p.motion().rollout(p.start_mean, U)
+    la.forward(X, U)
+    obs = p.observation()
+    xi, w = _full_state_rule(quadrature, 3)
+    for t in range(1, p.horizon + 1):
+        Lc = np.linalg.cholesky(la.Sigma[t])
+        chi = X[t] + xi @ Lc.T
+        R = obs.jacobians(chi)[1]
+        if construction == "efim":
+            H = np.array([obs.H(c) for c in chi])
+            J = np.einsum("j,jla,jl,jlb->ab", w, H, 1.0 / R, H)
+        else:
+            y0 = obs.h(X[t])
+            y = y0 + obs.residual(obs.values(chi), y0)
+            assert np.abs(y - y0)[:, 3:].max() < 0.5 * np.pi  # no wrap near +-pi
+            M = (w[:, None] * y).T @ xi
+            Hb = M @ np.linalg.inv(Lc)
+            dy = y - w @ y
+            Om = (w[:, None] * dy).T @ dy - M @ M.T
+            J = Hb.T @ np.linalg.solve(np.diag(w @ R) + Om, Hb)
+            np.testing.assert_allclose(Hb[3:, 2], -1.0, rtol=1e-12)  # the heading column
+        assert np.abs(J[2]).max() > 1e-3  # heading and cross terms are there
+        np.testing.assert_allclose(la.J[t], J, rtol=1e-11, atol=1e-12 * np.abs(J).max())
 
 
 @pytest.mark.parametrize("name", QUADRATURES)
@@ -62,24 +149,33 @@ def test_slr_of_range_squared_is_the_closed_form():
         np.testing.assert_allclose(la.J[t], H.T @ np.linalg.solve(Re, H), rtol=1e-12)
 
 
-def test_spread_recursion_is_the_joint_closed_loop_covariance():
+@pytest.mark.parametrize("motion", ["single_integrator", "unicycle"])
+def test_spread_recursion_is_the_joint_closed_loop_covariance(motion):
     # Joint covariance of (e, d) = (x - x_hat, x_hat - x^p) of the linear closed loop with
     # the regression H_bar and the effective noise R + Omega: e and d stay uncorrelated and
-    # Cov d^+ = F D F^T + K S K^T, which eq. LA-7 writes as D^- + P^- - P^+.
-    p = load_scenario("paper_range").validate()
+    # Cov d^+ = F D F^T + K S K^T, which eq. LA-7 writes as D^- + P^- - P^+.  The unicycle:
+    # e^- = A e + w, d^- = (A - B L) d, with the LQR gains along the plan.
+    p = load_scenario("paper_range").validate() if motion == "single_integrator" else (
+        _unicycle("range_bearing"))
     la = LinAwareModel(p)
-    X = p.motion().rollout(p.start_mean, p.initial_guess())
-    la.forward(X)
-    n = 2
+    U = p.initial_guess()
+    X = p.motion().rollout(p.start_mean, U)
+    la.forward(X, U)
+    n = p.motion().n_x
+    A_t, B_t, _ = p.motion().jacobians(X, U)
+    gains = lqr_gains(A_t, B_t, np.eye(n), 0.1 * np.eye(2))
     C = np.zeros((2 * n, 2 * n))
     C[:n, :n] = la.P0
     for t in range(1, p.horizon + 1):
-        F = la.F[t - 1]
-        A = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), F]])
+        F = A_t[t - 1] - B_t[t - 1] @ gains[t - 1]
+        np.testing.assert_allclose(la.F[t - 1], F, rtol=1e-12, atol=1e-14)
+        A = np.block([[A_t[t - 1], np.zeros((n, n))], [np.zeros((n, n)), F]])
         C = A @ C @ A.T
         C[:n, :n] += la.Qw
         np.testing.assert_allclose(C[:n, :n] + C[n:, n:], la.Sigma[t], rtol=1e-10)
         Hb, Re = la._tapes[t]["N"], la._tapes[t]["Re"]
+        if Hb.shape[1] < n:
+            Hb = np.hstack([Hb, np.zeros((Hb.shape[0], n - Hb.shape[1]))])
         Pm = C[:n, :n]
         S = Hb @ Pm @ Hb.T + Re
         K = Pm @ Hb.T @ np.linalg.inv(S)
@@ -154,9 +250,16 @@ def test_bad_input():
         check_construction("slr", "mc")
     with pytest.raises(ProblemError, match="^objective = 'lin-aware'"):
         plan(p, PlanSettings("lin-aware"))
-    u = load_scenario("paper_range").copy(
-        motion_model="unicycle", start_mean=[-1.5, -0.5, 1.4],
-        initial_covariance=np.diag([0.25, 0.25, 0.01]).tolist(),
-        process_noise=np.diag([0.1, 1.0, 0.01]).tolist(), initial_controls=None)
-    with pytest.raises(ProblemError, match="^objective = 'lin_aware'.*identity dynamics"):
-        plan(u, PlanSettings("lin_aware"))
+    with pytest.raises(ProblemError, match="^lqr_control_weight = "):
+        LinAwareModel(p, lqr_control_weight=[1.0, 2.0, 3.0])
+
+
+def test_unicycle_plans():
+    # any motion model: SLSQP with the exact gradient; the plan carries its own covariances
+    p = _unicycle("range_bearing", 0.05, 0.01)
+    r = plan(p, PlanSettings("lin_aware"))
+    assert r.success, r.message
+    assert r.planned_P.shape == (p.horizon + 1, 3, 3)
+    assert r.planned_sum_trace == pytest.approx(r.objective_value)
+    t = plan(p, PlanSettings("lin_aware", method="slsqp"), initial_controls=r.controls)
+    assert t.objective_value == pytest.approx(r.objective_value, rel=1e-6)

@@ -73,12 +73,20 @@ def position_nodes(x: np.ndarray, Lc: np.ndarray, xi: np.ndarray) -> np.ndarray:
 
 
 def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``h`` at the nodes, shape ``(..., J, L)``; bearings made continuous around ``h(x)``.
+    """``h`` at the nodes, shape ``(..., J, n_z)``; bearings made continuous around ``h(x)``.
 
-    ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.
+    ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.  The rows of
+    any observation model (``range_bearing``, bearings relative to a heading) go through
+    ``obs.values`` and ``obs.residual``; one kind without a heading keeps its closed form.
     """
-    d = Xs[..., :, None, :2] - obs.landmarks
     kind = obs.kind
+    if kind == "range_bearing" or obs.heading_index is not None:
+        n, nz = Xs.shape[-1], obs.n_z
+        y = obs.values(Xs.reshape(-1, n)).reshape(Xs.shape[:-1] + (nz,))
+        x = np.asarray(x, dtype=float)
+        y0 = obs.values(x.reshape(-1, n)).reshape(x.shape[:-1] + (1, nz))
+        return y0 + obs.residual(y, y0)
+    d = Xs[..., :, None, :2] - obs.landmarks
     if kind == "range":
         return np.sqrt(np.einsum("...jli,...jli->...jl", d, d))
     if kind == "range_squared":

@@ -98,9 +98,10 @@ class MotionModel(Protocol):
         """``dJ/du_t`` from the direct sensitivities ``xbar[t] = dJ/dx_t``, shape ``(K, n_u)``."""
         ...
 
-    def jacobian_vjp(self, X: np.ndarray, U: np.ndarray, Abar: np.ndarray, Gbar: np.ndarray | None
+    def jacobian_vjp(self, X: np.ndarray, U: np.ndarray, Abar: np.ndarray | None,
+                     Gbar: np.ndarray | None, Bbar: np.ndarray | None = None
                      ) -> Tuple[np.ndarray, np.ndarray]:
-        """Gradient of ``sum_t <Abar_t, A_t> + <Gbar_t, G_t>`` w.r.t. ``x_t`` and ``u_t``."""
+        """Gradient of ``sum_t <Abar_t, A_t> + <Gbar_t, G_t> + <Bbar_t, B_t>`` (x_t, u_t)."""
         ...
 
     def max_step(self, control_bound: float) -> float:
@@ -221,16 +222,19 @@ class _BatchedModel:
         return ubar
 
     def jacobian_vjp(
-        self, X: np.ndarray, U: np.ndarray, Abar: np.ndarray, Gbar: np.ndarray | None
+        self, X: np.ndarray, U: np.ndarray, Abar: np.ndarray | None, Gbar: np.ndarray | None,
+        Bbar: np.ndarray | None = None,
     ) -> Tuple[np.ndarray, np.ndarray]:
-        """Gradient of ``sum_t <Abar_t, A(x_t,u_t)> + <Gbar_t, G(x_t,u_t)>``.
+        """Gradient of ``sum_t <Abar_t, A(x_t,u_t)> + <Gbar_t, G(x_t,u_t)> + <Bbar_t, B(x_t,u_t)>``.
 
         Parameters
         ----------
         X : ndarray, shape (K + 1, n_x)
         U : ndarray, shape (K, n_u)
-        Abar : ndarray, shape (K, n_x, n_x)
+        Abar : ndarray, shape (K, n_x, n_x) or None
         Gbar : ndarray, shape (K, n_x, n_w) or None
+        Bbar : ndarray, shape (K, n_x, n_u) or None
+            (the ``lin_aware`` objective's LQR gains depend on ``B_t``; None: zero)
 
         Returns
         -------
@@ -339,7 +343,7 @@ class SingleIntegrator(_BatchedModel):
             return eye, eye * self.fraction, eye
         return eye, eye, eye
 
-    def jacobian_vjp(self, X, U, Abar, Gbar):
+    def jacobian_vjp(self, X, U, Abar, Gbar, Bbar=None):
         """Return zeros: the Jacobians do not depend on ``x_t`` or ``u_t``."""
         # A = G = I do not depend on (x, u)
         K = np.asarray(U).shape[0]
@@ -449,18 +453,25 @@ class Unicycle(_BatchedModel):
         G = np.broadcast_to(np.eye(3), (K, 3, 3))
         return A, B, G
 
-    def jacobian_vjp(self, X, U, Abar, Gbar):
-        """Return the gradient of ``sum_t <Abar_t, A_t>`` w.r.t. ``x_t``, ``u_t`` (``G`` const)."""
+    def jacobian_vjp(self, X, U, Abar, Gbar, Bbar=None):
+        """Return the gradient of ``sum_t <Abar_t, A_t> + <Bbar_t, B_t>`` in ``x_t``, ``u_t``.
+
+        ``G = I`` is constant (``Gbar`` is not needed); ``Abar`` or ``Bbar`` may be None (zero).
+        """
         K = U.shape[0]
         th = X[:K, 2]
         c, s, dt, v = np.cos(th), np.sin(th), self.dt, U[:, 0]
-        a02, a12 = Abar[:, 0, 2], Abar[:, 1, 2]
         xbar = np.zeros((K, 3))
         ubar = np.zeros((K, 2))
-        # d/dtheta of (-v s dt, v c dt) = (-v c dt, -v s dt)
-        xbar[:, 2] = (-a02 * c - a12 * s) * v * dt
-        # d/dv of (-v s dt, v c dt) = (-s dt, c dt)
-        ubar[:, 0] = (-a02 * s + a12 * c) * dt
+        if Abar is not None:
+            a02, a12 = Abar[:, 0, 2], Abar[:, 1, 2]
+            # d/dtheta of (-v s dt, v c dt) = (-v c dt, -v s dt)
+            xbar[:, 2] = (-a02 * c - a12 * s) * v * dt
+            # d/dv of (-v s dt, v c dt) = (-s dt, c dt)
+            ubar[:, 0] = (-a02 * s + a12 * c) * dt
+        if Bbar is not None:
+            # d/dtheta of (c dt, s dt) = (-s dt, c dt)
+            xbar[:, 2] += (-Bbar[:, 0, 0] * s + Bbar[:, 1, 0] * c) * dt
         return xbar, ubar
 
     def max_step(self, control_bound):

@@ -17,7 +17,7 @@ long horizon ``L_0`` tends to the gain of :func:`scipy.linalg.solve_discrete_are
 
 from __future__ import annotations
 
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 import scipy.linalg
@@ -25,7 +25,8 @@ import scipy.linalg
 from og_planner.core.models.checks import finite_vector
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "resolve_weight"]
+__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "lqr_gains_vjp",
+           "resolve_weight"]
 
 #: Default LQR state weight ``W_x`` of the tracker (``[s]`` = ``s I``; also terminal): the
 #: ``lqr_state_weight`` parameter of ``tracker_node`` and of the offline Monte Carlo.
@@ -66,30 +67,100 @@ def lqr_gains(
     ProblemError
         Mismatched shapes or a singular ``W_u + B^T V B``.
     """
+    return _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final)[0]
+
+
+def _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final):
+    """``(gains, V, S)``: the gains, ``V_{t+1}`` and ``sym(W_u + B_t^T V_{t+1} B_t)`` per ``t``."""
     if len(A_list) != len(B_list):
         raise ProblemError.for_field("B_list", len(B_list),
                                      f"need as many B_t as A_t ({len(A_list)})")
     Wx = np.asarray(Wx, dtype=float)
     Wu = np.asarray(Wu, dtype=float)
     V = np.array(Wx if Wx_final is None else Wx_final, dtype=float)
-    gains: List[np.ndarray] = [np.empty(0)] * len(A_list)
-    for t in range(len(A_list) - 1, -1, -1):
+    K = len(A_list)
+    gains: List[np.ndarray] = [np.empty(0)] * K
+    V_next: List[np.ndarray] = [np.empty(0)] * K
+    S_all: List[np.ndarray] = [np.empty(0)] * K
+    for t in range(K - 1, -1, -1):
         A = np.asarray(A_list[t], dtype=float)
         B = np.asarray(B_list[t], dtype=float)
         BtV = B.T @ V
         lhs = Wu + BtV @ B
+        S = 0.5 * (lhs + lhs.T)
         try:
-            L = scipy.linalg.solve(0.5 * (lhs + lhs.T), BtV @ A, assume_a="sym")
+            L = scipy.linalg.solve(S, BtV @ A, assume_a="sym")
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise ProblemError.for_field(
                 "Wu", Wu, f"W_u + B^T V B singular at t = {t} ({exc}); use a positive definite W_u"
             ) from None
-        gains[t] = L
+        gains[t], V_next[t], S_all[t] = L, V, S
         Acl = A - B @ L
         V = Wx + L.T @ Wu @ L + Acl.T @ V @ Acl
         V = 0.5 * (V + V.T)
-    return gains
+    return gains, V_next, S_all
 
+
+def lqr_gains_vjp(
+    A_list: Sequence[np.ndarray],
+    B_list: Sequence[np.ndarray],
+    Wx: np.ndarray,
+    Wu: np.ndarray,
+    Lbar: np.ndarray,
+    Wx_final: Optional[np.ndarray] = None,
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Adjoint of :func:`lqr_gains`: the gradient of ``sum_t <Lbar_t, L_t>`` in ``A_t, B_t``.
+
+    Reverse mode through the Riccati recursion (the recursion runs backward in ``t``, its
+    adjoint forward from ``Vbar_0 = 0``; ``V_K`` is constant).  With ``S = W_u + B^T V' B``,
+    ``N = B^T V' A``, ``L = S^{-1} N``, ``A_cl = A - B L``, ``V' = V_{t+1}``::
+
+        Lbar  += 2 sym(W_u) L Vbar_t - B^T Acl_bar,   Acl_bar = 2 V' A_cl Vbar_t
+        Nbar   = S^{-1} Lbar,   Sbar = -sym(Nbar L^T)
+        Abar   = Acl_bar + V' B Nbar
+        Bbar   = -Acl_bar L^T + V' A Nbar^T + 2 V' B Sbar
+        Vbar_{t+1} = sym(A_cl Vbar_t A_cl^T + B Nbar A^T + B Sbar B^T)
+
+    (at the LQR optimum the ``L``-terms of ``Vbar`` cancel, ``dV_t/dL_t = 0``; they are kept,
+    the adjoint is exact at any ``L``).  O(K n^3); recomputes the forward recursion.
+
+    Parameters
+    ----------
+    A_list, B_list, Wx, Wu, Wx_final
+        As for :func:`lqr_gains`.
+    Lbar : ndarray, shape (K, n_u, n_x)
+        Adjoints of the gains.
+
+    Returns
+    -------
+    Abar : ndarray, shape (K, n_x, n_x)
+    Bbar : ndarray, shape (K, n_x, n_u)
+    """
+    gains, V_next, S_all = _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final)
+    Wu = np.asarray(Wu, dtype=float)
+    Wu2 = Wu + Wu.T
+    K = len(gains)
+    n_x = np.asarray(A_list[0]).shape[0] if K else 0
+    n_u = np.asarray(B_list[0]).shape[1] if K else 0
+    Abar = np.zeros((K, n_x, n_x))
+    Bbar = np.zeros((K, n_x, n_u))
+    Vb = np.zeros((n_x, n_x))  # adjoint of V_t (V_0 is not used)
+    for t in range(K):
+        A = np.asarray(A_list[t], dtype=float)
+        B = np.asarray(B_list[t], dtype=float)
+        L, Vn, S = gains[t], V_next[t], S_all[t]
+        Acl = A - B @ L
+        Aclb = 2.0 * Vn @ Acl @ Vb
+        Lb = Lbar[t] + Wu2 @ L @ Vb - B.T @ Aclb
+        Nb = scipy.linalg.solve(S, Lb, assume_a="sym")
+        Sb = -Nb @ L.T
+        Sb = 0.5 * (Sb + Sb.T)
+        VB = Vn @ B
+        Abar[t] = Aclb + VB @ Nb
+        Bbar[t] = -Aclb @ L.T + Vn @ A @ Nb.T + 2.0 * VB @ Sb
+        Vb = Acl @ Vb @ Acl.T + B @ Nb @ A.T + B @ Sb @ B.T
+        Vb = 0.5 * (Vb + Vb.T)
+    return Abar, Bbar
 
 
 def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:

@@ -40,6 +40,7 @@ __all__ = [
     "observability_gramian",
     "sfim",
     "position_information",
+    "information_rows",
     "information_recursion",
     "information_vjp",
     "MEASURES",
@@ -86,6 +87,23 @@ def position_information(H: np.ndarray, R: np.ndarray, weighted: bool) -> np.nda
     """
     Hw = H / R[..., None] if weighted else H
     return np.einsum("tli,tlj->tij", Hw, H)
+
+
+def information_rows(obs: ObservationModel, Hpos: np.ndarray, n_x: int) -> np.ndarray:
+    """Return the rows of ``H`` whose information ``H^T R^{-1} H`` the planner forms.
+
+    ``Hpos`` (the position Jacobians, ``(..., n_z, 2)``) when ``h`` does not depend on the
+    heading (then the information is the position block, the rest zero); otherwise the
+    full-state rows ``(..., n_z, n_x)``: the position columns and the constant heading column
+    :attr:`~og_planner.core.models.observation_model.ObservationModel.heading_jacobian`
+    (bearings relative to the heading), so the information has heading and cross terms.
+    """
+    if obs.heading_index is None or not np.any(obs.heading_jacobian):
+        return Hpos
+    H = np.zeros(Hpos.shape[:-1] + (n_x,))
+    H[..., :2] = Hpos
+    H[..., obs.heading_index] = obs.heading_jacobian
+    return H
 
 
 def information_recursion(C2: np.ndarray, A: Optional[np.ndarray],
@@ -300,21 +318,28 @@ def information_vjp(
     """Return the gradient w.r.t. positions of ``sum_t <Cbar_t, sum_i w_i h_i h_i^T>``.
 
     The adjoint of the measurement information ``sum_i w_i h_i h_i^T`` (the summand of
-    eqs. OG and SFIM), shared by the objectives and ``lin_aware``.
+    eqs. OG and SFIM), shared by the objectives and ``lin_aware``.  The rows ``h_i`` are
+    the position gradients (``m = 2``) or full-state rows (``m = n_x``, position first)
+    whose other columns do not depend on the state (the heading column
+    ``ObservationModel.heading_jacobian``): only ``h_i[:2]`` has a Hessian.
 
     Parameters
     ----------
-    Cbar : (T, 2, 2) symmetric adjoints.
-    H : (T, L, 2) measurement gradients ``h_i``.
-    Hess : (T, L, 2, 2) Hessians of ``h_i``.
+    Cbar : (T, m, m) symmetric adjoints.
+    H : (T, L, m) measurement rows ``h_i``.
+    Hess : (T, L, 2, 2) position Hessians of ``h_i``.
     R : (T, L) or None
         Variances; ``w_i = 1/R_i`` (None: ``w_i = 1``).
     dR : (T, L, 2) or None
-        ``dR_i/dp`` (None or zero: no distance-dependent noise).
+        ``dR_i/dp`` (None or zero: no state-dependent noise).
+
+    Returns
+    -------
+    ndarray, shape (T, 2)
     """
-    v = H @ Cbar  # (T, L, 2): rows h_i^T Cbar = (Cbar h_i)^T
+    v = H @ Cbar  # (T, L, m): rows h_i^T Cbar = (Cbar h_i)^T
     vw = v if R is None else v / R[..., None]
-    out = (Hess @ vw[..., None]).sum(axis=1)[..., 0]  # sum_i Hess_i vw_i
+    out = (Hess @ vw[..., :2, None]).sum(axis=1)[..., 0]  # sum_i Hess_i vw_i
     out *= 2.0
     if dR is not None and R is not None:
         q = np.einsum("tli,tli->tl", H, vw) / R

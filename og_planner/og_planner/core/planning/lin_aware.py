@@ -10,11 +10,12 @@ counts on is not there (``docs/LINEARIZATION_AWARE.md``).
 This module evaluates ``J_t`` over the distribution of the true state
 ``x_t ~ N(x^p_t, Sigma_t)`` instead.  With ``e_t = x_t - x_hat_t`` and
 ``d_t = x_hat_t - x^p_t`` (uncorrelated in the linear-Gaussian closed loop) and the
-tracker's feedback ``u_t = u^p_t - L_t d_t`` (:func:`og_planner.core.planning.feedback.lqr_gains`,
-the default weights of the tracker and the Monte Carlo), for ``t = 1..K``::
+tracker's feedback ``u_t = u^p_t - L_t d_t`` (:func:`og_planner.core.planning.feedback.lqr_gains`
+along the nominal path, ``A_t, B_t, G_t`` at ``(x^p_t, u^p_t)``, the default weights of the
+tracker and the Monte Carlo), for ``t = 1..K``::
 
-    P^-_t      = A P^+_{t-1} A^T + G Sigma_w G^T                    (eq. LA-1)
-    D^-_t      = F_{t-1} D^+_{t-1} F_{t-1}^T,  F_t = A - B L_t,  D^+_0 = 0   (eq. LA-2)
+    P^-_t      = A_{t-1} P^+_{t-1} A_{t-1}^T + G_{t-1} Sigma_w G_{t-1}^T       (eq. LA-1)
+    D^-_t      = F_{t-1} D^+_{t-1} F_{t-1}^T,  F_t = A_t - B_t L_t,  D^+_0 = 0   (eq. LA-2)
     Sigma_t    = P^-_t + D^-_t                                      (eq. LA-3)
     J_t        = information of h over N(x^p_t, Sigma_t)            (eq. LA-4 / LA-5)
     P^+_t      = (I + P^-_t J_t)^{-1} P^-_t                         (eq. LA-6)
@@ -47,10 +48,35 @@ unscented transform with ``kappa = 3 - n = 1`` (``2 n + 1 = 5`` points, Julier &
 
 As ``Sigma -> 0`` both constructions tend to ``H(x^p)^T R^{-1} H(x^p)``, i.e. T-LQG.
 
-Gradients are exact (reverse mode through eqs. LA-1..LA-7, the regression and the
-Cholesky factor; Murray 2016 for the Cholesky adjoint ``Sbar = sym(L^{-T} Phi(L^T Lbar)
-L^{-1})``).  The motion model must have constant Jacobians with the identity dynamics of
-the paper (the 2-D single integrator): then ``F_t`` does not depend on the plan.
+The heading.  Every observation row is ``h_i(x) = g_i(p) + c_i theta`` with a constant
+``c_i`` (``ObservationModel.heading_jacobian``: -1 on a bearing relative to the heading,
+else 0) and ``R_ii`` a function of the position ``p`` only.  Then the expectation over the
+full state ``N(x^p, Sigma)`` needs the position marginal ``N(p^p, Sigma_pp)`` only: for
+``efim`` ``H(x) = [dg/dp(p), c]`` and ``R(p)``; for ``slr`` (Stein's lemma, exact for a
+Gaussian) ``Hbar = [E dg/dp, c]`` and ``Omega = Cov(g) - E[dg/dp] Sigma_pp E[dg/dp]^T``, the
+position regression.  The same holds for the quadratures themselves, not only in the limit:
+the 3-D product rule ``gh`` (27 nodes) and the 3-D ``ut`` with ``kappa = 3 - n = 0``
+(lower-triangular ``L``, position first) project onto the 2-D rules used here, and the
+linear heading term is integrated exactly, so the full-state regression equals the
+position-node regression with the heading column appended (tested to 1e-11), as long as
+no node's bearing wraps around (a spread that surrounds a beacon: then the regression of a
+wrapped angle is ill-defined either way, and the position nodes, which keep the heading's
+linear part out of the wrap, are the better behaved).  Hence the
+nodes are position nodes (the heading held at its nominal value) and ``J_t`` is the
+full-state ``Hbar^T (E[R] + Omega)^{-1} Hbar`` with the heading column: position, heading
+and cross terms.  ``J_t`` depends on ``(p^p_t, Sigma_t,pp)`` only, so its adjoint has no
+heading or heading-covariance component.  (Were ``h`` non-linear in the heading, the
+nodes would have to cover it.)
+
+Gradients are exact: reverse mode through eqs. LA-1..LA-7, the regression and the
+Cholesky factor (Murray 2016 for the Cholesky adjoint ``Sbar = sym(L^{-T} Phi(L^T Lbar)
+L^{-1})``) and, when the Jacobians depend on the plan (the unicycle), through ``A_t, G_t``
+in eq. LA-1, through ``F_t = A_t - B_t L_t`` in eq. LA-2 and through the LQR Riccati
+recursion of ``L_t`` (:func:`~og_planner.core.planning.feedback.lqr_gains_vjp`); the
+caller maps ``(Abar, Bbar, Gbar)`` to the controls with
+:meth:`~og_planner.core.models.motion_model.MotionModel.jacobian_vjp`.  With the identity
+dynamics of the paper (the single integrator) ``F_t`` does not depend on the plan and the
+gains are computed once.
 
 No rclpy import here (numpy only).
 """
@@ -68,10 +94,11 @@ from og_planner.core.planning.feedback import (
     DEFAULT_LQR_CONTROL_WEIGHT,
     DEFAULT_LQR_STATE_WEIGHT,
     lqr_gains,
+    lqr_gains_vjp,
     resolve_weight,
 )
 from og_planner.core.models.problem import PlanningProblem
-from og_planner.core.planning.gramian import information_vjp
+from og_planner.core.planning.gramian import information_rows, information_vjp
 from og_planner.core.estimation.regression import (
     DEFAULT_QUADRATURE,
     node_measurements,
@@ -138,7 +165,7 @@ class LinAwareModel:
     Parameters
     ----------
     problem : PlanningProblem
-        Validated problem with the identity dynamics (single integrator).
+        Validated problem (any motion and observation model).
     construction : {"slr", "efim"}, optional
     quadrature : {"gh", "ut"}, optional
     lqr_state_weight, lqr_control_weight : sequence of float, optional
@@ -147,14 +174,17 @@ class LinAwareModel:
     Raises
     ------
     ProblemError
-        Unknown names, or a motion model without identity dynamics (field ``objective``).
+        Unknown names or bad weights.
 
     Attributes (after :meth:`forward`)
     ----------------------------------
     P_post, D_post, Sigma : ndarray, shape (K + 1, n, n)
         ``P^+_t``, ``D^+_t`` and ``Sigma_t`` (index 0: the prior, 0, the prior).
-    J : ndarray, shape (K + 1, 2, 2)
-        Position information ``J_t`` (index 0 unused, zero).
+    J : ndarray, shape (K + 1, m, m)
+        Information ``J_t`` (index 0 unused, zero): its position block (``m = 2``) when ``h``
+        does not depend on the heading, else the full state (``m = n``).
+    F : ndarray, shape (K, n, n)
+        ``F_t = A_t - B_t L_t`` (set at construction for identity dynamics).
     """
 
     def __init__(self, problem: PlanningProblem, construction: str = DEFAULT_CONSTRUCTION,
@@ -162,78 +192,102 @@ class LinAwareModel:
                  lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
                  lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT) -> None:
         self.construction, self.quadrature = check_construction(construction, quadrature)
-        motion = problem.motion()
-        if not getattr(motion, "identity_dynamics", False):
-            raise ProblemError.for_field(
-                "objective", "lin_aware",
-                f"needs identity dynamics (single integrator), not {motion.name}")
+        self.motion = motion = problem.motion()
+        self.identity = bool(getattr(motion, "identity_dynamics", False))
         self.obs = problem.observation()
         self.K = K = int(problem.horizon)
         self.n = n = motion.n_x
         eye = np.eye(n)
-        Wx = resolve_weight(lqr_state_weight, n, "lqr_state_weight")
-        Wu = resolve_weight(lqr_control_weight, motion.n_u, "lqr_control_weight")
-        gains = lqr_gains([eye] * K, [eye] * K, Wx, Wu)
-        self.F = np.array([eye - L for L in gains])  # F_t = A - B L_t, t = 0..K-1
+        self.Wx = Wx = resolve_weight(lqr_state_weight, n, "lqr_state_weight")
+        self.Wu = Wu = resolve_weight(lqr_control_weight, motion.n_u, "lqr_control_weight")
+        if self.identity:
+            gains = lqr_gains([eye] * K, [eye] * K, Wx, Wu)
+            self.F = np.array([eye - L for L in gains])  # F_t = A - B L_t, t = 0..K-1
         self.P0 = 0.5 * (problem.initial_covariance + problem.initial_covariance.T)
         self.Qw = 0.5 * (problem.process_noise + problem.process_noise.T)
         self.xi, self.w = quadrature_rule(self.quadrature)
-        self.bearing = self.obs.kind == "bearing"
-        self.has_dR = self.obs.distance_coeff != 0.0
+        self.has_dR = self.obs.has_noise_gradient
+        # rows of the information: position (m = 2) or full state with the heading column
+        self.m = information_rows(self.obs, np.zeros((self.obs.n_z, 2)), n).shape[-1]
 
     # ------------------------------------------------------------------ forward
     def _information(self, x: np.ndarray, S: np.ndarray, tape: dict) -> np.ndarray:
+        """``J_t`` (m, m) over ``N(x[:2], S)`` (``S`` the 2 x 2 position block)."""
         Lc = _chol2(S)
         Linv = _inv(Lc)
         Xs = position_nodes(x, Lc, self.xi)
         w = self.w
         if self.construction == "efim":
             Hs, Hess, Rs, dR = self.obs.derivatives(Xs)
-            tape.update(Lc=Lc, Linv=Linv, Hs=Hs, Hess=Hess, Rs=Rs, dR=dR)
-            Hw = Hs / Rs[..., None]
-            return np.einsum("j,jla,jlb->ab", w, Hw, Hs)
-        Hs, Rs = self.obs.jacobians(Xs)
-        dR = (2.0 * self.obs.distance_coeff) * (Xs[:, None, :2] - self.obs.landmarks[None])
+            Hm = information_rows(self.obs, Hs, self.n)
+            tape.update(Lc=Lc, Linv=Linv, Hs=Hm, Hess=Hess, Rs=Rs, dR=dR)
+            Hw = Hm / Rs[..., None]
+            return np.einsum("j,jla,jlb->ab", w, Hw, Hm)
+        if self.has_dR:
+            Hs, Hess, Rs, dR = self.obs.derivatives(Xs)
+        else:
+            Hs, Rs = self.obs.jacobians(Xs)
+            dR = None
         tape.update(Lc=Lc, Linv=Linv, Hs=Hs, Rs=Rs, dR=dR)
         y = node_measurements(self.obs, Xs, x)
         _, M, Dy, Om = statistical_regression(y, self.xi, w)
         Re = np.diag(w @ Rs) + Om
-        N = M @ Linv
+        N = information_rows(self.obs, M @ Linv, self.n)  # Hbar (with the heading column)
         G = np.linalg.solve(Re, N)
         tape.update(M=M, Dy=Dy, N=N, G=G, Re=Re)
-        J2 = N.T @ G
-        return 0.5 * (J2 + J2.T)
+        J = N.T @ G
+        return 0.5 * (J + J.T)
 
-    def forward(self, X: np.ndarray, deadline: Optional[float] = None) -> float:
-        """``sum_{t=1}^K tr P^+_t`` along the nominal states ``X`` (shape ``(K + 1, n)``).
+    def forward(self, X: np.ndarray, U: Optional[np.ndarray] = None,
+                deadline: Optional[float] = None) -> float:
+        """``sum_{t=1}^K tr P^+_t`` along the nominal path ``X`` (K + 1, n), ``U`` (K, n_u).
 
+        ``U`` may be omitted for identity dynamics (the Jacobians do not depend on it).
         ``deadline``: a ``time.perf_counter()`` value after which the pass raises
         :class:`~og_planner.core.planning.ipm.DeadlineError` (None: no limit).
         """
-        K, n = self.K, self.n
+        K, n, m = self.K, self.n, self.m
         eye = np.eye(n)
+        if self.identity:
+            F, A, Qw = self.F, None, None
+        else:
+            if U is None:
+                raise ValueError(f"lin_aware on {self.motion.name}: forward needs the controls")
+            self.X, self.U = X, U
+            A, B, G = self.motion.jacobians(X, U)
+            self.L = np.array(lqr_gains(A, B, self.Wx, self.Wu))
+            self.A, self.B, self.G = A, B, G
+            self.F = F = A - B @ self.L
+            Qw = G @ self.Qw @ np.swapaxes(G, 1, 2)
         P = np.empty((K + 1, n, n))
         D = np.zeros((K + 1, n, n))
         Sig = np.empty((K + 1, n, n))
-        J = np.zeros((K + 1, 2, 2))
+        J = np.zeros((K + 1, m, m))
         P[0] = Sig[0] = self.P0
         tapes = [None] * (K + 1)
         total = 0.0
         for t in range(1, K + 1):
             if deadline is not None and not t % 32 and time.perf_counter() > deadline:
                 raise DeadlineError
-            Pm = P[t - 1] + self.Qw
-            Dm = self.F[t - 1] @ D[t - 1] @ self.F[t - 1].T
+            if A is None:
+                Pm = P[t - 1] + self.Qw
+            else:
+                Pm = A[t - 1] @ P[t - 1] @ A[t - 1].T + Qw[t - 1]
+                Pm = 0.5 * (Pm + Pm.T)
+            Dm = F[t - 1] @ D[t - 1] @ F[t - 1].T
             Sg = Pm + Dm
             tape = {"Pm": Pm}
-            J2 = self._information(X[t], Sg[:2, :2], tape)
-            Jf = np.zeros((n, n))
-            Jf[:2, :2] = J2
+            Jm = self._information(X[t], Sg[:2, :2], tape)
+            if m == n:
+                Jf = Jm
+            else:
+                Jf = np.zeros((n, n))
+                Jf[:m, :m] = Jm
             T = _inv(eye + Pm @ Jf)
             Y = T @ Pm
             Y = 0.5 * (Y + Y.T)
             tape.update(T=T)
-            P[t], D[t], Sig[t], J[t] = Y, Dm + Pm - Y, Sg, J2
+            P[t], D[t], Sig[t], J[t] = Y, Dm + Pm - Y, Sg, Jm
             tapes[t] = tape
             total += float(np.trace(Y))
         self.P_post, self.D_post, self.Sigma, self.J = P, D, Sig, J
@@ -241,21 +295,23 @@ class LinAwareModel:
         return total
 
     # ------------------------------------------------------------------ adjoint
-    def _information_vjp(self, J2bar: np.ndarray, tape: dict) -> Tuple[np.ndarray, np.ndarray]:
-        """``(xbar (2,), Sbar (2, 2))`` of ``<J2bar, J_t>``."""
+    def _information_vjp(self, Jbar: np.ndarray, tape: dict) -> Tuple[np.ndarray, np.ndarray]:
+        """``(xbar (2,), Sbar (2, 2))`` of ``<Jbar, J_t>`` (``Jbar`` (m, m))."""
         w, xi = self.w, self.xi
         Lc, Linv, Hs, Rs, dR = tape["Lc"], tape["Linv"], tape["Hs"], tape["Rs"], tape["dR"]
         if self.construction == "efim":
             nJ = xi.shape[0]
-            chibar = information_vjp(np.broadcast_to(J2bar, (nJ, 2, 2)), Hs, tape["Hess"], Rs,
-                               dR if self.has_dR else None) * w[:, None]
+            chibar = information_vjp(np.broadcast_to(Jbar, (nJ,) + Jbar.shape), Hs,
+                                     tape["Hess"], Rs,
+                                     dR if self.has_dR else None) * w[:, None]
         else:
             M, Dy, N, G = tape["M"], tape["Dy"], tape["N"], tape["G"]
-            Nbar = 2.0 * G @ J2bar
-            Rebar = -G @ J2bar @ G.T
+            Nbar = (2.0 * G @ Jbar)[:, :2]  # the heading column is constant
+            Np = N[:, :2]
+            Rebar = -G @ Jbar @ G.T
             Rebar = 0.5 * (Rebar + Rebar.T)
             Mbar = -2.0 * Rebar @ M + Nbar @ Linv.T
-            Lbar0 = -N.T @ Nbar @ Linv.T
+            Lbar0 = -Np.T @ Nbar @ Linv.T
             ybar = w[:, None] * (xi @ Mbar.T + 2.0 * Dy @ Rebar)
             chibar = np.einsum("jl,jli->ji", ybar, Hs)
             if self.has_dR:
@@ -266,14 +322,31 @@ class LinAwareModel:
             Lbar = Lbar + Lbar0
         return xbar, _chol_vjp(Lc, Linv, Lbar)
 
-    def backward(self, deadline: Optional[float] = None) -> np.ndarray:
-        """Adjoint ``d objective / d x^p_t`` of the last :meth:`forward`, shape ``(K + 1, n)``.
+    def backward(self, deadline: Optional[float] = None
+                 ) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray],
+                            Optional[np.ndarray]]:
+        """Adjoint of the last :meth:`forward`.
 
         ``deadline`` as for :meth:`forward`.
+
+        Returns
+        -------
+        xbar : ndarray, shape (K + 1, n)
+            Direct sensitivities ``d objective / d x^p_t`` (through ``J_t``).
+        Abar, Bbar, Gbar : ndarray, shapes (K, n, n), (K, n, n_u), (K, n, n_w), or None
+            Sensitivities to ``A_t, B_t, G_t`` (eqs. LA-1, LA-2 and the LQR gains), for
+            :meth:`~og_planner.core.models.motion_model.MotionModel.jacobian_vjp`; None
+            for identity dynamics (nothing depends on them).
         """
-        K, n = self.K, self.n
+        K, n, m = self.K, self.n, self.m
         eye = np.eye(n)
         xbar = np.zeros((K + 1, n))
+        ident = self.identity
+        if not ident:
+            A, G, F = self.A, self.G, self.F
+            Abar = np.empty((K, n, n))
+            Gbar = np.empty((K, n, G.shape[2]))
+            Fbar = np.empty((K, n, n))
         Pb = np.zeros((n, n))  # adjoint of P^+_t from step t + 1
         Db = np.zeros((n, n))  # adjoint of D^+_t
         for t in range(K, 0, -1):
@@ -286,11 +359,26 @@ class LinAwareModel:
             Dmb = Db.copy()
             Jb = -(Y @ Yb @ Y)
             Jb = 0.5 * (Jb + Jb.T)
-            xb, Sb = self._information_vjp(Jb[:2, :2], tape)
+            xb, Sb = self._information_vjp(Jb[:m, :m], tape)
             xbar[t, :2] = xb
             Pmb[:2, :2] += Sb
             Dmb[:2, :2] += Sb
             Pmb = 0.5 * (Pmb + Pmb.T)
-            Db = self.F[t - 1].T @ Dmb @ self.F[t - 1]
-            Pb = Pmb
-        return xbar
+            if ident:
+                Db = self.F[t - 1].T @ Dmb @ self.F[t - 1]
+                Pb = Pmb
+                continue
+            At, Ft = A[t - 1], F[t - 1]
+            Abar[t - 1] = 2.0 * Pmb @ At @ self.P_post[t - 1]
+            Gbar[t - 1] = 2.0 * Pmb @ G[t - 1] @ self.Qw
+            Fbar[t - 1] = 2.0 * Dmb @ Ft @ self.D_post[t - 1]
+            Pb = At.T @ Pmb @ At
+            Db = Ft.T @ Dmb @ Ft
+        if ident:
+            return xbar, None, None, None
+        # F_t = A_t - B_t L_t, and L_t through the Riccati recursion of the LQR gains
+        Lbar = -np.swapaxes(self.B, 1, 2) @ Fbar
+        Abar += Fbar
+        Bbar = -Fbar @ np.swapaxes(self.L, 1, 2)
+        Ab, Bb = lqr_gains_vjp(self.A, self.B, self.Wx, self.Wu, Lbar)
+        return xbar, Abar + Ab, Bbar + Bb, Gbar

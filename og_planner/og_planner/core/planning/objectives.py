@@ -204,7 +204,7 @@ class PlanFunctions:
         self.identity = bool(getattr(self.motion, "identity_dynamics", False))
         self.fast2 = self.identity and self.n == 2
         self.weighted = objective == "sfim"
-        self.has_dR = self.obs.distance_coeff != 0.0
+        self.has_dR = self.obs.has_noise_gradient
         if self.identity:
             Qw = self.Sw  # G = I
             self._qw = (float(Qw[0, 0]), float(Qw[1, 1]), float(Qw[0, 1])) if self.n == 2 else None
@@ -231,7 +231,7 @@ class PlanFunctions:
         if self.objective == "tlqg":
             self._forward_tlqg(X)
         elif self.lin_aware is not None:
-            self.value = self.lin_aware.forward(X, deadline)
+            self.value = self.lin_aware.forward(X, U, deadline)
         else:
             self._forward_gramian(X)
         if self.has_W:
@@ -316,7 +316,7 @@ class PlanFunctions:
     def _backward(self, deadline: Optional[float] = None) -> np.ndarray:
         K, n = self.K, self.n
         xbar = np.zeros((K + 1, n))
-        Abar = None
+        Abar = Bbar = None
         if self.objective == "tlqg":
             if self.fast2:
                 Jbar = self._tlqg_adjoint_2()
@@ -326,8 +326,7 @@ class PlanFunctions:
             xbar[1:, :2] = information_vjp(Jbar, self._H, self._Hess, R,
                                      self._dR if self.has_dR else None)
         elif self.lin_aware is not None:
-            xbar = self.lin_aware.backward(deadline)
-            Gbar = None
+            xbar, Abar, Bbar, Gbar = self.lin_aware.backward(deadline)
         else:
             Cbar, Abar = self._gramian_adjoint()
             R = self._R if self.weighted else None
@@ -337,7 +336,7 @@ class PlanFunctions:
         if self.identity:
             ubar = self.motion.state_vjp(None, None, xbar)
         else:
-            xa, ua = self.motion.jacobian_vjp(self.X, self.U, Abar, Gbar)
+            xa, ua = self.motion.jacobian_vjp(self.X, self.U, Abar, Gbar, Bbar)
             xbar[:K] += xa
             ubar = self.motion.state_vjp(self.A, self.B, xbar) + ua
         if self.has_W:
