@@ -1,7 +1,8 @@
 """Adjoint gradients against central finite differences.
 
 Every objective/measure and both constraints (relative error <= 1e-6), for the single
-integrator and the unicycle and all three observation kinds.
+integrator and the unicycle (bearings relative to its heading) and every observation model,
+with distance-dependent noise and beacon covariances.
 """
 
 import itertools
@@ -18,9 +19,13 @@ SEED = 2024
 H = 1e-6
 
 
-def _problem(motion, kind, coeff=0.0, weight=0.0):
+def _problem(motion, kind, coeff=0.0, weight=0.0, beacon=0.0):
     d = load_scenario("paper_range_squared").to_dict()
     d.update(observation_model=kind, distance_coeff=coeff, initial_controls=None)
+    if kind == "range_bearing":
+        d["bearing_noise"] = 0.02
+    if beacon:
+        d["landmark_covariances"] = [(beacon * np.eye(2)).tolist()] * len(d["landmarks"])
     d["control_weight"] = (weight * np.array([[1.0, 0.2], [0.2, 0.5]])).tolist()
     if motion == "unicycle":
         d.update(
@@ -45,7 +50,8 @@ def _fd(fun, z):
 CASES = [
     (motion, kind, obj, meas)
     for motion, kind in itertools.product(["single_integrator", "unicycle"],
-                                          ["range", "range_squared", "bearing"])
+                                          ["range", "range_squared", "bearing",
+                                           "range_bearing"])
     for obj, meas in [("tlqg", None)] + [(o, m) for o in ("og", "sfim") for m in MEASURES]
 ]
 
@@ -53,8 +59,9 @@ CASES = [
 @pytest.mark.parametrize("motion,kind,objective,measure", CASES)
 def test_objective_gradient_matches_fd(motion, kind, objective, measure):
     rng = np.random.default_rng(SEED)
-    for coeff, weight in [(0.0, 0.0), (0.05, 0.3)]:
-        p = _problem(motion, kind, coeff, weight)
+    for coeff, weight, beacon in [(0.0, 0.0, 0.0), (0.05, 0.3, 0.0), (0.0, 0.0, 0.01),
+                                  (0.05, 0.3, 0.01)]:
+        p = _problem(motion, kind, coeff, weight, beacon)
         f = PlanFunctions(p, objective, measure)
         z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()
         g = f.grad(z).copy()
@@ -62,11 +69,12 @@ def test_objective_gradient_matches_fd(motion, kind, objective, measure):
         if (objective != "tlqg" and measure == "neg_trace" and kind == "range"
                 and motion == "single_integrator" and (coeff == 0.0 or objective == "og")
                 and weight == 0.0):
-            # paper eq. (trace OG rs): tr Q = (K+1) L is constant -> zero gradient
+            # paper eq. (trace OG rs): tr Q = (K+1) L is constant -> zero gradient (an
+            # isotropic beacon covariance s I adds the constant s to every range row's R)
             assert np.abs(g).max() < 1e-10 and np.abs(fd).max() < 1e-6
             continue
         err = np.linalg.norm(g - fd) / np.linalg.norm(fd)
-        assert err <= 1e-6, (coeff, weight, err)
+        assert err <= 1e-6, (coeff, weight, beacon, err)
 
 
 @pytest.mark.parametrize("motion", ["single_integrator", "unicycle"])
@@ -84,12 +92,16 @@ def test_constraint_jacobian_matches_fd(motion):
     np.testing.assert_allclose(c[:-1], 0.8**2 - np.sum(U**2, axis=1), atol=1e-14)
 
 
-@pytest.mark.parametrize("kind", ["range", "range_squared", "bearing"])
+@pytest.mark.parametrize("kind", ["range", "range_squared", "bearing", "range_bearing"])
 @pytest.mark.parametrize("coeff,weight", [(0.0, 0.0), (0.05, 0.3)])
-def test_tlqg_hessian_matches_fd_of_gradient(kind, coeff, weight):
-    """Exact second-order-adjoint Hessian (used by the interior-point solver)."""
+@pytest.mark.parametrize("beacon", [0.0, 0.01])
+def test_tlqg_hessian_matches_fd_of_gradient(kind, coeff, weight, beacon):
+    """Exact second-order-adjoint Hessian (used by the interior-point solver).
+
+    With beacon covariances ``d^2 R / dp^2`` has Hessian and third-derivative terms.
+    """
     rng = np.random.default_rng(SEED)
-    p = _problem("single_integrator", kind, coeff, weight)
+    p = _problem("single_integrator", kind, coeff, weight, beacon)
     f = PlanFunctions(p, "tlqg")
     assert f.has_hessian
     z = (p.initial_guess() + 0.1 * rng.normal(size=(p.horizon, 2))).ravel()

@@ -55,21 +55,30 @@ def test_sfim_is_gramian_over_sigma(kind):
     np.testing.assert_allclose(sfim(SingleIntegrator(), obs, X, U), Q / sigma, rtol=1e-13)
 
 
-def test_gramian_unicycle_matches_definition():
+@pytest.mark.parametrize("kind", ["range", "bearing", "range_bearing"])
+def test_gramian_unicycle_matches_definition(kind):
+    # bearings relative to the heading: H has the heading column (the full-state H of the
+    # observation model), R the beacon covariances
     rng = np.random.default_rng(SEED)
     model = Unicycle(dt=0.5)
-    obs = make_observation_model("range", rng.normal(size=(2, 2)), 0.1)
+    obs = make_observation_model(kind, rng.normal(size=(2, 2)), 0.1, bearing_variance=0.02,
+                                 landmark_covariances=[0.01 * np.eye(2)] * 2,
+                                 heading_index=model.heading_index)
     U = rng.normal(size=(5, 2))
     X = model.rollout(np.array([1.0, 2.0, 0.3]), U)
-    Q_ref = np.zeros((3, 3))
+    Q_ref, F_ref = np.zeros((3, 3)), np.zeros((3, 3))
     Phi = np.eye(3)
     for t in range(6):
         H = obs.H(X[t])
         Q_ref += Phi.T @ H.T @ H @ Phi
+        F_ref += Phi.T @ H.T @ np.linalg.solve(obs.R(X[t]), H) @ Phi
         if t < 5:
             Phi = model.A(X[t], U[t]) @ Phi
+    if kind != "range":
+        assert np.abs(obs.H(X[0])[:, 2]).max() == 1.0
     np.testing.assert_allclose(observability_gramian(model, obs, X, U), Q_ref, rtol=1e-12,
                                atol=1e-14)
+    np.testing.assert_allclose(sfim(model, obs, X, U), F_ref, rtol=1e-12, atol=1e-14)
 
 
 def test_measures_match_definitions():

@@ -107,10 +107,15 @@ def test_planner_kernel_equals_joseph_recursion(scenario):
                                              rel=1e-14)
 
 
-def test_planner_kernel_equals_joseph_recursion_unicycle():
+@pytest.mark.parametrize("kind", ["range", "bearing", "range_bearing"])
+def test_planner_kernel_equals_joseph_recursion_unicycle(kind):
+    # bearings relative to the heading (the heading column of H), uncertain beacons
     rng = np.random.default_rng(SEED)
     p = load_scenario("paper_range").copy(
         motion_model="unicycle",
+        observation_model=kind,
+        bearing_noise=0.02,
+        landmark_covariances=[(0.01 * np.eye(2)).tolist()] * 2,
         start_mean=[-1.5, -0.5, 1.2],
         initial_covariance=np.diag([0.2, 0.2, 0.05]).tolist(),
         process_noise=np.diag([0.1, 0.3, 0.01]).tolist(),
@@ -120,8 +125,10 @@ def test_planner_kernel_equals_joseph_recursion_unicycle():
     U = p.initial_guess() + 0.1 * rng.normal(size=(7, 2))
     X = rollout(Unicycle(), p.start_mean, U)
     ev = covariance_evolution(Unicycle(), p.observation(), X, U, p.initial_covariance,
-                              p.process_noise)
+                              p.process_noise, form="joseph")
     assert funcs.fun(U.ravel()) == pytest.approx(ev.sum_trace, rel=1e-12)
+    if kind != "range":
+        assert np.abs(ev.H[0][:, 2]).max() == 1.0
 
 
 def test_covariance_evolution_indexing_and_linearization_point():

@@ -201,6 +201,20 @@ def test_objective_tends_to_tlqg_as_the_noise_vanishes(name):
     assert gaps[2] < 1e-3
 
 
+@pytest.mark.parametrize("kind", ["range", "range_bearing"])
+def test_unicycle_objective_tends_to_tlqg_as_the_noise_vanishes(kind):
+    # the heading column of the bearings in lin_aware's J_t and in T-LQG's alike
+    p = _unicycle(kind)
+    gaps = []
+    for k in (1e-2, 1e-3, 1e-4):
+        q = _scaled(p, k).copy(bearing_noise=k * p.bearing_noise).validate()
+        z = q.initial_guess().reshape(-1)
+        t = PlanFunctions(q, "tlqg").fun(z)
+        gaps.append(PlanFunctions(q, "lin_aware").fun(z) / t - 1.0)
+    assert gaps[0] > gaps[1] > gaps[2] > 0
+    assert gaps[2] < 1e-3
+
+
 def test_optimum_tends_to_the_tlqg_optimum_range_squared():
     # range-squared: Omega = tr(S^2)/2 with S ~ k, R ~ k, so the gap is linear in k.
     p = load_scenario("paper_range_squared")

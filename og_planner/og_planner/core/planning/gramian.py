@@ -70,12 +70,13 @@ EIG_FLOOR_ABS = 1e-15
 
 
 def position_information(H: np.ndarray, R: np.ndarray, weighted: bool) -> np.ndarray:
-    """Position blocks ``C_t = sum_i w_i h_i h_i^T`` of ``H_t^T R_t^{-1} H_t`` (or ``H_t^T H_t``).
+    """Leading blocks ``C_t = sum_i w_i h_i h_i^T`` of ``H_t^T R_t^{-1} H_t`` (or ``H_t^T H_t``).
 
     Parameters
     ----------
-    H : ndarray, shape (T, L, 2)
-        ``dh_i/dp`` at each state.
+    H : ndarray, shape (T, L, m)
+        The rows of :func:`information_rows`: ``dh_i/dp`` (``m = 2``, the position block) or
+        the full-state rows with the heading column (``m = n_x``).
     R : ndarray, shape (T, L)
         Variances ``R_ii``.
     weighted : bool
@@ -83,7 +84,7 @@ def position_information(H: np.ndarray, R: np.ndarray, weighted: bool) -> np.nda
 
     Returns
     -------
-    ndarray, shape (T, 2, 2)
+    ndarray, shape (T, m, m)
     """
     Hw = H / R[..., None] if weighted else H
     return np.einsum("tli,tlj->tij", Hw, H)
@@ -112,8 +113,8 @@ def information_recursion(C2: np.ndarray, A: Optional[np.ndarray],
 
     Parameters
     ----------
-    C2 : ndarray, shape (K + 1, 2, 2)
-        Position blocks of ``C_t`` (:func:`position_information`).
+    C2 : ndarray, shape (K + 1, m, m)
+        Leading blocks of ``C_t`` (:func:`position_information`; the rest is zero).
     A : ndarray, shape (K, n, n), or None
         ``A_t``; ``None`` for identity dynamics (then ``Q = sum_t C_t``).
     n : int
@@ -126,16 +127,17 @@ def information_recursion(C2: np.ndarray, A: Optional[np.ndarray],
     V : ndarray, shape (K + 1, n, n), or None
         The partial sums ``V_t`` (the adjoint needs them); ``None`` for identity dynamics.
     """
+    m = C2.shape[-1]
     if A is None:
         Q = np.zeros((n, n))
-        Q[:2, :2] = C2.sum(axis=0)
+        Q[:m, :m] = C2.sum(axis=0)
         return 0.5 * (Q + Q.T), None
     K = A.shape[0]
     V = np.zeros((K + 1, n, n))
-    V[K, :2, :2] = C2[K]
+    V[K, :m, :m] = C2[K]
     for t in range(K - 1, -1, -1):
         V[t] = A[t].T @ V[t + 1] @ A[t]
-        V[t, :2, :2] += C2[t]
+        V[t, :m, :m] += C2[t]
     return 0.5 * (V[0] + V[0].T), V
 
 
@@ -145,8 +147,9 @@ def _information_sum(
     X = np.asarray(X, dtype=float)
     U = np.asarray(U, dtype=float)
     Hpos, R = obs.jacobians(X)
+    H = information_rows(obs, Hpos, motion.n_x)
     A = None if getattr(motion, "identity_dynamics", False) else motion.jacobians(X, U)[0]
-    return information_recursion(position_information(Hpos, R, weighted), A, motion.n_x)[0]
+    return information_recursion(position_information(H, R, weighted), A, motion.n_x)[0]
 
 
 def observability_gramian(
@@ -179,7 +182,8 @@ def sfim(motion: MotionModel, obs: ObservationModel, X: np.ndarray, U: np.ndarra
     -------
     ndarray, shape (n_x, n_x)
         ``sum_{t=0}^{K} Phi_t^T H_t^T R_t^{-1} H_t Phi_t``; equals
-        ``Q / sigma_nu`` when ``R_t = sigma_nu I`` (``distance_coeff = 0``).
+        ``Q / sigma_nu`` when ``R_t = sigma_nu I`` (one noise variance, ``c = 0``, no
+        landmark covariances).
     """
     return _information_sum(motion, obs, X, U, weighted=True)
 

@@ -8,7 +8,14 @@ of ``<Lambda_{t+1}, Psi>`` in ``(P, x)`` (5 x 5, batched over ``t``)::
     d^2 Y[1,2] = dT_2 dP_1 T^T + T dP_1 dT_2^T - dY_2 dJ_1 Y - Y dJ_1 dY_2 - Y J''[1,2] Y
     dT = -T (dP J + P^- dJ) T,    dY = T dP T^T - Y dJ Y
 
-``J''`` uses third derivatives of ``h`` (:meth:`ObservationModel.third_contracted`).
+``J''`` uses third derivatives of ``h`` (:meth:`ObservationModel.third_contracted`) and the
+second derivatives of ``1/R_ii``: with ``R_ii = sigma + c r_i^2 + h_i Sigma_l h_i^T`` (the
+beacon covariances, ``h_i = dh_i/dp``)::
+
+    d^2 R_ii / dp^2 = 2 c I + 2 (Hess_i Sigma_l Hess_i + sum_a (Sigma_l h_i)_a d^3 h_i / dp_a)
+
+exactly (beacon covariances extend this Hessian, they do not route to the quasi-Newton
+path; the single integrator has no heading, so ``h_i`` is the position gradient).
 Cost O(K n^3) for the stage terms plus one (5K x N)^T (5K x N) product.
 
 The inputs are the forward tape and the adjoints of
@@ -102,9 +109,17 @@ def tlqg_stage_hessians(f: Any) -> Tuple[np.ndarray, np.ndarray]:
         dJ += np.einsum("tlj,tla,tlb->tjab", gw, g, g)
         alpha = np.einsum("tla,tla->tl", g, v)
         c2 = 2.0 * f.obs.distance_coeff
+        # d^2 (1/R) = 2 dR dR^T / R^3 - d^2 R / R^2
         Hw = 2.0 * (dR[..., :, None] * dR[..., None, :]) * (w**3)[..., None, None]
         Hw[..., 0, 0] -= c2 * w * w
         Hw[..., 1, 1] -= c2 * w * w
+        cov = f.obs.landmark_covariances
+        if cov is not None:
+            # d^2 (h Sigma h^T) = 2 (Hess Sigma Hess + sum_a (Sigma h)_a d^3 h / dp_a)
+            Sg = cov[f.obs.row_landmarks]  # (L, 2, 2), one per row
+            d2R = np.matmul(np.matmul(Hs, Sg), Hs)
+            d2R += f.obs.third_contracted(f.X[1:], np.einsum("lij,tlj->tli", Sg, g), f._offs)
+            Hw -= (2.0 * w * w)[..., None, None] * d2R
         cross = np.einsum("tlj,tlk->tjk", gw, Hv)
         J2nd += np.einsum("tl,tljk->tjk", alpha, Hw) + 2.0 * (cross + np.swapaxes(cross, 1, 2))
     dJb = np.zeros((K, 5, 2, 2))

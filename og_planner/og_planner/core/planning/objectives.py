@@ -75,6 +75,7 @@ from og_planner.core.planning.gramian import (
     INVERSE_MEASURES,
     check_measure,
     information_recursion,
+    information_rows,
     information_vjp,
     is_singular,
     measure_value_and_gradient,
@@ -241,8 +242,9 @@ class PlanFunctions:
 
     def _forward_tlqg(self, X: np.ndarray) -> None:
         H, Hess, R, dR, self._offs = self.obs.derivatives(X[1:], with_offsets=True)
+        H = information_rows(self.obs, H, self.n)  # the heading column when h depends on it
         self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
-        J2 = np.swapaxes(H / R[..., None], 1, 2) @ H  # (K, 2, 2): sum_i h_i h_i^T / R_i
+        J2 = np.swapaxes(H / R[..., None], 1, 2) @ H  # (K, m, m): sum_i h_i h_i^T / R_i
         self._J2 = J2
         if self.fast2:
             self.value = self._tlqg_forward_2(J2)
@@ -287,8 +289,9 @@ class PlanFunctions:
         else:
             A, G = self.A, self.G
         Qw = G @ self.Sw @ np.swapaxes(G, 1, 2)
+        m = J2.shape[-1]
         J = np.zeros((K, n, n))
-        J[:, :2, :2] = J2
+        J[:, :m, :m] = J2
         T = np.empty((K, n, n))
         Y = np.empty((K + 1, n, n))
         Y[0] = P = self.P0
@@ -307,8 +310,9 @@ class PlanFunctions:
 
     def _forward_gramian(self, X: np.ndarray) -> None:
         H, Hess, R, dR = self.obs.derivatives(X)
+        H = information_rows(self.obs, H, self.n)
         self._H, self._Hess, self._R, self._dR = H, Hess, R, dR
-        C2 = position_information(H, R, self.weighted)  # (K+1, 2, 2)
+        C2 = position_information(H, R, self.weighted)  # (K+1, m, m)
         self.Q, self._V = information_recursion(C2, None if self.identity else self.A, self.n)
         self.value, self._Qbar = measure_value_and_gradient(self.Q, self.measure)
 
@@ -378,7 +382,8 @@ class PlanFunctions:
         K, n = self.K, self.n
         T, Y, A, G = self._T, self._Y, self._Amat, self._Gmat
         eye = np.eye(n)
-        Jbar = np.empty((K, 2, 2))
+        m = self._H.shape[-1]
+        Jbar = np.empty((K, m, m))
         ident = A is None
         Abar = None if ident else np.empty((K, n, n))
         Gbar = None if ident else np.empty((K, n, G.shape[2]))
@@ -386,7 +391,7 @@ class PlanFunctions:
         for t in range(K - 1, -1, -1):
             Yt = Y[t + 1]
             Jb = -(Yt @ Yb @ Yt)
-            Jbar[t] = Jb[:2, :2]
+            Jbar[t] = Jb[:m, :m]
             Pb = T[t].T @ Yb @ T[t]
             Pb = 0.5 * (Pb + Pb.T)
             if ident:
@@ -400,18 +405,19 @@ class PlanFunctions:
 
     def _gramian_adjoint(self) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         K, n = self.K, self.n
+        m = self._H.shape[-1]
         Qbar = 0.5 * (self._Qbar + self._Qbar.T)
         if self.identity:
-            return np.broadcast_to(Qbar[:2, :2], (K + 1, 2, 2)), None
+            return np.broadcast_to(Qbar[:m, :m], (K + 1, m, m)), None
         A, V = self.A, self._V
-        Cbar = np.empty((K + 1, 2, 2))
+        Cbar = np.empty((K + 1, m, m))
         Abar = np.empty((K, n, n))
         Vb = Qbar
         for t in range(K):
-            Cbar[t] = Vb[:2, :2]
+            Cbar[t] = Vb[:m, :m]
             Abar[t] = 2.0 * V[t + 1] @ A[t] @ Vb
             Vb = A[t] @ Vb @ A[t].T
-        Cbar[K] = Vb[:2, :2]
+        Cbar[K] = Vb[:m, :m]
         return Cbar, Abar
 
     # ------------------------------------------------------------------ public
