@@ -6,7 +6,7 @@ import scipy.linalg
 
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.execution.lqg import clip_control, lqg_control
-from og_planner.core.planning.feedback import lqr_gains, lqr_gains_vjp
+from og_planner.core.planning.feedback import LQRRecursion, lqr_gains
 
 SEED = 3
 
@@ -54,7 +54,9 @@ def test_lqr_gains_vjp_matches_finite_differences(final):
     def value(A, B):
         return float(np.sum(Lbar * np.array(lqr_gains(A, B, Wx, Wu, Wf))))
 
-    Abar, Bbar = lqr_gains_vjp(A, B, Wx, Wu, Lbar, Wf)
+    rec = LQRRecursion(A, B, Wx, Wu, Wf)
+    np.testing.assert_allclose(rec.gains, lqr_gains(A, B, Wx, Wu, Wf), rtol=1e-12, atol=1e-14)
+    Abar, Bbar = rec.vjp(Lbar)
     h = 1e-6
     for M, Mbar in ((A, Abar), (B, Bbar)):
         num = np.zeros_like(M)

@@ -12,7 +12,9 @@ finite-horizon backward Riccati recursion of the linearized system (eq. lineariz
 
 (the Joseph-like form keeps ``V_t`` symmetric PSD).  For time-invariant ``(A, B)`` and a
 long horizon ``L_0`` tends to the gain of :func:`scipy.linalg.solve_discrete_are`.
-:func:`resolve_weight` turns a weight parameter into a matrix.
+:class:`LQRRecursion` keeps the recursion for its exact adjoint (the ``lin_aware``
+objective's gradient through the gains); :func:`resolve_weight` turns a weight parameter
+into a matrix.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import scipy.linalg
 from og_planner.core.models.checks import finite_vector
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "lqr_gains_vjp",
+__all__ = ["DEFAULT_LQR_STATE_WEIGHT", "DEFAULT_LQR_CONTROL_WEIGHT", "lqr_gains", "LQRRecursion",
            "resolve_weight"]
 
 #: Default LQR state weight ``W_x`` of the tracker (``[s]`` = ``s I``; also terminal): the
@@ -67,10 +69,14 @@ def lqr_gains(
     ProblemError
         Mismatched shapes or a singular ``W_u + B^T V B``.
     """
-    return _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final)[0]
+    return _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final, _sym_solve)[0]
 
 
-def _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final):
+def _sym_solve(S: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    return scipy.linalg.solve(S, rhs, assume_a="sym")
+
+
+def _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final, solve):
     """``(gains, V, S)``: the gains, ``V_{t+1}`` and ``sym(W_u + B_t^T V_{t+1} B_t)`` per ``t``."""
     if len(A_list) != len(B_list):
         raise ProblemError.for_field("B_list", len(B_list),
@@ -89,7 +95,7 @@ def _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final):
         lhs = Wu + BtV @ B
         S = 0.5 * (lhs + lhs.T)
         try:
-            L = scipy.linalg.solve(S, BtV @ A, assume_a="sym")
+            L = solve(S, BtV @ A)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise ProblemError.for_field(
                 "Wu", Wu, f"W_u + B^T V B singular at t = {t} ({exc}); use a positive definite W_u"
@@ -101,66 +107,82 @@ def _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final):
     return gains, V_next, S_all
 
 
-def lqr_gains_vjp(
-    A_list: Sequence[np.ndarray],
-    B_list: Sequence[np.ndarray],
-    Wx: np.ndarray,
-    Wu: np.ndarray,
-    Lbar: np.ndarray,
-    Wx_final: Optional[np.ndarray] = None,
-) -> Tuple[np.ndarray, np.ndarray]:
-    """Adjoint of :func:`lqr_gains`: the gradient of ``sum_t <Lbar_t, L_t>`` in ``A_t, B_t``.
+class LQRRecursion:
+    """The Riccati recursion of :func:`lqr_gains`, kept for its adjoint :meth:`vjp`.
 
-    Reverse mode through the Riccati recursion (the recursion runs backward in ``t``, its
-    adjoint forward from ``Vbar_0 = 0``; ``V_K`` is constant).  With ``S = W_u + B^T V' B``,
-    ``N = B^T V' A``, ``L = S^{-1} N``, ``A_cl = A - B L``, ``V' = V_{t+1}``::
-
-        Lbar  += 2 sym(W_u) L Vbar_t - B^T Acl_bar,   Acl_bar = 2 V' A_cl Vbar_t
-        Nbar   = S^{-1} Lbar,   Sbar = -sym(Nbar L^T)
-        Abar   = Acl_bar + V' B Nbar
-        Bbar   = -Acl_bar L^T + V' A Nbar^T + 2 V' B Sbar
-        Vbar_{t+1} = sym(A_cl Vbar_t A_cl^T + B Nbar A^T + B Sbar B^T)
-
-    (at the LQR optimum the ``L``-terms of ``Vbar`` cancel, ``dV_t/dL_t = 0``; they are kept,
-    the adjoint is exact at any ``L``).  O(K n^3); recomputes the forward recursion.
+    The planner's ``lin_aware`` objective differentiates the tracker's gains along the plan
+    (their ``A_t, B_t`` depend on it for the unicycle).  The gains equal :func:`lqr_gains`'s
+    to round-off (``numpy.linalg.solve`` instead of scipy's symmetric solver: a tenth of
+    the call overhead).
 
     Parameters
     ----------
     A_list, B_list, Wx, Wu, Wx_final
         As for :func:`lqr_gains`.
-    Lbar : ndarray, shape (K, n_u, n_x)
-        Adjoints of the gains.
 
-    Returns
-    -------
-    Abar : ndarray, shape (K, n_x, n_x)
-    Bbar : ndarray, shape (K, n_x, n_u)
+    Attributes
+    ----------
+    gains : ndarray, shape (K, n_u, n_x)
+
+    Raises
+    ------
+    ProblemError
+        As :func:`lqr_gains`.
     """
-    gains, V_next, S_all = _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final)
-    Wu = np.asarray(Wu, dtype=float)
-    Wu2 = Wu + Wu.T
-    K = len(gains)
-    n_x = np.asarray(A_list[0]).shape[0] if K else 0
-    n_u = np.asarray(B_list[0]).shape[1] if K else 0
-    Abar = np.zeros((K, n_x, n_x))
-    Bbar = np.zeros((K, n_x, n_u))
-    Vb = np.zeros((n_x, n_x))  # adjoint of V_t (V_0 is not used)
-    for t in range(K):
-        A = np.asarray(A_list[t], dtype=float)
-        B = np.asarray(B_list[t], dtype=float)
-        L, Vn, S = gains[t], V_next[t], S_all[t]
+
+    def __init__(self, A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray],
+                 Wx: np.ndarray, Wu: np.ndarray, Wx_final: Optional[np.ndarray] = None) -> None:
+        gains, self._V_next, self._S = _lqr_recursion(A_list, B_list, Wx, Wu, Wx_final,
+                                                      np.linalg.solve)
+        self.gains = np.array(gains)
+        self._A, self._B = A_list, B_list
+
+    def vjp(self, Lbar: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Gradient of ``sum_t <Lbar_t, L_t>`` in ``A_t, B_t`` (reverse mode).
+
+        The recursion runs backward in ``t``, its adjoint forward from ``Vbar_0 = 0``
+        (``V_K`` is constant).  With ``S = W_u + B^T V' B``, ``N = B^T V' A``,
+        ``L = S^{-1} N``, ``A_cl = A - B L``, ``V' = V_{t+1}``::
+
+            Nbar   = S^{-1} Lbar_t,   Sbar = -sym(Nbar L^T)
+            Abar   = 2 V' A_cl Vbar_t + V' B Nbar
+            Bbar   = -2 V' A_cl Vbar_t L^T + V' A Nbar^T + 2 V' B Sbar
+            Vbar_{t+1} = sym(A_cl Vbar_t A_cl^T + B Nbar A^T + B Sbar B^T)
+
+        ``V_t = W_x + L^T W_u L + A_cl^T V' A_cl`` reaches ``V_t`` through ``L_t`` with the
+        derivative ``2 (S L - N) = 0`` (``L_t`` minimizes it: the envelope theorem), so
+        ``Vbar_t`` adds nothing to ``Lbar_t`` and only the ``Vbar`` recursion is sequential
+        (two 3 x 3 products a step); the rest is batched over ``t``.  Exact up to the
+        round-off of ``S L = N``.  O(K n^3).
+
+        Parameters
+        ----------
+        Lbar : ndarray, shape (K, n_u, n_x)
+            Adjoints of the gains.
+
+        Returns
+        -------
+        Abar : ndarray, shape (K, n_x, n_x)
+        Bbar : ndarray, shape (K, n_x, n_u)
+        """
+        A = np.asarray(self._A, dtype=float)
+        B = np.asarray(self._B, dtype=float)
+        L, Vn, S = self.gains, np.array(self._V_next), np.array(self._S)
+        Lt, Bt, At = (np.swapaxes(M, 1, 2) for M in (L, B, A))
         Acl = A - B @ L
-        Aclb = 2.0 * Vn @ Acl @ Vb
-        Lb = Lbar[t] + Wu2 @ L @ Vb - B.T @ Aclb
-        Nb = scipy.linalg.solve(S, Lb, assume_a="sym")
-        Sb = -Nb @ L.T
-        Sb = 0.5 * (Sb + Sb.T)
+        Nb = np.linalg.solve(S, Lbar)
+        Sb = -Nb @ Lt
+        Sb = 0.5 * (Sb + np.swapaxes(Sb, 1, 2))
         VB = Vn @ B
-        Abar[t] = Aclb + VB @ Nb
-        Bbar[t] = -Aclb @ L.T + Vn @ A @ Nb.T + 2.0 * VB @ Sb
-        Vb = Acl @ Vb @ Acl.T + B @ Nb @ A.T + B @ Sb @ B.T
-        Vb = 0.5 * (Vb + Vb.T)
-    return Abar, Bbar
+        C = B @ Nb @ At + B @ Sb @ Bt
+        C = 0.5 * (C + np.swapaxes(C, 1, 2))
+        K, n_x = A.shape[:2]
+        Vb = np.zeros((K, n_x, n_x))  # Vbar_t, the adjoint of V_t (V_0 is not used)
+        for t in range(K - 1):
+            Vn_b = Acl[t] @ Vb[t] @ Acl[t].T + C[t]
+            Vb[t + 1] = 0.5 * (Vn_b + Vn_b.T)
+        Aclb = 2.0 * Vn @ Acl @ Vb
+        return Aclb + VB @ Nb, -Aclb @ Lt + Vn @ A @ np.swapaxes(Nb, 1, 2) + 2.0 * VB @ Sb
 
 
 def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:

@@ -72,7 +72,7 @@ Gradients are exact: reverse mode through eqs. LA-1..LA-7, the regression and th
 Cholesky factor (Murray 2016 for the Cholesky adjoint ``Sbar = sym(L^{-T} Phi(L^T Lbar)
 L^{-1})``) and, when the Jacobians depend on the plan (the unicycle), through ``A_t, G_t``
 in eq. LA-1, through ``F_t = A_t - B_t L_t`` in eq. LA-2 and through the LQR Riccati
-recursion of ``L_t`` (:func:`~og_planner.core.planning.feedback.lqr_gains_vjp`); the
+recursion of ``L_t`` (:meth:`~og_planner.core.planning.feedback.LQRRecursion.vjp`); the
 caller maps ``(Abar, Bbar, Gbar)`` to the controls with
 :meth:`~og_planner.core.models.motion_model.MotionModel.jacobian_vjp`.  With the identity
 dynamics of the paper (the single integrator) ``F_t`` does not depend on the plan and the
@@ -93,8 +93,8 @@ from og_planner.core.planning.ipm import DeadlineError
 from og_planner.core.planning.feedback import (
     DEFAULT_LQR_CONTROL_WEIGHT,
     DEFAULT_LQR_STATE_WEIGHT,
+    LQRRecursion,
     lqr_gains,
-    lqr_gains_vjp,
     resolve_weight,
 )
 from og_planner.core.models.problem import PlanningProblem
@@ -255,7 +255,8 @@ class LinAwareModel:
                 raise ValueError(f"lin_aware on {self.motion.name}: forward needs the controls")
             self.X, self.U = X, U
             A, B, G = self.motion.jacobians(X, U)
-            self.L = np.array(lqr_gains(A, B, self.Wx, self.Wu))
+            self._lqr = LQRRecursion(A, B, self.Wx, self.Wu)
+            self.L = self._lqr.gains
             self.A, self.B, self.G = A, B, G
             self.F = F = A - B @ self.L
             Qw = G @ self.Qw @ np.swapaxes(G, 1, 2)
@@ -380,5 +381,5 @@ class LinAwareModel:
         Lbar = -np.swapaxes(self.B, 1, 2) @ Fbar
         Abar += Fbar
         Bbar = -Fbar @ np.swapaxes(self.L, 1, 2)
-        Ab, Bb = lqr_gains_vjp(self.A, self.B, self.Wx, self.Wu, Lbar)
+        Ab, Bb = self._lqr.vjp(Lbar)
         return xbar, Abar + Ab, Bbar + Bb, Gbar
