@@ -23,6 +23,7 @@ from typing import Any, Tuple
 import numpy as np
 
 from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.observation_model import wrap_angle
 
 __all__ = ["QUADRATURES", "DEFAULT_QUADRATURE", "quadrature_rule", "position_nodes",
            "node_measurements", "statistical_regression"]
@@ -83,9 +84,11 @@ def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     if kind == "range_bearing" or obs.heading_index is not None:
         n, nz = Xs.shape[-1], obs.n_z
         y = obs.values(Xs.reshape(-1, n)).reshape(Xs.shape[:-1] + (nz,))
+        if not obs.angular.any():
+            return y
         x = np.asarray(x, dtype=float)
         y0 = obs.values(x.reshape(-1, n)).reshape(x.shape[:-1] + (1, nz))
-        return y0 + obs.residual(y, y0)
+        return np.where(obs.angular, y0 + wrap_angle(y - y0), y)
     d = Xs[..., :, None, :2] - obs.landmarks
     if kind == "range":
         return np.sqrt(np.einsum("...jli,...jli->...jl", d, d))
