@@ -111,6 +111,22 @@ def test_unicycle_plan():
     assert res.sum_trace <= evaluate(p, p.initial_guess()).sum_trace
 
 
+@pytest.mark.parametrize("objective,kind", [("tlqg", "range_bearing"), ("tlqg", "range"),
+                                            ("lin_aware", "range"),
+                                            ("lin_aware", "range_squared")])
+def test_interior_point_with_beacon_covariances_agrees_with_slsqp(objective, kind):
+    # the exact T-LQG Hessian with the beacon terms of R (lin_aware: + the SR1 correction;
+    # on range_bearing its interior point hands over to SLSQP, beacons or not)
+    p = load_scenario("paper_range").copy(
+        observation_model=kind, bearing_noise=0.02, distance_coeff=0.05,
+        landmark_covariances=[(0.01 * np.eye(2)).tolist()] * 2)
+    a = plan(p, PlanSettings(objective))
+    b = plan(p, PlanSettings(objective, method="slsqp"))
+    assert a.success and b.success, (a.message, b.message)
+    assert "interior point" in a.message and "SLSQP" not in a.message, a.message
+    assert a.objective_value == pytest.approx(b.objective_value, rel=1e-6)
+
+
 def test_status_iteration_and_time_limits():
     p = load_scenario("paper_range")
     r = plan(p, PlanSettings("tlqg", max_iterations=2))

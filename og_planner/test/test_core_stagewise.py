@@ -26,6 +26,13 @@ def _problems():
     p = load_scenario("paper_range")
     out.append(("range-dR-W", p.copy(distance_coeff=0.05, control_weight=[[0.3, 0.1], [0.1, 0.2]],
                                      horizon=12, initial_controls=None)))
+    # uncertain beacons: d^2 R / dp^2 with Hessian and third-derivative terms
+    beacons = [(0.01 * np.eye(2)).tolist()] * 2
+    out.append(("range-beacons", p.copy(distance_coeff=0.05, landmark_covariances=beacons,
+                                        horizon=12, initial_controls=None)))
+    out.append(("range-bearing-beacons", p.copy(observation_model="range_bearing",
+                                                bearing_noise=0.02, landmark_covariances=beacons,
+                                                horizon=12, initial_controls=None)))
     return out
 
 
