@@ -77,8 +77,9 @@ def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``h`` at the nodes, shape ``(..., J, n_z)``; bearings made continuous around ``h(x)``.
 
     ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.  The rows of
-    any observation model (``range_bearing``, bearings relative to a heading) go through
-    ``obs.values`` and ``obs.residual``; one kind without a heading keeps its closed form.
+    any observation model (``range_bearing``, bearings relative to a heading) come from
+    ``obs.values``, the angular ones as ``h(x) + wrap(h(chi_j) - h(x))``; one kind without a
+    heading keeps its closed form.
     """
     kind = obs.kind
     if kind == "range_bearing" or obs.heading_index is not None:

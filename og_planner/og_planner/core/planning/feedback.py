@@ -152,7 +152,7 @@ class LQRRecursion:
         ``V_t = W_x + L^T W_u L + A_cl^T V' A_cl`` reaches ``V_t`` through ``L_t`` with the
         derivative ``2 (S L - N) = 0`` (``L_t`` minimizes it: the envelope theorem), so
         ``Vbar_t`` adds nothing to ``Lbar_t`` and only the ``Vbar`` recursion is sequential
-        (two 3 x 3 products a step); the rest is batched over ``t``.  Exact up to the
+        (two n_x x n_x products a step); the rest is batched over ``t``.  Exact up to the
         round-off of ``S L = N``.  O(K n^3).
 
         Parameters
