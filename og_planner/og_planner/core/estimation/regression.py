@@ -23,7 +23,6 @@ from typing import Any, Tuple
 import numpy as np
 
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.models.observation_model import wrap_angle
 
 __all__ = ["QUADRATURES", "DEFAULT_QUADRATURE", "quadrature_rule", "position_nodes",
            "node_measurements", "statistical_regression"]
@@ -74,23 +73,12 @@ def position_nodes(x: np.ndarray, Lc: np.ndarray, xi: np.ndarray) -> np.ndarray:
 
 
 def node_measurements(obs: Any, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``h`` at the nodes, shape ``(..., J, n_z)``; bearings made continuous around ``h(x)``.
+    """``h`` at the nodes, shape ``(..., J, L)``; bearings made continuous around ``h(x)``.
 
-    ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.  The rows of
-    any observation model (``range_bearing``, bearings relative to a heading) come from
-    ``obs.values``, the angular ones as ``h(x) + wrap(h(chi_j) - h(x))``; one kind without a
-    heading keeps its closed form.
+    ``Xs`` (..., J, n) from :func:`position_nodes`, ``x`` (..., n) its centres.
     """
-    kind = obs.kind
-    if kind == "range_bearing" or obs.heading_index is not None:
-        n, nz = Xs.shape[-1], obs.n_z
-        y = obs.values(Xs.reshape(-1, n)).reshape(Xs.shape[:-1] + (nz,))
-        if not obs.angular.any():
-            return y
-        x = np.asarray(x, dtype=float)
-        y0 = obs.values(x.reshape(-1, n)).reshape(x.shape[:-1] + (1, nz))
-        return np.where(obs.angular, y0 + wrap_angle(y - y0), y)
     d = Xs[..., :, None, :2] - obs.landmarks
+    kind = obs.kind
     if kind == "range":
         return np.sqrt(np.einsum("...jli,...jli->...jl", d, d))
     if kind == "range_squared":

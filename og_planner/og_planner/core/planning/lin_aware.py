@@ -97,6 +97,7 @@ from og_planner.core.planning.feedback import (
     lqr_gains,
     resolve_weight,
 )
+from og_planner.core.models.observation_model import ObservationModel, wrap_angle
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.gramian import information_rows, information_vjp
 from og_planner.core.estimation.regression import (
@@ -123,6 +124,23 @@ def check_construction(construction: str, quadrature: str) -> Tuple[str, str]:
                                      f"unknown construction; expected one of {CONSTRUCTIONS}")
     quadrature_rule(quadrature)
     return construction, quadrature
+
+
+def _node_values(obs: ObservationModel, Xs: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``h`` at the nodes ``Xs`` (J, n), shape (J, n_z); angular rows unwrapped around ``h(x)``.
+
+    One kind of row without a heading: :func:`~og_planner.core.estimation.regression.
+    node_measurements` (the paper's models, as before); otherwise the model's own rows
+    (``range_bearing``, bearings relative to the heading) as ``h(x) + wrap(h(chi_j) - h(x))``
+    on the angular rows.
+    """
+    if obs.heading_index is None and obs.kind != "range_bearing":
+        return node_measurements(obs, Xs, x)
+    y = obs.values(Xs)
+    if obs.angular.any():
+        y0 = obs.h(x)
+        y = np.where(obs.angular, y0 + wrap_angle(y - y0), y)
+    return y
 
 
 def _chol2(S: np.ndarray) -> np.ndarray:
@@ -229,7 +247,7 @@ class LinAwareModel:
             Hs, Rs = self.obs.jacobians(Xs)
             dR = None
         tape.update(Lc=Lc, Linv=Linv, Hs=Hs, Rs=Rs, dR=dR)
-        y = node_measurements(self.obs, Xs, x)
+        y = _node_values(self.obs, Xs, x)
         _, M, Dy, Om = statistical_regression(y, self.xi, w)
         Re = np.diag(w @ Rs) + Om
         N = information_rows(self.obs, M @ Linv, self.n)  # Hbar (with the heading column)
