@@ -12,11 +12,15 @@ step, for every filter, with the gate and with replanning
 
 The run, for ``t = 0..K-1`` (``docs/ARCHITECTURE.md``, "Time indexing")::
 
+    l_true = l + delta, delta_l ~ N(0, Sigma_l)    default_rng(SeedSequence(seed, spawn_key=(1,)))
+                                                   (no beacon covariances: l_true = l)
     rng = default_rng(seed); x_0 ~ N(start_mean, Sigma_x0)         (multivariate_normal, eigh)
     u_t      = clip(u^p_t - L_t (x_hat_t - x^p_t), r_u)             L_t: LQR along the plan
-    x_{t+1}  = f(x_t, u_t, w_t),  w_t ~ N(0, Sigma_w)               then nu ~ N(0, I_L)
-    z_{t+1}  = h(x_{t+1}) + sqrt(R_ii(x_{t+1})) nu                 none for a bearing on a landmark
-    x_hat, P = filterpy EKF predict with f; update (ekf | iekf | slr), gated at chi2.ppf(q, dim)
+    x_{t+1}  = f(x_t, u_t, w_t),  w_t ~ N(0, Sigma_w)               then nu ~ N(0, I_{n_z})
+    z_{t+1}  = h(x_{t+1}; l_true) + sqrt(R_s,ii(x_{t+1})) nu        none for a bearing on a landmark
+               (R_s without the beacon term; bearing rows wrapped to [-pi, pi))
+    x_hat, P = filterpy EKF predict with f; update (ekf | iekf | slr), gated at chi2.ppf(q, dim),
+               the innovations of the bearing rows wrapped; the model's folded R and mapped l
     then, with a policy, replan from (x_hat_{t+1}, P_{t+1}) when the trigger fires.
 """
 from __future__ import annotations
@@ -37,6 +41,7 @@ from og_planner.core.estimation.consistency import (
     within_sigma,
 )
 from og_planner.core.models.errors import ObservationSingularityError, ProblemError
+from og_planner.core.models.observation_model import make_observation_model
 from og_planner.core.models.problem import PlanningProblem, straight_line_controls
 from og_planner.core.planning.feedback import (
     DEFAULT_LQR_CONTROL_WEIGHT,
@@ -71,31 +76,48 @@ class _ModelEKF(ExtendedKalmanFilter):
         self.x = np.asarray(self.motion.f(self.x, u), dtype=float)
 
 
-def _quadrature(name: str):
+def _quadrature(name: str, n: int = 2):
+    """Return the ``n``-D rule (``n`` = 2: the position's; 3: with the heading)."""
     s3 = np.sqrt(3.0)
     if name == 'ut':
-        xi = np.array([[0.0, 0.0], [s3, 0.0], [-s3, 0.0], [0.0, s3], [0.0, -s3]])
-        return xi, np.array([1.0 / 3.0] + [1.0 / 6.0] * 4)
-    a, b = np.meshgrid([-s3, 0.0, s3], [-s3, 0.0, s3], indexing='ij')
-    wts = np.array([1.0, 4.0, 1.0]) / 6.0
-    wa, wb = np.meshgrid(wts, wts, indexing='ij')
-    return np.c_[a.ravel(), b.ravel()], (wa * wb).ravel()
+        xi = np.vstack([np.zeros(n)] + [sign * s3 * np.eye(n)[k] for k in range(n)
+                                        for sign in (1.0, -1.0)])
+        return xi, np.array([(3.0 - n) / 3.0] + [1.0 / 6.0] * (2 * n))
+    grids = np.meshgrid(*([[-s3, 0.0, s3]] * n), indexing='ij')
+    wts = np.meshgrid(*([np.array([1.0, 4.0, 1.0]) / 6.0] * n), indexing='ij')
+    return (np.stack([g.ravel() for g in grids], axis=1),
+            np.prod(np.stack([g.ravel() for g in wts], axis=1), axis=1))
+
+
+def _wrap(a):
+    return np.mod(a + np.pi, 2.0 * np.pi) - np.pi
 
 
 def _slr_update(xp, Pp, z, obs, R, residual, quadrature):
-    """Gauss-Hermite (statistically linearized) update over ``N(x^-, P^-)`` (eq. LA-4)."""
-    xi, w = _quadrature(quadrature)
-    Lc = np.linalg.cholesky(Pp[:2, :2])
+    """Gauss-Hermite (statistically linearized) update over ``N(x^-, P^-)`` (eq. LA-4).
+
+    Over the position, and the heading when a bearing row is relative to it (the unicycle):
+    the components ``h`` depends on; bearings continuous around ``h(x^-)``.
+    """
+    heading = obs.heading_index is not None and bool(np.any(obs.angular))
+    dims = [0, 1, obs.heading_index] if heading else [0, 1]
+    xi, w = _quadrature(quadrature, len(dims))
+    Lc = np.linalg.cholesky(Pp[np.ix_(dims, dims)])
     Xs = np.repeat(xp[None, :], xi.shape[0], axis=0)
-    Xs[:, :2] = Xs[:, :2] + xi @ Lc.T
-    d = Xs[:, None, :2] - obs.landmarks[None]
-    if obs.kind == 'range':
-        y = np.sqrt(np.einsum('jli,jli->jl', d, d))
-    elif obs.kind == 'range_squared':
-        y = 0.5 * np.einsum('jli,jli->jl', d, d)
-    else:  # bearings continuous around h(x^-)
+    Xs[:, dims] = Xs[:, dims] + xi @ Lc.T
+    if obs.heading_index is None and obs.kind != 'range_bearing':  # the code of de6f3c6
+        d = Xs[:, None, :2] - obs.landmarks[None]
+        if obs.kind == 'range':
+            y = np.sqrt(np.einsum('jli,jli->jl', d, d))
+        elif obs.kind == 'range_squared':
+            y = 0.5 * np.einsum('jli,jli->jl', d, d)
+        else:  # bearings continuous around h(x^-)
+            y0 = obs.h(xp)
+            y = y0 + np.mod(np.arctan2(d[..., 1], d[..., 0]) - y0 + np.pi, 2.0 * np.pi) - np.pi
+    else:  # h of each node (per state), bearing rows continuous around h(x^-)
         y0 = obs.h(xp)
-        y = y0 + np.mod(np.arctan2(d[..., 1], d[..., 0]) - y0 + np.pi, 2.0 * np.pi) - np.pi
+        y = np.array([obs.h(X) for X in Xs])
+        y = np.where(obs.angular, y0 + _wrap(y - y0), y)
     # A copy, as the old code's rows y[:, rows] (BLAS rounds by alignment: bit-equal so).
     y = y[:, np.arange(y.shape[1])]
     ybar = w @ y
@@ -103,7 +125,7 @@ def _slr_update(xp, Pp, z, obs, R, residual, quadrature):
     Dy = y - ybar
     Om = _sym((w[:, None] * Dy).T @ Dy - M @ M.T)
     Hb = np.zeros((y.shape[1], xp.size))
-    Hb[:, :2] = M @ np.linalg.inv(Lc)
+    Hb[:, dims] = M @ np.linalg.inv(Lc)
     Re = R + Om
     PHT = Pp @ Hb.T
     K = PHT @ np.linalg.inv(Hb @ PHT + Re)
@@ -155,7 +177,7 @@ class _Filter:
 
     def residual(self, z, hx):
         nu = np.subtract(z, hx)
-        return np.mod(nu + np.pi, 2.0 * np.pi) - np.pi if self.obs.kind == 'bearing' else nu
+        return np.where(self.obs.angular, _wrap(nu), nu)  # the bearing rows wrapped
 
     def predict(self, u) -> None:
         x = self.x
@@ -387,6 +409,16 @@ def reference_run(problem: PlanningProblem, states: Any, controls: Any, planned_
     singular: List[int] = []
     not_updated: List[int] = []
     events: List[tuple] = []
+    # The true beacons: drawn once per run from a stream of their own (issue 17).
+    beacons = np.array(obs.landmarks, dtype=float)
+    if simulate_noise and obs.landmark_covariances is not None:
+        beacon_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
+        beacons = beacons + np.array([beacon_rng.multivariate_normal(np.zeros(2), c,
+                                                                      method='eigh')
+                                      for c in obs.landmark_covariances])
+    sensor = make_observation_model(obs.kind, beacons, obs.variance, obs.landmark_ids,
+                                    obs.distance_coeff, obs.bearing_variance, None,
+                                    obs.heading_index)
     rng = np.random.default_rng(seed)
     x = (rng.multivariate_normal(np.asarray(problem.start_mean, dtype=float), Sx0,
                                  method='eigh')
@@ -415,8 +447,9 @@ def reference_run(problem: PlanningProblem, states: Any, controls: Any, planned_
             w, nu = np.zeros(Sw.shape[0]), np.zeros(obs.n_z)
         x = np.asarray(motion.f(x, u, w), dtype=float).reshape(-1)
         try:
-            obs.check_measurable(x)
-            z = np.asarray(obs.h(x), dtype=float) + np.sqrt(np.diag(obs.R(x))) * nu
+            sensor.check_measurable(x)
+            z = np.asarray(sensor.h(x), dtype=float) + np.sqrt(np.diag(sensor.R(x))) * nu
+            z = np.where(obs.angular, _wrap(z), z)  # a bearing sensor's values are wrapped
         except ObservationSingularityError:
             z = None
         ekf.predict(u)

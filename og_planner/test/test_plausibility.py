@@ -1,6 +1,7 @@
 """Physical plausibility of measurements (``og_planner.core.estimation.plausibility``, issue 12)."""
 import math
 
+import numpy as np
 import pytest
 
 from og_planner.core.models.errors import ProblemError
@@ -9,6 +10,7 @@ from og_planner.core.estimation.plausibility import (
     check_max_range,
     implausible,
     implausible_reason,
+    implausible_runs,
     reason_kind,
 )
 
@@ -31,8 +33,25 @@ def test_noise_tolerance():
     assert implausible('range_squared', [-0.09], 50.0) == [(0, 'negative range_squared')]
     assert implausible('range_squared', [-0.09], 50.0, [sigma]) == []
     assert implausible('range_squared', [-5.0], 50.0, [sigma]) == [(0, 'negative range_squared')]
-    assert implausible('bearing', [math.pi + 0.05], 50.0, [0.02]) == []
-    assert implausible('bearing', [math.pi + 0.2], 50.0, [0.02]) != []
+    # a bearing sensor wraps its values (the simulated one too): no tolerance for bearings
+    assert implausible('bearing', [math.pi + 0.05], 50.0, [0.02]) != []
+    assert implausible('bearing', [math.pi - 0.05, -math.pi], 50.0, [0.02, 0.02]) == []
+
+
+def test_per_row_kinds():
+    """range_bearing: each value by its kind; without kinds only the finiteness."""
+    kinds = ['range', 'bearing', 'bearing', 'range']
+    values = [-0.5, 3.5, math.nan, 0.2]
+    assert implausible('range_bearing', values, 50.0, kinds=kinds) == [
+        (0, 'negative range'), (1, 'bearing outside [-pi, pi]'), (2, 'non-finite')]
+    assert implausible('range_bearing', values, 50.0) == [(2, 'non-finite')]
+    assert implausible('range_bearing', [-0.05, 3.0], 50.0, [0.1, 0.1],
+                       kinds=['range', 'bearing']) == []  # -0.05 within 5 sigma of 0
+    Z = np.array([[1.0, 3.0], [-1.0, 0.0], [1.0, -3.2], [math.inf, 0.0]])
+    assert implausible_runs('range_bearing', Z, kinds=['range', 'bearing']).tolist() == [
+        False, True, True, True]
+    assert 'landmark 7: bearing outside' in implausible_reason(
+        'range_bearing', [7, 7], [1.0, 4.0], 50.0, kinds=['range', 'bearing'])
 
 
 def test_reason_kind_and_text():

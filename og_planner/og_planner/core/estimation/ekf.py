@@ -5,7 +5,7 @@ convention as the planner (``docs/ARCHITECTURE.md`` "Time indexing", paper eq. r
 
     predict   x^-_{t+1} = f(x_t, u_t, 0)
               P^-_{t+1} = A_t P_t A_t^T + G_t Sigma_w G_t^T      A_t, G_t at (x_t, u_t)
-    update    nu        = z_{t+1} - h(x^-_{t+1})                  (angles wrapped for bearing)
+    update    nu        = z_{t+1} - h(x^-_{t+1})                  (bearing rows wrapped)
               S         = H P^- H^T + R                           H, R at x^-_{t+1}
               K         = P^- H^T S^{-1}
               x_{t+1}   = x^- + K nu
@@ -28,10 +28,12 @@ updates and :class:`~og_planner.core.estimation.filters.FilterSpec` /
 :func:`~og_planner.core.estimation.filters.check_filter`, which name and validate the choice,
 live in :mod:`og_planner.core.estimation.filters`.
 
-Measurements may cover a subset of the landmarks in any order: :meth:`BeliefEKF.rows`
-maps landmark ids to the observation model's rows (a batch shares its rows; the runs
-without a measurement are masked). An optional Mahalanobis gate rejects a measurement
-whose normalized innovation squared ``nu^T S^{-1} nu`` exceeds the chi-square quantile
+Measurements may cover any subset of the model's rows in any order: :meth:`BeliefEKF.rows`
+maps (landmark id, kind) pairs to the observation model's rows (a batch shares its rows; the
+runs without a measurement are masked); the innovations of the subset's angular (bearing)
+rows are wrapped to ``[-pi, pi)`` (``ObservationModel.residual``), in the update and in the
+NIS of the gate alike. An optional Mahalanobis gate rejects a measurement whose normalized
+innovation squared ``nu^T S^{-1} nu`` exceeds the chi-square quantile
 ``chi2.ppf(gate_probability, dim z)``; the step is then predict-only. Every run's outcome is
 a status (:data:`APPLIED`, :data:`GATED`, ...) in a :class:`BatchOutcome`, not a branch.
 
@@ -47,7 +49,7 @@ No rclpy import here (numpy and scipy only).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -60,7 +62,7 @@ from og_planner.core.estimation.filters import (
     slr_update,
 )
 from og_planner.core.models.motion_model import MotionModel
-from og_planner.core.models.observation_model import ObservationModel, wrap_angle
+from og_planner.core.models.observation_model import ROW_KINDS, ObservationModel
 from og_planner.core.models.problem import check_covariance
 
 __all__ = [
@@ -327,10 +329,6 @@ class BeliefBatch:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.step += 1
 
-    def _residual(self, z: np.ndarray, hx: np.ndarray) -> np.ndarray:
-        nu = np.subtract(z, hx)
-        return wrap_angle(nu) if self.observation.kind == "bearing" else nu
-
     def update(self, Z: np.ndarray, rows: Optional[np.ndarray] = None,
                measured: Optional[np.ndarray] = None) -> BatchOutcome:
         """Correct the predicted beliefs with the measurements ``Z`` (one row per run).
@@ -338,7 +336,7 @@ class BeliefBatch:
         ``H`` and ``R`` are evaluated at ``x^-``. A run is predict-only (its status says
         why) without a measurement (``measured`` False), where ``H(x^-)`` is undefined,
         where ``S`` is not positive definite, where the gate rejects ``Z`` (``NIS >
-        chi2.ppf(gate_probability, d)``) or where the SLR cannot factor ``P^-_pp``.
+        chi2.ppf(gate_probability, d)``) or where the SLR cannot factor ``P^-_dd``.
 
         Parameters
         ----------
@@ -364,8 +362,12 @@ class BeliefBatch:
         h, H, Rd = h[:, rows], H[:, rows], Rd[:, rows]
         R = np.zeros((N, d, d))
         R[:, np.arange(d), np.arange(d)] = Rd
+
+        def residual(z: np.ndarray, hx: np.ndarray) -> np.ndarray:
+            return obs.residual(z, hx, rows)  # the angular rows of the subset wrapped
+
         with np.errstate(invalid="ignore"):
-            nu = self._residual(Z, h)
+            nu = residual(Z, h)
             S = _symmetrize(H @ P @ np.swapaxes(H, -1, -2) + R)
         status = np.full(N, APPLIED)
         status[~defined] = SINGULAR
@@ -390,7 +392,7 @@ class BeliefBatch:
             spec = self.filter_spec
             if spec.name == "slr":
                 xs, Ps, _, _, ok = slr_update(x[i], P[i], Z[i], rows, obs, R[i],
-                                              self._residual, spec.quadrature)
+                                              residual, spec.quadrature)
                 status[i[~ok]] = SLR_FAILED
                 iterations[i[ok]] = 1
                 i, xs, Ps = i[ok], xs[ok], Ps[ok]
@@ -401,7 +403,7 @@ class BeliefBatch:
 
                 sel = slice(None) if i.size == N else i
                 xs, Ps, its, _, _ = iekf_update(x[sel], P[sel], Z[sel], h[sel], H[sel], R[sel],
-                                                linearize, self._residual, spec.max_iterations,
+                                                linearize, residual, spec.max_iterations,
                                                 spec.tolerance)
                 iterations[i] = its
             if i.size == N:  # every run updated: no gathers
@@ -476,7 +478,9 @@ class BeliefEKF:
         self.filter_spec = self.batch.filter_spec
         self.process_noise = self.batch.process_noise
         self.gate_probability = self.batch.gate_probability
-        self._id_to_row = {int(i): r for r, i in enumerate(observation.landmark_ids)}
+        self._id_index = {int(i): k for k, i in enumerate(observation.landmark_ids)}
+        self._pair_to_row = {(int(observation.landmark_ids[k]), str(kind)): r for r, (k, kind)
+                             in enumerate(zip(observation.row_landmarks, observation.row_kinds))}
 
     # -- state -----------------------------------------------------------------
     @property
@@ -505,13 +509,19 @@ class BeliefEKF:
         return bool(self.batch.finite[0])
 
     # -- measurements --------------------------------------------------------------
-    def rows(self, landmark_ids: Sequence[int]) -> np.ndarray:
-        """Observation-model rows of the given landmark ids, in the given order.
+    def rows(self, landmark_ids: Sequence[int], kinds: Optional[Sequence[str]] = None
+             ) -> np.ndarray:
+        """Observation-model rows of the given (landmark id, kind) pairs, in the given order.
 
         Parameters
         ----------
         landmark_ids : sequence of int
             Ids of a measurement's values (any subset of the model's ids, any order).
+        kinds : sequence of str, optional
+            The kind of each value (``"range"``, ``"range_squared"`` or ``"bearing"``,
+            ``RangeMeasurement.kinds``); None or empty: every value is of the model's single
+            kind. A ``range_bearing`` measurement must name its kinds; it may hold any subset
+            of its (id, kind) pairs (timed mode sends ranges and bearings apart).
 
         Returns
         -------
@@ -520,20 +530,52 @@ class BeliefEKF:
         Raises
         ------
         MeasurementError
-            Empty, duplicate or unknown ids.
+            Empty, duplicate or unknown ids (``landmark_ids``); kinds missing, of the wrong
+            length, unknown or not measured by the model (``kinds``).
         """
         ids = [int(i) for i in np.asarray(landmark_ids).reshape(-1)]
         if not ids:
             raise MeasurementError.for_field("landmark_ids", ids, "empty: no landmark measured")
-        if len(set(ids)) != len(ids):
-            raise MeasurementError.for_field("landmark_ids", ids, "duplicate ids")
-        unknown = [i for i in ids if i not in self._id_to_row]
+        kind_list = self._kinds_of(kinds, len(ids))
+        pairs = list(zip(ids, kind_list))
+        if len(set(pairs)) != len(pairs):
+            raise MeasurementError.for_field(
+                "landmark_ids", ids, "duplicate ids" if len(set(kind_list)) == 1
+                else f"duplicate (id, kind) pairs {pairs}")
+        unknown = [i for i in ids if i not in self._id_index]
         if unknown:
             raise MeasurementError.for_field(
                 "landmark_ids", ids,
                 f"unknown ids {unknown}; the plan's landmarks are "
-                f"{sorted(self._id_to_row)}")
-        return np.array([self._id_to_row[i] for i in ids], dtype=int)
+                f"{sorted(self._id_index)}")
+        missing = [p for p in pairs if p not in self._pair_to_row]
+        if missing:
+            raise MeasurementError.for_field(
+                "kinds", list(kind_list),
+                f"(id, kind) pairs {missing} are not rows of the plan's "
+                f"{self.observation.kind!r} model")
+        return np.array([self._pair_to_row[p] for p in pairs], dtype=int)
+
+    def _kinds_of(self, kinds: Optional[Sequence[str]], n: int) -> List[str]:
+        """Each value's kind (the model's single kind when ``kinds`` is None or empty)."""
+        obs = self.observation
+        given = [] if kinds is None else [str(k) for k in np.asarray(kinds, dtype=object)
+                                          .reshape(-1)]
+        if not given:
+            if obs.kind not in ROW_KINDS:
+                raise MeasurementError.for_field(
+                    "kinds", given, f"a {obs.kind!r} measurement must name the kind of each "
+                    f"value (one of {ROW_KINDS})")
+            return [obs.kind] * n
+        if len(given) != n:
+            raise MeasurementError.for_field("kinds", given,
+                                             f"{len(given)} kinds for {n} landmark_ids")
+        bad = sorted({k for k in given if k not in set(obs.row_kinds.tolist())})
+        if bad:
+            raise MeasurementError.for_field(
+                "kinds", given, f"kinds {bad} are not measured by the plan's {obs.kind!r} "
+                f"model (its kinds: {sorted(set(obs.row_kinds.tolist()))})")
+        return given
 
     def check_measurement(
         self,
@@ -541,6 +583,7 @@ class BeliefEKF:
         landmark_ids: Sequence[int],
         values: Sequence[float],
         variances: Optional[Sequence[float]] = None,
+        kinds: Optional[Sequence[str]] = None,
     ) -> Tuple[np.ndarray, np.ndarray]:
         """Validate a measurement against the models; return ``(rows, z)``.
 
@@ -555,6 +598,8 @@ class BeliefEKF:
             Reported noise variances: empty/None, or one finite ``>= 0`` value per id.
             They are checked, not used: the filter uses the model's ``R(x^-)``, as the
             planner does.
+        kinds : sequence of str, optional
+            The kind of each value (:meth:`rows`); required for ``range_bearing``.
 
         Returns
         -------
@@ -580,7 +625,7 @@ class BeliefEKF:
                     "variances", var, f"{var.size} variances for {ids.size} landmark_ids")
             if var.size and not (np.all(np.isfinite(var)) and np.all(var >= 0.0)):
                 raise MeasurementError.for_field("variances", var, "must be finite and >= 0")
-        return self.rows(ids), z
+        return self.rows(ids, kinds), z
 
     # -- filter steps --------------------------------------------------------------
     def predict(self, u: Sequence[float]) -> None:

@@ -45,9 +45,11 @@ import numpy as np
 from og_planner.core.models.checks import positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.regression import (
-    node_measurements,
-    position_nodes,
+    node_values,
     quadrature_rule,
+    regression_dims,
+    state_nodes,
+    state_quadrature,
     statistical_regression,
 )
 from og_planner.core.models.observation_model import ObservationModel
@@ -246,10 +248,14 @@ def slr_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, rows: np
     """Statistically linearized measurement update of N runs (the filter model of ``lin_aware``).
 
     The regression of :func:`og_planner.core.estimation.regression.statistical_regression` over the
-    predicted belief ``N(x^-, P^-)`` (nodes on the position marginal, ``L L^T = P^-_pp``;
-    exact for a Gaussian since ``h`` depends on the position only)::
+    predicted belief ``N(x^-, P^-)``, on the state components ``d`` the measured rows depend on
+    (:func:`~og_planner.core.estimation.regression.regression_dims`: the position, and the
+    heading for the bearing rows of a unicycle; nodes ``x^-_d + L xi_j``, ``L L^T = P^-_dd``;
+    the regression over the full state for a Gaussian, since ``h`` depends on ``x_d`` only),
+    angular rows' node values unwrapped around their value at ``x^-``::
 
-        Hbar  = [M L^{-1}, 0],  Omega = Cov_w(h) - M M^T,  S = Hbar P^- Hbar^T + R + Omega
+        Hbar  = M L^{-1} on the columns d (0 elsewhere),  Omega = Cov_w(h) - M M^T
+        S     = Hbar P^- Hbar^T + R + Omega
         K     = P^- Hbar^T S^{-1},   x = x^- + K (z - E_w[h])
         P     = (I - K Hbar) P^- (I - K Hbar)^T + K (R + Omega) K^T
 
@@ -273,25 +279,31 @@ def slr_update(x_prior: np.ndarray, P_prior: np.ndarray, z: np.ndarray, rows: np
         Posterior means and covariances, gains, innovation covariances (prior values for the
         runs that failed).
     ok : ndarray of bool, shape (N,)
-        False where ``P^-_pp`` is not positive definite (no update).
+        False where ``P^-_dd`` is not positive definite (no update).
     """
     xp = np.asarray(x_prior, dtype=float)
     Pp = np.asarray(P_prior, dtype=float)
     N, n = xp.shape
     d = z.shape[1]
-    ok = positive_definite(Pp[:, :2, :2])
+    dims = regression_dims(observation, rows, n)
+    position = dims.size == 2
+    Pd = Pp[:, :2, :2] if position else Pp[:, dims[:, None], dims[None, :]]
+    ok = positive_definite(Pd)
     x, P = xp.copy(), Pp.copy()
     K, S = np.zeros((N, n, d)), np.zeros((N, d, d))
     i = np.flatnonzero(ok)
     if i.size == 0:
         return x, P, K, S, ok
-    xi, w = quadrature_rule(quadrature)
-    Lc = np.linalg.cholesky(Pp[i, :2, :2])
-    Xs = position_nodes(xp[i], Lc, xi)
-    y = node_measurements(observation, Xs, xp[i])[..., rows]
+    xi, w = state_quadrature(quadrature, dims.size)
+    Lc = np.linalg.cholesky(Pd[i])
+    Xs = state_nodes(xp[i], Lc, xi, dims)
+    y = node_values(observation, Xs, xp[i], rows)
     ybar, M, _, Om = statistical_regression(y, xi, w)
     Hb = np.zeros((i.size, d, n))
-    Hb[..., :2] = M @ np.linalg.inv(Lc)
+    if position:
+        Hb[..., :2] = M @ np.linalg.inv(Lc)
+    else:
+        Hb[..., dims] = M @ np.linalg.inv(Lc)
     Re = R[i] + Om
     PHT = Pp[i] @ np.swapaxes(Hb, -1, -2)
     Si = Hb @ PHT + Re

@@ -9,14 +9,18 @@ ones against the predicted belief). For the observation models of
 * ``range``: ``0 <= r <= max_range`` (``negative range``, ``beyond max_range``);
 * ``range_squared`` (``h = 0.5 ||x - l||^2``): ``0 <= h <= 0.5 max_range^2``
   (``negative range_squared``, ``beyond max_range``);
-* ``bearing``: ``-pi <= b <= pi`` (``bearing outside [-pi, pi]``).
+* ``bearing``: ``-pi <= b <= pi`` (``bearing outside [-pi, pi]``), exactly: a bearing
+  sensor reports wrapped angles (the simulated one wraps its noisy values to ``[-pi, pi)``).
 
-The measurement models of this project add Gaussian noise to these values (the simulated
-sensor does not clip or wrap them), so a value just outside its physical range is what the
-sensor model produces near a landmark (a range² of -0.09 with ``sigma_nu = 0.1``) or near
-``+-pi``. With the noise's standard deviations ``sigma_i`` given, a value is impossible only
-beyond ``n_sigma sigma_i`` (default :data:`DEFAULT_N_SIGMA` = 5: a value of the model is
-rejected with probability below 3e-7) outside its range; without them the bounds are exact.
+Each value is checked by its own kind: a ``range_bearing`` measurement names the kind of
+each value (``kinds``, ``RangeMeasurement.kinds``; the model's ``row_kinds`` of the rows
+measured), a single-kind model's values are all of its kind. The measurement models of this
+project add Gaussian noise to range values (the simulated sensor does not clip them), so a
+range just below 0 is what the sensor model produces near a landmark (a range² of -0.09 with
+``sigma_nu = 0.1``). With the noise's standard deviations ``sigma_i`` given, a range value is
+impossible only beyond ``n_sigma sigma_i`` (default :data:`DEFAULT_N_SIGMA` = 5: a value of
+the model is rejected with probability below 3e-7) outside its range; without them the bounds
+are exact.
 
 :func:`implausible` lists every impossible value with its reason; :func:`reason_kind`
 maps a reason to its kind (one of :data:`KINDS`), the key under which the tracker counts
@@ -60,20 +64,25 @@ def check_max_range(max_range: float, field: str = "max_range", allow_inf: bool 
     return float(max_range)
 
 
-def _violations(model: str, z: np.ndarray, max_range: float, tol: np.ndarray
-                ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(non-finite, below, above)`` masks of values ``z`` (any shape) of ``model``."""
+def _violations(model: str, z: np.ndarray, max_range: float, tol: np.ndarray,
+                kinds: Optional[Any] = None) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(non-finite, below, above)`` masks of values ``z`` (..., d) of ``model``.
+
+    ``kinds`` (d,): each value's kind (None: every value is of ``model``'s kind).
+    """
     bad = ~np.isfinite(z)
     zf = np.where(bad, 0.0, z)
-    if model == "range":
-        lo, hi = 0.0, max_range
-    elif model == "range_squared":
-        lo, hi = 0.0, 0.5 * max_range * max_range
-    elif model == "bearing":
-        lo, hi = -math.pi, math.pi
-    else:
-        return bad, np.zeros_like(bad), np.zeros_like(bad)
-    return bad, ~bad & (zf < lo - tol), ~bad & (zf > hi + tol)
+    kind = np.full(z.shape[-1:] if z.ndim else (), model, dtype=object) if kinds is None \
+        else np.asarray(kinds, dtype=object).reshape(-1)
+    lo = np.full(kind.shape, -np.inf)
+    hi = np.full(kind.shape, np.inf)
+    rng, sq, brg = kind == "range", kind == "range_squared", kind == "bearing"
+    lo[rng | sq] = 0.0
+    hi[rng] = max_range
+    hi[sq] = 0.5 * max_range * max_range
+    lo[brg], hi[brg] = -math.pi, math.pi
+    t = np.where(brg, 0.0, tol)  # bearings are wrapped: exact bounds
+    return bad, ~bad & (zf < lo - t), ~bad & (zf > hi + t)
 
 
 def _tolerance(z: np.ndarray, sigmas: Optional[Any], n_sigma: float) -> np.ndarray:
@@ -88,18 +97,26 @@ def _tolerance(z: np.ndarray, sigmas: Optional[Any], n_sigma: float) -> np.ndarr
     return float(n_sigma) * np.where(np.isfinite(s) & (s > 0.0), s, 0.0)
 
 
+def _kinds(model: str, kinds: Optional[Sequence[str]], n: int) -> Optional[np.ndarray]:
+    """Each value's kind, or None (all of ``model``'s); wrong lengths: ``model``'s."""
+    if kinds is None or len(kinds) == 0:
+        return None
+    k = np.asarray(kinds, dtype=object).reshape(-1)
+    return k if k.size == n else None
+
+
 def implausible(model: str, values: Sequence[float], max_range: float,
-                sigmas: Optional[Sequence[float]] = None, n_sigma: float = DEFAULT_N_SIGMA
-                ) -> List[Tuple[int, str]]:
+                sigmas: Optional[Sequence[float]] = None, n_sigma: float = DEFAULT_N_SIGMA,
+                kinds: Optional[Sequence[str]] = None) -> List[Tuple[int, str]]:
     """Index and reason of every physically impossible value of a measurement.
 
     Parameters
     ----------
     model : str
-        ``"range"``, ``"range_squared"`` or ``"bearing"`` (another model: only the
-        finiteness is checked).
+        ``"range"``, ``"range_squared"``, ``"bearing"`` or ``"range_bearing"`` (another
+        model, or ``range_bearing`` without ``kinds``: only the finiteness is checked).
     values : sequence of float
-        The measured values, one per landmark.
+        The measured values.
     max_range : float
         The sensor's largest range [m] (> 0; ``inf``: no bound; :func:`check_max_range`).
     sigmas : sequence of float, optional
@@ -107,6 +124,9 @@ def implausible(model: str, values: Sequence[float], max_range: float,
         exact bounds.
     n_sigma : float, optional
         Tolerance outside the physical range, in ``sigmas`` (module docstring).
+    kinds : sequence of str, optional
+        The kind of each value (``"range"``, ``"range_squared"``, ``"bearing"``); None or
+        empty: every value is of ``model``'s kind.
 
     Returns
     -------
@@ -118,16 +138,19 @@ def implausible(model: str, values: Sequence[float], max_range: float,
     """
     max_range = check_max_range(max_range, allow_inf=True)
     z = np.asarray(values, dtype=float).reshape(-1)
-    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma))
+    kind = _kinds(model, kinds, z.size)
+    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma),
+                                          kind)
     out: List[Tuple[int, str]] = []
     for i in np.flatnonzero(nonfinite | below | above).tolist():
+        k = model if kind is None else str(kind[i])
         if nonfinite[i]:
             out.append((i, "non-finite"))
-        elif model == "bearing":
+        elif k == "bearing":
             out.append((i, "bearing outside [-pi, pi]"))
         elif below[i]:
-            out.append((i, f"negative {model}"))
-        elif model == "range":
+            out.append((i, f"negative {k}"))
+        elif k == "range":
             out.append((i, f"beyond max_range {max_range:g} m"))
         else:
             out.append((i, f"beyond max_range {max_range:g} m (0.5 r^2 > "
@@ -136,35 +159,40 @@ def implausible(model: str, values: Sequence[float], max_range: float,
 
 
 def implausible_runs(model: str, values: np.ndarray, max_range: float = math.inf,
-                     sigmas: Optional[np.ndarray] = None, n_sigma: float = DEFAULT_N_SIGMA
-                     ) -> np.ndarray:
+                     sigmas: Optional[np.ndarray] = None, n_sigma: float = DEFAULT_N_SIGMA,
+                     kinds: Optional[Sequence[str]] = None) -> np.ndarray:
     """Per run: does its measurement hold a value :func:`implausible` refuses? shape ``(N,)``.
 
     Parameters
     ----------
     model : str
-    values : ndarray, shape (N, L)
+    values : ndarray, shape (N, d)
         One measurement per run.
     max_range : float, optional
         Default ``inf`` (no bound).
-    sigmas : ndarray, shape (N, L), optional
+    sigmas : ndarray, shape (N, d), optional
     n_sigma : float, optional
+    kinds : sequence of str, shape (d,), optional
+        The kind of each column (the runs share their rows).
     """
     max_range = check_max_range(max_range, allow_inf=True)
     z = np.asarray(values, dtype=float)
-    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma))
+    kind = _kinds(model, kinds, z.shape[-1])
+    nonfinite, below, above = _violations(model, z, max_range, _tolerance(z, sigmas, n_sigma),
+                                          kind)
     return np.any(nonfinite | below | above, axis=-1)
 
 
 def implausible_reason(model: str, landmark_ids: Sequence[int], values: Sequence[float],
                        max_range: float, sigmas: Optional[Sequence[float]] = None,
-                       n_sigma: float = DEFAULT_N_SIGMA) -> str:
+                       n_sigma: float = DEFAULT_N_SIGMA,
+                       kinds: Optional[Sequence[str]] = None) -> str:
     """One line naming the impossible values of a measurement (``""``: none).
 
     E.g. ``"values: landmark 2: negative range_squared (-5)"``; at most three values are
-    quoted, the rest are counted.
+    quoted, the rest are counted. ``kinds`` as in :func:`implausible`.
     """
-    bad = implausible(model, values, max_range, sigmas, n_sigma)
+    bad = implausible(model, values, max_range, sigmas, n_sigma, kinds)
     if not bad:
         return ""
     ids = list(np.asarray(landmark_ids).reshape(-1).tolist())

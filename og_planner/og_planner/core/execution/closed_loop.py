@@ -341,8 +341,9 @@ class ClosedLoop:
         ----------
         u : array_like, shape (n_u,)
         measurement : object or None
-            With ``model``, ``landmark_ids``, ``values`` and ``variances`` (a
-            :class:`~og_planner.core.execution.simulation.Measurement`); ``None``: predict-only.
+            With ``model``, ``landmark_ids``, ``values``, ``variances`` and optionally
+            ``kinds`` (a :class:`~og_planner.core.execution.simulation.Measurement`); ``None``:
+            predict-only.
 
         Raises
         ------
@@ -352,5 +353,6 @@ class ClosedLoop:
         if measurement is None:
             return self.update(u)
         m = measurement
-        rows, z = self.ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances)
+        rows, z = self.ekf.check_measurement(m.model, m.landmark_ids, m.values, m.variances,
+                                             getattr(m, 'kinds', None))
         return self.update(u, z, rows)

@@ -336,7 +336,8 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
             # The tracker refuses a physically impossible value before its filter; in lockstep
             # the robot's one measurement of the step is then never valid: the goal aborts.
             bad = active & measured & implausible_runs(robots.observation.kind, values,
-                                                       sigmas=np.sqrt(variances))
+                                                       sigmas=np.sqrt(variances),
+                                                       kinds=robots.observation.row_kinds)
             if bad.any():
                 rl.abort(np.flatnonzero(bad), f'no valid measurement of step {t + 1}: '
                          'a physically impossible value (the tracker aborts the goal)')

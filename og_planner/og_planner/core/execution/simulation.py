@@ -2,10 +2,19 @@
 
 :class:`RobotSimulator` holds the true state ``x_t`` of the robot and advances it with the
 planning core's motion model, ``x_{t+1} = f(x_t, u_t, w_t)``, ``w_t ~ N(0, Sigma_w)``, and
-measures every landmark with the core's observation model at the new state,
-``z_{t+1} = h(x_{t+1}) + nu``, ``nu ~ N(0, R(x_{t+1}))`` with
-``R_ii = sigma_nu + c r_i^2`` (the distance-dependent variance of the core). No model math
-lives here: ``f``, ``h`` and ``R`` come from the motion and observation models.
+measures every row of the core's observation model (each landmark by each of its kinds) at
+the new state, ``z_{t+1} = h(x_{t+1}; l) + nu``, ``nu ~ N(0, R_s(x_{t+1}))`` with the
+sensor's ``R_s,ii = sigma_kind + c r_i^2`` (the distance-dependent variance of the core). No
+model math lives here: ``f``, ``h`` and ``R`` come from the motion and observation models.
+The values of bearing rows are wrapped to ``[-pi, pi)``, as a bearing sensor reports them.
+
+Uncertain beacons (``landmark_covariances``): the true beacon positions are drawn once per
+run, ``l_true = l + delta``, ``delta ~ N(0, Sigma_l)`` per beacon, from a stream of their own
+(:func:`beacon_offsets`: ``default_rng(SeedSequence(seed, spawn_key=(1,)))``, i.e.
+``SeedSequence(seed).spawn(2)[1]``), so the run's other draws are those without beacon
+covariances. The sensor measures the true beacons with its own noise ``R_s`` (without the
+beacon term); the filters keep the model's folded ``R = R_s + H Sigma_l H^T`` and the mapped
+beacons. Without covariances (or without noise) nothing is drawn and ``l_true = l``.
 
 This is the one implementation of the true system: ``sim_robot_node``
 (:mod:`sim_robot.sim_robot_node`) and the offline Monte Carlo
@@ -17,8 +26,8 @@ reproducible from its seed:
 
 1. at each reset without a given state: ``x_0 ~ N(start_mean, initial_covariance)``
    (``n_x`` standard normals);
-2. at each step: first ``w_t`` (``n_w`` standard normals), then ``nu`` (``L`` standard
-   normals, one per landmark). ``nu`` is drawn even when the step turns out singular (the
+2. at each step: first ``w_t`` (``n_w`` standard normals), then ``nu`` (``n_z`` standard
+   normals, one per row). ``nu`` is drawn even when the step turns out singular (the
    state on a landmark), so the stream does not depend on where the robot went.
 
 Gaussian vectors are drawn with ``Generator.multivariate_normal(..., method='eigh')``, which
@@ -47,14 +56,22 @@ import numpy as np
 from og_planner.core.models.checks import finite_array, finite_vector
 from og_planner.core.models.errors import ObservationSingularityError, ProblemError
 from og_planner.core.models.motion_model import MotionModel
-from og_planner.core.models.observation_model import ObservationModel
+from og_planner.core.models.observation_model import (
+    SINGULAR_DISTANCE,
+    ObservationModel,
+    make_observation_model,
+    wrap_angle,
+)
 from og_planner.core.models.problem import PlanningProblem, check_covariance
 
 __all__ = [
+    'BEACON_SPAWN_KEY',
     'Measurement',
     'RobotBatch',
     'RobotSimulator',
     'StepResult',
+    'beacon_offsets',
+    'sensor_model',
     'standard_normals',
     'validate_system',
 ]
@@ -69,12 +86,17 @@ class Measurement:
     step : int
         Step ``t`` at whose true state ``x_t`` they were taken.
     model : str
-        Observation model name (``"range"``, ``"range_squared"`` or ``"bearing"``).
-    landmark_ids : ndarray of int, shape (L,)
-    values : ndarray, shape (L,)
-        ``h(x_t) + nu``.
-    variances : ndarray, shape (L,)
-        ``R_ii(x_t)``, the model's variances (also when the noise is off).
+        Observation model name (``"range"``, ``"range_squared"``, ``"bearing"`` or
+        ``"range_bearing"``).
+    landmark_ids : ndarray of int, shape (n_z,)
+        The landmark of each value (model row order).
+    values : ndarray, shape (n_z,)
+        ``h(x_t; l_true) + nu``, bearings wrapped to ``[-pi, pi)``.
+    variances : ndarray, shape (n_z,)
+        The sensor's ``R_s,ii(x_t)`` (the model's ``R_ii`` without beacon covariances; also
+        when the noise is off).
+    kinds : ndarray of str, shape (n_z,), optional
+        The kind of each value (``RangeMeasurement.kinds``: the model's ``row_kinds``).
     """
 
     step: int
@@ -82,6 +104,7 @@ class Measurement:
     landmark_ids: np.ndarray
     values: np.ndarray
     variances: np.ndarray
+    kinds: Optional[np.ndarray] = None
 
 
 @dataclass(frozen=True)
@@ -139,6 +162,70 @@ def validate_system(problem: PlanningProblem) -> Tuple[MotionModel, ObservationM
     return motion, observation
 
 
+#: Spawn key of the beacon stream (:func:`beacon_offsets`): ``SeedSequence(seed).spawn(2)[1]``.
+BEACON_SPAWN_KEY = (1,)
+
+
+def sensor_model(observation: ObservationModel) -> ObservationModel:
+    """Return the sensor's own model: ``observation`` without its beacon covariances (``R_s``)."""
+    if observation.landmark_covariances is None:
+        return observation
+    o = observation
+    return make_observation_model(o.kind, o.landmarks, o.variance, o.landmark_ids,
+                                  o.distance_coeff, o.bearing_variance, None, o.heading_index)
+
+
+def beacon_offsets(observation: ObservationModel, seeds: Sequence[int]) -> Optional[np.ndarray]:
+    """Return the true beacons' offsets ``delta`` from the mapped ones, shape ``(N, L, 2)``.
+
+    Run ``seed`` draws ``delta_l = F_l z_l`` for the beacons in order, ``z ~ N(0, I)`` from
+    ``default_rng(SeedSequence(seed, spawn_key=BEACON_SPAWN_KEY))`` (``F_l`` as
+    ``multivariate_normal(0, Sigma_l, method='eigh')`` transforms; a zero ``Sigma_l`` gives
+    0), a stream apart from the run's ``default_rng(seed)``. None without
+    ``landmark_covariances``.
+    """
+    cov = observation.landmark_covariances
+    if cov is None:
+        return None
+    F = np.stack([_gaussian_factor(c) for c in cov])
+    z = np.stack([np.random.default_rng(np.random.SeedSequence(
+        int(s), spawn_key=BEACON_SPAWN_KEY)).standard_normal(F.shape[:2]) for s in seeds])
+    return np.einsum('lij,nlj->nli', F, z).reshape(len(seeds), cov.shape[0], 2)
+
+
+def _measure_rows(observation: ObservationModel, sensor: ObservationModel, X: np.ndarray,
+                  offsets: Optional[np.ndarray]) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``h``, the sensor's ``R_s`` and measurability of every row at ``X`` (N, n_x).
+
+    With the beacons at ``l + offsets`` (N, L, 2): ``h(x; l + delta) = h(x - delta; l)`` (the
+    rows depend on ``p - l``), evaluated per beacon on the shifted states. Without offsets:
+    the model's ``linearize`` and ``measurable``.
+    """
+    if offsets is None:
+        h, _, R, _ = observation.linearize(X)
+        return h, R, observation.measurable(X)
+    h = np.empty((X.shape[0], sensor.n_z))
+    R = np.empty_like(h)
+    measurable = np.ones(X.shape[0], dtype=bool)
+    for k in range(sensor.landmarks.shape[0]):
+        Xk = np.array(X, dtype=float)
+        Xk[:, :2] -= offsets[:, k]
+        hk, _, Rk, _ = sensor.linearize(Xk)
+        r = sensor.row_landmarks == k
+        h[:, r], R[:, r] = hk[:, r], Rk[:, r]
+        if np.any(sensor.angular[r]):
+            d = Xk[:, :2] - sensor.landmarks[k]
+            measurable &= np.hypot(d[:, 0], d[:, 1]) >= SINGULAR_DISTANCE
+    return h, R, measurable
+
+
+def _wrap_bearings(observation: ObservationModel, values: np.ndarray) -> np.ndarray:
+    """Return the values with their bearing rows wrapped to ``[-pi, pi)`` (a bearing sensor's)."""
+    if not observation.angular.any():
+        return values
+    return np.where(observation.angular, wrap_angle(values), values)
+
+
 def _as_seed(seed: int) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ProblemError.for_field('seed', seed, 'must be an integer (>= 0 reseeds, -1 keeps)')
@@ -186,6 +273,8 @@ class RobotSimulator:
         if seed < 0:
             raise ProblemError.for_field('seed', seed, 'the initial seed must be >= 0')
         self.rng: np.random.Generator = np.random.default_rng(seed)
+        self._sensor = sensor_model(self.observation)
+        self._offsets: Optional[np.ndarray] = None
         self._state = self._start_mean.copy()
         self._step = 0
         self._last_measurement: Optional[Measurement] = None
@@ -213,6 +302,12 @@ class RobotSimulator:
         return self._state.copy()
 
     @property
+    def true_landmarks(self) -> np.ndarray:
+        """The true beacon positions of the run, ``l + delta`` (a copy), shape ``(L, 2)``."""
+        lm = self.observation.landmarks
+        return lm.copy() if self._offsets is None else lm + self._offsets
+
+    @property
     def last_measurement(self) -> Optional[Measurement]:
         """Measurement of the current step (``None`` at step 0 or after a singular step)."""
         return self._last_measurement
@@ -236,7 +331,9 @@ class RobotSimulator:
             The true state ``x_0``; ``None`` or empty: drawn from
             ``N(start_mean, initial_covariance)`` (``start_mean`` without noise).
         seed : int, optional
-            ``>= 0`` reseeds the generator first; ``-1`` (default) keeps it.
+            ``>= 0`` reseeds the generator first and draws the true beacons of the run
+            (:func:`beacon_offsets`; with beacon covariances and noise); ``-1`` (default)
+            keeps both.
 
         Returns
         -------
@@ -254,6 +351,9 @@ class RobotSimulator:
             given = self.check_state(state)
         if seed >= 0:
             self.rng = np.random.default_rng(seed)
+            offsets = (beacon_offsets(self.observation, [seed]) if self.simulate_noise
+                       else None)
+            self._offsets = None if offsets is None else offsets[0]
         if given is not None:
             x0 = given
         elif self.simulate_noise:
@@ -301,15 +401,27 @@ class RobotSimulator:
 
     def _measure(self, x: np.ndarray, nu_std: np.ndarray) -> Measurement:
         # The sensor's own domain (bearing on a landmark), not the estimator's Jacobian.
-        self.observation.check_measurable(x)
-        variances = np.diag(self.observation.R(x)).copy()  # R_ii = sigma_nu + c r_i^2 at x
-        values = np.asarray(self.observation.h(x), dtype=float) + np.sqrt(variances) * nu_std
+        obs = self.observation
+        if self._offsets is None:
+            obs.check_measurable(x)
+            variances = np.diag(obs.R(x)).copy()  # R_ii = sigma_kind + c r_i^2 at x
+            values = np.asarray(obs.h(x), dtype=float) + np.sqrt(variances) * nu_std
+        else:
+            h, R, ok = _measure_rows(obs, self._sensor, x[None], self._offsets[None])
+            if not ok[0]:
+                o = self._sensor
+                make_observation_model(o.kind, self.true_landmarks, o.variance, o.landmark_ids,
+                                       o.distance_coeff, o.bearing_variance, None,
+                                       o.heading_index).check_measurable(x)
+            variances = R[0]
+            values = h[0] + np.sqrt(variances) * nu_std
         return Measurement(
             step=self._step,
-            model=self.observation.kind,
-            landmark_ids=self.observation.landmark_ids.copy(),
-            values=values,
+            model=obs.kind,
+            landmark_ids=obs.landmark_ids[obs.row_landmarks],
+            values=_wrap_bearings(obs, values),
             variances=variances,
+            kinds=obs.row_kinds.copy(),
         )
 
     def _gaussian(self, mean: np.ndarray, covariance: np.ndarray) -> np.ndarray:
@@ -412,7 +524,8 @@ class RobotBatch:
     stream in :class:`RobotSimulator`'s order (``x_0``, then per step ``w_t`` and ``nu``, as
     ``multivariate_normal(..., method='eigh')`` transforms standard normals), so its numbers
     depend on its seed only, never on ``N`` or on how runs are batched. All
-    ``n_x + K (n_w + L)`` standard normals of a run are drawn at construction.
+    ``n_x + K (n_w + n_z)`` standard normals of a run are drawn at construction, and its true
+    beacons (:func:`beacon_offsets`, with beacon covariances and noise).
 
     Parameters
     ----------
@@ -428,6 +541,8 @@ class RobotBatch:
     ----------
     state : ndarray, shape (N, n_x)
         The true states ``x_t``.
+    offsets : ndarray, shape (N, L, 2), or None
+        The true beacons' offsets ``delta`` from the mapped ones (None: the mapped ones).
     step_index : int
     """
 
@@ -450,6 +565,8 @@ class RobotBatch:
         else:
             self.state = np.repeat(mean[None, :], len(seeds), axis=0)
             self._noise = None
+        self._sensor = sensor_model(self.observation)
+        self.offsets = beacon_offsets(self.observation, seeds) if self.simulate_noise else None
         self.step_index = 0
 
     @property
@@ -476,10 +593,11 @@ class RobotBatch:
         -------
         state : ndarray, shape (N, n_x)
             ``x_{t+1}`` (a copy).
-        values : ndarray, shape (N, L)
-            ``h(x_{t+1}) + sqrt(R_ii(x_{t+1})) nu`` (every landmark, model order).
-        variances : ndarray, shape (N, L)
-            ``R_ii(x_{t+1})``.
+        values : ndarray, shape (N, n_z)
+            ``h(x_{t+1}; l_true) + sqrt(R_s,ii(x_{t+1})) nu`` (every row, model order;
+            bearings wrapped to ``[-pi, pi)``).
+        variances : ndarray, shape (N, n_z)
+            The sensor's ``R_s,ii(x_{t+1})``.
         measured : ndarray of bool, shape (N,)
             False where there is no measurement (a bearing sensor on a landmark).
         """
@@ -499,6 +617,7 @@ class RobotBatch:
             x_next = np.where(np.asarray(active, dtype=bool)[:, None], x_next, self.state)
         self.state = x_next
         self.step_index = t + 1
-        h, _, variances, _ = self.observation.linearize(x_next)
-        values = h + np.sqrt(variances) * nu
-        return x_next.copy(), values, variances, self.observation.measurable(x_next)
+        h, variances, measurable = _measure_rows(self.observation, self._sensor, x_next,
+                                                 self.offsets)
+        values = _wrap_bearings(self.observation, h + np.sqrt(variances) * nu)
+        return x_next.copy(), values, variances, measurable
