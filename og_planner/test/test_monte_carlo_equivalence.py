@@ -13,7 +13,10 @@ with an unusable one: for the EKF, the iterated EKF and the SLR filter, on
 ``paper_range_squared`` (the evaluated initial path) and ``paper_range`` (the T-LQG plan), with
 and without the Mahalanobis gate, with replanning (``deviation``, ``every`` 2 steps), on a
 unicycle with bearings, and through a landmark (a bearing sensor gives no measurement, the range
-EKF cannot linearize). ``simulate_run`` is the reference's run as well.
+EKF cannot linearize). ``simulate_run`` is the reference's run as well. Issue 17: the diff-drive
+scenarios (``diff_drive_range``; ``diff_drive_range_bearing`` with its uncertain beacons, drawn
+once per run; and a variant whose third beacon lies behind the robot, so that its bearings cross
+the ``+-pi`` cut), every filter, with and without replanning.
 """
 from __future__ import annotations
 
@@ -186,6 +189,47 @@ def test_unicycle_with_bearings_equals_the_reference(plans, filter):
     problem, plan_arrays = plans['unicycle_bearing', 'initial']
     ex, kw = _settings(filter, 0.99)
     _assert_equals_reference(problem, plan_arrays, ex, kw, runs=20, rtol=RTOL)
+
+
+#: Issue 17's scenarios (and the range + bearing one with a beacon behind the robot).
+DIFF_DRIVE = ('diff_drive_range', 'diff_drive_range_bearing', 'range_bearing_behind')
+#: Replanning policies of the diff-drive runs (replans of the evaluated straight line).
+DIFF_DRIVE_POLICIES = {'none': None, 'every 25': {'mode': 'every', 'period': 25},
+                       'deviation': {'mode': 'deviation'}}
+
+
+@pytest.fixture(scope='module')
+def diff_drive_plans():
+    """``{name: (problem, (states, controls, planned_P))}``: the evaluated initial paths."""
+    out = {}
+    for name in DIFF_DRIVE:
+        if name == 'range_bearing_behind':
+            base = load_scenario('diff_drive_range_bearing')
+            problem = base.copy(landmarks=[[1.0, -0.8], [2.6, 0.4], [-1.0, 0.02]]).validate()
+        else:
+            problem = load_scenario(name).validate()
+        res = evaluate(problem, problem.initial_guess())
+        assert res.status == 'evaluated'
+        out[name] = problem, (res.states, res.controls, res.planned_P)
+    return out
+
+
+@pytest.mark.parametrize('policy', sorted(DIFF_DRIVE_POLICIES))
+@pytest.mark.parametrize('filter', FILTERS)
+@pytest.mark.parametrize('name', DIFF_DRIVE)
+def test_diff_drive_equals_the_reference(diff_drive_plans, name, filter, policy):
+    """The unicycle with range (+ bearing) beacons: run by run to 1e-10, replans included."""
+    problem, plan_arrays = diff_drive_plans[name]
+    replan = DIFF_DRIVE_POLICIES[policy]
+    objective = 'initial' if replan else None
+    ex = ExecutionSettings(filter=filter, gate_probability=0.99, objective=objective,
+                           replan=ReplanPolicy(**replan) if replan else None)
+    kw = {'filter': filter, 'gate_probability': 0.99, 'replan': replan, 'objective': objective}
+    refs = _assert_equals_reference(problem, plan_arrays, ex, kw, runs=6 if replan else 12,
+                                    rtol=RTOL)
+    assert any(r['verdict']['updates'] > 0 for r in refs)
+    if policy == 'every 25':
+        assert all(sum(ok for _, ok in r['events']) == 3 for r in refs)
 
 
 @pytest.mark.parametrize('filter', ['ekf', 'iekf'])
