@@ -14,11 +14,12 @@ robot's, retransmitted copies of it, and anything else publishing on ``range``, 
 impostor racing the robot). Each one of the awaited step goes through, in order:
 
 1. the filter's checks (:meth:`og_planner.core.estimation.ekf.BeliefEKF.check_measurement`: model,
-   landmark ids, lengths, finite values; rejected as ``malformed`` / ``non-finite``);
+   landmark ids and kinds, lengths, finite values; rejected as ``malformed`` / ``non-finite``);
 2. physical plausibility (:func:`og_planner.core.estimation.plausibility.implausible` with the
    execution's ``max_range`` and the model's noise standard deviations at the predicted
-   state: negative range or range², beyond ``max_range``, bearing outside [-pi, pi], each
-   by more than 5 sigma of the sensor noise; rejected by that reason);
+   state, each value by its row's kind: negative range or range², beyond ``max_range``, each
+   by more than 5 sigma of the sensor noise, bearing outside [-pi, pi]; rejected by that
+   reason);
 3. the filter's own Mahalanobis gate, judged against a copy of the filter predicted with
    the step's command (when the gate is on): the first measurement that passes is taken
    at once. One that fails is *held* and the link keeps waiting, at most ``gate_wait`` s
@@ -444,9 +445,12 @@ class LockstepLink:
                 self._cond.wait(timeout=max(0.0, wake - now))
 
     def on_measurement(self, step: int, model: str, landmark_ids: Sequence[int],
-                       values: Sequence[float], variances: Sequence[float]
-                       ) -> List[Rejection]:
+                       values: Sequence[float], variances: Sequence[float],
+                       kinds: Optional[Sequence[str]] = None) -> List[Rejection]:
         """Take a measurement from the robot (thread-safe; called by the subscription).
+
+        ``kinds``: the kind of each value (``RangeMeasurement.kinds``; None or empty: the
+        model's single kind), which finds its rows and its physical bounds.
 
         Returns
         -------
@@ -470,7 +474,7 @@ class LockstepLink:
             ekf, predicted, max_range, sigmas = run.ekf, run.predicted, run.max_range, run.sigmas
         rejection = None
         try:
-            rows, z = ekf.check_measurement(model, landmark_ids, values, variances)
+            rows, z = ekf.check_measurement(model, landmark_ids, values, variances, kinds)
         except MeasurementError as exc:
             finite = np.all(np.isfinite(np.asarray(values, dtype=float)))
             rejection = Rejection('malformed' if finite else 'non-finite', str(exc))
@@ -481,10 +485,12 @@ class LockstepLink:
                                   'of this step was taken already')
         if rejection is None:
             sig = sigmas[rows] if sigmas is not None else None
-            bad = implausible(model, z, max_range, sig)
+            row_kinds = ekf.observation.row_kinds[rows]
+            bad = implausible(model, z, max_range, sig, kinds=row_kinds)
             if bad:
                 rejection = Rejection(reason_kind(bad[0][1]),
-                                      implausible_reason(model, landmark_ids, z, max_range, sig))
+                                      implausible_reason(model, landmark_ids, z, max_range, sig,
+                                                         kinds=row_kinds))
         if rejection is not None:
             with self._cond:
                 if self._run is run and run.expected_step == step:

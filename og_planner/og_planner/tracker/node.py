@@ -560,7 +560,8 @@ class TrackerNode(Node):
 
     # -- measurements ------------------------------------------------------------------
     def _on_range(self, msg: RangeMeasurement) -> None:
-        for rejection in self._link.on_measurement(*measurement_from_msg(msg)):
+        for rejection in self._link.on_measurement(*measurement_from_msg(msg),
+                                                    kinds=list(msg.kinds)):
             with self._lock:
                 total = self._stats.record_rejected_measurement(rejection.kind)
             self.get_logger().warning(f'measurement of step {msg.step} rejected ({total} so '
