@@ -24,6 +24,7 @@ from og_planner.core.estimation.regression import (
     position_nodes,
     quadrature_rule,
     state_quadrature,
+    statistical_regression,
 )
 from og_planner.core.execution.closed_loop import ClosedLoop
 from og_planner.core.execution.lqg import LQGTracker
@@ -212,6 +213,42 @@ def test_slr_tends_to_the_ekf_on_range_bearing():
     H = obs.H(x0)
     assert ok.all() and np.all(S[0].diagonal()[3:] > 0.3)
     np.testing.assert_allclose(S[0].diagonal(), (H @ P0 @ H.T).diagonal() + R[0], rtol=0.1)
+
+
+@pytest.mark.parametrize('quadrature', ['gh', 'ut'])
+def test_slr_over_the_heading_equals_position_nodes_with_the_heading_column(quadrature):
+    """Linear in theta (the contract), h regresses over (p, theta) as over p plus dh/dtheta.
+
+    (What the ``lin_aware`` planner does: position nodes, the constant heading column.)
+    """
+    problem = _rb().copy(landmarks=[[1.0, -0.8], [2.6, 0.4], [-1.0, 0.02]])
+    obs = problem.observation()
+    rng = np.random.default_rng(7)
+    N = 6
+    x = np.c_[rng.uniform(-0.3, 0.3, (N, 2)), rng.uniform(-np.pi, np.pi, N)]
+    M = rng.normal(size=(N, 3, 3)) * 0.2
+    P = M @ np.swapaxes(M, 1, 2) + 0.01 * np.eye(3)
+    rows = np.array([3, 0, 5, 4])
+    R = np.repeat(np.diag(obs.R(x[0]).diagonal()[rows])[None], N, axis=0)
+    z = obs.values(x)[:, rows] + 0.01
+    residual = lambda a, c: obs.residual(a, c, rows)  # noqa: E731
+    xs, Ps, _, S, ok = slr_update(x, P, z, rows, obs, R, residual, quadrature)
+    assert ok.all()
+    xi, w = quadrature_rule(quadrature)
+    Lc = np.linalg.cholesky(P[:, :2, :2])
+    y = node_values(obs, position_nodes(x, Lc, xi), x, rows)
+    ybar, Mr, _, Om = statistical_regression(y, xi, w)
+    Hb = np.zeros((N, rows.size, 3))
+    Hb[..., :2] = Mr @ np.linalg.inv(Lc)
+    Hb[..., 2] = obs.heading_jacobian[rows]
+    S2 = Hb @ P @ np.swapaxes(Hb, 1, 2) + R + Om
+    K = P @ np.swapaxes(Hb, 1, 2) @ np.linalg.inv(S2)
+    np.testing.assert_allclose(S, S2, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(xs, x + (K @ residual(z, ybar)[..., None])[..., 0], rtol=1e-11,
+                               atol=1e-13)
+    I_KH = np.eye(3) - K @ Hb
+    np.testing.assert_allclose(Ps, I_KH @ P @ np.swapaxes(I_KH, 1, 2)
+                               + K @ (R + Om) @ np.swapaxes(K, 1, 2), rtol=1e-11, atol=1e-13)
 
 
 # -- the true beacons -----------------------------------------------------------------------
