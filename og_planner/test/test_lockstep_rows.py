@@ -28,7 +28,7 @@ def test_range_bearing_measurements_by_kind():
     inbox = [
         ([0, 1], [1.0, 1.0], None),  # no kinds: malformed
         ([0, 1], [1.0, 1.0], ['range', 'sonar']),  # unknown kind: malformed
-        ([0, 0], [h[0], 3.3], ['range', 'bearing']),  # bearing outside [-pi, pi]
+        ([0, 0], [h[0], 4.5], ['range', 'bearing']),  # bearing outside [-pi, pi] by > 5 sigma
         ([1], [-2.0], ['range']),  # a negative range, far beyond 5 sigma
         (ids, good, kinds),
     ]

@@ -33,9 +33,8 @@ def test_noise_tolerance():
     assert implausible('range_squared', [-0.09], 50.0) == [(0, 'negative range_squared')]
     assert implausible('range_squared', [-0.09], 50.0, [sigma]) == []
     assert implausible('range_squared', [-5.0], 50.0, [sigma]) == [(0, 'negative range_squared')]
-    # a bearing sensor wraps its values (the simulated one too): no tolerance for bearings
-    assert implausible('bearing', [math.pi + 0.05], 50.0, [0.02]) != []
-    assert implausible('bearing', [math.pi - 0.05, -math.pi], 50.0, [0.02, 0.02]) == []
+    assert implausible('bearing', [math.pi + 0.05], 50.0, [0.02]) == []
+    assert implausible('bearing', [math.pi + 0.2], 50.0, [0.02]) != []
 
 
 def test_per_row_kinds():
@@ -45,8 +44,10 @@ def test_per_row_kinds():
     assert implausible('range_bearing', values, 50.0, kinds=kinds) == [
         (0, 'negative range'), (1, 'bearing outside [-pi, pi]'), (2, 'non-finite')]
     assert implausible('range_bearing', values, 50.0) == [(2, 'non-finite')]
-    assert implausible('range_bearing', [-0.05, 3.0], 50.0, [0.1, 0.1],
-                       kinds=['range', 'bearing']) == []  # -0.05 within 5 sigma of 0
+    assert implausible('range_bearing', [-0.05, 3.2], 50.0, [0.1, 0.1],
+                       kinds=['range', 'bearing']) == []  # within 5 sigma of the bounds
+    assert implausible('range_bearing', [-0.05, 3.2], 50.0, [0.1, 0.01],
+                       kinds=['range', 'bearing']) == [(1, 'bearing outside [-pi, pi]')]
     Z = np.array([[1.0, 3.0], [-1.0, 0.0], [1.0, -3.2], [math.inf, 0.0]])
     assert implausible_runs('range_bearing', Z, kinds=['range', 'bearing']).tolist() == [
         False, True, True, True]

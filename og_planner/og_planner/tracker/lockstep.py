@@ -17,8 +17,8 @@ impostor racing the robot). Each one of the awaited step goes through, in order:
    landmark ids and kinds, lengths, finite values; rejected as ``malformed`` / ``non-finite``);
 2. physical plausibility (:func:`og_planner.core.estimation.plausibility.implausible` with the
    execution's ``max_range`` and the model's noise standard deviations at the predicted
-   state, each value by its row's kind: negative range or range², beyond ``max_range``, each
-   by more than 5 sigma of the sensor noise, bearing outside [-pi, pi]; rejected by that
+   state, each value by its row's kind: negative range or range², beyond ``max_range``,
+   bearing outside [-pi, pi], each by more than 5 sigma of the sensor noise; rejected by that
    reason);
 3. the filter's own Mahalanobis gate, judged against a copy of the filter predicted with
    the step's command (when the gate is on): the first measurement that passes is taken

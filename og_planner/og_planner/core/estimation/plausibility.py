@@ -9,18 +9,18 @@ ones against the predicted belief). For the observation models of
 * ``range``: ``0 <= r <= max_range`` (``negative range``, ``beyond max_range``);
 * ``range_squared`` (``h = 0.5 ||x - l||^2``): ``0 <= h <= 0.5 max_range^2``
   (``negative range_squared``, ``beyond max_range``);
-* ``bearing``: ``-pi <= b <= pi`` (``bearing outside [-pi, pi]``), exactly: a bearing
-  sensor reports wrapped angles (the simulated one wraps its noisy values to ``[-pi, pi)``).
+* ``bearing``: ``-pi <= b <= pi`` (``bearing outside [-pi, pi]``).
 
 Each value is checked by its own kind: a ``range_bearing`` measurement names the kind of
 each value (``kinds``, ``RangeMeasurement.kinds``; the model's ``row_kinds`` of the rows
 measured), a single-kind model's values are all of its kind. The measurement models of this
-project add Gaussian noise to range values (the simulated sensor does not clip them), so a
-range just below 0 is what the sensor model produces near a landmark (a range² of -0.09 with
-``sigma_nu = 0.1``). With the noise's standard deviations ``sigma_i`` given, a range value is
-impossible only beyond ``n_sigma sigma_i`` (default :data:`DEFAULT_N_SIGMA` = 5: a value of
-the model is rejected with probability below 3e-7) outside its range; without them the bounds
-are exact.
+project add Gaussian noise to these values (the simulated sensor does not clip them; it wraps
+its bearings to ``[-pi, pi)``, a sensor that does not is still plausible), so a value just
+outside its physical range is what the sensor model produces near a landmark (a range² of
+-0.09 with ``sigma_nu = 0.1``) or near ``+-pi``. With the noise's standard deviations
+``sigma_i`` given, a value is impossible only beyond ``n_sigma sigma_i`` (default
+:data:`DEFAULT_N_SIGMA` = 5: a value of the model is rejected with probability below 3e-7)
+outside its range; without them the bounds are exact.
 
 :func:`implausible` lists every impossible value with its reason; :func:`reason_kind`
 maps a reason to its kind (one of :data:`KINDS`), the key under which the tracker counts
@@ -81,8 +81,7 @@ def _violations(model: str, z: np.ndarray, max_range: float, tol: np.ndarray,
     hi[rng] = max_range
     hi[sq] = 0.5 * max_range * max_range
     lo[brg], hi[brg] = -math.pi, math.pi
-    t = np.where(brg, 0.0, tol)  # bearings are wrapped: exact bounds
-    return bad, ~bad & (zf < lo - t), ~bad & (zf > hi + t)
+    return bad, ~bad & (zf < lo - tol), ~bad & (zf > hi + tol)
 
 
 def _tolerance(z: np.ndarray, sigmas: Optional[Any], n_sigma: float) -> np.ndarray:
