@@ -10,7 +10,9 @@ runs bound the memory):
   draws from its own stream, ``numpy.random.default_rng(seed + i)``, exactly what the sim
   node's :class:`~og_planner.core.execution.simulation.RobotSimulator` draws after
   ``reset_robot`` with that seed (``x_0 ~ N(start_mean, Sigma_x0)``, then per step ``w_t``
-  and ``nu``), whatever N and the chunk size;
+  and ``nu``; with ``landmark_covariances`` its true beacons, drawn once from a stream of
+  their own, :func:`~og_planner.core.execution.simulation.beacon_offsets`), whatever N and
+  the chunk size;
 * the filters are a :class:`~og_planner.core.estimation.ekf.BeliefBatch` started at the
   plan's prior ``(x^p_0, P^+_0)``, without the Mahalanobis gate unless
   :class:`~og_planner.core.execution.run.ExecutionSettings` ``gate_probability`` is given
