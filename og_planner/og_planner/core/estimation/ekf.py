@@ -49,7 +49,7 @@ No rclpy import here (numpy and scipy only).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, List, Optional, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -77,6 +77,7 @@ __all__ = [
     "check_gate_probability",
     "MeasurementError",
     "UpdateOutcome",
+    "measurement_rows",
     "BeliefEKF",
 ]
 
@@ -87,6 +88,76 @@ class MeasurementError(ProblemError):
     The message names the offending field (``model``, ``landmark_ids``, ``values``,
     ``variances``) and its value, like every :class:`ProblemError`.
     """
+
+
+def measurement_rows(observation: ObservationModel, landmark_ids: Sequence[int],
+                     kinds: Optional[Sequence[str]] = None) -> np.ndarray:
+    """Return the observation-model rows of a measurement's values, by (landmark id, kind).
+
+    Parameters
+    ----------
+    observation : ObservationModel
+    landmark_ids : sequence of int
+        The landmark of each value (any subset of the model's ids, any order).
+    kinds : sequence of str, optional
+        The kind of each value (``"range"``, ``"range_squared"`` or ``"bearing"``,
+        ``RangeMeasurement.kinds``); None or empty: every value is of the model's single
+        kind. A ``range_bearing`` measurement must name its kinds; it may hold any subset of
+        its (id, kind) pairs (timed mode sends ranges and bearings apart).
+
+    Returns
+    -------
+    ndarray of int, shape (len(landmark_ids),)
+
+    Raises
+    ------
+    MeasurementError
+        Empty, duplicate or unknown ids (``landmark_ids``); kinds missing, of the wrong
+        length, unknown or not measured by the model, or an (id, kind) pair that is not a
+        row (``kinds``).
+    """
+    obs = observation
+    ids = [int(i) for i in np.asarray(landmark_ids).reshape(-1)]
+    if not ids:
+        raise MeasurementError.for_field("landmark_ids", ids, "empty: no landmark measured")
+    given = [] if kinds is None else [str(k) for k in np.asarray(kinds, dtype=object)
+                                      .reshape(-1)]
+    model_kinds = sorted(set(obs.row_kinds.tolist()))
+    if not given:
+        if obs.kind not in ROW_KINDS:
+            raise MeasurementError.for_field(
+                "kinds", given, f"a {obs.kind!r} measurement must name the kind of each "
+                f"value (one of {model_kinds})")
+        kind_list = [obs.kind] * len(ids)
+    elif len(given) != len(ids):
+        raise MeasurementError.for_field("kinds", given,
+                                         f"{len(given)} kinds for {len(ids)} landmark_ids")
+    else:
+        bad = sorted({k for k in given if k not in model_kinds})
+        if bad:
+            raise MeasurementError.for_field(
+                "kinds", given, f"kinds {bad} are not measured by the plan's {obs.kind!r} "
+                f"model (its kinds: {model_kinds})")
+        kind_list = given
+    pairs = list(zip(ids, kind_list))
+    if len(set(pairs)) != len(pairs):
+        raise MeasurementError.for_field(
+            "landmark_ids", ids, "duplicate ids" if len(set(kind_list)) == 1
+            else f"duplicate (id, kind) pairs {pairs}")
+    known = [int(i) for i in obs.landmark_ids]
+    unknown = [i for i in ids if i not in known]
+    if unknown:
+        raise MeasurementError.for_field(
+            "landmark_ids", ids,
+            f"unknown ids {unknown}; the plan's landmarks are {sorted(known)}")
+    table = {(known[int(k)], str(kind)): r
+             for r, (k, kind) in enumerate(zip(obs.row_landmarks, obs.row_kinds))}
+    missing = [p for p in pairs if p not in table]
+    if missing:
+        raise MeasurementError.for_field(
+            "kinds", kind_list,
+            f"(id, kind) pairs {missing} are not rows of the plan's {obs.kind!r} model")
+    return np.array([table[p] for p in pairs], dtype=int)
 
 
 @dataclass
@@ -478,9 +549,6 @@ class BeliefEKF:
         self.filter_spec = self.batch.filter_spec
         self.process_noise = self.batch.process_noise
         self.gate_probability = self.batch.gate_probability
-        self._id_index = {int(i): k for k, i in enumerate(observation.landmark_ids)}
-        self._pair_to_row = {(int(observation.landmark_ids[k]), str(kind)): r for r, (k, kind)
-                             in enumerate(zip(observation.row_landmarks, observation.row_kinds))}
 
     # -- state -----------------------------------------------------------------
     @property
@@ -511,17 +579,15 @@ class BeliefEKF:
     # -- measurements --------------------------------------------------------------
     def rows(self, landmark_ids: Sequence[int], kinds: Optional[Sequence[str]] = None
              ) -> np.ndarray:
-        """Observation-model rows of the given (landmark id, kind) pairs, in the given order.
+        """Observation-model rows of the given (landmark id, kind) pairs (:func:`measurement_rows`).
 
         Parameters
         ----------
         landmark_ids : sequence of int
             Ids of a measurement's values (any subset of the model's ids, any order).
         kinds : sequence of str, optional
-            The kind of each value (``"range"``, ``"range_squared"`` or ``"bearing"``,
-            ``RangeMeasurement.kinds``); None or empty: every value is of the model's single
-            kind. A ``range_bearing`` measurement must name its kinds; it may hold any subset
-            of its (id, kind) pairs (timed mode sends ranges and bearings apart).
+            The kind of each value (``RangeMeasurement.kinds``); None or empty: the model's
+            single kind (a ``range_bearing`` measurement must name its kinds).
 
         Returns
         -------
@@ -530,52 +596,9 @@ class BeliefEKF:
         Raises
         ------
         MeasurementError
-            Empty, duplicate or unknown ids (``landmark_ids``); kinds missing, of the wrong
-            length, unknown or not measured by the model (``kinds``).
+            Naming ``landmark_ids`` or ``kinds`` (:func:`measurement_rows`).
         """
-        ids = [int(i) for i in np.asarray(landmark_ids).reshape(-1)]
-        if not ids:
-            raise MeasurementError.for_field("landmark_ids", ids, "empty: no landmark measured")
-        kind_list = self._kinds_of(kinds, len(ids))
-        pairs = list(zip(ids, kind_list))
-        if len(set(pairs)) != len(pairs):
-            raise MeasurementError.for_field(
-                "landmark_ids", ids, "duplicate ids" if len(set(kind_list)) == 1
-                else f"duplicate (id, kind) pairs {pairs}")
-        unknown = [i for i in ids if i not in self._id_index]
-        if unknown:
-            raise MeasurementError.for_field(
-                "landmark_ids", ids,
-                f"unknown ids {unknown}; the plan's landmarks are "
-                f"{sorted(self._id_index)}")
-        missing = [p for p in pairs if p not in self._pair_to_row]
-        if missing:
-            raise MeasurementError.for_field(
-                "kinds", list(kind_list),
-                f"(id, kind) pairs {missing} are not rows of the plan's "
-                f"{self.observation.kind!r} model")
-        return np.array([self._pair_to_row[p] for p in pairs], dtype=int)
-
-    def _kinds_of(self, kinds: Optional[Sequence[str]], n: int) -> List[str]:
-        """Each value's kind (the model's single kind when ``kinds`` is None or empty)."""
-        obs = self.observation
-        given = [] if kinds is None else [str(k) for k in np.asarray(kinds, dtype=object)
-                                          .reshape(-1)]
-        if not given:
-            if obs.kind not in ROW_KINDS:
-                raise MeasurementError.for_field(
-                    "kinds", given, f"a {obs.kind!r} measurement must name the kind of each "
-                    f"value (one of {ROW_KINDS})")
-            return [obs.kind] * n
-        if len(given) != n:
-            raise MeasurementError.for_field("kinds", given,
-                                             f"{len(given)} kinds for {n} landmark_ids")
-        bad = sorted({k for k in given if k not in set(obs.row_kinds.tolist())})
-        if bad:
-            raise MeasurementError.for_field(
-                "kinds", given, f"kinds {bad} are not measured by the plan's {obs.kind!r} "
-                f"model (its kinds: {sorted(set(obs.row_kinds.tolist()))})")
-        return given
+        return measurement_rows(self.observation, landmark_ids, kinds)
 
     def check_measurement(
         self,
