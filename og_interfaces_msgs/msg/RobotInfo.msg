@@ -44,3 +44,28 @@ float64 distance_noise_coeff
 float64[] process_noise
 float64[] start_mean
 float64[] initial_covariance
+
+# Timed mode (added by issue 17; lockstep clients may ignore these). rate_hz: integration
+# rate [Hz]; control_rate: the plan's step rate the robot converts cmd_vel with [Hz] (the
+# single integrator's u = (linear.x, linear.y) / control_rate; the unicycle's step is its
+# dt); cmd_timeout: the held cmd_vel is zeroed after this long without one [s]; the
+# sampling rates [Hz] of odom (and TF odom -> base_link), of the range / range_squared
+# values and of the bearing values; odom_twist_noise: the standard deviations of the
+# odometry's twist (v and omega, or the two velocity components), empty when the noise is
+# off.
+float64 rate_hz
+float64 control_rate
+float64 cmd_timeout
+float64 odom_rate
+float64 range_rate
+float64 bearing_rate
+float64[] odom_twist_noise
+
+# The frames the robot publishes (frame_prefix included): its odometry frame (parent of
+# base_frame_id on /tf) and its body frame (the measurements' frame). header.frame_id is
+# the map frame of the ground truth and the landmarks.
+string odom_frame_id
+string base_frame_id
+
+# true: the robot publishes /clock (simulated time) and stamps everything with it.
+bool publish_clock

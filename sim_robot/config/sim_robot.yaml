@@ -16,11 +16,37 @@
     # Seed (>= 0) of the generator at start-up (x_0, then per step omega, then nu);
     # a change reseeds and resets the robot.
     seed: 0
-    # lockstep: one step per control command of the current step (deterministic, default);
-    # timed: a step every 1/rate_hz seconds with the last command (zero before any).
+    # lockstep: one plan step per ControlCommand on `cmd` for the current step (deterministic,
+    # default); timed: a base driver - cmd_vel held (zeroed after cmd_timeout s without
+    # one), integrated every 1/rate_hz s of the node's time as a fraction of a plan step
+    # (process noise fraction * Sigma_w), odom / TF odom -> base_link at odom_rate, range
+    # (and range_squared) measurements at range_rate, bearings at bearing_rate, each
+    # stamped with its sample time.
     mode: lockstep
-    rate_hz: 10.0
-    # false: x_0 = start_mean, no process or measurement noise (variances still reported).
+    rate_hz: 50.0
+    # The plan's step rate [Hz]: the single integrator's u = cmd_vel (linear.x, linear.y) /
+    # control_rate; the unicycle's step is its dt (v = linear.x, omega = angular.z).
+    control_rate: 20.0
+    # cmd_vel is geometry_msgs/TwistStamped (true) or Twist (false); start-up only.
+    cmd_vel_stamped: true
+    cmd_timeout: 0.5
+    odom_rate: 50.0
+    range_rate: 10.0
+    bearing_rate: 5.0
+    # Std devs of the odometry's twist: v [m/s] and omega [rad/s] (unicycle) or v_x, v_y.
+    odom_twist_noise: [0.01, 0.01]
+    # Publish /clock (simulated time from 0, real_time_factor s per wall-clock s, at
+    # clock_rate) and stamp everything with it; start-up only. Give the other nodes
+    # use_sim_time: true then.
+    publish_clock: false
+    clock_rate: 100.0
+    real_time_factor: 1.0
+    # false: x_0 = start_mean, no process, measurement or odometry noise (variances still
+    # reported).
     simulate_noise: true
-    frame_id: map
+    # Prepended to every frame id below (e.g. "robot1/"), so that robots in namespaces do not
+    # collide on the global /tf.
+    frame_prefix: ""
+    frame_id: map             # of ground_truth (the truth is never on /tf)
+    odom_frame_id: odom       # the odometry's frame: /tf odom -> base_link
     sensor_frame_id: base_link

@@ -43,6 +43,8 @@ from typing import Any, Dict, Mapping, Tuple
 import numpy as np
 
 from og_planner.ros import conversions
+from og_planner.core.execution.base_driver import DriverTiming
+from og_planner.core.models.checks import finite_vector
 from og_planner.core.models.errors import ProblemError, format_value
 from og_planner.ros.parameters import ParameterSpec
 from og_planner.core.models.problem import (MAX_CONTROL_BOUND, MAX_NAME_LENGTH,
@@ -51,10 +53,13 @@ from og_planner.ros import problem_parameters
 from og_planner.ros import field_values
 
 __all__ = [
+    'DEFAULT_ODOM_TWIST_NOISE',
     'DEFAULT_WORKSPACE_BOUND',
     'MODES',
     'NODE_PARAMETERS',
+    'RATE_PARAMETERS',
     'RESET_PARAMETERS',
+    'TIMING_PARAMETERS',
     'SCENARIO_PARAMETER',
     'SimRobotSettings',
     'WORKSPACE_BOUND_RANGE',
@@ -70,8 +75,16 @@ MODES = ('lockstep', 'timed')
 DEFAULT_WORKSPACE_BOUND = 1e3
 #: Accepted range of ``workspace_bound`` [m].
 WORKSPACE_BOUND_RANGE = (1e-3, 1e6)
-#: Largest step rate of the timed mode [Hz] (a timer period of at least 1 ms).
+#: Largest rate of the timed mode [Hz] (a timer period of at least 1 ms).
 MAX_RATE_HZ = 1000.0
+#: Default ``odom_twist_noise``: standard deviations of the odometry's twist [m/s, rad/s].
+DEFAULT_ODOM_TWIST_NOISE = (0.01, 0.01)
+#: Largest ``odom_twist_noise`` value.
+MAX_TWIST_NOISE = 1e3
+#: Largest ``real_time_factor``.
+MAX_REAL_TIME_FACTOR = 100.0
+#: Largest ``cmd_timeout`` [s].
+MAX_CMD_TIMEOUT = 3600.0
 
 
 #: The scenario that gives the problem defaults (read-only).
@@ -120,19 +133,60 @@ NODE_PARAMETERS = (
                   'Seed of the random generator at start-up; a change reseeds and resets the '
                   'robot.', '>= 0', range=(0, 2**63 - 1)),
     ParameterSpec('mode', 'string', 'lockstep',
-                  '"lockstep": one step per control command of the current step '
-                  '(deterministic); "timed": a step every 1/rate_hz s with the last command.',
+                  '"lockstep": one plan step per ControlCommand on cmd for the current step '
+                  '(deterministic); "timed": a base driver, cmd_vel integrated at rate_hz.',
                   '"lockstep" or "timed"'),
-    ParameterSpec('rate_hz', 'double', 10.0, 'Step rate of the timed mode [Hz].',
+    ParameterSpec('rate_hz', 'double', 50.0, 'Integration rate of the timed mode [Hz].',
                   f'0 < rate_hz <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('control_rate', 'double', 20.0,
+                  'Step rate of the plan [Hz]: the single integrator\'s step lasts '
+                  '1/control_rate s (cmd_vel u / step_duration); the unicycle\'s is its dt.',
+                  f'0 < control_rate <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('cmd_vel_stamped', 'bool', True,
+                  'Timed mode: cmd_vel is geometry_msgs/TwistStamped (true) or Twist (false). '
+                  'Start-up only.', read_only=True),
+    ParameterSpec('cmd_timeout', 'double', 0.5,
+                  'Timed mode: the held cmd_vel is zeroed after this long without a valid '
+                  'one [s] (the base driver\'s safety stop).', '0 < cmd_timeout <= 3600'),
+    ParameterSpec('odom_rate', 'double', 50.0,
+                  'Rate of odom and TF odom -> base_link in timed mode [Hz] (at most once per '
+                  'integration step).', f'0 < odom_rate <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('range_rate', 'double', 10.0,
+                  'Rate of the range / range_squared measurements in timed mode [Hz].',
+                  f'0 < range_rate <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('bearing_rate', 'double', 5.0,
+                  'Rate of the bearing measurements in timed mode [Hz].',
+                  f'0 < bearing_rate <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('odom_twist_noise', 'double_array', list(DEFAULT_ODOM_TWIST_NOISE),
+                  'Standard deviations of the wheel-odometry twist in timed mode: of v and '
+                  'omega (unicycle) or of the two velocity components (single integrator) '
+                  '[m/s, rad/s]; off with simulate_noise false.',
+                  f'two values in [0, {MAX_TWIST_NOISE:g}]'),
+    ParameterSpec('publish_clock', 'bool', False,
+                  'Publish /clock (rosgraph_msgs/Clock) at clock_rate, advancing simulated '
+                  'time at real_time_factor, and stamp everything with it. Start-up only.',
+                  read_only=True),
+    ParameterSpec('clock_rate', 'double', 100.0, 'Rate of /clock [Hz] (publish_clock).',
+                  f'0 < clock_rate <= {MAX_RATE_HZ:g}'),
+    ParameterSpec('real_time_factor', 'double', 1.0,
+                  'Simulated seconds per wall-clock second (publish_clock).',
+                  f'0 < real_time_factor <= {MAX_REAL_TIME_FACTOR:g}'),
     ParameterSpec('simulate_noise', 'bool', True,
-                  'false: x_0 = start_mean, no process or measurement noise (the published '
-                  'variances still are the model\'s).'),
+                  'false: x_0 = start_mean, no process, measurement or odometry noise (the '
+                  'published variances still are the model\'s).'),
+    ParameterSpec('frame_prefix', 'string', '',
+                  'Prepended to every frame id the robot publishes (e.g. "robot1/"), so that '
+                  'robots in different namespaces do not collide on /tf.',
+                  f'at most {MAX_NAME_LENGTH} characters, no whitespace'),
     ParameterSpec('frame_id', 'string', conversions.MAP_FRAME,
-                  'Frame of the ground-truth pose (REP-105).',
+                  'Frame of the ground-truth pose (REP-105), after frame_prefix.',
                   f'non-empty, at most {MAX_NAME_LENGTH} characters'),
+    ParameterSpec('odom_frame_id', 'string', 'odom',
+                  'Frame of the wheel odometry (parent of sensor_frame_id on /tf), after '
+                  'frame_prefix.', f'non-empty, at most {MAX_NAME_LENGTH} characters'),
     ParameterSpec('sensor_frame_id', 'string', conversions.SENSOR_FRAME,
-                  'Frame in the header of the range measurements.',
+                  'The robot\'s body frame: child of odom_frame_id, frame of the '
+                  'measurements, after frame_prefix.',
                   f'non-empty, at most {MAX_NAME_LENGTH} characters'),
     ParameterSpec('workspace_bound', 'double', DEFAULT_WORKSPACE_BOUND,
                   'reset_robot refuses a state with |x| or |y| above this bound [m] (the '
@@ -140,6 +194,13 @@ NODE_PARAMETERS = (
                   f'finite, in [{WORKSPACE_BOUND_RANGE[0]:g}, {WORKSPACE_BOUND_RANGE[1]:g}]',
                   range=WORKSPACE_BOUND_RANGE),
 )
+
+#: The rate parameters (Hz, in ``(0, MAX_RATE_HZ]``).
+RATE_PARAMETERS = ('rate_hz', 'control_rate', 'odom_rate', 'range_rate', 'bearing_rate',
+                   'clock_rate')
+#: Parameters of the timed mode's driver (a change re-times it, :class:`DriverTiming`).
+TIMING_PARAMETERS = ('rate_hz', 'control_rate', 'cmd_timeout', 'odom_rate', 'range_rate',
+                     'bearing_rate', 'odom_twist_noise')
 
 #: Parameters whose change rebuilds the true system and resets the robot (with ``seed``).
 RESET_PARAMETERS = tuple(problem_parameters.SYSTEM_PARAMETERS) + ('seed',)
@@ -181,10 +242,16 @@ class SimRobotSettings:
     rate_hz : float
         ``> 0``.
     simulate_noise : bool
-    frame_id, sensor_frame_id : str
-        Non-empty.
+    frame_id, sensor_frame_id, odom_frame_id : str
+        Non-empty, with ``frame_prefix`` prepended (the published names).
     workspace_bound : float
         In :data:`WORKSPACE_BOUND_RANGE` [m].
+    timing : DriverTiming
+        The timed mode's rates, timeout and odometry noise (``rate_hz`` included).
+    cmd_vel_stamped, publish_clock : bool
+    clock_rate, real_time_factor : float
+        ``> 0``.
+    frame_prefix : str
     """
 
     problem: PlanningProblem
@@ -195,6 +262,13 @@ class SimRobotSettings:
     frame_id: str
     sensor_frame_id: str
     workspace_bound: float = DEFAULT_WORKSPACE_BOUND
+    timing: DriverTiming = DriverTiming()
+    odom_frame_id: str = 'odom'
+    cmd_vel_stamped: bool = True
+    publish_clock: bool = False
+    clock_rate: float = 100.0
+    real_time_factor: float = 1.0
+    frame_prefix: str = ''
 
 
 def _is_empty(value: Any) -> bool:
@@ -274,30 +348,70 @@ def settings_from_parameters(values: Mapping[str, Any], scenario: PlanningProble
     mode = values['mode']
     if mode not in MODES:
         raise _error('mode', mode, f'must be one of {MODES}')
-    rate_hz = values['rate_hz']
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
-            or not math.isfinite(rate_hz) or not 0 < rate_hz <= MAX_RATE_HZ:
-        raise _error('rate_hz', rate_hz, f'must be a finite rate > 0 and <= {MAX_RATE_HZ:g} [Hz]')
-    simulate_noise = values['simulate_noise']
-    if not isinstance(simulate_noise, (bool, np.bool_)):
-        raise _error('simulate_noise', simulate_noise, 'must be a boolean')
-    frames = {name: check_name(name, values[name], allow_empty=False)
-              for name in ('frame_id', 'sensor_frame_id')}
+    rates = {name: _positive(values, name, MAX_RATE_HZ, 'a finite rate', '[Hz]')
+             for name in RATE_PARAMETERS}
+    cmd_timeout = _positive(values, 'cmd_timeout', MAX_CMD_TIMEOUT, 'a finite timeout', '[s]')
+    real_time_factor = _positive(values, 'real_time_factor', MAX_REAL_TIME_FACTOR,
+                                 'a finite factor', '')
+    flags = {}
+    for name in ('simulate_noise', 'cmd_vel_stamped', 'publish_clock'):
+        if not isinstance(values[name], (bool, np.bool_)):
+            raise _error(name, values[name], 'must be a boolean')
+        flags[name] = bool(values[name])
+    noise = values['odom_twist_noise']
+    try:
+        twist_noise = finite_vector('odom_twist_noise', noise, 2)
+    except ProblemError as err:
+        raise _error('odom_twist_noise', noise, str(err).split(': ', 1)[-1]) from None
+    if np.any(twist_noise < 0) or np.any(twist_noise > MAX_TWIST_NOISE):
+        raise _error('odom_twist_noise', noise,
+                     f'standard deviations must be in [0, {MAX_TWIST_NOISE:g}]')
+    prefix = check_name('frame_prefix', values['frame_prefix'])
+    if any(c.isspace() for c in prefix):
+        raise _error('frame_prefix', prefix, 'must not contain whitespace')
+    frames = {name: prefix + check_name(name, values[name], allow_empty=False)
+              for name in ('frame_id', 'sensor_frame_id', 'odom_frame_id')}
+    for name, frame in frames.items():
+        if len(frame) > MAX_NAME_LENGTH:
+            raise _error(name, frame, f'with frame_prefix {len(frame)} characters; at most '
+                         f'{MAX_NAME_LENGTH} allowed')
     bound = values['workspace_bound']
     lo, hi = WORKSPACE_BOUND_RANGE
     if isinstance(bound, bool) or not isinstance(bound, (int, float)) \
             or not math.isfinite(bound) or not lo <= bound <= hi:
         raise _error('workspace_bound', bound, f'must be a finite bound in [{lo:g}, {hi:g}] [m]')
+    problem = system_from_parameters(values, scenario)
+    timing = DriverTiming(rate_hz=rates['rate_hz'], control_rate=rates['control_rate'],
+                          cmd_timeout=cmd_timeout, odom_rate=rates['odom_rate'],
+                          range_rate=rates['range_rate'], bearing_rate=rates['bearing_rate'],
+                          odom_twist_noise=tuple(float(v) for v in twist_noise))
     return SimRobotSettings(
-        problem=system_from_parameters(values, scenario),
+        problem=problem,
         seed=int(seed),
         mode=mode,
-        rate_hz=float(rate_hz),
-        simulate_noise=bool(simulate_noise),
+        rate_hz=rates['rate_hz'],
+        simulate_noise=flags['simulate_noise'],
         frame_id=frames['frame_id'],
         sensor_frame_id=frames['sensor_frame_id'],
         workspace_bound=float(bound),
+        timing=timing,
+        odom_frame_id=frames['odom_frame_id'],
+        cmd_vel_stamped=flags['cmd_vel_stamped'],
+        publish_clock=flags['publish_clock'],
+        clock_rate=rates['clock_rate'],
+        real_time_factor=real_time_factor,
+        frame_prefix=prefix,
     )
+
+
+def _positive(values: Mapping[str, Any], name: str, high: float, what: str,
+              unit: str) -> float:
+    """Return ``values[name]`` as a float in ``(0, high]``, else a ProblemError naming it."""
+    value = values[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or not 0 < value <= high:
+        raise _error(name, value, f'must be {what} > 0 and <= {high:g} {unit}'.rstrip())
+    return float(value)
 
 
 def describe_problem(problem: PlanningProblem) -> str:

@@ -1,20 +1,48 @@
 """ROS 2 node ``sim_robot``: the simulated true system of og_planner's experiments.
 
-A thin adapter around the core's
-:class:`~og_planner.core.execution.simulation.RobotSimulator` (no model math here).
+A thin adapter around the core's true systems (no model math here): in ``mode: lockstep``
+:class:`~og_planner.core.execution.simulation.RobotSimulator` (one plan step per command,
+the offline Monte Carlo's), in ``mode: timed`` a base driver,
+:class:`~og_planner.core.execution.base_driver.BaseDriver`.
 
-Graph (all names relative; ``docs/ARCHITECTURE.md``):
+Graph (all names relative but ``/tf``, ``/clock`` and ``/diagnostics``;
+``docs/ARCHITECTURE.md``). Every frame id below has ``frame_prefix`` (default "")
+prepended: ``frame_id`` (``map``), ``odom_frame_id`` (``odom``), ``sensor_frame_id``
+(``base_link``).
 
-* subscribes ``cmd`` (og_interfaces_msgs/ControlCommand; reliable, volatile, depth 10);
+* subscribes ``cmd`` (og_interfaces_msgs/ControlCommand; reliable, volatile, depth 10) —
+  lockstep commands (ignored and counted in timed mode);
+* subscribes ``cmd_vel`` (geometry_msgs/TwistStamped, or Twist with ``cmd_vel_stamped:
+  false``; reliable, depth 10) — timed mode: the held velocity command (unicycle
+  ``v = linear.x``, ``omega = angular.z``; single integrator ``u = (linear.x, linear.y)
+  step_duration``, ``step_duration = 1 / control_rate``), zeroed after ``cmd_timeout`` s
+  without a valid one (ignored and counted in lockstep mode);
 * publishes ``range`` (og_interfaces_msgs/RangeMeasurement; sensor-data QoS) — noisy
-  range / range-squared / bearing measurements of every landmark, header frame
-  ``sensor_frame_id``;
-* publishes ``ground_truth`` (geometry_msgs/PoseStamped in ``frame_id``; reliable, depth
-  10) — the true pose, for evaluation only; it has the same stamp as the measurement of the
-  same step;
-* publishes ``/tf`` (tf2_msgs/TFMessage, reliable, depth 100) — the same true pose as the
-  transform ``frame_id`` -> ``sensor_frame_id`` (``map`` -> ``base_link``) at each reset and
-  step; without tf2_msgs installed it says so once and publishes no TF;
+  measurements of every landmark, header frame ``base_link``. Lockstep: one message per
+  step (``step`` = t + 1), stamped with the ground truth of the step. Timed: the range /
+  range_squared rows at ``range_rate`` and the bearing rows at ``bearing_rate`` in separate
+  messages with ``kinds`` filled, ``header.stamp`` the sample time, ``step`` the integration
+  step count since the reset;
+* publishes ``odom`` (nav_msgs/Odometry, frame ``odom``, child ``base_link``; reliable,
+  depth 10) — wheel odometry: the twist measured (timed: commanded + ``odom_twist_noise``;
+  lockstep: the command itself, noise-free, so that lockstep stays deterministic), the pose
+  its dead-reckoned integral from the identity at each reset, covariances filled
+  (:mod:`sim_robot.base_messages`). Timed: at ``odom_rate`` (also while idle); lockstep: at
+  each reset and step;
+* publishes ``/tf`` (tf2_msgs/TFMessage, reliable, depth 100) — ``odom -> base_link``, the
+  odometry's pose with its stamp (never the ground truth); without tf2_msgs installed it
+  says so once and publishes no TF;
+* publishes ``ground_truth`` (geometry_msgs/PoseStamped in ``map``; reliable, depth 10) and
+  ``ground_truth_state`` (og_interfaces_msgs/BeliefState, the full true state, zero
+  covariance, ``step``) — for evaluation only; lockstep: at each reset and step, with the
+  stamp of the step's measurement; timed: at each integration step where odometry or a
+  measurement is published, with the same stamp;
+* publishes ``/clock`` (rosgraph_msgs/Clock; reliable, depth 1) with ``publish_clock``: the
+  simulated time at ``clock_rate``, advancing ``real_time_factor`` simulated seconds per
+  wall-clock second from 0 at start-up; everything the node publishes is then stamped with
+  it (and ``cmd_timeout`` runs on it). Without it the node's clock stamps (the system
+  time, or ``/clock`` of another source with ``use_sim_time: true``); the node's timers
+  run on the steady clock either way, so they never wait for its own ``/clock``;
 * publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset
   or singular step;
 * serves ``reset_robot`` (og_interfaces_msgs/ResetRobot);
@@ -22,24 +50,32 @@ Graph (all names relative; ``docs/ARCHITECTURE.md``):
   1: latched) — the ready signal, published once the node serves ``reset_robot`` and steps
   on ``cmd`` and again after every reconfiguration (``revision`` + 1): ready flag, mode,
   motion and observation model, state and control dimensions, landmarks, workspace bound,
-  the noises and the prior of the true system and its control bound.
+  the noises and the prior of the true system and its control bound, the timed mode's
+  rates and the published frames.
   Clients (the tracker, og-demo) wait for it instead of guessing start-up times.
 
 Stepping: ``mode: lockstep`` (default) — a command for the current step ``t`` is applied and
 the robot publishes ``ground_truth`` and ``RangeMeasurement(step=t+1)``; a command for
 ``t - 1`` (a retransmission) re-publishes the last ground truth and measurement; any other
-step is ignored (warning, counted). ``mode: timed`` — a timer at ``rate_hz`` steps with the
-last valid command (zero before any). Malformed commands (wrong length, non-finite values)
-and commands above the actuator limit (``||u||_2 > control_bound``, relative tolerance
-1e-6) are refused with a warning, counted and recorded in ``/diagnostics`` (``refused
-commands``, ``last refusal``), never applied; so is a command whose step would take the
-state beyond ``|x|, |y| <= workspace_bound`` (or to a non-finite value): the robot stays
-at its step, its generator unchanged, and a lockstep client gets no measurement for it.
+step is ignored (warning, counted). ``mode: timed`` — the base driver integrates the true
+system on a fixed grid of ``1 / rate_hz`` s of the node's time (a steady timer at
+``rate_hz`` catches up every whole step due; a clock jump backwards or of more than
+``MAX_CATCH_UP`` s re-anchors the grid, counted as ``clock_jumps``), each step the fraction
+``(1 / rate_hz) / step_duration`` of a plan step with process noise ``fraction Sigma_w``
+(:mod:`og_planner.core.execution.base_driver`). Malformed commands (wrong length,
+non-finite values) and commands above the actuator limit (``||u||_2 > control_bound``,
+relative tolerance 1e-6; for ``cmd_vel`` ``u`` is the control above) are refused with a
+warning, counted and recorded in ``/diagnostics`` (``refused commands``, ``last
+refusal``), never applied (timed: the held command stays, its timeout is not renewed); so
+is a step that would take the state beyond ``|x|, |y| <= workspace_bound`` (or to a
+non-finite value): the robot stays where it is, its generator unchanged in lockstep (a
+lockstep client gets no measurement for it; a timed robot also drops its held command).
 A bearing sensor exactly on one of its landmarks (the bearing is undefined there; range
-and range-squared are defined, 0) publishes no measurement for that step (ground truth
-still), logs a throttled warning and is counted. ``reset_robot`` refuses a state that is
-not finite or whose position lies outside ``|x|, |y| <= workspace_bound`` (success false,
-the message names ``state``; the robot is unchanged).
+and range-squared are defined, 0) publishes no bearing measurement for that step (ground
+truth still), logs a throttled warning and is counted. ``reset_robot`` refuses a state that
+is not finite or whose position lies outside ``|x|, |y| <= workspace_bound`` (success
+false, the message names ``state``; the robot is unchanged). A switch of ``mode`` starts a
+new episode (step 0) at the current true state.
 
 Shutdown: SIGINT/SIGTERM at any moment end the spin after the callback in progress (a
 reset or a step completes and is published whole), then the node is destroyed; exit code 0.
@@ -61,15 +97,19 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.time import Time as RclpyTime
 from rclpy.timer import Timer
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from og_interfaces_msgs.msg import (BeliefState, ControlCommand, Landmark, RangeMeasurement,
                                     RobotInfo)
@@ -77,10 +117,12 @@ try:  # a ROS install has tf2_msgs; scripts/setup.sh builds a minimal one where 
     from tf2_msgs.msg import TFMessage
 except ImportError:  # pragma: no cover - depends on the install
     TFMessage = None
-from geometry_msgs.msg import TransformStamped
 from og_interfaces_msgs.srv import ResetRobot
 
 from og_planner.ros import conversions
+from og_planner.core.execution.base_driver import (BaseDriver, OdometrySample, SensorSample,
+                                                   Tick, WheelOdometry, control_to_twist,
+                                                   row_kinds, twist_to_control)
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
@@ -89,8 +131,10 @@ from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import ParameterError, declare, declare_parameters
 from og_planner.ros.refusals import RefusalLog
 
-from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, SimRobotSettings,
-                       describe_problem, parameter_specs, settings_from_parameters)
+from .base_messages import odometry_msg, odometry_transform, twist_values
+from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, TIMING_PARAMETERS,
+                       SimRobotSettings, describe_problem, parameter_specs,
+                       settings_from_parameters)
 from og_planner.core.execution.simulation import Measurement, RobotSimulator, StepResult
 from og_planner.core.models.geometry import yaw_to_quaternion
 
@@ -99,19 +143,24 @@ from .stepping import (CommandAction, check_command_bound, check_workspace, clas
 
 NODE_NAME = 'sim_robot'
 
-#: QoS of ``cmd``: reliable, volatile, depth 10.
+#: QoS of ``cmd`` and ``cmd_vel``: reliable, volatile, depth 10.
 CMD_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                      reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.VOLATILE)
-#: QoS of ``ground_truth``: reliable, depth 10.
+#: QoS of ``ground_truth``, ``ground_truth_state`` and ``odom``: reliable, depth 10.
 GROUND_TRUTH_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                               reliability=QoSReliabilityPolicy.RELIABLE)
 #: QoS of ``robot_info``: latched (reliable, transient local, depth 1).
 ROBOT_INFO_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
                             reliability=QoSReliabilityPolicy.RELIABLE,
                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+#: QoS of ``/clock``: reliable, depth 1 (matches rclpy's best-effort clock subscription).
+CLOCK_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=QoSReliabilityPolicy.RELIABLE)
 #: Seconds between two identical warnings of a kind.
 WARN_THROTTLE_S = 1.0
+#: Largest lag the timed mode integrates after [s]; beyond it the grid is re-anchored.
+MAX_CATCH_UP = 2.0
 
 
 class SimRobotConfigError(ParameterError):
@@ -134,13 +183,19 @@ class SimRobotNode(Node):
 
     Attributes
     ----------
+    simulator : RobotSimulator
+        The lockstep true system.
+    driver : BaseDriver
+        The timed true system.
     counters : dict of str to int
-        ``commands_received``, ``commands_applied`` (timed mode: taken as the held
-        command), ``commands_retransmitted``, ``commands_ignored`` (wrong step),
-        ``commands_rejected`` (every refused command: malformed, above ``control_bound``,
-        or leaving the workspace), ``commands_over_bound`` and ``steps_outside_workspace``
-        (those two kinds of it), ``singular_steps`` (no measurement: state on a landmark),
-        ``resets`` (service calls and problem-parameter changes).
+        ``commands_received`` (``cmd`` and ``cmd_vel``), ``commands_applied`` (timed mode:
+        taken as the held command), ``commands_retransmitted``, ``commands_ignored`` (wrong
+        step, or the other mode's topic), ``commands_rejected`` (every refused command:
+        malformed, above ``control_bound``, or leaving the workspace),
+        ``commands_over_bound`` and ``steps_outside_workspace`` (those two kinds of it),
+        ``command_timeouts`` (held commands zeroed by ``cmd_timeout``), ``singular_steps``
+        (no measurement: a bearing on a landmark), ``clock_jumps`` (timed grid re-anchored),
+        ``resets`` (service calls, problem-parameter and mode changes).
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -154,53 +209,68 @@ class SimRobotNode(Node):
                 check=lambda values: settings_from_parameters(values, self._scenario),
                 refusals=self.refusals)
             settings = settings_from_parameters(self._params.values(), self._scenario)
-            simulator = RobotSimulator(settings.problem, seed=settings.seed,
-                                       simulate_noise=settings.simulate_noise)
+            self.settings: SimRobotSettings = settings
+            self._build_systems()
         except ProblemError as err:
             raise SimRobotConfigError(f'invalid parameter: {err}') from None
         self._specs = self._params.specs
-        self.settings: SimRobotSettings = settings
-        self.simulator: RobotSimulator = simulator
         self.counters: Dict[str, int] = dict.fromkeys(
             ('commands_received', 'commands_applied', 'commands_retransmitted',
              'commands_ignored', 'commands_rejected', 'commands_over_bound',
-             'steps_outside_workspace', 'singular_steps', 'resets'), 0)
-        self._held_control = np.zeros(simulator.n_u)
+             'steps_outside_workspace', 'command_timeouts', 'singular_steps', 'clock_jumps',
+             'resets'), 0)
         self._last_range: Optional[RangeMeasurement] = None
         self._last_pose: Optional[PoseStamped] = None
         self._last_singular = ''
+        # Time: the steady clock runs the timers; the simulated clock (publish_clock) or the
+        # node's clock stamps. The timed grid's time 0 is _epoch_ns (None: not yet valid).
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._sim_start_steady_ns = self._steady.now().nanoseconds
+        self._epoch_ns: Optional[int] = None
 
         self._range_pub = self.create_publisher(RangeMeasurement, 'range', qos_profile_sensor_data)
         self._pose_pub = self.create_publisher(PoseStamped, 'ground_truth', GROUND_TRUTH_QOS)
         # The full true state with its step (evaluation only: NEES, bags); zero covariance.
         self._state_pub = self.create_publisher(BeliefState, 'ground_truth_state',
                                                 GROUND_TRUTH_QOS)
+        self._odom_pub = self.create_publisher(Odometry, 'odom', GROUND_TRUTH_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # The true pose as TF frame_id -> sensor_frame_id (tf2's broadcaster QoS: depth 100).
+        # odom -> base_link (tf2's broadcaster QoS: depth 100).
         self._tf_pub = (self.create_publisher(TFMessage, '/tf', 100)
                         if TFMessage is not None else None)
         if self._tf_pub is None:
-            self.get_logger().warning('tf2_msgs is not installed: the true pose is not '
-                                      'published on /tf (ground_truth has it)')
+            self.get_logger().warning('tf2_msgs is not installed: odom -> base_link is not '
+                                      'published on /tf (odom has it)')
+        self._clock_pub = (self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
+                           if settings.publish_clock else None)
         self._cmd_sub = self.create_subscription(ControlCommand, 'cmd', self._on_command, CMD_QOS)
+        self._cmd_vel_sub = self.create_subscription(
+            TwistStamped if settings.cmd_vel_stamped else Twist, 'cmd_vel', self._on_cmd_vel,
+            CMD_QOS)
         self._reset_srv = self.create_service(ResetRobot, 'reset_robot', self._on_reset)
         self._info_pub = self.create_publisher(RobotInfo, 'robot_info', ROBOT_INFO_QOS)
         self._info_revision = -1
-        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics, clock=self._steady)
+        self._clock_timer = (self.create_timer(1.0 / settings.clock_rate, self._on_clock_timer,
+                                               clock=self._steady)
+                             if settings.publish_clock else None)
         self._step_timer: Optional[Timer] = None
         self._configure_step_timer()
 
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        self._start_episode(self.simulator.state)
+        self._start_episode(self.true_state)
         # Serving reset_robot and stepping on cmd from here on: the ready signal.
         self.publish_robot_info()
+        timing = settings.timing
         self.get_logger().info(
             f'true system ({self.get_parameter("scenario").value}): '
             f'{describe_problem(settings.problem)}; mode {settings.mode}'
-            + (f' at {settings.rate_hz:g} Hz' if settings.mode == 'timed' else '')
+            + (f' at {timing.rate_hz:g} Hz (odom {timing.odom_rate:g} Hz, range '
+               f'{timing.range_rate:g} Hz, bearing {timing.bearing_rate:g} Hz)'
+               if settings.mode == 'timed' else '')
             + f', seed {settings.seed}, noise {"on" if settings.simulate_noise else "off"}; '
-            f'x_0 = {self.simulator.state.tolist()}')
+            f'x_0 = {self.true_state.tolist()}')
 
     # -- parameters ----------------------------------------------------------------------
     def _load_scenario(self) -> PlanningProblem:
@@ -210,8 +280,33 @@ class SimRobotNode(Node):
         except ProblemError as err:
             raise SimRobotConfigError(f'invalid parameter: {err}') from None
 
+    def _build_systems(self) -> None:
+        """Build both true systems (and the lockstep odometry) from :attr:`settings`."""
+        settings = self.settings
+        self.simulator: RobotSimulator = RobotSimulator(
+            settings.problem, seed=settings.seed, simulate_noise=settings.simulate_noise)
+        self.driver: BaseDriver = BaseDriver(
+            settings.problem, settings.timing, seed=settings.seed,
+            simulate_noise=settings.simulate_noise,
+            time=getattr(getattr(self, 'driver', None), 'time', 0.0),
+            state_check=self._check_workspace)
+        self._lockstep_odometry = WheelOdometry(self.simulator.motion)
+
+    def _check_workspace(self, state: np.ndarray) -> None:
+        check_workspace(state, self.settings.workspace_bound, field='state')
+
+    @property
+    def timed(self) -> bool:
+        """Whether the robot runs in ``mode: timed``."""
+        return self.settings.mode == 'timed'
+
+    @property
+    def true_state(self) -> np.ndarray:
+        """The true state of the active mode's system (a copy)."""
+        return self.driver.state if self.timed else self.simulator.state
+
     def _after_set_parameters(self, parameters: List[Parameter]) -> None:
-        """Apply the (validated) parameters: rebuild and reset, or switch the mode."""
+        """Apply the (validated) parameters: rebuild and reset, re-time, or switch the mode."""
         names = {p.name for p in parameters} & set(self._specs)
         if not names:
             return
@@ -223,20 +318,30 @@ class SimRobotNode(Node):
         old = self.settings
         self.settings = settings
         if names & set(RESET_PARAMETERS):
-            self.simulator = RobotSimulator(settings.problem, seed=settings.seed,
-                                            simulate_noise=settings.simulate_noise)
-            self._held_control = np.zeros(self.simulator.n_u)
+            self._build_systems()
             self.counters['resets'] += 1
-            self._start_episode(self.simulator.state)
+            self._start_episode(self.true_state)
             self.get_logger().warning(
                 f'parameters {sorted(names & set(RESET_PARAMETERS))} changed: true system '
                 f'rebuilt ({describe_problem(settings.problem)}) and reset with seed '
-                f'{settings.seed}; x_0 = {self.simulator.state.tolist()}')
-        elif 'simulate_noise' in names:
-            self.simulator.simulate_noise = settings.simulate_noise
+                f'{settings.seed}; x_0 = {self.true_state.tolist()}')
+        else:
+            if 'simulate_noise' in names:
+                self.simulator.simulate_noise = settings.simulate_noise
+                self.driver.simulate_noise = settings.simulate_noise
+            if names & set(TIMING_PARAMETERS):
+                self.driver.retime(settings.timing)
+            if settings.mode != old.mode:
+                # A new episode at the current true state of the old mode's system.
+                state = self.driver.state if old.mode == 'timed' else self.simulator.state
+                if settings.mode == 'timed':
+                    self.driver.reset(state)
+                    self._epoch_ns = None  # the grid restarts at the current time
+                else:
+                    self.simulator.reset(state)
+                self.counters['resets'] += 1
+                self._start_episode(state)
         if (settings.mode, settings.rate_hz) != (old.mode, old.rate_hz):
-            if settings.mode == 'timed' and old.mode != 'timed':
-                self._held_control = np.zeros(self.simulator.n_u)
             self._configure_step_timer()
             self.get_logger().info(
                 f'mode {settings.mode}'
@@ -247,29 +352,109 @@ class SimRobotNode(Node):
         if self._step_timer is not None:
             self.destroy_timer(self._step_timer)
             self._step_timer = None
-        if self.settings.mode == 'timed':
-            self._step_timer = self.create_timer(1.0 / self.settings.rate_hz, self._on_step_timer)
+        if self.timed:
+            self._step_timer = self.create_timer(1.0 / self.settings.rate_hz,
+                                                 self._on_step_timer, clock=self._steady)
+
+    # -- time ----------------------------------------------------------------------------
+    def now_ns(self) -> int:
+        """Return the node's time [ns]: simulated (``publish_clock``) or its ROS clock's."""
+        if self.settings.publish_clock:
+            elapsed = self._steady.now().nanoseconds - self._sim_start_steady_ns
+            return int(round(elapsed * self.settings.real_time_factor))
+        return self.get_clock().now().nanoseconds
+
+    def _stamp(self, ns: Optional[int] = None) -> Time:
+        return RclpyTime(nanoseconds=self.now_ns() if ns is None else ns).to_msg()
+
+    def _driver_stamp(self, time: float) -> Time:
+        return self._stamp(int(self._epoch_ns or 0) + int(round(time * 1e9)))
+
+    def _driver_now(self) -> Optional[float]:
+        """Return the time on the driver's grid [s] (anchored first); None before a clock."""
+        now = self.now_ns()
+        if now <= 0 and not self.settings.publish_clock:
+            return None  # use_sim_time and no /clock yet
+        if self._epoch_ns is None:
+            self._epoch_ns = now
+            self.driver.rebase(0.0)
+        return (now - self._epoch_ns) * 1e-9
+
+    def _advance(self) -> Optional[float]:
+        """Integrate the timed robot up to now and publish what is due; return the time."""
+        t = self._driver_now()
+        if t is None:
+            return None
+        lag = t - self.driver.time
+        if lag < -self.driver.period or lag > MAX_CATCH_UP:
+            self.counters['clock_jumps'] += 1
+            self.get_logger().warning(
+                f'the clock jumped by {lag:+.3f} s against the timed robot\'s '
+                f'{self.driver.time:.3f} s: the integration grid restarts at the new time '
+                '(the state kept)', throttle_duration_sec=WARN_THROTTLE_S)
+            self.driver.rebase(t)
+            return t
+        for tick in self.driver.advance_to(t):
+            self._publish_tick(tick)
+        return t
+
+    def _on_step_timer(self) -> None:
+        self._advance()
+
+    def _on_clock_timer(self) -> None:
+        if self._clock_pub is not None:
+            self._clock_pub.publish(ClockMsg(clock=self._stamp()))
+        if self.timed:
+            self._advance()
 
     # -- commands and stepping -----------------------------------------------------------
+    def _on_cmd_vel(self, msg: Any) -> None:
+        self.counters['commands_received'] += 1
+        if not self.timed:
+            self._ignore('ignored cmd_vel: the robot is in lockstep mode (commands on cmd)')
+            return
+        values = twist_values(msg)
+        if not all(np.isfinite(values)):
+            self._refuse_command(f'rejected malformed cmd_vel: values must be finite, got '
+                                 f'linear {values[:3]}, angular {values[3:]}')
+            return
+        u = twist_to_control(self.driver.motion, values[0], values[1], values[5],
+                             self.driver.step_duration)
+        try:
+            u = check_command_bound(u, self.settings.problem.control_bound)
+        except ProblemError as err:
+            self.counters['commands_over_bound'] += 1
+            self._refuse_command(f'refused cmd_vel (not applied, the held command stays): '
+                                 f'u = {u.tolist()} from the twist: {err}')
+            return
+        t = self._advance()  # integrate up to now with the old command first
+        if t is None:
+            t = self.driver.time
+        self.driver.command(u, t)
+        self.counters['commands_applied'] += 1
+
+    def _ignore(self, message: str) -> None:
+        self.counters['commands_ignored'] += 1
+        self.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
+
     def _on_command(self, msg: ControlCommand) -> None:
         self.counters['commands_received'] += 1
+        if self.timed:
+            self._ignore(f'ignored command for step {msg.step}: the robot is in timed mode '
+                         '(velocity commands on cmd_vel)')
+            return
         try:
             control = self.simulator.check_control(msg.values)
         except ProblemError as err:
-            self._refuse_command(msg.step, f'rejected malformed command for step {msg.step}: '
-                                 f'{err}')
+            self._refuse_command(f'rejected malformed command for step {msg.step}: {err}')
             return
         try:
             control = check_command_bound(control, self.settings.problem.control_bound)
         except ProblemError as err:
             self.counters['commands_over_bound'] += 1
-            self._refuse_command(msg.step, f'refused command for step {msg.step} (not '
+            self._refuse_command(f'refused command for step {msg.step} (not '
                                  f'applied, the robot stays at step '
                                  f'{self.simulator.step_index}): {err}')
-            return
-        if self.settings.mode == 'timed':
-            self._held_control = control
-            self.counters['commands_applied'] += 1
             return
         current = self.simulator.step_index
         action = classify_command(current, int(msg.step))
@@ -277,20 +462,18 @@ class SimRobotNode(Node):
             result = self._step_within_workspace(control, int(msg.step))
             if result is not None:
                 self.counters['commands_applied'] += 1
-                self._publish_step(result)
+                self._publish_step(result, control)
         elif action is CommandAction.RETRANSMISSION:
             self.counters['commands_retransmitted'] += 1
             self._republish()
         else:
-            self.counters['commands_ignored'] += 1
-            self.get_logger().warning(
+            self._ignore(
                 f'ignored command for step {msg.step}: the robot is at step {current} '
                 f'(accepts step {current}, or {current - 1} as a retransmission)'
                 if current >= 1 else
-                f'ignored command for step {msg.step}: the robot is at step 0 (accepts step 0)',
-                throttle_duration_sec=WARN_THROTTLE_S)
+                f'ignored command for step {msg.step}: the robot is at step 0 (accepts step 0)')
 
-    def _refuse_command(self, step: int, message: str) -> None:
+    def _refuse_command(self, message: str) -> None:
         """Count, record (``/diagnostics``) and log a refused command; nothing is applied."""
         self.counters['commands_rejected'] += 1
         self.refusals.record('commands', message)
@@ -309,35 +492,58 @@ class SimRobotNode(Node):
             check_workspace(result.state, self.settings.workspace_bound, field='state')
         except ProblemError as err:
             self.counters['steps_outside_workspace'] += 1
-            self._refuse_command(step, f'refused command for step {step}: the step would '
+            self._refuse_command(f'refused command for step {step}: the step would '
                                  f'leave the workspace (not applied, the robot stays at step '
                                  f'{self.simulator.step_index}): {err}')
             return None
         self.simulator = trial
         return result
 
-    def _on_step_timer(self) -> None:
-        result = self._step_within_workspace(self._held_control, self.simulator.step_index)
-        if result is not None:
-            self._publish_step(result)
-
-    def _publish_step(self, result: StepResult) -> None:
-        stamp = self.get_clock().now().to_msg()
+    def _publish_step(self, result: StepResult, control: np.ndarray) -> None:
+        """Publish a lockstep step: ground truth, odometry and TF, the measurement."""
+        stamp = self._stamp()
         self._last_pose = self._pose_msg(result.state, stamp)
         self._pose_pub.publish(self._last_pose)
-        self._publish_tf(self._last_pose)
         self._publish_true_state(result.state, result.step, stamp)
+        odometry = self._lockstep_odometry
+        motion = self.simulator.motion
+        odometry.integrate(motion, control, np.zeros((motion.n_u, motion.n_u)))
+        odometry.twist = control_to_twist(motion, control, self.driver.step_duration)
+        self._publish_odometry(odometry.sample(), stamp)
         if result.measurement is None:
-            self.counters['singular_steps'] += 1
             self._last_range = None
-            self._last_singular = str(result.singularity)
-            self.get_logger().warning(
-                f'step {result.step}: no measurement published: {result.singularity}',
-                throttle_duration_sec=WARN_THROTTLE_S)
-            self.publish_diagnostics()
+            self._singular(result.step, str(result.singularity))
             return
         self._last_range = self._range_msg(result.measurement, stamp)
         self._range_pub.publish(self._last_range)
+
+    def _singular(self, step: int, reason: str) -> None:
+        self.counters['singular_steps'] += 1
+        self._last_singular = reason
+        self.get_logger().warning(f'step {step}: no measurement published: {reason}',
+                                  throttle_duration_sec=WARN_THROTTLE_S)
+        self.publish_diagnostics()
+
+    def _publish_tick(self, tick: Tick) -> None:
+        """Publish what a timed integration step has due (truth, odometry + TF, samples)."""
+        if tick.timed_out:
+            self.counters['command_timeouts'] += 1
+        if tick.refused is not None:
+            self.counters['steps_outside_workspace'] += 1
+            self._refuse_command(f'refused step {tick.step}: it would leave the workspace '
+                                 f'(the robot stays, its command is zeroed): {tick.refused}')
+        if not tick.due:
+            return
+        stamp = self._driver_stamp(tick.time)
+        self._last_pose = self._pose_msg(tick.state, stamp)
+        self._pose_pub.publish(self._last_pose)
+        self._publish_true_state(tick.state, tick.step, stamp)
+        if tick.odometry is not None:
+            self._publish_odometry(tick.odometry, stamp)
+        for sample in tick.samples:
+            self._range_pub.publish(self._sample_msg(sample, tick.step, stamp))
+        for err in tick.singular:
+            self._singular(tick.step, str(err))
 
     def _republish(self) -> None:
         if self._last_pose is not None:
@@ -353,12 +559,15 @@ class SimRobotNode(Node):
     # -- reset ---------------------------------------------------------------------------
     def _on_reset(self, request: ResetRobot.Request,
                   response: ResetRobot.Response) -> ResetRobot.Response:
+        system = self.driver if self.timed else self.simulator
         try:
             given = list(request.state)
             if given:
                 self.simulator.check_state(given)  # the length and finiteness first
                 check_workspace(given, self.settings.workspace_bound)
-            state = self.simulator.reset(given or None, seed=int(request.seed))
+            if self.timed:
+                self._advance()  # the time up to now belongs to the old episode
+            state = system.reset(given or None, seed=int(request.seed))
         except ProblemError as err:
             response.success = False
             response.message = f'reset refused: {err}'
@@ -366,13 +575,12 @@ class SimRobotNode(Node):
             self.refusals.record('resets', response.message)
             self.publish_diagnostics()
             return response
-        self._held_control = np.zeros(self.simulator.n_u)
         self.counters['resets'] += 1
         self._start_episode(state)
         response.success = True
         response.state = [float(v) for v in state]
         how = 'given' if len(request.state) else (
-            'drawn from N(start_mean, initial_covariance)' if self.simulator.simulate_noise
+            'drawn from N(start_mean, initial_covariance)' if system.simulate_noise
             else 'start_mean (noise off)')
         seed = f'reseeded with {request.seed}' if request.seed >= 0 else 'generator kept'
         response.message = f'reset to step 0, state {how}, {seed}'
@@ -380,14 +588,19 @@ class SimRobotNode(Node):
         return response
 
     def _start_episode(self, state: np.ndarray) -> None:
-        """Step 0: forget the last outputs, publish the ground truth of x_0."""
+        """Step 0: forget the last outputs; publish the ground truth of x_0, odometry at 0."""
         self._last_range = None
         self._last_singular = ''
-        stamp = self.get_clock().now().to_msg()
+        self._lockstep_odometry.reset()
+        if self.timed and self._driver_now() is not None:
+            stamp = self._driver_stamp(self.driver.time)  # the grid time of the reset
+        else:
+            stamp = self._stamp()
         self._last_pose = self._pose_msg(state, stamp)
         self._pose_pub.publish(self._last_pose)
-        self._publish_tf(self._last_pose)
         self._publish_true_state(state, 0, stamp)
+        odometry = self.driver.odometry if self.timed else self._lockstep_odometry
+        self._publish_odometry(odometry.sample(), stamp)
         self.publish_diagnostics()
 
     def _publish_true_state(self, state: np.ndarray, step: int, stamp: Time) -> None:
@@ -396,18 +609,13 @@ class SimRobotNode(Node):
             np.asarray(state, dtype=float), np.zeros((n, n)), step, stamp=stamp,
             frame_id=self.settings.frame_id))
 
-    def _publish_tf(self, pose: PoseStamped) -> None:
-        """Publish the true pose on ``/tf``: ``frame_id`` (parent) -> ``sensor_frame_id``."""
-        if self._tf_pub is None:
-            return
-        tf = TransformStamped()
-        tf.header = pose.header
-        tf.child_frame_id = self.settings.sensor_frame_id
-        p = pose.pose.position
-        tf.transform.translation.x, tf.transform.translation.y = p.x, p.y
-        tf.transform.translation.z = p.z
-        tf.transform.rotation = pose.pose.orientation
-        self._tf_pub.publish(TFMessage(transforms=[tf]))
+    def _publish_odometry(self, sample: OdometrySample, stamp: Time) -> None:
+        """Publish ``odom`` and the transform ``odom -> base_link`` of the same stamp."""
+        msg = odometry_msg(sample, self.settings.problem.motion_model, stamp,
+                           self.settings.odom_frame_id, self.settings.sensor_frame_id)
+        self._odom_pub.publish(msg)
+        if self._tf_pub is not None:
+            self._tf_pub.publish(TFMessage(transforms=[odometry_transform(msg)]))
 
     # -- messages ------------------------------------------------------------------------
     def _pose_msg(self, state: np.ndarray, stamp: Time) -> PoseStamped:
@@ -422,9 +630,20 @@ class SimRobotNode(Node):
         return msg
 
     def _range_msg(self, measurement: Measurement, stamp: Time) -> RangeMeasurement:
-        return conversions.measurement_to_msg(
+        msg = conversions.measurement_to_msg(
             measurement.step, measurement.model, measurement.landmark_ids, measurement.values,
             measurement.variances, stamp=stamp, frame_id=self.settings.sensor_frame_id)
+        kinds = row_kinds(self.simulator.observation)
+        if len(set(kinds.tolist())) > 1:  # a mixed model names the kind of every value
+            msg.kinds = kinds.tolist()
+        return msg
+
+    def _sample_msg(self, sample: SensorSample, step: int, stamp: Time) -> RangeMeasurement:
+        msg = conversions.measurement_to_msg(
+            step, self.settings.problem.observation_model, sample.landmark_ids, sample.values,
+            sample.variances, stamp=stamp, frame_id=self.settings.sensor_frame_id)
+        msg.kinds = list(sample.kinds)
+        return msg
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """Build the node's :class:`DiagnosticStatus` (level WARN after singular steps)."""
@@ -435,8 +654,9 @@ class SimRobotNode(Node):
         status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
         status.message = (f'{self.counters["singular_steps"]} step(s) on a landmark without a '
                           'measurement' if warn else 'ok')
+        timing = self.settings.timing
         entries = {
-            'step': self.simulator.step_index,
+            'step': self.driver.step_index if self.timed else self.simulator.step_index,
             'mode': self.settings.mode,
             'rate_hz': self.settings.rate_hz,
             'simulate_noise': self.simulator.simulate_noise,
@@ -447,6 +667,11 @@ class SimRobotNode(Node):
             'last_singularity': self._last_singular,
             **self.refusals.values(),
         }
+        if self.timed:
+            entries.update(time=f'{self.driver.time:.6f}', odom_rate=timing.odom_rate,
+                           range_rate=timing.range_rate, bearing_rate=timing.bearing_rate,
+                           cmd_timeout=timing.cmd_timeout,
+                           held_command=self.driver.held_control.tolist())
         status.values = [KeyValue(key=k, value=str(v)) for k, v in entries.items()]
         return status
 
@@ -454,7 +679,7 @@ class SimRobotNode(Node):
         """Build the node's current :class:`RobotInfo` (``ready`` true, the current revision)."""
         problem = self.settings.problem
         msg = RobotInfo()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._stamp()
         msg.header.frame_id = self.settings.frame_id
         msg.ready = True
         msg.revision = max(0, self._info_revision)
@@ -475,6 +700,15 @@ class SimRobotNode(Node):
         msg.start_mean = flat(problem.start_mean)
         msg.initial_covariance = flat(problem.initial_covariance)
         msg.control_bound = float(problem.control_bound)
+        timing = self.settings.timing
+        msg.rate_hz, msg.control_rate = timing.rate_hz, timing.control_rate
+        msg.cmd_timeout, msg.odom_rate = timing.cmd_timeout, timing.odom_rate
+        msg.range_rate, msg.bearing_rate = timing.range_rate, timing.bearing_rate
+        msg.odom_twist_noise = (list(timing.odom_twist_noise) if self.settings.simulate_noise
+                                else [])
+        msg.odom_frame_id = self.settings.odom_frame_id
+        msg.base_frame_id = self.settings.sensor_frame_id
+        msg.publish_clock = self.settings.publish_clock
         return msg
 
     def publish_robot_info(self) -> None:
@@ -485,7 +719,7 @@ class SimRobotNode(Node):
     def publish_diagnostics(self) -> None:
         """Publish the diagnostics now (also done at 1 Hz, after resets and singular steps)."""
         msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._stamp()
         msg.status = [self.diagnostic_status()]
         self._diag_pub.publish(msg)
 

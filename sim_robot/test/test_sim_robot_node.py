@@ -17,13 +17,15 @@ pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 
 from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
+from tf2_msgs.msg import TFMessage
 from og_interfaces_msgs.srv import ResetRobot
 from og_planner.core.models.scenarios import load_scenario
 
@@ -42,7 +44,12 @@ class Harness:
         self.ranges: List[RangeMeasurement] = []
         self.poses: List[PoseStamped] = []
         self.diagnostics: List[DiagnosticArray] = []
+        self.odoms: List[Odometry] = []
+        self.tfs: List[TFMessage] = []
         self.cmd = self.probe.create_publisher(ControlCommand, 'cmd', CMD_QOS)
+        self.cmd_vel = self.probe.create_publisher(TwistStamped, 'cmd_vel', CMD_QOS)
+        self.probe.create_subscription(Odometry, 'odom', self.odoms.append, GROUND_TRUTH_QOS)
+        self.probe.create_subscription(TFMessage, '/tf', self.tfs.append, 100)
         self.probe.create_subscription(RangeMeasurement, 'range', self.ranges.append,
                                        qos_profile_sensor_data)
         self.probe.create_subscription(PoseStamped, 'ground_truth', self.poses.append,
@@ -71,6 +78,14 @@ class Harness:
         msg.step = step
         msg.values = [float(v) for v in values]
         self.cmd.publish(msg)
+
+    def send_twist(self, linear_x: float, linear_y: float, angular_z: float = 0.0) -> None:
+        msg = TwistStamped()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.header.frame_id = 'base_link'
+        msg.twist.linear.x, msg.twist.linear.y = float(linear_x), float(linear_y)
+        msg.twist.angular.z = float(angular_z)
+        self.cmd_vel.publish(msg)
 
     def reset(self, state, seed: int) -> ResetRobot.Response:
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
@@ -119,6 +134,13 @@ def test_lockstep_protocol(harness_factory):
     assert pose.header.frame_id == 'map' and pose.header.stamp == m.header.stamp
     assert (pose.pose.position.x, pose.pose.position.y) == tuple(x1)
     assert pose.pose.orientation.w == 1.0
+    # Lockstep odometry: the command dead-reckoned from the identity, noise-free, same stamp.
+    h.spin_until(lambda: any(o.header.stamp == m.header.stamp for o in h.odoms),
+                 'the odometry of step 1')
+    odom = next(o for o in h.odoms if o.header.stamp == m.header.stamp)
+    assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == (0.1, 0.2)
+    assert (odom.twist.twist.linear.x, odom.twist.twist.linear.y) == pytest.approx((2.0, 4.0))
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
 
     # Retransmission of step 0: the same measurement again, no new step.
     count = len(h.ranges)
@@ -215,19 +237,23 @@ def test_bad_startup_parameter_is_a_clear_error(ros_context):
 
 
 def test_timed_mode_and_singular_steps(harness_factory):
-    # Noise off, bearing model, robot 0.1 m left of landmark 0 at (0.2, 0): holding the command
-    # (0.1, 0) it lands on the landmark in exactly one step, whatever the timer phase (the
-    # bearing of landmark 0 is pi before, undefined on it, 0 beyond).
-    h = harness_factory(mode='timed', rate_hz=40.0, simulate_noise=False,
-                        observation_model='bearing')
-    h.send(7, [0.1, 0.0])  # any step number is accepted in timed mode
+    # Noise off, bearing model, robot 0.1 m left of landmark 0 at (0.2, 0), a bearing sample
+    # every integration step: at 1 m/s (40 Hz, plan steps of 1/20 s: 0.025 m per step) it
+    # lands on the landmark in exactly 4 steps, whatever the timer phase (the bearing of
+    # landmark 0 is pi before, undefined on it, 0 beyond).
+    h = harness_factory(mode='timed', rate_hz=40.0, control_rate=20.0, bearing_rate=40.0,
+                        simulate_noise=False, observation_model='bearing')
+    h.send_twist(0.1, 0.0)
     h.spin_until(lambda: h.robot.counters['commands_applied'] == 1, 'the held command')
     assert h.reset([0.1, 0.0], seed=0).success  # back to step 0, the held command cleared
-    h.spin_until(lambda: h.robot.simulator.step_index >= 2, 'two timed steps (the timer steps)')
-    np.testing.assert_array_equal(h.robot.simulator.state, [0.1, 0.0])  # zero command
+    h.spin_until(lambda: h.robot.driver.step_index >= 2, 'two timed steps (the timer steps)')
+    np.testing.assert_array_equal(h.robot.driver.state, [0.1, 0.0])  # zero command
     h.ranges.clear()
     h.spin_until(lambda: h.ranges, 'a timed measurement before the landmark')
-    h.send(0, [0.1, 0.0])
+    assert list(h.ranges[-1].kinds) == ['bearing'] * 3
+    h.send(0, [0.1, 0.0])  # a lockstep command: ignored in timed mode
+    h.spin_until(lambda: h.robot.counters['commands_ignored'] == 1, 'the ignored command')
+    h.send_twist(1.0, 0.0)
     c = h.robot.counters
     h.spin_until(lambda: c['singular_steps'] == 1 and h.ranges
                  and abs(h.ranges[-1].values[0]) < 1.0,
@@ -249,6 +275,40 @@ def test_timed_mode_and_singular_steps(harness_factory):
     h.spin_until(lambda: len(h.diagnostics) >= n + 3, 'three more diagnostics', timeout=30.0)
     assert h.robot.simulator.step_index == step
     assert {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}['step'] == str(step)
+
+
+def test_timed_cmd_vel_refusals_timeout_and_odometry(harness_factory):
+    """Over the bound / non-finite: refused, counted; the held twist times out; odom + TF."""
+    h = harness_factory(mode='timed', simulate_noise=False, cmd_timeout=0.2,
+                        frame_prefix='r1/')
+    c = h.robot.counters
+    h.send_twist(100.0, 0.0)  # u = 5 per plan step > control_bound 0.8
+    h.send_twist(float('nan'), 0.0)
+    h.spin_until(lambda: c['commands_received'] == 2, 'the two commands')
+    assert c['commands_rejected'] == 2 and c['commands_over_bound'] == 1
+    assert c['commands_applied'] == 0 and not h.robot.driver.held_control.any()
+    values = {kv.key: kv.value for kv in h.robot.diagnostic_status().values}
+    assert values['refused commands'] == '2', values
+    x0 = h.robot.driver.state
+    h.send_twist(0.5, -0.25)
+    h.spin_until(lambda: c['command_timeouts'] == 1, 'the timeout of the held twist')
+    moved = h.robot.driver.state - x0
+    # 0.2 s at (0.5, -0.25) m/s, to within one integration step (0.02 s) each side.
+    np.testing.assert_allclose(moved, [0.1, -0.05], atol=0.5 * 0.021 + 1e-12)
+    h.odoms.clear()
+    h.spin_until(lambda: len(h.odoms) >= 3, 'odometry while idle')
+    odom = h.odoms[-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('r1/odom', 'r1/base_link')
+    assert (odom.twist.twist.linear.x, odom.twist.twist.linear.y) == (0.0, 0.0)
+    np.testing.assert_allclose([odom.pose.pose.position.x, odom.pose.pose.position.y], moved,
+                               atol=1e-12)  # noise off: the odometry is the true displacement
+    h.spin_until(lambda: any(t.transforms[0].header.stamp == odom.header.stamp
+                             for t in h.tfs), 'the transform of that odometry')
+    tf = next(t for t in h.tfs if t.transforms[0].header.stamp == odom.header.stamp)
+    t = tf.transforms[0]
+    assert (t.header.frame_id, t.child_frame_id) == ('r1/odom', 'r1/base_link')
+    assert t.transform.translation.x == odom.pose.pose.position.x
+    assert h.poses[-1].header.frame_id == 'r1/map'
 
 
 def test_reset_refuses_states_outside_the_workspace(harness_factory):

@@ -224,6 +224,11 @@ class WheelOdometry:
         P = A @ self.covariance @ A.T + B @ control_covariance @ B.T
         self.covariance = 0.5 * (P + P.T)
 
+    def sample(self) -> 'OdometrySample':
+        """Return the odometry now (copies)."""
+        return OdometrySample(self.pose.copy(), self.covariance.copy(), self.twist,
+                              self.twist_variance.copy())
+
 
 # -- the timed driver ------------------------------------------------------------------------
 
@@ -517,12 +522,6 @@ class BaseDriver:
         """Hold ``control`` (already checked) from driver time ``time`` for ``cmd_timeout`` s."""
         self._held = _Held(np.asarray(control, dtype=float).reshape(-1).copy(), float(time))
 
-    def odometry_sample(self) -> OdometrySample:
-        """Return the odometry now (copies)."""
-        o = self.odometry
-        return OdometrySample(o.pose.copy(), o.covariance.copy(), o.twist,
-                              o.twist_variance.copy())
-
     # -- integration -------------------------------------------------------------------
     def advance_to(self, time: float, max_steps: int = 1 << 30) -> List[Tick]:
         """Integrate every whole grid step ending at or before ``time`` (at most ``max_steps``).
@@ -583,7 +582,7 @@ class BaseDriver:
         self._ticks += 1
         self.step_index += 1
         t1 = self.time
-        odometry = self.odometry_sample() if self._due('odom', t0, t1) else None
+        odometry = self.odometry.sample() if self._due('odom', t0, t1) else None
         samples, singular = [], []
         for stream, rows in self._streams.items():
             if not self._due(stream, t0, t1):
