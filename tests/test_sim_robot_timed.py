@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip('og_interfaces_msgs.msg')
 pytest.importorskip('tf2_msgs.msg')
@@ -42,6 +43,11 @@ LATCHED = QoSProfile(depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
 WAIT = 60.0
 
 
+def _name(ns: str, topic: str) -> str:
+    """``topic`` in namespace ``ns`` (a global ``/topic`` stays)."""
+    return topic if topic.startswith('/') or not ns else f'{ns}/{topic}'
+
+
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
@@ -66,7 +72,7 @@ class Probe:
     def listen(self, ns: str, topic: str, kind, qos) -> list:
         out = []
         self.got[(ns, topic)] = out
-        self.node.create_subscription(kind, f'{ns}/{topic}',
+        self.node.create_subscription(kind, _name(ns, topic),
                                       lambda m: out.append((time.monotonic(), m)), qos)
         return out
 
@@ -75,9 +81,13 @@ class Probe:
             for robot in self.robots:
                 if not robot.running():
                     raise AssertionError(f'{robot.name} exited: {robot.output()[-1500:]}')
-            self.executor.spin_once(timeout_sec=0.01)
+            # Every callback ready within 20 ms (one per spin_once), then the predicate:
+            # the probe must keep up with several 50 Hz streams.
+            end = time.monotonic() + 0.02
+            while time.monotonic() < end:
+                self.executor.spin_once(timeout_sec=0.005)
             return predicate()
-        wait_until(check, timeout, what=what)
+        wait_until(check, timeout, interval=0.0, what=what)
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -90,12 +100,17 @@ class Probe:
 
 
 def _start_robot(ros_domain_id, node_processes, tmp_path, ns='', **params):
-    args = ['--ros-args', '--params-file', str(CONFIG), '-p', 'mode:=timed']
-    for key, value in params.items():
-        args += ['-p', f'{key}:={value}']
+    """Start a timed robot: the paper's problem file, then a section of ``params``.
+
+    (A node's own section wins over a plain ``-p``, so the values go into a file.)
+    """
+    name = f'sim_robot{ns.replace("/", "_")}'
+    own = tmp_path / f'{name}.yaml'
+    own.write_text(yaml.safe_dump(
+        {'/**/sim_robot': {'ros__parameters': {'mode': 'timed', **params}}}))
+    args = ['--ros-args', '--params-file', str(CONFIG), '--params-file', str(own)]
     if ns:
         args += ['-r', f'__ns:={ns}']
-    name = f'sim_robot{ns.replace("/", "_")}'
     robot = start_node('sim_robot', 'sim_robot_node', ros_domain_id, args,
                        log_path=tmp_path / f'{name}.log', name=name)
     node_processes.append(robot)
@@ -116,7 +131,7 @@ def _stamp_periods(messages) -> np.ndarray:
 
 
 def _twist(probe, ns, linear_x, angular_z=0.0, linear_y=0.0):
-    pub = probe.node.create_publisher(TwistStamped, f'{ns}/cmd_vel', 10)
+    pub = probe.node.create_publisher(TwistStamped, _name(ns, 'cmd_vel'), 10)
     probe.spin_until(lambda: pub.get_subscription_count() > 0, 'the cmd_vel subscription')
     msg = TwistStamped()
     msg.header.frame_id = 'base_link'
@@ -200,7 +215,7 @@ def test_two_namespaced_robots_odometry_tf_and_streams(ros_context, ros_domain_i
         # The truth is never on TF.
         assert not any(tr.header.frame_id.endswith('map') or tr.child_frame_id.endswith('map')
                        for _, m in probe.tfs for tr in m.transforms)
-        print('\nrates achieved [Hz]:', {'/'.join(k): round(v, 1) for k, v in rates.items()})
+        print('\nrates achieved [Hz]:', {' '.join(k): round(v, 1) for k, v in rates.items()})
     finally:
         probe.close()
 
@@ -213,10 +228,9 @@ def test_held_unicycle_command_equals_the_core_then_times_out(ros_context, ros_d
     above the actuator limit is refused and counted in ``/diagnostics``.
     """
     robot = _start_robot(ros_domain_id, node_processes, tmp_path, motion_model='unicycle',
-                         start_mean='[0.0,0.0,0.0]', simulate_noise='false',
-                         initial_covariance='[0.01,0.0,0.0,0.0,0.01,0.0,0.0,0.0,0.01]',
-                         process_noise='[0.001,0.0,0.0,0.0,0.001,0.0,0.0,0.0,0.001]',
-                         cmd_timeout=1.0)
+                         start_mean=[0.0, 0.0, 0.0], simulate_noise=False,
+                         initial_covariance=(np.eye(3) * 0.01).ravel().tolist(),
+                         process_noise=(np.eye(3) * 0.001).ravel().tolist(), cmd_timeout=1.0)
     probe = Probe(ros_context, [robot])
     try:
         states = probe.listen('', 'ground_truth_state', BeliefState, RELIABLE)
@@ -232,9 +246,10 @@ def test_held_unicycle_command_equals_the_core_then_times_out(ros_context, ros_d
         assert diag['commands_applied'] == '1', diag
         probe.spin_for(0.3)
         by_step = {s.step: np.asarray(s.mean) for _, s in states}
-        changed = [k for k in sorted(by_step)
-                   if k - 1 in by_step and np.any(by_step[k] != by_step[k - 1])]
-        first, last = changed[0], changed[-1]
+        final = by_step[max(by_step)]
+        first = min(k for k, x in by_step.items() if np.any(x != 0.0))
+        last = min(k for k, x in by_step.items() if np.array_equal(x, final))
+        assert first - 1 in by_step and last - 1 in by_step, 'a step of interest was lost'
         part = Unicycle(1.0).partial((1 / 50) / 1.0)  # the scenario's dt = 1, rate_hz 50
         x = np.zeros(3)
         for k in range(first, last + 1):
@@ -242,7 +257,6 @@ def test_held_unicycle_command_equals_the_core_then_times_out(ros_context, ros_d
             if k in by_step:
                 np.testing.assert_allclose(by_step[k], x, rtol=1e-9, atol=1e-12)
         assert 49 <= last - first + 1 <= 51, (first, last)  # 1 s at 50 Hz, within a step
-        assert all(np.array_equal(by_step[k], by_step[last]) for k in by_step if k > last)
         final = by_step[max(by_step)]
         np.testing.assert_allclose(final, x, rtol=1e-9, atol=1e-12)
         o = odom[-1][1]
@@ -261,8 +275,8 @@ def test_held_unicycle_command_equals_the_core_then_times_out(ros_context, ros_d
 
 def test_publish_clock_and_use_sim_time(ros_context, ros_domain_id, node_processes, tmp_path):
     """/clock at 2x real time; the robot stamps with it; a use_sim_time node follows it."""
-    robot = _start_robot(ros_domain_id, node_processes, tmp_path, publish_clock='true',
-                         real_time_factor=2.0, use_sim_time='true')
+    robot = _start_robot(ros_domain_id, node_processes, tmp_path, publish_clock=True,
+                         real_time_factor=2.0, use_sim_time=True)
     probe = Probe(ros_context, [robot], use_sim_time=True)
     try:
         clocks = probe.listen('', '/clock', Clock, RELIABLE)
