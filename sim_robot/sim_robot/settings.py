@@ -24,8 +24,15 @@ command above it is refused; changing it rebuilds nothing.
 Ranges: the problem parameters have the planner's (the core's,
 :mod:`og_planner.core.models.problem`): positions within +-1e6, covariance entries and
 ``measurement_noise`` / ``distance_noise_coeff`` at most 1e6 (``measurement_noise`` >= 1e-30),
-at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, ``rate_hz`` in
-``(0, MAX_RATE_HZ]``, frame ids non-empty and at most 256 characters. The closed ranges
+at most 200 landmarks with unique ids in ``[0, 2**31 - 1]``; ``seed`` >= 0, every rate
+(:data:`RATE_PARAMETERS`: ``rate_hz``, ``control_rate``, ``odom_rate``, ``range_rate``,
+``bearing_rate``, ``clock_rate``) in ``(0, MAX_RATE_HZ]``, ``cmd_timeout`` in
+``(0, MAX_CMD_TIMEOUT]`` s, ``real_time_factor`` in ``(0, MAX_REAL_TIME_FACTOR]``,
+``odom_twist_noise`` two standard deviations in ``[0, MAX_TWIST_NOISE]``, ``frame_prefix`` at
+most 256 characters without whitespace, frame ids non-empty and, with the prefix, at most 256
+characters (the settings hold the prefixed names). The timed mode's values form a
+:class:`~og_planner.core.execution.base_driver.DriverTiming` (:attr:`SimRobotSettings.timing`).
+The closed ranges
 (``measurement_noise``, ``distance_noise_coeff``, ``seed``, ``workspace_bound``) are also in
 the descriptors, so rclpy refuses a value outside before the callbacks run. Error messages
 quote at most a bounded prefix of a bad value

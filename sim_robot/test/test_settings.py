@@ -76,6 +76,12 @@ def test_empty_means_the_scenario_and_overrides_apply():
     ('initial_covariance', [2e6, 0.0, 0.0, 1.0]), ('start_mean', [2e6, 0.0]),
     ('landmark_positions', [1e7, 0.0, 1.0, 1.0, 2.0, 2.0]),
     ('rate_hz', 1e6), ('frame_id', 'f' * 10_000), ('sensor_frame_id', 's' * 257),
+    # Issue 17: the timed mode's parameters.
+    ('control_rate', float('nan')), ('odom_rate', 0.0), ('range_rate', -1.0),
+    ('bearing_rate', 2e3), ('clock_rate', 0.0), ('cmd_timeout', 0.0), ('cmd_timeout', 1e9),
+    ('real_time_factor', 0.0), ('real_time_factor', 1e3), ('odom_twist_noise', [0.1]),
+    ('odom_twist_noise', [-0.1, 0.0]), ('odom_twist_noise', [float('inf'), 0.0]),
+    ('frame_prefix', 'robot 1/'), ('odom_frame_id', ''), ('publish_clock', 'yes'),
 ])
 def test_bad_values_are_refused_naming_the_parameter(name, value):
     values = default_values()
@@ -85,6 +91,22 @@ def test_bad_values_are_refused_naming_the_parameter(name, value):
     # motion_model 'unicycle' with the scenario's 2-D start_mean: start_mean is named
     expected = 'start_mean' if (name, value) == ('motion_model', 'unicycle') else name
     assert str(info.value).startswith(expected), str(info.value)
+
+
+def test_frame_prefix_and_timing():
+    values = default_values()
+    values.update(frame_prefix='r1/', rate_hz=40, cmd_timeout=0.25, odom_twist_noise=[0.0, 0.2])
+    settings = settings_from_parameters(values, SCENARIO)
+    assert (settings.frame_id, settings.odom_frame_id, settings.sensor_frame_id) == (
+        'r1/map', 'r1/odom', 'r1/base_link')
+    timing = settings.timing
+    assert (timing.rate_hz, timing.cmd_timeout, timing.odom_twist_noise) == (40.0, 0.25,
+                                                                             (0.0, 0.2))
+    assert (timing.control_rate, timing.odom_rate, timing.range_rate, timing.bearing_rate) == (
+        20.0, 50.0, 10.0, 5.0)
+    values.update(frame_prefix='p' * 255)
+    with pytest.raises(ProblemError, match='^frame_id'):
+        settings_from_parameters(values, SCENARIO)
 
 
 def test_refusals_quote_a_bounded_prefix():

@@ -47,7 +47,7 @@ class Harness:
         self.odoms: List[Odometry] = []
         self.tfs: List[TFMessage] = []
         self.cmd = self.probe.create_publisher(ControlCommand, 'cmd', CMD_QOS)
-        self.cmd_vel = self.probe.create_publisher(TwistStamped, 'cmd_vel', CMD_QOS)
+        self.cmd_vel = None  # created by the first send_twist (a test may use Twist)
         self.probe.create_subscription(Odometry, 'odom', self.odoms.append, GROUND_TRUTH_QOS)
         self.probe.create_subscription(TFMessage, '/tf', self.tfs.append, 100)
         self.probe.create_subscription(RangeMeasurement, 'range', self.ranges.append,
@@ -80,6 +80,9 @@ class Harness:
         self.cmd.publish(msg)
 
     def send_twist(self, linear_x: float, linear_y: float, angular_z: float = 0.0) -> None:
+        if self.cmd_vel is None:
+            self.cmd_vel = self.probe.create_publisher(TwistStamped, 'cmd_vel', CMD_QOS)
+            self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, 'cmd_vel')
         msg = TwistStamped()
         msg.header.stamp = self.probe.get_clock().now().to_msg()
         msg.header.frame_id = 'base_link'
@@ -309,6 +312,27 @@ def test_timed_cmd_vel_refusals_timeout_and_odometry(harness_factory):
     assert (t.header.frame_id, t.child_frame_id) == ('r1/odom', 'r1/base_link')
     assert t.transform.translation.x == odom.pose.pose.position.x
     assert h.poses[-1].header.frame_id == 'r1/map'
+
+
+def test_unstamped_cmd_vel_and_lockstep_ignores_cmd_vel(harness_factory, ros_context):
+    """cmd_vel_stamped false: geometry_msgs/Twist; in lockstep a cmd_vel is ignored."""
+    from geometry_msgs.msg import Twist
+    h = harness_factory(mode='timed', simulate_noise=False, cmd_vel_stamped=False,
+                        cmd_timeout=10.0)
+    pub = h.probe.create_publisher(Twist, 'cmd_vel', CMD_QOS)
+    h.spin_until(lambda: pub.get_subscription_count() > 0, 'the Twist subscription')
+    msg = Twist()
+    msg.linear.x, msg.linear.y = 0.4, -0.2
+    pub.publish(msg)
+    c = h.robot.counters
+    h.spin_until(lambda: c['commands_applied'] == 1, 'the held Twist')
+    # u = v * step_duration (1/20 s) per plan step
+    np.testing.assert_allclose(h.robot.driver.held_control, [0.02, -0.01], rtol=1e-12)
+    [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
+    assert result.successful
+    pub.publish(msg)
+    h.spin_until(lambda: c['commands_ignored'] == 1, 'the ignored cmd_vel')
+    assert c['commands_applied'] == 1
 
 
 def test_reset_refuses_states_outside_the_workspace(harness_factory):
