@@ -462,7 +462,8 @@ class SimRobotNode(Node):
             result = self._step_within_workspace(control, int(msg.step))
             if result is not None:
                 self.counters['commands_applied'] += 1
-                self._publish_step(result, control)
+                self._dead_reckon(control)
+                self._publish_step(result)
         elif action is CommandAction.RETRANSMISSION:
             self.counters['commands_retransmitted'] += 1
             self._republish()
@@ -499,17 +500,20 @@ class SimRobotNode(Node):
         self.simulator = trial
         return result
 
-    def _publish_step(self, result: StepResult, control: np.ndarray) -> None:
+    def _dead_reckon(self, control: np.ndarray) -> None:
+        """Lockstep odometry: integrate an applied command, noise-free (deterministic)."""
+        odometry = self._lockstep_odometry
+        motion = self.simulator.motion
+        odometry.integrate(motion, control, np.zeros((motion.n_u, motion.n_u)))
+        odometry.twist = control_to_twist(motion, control, self.driver.step_duration)
+
+    def _publish_step(self, result: StepResult) -> None:
         """Publish a lockstep step: ground truth, odometry and TF, the measurement."""
         stamp = self._stamp()
         self._last_pose = self._pose_msg(result.state, stamp)
         self._pose_pub.publish(self._last_pose)
         self._publish_true_state(result.state, result.step, stamp)
-        odometry = self._lockstep_odometry
-        motion = self.simulator.motion
-        odometry.integrate(motion, control, np.zeros((motion.n_u, motion.n_u)))
-        odometry.twist = control_to_twist(motion, control, self.driver.step_duration)
-        self._publish_odometry(odometry.sample(), stamp)
+        self._publish_odometry(self._lockstep_odometry.sample(), stamp)
         if result.measurement is None:
             self._last_range = None
             self._singular(result.step, str(result.singularity))

@@ -65,7 +65,7 @@ from og_planner.core.models.motion_model import MotionModel
 from og_planner.core.models.observation_model import ObservationModel
 from og_planner.core.models.problem import PlanningProblem
 
-from og_planner.core.execution.simulation import validate_system
+from og_planner.core.execution.simulation import RobotSimulator
 
 __all__ = [
     'BaseDriver',
@@ -367,7 +367,8 @@ class BaseDriver:
     ----------
     problem : PlanningProblem
         The true system (checked by
-        :func:`~og_planner.core.execution.simulation.validate_system`).
+        :class:`~og_planner.core.execution.simulation.RobotSimulator`, which draws ``x_0``
+        and the process noise here too).
     timing : DriverTiming
     seed : int, optional
         Seed of the first reset (``>= 0``).
@@ -389,11 +390,10 @@ class BaseDriver:
     def __init__(self, problem: PlanningProblem, timing: DriverTiming, seed: int = 0,
                  simulate_noise: bool = True, time: float = 0.0,
                  state_check: Optional[Callable[[np.ndarray], object]] = None) -> None:
-        self.motion, self.observation = validate_system(problem)
+        # x_0 and the process-noise generator are the lockstep simulator's (its checks too).
+        self._truth = RobotSimulator(problem, seed=seed, simulate_noise=simulate_noise)
+        self.motion, self.observation = self._truth.motion, self._truth.observation
         self.problem = problem
-        self.simulate_noise = bool(simulate_noise)
-        self._start_mean = np.array(problem.start_mean, dtype=float)
-        self._initial_covariance = np.array(problem.initial_covariance, dtype=float)
         self._process_noise = np.array(problem.process_noise, dtype=float)
         self._state_check = state_check
         self._streams = stream_rows(self.observation)
@@ -403,12 +403,9 @@ class BaseDriver:
         self._anchor = float(time)
         self._ticks = 0
         self._h: Optional[float] = None
-        self.step_index = 0
-        self._held = _Held(np.zeros(self.motion.n_u))
         self.retime(timing)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ProblemError.for_field('seed', seed, 'the initial seed must be an integer >= 0')
-        self.reset(seed=int(seed))
+        self._seed_streams(int(seed))
+        self._start(self._truth.state)
 
     # -- configuration -----------------------------------------------------------------
     def retime(self, timing: DriverTiming) -> None:
@@ -471,9 +468,26 @@ class BaseDriver:
         """Control dimension."""
         return int(self.motion.n_u)
 
+    @property
+    def simulate_noise(self) -> bool:
+        """Whether noise is drawn (``False``: none, ``x_0 = start_mean``)."""
+        return self._truth.simulate_noise
+
+    @simulate_noise.setter
+    def simulate_noise(self, value: bool) -> None:
+        self._truth.simulate_noise = bool(value)
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The generator of ``x_0`` and the process noise."""
+        return self._truth.rng
+
     # -- episode -----------------------------------------------------------------------
     def reset(self, state: Optional[Sequence[float]] = None, seed: int = -1) -> np.ndarray:
         """Put the robot back to step 0 (the time goes on; the held command is cleared).
+
+        ``x_0`` as :meth:`RobotSimulator.reset
+        <og_planner.core.execution.simulation.RobotSimulator.reset>` draws it.
 
         Parameters
         ----------
@@ -493,30 +507,21 @@ class BaseDriver:
         ProblemError
             A malformed state or seed; nothing changes then.
         """
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < -1:
-            raise ProblemError.for_field('seed', seed,
-                                         'must be >= 0 (reseed) or -1 (keep the generator)')
-        given = None
-        if state is not None and len(state) > 0:
-            given = finite_vector('state', state, self.n_x, f'for {self.motion.name}')
+        x0 = self._truth.reset(state, seed=seed)
         if seed >= 0:
-            self.rng = np.random.default_rng(int(seed))
-            self.sensor_rng = np.random.default_rng(np.random.SeedSequence(int(seed),
-                                                                           spawn_key=(1,)))
-            self.odometry_rng = np.random.default_rng(np.random.SeedSequence(int(seed),
-                                                                             spawn_key=(2,)))
-        if given is not None:
-            x0 = given
-        elif self.simulate_noise:
-            x0 = self.rng.multivariate_normal(self._start_mean, self._initial_covariance,
-                                              method='eigh')
-        else:
-            x0 = self._start_mean.copy()
+            self._seed_streams(int(seed))
+        self._start(x0)
+        return x0.copy()
+
+    def _seed_streams(self, seed: int) -> None:
+        self.sensor_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,)))
+        self.odometry_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
+
+    def _start(self, x0: np.ndarray) -> None:
         self._state = np.asarray(x0, dtype=float).copy()
         self.step_index = 0
         self.odometry.reset()
         self._held = _Held(np.zeros(self.n_u))
-        return self._state.copy()
 
     def command(self, control: Sequence[float], time: float) -> None:
         """Hold ``control`` (already checked) from driver time ``time`` for ``cmd_timeout`` s."""
