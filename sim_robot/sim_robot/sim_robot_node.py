@@ -225,7 +225,8 @@ class SimRobotNode(Node):
         # Time: the steady clock runs the timers; the simulated clock (publish_clock) or the
         # node's clock stamps. The timed grid's time 0 is _epoch_ns (None: not yet valid).
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._sim_start_steady_ns = self._steady.now().nanoseconds
+        # Simulated time (publish_clock) = base + real_time_factor * (steady - anchor).
+        self._sim_base_ns, self._sim_anchor_ns = 0, self._steady.now().nanoseconds
         self._epoch_ns: Optional[int] = None
 
         self._range_pub = self.create_publisher(RangeMeasurement, 'range', qos_profile_sensor_data)
@@ -316,7 +317,15 @@ class SimRobotNode(Node):
             self.get_logger().error(f'parameters set but invalid: {err}')
             return
         old = self.settings
+        if old.publish_clock and settings.real_time_factor != old.real_time_factor:
+            # The simulated time goes on from now at the new factor (no jump).
+            self._sim_base_ns = self.now_ns()
+            self._sim_anchor_ns = self._steady.now().nanoseconds
         self.settings = settings
+        if old.publish_clock and settings.clock_rate != old.clock_rate:
+            self.destroy_timer(self._clock_timer)
+            self._clock_timer = self.create_timer(1.0 / settings.clock_rate,
+                                                  self._on_clock_timer, clock=self._steady)
         if names & set(RESET_PARAMETERS):
             self._build_systems()
             self.counters['resets'] += 1
@@ -360,8 +369,8 @@ class SimRobotNode(Node):
     def now_ns(self) -> int:
         """Return the node's time [ns]: simulated (``publish_clock``) or its ROS clock's."""
         if self.settings.publish_clock:
-            elapsed = self._steady.now().nanoseconds - self._sim_start_steady_ns
-            return int(round(elapsed * self.settings.real_time_factor))
+            elapsed = self._steady.now().nanoseconds - self._sim_anchor_ns
+            return self._sim_base_ns + int(round(elapsed * self.settings.real_time_factor))
         return self.get_clock().now().nanoseconds
 
     def _stamp(self, ns: Optional[int] = None) -> Time:

@@ -335,6 +335,28 @@ def test_unstamped_cmd_vel_and_lockstep_ignores_cmd_vel(harness_factory, ros_con
     assert c['commands_applied'] == 1
 
 
+def test_timed_robot_with_use_sim_time_follows_an_external_clock(harness_factory):
+    """use_sim_time: the robot integrates and stamps on /clock (here the probe's)."""
+    from rosgraph_msgs.msg import Clock
+    from builtin_interfaces.msg import Time as TimeMsg
+    h = harness_factory(mode='timed', simulate_noise=False, use_sim_time=True)
+    clock = h.probe.create_publisher(Clock, '/clock', 10)
+    h.spin_until(lambda: clock.get_subscription_count() > 0, 'the robot on /clock')
+    h.odoms.clear()
+    h.spin_until(lambda: h.robot.driver.step_index == 0 and not h.odoms, 'no clock: no steps')
+    clock.publish(Clock(clock=TimeMsg(sec=100)))
+    h.spin_until(lambda: h.robot._epoch_ns == 100 * 10**9, 'the grid anchored on /clock')
+    clock.publish(Clock(clock=TimeMsg(sec=101)))
+    h.spin_until(lambda: h.robot.driver.step_index == 50, '1 s of simulated time: 50 steps')
+    # (50 messages at once: a depth-10 subscriber keeps the last ones.)
+    h.spin_until(lambda: h.odoms and h.odoms[-1].header.stamp.sec == 101,
+                 'the odometry of the last step')
+    stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in h.odoms]
+    assert all(100.0 <= t <= 101.0 for t in stamps) and stamps == sorted(stamps)
+    assert h.odoms[-1].header.stamp.nanosec == 0
+    assert h.robot.driver.step_index == 50  # the clock stands still: so does the robot
+
+
 def test_reset_refuses_states_outside_the_workspace(harness_factory):
     """1e308 used to be accepted (and the robot then published NaN); now refused, unchanged."""
     h = harness_factory(workspace_bound=50.0)
