@@ -7,7 +7,6 @@ dead reckoning and its covariance, the process noise per step.
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -122,14 +121,29 @@ def test_streams_at_their_rates():
     assert all(t.odometry is not None for t in fast.advance_to(1.0))
 
 
-def test_mixed_rows_split_into_streams():
-    """A model with row_kinds (range + bearing per beacon) has both streams."""
-    obs = SimpleNamespace(kind='range_bearing', n_z=4,
-                          row_kinds=np.array(['range', 'range', 'bearing', 'bearing']))
-    rows = stream_rows(obs)
-    assert sorted(rows) == ['bearing', 'range']
-    np.testing.assert_array_equal(rows['range'], [0, 1])
-    np.testing.assert_array_equal(rows['bearing'], [2, 3])
+def test_range_bearing_publishes_both_streams():
+    """The diff-drive range + bearing scenario: ranges at 10 Hz, bearings at 5 Hz, apart."""
+    problem = load_scenario('diff_drive_range_bearing')
+    driver = BaseDriver(problem, DriverTiming(rate_hz=50.0), seed=3)
+    assert driver.streams == ('range', 'bearing')
+    ticks = driver.advance_to(2.0)
+    by_stream = {'range': [], 'bearing': []}
+    for tick in ticks:
+        for sample in tick.samples:
+            by_stream[sample.stream].append((tick, sample))
+    assert len(by_stream['range']) == 20 and len(by_stream['bearing']) == 10
+    tick, sample = by_stream['bearing'][0]
+    assert sample.kinds == ('bearing',) * 3
+    np.testing.assert_array_equal(sample.landmark_ids, [0, 1, 2])
+    obs = problem.observation()
+    np.testing.assert_allclose(sample.variances, np.diag(obs.R(tick.state))[3:], rtol=1e-12)
+    assert np.all(np.abs(sample.values) <= np.pi + 1.0)
+    tick, sample = by_stream['range'][0]
+    assert sample.kinds == ('range',) * 3
+    np.testing.assert_allclose(sample.variances, np.diag(obs.R(tick.state))[:3], rtol=1e-12)
+    # The unicycle of this scenario has dt = 0.05 s: one integration step is 0.4 of it.
+    assert driver.step_duration == 0.05 and driver.fraction == pytest.approx(0.4)
+    assert stream_rows(obs)['bearing'].tolist() == [3, 4, 5]
 
 
 def test_odometry_covariance_is_the_integrated_twist_noise():

@@ -122,7 +122,7 @@ from og_interfaces_msgs.srv import ResetRobot
 from og_planner.ros import conversions
 from og_planner.core.execution.base_driver import (BaseDriver, OdometrySample, SensorSample,
                                                    Tick, WheelOdometry, control_to_twist,
-                                                   row_kinds, twist_to_control)
+                                                   twist_to_control)
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
@@ -646,9 +646,9 @@ class SimRobotNode(Node):
         msg = conversions.measurement_to_msg(
             measurement.step, measurement.model, measurement.landmark_ids, measurement.values,
             measurement.variances, stamp=stamp, frame_id=self.settings.sensor_frame_id)
-        kinds = row_kinds(self.simulator.observation)
-        if len(set(kinds.tolist())) > 1:  # a mixed model names the kind of every value
-            msg.kinds = kinds.tolist()
+        kinds = [str(k) for k in self.simulator.observation.row_kinds]
+        if len(set(kinds)) > 1:  # a mixed model names the kind of every value
+            msg.kinds = kinds
         return msg
 
     def _sample_msg(self, sample: SensorSample, step: int, stamp: Time) -> RangeMeasurement:

@@ -36,10 +36,10 @@ the integrated noise, growing with the distance driven and the time.
 
 Sensors: rows of the observation model are grouped into streams by their kind, ``range``
 (``range`` and ``range_squared`` rows) at ``range_rate`` and ``bearing`` at ``bearing_rate``
-(:data:`STREAM_KINDS`; a model's ``row_kinds`` when it has them, else its ``kind`` for every
-row). A stream, and the odometry at ``odom_rate``, is due at the first grid time in each of
-its periods (``floor(t r)`` increases; so at most once per integration step) and is sampled
-at that step's true state: ``z = h(x) + sqrt(R_ii(x)) nu`` on the stream's rows. A bearing
+(:data:`STREAM_KINDS`, by the model's ``row_kinds``; ``range_bearing`` has both). A stream,
+and the odometry at ``odom_rate``, is due at the first grid time in each of its periods
+(``floor(t r)`` increases; so at most once per integration step) and is sampled at that
+step's true state: ``z = h(x) + sqrt(R_ii(x)) nu`` on the stream's rows. A bearing
 sample on a landmark (undefined) is skipped and reported.
 
 Random streams, per reset seed ``s``: ``x_0`` and the process noise from
@@ -76,8 +76,6 @@ __all__ = [
     'Tick',
     'WheelOdometry',
     'control_to_twist',
-    'row_kinds',
-    'row_landmark_ids',
     'stream_rows',
     'twist_jacobian',
     'twist_to_control',
@@ -145,24 +143,9 @@ def twist_jacobian(motion: MotionModel, step_duration: float) -> np.ndarray:
 
 # -- observation rows ------------------------------------------------------------------------
 
-def row_kinds(observation: ObservationModel) -> np.ndarray:
-    """Return the kind of each row: the model's ``row_kinds``, else its ``kind`` for all."""
-    kinds = getattr(observation, 'row_kinds', None)
-    if kinds is None:
-        kinds = [observation.kind] * observation.n_z
-    return np.asarray(kinds, dtype=str).reshape(-1)
-
-
-def row_landmark_ids(observation: ObservationModel) -> np.ndarray:
-    """Return the landmark id of each row (``landmark_ids[row_landmarks]`` for a mixed model)."""
-    ids = np.asarray(observation.landmark_ids).reshape(-1)
-    rows = getattr(observation, 'row_landmarks', None)
-    return ids if rows is None else ids[np.asarray(rows, dtype=int)]
-
-
 def stream_rows(observation: ObservationModel) -> Dict[str, np.ndarray]:
-    """Row indices of each sensor stream of :data:`STREAM_KINDS` that has rows."""
-    kinds = row_kinds(observation)
+    """Return the row indices of each sensor stream of :data:`STREAM_KINDS` that has rows."""
+    kinds = np.asarray(observation.row_kinds, dtype=str)
     out = {}
     for stream, members in STREAM_KINDS.items():
         rows = np.flatnonzero(np.isin(kinds, members))
@@ -397,8 +380,8 @@ class BaseDriver:
         self._process_noise = np.array(problem.process_noise, dtype=float)
         self._state_check = state_check
         self._streams = stream_rows(self.observation)
-        self._kinds = row_kinds(self.observation)
-        self._row_ids = row_landmark_ids(self.observation)
+        self._kinds = np.asarray(self.observation.row_kinds, dtype=str)
+        self._row_ids = np.asarray(self.observation.landmark_ids)[self.observation.row_landmarks]
         self.odometry = WheelOdometry(self.motion)
         self._anchor = float(time)
         self._ticks = 0
