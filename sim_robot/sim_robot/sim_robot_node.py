@@ -605,8 +605,9 @@ class SimRobotNode(Node):
         self._last_range = None
         self._last_singular = ''
         self._lockstep_odometry.reset()
-        if self.timed and self._driver_now() is not None:
+        if self.timed and self._epoch_ns is not None:
             stamp = self._driver_stamp(self.driver.time)  # the grid time of the reset
+        # (else the first step's timer anchors the grid: not while the node starts up)
         else:
             stamp = self._stamp()
         self._last_pose = self._pose_msg(state, stamp)
