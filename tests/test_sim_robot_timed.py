@@ -244,6 +244,7 @@ def test_held_unicycle_command_equals_the_core_then_times_out(ros_context, ros_d
                          'the robot moving and stopping')
         diag = _diagnostics(probe, 'command_timeouts', lambda x: x == '1', 'the timeout')
         assert diag['commands_applied'] == '1', diag
+        assert diag['clock_jumps'] == '0', diag  # not even the start-up's name check
         probe.spin_for(0.3)
         by_step = {s.step: np.asarray(s.mean) for _, s in states}
         final = by_step[max(by_step)]
