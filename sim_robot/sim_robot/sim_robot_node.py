@@ -322,6 +322,8 @@ class SimRobotNode(Node):
             self._sim_base_ns = self.now_ns()
             self._sim_anchor_ns = self._steady.now().nanoseconds
         self.settings = settings
+        if settings.mode != old.mode:
+            self._epoch_ns = None  # the timed grid restarts at its first step timer
         if old.publish_clock and settings.clock_rate != old.clock_rate:
             self.destroy_timer(self._clock_timer)
             self._clock_timer = self.create_timer(1.0 / settings.clock_rate,
@@ -345,7 +347,6 @@ class SimRobotNode(Node):
                 state = self.driver.state if old.mode == 'timed' else self.simulator.state
                 if settings.mode == 'timed':
                     self.driver.reset(state)
-                    self._epoch_ns = None  # the grid restarts at the current time
                 else:
                     self.simulator.reset(state)
                 self.counters['resets'] += 1

@@ -357,6 +357,21 @@ def test_timed_robot_with_use_sim_time_follows_an_external_clock(harness_factory
     assert h.robot.driver.step_index == 50  # the clock stands still: so does the robot
 
 
+def test_mode_switches_restart_the_timed_grid(harness_factory):
+    """Timed -> lockstep for > 2 s -> timed (with a reseed): no clock jump, steps go on."""
+    h = harness_factory(mode='timed', simulate_noise=False)
+    h.spin_until(lambda: h.robot.driver.step_index >= 3, 'timed steps')
+    [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
+    assert result.successful
+    n = len(h.diagnostics)  # the 1 Hz diagnostics as the clock: > 2 s in lockstep
+    h.spin_until(lambda: len(h.diagnostics) >= n + 4, 'four more diagnostics', timeout=30.0)
+    result = h.robot.set_parameters_atomically([Parameter('mode', value='timed'),
+                                                Parameter('seed', value=5)])
+    assert result.successful, result.reason
+    h.spin_until(lambda: h.robot.driver.step_index >= 3, 'timed steps again')
+    assert h.robot.counters['clock_jumps'] == 0
+
+
 def test_reset_refuses_states_outside_the_workspace(harness_factory):
     """1e308 used to be accepted (and the robot then published NaN); now refused, unchanged."""
     h = harness_factory(workspace_bound=50.0)
