@@ -442,16 +442,6 @@ class BaseDriver:
         return self._held.control.copy()
 
     @property
-    def n_x(self) -> int:
-        """State dimension."""
-        return int(self.motion.n_x)
-
-    @property
-    def n_u(self) -> int:
-        """Control dimension."""
-        return int(self.motion.n_u)
-
-    @property
     def simulate_noise(self) -> bool:
         """Whether noise is drawn (``False``: none, ``x_0 = start_mean``)."""
         return self._truth.simulate_noise
@@ -504,7 +494,7 @@ class BaseDriver:
         self._state = np.asarray(x0, dtype=float).copy()
         self.step_index = 0
         self.odometry.reset()
-        self._held = _Held(np.zeros(self.n_u))
+        self._held = _Held(np.zeros(self.motion.n_u))
 
     def command(self, control: Sequence[float], time: float) -> None:
         """Hold ``control`` (already checked) from driver time ``time`` for ``cmd_timeout`` s."""
@@ -534,7 +524,7 @@ class BaseDriver:
         held = self._held
         timed_out = False
         if held.since is not None and t0 - held.since >= self.timing.cmd_timeout - 1e-12:
-            self._held = held = _Held(np.zeros(self.n_u))
+            self._held = held = _Held(np.zeros(self.motion.n_u))
             timed_out = True
         u = held.control
         model, cov_w = self._partial, self._fraction * self._process_noise
@@ -553,8 +543,8 @@ class BaseDriver:
                 self._state_check(x)
         except ProblemError as err:
             refused = err
-            self._held = _Held(np.zeros(self.n_u))
-            u = np.zeros(self.n_u)  # the robot did not move: neither did its wheels
+            self._held = _Held(np.zeros(self.motion.n_u))
+            u = np.zeros(self.motion.n_u)  # the robot did not move: neither did its wheels
         else:
             self._state = x
         # Wheel odometry: the commanded twist plus its noise, dead-reckoned.
