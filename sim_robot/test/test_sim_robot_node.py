@@ -17,13 +17,15 @@ pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 
 from og_interfaces_msgs.msg import ControlCommand, RangeMeasurement
+from tf2_msgs.msg import TFMessage
 from og_interfaces_msgs.srv import ResetRobot
 from og_planner.core.models.scenarios import load_scenario
 
@@ -42,7 +44,12 @@ class Harness:
         self.ranges: List[RangeMeasurement] = []
         self.poses: List[PoseStamped] = []
         self.diagnostics: List[DiagnosticArray] = []
+        self.odoms: List[Odometry] = []
+        self.tfs: List[TFMessage] = []
         self.cmd = self.probe.create_publisher(ControlCommand, 'cmd', CMD_QOS)
+        self.cmd_vel = None  # created by the first send_twist (a test may use Twist)
+        self.probe.create_subscription(Odometry, 'odom', self.odoms.append, GROUND_TRUTH_QOS)
+        self.probe.create_subscription(TFMessage, '/tf', self.tfs.append, 100)
         self.probe.create_subscription(RangeMeasurement, 'range', self.ranges.append,
                                        qos_profile_sensor_data)
         self.probe.create_subscription(PoseStamped, 'ground_truth', self.poses.append,
@@ -71,6 +78,17 @@ class Harness:
         msg.step = step
         msg.values = [float(v) for v in values]
         self.cmd.publish(msg)
+
+    def send_twist(self, linear_x: float, linear_y: float, angular_z: float = 0.0) -> None:
+        if self.cmd_vel is None:
+            self.cmd_vel = self.probe.create_publisher(TwistStamped, 'cmd_vel', CMD_QOS)
+            self.spin_until(lambda: self.cmd_vel.get_subscription_count() > 0, 'cmd_vel')
+        msg = TwistStamped()
+        msg.header.stamp = self.probe.get_clock().now().to_msg()
+        msg.header.frame_id = 'base_link'
+        msg.twist.linear.x, msg.twist.linear.y = float(linear_x), float(linear_y)
+        msg.twist.angular.z = float(angular_z)
+        self.cmd_vel.publish(msg)
 
     def reset(self, state, seed: int) -> ResetRobot.Response:
         assert self.reset_client.wait_for_service(timeout_sec=TIMEOUT)
@@ -119,6 +137,13 @@ def test_lockstep_protocol(harness_factory):
     assert pose.header.frame_id == 'map' and pose.header.stamp == m.header.stamp
     assert (pose.pose.position.x, pose.pose.position.y) == tuple(x1)
     assert pose.pose.orientation.w == 1.0
+    # Lockstep odometry: the command dead-reckoned from the identity, noise-free, same stamp.
+    h.spin_until(lambda: any(o.header.stamp == m.header.stamp for o in h.odoms),
+                 'the odometry of step 1')
+    odom = next(o for o in h.odoms if o.header.stamp == m.header.stamp)
+    assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == (0.1, 0.2)
+    assert (odom.twist.twist.linear.x, odom.twist.twist.linear.y) == pytest.approx((2.0, 4.0))
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
 
     # Retransmission of step 0: the same measurement again, no new step.
     count = len(h.ranges)
@@ -215,19 +240,23 @@ def test_bad_startup_parameter_is_a_clear_error(ros_context):
 
 
 def test_timed_mode_and_singular_steps(harness_factory):
-    # Noise off, bearing model, robot 0.1 m left of landmark 0 at (0.2, 0): holding the command
-    # (0.1, 0) it lands on the landmark in exactly one step, whatever the timer phase (the
-    # bearing of landmark 0 is pi before, undefined on it, 0 beyond).
-    h = harness_factory(mode='timed', rate_hz=40.0, simulate_noise=False,
-                        observation_model='bearing')
-    h.send(7, [0.1, 0.0])  # any step number is accepted in timed mode
+    # Noise off, bearing model, robot 0.1 m left of landmark 0 at (0.2, 0), a bearing sample
+    # every integration step: at 1 m/s (40 Hz, plan steps of 1/20 s: 0.025 m per step) it
+    # lands on the landmark in exactly 4 steps, whatever the timer phase (the bearing of
+    # landmark 0 is pi before, undefined on it, 0 beyond).
+    h = harness_factory(mode='timed', rate_hz=40.0, control_rate=20.0, bearing_rate=40.0,
+                        simulate_noise=False, observation_model='bearing')
+    h.send_twist(0.1, 0.0)
     h.spin_until(lambda: h.robot.counters['commands_applied'] == 1, 'the held command')
     assert h.reset([0.1, 0.0], seed=0).success  # back to step 0, the held command cleared
-    h.spin_until(lambda: h.robot.simulator.step_index >= 2, 'two timed steps (the timer steps)')
-    np.testing.assert_array_equal(h.robot.simulator.state, [0.1, 0.0])  # zero command
+    h.spin_until(lambda: h.robot.driver.step_index >= 2, 'two timed steps (the timer steps)')
+    np.testing.assert_array_equal(h.robot.driver.state, [0.1, 0.0])  # zero command
     h.ranges.clear()
     h.spin_until(lambda: h.ranges, 'a timed measurement before the landmark')
-    h.send(0, [0.1, 0.0])
+    assert list(h.ranges[-1].kinds) == ['bearing'] * 3
+    h.send(0, [0.1, 0.0])  # a lockstep command: ignored in timed mode
+    h.spin_until(lambda: h.robot.counters['commands_ignored'] == 1, 'the ignored command')
+    h.send_twist(1.0, 0.0)
     c = h.robot.counters
     h.spin_until(lambda: c['singular_steps'] == 1 and h.ranges
                  and abs(h.ranges[-1].values[0]) < 1.0,
@@ -249,6 +278,98 @@ def test_timed_mode_and_singular_steps(harness_factory):
     h.spin_until(lambda: len(h.diagnostics) >= n + 3, 'three more diagnostics', timeout=30.0)
     assert h.robot.simulator.step_index == step
     assert {kv.key: kv.value for kv in h.diagnostics[-1].status[0].values}['step'] == str(step)
+
+
+def test_timed_cmd_vel_refusals_timeout_and_odometry(harness_factory):
+    """Over the bound / non-finite: refused, counted; the held twist times out; odom + TF."""
+    h = harness_factory(mode='timed', simulate_noise=False, cmd_timeout=0.2,
+                        frame_prefix='r1/')
+    c = h.robot.counters
+    h.send_twist(100.0, 0.0)  # u = 5 per plan step > control_bound 0.8
+    h.send_twist(float('nan'), 0.0)
+    h.spin_until(lambda: c['commands_received'] == 2, 'the two commands')
+    assert c['commands_rejected'] == 2 and c['commands_over_bound'] == 1
+    assert c['commands_applied'] == 0 and not h.robot.driver.held_control.any()
+    values = {kv.key: kv.value for kv in h.robot.diagnostic_status().values}
+    assert values['refused commands'] == '2', values
+    x0 = h.robot.driver.state
+    h.send_twist(0.5, -0.25)
+    h.spin_until(lambda: c['command_timeouts'] == 1, 'the timeout of the held twist')
+    moved = h.robot.driver.state - x0
+    # 0.2 s at (0.5, -0.25) m/s, to within one integration step (0.02 s) each side.
+    np.testing.assert_allclose(moved, [0.1, -0.05], atol=0.5 * 0.021 + 1e-12)
+    h.odoms.clear()
+    h.spin_until(lambda: len(h.odoms) >= 3, 'odometry while idle')
+    odom = h.odoms[-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('r1/odom', 'r1/base_link')
+    assert (odom.twist.twist.linear.x, odom.twist.twist.linear.y) == (0.0, 0.0)
+    np.testing.assert_allclose([odom.pose.pose.position.x, odom.pose.pose.position.y], moved,
+                               atol=1e-12)  # noise off: the odometry is the true displacement
+    h.spin_until(lambda: any(t.transforms[0].header.stamp == odom.header.stamp
+                             for t in h.tfs), 'the transform of that odometry')
+    tf = next(t for t in h.tfs if t.transforms[0].header.stamp == odom.header.stamp)
+    t = tf.transforms[0]
+    assert (t.header.frame_id, t.child_frame_id) == ('r1/odom', 'r1/base_link')
+    assert t.transform.translation.x == odom.pose.pose.position.x
+    assert h.poses[-1].header.frame_id == 'r1/map'
+
+
+def test_unstamped_cmd_vel_and_lockstep_ignores_cmd_vel(harness_factory, ros_context):
+    """cmd_vel_stamped false: geometry_msgs/Twist; in lockstep a cmd_vel is ignored."""
+    from geometry_msgs.msg import Twist
+    h = harness_factory(mode='timed', simulate_noise=False, cmd_vel_stamped=False,
+                        cmd_timeout=10.0)
+    pub = h.probe.create_publisher(Twist, 'cmd_vel', CMD_QOS)
+    h.spin_until(lambda: pub.get_subscription_count() > 0, 'the Twist subscription')
+    msg = Twist()
+    msg.linear.x, msg.linear.y = 0.4, -0.2
+    pub.publish(msg)
+    c = h.robot.counters
+    h.spin_until(lambda: c['commands_applied'] == 1, 'the held Twist')
+    # u = v * step_duration (1/20 s) per plan step
+    np.testing.assert_allclose(h.robot.driver.held_control, [0.02, -0.01], rtol=1e-12)
+    [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
+    assert result.successful
+    pub.publish(msg)
+    h.spin_until(lambda: c['commands_ignored'] == 1, 'the ignored cmd_vel')
+    assert c['commands_applied'] == 1
+
+
+def test_timed_robot_with_use_sim_time_follows_an_external_clock(harness_factory):
+    """use_sim_time: the robot integrates and stamps on /clock (here the probe's)."""
+    from rosgraph_msgs.msg import Clock
+    from builtin_interfaces.msg import Time as TimeMsg
+    h = harness_factory(mode='timed', simulate_noise=False, use_sim_time=True)
+    clock = h.probe.create_publisher(Clock, '/clock', 10)
+    h.spin_until(lambda: clock.get_subscription_count() > 0, 'the robot on /clock')
+    h.odoms.clear()
+    h.spin_until(lambda: h.robot.driver.step_index == 0 and not h.odoms, 'no clock: no steps')
+    clock.publish(Clock(clock=TimeMsg(sec=100)))
+    h.spin_until(lambda: h.robot._epoch_ns == 100 * 10**9, 'the grid anchored on /clock')
+    clock.publish(Clock(clock=TimeMsg(sec=101)))
+    h.spin_until(lambda: h.robot.driver.step_index == 50, '1 s of simulated time: 50 steps')
+    # (50 messages at once: a depth-10 subscriber keeps the last ones.)
+    h.spin_until(lambda: h.odoms and h.odoms[-1].header.stamp.sec == 101,
+                 'the odometry of the last step')
+    stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in h.odoms]
+    assert all(100.0 <= t <= 101.0 for t in stamps) and stamps == sorted(stamps)
+    assert h.odoms[-1].header.stamp.nanosec == 0
+    assert h.robot.driver.step_index == 50  # the clock stands still: so does the robot
+
+
+def test_mode_switches_restart_the_timed_grid(harness_factory):
+    """Timed -> lockstep for > 2 s -> timed (with a reseed): no clock jump, steps go on."""
+    h = harness_factory(mode='timed', simulate_noise=False)
+    h.spin_until(lambda: h.robot.driver.step_index >= 3, 'timed steps')
+    [result] = h.robot.set_parameters([Parameter('mode', value='lockstep')])
+    assert result.successful
+    n = len(h.diagnostics)  # the 1 Hz diagnostics as the clock: > 2 s in lockstep
+    h.spin_until(lambda: len(h.diagnostics) >= n + 4, 'four more diagnostics', timeout=30.0)
+    result = h.robot.set_parameters_atomically([Parameter('mode', value='timed'),
+                                                Parameter('seed', value=5)])
+    assert result.successful, result.reason
+    h.spin_until(lambda: h.robot.driver.step_index >= 3, 'timed steps again')
+    assert h.robot.counters['clock_jumps'] == 0
 
 
 def test_reset_refuses_states_outside_the_workspace(harness_factory):
