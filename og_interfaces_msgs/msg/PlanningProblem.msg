@@ -53,6 +53,11 @@ float64 bearing_noise
 # Motion model name: "single_integrator" or "unicycle".
 string motion_model
 
+# Duration dt of one step of the unicycle [s] (x+ = x + v cos(theta) dt, ...), 0 < dt <= 1e6;
+# 0 = the node's default (a plan's problem: the model's default, 1 s). Unused by the
+# single integrator (0).
+float64 time_step
+
 # Observation model name: "range" (||x - l||), "range_squared" (0.5 ||x - l||^2),
 # "bearing" or "range_bearing" (a range and a bearing of every landmark). A bearing is
 # relative to the heading for the unicycle (atan2(l_y - y, l_x - x) - theta), else the

@@ -19,14 +19,19 @@ string mode
 # Motion model of the true system: "single_integrator" or "unicycle".
 string motion_model
 
+# Duration dt of one step of the unicycle [s] (the problem parameter time_step); 0 for the
+# single integrator.
+float64 time_step
+
 # Dimension n of the state x and m of the control u.
 uint32 state_dim
 uint32 control_dim
 
-# Observation model: "range", "range_squared" or "bearing".
+# Observation model: "range", "range_squared", "bearing" or "range_bearing".
 string observation_model
 
-# The landmarks measured (ids as in RangeMeasurement.landmark_ids, positions [m]).
+# The landmarks measured (ids as in RangeMeasurement.landmark_ids, positions [m], and the
+# covariance of each true position around it: all zeros = known exactly).
 Landmark[] landmarks
 
 # reset_robot refuses a state with |x| or |y| above this bound [m] (the workspace).
@@ -41,6 +46,9 @@ float64 control_bound
 # assumes others (beyond a relative tolerance of 1e-6). Matrices are n x n, row-major.
 float64 measurement_noise
 float64 distance_noise_coeff
+# Variance of the bearing rows of "range_bearing" [rad^2] (the problem parameter
+# bearing_noise; 0 for the other models).
+float64 bearing_noise
 float64[] process_noise
 float64[] start_mean
 float64[] initial_covariance

@@ -10,6 +10,7 @@
 /**:
   ros__parameters:
     motion_model: single_integrator     # x_{t+1} = x_t + u_t + w_t
+    time_step: 0.0                      # the unicycle's dt [s]; none for the single integrator
     observation_model: range_squared    # h_i(x) = 0.5 ||x - l_i||^2
     start_mean: [-1.5, -0.5]            # x̂0
     initial_covariance: [0.025, 0.002,  # Σx0
@@ -18,10 +19,12 @@
                     0.0, 0.1]
     measurement_noise: 0.1              # σν (variance of each landmark's measurement)
     distance_noise_coeff: 0.0           # variance σν + c r², c = 0: the paper's model
+    bearing_noise: 0.0                  # bearing rows of range_bearing only
     landmark_ids: [0, 1, 2]
     landmark_positions: [0.2, 0.0,      # landmark 0
                          0.5, 0.3,      # landmark 1
                          2.0, 1.0]      # landmark 2
+    # landmark_covariances (4 per landmark) is not set: the default [] (known exactly).
     control_bound: 0.8                  # r_u (the robot's actuator limit too)
     # Planner-only problem parameters (the robot does not declare them).
     goal: [-1.0, 2.25]                  # x_g

@@ -75,6 +75,10 @@ def test_yaml_equals_core_scenario():
     data = yaml.safe_load(CONFIG.read_text())
     shared = data['/**']['ros__parameters']
     expected = problem_parameters.problem_to_parameters(load_scenario('paper_range_squared'))
+    # An empty list is left out of the file (its default): rcl cannot type a [] from YAML.
+    unset = {name for name, value in expected.items() if value == []}
+    assert unset <= {'landmark_covariances'}
+    expected = {name: value for name, value in expected.items() if name not in unset}
     assert set(shared) == set(expected)
     for name, value in expected.items():
         if isinstance(value, list) and value and isinstance(value[0], float):
@@ -88,7 +92,7 @@ def test_yaml_equals_core_scenario():
     planner = data['/**/planner']['ros__parameters']  # any namespace
     assert planner == {k: v[0] for k, v in planner_settings.PLANNER_PARAMETERS.items()}
     # Every parameter the node declares is in the file, with its declared type.
-    assert set(shared) | set(planner) == set(planner_settings.PARAMETER_TYPES)
+    assert set(shared) | set(planner) | unset == set(planner_settings.PARAMETER_TYPES)
     for name, value in {**shared, **planner}.items():
         assert Parameter(name, value=value).type_ == planner_settings.PARAMETER_TYPES[name], name
 

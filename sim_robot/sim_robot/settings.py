@@ -87,8 +87,11 @@ SCENARIO_PARAMETER = ParameterSpec(
 _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
     'motion_model': ('string', 'Motion model of the true system; "" = the scenario\'s.',
                      '"single_integrator" or "unicycle"'),
-    'observation_model': ('string', 'Observation model, one measurement per landmark; "" = '
-                          'the scenario\'s.', '"range", "range_squared" or "bearing"'),
+    'time_step': ('double', 'Duration dt of one unicycle step [s]; 0 = the scenario\'s '
+                  '(unused by the single integrator).', '0 or 0 < dt <= 1e6'),
+    'observation_model': ('string', 'Observation model, one measurement per landmark (or a '
+                          'range and a bearing of each: range_bearing); "" = the scenario\'s.',
+                          '"range", "range_squared", "bearing" or "range_bearing"'),
     'start_mean': ('double_array', 'Mean of the initial true state x_0 (length n); [] = the '
                    'scenario\'s.', 'finite, |x_i| <= 1e6'),
     'initial_covariance': ('double_array', 'Covariance of x_0, n x n row-major; [] = the '
@@ -99,12 +102,20 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
                           'measurement.', '1e-30 <= sigma_nu <= 1e6'),
     'distance_noise_coeff': ('double', 'Distance-dependent noise c: variance sigma_nu + '
                              'c r_i^2 (0 = off).', '0 <= c <= 1e6'),
+    'bearing_noise': ('double', 'Noise variance of the bearing rows of range_bearing [rad^2] '
+                      '(0 = unused: the other models).',
+                      'range_bearing: 1e-30 <= value <= 1e6; else 0 or in that range'),
     'landmark_ids': ('integer_array', 'Landmark ids, one per landmark; [] = the scenario\'s '
                      '(0..L-1 when landmark_positions has another count).',
                      'unique, 0 <= id <= 2^31 - 1'),
     'landmark_positions': ('double_array', 'Landmark positions in the map frame, flat x0, y0, '
                            'x1, y1, ... [m]; [] = the scenario\'s.',
                            'an even count, 1 to 200 points, |.| <= 1e6'),
+    'landmark_covariances': ('double_array', 'Covariance of each landmark\'s true position, '
+                             '2 x 2 row-major per landmark [m^2]; [] = the scenario\'s (known '
+                             'exactly when landmark_positions has another count), zeros = '
+                             'known exactly.', '4 per landmark, symmetric positive '
+                             'semi-definite, |.| <= 1e6; isotropic (s I) for range_bearing'),
     'control_bound': ('double', 'Actuator limit r_u: a command with ||u||_2 above it (relative '
                       'tolerance COMMAND_BOUND_RTOL) is refused, not applied.',
                       '0 < r_u <= 1e6'),
@@ -229,6 +240,9 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
         count = len(values['landmark_positions']) // 2
         if count != len(defaults['landmark_ids']):
             params['landmark_ids'] = list(range(count))
+    if _is_empty(values['landmark_covariances']) and not _is_empty(values['landmark_positions']):
+        if len(values['landmark_positions']) != len(defaults['landmark_positions']):
+            params['landmark_covariances'] = []  # other landmarks: known exactly
     # The robot has no goal or initial path: put the goal at the start (always reachable)
     # and use no initial path / weight, so that only the true system is validated.
     start = field_values.vector(params['start_mean'], 'start_mean')

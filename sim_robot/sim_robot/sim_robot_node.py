@@ -71,7 +71,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 
-from og_interfaces_msgs.msg import (BeliefState, ControlCommand, Landmark, RangeMeasurement,
+from og_interfaces_msgs.msg import (BeliefState, ControlCommand, RangeMeasurement,
                                     RobotInfo)
 try:  # a ROS install has tf2_msgs; scripts/setup.sh builds a minimal one where it lacks
     from tf2_msgs.msg import TFMessage
@@ -84,7 +84,7 @@ from og_planner.ros import conversions
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.ros.field_values import flat
+from og_planner.ros.field_values import flat, time_step_of
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import ParameterError, declare, declare_parameters
 from og_planner.ros.refusals import RefusalLog
@@ -463,14 +463,12 @@ class SimRobotNode(Node):
         msg.state_dim = int(self.simulator.n_x)
         msg.control_dim = int(self.simulator.n_u)
         msg.observation_model = problem.observation_model
-        for lid, pos in zip(np.asarray(problem.landmark_ids).reshape(-1),
-                            np.asarray(problem.landmarks, dtype=float).reshape(-1, 2)):
-            landmark = Landmark(id=int(lid))
-            landmark.position.x, landmark.position.y = float(pos[0]), float(pos[1])
-            msg.landmarks.append(landmark)
+        msg.time_step = time_step_of(problem)
+        msg.landmarks = conversions.landmarks_to_msg(problem)
         msg.workspace_bound = float(self.settings.workspace_bound)
         msg.measurement_noise = float(problem.measurement_noise)
         msg.distance_noise_coeff = float(problem.distance_coeff)
+        msg.bearing_noise = float(problem.bearing_noise)
         msg.process_noise = flat(problem.process_noise)
         msg.start_mean = flat(problem.start_mean)
         msg.initial_covariance = flat(problem.initial_covariance)

@@ -84,8 +84,11 @@ PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
 #: ``name: (description, additional_constraints)`` of the problem parameters.
 PROBLEM_PARAMETER_DOCS: Dict[str, Tuple[str, str]] = {
     'motion_model': ('Motion model of the robot.', '"single_integrator" or "unicycle"'),
-    'observation_model': ('Observation model, one measurement per landmark.',
-                          '"range", "range_squared" or "bearing"'),
+    'time_step': ('Duration dt of one unicycle step [s] (0 = the default, 1 s; unused by the '
+                  'single integrator).', '0 or 0 < dt <= 1e6'),
+    'observation_model': ('Observation model: one measurement per landmark, or a range and a '
+                          'bearing of every landmark (range_bearing).',
+                          '"range", "range_squared", "bearing" or "range_bearing"'),
     'start_mean': ('Mean of the initial belief x̂0 = x^p_0 (length n).',
                    'finite, |x_i| <= 1e6'),
     'initial_covariance': ('Initial covariance Σx0 = P⁺_0, n x n row-major.',
@@ -96,10 +99,18 @@ PROBLEM_PARAMETER_DOCS: Dict[str, Tuple[str, str]] = {
                           '1e-30 <= σν <= 1e6'),
     'distance_noise_coeff': ('Distance-dependent noise c: variance σν + c r_i² (0 = off).',
                              '0 <= c <= 1e6'),
+    'bearing_noise': ('Measurement-noise variance of the bearing rows of range_bearing '
+                      '[rad²] (0 = unused: the other models).',
+                      'range_bearing: 1e-30 <= value <= 1e6; else 0 or in that range'),
     'landmark_ids': ('Landmark ids, one per landmark (RangeMeasurement.landmark_ids).',
                      'unique, 0 <= id <= 2^31 - 1; as many as landmark_positions has points'),
     'landmark_positions': ('Landmark positions in the map frame, flat x0, y0, x1, y1, ... [m].',
                            'an even count, 1 to 200 points, finite, |.| <= 1e6'),
+    'landmark_covariances': ('Covariance of each landmark\'s true position around its '
+                             'landmark_positions entry, 2 x 2 row-major per landmark [m²] '
+                             '([] or zeros = known exactly).',
+                             '4 per landmark, symmetric positive semi-definite, |.| <= 1e6; '
+                             'isotropic (s I) for range_bearing'),
     'goal': ('Goal position x_g (x, y) [m].', 'length 2, finite, |.| <= 1e6'),
     'goal_radius': ('Goal radius r_g: the plan must end within r_g of the goal [m].',
                     '0 < r_g <= 1e6'),
@@ -164,7 +175,8 @@ CAP_PARAMETERS = ('max_horizon', 'max_landmarks', 'max_initial_guess', 'max_requ
 _T = Parameter.Type
 #: Declared (static) type of every parameter.
 PARAMETER_TYPES: Dict[str, Parameter.Type] = {
-    'motion_model': _T.STRING, 'observation_model': _T.STRING,
+    'motion_model': _T.STRING, 'observation_model': _T.STRING, 'time_step': _T.DOUBLE,
+    'bearing_noise': _T.DOUBLE, 'landmark_covariances': _T.DOUBLE_ARRAY,
     'start_mean': _T.DOUBLE_ARRAY, 'initial_covariance': _T.DOUBLE_ARRAY,
     'process_noise': _T.DOUBLE_ARRAY, 'measurement_noise': _T.DOUBLE,
     'distance_noise_coeff': _T.DOUBLE, 'landmark_ids': _T.INTEGER_ARRAY,

@@ -19,7 +19,7 @@ No rclpy import here (message classes only).
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -35,7 +35,9 @@ from og_planner.core.models.problem import PlanningProblem
 from og_planner.ros.field_values import (
     flat,
     matrix,
+    motion_params_with_time_step,
     square_matrix,
+    time_step_of,
     validate_renamed,
     vector,
 )
@@ -73,13 +75,17 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
         changes['distance_coeff'] = float(msg.distance_noise_coeff)
     if msg.motion_model:
         changes['motion_model'] = str(msg.motion_model)
+    if msg.time_step != 0.0 or 'motion_model' in changes:
+        changes['motion_params'] = motion_params_with_time_step(
+            changes.get('motion_model', defaults.motion_model), defaults.motion_params,
+            float(msg.time_step))
     if msg.observation_model:
         changes['observation_model'] = str(msg.observation_model)
+    if msg.bearing_noise != 0.0:
+        changes['bearing_noise'] = float(msg.bearing_noise)
     if len(msg.landmarks):
-        changes['landmarks'] = np.array(
-            [[lm.position.x, lm.position.y] for lm in msg.landmarks], dtype=float)
-        changes['landmark_ids'] = np.array([int(lm.id) for lm in msg.landmarks], dtype=int)
-        finite_array('problem.landmarks', changes['landmarks'])
+        (changes['landmarks'], changes['landmark_ids'],
+         changes['landmark_covariances']) = landmarks_from_msg(msg.landmarks)
     changed_shape = {'start_mean', 'horizon', 'motion_model', 'goal'} & set(changes)
     if changed_shape:
         # The default initial path belongs to the default problem only.
@@ -111,15 +117,57 @@ def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
     msg = PlanningProblemMsg()
     for name, convert in _TO_MSG.items():
         setattr(msg, _MSG_FIELDS[name].removeprefix('problem.'), convert(getattr(problem, name)))
+    msg.time_step = time_step_of(problem)
+    msg.landmarks = landmarks_to_msg(problem)
+    return msg
+
+
+def landmarks_to_msg(problem: PlanningProblem) -> List[Landmark]:
+    """Build the landmark messages of a problem (``PlanningProblem.landmarks``, ``RobotInfo``).
+
+    Each carries its id, its position and its covariance (row-major 2 x 2; all zeros when
+    the problem's ``landmark_covariances`` is None: known exactly).
+    """
+    ids = np.asarray(problem.landmark_ids).reshape(-1)
+    positions = np.asarray(problem.landmarks, dtype=float).reshape(-1, 2)
+    covariances = (np.zeros((positions.shape[0], 2, 2)) if problem.landmark_covariances is None
+                   else np.asarray(problem.landmark_covariances, dtype=float))
     landmarks = []
-    for lid, pos in zip(np.asarray(problem.landmark_ids).reshape(-1),
-                        np.asarray(problem.landmarks, dtype=float).reshape(-1, 2)):
+    for lid, pos, cov in zip(ids, positions, covariances):
         lm = Landmark()
         lm.id = int(lid)
         lm.position.x, lm.position.y = float(pos[0]), float(pos[1])
+        lm.covariance = flat(cov)
         landmarks.append(lm)
-    msg.landmarks = landmarks
-    return msg
+    return landmarks
+
+
+def landmarks_from_msg(landmarks: Sequence[Landmark], field: str = 'problem.landmarks'
+                       ) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+    """``(positions (L, 2), ids (L,), covariances (L, 2, 2) or None)`` of landmark messages.
+
+    The covariances are None when every ``covariance`` is all zeros (every landmark known
+    exactly; :attr:`PlanningProblem.landmark_covariances`); a message decoded from a bag
+    recorded before ``Landmark.covariance`` existed has none: zeros. Checked here: finite
+    values only (the problem's validation checks the rest: symmetric PSD, isotropic for
+    ``range_bearing``). The tracker's robot check compares a plan's landmarks with the
+    robot's ``RobotInfo.landmarks`` through this too.
+
+    Raises
+    ------
+    ProblemError
+        Naming ``field`` (``<field>[i].covariance`` for a covariance).
+    """
+    positions = np.array([[lm.position.x, lm.position.y] for lm in landmarks],
+                         dtype=float).reshape(-1, 2)
+    finite_array(field, positions)
+    ids = np.array([int(lm.id) for lm in landmarks], dtype=int)
+    covariances = np.zeros((len(landmarks), 2, 2))
+    for i, lm in enumerate(landmarks):
+        values = getattr(lm, 'covariance', None)
+        if values is not None:
+            covariances[i] = matrix(values, f'{field}[{i}].covariance', 2)
+    return positions, ids, (covariances if np.any(covariances) else None)
 
 
 def _with_header(msg: Any, stamp: Any, frame_id: str) -> Any:
@@ -283,7 +331,7 @@ def _problem_from_full_msg(msg: PlanningProblemMsg) -> PlanningProblem:
     mean = vector(msg.start_mean, 'problem.start_mean')
     if mean.size == 0:
         raise ProblemError('problem.start_mean: empty')
-    lms = np.array([[lm.position.x, lm.position.y] for lm in msg.landmarks], dtype=float)
+    lms, ids, covariances = landmarks_from_msg(msg.landmarks)
     problem = PlanningProblem(
         start_mean=mean,
         initial_covariance=square_matrix(msg.initial_covariance, 'problem.initial_covariance'),
@@ -297,9 +345,15 @@ def _problem_from_full_msg(msg: PlanningProblemMsg) -> PlanningProblem:
         measurement_noise=float(msg.measurement_noise),
         motion_model=str(msg.motion_model),
         observation_model=str(msg.observation_model),
-        landmarks=lms.reshape(-1, 2),
-        landmark_ids=np.array([int(lm.id) for lm in msg.landmarks], dtype=int),
+        # A bag recorded before the field existed has none: the model's default.
+        motion_params=motion_params_with_time_step(
+            str(msg.motion_model), {}, float(getattr(msg, 'time_step', 0.0))),
+        landmarks=lms,
+        landmark_ids=ids,
         distance_coeff=float(msg.distance_noise_coeff),
+        # A bag recorded before the field existed has none: 0, unused by its models.
+        bearing_noise=float(getattr(msg, 'bearing_noise', 0.0)),
+        landmark_covariances=covariances,
     )
     validate_renamed(problem, _MSG_FIELDS)
     return problem
@@ -319,10 +373,15 @@ _MSG_FIELDS = {
     'process_noise': 'problem.process_noise',
     'measurement_noise': 'problem.measurement_noise',
     'distance_coeff': 'problem.distance_noise_coeff',
+    'bearing_noise': 'problem.bearing_noise',
     'motion_model': 'problem.motion_model',
+    'dt': 'problem.time_step',
+    'motion_params': 'problem.time_step',
     'observation_model': 'problem.observation_model',
     'landmarks': 'problem.landmarks',
     'landmark_ids': 'problem.landmarks',
+    # landmark_covariances[i] -> problem.landmarks[i].covariance (field_values.renamed_error)
+    'landmark_covariances': 'problem.landmarks[].covariance',
     'initial_controls': 'initial_path (node parameter)',
 }
 
@@ -332,7 +391,8 @@ _MSG_FIELDS = {
 _TO_MSG = {
     'start_mean': flat, 'initial_covariance': flat, 'goal': flat, 'goal_radius': float,
     'horizon': int, 'control_bound': float, 'control_weight': flat, 'process_noise': flat,
-    'measurement_noise': float, 'distance_coeff': float, 'motion_model': str,
+    'measurement_noise': float, 'distance_coeff': float, 'bearing_noise': float,
+    'motion_model': str,
     'observation_model': str,
 }
 

@@ -1,13 +1,14 @@
 """Flat message and parameter values as checked arrays; core errors under user-facing names.
 
 Shared by :mod:`og_planner.ros.conversions` (messages) and :mod:`og_planner.ros.problem_parameters`
-(ROS parameters): a flat ``float64[]`` becomes a finite vector or row-major matrix, and a
+(ROS parameters): a flat ``float64[]`` becomes a finite vector or row-major matrix, the
+unicycle's ``motion_params['dt']`` is the ``time_step`` of both, and a
 :class:`~og_planner.core.models.errors.ProblemError` of a core field is renamed to the field of the
 message or parameter that carried it. No rclpy import here.
 """
 from __future__ import annotations
 
-from typing import Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -53,10 +54,19 @@ def renamed_error(err: ProblemError, names: Mapping[str, str]) -> ProblemError:
 
     A message of the form ``"<field> = <value>: <reason>"`` becomes
     ``"<name> = <value>: <reason>"``; any other message gets a ``"<name>: "`` prefix.
-    Errors of unknown or already user-facing fields are returned unchanged.
+    An indexed field ``"<base>[i]"`` (one landmark's covariance) takes the name of
+    ``<base>`` with the index in its ``[]`` (``problem.landmarks[].covariance`` ->
+    ``problem.landmarks[i].covariance``), or appended. Errors of unknown or already
+    user-facing fields are returned unchanged.
     """
     field = getattr(err, 'field', None)
     name = names.get(field) if field else None
+    if name is None and field and field.endswith(']') and '[' in field:
+        base, index = field[:-1].split('[', 1)
+        template = names.get(base)
+        if template:
+            name = (template.replace('[]', f'[{index}]', 1) if '[]' in template
+                    else f'{template}[{index}]')
     if not name or name == field:
         return err
     text = str(err)
@@ -71,3 +81,32 @@ def validate_renamed(problem: PlanningProblem, names: Mapping[str, str]) -> Plan
         return problem.validate()
     except ProblemError as err:
         raise renamed_error(err, names) from None
+
+
+def time_step_of(problem: PlanningProblem) -> float:
+    """Return the time step of a problem (``PlanningProblem.time_step``, parameter ``time_step``).
+
+    The unicycle's ``motion_params['dt']`` [s]; 0 when the problem sets none (the model's
+    default) and for the single integrator, which has no time step.
+    """
+    if problem.motion_model != 'unicycle':
+        return 0.0
+    return float((problem.motion_params or {}).get('dt', 0.0))
+
+
+def motion_params_with_time_step(motion_model: str, base: Optional[Mapping[str, Any]],
+                                 time_step: float) -> Dict[str, Any]:
+    """Return the ``motion_params`` of ``motion_model`` with the time step ``time_step``.
+
+    The unicycle: ``base``'s parameters with ``dt = time_step`` (``time_step`` 0: ``base``'s
+    ``dt``, or the model's default when it has none). Other models have no time step: the
+    ``dt`` of ``base`` (a unicycle's) is dropped and ``time_step`` is ignored. The value is
+    checked by the motion model (finite and > 0).
+    """
+    params = dict(base or {})
+    if motion_model == 'unicycle':
+        if time_step != 0.0:
+            params['dt'] = float(time_step)
+    else:
+        params.pop('dt', None)
+    return params
