@@ -42,10 +42,14 @@ from typing import Optional, Sequence
 from og_planner.demo.graph import DemoGraph, ExecutedPlan, run_plans, write_params_file
 
 
-def default_params_file() -> Optional[Path]:
-    """Find the installed ``share/og_planner/config/paper_range_squared.yaml``, if any."""
+def default_params_file(scenario: str = 'paper_range_squared') -> Optional[Path]:
+    """Find the installed ``share/og_planner/config/<scenario>.yaml``, if any.
+
+    The bundled parameter files: ``paper_range_squared`` (the default) and the diff-drive
+    robot's ``diff_drive_range`` and ``diff_drive_range_bearing``.
+    """
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        candidate = Path(prefix) / 'share' / 'og_planner' / 'config' / 'paper_range_squared.yaml'
+        candidate = Path(prefix) / 'share' / 'og_planner' / 'config' / f'{scenario}.yaml'
         if prefix and candidate.is_file():
             return candidate
     return None
@@ -109,13 +113,14 @@ def run_info_text(scenario: str, results: Sequence[ExecutedPlan], seed: int, run
 def scenario_params(scenario: str, out_dir: Path) -> Path:
     """Give the parameter file of a scenario.
 
-    The installed one for the default scenario, else one written from
+    The installed ``config/<scenario>.yaml`` of a bundled scenario that has one
+    (:func:`default_params_file`), else one written from
     :func:`og_planner.core.models.scenarios.load_scenario` into ``out_dir``.
     """
-    from og_planner.core.models.scenarios import load_scenario
+    from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 
-    installed = default_params_file()
-    if scenario == 'paper_range_squared' and installed is not None:
+    installed = default_params_file(scenario) if scenario in SCENARIOS else None
+    if installed is not None:
         return installed
     return write_params_file(load_scenario(scenario), out_dir / 'params.yaml')
 
