@@ -161,7 +161,7 @@ def test_plan_markers_and_path():
     for m in array.markers[1:]:
         assert m.action == Marker.ADD and m.header.frame_id == 'map'
         by_ns.setdefault(m.ns, []).append(m)
-    assert set(by_ns) == set(markers.NAMESPACES)
+    assert set(by_ns) == set(markers.NAMESPACES) - {markers.NS_HEADING}  # no heading
     L, K = len(problem.landmark_ids), problem.horizon
     assert [m.id for m in by_ns['landmarks']] == [0, 1, 2]
     assert len(by_ns['landmark_discs']) == len(by_ns['landmark_labels']) == L

@@ -526,7 +526,8 @@ class PlannerNode(Node):
         path = markers.plan_path(result.states, frame_id, stamp)
         marker_array = markers.plan_markers(
             result.states, result.planned_P, problem.landmarks, problem.landmark_ids,
-            problem.goal, problem.goal_radius, frame_id, stamp)
+            problem.goal, problem.goal_radius, frame_id, stamp,
+            landmark_covariances=problem.landmark_covariances)
         with self._publish_lock:
             if self._stopping.is_set():
                 return False

@@ -8,7 +8,9 @@ namespace                 content
 ========================  ==========================================================
 (none)                    a ``DELETEALL`` first, so markers of an older plan vanish
 ``landmarks``             one sphere per landmark (marker id = landmark id)
-``landmark_discs``        a light, flat disc under each landmark
+``landmark_discs``        a light, flat disc under each landmark; for a landmark whose
+                          position is uncertain (``landmark_covariances``) the 1-σ
+                          ellipse of its covariance instead
 ``landmark_labels``       the landmark id as text above it
 ``goal``                  a flat cylinder of radius r_g at the goal x_g
 ``path``                  the planned means x^p_{0:K} as a line strip
@@ -16,7 +18,14 @@ namespace                 content
                           t = 0..K (marker id = t); the plan's promised covariances
                           (those of its trajectory: ``lin_aware``'s own for a
                           ``lin_aware`` plan)
+``heading``               the unicycle only (n = 3): an arrow at each planned pose
+                          x^p_t along its heading θ^p_t (marker id = t)
 ========================  ==========================================================
+
+The path's poses carry the planned heading too (the identity orientation for the single
+integrator). :func:`estimate_markers` draws a belief (the tracker's estimate): the 1-σ
+ellipse of its position and, with a heading, an arrow along the mean heading between two
+thin arrows at ±1σ of θ.
 
 The ellipse geometry (:func:`og_planner.core.models.geometry.covariance_ellipse`) is plain numpy;
 the module imports message classes only (no rclpy), so everything here is testable without a
@@ -44,8 +53,14 @@ NS_LANDMARK_LABELS = 'landmark_labels'
 NS_GOAL = 'goal'
 NS_PATH = 'path'
 NS_COVARIANCE = 'covariance'
+NS_HEADING = 'heading'
+#: Every namespace of :func:`plan_markers` (``heading`` for the unicycle only).
 NAMESPACES = (NS_LANDMARKS, NS_LANDMARK_DISCS, NS_LANDMARK_LABELS, NS_GOAL, NS_PATH,
-              NS_COVARIANCE)
+              NS_COVARIANCE, NS_HEADING)
+#: Namespaces of :func:`estimate_markers`: the position ellipse and the heading arrows
+#: (id 0 the mean heading, 1 and 2 at -1σ and +1σ of θ).
+NS_ESTIMATE_COVARIANCE = 'estimate_covariance'
+NS_ESTIMATE_HEADING = 'estimate_heading'
 
 #: Height [m] of the flat markers (discs, goal region, ellipses).
 FLAT_HEIGHT = 0.005
@@ -58,6 +73,10 @@ _LABEL_COLOR = (0.1, 0.1, 0.1, 1.0)
 _GOAL_COLOR = (0.13, 0.70, 0.30, 0.4)
 _PATH_COLOR = (0.0, 0.45, 0.74, 1.0)
 _COVARIANCE_COLOR = (0.0, 0.45, 0.74, 0.3)
+_HEADING_COLOR = (0.0, 0.30, 0.55, 0.9)
+_ESTIMATE_COLOR = (0.80, 0.10, 0.55, 0.35)
+_ESTIMATE_HEADING_COLOR = (0.80, 0.10, 0.55, 1.0)
+_ESTIMATE_SIGMA_COLOR = (0.80, 0.10, 0.55, 0.5)
 
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
@@ -87,6 +106,38 @@ def _marker(ns: str, marker_id: int, marker_type: int, frame_id: str, stamp: Opt
     marker.color = _color(rgba)
     marker.lifetime = Duration()  # 0 = forever
     return marker
+
+
+def _ellipse(ns: str, marker_id: int, x: float, y: float, covariance: np.ndarray,
+             n_sigma: float, frame_id: str, stamp: Optional[Time],
+             rgba: Sequence[float]) -> Marker:
+    """Build a flat cylinder: the ``n_sigma`` ellipse of a 2 x 2 covariance at ``(x, y)``."""
+    semi_major, semi_minor, yaw = covariance_ellipse(covariance, n_sigma)
+    ellipse = _marker(ns, marker_id, Marker.CYLINDER, frame_id, stamp, rgba)
+    ellipse.pose.position.x, ellipse.pose.position.y = float(x), float(y)
+    ellipse.pose.orientation = yaw_to_quaternion(yaw)
+    # A cylinder's scale is its diameter along its local x and y axes.
+    # RViz refuses a zero scale: a singular covariance gets a hairline axis.
+    ellipse.scale.x = max(2.0 * semi_major, MIN_SCALE)
+    ellipse.scale.y = max(2.0 * semi_minor, MIN_SCALE)
+    ellipse.scale.z = FLAT_HEIGHT
+    return ellipse
+
+
+def _arrow(ns: str, marker_id: int, x: float, y: float, yaw: float, length: float,
+           width: float, frame_id: str, stamp: Optional[Time], rgba: Sequence[float]) -> Marker:
+    """Build an ARROW marker from ``(x, y)`` along ``yaw``, ``length`` long (pose and scale).
+
+    The arrow's shaft is ``width`` thick and its head twice that (``scale.y``, ``scale.z``).
+    """
+    arrow = _marker(ns, marker_id, Marker.ARROW, frame_id, stamp, rgba)
+    arrow.pose.position.x, arrow.pose.position.y = float(x), float(y)
+    arrow.pose.position.z = FLAT_HEIGHT
+    arrow.pose.orientation = yaw_to_quaternion(yaw)
+    arrow.scale.x = max(float(length), MIN_SCALE)
+    arrow.scale.y = max(float(width), MIN_SCALE)
+    arrow.scale.z = max(2.0 * float(width), MIN_SCALE)
+    return arrow
 
 
 def _heading(states: np.ndarray, t: int) -> float:
@@ -130,8 +181,10 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
                  landmark_ids: Sequence[int], goal: Sequence[float], goal_radius: float,
                  frame_id: str = 'map', stamp: Optional[Time] = None,
                  landmark_size: float = 0.08, disc_radius: float = 0.25,
-                 line_width: float = 0.02, n_sigma: float = 1.0) -> MarkerArray:
-    """Markers of a plan: landmarks, goal region, path and covariance ellipses.
+                 line_width: float = 0.02, n_sigma: float = 1.0,
+                 landmark_covariances: Optional[np.ndarray] = None,
+                 heading_length: Optional[float] = None) -> MarkerArray:
+    """Markers of a plan: landmarks, goal region, path, covariance ellipses, headings.
 
     Parameters
     ----------
@@ -155,11 +208,19 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
         Sphere diameter, disc radius and path line width [m].
     n_sigma : float, optional
         Number of standard deviations of the ellipses (default 1).
+    landmark_covariances : ndarray, shape (L, 2, 2), optional
+        Covariance of each landmark's true position (the problem's
+        ``landmark_covariances``): a landmark with a non-zero one gets its ``n_sigma``
+        ellipse in ``landmark_discs`` instead of the disc. None: every landmark known.
+    heading_length : float, optional
+        Length of the heading arrows [m] (unicycle states, n = 3); default: twice the
+        mean planned step, within ``[2, 20] * line_width``.
 
     Returns
     -------
     visualization_msgs.msg.MarkerArray
-        A ``DELETEALL`` marker followed by the markers of :data:`NAMESPACES`.
+        A ``DELETEALL`` marker followed by the markers of :data:`NAMESPACES` (``heading``
+        only for states with a heading, n = 3).
     """
     states = np.asarray(states, dtype=float)
     covariances = np.asarray(covariances, dtype=float)
@@ -173,17 +234,24 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
     clear.action = Marker.DELETEALL
     out.markers.append(clear)
 
-    for lid, (x, y) in zip(landmark_ids, landmarks):
+    beacon_covariances = (np.zeros((landmarks.shape[0], 2, 2)) if landmark_covariances is None
+                          else np.asarray(landmark_covariances, dtype=float).reshape(-1, 2, 2))
+    for lid, (x, y), beacon in zip(landmark_ids, landmarks, beacon_covariances):
         sphere = _marker(NS_LANDMARKS, int(lid), Marker.SPHERE, frame_id, stamp, _LANDMARK_COLOR)
         sphere.pose.position.x, sphere.pose.position.y = float(x), float(y)
         sphere.pose.position.z = 0.5 * landmark_size
         sphere.scale.x = sphere.scale.y = sphere.scale.z = float(landmark_size)
         out.markers.append(sphere)
 
-        disc = _marker(NS_LANDMARK_DISCS, int(lid), Marker.CYLINDER, frame_id, stamp, _DISC_COLOR)
-        disc.pose.position.x, disc.pose.position.y = float(x), float(y)
-        disc.scale.x = disc.scale.y = 2.0 * float(disc_radius)
-        disc.scale.z = FLAT_HEIGHT
+        if np.any(beacon):
+            disc = _ellipse(NS_LANDMARK_DISCS, int(lid), x, y, beacon, n_sigma, frame_id, stamp,
+                            _DISC_COLOR)
+        else:
+            disc = _marker(NS_LANDMARK_DISCS, int(lid), Marker.CYLINDER, frame_id, stamp,
+                           _DISC_COLOR)
+            disc.pose.position.x, disc.pose.position.y = float(x), float(y)
+            disc.scale.x = disc.scale.y = 2.0 * float(disc_radius)
+            disc.scale.z = FLAT_HEIGHT
         out.markers.append(disc)
 
         label = _marker(NS_LANDMARK_LABELS, int(lid), Marker.TEXT_VIEW_FACING, frame_id, stamp,
@@ -206,15 +274,71 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
     out.markers.append(line)
 
     for t in range(states.shape[0]):
-        semi_major, semi_minor, yaw = covariance_ellipse(covariances[t, :2, :2], n_sigma)
-        ellipse = _marker(NS_COVARIANCE, t, Marker.CYLINDER, frame_id, stamp, _COVARIANCE_COLOR)
-        ellipse.pose.position.x = float(states[t, 0])
-        ellipse.pose.position.y = float(states[t, 1])
-        ellipse.pose.orientation = yaw_to_quaternion(yaw)
-        # A cylinder's scale is its diameter along its local x and y axes.
-        # RViz refuses a zero scale: a singular covariance gets a hairline axis.
-        ellipse.scale.x = max(2.0 * semi_major, MIN_SCALE)
-        ellipse.scale.y = max(2.0 * semi_minor, MIN_SCALE)
-        ellipse.scale.z = FLAT_HEIGHT
-        out.markers.append(ellipse)
+        out.markers.append(_ellipse(NS_COVARIANCE, t, states[t, 0], states[t, 1],
+                                    covariances[t, :2, :2], n_sigma, frame_id, stamp,
+                                    _COVARIANCE_COLOR))
+
+    if states.shape[1] == 3:
+        length = (float(heading_length) if heading_length is not None
+                  else _heading_length(states, line_width))
+        for t in range(states.shape[0]):
+            out.markers.append(_arrow(NS_HEADING, t, states[t, 0], states[t, 1],
+                                      _heading(states, t), length, 0.5 * line_width, frame_id,
+                                      stamp, _HEADING_COLOR))
+    return out
+
+
+def _heading_length(states: np.ndarray, line_width: float) -> float:
+    """Twice the mean planned step [m], within ``[2, 20] * line_width``."""
+    steps = np.hypot(*np.diff(states[:, :2], axis=0).T) if states.shape[0] > 1 else np.zeros(1)
+    return float(np.clip(2.0 * float(np.mean(steps)), 2.0 * line_width, 20.0 * line_width))
+
+
+def estimate_markers(mean: np.ndarray, covariance: np.ndarray, frame_id: str = 'map',
+                     stamp: Optional[Time] = None, n_sigma: float = 1.0,
+                     heading_index: Optional[int] = None, heading_length: float = 0.3,
+                     line_width: float = 0.02) -> MarkerArray:
+    """Markers of a belief ``N(mean, covariance)``: position ellipse and heading arrows.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (n,)
+        The estimate; ``mean[:2]`` the position.
+    covariance : ndarray, shape (n, n)
+        Its covariance; the ellipse is the ``n_sigma`` one of the position block.
+    frame_id : str, optional
+        Frame of every marker.
+    stamp : builtin_interfaces.msg.Time, optional
+        Stamp of every marker (default zero).
+    n_sigma : float, optional
+        Standard deviations of the ellipse and of the heading spread (default 1).
+    heading_index : int, optional
+        State index of the heading θ (2 for the unicycle); None: no heading arrows.
+    heading_length, line_width : float, optional
+        Arrow length and shaft width [m].
+
+    Returns
+    -------
+    visualization_msgs.msg.MarkerArray
+        ``estimate_covariance`` (id 0) and, with a heading, ``estimate_heading``: id 0
+        along θ, ids 1 and 2 along ``θ - n_sigma σ_θ`` and ``θ + n_sigma σ_θ``
+        (``σ_θ = sqrt(P_θθ)``, a spread above π drawn as π).
+    """
+    mean = np.asarray(mean, dtype=float).reshape(-1)
+    covariance = np.asarray(covariance, dtype=float).reshape(mean.size, mean.size)
+    out = MarkerArray()
+    out.markers.append(_ellipse(NS_ESTIMATE_COVARIANCE, 0, mean[0], mean[1],
+                                covariance[:2, :2], n_sigma, frame_id, stamp, _ESTIMATE_COLOR))
+    if heading_index is not None:
+        theta = float(mean[heading_index])
+        spread = min(float(n_sigma) * float(np.sqrt(max(covariance[heading_index,
+                                                                   heading_index], 0.0))),
+                     float(np.pi))
+        for marker_id, yaw, width, rgba in ((0, theta, line_width, _ESTIMATE_HEADING_COLOR),
+                                            (1, theta - spread, 0.5 * line_width,
+                                             _ESTIMATE_SIGMA_COLOR),
+                                            (2, theta + spread, 0.5 * line_width,
+                                             _ESTIMATE_SIGMA_COLOR)):
+            out.markers.append(_arrow(NS_ESTIMATE_HEADING, marker_id, mean[0], mean[1], yaw,
+                                      heading_length, width, frame_id, stamp, rgba))
     return out
