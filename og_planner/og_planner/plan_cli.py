@@ -1,4 +1,4 @@
-"""``og-plan``: run a paper scenario or a problem file without ROS.
+"""``og-plan``: plan a bundled scenario (paper or diff-drive) or a problem file without ROS.
 
 For the initial path and each requested objective (Problems 2/3 of the
 paper, and ``lin_aware``: :mod:`og_planner.core.planning.lin_aware`) it prints
@@ -13,6 +13,7 @@ Examples
     og-plan                                   # paper_range_squared, T-LQG
     og-plan paper_range --objective tlqg og --measure condition_number det_inv
     og-plan my_problem.yaml --json
+    og-plan diff_drive_range_bearing --objective tlqg --json   # the unicycle, range + bearing
 
 Exit codes: 0 success (every requested solve converged), 1 some solve did
 not converge, 2 bad input (one-line message on stderr, no traceback).
@@ -43,8 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the ``og-plan`` argument parser."""
     p = OneLineParser(
         prog="og-plan",
-        description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a paper "
-        "scenario or a YAML/JSON problem file; no ROS needed.",
+        description="Plan with T-LQG (Problem 3) or OG/SFIM measures (Problem 2) on a bundled "
+        "scenario (the paper's or the diff-drive robot's) or a YAML/JSON problem file; no ROS "
+        "needed.",
     )
     p.add_argument(
         "problem",

@@ -89,3 +89,24 @@ def test_lin_aware_objective(capsys):
     assert "planned_sum_trace" not in doc["results"][1]
     assert main(["paper_range_squared", "--objective", "lin_aware"]) == 0
     assert "planned sum tr P+ (lin_aware, slr/gh)" in capsys.readouterr().out
+
+
+def test_diff_drive_json(capsys):
+    """The unicycle with range + bearing beacons (issue 17): the JSON carries its problem."""
+    from og_planner.core.models.problem import PlanningProblem
+    from og_planner.core.models.scenarios import load_scenario
+
+    code = main(["diff_drive_range_bearing", "--objective", "tlqg", "--max-iterations", "3",
+                 "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code in (0, 1)  # 1: not converged in 3 iterations
+    assert doc["problem"] == "diff_drive_range_bearing"
+    definition = doc["definition"]
+    assert definition["motion_params"] == {"dt": 0.05} and definition["bearing_noise"] == 0.003
+    problem = PlanningProblem.from_dict(definition)
+    scenario = load_scenario("diff_drive_range_bearing")
+    assert problem.landmark_covariances.tolist() == scenario.landmark_covariances.tolist()
+    init, tlqg = doc["results"]
+    assert init["status"] == "evaluated" and tlqg["objective"] == "tlqg"
+    assert len(init["trace_per_step"]) == len(tlqg["trace_per_step"]) == 101
+    assert tlqg["iterations"] <= 3

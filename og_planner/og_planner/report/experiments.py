@@ -22,6 +22,7 @@ import numpy as np
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.evaluation.monte_carlo import DEFAULT_RUNS, simulate_run
 from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
+from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
@@ -37,7 +38,7 @@ from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
 from og_planner.report.writer import timestamp_dir, write_report
 
 __all__ = ['DEFAULT_REPLAN_MODES', 'measure_sweep', 'offline_intro', 'offline_record',
-           'report_all', 'write_overview']
+           'refused_plan', 'report_all', 'write_overview']
 
 #: The replanning modes of the offline reports (each plan also executed with them).
 DEFAULT_REPLAN_MODES: Tuple[str, ...] = ('deviation',)
@@ -96,11 +97,15 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
-        if objective == 'initial':
-            res = evaluate(problem, problem.initial_guess())
-        else:
-            res = plan(problem, PlanSettings(objective, measure or None,
-                                             max_iterations=max_iterations))
+        try:
+            if objective == 'initial':
+                res = evaluate(problem, problem.initial_guess())
+            else:
+                res = plan(problem, PlanSettings(objective, measure or None,
+                                                 max_iterations=max_iterations))
+        except ProblemError as exc:  # an objective the core has not for this problem's models
+            record.plans.append(refused_plan(problem, label, objective, measure, str(exc)))
+            continue
         covs = (res.planned_P if res.planned_P is not None else
                 np.full((problem.horizon + 1, len(problem.start_mean),
                          len(problem.start_mean)), np.nan))
@@ -129,6 +134,26 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         run_monte_carlo(record, progress, bar)
         run_replanning_monte_carlo(record, progress, bar)
     return record
+
+
+def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: str,
+                 message: str) -> PlanRecord:
+    """Build the record of a plan the core refused to make (status ``refused``, no numbers).
+
+    Its states, controls and covariances are NaN, so that it is neither replayed nor
+    Monte-Carlo'd (:func:`~og_planner.report.records.run_monte_carlo` notes why) and the
+    report lists it with the core's ``message`` (e.g. an objective not implemented for
+    the problem's motion model).
+    """
+    motion = problem.motion()
+    horizon = int(problem.horizon)
+    return PlanRecord(
+        label=label, objective=objective, measure=measure or '', status='refused',
+        iterations=0, solve_time=0.0, states=np.full((horizon + 1, motion.n_x), np.nan),
+        controls=np.full((horizon, motion.n_u), np.nan),
+        covariances=np.full((horizon + 1, motion.n_x, motion.n_x), np.nan),
+        objective_value=float('nan'), message=message,
+        filter='slr' if objective == 'lin_aware' else 'ekf')
 
 
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int],

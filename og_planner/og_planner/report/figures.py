@@ -4,7 +4,8 @@
     Paper Figs. 1 / 3: landmarks as light discs, start (green diamond), goal region
     (purple circle), the initial path (dashed orange) and each optimized path (solid: OG
     red, T-LQG cyan) with the 1-σ ellipses of the position block of ``P⁺_t``; one panel
-    per optimized plan, as in the paper (executed EKF means dotted when recorded).
+    per optimized plan, as in the paper (executed EKF means dotted when recorded). A
+    unicycle's paths carry arrows along the planned heading θ^p_t.
 ``trace_planned.png`` (:func:`plot_planned_traces`)
     Paper Figs. 2 / 4: ``tr P⁺_t`` over ``t`` for the three plans.
 ``planned_vs_executed.png`` (:func:`plot_planned_vs_executed`)
@@ -36,7 +37,8 @@ import numpy as np
 
 from og_planner.report.claims import fmt
 
-__all__ = ['COLORS', 'FIGURES', 'FILTER_MARKERS', 'LANDMARK_DISC_RADIUS', 'PLOTS',
+__all__ = ['COLORS', 'FIGURES', 'FILTER_MARKERS', 'LANDMARK_DISC_RADIUS', 'MAX_HEADING_ARROWS',
+           'PLOTS', 'trace_unit',
            'REPLANNING_FIGURE', 'REPLAN_MARKERS', 'plot_replanning',
            'plot_nees', 'plot_planned_traces', 'plot_planned_vs_executed', 'plot_promise',
            'plot_trajectories']
@@ -63,6 +65,12 @@ REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's'}
 
 #: Marker and display name of the executions of each filter model.
 FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR')}
+
+
+def trace_unit(summary: Mapping[str, Any]) -> str:
+    """Return the unit of a covariance trace: ``[m²]``, or ``[m² + rad²]`` with a heading."""
+    start = (summary.get('problem') or {}).get('start_mean') or [0.0, 0.0]
+    return '[m² + rad²]' if len(start) == 3 else '[m²]'
 
 
 def _figure(width: float, height: float):
@@ -175,6 +183,8 @@ def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
                              zorder=4, gid=f'ellipse:{plan["label"]}:{k}',
                              label=(f'{plan["title"]}: ' + r'1-$\sigma$ ellipses of $P^+_t$'
                                     if k == 0 and not dashed else None)))
+    if xy.ndim == 2 and xy.shape[1] == 3:
+        _draw_headings(ax, xy, color, plan['label'], label_it=not dashed)
     ex = plan.get('executed')
     if ex is not None:
         means = _arr(ex['means'])
@@ -183,6 +193,34 @@ def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
                 label=f'{plan["title"]} (executed {_filter_name(ex.get("filter"))} '
                       + r'$\hat{x}_t$)', zorder=5,
                 gid=f'executed:{plan["label"]}')
+
+
+#: Most heading arrows drawn along one unicycle path (every ``ceil((K + 1) / this)``-th pose).
+MAX_HEADING_ARROWS = 15
+
+
+def _draw_headings(ax, states: np.ndarray, color: str, label: str, label_it: bool) -> None:
+    """Draw arrows along the planned heading θ^p_t of a unicycle path (``states`` (K+1, 3)).
+
+    At most :data:`MAX_HEADING_ARROWS` poses (evenly spaced, the last included), each
+    arrow 8 % of the path's extent long (in data units: the panels share equal aspect),
+    dark with an edge in the plan's colour (a heading lies along its path: a plain arrow in
+    the path's colour would vanish in it); gid ``heading:<label>``.
+    """
+    finite = np.all(np.isfinite(states), axis=1)
+    poses = states[finite]
+    if not len(poses):
+        return
+    stride = max(1, math.ceil(len(poses) / MAX_HEADING_ARROWS))
+    picked = np.unique(np.r_[np.arange(0, len(poses), stride), len(poses) - 1])
+    x, y, theta = poses[picked].T
+    span = float(np.ptp(poses[:, :2], axis=0).max()) or 1.0
+    length = 0.08 * span
+    ax.quiver(x, y, length * np.cos(theta), length * np.sin(theta), angles='xy',
+              scale_units='xy', scale=1.0, color='0.15', edgecolor=color, linewidth=0.6,
+              width=0.005, headwidth=4.0, headlength=5.0, zorder=7,
+              gid=f'heading:{label}',
+              label=r'planned heading $\theta^p_t$' if label_it else None)
 
 
 def _share_limits(axes, margin: float = 0.05) -> None:
@@ -253,7 +291,7 @@ def plot_planned_traces(summary: Mapping[str, Any]):
                 label=f'{plan["title"]}: {SUM_TR_P_PLUS} = {fmt(plan["sum_planned_trace"])}',
                 gid=f'planned:{plan["label"]}')
     ax.set_xlabel('time step t')
-    ax.set_ylabel(f'planned {TR_P_PLUS} [m²]')
+    ax.set_ylabel(f'planned {TR_P_PLUS} {trace_unit(summary)}')
     ax.set_title(f'{summary.get("scenario") or "problem"}: planned covariance evolution',
                  fontsize=10)
     ax.grid(True, alpha=0.3)
@@ -323,7 +361,7 @@ def plot_planned_vs_executed(summary: Mapping[str, Any]):
         _draw_recorded_executions(ax, summary, i, plan['label'])
         _log_scale_if_wide(ax, tr, mc)
         ax.set_xlabel('time step t')
-        ax.set_ylabel('trace [m²]')
+        ax.set_ylabel(f'trace {trace_unit(summary)}')
         ax.set_title(f'{plan["title"]}: planned vs executed', fontsize=10)
         ax.grid(True, alpha=0.3)
     _figure_legend(fig, axes, ncol=3, neutral=('planned:', 'mean_P:'))

@@ -19,10 +19,12 @@ from __future__ import annotations
 from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
 from og_planner.core.evaluation.seed_blocks import DOMINANCE_SHARE
+from og_planner.core.models.scenarios import PAPER_SCENARIOS
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['best_execution_text', 'executions_markdown', 'heavy_tail_flag', 'promise_table',
+__all__ = ['best_execution_text', 'executions_markdown', 'heavy_tail_flag', 'no_claim_text',
+           'promise_table',
            'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
            'top_level_markdown']
 
@@ -160,6 +162,13 @@ def best_execution_text(best: Mapping[str, Any]) -> str:
             f'Σ tr P⁺ {fmt(best["planned_sum_trace"])}, ratio {fmt(best["ratio"], 3)}'
             f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}'
             f'{heavy_tail_flag(best.get("seed_blocks"))}')
+
+def no_claim_text(scenario: str) -> str:
+    """Say that a scenario has no paper claim (it is not one of the paper's scenarios)."""
+    return (f'No paper claim: {scenario} is not one of the paper\'s scenarios '
+            f'({", ".join(PAPER_SCENARIOS)}), which its Section V claims are about; its plans '
+            'are compared by their numbers and promises only.')
+
 
 def _claims_table(claims: Sequence[Mapping[str, Any]], with_scenario: bool = False) -> List[str]:
     """Return the markdown table lines of claim verdicts (``ClaimVerdict.to_dict()`` data)."""
@@ -313,7 +322,7 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         lines += [''] + [f'- {c["claim"]}: {c["source"]}' for c in claims
                          if c['metric'] == 'sum_planned_trace']
     else:
-        lines.append('No claims of the paper for this problem.')
+        lines.append(no_claim_text(summary.get('scenario') or 'this problem'))
     lines += ['', '## Consistency of the EKF', '']
     for r in rows:
         if r['mean_nees_min'] is None:
@@ -441,9 +450,11 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
     primary = [c for _, s in results for c in s['claims'] if c['metric'] == 'sum_planned_trace']
     secondary = [c for _, s in results for c in s['claims']
                  if c['metric'] == 'mc_sum_mse_trace']
-    lines += _claims_table(primary, with_scenario=True)
+    no_claims = [f'| {name} | — | — | no paper claim | not one of the paper\'s scenarios |'
+                 for name, s in results if not s['claims']]
+    lines += _claims_table(primary, with_scenario=True) + no_claims
     lines += ['', '### The same claims on the executed error (Monte Carlo)', '']
-    lines += _claims_table(secondary, with_scenario=True)
+    lines += _claims_table(secondary, with_scenario=True) + no_claims
     lines += ['', '## Lowest executed error and the promise', '',
               'Per scenario, the plan and filter with the lowest Monte-Carlo Σ tr MSE among '
               'every plan executed with every filter, and whether it kept its promise; next '
@@ -485,8 +496,9 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                 f'/{horizon}'
                 f' | {fmt(mc_time, 3)} |')
     lines += ['', '## EKF consistency', '',
-              'For a consistent EKF the mean NEES is ≈ n_x = 2 and inside the 99 % band of '
-              'the mean over the runs at every step.', '']
+              'For a consistent EKF the mean NEES is ≈ n_x (the state dimension: '
+              + ', '.join(f'{name} {len(s["problem"]["start_mean"])}' for name, s in results)
+              + ') and inside the 99 % band of the mean over the runs at every step.', '']
     for name, s in results:
         for r in s['table']:
             if r['nees_outside_steps'] is None:

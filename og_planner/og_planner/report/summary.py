@@ -61,11 +61,16 @@ def clean(value: Any) -> Any:
 
 
 def _ellipses(states: np.ndarray, covariances: np.ndarray) -> List[List[float]]:
-    """``[x, y, semi_major, semi_minor, yaw]`` of the 1-σ position ellipse per step."""
+    """``[x, y, semi_major, semi_minor, yaw]`` of the 1-σ position ellipse per step.
+
+    Steps without a finite mean and position covariance (a refused plan's) have none.
+    """
     from og_planner.core.models.geometry import covariance_ellipse
 
     out = []
     for x, cov in zip(np.asarray(states, dtype=float), np.asarray(covariances, dtype=float)):
+        if not (np.all(np.isfinite(x[:2])) and np.all(np.isfinite(cov[:2, :2]))):
+            continue
         a, b, yaw = covariance_ellipse(cov[:2, :2], 1.0)
         out.append([float(x[0]), float(x[1]), a, b, yaw])
     return out
