@@ -212,7 +212,7 @@ def test_launch_file_names_the_three_nodes():
     assert conditional == [('recorder_node', 'IfCondition(record)')]
     assert ast.literal_eval(arguments['record']) == 'false'
     assert "record = LaunchConfiguration('record')" in LAUNCH.read_text()
-    assert shares == ['og_planner'] and 'paper_range_squared.yaml' in LAUNCH.read_text()
+    assert set(shares) == {'og_planner'} and 'paper_range_squared.yaml' in LAUNCH.read_text()
 
 
 def test_launch_file_builds():

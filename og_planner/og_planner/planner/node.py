@@ -17,7 +17,9 @@ Graph (names relative, docs/ARCHITECTURE.md):
   ``failed`` with the reason; a canceled goal's worker is killed and replaced (the goal
   ends canceled, ``solver_status = "canceled"``); a solve that overruns its
   ``time_limit`` by more than 4 % + 15 ms is abandoned the same way (``solver_status =
-  "time_limit"``, no plan), so the answer comes within 10 % + 50 ms of the limit;
+  "time_limit"``, no plan; ``iterations`` and ``solve_time`` say how far it got: the last
+  iteration the worker reported and the time since its dispatch), so the answer comes
+  within 10 % + 50 ms of the limit;
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
@@ -84,6 +86,24 @@ context stays valid until the node is done) stops spinning, ends the solver work
 topics (they are published together under a lock, or not at all), waits for the
 callbacks, destroys the node and exits 0.
 
+Lifecycle (a managed node, :class:`og_planner.ros.managed_node.ManagedNode`; parameter
+``autostart``, default true: configured and activated at start-up):
+
+* ``unconfigured``: only the lifecycle and parameter services (``autostart`` declared);
+* ``configure``: the parameters are declared (the first time) and validated, the worker
+  pool is started, the topics, the service and the action are created; a refused value or
+  a worker that does not start fails the transition (logged; with ``autostart`` true the
+  process exits 1 with the reason);
+* ``inactive``: every ``plan`` request and ``plan_trajectory`` goal is answered at once
+  with ``success = false``, ``solver_status = "inactive"`` and a message saying how to
+  activate the node; nothing is published (lifecycle publishers);
+* ``activate``: served as described above; ``/diagnostics`` every second;
+* ``deactivate``: the solves in progress are abandoned (their workers replaced) and
+  answered ``solver_status = "inactive"``; the transition returns once they are answered
+  (at most :data:`DEACTIVATE_TIMEOUT` s);
+* ``cleanup``: the interfaces are destroyed and the workers ended (the parameters keep
+  their values); ``shutdown`` (from any state) ends the process with exit code 0.
+
 The node converts messages and calls :mod:`og_planner.core`; it does no math.
 """
 from __future__ import annotations
@@ -94,13 +114,13 @@ import threading
 import time
 import traceback
 import uuid
+from collections import defaultdict
 from typing import Any, Callable, Dict, List, Optional
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.executors import MultiThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -115,12 +135,14 @@ from og_interfaces_msgs.srv import Plan
 from og_planner.ros import conversions, markers
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
-from og_planner.ros.parameters import declare_parameters
+from og_planner.ros.managed_node import ManagedNode, inactive_reason
+from og_planner.ros.parameters import ParameterError, Parameters, declare, declare_parameters
 from og_planner.planner.workers import Busy, WorkerPool, WorkerStartError
 from og_planner.ros.refusals import RefusalLog
 from og_planner.planner.settings import (
     PlannerSettings,
     job_from_request,
+    PARAMETER_RANGES,
     parameter_specs,
     settings_from_parameters,
 )
@@ -171,6 +193,18 @@ BUSY = 'busy'
 INFEASIBLE = 'infeasible'
 #: Status (and ending) of a canceled goal.
 CANCELED = 'canceled'
+#: Status of a request to a planner that is not active (lifecycle state ``inactive``, or
+#: deactivated during the solve).
+INACTIVE = 'inactive'
+#: Status of a solve stopped by its time limit.
+TIME_LIMIT = 'time_limit'
+#: Status of a solve that failed (a worker's error or death, shutting down).
+FAILED = 'failed'
+#: Every ``solver_status`` the node itself sets (besides the core's
+#: :data:`og_planner.core.planning.plan_result.STATUSES` and ``"evaluated"``).
+NODE_STATUSES = (INVALID_REQUEST, BUSY, INFEASIBLE, CANCELED, INACTIVE, TIME_LIMIT, FAILED)
+#: Longest wait of a deactivation for the answers of the requests in progress [s].
+DEACTIVATE_TIMEOUT = 10.0
 #: Executor threads beyond one per running or queued request.
 SPARE_THREADS = 3
 
@@ -181,7 +215,7 @@ DIAGNOSTICS_PERIOD = 1.0
 ACK_TIMEOUT = 2.0
 
 
-class PlannerNode(Node):
+class PlannerNode(ManagedNode):
     """Serves ``plan`` and ``plan_trajectory`` and publishes accepted plans (module docstring).
 
     Parameters
@@ -201,10 +235,15 @@ class PlannerNode(Node):
     """
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, refused=(WorkerStartError,), **kwargs)
         self._settings_lock = threading.Lock()
         # Set once the node stops: no solve result is used and nothing is published after.
         self._stopping = threading.Event()
+        # Set while the node deactivates: the solves in progress are abandoned.
+        self._deactivating = threading.Event()
+        # Requests being served (the deactivation waits for their answers).
+        self._in_flight = 0
+        self._in_flight_done = threading.Condition(self._settings_lock)
         # Held while the three plan topics are published: all three or none.
         self._publish_lock = threading.Lock()
         self._scenario = load_scenario(DEFAULT_SCENARIO)
@@ -213,29 +252,63 @@ class PlannerNode(Node):
         self._served = {'plans': 0, 'failed': 0}
         #: (ok, text) of the last request: served, failed or refused.
         self._last_outcome = (True, 'idle')
-        # Declared, coerced and validated (start-up and changes) by the parameter layer.
-        self._params = declare_parameters(
-            self, parameter_specs(self._scenario),
-            check=lambda values: settings_from_parameters(values, self._scenario),
-            pre_set=self._on_pre_set_parameters, refusals=self.refusals)
-        self._settings = settings_from_parameters(self._params.values(), self._scenario)
-        self.add_post_set_parameters_callback(self._on_post_set_parameters)
+        self._params: Optional[Parameters] = None
+        self._settings: Optional[PlannerSettings] = None
+        #: The solver processes (started and warm in ``configure``; None while unconfigured).
+        self.pool: Optional[WorkerPool] = None
+        self.trajectory_pub = self.path_pub = self.markers_pub = self._diag_pub = None
+        self.plan_service = None
+        self.plan_action: Optional[ActionServer] = None
+        self._diag_timer = None
+        # Requests wait for their worker in executor threads of their own (reentrant group,
+        # enough threads: executor_threads()); parameter services stay responsive.
+        self._plan_group = ReentrantCallbackGroup()
+        self.autostart()
 
+    # -- the lifecycle (og_planner.ros.managed_node) ------------------------------------------
+    def configure_node(self) -> None:
+        """Declare and validate the parameters, start the worker pool, create the interfaces.
+
+        The parameters are declared once (later configures validate the current values);
+        ``initial_path`` defaults to the scenario's path only when ``horizon`` is the
+        scenario's, else to ``[]`` (a straight line to the goal), so a parameter file may set
+        any horizon without an initial path.
+
+        Raises
+        ------
+        ProblemError
+            A refused parameter value (the message names it).
+        WorkerStartError
+            A solver worker did not start.
+        """
+        if self._params is None:
+            horizon_spec = next(s for s in parameter_specs(self._scenario)
+                                if s.name == 'horizon')
+            if not self.has_parameter('horizon'):
+                declare(self, horizon_spec)
+            # Declared, coerced and validated (start-up and changes) by the parameter layer.
+            self._params = declare_parameters(
+                self, parameter_specs(self._scenario, self.get_parameter('horizon').value),
+                check=lambda values: settings_from_parameters(values, self._scenario),
+                pre_set=self._on_pre_set_parameters, refusals=self.refusals)
+            self.add_post_set_parameters_callback(self._on_post_set_parameters)
+        else:
+            reason = self._params.reason(self._params.values(), list(self._params.specs))
+            if reason is not None:
+                raise ParameterError(reason)
+        with self._settings_lock:
+            self._settings = settings_from_parameters(self._params.values(), self._scenario)
         pool = self._settings.pool
-        #: The solver processes (started and warm before the node says ready).
         self.pool = WorkerPool(pool['solver_workers'], pool['max_queued_requests'],
                                pool['worker_memory_limit'])
         self.pool.start()
 
-        self.trajectory_pub = self.create_publisher(BeliefTrajectory, TRAJECTORY_TOPIC,
-                                                    LATCHED_QOS)
-        self.path_pub = self.create_publisher(Path, PATH_TOPIC, LATCHED_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
-        # Requests wait for their worker in executor threads of their own (reentrant group,
-        # enough threads: executor_threads()); parameter services stay responsive.
-        self._plan_group = ReentrantCallbackGroup()
+        self.trajectory_pub = self.create_lifecycle_publisher(BeliefTrajectory,
+                                                              TRAJECTORY_TOPIC, LATCHED_QOS)
+        self.path_pub = self.create_lifecycle_publisher(Path, PATH_TOPIC, LATCHED_QOS)
+        self.markers_pub = self.create_lifecycle_publisher(MarkerArray, MARKERS_TOPIC,
+                                                           LATCHED_QOS)
+        self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
         self.plan_service = self.create_service(Plan, PLAN_SERVICE, self._on_plan,
                                                 qos_profile=REQUEST_QOS,
                                                 callback_group=self._plan_group)
@@ -246,7 +319,11 @@ class PlannerNode(Node):
             goal_service_qos_profile=REQUEST_QOS, result_service_qos_profile=REQUEST_QOS,
             cancel_service_qos_profile=REQUEST_QOS,
             callback_group=self._plan_group)
-        p = self._settings.problem
+
+    def activate_node(self) -> None:
+        """Serve: the /diagnostics timer; requests are solved from now on."""
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self.publish_diagnostics)
+        p, pool = self._settings.problem, self._settings.pool
         self.get_logger().info(
             f'ready: serving {self.plan_service.srv_name!r} and the action '
             f'{PLAN_ACTION!r} with {pool["solver_workers"]} solver workers (pids '
@@ -257,12 +334,53 @@ class PlannerNode(Node):
             f'default objective '
             f'{self._settings.default_objective!r}, frame {self._settings.frame_id!r}')
 
+    def deactivate_node(self) -> None:
+        """Stop serving: the solves in progress are abandoned and answered ``inactive``.
+
+        Waits (at most :data:`DEACTIVATE_TIMEOUT` s) until every request in progress has
+        been answered; new ones are refused (``solver_status = "inactive"``).
+        """
+        if self._diag_timer is not None:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = None
+        self._deactivating.set()
+        try:
+            with self._in_flight_done:
+                self._in_flight_done.wait_for(lambda: self._in_flight == 0,
+                                              timeout=DEACTIVATE_TIMEOUT)
+        finally:
+            self._deactivating.clear()
+
+    def cleanup_node(self) -> None:
+        """Release the interfaces and end the worker pool (the parameters stay declared)."""
+        if self._diag_timer is not None:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = None
+        if self.plan_action is not None:
+            self.plan_action.destroy()
+            self.plan_action = None
+        if self.plan_service is not None:
+            self.destroy_service(self.plan_service)
+            self.plan_service = None
+        for name in ('trajectory_pub', 'path_pub', 'markers_pub', '_diag_pub'):
+            pub = getattr(self, name)
+            if pub is not None:
+                with self._publish_lock:
+                    setattr(self, name, None)
+                self.destroy_lifecycle_publisher(pub)
+        if self.pool is not None:
+            self.pool.stop()
+            self.pool = None
+
     def executor_threads(self) -> int:
         """Threads the node's executor needs: one per running or queued request, and spares.
 
         The spares serve parameter services, refusals and the action's housekeeping while
         every worker is busy and the queue full.
         """
+        if self.pool is None:  # unconfigured (autostart false): the largest pool's
+            low_high = (PARAMETER_RANGES['solver_workers'], PARAMETER_RANGES['max_queued_requests'])
+            return int(low_high[0][1] + low_high[1][1]) + SPARE_THREADS
         return self.pool.workers + self.pool.max_queued + SPARE_THREADS
 
     # -- parameters -------------------------------------------------------------------------
@@ -349,8 +467,16 @@ class PlannerNode(Node):
 
         ``out`` (a ``Plan.Response`` or ``PlanTrajectory.Result``) is filled; whatever goes
         wrong, it says what. Returns how the request ended: ``"served"``, ``"refused"``
-        (invalid or busy), ``"failed"`` or :data:`CANCELED`.
+        (invalid, busy or the node not active), ``"failed"`` or :data:`CANCELED`.
         """
+        with self._settings_lock:
+            admitted = self.active and not self._deactivating.is_set()
+            if admitted:
+                self._in_flight += 1
+        if not admitted:
+            out.success, out.solver_status = False, INACTIVE
+            out.message = inactive_reason(self.get_fully_qualified_name(), self.lifecycle_state)
+            return self._refused(out)
         try:
             return self._serve(request, out, progress, cancelled)
         except _Stopped:
@@ -363,12 +489,16 @@ class PlannerNode(Node):
                                     + '\n' + shorten(traceback.format_exc(), 4000))
             self._fill_failed(out, shorten(f'planner error: {type(err).__name__}: {err}'))
             return 'failed'
+        finally:
+            with self._in_flight_done:
+                self._in_flight -= 1
+                self._in_flight_done.notify_all()
 
     def _serve(self, request: Any, out: Any,
                progress: Optional[Callable[[Dict[str, float]], None]],
                cancelled: Callable[[], bool]) -> str:
         received = time.monotonic()
-        settings = self.settings
+        settings, pool = self.settings, self.pool
         if self._stopping.is_set():
             raise _Stopped()
         try:
@@ -376,27 +506,38 @@ class PlannerNode(Node):
         except ProblemError as err:
             return self._invalid(out, err)
         try:
-            ticket = self.pool.admit()
+            ticket = pool.admit()
         except Busy as err:
             out.success, out.solver_status = False, BUSY
             out.message = f'planner busy: {err}; nothing was solved, try again later'
             return self._refused(out)
         self.publish_diagnostics()
         try:
-            outcome = self.pool.run(ticket, job, progress=progress, cancelled=cancelled,
-                                    stopping=self._stopping.is_set,
-                                    on_dispatch=self.publish_diagnostics,
-                                    spent=time.monotonic() - received)
+            outcome = pool.run(ticket, job, progress=progress,
+                               cancelled=lambda: cancelled() or self._deactivating.is_set(),
+                               stopping=self._stopping.is_set,
+                               on_dispatch=self.publish_diagnostics,
+                               spent=time.monotonic() - received)
         finally:
-            self.pool.release(ticket)
+            pool.release(ticket)
         if outcome.kind == 'stopped':
             raise _Stopped()
+        if outcome.kind == 'canceled' and not cancelled():
+            # Abandoned by the deactivation, not by the client.
+            self._fill_failed(out, f'{self.get_fully_qualified_name()} was deactivated '
+                                   f'(lifecycle) during the request: {outcome.message}; no '
+                                   'plan was produced', INACTIVE)
+            self._count(False, out.message)
+            return 'failed'
         if outcome.kind != 'result':
-            status = {'canceled': CANCELED, 'time_limit': 'time_limit'}.get(outcome.kind,
-                                                                             'failed')
+            status = {'canceled': CANCELED, 'time_limit': TIME_LIMIT}.get(outcome.kind, FAILED)
+            if outcome.kind == 'time_limit':
+                # The solve was stopped: what it did until then (issue 17).
+                out.iterations = int(outcome.iterations)
+                out.solve_time = float(outcome.solve_time)
             if outcome.kind == 'error' and outcome.error_type == 'MemoryError':
                 message = (f'the solve ran out of memory (worker_memory_limit = '
-                           f'{self.pool.memory_limit} bytes): MemoryError: {outcome.message}; '
+                           f'{pool.memory_limit} bytes): MemoryError: {outcome.message}; '
                            'the worker was replaced, no plan was produced')
             elif outcome.kind == 'error' and outcome.problem_error:
                 # The request passed validation here: the core's refusal is numerical.
@@ -461,7 +602,7 @@ class PlannerNode(Node):
         self.publish_diagnostics()
 
     @staticmethod
-    def _fill_failed(out: Any, message: str, status: str = 'failed') -> None:
+    def _fill_failed(out: Any, message: str, status: str = FAILED) -> None:
         out.success = False
         out.solver_status = status
         out.message = message
@@ -488,11 +629,12 @@ class PlannerNode(Node):
         is the message; ``last refusal`` keeps the latest refusal, of a request or of a
         parameter change). The pool: ``running solves``, ``queued requests``,
         ``solver workers``, ``busy refusals``, ``canceled requests``, ``worker restarts``,
-        ``time-limit kills``, ``worker deaths``.
+        ``time-limit kills``, ``worker deaths`` (all 0 while unconfigured; a new
+        ``configure`` starts a new pool, counted from 0), and the ``lifecycle state``.
         """
         with self._settings_lock:
             served, (ok, last_outcome) = dict(self._served), self._last_outcome
-        pool = self.pool.status()
+        pool = self.pool.status() if self.pool is not None else defaultdict(int)
         values = {'plans': str(served['plans']), 'failed plans': str(served['failed']),
                   'last outcome': last_outcome, **self.refusals.values(),
                   'running solves': str(pool['running']),
@@ -502,7 +644,8 @@ class PlannerNode(Node):
                   'canceled requests': str(pool['canceled']),
                   'worker restarts': str(pool['worker restarts']),
                   'time-limit kills': str(pool['time-limit kills']),
-                  'worker deaths': str(pool['worker deaths'])}
+                  'worker deaths': str(pool['worker deaths']),
+                  'lifecycle state': self.lifecycle_state}
         status = DiagnosticStatus(name=f'{self.get_name()}: planner',
                                   hardware_id='og_planner')
         status.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
@@ -511,13 +654,13 @@ class PlannerNode(Node):
         return status
 
     def publish_diagnostics(self) -> None:
-        """Publish :meth:`diagnostic_status` on ``/diagnostics`` (not once stopping)."""
-        if self._stopping.is_set():
+        """Publish :meth:`diagnostic_status` on ``/diagnostics`` (only while active)."""
+        if self._stopping.is_set() or not self.active:
             return
         array = DiagnosticArray(status=[self.diagnostic_status()])
         array.header.stamp = self.get_clock().now().to_msg()
         with self._publish_lock:
-            if not self._stopping.is_set():
+            if not self._stopping.is_set() and self._diag_pub is not None:
                 self._diag_pub.publish(array)
 
     def _publish(self, trajectory: BeliefTrajectory, problem: PlanningProblem,
@@ -528,7 +671,7 @@ class PlannerNode(Node):
             result.states, result.planned_P, problem.landmarks, problem.landmark_ids,
             problem.goal, problem.goal_radius, frame_id, stamp)
         with self._publish_lock:
-            if self._stopping.is_set():
+            if self._stopping.is_set() or self.trajectory_pub is None:
                 return False
             self.trajectory_pub.publish(trajectory)
             self.path_pub.publish(path)
@@ -544,16 +687,21 @@ class PlannerNode(Node):
         calls it.
         """
         self._stopping.set()
-        self.pool.stop()
+        pool = self.pool
+        if pool is not None:
+            pool.stop()
         with self._publish_lock:
             pass
 
     def destroy_node(self) -> None:
         """:meth:`request_stop`, let subscribers acknowledge the last plan, then destroy."""
         self.request_stop()
-        self.plan_action.destroy()
+        if self.plan_action is not None:
+            self.plan_action.destroy()
         with self._publish_lock:
             for pub in (self.trajectory_pub, self.path_pub, self.markers_pub):
+                if pub is None:
+                    continue
                 try:
                     pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
                 except Exception:
@@ -592,7 +740,8 @@ def main(args: Optional[List[str]] = None) -> int:
     node stops (the solver workers are ended, a publication in progress completes), the
     callbacks are waited for (:func:`drain_executor`), then the node is destroyed.
 
-    Returns 0 on a clean stop, 1 when the start-up parameters are invalid.
+    Returns 0 on a clean stop (also after the lifecycle ``shutdown`` transition), 1 when
+    the start-up parameters are invalid (with ``autostart`` true).
     """
     def before_destroy(node: PlannerNode, executor: MultiThreadedExecutor) -> None:
         node.get_logger().info('stopping: solves in progress are dropped, nothing more is '
@@ -609,6 +758,7 @@ def main(args: Optional[List[str]] = None) -> int:
     return run_node(make_node, NODE_NAME, args=args,
                     executor=lambda: multi_threaded_executor(nodes[-1].executor_threads()),
                     before_destroy=before_destroy, shutdown_timeout=10.0,
+                    should_stop=lambda node: node.finalized,
                     refused=(WorkerStartError,), unique_name=True)
 
 

@@ -181,13 +181,18 @@ PARAMETER_TYPES: Dict[str, Parameter.Type] = {
 _KIND_OF = {declared: kind for kind, declared in KINDS.items()}
 
 
-def parameter_specs(scenario: PlanningProblem) -> List[ParameterSpec]:
+def parameter_specs(scenario: PlanningProblem,
+                    horizon: Optional[int] = None) -> List[ParameterSpec]:
     """Every parameter of the planner; the problem parameters default to ``scenario``'s.
 
     Parameters
     ----------
     scenario : PlanningProblem
         The built-in default problem.
+    horizon : int, optional
+        The start-up ``horizon``: when it is not the scenario's, ``initial_path`` defaults
+        to ``[]`` (a straight line to the goal; the scenario's path has the scenario's K
+        controls), so a parameter file may set any horizon without an initial path.
 
     Returns
     -------
@@ -196,6 +201,8 @@ def parameter_specs(scenario: PlanningProblem) -> List[ParameterSpec]:
         :data:`PLANNER_PARAMETERS`; ranges from :data:`PARAMETER_RANGES`.
     """
     defaults = problem_parameters.problem_to_parameters(scenario)
+    if horizon is not None and horizon != defaults['horizon']:
+        defaults['initial_path'] = []
     docs = [(name, defaults[name], description, constraints)
             for name, (description, constraints) in PROBLEM_PARAMETER_DOCS.items()]
     docs += [(name, default, description, constraints)

@@ -34,6 +34,7 @@ stays small.
 from __future__ import annotations
 
 import collections
+import math
 import multiprocessing.connection
 import os
 import signal
@@ -117,6 +118,10 @@ class Outcome:
         The worker's exception was a :class:`~og_planner.core.models.errors.ProblemError`.
     field_name : str, optional
         Its field.
+    iterations : int
+        For ``"time_limit"``: the last solver iteration the worker reported (0: none).
+    solve_time : float
+        For ``"time_limit"``: seconds from the dispatch to the worker until it was stopped.
     """
 
     kind: str
@@ -125,6 +130,8 @@ class Outcome:
     message: str = ''
     problem_error: bool = False
     field_name: Optional[str] = None
+    iterations: int = 0
+    solve_time: float = 0.0
 
 
 @dataclass(eq=False)
@@ -457,6 +464,7 @@ class WorkerPool:
             return self._died(worker, f'{type(err).__name__}: {err}'), True
         delay = backstop_delay(job.time_limit)
         deadline = None if delay is None else dispatched + max(0.0, delay - spent)
+        iteration = 0  # the last one the worker reported
         while True:
             if stopping() or self._stopped:
                 return Outcome('stopped', message='the planner is stopping'), True
@@ -467,9 +475,11 @@ class WorkerPool:
             if deadline is not None and time.monotonic() > deadline:
                 with self._cond:
                     self.counts['time-limit kills'] += 1
+                elapsed = time.monotonic() - dispatched
                 return Outcome('time_limit', message=(
                     f'the solve overran time_limit = {job.time_limit:g} s and was stopped '
-                    f'after {delay:.3g} s: no plan was produced')), True
+                    f'after {elapsed:.3g} s ({iteration} iterations): no plan was produced'),
+                    iterations=iteration, solve_time=elapsed), True
             try:
                 if not worker.conn.poll(POLL_PERIOD):
                     if not worker.process.is_alive() and not worker.conn.poll():
@@ -482,6 +492,7 @@ class WorkerPool:
             if number != ticket.number:
                 continue  # pragma: no cover - a late message of an earlier job
             if kind == 'progress':
+                iteration = _iteration(message[2], iteration)
                 if progress is not None:
                     progress(message[2])
                 continue
@@ -510,6 +521,14 @@ class WorkerPool:
             reason = f'exit code {code}'
         return Outcome('died', message=f'the solver worker died ({reason}; {what}); it was '
                                        'replaced, no plan was produced')
+
+
+def _iteration(info: Dict[str, Any], last: int) -> int:
+    """Return the iteration of a worker's progress report (``last`` when it has none)."""
+    value = info.get('iteration')
+    if isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value < 2**32:
+        return max(last, int(value))
+    return last
 
 
 def _end(worker: _Worker) -> None:

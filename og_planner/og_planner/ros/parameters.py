@@ -10,6 +10,8 @@ Every node (planner, tracker, sim_robot, recorder) lists its parameters as
 * validates the start-up values (each spec's ``validate`` and the node's whole-settings
   ``check``): an invalid one raises :class:`ParameterError` naming the parameter, which
   :func:`og_planner.ros.node_runner.run_node` turns into exit code 1;
+* accepts an empty list as the start-up value of any array parameter (``initial_path:
+  []`` in a parameter file, which rcl cannot type);
 * coerces harmless type differences of later changes (a pre-set callback): an integer for a
   double (``goal_radius: 1``) becomes a double, integers for a double array doubles, an
   empty array of any type (``[]``) the declared array type;
@@ -53,6 +55,8 @@ KINDS: Dict[str, Parameter.Type] = {
 #: The array parameter types (an empty value of any of them fits any other).
 ARRAY_TYPES = (_T.BYTE_ARRAY, _T.BOOL_ARRAY, _T.INTEGER_ARRAY, _T.DOUBLE_ARRAY,
                _T.STRING_ARRAY)
+#: Default of the probe declaration of :func:`_empty_override` (any typed value).
+_NO_OVERRIDE = 'no override'
 #: Accepted value types of a declared type besides its own (converted by the pre-set hook).
 _WIDENED = {_T.DOUBLE: (_T.INTEGER,), _T.DOUBLE_ARRAY: (_T.INTEGER_ARRAY,)}
 
@@ -173,10 +177,11 @@ def declare(node, spec: ParameterSpec) -> None:
     """
     descriptor = spec.descriptor()
     try:
-        if isinstance(spec.default, list) and not spec.default:
+        empty = spec.type in ARRAY_TYPES and _empty_override(node, spec)
+        if empty or (isinstance(spec.default, list) and not spec.default):
             # rclpy infers BYTE_ARRAY from []: declare the type, then set the empty value
             # unless an override gave one (no set-callbacks are registered yet).
-            node.declare_parameter(spec.name, spec.type, descriptor)
+            node.declare_parameter(spec.name, spec.type, descriptor, ignore_override=empty)
             try:
                 node.get_parameter(spec.name)
             except ParameterUninitializedException:
@@ -188,6 +193,24 @@ def declare(node, spec: ParameterSpec) -> None:
         hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
         raise ParameterError(f'invalid parameter {spec.name}: {err}; expected a '
                              f'{spec.kind}{hint}', field=spec.name) from None
+
+
+def _empty_override(node, spec: ParameterSpec) -> bool:
+    """Whether the start-up value of the array parameter ``spec`` is an empty list.
+
+    rcl cannot type an empty list (``initial_path: []`` in a parameter file, ``-p
+    initial_path:=[]``): its override has no type, and declaring the parameter with its
+    static type then fails ("parameter ... is not initialized"). The override is read
+    through a dynamically typed probe declaration, undeclared at once (no callbacks are
+    registered yet): an untyped value means ``[]``.
+    """
+    if node.has_parameter(spec.name):
+        return False
+    node.declare_parameter(spec.name, _NO_OVERRIDE, ParameterDescriptor(dynamic_typing=True))
+    try:
+        return node.get_parameter(spec.name).type_ == _T.NOT_SET
+    finally:
+        node.undeclare_parameter(spec.name)
 
 
 class Parameters:
