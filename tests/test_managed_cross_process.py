@@ -206,3 +206,28 @@ def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, node
         assert f'{answer.iterations} iterations' in answer.message, answer.message
     finally:
         life.destroy()
+
+
+def test_tracker_parameters_carry_their_ranges(ros_context, node_processes, tmp_path):
+    """``ros2 param describe /tracker <number>`` shows its range (the describe service)."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import DescribeParameters
+    from og_planner.tracker.parameters import PARAMETER_SPECS
+    numbers = [s for s in PARAMETER_SPECS if s.kind in ('double', 'integer')]
+    proc = _start('og_planner', 'tracker_node', ros_context.get_domain_id(), node_processes,
+                  tmp_path / 'tracker.log')
+    life = Lifecycle(ros_context, 'tracker', proc)
+    try:
+        describe = life.node.create_client(DescribeParameters, '/tracker/describe_parameters')
+        answer = life.call(describe, DescribeParameters.Request(names=[s.name for s in numbers]))
+        assert len(answer.descriptors) == len(numbers) >= 20
+        for spec, descriptor in zip(numbers, answer.descriptors):
+            ranges = list(descriptor.integer_range) + list(descriptor.floating_point_range)
+            assert len(ranges) == 1, (spec.name, descriptor)
+            assert (ranges[0].from_value, ranges[0].to_value) == pytest.approx(spec.range)
+            integer = descriptor.type == ParameterType.PARAMETER_INTEGER
+            assert integer == (spec.kind == 'integer'), (spec.name, descriptor.type)
+            assert descriptor.additional_constraints.startswith('in '), spec.name
+            assert spec.description and descriptor.description == spec.description
+    finally:
+        life.destroy()

@@ -600,14 +600,6 @@ def test_cancel_while_waiting(graph, robot):
 
 
 @pytest.mark.parametrize('name, value, fragment', [
-    ('measurement_timeout', -1.0, 'must be in [0.01, 3600]'),
-    ('measurement_timeout', 1e9, 'must be in [0.01, 3600]'),
-    ('ready_timeout', 0.0, 'ready_timeout = 0.0: must be in [0.01, 3600]'),
-    ('retransmit_period', 0, 'must be in [0.005, 60]'),
-    ('retransmit_period', 1e-9, 'retransmit_period = 1e-09: must be in [0.005, 60]'),
-    ('diagnostics_period', 1e-6, 'diagnostics_period = 1e-06: must be in [0.01, 3600]'),
-    ('diagnostics_period', float('inf'), 'finite'),
-    ('gate_probability', 1.5, 'in (0, 1)'),
     ('lqr_control_weight', [0.0], 'positive definite'),
     ('lqr_state_weight', [1.0, float('nan')], 'finite'),
     ('lqr_state_weight', 'I', 'list of numbers'),
@@ -622,9 +614,6 @@ def test_cancel_while_waiting(graph, robot):
     ('on_inconsistent', 'warn', "on_inconsistent = 'warn': must be one of abort, fail"),
     ('goal_confidence', 0.0, 'goal_confidence'),
     ('nis_band', 'lower', "nis_band = 'lower'"),
-    ('step_time_budget', 0.001, 'step_time_budget = 0.001: must be in [0.01, 3600] [s]'),
-    ('step_time_budget', 1e5, 'step_time_budget = 100000.0: must be in [0.01, 3600]'),
-    ('step_time_budget', float('nan'), 'step_time_budget: need a finite number'),
 ])
 def test_bad_parameters_are_refused(graph, name, value, fragment):
     before = graph.tracker.get_parameter(name).value
@@ -652,6 +641,12 @@ def test_bad_parameters_are_refused(graph, name, value, fragment):
     ('iekf_tolerance', float('nan')), ('iekf_tolerance', float('inf')),
     ('max_range', 5e-324), ('max_range', -2.0), ('replan_sigma_bound', 5e-324),
     ('replan_sigma_bound', 0.0), ('replan_sigma_bound', float('nan')),
+    # Issue 17: every number has its descriptor range (the time parameters, the open ones).
+    ('measurement_timeout', -1.0), ('measurement_timeout', 1e9), ('ready_timeout', 0.0),
+    ('retransmit_period', 0), ('retransmit_period', 1e-9), ('diagnostics_period', 1e-6),
+    ('diagnostics_period', float('inf')), ('gate_probability', 1.5),
+    ('step_time_budget', 0.001), ('step_time_budget', 1e5), ('step_time_budget', float('nan')),
+    ('consistency_probability', -0.5), ('goal_confidence', 2.0),
 ])
 def test_parameters_outside_their_descriptor_range_are_refused(graph, name, value):
     """Rclpy refuses a value outside the descriptor's range, naming the parameter."""

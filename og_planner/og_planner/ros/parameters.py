@@ -28,7 +28,8 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.exceptions import (InvalidParameterValueException, ParameterException,
+                               ParameterUninitializedException)
 from rclpy.parameter import Parameter
 
 from og_planner.core.models.errors import ProblemError, shorten
@@ -189,10 +190,38 @@ def declare(node, spec: ParameterSpec) -> None:
         else:
             node.declare_parameter(spec.name, Parameter(spec.name, spec.type,
                                                         spec.default).value, descriptor)
+    except InvalidParameterValueException as err:
+        # Outside the descriptor's range: in the node's own words where it has them.
+        reason = _start_reason(node, spec)
+        raise ParameterError(reason or f'invalid parameter {spec.name}: {err}',
+                             field=spec.name) from None
     except ParameterException as err:
         hint = ' (write floats as 0.0, not 0)' if 'double' in spec.kind else ''
         raise ParameterError(f'invalid parameter {spec.name}: {err}; expected a '
                              f'{spec.kind}{hint}', field=spec.name) from None
+
+
+def _start_value(node, spec: ParameterSpec) -> Parameter:
+    """Return the start-up value of the undeclared ``spec`` (``NOT_SET``: none or ``[]``).
+
+    Read through a dynamically typed probe declaration, undeclared at once (no callbacks
+    are registered yet); its default, :data:`_NO_OVERRIDE`, means "no override".
+    """
+    node.declare_parameter(spec.name, _NO_OVERRIDE, ParameterDescriptor(dynamic_typing=True))
+    try:
+        return node.get_parameter(spec.name)
+    finally:
+        node.undeclare_parameter(spec.name)
+
+
+def _start_reason(node, spec: ParameterSpec) -> Optional[str]:
+    """Return the validator's reason for the start-up value of ``spec`` (``None``: none)."""
+    if spec.validate is None or node.has_parameter(spec.name):
+        return None
+    value = _start_value(node, spec)
+    if value.type_ == _T.NOT_SET or value.value == _NO_OVERRIDE:
+        return None
+    return spec.validate(spec.typed(value.value))
 
 
 def _empty_override(node, spec: ParameterSpec) -> bool:
@@ -206,11 +235,7 @@ def _empty_override(node, spec: ParameterSpec) -> bool:
     """
     if node.has_parameter(spec.name):
         return False
-    node.declare_parameter(spec.name, _NO_OVERRIDE, ParameterDescriptor(dynamic_typing=True))
-    try:
-        return node.get_parameter(spec.name).type_ == _T.NOT_SET
-    finally:
-        node.undeclare_parameter(spec.name)
+    return _start_value(node, spec).type_ == _T.NOT_SET
 
 
 class Parameters:

@@ -371,16 +371,40 @@ def _kind(name: str) -> str:
 
 
 def _descriptor_range(name: str) -> Optional[Tuple[float, float]]:
-    """Return the closed range of ``name`` for its descriptor (``None``: none, or open)."""
-    if name in NUMBER_RANGES and not any(NUMBER_RANGES[name][2:]):
+    """Return the range of ``name`` for its descriptor (``None``: the parameter has none).
+
+    Every numeric parameter has one, so ``ros2 param describe`` shows it and rclpy refuses
+    a value outside it (naming the parameter, the range and the value) before the
+    validators run. A descriptor range is closed: an open end (``gate_probability`` in
+    ``(0, 1)``) is the closed end there, and :func:`parameter_reason` refuses the end value
+    itself (the descriptor's ``additional_constraints`` says the range is open).
+    """
+    if name in NUMBER_RANGES:
         return NUMBER_RANGES[name][:2]
+    if name in RANGES:
+        return RANGES[name]
     return IEKF_RANGES.get(name)
 
 
+def _constraints(name: str) -> str:
+    """Return the descriptor's ``additional_constraints`` of ``name``: its exact range."""
+    if name in NUMBER_RANGES:
+        lo, hi, lo_open, hi_open = NUMBER_RANGES[name]
+        return f'in {"(" if lo_open else "["}{lo:g}, {hi:g}{")" if hi_open else "]"}'
+    if name in RANGES:
+        return 'in [{:g}, {:g}] [s]'.format(*RANGES[name])
+    if name in IEKF_RANGES:
+        return 'in [{:g}, {:g}]'.format(*IEKF_RANGES[name])
+    if name in CHOICES:
+        return 'one of ' + ', '.join(CHOICES[name])
+    return ''
+
+
 #: The tracker's parameters (numbers and weights dynamically typed: the validators check
-#: them, with the wording of :func:`parameter_reason`).
+#: them, with the wording of :func:`parameter_reason`; every number has its descriptor
+#: range, :func:`_descriptor_range`).
 PARAMETER_SPECS: Tuple[ParameterSpec, ...] = tuple(
-    ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name],
+    ParameterSpec(name, _kind(name), default, _DESCRIPTIONS[name], _constraints(name),
                   validate=partial(parameter_reason, name),
                   range=_descriptor_range(name),
                   # replan_mode: its deprecated false (`-p replan_mode:=off`) must get through
