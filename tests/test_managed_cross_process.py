@@ -190,18 +190,23 @@ def test_any_horizon_and_an_empty_initial_path(lines, horizon, straight, ros_con
 
 def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, node_processes,
                                                                tmp_path):
-    """K = 10000 under a 1 s limit: the answer says how far the solve got (before: 0 / 0)."""
+    """K = 10000 under a 2 s limit (issue 17): the answer says how far the solve got.
+
+    The core honours the limit inside its iterations but then evaluates the final controls
+    (about 0.5 s at K = 10000), so the node's backstop ends the worker: that answer used to
+    carry ``iterations`` 0 and ``solve_time`` 0.
+    """
     proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
                   tmp_path / 'planner.log', ['-p', 'solver_workers:=1'])
     life = Lifecycle(ros_context, 'planner', proc)
     plan = life.node.create_client(Plan, '/plan')
     try:
-        request = Plan.Request(objective='tlqg', time_limit=1.0)
+        request = Plan.Request(objective='tlqg', time_limit=2.0)
         request.problem.horizon = 10000
         answer = life.call(plan, request, timeout=2 * TIMEOUT)
         assert answer.solver_status == planner_node.TIME_LIMIT, answer.message
         assert answer.iterations >= 1, answer.message
-        assert math.isfinite(answer.solve_time) and 0.9 <= answer.solve_time <= 5.0, \
+        assert math.isfinite(answer.solve_time) and 1.9 <= answer.solve_time <= 5.0, \
             (answer.solve_time, answer.message)
         assert f'{answer.iterations} iterations' in answer.message, answer.message
     finally:
@@ -230,4 +235,54 @@ def test_tracker_parameters_carry_their_ranges(ros_context, node_processes, tmp_
             assert descriptor.additional_constraints.startswith('in '), spec.name
             assert spec.description and descriptor.description == spec.description
     finally:
+        life.destroy()
+
+
+def _send_goal(life, client):
+    """Send an empty ``execute`` goal; return whether it was accepted."""
+    from og_interfaces_msgs.action import Execute
+    assert client.wait_for_server(timeout_sec=TIMEOUT), life.proc.output()[-3000:]
+    future = client.send_goal_async(Execute.Goal())
+    life.executor.spin_until_future_complete(future, timeout_sec=TIMEOUT)
+    assert future.done(), life.proc.output()[-3000:]
+    return future.result().accepted
+
+
+def test_tracker_lifecycle_serves_per_state(ros_context, node_processes, tmp_path):
+    from rclpy.action import ActionClient
+    from og_interfaces_msgs.action import Execute
+    proc = _start('og_planner', 'tracker_node', ros_context.get_domain_id(), node_processes,
+                  tmp_path / 'tracker.log', ['-p', 'autostart:=false'])
+    life = Lifecycle(ros_context, 'tracker', proc)
+    client = ActionClient(life.node, Execute, '/execute')
+    try:
+        assert life.state() == 'unconfigured'
+        assert not life.served('/execute/_action/send_goal')
+        assert life.transition(Transition.TRANSITION_CONFIGURE), proc.output()[-3000:]
+        assert life.state() == 'inactive'
+        assert not _send_goal(life, client)
+        wait_until(lambda: 'execute goal rejected: /tracker is inactive, not active'
+                   in proc.output(), TIMEOUT, what='the inactive refusal')
+        assert 'ros2 lifecycle set /tracker activate' in proc.output()
+
+        assert life.transition(Transition.TRANSITION_ACTIVATE)
+        assert life.state() == 'active'
+        # Active: the goal is judged (no plan was published: rejected for that reason).
+        assert not _send_goal(life, client)
+        wait_until(lambda: proc.output().count('execute goal rejected') == 2, TIMEOUT,
+                   what='the active refusal')
+        last = proc.output().split('execute goal rejected')[-1]
+        assert 'not active' not in last.splitlines()[0], last[:500]
+
+        assert life.transition(Transition.TRANSITION_DEACTIVATE)
+        assert life.transition(Transition.TRANSITION_CLEANUP)
+        assert life.state() == 'unconfigured'
+        wait_until(lambda: not life.served('/execute/_action/send_goal'), TIMEOUT,
+                   what='execute withdrawn')
+        assert life.transition(Transition.TRANSITION_CONFIGURE), proc.output()[-3000:]
+        assert life.transition(Transition.TRANSITION_INACTIVE_SHUTDOWN)
+        assert _exit_code(proc) == 0, proc.output()[-3000:]
+        assert 'Traceback' not in proc.output(), proc.output()[-3000:]
+    finally:
+        client.destroy()
         life.destroy()

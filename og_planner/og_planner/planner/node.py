@@ -352,22 +352,11 @@ class PlannerNode(ManagedNode):
             self._deactivating.clear()
 
     def cleanup_node(self) -> None:
-        """Release the interfaces and end the worker pool (the parameters stay declared)."""
-        if self._diag_timer is not None:
-            self.destroy_timer(self._diag_timer)
-            self._diag_timer = None
-        if self.plan_action is not None:
-            self.plan_action.destroy()
-            self.plan_action = None
-        if self.plan_service is not None:
-            self.destroy_service(self.plan_service)
-            self.plan_service = None
-        for name in ('trajectory_pub', 'path_pub', 'markers_pub', '_diag_pub'):
-            pub = getattr(self, name)
-            if pub is not None:
-                with self._publish_lock:
-                    setattr(self, name, None)
-                self.destroy_lifecycle_publisher(pub)
+        """End the worker pool and forget the interfaces (the base destroys them)."""
+        self._diag_timer = None
+        self.plan_action = self.plan_service = None
+        with self._publish_lock:
+            self.trajectory_pub = self.path_pub = self.markers_pub = self._diag_pub = None
         if self.pool is not None:
             self.pool.stop()
             self.pool = None
@@ -758,7 +747,8 @@ def main(args: Optional[List[str]] = None) -> int:
     return run_node(make_node, NODE_NAME, args=args,
                     executor=lambda: multi_threaded_executor(nodes[-1].executor_threads()),
                     before_destroy=before_destroy, shutdown_timeout=10.0,
-                    should_stop=lambda node: node.finalized,
+                    should_stop=lambda node: node.finished(),
+                    between_spins=lambda node: node.release_configured(),
                     refused=(WorkerStartError,), unique_name=True)
 
 

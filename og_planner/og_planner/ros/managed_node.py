@@ -15,8 +15,11 @@ these states:
 * ``deactivate`` -> ``inactive`` (:meth:`ManagedNode.deactivate_node`: work in progress is
   ended, timers are stopped);
 * ``cleanup`` -> ``unconfigured`` (:meth:`ManagedNode.cleanup_node`: everything
-  :meth:`~ManagedNode.configure_node` built is released; the declared parameters and their
-  values are kept, a new ``configure`` validates them again);
+  :meth:`~ManagedNode.configure_node` built is released; then every ROS entity created
+  since — publishers, subscriptions, clients, services, timers, action servers — is
+  destroyed by the base (:meth:`ManagedNode.destroy_configured`, in the spinning thread);
+  the declared parameters and their values are kept, a new ``configure`` validates them
+  again);
 * ``shutdown`` (from any state) -> ``finalized``: deactivate and clean up as needed;
   :attr:`ManagedNode.finalized` is then true and the process ends with code 0
   (:func:`og_planner.ros.node_runner.run_node` stops spinning).
@@ -37,6 +40,7 @@ reason). ``autostart: false`` leaves the node unconfigured, for a lifecycle mana
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 from typing import Any, Optional, Tuple, Type
 
@@ -45,11 +49,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from og_planner.core.models.errors import ProblemError, shorten
 from og_planner.ros.parameters import ParameterSpec, declare
 
-__all__ = ['ACTIVE', 'AUTOSTART', 'FINALIZED', 'INACTIVE', 'UNCONFIGURED', 'ManagedNode',
-           'inactive_reason']
+__all__ = ['ACTIVE', 'AUTOSTART', 'FINALIZED', 'FINALIZE_GRACE', 'INACTIVE', 'UNCONFIGURED',
+           'ManagedNode', 'inactive_reason']
 
 #: The primary lifecycle states (lifecycle_msgs/msg/State labels).
 UNCONFIGURED, INACTIVE, ACTIVE, FINALIZED = 'unconfigured', 'inactive', 'active', 'finalized'
+
+#: Seconds a finalized node keeps spinning before its process ends (:meth:`ManagedNode.finished`).
+FINALIZE_GRACE = 0.5
 
 #: The ``autostart`` parameter of every managed node.
 AUTOSTART = ParameterSpec(
@@ -87,6 +94,11 @@ class ManagedNode(LifecycleNode):
         self._refused_errors = (ProblemError,) + tuple(refused)
         self._lifecycle_lock = threading.Lock()
         self._state = UNCONFIGURED
+        self._finalized_at = 0.0  # (of the last state change)
+        # The node's entities before the last configure (ids), see destroy_configured(),
+        # and those marked for destruction.
+        self._before_configure: set = set()
+        self._to_destroy: list = []
         #: Why the last ``configure`` failed (``None`` after a successful one).
         self.configure_error: Optional[BaseException] = None
         declare(self, AUTOSTART)
@@ -118,12 +130,24 @@ class ManagedNode(LifecycleNode):
 
     @property
     def finalized(self) -> bool:
-        """Whether the node has been shut down (``shutdown`` transition): the process ends."""
+        """Whether the node has been shut down (``shutdown`` transition)."""
         return self.lifecycle_state == FINALIZED
+
+    def finished(self) -> bool:
+        """Whether the process may end: finalized :data:`FINALIZE_GRACE` s ago or more.
+
+        The grace lets the executor send the ``change_state`` response (and the transition
+        event) of the shutdown before the node is destroyed (the ``should_stop`` of
+        :func:`og_planner.ros.node_runner.run_node`).
+        """
+        with self._lifecycle_lock:
+            return self._state == FINALIZED \
+                and time.monotonic() - self._finalized_at >= FINALIZE_GRACE
 
     def _set_state(self, state: str) -> None:
         with self._lifecycle_lock:
             self._state = state
+            self._finalized_at = time.monotonic()
 
     def autostart(self) -> None:
         """Configure and activate the node when ``autostart`` is true (the constructor's end).
@@ -162,11 +186,60 @@ class ManagedNode(LifecycleNode):
             return err
         return None
 
+    def _entities(self) -> list:
+        return [*self.timers, *self.waitables, *self.services, *self.clients,
+                *self.subscriptions, *self.publishers]
+
+    def destroy_configured(self) -> None:
+        """Mark every entity created since the last ``configure`` began for destruction.
+
+        Timers, services, clients, subscriptions, publishers (lifecycle ones too) and
+        waitables (action servers); the lifecycle and parameter services, created before,
+        stay. They are destroyed by :meth:`release_configured`, which the spinning thread
+        calls between two spins (:func:`og_planner.ros.node_runner.run_node`'s
+        ``between_spins``): destroying a waitable (an action server, a publisher's QoS
+        event handler) from a callback thread while the executor builds its wait set fails
+        in rclpy 7.1 ("action server pointer is invalid": its executor skips a destroyed
+        waitable's context but still adds it to the wait set). Until then a marked entity
+        may still deliver a callback; the node refuses what it is not configured for.
+        """
+        with self._lifecycle_lock:
+            self._to_destroy.extend(e for e in self._entities()
+                                    if id(e) not in self._before_configure
+                                    and all(e is not d for d in self._to_destroy))
+
+    def release_configured(self) -> None:
+        """Destroy the entities :meth:`destroy_configured` marked (spinning thread only)."""
+        with self._lifecycle_lock:
+            marked, self._to_destroy = self._to_destroy, []
+        if not marked:
+            return
+        def of(entities) -> list:
+            entities = list(entities)
+            return [e for e in marked if any(e is x for x in entities)]
+        for timer in of(self.timers):
+            self.destroy_timer(timer)
+        for service in of(self.services):
+            self.destroy_service(service)
+        for client in of(self.clients):
+            self.destroy_client(client)
+        for subscription in of(self.subscriptions):
+            self.destroy_subscription(subscription)
+        for publisher in of(self.publishers):
+            self.destroy_lifecycle_publisher(publisher)
+        for waitable in of(self.waitables):
+            if callable(getattr(waitable, 'destroy', None)):
+                waitable.destroy()
+            if waitable in self.waitables:
+                self.remove_waitable(waitable)
+
     def _cleanup_quietly(self) -> None:
         self._run('cleanup', self.cleanup_node)
+        self._run('cleanup', self.destroy_configured)
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """``configure``: :meth:`configure_node`; on failure everything is released again."""
+        self._before_configure = {id(entity) for entity in self._entities()}
         error = self._run('configure', self.configure_node)
         self.configure_error = error
         if error is not None:
@@ -195,8 +268,10 @@ class ManagedNode(LifecycleNode):
             else TransitionCallbackReturn.ERROR
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """``cleanup``: :meth:`cleanup_node`."""
-        error = self._run('cleanup', self.cleanup_node)
+        """``cleanup``: :meth:`cleanup_node`, then :meth:`destroy_configured`."""
+        errors = [self._run('cleanup', self.cleanup_node),
+                  self._run('cleanup', self.destroy_configured)]
+        error = errors[0] or errors[1]
         self._set_state(UNCONFIGURED)
         self.get_logger().info('cleaned up (unconfigured)')
         return TransitionCallbackReturn.SUCCESS if error is None \

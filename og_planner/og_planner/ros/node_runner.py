@@ -109,7 +109,8 @@ def run_node(make_node: Callable[[], Any], name: str, *,
              shutdown_timeout: float = 2.0,
              refusal: str = 'invalid parameters: ',
              refused: Tuple[Type[BaseException], ...] = (),
-             unique_name: bool = False) -> int:
+             unique_name: bool = False,
+             between_spins: Optional[Callable[[Any], None]] = None) -> int:
     """Run one node until SIGINT / SIGTERM (or ``should_stop(node)``); return the exit code.
 
     Parameters
@@ -136,6 +137,10 @@ def run_node(make_node: Callable[[], Any], name: str, *,
     unique_name : bool, optional
         Refuse to run when another node of the node's fully qualified name is on the graph
         (:func:`wait_for_duplicate`, :data:`DISCOVERY_WINDOW`; module docstring).
+    between_spins : callable, optional
+        ``between_spins(node)`` in the spinning thread after every spin (no wait set is
+        being built then): e.g. a managed node destroys the entities of its cleanup
+        (:meth:`og_planner.ros.managed_node.ManagedNode.release_configured`).
 
     Returns
     -------
@@ -179,6 +184,8 @@ def run_node(make_node: Callable[[], Any], name: str, *,
                 while not stop.is_set() and rclpy.ok() \
                         and not (should_stop is not None and should_stop(node)):
                     spinner.spin_once(timeout_sec=SPIN_PERIOD)
+                    if between_spins is not None:
+                        between_spins(node)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:

@@ -44,6 +44,14 @@ Readiness: before the first step the tracker waits, at most ``ready_timeout`` s,
 ``cmd`` / ``range`` endpoints and the robot's ``robot_info`` with ``ready`` true;
 otherwise the execution aborts naming what was missing.
 
+Lifecycle (a managed node, :class:`og_planner.ros.managed_node.ManagedNode`; parameter
+``autostart``, default true: configured and activated at start-up): ``configure`` declares
+(the first time) and validates the parameters and creates the interfaces above; while
+``inactive`` every ``execute`` goal is rejected with the reason (the node is not active,
+how to activate it) and the lifecycle publishers publish nothing; ``deactivate`` aborts a
+running execution (its result is sent) and waits for it to end; ``cleanup`` destroys the
+interfaces (the parameters keep their values); ``shutdown`` ends the process (exit 0).
+
 Failure handling: one execution at a time (a second goal is rejected). Goals that cannot
 run (:mod:`og_planner.tracker.goals`) are rejected in the goal callback, logged and
 reported in /diagnostics; without any ``robot_info`` yet, the robot check runs after the
@@ -70,7 +78,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Header
@@ -89,7 +96,8 @@ from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
-from og_planner.ros.parameters import declare_parameters
+from og_planner.ros.managed_node import ManagedNode, inactive_reason
+from og_planner.ros.parameters import ParameterError, Parameters, declare_parameters
 from og_planner.tracker.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker.diagnostics import TrackerStats, diagnostic_status
 from og_planner.tracker.goals import (DRIFT_WARNING, PreparedPlan, bounded, execution_feedback,
@@ -116,12 +124,17 @@ GROUND_TRUTH_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABL
 #: Ground-truth states kept (by step) for the NEES.
 _GROUND_TRUTH_KEPT = 64
 
+#: Longest wait of a deactivation for the running execution to end [s].
+_DEACTIVATE_TIMEOUT = 5.0
+
 #: Why a goal is rejected while another one executes.
 _BUSY = 'an execution is in progress (one at a time; cancel it first)'
 
 
-class TrackerNode(Node):
+class TrackerNode(ManagedNode):
     """Serves ``execute``: EKF + LQG execution of planned belief trajectories.
+
+    A managed node (:class:`og_planner.ros.managed_node.ManagedNode`, module docstring).
 
     Parameters
     ----------
@@ -139,14 +152,31 @@ class TrackerNode(Node):
         self._robot_info: Optional[RobotInfo] = None
         self._stats = TrackerStats()
         self._link = LockstepLink(self._cond, self._send_command)
+        self._params: Optional[Parameters] = None
+        self.autostart()
 
-        # Declared and validated (start-up: ParameterError; changes: refused with the reason).
-        # A deprecated replan_mode ("off", false) becomes "none" in the pre-set step, warned.
-        self._params = declare_parameters(self, PARAMETER_SPECS, pre_set=partial(
-            current_replan_mode, warn=self.get_logger().warning))
-        if deprecated_replan_mode(self._params.get('replan_mode')) is not None:
-            self.set_parameters([self.get_parameter('replan_mode')])
-        self.add_post_set_parameters_callback(self._on_set_parameters)
+    # -- the lifecycle (og_planner.ros.managed_node) ------------------------------------
+    def configure_node(self) -> None:
+        """Declare (the first time) and validate the parameters; create the interfaces.
+
+        Raises
+        ------
+        ParameterError
+            A refused parameter value (the message names it).
+        """
+        if self._params is not None:  # configured before: the values are validated again
+            if (reason := self._params.reason(self._params.values(),
+                                              list(self._params.specs))) is not None:
+                raise ParameterError(reason)
+        else:
+            # Declared and validated (start-up: ParameterError; changes: refused with the
+            # reason). A deprecated replan_mode ("off", false) becomes "none" in the pre-set
+            # step, warned.
+            self._params = declare_parameters(self, PARAMETER_SPECS, pre_set=partial(
+                current_replan_mode, warn=self.get_logger().warning))
+            if deprecated_replan_mode(self._params.get('replan_mode')) is not None:
+                self.set_parameters([self.get_parameter('replan_mode')])
+            self.add_post_set_parameters_callback(self._on_set_parameters)
 
         self._action_group = ReentrantCallbackGroup()
         # Reentrant: _on_range is thread-safe, and a busy exclusive group can hold up
@@ -157,11 +187,14 @@ class TrackerNode(Node):
 
         reliable = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                               durability=QoSDurabilityPolicy.VOLATILE)
-        self._cmd_pub = self.create_publisher(ControlCommand, 'cmd', reliable)
-        self._estimate_pub = self.create_publisher(PoseWithCovarianceStamped, 'estimate', reliable)
-        self._belief_pub = self.create_publisher(BeliefState, 'executed_belief', reliable)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._event_pub = self.create_publisher(ExecutionEvent, 'execution_events', EVENT_QOS)
+        self._cmd_pub = self.create_lifecycle_publisher(ControlCommand, 'cmd', reliable)
+        self._estimate_pub = self.create_lifecycle_publisher(PoseWithCovarianceStamped,
+                                                             'estimate', reliable)
+        self._belief_pub = self.create_lifecycle_publisher(BeliefState, 'executed_belief',
+                                                           reliable)
+        self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._event_pub = self.create_lifecycle_publisher(ExecutionEvent, 'execution_events',
+                                                          EVENT_QOS)
         # The simulator's true state by step (evaluation only: the NEES in /diagnostics).
         self._ground_truth: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self._truth_sub = self.create_subscription(
@@ -192,13 +225,28 @@ class TrackerNode(Node):
         self._diag_timer = self.create_timer(
             float(self.get_parameter('diagnostics_period').value), self._publish_diagnostics,
             callback_group=self._timer_group)
+
+    def activate_node(self) -> None:
+        """Serve ``execute`` goals (the lifecycle publishers are enabled by the base)."""
         self.get_logger().info('tracker ready: action "execute", measurements on "range"')
+
+    def deactivate_node(self) -> None:
+        """Stop serving: a running execution is aborted (its result sent), bounded wait."""
+        if not self.stop_executions(timeout=_DEACTIVATE_TIMEOUT):
+            self.get_logger().warning(f'deactivate: the execution did not end within '
+                                      f'{_DEACTIVATE_TIMEOUT:g} s')
+        with self._cond:
+            self._stopping = False
+
+    def cleanup_node(self) -> None:
+        """Forget the timer (the base destroys every interface ``configure`` created)."""
+        self._diag_timer = None
 
     # -- parameters -----------------------------------------------------------------
     def _on_set_parameters(self, params: List[Parameter]) -> None:
         """After a (validated) change: a new ``diagnostics_period`` restarts the timer."""
         for param in params:
-            if param.name == 'diagnostics_period' and hasattr(self, '_diag_timer'):
+            if param.name == 'diagnostics_period' and getattr(self, '_diag_timer', None):
                 self._diag_timer.cancel()
                 self.destroy_timer(self._diag_timer)
                 self._diag_timer = self.create_timer(
@@ -210,6 +258,9 @@ class TrackerNode(Node):
 
     # -- action callbacks ----------------------------------------------------------------
     def _on_goal(self, goal_request: Execute.Goal) -> GoalResponse:
+        if not self.active:
+            return self._reject_goal(inactive_reason(self.get_fully_qualified_name(),
+                                                     self.lifecycle_state))
         with self._lock:
             why = 'shutting down' if self._stopping else (_BUSY if self._busy else None)
         if why is not None:
@@ -597,6 +648,8 @@ def main(args: Optional[List[str]] = None) -> int:
     """
     return run_node(TrackerNode, 'tracker', args=args,
                     executor=lambda: multi_threaded_executor(num_threads=4),
+                    should_stop=lambda node: node.finished(),
+                    between_spins=lambda node: node.release_configured(),
                     before_destroy=_abort_executions, shutdown_timeout=0.5, unique_name=True)
 
 
