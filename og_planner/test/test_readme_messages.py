@@ -79,3 +79,40 @@ def test_quoted_messages_are_the_nodes(nodes, node_name, name, text, refused):
         assert refused in result.reason, (
             f'README quotes {refused!r}; {node_name} answers {result.reason!r}')
         assert node.get_parameter(name).value == before
+
+
+def readme_inactive_message() -> str:
+    """Return the README's quoted refusal of an inactive node (its lines joined)."""
+    text = ' '.join(README.read_text().split())
+    match = re.search(r'both with the message `([^`]+)`', text)
+    assert match, 'the README quotes no inactive refusal'
+    return match.group(1)
+
+
+def test_quoted_inactive_refusal_is_the_nodes():
+    """The planner's answer and the tracker's goal refusal while inactive, as quoted."""
+    import rclpy
+    from og_interfaces_msgs.srv import Plan
+    from og_planner.planner.node import INACTIVE, PlannerNode
+    from og_planner.tracker.node import TrackerNode
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    overrides = [Parameter('autostart', value=False), Parameter('solver_workers', value=1)]
+    planner = PlannerNode(context=context, parameter_overrides=overrides)
+    tracker = TrackerNode(context=context, parameter_overrides=overrides[:1])
+    try:
+        planner.trigger_configure()
+        response = Plan.Response()
+        planner.serve(Plan.Request(), response)
+        assert response.solver_status == INACTIVE
+        assert response.message == readme_inactive_message()
+        tracker.trigger_configure()
+        reasons = []
+        tracker._reject_goal = reasons.append  # record the reason the goal is rejected with
+        tracker._on_goal(None)
+        assert reasons == [readme_inactive_message().replace('/planner', '/tracker')]
+    finally:
+        planner.trigger_shutdown()
+        for node in (planner, tracker):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
