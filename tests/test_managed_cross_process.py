@@ -286,3 +286,41 @@ def test_tracker_lifecycle_serves_per_state(ros_context, node_processes, tmp_pat
     finally:
         client.destroy()
         life.destroy()
+
+
+def test_deactivate_abandons_a_solve_in_progress(ros_context, node_processes, tmp_path):
+    """A long solve running when the planner is deactivated is answered ``inactive`` at once."""
+    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+                  tmp_path / 'planner.log', ['-p', 'solver_workers:=1'])
+    life = Lifecycle(ros_context, 'planner', proc)
+    plan = life.node.create_client(Plan, '/plan')
+    try:
+        from diagnostic_msgs.msg import DiagnosticArray
+        running = []
+        life.node.create_subscription(
+            DiagnosticArray, '/diagnostics', lambda msg: running.extend(
+                kv.value for st in msg.status for kv in st.values if kv.key == 'running solves'),
+            10)
+        assert plan.wait_for_service(timeout_sec=TIMEOUT), proc.output()[-3000:]
+        request = Plan.Request(objective='tlqg', max_iterations=100000)
+        request.problem.horizon = 10000  # minutes of solving
+        pending = plan.call_async(request)
+
+        def solving() -> bool:
+            life.executor.spin_once(timeout_sec=0.05)
+            assert not pending.done(), pending.result()
+            return '1' in running
+        wait_until(solving, TIMEOUT, what='the solve running')
+        assert life.transition(Transition.TRANSITION_DEACTIVATE), proc.output()[-3000:]
+        life.executor.spin_until_future_complete(pending, timeout_sec=TIMEOUT)
+        assert pending.done(), proc.output()[-3000:]
+        answer = pending.result()
+        assert not answer.success and answer.solver_status == planner_node.INACTIVE, answer
+        assert 'deactivated' in answer.message, answer.message
+        assert life.state() == 'inactive'
+        # Activated again, it serves (the abandoned worker was replaced).
+        assert life.transition(Transition.TRANSITION_ACTIVATE)
+        answer = life.call(plan, Plan.Request(objective='tlqg'))
+        assert answer.success, answer.message
+    finally:
+        life.destroy()
