@@ -29,3 +29,23 @@ def planner(ros_domain_id, node_processes, tmp_path):
                what='planner_node ready')
     assert proc.running(), proc.output()
     return proc
+
+
+@pytest.fixture
+def start_installed(node_processes):
+    """Return ``start(package, executable, domain_id, log_path, arguments=())``.
+
+    It starts the installed executable with ``--ros-args *arguments`` (skipping the test
+    when it is not installed) and registers the process with ``node_processes`` (stopped
+    after the test).
+    """
+    def start(package, executable, domain_id, log_path, arguments=()):
+        try:
+            find_executable(package, executable)
+        except ExecutableNotFoundError:
+            pytest.skip(f'{executable} not installed (run scripts/setup.sh)')
+        proc = start_node(package, executable, domain_id, ['--ros-args', *arguments],
+                          log_path=log_path)
+        node_processes.append(proc)
+        return proc
+    return start

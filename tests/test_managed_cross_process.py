@@ -30,24 +30,10 @@ from og_interfaces_msgs.srv import Plan
 
 from og_planner.planner import node as planner_node
 from og_planner.ros.processes import (
-    ExecutableNotFoundError,
-    find_executable,
-    start_node,
     wait_until,
 )
 
 TIMEOUT = 60.0
-
-
-def _start(package, executable, domain_id, node_processes, log_path, arguments=()):
-    try:
-        find_executable(package, executable)
-    except ExecutableNotFoundError:
-        pytest.skip(f'{executable} not installed (run scripts/setup.sh)')
-    proc = start_node(package, executable, domain_id, ['--ros-args', *arguments],
-                      log_path=log_path)
-    node_processes.append(proc)
-    return proc
 
 
 class Lifecycle:
@@ -96,8 +82,8 @@ def _exit_code(proc, timeout=TIMEOUT) -> int:
     return proc.popen.returncode
 
 
-def test_planner_lifecycle_serves_per_state(ros_context, node_processes, tmp_path):
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+def test_planner_lifecycle_serves_per_state(ros_context, start_installed, tmp_path):
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner.log', ['-p', 'autostart:=false', '-p',
                                              'solver_workers:=1'])
     life = Lifecycle(ros_context, 'planner', proc)
@@ -139,8 +125,8 @@ def test_planner_lifecycle_serves_per_state(ros_context, node_processes, tmp_pat
         life.destroy()
 
 
-def test_invalid_start_up_value_fails_configure(ros_context, node_processes, tmp_path):
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+def test_invalid_start_up_value_fails_configure(ros_context, start_installed, tmp_path):
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner.log', ['-p', 'autostart:=false', '-p',
                                              'goal_radius:=-1.0'])
     life = Lifecycle(ros_context, 'planner', proc)
@@ -157,7 +143,7 @@ def test_invalid_start_up_value_fails_configure(ros_context, node_processes, tmp
     finally:
         life.destroy()
     # With autostart (the default) the same value ends the process: exit code 1, the reason.
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner2.log', ['-p', 'goal_radius:=-1.0'])
     assert _exit_code(proc) == 1, proc.output()[-3000:]
     assert 'goal_radius' in proc.output() and 'Traceback' not in proc.output()
@@ -171,11 +157,11 @@ def test_invalid_start_up_value_fails_configure(ros_context, node_processes, tmp
       '0.125, 0.6875]'], 4, False),
 ])
 def test_any_horizon_and_an_empty_initial_path(lines, horizon, straight, ros_context,
-                                               node_processes, tmp_path):
+                                               start_installed, tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n' + '\n'.join(lines)
                       + '\n    solver_workers: 1\n')
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner.log', ['--params-file', str(params)])
     life = Lifecycle(ros_context, 'planner', proc)
     plan = life.node.create_client(Plan, '/plan')
@@ -188,7 +174,7 @@ def test_any_horizon_and_an_empty_initial_path(lines, horizon, straight, ros_con
         life.destroy()
 
 
-def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, node_processes,
+def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, start_installed,
                                                                tmp_path):
     """K = 10000 under a 2 s limit (issue 17): the answer says how far the solve got.
 
@@ -196,7 +182,7 @@ def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, node
     (about 0.5 s at K = 10000), so the node's backstop ends the worker: that answer used to
     carry ``iterations`` 0 and ``solve_time`` 0.
     """
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner.log', ['-p', 'solver_workers:=1'])
     life = Lifecycle(ros_context, 'planner', proc)
     plan = life.node.create_client(Plan, '/plan')
@@ -213,13 +199,13 @@ def test_time_limited_answer_carries_iterations_and_solve_time(ros_context, node
         life.destroy()
 
 
-def test_tracker_parameters_carry_their_ranges(ros_context, node_processes, tmp_path):
+def test_tracker_parameters_carry_their_ranges(ros_context, start_installed, tmp_path):
     """``ros2 param describe /tracker <number>`` shows its range (the describe service)."""
     from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import DescribeParameters
     from og_planner.tracker.parameters import PARAMETER_SPECS
     numbers = [s for s in PARAMETER_SPECS if s.kind in ('double', 'integer')]
-    proc = _start('og_planner', 'tracker_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'tracker_node', ros_context.get_domain_id(),
                   tmp_path / 'tracker.log')
     life = Lifecycle(ros_context, 'tracker', proc)
     try:
@@ -248,10 +234,10 @@ def _send_goal(life, client):
     return future.result().accepted
 
 
-def test_tracker_lifecycle_serves_per_state(ros_context, node_processes, tmp_path):
+def test_tracker_lifecycle_serves_per_state(ros_context, start_installed, tmp_path):
     from rclpy.action import ActionClient
     from og_interfaces_msgs.action import Execute
-    proc = _start('og_planner', 'tracker_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'tracker_node', ros_context.get_domain_id(),
                   tmp_path / 'tracker.log', ['-p', 'autostart:=false'])
     life = Lifecycle(ros_context, 'tracker', proc)
     client = ActionClient(life.node, Execute, '/execute')
@@ -288,9 +274,9 @@ def test_tracker_lifecycle_serves_per_state(ros_context, node_processes, tmp_pat
         life.destroy()
 
 
-def test_deactivate_abandons_a_solve_in_progress(ros_context, node_processes, tmp_path):
+def test_deactivate_abandons_a_solve_in_progress(ros_context, start_installed, tmp_path):
     """A long solve running when the planner is deactivated is answered ``inactive`` at once."""
-    proc = _start('og_planner', 'planner_node', ros_context.get_domain_id(), node_processes,
+    proc = start_installed('og_planner', 'planner_node', ros_context.get_domain_id(),
                   tmp_path / 'planner.log', ['-p', 'solver_workers:=1'])
     life = Lifecycle(ros_context, 'planner', proc)
     plan = life.node.create_client(Plan, '/plan')

@@ -34,9 +34,6 @@ from og_planner.ros.node_runner import (
     same_name_count,
 )
 from og_planner.ros.processes import (
-    ExecutableNotFoundError,
-    find_executable,
-    start_node,
     wait_until,
 )
 
@@ -45,17 +42,6 @@ TIMEOUT = 60.0
 UNIQUE = [('og_planner', 'planner_node', 'planner'),
           ('og_planner', 'tracker_node', 'tracker'),
           ('sim_robot', 'sim_robot_node', 'sim_robot')]
-
-
-def _start(package, executable, domain_id, node_processes, log_path, arguments=()):
-    try:
-        find_executable(package, executable)
-    except ExecutableNotFoundError:
-        pytest.skip(f'{executable} not installed (run scripts/setup.sh)')
-    proc = start_node(package, executable, domain_id, ['--ros-args', *arguments],
-                      log_path=log_path)
-    node_processes.append(proc)
-    return proc
 
 
 def _exit_code(proc, timeout=TIMEOUT) -> int:
@@ -70,9 +56,9 @@ def _no_traceback(proc) -> None:
 
 @pytest.mark.parametrize('package, executable, name', UNIQUE)
 def test_a_second_node_of_a_name_refuses_to_start(package, executable, name, ros_context,
-                                                  node_processes, tmp_path):
+                                                  start_installed, tmp_path):
     domain_id = ros_context.get_domain_id()
-    first = _start(package, executable, domain_id, node_processes, tmp_path / 'first.log')
+    first = start_installed(package, executable, domain_id, tmp_path / 'first.log')
     probe = rclpy.create_node('start_test_probe', context=ros_context)
     try:
         def first_seen() -> bool:
@@ -85,7 +71,7 @@ def test_a_second_node_of_a_name_refuses_to_start(package, executable, name, ros
                    TIMEOUT + DISCOVERY_WINDOW, what=f'the first {name} spinning')
         assert first.running(), first.output()[-3000:]
         t0 = time.monotonic()
-        second = _start(package, executable, domain_id, node_processes,
+        second = start_installed(package, executable, domain_id,
                         tmp_path / 'second.log')
         code = _exit_code(second)
         print(f'\nsecond {name} refused after {time.monotonic() - t0:.2f} s')
@@ -138,8 +124,8 @@ def _wait_importing(proc, timeout=TIMEOUT) -> None:
 
 @pytest.mark.parametrize('package, executable, name', UNIQUE)
 def test_sigint_during_start_up_exits_cleanly(package, executable, name, ros_domain_id,
-                                              node_processes, tmp_path):
-    proc = _start(package, executable, ros_domain_id, node_processes, tmp_path / 'node.log')
+                                              start_installed, tmp_path):
+    proc = start_installed(package, executable, ros_domain_id, tmp_path / 'node.log')
     _wait_importing(proc)
     proc.popen.send_signal(2)
     assert _exit_code(proc) == 0, proc.output()[-3000:]
@@ -152,8 +138,8 @@ def test_sigint_during_start_up_exits_cleanly(package, executable, name, ros_dom
     (['-p', 'worker_memory_limit:=300000000'], f'at least {MIN_WORKER_MEMORY_LIMIT}'),
 ])
 def test_unusable_start_up_values_are_refused(arguments, reason, ros_domain_id,
-                                              node_processes, tmp_path):
-    proc = _start('og_planner', 'planner_node', ros_domain_id, node_processes,
+                                              start_installed, tmp_path):
+    proc = start_installed('og_planner', 'planner_node', ros_domain_id,
                   tmp_path / 'planner.log', arguments)
     assert _exit_code(proc) == 1, proc.output()[-3000:]
     assert reason in proc.output(), proc.output()[-3000:]
