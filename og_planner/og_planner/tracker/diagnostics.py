@@ -18,7 +18,9 @@ Rejected measurements are counted by kind (``rejected: <kind>`` and ``rejected: 
 ``replans``, ``replan failures``, ``last replan``), the verdict's NIS window (``window
 NIS``, ``inconsistent NIS windows``) and the NEES against the simulator's
 ``ground_truth_state`` (``last NEES``, ``mean NEES``, ``NEES samples``; ``nan`` when no
-ground truth is published) are values too.
+ground truth is published) are values too, and so are the timed mode's ``execution mode``,
+``fused measurements``, ``late measurements (replayed)`` and ``refused measurements (too
+old)`` (:mod:`og_planner.tracker.timed`; 0 in lockstep).
 - OK otherwise (``executing step t/K`` or the last outcome).
 
 The value ``filter`` names the filter of the current or last execution (``ekf``, ``iekf``
@@ -88,6 +90,8 @@ class TrackerStats:
     failed: int = 0
     last_verdict: str = ''
     replan_latencies: List[float] = field(default_factory=list)
+    execution_mode: str = 'lockstep'
+    timed_counts: Dict[str, int] = field(default_factory=dict)
 
     def begin(self, horizon: int, planned_trace: float, filter_name: str = 'ekf') -> None:
         """Start an execution of ``horizon`` steps.
@@ -112,12 +116,14 @@ class TrackerStats:
         self.inconsistent_windows = 0
         self.goal_rejected_last = False
         self.last_outcome = 'executing'
+        self.execution_mode, self.timed_counts = 'lockstep', {}
 
-    def record_step(self, step: StepRecord, nis_threshold: float) -> None:
+    def record_step(self, step: StepRecord, nis_threshold: float, measured: bool = True) -> None:
         """Record the filter update of a step (:class:`~.record.StepRecord`).
 
         Its NIS, gated or predict-only (not applied), the executed and planned traces (the
         last ones stay when the filter diverged) and its NEES (:meth:`record_nees`) if any.
+        ``measured`` False: a timed step without a measurement (not predict-only).
         """
         outcome = step.outcome
         self.step = step.step
@@ -127,7 +133,7 @@ class TrackerStats:
         if outcome.gated:
             self.gated += 1
             self.run_gated += 1
-        elif not outcome.applied:
+        elif not outcome.applied and measured:
             self.not_updated += 1
             self.run_not_updated += 1
         self.nis_threshold = nis_threshold
@@ -182,6 +188,7 @@ class TrackerStats:
         out['rejected_by_kind'] = dict(self.rejected_by_kind)
         out['run_rejected_by_kind'] = dict(self.run_rejected_by_kind)
         out['replan_latencies'] = list(self.replan_latencies)
+        out['timed_counts'] = dict(self.timed_counts)
         lat = self.replan_latencies
         out['replan_latency_median'] = statistics.median(lat) if lat else float('nan')
         return out
@@ -297,6 +304,10 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
         'mean NEES': (f'{s.run_nees_sum / s.run_nees_count:.6g}' if s.run_nees_count
                       else 'nan'),
         'NEES samples': str(s.run_nees_count),
+        'execution mode': s.execution_mode,
+        'fused measurements': str(s.timed_counts.get('fused', 0)),
+        'late measurements (replayed)': str(s.timed_counts.get('late', 0)),
+        'refused measurements (too old)': str(s.timed_counts.get('refused', 0)),
         **{f'rejected: {k}': str(s.run_rejected_by_kind.get(k, 0)) for k in _KINDS},
         **{f'rejected: {k} (total)': str(s.rejected_by_kind.get(k, 0)) for k in _KINDS},
         'plans received': str(plans_received),

@@ -100,6 +100,8 @@ from og_planner.tracker.parameters import (DEFAULTS, PARAMETER_SPECS, current_re
                                            deprecated_replan_mode)
 from og_planner.tracker.replanning import (execution_loop, execution_policy, replan_message,
                                            service_replanner)
+from og_planner.tracker.publishing import ContinuousOutputs
+from og_planner.tracker.timed import TimedLink
 
 __all__ = ['EVENT_QOS', 'ROBOT_INFO_QOS', 'TrackerNode', 'main']
 
@@ -185,6 +187,12 @@ class TrackerNode(Node):
         # The planner's plan service, for replans (a callback group of its own).
         self._plan_group = MutuallyExclusiveCallbackGroup()
         self._plan_client = self.create_client(Plan, 'plan', callback_group=self._plan_group)
+        # Timed mode (cmd_vel, fusion by stamp) and the continuous outputs (issue 17).
+        self._outputs = ContinuousOutputs(self, self._param('publish_rate'),
+                                          self._param('frame_prefix'), self._param('frame_id'),
+                                          callback_group=self._range_group)
+        self._timed = TimedLink(self, self._cond, self._stats, self._outputs,
+                                self._param('cmd_vel_stamped'), self._range_group)
         self._action_server = ActionServer(
             self, Execute, 'execute', self._execute,
             goal_callback=self._on_goal, cancel_callback=self._on_cancel,
@@ -253,6 +261,8 @@ class TrackerNode(Node):
         if info is not None and self._robot_info_sub.get_publisher_count() > 0 and (
                 mismatch := _mismatch(prepared, info)) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
+        if (why := self._timed.goal_reason(prepared.problem, self._param, info)) is not None:
+            raise Abort(f'invalid goal: {why}', error=False)
         return prepared
 
     def _on_robot_info(self, msg: RobotInfo) -> None:
@@ -299,6 +309,7 @@ class TrackerNode(Node):
             # belief: an empty goal executes the latest plan made from the start belief.
             if int(getattr(msg, 'revision', 0)) == 0:
                 self._latest_plan = msg
+        self._outputs.hold_plan_prior(msg)
         self.get_logger().debug(f'latest plan: {msg.objective or "no objective"}, '
                                 f'{len(msg.beliefs)} beliefs')
 
@@ -316,6 +327,7 @@ class TrackerNode(Node):
         try:
             self._execute_plan(goal_handle, record, cfg)
             success, message = self._conclude(goal_handle, record)
+            message = self._timed.annotate(message)
         except Abort as exc:
             message = str(exc)
             self._stopped(goal_handle, record, exc)
@@ -390,6 +402,9 @@ class TrackerNode(Node):
             raise Abort('internal error: the accepted goal was not prepared')
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
+        if self._timed.mode(cfg['execution_mode'], self.robot_info()) == 'timed':
+            return self._timed.execute(self, goal_handle, prepared, record, cfg, _mismatch)
+        self._timed.release()
         policy = self._begin(prepared, record, cfg)
         self._wait_for_robot(goal_handle, prepared, cfg)
         yaw_index = 2 if prepared.problem.motion_model == 'unicycle' else None
@@ -526,6 +541,7 @@ class TrackerNode(Node):
                       yaw_index: Optional[int]) -> BeliefState:
         """Stamp a recorded step now; publish it on ``executed_belief`` and ``estimate``."""
         step.time_ns = self.get_clock().now().nanoseconds
+        self._outputs.hold_step(step.estimate, step.covariance, yaw_index)
         belief = step_belief(step, frame)
         self._belief_pub.publish(belief)
         self._estimate_pub.publish(pose_with_covariance_to_msg(
@@ -560,7 +576,10 @@ class TrackerNode(Node):
 
     # -- measurements ------------------------------------------------------------------
     def _on_range(self, msg: RangeMeasurement) -> None:
-        for rejection in self._link.on_measurement(*measurement_from_msg(msg)):
+        timed = self._timed.active
+        rejections = (self._timed.on_range(msg) if timed
+                      else self._link.on_measurement(*measurement_from_msg(msg)))
+        for rejection in rejections:
             with self._lock:
                 total = self._stats.record_rejected_measurement(rejection.kind)
             self.get_logger().warning(f'measurement of step {msg.step} rejected ({total} so '

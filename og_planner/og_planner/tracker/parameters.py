@@ -37,6 +37,13 @@ timeouts) before the execution aborts, naming the step. The filter that ran is t
 result's ``filter``, named in its message and in /diagnostics (``filter``). Numbers may be
 given as integers.
 
+Timed mode (issue 17; :mod:`og_planner.tracker.timed`): ``execution_mode`` (auto | lockstep
+| timed; auto follows the robot's ``robot_info.mode``), ``control_rate`` (Hz, 20.0),
+``motion_input`` (commands | odometry), ``history_length`` (s, 1.0), ``cmd_vel_stamped``
+(true: TwistStamped, false: Twist). The continuous outputs
+(:mod:`og_planner.tracker.publishing`): ``publish_rate`` (Hz, 30.0) and ``frame_prefix``
+(""), read at start-up.
+
 ``replan_mode``'s old spelling ``off`` is accepted for one release as ``none``, with a
 deprecation warning the node logs (:func:`deprecated_replan_mode`,
 :func:`current_replan_mode`); so is the boolean false that YAML 1.1 makes of it
@@ -99,6 +106,14 @@ DEFAULTS: Dict[str, Any] = {
     'iekf_max_iterations': DEFAULT_IEKF_MAX_ITERATIONS,
     'iekf_tolerance': DEFAULT_IEKF_TOLERANCE,
     'step_time_budget': 5.0,
+    # timed mode and the continuous outputs (tracker/timed.py, tracker/publishing.py)
+    'execution_mode': 'auto',
+    'control_rate': 20.0,
+    'motion_input': 'commands',
+    'history_length': 1.0,
+    'publish_rate': 30.0,
+    'cmd_vel_stamped': True,
+    'frame_prefix': '',
 }
 
 _DESCRIPTIONS = {
@@ -171,6 +186,24 @@ _DESCRIPTIONS = {
                         'update and the replan trigger; the waits for the measurement and '
                         'for a replan\'s answer have their own timeouts): a step beyond it '
                         'aborts the execution, naming the step; in [0.01, 3600]',
+    'execution_mode': 'how an execution talks to the robot: "lockstep" (ControlCommand on '
+                      'cmd, one RangeMeasurement per step), "timed" (cmd_vel at control_rate, '
+                      'measurements fused by their stamps) or "auto" (the robot_info mode)',
+    'control_rate': 'timed mode: controls per second [Hz] (the single integrator\'s step '
+                    'duration is 1 / control_rate; a unicycle plan\'s dt must equal it); in '
+                    '[0.1, 1000]',
+    'motion_input': 'timed mode: the motion input of the prediction, "commands" (the '
+                    'commanded controls) or "odometry" (the twist on odom, its covariance '
+                    'added through B)',
+    'history_length': 'timed mode: seconds of filter history; a measurement older than the '
+                      'last fused one but within it is fused by rewinding and replaying, an '
+                      'older one is refused and counted; in [0, 60]',
+    'publish_rate': 'rate [Hz] of odometry/filtered and TF map -> odom (also when idle); '
+                    'read at start-up; in [0.1, 1000]',
+    'cmd_vel_stamped': 'timed mode: cmd_vel is geometry_msgs/TwistStamped (true) or '
+                       'geometry_msgs/Twist (false); read at start-up',
+    'frame_prefix': 'prepended to every frame id the tracker publishes (map, odom, base_link '
+                    'and frame_id); read at start-up',
 }
 
 #: Accepted ranges ``(floor, cap)`` [s] of the time parameters (both ends included): the
@@ -205,6 +238,9 @@ NUMBER_RANGES: Dict[str, Tuple[float, float, bool, bool]] = {
     'replan_timeout': (0.01, 3600.0, False, False),
     'replan_max_iterations': (0, 100000, False, False),
     'replan_time_limit': (0.0, 3600.0, False, False),
+    'control_rate': (0.1, 1000.0, False, False),
+    'history_length': (0.0, 60.0, False, False),
+    'publish_rate': (0.1, 1000.0, False, False),
 }
 #: Accepted values of the string choices.
 CHOICES: Dict[str, Tuple[str, ...]] = {
@@ -212,6 +248,8 @@ CHOICES: Dict[str, Tuple[str, ...]] = {
     'nis_band': ('upper', 'both'),
     'replan_mode': ('none', 'every', 'deviation'),
     'replan_on_failure': ('continue', 'abort'),
+    'execution_mode': ('auto', 'lockstep', 'timed'),
+    'motion_input': ('commands', 'odometry'),
 }
 _INTEGER_PARAMS = ('consistency_window', 'replan_period', 'replan_nis_window',
                    'replan_max_iterations')
@@ -287,12 +325,16 @@ def parameter_reason(name: str, value: Any) -> Optional[str]:
             return (f'{name} = {format_value(value)}: must be one of '
                     f'{", ".join(CHOICES[name])}')
         return None
-    if name in ('mahalanobis_gate', 'reset_robot_on_execute'):
+    if name in ('mahalanobis_gate', 'reset_robot_on_execute', 'cmd_vel_stamped'):
         return (None if isinstance(value, bool)
                 else f'{name}: need a boolean, got {format_value(value)}')
     if name == 'frame_id':
         if not isinstance(value, str) or not value.strip():
             return f'frame_id: need a non-empty string, got {format_value(value)}'
+        return None
+    if name == 'frame_prefix':
+        if not isinstance(value, str) or any(c.isspace() for c in value):
+            return f'frame_prefix: need a string without spaces, got {format_value(value)}'
         return None
     if name in _FILTER_PARAMS:
         return filter_parameter_reason(name, value)

@@ -38,7 +38,11 @@ from og_planner.core.execution.record import StepRecord
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.motion_model import MotionModel
 
-__all__ = ["CONTROL_RATE_TOLERANCE", "TimedLoop", "step_outcome", "timed_step_duration"]
+__all__ = ["CONTROL_RATE_TOLERANCE", "NO_MEASUREMENT_REASON", "TimedLoop", "step_outcome",
+           "timed_step_duration"]
+
+#: The reason of the outcome of a control step in which no measurement was fused.
+NO_MEASUREMENT_REASON = "not updated: no measurement in the step"
 
 #: The unicycle plan's ``dt`` must equal ``1 / control_rate`` within this [s].
 CONTROL_RATE_TOLERANCE = 1e-9
@@ -84,7 +88,7 @@ def step_outcome(outcomes: Sequence[UpdateOutcome]) -> UpdateOutcome:
             scipy.linalg.block_diag(*[o.S for o in applied]), "",
             int(sum(o.iterations for o in applied)))
     gated = any(o.gated for o in outcomes)
-    reason = outcomes[-1].reason if outcomes else "not updated: no measurement in the step"
+    reason = outcomes[-1].reason if outcomes else NO_MEASUREMENT_REASON
     return UpdateOutcome(False, gated, math.nan, 0, math.inf, np.zeros(0), np.zeros((0, 0)),
                          reason)
 
