@@ -25,11 +25,10 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.action')
 
-from og_planner.core.planning.plan_result import evaluate  # noqa: E402
-from og_planner.ros.conversions import trajectory_to_msg  # noqa: E402
-from og_planner.ros.processes import (ExecutableNotFoundError, NodeProcess,  # noqa: E402
-                                      find_executable, ros_environment, start_node,
-                                      wait_until)
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.ros.conversions import trajectory_to_msg
+from og_planner.ros.processes import (ExecutableNotFoundError, NodeProcess, find_executable,
+                                      ros_environment, start_node, wait_until)
 
 PEER = Path(__file__).with_name('timed_peer.py')
 _spec = importlib.util.spec_from_file_location('timed_peer', PEER)
@@ -39,9 +38,10 @@ _spec.loader.exec_module(timed_peer)
 WAIT = 60.0
 
 
-def _start_peer(motion_model, domain_id, log_path, seconds=120):
+def _start_peer(motion_model, domain_id, log_path, seconds=120, late=False):
     log = open(log_path, 'wb')
-    popen = subprocess.Popen([sys.executable, str(PEER), motion_model, str(seconds)],
+    popen = subprocess.Popen([sys.executable, str(PEER), motion_model, str(seconds)]
+                             + (['late'] if late else []),
                              stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                              env=ros_environment(domain_id), start_new_session=True)
     return NodeProcess('timed_peer', popen, Path(log_path), log)
@@ -146,12 +146,19 @@ def tracker(ros_domain_id, node_processes, tmp_path):
     return start
 
 
-@pytest.mark.parametrize('motion_model', ['single_integrator', 'unicycle'])
-def test_timed_execution_against_a_timed_robot(motion_model, tracker, ros_domain_id,
+@pytest.mark.parametrize('motion_model, options', [
+    ('single_integrator', {}),
+    ('unicycle', {}),
+    ('unicycle', {'motion_input': 'odometry', 'late': True, 'frame_prefix': 'r1/'}),
+], ids=['single_integrator', 'unicycle', 'odometry-late-prefix'])
+def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, ros_domain_id,
                                                ros_context, node_processes, tmp_path):
     rate = timed_peer.control_rate(motion_model)
-    proc = tracker(control_rate=rate)
-    peer = _start_peer(motion_model, ros_domain_id, tmp_path / 'peer.log')
+    options = dict(options)
+    late = options.pop('late', False)
+    prefix = options.get('frame_prefix', '')
+    proc = tracker(control_rate=rate, **options)
+    peer = _start_peer(motion_model, ros_domain_id, tmp_path / 'peer.log', late=late)
     node_processes.append(peer)
     wait_until(lambda: 'ready' in peer.output() or not peer.running(), WAIT, what='peer ready')
     assert peer.running(), peer.output()
@@ -169,7 +176,13 @@ def test_timed_execution_against_a_timed_robot(motion_model, tracker, ros_domain
         assert re.search(rf'timed at {rate:g} Hz: \d+ measurements fused in order, \d+ late',
                          result.message), result.message
         fused = int(re.search(r'(\d+) measurements fused', result.message).group(1))
-        assert fused >= int(K / rate * 10) - 2  # ranges at 10 Hz over K / rate s
+        n_late = int(re.search(r'(\d+) late', result.message).group(1))
+        refused = int(re.search(r'(\d+) refused', result.message).group(1))
+        # ranges at 10 Hz over K / rate s (a third of them late with "late")
+        assert fused + n_late >= int(K / rate * 10) - 2, result.message
+        if late:
+            assert n_late >= 1 and refused >= 1, result.message
+            assert f'motion input {options["motion_input"]}' in result.message
         ratio = sum(result.executed_traces[1:]) / sum(result.planned_traces[1:])
         assert np.isfinite(ratio) and ratio > 0
         final = np.array(result.executed_beliefs[-1].mean)
@@ -185,11 +198,12 @@ def test_timed_execution_against_a_timed_robot(motion_model, tracker, ros_domain
         wait_until(lambda: time.monotonic() - t0 >= 2.0, 5.0, what='2 s of idle outputs')
         odometry = observer.since('odometry', t0)
         tf = [t for m in observer.since('tf', t0) for t in m.transforms
-              if t.header.frame_id == 'map' and t.child_frame_id == 'odom']
+              if t.header.frame_id == prefix + 'map' and t.child_frame_id == prefix + 'odom']
         assert len(odometry) >= 20, len(odometry)
         assert len(tf) >= 20, len(tf)
         last = odometry[-1]
-        assert last.header.frame_id == 'map' and last.child_frame_id == 'base_link'
+        assert last.header.frame_id == prefix + 'map'
+        assert last.child_frame_id == prefix + 'base_link'
         cov = np.reshape(last.pose.covariance, (6, 6))
         assert cov[0, 0] > 0 and cov[1, 1] > 0
         if motion_model == 'unicycle':

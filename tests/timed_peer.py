@@ -1,7 +1,7 @@
 """A small timed robot for the cross-process test of the tracker's timed mode.
 
-``python timed_peer.py <single_integrator|unicycle> <seconds>``: a node ``timed_peer`` that
-behaves as a base driver in timed mode, with the core's model and no noise:
+``python timed_peer.py <single_integrator|unicycle> <seconds> [late]``: a node
+``timed_peer`` that behaves as a base driver in timed mode, with the core's model and no noise:
 
 - subscribes ``cmd_vel`` (``geometry_msgs/msg/TwistStamped``) and integrates the twist it
   received last at 100 Hz over the elapsed time (the core model over part of a step,
@@ -13,14 +13,18 @@ behaves as a base driver in timed mode, with the core's model and no noise:
   ``ground_truth_state`` (``BeliefState``, stamped) at 100 Hz and ``robot_info`` (latched,
   mode ``timed``) once.
 
-Prints ``ready`` when its endpoints exist; exits after ``seconds``. :func:`problem` is the
-planning problem of each model (the test plans with the same one).
+With ``late`` every third range message is published 0.15 s after its sample (its stamp
+unchanged: late, inside the tracker's history) and one, after the third command, is
+stamped 2 s in the past (older than the history: refused). Prints ``ready`` when its
+endpoints exist; exits after ``seconds``. :func:`problem` is the planning problem of each
+model (the test plans with the same one).
 """
 import sys
 import time
 
 import numpy as np
 import rclpy
+import rclpy.duration
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
@@ -91,7 +95,7 @@ def _robot_info(p: PlanningProblem, stamp) -> RobotInfo:
 class TimedPeer:
     """The node (module docstring)."""
 
-    def __init__(self, motion_model: str) -> None:
+    def __init__(self, motion_model: str, late: bool = False) -> None:
         self.problem = p = problem(motion_model)
         self.motion, self.obs = p.motion(), p.observation()
         self.step = self.motion.step_duration(control_rate(motion_model))
@@ -100,6 +104,9 @@ class TimedPeer:
         self.u = np.zeros(self.motion.n_u)
         self.twist = (0.0, 0.0, 0.0)
         self.integrations = 0
+        self.late, self.measurements, self.pending = late, 0, []
+        self.commands = 0
+        self.sent_old = False
         self.last = time.monotonic()
         self.kinds = [str(k) for k in getattr(self.obs, 'row_kinds', [p.observation_model] *
                                                self.obs.n_z)]
@@ -117,9 +124,11 @@ class TimedPeer:
         if 'bearing' in self.kinds:
             node.create_timer(1.0 / BEARING_RATE, lambda: self.measure('bearing'))
         node.create_timer(1.0 / ODOM_RATE, self.publish_odom)
+        node.create_timer(0.01, self.publish_pending)
 
     def on_cmd(self, msg: TwistStamped) -> None:
         self.integrate()  # up to now with the previous command
+        self.commands += 1
         t = msg.twist
         self.twist = (t.linear.x, t.linear.y, t.angular.z)
         if self.motion.name == 'unicycle':
@@ -147,8 +156,28 @@ class TimedPeer:
                                kinds=[kind] * len(rows),
                                landmark_ids=[self.landmarks[r] for r in rows],
                                values=flat(self.obs.h(self.x)[rows]), variances=[0.0] * len(rows))
-        msg.header.stamp, msg.header.frame_id = self.node.get_clock().now().to_msg(), 'base_link'
-        self.range_pub.publish(msg)
+        now = self.node.get_clock().now()
+        msg.header.stamp, msg.header.frame_id = now.to_msg(), 'base_link'
+        self.measurements += 1
+        if self.late and not self.sent_old and self.commands >= 3:
+            self.sent_old = True
+            old = RangeMeasurement(step=msg.step, model=msg.model, kinds=msg.kinds,
+                                   landmark_ids=msg.landmark_ids, values=msg.values,
+                                   variances=msg.variances)
+            old.header.stamp = (now - rclpy.duration.Duration(seconds=2.0)).to_msg()
+            old.header.frame_id = 'base_link'
+            self.range_pub.publish(old)
+        if self.late and self.measurements % 3 == 0:
+            self.pending.append((time.monotonic() + 0.15, msg))
+        else:
+            self.range_pub.publish(msg)
+
+    def publish_pending(self) -> None:
+        now = time.monotonic()
+        due = [m for t, m in self.pending if t <= now]
+        self.pending = [(t, m) for t, m in self.pending if t > now]
+        for msg in due:
+            self.range_pub.publish(msg)
 
     def publish_odom(self) -> None:
         self.integrate()
@@ -167,7 +196,7 @@ class TimedPeer:
 def main() -> int:
     motion_model, seconds = sys.argv[1], float(sys.argv[2])
     rclpy.init()
-    peer = TimedPeer(motion_model)
+    peer = TimedPeer(motion_model, late='late' in sys.argv[3:])
     print('ready', flush=True)
     end = time.monotonic() + seconds
     try:
