@@ -5,7 +5,8 @@ core model at 100 Hz, publishes stamped ranges at 10 Hz (bearings at 5 Hz when t
 has them), odometry at 50 Hz and its stamped ground truth, and says ``mode: timed`` in
 ``robot_info``; the tracker (``execution_mode`` auto) runs the plan at 20 Hz. Checks: the
 execution succeeds with one entry per control step, the result's message reports the
-executed/planned traces and the timed counts, ``/diagnostics`` the NEES; while idle,
+executed/planned traces and the timed counts, ``/diagnostics`` the NEES; with
+``use_sim_time`` every stamp is the robot's ``/clock``; while idle,
 ``odometry/filtered`` (frame ``map``, child ``base_link``) and TF ``map -> odom`` arrive at
 >= 10 Hz, ``map -> odom`` being the identity for this robot (its odometry is exact). A
 unicycle plan whose ``dt`` is not ``1 / control_rate`` is rejected naming both. (The
@@ -38,10 +39,10 @@ _spec.loader.exec_module(timed_peer)
 WAIT = 60.0
 
 
-def _start_peer(motion_model, domain_id, log_path, seconds=120, late=False):
+def _start_peer(motion_model, domain_id, log_path, seconds=120, late=False, sim_time=False):
     log = open(log_path, 'wb')
     popen = subprocess.Popen([sys.executable, str(PEER), motion_model, str(seconds)]
-                             + (['late'] if late else []),
+                             + (['late'] if late else []) + (['sim_time'] if sim_time else []),
                              stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                              env=ros_environment(domain_id), start_new_session=True)
     return NodeProcess('timed_peer', popen, Path(log_path), log)
@@ -150,15 +151,18 @@ def tracker(ros_domain_id, node_processes, tmp_path):
     ('single_integrator', {}),
     ('unicycle', {}),
     ('unicycle', {'motion_input': 'odometry', 'late': True, 'frame_prefix': 'r1/'}),
-], ids=['single_integrator', 'unicycle', 'odometry-late-prefix'])
+    ('single_integrator', {'use_sim_time': True}),
+], ids=['single_integrator', 'unicycle', 'odometry-late-prefix', 'sim-time'])
 def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, ros_domain_id,
                                                ros_context, node_processes, tmp_path):
     rate = timed_peer.control_rate(motion_model)
     options = dict(options)
     late = options.pop('late', False)
     prefix = options.get('frame_prefix', '')
+    sim_time = bool(options.get('use_sim_time'))
     proc = tracker(control_rate=rate, **options)
-    peer = _start_peer(motion_model, ros_domain_id, tmp_path / 'peer.log', late=late)
+    peer = _start_peer(motion_model, ros_domain_id, tmp_path / 'peer.log', late=late,
+                       sim_time=sim_time)
     node_processes.append(peer)
     wait_until(lambda: 'ready' in peer.output() or not peer.running(), WAIT, what='peer ready')
     assert peer.running(), peer.output()
@@ -210,6 +214,12 @@ def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, r
             assert cov[5, 5] > 0
         else:
             assert np.all(cov[5] == 0.0) and np.all(cov[:, 5] == 0.0)
+        stamp = last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec
+        if sim_time:  # the peer's /clock, not the wall clock
+            assert timed_peer.SIM_START <= stamp < timed_peer.SIM_START + 300.0, stamp
+            assert result.executed_beliefs[-1].header.stamp.sec >= timed_peer.SIM_START
+        else:
+            assert abs(stamp - time.time()) < 60.0
         m2o = tf[-1].transform
         assert abs(m2o.translation.x) < 0.05 and abs(m2o.translation.y) < 0.05
     finally:

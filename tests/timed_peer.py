@@ -1,6 +1,6 @@
 """A small timed robot for the cross-process test of the tracker's timed mode.
 
-``python timed_peer.py <single_integrator|unicycle> <seconds> [late]``: a node
+``python timed_peer.py <single_integrator|unicycle> <seconds> [late] [sim_time]``: a node
 ``timed_peer`` that behaves as a base driver in timed mode, with the core's model and no noise:
 
 - subscribes ``cmd_vel`` (``geometry_msgs/msg/TwistStamped``) and integrates the twist it
@@ -17,7 +17,9 @@ With ``late`` every third range message is published 0.15 s after its sample (it
 unchanged: late, inside the tracker's history) and one, after the third command, is
 stamped 2 s in the past (older than the history: refused). Prints ``ready`` when its
 endpoints exist; exits after ``seconds``. :func:`problem` is the planning problem of each
-model (the test plans with the same one).
+model (the test plans with the same one). With ``sim_time`` it publishes ``/clock``
+(``rosgraph_msgs/msg/Clock``, 100 Hz) starting at :data:`SIM_START` s and stamps everything
+with that clock.
 """
 import sys
 import time
@@ -25,6 +27,7 @@ import time
 import numpy as np
 import rclpy
 import rclpy.duration
+import rclpy.time
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
@@ -39,6 +42,8 @@ from og_planner.ros.field_values import flat
 
 #: The tracker's control rate in the test [Hz] (single integrator).
 CONTROL_RATE = 20.0
+#: The simulated clock's start [s] (option ``sim_time``).
+SIM_START = 1000.0
 #: Steps of the unicycle plan (dt = 1 s).
 UNICYCLE_STEPS = 5
 #: Rates of the peer [Hz].
@@ -95,7 +100,7 @@ def _robot_info(p: PlanningProblem, stamp) -> RobotInfo:
 class TimedPeer:
     """The node (module docstring)."""
 
-    def __init__(self, motion_model: str, late: bool = False) -> None:
+    def __init__(self, motion_model: str, late: bool = False, sim_time: bool = False) -> None:
         self.problem = p = problem(motion_model)
         self.motion, self.obs = p.motion(), p.observation()
         self.step = self.motion.step_duration(control_rate(motion_model))
@@ -125,6 +130,18 @@ class TimedPeer:
             node.create_timer(1.0 / BEARING_RATE, lambda: self.measure('bearing'))
         node.create_timer(1.0 / ODOM_RATE, self.publish_odom)
         node.create_timer(0.01, self.publish_pending)
+        self.sim_time, self.started = sim_time, time.monotonic()
+        if sim_time:
+            from rosgraph_msgs.msg import Clock
+            self.clock_pub = node.create_publisher(Clock, '/clock', 10)
+            node.create_timer(0.01, lambda: self.clock_pub.publish(Clock(clock=self.now())))
+
+    def now(self):
+        """Return the stamp of now: the node's clock, or the simulated one (``sim_time``)."""
+        if not self.sim_time:
+            return self.node.get_clock().now().to_msg()
+        t = SIM_START + time.monotonic() - self.started
+        return rclpy.time.Time(nanoseconds=int(t * 1e9)).to_msg()
 
     def on_cmd(self, msg: TwistStamped) -> None:
         self.integrate()  # up to now with the previous command
@@ -146,7 +163,7 @@ class TimedPeer:
         self.integrations += 1
         truth = BeliefState(step=self.integrations, mean=flat(self.x),
                             covariance=[0.0] * (self.x.size ** 2))
-        truth.header.stamp, truth.header.frame_id = self.node.get_clock().now().to_msg(), 'map'
+        truth.header.stamp, truth.header.frame_id = self.now(), 'map'
         self.truth_pub.publish(truth)
 
     def measure(self, kind: str) -> None:
@@ -156,7 +173,7 @@ class TimedPeer:
                                kinds=[kind] * len(rows),
                                landmark_ids=[self.landmarks[r] for r in rows],
                                values=flat(self.obs.h(self.x)[rows]), variances=[0.0] * len(rows))
-        now = self.node.get_clock().now()
+        now = rclpy.time.Time.from_msg(self.now())
         msg.header.stamp, msg.header.frame_id = now.to_msg(), 'base_link'
         self.measurements += 1
         if self.late and not self.sent_old and self.commands >= 3:
@@ -182,7 +199,7 @@ class TimedPeer:
     def publish_odom(self) -> None:
         self.integrate()
         msg = Odometry()
-        msg.header.stamp, msg.header.frame_id = self.node.get_clock().now().to_msg(), 'odom'
+        msg.header.stamp, msg.header.frame_id = self.now(), 'odom'
         msg.child_frame_id = 'base_link'
         msg.pose.pose.position.x, msg.pose.pose.position.y = float(self.x[0]), float(self.x[1])
         yaw = float(self.x[2]) if self.x.size > 2 else 0.0
@@ -196,7 +213,8 @@ class TimedPeer:
 def main() -> int:
     motion_model, seconds = sys.argv[1], float(sys.argv[2])
     rclpy.init()
-    peer = TimedPeer(motion_model, late='late' in sys.argv[3:])
+    peer = TimedPeer(motion_model, late='late' in sys.argv[3:],
+                     sim_time='sim_time' in sys.argv[3:])
     print('ready', flush=True)
     end = time.monotonic() + seconds
     try:
