@@ -1012,3 +1012,55 @@ def test_replans_that_succeed_and_fail_are_both_reported(graph):
     said = [graph.tracker._report_replan(record, ev, aborting=False) for ev in events]
     assert [event for event, _message in said] == ['replanned', 'replan_failed', 'replanned']
     assert 'failed: no answer; continuing on revision 1' in said[1][1]
+
+
+def test_lockstep_outputs_odometry_filtered_and_map_to_odom_while_idle(graph, robot):
+    """Issue 17: odometry/filtered and TF map -> odom at publish_rate, also in lockstep.
+
+    After a lockstep execution the tracker publishes the last executed belief at ~30 Hz
+    while idle: frame ``map``, child ``base_link``, the x, y covariance of the last belief
+    (the single integrator: a zero yaw row); without robot odometry ``map -> odom`` is the
+    estimated pose itself.
+    """
+    from nav_msgs.msg import Odometry
+    from tf2_msgs.msg import TFMessage
+
+    odometry, tf = [], []
+    subs = [graph.client_node.create_subscription(
+                Odometry, 'odometry/filtered', lambda m: odometry.append(m), 10),
+            graph.client_node.create_subscription(TFMessage, '/tf', lambda m: tf.extend(
+                t for t in m.transforms if t.child_frame_id == 'odom'), 100)]
+    try:
+        result = graph.execute(graph.plan_msg())
+        assert result.success, result.message
+        odometry.clear()
+        tf.clear()
+        t0 = time.monotonic()
+        wait_until(lambda: time.monotonic() - t0 >= 1.0, 5.0, what='1 s idle')
+        n_odom, n_tf = len(odometry), len(tf)
+        assert n_odom >= 10 and n_tf >= 10, (n_odom, n_tf)
+        last, K = odometry[-1], graph.problem.horizon
+        assert last.header.frame_id == 'map' and last.child_frame_id == 'base_link'
+        final = result.executed_beliefs[-1]
+        assert last.pose.pose.position.x == pytest.approx(final.mean[0], abs=1e-12)
+        cov = np.reshape(last.pose.covariance, (6, 6))
+        np.testing.assert_allclose(cov[:2, :2], np.reshape(final.covariance, (2, 2)),
+                                   atol=1e-12)
+        assert np.all(cov[5] == 0.0) and np.all(cov[:, 5] == 0.0)
+        assert tf[-1].header.frame_id == 'map'
+        assert tf[-1].transform.translation.x == pytest.approx(final.mean[0], abs=1e-12)
+        assert final.step == K
+    finally:
+        for sub in subs:
+            graph.client_node.destroy_subscription(sub)
+
+
+def test_timed_parameters_are_validated(graph):
+    """The timed-mode parameters: choices and ranges are refused with a reason."""
+    for name, value in (('execution_mode', 'sometimes'), ('motion_input', 'imu'),
+                        ('control_rate', 0.0), ('history_length', -1.0),
+                        ('frame_prefix', 'a b')):
+        results = graph.tracker.set_parameters([Parameter(name, value=value)])
+        assert not results[0].successful and name in results[0].reason, results[0].reason
+    graph.set_params(execution_mode='lockstep', control_rate=10.0, history_length=2.0)
+    graph.set_params(execution_mode='auto', control_rate=20.0, history_length=1.0)
