@@ -244,3 +244,68 @@ def test_unicycle_dt_other_than_the_control_period_is_rejected(tracker, ros_doma
         assert 'dt = 1 s is not 1 / control_rate = 0.05 s' in reason, reason
     finally:
         observer.close()
+
+
+@pytest.mark.parametrize('motion_model', ['single_integrator', 'unicycle'])
+def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id, ros_context,
+                                                    node_processes, tmp_path):
+    """The installed tracker and ``sim_robot_node`` in ``mode: timed`` (noise off).
+
+    sim_robot integrates ``cmd_vel`` at 100 Hz, publishes ranges at 10 Hz (stamped with the
+    sample time), odometry and TF ``odom -> base_link`` at 50 Hz (dead reckoning from the
+    identity at its start) and its stamped ground truth; the tracker (``execution_mode``
+    auto) executes the plan and then publishes ``odometry/filtered`` and ``map -> odom``
+    while idle: ``map -> odom`` is the robot's start pose (its exact odometry began there).
+    The unicycle runs at 1 Hz (the plan's dt, see the module docstring), so sim_robot holds
+    a command for ``cmd_timeout`` = 2 s.
+    """
+    from og_planner.demo.graph import write_params_file
+
+    for package, exe in (('og_planner', 'tracker_node'), ('sim_robot', 'sim_robot_node')):
+        try:
+            find_executable(package, exe)
+        except ExecutableNotFoundError:
+            pytest.skip(f'{exe} not installed (run scripts/setup.sh)')
+    problem = timed_peer.problem(motion_model)
+    rate = timed_peer.control_rate(motion_model)
+    params = write_params_file(problem, tmp_path / 'params.yaml', {
+        'sim_robot': {'mode': 'timed', 'rate_hz': 100.0, 'control_rate': rate,
+                      'simulate_noise': False, 'range_rate': 10.0, 'odom_rate': 50.0,
+                      'cmd_timeout': 2.0},
+        'tracker': {'reset_robot_on_execute': False, 'measurement_timeout': 20.0,
+                    'ready_timeout': WAIT, 'diagnostics_period': 0.2, 'control_rate': rate},
+    })
+    procs = {}
+    for package, exe in (('sim_robot', 'sim_robot_node'), ('og_planner', 'tracker_node')):
+        procs[exe] = start_node(package, exe, ros_domain_id, ['--ros-args', '--params-file',
+                                                            str(params)],
+                                log_path=tmp_path / f'{exe}.log')
+        node_processes.append(procs[exe])
+    observer = Observer(ros_context)
+    try:
+        assert observer.client.wait_for_server(timeout_sec=WAIT)
+        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
+                                             'robot ready') == 'true', WAIT,
+                   what='the tracker has the robot_info')
+        result = observer.execute(_plan_msg(problem))
+        logs = '\n'.join(p.output()[-2000:] for p in procs.values())
+        assert result is not None, logs
+        assert result.success, result.message + '\n' + logs
+        K = problem.horizon
+        assert [b.step for b in result.executed_beliefs] == list(range(K + 1))
+        assert re.search(rf'timed at {rate:g} Hz: (\d+) measurements fused', result.message)
+        final = np.array(result.executed_beliefs[-1].mean)
+        assert np.linalg.norm(final[:2] - problem.goal) <= problem.goal_radius
+        t0 = time.monotonic()
+        wait_until(lambda: time.monotonic() - t0 >= 2.0, 5.0, what='2 s of idle outputs')
+        odometry = observer.since('odometry', t0)
+        tf = [t for m in observer.since('tf', t0) for t in m.transforms
+              if t.header.frame_id == 'map' and t.child_frame_id == 'odom']
+        assert len(odometry) >= 20 and len(tf) >= 20, (len(odometry), len(tf))
+        m2o = tf[-1].transform.translation
+        start = problem.start_mean
+        assert abs(m2o.x - start[0]) < 0.05 and abs(m2o.y - start[1]) < 0.05, (m2o, start)
+        diag = observer.since('diagnostics', 0.0)
+        assert _diagnostic_value(diag, 'execution mode') == 'timed'
+    finally:
+        observer.close()
