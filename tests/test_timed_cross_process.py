@@ -170,6 +170,9 @@ def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, r
     observer = Observer(ros_context)
     try:
         assert observer.client.wait_for_server(timeout_sec=WAIT)
+        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
+                                             'robot ready') == 'true', WAIT,
+                   what='the tracker has the robot_info')
         plan = _plan_msg(problem)
         result = observer.execute(plan)
         assert result is not None, proc.output()
@@ -256,8 +259,8 @@ def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id,
     identity at its start) and its stamped ground truth; the tracker (``execution_mode``
     auto) executes the plan and then publishes ``odometry/filtered`` and ``map -> odom``
     while idle: ``map -> odom`` is the robot's start pose (its exact odometry began there).
-    The unicycle runs at 1 Hz (the plan's dt, see the module docstring), so sim_robot holds
-    a command for ``cmd_timeout`` = 2 s.
+    The unicycle runs at 1 Hz (the plan's dt, see the module docstring): the tracker
+    re-publishes the held command every 0.1 s, within sim_robot's ``cmd_timeout`` (0.5 s).
     """
     from og_planner.demo.graph import write_params_file
 
@@ -270,8 +273,7 @@ def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id,
     rate = timed_peer.control_rate(motion_model)
     params = write_params_file(problem, tmp_path / 'params.yaml', {
         'sim_robot': {'mode': 'timed', 'rate_hz': 100.0, 'control_rate': rate,
-                      'simulate_noise': False, 'range_rate': 10.0, 'odom_rate': 50.0,
-                      'cmd_timeout': 2.0},
+                      'simulate_noise': False, 'range_rate': 10.0, 'odom_rate': 50.0},
         'tracker': {'reset_robot_on_execute': False, 'measurement_timeout': 20.0,
                     'ready_timeout': WAIT, 'diagnostics_period': 0.2, 'control_rate': rate},
     })
@@ -307,5 +309,25 @@ def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id,
         assert abs(m2o.x - start[0]) < 0.05 and abs(m2o.y - start[1]) < 0.05, (m2o, start)
         diag = observer.since('diagnostics', 0.0)
         assert _diagnostic_value(diag, 'execution mode') == 'timed'
+    finally:
+        observer.close()
+
+
+def test_a_goal_sent_before_the_robot_is_up_runs_timed(tracker, ros_domain_id, ros_context,
+                                                        node_processes, tmp_path):
+    """``execution_mode`` auto decides on the robot_info that arrives after the goal."""
+    tracker()
+    observer = Observer(ros_context)
+    try:
+        assert observer.client.wait_for_server(timeout_sec=WAIT)
+        problem = timed_peer.problem('single_integrator')
+        future = observer.client.send_goal_async(observer.Execute.Goal(plan=_plan_msg(problem)))
+        handle = observer._wait(future, 'goal response')
+        assert handle.accepted
+        peer = _start_peer('single_integrator', ros_domain_id, tmp_path / 'peer.log')
+        node_processes.append(peer)
+        result = observer._wait(handle.get_result_async(), 'result').result
+        assert result.success, result.message
+        assert 'timed at 20 Hz' in result.message, result.message
     finally:
         observer.close()

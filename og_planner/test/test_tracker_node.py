@@ -127,7 +127,7 @@ class SimRobot(SimRobotNode):
         if not self.mute:
             super()._on_command(msg)
 
-    def _publish_step(self, result) -> None:
+    def _publish_step(self, result, *args) -> None:
         if self.inject is not None and result.measurement is not None:
             for fake in self.inject(result.measurement):
                 self._range_pub.publish(self._range_msg(fake, None))
@@ -139,7 +139,7 @@ class SimRobot(SimRobotNode):
                 replace(m, values=np.full(len(m.values), np.nan)), None))
             if self.after_nan is not None:
                 self.after_nan(m.step)
-        super()._publish_step(result)
+        super()._publish_step(result, *args)
 
     def _range_msg(self, measurement, stamp) -> RangeMeasurement:
         if self.reverse:
@@ -1019,8 +1019,8 @@ def test_lockstep_outputs_odometry_filtered_and_map_to_odom_while_idle(graph, ro
 
     After a lockstep execution the tracker publishes the last executed belief at ~30 Hz
     while idle: frame ``map``, child ``base_link``, the x, y covariance of the last belief
-    (the single integrator: a zero yaw row); without robot odometry ``map -> odom`` is the
-    estimated pose itself.
+    (the single integrator: a zero yaw row); ``map -> odom`` = estimate * odometry^-1 is
+    the robot's start (its noise-free odometry dead-reckons from the identity at the reset).
     """
     from nav_msgs.msg import Odometry
     from tf2_msgs.msg import TFMessage
@@ -1048,7 +1048,9 @@ def test_lockstep_outputs_odometry_filtered_and_map_to_odom_while_idle(graph, ro
                                    atol=1e-12)
         assert np.all(cov[5] == 0.0) and np.all(cov[:, 5] == 0.0)
         assert tf[-1].header.frame_id == 'map'
-        assert tf[-1].transform.translation.x == pytest.approx(final.mean[0], abs=1e-12)
+        start = graph.problem.start_mean
+        assert tf[-1].transform.translation.x == pytest.approx(start[0], abs=1e-9)
+        assert tf[-1].transform.translation.y == pytest.approx(start[1], abs=1e-9)
         assert final.step == K
     finally:
         for sub in subs:

@@ -402,7 +402,7 @@ class TrackerNode(Node):
             raise Abort('internal error: the accepted goal was not prepared')
         if prepared.from_latest:
             self.get_logger().info('empty goal: executing the latest published plan')
-        if self._timed.mode(cfg['execution_mode'], self.robot_info()) == 'timed':
+        if self._timed.resolve_mode(self, goal_handle, cfg) == 'timed':
             return self._timed.execute(self, goal_handle, prepared, record, cfg, _mismatch)
         self._timed.release()
         policy = self._begin(prepared, record, cfg)

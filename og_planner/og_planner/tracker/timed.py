@@ -13,8 +13,9 @@ steps (the core's :class:`~og_planner.core.execution.timed.TimedLoop`):
   to the tick, published on ``cmd_vel`` (``geometry_msgs/msg/TwistStamped``, or ``Twist``
   with ``cmd_vel_stamped: false``; frame ``base_link``; unicycle ``linear.x = v``,
   ``angular.z = omega``, single integrator ``linear.x, linear.y = u / step_duration``;
-  reliable, depth 10); after the last step a zero twist (also when the execution stops
-  early);
+  reliable, depth 10), re-published every :data:`CMD_REFRESH` s until the next tick (a
+  base driver's command timeout); after the last step a zero twist (also when the
+  execution stops early);
 - every ``range`` message (``RangeMeasurement``) is fused at its ``header.stamp``, its
   rows found by (landmark id, kind) (``kinds`` empty: the model's kind;
   :func:`~og_planner.core.estimation.stamped.stamped_rows`), after the checks of the
@@ -61,7 +62,7 @@ from og_planner.tracker.goals import execution_feedback
 from og_planner.tracker.lockstep import Abort, LockstepTimeout, Rejection, missing_for_ready
 from og_planner.tracker.publishing import ContinuousOutputs, twist_of_control
 
-__all__ = ['CMD_VEL_QOS', 'EXECUTION_MODES', 'TimedLink', 'twist_control']
+__all__ = ['CMD_REFRESH', 'CMD_VEL_QOS', 'EXECUTION_MODES', 'TimedLink', 'twist_control']
 
 #: Values of the tracker's ``execution_mode``.
 EXECUTION_MODES = ('auto', 'lockstep', 'timed')
@@ -71,6 +72,10 @@ CMD_VEL_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                          durability=QoSDurabilityPolicy.VOLATILE)
 _TRUTH_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                         durability=QoSDurabilityPolicy.VOLATILE)
+#: Seconds between re-publications of the held command between ticks, so that a base
+#: driver's command timeout (sim_robot's ``cmd_timeout``, 0.5 s) does not zero it at a slow
+#: control rate (the command and the motion input stay those of the tick).
+CMD_REFRESH = 0.1
 #: Ground-truth states kept by stamp (2 s at 100 Hz).
 _TRUTH_KEPT = 200
 
@@ -145,6 +150,7 @@ class TimedLink:
         self._last_valid = 0.0
         self._rejected = 0
         self._last_summary: Optional[str] = None
+        self._sent_at = -math.inf
 
     # -- the mode -------------------------------------------------------------------
     @staticmethod
@@ -153,6 +159,26 @@ class TimedLink:
         if execution_mode in ('lockstep', 'timed'):
             return execution_mode
         return 'timed' if robot_info is not None and robot_info.mode == 'timed' else 'lockstep'
+
+    def resolve_mode(self, node: Any, goal_handle: Any, cfg: Dict[str, Any]) -> str:
+        """Return the mode of an execution about to run (``timed`` or ``lockstep``).
+
+        With ``execution_mode`` auto and no ``robot_info`` yet, waits for one first, within
+        the lockstep readiness handshake's wait (``ready_timeout``, the same message when
+        it times out).
+        """
+        if cfg['execution_mode'] == 'auto' and node.robot_info() is None:
+            def missing() -> List[str]:
+                if node._robot_info is not None:
+                    return []
+                return missing_for_ready(node._cmd_pub.get_subscription_count(),
+                                         node._range_sub.get_publisher_count(),
+                                         node._robot_info,
+                                         node._robot_info_sub.get_publisher_count())
+            node._link.wait_ready(missing, cfg['ready_timeout'], lambda: node._interrupted(
+                goal_handle, 'canceled while waiting for the robot',
+                'the tracker is shutting down'))
+        return self.mode(cfg['execution_mode'], node.robot_info())
 
     def goal_reason(self, problem: Any, param: Callable[[str], Any], robot_info: Any
                     ) -> Optional[str]:
@@ -185,6 +211,7 @@ class TimedLink:
         return self._node.get_clock().now().nanoseconds * 1e-9
 
     def _send(self, u: np.ndarray) -> None:
+        self._sent_at = self._now()
         vx, vy, wz = twist_of_control(u, self._motion_model, self._step_duration)
         twist = Twist()
         twist.linear.x, twist.linear.y, twist.angular.z = vx, vy, wz
@@ -284,6 +311,8 @@ class TimedLink:
                         f'({self._rejected} rejected)', step=t)
                 if now >= due:
                     return
+                if t and now - self._sent_at >= CMD_REFRESH:  # the held command, again
+                    self._send(self._loop.last_control)
                 self._cond.wait(timeout=min(0.005, max(0.0, due - now)))
 
     def _tick(self, node: Any, goal_handle: Any, record: Any, monitor: ConsistencyMonitor,
