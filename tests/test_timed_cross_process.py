@@ -331,3 +331,37 @@ def test_a_goal_sent_before_the_robot_is_up_runs_timed(tracker, ros_domain_id, r
         assert 'timed at 20 Hz' in result.message, result.message
     finally:
         observer.close()
+
+
+def test_cancel_stops_the_robot_with_a_zero_twist(tracker, ros_domain_id, ros_context,
+                                                  node_processes, tmp_path):
+    """A canceled timed execution ends with a zero ``cmd_vel`` (the robot stops)."""
+    from action_msgs.msg import GoalStatus
+    from geometry_msgs.msg import TwistStamped
+
+    tracker(control_rate=timed_peer.control_rate('unicycle'))
+    peer = _start_peer('unicycle', ros_domain_id, tmp_path / 'peer.log')
+    node_processes.append(peer)
+    observer = Observer(ros_context)
+    twists = []
+    observer.node.create_subscription(TwistStamped, 'cmd_vel', observer._keep(twists), 10)
+    try:
+        assert observer.client.wait_for_server(timeout_sec=WAIT)
+        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
+                                             'robot ready') == 'true', WAIT,
+                   what='the tracker has the robot_info')
+        goal = observer.Execute.Goal(plan=_plan_msg(timed_peer.problem('unicycle')))
+        handle = observer._wait(observer.client.send_goal_async(goal), 'goal response')
+        assert handle.accepted
+        wait_until(lambda: any(m.twist.linear.x > 0.0 for _, m in list(twists)), WAIT,
+                   what='the robot driven')
+        observer._wait(handle.cancel_goal_async(), 'cancel response')
+        wrapped = observer._wait(handle.get_result_async(), 'result')
+        assert wrapped.status == GoalStatus.STATUS_CANCELED, wrapped.result.message
+        wait_until(lambda: list(twists)[-1][1].twist.linear.x == 0.0, WAIT,
+                   what='a zero twist last')
+        last = list(twists)[-1][1].twist
+        assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
+        assert list(twists)[-1][1].header.frame_id == 'base_link'
+    finally:
+        observer.close()

@@ -205,3 +205,28 @@ def test_bad_construction_is_refused():
         StampedFusion(_ekf(problem), 0.0, 0.0)
     with pytest.raises(ProblemError, match='history_length'):
         StampedFusion(_ekf(problem), 0.0, 0.05, history_length=-1.0)
+
+
+def test_rows_of_a_model_of_several_kinds():
+    """A range + bearing model (``row_kinds`` / ``row_landmarks``, as on obs-rows)."""
+    class RangeBearing:
+        kind = 'range_bearing'
+        landmark_ids = np.array([7, 3])
+        row_kinds = np.array(['range', 'range', 'bearing', 'bearing'])
+        row_landmarks = np.array([0, 1, 0, 1])
+
+    obs = RangeBearing()
+    rows = stamped_rows(obs, [3, 7, 3], ['bearing', 'range', 'range'], 'range_bearing')
+    np.testing.assert_array_equal(rows, [3, 0, 1])
+    with pytest.raises(MeasurementError, match='unknown'):
+        stamped_rows(obs, [3], [], 'range_bearing')  # empty kinds: not one kind
+
+
+def test_too_old_inputs_are_refused_and_counted():
+    problem = load_scenario('paper_range').validate()
+    f = StampedFusion(_ekf(problem), 0.0, 0.05, history_length=0.1)
+    f.predict_to(1.0)
+    assert not f.set_input(0.5, [0.1, 0.1]).accepted
+    assert f.set_input(0.95, [0.1, 0.1]).accepted  # late, inside the history: replayed
+    assert f.counts['refused_inputs'] == 1 and f.counts['inputs'] == 1
+    assert_same(f.x, problem.start_mean + np.array([0.1, 0.1]))  # 0.05 s = one step
