@@ -1,17 +1,17 @@
 """The tracker's timed mode across processes: ``tracker_node`` against a small timed robot.
 
 The robot (``timed_peer.py``, no noise) integrates the ``cmd_vel`` it receives with the
-core model at 100 Hz, publishes stamped ranges at 10 Hz (bearings at 5 Hz when the model
-has them), odometry at 50 Hz and its stamped ground truth, and says ``mode: timed`` in
-``robot_info``; the tracker (``execution_mode`` auto) runs the plan at 20 Hz. Checks: the
-execution succeeds with one entry per control step, the result's message reports the
+core model at 100 Hz, publishes stamped ranges at 10 Hz (heading-relative bearings at 5 Hz
+in separate messages for the range + bearing unicycle), odometry at 50 Hz and its stamped
+ground truth, and says ``mode: timed`` in ``robot_info``; the tracker (``execution_mode``
+auto) runs the plan at 20 Hz (the unicycle's dt is 0.05 s). Checks: the execution
+succeeds with one entry per control step, the result's message reports the
 executed/planned traces and the timed counts, ``/diagnostics`` the NEES; with
-``use_sim_time`` every stamp is the robot's ``/clock``; while idle,
-``odometry/filtered`` (frame ``map``, child ``base_link``) and TF ``map -> odom`` arrive at
->= 10 Hz, ``map -> odom`` being the identity for this robot (its odometry is exact). A
-unicycle plan whose ``dt`` is not ``1 / control_rate`` is rejected naming both. (The
-``PlanningProblem`` message carries no unicycle ``dt``: a plan through ROS has the core's
-default 1 s, so the unicycle runs at 1 Hz control here.)
+``use_sim_time`` every stamp is the robot's ``/clock``; while idle, ``odometry/filtered``
+(frame ``map``, child ``base_link``) and TF ``map -> odom`` arrive at >= 10 Hz, ``map ->
+odom`` being the identity for this robot (its odometry is exact); a cancel ends with a zero
+twist. The same against the real ``sim_robot_node`` in ``mode: timed``. A unicycle plan
+whose ``dt`` is not ``1 / control_rate`` is rejected naming both.
 """
 import importlib.util
 import re
@@ -152,7 +152,9 @@ def tracker(ros_domain_id, node_processes, tmp_path):
     ('unicycle', {}),
     ('unicycle', {'motion_input': 'odometry', 'late': True, 'frame_prefix': 'r1/'}),
     ('single_integrator', {'use_sim_time': True}),
-], ids=['single_integrator', 'unicycle', 'odometry-late-prefix', 'sim-time'])
+    ('unicycle_range_bearing', {}),
+], ids=['single_integrator', 'unicycle', 'odometry-late-prefix', 'sim-time',
+        'unicycle-range-bearing'])
 def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, ros_domain_id,
                                                ros_context, node_processes, tmp_path):
     rate = timed_peer.control_rate(motion_model)
@@ -213,7 +215,7 @@ def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, r
         assert last.child_frame_id == prefix + 'base_link'
         cov = np.reshape(last.pose.covariance, (6, 6))
         assert cov[0, 0] > 0 and cov[1, 1] > 0
-        if motion_model == 'unicycle':
+        if motion_model.startswith('unicycle'):
             assert cov[5, 5] > 0
         else:
             assert np.all(cov[5] == 0.0) and np.all(cov[:, 5] == 0.0)
@@ -232,7 +234,7 @@ def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, r
 def test_unicycle_dt_other_than_the_control_period_is_rejected(tracker, ros_domain_id,
                                                                ros_context, node_processes,
                                                                tmp_path):
-    tracker(execution_mode='timed')  # control_rate 20 Hz
+    tracker(execution_mode='timed', control_rate=10.0)
     peer = _start_peer('unicycle', ros_domain_id, tmp_path / 'peer.log')
     node_processes.append(peer)
     wait_until(lambda: 'ready' in peer.output() or not peer.running(), WAIT, what='peer ready')
@@ -244,7 +246,7 @@ def test_unicycle_dt_other_than_the_control_period_is_rejected(tracker, ros_doma
             observer.since('diagnostics', 0.0), 'last rejected goal') or ''), WAIT,
             what='the rejection in /diagnostics')
         reason = _diagnostic_value(observer.since('diagnostics', 0.0), 'last rejected goal')
-        assert 'dt = 1 s is not 1 / control_rate = 0.05 s' in reason, reason
+        assert 'dt = 0.05 s is not 1 / control_rate = 0.1 s' in reason, reason
     finally:
         observer.close()
 
@@ -259,8 +261,7 @@ def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id,
     identity at its start) and its stamped ground truth; the tracker (``execution_mode``
     auto) executes the plan and then publishes ``odometry/filtered`` and ``map -> odom``
     while idle: ``map -> odom`` is the robot's start pose (its exact odometry began there).
-    The unicycle runs at 1 Hz (the plan's dt, see the module docstring): the tracker
-    re-publishes the held command every 0.1 s, within sim_robot's ``cmd_timeout`` (0.5 s).
+    The unicycle's dt is the control period (0.05 s; ``time_step`` in the parameters).
     """
     from og_planner.demo.graph import write_params_file
 

@@ -1,6 +1,7 @@
 """A small timed robot for the cross-process test of the tracker's timed mode.
 
-``python timed_peer.py <single_integrator|unicycle> <seconds> [late] [sim_time]``: a node
+``python timed_peer.py <model> <seconds> [late] [sim_time]`` (``model``: single_integrator,
+unicycle or unicycle_range_bearing): a node
 ``timed_peer`` that behaves as a base driver in timed mode, with the core's model and no noise:
 
 - subscribes ``cmd_vel`` (``geometry_msgs/msg/TwistStamped``) and integrates the twist it
@@ -40,12 +41,12 @@ from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.ros.field_values import flat
 
-#: The tracker's control rate in the test [Hz] (single integrator).
+#: The tracker's control rate in the test [Hz] (the unicycle's dt is its inverse).
 CONTROL_RATE = 20.0
 #: The simulated clock's start [s] (option ``sim_time``).
 SIM_START = 1000.0
-#: Steps of the unicycle plan (dt = 1 s).
-UNICYCLE_STEPS = 5
+#: Steps of the unicycle plan (dt = 1 / CONTROL_RATE: 2 s).
+UNICYCLE_STEPS = 40
 #: Rates of the peer [Hz].
 SIM_RATE, RANGE_RATE, BEARING_RATE, ODOM_RATE = 100.0, 10.0, 5.0, 50.0
 
@@ -56,27 +57,33 @@ RELIABLE = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
 
 
 def problem(motion_model: str) -> PlanningProblem:
-    """Return the planning problem of the test for ``motion_model``."""
+    """Return the planning problem of the test for ``motion_model``.
+
+    ``single_integrator`` (paper_range), ``unicycle`` (range) or ``unicycle_range_bearing``
+    (a range and a heading-relative bearing of every beacon).
+    """
     if motion_model == 'single_integrator':
         return load_scenario('paper_range').validate()
-    # The PlanningProblem message carries no unicycle dt (the core's default, 1 s, is what a
-    # plan through ROS has): the unicycle runs at 1 / dt = 1 Hz control.
-    controls = np.tile([0.3, 0.2], (UNICYCLE_STEPS, 1))
+    bearing = motion_model == 'unicycle_range_bearing'
+    dt = 1.0 / CONTROL_RATE
+    controls = np.tile([0.5, 0.3], (UNICYCLE_STEPS, 1))
     from og_planner.core.models.motion_model import Unicycle
-    end = Unicycle().rollout(np.zeros(3), controls)[-1]
+    end = Unicycle(dt).rollout(np.zeros(3), controls)[-1]
     return PlanningProblem(
         start_mean=np.zeros(3), initial_covariance=np.diag([0.01, 0.01, 0.005]),
         goal=end[:2], goal_radius=0.2, horizon=UNICYCLE_STEPS, control_bound=1.0,
         control_weight=np.zeros((2, 2)), process_noise=np.diag([1e-4, 1e-4, 1e-5]),
-        measurement_noise=0.004, motion_model='unicycle', observation_model='range',
+        measurement_noise=0.004, motion_model='unicycle',
+        observation_model='range_bearing' if bearing else 'range',
+        bearing_noise=0.003 if bearing else 0.0,
         landmarks=np.array([[1.0, 2.0], [3.0, -1.0], [-1.0, 1.0]]),
         landmark_ids=np.array([0, 1, 2]), initial_controls=controls,
-        name='timed_unicycle').validate()
+        motion_params={'dt': dt}, name='timed_unicycle').validate()
 
 
 def control_rate(motion_model: str) -> float:
-    """Return the tracker's control rate of the test [Hz]: 20, or the unicycle's 1 / dt."""
-    return CONTROL_RATE if motion_model == 'single_integrator' else 1.0
+    """Return the tracker's control rate of the test [Hz]: 20 (the unicycle's 1 / dt)."""
+    return CONTROL_RATE
 
 
 def _robot_info(p: PlanningProblem, stamp) -> RobotInfo:
@@ -88,7 +95,9 @@ def _robot_info(p: PlanningProblem, stamp) -> RobotInfo:
                     distance_noise_coeff=float(p.distance_coeff),
                     process_noise=flat(p.process_noise), start_mean=flat(p.start_mean),
                     initial_covariance=flat(p.initial_covariance),
-                    control_bound=float(p.control_bound))
+                    control_bound=float(p.control_bound),
+                    time_step=float(p.motion_params.get('dt', 0.0)),
+                    bearing_noise=float(p.bearing_noise))
     msg.header.stamp, msg.header.frame_id = stamp, 'map'
     for lid, pos in zip(p.landmark_ids, p.landmarks):
         lm = Landmark(id=int(lid))
@@ -102,6 +111,7 @@ class TimedPeer:
 
     def __init__(self, motion_model: str, late: bool = False, sim_time: bool = False) -> None:
         self.problem = p = problem(motion_model)
+        motion_model = p.motion_model
         self.motion, self.obs = p.motion(), p.observation()
         self.step = self.motion.step_duration(control_rate(motion_model))
         self.node = node = rclpy.create_node('timed_peer')
