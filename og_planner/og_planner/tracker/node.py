@@ -34,6 +34,10 @@ Graph (names relative)
   :func:`og_planner.ros.conversions.pose_with_covariance_to_msg`) and ``executed_belief``
   (BeliefState, full n x n covariance, reliable depth 10) — both for t = 0 (the prior) and
   after every update — and ``/diagnostics`` (every ``diagnostics_period`` s and on events)
+- timed mode (``execution_mode``; issue 17): publishes ``cmd_vel``, fuses ``range`` by stamp
+  (:mod:`og_planner.tracker.timed`); in both modes subscribes ``odom`` and publishes
+  ``odometry/filtered`` and TF ``map -> odom`` at ``publish_rate``, also when idle
+  (:mod:`og_planner.tracker.publishing`)
 
 Parameters (validated; a bad value is refused with a reason): their meaning, defaults and
 ranges are :mod:`og_planner.tracker.parameters`. Values are read at the start of each execution. An

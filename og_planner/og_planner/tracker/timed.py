@@ -237,9 +237,10 @@ class TimedLink:
                 cfg: Dict[str, Any], mismatch: Callable[[Any, Any], Optional[str]]) -> None:
         """Run the accepted plan timed (module docstring); the record ends with the verdict.
 
-        ``node`` is the tracker (its ``_begin``, ``_publish_step``, ``_account_update``,
-        ``_judge``, ``_interrupted``, ``_reset_robot``); ``mismatch(prepared, info)`` the
-        robot check. Raises :class:`~og_planner.tracker.lockstep.Abort` when it stops.
+        ``node`` is the tracker (its ``_begin``, ``_publish_step``, ``_judge``,
+        ``_interrupted``, ``_reset_robot``, its lockstep link's waits); ``mismatch(prepared,
+        info)`` the robot check. Raises :class:`~og_planner.tracker.lockstep.Abort` when it
+        stops.
         """
         problem = prepared.problem
         motion = problem.motion()
@@ -247,7 +248,9 @@ class TimedLink:
             dt = timed_step_duration(motion, cfg['control_rate'])
         except ProblemError as exc:
             raise Abort(f'invalid goal: timed execution: {exc}', error=False) from None
-        node._begin(prepared, record, cfg)
+        if node._begin(prepared, record, cfg).mode != 'none':  # set after the goal came
+            raise Abort(f'invalid goal: replan_mode {cfg["replan_mode"]!r}: replanning is '
+                        'lockstep-only; set replan_mode none for a timed execution', error=False)
         self._wait_ready(node, goal_handle, prepared, cfg, mismatch)
         monitor = ConsistencyMonitor(window=cfg['consistency_window'],
                                      probability=cfg['consistency_probability'],
