@@ -93,6 +93,13 @@ class Observer:
         assert done.wait(timeout), f'no {what} within {timeout} s'
         return future.result()
 
+    def wait_ready(self):
+        """Wait for the execute server and the tracker's /diagnostics ``robot ready``."""
+        assert self.client.wait_for_server(timeout_sec=WAIT)
+        wait_until(lambda: _diagnostic_value(self.since('diagnostics', 0.0),
+                                             'robot ready') == 'true', WAIT,
+                   what='the tracker has the robot_info')
+
     def execute(self, trajectory):
         handle = self._wait(self.client.send_goal_async(self.Execute.Goal(plan=trajectory)),
                             'goal response')
@@ -171,10 +178,7 @@ def test_timed_execution_against_a_timed_robot(motion_model, options, tracker, r
     problem = timed_peer.problem(motion_model)
     observer = Observer(ros_context)
     try:
-        assert observer.client.wait_for_server(timeout_sec=WAIT)
-        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
-                                             'robot ready') == 'true', WAIT,
-                   what='the tracker has the robot_info')
+        observer.wait_ready()
         plan = _plan_msg(problem)
         result = observer.execute(plan)
         assert result is not None, proc.output()
@@ -286,10 +290,7 @@ def test_timed_execution_against_the_real_sim_robot(motion_model, ros_domain_id,
         node_processes.append(procs[exe])
     observer = Observer(ros_context)
     try:
-        assert observer.client.wait_for_server(timeout_sec=WAIT)
-        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
-                                             'robot ready') == 'true', WAIT,
-                   what='the tracker has the robot_info')
+        observer.wait_ready()
         result = observer.execute(_plan_msg(problem))
         logs = '\n'.join(p.output()[-2000:] for p in procs.values())
         assert result is not None, logs
@@ -347,10 +348,7 @@ def test_cancel_stops_the_robot_with_a_zero_twist(tracker, ros_domain_id, ros_co
     twists = []
     observer.node.create_subscription(TwistStamped, 'cmd_vel', observer._keep(twists), 10)
     try:
-        assert observer.client.wait_for_server(timeout_sec=WAIT)
-        wait_until(lambda: _diagnostic_value(observer.since('diagnostics', 0.0),
-                                             'robot ready') == 'true', WAIT,
-                   what='the tracker has the robot_info')
+        observer.wait_ready()
         goal = observer.Execute.Goal(plan=_plan_msg(timed_peer.problem('unicycle')))
         handle = observer._wait(observer.client.send_goal_async(goal), 'goal response')
         assert handle.accepted
