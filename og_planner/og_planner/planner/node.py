@@ -136,7 +136,7 @@ from og_planner.ros import conversions, markers
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.managed_node import ManagedNode, inactive_reason
-from og_planner.ros.parameters import ParameterError, Parameters, declare, declare_parameters
+from og_planner.ros.parameters import Parameters, declare, declare_parameters
 from og_planner.planner.workers import Busy, WorkerPool, WorkerStartError
 from og_planner.ros.refusals import RefusalLog
 from og_planner.planner.settings import (
@@ -292,10 +292,8 @@ class PlannerNode(ManagedNode):
                 check=lambda values: settings_from_parameters(values, self._scenario),
                 pre_set=self._on_pre_set_parameters, refusals=self.refusals)
             self.add_post_set_parameters_callback(self._on_post_set_parameters)
-        else:
-            reason = self._params.reason(self._params.values(), list(self._params.specs))
-            if reason is not None:
-                raise ParameterError(reason)
+        else:  # configured before: the values are validated again
+            self._params.check_all()
         with self._settings_lock:
             self._settings = settings_from_parameters(self._params.values(), self._scenario)
         pool = self._settings.pool

@@ -285,6 +285,18 @@ class Parameters:
                 return str(err)
         return None
 
+    def check_all(self) -> None:
+        """Validate every current value (a managed node's new ``configure``).
+
+        Raises
+        ------
+        ParameterError
+            Naming the refused parameter.
+        """
+        reason = self.reason(self.values(), list(self.specs))
+        if reason is not None:
+            raise ParameterError(reason)
+
     def _pre_set(self, parameters: List[Parameter]) -> List[Parameter]:
         out = [coerce(self.specs[p.name], p) if p.name in self.specs else p
                for p in parameters]
@@ -344,9 +356,7 @@ def declare_parameters(node, specs: Sequence[ParameterSpec],
     for spec in specs:
         if not node.has_parameter(spec.name):
             declare(node, spec)
-    reason = params.reason(params.values(), list(params.specs))
-    if reason is not None:
-        raise ParameterError(reason)
+    params.check_all()
     node.add_pre_set_parameters_callback(params._pre_set)
     node.add_on_set_parameters_callback(params._on_set)
     return params

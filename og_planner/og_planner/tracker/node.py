@@ -97,7 +97,7 @@ from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.managed_node import ManagedNode, inactive_reason
-from og_planner.ros.parameters import ParameterError, Parameters, declare_parameters
+from og_planner.ros.parameters import Parameters, declare_parameters
 from og_planner.tracker.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker.diagnostics import TrackerStats, diagnostic_status
 from og_planner.tracker.goals import (DRIFT_WARNING, PreparedPlan, bounded, execution_feedback,
@@ -165,9 +165,7 @@ class TrackerNode(ManagedNode):
             A refused parameter value (the message names it).
         """
         if self._params is not None:  # configured before: the values are validated again
-            if (reason := self._params.reason(self._params.values(),
-                                              list(self._params.specs))) is not None:
-                raise ParameterError(reason)
+            self._params.check_all()
         else:
             # Declared and validated (start-up: ParameterError; changes: refused with the
             # reason). A deprecated replan_mode ("off", false) becomes "none" in the pre-set
