@@ -16,13 +16,13 @@ import yaml
 pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter import Parameter
 
-from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.demo import cli as demo_cli  # noqa: E402
-from og_planner.planner import settings as planner_settings  # noqa: E402
-from og_planner.ros import problem_parameters  # noqa: E402
-from og_planner.tracker import parameters as tracker_parameters  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.demo import cli as demo_cli
+from og_planner.planner import settings as planner_settings
+from og_planner.ros import problem_parameters
+from og_planner.tracker import parameters as tracker_parameters
 
 sim_settings = pytest.importorskip('sim_robot.settings')
 

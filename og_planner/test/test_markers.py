@@ -14,11 +14,11 @@ import pytest
 
 pytest.importorskip('visualization_msgs.msg')
 
-from visualization_msgs.msg import Marker  # noqa: E402
+from visualization_msgs.msg import Marker
 
-from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.core.planning import plan_result  # noqa: E402
-from og_planner.ros import markers  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning import plan_result
+from og_planner.ros import markers
 
 
 def _yaw(quaternion) -> float:

@@ -12,13 +12,13 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from og_interfaces_msgs.msg import Landmark, RobotInfo  # noqa: E402
-from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg  # noqa: E402
+from og_interfaces_msgs.msg import Landmark, RobotInfo
+from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
-from og_planner.core.models.errors import ProblemError  # noqa: E402
-from og_planner.core.models.problem import PlanningProblem  # noqa: E402
-from og_planner.core.models.scenarios import SCENARIOS, load_scenario  # noqa: E402
-from og_planner.ros import conversions, problem_parameters  # noqa: E402
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.ros import conversions, problem_parameters
 
 TOL = 1e-12
 

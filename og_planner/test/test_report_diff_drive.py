@@ -17,20 +17,20 @@ import pytest
 
 pytest.importorskip('matplotlib')
 
-from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo  # noqa: E402
-from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario  # noqa: E402
-from og_planner.core.planning.plan_result import evaluate  # noqa: E402
-from og_planner.report.claims import CLAIMS  # noqa: E402
-from og_planner.report.cli import main_all  # noqa: E402
-from og_planner.report.experiments import refused_plan, write_overview  # noqa: E402
-from og_planner.report.figures import (  # noqa: E402
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
+from og_planner.core.models.scenarios import PAPER_SCENARIOS, load_scenario
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.report.claims import CLAIMS
+from og_planner.report.cli import main_all
+from og_planner.report.experiments import refused_plan, write_overview
+from og_planner.report.figures import (
     MAX_HEADING_ARROWS,
     plot_planned_traces,
     plot_trajectories,
     trace_unit,
 )
-from og_planner.report.records import PlanRecord, RunRecord  # noqa: E402
-from og_planner.report.writer import write_report  # noqa: E402
+from og_planner.report.records import PlanRecord, RunRecord
+from og_planner.report.writer import write_report
 
 SCENARIO = 'diff_drive_range_bearing'
 RUNS = 4

@@ -13,12 +13,12 @@ import pytest
 pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.msg')
 
-from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter import Parameter
 
-from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.ros import conversions  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.ros import conversions
 
-from sim_robot.sim_robot_node import SimRobotNode  # noqa: E402
+from sim_robot.sim_robot_node import SimRobotNode
 
 
 def test_robot_info_of_the_range_bearing_robot(ros_context):
