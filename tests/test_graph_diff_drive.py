@@ -1,0 +1,111 @@
+"""The diff-drive robot through the real graph in lockstep (issue 17).
+
+planner_node, sim_robot_node and tracker_node on the unicycle scenarios (``diff_drive_range``:
+range beacons; ``diff_drive_range_bearing``: range and heading-relative bearing of beacons with
+uncertain positions). With the simulation's noises off and the robot started off the plan, the
+tracker's estimates and covariances equal the core's closed loop (the same filter, the same LQG
+feedback along the linearized unicycle) to 1e-9, for every filter; the plan service's
+covariances equal the core planner's.
+"""
+import numpy as np
+import pytest
+
+pytest.importorskip('og_interfaces_msgs.srv')
+
+from og_planner.core.execution.closed_loop import ClosedLoop  # noqa: E402
+from og_planner.core.execution.lqg import LQGTracker  # noqa: E402
+from og_planner.core.execution.simulation import RobotSimulator  # noqa: E402
+from og_planner.core.estimation.ekf import BeliefEKF  # noqa: E402
+from og_planner.core.models.scenarios import load_scenario  # noqa: E402
+from og_planner.core.planning.feedback import (  # noqa: E402
+    DEFAULT_LQR_CONTROL_WEIGHT,
+    DEFAULT_LQR_STATE_WEIGHT,
+    resolve_weight,
+)
+from og_planner.core.planning.optimizer import PlanSettings, plan  # noqa: E402
+from og_planner.demo.graph import DemoGraph  # noqa: E402
+from og_planner.ros.conversions import trajectory_from_msg  # noqa: E402
+
+SCENARIOS = ('diff_drive_range', 'diff_drive_range_bearing')
+
+
+def _cov(belief):
+    n = len(belief.mean)
+    return np.reshape(belief.covariance, (n, n))
+
+
+@pytest.fixture(scope='module', params=SCENARIOS)
+def quiet_graph(request, tmp_path_factory, graph_timeouts):
+    """The graph on a diff-drive scenario with the simulation's noises off."""
+    problem = load_scenario(request.param)
+    g = DemoGraph.for_problem(problem, tmp_path_factory.mktemp(request.param),
+                              sim={'simulate_noise': False}, **graph_timeouts)
+    try:
+        yield problem, g
+    finally:
+        g.close()
+
+
+def _core_replay(problem, plan_msg, x0_true, filter_name):
+    """The core's closed loop against the noise-free robot started at ``x0_true``."""
+    _, states, covs, controls = trajectory_from_msg(plan_msg)
+    motion = problem.motion()
+    sim = RobotSimulator(problem, simulate_noise=False)
+    sim.reset(state=x0_true)
+    loop = ClosedLoop(
+        BeliefEKF(motion, problem.observation(), states[0], covs[0], problem.process_noise,
+                  filter=filter_name),
+        LQGTracker(motion, states, controls,
+                   resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
+                   resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
+                   problem.control_bound))
+    means, cov = [loop.x], [loop.P]
+    for t in range(loop.horizon):
+        u = loop.control(t)
+        loop.update_from(u, sim.step(u).measurement)
+        means.append(loop.x)
+        cov.append(loop.P)
+    return np.array(means), np.array(cov)
+
+
+def test_planned_covariances_equal_the_core(quiet_graph):
+    problem, graph = quiet_graph
+    response = graph.client.plan('tlqg')
+    assert response.success, response.message
+    expected = plan(problem, PlanSettings('tlqg'))
+    got = np.array([_cov(b) for b in response.trajectory.beliefs])
+    assert got.shape == expected.evolution.P_post.shape == (problem.horizon + 1, 3, 3)
+    assert np.max(np.abs(got - expected.evolution.P_post)) <= 1e-9
+    means = np.array([b.mean for b in response.trajectory.beliefs])
+    assert np.max(np.abs(means - expected.states)) <= 1e-9
+
+
+@pytest.mark.parametrize('filter_name', ('ekf', 'iekf', 'slr'))
+def test_lockstep_execution_equals_the_core_closed_loop(quiet_graph, filter_name):
+    """Robot started 10 cm and 0.1 rad off the plan: innovations are not zero."""
+    from og_interfaces_msgs.srv import ResetRobot
+    from test_graph_cross_process import _set_tracker_parameters
+
+    problem, graph = quiet_graph
+    client = graph.client
+    response = client.plan('tlqg')
+    assert response.success, response.message
+    x0 = problem.start_mean + np.array([0.1, -0.08, 0.1])
+    results = _set_tracker_parameters(graph, filter=filter_name)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    try:
+        reset = client._wait(client.reset_client.call_async(
+            ResetRobot.Request(state=x0.tolist(), seed=-1)), 'reset_robot')
+        assert reset.success, reset.message
+        result = client.execute(response.trajectory)
+    finally:
+        results = _set_tracker_parameters(graph, filter='auto')
+        assert all(r.successful for r in results), [r.reason for r in results]
+    assert result.success, result.message
+    assert result.filter == filter_name, result.message
+    means = np.array([b.mean for b in result.executed_beliefs])
+    covs = np.array([_cov(b) for b in result.executed_beliefs])
+    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter_name)
+    assert means.shape == want_means.shape == (problem.horizon + 1, 3)
+    assert np.max(np.abs(means - want_means)) <= 1e-9
+    assert np.max(np.abs(covs - want_covs)) <= 1e-9
