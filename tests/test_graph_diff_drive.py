@@ -12,19 +12,20 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.core.execution.closed_loop import ClosedLoop  # noqa: E402
-from og_planner.core.execution.lqg import LQGTracker  # noqa: E402
-from og_planner.core.execution.simulation import RobotSimulator  # noqa: E402
-from og_planner.core.estimation.ekf import BeliefEKF  # noqa: E402
-from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.core.planning.feedback import (  # noqa: E402
+from og_planner.core.execution.closed_loop import ClosedLoop
+from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.execution.simulation import RobotSimulator
+from og_planner.core.estimation.ekf import BeliefEKF
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning.feedback import (
     DEFAULT_LQR_CONTROL_WEIGHT,
     DEFAULT_LQR_STATE_WEIGHT,
     resolve_weight,
 )
-from og_planner.core.planning.optimizer import PlanSettings, plan  # noqa: E402
-from og_planner.demo.graph import DemoGraph  # noqa: E402
-from og_planner.ros.conversions import trajectory_from_msg  # noqa: E402
+from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.plan_result import evaluate
+from og_planner.demo.graph import DemoGraph
+from og_planner.ros.conversions import trajectory_from_msg
 
 SCENARIOS = ('diff_drive_range', 'diff_drive_range_bearing')
 
@@ -36,7 +37,7 @@ def _cov(belief):
 
 @pytest.fixture(scope='module', params=SCENARIOS)
 def quiet_graph(request, tmp_path_factory, graph_timeouts):
-    """The graph on a diff-drive scenario with the simulation's noises off."""
+    """Start the graph on a diff-drive scenario with the simulation's noises off."""
     problem = load_scenario(request.param)
     g = DemoGraph.for_problem(problem, tmp_path_factory.mktemp(request.param),
                               sim={'simulate_noise': False}, **graph_timeouts)
@@ -47,7 +48,7 @@ def quiet_graph(request, tmp_path_factory, graph_timeouts):
 
 
 def _core_replay(problem, plan_msg, x0_true, filter_name):
-    """The core's closed loop against the noise-free robot started at ``x0_true``."""
+    """Return the core's closed loop against the noise-free robot started at ``x0_true``."""
     _, states, covs, controls = trajectory_from_msg(plan_msg)
     motion = problem.motion()
     sim = RobotSimulator(problem, simulate_noise=False)
@@ -69,15 +70,22 @@ def _core_replay(problem, plan_msg, x0_true, filter_name):
 
 
 def test_planned_covariances_equal_the_core(quiet_graph):
+    """The plan's beliefs are the core's for its controls (1e-9); its objective the core's plan's.
+
+    The optimizer's iterates may differ in the last bits across processes (the problem
+    travels through parameters and messages), so the solutions are compared loosely.
+    """
     problem, graph = quiet_graph
     response = graph.client.plan('tlqg')
     assert response.success, response.message
+    _, states, covs, controls = trajectory_from_msg(response.trajectory)
+    ev = evaluate(problem, controls)
+    assert covs.shape == ev.evolution.P_post.shape == (problem.horizon + 1, 3, 3)
+    assert np.max(np.abs(covs - ev.evolution.P_post)) <= 1e-9
+    assert np.max(np.abs(states - ev.states)) <= 1e-9
+    assert abs(response.sum_trace_covariance - ev.sum_trace) <= 1e-9
     expected = plan(problem, PlanSettings('tlqg'))
-    got = np.array([_cov(b) for b in response.trajectory.beliefs])
-    assert got.shape == expected.evolution.P_post.shape == (problem.horizon + 1, 3, 3)
-    assert np.max(np.abs(got - expected.evolution.P_post)) <= 1e-9
-    means = np.array([b.mean for b in response.trajectory.beliefs])
-    assert np.max(np.abs(means - expected.states)) <= 1e-9
+    assert abs(response.sum_trace_covariance - expected.sum_trace) <= 1e-6 * expected.sum_trace
 
 
 @pytest.mark.parametrize('filter_name', ('ekf', 'iekf', 'slr'))

@@ -108,8 +108,12 @@ class MotionModel(Protocol):
         """Largest position change in one step when ``||u|| <= control_bound``."""
         ...
 
-    def straight_line_controls(self, x0: np.ndarray, goal: np.ndarray, K: int) -> np.ndarray:
-        """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps."""
+    def straight_line_controls(self, x0: np.ndarray, goal: np.ndarray, K: int,
+                               control_bound: Optional[float] = None) -> np.ndarray:
+        """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps.
+
+        Within ``||u|| <= control_bound`` where the model can keep it, when given.
+        """
         ...
 
     def partial(self, fraction: float) -> "MotionModel":
@@ -258,7 +262,7 @@ class _BatchedModel:
         raise NotImplementedError
 
     def straight_line_controls(
-        self, x0: np.ndarray, goal: np.ndarray, K: int
+        self, x0: np.ndarray, goal: np.ndarray, K: int, control_bound: Optional[float] = None
     ) -> np.ndarray:
         """Return an initial guess of controls driving the position to ``goal`` in ``K`` steps."""
         raise NotImplementedError
@@ -358,8 +362,11 @@ class SingleIntegrator(_BatchedModel):
         """Return ``fraction * control_bound``: one step moves the position by ``u_t``."""
         return float(control_bound) * self.fraction
 
-    def straight_line_controls(self, x0, goal, K):
-        """Return ``K`` equal steps from ``x0`` to ``goal`` in the position (other components 0)."""
+    def straight_line_controls(self, x0, goal, K, control_bound=None):
+        """Return ``K`` equal steps from ``x0`` to ``goal`` in the position (other components 0).
+
+        ``control_bound`` is not needed: the steps are as short as the horizon allows.
+        """
         x0 = np.asarray(x0, dtype=float)
         U = np.zeros((K, self.n_u))
         U[:, :2] = (np.asarray(goal, dtype=float)[:2] - x0[:2]) / K
@@ -486,13 +493,15 @@ class Unicycle(_BatchedModel):
         """Return ``dt`` [s] (the control rate of a timed execution must be ``1 / dt``)."""
         return self.dt
 
-    def straight_line_controls(self, x0, goal, K):
-        """Turn toward the goal in the first step, then drive straight.
+    def straight_line_controls(self, x0, goal, K, control_bound=None):
+        """Turn on the spot toward the goal, then drive straight at a constant speed.
 
-        Step 0 applies ``omega = wrap(bearing - theta0) / dt`` with ``v = 0``;
-        steps ``1..K-1`` apply ``v = d / ((K - 1) dt)``.  For ``K = 1`` the
-        single step drives ``v = d / dt`` along the current heading.  The
-        guess may violate ``||u|| <= r_u``; the optimizer starts from it anyway.
+        The turn ``wrap(bearing - theta0)`` takes the fewest steps ``n`` with
+        ``|omega| = |turn| / (n dt) <= 0.9 r_u`` (one step when ``control_bound`` is None, as
+        before issue 17), at ``v = 0``; steps ``n..K-1`` drive ``v = d / ((K - n) dt)``. For
+        ``K = 1`` (or when the turn would leave no step to drive) the steps drive along the
+        current heading. The drive may still exceed ``r_u`` (the goal is then too far for the
+        horizon); the optimizer starts from the guess anyway.
         """
         x0 = np.asarray(x0, dtype=float)
         delta = np.asarray(goal, dtype=float)[:2] - x0[:2]
@@ -501,6 +510,16 @@ class Unicycle(_BatchedModel):
         if K == 1 or d < 1e-12:
             U[:, 0] = d / (K * self.dt)
             return U
+        turn = np.arctan2(delta[1], delta[0]) - x0[2]
+        turn = (turn + np.pi) % (2.0 * np.pi) - np.pi
+        n = 1
+        if control_bound is not None and abs(turn) > 0.0:
+            n = max(1, int(np.ceil(abs(turn) / (0.9 * float(control_bound) * self.dt) - 1e-12)))
+            if n >= K:
+                n = K - 1
+        U[:n, 1] = turn / (n * self.dt)
+        U[n:, 0] = d / ((K - n) * self.dt)
+        return U
         turn = np.arctan2(delta[1], delta[0]) - x0[2]
         turn = (turn + np.pi) % (2.0 * np.pi) - np.pi
         U[0, 1] = turn / self.dt

@@ -595,7 +595,7 @@ def straight_line_controls(problem: PlanningProblem) -> np.ndarray:
     """Straight-line initial guess to the goal.
 
     Single integrator: ``K`` equal steps ``(x_g - x_0) / K``.  Unicycle: turn
-    toward the goal in step 0, then drive straight (see
+    toward the goal within ``r_u``, then drive straight (see
     :meth:`~og_planner.core.models.motion_model.Unicycle.straight_line_controls`).
 
     Parameters
@@ -607,7 +607,7 @@ def straight_line_controls(problem: PlanningProblem) -> np.ndarray:
     ndarray, shape (K, n_u)
     """
     return problem.motion().straight_line_controls(problem.start_mean, problem.goal,
-                                                   int(problem.horizon))
+                                                   int(problem.horizon), problem.control_bound)
 
 
 def controls_from_path(waypoints: Sequence[Sequence[float]],
