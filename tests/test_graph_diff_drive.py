@@ -3,25 +3,17 @@
 planner_node, sim_robot_node and tracker_node on the unicycle scenarios (``diff_drive_range``:
 range beacons; ``diff_drive_range_bearing``: range and heading-relative bearing of beacons with
 uncertain positions). With the simulation's noises off and the robot started off the plan, the
-tracker's estimates and covariances equal the core's closed loop (the same filter, the same LQG
-feedback along the linearized unicycle) to 1e-9, for every filter; the plan service's
-covariances equal the core planner's.
+tracker's estimates and covariances equal the core's closed loop
+(``test_graph_cross_process._core_replay``: the same filter, the same LQG feedback along the
+linearized unicycle) to 1e-9, for every filter; the plan service's covariances equal the core's
+for the plan's controls.
 """
 import numpy as np
 import pytest
 
 pytest.importorskip('og_interfaces_msgs.srv')
 
-from og_planner.core.execution.closed_loop import ClosedLoop
-from og_planner.core.execution.lqg import LQGTracker
-from og_planner.core.execution.simulation import RobotSimulator
-from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.core.planning.feedback import (
-    DEFAULT_LQR_CONTROL_WEIGHT,
-    DEFAULT_LQR_STATE_WEIGHT,
-    resolve_weight,
-)
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.demo.graph import DemoGraph
@@ -47,28 +39,6 @@ def quiet_graph(request, tmp_path_factory, graph_timeouts):
         g.close()
 
 
-def _core_replay(problem, plan_msg, x0_true, filter_name):
-    """Return the core's closed loop against the noise-free robot started at ``x0_true``."""
-    _, states, covs, controls = trajectory_from_msg(plan_msg)
-    motion = problem.motion()
-    sim = RobotSimulator(problem, simulate_noise=False)
-    sim.reset(state=x0_true)
-    loop = ClosedLoop(
-        BeliefEKF(motion, problem.observation(), states[0], covs[0], problem.process_noise,
-                  filter=filter_name),
-        LQGTracker(motion, states, controls,
-                   resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
-                   resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
-                   problem.control_bound))
-    means, cov = [loop.x], [loop.P]
-    for t in range(loop.horizon):
-        u = loop.control(t)
-        loop.update_from(u, sim.step(u).measurement)
-        means.append(loop.x)
-        cov.append(loop.P)
-    return np.array(means), np.array(cov)
-
-
 def test_planned_covariances_equal_the_core(quiet_graph):
     """The plan's beliefs are the core's for its controls (1e-9); its objective the core's plan's.
 
@@ -92,7 +62,7 @@ def test_planned_covariances_equal_the_core(quiet_graph):
 def test_lockstep_execution_equals_the_core_closed_loop(quiet_graph, filter_name):
     """Robot started 10 cm and 0.1 rad off the plan: innovations are not zero."""
     from og_interfaces_msgs.srv import ResetRobot
-    from test_graph_cross_process import _set_tracker_parameters
+    from test_graph_cross_process import _core_replay, _set_tracker_parameters
 
     problem, graph = quiet_graph
     client = graph.client
@@ -113,7 +83,7 @@ def test_lockstep_execution_equals_the_core_closed_loop(quiet_graph, filter_name
     assert result.filter == filter_name, result.message
     means = np.array([b.mean for b in result.executed_beliefs])
     covs = np.array([_cov(b) for b in result.executed_beliefs])
-    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter_name)
+    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter=filter_name)
     assert means.shape == want_means.shape == (problem.horizon + 1, 3)
     assert np.max(np.abs(means - want_means)) <= 1e-9
     assert np.max(np.abs(covs - want_covs)) <= 1e-9
