@@ -24,6 +24,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -178,6 +179,9 @@ class Graph:
         self.diagnostics: List[DiagnosticArray] = []
         self.client_node.create_subscription(PoseWithCovarianceStamped, 'estimate',
                                              self.estimates.append, 10)
+        self.estimate_markers: List[MarkerArray] = []
+        self.client_node.create_subscription(MarkerArray, 'estimate_markers',
+                                             self.estimate_markers.append, 10)
         self.client_node.create_subscription(DiagnosticArray, '/diagnostics',
                                              self.diagnostics.append, 10)
         self.executor = multi_threaded_executor(num_threads=4, context=self.context)
@@ -312,6 +316,15 @@ def test_execute_zero_noise_matches_the_plan(graph, robot):
     cov = np.reshape(last.pose.covariance, (6, 6))
     np.testing.assert_allclose(cov[:2, :2], P_plan[K], atol=1e-9)
     assert last.pose.pose.position.x == pytest.approx(graph.plan.states[K][0], abs=1e-9)
+    while len(graph.estimate_markers) < K + 1:
+        assert time.monotonic() < deadline, 'estimate markers missing'
+        time.sleep(0.01)
+    (ellipse,) = graph.estimate_markers[-1].markers  # no heading arrows: single integrator
+    assert ellipse.ns == 'estimate_covariance' and ellipse.header.frame_id == 'map'
+    assert ellipse.pose.position.x == pytest.approx(graph.plan.states[K][0], abs=1e-9)
+    # the 1-sigma ellipse's axes are twice the square roots of P's eigenvalues
+    np.testing.assert_allclose(sorted([ellipse.scale.x, ellipse.scale.y]),
+                               2.0 * np.sqrt(np.linalg.eigvalsh(P_plan[K])), rtol=1e-9)
     stats = graph.tracker.stats()
     assert stats['succeeded'] >= 1 and not stats['executing']
 

@@ -85,6 +85,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
@@ -101,6 +102,7 @@ from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 from og_planner.ros.executors import multi_threaded_executor
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.managed_node import ManagedNode, inactive_reason
+from og_planner.ros.markers import estimate_markers
 from og_planner.ros.parameters import Parameters, declare_parameters
 from og_planner.tracker.lockstep import Abort, LockstepLink, LockstepTimeout, missing_for_ready
 from og_planner.tracker.diagnostics import TrackerStats, diagnostic_status
@@ -196,6 +198,9 @@ class TrackerNode(ManagedNode):
                                                              'estimate', reliable)
         self._belief_pub = self.create_lifecycle_publisher(BeliefState, 'executed_belief',
                                                            reliable)
+        # RViz: the estimate's 1-sigma ellipse and, for the unicycle, its heading +- 1 sigma.
+        self._estimate_markers_pub = self.create_lifecycle_publisher(
+            MarkerArray, 'estimate_markers', reliable)
         self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
         self._event_pub = self.create_lifecycle_publisher(ExecutionEvent, 'execution_events',
                                                           EVENT_QOS)
@@ -592,13 +597,15 @@ class TrackerNode(ManagedNode):
 
     def _publish_step(self, step: StepRecord, frame: str,
                       yaw_index: Optional[int]) -> BeliefState:
-        """Stamp a recorded step now; publish it on ``executed_belief`` and ``estimate``."""
+        """Stamp a recorded step; publish executed_belief, estimate and estimate_markers."""
         step.time_ns = self.get_clock().now().nanoseconds
         self._outputs.hold_step(step.estimate, step.covariance, yaw_index)
         belief = step_belief(step, frame)
         self._belief_pub.publish(belief)
         self._estimate_pub.publish(pose_with_covariance_to_msg(
             step.estimate, step.covariance, belief.header.stamp, frame, yaw_index))
+        self._estimate_markers_pub.publish(estimate_markers(
+            step.estimate, step.covariance, frame, belief.header.stamp, heading_index=yaw_index))
         return belief
 
     def _reset_robot(self, goal_handle, timeout: float) -> None:
