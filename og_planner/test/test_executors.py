@@ -84,7 +84,8 @@ def test_pending_task_completes_and_subscription_is_served(ros_context):
             assert time.monotonic() < deadline, f'only {len(received)} of 20 while a task waits'
             time.sleep(0.01)
         assert not task.done()
-        assert len(executor._submitted) <= 1  # at most one queued run of the waiting task
+        # at most one queued run of the waiting task (finished runs may await their reaping)
+        assert sum(not f.done() for f in executor._submitted.values()) <= 1
         # Completed from an executor callback (as an action server completes a result
         # future); the timer also keeps waking the executor, as a live node's events do.
         node.create_timer(0.05, lambda: gate.done() or gate.set_result(41))

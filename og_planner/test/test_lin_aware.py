@@ -275,5 +275,7 @@ def test_unicycle_plans():
     assert r.success, r.message
     assert r.planned_P.shape == (p.horizon + 1, 3, 3)
     assert r.planned_sum_trace == pytest.approx(r.objective_value)
+    # A local optimum: SLSQP started there finds nothing better (it may wander to a worse
+    # point of the nonconvex problem, so only the lower side is checked).
     t = plan(p, PlanSettings("lin_aware", method="slsqp"), initial_controls=r.controls)
-    assert t.objective_value == pytest.approx(r.objective_value, rel=1e-6)
+    assert t.objective_value >= r.objective_value * (1.0 - 1e-6)

@@ -95,9 +95,12 @@ def test_trajectory_figure_draws_the_planned_headings(written):
         assert 2 <= len(offsets) <= MAX_HEADING_ARROWS + 1
         angles = np.arctan2(quiver.V, quiver.U)
         for (x, y), angle in zip(offsets, angles):
-            t = int(np.argmin(np.hypot(plan.states[:, 0] - x, plan.states[:, 1] - y)))
-            assert math.remainder(angle - plan.states[t, 2], 2 * math.pi) == pytest.approx(
-                0.0, abs=1e-9)
+            # the planned poses at that position (a unicycle turning on the spot has several)
+            at = np.hypot(plan.states[:, 0] - x, plan.states[:, 1] - y) <= 1e-12
+            assert at.any()
+            error = np.abs([math.remainder(angle - th, 2 * math.pi)
+                            for th in plan.states[at, 2]])
+            assert error.min() == pytest.approx(0.0, abs=1e-9)
     # The initial path's arrows are drawn in every panel; the refused plan has no panel data.
     assert not [a for ax in fig.axes for a in ax.get_children()
                 if a.get_gid() == 'heading:lin_aware']
