@@ -296,14 +296,16 @@ def test_publish_clock_and_use_sim_time(ros_context, ros_domain_id, node_process
         assert clock_rate >= 20.0
         latest = _ns(clocks[-1][1].clock)
         assert latest < 3600 * 1e9  # simulated time from 0, not the system time
-        # The robot's stamps are simulated time, near the latest /clock.
+        # The robot's stamps are simulated time, near the latest /clock (within 4 simulated
+        # s = 2 wall s at real_time_factor 2: the processes lag under load; the system time
+        # is 1e9 s away).
         for _, m in (odom[-1], meas[-1]):
-            assert abs(_ns(m.header.stamp) - latest) < 1e9, (m.header.stamp, latest)
+            assert abs(_ns(m.header.stamp) - latest) < 4e9, (m.header.stamp, latest)
         # Odometry every 1/50 simulated s: the stamps' grid is the simulated one.
         np.testing.assert_allclose(_stamp_periods(odom[-20:]), 0.02, atol=1e-6)
         # The probe (use_sim_time) takes its time from /clock.
         now = probe.node.get_clock().now().nanoseconds
-        assert abs(now - latest) < 1e9, (now, latest)
+        assert abs(now - latest) < 4e9, (now, latest)
         assert abs(now - time.time_ns()) > 1e15
     finally:
         probe.close()
