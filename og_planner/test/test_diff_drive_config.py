@@ -93,3 +93,11 @@ def test_demo_uses_the_installed_file(name, tmp_path, monkeypatch):
     (tmp_path / 'out').mkdir()
     written = demo_cli.scenario_params('paper_range', tmp_path / 'out')
     assert written.parent == tmp_path / 'out'
+
+
+def test_demo_says_no_paper_claim_for_a_diff_drive_scenario():
+    text = demo_cli.format_verdicts({'scenario': 'diff_drive_range', 'claims': []})
+    assert 'No paper claim' in text and 'diff_drive_range' in text
+    claim = {'verdict': 'confirmed', 'statement': 'T-LQG best', 'detail': '1 < 2'}
+    assert demo_cli.format_verdicts({'scenario': 'paper_range', 'claims': [claim]}) == \
+        '  [confirmed] T-LQG best: 1 < 2'

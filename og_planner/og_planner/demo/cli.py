@@ -162,11 +162,16 @@ def run_scenario(scenario: str, out_dir: Path, params: Path, seed: int, runs: in
 
 
 def format_verdicts(summary: dict) -> str:
-    """One line per claim of the paper: confirmed or not, with the numbers."""
+    """One line per claim of the paper: confirmed or not, with the numbers.
+
+    A scenario that is not the paper's has none: one line saying so.
+    """
+    from og_planner.report.markdown import no_claim_text
+
     lines = []
     for claim in summary.get('claims', []):
         lines.append(f'  [{claim["verdict"]}] {claim["statement"]}: {claim["detail"]}')
-    return '\n'.join(lines)
+    return '\n'.join(lines) or '  ' + no_claim_text(summary.get('scenario') or 'this problem')
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -247,8 +252,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                             replan=args.replan, seed_blocks=args.seed_blocks)
             ok = ok and all(r.graph_ok for r in results)
             overview.append((scenario, summary))
-            print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}) and the '
-                  f'paper\'s claims for {scenario}:')
+            claims = ' and the paper\'s claims' if summary.get('claims') else ''
+            print(f'\nMonte Carlo ({args.runs} runs per plan, seed {args.mc_seed}){claims} for '
+                  f'{scenario}:')
             for row in summary.get('table', []):
                 print(f'  {row["title"]:>24}: planned Σ tr P+ {row["sum_planned_trace"]:.4g}, '
                       f'MC Σ tr MSE {row["mc_sum_mse_trace"]:.4g}, '
