@@ -48,6 +48,12 @@ field                                  accepted
 ``initial_controls``                   ``(K, m)``, finite, ``|u_ij| <= MAX_CONTROL_BOUND``
 ``motion_model``, ``observation_model``  one of the known names
 ``name``                               a string of at most ``MAX_NAME_LENGTH`` (256) chars
+``obstacles``                          at most ``MAX_OBSTACLES`` (500) discs / convex polygons
+                                       (:mod:`~og_planner.core.models.obstacles`), the start
+                                       mean and the goal centre clear of them by
+                                       ``robot_radius``
+``robot_radius`` r                     ``0 <= r <= MAX_COORDINATE``
+``collision_probability`` delta        ``0 < delta < 0.5``
 =====================================  =====================================================
 
 Error messages quote at most a bounded prefix of a bad value
@@ -66,7 +72,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import MISSING, dataclass, field
-from typing import Any, Dict, Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -77,6 +83,14 @@ from og_planner.core.models.observation_model import (
     OBSERVATION_KINDS,
     ObservationModel,
     make_observation_model,
+)
+from og_planner.core.models.obstacles import (
+    DEFAULT_COLLISION_PROBABILITY,
+    ConvexPolygon,
+    Disc,
+    Obstacle,
+    ObstacleMap,
+    obstacle_from_dict,
 )
 
 __all__ = [
@@ -128,7 +142,7 @@ _ARRAY_FIELDS = (
     "landmarks",
 )
 _SCALAR_FIELDS = ("goal_radius", "control_bound", "measurement_noise", "distance_coeff",
-                  "bearing_noise")
+                  "bearing_noise", "robot_radius", "collision_probability")
 _MATRIX_FIELDS = ("initial_covariance", "control_weight", "process_noise")
 
 
@@ -279,6 +293,15 @@ class PlanningProblem:
         Extra motion-model parameters (``{"dt": 0.5}`` for the unicycle).
     name : str, optional
         Free-form label (scenario name).
+    obstacles : sequence of Disc or ConvexPolygon, optional
+        Obstacles to keep clear of (default none); problem-file dicts are accepted and
+        converted (:func:`~og_planner.core.models.obstacles.obstacle_from_dict`).  Stored as a
+        tuple.  See :meth:`obstacle_map`.
+    robot_radius : float, optional
+        The robot's radius ``r`` [m] (default 0: a point).
+    collision_probability : float, optional
+        ``delta``, the bound on the per-step collision probability of the planned belief
+        (default 0.05).
     """
 
     start_mean: np.ndarray
@@ -300,6 +323,9 @@ class PlanningProblem:
     initial_controls: Optional[np.ndarray] = None
     motion_params: Dict[str, Any] = field(default_factory=dict)
     name: str = ""
+    obstacles: Tuple[Obstacle, ...] = ()
+    robot_radius: float = 0.0
+    collision_probability: float = DEFAULT_COLLISION_PROBABILITY
 
     def __post_init__(self) -> None:
         """Convert the array and scalar fields to floats; default ``landmark_ids`` to 0..L-1."""
@@ -319,6 +345,15 @@ class PlanningProblem:
                                                        self.landmark_covariances)
         if self.motion_params is None:
             self.motion_params = {}
+        if self.obstacles is None:
+            self.obstacles = ()
+        if isinstance(self.obstacles, (str, bytes, Mapping)) or not hasattr(self.obstacles,
+                                                                          "__iter__"):
+            raise ProblemError.for_field("obstacles", self.obstacles,
+                                         "must be a list of obstacles")
+        self.obstacles = tuple(
+            o if isinstance(o, (Disc, ConvexPolygon)) else obstacle_from_dict(o, f"obstacles[{i}]")
+            for i, o in enumerate(self.obstacles))
 
     # -- models -----------------------------------------------------------------
     def motion(self) -> MotionModel:
@@ -346,6 +381,16 @@ class PlanningProblem:
             landmark_covariances=self.landmark_covariances,
             heading_index=self.motion().heading_index,
         )
+
+    def obstacle_map(self) -> ObstacleMap:
+        """Build the map of :attr:`obstacles`, :attr:`robot_radius`, :attr:`collision_probability`.
+
+        Returns
+        -------
+        ObstacleMap
+            Empty without obstacles.
+        """
+        return ObstacleMap(self.obstacles, self.robot_radius, self.collision_probability)
 
     # -- validation ---------------------------------------------------------------
     def validate(self) -> "PlanningProblem":
@@ -441,7 +486,22 @@ class PlanningProblem:
             _check_magnitude("initial_controls", self.initial_controls, MAX_CONTROL_BOUND)
         if not isinstance(self.motion_params, Mapping):
             raise ProblemError.for_field("motion_params", self.motion_params, "must be a mapping")
+        self._check_obstacles()
         return self
+
+    def _check_obstacles(self) -> None:
+        """Check that the start mean and the goal centre are clear of every obstacle."""
+        omap = self.obstacle_map()
+        if omap.empty:
+            return
+        for name, point in (("start_mean", self.start_mean[:2]), ("goal", self.goal)):
+            dist = omap.signed_distances(point)
+            worst = int(np.argmin(dist))
+            if dist[worst] - omap.robot_radius < 0.0:
+                raise ProblemError.for_field(
+                    name, point,
+                    f"in collision with obstacles[{worst}] (signed distance "
+                    f"{dist[worst]:.4g} m < robot_radius {omap.robot_radius:.4g} m)")
 
     def _check_landmark_ids(self) -> None:
         """One integer id per landmark, each in ``[0, MAX_LANDMARK_ID]``, all different."""
@@ -503,6 +563,10 @@ class PlanningProblem:
             out["landmark_covariances"] = np.asarray(self.landmark_covariances).tolist()
         if self.initial_controls is not None:
             out["initial_controls"] = np.asarray(self.initial_controls).tolist()
+        if self.obstacles:
+            out["obstacles"] = [o.to_dict() for o in self.obstacles]
+            out["robot_radius"] = float(self.robot_radius)
+            out["collision_probability"] = float(self.collision_probability)
         return out
 
     @classmethod
