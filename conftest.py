@@ -37,7 +37,9 @@ os.environ.setdefault('ROS_LOG_DIR', str(_ROOT / 'ros2_ws' / 'log' / 'ros'))
 
 # The source packages first, so that plain pytest without the workspace sourced still
 # tests the pure core (the ROS tests skip when the workspace is not built).
-for _pkg in ('og_planner', 'sim_robot'):
+# Then the shared test helpers (``og_planner/test``: ``action_client``, ``wire``), importable
+# from every test directory, whichever files a run selects.
+for _pkg in ('og_planner', 'sim_robot', 'og_planner/test'):
     _p = str(_ROOT / _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)

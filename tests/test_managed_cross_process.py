@@ -235,12 +235,12 @@ def _send_goal(life, client):
 
 
 def test_tracker_lifecycle_serves_per_state(ros_context, start_installed, tmp_path):
-    from rclpy.action import ActionClient
+    from action_client import LockedActionClient
     from og_interfaces_msgs.action import Execute
     proc = start_installed('og_planner', 'tracker_node', ros_context.get_domain_id(),
                   tmp_path / 'tracker.log', ['-p', 'autostart:=false'])
     life = Lifecycle(ros_context, 'tracker', proc)
-    client = ActionClient(life.node, Execute, '/execute')
+    client = LockedActionClient(life.node, Execute, '/execute')
     try:
         assert life.state() == 'unconfigured'
         assert not life.served('/execute/_action/send_goal')

@@ -24,7 +24,6 @@ pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.action')
 
 import rclpy
-from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 
 from og_interfaces_msgs.action import PlanTrajectory
@@ -32,6 +31,8 @@ from og_interfaces_msgs.srv import Plan
 
 from og_planner.planner import node as planner_node
 from og_planner.ros.processes import wait_until
+
+from action_client import LockedActionClient
 
 #: Bound on the whole burst's answers [s] (hang-catching; the measured figures are ~1 s).
 TIMEOUT = 60.0
@@ -48,7 +49,7 @@ class Clients:
                       for i in range(count)]
         self.plans = [n.create_client(Plan, planner_node.PLAN_SERVICE, qos_profile=qos)
                       for n in self.nodes]
-        self.actions = [ActionClient(n, PlanTrajectory, planner_node.PLAN_ACTION,
+        self.actions = [LockedActionClient(n, PlanTrajectory, planner_node.PLAN_ACTION,
                                      goal_service_qos_profile=qos,
                                      result_service_qos_profile=qos,
                                      cancel_service_qos_profile=qos) for n in self.nodes]

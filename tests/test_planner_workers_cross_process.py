@@ -20,7 +20,6 @@ pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.action')
 
 import rclpy
-from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 
 from action_msgs.msg import GoalStatus
@@ -33,6 +32,8 @@ from og_interfaces_msgs.srv import Plan
 from og_planner.planner import node as planner_node
 from og_planner.planner.worker import plan_accepts_progress
 from og_planner.ros.processes import wait_until
+
+from action_client import LockedActionClient
 
 TIMEOUT = 60.0
 
@@ -58,7 +59,7 @@ def client(ros_context, planner):
     thread = threading.Thread(target=spin, daemon=True)
     try:
         node.plan = node.create_client(Plan, planner_node.PLAN_SERVICE)
-        node.action = ActionClient(node, PlanTrajectory, planner_node.PLAN_ACTION)
+        node.action = LockedActionClient(node, PlanTrajectory, planner_node.PLAN_ACTION)
         node.diagnostics = []
         node.trajectories = []
         node.create_subscription(

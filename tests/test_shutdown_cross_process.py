@@ -33,7 +33,7 @@ class Client:
 
     def __init__(self, context, timeout: float) -> None:
         import rclpy
-        from rclpy.action import ActionClient
+        from action_client import LockedActionClient
         from rclpy.executors import SingleThreadedExecutor
 
         from og_interfaces_msgs.action import Execute
@@ -44,7 +44,7 @@ class Client:
         self.node = rclpy.create_node('shutdown_test_client', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
-        self.action = ActionClient(self.node, Execute, 'execute')
+        self.action = LockedActionClient(self.node, Execute, 'execute')
         self.infos = []
         self.feedback = []
         self.node.create_subscription(RobotInfo, 'robot_info', self.infos.append,

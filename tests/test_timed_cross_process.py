@@ -31,6 +31,8 @@ from og_planner.ros.conversions import trajectory_to_msg
 from og_planner.ros.processes import (ExecutableNotFoundError, NodeProcess, find_executable,
                                       ros_environment, start_node, wait_until)
 
+from action_client import LockedActionClient
+
 PEER = Path(__file__).with_name('timed_peer.py')
 _spec = importlib.util.spec_from_file_location('timed_peer', PEER)
 timed_peer = importlib.util.module_from_spec(_spec)
@@ -55,7 +57,6 @@ class Observer:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
-        from rclpy.action import ActionClient
         from rclpy.executors import SingleThreadedExecutor
         from tf2_msgs.msg import TFMessage
 
@@ -64,14 +65,13 @@ class Observer:
         self.rclpy, self.Execute = rclpy, Execute
         self.node = rclpy.create_node('timed_observer', context=context)
         self.lock = threading.Lock()
-        self.spin_lock = threading.Lock()
         self.odometry, self.tf, self.diagnostics = [], [], []
         self.node.create_subscription(Odometry, 'odometry/filtered', self._keep(self.odometry),
                                       10)
         self.node.create_subscription(TFMessage, '/tf', self._keep(self.tf), 100)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       self._keep(self.diagnostics), 10)
-        self.client = ActionClient(self.node, Execute, 'execute')
+        self.client = LockedActionClient(self.node, Execute, 'execute')
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -80,18 +80,7 @@ class Observer:
 
     def _spin(self):
         while self.running and self.rclpy.ok(context=self.executor.context):
-            with self.spin_lock:
-                self.executor.spin_once(timeout_sec=0.02)
-
-    def call(self, send):
-        """Return ``send()`` (an rclpy ``*_async`` request) made while the executor is paused.
-
-        rclpy's action client files a request's future after sending it: a response the
-        spinning thread takes in between is dropped ("Ignoring unexpected goal response") and
-        the future never completes. Requests from this (the test's) thread wait for a pause.
-        """
-        with self.spin_lock:
-            return send()
+            self.executor.spin_once(timeout_sec=0.02)
 
     def _keep(self, target):
         def keep(msg):
@@ -113,11 +102,11 @@ class Observer:
                    what='the tracker has the robot_info')
 
     def execute(self, trajectory):
-        handle = self._wait(self.call(lambda: self.client.send_goal_async(
-            self.Execute.Goal(plan=trajectory))), 'goal response')
+        handle = self._wait(self.client.send_goal_async(self.Execute.Goal(plan=trajectory)),
+                            'goal response')
         if not handle.accepted:
             return None
-        return self._wait(self.call(handle.get_result_async), 'result').result
+        return self._wait(handle.get_result_async(), 'result').result
 
     def since(self, which, t0):
         with self.lock:
@@ -335,13 +324,12 @@ def test_a_goal_sent_before_the_robot_is_up_runs_timed(tracker, ros_domain_id, r
     try:
         assert observer.client.wait_for_server(timeout_sec=WAIT)
         problem = timed_peer.problem('single_integrator')
-        future = observer.call(lambda: observer.client.send_goal_async(
-            observer.Execute.Goal(plan=_plan_msg(problem))))
+        future = observer.client.send_goal_async(observer.Execute.Goal(plan=_plan_msg(problem)))
         handle = observer._wait(future, 'goal response')
         assert handle.accepted
         peer = _start_peer('single_integrator', ros_domain_id, tmp_path / 'peer.log')
         node_processes.append(peer)
-        result = observer._wait(observer.call(handle.get_result_async), 'result').result
+        result = observer._wait(handle.get_result_async(), 'result').result
         assert result.success, result.message
         assert 'timed at 20 Hz' in result.message, result.message
     finally:
@@ -363,13 +351,12 @@ def test_cancel_stops_the_robot_with_a_zero_twist(tracker, ros_domain_id, ros_co
     try:
         observer.wait_ready()
         goal = observer.Execute.Goal(plan=_plan_msg(timed_peer.problem('unicycle')))
-        handle = observer._wait(observer.call(lambda: observer.client.send_goal_async(goal)),
-                                'goal response')
+        handle = observer._wait(observer.client.send_goal_async(goal), 'goal response')
         assert handle.accepted
         wait_until(lambda: any(m.twist.linear.x > 0.0 for _, m in list(twists)), WAIT,
                    what='the robot driven')
-        observer._wait(observer.call(handle.cancel_goal_async), 'cancel response')
-        wrapped = observer._wait(observer.call(handle.get_result_async), 'result')
+        observer._wait(handle.cancel_goal_async(), 'cancel response')
+        wrapped = observer._wait(handle.get_result_async(), 'result')
         assert wrapped.status == GoalStatus.STATUS_CANCELED, wrapped.result.message
         wait_until(lambda: list(twists)[-1][1].twist.linear.x == 0.0, WAIT,
                    what='a zero twist last')

@@ -18,7 +18,6 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 pytest.importorskip('og_interfaces_msgs.action')
 
-from rclpy.action import ActionClient  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from action_msgs.msg import GoalStatus  # noqa: E402
@@ -32,6 +31,8 @@ from og_planner.planner.budget import estimate_solve_bytes  # noqa: E402
 from og_planner.ros.executors import multi_threaded_executor  # noqa: E402
 from og_planner.planner.worker import plan_accepts_progress  # noqa: E402
 from og_planner.ros.processes import pid_alive, wait_until  # noqa: E402
+
+from action_client import LockedActionClient  # noqa: E402
 
 #: Bound of every wait (catches hangs only; the machine may be loaded).
 TIMEOUT = 60.0
@@ -55,7 +56,7 @@ class Harness:
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
         self.client = rclpy.create_node('workers_test_client', context=context)
         self.plan_client = self.client.create_client(Plan, planner_node.PLAN_SERVICE)
-        self.action = ActionClient(self.client, PlanTrajectory, planner_node.PLAN_ACTION)
+        self.action = LockedActionClient(self.client, PlanTrajectory, planner_node.PLAN_ACTION)
         self.trajectories = []
         self.client.create_subscription(BeliefTrajectory, planner_node.TRAJECTORY_TOPIC,
                                         self.trajectories.append, planner_node.LATCHED_QOS)

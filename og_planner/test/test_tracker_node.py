@@ -26,7 +26,6 @@ rclpy = pytest.importorskip('rclpy')
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
-from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -46,6 +45,8 @@ from og_planner.ros.processes import allocate_domain_id, wait_until  # noqa: E40
 from og_planner.tracker.node import TrackerNode  # noqa: E402
 from sim_robot.sim_robot_node import ROBOT_INFO_QOS as SIM_ROBOT_INFO_QOS  # noqa: E402
 from sim_robot.sim_robot_node import SimRobotNode  # noqa: E402
+
+from action_client import LockedActionClient  # noqa: E402
 
 WAIT = 30.0  # bound on every wait [s] (generous: the machine may be loaded)
 # The tracker's measurement timeout in these tests: generous, since a node sharing this
@@ -174,7 +175,7 @@ class Graph:
             Parameter('retransmit_period', value=0.05),
             Parameter('diagnostics_period', value=0.2)])
         self.client_node = Node('tracker_test_client', context=self.context)
-        self.client = ActionClient(self.client_node, Execute, 'execute')
+        self.client = LockedActionClient(self.client_node, Execute, 'execute')
         self.estimates: List[PoseWithCovarianceStamped] = []
         self.diagnostics: List[DiagnosticArray] = []
         self.client_node.create_subscription(PoseWithCovarianceStamped, 'estimate',
