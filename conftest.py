@@ -34,6 +34,12 @@ os.environ.pop('ROS_LOCALHOST_ONLY', None)
 os.environ.setdefault('ROS_DOMAIN_ID', '42')
 _ROOT = Path(__file__).resolve().parent
 os.environ.setdefault('ROS_LOG_DIR', str(_ROOT / 'ros2_ws' / 'log' / 'ros'))
+# One BLAS thread in the test processes and the nodes they start (before numpy loads; the
+# planner's solver workers already run so: og_planner.planner.workers.BLAS_THREAD_VARIABLES).
+# The matrices are small: OpenBLAS's threads only spin, and on a loaded 2-core machine they
+# made a K = 100 unicycle T-LQG plan take 3.1 CPU s (21 s wall) instead of 0.65 (6 s).
+for _blas in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_blas, '1')
 
 # The source packages first, so that plain pytest without the workspace sourced still
 # tests the pure core (the ROS tests skip when the workspace is not built).
