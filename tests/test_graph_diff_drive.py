@@ -7,6 +7,10 @@ tracker's estimates and covariances equal the core's closed loop
 (``test_graph_cross_process._core_replay``: the same filter, the same LQG feedback along the
 linearized unicycle) to 1e-9, for every filter; the plan service's covariances equal the core's
 for the plan's controls.
+
+The planner solves each scenario's T-LQG plan once (``quiet_plan``, module scope): the tests
+read it. It was solved once per test (4 solves of SLSQP on K = 100 per scenario), which under
+the stress test's load was where "no answer to plan (tlqg) within 60 s" came from.
 """
 import numpy as np
 import pytest
@@ -39,14 +43,20 @@ def quiet_graph(request, tmp_path_factory, graph_timeouts):
         g.close()
 
 
-def test_planned_covariances_equal_the_core(quiet_graph):
+@pytest.fixture(scope='module')
+def quiet_plan(quiet_graph):
+    """Return the planner node's ``tlqg`` plan of the graph's scenario (one solve each)."""
+    problem, graph = quiet_graph
+    return problem, graph, graph.client.plan('tlqg')
+
+
+def test_planned_covariances_equal_the_core(quiet_plan):
     """The plan's beliefs are the core's for its controls (1e-9); its objective the core's plan's.
 
     The optimizer's iterates may differ in the last bits across processes (the problem
     travels through parameters and messages), so the solutions are compared loosely.
     """
-    problem, graph = quiet_graph
-    response = graph.client.plan('tlqg')
+    problem, _, response = quiet_plan
     assert response.success, response.message
     _, states, covs, controls = trajectory_from_msg(response.trajectory)
     ev = evaluate(problem, controls)
@@ -59,14 +69,13 @@ def test_planned_covariances_equal_the_core(quiet_graph):
 
 
 @pytest.mark.parametrize('filter_name', ('ekf', 'iekf', 'slr'))
-def test_lockstep_execution_equals_the_core_closed_loop(quiet_graph, filter_name):
+def test_lockstep_execution_equals_the_core_closed_loop(quiet_plan, filter_name):
     """Robot started 10 cm and 0.1 rad off the plan: innovations are not zero."""
     from og_interfaces_msgs.srv import ResetRobot
     from test_graph_cross_process import _core_replay, _set_tracker_parameters
 
-    problem, graph = quiet_graph
+    problem, graph, response = quiet_plan
     client = graph.client
-    response = client.plan('tlqg')
     assert response.success, response.message
     x0 = problem.start_mean + np.array([0.1, -0.08, 0.1])
     results = _set_tracker_parameters(graph, filter=filter_name)
