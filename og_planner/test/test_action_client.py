@@ -12,14 +12,14 @@ import pytest
 
 pytest.importorskip('og_interfaces_msgs.action')
 
-from rclpy.action import ActionServer, CancelResponse  # noqa: E402
-from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.action import ActionServer, CancelResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 
-from og_interfaces_msgs.action import Execute  # noqa: E402
-from og_planner.ros.processes import wait_until  # noqa: E402
+from og_interfaces_msgs.action import Execute
+from og_planner.ros.processes import wait_until
 
-from action_client import LockedActionClient  # noqa: E402
+from action_client import LockedActionClient
 
 WAIT = 30.0
 
