@@ -184,6 +184,52 @@ class LQRRecursion:
         Aclb = 2.0 * Vn @ Acl @ Vb
         return Aclb + VB @ Nb, -Aclb @ Lt + Vn @ A @ np.swapaxes(Nb, 1, 2) + 2.0 * VB @ Sb
 
+    def jvp(self, Adot: np.ndarray, Bdot: np.ndarray) -> np.ndarray:
+        """Tangents of the gains for tangents of ``A_t, B_t`` (forward mode, many at once).
+
+        The recursion runs backward from ``Vdot_K = 0``; with ``S, N, L, A_cl, V'`` as in
+        :meth:`vjp`::
+
+            Sdot   = sym2(Bdot^T V' B) + B^T Vdot' B
+            Ndot   = Bdot^T V' A + B^T Vdot' A + B^T V' Adot
+            Ldot_t = S^{-1} (Ndot - Sdot L)
+            Vdot_t = A_cl^T Vdot' A_cl + sym2((Adot - Bdot L)^T V' A_cl)
+
+        (``sym2(X) = X + X^T``; ``V_t`` reaches ``L_t`` with derivative zero, the envelope
+        theorem of :meth:`vjp`).  The transpose of :meth:`vjp` (tested by the dot product).
+
+        Parameters
+        ----------
+        Adot : ndarray, shape (K, N, n_x, n_x)
+            ``N`` tangents of each ``A_t``.
+        Bdot : ndarray, shape (K, N, n_x, n_u)
+
+        Returns
+        -------
+        ndarray, shape (K, N, n_u, n_x)
+            The tangents of ``L_t``.
+        """
+        A = np.asarray(self._A, dtype=float)
+        B = np.asarray(self._B, dtype=float)
+        L, Vn = self.gains, np.array(self._V_next)
+        Sinv = np.linalg.inv(np.array(self._S))
+        K = A.shape[0]
+        Ld = np.empty(Adot.shape[:2] + L.shape[1:])
+        Vd = np.zeros(Adot.shape[1:])
+        for t in range(K - 1, -1, -1):
+            At, Bt, Lt, V = A[t], B[t], L[t], Vn[t]
+            Ad, Bd = Adot[t], Bdot[t]
+            BdV = np.swapaxes(Bd, -1, -2) @ V  # (N, n_u, n_x)
+            BtVd = Bt.T @ Vd  # (N, n_u, n_x)
+            X = BdV @ Bt
+            Sd = X + np.swapaxes(X, -1, -2) + BtVd @ Bt
+            Nd = BdV @ At + BtVd @ At + (Bt.T @ V) @ Ad
+            Ld[t] = Sinv[t] @ (Nd - Sd @ Lt)
+            Acl = At - Bt @ Lt
+            Y = np.swapaxes(Ad - Bd @ Lt, -1, -2) @ V @ Acl
+            Vd = Acl.T @ Vd @ Acl + Y + np.swapaxes(Y, -1, -2)
+        return Ld
+
 
 def resolve_weight(values: Sequence[float], n: int, name: str) -> np.ndarray:
     """Build an ``n x n`` weight matrix from a flat parameter value.

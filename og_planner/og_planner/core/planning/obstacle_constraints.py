@@ -1,0 +1,368 @@
+"""Chance constraints that keep every planned belief clear of the obstacles, with exact Jacobians.
+
+At every step ``t = 1..K`` and obstacle ``o`` of the problem's
+:class:`~og_planner.core.models.obstacles.ObstacleMap` the planned position ``p_t`` (the
+nominal path) and the planned spread ``S_t`` of the TRUE position around it must satisfy
+(``docs/OBSTACLES.md``; Blackmore, Ono & Williams 2011, the linearized chance constraint)::
+
+    disc o (centre c, radius rho):
+        g = ||p - c|| - rho - r - kappa sqrt(n^T S n),   n = (p - c) / ||p - c||     (eq. OC-1)
+    convex polygon o (faces a_j . p = b_j, outward unit normals a_j):
+        g_j = a_j . p - b_j - r - kappa sqrt(a_j^T S a_j),   g = max_j g_j          (eq. OC-2)
+
+    g >= 0,   kappa = Phi^-1(1 - delta / M)                                          (eq. OC-3)
+
+``r`` is the robot's radius, ``delta`` the problem's ``collision_probability`` and ``M`` the
+number of obstacles (uniform risk allocation ``delta / M`` per obstacle, Boole's
+inequality).  Why it bounds the risk: the half-plane beyond the tangent of the inflated disc
+at the point nearest ``p`` (or beyond face ``j`` of the polygon, shifted out by ``r``) holds
+the whole inflated obstacle, and the robot's position ``x ~ N(p, S)`` crosses it with
+probability ``Phi(-(n . (p - c) - rho - r) / sqrt(n^T S n))``, which ``g >= 0`` keeps below
+``delta / M``.  Summed over the obstacles, the probability of a collision at step ``t`` is at
+most ``delta``.  The values are in metres (no further scaling: SLSQP and the interior point
+see them as they are).
+
+The polygon's margin is the hard ``max`` over its faces: the exact disjunction "beyond at
+least one face" (a smooth maximum ``log-sum-exp`` is larger than the ``max``, so it would
+not be conservative, and a conservative one, ``LSE - log(V) / beta``, gives away up to
+``log(V) / beta`` metres everywhere, a door's width for useful ``beta``).  The ``max`` is
+not differentiable where two faces tie (on the bisector of a corner of the inflated
+polygon); elsewhere the Jacobian below is exact.  The solvers step over the kink: at a
+tie the two faces' margins are equal, so the value is continuous, and an optimal path
+touches a polygon on one face or at a corner, where the active face changes at most once
+per step.  ``jacobian`` takes the face of the largest margin (the lower index at a tie).
+
+The spread.  ``S_t = (P^+_t + D^+_t)[:2, :2]`` is the closed-loop spread of the
+linearized loop that executes the plan (eqs. LA-1..LA-7 of
+:mod:`og_planner.core.planning.lin_aware`, with the nominal information
+``J_t = H_t^T R_t^{-1} H_t`` of T-LQG at ``x^p_t``): ``P^+_t`` the estimation error of the
+Kalman recursion of eq. (riccati)
+(:func:`~og_planner.core.planning.riccati.covariance_evolution`, called, not re-written),
+``D^+_t`` the spread of the estimate around the nominal under the tracker's LQR feedback
+(:class:`~og_planner.core.planning.feedback.LQRRecursion`)::
+
+    D^-_t = F_{t-1} D^+_{t-1} F_{t-1}^T,  F_t = A_t - B_t L_t,  D^+_0 = 0          (eq. LA-2)
+    D^+_t = D^-_t + P^-_t - P^+_t                                                   (eq. LA-7)
+
+so that ``P^+_t + D^+_t = P^-_t + D^-_t``: the measurement at ``t`` moves the estimate,
+not the true state.  The same spread serves every objective (a property of the path, not
+of the objective); ``lin_aware`` plans with a larger spread of its own (its information
+over the spread is smaller than the nominal one), see ``docs/OBSTACLES.md``.
+
+Derivatives: forward mode, with tangents for all ``N = K n_u`` controls at once (leading
+array axis): the rollout ``xdot_{t+1} = A_t xdot_t + B_t udot_t``, the Jacobians
+``A_t, B_t, G_t`` through their derivatives in ``(x_t, u_t)`` (read off
+:meth:`~og_planner.core.models.motion_model.MotionModel.jacobian_vjp` with unit seeds,
+so any motion model that implements it is supported), the information
+``Jdot = sym2(Hdot^T R^-1 H) - H^T R^-1 Rdot R^-1 H``, the Kalman update
+``P^+dot = T P^-dot T^T - P^+ Jdot P^+`` (``T = I - K_t H_t``), the LQR gains
+(:meth:`~og_planner.core.planning.feedback.LQRRecursion.jvp`) and eq. LA-2.  For identity
+dynamics (the single integrator) ``F_t`` is constant and only the information carries
+tangents.  O(K N n^3) per Jacobian.  Values and Jacobians are cached for the last ``z``.
+
+No rclpy import here (numpy and scipy only).
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+from scipy.special import ndtr
+
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.planning.feedback import (
+    DEFAULT_LQR_CONTROL_WEIGHT,
+    DEFAULT_LQR_STATE_WEIGHT,
+    LQRRecursion,
+    resolve_weight,
+)
+from og_planner.core.planning.gramian import information_rows
+from og_planner.core.planning.riccati import covariance_evolution
+
+__all__ = ["ObstacleConstraints"]
+
+
+def _sym2(X: np.ndarray) -> np.ndarray:
+    """``X + X^T`` over the last two axes."""
+    return X + np.swapaxes(X, -1, -2)
+
+
+class ObstacleConstraints:
+    """The chance constraints of eqs. OC-1..OC-3 for one problem, their Jacobian and Hessian.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+        Validated problem with obstacles (an empty map gives ``M = 0`` constraints a step).
+    lqr_state_weight, lqr_control_weight : sequence of float, optional
+        The tracker's LQR weights (default: the tracker's and the Monte Carlo's defaults).
+
+    Attributes
+    ----------
+    K, M, N : int
+        Steps, obstacles, decision variables ``K n_u``.
+    size : int
+        ``K M``: constraint ``t * M + o`` (row-major ``(K, M)``) is step ``t + 1``, obstacle
+        ``o``.
+    """
+
+    def __init__(self, problem: PlanningProblem,
+                 lqr_state_weight: Sequence[float] = DEFAULT_LQR_STATE_WEIGHT,
+                 lqr_control_weight: Sequence[float] = DEFAULT_LQR_CONTROL_WEIGHT) -> None:
+        self.map = omap = problem.obstacle_map()
+        self.motion = motion = problem.motion()
+        self.obs = problem.observation()
+        self.K = K = int(problem.horizon)
+        self.n = n = motion.n_x
+        self.n_u = motion.n_u
+        self.N = K * self.n_u
+        self.M = M = len(omap.obstacles)
+        self.size = K * M
+        self.kappa = omap.quantile
+        self.radius = omap.robot_radius
+        self.x0 = np.array(problem.start_mean, dtype=float)
+        self.P0 = 0.5 * (problem.initial_covariance + problem.initial_covariance.T)
+        self.Sw = 0.5 * (problem.process_noise + problem.process_noise.T)
+        self.Wx = resolve_weight(lqr_state_weight, n, "lqr_state_weight")
+        self.Wu = resolve_weight(lqr_control_weight, self.n_u, "lqr_control_weight")
+        self.identity = bool(getattr(motion, "identity_dynamics", False))
+        if self.identity:
+            eye = np.eye(n)
+            self._lqr = LQRRecursion([eye] * K, [eye] * K, self.Wx, self.Wu)
+            self._F = eye - self._lqr.gains  # F_t = A - B L_t, constant
+        # discs
+        self._dc, self._drho, self._down = omap.discs
+        # polygons: faces padded to (polygons, V_max) (-inf margins on the padding)
+        poly = [i for i, o in enumerate(omap.obstacles) if i not in set(self._down.tolist())]
+        self._pown = np.array(poly, dtype=int)
+        vmax = max([omap.obstacles[i].offsets.size for i in poly], default=1)
+        self._pa = np.zeros((len(poly), vmax, 2))
+        self._pb = np.zeros((len(poly), vmax))
+        self._pvalid = np.zeros((len(poly), vmax), dtype=bool)
+        for k, i in enumerate(poly):
+            o = omap.obstacles[i]
+            V = o.offsets.size
+            self._pa[k, :V], self._pb[k, :V], self._pvalid[k, :V] = o.normals, o.offsets, True
+        Ud = np.zeros((K, self.N, self.n_u))  # the control tangents: unit vectors
+        for t in range(K):
+            Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
+        self._Ud = Ud
+        self._z: Optional[np.ndarray] = None
+        self._jz: Optional[np.ndarray] = None
+        self.n_evals = 0
+        self.n_jacobians = 0
+
+    # ------------------------------------------------------------------ forward
+    def _cached(self, z: np.ndarray, ref: Optional[np.ndarray]) -> bool:
+        return ref is not None and z.shape == ref.shape and z.tobytes() == ref.tobytes()
+
+    def _forward(self, z: np.ndarray) -> None:
+        """Nominal path, spread ``S_t`` and the constraint values at ``z`` (cached)."""
+        z = np.asarray(z, dtype=float)
+        if self._cached(z, self._z):
+            return
+        K, n = self.K, self.n
+        U = z.reshape(K, self.n_u)
+        X = self.motion.rollout(self.x0, U)
+        ev = covariance_evolution(self.motion, self.obs, X, U, self.P0, self.Sw)
+        A, B, G = self.motion.jacobians(X, U)
+        if self.identity:
+            lqr, F = self._lqr, np.broadcast_to(self._F, (K, n, n))
+        else:
+            lqr = LQRRecursion(A, B, self.Wx, self.Wu)
+            F = A - B @ lqr.gains
+        Dp = np.zeros((K + 1, n, n))
+        Dm = np.zeros((K + 1, n, n))
+        for t in range(1, K + 1):  # eqs. LA-2 and LA-7
+            Dm[t] = F[t - 1] @ Dp[t - 1] @ F[t - 1].T
+            Dp[t] = Dm[t] + ev.P_prior[t] - ev.P_post[t]
+            Dp[t] = 0.5 * (Dp[t] + Dp[t].T)
+        S = (ev.P_post[1:] + Dp[1:])[:, :2, :2]
+        self.X, self.U, self.evolution, self.A, self.B, self.G = X, U, ev, A, B, G
+        self.lqr, self.F, self.D_post, self.S = lqr, F, Dp, S
+        self._values()
+        self._z = np.array(z, copy=True)
+        self._jz = None
+        self.n_evals += 1
+
+    def _values(self) -> None:
+        """Eqs. OC-1/OC-2 at the cached path: ``self.g`` (K, M) and the pieces of the Jacobian."""
+        K, kappa, r = self.K, self.kappa, self.radius
+        p, S = self.X[1:, :2], self.S
+        g = np.empty((K, self.M))
+        # discs
+        d = p[:, None, :] - self._dc[None]  # (K, D, 2)
+        dist = np.hypot(d[..., 0], d[..., 1])
+        nv = d / dist[..., None]
+        Sn = np.einsum("tij,tdj->tdi", S, nv)
+        sd = np.sqrt(np.einsum("tdi,tdi->td", nv, Sn))
+        g[:, self._down] = dist - self._drho - r - kappa * sd
+        self._disc = (dist, nv, Sn, sd)
+        # polygons: the face of the largest margin
+        a, b = self._pa, self._pb
+        sf = np.sqrt(np.einsum("pvi,tij,pvj->tpv", a, S, a))
+        margin = np.einsum("pvi,ti->tpv", a, p) - b - r - kappa * sf
+        margin = np.where(self._pvalid[None], margin, -np.inf)
+        j = np.argmax(margin, axis=2) if margin.size else np.zeros((K, 0), dtype=int)
+        gp = np.take_along_axis(margin, j[..., None], axis=2)[..., 0]
+        g[:, self._pown] = gp
+        self._poly = (j, np.take_along_axis(sf, j[..., None], axis=2)[..., 0])
+        self.g = g
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        """Constraint values ``g`` [m] at ``z`` (K n_u,), shape ``(K M,)``; feasible: ``>= 0``."""
+        self._forward(z)
+        return self.g.reshape(-1).copy()
+
+    # ----------------------------------------------------------------- tangents
+    def _jacobian_derivatives(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``dA_t, dB_t, dG_t`` in ``(x_t, u_t)``: shapes (K, n, n, n + n_u), ... (unit seeds)."""
+        K, n, n_u = self.K, self.n, self.n_u
+        X, U, motion = self.X, self.U, self.motion
+        n_w = self.G.shape[2]
+        out = []
+        for shape, slot in (((n, n), 0), ((n, n_u), 2), ((n, n_w), 1)):
+            D = np.empty((K,) + shape + (n + n_u,))
+            for i in range(shape[0]):
+                for k in range(shape[1]):
+                    seed = np.zeros((K,) + shape)
+                    seed[:, i, k] = 1.0
+                    args = [None, None, None]
+                    args[slot] = seed
+                    xb, ub = motion.jacobian_vjp(X, U, args[0], args[1], args[2])
+                    D[:, i, k, :n], D[:, i, k, n:] = xb, ub
+            out.append(D)
+        return out[0], out[1], out[2]
+
+    def _tangents(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the tangents of ``p_t`` (K, N, 2) and ``S_t`` (K, N, 2, 2), ``t = 1..K``."""
+        K, n, N = self.K, self.n, self.N
+        A, B, G, ev = self.A, self.B, self.G, self.evolution
+        Ud = self._Ud
+        # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t
+        Xd = np.zeros((K + 1, N, n))
+        for t in range(K):
+            Xd[t + 1] = Xd[t] @ A[t].T + Ud[t] @ B[t].T
+        # the information J_t = H^T R^-1 H at x^p_t and its tangents
+        Hp, Hess, R, dR = self.obs.derivatives(self.X[1:])
+        H = information_rows(self.obs, Hp, n)  # (K, n_z, m)
+        m = H.shape[-1]
+        pd = Xd[1:, :, :2]
+        dH = np.zeros((K, N) + H.shape[1:])
+        dH[..., :2] = np.einsum("tlij,tNj->tNli", Hess, pd)
+        HW = H / R[..., None]
+        Y = np.einsum("tNli,tlj->tNij", dH, HW)
+        Jd = np.zeros((K, N, n, n))
+        Jd[..., :m, :m] = _sym2(Y)
+        if self.obs.has_noise_gradient:
+            Rd = np.einsum("tli,tNi->tNl", dR, pd)
+            Jd[..., :m, :m] -= np.einsum("tli,tNl,tlj->tNij", HW, Rd, HW)
+        if not self.identity:
+            dA, dB, dG = self._jacobian_derivatives()
+            XU = np.concatenate((Xd[:K], Ud), axis=2)  # (K, N, n + n_u)
+            Ad = np.einsum("tijk,tNk->tNij", dA, XU)
+            Bd = np.einsum("tijk,tNk->tNij", dB, XU)
+            Gd = np.einsum("tijk,tNk->tNij", dG, XU)
+            Ld = self.lqr.jvp(Ad, Bd)
+            L = self.lqr.gains
+        eye = np.eye(n)
+        Pp, Dp = ev.P_post, self.D_post
+        Pd = np.zeros((N, n, n))  # tangents of P^+_{t-1}
+        Dd = np.zeros((N, n, n))  # tangents of D^+_{t-1}
+        Sd = np.empty((K, N, 2, 2))
+        for t in range(1, K + 1):
+            At, Ft = A[t - 1], self.F[t - 1]
+            Pmd = At @ Pd @ At.T
+            Dmd = Ft @ Dd @ Ft.T
+            if not self.identity:  # eq. LA-1 and LA-2 through A_t, G_t, B_t and L_t
+                Gt = G[t - 1]
+                Pmd += _sym2(Ad[t - 1] @ (Pp[t - 1] @ At.T)) + _sym2(
+                    Gd[t - 1] @ (self.Sw @ Gt.T))
+                Fd = Ad[t - 1] - Bd[t - 1] @ L[t - 1] - B[t - 1] @ Ld[t - 1]
+                Dmd += _sym2(Fd @ (Dp[t - 1] @ Ft.T))
+            T = eye - ev.gains[t - 1] @ ev.H[t - 1]  # (I + P^- J)^-1
+            Pd = T @ Pmd @ T.T - Pp[t] @ Jd[t - 1] @ Pp[t]
+            Dd = Dmd + Pmd - Pd
+            Sd[t - 1] = (Pd + Dd)[:, :2, :2]
+        return pd, Sd
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """Exact Jacobian of :meth:`values` at ``z``, shape ``(K M, K n_u)`` (cached)."""
+        self._forward(z)
+        if self._jz is not None:
+            return self._jac.copy()
+        K, N, kappa = self.K, self.N, self.kappa
+        pd, Sd = self._tangents()
+        self._pd = pd
+        jac = np.zeros((K, self.M, N))
+        if self._down.size:  # eq. OC-1
+            dist, nv, Sn, sd = self._disc
+            proj = Sn - np.einsum("tdi,tdi->td", nv, Sn)[..., None] * nv  # (I - n n^T) S n
+            gp = nv - (kappa / sd / dist)[..., None] * proj
+            gS = -(0.5 * kappa / sd)[..., None, None] * np.einsum("tdi,tdj->tdij", nv, nv)
+            jac[:, self._down] = (np.einsum("tdi,tNi->tdN", gp, pd)
+                                  + np.einsum("tdij,tNij->tdN", gS, Sd))
+        if self._pown.size:  # eq. OC-2, the active face
+            j, sf = self._poly
+            a = self._pa[np.arange(self._pown.size)[None], j]  # (K, P, 2)
+            gS = -(0.5 * kappa / sf)[..., None, None] * np.einsum("tpi,tpj->tpij", a, a)
+            jac[:, self._pown] = (np.einsum("tpi,tNi->tpN", a, pd)
+                                  + np.einsum("tpij,tNij->tpN", gS, Sd))
+        self._jac = jac.reshape(K * self.M, N)
+        self._jz = self._z
+        self.n_jacobians += 1
+        return self._jac.copy()
+
+    def hessian(self, z: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """``sum_i lam_i Hess g_i`` of the mean-dependent part, shape ``(K n_u, K n_u)``.
+
+        What is kept: the second derivative of the distance ``||p_t - c||`` of eq. OC-1
+        (``(I - n n^T) / ||p - c||``) through the rollout's first derivatives (exact for
+        the single integrator, whose rollout is linear; the polygon faces are linear in
+        ``p``, their Hessian zero).  What is left out: every second derivative through the
+        spread ``S_t`` (the ``kappa sqrt(.)`` terms, including their dependence on ``n``) and
+        the rollout's own curvature (the unicycle).  The interior point uses this Hessian
+        for the dense Newton system; the left-out terms are small against the objective's
+        Hessian (``kappa sqrt(S)`` is a few centimetres) and the line search is on the true
+        values.
+
+        Parameters
+        ----------
+        z : ndarray, shape (K n_u,)
+        lam : ndarray, shape (K M,)
+            Multipliers of :meth:`values`.
+        """
+        self.jacobian(z)
+        H = np.zeros((self.N, self.N))
+        if not self._down.size:
+            return H
+        dist, nv, _, _ = self._disc
+        w = np.asarray(lam, dtype=float).reshape(self.K, self.M)[:, self._down] / dist
+        C = (np.einsum("td,ij->tij", w, np.eye(2))
+             - np.einsum("td,tdi,tdj->tij", w, nv, nv))  # (K, 2, 2)
+        pd = self._pd
+        return np.einsum("tNi,tij,tMj->NM", pd, C, pd)
+
+    # ------------------------------------------------------------------ report
+    def collision_bounds(self, z: np.ndarray) -> np.ndarray:
+        """Return the planned bound on the collision probability per step ``t = 1..K`` (K,).
+
+        ``sum_o Phi(-m_o / sigma_o)`` over the obstacles, with the margin ``m_o`` and the
+        spread ``sigma_o`` along the normal of eqs. OC-1/OC-2 without ``kappa`` (for a
+        polygon the best face): the Gaussian probability of crossing each obstacle's
+        separating half-plane, summed (Boole).  At most ``delta`` where every constraint
+        holds.
+        """
+        self._forward(z)
+        K, r, p, S = self.K, self.radius, self.X[1:, :2], self.S
+        total = np.zeros(K)
+        if self._down.size:
+            dist, _, _, sd = self._disc
+            total += ndtr(-(dist - self._drho - r) / sd).sum(axis=1)
+        if self._pown.size:
+            sf = np.sqrt(np.einsum("pvi,tij,pvj->tpv", self._pa, S, self._pa))
+            zsc = (np.einsum("pvi,ti->tpv", self._pa, p) - self._pb - r) / sf
+            zsc = np.where(self._pvalid[None], zsc, -np.inf)
+            total += ndtr(-zsc.max(axis=2)).sum(axis=1)
+        return total
