@@ -3,8 +3,12 @@
 :func:`og_planner.core.planning.optimizer.plan` solves T-LQG (and ``lin_aware``) on the 2-D
 single integrator with :func:`og_planner.core.planning.ipm.ipm_minimize`; these are its
 constraints: the control balls and the goal ball of Problems 2/3, divided by ``r^2``, with
-their Jacobian, Hessian and curvature along a line, and a strictly feasible start. No rclpy
-import here.
+their Jacobian, Hessian and curvature along a line, and a strictly feasible start.  When the
+problem has obstacles their chance constraints
+(:class:`~og_planner.core.planning.obstacle_constraints.ObstacleConstraints`, in metres)
+follow the balls: they are not quadratic along lines (:attr:`BallConstraints.general`
+marks them for the interior point's backtracking fraction-to-the-boundary rule) and their
+Hessian is the mean-dependent part. No rclpy import here.
 """
 
 from __future__ import annotations
@@ -25,6 +29,13 @@ class BallConstraints:
     ``c_t = 1 - ||u_t||^2 / r_u^2`` and ``c_goal = 1 - ||x_K - x_g||^2 / r_g^2``
     (the squared forms of :class:`PlanFunctions` divided by ``r^2``); both are
     quadratic along lines, as :func:`~og_planner.core.planning.ipm.ipm_minimize` requires.
+    With obstacles, the ``K M`` obstacle constraints follow (unscaled, metres).
+
+    Attributes
+    ----------
+    general : ndarray of bool, shape (K + 1 + K M,), or None
+        The constraints that are not quadratic along lines (the obstacles'); None without
+        obstacles.
     """
 
     def __init__(self, funcs: PlanFunctions):
@@ -33,17 +44,43 @@ class BallConstraints:
         self.K, self.n_u = K, n_u
         self.scale = np.r_[np.full(K, 1.0 / funcs.ru2), 1.0 / funcs.rg2]
         self._goal_h: Optional[np.ndarray] = None  # dense goal Hessian, built on first use
+        self.obstacles = funcs.obstacles
+        self.general: Optional[np.ndarray] = None
+        if self.obstacles is not None:
+            self.general = np.r_[np.zeros(K + 1, dtype=bool),
+                                 np.ones(self.obstacles.size, dtype=bool)]
+        self._z: Optional[np.ndarray] = None  # the point of the last jac (for hess)
 
     def cons(self, z: np.ndarray) -> np.ndarray:
-        """Return the scaled constraints ``c(z)``, shape ``(K + 1,)`` (feasible: all ``>= 0``)."""
-        return self.f.constraints(z) * self.scale
+        """Return the constraints ``c(z)``, shape ``(K + 1 [+ K M],)`` (feasible: all ``>= 0``)."""
+        if self.obstacles is None:
+            return self.f.ball_constraints(z) * self.scale
+        return np.concatenate((self.f.ball_constraints(z) * self.scale,
+                               self.obstacles.values(z)))
 
     def jac(self, z: np.ndarray) -> np.ndarray:
-        """Their Jacobian, shape ``(K + 1, K n_u)``."""
-        return self.f.constraints_jac(z) * self.scale[:, None]
+        """Their Jacobian, shape ``(K + 1 [+ K M], K n_u)``; remembers ``z`` for :meth:`hess`."""
+        self._z = z
+        if self.obstacles is None:
+            return self.f.ball_constraints_jac(z) * self.scale[:, None]
+        return np.vstack((self.f.ball_constraints_jac(z) * self.scale[:, None],
+                          self.obstacles.jacobian(z)))
 
     def hess(self, lam: np.ndarray) -> np.ndarray:
-        """``sum_i lam_i Hess c_i``, shape ``(K n_u, K n_u)`` (constant Hessians)."""
+        """``sum_i lam_i Hess c_i``, shape ``(K n_u, K n_u)``.
+
+        The balls' Hessians are constant; the obstacles' (:meth:`~og_planner.core.planning.
+        obstacle_constraints.ObstacleConstraints.hessian`, the mean-dependent part) are taken
+        at the point of the last :meth:`jac` (the interior point's current iterate:
+        :class:`~og_planner.core.planning.ipm.DenseNewtonSystem` linearizes there first).
+        """
+        if self.obstacles is not None:
+            nb = self.K + 1
+            return (self._ball_hess(lam[:nb])
+                    + self.obstacles.hessian(self._z, lam[nb:]))
+        return self._ball_hess(lam)
+
+    def _ball_hess(self, lam: np.ndarray) -> np.ndarray:
         ls = lam * self.scale
         if self._goal_h is None:
             ones = np.zeros((self.n_u, self.n_u))
@@ -61,7 +98,9 @@ class BallConstraints:
         out[:-1] = -np.einsum("ti,ti->t", D, D)
         s = D[:, :2].sum(axis=0)
         out[-1] = -float(s @ s)
-        return out * self.scale
+        if self.obstacles is None:
+            return out * self.scale
+        return np.r_[out * self.scale, np.zeros(self.obstacles.size)]  # unused (general)
 
     def interior_start(self, problem: PlanningProblem, z0: np.ndarray,
                        margin: float = 1e-6) -> Optional[np.ndarray]:

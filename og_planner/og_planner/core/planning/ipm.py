@@ -9,7 +9,14 @@ It solves::
 for constraints that are quadratic along any line (``c_i(z + a d)`` is a
 quadratic in ``a`` with known curvature), which holds for the control
 balls ``1 - ||u_t||^2 / r_u^2`` and the goal ball
-``1 - ||x_K - x_g||^2 / r_g^2`` of the single integrator.
+``1 - ||x_K - x_g||^2 / r_g^2`` of the single integrator, and for *general*
+smooth constraints marked as such (``general``: the obstacles' chance constraints of
+:mod:`og_planner.core.planning.obstacle_constraints`).  For those the
+fraction-to-the-boundary rule is enforced by backtracking on their true values,
+``c_i(z + a dz) >= (1 - tau) c_i(z)`` (inside the Armijo line search), and they take no
+part in the second-order correction's curvature (its arc must keep their fraction to
+the boundary too).  Without general constraints every iterate is the same as before
+(the same code path).
 
 Each iteration solves the primal-dual Newton system of the barrier problem
 ``min f - mu sum log c_i`` (IPOPT's formulation without slacks, see
@@ -367,6 +374,7 @@ def ipm_minimize(
     *,
     progress: Optional[Callable[[Dict[str, Any]], None]] = None,
     t_start: Optional[float] = None,
+    general: Optional[np.ndarray] = None,
 ) -> IPMResult:
     """Solve ``min f(z) s.t. c(z) >= 0`` from a strictly feasible ``z0``.
 
@@ -392,6 +400,10 @@ def ipm_minimize(
         raises propagates.
     t_start : float, optional
         ``time.perf_counter()`` origin of ``elapsed`` (default: the call).
+    general : ndarray of bool, shape (m,), optional
+        The constraints that are not quadratic along lines (``cons_curv`` is not used for
+        them): their fraction to the boundary is kept by backtracking on their values.
+        None (default): all are quadratic.
 
     Returns
     -------
@@ -406,7 +418,7 @@ def ipm_minimize(
     state = {"z": z, "lam": options.mu0 / c, "it": 0, "err0": np.inf, "n_soc": 0}
     try:
         return _ipm_loop(_Callbacks(fun, grad, cons, cons_curv, progress), system, z, c, state,
-                         options, t0)
+                         options, t0, general)
     except DeadlineError:
         return IPMResult(state["z"], state["lam"], "time_limit", "time limit reached",
                          state["it"], state["err0"], state["n_soc"])
@@ -423,8 +435,13 @@ class _Callbacks(NamedTuple):
 
 
 def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: Dict[str, Any],
-              options: IPMOptions, t0: float) -> IPMResult:
-    """Run the iterations of :func:`ipm_minimize`; ``state`` holds the last accepted iterate."""
+              options: IPMOptions, t0: float, general: Optional[np.ndarray] = None
+              ) -> IPMResult:
+    """Run the iterations of :func:`ipm_minimize`; ``state`` holds the last accepted iterate.
+
+    ``general``: the mask of the constraints that are not quadratic along lines (None: none).
+    """
+    quad = None if general is None else ~general
     fun, grad, cons, cons_curv, progress = cb
     tol, max_iter, deadline, mu0 = options.tol, int(options.max_iter), options.deadline, options.mu0
     acceptable_tol, acceptable_iter = options.acceptable_tol, options.acceptable_iter
@@ -497,7 +514,11 @@ def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: 
         Adz = system.jac(dz)
         tau = max(0.99, 1.0 - mu)
         curv = cons_curv(dz)
-        a_max = _boundary_step(c, Adz, curv, tau)
+        if quad is None:
+            a_max = _boundary_step(c, Adz, curv, tau)
+        else:  # the general constraints' fraction to the boundary: in the line search
+            a_max = _boundary_step(c[quad], Adz[quad], curv[quad], tau)
+            c_floor = (1.0 - tau) * c[general]
         phi0 = f - mu * float(np.log(c).sum())
         dphi = float(-rhs @ dz)
         trial = None
@@ -518,7 +539,7 @@ def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: 
                     raise DeadlineError
                 zt = z + a * dz
                 ct = cons(zt)
-                if np.all(ct > 0.0):
+                if np.all(ct > 0.0) and (quad is None or np.all(ct[general] >= c_floor)):
                     ft = _value(fun, zt)
                     phit = ft - mu * float(np.log(ct).sum())
                     if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:

@@ -22,6 +22,10 @@ Constraints (smooth squared forms, ``>= 0`` as SLSQP expects)::
     c_t     = r_u^2 - ||u_t||^2,               t = 0..K-1
     c_goal  = r_g^2 - ||x^p_K[:2] - x_g||^2
 
+and, when the problem has obstacles, the ``K M`` chance constraints of
+:class:`~og_planner.core.planning.obstacle_constraints.ObstacleConstraints` after them (in
+metres; the same for every objective).
+
 Forward recursion used for the T-LQG value
 ------------------------------------------
 With ``J_t = H_t^T R_t^{-1} H_t`` the measurement update of eq. (riccati) is,
@@ -83,6 +87,7 @@ from og_planner.core.planning.gramian import (
 )
 from og_planner.core.planning.hessian import tlqg_hessian, tlqg_stage_hessians
 from og_planner.core.planning.lin_aware import DEFAULT_CONSTRUCTION, LinAwareModel
+from og_planner.core.planning.obstacle_constraints import ObstacleConstraints
 from og_planner.core.estimation.regression import DEFAULT_QUADRATURE
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.quasi_newton import QuasiNewtonCorrection
@@ -209,6 +214,9 @@ class PlanFunctions:
         if self.identity:
             Qw = self.Sw  # G = I
             self._qw = (float(Qw[0, 0]), float(Qw[1, 1]), float(Qw[0, 1])) if self.n == 2 else None
+        #: The obstacle chance constraints (None without obstacles: nothing changes then).
+        self.obstacles: Optional[ObstacleConstraints] = (
+            None if problem.obstacle_map().empty else ObstacleConstraints(problem))
         self._z: Optional[np.ndarray] = None
         self._grad_z: Optional[np.ndarray] = None
         self._grad: Optional[np.ndarray] = None
@@ -452,6 +460,21 @@ class PlanFunctions:
         return self.value, g
 
     def constraints(self, z: np.ndarray) -> np.ndarray:
+        """Return :meth:`ball_constraints`, then the obstacle constraints (if any).
+
+        Feasible: all >= 0.  Shape ``(K + 1 + K M,)`` (``(K + 1,)`` without obstacles).
+        """
+        if self.obstacles is None:
+            return self.ball_constraints(z)
+        return np.concatenate((self.ball_constraints(z), self.obstacles.values(z)))
+
+    def constraints_jac(self, z: np.ndarray) -> np.ndarray:
+        """Jacobian of :meth:`constraints`, shape ``(K + 1 + K M, K n_u)``."""
+        if self.obstacles is None:
+            return self.ball_constraints_jac(z)
+        return np.vstack((self.ball_constraints_jac(z), self.obstacles.jacobian(z)))
+
+    def ball_constraints(self, z: np.ndarray) -> np.ndarray:
         """Return ``[r_u^2 - ||u_t||^2 (t = 0..K-1), r_g^2 - ||x_K[:2] - x_g||^2]``.
 
         Feasible: all >= 0.
@@ -470,8 +493,8 @@ class PlanFunctions:
         self._forward(z)
         return self.X[-1, :2]
 
-    def constraints_jac(self, z: np.ndarray) -> np.ndarray:
-        """Jacobian of :meth:`constraints`, shape ``(K + 1, K n_u)``."""
+    def ball_constraints_jac(self, z: np.ndarray) -> np.ndarray:
+        """Jacobian of :meth:`ball_constraints`, shape ``(K + 1, K n_u)``."""
         zf = np.asarray(z, dtype=float)
         U = zf.reshape(self.K, self.n_u)
         if self._cjac is None:

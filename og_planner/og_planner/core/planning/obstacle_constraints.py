@@ -83,9 +83,20 @@ from og_planner.core.planning.riccati import covariance_evolution
 __all__ = ["ObstacleConstraints"]
 
 
+#: Largest ``K n^2`` for which identity dynamics keep the ``(K n^2)^2`` propagator of
+#: eq. LA-2 (8 MB); longer horizons run the recursion step by step.
+_PROPAGATOR_MAX = 1024
+
+
 def _sym2(X: np.ndarray) -> np.ndarray:
     """``X + X^T`` over the last two axes."""
     return X + np.swapaxes(X, -1, -2)
+
+
+def _vec_kron(M: np.ndarray) -> np.ndarray:
+    """``kron(M_t, M_t)^T`` for (K, n, n): row-major ``vec(M X M^T) = vec(X) @ kron^T``."""
+    K, n = M.shape[0], M.shape[1]
+    return np.einsum("tij,tkl->tikjl", M, M).reshape(K, n * n, n * n).transpose(0, 2, 1)
 
 
 class ObstacleConstraints:
@@ -130,7 +141,8 @@ class ObstacleConstraints:
         if self.identity:
             eye = np.eye(n)
             self._lqr = LQRRecursion([eye] * K, [eye] * K, self.Wx, self.Wu)
-            self._F = eye - self._lqr.gains  # F_t = A - B L_t, constant
+            self._F = F = eye - self._lqr.gains  # F_t = A - B L_t, independent of the plan
+            self._Phi = self._propagator(F) if K * n * n <= _PROPAGATOR_MAX else None
         # discs
         self._dc, self._drho, self._down = omap.discs
         # polygons: faces padded to (polygons, V_max) (-inf margins on the padding)
@@ -153,6 +165,25 @@ class ObstacleConstraints:
         self.n_evals = 0
         self.n_jacobians = 0
 
+    @staticmethod
+    def _propagator(F: np.ndarray) -> np.ndarray:
+        """Eq. LA-2 as one linear map: ``vec(D^+) = vec(P^- - P^+) @ Phi`` over all steps.
+
+        ``D^+_t = sum_{s <= t} F_{t-1} .. F_s (P^-_s - P^+_s) (..)^T``; block ``(s, t)`` of
+        ``Phi`` (``(K n^2, K n^2)``, block upper triangular) is ``KF_s KF_{s+1} .. KF_{t-1}``
+        with ``KF_r = kron(F_r, F_r)^T`` (row vectors).  For identity dynamics ``F_t`` does
+        not depend on the plan, so ``Phi`` is built once.
+        """
+        K, n = F.shape[0], F.shape[1]
+        nn = n * n
+        KF = _vec_kron(F)
+        Phi = np.zeros((K, nn, K, nn))
+        for t in range(K):
+            Phi[t, :, t, :] = np.eye(nn)
+            if t:
+                Phi[:t, :, t, :] = Phi[:t, :, t - 1, :] @ KF[t]
+        return Phi.reshape(K * nn, K * nn)
+
     # ------------------------------------------------------------------ forward
     def _cached(self, z: np.ndarray, ref: Optional[np.ndarray]) -> bool:
         return ref is not None and z.shape == ref.shape and z.tobytes() == ref.tobytes()
@@ -173,11 +204,12 @@ class ObstacleConstraints:
             lqr = LQRRecursion(A, B, self.Wx, self.Wu)
             F = A - B @ lqr.gains
         Dp = np.zeros((K + 1, n, n))
-        Dm = np.zeros((K + 1, n, n))
-        for t in range(1, K + 1):  # eqs. LA-2 and LA-7
-            Dm[t] = F[t - 1] @ Dp[t - 1] @ F[t - 1].T
-            Dp[t] = Dm[t] + ev.P_prior[t] - ev.P_post[t]
-            Dp[t] = 0.5 * (Dp[t] + Dp[t].T)
+        if self.identity and self._Phi is not None:  # eqs. LA-2 and LA-7 at once
+            Dp[1:] = ((ev.P_prior[1:] - ev.P_post[1:]).reshape(-1) @ self._Phi).reshape(K, n, n)
+        else:
+            for t in range(1, K + 1):  # eqs. LA-2 and LA-7
+                Dp[t] = F[t - 1] @ Dp[t - 1] @ F[t - 1].T + ev.P_prior[t] - ev.P_post[t]
+                Dp[t] = 0.5 * (Dp[t] + Dp[t].T)
         S = (ev.P_post[1:] + Dp[1:])[:, :2, :2]
         self.X, self.U, self.evolution, self.A, self.B, self.G = X, U, ev, A, B, G
         self.lqr, self.F, self.D_post, self.S = lqr, F, Dp, S
@@ -195,20 +227,26 @@ class ObstacleConstraints:
         d = p[:, None, :] - self._dc[None]  # (K, D, 2)
         dist = np.hypot(d[..., 0], d[..., 1])
         nv = d / dist[..., None]
-        Sn = np.einsum("tij,tdj->tdi", S, nv)
-        sd = np.sqrt(np.einsum("tdi,tdi->td", nv, Sn))
+        Sn = nv @ S  # S symmetric: (K, D, 2)
+        sd = np.sqrt((nv * Sn).sum(axis=2))
         g[:, self._down] = dist - self._drho - r - kappa * sd
         self._disc = (dist, nv, Sn, sd)
         # polygons: the face of the largest margin
-        a, b = self._pa, self._pb
-        sf = np.sqrt(np.einsum("pvi,tij,pvj->tpv", a, S, a))
-        margin = np.einsum("pvi,ti->tpv", a, p) - b - r - kappa * sf
+        sf, proj = self._face_terms(p, S)
+        margin = proj - self._pb - r - kappa * sf
         margin = np.where(self._pvalid[None], margin, -np.inf)
         j = np.argmax(margin, axis=2) if margin.size else np.zeros((K, 0), dtype=int)
         gp = np.take_along_axis(margin, j[..., None], axis=2)[..., 0]
         g[:, self._pown] = gp
         self._poly = (j, np.take_along_axis(sf, j[..., None], axis=2)[..., 0])
         self.g = g
+
+    def _face_terms(self, p: np.ndarray, S: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """``sqrt(a^T S_t a)`` and ``a . p_t`` for every padded face, shapes (K, P, V)."""
+        (P, V), K = self._pb.shape, p.shape[0]
+        a = self._pa.reshape(P * V, 2)
+        sf = np.sqrt(((a @ S) * a).sum(axis=2)).reshape(K, P, V)
+        return sf, (p @ a.T).reshape(K, P, V)
 
     def values(self, z: np.ndarray) -> np.ndarray:
         """Constraint values ``g`` [m] at ``z`` (K n_u,), shape ``(K M,)``; feasible: ``>= 0``."""
@@ -249,15 +287,17 @@ class ObstacleConstraints:
         H = information_rows(self.obs, Hp, n)  # (K, n_z, m)
         m = H.shape[-1]
         pd = Xd[1:, :, :2]
-        dH = np.zeros((K, N) + H.shape[1:])
-        dH[..., :2] = np.einsum("tlij,tNj->tNli", Hess, pd)
-        HW = H / R[..., None]
-        Y = np.einsum("tNli,tlj->tNij", dH, HW)
+        HW = H / R[..., None]  # (K, n_z, m)
+        # Hdot (position columns) = Hess pdot; Y = Hdot^T R^-1 H, (K, N, 2, m)
+        Hd = (pd[:, :, None, None, :] @ Hess[:, None])[:, :, :, 0, :]  # (K, N, n_z, 2)
+        Y = np.swapaxes(Hd, 2, 3) @ HW[:, None]
         Jd = np.zeros((K, N, n, n))
-        Jd[..., :m, :m] = _sym2(Y)
+        Jd[..., :2, :m] = Y
+        Jd[..., :m, :2] += np.swapaxes(Y, 2, 3)
         if self.obs.has_noise_gradient:
-            Rd = np.einsum("tli,tNi->tNl", dR, pd)
-            Jd[..., :m, :m] -= np.einsum("tli,tNl,tlj->tNij", HW, Rd, HW)
+            Rd = pd @ np.swapaxes(dR, 1, 2)  # (K, N, n_z)
+            HWt = np.swapaxes(HW, 1, 2)[:, None]  # (K, 1, m, n_z)
+            Jd[..., :m, :m] -= (HWt * Rd[:, :, None, :]) @ HW[:, None]
         if not self.identity:
             dA, dB, dG = self._jacobian_derivatives()
             XU = np.concatenate((Xd[:K], Ud), axis=2)  # (K, N, n + n_u)
@@ -266,25 +306,49 @@ class ObstacleConstraints:
             Gd = np.einsum("tijk,tNk->tNij", dG, XU)
             Ld = self.lqr.jvp(Ad, Bd)
             L = self.lqr.gains
-        eye = np.eye(n)
-        Pp, Dp = ev.P_post, self.D_post
-        Pd = np.zeros((N, n, n))  # tangents of P^+_{t-1}
-        Dd = np.zeros((N, n, n))  # tangents of D^+_{t-1}
-        Sd = np.empty((K, N, 2, 2))
-        for t in range(1, K + 1):
-            At, Ft = A[t - 1], self.F[t - 1]
-            Pmd = At @ Pd @ At.T
-            Dmd = Ft @ Dd @ Ft.T
-            if not self.identity:  # eq. LA-1 and LA-2 through A_t, G_t, B_t and L_t
-                Gt = G[t - 1]
-                Pmd += _sym2(Ad[t - 1] @ (Pp[t - 1] @ At.T)) + _sym2(
-                    Gd[t - 1] @ (self.Sw @ Gt.T))
-                Fd = Ad[t - 1] - Bd[t - 1] @ L[t - 1] - B[t - 1] @ Ld[t - 1]
-                Dmd += _sym2(Fd @ (Dp[t - 1] @ Ft.T))
-            T = eye - ev.gains[t - 1] @ ev.H[t - 1]  # (I + P^- J)^-1
-            Pd = T @ Pmd @ T.T - Pp[t] @ Jd[t - 1] @ Pp[t]
-            Dd = Dmd + Pmd - Pd
-            Sd[t - 1] = (Pd + Dd)[:, :2, :2]
+        Pp, Dp, F = ev.P_post, self.D_post, np.asarray(self.F)
+        T = np.eye(n) - np.array(ev.gains) @ np.array(ev.H)  # (I + P^- J)^-1 = I - K H
+        # the driving terms of the tangent recursion, batched over t (index t - 1)
+        drive_P = -(Pp[1:, None] @ Jd @ Pp[1:, None])  # - P^+ Jdot P^+
+        drive_Pm = drive_D = None
+        if not self.identity:  # eqs. LA-1 and LA-2 through A_t, G_t, B_t and L_t
+            L = self.lqr.gains
+            drive_Pm = (_sym2(Ad @ (Pp[:-1] @ np.swapaxes(A, 1, 2))[:, None])
+                        + _sym2(Gd @ (self.Sw @ np.swapaxes(G, 1, 2))[:, None]))
+            Fd = Ad - Bd @ L[:, None] - B[:, None] @ Ld
+            drive_D = _sym2(Fd @ (Dp[:-1] @ np.swapaxes(F, 1, 2))[:, None])
+        # row-major vec: vec(M X M^T) = kron(M, M) vec(X); the recursion is linear in the
+        # tangents, one (N, n^2) x (n^2, n^2) product per term and step
+        nn = n * n
+        KT = _vec_kron(T)
+        drive_P = drive_P.reshape(K, N, nn)
+        pos = np.array([0, 1, n, n + 1])  # the position block in vec form
+        if self.identity and self._Phi is not None:
+            # P^-dot_t = P^+dot_{t-1}; D^+dot = vec(P^-dot - P^+dot) @ Phi (eq. LA-2 at once)
+            Pall = np.empty((K + 1, N, nn))
+            Pall[0] = 0.0
+            for t in range(K):
+                Pall[t + 1] = Pall[t] @ KT[t] + drive_P[t]
+            delta = np.swapaxes(Pall[:-1] - Pall[1:], 0, 1).reshape(N, K * nn)
+            Dall = np.swapaxes((delta @ self._Phi).reshape(N, K, nn), 0, 1)
+            return pd, (Pall[1:] + Dall)[..., pos].reshape(K, N, 2, 2)
+        KF = _vec_kron(F)
+        KA = None if self.identity else _vec_kron(A)
+        Pd = np.zeros((N, nn))  # tangents of P^+_{t-1}
+        Dd = np.zeros((N, nn))  # tangents of D^+_{t-1}
+        Sd = np.empty((K, N, 4))
+        for t in range(K):
+            if KA is None:
+                Pmd = Pd
+                Dmd = Dd @ KF[t]
+            else:
+                Pmd = Pd @ KA[t] + drive_Pm[t].reshape(N, nn)
+                Dmd = Dd @ KF[t] + drive_D[t].reshape(N, nn)
+            Pd_new = Pmd @ KT[t] + drive_P[t]
+            Dd = Dmd + Pmd - Pd_new
+            Pd = Pd_new
+            Sd[t] = (Pmd + Dmd)[:, pos]  # P^+ + D^+ = P^- + D^-
+        Sd = Sd.reshape(K, N, 2, 2)
         return pd, Sd
 
     def jacobian(self, z: np.ndarray) -> np.ndarray:
@@ -295,20 +359,19 @@ class ObstacleConstraints:
         K, N, kappa = self.K, self.N, self.kappa
         pd, Sd = self._tangents()
         self._pd = pd
+        pdT, SdT = np.swapaxes(pd, 1, 2), np.swapaxes(Sd.reshape(K, N, 4), 1, 2)
         jac = np.zeros((K, self.M, N))
         if self._down.size:  # eq. OC-1
             dist, nv, Sn, sd = self._disc
             proj = Sn - np.einsum("tdi,tdi->td", nv, Sn)[..., None] * nv  # (I - n n^T) S n
             gp = nv - (kappa / sd / dist)[..., None] * proj
             gS = -(0.5 * kappa / sd)[..., None, None] * np.einsum("tdi,tdj->tdij", nv, nv)
-            jac[:, self._down] = (np.einsum("tdi,tNi->tdN", gp, pd)
-                                  + np.einsum("tdij,tNij->tdN", gS, Sd))
+            jac[:, self._down] = (gp @ pdT + gS.reshape(K, -1, 4) @ SdT)
         if self._pown.size:  # eq. OC-2, the active face
             j, sf = self._poly
             a = self._pa[np.arange(self._pown.size)[None], j]  # (K, P, 2)
             gS = -(0.5 * kappa / sf)[..., None, None] * np.einsum("tpi,tpj->tpij", a, a)
-            jac[:, self._pown] = (np.einsum("tpi,tNi->tpN", a, pd)
-                                  + np.einsum("tpij,tNij->tpN", gS, Sd))
+            jac[:, self._pown] = (a @ pdT + gS.reshape(K, -1, 4) @ SdT)
         self._jac = jac.reshape(K * self.M, N)
         self._jz = self._z
         self.n_jacobians += 1
@@ -339,10 +402,12 @@ class ObstacleConstraints:
             return H
         dist, nv, _, _ = self._disc
         w = np.asarray(lam, dtype=float).reshape(self.K, self.M)[:, self._down] / dist
-        C = (np.einsum("td,ij->tij", w, np.eye(2))
-             - np.einsum("td,tdi,tdj->tij", w, nv, nv))  # (K, 2, 2)
+        C = -np.swapaxes(nv * w[..., None], 1, 2) @ nv  # - sum_d w n n^T, (K, 2, 2)
+        C[:, 0, 0] += w.sum(axis=1)
+        C[:, 1, 1] += w.sum(axis=1)
         pd = self._pd
-        return np.einsum("tNi,tij,tMj->NM", pd, C, pd)
+        left = np.swapaxes(pd @ C, 0, 1).reshape(self.N, -1)
+        return left @ np.swapaxes(pd, 0, 1).reshape(self.N, -1).T
 
     # ------------------------------------------------------------------ report
     def collision_bounds(self, z: np.ndarray) -> np.ndarray:
@@ -361,8 +426,8 @@ class ObstacleConstraints:
             dist, _, _, sd = self._disc
             total += ndtr(-(dist - self._drho - r) / sd).sum(axis=1)
         if self._pown.size:
-            sf = np.sqrt(np.einsum("pvi,tij,pvj->tpv", self._pa, S, self._pa))
-            zsc = (np.einsum("pvi,ti->tpv", self._pa, p) - self._pb - r) / sf
+            sf, proj = self._face_terms(p, S)
+            zsc = (proj - self._pb - r) / sf
             zsc = np.where(self._pvalid[None], zsc, -np.inf)
             total += ndtr(-zsc.max(axis=2)).sum(axis=1)
         return total

@@ -147,6 +147,13 @@ STAGEWISE_MIN_HORIZON = 24
 #: about 128 B (K m)^2 (128 MB at K m = 1000, 4.6 GB at K = 3000) and O((K m)^3) time per
 #: iteration. The interior point's own status and message are returned instead.
 SLSQP_FALLBACK_MAX_VARIABLES = 1000
+#: The interior point's initial barrier parameter on problems with obstacles (0.1, the
+#: default, without them).  The obstacle constraints (metres, ``K M`` of them) start
+#: close to their boundary at a door; ``mu0 = 0.1`` pushed the first iterates far into the
+#: rooms and back.  On the room of ``bench/bench_obstacles.py`` (T-LQG / lin_aware):
+#: 23 / 22 iterations with 0.1, 19 / 18 with 0.03, 13 / 14 with 0.001 (and a better local
+#: optimum, 0.2612 against 0.2645).
+OBSTACLE_MU0 = 0.001
 
 
 @dataclass(frozen=True)
@@ -344,7 +351,7 @@ def _solve_ipm(
     newton = settings.newton
     if newton == "auto":
         newton = ("stagewise" if funcs.objective == "tlqg" and funcs.K > STAGEWISE_MIN_HORIZON
-                  else "dense")
+                  and funcs.obstacles is None else "dense")
     if newton == "stagewise":
         system = StagewiseNewtonSystem(funcs, scale, deadline)
     else:
@@ -355,8 +362,9 @@ def _solve_ipm(
         lambda z: funcs.grad(z, deadline) / scale,
         bc.cons, bc.curv, system, zs,
         IPMOptions(tol=settings.tol, max_iter=settings.max_iterations, deadline=deadline,
-                   acceptable_tol=settings.kkt_tol),
-        progress=progress, t_start=t_start,
+                   acceptable_tol=settings.kkt_tol,
+                   mu0=IPMOptions.mu0 if bc.general is None else OBSTACLE_MU0),
+        progress=progress, t_start=t_start, general=bc.general,
     )
     msg = f"interior point: {res.message}"
     if zs is not z0:
@@ -448,6 +456,10 @@ def _use_ipm(funcs: PlanFunctions, settings: PlanSettings) -> bool:
             "newton", settings.newton,
             "the stage-wise Newton system needs T-LQG on the 2-D single integrator"
         )
+    if settings.newton == "stagewise" and funcs.obstacles is not None:
+        raise ProblemError.for_field(
+            "newton", settings.newton,
+            "the stage-wise Newton system has no obstacle constraints; use dense or auto")
     return settings.method == "ipm" or (settings.method == "auto" and funcs.has_hessian)
 
 
@@ -539,6 +551,7 @@ def _result(problem: PlanningProblem, funcs: PlanFunctions, settings: PlanSettin
         message = message or f"cannot evaluate the final controls: {exc}"
     if status == "converged" and viol > settings.feas_tol:
         status, message = "infeasible", f"{message}; constraint violation {viol:.3g}"
+    obstacle_info = _obstacle_info(funcs, z_final)
     la = funcs.lin_aware
     planned = None
     if la is not None and np.isfinite(obj_val):
@@ -566,4 +579,20 @@ def _result(problem: PlanningProblem, funcs: PlanFunctions, settings: PlanSettin
         planned_covariances=planned,
         construction=None if la is None else la.construction,
         quadrature=None if la is None else la.quadrature,
+        **obstacle_info,
     )
+
+
+def _obstacle_info(funcs: PlanFunctions, z: np.ndarray) -> Dict[str, Any]:
+    """Return the result's obstacle fields at ``z`` (empty without obstacles or if undefined)."""
+    oc = funcs.obstacles
+    if oc is None:
+        return {}
+    try:
+        g = oc.values(z)
+        return {"obstacle_margin": float(g.min()),
+                "collision_bound": oc.collision_bounds(z),
+                "min_clearance": float(oc.map.clearance(oc.X[1:, :2]).min()),
+                "collision_probability": oc.map.collision_probability}
+    except (ObservationSingularityError, np.linalg.LinAlgError, ValueError, ArithmeticError):
+        return {}

@@ -87,6 +87,20 @@ class PlanResult:
         ``lin_aware`` only: the covariances it plans with (see :attr:`planned_P`).
     construction, quadrature : str or None
         ``lin_aware`` only: its information construction and quadrature.
+    obstacle_margin : float or None
+        Problems with obstacles only: the smallest chance-constraint value ``g`` [m] over
+        the steps and obstacles (eqs. OC-1/OC-2 of
+        :mod:`~og_planner.core.planning.obstacle_constraints`; ``>= 0``: every constraint
+        holds).
+    collision_bound : ndarray, shape (K,), or None
+        Problems with obstacles only: the planned bound on the collision probability at
+        steps ``t = 1..K`` (the Gaussian probability of crossing the obstacles' separating
+        half-planes, summed; ``<= collision_probability`` where the constraints hold).
+    min_clearance : float or None
+        Problems with obstacles only: the smallest clearance of the nominal path [m]
+        (signed distance to the nearest obstacle minus the robot's radius, ``t = 1..K``).
+    collision_probability : float or None
+        Problems with obstacles only: ``delta``, the bound the plan was asked to keep.
     """
 
     status: str
@@ -111,6 +125,10 @@ class PlanResult:
     planned_covariances: Optional[np.ndarray] = None
     construction: Optional[str] = None
     quadrature: Optional[str] = None
+    obstacle_margin: Optional[float] = None
+    collision_bound: Optional[np.ndarray] = None
+    min_clearance: Optional[float] = None
+    collision_probability: Optional[float] = None
 
     @property
     def filter(self) -> str:
@@ -176,6 +194,13 @@ class PlanResult:
                 "quadrature": self.quadrature,
                 "filter": self.filter,
             }),
+            **({} if self.collision_bound is None else {
+                "obstacle_margin": _finite_or_none(self.obstacle_margin),
+                "min_clearance": _finite_or_none(self.min_clearance),
+                "collision_probability": float(self.collision_probability),
+                "collision_bound": [_finite_or_none(v) for v in
+                                    np.asarray(self.collision_bound)],
+            }),
         }
 
 
@@ -222,9 +247,10 @@ def violated_constraints(problem: PlanningProblem, controls: np.ndarray, c: np.n
     ----------
     problem : PlanningProblem
     controls : ndarray, shape (K, n_u)
-    c : ndarray, shape (K + 1,)
+    c : ndarray, shape (K + 1,) or (K + 1 + K M,)
         :meth:`~og_planner.core.planning.objectives.PlanFunctions.constraints` at
-        ``controls``: ``r_u^2 - ||u_t||^2`` (t = 0..K-1), then ``r_g^2 - ||x_K - x_g||^2``.
+        ``controls``: ``r_u^2 - ||u_t||^2`` (t = 0..K-1), then ``r_g^2 - ||x_K - x_g||^2``,
+        then the ``K M`` obstacle chance constraints of a problem with obstacles.
     tol : float, optional
         Largest accepted violation of a squared-form constraint.
 
@@ -232,7 +258,8 @@ def violated_constraints(problem: PlanningProblem, controls: np.ndarray, c: np.n
     -------
     list of str
         ``"control bound: ..."`` (the largest ``||u_t||``, its step and how many steps
-        exceed ``r_u``) and ``"goal ball: ..."`` (``||x_K - x_g||`` against ``r_g``).
+        exceed ``r_u``), ``"goal ball: ..."`` (``||x_K - x_g||`` against ``r_g``) and
+        ``"obstacle chance constraint: ..."`` (the most violated step and obstacle).
     """
     K = int(problem.horizon)
     out: List[str] = []
@@ -246,6 +273,14 @@ def violated_constraints(problem: PlanningProblem, controls: np.ndarray, c: np.n
         rg = float(problem.goal_radius)
         distance = float(np.sqrt(max(0.0, rg * rg - float(c[K]))))
         out.append(f"goal ball: ||x_K - x_g|| = {distance:.6g} > r_g = {rg:g}")
+    if c.size > K + 1:
+        g = np.asarray(c[K + 1:]).reshape(K, -1)
+        n_bad = int(np.count_nonzero(g < -tol))
+        if n_bad:
+            t, o = np.unravel_index(int(np.argmin(g)), g.shape)
+            out.append(f"obstacle chance constraint: obstacles[{o}] at step {t + 1}: margin "
+                       f"{float(g[t, o]):.3g} m < 0 ({n_bad} of {g.size} step-obstacle pairs "
+                       f"violate it)")
     return out
 
 
