@@ -288,16 +288,15 @@ class ObstacleConstraints:
         m = H.shape[-1]
         pd = Xd[1:, :, :2]
         HW = H / R[..., None]  # (K, n_z, m)
-        # Hdot (position columns) = Hess pdot; Y = Hdot^T R^-1 H, (K, N, 2, m)
-        Hd = (pd[:, :, None, None, :] @ Hess[:, None])[:, :, :, 0, :]  # (K, N, n_z, 2)
-        Y = np.swapaxes(Hd, 2, 3) @ HW[:, None]
-        Jd = np.zeros((K, N, n, n))
-        Jd[..., :2, :m] = Y
-        Jd[..., :m, :2] += np.swapaxes(Y, 2, 3)
-        if self.obs.has_noise_gradient:
-            Rd = pd @ np.swapaxes(dR, 1, 2)  # (K, N, n_z)
-            HWt = np.swapaxes(HW, 1, 2)[:, None]  # (K, 1, m, n_z)
-            Jd[..., :m, :m] -= (HWt * Rd[:, :, None, :]) @ HW[:, None]
+        # Jdot is linear in pdot: Jdot = sum_i pdot_i dJ/dp_i, with (Hess_i: d H / d p_i)
+        # dJ/dp_i = sym2(Hess_i^T R^-1 H) - H^T R^-1 diag(dR_i) R^-1 H
+        dJ = np.zeros((K, 2, n, n))
+        for i in range(2):
+            Y = np.swapaxes(Hess[..., i], 1, 2) @ HW  # (K, 2, m)
+            dJ[:, i, :2, :m] = Y
+            dJ[:, i, :m, :2] += np.swapaxes(Y, 1, 2)
+            if self.obs.has_noise_gradient:
+                dJ[:, i, :m, :m] -= np.swapaxes(HW * dR[..., i, None], 1, 2) @ HW
         if not self.identity:
             dA, dB, dG = self._jacobian_derivatives()
             XU = np.concatenate((Xd[:K], Ud), axis=2)  # (K, N, n + n_u)
@@ -309,7 +308,9 @@ class ObstacleConstraints:
         Pp, Dp, F = ev.P_post, self.D_post, np.asarray(self.F)
         T = np.eye(n) - np.array(ev.gains) @ np.array(ev.H)  # (I + P^- J)^-1 = I - K H
         # the driving terms of the tangent recursion, batched over t (index t - 1)
-        drive_P = -(Pp[1:, None] @ Jd @ Pp[1:, None])  # - P^+ Jdot P^+
+        # - P^+ Jdot P^+ = - sum_i pdot_i P^+ dJ/dp_i P^+ (row-major vec)
+        dJP = -(Pp[1:, None] @ dJ @ Pp[1:, None]).reshape(K, 2, n * n)
+        drive_P = pd @ dJP  # (K, N, n^2)
         drive_Pm = drive_D = None
         if not self.identity:  # eqs. LA-1 and LA-2 through A_t, G_t, B_t and L_t
             L = self.lqr.gains
@@ -321,7 +322,6 @@ class ObstacleConstraints:
         # tangents, one (N, n^2) x (n^2, n^2) product per term and step
         nn = n * n
         KT = _vec_kron(T)
-        drive_P = drive_P.reshape(K, N, nn)
         pos = np.array([0, 1, n, n + 1])  # the position block in vec form
         if self.identity and self._Phi is not None:
             # P^-dot_t = P^+dot_{t-1}; D^+dot = vec(P^-dot - P^+dot) @ Phi (eq. LA-2 at once)

@@ -257,19 +257,32 @@ def covariance_evolution(
     J = HRinv @ H_all  # (K, n, n): sum_i h_i h_i^T / R_i
     eye = np.eye(n)
     gains: List[np.ndarray] = []
+    identity = bool(getattr(motion, "identity_dynamics", False))  # A = I: P^- = P^+ + Q
     for t in range(1, K + 1):
-        At = A[t - 1]
-        Pm = At @ P_post[t - 1] @ At.T + Qw[t - 1]
+        if identity:
+            Pm = P_post[t - 1] + Qw[t - 1]
+        else:
+            At = A[t - 1]
+            Pm = At @ P_post[t - 1] @ At.T + Qw[t - 1]
         Pm = 0.5 * (Pm + Pm.T)
         P_prior[t] = Pm
         if form == "joseph":
             P_post[t], _, Kg = kalman_update(Pm, H_all[t - 1], Rdiag[t - 1])
+            gains.append(Kg)
         else:
-            Pp = np.linalg.solve(eye + Pm @ J[t - 1], Pm)
-            P_post[t] = Pp = 0.5 * (Pp + Pp.T)
-            Kg = Pp @ HRinv[t - 1]
-        gains.append(Kg)
+            M = eye + Pm @ J[t - 1]
+            Pp = _solve2(M, Pm) if n == 2 else np.linalg.solve(M, Pm)
+            P_post[t] = 0.5 * (Pp + Pp.T)
+    if form != "joseph":
+        gains = list(P_post[1:] @ HRinv)
     return CovarianceEvolution(P_prior, P_post, gains, list(H_all), list(Rdiag))
+
+
+def _solve2(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``M^{-1} rhs`` for a 2 x 2 ``M`` in closed form (``I + P J``: eigenvalues >= 1)."""
+    a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
+    idet = 1.0 / (a * d - b * c)
+    return np.array([[d, -b], [-c, a]]) @ rhs * idet
 
 
 def tlqg_cost(evolution: CovarianceEvolution, U: np.ndarray, W: np.ndarray) -> float:
