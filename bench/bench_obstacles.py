@@ -55,7 +55,7 @@ def room(motion: str, K: int) -> PlanningProblem:
         U, start, n = d, START, 2
     return PlanningProblem(
         start_mean=start, initial_covariance=np.diag([0.0025, 0.0025, 0.002][:n]),
-        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2,
+        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2 if n == 3 else 0.5,
         control_weight=0.1 * np.eye(2), process_noise=0.0005 * np.eye(n),
         measurement_noise=0.01, motion_model=motion, observation_model="range",
         landmarks=np.array([[1.0, 1.0], [3.0, 3.0], [0.5, 2.0]]), distance_coeff=0.05,

@@ -40,6 +40,8 @@ def test_jacobian_matches_central_differences(motion):
     z = _point(p)
     J = oc.jacobian(z)
     assert J.shape == (p.horizon * 3, p.horizon * 2)
+    k = oc._geo[2][:, :2]  # the walls: both a face (k = 0) and a corner (k > 0) on the path
+    assert np.any(k == 0.0) and np.any(k > 0.0)
     h = 1e-6
     num = np.array([(oc.values(z + h * e) - oc.values(z - h * e)) / (2 * h)
                     for e in np.eye(z.size)]).T
@@ -67,13 +69,14 @@ def test_values_cross_each_separating_half_plane_with_probability_delta_over_M()
             if isinstance(obstacle, Disc):
                 nv = (mean - obstacle.center) / np.linalg.norm(mean - obstacle.center)
                 margin = (x - obstacle.center) @ nv - obstacle.radius
-            else:
-                margin = np.max(x @ obstacle.normals.T - obstacle.offsets, axis=1)
-                # the face of eq. OC-2: the largest margin at the mean
-                sig = np.sqrt(np.einsum("ji,ik,jk->j", obstacle.normals, S, obstacle.normals))
-                j = int(np.argmax(obstacle.normals @ mean - obstacle.offsets
-                                  - oc.kappa * sig))
-                margin = x @ obstacle.normals[j] - obstacle.offsets[j]
+            else:  # the tangent at the nearest point of the (densely sampled) boundary
+                V = obstacle.vertices
+                s = np.linspace(0.0, 1.0, 20001)[:, None]
+                pts = np.concatenate([V[j] + s * (V[(j + 1) % len(V)] - V[j])
+                                      for j in range(len(V))])
+                near = pts[np.argmin(np.linalg.norm(pts - mean, axis=1))]
+                nv = (mean - near) / np.linalg.norm(mean - near)
+                margin = (x - near) @ nv
             crossed = float(np.mean(margin - p.robot_radius - g[t, o] < 0.0))
             assert abs(crossed - q) <= tol, (t, o, crossed, q)
     bounds = oc.collision_bounds(z)

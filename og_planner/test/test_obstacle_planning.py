@@ -38,7 +38,7 @@ def room(motion="single_integrator", K=20, obstacles=WALLS + (Disc([1.0, 1.7], 0
         U, start, n = d, START, 2
     return PlanningProblem(
         start_mean=start, initial_covariance=np.diag([0.0025, 0.0025, 0.002][:n]),
-        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2,
+        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2 if n == 3 else 0.5,
         control_weight=0.1 * np.eye(2), process_noise=0.0005 * np.eye(n),
         measurement_noise=0.01, motion_model=motion, observation_model="range",
         landmarks=np.array([[1.0, 1.0], [3.0, 3.0], [0.5, 2.0]]), distance_coeff=0.05,
@@ -78,11 +78,16 @@ def test_the_unicycle_plans_through_the_door():
     _check(plan(p, PlanSettings(objective="tlqg")), p)
 
 
-def test_a_start_through_the_wall_is_repaired_by_slsqp():
-    # the straight line crosses the wall: no interior start, SLSQP finds the door
-    p = dataclasses.replace(room(), initial_controls=None)
+def test_a_start_through_the_wall_is_repaired():
+    # a guess down the first room and through the wall: not strictly feasible; the interior
+    # point starts from its blend with the straight line (through the door here).  (SLSQP
+    # alone cannot pull a path out of a wall: the linearizations of the steps inside it
+    # contradict each other; the planner needs a start through the doors)
+    corner = np.array([0.7, 0.8])
+    U = np.vstack([np.tile((corner - START) / 10, (10, 1)), np.tile((GOAL - corner) / 10, (10, 1))])
+    p = dataclasses.replace(room(), initial_controls=U)
     result = plan(p, PlanSettings(objective="tlqg"))
-    assert "SLSQP" in result.message
+    assert "SLSQP" in result.message or "start moved into the interior" in result.message
     _check(result, p, feas_tol=1e-8)
 
 

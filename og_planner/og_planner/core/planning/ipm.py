@@ -516,11 +516,18 @@ def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: 
         curv = cons_curv(dz)
         if quad is None:
             a_max = _boundary_step(c, Adz, curv, tau)
-        else:  # the general constraints' fraction to the boundary: in the line search
+        else:  # the general constraints' fraction to the boundary: in the line search,
+            # which starts from their linearized bound
             a_max = _boundary_step(c[quad], Adz[quad], curv[quad], tau)
             c_floor = (1.0 - tau) * c[general]
+            a_start = min(a_max, _boundary_step(c[general], Adz[general],
+                                                np.zeros(c_floor.size), tau))
         phi0 = f - mu * float(np.log(c).sum())
         dphi = float(-rhs @ dz)
+        # with general constraints the Armijo test allows round-off, 10 eps |phi0|, as
+        # IPOPT's Compare_le does: near the solution their Hessian is inexact, the predicted
+        # decrease is at round-off level and the strict test only halved the steps
+        slack = 0.0 if quad is None else 10.0 * np.finfo(float).eps * max(1.0, abs(phi0))
         trial = None
         if a_max < 1.0 and options.second_order_correction:
             # the curvature of c cuts the Newton step: try the corrected arc first
@@ -532,7 +539,7 @@ def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: 
             n_soc += 1
         else:
             dz_taken = None
-            a = a_max
+            a = a_max if quad is None else a_start
             accepted = False
             while a > 1e-14:
                 if late():
@@ -542,7 +549,7 @@ def _ipm_loop(cb: _Callbacks, system: Any, z: np.ndarray, c: np.ndarray, state: 
                 if np.all(ct > 0.0) and (quad is None or np.all(ct[general] >= c_floor)):
                     ft = _value(fun, zt)
                     phit = ft - mu * float(np.log(ct).sum())
-                    if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi:
+                    if np.isfinite(phit) and phit <= phi0 + 1e-4 * a * dphi + slack:
                         accepted = True
                         break
                     if dphi >= 0 and abs(phit - phi0) <= 1e-15 * max(1.0, abs(phi0)):

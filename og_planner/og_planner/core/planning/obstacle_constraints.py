@@ -5,32 +5,38 @@ At every step ``t = 1..K`` and obstacle ``o`` of the problem's
 nominal path) and the planned spread ``S_t`` of the TRUE position around it must satisfy
 (``docs/OBSTACLES.md``; Blackmore, Ono & Williams 2011, the linearized chance constraint)::
 
-    disc o (centre c, radius rho):
-        g = ||p - c|| - rho - r - kappa sqrt(n^T S n),   n = (p - c) / ||p - c||     (eq. OC-1)
-    convex polygon o (faces a_j . p = b_j, outward unit normals a_j):
-        g_j = a_j . p - b_j - r - kappa sqrt(a_j^T S a_j),   g = max_j g_j          (eq. OC-2)
+    g = n . (p - q) - rho - r - kappa sqrt(n^T S n) >= 0,   kappa = Phi^-1(1 - delta / M)
 
-    g >= 0,   kappa = Phi^-1(1 - delta / M)                                          (eq. OC-3)
+with the separating half-plane of the obstacle at ``p`` (unit normal ``n``, through ``q``):
+
+    disc o (centre c, radius rho):  q = c,  n = (p - c) / ||p - c||                 (eq. OC-1)
+    convex polygon o (rho = 0), q the nearest point of the polygon to p:            (eq. OC-2)
+        on the interior of face j:  n = a_j, n . (p - q) = a_j . p - b_j  (the face form)
+        at a corner v:              n = (p - v) / ||p - v||  (a disc of radius 0)
 
 ``r`` is the robot's radius, ``delta`` the problem's ``collision_probability`` and ``M`` the
 number of obstacles (uniform risk allocation ``delta / M`` per obstacle, Boole's
-inequality).  Why it bounds the risk: the half-plane beyond the tangent of the inflated disc
-at the point nearest ``p`` (or beyond face ``j`` of the polygon, shifted out by ``r``) holds
-the whole inflated obstacle, and the robot's position ``x ~ N(p, S)`` crosses it with
-probability ``Phi(-(n . (p - c) - rho - r) / sqrt(n^T S n))``, which ``g >= 0`` keeps below
-``delta / M``.  Summed over the obstacles, the probability of a collision at step ``t`` is at
-most ``delta``.  The values are in metres (no further scaling: SLSQP and the interior point
-see them as they are).
+inequality, eq. OC-3).  Why it bounds the risk: the half-plane beyond the tangent at ``q``
+(shifted out by ``r``) holds the whole inflated obstacle (it is convex), and the robot's
+position ``x ~ N(p, S)`` crosses it with probability ``Phi(-(n . (p - q) - rho - r) /
+sqrt(n^T S n))``, which ``g >= 0`` keeps below ``delta / M``.  Summed over the obstacles,
+the probability of a collision at step ``t`` is at most ``delta``.  The values are in metres
+(no further scaling: SLSQP and the interior point see them as they are).
 
-The polygon's margin is the hard ``max`` over its faces: the exact disjunction "beyond at
-least one face" (a smooth maximum ``log-sum-exp`` is larger than the ``max``, so it would
-not be conservative, and a conservative one, ``LSE - log(V) / beta``, gives away up to
-``log(V) / beta`` metres everywhere, a door's width for useful ``beta``).  The ``max`` is
-not differentiable where two faces tie (on the bisector of a corner of the inflated
-polygon); elsewhere the Jacobian below is exact.  The solvers step over the kink: at a
-tie the two faces' margins are equal, so the value is continuous, and an optimal path
-touches a polygon on one face or at a corner, where the active face changes at most once
-per step.  ``jacobian`` takes the face of the largest margin (the lower index at a tie).
+The polygon's half-plane (a deviation from the design note's "max over faces", reported):
+where the nearest point lies on a face, ``g`` is exactly the face form
+``a_j . p - b_j - r - kappa sqrt(a_j^T S a_j)``; near a corner the max over the faces is
+not differentiable (on the corner's bisector) and more conservative than needed, so the
+corner's own half-plane (the tangent of the polygon at the corner, a disc of radius 0) is
+used: ``n`` and ``n . (p - q)`` (the Euclidean distance to a convex set) are continuously
+differentiable outside the polygon, so ``g`` is C^1 there; its curvature jumps between a
+face (0) and a corner (``1 / ||p - v||``).  A log-sum-exp smooth max would not be
+conservative, a shifted one gives away ``log(V) / beta`` metres everywhere.  Inside a
+polygon (infeasible anyway) the face of the largest margin is used (``g < 0``).
+
+The constraints hold at the steps: a step longer than an obstacle's inflated thickness
+(``2 (r + kappa sigma)`` plus the wall) can jump a thin wall; keep ``r_u dt`` below it or
+sample the obstacles finer than the steps (``docs/OBSTACLES.md``).
 
 The spread.  ``S_t = (P^+_t + D^+_t)[:2, :2]`` is the closed-loop spread of the
 linearized loop that executes the plan (eqs. LA-1..LA-7 of
@@ -151,11 +157,17 @@ class ObstacleConstraints:
         vmax = max([omap.obstacles[i].offsets.size for i in poly], default=1)
         self._pa = np.zeros((len(poly), vmax, 2))
         self._pb = np.zeros((len(poly), vmax))
+        self._pv = np.zeros((len(poly), vmax, 2))  # vertices
+        self._pe = np.zeros((len(poly), vmax, 2))  # edges vertices[j + 1] - vertices[j]
         self._pvalid = np.zeros((len(poly), vmax), dtype=bool)
         for k, i in enumerate(poly):
             o = omap.obstacles[i]
             V = o.offsets.size
             self._pa[k, :V], self._pb[k, :V], self._pvalid[k, :V] = o.normals, o.offsets, True
+            self._pv[k, :V] = o.vertices
+            self._pe[k, :V] = np.roll(o.vertices, -1, axis=0) - o.vertices
+            self._pe[k, V:] = 1.0  # padding: any non-zero edge (masked out)
+        self._ee = (self._pe ** 2).sum(axis=2)
         Ud = np.zeros((K, self.N, self.n_u))  # the control tangents: unit vectors
         for t in range(K):
             Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
@@ -219,34 +231,62 @@ class ObstacleConstraints:
         self.n_evals += 1
 
     def _values(self) -> None:
-        """Eqs. OC-1/OC-2 at the cached path: ``self.g`` (K, M) and the pieces of the Jacobian."""
+        """Eqs. OC-1/OC-2 at the cached path: ``self.g`` (K, M) and the pieces of the Jacobian.
+
+        Every obstacle at every step is reduced to its separating half-plane: the unit
+        normal ``n`` (K, M, 2), the distance ``d`` (K, M) of ``p_t`` beyond the obstacle along
+        ``n`` and the curvature ``k`` (K, M) of ``d`` (``1 / ||p - q||`` where ``n`` turns
+        with ``p``: discs and polygon corners; 0 on a face).
+        """
         K, kappa, r = self.K, self.kappa, self.radius
         p, S = self.X[1:, :2], self.S
-        g = np.empty((K, self.M))
-        # discs
-        d = p[:, None, :] - self._dc[None]  # (K, D, 2)
-        dist = np.hypot(d[..., 0], d[..., 1])
-        nv = d / dist[..., None]
-        Sn = nv @ S  # S symmetric: (K, D, 2)
+        nv = np.zeros((K, self.M, 2))
+        d = np.zeros((K, self.M))
+        k = np.zeros((K, self.M))
+        # discs: n = (p - c) / ||p - c||
+        rel = p[:, None, :] - self._dc[None]  # (K, D, 2)
+        dist = np.hypot(rel[..., 0], rel[..., 1])
+        nv[:, self._down] = rel / dist[..., None]
+        d[:, self._down] = dist - self._drho
+        k[:, self._down] = 1.0 / dist
+        if self._pown.size:
+            nv[:, self._pown], d[:, self._pown], k[:, self._pown] = self._nearest(p)
+        Sn = nv @ S  # (K, M, 2); S symmetric
         sd = np.sqrt((nv * Sn).sum(axis=2))
-        g[:, self._down] = dist - self._drho - r - kappa * sd
-        self._disc = (dist, nv, Sn, sd)
-        # polygons: the face of the largest margin
-        sf, proj = self._face_terms(p, S)
-        margin = proj - self._pb - r - kappa * sf
-        margin = np.where(self._pvalid[None], margin, -np.inf)
-        j = np.argmax(margin, axis=2) if margin.size else np.zeros((K, 0), dtype=int)
-        gp = np.take_along_axis(margin, j[..., None], axis=2)[..., 0]
-        g[:, self._pown] = gp
-        self._poly = (j, np.take_along_axis(sf, j[..., None], axis=2)[..., 0])
-        self.g = g
+        self.g = d - r - kappa * sd
+        self._geo = (nv, d, k, Sn, sd)
 
-    def _face_terms(self, p: np.ndarray, S: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        """``sqrt(a^T S_t a)`` and ``a . p_t`` for every padded face, shapes (K, P, V)."""
-        (P, V), K = self._pb.shape, p.shape[0]
-        a = self._pa.reshape(P * V, 2)
-        sf = np.sqrt(((a @ S) * a).sum(axis=2)).reshape(K, P, V)
-        return sf, (p @ a.T).reshape(K, P, V)
+    def _nearest(self, p: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(n, d, k)`` of eq. OC-2 for every polygon at the points ``p`` (K, 2).
+
+        Outside: the nearest point ``q`` of the polygon; on the interior of face ``j``,
+        ``n = a_j``, ``d = a_j . p - b_j`` (the face form of the contract), ``k = 0``; at a
+        corner ``v``, ``n = (p - v) / ||p - v||``, ``d = ||p - v||``, ``k = 1 / d`` (a disc of
+        radius 0).  Inside (infeasible anyway): the face of the largest margin (``d < 0``).
+        """
+        rel = p[:, None, None, :] - self._pv[None]  # (K, P, V, 2)
+        tpar = np.clip((rel * self._pe).sum(axis=3) / self._ee, 0.0, 1.0)
+        gap = rel - tpar[..., None] * self._pe
+        gd = np.where(self._pvalid, np.hypot(gap[..., 0], gap[..., 1]), np.inf)
+        j = np.argmin(gd, axis=2)[..., None]  # (K, P, 1)
+        dist = np.take_along_axis(gd, j, axis=2)[..., 0]
+        tj = np.take_along_axis(tpar, j, axis=2)[..., 0]
+        gj = np.take_along_axis(gap, j[..., None], axis=2)[:, :, 0]
+        margin = np.where(self._pvalid, np.einsum("tpvi,pvi->tpv", rel, self._pa), -np.inf)
+        jf = np.argmax(margin, axis=2)[..., None]
+        depth = np.take_along_axis(margin, jf, axis=2)[..., 0]
+        P = self._pown.size
+        a_in = self._pa[np.arange(P)[None], jf[..., 0]]  # the deepest face's normal
+        a_on = self._pa[np.arange(P)[None], j[..., 0]]  # the nearest face's normal
+        corner = (tj <= 0.0) | (tj >= 1.0)
+        inside = depth < 0.0
+        safe = np.where(dist > 0.0, dist, 1.0)
+        n = np.where(inside[..., None], a_in,
+                     np.where(corner[..., None], gj / safe[..., None], a_on))
+        on_face = np.take_along_axis(margin, j, axis=2)[..., 0]  # a_j . p - b_j
+        d = np.where(inside, depth, np.where(corner, dist, on_face))
+        k = np.where(corner & ~inside, 1.0 / safe, 0.0)
+        return n, d, k
 
     def values(self, z: np.ndarray) -> np.ndarray:
         """Constraint values ``g`` [m] at ``z`` (K n_u,), shape ``(K M,)``; feasible: ``>= 0``."""
@@ -360,18 +400,12 @@ class ObstacleConstraints:
         pd, Sd = self._tangents()
         self._pd = pd
         pdT, SdT = np.swapaxes(pd, 1, 2), np.swapaxes(Sd.reshape(K, N, 4), 1, 2)
-        jac = np.zeros((K, self.M, N))
-        if self._down.size:  # eq. OC-1
-            dist, nv, Sn, sd = self._disc
-            proj = Sn - np.einsum("tdi,tdi->td", nv, Sn)[..., None] * nv  # (I - n n^T) S n
-            gp = nv - (kappa / sd / dist)[..., None] * proj
-            gS = -(0.5 * kappa / sd)[..., None, None] * np.einsum("tdi,tdj->tdij", nv, nv)
-            jac[:, self._down] = (gp @ pdT + gS.reshape(K, -1, 4) @ SdT)
-        if self._pown.size:  # eq. OC-2, the active face
-            j, sf = self._poly
-            a = self._pa[np.arange(self._pown.size)[None], j]  # (K, P, 2)
-            gS = -(0.5 * kappa / sf)[..., None, None] * np.einsum("tpi,tpj->tpij", a, a)
-            jac[:, self._pown] = (a @ pdT + gS.reshape(K, -1, 4) @ SdT)
+        nv, _, k, Sn, sd = self._geo
+        # dg/dp = n - kappa (d n / d p)^T S n / sqrt(n^T S n), d n / d p = k (I - n n^T)
+        proj = Sn - (nv * Sn).sum(axis=2)[..., None] * nv  # (I - n n^T) S n
+        gp = nv - (kappa * k / sd)[..., None] * proj
+        gS = -(0.5 * kappa / sd)[..., None, None] * (nv[..., :, None] * nv[..., None, :])
+        jac = gp @ pdT + gS.reshape(K, -1, 4) @ SdT  # (K, M, N)
         self._jac = jac.reshape(K * self.M, N)
         self._jz = self._z
         self.n_jacobians += 1
@@ -380,11 +414,12 @@ class ObstacleConstraints:
     def hessian(self, z: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """``sum_i lam_i Hess g_i`` of the mean-dependent part, shape ``(K n_u, K n_u)``.
 
-        What is kept: the second derivative of the distance ``||p_t - c||`` of eq. OC-1
-        (``(I - n n^T) / ||p - c||``) through the rollout's first derivatives (exact for
-        the single integrator, whose rollout is linear; the polygon faces are linear in
-        ``p``, their Hessian zero).  What is left out: every second derivative through the
-        spread ``S_t`` (the ``kappa sqrt(.)`` terms, including their dependence on ``n``) and
+        What is kept: the second derivative of the distance ``||p_t - q||`` to a disc's
+        centre or a polygon's nearest corner (``(I - n n^T) / ||p - q||``; a face is linear
+        in ``p``, its Hessian zero) through the rollout's first derivatives (exact for the
+        single integrator, whose rollout is linear).  What is left out: every second
+        derivative through the spread ``S_t`` (the ``kappa sqrt(.)`` terms, including their
+        dependence on ``n``) and
         the rollout's own curvature (the unicycle).  The interior point uses this Hessian
         for the dense Newton system; the left-out terms are small against the objective's
         Hessian (``kappa sqrt(S)`` is a few centimetres) and the line search is on the true
@@ -397,12 +432,9 @@ class ObstacleConstraints:
             Multipliers of :meth:`values`.
         """
         self.jacobian(z)
-        H = np.zeros((self.N, self.N))
-        if not self._down.size:
-            return H
-        dist, nv, _, _ = self._disc
-        w = np.asarray(lam, dtype=float).reshape(self.K, self.M)[:, self._down] / dist
-        C = -np.swapaxes(nv * w[..., None], 1, 2) @ nv  # - sum_d w n n^T, (K, 2, 2)
+        nv, _, k, _, _ = self._geo
+        w = np.asarray(lam, dtype=float).reshape(self.K, self.M) * k
+        C = -np.swapaxes(nv * w[..., None], 1, 2) @ nv  # - sum_o w n n^T, (K, 2, 2)
         C[:, 0, 0] += w.sum(axis=1)
         C[:, 1, 1] += w.sum(axis=1)
         pd = self._pd
@@ -413,21 +445,12 @@ class ObstacleConstraints:
     def collision_bounds(self, z: np.ndarray) -> np.ndarray:
         """Return the planned bound on the collision probability per step ``t = 1..K`` (K,).
 
-        ``sum_o Phi(-m_o / sigma_o)`` over the obstacles, with the margin ``m_o`` and the
-        spread ``sigma_o`` along the normal of eqs. OC-1/OC-2 without ``kappa`` (for a
-        polygon the best face): the Gaussian probability of crossing each obstacle's
-        separating half-plane, summed (Boole).  At most ``delta`` where every constraint
-        holds.
+        ``sum_o Phi(-(d_o - r) / sigma_o)`` over the obstacles, with the distance ``d_o``
+        beyond the obstacle and the spread ``sigma_o = sqrt(n^T S n)`` along the normal of
+        eqs. OC-1/OC-2: the Gaussian probability of crossing each obstacle's separating
+        half-plane, summed (Boole).  At most ``delta`` where every constraint holds.
         """
         self._forward(z)
-        K, r, p, S = self.K, self.radius, self.X[1:, :2], self.S
-        total = np.zeros(K)
-        if self._down.size:
-            dist, _, _, sd = self._disc
-            total += ndtr(-(dist - self._drho - r) / sd).sum(axis=1)
-        if self._pown.size:
-            sf, proj = self._face_terms(p, S)
-            zsc = (proj - self._pb - r) / sf
-            zsc = np.where(self._pvalid[None], zsc, -np.inf)
-            total += ndtr(-zsc.max(axis=2)).sum(axis=1)
+        _, d, _, _, sd = self._geo
+        total = ndtr(-(d - self.radius) / sd).sum(axis=1)
         return total
