@@ -258,6 +258,10 @@ def covariance_evolution(
     eye = np.eye(n)
     gains: List[np.ndarray] = []
     identity = bool(getattr(motion, "identity_dynamics", False))  # A = I: P^- = P^+ + Q
+    if identity and n == 2 and form == "information":
+        _information_2(P_prior, P_post, Qw, J)
+        return CovarianceEvolution(P_prior, P_post, list(P_post[1:] @ HRinv), list(H_all),
+                                   list(Rdiag))
     for t in range(1, K + 1):
         if identity:
             Pm = P_post[t - 1] + Qw[t - 1]
@@ -276,6 +280,36 @@ def covariance_evolution(
     if form != "joseph":
         gains = list(P_post[1:] @ HRinv)
     return CovarianceEvolution(P_prior, P_post, gains, list(H_all), list(Rdiag))
+
+
+def _information_2(P_prior: np.ndarray, P_post: np.ndarray, Qw: np.ndarray,
+                   J: np.ndarray) -> None:
+    """The information-form recursion for ``A = I``, ``n = 2``, on Python floats (in place).
+
+    The same arithmetic as the loop of :func:`covariance_evolution` (``P^- = sym(P^+ + Q)``,
+    ``P^+ = sym((I + P^- J)^{-1} P^-)``), without numpy's per-call overhead on 2 x 2 arrays
+    (the obstacle constraints evaluate it at every line-search point).
+    """
+    pa, pb, pc = float(P_post[0, 0, 0]), float(P_post[0, 1, 1]), float(P_post[0, 0, 1])
+    q = Qw.reshape(-1, 4).tolist()
+    jj = J.reshape(-1, 4).tolist()
+    out_m, out_p = [], []
+    for (q00, q01, q10, q11), (j00, j01, j10, j11) in zip(q, jj):
+        ma, mb, mc = pa + q00, pb + q11, pc + 0.5 * (q01 + q10)
+        m11 = 1.0 + ma * j00 + mc * j10
+        m12 = ma * j01 + mc * j11
+        m21 = mc * j00 + mb * j10
+        m22 = 1.0 + mc * j01 + mb * j11
+        idet = 1.0 / (m11 * m22 - m12 * m21)
+        t11, t12, t21, t22 = m22 * idet, -m12 * idet, -m21 * idet, m11 * idet
+        pa = t11 * ma + t12 * mc
+        pb = t21 * mc + t22 * mb
+        pc = 0.5 * ((t11 * mc + t12 * mb) + (t21 * ma + t22 * mc))
+        out_m.append((ma, mc, mc, mb))
+        out_p.append((pa, pc, pc, pb))
+    if out_m:
+        P_prior[1:] = np.array(out_m).reshape(-1, 2, 2)
+        P_post[1:] = np.array(out_p).reshape(-1, 2, 2)
 
 
 def _solve2(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
