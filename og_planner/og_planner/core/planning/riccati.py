@@ -284,7 +284,7 @@ def covariance_evolution(
 
 def _information_2(P_prior: np.ndarray, P_post: np.ndarray, Qw: np.ndarray,
                    J: np.ndarray) -> None:
-    """The information-form recursion for ``A = I``, ``n = 2``, on Python floats (in place).
+    """Run the information-form recursion for ``A = I``, ``n = 2`` on Python floats (in place).
 
     The same arithmetic as the loop of :func:`covariance_evolution` (``P^- = sym(P^+ + Q)``,
     ``P^+ = sym((I + P^- J)^{-1} P^-)``), without numpy's per-call overhead on 2 x 2 arrays
