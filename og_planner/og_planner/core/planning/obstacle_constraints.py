@@ -172,6 +172,7 @@ class ObstacleConstraints:
         for t in range(K):
             Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
         self._Ud = Ud
+        self._Xd: Optional[np.ndarray] = None  # the rollout's tangents for A = B = I
         self._z: Optional[np.ndarray] = None
         self._jz: Optional[np.ndarray] = None
         self.n_evals = 0
@@ -318,10 +319,15 @@ class ObstacleConstraints:
         K, n, N = self.K, self.n, self.N
         A, B, G, ev = self.A, self.B, self.G, self.evolution
         Ud = self._Ud
-        # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t
-        Xd = np.zeros((K + 1, N, n))
-        for t in range(K):
-            Xd[t + 1] = Xd[t] @ A[t].T + Ud[t] @ B[t].T
+        # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t (a constant sum for A = B = I)
+        if self.identity:
+            if self._Xd is None:
+                self._Xd = np.concatenate((np.zeros((1, N, n)), np.cumsum(Ud, axis=0)))
+            Xd = self._Xd
+        else:
+            Xd = np.zeros((K + 1, N, n))
+            for t in range(K):
+                Xd[t + 1] = Xd[t] @ A[t].T + Ud[t] @ B[t].T
         # the information J_t = H^T R^-1 H at x^p_t and its tangents
         Hp, Hess, R, dR = self.obs.derivatives(self.X[1:])
         H = information_rows(self.obs, Hp, n)  # (K, n_z, m)
