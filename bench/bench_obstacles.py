@@ -7,7 +7,8 @@ them, on the same problem from the same initial path.
 
 The room: 4 x 4 m, split at x = 2 by a wall (0.1 m thick) with a 1 m door at
 y in (1.5, 2.5), a pillar (disc, radius 0.25 m) in the first half, 3 range beacons
-(``distance_coeff`` 0.05), the robot (radius 0.1 m) from (0.7, 3.2) to (3.3, 0.8) with
+(``distance_coeff`` 0.05), the robot (radius 0.1 m) from (0.7, 3.2) to (3.3, 0.8), K = 20,
+``r_u`` 0.5 (1.2 for the unicycle, whose turns need it), with
 ``delta = 0.05``; the initial path runs through the door (strictly feasible, so the
 single integrator's objectives start in the interior point).  The obstacle-free problem
 is the same room with ``obstacles = []`` (its plan cuts through the wall).
@@ -25,42 +26,27 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
-from og_planner.core.models.obstacles import Disc, wall
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.optimizer import PlanSettings, plan
 
-START, GOAL = np.array([0.7, 3.2]), np.array([3.3, 0.8])
-WAYPOINTS = np.array([START, [1.5, 2.0], [2.5, 2.0], GOAL])
-OBSTACLES = (wall([2.0, 0.0], [2.0, 1.5], 0.1), wall([2.0, 2.5], [2.0, 4.0], 0.1),
-             Disc([1.0, 1.7], 0.25))
+# the room is the tests' (og_planner/test/test_obstacle_planning.py): the benchmark times
+# the problem the tests check
+_TESTS = Path(__file__).resolve().parents[1] / "og_planner" / "test" / "test_obstacle_planning.py"
+_spec = importlib.util.spec_from_file_location("test_obstacle_planning", _TESTS)
+_room_module = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_room_module)
 
 
 def room(motion: str, K: int) -> PlanningProblem:
-    """Return the room with the guess through the door (the unicycle heads along leg 1)."""
-    seg = np.linalg.norm(np.diff(WAYPOINTS, axis=0), axis=1)
-    cum = np.r_[0.0, np.cumsum(seg)]
-    s = np.linspace(0.0, seg.sum(), K + 1)
-    pts = np.column_stack([np.interp(s, cum, WAYPOINTS[:, i]) for i in range(2)])
-    d = np.diff(pts, axis=0)
-    if motion == "unicycle":
-        heading = np.arctan2(d[:, 1], d[:, 0])
-        U = np.column_stack([np.linalg.norm(d, axis=1), np.r_[np.diff(heading), 0.0]])
-        start, n = np.r_[START, heading[0]], 3
-    else:
-        U, start, n = d, START, 2
-    return PlanningProblem(
-        start_mean=start, initial_covariance=np.diag([0.0025, 0.0025, 0.002][:n]),
-        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2 if n == 3 else 0.5,
-        control_weight=0.1 * np.eye(2), process_noise=0.0005 * np.eye(n),
-        measurement_noise=0.01, motion_model=motion, observation_model="range",
-        landmarks=np.array([[1.0, 1.0], [3.0, 3.0], [0.5, 2.0]]), distance_coeff=0.05,
-        initial_controls=U, obstacles=OBSTACLES, robot_radius=0.1,
-        collision_probability=0.05).validate()
+    """Return the tests' room (the guess through the door; the unicycle heads along leg 1)."""
+    return _room_module.room(motion, K)
 
 
 def timed(problem: PlanningProblem, objective: str, repeat: int):
