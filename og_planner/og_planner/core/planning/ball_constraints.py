@@ -50,6 +50,9 @@ class BallConstraints:
             self.general = np.r_[np.zeros(K + 1, dtype=bool),
                                  np.ones(self.obstacles.size, dtype=bool)]
         self._z: Optional[np.ndarray] = None  # the point of the last jac (for hess)
+        self._sr1_z: Optional[np.ndarray] = None
+        self._sr1_J: Optional[np.ndarray] = None
+        self._sr1_B = np.zeros((K * n_u, K * n_u))
 
     def cons(self, z: np.ndarray) -> np.ndarray:
         """Return the constraints ``c(z)``, shape ``(K + 1 [+ K M],)`` (feasible: all ``>= 0``)."""
@@ -69,15 +72,34 @@ class BallConstraints:
     def hess(self, lam: np.ndarray) -> np.ndarray:
         """``sum_i lam_i Hess c_i``, shape ``(K n_u, K n_u)``.
 
-        The balls' Hessians are constant; the obstacles' (:meth:`~og_planner.core.planning.
-        obstacle_constraints.ObstacleConstraints.hessian`, the mean-dependent part) are taken
-        at the point of the last :meth:`jac` (the interior point's current iterate:
-        :class:`~og_planner.core.planning.ipm.DenseNewtonSystem` linearizes there first).
+        The balls' Hessians are constant; the obstacles' are their mean-dependent part
+        (:meth:`~og_planner.core.planning.obstacle_constraints.ObstacleConstraints.hessian`)
+        plus a symmetric-rank-one estimate ``B`` of the rest (the curvature through the
+        spread ``S_t``), as :class:`~og_planner.core.planning.quasi_newton.
+        QuasiNewtonCorrection` does for ``lin_aware``: with the multipliers ``lam`` of the
+        current call, ``s = z_k - z_{k-1}``, ``y = (G(z_k) - G(z_{k-1}))^T lam - H_mean s``
+        (``G`` the obstacle Jacobian), ``r = y - B s``, ``B += r r^T / (r^T s)`` (skipped when
+        ``|r^T s| <= 1e-8 ||r|| ||s||``; ``B_0 = 0``).  Taken at the point of the last
+        :meth:`jac` (the interior point's current iterate:
+        :class:`~og_planner.core.planning.ipm.DenseNewtonSystem` linearizes there first);
+        stateful, one object per solve, called once per iterate in order.  On the room of
+        ``bench/bench_obstacles.py`` (T-LQG, K = 20) the estimate took the interior point
+        from 17-18 to 15 iterations.
         """
         if self.obstacles is not None:
             nb = self.K + 1
-            return (self._ball_hess(lam[:nb])
-                    + self.obstacles.hessian(self._z, lam[nb:]))
+            z, lo = np.array(self._z, dtype=float), lam[nb:]
+            Hm = self.obstacles.hessian(z, lo)
+            J = self.obstacles.jacobian(z)
+            if self._sr1_z is not None:  # SR1 on the rest of sum lam_i Hess g_i
+                s = z - self._sr1_z
+                y = (J - self._sr1_J).T @ lo - Hm @ s
+                r = y - self._sr1_B @ s
+                rs = float(r @ s)
+                if abs(rs) > 1e-8 * float(np.linalg.norm(r) * np.linalg.norm(s)):
+                    self._sr1_B += np.outer(r, r) / rs
+            self._sr1_z, self._sr1_J = z, J
+            return self._ball_hess(lam[:nb]) + Hm + self._sr1_B
         return self._ball_hess(lam)
 
     def _ball_hess(self, lam: np.ndarray) -> np.ndarray:

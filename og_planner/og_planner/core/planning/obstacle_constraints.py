@@ -425,11 +425,10 @@ class ObstacleConstraints:
         in ``p``, its Hessian zero) through the rollout's first derivatives (exact for the
         single integrator, whose rollout is linear).  What is left out: every second
         derivative through the spread ``S_t`` (the ``kappa sqrt(.)`` terms, including their
-        dependence on ``n``) and
-        the rollout's own curvature (the unicycle).  The interior point uses this Hessian
-        for the dense Newton system; the left-out terms are small against the objective's
-        Hessian (``kappa sqrt(S)`` is a few centimetres) and the line search is on the true
-        values.
+        dependence on ``n``) and the rollout's own curvature (the unicycle).  The interior
+        point adds a symmetric-rank-one estimate of the left-out part
+        (:meth:`~og_planner.core.planning.ball_constraints.BallConstraints.hess`); its line
+        search is on the true values.
 
         Parameters
         ----------
