@@ -11,6 +11,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Landmark.msg"
+  "msg/Obstacle.msg"
   "msg/PlanningProblem.msg"
   "msg/BeliefState.msg"
   "msg/BeliefTrajectory.msg"

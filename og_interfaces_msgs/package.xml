@@ -4,7 +4,7 @@
   <name>og_interfaces_msgs</name>
   <version>0.1.0</version>
   <description>Messages, services and actions of og_planner: planning problems, belief states and
-    trajectories, landmark range measurements, the Plan service and the Execute action.</description>
+    trajectories, landmarks and obstacles, landmark range measurements, the Plan service and the Execute action.</description>
   <maintainer email="dev@og-planner.local">og_planner developers</maintainer>
   <license>Apache-2.0</license>
 

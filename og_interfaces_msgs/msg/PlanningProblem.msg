@@ -11,7 +11,8 @@
 # success = false and a message naming the field, before it is used):
 # positions |.| <= 1e6 [m]; covariance / weight entries |.| <= 1e6; horizon
 # 1..10000; at most 200 landmarks with unique ids 0..2^31-1 (int32 RViz marker
-# ids); all values finite.
+# ids); at most 500 obstacles of at most 64 corners, the start mean and the
+# goal clear of them by robot_radius; all values finite.
 
 # Mean of the initial belief, x^p_0 = E[x_0] (length n, |.| <= 1e6).
 float64[] start_mean
@@ -66,3 +67,18 @@ string observation_model
 
 # Landmarks observed at every step: 1 to 200, unique ids 0..2^31-1, positions |.| <= 1e6.
 Landmark[] landmarks
+
+# Obstacles to keep clear of (discs and convex polygons, Obstacle.msg): at most 500; the
+# start mean and the goal centre must be clear of each by robot_radius. In a Plan request
+# an empty list means the node's obstacles (its obstacle_* parameters; none by default).
+Obstacle[] obstacles
+
+# Radius r of the robot, a disc [m], 0 <= r <= 1e6: it is in collision when its centre is
+# closer than r to an obstacle. In a Plan request 0 means the node's robot_radius (0 by
+# default: a point robot).
+float64 robot_radius
+
+# Bound delta on the probability that the robot is in collision at any one step under the
+# planned belief (the chance constraint), 0 < delta < 0.5. 0 means the node's
+# collision_probability (0.05 when it sets none). Unused without obstacles.
+float64 collision_probability

@@ -29,6 +29,14 @@
                          2.6, 0.4,      # beacon 1
                          0.4, 1.6]      # beacon 2
     control_bound: 1.0                  # r_u: ||(v, omega)|| <= 1 (the robot's limit too)
+    # Obstacles (docs/ARCHITECTURE.md, "Parameters"), for the planner and the robot alike:
+    # obstacle_discs (x, y, radius triples), obstacle_walls (x0, y0, x1, y1, thickness
+    # quintuples), obstacle_polygon_sizes with obstacle_polygon_vertices (flat x, y) are
+    # not set: the default [] (no obstacles). E.g. a wall and a pillar:
+    #   obstacle_walls: [0.0, -1.0, 0.0, 1.0, 0.1]
+    #   obstacle_discs: [1.0, 1.5, 0.2]
+    robot_radius: 0.0                   # r [m], the robot a disc (0: a point)
+    collision_probability: 0.05         # δ: per-step collision bound (unused without obstacles)
     # Planner-only problem parameters (the robot does not declare them).
     goal: [2.0, 1.0]                    # x_g
     goal_radius: 0.15                   # r_g

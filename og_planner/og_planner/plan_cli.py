@@ -6,6 +6,13 @@ paper, and ``lin_aware``: :mod:`og_planner.core.planning.lin_aware`) it prints
 measures (Section II-A), status, iterations and solve time; for ``lin_aware`` also
 its own planned ``sum tr P^+`` (the covariance it promises).
 
+A problem with obstacles (its ``obstacles``, ``robot_radius``, ``collision_probability``;
+:mod:`og_planner.core.models.obstacles`) is printed with them: the table lists the
+obstacles and gives each plan's smallest clearance ``min_t (signed distance of x^p_t to the
+nearest obstacle) - r`` (negative: the planned mean path is in collision), the JSON
+document has them in ``definition`` and each row a ``min_clearance``. The output of an
+obstacle-free problem is unchanged.
+
 Examples
 --------
 ::
@@ -31,6 +38,8 @@ import numpy as np
 
 from og_planner.cli_errors import OneLineParser
 from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.obstacles import Disc
+from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.gramian import DEFAULT_MEASURE, MEASURES, check_measure
 from og_planner.core.planning.objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
 from og_planner.core.planning.plan_result import PlanResult, evaluate
@@ -69,14 +78,33 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _row(label: str, res: PlanResult) -> Dict[str, Any]:
+def _row(label: str, res: PlanResult, problem: PlanningProblem) -> Dict[str, Any]:
     d = res.to_dict()
     d["label"] = label
+    if problem.obstacles and res.states is not None:
+        clearance = problem.obstacle_map().clearance(np.asarray(res.states)[:, :2])
+        d["min_clearance"] = float(np.min(clearance))
     return d
 
 
-def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
-    lines = [f"problem: {problem_name}"]
+def _fmt_obstacles(problem: PlanningProblem) -> List[str]:
+    """Return the table's lines of a problem's obstacles (none without obstacles)."""
+    if not problem.obstacles:
+        return []
+    lines = [f"obstacles: {len(problem.obstacles)} (robot radius {problem.robot_radius:g} m, "
+             f"collision probability {problem.collision_probability:g} per step)"]
+    for i, o in enumerate(problem.obstacles):
+        if isinstance(o, Disc):
+            lines.append(f"   [{i}] disc centre ({o.center[0]:g}, {o.center[1]:g}) "
+                         f"radius {o.radius:g}")
+        else:
+            corners = " ".join(f"({x:g}, {y:g})" for x, y in o.vertices)
+            lines.append(f"   [{i}] polygon {corners}")
+    return lines
+
+
+def _fmt_table(problem: PlanningProblem, problem_name: str, rows: List[Dict[str, Any]]) -> str:
+    lines = [f"problem: {problem_name}"] + _fmt_obstacles(problem)
     for r in rows:
         lines.append("")
         lines.append(f"== {r['label']}")
@@ -88,6 +116,9 @@ def _fmt_table(problem_name: str, rows: List[Dict[str, Any]]) -> str:
         st = r["sum_trace"]
         lines.append(f"   sum tr P+ (t=1..K) = {st:.6g}" if st is not None
                      else "   sum tr P+ = n/a")
+        if r.get("min_clearance") is not None:
+            lines.append(f"   min clearance of the planned means = {r['min_clearance']:.4g} m"
+                         + (" (in collision)" if r["min_clearance"] < 0 else ""))
         if r.get("planned_sum_trace") is not None:
             lines.append(f"   planned sum tr P+ ({r['objective']}, {r['construction']}/"
                          f"{r['quadrature']}) = {r['planned_sum_trace']:.6g}")
@@ -129,14 +160,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         U0 = problem.initial_guess()
         init = evaluate(problem, U0)
         rows = [_row("initial path" + ("" if problem.initial_controls is not None
-                                       else " (straight line)"), init)]
+                                       else " (straight line)"), init, problem)]
         ok = True
         for obj in args.objective:
             for m in (measures if obj in GRAMIAN_OBJECTIVES else [None]):
                 res = plan(problem, PlanSettings(obj, m, max_iterations=args.max_iterations,
                                                  time_limit=args.time_limit))
                 ok = ok and res.success
-                rows.append(_row(obj if m is None else f"{obj} ({m})", res))
+                rows.append(_row(obj if m is None else f"{obj} ({m})", res, problem))
     except ProblemError as exc:
         sys.stderr.write(f"og-plan: error: {exc}\n")
         return 2
@@ -149,7 +180,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
             print(json.dumps(doc, allow_nan=False, default=_json_default))
         else:
-            print(_fmt_table(name, rows))
+            print(_fmt_table(problem, name, rows))
         sys.stdout.flush()
     except BrokenPipeError:  # e.g. piped into `head`
         try:

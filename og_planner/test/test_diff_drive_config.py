@@ -42,7 +42,8 @@ def test_file_equals_the_scenario(name):
     expected = problem_parameters.problem_to_parameters(load_scenario(name))
     # Left out (an empty list cannot be typed from YAML): their defaults are the scenario's.
     unset = {key for key, value in expected.items() if value == []}
-    assert unset <= {'initial_path', 'landmark_covariances'}
+    assert unset <= {'initial_path', 'landmark_covariances', 'obstacle_discs', 'obstacle_walls',
+                     'obstacle_polygon_sizes', 'obstacle_polygon_vertices'}
     assert set(shared) == set(expected) - unset
     for key, value in shared.items():
         assert Parameter(key, value=value).type_ == planner_settings.PARAMETER_TYPES[key], key

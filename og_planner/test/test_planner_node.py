@@ -77,7 +77,8 @@ def test_yaml_equals_core_scenario():
     expected = problem_parameters.problem_to_parameters(load_scenario('paper_range_squared'))
     # An empty list is left out of the file (its default): rcl cannot type a [] from YAML.
     unset = {name for name, value in expected.items() if value == []}
-    assert unset <= {'landmark_covariances'}
+    assert unset <= {'landmark_covariances', 'obstacle_discs', 'obstacle_walls',
+                     'obstacle_polygon_sizes', 'obstacle_polygon_vertices'}
     expected = {name: value for name, value in expected.items() if name not in unset}
     assert set(shared) == set(expected)
     for name, value in expected.items():
@@ -835,3 +836,82 @@ def test_refusals_are_reported_in_diagnostics(graph):
                    what='level OK after a served plan')
     finally:
         graph.client.destroy_subscription(sub)
+
+
+# -- obstacles (issue 18) -------------------------------------------------------------------
+
+def _room_obstacles():
+    """Return a pillar beside the paper's path and a wall far from it (a disc, a polygon)."""
+    from og_interfaces_msgs.msg import Obstacle
+    return [Obstacle(type=Obstacle.DISC, center_x=-0.3, center_y=0.6, radius=0.2),
+            Obstacle(type=Obstacle.POLYGON,
+                     vertices=[-2.8, -1.0, -2.6, -1.0, -2.6, 2.5, -2.8, 2.5])]
+
+
+def test_a_room_with_obstacles_plans_through_the_service(graph):
+    request = Plan.Request(objective='tlqg')
+    request.problem.obstacles = _room_obstacles()
+    request.problem.robot_radius = 0.05
+    count = len(graph.received['markers'])
+    response = graph.call(graph.plan_client, request)
+    assert response.success, response.message
+    problem = response.trajectory.problem
+    # The problem reached the core and comes back with the plan, exactly.
+    assert list(problem.obstacles) == list(request.problem.obstacles)
+    assert problem.robot_radius == 0.05 and problem.collision_probability == 0.05
+    core = conversions.trajectory_from_msg(response.trajectory)[0]
+    assert len(core.obstacle_map().obstacles) == 2
+    # The markers draw them (ids = obstacle index, map frame).
+    wait_until(lambda: len(graph.received['markers']) > count, TIMEOUT, what='the markers')
+    drawn = [m for m in graph.received['markers'][-1].markers if m.ns == markers.NS_OBSTACLES]
+    assert [(m.id, m.type, m.header.frame_id) for m in drawn] == [
+        (0, Marker.CYLINDER, 'map'), (1, Marker.TRIANGLE_LIST, 'map')]
+    # The same problem through the node's parameters: an empty request plans it.
+    node = graph.node
+    try:
+        result = node.set_parameters_atomically([
+            Parameter('obstacle_discs', value=[-0.3, 0.6, 0.2]),
+            Parameter('obstacle_polygon_sizes', value=[4]),
+            Parameter('obstacle_polygon_vertices',
+                      value=[-2.8, -1.0, -2.6, -1.0, -2.6, 2.5, -2.8, 2.5]),
+            Parameter('robot_radius', value=0.05)])
+        assert result.successful, result.reason
+        again = graph.plan(objective='tlqg')
+        assert again.success, again.message
+        assert again.trajectory.problem == problem
+    finally:
+        result = node.set_parameters_atomically([
+            Parameter('obstacle_discs', Parameter.Type.DOUBLE_ARRAY, []),
+            Parameter('obstacle_polygon_sizes', Parameter.Type.INTEGER_ARRAY, []),
+            Parameter('obstacle_polygon_vertices', Parameter.Type.DOUBLE_ARRAY, []),
+            Parameter('robot_radius', value=0.0)])
+        assert result.successful, result.reason
+    assert not graph.plan().trajectory.problem.obstacles
+
+
+def test_bad_obstacles_are_refused_naming_the_field_and_the_node_keeps_serving(graph):
+    from og_interfaces_msgs.msg import Obstacle
+    cases = []
+    for bad, field in ((Obstacle(type=Obstacle.POLYGON, vertices=[0.0, 3.0, 1.0, 3.0, 1.0]),
+                        'problem.obstacles[2].vertices'),
+                       (Obstacle(type=9), 'problem.obstacles[2].type'),
+                       (Obstacle(type=Obstacle.DISC, center_x=-1.5, center_y=-0.5, radius=0.1),
+                        'problem.start_mean')):
+        request = Plan.Request()
+        request.problem.obstacles = _room_obstacles() + [bad]
+        cases.append((request, field))
+    request = Plan.Request()
+    request.problem.obstacles = [Obstacle()] * 501
+    cases.append((request, 'problem.obstacles: 501 obstacles'))
+    request = Plan.Request()
+    request.problem.collision_probability = 0.6
+    cases.append((request, 'problem.collision_probability'))
+    for request, field in cases:
+        response = graph.call(graph.plan_client, request)
+        assert not response.success and response.solver_status == 'invalid_request'
+        assert field in response.message, response.message
+    assert graph.plan().success
+    # A bad obstacle parameter is refused naming it; the default problem is unchanged.
+    result = graph.node.set_parameters([Parameter('obstacle_discs', value=[0.0, 0.0])])
+    assert not result[0].successful and 'obstacle_discs' in result[0].reason
+    assert not graph.plan().trajectory.problem.obstacles

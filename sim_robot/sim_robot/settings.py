@@ -141,8 +141,22 @@ _SYSTEM_DOCS: Dict[str, Tuple[str, str, str]] = {
                       '0 < r_u <= 1e6'),
 }
 
+#: Kinds of the obstacle parameters (:data:`og_planner.ros.problem_parameters.OBSTACLE_PARAMETERS`).
+_OBSTACLE_KINDS = {'obstacle_discs': 'double_array', 'obstacle_walls': 'double_array',
+                   'obstacle_polygon_sizes': 'integer_array',
+                   'obstacle_polygon_vertices': 'double_array', 'robot_radius': 'double',
+                   'collision_probability': 'double'}
+# The obstacles, with the planner's names and meaning; their values are taken as given ([] =
+# none), defaults the scenario's. A change does not reset the robot (the dynamics do not
+# see the obstacles): only the collision report (/diagnostics) uses them.
+_SYSTEM_DOCS.update({
+    name: (_OBSTACLE_KINDS[name], description + ' The robot reports collisions '
+           '(/diagnostics), it is not stopped.', constraints)
+    for name, (description, constraints) in problem_parameters.OBSTACLE_PARAMETER_DOCS.items()})
+
 #: Descriptor ranges of the scalar true-system parameters (the planner's).
 _SYSTEM_RANGES = {**problem_parameters.SYSTEM_PARAMETER_RANGES,
+                  **problem_parameters.OBSTACLE_PARAMETER_RANGES,
                   'control_bound': (0.0, MAX_CONTROL_BOUND)}
 
 #: The robot's own parameters.
@@ -332,6 +346,8 @@ def system_from_parameters(values: Mapping[str, Any], scenario: PlanningProblem
     params['initial_path'] = []
     params['control_weight'] = []
     params['control_bound'] = values['control_bound']  # the actuator limit (no reset)
+    for name in problem_parameters.OBSTACLE_PARAMETERS:  # as given: [] = none (no reset)
+        params[name] = values[name]
     return problem_parameters.problem_from_parameters(params, base=scenario)
 
 

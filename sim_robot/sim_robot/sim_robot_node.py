@@ -43,8 +43,13 @@ prepended: ``frame_id`` (``map``), ``odom_frame_id`` (``odom``), ``sensor_frame_
   it (and ``cmd_timeout`` runs on it). Without it the node's clock stamps (the system
   time, or ``/clock`` of another source with ``use_sim_time: true``); the node's timers
   run on the steady clock either way, so they never wait for its own ``/clock``;
-* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset
-  or singular step;
+* publishes ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and after each reset,
+  singular step or new collision; with obstacles (the obstacle parameters, the planner's
+  names) also ``in_collision``, ``clearance`` [m], ``collision_steps`` (published true
+  states in collision) and ``collisions`` (entries into collision), level WARN while in
+  collision. The robot is not stopped by an obstacle (no contact is modelled: as in the
+  Monte Carlo, a collision is counted, not prevented); a change of the obstacle
+  parameters does not reset it;
 * serves ``reset_robot`` (og_interfaces_msgs/ResetRobot);
 * publishes ``robot_info`` (og_interfaces_msgs/RobotInfo; reliable, transient local, depth
   1: latched) — the ready signal, published once the node serves ``reset_robot`` and steps
@@ -129,6 +134,7 @@ from og_planner.core.models.scenarios import load_scenario
 from og_planner.ros.field_values import flat, time_step_of
 from og_planner.ros.node_runner import run_node
 from og_planner.ros.parameters import ParameterError, declare, declare_parameters
+from og_planner.ros.problem_parameters import OBSTACLE_PARAMETERS
 from og_planner.ros.refusals import RefusalLog
 
 from .base_messages import odometry_msg, odometry_transform, twist_values
@@ -138,8 +144,8 @@ from .settings import (RESET_PARAMETERS, SCENARIO_PARAMETER, TIMING_PARAMETERS,
 from og_planner.core.execution.simulation import Measurement, RobotSimulator, StepResult
 from og_planner.core.models.geometry import yaw_to_quaternion
 
-from .stepping import (CommandAction, check_command_bound, check_workspace, classify_command,
-                       planar_pose)
+from .stepping import (CollisionMonitor, CommandAction, check_command_bound, check_workspace,
+                       classify_command, planar_pose)
 
 NODE_NAME = 'sim_robot'
 
@@ -211,6 +217,8 @@ class SimRobotNode(Node):
             settings = settings_from_parameters(self._params.values(), self._scenario)
             self.settings: SimRobotSettings = settings
             self._build_systems()
+            #: Is the true robot in collision (obstacle parameters; /diagnostics).
+            self.collisions = CollisionMonitor(settings.problem.obstacle_map())
         except ProblemError as err:
             raise SimRobotConfigError(f'invalid parameter: {err}') from None
         self._specs = self._params.specs
@@ -322,6 +330,10 @@ class SimRobotNode(Node):
             self._sim_base_ns = self.now_ns()
             self._sim_anchor_ns = self._steady.now().nanoseconds
         self.settings = settings
+        if names & set(OBSTACLE_PARAMETERS):
+            # The obstacles do not touch the dynamics: the robot is not reset.
+            self.collisions.obstacles = settings.problem.obstacle_map()
+            self.collisions.update(self.true_state)
         if settings.mode != old.mode:
             self._epoch_ns = None  # the timed grid restarts at its first step timer
         if old.publish_clock and settings.clock_rate != old.clock_rate:
@@ -524,6 +536,7 @@ class SimRobotNode(Node):
         self._pose_pub.publish(self._last_pose)
         self._publish_true_state(result.state, result.step, stamp)
         self._publish_odometry(self._lockstep_odometry.sample(), stamp)
+        self._check_collision(result.state, result.step)
         if result.measurement is None:
             self._last_range = None
             self._singular(result.step, str(result.singularity))
@@ -552,6 +565,7 @@ class SimRobotNode(Node):
         self._last_pose = self._pose_msg(tick.state, stamp)
         self._pose_pub.publish(self._last_pose)
         self._publish_true_state(tick.state, tick.step, stamp)
+        self._check_collision(tick.state, tick.step)
         if tick.odometry is not None:
             self._publish_odometry(tick.odometry, stamp)
         for sample in tick.samples:
@@ -616,7 +630,23 @@ class SimRobotNode(Node):
         self._publish_true_state(state, 0, stamp)
         odometry = self.driver.odometry if self.timed else self._lockstep_odometry
         self._publish_odometry(odometry.sample(), stamp)
+        self._check_collision(state, 0)
         self.publish_diagnostics()
+
+    def _check_collision(self, state: np.ndarray, step: int) -> None:
+        """Note whether the published true state is in collision (warn on each new one).
+
+        The robot is not stopped (the simulation does not model contact): the collision is
+        reported in ``/diagnostics`` (``in_collision``, ``clearance``, ``collision_steps``,
+        ``collisions``; level WARN while in collision) and logged.
+        """
+        if self.collisions.update(state):
+            self.get_logger().warning(
+                f'step {step}: the robot is in collision with an obstacle (clearance '
+                f'{self.collisions.clearance:.4g} m; robot_radius '
+                f'{self.settings.problem.robot_radius:g} m); it is not stopped',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            self.publish_diagnostics()
 
     def _publish_true_state(self, state: np.ndarray, step: int, stamp: Time) -> None:
         n = len(state)
@@ -669,6 +699,10 @@ class SimRobotNode(Node):
         status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
         status.message = (f'{self.counters["singular_steps"]} step(s) on a landmark without a '
                           'measurement' if warn else 'ok')
+        if self.collisions.in_collision:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'in collision (clearance {self.collisions.clearance:.4g} m)'
+                              + ('' if not warn else f'; {status.message}'))
         timing = self.settings.timing
         entries = {
             'step': self.driver.step_index if self.timed else self.simulator.step_index,
@@ -681,6 +715,7 @@ class SimRobotNode(Node):
             **self.counters,
             'last_singularity': self._last_singular,
             **self.refusals.values(),
+            **self.collisions.values(),
         }
         if self.timed:
             entries.update(time=f'{self.driver.time:.6f}', odom_rate=timing.odom_rate,

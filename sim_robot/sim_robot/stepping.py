@@ -5,21 +5,24 @@ core's, shared with the offline Monte Carlo so that the same seeds draw the same
 numbers in the same order offline and through the ROS graph. Defined here, pure, so that
 the node is a thin adapter: :func:`classify_command` (the lockstep protocol of
 ``docs/ARCHITECTURE.md``), :func:`check_workspace` (the bound on ``reset_robot`` states and
-on the state a step would reach), :func:`check_command_bound` (the actuator limit) and
-:func:`planar_pose` (ground truth). numpy only.
+on the state a step would reach), :func:`check_command_bound` (the actuator limit),
+:func:`planar_pose` (ground truth) and :class:`CollisionMonitor` (is the true robot in
+collision with an obstacle). numpy only.
 """
 from __future__ import annotations
 
 import enum
-from typing import Sequence, Tuple
+from typing import Dict, Sequence, Tuple
 
 import numpy as np
 
 from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.obstacles import ObstacleMap
 
 __all__ = [
     'COMMAND_BOUND_ATOL',
     'COMMAND_BOUND_RTOL',
+    'CollisionMonitor',
     'CommandAction',
     'check_command_bound',
     'check_workspace',
@@ -138,3 +141,67 @@ def planar_pose(state: Sequence[float], motion_model: str) -> Tuple[float, float
     x = np.asarray(state, dtype=float).reshape(-1)
     yaw = float(x[2]) if motion_model == 'unicycle' else 0.0
     return float(x[0]), float(x[1]), yaw
+
+
+class CollisionMonitor:
+    """Whether the true robot is in collision, and how often it was (``/diagnostics``).
+
+    The robot, a disc of ``robot_radius`` r, is in collision when its centre (the state's
+    planar position) has clearance below 0 (:meth:`ObstacleMap.in_collision
+    <og_planner.core.models.obstacles.ObstacleMap.in_collision>`). The simulation does not
+    model contact: a robot in collision is not stopped, it is only reported (as the Monte
+    Carlo counts collisions without stopping the runs).
+
+    Parameters
+    ----------
+    obstacles : ObstacleMap
+        The true system's obstacles (an empty map: never in collision).
+
+    Attributes
+    ----------
+    in_collision : bool
+        Whether the last state seen is in collision.
+    clearance : float
+        Its clearance [m] (``inf`` without obstacles or before a state was seen).
+    collision_steps : int
+        States seen in collision (since the node started).
+    collisions : int
+        Times the robot went from free to in collision (a reset in collision counts).
+    """
+
+    def __init__(self, obstacles: ObstacleMap) -> None:
+        self.obstacles = obstacles
+        self.in_collision = False
+        self.clearance = float('inf')
+        self.collision_steps = 0
+        self.collisions = 0
+
+    def update(self, state: Sequence[float]) -> bool:
+        """Check the state ``state`` (its first two components: the position); ``True`` on entry.
+
+        Returns
+        -------
+        bool
+            True when the robot was free before and is in collision now (a new collision).
+        """
+        if self.obstacles.empty:
+            return False
+        position = np.asarray(state, dtype=float).reshape(-1)[:2]
+        self.clearance = float(self.obstacles.clearance(position))
+        was = self.in_collision
+        self.in_collision = bool(self.clearance < 0.0)
+        if self.in_collision:
+            self.collision_steps += 1
+            if not was:
+                self.collisions += 1
+        return self.in_collision and not was
+
+    def values(self) -> Dict[str, str]:
+        """Return the ``/diagnostics`` entries: ``{}`` without obstacles (nothing changes then)."""
+        if self.obstacles.empty:
+            return {}
+        return {'obstacles': str(len(self.obstacles.obstacles)),
+                'in_collision': str(self.in_collision),
+                'clearance': f'{self.clearance:.6g}',
+                'collision_steps': str(self.collision_steps),
+                'collisions': str(self.collisions)}

@@ -5,6 +5,8 @@ starts with the parameter's name.
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -130,3 +132,32 @@ def test_describe_problem_is_bounded():
                   landmark_positions=[float(v) + 0.5 for v in range(400)])
     text = describe_problem(settings_from_parameters(values, SCENARIO).problem)
     assert '200 landmarks' in text and len(text) < 600
+
+
+def test_obstacle_parameters_are_taken_as_given():
+    from og_planner.ros.problem_parameters import OBSTACLE_PARAMETERS
+    from sim_robot.settings import RESET_PARAMETERS
+    assert not set(OBSTACLE_PARAMETERS) & set(RESET_PARAMETERS)  # no reset on a change
+    values = default_values()
+    assert settings_from_parameters(values, SCENARIO).problem.obstacles == ()
+    values.update(obstacle_walls=[0.0, -2.0, 0.0, 2.0, 0.1], robot_radius=0.2)
+    p = settings_from_parameters(values, SCENARIO).problem
+    assert len(p.obstacles) == 1 and p.robot_radius == 0.2
+    # Refused naming the parameter: a start in collision, a bad wall.
+    for change, name in (({'obstacle_discs': [-1.5, -0.5, 0.1]}, 'start_mean'),
+                         ({'obstacle_walls': [0.0, 0.0, 0.0, 0.0, 0.1]}, 'obstacle_walls[0]')):
+        with pytest.raises(ProblemError, match='^' + re.escape(name)):
+            settings_from_parameters({**values, **change}, SCENARIO)
+
+
+def test_collision_monitor_counts_entries_and_steps():
+    from og_planner.core.models.obstacles import Disc, ObstacleMap
+    from sim_robot.stepping import CollisionMonitor
+    monitor = CollisionMonitor(ObstacleMap((Disc([0.0, 0.0], 1.0),), robot_radius=0.5))
+    assert [monitor.update(x) for x in ([2.0, 0.0], [1.4, 0.0, 0.3], [0.0, 0.0], [3.0, 0.0],
+                                        [0.5, 0.5])] == [False, True, False, False, True]
+    assert (monitor.collisions, monitor.collision_steps) == (2, 3)
+    assert monitor.in_collision and monitor.clearance == pytest.approx(0.5 ** 0.5 - 1.5)
+    assert monitor.values()['collisions'] == '2'
+    empty = CollisionMonitor(ObstacleMap())
+    assert not empty.update([0.0, 0.0]) and empty.values() == {}

@@ -510,3 +510,30 @@ def test_steps_leaving_the_workspace_are_refused(harness_factory):
     h.send(0, [0.0, -0.8])
     h.spin_until(lambda: h.ranges and h.ranges[-1].step == 1, 'the measurement of step 1')
     np.testing.assert_allclose(h.robot.simulator.state, [0.0, 1.1], atol=1e-2)
+
+
+def test_collisions_are_reported_not_prevented(harness_factory):
+    # A pillar at (-1.3, -0.5), 0.1 m from the start (-1.5, -0.5) with a 0.05 m robot.
+    h = harness_factory(simulate_noise=False, obstacle_discs=[-1.25, -0.5, 0.1],
+                        robot_radius=0.05)
+    assert not h.robot.collisions.in_collision
+    assert h.robot.collisions.clearance == pytest.approx(0.1, abs=1e-12)
+    h.send(0, [0.2, 0.0])  # onto the pillar: applied, reported
+    h.spin_until(lambda: h.ranges and h.ranges[-1].step == 1, 'the measurement of step 1')
+    np.testing.assert_allclose(h.robot.simulator.state, [-1.3, -0.5], atol=1e-15)
+    h.spin_until(lambda: any(_diag(d).get('in_collision') == 'True' for d in h.diagnostics),
+                 'the collision in /diagnostics', timeout=2.5)
+    diag = next(d for d in reversed(h.diagnostics) if _diag(d).get('in_collision') == 'True')
+    assert diag.status[0].level == DiagnosticStatus.WARN
+    assert 'in collision' in diag.status[0].message
+    values = _diag(diag)
+    assert values['collisions'] == '1' and values['collision_steps'] == '1'
+    assert float(values['clearance']) == pytest.approx(-0.1, abs=1e-9)
+    h.send(1, [0.0, 0.5])  # off it again
+    h.spin_until(lambda: h.ranges[-1].step == 2, 'the measurement of step 2')
+    assert not h.robot.collisions.in_collision and h.robot.collisions.collisions == 1
+    # The obstacle parameters change without a reset: no obstacles, nothing reported.
+    result = h.robot.set_parameters([Parameter('obstacle_discs', Parameter.Type.DOUBLE_ARRAY, [])])
+    assert result[0].successful, result[0].reason
+    assert h.robot.simulator.step_index == 2 and 'in_collision' not in _diag(
+        DiagnosticArray(status=[h.robot.diagnostic_status()]))

@@ -23,10 +23,12 @@ Graph (names relative, docs/ARCHITECTURE.md):
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
-  latest accepted plan. Only successful plans and feasible ``initial`` evaluations are
-  published (an evaluated path that breaks the control bound or misses the goal ball is
-  answered ``success = false``, ``solver_status = "infeasible"``, the message naming the
-  constraint);
+  latest accepted plan. The markers draw the plan's problem: landmarks, goal, path,
+  covariances, and its obstacles (namespaces ``obstacles``, ``obstacle_outlines``,
+  ``obstacle_inflated``: :mod:`og_planner.ros.markers`), as the landmarks are. Only
+  successful plans and feasible ``initial`` evaluations are published (an evaluated path
+  that breaks the control bound or misses the goal ball is answered ``success = false``,
+  ``solver_status = "infeasible"``, the message naming the constraint);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every second and after each request:
   plans served and failed, ``refused requests`` and ``refused parameters`` (changes refused
   by the node's validators; values outside a descriptor's range are refused by rclpy
@@ -328,7 +330,9 @@ class PlannerNode(ManagedNode):
             f'{self.pool.pids()}), up to {pool["max_queued_requests"]} queued; default problem: '
             f'{p.motion_model}/{p.observation_model}, '
             f'K = {int(p.horizon)}, r_g = {p.goal_radius:g}, {len(p.landmark_ids)} landmarks, '
-            f'initial path {"given" if p.initial_controls is not None else "straight"}, '
+            + (f'{len(p.obstacles)} obstacles (robot radius {p.robot_radius:g} m, delta '
+               f'{p.collision_probability:g}), ' if p.obstacles else '')
+            + f'initial path {"given" if p.initial_controls is not None else "straight"}, '
             f'default objective '
             f'{self._settings.default_objective!r}, frame {self._settings.frame_id!r}')
 
@@ -657,7 +661,8 @@ class PlannerNode(ManagedNode):
         marker_array = markers.plan_markers(
             result.states, result.planned_P, problem.landmarks, problem.landmark_ids,
             problem.goal, problem.goal_radius, frame_id, stamp,
-            landmark_covariances=problem.landmark_covariances)
+            landmark_covariances=problem.landmark_covariances,
+            obstacles=problem.obstacles, robot_radius=problem.robot_radius)
         with self._publish_lock:
             if self._stopping.is_set() or self.trajectory_pub is None:
                 return False

@@ -30,6 +30,7 @@ from og_planner.core.planning.gramian import MEASURES, check_measure
 from og_planner.core.estimation.regression import DEFAULT_QUADRATURE, QUADRATURES, quadrature_rule
 from og_planner.core.planning.objectives import check_objective
 from og_planner.core.models.motion_model import MOTION_MODELS, make_motion_model
+from og_planner.core.models.obstacles import MAX_OBSTACLES, MAX_VERTICES
 from og_planner.core.models.problem import PlanningProblem, check_name
 from og_planner.ros import problem_parameters
 from og_planner.core.planning import objectives
@@ -67,6 +68,7 @@ MIN_WORKER_MEMORY_LIMIT = 2**29
 #: Ranges of the scalar parameters' descriptors: name -> (low, high) (the core's bounds).
 PARAMETER_RANGES: Dict[str, Tuple[float, float]] = {
     **problem_parameters.SYSTEM_PARAMETER_RANGES,
+    **problem_parameters.OBSTACLE_PARAMETER_RANGES,
     'horizon': (1, core_problem.MAX_HORIZON),
     'max_iterations': (1, MAX_ITERATIONS),
     'goal_radius': (0.0, core_problem.MAX_COORDINATE),
@@ -122,6 +124,7 @@ PROBLEM_PARAMETER_DOCS: Dict[str, Tuple[str, str]] = {
     'initial_path': ('Initial path as flat K x m controls, row-major (empty = a straight line '
                      'to the goal). Reset to empty when horizon changes and it no longer fits.',
                      'K x m values, |.| <= 1e6'),
+    **problem_parameters.OBSTACLE_PARAMETER_DOCS,
 }
 
 #: ``name: (default, description, additional_constraints)`` of the planner's own
@@ -183,6 +186,9 @@ PARAMETER_TYPES: Dict[str, Parameter.Type] = {
     'landmark_positions': _T.DOUBLE_ARRAY, 'goal': _T.DOUBLE_ARRAY, 'goal_radius': _T.DOUBLE,
     'horizon': _T.INTEGER, 'control_bound': _T.DOUBLE, 'control_weight': _T.DOUBLE_ARRAY,
     'initial_path': _T.DOUBLE_ARRAY,
+    'obstacle_discs': _T.DOUBLE_ARRAY, 'obstacle_walls': _T.DOUBLE_ARRAY,
+    'obstacle_polygon_sizes': _T.INTEGER_ARRAY, 'obstacle_polygon_vertices': _T.DOUBLE_ARRAY,
+    'robot_radius': _T.DOUBLE, 'collision_probability': _T.DOUBLE,
     'default_objective': _T.STRING, 'default_og_measure': _T.STRING,
     'lin_aware_quadrature': _T.STRING,
     'max_iterations': _T.INTEGER, 'time_limit': _T.DOUBLE, 'frame_id': _T.STRING,
@@ -355,8 +361,10 @@ def check_request_sizes(request: Any, settings: PlannerSettings) -> None:
     Every string field (:data:`REQUEST_STRING_FIELDS`: at most
     :data:`~og_planner.core.models.problem.MAX_NAME_LENGTH` characters), the problem's vectors and
     matrices (:data:`PROBLEM_ARRAY_LENGTHS`), ``problem.landmarks`` (``max_landmarks``),
-    ``initial_guess`` (``max_initial_guess`` values) and ``problem.horizon``
-    (``max_horizon``; 0 takes the default, which is checked too).
+    ``initial_guess`` (``max_initial_guess`` values), ``problem.obstacles`` (at most
+    :data:`~og_planner.core.models.obstacles.MAX_OBSTACLES`, each at most
+    ``2 MAX_VERTICES`` corner values) and ``problem.horizon`` (``max_horizon``; 0 takes the
+    default, which is checked too).
 
     Raises
     ------
@@ -381,6 +389,14 @@ def check_request_sizes(request: Any, settings: PlannerSettings) -> None:
     if count > caps['max_initial_guess']:
         raise _too_long('initial_guess', count, 'values', caps['max_initial_guess'],
                         'max_initial_guess')
+    obstacles = request.problem.obstacles
+    if len(obstacles) > MAX_OBSTACLES:
+        raise _too_long('problem.obstacles', len(obstacles), 'obstacles', MAX_OBSTACLES,
+                        'MAX_OBSTACLES')
+    for i, obstacle in enumerate(obstacles):
+        if len(obstacle.vertices) > 2 * MAX_VERTICES:
+            raise _too_long(f'problem.obstacles[{i}].vertices', len(obstacle.vertices),
+                            'values', 2 * MAX_VERTICES, '2 x MAX_VERTICES')
     horizon = int(request.problem.horizon) or int(settings.problem.horizon)
     if horizon > caps['max_horizon']:
         raise ProblemError(f'problem.horizon = {horizon}: at most max_horizon = '

@@ -25,12 +25,21 @@ import numpy as np
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
+from og_interfaces_msgs.msg import Obstacle as ObstacleMsg
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
 from og_planner.core.models.checks import finite_array
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.filters import FILTERS, check_filter
 from og_planner.core.models.geometry import yaw_to_quaternion
+from og_planner.core.models.obstacles import (
+    DEFAULT_COLLISION_PROBABILITY,
+    MAX_OBSTACLES,
+    MAX_VERTICES,
+    ConvexPolygon,
+    Disc,
+    Obstacle,
+)
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.ros.field_values import (
     flat,
@@ -86,6 +95,12 @@ def problem_from_msg(msg: PlanningProblemMsg, defaults: PlanningProblem) -> Plan
     if len(msg.landmarks):
         (changes['landmarks'], changes['landmark_ids'],
          changes['landmark_covariances']) = landmarks_from_msg(msg.landmarks)
+    if len(msg.obstacles):
+        changes['obstacles'] = obstacles_from_msg(msg.obstacles)
+    if msg.robot_radius != 0.0:
+        changes['robot_radius'] = float(msg.robot_radius)
+    if msg.collision_probability != 0.0:
+        changes['collision_probability'] = float(msg.collision_probability)
     changed_shape = {'start_mean', 'horizon', 'motion_model', 'goal'} & set(changes)
     if changed_shape:
         # The default initial path belongs to the default problem only.
@@ -119,7 +134,82 @@ def problem_to_msg(problem: PlanningProblem) -> PlanningProblemMsg:
         setattr(msg, _MSG_FIELDS[name].removeprefix('problem.'), convert(getattr(problem, name)))
     msg.time_step = time_step_of(problem)
     msg.landmarks = landmarks_to_msg(problem)
+    msg.obstacles = obstacles_to_msg(problem.obstacles)
+    msg.robot_radius = float(problem.robot_radius)
+    msg.collision_probability = float(problem.collision_probability)
     return msg
+
+
+def obstacles_to_msg(obstacles: Sequence[Obstacle]) -> List[ObstacleMsg]:
+    """Build the obstacle messages of a problem's obstacles (``PlanningProblem.obstacles``).
+
+    A :class:`~og_planner.core.models.obstacles.Disc` becomes ``type = DISC`` with its
+    centre and radius, a :class:`~og_planner.core.models.obstacles.ConvexPolygon`
+    ``type = POLYGON`` with its (counter-clockwise) corners flat ``x0, y0, x1, y1, ...``.
+    Every value is a float64 of the message: :func:`obstacles_from_msg` gives the same
+    obstacles back exactly.
+    """
+    out = []
+    for obstacle in obstacles:
+        msg = ObstacleMsg()
+        if isinstance(obstacle, Disc):
+            msg.type = ObstacleMsg.DISC
+            msg.center_x, msg.center_y = (float(v) for v in obstacle.center)
+            msg.radius = float(obstacle.radius)
+        else:
+            msg.type = ObstacleMsg.POLYGON
+            msg.vertices = flat(obstacle.vertices)
+        out.append(msg)
+    return out
+
+
+def obstacles_from_msg(obstacles: Sequence[ObstacleMsg], field: str = 'problem.obstacles'
+                       ) -> Tuple[Obstacle, ...]:
+    """Return the core's obstacles of obstacle messages (``Obstacle.msg``), each checked.
+
+    At most :data:`~og_planner.core.models.obstacles.MAX_OBSTACLES`; a disc needs a finite
+    centre and a radius in ``(0, 1e6]`` and no corners, a polygon 3 to
+    :data:`~og_planner.core.models.obstacles.MAX_VERTICES` corners (an even count of
+    values) of a strictly convex outline and no radius (the core's checks:
+    :mod:`og_planner.core.models.obstacles`).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``<field>[i].<member>`` (``problem.obstacles[2].vertices``) and its value.
+    """
+    if len(obstacles) > MAX_OBSTACLES:
+        raise ProblemError(f'{field}: {len(obstacles)} obstacles; at most MAX_OBSTACLES = '
+                           f'{MAX_OBSTACLES}', field=field)
+    out = []
+    for i, msg in enumerate(obstacles):
+        name = f'{field}[{i}]'
+        kind = int(msg.type)
+        vertices = np.asarray(msg.vertices, dtype=float).reshape(-1)
+        try:
+            if kind == ObstacleMsg.DISC:
+                if vertices.size:
+                    raise ProblemError.for_field('vertices', vertices,
+                                                 'must be empty for a disc (type DISC = 0)')
+                out.append(Disc(np.array([msg.center_x, msg.center_y], dtype=float),
+                                float(msg.radius)))
+            elif kind == ObstacleMsg.POLYGON:
+                if msg.radius != 0.0:
+                    raise ProblemError.for_field('radius', msg.radius,
+                                                 'must be 0 for a polygon (type POLYGON = 1)')
+                if vertices.size % 2 or not 6 <= vertices.size <= 2 * MAX_VERTICES:
+                    raise ProblemError.for_field(
+                        'vertices', vertices, f'need 3 to {MAX_VERTICES} corners as flat '
+                        f'x0, y0, x1, y1, ... (an even count of 6 to {2 * MAX_VERTICES} '
+                        f'values), got {vertices.size} values')
+                out.append(ConvexPolygon(vertices.reshape(-1, 2)))
+            else:
+                raise ProblemError.for_field('type', kind,
+                                             'must be DISC (0) or POLYGON (1)')
+        except ProblemError as err:
+            raise ProblemError(f'{name}.{err}', field=f'{name}.{err.field}',
+                               value=getattr(err, 'value', None)) from None
+    return tuple(out)
 
 
 def landmarks_to_msg(problem: PlanningProblem) -> List[Landmark]:
@@ -354,6 +444,12 @@ def _problem_from_full_msg(msg: PlanningProblemMsg) -> PlanningProblem:
         # A bag recorded before the field existed has none: 0, unused by its models.
         bearing_noise=float(getattr(msg, 'bearing_noise', 0.0)),
         landmark_covariances=covariances,
+        # A bag recorded before the fields existed has none: no obstacles.
+        obstacles=obstacles_from_msg(getattr(msg, 'obstacles', ())),
+        robot_radius=float(getattr(msg, 'robot_radius', 0.0)),
+        # 0 (or a bag without the field): the default.
+        collision_probability=(float(getattr(msg, 'collision_probability', 0.0))
+                               or DEFAULT_COLLISION_PROBABILITY),
     )
     validate_renamed(problem, _MSG_FIELDS)
     return problem
@@ -382,6 +478,9 @@ _MSG_FIELDS = {
     'landmark_ids': 'problem.landmarks',
     # landmark_covariances[i] -> problem.landmarks[i].covariance (field_values.renamed_error)
     'landmark_covariances': 'problem.landmarks[].covariance',
+    'obstacles': 'problem.obstacles',
+    'robot_radius': 'problem.robot_radius',
+    'collision_probability': 'problem.collision_probability',
     'initial_controls': 'initial_path (node parameter)',
 }
 

@@ -20,7 +20,19 @@ namespace                 content
                           ``lin_aware`` plan)
 ``heading``               the unicycle only (n = 3): an arrow at each planned pose
                           x^p_t along its heading θ^p_t (marker id = t)
+``obstacles``             the problem's obstacles (marker id = obstacle index i of
+                          ``PlanningProblem.obstacles``): a disc as a flat
+                          ``CYLINDER``, a convex polygon (a wall) as a filled
+                          ``TRIANGLE_LIST`` (a fan from its first corner)
+``obstacle_outlines``     the boundary of each obstacle as a closed ``LINE_STRIP``
+                          (marker id = i)
+``obstacle_inflated``     with ``robot_radius`` r > 0: the outline of each obstacle
+                          grown by r (marker id = i), the set the robot's centre must
+                          stay out of (a polygon's: its offset faces joined by arcs)
 ========================  ==========================================================
+
+The obstacle namespaces are there only for a problem with obstacles: the markers of an
+obstacle-free problem are unchanged.
 
 The path's poses carry the planned heading too (the identity orientation for the single
 integrator). :func:`estimate_markers` draws a belief (the tracker's estimate): the 1-σ
@@ -45,6 +57,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from og_planner.core.models import geometry
 from og_planner.core.models.geometry import covariance_ellipse
+from og_planner.core.models.obstacles import Disc, Obstacle
 
 #: Marker namespaces, one per kind of marker.
 NS_LANDMARKS = 'landmarks'
@@ -54,7 +67,13 @@ NS_GOAL = 'goal'
 NS_PATH = 'path'
 NS_COVARIANCE = 'covariance'
 NS_HEADING = 'heading'
-#: Every namespace of :func:`plan_markers` (``heading`` for the unicycle only).
+NS_OBSTACLES = 'obstacles'
+NS_OBSTACLE_OUTLINES = 'obstacle_outlines'
+NS_OBSTACLE_INFLATED = 'obstacle_inflated'
+#: The obstacle namespaces of :func:`plan_markers` (:func:`obstacle_markers`).
+OBSTACLE_NAMESPACES = (NS_OBSTACLES, NS_OBSTACLE_OUTLINES, NS_OBSTACLE_INFLATED)
+#: Every namespace of :func:`plan_markers` without obstacles (``heading`` for the unicycle
+#: only); a problem with obstacles adds :data:`OBSTACLE_NAMESPACES`.
 NAMESPACES = (NS_LANDMARKS, NS_LANDMARK_DISCS, NS_LANDMARK_LABELS, NS_GOAL, NS_PATH,
               NS_COVARIANCE, NS_HEADING)
 #: Namespaces of :func:`estimate_markers`: the position ellipse and the heading arrows
@@ -66,6 +85,10 @@ NS_ESTIMATE_HEADING = 'estimate_heading'
 FLAT_HEIGHT = 0.005
 #: Smallest ellipse diameter [m] (RViz warns about, and hides, a zero scale).
 MIN_SCALE = 1e-4
+#: Height [m] of the obstacle fills (above the other flat markers: they stay visible).
+OBSTACLE_HEIGHT = 0.01
+#: Segments of a full circle in the outlines (discs and the arcs of inflated corners).
+CIRCLE_SEGMENTS = 48
 
 _LANDMARK_COLOR = (0.85, 0.33, 0.10, 1.0)
 _DISC_COLOR = (0.85, 0.33, 0.10, 0.15)
@@ -77,6 +100,9 @@ _HEADING_COLOR = (0.0, 0.30, 0.55, 0.9)
 _ESTIMATE_COLOR = (0.80, 0.10, 0.55, 0.35)
 _ESTIMATE_HEADING_COLOR = (0.80, 0.10, 0.55, 1.0)
 _ESTIMATE_SIGMA_COLOR = (0.80, 0.10, 0.55, 0.5)
+_OBSTACLE_COLOR = (0.35, 0.35, 0.38, 0.85)
+_OBSTACLE_OUTLINE_COLOR = (0.15, 0.15, 0.17, 1.0)
+_OBSTACLE_INFLATED_COLOR = (0.80, 0.20, 0.20, 0.6)
 
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
@@ -183,8 +209,10 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
                  landmark_size: float = 0.08, disc_radius: float = 0.25,
                  line_width: float = 0.02, n_sigma: float = 1.0,
                  landmark_covariances: Optional[np.ndarray] = None,
-                 heading_length: Optional[float] = None) -> MarkerArray:
-    """Markers of a plan: landmarks, goal region, path, covariance ellipses, headings.
+                 heading_length: Optional[float] = None,
+                 obstacles: Sequence[Obstacle] = (),
+                 robot_radius: float = 0.0) -> MarkerArray:
+    """Markers of a plan: landmarks, goal region, path, covariance ellipses, headings, obstacles.
 
     Parameters
     ----------
@@ -215,12 +243,17 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
     heading_length : float, optional
         Length of the heading arrows [m] (unicycle states, n = 3); default: twice the
         mean planned step, within ``[2, 20] * line_width``.
+    obstacles : sequence of Disc or ConvexPolygon, optional
+        The problem's obstacles (:func:`obstacle_markers`; none by default).
+    robot_radius : float, optional
+        The robot's radius r: ``obstacle_inflated`` outlines when ``r > 0``.
 
     Returns
     -------
     visualization_msgs.msg.MarkerArray
         A ``DELETEALL`` marker followed by the markers of :data:`NAMESPACES` (``heading``
-        only for states with a heading, n = 3).
+        only for states with a heading, n = 3), then, with obstacles, those of
+        :data:`OBSTACLE_NAMESPACES` (``obstacle_inflated`` only with ``robot_radius > 0``).
     """
     states = np.asarray(states, dtype=float)
     covariances = np.asarray(covariances, dtype=float)
@@ -285,7 +318,111 @@ def plan_markers(states: np.ndarray, covariances: np.ndarray, landmarks: np.ndar
             out.markers.append(_arrow(NS_HEADING, t, states[t, 0], states[t, 1],
                                       _heading(states, t), length, 0.5 * line_width, frame_id,
                                       stamp, _HEADING_COLOR))
+    out.markers.extend(obstacle_markers(obstacles, robot_radius, frame_id, stamp,
+                                        line_width).markers)
     return out
+
+
+def obstacle_markers(obstacles: Sequence[Obstacle], robot_radius: float = 0.0,
+                     frame_id: str = 'map', stamp: Optional[Time] = None,
+                     line_width: float = 0.02) -> MarkerArray:
+    """Markers of obstacles: fills, outlines and (``robot_radius > 0``) inflated outlines.
+
+    Parameters
+    ----------
+    obstacles : sequence of Disc or ConvexPolygon
+        The obstacles; obstacle ``i`` has marker id ``i`` in every namespace (stable: the
+        same problem gives the same ids).
+    robot_radius : float, optional
+        ``r >= 0``: with ``r > 0`` each obstacle's outline grown by ``r``
+        (``obstacle_inflated``).
+    frame_id : str, optional
+        Frame of every marker (the map frame).
+    stamp : builtin_interfaces.msg.Time, optional
+        Stamp of every marker (default zero).
+    line_width : float, optional
+        Width of the outlines [m].
+
+    Returns
+    -------
+    visualization_msgs.msg.MarkerArray
+        ``obstacles``: a disc a flat ``CYLINDER`` (diameter ``2 rho``, height
+        :data:`OBSTACLE_HEIGHT`), a polygon a ``TRIANGLE_LIST`` fan of ``V - 2`` triangles
+        at height :data:`OBSTACLE_HEIGHT`; ``obstacle_outlines``: a closed ``LINE_STRIP``
+        of the boundary (:data:`CIRCLE_SEGMENTS` segments for a disc, the corners for a
+        polygon); ``obstacle_inflated``: a closed ``LINE_STRIP`` of the boundary of the
+        set at distance ``r`` (a circle of radius ``rho + r``; a polygon's faces moved
+        out by ``r`` joined by arcs around the corners). Empty without obstacles.
+    """
+    out = MarkerArray()
+    r = float(robot_radius)
+    for i, obstacle in enumerate(obstacles):
+        if isinstance(obstacle, Disc):
+            cx, cy = (float(v) for v in obstacle.center)
+            fill = _marker(NS_OBSTACLES, i, Marker.CYLINDER, frame_id, stamp, _OBSTACLE_COLOR)
+            fill.pose.position.x, fill.pose.position.y = cx, cy
+            fill.pose.position.z = 0.5 * OBSTACLE_HEIGHT
+            fill.scale.x = fill.scale.y = max(2.0 * float(obstacle.radius), MIN_SCALE)
+            fill.scale.z = OBSTACLE_HEIGHT
+            outline = _circle(np.array([cx, cy]), float(obstacle.radius))
+            inflated = _circle(np.array([cx, cy]), float(obstacle.radius) + r)
+        else:
+            corners = np.asarray(obstacle.vertices, dtype=float)
+            fill = _marker(NS_OBSTACLES, i, Marker.TRIANGLE_LIST, frame_id, stamp,
+                           _OBSTACLE_COLOR)
+            fill.scale.x = fill.scale.y = fill.scale.z = 1.0  # points are in metres
+            for j in range(1, corners.shape[0] - 1):
+                fill.points.extend(_point(p, OBSTACLE_HEIGHT)
+                                   for p in (corners[0], corners[j], corners[j + 1]))
+            outline = np.vstack([corners, corners[:1]])
+            inflated = _inflated_polygon(corners, np.asarray(obstacle.normals), r)
+        out.markers.append(fill)
+        out.markers.append(_line_strip(NS_OBSTACLE_OUTLINES, i, outline, frame_id, stamp,
+                                       line_width, _OBSTACLE_OUTLINE_COLOR))
+        if r > 0.0:
+            out.markers.append(_line_strip(NS_OBSTACLE_INFLATED, i, inflated, frame_id, stamp,
+                                           0.5 * line_width, _OBSTACLE_INFLATED_COLOR))
+    return out
+
+
+def _point(p: Sequence[float], z: float = 0.0) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(z))
+
+
+def _line_strip(ns: str, marker_id: int, points: np.ndarray, frame_id: str,
+                stamp: Optional[Time], width: float, rgba: Sequence[float]) -> Marker:
+    """Build a ``LINE_STRIP`` through ``points`` (N, 2) at height :data:`OBSTACLE_HEIGHT`."""
+    line = _marker(ns, marker_id, Marker.LINE_STRIP, frame_id, stamp, rgba)
+    line.scale.x = max(float(width), MIN_SCALE)
+    line.points = [_point(p, OBSTACLE_HEIGHT) for p in points]
+    return line
+
+
+def _circle(center: np.ndarray, radius: float) -> np.ndarray:
+    """Return the closed polyline of a circle: :data:`CIRCLE_SEGMENTS` + 1 points (N, 2)."""
+    angles = np.linspace(0.0, 2.0 * np.pi, CIRCLE_SEGMENTS + 1)
+    return center + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+def _inflated_polygon(corners: np.ndarray, normals: np.ndarray, r: float) -> np.ndarray:
+    """Return the closed outline of a convex polygon grown by ``r`` (Minkowski sum).
+
+    Counter-clockwise ``corners`` (V, 2) with the outward ``normals`` (V, 2) of their faces
+    (face j from corner j to j + 1): each face moved out by ``r``, and around corner j the
+    arc of radius ``r`` from the normal of face j - 1 to that of face j (at least one
+    segment, about :data:`CIRCLE_SEGMENTS` per full turn).
+    """
+    points = []
+    count = corners.shape[0]
+    for j in range(count):
+        a0 = float(np.arctan2(normals[j - 1, 1], normals[j - 1, 0]))
+        a1 = float(np.arctan2(normals[j, 1], normals[j, 0]))
+        turn = (a1 - a0) % (2.0 * np.pi)
+        steps = max(1, int(np.ceil(turn / (2.0 * np.pi) * CIRCLE_SEGMENTS)))
+        angles = a0 + turn * np.linspace(0.0, 1.0, steps + 1)
+        points.append(corners[j] + r * np.stack([np.cos(angles), np.sin(angles)], axis=1))
+    outline = np.vstack(points)
+    return np.vstack([outline, outline[:1]])
 
 
 def _heading_length(states: np.ndarray, line_width: float) -> float:
