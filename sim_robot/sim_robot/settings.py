@@ -457,4 +457,6 @@ def describe_problem(problem: PlanningProblem) -> str:
             f'{format_value(problem.start_mean)}, {len(problem.landmark_ids)} landmarks '
             f'{format_value(problem.landmark_ids)} at '
             f'{format_value(problem.landmarks)}, sigma_nu '
-            f'{problem.measurement_noise:g}, distance coeff {problem.distance_coeff:g}')
+            f'{problem.measurement_noise:g}, distance coeff {problem.distance_coeff:g}'
+            + (f', {len(problem.obstacles)} obstacles (robot radius {problem.robot_radius:g} m; '
+               'collisions reported, not prevented)' if problem.obstacles else ''))

@@ -143,6 +143,9 @@ def test_obstacle_parameters_are_taken_as_given():
     values.update(obstacle_walls=[0.0, -2.0, 0.0, 2.0, 0.1], robot_radius=0.2)
     p = settings_from_parameters(values, SCENARIO).problem
     assert len(p.obstacles) == 1 and p.robot_radius == 0.2
+    from sim_robot.settings import describe_problem
+    assert describe_problem(p).endswith(', 1 obstacles (robot radius 0.2 m; collisions '
+                                        'reported, not prevented)')
     # Refused naming the parameter: a start in collision, a bad wall.
     for change, name in (({'obstacle_discs': [-1.5, -0.5, 0.1]}, 'start_mean'),
                          ({'obstacle_walls': [0.0, 0.0, 0.0, 0.0, 0.1]}, 'obstacle_walls[0]')):
