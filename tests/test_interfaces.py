@@ -5,7 +5,7 @@ import pytest
 
 rclpy_serialization = pytest.importorskip('rclpy.serialization')
 
-MESSAGES = ['Landmark', 'PlanningProblem', 'BeliefState', 'BeliefTrajectory',
+MESSAGES = ['Landmark', 'Obstacle', 'PlanningProblem', 'BeliefState', 'BeliefTrajectory',
             'RangeMeasurement', 'ControlCommand']
 SERVICES = ['Plan', 'ResetRobot']
 ACTIONS = ['Execute', 'PlanTrajectory']
@@ -47,6 +47,10 @@ def _sample_problem():
         lm.id = i
         lm.position.x, lm.position.y = x, y
         p.landmarks.append(lm)
+    from og_interfaces_msgs.msg import Obstacle
+    p.obstacles = [Obstacle(type=Obstacle.DISC, center_x=0.1, center_y=1.0 / 3.0, radius=0.2),
+                   Obstacle(type=Obstacle.POLYGON, vertices=[0.0, 3.0, 1.0, 3.0, 0.5, 3.1])]
+    p.robot_radius, p.collision_probability = 0.05, 0.01
     return p
 
 
