@@ -861,6 +861,9 @@ def test_a_room_with_obstacles_plans_through_the_service(graph):
     assert problem.robot_radius == 0.05 and problem.collision_probability == 0.05
     core = conversions.trajectory_from_msg(response.trajectory)[0]
     assert len(core.obstacle_map().obstacles) == 2
+    clearance = core.obstacle_map().clearance(_means(response.trajectory)[:, :2]).min()
+    assert f'2 obstacles: min clearance of the planned means {clearance:.4g} m' in \
+        response.message, response.message
     # The markers draw them (ids = obstacle index, map frame).
     wait_until(lambda: len(graph.received['markers']) > count, TIMEOUT, what='the markers')
     drawn = [m for m in graph.received['markers'][-1].markers if m.ns == markers.NS_OBSTACLES]

@@ -119,6 +119,8 @@ import uuid
 from collections import defaultdict
 from typing import Any, Callable, Dict, List, Optional
 
+import numpy as np
+
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.duration import Duration
@@ -566,6 +568,11 @@ class PlannerNode(ManagedNode):
             f'{1e3 * result.solve_time:.1f} ms, {promise}')
         if result.constraint_violation > plan_result.FEASIBILITY_TOL:
             out.message += f', constraint violation {result.constraint_violation:.3g}'
+        if job.problem.obstacles and result.states is not None:
+            # How close the planned means come to the obstacles (< 0: in collision).
+            clearance = job.problem.obstacle_map().clearance(np.asarray(result.states)[:, :2])
+            out.message += (f', {len(job.problem.obstacles)} obstacles: min clearance of the '
+                            f'planned means {float(np.min(clearance)):.4g} m')
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
             # A new plan gets a fresh id (revision 0); a replan keeps the id it names.
