@@ -322,3 +322,29 @@ def test_polygons_round_trip_in_their_stored_orientation():
     msg = conversions.obstacles_to_msg([clockwise])
     got = conversions.obstacles_from_msg(msg)
     assert got[0].vertices.tolist() == clockwise.vertices.tolist()
+
+
+def test_a_recorded_plan_decoded_by_rosbags_gives_the_obstacles():
+    serialization = pytest.importorskip('rclpy.serialization')
+    from og_planner.bag.interfaces import project_typestore
+    problem = room()
+    K, n = problem.horizon, problem.motion().n_x
+    traj = conversions.trajectory_to_msg(problem, np.zeros((K + 1, n)),
+                                         np.tile(np.eye(n), (K + 1, 1, 1)), np.zeros((K, 2)),
+                                         'tlqg')
+    decoded = project_typestore().deserialize_cdr(serialization.serialize_message(traj),
+                                                  'og_interfaces_msgs/msg/BeliefTrajectory')
+    got, *_ = conversions.trajectory_from_msg(decoded)
+    assert_same_obstacles(got.obstacles, problem.obstacles)
+    assert (got.robot_radius, got.collision_probability) == (0.1, 0.02)
+    # Discs (an empty float64[] vertices) anywhere in the list, at any offset.
+    store = project_typestore()
+    disc, polygon = problem.obstacles[0], problem.obstacles[2]
+    for obstacles in ([disc, disc], [polygon, disc], [disc, polygon, disc], [disc]):
+        msg = conversions.problem_to_msg(problem.copy(obstacles=obstacles))
+        decoded = store.deserialize_cdr(serialization.serialize_message(msg),
+                                        'og_interfaces_msgs/msg/PlanningProblem')
+        assert_same_obstacles(conversions._problem_from_full_msg(decoded).obstacles, obstacles)
+    for obstacle in conversions.obstacles_to_msg([disc, polygon]):
+        data = serialization.serialize_message(obstacle)
+        assert store.deserialize_cdr(data, 'og_interfaces_msgs/msg/Obstacle').type == obstacle.type
