@@ -8,10 +8,12 @@ its own planned ``sum tr P^+`` (the covariance it promises).
 
 A problem with obstacles (its ``obstacles``, ``robot_radius``, ``collision_probability``;
 :mod:`og_planner.core.models.obstacles`) is printed with them: the table lists the
-obstacles and gives each plan's smallest clearance ``min_t (signed distance of x^p_t to the
-nearest obstacle) - r`` (negative: the planned mean path is in collision), the JSON
-document has them in ``definition`` and each row a ``min_clearance``. The output of an
-obstacle-free problem is unchanged.
+obstacles and gives each plan's smallest clearance ``min_{t=1..K} (signed distance of x^p_t
+to the nearest obstacle) - r`` (negative: the planned mean path is in collision) and, for an
+optimized plan, its chance constraints (``obstacle_margin``, the largest per-step
+``collision_bound`` against ``delta``: :class:`~og_planner.core.planning.plan_result.PlanResult`);
+the JSON document has the obstacles in ``definition`` and each row a ``min_clearance``
+(the initial path's computed here). The output of an obstacle-free problem is unchanged.
 
 Examples
 --------
@@ -81,10 +83,20 @@ def build_parser() -> argparse.ArgumentParser:
 def _row(label: str, res: PlanResult, problem: PlanningProblem) -> Dict[str, Any]:
     d = res.to_dict()
     d["label"] = label
-    if problem.obstacles and res.states is not None:
-        clearance = problem.obstacle_map().clearance(np.asarray(res.states)[:, :2])
-        d["min_clearance"] = float(np.min(clearance))
+    if problem.obstacles and res.states is not None and d.get("min_clearance") is None:
+        # An evaluated path (the planner's results carry their own, the same definition).
+        d["min_clearance"] = min_clearance(problem, res.states)
     return d
+
+
+def min_clearance(problem: PlanningProblem, states: Any) -> float:
+    """Return ``min_{t=1..K}`` clearance of the planned means ``states`` (K + 1, n) [m].
+
+    The clearance of a point is its signed distance to the nearest obstacle minus the
+    robot's radius (:meth:`~og_planner.core.models.obstacles.ObstacleMap.clearance`); the
+    definition of :attr:`~og_planner.core.planning.plan_result.PlanResult.min_clearance`.
+    """
+    return float(np.min(problem.obstacle_map().clearance(np.asarray(states)[1:, :2])))
 
 
 def _fmt_obstacles(problem: PlanningProblem) -> List[str]:
@@ -119,6 +131,11 @@ def _fmt_table(problem: PlanningProblem, problem_name: str, rows: List[Dict[str,
         if r.get("min_clearance") is not None:
             lines.append(f"   min clearance of the planned means = {r['min_clearance']:.4g} m"
                          + (" (in collision)" if r["min_clearance"] < 0 else ""))
+        if r.get("collision_bound"):
+            bound = max(v for v in r["collision_bound"] if v is not None)
+            lines.append(f"   chance constraints: margin {r['obstacle_margin']:.4g} m, planned "
+                         f"collision probability <= {bound:.3g} per step (delta "
+                         f"{r['collision_probability']:g})")
         if r.get("planned_sum_trace") is not None:
             lines.append(f"   planned sum tr P+ ({r['objective']}, {r['construction']}/"
                          f"{r['quadrature']}) = {r['planned_sum_trace']:.6g}")

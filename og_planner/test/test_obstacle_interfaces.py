@@ -301,7 +301,7 @@ def test_og_plan_prints_and_returns_the_obstacles(tmp_path, capsys):
     assert doc['definition']['robot_radius'] == 0.1
     assert all('min_clearance' in row for row in doc['results'])
     initial = doc['results'][0]
-    expected = problem.obstacle_map().clearance(np.array(initial['states'])[:, :2]).min()
+    expected = problem.obstacle_map().clearance(np.array(initial['states'])[1:, :2]).min()
     assert initial['min_clearance'] == pytest.approx(expected, abs=1e-12)
     plan_cli.main([str(path), '--max-iterations', '3'])
     text = capsys.readouterr().out

@@ -841,11 +841,11 @@ def test_refusals_are_reported_in_diagnostics(graph):
 # -- obstacles (issue 18) -------------------------------------------------------------------
 
 def _room_obstacles():
-    """Return a pillar beside the paper's path and a wall far from it (a disc, a polygon)."""
+    """Return a pillar and a wall away from the paper's path (a disc, a polygon)."""
     from og_interfaces_msgs.msg import Obstacle
-    return [Obstacle(type=Obstacle.DISC, center_x=-0.3, center_y=0.6, radius=0.2),
+    return [Obstacle(type=Obstacle.DISC, center_x=1.5, center_y=-1.5, radius=0.2),
             Obstacle(type=Obstacle.POLYGON,
-                     vertices=[-2.8, -1.0, -2.6, -1.0, -2.6, 2.5, -2.8, 2.5])]
+                     vertices=[-3.4, -1.0, -3.2, -1.0, -3.2, 2.5, -3.4, 2.5])]
 
 
 def test_a_room_with_obstacles_plans_through_the_service(graph):
@@ -861,7 +861,7 @@ def test_a_room_with_obstacles_plans_through_the_service(graph):
     assert problem.robot_radius == 0.05 and problem.collision_probability == 0.05
     core = conversions.trajectory_from_msg(response.trajectory)[0]
     assert len(core.obstacle_map().obstacles) == 2
-    clearance = core.obstacle_map().clearance(_means(response.trajectory)[:, :2]).min()
+    clearance = core.obstacle_map().clearance(_means(response.trajectory)[1:, :2]).min()
     assert f'2 obstacles: min clearance of the planned means {clearance:.4g} m' in \
         response.message, response.message
     # The markers draw them (ids = obstacle index, map frame).
@@ -873,10 +873,10 @@ def test_a_room_with_obstacles_plans_through_the_service(graph):
     node = graph.node
     try:
         result = node.set_parameters_atomically([
-            Parameter('obstacle_discs', value=[-0.3, 0.6, 0.2]),
+            Parameter('obstacle_discs', value=[1.5, -1.5, 0.2]),
             Parameter('obstacle_polygon_sizes', value=[4]),
             Parameter('obstacle_polygon_vertices',
-                      value=[-2.8, -1.0, -2.6, -1.0, -2.6, 2.5, -2.8, 2.5]),
+                      value=[-3.4, -1.0, -3.2, -1.0, -3.2, 2.5, -3.4, 2.5]),
             Parameter('robot_radius', value=0.05)])
         assert result.successful, result.reason
         again = graph.plan(objective='tlqg')
@@ -918,3 +918,28 @@ def test_bad_obstacles_are_refused_naming_the_field_and_the_node_keeps_serving(g
     result = graph.node.set_parameters([Parameter('obstacle_discs', value=[0.0, 0.0])])
     assert not result[0].successful and 'obstacle_discs' in result[0].reason
     assert not graph.plan().trajectory.problem.obstacles
+
+
+def test_a_plan_through_the_service_keeps_clear_of_the_walls(graph):
+    """End to end: the room of test_obstacle_planning (a door, a pillar), K = 20.
+
+    Planned without its obstacles the T-LQG path cuts through the wall (clearance < 0);
+    with them, sent through the service, every planned mean keeps clear (the chance
+    constraints of the planning stream hold).
+    """
+    from test_obstacle_planning import room as door_room
+    problem = door_room(K=20)
+    request = Plan.Request(objective='tlqg', problem=conversions.problem_to_msg(problem),
+                           initial_guess=[float(v) for v in problem.initial_controls.ravel()])
+    response = graph.call(graph.plan_client, request, timeout=30.0)
+    assert response.success, response.message
+    means = _means(response.trajectory)[1:, :2]
+    assert problem.obstacle_map().clearance(means).min() > 0.0
+    assert '3 obstacles: min clearance of the planned means' in response.message
+    assert 'chance constraints: margin' in response.message, response.message
+    # The same request without the obstacles (the node has none): through the wall.
+    request.problem.obstacles = []
+    free = graph.call(graph.plan_client, request, timeout=30.0)
+    assert free.success, free.message
+    assert problem.obstacle_map().clearance(_means(free.trajectory)[1:, :2]).min() < 0.0
+    assert 'obstacles' not in free.message

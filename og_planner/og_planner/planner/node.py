@@ -569,10 +569,7 @@ class PlannerNode(ManagedNode):
         if result.constraint_violation > plan_result.FEASIBILITY_TOL:
             out.message += f', constraint violation {result.constraint_violation:.3g}'
         if job.problem.obstacles and result.states is not None:
-            # How close the planned means come to the obstacles (< 0: in collision).
-            clearance = job.problem.obstacle_map().clearance(np.asarray(result.states)[:, :2])
-            out.message += (f', {len(job.problem.obstacles)} obstacles: min clearance of the '
-                            f'planned means {float(np.min(clearance)):.4g} m')
+            out.message += obstacle_summary(job.problem, result)
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
             # A new plan gets a fresh id (revision 0); a replan keeps the id it names.
@@ -707,6 +704,28 @@ class PlannerNode(ManagedNode):
                 except Exception:
                     pass
             super().destroy_node()
+
+
+def obstacle_summary(problem: PlanningProblem, result: plan_result.PlanResult) -> str:
+    """Return the end of an answer's message for a problem with obstacles.
+
+    ``", N obstacles: min clearance of the planned means C m"`` (``min_{t=1..K}``, < 0: the
+    mean path is in collision; computed here for an evaluated path, whose result has none)
+    and, for a solved plan, ``", chance constraints: margin
+    G m, collision probability <= B per step (delta D)"`` (its ``obstacle_margin`` and the
+    largest ``collision_bound``: :class:`~og_planner.core.planning.plan_result.PlanResult`).
+    """
+    clearance = result.min_clearance
+    if clearance is None:
+        clearance = float(np.min(problem.obstacle_map().clearance(
+            np.asarray(result.states)[1:, :2])))
+    text = (f', {len(problem.obstacles)} obstacles: min clearance of the planned means '
+            f'{clearance:.4g} m')
+    if result.collision_bound is not None and result.obstacle_margin is not None:
+        text += (f', chance constraints: margin {result.obstacle_margin:.4g} m, collision '
+                 f'probability <= {float(np.max(result.collision_bound)):.3g} per step '
+                 f'(delta {problem.collision_probability:g})')
+    return text
 
 
 class _Stopped(Exception):  # noqa: N818 - a shutdown signal, not an error
