@@ -96,3 +96,29 @@ def test_solver_method_and_refusals():
     with pytest.raises(ValueError, match='negative'):
         estimate_solve_bytes(-1, 3, 'tlqg')
     assert format_bytes(2.5e9) == '2.5 GB' and format_bytes(12) == '12 B'
+
+
+@pytest.mark.parametrize('objective, horizon, discs', [
+    ('tlqg', 60, 30),       # the door room's 3 obstacles + 30 small discs in a corner
+    ('lin_aware', 40, 0),
+])
+def test_estimate_bounds_the_measured_peak_with_obstacles(objective, horizon, discs):
+    from test_obstacle_planning import WALLS, room
+    from og_planner.core.models.obstacles import Disc
+    obstacles = WALLS + (Disc([1.0, 1.7], 0.25),) + tuple(
+        Disc([3.7 - 0.05 * i, 3.7], 0.02) for i in range(discs))
+    problem = room(K=horizon, obstacles=obstacles)
+    estimate = estimate_solve_bytes(horizon, 3, objective, obstacles=len(obstacles))
+    assert estimate > estimate_solve_bytes(horizon, 3, objective)
+    tracemalloc.start()
+    try:
+        optimizer.plan(problem, optimizer.PlanSettings(objective, max_iterations=3))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= estimate, (f'{objective} K = {horizon}, M = {len(obstacles)}: measured '
+                              f'{format_bytes(peak)} > estimated {format_bytes(estimate)}')
+    # A huge room is refused before it is solved: K = 10000 with 500 obstacles.
+    assert estimate_solve_bytes(10000, 3, objective, obstacles=500) > 2**40
+    assert estimate_solve_bytes(10000, 3, 'initial', obstacles=500) == \
+        estimate_solve_bytes(10000, 3, 'initial')

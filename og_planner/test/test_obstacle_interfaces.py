@@ -348,3 +348,16 @@ def test_a_recorded_plan_decoded_by_rosbags_gives_the_obstacles():
     for obstacle in conversions.obstacles_to_msg([disc, polygon]):
         data = serialization.serialize_message(obstacle)
         assert store.deserialize_cdr(data, 'og_interfaces_msgs/msg/Obstacle').type == obstacle.type
+
+
+def test_the_memory_budget_counts_the_obstacles():
+    settings = planner_settings.settings_from_parameters(
+        problem_parameters.problem_to_parameters(load_scenario('paper_range_squared')))
+    request = Plan.Request(objective='tlqg')
+    request.problem.horizon = 3000  # stage-wise T-LQG without obstacles: O(K), accepted
+    job = planner_settings.job_from_request(request, settings)
+    assert job.problem.horizon == 3000
+    request.problem.obstacles = conversions.obstacles_to_msg(room().obstacles[:2])
+    with pytest.raises(ProblemError, match=r'problem\.obstacles = 2 obstacles: a tlqg solve '
+                                           r'needs an estimated .* max_request_bytes'):
+        planner_settings.job_from_request(request, settings)

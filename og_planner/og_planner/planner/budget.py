@@ -24,7 +24,15 @@ The model is a sum of terms, each with a coefficient in bytes::
   at 6.2 MB);
 * ``per_step`` - what the forward and adjoint passes keep per step: beliefs,
   linearizations ``H`` (L x n), information matrices, gains; ``lin_aware`` keeps them per
-  quadrature point.
+  quadrature point;
+* ``obstacles`` - with M > 0 obstacles (issue 18) the chance constraints add
+  ``scale * (K m)^2 * (OBSTACLE_DENSE_BYTES + OBSTACLE_BYTES * M)``: every objective then
+  takes the dense Newton step (no stage-wise T-LQG), the constraints' Jacobian through the
+  covariance recursion (K M x K m) and its propagators (``scale = max(1, n^2 / 4)``).
+  Measured (tracemalloc, the door room of ``og_planner/test/test_obstacle_planning.py``,
+  3 iterations): T-LQG K = 60 / 120 with M = 3: 3.7 / 14.2 MB, M = 32: 11.4 / 44.4 MB
+  (1025 K^2 + 74 K^2 M bytes); lin_aware and OG K = 60, M = 3: 4.7 MB; the unicycle
+  (n = 3) K = 60, M = 3: 7.7 MB (2.1 times the single integrator's).
 
 The coefficients were measured with :mod:`tracemalloc` (dense single shooting: T-LQG
 K = 200: 21 MB, K = 400: 83 MB; ``og`` K = 200: 15 MB; ``lin_aware`` K = 200: 23 MB,
@@ -41,7 +49,8 @@ from typing import Dict, Tuple
 
 from og_planner.core.planning.optimizer import SLSQP_FALLBACK_MAX_VARIABLES, STAGEWISE_MIN_HORIZON
 
-__all__ = ["BASE_BYTES", "DENSE_BYTES", "PER_STEP_BYTES", "solver_method",
+__all__ = ["BASE_BYTES", "DENSE_BYTES", "OBSTACLE_BYTES", "OBSTACLE_DENSE_BYTES",
+           "PER_STEP_BYTES", "solver_method",
            "estimate_solve_bytes", "format_bytes"]
 
 #: Fixed part: the problem, scratch arrays, the result's copies [bytes].
@@ -56,6 +65,10 @@ PER_STEP_BYTES: Dict[str, Tuple[float, float, float]] = {
     "sfim": (8192.0, 512.0, 24.0), "initial": (4096.0, 256.0, 16.0),
     "lin_aware": (65536.0, 4096.0, 96.0),
 }
+#: Bytes per ``scale (K m)^2`` of the obstacle constraints' dense part (module docstring).
+OBSTACLE_DENSE_BYTES = 512.0
+#: Bytes per ``scale (K m)^2`` and obstacle of the obstacle constraints.
+OBSTACLE_BYTES = 32.0
 #: Per-step coefficients of an objective not in :data:`PER_STEP_BYTES`.
 DEFAULT_PER_STEP_BYTES = PER_STEP_BYTES["lin_aware"]
 
@@ -93,7 +106,7 @@ def solver_method(objective: str, motion_model: str, horizon: int = 0) -> str:
 
 def estimate_solve_bytes(horizon: int, landmarks: int, objective: str,
                          method: str = "auto", *, state_dim: int = 2, control_dim: int = 2,
-                         motion_model: str = "single_integrator") -> int:
+                         motion_model: str = "single_integrator", obstacles: int = 0) -> int:
     """Estimate the peak memory of one solve [bytes] (an upper estimate; module docstring).
 
     Parameters
@@ -110,6 +123,9 @@ def estimate_solve_bytes(horizon: int, landmarks: int, objective: str,
         n and m (2 and 2: the single integrator).
     motion_model : str, optional
         Used by ``method="auto"``.
+    obstacles : int, optional
+        M >= 0, the problem's obstacles (an evaluation, ``initial``, ignores them: it
+        forms no dense matrix).
 
     Returns
     -------
@@ -125,9 +141,10 @@ def estimate_solve_bytes(horizon: int, landmarks: int, objective: str,
         method = solver_method(objective, motion_model, int(horizon))
     if method not in DENSE_BYTES:
         raise ValueError(f"method = {method!r}: expected one of {sorted(DENSE_BYTES)} or auto")
-    K, L, n, m = int(horizon), int(landmarks), int(state_dim), int(control_dim)
-    if min(K, L, n, m) < 0:
-        raise ValueError(f"negative size: K = {K}, L = {L}, n = {n}, m = {m}")
+    K, L, n, m, M = (int(horizon), int(landmarks), int(state_dim), int(control_dim),
+                     int(obstacles))
+    if min(K, L, n, m, M) < 0:
+        raise ValueError(f"negative size: K = {K}, L = {L}, n = {n}, m = {m}, M = {M}")
     c0, c_l, c_ll = PER_STEP_BYTES.get(objective, DEFAULT_PER_STEP_BYTES)
     scale = max(1.0, (n * n) / 4.0)  # the n-dependent part, measured at n = 2
     dense = float(K * m) ** 2
@@ -135,6 +152,8 @@ def estimate_solve_bytes(horizon: int, landmarks: int, objective: str,
         dense = 0.0  # no dense matrix at all: O(K) memory
     total = (BASE_BYTES + DENSE_BYTES[method] * dense
              + float(K) * (c0 * scale + c_l * n / 2.0 * L + c_ll * float(L) ** 2))
+    if M and method != "none":
+        total += scale * float(K * m) ** 2 * (OBSTACLE_DENSE_BYTES + OBSTACLE_BYTES * M)
     return int(total)
 
 

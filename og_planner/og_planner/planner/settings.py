@@ -412,17 +412,22 @@ def check_budget(problem: PlanningProblem, objective: str, settings: PlannerSett
     Raises
     ------
     ProblemError
-        Naming ``problem.horizon`` and ``problem.landmarks``, the estimate and the cap.
+        Naming ``problem.horizon``, ``problem.landmarks`` (and ``problem.obstacles``), the
+        estimate and the cap.
     """
     motion = problem.motion()
     needed = estimate_solve_bytes(int(problem.horizon), int(problem.landmarks.shape[0]),
                                   objective, state_dim=motion.n_x, control_dim=motion.n_u,
-                                  motion_model=problem.motion_model)
+                                  motion_model=problem.motion_model,
+                                  obstacles=len(problem.obstacles))
     cap = settings.caps['max_request_bytes']
     if needed > cap:
+        obstacles = (f', problem.obstacles = {len(problem.obstacles)} obstacles'
+                     if problem.obstacles else '')
         raise ProblemError(
             f'problem.horizon = {int(problem.horizon)}, problem.landmarks = '
-            f'{int(problem.landmarks.shape[0])} landmarks: a {objective} solve needs an '
+            f'{int(problem.landmarks.shape[0])} landmarks{obstacles}: a {objective} solve '
+            'needs an '
             f'estimated {format_bytes(needed)}; at most max_request_bytes = {cap} '
             f'({format_bytes(cap)})', field='problem.horizon')
     return needed
