@@ -11,7 +11,12 @@
     # process_noise, measurement_noise, distance_noise_coeff, landmark_ids and
     # landmark_positions (the planner's names; matrices flat, row-major; write floats as
     # 0.0; an empty array or string = the scenario's value). They are deliberately not set
-    # here, so that this file never masks the shared problem file.
+    # here, so that this file never masks the shared problem file. So are the obstacle
+    # parameters obstacle_discs, obstacle_walls, obstacle_polygon_sizes,
+    # obstacle_polygon_vertices, robot_radius and collision_probability (defaults the
+    # scenario's; taken as given, [] = no obstacles): the robot reports when it is in
+    # collision (/diagnostics: in_collision, clearance, collision_steps, collisions), it is
+    # not stopped, and a change of them does not reset it.
     scenario: paper_range_squared
     # Seed (>= 0) of the generator at start-up (x_0, then per step omega, then nu);
     # a change reseeds and resets the robot.
