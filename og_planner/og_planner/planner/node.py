@@ -23,10 +23,12 @@ Graph (names relative, docs/ARCHITECTURE.md):
 * ``planned_trajectory`` (og_interfaces_msgs/msg/BeliefTrajectory), ``planned_path``
   (nav_msgs/msg/Path) and ``plan_markers`` (visualization_msgs/msg/MarkerArray), all
   reliable, transient-local, depth 1: a late subscriber (RViz, the tracker) gets the
-  latest accepted plan. Only successful plans and feasible ``initial`` evaluations are
-  published (an evaluated path that breaks the control bound or misses the goal ball is
-  answered ``success = false``, ``solver_status = "infeasible"``, the message naming the
-  constraint);
+  latest accepted plan. The markers draw the plan's problem: landmarks, goal, path,
+  covariances, and its obstacles (namespaces ``obstacles``, ``obstacle_outlines``,
+  ``obstacle_inflated``: :mod:`og_planner.ros.markers`), as the landmarks are. Only
+  successful plans and feasible ``initial`` evaluations are published (an evaluated path
+  that breaks the control bound or misses the goal ball is answered ``success = false``,
+  ``solver_status = "infeasible"``, the message naming the constraint);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every second and after each request:
   plans served and failed, ``refused requests`` and ``refused parameters`` (changes refused
   by the node's validators; values outside a descriptor's range are refused by rclpy
@@ -116,6 +118,8 @@ import traceback
 import uuid
 from collections import defaultdict
 from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -328,7 +332,9 @@ class PlannerNode(ManagedNode):
             f'{self.pool.pids()}), up to {pool["max_queued_requests"]} queued; default problem: '
             f'{p.motion_model}/{p.observation_model}, '
             f'K = {int(p.horizon)}, r_g = {p.goal_radius:g}, {len(p.landmark_ids)} landmarks, '
-            f'initial path {"given" if p.initial_controls is not None else "straight"}, '
+            + (f'{len(p.obstacles)} obstacles (robot radius {p.robot_radius:g} m, delta '
+               f'{p.collision_probability:g}), ' if p.obstacles else '')
+            + f'initial path {"given" if p.initial_controls is not None else "straight"}, '
             f'default objective '
             f'{self._settings.default_objective!r}, frame {self._settings.frame_id!r}')
 
@@ -562,6 +568,8 @@ class PlannerNode(ManagedNode):
             f'{1e3 * result.solve_time:.1f} ms, {promise}')
         if result.constraint_violation > plan_result.FEASIBILITY_TOL:
             out.message += f', constraint violation {result.constraint_violation:.3g}'
+        if job.problem.obstacles and result.states is not None:
+            out.message += obstacle_summary(job.problem, result)
         if result.evolution is not None:
             stamp = self.get_clock().now().to_msg()
             # A new plan gets a fresh id (revision 0); a replan keeps the id it names.
@@ -657,7 +665,8 @@ class PlannerNode(ManagedNode):
         marker_array = markers.plan_markers(
             result.states, result.planned_P, problem.landmarks, problem.landmark_ids,
             problem.goal, problem.goal_radius, frame_id, stamp,
-            landmark_covariances=problem.landmark_covariances)
+            landmark_covariances=problem.landmark_covariances,
+            obstacles=problem.obstacles, robot_radius=problem.robot_radius)
         with self._publish_lock:
             if self._stopping.is_set() or self.trajectory_pub is None:
                 return False
@@ -695,6 +704,28 @@ class PlannerNode(ManagedNode):
                 except Exception:
                     pass
             super().destroy_node()
+
+
+def obstacle_summary(problem: PlanningProblem, result: plan_result.PlanResult) -> str:
+    """Return the end of an answer's message for a problem with obstacles.
+
+    ``", N obstacles: min clearance of the planned means C m"`` (``min_{t=1..K}``, < 0: the
+    mean path is in collision; computed here for an evaluated path, whose result has none)
+    and, for a solved plan, ``", chance constraints: margin
+    G m, collision probability <= B per step (delta D)"`` (its ``obstacle_margin`` and the
+    largest ``collision_bound``: :class:`~og_planner.core.planning.plan_result.PlanResult`).
+    """
+    clearance = result.min_clearance
+    if clearance is None:
+        clearance = float(np.min(problem.obstacle_map().clearance(
+            np.asarray(result.states)[1:, :2])))
+    text = (f', {len(problem.obstacles)} obstacles: min clearance of the planned means '
+            f'{clearance:.4g} m')
+    if result.collision_bound is not None and result.obstacle_margin is not None:
+        text += (f', chance constraints: margin {result.obstacle_margin:.4g} m, collision '
+                 f'probability <= {float(np.max(result.collision_bound)):.3g} per step '
+                 f'(delta {problem.collision_probability:g})')
+    return text
 
 
 class _Stopped(Exception):  # noqa: N818 - a shutdown signal, not an error
