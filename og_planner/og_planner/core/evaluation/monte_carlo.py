@@ -64,6 +64,31 @@ Statistics per step ``t = 0..K`` over the runs, with ``e_t = x_t - x_hat_t``:
 
 and the sums over ``t = 1..K`` of each (``t = 0`` is the shared prior).
 
+**Executed collisions** (only when the problem has obstacles,
+:meth:`~og_planner.core.models.problem.PlanningProblem.obstacle_map`; without obstacles
+nothing is computed and every number is what it was): run ``i`` is in collision at step
+``t`` when the robot, a disc of radius ``r`` centred at its TRUE position ``x_t[:2]``,
+overlaps an obstacle (:meth:`~og_planner.core.models.obstacles.ObstacleMap.in_collision`,
+:func:`executed_collisions`). The robot is not stopped by a wall: the simulation counts
+collisions, it does not model contact. Every run counts (the truth of a run whose filter
+diverged is known too); a run that stopped early (an aborted goal) stands at its last
+position from then on. With ``k_t`` of the ``N`` runs in collision at step ``t``:
+
+* the per-step fraction ``k_t / N`` (:attr:`MonteCarloResult.collision_fraction_per_step`)
+  and the **collision fraction** ``max_{t=1..K} k_t / N``
+  (:attr:`MonteCarloResult.collision_fraction`): the figure compared with ``delta``, the
+  bound on the per-step collision probability of the chance constraint (``t = 0`` is the
+  start, the same for every plan, and not constrained by the planner);
+* its interval (:attr:`MonteCarloResult.collision_interval`): Clopper-Pearson intervals
+  ``[lo_t, hi_t]`` of every step ``t = 1..K`` at level ``1 - (1 - 0.95) / K`` (Bonferroni,
+  so that all ``K`` hold together with probability >= 95 %), hence ``max_t p_t`` lies in
+  ``[max_t lo_t, max_t hi_t]`` with probability >= 95 %; "``max_t p_t <= delta``" is
+  *confirmed* when the upper end is ``<= delta``, *refuted* when the lower end is
+  ``> delta``, else *undecided* at this number of runs
+  (:attr:`MonteCarloResult.collision_verdict`);
+* the fraction of runs with a collision at any step ``t = 1..K``
+  (:attr:`MonteCarloResult.runs_with_collision`).
+
 No rclpy import here (numpy, scipy, tqdm for the progress bar).
 """
 from __future__ import annotations
@@ -75,6 +100,7 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
+import scipy.stats
 
 from og_planner.core.estimation.consistency import (
     ExecutionVerdict,
@@ -92,6 +118,7 @@ from og_planner.core.execution.run import (
     finite_or_none,
     reason_kind,
 )
+from og_planner.core.models.obstacles import ObstacleMap
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import ReplanEvent
 from og_planner.core.execution.replan_policy import ReplanPolicy
@@ -106,6 +133,9 @@ __all__ = [
     'DEFAULT_BOOTSTRAP',
     'BOOTSTRAP_LEVEL',
     'SQUARED_ERROR_PERCENTILES',
+    'COLLISION_LEVEL',
+    'collision_interval',
+    'executed_collisions',
 ]
 
 #: Default number of Monte-Carlo runs.
@@ -118,6 +148,69 @@ DEFAULT_BOOTSTRAP = 1000
 BOOTSTRAP_LEVEL = 0.95
 #: Percentiles of the per-run squared error ``||e_t||^2`` that are kept.
 SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
+#: Coverage of the interval of the collision fraction (all steps together).
+COLLISION_LEVEL = 0.95
+
+
+def executed_collisions(obstacles: ObstacleMap, true_states: Any) -> np.ndarray:
+    """Return per run and step whether the robot at its true position is in collision.
+
+    Parameters
+    ----------
+    obstacles : ObstacleMap
+        The problem's obstacles and robot radius.
+    true_states : array_like, shape (N, K + 1, n_x)
+        The runs' true states (position ``x_t[:2]``). A non-finite row (after a run's
+        stop) is replaced by the run's last finite one: the robot stands where it stopped.
+
+    Returns
+    -------
+    ndarray of bool, shape (N, K + 1)
+        ``ObstacleMap.in_collision`` of the positions; all False without obstacles (and
+        nothing computed).
+    """
+    X = np.asarray(true_states, dtype=float)
+    if obstacles.empty:
+        return np.zeros(X.shape[:2], dtype=bool)
+    P = X[..., :2]
+    finite = np.all(np.isfinite(P), axis=-1)
+    if not finite.all():
+        last = np.where(finite, np.arange(P.shape[1]), 0)
+        last = np.maximum.accumulate(last, axis=1)
+        P = np.take_along_axis(P, last[..., None], axis=1)
+    return obstacles.in_collision(P)
+
+
+def collision_interval(counts: Any, runs: int, level: float = COLLISION_LEVEL
+                       ) -> Tuple[float, float]:
+    """Simultaneous interval of ``max_t p_t`` from ``counts[t]`` collisions of ``runs``.
+
+    Clopper-Pearson (exact binomial, ``scipy.stats.beta`` quantiles) intervals of every
+    step at level ``1 - (1 - level) / T`` (Bonferroni over the ``T = len(counts)``
+    steps): all of them hold together with probability >= ``level``, so the maximum of
+    the step probabilities lies in ``[max_t lo_t, max_t hi_t]`` with at least that
+    probability.
+
+    Parameters
+    ----------
+    counts : array_like of int, shape (T,)
+        Runs in collision at each step (``T >= 1``).
+    runs : int
+        ``N >= 1``.
+    level : float, optional
+        Coverage (default :data:`COLLISION_LEVEL`).
+
+    Returns
+    -------
+    (float, float)
+    """
+    k = np.asarray(counts, dtype=float).reshape(-1)
+    n = float(runs)
+    alpha = (1.0 - float(level)) / max(1, k.size)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        lo = np.where(k > 0, scipy.stats.beta.ppf(0.5 * alpha, k, n - k + 1.0), 0.0)
+        hi = np.where(k < n, scipy.stats.beta.ppf(1.0 - 0.5 * alpha, k + 1.0, n - k), 1.0)
+    return float(np.max(lo)), float(np.max(hi))
 
 
 def simulate_run(problem: PlanningProblem, states: Any, controls: Any, planned_P: Any,
@@ -293,6 +386,12 @@ class MonteCarloResult:
         Per run, its replan attempts.
     aborted_runs : list of int
         Runs stopped by a failed replan (``on_failure="abort"``); not in the statistics.
+    collisions : ndarray of bool, shape (N, K + 1)
+        Per run (all ``N``) and step: the robot at its true position in collision
+        (:func:`executed_collisions`); all False without obstacles.
+    collision_probability : float or None
+        The problem's ``delta`` (the bound the collision fraction is compared with); None
+        when the problem has no obstacles.
     """
 
     runs: int
@@ -337,6 +436,79 @@ class MonteCarloResult:
     within_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     replan_events: List[List[ReplanEvent]] = field(default_factory=list)
     aborted_runs: List[int] = field(default_factory=list)
+    collisions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    collision_probability: Optional[float] = None
+
+    # -- executed collisions (module docstring) ------------------------------------------
+    @property
+    def has_obstacles(self) -> bool:
+        """True when the problem has obstacles (the collision statistics mean something)."""
+        return self.collision_probability is not None
+
+    @property
+    def collision_counts(self) -> np.ndarray:
+        """Runs in collision per step ``t = 0..K``: shape (K + 1,) int."""
+        c = np.asarray(self.collisions, dtype=bool)
+        return c.sum(axis=0) if c.size else np.zeros(self.horizon + 1, dtype=int)
+
+    @property
+    def collision_fraction_per_step(self) -> np.ndarray:
+        """Fraction of the runs in collision at step ``t = 0..K``: shape (K + 1,)."""
+        c = np.asarray(self.collisions, dtype=bool)
+        return c.mean(axis=0) if c.size else np.zeros(self.horizon + 1)
+
+    @property
+    def collision_fraction(self) -> float:
+        """``max_{t=1..K}`` of the per-step fraction: the figure compared with ``delta``."""
+        return float(np.max(self.collision_fraction_per_step[1:]))
+
+    @property
+    def collision_step(self) -> int:
+        """The step ``t >= 1`` of :attr:`collision_fraction` (the first such)."""
+        return 1 + int(np.argmax(self.collision_fraction_per_step[1:]))
+
+    @property
+    def runs_with_collision(self) -> float:
+        """Fraction of the runs in collision at some step ``t = 1..K``."""
+        c = np.asarray(self.collisions, dtype=bool)
+        return float(c[:, 1:].any(axis=1).mean()) if c.size else 0.0
+
+    @property
+    def collision_interval(self) -> Tuple[float, float]:
+        """Simultaneous :data:`COLLISION_LEVEL` interval of ``max_t p_t``, ``t = 1..K``.
+
+        :func:`collision_interval` of the per-step counts over the ``N`` runs.
+        """
+        return collision_interval(self.collision_counts[1:], max(1, int(self.runs)))
+
+    @property
+    def collision_verdict(self) -> Optional[str]:
+        """Is ``max_t p_t <= delta``? ``confirmed``, ``refuted`` or ``undecided``.
+
+        ``confirmed``: the upper end of :attr:`collision_interval` is ``<= delta``;
+        ``refuted``: its lower end is ``> delta``; None without obstacles.
+        """
+        if self.collision_probability is None:
+            return None
+        lo, hi = self.collision_interval
+        delta = float(self.collision_probability)
+        return 'confirmed' if hi <= delta else 'refuted' if lo > delta else 'undecided'
+
+    def collision_summary(self) -> Dict[str, Any]:
+        """Return the collision keys of :meth:`summary` (``{}`` without obstacles)."""
+        if not self.has_obstacles:
+            return {}
+        return {
+            'collision_probability': float(self.collision_probability),
+            'collision_fraction': self.collision_fraction,
+            'collision_fraction_per_step': [float(v) for v in
+                                            self.collision_fraction_per_step],
+            'collision_step': self.collision_step,
+            'collision_interval': [float(v) for v in self.collision_interval],
+            'collision_level': COLLISION_LEVEL,
+            'collision_verdict': self.collision_verdict,
+            'runs_with_collision': self.runs_with_collision,
+        }
 
     # -- verdicts and replans ------------------------------------------------------------
     @property
@@ -471,6 +643,7 @@ class MonteCarloResult:
             'sum_mean_P_trace': self.sum_mean_P_trace,
             'sum_mean_nees': self.sum_mean_nees,
             'sum_ratio': self.sum_ratio,
+            **self.collision_summary(),
         }
 
 
@@ -593,6 +766,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
     stats = _statistics(batch, P, s.band_probability, s.bootstrap, seed)
     used_finite = batch.finite
     aborted = np.array([a is not None for a in batch.aborted], dtype=bool)
+    obstacles = problem.obstacle_map()
     return MonteCarloResult(
         runs=runs, seed=seed, horizon=int(U.shape[0]), n_x=int(X.shape[1]),
         lqr_state_weight=[float(v) for v in np.ravel(ex.lqr_state_weight)],
@@ -610,5 +784,8 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         not_updated_steps=int(batch.not_updated.sum()),
         elapsed=time.perf_counter() - t0,
         filter=ex.filter, gate_probability=ex.gate_probability,
+        collisions=executed_collisions(obstacles, batch.true_states),
+        collision_probability=(None if obstacles.empty
+                               else float(obstacles.collision_probability)),
         **stats,
     )
