@@ -20,6 +20,13 @@
 ``promise.png`` (:func:`plot_promise`)
     Per plan and filter: executed ``Σ tr MSE`` / planned ``Σ tr P⁺`` with its bootstrap
     interval, against the promise factor 1.5 (promise kept below it).
+``collisions.png`` (:func:`plot_collisions`; only for a problem with obstacles)
+    Per plan: the fraction of the Monte-Carlo runs in collision at each step (each filter,
+    and each replanning mode), against ``δ``.
+
+With obstacles the trajectory panels draw them (filled polygons and discs, gid
+``obstacle:<i>``) and the robot's disc of radius ``r`` at the start and at every planned
+mean (outlines, gid ``robot`` and ``robot:<label>``).
 
 Each figure has one legend, below its axes (``fig.legend`` with constrained layout: never
 over the data, never clipped); labels write the quantities in mathtext (``tr P⁺_t`` as a
@@ -39,7 +46,8 @@ from og_planner.report.claims import fmt
 
 __all__ = ['COLORS', 'FIGURES', 'FILTER_MARKERS', 'LANDMARK_DISC_RADIUS', 'MAX_HEADING_ARROWS',
            'PLOTS', 'trace_unit',
-           'REPLANNING_FIGURE', 'REPLAN_MARKERS', 'plot_replanning',
+           'COLLISION_FIGURE', 'REPLANNING_FIGURE', 'REPLAN_MARKERS', 'plot_collisions',
+           'plot_replanning',
            'plot_nees', 'plot_planned_traces', 'plot_planned_vs_executed', 'plot_promise',
            'plot_trajectories']
 
@@ -59,6 +67,10 @@ FIGURES = {'trajectories': 'trajectories.png', 'trace_planned': 'trace_planned.p
 #: The figure of the executions with and without replanning (in a report only when it has
 #: them: ``summary['replanning']`` not empty): key -> file name.
 REPLANNING_FIGURE = {'replanning': 'replanning.png'}
+
+#: The figure of the executed collisions (in a report only for a problem with obstacles:
+#: ``summary['collisions']`` not empty): key -> file name.
+COLLISION_FIGURE = {'collisions': 'collisions.png'}
 
 #: Marker of each replanning mode in :func:`plot_replanning`.
 REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's'}
@@ -125,7 +137,7 @@ def _figure_legend(fig, axes, ncol: int, neutral: Sequence[str] = ()) -> None:
             if label in seen:
                 continue
             seen.add(label)
-            gid = handle.get_gid() or ''
+            gid = (handle.get_gid() if hasattr(handle, 'get_gid') else None) or ''
             if isinstance(handle, Line2D) and any(gid.startswith(n) for n in neutral):
                 handle = Line2D([], [], color='0.35', linestyle=handle.get_linestyle(),
                                 linewidth=handle.get_linewidth(), marker=handle.get_marker(),
@@ -152,10 +164,46 @@ def _plain_log_ticks(ax) -> None:
     ax.yaxis.set_minor_formatter(FuncFormatter(minor))
 
 
+def _draw_obstacles(ax, problem: Mapping[str, Any]) -> None:
+    """Draw the problem's obstacles as filled patches (gid ``obstacle:<i>``), if any."""
+    from matplotlib.patches import Circle, Polygon
+
+    for i, o in enumerate(problem.get('obstacles') or []):
+        style = dict(facecolor='0.45', edgecolor='0.15', linewidth=0.8, alpha=0.8, zorder=2,
+                     gid=f'obstacle:{i}', label='obstacle' if i == 0 else None)
+        if o.get('type') == 'disc':
+            ax.add_patch(Circle(tuple(o['center']), float(o['radius']), **style))
+        else:
+            ax.add_patch(Polygon(np.asarray(o['vertices'], dtype=float), closed=True,
+                                 **style))
+
+
+def _robot_radius(summary: Mapping[str, Any]) -> float:
+    """Return the robot's radius of a problem with obstacles (0 without them)."""
+    problem = summary.get('problem') or {}
+    return float(problem.get('robot_radius') or 0.0) if problem.get('obstacles') else 0.0
+
+
+def _draw_robot_discs(ax, xy: np.ndarray, radius: float, color: str, gid: str,
+                      label: Optional[str]) -> None:
+    """Outline the robot's disc of ``radius`` at each finite position of ``xy`` (N, >= 2)."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+
+    pts = xy[np.all(np.isfinite(xy[:, :2]), axis=1), :2] if len(xy) else xy
+    if radius <= 0 or not len(pts):
+        return
+    discs = PatchCollection([Circle((x, y), radius) for x, y in pts], facecolor='none',
+                            edgecolor=color, linewidth=0.6, linestyle='--', alpha=0.7,
+                            zorder=4, gid=gid, label=label)
+    ax.add_collection(discs)
+
+
 def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
     from matplotlib.patches import Circle
 
     problem = summary['problem']
+    _draw_obstacles(ax, problem)
     r = float(summary.get('landmark_disc_radius', LANDMARK_DISC_RADIUS))
     for i, (lx, ly) in enumerate(problem['landmarks']):
         ax.add_patch(Circle((lx, ly), r, facecolor='#f2c94c', alpha=0.35, edgecolor='none',
@@ -168,9 +216,13 @@ def _draw_scene(ax, summary: Mapping[str, Any]) -> None:
     sx, sy = problem['start_mean'][:2]
     ax.plot([sx], [sy], marker='D', color='green', markersize=9, linestyle='none',
             label=r'start $\hat{x}_0$', zorder=6)
+    radius = _robot_radius(summary)
+    _draw_robot_discs(ax, np.array([[sx, sy]]), radius, 'green', 'robot',
+                      f'robot (radius r = {radius:g} m)')
 
 
-def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
+def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool,
+               radius: float = 0.0) -> None:
     from matplotlib.patches import Ellipse
 
     xy = _arr(plan['states'])
@@ -185,6 +237,9 @@ def _draw_path(ax, plan: Mapping[str, Any], color: str, dashed: bool) -> None:
                                     if k == 0 and not dashed else None)))
     if xy.ndim == 2 and xy.shape[1] == 3:
         _draw_headings(ax, xy, color, plan['label'], label_it=not dashed)
+    if radius > 0 and xy.ndim == 2:
+        _draw_robot_discs(ax, xy, radius, color, f'robot:{plan["label"]}',
+                          None if dashed else f'{plan["title"]}: robot disc at ' + r'$x^p_t$')
     ex = plan.get('executed')
     if ex is not None:
         means = _arr(ex['means'])
@@ -261,9 +316,11 @@ def plot_trajectories(summary: Mapping[str, Any]):
     letters = 'abcdefgh'
     for i, (ax, plan) in enumerate(zip(axes, optimized)):
         _draw_scene(ax, summary)
+        radius = _robot_radius(summary)
         if initial is not None and plan is not initial:
             _draw_path(ax, initial, _color('initial', 0), dashed=True)
-        _draw_path(ax, plan, _color(plan['label'], i + 1), dashed=plan['label'] == 'initial')
+        _draw_path(ax, plan, _color(plan['label'], i + 1), dashed=plan['label'] == 'initial',
+                   radius=radius)
         ax.set_xlabel('x [m]')
         ax.set_ylabel('y [m]')
         ax.grid(True, alpha=0.3)
@@ -548,8 +605,60 @@ def plot_replanning(summary: Mapping[str, Any]):
     return fig
 
 
-#: Figure key (:data:`FIGURES`, :data:`REPLANNING_FIGURE`) -> the function that draws it
-#: from a summary.
+#: Line style of the Monte Carlos of :func:`plot_collisions`: replanning mode -> style.
+_MODE_STYLES = {'off': '-', 'deviation': '--', 'every step': ':'}
+
+
+def plot_collisions(summary: Mapping[str, Any]):
+    """Draw the fraction of the Monte-Carlo runs in collision at each step, per plan.
+
+    One panel per plan: a line per filter of its executions (markers
+    :data:`FILTER_MARKERS`) and per replanning mode (dashed / dotted), ``δ`` as a red
+    horizontal line, and the simultaneous 95 % interval of each line's maximum as an error
+    bar at its step. Data: ``summary['collisions']``
+    (:func:`og_planner.report.summary.collision_rows`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Lines have ``gid = 'collisions:<label>:<filter>:<mode>'``, the bound ``'delta'``
+        (in every panel).
+    """
+    rows = summary.get('collisions') or []
+    labels = list(dict.fromkeys(r['label'] for r in rows))
+    fig = _figure(4.6 * max(1, len(labels)), 4.6)
+    axes = fig.subplots(1, max(1, len(labels)), squeeze=False, sharey=True)[0]
+    for i, (ax, label) in enumerate(zip(axes, labels)):
+        color = _color(label, i)
+        mine = [r for r in rows if r['label'] == label]
+        for r in mine:
+            frac = _arr(r['collision_fraction_per_step'])
+            marker, name = FILTER_MARKERS.get(r['filter'], ('d', r['filter']))
+            what = f'{name}' + ('' if r['mode'] == 'off' else f', replanning {r["mode"]}')
+            ax.plot(np.arange(len(frac)), frac, color=color, marker=marker, markersize=4,
+                    linestyle=_MODE_STYLES.get(r['mode'], '-.'), linewidth=1.2,
+                    label=f'{what} executions',
+                    gid=f'collisions:{label}:{r["filter"]}:{r["mode"]}')
+            lo, hi = r['collision_interval']
+            v, t = r['collision_fraction'], r['collision_step']
+            ax.errorbar([t], [v], yerr=[[v - lo], [hi - v]], color='black', capsize=3,
+                        linestyle='none',
+                        label=f'{100 * r["collision_level"]:.0f} % interval of the maximum')
+        delta = float(mine[0]['collision_probability'])
+        ax.axhline(delta, color='red', linestyle='--', linewidth=1.2, gid='delta',
+                   label=r'$\delta$ = ' + f'{delta:g} (bound per step)')
+        ax.set_xlabel('time step t')
+        ax.set_ylabel('fraction of runs in collision')
+        ax.set_title(f'{mine[0]["title"]}: executed collisions (N = {mine[0]["runs"]})',
+                     fontsize=10)
+        ax.grid(True, alpha=0.3)
+    _figure_legend(fig, axes, ncol=3, neutral=('collisions:',))
+    return fig
+
+
+#: Figure key (:data:`FIGURES`, :data:`REPLANNING_FIGURE`, :data:`COLLISION_FIGURE`) -> the
+#: function that draws it from a summary.
 PLOTS = {'trajectories': plot_trajectories, 'trace_planned': plot_planned_traces,
          'planned_vs_executed': plot_planned_vs_executed, 'nees': plot_nees,
-         'promise': plot_promise, 'replanning': plot_replanning}
+         'promise': plot_promise, 'replanning': plot_replanning,
+         'collisions': plot_collisions}

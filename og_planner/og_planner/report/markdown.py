@@ -12,7 +12,9 @@ blocks' range and the mean of all their runs (:func:`heavy_tail_flag`,
 :func:`seed_blocks_text`).
 :func:`top_level_markdown` and :func:`sweep_markdown` write the overview of several
 scenarios (claim verdicts, the best executed plan and filter, numbers, every Gramian
-measure).
+measure). For a problem with obstacles both add the executed collisions
+(:func:`collision_table`: per plan and filter the Monte Carlo's collision fraction next
+to δ with its interval and verdict).
 """
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ from og_planner.core.models.scenarios import PAPER_SCENARIOS
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
-__all__ = ['best_execution_text', 'executions_markdown', 'heavy_tail_flag', 'no_claim_text',
+__all__ = ['best_execution_text', 'collision_intro', 'collision_section', 'collision_table',
+           'executions_markdown', 'heavy_tail_flag', 'no_claim_text', 'obstacles_text',
            'promise_table',
            'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
            'top_level_markdown']
@@ -81,7 +84,80 @@ def _promise_intro(summary: Mapping[str, Any]) -> str:
             f'(IEKF), and with the filter its promise assumes (same seeds for every filter: '
             f'common random numbers). *Promise kept*: MC Σ tr MSE ≤ {factor:g} × planned '
             f'Σ tr P⁺; *kept surely*: the whole 95 % bootstrap interval of the ratio is '
-            f'≤ {factor:g}; else *not kept*.')
+            f'≤ {factor:g}; else *not kept*.' + (
+                ' With obstacles the plan also promises a collision probability ≤ δ at '
+                'every step: *kept* also needs the Monte-Carlo collision fraction not '
+                'significantly above δ (its 95 % interval not wholly above δ), *kept '
+                'surely* its whole interval ≤ δ (see "Executed collisions").'
+                if summary.get('collisions') else ''))
+
+
+def obstacles_text(problem: Mapping[str, Any]) -> str:
+    """Describe a problem's obstacles in one sentence (``''`` without obstacles)."""
+    obstacles = problem.get('obstacles') or []
+    if not obstacles:
+        return ''
+    discs = sum(1 for o in obstacles if o.get('type') == 'disc')
+    polygons = len(obstacles) - discs
+    return (f'Obstacles: {len(obstacles)} ({discs} disc{"" if discs == 1 else "s"}, '
+            f'{polygons} convex polygon{"" if polygons == 1 else "s"}), robot radius '
+            f'r = {fmt(problem.get("robot_radius", 0.0))} m, '
+            f'collision bound δ = {fmt(problem.get("collision_probability"))} per step '
+            '(walls do not occlude the beacons).')
+
+
+def collision_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List[str]:
+    """Return the markdown table lines of the executed collisions.
+
+    ``rows`` are :func:`~og_planner.report.summary.collision_rows` data (per plan, filter
+    and replanning mode); a scenario column when ``scenario`` is given.
+    """
+    head = ('| scenario ' if scenario else '') + \
+        ('| plan | executed with | replanning | collision fraction (step) [95 %] | δ | '
+         '≤ δ? | runs with a collision |')
+    lines = [head, '|' + '---|' * (7 + bool(scenario))]
+    for r in rows:
+        verdict = r['collision_verdict']
+        lines.append(
+            (f'| {scenario} ' if scenario else '') +
+            f'| {r["title"]} | {r["filter_title"]} | {r["mode"]} | '
+            f'{fmt(r["collision_fraction"], 3)} (t = {r["collision_step"]})'
+            f'{_interval(r["collision_interval"], 3)} | {fmt(r["collision_probability"])} | '
+            f'{"**" + verdict + "**" if verdict == "refuted" else verdict} | '
+            f'{_fraction(r["runs_with_collision"])} |')
+    return lines
+
+
+def collision_intro(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Say how the collisions were counted and judged (the collision table's paragraph)."""
+    runs = rows[0]['runs'] if rows else 0
+    return ('Every Monte-Carlo run (N = ' + str(runs) + ', the same seeds as above) is '
+            'in collision at step t when the robot, a disc of radius r at its true '
+            'position, overlaps an obstacle (the simulation counts collisions, the robot '
+            'is not stopped by a wall). *Collision fraction*: the largest over t = 1..K '
+            'of the fraction of runs in collision at step t (the chance constraint bounds '
+            'each step\'s probability by δ), with its step; [95 %]: simultaneous '
+            'Clopper-Pearson intervals of every step (Bonferroni over the K steps), so the '
+            'largest step probability lies in it with ≥ 95 %. *≤ δ?*: *confirmed* (the '
+            'interval ≤ δ), *refuted* (the interval > δ: the plan breaks its collision '
+            'promise) or *undecided* at this number of runs. *Runs with a collision*: at '
+            'any step t = 1..K.')
+
+
+def collision_section(summary: Mapping[str, Any]) -> List[str]:
+    """Return the section "Executed collisions" (empty for a problem without obstacles)."""
+    rows = summary.get('collisions') or []
+    if not rows:
+        return []
+    lines = ['## Executed collisions', '', collision_intro(rows), '']
+    lines += collision_table(rows)
+    truth = [(pl['title'], pl['truth_collision_steps']) for pl in summary['plans']
+             if pl.get('truth_collision_steps') is not None]
+    if truth:
+        lines += [''] + [f'- {title}, the one execution (ground truth): '
+                         + (f'in collision at steps {steps}' if steps else 'no collision')
+                         + '.' for title, steps in truth]
+    return lines
 
 
 def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List[str]:
@@ -255,7 +331,8 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
              f'Problem: {p["motion_model"]}, {p["observation_model"]} observations of '
              f'{len(p["landmarks"])} landmarks {p["landmarks"]}, K = {horizon}, '
              f'Σx0 = {p["initial_covariance"]}, Σω = {p["process_noise"]}, '
-             f'σν = {p["measurement_noise"]} (variance per landmark).', '',
+             f'σν = {p["measurement_noise"]} (variance per landmark).'
+             + (' ' + obstacles_text(p) if p.get('obstacles') else ''), '',
              f'Seeds: execution {summary["seeds"].get("execution")}, Monte Carlo '
              f'{summary["seeds"].get("monte_carlo")} (run i is reset with seed + i); '
              f'{runs} Monte-Carlo runs per plan; tracker LQR weights W_x = '
@@ -308,6 +385,9 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                   best_execution_text(summary['best_execution']) + '.']
     else:
         lines.append('No Monte Carlo: no promise to judge.')
+    section = collision_section(summary)
+    if section:
+        lines += [''] + section
     section = replanning_section(summary.get('replanning') or [])
     if section:
         lines += [''] + section
@@ -368,8 +448,10 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                        if 'max_abs_truth_diff' in rc else '') + '.')
         for note in plan.get('notes') or []:
             lines.append(f'Note: {note}')
+        hits = (mc or {}).get('collision_fraction_per_step')
         lines += ['', '| t | planned tr P⁺ | executed tr P | MC tr MSE | MC mean tr P | '
-                  'ratio | mean NEES |', '|---|---|---|---|---|---|---|']
+                  'ratio | mean NEES |' + (' MC in collision |' if hits else ''),
+                  '|---|---|---|---|---|---|---|' + ('---|' if hits else '')]
         for t in range(len(plan['planned_trace'])):
             et = ex['trace'][t] if ex is not None and t < len(ex['trace']) else None
             lines.append(
@@ -377,7 +459,8 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                 f'{fmt(mc["mse_trace"][t]) if mc else "—"} | '
                 f'{fmt(mc["mean_P_trace"][t]) if mc else "—"} | '
                 f'{fmt(mc["ratio"][t], 3) if mc else "—"} | '
-                f'{fmt(mc["mean_nees"][t], 3) if mc else "—"} |')
+                f'{fmt(mc["mean_nees"][t], 3) if mc else "—"} |'
+                + (f' {fmt(hits[t], 3)} |' if hits else ''))
         lines.append('')
     notes = summary.get('notes') or []
     if notes:
@@ -395,6 +478,12 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     if 'replanning' in summary['figures']:
         lines.append('- `replanning.png`: Monte-Carlo Σ tr MSE of every plan without and '
                      'with replanning, its 95 % bootstrap band, the success fraction beside.')
+    if 'collisions' in summary['figures']:
+        lines.append('- `collisions.png`: the fraction of the Monte-Carlo runs in collision '
+                     'at each step, per plan, filter and replanning mode, against δ (with '
+                     'the 95 % interval of each maximum); `trajectories.png` draws the '
+                     'obstacles (grey) and the robot disc at the start and at every planned '
+                     'mean (dashed outlines).')
     lines.append('')
     for key, name in summary['figures'].items():
         lines.append(f'![{key}]({name})')
@@ -475,6 +564,12 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                                for r in s.get('promise') or []])
     if blocks:
         lines += ['', blocks]
+    with_obstacles = [(name, s) for name, s in results if s.get('collisions')]
+    if with_obstacles:
+        lines += ['', '## Executed collisions', '',
+                  collision_intro(with_obstacles[0][1]['collisions']), '']
+        for i, (name, s) in enumerate(with_obstacles):
+            lines += collision_table(s['collisions'], scenario=name)[0 if i == 0 else 2:]
     lines += ['', '## Numbers (EKF executions)', '',
               '| scenario | plan | status | planned Σ tr P⁺ | MC Σ tr MSE [95 % band] | ratio '
               '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',

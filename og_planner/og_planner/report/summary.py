@@ -20,14 +20,20 @@ import numpy as np
 
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.evaluation.monte_carlo import simulate_run
+from og_planner.core.evaluation.monte_carlo import executed_collisions, simulate_run
 from og_planner.core.evaluation.promise import PROMISE_FACTOR, PromiseVerdict, promise_verdict
 from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, evaluate_claims
-from og_planner.report.figures import FIGURES, LANDMARK_DISC_RADIUS, REPLANNING_FIGURE
+from og_planner.report.figures import (
+    COLLISION_FIGURE,
+    FIGURES,
+    LANDMARK_DISC_RADIUS,
+    REPLANNING_FIGURE,
+)
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
-__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'execution_rows',
-           'promise_rows', 'promise_word', 'replanning_rows', 'summarize']
+__all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'collision_rows',
+           'execution_rows', 'promise_rows', 'promise_word', 'replanning_rows', 'summarize',
+           'truth_collisions']
 
 #: Summary format identifier and version (``summary.json``). Version 2 added
 #: ``executions`` (every recorded execution, :func:`execution_rows`); every key of
@@ -38,6 +44,11 @@ __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'exec
 #: top-level ``seed_blocks`` (``B``, 0: none), per plan ``seed_blocks`` ``{filter: check}``,
 #: ``mc_seed_blocks`` in the table rows (the EKF's), ``seed_blocks`` in the promise and
 #: replanning rows (``None`` where unchecked); readers of version 2 read version 3.
+#: A problem with obstacles (issue 18) adds, still version 3 (absent: no obstacles), the
+#: top-level ``collisions`` (:func:`collision_rows`), the collision keys of each Monte
+#: Carlo (``MonteCarloResult.summary``), of the promise rows (``PromiseVerdict.to_dict``)
+#: and of the table rows (``mc_collision_*``), ``truth_collision_steps`` per plan and
+#: ``collision_steps`` per execution row (:func:`truth_collisions`).
 SUMMARY_FORMAT = 'og_planner/report-summary'
 SUMMARY_VERSION = 3
 
@@ -105,7 +116,56 @@ def _plan_row(p: PlanRecord) -> Dict[str, Any]:
             'nees_outside_steps': mc.nees_outside_steps,
             'singular_steps': mc.singular_steps, 'runs': mc.used_runs,
         })
+        if mc.has_obstacles:
+            row.update({'mc_collision_fraction': mc.collision_fraction,
+                        'mc_collision_interval': list(mc.collision_interval),
+                        'mc_collision_verdict': mc.collision_verdict,
+                        'collision_probability': mc.collision_probability})
     return row
+
+
+def truth_collisions(problem: Any, truth: Any) -> Optional[List[int]]:
+    """Return the steps ``t`` at which a recorded true trajectory is in collision.
+
+    ``truth`` (k + 1, n_x): the ground truth of one execution (a bag's or the offline
+    replay's). None when the problem has no obstacles or there is no truth
+    (:func:`~og_planner.core.evaluation.monte_carlo.executed_collisions` of the one run).
+    """
+    omap = problem.obstacle_map()
+    if omap.empty or truth is None or not len(truth):
+        return None
+    hit = executed_collisions(omap, np.asarray(truth, dtype=float)[None])[0]
+    return [int(t) for t in np.flatnonzero(hit)]
+
+
+def collision_rows(record: RunRecord) -> List[Dict[str, Any]]:
+    """Return the executed collisions of every Monte Carlo (only with obstacles, else ``[]``).
+
+    Per plan, each filter of :attr:`PlanRecord.executions` (mode ``off``), then each
+    replanning mode of :attr:`PlanRecord.replanned` (the plan's own filter). Each row:
+    ``label``, ``title``, ``objective``, ``plan_filter``, ``filter``, ``filter_title``,
+    ``mode``, ``runs`` (every run counts), ``collision_probability`` (``delta``),
+    ``collision_fraction`` (the largest per-step fraction, ``t = 1..K``), ``collision_step``
+    (its step), ``collision_interval`` (simultaneous 95 % Clopper-Pearson),
+    ``collision_level``, ``collision_verdict`` (``confirmed`` / ``refuted`` /
+    ``undecided``: is the collision fraction ``<= delta``?), ``runs_with_collision``,
+    ``collision_fraction_per_step``
+    (:class:`~og_planner.core.evaluation.monte_carlo.MonteCarloResult`).
+    """
+    if record.problem.obstacle_map().empty:
+        return []
+    rows: List[Dict[str, Any]] = []
+    for p in record.plans:
+        cells = [('off', flt, mc) for flt, mc in p.executions.items()]
+        cells += [(mode, p.filter, mc) for mode, mc in p.replanned.items()]
+        for mode, flt, mc in cells:
+            if not mc.has_obstacles:
+                continue
+            rows.append({'label': p.label, 'title': TITLES.get(p.label, p.label),
+                         'objective': p.objective, 'plan_filter': p.filter, 'filter': flt,
+                         'filter_title': FILTER_TITLES.get(flt, flt), 'mode': mode,
+                         'runs': int(mc.runs), **mc.collision_summary()})
+    return rows
 
 
 def _check(p: PlanRecord, flt: str) -> Optional[Dict[str, Any]]:
@@ -239,8 +299,11 @@ def execution_rows(record: RunRecord) -> List[Dict[str, Any]]:
     ``covariances``, ``executed_trace``, ``planned_trace`` (``tr P⁺_t`` of the revision in
     force at each step), ``revision_in_force``, ``sum_executed_trace`` and
     ``sum_planned_trace`` (over the executed steps ``t >= 1``; ``None`` when a step has
-    no recorded planned covariance), ``ratio``, ``truth``, ``notes``.
+    no recorded planned covariance), ``ratio``, ``truth``, ``notes``; with obstacles
+    ``collision_steps`` (the rows of ``truth`` in collision, :func:`truth_collisions`;
+    ``None`` without a recorded truth).
     """
+    obstacles = not record.problem.obstacle_map().empty
     rows = []
     for i, ex in enumerate(record.executions):
         p = record.plans[ex.plan_index] if ex.plan_index is not None else None
@@ -274,6 +337,8 @@ def execution_rows(record: RunRecord) -> List[Dict[str, Any]]:
             'ratio': (sum_ex / sum_pl if sum_ex is not None and sum_pl and math.isfinite(sum_pl)
                       else None),
             'truth': ex.truth, 'notes': list(ex.notes)})
+        if obstacles:
+            rows[-1]['collision_steps'] = truth_collisions(record.problem, ex.truth)
     return rows
 
 
@@ -296,7 +361,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         executions), ``promise`` (:func:`promise_rows`), ``best_execution``
         (:func:`best_execution`), ``filters``, ``claims`` (verdicts on the planned and
         the EKF Monte-Carlo sums of the paper's three plans) and ``executions`` (every
-        recorded execution, :func:`execution_rows`; since version 2).
+        recorded execution, :func:`execution_rows`; since version 2); with obstacles
+        ``collisions`` (:func:`collision_rows`) and the collision figure.
     """
     problem = record.problem
     plans = []
@@ -336,6 +402,9 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
                 'steps': int(len(ec) - 1)}
         if p.truth is not None:
             entry['truth'] = np.asarray(p.truth, dtype=float)
+            steps = truth_collisions(problem, p.truth)
+            if steps is not None:
+                entry['truth_collision_steps'] = steps
         plans.append(entry)
         rows.append(_plan_row(p))
     claims = []
@@ -361,4 +430,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
     }
     if replanning:
         summary['figures'].update(REPLANNING_FIGURE)
+    collisions = collision_rows(record)
+    if collisions:
+        summary['collisions'] = collisions
+        summary['figures'].update(COLLISION_FIGURE)
     return clean(summary)

@@ -13,6 +13,21 @@ with the percentile-bootstrap interval of the ratio (runs resampled,
 :func:`~og_planner.core.estimation.consistency.bootstrap_mean_band`; the planned value is fixed, so
 the ratio's interval is the executed interval divided by it).
 
+A plan for a problem with obstacles also promises that at every step the robot is in
+collision with probability at most ``delta`` (the problem's ``collision_probability``, the
+chance constraint). The executed figure is the Monte Carlo's collision fraction, the
+largest per-step fraction of the runs in collision
+(:attr:`~og_planner.core.evaluation.monte_carlo.MonteCarloResult.collision_fraction`), with
+its simultaneous 95 % Clopper-Pearson interval; the collision promise is broken when the
+whole interval lies above ``delta`` (the fraction exceeds it significantly: ``refuted``),
+kept surely when the whole interval is ``<= delta`` (``confirmed``), and kept otherwise
+(``undecided`` at this number of runs). The verdict combines both promises::
+
+    kept         <=>  ratio <= PROMISE_FACTOR  and  collision fraction not significantly > delta
+    kept surely  <=>  ratio interval <= PROMISE_FACTOR  and  collision interval <= delta
+
+(without obstacles the collision part is absent and the verdict is the ratio's alone).
+
 API: :func:`execute_plan` (one plan, one filter: a
 :class:`~og_planner.core.evaluation.monte_carlo.MonteCarloResult`), :func:`promise_verdict` (its
 :class:`PromiseVerdict`), :func:`compare_executions` (several plans x filters:
@@ -72,11 +87,22 @@ class PromiseVerdict:
     factor : float
         The threshold (:data:`PROMISE_FACTOR`).
     kept : bool
-        ``ratio <= factor``.
+        ``ratio <= factor`` (and, with obstacles, the collision promise not broken).
     kept_surely : bool
-        The whole interval is ``<= factor``.
+        The whole interval is ``<= factor`` (and, with obstacles, the collision fraction's
+        whole interval ``<= delta``).
     runs, seed : int
     bootstrap_level : float
+    collision_probability : float or None
+        ``delta`` of the problem (None: no obstacles, no collision promise).
+    collision_fraction : float or None
+        The executed collision fraction (largest per-step fraction of the runs in
+        collision).
+    collision_interval : (float, float) or None
+        Its simultaneous 95 % Clopper-Pearson interval.
+    collision_verdict : str or None
+        ``confirmed`` (interval ``<= delta``), ``refuted`` (interval ``> delta``: the
+        collision promise is broken) or ``undecided``.
     """
 
     label: str
@@ -93,12 +119,34 @@ class PromiseVerdict:
     runs: int
     seed: int
     bootstrap_level: float
+    collision_probability: Optional[float] = None
+    collision_fraction: Optional[float] = None
+    collision_interval: Optional[Tuple[float, float]] = None
+    collision_verdict: Optional[str] = None
+
+    @property
+    def ratio_kept(self) -> bool:
+        """The covariance promise alone: ``ratio <= factor``."""
+        return bool(self.ratio <= self.factor)
+
+    @property
+    def collision_kept(self) -> Optional[bool]:
+        """The collision promise alone: not ``refuted`` (None without obstacles)."""
+        return None if self.collision_verdict is None else self.collision_verdict != "refuted"
 
     def to_dict(self) -> Dict[str, Any]:
-        """JSON-able fields."""
+        """JSON-able fields (the collision ones only when the problem has obstacles)."""
         d = asdict(self)
         d["executed_interval"] = list(self.executed_interval)
         d["ratio_interval"] = list(self.ratio_interval)
+        if self.collision_probability is None:
+            for key in ("collision_probability", "collision_fraction", "collision_interval",
+                        "collision_verdict"):
+                d.pop(key)
+        else:
+            d["collision_interval"] = [float(v) for v in self.collision_interval]
+            d["ratio_kept"] = self.ratio_kept
+            d["collision_kept"] = self.collision_kept
         return d
 
 
@@ -125,6 +173,9 @@ def promise_verdict(mc: MonteCarloResult, *, label: str = "", objective: str = "
     Returns
     -------
     PromiseVerdict
+        With obstacles also the collision promise (module docstring): ``kept`` needs the
+        collision fraction not significantly above ``delta``, ``kept_surely`` its whole
+        interval ``<= delta``.
 
     Raises
     ------
@@ -137,13 +188,23 @@ def promise_verdict(mc: MonteCarloResult, *, label: str = "", objective: str = "
         raise ProblemError.for_field("planned_P", planned, "the planned sum tr P+ must be > 0")
     lo, hi = mc.sum_mse_trace_band
     ratio = mc.sum_mse_trace / planned
+    collision: Dict[str, Any] = {}
+    kept, surely = bool(ratio <= f), bool(hi / planned <= f)
+    if mc.has_obstacles:
+        verdict = mc.collision_verdict
+        collision = {"collision_probability": float(mc.collision_probability),
+                     "collision_fraction": mc.collision_fraction,
+                     "collision_interval": mc.collision_interval,
+                     "collision_verdict": verdict}
+        kept, surely = kept and verdict != "refuted", surely and verdict == "confirmed"
     return PromiseVerdict(
         label=str(label), objective=str(objective), filter=mc.filter.name,
         planned_sum_trace=planned, executed_sum_mse=mc.sum_mse_trace,
         executed_interval=(float(lo), float(hi)), ratio=float(ratio),
         ratio_interval=(float(lo / planned), float(hi / planned)), factor=f,
-        kept=bool(ratio <= f), kept_surely=bool(hi / planned <= f),
-        runs=int(mc.used_runs), seed=int(mc.seed), bootstrap_level=float(mc.bootstrap_level))
+        kept=kept, kept_surely=surely,
+        runs=int(mc.used_runs), seed=int(mc.seed), bootstrap_level=float(mc.bootstrap_level),
+        **collision)
 
 
 def execute_plan(problem: PlanningProblem, plan: PlanResult,
