@@ -214,3 +214,44 @@ def test_report_without_obstacles_has_no_collision_part(walled):
     assert not any(k.startswith('mc_collision') for k in summary['table'][0])
     text = render_markdown(summary)
     assert 'collision' not in text.lower() and 'Obstacles:' not in text
+
+
+ROOM = """\
+name: walled_range
+motion_model: single_integrator
+observation_model: range
+horizon: 7
+start_mean: [-1.5, -0.5]
+goal: [-1.0, 2.25]
+goal_radius: 0.1
+control_bound: 0.8
+control_weight: [[0.0, 0.0], [0.0, 0.0]]
+landmarks: [[0.2, 0.0], [0.6, 0.3]]
+initial_covariance: [[0.25, 0.0], [0.0, 0.25]]
+process_noise: [[0.1, 0.0], [0.0, 1.0]]
+measurement_noise: 0.015
+obstacles:
+  - {type: wall, start: [-0.55, -1.5], end: [-0.55, 3.0], thickness: 0.1}
+  - {type: disc, center: [-2.3, 1.0], radius: 0.3}
+robot_radius: 0.1
+collision_probability: 0.05
+"""
+
+
+def test_og_report_all_on_a_problem_file_with_obstacles(tmp_path, capsys):
+    from og_planner.report.cli import main_all
+
+    path = tmp_path / 'walled_range.yaml'
+    path.write_text(ROOM, encoding='utf-8')
+    code = main_all(['-o', str(tmp_path / 'out'), '--runs', '8', '--scenario', str(path),
+                     '--seed-blocks', '0', '--replan', 'none', '--no-progress'])
+    assert code == 0
+    top = tmp_path / capsys.readouterr().out.strip()
+    text = top.read_text(encoding='utf-8')
+    assert '## Executed collisions' in text and '| walled_range | initial path | EKF |' in text
+    folder = top.parent / 'walled_range'
+    s = json.loads((folder / 'summary.json').read_text(encoding='utf-8'))
+    assert (folder / 'collisions.png').is_file() and len(s['problem']['obstacles']) == 2
+    # every plan x filter cell of the promise has its collision row, next to delta
+    assert len(s['collisions']) == len(s['promise']) >= 8
+    assert all(r['collision_probability'] == 0.05 for r in s['collisions'] + s['promise'])
