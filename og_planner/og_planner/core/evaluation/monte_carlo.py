@@ -118,7 +118,7 @@ from og_planner.core.execution.run import (
     finite_or_none,
     reason_kind,
 )
-from og_planner.core.models.obstacles import ObstacleMap
+from og_planner.core.models.obstacles import ConvexPolygon, ObstacleMap
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.execution.replanning import ReplanEvent
 from og_planner.core.execution.replan_policy import ReplanPolicy
@@ -150,6 +150,9 @@ BOOTSTRAP_LEVEL = 0.95
 SQUARED_ERROR_PERCENTILES = (10.0, 50.0, 90.0)
 #: Coverage of the interval of the collision fraction (all steps together).
 COLLISION_LEVEL = 0.95
+#: Positions (run, step) whose distance to one obstacle is computed together (bounds the
+#: memory of a polygon's signed distance: (positions, V, 2) floats).
+_COLLISION_CHUNK = 1 << 15
 
 
 def executed_collisions(obstacles: ObstacleMap, true_states: Any) -> np.ndarray:
@@ -178,7 +181,22 @@ def executed_collisions(obstacles: ObstacleMap, true_states: Any) -> np.ndarray:
         last = np.where(finite, np.arange(P.shape[1]), 0)
         last = np.maximum.accumulate(last, axis=1)
         P = np.take_along_axis(P, last[..., None], axis=1)
-    return obstacles.in_collision(P)
+    # ``clearance < 0`` <=> some obstacle's signed distance < r. One obstacle at a time, so
+    # that memory stays O(N (K + 1)) for hundreds of obstacles (the map's
+    # ``signed_distances`` would stack an (N, K + 1, M) array), and only for the positions
+    # inside its bounding box grown by r (the others are farther than r from it).
+    r = float(obstacles.robot_radius)
+    flat = P.reshape(-1, 2)
+    hit = np.zeros(flat.shape[0], dtype=bool)
+    for o in obstacles.obstacles:
+        corners = (o.vertices if isinstance(o, ConvexPolygon)
+                   else np.stack([o.center - o.radius, o.center + o.radius]))
+        low, high = corners.min(axis=0) - r, corners.max(axis=0) + r
+        near = np.flatnonzero(np.all((flat > low) & (flat < high), axis=1) & ~hit)
+        for start in range(0, near.size, _COLLISION_CHUNK):
+            idx = near[start:start + _COLLISION_CHUNK]
+            hit[idx] = o.signed_distance(flat[idx]) < r
+    return hit.reshape(P.shape[:2])
 
 
 def collision_interval(counts: Any, runs: int, level: float = COLLISION_LEVEL
