@@ -170,9 +170,10 @@ def _walled_record(problem, ev, mc) -> RunRecord:
     return RunRecord(scenario='walled', problem=problem, plans=[plan],
                      seeds={'execution': 0, 'monte_carlo': 0}, monte_carlo_runs=mc.runs,
                      source='test',
-                     executions=[ExecutionRecord(plan_index=0, truth=truth, steps=list(
-                         range(len(truth))), means=mc.estimates[0],
-                         covariances=mc.covariances[0])])
+                     executions=[ExecutionRecord(
+                         plan_index=0, execution_id='0123456789abcdef', matched='identity',
+                         outcome='succeeded', truth=truth, steps=list(range(len(truth))),
+                         means=mc.estimates[0], covariances=mc.covariances[0])])
 
 
 def test_report_with_obstacles_has_the_collision_table_and_figure(walled, tmp_path):
@@ -193,6 +194,8 @@ def test_report_with_obstacles_has_the_collision_table_and_figure(walled, tmp_pa
     assert '## Executed collisions' in text and '| collision fraction (step) [95 %]' in text
     assert f'{mc.collision_fraction:.3g} (t = {mc.collision_step})' in text
     assert 'Obstacles: 3 (1 disc, 2 convex polygons), robot radius r = 0.1 m' in text
+    assert (f'Ground truth: in collision at steps {steps}.' if steps
+            else 'Ground truth: no collision.') in text
     fig = plot_trajectories(summary)
     gids = {a.get_gid() for ax in fig.axes for a in ax.patches + ax.collections}
     assert {'obstacle:0', 'obstacle:1', 'obstacle:2', 'robot', 'robot:initial'} <= gids
@@ -255,3 +258,5 @@ def test_og_report_all_on_a_problem_file_with_obstacles(tmp_path, capsys):
     # every plan x filter cell of the promise has its collision row, next to delta
     assert len(s['collisions']) == len(s['promise']) >= 8
     assert all(r['collision_probability'] == 0.05 for r in s['collisions'] + s['promise'])
+    overview = json.loads((top.parent / 'summary.json').read_text(encoding='utf-8'))
+    assert overview['scenarios']['walled_range']['collisions'] == s['collisions']

@@ -202,6 +202,9 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
                    seed: int, execution_seed: Optional[int], intro: str) -> Path:
     """Write ``root/report.md`` (claim verdicts of every scenario) and ``root/summary.json``.
 
+    Per scenario ``summary.json`` holds its claims, table and timing, and for a problem with
+    obstacles its ``collisions`` (:func:`~og_planner.report.summary.collision_rows`).
+
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
     """
@@ -217,7 +220,9 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
            'close_threshold': CLOSE_THRESHOLD,
            'seed_blocks': max((int(s.get('seed_blocks') or 0) for _, s in results), default=0),
            'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
-                                'timing': s['timing']} for name, s in results},
+                                'timing': s['timing'],
+                                **({'collisions': s['collisions']} if s.get('collisions')
+                                   else {})} for name, s in results},
            'measure_sweep': dict(sweeps)}
     (root / 'summary.json').write_text(json.dumps(clean(top), indent=1, allow_nan=False) + '\n',
                                        encoding='utf-8')

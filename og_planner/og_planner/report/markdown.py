@@ -276,7 +276,8 @@ def executions_markdown(summary: Mapping[str, Any]) -> List[str]:
     table already) has no such section, as before. Per execution: its id, plan and plan
     id, outcome, steps, the revisions followed and the replans (step, revision, reason),
     executed ``Σ tr P`` against the planned ``Σ tr P⁺`` of the revisions in force; for an
-    execution with replans the per-step table of the revision in force.
+    execution with replans the per-step table of the revision in force; for a problem with
+    obstacles the steps at which its ground truth is in collision.
     """
     rows = [e for e in summary.get('executions') or [] if e.get('matched') == 'identity']
     if not rows:
@@ -299,6 +300,11 @@ def executions_markdown(summary: Mapping[str, Any]) -> List[str]:
     for e in rows:
         extra = [f'Execution {e["index"]} (`{e["execution_id"]}`): {e["outcome"]}'
                  + (f': {e["message"]}' if e['message'] else '') + '.']
+        if e.get('collision_steps') is not None:
+            extra.append('Ground truth: ' + (f'in collision at steps {e["collision_steps"]}.'
+                                             if e['collision_steps'] else 'no collision.'))
+        elif 'collision_steps' in e:
+            extra.append('Ground truth: not recorded (its collisions cannot be counted).')
         extra += [f'Note: {n}' for n in e.get('notes') or []]
         lines += [''] + extra
         if e.get('replans') and e.get('executed_trace'):
