@@ -194,6 +194,7 @@ def test_report_with_obstacles_has_the_collision_table_and_figure(walled, tmp_pa
     assert '## Executed collisions' in text and '| collision fraction (step) [95 %]' in text
     assert f'{mc.collision_fraction:.3g} (t = {mc.collision_step})' in text
     assert 'Obstacles: 3 (1 disc, 2 convex polygons), robot radius r = 0.1 m' in text
+    assert 'Of 1 plan × filter executions, the collision bound is' in text
     assert (f'Ground truth: in collision at steps {steps}.' if steps
             else 'Ground truth: no collision.') in text
     fig = plot_trajectories(summary)

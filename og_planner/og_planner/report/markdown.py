@@ -26,6 +26,7 @@ from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
 __all__ = ['best_execution_text', 'collision_intro', 'collision_section', 'collision_table',
+           'collision_target_text',
            'executions_markdown', 'heavy_tail_flag', 'no_claim_text', 'obstacles_text',
            'promise_table',
            'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
@@ -144,6 +145,25 @@ def collision_intro(rows: Sequence[Mapping[str, Any]]) -> str:
             'any step t = 1..K.')
 
 
+def collision_target_text(promise: Sequence[Mapping[str, Any]]) -> str:
+    """Sum up the issue's target: collision fraction ≤ δ where the promise is kept.
+
+    ``promise``: :func:`~og_planner.report.summary.promise_rows` rows of problems with
+    obstacles (rows without collision keys are skipped); ``''`` when there is none.
+    """
+    rows = [r for r in promise if r.get('collision_verdict') is not None]
+    if not rows:
+        return ''
+    kept = [r for r in rows if r['ratio_kept']]
+    below = sum(1 for r in kept if r['collision_fraction'] <= r['collision_probability'])
+    counts = {v: sum(1 for r in rows if r['collision_verdict'] == v)
+              for v in ('confirmed', 'undecided', 'refuted')}
+    return (f'Of {len(rows)} plan × filter executions, the collision bound is confirmed in '
+            f'{counts["confirmed"]}, undecided in {counts["undecided"]}, refuted in '
+            f'{counts["refuted"]}; of the {len(kept)} whose covariance promise is kept '
+            f'(ratio ≤ the factor), {below} have a collision fraction ≤ δ.')
+
+
 def collision_section(summary: Mapping[str, Any]) -> List[str]:
     """Return the section "Executed collisions" (empty for a problem without obstacles)."""
     rows = summary.get('collisions') or []
@@ -151,6 +171,9 @@ def collision_section(summary: Mapping[str, Any]) -> List[str]:
         return []
     lines = ['## Executed collisions', '', collision_intro(rows), '']
     lines += collision_table(rows)
+    target = collision_target_text(summary.get('promise') or [])
+    if target:
+        lines += ['', target]
     truth = [(pl['title'], pl['truth_collision_steps']) for pl in summary['plans']
              if pl.get('truth_collision_steps') is not None]
     if truth:
@@ -576,6 +599,10 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                   collision_intro(with_obstacles[0][1]['collisions']), '']
         for i, (name, s) in enumerate(with_obstacles):
             lines += collision_table(s['collisions'], scenario=name)[0 if i == 0 else 2:]
+        target = collision_target_text([r for _, s in with_obstacles
+                                        for r in s.get('promise') or []])
+        if target:
+            lines += ['', target]
     lines += ['', '## Numbers (EKF executions)', '',
               '| scenario | plan | status | planned Σ tr P⁺ | MC Σ tr MSE [95 % band] | ratio '
               '| mean NEES t=1..K | steps outside 99 % band | MC time [s] |',
