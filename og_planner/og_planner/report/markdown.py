@@ -125,7 +125,7 @@ def collision_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> Li
             f'{fmt(r["collision_fraction"], 3)} (t = {r["collision_step"]})'
             f'{_interval(r["collision_interval"], 3)} | {fmt(r["collision_probability"])} | '
             f'{"**" + verdict + "**" if verdict == "refuted" else verdict} | '
-            f'{_fraction(r["runs_with_collision"])} |')
+            f'{100 * float(r["runs_with_collision"]):.3g} % |')
     return lines
 
 
