@@ -123,9 +123,9 @@ def test_problem_obstacle_fields_round_trip_and_validation():
     assert "obstacles" not in base.to_dict()  # old outputs unchanged
     assert base.obstacle_map().empty
     d = base.to_dict()
-    d.update(obstacles=[{"type": "disc", "center": [-0.5, 1.0], "radius": 0.2},
+    d.update(obstacles=[{"type": "disc", "center": [-0.5, 1.0], "radius": 0.35},
                         {"type": "wall", "start": [-3.0, 3.0], "end": [3.0, 3.0],
-                         "thickness": 0.1}],
+                         "thickness": 0.7}],
              robot_radius=0.1, collision_probability=0.02)
     p = PlanningProblem.from_dict(d).validate()
     assert len(p.obstacles) == 2 and isinstance(p.obstacles[1], ConvexPolygon)
@@ -143,3 +143,16 @@ def test_problem_obstacle_fields_round_trip_and_validation():
         PlanningProblem.from_dict(dict(d, obstacles={"type": "disc"}))
     with pytest.raises(ProblemError, match="robot_radius"):
         PlanningProblem.from_dict(dict(d, robot_radius=-1.0)).validate()
+
+
+def test_widths_and_a_step_that_could_jump_a_wall_is_refused():
+    assert Disc([0.0, 0.0], 0.4).width == pytest.approx(0.8, rel=1e-12)
+    assert wall([0.0, 0.0], [3.0, 0.0], 0.1).width == pytest.approx(0.1, rel=1e-12)
+    assert ConvexPolygon(np.array([[0, 0], [2, 0], [0, 1.0]])).width == pytest.approx(
+        2.0 / np.sqrt(5.0), rel=1e-12)  # the height onto the longest side
+    d = load_scenario("paper_range").to_dict()  # control_bound 0.8, single integrator
+    d.update(obstacles=[{"type": "wall", "start": [0.0, 3.0], "end": [2.0, 3.0],
+                         "thickness": 0.1}], robot_radius=0.4)
+    PlanningProblem.from_dict(d).validate()  # a step of 0.8 m < 0.1 + 2 * 0.4
+    with pytest.raises(ProblemError, match=r"control_bound.*jump over obstacles\[0\]"):
+        PlanningProblem.from_dict(dict(d, robot_radius=0.3)).validate()  # 0.8 >= 0.7

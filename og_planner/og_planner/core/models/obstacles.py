@@ -109,6 +109,11 @@ class Disc:
         d = np.asarray(points, dtype=float) - self.center
         return np.hypot(d[..., 0], d[..., 1]) - self.radius
 
+    @property
+    def width(self) -> float:
+        """Smallest width ``2 rho`` (a step shorter than ``width + 2 r`` cannot cross the disc)."""
+        return 2.0 * self.radius
+
     def to_dict(self) -> Dict[str, Any]:
         """``{type: disc, center: [x, y], radius: rho}``."""
         return {"type": "disc", "center": self.center.tolist(), "radius": float(self.radius)}
@@ -193,6 +198,16 @@ class ConvexPolygon:
         margins = P @ self.normals.T - self.offsets  # (..., V), all < 0 inside
         depth = np.max(margins, axis=-1)
         return np.where(depth < 0.0, depth, outside)
+
+    @property
+    def width(self) -> float:
+        """Smallest width: ``min_j max_v (b_j - a_j . v)`` (a wall's thickness).
+
+        A straight step shorter than ``width + 2 r`` cannot pass through the polygon inflated
+        by the robot's radius ``r`` from one side to the other.
+        """
+        depth = self.offsets[:, None] - self.normals @ self.vertices.T  # (faces, vertices)
+        return float(np.min(np.max(depth, axis=1)))
 
     def to_dict(self) -> Dict[str, Any]:
         """``{type: polygon, vertices: [[x, y], ...]}`` (counter-clockwise)."""

@@ -490,7 +490,13 @@ class PlanningProblem:
         return self
 
     def _check_obstacles(self) -> None:
-        """Check that the start mean and the goal centre are clear of every obstacle."""
+        """Check that the start mean and the goal centre are clear of every obstacle.
+
+        And that no step can jump over an obstacle: the constraints and the Monte Carlo
+        judge the robot at the steps, so the largest step ``d_max`` must be shorter than
+        every obstacle's smallest width plus ``2 r`` (a straight step from clear to clear
+        through the inflated obstacle is at least that long).
+        """
         omap = self.obstacle_map()
         if omap.empty:
             return
@@ -502,6 +508,16 @@ class PlanningProblem:
                     name, point,
                     f"in collision with obstacles[{worst}] (signed distance "
                     f"{dist[worst]:.4g} m < robot_radius {omap.robot_radius:.4g} m)")
+        step = self.motion().max_step(self.control_bound)
+        for i, o in enumerate(omap.obstacles):
+            span = o.width + 2.0 * omap.robot_radius
+            if step >= span:
+                raise ProblemError.for_field(
+                    "control_bound", self.control_bound,
+                    f"one step can move {step:.4g} m, which can jump over obstacles[{i}] "
+                    f"(width {o.width:.4g} m + 2 robot_radius = {span:.4g} m): collisions "
+                    f"are judged at the steps, so lower control_bound (or the unicycle's dt) "
+                    f"or thicken the obstacle")
 
     def _check_landmark_ids(self) -> None:
         """One integer id per landmark, each in ``[0, MAX_LANDMARK_ID]``, all different."""
