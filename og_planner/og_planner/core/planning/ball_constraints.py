@@ -52,7 +52,7 @@ class BallConstraints:
         self._z: Optional[np.ndarray] = None  # the point of the last jac (for hess)
         self._sr1_z: Optional[np.ndarray] = None
         self._sr1_J: Optional[np.ndarray] = None
-        self._sr1_B = np.zeros((K * n_u, K * n_u))
+        self._sr1_B: Optional[np.ndarray] = None  # (obstacles only: N x N)
 
     def cons(self, z: np.ndarray) -> np.ndarray:
         """Return the constraints ``c(z)``, shape ``(K + 1 [+ K M],)`` (feasible: all ``>= 0``)."""
@@ -91,6 +91,8 @@ class BallConstraints:
             z, lo = np.array(self._z, dtype=float), lam[nb:]
             Hm = self.obstacles.hessian(z, lo)
             J = self.obstacles.jacobian(z)
+            if self._sr1_B is None:
+                self._sr1_B = np.zeros((z.size, z.size))
             if self._sr1_z is not None:  # SR1 on the rest of sum lam_i Hess g_i
                 s = z - self._sr1_z
                 y = (J - self._sr1_J).T @ lo - Hm @ s
