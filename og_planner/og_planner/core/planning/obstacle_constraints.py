@@ -168,10 +168,7 @@ class ObstacleConstraints:
             self._pe[k, :V] = np.roll(o.vertices, -1, axis=0) - o.vertices
             self._pe[k, V:] = 1.0  # padding: any non-zero edge (masked out)
         self._ee = (self._pe ** 2).sum(axis=2)
-        Ud = np.zeros((K, self.N, self.n_u))  # the control tangents: unit vectors
-        for t in range(K):
-            Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
-        self._Ud = Ud
+        self._Ud: Optional[np.ndarray] = None  # the control tangents (built on first use)
         self._Xd: Optional[np.ndarray] = None  # the rollout's tangents for A = B = I
         self._z: Optional[np.ndarray] = None
         self._jz: Optional[np.ndarray] = None
@@ -318,6 +315,10 @@ class ObstacleConstraints:
         """Return the tangents of ``p_t`` (K, N, 2) and ``S_t`` (K, N, 2, 2), ``t = 1..K``."""
         K, n, N = self.K, self.n, self.N
         A, B, G, ev = self.A, self.B, self.G, self.evolution
+        if self._Ud is None:  # unit vectors: O(K N) memory, as every tangent here
+            self._Ud = np.zeros((K, N, self.n_u))
+            for t in range(K):
+                self._Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
         Ud = self._Ud
         # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t (a constant sum for A = B = I)
         if self.identity:
