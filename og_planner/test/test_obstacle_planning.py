@@ -8,6 +8,7 @@ from og_planner.core.models.obstacles import Disc, wall
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.obstacle_constraints import ObstacleConstraints
 from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.plan_result import evaluate
 
 #: The door: the wall at x = 2 is open for y in (1.5, 2.5).
 WALLS = (wall([2.0, 0.0], [2.0, 1.5], 0.1), wall([2.0, 2.5], [2.0, 4.0], 0.1))
@@ -101,3 +102,13 @@ def test_obstacles_that_are_never_active_change_nothing(objective):
     np.testing.assert_allclose(b.controls, a.controls, atol=1e-6)
     assert a.collision_bound is None and "collision_bound" not in a.to_dict()
     assert b.obstacle_margin > 10.0
+
+
+def test_evaluate_names_a_violated_obstacle_constraint():
+    p = room(K=12)
+    assert evaluate(p, p.initial_guess()).success
+    corner = np.array([0.7, 0.8])
+    U = np.vstack([np.tile((corner - START) / 6, (6, 1)), np.tile((GOAL - corner) / 6, (6, 1))])
+    e = evaluate(p, U)
+    assert not e.success and "obstacle chance constraint: obstacles[0]" in e.message
+    assert e.constraint_violation > 0.1
