@@ -112,3 +112,5 @@ def test_evaluate_names_a_violated_obstacle_constraint():
     e = evaluate(p, U)
     assert not e.success and "obstacle chance constraint: obstacles[0]" in e.message
     assert e.constraint_violation > 0.1
+    assert e.obstacle_margin == pytest.approx(-e.constraint_violation)
+    assert e.collision_bound.max() > 0.5 and e.min_clearance < 0.0

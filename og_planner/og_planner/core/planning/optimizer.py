@@ -83,6 +83,7 @@ from og_planner.core.planning.plan_result import (
     PlanResult,
     _check_controls,
     _evaluate_into,
+    _obstacle_info,
 )
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.riccati import rollout
@@ -582,17 +583,3 @@ def _result(problem: PlanningProblem, funcs: PlanFunctions, settings: PlanSettin
         **obstacle_info,
     )
 
-
-def _obstacle_info(funcs: PlanFunctions, z: np.ndarray) -> Dict[str, Any]:
-    """Return the result's obstacle fields at ``z`` (empty without obstacles or if undefined)."""
-    oc = funcs.obstacles
-    if oc is None:
-        return {}
-    try:
-        g = oc.values(z)
-        return {"obstacle_margin": float(g.min()),
-                "collision_bound": oc.collision_bounds(z),
-                "min_clearance": float(oc.map.clearance(oc.X[1:, :2]).min()),
-                "collision_probability": oc.map.collision_probability}
-    except (ObservationSingularityError, np.linalg.LinAlgError, ValueError, ArithmeticError):
-        return {}

@@ -239,6 +239,21 @@ def _evaluate_into(problem: PlanningProblem, U: np.ndarray) -> Dict[str, Any]:
     }
 
 
+def _obstacle_info(funcs: PlanFunctions, z: np.ndarray) -> Dict[str, Any]:
+    """Return the result's obstacle fields at ``z`` (empty without obstacles or if undefined)."""
+    oc = funcs.obstacles
+    if oc is None:
+        return {}
+    try:
+        g = oc.values(z)
+        return {"obstacle_margin": float(g.min()),
+                "collision_bound": oc.collision_bounds(z),
+                "min_clearance": float(oc.map.clearance(oc.X[1:, :2]).min()),
+                "collision_probability": oc.map.collision_probability}
+    except (ObservationSingularityError, np.linalg.LinAlgError, ValueError, ArithmeticError):
+        return {}
+
+
 def violated_constraints(problem: PlanningProblem, controls: np.ndarray, c: np.ndarray,
                          tol: float = FEASIBILITY_TOL) -> List[str]:
     """Name the constraints of Problem 3 that ``controls`` violate (empty: feasible).
@@ -342,4 +357,5 @@ def evaluate(problem: PlanningProblem, controls: Any) -> Evaluation:
         measures=q["measures"],
         tlqg_cost=q["tlqg_cost"],
         constraint_violation=float(max(0.0, -c.min())),
+        **_obstacle_info(funcs, U.reshape(-1)),
     )
