@@ -9,12 +9,16 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={'og_planner.core.models': ['scenario_files/*.yaml']},
+    package_data={'og_planner.core.models': ['scenario_files/*.yaml',
+                                            'scenario_library/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # the scenario library (issue 18), also package data of og_planner.core.models
+        ('share/' + package_name + '/scenarios',
+         glob('og_planner/core/models/scenario_library/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -26,6 +30,7 @@ setup(
     entry_points={
         'console_scripts': [
             'og-plan = og_planner.plan_cli:main',
+            'og-scenarios = og_planner.scenarios_cli:main',
             'og-demo = og_planner.demo.cli:main',
             'og-report = og_planner.report.cli:main',
             'og-report-all = og_planner.report.cli:main_all',

@@ -33,6 +33,7 @@ NODE_SIDE = {
     'report': {'ros', 'bag', 'cli_errors', 'plan_cli'},
     'demo': {'ros', 'bag', 'report'},
     'plan_cli': {'cli_errors'},
+    'scenarios_cli': {'cli_errors'},
     'cli_errors': set(),
 }
 

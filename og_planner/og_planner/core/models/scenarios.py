@@ -17,20 +17,24 @@ Common data of the paper's scenarios (:data:`PAPER_SCENARIOS`): single integrato
 ``x_g = (-1, 2.25)``, ``x_hat_0 = (-1.5, -0.5)``, ``W = 0`` and the initial
 three-segment path through ``(-1.5,-0.5), (-1.4,0.21), (-1.1,1.369), (-1,2.25)``
 walked in 2, 3, 2 steps.
+
+:func:`load_scenario` also loads the problems of the scenario library
+(:mod:`~og_planner.core.models.scenario_library`: rooms, corridors, beacon lines and fields,
+long horizons, diff-drive; ``og-scenarios list``) by name, and problem files by path.
 """
 
 from __future__ import annotations
 
-import json
 import os
 from importlib import resources
-from typing import Any, List, Mapping, Union
+from typing import List, Union
 
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.problem_text import problem_from_text
+from og_planner.core.models.scenario_library import LIBRARY, load_library_problem
 
-__all__ = ["SCENARIOS", "PAPER_SCENARIOS", "load_scenario", "list_scenarios", "load_problem_file",
-           "problem_from_text"]
+__all__ = ["SCENARIOS", "PAPER_SCENARIOS", "load_scenario", "list_scenarios", "load_problem_file"]
 
 #: The paper's three scenarios (Section V): the report's paper claims are about these.
 PAPER_SCENARIOS = ("paper_range_squared", "paper_range", "paper_range_low_noise")
@@ -44,46 +48,6 @@ _DATA_DIR = "scenario_files"
 def list_scenarios() -> List[str]:
     """Names of the bundled scenarios (:data:`SCENARIOS`)."""
     return list(SCENARIOS)
-
-
-def problem_from_text(text: str, source: str = "<text>") -> PlanningProblem:
-    """Parse a YAML (or JSON, a YAML subset) problem description.
-
-    Parameters
-    ----------
-    text : str
-    source : str, optional
-        Name used in error messages.
-
-    Returns
-    -------
-    PlanningProblem
-        Not yet validated (call :meth:`PlanningProblem.validate`).
-
-    Raises
-    ------
-    ProblemError
-        Unparsable text or bad fields.
-    """
-    data: Any
-    try:
-        import yaml  # optional dependency, only needed here
-
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            msg = " ".join(str(exc).split())
-            raise ProblemError.for_field("problem_file", source,
-                                         f"not valid YAML/JSON: {msg}") from None
-    except ImportError:  # pragma: no cover - PyYAML is a declared dependency
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ProblemError.for_field("problem_file", source, f"not valid JSON: {exc}") from None
-    if not isinstance(data, Mapping):
-        raise ProblemError.for_field("problem_file", source,
-                                     "top level must be a mapping of fields")
-    return PlanningProblem.from_dict(data)
 
 
 def load_problem_file(path: Union[str, os.PathLike]) -> PlanningProblem:
@@ -104,18 +68,20 @@ def load_problem_file(path: Union[str, os.PathLike]) -> PlanningProblem:
 
 
 def load_scenario(name_or_path: Union[str, os.PathLike] = "paper_range_squared") -> PlanningProblem:
-    """Load a bundled scenario by name, or a problem file by path.
+    """Load a bundled scenario or a library problem by name, or a problem file by path.
 
     Parameters
     ----------
     name_or_path : str or path-like
-        One of :data:`SCENARIOS`, or a path to a YAML/JSON problem file.
+        One of :data:`SCENARIOS`, one of the scenario library's problems
+        (:data:`~og_planner.core.models.scenario_library.LIBRARY`), or a path to a YAML/JSON
+        problem file.
 
     Returns
     -------
     PlanningProblem
         Validated; bundled scenarios carry ``initial_controls`` = the paper's
-        three-segment initial path.
+        three-segment initial path, library problems their feasible initial path.
 
     Raises
     ------
@@ -127,10 +93,13 @@ def load_scenario(name_or_path: Union[str, os.PathLike] = "paper_range_squared")
         text = (resources.files(__package__) / _DATA_DIR / f"{key}.yaml").read_text(
             encoding="utf-8")
         problem = problem_from_text(text, source=f"{key}.yaml")
+    elif key in LIBRARY:
+        return load_library_problem(key)
     elif os.path.isfile(key):
         problem = load_problem_file(key)
     else:
         raise ProblemError.for_field(
-            "scenario", key, f"neither a bundled scenario {SCENARIOS} nor an existing file"
+            "scenario", key, f"neither a bundled scenario {SCENARIOS}, nor one of the "
+            f"{len(LIBRARY)} library problems (og-scenarios list), nor an existing file"
         )
     return problem.validate()
