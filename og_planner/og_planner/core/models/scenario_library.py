@@ -92,7 +92,7 @@ LIBRARY = (
     "beacon_field_generated_seed11",
     # long horizons
     "long_horizon_tour_200",
-    "long_horizon_rooms_240",
+    "long_horizon_zigzag_250",
     "long_horizon_line_300",
     "long_horizon_far_500",
     # diff-drive
