@@ -10,10 +10,11 @@ too). Standard library only (no ROS, no planning core), so importing it costs no
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Optional, Tuple, Type
 
-__all__ = ['OneLineParser', 'fail', 'one_line']
+__all__ = ['OneLineParser', 'fail', 'one_line', 'write_stdout']
 
 
 def one_line(exc: BaseException) -> str:
@@ -48,6 +49,22 @@ def fail(prog: str, exc: BaseException, expected: Tuple[Type[BaseException], ...
     else:
         print(f'{prog}: {context}: {type(exc).__name__}: {one_line(exc)}', file=sys.stderr)
     return 1
+
+
+def write_stdout(text: str) -> None:
+    """Write ``text`` to stdout and flush; a closed pipe (``| head``) ends the output quietly.
+
+    After a :class:`BrokenPipeError` stdout is pointed at ``os.devnull`` so that the
+    interpreter's final flush does not fail again.
+    """
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        try:
+            sys.stdout = open(os.devnull, 'w')
+        except OSError:  # pragma: no cover
+            pass
 
 
 class OneLineParser(argparse.ArgumentParser):

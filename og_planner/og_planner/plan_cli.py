@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from og_planner.cli_errors import OneLineParser
+from og_planner.cli_errors import OneLineParser, write_stdout
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.planning.gramian import DEFAULT_MEASURE, MEASURES, check_measure
 from og_planner.core.planning.objectives import GRAMIAN_OBJECTIVES, OBJECTIVES, check_objective
@@ -144,18 +143,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         sys.stderr.write(f"og-plan: error: {type(exc).__name__}: {' '.join(str(exc).split())}\n")
         return 2
     name = problem.name or str(args.problem)
-    try:
-        if args.json:
-            doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
-            print(json.dumps(doc, allow_nan=False, default=_json_default))
-        else:
-            print(_fmt_table(name, rows))
-        sys.stdout.flush()
-    except BrokenPipeError:  # e.g. piped into `head`
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:  # pragma: no cover
-            pass
+    if args.json:
+        doc = {"problem": name, "definition": problem.to_dict(), "results": rows}
+        write_stdout(json.dumps(doc, allow_nan=False, default=_json_default) + "\n")
+    else:
+        write_stdout(_fmt_table(name, rows) + "\n")
     return 0 if ok else 1
 
 

@@ -27,7 +27,7 @@ import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-from og_planner.cli_errors import OneLineParser, fail, one_line
+from og_planner.cli_errors import OneLineParser, fail, one_line, write_stdout
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenario_library import (
@@ -217,14 +217,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         except OSError as exc:
             return fail(PROG, exc, context=f"writing {args.output}")
         return 0
-    try:
-        sys.stdout.write(out)
-        sys.stdout.flush()
-    except BrokenPipeError:  # e.g. piped into `head`
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:  # pragma: no cover
-            pass
+    write_stdout(out)
     return 0
 
 
