@@ -13,7 +13,7 @@ Examples
     og-scenarios show room_two_rooms --json       # the parsed problem as JSON
     og-scenarios generate --kind room --seed 3 --output room3.yaml
     og-scenarios generate --kind corridor --seed 1 --option legs=3 --option width=1.1
-    og-scenarios plot corridor_u_turn --output u.png
+    og-scenarios plot corridor_u_turn --output u.png --plan   # with the T-LQG plan
 
 Exit codes: 0 success, 2 bad input (an unknown name, kind or option, a bad option value;
 one line on stderr, no traceback), 1 a file could not be written.
@@ -26,6 +26,8 @@ import json
 import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
 
 from og_planner.cli_errors import OneLineParser, fail, one_line, write_stdout
 from og_planner.core.models.errors import ProblemError
@@ -68,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="draw a problem: walls, beacons, start, goal, path")
     plot.add_argument("name", help="a library problem, a bundled scenario or a problem file")
     plot.add_argument("--output", required=True, help="image file (PNG, SVG, PDF)")
+    plot.add_argument("--plan", action="store_true",
+                      help="also plan with T-LQG and draw the planned mean path")
     return p
 
 
@@ -123,8 +127,16 @@ def _list_rows(kind: Optional[str]) -> List[str]:
     return [f"{n:<{width}}  {library_kind(n):<12}  {library_description(n)}" for n in names]
 
 
-def plot_problem(problem: PlanningProblem, title: str = ""):
+def plot_problem(problem: PlanningProblem, title: str = "", planned: Optional[Any] = None):
     """Draw the problem: obstacles, beacons, start, goal disc and the initial path.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    title : str, optional
+        Default the problem's name.
+    planned : array_like, shape (K + 1, n_x), optional
+        A planned mean path to draw too.
 
     Returns
     -------
@@ -147,6 +159,9 @@ def plot_problem(problem: PlanningProblem, title: str = ""):
             ax.add_patch(Polygon(o.vertices, closed=True, color="0.35"))
     path = initial_path_positions(problem, samples_per_step=1)
     ax.plot(path[:, 0], path[:, 1], ".-", color="tab:blue", ms=3, lw=1, label="initial path")
+    if planned is not None:
+        xs = np.asarray(planned, dtype=float)
+        ax.plot(xs[:, 0], xs[:, 1], ".-", color="tab:purple", ms=3, lw=1, label="T-LQG plan")
     if problem.robot_radius > 0:
         ax.add_patch(Circle(problem.start_mean[:2], problem.robot_radius, fill=False,
                             color="tab:green", lw=1))
@@ -161,7 +176,7 @@ def plot_problem(problem: PlanningProblem, title: str = ""):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title or problem.name, fontsize=10)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     return fig
 
@@ -201,10 +216,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                    _generated_description(args.kind, args.seed, problem))
         else:  # plot
             problem = load_scenario(args.name)
+            planned = None
+            if args.plan:
+                from og_planner.core.planning.optimizer import PlanSettings, plan
+
+                planned = plan(problem, PlanSettings("tlqg")).states
             fig = plot_problem(problem, f"{args.name}" + (f" ({library_kind(args.name)})"
-                                                          if args.name in LIBRARY else ""))
+                                                          if args.name in LIBRARY else ""),
+                               planned)
             try:
-                fig.savefig(args.output, dpi=110)
+                fig.savefig(args.output, dpi=110, bbox_inches="tight")
             except (OSError, ValueError) as exc:
                 return fail(PROG, exc, context=f"writing {args.output}")
             return 0

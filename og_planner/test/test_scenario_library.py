@@ -312,6 +312,7 @@ def test_cli_plot(tmp_path):
     assert scenarios_cli.main(["plot", "diff_drive_pillars_range_bearing",
                                "--output", str(out)]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert scenarios_cli.main(["plot", "room_one_door", "--plan", "--output", str(out)]) == 0
     assert scenarios_cli.main(["plot", "room_two_rooms", "--output",
                                str(tmp_path / "no" / "dir.png")]) == 1
 
@@ -320,3 +321,17 @@ def test_setup_installs_the_library_to_share():
     setup = (Path(__file__).resolve().parents[1] / "setup.py").read_text()
     assert "'/scenarios'" in setup and "scenario_library/*.yaml" in setup
     assert "og-scenarios = og_planner.scenarios_cli:main" in setup
+
+
+def test_docs_table_matches_the_library():
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "SCENARIOS.md").read_text()
+    rows = {cells[1].strip("` "): cells for cells in
+            (line.split("|") for line in doc.splitlines() if line.startswith("| `"))
+            if cells[1].strip("` ") in LIBRARY}
+    assert sorted(rows) == sorted(LIBRARY)
+    for name, cells in rows.items():
+        p = load_library_problem(name)
+        assert cells[2].strip() == library_kind(name), name
+        assert cells[4].strip() == p.observation_model, name
+        assert int(cells[5]) == p.horizon and int(cells[6]) == p.landmarks.shape[0], name
+        assert ("unicycle" in cells[3]) == (p.motion_model == "unicycle"), name
