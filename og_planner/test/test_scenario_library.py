@@ -10,6 +10,7 @@ deterministic in its seed and gives valid problems for 20 seeds of every kind.
 
 import functools
 import json
+import re
 import time
 from importlib import resources
 from pathlib import Path
@@ -335,3 +336,22 @@ def test_docs_table_matches_the_library():
         assert cells[4].strip() == p.observation_model, name
         assert int(cells[5]) == p.horizon and int(cells[6]) == p.landmarks.shape[0], name
         assert ("unicycle" in cells[3]) == (p.motion_model == "unicycle"), name
+
+
+_TURN_DRIVE = re.compile(
+    r"# Turn-drive initial path \(scenario_library.turn_drive_controls\): from (\[[^\]]*\])\n"
+    r"# through (.*?); speed ([0-9.]+) m/s, turn rate ([0-9.]+) rad/s")
+
+
+@pytest.mark.parametrize("name", [n for n in LIBRARY if n.startswith("diff_drive_")
+                                  and n not in GENERATED])
+def test_diff_drive_files_hold_the_turn_drive_path_their_comment_names(name):
+    found = _TURN_DRIVE.search(library_text(name))
+    assert found, name
+    pose = json.loads(found.group(1))
+    waypoints = json.loads("[" + found.group(2).replace("\n#", "") + "]")
+    problem = load_library_problem(name)
+    U = turn_drive_controls(pose, waypoints, problem.motion().dt, float(found.group(3)),
+                            float(found.group(4)))
+    np.testing.assert_allclose(problem.start_mean, pose, atol=1e-12)
+    np.testing.assert_allclose(problem.initial_controls, U, atol=1e-12)
