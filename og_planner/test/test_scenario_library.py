@@ -36,6 +36,7 @@ from og_planner.core.models.scenario_library import (
     library_kind,
     library_text,
     load_library_problem,
+    thinnest_obstacle,
     turn_drive_controls,
 )
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
@@ -68,6 +69,9 @@ def _check_feasible(problem, clearance):
     assert np.max(np.hypot(U[:, 0], U[:, 1])) <= 0.8 * problem.control_bound
     X = problem.motion().rollout(problem.start_mean, U)
     assert np.hypot(*(X[-1, :2] - problem.goal)) <= 0.5 * problem.goal_radius
+    # no step can carry the robot over an obstacle between two steps (the constraints hold
+    # at the steps only)
+    assert problem.motion().max_step(problem.control_bound) < thinnest_obstacle(problem)
     pts = _path_points(problem, U)
     gaps = pts[:, None, :] - problem.landmarks[None]
     assert np.min(np.hypot(gaps[..., 0], gaps[..., 1])) >= MIN_BEACON_DISTANCE - 1e-9
@@ -243,6 +247,16 @@ def test_turn_drive_controls_reach_every_waypoint():
     np.testing.assert_allclose(X[-1, :2], wps[-1], atol=1e-12)
     visited = [np.min(np.hypot(*(X[:, :2] - w).T)) for w in wps]
     np.testing.assert_allclose(visited, 0.0, atol=1e-12)
+
+
+def test_thinnest_obstacle():
+    problem = load_library_problem("beacon_field_pillars")  # discs of radius 0.25, r 0.15
+    assert thinnest_obstacle(problem) == pytest.approx(0.5 + 0.3)
+    rooms = load_library_problem("room_two_rooms")  # walls 0.1 m thick
+    assert thinnest_obstacle(rooms) == pytest.approx(0.1 + 0.3)
+    assert thinnest_obstacle(load_library_problem("beacon_line_two")) == np.inf
+    with pytest.raises(ProblemError, match="attempts"):  # one step of 1.3 m over 0.4 m walls
+        generate("room", 0, rooms=1, horizon=4)
 
 
 def test_clearance_check_sees_a_path_through_a_wall():

@@ -52,6 +52,7 @@ __all__ = [
     "turn_drive_controls",
     "initial_path_clearance",
     "initial_path_positions",
+    "thinnest_obstacle",
     "MIN_PATH_CLEARANCE",
     "MIN_BEACON_DISTANCE",
 ]
@@ -243,6 +244,25 @@ def initial_path_positions(problem: PlanningProblem, controls: Optional[Any] = N
     return np.concatenate([inner.reshape(-1, 2), X[-1:]], axis=0)
 
 
+def thinnest_obstacle(problem: PlanningProblem) -> float:
+    """Return the smallest width of an obstacle plus the robot's diameter [m] (``inf``: none).
+
+    A polygon's width is its smallest extent across a face (the largest distance of a vertex
+    from the face's line, minimized over the faces); a disc's its diameter. The chance
+    constraints hold at the steps ``t = 1..K`` only: a step longer than this could carry the
+    robot over an obstacle between two steps, so every library and generated problem keeps
+    ``motion.max_step(r_u)`` below it (no wall jumping).
+    """
+    widths = []
+    for o in problem.obstacles:
+        if isinstance(o, Disc):
+            widths.append(2.0 * o.radius)
+        else:
+            depth = o.offsets[None, :] - o.vertices @ o.normals.T  # (V, F), >= 0
+            widths.append(float(np.min(np.max(depth, axis=0))))
+    return min(widths) + 2.0 * problem.robot_radius if widths else math.inf
+
+
 def initial_path_clearance(problem: PlanningProblem, controls: Optional[Any] = None) -> float:
     """Return the smallest obstacle clearance along the initial path.
 
@@ -319,7 +339,9 @@ def generate(kind: str, seed: int, **options: Any) -> PlanningProblem:
         Validated; the start and goal clear of every obstacle by at least
         :data:`MIN_PATH_CLEARANCE` beyond the robot radius, the initial path too
         (:func:`initial_path_clearance`), the path at least :data:`MIN_BEACON_DISTANCE`
-        from every beacon, its controls within ``0.75 r_u``, its end in the goal disc.
+        from every beacon, its controls within ``0.75 r_u``, its end in the goal disc, and a
+        step shorter than the thinnest obstacle plus the robot's diameter
+        (:func:`thinnest_obstacle`).
 
     Raises
     ------
@@ -666,6 +688,8 @@ def _check_generated(problem: PlanningProblem) -> None:
     if float(np.min(np.hypot(gaps[..., 0], gaps[..., 1]))) < MIN_BEACON_DISTANCE:
         raise _RetryError("initial path too close to a beacon")
     omap = problem.obstacle_map()
+    if problem.motion().max_step(problem.control_bound) >= thinnest_obstacle(problem):
+        raise _RetryError("a step could jump over an obstacle")
     if not omap.empty:
         ends = np.array([problem.start_mean[:2], problem.goal])
         if np.min(omap.clearance(ends)) < MIN_PATH_CLEARANCE:
