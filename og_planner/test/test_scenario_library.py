@@ -223,6 +223,10 @@ def test_generator_options():
     ("room", 0, {"rooms": 4}, "rooms"),
     ("corridor", 0, {"width": "wide"}, "width"),
     ("beacon_field", 0, {"density": "medium"}, "density"),
+    ("beacon_line", 0, {"cross": "maybe"}, "cross"),
+    ("diff_drive", 0, {"dt": 0.5}, "dt"),
+    ("beacon_field", 0, {"robot_radius": "big"}, "robot_radius"),
+    ("diff_drive", 0, {"horizon": 30}, "horizon"),
     ("room", 0, {"observation": "sonar"}, "observation"),
     ("room", 0, {"motion": "legged"}, "motion"),
 ])

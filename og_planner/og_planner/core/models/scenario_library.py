@@ -495,7 +495,9 @@ def _corridor_layout(rng: np.random.Generator, options: Dict[str, Any]):
 def _beacon_line_layout(rng: np.random.Generator, options: Dict[str, Any]):
     """Draw beacons on a line; a straight path beside it (or across it, option ``cross``)."""
     L = _beacon_count(rng, options, 2, 4)
-    cross = bool(_option(options, "cross", lambda: bool(rng.random() < 0.5)))
+    cross = _option(options, "cross", lambda: bool(rng.random() < 0.5))
+    if not isinstance(cross, (bool, np.bool_)):
+        raise ProblemError.for_field("cross", cross, "must be true or false")
     phi = rng.uniform(0.0, math.pi)
     along, normal = np.array([math.cos(phi), math.sin(phi)]), np.array([-math.sin(phi),
                                                                           math.cos(phi)])
@@ -550,7 +552,7 @@ def _beacon_field_layout(rng: np.random.Generator, options: Dict[str, Any]):
     start = rng.uniform(0.0, 0.2 * size, size=2)
     goal = rng.uniform(0.8 * size, size, size=2)
     path = np.array([start, goal])
-    radius = _option(options, "robot_radius", lambda: 0.15)
+    radius = _float_option(options, "robot_radius", 0.0, 1.0, lambda: 0.15)
     count = _int_option(options, "pillars", 0, 20, lambda: int(rng.integers(0, 4)))
     discs = _pillars(rng, count, np.zeros(2), np.full(2, size), path, radius,
                      MIN_PATH_CLEARANCE + 0.3)
@@ -572,7 +574,7 @@ def _diff_drive_layout(rng: np.random.Generator, options: Dict[str, Any]):
     """Draw a unicycle among beacons, pillars on the straight line: it must go around them."""
     dt = _float_option(options, "dt", 0.05, 0.2, lambda: _choice(rng, (0.1, 0.2)))
     count = _int_option(options, "pillars", 0, 3, lambda: int(rng.integers(1, 3)))
-    radius = _option(options, "robot_radius", lambda: 0.2)
+    radius = _float_option(options, "robot_radius", 0.0, 1.0, lambda: 0.2)
     start, goal = np.array([0.0, 0.0]), np.array([rng.uniform(3.0, 4.5), rng.uniform(-1.0, 1.0)])
     direction = (goal - start) / np.hypot(*(goal - start))
     side = np.array([-direction[1], direction[0]])
@@ -645,6 +647,10 @@ def _assemble(kind: str, seed: int, rng: np.random.Generator, draft: _Draft, mot
     if observation == "range_bearing":
         d["bearing_noise"] = 0.003
     if unicycle:
+        if "horizon" in options:
+            raise ProblemError.for_field("horizon", options["horizon"],
+                                         "the unicycle's K follows from its turn-drive path; "
+                                         "give horizon for the single integrator only")
         speed = float(lengths.sum()) / (dt * 30.0)
         speed = min(max(speed, 0.4), 2.0)
         turn = 1.5
