@@ -12,7 +12,7 @@ start_mean: [-0.4, -1.0]
 goal: [3.0, 2.4]
 goal_radius: 0.1
 control_bound: 0.33
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [0.0, 0.0]
   - [1.2, 0.0]

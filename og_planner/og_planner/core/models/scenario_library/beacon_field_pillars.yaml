@@ -13,7 +13,7 @@ start_mean: [0.0, 0.0]
 goal: [6.0, 0.0]
 goal_radius: 0.1
 control_bound: 0.31
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [0.5, 1.5]
   - [3.0, 1.8]

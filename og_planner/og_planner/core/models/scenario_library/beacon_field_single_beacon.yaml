@@ -12,7 +12,7 @@ start_mean: [0.0, 0.0]
 goal: [3.0, 0.0]
 goal_radius: 0.1
 control_bound: 0.3
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [1.5, 1.0]
 landmark_ids: [0]

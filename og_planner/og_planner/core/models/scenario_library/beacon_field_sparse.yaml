@@ -12,7 +12,7 @@ start_mean: [0.5, 0.5]
 goal: [7.5, 7.0]
 goal_radius: 0.1
 control_bound: 0.33
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [1.0, 6.0]
   - [7.0, 1.0]

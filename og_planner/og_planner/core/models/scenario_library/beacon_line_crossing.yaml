@@ -13,7 +13,7 @@ start_mean: [-2.0, -0.6]
 goal: [2.0, 1.4]
 goal_radius: 0.1
 control_bound: 0.26
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [0.0, -1.5]
   - [0.0, 0.0]

@@ -12,7 +12,7 @@ start_mean: [3.0, 0.0]
 goal: [0.0, 2.5]
 goal_radius: 0.1
 control_bound: 0.27
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [0.0, 0.0]
   - [1.0, 1.0]

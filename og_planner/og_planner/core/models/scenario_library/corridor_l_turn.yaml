@@ -13,7 +13,7 @@ start_mean: [0.3, 0.0]
 goal: [4.0, 2.7]
 goal_radius: 0.1
 control_bound: 0.3
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [2.0, 1.5]
   - [5.5, 1.0]

@@ -14,7 +14,7 @@ start_mean: [0.3, 0.0]
 goal: [5.7, 0.0]
 goal_radius: 0.1
 control_bound: 0.3
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [-0.5, 0.0]
   - [6.5, 0.0]

@@ -14,7 +14,7 @@ start_mean: [0.3, 0.0]
 goal: [0.3, 2.6]
 goal_radius: 0.1
 control_bound: 0.35
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [-0.5, 1.3]
   - [2.0, 1.3]

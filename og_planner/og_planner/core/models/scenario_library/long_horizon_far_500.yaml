@@ -12,7 +12,7 @@ start_mean: [0.0, 0.0]
 goal: [10.0, 0.0]
 goal_radius: 0.1
 control_bound: 0.03
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [5.0, 2.0]
 landmark_ids: [0]

@@ -15,7 +15,7 @@ start_mean: [0.0, 0.0]
 goal: [5.0, 0.0]
 goal_radius: 0.1
 control_bound: 0.07
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [1.0, 3.0]
   - [4.0, -1.0]

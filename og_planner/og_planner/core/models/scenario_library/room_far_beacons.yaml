@@ -13,7 +13,7 @@ start_mean: [0.6, 0.6]
 goal: [4.2, 2.5]
 goal_radius: 0.1
 control_bound: 0.27
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [7.0, 0.0]
   - [6.5, 4.0]

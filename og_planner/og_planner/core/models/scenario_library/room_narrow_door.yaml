@@ -14,7 +14,7 @@ start_mean: [1.0, 2.2]
 goal: [4.6, 1.8]
 goal_radius: 0.1
 control_bound: 0.25
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [3.5, 0.4]
   - [3.5, 2.6]

@@ -14,7 +14,7 @@ start_mean: [0.8, 2.3]
 goal: [4.5, 1.0]
 goal_radius: 0.1
 control_bound: 0.25
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [1.0, 0.5]
   - [2.0, 2.8]

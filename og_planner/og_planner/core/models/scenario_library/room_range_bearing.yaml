@@ -12,7 +12,7 @@ start_mean: [0.6, 0.6]
 goal: [1.8, 3.6]
 goal_radius: 0.1
 control_bound: 0.24
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.01, 0.0], [0.0, 0.01]]    # 0.01, not the library's 0.001: T-LQG converges in 49, not 174, iterations
 landmarks:
   - [2.2, 0.4]
   - [0.3, 3.3]

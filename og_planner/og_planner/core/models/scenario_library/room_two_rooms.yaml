@@ -12,7 +12,7 @@ start_mean: [0.8, 0.8]
 goal: [7.0, 1.8]
 goal_radius: 0.1
 control_bound: 0.3
-control_weight: [[0.01, 0.0], [0.0, 0.01]]
+control_weight: [[0.001, 0.0], [0.0, 0.001]]
 landmarks:
   - [1.5, 2.7]
   - [4.5, 0.3]
