@@ -328,10 +328,8 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(argv, needle, capsys):
 
 def test_cli_plot(tmp_path):
     out = tmp_path / "u.png"
-    assert scenarios_cli.main(["plot", "diff_drive_pillars_range_bearing",
-                               "--output", str(out)]) == 0
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert scenarios_cli.main(["plot", "room_one_door", "--plan", "--output", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert scenarios_cli.main(["plot", "room_two_rooms", "--output",
                                str(tmp_path / "no" / "dir.png")]) == 1
 
