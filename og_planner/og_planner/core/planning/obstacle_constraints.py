@@ -168,10 +168,8 @@ class ObstacleConstraints:
             self._pe[k, :V] = np.roll(o.vertices, -1, axis=0) - o.vertices
             self._pe[k, V:] = 1.0  # padding: any non-zero edge (masked out)
         self._ee = (self._pe ** 2).sum(axis=2)
-        Ud = np.zeros((K, self.N, self.n_u))  # the control tangents: unit vectors
-        for t in range(K):
-            Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
-        self._Ud = Ud
+        self._Ud: Optional[np.ndarray] = None  # the control tangents (built on first use)
+        self._Xd: Optional[np.ndarray] = None  # the rollout's tangents for A = B = I
         self._z: Optional[np.ndarray] = None
         self._jz: Optional[np.ndarray] = None
         self.n_evals = 0
@@ -317,11 +315,20 @@ class ObstacleConstraints:
         """Return the tangents of ``p_t`` (K, N, 2) and ``S_t`` (K, N, 2, 2), ``t = 1..K``."""
         K, n, N = self.K, self.n, self.N
         A, B, G, ev = self.A, self.B, self.G, self.evolution
+        if self._Ud is None:  # unit vectors: O(K N) memory, as every tangent here
+            self._Ud = np.zeros((K, N, self.n_u))
+            for t in range(K):
+                self._Ud[t, t * self.n_u: (t + 1) * self.n_u] = np.eye(self.n_u)
         Ud = self._Ud
-        # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t
-        Xd = np.zeros((K + 1, N, n))
-        for t in range(K):
-            Xd[t + 1] = Xd[t] @ A[t].T + Ud[t] @ B[t].T
+        # the rollout: xdot_{t+1} = A_t xdot_t + B_t udot_t (a constant sum for A = B = I)
+        if self.identity:
+            if self._Xd is None:
+                self._Xd = np.concatenate((np.zeros((1, N, n)), np.cumsum(Ud, axis=0)))
+            Xd = self._Xd
+        else:
+            Xd = np.zeros((K + 1, N, n))
+            for t in range(K):
+                Xd[t + 1] = Xd[t] @ A[t].T + Ud[t] @ B[t].T
         # the information J_t = H^T R^-1 H at x^p_t and its tangents
         Hp, Hess, R, dR = self.obs.derivatives(self.X[1:])
         H = information_rows(self.obs, Hp, n)  # (K, n_z, m)
@@ -419,11 +426,10 @@ class ObstacleConstraints:
         in ``p``, its Hessian zero) through the rollout's first derivatives (exact for the
         single integrator, whose rollout is linear).  What is left out: every second
         derivative through the spread ``S_t`` (the ``kappa sqrt(.)`` terms, including their
-        dependence on ``n``) and
-        the rollout's own curvature (the unicycle).  The interior point uses this Hessian
-        for the dense Newton system; the left-out terms are small against the objective's
-        Hessian (``kappa sqrt(S)`` is a few centimetres) and the line search is on the true
-        values.
+        dependence on ``n``) and the rollout's own curvature (the unicycle).  The interior
+        point adds a symmetric-rank-one estimate of the left-out part
+        (:meth:`~og_planner.core.planning.ball_constraints.BallConstraints.hess`); its line
+        search is on the true values.
 
         Parameters
         ----------
