@@ -214,6 +214,11 @@ def test_generator_options():
     assert generate("long_horizon", 0, horizon=500).horizon == 500
     assert generate("diff_drive", 0, dt=0.05).motion().dt == pytest.approx(0.05)
     assert "rooms" in generator_options("room") and "rooms" not in generator_options("corridor")
+    for seed in range(5):  # the unicycle through rooms and corridors, every observation
+        for kind in ("room", "corridor"):
+            for obs in ("range", "range_squared", "range_bearing"):
+                _check_feasible(generate(kind, seed, motion="unicycle", observation=obs),
+                                MIN_PATH_CLEARANCE - 1e-9)
 
 
 @pytest.mark.parametrize("kind, seed, options, field", [

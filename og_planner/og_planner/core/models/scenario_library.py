@@ -671,7 +671,8 @@ def _assemble(kind: str, seed: int, rng: np.random.Generator, draft: _Draft, mot
         bound = round(float(np.max(np.hypot(*U.T))) / _BOUND_USE + 0.005, 2)
         d.update(motion_model="single_integrator", motion_params={},
                  start_mean=wps[0].tolist(), initial_covariance=(sigma0 ** 2 * np.eye(2)).tolist(),
-                 process_noise=(q * np.eye(2)).tolist(), control_weight=(0.001 * np.eye(2)).tolist(),
+                 process_noise=(q * np.eye(2)).tolist(),
+                 control_weight=(0.001 * np.eye(2)).tolist(),
                  horizon=int(U.shape[0]), control_bound=bound, initial_controls=U.tolist())
     if draft.obstacles:
         d.update(obstacles=list(draft.obstacles), robot_radius=radius,
