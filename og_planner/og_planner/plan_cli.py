@@ -51,8 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
         "problem",
         nargs="?",
         default="paper_range_squared",
-        help=f"scenario name {SCENARIOS} or path to a YAML/JSON problem"
-        " (default paper_range_squared)",
+        help=f"scenario name {SCENARIOS}, a scenario-library name (og-scenarios list) or"
+        " path to a YAML/JSON problem (default paper_range_squared)",
     )
     p.add_argument("--objective", nargs="+", default=["tlqg"], metavar="OBJ",
                    help=f"objectives to solve, from {OBJECTIVES} (default tlqg)")
