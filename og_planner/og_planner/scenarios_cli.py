@@ -1,0 +1,246 @@
+"""``og-scenarios``: list, show, generate and plot the problems of the scenario library.
+
+The library (:mod:`og_planner.core.models.scenario_library`) ships named problem files
+(rooms with doors, corridors, beacon lines and fields, long horizons, diff-drive) and a
+seeded generator; no ROS needed.
+
+Examples
+--------
+::
+
+    og-scenarios list                             # name, kind, one-line description
+    og-scenarios show room_two_rooms              # the YAML file, comments included
+    og-scenarios show room_two_rooms --json       # the parsed problem as JSON
+    og-scenarios generate --kind room --seed 3 --output room3.yaml
+    og-scenarios generate --kind corridor --seed 1 --option legs=3 --option width=1.1
+    og-scenarios plot corridor_u_turn --output u.png --plan   # with the T-LQG plan
+
+Exit codes: 0 success, 2 bad input (an unknown name, kind or option, a bad option value;
+one line on stderr, no traceback), 1 a file could not be written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+
+from og_planner.cli_errors import OneLineParser, fail, one_line, write_stdout
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenario_library import (
+    KINDS,
+    LIBRARY,
+    generate,
+    initial_path_positions,
+    library_description,
+    library_kind,
+    library_text,
+    load_library_problem,
+)
+from og_planner.core.models.scenarios import load_scenario
+
+__all__ = ["build_parser", "main", "problem_yaml", "plot_problem"]
+
+PROG = "og-scenarios"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the ``og-scenarios`` argument parser."""
+    p = OneLineParser(prog=PROG, description="The scenario library: list, show, generate and "
+                      "plot planning problems (no ROS needed).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    ls = sub.add_parser("list", help="names, kinds and one-line descriptions")
+    ls.add_argument("--kind", choices=KINDS, help="only problems of this kind")
+    show = sub.add_parser("show", help="print a library problem (its YAML file)")
+    show.add_argument("name", help="a library problem (og-scenarios list)")
+    show.add_argument("--json", action="store_true", help="the parsed problem as JSON")
+    gen = sub.add_parser("generate", help="generate a problem from a seed")
+    gen.add_argument("--kind", required=True, help=f"one of {', '.join(KINDS)}")
+    gen.add_argument("--seed", required=True, type=int, help="seed (integer >= 0)")
+    gen.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                     help="a generator option (repeatable), e.g. rooms=2, observation=range, "
+                     "motion=unicycle (values parsed as YAML)")
+    gen.add_argument("--output", help="write the YAML here instead of stdout")
+    gen.add_argument("--json", action="store_true", help="JSON instead of YAML")
+    plot = sub.add_parser("plot", help="draw a problem: walls, beacons, start, goal, path")
+    plot.add_argument("name", help="a library problem, a bundled scenario or a problem file")
+    plot.add_argument("--output", required=True, help="image file (PNG, SVG, PDF)")
+    plot.add_argument("--plan", action="store_true",
+                      help="also plan with T-LQG and draw the planned mean path")
+    return p
+
+
+def _parse_options(items: Sequence[str]) -> Dict[str, Any]:
+    """``KEY=VALUE`` strings to a dict, values parsed as YAML scalars."""
+    import yaml
+
+    out: Dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ProblemError.for_field("--option", item, "expected KEY=VALUE")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ProblemError.for_field(f"--option {key}", value, "not a valid value") from None
+    return out
+
+
+def problem_yaml(problem: PlanningProblem, header: str = "", description: str = "") -> str:
+    """Return the YAML problem file of ``problem`` (flow-style rows) after ``header`` comments.
+
+    ``description`` (one line) goes after the name, as in the library's files.
+    """
+    import yaml
+
+    d = problem.to_dict()
+    if description:
+        d = {"name": d.pop("name"), "description": description, **d}
+    text = yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=100)
+    lines = [f"# {line}".rstrip() for line in header.splitlines()] if header else []
+    return "\n".join(lines + [text.rstrip()]) + "\n"
+
+
+def _generated_header(kind: str, seed: int, options: Dict[str, Any]) -> str:
+    opts = "".join(f" --option {k}={json.dumps(v)}" for k, v in options.items())
+    return (f"Generated by: og-scenarios generate --kind {kind} --seed {seed}{opts}\n"
+            f"(og_planner.core.models.scenario_library.generate; valid by construction: start,\n"
+            f"goal and initial path clear of every obstacle, the goal reached).")
+
+
+def _generated_description(kind: str, seed: int, problem: PlanningProblem) -> str:
+    motion = ("unicycle, dt %g s" % problem.motion().dt if problem.motion_model == "unicycle"
+              else "single integrator")
+    return (f"Generated {kind} (seed {seed}): {motion}, {problem.observation_model}, "
+            f"K {problem.horizon}, {problem.landmarks.shape[0]} beacons, "
+            f"{len(problem.obstacles)} obstacles")
+
+
+def _list_rows(kind: Optional[str]) -> List[str]:
+    names = [n for n in LIBRARY if kind is None or library_kind(n) == kind]
+    width = max(len(n) for n in LIBRARY)
+    return [f"{n:<{width}}  {library_kind(n):<12}  {library_description(n)}" for n in names]
+
+
+def plot_problem(problem: PlanningProblem, title: str = "", planned: Optional[Any] = None):
+    """Draw the problem: obstacles, beacons, start, goal disc and the initial path.
+
+    Parameters
+    ----------
+    problem : PlanningProblem
+    title : str, optional
+        Default the problem's name.
+    planned : array_like, shape (K + 1, n_x), optional
+        A planned mean path to draw too.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        On an Agg canvas (no display needed).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Polygon
+
+    from og_planner.core.models.obstacles import Disc
+
+    fig = Figure(figsize=(6.0, 5.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    for o in problem.obstacles:
+        if isinstance(o, Disc):
+            ax.add_patch(Circle(o.center, o.radius, color="0.35"))
+        else:
+            ax.add_patch(Polygon(o.vertices, closed=True, color="0.35"))
+    path = initial_path_positions(problem, samples_per_step=1)
+    ax.plot(path[:, 0], path[:, 1], ".-", color="tab:blue", ms=3, lw=1, label="initial path")
+    if planned is not None:
+        xs = np.asarray(planned, dtype=float)
+        ax.plot(xs[:, 0], xs[:, 1], ".-", color="tab:purple", ms=3, lw=1, label="T-LQG plan")
+    if problem.robot_radius > 0:
+        ax.add_patch(Circle(problem.start_mean[:2], problem.robot_radius, fill=False,
+                            color="tab:green", lw=1))
+    ax.plot(*problem.start_mean[:2], "o", color="tab:green", label="start")
+    ax.add_patch(Circle(problem.goal, problem.goal_radius, color="tab:red", alpha=0.4))
+    ax.plot(*problem.goal, "x", color="tab:red", label="goal")
+    ax.plot(problem.landmarks[:, 0], problem.landmarks[:, 1], "^", color="tab:orange",
+            label="beacons")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or problem.name, fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _write(path: str, text: str) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(text)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``og-scenarios`` (``og_planner.scenarios_cli:main``).
+
+    Returns
+    -------
+    int
+        Exit code (0 ok, 1 a file could not be written, 2 bad input).
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "list":
+            out = "\n".join(_list_rows(args.kind)) + "\n"
+        elif args.command == "show":
+            if args.json:
+                out = json.dumps(load_library_problem(args.name).to_dict(),
+                                 allow_nan=False) + "\n"
+            else:
+                out = library_text(args.name)
+        elif args.command == "generate":
+            options = _parse_options(args.option)
+            problem = generate(args.kind, args.seed, **options)
+            if args.json:
+                out = json.dumps(problem.to_dict(), allow_nan=False) + "\n"
+            else:
+                out = problem_yaml(problem, _generated_header(args.kind, args.seed, options),
+                                   _generated_description(args.kind, args.seed, problem))
+        else:  # plot
+            problem = load_scenario(args.name)
+            planned = None
+            if args.plan:
+                from og_planner.core.planning.optimizer import PlanSettings, plan
+
+                planned = plan(problem, PlanSettings("tlqg")).states
+            fig = plot_problem(problem, f"{args.name}" + (f" ({library_kind(args.name)})"
+                                                          if args.name in LIBRARY else ""),
+                               planned)
+            try:
+                fig.savefig(args.output, dpi=110, bbox_inches="tight")
+            except (OSError, ValueError) as exc:
+                return fail(PROG, exc, context=f"writing {args.output}")
+            return 0
+    except ProblemError as exc:
+        sys.stderr.write(f"{PROG}: error: {one_line(exc)}\n")
+        return 2
+    if args.command == "generate" and args.output:
+        try:
+            _write(args.output, out)
+        except OSError as exc:
+            return fail(PROG, exc, context=f"writing {args.output}")
+        return 0
+    write_stdout(out)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
