@@ -247,20 +247,14 @@ def initial_path_positions(problem: PlanningProblem, controls: Optional[Any] = N
 def thinnest_obstacle(problem: PlanningProblem) -> float:
     """Return the smallest width of an obstacle plus the robot's diameter [m] (``inf``: none).
 
-    A polygon's width is its smallest extent across a face (the largest distance of a vertex
-    from the face's line, minimized over the faces); a disc's its diameter. The chance
+    The obstacles' ``width`` (:mod:`~og_planner.core.models.obstacles`). The chance
     constraints hold at the steps ``t = 1..K`` only: a step longer than this could carry the
-    robot over an obstacle between two steps, so every library and generated problem keeps
-    ``motion.max_step(r_u)`` below it (no wall jumping).
+    robot over an obstacle between two steps, so :meth:`PlanningProblem.validate` refuses a
+    ``motion.max_step(r_u)`` at or above it (no wall jumping), and the generator draws again.
     """
-    widths = []
-    for o in problem.obstacles:
-        if isinstance(o, Disc):
-            widths.append(2.0 * o.radius)
-        else:
-            depth = o.offsets[None, :] - o.vertices @ o.normals.T  # (V, F), >= 0
-            widths.append(float(np.min(np.max(depth, axis=0))))
-    return min(widths) + 2.0 * problem.robot_radius if widths else math.inf
+    if not problem.obstacles:
+        return math.inf
+    return min(o.width for o in problem.obstacles) + 2.0 * problem.robot_radius
 
 
 def initial_path_clearance(problem: PlanningProblem, controls: Optional[Any] = None) -> float:
@@ -680,7 +674,7 @@ def _assemble(kind: str, seed: int, rng: np.random.Generator, draft: _Draft, mot
     try:
         return PlanningProblem.from_dict(d).validate()
     except ProblemError as exc:
-        if exc.field in ("start_mean", "goal"):
+        if exc.field in ("start_mean", "goal", "control_bound"):  # a draw to redo
             raise _RetryError(str(exc)) from None
         raise
 
