@@ -320,6 +320,9 @@ class ExecutionVerdict:
     confidence : float
     mean_nees : float or None
         Mean NEES over the steps with ground truth (diagnostics only, not in ``success``).
+    ambiguous_steps : int
+        Steps after which a second mode of the belief carried weight (a multi-modal filter's
+        ``ambiguous`` outcome; always 0 for one Gaussian). Information, not in ``success``.
     """
 
     success: bool
@@ -337,6 +340,7 @@ class ExecutionVerdict:
     goal_threshold: float
     confidence: float
     mean_nees: Optional[float] = None
+    ambiguous_steps: int = 0
 
     def to_dict(self) -> Dict[str, Any]:
         """JSON-able fields (non-finite floats as ``None``)."""
@@ -461,6 +465,8 @@ class ConsistencyMonitor:
         self._incon_steps = np.full((N, 20), -1, dtype=int)
         self._bands: Dict[int, Tuple[float, float]] = {}
         self.nonfinite = np.zeros(N, dtype=bool)
+        #: Steps after which the belief was ambiguous (the outcome's ``ambiguous``), per run.
+        self.ambiguous_steps = np.zeros(N, dtype=int)
         self._window = NISWindow(N, W)
         self._nees_sum = np.zeros(N)
         self._nees_count = np.zeros(N, dtype=int)
@@ -491,6 +497,9 @@ class ConsistencyMonitor:
                else np.asarray(active, dtype=bool))
         self.steps += act
         self.gated_steps += act & gated
+        ambiguous = getattr(outcome, "ambiguous", None)
+        if ambiguous is not None:
+            self.ambiguous_steps += act & np.atleast_1d(np.asarray(ambiguous, dtype=bool))
         use = act & applied & (dim > 0)
         bad = use & ~np.isfinite(nis)
         self.nonfinite |= bad
@@ -623,6 +632,7 @@ class ConsistencyMonitor:
                              self._nees_sum / np.maximum(self._nees_count, 1), np.nan).tolist()
         steps_l, updates, gated_steps = steps.tolist(), self.updates.tolist(), \
             self.gated_steps.tolist()
+        ambiguous_steps = self.ambiguous_steps.tolist()
         dist_l, maha_l = dist.tolist(), maha.tolist()
         out: List[ExecutionVerdict] = []
         for r in range(N):
@@ -654,7 +664,8 @@ class ConsistencyMonitor:
                 gated_steps=gated_steps[r], gated_fraction=gated[r] if steps_l[r] else 0.0,
                 goal_distance=dist_l[r], goal_mahalanobis=maha_l[r], goal_threshold=thr,
                 confidence=confidence,
-                mean_nees=mean_nees[r] if self._nees_count[r] else None))
+                mean_nees=mean_nees[r] if self._nees_count[r] else None,
+                ambiguous_steps=ambiguous_steps[r]))
         return out
 
     def verdict(self, x_hat: Sequence[float], P: np.ndarray, goal: Sequence[float],

@@ -57,6 +57,7 @@ from og_planner.core.models.checks import finite_vector, positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.consistency import nees, nis_quantile
 from og_planner.core.estimation.filters import (
+    MULTIMODAL_FILTERS,
     check_filter,
     iekf_update,
     slr_update,
@@ -75,6 +76,7 @@ __all__ = [
     "BatchOutcome",
     "BeliefBatch",
     "check_gate_probability",
+    "judge_innovations",
     "MeasurementError",
     "UpdateOutcome",
     "measurement_rows",
@@ -185,6 +187,10 @@ class UpdateOutcome:
         Empty when applied, else why not.
     iterations : int
         Gauss-Newton iterations of the update (1 for the EKF, 0 when not applied).
+    ambiguous : bool
+        A second mode of the belief carries weight after the step (the Gaussian-sum filter,
+        :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`; always False for
+        one Gaussian).
     """
 
     applied: bool
@@ -196,6 +202,7 @@ class UpdateOutcome:
     S: np.ndarray
     reason: str = ""
     iterations: int = 0
+    ambiguous: bool = False
 
 
 def _symmetrize(P: np.ndarray) -> np.ndarray:
@@ -226,6 +233,51 @@ def check_gate_probability(q: Optional[float]) -> Optional[float]:
 APPLIED, GATED, SINGULAR, S_NOT_PD, SLR_FAILED, NO_MEASUREMENT = range(6)
 
 
+def judge_innovations(nu: np.ndarray, S: np.ndarray, defined: np.ndarray, has: np.ndarray,
+                      gate_probability: Optional[float]
+                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Status, NIS and gate threshold of N runs' innovations (the update's checks, in order).
+
+    A run without a measurement (``has`` False) is :data:`NO_MEASUREMENT`; else where its
+    innovation is undefined (``defined`` False) :data:`SINGULAR` (``nu``, ``S`` set to NaN in
+    place); else where ``S`` is not positive definite :data:`S_NOT_PD`; else its NIS
+    ``nu^T S^{-1} nu`` is computed and, with a gate, :data:`GATED` above
+    ``chi2.ppf(gate_probability, d)``; the rest are :data:`APPLIED`.
+
+    Parameters
+    ----------
+    nu : ndarray, shape (N, d)
+    S : ndarray, shape (N, d, d)
+    defined, has : ndarray of bool, shape (N,)
+    gate_probability : float or None
+
+    Returns
+    -------
+    status : ndarray of int, shape (N,)
+    nis, threshold : ndarray, shape (N,)
+        NaN where not computed; ``inf`` without gate or measurement.
+    """
+    N, d = nu.shape
+    status = np.full(N, APPLIED)
+    status[~defined] = SINGULAR
+    status[~has] = NO_MEASUREMENT
+    nu[status == SINGULAR] = np.nan
+    S[status == SINGULAR] = np.nan
+    nis = np.full(N, np.nan)
+    i = np.flatnonzero(status == APPLIED)
+    if i.size:
+        pd = positive_definite(S[i])
+        status[i[~pd]] = S_NOT_PD
+        i = i[pd]
+    if i.size:
+        nis[i] = np.einsum("ri,ri->r", nu[i], np.linalg.solve(S[i], nu[i][..., None])[..., 0])
+    threshold = np.full(N, np.inf)
+    if gate_probability is not None:
+        threshold[has] = nis_quantile(gate_probability, d)
+        status[i[nis[i] > threshold[i]]] = GATED
+    return status, nis, threshold
+
+
 @dataclass
 class BatchOutcome:
     """What one measurement update did to each of N runs (arrays with a leading run axis).
@@ -250,6 +302,9 @@ class BatchOutcome:
         The predicted means (for the reasons of :meth:`outcome`).
     gate_probability : float or None
     observation : ObservationModel
+    ambiguous : ndarray of bool, shape (N,), optional
+        Per run: a second mode carries weight after the step (:class:`UpdateOutcome`);
+        None: no run (one Gaussian).
     """
 
     status: np.ndarray
@@ -262,6 +317,7 @@ class BatchOutcome:
     x_prior: np.ndarray
     gate_probability: Optional[float]
     observation: ObservationModel
+    ambiguous: Optional[np.ndarray] = None
 
     @property
     def applied(self) -> np.ndarray:
@@ -299,7 +355,8 @@ class BatchOutcome:
         return UpdateOutcome(bool(self.status[i] == APPLIED), bool(self.status[i] == GATED),
                              float(self.nis[i]), d, float(self.threshold[i]),
                              np.array(self.innovation[i, :d]), np.array(self.S[i, :d, :d]),
-                             self.reason(i), int(self.iterations[i]))
+                             self.reason(i), int(self.iterations[i]),
+                             bool(self.ambiguous is not None and self.ambiguous[i]))
 
 
 def _batch_vector(name: str, value: Any, n: int, runs: Optional[int]) -> np.ndarray:
@@ -358,6 +415,10 @@ class BeliefBatch:
                  filter: Any = "ekf", iekf_max_iterations: Optional[int] = None,
                  iekf_tolerance: Optional[float] = None, runs: Optional[int] = None) -> None:
         self.filter_spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+        if self.filter_spec.name in MULTIMODAL_FILTERS:
+            raise ProblemError.for_field(
+                "filter", self.filter_spec.name, "not one Gaussian: build the belief with "
+                "og_planner.core.estimation.beliefs.make_belief")
         self.motion, self.observation = motion, observation
         n = motion.n_x
         self.x = _batch_vector("mean", mean, n, runs)
@@ -440,23 +501,7 @@ class BeliefBatch:
         with np.errstate(invalid="ignore"):
             nu = residual(Z, h)
             S = _symmetrize(H @ P @ np.swapaxes(H, -1, -2) + R)
-        status = np.full(N, APPLIED)
-        status[~defined] = SINGULAR
-        status[~has] = NO_MEASUREMENT
-        nu[status == SINGULAR] = np.nan
-        S[status == SINGULAR] = np.nan
-        nis = np.full(N, np.nan)
-        i = np.flatnonzero(status == APPLIED)
-        if i.size:
-            pd = positive_definite(S[i])
-            status[i[~pd]] = S_NOT_PD
-            i = i[pd]
-        if i.size:
-            nis[i] = np.einsum("ri,ri->r", nu[i], np.linalg.solve(S[i], nu[i][..., None])[..., 0])
-        threshold = np.full(N, np.inf)
-        if self.gate_probability is not None:
-            threshold[has] = nis_quantile(self.gate_probability, d)
-            status[i[nis[i] > threshold[i]]] = GATED
+        status, nis, threshold = judge_innovations(nu, S, defined, has, self.gate_probability)
         iterations = np.zeros(N, dtype=int)
         i = np.flatnonzero(status == APPLIED)
         if i.size:

@@ -6,6 +6,13 @@ the EKF (the Joseph-form update of filterpy's EKF, :func:`iekf_update` with one 
 the iterated EKF (:func:`iekf_update`) and the statistically linearized update
 (:func:`slr_update`), each on a stack of N runs (arrays with a leading run axis).
 :class:`FilterSpec` / :func:`check_filter` name and validate the choice.
+Two more names select a multi-modal belief, built by
+:func:`og_planner.core.estimation.beliefs.make_belief` instead of
+:class:`~og_planner.core.estimation.ekf.BeliefBatch`: ``gsf``, the Gaussian-sum filter of
+:mod:`og_planner.core.estimation.gaussian_sum` (a bank of EKF components; parameters
+``max_components``, ``split_threshold``, ``prune_weight``), and ``pf``, the bootstrap particle
+filter of :mod:`og_planner.core.estimation.particle` (parameter ``particles``), the reference
+the Gaussian sum is measured against.
 
 Iterated EKF (option ``filter="iekf"``; Bell & Cathey 1993, the Gauss-Newton iteration
 for the MAP estimate of ``x`` given the prior ``N(x^-, P^-)`` and ``z``)::
@@ -37,7 +44,7 @@ No rclpy import here (numpy and the core only).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Optional, Tuple
 
 import numpy as np
@@ -58,6 +65,11 @@ __all__ = [
     "FILTERS",
     "DEFAULT_IEKF_MAX_ITERATIONS",
     "DEFAULT_IEKF_TOLERANCE",
+    "DEFAULT_MAX_COMPONENTS",
+    "DEFAULT_PARTICLES",
+    "DEFAULT_PRUNE_WEIGHT",
+    "DEFAULT_SPLIT_THRESHOLD",
+    "MULTIMODAL_FILTERS",
     "FilterSpec",
     "check_filter",
     "iekf_update",
@@ -65,9 +77,22 @@ __all__ = [
     "slr_update",
 ]
 
-#: Filter models of the execution: the EKF, the iterated EKF and the statistically
-#: linearized (Gauss-Hermite) Kalman filter of the ``lin_aware`` plan.
-FILTERS = ("ekf", "iekf", "slr")
+#: Filter models of the execution: the EKF, the iterated EKF, the statistically
+#: linearized (Gauss-Hermite) Kalman filter of the ``lin_aware`` plan, the Gaussian-sum
+#: filter and the bootstrap particle filter.
+FILTERS = ("ekf", "iekf", "slr", "gsf", "pf")
+#: The filters whose belief is not one Gaussian (built by ``beliefs.make_belief``).
+MULTIMODAL_FILTERS = ("gsf", "pf")
+#: Default bound on the Gaussian-sum filter's components per run.
+DEFAULT_MAX_COMPONENTS = 8
+#: Default split threshold of the Gaussian-sum filter: a component splits when the variance of
+#: its linearization error along a direction exceeds this fraction of the noise variance of a
+#: measured row (:mod:`og_planner.core.estimation.gaussian_sum`).
+DEFAULT_SPLIT_THRESHOLD = 0.25
+#: Default weight below which a Gaussian-sum component is pruned.
+DEFAULT_PRUNE_WEIGHT = 1e-4
+#: Default particles per run of the particle filter.
+DEFAULT_PARTICLES = 4000
 #: Default iteration cap of the iterated EKF.
 DEFAULT_IEKF_MAX_ITERATIONS = 20
 #: Default stop tolerance of the iterated EKF, ``||x_{i+1} - x_i||`` [state units].
@@ -80,7 +105,7 @@ class FilterSpec:
 
     Attributes
     ----------
-    name : {"ekf", "iekf", "slr"}
+    name : {"ekf", "iekf", "slr", "gsf", "pf"}
     max_iterations : int
         Iteration cap of the iterated update (1 for the EKF).
     tolerance : float
@@ -88,32 +113,64 @@ class FilterSpec:
     quadrature : str
         ``slr``: the quadrature rule
         (:func:`og_planner.core.estimation.regression.quadrature_rule`).
+    max_components : int
+        ``gsf``: components per run, ``>= 1`` (default :data:`DEFAULT_MAX_COMPONENTS`).
+    split_threshold : float
+        ``gsf``: the split threshold, ``> 0`` (``inf``: never split; default
+        :data:`DEFAULT_SPLIT_THRESHOLD`).
+    prune_weight : float
+        ``gsf``: components lighter than this are pruned, in ``[0, 1)`` (default
+        :data:`DEFAULT_PRUNE_WEIGHT`).
+    particles : int
+        ``pf``: particles per run, ``>= 2`` (default :data:`DEFAULT_PARTICLES`).
     """
 
     name: str = "ekf"
     max_iterations: int = 1
     tolerance: float = DEFAULT_IEKF_TOLERANCE
     quadrature: str = "gh"
+    max_components: int = DEFAULT_MAX_COMPONENTS
+    split_threshold: float = DEFAULT_SPLIT_THRESHOLD
+    prune_weight: float = DEFAULT_PRUNE_WEIGHT
+    particles: int = DEFAULT_PARTICLES
 
     def to_dict(self) -> dict:
-        """``{"name", "max_iterations", "tolerance", "quadrature"}`` (JSON-able)."""
-        return {"name": self.name, "max_iterations": int(self.max_iterations),
-                "tolerance": float(self.tolerance), "quadrature": self.quadrature}
+        """Return the spec as JSON-able data.
+
+        ``{"name", "max_iterations", "tolerance", "quadrature"}``, plus the parameters of
+        ``gsf`` (``max_components``, ``split_threshold``, ``prune_weight``) or of ``pf``
+        (``particles``) for those filters.
+        """
+        out = {"name": self.name, "max_iterations": int(self.max_iterations),
+               "tolerance": float(self.tolerance), "quadrature": self.quadrature}
+        if self.name == "gsf":
+            out.update(max_components=int(self.max_components),
+                       split_threshold=float(self.split_threshold),
+                       prune_weight=float(self.prune_weight))
+        elif self.name == "pf":
+            out["particles"] = int(self.particles)
+        return out
 
 
 def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
-                 tolerance: Optional[float] = None) -> FilterSpec:
-    """Validate a filter name and the iterated EKF's parameters.
+                 tolerance: Optional[float] = None, *, max_components: Optional[int] = None,
+                 split_threshold: Optional[float] = None, prune_weight: Optional[float] = None,
+                 particles: Optional[int] = None) -> FilterSpec:
+    """Validate a filter name and its parameters.
 
     Parameters
     ----------
-    filter : {"ekf", "iekf", "slr"} or FilterSpec
-        A spec is re-checked and returned (``max_iterations``/``tolerance`` must then be None).
+    filter : {"ekf", "iekf", "slr", "gsf", "pf"} or FilterSpec
+        A spec is re-checked and returned (the other parameters must then be None).
     max_iterations : int, optional
         ``iekf``: iteration cap ``>= 1`` (default :data:`DEFAULT_IEKF_MAX_ITERATIONS`);
-        ``ekf``, ``slr``: must be None or 1.
+        the other filters: must be None or 1.
     tolerance : float, optional
         Stop tolerance, finite and ``> 0`` (default :data:`DEFAULT_IEKF_TOLERANCE`).
+    max_components, split_threshold, prune_weight : optional
+        ``gsf`` only (:class:`FilterSpec`).
+    particles : int, optional
+        ``pf`` only (:class:`FilterSpec`).
 
     Returns
     -------
@@ -122,14 +179,25 @@ def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
     Raises
     ------
     ProblemError
-        Naming the field: ``filter``, ``iekf_max_iterations`` or ``iekf_tolerance``.
+        Naming the field: ``filter``, ``iekf_max_iterations``, ``iekf_tolerance``,
+        ``max_components``, ``split_threshold``, ``prune_weight`` or ``particles``.
     """
+    extra = {"max_components": max_components, "split_threshold": split_threshold,
+             "prune_weight": prune_weight, "particles": particles}
     if isinstance(filter, FilterSpec):
-        if max_iterations is not None or tolerance is not None:
+        if max_iterations is not None or tolerance is not None or any(
+                v is not None for v in extra.values()):
             raise ProblemError.for_field("filter", filter, "a FilterSpec takes no extra parameters")
-        spec = check_filter(filter.name, filter.max_iterations, filter.tolerance)
+        given = {k: getattr(filter, k) for k in extra} if filter.name in MULTIMODAL_FILTERS \
+            else {}
+        if filter.name == "gsf":
+            given.pop("particles")
+        elif filter.name == "pf":
+            for k in ("max_components", "split_threshold", "prune_weight"):
+                given.pop(k)
+        spec = check_filter(filter.name, filter.max_iterations, filter.tolerance, **given)
         quadrature_rule(filter.quadrature)
-        return FilterSpec(spec.name, spec.max_iterations, spec.tolerance, filter.quadrature)
+        return replace(spec, quadrature=filter.quadrature)
     if filter not in FILTERS:
         raise ProblemError.for_field("filter", filter, f"unknown filter; expected one of {FILTERS}")
     default_cap = DEFAULT_IEKF_MAX_ITERATIONS if filter == "iekf" else 1
@@ -147,7 +215,36 @@ def check_filter(filter: Any = "ekf", max_iterations: Optional[int] = None,
         raise ProblemError.for_field("iekf_tolerance", tol, "must be a finite number > 0") from None
     if isinstance(tol, bool) or not (np.isfinite(tol_f) and tol_f > 0.0):
         raise ProblemError.for_field("iekf_tolerance", tol, "must be a finite number > 0")
-    return FilterSpec(str(filter), int(cap), tol_f)
+    own = {"gsf": ("max_components", "split_threshold", "prune_weight"),
+           "pf": ("particles",)}.get(filter, ())
+    for k, v in extra.items():
+        if v is not None and k not in own:
+            raise ProblemError.for_field(k, v, f"not a parameter of the {filter} filter")
+    spec = FilterSpec(str(filter), int(cap), tol_f)
+    if max_components is not None:
+        if isinstance(max_components, bool) or not isinstance(
+                max_components, (int, np.integer)) or max_components < 1:
+            raise ProblemError.for_field("max_components", max_components,
+                                         "must be an integer >= 1")
+        spec = replace(spec, max_components=int(max_components))
+    if particles is not None:
+        if isinstance(particles, bool) or not isinstance(particles, (int, np.integer)) \
+                or particles < 2:
+            raise ProblemError.for_field("particles", particles, "must be an integer >= 2")
+        spec = replace(spec, particles=int(particles))
+    for name, value, ok, what in (
+            ("split_threshold", split_threshold, lambda v: v > 0.0, "a number > 0 (inf: never)"),
+            ("prune_weight", prune_weight, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)")):
+        if value is None:
+            continue
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ProblemError.for_field(name, value, f"must be {what}") from None
+        if isinstance(value, bool) or np.isnan(v) or not ok(v):
+            raise ProblemError.for_field(name, value, f"must be {what}")
+        spec = replace(spec, **{name: v})
+    return spec
 
 
 def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:

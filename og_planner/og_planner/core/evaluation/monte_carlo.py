@@ -293,6 +293,9 @@ class MonteCarloResult:
         Per run, its replan attempts.
     aborted_runs : list of int
         Runs stopped by a failed replan (``on_failure="abort"``); not in the statistics.
+    ambiguous_steps : int
+        (run, step) pairs after which the belief was ambiguous (a second mode carried weight,
+        the Gaussian-sum filter; per run in each verdict's ``ambiguous_steps``).
     """
 
     runs: int
@@ -337,6 +340,7 @@ class MonteCarloResult:
     within_sigma: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     replan_events: List[List[ReplanEvent]] = field(default_factory=list)
     aborted_runs: List[int] = field(default_factory=list)
+    ambiguous_steps: int = 0
 
     # -- verdicts and replans ------------------------------------------------------------
     @property
@@ -452,6 +456,7 @@ class MonteCarloResult:
                                           for k, v in self.squared_error_percentiles.items()},
             'singular_steps': int(self.singular_steps),
             'not_updated_steps': int(self.not_updated_steps),
+            'ambiguous_steps': int(self.ambiguous_steps),
             'elapsed': float(self.elapsed),
             'filter': self.filter.to_dict(),
             'replan': self.replan.to_dict(),
@@ -521,7 +526,7 @@ def _concatenate(parts: List[RunBatch]) -> RunBatch:
         return parts[0]
     cat = {name: np.concatenate([getattr(b, name) for b in parts])
            for name in ('seeds', 'true_states', 'estimates', 'covariances', 'controls', 'nees',
-                        'singular', 'not_updated', 'revision', 'within_sigma')}
+                        'singular', 'not_updated', 'revision', 'within_sigma', 'ambiguous')}
     return RunBatch(events=[e for b in parts for e in b.events],
                     verdicts=[v for b in parts for v in b.verdicts],
                     aborted=[a for b in parts for a in b.aborted], **cat)
@@ -608,6 +613,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         bootstrap_level=BOOTSTRAP_LEVEL,
         singular_steps=int(batch.singular.sum()),
         not_updated_steps=int(batch.not_updated.sum()),
+        ambiguous_steps=int(batch.ambiguous.sum()),
         elapsed=time.perf_counter() - t0,
         filter=ex.filter, gate_probability=ex.gate_probability,
         **stats,

@@ -29,7 +29,8 @@ from og_planner.core.estimation.consistency import (
     nees,
     within_sigma,
 )
-from og_planner.core.estimation.ekf import BeliefBatch, check_gate_probability
+from og_planner.core.estimation.beliefs import make_belief
+from og_planner.core.estimation.ekf import check_gate_probability
 from og_planner.core.estimation.filters import check_filter
 from og_planner.core.estimation.plausibility import implausible_runs
 from og_planner.core.models.errors import ProblemError
@@ -93,6 +94,8 @@ class RunTrace:
     aborted : str or None
         Why the execution stopped early (a failed replan, policy ``on_failure="abort"``); the
         rows after the stop are NaN.
+    ambiguous_steps : list of int
+        Steps after which the belief was ambiguous (a second mode carried weight).
     """
 
     seed: int
@@ -108,6 +111,7 @@ class RunTrace:
     verdict: Optional[ExecutionVerdict] = None
     within_sigma: bool = False
     aborted: Optional[str] = None
+    ambiguous_steps: List[int] = field(default_factory=list)
 
     @property
     def replans(self) -> int:
@@ -148,9 +152,11 @@ class ExecutionSettings:
 
     Attributes
     ----------
-    filter : {"ekf", "iekf", "slr"} or FilterSpec
+    filter : {"ekf", "iekf", "slr", "gsf", "pf"} or FilterSpec
         The filter model (:func:`~og_planner.core.estimation.filters.check_filter`; default the
-        EKF, the tracker's default).
+        EKF, the tracker's default); the belief is built by
+        :func:`~og_planner.core.estimation.beliefs.make_belief` (``pf``: each run's particles
+        drawn from a stream of the run's seed).
     lqr_state_weight, lqr_control_weight : sequence of float
         The tracker's ``lqr_state_weight`` / ``lqr_control_weight`` parameters (one value
         ``s`` for ``s I``, a diagonal, or a row-major matrix).
@@ -243,6 +249,9 @@ class RunBatch:
     verdicts : list of ExecutionVerdict
     within_sigma : ndarray of bool, shape (N,)
     aborted : list of (str or None)
+    ambiguous : ndarray of bool, shape (N, K + 1)
+        Steps after which the belief was ambiguous (a second mode carried weight: the
+        Gaussian-sum filter; all False for one Gaussian).
     """
 
     seeds: np.ndarray
@@ -258,6 +267,7 @@ class RunBatch:
     verdicts: List[ExecutionVerdict]
     within_sigma: np.ndarray
     aborted: List[Optional[str]]
+    ambiguous: Optional[np.ndarray] = None
 
     @property
     def finite(self) -> np.ndarray:
@@ -273,7 +283,9 @@ class RunBatch:
                         [int(t) for t in np.flatnonzero(self.not_updated[i])],
                         events=list(self.events[i]), revision=int(self.revision[i]),
                         verdict=self.verdicts[i], within_sigma=bool(self.within_sigma[i]),
-                        aborted=self.aborted[i])
+                        aborted=self.aborted[i],
+                        ambiguous_steps=([] if self.ambiguous is None else
+                                         [int(t) for t in np.flatnonzero(self.ambiguous[i])]))
 
 
 def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray, U: np.ndarray,
@@ -282,8 +294,9 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
     """N executions at once: robots reset with ``seeds``, then the tracker's (replanning) loop.
 
     The true systems are a :class:`~og_planner.core.execution.simulation.RobotBatch` (run
-    ``i`` draws what ``reset_robot(seed=seeds[i])`` draws), the filters a
-    :class:`~og_planner.core.estimation.ekf.BeliefBatch` at the plan's prior, the loop a
+    ``i`` draws what ``reset_robot(seed=seeds[i])`` draws), the filters the belief of
+    :func:`~og_planner.core.estimation.beliefs.make_belief` at the plan's prior (a
+    :class:`~og_planner.core.estimation.ekf.BeliefBatch` for the EKF), the loop a
     :class:`~og_planner.core.execution.replanning.ReplanningBatch` around a
     :class:`~og_planner.core.execution.closed_loop.ClosedLoopBatch` with one
     :class:`~og_planner.core.estimation.consistency.ConsistencyMonitor` of N runs. A run
@@ -317,8 +330,9 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
     not_updated = np.zeros((N, K + 1), dtype=bool)
 
     replanning = ex.replanning()
-    belief = BeliefBatch(robots.motion, robots.observation, X[0], P[0], problem.process_noise,
-                         filter=ex.filter, gate_probability=ex.gate_probability, runs=N)
+    belief = make_belief(robots.motion, robots.observation, X[0], P[0], problem.process_noise,
+                         ex.gate_probability, ex.filter, runs=N, seeds=seeds)
+    ambiguous = np.zeros((N, K + 1), dtype=bool)
     loop = ClosedLoopBatch(belief, replanning.make_tracker(problem, X, U))
     monitor = ConsistencyMonitor(**ex.consistency, runs=N)
     rl = ReplanningBatch(loop, problem, X, U, P, replanning, monitor=monitor, workers=workers)
@@ -346,6 +360,8 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
             a = np.flatnonzero(active)
             singular[a, t + 1] = ~measured[a]
             not_updated[a, t + 1] = measured[a] & ~outcome.applied[a]
+            if outcome.ambiguous is not None:
+                ambiguous[a, t + 1] = outcome.ambiguous[a]
             executed[a, t] = u[a]
             true_states[a, t + 1] = x_next[a]
             estimates[a, t + 1], covariances[a, t + 1] = belief.x[a], belief.P[a]
@@ -373,7 +389,7 @@ def execute_runs(problem: PlanningProblem, ex: ExecutionSettings, X: np.ndarray,
                               SIGMA_BOUND)
     return RunBatch(seeds, true_states, estimates, covariances, executed, values, singular,
                     not_updated, rl.events, rl.revision.copy(), verdicts, within,
-                    list(rl.aborted))
+                    list(rl.aborted), ambiguous)
 
 
 def finite_or_none(v: float) -> Optional[float]:

@@ -1,0 +1,265 @@
+"""The bootstrap particle filter (``filter="pf"``): the reference of the multi-modal beliefs.
+
+Each of N runs holds M particles ``x^(i)`` with log weights (Gordon, Salmond & Smith 1993)::
+
+    predict   x^(i) <- f(x^(i), u, w^(i)),   w^(i) ~ N(0, Sigma_w)           (the true system's)
+    update    log w^(i) += log N(z; h(x^(i)), R(x^(i)))  (bearings wrapped), normalized
+              ESS = 1 / sum w_i^2;  systematic resampling when ESS < M / 2
+
+The particles start as draws from the prior ``N(x_0, Sigma_x0)``. The published estimate and
+covariance are the weighted mean and covariance of the particles. The run's innovation
+statistics (NIS, gate: :func:`~og_planner.core.estimation.ekf.judge_innovations`) are those of
+the particles' predicted measurement, ``nu = sum w_i (z - h(x^(i)))``,
+``S = sum w_i (R_i + (nu_i - nu)(nu_i - nu)^T)``. Every run draws from its own stream,
+``numpy.random.default_rng([seed, PARTICLE_STREAM])`` with the run's seed, so a run's result
+does not depend on the other runs or on the chunking (and differs from the robot's stream,
+``default_rng(seed)``). The ESS of each update is recorded (:attr:`ParticleBatch.ess`).
+
+No rclpy import here (numpy only).
+"""
+
+from __future__ import annotations
+
+from typing import Any, List, Optional, Sequence
+
+import numpy as np
+
+from og_planner.core.estimation.consistency import nees
+from og_planner.core.estimation.ekf import (
+    APPLIED,
+    BatchOutcome,
+    BeliefBatch,
+    judge_innovations,
+)
+from og_planner.core.estimation.filters import check_filter
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.motion_model import MotionModel
+from og_planner.core.models.observation_model import ObservationModel
+
+__all__ = ["PARTICLE_STREAM", "ParticleBatch", "systematic_resample"]
+
+#: Second word of each run's particle stream's seed (``default_rng([seed, PARTICLE_STREAM])``).
+PARTICLE_STREAM = 0x5046
+#: Particles processed together in a step (bounds the temporary arrays).
+_BLOCK = 1 << 18
+
+
+def _sqrt_psd(P: np.ndarray) -> np.ndarray:
+    """``L`` with ``L L^T = P`` for PSD ``P`` (eigen-decomposition, zero eigenvalues allowed)."""
+    lam, V = np.linalg.eigh(0.5 * (P + np.swapaxes(P, -1, -2)))
+    return V * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
+
+
+def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Return the indices of the systematic resampling of N weight vectors (Kitagawa 1996).
+
+    Parameters
+    ----------
+    weights : ndarray, shape (N, M)
+        Normalized weights.
+    u : ndarray, shape (N,)
+        One uniform draw in ``[0, 1)`` per run.
+
+    Returns
+    -------
+    ndarray of int, shape (N, M)
+        Particle ``k`` of run ``r`` becomes particle ``idx[r, k]``, at positions
+        ``(u_r + k) / M`` of the weights' cumulative sum.
+    """
+    N, M = weights.shape
+    cum = np.cumsum(weights, axis=1)
+    cum[:, -1] = 1.0
+    pos = (u[:, None] + np.arange(M)[None, :]) / M
+    idx = np.empty((N, M), dtype=int)
+    for r in range(N):
+        idx[r] = np.searchsorted(cum[r], pos[r], side="right")
+    return np.minimum(idx, M - 1)
+
+
+class ParticleBatch:
+    """The bootstrap particle filter of N runs at once (module docstring).
+
+    The protocol of :class:`~og_planner.core.estimation.ekf.BeliefBatch` (``x``, ``P``,
+    ``x_prior``, ``P_prior``, ``step``, ``runs``, ``finite``, :meth:`predict`, :meth:`update`,
+    :meth:`nees`).
+
+    Parameters
+    ----------
+    motion, observation, mean, covariance, process_noise, gate_probability, runs
+        As for :class:`~og_planner.core.estimation.ekf.BeliefBatch`.
+    filter : "pf" or FilterSpec
+        With ``particles`` (:func:`~og_planner.core.estimation.filters.check_filter`).
+    iekf_max_iterations, iekf_tolerance : optional
+        Must be None.
+    seeds : sequence of int, optional
+        The runs' seeds (default ``0..N-1``).
+
+    Attributes
+    ----------
+    particles : ndarray, shape (N, M, n)
+    log_weights : ndarray, shape (N, M)
+        Normalized (``logsumexp = 0``).
+    ess : list of ndarray
+        The effective sample size of each update, per run (before resampling; NaN where not
+        updated).
+    resampled : list of ndarray of bool
+        Per update, the runs resampled.
+    """
+
+    def __init__(self, motion: MotionModel, observation: ObservationModel, mean: Any,
+                 covariance: Any, process_noise: Any, gate_probability: Optional[float] = None,
+                 filter: Any = "pf", iekf_max_iterations: Optional[int] = None,
+                 iekf_tolerance: Optional[float] = None, runs: Optional[int] = None,
+                 seeds: Optional[Sequence[int]] = None) -> None:
+        spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+        if spec.name != "pf":
+            raise ProblemError.for_field("filter", spec.name, "a ParticleBatch needs 'pf'")
+        prior = BeliefBatch(motion, observation, mean, covariance, process_noise,
+                            gate_probability, runs=runs)
+        self.filter_spec = spec
+        self.motion, self.observation = motion, observation
+        self.process_noise, self.gate_probability = prior.process_noise, prior.gate_probability
+        N, n, M = prior.runs, motion.n_x, spec.particles
+        seeds = np.arange(N) if seeds is None else np.asarray(seeds, dtype=int).reshape(-1)
+        if seeds.size != N:
+            raise ProblemError.for_field("seeds", seeds.size, f"one per run ({N})")
+        self._rngs = [np.random.default_rng([int(s), PARTICLE_STREAM]) for s in seeds]
+        self._noise_sqrt = _sqrt_psd(self.process_noise)
+        L0 = _sqrt_psd(prior.P)
+        draws = np.stack([g.standard_normal((M, n)) for g in self._rngs])
+        self.particles = prior.x[:, None, :] + np.einsum("rij,rmj->rmi", L0, draws)
+        self.log_weights = np.full((N, M), -np.log(M))
+        self.ess: List[np.ndarray] = []
+        self.resampled: List[np.ndarray] = []
+        self.step = 0
+        self._moments()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+    @property
+    def runs(self) -> int:
+        """``N``."""
+        return int(self.particles.shape[0])
+
+    @property
+    def finite(self) -> np.ndarray:
+        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
+        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Normalized particle weights, shape ``(N, M)``."""
+        return np.exp(self.log_weights)
+
+    def _moments(self) -> None:
+        w = self.weights
+        X = self.particles
+        self.x = np.einsum("rm,rmi->ri", w, X)
+        D = X - self.x[:, None, :]
+        P = np.einsum("rm,rmi,rmj->rij", w, D, D)
+        self.P = 0.5 * (P + np.swapaxes(P, -1, -2))
+
+    def predict(self, U: np.ndarray) -> None:
+        """Propagate every particle through ``f`` with its own process-noise draw.
+
+        Parameters
+        ----------
+        U : ndarray, shape (N, n_u)
+        """
+        N, M, n = self.particles.shape
+        n_w = self.motion.n_w
+        U = np.asarray(U, dtype=float)
+        W = np.stack([g.standard_normal((M, n_w)) for g in self._rngs]) @ self._noise_sqrt.T
+        out = np.empty_like(self.particles)
+        per = max(1, _BLOCK // M)
+        for s in range(0, N, per):
+            b = slice(s, min(N, s + per))
+            k = out[b].shape[0]
+            X = self.particles[b].reshape(-1, n)
+            u = np.repeat(U[b], M, axis=0)
+            out[b] = np.asarray(self.motion.f(X, u, W[b].reshape(-1, n_w)),
+                                dtype=float).reshape(k, M, n)
+        self.particles = out
+        self._moments()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.step += 1
+
+    def update(self, Z: np.ndarray, rows: Optional[np.ndarray] = None,
+               measured: Optional[np.ndarray] = None) -> BatchOutcome:
+        """Reweight the particles by the likelihood of ``Z``; resample where ESS < M / 2.
+
+        Parameters
+        ----------
+        Z, rows, measured
+            As for :meth:`BeliefBatch.update`.
+
+        Returns
+        -------
+        BatchOutcome
+            Status, NIS and gate of the particles' predicted measurement (module docstring).
+        """
+        obs = self.observation
+        N, M, n = self.particles.shape
+        rows = np.arange(obs.n_z) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        d = rows.size
+        Z = np.asarray(Z, dtype=float).reshape(N, d)
+        has = np.ones(N, dtype=bool) if measured is None else np.asarray(measured, dtype=bool)
+        if d == 0:
+            has = np.zeros(N, dtype=bool)
+        w = self.weights
+        loglik = np.zeros((N, M))
+        nu = np.zeros((N, d))
+        S = np.zeros((N, d, d))
+        per = max(1, _BLOCK // M)
+        for s in range(0, N, per):
+            b = np.arange(s, min(N, s + per))
+            b = b[has[b]]
+            if b.size == 0:
+                continue
+            X = self.particles[b].reshape(-1, n)
+            hX = obs.values(X)[:, rows].reshape(b.size, M, d)
+            Rd = self._noise(X, rows).reshape(b.size, M, d)
+            nu_i = obs.residual(Z[b][:, None, :], hX, rows)
+            loglik[b] = -0.5 * np.sum(nu_i ** 2 / Rd + np.log(2.0 * np.pi * Rd), axis=2)
+            nb = np.einsum("rm,rmi->ri", w[b], nu_i)
+            D = nu_i - nb[:, None, :]
+            Sb = np.einsum("rm,rmi,rmj->rij", w[b], D, D)
+            Sb[:, np.arange(d), np.arange(d)] += np.einsum("rm,rmi->ri", w[b], Rd)
+            nu[b], S[b] = nb, 0.5 * (Sb + np.swapaxes(Sb, -1, -2))
+        status, nis, threshold = judge_innovations(nu, S, np.ones(N, dtype=bool), has,
+                                                   self.gate_probability)
+        ess = np.full(N, np.nan)
+        resampled = np.zeros(N, dtype=bool)
+        a = np.flatnonzero(status == APPLIED)
+        if a.size:
+            lw = self.log_weights[a] + loglik[a]
+            top = np.max(lw, axis=1, keepdims=True)
+            lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
+            self.log_weights[a] = lw
+            wa = np.exp(lw)
+            ess[a] = 1.0 / np.sum(wa * wa, axis=1)
+            low = ess[a] < 0.5 * M
+            rs = a[low]
+            if rs.size:
+                u = np.array([self._rngs[r].random() for r in rs])
+                idx = systematic_resample(wa[low], u)
+                self.particles[rs] = np.take_along_axis(self.particles[rs], idx[..., None],
+                                                        axis=1)
+                self.log_weights[rs] = -np.log(M)
+                resampled[rs] = True
+        self.ess.append(ess)
+        self.resampled.append(resampled)
+        self._moments()
+        return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S,
+                            np.where(status == APPLIED, 1, 0), self.x_prior,
+                            self.gate_probability, obs, ambiguous=np.zeros(N, dtype=bool))
+
+    def _noise(self, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Return the rows' noise variances ``R_jj`` at the particles ``X`` (M, n) -> (M, d)."""
+        obs = self.observation
+        if not obs.has_noise_gradient:  # R constant: the rows' variances
+            return np.broadcast_to(np.diag(obs.R(X[0]))[rows], (X.shape[0], rows.size))
+        return obs.linearize(X)[2][:, rows]
+
+    def nees(self, X_true: np.ndarray) -> np.ndarray:
+        """NEES of the particles' mean and covariance per run, ``(N,)``."""
+        return nees(X_true, self.x, self.P)
