@@ -41,10 +41,14 @@ the test re-derives it). Components split, most nonlinear first, while a run has
 slots; a full run updates its components unsplit.
 
 Reduction: components with ``w_c < prune_weight`` are dropped (the weights renormalized; the
-heaviest always stays), then, while the pair of smallest Runnalls (2007) cost
+heaviest always stays), then, among the pairs whose means lie within a Mahalanobis distance
+:data:`MERGE_DISTANCE` of each other (under ``P_i + P_j``: they overlap, one mode), the pair of
+smallest Runnalls (2007) cost
 ``B_ij = 1/2 [(w_i + w_j) log det P_ij - w_i log det P_i - w_j log det P_j]`` (``P_ij`` the
-moment-matched covariance of the pair) is below :data:`MERGE_COST`, that pair merges into
-its moment-matched Gaussian (at most ``max_components - 1`` merges per step).
+moment-matched covariance of the pair) merges into its moment-matched Gaussian, repeatedly
+(at most ``max_components - 1`` merges per step). The distance gate keeps a light component
+between two mirror modes from merging into one of them (a tie the cost alone would break
+one-sidedly); such a component is pruned when its weight has decayed.
 
 Ambiguity (:func:`ambiguous_modes`): components whose means lie within a Mahalanobis distance
 :data:`MODE_DISTANCE` of each other (under ``P_i + P_j``, linked transitively) form one mode;
@@ -72,7 +76,7 @@ from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.motion_model import MotionModel
 from og_planner.core.models.observation_model import ObservationModel
 
-__all__ = ["AMBIGUITY_WEIGHT", "MERGE_COST", "MODE_DISTANCE", "SPLIT_MEANS", "SPLIT_STD",
+__all__ = ["AMBIGUITY_WEIGHT", "MERGE_DISTANCE", "MODE_DISTANCE", "SPLIT_MEANS", "SPLIT_STD",
            "SPLIT_WEIGHTS", "GaussianSumBatch", "ambiguous_modes", "mixture_moments",
            "mode_weights"]
 
@@ -80,8 +84,8 @@ __all__ = ["AMBIGUITY_WEIGHT", "MERGE_COST", "MODE_DISTANCE", "SPLIT_MEANS", "SP
 AMBIGUITY_WEIGHT = 0.05
 #: Mahalanobis distance (under ``P_i + P_j``) within which two components are one mode.
 MODE_DISTANCE = 3.0
-#: Runnalls cost below which two components merge.
-MERGE_COST = 0.02
+#: Mahalanobis distance (under ``P_i + P_j``) within which two components may merge.
+MERGE_DISTANCE = 1.0
 #: Standard deviation of the three components of the split of ``N(0, 1)``.
 SPLIT_STD = 0.5
 #: Weights of the split of ``N(0, 1)`` (sides, centre, sides; L2-nearest at SPLIT_STD).
@@ -494,7 +498,7 @@ class GaussianSumBatch:
             self.weights[runs] = w / w.sum(axis=1, keepdims=True)
 
     def _merge(self, runs: np.ndarray) -> None:
-        """Merge the pair of smallest Runnalls cost while it is below :data:`MERGE_COST`."""
+        """Merge the overlapping pair of smallest Runnalls cost, repeatedly (module docstring)."""
         C = self.weights.shape[1]
         iu, ju = np.triu_indices(C, 1)
         runs = runs[(self.weights[runs] > 0).sum(axis=1) >= 2]
@@ -510,9 +514,15 @@ class GaussianSumBatch:
             with np.errstate(invalid="ignore"):
                 cost = 0.5 * (ws * _logdet(Pij) - wi * _logdet(P[:, iu])
                               - wj * _logdet(P[:, ju]))
-            cost = np.where(both & np.isfinite(cost), cost, np.inf)
+            D = m[:, iu] - m[:, ju]
+            with np.errstate(invalid="ignore"):
+                d2 = np.einsum("rpi,rpi->rp", D, np.linalg.solve(
+                    np.where(both[..., None, None], P[:, iu] + P[:, ju], np.eye(D.shape[-1])),
+                    D[..., None])[..., 0])
+            near = both & (d2 <= MERGE_DISTANCE ** 2)
+            cost = np.where(near & np.isfinite(cost), cost, np.inf)
             k = np.argmin(cost, axis=1)
-            go = cost[np.arange(runs.size), k] < MERGE_COST
+            go = np.isfinite(cost[np.arange(runs.size), k])
             if not go.any():
                 return
             runs, k = runs[go], k[go]
