@@ -279,3 +279,29 @@ def test_filter_choice_is_checked_naming_the_field():
     with pytest.raises(ProblemError, match="make_belief"):
         BeliefBatch(p.motion(), p.observation(), p.start_mean, p.initial_covariance,
                     p.process_noise, filter="gsf")
+
+
+def test_report_runs_plans_with_gsf_and_counts_ambiguous_steps_per_plan(capsys):
+    from og_planner.report.cli import main_all
+    from og_planner.report.markdown import ambiguity_lines
+    from og_planner.report.records import PlanRecord, RunRecord, count_cells, run_monte_carlo
+    from og_planner.report.summary import promise_rows
+
+    p, X, U, P = _plan()
+    one = PlanRecord(label="initial", objective="initial", measure="", status="evaluated",
+                     iterations=0, solve_time=0.0, states=X, controls=U, covariances=P)
+    record = RunRecord(scenario="paper_range", problem=p, plans=[one],
+                       seeds={"execution": None, "monte_carlo": 0}, monte_carlo_runs=30,
+                       filters=("ekf", "gsf"))
+    assert count_cells(record) == 2
+    run_monte_carlo(record, False)
+    rows = {r["filter"]: r for r in promise_rows(record)}
+    assert rows["ekf"]["ambiguous_steps"] == 0
+    assert rows["gsf"]["ambiguous_steps"] == one.executions["gsf"].ambiguous_steps > 0
+    assert 0 < rows["gsf"]["ambiguous_runs"] <= 30
+    lines = ambiguity_lines(list(rows.values()))
+    assert any("| GSF |" in line for line in lines) and not any("| EKF |" in line
+                                                                for line in lines)
+    with pytest.raises(SystemExit) as exc:
+        main_all(["--filters", "ekf,kalman", "--runs", "1"])
+    assert exc.value.code == 2 and "--filters" in capsys.readouterr().err

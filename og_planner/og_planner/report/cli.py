@@ -165,7 +165,8 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     from og_planner.core.models.errors import ProblemError
     from og_planner.core.models.scenarios import PAPER_SCENARIOS, SCENARIOS
     from og_planner.report.experiments import DEFAULT_REPLAN_MODES, report_all
-    from og_planner.report.records import REPLAN_POLICIES, ReportError
+    from og_planner.core.estimation.filters import FILTERS
+    from og_planner.report.records import EXECUTION_FILTERS, REPLAN_POLICIES, ReportError
 
     parser = OneLineParser(prog='og-report-all', description='Offline (no ROS): plan '
                             'initial / OG / T-LQG on every paper scenario, Monte-Carlo them '
@@ -196,13 +197,22 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
                         help='every plan is also executed replanning in these modes '
                              f'({", ".join(REPLAN_POLICIES)}; none: no replanning; default '
                              f'{" ".join(DEFAULT_REPLAN_MODES)})')
+    parser.add_argument('--filters', default=','.join(EXECUTION_FILTERS), metavar='F,F',
+                        help='comma-separated filters every plan is executed with, of '
+                             f'{", ".join(FILTERS)} (each plan also with its own; default '
+                             f'{",".join(EXECUTION_FILTERS)})')
     args = parser.parse_args(argv)
+    filters = tuple(f.strip() for f in args.filters.split(',') if f.strip())
+    bad = [f for f in filters if f not in FILTERS]
+    if bad or not filters:
+        parser.error(f'--filters: unknown filter(s) {bad}; expected some of {", ".join(FILTERS)}')
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     modes = tuple(m for m in args.replan if m != 'none')
     try:
         root = report_all(args.output, runs=args.runs, seed=args.seed,
                           execution_seed=args.execution_seed, scenarios=args.scenario,
-                          progress=progress, seed_blocks=args.seed_blocks, replan_modes=modes)
+                          progress=progress, seed_blocks=args.seed_blocks, replan_modes=modes,
+                          filters=filters)
     except (ProblemError, ReportError, OSError) as exc:
         return fail('og-report-all', exc)
     print(root / 'report.md')

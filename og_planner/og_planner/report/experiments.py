@@ -27,6 +27,7 @@ from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
 from og_planner.report.records import (
+    EXECUTION_FILTERS,
     PLAN_ORDER,
     PlanRecord,
     RunRecord,
@@ -47,7 +48,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    execution_seed: Optional[int] = 0, progress: bool = False,
                    max_iterations: int = 200,
                    replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
-                   seed_blocks: int = 0) -> RunRecord:
+                   seed_blocks: int = 0,
+                   filters: Sequence[str] = EXECUTION_FILTERS) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
     The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
@@ -79,6 +81,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     seed_blocks : int, optional
         Each Monte Carlo without replanning is checked against this many further
         independent seed blocks (:attr:`RunRecord.seed_blocks`; default 0: none).
+    filters : sequence of str, optional
+        The filters every plan is executed with (:attr:`RunRecord.filters`; default
+        :data:`~og_planner.report.records.EXECUTION_FILTERS`; each plan also with its own).
 
     Returns
     -------
@@ -94,7 +99,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        seeds={'execution': execution_seed, 'monte_carlo': int(seed)},
                        monte_carlo_runs=int(runs), source='offline (og-report-all: core '
                        'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)',
-                       replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks))
+                       replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks),
+                       filters=tuple(filters))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
         try:
@@ -227,7 +233,8 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
 def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: int = 0,
                execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
                progress: bool = False, seed_blocks: int = DEFAULT_SEED_BLOCKS,
-               replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> Path:
+               replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
+               filters: Sequence[str] = EXECUTION_FILTERS) -> Path:
     """Offline reports of every paper scenario plus a top-level ``report.md``.
 
     Parameters
@@ -244,6 +251,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         Default: :data:`og_planner.core.models.scenarios.PAPER_SCENARIOS`.
     replan_modes : sequence of str, optional
         The replanning executions of every plan (:func:`offline_record`; ``()``: none).
+    filters : sequence of str, optional
+        The filters every plan is executed with (:func:`offline_record`).
 
     Returns
     -------
@@ -260,7 +269,7 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     for name in names:
         record = offline_record(name, runs=runs, seed=seed, execution_seed=execution_seed,
                                 progress=progress, seed_blocks=seed_blocks,
-                                replan_modes=replan_modes)
+                                replan_modes=replan_modes, filters=filters)
         paths = write_report(record, root / record.scenario)
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))

@@ -24,7 +24,7 @@ from og_planner.report.claims import CLAIM_METRICS, CLOSE_THRESHOLD, fmt
 from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 
 __all__ = ['best_execution_text', 'executions_markdown', 'heavy_tail_flag', 'no_claim_text',
-           'promise_table',
+           'promise_table', 'ambiguity_lines',
            'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
            'top_level_markdown']
 
@@ -104,6 +104,26 @@ def promise_table(rows: Sequence[Mapping[str, Any]], scenario: str = '') -> List
             f'{fmt(r["ratio"], 3)}{_interval(r["ratio_interval"], 3)}'
             f'{" ⚠" if heavy_tail_flag(r.get("seed_blocks")) else ""} | '
             f'{"**" + r["verdict"] + "**" if r["kept"] else r["verdict"]} |')
+    return lines
+
+
+def ambiguity_lines(rows: Sequence[Mapping[str, Any]]) -> List[str]:
+    """Return the ambiguous steps per plan and filter (empty when no execution had one).
+
+    ``rows``: :func:`~og_planner.report.summary.promise_rows` (``ambiguous_steps``,
+    ``ambiguous_runs``); a step is ambiguous when a second mode of the belief carried weight
+    (:func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`: the multi-modal filters).
+    """
+    hit = [r for r in rows if r.get('ambiguous_steps')]
+    if not hit:
+        return []
+    lines = ['', 'Ambiguous beliefs (a second mode carried ≥ 5 % of the weight after the '
+             'step), per plan and filter:', '',
+             '| plan | executed with | ambiguous (run, step) pairs | runs with one |',
+             '|---|---|---|---|']
+    for r in hit:
+        lines.append(f'| {r["title"]} | {r["filter_title"]} | {int(r["ambiguous_steps"])} | '
+                     f'{int(r.get("ambiguous_runs") or 0)} of {r.get("runs", "?")} |')
     return lines
 
 
@@ -308,6 +328,7 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
                   best_execution_text(summary['best_execution']) + '.']
     else:
         lines.append('No Monte Carlo: no promise to judge.')
+    lines += ambiguity_lines(promise)
     section = replanning_section(summary.get('replanning') or [])
     if section:
         lines += [''] + section

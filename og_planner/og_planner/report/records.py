@@ -61,7 +61,7 @@ REPLAN_POLICIES: Dict[str, ReplanPolicy] = {
 }
 
 #: Display names of the filter models.
-FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR'}
+FILTER_TITLES = {'ekf': 'EKF', 'iekf': 'IEKF', 'slr': 'SLR', 'gsf': 'GSF', 'pf': 'PF'}
 
 
 #: The final events of an execution (``ExecutionEvent.event``), then what the report

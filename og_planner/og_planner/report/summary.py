@@ -131,7 +131,9 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
     ``planned_sum_trace``, ``executed_sum_mse``, ``executed_interval``, ``ratio``,
     ``ratio_interval``, ``factor``, ``kept``, ``kept_surely``, ``verdict``
     (:func:`promise_word`), ``runs``, ``seed``, ``bootstrap_level``, ``seed_blocks``
-    (the cell's seed-block check, ``SeedBlockCheck.to_dict()``, or ``None``).
+    (the cell's seed-block check, ``SeedBlockCheck.to_dict()``, or ``None``),
+    ``ambiguous_steps`` (the Monte Carlo's (run, step) pairs with an ambiguous belief: a
+    second mode carried weight; 0 for one Gaussian) and ``ambiguous_runs`` (runs with one).
     """
     rows = []
     for p in record.plans:
@@ -144,6 +146,10 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
             row.update({'title': TITLES.get(p.label, p.label), 'plan_filter': p.filter,
                         'filter_title': FILTER_TITLES.get(flt, flt),
                         'verdict': promise_word(v), 'seed_blocks': _check(p, flt)})
+            mc = p.executions.get(flt)
+            row['ambiguous_steps'] = int(mc.ambiguous_steps) if mc is not None else 0
+            row['ambiguous_runs'] = (sum(1 for ver in mc.verdicts if ver.ambiguous_steps)
+                                     if mc is not None else 0)
             rows.append(row)
     return rows
 
