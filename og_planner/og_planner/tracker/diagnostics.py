@@ -23,8 +23,12 @@ ground truth is published) are values too, and so are the timed mode's ``executi
 old)`` (:mod:`og_planner.tracker.timed`; 0 in lockstep).
 - OK otherwise (``executing step t/K`` or the last outcome).
 
-The value ``filter`` names the filter of the current or last execution (``ekf``, ``iekf``
-or ``slr``; empty before the first).
+The value ``filter`` names the filter of the current or last execution (``ekf``, ``iekf``,
+``slr``, ``gsf`` or ``pf``; empty before the first). ``components`` (1 for one Gaussian; the
+particles of ``pf``), ``component weights`` (the Gaussian sum's, heaviest first, 4
+significant digits; empty otherwise), ``ambiguous`` (the last update left a second mode with
+weight: :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`) and ``ambiguous
+steps`` describe the belief after the last update.
 
 Not thread-safe by itself: the node holds its lock around every call. No rclpy import.
 """
@@ -92,6 +96,10 @@ class TrackerStats:
     replan_latencies: List[float] = field(default_factory=list)
     execution_mode: str = 'lockstep'
     timed_counts: Dict[str, int] = field(default_factory=dict)
+    components: int = 0
+    component_weights: str = ''
+    ambiguous: bool = False
+    run_ambiguous_steps: int = 0
 
     def begin(self, horizon: int, planned_trace: float, filter_name: str = 'ekf') -> None:
         """Start an execution of ``horizon`` steps.
@@ -117,6 +125,26 @@ class TrackerStats:
         self.goal_rejected_last = False
         self.last_outcome = 'executing'
         self.execution_mode, self.timed_counts = 'lockstep', {}
+        self.components, self.component_weights = 0, ''
+        self.ambiguous, self.run_ambiguous_steps = False, 0
+
+    def record_belief(self, belief: Any, outcome: Any) -> None:
+        """Record the belief after a step's update: its components and the ambiguity flag.
+
+        ``belief``: the execution's belief of one run (``components()`` for a Gaussian sum,
+        ``particles`` for the particle filter, else one Gaussian); ``outcome``: the step's
+        :class:`~og_planner.core.estimation.ekf.UpdateOutcome`.
+        """
+        if hasattr(belief, 'components'):
+            w = belief.components(0)[0]
+            self.components = int(w.size)
+            self.component_weights = ','.join(f'{v:.4g}' for v in w)
+        else:
+            particles = getattr(belief, 'particles', None)
+            self.components = 1 if particles is None else int(particles.shape[1])
+            self.component_weights = ''
+        self.ambiguous = bool(getattr(outcome, 'ambiguous', False))
+        self.run_ambiguous_steps += self.ambiguous
 
     def record_step(self, step: StepRecord, nis_threshold: float, measured: bool = True) -> None:
         """Record the filter update of a step (:class:`~.record.StepRecord`).
@@ -304,6 +332,10 @@ def diagnostic_status(name: str, s: TrackerStats, plans_received: int,
         'mean NEES': (f'{s.run_nees_sum / s.run_nees_count:.6g}' if s.run_nees_count
                       else 'nan'),
         'NEES samples': str(s.run_nees_count),
+        'components': str(s.components),
+        'component weights': s.component_weights,
+        'ambiguous': str(s.ambiguous).lower(),
+        'ambiguous steps': str(s.run_ambiguous_steps),
         'execution mode': s.execution_mode,
         'fused measurements': str(s.timed_counts.get('fused', 0)),
         'late measurements (replayed)': str(s.timed_counts.get('late', 0)),

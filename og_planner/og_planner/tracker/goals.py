@@ -35,7 +35,13 @@ from og_planner.ros.conversions import (
     trajectory_identity,
 )
 from og_planner.core.execution.record import ExecutionRecord, StepRecord
-from og_planner.core.estimation.filters import FILTERS, FilterSpec, check_filter
+from og_planner.core.estimation.beliefs import make_belief
+from og_planner.core.estimation.filters import (
+    FILTERS,
+    MULTIMODAL_FILTERS,
+    FilterSpec,
+    check_filter,
+)
 from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.execution.lqg import LQGTracker
 from og_planner.core.planning.feedback import resolve_weight
@@ -289,8 +295,13 @@ def prepare_plan(plan_msg: BeliefTrajectory, latest: Optional[BeliefTrajectory],
     except ProblemError as exc:
         raise GoalError(f'parameter {exc}') from None
     try:
-        ekf = BeliefEKF(motion, obs, states[0], covs[0], problem.process_noise, gate_probability,
-                        filter=spec)
+        if spec.name in MULTIMODAL_FILTERS:  # a Gaussian sum / particles (one run, seed 0)
+            ekf = BeliefEKF.from_batch(make_belief(motion, obs, states[0], covs[0],
+                                                   problem.process_noise, gate_probability,
+                                                   spec, seeds=[0]))
+        else:
+            ekf = BeliefEKF(motion, obs, states[0], covs[0], problem.process_noise,
+                            gate_probability, filter=spec)
     except ProblemError as exc:
         raise GoalError(f'invalid goal: trajectory.beliefs[0] (the prior): {exc}') from None
     try:

@@ -319,7 +319,8 @@ class TrackerNode(ManagedNode):
         if info is not None and self._robot_info_sub.get_publisher_count() > 0 and (
                 mismatch := _mismatch(prepared, info)) is not None:
             raise Abort(f'invalid goal: {mismatch}', error=False)
-        if (why := self._timed.goal_reason(prepared.problem, self._param, info)) is not None:
+        if (why := self._timed.goal_reason(prepared.problem, self._param, info,
+                                           prepared.ekf.filter_spec.name)) is not None:
             raise Abort(f'invalid goal: {why}', error=False)
         return prepared
 
@@ -539,6 +540,8 @@ class TrackerNode(ManagedNode):
             truth = self._ground_truth.get(t + 1)
         step = record.step_of(loop, outcome, truth)
         self._account_update(step, monitor, cfg['gate_probability'])
+        with self._lock:
+            self._stats.record_belief(loop.loop.ekf.batch, outcome)
         if not step.finite:
             raise Abort(f'the EKF diverged at step {t + 1}: non-finite estimate or covariance')
         record.add(step)

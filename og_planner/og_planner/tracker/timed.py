@@ -53,6 +53,7 @@ from og_interfaces_msgs.msg import BeliefState
 
 from og_planner.core.estimation.consistency import ConsistencyMonitor, nees, nis_quantile
 from og_planner.core.estimation.ekf import MeasurementError
+from og_planner.core.estimation.filters import MULTIMODAL_FILTERS
 from og_planner.core.estimation.plausibility import implausible, implausible_reason, reason_kind
 from og_planner.core.estimation.stamped import stamped_rows
 from og_planner.core.execution.timed import NO_MEASUREMENT_REASON, TimedLoop, timed_step_duration
@@ -180,11 +181,15 @@ class TimedLink:
                 'the tracker is shutting down'))
         return self.mode(cfg['execution_mode'], node.robot_info())
 
-    def goal_reason(self, problem: Any, param: Callable[[str], Any], robot_info: Any
-                    ) -> Optional[str]:
+    def goal_reason(self, problem: Any, param: Callable[[str], Any], robot_info: Any,
+                    filter_name: str = 'ekf') -> Optional[str]:
         """Why a goal cannot run timed (``None``: it can, or it runs in lockstep)."""
         if self.mode(param('execution_mode'), robot_info) != 'timed':
             return None
+        if filter_name in MULTIMODAL_FILTERS:
+            return (f'filter {filter_name!r}: the multi-modal filters are lockstep-only (the '
+                    'fusion by stamp predicts one Gaussian); set execution_mode lockstep or '
+                    'another filter')
         if param('replan_mode') not in ('none', 'off', False):
             return (f'replan_mode {param("replan_mode")!r}: replanning is lockstep-only; set '
                     'replan_mode none for a timed execution')

@@ -590,10 +590,34 @@ class BeliefEKF:
         x0 = finite_vector("mean", mean, motion.n_x, f"for {motion.name}")
         self.batch = BeliefBatch(motion, observation, x0, covariance, process_noise,
                                  gate_probability, filter, iekf_max_iterations, iekf_tolerance)
-        self.motion, self.observation = motion, observation
-        self.filter_spec = self.batch.filter_spec
-        self.process_noise = self.batch.process_noise
-        self.gate_probability = self.batch.gate_probability
+        self._adopt(self.batch)
+
+    def _adopt(self, batch: Any) -> None:
+        self.batch = batch
+        self.motion, self.observation = batch.motion, batch.observation
+        self.filter_spec = batch.filter_spec
+        self.process_noise = batch.process_noise
+        self.gate_probability = batch.gate_probability
+
+    @classmethod
+    def from_batch(cls, batch: Any) -> "BeliefEKF":
+        """Wrap a belief of one run at step 0, of any kind, as the filter of one execution.
+
+        ``batch``: a :class:`BeliefBatch`, or the Gaussian-sum / particle belief of
+        :func:`og_planner.core.estimation.beliefs.make_belief` (the same protocol); its
+        mixture's (particles') moments are :attr:`x` and :attr:`P`.
+
+        Raises
+        ------
+        ProblemError
+            ``batch`` holds more than one run or has stepped already.
+        """
+        if batch.runs != 1 or batch.step != 0:
+            raise ProblemError.for_field("batch", (batch.runs, batch.step),
+                                         "need one run at step 0")
+        self = cls.__new__(cls)
+        self._adopt(batch)
+        return self
 
     # -- state -----------------------------------------------------------------
     @property

@@ -128,6 +128,29 @@ def mixture_moments(weights: np.ndarray, means: np.ndarray, covariances: np.ndar
     return x, _sym(P)
 
 
+def _active_pairs(weights: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(run, i, j)`` of every pair ``i < j`` of components with weight > 0."""
+    C = weights.shape[1]
+    iu, ju = np.triu_indices(C, 1)
+    act = weights > 0
+    r, k = np.nonzero(act[:, iu] & act[:, ju])
+    return r, iu[k], ju[k]
+
+
+def _pair_distance2(means: np.ndarray, covariances: np.ndarray, r: np.ndarray, i: np.ndarray,
+                    j: np.ndarray) -> np.ndarray:
+    """``(m_i - m_j)^T (P_i + P_j)^{-1} (m_i - m_j)`` of the pairs (NaN where singular)."""
+    D = means[r, i] - means[r, j]
+    S = covariances[r, i] + covariances[r, j]
+    try:  # the components are positive definite, so are their sums (checked if not)
+        return np.einsum("pk,pk->p", D, np.linalg.solve(S, D[..., None])[..., 0])
+    except np.linalg.LinAlgError:
+        ok = positive_definite(S)
+    S[~ok] = np.eye(D.shape[-1])
+    d2 = np.einsum("pk,pk->p", D, np.linalg.solve(S, D[..., None])[..., 0])
+    return np.where(ok, d2, np.nan)
+
+
 def mode_weights(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray,
                  distance: float = MODE_DISTANCE) -> np.ndarray:
     """Weights of the modes of N mixtures, heaviest first, shape (N, C) (module docstring).
@@ -137,28 +160,23 @@ def mode_weights(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray
     """
     w = np.asarray(weights, dtype=float)
     N, C = w.shape
-    act = w > 0
     out = np.zeros((N, C))
-    r = np.flatnonzero(act.sum(axis=1) >= 2)
     out[:, 0] = w.sum(axis=1)
-    if r.size == 0:
+    pr, pi, pj = _active_pairs(w)
+    if pr.size == 0:
         return out
-    a = act[r]
-    m = np.where(a[..., None], means[r], 0.0)
-    eye = np.eye(means.shape[-1])
-    P = np.where(a[..., None, None], covariances[r], eye)
-    D = m[:, :, None, :] - m[:, None, :, :]
-    S = P[:, :, None] + P[:, None, :]
-    with np.errstate(invalid="ignore"):
-        d2 = np.einsum("rijk,rijk->rij", D, np.linalg.solve(S, D[..., None])[..., 0])
-    link = (d2 <= float(distance) ** 2) & a[:, :, None] & a[:, None, :]
-    link |= np.eye(C, dtype=bool)
+    runs, inv = np.unique(pr, return_inverse=True)
+    near = _pair_distance2(means, covariances, pr, pi, pj) <= float(distance) ** 2
+    link = np.zeros((runs.size, C, C), dtype=np.int64)
+    link[:, np.arange(C), np.arange(C)] = 1
+    link[inv[near], pi[near], pj[near]] = 1
+    link[inv[near], pj[near], pi[near]] = 1
     for _ in range(int(np.ceil(np.log2(max(C, 2))))):  # transitive closure by squaring
-        link = (link.astype(np.int64) @ link.astype(np.int64)) > 0
+        link = np.minimum(link @ link, 1)
     label = np.argmax(link, axis=2)  # the smallest component index of each one's mode
     onehot = label[..., None] == np.arange(C)
-    mw = np.einsum("rc,rck->rk", np.where(a, w[r], 0.0), onehot)
-    out[r] = -np.sort(-mw, axis=1)
+    mw = np.einsum("rc,rck->rk", w[runs], onehot)
+    out[runs] = -np.sort(-mw, axis=1)
     return out
 
 
@@ -499,40 +517,32 @@ class GaussianSumBatch:
 
     def _merge(self, runs: np.ndarray) -> None:
         """Merge the overlapping pair of smallest Runnalls cost, repeatedly (module docstring)."""
-        C = self.weights.shape[1]
-        iu, ju = np.triu_indices(C, 1)
-        runs = runs[(self.weights[runs] > 0).sum(axis=1) >= 2]
-        for _ in range(C - 1):
+        W, Mn, Pc = self.weights, self.means, self.covariances
+        for _ in range(W.shape[1] - 1):
+            runs = runs[(W[runs] > 0).sum(axis=1) >= 2]
             if runs.size == 0:
                 return
-            w, m, P = self.weights[runs], self.means[runs], self.covariances[runs]
-            wi, wj = w[:, iu], w[:, ju]
-            both = (wi > 0) & (wj > 0)
-            ws = np.where(both, wi + wj, 1.0)
-            _, _, Pij = _merge_pair(np.where(both, wi, 0.5), m[:, iu], P[:, iu],
-                                    np.where(both, wj, 0.5), m[:, ju], P[:, ju])
-            with np.errstate(invalid="ignore"):
-                cost = 0.5 * (ws * _logdet(Pij) - wi * _logdet(P[:, iu])
-                              - wj * _logdet(P[:, ju]))
-            D = m[:, iu] - m[:, ju]
-            with np.errstate(invalid="ignore"):
-                d2 = np.einsum("rpi,rpi->rp", D, np.linalg.solve(
-                    np.where(both[..., None, None], P[:, iu] + P[:, ju], np.eye(D.shape[-1])),
-                    D[..., None])[..., 0])
-            near = both & (d2 <= MERGE_DISTANCE ** 2)
-            cost = np.where(near & np.isfinite(cost), cost, np.inf)
-            k = np.argmin(cost, axis=1)
-            go = np.isfinite(cost[np.arange(runs.size), k])
-            if not go.any():
+            pr, pi, pj = _active_pairs(W[runs])
+            r = runs[pr]
+            near = _pair_distance2(Mn, Pc, r, pi, pj) <= MERGE_DISTANCE ** 2
+            if not near.any():
                 return
-            runs, k = runs[go], k[go]
-            a, b = iu[k], ju[k]
-            wn, mn, Pn = _merge_pair(self.weights[runs, a], self.means[runs, a],
-                                     self.covariances[runs, a], self.weights[runs, b],
-                                     self.means[runs, b], self.covariances[runs, b])
-            self.weights[runs, a], self.means[runs, a], self.covariances[runs, a] = wn, mn, Pn
-            self.weights[runs, b] = 0.0
-            runs = runs[(self.weights[runs] > 0).sum(axis=1) >= 2]
+            r, pi, pj = r[near], pi[near], pj[near]
+            wi, wj = W[r, pi], W[r, pj]
+            _, _, Pij = _merge_pair(wi, Mn[r, pi], Pc[r, pi], wj, Mn[r, pj], Pc[r, pj])
+            cost = 0.5 * ((wi + wj) * _logdet(Pij) - wi * _logdet(Pc[r, pi])
+                          - wj * _logdet(Pc[r, pj]))
+            cost = np.where(np.isfinite(cost), cost, np.inf)
+            order = np.lexsort((cost, r))
+            first = order[np.unique(r[order], return_index=True)[1]]  # each run's cheapest
+            first = first[np.isfinite(cost[first])]
+            if first.size == 0:
+                return
+            r, a, b = r[first], pi[first], pj[first]
+            wn, mn, Pn = _merge_pair(W[r, a], Mn[r, a], Pc[r, a], W[r, b], Mn[r, b], Pc[r, b])
+            W[r, a], Mn[r, a], Pc[r, a] = wn, mn, Pn
+            W[r, b] = 0.0
+            runs = r
 
     def nees(self, X_true: np.ndarray) -> np.ndarray:
         """NEES of the mixture's moments per run (:func:`~.consistency.nees`), ``(N,)``."""

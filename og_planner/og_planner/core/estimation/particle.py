@@ -70,10 +70,9 @@ def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
     cum = np.cumsum(weights, axis=1)
     cum[:, -1] = 1.0
     pos = (u[:, None] + np.arange(M)[None, :]) / M
-    idx = np.empty((N, M), dtype=int)
-    for r in range(N):
-        idx[r] = np.searchsorted(cum[r], pos[r], side="right")
-    return np.minimum(idx, M - 1)
+    offset = 2.0 * np.arange(N)[:, None]  # runs side by side in one sorted array
+    idx = np.searchsorted((cum + offset).ravel(), (pos + offset).ravel(), side="right")
+    return np.minimum(idx.reshape(N, M) - M * np.arange(N)[:, None], M - 1)
 
 
 class ParticleBatch:
@@ -151,11 +150,11 @@ class ParticleBatch:
         return np.exp(self.log_weights)
 
     def _moments(self) -> None:
-        w = self.weights
+        w = self.weights[:, None, :]
         X = self.particles
-        self.x = np.einsum("rm,rmi->ri", w, X)
+        self.x = (w @ X)[:, 0]
         D = X - self.x[:, None, :]
-        P = np.einsum("rm,rmi,rmj->rij", w, D, D)
+        P = np.swapaxes(D * w.transpose(0, 2, 1), 1, 2) @ D
         self.P = 0.5 * (P + np.swapaxes(P, -1, -2))
 
     def predict(self, U: np.ndarray) -> None:
@@ -217,13 +216,19 @@ class ParticleBatch:
                 continue
             X = self.particles[b].reshape(-1, n)
             hX = obs.values(X)[:, rows].reshape(b.size, M, d)
-            Rd = self._noise(X, rows).reshape(b.size, M, d)
             nu_i = obs.residual(Z[b][:, None, :], hX, rows)
-            loglik[b] = -0.5 * np.sum(nu_i ** 2 / Rd + np.log(2.0 * np.pi * Rd), axis=2)
-            nb = np.einsum("rm,rmi->ri", w[b], nu_i)
+            wb = w[b][:, None, :]
+            nb = (wb @ nu_i)[:, 0]
             D = nu_i - nb[:, None, :]
-            Sb = np.einsum("rm,rmi,rmj->rij", w[b], D, D)
-            Sb[:, np.arange(d), np.arange(d)] += np.einsum("rm,rmi->ri", w[b], Rd)
+            Sb = np.swapaxes(D * wb.transpose(0, 2, 1), 1, 2) @ D
+            if obs.has_noise_gradient:  # R at each particle
+                Rd = obs.linearize(X)[2][:, rows].reshape(b.size, M, d)
+                loglik[b] = -0.5 * np.sum(nu_i ** 2 / Rd + np.log(2.0 * np.pi * Rd), axis=2)
+                Sb[:, np.arange(d), np.arange(d)] += (wb @ Rd)[:, 0]
+            else:  # R constant: its normalizing term is common to every particle
+                Rd = np.diag(obs.R(X[0]))[rows]
+                loglik[b] = -0.5 * ((nu_i * nu_i) @ (1.0 / Rd) + np.sum(np.log(2.0 * np.pi * Rd)))
+                Sb[:, np.arange(d), np.arange(d)] += Rd
             nu[b], S[b] = nb, 0.5 * (Sb + np.swapaxes(Sb, -1, -2))
         status, nis, threshold = judge_innovations(nu, S, np.ones(N, dtype=bool), has,
                                                    self.gate_probability)
@@ -242,8 +247,7 @@ class ParticleBatch:
             if rs.size:
                 u = np.array([self._rngs[r].random() for r in rs])
                 idx = systematic_resample(wa[low], u)
-                self.particles[rs] = np.take_along_axis(self.particles[rs], idx[..., None],
-                                                        axis=1)
+                self.particles[rs] = self.particles[rs[:, None], idx]
                 self.log_weights[rs] = -np.log(M)
                 resampled[rs] = True
         self.ess.append(ess)
@@ -252,13 +256,6 @@ class ParticleBatch:
         return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S,
                             np.where(status == APPLIED, 1, 0), self.x_prior,
                             self.gate_probability, obs, ambiguous=np.zeros(N, dtype=bool))
-
-    def _noise(self, X: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Return the rows' noise variances ``R_jj`` at the particles ``X`` (M, n) -> (M, d)."""
-        obs = self.observation
-        if not obs.has_noise_gradient:  # R constant: the rows' variances
-            return np.broadcast_to(np.diag(obs.R(X[0]))[rows], (X.shape[0], rows.size))
-        return obs.linearize(X)[2][:, rows]
 
     def nees(self, X_true: np.ndarray) -> np.ndarray:
         """NEES of the particles' mean and covariance per run, ``(N,)``."""
