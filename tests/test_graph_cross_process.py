@@ -106,9 +106,17 @@ def _core_replay(problem, plan_msg, x0_true, **filter_options):
     motion = problem.motion()
     sim = RobotSimulator(problem, simulate_noise=False)
     sim.reset(state=x0_true)
+    if filter_options.get('filter') in ('gsf', 'pf'):  # the tracker's: one run, seed 0
+        from og_planner.core.estimation.beliefs import make_belief
+
+        belief = BeliefEKF.from_batch(make_belief(
+            motion, problem.observation(), states[0], covs[0], problem.process_noise,
+            filter=filter_options['filter'], seeds=[0]))
+    else:
+        belief = BeliefEKF(motion, problem.observation(), states[0], covs[0],
+                           problem.process_noise, **filter_options)
     loop = ClosedLoop(
-        BeliefEKF(motion, problem.observation(), states[0], covs[0], problem.process_noise,
-                  **filter_options),
+        belief,
         LQGTracker(motion, states, controls,
                    resolve_weight(DEFAULT_LQR_STATE_WEIGHT, motion.n_x, 'w'),
                    resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
@@ -158,6 +166,41 @@ def test_tracker_iekf_equals_the_core_closed_loop(quiet_graph):
     assert np.max(np.abs(covs - want_covs)) <= 1e-9
     ekf_means, _ = _core_replay(problem, response.trajectory, x0)
     assert np.max(np.abs(ekf_means - want_means)) > 1e-6  # the IEKF ran, not the EKF
+
+
+def test_tracker_gsf_equals_the_core_closed_loop(quiet_graph):
+    """Issue 22: ``filter gsf`` runs the core's Gaussian-sum filter in the tracker.
+
+    The robot (noise off) starts off the plan, so the Gaussian sum splits and is not the
+    EKF; the published estimates and covariances (the mixture's moments) equal the core's
+    closed loop with the Gaussian sum to 1e-9, in lockstep.
+    """
+    from og_interfaces_msgs.srv import ResetRobot
+
+    problem = load_scenario(SCENARIO)
+    client = quiet_graph.client
+    response = client.plan('tlqg')
+    assert response.success, response.message
+    x0 = problem.start_mean + np.array([0.3, -0.25])
+    results = _set_tracker_parameters(quiet_graph, filter='gsf')
+    assert all(r.successful for r in results), [r.reason for r in results]
+    try:
+        reset = client._wait(client.reset_client.call_async(
+            ResetRobot.Request(state=x0.tolist(), seed=-1)), 'reset_robot')
+        assert reset.success, reset.message
+        result = client.execute(response.trajectory)
+    finally:
+        results = _set_tracker_parameters(quiet_graph, filter='auto')
+        assert all(r.successful for r in results), [r.reason for r in results]
+    assert result.success, result.message
+    assert result.filter == 'gsf', result.message
+    means = np.array([b.mean for b in result.executed_beliefs])
+    covs = np.array([_cov(b) for b in result.executed_beliefs])
+    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter='gsf')
+    assert np.max(np.abs(means - want_means)) <= 1e-9
+    assert np.max(np.abs(covs - want_covs)) <= 1e-9
+    ekf_means, _ = _core_replay(problem, response.trajectory, x0)
+    assert np.max(np.abs(ekf_means - want_means)) > 1e-6  # the Gaussian sum split
 
 
 def test_bad_tracker_filter_parameters_are_refused(quiet_graph):
