@@ -75,6 +75,7 @@ __all__ = [
     "NO_MEASUREMENT",
     "BatchOutcome",
     "BeliefBatch",
+    "MomentBelief",
     "check_gate_probability",
     "judge_innovations",
     "MeasurementError",
@@ -380,7 +381,33 @@ def _batch_covariance(name: str, value: Any, n: int, runs: int) -> np.ndarray:
     return _symmetrize(C)
 
 
-class BeliefBatch:
+class MomentBelief:
+    """What every belief of N runs shares: its published moments ``x`` (N, n), ``P`` (N, n, n).
+
+    The base of :class:`BeliefBatch`, the Gaussian sum and the particle filter
+    (:mod:`og_planner.core.estimation.beliefs`): ``runs``, ``finite`` and the NEES of the
+    moments.
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+
+    @property
+    def runs(self) -> int:
+        """``N``."""
+        return int(self.x.shape[0])
+
+    @property
+    def finite(self) -> np.ndarray:
+        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
+        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
+
+    def nees(self, X_true: np.ndarray) -> np.ndarray:
+        """:func:`~og_planner.core.estimation.consistency.nees` of each run, shape ``(N,)``."""
+        return nees(X_true, self.x, self.P)
+
+
+class BeliefBatch(MomentBelief):
     """The EKF (or iterated EKF, or SLR filter) of N runs at once (module docstring).
 
     All runs step together (one :attr:`step`); each has its own belief ``(x_r, P_r)``.
@@ -430,16 +457,6 @@ class BeliefBatch:
         self.gate_probability = check_gate_probability(gate_probability)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.step = 0
-
-    @property
-    def runs(self) -> int:
-        """``N``."""
-        return int(self.x.shape[0])
-
-    @property
-    def finite(self) -> np.ndarray:
-        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
-        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
 
     def predict(self, U: np.ndarray) -> None:
         """``x^- = f(x, u, 0)``, ``P^- = A P A^T + G Sigma_w G^T`` with ``A, G`` at ``(x_hat, u)``.
@@ -531,10 +548,6 @@ class BeliefBatch:
         dim = np.where(has, d, 0)
         return BatchOutcome(status, nis, dim, threshold, nu, S, iterations, self.x_prior,
                             self.gate_probability, obs)
-
-    def nees(self, X_true: np.ndarray) -> np.ndarray:
-        """:func:`~og_planner.core.estimation.consistency.nees` of each run, shape ``(N,)``."""
-        return nees(X_true, self.x, self.P)
 
 
 class BeliefEKF:

@@ -63,11 +63,11 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
-from og_planner.core.estimation.consistency import nees
 from og_planner.core.estimation.ekf import (
     APPLIED,
     BatchOutcome,
     BeliefBatch,
+    MomentBelief,
     judge_innovations,
 )
 from og_planner.core.estimation.filters import check_filter, iekf_update
@@ -202,7 +202,7 @@ def _logdet(P: np.ndarray) -> np.ndarray:
     return np.where(sign > 0, ld, np.inf)
 
 
-class GaussianSumBatch:
+class GaussianSumBatch(MomentBelief):
     """The Gaussian-sum filter of N runs at once (module docstring).
 
     The same protocol as :class:`~og_planner.core.estimation.ekf.BeliefBatch` (``x``, ``P``,
@@ -282,16 +282,6 @@ class GaussianSumBatch:
         return w / w.sum(axis=1, keepdims=True), m, _sym(P), prior
 
     # -- state ---------------------------------------------------------------------------------
-    @property
-    def runs(self) -> int:
-        """``N``."""
-        return int(self.weights.shape[0])
-
-    @property
-    def finite(self) -> np.ndarray:
-        """Per run: are the mixture's mean and covariance finite? shape ``(N,)``."""
-        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
-
     def components(self, run: int = 0) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return run ``run``'s components, heaviest first, the free slots left out.
 
@@ -543,7 +533,3 @@ class GaussianSumBatch:
             W[r, a], Mn[r, a], Pc[r, a] = wn, mn, Pn
             W[r, b] = 0.0
             runs = r
-
-    def nees(self, X_true: np.ndarray) -> np.ndarray:
-        """NEES of the mixture's moments per run (:func:`~.consistency.nees`), ``(N,)``."""
-        return nees(X_true, self.x, self.P)

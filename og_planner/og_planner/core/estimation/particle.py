@@ -24,11 +24,11 @@ from typing import Any, List, Optional, Sequence
 
 import numpy as np
 
-from og_planner.core.estimation.consistency import nees
 from og_planner.core.estimation.ekf import (
     APPLIED,
     BatchOutcome,
     BeliefBatch,
+    MomentBelief,
     judge_innovations,
 )
 from og_planner.core.estimation.filters import check_filter
@@ -75,7 +75,7 @@ def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.minimum(idx.reshape(N, M) - M * np.arange(N)[:, None], M - 1)
 
 
-class ParticleBatch:
+class ParticleBatch(MomentBelief):
     """The bootstrap particle filter of N runs at once (module docstring).
 
     The protocol of :class:`~og_planner.core.estimation.ekf.BeliefBatch` (``x``, ``P``,
@@ -133,16 +133,6 @@ class ParticleBatch:
         self.step = 0
         self._moments()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-
-    @property
-    def runs(self) -> int:
-        """``N``."""
-        return int(self.particles.shape[0])
-
-    @property
-    def finite(self) -> np.ndarray:
-        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
-        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
 
     @property
     def weights(self) -> np.ndarray:
@@ -256,7 +246,3 @@ class ParticleBatch:
         return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S,
                             np.where(status == APPLIED, 1, 0), self.x_prior,
                             self.gate_probability, obs, ambiguous=np.zeros(N, dtype=bool))
-
-    def nees(self, X_true: np.ndarray) -> np.ndarray:
-        """NEES of the particles' mean and covariance per run, ``(N,)``."""
-        return nees(X_true, self.x, self.P)
