@@ -28,7 +28,8 @@ section "The tracker: measurement choice, replanning, verdict". ``filter`` ("aut
 measurement update, built by the core (:class:`~og_planner.core.estimation.ekf.BeliefEKF`): ``auto``
 executes a plan with the filter its trajectory names (``BeliefTrajectory.filter``: ``slr``
 for a ``lin_aware`` plan; ``ekf`` when it names none), or ``ekf``, ``iekf`` (iterated EKF),
-``slr`` (statistically linearized); ``iekf_max_iterations`` (20, an integer in [1, 1000])
+``slr`` (statistically linearized), ``gsf`` (Gaussian sum) or ``pf`` (particle filter, seed 0;
+both lockstep only: docs/MULTIMODAL.md); ``iekf_max_iterations`` (20, an integer in [1, 1000])
 and ``iekf_tolerance`` (1e-10, in [1e-15, 1e6]) configure ``iekf`` (both bound the work of
 every update: :data:`og_planner.tracker.goals.IEKF_RANGES`). ``step_time_budget`` (s, 5.0,
 in [0.01, 3600]): the computation a step may take (the control, the filter update, the
@@ -176,8 +177,9 @@ _DESCRIPTIONS = {
     'frame_id': 'frame of the published estimates (REP-105 map frame)',
     'diagnostics_period': 'seconds between /diagnostics messages; in [0.01, 3600]',
     'filter': 'measurement update of the execution: "auto" (the filter the plan\'s '
-              'trajectory names, "ekf" when it names none), "ekf", "iekf" (iterated EKF) or '
-              '"slr" (statistically linearized, the lin_aware plan\'s model)',
+              'trajectory names, "ekf" when it names none), "ekf", "iekf" (iterated EKF), '
+              '"slr" (statistically linearized, the lin_aware plan\'s model), "gsf" '
+              '(Gaussian sum) or "pf" (particle filter; both lockstep only)',
     'iekf_max_iterations': 'iteration cap of the iterated EKF (filter iekf); an integer in '
                            f'[1, {MAX_IEKF_ITERATIONS}]',
     'iekf_tolerance': 'stop tolerance ||x_{i+1} - x_i|| of the iterated EKF (filter iekf); '
