@@ -57,6 +57,7 @@ from og_planner.core.models.checks import finite_vector, positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.estimation.consistency import nees, nis_quantile
 from og_planner.core.estimation.filters import (
+    MULTIMODAL_FILTERS,
     check_filter,
     iekf_update,
     slr_update,
@@ -74,7 +75,9 @@ __all__ = [
     "NO_MEASUREMENT",
     "BatchOutcome",
     "BeliefBatch",
+    "MomentBelief",
     "check_gate_probability",
+    "judge_innovations",
     "MeasurementError",
     "UpdateOutcome",
     "measurement_rows",
@@ -185,6 +188,10 @@ class UpdateOutcome:
         Empty when applied, else why not.
     iterations : int
         Gauss-Newton iterations of the update (1 for the EKF, 0 when not applied).
+    ambiguous : bool
+        A second mode of the belief carries weight after the step (the Gaussian-sum filter,
+        :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`; always False for
+        one Gaussian).
     """
 
     applied: bool
@@ -196,6 +203,7 @@ class UpdateOutcome:
     S: np.ndarray
     reason: str = ""
     iterations: int = 0
+    ambiguous: bool = False
 
 
 def _symmetrize(P: np.ndarray) -> np.ndarray:
@@ -226,6 +234,51 @@ def check_gate_probability(q: Optional[float]) -> Optional[float]:
 APPLIED, GATED, SINGULAR, S_NOT_PD, SLR_FAILED, NO_MEASUREMENT = range(6)
 
 
+def judge_innovations(nu: np.ndarray, S: np.ndarray, defined: np.ndarray, has: np.ndarray,
+                      gate_probability: Optional[float]
+                      ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Status, NIS and gate threshold of N runs' innovations (the update's checks, in order).
+
+    A run without a measurement (``has`` False) is :data:`NO_MEASUREMENT`; else where its
+    innovation is undefined (``defined`` False) :data:`SINGULAR` (``nu``, ``S`` set to NaN in
+    place); else where ``S`` is not positive definite :data:`S_NOT_PD`; else its NIS
+    ``nu^T S^{-1} nu`` is computed and, with a gate, :data:`GATED` above
+    ``chi2.ppf(gate_probability, d)``; the rest are :data:`APPLIED`.
+
+    Parameters
+    ----------
+    nu : ndarray, shape (N, d)
+    S : ndarray, shape (N, d, d)
+    defined, has : ndarray of bool, shape (N,)
+    gate_probability : float or None
+
+    Returns
+    -------
+    status : ndarray of int, shape (N,)
+    nis, threshold : ndarray, shape (N,)
+        NaN where not computed; ``inf`` without gate or measurement.
+    """
+    N, d = nu.shape
+    status = np.full(N, APPLIED)
+    status[~defined] = SINGULAR
+    status[~has] = NO_MEASUREMENT
+    nu[status == SINGULAR] = np.nan
+    S[status == SINGULAR] = np.nan
+    nis = np.full(N, np.nan)
+    i = np.flatnonzero(status == APPLIED)
+    if i.size:
+        pd = positive_definite(S[i])
+        status[i[~pd]] = S_NOT_PD
+        i = i[pd]
+    if i.size:
+        nis[i] = np.einsum("ri,ri->r", nu[i], np.linalg.solve(S[i], nu[i][..., None])[..., 0])
+    threshold = np.full(N, np.inf)
+    if gate_probability is not None:
+        threshold[has] = nis_quantile(gate_probability, d)
+        status[i[nis[i] > threshold[i]]] = GATED
+    return status, nis, threshold
+
+
 @dataclass
 class BatchOutcome:
     """What one measurement update did to each of N runs (arrays with a leading run axis).
@@ -250,6 +303,9 @@ class BatchOutcome:
         The predicted means (for the reasons of :meth:`outcome`).
     gate_probability : float or None
     observation : ObservationModel
+    ambiguous : ndarray of bool, shape (N,), optional
+        Per run: a second mode carries weight after the step (:class:`UpdateOutcome`);
+        None: no run (one Gaussian).
     """
 
     status: np.ndarray
@@ -262,6 +318,7 @@ class BatchOutcome:
     x_prior: np.ndarray
     gate_probability: Optional[float]
     observation: ObservationModel
+    ambiguous: Optional[np.ndarray] = None
 
     @property
     def applied(self) -> np.ndarray:
@@ -299,7 +356,8 @@ class BatchOutcome:
         return UpdateOutcome(bool(self.status[i] == APPLIED), bool(self.status[i] == GATED),
                              float(self.nis[i]), d, float(self.threshold[i]),
                              np.array(self.innovation[i, :d]), np.array(self.S[i, :d, :d]),
-                             self.reason(i), int(self.iterations[i]))
+                             self.reason(i), int(self.iterations[i]),
+                             bool(self.ambiguous is not None and self.ambiguous[i]))
 
 
 def _batch_vector(name: str, value: Any, n: int, runs: Optional[int]) -> np.ndarray:
@@ -323,7 +381,33 @@ def _batch_covariance(name: str, value: Any, n: int, runs: int) -> np.ndarray:
     return _symmetrize(C)
 
 
-class BeliefBatch:
+class MomentBelief:
+    """What every belief of N runs shares: its published moments ``x`` (N, n), ``P`` (N, n, n).
+
+    The base of :class:`BeliefBatch`, the Gaussian sum and the particle filter
+    (:mod:`og_planner.core.estimation.beliefs`): ``runs``, ``finite`` and the NEES of the
+    moments.
+    """
+
+    x: np.ndarray
+    P: np.ndarray
+
+    @property
+    def runs(self) -> int:
+        """``N``."""
+        return int(self.x.shape[0])
+
+    @property
+    def finite(self) -> np.ndarray:
+        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
+        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
+
+    def nees(self, X_true: np.ndarray) -> np.ndarray:
+        """:func:`~og_planner.core.estimation.consistency.nees` of each run, shape ``(N,)``."""
+        return nees(X_true, self.x, self.P)
+
+
+class BeliefBatch(MomentBelief):
     """The EKF (or iterated EKF, or SLR filter) of N runs at once (module docstring).
 
     All runs step together (one :attr:`step`); each has its own belief ``(x_r, P_r)``.
@@ -358,6 +442,10 @@ class BeliefBatch:
                  filter: Any = "ekf", iekf_max_iterations: Optional[int] = None,
                  iekf_tolerance: Optional[float] = None, runs: Optional[int] = None) -> None:
         self.filter_spec = check_filter(filter, iekf_max_iterations, iekf_tolerance)
+        if self.filter_spec.name in MULTIMODAL_FILTERS:
+            raise ProblemError.for_field(
+                "filter", self.filter_spec.name, "not one Gaussian: build the belief with "
+                "og_planner.core.estimation.beliefs.make_belief")
         self.motion, self.observation = motion, observation
         n = motion.n_x
         self.x = _batch_vector("mean", mean, n, runs)
@@ -369,16 +457,6 @@ class BeliefBatch:
         self.gate_probability = check_gate_probability(gate_probability)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.step = 0
-
-    @property
-    def runs(self) -> int:
-        """``N``."""
-        return int(self.x.shape[0])
-
-    @property
-    def finite(self) -> np.ndarray:
-        """Per run: are the estimate and the covariance finite? shape ``(N,)``."""
-        return np.all(np.isfinite(self.x), axis=1) & np.all(np.isfinite(self.P), axis=(1, 2))
 
     def predict(self, U: np.ndarray) -> None:
         """``x^- = f(x, u, 0)``, ``P^- = A P A^T + G Sigma_w G^T`` with ``A, G`` at ``(x_hat, u)``.
@@ -440,23 +518,7 @@ class BeliefBatch:
         with np.errstate(invalid="ignore"):
             nu = residual(Z, h)
             S = _symmetrize(H @ P @ np.swapaxes(H, -1, -2) + R)
-        status = np.full(N, APPLIED)
-        status[~defined] = SINGULAR
-        status[~has] = NO_MEASUREMENT
-        nu[status == SINGULAR] = np.nan
-        S[status == SINGULAR] = np.nan
-        nis = np.full(N, np.nan)
-        i = np.flatnonzero(status == APPLIED)
-        if i.size:
-            pd = positive_definite(S[i])
-            status[i[~pd]] = S_NOT_PD
-            i = i[pd]
-        if i.size:
-            nis[i] = np.einsum("ri,ri->r", nu[i], np.linalg.solve(S[i], nu[i][..., None])[..., 0])
-        threshold = np.full(N, np.inf)
-        if self.gate_probability is not None:
-            threshold[has] = nis_quantile(self.gate_probability, d)
-            status[i[nis[i] > threshold[i]]] = GATED
+        status, nis, threshold = judge_innovations(nu, S, defined, has, self.gate_probability)
         iterations = np.zeros(N, dtype=int)
         i = np.flatnonzero(status == APPLIED)
         if i.size:
@@ -486,10 +548,6 @@ class BeliefBatch:
         dim = np.where(has, d, 0)
         return BatchOutcome(status, nis, dim, threshold, nu, S, iterations, self.x_prior,
                             self.gate_probability, obs)
-
-    def nees(self, X_true: np.ndarray) -> np.ndarray:
-        """:func:`~og_planner.core.estimation.consistency.nees` of each run, shape ``(N,)``."""
-        return nees(X_true, self.x, self.P)
 
 
 class BeliefEKF:
@@ -545,10 +603,34 @@ class BeliefEKF:
         x0 = finite_vector("mean", mean, motion.n_x, f"for {motion.name}")
         self.batch = BeliefBatch(motion, observation, x0, covariance, process_noise,
                                  gate_probability, filter, iekf_max_iterations, iekf_tolerance)
-        self.motion, self.observation = motion, observation
-        self.filter_spec = self.batch.filter_spec
-        self.process_noise = self.batch.process_noise
-        self.gate_probability = self.batch.gate_probability
+        self._adopt(self.batch)
+
+    def _adopt(self, batch: Any) -> None:
+        self.batch = batch
+        self.motion, self.observation = batch.motion, batch.observation
+        self.filter_spec = batch.filter_spec
+        self.process_noise = batch.process_noise
+        self.gate_probability = batch.gate_probability
+
+    @classmethod
+    def from_batch(cls, batch: Any) -> "BeliefEKF":
+        """Wrap a belief of one run at step 0, of any kind, as the filter of one execution.
+
+        ``batch``: a :class:`BeliefBatch`, or the Gaussian-sum / particle belief of
+        :func:`og_planner.core.estimation.beliefs.make_belief` (the same protocol); its
+        mixture's (particles') moments are :attr:`x` and :attr:`P`.
+
+        Raises
+        ------
+        ProblemError
+            ``batch`` holds more than one run or has stepped already.
+        """
+        if batch.runs != 1 or batch.step != 0:
+            raise ProblemError.for_field("batch", (batch.runs, batch.step),
+                                         "need one run at step 0")
+        self = cls.__new__(cls)
+        self._adopt(batch)
+        return self
 
     # -- state -----------------------------------------------------------------
     @property

@@ -410,6 +410,9 @@ class MonteCarloResult:
     collision_probability : float or None
         The problem's ``delta`` (the bound the collision fraction is compared with); None
         when the problem has no obstacles.
+    ambiguous_steps : int
+        (run, step) pairs after which the belief was ambiguous (a second mode carried weight,
+        the Gaussian-sum filter; per run in each verdict's ``ambiguous_steps``).
     """
 
     runs: int
@@ -527,6 +530,7 @@ class MonteCarloResult:
             'collision_verdict': self.collision_verdict,
             'runs_with_collision': self.runs_with_collision,
         }
+    ambiguous_steps: int = 0
 
     # -- verdicts and replans ------------------------------------------------------------
     @property
@@ -642,6 +646,7 @@ class MonteCarloResult:
                                           for k, v in self.squared_error_percentiles.items()},
             'singular_steps': int(self.singular_steps),
             'not_updated_steps': int(self.not_updated_steps),
+            'ambiguous_steps': int(self.ambiguous_steps),
             'elapsed': float(self.elapsed),
             'filter': self.filter.to_dict(),
             'replan': self.replan.to_dict(),
@@ -712,7 +717,7 @@ def _concatenate(parts: List[RunBatch]) -> RunBatch:
         return parts[0]
     cat = {name: np.concatenate([getattr(b, name) for b in parts])
            for name in ('seeds', 'true_states', 'estimates', 'covariances', 'controls', 'nees',
-                        'singular', 'not_updated', 'revision', 'within_sigma')}
+                        'singular', 'not_updated', 'revision', 'within_sigma', 'ambiguous')}
     return RunBatch(events=[e for b in parts for e in b.events],
                     verdicts=[v for b in parts for v in b.verdicts],
                     aborted=[a for b in parts for a in b.aborted], **cat)
@@ -800,6 +805,7 @@ def monte_carlo(problem: PlanningProblem, states: Any, controls: Any, planned_P:
         bootstrap_level=BOOTSTRAP_LEVEL,
         singular_steps=int(batch.singular.sum()),
         not_updated_steps=int(batch.not_updated.sum()),
+        ambiguous_steps=int(batch.ambiguous.sum()),
         elapsed=time.perf_counter() - t0,
         filter=ex.filter, gate_probability=ex.gate_probability,
         collisions=executed_collisions(obstacles, batch.true_states),
