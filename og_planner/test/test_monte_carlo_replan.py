@@ -36,7 +36,8 @@ def assert_same(actual, desired):
     """Assert equality to 1e-12: the same arithmetic, perhaps in another order."""
     np.testing.assert_allclose(actual, desired, rtol=1e-12, atol=1e-14)
 
-EVERY_STEP = ReplanPolicy(mode='every', period=1, min_remaining=1)
+#: Every replan followed (``accept='always'``): the loop by hand below follows each one.
+EVERY_STEP = ReplanPolicy(mode='every', period=1, min_remaining=1, accept='always')
 
 
 @pytest.fixture(scope='module')

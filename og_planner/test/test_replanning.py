@@ -176,7 +176,7 @@ def test_replans_raise_the_revision_and_switch_the_controller():
     def replanner(req):
         seen.append(req)
         return inner(req)
-    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2), replanner)
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2, accept='always'), replanner)
     _run(rl, problem)
     assert [e.step for e in rl.events] == [2, 4] and all(e.ok for e in rl.events)
     assert rl.revision == 2 and [r.revision for r in seen] == [1, 2]
@@ -229,7 +229,7 @@ def test_the_execution_record_of_a_replanning_loop():
         if calls['n'] == 1:
             raise ReplanError('no answer')
         return inner(req)
-    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2), fails_once)
+    rl = _loop(problem, ev, ReplanPolicy(mode='every', period=2, accept='always'), fails_once)
     record = ExecutionRecord(plan_id='p-0', revision=0)
     record.add(StepRecord(0, rl.loop.x, rl.loop.P, ev.evolution.P_post[0]))
     sim = RobotSimulator(problem, seed=3)

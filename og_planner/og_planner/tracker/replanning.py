@@ -78,11 +78,15 @@ def replan_message(ev: ReplanEvent, revision: int, aborting: bool) -> Tuple[str,
 
     ``event`` is the ``ExecutionEvent`` name (``replanned`` or ``replan_failed``); a failed
     attempt's message says whether the execution stops (``aborting``) or continues on
-    ``revision``, the plan followed.
+    ``revision``, the plan followed; a rejected one (predicted no better than continuing,
+    ``ReplanEvent.rejected``) says so and continues.
     """
     if ev.ok:
         return 'replanned', (f'replanned at step {ev.step} ({ev.reason}): revision '
                              f'{ev.revision} in {1e3 * ev.latency:.1f} ms')
+    if ev.rejected:  # predicted no better than the plan followed: never aborts
+        return 'replan_failed', (f'replan at step {ev.step} ({ev.reason}) not followed: '
+                                 f'{ev.message}; continuing on revision {revision}')
     on_failure = 'aborting' if aborting else f'continuing on revision {revision}'
     return 'replan_failed', (f'replan at step {ev.step} ({ev.reason}) failed: {ev.message}; '
                              f'{on_failure}')

@@ -93,7 +93,7 @@ from og_planner.core.execution.run import (
     reason_kind,
 )
 from og_planner.core.models.problem import PlanningProblem
-from og_planner.core.execution.replanning import ReplanEvent
+from og_planner.core.execution.replanning import ReplanEvent, failure_kind
 from og_planner.core.execution.replan_policy import ReplanPolicy
 
 __all__ = [
@@ -359,8 +359,34 @@ class MonteCarloResult:
 
     @property
     def failed_replans(self) -> int:
-        """Failed replans over all runs."""
-        return sum(1 for ev in self.replan_events for e in ev if not e.ok)
+        """Failed replans over all runs (rejected ones not counted)."""
+        return sum(1 for ev in self.replan_events for e in ev if e.outcome == 'failed')
+
+    @property
+    def attempted_replans(self) -> int:
+        """Replan attempts over all runs: accepted + rejected + failed."""
+        return sum(len(ev) for ev in self.replan_events)
+
+    @property
+    def accepted_replans(self) -> int:
+        """Replans followed over all runs."""
+        return sum(1 for ev in self.replan_events for e in ev if e.ok)
+
+    @property
+    def rejected_replans(self) -> int:
+        """Replans rejected as predicted no better than continuing (policy ``accept``)."""
+        return sum(1 for ev in self.replan_events for e in ev if e.rejected)
+
+    @property
+    def replan_failure_kinds(self) -> Dict[str, int]:
+        """Failed replans by kind (:func:`~og_planner.core.execution.replanning.failure_kind`)."""
+        out: Dict[str, int] = {}
+        for ev in self.replan_events:
+            for e in ev:
+                if e.outcome == 'failed':
+                    k = failure_kind(e.message)
+                    out[k] = out.get(k, 0) + 1
+        return dict(sorted(out.items()))
 
     @property
     def replan_latencies(self) -> np.ndarray:
@@ -460,6 +486,10 @@ class MonteCarloResult:
             'within_sigma_fraction': finite_or_none(self.within_sigma_fraction),
             'replans_per_run': float(self.replans_per_run),
             'failed_replans': int(self.failed_replans),
+            'attempted_replans': int(self.attempted_replans),
+            'accepted_replans': int(self.accepted_replans),
+            'rejected_replans': int(self.rejected_replans),
+            'replan_failure_kinds': self.replan_failure_kinds,
             'replan_latency_median': (float(np.median(self.replan_latencies))
                                       if self.replan_latencies.size else None),
             'aborted_runs': [int(i) for i in self.aborted_runs],

@@ -16,7 +16,8 @@ import numpy as np
 from og_planner.core.estimation.consistency import NISWindow, chi2_bands
 from og_planner.core.models.errors import ProblemError
 
-__all__ = ["REPLAN_MODES", "DEPRECATED_REPLAN_MODES", "ON_FAILURE", "ReplanPolicy",
+__all__ = ["REPLAN_MODES", "DEPRECATED_REPLAN_MODES", "ON_FAILURE", "ACCEPT", "ACCEPT_COSTS",
+           "ReplanPolicy",
            "ReplanTrigger", "plan_arrays"]
 
 #: Replanning modes: never, every ``period`` steps, on deviation from the plan.
@@ -25,6 +26,14 @@ REPLAN_MODES = ("none", "every", "deviation")
 DEPRECATED_REPLAN_MODES = {"off": "none"}
 #: What a failed replan does: keep executing the old plan, or stop the execution.
 ON_FAILURE = ("continue", "abort")
+#: Which successful replans the execution follows: only one whose predicted remaining cost
+#: is lower than continuing the current plan's (``better``, issue 22), or every one
+#: (``always``, the behaviour before issue 22).
+ACCEPT = ("better", "always")
+#: What ``accept = "better"`` compares: the predicted estimation error (``lin_aware``'s own
+#: objective for its plans, the T-LQG cost for the others) or the plan's own objective
+#: (:func:`~og_planner.core.execution.replanning.acceptance_objective`).
+ACCEPT_COSTS = ("estimation", "objective")
 
 def _is_int(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, np.integer))
@@ -50,6 +59,20 @@ class ReplanPolicy:
     min_remaining : int
         ``>= 1``: no replan when fewer steps remain.
     on_failure : {"continue", "abort"}
+    accept : {"better", "always"}
+        ``better`` (default): a new plan is followed only when its predicted remaining cost
+        (the plan's objective from the current belief) is lower than that of continuing the
+        current plan from the same belief; otherwise the replan is *rejected* (not a failure:
+        the execution continues on its plan, whatever ``on_failure`` says). ``always``:
+        every successful replan is followed (``docs/REPLANNING.md``).
+    accept_cost : {"estimation", "objective"}
+        The predicted cost ``better`` compares (:data:`ACCEPT_COSTS`; default
+        ``estimation``).
+    relax_goal : bool
+        ``True`` (default): when the goal ball cannot be reached from the estimate in the
+        remaining steps, the replan's goal ball is grown to the nearest reachable distance
+        plus ``r_g`` instead of the request being refused
+        (:func:`~og_planner.core.execution.replanning.make_replan_request`).
 
     Raises
     ------
@@ -64,6 +87,9 @@ class ReplanPolicy:
     sigma_bound: float = 3.0
     min_remaining: int = 2
     on_failure: str = "continue"
+    accept: str = "better"
+    accept_cost: str = "estimation"
+    relax_goal: bool = True
 
     def __post_init__(self) -> None:
         """Take a deprecated mode spelling as its mode (warning), validate every field."""
@@ -97,6 +123,13 @@ class ReplanPolicy:
         if self.on_failure not in ON_FAILURE:
             raise ProblemError.for_field("on_failure", self.on_failure,
                                          f"must be one of {ON_FAILURE}")
+        if self.accept not in ACCEPT:
+            raise ProblemError.for_field("accept", self.accept, f"must be one of {ACCEPT}")
+        if self.accept_cost not in ACCEPT_COSTS:
+            raise ProblemError.for_field("accept_cost", self.accept_cost,
+                                         f"must be one of {ACCEPT_COSTS}")
+        if not isinstance(self.relax_goal, (bool, np.bool_)):
+            raise ProblemError.for_field("relax_goal", self.relax_goal, "must be a boolean")
         return self
 
     def to_dict(self) -> Dict[str, Any]:

@@ -53,13 +53,14 @@ import numpy as np
 from og_planner.core.execution.closed_loop import ClosedLoop, ClosedLoopBatch
 from og_planner.core.estimation.ekf import BatchOutcome, UpdateOutcome
 from og_planner.core.models.errors import ProblemError
-from og_planner.core.execution.lqg import LQGTracker
+from og_planner.core.execution.lqg import LQGTracker, lqg_control
 from og_planner.core.planning.feedback import (
     DEFAULT_LQR_CONTROL_WEIGHT,
     DEFAULT_LQR_STATE_WEIGHT,
     resolve_weight,
 )
 from og_planner.core.models.problem import PlanningProblem, straight_line_controls
+from og_planner.core.planning.objectives import PlanFunctions
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.plan_result import evaluate
 from og_planner.core.execution.replan_policy import (
@@ -72,6 +73,12 @@ __all__ = [
     "ReplanError",
     "ReplanRequest",
     "make_replan_request",
+    "reachable_goal_radius",
+    "continuation_controls",
+    "predicted_cost",
+    "acceptance_objective",
+    "ACCEPT_MARGIN",
+    "failure_kind",
     "ReplannedPlan",
     "Replanner",
     "CoreReplanner",
@@ -87,6 +94,10 @@ __all__ = [
 
 #: Plan statuses :func:`core_replanner` accepts by default.
 ACCEPTED_STATUSES = ("converged", "evaluated")
+#: Relative margin by which a new plan's predicted cost must undercut continuing the current
+#: plan to be followed (policy ``accept = "better"``): equal costs (a replan that finds the
+#: plan it continues, e.g. on a noise-free robot) keep the current plan.
+ACCEPT_MARGIN = 1e-9
 
 
 class ReplanError(RuntimeError):
@@ -125,9 +136,25 @@ class ReplanRequest:
     plan_id: str = ""
 
 
+def reachable_goal_radius(problem: PlanningProblem, start: Any, horizon: int) -> float:
+    """Return the goal radius a plan of ``horizon`` steps from ``start`` can meet (issue 22).
+
+    ``r_g`` when the goal ball is within reach (``d <= K' s + r_g``, with ``d`` the
+    distance of ``start[:2]`` from the goal and ``s`` the longest step); otherwise
+    ``d - K' s + r_g``: the ball grown by the shortfall, so that the nearest reachable
+    end points (a lens of depth ``r_g``) meet it.
+    """
+    step = problem.motion().max_step(problem.control_bound)
+    d = float(np.hypot(*(np.asarray(problem.goal, dtype=float)
+                         - np.asarray(start, dtype=float)[:2])))
+    r_g = float(problem.goal_radius)
+    return r_g if d <= int(horizon) * step + r_g else d - int(horizon) * step + r_g
+
+
 def make_replan_request(problem: PlanningProblem, plan_controls: Any, plan_start_step: int,
                         objective: str, measure: Optional[str], step: int, x_hat: Any, P: Any,
-                        revision: int, reason: str, plan_id: str = "") -> ReplanRequest:
+                        revision: int, reason: str, plan_id: str = "", *,
+                        relax_goal: bool = False) -> ReplanRequest:
     """Build the request to replan from the belief ``(x_hat, P)`` at ``step``.
 
     Parameters
@@ -148,6 +175,10 @@ def make_replan_request(problem: PlanningProblem, plan_controls: Any, plan_start
         The new revision.
     reason : str
     plan_id : str, optional
+    relax_goal : bool, optional
+        When the goal ball is out of reach from ``x_hat`` in the remaining steps, ask for
+        the grown ball of :func:`reachable_goal_radius` instead (default False: the
+        request is refused, ``goal ... unreachable``).
 
     Returns
     -------
@@ -167,6 +198,8 @@ def make_replan_request(problem: PlanningProblem, plan_controls: Any, plan_start
     new = problem.copy(start_mean=np.asarray(x_hat, dtype=float).tolist(),
                        initial_covariance=(0.5 * (Pm + Pm.T)).tolist(),
                        horizon=int(U.shape[0] - i), initial_controls=None)
+    if relax_goal:
+        new.goal_radius = reachable_goal_radius(new, new.start_mean, new.horizon)
     warm = straight_line_controls(new) if objective == "initial" else U[i:].copy()
     new.initial_controls = np.asarray(warm, dtype=float)
     new.validate()
@@ -304,6 +337,19 @@ class ReplanEvent:
         Empty when ok, else why it failed.
     latency : float
         Seconds spent in the replanner (and switching).
+    rejected : bool
+        The replan succeeded but its plan was predicted no better than continuing the
+        current one (policy ``accept = "better"``): not followed, not a failure (``ok`` is
+        False, ``message`` says so).
+    predicted_cost : float
+        The new plan's objective from the current belief over the remaining steps (NaN when
+        the replan failed or was not compared).
+    continue_cost : float
+        The same objective of continuing the current plan from the current belief
+        (:func:`continuation_controls`; NaN when not compared).
+    goal_radius : float
+        The goal radius the replan was asked for (grown above ``r_g`` when the goal ball
+        was out of reach and the policy relaxes it; NaN when no request was made).
     """
 
     step: int
@@ -312,6 +358,15 @@ class ReplanEvent:
     ok: bool
     message: str
     latency: float
+    rejected: bool = False
+    predicted_cost: float = float("nan")
+    continue_cost: float = float("nan")
+    goal_radius: float = float("nan")
+
+    @property
+    def outcome(self) -> str:
+        """``accepted`` (followed), ``rejected`` (predicted no better) or ``failed``."""
+        return "accepted" if self.ok else "rejected" if self.rejected else "failed"
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain fields."""
@@ -375,24 +430,152 @@ class ReplanJob:
     reason: str
     plan_id: str
     remaining: int
+    plan_states: Optional[np.ndarray] = None
+    plan_gains: Optional[np.ndarray] = None
+    accept: str = "always"
+    accept_cost: str = "estimation"
+    relax_goal: bool = False
 
 
-def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "TrackerFactory"
-               ) -> Tuple[Optional[LQGTracker], Optional[np.ndarray], str, float]:
-    """Do one run's replan: the request, the replanner, the answer's checks, the new tracker.
+@dataclass
+class ReplanAnswer:
+    """What :func:`replan_job` returns: the new tracker (None unless followed) and the event."""
+
+    tracker: Optional[LQGTracker]
+    planned_P: Optional[np.ndarray]
+    message: str
+    latency: float
+    rejected: bool = False
+    predicted_cost: float = float("nan")
+    continue_cost: float = float("nan")
+    goal_radius: float = float("nan")
+
+
+def continuation_controls(motion: Any, x_hat: Any, states: Any, controls: Any, gains: Any,
+                          control_bound: float) -> np.ndarray:
+    """Return the controls of continuing a plan from ``x_hat``: the LQG closed loop without noise.
+
+    ``x_0 = x_hat``, ``u_t = clip(u^p_t - L_t (x_t - x^p_t), r_u)``,
+    ``x_{t+1} = f(x_t, u_t)``: the mean path the tracker's feedback steers the robot along
+    when it keeps the plan (the estimate following the mean), so that the plan's objective of
+    these controls from the current belief is the planner's own prediction of continuing.
+
+    Parameters
+    ----------
+    motion : MotionModel
+    x_hat : array_like, shape (n_x,)
+    states, controls, gains : array_like
+        The plan's remaining ``x^p_t`` (``(K' + 1, n_x)`` or ``(K', n_x)``), ``u^p_t``
+        ``(K', n_u)`` and ``L_t`` ``(K', n_u, n_x)``, row 0 at the current step.
+    control_bound : float
 
     Returns
     -------
-    tracker, planned_P, message, seconds
-        ``(tracker, P, "", s)`` on success, ``(None, None, why, s)`` on failure.
+    ndarray, shape (K', n_u)
+    """
+    X = np.asarray(states, dtype=float)
+    U = np.asarray(controls, dtype=float)
+    L = np.asarray(gains, dtype=float)
+    x = np.asarray(x_hat, dtype=float).copy()
+    out = np.empty_like(U)
+    for t in range(U.shape[0]):
+        out[t] = lqg_control(U[t], L[t], x, X[t], control_bound)
+        x = np.asarray(motion.f(x, out[t]), dtype=float)
+    return out
+
+
+def acceptance_objective(objective: str, cost: str = "estimation") -> str:
+    """Return the objective a replan of a plan made with ``objective`` is judged by.
+
+    ``cost = "estimation"`` (the policy's default ``accept_cost``): the predicted estimation
+    error the execution is measured by, ``lin_aware``'s own objective (its ``sum tr P``
+    over the closed-loop spread, what the SLR filter executes) for a ``lin_aware`` plan, the
+    T-LQG cost ``sum tr P^+_t + u^T W u`` for every other (``og`` / ``sfim``'s Gramian
+    measures are scale-free: a plan can improve them and lose information). ``cost =
+    "objective"``: the plan's own objective (``initial``, which has none, T-LQG's).
+    """
+    if cost == "objective":
+        return "tlqg" if objective == "initial" else objective
+    return "lin_aware" if objective == "lin_aware" else "tlqg"
+
+
+def predicted_cost(problem: PlanningProblem, controls: Any, objective: str,
+                   measure: Optional[str] = None) -> float:
+    """Return the objective of ``controls`` from ``problem``'s start belief (the prediction).
+
+    :meth:`PlanFunctions.fun <og_planner.core.planning.objectives.PlanFunctions.fun>` of
+    ``objective`` (``initial``, the straight line, has no objective of its own: its T-LQG
+    cost ``sum tr P^+_t + u^T W u``, whose first part is what the plan promises); NaN when
+    it cannot be evaluated (a singular information matrix, not finite).
+    """
+    obj = "tlqg" if objective == "initial" else objective
+    try:
+        funcs = PlanFunctions(problem, obj, measure)
+        value = float(funcs.fun(np.asarray(controls, dtype=float).reshape(-1)))
+    except (ProblemError, np.linalg.LinAlgError, FloatingPointError, ValueError):
+        return float("nan")
+    return value if np.isfinite(value) else float("nan")
+
+
+#: Kinds of failed replans: (text in the message, kind), the first match wins.
+FAILURE_KINDS: Tuple[Tuple[str, str], ...] = (
+    ("unreachable", "goal out of reach"),
+    ("replan infeasible", "infeasible"),
+    ("replan iteration_limit", "iteration limit"),
+    ("replan time_limit", "time limit"),
+    ("replan failed", "solver failed"),
+    ("did not answer", "no answer"),
+    ("not finite", "not finite"),
+    ("controls for", "wrong length"),
+    ("no replanner", "no replanner"),
+)
+
+
+def failure_kind(message: str) -> str:
+    """Return the kind of a failed replan from its message (:data:`FAILURE_KINDS`, or other)."""
+    for text, kind in FAILURE_KINDS:
+        if text in message:
+            return kind
+    return "other"
+
+
+def _better(new: float, current: float) -> bool:
+    """Say whether the new predicted cost undercuts continuing by :data:`ACCEPT_MARGIN`."""
+    if not np.isfinite(new):
+        return False
+    if not np.isfinite(current):
+        return True
+    return new < current - ACCEPT_MARGIN * abs(current)
+
+
+def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "TrackerFactory"
+               ) -> ReplanAnswer:
+    """Do one run's replan: the request, the replanner, the answer's checks, the new tracker.
+
+    With the current plan's states and gains in the job, the new plan is compared with
+    continuing the current one, both by the plan's objective from the current belief over
+    the remaining steps (:func:`predicted_cost` of the new controls and of
+    :func:`continuation_controls`; both kept in the answer); with ``job.accept == "better"``
+    a new plan not lower by :data:`ACCEPT_MARGIN` is rejected (``tracker`` None,
+    ``rejected`` True).
+
+    Returns
+    -------
+    ReplanAnswer
+        The tracker and planned ``P`` when the new plan is to be followed, else None and
+        why (``message``).
     """
     t0 = time.perf_counter()
+    radius = float("nan")
+    new_cost = old_cost = float("nan")
     try:
         if replanner is None:
             raise ReplanError("no replanner")
         request = make_replan_request(job.problem, job.plan_controls, job.plan_start_step,
                                       job.objective, job.measure, job.step, job.x_hat, job.P,
-                                      job.revision, job.reason, job.plan_id)
+                                      job.revision, job.reason, job.plan_id,
+                                      relax_goal=job.relax_goal)
+        radius = float(request.problem.goal_radius)
         new = replanner(request)
         X, P = plan_arrays(new.states, new.planned_P)
         U = np.asarray(new.controls, dtype=float)
@@ -401,10 +584,25 @@ def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "Tr
             raise ReplanError(f"replan has {U.shape[0]} controls for {job.remaining} steps")
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U)) and np.all(np.isfinite(P))):
             raise ReplanError("replan is not finite")
+        if job.plan_states is not None and job.plan_gains is not None:
+            i = int(job.step) - int(job.plan_start_step)
+            rest = continuation_controls(request.problem.motion(), job.x_hat,
+                                         job.plan_states[i:], job.plan_controls[i:],
+                                         job.plan_gains[i:], request.problem.control_bound)
+            judge = acceptance_objective(job.objective, job.accept_cost)
+            new_cost = predicted_cost(request.problem, U, judge, job.measure)
+            old_cost = predicted_cost(request.problem, rest, judge, job.measure)
+            if job.accept == "better" and not _better(new_cost, old_cost):
+                return ReplanAnswer(
+                    None, None, f"replan rejected: predicted cost {new_cost:.6g} not below "
+                    f"{old_cost:.6g} of continuing the current plan", time.perf_counter() - t0,
+                    True, new_cost, old_cost, radius)
         tracker = make_tracker(request.problem, X, U)
     except (ReplanError, ProblemError) as exc:
-        return None, None, str(exc), time.perf_counter() - t0
-    return tracker, P, "", time.perf_counter() - t0
+        return ReplanAnswer(None, None, str(exc), time.perf_counter() - t0,
+                            goal_radius=radius)
+    return ReplanAnswer(tracker, P, "", time.perf_counter() - t0, False, new_cost, old_cost,
+                        radius)
 
 
 #: The replanner and tracker factory of the worker processes: set before they are forked,
@@ -412,8 +610,7 @@ def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "Tr
 _WORKER: Tuple[Optional[Replanner], Any] = (None, None)
 
 
-def _job_in_worker(job: ReplanJob) -> Tuple[Optional[LQGTracker], Optional[np.ndarray], str,
-                                              float]:
+def _job_in_worker(job: ReplanJob) -> ReplanAnswer:
     """:func:`replan_job` with the replanner and factory the worker inherited."""
     return replan_job(job, *_WORKER)
 
@@ -536,8 +733,7 @@ class ReplanningBatch:
         if due:
             self.replan(due)
 
-    def _solve_all(self, jobs: List[ReplanJob]
-                   ) -> List[Tuple[Optional[LQGTracker], Optional[np.ndarray], str, float]]:
+    def _solve_all(self, jobs: List[ReplanJob]) -> List[ReplanAnswer]:
         if self.workers == 1 or len(jobs) < 2:
             return [replan_job(job, self.replanner, self.make_tracker) for job in jobs]
         if self._pool is None:
@@ -571,22 +767,31 @@ class ReplanningBatch:
         step = loop.step
         runs = sorted(int(r) for r in reasons)
         jobs = []
+        bank = loop.plans
         for r in runs:
-            _, U, _, start = self.plan_of(r)
+            X, U, _, start = self.plan_of(r)
+            m = int(bank.index[r])
             jobs.append(ReplanJob(self.problem, U, start, self.objective, self.measure, step,
                                   loop.belief.x[r], loop.belief.P[r], int(self.revision[r]) + 1,
-                                  reasons[r], self.plan_id, loop.horizon - step))
+                                  reasons[r], self.plan_id, loop.horizon - step,
+                                  plan_states=X, plan_gains=bank.gains[m, start:],
+                                  accept=self.policy.accept,
+                                  accept_cost=self.policy.accept_cost,
+                                  relax_goal=self.policy.relax_goal))
         events: List[ReplanEvent] = []
         new_runs: List[int] = []
         trackers: List[LQGTracker] = []
         covariances: List[np.ndarray] = []
-        for r, job, (tracker, P, message, latency) in zip(runs, jobs, self._solve_all(jobs)):
-            if tracker is not None:
-                trackers.append(tracker)
-                covariances.append(P)
+        for r, job, ans in zip(runs, jobs, self._solve_all(jobs)):
+            if ans.tracker is not None:
+                trackers.append(ans.tracker)
+                covariances.append(ans.planned_P)
                 new_runs.append(r)
-            event = ReplanEvent(step, job.revision, reasons[r], not message, message, latency)
-            if message and self.policy.on_failure == "abort":
+            message = ans.message
+            event = ReplanEvent(step, job.revision, reasons[r], not message, message,
+                                ans.latency, ans.rejected, ans.predicted_cost,
+                                ans.continue_cost, ans.goal_radius)
+            if message and not ans.rejected and self.policy.on_failure == "abort":
                 self.abort(np.array([r]), f"replan at step {step} failed: {message}")
             self.events[r].append(event)
             events.append(event)
@@ -659,8 +864,13 @@ class ReplanningLoop:
 
     @property
     def failed_replans(self) -> int:
-        """Failed replans."""
-        return sum(1 for e in self.events if not e.ok)
+        """Failed replans (rejected ones not counted: :attr:`rejected_replans`)."""
+        return sum(1 for e in self.events if e.outcome == "failed")
+
+    @property
+    def rejected_replans(self) -> int:
+        """Replans rejected as predicted no better than continuing (policy ``accept``)."""
+        return sum(1 for e in self.events if e.rejected)
 
     @property
     def done(self) -> bool:
