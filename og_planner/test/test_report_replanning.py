@@ -40,6 +40,8 @@ def test_every_plan_with_and_without_replanning(record):
         assert row['executed_sum_mse'] == pytest.approx(direct.sum_mse_trace, rel=1e-12)
         assert row['replans_per_run'] == direct.replans_per_run
         assert row['success_fraction'] == direct.success_fraction
+        assert row['attempted_replans'] == (row['accepted_replans'] + row['rejected_replans']
+                                            + row['failed_replans']) == direct.attempted_replans
     assert any(r['replans_per_run'] > 0 for r in rows if r['mode'] == 'deviation')
 
 
@@ -49,6 +51,10 @@ def test_report_has_the_replanning_table(record):
     assert '## Executed with and without replanning' in text
     table = [ln for ln in text.splitlines() if ln.startswith('| T-LQG | EKF | deviation |')]
     assert len(table) == 1
+    row = next(r for r in summary['replanning']
+               if (r['label'], r['mode']) == ('tlqg', 'deviation'))
+    assert (f"| {row['attempted_replans']} / {row['accepted_replans']} / "
+            f"{row['rejected_replans']} / {row['failed_replans']}") in table[0]
     assert summary['plans'][0]['replanned']['deviation']['replan']['mode'] == 'deviation'
 
 

@@ -61,7 +61,7 @@ FIGURES = {'trajectories': 'trajectories.png', 'trace_planned': 'trace_planned.p
 REPLANNING_FIGURE = {'replanning': 'replanning.png'}
 
 #: Marker of each replanning mode in :func:`plot_replanning`.
-REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's'}
+REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's', 'deviation-always': 'v'}
 
 #: Marker and display name of the executions of each filter model.
 FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR')}

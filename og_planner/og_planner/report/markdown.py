@@ -115,7 +115,19 @@ def _fraction(v: Any) -> str:
 _MODE_TEXT = {'deviation': '*deviation*: when the NIS of the last 5 updates leaves its '
                            'two-sided 99 % χ² band or the estimate is more than 3 σ of the '
                            'planned P from the plan',
-              'every step': '*every step*: after every update'}
+              'every step': '*every step*: after every update',
+              'deviation-always': '*deviation-always*: on deviation, following every '
+                                  'successful replan and refusing a goal out of reach (the '
+                                  'policy before issue 22)'}
+
+
+def _replan_counts(r: Mapping[str, Any]) -> str:
+    """Return ``attempted / accepted / rejected / failed (kinds)`` of a replanning row."""
+    if 'attempted_replans' not in r:  # a summary written before issue 22
+        return f'— / — / — / {r["failed_replans"]}'
+    kinds = ', '.join(f'{k}: {v}' for k, v in (r.get('replan_failure_kinds') or {}).items())
+    return (f'{r["attempted_replans"]} / {r["accepted_replans"]} / {r["rejected_replans"]} / '
+            f'{r["failed_replans"]}' + (f' ({kinds})' if kinds else ''))
 
 
 def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
@@ -136,10 +148,14 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
              + '). *Success*: the '
              "execution's verdict (NIS windows consistent, the final estimate inside the "
              'goal ball at 99 % confidence of the last prediction; docs/REPLANNING.md). '
-             '*Within 3 σ*: runs whose final error x_K − x̂_K lies within 3 σ of the final P.',
+             '*Within 3 σ*: runs whose final error x_K − x̂_K lies within 3 σ of the final P. '
+             '*Replans*: attempted / accepted (followed) / rejected (the new plan predicted '
+             'no better than continuing the current one from the same belief) / failed (the '
+             'failures by kind in brackets).',
              '',
              '| plan | filter | replanning | MC Σ tr MSE [95 % band] | success | within 3 σ '
-             '| replans per run | failed replans | median replan [ms] |',
+             '| replans per run | replans: attempted / accepted / rejected / failed '
+             '| median replan [ms] |',
              '|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         band = r.get('executed_interval')
@@ -150,7 +166,7 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
             f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""}'
             f'{heavy_tail_flag(r.get("seed_blocks"))} | '
             f'{_fraction(r["success_fraction"])} | {_fraction(r["within_sigma_fraction"])} | '
-            f'{r["replans_per_run"]:.2f} | {r["failed_replans"]} | '
+            f'{r["replans_per_run"]:.2f} | {_replan_counts(r)} | '
             f'{"—" if lat is None else f"{1e3 * lat:.1f}"} |')
     return lines
 

@@ -58,6 +58,8 @@ EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
 REPLAN_POLICIES: Dict[str, ReplanPolicy] = {
     'deviation': ReplanPolicy(mode='deviation'),
     'every step': ReplanPolicy(mode='every', period=1, min_remaining=1),
+    # as before issue 22: every successful replan followed, an out-of-reach goal refused
+    'deviation-always': ReplanPolicy(mode='deviation', accept='always', relax_goal=False),
 }
 
 #: Display names of the filter models.

@@ -157,8 +157,10 @@ def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
     :data:`~og_planner.report.records.REPLAN_POLICIES`), ``policy``, ``runs``, ``seed``,
     ``executed_sum_mse``, ``executed_interval``, ``success_fraction``,
     ``within_sigma_fraction``, ``replans_per_run``, ``failed_replans``,
-    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``, ``seed_blocks``
-    (the seed-block check of mode ``off``, else ``None``).
+    ``attempted_replans``, ``accepted_replans``, ``rejected_replans`` (predicted no better
+    than continuing), ``replan_failure_kinds``, ``replan_latency_median`` [s],
+    ``failure_reasons``, ``used_runs``, ``seed_blocks`` (the seed-block check of mode
+    ``off``, else ``None``).
     """
     rows: List[Dict[str, Any]] = []
     if not record.replan_modes:
@@ -182,6 +184,10 @@ def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
                 'within_sigma_fraction': s['within_sigma_fraction'],
                 'replans_per_run': s['replans_per_run'],
                 'failed_replans': s['failed_replans'],
+                'attempted_replans': s['attempted_replans'],
+                'accepted_replans': s['accepted_replans'],
+                'rejected_replans': s['rejected_replans'],
+                'replan_failure_kinds': s['replan_failure_kinds'],
                 'replan_latency_median': s['replan_latency_median'],
                 'failure_reasons': s['failure_reasons'],
                 'seed_blocks': _check(p, p.filter) if mode == 'off' else None})
