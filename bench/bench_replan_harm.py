@@ -36,9 +36,11 @@ MODES = {'off': None,
          'deviation (issue 22)': ReplanPolicy(mode='deviation')}
 
 
-def _plans(problem) -> List[Dict[str, Any]]:
+def _plans(problem, labels=None) -> List[Dict[str, Any]]:
     out = []
     for label, objective, measure in PLAN_ORDER:
+        if labels and label not in labels:
+            continue
         if objective == 'initial':
             res = evaluate(problem, problem.initial_guess())
         else:
@@ -79,12 +81,12 @@ def _event_stats(problem, mc) -> Dict[str, Any]:
     return out
 
 
-def run(scenarios, runs: int) -> List[Dict[str, Any]]:
-    """Return one row per scenario, plan and mode."""
+def run(scenarios, runs: int, labels=None) -> List[Dict[str, Any]]:
+    """Return one row per scenario, plan (``labels``, default all) and mode."""
     rows = []
     for name in scenarios:
         problem = load_scenario(name).validate()
-        for p in _plans(problem):
+        for p in _plans(problem, labels):
             res = p['res']
             for mode, policy in MODES.items():
                 ex = ExecutionSettings(filter=res.filter, objective=p['objective'],
@@ -121,9 +123,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--runs', type=int, default=200)
     ap.add_argument('--scenario', nargs='+', default=list(SCENARIOS))
+    ap.add_argument('--plans', nargs='+', default=None,
+                    help='plan labels (initial og tlqg lin_aware; default all)')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
-    rows = run(args.scenario, args.runs)
+    rows = run(args.scenario, args.runs, args.plans)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(rows, f, indent=1)

@@ -110,6 +110,8 @@ class ExecutionRecord:
         The beliefs so far (``steps[0]``: the prior), every one finite.
     replans, replan_failures : int
         Successful and failed replan attempts of the steps so far.
+    replan_rejections : int
+        Replans not followed, predicted no better than continuing (issue 22; not failures).
     verdict : ExecutionVerdict or None
         The execution's verdict, once it ran all its steps (None: it stopped before).
     rejected_measurements : int
@@ -125,6 +127,7 @@ class ExecutionRecord:
     steps: List[StepRecord] = field(default_factory=list)
     replans: int = 0
     replan_failures: int = 0
+    replan_rejections: int = 0
     verdict: Optional[ExecutionVerdict] = None
     rejected_measurements: int = 0
     _events: int = field(default=0, init=False, repr=False)
@@ -182,6 +185,8 @@ class ExecutionRecord:
             if event.ok:
                 self.replans += 1
                 self.revision = int(event.revision)
+            elif event.rejected:
+                self.replan_rejections += 1
             else:
                 self.replan_failures += 1
         self._events += len(step.replans)

@@ -30,6 +30,17 @@ A replanner that fails raises :class:`ReplanError`; the execution then continues
 plan (``on_failure = "continue"``, the event is kept with ``ok = False``) or stops
 (``"abort"``: :attr:`ReplanningLoop.aborted`).
 
+Replanning that does no harm (issue 22): with the policy's ``accept = "better"`` (default) a
+new plan is followed only when it is predicted better than continuing the current one, both
+judged from the current belief ``(x_hat_s, P_s)`` over the remaining steps by the same cost
+(:func:`acceptance_objective`: the T-LQG cost ``sum tr P^+ + u^T W u``, ``lin_aware``'s own
+for its plans); continuing means the tracker's feedback along the current plan from
+``x_hat_s`` without noise (:func:`continuation_controls`). A new plan not lower by
+:data:`ACCEPT_MARGIN` is *rejected* (``ReplanEvent.rejected``; not a failure, never an
+abort): the run goes on exactly as without that replan. With ``relax_goal`` (default) a
+goal ball out of reach from ``x_hat_s`` in the remaining steps is asked for grown by the
+shortfall (:func:`reachable_goal_radius`) instead of the request being refused.
+
 The objective ``"initial"`` (the evaluated straight-line initial path) replans as the
 straight line from the current estimate to the goal over the remaining steps (its warm start,
 evaluated, not optimized); every other objective is optimized by
