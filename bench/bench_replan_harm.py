@@ -23,7 +23,6 @@ import numpy as np
 
 from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
 from og_planner.core.execution.replan_policy import ReplanPolicy
-from og_planner.core.execution.replanning import failure_kind
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.scenarios import load_scenario
 from og_planner.core.planning.optimizer import PlanSettings, plan
@@ -95,12 +94,7 @@ def run(scenarios, runs: int, labels=None) -> List[Dict[str, Any]]:
                 mc = monte_carlo(problem, res.states, res.controls, res.planned_P,
                                  MonteCarloSettings(runs=runs, seed=0, execution=ex, workers=1,
                                                     bootstrap=200))
-                fails: Dict[str, int] = {}
-                for evs in mc.replan_events:
-                    for e in evs:
-                        if e.outcome == 'failed':
-                            k = failure_kind(e.message)
-                            fails[k] = fails.get(k, 0) + 1
+                fails = mc.replan_failure_kinds
                 relaxed = sum(1 for evs in mc.replan_events for e in evs
                               if np.isfinite(e.goal_radius)
                               and e.goal_radius > problem.goal_radius * (1 + 1e-12))

@@ -86,6 +86,7 @@ def test_continuing_on_the_plan_is_the_plan_and_the_objectives_judged(tlqg):
     assert [acceptance_objective(o) for o in ('initial', 'og', 'sfim', 'tlqg', 'lin_aware')] \
         == ['tlqg', 'tlqg', 'tlqg', 'tlqg', 'lin_aware']
     assert acceptance_objective('og', 'objective') == 'og'
+    assert acceptance_objective('tlqg', 'lin_aware') == 'lin_aware'
 
 
 def test_a_replan_predicted_worse_is_rejected_and_the_run_is_the_unreplanned_one(tlqg):

@@ -31,9 +31,10 @@ ON_FAILURE = ("continue", "abort")
 #: (``always``, the behaviour before issue 22).
 ACCEPT = ("better", "always")
 #: What ``accept = "better"`` compares: the predicted estimation error (``lin_aware``'s own
-#: objective for its plans, the T-LQG cost for the others) or the plan's own objective
+#: objective for its plans, the T-LQG cost for the others), the plan's own objective,
+#: or every plan by ``lin_aware``'s linearization-aware prediction
 #: (:func:`~og_planner.core.execution.replanning.acceptance_objective`).
-ACCEPT_COSTS = ("estimation", "objective")
+ACCEPT_COSTS = ("estimation", "objective", "lin_aware")
 
 def _is_int(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, np.integer))

@@ -504,9 +504,13 @@ def acceptance_objective(objective: str, cost: str = "estimation") -> str:
     T-LQG cost ``sum tr P^+_t + u^T W u`` for every other (``og`` / ``sfim``'s Gramian
     measures are scale-free: a plan can improve them and lose information). ``cost =
     "objective"``: the plan's own objective (``initial``, which has none, T-LQG's).
+    ``cost = "lin_aware"``: every plan by ``lin_aware``'s objective (the linearization-aware
+    prediction of the estimation error, for plans executed with any filter).
     """
     if cost == "objective":
         return "tlqg" if objective == "initial" else objective
+    if cost == "lin_aware":
+        return "lin_aware"
     return "lin_aware" if objective == "lin_aware" else "tlqg"
 
 
