@@ -269,7 +269,10 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
     params = write_params_file(problem, tmp_path / 'params.yaml', {
         'sim_robot': {'mode': 'lockstep', 'simulate_noise': False},
         'tracker': {**graph_timeouts['tracker'], 'reset_robot_on_execute': True,
-                    'replan_mode': 'every', 'replan_period': 2, 'replan_timeout': 60.0}})
+                    'replan_mode': 'every', 'replan_period': 2, 'replan_timeout': 60.0,
+                    # every replan followed: noise-free, each is predicted no better than
+                    # continuing and would be rejected by the default 'better' (issue 22)
+                    'replan_accept': 'always'}})
     graph = DemoGraph(params, tmp_path, timeout=graph_timeouts['timeout'], record=bag)
     try:
         events = _events(graph)
@@ -301,7 +304,8 @@ def test_replans_raise_the_revision_land_in_the_bag_and_equal_the_core(tmp_path,
         _, states, covs, controls = trajectory_from_msg(response.trajectory)
         core = simulate_run(problem, states, controls, covs,
                             ExecutionSettings(objective='tlqg',
-                                              replan=ReplanPolicy(mode='every', period=2)), seed=0,
+                                              replan=ReplanPolicy(mode='every', period=2,
+                                                                  accept='always')), seed=0,
                             simulate_noise=False)
         got_means = np.array([b.mean for b in result.executed_beliefs])
         got_cov = np.array([np.reshape(b.covariance, (2, 2)) for b in result.executed_beliefs])

@@ -33,6 +33,7 @@
     replan_sigma_bound: 3.0         # deviation: or the estimate beyond 3 sigma of the plan
     replan_timeout: 5.0             # [s] for the planner's answer
     replan_on_failure: continue     # continue on the old plan, or abort
+    replan_accept: better           # follow a replan only when predicted better (or always)
     replan_max_iterations: 0        # 0 = the planner's default
     replan_time_limit: 0.0          # [s], 0 = the planner's default
     reset_robot_on_execute: true    # reset_robot (state empty, seed -1) before each execution

@@ -40,7 +40,11 @@ from per_run_reference import reference_run
 RTOL, REPLAN_RTOL, ATOL_SCALE = 1e-10, 1e-6, 1e-2
 SEED = 3
 FILTERS = ('ekf', 'iekf', 'slr')
-POLICIES = {'deviation': {'mode': 'deviation'}, 'every 2': {'mode': 'every', 'period': 2}}
+#: The reference replans as the loop did before issue 22: every successful replan followed, a
+#: goal out of reach refused (``accept='always'``, ``relax_goal=False``).
+_BEFORE_22 = {'accept': 'always', 'relax_goal': False}
+POLICIES = {'deviation': {'mode': 'deviation', **_BEFORE_22},
+            'every 2': {'mode': 'every', 'period': 2, **_BEFORE_22}}
 VERDICT_FIELDS = ('success', 'updates', 'windows', 'inconsistent_windows', 'gated_steps')
 
 

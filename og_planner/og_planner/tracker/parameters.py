@@ -20,7 +20,8 @@ parameter file.) ``measurement_timeout`` (s, 2.0, in [0.01, 3600]), ``ready_time
 are :data:`RANGES`. Measurement screening (``gate_wait``,
 ``max_range``), replanning (``replan_mode`` none | every | deviation, ``replan_period``,
 ``replan_nis_window``, ``replan_nis_probability``, ``replan_sigma_bound``,
-``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_max_iterations``,
+``replan_timeout``, ``replan_on_failure`` continue | abort, ``replan_accept`` better | always,
+``replan_max_iterations``,
 ``replan_time_limit``) and the verdict (``on_inconsistent`` abort | fail,
 ``max_gated_fraction``, ``max_inconsistent_fraction``, ``consistency_window``,
 ``consistency_probability``, ``nis_band``, ``goal_confidence``): docs/ARCHITECTURE.md,
@@ -97,6 +98,7 @@ DEFAULTS: Dict[str, Any] = {
     'replan_sigma_bound': 3.0,
     'replan_timeout': 5.0,
     'replan_on_failure': 'continue',
+    'replan_accept': 'better',
     'replan_max_iterations': 0,
     'replan_time_limit': 0.0,
     'reset_robot_on_execute': True,
@@ -168,6 +170,9 @@ _DESCRIPTIONS = {
     'replan_timeout': 'seconds to wait for the planner\'s answer to a replan; in [0.01, 3600]',
     'replan_on_failure': 'a replan that fails or is not answered within replan_timeout: '
                          '"continue" (on the old plan, counted and reported) or "abort"',
+    'replan_accept': 'which successful replans are followed: "better" (only a plan predicted '
+                     'better than continuing the current one from the belief; issue 22) or '
+                     '"always"',
     'replan_max_iterations': 'solver iterations of a replan (Plan.max_iterations; 0: the '
                              'planner\'s default); an integer in [0, 100000]',
     'replan_time_limit': 'solver time limit of a replan [s] (Plan.time_limit; 0: the '
@@ -248,6 +253,7 @@ CHOICES: Dict[str, Tuple[str, ...]] = {
     'nis_band': ('upper', 'both'),
     'replan_mode': ('none', 'every', 'deviation'),
     'replan_on_failure': ('continue', 'abort'),
+    'replan_accept': ('better', 'always'),
     'execution_mode': ('auto', 'lockstep', 'timed'),
     'motion_input': ('commands', 'odometry'),
 }
@@ -345,9 +351,9 @@ def replan_policy(values: Dict[str, Any]) -> ReplanPolicy:
     """Return the core's :class:`~.replan_policy.ReplanPolicy` of the parameters.
 
     ``replan_mode``, ``replan_period``, ``replan_nis_window``, ``replan_nis_probability``,
-    ``replan_sigma_bound`` and ``replan_on_failure`` (the policy's ``mode``, ``period``,
-    ``nis_window``, ``nis_probability``, ``sigma_bound``, ``on_failure``); a deprecated
-    ``replan_mode`` (:func:`deprecated_replan_mode`) is its mode.
+    ``replan_sigma_bound``, ``replan_on_failure`` and ``replan_accept`` (the policy's ``mode``,
+    ``period``, ``nis_window``, ``nis_probability``, ``sigma_bound``, ``on_failure``,
+    ``accept``); a deprecated ``replan_mode`` (:func:`deprecated_replan_mode`) is its mode.
 
     Raises
     ------
@@ -398,7 +404,8 @@ def current_replan_mode(parameters: List[Parameter], warn: Callable[[str], Any]
 REPLAN_FIELDS = {'replan_mode': 'mode', 'replan_period': 'period',
                  'replan_nis_window': 'nis_window',
                  'replan_nis_probability': 'nis_probability',
-                 'replan_sigma_bound': 'sigma_bound', 'replan_on_failure': 'on_failure'}
+                 'replan_sigma_bound': 'sigma_bound', 'replan_on_failure': 'on_failure',
+                 'replan_accept': 'accept'}
 REPLAN_FIELDS_INVERSE = {fld: name for name, fld in REPLAN_FIELDS.items()}
 
 
