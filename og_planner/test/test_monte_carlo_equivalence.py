@@ -198,8 +198,8 @@ def test_unicycle_with_bearings_equals_the_reference(plans, filter):
 #: Issue 17's scenarios (and the range + bearing one with a beacon behind the robot).
 DIFF_DRIVE = ('diff_drive_range', 'diff_drive_range_bearing', 'range_bearing_behind')
 #: Replanning policies of the diff-drive runs (replans of the evaluated straight line).
-DIFF_DRIVE_POLICIES = {'none': None, 'every 25': {'mode': 'every', 'period': 25},
-                       'deviation': {'mode': 'deviation'}}
+DIFF_DRIVE_POLICIES = {'none': None, 'every 25': {'mode': 'every', 'period': 25, **_BEFORE_22},
+                       'deviation': {'mode': 'deviation', **_BEFORE_22}}
 
 
 @pytest.fixture(scope='module')
