@@ -450,16 +450,11 @@ class ReplanJob:
 
 @dataclass
 class ReplanAnswer:
-    """What :func:`replan_job` returns: the new tracker (None unless followed) and the event."""
+    """What :func:`replan_job` returns: the new tracker and ``P^+`` (None unless followed)."""
 
     tracker: Optional[LQGTracker]
     planned_P: Optional[np.ndarray]
-    message: str
-    latency: float
-    rejected: bool = False
-    predicted_cost: float = float("nan")
-    continue_cost: float = float("nan")
-    goal_radius: float = float("nan")
+    event: ReplanEvent
 
 
 def continuation_controls(motion: Any, x_hat: Any, states: Any, controls: Any, gains: Any,
@@ -583,6 +578,12 @@ def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "Tr
     t0 = time.perf_counter()
     radius = float("nan")
     new_cost = old_cost = float("nan")
+
+    def answer(tracker: Optional[LQGTracker], P: Optional[np.ndarray], message: str,
+               rejected: bool = False) -> ReplanAnswer:
+        return ReplanAnswer(tracker, P, ReplanEvent(
+            int(job.step), int(job.revision), job.reason, not message, message,
+            time.perf_counter() - t0, rejected, new_cost, old_cost, radius))
     try:
         if replanner is None:
             raise ReplanError("no replanner")
@@ -608,16 +609,12 @@ def replan_job(job: ReplanJob, replanner: Optional[Replanner], make_tracker: "Tr
             new_cost = predicted_cost(request.problem, U, judge, job.measure)
             old_cost = predicted_cost(request.problem, rest, judge, job.measure)
             if job.accept == "better" and not _better(new_cost, old_cost):
-                return ReplanAnswer(
-                    None, None, f"replan rejected: predicted cost {new_cost:.6g} not below "
-                    f"{old_cost:.6g} of continuing the current plan", time.perf_counter() - t0,
-                    True, new_cost, old_cost, radius)
+                return answer(None, None, f"replan rejected: predicted cost {new_cost:.6g} not "
+                              f"below {old_cost:.6g} of continuing the current plan", True)
         tracker = make_tracker(request.problem, X, U)
     except (ReplanError, ProblemError) as exc:
-        return ReplanAnswer(None, None, str(exc), time.perf_counter() - t0,
-                            goal_radius=radius)
-    return ReplanAnswer(tracker, P, "", time.perf_counter() - t0, False, new_cost, old_cost,
-                        radius)
+        return answer(None, None, str(exc))
+    return answer(tracker, P, "")
 
 
 #: The replanner and tracker factory of the worker processes: set before they are forked,
@@ -802,12 +799,9 @@ class ReplanningBatch:
                 trackers.append(ans.tracker)
                 covariances.append(ans.planned_P)
                 new_runs.append(r)
-            message = ans.message
-            event = ReplanEvent(step, job.revision, reasons[r], not message, message,
-                                ans.latency, ans.rejected, ans.predicted_cost,
-                                ans.continue_cost, ans.goal_radius)
-            if message and not ans.rejected and self.policy.on_failure == "abort":
-                self.abort(np.array([r]), f"replan at step {step} failed: {message}")
+            event = ans.event
+            if event.outcome == "failed" and self.policy.on_failure == "abort":
+                self.abort(np.array([r]), f"replan at step {step} failed: {event.message}")
             self.events[r].append(event)
             events.append(event)
         if new_runs:
