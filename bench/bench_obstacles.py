@@ -5,13 +5,14 @@ Target: planning with the obstacle chance constraints
 (:mod:`og_planner.core.planning.obstacle_constraints`) costs at most 3x planning without
 them, on the same problem from the same initial path.
 
-The room: 4 x 4 m, split at x = 2 by a wall (0.1 m thick) with a 1 m door at
+The room: 4 x 4 m, split at x = 2 by a wall (0.5 m thick) with a 1 m door at
 y in (1.5, 2.5), a pillar (disc, radius 0.25 m) in the first half, 3 range beacons
 (``distance_coeff`` 0.05), the robot (radius 0.1 m) from (0.7, 3.2) to (3.3, 0.8), K = 20,
-``r_u`` 0.5 (1.2 for the unicycle, whose turns need it), with
-``delta = 0.05``; the initial path runs through the door (strictly feasible, so the
-single integrator's objectives start in the interior point).  The obstacle-free problem
-is the same room with ``obstacles = []`` (its plan cuts through the wall).
+``r_u`` 0.5 (0.65 for the unicycle, whose turns need more; no step can jump the wall or the
+pillar: ``d_max < 0.5 + 2 r``), with ``delta = 0.05``; the initial path runs through the
+door (strictly feasible, so the single integrator's objectives start in the interior point).
+The obstacle-free problem is the same room with ``obstacles = []`` (its plan cuts through the
+wall).
 
 Printed per model (single integrator, unicycle) and objective (``tlqg``, ``lin_aware``):
 status, iterations and the median wall time of ``--repeat`` solves without and with the

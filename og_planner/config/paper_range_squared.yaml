@@ -30,8 +30,8 @@
     # obstacle_discs (x, y, radius triples), obstacle_walls (x0, y0, x1, y1, thickness
     # quintuples), obstacle_polygon_sizes with obstacle_polygon_vertices (flat x, y) are
     # not set: the default [] (no obstacles). E.g. a wall and a pillar:
-    #   obstacle_walls: [0.0, -1.0, 0.0, 1.0, 0.1]
-    #   obstacle_discs: [1.0, 1.5, 0.2]
+    #   obstacle_walls: [0.0, -1.0, 0.0, 1.0, 0.9]   (wider than a step of r_u = 0.8 can jump)
+    #   obstacle_discs: [1.0, 1.5, 0.45]
     robot_radius: 0.0                   # r [m], the robot a disc (0: a point)
     collision_probability: 0.05         # δ: per-step collision bound (unused without obstacles)
     # Planner-only problem parameters (the robot does not declare them).

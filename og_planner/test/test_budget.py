@@ -99,14 +99,14 @@ def test_solver_method_and_refusals():
 
 
 @pytest.mark.parametrize('objective, horizon, discs', [
-    ('tlqg', 60, 30),       # the door room's 3 obstacles + 30 small discs in a corner
+    ('tlqg', 60, 30),       # the door room's 3 obstacles + 30 discs along its top
     ('lin_aware', 40, 0),
 ])
 def test_estimate_bounds_the_measured_peak_with_obstacles(objective, horizon, discs):
     from test_obstacle_planning import WALLS, room
     from og_planner.core.models.obstacles import Disc
     obstacles = WALLS + (Disc([1.0, 1.7], 0.25),) + tuple(
-        Disc([3.7 - 0.05 * i, 3.7], 0.02) for i in range(discs))
+        Disc([3.7 - 0.05 * i, 3.7], 0.2) for i in range(discs))
     problem = room(K=horizon, obstacles=obstacles)
     estimate = estimate_solve_bytes(horizon, 3, objective, obstacles=len(obstacles))
     assert estimate > estimate_solve_bytes(horizon, 3, objective)

@@ -40,11 +40,13 @@ COLLISION_KEYS = {'collision_probability', 'collision_fraction', 'collision_frac
                   'runs_with_collision', 'collision_step', 'collision_interval',
                   'collision_level', 'collision_verdict'}
 
-#: A wall x in [-0.6, -0.5] across paper_range's initial path (x from -1.5 to -1.0), long
-#: enough in y that its ends never matter, a disc and a triangle near the path.
-WALL = wall([-0.55, -50.0], [-0.55, 50.0], 0.1)
-OBSTACLES = (WALL, Disc([-2.0, 1.0], 0.3),
-             ConvexPolygon([[-2.2, -0.6], [-1.9, -0.6], [-2.05, -0.2]]))
+#: A wall x in [-0.6, 0.1] beside paper_range's initial path (x from -1.5 to -1.0), long
+#: enough in y that its ends never matter, a disc and a triangle near the path. Each is wider
+#: than one step can jump (paper_range's r_u = 0.8 < width + 2 r): the wall 0.7 m thick,
+#: the disc 0.7 m wide, the triangle 0.64 m (its height onto its longest side).
+WALL = wall([-0.25, -50.0], [-0.25, 50.0], 0.7)
+OBSTACLES = (WALL, Disc([-2.0, 1.0], 0.35),
+             ConvexPolygon([[-2.6, -1.0], [-1.9, -1.0], [-2.25, -0.2]]))
 RADIUS = 0.1
 
 
@@ -118,15 +120,17 @@ def test_collision_fraction_matches_the_gaussian_probability_of_a_wall():
     t = np.arange(problem.horizon + 1)
     sd = np.sqrt(problem.initial_covariance[0, 0] + t * problem.process_noise[0, 0])
     x = ev.states[:, 0]
-    # in collision when the robot's centre is within r of the band -0.6 <= x <= -0.5
-    p = (scipy.stats.norm.cdf((-0.5 + RADIUS - x) / sd)
-         - scipy.stats.norm.cdf((-0.6 - RADIUS - x) / sd))
+    # in collision when the robot's centre is within r of the wall's band x_lo <= x <= x_hi
+    x_lo, x_hi = WALL.vertices[:, 0].min(), WALL.vertices[:, 0].max()
+    assert x_hi - x_lo == pytest.approx(WALL.width, rel=1e-12)  # its real thickness, 0.7 m
+    p = (scipy.stats.norm.cdf((x_hi + RADIUS - x) / sd)
+         - scipy.stats.norm.cdf((x_lo - RADIUS - x) / sd))
     assert p[1:].max() > 0.08  # a spread that reaches the wall
     err = np.sqrt(p * (1 - p) / runs)
     assert np.all(np.abs(mc.collision_fraction_per_step - p) <= 4.0 * err + 1e-12)
     lo, hi = mc.collision_interval
     assert lo <= p[1:].max() <= hi
-    assert mc.collision_verdict == 'refuted'  # max p ~ 0.11 > delta = 0.05
+    assert mc.collision_verdict == 'refuted'  # max p ~ 0.27 > delta = 0.05
     verdict = promise_verdict(mc, label='initial', objective='initial')
     assert verdict.collision_verdict == 'refuted' and verdict.collision_kept is False
     assert not verdict.kept and not verdict.kept_surely
@@ -235,8 +239,8 @@ initial_covariance: [[0.25, 0.0], [0.0, 0.25]]
 process_noise: [[0.1, 0.0], [0.0, 1.0]]
 measurement_noise: 0.015
 obstacles:
-  - {type: wall, start: [-0.55, -1.5], end: [-0.55, 3.0], thickness: 0.1}
-  - {type: disc, center: [-2.3, 1.0], radius: 0.3}
+  - {type: wall, start: [-0.25, -1.5], end: [-0.25, 3.0], thickness: 0.7}
+  - {type: disc, center: [-2.3, 1.0], radius: 0.35}
 robot_radius: 0.1
 collision_probability: 0.05
 """

@@ -12,16 +12,20 @@ from og_planner.core.planning.obstacle_constraints import ObstacleConstraints
 
 
 def room(motion="single_integrator", K=8, obstacles=None, noise=1.0):
-    """Return a 4 x 4 m room split at x = 2 by a wall (door at y in [1.5, 2.5]), a pillar."""
+    """Return a 4 x 4 m room split at x = 2 by a wall (door at y in [1.5, 2.5]), a pillar.
+
+    The wall is 0.5 m thick and the pillar 0.5 m wide, so that no step (``r_u = 0.6``) jumps
+    either: ``0.6 < 0.5 + 2 robot_radius``.
+    """
     if obstacles is None:
-        obstacles = (wall([2.0, 0.0], [2.0, 1.5], 0.1), wall([2.0, 2.5], [2.0, 4.0], 0.1),
+        obstacles = (wall([2.0, 0.0], [2.0, 1.5], 0.5), wall([2.0, 2.5], [2.0, 4.0], 0.5),
                      Disc([3.0, 1.9], 0.25))
     uni = motion == "unicycle"
     start = [0.7, 3.2] + ([-0.6] if uni else [])
     n = 3 if uni else 2
     return PlanningProblem(
         start_mean=np.array(start), initial_covariance=noise * np.diag([0.0025, 0.0025, 0.002][:n]),
-        goal=np.array([3.3, 0.8]), goal_radius=0.1, horizon=K, control_bound=0.8,
+        goal=np.array([3.3, 0.8]), goal_radius=0.1, horizon=K, control_bound=0.6,
         control_weight=0.1 * np.eye(2), process_noise=noise * 0.0005 * np.eye(n),
         measurement_noise=0.01, motion_model=motion, observation_model="range",
         landmarks=np.array([[1.0, 1.0], [3.0, 3.0], [0.5, 2.0]]), distance_coeff=0.05,

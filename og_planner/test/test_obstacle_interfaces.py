@@ -31,12 +31,16 @@ from og_planner.ros import conversions, markers, problem_parameters  # noqa: E40
 
 
 def room() -> PlanningProblem:
-    """Return the paper's first scenario with a pillar, a wall and a triangle off its path."""
+    """Return the paper's first scenario with a pillar, a wall and a triangle off its path.
+
+    Each wider than one step (``r_u = 0.8``) can jump: ``width + 2 robot_radius > 0.8``
+    (the pillar and the wall 0.7 m, the triangle 0.72 m).
+    """
     base = load_scenario('paper_range_squared')
     return base.copy(obstacles=[
-        {'type': 'disc', 'center': [0.6, 1.4], 'radius': 0.25},
-        {'type': 'wall', 'start': [-2.6, 0.0], 'end': [-2.2, 1.0], 'thickness': 0.1},
-        {'type': 'polygon', 'vertices': [[1.0, -1.0], [1.6, -1.0], [1.3, -0.4]]},
+        {'type': 'disc', 'center': [0.6, 1.4], 'radius': 0.35},
+        {'type': 'wall', 'start': [-2.6, 0.0], 'end': [-2.2, 1.0], 'thickness': 0.7},
+        {'type': 'polygon', 'vertices': [[1.0, -1.0], [1.8, -1.0], [1.4, -0.2]]},
     ], robot_radius=0.1, collision_probability=0.02)
 
 
@@ -98,10 +102,10 @@ def test_empty_request_fields_take_the_node_defaults():
     assert plain.collision_probability == 0.05
     # Given fields replace the defaults' one by one.
     msg = PlanningProblemMsg(obstacles=[ObstacleMsg(type=ObstacleMsg.DISC, center_x=1.0,
-                                                    center_y=-1.0, radius=0.3)],
+                                                    center_y=-1.0, radius=0.4)],
                              collision_probability=0.1)
     got = conversions.problem_from_msg(msg, defaults)
-    assert_same_obstacles(got.obstacles, (Disc([1.0, -1.0], 0.3),))
+    assert_same_obstacles(got.obstacles, (Disc([1.0, -1.0], 0.4),))
     assert (got.robot_radius, got.collision_probability) == (0.1, 0.1)
 
 
@@ -170,12 +174,33 @@ def test_a_request_job_carries_the_obstacles():
     assert job.problem.robot_radius == 0.1
 
 
+def test_a_request_whose_step_can_jump_a_wall_is_refused_naming_control_bound():
+    # The node's request path (job_from_request): one step of r_u = 0.8 can jump a wall of
+    # 0.1 + 2 r = 0.3 m, so the request is refused naming control_bound; the node's
+    # defaults are unchanged and the same request with a wall thick enough is planned.
+    settings = planner_settings.settings_from_parameters(
+        problem_parameters.problem_to_parameters(load_scenario('paper_range_squared')))
+    request = Plan.Request()
+    request.problem.obstacles = conversions.obstacles_to_msg(
+        [wall([-3.3, -1.0], [-3.3, 2.5], 0.1)])
+    request.problem.robot_radius = 0.1
+    with pytest.raises(ProblemError, match=r'^problem\.control_bound = 0\.8: one step can move '
+                                           r'0\.8 m, which can jump over obstacles\[0\]') as info:
+        planner_settings.job_from_request(request, settings)
+    assert info.value.field == 'problem.control_bound'
+    assert settings.problem.obstacles == () and settings.problem.control_bound == 0.8
+    request.problem.obstacles = conversions.obstacles_to_msg(
+        [wall([-3.3, -1.0], [-3.3, 2.5], 0.7)])
+    job = planner_settings.job_from_request(request, settings)
+    assert_same_obstacles(job.problem.obstacles, (wall([-3.3, -1.0], [-3.3, 2.5], 0.7),))
+    assert job.problem.control_bound == 0.8
+
 # -- parameters ----------------------------------------------------------------------------
 
 def test_parameter_round_trip_is_exact_and_walls_become_polygons():
     problem = room()
     values = problem_parameters.problem_to_parameters(problem)
-    assert values['obstacle_discs'] == [0.6, 1.4, 0.25]
+    assert values['obstacle_discs'] == [0.6, 1.4, 0.35]
     assert values['obstacle_walls'] == []  # the wall is stored as its polygon
     assert values['obstacle_polygon_sizes'] == [4, 3]
     assert (values['robot_radius'], values['collision_probability']) == (0.1, 0.02)
@@ -183,11 +208,11 @@ def test_parameter_round_trip_is_exact_and_walls_become_polygons():
     assert_same_obstacles(got.obstacles, problem.obstacles)
     assert (got.robot_radius, got.collision_probability) == (0.1, 0.02)
     # Walls: the model's wall(start, end, thickness); order discs, walls, polygons.
-    values.update(obstacle_walls=[-2.6, 0.0, -2.2, 1.0, 0.1], obstacle_polygon_sizes=[3],
-                  obstacle_polygon_vertices=[1.0, -1.0, 1.6, -1.0, 1.3, -0.4])
+    values.update(obstacle_walls=[-2.6, 0.0, -2.2, 1.0, 0.7], obstacle_polygon_sizes=[3],
+                  obstacle_polygon_vertices=[1.0, -1.0, 1.8, -1.0, 1.4, -0.2])
     got = problem_parameters.problem_from_parameters(values)
     assert_same_obstacles(got.obstacles, problem.obstacles)
-    assert_same_obstacles(got.obstacles[1:2], (wall([-2.6, 0.0], [-2.2, 1.0], 0.1),))
+    assert_same_obstacles(got.obstacles[1:2], (wall([-2.6, 0.0], [-2.2, 1.0], 0.7),))
     # An obstacle-free problem's parameters: empty lists, r = 0, delta = 0.05.
     plain = problem_parameters.problem_to_parameters(load_scenario('paper_range_squared'))
     assert [plain[k] for k in problem_parameters.OBSTACLE_PARAMETERS] == [[], [], [], [],
@@ -221,7 +246,7 @@ def test_bad_obstacle_parameters_are_refused_naming_the_parameter(change, field)
 def test_planner_declares_the_obstacle_parameters():
     specs = {s.name: s for s in planner_settings.parameter_specs(room())}
     assert set(problem_parameters.OBSTACLE_PARAMETERS) <= set(specs)
-    assert specs['obstacle_discs'].default == [0.6, 1.4, 0.25]
+    assert specs['obstacle_discs'].default == [0.6, 1.4, 0.35]
     assert specs['collision_probability'].range == (0.0, 0.5)
     assert specs['robot_radius'].default == 0.1
 
@@ -250,7 +275,7 @@ def test_obstacle_markers_types_ids_and_frame():
                                        Marker.TRIANGLE_LIST]
     disc = fills[0]
     assert (disc.pose.position.x, disc.pose.position.y) == (0.6, 1.4)
-    assert disc.scale.x == disc.scale.y == 0.5
+    assert disc.scale.x == disc.scale.y == 0.7
     # A polygon of V corners: a fan of V - 2 triangles from its first corner, unit scale.
     assert len(fills[1].points) == 3 * 2 and len(fills[2].points) == 3
     assert (fills[2].scale.x, fills[2].scale.y, fills[2].scale.z) == (1.0, 1.0, 1.0)
@@ -265,7 +290,7 @@ def test_obstacle_markers_types_ids_and_frame():
     assert len(outlines[1].points) == 5
     # The disc's outline is its circle.
     xy = np.array([(p.x, p.y) for p in outlines[0].points])
-    np.testing.assert_allclose(np.hypot(*(xy - [0.6, 1.4]).T), 0.25, atol=1e-12)
+    np.testing.assert_allclose(np.hypot(*(xy - [0.6, 1.4]).T), 0.35, atol=1e-12)
     # Inflated by r = 0.1: every point at distance r from the obstacle.
     inflated = by_ns[markers.NS_OBSTACLE_INFLATED]
     assert [m.id for m in inflated] == [0, 1, 2]
@@ -306,7 +331,7 @@ def test_og_plan_prints_and_returns_the_obstacles(tmp_path, capsys):
     plan_cli.main([str(path), '--max-iterations', '3'])
     text = capsys.readouterr().out
     assert 'obstacles: 3 (robot radius 0.1 m, collision probability 0.02 per step)' in text
-    assert '[0] disc centre (0.6, 1.4) radius 0.25' in text
+    assert '[0] disc centre (0.6, 1.4) radius 0.35' in text
     assert 'min clearance of the planned means' in text
 
 

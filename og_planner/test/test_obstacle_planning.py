@@ -10,8 +10,11 @@ from og_planner.core.planning.obstacle_constraints import ObstacleConstraints
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.plan_result import evaluate
 
-#: The door: the wall at x = 2 is open for y in (1.5, 2.5).
-WALLS = (wall([2.0, 0.0], [2.0, 1.5], 0.1), wall([2.0, 2.5], [2.0, 4.0], 0.1))
+#: The door: the wall at x = 2 (0.5 m thick: x in [1.75, 2.25]) is open for y in (1.5, 2.5).
+#: Thick enough that no step jumps it: the largest step (r_u = 0.5 for the single integrator,
+#: 0.65 for the unicycle, dt = 1) is shorter than 0.5 + 2 robot_radius = 0.7 m, the width of
+#: the pillar (2 * 0.25) + 2 robot_radius too.
+WALLS = (wall([2.0, 0.0], [2.0, 1.5], 0.5), wall([2.0, 2.5], [2.0, 4.0], 0.5))
 START, GOAL = np.array([0.7, 3.2]), np.array([3.3, 0.8])
 WAYPOINTS = np.array([START, [1.5, 2.0], [2.5, 2.0], GOAL])
 
@@ -27,7 +30,9 @@ def through_the_door(K):
 def room(motion="single_integrator", K=20, obstacles=WALLS + (Disc([1.0, 1.7], 0.25),)):
     """Return the 4 x 4 m room (3 range beacons) from START to GOAL, the guess through the door.
 
-    The unicycle starts heading along the first leg, and its guess drives the same points.
+    The unicycle starts heading along the first leg, and its guess drives the same points
+    (within its ``r_u = 0.65`` from K = 20 on: the guess turns at the corners in one or two
+    steps).
     """
     pts = through_the_door(K)
     d = np.diff(pts, axis=0)
@@ -39,7 +44,7 @@ def room(motion="single_integrator", K=20, obstacles=WALLS + (Disc([1.0, 1.7], 0
         U, start, n = d, START, 2
     return PlanningProblem(
         start_mean=start, initial_covariance=np.diag([0.0025, 0.0025, 0.002][:n]),
-        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=1.2 if n == 3 else 0.5,
+        goal=GOAL, goal_radius=0.1, horizon=K, control_bound=0.65 if n == 3 else 0.5,
         control_weight=0.1 * np.eye(2), process_noise=0.0005 * np.eye(n),
         measurement_noise=0.01, motion_model=motion, observation_model="range",
         landmarks=np.array([[1.0, 1.0], [3.0, 3.0], [0.5, 2.0]]), distance_coeff=0.05,
@@ -75,7 +80,7 @@ def test_every_objective_plans_through_the_door(objective):
 
 
 def test_the_unicycle_plans_through_the_door():
-    p = room("unicycle", K=16)
+    p = room("unicycle", K=20)
     _check(plan(p, PlanSettings(objective="tlqg")), p)
 
 
@@ -94,7 +99,7 @@ def test_a_start_through_the_wall_is_repaired():
 
 @pytest.mark.parametrize("objective", ["tlqg", "lin_aware"])
 def test_obstacles_that_are_never_active_change_nothing(objective):
-    far = (Disc([20.0, 20.0], 0.5), wall([30.0, 0.0], [30.0, 4.0], 0.1))
+    far = (Disc([20.0, 20.0], 0.5), wall([30.0, 0.0], [30.0, 4.0], 0.5))
     free = dataclasses.replace(room(obstacles=far), obstacles=())
     a = plan(free, PlanSettings(objective=objective))
     b = plan(room(obstacles=far), PlanSettings(objective=objective))

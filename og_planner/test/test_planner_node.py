@@ -841,11 +841,14 @@ def test_refusals_are_reported_in_diagnostics(graph):
 # -- obstacles (issue 18) -------------------------------------------------------------------
 
 def _room_obstacles():
-    """Return a pillar and a wall away from the paper's path (a disc, a polygon)."""
+    """Return a pillar and a wall away from the paper's path (a disc, a polygon).
+
+    Both 0.9 m wide: no step of the paper's ``r_u = 0.8`` can jump them, even a point robot's.
+    """
     from og_interfaces_msgs.msg import Obstacle
-    return [Obstacle(type=Obstacle.DISC, center_x=1.5, center_y=-1.5, radius=0.2),
+    return [Obstacle(type=Obstacle.DISC, center_x=1.5, center_y=-1.5, radius=0.45),
             Obstacle(type=Obstacle.POLYGON,
-                     vertices=[-3.4, -1.0, -3.2, -1.0, -3.2, 2.5, -3.4, 2.5])]
+                     vertices=[-4.1, -1.0, -3.2, -1.0, -3.2, 2.5, -4.1, 2.5])]
 
 
 def test_a_room_with_obstacles_plans_through_the_service(graph):
@@ -873,10 +876,10 @@ def test_a_room_with_obstacles_plans_through_the_service(graph):
     node = graph.node
     try:
         result = node.set_parameters_atomically([
-            Parameter('obstacle_discs', value=[1.5, -1.5, 0.2]),
+            Parameter('obstacle_discs', value=[1.5, -1.5, 0.45]),
             Parameter('obstacle_polygon_sizes', value=[4]),
             Parameter('obstacle_polygon_vertices',
-                      value=[-3.4, -1.0, -3.2, -1.0, -3.2, 2.5, -3.4, 2.5]),
+                      value=[-4.1, -1.0, -3.2, -1.0, -3.2, 2.5, -4.1, 2.5]),
             Parameter('robot_radius', value=0.05)])
         assert result.successful, result.reason
         again = graph.plan(objective='tlqg')
@@ -909,6 +912,11 @@ def test_bad_obstacles_are_refused_naming_the_field_and_the_node_keeps_serving(g
     request = Plan.Request()
     request.problem.collision_probability = 0.6
     cases.append((request, 'problem.collision_probability'))
+    request = Plan.Request()  # a 0.1 m wall: one step of r_u = 0.8 can jump it
+    request.problem.obstacles = [Obstacle(type=Obstacle.POLYGON,
+                                          vertices=[-3.4, -1.0, -3.3, -1.0, -3.3, 2.5, -3.4, 2.5])]
+    cases.append((request, 'problem.control_bound = 0.8: one step can move 0.8 m, which can '
+                           'jump over obstacles[0]'))
     for request, field in cases:
         response = graph.call(graph.plan_client, request)
         assert not response.success and response.solver_status == 'invalid_request'
