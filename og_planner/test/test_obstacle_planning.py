@@ -31,8 +31,8 @@ def room(motion="single_integrator", K=20, obstacles=WALLS + (Disc([1.0, 1.7], 0
     """Return the 4 x 4 m room (3 range beacons) from START to GOAL, the guess through the door.
 
     The unicycle starts heading along the first leg, and its guess drives the same points
-    (within its ``r_u = 0.65`` from K = 20 on: the guess turns at the corners in one or two
-    steps).
+    (turning at each corner in one or two steps: its largest ``||u||`` is 0.60 at K = 20,
+    within ``r_u = 0.65``; other horizons may start outside the bound).
     """
     pts = through_the_door(K)
     d = np.diff(pts, axis=0)

@@ -140,7 +140,8 @@ def test_obstacle_parameters_are_taken_as_given():
     assert not set(OBSTACLE_PARAMETERS) & set(RESET_PARAMETERS)  # no reset on a change
     values = default_values()
     assert settings_from_parameters(values, SCENARIO).problem.obstacles == ()
-    values.update(obstacle_walls=[0.0, -2.0, 0.0, 2.0, 0.1], robot_radius=0.2)
+    # (0.5 m thick: no step of r_u = 0.8 can jump it, 0.8 < 0.5 + 2 * 0.2)
+    values.update(obstacle_walls=[0.0, -2.0, 0.0, 2.0, 0.5], robot_radius=0.2)
     p = settings_from_parameters(values, SCENARIO).problem
     assert len(p.obstacles) == 1 and p.robot_radius == 0.2
     from sim_robot.settings import describe_problem

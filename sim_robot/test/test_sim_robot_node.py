@@ -513,8 +513,9 @@ def test_steps_leaving_the_workspace_are_refused(harness_factory):
 
 
 def test_collisions_are_reported_not_prevented(harness_factory):
-    # A pillar at (-1.3, -0.5), 0.1 m from the start (-1.5, -0.5) with a 0.05 m robot.
-    h = harness_factory(simulate_noise=False, obstacle_discs=[-1.25, -0.5, 0.1],
+    # A pillar (radius 0.4 at (-0.95, -0.5): no step of r_u = 0.8 jumps it) 0.1 m from the
+    # start (-1.5, -0.5) with a 0.05 m robot.
+    h = harness_factory(simulate_noise=False, obstacle_discs=[-0.95, -0.5, 0.4],
                         robot_radius=0.05)
     assert not h.robot.collisions.in_collision
     assert h.robot.collisions.clearance == pytest.approx(0.1, abs=1e-12)
