@@ -383,6 +383,7 @@ def test_the_memory_budget_counts_the_obstacles():
     job = planner_settings.job_from_request(request, settings)
     assert job.problem.horizon == 3000
     request.problem.obstacles = conversions.obstacles_to_msg(room().obstacles[:2])
+    request.problem.robot_radius = room().robot_radius  # (a point could jump them)
     with pytest.raises(ProblemError, match=r'problem\.obstacles = 2 obstacles: a tlqg solve '
                                            r'needs an estimated .* max_request_bytes'):
         planner_settings.job_from_request(request, settings)
