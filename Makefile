@@ -18,12 +18,10 @@ demo-all: setup
 	@bash scripts/run.sh demo --scenario all --seed-blocks 4
 
 # All tiers (unit, ros, graph: see pytest.ini), one worker process per core (pytest-xdist; a
-# test file stays in one worker: its module fixtures are built once; the files go out in the
-# collection order, which conftest.py sorts longest first), and the 15 slowest tests.
+# test file stays in one worker: its module fixtures are built once), and the 15 slowest tests.
 PYTEST_WORKERS ?= auto
 test: setup
-	@bash scripts/run.sh test -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder \
-	  --durations=15 $(PYTEST_ARGS)
+	@bash scripts/run.sh test -n $(PYTEST_WORKERS) --dist loadfile --durations=15 $(PYTEST_ARGS)
 
 # The pure tier only (no ROS, no processes): under a minute.
 test-unit: setup

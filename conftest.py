@@ -183,37 +183,6 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(getattr(pytest.mark, tier_of(item)))
 
 
-#: A test's rough cost by tier [s] on a quiet machine, only to order the files: unit tests
-#: take milliseconds, an in-process ROS test about a second, a cross-process graph test
-#: several seconds (its processes' start-up alone takes ~ 3.5 s).
-TIER_COST = {'unit': 0.05, 'ros': 0.5, 'graph': 8.0}
-
-
-class _LongestFilesFirst:
-    """Order the test files by their estimated cost, longest first (within a file: as is).
-
-    ``make test`` hands whole files to its pytest-xdist workers (``--dist loadfile``) in
-    this order (``--no-loadscope-reorder``; xdist's default orders by number of tests,
-    which put the few-but-long cross-process files last, where one of them could keep one
-    worker busy while the other idled): longest first leaves only short files for the end.
-    Last of the collection hooks: after the tier markers, the deselection and pytest's
-    grouping of parametrized fixtures (kept: the sort is stable within a file).
-    """
-
-    @pytest.hookimpl(trylast=True)
-    def pytest_collection_modifyitems(self, items):
-        cost, first = {}, {}
-        for index, item in enumerate(items):
-            cost[item.path] = cost.get(item.path, 0.0) + TIER_COST[tier_of(item)]
-            first.setdefault(item.path, index)
-        items.sort(key=lambda item: (-cost[item.path], first[item.path]))
-
-
-def pytest_configure(config):
-    """Register :class:`_LongestFilesFirst`."""
-    config.pluginmanager.register(_LongestFilesFirst(), 'og_longest_files_first')
-
-
 def _installed_executable(args) -> 'str | None':
     """Return the installed executable (under an ``AMENT_PREFIX_PATH`` prefix) ``args`` start."""
     if isinstance(args, (str, bytes, os.PathLike)):
