@@ -38,7 +38,7 @@ from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
 from og_planner.report.writer import timestamp_dir, write_report
 
 __all__ = ['DEFAULT_REPLAN_MODES', 'measure_sweep', 'offline_intro', 'offline_record',
-           'refused_plan', 'report_all', 'write_overview']
+           'plan_record', 'refused_plan', 'report_all', 'write_overview']
 
 #: The replanning modes of the offline reports (each plan also executed with them).
 DEFAULT_REPLAN_MODES: Tuple[str, ...] = ('deviation',)
@@ -84,8 +84,6 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     -------
     RunRecord
     """
-    from og_planner.core.planning.plan_result import evaluate
-    from og_planner.core.planning.optimizer import PlanSettings, plan
     from og_planner.core.models.scenarios import load_scenario
 
     problem = load_scenario(scenario).validate()
@@ -97,24 +95,7 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
-        try:
-            if objective == 'initial':
-                res = evaluate(problem, problem.initial_guess())
-            else:
-                res = plan(problem, PlanSettings(objective, measure or None,
-                                                 max_iterations=max_iterations))
-        except ProblemError as exc:  # an objective the core has not for this problem's models
-            record.plans.append(refused_plan(problem, label, objective, measure, str(exc)))
-            continue
-        covs = (res.planned_P if res.planned_P is not None else
-                np.full((problem.horizon + 1, len(problem.start_mean),
-                         len(problem.start_mean)), np.nan))
-        record.plans.append(PlanRecord(
-            label=label, objective=objective, measure=res.measure or '', status=res.status,
-            iterations=int(res.iterations), solve_time=float(res.solve_time),
-            states=np.asarray(res.states), controls=np.asarray(res.controls),
-            covariances=np.asarray(covs), objective_value=float(res.objective_value),
-            message=str(res.message), filter=res.filter))
+        record.plans.append(plan_record(problem, label, objective, measure, max_iterations))
     record.timing['planning'] = time.perf_counter() - t0
     if execution_seed is not None:
         for p in record.plans:
@@ -134,6 +115,39 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
         run_monte_carlo(record, progress, bar)
         run_replanning_monte_carlo(record, progress, bar)
     return record
+
+
+def plan_record(problem: PlanningProblem, label: str, objective: str, measure: str = '',
+                max_iterations: int = 200) -> PlanRecord:
+    """Make one plan of a report: ``initial`` evaluated, any other objective planned.
+
+    ``initial`` is the problem's initial guess evaluated
+    (:func:`~og_planner.core.planning.plan_result.evaluate`); the others are solved by
+    :func:`~og_planner.core.planning.optimizer.plan` with ``PlanSettings(objective, measure,
+    max_iterations=max_iterations)``. An objective the core refuses for the problem's models
+    (:class:`~og_planner.core.models.errors.ProblemError`) gives :func:`refused_plan`; a plan
+    without planned covariances gets NaN ones (neither replayed nor Monte-Carlo'd).
+    """
+    from og_planner.core.planning.plan_result import evaluate
+    from og_planner.core.planning.optimizer import PlanSettings, plan
+
+    try:
+        if objective == 'initial':
+            res = evaluate(problem, problem.initial_guess())
+        else:
+            res = plan(problem, PlanSettings(objective, measure or None,
+                                             max_iterations=max_iterations))
+    except ProblemError as exc:  # an objective the core has not for this problem's models
+        return refused_plan(problem, label, objective, measure, str(exc))
+    covs = (res.planned_P if res.planned_P is not None else
+            np.full((problem.horizon + 1, len(problem.start_mean),
+                     len(problem.start_mean)), np.nan))
+    return PlanRecord(
+        label=label, objective=objective, measure=res.measure or '', status=res.status,
+        iterations=int(res.iterations), solve_time=float(res.solve_time),
+        states=np.asarray(res.states), controls=np.asarray(res.controls),
+        covariances=np.asarray(covs), objective_value=float(res.objective_value),
+        message=str(res.message), filter=res.filter)
 
 
 def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: str,

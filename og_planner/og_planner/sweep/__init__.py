@@ -1,0 +1,1 @@
+"""Planner sweeps on Dask distributed (``og-bench``): tasks, results table, runner, report."""

@@ -1,0 +1,296 @@
+"""The tasks of a planner sweep and the pure functions that run them (issue 18, ``og-bench``).
+
+A sweep is scenarios × planners × filters × replanning modes × Monte-Carlo runs. Its unit of
+work is a :class:`SweepTask`:
+
+* a **plan task** (``filter`` and ``replan`` empty): plan one scenario with one planner of
+  :data:`PLANNERS` (``initial`` is the problem's initial guess evaluated), with
+  :func:`og_planner.report.experiments.plan_record`, the code of ``og-report-all``;
+* a **Monte-Carlo task**: execute that plan ``runs`` times in closed loop with one filter and
+  one replanning mode (:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`, in the
+  worker's process: ``MonteCarloSettings.workers = 1``, no nested process pool). It takes the
+  plan task's result line as its argument, so that each plan is made once.
+
+Both functions (:func:`run_plan_task`, :func:`run_mc_task`) are pure functions of the task
+and of the plan line: the Monte-Carlo seed comes from the task's scenario, runs and base seed
+through a hash (:func:`derive_seed`, SHA-256 of a string), never from the order of the tasks
+or the worker that runs them, so a sweep gives the same numbers with 1 or N workers. Every
+plan and filter of a scenario gets the same seed (common random numbers, as in
+``og-report-all``: the comparison between planners sees the same noise). Each returns one
+JSON-able result line (:mod:`og_planner.sweep.results`); an exception becomes a line with
+``status: failed`` and its message, never an exception out of the task.
+
+No rclpy here (the planning core, the report's pure helpers).
+"""
+from __future__ import annotations
+
+import hashlib
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
+from og_planner.core.evaluation.promise import promise_verdict
+from og_planner.core.execution.run import ExecutionSettings
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import SCENARIOS, load_scenario
+from og_planner.report.experiments import plan_record
+from og_planner.report.records import REPLAN_POLICIES
+from og_planner.report.summary import clean
+
+__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'REPLAN_MODES', 'SweepTask', 'derive_seed',
+           'failed_line', 'load_sweep_problem', 'plan_from_line', 'run_mc_task',
+           'run_plan_task', 'scenario_names', 'sweep_tasks']
+
+#: The planners of a sweep: name -> (objective, Gramian measure); ``initial`` is evaluated.
+PLANNERS: Dict[str, Tuple[str, str]] = {
+    'initial': ('initial', ''), 'og': ('og', 'condition_number'),
+    'sfim': ('sfim', 'condition_number'), 'tlqg': ('tlqg', ''), 'lin_aware': ('lin_aware', ''),
+}
+
+#: Filters every plan is executed with by default (``--filters``).
+FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
+
+#: Filters a planner's plans are executed with besides ``--filters``: the filter its promise
+#: assumes when that is not the EKF (``PlanResult.filter``: the SLR filter for lin_aware).
+PLAN_FILTERS: Dict[str, Tuple[str, ...]] = {'lin_aware': ('slr',)}
+
+#: Replanning modes: ``none`` (follow the plan) and the report's policies
+#: (:data:`og_planner.report.records.REPLAN_POLICIES`).
+REPLAN_MODES: Tuple[str, ...] = ('none',) + tuple(REPLAN_POLICIES)
+
+
+def scenario_names(selection: str) -> List[str]:
+    """Return the scenarios of a ``--scenarios`` value: the one place scenarios are listed.
+
+    ``all``: every bundled scenario (:data:`~og_planner.core.models.scenarios.SCENARIOS`);
+    otherwise a comma-separated list of names (or problem files). Each name is loaded by
+    :func:`load_sweep_problem`.
+
+    Raises
+    ------
+    ProblemError
+        An empty selection.
+    """
+    text = str(selection).strip()
+    if text == 'all':
+        return list(SCENARIOS)
+    names = [s.strip() for s in text.split(',') if s.strip()]
+    if not names:
+        raise ProblemError.for_field('scenarios', selection, 'names no scenario')
+    return list(dict.fromkeys(names))
+
+
+def load_sweep_problem(name: str) -> PlanningProblem:
+    """Load and validate a sweep's scenario (a bundled name or a problem file)."""
+    return load_scenario(name).validate()
+
+
+def derive_seed(text: str) -> int:
+    """Return a seed in ``[0, 2**31)`` from a string (SHA-256; the same on every machine)."""
+    return int.from_bytes(hashlib.sha256(text.encode('utf-8')).digest()[:4], 'big') >> 1
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One task of a sweep: a plan (``filter == ''``) or a Monte Carlo of that plan.
+
+    Attributes
+    ----------
+    scenario : str
+        A scenario name of :func:`scenario_names`.
+    planner : str
+        A key of :data:`PLANNERS`.
+    filter : str
+        ``''`` for the plan task; else the Monte Carlo's filter (``ekf``, ``iekf``, ``slr``).
+    replan : str
+        ``''`` for the plan task; else one of :data:`REPLAN_MODES`.
+    runs : int
+        Monte-Carlo runs (0 for the plan task).
+    seed : int
+        The sweep's base seed (``--seed``; 0 for the plan task): the Monte Carlo's own seed
+        is :attr:`mc_seed`.
+    """
+
+    scenario: str
+    planner: str
+    filter: str = ''
+    replan: str = ''
+    runs: int = 0
+    seed: int = 0
+
+    @property
+    def is_plan(self) -> bool:
+        """Whether this is the plan task of its (scenario, planner)."""
+        return not self.filter
+
+    @property
+    def key(self) -> str:
+        """The stable identity of the task (its results line's ``key``).
+
+        ``plan/<scenario>/<planner>`` or
+        ``mc/<scenario>/<planner>/<filter>/<replan>/runs=<runs>/seed=<seed>``.
+        """
+        if self.is_plan:
+            return f'plan/{self.scenario}/{self.planner}'
+        return (f'mc/{self.scenario}/{self.planner}/{self.filter}/{self.replan}/'
+                f'runs={self.runs}/seed={self.seed}')
+
+    @property
+    def plan_task(self) -> 'SweepTask':
+        """The plan task this task depends on (itself for a plan task)."""
+        return SweepTask(self.scenario, self.planner)
+
+    @property
+    def mc_seed(self) -> int:
+        """The Monte Carlo's seed: :func:`derive_seed` of ``<scenario>/runs=<N>/seed=<s>``.
+
+        The same for every planner, filter and replanning mode of a scenario (common random
+        numbers); run ``i`` resets the robot with ``mc_seed + i``.
+        """
+        return derive_seed(f'{self.scenario}/runs={self.runs}/seed={self.seed}')
+
+
+def sweep_tasks(scenarios: Sequence[str], planners: Sequence[str] = tuple(PLANNERS),
+                filters: Sequence[str] = FILTERS, replan: Sequence[str] = ('none',),
+                runs: int = 2000, seed: int = 0) -> List[SweepTask]:
+    """Return the tasks of a sweep: per (scenario, planner) its plan task, then its Monte Carlos.
+
+    Each plan is executed with every filter of ``filters`` plus its own
+    (:data:`PLAN_FILTERS`) and every mode of ``replan``.
+
+    Raises
+    ------
+    ProblemError
+        An unknown planner or replanning mode, or ``runs < 1`` / ``seed < 0``.
+    """
+    for name in planners:
+        if name not in PLANNERS:
+            raise ProblemError.for_field('planners', name, f'expected some of {tuple(PLANNERS)}')
+    for mode in replan:
+        if mode not in REPLAN_MODES:
+            raise ProblemError.for_field('replan', mode, f'expected some of {REPLAN_MODES}')
+    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
+        raise ProblemError.for_field('runs', runs, 'must be an integer >= 1')
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise ProblemError.for_field('seed', seed, 'must be an integer >= 0')
+    tasks = []
+    for scenario in dict.fromkeys(scenarios):
+        for planner in dict.fromkeys(planners):
+            tasks.append(SweepTask(scenario, planner))
+            own = list(dict.fromkeys(list(filters) + list(PLAN_FILTERS.get(planner, ()))))
+            for flt in own:
+                for mode in dict.fromkeys(replan):
+                    tasks.append(SweepTask(scenario, planner, flt, mode, int(runs), int(seed)))
+    return tasks
+
+
+def failed_line(task: SweepTask, exc: BaseException,
+                t0: Optional[float] = None) -> Dict[str, Any]:
+    """Return the result line of a task that raised ``exc`` (``status: failed``).
+
+    Call it in the ``except`` block (the line keeps the traceback); ``t0``: the task's start
+    (``time.perf_counter()``) for its ``elapsed``.
+    """
+    return {'key': task.key, 'kind': 'plan' if task.is_plan else 'mc', **_fields(task),
+            'status': 'failed', 'message': f'{type(exc).__name__}: {exc}',
+            'traceback': traceback.format_exc(limit=8),
+            'elapsed': 0.0 if t0 is None else time.perf_counter() - t0}
+
+
+def _fields(task: SweepTask) -> Dict[str, Any]:
+    out: Dict[str, Any] = {'scenario': task.scenario, 'planner': task.planner}
+    if not task.is_plan:
+        out.update(filter=task.filter, replan=task.replan, runs=task.runs, seed=task.seed,
+                   mc_seed=task.mc_seed)
+    return out
+
+
+def run_plan_task(task: SweepTask) -> Dict[str, Any]:
+    """Make the plan of a plan task and return its result line.
+
+    The line holds the solver's statistics (``plan_status``, ``iterations``, ``solve_time``
+    [s], ``objective_value``, ``sum_planned_trace`` = ``Σ_{t=1}^K tr P⁺_t``), the plan's own
+    ``plan_filter`` and the plan itself (``states``, ``controls``, ``covariances`` as nested
+    lists: JSON floats round-trip exactly, so a resumed sweep executes the same plan).
+    ``status``: ``ok``, ``refused`` (the core has not this objective for the problem's
+    models: no numbers) or ``failed`` (an exception; ``message`` says which).
+    """
+    t0 = time.perf_counter()
+    try:
+        if task.planner not in PLANNERS:
+            raise ProblemError.for_field('planner', task.planner,
+                                         f'expected one of {tuple(PLANNERS)}')
+        objective, measure = PLANNERS[task.planner]
+        problem = load_sweep_problem(task.scenario)
+        rec = plan_record(problem, task.planner, objective, measure)
+        finite = bool(np.all(np.isfinite(rec.covariances)))
+        line = {'key': task.key, 'kind': 'plan', **_fields(task),
+                'status': 'refused' if rec.status == 'refused' else 'ok',
+                'message': rec.message, 'objective': objective, 'measure': rec.measure,
+                'plan_status': rec.status, 'iterations': rec.iterations,
+                'solve_time': rec.solve_time, 'objective_value': rec.objective_value,
+                'sum_planned_trace': rec.sum_planned_trace if finite else None,
+                'plan_filter': rec.filter, 'horizon': int(problem.horizon),
+                'states': np.asarray(rec.states).tolist() if finite else None,
+                'controls': np.asarray(rec.controls).tolist() if finite else None,
+                'covariances': np.asarray(rec.covariances).tolist() if finite else None,
+                'elapsed': time.perf_counter() - t0}
+        return clean(line)
+    except Exception as exc:  # noqa: BLE001 - a failed task is a result line, not a crash
+        return failed_line(task, exc, t0)
+
+
+def plan_from_line(line: Dict[str, Any]) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Return ``(states, controls, covariances)`` of a plan line, or None (no usable plan)."""
+    if line.get('status') != 'ok' or line.get('covariances') is None:
+        return None
+    return (np.asarray(line['states'], dtype=float), np.asarray(line['controls'], dtype=float),
+            np.asarray(line['covariances'], dtype=float))
+
+
+def run_mc_task(task: SweepTask, plan_line: Dict[str, Any]) -> Dict[str, Any]:
+    """Run the Monte Carlo of a task on the plan of ``plan_line`` and return its result line.
+
+    ``runs`` closed-loop executions from seed :attr:`SweepTask.mc_seed`, with the task's
+    filter, the tracker's default LQR weights, replanning per ``REPLAN_POLICIES[replan]``
+    (with the plan's objective) unless ``none``, in this process (``workers = 1``). The line
+    holds the Monte Carlo's :meth:`~og_planner.core.evaluation.monte_carlo.MonteCarloResult.summary`
+    (with ``collision_fraction`` where the core gives it) and its promise verdict
+    (:func:`~og_planner.core.evaluation.promise.promise_verdict`). ``status``: ``ok``,
+    ``skipped`` (the plan task gave no plan: refused or failed) or ``failed``.
+    """
+    t0 = time.perf_counter()
+    try:
+        plan = plan_from_line(plan_line)
+        if plan is None:
+            return {'key': task.key, 'kind': 'mc', **_fields(task), 'status': 'skipped',
+                    'message': f'no plan ({plan_line.get("status")}): '
+                               f'{plan_line.get("message", "")}', 'elapsed': 0.0}
+        objective = str(plan_line.get('objective') or PLANNERS[task.planner][0])
+        measure = str(plan_line.get('measure') or '') or None
+        if task.replan not in REPLAN_MODES:
+            raise ProblemError.for_field('replan', task.replan, f'expected one of {REPLAN_MODES}')
+        policy = None if task.replan == 'none' else REPLAN_POLICIES[task.replan]
+        execution = ExecutionSettings(filter=task.filter, objective=objective, measure=measure,
+                                      replan=policy)
+        problem = load_sweep_problem(task.scenario)
+        mc = monte_carlo(problem, *plan, MonteCarloSettings(
+            runs=int(task.runs), seed=task.mc_seed, execution=execution, workers=1),
+            label=task.key)
+        line = {'key': task.key, 'kind': 'mc', **_fields(task), 'status': 'ok', 'message': '',
+                'objective': objective, 'summary': mc.summary()}
+        try:
+            line['verdict'] = promise_verdict(mc, label=task.planner,
+                                              objective=objective).to_dict()
+        except ProblemError as exc:
+            line['verdict'] = None
+            line['message'] = f'no promise verdict: {exc}'
+        line['elapsed'] = time.perf_counter() - t0
+        return clean(line)
+    except Exception as exc:  # noqa: BLE001 - a failed task is a result line, not a crash
+        return failed_line(task, exc, t0)
