@@ -29,6 +29,7 @@ setup(
             'og-demo = og_planner.demo.cli:main',
             'og-report = og_planner.report.cli:main',
             'og-report-all = og_planner.report.cli:main_all',
+            'og-bench = og_planner.sweep.cli:main',
             'og-bag-repair = og_planner.bag.recovery:main',
             'recorder_node = og_planner.ros.entry:recorder_node',
             'planner_node = og_planner.ros.entry:planner_node',

@@ -32,7 +32,7 @@ NODE_SIDE = {
     'recorder': {'ros', 'bag'},
     'report': {'ros', 'bag', 'cli_errors', 'plan_cli'},
     'demo': {'ros', 'bag', 'report'},
-    'sweep': {'report'},
+    'sweep': {'report', 'cli_errors'},
     'plan_cli': {'cli_errors'},
     'cli_errors': set(),
 }
