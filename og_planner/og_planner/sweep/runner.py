@@ -42,9 +42,10 @@ def sweep_client(workers: Optional[int] = 2, scheduler: Optional[str] = None,
     """Yield a Dask client: a new ``LocalCluster`` of ``workers`` processes, or ``scheduler``.
 
     The local cluster has ``workers`` worker processes with one thread each
-    (``processes=True``, ``threads_per_worker=1``), :data:`BLAS_ENVIRON` in each, no
-    dashboard; it is closed on exit. With ``scheduler`` (``tcp://host:8786``) the client
-    connects to that cluster (waiting at most ``timeout`` s) and leaves it running on exit.
+    (``processes=True``, ``threads_per_worker=1``), :data:`BLAS_ENVIRON` in each, Dask's
+    HTTP endpoints on a free local port; it is closed on exit. With ``scheduler``
+    (``tcp://host:8786``) the client connects to that cluster (waiting at most ``timeout``
+    s) and leaves it running on exit.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -62,7 +63,7 @@ def sweep_client(workers: Optional[int] = 2, scheduler: Optional[str] = None,
     environ.update(BLAS_ENVIRON)
     with dask.config.set({'distributed.nanny.pre-spawn-environ': environ}):
         with LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR,
+                          dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR,
                           death_timeout=timeout) as cluster, \
                 Client(cluster, timeout=timeout) as client:
             client.wait_for_workers(int(workers), timeout=timeout)
@@ -92,7 +93,8 @@ class SweepOutcome:
 
 
 def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
-              progress: bool = True, retry_failed: bool = False) -> SweepOutcome:
+              progress: bool = True, retry_failed: bool = False,
+              timeout: Optional[float] = None) -> SweepOutcome:
     """Run the tasks not yet in ``output/results.jsonl`` on ``client``; append their lines.
 
     Parameters
@@ -108,6 +110,9 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
         A tqdm bar over the tasks to run, on stderr.
     retry_failed : bool, optional
         Also run the keys whose line in the table has ``status: failed``.
+    timeout : float, optional
+        Give up (``TimeoutError``) when the tasks are not all finished after this many
+        seconds; the lines written until then stay (a later call resumes). Default: no limit.
 
     Returns
     -------
@@ -150,7 +155,7 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
     with ResultsWriter(output) as writer, tqdm(
             total=len(futures), unit='task', file=sys.stderr, disable=not progress,
             desc='og-bench') as bar:
-        for fut in as_completed(futures):
+        for fut in as_completed(futures, timeout=timeout):
             task = meta[fut.key]
             try:
                 line = fut.result()

@@ -1,0 +1,158 @@
+"""og-bench on Dask distributed (issue 18): determinism 1 vs 2 workers, resume, failures, report.
+
+A tiny sweep (two paper scenarios, K = 7; the initial path and T-LQG; EKF and IEKF; 20
+runs) on two LocalClusters made once for the module (1 and 2 worker processes, one thread
+each), closed by their fixture. Every wait is bounded (``run_sweep(timeout=...)``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from og_planner.sweep.cli import main
+from og_planner.sweep.report import FIGURE_FILES, REPORT_FILE
+from og_planner.sweep.results import RESULTS_FILE, read_results, result_table
+from og_planner.sweep.runner import run_sweep, sweep_client
+from og_planner.sweep.tasks import SweepTask, derive_seed, sweep_tasks
+
+pytestmark = pytest.mark.timeout(300)
+
+SCENARIOS = ('paper_range_squared', 'paper_range')
+TASKS = sweep_tasks(SCENARIOS, ('initial', 'tlqg'), ('ekf', 'iekf'), ('none',), runs=20, seed=0)
+WAIT = 240.0
+
+
+@pytest.fixture(scope='module')
+def one_worker():
+    with sweep_client(workers=1) as client:
+        yield client
+
+
+@pytest.fixture(scope='module')
+def two_workers():
+    with sweep_client(workers=2) as client:
+        yield client
+
+
+@pytest.fixture(scope='module')
+def fresh(two_workers, tmp_path_factory):
+    """Run the tiny sweep at once on two workers: its folder, outcome and the workers used."""
+    from distributed import get_task_stream
+
+    out = tmp_path_factory.mktemp('fresh')
+    with get_task_stream(two_workers) as stream:
+        outcome = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
+    return out, outcome, {t['worker'] for t in stream.data}
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert sorted(a) == sorted(b)
+    for key in a:
+        assert sorted(a[key]) == sorted(b[key]), key
+        for name, va in a[key].items():
+            vb = b[key][name]
+            if isinstance(va, float) and isinstance(vb, float):
+                assert math.isclose(va, vb, rel_tol=1e-12, abs_tol=1e-300), (key, name, va, vb)
+            else:
+                assert va == vb, (key, name, va, vb)
+
+
+def test_task_keys_and_seeds():
+    plan = SweepTask('paper_range', 'tlqg')
+    mc = SweepTask('paper_range', 'tlqg', 'iekf', 'none', 20, 0)
+    assert plan.key == 'plan/paper_range/tlqg' and mc.plan_task == plan
+    assert mc.key == 'mc/paper_range/tlqg/iekf/none/runs=20/seed=0'
+    # Common random numbers within a scenario; another scenario, runs or seed: another seed.
+    assert mc.mc_seed == SweepTask('paper_range', 'initial', 'ekf', 'none', 20, 0).mc_seed
+    assert mc.mc_seed == derive_seed('paper_range/runs=20/seed=0')
+    assert len({mc.mc_seed, SweepTask('paper_range_squared', 'tlqg', 'iekf', 'none', 20, 0)
+                .mc_seed, SweepTask('paper_range', 'tlqg', 'iekf', 'none', 21, 0).mc_seed,
+                SweepTask('paper_range', 'tlqg', 'iekf', 'none', 20, 1).mc_seed}) == 4
+    lin = sweep_tasks(['paper_range'], ['lin_aware'], ['ekf'], ['none'], runs=5)
+    assert [t.filter for t in lin] == ['', 'ekf', 'slr']  # + the filter of its promise
+
+
+def test_one_and_two_workers_give_the_same_numbers(one_worker, fresh, tmp_path):
+    out2, outcome2, workers = fresh
+    assert outcome2.statuses == {'ok': len(TASKS)}
+    assert len(workers) == 2  # the tasks really went to both workers
+    out1 = tmp_path / 'one'
+    outcome1 = run_sweep(one_worker, TASKS, out1, progress=False, timeout=WAIT)
+    assert outcome1.statuses == {'ok': len(TASKS)}
+    t1, t2 = (result_table(read_results(o).values()) for o in (out1, out2))
+    assert set(t1) == {t.key for t in TASKS}
+    assert t1['mc/paper_range/tlqg/ekf/none/runs=20/seed=0']['summary.sum_mse_trace'] > 0
+    _assert_same(t1, t2)
+
+
+def test_resume_runs_only_the_missing_keys(two_workers, fresh, tmp_path):
+    first = sweep_tasks(SCENARIOS[:1], ('initial',), ('ekf',), ('none',), runs=20, seed=0)
+    out = tmp_path / 'resumed'
+    a = run_sweep(two_workers, first, out, progress=False, timeout=WAIT)
+    assert sorted(a.ran) == sorted(t.key for t in first) and not a.skipped
+    b = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
+    assert sorted(b.skipped) == sorted(t.key for t in first)
+    assert sorted(b.ran) == sorted({t.key for t in TASKS} - {t.key for t in first})
+    keys = [json.loads(x)['key'] for x in (out / RESULTS_FILE).read_text().splitlines()]
+    assert sorted(keys) == sorted(t.key for t in TASKS)  # each key once
+    # The interrupted-then-resumed sweep has the numbers of the uninterrupted one.
+    _assert_same(result_table(read_results(out).values()),
+                 result_table(read_results(fresh[0]).values()))
+    c = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
+    assert c.ran == [] and len(c.skipped) == len(TASKS)
+
+
+def test_failed_tasks_are_result_lines(two_workers, tmp_path):
+    bad_plan = SweepTask('no_such_scenario', 'tlqg')
+    tasks = [bad_plan, SweepTask('no_such_scenario', 'tlqg', 'ekf', 'none', 20, 0),
+             SweepTask('paper_range', 'initial', 'no_such_filter', 'none', 20, 0),
+             SweepTask('paper_range', 'initial', 'ekf', 'none', 20, 0)]
+    out = tmp_path / 'failed'
+    outcome = run_sweep(two_workers, tasks, out, progress=False, timeout=WAIT)
+    lines = read_results(out)
+    assert lines[bad_plan.key]['status'] == 'failed'
+    assert 'no_such_scenario' in lines[bad_plan.key]['message']
+    assert lines[tasks[1].key]['status'] == 'skipped'
+    assert lines[tasks[2].key]['status'] == 'failed'
+    assert 'filter' in lines[tasks[2].key]['message']
+    assert lines[tasks[3].key]['status'] == 'ok'
+    assert 'plan/paper_range/initial' in lines  # the plan a listed Monte Carlo needs
+    assert outcome.statuses == {'failed': 2, 'skipped': 1, 'ok': 2}
+    again = run_sweep(two_workers, tasks, out, progress=False, timeout=WAIT,
+                      retry_failed=True)
+    assert sorted(again.ran) == sorted([bad_plan.key, tasks[2].key])
+
+
+def test_report_is_written(fresh, capsys):
+    out = fresh[0]
+    assert main(['report', str(out)]) == 0
+    text = (out / REPORT_FILE).read_text(encoding='utf-8')
+    for heading in ('Best plan + filter per scenario', 'Win rates', 'Executed / planned',
+                    'Collisions', 'Solve times'):
+        assert f'## {heading}' in text
+    for scenario in SCENARIOS:
+        assert f'| {scenario} |' in text
+    for name in FIGURE_FILES.values():
+        assert (out / name).stat().st_size > 1000
+    assert main(['report', str(out / 'nothing')]) == 1
+    assert 'no results table' in capsys.readouterr().err
+
+
+def test_bad_arguments_are_one_line(tmp_path, capsys):
+    assert main(['run', '--output', str(tmp_path), '--planners', 'bogus']) == 1
+    assert 'planners' in capsys.readouterr().err
+    assert main(['run', '--output', str(tmp_path), '--runs', '0']) == 1
+    assert not (tmp_path / RESULTS_FILE).exists()
+
+
+def test_sweep_imports_no_rclpy():
+    code = ('import sys\nimport og_planner.sweep.cli, og_planner.sweep.runner, '
+            'og_planner.sweep.report, og_planner.sweep.tasks\n'
+            'assert not [m for m in sys.modules if m.split(".")[0] == "rclpy"]\n')
+    subprocess.run([sys.executable, '-c', code], check=True, timeout=120,
+                   cwd=str(Path(__file__).resolve().parents[1]))
