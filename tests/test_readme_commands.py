@@ -138,6 +138,11 @@ def _prepare(cmd: str, out: Path, bag) -> tuple:
                      + ('' if '--scenario' in concrete else ' --scenario paper_range_squared'))
     elif tool == 'og-plan' and '--json' not in concrete:
         concrete += ' --json'
+    elif tool == 'og-bench':
+        # A tiny sweep into the test's folder (later options win), then its report.
+        concrete += (f' --output {out}/sweep --scenarios paper_range_squared --planners '
+                     f'initial,tlqg --runs {QUICK_RUNS} --workers 1 --no-progress && '
+                     f'og-bench report {out}/sweep')
     return concrete, tool
 
 
@@ -178,6 +183,8 @@ def test_og_command_runs(cmd, tmp_path, request):
         assert sorted(tmp_path.glob('*/*/bag')), f'{concrete!r} wrote no bag under {tmp_path}'
     elif tool in ('og-report', 'og-report-all'):
         assert list(tmp_path.glob('**/report.md')), f'{concrete!r} wrote no report.md'
+    elif tool == 'og-bench':
+        assert (tmp_path / 'sweep' / 'report.md').is_file(), f'{concrete!r} wrote no report'
 
 
 def test_og_report_of_a_missing_bag_exits_1(tmp_path):
