@@ -147,6 +147,10 @@ def test_bad_arguments_are_one_line(tmp_path, capsys):
     assert main(['run', '--output', str(tmp_path), '--planners', 'bogus']) == 1
     assert 'planners' in capsys.readouterr().err
     assert main(['run', '--output', str(tmp_path), '--runs', '0']) == 1
+    assert main(['run', '--output', str(tmp_path), '--filters', 'ekff']) == 1
+    assert 'ekff' in capsys.readouterr().err
+    assert main(['run', '--output', str(tmp_path), '--scenarios', 'no_such_scenario']) == 1
+    assert 'no_such_scenario' in capsys.readouterr().err
     assert not (tmp_path / RESULTS_FILE).exists()
 
 
@@ -156,3 +160,27 @@ def test_sweep_imports_no_rclpy():
             'assert not [m for m in sys.modules if m.split(".")[0] == "rclpy"]\n')
     subprocess.run([sys.executable, '-c', code], check=True, timeout=120,
                    cwd=str(Path(__file__).resolve().parents[1]))
+
+
+def test_report_of_collisions_and_winners(tmp_path):
+    """Synthetic lines: the best execution wins its scenario; collisions next to delta."""
+    from og_planner.sweep.report import sweep_report
+    from og_planner.sweep.results import ResultsWriter
+
+    def mc(scenario, planner, executed, fraction):
+        task = SweepTask(scenario, planner, 'ekf', 'none', 10, 0)
+        return {'key': task.key, 'kind': 'mc', 'scenario': scenario, 'planner': planner,
+                'filter': 'ekf', 'replan': 'none', 'runs': 10, 'seed': 0, 'status': 'ok',
+                'summary': {'sum_mse_trace': executed, 'sum_planned_trace': 1.0,
+                            'sum_ratio': executed, 'collision_fraction': fraction,
+                            'collision_probability': 0.05, 'runs_with_collision': fraction}}
+
+    with ResultsWriter(tmp_path) as w:
+        for line in (mc('room_a', 'tlqg', 2.0, 0.01), mc('room_a', 'og', 3.0, 0.2),
+                     mc('room_b', 'tlqg', 5.0, 0.0), mc('room_b', 'og', 4.0, 0.07)):
+            w.write(line)
+    text = sweep_report(tmp_path).read_text(encoding='utf-8')
+    assert '| room_a | tlqg + EKF | 2 |' in text and '| room_b | og + EKF | 4 |' in text
+    assert '| T-LQG | 1 | 2 | 0.5 |' in text and '| OG (condition number) | 1 | 2 | 0.5 |' in text
+    assert '| room_a | og + EKF | 0.2 |' in text and '**no**' in text
+    assert text.count('**no**') == 2  # og in both rooms is above delta

@@ -12,8 +12,9 @@
 ``og-bench report DIR``
     Writes ``DIR/report.md`` and its figures (:func:`~og_planner.sweep.report.sweep_report`).
 
-Bad arguments: one line on stderr, exit code 2; a bad value (unknown planner, runs < 1, no
-results table): one line, exit code 1 (:mod:`og_planner.cli_errors`).
+Bad arguments: one line on stderr, exit code 2; a bad value (unknown scenario, planner or
+filter, runs < 1, no results table): one line, exit code 1 before anything runs
+(:mod:`og_planner.cli_errors`).
 """
 from __future__ import annotations
 
@@ -83,14 +84,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(path)
         return 0
     from og_planner.sweep.runner import run_sweep, sweep_client
-    from og_planner.sweep.tasks import scenario_names, sweep_tasks
+    from og_planner.sweep.tasks import load_sweep_problem, scenario_names, sweep_tasks
+
+    from og_planner.core.estimation.filters import check_filter
 
     try:
-        tasks = sweep_tasks(scenario_names(args.scenarios), _names(args.planners, PLANNERS),
-                            _names(args.filters, FILTERS), _names(args.replan, ()),
-                            runs=args.runs, seed=args.seed)
+        scenarios = scenario_names(args.scenarios)
+        filters = _names(args.filters, FILTERS)
+        tasks = sweep_tasks(scenarios, _names(args.planners, PLANNERS), filters,
+                            _names(args.replan, ()), runs=args.runs, seed=args.seed)
         if args.scheduler is None and args.workers < 1:
             raise ProblemError.for_field('workers', args.workers, 'must be an integer >= 1')
+        for name in filters:  # a typo fails here, not as a failed line per task
+            check_filter(name)
+        for name in scenarios:
+            load_sweep_problem(name)
     except ProblemError as exc:
         return fail('og-bench', exc)
     progress = sys.stderr.isatty() if args.progress is None else args.progress

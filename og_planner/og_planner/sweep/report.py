@@ -136,8 +136,10 @@ def _collision_rows(mcs: Sequence[Mapping[str, Any]]) -> List[str]:
             continue
         frac, delta = s.get('collision_fraction'), s.get('collision_probability')
         within = ('—' if delta is None else ('yes' if frac <= delta else '**no**'))
-        rows.append(f'| {m["scenario"]} | {_label(m)} | {fmt(frac, 3)} | '
-                    f'{fmt(s.get("runs_with_collision"), 3)} | {fmt(delta, 3)} | {within} |')
+        lo, hi = (s.get('collision_interval') or [None, None])[:2]
+        rows.append(f'| {m["scenario"]} | {_label(m)} | {fmt(frac, 3)} | [{fmt(lo, 3)}, '
+                    f'{fmt(hi, 3)}] | {fmt(s.get("runs_with_collision"), 3)} | '
+                    f'{fmt(delta, 3)} | {within} | {s.get("collision_verdict") or "—"} |')
     return rows
 
 
@@ -223,9 +225,10 @@ def sweep_report(output: os.PathLike) -> Path:
     md += ['## Collisions', '']
     if collisions:
         md += ['The largest per-step fraction of runs in collision, next to δ (the chance '
-               'constraint\'s bound per step).', '',
-               '| scenario | plan + filter | collision fraction | runs with a collision | δ | '
-               '≤ δ |', '|---|---|---|---|---|---|'] + collisions
+               'constraint\'s bound per step), with the Monte Carlo\'s interval and verdict '
+               'where it gives them.', '',
+               '| scenario | plan + filter | collision fraction | interval | runs with a '
+               'collision | δ | ≤ δ | verdict |', '|---|---|---|---|---|---|---|---|'] + collisions
     else:
         md.append('No Monte Carlo counts collisions (no scenario with obstacles, or a core '
                   'without collision counts).')
