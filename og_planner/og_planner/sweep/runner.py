@@ -8,8 +8,9 @@ starts, Dask's ``distributed.nanny.pre-spawn-environ``) or on an existing schedu
 
 :func:`run_sweep` submits the plan task of every (scenario, planner) still needed, then its
 Monte-Carlo tasks with the plan's future as their argument (Dask runs them once the plan is
-made, wherever it is), and appends each finished task's line to ``results.jsonl``
-(:class:`~og_planner.sweep.results.ResultsWriter`) in the order they finish
+made, wherever it is; the longest first, :func:`mc_priority`), and appends each finished
+task's line to ``results.jsonl`` (:class:`~og_planner.sweep.results.ResultsWriter`) in the
+order they finish
 (``distributed.as_completed``), with a tqdm bar on stderr. Keys already in the table are not
 run again (resume; ``retry_failed`` re-runs the failed ones); a plan already in the table is
 read from it, not re-made. The numbers do not depend on the workers (the tasks are pure:
@@ -26,9 +27,16 @@ from dataclasses import dataclass, field
 from typing import Any, Dict, Iterator, List, Optional, Sequence
 
 from og_planner.sweep.results import ResultsWriter, read_results
-from og_planner.sweep.tasks import SweepTask, failed_line, run_mc_task, run_plan_task
+from og_planner.sweep.tasks import (
+    SweepTask,
+    failed_line,
+    load_sweep_problem,
+    run_mc_task,
+    run_plan_task,
+)
 
-__all__ = ['BLAS_ENVIRON', 'SweepOutcome', 'run_sweep', 'sweep_client']
+__all__ = ['BLAS_ENVIRON', 'FILTER_COST', 'PLAN_PRIORITY', 'SweepOutcome', 'mc_priority',
+           'run_sweep', 'sweep_client']
 
 #: Environment of every local worker process, set before it starts (one BLAS thread: the
 #: workers are the parallelism, and the numbers do not depend on a thread count).
@@ -92,6 +100,36 @@ class SweepOutcome:
     elapsed: float = 0.0
 
 
+#: Dask priority of the plan tasks: before every Monte Carlo whose plan is made.
+PLAN_PRIORITY = 1 << 40
+
+#: Relative cost of a run-step per filter (measured on the diff-drive scenarios, K = 100).
+FILTER_COST = {'ekf': 1.0, 'slr': 2.0, 'iekf': 4.0}
+
+
+def _horizons(scenarios: Any) -> Dict[str, int]:
+    """Return ``{scenario: K}`` (1 for a scenario that does not load: its task fails)."""
+    out = {}
+    for name in scenarios:
+        try:
+            out[name] = int(load_sweep_problem(name).horizon)
+        except Exception:  # noqa: BLE001 - the task itself reports why
+            out[name] = 1
+    return out
+
+
+def mc_priority(task: SweepTask, horizons: Dict[str, int]) -> int:
+    """Return the Dask priority of a Monte Carlo: its estimated cost, longest first.
+
+    ``K × runs × FILTER_COST[filter]`` (× 20 when it replans): the longest tasks start first
+    so that the last ones to finish are short (less idle time on the other workers at the
+    end). The order changes no number.
+    """
+    cost = (horizons.get(task.scenario, 1) * max(1, task.runs)
+            * FILTER_COST.get(task.filter, 1.0) * (1.0 if task.replan == 'none' else 20.0))
+    return int(min(cost, PLAN_PRIORITY - 1))
+
+
 def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
               progress: bool = True, retry_failed: bool = False,
               timeout: Optional[float] = None) -> SweepOutcome:
@@ -131,6 +169,7 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
     unique = list({t.key: t for t in tasks}.values())
     todo = [t for t in unique if not finished(t.key)]
     outcome = SweepOutcome(skipped=[t.key for t in unique if finished(t.key)])
+    horizons = _horizons({t.scenario for t in todo})
     plans: Dict[str, Any] = {}  # plan key -> its line (from the table) or its future
     meta: Dict[str, SweepTask] = {}
     futures = []
@@ -141,7 +180,8 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
         if finished(plan.key):
             plans[plan.key] = done[plan.key]
         else:
-            fut = client.submit(run_plan_task, plan, key=plan.key, pure=False, priority=10)
+            fut = client.submit(run_plan_task, plan, key=plan.key, pure=False,
+                                priority=PLAN_PRIORITY)
             plans[plan.key] = fut
             meta[fut.key] = plan
             futures.append(fut)
@@ -149,7 +189,7 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
         if task.is_plan:
             continue
         fut = client.submit(run_mc_task, task, plans[task.plan_task.key], key=task.key,
-                            pure=False)
+                            pure=False, priority=mc_priority(task, horizons))
         meta[fut.key] = task
         futures.append(fut)
     with ResultsWriter(output) as writer, tqdm(
