@@ -34,6 +34,7 @@ NODE_SIDE = {
     'demo': {'ros', 'bag', 'report'},
     'sweep': {'report', 'cli_errors'},
     'plan_cli': {'cli_errors'},
+    'scenarios_cli': {'cli_errors'},
     'cli_errors': set(),
 }
 
