@@ -1,8 +1,8 @@
 """The command line ``og-bench``: planner sweeps on Dask distributed (``docs/SWEEPS.md``).
 
-``og-bench run --output DIR [--scenarios all|a,b] [--planners all|a,b] [--filters ekf,iekf]
-[--replan none[,deviation]] [--runs 2000] [--seed 0] [--workers 2 | --scheduler ADDRESS]
-[--retry-failed] [--progress | --no-progress]``
+``og-bench run --output DIR [--scenarios all|library|everything|a,b] [--planners all|a,b]
+[--filters ekf,iekf] [--replan none[,deviation]] [--runs 2000] [--seed 0]
+[--workers 2 | --scheduler ADDRESS] [--retry-failed] [--progress | --no-progress]``
     Runs the sweep's tasks (:func:`~og_planner.sweep.tasks.sweep_tasks`) that are not yet in
     ``DIR/results.jsonl`` on a ``LocalCluster`` of ``--workers`` processes or on the cluster
     of ``--scheduler`` (:func:`~og_planner.sweep.runner.run_sweep`), appending a line per
@@ -43,8 +43,9 @@ def parser() -> OneLineParser:
     run.add_argument('--output', required=True, metavar='DIR',
                      help='the sweep folder (results.jsonl; an existing one is resumed)')
     run.add_argument('--scenarios', default='all',
-                     help='"all" (the bundled scenarios) or a comma-separated list of names '
-                     'or problem files (default all)')
+                     help='"all" (the bundled scenarios), "library" (the scenario library), '
+                     '"everything" (both) or a comma-separated list of names or problem files '
+                     '(default all)')
     run.add_argument('--planners', default='all',
                      help=f'"all" or some of {",".join(PLANNERS)} (default all)')
     run.add_argument('--filters', default=','.join(FILTERS),

@@ -37,14 +37,15 @@ from og_planner.core.evaluation.promise import promise_verdict
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenario_library import LIBRARY
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 from og_planner.report.experiments import plan_record
 from og_planner.report.records import REPLAN_POLICIES
 from og_planner.report.summary import clean
 
-__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'REPLAN_MODES', 'SweepTask', 'derive_seed',
-           'failed_line', 'load_sweep_problem', 'plan_from_line', 'run_mc_task',
-           'run_plan_task', 'scenario_names', 'sweep_tasks']
+__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'REPLAN_MODES', 'SCENARIO_SETS', 'SweepTask',
+           'derive_seed', 'failed_line', 'load_sweep_problem', 'plan_from_line',
+           'run_mc_task', 'run_plan_task', 'scenario_names', 'sweep_tasks']
 
 #: The planners of a sweep: name -> (objective, Gramian measure); ``initial`` is evaluated.
 PLANNERS: Dict[str, Tuple[str, str]] = {
@@ -64,10 +65,17 @@ PLAN_FILTERS: Dict[str, Tuple[str, ...]] = {'lin_aware': ('slr',)}
 REPLAN_MODES: Tuple[str, ...] = ('none',) + tuple(REPLAN_POLICIES)
 
 
+#: Named scenario selections of ``--scenarios``: the bundled scenarios, the library, both.
+SCENARIO_SETS: Dict[str, Tuple[str, ...]] = {
+    'all': SCENARIOS, 'library': LIBRARY, 'everything': SCENARIOS + LIBRARY}
+
+
 def scenario_names(selection: str) -> List[str]:
     """Return the scenarios of a ``--scenarios`` value: the one place scenarios are listed.
 
-    ``all``: every bundled scenario (:data:`~og_planner.core.models.scenarios.SCENARIOS`);
+    A key of :data:`SCENARIO_SETS`: ``all`` (the bundled scenarios,
+    :data:`~og_planner.core.models.scenarios.SCENARIOS`), ``library`` (the scenario library,
+    :data:`~og_planner.core.models.scenario_library.LIBRARY`) or ``everything`` (both);
     otherwise a comma-separated list of names (or problem files). Each name is loaded by
     :func:`load_sweep_problem`.
 
@@ -77,8 +85,8 @@ def scenario_names(selection: str) -> List[str]:
         An empty selection.
     """
     text = str(selection).strip()
-    if text == 'all':
-        return list(SCENARIOS)
+    if text in SCENARIO_SETS:
+        return list(SCENARIO_SETS[text])
     names = [s.strip() for s in text.split(',') if s.strip()]
     if not names:
         raise ProblemError.for_field('scenarios', selection, 'names no scenario')
