@@ -103,8 +103,9 @@ class SweepOutcome:
 #: Dask priority of the plan tasks: before every Monte Carlo whose plan is made.
 PLAN_PRIORITY = 1 << 40
 
-#: Relative cost of a run-step per filter (measured on the diff-drive scenarios, K = 100).
-FILTER_COST = {'ekf': 1.0, 'slr': 2.0, 'iekf': 4.0}
+#: Relative cost of a run-step per filter (measured on the diff-drive scenarios, K = 100:
+#: the IEKF and the SLR filter take 2.5-3 times the EKF's time).
+FILTER_COST = {'ekf': 1.0, 'slr': 3.0, 'iekf': 3.0}
 
 
 def _horizons(scenarios: Any) -> Dict[str, int]:
