@@ -1,8 +1,9 @@
 """og-bench on Dask distributed (issue 18): determinism 1 vs 2 workers, resume, failures, report.
 
-A tiny sweep (two paper scenarios, K = 7; the initial path and T-LQG; EKF and IEKF; 20
-runs) on two LocalClusters made once for the module (1 and 2 worker processes, one thread
-each), closed by their fixture. Every wait is bounded (``run_sweep(timeout=...)``).
+A tiny sweep of a library subset (a room with a door and obstacles, K = 24; a line of two
+beacons, K = 20; the initial path and T-LQG; EKF and IEKF; 20 runs) on two LocalClusters made
+once for the module (1 and 2 worker processes, one thread each), closed by their fixture.
+Every wait is bounded (``run_sweep(timeout=...)``).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ from og_planner.sweep.tasks import SweepTask, derive_seed, sweep_tasks
 
 pytestmark = pytest.mark.timeout(300)
 
-SCENARIOS = ('paper_range_squared', 'paper_range')
+SCENARIOS = ('room_one_door', 'beacon_line_two')
 TASKS = sweep_tasks(SCENARIOS, ('initial', 'tlqg'), ('ekf', 'iekf'), ('none',), runs=20, seed=0)
 WAIT = 240.0
 
@@ -86,7 +87,7 @@ def test_one_and_two_workers_give_the_same_numbers(one_worker, fresh, tmp_path):
     assert outcome1.statuses == {'ok': len(TASKS)}
     t1, t2 = (result_table(read_results(o).values()) for o in (out1, out2))
     assert set(t1) == {t.key for t in TASKS}
-    assert t1['mc/paper_range/tlqg/ekf/none/runs=20/seed=0']['summary.sum_mse_trace'] > 0
+    assert t1['mc/room_one_door/tlqg/ekf/none/runs=20/seed=0']['summary.sum_mse_trace'] > 0
     _assert_same(t1, t2)
 
 
