@@ -181,7 +181,7 @@ def test_report_of_collisions_and_winners(tmp_path):
                      mc('room_b', 'tlqg', 5.0, 0.0), mc('room_b', 'og', 4.0, 0.07)):
             w.write(line)
     text = sweep_report(tmp_path).read_text(encoding='utf-8')
-    assert '| room_a | tlqg + EKF | 2 |' in text and '| room_b | og + EKF | 4 |' in text
+    assert '| room_a | tlqg + EKF | — | 2 |' in text and '| room_b | og + EKF | — | 4 |' in text
     assert '| T-LQG | 1 | 2 | 0.5 |' in text and '| OG (condition number) | 1 | 2 | 0.5 |' in text
     assert '| room_a | og + EKF | 0.2 |' in text and '**no**' in text
     assert text.count('**no**') == 2  # og in both rooms is above delta

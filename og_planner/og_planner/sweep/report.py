@@ -178,18 +178,24 @@ def sweep_report(output: os.PathLike) -> Path:
           f'seeds: common random numbers). Σ over t = 1..K; executed = Σ tr MSE of the '
           f'Monte Carlo, planned = Σ tr P⁺ of the plan.', '']
 
+    solver = {p['key']: p.get('plan_status') or p.get('status') for p in plans}
+
+    def plan_status(m: Mapping[str, Any]) -> str:
+        return str(solver.get(f'plan/{m["scenario"]}/{m["planner"]}') or '—')
+
     best = best_executions(ok)
     md += ['## Best plan + filter per scenario', '',
-           '| scenario | best | executed Σ tr MSE | planned Σ tr P⁺ | ratio | promise kept |',
-           '|---|---|---|---|---|---|']
+           'Any plan the solver returned counts (as in `og-report-all`), whatever its status.',
+           '', '| scenario | best | plan status | executed Σ tr MSE | planned Σ tr P⁺ | ratio | '
+           'promise kept |', '|---|---|---|---|---|---|---|']
     for s in scenarios:
         b = best.get(s)
         if b is None:
-            md.append(f'| {s} | — (no finished Monte Carlo) | | | | |')
+            md.append(f'| {s} | — (no finished Monte Carlo) | | | | | |')
             continue
         sm, verdict = b['summary'], b.get('verdict') or {}
         kept = {True: 'yes', False: 'no'}.get(verdict.get('kept'), '—')
-        md.append(f'| {s} | {_label(b)} | {fmt(sm.get("sum_mse_trace"))} | '
+        md.append(f'| {s} | {_label(b)} | {plan_status(b)} | {fmt(sm.get("sum_mse_trace"))} | '
                   f'{fmt(sm.get("sum_planned_trace"))} | {fmt(sm.get("sum_ratio"), 3)} | '
                   f'{kept} |')
 
@@ -251,14 +257,15 @@ def sweep_report(output: os.PathLike) -> Path:
         rows = sorted((m for m in ok if m['scenario'] == s), key=_executed)
         if not rows:
             continue
-        md += [f'### {s}', '', '| plan + filter | executed Σ tr MSE | 95 % band | planned Σ tr '
-               'P⁺ | ratio | promise kept | used runs |', '|---|---|---|---|---|---|---|']
+        md += [f'### {s}', '', '| plan + filter | plan status | executed Σ tr MSE | 95 % band | '
+               'planned Σ tr P⁺ | ratio | promise kept | used runs |',
+               '|---|---|---|---|---|---|---|---|']
         for m in rows:
             sm, verdict = m['summary'], m.get('verdict') or {}
             band = sm.get('sum_mse_trace_band') or [None, None]
             kept = {True: 'yes', False: 'no'}.get(verdict.get('kept'), '—')
-            md.append(f'| {_label(m)} | {fmt(sm.get("sum_mse_trace"))} | [{fmt(band[0])}, '
-                      f'{fmt(band[1])}] | {fmt(sm.get("sum_planned_trace"))} | '
+            md.append(f'| {_label(m)} | {plan_status(m)} | {fmt(sm.get("sum_mse_trace"))} | '
+                      f'[{fmt(band[0])}, {fmt(band[1])}] | {fmt(sm.get("sum_planned_trace"))} | '
                       f'{fmt(sm.get("sum_ratio"), 3)} | {kept} | {sm.get("used_runs")} |')
         md.append('')
     bad = sorted((ln for ln in lines if ln.get('status') not in ('ok',)),
