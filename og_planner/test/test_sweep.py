@@ -144,6 +144,17 @@ def test_report_is_written(fresh, capsys):
     assert 'no results table' in capsys.readouterr().err
 
 
+def test_one_writer_per_folder(tmp_path):
+    from og_planner.sweep.results import ResultsWriter
+
+    with ResultsWriter(tmp_path):
+        with pytest.raises(OSError, match='another og-bench run'):
+            ResultsWriter(tmp_path)
+    with ResultsWriter(tmp_path) as w:  # released on close
+        w.write({'key': 'k', 'x': float('nan')})
+    assert read_results(tmp_path) == {'k': {'key': 'k', 'x': None}}
+
+
 def test_bad_arguments_are_one_line(tmp_path, capsys):
     assert main(['run', '--output', str(tmp_path), '--planners', 'bogus']) == 1
     assert 'planners' in capsys.readouterr().err

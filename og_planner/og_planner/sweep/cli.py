@@ -107,8 +107,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         with sweep_client(args.workers, args.scheduler) as client:
             outcome = run_sweep(client, tasks, args.output, progress=progress,
                                 retry_failed=args.retry_failed)
-    except (OSError, TimeoutError) as exc:
-        return fail('og-bench', exc, context='cluster')
+    except (OSError, TimeoutError) as exc:  # the folder taken, the cluster unreachable
+        return fail('og-bench', exc)
     counts = ', '.join(f'{v} {k}' for k, v in sorted(outcome.statuses.items())) or 'none'
     print(f'og-bench: {len(outcome.ran)} tasks run ({counts}), {len(outcome.skipped)} already '
           f'in {args.output}/results.jsonl, {outcome.elapsed:.1f} s; og-bench report '

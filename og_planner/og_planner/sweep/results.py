@@ -51,12 +51,31 @@ def read_results(output: os.PathLike) -> Dict[str, Dict[str, Any]]:
 
 
 class ResultsWriter:
-    """Append result lines to ``output/results.jsonl``, each flushed to disk when written."""
+    """Append result lines to ``output/results.jsonl``, each flushed to disk when written.
+
+    One writer per folder at a time: it holds an exclusive lock on ``output/.results.lock``
+    (``fcntl.flock``, released when closed or when the process ends).
+    """
 
     def __init__(self, output: os.PathLike) -> None:
-        """Open (create) the table for appending; the folder is made when missing."""
+        """Lock the folder and open (create) the table for appending; make the folder.
+
+        Raises
+        ------
+        OSError
+            Another writer (another ``og-bench run``) holds the folder.
+        """
+        import fcntl
+
         self.path = Path(output) / RESULTS_FILE
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = (self.path.parent / '.results.lock').open('w')
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._lock.close()
+            raise OSError(f'{self.path.parent}: another og-bench run is writing to this '
+                          f'folder') from None
         self._file = self.path.open('a', encoding='utf-8')
 
     def write(self, line: Dict[str, Any]) -> None:
@@ -66,8 +85,9 @@ class ResultsWriter:
         os.fsync(self._file.fileno())
 
     def close(self) -> None:
-        """Close the file."""
+        """Close the file and release the folder."""
         self._file.close()
+        self._lock.close()
 
     def __enter__(self) -> 'ResultsWriter':
         """Return self."""

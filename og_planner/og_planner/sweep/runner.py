@@ -156,11 +156,26 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
     Returns
     -------
     SweepOutcome
+
+    Raises
+    ------
+    OSError
+        Another sweep is writing to ``output`` (:class:`~og_planner.sweep.results.ResultsWriter`).
     """
+    t0 = time.perf_counter()
+    writer = ResultsWriter(output)  # first: it refuses a folder another sweep writes to
+    try:
+        return _run(client, tasks, output, progress, retry_failed, timeout, writer, t0)
+    finally:
+        writer.close()
+
+
+def _run(client: Any, tasks: Sequence[SweepTask], output: os.PathLike, progress: bool,
+         retry_failed: bool, timeout: Optional[float], writer: ResultsWriter,
+         t0: float) -> SweepOutcome:
     from distributed import as_completed
     from tqdm import tqdm
 
-    t0 = time.perf_counter()
     done = read_results(output)
 
     def finished(key: str) -> bool:
@@ -193,9 +208,8 @@ def run_sweep(client: Any, tasks: Sequence[SweepTask], output: os.PathLike,
                             pure=False, priority=mc_priority(task, horizons))
         meta[fut.key] = task
         futures.append(fut)
-    with ResultsWriter(output) as writer, tqdm(
-            total=len(futures), unit='task', file=sys.stderr, disable=not progress,
-            desc='og-bench') as bar:
+    with tqdm(total=len(futures), unit='task', file=sys.stderr, disable=not progress,
+              desc='og-bench') as bar:
         for fut in as_completed(futures, timeout=timeout):
             task = meta[fut.key]
             try:
