@@ -8,7 +8,8 @@
     of ``--scheduler`` (:func:`~og_planner.sweep.runner.run_sweep`), appending a line per
     finished task: run it again with the same ``DIR`` to resume an interrupted sweep. Failed
     tasks are lines with ``status: failed`` (exit code 0: the sweep ran; the summary line
-    counts them); ``--retry-failed`` runs them again.
+    counts them); ``--retry-failed`` runs them again. Ctrl-C closes the cluster and exits 130
+(one line; resumable).
 ``og-bench report DIR``
     Writes ``DIR/report.md`` and its figures (:func:`~og_planner.sweep.report.sweep_report`).
 
@@ -109,6 +110,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                 retry_failed=args.retry_failed)
     except (OSError, TimeoutError) as exc:  # the folder taken, the cluster unreachable
         return fail('og-bench', exc)
+    except KeyboardInterrupt:  # the finished tasks' lines are written: resumable
+        print(f'og-bench: interrupted; the same command resumes from '
+              f'{args.output}/results.jsonl', file=sys.stderr)
+        return 130
     counts = ', '.join(f'{v} {k}' for k, v in sorted(outcome.statuses.items())) or 'none'
     print(f'og-bench: {len(outcome.ran)} tasks run ({counts}), {len(outcome.skipped)} already '
           f'in {args.output}/results.jsonl, {outcome.elapsed:.1f} s; og-bench report '

@@ -71,7 +71,7 @@ def sweep_client(workers: Optional[int] = 2, scheduler: Optional[str] = None,
     environ.update(BLAS_ENVIRON)
     with dask.config.set({'distributed.nanny.pre-spawn-environ': environ}):
         with LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                          dashboard_address='127.0.0.1:0', silence_logs=logging.ERROR,
+                          dashboard_address='127.0.0.1:0', silence_logs=logging.CRITICAL,
                           death_timeout=timeout) as cluster, \
                 Client(cluster, timeout=timeout) as client:
             client.wait_for_workers(int(workers), timeout=timeout)
