@@ -114,7 +114,7 @@ def _horizons(scenarios: Any) -> Dict[str, int]:
     for name in scenarios:
         try:
             out[name] = int(load_sweep_problem(name).horizon)
-        except Exception:  # noqa: BLE001 - the task itself reports why
+        except Exception:  # the task itself reports why
             out[name] = 1
     return out
 
@@ -214,7 +214,7 @@ def _run(client: Any, tasks: Sequence[SweepTask], output: os.PathLike, progress:
             task = meta[fut.key]
             try:
                 line = fut.result()
-            except Exception as exc:  # noqa: BLE001 - Dask's failure becomes a line
+            except Exception as exc:  # Dask's failure becomes a line
                 line = failed_line(task, exc)
             writer.write(line)
             status = str(line.get('status'))

@@ -249,7 +249,7 @@ def run_plan_task(task: SweepTask) -> Dict[str, Any]:
                 'covariances': np.asarray(rec.covariances).tolist() if finite else None,
                 'elapsed': time.perf_counter() - t0}
         return clean(line)
-    except Exception as exc:  # noqa: BLE001 - a failed task is a result line, not a crash
+    except Exception as exc:  # a failed task is a result line, not a crash
         return failed_line(task, exc, t0)
 
 
@@ -300,5 +300,5 @@ def run_mc_task(task: SweepTask, plan_line: Dict[str, Any]) -> Dict[str, Any]:
             line['message'] = f'no promise verdict: {exc}'
         line['elapsed'] = time.perf_counter() - t0
         return clean(line)
-    except Exception as exc:  # noqa: BLE001 - a failed task is a result line, not a crash
+    except Exception as exc:  # a failed task is a result line, not a crash
         return failed_line(task, exc, t0)
