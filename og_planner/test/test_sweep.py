@@ -78,6 +78,19 @@ def test_task_keys_and_seeds():
     assert [t.filter for t in lin] == ['', 'ekf', 'slr']  # + the filter of its promise
 
 
+def test_dearest_tasks_first():
+    from og_planner.sweep.runner import mc_priority, plan_priority
+
+    k = {'long': 500, 'short': 7}
+    order = [plan_priority(SweepTask('long', 'og'), k), plan_priority(SweepTask('short', 'og'), k),
+             plan_priority(SweepTask('short', 'initial'), k),
+             mc_priority(SweepTask('long', 'og', 'iekf', 'deviation', 10**6, 0), k),
+             mc_priority(SweepTask('long', 'og', 'iekf', 'none', 2000, 0), k),
+             mc_priority(SweepTask('long', 'og', 'ekf', 'none', 2000, 0), k),
+             mc_priority(SweepTask('short', 'og', 'ekf', 'none', 2000, 0), k)]
+    assert order == sorted(order, reverse=True) and len(set(order)) == len(order)
+
+
 def test_one_and_two_workers_give_the_same_numbers(one_worker, fresh, tmp_path):
     out2, outcome2, workers = fresh
     assert outcome2.statuses == {'ok': len(TASKS)}

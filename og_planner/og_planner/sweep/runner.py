@@ -8,9 +8,9 @@ starts, Dask's ``distributed.nanny.pre-spawn-environ``) or on an existing schedu
 
 :func:`run_sweep` submits the plan task of every (scenario, planner) still needed, then its
 Monte-Carlo tasks with the plan's future as their argument (Dask runs them once the plan is
-made, wherever it is; the longest first, :func:`mc_priority`), and appends each finished
-task's line to ``results.jsonl`` (:class:`~og_planner.sweep.results.ResultsWriter`) in the
-order they finish
+made, wherever it is; the dearest first, :func:`plan_priority`, :func:`mc_priority`), and
+appends each finished task's line to ``results.jsonl``
+(:class:`~og_planner.sweep.results.ResultsWriter`) in the order they finish
 (``distributed.as_completed``), with a tqdm bar on stderr. Keys already in the table are not
 run again (resume; ``retry_failed`` re-runs the failed ones); a plan already in the table is
 read from it, not re-made. The numbers do not depend on the workers (the tasks are pure:
@@ -35,8 +35,8 @@ from og_planner.sweep.tasks import (
     run_plan_task,
 )
 
-__all__ = ['BLAS_ENVIRON', 'FILTER_COST', 'PLAN_PRIORITY', 'SweepOutcome', 'mc_priority',
-           'run_sweep', 'sweep_client']
+__all__ = ['BLAS_ENVIRON', 'FILTER_COST', 'PLANNER_COST', 'PLAN_PRIORITY', 'SweepOutcome',
+           'mc_priority', 'plan_priority', 'run_sweep', 'sweep_client']
 
 #: Environment of every local worker process, set before it starts (one BLAS thread: the
 #: workers are the parallelism, and the numbers do not depend on a thread count).
@@ -100,7 +100,7 @@ class SweepOutcome:
     elapsed: float = 0.0
 
 
-#: Dask priority of the plan tasks: before every Monte Carlo whose plan is made.
+#: Dask priority of the plan tasks (at least): before every Monte Carlo whose plan is made.
 PLAN_PRIORITY = 1 << 40
 
 #: Relative cost of a run-step per filter (measured on the diff-drive scenarios, K = 100:
@@ -117,6 +117,20 @@ def _horizons(scenarios: Any) -> Dict[str, int]:
         except Exception:  # the task itself reports why
             out[name] = 1
     return out
+
+
+#: Relative cost of a plan per planner (per step; the SLSQP objectives are the dearest).
+PLANNER_COST = {'initial': 0.0, 'tlqg': 1.0, 'og': 4.0, 'sfim': 4.0, 'lin_aware': 4.0}
+
+
+def plan_priority(task: SweepTask, horizons: Dict[str, int]) -> int:
+    """Return the Dask priority of a plan: above every Monte Carlo, the dearest first.
+
+    :data:`PLAN_PRIORITY` + ``K² × PLANNER_COST[planner]``: the long horizons' OG, SFIM and
+    lin_aware plans, the sweep's critical path, start first. The order changes no number.
+    """
+    k = horizons.get(task.scenario, 1)
+    return PLAN_PRIORITY + int(k * k * PLANNER_COST.get(task.planner, 1.0))
 
 
 def mc_priority(task: SweepTask, horizons: Dict[str, int]) -> int:
@@ -197,7 +211,7 @@ def _run(client: Any, tasks: Sequence[SweepTask], output: os.PathLike, progress:
             plans[plan.key] = done[plan.key]
         else:
             fut = client.submit(run_plan_task, plan, key=plan.key, pure=False,
-                                priority=PLAN_PRIORITY)
+                                priority=plan_priority(plan, horizons))
             plans[plan.key] = fut
             meta[fut.key] = plan
             futures.append(fut)
