@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from og_planner.core.models.errors import ProblemError
 from og_planner.sweep.cli import main
 from og_planner.sweep.report import FIGURE_FILES, REPORT_FILE
 from og_planner.sweep.results import RESULTS_FILE, read_results, result_table
@@ -76,6 +77,30 @@ def test_task_keys_and_seeds():
                 SweepTask('paper_range', 'tlqg', 'iekf', 'none', 20, 1).mc_seed}) == 4
     lin = sweep_tasks(['paper_range'], ['lin_aware'], ['ekf'], ['none'], runs=5)
     assert [t.filter for t in lin] == ['', 'ekf', 'slr']  # + the filter of its promise
+    # The plan's time limit is in the keys of the plan and its Monte Carlos (a resume with
+    # another limit never mixes), not in those of the evaluated initial path.
+    assert lin[0].key == 'plan/paper_range/lin_aware/limit=30s'
+    assert lin[1].key == 'mc/paper_range/lin_aware/ekf/none/runs=5/seed=0/limit=30s'
+    assert lin[1].plan_task == lin[0] and lin[1].mc_seed == derive_seed('paper_range/runs=5/seed=0')
+    other = sweep_tasks(['paper_range'], ['lin_aware', 'initial'], ['ekf'], runs=5, time_limit=2)
+    assert other[0].key == 'plan/paper_range/lin_aware/limit=2s'
+    assert other[3].key == 'plan/paper_range/initial'
+    unlimited = sweep_tasks(['paper_range'], ['og'], runs=5, time_limit=None)
+    assert unlimited[0].key == 'plan/paper_range/og'
+    with pytest.raises(ProblemError, match='plan_time_limit'):
+        sweep_tasks(['paper_range'], ['og'], runs=5, time_limit=0)
+
+
+def test_time_limit_stops_a_plan_and_it_is_executed():
+    """A plan cut by its time limit has status time_limit, a feasible path and a Monte Carlo."""
+    from og_planner.sweep.tasks import run_mc_task, run_plan_task
+
+    plan, mc = sweep_tasks(['long_horizon_line_300'], ['og'], ['ekf'], runs=3, time_limit=0.5)
+    line = run_plan_task(plan)
+    assert (line['status'], line['plan_status'], line['time_limit']) == ('ok', 'time_limit', 0.5)
+    assert line['solve_time'] < 20 and line['covariances'] is not None
+    executed = run_mc_task(mc, line)
+    assert executed['status'] == 'ok' and executed['summary']['sum_mse_trace'] > 0
 
 
 def test_dearest_tasks_first():
@@ -100,7 +125,8 @@ def test_one_and_two_workers_give_the_same_numbers(one_worker, fresh, tmp_path):
     assert outcome1.statuses == {'ok': len(TASKS)}
     t1, t2 = (result_table(read_results(o).values()) for o in (out1, out2))
     assert set(t1) == {t.key for t in TASKS}
-    assert t1['mc/room_one_door/tlqg/ekf/none/runs=20/seed=0']['summary.sum_mse_trace'] > 0
+    assert t1['mc/room_one_door/tlqg/ekf/none/runs=20/seed=0/limit=30s'][
+        'summary.sum_mse_trace'] > 0
     _assert_same(t1, t2)
 
 

@@ -2,7 +2,8 @@
 
 ``og-bench run --output DIR [--scenarios all|library|everything|a,b] [--planners all|a,b]
 [--filters ekf,iekf] [--replan none[,deviation]] [--runs 2000] [--seed 0]
-[--workers 2 | --scheduler ADDRESS] [--retry-failed] [--progress | --no-progress]``
+[--plan-time-limit 30] [--workers 2 | --scheduler ADDRESS] [--retry-failed]
+[--progress | --no-progress]``
     Runs the sweep's tasks (:func:`~og_planner.sweep.tasks.sweep_tasks`) that are not yet in
     ``DIR/results.jsonl`` on a ``LocalCluster`` of ``--workers`` processes or on the cluster
     of ``--scheduler`` (:func:`~og_planner.sweep.runner.run_sweep`), appending a line per
@@ -24,7 +25,7 @@ from typing import List, Optional, Sequence
 
 from og_planner.cli_errors import OneLineParser, fail
 from og_planner.core.models.errors import ProblemError
-from og_planner.sweep.tasks import FILTERS, PLANNERS
+from og_planner.sweep.tasks import FILTERS, PLAN_TIME_LIMIT, PLANNERS
 
 __all__ = ['main', 'parser']
 
@@ -58,6 +59,9 @@ def parser() -> OneLineParser:
     run.add_argument('--seed', type=int, default=0,
                      help='base seed (default 0); each Monte Carlo seeds from a hash of its '
                      'scenario, runs and this')
+    run.add_argument('--plan-time-limit', type=float, default=PLAN_TIME_LIMIT, metavar='S',
+                     help=f'time limit of each plan [s] (default {PLAN_TIME_LIMIT:g}; 0: none); '
+                     'a plan that reaches it (status time_limit) is executed as it is')
     where = run.add_mutually_exclusive_group()
     where.add_argument('--workers', type=int, default=2,
                        help='worker processes of the LocalCluster (default 2)')
@@ -94,7 +98,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         scenarios = scenario_names(args.scenarios)
         filters = _names(args.filters, FILTERS)
         tasks = sweep_tasks(scenarios, _names(args.planners, PLANNERS), filters,
-                            _names(args.replan, ()), runs=args.runs, seed=args.seed)
+                            _names(args.replan, ()), runs=args.runs, seed=args.seed,
+                            time_limit=args.plan_time_limit or None)
         if args.scheduler is None and args.workers < 1:
             raise ProblemError.for_field('workers', args.workers, 'must be an integer >= 1')
         for name in filters:  # a typo fails here, not as a failed line per task

@@ -11,6 +11,8 @@ finished Monte Carlos (``status: ok``) only:
   distribution over the scenarios: table of quartiles, box plot ``ratio.png``);
 * the collision fraction next to δ where the Monte Carlo counts collisions (its summary has
   ``collision_fraction``: problems with obstacles);
+* the plans per planner and solver status (``time_limit``: stopped at the sweep's per-plan
+  time limit, executed as returned);
 * the plans' solve times per planner (table, box plot ``solve_times.png``);
 * every Monte Carlo per scenario, and the tasks that failed or were skipped, with messages.
 """
@@ -143,6 +145,29 @@ def _collision_rows(mcs: Sequence[Mapping[str, Any]]) -> List[str]:
     return rows
 
 
+def _plan_of(line: Mapping[str, Any]) -> Tuple[str, str, Any]:
+    """Return the plan a line belongs to: ``(scenario, planner, time_limit)``."""
+    return (line['scenario'], line['planner'], line.get('time_limit'))
+
+
+def _status_table(plans: Sequence[Mapping[str, Any]]) -> List[str]:
+    """Return the markdown table ``planner x plan status`` (counts) of the plan lines."""
+    counts: Dict[str, Dict[str, int]] = {}
+    for p in plans:
+        st = str(p.get('plan_status') or p.get('status'))
+        row = counts.setdefault(p['planner'], {})
+        row[st] = row.get(st, 0) + 1
+    statuses = sorted({st for row in counts.values() for st in row})
+    if not statuses:
+        return ['No plans.']
+    out = ['| planner | ' + ' | '.join(statuses) + ' |',
+           '|---|' + '---|' * len(statuses)]
+    for planner in _ordered(list(counts)):
+        out.append(f'| {TITLES.get(planner, planner)} | '
+                   + ' | '.join(str(counts[planner].get(st, 0)) for st in statuses) + ' |')
+    return out
+
+
 def sweep_report(output: os.PathLike) -> Path:
     """Write ``output/report.md`` and the figures :data:`FIGURE_FILES` from its results.
 
@@ -178,10 +203,10 @@ def sweep_report(output: os.PathLike) -> Path:
           f'seeds: common random numbers). Σ over t = 1..K; executed = Σ tr MSE of the '
           f'Monte Carlo, planned = Σ tr P⁺ of the plan.', '']
 
-    solver = {p['key']: p.get('plan_status') or p.get('status') for p in plans}
+    solver = {_plan_of(p): p.get('plan_status') or p.get('status') for p in plans}
 
     def plan_status(m: Mapping[str, Any]) -> str:
-        return str(solver.get(f'plan/{m["scenario"]}/{m["planner"]}') or '—')
+        return str(solver.get(_plan_of(m)) or '—')
 
     best = best_executions(ok)
     md += ['## Best plan + filter per scenario', '',
@@ -238,6 +263,11 @@ def sweep_report(output: os.PathLike) -> Path:
     else:
         md.append('No Monte Carlo counts collisions (no scenario with obstacles, or a core '
                   'without collision counts).')
+
+    md += ['', '## Plans by solver status', '',
+           'Per planner, how its plans ended (`time_limit`: stopped at `--plan-time-limit`, '
+           'the iterate it had is executed; `iteration_limit`: at 200 iterations).', '']
+    md += _status_table(plans)
 
     times: Dict[str, List[float]] = {}
     for p in sorted(plans, key=lambda p: p['key']):

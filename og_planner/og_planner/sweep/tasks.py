@@ -5,7 +5,8 @@ work is a :class:`SweepTask`:
 
 * a **plan task** (``filter`` and ``replan`` empty): plan one scenario with one planner of
   :data:`PLANNERS` (``initial`` is the problem's initial guess evaluated), with
-  :func:`og_planner.report.experiments.plan_record`, the code of ``og-report-all``;
+  :func:`make_plan` (the solver settings of ``og-report-all``'s plans, with a per-plan
+  time limit);
 * a **Monte-Carlo task**: execute that plan ``runs`` times in closed loop with one filter and
   one replanning mode (:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`, in the
   worker's process: ``MonteCarloSettings.workers = 1``, no nested process pool). It takes the
@@ -39,19 +40,27 @@ from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.models.scenario_library import LIBRARY
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
-from og_planner.report.experiments import plan_record
+from og_planner.core.planning.optimizer import PlanSettings, plan
+from og_planner.core.planning.plan_result import PlanResult, evaluate
 from og_planner.report.records import REPLAN_POLICIES
 from og_planner.report.summary import clean
 
-__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'REPLAN_MODES', 'SCENARIO_SETS', 'SweepTask',
-           'derive_seed', 'failed_line', 'load_sweep_problem', 'plan_from_line',
-           'run_mc_task', 'run_plan_task', 'scenario_names', 'sweep_tasks']
+__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'PLAN_MAX_ITERATIONS', 'PLAN_TIME_LIMIT',
+           'REPLAN_MODES', 'SCENARIO_SETS', 'SweepTask', 'derive_seed', 'failed_line',
+           'load_sweep_problem', 'make_plan', 'plan_from_line', 'run_mc_task', 'run_plan_task',
+           'scenario_names', 'sweep_tasks']
 
 #: The planners of a sweep: name -> (objective, Gramian measure); ``initial`` is evaluated.
 PLANNERS: Dict[str, Tuple[str, str]] = {
     'initial': ('initial', ''), 'og': ('og', 'condition_number'),
     'sfim': ('sfim', 'condition_number'), 'tlqg': ('tlqg', ''), 'lin_aware': ('lin_aware', ''),
 }
+
+#: Solver iterations of a plan (the default of ``og-report-all``'s plans).
+PLAN_MAX_ITERATIONS = 200
+
+#: Default per-plan time limit [s] (``--plan-time-limit``; ``PlanSettings.time_limit``).
+PLAN_TIME_LIMIT = 30.0
 
 #: Filters every plan is executed with by default (``--filters``).
 FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
@@ -122,6 +131,10 @@ class SweepTask:
     seed : int
         The sweep's base seed (``--seed``; 0 for the plan task): the Monte Carlo's own seed
         is :attr:`mc_seed`.
+    time_limit : float or None
+        The plan's time limit [s] (``PlanSettings.time_limit``; None: none). It changes a
+        plan that reaches it, so it is part of the keys of the plan and of its Monte Carlos
+        (:attr:`limit_tag`), except for ``initial`` (evaluated, not solved).
     """
 
     scenario: str
@@ -130,6 +143,7 @@ class SweepTask:
     replan: str = ''
     runs: int = 0
     seed: int = 0
+    time_limit: Optional[float] = None
 
     @property
     def is_plan(self) -> bool:
@@ -137,21 +151,29 @@ class SweepTask:
         return not self.filter
 
     @property
+    def limit_tag(self) -> str:
+        """``/limit=<S>s`` when the plan has a time limit and is solved, else ``''``."""
+        if self.time_limit is None or self.planner == 'initial':
+            return ''
+        return f'/limit={float(self.time_limit):g}s'
+
+    @property
     def key(self) -> str:
         """The stable identity of the task (its results line's ``key``).
 
-        ``plan/<scenario>/<planner>`` or
-        ``mc/<scenario>/<planner>/<filter>/<replan>/runs=<runs>/seed=<seed>``.
+        ``plan/<scenario>/<planner>[/limit=<S>s]`` or
+        ``mc/<scenario>/<planner>/<filter>/<replan>/runs=<runs>/seed=<seed>[/limit=<S>s]``
+        (:attr:`limit_tag`: a resume with another time limit makes new keys, never mixes).
         """
         if self.is_plan:
-            return f'plan/{self.scenario}/{self.planner}'
+            return f'plan/{self.scenario}/{self.planner}{self.limit_tag}'
         return (f'mc/{self.scenario}/{self.planner}/{self.filter}/{self.replan}/'
-                f'runs={self.runs}/seed={self.seed}')
+                f'runs={self.runs}/seed={self.seed}{self.limit_tag}')
 
     @property
     def plan_task(self) -> 'SweepTask':
         """The plan task this task depends on (itself for a plan task)."""
-        return SweepTask(self.scenario, self.planner)
+        return SweepTask(self.scenario, self.planner, time_limit=self.time_limit)
 
     @property
     def mc_seed(self) -> int:
@@ -165,16 +187,19 @@ class SweepTask:
 
 def sweep_tasks(scenarios: Sequence[str], planners: Sequence[str] = tuple(PLANNERS),
                 filters: Sequence[str] = FILTERS, replan: Sequence[str] = ('none',),
-                runs: int = 2000, seed: int = 0) -> List[SweepTask]:
+                runs: int = 2000, seed: int = 0,
+                time_limit: Optional[float] = PLAN_TIME_LIMIT) -> List[SweepTask]:
     """Return the tasks of a sweep: per (scenario, planner) its plan task, then its Monte Carlos.
 
     Each plan is executed with every filter of ``filters`` plus its own
-    (:data:`PLAN_FILTERS`) and every mode of ``replan``.
+    (:data:`PLAN_FILTERS`) and every mode of ``replan``. ``time_limit``: every plan's time
+    limit [s] (None: none).
 
     Raises
     ------
     ProblemError
-        An unknown planner or replanning mode, or ``runs < 1`` / ``seed < 0``.
+        An unknown planner or replanning mode, ``runs < 1`` / ``seed < 0``, or a time limit
+        that is not a positive number.
     """
     for name in planners:
         if name not in PLANNERS:
@@ -186,14 +211,21 @@ def sweep_tasks(scenarios: Sequence[str], planners: Sequence[str] = tuple(PLANNE
         raise ProblemError.for_field('runs', runs, 'must be an integer >= 1')
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
         raise ProblemError.for_field('seed', seed, 'must be an integer >= 0')
+    if time_limit is not None:
+        if isinstance(time_limit, bool) or not np.isfinite(float(time_limit)) \
+                or float(time_limit) <= 0:
+            raise ProblemError.for_field('plan_time_limit', time_limit,
+                                         'must be a number of seconds > 0')
+        time_limit = float(time_limit)
     tasks = []
     for scenario in dict.fromkeys(scenarios):
         for planner in dict.fromkeys(planners):
-            tasks.append(SweepTask(scenario, planner))
+            tasks.append(SweepTask(scenario, planner, time_limit=time_limit))
             own = list(dict.fromkeys(list(filters) + list(PLAN_FILTERS.get(planner, ()))))
             for flt in own:
                 for mode in dict.fromkeys(replan):
-                    tasks.append(SweepTask(scenario, planner, flt, mode, int(runs), int(seed)))
+                    tasks.append(SweepTask(scenario, planner, flt, mode, int(runs), int(seed),
+                                           time_limit))
     return tasks
 
 
@@ -212,41 +244,78 @@ def failed_line(task: SweepTask, exc: BaseException,
 
 def _fields(task: SweepTask) -> Dict[str, Any]:
     out: Dict[str, Any] = {'scenario': task.scenario, 'planner': task.planner}
+    if task.limit_tag:
+        out['time_limit'] = float(task.time_limit)
     if not task.is_plan:
         out.update(filter=task.filter, replan=task.replan, runs=task.runs, seed=task.seed,
                    mc_seed=task.mc_seed)
     return out
 
 
+def make_plan(problem: PlanningProblem, planner: str,
+              time_limit: Optional[float] = None) -> PlanResult:
+    """Return the plan of ``planner`` for ``problem`` (``initial``: its initial guess evaluated).
+
+    As ``og-report-all``'s plans (:func:`og_planner.report.experiments.plan_record`):
+    :func:`~og_planner.core.planning.optimizer.plan` with ``PlanSettings(objective, measure,
+    max_iterations=PLAN_MAX_ITERATIONS)``, here with ``time_limit`` too (a plan that reaches
+    it has status ``time_limit`` and holds the solver's last strictly feasible / best
+    feasible iterate, which is executed like the plan of any other status).
+
+    Raises
+    ------
+    ProblemError
+        The core has not this objective for the problem's models (the task is ``refused``).
+    """
+    objective, measure = PLANNERS[planner]
+    if objective == 'initial':
+        return evaluate(problem, problem.initial_guess())
+    return plan(problem, PlanSettings(objective, measure or None,
+                                      max_iterations=PLAN_MAX_ITERATIONS,
+                                      time_limit=time_limit))
+
+
 def run_plan_task(task: SweepTask) -> Dict[str, Any]:
     """Make the plan of a plan task and return its result line.
 
-    The line holds the solver's statistics (``plan_status``, ``iterations``, ``solve_time``
-    [s], ``objective_value``, ``sum_planned_trace`` = ``Σ_{t=1}^K tr P⁺_t``), the plan's own
-    ``plan_filter`` and the plan itself (``states``, ``controls``, ``covariances`` as nested
-    lists: JSON floats round-trip exactly, so a resumed sweep executes the same plan).
-    ``status``: ``ok``, ``refused`` (the core has not this objective for the problem's
-    models: no numbers) or ``failed`` (an exception; ``message`` says which).
+    The line holds the solver's statistics (``plan_status``: one of
+    :data:`~og_planner.core.planning.plan_result.STATUSES` or ``evaluated``; ``iterations``,
+    ``solve_time`` [s], ``objective_value``, ``sum_planned_trace`` = ``Σ_{t=1}^K tr P⁺_t``),
+    the plan's own ``plan_filter``, the time limit it had (``time_limit``, when it has one)
+    and the plan itself (``states``, ``controls``, ``covariances`` as nested lists: JSON
+    floats round-trip exactly, so a resumed sweep executes the same plan).
+    ``status``: ``ok`` (whatever the solver's status, as in ``og-report-all``), ``refused``
+    (the core has not this objective for the problem's models: no numbers) or ``failed``
+    (an exception; ``message`` says which).
     """
     t0 = time.perf_counter()
     try:
         if task.planner not in PLANNERS:
             raise ProblemError.for_field('planner', task.planner,
                                          f'expected one of {tuple(PLANNERS)}')
-        objective, measure = PLANNERS[task.planner]
+        objective, _ = PLANNERS[task.planner]
         problem = load_sweep_problem(task.scenario)
-        rec = plan_record(problem, task.planner, objective, measure)
-        finite = bool(np.all(np.isfinite(rec.covariances)))
-        line = {'key': task.key, 'kind': 'plan', **_fields(task),
-                'status': 'refused' if rec.status == 'refused' else 'ok',
-                'message': rec.message, 'objective': objective, 'measure': rec.measure,
-                'plan_status': rec.status, 'iterations': rec.iterations,
-                'solve_time': rec.solve_time, 'objective_value': rec.objective_value,
-                'sum_planned_trace': rec.sum_planned_trace if finite else None,
-                'plan_filter': rec.filter, 'horizon': int(problem.horizon),
-                'states': np.asarray(rec.states).tolist() if finite else None,
-                'controls': np.asarray(rec.controls).tolist() if finite else None,
-                'covariances': np.asarray(rec.covariances).tolist() if finite else None,
+        base = {'key': task.key, 'kind': 'plan', **_fields(task), 'objective': objective,
+                'horizon': int(problem.horizon)}
+        try:
+            res = make_plan(problem, task.planner, task.time_limit)
+        except ProblemError as exc:  # an objective the core has not for this problem
+            return clean({**base, 'status': 'refused', 'message': str(exc),
+                          'measure': PLANNERS[task.planner][1], 'plan_status': 'refused',
+                          'plan_filter': 'slr' if objective == 'lin_aware' else 'ekf',
+                          'elapsed': time.perf_counter() - t0})
+        covs = res.planned_P
+        finite = covs is not None and bool(np.all(np.isfinite(covs)))
+        line = {**base, 'status': 'ok', 'message': str(res.message),
+                'measure': res.measure or '', 'plan_status': res.status,
+                'iterations': int(res.iterations), 'solve_time': float(res.solve_time),
+                'objective_value': float(res.objective_value),
+                'sum_planned_trace': (float(np.trace(covs, axis1=1, axis2=2)[1:].sum())
+                                      if finite else None),
+                'plan_filter': res.filter,
+                'states': np.asarray(res.states).tolist() if finite else None,
+                'controls': np.asarray(res.controls).tolist() if finite else None,
+                'covariances': np.asarray(covs).tolist() if finite else None,
                 'elapsed': time.perf_counter() - t0}
         return clean(line)
     except Exception as exc:  # a failed task is a result line, not a crash
