@@ -226,12 +226,20 @@ def test_report_of_collisions_and_winners(tmp_path):
                             'sum_ratio': executed, 'collision_fraction': fraction,
                             'collision_probability': 0.05, 'runs_with_collision': fraction}}
 
+    plan = SweepTask('room_a', 'og')
     with ResultsWriter(tmp_path) as w:
         for line in (mc('room_a', 'tlqg', 2.0, 0.01), mc('room_a', 'og', 3.0, 0.2),
                      mc('room_b', 'tlqg', 5.0, 0.0), mc('room_b', 'og', 4.0, 0.07)):
             w.write(line)
+        w.write({'key': plan.key, 'kind': 'plan', 'scenario': 'room_a', 'planner': 'og',
+                 'status': 'ok', 'plan_status': 'time_limit', 'max_collision_bound': 0.04,
+                 'obstacle_margin': 0.125, 'solve_time': 30.5})
     text = sweep_report(tmp_path).read_text(encoding='utf-8')
     assert '| room_a | tlqg + EKF | — | 2 |' in text and '| room_b | og + EKF | — | 4 |' in text
     assert '| T-LQG | 1 | 2 | 0.5 |' in text and '| OG (condition number) | 1 | 2 | 0.5 |' in text
-    assert '| room_a | og + EKF | 0.2 |' in text and '**no**' in text
+    # The planned bound next to the executed fraction; the plan's status in the tables.
+    assert '| room_a | og + EKF | 0.04 | 0.125 | 0.2 |' in text and '**no**' in text
+    assert '| room_b | og + EKF | — | — | 0.07 |' in text
+    assert '| og + EKF | time_limit | 3 |' in text
+    assert '| OG (condition number) | 1 |' in text  # plans by solver status
     assert text.count('**no**') == 2  # og in both rooms is above delta

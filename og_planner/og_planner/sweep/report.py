@@ -9,8 +9,9 @@ finished Monte Carlos (``status: ok``) only:
   whose best execution is that planner's (``win_rates.png``);
 * the executed/planned ratio ``Σ tr MSE / Σ tr P⁺`` per planner and filter (the
   distribution over the scenarios: table of quartiles, box plot ``ratio.png``);
-* the collision fraction next to δ where the Monte Carlo counts collisions (its summary has
-  ``collision_fraction``: problems with obstacles);
+* the executed collision fraction next to the plan's planned collision bound and δ where
+  the Monte Carlo counts collisions (its summary has ``collision_fraction``: problems with
+  obstacles);
 * the plans per planner and solver status (``time_limit``: stopped at the sweep's per-plan
   time limit, executed as returned);
 * the plans' solve times per planner (table, box plot ``solve_times.png``);
@@ -130,16 +131,20 @@ def _quartiles(values: Sequence[float]) -> str:
     return f'{fmt(q[0], 3)} | {fmt(q[1], 3)} | {fmt(q[2], 3)} | {len(values)}'
 
 
-def _collision_rows(mcs: Sequence[Mapping[str, Any]]) -> List[str]:
+def _collision_rows(mcs: Sequence[Mapping[str, Any]],
+                    plans: Mapping[Tuple[str, str, Any], Mapping[str, Any]]) -> List[str]:
+    """Return the rows of the collision table: planned bound (the plan's line) next to executed."""
     rows = []
     for m in sorted(mcs, key=lambda m: m['key']):
         s = m.get('summary') or {}
         if s.get('collision_fraction') is None:
             continue
+        p = plans.get(_plan_of(m)) or {}
         frac, delta = s.get('collision_fraction'), s.get('collision_probability')
         within = ('—' if delta is None else ('yes' if frac <= delta else '**no**'))
         lo, hi = (s.get('collision_interval') or [None, None])[:2]
-        rows.append(f'| {m["scenario"]} | {_label(m)} | {fmt(frac, 3)} | [{fmt(lo, 3)}, '
+        rows.append(f'| {m["scenario"]} | {_label(m)} | {fmt(p.get("max_collision_bound"), 3)} '
+                    f'| {fmt(p.get("obstacle_margin"), 3)} | {fmt(frac, 3)} | [{fmt(lo, 3)}, '
                     f'{fmt(hi, 3)}] | {fmt(s.get("runs_with_collision"), 3)} | '
                     f'{fmt(delta, 3)} | {within} | {s.get("collision_verdict") or "—"} |')
     return rows
@@ -252,14 +257,18 @@ def sweep_report(output: os.PathLike) -> Path:
     _boxes(ratios, 'Σ tr MSE / Σ tr P⁺', 'Executed / planned over the scenarios',
            root / FIGURE_FILES['ratio'], log=True)
 
-    collisions = _collision_rows(ok)
+    collisions = _collision_rows(ok, {_plan_of(p): p for p in plans})
     md += ['## Collisions', '']
     if collisions:
-        md += ['The largest per-step fraction of runs in collision, next to δ (the chance '
-               'constraint\'s bound per step), with the Monte Carlo\'s interval and verdict '
-               'where it gives them.', '',
-               '| scenario | plan + filter | collision fraction | interval | runs with a '
-               'collision | δ | ≤ δ | verdict |', '|---|---|---|---|---|---|---|---|'] + collisions
+        md += ['Planned: the plan\'s largest per-step bound on the collision probability '
+               '(`max_collision_bound`) and its least chance-constraint margin [m] '
+               '(`obstacle_margin`, ≥ 0: every constraint holds). Executed: the largest '
+               'per-step fraction of runs in collision, with the Monte Carlo\'s interval and '
+               'verdict where it gives them, next to δ (the chance constraint\'s bound per '
+               'step).', '',
+               '| scenario | plan + filter | planned bound | margin | collision fraction | '
+               'interval | runs with a collision | δ | ≤ δ | verdict |',
+               '|---|---|---|---|---|---|---|---|---|---|'] + collisions
     else:
         md.append('No Monte Carlo counts collisions (no scenario with obstacles, or a core '
                   'without collision counts).')

@@ -281,7 +281,11 @@ def run_plan_task(task: SweepTask) -> Dict[str, Any]:
     The line holds the solver's statistics (``plan_status``: one of
     :data:`~og_planner.core.planning.plan_result.STATUSES` or ``evaluated``; ``iterations``,
     ``solve_time`` [s], ``objective_value``, ``sum_planned_trace`` = ``Σ_{t=1}^K tr P⁺_t``),
-    the plan's own ``plan_filter``, the time limit it had (``time_limit``, when it has one)
+    the plan's own ``plan_filter``, the time limit it had (``time_limit``, when it has one),
+    for a problem with obstacles the plan's ``min_clearance`` [m] (nominal path),
+    ``obstacle_margin`` [m] (least chance-constraint value), ``collision_bound`` (per step
+    t = 1..K, the planned bound on the collision probability), its maximum
+    ``max_collision_bound`` and ``collision_probability`` (δ) (:class:`PlanResult`'s fields),
     and the plan itself (``states``, ``controls``, ``covariances`` as nested lists: JSON
     floats round-trip exactly, so a resumed sweep executes the same plan).
     ``status``: ``ok`` (whatever the solver's status, as in ``og-report-all``), ``refused``
@@ -316,10 +320,24 @@ def run_plan_task(task: SweepTask) -> Dict[str, Any]:
                 'states': np.asarray(res.states).tolist() if finite else None,
                 'controls': np.asarray(res.controls).tolist() if finite else None,
                 'covariances': np.asarray(covs).tolist() if finite else None,
-                'elapsed': time.perf_counter() - t0}
+                **_obstacle_fields(problem, res), 'elapsed': time.perf_counter() - t0}
         return clean(line)
     except Exception as exc:  # a failed task is a result line, not a crash
         return failed_line(task, exc, t0)
+
+
+def _obstacle_fields(problem: PlanningProblem, res: PlanResult) -> Dict[str, Any]:
+    """Return the plan's obstacle fields for its line (``{}`` for a problem without obstacles)."""
+    if not problem.obstacles:
+        return {}
+    bound = res.collision_bound
+    return {'min_clearance': res.min_clearance, 'obstacle_margin': res.obstacle_margin,
+            'max_collision_bound': (None if bound is None or np.size(bound) == 0
+                                    else float(np.max(bound))),
+            'collision_bound': None if bound is None else np.asarray(bound).tolist(),
+            'collision_probability': (res.collision_probability
+                                      if res.collision_probability is not None
+                                      else float(problem.collision_probability))}
 
 
 def plan_from_line(line: Dict[str, Any]) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
