@@ -213,7 +213,7 @@ def test_sweep_imports_no_rclpy():
                    cwd=str(Path(__file__).resolve().parents[1]))
 
 
-def test_report_of_collisions_and_winners(tmp_path):
+def test_report_of_collisions_and_winners(tmp_path, capsys):
     """Synthetic lines: the best execution wins its scenario; collisions next to delta."""
     from og_planner.sweep.report import sweep_report
     from og_planner.sweep.results import ResultsWriter
@@ -229,17 +229,30 @@ def test_report_of_collisions_and_winners(tmp_path):
     plan = SweepTask('room_a', 'og')
     with ResultsWriter(tmp_path) as w:
         for line in (mc('room_a', 'tlqg', 2.0, 0.01), mc('room_a', 'og', 3.0, 0.2),
-                     mc('room_b', 'tlqg', 5.0, 0.0), mc('room_b', 'og', 4.0, 0.07)):
+                     mc('room_b', 'tlqg', 5.0, 0.0), mc('room_b', 'og', 4.0, 0.07),
+                     mc('generated:room:5', 'og', 1.5, 0.03),
+                     mc('room_one_door', 'tlqg', 0.5, 0.0)):
             w.write(line)
         w.write({'key': plan.key, 'kind': 'plan', 'scenario': 'room_a', 'planner': 'og',
                  'status': 'ok', 'plan_status': 'time_limit', 'max_collision_bound': 0.04,
                  'obstacle_margin': 0.125, 'solve_time': 30.5})
     text = sweep_report(tmp_path).read_text(encoding='utf-8')
     assert '| room_a | tlqg + EKF | — | 2 |' in text and '| room_b | og + EKF | — | 4 |' in text
-    assert '| T-LQG | 1 | 2 | 0.5 |' in text and '| OG (condition number) | 1 | 2 | 0.5 |' in text
+    assert '| T-LQG | 2 | 3 | 0.667 |' in text
+    assert '| OG (condition number) | 2 | 3 | 0.667 |' in text
     # The planned bound next to the executed fraction; the plan's status in the tables.
     assert '| room_a | og + EKF | 0.04 | 0.125 | 0.2 |' in text and '**no**' in text
     assert '| room_b | og + EKF | — | — | 0.07 |' in text
     assert '| og + EKF | time_limit | 3 |' in text
     assert '| OG (condition number) | 1 |' in text  # plans by solver status
     assert text.count('**no**') == 2  # og in both rooms is above delta
+    # The README table: a row per group (library kind, bundled, held-out), the seeds named.
+    assert main(['report', str(tmp_path), '--readme-table']) == 0
+    table = capsys.readouterr().out
+    assert table.strip() in text
+    rows = {r.split(' | ')[0].strip('| '): r for r in table.splitlines() if r.startswith('| ')}
+    assert rows['room'] == '| room | 1 | tlqg + EKF (1) | — | 1/1 | 0.5 | 0 / 0.05 | 0/1 |'
+    assert rows['bundled'].startswith('| bundled | 2 | og + EKF (1) | 1/2 | 1/2 |')
+    assert rows['bundled'].endswith('| 3 | 0.07 / 0.05 | 2/4 |')  # best: 2 and 4; og above δ
+    assert rows['held-out'].startswith('| held-out | 1 | og + EKF (1) | 1/1 |')
+    assert list(rows)[1:] == ['room', 'bundled', 'held-out'] and '`generated:room:5`' in table

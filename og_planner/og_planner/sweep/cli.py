@@ -11,8 +11,10 @@
     tasks are lines with ``status: failed`` (exit code 0: the sweep ran; the summary line
     counts them); ``--retry-failed`` runs them again. Ctrl-C closes the cluster and exits 130
 (one line; resumable).
-``og-bench report DIR``
-    Writes ``DIR/report.md`` and its figures (:func:`~og_planner.sweep.report.sweep_report`).
+``og-bench report DIR [--readme-table]``
+    Writes ``DIR/report.md`` and its figures (:func:`~og_planner.sweep.report.sweep_report`);
+    ``--readme-table`` prints the README's table per scenario group
+    (:func:`~og_planner.sweep.report.readme_table`).
 
 Bad arguments: one line on stderr, exit code 2; a bad value (unknown scenario, planner or
 filter, runs < 1, no results table): one line, exit code 1 before anything runs
@@ -46,8 +48,8 @@ def parser() -> OneLineParser:
                      help='the sweep folder (results.jsonl; an existing one is resumed)')
     run.add_argument('--scenarios', default='all',
                      help='"all" (the bundled scenarios), "library" (the scenario library), '
-                     '"everything" (both) or a comma-separated list of names or problem files '
-                     '(default all)')
+                     '"everything" (both) or a comma-separated list of those, names, problem files '
+                     'or generated problems generated:KIND:SEED (default all)')
     run.add_argument('--planners', default='all',
                      help=f'"all" or some of {",".join(PLANNERS)} (default all)')
     run.add_argument('--filters', default=','.join(FILTERS),
@@ -74,6 +76,9 @@ def parser() -> OneLineParser:
     run.add_argument('--no-progress', dest='progress', action='store_false')
     rep = sub.add_parser('report', help='write DIR/report.md and its figures')
     rep.add_argument('output', metavar='DIR')
+    rep.add_argument('--readme-table', action='store_true',
+                     help='also print the compact table for the README (per scenario group) '
+                     'on stdout instead of the report\'s path')
     return p
 
 
@@ -83,11 +88,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command == 'report':
         from og_planner.sweep.report import sweep_report
 
+        from og_planner.sweep.report import readme_table
+        from og_planner.sweep.results import read_results
+
         try:
             path = sweep_report(args.output)
         except (FileNotFoundError, OSError) as exc:
             return fail('og-bench', exc)
-        print(path)
+        print(readme_table(list(read_results(args.output).values())) if args.readme_table
+              else path)
         return 0
     from og_planner.sweep.runner import run_sweep, sweep_client
     from og_planner.sweep.tasks import load_sweep_problem, scenario_names, sweep_tasks

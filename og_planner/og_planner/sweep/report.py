@@ -15,6 +15,7 @@ finished Monte Carlos (``status: ok``) only:
 * the plans per planner and solver status (``time_limit``: stopped at the sweep's per-plan
   time limit, executed as returned);
 * the plans' solve times per planner (table, box plot ``solve_times.png``);
+* the README's compact table per scenario group (:func:`readme_table`);
 * every Monte Carlo per scenario, and the tasks that failed or were skipped, with messages.
 """
 from __future__ import annotations
@@ -28,9 +29,10 @@ import numpy as np
 from og_planner.report.claims import fmt
 from og_planner.report.records import FILTER_TITLES, TITLES
 from og_planner.sweep.results import RESULTS_FILE, read_results
-from og_planner.sweep.tasks import PLANNERS
+from og_planner.sweep.tasks import GENERATED_PREFIX, PLANNERS, generated_name, scenario_kind
 
-__all__ = ['REPORT_FILE', 'FIGURE_FILES', 'best_executions', 'sweep_report', 'win_rates']
+__all__ = ['HELD_OUT', 'REPORT_FILE', 'FIGURE_FILES', 'best_executions', 'readme_table',
+           'scenario_group', 'sweep_report', 'win_rates']
 
 #: The report's file name inside the sweep's folder.
 REPORT_FILE = 'report.md'
@@ -173,6 +175,73 @@ def _status_table(plans: Sequence[Mapping[str, Any]]) -> List[str]:
     return out
 
 
+#: The group of the generated (held-out) problems in the README table.
+HELD_OUT = 'held-out'
+
+
+def scenario_group(name: str) -> str:
+    """Return a scenario's group in the README table.
+
+    :data:`HELD_OUT` for a generated problem (``generated:<kind>:<seed>``), else its
+    :func:`~og_planner.sweep.tasks.scenario_kind` (the library kind, or ``bundled``).
+    """
+    return HELD_OUT if generated_name(name) is not None else scenario_kind(name)
+
+
+def readme_table(lines: Sequence[Mapping[str, Any]]) -> str:
+    """Return the README's compact markdown table of a sweep's result lines.
+
+    One row per scenario group (:func:`scenario_group`: the library kind, the bundled
+    scenarios, the held-out generated problems): the number of scenarios; the plan + filter
+    whose execution is best (least executed ``Σ tr MSE``) in most of the group's scenarios
+    (with its count); each planner's win rate in the group (:func:`win_rates`); the median
+    executed/planned ratio ``Σ tr MSE / Σ tr P⁺`` of the best executions; for groups with
+    obstacles the largest collision fraction of those best executions next to δ and how many
+    of all the group's Monte Carlos exceed δ. The held-out problems are listed below it.
+    """
+    mcs = [m for m in lines if m.get('kind') == 'mc' and m.get('status') == 'ok'
+           and _executed(m) is not None]
+    planners = _ordered(list({m['planner'] for m in mcs}))
+    groups: Dict[str, List[Mapping[str, Any]]] = {}
+    for m in sorted(mcs, key=lambda m: m['key']):
+        groups.setdefault(scenario_group(m['scenario']), []).append(m)
+    head = (['group', 'scenarios', 'best plan + filter (scenarios)']
+            + [f'{TITLES.get(p, p)} wins' for p in planners]
+            + ['median executed / planned (best)', 'collision fraction (best, max) / δ',
+               'Monte Carlos above δ'])
+    out = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for group in sorted(groups, key=lambda g: (g == HELD_OUT, g == 'bundled', g)):
+        rows = groups[group]
+        best = best_executions(rows)
+        counts: Dict[str, int] = {}
+        for b in best.values():
+            counts[_label(b)] = counts.get(_label(b), 0) + 1
+        top = max(sorted(counts), key=lambda k: counts[k]) if counts else '—'
+        rates = win_rates(rows)
+        ratios = [float(b['summary']['sum_ratio']) for b in best.values()
+                  if isinstance(b['summary'].get('sum_ratio'), (int, float))]
+        fracs = [(b['summary'].get('collision_fraction'), b['summary'].get(
+            'collision_probability')) for b in best.values()
+            if b['summary'].get('collision_fraction') is not None]
+        checked = [m['summary'] for m in rows if m['summary'].get('collision_fraction')
+                   is not None and m['summary'].get('collision_probability') is not None]
+        above = sum(1 for sm in checked
+                    if sm['collision_fraction'] > sm['collision_probability'])
+        deltas = sorted({d for _, d in fracs if d is not None})
+        collision = (f'{fmt(max(f for f, _ in fracs), 3)} / '
+                     f'{", ".join(fmt(d, 3) for d in deltas) or "—"}' if fracs else '—')
+        cells = ([group, str(len(best)), f'{top} ({counts.get(top, 0)})']
+                 + [f'{rates[p][0]}/{rates[p][1]}' if p in rates else '—' for p in planners]
+                 + [fmt(float(np.median(ratios)) if ratios else None, 3), collision,
+                    f'{above}/{len(checked)}' if checked else '—'])
+        out.append('| ' + ' | '.join(cells) + ' |')
+    held = sorted({m['scenario'] for m in mcs if generated_name(m['scenario']) is not None})
+    out += ['', ('Held-out problems (`og-scenarios generate --kind KIND --seed SEED`, not in '
+                 'the library): ' + ', '.join(f'`{h}`' for h in held) + '.') if held else
+            f'No held-out problems (`--scenarios ...,{GENERATED_PREFIX}:KIND:SEED`).']
+    return '\n'.join(out) + '\n'
+
+
 def sweep_report(output: os.PathLike) -> Path:
     """Write ``output/report.md`` and the figures :data:`FIGURE_FILES` from its results.
 
@@ -291,7 +360,8 @@ def sweep_report(output: os.PathLike) -> Path:
     _boxes(times, 'solve time [s]', 'Solve times', root / FIGURE_FILES['solve_times'],
            log=True)
 
-    md += ['## Every Monte Carlo', '']
+    md += ['## README table', '', 'Per scenario group (`og-bench report DIR --readme-table` '
+           'prints it).', '', readme_table(lines), '## Every Monte Carlo', '']
     for s in scenarios:
         rows = sorted((m for m in ok if m['scenario'] == s), key=_executed)
         if not rows:

@@ -38,17 +38,18 @@ from og_planner.core.evaluation.promise import promise_verdict
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
-from og_planner.core.models.scenario_library import LIBRARY
+from og_planner.core.models.scenario_library import KINDS, LIBRARY, generate, library_kind
 from og_planner.core.models.scenarios import SCENARIOS, load_scenario
 from og_planner.core.planning.optimizer import PlanSettings, plan
 from og_planner.core.planning.plan_result import PlanResult, evaluate
 from og_planner.report.records import REPLAN_POLICIES
 from og_planner.report.summary import clean
 
-__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'PLAN_MAX_ITERATIONS', 'PLAN_TIME_LIMIT',
-           'REPLAN_MODES', 'SCENARIO_SETS', 'SweepTask', 'derive_seed', 'failed_line',
-           'load_sweep_problem', 'make_plan', 'plan_from_line', 'run_mc_task', 'run_plan_task',
-           'scenario_names', 'sweep_tasks']
+__all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'GENERATED_PREFIX', 'PLAN_MAX_ITERATIONS',
+           'PLAN_TIME_LIMIT', 'REPLAN_MODES', 'SCENARIO_SETS', 'SweepTask', 'derive_seed',
+           'failed_line', 'generated_name', 'load_sweep_problem', 'make_plan',
+           'plan_from_line', 'run_mc_task', 'run_plan_task', 'scenario_kind', 'scenario_names',
+           'sweep_tasks']
 
 #: The planners of a sweep: name -> (objective, Gramian measure); ``initial`` is evaluated.
 PLANNERS: Dict[str, Tuple[str, str]] = {
@@ -85,8 +86,9 @@ def scenario_names(selection: str) -> List[str]:
     A key of :data:`SCENARIO_SETS`: ``all`` (the bundled scenarios,
     :data:`~og_planner.core.models.scenarios.SCENARIOS`), ``library`` (the scenario library,
     :data:`~og_planner.core.models.scenario_library.LIBRARY`) or ``everything`` (both);
-    otherwise a comma-separated list of names (or problem files). Each name is loaded by
-    :func:`load_sweep_problem`.
+    otherwise a comma-separated list of names, problem files, generated problems
+    ``generated:<kind>:<seed>`` or set names (``library,generated:room:101``). Each name is
+    loaded by :func:`load_sweep_problem`.
 
     Raises
     ------
@@ -96,15 +98,62 @@ def scenario_names(selection: str) -> List[str]:
     text = str(selection).strip()
     if text in SCENARIO_SETS:
         return list(SCENARIO_SETS[text])
-    names = [s.strip() for s in text.split(',') if s.strip()]
+    names = []
+    for part in (s.strip() for s in text.split(',') if s.strip()):
+        names += list(SCENARIO_SETS[part]) if part in SCENARIO_SETS else [part]
     if not names:
         raise ProblemError.for_field('scenarios', selection, 'names no scenario')
     return list(dict.fromkeys(names))
 
 
+#: Prefix of a generated (held-out) problem's name: ``generated:<kind>:<seed>``.
+GENERATED_PREFIX = 'generated'
+
+
+def generated_name(name: str) -> Optional[Tuple[str, int]]:
+    """Return ``(kind, seed)`` of ``generated:<kind>:<seed>``, None for any other name.
+
+    Raises
+    ------
+    ProblemError
+        A ``generated:`` name whose kind is not one of
+        :data:`~og_planner.core.models.scenario_library.KINDS` or whose seed is not an
+        integer >= 0.
+    """
+    parts = str(name).split(':')
+    if parts[0] != GENERATED_PREFIX:
+        return None
+    if len(parts) != 3 or parts[1] not in KINDS or not parts[2].isdigit():
+        raise ProblemError.for_field('scenarios', name, f'expected {GENERATED_PREFIX}:KIND:SEED '
+                                     f'with KIND one of {KINDS} and SEED an integer >= 0')
+    return parts[1], int(parts[2])
+
+
 def load_sweep_problem(name: str) -> PlanningProblem:
-    """Load and validate a sweep's scenario (a bundled name or a problem file)."""
+    """Load and validate a sweep's scenario.
+
+    A bundled scenario or library problem name, a problem file, or a generated (held-out)
+    problem ``generated:<kind>:<seed>``
+    (:func:`~og_planner.core.models.scenario_library.generate` of that kind and seed,
+    default options: deterministic, the same on every worker).
+    """
+    gen = generated_name(name)
+    if gen is not None:
+        return generate(*gen).validate()
     return load_scenario(name).validate()
+
+
+def scenario_kind(name: str) -> str:
+    """Return a scenario's group for the report: its library kind, else ``bundled``.
+
+    ``generated:<kind>:<seed>`` and library problems
+    (:func:`~og_planner.core.models.scenario_library.library_kind`) give their kind
+    (``room``, ``corridor``, ...); the bundled scenarios and problem files ``bundled``.
+    """
+    gen = generated_name(name)
+    if gen is not None:
+        return gen[0]
+    return library_kind(name) if name in LIBRARY else 'bundled'
 
 
 def derive_seed(text: str) -> int:
