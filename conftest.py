@@ -57,8 +57,10 @@ GRAPH_TIMEOUTS = {
 
 #: The tiers, cheapest first; every collected test carries exactly one.
 TIERS = ('unit', 'ros', 'graph')
-#: Fixtures that start processes (this file, ``tests/conftest.py``, the graph's waits).
-GRAPH_FIXTURES = frozenset({'node_processes', 'planner', 'graph_timeouts'})
+#: Fixtures that start processes (this file, ``tests/conftest.py``, the graph's waits,
+#: ``og_planner/test/test_sweep.py``'s Dask LocalClusters).
+GRAPH_FIXTURES = frozenset({'node_processes', 'planner', 'graph_timeouts', 'dask_one_worker',
+                            'dask_two_workers'})
 #: Fixtures of in-process rclpy.
 ROS_FIXTURES = frozenset({'ros_context', 'ros_domain_id'})
 #: The directory of the cross-process tests (every test there is ``graph``).

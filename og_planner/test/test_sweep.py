@@ -1,9 +1,13 @@
 """og-bench on Dask distributed (issue 18): determinism 1 vs 2 workers, resume, failures, report.
 
 A tiny sweep of a library subset (a room with a door and obstacles, K = 24; a line of two
-beacons, K = 20; the initial path and T-LQG; EKF and IEKF; 20 runs) on two LocalClusters made
-once for the module (1 and 2 worker processes, one thread each), closed by their fixture.
-Every wait is bounded (``run_sweep(timeout=...)``).
+beacons, K = 20; the initial path and T-LQG; the EKF; 10 runs: 4 plans and 4 Monte Carlos, all
+of well under a second, far within the plans' time limit) on two LocalClusters made once for
+the module (1 and 2 worker processes, one thread each), closed by their fixture. The
+resume test resumes a prefix of that sweep's lines (what an interrupted sweep leaves), so the
+module runs the sweep about two and a half times. Every wait is bounded
+(``run_sweep(timeout=...)``). The tests with a cluster start processes: the ``graph`` tier
+(their fixtures are in ``conftest.GRAPH_FIXTURES``); the others are ``unit``.
 """
 from __future__ import annotations
 
@@ -25,30 +29,30 @@ from og_planner.sweep.tasks import SweepTask, derive_seed, sweep_tasks
 pytestmark = pytest.mark.timeout(300)
 
 SCENARIOS = ('room_one_door', 'beacon_line_two')
-TASKS = sweep_tasks(SCENARIOS, ('initial', 'tlqg'), ('ekf', 'iekf'), ('none',), runs=20, seed=0)
+TASKS = sweep_tasks(SCENARIOS, ('initial', 'tlqg'), ('ekf',), ('none',), runs=10, seed=0)
 WAIT = 240.0
 
 
 @pytest.fixture(scope='module')
-def one_worker():
+def dask_one_worker():
     with sweep_client(workers=1) as client:
         yield client
 
 
 @pytest.fixture(scope='module')
-def two_workers():
+def dask_two_workers():
     with sweep_client(workers=2) as client:
         yield client
 
 
 @pytest.fixture(scope='module')
-def fresh(two_workers, tmp_path_factory):
+def fresh(dask_two_workers, tmp_path_factory):
     """Run the tiny sweep at once on two workers: its folder, outcome and the workers used."""
     from distributed import get_task_stream
 
     out = tmp_path_factory.mktemp('fresh')
-    with get_task_stream(two_workers) as stream:
-        outcome = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
+    with get_task_stream(dask_two_workers) as stream:
+        outcome = run_sweep(dask_two_workers, TASKS, out, progress=False, timeout=WAIT)
     return out, outcome, {t['worker'] for t in stream.data}
 
 
@@ -116,44 +120,55 @@ def test_dearest_tasks_first():
     assert order == sorted(order, reverse=True) and len(set(order)) == len(order)
 
 
-def test_one_and_two_workers_give_the_same_numbers(one_worker, fresh, tmp_path):
+def test_one_and_two_workers_give_the_same_numbers(dask_one_worker, fresh, tmp_path):
     out2, outcome2, workers = fresh
     assert outcome2.statuses == {'ok': len(TASKS)}
     assert len(workers) == 2  # the tasks really went to both workers
     out1 = tmp_path / 'one'
-    outcome1 = run_sweep(one_worker, TASKS, out1, progress=False, timeout=WAIT)
+    outcome1 = run_sweep(dask_one_worker, TASKS, out1, progress=False, timeout=WAIT)
     assert outcome1.statuses == {'ok': len(TASKS)}
     t1, t2 = (result_table(read_results(o).values()) for o in (out1, out2))
     assert set(t1) == {t.key for t in TASKS}
-    assert t1['mc/room_one_door/tlqg/ekf/none/runs=20/seed=0/limit=30s'][
-        'summary.sum_mse_trace'] > 0
     _assert_same(t1, t2)
+    # The room has obstacles: its plans carry the planned bound, its Monte Carlos count
+    # collisions; the beacon line has none of these fields.
+    room = t1['mc/room_one_door/tlqg/ekf/none/runs=10/seed=0/limit=30s']
+    assert room['summary.sum_mse_trace'] > 0 and 0 <= room['summary.collision_fraction'] <= 1
+    plan = t1['plan/room_one_door/tlqg/limit=30s']
+    assert plan['plan_status'] == 'converged' and plan['obstacle_margin'] >= -1e-9
+    assert 0 <= plan['max_collision_bound'] <= plan['collision_probability'] == 0.05
+    assert plan['min_clearance'] > 0
+    assert 'obstacle_margin' not in t1['plan/beacon_line_two/tlqg/limit=30s']
+    line = t1['mc/beacon_line_two/tlqg/ekf/none/runs=10/seed=0/limit=30s']
+    assert 'summary.collision_fraction' not in line
 
 
-def test_resume_runs_only_the_missing_keys(two_workers, fresh, tmp_path):
-    first = sweep_tasks(SCENARIOS[:1], ('initial',), ('ekf',), ('none',), runs=20, seed=0)
+def test_resume_runs_only_the_missing_keys(dask_two_workers, fresh, tmp_path):
+    """Resume what an interrupted sweep leaves: a prefix of the lines (in finishing order)."""
+    lines = (fresh[0] / RESULTS_FILE).read_text().splitlines()
+    first = [json.loads(x)['key'] for x in lines[:len(lines) // 2]]
     out = tmp_path / 'resumed'
-    a = run_sweep(two_workers, first, out, progress=False, timeout=WAIT)
-    assert sorted(a.ran) == sorted(t.key for t in first) and not a.skipped
-    b = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
-    assert sorted(b.skipped) == sorted(t.key for t in first)
-    assert sorted(b.ran) == sorted({t.key for t in TASKS} - {t.key for t in first})
+    out.mkdir()
+    (out / RESULTS_FILE).write_text(''.join(x + '\n' for x in lines[:len(lines) // 2]))
+    b = run_sweep(dask_two_workers, TASKS, out, progress=False, timeout=WAIT)
+    assert sorted(b.skipped) == sorted(first)
+    assert sorted(b.ran) == sorted({t.key for t in TASKS} - set(first))
     keys = [json.loads(x)['key'] for x in (out / RESULTS_FILE).read_text().splitlines()]
     assert sorted(keys) == sorted(t.key for t in TASKS)  # each key once
     # The interrupted-then-resumed sweep has the numbers of the uninterrupted one.
     _assert_same(result_table(read_results(out).values()),
                  result_table(read_results(fresh[0]).values()))
-    c = run_sweep(two_workers, TASKS, out, progress=False, timeout=WAIT)
+    c = run_sweep(dask_two_workers, TASKS, out, progress=False, timeout=WAIT)
     assert c.ran == [] and len(c.skipped) == len(TASKS)
 
 
-def test_failed_tasks_are_result_lines(two_workers, tmp_path):
+def test_failed_tasks_are_result_lines(dask_two_workers, tmp_path):
     bad_plan = SweepTask('no_such_scenario', 'tlqg')
-    tasks = [bad_plan, SweepTask('no_such_scenario', 'tlqg', 'ekf', 'none', 20, 0),
-             SweepTask('paper_range', 'initial', 'no_such_filter', 'none', 20, 0),
-             SweepTask('paper_range', 'initial', 'ekf', 'none', 20, 0)]
+    tasks = [bad_plan, SweepTask('no_such_scenario', 'tlqg', 'ekf', 'none', 5, 0),
+             SweepTask('paper_range', 'initial', 'no_such_filter', 'none', 5, 0),
+             SweepTask('paper_range', 'initial', 'ekf', 'none', 5, 0)]
     out = tmp_path / 'failed'
-    outcome = run_sweep(two_workers, tasks, out, progress=False, timeout=WAIT)
+    outcome = run_sweep(dask_two_workers, tasks, out, progress=False, timeout=WAIT)
     lines = read_results(out)
     assert lines[bad_plan.key]['status'] == 'failed'
     assert 'no_such_scenario' in lines[bad_plan.key]['message']
@@ -163,7 +178,7 @@ def test_failed_tasks_are_result_lines(two_workers, tmp_path):
     assert lines[tasks[3].key]['status'] == 'ok'
     assert 'plan/paper_range/initial' in lines  # the plan a listed Monte Carlo needs
     assert outcome.statuses == {'failed': 2, 'skipped': 1, 'ok': 2}
-    again = run_sweep(two_workers, tasks, out, progress=False, timeout=WAIT,
+    again = run_sweep(dask_two_workers, tasks, out, progress=False, timeout=WAIT,
                       retry_failed=True)
     assert sorted(again.ran) == sorted([bad_plan.key, tasks[2].key])
 
