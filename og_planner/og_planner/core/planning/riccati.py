@@ -300,7 +300,10 @@ def _information_2(P_prior: np.ndarray, P_post: np.ndarray, Qw: np.ndarray,
         m12 = ma * j01 + mc * j11
         m21 = mc * j00 + mb * j10
         m22 = 1.0 + mc * j01 + mb * j11
-        idet = 1.0 / (m11 * m22 - m12 * m21)
+        det = m11 * m22 - m12 * m21
+        if det == 0.0:  # as np.linalg.solve: the callers report a singular recursion
+            raise np.linalg.LinAlgError("Singular matrix")
+        idet = 1.0 / det
         t11, t12, t21, t22 = m22 * idet, -m12 * idet, -m21 * idet, m11 * idet
         pa = t11 * ma + t12 * mc
         pb = t21 * mc + t22 * mb
@@ -315,7 +318,10 @@ def _information_2(P_prior: np.ndarray, P_post: np.ndarray, Qw: np.ndarray,
 def _solve2(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """``M^{-1} rhs`` for a 2 x 2 ``M`` in closed form (``I + P J``: eigenvalues >= 1)."""
     a, b, c, d = M[0, 0], M[0, 1], M[1, 0], M[1, 1]
-    idet = 1.0 / (a * d - b * c)
+    det = a * d - b * c
+    if det == 0.0:  # as np.linalg.solve
+        raise np.linalg.LinAlgError("Singular matrix")
+    idet = 1.0 / det
     return np.array([[d, -b], [-c, a]]) @ rhs * idet
 
 
