@@ -17,6 +17,10 @@ information taken over the closed-loop spread of the true state (eqs. LA-1..LA-7
 adjoint lives in that module, its Hessian for the interior point is the structured
 quasi-Newton :class:`QuasiNewtonCorrection`.
 
+``mirror_aware`` (:mod:`og_planner.core.planning.mirror`): the T-LQG sum plus the spread
+``sum_t w_t (1 - w_t) ||delta||^2`` that the predicted weight ``w_t`` of the mirror hypothesis
+of collinear range beacons adds (eqs. MA-1..MA-7); T-LQG exactly where no mirror exists.
+
 Constraints (smooth squared forms, ``>= 0`` as SLSQP expects)::
 
     c_t     = r_u^2 - ||u_t||^2,               t = 0..K-1
@@ -83,6 +87,7 @@ from og_planner.core.planning.gramian import (
 )
 from og_planner.core.planning.hessian import tlqg_hessian, tlqg_stage_hessians
 from og_planner.core.planning.lin_aware import DEFAULT_CONSTRUCTION, LinAwareModel
+from og_planner.core.planning.mirror import MirrorModel
 from og_planner.core.estimation.regression import DEFAULT_QUADRATURE
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.core.planning.quasi_newton import QuasiNewtonCorrection
@@ -94,7 +99,7 @@ __all__ = [
     "PlanFunctions",
 ]
 
-OBJECTIVES = ("tlqg", "og", "sfim", "lin_aware")
+OBJECTIVES = ("tlqg", "og", "sfim", "lin_aware", "mirror_aware")
 #: Objectives that optimize a Gramian measure (Problem 2).
 GRAMIAN_OBJECTIVES = ("og", "sfim")
 
@@ -162,7 +167,7 @@ class PlanFunctions:
     ----------
     problem : PlanningProblem
         Validated problem.
-    objective : {"tlqg", "og", "sfim", "lin_aware"}
+    objective : {"tlqg", "og", "sfim", "lin_aware", "mirror_aware"}
     measure : str, optional
         Gramian measure for ``og``/``sfim`` (default ``"condition_number"``);
         ignored for ``tlqg`` and ``lin_aware``.
@@ -183,6 +188,7 @@ class PlanFunctions:
         objective, measure = check_objective(objective, measure)
         self.lin_aware = (LinAwareModel(problem, construction, quadrature)
                           if objective == "lin_aware" else None)
+        self.mirror = MirrorModel(problem) if objective == "mirror_aware" else None
         self._qn: Optional[QuasiNewtonCorrection] = None
         self.problem = problem
         self.objective = objective
@@ -229,8 +235,10 @@ class PlanFunctions:
         self.X = X = self.motion.rollout(self.x0, U)
         if not self.identity:
             self.A, self.B, self.G = self.motion.jacobians(X, U)
-        if self.objective == "tlqg":
+        if self.objective in ("tlqg", "mirror_aware"):
             self._forward_tlqg(X)
+            if self.mirror is not None:
+                self.value += self.mirror.forward(X)
         elif self.lin_aware is not None:
             self.value = self.lin_aware.forward(X, U, deadline)
         else:
@@ -321,7 +329,7 @@ class PlanFunctions:
         K, n = self.K, self.n
         xbar = np.zeros((K + 1, n))
         Abar = Bbar = None
-        if self.objective == "tlqg":
+        if self.objective in ("tlqg", "mirror_aware"):
             if self.fast2:
                 Jbar = self._tlqg_adjoint_2()
             else:
@@ -329,6 +337,8 @@ class PlanFunctions:
             R = self._R
             xbar[1:, :2] = information_vjp(Jbar, self._H, self._Hess, R,
                                      self._dR if self.has_dR else None)
+            if self.mirror is not None:
+                xbar[:, :2] += self.mirror.backward()
         elif self.lin_aware is not None:
             xbar, Abar, Bbar, Gbar = self.lin_aware.backward(deadline)
         else:
@@ -492,20 +502,20 @@ class PlanFunctions:
     # ----------------------------------------------------------------- Hessian
     @property
     def has_hessian(self) -> bool:
-        """True when :meth:`hess` is available (T-LQG or ``lin_aware``, 2-D single integrator)."""
-        return self.objective in ("tlqg", "lin_aware") and self.fast2
+        """Tell whether :meth:`hess` is available (2-D single integrator; not og/sfim)."""
+        return self.objective in ("tlqg", "lin_aware", "mirror_aware") and self.fast2
 
     def hess(self, z: np.ndarray, deadline: Optional[float] = None) -> np.ndarray:
         """Return the Hessian of the objective at ``z``.
 
-        T-LQG (2-D single integrator): the exact Hessian; ``lin_aware``: a structured
-        quasi-Newton approximation.
+        T-LQG (2-D single integrator; ``mirror_aware`` without a mirror): the exact Hessian;
+        ``lin_aware`` and ``mirror_aware``: a structured quasi-Newton approximation.
 
         T-LQG: the second-order adjoint of :func:`og_planner.core.planning.hessian.tlqg_hessian` on
         this object's forward tape and reverse-pass adjoints at ``z``.  ``lin_aware``:
         :class:`QuasiNewtonCorrection` (the exact T-LQG Hessian plus an SR1 estimate of the
-        Hessian of ``lin_aware - tlqg``; stateful: one object per solve, called once per
-        iterate in order, as :func:`~og_planner.core.planning.ipm.ipm_solve` does).
+        Hessian of ``lin_aware - tlqg`` or of the mirror term; stateful: one object per solve,
+        called once per iterate in order, as :func:`~og_planner.core.planning.ipm.ipm_solve` does).
 
         ``deadline`` as for :meth:`fun` (``lin_aware``'s gradient).
 
@@ -515,7 +525,7 @@ class PlanFunctions:
         """
         if not self.has_hessian:
             raise NotImplementedError("exact Hessian only for T-LQG with the 2-D single integrator")
-        if self.lin_aware is not None:
+        if self.lin_aware is not None or (self.mirror is not None and self.mirror.exists):
             if self._qn is None:
                 self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
             return self._qn.hess(z, self.grad(z, deadline))

@@ -158,7 +158,7 @@ class PlanSettings:
 
     Attributes
     ----------
-    objective : {"tlqg", "og", "sfim", "lin_aware"}
+    objective : {"tlqg", "og", "sfim", "lin_aware", "mirror_aware"}
     measure : str or None
         Gramian measure for ``og``/``sfim`` (default ``"condition_number"``,
         as in the paper's Section V); must be None or valid for ``tlqg``
@@ -539,6 +539,8 @@ def _result(problem: PlanningProblem, funcs: PlanFunctions, settings: PlanSettin
         message = message or f"cannot evaluate the final controls: {exc}"
     if status == "converged" and viol > settings.feas_tol:
         status, message = "infeasible", f"{message}; constraint violation {viol:.3g}"
+    if funcs.mirror is not None:
+        message = f"{message} ({funcs.mirror.reason})"
     la = funcs.lin_aware
     planned = None
     if la is not None and np.isfinite(obj_val):
