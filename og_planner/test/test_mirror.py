@@ -106,3 +106,17 @@ def test_plan_solves_and_says_whether_a_mirror_exists():
     q = plan(load_scenario("paper_range_low_noise"),
              PlanSettings(objective="mirror_aware", max_iterations=30))
     assert "no mirror" in q.message
+
+
+def test_the_report_plans_mirror_aware_only_where_a_mirror_exists():
+    from og_planner.report.experiments import offline_record
+    from og_planner.report.records import CONDITIONAL_PLANS
+
+    assert not CONDITIONAL_PLANS['mirror_aware'](load_scenario("paper_range_squared"))
+    rec = offline_record('paper_range', runs=2, execution_seed=None, max_iterations=20,
+                         replan_modes=())
+    labels = [p.label for p in rec.plans]
+    assert labels[-1] == 'mirror_aware' and 'lin_aware' in labels
+    mirror = rec.plans[-1]
+    assert mirror.filter == 'ekf' and "mirror across the line" in mirror.message
+    assert {'ekf', 'iekf'} <= set(mirror.executions)  # Monte-Carlo'd like the others

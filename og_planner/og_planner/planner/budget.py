@@ -78,7 +78,8 @@ def solver_method(objective: str, motion_model: str, horizon: int = 0) -> str:
         ``"stagewise"`` (T-LQG on the single integrator, K > 24: the interior point with
         the O(K) Newton step, and the dense SLSQP fallback only up to
         :data:`~og_planner.core.planning.optimizer.SLSQP_FALLBACK_MAX_VARIABLES` variables),
-        ``"ipm"`` (T-LQG with K <= 24 and ``lin_aware`` on the single integrator: the
+        ``"ipm"`` (T-LQG with K <= 24, ``lin_aware`` and ``mirror_aware`` on the single
+        integrator: the
         interior point with the dense Newton step),
         ``"slsqp"`` (everything else) or ``"none"`` (``initial``: an evaluation).
     """
@@ -86,7 +87,7 @@ def solver_method(objective: str, motion_model: str, horizon: int = 0) -> str:
         return "none"
     if objective == "tlqg" and motion_model == "single_integrator":
         return "stagewise" if horizon > STAGEWISE_MIN_HORIZON else "ipm"
-    if objective == "lin_aware" and motion_model == "single_integrator":
+    if objective in ("lin_aware", "mirror_aware") and motion_model == "single_integrator":
         return "ipm"
     return "slsqp"
 

@@ -27,6 +27,7 @@ from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
 from og_planner.report.records import (
+    CONDITIONAL_PLANS,
     PLAN_ORDER,
     PlanRecord,
     RunRecord,
@@ -50,8 +51,10 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    seed_blocks: int = 0) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
-    The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
-    ``lin_aware`` (its planned covariances are its promise, ``PlanResult.planned_P``).
+    The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three,
+    ``lin_aware`` (its planned covariances are its promise, ``PlanResult.planned_P``) and,
+    where a mirror exists (:data:`~og_planner.report.records.CONDITIONAL_PLANS`),
+    ``mirror_aware``.
 
     Parameters
     ----------
@@ -97,6 +100,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
+        if label in CONDITIONAL_PLANS and not CONDITIONAL_PLANS[label](problem):
+            continue
         try:
             if objective == 'initial':
                 res = evaluate(problem, problem.initial_guess())

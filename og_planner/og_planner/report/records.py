@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -30,10 +30,12 @@ from og_planner.core.planning.feedback import DEFAULT_LQR_CONTROL_WEIGHT, DEFAUL
 from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, MonteCarloResult, monte_carlo
 from og_planner.core.evaluation.seed_blocks import SeedBlockCheck, check_seed_blocks
 from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.planning.mirror import mirror_line
 from og_planner.core.evaluation.promise import PromiseVerdict, promise_verdict
 from og_planner.core.execution.replan_policy import ReplanPolicy
 
-__all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER_TITLES',
+__all__ = ['CONDITIONAL_PLANS', 'EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord',
+           'FILTER_TITLES',
            'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'REPLAN_POLICIES', 'ReportError',
            'RunRecord', 'TITLES', 'cell_bar', 'count_cells', 'plan_filters', 'run_monte_carlo',
            'run_replanning_monte_carlo']
@@ -41,14 +43,21 @@ __all__ = ['EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord', 'FILTER
 #: The plans of a run, in the order of the tables: (label, objective, measure).
 PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
     ('initial', 'initial', ''), ('og', 'og', 'condition_number'), ('tlqg', 'tlqg', ''),
-    ('lin_aware', 'lin_aware', ''))
+    ('lin_aware', 'lin_aware', ''), ('mirror_aware', 'mirror_aware', ''))
+#: Plans made only where their model applies: label -> the test (``mirror_aware``: where
+#: range beacons on a line leave a mirror hypothesis, :func:`~og_planner.core.planning.
+#: mirror.mirror_line`).
+CONDITIONAL_PLANS: Dict[str, Callable[[PlanningProblem], bool]] = {
+    'mirror_aware': lambda problem: mirror_line(problem)[0] is not None,
+}
 
 #: The paper's three plans (the claims concern these, executed with the EKF).
 PAPER_LABELS: Tuple[str, ...] = ('initial', 'og', 'tlqg')
 
 #: Display names of the plan labels.
 TITLES = {'initial': 'initial path', 'og': 'OG (condition number)', 'tlqg': 'T-LQG',
-          'sfim': 'SFIM', 'lin_aware': 'lin-aware (SLR)'}
+          'sfim': 'SFIM', 'lin_aware': 'lin-aware (SLR)',
+          'mirror_aware': 'mirror-aware'}
 
 #: Filters every plan is executed with in the Monte Carlo (plus the plan's own filter).
 EXECUTION_FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
