@@ -20,32 +20,61 @@ def _point(problem, seed=0, scale=0.05):
     return problem.initial_guess().reshape(-1) + scale * rng.standard_normal(2 * problem.horizon)
 
 
-def test_mirror_line_of_two_beacons_and_the_prior_ratio():
-    p = load_scenario("paper_range")  # beacons (0.2, 0), (0.6, 0.3); start (-1.5, -0.5)
+def test_mirror_line_of_two_beacons():
+    p = load_scenario("paper_range")  # beacons (0.2, 0), (0.6, 0.3)
     line, reason = mirror_line(p)
     assert line is not None and "mirror" in reason
     c, nrm = line
     assert abs(float(nrm @ np.array([0.4, 0.3]))) < 1e-12  # normal to the beacon line
-    m = MirrorModel(p)
-    # signed distance of the start from the line: |(-1.7, -0.5) . (-0.6, 0.8)| = 0.62
-    assert np.linalg.norm(m.delta) == pytest.approx(1.24, abs=1e-12)
-    assert m.l0 == pytest.approx(0.5 * 1.24 ** 2 / 0.25, abs=1e-12)  # P0 = 0.25 I
-    # the mirror of the start measures the same ranges
-    x0 = np.asarray(p.start_mean, dtype=float)
+    assert abs(float((np.array([0.2, 0.0]) - c) @ nrm)) < 1e-12
+    # the reflection of any point measures the same ranges
+    x = np.array([-1.5, -0.5])
+    xm = x - 2.0 * float((x - c) @ nrm) * nrm
     obs = p.observation()
-    assert np.allclose(obs.h(x0), obs.h(x0 - m.delta), atol=1e-12)
+    assert np.allclose(obs.h(x), obs.h(xm), atol=1e-12)
 
 
-def test_a_path_along_the_line_keeps_the_mirror_weight():
-    """Moving parallel to the beacon line keeps h(x) = h(x'): l_t stays l_0."""
+def test_mirror_term_closed_form():
+    """Start (-1.5, -0.5) is 0.62 m from the line; with Sigma = 0.25 I, l = 2 s^2 / 0.25."""
     p = load_scenario("paper_range")
     m = MirrorModel(p)
-    along = np.array([0.8, 0.6]) * 0.1
-    X = np.asarray(p.start_mean, dtype=float) + np.arange(p.horizon + 1)[:, None] * along
-    value = m.forward(X)
-    w0 = 1.0 / (1.0 + np.exp(m.l0))
-    assert np.allclose(m.log_ratio, m.l0, atol=1e-9)
-    assert value == pytest.approx(p.horizon * w0 * (1 - w0) * 1.24 ** 2, rel=1e-9)
+    K = p.horizon
+    X = np.tile([-1.5, -0.5], (K + 1, 1))
+    S = np.tile(0.25 * np.eye(2), (K + 1, 1, 1))
+    value = m.forward(X, S)
+    l_ = 2.0 * 0.62 ** 2 / 0.25
+    w = 1.0 / (1.0 + np.exp(l_))
+    assert np.allclose(m.log_ratio[1:], l_, atol=1e-12)
+    assert value == pytest.approx(K * w * (1 - w) * (2 * 0.62) ** 2, rel=1e-12)
+    # on the line the two hypotheses coincide: no spread
+    on = np.tile([0.2, 0.0], (K + 1, 1))
+    assert m.forward(on, S) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_mirror_adjoint_against_central_differences():
+    p = load_scenario("paper_range")
+    m = MirrorModel(p)
+    rng = np.random.default_rng(3)
+    K = p.horizon
+    X = np.array([-0.2, 0.4]) + 0.3 * rng.standard_normal((K + 1, 2))
+    A = rng.standard_normal((K + 1, 2, 2))
+    S = 0.2 * np.eye(2) + 0.1 * A @ np.swapaxes(A, 1, 2)
+    m.forward(X, S)
+    xbar, Sbar = m.backward()
+    eps = 1e-6
+    for t in range(1, K + 1):
+        for i in range(2):
+            Xp, Xm = X.copy(), X.copy()
+            Xp[t, i] += eps
+            Xm[t, i] -= eps
+            fd = (m.forward(Xp, S) - m.forward(Xm, S)) / (2 * eps)
+            assert xbar[t, i] == pytest.approx(fd, abs=1e-7)
+        for i, j in ((0, 0), (1, 1), (0, 1)):
+            E = np.zeros((K + 1, 2, 2))
+            E[t, i, j] = E[t, j, i] = eps
+            fd = (m.forward(X, S + E) - m.forward(X, S - E)) / (2 * eps)
+            got = Sbar[t, i, j] * (1 if i == j else 2)  # symmetric perturbation
+            assert got == pytest.approx(fd, abs=1e-7)
 
 
 def test_collinear_three_beacons_have_a_mirror_and_bearing_rows_none():
@@ -65,8 +94,8 @@ def test_gradient_matches_central_differences_with_a_mirror():
         g = f.grad(z)
         fd = _central_fd(f, z)
         assert np.max(np.abs(g - fd)) <= 1e-6 * max(1.0, np.max(np.abs(g)))
-        # and the mirror term alone is not zero there (the test can fail)
-        assert f.fun(z) - PlanFunctions(p, "tlqg").fun(z) > 1e-4
+        # and the mirror term is not zero there (the test can fail)
+        assert f.fun(z) - PlanFunctions(p, "lin_aware").fun(z) > 1e-3
 
 
 def test_gradient_with_distance_dependent_noise():
@@ -77,14 +106,13 @@ def test_gradient_with_distance_dependent_noise():
 
 
 @pytest.mark.parametrize("name", ["paper_range_squared", "paper_range_low_noise"])
-def test_no_mirror_equals_tlqg(name):
+def test_no_mirror_equals_lin_aware(name):
     p = load_scenario(name)
-    f, t = PlanFunctions(p, "mirror_aware"), PlanFunctions(p, "tlqg")
+    f, t = PlanFunctions(p, "mirror_aware"), PlanFunctions(p, "lin_aware")
     assert not f.mirror.exists and "not collinear" in f.mirror.reason
     z = _point(p)
     assert f.fun(z) == t.fun(z)
     assert np.array_equal(f.grad(z), t.grad(z))
-    assert np.array_equal(f.hess(z), t.hess(z))
 
 
 def test_objective_name_is_checked():
@@ -100,9 +128,7 @@ def test_plan_solves_and_says_whether_a_mirror_exists():
     assert r.status in ("converged", "iteration_limit") and np.isfinite(r.objective_value)
     assert "mirror across the line" in r.message
     assert r.constraint_violation <= 1e-9
-    t = plan(p, PlanSettings(objective="tlqg", max_iterations=60))
-    # the mirror term is >= 0, so the optimum of the sum is not below the T-LQG optimum
-    assert r.objective_value >= t.objective_value - 1e-6
+    assert r.filter == "slr" and r.planned_P is not None  # lin_aware's promise
     q = plan(load_scenario("paper_range_low_noise"),
              PlanSettings(objective="mirror_aware", max_iterations=30))
     assert "no mirror" in q.message
@@ -118,5 +144,5 @@ def test_the_report_plans_mirror_aware_only_where_a_mirror_exists():
     labels = [p.label for p in rec.plans]
     assert labels[-1] == 'mirror_aware' and 'lin_aware' in labels
     mirror = rec.plans[-1]
-    assert mirror.filter == 'ekf' and "mirror across the line" in mirror.message
+    assert mirror.filter == 'slr' and "mirror across the line" in mirror.message
     assert {'ekf', 'iekf'} <= set(mirror.executions)  # Monte-Carlo'd like the others

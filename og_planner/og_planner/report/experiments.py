@@ -164,7 +164,7 @@ def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: 
         controls=np.full((horizon, motion.n_u), np.nan),
         covariances=np.full((horizon + 1, motion.n_x, motion.n_x), np.nan),
         objective_value=float('nan'), message=message,
-        filter='slr' if objective == 'lin_aware' else 'ekf')
+        filter='slr' if objective in ('lin_aware', 'mirror_aware') else 'ekf')
 
 
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int],

@@ -341,12 +341,15 @@ class LinAwareModel:
             Lbar = Lbar + Lbar0
         return xbar, _chol_vjp(Lc, Linv, Lbar)
 
-    def backward(self, deadline: Optional[float] = None
+    def backward(self, deadline: Optional[float] = None,
+                 sigma_bar: Optional[np.ndarray] = None
                  ) -> Tuple[np.ndarray, Optional[np.ndarray], Optional[np.ndarray],
                             Optional[np.ndarray]]:
         """Adjoint of the last :meth:`forward`.
 
-        ``deadline`` as for :meth:`forward`.
+        ``deadline`` as for :meth:`forward`; ``sigma_bar`` (K + 1, 2, 2), optional: the
+        sensitivity of a further term of the objective to the spread's position block
+        ``Sigma_t`` (eq. LA-3; index 0 unused), added to the adjoint (``mirror_aware``).
 
         Returns
         -------
@@ -380,6 +383,8 @@ class LinAwareModel:
             Jb = 0.5 * (Jb + Jb.T)
             xb, Sb = self._information_vjp(Jb[:m, :m], tape)
             xbar[t, :2] = xb
+            if sigma_bar is not None:
+                Sb = Sb + sigma_bar[t]
             Pmb[:2, :2] += Sb
             Dmb[:2, :2] += Sb
             Pmb = 0.5 * (Pmb + Pmb.T)

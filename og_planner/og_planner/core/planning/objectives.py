@@ -17,9 +17,10 @@ information taken over the closed-loop spread of the true state (eqs. LA-1..LA-7
 adjoint lives in that module, its Hessian for the interior point is the structured
 quasi-Newton :class:`QuasiNewtonCorrection`.
 
-``mirror_aware`` (:mod:`og_planner.core.planning.mirror`): the T-LQG sum plus the spread
-``sum_t w_t (1 - w_t) ||delta||^2`` that the predicted weight ``w_t`` of the mirror hypothesis
-of collinear range beacons adds (eqs. MA-1..MA-7); T-LQG exactly where no mirror exists.
+``mirror_aware`` (:mod:`og_planner.core.planning.mirror`): ``lin_aware`` plus the spread
+``sum_t w_t (1 - w_t) ||delta_t||^2`` that the mirror hypothesis of collinear range beacons
+(weight ``w_t`` from ``lin_aware``'s spread ``Sigma_t`` across the beacon line) adds
+(eqs. MA-1..MA-7); ``lin_aware`` exactly where no mirror exists.
 
 Constraints (smooth squared forms, ``>= 0`` as SLSQP expects)::
 
@@ -187,7 +188,7 @@ class PlanFunctions:
                  quadrature: str = DEFAULT_QUADRATURE):
         objective, measure = check_objective(objective, measure)
         self.lin_aware = (LinAwareModel(problem, construction, quadrature)
-                          if objective == "lin_aware" else None)
+                          if objective in ("lin_aware", "mirror_aware") else None)
         self.mirror = MirrorModel(problem) if objective == "mirror_aware" else None
         self._qn: Optional[QuasiNewtonCorrection] = None
         self.problem = problem
@@ -235,12 +236,12 @@ class PlanFunctions:
         self.X = X = self.motion.rollout(self.x0, U)
         if not self.identity:
             self.A, self.B, self.G = self.motion.jacobians(X, U)
-        if self.objective in ("tlqg", "mirror_aware"):
+        if self.objective == "tlqg":
             self._forward_tlqg(X)
-            if self.mirror is not None:
-                self.value += self.mirror.forward(X)
         elif self.lin_aware is not None:
             self.value = self.lin_aware.forward(X, U, deadline)
+            if self.mirror is not None:
+                self.value += self.mirror.forward(X, self.lin_aware.Sigma)
         else:
             self._forward_gramian(X)
         if self.has_W:
@@ -329,7 +330,7 @@ class PlanFunctions:
         K, n = self.K, self.n
         xbar = np.zeros((K + 1, n))
         Abar = Bbar = None
-        if self.objective in ("tlqg", "mirror_aware"):
+        if self.objective == "tlqg":
             if self.fast2:
                 Jbar = self._tlqg_adjoint_2()
             else:
@@ -337,8 +338,10 @@ class PlanFunctions:
             R = self._R
             xbar[1:, :2] = information_vjp(Jbar, self._H, self._Hess, R,
                                      self._dR if self.has_dR else None)
-            if self.mirror is not None:
-                xbar[:, :2] += self.mirror.backward()
+        elif self.mirror is not None and self.mirror.exists:
+            xm, Sm = self.mirror.backward()
+            xbar, Abar, Bbar, Gbar = self.lin_aware.backward(deadline, Sm)
+            xbar[:, :2] += xm
         elif self.lin_aware is not None:
             xbar, Abar, Bbar, Gbar = self.lin_aware.backward(deadline)
         else:
@@ -508,13 +511,14 @@ class PlanFunctions:
     def hess(self, z: np.ndarray, deadline: Optional[float] = None) -> np.ndarray:
         """Return the Hessian of the objective at ``z``.
 
-        T-LQG (2-D single integrator; ``mirror_aware`` without a mirror): the exact Hessian;
-        ``lin_aware`` and ``mirror_aware``: a structured quasi-Newton approximation.
+        T-LQG (2-D single integrator): the exact Hessian; ``lin_aware`` and ``mirror_aware``:
+        a structured quasi-Newton approximation.
 
         T-LQG: the second-order adjoint of :func:`og_planner.core.planning.hessian.tlqg_hessian` on
         this object's forward tape and reverse-pass adjoints at ``z``.  ``lin_aware``:
         :class:`QuasiNewtonCorrection` (the exact T-LQG Hessian plus an SR1 estimate of the
-        Hessian of ``lin_aware - tlqg`` or of the mirror term; stateful: one object per solve,
+        Hessian of ``lin_aware - tlqg`` (with the mirror term of ``mirror_aware``); stateful:
+        one object per solve,
         called once per iterate in order, as :func:`~og_planner.core.planning.ipm.ipm_solve` does).
 
         ``deadline`` as for :meth:`fun` (``lin_aware``'s gradient).
@@ -525,7 +529,7 @@ class PlanFunctions:
         """
         if not self.has_hessian:
             raise NotImplementedError("exact Hessian only for T-LQG with the 2-D single integrator")
-        if self.lin_aware is not None or (self.mirror is not None and self.mirror.exists):
+        if self.lin_aware is not None:
             if self._qn is None:
                 self._qn = QuasiNewtonCorrection(PlanFunctions(self.problem, "tlqg"))
             return self._qn.hess(z, self.grad(z, deadline))

@@ -118,9 +118,10 @@ class PlanResult:
 
         ``"slr"`` (the statistically linearized update,
         :func:`og_planner.core.estimation.filters.slr_update`)
-        for ``lin_aware``; ``"ekf"`` (the nominal linearization) for every other plan.
+        for ``lin_aware`` and ``mirror_aware`` (whose promise is ``lin_aware``'s); ``"ekf"`` (the
+        nominal linearization) for every other plan.
         """
-        return "slr" if self.objective == "lin_aware" else "ekf"
+        return "slr" if self.objective in ("lin_aware", "mirror_aware") else "ekf"
 
     @property
     def planned_P(self) -> Optional[np.ndarray]:
