@@ -2,9 +2,10 @@
 """The mirror_aware plan on the range scenario (paper V-B, issue 22 item 3).
 
 Plans ``paper_range`` with T-LQG, lin_aware and mirror_aware
-(:mod:`og_planner.core.planning.mirror`), prints each plan's mirror term (eq. MA-6: the
-predicted mirror weights ``w_t`` along it) and executes every plan ``--runs`` times (seed
-``--seed``, common random numbers, :func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`)
+(:mod:`og_planner.core.planning.mirror`), prints each plan's mirror term (eq. MA-5 over
+``lin_aware``'s spread: the predicted mirror weights ``w_t`` along it) and executes every
+plan ``--runs`` times (seed ``--seed``, common random numbers,
+:func:`~og_planner.core.evaluation.monte_carlo.monte_carlo`)
 with the filters ``--filters`` (default ekf, slr, gsf): ``sum tr MSE``, its bootstrap band, the
 ratio to the plan's promise (its planned ``sum tr P+``), the success fraction and the
 ambiguous (run, step) pairs. The numbers go to docs/MIRROR_AMBIGUITY.md.
@@ -26,6 +27,7 @@ from og_planner.core.estimation.filters import check_filter
 from og_planner.core.evaluation.monte_carlo import MonteCarloSettings, monte_carlo
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.scenarios import load_scenario
+from og_planner.core.planning.lin_aware import LinAwareModel
 from og_planner.core.planning.mirror import MirrorModel
 from og_planner.core.planning.optimizer import PlanSettings, plan
 
@@ -42,14 +44,15 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     p = load_scenario(a.scenario).validate()
     mirror = MirrorModel(p)
-    print(f"{a.scenario}: {mirror.reason}; |delta| {np.linalg.norm(mirror.delta):.3f} m, "
-          f"l_0 {mirror.l0:.3f} (w_0 {1 / (1 + np.exp(mirror.l0)):.4f})", flush=True)
+    spread = LinAwareModel(p)
+    print(f"{a.scenario}: {mirror.reason}", flush=True)
     out = {"scenario": a.scenario, "runs": a.runs, "seed": a.seed, "plans": {}, "mc": {}}
     for label in PLANS:
         res = plan(p, PlanSettings(label))
         P = res.planned_P
         promise = float(np.trace(P[1:], axis1=1, axis2=2).sum())
-        term = mirror.forward(res.states)
+        spread.forward(res.states, res.controls)
+        term = mirror.forward(res.states, spread.Sigma)  # eq. MA-5 over lin_aware's spread
         out["plans"][label] = {"status": res.status, "objective": res.objective_value,
                                "promise": promise, "mirror_term": term,
                                "mirror_weights": mirror.weight.tolist(),
