@@ -134,9 +134,10 @@ def test_plan_solves_and_says_whether_a_mirror_exists():
     assert "no mirror" in q.message
 
 
-def test_the_report_plans_mirror_aware_only_where_a_mirror_exists():
+def test_the_report_plans_mirror_aware_only_where_a_mirror_exists(tmp_path):
     from og_planner.report.experiments import offline_record
     from og_planner.report.records import CONDITIONAL_PLANS
+    from og_planner.report.writer import write_report
 
     assert not CONDITIONAL_PLANS['mirror_aware'](load_scenario("paper_range_squared"))
     rec = offline_record('paper_range', runs=2, execution_seed=None, max_iterations=20,
@@ -146,3 +147,5 @@ def test_the_report_plans_mirror_aware_only_where_a_mirror_exists():
     mirror = rec.plans[-1]
     assert mirror.filter == 'slr' and "mirror across the line" in mirror.message
     assert {'ekf', 'iekf'} <= set(mirror.executions)  # Monte-Carlo'd like the others
+    text = write_report(rec, tmp_path)['report'].read_text(encoding='utf-8')
+    assert 'mirror-aware' in text or 'mirror_aware' in text
