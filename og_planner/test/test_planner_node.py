@@ -381,6 +381,21 @@ def test_lin_aware_publishes_its_promised_covariances(graph):
     assert graph.plan(objective='tlqg').trajectory.filter == 'ekf'
 
 
+def test_mirror_aware_request(graph):
+    """The planner node serves ``objective: mirror_aware`` as the core plans it.
+
+    paper_range_squared has no mirror (3 beacons off a line): the plan is lin_aware's.
+    """
+    scenario = load_scenario('paper_range_squared')
+    response = graph.plan(objective='mirror_aware')
+    assert response.success, response.message
+    traj = response.trajectory
+    assert traj.objective == 'mirror_aware' and traj.filter == 'slr'
+    expected = optimizer.plan(scenario, optimizer.PlanSettings('mirror_aware'))
+    assert response.objective_value == pytest.approx(expected.objective_value, abs=1e-9)
+    np.testing.assert_allclose(_covariances(traj), expected.planned_P, rtol=0, atol=1e-9)
+
+
 def test_lin_aware_quadrature_request_and_parameter(graph):
     """Check the quadrature: a request field (empty: the parameter).
 
