@@ -27,6 +27,7 @@ from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
 from og_planner.report.markdown import sweep_markdown, top_level_markdown
 from og_planner.report.records import (
+    CONDITIONAL_PLANS,
     EXECUTION_FILTERS,
     PLAN_ORDER,
     PlanRecord,
@@ -52,8 +53,10 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    filters: Sequence[str] = EXECUTION_FILTERS) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
-    The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three and
-    ``lin_aware`` (its planned covariances are its promise, ``PlanResult.planned_P``).
+    The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three,
+    ``lin_aware`` (its planned covariances are its promise, ``PlanResult.planned_P``) and,
+    where a mirror exists (:data:`~og_planner.report.records.CONDITIONAL_PLANS`),
+    ``mirror_aware``.
 
     Parameters
     ----------
@@ -101,6 +104,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        filters=tuple(filters))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
+        if label in CONDITIONAL_PLANS and not CONDITIONAL_PLANS[label](problem):
+            continue
         record.plans.append(plan_record(problem, label, objective, measure, max_iterations))
     record.timing['planning'] = time.perf_counter() - t0
     if execution_seed is not None:
@@ -173,7 +178,7 @@ def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: 
         controls=np.full((horizon, motion.n_u), np.nan),
         covariances=np.full((horizon + 1, motion.n_x, motion.n_x), np.nan),
         objective_value=float('nan'), message=message,
-        filter='slr' if objective == 'lin_aware' else 'ekf')
+        filter='slr' if objective in ('lin_aware', 'mirror_aware') else 'ekf')
 
 
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int],
