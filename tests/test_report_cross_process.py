@@ -203,8 +203,9 @@ def test_executions_with_replans_are_reported_with_their_revisions(tmp_path, gra
 
     bag = tmp_path / 'run_bag'
     runs = []
+    # replan_accept always: noise-free, a replan is never predicted better than continuing
     with _recording_graph(tmp_path, bag, graph_timeouts, 'replan_mode:=every',
-                          'replan_period:=3') as graph:
+                          'replan_period:=3', 'replan_accept:=always') as graph:
         client = graph.client
         if not _tracker_publishes_events(client.node):
             pytest.skip('this tracker publishes no execution_events (before issue 12)')

@@ -16,18 +16,18 @@ import pytest
 pytest.importorskip('og_interfaces_msgs.msg')
 pytest.importorskip('visualization_msgs.msg')
 
-from og_interfaces_msgs.msg import Obstacle as ObstacleMsg  # noqa: E402
-from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg  # noqa: E402
-from og_interfaces_msgs.srv import Plan  # noqa: E402
-from visualization_msgs.msg import Marker  # noqa: E402
+from og_interfaces_msgs.msg import Obstacle as ObstacleMsg
+from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
+from og_interfaces_msgs.srv import Plan
+from visualization_msgs.msg import Marker
 
-from og_planner import plan_cli  # noqa: E402
-from og_planner.core.models.errors import ProblemError  # noqa: E402
-from og_planner.core.models.obstacles import ConvexPolygon, Disc, wall  # noqa: E402
-from og_planner.core.models.problem import PlanningProblem  # noqa: E402
-from og_planner.core.models.scenarios import load_scenario  # noqa: E402
-from og_planner.planner import settings as planner_settings  # noqa: E402
-from og_planner.ros import conversions, markers, problem_parameters  # noqa: E402
+from og_planner import plan_cli
+from og_planner.core.models.errors import ProblemError
+from og_planner.core.models.obstacles import ConvexPolygon, Disc, wall
+from og_planner.core.models.problem import PlanningProblem
+from og_planner.core.models.scenarios import load_scenario
+from og_planner.planner import settings as planner_settings
+from og_planner.ros import conversions, markers, problem_parameters
 
 
 def room() -> PlanningProblem:
