@@ -99,9 +99,13 @@ def test_time_limit_stops_a_plan_and_it_is_executed():
     """A plan cut by its time limit has status time_limit, a feasible path and a Monte Carlo."""
     from og_planner.sweep.tasks import run_mc_task, run_plan_task
 
-    plan, mc = sweep_tasks(['long_horizon_line_300'], ['og'], ['ekf'], runs=3, time_limit=0.5)
+    # lin_aware's interior point: every iterate is strictly feasible, so a time limit always
+    # ends in 'time_limit' (OG's SLSQP at 0.5 s ended 'infeasible' under the stress test, with
+    # no feasible iterate yet); 3 s is far from its 4 minutes to converge at K = 500
+    plan, mc = sweep_tasks(['long_horizon_far_500'], ['lin_aware'], ['ekf'], runs=3,
+                           time_limit=3.0)[:2]
     line = run_plan_task(plan)
-    assert (line['status'], line['plan_status'], line['time_limit']) == ('ok', 'time_limit', 0.5)
+    assert (line['status'], line['plan_status'], line['time_limit']) == ('ok', 'time_limit', 3.0)
     assert line['solve_time'] < 20 and line['covariances'] is not None
     executed = run_mc_task(mc, line)
     assert executed['status'] == 'ok' and executed['summary']['sum_mse_trace'] > 0
