@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Landmark.msg"
   "msg/Obstacle.msg"
   "msg/PlanningProblem.msg"
+  "msg/BeliefComponent.msg"
   "msg/BeliefState.msg"
   "msg/BeliefTrajectory.msg"
   "msg/RangeMeasurement.msg"

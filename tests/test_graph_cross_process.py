@@ -86,11 +86,13 @@ def _set_tracker_parameters(graph, **values):
     return results
 
 
-def _core_replay(problem, plan_msg, x0_true, **filter_options):
+def _core_replay(problem, plan_msg, x0_true, components=None, **filter_options):
     """Run the core's closed loop against the noise-free robot started at ``x0_true``.
 
-    ClosedLoop: the filter and the LQR feedback of the tracker.
+    ClosedLoop: the filter and the LQR feedback of the tracker. ``components``: a list that
+    receives ``(belief_components, ambiguous)`` of every step (the prior first).
     """
+    from og_planner.core.execution.record import belief_components
     from og_planner.ros.conversions import trajectory_from_msg
     from og_planner.core.execution.closed_loop import ClosedLoop
     from og_planner.core.estimation.ekf import BeliefEKF
@@ -122,11 +124,14 @@ def _core_replay(problem, plan_msg, x0_true, **filter_options):
                    resolve_weight(DEFAULT_LQR_CONTROL_WEIGHT, motion.n_u, 'w'),
                    problem.control_bound))
     means, cov = [loop.x], [loop.P]
+    record = components if components is not None else []
+    record.append((belief_components(belief), False))
     for t in range(loop.horizon):
         u = loop.control(t)
-        loop.update_from(u, sim.step(u).measurement)
+        outcome = loop.update_from(u, sim.step(u).measurement)
         means.append(loop.x)
         cov.append(loop.P)
+        record.append((belief_components(belief), bool(outcome.ambiguous)))
     return np.array(means), np.array(cov)
 
 
@@ -173,9 +178,14 @@ def test_tracker_gsf_equals_the_core_closed_loop(quiet_graph):
 
     The robot (noise off) starts off the plan, so the Gaussian sum splits and is not the
     EKF; the published estimates and covariances (the mixture's moments) equal the core's
-    closed loop with the Gaussian sum to 1e-9, in lockstep.
+    closed loop with the Gaussian sum to 1e-9, in lockstep; so do the components published
+    on ``executed_belief`` and returned in the result at every step (weights, means,
+    covariances, heaviest first) and the ambiguity flag.
     """
+    from og_interfaces_msgs.msg import BeliefState
     from og_interfaces_msgs.srv import ResetRobot
+
+    from og_planner.ros.conversions import components_from_msg
 
     problem = load_scenario(SCENARIO)
     client = quiet_graph.client
@@ -184,23 +194,43 @@ def test_tracker_gsf_equals_the_core_closed_loop(quiet_graph):
     x0 = problem.start_mean + np.array([0.3, -0.25])
     results = _set_tracker_parameters(quiet_graph, filter='gsf')
     assert all(r.successful for r in results), [r.reason for r in results]
+    published = []
+    node = client.node
+    subscription = node.create_subscription(BeliefState, 'executed_belief', published.append, 100)
     try:
+        # Matched before the prior is published (volatile: it would be lost otherwise).
+        assert quiet_graph.spin_until(lambda: subscription.get_publisher_count() >= 1, 10.0)
         reset = client._wait(client.reset_client.call_async(
             ResetRobot.Request(state=x0.tolist(), seed=-1)), 'reset_robot')
         assert reset.success, reset.message
         result = client.execute(response.trajectory)
+        # Every belief (K + 1) taken from the subscription's queue.
+        quiet_graph.spin_until(lambda: len(published) >= len(result.executed_beliefs), 10.0)
     finally:
+        node.destroy_subscription(subscription)
         results = _set_tracker_parameters(quiet_graph, filter='auto')
         assert all(r.successful for r in results), [r.reason for r in results]
     assert result.success, result.message
     assert result.filter == 'gsf', result.message
     means = np.array([b.mean for b in result.executed_beliefs])
     covs = np.array([_cov(b) for b in result.executed_beliefs])
-    want_means, want_covs = _core_replay(problem, response.trajectory, x0, filter='gsf')
+    want = []
+    want_means, want_covs = _core_replay(problem, response.trajectory, x0, want, filter='gsf')
     assert np.max(np.abs(means - want_means)) <= 1e-9
     assert np.max(np.abs(covs - want_covs)) <= 1e-9
     ekf_means, _ = _core_replay(problem, response.trajectory, x0)
     assert np.max(np.abs(ekf_means - want_means)) > 1e-6  # the Gaussian sum split
+    # The components, per step, on the topic and in the result.
+    assert [b.step for b in published] == list(range(len(want)))
+    assert max(w.size for (w, _m, _P), _a in want) >= 2  # a mixture at some step
+    for beliefs in (published, result.executed_beliefs):
+        for belief, ((w, m, P), ambiguous) in zip(beliefs, want, strict=True):
+            got_w, got_m, got_P = components_from_msg(belief)
+            assert got_w.shape == w.shape, (belief.step, got_w, w)
+            assert np.max(np.abs(got_w - w)) <= 1e-9
+            assert np.max(np.abs(got_m - m)) <= 1e-9
+            assert np.max(np.abs(got_P - P)) <= 1e-9
+            assert belief.ambiguous == ambiguous, belief.step
 
 
 def test_bad_tracker_filter_parameters_are_refused(quiet_graph):

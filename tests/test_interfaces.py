@@ -5,8 +5,8 @@ import pytest
 
 rclpy_serialization = pytest.importorskip('rclpy.serialization')
 
-MESSAGES = ['Landmark', 'Obstacle', 'PlanningProblem', 'BeliefState', 'BeliefTrajectory',
-            'RangeMeasurement', 'ControlCommand']
+MESSAGES = ['Landmark', 'Obstacle', 'PlanningProblem', 'BeliefState', 'BeliefComponent',
+            'BeliefTrajectory', 'RangeMeasurement', 'ControlCommand']
 SERVICES = ['Plan', 'ResetRobot']
 ACTIONS = ['Execute', 'PlanTrajectory']
 

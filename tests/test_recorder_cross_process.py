@@ -28,8 +28,8 @@ from action_msgs.msg import GoalStatus, GoalStatusArray
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from og_interfaces_msgs.action import Execute
-from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
-                                    ExecutionEvent, RangeMeasurement)
+from og_interfaces_msgs.msg import (BeliefComponent, BeliefState, BeliefTrajectory,
+                                    ControlCommand, ExecutionEvent, RangeMeasurement)
 import rclpy.executors
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
@@ -48,8 +48,17 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _belief(step: int) -> BeliefState:
+    """Return a belief: a mixture of ``step % 3`` components (issue 22; 0: one Gaussian).
+
+    Empty and non-empty ``components`` alternate, alone, in the plan's beliefs and in the
+    feedback: Fast-CDR's bytes must decode with rosbags' reader either way.
+    """
+    c = step % 3
     msg = BeliefState(step=step, mean=[0.1 * step, -0.2 * step],
-                      covariance=[1.0 + step, 0.0, 0.0, 1.0])
+                      covariance=[1.0 + step, 0.0, 0.0, 1.0], ambiguous=c == 2,
+                      components=[BeliefComponent(weight=1.0 / c, mean=[0.1 * step, float(k)],
+                                                  covariance=[1.0, 0.5 * k, 0.5 * k, 2.0])
+                                  for k in range(c)])
     msg.header.frame_id = 'map'
     msg.header.stamp.sec = step
     return msg

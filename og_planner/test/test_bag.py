@@ -23,8 +23,8 @@ from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
 from std_msgs.msg import String
 from nav_msgs.msg import Path as PathMsg
 from og_interfaces_msgs.action import Execute
-from og_interfaces_msgs.msg import (BeliefState, BeliefTrajectory, ControlCommand,
-                                    ExecutionEvent, Landmark, PlanningProblem,
+from og_interfaces_msgs.msg import (BeliefComponent, BeliefState, BeliefTrajectory,
+                                    ControlCommand, ExecutionEvent, Landmark, PlanningProblem,
                                     RangeMeasurement, RobotInfo)
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
@@ -51,8 +51,13 @@ def _header(msg, i: int, frame: str = 'map'):
 
 
 def _belief(i: int) -> BeliefState:
+    """Return a belief: a mixture of ``i % 3`` components (issue 22; 0: one Gaussian)."""
+    c = i % 3
     return _header(BeliefState(step=i, mean=[0.5 * i, -1.25 * i],
-                               covariance=[1.0 + i, 0.1, 0.1, 2.0 + i]), i)
+                               covariance=[1.0 + i, 0.1, 0.1, 2.0 + i], ambiguous=c == 2,
+                               components=[BeliefComponent(
+                                   weight=1.0 / c, mean=[0.5 * i, float(k)],
+                                   covariance=[1.0 + k, 0.1, 0.1, 2.0]) for k in range(c)]), i)
 
 
 def _problem(i: int) -> PlanningProblem:
@@ -205,7 +210,8 @@ def test_definition_is_rosbag2_full_text():
     headers = [b.splitlines()[0] for b in blocks[1:]]
     # Depth first, dependencies in sorted order, each once (rosbag2's order).
     assert headers == ['MSG: og_interfaces_msgs/action/Execute_Feedback',
-                       'MSG: og_interfaces_msgs/BeliefState', 'MSG: std_msgs/Header',
+                       'MSG: og_interfaces_msgs/BeliefState',
+                       'MSG: og_interfaces_msgs/BeliefComponent', 'MSG: std_msgs/Header',
                        'MSG: builtin_interfaces/Time', 'MSG: unique_identifier_msgs/UUID']
     # Relative names inside the action are qualified; comments are kept.
     assert 'og_interfaces_msgs/BeliefState estimate' in blocks[1]

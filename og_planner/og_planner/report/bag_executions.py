@@ -74,13 +74,21 @@ class Event:
 
 @dataclass(frozen=True)
 class Stamped:
-    """One recorded belief: time [ns], step, mean, covariance, the goal id (feedback)."""
+    """One recorded belief: time [ns], step, mean, covariance, the goal id (feedback).
+
+    ``components``: a Gaussian mixture's ``(weights (c,), means (c, n), covariances
+    (c, n, n))`` as recorded (``BeliefState.components``; ``c = 0`` for one Gaussian and in
+    bags recorded before issue 22; None: not a recorded message, the plan's prior);
+    ``ambiguous``: ``BeliefState.ambiguous``.
+    """
 
     time: int
     step: int
     mean: np.ndarray
     cov: np.ndarray
     goal_id: str = ''
+    components: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+    ambiguous: bool = False
 
 
 def parse_events(messages: Sequence[Any]) -> Tuple[List[Event], List[str]]:

@@ -103,11 +103,15 @@ class RecordedRun:
 
 
 def _stamped(msg: Any, bag_time: int, goal_id: str = '') -> Stamped:
-    """Return a recorded ``BeliefState`` with its time (:func:`message_time`) and step."""
-    from og_planner.ros.conversions import belief_from_msg
+    """Return a recorded ``BeliefState`` with its time (:func:`message_time`) and step.
+
+    With its components and ambiguity flag (none, false in a bag recorded before issue 22).
+    """
+    from og_planner.ros.conversions import belief_from_msg, components_from_msg
 
     mean, cov = belief_from_msg(msg)
-    return Stamped(message_time(msg.header, bag_time), int(msg.step), mean, cov, goal_id)
+    return Stamped(message_time(msg.header, bag_time), int(msg.step), mean, cov, goal_id,
+                   components_from_msg(msg), bool(getattr(msg, 'ambiguous', False)))
 
 
 def _goal_id(feedback: Any) -> str:

@@ -24,7 +24,13 @@ from typing import Any, List, Optional, Sequence, Tuple
 import numpy as np
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from og_interfaces_msgs.msg import BeliefState, BeliefTrajectory, Landmark, RangeMeasurement
+from og_interfaces_msgs.msg import (
+    BeliefComponent,
+    BeliefState,
+    BeliefTrajectory,
+    Landmark,
+    RangeMeasurement,
+)
 from og_interfaces_msgs.msg import Obstacle as ObstacleMsg
 from og_interfaces_msgs.msg import PlanningProblem as PlanningProblemMsg
 
@@ -272,12 +278,33 @@ def _with_header(msg: Any, stamp: Any, frame_id: str) -> Any:
 
 
 def belief_to_msg(mean: np.ndarray, covariance: np.ndarray, step: int, stamp=None,
-                  frame_id: str = MAP_FRAME) -> BeliefState:
-    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero)."""
+                  frame_id: str = MAP_FRAME, components: Optional[Sequence[Any]] = None,
+                  ambiguous: bool = False) -> BeliefState:
+    """Build a belief message; ``stamp`` is a ``builtin_interfaces/Time`` (default: zero).
+
+    Parameters
+    ----------
+    mean, covariance : array_like
+        ``(n,)`` and ``(n, n)``: the belief (a mixture's moments).
+    step : int
+    stamp : builtin_interfaces/Time, optional
+    frame_id : str
+    components : (weights, means, covariances), optional
+        A Gaussian mixture's components, ``(c,)``, ``(c, n)``, ``(c, n, n)``, in the order
+        given (``BeliefState.components``; the tracker: heaviest first); None (default) or
+        ``c = 0``: one Gaussian, no components.
+    ambiguous : bool
+        ``BeliefState.ambiguous``: a second mode carries weight.
+    """
     msg = _with_header(BeliefState(), stamp, frame_id)
     msg.step = int(step)
     msg.mean = flat(mean)
     msg.covariance = flat(covariance)
+    msg.ambiguous = bool(ambiguous)
+    if components is not None:
+        weights, means, covs = components
+        msg.components = [BeliefComponent(weight=float(w), mean=flat(m), covariance=flat(p))
+                          for w, m, p in zip(weights, means, covs)]
     return msg
 
 
@@ -286,6 +313,39 @@ def belief_from_msg(msg: BeliefState, field: str = 'belief') -> Tuple[np.ndarray
     mean = vector(msg.mean, f'{field}.mean')
     cov = matrix(msg.covariance, f'{field}.covariance', mean.size)
     return mean, cov
+
+
+#: How far from 1 the weights of a belief message's components may sum (round-off of the
+#: sender's normalization; the Gaussian sum's is ~1e-16).
+COMPONENT_WEIGHT_TOLERANCE = 1e-9
+
+
+def components_from_msg(msg: BeliefState, field: str = 'belief'
+                        ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(weights (c,), means (c, n), covariances (c, n, n))`` of a belief message's components.
+
+    ``c = 0`` for one Gaussian and for a message without the field (rosbags decodes a bag
+    recorded before issue 22 with the ``BeliefState`` definition the bag stores). Validated:
+    every weight finite and in ``(0, 1]``, their sum 1 within
+    :data:`COMPONENT_WEIGHT_TOLERANCE`, each mean of the belief's length ``n`` and each
+    covariance ``n x n``, finite; a :class:`~og_planner.core.models.errors.ProblemError`
+    names the field (``belief.components[2].covariance``).
+    """
+    n = len(msg.mean)
+    items = list(getattr(msg, 'components', None) or ())
+    weights = np.empty(len(items))
+    means, covs = np.empty((len(items), n)), np.empty((len(items), n, n))
+    for i, item in enumerate(items):
+        name = f'{field}.components[{i}]'
+        weights[i] = float(item.weight)
+        if not 0.0 < weights[i] <= 1.0:  # (NaN fails too)
+            raise ProblemError.for_field(f'{name}.weight', weights[i], 'must be in (0, 1]')
+        means[i] = vector(item.mean, f'{name}.mean', n)
+        covs[i] = matrix(item.covariance, f'{name}.covariance', n)
+    if items and not abs(weights.sum() - 1.0) <= COMPONENT_WEIGHT_TOLERANCE:
+        raise ProblemError.for_field(f'{field}.components', weights.tolist(),
+                                     f'the weights sum to {weights.sum():.17g}, not 1')
+    return weights, means, covs
 
 
 def trajectory_to_msg(problem: PlanningProblem, states: np.ndarray, covariances: np.ndarray,

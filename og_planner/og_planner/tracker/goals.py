@@ -365,12 +365,17 @@ def replanned_from_response(response: Any, request: Any) -> ReplannedPlan:
 
 
 def step_belief(step: StepRecord, frame_id: str) -> BeliefState:
-    """Return the ``BeliefState`` of a recorded step, stamped with its ``time_ns``."""
+    """Return the ``BeliefState`` of a recorded step, stamped with its ``time_ns``.
+
+    With the step's components (a Gaussian sum's, heaviest first; none for one Gaussian or
+    particles) and its update's ambiguity flag (``BeliefState.msg``).
+    """
     stamp = None
     if step.time_ns is not None:
         sec, nanosec = divmod(int(step.time_ns), 1_000_000_000)
         stamp = Time(sec=sec, nanosec=nanosec)
-    return belief_to_msg(step.estimate, step.covariance, step.step, stamp, frame_id)
+    return belief_to_msg(step.estimate, step.covariance, step.step, stamp, frame_id,
+                         components=step.components, ambiguous=step.ambiguous)
 
 
 def execution_feedback(record: ExecutionRecord, step: StepRecord, estimate: BeliefState,

@@ -32,8 +32,9 @@ Graph (names relative)
   reliable volatile depth 10), ``estimate``
   (PoseWithCovarianceStamped, reliable depth 10, see
   :func:`og_planner.ros.conversions.pose_with_covariance_to_msg`) and ``executed_belief``
-  (BeliefState, full n x n covariance, reliable depth 10) — both for t = 0 (the prior) and
-  after every update — and ``/diagnostics`` (every ``diagnostics_period`` s and on events)
+  (BeliefState, full n x n covariance, reliable depth 10; a Gaussian sum's components
+  and the ambiguity flag too) — both for t = 0 (the prior) and after every update — and
+  ``/diagnostics`` (every ``diagnostics_period`` s and on events)
 - timed mode (``execution_mode``; issue 17): publishes ``cmd_vel``, fuses ``range`` by stamp
   (:mod:`og_planner.tracker.timed`); in both modes subscribes ``odom`` and publishes
   ``odometry/filtered`` and TF ``map -> odom`` at ``publish_rate``, also when idle
@@ -96,7 +97,7 @@ from og_planner.ros.conversions import (measurement_from_msg, pose_with_covarian
                                         trajectory_identity)
 from og_planner.ros.field_values import flat
 from og_planner.core.estimation.consistency import ConsistencyMonitor, nis_quantile
-from og_planner.core.execution.record import ExecutionRecord, StepRecord
+from og_planner.core.execution.record import ExecutionRecord, StepRecord, belief_components
 from og_planner.core.execution.replan_policy import ReplanPolicy
 from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 from og_planner.ros.executors import multi_threaded_executor
@@ -468,7 +469,8 @@ class TrackerNode(ManagedNode):
         self._wait_for_robot(goal_handle, prepared, cfg)
         yaw_index = 2 if prepared.problem.motion_model == 'unicycle' else None
         ekf = prepared.ekf
-        prior = record.add(StepRecord(0, ekf.x, ekf.P, prepared.covariances[0]))
+        prior = record.add(StepRecord(0, ekf.x, ekf.P, prepared.covariances[0],
+                                      components=belief_components(ekf)))
         self._publish_step(prior, cfg['frame_id'], yaw_index)
         replanner = service_replanner(self._plan_client, self._link, cfg, lambda: self._interrupted(
             goal_handle, 'canceled while replanning', 'the tracker is shutting down (replanning)'))

@@ -8,13 +8,14 @@ update (a replan's from its start step on), the update's
 :class:`~og_planner.core.estimation.ekf.UpdateOutcome` (NIS, gated, predict-only), the NEES
 against the true state when one is known
 (:func:`~og_planner.core.estimation.consistency.nees`) and the replan attempts the update
-triggered; at the end the execution's verdict. The node turns the record into its action
+triggered, and the mixture's components of a Gaussian-sum belief (:func:`belief_components`);
+at the end the execution's verdict. The node turns the record into its action
 result once (:func:`og_planner.tracker.goals.execution_result`). Plain data, no rclpy import.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, List, Optional, Sequence
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -22,7 +23,23 @@ from og_planner.core.estimation.consistency import ExecutionVerdict, nees
 from og_planner.core.estimation.ekf import UpdateOutcome
 from og_planner.core.execution.replanning import ReplanEvent, ReplanningLoop
 
-__all__ = ['ExecutionRecord', 'StepRecord']
+__all__ = ['Components', 'ExecutionRecord', 'StepRecord', 'belief_components']
+
+#: A Gaussian mixture's components: weights (c,), means (c, n), covariances (c, n, n).
+Components = Tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def belief_components(ekf: Any) -> Optional[Components]:
+    """Return the components of an execution's belief of one run, heaviest first.
+
+    ``ekf``: the :class:`~og_planner.core.estimation.ekf.BeliefEKF` of the execution. For a
+    Gaussian sum (its ``batch`` a
+    :class:`~og_planner.core.estimation.gaussian_sum.GaussianSumBatch`) the active
+    components of run 0 (its ``components(0)``: copies, weights summing to 1); ``None`` for
+    one Gaussian (EKF, IEKF, SLR) and for the particle filter (no component summary).
+    """
+    components = getattr(ekf.batch, 'components', None)
+    return components(0) if callable(components) else None
 
 
 @dataclass
@@ -54,6 +71,10 @@ class StepRecord:
     time_ns : int or None
         When the caller recorded the step [ns] (the tracker: the ROS time of the belief it
         published).
+    components : tuple of ndarray, or None
+        The mixture's components of a Gaussian-sum belief, ``(weights (c,), means (c, n),
+        covariances (c, n, n))`` heaviest first (:func:`belief_components`); None for one
+        Gaussian and for particles.
     """
 
     step: int
@@ -65,6 +86,7 @@ class StepRecord:
     nees: Optional[float] = None
     replans: List[ReplanEvent] = field(default_factory=list)
     time_ns: Optional[int] = None
+    components: Optional[Components] = None
 
     @property
     def executed_trace(self) -> float:
@@ -82,6 +104,11 @@ class StepRecord:
     def finite(self) -> bool:
         """The estimate and the covariance are finite (the filter did not diverge)."""
         return bool(np.all(np.isfinite(self.estimate)) and np.all(np.isfinite(self.covariance)))
+
+    @property
+    def ambiguous(self) -> bool:
+        """The update left a second mode with weight (``outcome.ambiguous``; False at t = 0)."""
+        return bool(self.outcome is not None and self.outcome.ambiguous)
 
     @property
     def gated(self) -> bool:
@@ -165,7 +192,8 @@ class ExecutionRecord:
         Returns
         -------
         StepRecord
-            With the replan attempts of ``loop`` that no added step holds yet.
+            With the replan attempts of ``loop`` that no added step holds yet and the
+            belief's components (:func:`belief_components`).
         """
         x, P = loop.loop.x, loop.loop.P
         step = int(loop.loop.step)
@@ -173,7 +201,8 @@ class ExecutionRecord:
         i = step - int(start)
         planned = np.array(plan_P[i], dtype=float) if 0 <= i < len(plan_P) else None
         record = StepRecord(step, x, P, planned, outcome, loop.loop.P_prior,
-                            replans=list(loop.events[self._events:]))
+                            replans=list(loop.events[self._events:]),
+                            components=belief_components(loop.loop.ekf))
         if record.finite and truth is not None and len(truth) == len(x):
             record.nees = _nees_or_nan(truth, x, P)
         return record
