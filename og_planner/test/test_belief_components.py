@@ -25,13 +25,16 @@ from og_interfaces_msgs.action import Execute
 from og_interfaces_msgs.msg import BeliefComponent, BeliefState
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from og_planner.bag.contents import read_bag
 from og_planner.bag.interfaces import project_typestore
+from og_planner.bag.qos import qos_profile
+from og_planner.bag.writer import BagWriter
 from og_planner.core.estimation.beliefs import make_belief
 from og_planner.core.estimation.ekf import BeliefEKF
 from og_planner.core.execution.record import StepRecord, belief_components
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.scenarios import load_scenario
-from og_planner.report.bag_read import _stamped
+from og_planner.report.bag_read import _beliefs, _stamped
 from og_planner.ros.conversions import belief_to_msg, components_from_msg, trajectory_to_msg
 from og_planner.tracker.goals import step_belief
 from wire import wire_bytes
@@ -174,3 +177,24 @@ def test_fast_cdr_bytes_decode_with_rosbags_with_and_without_components(frame_id
         _same_beliefs([decoded.estimate], [belief])
         assert (decoded.executed_trace, decoded.plan_id, decoded.event) == \
             (0.75, 'p', 'replanned')
+
+
+def test_the_reports_bag_reading_gives_the_components_back(tmp_path):
+    """A bag of ``executed_belief`` (Fast-CDR bytes) read the way og-report reads it."""
+    sent = [belief_to_msg([0.5 * i, -1.0], np.diag([1.0, 2.0 + i]), i,
+                          components=_mixture(c), ambiguous=c > 1)
+            for i, c in enumerate([1, 0, 3, 2, 0])]
+    path = tmp_path / 'bag'
+    with BagWriter(path, 'mcap') as writer:
+        writer.add_topic('/executed_belief', 'og_interfaces_msgs/msg/BeliefState',
+                         [qos_profile('reliable')])
+        for i, msg in enumerate(sent):
+            writer.write('/executed_belief', 1_000 + i, wire_bytes(msg))
+    beliefs, source, from_feedback = _beliefs(read_bag(path))
+    assert source == 'ROS execution (/executed_belief)' and not from_feedback
+    assert len(beliefs) == len(sent)
+    for got, msg in zip(beliefs, sent):
+        w, m, P = got.components
+        want = components_from_msg(msg)
+        assert (w.tolist(), m.tolist(), P.tolist()) == tuple(a.tolist() for a in want)
+        assert got.ambiguous == msg.ambiguous and got.step == msg.step
