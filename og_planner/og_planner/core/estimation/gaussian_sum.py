@@ -7,7 +7,7 @@ weight 0 is free). One step (Alspach & Sorenson 1972; Anderson & Moore 1979, ch.
 
     predict  m_c, P_c <- the EKF predict of each component          (ekf.BeliefBatch.predict)
     split    a component whose measurement is too nonlinear over its spread splits in three
-    update   m_c, P_c <- the EKF update of each component           (filters.iekf_update)
+    update   m_c, P_c <- the EKF update of each component  (Joseph form, as filters.iekf_update)
              log w_c  <- log w_c + log N(nu_c; 0, S_c),   nu_c = z - h(m_c),
                          S_c = H_c P_c H_c^T + R_c, then normalized (log-sum-exp)
     reduce   prune components lighter than prune_weight, merge pairs of small Runnalls cost
@@ -54,6 +54,17 @@ Ambiguity (:func:`ambiguous_modes`): components whose means lie within a Mahalan
 :data:`MODE_DISTANCE` of each other (under ``P_i + P_j``, linked transitively) form one mode;
 the belief is ambiguous when the second-heaviest mode weighs at least :data:`AMBIGUITY_WEIGHT`.
 
+Cost (the batched Monte Carlo steps thousands of runs): every step is a few array operations
+over all the runs' components at once, with no loop over runs or components. The inverses,
+determinants and quadratic forms of the small ``n x n`` / ``d x d`` blocks are closed-form
+for ``n, d <= 3`` (:func:`_spd_inverse`; LAPACK otherwise), gathers use ``np.take``, ``h``,
+``H`` and ``R`` at a component's mean are evaluated once per step (a split's centre keeps
+its mean), the pair distances and merge costs of a run are computed once per step and only
+the merged component's pairs are recomputed after a merge (the same pairs the mode grouping
+then uses), and runs with fewer than two free slots skip the split test. The arithmetic is
+the module's, to round-off (``test_gaussian_sum_reference.py`` checks it against a
+per-component loop).
+
 No rclpy import here (numpy only).
 """
 
@@ -70,7 +81,7 @@ from og_planner.core.estimation.ekf import (
     MomentBelief,
     judge_innovations,
 )
-from og_planner.core.estimation.filters import check_filter, iekf_update
+from og_planner.core.estimation.filters import check_filter
 from og_planner.core.models.checks import positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.motion_model import MotionModel
@@ -137,18 +148,147 @@ def _active_pairs(weights: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarr
     return r, iu[k], ju[k]
 
 
+def _take(A: np.ndarray, r: np.ndarray, c: Optional[np.ndarray] = None) -> np.ndarray:
+    """``A[r, c]`` (``A[r]`` without ``c``) by ``np.take`` over the flattened leading axes.
+
+    The same values as fancy indexing, several times faster on the small trailing blocks
+    (n, n) of the components.
+    """
+    if c is None:
+        return np.take(A, r, axis=0)
+    N, C = A.shape[:2]
+    return np.take(A.reshape((N * C,) + A.shape[2:]), r * C + c, axis=0)
+
+
+def _det(S: np.ndarray) -> np.ndarray:
+    """Return the determinants of a stack of ``n x n`` matrices, ``n <= 3`` (closed form)."""
+    n = S.shape[-1]
+    if n == 1:
+        return S[..., 0, 0].copy()
+    if n == 2:
+        return S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    return (S[..., 0, 0] * (S[..., 1, 1] * S[..., 2, 2] - S[..., 1, 2] * S[..., 2, 1])
+            - S[..., 0, 1] * (S[..., 1, 0] * S[..., 2, 2] - S[..., 1, 2] * S[..., 2, 0])
+            + S[..., 0, 2] * (S[..., 1, 0] * S[..., 2, 1] - S[..., 1, 1] * S[..., 2, 0]))
+
+
+def _logdet(P: np.ndarray) -> np.ndarray:
+    """``log det P`` of a stack (``inf`` where ``det P <= 0``); closed form for ``n <= 3``."""
+    if P.shape[-1] <= 3:
+        det = _det(P)
+        pos = det > 0
+        return np.where(pos, np.log(np.where(pos, det, 1.0)), np.inf)
+    sign, ld = np.linalg.slogdet(P)
+    return np.where(sign > 0, ld, np.inf)
+
+
+def _spd_inverse(S: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverses and log-determinants of a stack of symmetric matrices, where positive definite.
+
+    For ``n <= 3`` in closed form (the adjugate over the determinant; positive definiteness
+    by Sylvester's criterion on the leading minors), else a Cholesky test,
+    ``np.linalg.inv`` and ``np.linalg.slogdet``.
+
+    Parameters
+    ----------
+    S : ndarray, shape (k, n, n)
+
+    Returns
+    -------
+    inverse : ndarray, shape (k, n, n)
+        Meaningless where ``pd`` is False.
+    logdet : ndarray, shape (k,)
+        NaN where ``pd`` is False.
+    pd : ndarray of bool, shape (k,)
+    """
+    k, n = S.shape[0], S.shape[-1]
+    adj = np.empty_like(S)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if n == 1:
+            det = S[:, 0, 0].copy()
+            pd = det > 0
+            adj[:, 0, 0] = 1.0
+        elif n == 2:
+            a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+            det = a * d - b * c
+            pd = (a > 0) & (det > 0)
+            adj[:, 0, 0], adj[:, 0, 1], adj[:, 1, 0], adj[:, 1, 1] = d, -b, -c, a
+        elif n == 3:
+            s = [[S[:, i, j] for j in range(3)] for i in range(3)]
+            for i in range(3):
+                i1, i2 = (i + 1) % 3, (i + 2) % 3
+                for j in range(3):
+                    j1, j2 = (j + 1) % 3, (j + 2) % 3
+                    adj[:, j, i] = s[i1][j1] * s[i2][j2] - s[i1][j2] * s[i2][j1]  # cofactor
+            det = s[0][0] * adj[:, 0, 0] + s[0][1] * adj[:, 1, 0] + s[0][2] * adj[:, 2, 0]
+            pd = (s[0][0] > 0) & (adj[:, 2, 2] > 0) & (det > 0)
+        else:
+            pd = positive_definite(S) if k else np.zeros(0, dtype=bool)
+            Ss = np.where(pd[:, None, None], S, np.eye(n))
+            _, ld = np.linalg.slogdet(Ss)
+            return np.linalg.inv(Ss), np.where(pd, ld, np.nan), pd
+        inverse = adj / np.where(pd, det, 1.0)[:, None, None]
+        logdet = np.where(pd, np.log(np.where(pd, det, 1.0)), np.nan)
+    return inverse, logdet, pd
+
+
+def _quadratic(S: np.ndarray, D: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """``D^T S^{-1} D`` of a stack (NaN where ``S`` is not positive definite) and ``pd``.
+
+    ``S`` (k, n, n), ``D`` (k, n) (:func:`_spd_inverse`).
+    """
+    if S.shape[-1] == 2:  # the common case, without forming the inverse
+        a, b, c, d = S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1]
+        det = a * d - b * c
+        pd = (a > 0) & (det > 0)
+        x, y = D[:, 0], D[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = (d * x * x - (b + c) * x * y + a * y * y) / det
+    else:
+        inverse, _, pd = _spd_inverse(S)
+        q = np.sum((inverse @ D[..., None])[..., 0] * D, axis=-1)
+    return np.where(pd, q, np.nan), pd
+
+
 def _pair_distance2(means: np.ndarray, covariances: np.ndarray, r: np.ndarray, i: np.ndarray,
                     j: np.ndarray) -> np.ndarray:
-    """``(m_i - m_j)^T (P_i + P_j)^{-1} (m_i - m_j)`` of the pairs (NaN where singular)."""
-    D = means[r, i] - means[r, j]
-    S = covariances[r, i] + covariances[r, j]
-    try:  # the components are positive definite, so are their sums (checked if not)
-        return np.einsum("pk,pk->p", D, np.linalg.solve(S, D[..., None])[..., 0])
-    except np.linalg.LinAlgError:
-        ok = positive_definite(S)
-    S[~ok] = np.eye(D.shape[-1])
-    d2 = np.einsum("pk,pk->p", D, np.linalg.solve(S, D[..., None])[..., 0])
-    return np.where(ok, d2, np.nan)
+    """``(m_i - m_j)^T (P_i + P_j)^{-1} (m_i - m_j)`` of the pairs (NaN where not PD)."""
+    D = _take(means, r, i) - _take(means, r, j)
+    S = _take(covariances, r, i) + _take(covariances, r, j)
+    return _quadratic(S, D)[0]
+
+
+def _distance_matrix(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                     runs: np.ndarray) -> np.ndarray:
+    """:func:`_pair_distance2` of the active pairs ``i < j`` of ``runs``, (R, C, C), NaN else."""
+    C = weights.shape[1]
+    D2 = np.full((runs.size, C, C), np.nan)
+    pr, pi, pj = _active_pairs(weights[runs])
+    if pr.size:
+        D2[pr, pi, pj] = _pair_distance2(means, covariances, runs[pr], pi, pj)
+    return D2
+
+
+def _modes(weights: np.ndarray, D2: np.ndarray, distance: float) -> np.ndarray:
+    """Mode weights (R, C), unsorted, from the pair distances ``D2`` (R, C, C).
+
+    Components are linked when ``D2 <= distance^2`` (the upper triangle of ``D2``; NaN: not
+    linked); a mode is a connected set, labelled by its smallest component index (label
+    propagation to the fixed point); column ``k`` is the weight of the mode labelled ``k``.
+    """
+    R, C = weights.shape
+    near = D2 <= float(distance) ** 2
+    link = near | np.swapaxes(near, 1, 2)
+    label = np.broadcast_to(np.arange(C), (R, C))
+    for _ in range(C):
+        new = label
+        for j in range(C):
+            new = np.minimum(new, np.where(link[:, :, j], label[:, j:j + 1], C))
+        if np.array_equal(new, label):
+            break
+        label = new
+    flat = (np.arange(R)[:, None] * C + label).ravel()
+    return np.bincount(flat, weights=weights.ravel(), minlength=R * C).reshape(R, C)
 
 
 def mode_weights(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray,
@@ -159,24 +299,12 @@ def mode_weights(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray
     distance^2``; a mode is a connected set of linked components (its weight their sum).
     """
     w = np.asarray(weights, dtype=float)
-    N, C = w.shape
-    out = np.zeros((N, C))
+    out = np.zeros(w.shape)
     out[:, 0] = w.sum(axis=1)
-    pr, pi, pj = _active_pairs(w)
-    if pr.size == 0:
-        return out
-    runs, inv = np.unique(pr, return_inverse=True)
-    near = _pair_distance2(means, covariances, pr, pi, pj) <= float(distance) ** 2
-    link = np.zeros((runs.size, C, C), dtype=np.int64)
-    link[:, np.arange(C), np.arange(C)] = 1
-    link[inv[near], pi[near], pj[near]] = 1
-    link[inv[near], pj[near], pi[near]] = 1
-    for _ in range(int(np.ceil(np.log2(max(C, 2))))):  # transitive closure by squaring
-        link = np.minimum(link @ link, 1)
-    label = np.argmax(link, axis=2)  # the smallest component index of each one's mode
-    onehot = label[..., None] == np.arange(C)
-    mw = np.einsum("rc,rck->rk", w[runs], onehot)
-    out[runs] = -np.sort(-mw, axis=1)
+    runs = np.flatnonzero((w > 0).sum(axis=1) >= 2)
+    if runs.size:
+        mw = _modes(w[runs], _distance_matrix(w, means, covariances, runs), distance)
+        out[runs] = -np.sort(-mw, axis=1)
     return out
 
 
@@ -185,6 +313,25 @@ def ambiguous_modes(weights: np.ndarray, means: np.ndarray, covariances: np.ndar
                     ) -> np.ndarray:
     """Per mixture: does its second-heaviest mode weigh ``>= weight``? shape (N,)."""
     return mode_weights(weights, means, covariances, distance)[:, 1] >= float(weight)
+
+
+def _transpose(A: np.ndarray) -> np.ndarray:
+    """``A^T`` of a stack, contiguous (a strided operand makes ``@`` several times slower)."""
+    return np.ascontiguousarray(np.swapaxes(A, -1, -2))
+
+
+def _slot_sum(A: np.ndarray) -> np.ndarray:
+    """``A.sum(axis=1)`` of (N, C, ...) by slot, in the same order (faster for small C)."""
+    out = A[:, 0].copy()
+    for c in range(1, A.shape[1]):
+        out += A[:, c]
+    return out
+
+
+def _joseph(P: np.ndarray, K: np.ndarray, H: np.ndarray, Rd: np.ndarray) -> np.ndarray:
+    """``(I - K H) P (I - K H)^T + K diag(Rd) K^T``, symmetrized (the EKF's Joseph form)."""
+    I_KH = np.eye(P.shape[-1]) - K @ H
+    return _sym(I_KH @ P @ _transpose(I_KH) + (K * Rd[:, None, :]) @ _transpose(K))
 
 
 def _merge_pair(wi, mi, Pi, wj, mj, Pj):
@@ -197,9 +344,14 @@ def _merge_pair(wi, mi, Pi, wj, mj, Pj):
     return w, m, _sym(P)
 
 
-def _logdet(P: np.ndarray) -> np.ndarray:
-    sign, ld = np.linalg.slogdet(P)
-    return np.where(sign > 0, ld, np.inf)
+def _merge_cost(W: np.ndarray, Mn: np.ndarray, Pc: np.ndarray, r: np.ndarray, i: np.ndarray,
+                j: np.ndarray, ld_i: np.ndarray, ld_j: np.ndarray) -> np.ndarray:
+    """Runnalls' cost of merging the pairs (``ld``: the components' log-determinants)."""
+    wi, wj = _take(W, r, i), _take(W, r, j)
+    _, _, Pij = _merge_pair(wi, _take(Mn, r, i), _take(Pc, r, i), wj, _take(Mn, r, j),
+                            _take(Pc, r, j))
+    cost = 0.5 * ((wi + wj) * _logdet(Pij) - wi * ld_i - wj * ld_j)
+    return np.where(np.isfinite(cost), cost, np.inf)
 
 
 class GaussianSumBatch(MomentBelief):
@@ -316,7 +468,8 @@ class GaussianSumBatch(MomentBelief):
         """
         r, c = np.nonzero(self.weights > 0)
         mot = self.motion
-        m, Pc, u = self.means[r, c], self.covariances[r, c], np.asarray(U, dtype=float)[r]
+        m, Pc = _take(self.means, r, c), _take(self.covariances, r, c)
+        u = _take(np.asarray(U, dtype=float), r)
         if mot.identity_dynamics:
             P = Pc + self.process_noise
         else:
@@ -329,31 +482,41 @@ class GaussianSumBatch(MomentBelief):
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.step += 1
 
-    def _split(self, rows: np.ndarray, has: np.ndarray) -> None:
-        """Split the too-nonlinear components of the measured runs (module docstring)."""
+    def _split(self, rows: np.ndarray, r: np.ndarray, c: np.ndarray, h0: np.ndarray,
+               Rd: np.ndarray) -> Tuple[np.ndarray, Tuple[np.ndarray, ...], np.ndarray,
+                                         np.ndarray]:
+        """Split the too-nonlinear components of the measured runs (module docstring).
+
+        ``r, c`` are the measured runs' components, ``h0``, ``Rd`` their ``h`` and ``R``
+        diagonal on ``rows``. Only the runs with two free slots are looked at (the others
+        cannot split). Returns the runs split, their weights, means and covariances before
+        the split (to undo it), and the ``(run, slot)`` of the new components.
+        """
         spec, obs = self.filter_spec, self.observation
-        if not np.isfinite(spec.split_threshold) or rows.size == 0:
-            return
+        none = np.zeros(0, dtype=int)
+        nothing = (none, (), none, none)
+        if not np.isfinite(spec.split_threshold) or rows.size == 0 or r.size == 0:
+            return nothing
+        N, C = self.weights.shape
         act = self.weights > 0
-        r, c = np.nonzero(act & has[:, None])
-        if r.size == 0:
-            return
-        m, P = self.means[r, c], self.covariances[r, c]
+        free = C - act.sum(axis=1)
+        can = free[r] >= 2
+        if not can.any():
+            return nothing
+        r, c, h0, Rd = r[can], c[can], h0[can], Rd[can]
+        m, P = _take(self.means, r, c), _take(self.covariances, r, c)
         lam, V = np.linalg.eigh(P[:, :2, :2])
         ok = np.all(np.isfinite(lam), axis=1) & (lam[:, 0] > 0)
         sq = np.sqrt(np.where(ok[:, None], lam, 1.0))
         L = V * sq[:, None, :]
-        off = np.sqrt(3.0) * np.einsum("kij,aj->kai", L, _DIRECTIONS)  # (k, 4, 2)
+        off = np.sqrt(3.0) * np.swapaxes(L @ _DIRECTIONS.T, 1, 2)  # (k, 4, 2): L a_k
         k, n, d = r.size, m.shape[1], rows.size
-        Xp = np.repeat(m[:, None, :], 4, axis=1)
-        Xm = Xp.copy()
-        Xp[..., :2] += off
-        Xm[..., :2] -= off
-        h0, _, Rd, _ = obs.linearize(m)
-        h0, Rd = h0[:, rows], Rd[:, rows]
-        yp = obs.values(Xp.reshape(-1, n))[:, rows].reshape(k, 4, d)
-        ym = obs.values(Xm.reshape(-1, n))[:, rows].reshape(k, 4, d)
-        delta = obs.residual(yp, h0[:, None], rows) + obs.residual(ym, h0[:, None], rows)
+        X = np.repeat(m[:, None, :], 8, axis=1)  # m + off (4 directions), then m - off
+        X[:, :4, :2] += off
+        X[:, 4:, :2] -= off
+        y = obs.values(X.reshape(-1, n))[:, rows].reshape(k, 8, d)
+        delta = obs.residual(y[:, :4], h0[:, None], rows) + obs.residual(y[:, 4:], h0[:, None],
+                                                                          rows)
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = np.max(delta ** 2 / 18.0 / Rd[:, None, :], axis=2)  # (k, 4)
         ratio = np.where(np.isfinite(ratio), ratio, 0.0)
@@ -361,18 +524,16 @@ class GaussianSumBatch(MomentBelief):
         score = ratio[np.arange(k), best]
         want = ok & (score > spec.split_threshold)
         if not want.any():
-            return
-        N, C = self.weights.shape
+            return nothing
         key = np.full((N, C), -np.inf)
         key[r[want], c[want]] = score[want]
         rank = np.empty((N, C), dtype=int)
         order = np.argsort(-key, axis=1, kind="stable")
         rank[np.arange(N)[:, None], order] = np.arange(C)[None, :]
-        free = C - act.sum(axis=1)
         chosen = np.isfinite(key) & (rank < (free // 2)[:, None])
         rs, cs = np.nonzero(chosen)
         if rs.size == 0:
-            return
+            return nothing
         sel = np.zeros((N, C), dtype=int)
         sel[r, c] = np.arange(k)
         j = sel[rs, cs]
@@ -384,12 +545,18 @@ class GaussianSumBatch(MomentBelief):
         free_slots = np.argsort(act, axis=1, kind="stable")  # free slots first
         kk = rank[rs, cs]
         w = self.weights[rs, cs]
+        runs = np.unique(rs)
+        saved = (self.weights[runs], self.means[runs], self.covariances[runs])
+        new_r, new_c = [], []
         for side, slot in ((0, free_slots[rs, 2 * kk]), (2, free_slots[rs, 2 * kk + 1])):
             self.weights[rs, slot] = w * SPLIT_WEIGHTS[side]
             self.means[rs, slot] = m[j] + SPLIT_MEANS[side] * v
             self.covariances[rs, slot] = Pn
+            new_r.append(rs)
+            new_c.append(slot)
         self.weights[rs, cs] = w * SPLIT_WEIGHTS[1]
         self.covariances[rs, cs] = Pn
+        return runs, saved, np.concatenate(new_r), np.concatenate(new_c)
 
     def update(self, Z: np.ndarray, rows: Optional[np.ndarray] = None,
                measured: Optional[np.ndarray] = None) -> BatchOutcome:
@@ -420,12 +587,19 @@ class GaussianSumBatch(MomentBelief):
         has = np.ones(N, dtype=bool) if measured is None else np.asarray(measured, dtype=bool)
         if d == 0:
             has = np.zeros(N, dtype=bool)
-        saved = (self.weights.copy(), self.means.copy(), self.covariances.copy())
-        self._split(rows, has)
+        # h, H, R of the measured components, once: the split's centre keeps its mean
+        r0, c0 = np.nonzero((self.weights > 0) & has[:, None])
+        lin = self._linearize(_take(self.means, r0, c0), rows)
+        split_runs, saved, new_r, new_c = self._split(rows, r0, c0, lin[0], lin[2])
         r, c = np.nonzero((self.weights > 0) & has[:, None])
-        m, Pc, w = self.means[r, c], self.covariances[r, c], self.weights[r, c]
-        h, H, Rd, defined = obs.linearize(m)
-        h, H, Rd = h[:, rows], H[:, rows], Rd[:, rows]
+        if new_r.size:
+            at = np.full((N, C), -1)
+            at[r0, c0] = np.arange(r0.size)
+            at[new_r, new_c] = r0.size + np.arange(new_r.size)
+            more = self._linearize(_take(self.means, new_r, new_c), rows)
+            lin = tuple(_take(np.concatenate((a, b)), _take(at, r, c)) for a, b in zip(lin, more))
+        h, H, Rd, defined = lin
+        m, Pc, w = (_take(a, r, c) for a in (self.means, self.covariances, self.weights))
         R = np.zeros((r.size, d, d))
         R[:, np.arange(d), np.arange(d)] = Rd
 
@@ -433,51 +607,44 @@ class GaussianSumBatch(MomentBelief):
             return obs.residual(z, hx, rows)
 
         with np.errstate(invalid="ignore"):
-            nu_c = residual(Z[r], h)
-            S_c = _sym(H @ Pc @ np.swapaxes(H, -1, -2) + R)
+            nu_c = residual(_take(Z, r), h)
+            PHT = Pc @ _transpose(H)
+            S_c = _sym(H @ PHT + R)
         S_c[~defined] = R[~defined]
         pad_nu = np.zeros((N, C, d))
         pad_nu[r, c] = w[:, None] * nu_c
-        nu = pad_nu.sum(axis=1)
+        nu = _slot_sum(pad_nu)
         dev = nu_c - nu[r]
         pad_S = np.zeros((N, C, d, d))
         pad_S[r, c] = w[:, None, None] * (S_c + dev[:, :, None] * dev[:, None, :])
-        S = _sym(pad_S.sum(axis=1))
+        S = _sym(_slot_sum(pad_S))
         run_defined = np.zeros(N, dtype=bool)
         run_defined[r[defined]] = True
         status, nis, threshold = judge_innovations(nu, S, run_defined | ~has, has,
                                                    self.gate_probability)
-        not_applied = np.flatnonzero(has & (status != APPLIED))
-        if not_applied.size:  # gated or unusable: undo the split
+        if split_runs.size:  # gated or unusable: undo the split
+            undo = np.flatnonzero(status[split_runs] != APPLIED)
             for arr, old in zip((self.weights, self.means, self.covariances), saved):
-                arr[not_applied] = old[not_applied]
+                arr[split_runs[undo]] = old[undo]
         iterations = np.where(status == APPLIED, 1, 0)
-        go = status[r] == APPLIED
-        if go.any():
-            pd = np.zeros(r.size, dtype=bool)
-            pd[defined] = positive_definite(S_c[defined])
-            u = go & pd
-            logw = np.log(w)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                sol = np.linalg.solve(np.where(pd[:, None, None], S_c, np.eye(d)),
-                                      nu_c[..., None])[..., 0]
-                sign, ld = np.linalg.slogdet(np.where((pd | ~defined)[:, None, None], S_c,
-                                                      np.eye(d)))
-            loglik = -0.5 * (np.einsum("ki,ki->k", nu_c, sol) + ld + d * np.log(2.0 * np.pi))
-            loglik[~(pd | ~defined)] = -np.inf
-            i = np.flatnonzero(u)
+        g = np.flatnonzero(status[r] == APPLIED)
+        merged: Tuple[np.ndarray, np.ndarray] = (np.zeros(0, dtype=int), np.zeros((0, C, C)))
+        if g.size:
+            # the likelihoods N(nu_c; 0, S_c) of the applied runs' components, their EKF updates
+            S_inv, logdet, pd = _spd_inverse(_take(S_c, g))
+            nu_g = _take(nu_c, g)
+            sol = (S_inv @ nu_g[..., None])[..., 0]
+            loglik = np.where(pd, -0.5 * (np.sum(nu_g * sol, axis=1) + logdet
+                                          + d * np.log(2.0 * np.pi)), -np.inf)
+            u = pd & defined[g]
+            i = g[u]
             if i.size:
-                def linearize(X: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-                    hX, HX, _, okX = obs.linearize(X)
-                    return hX[:, rows], HX[:, rows], okX
-
-                spec = self.filter_spec
-                xs, Ps, _, _, _ = iekf_update(m[i], Pc[i], Z[r[i]], h[i], H[i], R[i], linearize,
-                                              residual, spec.max_iterations, spec.tolerance)
-                self.means[r[i], c[i]], self.covariances[r[i], c[i]] = xs, Ps
-            g = np.flatnonzero(go)
+                K = _take(PHT, i) @ _take(S_inv, np.flatnonzero(u))
+                self.means[r[i], c[i]] = _take(m, i) + (K @ _take(nu_c, i)[..., None])[..., 0]
+                self.covariances[r[i], c[i]] = _joseph(_take(Pc, i), K, _take(H, i),
+                                                       _take(Rd, i))
             L = np.full((N, C), -np.inf)
-            L[r[g], c[g]] = logw[g] + loglik[g]
+            L[r[g], c[g]] = np.log(w[g]) + loglik
             runs = np.unique(r[g])
             Lr = L[runs]
             top = np.max(Lr, axis=1, keepdims=True)
@@ -489,11 +656,34 @@ class GaussianSumBatch(MomentBelief):
             tot[bad] = e[bad].sum(axis=1, keepdims=True)
             self.weights[runs] = e / tot
             self._prune(runs)
-            self._merge(runs)
+            merged = self._merge(runs)
         self._moments()
         return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S, iterations,
                             self.x_prior, self.gate_probability, obs,
-                            ambiguous=self.ambiguous)
+                            ambiguous=self._ambiguous_after(*merged))
+
+    def _linearize(self, X: np.ndarray, rows: np.ndarray
+                   ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``h``, ``H``, ``R`` diagonal (the measured rows) and ``defined`` at the means ``X``."""
+        h, H, Rd, defined = self.observation.linearize(X)
+        return h[:, rows], H[:, rows], Rd[:, rows], defined
+
+    def _ambiguous_after(self, merged_runs: np.ndarray, merged_D2: np.ndarray) -> np.ndarray:
+        """:attr:`ambiguous`, reusing the pair distances the merge kept up to date."""
+        W = self.weights
+        out = np.zeros(W.shape[0], dtype=bool)
+        runs = np.flatnonzero((W > 0).sum(axis=1) >= 2)
+        if runs.size == 0:
+            return out
+        D2 = np.empty((runs.size,) + W.shape[1:] * 2)
+        known = np.isin(runs, merged_runs)
+        D2[known] = merged_D2[np.searchsorted(merged_runs, runs[known])]
+        if not known.all():
+            D2[~known] = _distance_matrix(W, self.means, self.covariances, runs[~known])
+        C = W.shape[1]
+        second = np.partition(_modes(W[runs], D2, MODE_DISTANCE), C - 2, axis=1)[:, C - 2]
+        out[runs] = second >= AMBIGUITY_WEIGHT
+        return out
 
     def _prune(self, runs: np.ndarray) -> None:
         """Drop the components lighter than ``prune_weight`` (the heaviest stays)."""
@@ -505,31 +695,50 @@ class GaussianSumBatch(MomentBelief):
             w = np.where(drop, 0.0, w)
             self.weights[runs] = w / w.sum(axis=1, keepdims=True)
 
-    def _merge(self, runs: np.ndarray) -> None:
-        """Merge the overlapping pair of smallest Runnalls cost, repeatedly (module docstring)."""
+    def _merge(self, runs: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """Merge the overlapping pair of smallest Runnalls cost, repeatedly (module docstring).
+
+        The pair distances and costs of a run are computed once; a merge of ``(a, b)``
+        recomputes only the pairs of ``a`` (``b`` is freed). Returns the runs with two
+        components or more before the merges and their pair distances after them
+        (:func:`_distance_matrix`, for the ambiguity flag).
+        """
         W, Mn, Pc = self.weights, self.means, self.covariances
-        for _ in range(W.shape[1] - 1):
-            runs = runs[(W[runs] > 0).sum(axis=1) >= 2]
-            if runs.size == 0:
-                return
-            pr, pi, pj = _active_pairs(W[runs])
-            r = runs[pr]
-            near = _pair_distance2(Mn, Pc, r, pi, pj) <= MERGE_DISTANCE ** 2
-            if not near.any():
-                return
-            r, pi, pj = r[near], pi[near], pj[near]
-            wi, wj = W[r, pi], W[r, pj]
-            _, _, Pij = _merge_pair(wi, Mn[r, pi], Pc[r, pi], wj, Mn[r, pj], Pc[r, pj])
-            cost = 0.5 * ((wi + wj) * _logdet(Pij) - wi * _logdet(Pc[r, pi])
-                          - wj * _logdet(Pc[r, pj]))
-            cost = np.where(np.isfinite(cost), cost, np.inf)
-            order = np.lexsort((cost, r))
-            first = order[np.unique(r[order], return_index=True)[1]]  # each run's cheapest
-            first = first[np.isfinite(cost[first])]
-            if first.size == 0:
-                return
-            r, a, b = r[first], pi[first], pj[first]
-            wn, mn, Pn = _merge_pair(W[r, a], Mn[r, a], Pc[r, a], W[r, b], Mn[r, b], Pc[r, b])
+        C = W.shape[1]
+        runs = runs[(W[runs] > 0).sum(axis=1) >= 2]
+        D2 = _distance_matrix(W, Mn, Pc, runs)
+        if runs.size == 0:
+            return runs, D2
+        LD = _logdet(Pc[runs])
+        cost = np.full(D2.shape, np.inf)
+        q, i, j = np.nonzero(D2 <= MERGE_DISTANCE ** 2)
+        cost[q, i, j] = _merge_cost(W, Mn, Pc, runs[q], i, j, LD[q, i], LD[q, j])
+        live = np.arange(runs.size)
+        for _ in range(C - 1):
+            flat = cost[live].reshape(live.size, C * C)
+            k = np.argmin(flat, axis=1)  # the first (pair order i < j) of the cheapest
+            go = np.isfinite(flat[np.arange(live.size), k])
+            live, k = live[go], k[go]
+            if live.size == 0:
+                break
+            a, b = k // C, k % C
+            r = runs[live]
+            wn, mn, Pn = _merge_pair(*(_take(X, r, s) for s in (a, b) for X in (W, Mn, Pc)))
             W[r, a], Mn[r, a], Pc[r, a] = wn, mn, Pn
             W[r, b] = 0.0
-            runs = r
+            LD[live, a] = _logdet(Pn)
+            for arr, empty in ((cost, np.inf), (D2, np.nan)):
+                for s in (a, b):
+                    arr[live, s, :] = empty
+                    arr[live, :, s] = empty
+            q, j = np.nonzero(W[r] > 0)
+            keep = j != a[q]
+            q, j = q[keep], j[keep]
+            lo, hi = np.minimum(a[q], j), np.maximum(a[q], j)
+            d2 = _pair_distance2(Mn, Pc, r[q], lo, hi)
+            D2[live[q], lo, hi] = d2
+            near = d2 <= MERGE_DISTANCE ** 2
+            q, lo, hi = q[near], lo[near], hi[near]
+            cost[live[q], lo, hi] = _merge_cost(W, Mn, Pc, r[q], lo, hi, LD[live[q], lo],
+                                                LD[live[q], hi])
+        return runs, D2
