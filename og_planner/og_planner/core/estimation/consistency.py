@@ -85,7 +85,14 @@ def nees(x_true: Any, x_hat: Any, P: np.ndarray) -> Any:
     i = np.flatnonzero(ok)
     if i.size:
         i = i[positive_definite(C[i])]
-        out[i] = np.einsum("ri,ri->r", E[i], np.linalg.solve(C[i], E[i][..., None])[..., 0])
+        try:
+            out[i] = np.einsum("ri,ri->r", E[i], np.linalg.solve(C[i], E[i][..., None])[..., 0])
+        except np.linalg.LinAlgError:  # Cholesky passed, LU hit an exact zero pivot (rank 1)
+            for r in i:
+                try:
+                    out[r] = E[r] @ np.linalg.solve(C[r], E[r])
+                except np.linalg.LinAlgError:
+                    pass
     return out
 
 
