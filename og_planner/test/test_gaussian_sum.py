@@ -305,3 +305,31 @@ def test_report_runs_plans_with_gsf_and_counts_ambiguous_steps_per_plan(capsys):
     with pytest.raises(SystemExit) as exc:
         main_all(["--filters", "ekf,kalman", "--runs", "1"])
     assert exc.value.code == 2 and "--filters" in capsys.readouterr().err
+
+
+def test_particle_filter_chunks_give_the_whole_batch_bit_for_bit(monkeypatch):
+    from og_planner.core.estimation import particle
+
+    w = np.random.default_rng(2).random((5, 7))
+    w /= w.sum(axis=1, keepdims=True)
+    u = np.random.default_rng(3).random(5)
+    whole = systematic_resample(w, u)
+    pieces = np.vstack([systematic_resample(w[:2], u[:2]),
+                        systematic_resample(w[2:], u[2:], first=2)])
+    np.testing.assert_array_equal(whole, pieces)
+    p = load_scenario("paper_range").validate()
+    runs = []
+    for block in (1 << 15, 64):  # 4 runs of 50 particles per chunk, or one chunk
+        monkeypatch.setattr(particle, "_BLOCK", block)
+        pf = make_belief(p.motion(), p.observation(), p.start_mean, p.initial_covariance,
+                         p.process_noise, None, check_filter("pf", particles=50), runs=9,
+                         seeds=np.arange(9))
+        for u_t in p.initial_guess()[:3]:
+            pf.predict(np.tile(u_t, (9, 1)))
+            pf.update(p.observation().values(pf.x + 0.2))
+        runs.append(pf)
+    a, b = runs
+    assert np.any(np.concatenate(a.resampled))
+    np.testing.assert_array_equal(a.particles, b.particles)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.P, b.P)

@@ -15,6 +15,13 @@ the particles' predicted measurement, ``nu = sum w_i (z - h(x^(i)))``,
 does not depend on the other runs or on the chunking (and differs from the robot's stream,
 ``default_rng(seed)``). The ESS of each update is recorded (:attr:`ParticleBatch.ess`).
 
+Cost: the runs go through a step in chunks of about :data:`_BLOCK` particles (their draws,
+``f``, ``h``, weights, resampling and moments while the chunk's arrays are in the cache); the
+resampling is one ``searchsorted`` per chunk (:func:`systematic_resample`'s ``first`` keeps
+the offsets of the whole batch, so the chunking changes no index), the resampled particles
+are gathered with one ``np.take``. Each run still draws from its own stream, one call per
+step: that and ``h`` at every particle dominate (``docs/MULTIMODAL.md``).
+
 No rclpy import here (numpy only).
 """
 
@@ -40,8 +47,15 @@ __all__ = ["PARTICLE_STREAM", "ParticleBatch", "systematic_resample"]
 
 #: Second word of each run's particle stream's seed (``default_rng([seed, PARTICLE_STREAM])``).
 PARTICLE_STREAM = 0x5046
-#: Particles processed together in a step (bounds the temporary arrays).
-_BLOCK = 1 << 18
+#: Particles processed together: a chunk of runs goes through a whole step (draws, ``f``, ``h``,
+#: weights, resampling, moments) while its arrays stay in the cache.
+_BLOCK = 1 << 15
+
+
+def _chunks(N: int, M: int):
+    """Slices of runs holding about :data:`_BLOCK` particles each."""
+    per = max(1, _BLOCK // M)
+    return [slice(s, min(N, s + per)) for s in range(0, N, per)]
 
 
 def _sqrt_psd(P: np.ndarray) -> np.ndarray:
@@ -50,7 +64,7 @@ def _sqrt_psd(P: np.ndarray) -> np.ndarray:
     return V * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
 
 
-def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
+def systematic_resample(weights: np.ndarray, u: np.ndarray, first: int = 0) -> np.ndarray:
     """Return the indices of the systematic resampling of N weight vectors (Kitagawa 1996).
 
     Parameters
@@ -59,6 +73,10 @@ def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
         Normalized weights.
     u : ndarray, shape (N,)
         One uniform draw in ``[0, 1)`` per run.
+    first : int, optional
+        The index of the first of these runs in a larger set resampled in pieces: the runs
+        are searched side by side at offsets ``2 (first + r)``, so the pieces give the same
+        indices, bit for bit, as the whole set at once.
 
     Returns
     -------
@@ -70,7 +88,7 @@ def systematic_resample(weights: np.ndarray, u: np.ndarray) -> np.ndarray:
     cum = np.cumsum(weights, axis=1)
     cum[:, -1] = 1.0
     pos = (u[:, None] + np.arange(M)[None, :]) / M
-    offset = 2.0 * np.arange(N)[:, None]  # runs side by side in one sorted array
+    offset = 2.0 * (int(first) + np.arange(N))[:, None]  # runs side by side, one sorted array
     idx = np.searchsorted((cum + offset).ravel(), (pos + offset).ravel(), side="right")
     return np.minimum(idx.reshape(N, M) - M * np.arange(N)[:, None], M - 1)
 
@@ -123,15 +141,19 @@ class ParticleBatch(MomentBelief):
         if seeds.size != N:
             raise ProblemError.for_field("seeds", seeds.size, f"one per run ({N})")
         self._rngs = [np.random.default_rng([int(s), PARTICLE_STREAM]) for s in seeds]
-        self._noise_sqrt = _sqrt_psd(self.process_noise)
-        L0 = _sqrt_psd(prior.P)
-        draws = np.stack([g.standard_normal((M, n)) for g in self._rngs])
-        self.particles = prior.x[:, None, :] + np.einsum("rij,rmj->rmi", L0, draws)
+        self._noise_sqrt_T = np.ascontiguousarray(_sqrt_psd(self.process_noise).T)
+        L0_T = np.swapaxes(_sqrt_psd(prior.P), -1, -2)
+        self.particles = np.empty((N, M, n))
         self.log_weights = np.full((N, M), -np.log(M))
+        self.x, self.P = np.empty((N, n)), np.empty((N, n, n))
+        for b in _chunks(N, M):
+            draws = np.stack([self._rngs[r].standard_normal((M, n))
+                              for r in range(b.start, b.stop)])
+            self.particles[b] = prior.x[b, None, :] + draws @ L0_T[b]
+            self._moments(b)
         self.ess: List[np.ndarray] = []
         self.resampled: List[np.ndarray] = []
         self.step = 0
-        self._moments()
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
 
     @property
@@ -139,13 +161,14 @@ class ParticleBatch(MomentBelief):
         """Normalized particle weights, shape ``(N, M)``."""
         return np.exp(self.log_weights)
 
-    def _moments(self) -> None:
-        w = self.weights[:, None, :]
-        X = self.particles
-        self.x = (w @ X)[:, 0]
-        D = X - self.x[:, None, :]
-        P = np.swapaxes(D * w.transpose(0, 2, 1), 1, 2) @ D
-        self.P = 0.5 * (P + np.swapaxes(P, -1, -2))
+    def _moments(self, b: slice) -> None:
+        """Set :attr:`x`, :attr:`P` of the runs ``b``: the particles' weighted moments."""
+        w = np.exp(self.log_weights[b])
+        X = self.particles[b]
+        self.x[b] = (w[:, None, :] @ X)[:, 0]
+        D = X - self.x[b][:, None, :]
+        P = np.swapaxes(D * w[..., None], 1, 2) @ D
+        self.P[b] = 0.5 * (P + np.swapaxes(P, -1, -2))
 
     def predict(self, U: np.ndarray) -> None:
         """Propagate every particle through ``f`` with its own process-noise draw.
@@ -157,18 +180,15 @@ class ParticleBatch(MomentBelief):
         N, M, n = self.particles.shape
         n_w = self.motion.n_w
         U = np.asarray(U, dtype=float)
-        W = np.stack([g.standard_normal((M, n_w)) for g in self._rngs]) @ self._noise_sqrt.T
-        out = np.empty_like(self.particles)
-        per = max(1, _BLOCK // M)
-        for s in range(0, N, per):
-            b = slice(s, min(N, s + per))
-            k = out[b].shape[0]
+        for b in _chunks(N, M):
+            k = b.stop - b.start
+            W = np.stack([self._rngs[r].standard_normal((M, n_w))
+                          for r in range(b.start, b.stop)]) @ self._noise_sqrt_T
             X = self.particles[b].reshape(-1, n)
             u = np.repeat(U[b], M, axis=0)
-            out[b] = np.asarray(self.motion.f(X, u, W[b].reshape(-1, n_w)),
-                                dtype=float).reshape(k, M, n)
-        self.particles = out
-        self._moments()
+            self.particles[b] = np.asarray(self.motion.f(X, u, W.reshape(-1, n_w)),
+                                           dtype=float).reshape(k, M, n)
+            self._moments(b)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.step += 1
 
@@ -194,55 +214,57 @@ class ParticleBatch(MomentBelief):
         has = np.ones(N, dtype=bool) if measured is None else np.asarray(measured, dtype=bool)
         if d == 0:
             has = np.zeros(N, dtype=bool)
-        w = self.weights
-        loglik = np.zeros((N, M))
-        nu = np.zeros((N, d))
-        S = np.zeros((N, d, d))
-        per = max(1, _BLOCK // M)
-        for s in range(0, N, per):
-            b = np.arange(s, min(N, s + per))
-            b = b[has[b]]
-            if b.size == 0:
-                continue
-            X = self.particles[b].reshape(-1, n)
-            hX = obs.values(X)[:, rows].reshape(b.size, M, d)
-            nu_i = obs.residual(Z[b][:, None, :], hX, rows)
-            wb = w[b][:, None, :]
-            nb = (wb @ nu_i)[:, 0]
-            D = nu_i - nb[:, None, :]
-            Sb = np.swapaxes(D * wb.transpose(0, 2, 1), 1, 2) @ D
-            if obs.has_noise_gradient:  # R at each particle
-                Rd = obs.linearize(X)[2][:, rows].reshape(b.size, M, d)
-                loglik[b] = -0.5 * np.sum(nu_i ** 2 / Rd + np.log(2.0 * np.pi * Rd), axis=2)
-                Sb[:, np.arange(d), np.arange(d)] += (wb @ Rd)[:, 0]
-            else:  # R constant: its normalizing term is common to every particle
-                Rd = np.diag(obs.R(X[0]))[rows]
-                loglik[b] = -0.5 * ((nu_i * nu_i) @ (1.0 / Rd) + np.sum(np.log(2.0 * np.pi * Rd)))
-                Sb[:, np.arange(d), np.arange(d)] += Rd
-            nu[b], S[b] = nb, 0.5 * (Sb + np.swapaxes(Sb, -1, -2))
-        status, nis, threshold = judge_innovations(nu, S, np.ones(N, dtype=bool), has,
-                                                   self.gate_probability)
+        nu, S = np.zeros((N, d)), np.zeros((N, d, d))
+        status = np.empty(N, dtype=int)
+        nis, threshold = np.empty(N), np.empty(N)
         ess = np.full(N, np.nan)
         resampled = np.zeros(N, dtype=bool)
-        a = np.flatnonzero(status == APPLIED)
-        if a.size:
-            lw = self.log_weights[a] + loglik[a]
-            top = np.max(lw, axis=1, keepdims=True)
-            lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
-            self.log_weights[a] = lw
-            wa = np.exp(lw)
-            ess[a] = 1.0 / np.sum(wa * wa, axis=1)
-            low = ess[a] < 0.5 * M
-            rs = a[low]
-            if rs.size:
-                u = np.array([self._rngs[r].random() for r in rs])
-                idx = systematic_resample(wa[low], u)
-                self.particles[rs] = self.particles[rs[:, None], idx]
-                self.log_weights[rs] = -np.log(M)
-                resampled[rs] = True
+        ranked = 0  # resampled runs so far (their place in systematic_resample's offsets)
+        for b in _chunks(N, M):
+            k = b.stop - b.start
+            loglik = np.zeros((k, M))
+            m = np.flatnonzero(has[b])
+            if m.size:
+                wb = np.exp(self.log_weights[b][m])[:, None, :]
+                X = self.particles[b][m].reshape(-1, n)
+                hX = obs.values(X)[:, rows].reshape(m.size, M, d)
+                nu_i = obs.residual(Z[b][m][:, None, :], hX, rows)
+                nb = (wb @ nu_i)[:, 0]
+                D = nu_i - nb[:, None, :]
+                Sb = np.swapaxes(D * wb.transpose(0, 2, 1), 1, 2) @ D
+                if obs.has_noise_gradient:  # R at each particle
+                    Rd = obs.linearize(X)[2][:, rows].reshape(m.size, M, d)
+                    loglik[m] = -0.5 * np.sum(nu_i ** 2 / Rd + np.log(2.0 * np.pi * Rd), axis=2)
+                    Sb[:, np.arange(d), np.arange(d)] += (wb @ Rd)[:, 0]
+                else:  # R constant: its normalizing term is common to every particle
+                    Rd = np.diag(obs.R(X[0]))[rows]
+                    loglik[m] = -0.5 * ((nu_i * nu_i) @ (1.0 / Rd)
+                                        + np.sum(np.log(2.0 * np.pi * Rd)))
+                    Sb[:, np.arange(d), np.arange(d)] += Rd
+                nu[b.start + m], S[b.start + m] = nb, 0.5 * (Sb + np.swapaxes(Sb, -1, -2))
+            status[b], nis[b], threshold[b] = judge_innovations(
+                nu[b], S[b], np.ones(k, dtype=bool), has[b], self.gate_probability)
+            a = np.flatnonzero(status[b] == APPLIED)
+            if a.size:
+                lw = self.log_weights[b][a] + loglik[a]
+                top = np.max(lw, axis=1, keepdims=True)
+                lw = lw - (top + np.log(np.sum(np.exp(lw - top), axis=1, keepdims=True)))
+                self.log_weights[b.start + a] = lw
+                wa = np.exp(lw)
+                ess[b.start + a] = 1.0 / np.sum(wa * wa, axis=1)
+                low = ess[b.start + a] < 0.5 * M
+                rs = a[low]
+                if rs.size:
+                    u = np.array([self._rngs[b.start + r].random() for r in rs])
+                    idx = systematic_resample(wa[low], u, first=ranked)
+                    ranked += rs.size
+                    flat = self.particles[b].reshape(k * M, n)
+                    self.particles[b.start + rs] = np.take(flat, (rs[:, None] * M + idx), axis=0)
+                    self.log_weights[b.start + rs] = -np.log(M)
+                    resampled[b.start + rs] = True
+                self._moments(b)
         self.ess.append(ess)
         self.resampled.append(resampled)
-        self._moments()
         return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S,
                             np.where(status == APPLIED, 1, 0), self.x_prior,
                             self.gate_probability, obs, ambiguous=np.zeros(N, dtype=bool))
