@@ -329,9 +329,28 @@ def _slot_sum(A: np.ndarray) -> np.ndarray:
 
 
 def _joseph(P: np.ndarray, K: np.ndarray, H: np.ndarray, Rd: np.ndarray) -> np.ndarray:
-    """``(I - K H) P (I - K H)^T + K diag(Rd) K^T``, symmetrized (the EKF's Joseph form)."""
-    I_KH = np.eye(P.shape[-1]) - K @ H
-    return _sym(I_KH @ P @ _transpose(I_KH) + (K * Rd[:, None, :]) @ _transpose(K))
+    """``(I - K H) P (I - K H)^T + K diag(Rd) K^T``, symmetrized (the EKF's Joseph form).
+
+    ``P`` (k, n, n), ``K`` (k, n, d), ``H`` (k, d, n), ``Rd`` (k, d); for ``n = 2`` entry by
+    entry (the products of ``@`` on 2 x 2 blocks, without its per-matrix overhead).
+    """
+    if P.shape[-1] != 2:
+        I_KH = np.eye(P.shape[-1]) - K @ H
+        return _sym(I_KH @ P @ _transpose(I_KH) + (K * Rd[:, None, :]) @ _transpose(K))
+    d = K.shape[-1]
+    KH = [[sum(K[:, i, q] * H[:, q, j] for q in range(d)) for j in range(2)] for i in range(2)]
+    a00, a01, a10, a11 = 1.0 - KH[0][0], -KH[0][1], -KH[1][0], 1.0 - KH[1][1]
+    p00, p01, p10, p11 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1]
+    b00, b01 = a00 * p00 + a01 * p10, a00 * p01 + a01 * p11  # (I - K H) P
+    b10, b11 = a10 * p00 + a11 * p10, a10 * p01 + a11 * p11
+    KR = [[K[:, i, q] * Rd[:, q] for q in range(d)] for i in range(2)]
+    krk = [[sum(KR[i][q] * K[:, j, q] for q in range(d)) for j in range(2)] for i in range(2)]
+    out = np.empty_like(P)
+    out[:, 0, 0] = b00 * a00 + b01 * a01 + krk[0][0]
+    out[:, 1, 1] = b10 * a10 + b11 * a11 + krk[1][1]
+    out[:, 0, 1] = out[:, 1, 0] = 0.5 * ((b00 * a10 + b01 * a11 + krk[0][1])
+                                         + (b10 * a00 + b11 * a01 + krk[1][0]))
+    return out
 
 
 def _merge_pair(wi, mi, Pi, wj, mj, Pj):
