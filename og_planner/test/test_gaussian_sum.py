@@ -333,3 +333,44 @@ def test_particle_filter_chunks_give_the_whole_batch_bit_for_bit(monkeypatch):
     np.testing.assert_array_equal(a.particles, b.particles)
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.P, b.P)
+
+
+def test_particle_cloud_ambiguity_closed_forms():
+    from og_planner.core.estimation.particle import cloud_ambiguous
+
+    rng = np.random.default_rng(7)
+    M = 20000
+
+    def moments(X, w):
+        x = w @ X
+        D = X - x
+        return x[None], ((D * w[:, None]).T @ D)[None]
+
+    # one Gaussian (elongated, correlated): its halves are 1.87 apart, not two modes
+    X = rng.multivariate_normal([1.0, -2.0], [[4.0, 1.5], [1.5, 1.0]], size=M)
+    w = np.full(M, 1.0 / M)
+    assert not cloud_ambiguous(X[None], w[None], *moments(X, w))[0]
+    # two Gaussians 6 sigma apart: two modes when the lighter weighs >= 0.05
+    for light, expect in ((0.3, True), (0.06, True), (0.03, False)):
+        k = int(light * M)
+        X = np.vstack([rng.normal([0.0, 3.0], 0.5, size=(k, 2)),
+                       rng.normal([0.0, -3.0], 0.5, size=(M - k, 2))])
+        assert cloud_ambiguous(X[None], w[None], *moments(X, w))[0] == expect
+
+
+def test_particle_filter_keeps_both_mirror_modes_and_calls_them_ambiguous():
+    motion, obs, Q = _mirror_problem()
+    pf = ParticleBatch(motion, obs, [0.0, 0.0], np.diag([0.02, 0.3]), Q,
+                       filter=check_filter("pf", particles=4000), seeds=[3])
+    z = obs.values(np.array([[0.1, 0.6]]))
+    for _ in range(3):
+        pf.predict(np.zeros((1, 2)))
+        out = pf.update(z)
+    w, X = pf.weights[0], pf.particles[0]
+    up = w[X[:, 1] > 0].sum()
+    assert 0.35 < up < 0.65 and out.ambiguous[0]
+    # a unimodal belief: the prior away from the landmark line
+    one = ParticleBatch(motion, obs, [0.1, 0.6], np.diag([0.01, 0.01]), Q,
+                        filter=check_filter("pf", particles=4000), seeds=[3])
+    one.predict(np.zeros((1, 2)))
+    assert not one.update(z).ambiguous[0]

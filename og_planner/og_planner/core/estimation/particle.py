@@ -39,14 +39,19 @@ from og_planner.core.estimation.ekf import (
     judge_innovations,
 )
 from og_planner.core.estimation.filters import check_filter
+from og_planner.core.estimation.gaussian_sum import AMBIGUITY_WEIGHT, MODE_DISTANCE
+from og_planner.core.models.checks import positive_definite
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.motion_model import MotionModel
 from og_planner.core.models.observation_model import ObservationModel
 
-__all__ = ["PARTICLE_STREAM", "ParticleBatch", "systematic_resample"]
+__all__ = ["CLUSTER_ITERATIONS", "PARTICLE_STREAM", "ParticleBatch", "cloud_ambiguous",
+           "systematic_resample"]
 
 #: Second word of each run's particle stream's seed (``default_rng([seed, PARTICLE_STREAM])``).
 PARTICLE_STREAM = 0x5046
+#: Two-means iterations of :func:`cloud_ambiguous` along the cloud's principal axis.
+CLUSTER_ITERATIONS = 4
 #: Particles processed together: a chunk of runs goes through a whole step (draws, ``f``, ``h``,
 #: weights, resampling, moments) while its arrays stay in the cache.
 _BLOCK = 1 << 15
@@ -91,6 +96,76 @@ def systematic_resample(weights: np.ndarray, u: np.ndarray, first: int = 0) -> n
     offset = 2.0 * (int(first) + np.arange(N))[:, None]  # runs side by side, one sorted array
     idx = np.searchsorted((cum + offset).ravel(), (pos + offset).ravel(), side="right")
     return np.minimum(idx.reshape(N, M) - M * np.arange(N)[:, None], M - 1)
+
+
+def cloud_ambiguous(particles: np.ndarray, weights: np.ndarray, mean: np.ndarray,
+                    covariance: np.ndarray, distance: float = MODE_DISTANCE,
+                    weight: float = AMBIGUITY_WEIGHT) -> np.ndarray:
+    """Return per run whether its particles form two modes, the lighter weighing ``>= weight``.
+
+    The meaning of :func:`~og_planner.core.estimation.gaussian_sum.ambiguous_modes` for a
+    particle cloud. Each run's cloud is split in two along its principal axis ``v`` (the
+    eigenvector of the largest eigenvalue of ``covariance``): a weighted two-means of the
+    projections ``s_i = v^T (x_i - mean)``, started at the threshold 0 (the mean) and
+    iterated :data:`CLUSTER_ITERATIONS` times (threshold: the midpoint of the two sides'
+    weighted means). The run is ambiguous when the two clusters' weighted means ``m_1, m_2``
+    lie more than ``distance`` apart, ``(m_1 - m_2)^T (P_1 + P_2)^{-1} (m_1 - m_2) >
+    distance^2`` with ``P_1, P_2`` the clusters' weighted covariances (as two Gaussian-sum
+    components are two modes), and the lighter weighs ``>= weight``. A Gaussian cloud is
+    not: its halves are ``1.87`` apart in that distance.
+
+    Parameters
+    ----------
+    particles : ndarray, shape (N, M, n)
+    weights : ndarray, shape (N, M)
+        Normalized.
+    mean, covariance : ndarray, shape (N, n), (N, n, n)
+        The particles' weighted moments.
+    distance, weight : float, optional
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    X, w = np.asarray(particles, dtype=float), np.asarray(weights, dtype=float)
+    N, M, n = X.shape
+    out = np.zeros(N, dtype=bool)
+    if N == 0 or M < 2:
+        return out
+    v = np.linalg.eigh(covariance)[1][:, :, -1]
+    D = X - mean[:, None, :]
+    proj = (D @ v[:, :, None])[..., 0]  # (N, M)
+    ws = w * proj
+    t = np.zeros(N)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for _ in range(CLUSTER_ITERATIONS):
+            left = proj <= t[:, None]
+            w1 = np.sum(w * left, axis=1)
+            s1 = np.sum(ws * left, axis=1)
+            m1, m2 = s1 / w1, (np.sum(ws, axis=1) - s1) / (1.0 - w1)
+            t = np.where((w1 > 0) & (w1 < 1), 0.5 * (m1 + m2), t)
+        left = proj <= t[:, None]
+        W1 = np.sum(w * left, axis=1)
+        W2 = np.sum(w * ~left, axis=1)
+        ok = np.minimum(W1, W2) >= float(weight)
+        if not ok.any():
+            return out
+        i = np.flatnonzero(ok)
+        stats = []
+        for mask, Wc in ((left[i], W1[i]), (~left[i], W2[i])):
+            wc = np.where(mask, w[i], 0.0) / Wc[:, None]
+            mc = (wc[:, None, :] @ X[i])[:, 0]
+            Dc = X[i] - mc[:, None, :]
+            stats.append((mc, np.swapaxes(Dc * wc[..., None], 1, 2) @ Dc))
+        dm = stats[0][0] - stats[1][0]
+        Ps = stats[0][1] + stats[1][1]
+        Ps = 0.5 * (Ps + np.swapaxes(Ps, -1, -2))
+    pd = positive_definite(Ps)
+    if pd.any():
+        j = np.flatnonzero(pd)
+        d2 = np.sum(dm[j] * np.linalg.solve(Ps[j], dm[j][..., None])[..., 0], axis=1)
+        out[i[j]] = d2 > float(distance) ** 2
+    return out
 
 
 class ParticleBatch(MomentBelief):
@@ -219,6 +294,7 @@ class ParticleBatch(MomentBelief):
         nis, threshold = np.empty(N), np.empty(N)
         ess = np.full(N, np.nan)
         resampled = np.zeros(N, dtype=bool)
+        ambiguous = np.zeros(N, dtype=bool)
         ranked = 0  # resampled runs so far (their place in systematic_resample's offsets)
         for b in _chunks(N, M):
             k = b.stop - b.start
@@ -263,8 +339,10 @@ class ParticleBatch(MomentBelief):
                     self.log_weights[b.start + rs] = -np.log(M)
                     resampled[b.start + rs] = True
                 self._moments(b)
+            ambiguous[b] = cloud_ambiguous(self.particles[b], np.exp(self.log_weights[b]),
+                                           self.x[b], self.P[b])
         self.ess.append(ess)
         self.resampled.append(resampled)
         return BatchOutcome(status, nis, np.where(has, d, 0), threshold, nu, S,
                             np.where(status == APPLIED, 1, 0), self.x_prior,
-                            self.gate_probability, obs, ambiguous=np.zeros(N, dtype=bool))
+                            self.gate_probability, obs, ambiguous=ambiguous)
