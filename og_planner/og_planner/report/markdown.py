@@ -211,7 +211,8 @@ def ambiguity_lines(rows: Sequence[Mapping[str, Any]]) -> List[str]:
 
     ``rows``: :func:`~og_planner.report.summary.promise_rows` (``ambiguous_steps``,
     ``ambiguous_runs``); a step is ambiguous when a second mode of the belief carried weight
-    (:func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`: the multi-modal filters).
+    (:func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`,
+    :func:`og_planner.core.estimation.particle.cloud_ambiguous`: the multi-modal filters).
     """
     hit = [r for r in rows if r.get('ambiguous_steps')]
     if not hit:

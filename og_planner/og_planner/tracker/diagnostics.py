@@ -27,7 +27,8 @@ The value ``filter`` names the filter of the current or last execution (``ekf``,
 ``slr``, ``gsf`` or ``pf``; empty before the first). ``components`` (1 for one Gaussian; the
 particles of ``pf``), ``component weights`` (the Gaussian sum's, heaviest first, 4
 significant digits; empty otherwise), ``ambiguous`` (the last update left a second mode with
-weight: :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`) and ``ambiguous
+weight: :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`, for ``pf``
+:func:`og_planner.core.estimation.particle.cloud_ambiguous`) and ``ambiguous
 steps`` describe the belief after the last update.
 
 Not thread-safe by itself: the node holds its lock around every call. No rclpy import.

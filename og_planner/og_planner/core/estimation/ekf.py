@@ -190,8 +190,9 @@ class UpdateOutcome:
         Gauss-Newton iterations of the update (1 for the EKF, 0 when not applied).
     ambiguous : bool
         A second mode of the belief carries weight after the step (the Gaussian-sum filter,
-        :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`; always False for
-        one Gaussian).
+        :func:`og_planner.core.estimation.gaussian_sum.ambiguous_modes`; the particle filter,
+        :func:`og_planner.core.estimation.particle.cloud_ambiguous`; always False for one
+        Gaussian).
     """
 
     applied: bool
