@@ -20,9 +20,10 @@ float64[] covariance
 # A second mode of the belief carries weight: the filter's own flag after the update that
 # brought the belief to `step` (og_planner.core.estimation.gaussian_sum.ambiguous_modes:
 # components within Mahalanobis distance 3 form one mode; ambiguous when the second-heaviest
-# mode weighs >= 0.05). Always false for the unimodal filters (ekf, iekf, slr), for the
-# particle filter (pf: not computed), for the prior (step 0) and for beliefs that are not a
-# filter's (planned beliefs, ground_truth_state).
+# mode weighs >= 0.05; the particle filter (pf): og_planner.core.estimation.particle.
+# cloud_ambiguous, the same meaning for its cloud). Always false for the unimodal filters
+# (ekf, iekf, slr), for the prior (step 0) and for beliefs that are not a filter's (planned
+# beliefs, ground_truth_state).
 bool ambiguous
 
 # The mixture's components, heaviest first (weights sum to 1; their moments are mean and
