@@ -111,6 +111,21 @@ def test_time_limit_stops_a_plan_and_it_is_executed():
     assert executed['status'] == 'ok' and executed['summary']['sum_mse_trace'] > 0
 
 
+def test_mirror_aware_is_swept_with_its_promise_filter():
+    """mirror_aware (issue 22) is a planner of og-bench: planned, executed also with the SLR."""
+    from og_planner.sweep.tasks import PLANNERS, run_mc_task, run_plan_task
+
+    assert PLANNERS['mirror_aware'] == ('mirror_aware', '')
+    plan, *mcs = sweep_tasks(['beacon_line_two'], ['mirror_aware'], ['ekf'], runs=2)
+    assert [t.filter for t in mcs] == ['ekf', 'slr']  # + the filter of its promise
+    line = run_plan_task(plan)
+    assert (line['status'], line['objective'], line['plan_filter']) == \
+        ('ok', 'mirror_aware', 'slr')
+    executed = run_mc_task(mcs[1], line)
+    assert executed['status'] == 'ok' and executed['filter'] == 'slr'
+    assert executed['verdict']['ratio'] > 0
+
+
 def test_dearest_tasks_first():
     from og_planner.sweep.runner import mc_priority, plan_priority
 

@@ -52,9 +52,13 @@ __all__ = ['PLANNERS', 'PLAN_FILTERS', 'FILTERS', 'GENERATED_PREFIX', 'PLAN_MAX_
            'sweep_tasks']
 
 #: The planners of a sweep: name -> (objective, Gramian measure); ``initial`` is evaluated.
+#: ``mirror_aware`` (issue 22, :mod:`og_planner.core.planning.mirror`) is ``lin_aware`` plus
+#: the mirror term where range beacons on a line leave a mirror hypothesis, and equals
+#: ``lin_aware`` elsewhere.
 PLANNERS: Dict[str, Tuple[str, str]] = {
     'initial': ('initial', ''), 'og': ('og', 'condition_number'),
     'sfim': ('sfim', 'condition_number'), 'tlqg': ('tlqg', ''), 'lin_aware': ('lin_aware', ''),
+    'mirror_aware': ('mirror_aware', ''),
 }
 
 #: Solver iterations of a plan (the default of ``og-report-all``'s plans).
@@ -67,8 +71,9 @@ PLAN_TIME_LIMIT = 30.0
 FILTERS: Tuple[str, ...] = ('ekf', 'iekf')
 
 #: Filters a planner's plans are executed with besides ``--filters``: the filter its promise
-#: assumes when that is not the EKF (``PlanResult.filter``: the SLR filter for lin_aware).
-PLAN_FILTERS: Dict[str, Tuple[str, ...]] = {'lin_aware': ('slr',)}
+#: assumes when that is not the EKF (``PlanResult.filter``: the SLR filter for lin_aware and
+#: mirror_aware, whose promise is lin_aware's covariances).
+PLAN_FILTERS: Dict[str, Tuple[str, ...]] = {'lin_aware': ('slr',), 'mirror_aware': ('slr',)}
 
 #: Replanning modes: ``none`` (follow the plan) and the report's policies
 #: (:data:`og_planner.report.records.REPLAN_POLICIES`).
@@ -355,7 +360,8 @@ def run_plan_task(task: SweepTask) -> Dict[str, Any]:
         except ProblemError as exc:  # an objective the core has not for this problem
             return clean({**base, 'status': 'refused', 'message': str(exc),
                           'measure': PLANNERS[task.planner][1], 'plan_status': 'refused',
-                          'plan_filter': 'slr' if objective == 'lin_aware' else 'ekf',
+                          'plan_filter': ('slr' if objective in ('lin_aware', 'mirror_aware')
+                                          else 'ekf'),
                           'elapsed': time.perf_counter() - t0})
         covs = res.planned_P
         finite = covs is not None and bool(np.all(np.isfinite(covs)))
