@@ -34,7 +34,8 @@ from og_planner.report.figures import (
 from og_planner.report.records import PlanRecord, ReportError, RunRecord
 from og_planner.report.cli import main, main_all
 from og_planner.report.run_info import make_run_info, parse_run_info
-from og_planner.report.experiments import offline_record
+from og_planner.report.experiments import README_TABLE, offline_record
+from og_planner.report.markdown import best_execution_text, readme_table
 from og_planner.report.summary import summarize
 from og_planner.report.writer import write_report
 from og_planner.report.bag_matching import execution_filter, plan_filter
@@ -656,9 +657,21 @@ def test_og_report_all_on_one_scenario(tmp_path, capsys):
     assert s['seed_blocks'] == 1 and len(s['promise']) == 9
     assert all(r['seed_blocks']['block_seeds'] == [0, 10] for r in s['promise'])
     assert all(r['seed_blocks'] is None for r in s['replanning'] if r['mode'] != 'off')
+    # Every plan × filter (EKF, IEKF, lin_aware also SLR) × replanning mode (off, deviation).
+    assert len(s['replanning']) == 2 * len(s['promise'])
     top_summary = json.loads((top.parent / 'summary.json').read_text())
     assert top_summary['seed_blocks'] == 1
     assert set(top_summary['scenarios']) == {'paper_range_squared'}
+    scenario = top_summary['scenarios']['paper_range_squared']
+    assert scenario['replanning'] == s['replanning'] and scenario['promise'] == s['promise']
+    low = scenario['lowest_executed']
+    assert low == s['lowest_executed'] and low['mode'] in ('off', 'deviation')
+    assert f'| paper_range_squared | {best_execution_text(low)} |' in text
+    # The README's compact table, made from the top-level summary.json.
+    readme = (top.parent / README_TABLE).read_text()
+    assert readme == '\n'.join(readme_table(top_summary['scenarios'])) + '\n'
+    assert readme.count('| paper_range_squared |') == len(s['plans'])
+    assert '### Each plan × filter without and with replanning' in text
     # Every Gramian measure, for the OG and the SFIM; SFIM = OG / σ plans the same path.
     sweep = {(r['objective'], r['measure']): r for r in
              top_summary['measure_sweep']['paper_range_squared']}
@@ -787,7 +800,8 @@ def test_promise_verdicts_in_summary_and_report(lin_written):
     best = cmp.best
     assert (s['best_execution']['label'], s['best_execution']['filter']) == \
         (best.label, best.filter)
-    assert (f'Lowest executed Σ tr MSE: {s["best_execution"]["title"]} executed with the '
+    assert (f'Lowest executed Σ tr MSE without replanning: {s["best_execution"]["title"]} '
+            f'executed with the '
             f'{s["best_execution"]["filter_title"]}: MC Σ tr MSE '
             f'{fmt(best.executed_sum_mse)}') in text
     lin = next(p for p in s['plans'] if p['label'] == 'lin_aware')

@@ -1,12 +1,13 @@
 """The offline experiments (planning core only, no ROS graph) behind ``og-report-all``.
 
-:func:`offline_record` plans initial / OG / T-LQG / lin_aware of a scenario with
-:mod:`og_planner.core.planning.optimizer`, replays one execution per plan (the seed of ``og-demo``)
-and runs the Monte Carlo of every plan with the EKF, the IEKF and the plan's own filter;
-:func:`report_all` does so for every paper scenario and writes
-``ROOT/<timestamp>/<scenario>/`` reports plus the overview :func:`write_overview`
-(``ROOT/<timestamp>/report.md`` with the claim verdicts, the best executed plan and filter
-of each scenario and :func:`measure_sweep`: the planned ``Σ tr P⁺`` of every Gramian
+:func:`offline_record` plans initial / OG / T-LQG / lin_aware (/ mirror_aware) of a scenario
+with :mod:`og_planner.core.planning.optimizer`, replays one execution per plan (the seed of
+``og-demo``) and runs the Monte Carlo of every plan with every filter (the EKF, the IEKF, ...
+and the plan's own), without and with replanning; :func:`report_all` does so for every paper
+scenario and writes ``ROOT/<timestamp>/<scenario>/`` reports plus the overview
+:func:`write_overview` (``ROOT/<timestamp>/report.md`` with the claim verdicts, the lowest
+executed plan × filter × replanning mode of each scenario, the compact table
+:data:`README_TABLE` and :func:`measure_sweep`: the planned ``Σ tr P⁺`` of every Gramian
 measure).
 """
 from __future__ import annotations
@@ -25,10 +26,11 @@ from og_planner.core.evaluation.seed_blocks import DEFAULT_SEED_BLOCKS
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.models.problem import PlanningProblem
 from og_planner.report.claims import CLOSE_THRESHOLD
-from og_planner.report.markdown import sweep_markdown, top_level_markdown
+from og_planner.report.markdown import readme_table, sweep_markdown, top_level_markdown
 from og_planner.report.records import (
     CONDITIONAL_PLANS,
     EXECUTION_FILTERS,
+    FILTER_TITLES,
     PLAN_ORDER,
     PlanRecord,
     RunRecord,
@@ -39,11 +41,15 @@ from og_planner.report.records import (
 from og_planner.report.summary import SUMMARY_FORMAT, SUMMARY_VERSION, clean
 from og_planner.report.writer import timestamp_dir, write_report
 
-__all__ = ['DEFAULT_REPLAN_MODES', 'measure_sweep', 'offline_intro', 'offline_record',
-           'plan_record', 'refused_plan', 'report_all', 'write_overview']
+__all__ = ['DEFAULT_REPLAN_MODES', 'README_TABLE', 'measure_sweep', 'offline_intro',
+           'offline_record', 'plan_record', 'refused_plan', 'report_all', 'write_overview']
 
 #: The replanning modes of the offline reports (each plan also executed with them).
 DEFAULT_REPLAN_MODES: Tuple[str, ...] = ('deviation',)
+
+#: The compact table of every plan × filter without and with replanning, for the README
+#: (:func:`~og_planner.report.markdown.readme_table`), next to the top-level ``report.md``.
+README_TABLE = 'readme_table.md'
 
 def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    execution_seed: Optional[int] = 0, progress: bool = False,
@@ -78,8 +84,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     max_iterations : int, optional
         Solver iteration limit.
     replan_modes : sequence of str, optional
-        Every plan is also executed (same runs and seeds, the plan's own filter) replanning
-        in these modes (keys of :data:`~og_planner.report.records.REPLAN_POLICIES`; default
+        Every plan is also executed (same runs and seeds, with each filter of ``filters``
+        and its own) replanning in these modes (keys of
+        :data:`~og_planner.report.records.REPLAN_POLICIES`; default
         :data:`DEFAULT_REPLAN_MODES`); ``()``: no replanning.
     seed_blocks : int, optional
         Each Monte Carlo without replanning is checked against this many further
@@ -182,21 +189,31 @@ def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: 
 
 
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int],
-                  seed_blocks: int = 0) -> str:
-    """How :func:`report_all` made its numbers (the top-level report's first paragraph)."""
+                  seed_blocks: int = 0, filters: Sequence[str] = EXECUTION_FILTERS,
+                  replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> str:
+    """How :func:`report_all` made its numbers (the top-level report's first paragraph).
+
+    ``filters`` and ``replan_modes`` as given to :func:`offline_record`.
+    """
     blocks = (f' Every interval without replanning is checked against {seed_blocks} further '
               f'independent blocks of {runs} runs (seeds {seed} + {runs} b, b = 1..'
               f'{seed_blocks}); ⚠ heavy-tailed marks one that is not honest.'
               if seed_blocks else '')
+    names = ', '.join(FILTER_TITLES.get(f, f) for f in dict.fromkeys(filters))
+    replanning = (f', each without replanning and replanning ({", ".join(replan_modes)})'
+                  if replan_modes else ' (no replanning)')
     return (f'Offline with the planning core only (no ROS graph): for each scenario the '
-            f'initial path (evaluated), the OG plan (condition number), the T-LQG plan and '
+            f'initial path (evaluated), the OG plan (condition number), the T-LQG plan, '
             f'the linearization-aware plan (lin_aware, whose promise assumes the SLR '
-            f'filter; og_planner.core.planning.optimizer), one replayed execution per plan (reset '
+            f'filter) and, where range beacons on a line leave a mirror hypothesis, the '
+            f'mirror-aware plan (its promise lin_aware\'s; og_planner.core.planning.optimizer), '
+            f'one replayed execution per plan (reset '
             f'seed {execution_seed}, what `og-demo --seed {execution_seed}` executes, with '
             f'the filter the plan assumes), and {runs} Monte-Carlo closed-loop runs per '
-            f'plan and filter (seed {seed}: run i is reset with {seed} + i) with the '
-            f'tracker\'s LQG feedback and the EKF, the iterated EKF (IEKF) and, for '
-            f'lin_aware, the SLR filter.' + blocks)
+            f'plan, filter and replanning mode (seed {seed}: run i is reset with {seed} + i, '
+            f'common random numbers) with the tracker\'s LQG feedback and each filter of '
+            f'{names} (each plan also with the filter its promise assumes){replanning}.'
+            + blocks)
 
 
 def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
@@ -225,10 +242,15 @@ def measure_sweep(problem: PlanningProblem) -> List[Dict[str, Any]]:
 
 def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
                    seed: int, execution_seed: Optional[int], intro: str) -> Path:
-    """Write ``root/report.md`` (claim verdicts of every scenario) and ``root/summary.json``.
+    """Write ``root/report.md`` (claim verdicts of every scenario), ``root/summary.json``.
 
-    Per scenario ``summary.json`` holds its claims, table and timing, and for a problem with
-    obstacles its ``collisions`` (:func:`~og_planner.report.summary.collision_rows`).
+    Per scenario ``summary.json`` holds its claims, table, timing, ``promise`` (every plan ×
+    filter without replanning), ``replanning`` (every plan × filter × replanning mode),
+    ``best_execution`` and ``lowest_executed`` (:mod:`og_planner.report.summary`), and for a
+    problem with obstacles its ``collisions``
+    (:func:`~og_planner.report.summary.collision_rows`). ``root/readme_table.md``
+    (:data:`README_TABLE`) is made from that ``summary.json`` data
+    (:func:`~og_planner.report.markdown.readme_table`).
 
     ``results`` holds ``(scenario, summary)`` pairs, each summary as written by
     :func:`write_report` into ``root/<scenario>/``; ``intro`` says how the runs were made.
@@ -245,12 +267,18 @@ def write_overview(root: Path, results: Sequence[Tuple[str, Dict[str, Any]]], ru
            'close_threshold': CLOSE_THRESHOLD,
            'seed_blocks': max((int(s.get('seed_blocks') or 0) for _, s in results), default=0),
            'scenarios': {name: {'claims': s['claims'], 'table': s['table'],
-                                'timing': s['timing'],
+                                'timing': s['timing'], 'promise': s.get('promise') or [],
+                                'replanning': s.get('replanning') or [],
+                                'best_execution': s.get('best_execution'),
+                                'lowest_executed': s.get('lowest_executed'),
                                 **({'collisions': s['collisions']} if s.get('collisions')
                                    else {})} for name, s in results},
            'measure_sweep': dict(sweeps)}
-    (root / 'summary.json').write_text(json.dumps(clean(top), indent=1, allow_nan=False) + '\n',
+    top = clean(top)
+    (root / 'summary.json').write_text(json.dumps(top, indent=1, allow_nan=False) + '\n',
                                        encoding='utf-8')
+    (root / README_TABLE).write_text('\n'.join(readme_table(top['scenarios'])) + '\n',
+                                     encoding='utf-8')
     return root / 'report.md'
 
 
@@ -281,8 +309,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     Returns
     -------
     Path
-        The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``, one folder per
-        scenario).
+        The ``out_root/<timestamp>`` folder (``report.md``, ``summary.json``,
+        :data:`README_TABLE`, one folder per scenario).
     """
     from og_planner.core.models.scenarios import PAPER_SCENARIOS
 
@@ -298,5 +326,6 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))
     write_overview(root, results, runs, seed, execution_seed,
-                   offline_intro(runs, seed, execution_seed, seed_blocks))
+                   offline_intro(runs, seed, execution_seed, seed_blocks, filters,
+                                 replan_modes))
     return root

@@ -76,7 +76,8 @@ COLLISION_FIGURE = {'collisions': 'collisions.png'}
 REPLAN_MARKERS = {'off': 'o', 'deviation': '^', 'every step': 's', 'deviation-always': 'v'}
 
 #: Marker and display name of the executions of each filter model.
-FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR')}
+FILTER_MARKERS = {'ekf': ('o', 'EKF'), 'iekf': ('s', 'IEKF'), 'slr': ('^', 'SLR'),
+                  'gsf': ('D', 'GSF'), 'pf': ('P', 'PF')}
 
 
 def trace_unit(summary: Mapping[str, Any]) -> str:
@@ -558,50 +559,66 @@ def plot_nees(summary: Mapping[str, Any]):
 
 
 def plot_replanning(summary: Mapping[str, Any]):
-    """Draw the executed ``Σ tr MSE`` of every plan without and with replanning.
+    """Draw the executed ``Σ tr MSE`` of every plan and filter without and with replanning.
 
-    One group per plan (x), one marker per replanning mode (:data:`REPLAN_MARKERS`), with
-    the bootstrap interval as error bar and the success fraction written next to each
+    Small multiples: one panel per filter (two or three per row, a shared y axis), in each
+    one group per plan (x) and one marker per replanning mode (:data:`REPLAN_MARKERS`),
+    with the bootstrap interval as error bar and the success fraction written next to each
     point; log y when the values spread widely. Data: ``summary['replanning']``
     (:func:`og_planner.report.summary.replanning_rows`).
 
     Returns
     -------
     matplotlib.figure.Figure
-        The point of each plan and mode has ``gid = 'replan:<label>:<mode>'``.
+        The point of each plan, filter and mode has ``gid =
+        'replan:<label>:<filter>:<mode>'``.
     """
     rows = summary.get('replanning') or []
-    labels, modes, fig, ax, width = _grouped_axes(rows, 'mode')
+    labels = list(dict.fromkeys(r['label'] for r in rows))
+    modes = list(dict.fromkeys(r['mode'] for r in rows))
+    filters = list(dict.fromkeys(r['filter'] for r in rows)) or ['ekf']
+    ncols = 2 if len(filters) == 4 else min(3, len(filters))
+    nrows = -(-len(filters) // ncols)
+    fig = _figure(max(6.0, ncols * (0.9 * len(labels) + 1.4)), 1.4 + 3.0 * nrows)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, sharey=True, squeeze=False)).ravel()
+    width = 0.8 / max(1, len(modes))
     values = []
-    for j, mode in enumerate(modes):
-        marker = REPLAN_MARKERS.get(mode, 'd')
-        for r in (r for r in rows if r['mode'] == mode):
-            i = labels.index(r['label'])
-            x = i + (j - (len(modes) - 1) / 2) * width
-            v = r['executed_sum_mse']
-            lo, hi = r['executed_interval'] or (v, v)
-            bars = ax.errorbar([x], [v], yerr=[[v - lo], [hi - v]], marker=marker,
-                               color=_color(r['label'], i), markeredgecolor='black',
-                               markersize=7, capsize=3, linestyle='none')
-            bars.lines[0].set_gid(f'replan:{r["label"]}:{mode}')
-            if r.get('success_fraction') is not None:
-                ax.annotate(f'{100 * r["success_fraction"]:.0f}%', (x, v), fontsize=7,
-                            xytext=(4, 4), textcoords='offset points')
-            values += [lo, hi]
-        ax.plot([], [], marker=marker, color='0.35', markeredgecolor='black',
-                linestyle='none', label=f'replanning {mode}')
-    ax.set_xticks(range(len(labels)),
-                  [next(r['title'] for r in rows if r['label'] == lab) for lab in labels],
-                  fontsize=8)
+    ticks = [next(r['title'] for r in rows if r['label'] == lab) for lab in labels]
+    for ax, flt in zip(axes, filters):
+        for j, mode in enumerate(modes):
+            marker = REPLAN_MARKERS.get(mode, 'd')
+            for r in (r for r in rows if r['mode'] == mode and r['filter'] == flt):
+                i = labels.index(r['label'])
+                x = i + (j - (len(modes) - 1) / 2) * width
+                v = r['executed_sum_mse']
+                lo, hi = r['executed_interval'] or (v, v)
+                bars = ax.errorbar([x], [v], yerr=[[v - lo], [hi - v]], marker=marker,
+                                   color=_color(r['label'], i), markeredgecolor='black',
+                                   markersize=6, capsize=3, linestyle='none')
+                bars.lines[0].set_gid(f'replan:{r["label"]}:{flt}:{mode}')
+                if r.get('success_fraction') is not None:
+                    ax.annotate(f'{100 * r["success_fraction"]:.0f}%', (x, v), fontsize=6,
+                                xytext=(3, 3), textcoords='offset points')
+                values += [lo, hi]
+            ax.plot([], [], marker=marker, color='0.35', markeredgecolor='black',
+                    linestyle='none', label=f'replanning {mode}')
+        ax.set_xticks(range(len(labels)), ticks, fontsize=7, rotation=20, ha='right')
+        ax.set_title(f'executed with the {_filter_name(flt)}', fontsize=9)
+        ax.grid(True, alpha=0.3, which='both', axis='y')
+    for ax in axes[len(filters):]:
+        ax.set_visible(False)
     pos = [v for v in values if v is not None and v > 0]
     if pos and max(pos) / min(pos) > LOG_SCALE_RATIO:
-        ax.set_yscale('log')
-        _plain_log_ticks(ax)
-    ax.set_ylabel(r'MC $\Sigma_t\,\mathrm{tr}\,\mathrm{MSE}_t$ [m²] (success % beside)')
-    ax.set_title(f'{summary.get("scenario") or "problem"}: executed with and without '
-                 f'replanning (N = {rows[0]["runs"] if rows else 0} runs)', fontsize=10)
-    ax.grid(True, alpha=0.3, which='both', axis='y')
-    _figure_legend(fig, [ax], ncol=max(1, len(modes)))
+        axes[0].set_yscale('log')
+        for ax in axes[:len(filters)]:
+            _plain_log_ticks(ax)
+    for ax in axes[::ncols]:
+        ax.set_ylabel(r'MC $\Sigma_t\,\mathrm{tr}\,\mathrm{MSE}_t$ ' + trace_unit(summary)
+                      + ' (success % beside)', fontsize=8)
+    fig.suptitle(f'{summary.get("scenario") or "problem"}: executed with and without '
+                 f'replanning (N = {rows[0]["runs"] if rows else 0} runs per cell; planned '
+                 + SUM_TR_P_PLUS + ' is each plan\'s promise)', fontsize=10)
+    _figure_legend(fig, [axes[0]], ncol=max(1, len(modes)))
     return fig
 
 

@@ -28,7 +28,7 @@ from og_planner.report.records import FILTER_TITLES, PAPER_LABELS
 __all__ = ['ambiguity_lines', 'best_execution_text', 'collision_intro', 'collision_section',
            'collision_table', 'collision_target_text',
            'executions_markdown', 'heavy_tail_flag', 'no_claim_text', 'obstacles_text',
-           'promise_table',
+           'promise_table', 'readme_table',
            'render_markdown', 'replanning_section', 'seed_blocks_text', 'sweep_markdown',
            'top_level_markdown']
 
@@ -249,33 +249,54 @@ def _replan_counts(r: Mapping[str, Any]) -> str:
             f'{r["failed_replans"]}' + (f' ({kinds})' if kinds else ''))
 
 
+def _ambiguous_cell(r: Mapping[str, Any]) -> str:
+    """Return the ambiguous (run, step) pairs of a multi-modal filter's cell, else ``—``."""
+    if not r.get('multimodal'):
+        return '—'
+    return str(int(r.get('ambiguous_steps') or 0))
+
+
+def _ratio_cell(r: Mapping[str, Any]) -> str:
+    """Return ``ratio [95 %]: verdict`` of a replanning row (``—`` without a verdict)."""
+    if r.get('ratio') is None:
+        return '—'
+    verdict = r['verdict']
+    return (f'{fmt(r["ratio"], 3)}{_interval(r.get("ratio_interval"), 3)}: '
+            + (f'**{verdict}**' if r.get('kept') else verdict))
+
+
 def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
     """Return the section "Executed with and without replanning" (empty without rows).
 
-    ``rows``: :func:`og_planner.report.summary.replanning_rows`.
+    ``rows``: :func:`og_planner.report.summary.replanning_rows` (per plan × filter ×
+    mode); one table row each.
     """
     if not rows:
         return []
     r0 = rows[0]
     modes = list(dict.fromkeys(r['mode'] for r in rows))
+    filters = list(dict.fromkeys(r['filter_title'] for r in rows))
     lines = ['## Executed with and without replanning', '',
              f'Each plan executed {r0["runs"]} times (Monte-Carlo seed {r0["seed"]}, the same '
-             'seeds in every mode) with the filter its promise assumes: without replanning '
+             'seeds in every mode and with every filter: common random numbers) with each '
+             f'filter ({", ".join(filters)}): without replanning '
              "(*off*), and replanning from the current belief with the plan's objective "
              '(og_planner.core.execution.replanning; '
              + '; '.join(_MODE_TEXT.get(m, f'*{m}*') for m in modes if m != 'off')
-             + '). *Success*: the '
+             + '). *Ratio*: MC Σ tr MSE / the plan\'s planned Σ tr P⁺ (its promise, also '
+             'when it replans), with the promise verdict. *Success*: the '
              "execution's verdict (NIS windows consistent, the final estimate inside the "
              'goal ball at 99 % confidence of the last prediction; docs/REPLANNING.md). '
              '*Within 3 σ*: runs whose final error x_K − x̂_K lies within 3 σ of the final P. '
              '*Replans*: attempted / accepted (followed) / rejected (the new plan predicted '
              'no better than continuing the current one from the same belief) / failed (the '
-             'failures by kind in brackets).',
+             'failures by kind in brackets). *Ambiguous*: (run, step) pairs whose belief had '
+             'a second mode with ≥ 5 % of the weight (multi-modal filters only).',
              '',
-             '| plan | filter | replanning | MC Σ tr MSE [95 % band] | success | within 3 σ '
-             '| replans per run | replans: attempted / accepted / rejected / failed '
-             '| median replan [ms] |',
-             '|---|---|---|---|---|---|---|---|---|']
+             '| plan | filter | replanning | MC Σ tr MSE [95 % band] | ratio [95 %]: promise '
+             '| success | within 3 σ | replans per run | replans: attempted / accepted / '
+             'rejected / failed | ambiguous | median replan [ms] |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         band = r.get('executed_interval')
         lat = r.get('replan_latency_median')
@@ -283,20 +304,106 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
             f'| {r["title"]} | {r["filter_title"]} | {r["mode"]} | '
             f'{fmt(r["executed_sum_mse"])}'
             f'{" [" + fmt(band[0]) + ", " + fmt(band[1]) + "]" if band else ""}'
-            f'{heavy_tail_flag(r.get("seed_blocks"))} | '
+            f'{heavy_tail_flag(r.get("seed_blocks"))} | {_ratio_cell(r)} | '
             f'{_fraction(r["success_fraction"])} | {_fraction(r["within_sigma_fraction"])} | '
-            f'{r["replans_per_run"]:.2f} | {_replan_counts(r)} | '
+            f'{r["replans_per_run"]:.2f} | {_replan_counts(r)} | {_ambiguous_cell(r)} | '
             f'{"—" if lat is None else f"{1e3 * lat:.1f}"} |')
     return lines
 
 
+def _mode_text(mode: str) -> str:
+    """Say how a cell was executed: ``without replanning`` or ``replanning on <mode>``."""
+    return 'without replanning' if mode == 'off' else f'replanning on {mode}'
+
+
 def best_execution_text(best: Mapping[str, Any]) -> str:
-    """One sentence on the plan and filter with the lowest executed Σ tr MSE."""
-    return (f'{best["title"]} executed with the {best["filter_title"]}: MC Σ tr MSE '
+    """One sentence on the plan and filter with the lowest executed Σ tr MSE.
+
+    With a ``mode`` (:func:`~og_planner.report.summary.lowest_executed`) it says how the
+    cell was executed (without replanning or replanning on which mode).
+    """
+    mode = f', {_mode_text(best["mode"])}' if best.get('mode') else ''
+    return (f'{best["title"]} executed with the {best["filter_title"]}{mode}: MC Σ tr MSE '
             f'{fmt(best["executed_sum_mse"])}{_interval(best["executed_interval"])}, planned '
             f'Σ tr P⁺ {fmt(best["planned_sum_trace"])}, ratio {fmt(best["ratio"], 3)}'
             f'{_interval(best["ratio_interval"], 3)}: promise {best["verdict"]}'
             f'{heavy_tail_flag(best.get("seed_blocks"))}')
+
+
+def _promise_mark(r: Mapping[str, Any]) -> str:
+    """``✓✓`` promise kept surely, ``✓`` kept, ``''`` not kept (:func:`readme_table`)."""
+    return ' ✓✓' if r.get('kept_surely') else ' ✓' if r.get('kept') else ''
+
+
+def _best_cell(cells: Sequence[Mapping[str, Any]], with_mode: bool,
+               lowest: Any) -> str:
+    """Return ``FILTER Σ tr MSE (ratio) marks`` of the lowest of ``cells`` (``—``: none)."""
+    finite = [c for c in cells if c.get('executed_sum_mse') is not None]
+    if not finite:
+        return '—'
+    c = min(finite, key=lambda r: float(r['executed_sum_mse']))
+    value = fmt(c['executed_sum_mse'], 3)
+    if lowest is not None and c['executed_sum_mse'] == lowest:
+        value = f'**{value}**'
+    mode = f', {c["mode"]}' if with_mode else ''
+    return (f'{c["filter_title"]} {value} ({fmt(c["ratio"], 3)}{mode}){_promise_mark(c)}'
+            f'{" ⚠" if heavy_tail_flag(c.get("seed_blocks")) else ""}')
+
+
+def readme_table(scenarios: Mapping[str, Mapping[str, Any]]) -> List[str]:
+    """Return the compact table of every plan × filter without and with replanning.
+
+    For the README: per scenario and plan, the filter with the lowest executed Σ tr MSE
+    without replanning and the one with replanning (over every filter and replanning
+    mode), each as ``FILTER Σ tr MSE (executed / planned ratio)``; the scenario's lowest
+    of all in bold.
+
+    Parameters
+    ----------
+    scenarios : mapping
+        Scenario name -> its summary, with ``promise``
+        (:func:`~og_planner.report.summary.promise_rows`) and ``replanning``
+        (:func:`~og_planner.report.summary.replanning_rows`): the ``scenarios`` of
+        ``og-report-all``'s top-level ``summary.json``, or ``{name: summary.json}`` of
+        scenario reports.
+
+    Returns
+    -------
+    list of str
+        A legend line, a blank line and the table (no lines without any cell).
+    """
+    rows = []
+    modes = {r['mode'] for s in scenarios.values() for r in s.get('replanning') or []
+             if r['mode'] != 'off'}
+    filters = list(dict.fromkeys(r['filter_title'] for s in scenarios.values()
+                                 for r in s.get('promise') or []))
+    for name, s in scenarios.items():
+        promise = [{**r, 'mode': 'off'} for r in s.get('promise') or []]
+        replanned = [r for r in s.get('replanning') or []
+                     if r['mode'] != 'off' and r.get('ratio') is not None]
+        values = [float(r['executed_sum_mse']) for r in promise + replanned
+                  if r.get('executed_sum_mse') is not None]
+        lowest = min(values) if values else None
+        for label in dict.fromkeys(r['label'] for r in promise):
+            off = [r for r in promise if r['label'] == label]
+            on = [r for r in replanned if r['label'] == label]
+            rows.append(f'| {name} | {off[0]["title"]} | {fmt(off[0]["planned_sum_trace"], 3)} '
+                        f'| {_best_cell(off, False, lowest)} | '
+                        f'{_best_cell(on, len(modes) > 1, lowest) if modes else "—"} |')
+    if not rows:
+        return []
+    r0 = next((r for s in scenarios.values() for r in s.get('promise') or []), {})
+    runs, factor = r0.get('runs', '?'), float(r0.get('factor') or 1.5)
+    legend = (f'Per plan, the filter (of {", ".join(filters)}) with the lowest Monte-Carlo '
+              f'Σ tr MSE ({runs} runs, the same seeds for every cell), executed without and '
+              'with replanning' + (f' ({", ".join(sorted(modes))})' if modes else '')
+              + f'; brackets: executed / planned Σ tr P⁺; ✓ promise kept (ratio ≤ {factor:g}), '
+              f'✓✓ kept surely (its 95 % interval ≤ {factor:g}); bold: the scenario\'s lowest; '
+              '⚠: heavy-tailed (its seed blocks disagree with its interval).')
+    head = ['| scenario | plan | planned Σ tr P⁺ | without replanning | with replanning |',
+            '|---|---|---|---|---|']
+    return [legend, ''] + head + rows
+
 
 def no_claim_text(scenario: str) -> str:
     """Say that a scenario has no paper claim (it is not one of the paper's scenarios)."""
@@ -446,7 +553,7 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
               '']
     if promise:
         lines += promise_table(promise)
-        lines += ['', 'Lowest executed Σ tr MSE: ' +
+        lines += ['', 'Lowest executed Σ tr MSE without replanning: ' +
                   best_execution_text(summary['best_execution']) + '.']
     else:
         lines.append('No Monte Carlo: no promise to judge.')
@@ -457,6 +564,10 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     section = replanning_section(summary.get('replanning') or [])
     if section:
         lines += [''] + section
+    lowest = summary.get('lowest_executed')
+    if lowest and section:
+        lines += ['', 'Lowest executed Σ tr MSE of every plan × filter × replanning mode: '
+                  + best_execution_text(lowest) + '.']
     lines += ['', '## The paper\'s claims', '']
     claims = summary['claims']
     if claims:
@@ -610,18 +721,33 @@ def top_level_markdown(results: Sequence[Tuple[str, Dict[str, Any]]], runs: int,
     lines += _claims_table(primary, with_scenario=True) + no_claims
     lines += ['', '### The same claims on the executed error (Monte Carlo)', '']
     lines += _claims_table(secondary, with_scenario=True) + no_claims
+    replanning = any(s.get('replanning') for _, s in results)
     lines += ['', '## Lowest executed error and the promise', '',
-              'Per scenario, the plan and filter with the lowest Monte-Carlo Σ tr MSE among '
-              'every plan executed with every filter, and whether it kept its promise; next '
-              'to it the best of the paper\'s three plans as the paper executes them (EKF).',
-              '', '| scenario | lowest executed | best paper plan (EKF) |', '|---|---|---|']
+              'Per scenario, the plan, filter and replanning mode with the lowest Monte-Carlo '
+              'Σ tr MSE among every plan executed with every filter'
+              + (', without and with replanning' if replanning else '')
+              + ', and whether it kept its plan\'s promise (ratio ≤ the factor; *kept '
+              'surely*: its whole 95 % interval); '
+              + ('then the lowest without replanning; ' if replanning else '')
+              + 'last the best of the paper\'s three plans as the paper executes them (EKF, '
+              'without replanning).', '',
+              '| scenario | lowest executed | ' + ('lowest without replanning | '
+                                                 if replanning else '')
+              + 'best paper plan (EKF) |', '|---|---|---|' + ('---|' if replanning else '')]
     for name, s in results:
         rows = s.get('promise') or []
         best = s.get('best_execution')
+        lowest = s.get('lowest_executed') or ({**best, 'mode': 'off'} if best else None)
         paper = [r for r in rows if r['filter'] == 'ekf' and r['label'] in PAPER_LABELS]
         paper_best = min(paper, key=lambda r: r['executed_sum_mse']) if paper else None
-        lines.append(f'| {name} | {best_execution_text(best) if best else "—"} | '
-                     f'{best_execution_text(paper_best) if paper_best else "—"} |')
+        lines.append(f'| {name} | {best_execution_text(lowest) if lowest else "—"} | '
+                     + (f'{best_execution_text(best) if best else "—"} | ' if replanning
+                        else '')
+                     + f'{best_execution_text(paper_best) if paper_best else "—"} |')
+    compact = readme_table({name: s for name, s in results})
+    if compact and replanning:
+        lines += ['', '### Each plan × filter without and with replanning (the best filter)',
+                  ''] + compact
     lines += ['', '### Promise kept? Every plan with every filter', '',
               _promise_intro(results[0][1] if results else {}), '']
     for i, (name, s) in enumerate(results):

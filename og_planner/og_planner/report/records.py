@@ -132,8 +132,12 @@ class PlanRecord:
     verdicts : dict
         ``{filter: PromiseVerdict}``: promise kept? for each of :attr:`executions`.
     replanned : dict
-        ``{mode: MonteCarloResult}``: the Monte Carlo with the plan's own filter, replanning
-        per :data:`REPLAN_POLICIES` ``[mode]`` (:func:`run_replanning_monte_carlo`).
+        ``{mode: {filter: MonteCarloResult}}``: the Monte Carlo with each filter of
+        :func:`plan_filters`, replanning per :data:`REPLAN_POLICIES` ``[mode]``
+        (:func:`run_replanning_monte_carlo`).
+    replan_verdicts : dict
+        ``{mode: {filter: PromiseVerdict}}``: promise kept? for each of :attr:`replanned`
+        (against the plan's own promise, its planned ``P⁺``).
     seed_checks : dict
         ``{filter: SeedBlockCheck}``: each of :attr:`executions` against
         :attr:`RunRecord.seed_blocks` further independent seed blocks
@@ -164,7 +168,8 @@ class PlanRecord:
     monte_carlo: Optional[MonteCarloResult] = None
     executions: Dict[str, MonteCarloResult] = field(default_factory=dict)
     verdicts: Dict[str, PromiseVerdict] = field(default_factory=dict)
-    replanned: Dict[str, MonteCarloResult] = field(default_factory=dict)
+    replanned: Dict[str, Dict[str, MonteCarloResult]] = field(default_factory=dict)
+    replan_verdicts: Dict[str, Dict[str, PromiseVerdict]] = field(default_factory=dict)
     seed_checks: Dict[str, SeedBlockCheck] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
 
@@ -304,12 +309,12 @@ def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
 def count_cells(record: RunRecord, replanning: bool = True) -> int:
     """Return the Monte Carlos of a record: plans (with finite covariances) × filters.
 
-    With ``replanning`` also × each of ``record.replan_modes``
+    With ``replanning`` the plans × filters × (1 + each of ``record.replan_modes``)
     (:func:`run_replanning_monte_carlo`).
     """
     plans = [p for p in record.plans if np.all(np.isfinite(p.covariances))]
-    return sum(len(plan_filters(record, p)) + (len(record.replan_modes) if replanning else 0)
-               for p in plans)
+    modes = 1 + (len(record.replan_modes) if replanning else 0)
+    return sum(len(plan_filters(record, p)) * modes for p in plans)
 
 
 def cell_bar(record: RunRecord, progress: bool, replanning: bool = True):
@@ -387,9 +392,11 @@ def run_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
 def run_replanning_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
     """Run the Monte Carlo of every plan with replanning, for each of ``record.replan_modes``.
 
-    Each plan is executed with its own filter (the one its promise assumes), the same seeds
-    as :func:`run_monte_carlo` (common random numbers), replanning with the plan's objective
-    per :data:`REPLAN_POLICIES`, into :attr:`PlanRecord.replanned`. The wall time goes to
+    Each plan is executed with each filter of :func:`plan_filters` (``record.filters`` and
+    the plan's own), the same seeds as :func:`run_monte_carlo` (common random numbers),
+    replanning with the plan's objective per :data:`REPLAN_POLICIES`, into
+    :attr:`PlanRecord.replanned` ``[mode][filter]``, judged against the plan's promise into
+    :attr:`PlanRecord.replan_verdicts`. The wall time goes to
     ``record.timing['replanning']``. A Monte Carlo that cannot run (every run diverged)
     gets a note. ``bar``: a progress bar over the cells to advance (:func:`cell_bar`;
     default none). Not checked against seed blocks (a replanning Monte Carlo costs a solve
@@ -411,19 +418,30 @@ def run_replanning_monte_carlo(record: RunRecord, progress: bool, bar: Any = Non
         if not np.all(np.isfinite(p.covariances)):
             continue
         for mode in record.replan_modes:
-            if bar is not None:
-                bar.set_postfix_str(f'{p.label}/replan {mode}', refresh=False)
-            try:
-                p.replanned[mode] = monte_carlo(
-                    record.problem, p.states, p.controls, p.covariances,
-                    _settings(record, ExecutionSettings(
-                        lqr_state_weight=record.lqr_state_weight,
-                        lqr_control_weight=record.lqr_control_weight, filter=p.filter,
-                        objective=p.objective, measure=p.measure or None,
-                        replan=REPLAN_POLICIES[mode])), progress=progress,
-                    label=f'{record.scenario or "problem"} {p.label}/replan {mode}')
-            except ProblemError as exc:
-                p.notes.append(f'no Monte Carlo with replanning ({mode}): {exc}')
-            if bar is not None:
-                bar.update(1)
+            for flt in plan_filters(record, p):
+                cell = f'{p.label}/{flt}/replan {mode}'
+                if bar is not None:
+                    bar.set_postfix_str(cell, refresh=False)
+                try:
+                    mc = monte_carlo(
+                        record.problem, p.states, p.controls, p.covariances,
+                        _settings(record, ExecutionSettings(
+                            lqr_state_weight=record.lqr_state_weight,
+                            lqr_control_weight=record.lqr_control_weight, filter=flt,
+                            objective=p.objective, measure=p.measure or None,
+                            replan=REPLAN_POLICIES[mode])), progress=progress,
+                        label=f'{record.scenario or "problem"} {cell}')
+                    p.replanned.setdefault(mode, {})[flt] = mc
+                except ProblemError as exc:
+                    p.notes.append(f'no Monte Carlo with the {flt} and replanning ({mode}): '
+                                   f'{exc}')
+                else:
+                    try:
+                        p.replan_verdicts.setdefault(mode, {})[flt] = promise_verdict(
+                            mc, label=p.label, objective=p.objective)
+                    except ProblemError as exc:
+                        p.notes.append(f'no promise verdict with the {flt} and replanning '
+                                       f'({mode}): {exc}')
+                if bar is not None:
+                    bar.update(1)
     record.timing['replanning'] = time.perf_counter() - t0

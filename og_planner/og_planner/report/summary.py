@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from typing import Any, Dict, List, Mapping, Optional
+from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
+from og_planner.core.estimation.filters import MULTIMODAL_FILTERS
 from og_planner.core.execution.run import ExecutionSettings
 from og_planner.core.models.errors import ProblemError
 from og_planner.core.evaluation.monte_carlo import executed_collisions, simulate_run
@@ -32,8 +33,8 @@ from og_planner.report.figures import (
 from og_planner.report.records import FILTER_TITLES, TITLES, PlanRecord, RunRecord
 
 __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'collision_rows',
-           'execution_rows', 'promise_rows', 'promise_word', 'replanning_rows', 'summarize',
-           'truth_collisions']
+           'execution_rows', 'lowest_executed', 'promise_rows', 'promise_word',
+           'replanning_rows', 'summarize', 'truth_collisions']
 
 #: Summary format identifier and version (``summary.json``). Version 2 added
 #: ``executions`` (every recorded execution, :func:`execution_rows`); every key of
@@ -48,9 +49,15 @@ __all__ = ['SUMMARY_FORMAT', 'SUMMARY_VERSION', 'best_execution', 'clean', 'coll
 #: top-level ``collisions`` (:func:`collision_rows`), the collision keys of each Monte
 #: Carlo (``MonteCarloResult.summary``), of the promise rows (``PromiseVerdict.to_dict``)
 #: and of the table rows (``mc_collision_*``), ``truth_collision_steps`` per plan and
-#: ``collision_steps`` per execution row (:func:`truth_collisions`).
+#: ``collision_steps`` per execution row (:func:`truth_collisions`). Version 4 (issue 22)
+#: executes every plan replanning with every filter: a plan's ``replanned`` became
+#: ``{mode: {filter: summary}}`` (was ``{mode: summary}`` of the plan's own filter), the
+#: ``replanning`` rows are per plan × filter × mode (``filter``: the executions', as before;
+#: new ``plan_filter`` and the promise verdict of each cell, :func:`replanning_rows`), and
+#: ``lowest_executed`` (:func:`lowest_executed`) is the lowest executed cell over every
+#: mode; ``best_execution`` keeps its meaning (without replanning).
 SUMMARY_FORMAT = 'og_planner/report-summary'
-SUMMARY_VERSION = 3
+SUMMARY_VERSION = 4
 
 
 def clean(value: Any) -> Any:
@@ -142,7 +149,7 @@ def collision_rows(record: RunRecord) -> List[Dict[str, Any]]:
     """Return the executed collisions of every Monte Carlo (only with obstacles, else ``[]``).
 
     Per plan, each filter of :attr:`PlanRecord.executions` (mode ``off``), then each
-    replanning mode of :attr:`PlanRecord.replanned` (the plan's own filter). Each row:
+    replanning mode and filter of :attr:`PlanRecord.replanned`. Each row:
     ``label``, ``title``, ``objective``, ``plan_filter``, ``filter``, ``filter_title``,
     ``mode``, ``runs`` (every run counts), ``collision_probability`` (``delta``),
     ``collision_fraction`` (the largest per-step fraction, ``t = 1..K``), ``collision_step``
@@ -157,7 +164,8 @@ def collision_rows(record: RunRecord) -> List[Dict[str, Any]]:
     rows: List[Dict[str, Any]] = []
     for p in record.plans:
         cells = [('off', flt, mc) for flt, mc in p.executions.items()]
-        cells += [(mode, p.filter, mc) for mode, mc in p.replanned.items()]
+        cells += [(mode, flt, mc) for mode, by_filter in p.replanned.items()
+                  for flt, mc in by_filter.items()]
         for mode, flt, mc in cells:
             if not mc.has_obstacles:
                 continue
@@ -215,49 +223,85 @@ def promise_rows(record: RunRecord) -> List[Dict[str, Any]]:
 
 
 def replanning_rows(record: RunRecord) -> List[Dict[str, Any]]:
-    """Return each plan executed without and with replanning (plan, then mode order).
+    """Return each plan executed with each filter without and with replanning.
 
-    Only when ``record.replan_modes`` is not empty. Each row: ``label``, ``title``,
-    ``objective``, ``filter`` (the plan's own, the executions'), ``mode`` (``off``: the
-    Monte Carlo of :attr:`PlanRecord.executions` with that filter; else a key of
-    :data:`~og_planner.report.records.REPLAN_POLICIES`), ``policy``, ``runs``, ``seed``,
-    ``executed_sum_mse``, ``executed_interval``, ``success_fraction``,
-    ``within_sigma_fraction``, ``replans_per_run``, ``failed_replans``,
-    ``attempted_replans``, ``accepted_replans``, ``rejected_replans`` (predicted no better
-    than continuing), ``replan_failure_kinds``, ``replan_latency_median`` [s],
-    ``failure_reasons``, ``used_runs``, ``seed_blocks`` (the seed-block check of mode
-    ``off``, else ``None``).
+    Only when ``record.replan_modes`` is not empty; in plan, then filter (as in
+    :attr:`PlanRecord.executions`), then mode order (``off`` first). Each row: ``label``,
+    ``title``, ``objective``, ``plan_filter`` (the filter the plan's promise assumes),
+    ``filter`` (the executions'), ``filter_title``, ``mode`` (``off``: the Monte Carlo of
+    :attr:`PlanRecord.executions` with that filter; else a key of
+    :data:`~og_planner.report.records.REPLAN_POLICIES`, :attr:`PlanRecord.replanned`),
+    ``policy``, ``runs``, ``seed``, ``executed_sum_mse``, ``executed_interval``,
+    ``success_fraction``, ``within_sigma_fraction``, ``replans_per_run``,
+    ``failed_replans``, ``attempted_replans``, ``accepted_replans``, ``rejected_replans``
+    (predicted no better than continuing), ``replan_failure_kinds``,
+    ``replan_latency_median`` [s], ``failure_reasons``, ``used_runs``, ``ambiguous_steps``
+    ((run, step) pairs with an ambiguous belief), ``multimodal`` (the filter can hold more
+    than one mode, :data:`~og_planner.core.estimation.filters.MULTIMODAL_FILTERS`),
+    ``seed_blocks`` (the seed-block check of mode ``off``, else ``None``) and the cell's
+    promise verdict against the plan's planned ``P⁺`` (``None`` where there is none):
+    ``planned_sum_trace``, ``ratio``, ``ratio_interval``, ``factor``, ``kept``,
+    ``kept_surely``, ``verdict`` (:func:`promise_word`).
     """
     rows: List[Dict[str, Any]] = []
     if not record.replan_modes:
         return rows
     for p in record.plans:
-        runs = [('off', p.executions.get(p.filter))] + [(m, p.replanned.get(m))
-                                                        for m in record.replan_modes]
-        for mode, mc in runs:
-            if mc is None:
-                continue
-            s = mc.summary()
-            rows.append({
-                'label': p.label, 'title': TITLES.get(p.label, p.label),
-                'objective': p.objective, 'filter': p.filter,
-                'filter_title': FILTER_TITLES.get(p.filter, p.filter), 'mode': mode,
-                'policy': s['replan'], 'runs': mc.runs, 'seed': mc.seed,
-                'used_runs': mc.used_runs,
-                'executed_sum_mse': mc.sum_mse_trace,
-                'executed_interval': list(mc.sum_mse_trace_band),
-                'success_fraction': s['success_fraction'],
-                'within_sigma_fraction': s['within_sigma_fraction'],
-                'replans_per_run': s['replans_per_run'],
-                'failed_replans': s['failed_replans'],
-                'attempted_replans': s['attempted_replans'],
-                'accepted_replans': s['accepted_replans'],
-                'rejected_replans': s['rejected_replans'],
-                'replan_failure_kinds': s['replan_failure_kinds'],
-                'replan_latency_median': s['replan_latency_median'],
-                'failure_reasons': s['failure_reasons'],
-                'seed_blocks': _check(p, p.filter) if mode == 'off' else None})
+        for flt in p.executions:
+            cells = [('off', p.executions[flt], p.verdicts.get(flt))] + [
+                (m, p.replanned.get(m, {}).get(flt), p.replan_verdicts.get(m, {}).get(flt))
+                for m in record.replan_modes]
+            for mode, mc, verdict in cells:
+                if mc is None:
+                    continue
+                rows.append(_replanning_row(p, flt, mode, mc, verdict))
     return rows
+
+
+def _replanning_row(p: PlanRecord, flt: str, mode: str, mc: Any,
+                    verdict: Optional[PromiseVerdict]) -> Dict[str, Any]:
+    """Return one row of :func:`replanning_rows`."""
+    s = mc.summary()
+    v = verdict.to_dict() if verdict is not None else {}
+    return {
+        'label': p.label, 'title': TITLES.get(p.label, p.label),
+        'objective': p.objective, 'plan_filter': p.filter, 'filter': flt,
+        'filter_title': FILTER_TITLES.get(flt, flt), 'mode': mode,
+        'policy': s['replan'], 'runs': mc.runs, 'seed': mc.seed,
+        'used_runs': mc.used_runs,
+        'executed_sum_mse': mc.sum_mse_trace,
+        'executed_interval': list(mc.sum_mse_trace_band),
+        'success_fraction': s['success_fraction'],
+        'within_sigma_fraction': s['within_sigma_fraction'],
+        'replans_per_run': s['replans_per_run'],
+        'failed_replans': s['failed_replans'],
+        'attempted_replans': s['attempted_replans'],
+        'accepted_replans': s['accepted_replans'],
+        'rejected_replans': s['rejected_replans'],
+        'replan_failure_kinds': s['replan_failure_kinds'],
+        'replan_latency_median': s['replan_latency_median'],
+        'failure_reasons': s['failure_reasons'],
+        'ambiguous_steps': int(mc.ambiguous_steps),
+        'multimodal': flt in MULTIMODAL_FILTERS,
+        'seed_blocks': _check(p, flt) if mode == 'off' else None,
+        'planned_sum_trace': v.get('planned_sum_trace', p.sum_planned_trace),
+        'ratio': v.get('ratio'), 'ratio_interval': v.get('ratio_interval'),
+        'factor': v.get('factor'), 'kept': v.get('kept'), 'kept_surely': v.get('kept_surely'),
+        'verdict': promise_word(verdict) if verdict is not None else None}
+
+
+def lowest_executed(promise: Sequence[Mapping[str, Any]],
+                    replanning: Sequence[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
+    """Return the cell with the lowest executed ``Σ tr MSE`` over every plan, filter and mode.
+
+    ``promise``: :func:`promise_rows` (the executions without replanning, given ``mode``
+    ``off``); ``replanning``: :func:`replanning_rows` (their rows of a mode other than
+    ``off``). The row says which ``mode``, and whether the cell kept its plan's promise
+    (``kept``, ``kept_surely``, ``verdict``); None without a finite cell.
+    """
+    cells = [{**r, 'mode': 'off'} for r in promise]
+    cells += [dict(r) for r in replanning if r['mode'] != 'off' and r.get('ratio') is not None]
+    return best_execution(cells)
 
 
 def best_execution(rows: List[Mapping[str, Any]]) -> Optional[Dict[str, Any]]:
@@ -368,12 +412,14 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         covariances, traces, 1-σ ellipses, ``filter`` (what the promise assumes), the
         executed beliefs and traces (with their ``filter``), the truth, the replay check,
         the Monte-Carlo statistics with the EKF (``monte_carlo``) and with every filter
-        (``executions``), the ``promise`` verdicts, the ``seed_blocks`` checks per
-        filter), ``seed_blocks`` (``B``), ``table`` (the report's rows, EKF
-        executions), ``promise`` (:func:`promise_rows`), ``best_execution``
-        (:func:`best_execution`), ``filters``, ``claims`` (verdicts on the planned and
-        the EKF Monte-Carlo sums of the paper's three plans) and ``executions`` (every
-        recorded execution, :func:`execution_rows`; since version 2); with obstacles
+        (``executions``), the ``promise`` verdicts, the Monte Carlos with replanning per
+        mode and filter (``replanned``), the ``seed_blocks`` checks per filter),
+        ``seed_blocks`` (``B``), ``table`` (the report's rows, EKF executions), ``promise``
+        (:func:`promise_rows`), ``best_execution`` (:func:`best_execution`: without
+        replanning), ``replanning`` (:func:`replanning_rows`), ``lowest_executed``
+        (:func:`lowest_executed`: over every mode), ``filters``, ``claims`` (verdicts on the
+        planned and the EKF Monte-Carlo sums of the paper's three plans) and ``executions``
+        (every recorded execution, :func:`execution_rows`; since version 2); with obstacles
         ``collisions`` (:func:`collision_rows`) and the collision figure.
     """
     problem = record.problem
@@ -399,7 +445,8 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
             'filter': p.filter,
             'executions': {flt: mc.summary() for flt, mc in p.executions.items()},
             'promise': [r for r in promise if r['label'] == p.label],
-            'replanned': {mode: mc.summary() for mode, mc in p.replanned.items()},
+            'replanned': {mode: {flt: mc.summary() for flt, mc in by_filter.items()}
+                          for mode, by_filter in p.replanned.items()},
             'seed_blocks': {flt: c.to_dict() for flt, c in p.seed_checks.items()},
             'notes': list(p.notes),
         }
@@ -437,6 +484,7 @@ def summarize(record: RunRecord) -> Dict[str, Any]:
         'plans': plans, 'table': rows, 'claims': claims, 'figures': dict(FIGURES),
         'filters': list(record.filters), 'promise_factor': PROMISE_FACTOR,
         'promise': promise, 'best_execution': best_execution(promise),
+        'lowest_executed': lowest_executed(promise, replanning),
         'executions': execution_rows(record),
         'replanning': replanning,
     }
