@@ -23,6 +23,7 @@ from og_planner.report.records import (
     ReportError,
     count_cells,
     plan_filters,
+    replan_filters,
     run_replanning_monte_carlo,
 )
 from og_planner.report.summary import clean, lowest_executed, replanning_rows, summarize
@@ -97,6 +98,29 @@ def test_a_missing_replanning_cell_of_a_filter_fails(record, summary):
         assert len(cells) == len(_cells(record)) - 1
     finally:
         p.replanned['deviation']['gsf'] = kept
+
+
+def test_replan_filters_choose_the_replanning_cells(record, capsys):
+    """``--replan-filters``: fewer replanning cells, each plan always with its own filter."""
+    from og_planner.report.cli import main_all
+
+    assert record.replan_filters is None
+    assert all(replan_filters(record, p) == plan_filters(record, p) for p in record.plans)
+    full = count_cells(record)
+    record.replan_filters = ('gsf',)
+    try:
+        assert {p.label: replan_filters(record, p) for p in record.plans} == {
+            p.label: (['gsf', 'slr'] if p.label == 'lin_aware' else ['ekf', 'gsf'])
+            for p in record.plans}
+        record.replan_filters = ('iekf',)  # not a filter of the record: only the own ones
+        assert all(replan_filters(record, p) == [p.filter] for p in record.plans)
+        assert count_cells(record) == full - sum(len(plan_filters(record, p)) - 1
+                                                 for p in record.plans)
+    finally:
+        record.replan_filters = None
+    with pytest.raises(SystemExit) as exc:
+        main_all(['--filters', 'ekf,gsf', '--replan-filters', 'iekf', '--runs', '1'])
+    assert exc.value.code == 2 and '--replan-filters' in capsys.readouterr().err
 
 
 def test_report_has_the_replanning_table(record, summary):

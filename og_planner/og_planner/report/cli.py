@@ -152,7 +152,7 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``og-report-all``: every scenario offline, reports and the overview.
 
     ``og-report-all [-o ROOT] [--runs N] [--seed S] [--seed-blocks B] [--scenario NAME ...]
-    [--replan MODE ...]``.
+    [--replan MODE ...] [--filters F,F] [--replan-filters F,F]``.
 
     Returns
     -------
@@ -201,18 +201,30 @@ def main_all(argv: Optional[Sequence[str]] = None) -> int:
                         help='comma-separated filters every plan is executed with, of '
                              f'{", ".join(FILTERS)} (each plan also with its own; default '
                              f'{",".join(EXECUTION_FILTERS)})')
+    parser.add_argument('--replan-filters', default=None, metavar='F,F',
+                        help='comma-separated filters of --filters every plan is also '
+                             'executed with replanning (each plan also with its own; default: '
+                             'every one of --filters). Each replanning Monte Carlo costs a '
+                             'solve per replan: fewer filters, a cheaper report')
     args = parser.parse_args(argv)
     filters = tuple(f.strip() for f in args.filters.split(',') if f.strip())
     bad = [f for f in filters if f not in FILTERS]
     if bad or not filters:
         parser.error(f'--filters: unknown filter(s) {bad}; expected some of {", ".join(FILTERS)}')
+    replan_filters = None
+    if args.replan_filters is not None:
+        replan_filters = tuple(f.strip() for f in args.replan_filters.split(',') if f.strip())
+        bad = [f for f in replan_filters if f not in filters]
+        if bad or not replan_filters:
+            parser.error(f'--replan-filters: {bad or "none"} not of --filters '
+                         f'{",".join(filters)}')
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     modes = tuple(m for m in args.replan if m != 'none')
     try:
         root = report_all(args.output, runs=args.runs, seed=args.seed,
                           execution_seed=args.execution_seed, scenarios=args.scenario,
                           progress=progress, seed_blocks=args.seed_blocks, replan_modes=modes,
-                          filters=filters)
+                          filters=filters, replan_filters=replan_filters)
     except (ProblemError, ReportError, OSError) as exc:
         return fail('og-report-all', exc)
     print(root / 'report.md')

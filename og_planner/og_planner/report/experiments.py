@@ -56,7 +56,8 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                    max_iterations: int = 200,
                    replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
                    seed_blocks: int = 0,
-                   filters: Sequence[str] = EXECUTION_FILTERS) -> RunRecord:
+                   filters: Sequence[str] = EXECUTION_FILTERS,
+                   replan_filters: Optional[Sequence[str]] = None) -> RunRecord:
     """Plan, execute (offline replay) and Monte-Carlo the plans of a scenario.
 
     The plans are :data:`~og_planner.report.records.PLAN_ORDER`: the paper's three,
@@ -94,6 +95,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
     filters : sequence of str, optional
         The filters every plan is executed with (:attr:`RunRecord.filters`; default
         :data:`~og_planner.report.records.EXECUTION_FILTERS`; each plan also with its own).
+    replan_filters : sequence of str or None, optional
+        The filters of ``filters`` every plan is also executed with replanning (each plan
+        also with its own; :attr:`RunRecord.replan_filters`); default None: every one.
 
     Returns
     -------
@@ -108,7 +112,9 @@ def offline_record(scenario: str, runs: int = DEFAULT_RUNS, seed: int = 0,
                        monte_carlo_runs=int(runs), source='offline (og-report-all: core '
                        'optimizer, RobotSimulator + BeliefEKF + LQGTracker; no ROS graph)',
                        replan_modes=tuple(replan_modes), seed_blocks=int(seed_blocks),
-                       filters=tuple(filters))
+                       filters=tuple(filters),
+                       replan_filters=(None if replan_filters is None
+                                       else tuple(replan_filters)))
     t0 = time.perf_counter()
     for label, objective, measure in PLAN_ORDER:
         if label in CONDITIONAL_PLANS and not CONDITIONAL_PLANS[label](problem):
@@ -190,10 +196,11 @@ def refused_plan(problem: PlanningProblem, label: str, objective: str, measure: 
 
 def offline_intro(runs: int, seed: int, execution_seed: Optional[int],
                   seed_blocks: int = 0, filters: Sequence[str] = EXECUTION_FILTERS,
-                  replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES) -> str:
+                  replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
+                  replan_filters: Optional[Sequence[str]] = None) -> str:
     """How :func:`report_all` made its numbers (the top-level report's first paragraph).
 
-    ``filters`` and ``replan_modes`` as given to :func:`offline_record`.
+    ``filters``, ``replan_modes`` and ``replan_filters`` as given to :func:`offline_record`.
     """
     blocks = (f' Every interval without replanning is checked against {seed_blocks} further '
               f'independent blocks of {runs} runs (seeds {seed} + {runs} b, b = 1..'
@@ -202,6 +209,10 @@ def offline_intro(runs: int, seed: int, execution_seed: Optional[int],
     names = ', '.join(FILTER_TITLES.get(f, f) for f in dict.fromkeys(filters))
     replanning = (f', each without replanning and replanning ({", ".join(replan_modes)})'
                   if replan_modes else ' (no replanning)')
+    if replan_modes and replan_filters is not None:
+        replanning += (' — replanning only with the '
+                       + ', '.join(FILTER_TITLES.get(f, f) for f in replan_filters)
+                       + ' and each plan\'s own filter')
     return (f'Offline with the planning core only (no ROS graph): for each scenario the '
             f'initial path (evaluated), the OG plan (condition number), the T-LQG plan, '
             f'the linearization-aware plan (lin_aware, whose promise assumes the SLR '
@@ -286,7 +297,8 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
                execution_seed: Optional[int] = 0, scenarios: Optional[Iterable[str]] = None,
                progress: bool = False, seed_blocks: int = DEFAULT_SEED_BLOCKS,
                replan_modes: Sequence[str] = DEFAULT_REPLAN_MODES,
-               filters: Sequence[str] = EXECUTION_FILTERS) -> Path:
+               filters: Sequence[str] = EXECUTION_FILTERS,
+               replan_filters: Optional[Sequence[str]] = None) -> Path:
     """Offline reports of every paper scenario plus a top-level ``report.md``.
 
     Parameters
@@ -305,6 +317,9 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
         The replanning executions of every plan (:func:`offline_record`; ``()``: none).
     filters : sequence of str, optional
         The filters every plan is executed with (:func:`offline_record`).
+    replan_filters : sequence of str or None, optional
+        The filters every plan is executed with replanning (:func:`offline_record`; default
+        None: every one of ``filters``).
 
     Returns
     -------
@@ -321,11 +336,12 @@ def report_all(out_root: os.PathLike = 'runs', runs: int = DEFAULT_RUNS, seed: i
     for name in names:
         record = offline_record(name, runs=runs, seed=seed, execution_seed=execution_seed,
                                 progress=progress, seed_blocks=seed_blocks,
-                                replan_modes=replan_modes, filters=filters)
+                                replan_modes=replan_modes, filters=filters,
+                                replan_filters=replan_filters)
         paths = write_report(record, root / record.scenario)
         results.append((record.scenario,
                         json.loads(paths['summary'].read_text(encoding='utf-8'))))
     write_overview(root, results, runs, seed, execution_seed,
                    offline_intro(runs, seed, execution_seed, seed_blocks, filters,
-                                 replan_modes))
+                                 replan_modes, replan_filters))
     return root

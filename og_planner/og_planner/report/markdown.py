@@ -275,11 +275,11 @@ def replanning_section(rows: Sequence[Mapping[str, Any]]) -> List[str]:
         return []
     r0 = rows[0]
     modes = list(dict.fromkeys(r['mode'] for r in rows))
-    filters = list(dict.fromkeys(r['filter_title'] for r in rows))
+    filters = list(dict.fromkeys(r['filter_title'] for r in rows if r['mode'] != 'off'))
     lines = ['## Executed with and without replanning', '',
              f'Each plan executed {r0["runs"]} times (Monte-Carlo seed {r0["seed"]}, the same '
              'seeds in every mode and with every filter: common random numbers) with each '
-             f'filter ({", ".join(filters)}): without replanning '
+             f'filter it replans with ({", ".join(filters)}): without replanning '
              "(*off*), and replanning from the current belief with the plan's objective "
              '(og_planner.core.execution.replanning; '
              + '; '.join(_MODE_TEXT.get(m, f'*{m}*') for m in modes if m != 'off')

@@ -37,8 +37,8 @@ from og_planner.core.execution.replan_policy import ReplanPolicy
 __all__ = ['CONDITIONAL_PLANS', 'EXECUTION_FILTERS', 'EXECUTION_OUTCOMES', 'ExecutionRecord',
            'FILTER_TITLES',
            'PAPER_LABELS', 'PLAN_ORDER', 'PlanRecord', 'REPLAN_POLICIES', 'ReportError',
-           'RunRecord', 'TITLES', 'cell_bar', 'count_cells', 'plan_filters', 'run_monte_carlo',
-           'run_replanning_monte_carlo']
+           'RunRecord', 'TITLES', 'cell_bar', 'count_cells', 'plan_filters', 'replan_filters',
+           'run_monte_carlo', 'run_replanning_monte_carlo']
 
 #: The plans of a run, in the order of the tables: (label, objective, measure).
 PLAN_ORDER: Tuple[Tuple[str, str, str], ...] = (
@@ -133,7 +133,7 @@ class PlanRecord:
         ``{filter: PromiseVerdict}``: promise kept? for each of :attr:`executions`.
     replanned : dict
         ``{mode: {filter: MonteCarloResult}}``: the Monte Carlo with each filter of
-        :func:`plan_filters`, replanning per :data:`REPLAN_POLICIES` ``[mode]``
+        :func:`replan_filters`, replanning per :data:`REPLAN_POLICIES` ``[mode]``
         (:func:`run_replanning_monte_carlo`).
     replan_verdicts : dict
         ``{mode: {filter: PromiseVerdict}}``: promise kept? for each of :attr:`replanned`
@@ -281,6 +281,9 @@ class RunRecord:
     seed_blocks : int
         Further independent seed blocks each Monte Carlo of :func:`run_monte_carlo` is
         checked against (:attr:`PlanRecord.seed_checks`; default 0: none).
+    replan_filters : tuple of str or None
+        The filters each plan is executed with replanning (:func:`replan_filters`; default
+        None: every filter of :func:`plan_filters`).
     """
 
     scenario: str
@@ -298,6 +301,7 @@ class RunRecord:
     executions: List[ExecutionRecord] = field(default_factory=list)
     replan_modes: Tuple[str, ...] = ()
     seed_blocks: int = 0
+    replan_filters: Optional[Tuple[str, ...]] = None
 
 
 def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
@@ -306,15 +310,28 @@ def plan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
     return out + ([plan.filter] if plan.filter not in out else [])
 
 
+def replan_filters(record: RunRecord, plan: PlanRecord) -> List[str]:
+    """Return the filters ``plan`` is executed with replanning (:func:`run_replanning_monte_carlo`).
+
+    Every filter of :func:`plan_filters`, or with ``record.replan_filters`` only those of
+    them it names and the plan's own (a cheaper report: each replanning Monte Carlo costs a
+    solve per replan).
+    """
+    chosen = record.replan_filters
+    return [f for f in plan_filters(record, plan)
+            if chosen is None or f in chosen or f == plan.filter]
+
+
 def count_cells(record: RunRecord, replanning: bool = True) -> int:
     """Return the Monte Carlos of a record: plans (with finite covariances) × filters.
 
-    With ``replanning`` the plans × filters × (1 + each of ``record.replan_modes``)
-    (:func:`run_replanning_monte_carlo`).
+    With ``replanning`` also plans × :func:`replan_filters` × each of
+    ``record.replan_modes`` (:func:`run_replanning_monte_carlo`).
     """
     plans = [p for p in record.plans if np.all(np.isfinite(p.covariances))]
-    modes = 1 + (len(record.replan_modes) if replanning else 0)
-    return sum(len(plan_filters(record, p)) * modes for p in plans)
+    modes = len(record.replan_modes) if replanning else 0
+    return sum(len(plan_filters(record, p)) + modes * len(replan_filters(record, p))
+               for p in plans)
 
 
 def cell_bar(record: RunRecord, progress: bool, replanning: bool = True):
@@ -392,8 +409,9 @@ def run_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
 def run_replanning_monte_carlo(record: RunRecord, progress: bool, bar: Any = None) -> None:
     """Run the Monte Carlo of every plan with replanning, for each of ``record.replan_modes``.
 
-    Each plan is executed with each filter of :func:`plan_filters` (``record.filters`` and
-    the plan's own), the same seeds as :func:`run_monte_carlo` (common random numbers),
+    Each plan is executed with each filter of :func:`replan_filters` (``record.filters``
+    and the plan's own, unless ``record.replan_filters`` names fewer), the same seeds as
+    :func:`run_monte_carlo` (common random numbers),
     replanning with the plan's objective per :data:`REPLAN_POLICIES`, into
     :attr:`PlanRecord.replanned` ``[mode][filter]``, judged against the plan's promise into
     :attr:`PlanRecord.replan_verdicts`. The wall time goes to
@@ -418,7 +436,7 @@ def run_replanning_monte_carlo(record: RunRecord, progress: bool, bar: Any = Non
         if not np.all(np.isfinite(p.covariances)):
             continue
         for mode in record.replan_modes:
-            for flt in plan_filters(record, p):
+            for flt in replan_filters(record, p):
                 cell = f'{p.label}/{flt}/replan {mode}'
                 if bar is not None:
                     bar.set_postfix_str(cell, refresh=False)
