@@ -104,8 +104,9 @@ class SweepOutcome:
 PLAN_PRIORITY = 1 << 40
 
 #: Relative cost of a run-step per filter (measured on the diff-drive scenarios, K = 100:
-#: the IEKF and the SLR filter take 2.5-3 times the EKF's time).
-FILTER_COST = {'ekf': 1.0, 'slr': 3.0, 'iekf': 3.0}
+#: the IEKF and the SLR filter take 2.5-3 times the EKF's time; the Gaussian sum about 5 and
+#: the particle filter of 4000 particles about 300 times on paper_range, docs/MULTIMODAL.md).
+FILTER_COST = {'ekf': 1.0, 'slr': 3.0, 'iekf': 3.0, 'gsf': 5.0, 'pf': 300.0}
 
 
 def _horizons(scenarios: Any) -> Dict[str, int]:
@@ -120,7 +121,8 @@ def _horizons(scenarios: Any) -> Dict[str, int]:
 
 
 #: Relative cost of a plan per planner (per step; the SLSQP objectives are the dearest).
-PLANNER_COST = {'initial': 0.0, 'tlqg': 1.0, 'og': 4.0, 'sfim': 4.0, 'lin_aware': 4.0}
+PLANNER_COST = {'initial': 0.0, 'tlqg': 1.0, 'og': 4.0, 'sfim': 4.0, 'lin_aware': 4.0,
+                'mirror_aware': 4.0}
 
 
 def plan_priority(task: SweepTask, horizons: Dict[str, int]) -> int:
