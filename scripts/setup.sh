@@ -63,6 +63,12 @@ if [ -f "$ws/install/setup.bash" ] && [ "$(cat "$ws/install/.og_sources" 2>/dev/
 fi
 echo "setup: colcon build in $ws"
 cd "$ws"
+# colcon runs make with -jN -lN (N cores) unless MAKEFLAGS sets -j or -l: with the load
+# average above N (other jobs, the stress test's busy loops) -lN lets make run one job at a
+# time, so the message package's C/C++ type supports compiled serially. Keep -jN, drop -lN.
+if ! grep -qE '(^|[[:space:]])-?[jl]([0-9]|[[:space:]]|$)' <<<"${MAKEFLAGS:-}"; then
+  export MAKEFLAGS="${MAKEFLAGS:+$MAKEFLAGS }-j$(nproc)"
+fi
 colcon build --symlink-install --base-paths "${base_paths[@]}" \
   --event-handlers console_cohesion- summary+ \
   --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python"

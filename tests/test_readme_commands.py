@@ -116,9 +116,16 @@ def test_make_targets_exist():
 
 
 def _og_commands():
-    """Return the README's ``og-*`` commands, the ``og-demo`` ones first (og-report reads a bag)."""
+    """Return the README's ``og-*`` commands, the ``og-demo`` ones first (og-report reads a bag).
+
+    Lines whose quick variant (:func:`_prepare`) is the same command are one test: e.g.
+    ``og-report runs/<timestamp>/paper_range/bag -o my_report`` and the table's
+    ``og-report <bag> [-o OUT]`` both run ``og-report <bag> -o <out> --runs 2``.
+    """
     cmds = [c for c in readme_commands() if c.startswith('og-')]
-    return sorted(cmds, key=lambda c: (not c.startswith('og-demo'), not c.startswith('og-plan')))
+    cmds = sorted(cmds, key=lambda c: (not c.startswith('og-demo'), not c.startswith('og-plan')))
+    by_run = {_prepare(c, Path('{out}'), '{bag}')[0]: c for c in reversed(cmds)}
+    return [c for c in cmds if c in by_run.values()]
 
 
 def _prepare(cmd: str, out: Path, bag) -> tuple:

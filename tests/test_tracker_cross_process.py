@@ -87,8 +87,12 @@ def test_diverging_execution_does_not_report_success(tmp_path, graph_timeouts):
     res = evaluate(problem, problem.initial_guess())
     plan = trajectory_to_msg(problem, res.states, res.evolution.P_post, res.controls, 'initial',
                              plan_id='diverging-300')
+    # gate_wait 0: no impostor here, so no second measurement of a step can arrive; the gated
+    # one goes to the filter at once (the same predict-only step) instead of after 0.1 s of
+    # waiting on each of the ~290 gated steps (29 s of this test's 37 s under load).
     with DemoGraph.for_problem(problem, tmp_path, sim={'simulate_noise': True, 'seed': 3},
-                               **graph_timeouts) as graph:
+                               timeout=graph_timeouts['timeout'],
+                               tracker={**graph_timeouts['tracker'], 'gate_wait': 0.0}) as graph:
         events = _events(graph)
         graph.client.reset(seed=3)
         handle, wrapped = _execute(graph, plan)

@@ -229,7 +229,9 @@ def test_diff_drive_equals_the_reference(diff_drive_plans, name, filter, policy)
     ex = ExecutionSettings(filter=filter, gate_probability=0.99, objective=objective,
                            replan=ReplanPolicy(**replan) if replan else None)
     kw = {'filter': filter, 'gate_probability': 0.99, 'replan': replan, 'objective': objective}
-    refs = _assert_equals_reference(problem, plan_arrays, ex, kw, runs=6 if replan else 12,
+    # Few runs: each is 100 steps of the per-run reference (~0.2 s); the runs' alignment
+    # (run i seeded seed + i, beacons drawn per run) shows from the second run on.
+    refs = _assert_equals_reference(problem, plan_arrays, ex, kw, runs=3 if replan else 4,
                                     rtol=RTOL)
     assert any(r['verdict']['updates'] > 0 for r in refs)
     if policy == 'every 25':

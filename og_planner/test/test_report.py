@@ -473,11 +473,12 @@ def _killed_copy(record, tmp_path):
     return good, bag, original
 
 
-def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
+def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys, monkeypatch):
     """A killed recording (no metadata.yaml) is reported from a repaired copy, and said so.
 
     The bag itself is left as it is unless --repair-in-place is asked for.
     """
+    from matplotlib.figure import Figure
     good, bag, original = _killed_copy(record, tmp_path)
     total = bag_info_count(good)
     before = sorted(p.name for p in tmp_path.iterdir())
@@ -498,7 +499,10 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys):
     assert (bag / 'killed.mcap').read_bytes() == original
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before + ['out'])
 
-    # Asked to, og-report repairs the bag itself first (as og-bag-repair).
+    # Asked to, og-report repairs the bag itself first (as og-bag-repair). The figures of the
+    # two reports below are not drawn (an empty file each; drawing them was 2/3 of this test's
+    # time): the first report above drew these plans' figures, the figure tests check them.
+    monkeypatch.setattr(Figure, 'savefig', lambda self, path, **kw: Path(path).touch())
     assert main([str(bag), '-o', str(tmp_path / 'fixed'), '--runs', '3', '--no-progress',
                  '--repair-in-place']) == 0
     assert f'recovered {total} messages' in capsys.readouterr().err
