@@ -379,7 +379,7 @@ def test_og_report_rebuilds_the_numbers_from_a_bag(record, tmp_path, capsys):
     assert all(r['mc_seed_blocks'] is None for r in s['table'])
 
 
-def test_og_report_checks_seed_blocks_when_asked(record, tmp_path, capsys):
+def test_og_report_checks_seed_blocks_when_asked(record, tmp_path, capsys, no_figures):
     bag = tmp_path / 'run_bag'
     _write_run_bag(bag, record, _run_info(record))
     out = tmp_path / 'from_bag'
@@ -450,7 +450,20 @@ def test_heavy_tailed_cells_are_marked_in_the_tables(lin_written):
     assert f'⚠ heavy-tailed: blocks range {fmt(lo)}–{fmt(hi)}; all 2500 runs' in lines[1]
 
 
-def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys):
+@pytest.fixture
+def no_figures(monkeypatch):
+    """Write each figure as an empty file instead of drawing it (og-report tests of numbers).
+
+    Drawing is most of an og-report's time (each figure drawn twice: for its tight bounding
+    box, then into the PNG); the figure tests and
+    :func:`test_og_report_rebuilds_the_numbers_from_a_bag` draw and check them.
+    """
+    from matplotlib.figure import Figure
+
+    monkeypatch.setattr(Figure, 'savefig', lambda self, path, **kw: Path(path).touch())
+
+
+def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys, no_figures):
     bag = tmp_path / 'no_info'
     _write_run_bag(bag, record, None)
     out = tmp_path / 'out'
@@ -473,12 +486,11 @@ def _killed_copy(record, tmp_path):
     return good, bag, original
 
 
-def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys, monkeypatch):
+def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys, request):
     """A killed recording (no metadata.yaml) is reported from a repaired copy, and said so.
 
     The bag itself is left as it is unless --repair-in-place is asked for.
     """
-    from matplotlib.figure import Figure
     good, bag, original = _killed_copy(record, tmp_path)
     total = bag_info_count(good)
     before = sorted(p.name for p in tmp_path.iterdir())
@@ -499,10 +511,9 @@ def test_og_report_repairs_an_unfinished_bag(record, tmp_path, capsys, monkeypat
     assert (bag / 'killed.mcap').read_bytes() == original
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(before + ['out'])
 
-    # Asked to, og-report repairs the bag itself first (as og-bag-repair). The figures of the
-    # two reports below are not drawn (an empty file each; drawing them was 2/3 of this test's
-    # time): the first report above drew these plans' figures, the figure tests check them.
-    monkeypatch.setattr(Figure, 'savefig', lambda self, path, **kw: Path(path).touch())
+    # Asked to, og-report repairs the bag itself first (as og-bag-repair). The two reports
+    # below check the repair and the notes; the first one above drew these plans' figures.
+    request.getfixturevalue('no_figures')
     assert main([str(bag), '-o', str(tmp_path / 'fixed'), '--runs', '3', '--no-progress',
                  '--repair-in-place']) == 0
     assert f'recovered {total} messages' in capsys.readouterr().err
@@ -863,7 +874,7 @@ def test_filter_of_recorded_plans_and_executions():
                             'slr') == 'iekf'
 
 
-def test_og_report_of_a_lin_aware_bag(lin_record, tmp_path, capsys):
+def test_og_report_of_a_lin_aware_bag(lin_record, tmp_path, capsys, no_figures):
     """Check og-report on a bag with a lin_aware plan (run_info names the filters).
 
     It gives the offline numbers of every plan and filter, and its SLR execution matches
