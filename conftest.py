@@ -236,6 +236,20 @@ def pytest_sessionfinish(session, exitstatus):
         print(f'\nconftest: stopped processes left running by tests: {left}', file=sys.stderr)
 
 
+@pytest.fixture
+def no_figures(monkeypatch):
+    """Write each report figure as an empty file instead of drawing it.
+
+    For the og-report / og-report-all tests of numbers, notes and files: drawing is most of
+    a report's time (each figure drawn twice, for its tight bounding box and into the PNG).
+    The figure tests, ``test_og_report_rebuilds_the_numbers_from_a_bag`` and the README's
+    og-report / og-report-all commands (``tests/test_readme_commands.py``) draw them.
+    """
+    from matplotlib.figure import Figure
+
+    monkeypatch.setattr(Figure, 'savefig', lambda self, path, **kw: Path(path).touch())
+
+
 @pytest.fixture(scope='session')
 def graph_timeouts():
     """:data:`GRAPH_TIMEOUTS` (a copy) for ``DemoGraph`` and the tracker's parameters."""

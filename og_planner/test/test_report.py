@@ -450,19 +450,6 @@ def test_heavy_tailed_cells_are_marked_in_the_tables(lin_written):
     assert f'⚠ heavy-tailed: blocks range {fmt(lo)}–{fmt(hi)}; all 2500 runs' in lines[1]
 
 
-@pytest.fixture
-def no_figures(monkeypatch):
-    """Write each figure as an empty file instead of drawing it (og-report tests of numbers).
-
-    Drawing is most of an og-report's time (each figure drawn twice: for its tight bounding
-    box, then into the PNG); the figure tests and
-    :func:`test_og_report_rebuilds_the_numbers_from_a_bag` draw and check them.
-    """
-    from matplotlib.figure import Figure
-
-    monkeypatch.setattr(Figure, 'savefig', lambda self, path, **kw: Path(path).touch())
-
-
 def test_og_report_without_run_info_uses_defaults(record, tmp_path, capsys, no_figures):
     bag = tmp_path / 'no_info'
     _write_run_bag(bag, record, None)
@@ -651,7 +638,7 @@ def test_installed_og_report_exits_with_one_line():
 
 # -- og-report-all -------------------------------------------------------------------------------
 
-def test_og_report_all_on_one_scenario(tmp_path, capsys):
+def test_og_report_all_on_one_scenario(tmp_path, capsys, no_figures):
     code = main_all(['-o', str(tmp_path), '--runs', '10', '--scenario', 'paper_range_squared',
                      '--seed-blocks', '1', '--no-progress'])
     assert code == 0

@@ -121,7 +121,7 @@ def test_overview_states_no_paper_claim(written, tmp_path):
     assert json.loads((tmp_path / 'summary.json').read_text())['measure_sweep'] == {}
 
 
-def test_og_report_all_on_a_diff_drive_scenario(tmp_path, capsys):
+def test_og_report_all_on_a_diff_drive_scenario(tmp_path, capsys, no_figures):
     code = main_all(['-o', str(tmp_path), '--runs', '2', '--scenario', 'diff_drive_range',
                      '--seed-blocks', '0', '--replan', 'none', '--no-progress'])
     assert code == 0
