@@ -5,8 +5,9 @@ command table — is extracted and run in the project's environment (``. scripts
 in bash, from the repository root), in a quick variant: placeholders (``<bag>``,
 ``[scenario|file]``, ...) get concrete values, ``og-demo``/``og-report``/``og-report-all``
 get few Monte Carlo runs and a temporary output folder appended (later options win in
-argparse), ``make <target>`` runs as ``make -n <target>`` (the target must exist). A renamed
-command, option or target fails here. The ``ros2`` lines (no ROS CLI here) are checked for
+argparse), ``make <target>`` runs as ``make -n <target>`` (the target must exist); README lines
+whose quick variants are the same command run once. A renamed command, option or target fails
+here. The ``ros2`` lines (no ROS CLI here) are checked for
 what can be checked without it: executables, launch arguments and echo QoS.
 """
 import ast
