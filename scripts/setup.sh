@@ -65,8 +65,9 @@ echo "setup: colcon build in $ws"
 cd "$ws"
 # colcon runs make with -jN -lN (N cores) unless MAKEFLAGS sets -j or -l: with the load
 # average above N (other jobs, the stress test's busy loops) -lN lets make run one job at a
-# time, so the message package's C/C++ type supports compiled serially. Keep -jN, drop -lN.
-if ! grep -qE '(^|[[:space:]])-?[jl]([0-9]|[[:space:]]|$)' <<<"${MAKEFLAGS:-}"; then
+# time, so the message package's C/C++ type supports compiled serially. Keep -jN, drop -lN
+# (MAKEFLAGS with command-line variables, after "--", is left to colcon).
+if ! grep -qE '(^|[[:space:]])(-?[jl]([0-9]|[[:space:]]|$)|--([[:space:]]|$))' <<<"${MAKEFLAGS:-}"; then
   export MAKEFLAGS="${MAKEFLAGS:+$MAKEFLAGS }-j$(nproc)"
 fi
 colcon build --symlink-install --base-paths "${base_paths[@]}" \
