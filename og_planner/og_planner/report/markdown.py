@@ -76,13 +76,21 @@ def seed_blocks_text(checks: Sequence[Any]) -> str:
             f'band (about 17 % do by chance: a block is not the true mean).')
 
 
+def _filter_list(summary: Mapping[str, Any]) -> str:
+    """Name the filters every plan is executed with (``summary['filters']``) in words."""
+    names = {'ekf': 'the EKF', 'iekf': 'the iterated EKF (IEKF)', 'slr': 'the SLR filter',
+             'gsf': 'the Gaussian-sum filter (GSF)', 'pf': 'the particle filter (PF)'}
+    words = [names.get(f, f) for f in summary.get('filters') or ('ekf', 'iekf')]
+    return words[0] if len(words) == 1 else ', '.join(words[:-1]) + ' and ' + words[-1]
+
+
 def _promise_intro(summary: Mapping[str, Any]) -> str:
     factor = summary.get('promise_factor', 1.5)
     return (f'The promise of a plan is its planned Σ tr P⁺: for the paper\'s plans the '
             f'Riccati recursion linearized at the nominal path (it assumes the EKF), for '
             f'lin_aware the linearization-aware covariances (they assume the SLR filter). '
-            f'Each plan is executed in the closed loop with the EKF and the iterated EKF '
-            f'(IEKF), and with the filter its promise assumes (same seeds for every filter: '
+            f'Each plan is executed in the closed loop with {_filter_list(summary)}, and '
+            f'with the filter its promise assumes (same seeds for every filter: '
             f'common random numbers). *Promise kept*: MC Σ tr MSE ≤ {factor:g} × planned '
             f'Σ tr P⁺; *kept surely*: the whole 95 % bootstrap interval of the ratio is '
             f'≤ {factor:g}; else *not kept*.' + (
