@@ -80,14 +80,17 @@ def _event_stats(problem, mc) -> Dict[str, Any]:
     return out
 
 
-def run(scenarios, runs: int, labels=None) -> List[Dict[str, Any]]:
-    """Return one row per scenario, plan (``labels``, default all) and mode."""
+def run(scenarios, runs: int, labels=None, modes=None) -> List[Dict[str, Any]]:
+    """Return one row per scenario, plan (``labels``, default all) and mode.
+
+    ``modes``: name -> policy (default :data:`MODES`).
+    """
     rows = []
     for name in scenarios:
         problem = load_scenario(name).validate()
         for p in _plans(problem, labels):
             res = p['res']
-            for mode, policy in MODES.items():
+            for mode, policy in (modes or MODES).items():
                 ex = ExecutionSettings(filter=res.filter, objective=p['objective'],
                                        measure=p['measure'], replan=policy)
                 t0 = time.perf_counter()
@@ -119,9 +122,18 @@ def main(argv=None) -> int:
     ap.add_argument('--scenario', nargs='+', default=list(SCENARIOS))
     ap.add_argument('--plans', nargs='+', default=None,
                     help='plan labels (initial og tlqg lin_aware; default all)')
+    ap.add_argument('--modes', nargs='+', default=list(MODES), metavar='MODE',
+                    help=f'modes of {list(MODES)} (default all)')
+    ap.add_argument('--accept-cost', nargs='+', default=[], metavar='COST',
+                    help='also replan on deviation comparing these predicted costs '
+                         '(ReplanPolicy.accept_cost: estimation, objective, lin_aware)')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
-    rows = run(args.scenario, args.runs, args.plans)
+    modes = {m: MODES[m] for m in args.modes}
+    for cost in args.accept_cost:
+        modes[f'deviation (accept_cost={cost})'] = ReplanPolicy(mode='deviation',
+                                                                accept_cost=cost)
+    rows = run(args.scenario, args.runs, args.plans, modes)
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(rows, f, indent=1)

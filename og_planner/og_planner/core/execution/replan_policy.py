@@ -66,9 +66,10 @@ class ReplanPolicy:
         current plan from the same belief; otherwise the replan is *rejected* (not a failure:
         the execution continues on its plan, whatever ``on_failure`` says). ``always``:
         every successful replan is followed (``docs/REPLANNING.md``).
-    accept_cost : {"estimation", "objective"}
+    accept_cost : {"estimation", "objective", "lin_aware"}
         The predicted cost ``better`` compares (:data:`ACCEPT_COSTS`; default
-        ``estimation``).
+        ``estimation``; ``lin_aware``: the linearization-aware cost of eqs. LA-1..LA-7 for
+        every plan).
     relax_goal : bool
         ``True`` (default): when the goal ball cannot be reached from the estimate in the
         remaining steps, the replan's goal ball is grown to the nearest reachable distance
