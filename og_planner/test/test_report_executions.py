@@ -202,7 +202,7 @@ def test_two_executions_of_one_plan_are_both_reported(tmp_path, capsys):
     second = s.execute(EXEC_B, plan, seed=2, final='aborted', steps=4,
                        message='no valid measurement for step 5 within 2 s')
     summary, md = _report(s, tmp_path, capsys)
-    assert summary['version'] == 3 and len(summary['plans']) == 1
+    assert summary['version'] == 4 and len(summary['plans']) == 1
     got = [(e['execution_id'], e['plan'], e['plan_id'], e['matched'], e['outcome'], e['steps'])
            for e in summary['executions']]
     assert got == [(EXEC_A, 'initial', 'plan-one', 'identity', 'succeeded', 7),

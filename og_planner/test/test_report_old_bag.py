@@ -76,7 +76,7 @@ def test_old_bag_gives_the_old_summary(tmp_path, capsys):
     differences = list(_differences(old, new))
     assert differences == [], differences[:10]
     assert [p['filter'] for p in new['plans']] == ['ekf', 'ekf', 'ekf']
-    assert old['version'] == 1 and new['version'] == 3
+    assert old['version'] == 1 and new['version'] == 4
     assert [(e['plan'], e['matched'], e['outcome'], e['execution_id'], e['steps'])
             for e in new['executions']] == [
         (p['label'], 'order', 'unknown', '', p['executed']['steps']) for p in new['plans']]
